@@ -1,0 +1,1 @@
+//! Hand-written baselines that the criterion benches compare the workspace against.

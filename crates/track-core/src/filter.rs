@@ -1,0 +1,445 @@
+//! The Kalman filter (paper eq. 7) and the batch filter over a sequence of fixes.
+
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
+
+use crate::linalg::{Real, c, mahalanobis, symmetrise};
+use crate::model::LinearGaussian;
+use crate::{Error, Fix, Gaussian, Result};
+
+/// How the filtered covariance is formed after a fix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CovarianceUpdate {
+    /// Joseph's form `(I - K C) P (I - K C)^T + K R K^T`: symmetric positive semi-definite
+    /// by construction, also with a tiny `R` and a huge `P` (the default).
+    #[default]
+    Joseph,
+    /// The short form `P - K S K^T`: cheaper, loses definiteness when `R` is tiny
+    /// relative to `P`.
+    Standard,
+}
+
+/// The result of one measurement update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Update<T: Real, const S: usize, const M: usize> {
+    /// The filtered belief `x_{k|k}`.
+    pub posterior: Gaussian<T, S>,
+    /// The innovation `ν = y - C x_{k|k-1}`; zero in lost components.
+    pub innovation: SVector<T, M>,
+    /// The innovation covariance `S = C P C^T + R` over the observed components; the rows
+    /// and columns of lost components are zero.
+    pub innovation_cov: SMatrix<T, M, M>,
+    /// The normalised innovation squared `ν^T S^{-1} ν`, chi-square with
+    /// [`Update::observed`] degrees of freedom under the model.
+    pub nis: T,
+    /// `ln N(y_obs; C_obs x_{k|k-1}, S_obs)`, counting only the observed components
+    /// (zero for a lost fix).
+    pub log_likelihood: T,
+    /// The number of observed components.
+    pub observed: usize,
+}
+
+/// The output of the batch filter over `n` fixes: `predicted[k-1] = x_{k|k-1}` and
+/// `filtered[k-1] = x_{k|k}` for `k = 1..n`, after the prior `x_0`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FilterOutput<T: Real, const S: usize> {
+    /// The prior `x_0 ~ N(m0, P0)`.
+    pub prior: Option<Gaussian<T, S>>,
+    /// `x_{k|k-1}`, `k = 1..n`.
+    pub predicted: Vec<Gaussian<T, S>>,
+    /// `x_{k|k}`, `k = 1..n`.
+    pub filtered: Vec<Gaussian<T, S>>,
+    /// The log-likelihood term of each step (zero where the fix was lost).
+    pub log_likelihood_terms: Vec<T>,
+    /// The NIS of each step (zero where the fix was lost).
+    pub nis: Vec<T>,
+    /// The number of observed components of each step.
+    pub observed: Vec<usize>,
+    /// The total log-likelihood `ln p(y_{1:n})`.
+    pub log_likelihood: T,
+}
+
+impl<T: Real, const S: usize> FilterOutput<T, S> {
+    /// An empty output with room for `n` steps, to be filled by
+    /// [`KalmanFilter::filter_into`] without allocating.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            prior: None,
+            predicted: Vec::with_capacity(n),
+            filtered: Vec::with_capacity(n),
+            log_likelihood_terms: Vec::with_capacity(n),
+            nis: Vec::with_capacity(n),
+            observed: Vec::with_capacity(n),
+            log_likelihood: T::zero(),
+        }
+    }
+
+    /// The number of steps.
+    pub fn len(&self) -> usize {
+        self.filtered.len()
+    }
+
+    /// Whether there are no steps.
+    pub fn is_empty(&self) -> bool {
+        self.filtered.is_empty()
+    }
+
+    /// The last filtered belief `x_{n|n}` (the present, `t_p = n`).
+    pub fn last(&self) -> Option<&Gaussian<T, S>> {
+        self.filtered.last()
+    }
+
+    fn clear(&mut self) {
+        self.prior = None;
+        self.predicted.clear();
+        self.filtered.clear();
+        self.log_likelihood_terms.clear();
+        self.nis.clear();
+        self.observed.clear();
+        self.log_likelihood = T::zero();
+    }
+}
+
+/// A source of the discrete model of each step: one model for all steps, or one per step
+/// (irregular intervals). Implemented for `&LinearGaussian` and `&[LinearGaussian]`.
+pub trait StepModels<T: Real, const S: usize, const M: usize> {
+    /// The model of the transition into step `k` (1-based) and of its fix.
+    fn at(&self, k: usize) -> &LinearGaussian<T, S, M>;
+    /// The number of steps the source covers (`None` for any number).
+    fn steps(&self) -> Option<usize>;
+}
+
+impl<T: Real, const S: usize, const M: usize> StepModels<T, S, M> for &LinearGaussian<T, S, M> {
+    #[inline]
+    fn at(&self, _k: usize) -> &LinearGaussian<T, S, M> {
+        self
+    }
+    fn steps(&self) -> Option<usize> {
+        None
+    }
+}
+
+impl<T: Real, const S: usize, const M: usize> StepModels<T, S, M> for &[LinearGaussian<T, S, M>] {
+    #[inline]
+    fn at(&self, k: usize) -> &LinearGaussian<T, S, M> {
+        &self[k - 1]
+    }
+    fn steps(&self) -> Option<usize> {
+        Some(self.len())
+    }
+}
+
+impl<T: Real, const S: usize, const M: usize> StepModels<T, S, M>
+    for &Vec<LinearGaussian<T, S, M>>
+{
+    #[inline]
+    fn at(&self, k: usize) -> &LinearGaussian<T, S, M> {
+        &self[k - 1]
+    }
+    fn steps(&self) -> Option<usize> {
+        Some(self.len())
+    }
+}
+
+/// The Kalman filter over a borrowed model (paper eq. 7).
+///
+/// The state goes in and comes out; the filter holds only the model and its settings.
+///
+/// # Math
+///
+/// ```text
+/// predict:  m⁻ = T m + B u,          P⁻ = T P Tᵀ + Q
+/// update:   ν = y - C m⁻,            S = C P⁻ Cᵀ + R,        K = P⁻ Cᵀ S⁻¹
+///           m = m⁻ + K ν,            P = (I - K C) P⁻ (I - K C)ᵀ + K R Kᵀ   (Joseph)
+/// ln p(y) = -½ (m_obs ln 2π + ln det S + νᵀ S⁻¹ ν)
+/// ```
+///
+/// Lost components are removed from `y`, `C` and `R` before the update (the reduced
+/// measurement equation); `S` is factorised by Cholesky, never inverted.
+///
+/// # References
+///
+/// R. E. Kalman, "A new approach to linear filtering and prediction problems", 1960;
+/// R. S. Bucy and P. D. Joseph, "Filtering for stochastic processes", 1968.
+#[derive(Debug, Clone, Copy)]
+pub struct KalmanFilter<'a, T: Real, const S: usize, const M: usize> {
+    model: &'a LinearGaussian<T, S, M>,
+    covariance_update: CovarianceUpdate,
+}
+
+impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
+    /// A filter over `model` with the Joseph-form update.
+    pub fn new(model: &'a LinearGaussian<T, S, M>) -> Self {
+        Self {
+            model,
+            covariance_update: CovarianceUpdate::Joseph,
+        }
+    }
+
+    /// The same filter with another covariance update.
+    #[must_use]
+    pub fn with_covariance_update(mut self, update: CovarianceUpdate) -> Self {
+        self.covariance_update = update;
+        self
+    }
+
+    /// The model.
+    pub fn model(&self) -> &'a LinearGaussian<T, S, M> {
+        self.model
+    }
+
+    /// The covariance update in use.
+    pub fn covariance_update(&self) -> CovarianceUpdate {
+        self.covariance_update
+    }
+
+    /// One prediction `x_{k|k-1}` from `x_{k-1|k-1}`.
+    #[inline]
+    pub fn predict(&self, state: &Gaussian<T, S>) -> Gaussian<T, S> {
+        predict(self.model, state)
+    }
+
+    /// One prediction with a known input: `m⁻ = T m + input`, where `input = B u` is the
+    /// effect of the command over the interval (for a drone, `F u_{k-1}` of paper eq. 8).
+    #[inline]
+    pub fn predict_with_input(
+        &self,
+        state: &Gaussian<T, S>,
+        input: &SVector<T, S>,
+    ) -> Gaussian<T, S> {
+        let mut p = predict(self.model, state);
+        p.mean += input;
+        p
+    }
+
+    /// One measurement update of the predicted belief `prior` with `fix`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NonFinite`] for a non-finite observed component;
+    /// [`Error::NotPositiveDefinite`] when the innovation covariance is numerically
+    /// singular.
+    #[inline]
+    pub fn update(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
+        update(self.model, self.covariance_update, prior, fix, None)
+    }
+
+    /// Predict then update: `x_{k|k}` from `x_{k-1|k-1}`.
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::update`].
+    #[inline]
+    pub fn step(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
+        let predicted = self.predict(state);
+        self.update(&predicted, fix)
+    }
+
+    /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::EmptySequence`] for no fixes; [`Error::NonFinite`],
+    /// [`Error::NotSymmetric`] or [`Error::NotPositiveSemiDefinite`] for a bad prior;
+    /// the errors of [`KalmanFilter::update`], with the step.
+    pub fn filter(
+        &self,
+        prior: &Gaussian<T, S>,
+        fixes: &[Fix<T, M>],
+    ) -> Result<FilterOutput<T, S>> {
+        let mut out = FilterOutput::with_capacity(fixes.len());
+        self.filter_into(prior, fixes, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`KalmanFilter::filter`] into a caller-owned output, which allocates nothing when
+    /// its capacity suffices.
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::filter`].
+    pub fn filter_into(
+        &self,
+        prior: &Gaussian<T, S>,
+        fixes: &[Fix<T, M>],
+        out: &mut FilterOutput<T, S>,
+    ) -> Result<()> {
+        filter_steps(&self.model, self.covariance_update, prior, fixes, out)
+    }
+}
+
+/// The batch filter with one model per step (irregular intervals, time-varying models):
+/// `models[k-1]` carries `x_{k-1}` to `x_k` and observes `y_k`.
+///
+/// # Errors
+///
+/// As [`KalmanFilter::filter`], and [`Error::DimensionMismatch`] when there are fewer
+/// models than fixes.
+pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+    models: &Ms,
+    covariance_update: CovarianceUpdate,
+    prior: &Gaussian<T, S>,
+    fixes: &[Fix<T, M>],
+    out: &mut FilterOutput<T, S>,
+) -> Result<()> {
+    out.clear();
+    if fixes.is_empty() {
+        return Err(Error::EmptySequence { what: "fixes" });
+    }
+    if let Some(n) = models.steps()
+        && n < fixes.len()
+    {
+        return Err(Error::DimensionMismatch {
+            what: "per-step models",
+            expected: fixes.len(),
+            found: n,
+        });
+    }
+    models.at(1).check_prior(prior)?;
+    out.prior = Some(*prior);
+    let mut state = *prior;
+    let mut total = T::zero();
+    for (i, fix) in fixes.iter().enumerate() {
+        let k = i + 1;
+        let model = models.at(k);
+        let predicted = predict(model, &state);
+        let u = update(model, covariance_update, &predicted, fix, Some(k))?;
+        total += u.log_likelihood;
+        out.predicted.push(predicted);
+        out.filtered.push(u.posterior);
+        out.log_likelihood_terms.push(u.log_likelihood);
+        out.nis.push(u.nis);
+        out.observed.push(u.observed);
+        state = u.posterior;
+    }
+    out.log_likelihood = total;
+    Ok(())
+}
+
+/// `x_{k|k-1}` from `x_{k-1|k-1}` under `model`.
+#[inline]
+pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    state: &Gaussian<T, S>,
+) -> Gaussian<T, S> {
+    let mean = model.transition_times_vector(&state.mean);
+    let tp = model.transition_times(&state.cov);
+    let cov = model.transition_times(&tp.transpose()) + model.process_cov();
+    Gaussian {
+        mean,
+        cov: symmetrise(&cov),
+    }
+}
+
+#[inline]
+pub(crate) fn update<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    form: CovarianceUpdate,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
+    if let Some(i) = fix.first_non_finite() {
+        return Err(Error::NonFinite {
+            what: "fix",
+            index: step.unwrap_or(i),
+        });
+    }
+    let observed = fix.observed_count();
+    if observed == 0 {
+        return Ok(Update {
+            posterior: *prior,
+            innovation: SVector::zeros(),
+            innovation_cov: SMatrix::zeros(),
+            nis: T::zero(),
+            log_likelihood: T::zero(),
+            observed: 0,
+        });
+    }
+    let p = &prior.cov;
+    let r = model.obs_cov();
+    let sel = model.structure.selection;
+    // P Cᵀ (S x M), S = C P Cᵀ + R and the predicted measurement C m.
+    let mut pct: SMatrix<T, S, M>;
+    let mut s: SMatrix<T, M, M>;
+    let predicted_y: SVector<T, M>;
+    match sel {
+        Some(sel) => {
+            pct = SMatrix::from_fn(|i, j| p[(i, sel[j])]);
+            s = SMatrix::from_fn(|i, j| p[(sel[i], sel[j])] + r[(i, j)]);
+            predicted_y = SVector::from_fn(|i, _| prior.mean[sel[i]]);
+        }
+        None => {
+            let cm = model.observation();
+            pct = p * cm.transpose();
+            s = cm * pct + r;
+            predicted_y = cm * prior.mean;
+        }
+    }
+    let mut innovation = fix.value() - predicted_y;
+    let full = observed == M;
+    if !full {
+        // Reduce to the observed rows: a lost component gets a zero column in P Cᵀ and a
+        // unit, uncorrelated row in S, so its gain column is zero and it adds nothing to
+        // ln det S or to νᵀ S⁻¹ ν: exactly the reduced measurement equation.
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                innovation[j] = T::zero();
+                pct.column_mut(j).fill(T::zero());
+                s.row_mut(j).fill(T::zero());
+                s.column_mut(j).fill(T::zero());
+                s[(j, j)] = T::one();
+            }
+        }
+    }
+    let chol = Cholesky::<T, Const<M>>::new(s).ok_or(Error::NotPositiveDefinite {
+        matrix: "innovation covariance",
+        step,
+    })?;
+    // Kᵀ = S⁻¹ (P Cᵀ)ᵀ.
+    let gain: SMatrix<T, S, M> = chol.solve(&pct.transpose()).transpose();
+    let mean = prior.mean + gain * innovation;
+    let cov = match form {
+        CovarianceUpdate::Joseph => {
+            let krk = gain * r * gain.transpose();
+            match sel {
+                Some(sel) => {
+                    // (I - K C) P with C a selection: P - K P[sel, :].
+                    let c_p: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(sel[i], j)]);
+                    let lp = p - gain * c_p;
+                    // (L P) Lᵀ = L P - (L P)[:, sel] Kᵀ.
+                    let lp_ct: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| lp[(i, sel[j])]);
+                    lp - lp_ct * gain.transpose() + krk
+                }
+                None => {
+                    let l = SMatrix::<T, S, S>::identity() - gain * model.observation();
+                    l * p * l.transpose() + krk
+                }
+            }
+        }
+        CovarianceUpdate::Standard => p - gain * pct.transpose(),
+    };
+    let nis = mahalanobis(&chol, &innovation);
+    let ln_det = chol.ln_determinant();
+    let two_pi: T = c(std::f64::consts::TAU);
+    let log_likelihood = -(c::<T>(observed as f64) * two_pi.ln() + ln_det + nis) * c(0.5);
+    if !full {
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                s[(j, j)] = T::zero();
+            }
+        }
+    }
+    Ok(Update {
+        posterior: Gaussian {
+            mean,
+            cov: symmetrise(&cov),
+        },
+        innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed,
+    })
+}

@@ -1,0 +1,155 @@
+//! Validation and factorisation helpers shared by the whole crate.
+//!
+//! Tolerances: symmetry and positive semi-definiteness are judged relative to the size of
+//! the matrix's entries, at `sqrt(epsilon)` of the scalar type (about 1.5e-8 for `f64`,
+//! 3.5e-4 for `f32`), which accepts rounding from any reasonable computation and rejects
+//! real modelling errors.
+
+use nalgebra::{Cholesky, DMatrix, RealField, SMatrix, SVector, SymmetricEigen};
+
+use crate::{Error, Result};
+
+/// The scalar types of this crate: `f32` and `f64` (any `nalgebra::RealField + Copy`).
+pub trait Real: RealField + Copy {}
+impl<T: RealField + Copy> Real for T {}
+
+/// Converts an `f64` constant into the scalar type.
+#[inline]
+pub(crate) fn c<T: Real>(x: f64) -> T {
+    nalgebra::convert(x)
+}
+
+/// Converts a scalar into `f64` for error messages and reports.
+#[inline]
+pub fn to_f64<T: Real>(x: T) -> f64 {
+    nalgebra::try_convert::<T, f64>(x).unwrap_or(f64::NAN)
+}
+
+pub(crate) fn sqrt_eps<T: Real>() -> T {
+    T::default_epsilon().sqrt()
+}
+
+/// Fails with [`Error::NonFinite`] at the first non-finite entry (column-major index).
+pub(crate) fn check_finite<T: Real, const R: usize, const C: usize>(
+    m: &SMatrix<T, R, C>,
+    what: &'static str,
+) -> Result<()> {
+    match m.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(Error::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+pub(crate) fn check_finite_scalar<T: Real>(x: T, what: &'static str) -> Result<()> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::NonFinite { what, index: 0 })
+    }
+}
+
+/// Checks finiteness and symmetry of a square matrix.
+pub(crate) fn check_symmetric<T: Real, const S: usize>(
+    m: &SMatrix<T, S, S>,
+    what: &'static str,
+) -> Result<()> {
+    check_finite(m, what)?;
+    let scale = m.amax().max(T::one());
+    let tol = sqrt_eps::<T>() * scale;
+    let mut worst = (T::zero(), 0, 0);
+    for i in 0..S {
+        for j in (i + 1)..S {
+            let d = (m[(i, j)] - m[(j, i)]).abs();
+            if d > worst.0 {
+                worst = (d, i, j);
+            }
+        }
+    }
+    if worst.0 > tol {
+        return Err(Error::NotSymmetric {
+            matrix: what,
+            row: worst.1,
+            col: worst.2,
+            asymmetry: to_f64(worst.0),
+        });
+    }
+    Ok(())
+}
+
+/// Checks that `m` is a finite, symmetric, positive semi-definite matrix.
+///
+/// The smallest eigenvalue may be negative by at most `S sqrt(eps)` times the largest
+/// absolute eigenvalue (rounding), never more.
+pub fn check_covariance<T: Real, const S: usize>(
+    m: &SMatrix<T, S, S>,
+    what: &'static str,
+) -> Result<()> {
+    check_symmetric(m, what)?;
+    let eig = SymmetricEigen::new(to_dynamic(&symmetrise(m)));
+    let min = eig.eigenvalues.min();
+    let max = eig.eigenvalues.amax();
+    let tol = sqrt_eps::<T>() * c::<T>(S as f64) * max;
+    if min < -tol {
+        return Err(Error::NotPositiveSemiDefinite {
+            matrix: what,
+            min_eigenvalue: to_f64(min),
+        });
+    }
+    Ok(())
+}
+
+/// Checks that `m` is a finite, symmetric, positive definite matrix and returns its
+/// Cholesky factor.
+pub(crate) fn check_positive_definite<T: Real, const S: usize>(
+    m: &SMatrix<T, S, S>,
+    what: &'static str,
+) -> Result<Cholesky<T, nalgebra::Const<S>>> {
+    check_symmetric(m, what)?;
+    Cholesky::new(symmetrise(m)).ok_or(Error::NotPositiveDefinite {
+        matrix: what,
+        step: None,
+    })
+}
+
+/// `(m + m^T) / 2`.
+#[inline]
+pub(crate) fn symmetrise<T: Real, const S: usize>(m: &SMatrix<T, S, S>) -> SMatrix<T, S, S> {
+    let half: T = c(0.5);
+    (m + m.transpose()) * half
+}
+
+/// A square root `L` with `L L^T = m` of a positive semi-definite matrix: the Cholesky
+/// factor when `m` is positive definite, else `V sqrt(max(Λ, 0))` from its eigen
+/// decomposition (so singular covariances, such as a noise that drives only the
+/// velocities, are sampled exactly).
+pub fn psd_sqrt<T: Real, const S: usize>(m: &SMatrix<T, S, S>) -> SMatrix<T, S, S> {
+    let m = symmetrise(m);
+    if let Some(ch) = Cholesky::new(m) {
+        return ch.l();
+    }
+    let eig = SymmetricEigen::new(to_dynamic(&m));
+    let mut l = SMatrix::<T, S, S>::zeros();
+    for (j, lambda) in eig.eigenvalues.iter().enumerate() {
+        let s = lambda.max(T::zero()).sqrt();
+        for i in 0..S {
+            l[(i, j)] = eig.eigenvectors[(i, j)] * s;
+        }
+    }
+    l
+}
+
+/// A dynamically sized copy, for the decompositions nalgebra offers only on those.
+fn to_dynamic<T: Real, const S: usize>(m: &SMatrix<T, S, S>) -> DMatrix<T> {
+    DMatrix::from_fn(S, S, |i, j| m[(i, j)])
+}
+
+/// The quadratic form `vᵀ m⁻¹ v` from the Cholesky factor of `m`.
+pub(crate) fn mahalanobis<T: Real, const S: usize>(
+    ch: &Cholesky<T, nalgebra::Const<S>>,
+    v: &SVector<T, S>,
+) -> T {
+    // Only the lower triangle of the factor is read; its diagonal is positive.
+    ch.l_dirty()
+        .solve_lower_triangular_unchecked(v)
+        .norm_squared()
+}

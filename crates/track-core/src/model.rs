@@ -1,0 +1,367 @@
+//! The discrete linear-Gaussian state-space model (paper eq. 3-6).
+
+use std::borrow::Cow;
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::continuous::{ContinuousModel, Discretisation};
+use crate::linalg::{
+    Real, check_covariance, check_finite, check_positive_definite, symmetrise, to_f64,
+};
+use crate::{Error, Gaussian, Result};
+
+/// A validated discrete linear-Gaussian model with `S` states and `M` measured components.
+///
+/// # Math
+///
+/// ```text
+/// x_k = T x_{k-1} + φ_k,     φ_k ~ N(0, Q)       (paper eq. 3)
+/// y_k = C x_k + M_k,         M_k ~ N(0, R)       (paper eq. 6; the paper calls R "H")
+/// ```
+///
+/// It can only be built by constructors that check it ([`LinearGaussian::from_matrices`],
+/// [`LinearGaussian::from_continuous`]), so a filter step on a built model can fail only
+/// numerically. At construction the model detects the structure of the paper's target
+/// (`C` selects components, `T = [[I, a I], [0, b I]]`), which the filter exploits for
+/// speed with identical results.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearGaussian<T: Real, const S: usize, const M: usize> {
+    transition: SMatrix<T, S, S>,
+    process_cov: SMatrix<T, S, S>,
+    observation: SMatrix<T, M, S>,
+    obs_cov: SMatrix<T, M, M>,
+    pub(crate) structure: Structure<T, M>,
+}
+
+/// What the filter may exploit about a model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Structure<T, const M: usize> {
+    /// `C` is a selection: row `i` is the unit vector of state component `selection[i]`.
+    pub(crate) selection: Option<[usize; M]>,
+    /// `T = [[I, a I], [0, b I]]` with blocks of size `S / 2`.
+    pub(crate) kinematic: Option<(T, T)>,
+}
+
+impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
+    /// A model from its four matrices.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NonFinite`] for any non-finite entry; [`Error::NotSymmetric`] or
+    /// [`Error::NotPositiveSemiDefinite`] when `Q` is not a covariance;
+    /// [`Error::NotPositiveDefinite`] when `R` is not positive definite (a fix with an
+    /// exactly known component cannot be conditioned on by a filter).
+    pub fn from_matrices(
+        transition: SMatrix<T, S, S>,
+        process_cov: SMatrix<T, S, S>,
+        observation: SMatrix<T, M, S>,
+        obs_cov: SMatrix<T, M, M>,
+    ) -> Result<Self> {
+        check_finite(&transition, "transition T")?;
+        check_covariance(&process_cov, "process covariance Q")?;
+        check_finite(&observation, "observation C")?;
+        check_positive_definite(&obs_cov, "measurement covariance R")?;
+        let structure = Structure {
+            selection: detect_selection(&observation),
+            kinematic: detect_kinematic(&transition),
+        };
+        Ok(Self {
+            transition,
+            process_cov: symmetrise(&process_cov),
+            observation,
+            obs_cov: symmetrise(&obs_cov),
+            structure,
+        })
+    }
+
+    /// The exact discretisation of a continuous model over `dt` seconds, observed through
+    /// `C` with noise `R`.
+    ///
+    /// # Errors
+    ///
+    /// As [`ContinuousModel::discretise`] and [`LinearGaussian::from_matrices`].
+    pub fn from_continuous(
+        continuous: &ContinuousModel<T, S>,
+        dt: T,
+        observation: SMatrix<T, M, S>,
+        obs_cov: SMatrix<T, M, M>,
+    ) -> Result<Self> {
+        let d = continuous.discretise(dt)?;
+        Self::from_matrices(d.transition, d.process_cov, observation, obs_cov)
+    }
+
+    /// The same model with another discretisation (`T`, `Q`); `C` and `R` are kept.
+    ///
+    /// # Errors
+    ///
+    /// As [`LinearGaussian::from_matrices`] for `T` and `Q`.
+    pub fn with_dynamics(&self, d: &Discretisation<T, S>) -> Result<Self> {
+        check_finite(&d.transition, "transition T")?;
+        check_covariance(&d.process_cov, "process covariance Q")?;
+        Ok(Self {
+            transition: d.transition,
+            process_cov: symmetrise(&d.process_cov),
+            observation: self.observation,
+            obs_cov: self.obs_cov,
+            structure: Structure {
+                selection: self.structure.selection,
+                kinematic: detect_kinematic(&d.transition),
+            },
+        })
+    }
+
+    /// The transition matrix `T`.
+    #[doc(alias = "T")]
+    pub fn transition(&self) -> &SMatrix<T, S, S> {
+        &self.transition
+    }
+
+    /// The process noise covariance `Q`.
+    #[doc(alias = "Q")]
+    pub fn process_cov(&self) -> &SMatrix<T, S, S> {
+        &self.process_cov
+    }
+
+    /// The observation matrix `C`.
+    #[doc(alias = "C")]
+    pub fn observation(&self) -> &SMatrix<T, M, S> {
+        &self.observation
+    }
+
+    /// The measurement noise covariance `R` (the paper's `H`).
+    #[doc(alias = "R")]
+    #[doc(alias = "H")]
+    pub fn obs_cov(&self) -> &SMatrix<T, M, M> {
+        &self.obs_cov
+    }
+
+    /// Whether `C` was detected to select state components (the paper's `C = [I 0]`),
+    /// which the filter's update exploits.
+    pub fn observation_is_selection(&self) -> bool {
+        self.structure.selection.is_some()
+    }
+
+    /// Whether `T` was detected to be `[[I, a I], [0, b I]]` (the paper's uniform and
+    /// viscous motion), which the filter's predict exploits.
+    pub fn transition_is_kinematic(&self) -> bool {
+        self.structure.kinematic.is_some()
+    }
+
+    /// The same model without its detected structure, so that the filter takes the general
+    /// dense path (for benchmarks and tests of the fast paths).
+    #[must_use]
+    pub fn without_structure(mut self) -> Self {
+        self.structure = Structure {
+            selection: None,
+            kinematic: None,
+        };
+        self
+    }
+
+    /// `T v`, using the kinematic structure when present.
+    #[inline]
+    pub(crate) fn transition_times_vector(&self, v: &SVector<T, S>) -> SVector<T, S> {
+        match self.structure.kinematic {
+            Some((a, b)) => {
+                let d = S / 2;
+                let mut out = *v;
+                for i in 0..d {
+                    out[i] = v[i] + a * v[d + i];
+                    out[d + i] = b * v[d + i];
+                }
+                out
+            }
+            None => self.transition * v,
+        }
+    }
+
+    /// `T X` for a square `X`, using the kinematic structure when present.
+    #[inline]
+    pub(crate) fn transition_times(&self, x: &SMatrix<T, S, S>) -> SMatrix<T, S, S> {
+        match self.structure.kinematic {
+            Some((a, b)) => {
+                let d = S / 2;
+                let mut out = *x;
+                for j in 0..S {
+                    for i in 0..d {
+                        out[(i, j)] = x[(i, j)] + a * x[(d + i, j)];
+                        out[(d + i, j)] = b * x[(d + i, j)];
+                    }
+                }
+                out
+            }
+            None => self.transition * x,
+        }
+    }
+
+    /// Checks that a prior belief has no non-finite value and a covariance.
+    pub(crate) fn check_prior(&self, prior: &Gaussian<T, S>) -> Result<()> {
+        check_finite(&prior.mean, "prior mean")?;
+        check_covariance(&prior.cov, "prior covariance")
+    }
+}
+
+fn detect_selection<T: Real, const S: usize, const M: usize>(
+    c: &SMatrix<T, M, S>,
+) -> Option<[usize; M]> {
+    let mut sel = [0usize; M];
+    for i in 0..M {
+        let mut found = None;
+        for j in 0..S {
+            let v = c[(i, j)];
+            if v == T::one() && found.is_none() {
+                found = Some(j);
+            } else if v != T::zero() {
+                return None;
+            }
+        }
+        sel[i] = found?;
+        if sel[..i].contains(&sel[i]) {
+            return None;
+        }
+    }
+    Some(sel)
+}
+
+fn detect_kinematic<T: Real, const S: usize>(t: &SMatrix<T, S, S>) -> Option<(T, T)> {
+    if S == 0 || S % 2 != 0 {
+        return None;
+    }
+    let d = S / 2;
+    let a = t[(0, d)];
+    let b = t[(d, d)];
+    for i in 0..S {
+        for j in 0..S {
+            let expected = if i == j && i < d {
+                T::one()
+            } else if i < d && j == i + d {
+                a
+            } else if i >= d && j == i {
+                b
+            } else {
+                T::zero()
+            };
+            if t[(i, j)] != expected {
+                return None;
+            }
+        }
+    }
+    Some((a, b))
+}
+
+/// A model whose fixes arrive at irregular intervals (radar jitter, dropped packets).
+///
+/// It keeps the continuous model and the discretisation over the nominal interval; any
+/// other interval is discretised on demand (closed form for the position-velocity family,
+/// Van Loan otherwise).
+///
+/// ```
+/// use track_core::{ContinuousModel, IrregularModel};
+/// use nalgebra::{Matrix2, Matrix2x4};
+/// let target = ContinuousModel::<f64, 4>::viscous(0.1, 0.5).unwrap();
+/// let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
+/// let model = IrregularModel::new(target, 1.0, c, Matrix2::identity() * 16.0).unwrap();
+/// let nominal = model.model_for(1.0).unwrap(); // borrowed from the cache
+/// let late = model.model_for(1.3).unwrap();    // computed for this interval
+/// assert!(late.transition()[(0, 2)] > nominal.transition()[(0, 2)]);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct IrregularModel<T: Real, const S: usize, const M: usize> {
+    continuous: ContinuousModel<T, S>,
+    nominal_dt: T,
+    nominal: LinearGaussian<T, S, M>,
+}
+
+impl<T: Real, const S: usize, const M: usize> IrregularModel<T, S, M> {
+    /// A continuous model observed through `C` with noise `R`, with its discretisation
+    /// over the nominal interval `nominal_dt` cached.
+    ///
+    /// # Errors
+    ///
+    /// As [`LinearGaussian::from_continuous`].
+    pub fn new(
+        continuous: ContinuousModel<T, S>,
+        nominal_dt: T,
+        observation: SMatrix<T, M, S>,
+        obs_cov: SMatrix<T, M, M>,
+    ) -> Result<Self> {
+        let nominal =
+            LinearGaussian::from_continuous(&continuous, nominal_dt, observation, obs_cov)?;
+        Ok(Self {
+            continuous,
+            nominal_dt,
+            nominal,
+        })
+    }
+
+    /// The continuous model.
+    pub fn continuous(&self) -> &ContinuousModel<T, S> {
+        &self.continuous
+    }
+
+    /// The nominal interval (seconds).
+    pub fn nominal_dt(&self) -> T {
+        self.nominal_dt
+    }
+
+    /// The discrete model over the nominal interval.
+    pub fn nominal(&self) -> &LinearGaussian<T, S, M> {
+        &self.nominal
+    }
+
+    /// The discrete model over `dt` seconds: borrowed when `dt` is the nominal interval,
+    /// computed otherwise.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for `dt <= 0` or non-finite.
+    pub fn model_for(&self, dt: T) -> Result<Cow<'_, LinearGaussian<T, S, M>>> {
+        if dt == self.nominal_dt {
+            return Ok(Cow::Borrowed(&self.nominal));
+        }
+        if !dt.is_finite() || dt <= T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "interval dt",
+                value: to_f64(dt),
+                reason: "must be finite and > 0 seconds",
+            });
+        }
+        let d = self.continuous.discretise(dt)?;
+        Ok(Cow::Owned(self.nominal.with_dynamics(&d)?))
+    }
+
+    /// The per-step discrete models for fixes at times `times` (seconds, increasing), the
+    /// prior being at time `t0`: step `k` spans `times[k-1] - times[k-2]` (`t0` before the
+    /// first).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::EmptySequence`] for no times; [`Error::InvalidParameter`] when the times do
+    /// not increase strictly; [`Error::NonFinite`] for a non-finite time.
+    pub fn models_for_times(&self, t0: T, times: &[T]) -> Result<Vec<LinearGaussian<T, S, M>>> {
+        if times.is_empty() {
+            return Err(Error::EmptySequence { what: "fix times" });
+        }
+        let mut out = Vec::with_capacity(times.len());
+        let mut prev = t0;
+        for (k, &t) in times.iter().enumerate() {
+            if !t.is_finite() {
+                return Err(Error::NonFinite {
+                    what: "fix time",
+                    index: k,
+                });
+            }
+            let dt = t - prev;
+            if dt <= T::zero() {
+                return Err(Error::InvalidParameter {
+                    name: "fix time",
+                    value: to_f64(t),
+                    reason: "times must increase strictly (and follow the prior's time)",
+                });
+            }
+            out.push(self.model_for(dt)?.into_owned());
+            prev = t;
+        }
+        Ok(out)
+    }
+}
