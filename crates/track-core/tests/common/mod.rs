@@ -1,0 +1,200 @@
+//! Shared test support: tolerances and the dense joint-Gaussian oracle.
+#![allow(dead_code)]
+
+pub mod tolerance {
+    //! Every tolerance the tests use, with when it applies.
+
+    /// Two float64 computations of the same filter quantity by different but stable
+    /// algorithms on well-conditioned data (reference filters, the dense oracle): they
+    /// differ by rounding amplified by the condition number, far below 1e-9 relative.
+    pub const REFERENCE_REL: f64 = 1e-9;
+    /// Closed form against Van Loan's exponential (Padé, scaling and squaring): both near
+    /// machine precision on entries of order one.
+    pub const DISCRETISATION_REL: f64 = 1e-12;
+    /// The published 8-digit textbook values.
+    pub const PUBLISHED_8_DIGITS: f64 = 5e-9;
+    /// A fast path against the general path of the same algorithm: same operations in
+    /// another order, rounding only.
+    pub const FAST_PATH_REL: f64 = 1e-12;
+    /// The dense oracle conditions an (S(n+1) + Mn)-dimensional Gaussian: its rounding,
+    /// relative to the largest entry, stays below 1e-8 for the small random models used.
+    pub const ORACLE_REL: f64 = 1e-8;
+}
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use track_core::{Fix, Gaussian, LinearGaussian};
+
+/// `|a - b| <= tol * max(1, |a|, |b|)` entrywise, with a message naming the quantity.
+pub fn assert_close_slice(a: &[f64], b: &[f64], tol: f64, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths differ");
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        let scale = 1f64.max(x.abs()).max(y.abs());
+        assert!(
+            (x - y).abs() <= tol * scale,
+            "{what}[{i}]: {x} vs {y} (diff {:e}, tol {:e})",
+            (x - y).abs(),
+            tol * scale
+        );
+    }
+}
+
+pub fn assert_close_mat<const R: usize, const C: usize>(
+    a: &SMatrix<f64, R, C>,
+    b: &SMatrix<f64, R, C>,
+    tol: f64,
+    what: &str,
+) {
+    assert_close_slice(a.as_slice(), b.as_slice(), tol, what);
+}
+
+/// Relative closeness with the scale of the whole matrix (for covariances whose entries
+/// span orders of magnitude).
+pub fn assert_close_scaled(a: &[f64], b: &[f64], tol: f64, what: &str) {
+    let scale = a.iter().chain(b).fold(1f64, |m, x| m.max(x.abs()));
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(
+            (x - y).abs() <= tol * scale,
+            "{what}[{i}]: {x} vs {y} (diff {:e}, tol {:e})",
+            (x - y).abs(),
+            tol * scale
+        );
+    }
+}
+
+/// The exact posterior of the stacked Gaussian `(x_0..x_n, y_1..y_n)` by dense linear
+/// algebra, independent of any recursion.
+pub struct DenseOracle<const S: usize> {
+    /// Mean and covariance of each `x_k | y_{1:k}` (`k = 1..n`).
+    pub filtered: Vec<Gaussian<f64, S>>,
+    /// Mean and covariance of each `x_k | y_{1:n}` (`k = 0..n`).
+    pub smoothed: Vec<Gaussian<f64, S>>,
+    /// `ln p(y_{1:n})` over the observed components.
+    pub log_likelihood: f64,
+}
+
+impl<const S: usize> DenseOracle<S> {
+    pub fn new<const M: usize>(
+        model: &LinearGaussian<f64, S, M>,
+        prior: &Gaussian<f64, S>,
+        fixes: &[Fix<f64, M>],
+    ) -> Self {
+        let n = fixes.len();
+        let nx = S * (n + 1);
+        let ny = M * n;
+        let nxi = S * (n + 1) + M * n; // (x0 - m0, w_1..w_n, v_1..v_n)
+        let t = model.transition();
+        // z = L ξ + μ.
+        let mut l = DMatrix::<f64>::zeros(nx + ny, nxi);
+        let mut mu = DVector::<f64>::zeros(nx + ny);
+        // x_k = T^k m0 + T^k e0 + Σ_{j=1..k} T^{k-j} w_j.
+        let mut powers = vec![SMatrix::<f64, S, S>::identity()];
+        for k in 1..=n {
+            powers.push(t * powers[k - 1]);
+        }
+        for k in 0..=n {
+            let mk = powers[k] * prior.mean;
+            for i in 0..S {
+                mu[S * k + i] = mk[i];
+            }
+            for j in 0..=k {
+                let block = powers[k - j];
+                for a in 0..S {
+                    for b in 0..S {
+                        l[(S * k + a, S * j + b)] = block[(a, b)];
+                    }
+                }
+            }
+        }
+        // y_k = C x_k + v_k.
+        let c = model.observation();
+        for k in 1..=n {
+            let row0 = nx + M * (k - 1);
+            let ym = c * SVector::<f64, S>::from_fn(|i, _| mu[S * k + i]);
+            for a in 0..M {
+                mu[row0 + a] = ym[a];
+                for col in 0..nxi {
+                    let mut s = 0.0;
+                    for b in 0..S {
+                        s += c[(a, b)] * l[(S * k + b, col)];
+                    }
+                    l[(row0 + a, col)] = s;
+                }
+                l[(row0 + a, S * (n + 1) + M * (k - 1) + a)] = 1.0;
+            }
+        }
+        let mut d = DMatrix::<f64>::zeros(nxi, nxi);
+        for a in 0..S {
+            for b in 0..S {
+                d[(a, b)] = prior.cov[(a, b)];
+                for j in 1..=n {
+                    d[(S * j + a, S * j + b)] = model.process_cov()[(a, b)];
+                }
+            }
+        }
+        for j in 1..=n {
+            let o = S * (n + 1) + M * (j - 1);
+            for a in 0..M {
+                for b in 0..M {
+                    d[(o + a, o + b)] = model.obs_cov()[(a, b)];
+                }
+            }
+        }
+        let sigma = &l * d * l.transpose();
+        let y_full: Vec<f64> = fixes
+            .iter()
+            .flat_map(|f| f.value().iter().copied())
+            .collect();
+        let observed_rows = |upto: usize| -> Vec<usize> {
+            let mut rows = vec![];
+            for (k, f) in fixes.iter().enumerate().take(upto) {
+                for a in 0..M {
+                    if f.observed()[a] {
+                        rows.push(M * k + a);
+                    }
+                }
+            }
+            rows
+        };
+        let condition = |rows: &[usize], k: usize| -> Gaussian<f64, S> {
+            let xr: Vec<usize> = (0..S).map(|i| S * k + i).collect();
+            let mut mean = SVector::<f64, S>::from_fn(|i, _| mu[xr[i]]);
+            let mut cov = SMatrix::<f64, S, S>::from_fn(|i, j| sigma[(xr[i], xr[j])]);
+            if !rows.is_empty() {
+                let m = rows.len();
+                let syy = DMatrix::from_fn(m, m, |i, j| sigma[(nx + rows[i], nx + rows[j])]);
+                let sxy = DMatrix::from_fn(S, m, |i, j| sigma[(xr[i], nx + rows[j])]);
+                let resid = DVector::from_fn(m, |i, _| y_full[rows[i]] - mu[nx + rows[i]]);
+                let ch = syy.cholesky().expect("oracle S_yy positive definite");
+                let w = ch.solve(&resid);
+                let g = ch.solve(&sxy.transpose());
+                let dm = &sxy * w;
+                let dc = &sxy * g;
+                for i in 0..S {
+                    mean[i] += dm[i];
+                    for j in 0..S {
+                        cov[(i, j)] -= dc[(i, j)];
+                    }
+                }
+            }
+            Gaussian { mean, cov }
+        };
+        let filtered = (1..=n).map(|k| condition(&observed_rows(k), k)).collect();
+        let all = observed_rows(n);
+        let smoothed = (0..=n).map(|k| condition(&all, k)).collect();
+        let log_likelihood = if all.is_empty() {
+            0.0
+        } else {
+            let m = all.len();
+            let syy = DMatrix::from_fn(m, m, |i, j| sigma[(nx + all[i], nx + all[j])]);
+            let resid = DVector::from_fn(m, |i, _| y_full[all[i]] - mu[nx + all[i]]);
+            let ch = syy.cholesky().expect("oracle S_yy positive definite");
+            let q = resid.dot(&ch.solve(&resid));
+            -0.5 * (m as f64 * (2.0 * std::f64::consts::PI).ln() + ch.ln_determinant() + q)
+        };
+        Self {
+            filtered,
+            smoothed,
+            log_likelihood,
+        }
+    }
+}
