@@ -1,0 +1,330 @@
+//! Rollouts of a command sequence: the mean path, the covariance at every step, and
+//! seeded stochastic paths.
+
+use nalgebra::{DMatrix, SMatrix, SVector};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use track_core::{Gaussian, check_covariance, psd_sqrt};
+
+use crate::model::{Command, DroneModel, check_finite_vector};
+use crate::{Error, Result};
+
+/// The Gaussian belief of a drone's state at every step of a command sequence.
+///
+/// `states[k - 1]` is the belief of `x_k`, `k = 1..n`, after the commands
+/// `u_0 .. u_{k-1}` from the start belief of `x_0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rollout<const S: usize, const D: usize> {
+    /// The belief of `x_0`.
+    pub start: Gaussian<f64, S>,
+    /// The beliefs of `x_1 .. x_n`.
+    pub states: Vec<Gaussian<f64, S>>,
+}
+
+impl<const S: usize, const D: usize> Rollout<S, D> {
+    /// The number of steps `n`.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Whether the rollout has no step.
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// The belief of `x_k`, `k = 0..=n` (`k = 0` is the start).
+    pub fn at(&self, k: usize) -> Option<&Gaussian<f64, S>> {
+        if k == 0 {
+            Some(&self.start)
+        } else {
+            self.states.get(k - 1)
+        }
+    }
+
+    /// The mean position at step `k`, metres.
+    pub fn position_mean(&self, k: usize) -> Option<SVector<f64, D>> {
+        self.at(k)
+            .map(|g| SVector::<f64, D>::from_fn(|i, _| g.mean[i]))
+    }
+
+    /// The covariance of the position at step `k`, m².
+    pub fn position_cov(&self, k: usize) -> Option<SMatrix<f64, D, D>> {
+        self.at(k)
+            .map(|g| SMatrix::<f64, D, D>::from_fn(|i, j| g.cov[(i, j)]))
+    }
+
+    /// The radius of the one-sigma circle of the position at step `k` (the paper's green
+    /// circle), metres: see [`one_sigma_radius`].
+    pub fn one_sigma_radius(&self, k: usize) -> Option<f64> {
+        self.position_cov(k).map(|c| one_sigma_radius(&c))
+    }
+}
+
+/// The radius of the smallest circle (sphere) around the mean that contains the
+/// one-sigma ellipse of a position covariance: `sqrt(λ_max(P))`, metres.
+///
+/// # Math
+///
+/// ```text
+/// one-sigma ellipse  {p : (p - m)^T P^{-1} (p - m) <= 1},   radius = sqrt(λ_max(P))
+/// D = 2:  λ_max = (P11 + P22) / 2 + sqrt(((P11 - P22) / 2)² + P12²)
+/// ```
+///
+/// For the isotropic covariances of this crate's rollouts (`P = σ² I`) it is `σ`.
+pub fn one_sigma_radius<const D: usize>(cov: &SMatrix<f64, D, D>) -> f64 {
+    let lambda = match D {
+        0 => 0.0,
+        1 => cov[(0, 0)],
+        2 => {
+            let h = 0.5 * (cov[(0, 0)] + cov[(1, 1)]);
+            let d = 0.5 * (cov[(0, 0)] - cov[(1, 1)]);
+            let o = 0.5 * (cov[(0, 1)] + cov[(1, 0)]);
+            h + (d * d + o * o).sqrt()
+        }
+        _ => {
+            let m = DMatrix::from_fn(D, D, |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
+            m.symmetric_eigenvalues().iter().copied().fold(0.0, f64::max)
+        }
+    };
+    lambda.max(0.0).sqrt()
+}
+
+impl<const S: usize, const D: usize> DroneModel<S, D> {
+    /// Checks that every command of a sequence is admissible for this drone.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InadmissibleCommand`] (with the index) for a command checked against a
+    /// looser limit.
+    pub fn check_commands(&self, commands: &[Command<D>]) -> Result<()> {
+        for (k, c) in commands.iter().enumerate() {
+            self.check_command(c, k)?;
+        }
+        Ok(())
+    }
+
+    /// The noise-free states `x_1 .. x_n` from `x_0 = start` under `u_0 .. u_{n-1}`, into
+    /// `out` (length `n`), allocating nothing: `4 D n` flops.
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// m_k = E m_{k-1} + F u_{k-1}          (paper eq. 8, mean)
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] when `out.len() != commands.len()`;
+    /// [`Error::NonFinite`] for a non-finite start; [`Error::InadmissibleCommand`].
+    pub fn mean_path_into(
+        &self,
+        start: &SVector<f64, S>,
+        commands: &[Command<D>],
+        out: &mut [SVector<f64, S>],
+    ) -> Result<()> {
+        check_len("state path buffer", commands.len(), out.len())?;
+        check_finite_vector(start, "start state")?;
+        let mut x = *start;
+        for (k, (c, slot)) in commands.iter().zip(out.iter_mut()).enumerate() {
+            self.check_command(c, k)?;
+            x = self.step_unchecked(&x, c);
+            *slot = x;
+        }
+        Ok(())
+    }
+
+    /// The noise-free positions `p_1 .. p_n` (metres) from `start` under the commands, into
+    /// `out`, allocating nothing (the planner's hot loop).
+    ///
+    /// # Errors
+    ///
+    /// As [`DroneModel::mean_path_into`].
+    pub fn position_path_into(
+        &self,
+        start: &SVector<f64, S>,
+        commands: &[Command<D>],
+        out: &mut [SVector<f64, D>],
+    ) -> Result<()> {
+        check_len("position path buffer", commands.len(), out.len())?;
+        check_finite_vector(start, "start state")?;
+        let mut x = *start;
+        for (k, (c, slot)) in commands.iter().zip(out.iter_mut()).enumerate() {
+            self.check_command(c, k)?;
+            x = self.step_unchecked(&x, c);
+            *slot = Self::position(&x);
+        }
+        Ok(())
+    }
+
+    /// The state covariances `P_1 .. P_n` from `P_0 = start_cov`, into `out`. They do not
+    /// depend on the commands (the input is known), so the planner computes them once per
+    /// drone and horizon.
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// P_k = E P_{k-1} E^T + Q
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Track`] for a `start_cov` that is not a covariance.
+    pub fn state_covariances_into(
+        &self,
+        start_cov: &SMatrix<f64, S, S>,
+        out: &mut [SMatrix<f64, S, S>],
+    ) -> Result<()> {
+        check_covariance(start_cov, "start covariance")?;
+        let e = &self.transition();
+        let mut p = *start_cov;
+        for slot in out.iter_mut() {
+            p = *e * p * e.transpose() + self.process_cov();
+            p = (p + p.transpose()) * 0.5; // symmetric by the algebra
+            *slot = p;
+        }
+        Ok(())
+    }
+
+    /// The position covariances (m²) at steps `1 ..= out.len()` from `P_0 = start_cov`:
+    /// the position block of [`DroneModel::state_covariances_into`].
+    ///
+    /// # Errors
+    ///
+    /// As [`DroneModel::state_covariances_into`].
+    pub fn position_covariances_into(
+        &self,
+        start_cov: &SMatrix<f64, S, S>,
+        out: &mut [SMatrix<f64, D, D>],
+    ) -> Result<()> {
+        check_covariance(start_cov, "start covariance")?;
+        let e = &self.transition();
+        let mut p = *start_cov;
+        for slot in out.iter_mut() {
+            p = *e * p * e.transpose() + self.process_cov();
+            p = (p + p.transpose()) * 0.5;
+            *slot = SMatrix::<f64, D, D>::from_fn(|i, j| p[(i, j)]);
+        }
+        Ok(())
+    }
+
+    /// The belief of the state at every step of a command sequence from the belief
+    /// `start` of `x_0`: mean path and covariances (the one-sigma circles).
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// m_k = E m_{k-1} + F u_{k-1},    P_k = E P_{k-1} E^T + Q       (paper eq. 8)
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// As [`DroneModel::mean_path_into`] and [`Gaussian::validate`].
+    pub fn rollout(
+        &self,
+        start: &Gaussian<f64, S>,
+        commands: &[Command<D>],
+    ) -> Result<Rollout<S, D>> {
+        start.validate()?;
+        let mut means = vec![SVector::<f64, S>::zeros(); commands.len()];
+        self.mean_path_into(&start.mean, commands, &mut means)?;
+        let mut covs = vec![SMatrix::<f64, S, S>::zeros(); commands.len()];
+        self.state_covariances_into(&start.cov, &mut covs)?;
+        Ok(Rollout {
+            start: *start,
+            states: means
+                .into_iter()
+                .zip(covs)
+                .map(|(mean, cov)| Gaussian { mean, cov })
+                .collect(),
+        })
+    }
+}
+
+/// Draws stochastic rollouts `x_k = E x_{k-1} + F u_{k-1} + w_{k-1}` from a start belief,
+/// allocating nothing per path.
+///
+/// The square roots of the start covariance and of `Q` are computed once at construction.
+/// Reproducible: the draws are, in order, the `S` standard normals of `x_0`, then `S` per
+/// step for `w`; the same generator state gives the same path.
+#[derive(Debug, Clone)]
+pub struct RolloutSampler<'a, const S: usize, const D: usize> {
+    model: &'a DroneModel<S, D>,
+    start_mean: SVector<f64, S>,
+    start_sqrt: SMatrix<f64, S, S>,
+}
+
+impl<'a, const S: usize, const D: usize> RolloutSampler<'a, S, D> {
+    /// A sampler from the belief `start` of `x_0` (a zero covariance for a known start).
+    ///
+    /// # Errors
+    ///
+    /// As [`Gaussian::validate`].
+    pub fn new(model: &'a DroneModel<S, D>, start: &Gaussian<f64, S>) -> Result<Self> {
+        start.validate()?;
+        Ok(Self {
+            model,
+            start_mean: start.mean,
+            start_sqrt: psd_sqrt(&start.cov),
+        })
+    }
+
+    /// Draws one path `x_1 .. x_n` under the commands into `out` (length `n`).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] when `out.len() != commands.len()`;
+    /// [`Error::InadmissibleCommand`].
+    pub fn sample_into<R: Rng + ?Sized>(
+        &self,
+        commands: &[Command<D>],
+        rng: &mut R,
+        out: &mut [SVector<f64, S>],
+    ) -> Result<()> {
+        check_len("state path buffer", commands.len(), out.len())?;
+        self.model.check_commands(commands)?;
+        let mut x = self.start_mean + self.start_sqrt * standard_normal::<S, R>(rng);
+        let l = self.model.process_cov_sqrt();
+        for (c, slot) in commands.iter().zip(out.iter_mut()) {
+            x = self.model.step_unchecked(&x, c) + l * standard_normal::<S, R>(rng);
+            *slot = x;
+        }
+        Ok(())
+    }
+
+    /// Draws `count` paths (for figures and tests; the planner uses
+    /// [`RolloutSampler::sample_into`] with its own buffers).
+    ///
+    /// # Errors
+    ///
+    /// As [`RolloutSampler::sample_into`].
+    pub fn sample_paths<R: Rng + ?Sized>(
+        &self,
+        commands: &[Command<D>],
+        count: usize,
+        rng: &mut R,
+    ) -> Result<Vec<Vec<SVector<f64, S>>>> {
+        let mut paths = Vec::with_capacity(count);
+        for _ in 0..count {
+            let mut path = vec![SVector::<f64, S>::zeros(); commands.len()];
+            self.sample_into(commands, rng, &mut path)?;
+            paths.push(path);
+        }
+        Ok(paths)
+    }
+}
+
+pub(crate) fn standard_normal<const N: usize, R: Rng + ?Sized>(rng: &mut R) -> SVector<f64, N> {
+    SVector::<f64, N>::from_fn(|_, _| StandardNormal.sample(rng))
+}
+
+pub(crate) fn check_len(what: &'static str, expected: usize, found: usize) -> Result<()> {
+    if expected == found {
+        Ok(())
+    } else {
+        Err(Error::DimensionMismatch {
+            what,
+            expected,
+            found,
+        })
+    }
+}
