@@ -1,0 +1,132 @@
+//! How a drone is counted as inside a disc or a band: a hard edge, or a logistic one.
+
+use crate::error::{Result, positive};
+use crate::math::logistic;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum EdgeKind {
+    Hard,
+    Logistic { width: f64 },
+}
+
+/// The edge of a counting disc `{d <= r}` or band `{a <= d <= b}`.
+///
+/// A hard edge counts a drone as 1 inside (boundary included) and 0 outside, so the count
+/// jumps exactly at the radius; a logistic edge of width `w` (metres) replaces the step by
+/// a smooth ramp, so that a local search sees a slope. As `w -> 0` the logistic count
+/// tends to the hard one at every `d != r` (and to 1/2 at `d = r`).
+///
+/// # Math
+///
+/// ```text
+/// hard:      1[d <= r]              band: 1[a <= d <= b]
+/// logistic:  σ((r - d) / w)          band: σ((d - a) / w) σ((b - d) / w)
+/// σ(z) = 1 / (1 + e^-z)
+/// ```
+///
+/// The hard test is done on squared distances (`d² <= r²`), so no square root blurs the
+/// jump.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Edge(pub(crate) EdgeKind);
+
+impl Edge {
+    /// The hard edge (the default).
+    pub const HARD: Self = Self(EdgeKind::Hard);
+
+    /// A logistic edge of width `w` metres (the distance over which the count goes from
+    /// 0.27 to 0.73).
+    ///
+    /// # Errors
+    ///
+    /// [`crate::Error::InvalidParameter`] unless `w` is finite and positive.
+    pub fn logistic(width: f64) -> Result<Self> {
+        Ok(Self(EdgeKind::Logistic {
+            width: positive("logistic edge width", width)?,
+        }))
+    }
+
+    /// The logistic width in metres, `None` for a hard edge.
+    pub fn width(&self) -> Option<f64> {
+        match self.0 {
+            EdgeKind::Hard => None,
+            EdgeKind::Logistic { width } => Some(width),
+        }
+    }
+
+    /// The count of one drone at squared distance `q` in the disc of radius `r`.
+    #[inline]
+    pub fn in_disc(&self, squared_distance: f64, radius: f64) -> f64 {
+        match self.0 {
+            EdgeKind::Hard => f64::from(u8::from(squared_distance <= radius * radius)),
+            EdgeKind::Logistic { width } => logistic((radius - squared_distance.sqrt()) / width),
+        }
+    }
+
+    /// The count of one drone at squared distance `q` in the band `inner <= d <= outer`.
+    #[inline]
+    pub fn in_band(&self, squared_distance: f64, inner: f64, outer: f64) -> f64 {
+        match self.0 {
+            EdgeKind::Hard => f64::from(u8::from(
+                squared_distance >= inner * inner && squared_distance <= outer * outer,
+            )),
+            EdgeKind::Logistic { width } => {
+                let d = squared_distance.sqrt();
+                logistic((d - inner) / width) * logistic((outer - d) / width)
+            }
+        }
+    }
+}
+
+impl Default for Edge {
+    fn default() -> Self {
+        Self::HARD
+    }
+}
+
+/// `out[s] += count of a drone at squared distance q[s] in the disc of radius r`.
+#[inline]
+pub(crate) fn add_disc(edge: Edge, q: &[f64], radius: f64, out: &mut [f64]) {
+    let out = &mut out[..q.len()];
+    match edge.0 {
+        EdgeKind::Hard => {
+            let r2 = radius * radius;
+            for (o, &q) in out.iter_mut().zip(q) {
+                *o += if q <= r2 { 1.0 } else { 0.0 };
+            }
+        }
+        EdgeKind::Logistic { width } => {
+            for (o, &q) in out.iter_mut().zip(q) {
+                *o += logistic((radius - q.sqrt()) / width);
+            }
+        }
+    }
+}
+
+/// `out[s] += count of a drone at squared distance q[s] in the band inner <= d <= outer`.
+#[inline]
+pub(crate) fn add_band(edge: Edge, q: &[f64], inner: f64, outer: f64, out: &mut [f64]) {
+    let out = &mut out[..q.len()];
+    match edge.0 {
+        EdgeKind::Hard => {
+            let a2 = inner * inner;
+            let b2 = outer * outer;
+            for (o, &q) in out.iter_mut().zip(q) {
+                *o += if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+            }
+        }
+        EdgeKind::Logistic { width } => {
+            for (o, &q) in out.iter_mut().zip(q) {
+                let d = q.sqrt();
+                *o += logistic((d - inner) / width) * logistic((outer - d) / width);
+            }
+        }
+    }
+}
+
+/// `dst[s] = min(dst[s], src[s])`.
+#[inline]
+pub(crate) fn min_into(dst: &mut [f64], src: &[f64]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = if s < *d { s } else { *d };
+    }
+}

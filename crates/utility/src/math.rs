@@ -1,0 +1,103 @@
+//! Branch-free elementary functions that the compiler can vectorise in the hot loops.
+
+/// `e^x` to within a few units in the last place, written without branches or calls so
+/// that a loop over scenarios vectorises.
+///
+/// # Math
+///
+/// ```text
+/// k = round(x / ln 2),   r = x - k ln 2   (ln 2 split in two parts, Cody-Waite)
+/// e^x = 2^k e^r,         e^r by its Taylor polynomial of degree 13 on |r| <= ln(2)/2
+/// ```
+///
+/// The truncation error of the polynomial is below `|r|^14 / 14! < 5e-18` relative.
+/// Results below `e^-708` (about `3.3e-308`, the edge of the normal range) are flushed to
+/// `0`; arguments above `709` give `+inf` (the true overflow is at `709.78`); NaN gives
+/// NaN.
+///
+/// # References
+///
+/// W. J. Cody and W. Waite, *Software Manual for the Elementary Functions*, 1980.
+#[inline(always)]
+pub(crate) fn exp(x: f64) -> f64 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let xc = if x < -708.0 {
+        -708.0
+    } else if x > 709.0 {
+        709.0
+    } else {
+        x
+    };
+    let t = xc * LOG2E + SHIFT;
+    let kf = t - SHIFT;
+    let r = (xc - kf * LN2_HI) - kf * LN2_LO;
+    // Taylor coefficients 1/n!, n = 0..13, by Horner.
+    let mut p = 1.0 / 6_227_020_800.0;
+    p = p * r + 1.0 / 479_001_600.0;
+    p = p * r + 1.0 / 39_916_800.0;
+    p = p * r + 1.0 / 3_628_800.0;
+    p = p * r + 1.0 / 362_880.0;
+    p = p * r + 1.0 / 40_320.0;
+    p = p * r + 1.0 / 5_040.0;
+    p = p * r + 1.0 / 720.0;
+    p = p * r + 1.0 / 120.0;
+    p = p * r + 1.0 / 24.0;
+    p = p * r + 1.0 / 6.0;
+    p = p * r + 0.5;
+    p = p * r + 1.0;
+    p = p * r + 1.0;
+    let k = (t.to_bits() as i64).wrapping_sub(SHIFT.to_bits() as i64);
+    let scale = f64::from_bits(((k + 1023) << 52) as u64);
+    let y = p * scale;
+    let y = if x < -708.0 { 0.0 } else { y };
+    let y = if x > 709.0 { f64::INFINITY } else { y };
+    if x.is_nan() { x } else { y }
+}
+
+/// The logistic function `1 / (1 + e^-z)`, in `[0, 1]` for every `z` (NaN for NaN).
+#[inline(always)]
+pub(crate) fn logistic(z: f64) -> f64 {
+    1.0 / (1.0 + exp(-z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ulps(a: f64, b: f64) -> u64 {
+        (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()
+    }
+
+    #[test]
+    fn exp_is_within_four_ulps_of_std_on_a_dense_grid() {
+        let mut worst = 0;
+        let n = 200_000;
+        for i in 0..=n {
+            let x = -708.0 + 1417.0 * i as f64 / n as f64;
+            worst = worst.max(ulps(exp(x), x.exp()));
+        }
+        assert!(worst <= 4, "worst error {worst} ulps");
+    }
+
+    #[test]
+    fn exp_is_exact_at_zero_and_handles_the_edges() {
+        assert_eq!(exp(0.0), 1.0);
+        assert_eq!(exp(f64::NEG_INFINITY), 0.0);
+        assert_eq!(exp(-1000.0), 0.0);
+        assert_eq!(exp(f64::INFINITY), f64::INFINITY);
+        assert!(exp(f64::NAN).is_nan());
+        assert!(exp(-707.9) > 0.0);
+    }
+
+    #[test]
+    fn logistic_is_a_probability_with_centre_one_half() {
+        assert_eq!(logistic(0.0), 0.5);
+        assert_eq!(logistic(f64::INFINITY), 1.0);
+        assert_eq!(logistic(f64::NEG_INFINITY), 0.0);
+        assert!((logistic(2.0) + logistic(-2.0) - 1.0).abs() < 1e-15);
+    }
+}

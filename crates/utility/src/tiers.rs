@@ -1,0 +1,150 @@
+//! The radius-tiers utility, the paper's eq. 11.
+
+use crate::edge::{Edge, add_disc, min_into};
+use crate::error::{Error, Result, non_negative};
+use crate::kernel::{DistanceMap, Kernel};
+use crate::traits::{Position, Scratch, StepBatch, Utility};
+
+/// The parameters of [`RadiusTiers`], validated by [`RadiusTiers::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TierSettings {
+    /// `r1`, metres, `0 <= r1 <= r2` (default 25 m).
+    pub inner_radius: f64,
+    /// `r2`, metres (default 100 m).
+    pub outer_radius: f64,
+    /// `w1 >= 0`, the reward of each drone within `r1` (default 0.5).
+    pub inner_weight: f64,
+    /// `w2 >= 0`, the reward of each drone within `r2` (default 0.25).
+    pub outer_weight: f64,
+    /// `c1`, the count within `r1` beyond which no more is rewarded (default 1).
+    pub inner_cap: usize,
+    /// `c2`, the count within `r2` beyond which no more is rewarded (default 3).
+    pub outer_cap: usize,
+    /// Hard counts (default) or logistic ones.
+    pub edge: Edge,
+}
+
+impl Default for TierSettings {
+    fn default() -> Self {
+        Self {
+            inner_radius: 25.0,
+            outer_radius: 100.0,
+            inner_weight: 0.5,
+            outer_weight: 0.25,
+            inner_cap: 1,
+            outer_cap: 3,
+            edge: Edge::HARD,
+        }
+    }
+}
+
+/// The radius-tiers utility (eq. 11): the closest drone's proximity plus saturating
+/// rewards for the number of drones within two radii.
+///
+/// # Math
+///
+/// ```text
+/// d_j = |x - x^D_j|                               metres
+/// n1  = Σ_j e(d_j; r1),   n2 = Σ_j e(d_j; r2)     e = 1[d <= r] or σ((r - d) / w)
+/// U   = F(min_j d_j) + w1 min(n1, c1) + w2 min(n2, c2)        (eq. 11)
+/// U(x, ∅) = F(+inf)   (= 0 for every built-in Kernel)
+/// ```
+///
+/// A drone within `r1` is also within `r2` and counts in both tiers (the paper's "n2
+/// drones within r2"). With hard edges the utility jumps by `w1` (`w2`) exactly when a
+/// drone crosses `r1` (`r2`) while the tier is below its cap. See [`Edge`] for the
+/// logistic counts.
+///
+/// # References
+///
+/// The paper, section III, eq. 11.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[doc(alias = "eq. 11")]
+pub struct RadiusTiers<F = Kernel> {
+    map: F,
+    settings: TierSettings,
+}
+
+impl<F: DistanceMap> RadiusTiers<F> {
+    /// The radius-tiers utility with distance map `F`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a negative or non-finite radius or weight;
+    /// [`Error::InconsistentParameters`] for `r2 < r1`.
+    pub fn new(map: F, settings: TierSettings) -> Result<Self> {
+        let r1 = non_negative("inner radius r1", settings.inner_radius)?;
+        let r2 = non_negative("outer radius r2", settings.outer_radius)?;
+        non_negative("inner weight w1", settings.inner_weight)?;
+        non_negative("outer weight w2", settings.outer_weight)?;
+        if r2 < r1 {
+            return Err(Error::InconsistentParameters {
+                what: "radius tiers",
+                first: "inner radius r1",
+                first_value: r1,
+                second: "outer radius r2",
+                second_value: r2,
+                reason: "r2 must not be smaller than r1",
+            });
+        }
+        Ok(Self { map, settings })
+    }
+
+    /// The distance map `F`.
+    pub fn map(&self) -> &F {
+        &self.map
+    }
+
+    /// The parameters.
+    pub fn settings(&self) -> &TierSettings {
+        &self.settings
+    }
+
+    #[inline]
+    fn counts_term(&self, n1: f64, n2: f64) -> f64 {
+        let s = &self.settings;
+        s.inner_weight * n1.min(s.inner_cap as f64) + s.outer_weight * n2.min(s.outer_cap as f64)
+    }
+}
+
+impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
+    fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
+        let s = &self.settings;
+        let (mut dmin, mut n1, mut n2) = (f64::INFINITY, 0.0, 0.0);
+        for p in drones {
+            let q = (target - p).norm_squared();
+            dmin = if q < dmin { q } else { dmin };
+            n1 += s.edge.in_disc(q, s.inner_radius);
+            n2 += s.edge.in_disc(q, s.outer_radius);
+        }
+        self.map.value_squared(dmin) + self.counts_term(n1, n2)
+    }
+
+    fn accumulate(
+        &self,
+        batch: &StepBatch<'_, D>,
+        weight: f64,
+        acc: &mut [f64],
+        scratch: &mut Scratch<D>,
+    ) {
+        let s = &self.settings;
+        let n = batch.scenarios();
+        let [q, dmin, n1, n2] = scratch.buffers(n);
+        dmin.fill(f64::INFINITY);
+        n1.fill(0.0);
+        n2.fill(0.0);
+        for j in 0..batch.drones().len() {
+            batch.squared_distances_into(j, q);
+            min_into(dmin, q);
+            add_disc(s.edge, q, s.inner_radius, n1);
+            add_disc(s.edge, q, s.outer_radius, n2);
+        }
+        let acc = &mut acc[..n];
+        self.map.add_values_squared(dmin, weight, acc);
+        let (w1, w2) = (weight * s.inner_weight, weight * s.outer_weight);
+        let (c1, c2) = (s.inner_cap as f64, s.outer_cap as f64);
+        for ((a, &n1), &n2) in acc.iter_mut().zip(n1.iter()).zip(n2.iter()) {
+            *a += w1 * n1.min(c1) + w2 * n2.min(c2);
+        }
+    }
+}

@@ -1,0 +1,418 @@
+//! The utility trait, the discount, a strategy's drone positions, and the per-step batch
+//! the expected-utility engine hands to a utility.
+
+use nalgebra::SVector;
+
+use crate::error::{Error, Result};
+
+/// A position in `D` dimensions, metres (the paper's plane is `D = 2`).
+pub type Position<const D: usize> = SVector<f64, D>;
+
+/// The discount `γ` of the mission utility: step `h = 0, 1, ..` of the horizon is
+/// weighted `γ^h`.
+///
+/// Without one (`γ = 1`, [`Discount::NONE`]) the mission utility is the plain sum of the
+/// paper; a discount `γ < 1` keeps long horizons from being dominated by their uncertain
+/// far end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Discount(f64);
+
+impl Discount {
+    /// No discount, `γ = 1`.
+    pub const NONE: Self = Self(1.0);
+
+    /// The discount `γ`, `0 < γ <= 1`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] unless `0 < γ <= 1`.
+    pub fn new(factor: f64) -> Result<Self> {
+        if factor.is_finite() && factor > 0.0 && factor <= 1.0 {
+            Ok(Self(factor))
+        } else {
+            Err(Error::InvalidParameter {
+                name: "discount factor",
+                value: factor,
+                reason: "must be in (0, 1]",
+            })
+        }
+    }
+
+    /// `γ`.
+    pub fn factor(self) -> f64 {
+        self.0
+    }
+
+    /// The weight `γ^h` of step `h` (0-based).
+    #[inline]
+    pub fn weight(self, step: usize) -> f64 {
+        let h = i32::try_from(step).unwrap_or(i32::MAX);
+        self.0.powi(h)
+    }
+}
+
+impl Default for Discount {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
+/// The drones' positions of one strategy over a horizon, borrowed: `positions[h * M + j]`
+/// is drone `j` at step `h` (`h = 0..H`, step `h` is the forecast time `n + 1 + h`).
+///
+/// The planner rolls its commands out into such a buffer; the utility never sees
+/// commands. An empty drone set (`M = 0`) is allowed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Strategy<'a, const D: usize> {
+    positions: &'a [Position<D>],
+    horizon: usize,
+    drones: usize,
+}
+
+impl<'a, const D: usize> Strategy<'a, D> {
+    /// Views `positions` as `horizon` steps of `positions.len() / horizon` drones.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Empty`] for `horizon = 0`; [`Error::DimensionMismatch`] when the length is
+    /// not a multiple of the horizon; [`Error::NonFinite`] for a non-finite position.
+    pub fn new(positions: &'a [Position<D>], horizon: usize) -> Result<Self> {
+        if horizon == 0 {
+            return Err(Error::Empty {
+                what: "strategy horizon",
+            });
+        }
+        if positions.len() % horizon != 0 {
+            return Err(Error::DimensionMismatch {
+                what: "strategy positions (a multiple of the horizon)",
+                expected: (positions.len() / horizon + 1) * horizon,
+                found: positions.len(),
+            });
+        }
+        if let Some(i) = positions.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(Error::NonFinite {
+                what: "strategy drone position",
+                index: i,
+            });
+        }
+        Ok(Self {
+            positions,
+            horizon,
+            drones: positions.len() / horizon,
+        })
+    }
+
+    /// The number of steps `H`.
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    /// The number of drones `M`.
+    pub fn drones(&self) -> usize {
+        self.drones
+    }
+
+    /// The drones' positions at step `h`.
+    ///
+    /// # Panics
+    ///
+    /// If `h >= H`.
+    #[inline]
+    pub fn at(&self, step: usize) -> &'a [Position<D>] {
+        &self.positions[step * self.drones..(step + 1) * self.drones]
+    }
+
+    /// All positions, step-major.
+    pub fn positions(&self) -> &'a [Position<D>] {
+        self.positions
+    }
+}
+
+/// One step of a scenario set, as the expected-utility engine hands it to
+/// [`Utility::accumulate`]: the targets of all `N` scenarios at this step, stored one
+/// component after another, and the drones' nominal positions, with per-scenario
+/// execution-noise offsets when the scenario set has them.
+///
+/// Drone `j` in scenario `s` is at `drones()[j] + offset(j, s)`.
+#[derive(Debug, Clone, Copy)]
+pub struct StepBatch<'a, const D: usize> {
+    pub(crate) step: usize,
+    pub(crate) scenarios: usize,
+    /// Component `c` of scenario `s`: `targets[c * N + s]`.
+    pub(crate) targets: &'a [f64],
+    pub(crate) drones: &'a [Position<D>],
+    /// Drone `j`, component `c`, scenario `s`: `noise[(j * D + c) * N + s]`.
+    pub(crate) noise: Option<&'a [f64]>,
+}
+
+impl<const D: usize> StepBatch<'_, D> {
+    /// The step `h` (0-based) of the horizon.
+    pub fn step(&self) -> usize {
+        self.step
+    }
+
+    /// The number of scenarios `N`.
+    pub fn scenarios(&self) -> usize {
+        self.scenarios
+    }
+
+    /// The drones' nominal positions (the strategy's, before execution noise).
+    pub fn drones(&self) -> &[Position<D>] {
+        self.drones
+    }
+
+    /// Whether the drones carry per-scenario execution-noise offsets.
+    pub fn has_noise(&self) -> bool {
+        self.noise.is_some()
+    }
+
+    /// Component `c` of every scenario's target, `None` for `c >= D`.
+    pub fn target_component(&self, c: usize) -> Option<&[f64]> {
+        (c < D).then(|| &self.targets[c * self.scenarios..(c + 1) * self.scenarios])
+    }
+
+    /// The target of scenario `s`.
+    ///
+    /// # Panics
+    ///
+    /// If `s >= N`.
+    #[inline]
+    pub fn target(&self, s: usize) -> Position<D> {
+        assert!(s < self.scenarios, "scenario index out of range");
+        Position::<D>::from_fn(|c, _| self.targets[c * self.scenarios + s])
+    }
+
+    /// Drone `j` in scenario `s` (nominal position plus its execution noise).
+    ///
+    /// # Panics
+    ///
+    /// If `j >= M` or `s >= N`.
+    #[inline]
+    pub fn drone(&self, j: usize, s: usize) -> Position<D> {
+        assert!(s < self.scenarios, "scenario index out of range");
+        let p = self.drones[j];
+        match self.noise {
+            None => p,
+            Some(noise) => {
+                let n = self.scenarios;
+                Position::<D>::from_fn(|c, _| p[c] + noise[(j * D + c) * n + s])
+            }
+        }
+    }
+
+    /// `out[s] = |target_s - drone_{j,s}|²` for every scenario `s`, in square metres: the
+    /// vectorised kernel every built-in utility is made of.
+    ///
+    /// # Panics
+    ///
+    /// If `j >= M` or `out.len() < N`.
+    #[inline]
+    pub fn squared_distances_into(&self, j: usize, out: &mut [f64]) {
+        let n = self.scenarios;
+        let out = &mut out[..n];
+        let p = self.drones[j];
+        match self.noise {
+            None => {
+                for c in 0..D {
+                    let t = &self.targets[c * n..(c + 1) * n];
+                    let pc = p[c];
+                    if c == 0 {
+                        for (q, &t) in out.iter_mut().zip(t) {
+                            let e = t - pc;
+                            *q = e * e;
+                        }
+                    } else {
+                        for (q, &t) in out.iter_mut().zip(t) {
+                            let e = t - pc;
+                            *q += e * e;
+                        }
+                    }
+                }
+            }
+            Some(noise) => {
+                for c in 0..D {
+                    let t = &self.targets[c * n..(c + 1) * n];
+                    let o = &noise[(j * D + c) * n..(j * D + c + 1) * n];
+                    let pc = p[c];
+                    if c == 0 {
+                        for ((q, &t), &o) in out.iter_mut().zip(t).zip(o) {
+                            let e = t - (pc + o);
+                            *q = e * e;
+                        }
+                    } else {
+                        for ((q, &t), &o) in out.iter_mut().zip(t).zip(o) {
+                            let e = t - (pc + o);
+                            *q += e * e;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Reusable buffers for [`Utility::accumulate`], owned by the caller (an
+/// [`crate::Evaluator`] keeps one), so that evaluating a strategy allocates nothing once
+/// the buffers have grown to the scenario count.
+#[derive(Debug, Clone, Default)]
+pub struct Scratch<const D: usize> {
+    values: Vec<f64>,
+    drones: Vec<Position<D>>,
+}
+
+impl<const D: usize> Scratch<D> {
+    /// Empty buffers (they grow on first use).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Buffers sized for `scenarios` scenarios and `drones` drones.
+    pub fn with_capacity(scenarios: usize, drones: usize) -> Self {
+        Self {
+            values: vec![0.0; 4 * scenarios],
+            drones: vec![Position::<D>::zeros(); drones],
+        }
+    }
+
+    /// Four buffers of `n` values each; their contents are unspecified.
+    pub fn buffers(&mut self, n: usize) -> [&mut [f64]; 4] {
+        if self.values.len() < 4 * n {
+            self.values.resize(4 * n, 0.0);
+        }
+        let (a, rest) = self.values[..4 * n].split_at_mut(n);
+        let (b, rest) = rest.split_at_mut(n);
+        let (c, d) = rest.split_at_mut(n);
+        [a, b, c, d]
+    }
+
+    /// A buffer of `m` positions; its contents are unspecified.
+    pub fn drones(&mut self, m: usize) -> &mut [Position<D>] {
+        if self.drones.len() < m {
+            self.drones.resize(m, Position::<D>::zeros());
+        }
+        &mut self.drones[..m]
+    }
+}
+
+/// A utility: how good the drones' positions are against the target's, the paper's
+/// `U(x(t), x^D(t))` of section III.
+///
+/// One required method, the instantaneous utility; the mission utility (the discounted
+/// sum over a horizon) and the batched evaluation over scenarios are provided. A utility
+/// draws nothing and needs only positions. The trait is object-safe (`&dyn Utility<2>`,
+/// `Box<dyn Utility<2>>`), and `&T` and `Box<T>` are utilities when `T` is.
+///
+/// # Math
+///
+/// ```text
+/// mission utility   J = Σ_{h=0}^{H-1} γ^h U(x_h, x^D_h)
+/// ```
+///
+/// # References
+///
+/// The paper, section III (eq. 10-11). Discounting long horizons: the non-myopic sensor
+/// managers of Stone Soup.
+pub trait Utility<const D: usize> {
+    /// The instantaneous utility of the target at `target` and the drones at `drones`
+    /// (metres). Must be invariant to the order of `drones`, and defined (finite) for an
+    /// empty drone set.
+    fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64;
+
+    /// The mission utility `Σ_h γ^h U(target_path[h], strategy.at(h))` along one target
+    /// path.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] when the path's length is not the strategy's horizon.
+    fn mission(
+        &self,
+        target_path: &[Position<D>],
+        strategy: &Strategy<'_, D>,
+        discount: Discount,
+    ) -> Result<f64> {
+        if target_path.len() != strategy.horizon() {
+            return Err(Error::DimensionMismatch {
+                what: "target path length (the strategy's horizon)",
+                expected: strategy.horizon(),
+                found: target_path.len(),
+            });
+        }
+        Ok(target_path
+            .iter()
+            .enumerate()
+            .map(|(h, x)| discount.weight(h) * self.instantaneous(x, strategy.at(h)))
+            .sum())
+    }
+
+    /// `acc[s] += weight * U(target_s, drones_s)` for every scenario `s` of one step.
+    ///
+    /// The provided version calls [`Utility::instantaneous`] once per scenario; the
+    /// built-in utilities override it with loops over scenarios that vectorise. An
+    /// override must agree with the provided version (to rounding).
+    ///
+    /// # Panics
+    ///
+    /// If `acc.len() < batch.scenarios()`.
+    fn accumulate(
+        &self,
+        batch: &StepBatch<'_, D>,
+        weight: f64,
+        acc: &mut [f64],
+        scratch: &mut Scratch<D>,
+    ) {
+        let m = batch.drones().len();
+        let drones = scratch.drones(m);
+        for (s, a) in acc[..batch.scenarios()].iter_mut().enumerate() {
+            for (j, d) in drones.iter_mut().enumerate() {
+                *d = batch.drone(j, s);
+            }
+            *a += weight * self.instantaneous(&batch.target(s), drones);
+        }
+    }
+}
+
+impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for &T {
+    fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
+        (**self).instantaneous(target, drones)
+    }
+    fn mission(
+        &self,
+        target_path: &[Position<D>],
+        strategy: &Strategy<'_, D>,
+        discount: Discount,
+    ) -> Result<f64> {
+        (**self).mission(target_path, strategy, discount)
+    }
+    fn accumulate(
+        &self,
+        batch: &StepBatch<'_, D>,
+        weight: f64,
+        acc: &mut [f64],
+        scratch: &mut Scratch<D>,
+    ) {
+        (**self).accumulate(batch, weight, acc, scratch);
+    }
+}
+
+impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for Box<T> {
+    fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
+        (**self).instantaneous(target, drones)
+    }
+    fn mission(
+        &self,
+        target_path: &[Position<D>],
+        strategy: &Strategy<'_, D>,
+        discount: Discount,
+    ) -> Result<f64> {
+        (**self).mission(target_path, strategy, discount)
+    }
+    fn accumulate(
+        &self,
+        batch: &StepBatch<'_, D>,
+        weight: f64,
+        acc: &mut [f64],
+        scratch: &mut Scratch<D>,
+    ) {
+        (**self).accumulate(batch, weight, acc, scratch);
+    }
+}
