@@ -215,9 +215,9 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     ///
     /// # Errors
     ///
-    /// [`Error::NonFinite`] for a non-finite observed component;
-    /// [`Error::NotPositiveDefinite`] when the innovation covariance is numerically
-    /// singular.
+    /// [`Error::NonFinite`] for a non-finite observed component, or one so large that
+    /// the result overflows; [`Error::NotPositiveDefinite`] when the innovation covariance
+    /// is numerically singular.
     #[inline]
     pub fn update(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
         update(self.model, self.covariance_update, prior, fix, None)
@@ -423,6 +423,14 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
     let ln_det = chol.ln_determinant();
     let two_pi: T = c(std::f64::consts::TAU);
     let log_likelihood = -(c::<T>(observed as f64) * two_pi.ln() + ln_det + nis) * c(0.5);
+    // A fix so far out (|y| ~ 1e300) that the result overflows is an error, not an
+    // infinite likelihood or a NaN state.
+    if !(log_likelihood + mean.sum()).is_finite() {
+        return Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        });
+    }
     if !full {
         let obs = fix.observed();
         for j in 0..M {

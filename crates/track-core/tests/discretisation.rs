@@ -280,6 +280,11 @@ fn bad_continuous_parameters_are_typed_errors() {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig {
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/discretisation.txt"))),
+        ..ProptestConfig::default()
+    })]
+
     #[test]
     fn closed_form_equals_van_loan_for_any_viscous_model(g in 0.0f64..3.0, q in 0.0f64..10.0, d in 0.01f64..5.0) {
         let model = ContinuousModel::<f64, 4>::viscous(g, q).unwrap();

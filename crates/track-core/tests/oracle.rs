@@ -140,7 +140,11 @@ fn check<const S: usize, const M: usize>(p: &Problem<S, M>) -> Result<(), TestCa
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig {
+        cases: 64,
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/oracle.txt"))),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn filter_smoother_and_likelihood_equal_dense_oracle_4x2(p in problem::<4, 2>(false)) {
