@@ -2,7 +2,7 @@
 //! between the target and a drone.
 
 use crate::error::{Result, positive};
-use crate::math::exp;
+use crate::math::exp_non_positive as exp;
 
 /// A strictly decreasing map `F: [0, inf] -> R` of a distance in metres, the `F` of the
 /// paper's eq. 10-11.

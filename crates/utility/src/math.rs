@@ -8,6 +8,7 @@
 /// ```text
 /// k = round(x / ln 2),   r = x - k ln 2   (ln 2 split in two parts, Cody-Waite)
 /// e^x = 2^k e^r,         e^r by its Taylor polynomial of degree 13 on |r| <= ln(2)/2
+///                        (evaluated by Estrin's scheme)
 /// ```
 ///
 /// The truncation error of the polynomial is below `|r|^14 / 14! < 5e-18` relative.
@@ -20,42 +21,48 @@
 /// W. J. Cody and W. Waite, *Software Manual for the Elementary Functions*, 1980.
 #[inline(always)]
 pub(crate) fn exp(x: f64) -> f64 {
+    let xc = if x > 709.0 { 709.0 } else { x };
+    let y = exp_non_positive(xc);
+    let y = if x > 709.0 { f64::INFINITY } else { y };
+    if x.is_nan() { x } else { y }
+}
+
+/// `e^x` for `x <= 709` (the kernels' arguments `-q / (2ℓ²) <= 0`), as [`exp`] without
+/// its overflow and NaN selects: fewer instructions in the hottest loop. Flushes results
+/// below `e^-708` to 0 (so `e^-inf = 0`).
+#[inline(always)]
+pub(crate) fn exp_non_positive(x: f64) -> f64 {
     const LOG2E: f64 = std::f64::consts::LOG2_E;
     const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
     // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
     const SHIFT: f64 = 6_755_399_441_055_744.0;
-    let xc = if x < -708.0 {
-        -708.0
-    } else if x > 709.0 {
-        709.0
-    } else {
-        x
-    };
+    let xc = if x < -708.0 { -708.0 } else { x };
     let t = xc * LOG2E + SHIFT;
     let kf = t - SHIFT;
     let r = (xc - kf * LN2_HI) - kf * LN2_LO;
-    // Taylor coefficients 1/n!, n = 0..13, by Horner.
-    let mut p = 1.0 / 6_227_020_800.0;
-    p = p * r + 1.0 / 479_001_600.0;
-    p = p * r + 1.0 / 39_916_800.0;
-    p = p * r + 1.0 / 3_628_800.0;
-    p = p * r + 1.0 / 362_880.0;
-    p = p * r + 1.0 / 40_320.0;
-    p = p * r + 1.0 / 5_040.0;
-    p = p * r + 1.0 / 720.0;
-    p = p * r + 1.0 / 120.0;
-    p = p * r + 1.0 / 24.0;
-    p = p * r + 1.0 / 6.0;
-    p = p * r + 0.5;
-    p = p * r + 1.0;
-    p = p * r + 1.0;
+    // Taylor coefficients 1/n!, n = 0..13, by Estrin's scheme: pairs, then powers r²,
+    // r⁴, r⁸, so that the dependency chain is 4 levels deep instead of Horner's 13.
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let a0 = 1.0 + r;
+    let a1 = 1.0 / 2.0 + r * (1.0 / 6.0);
+    let a2 = 1.0 / 24.0 + r * (1.0 / 120.0);
+    let a3 = 1.0 / 720.0 + r * (1.0 / 5_040.0);
+    let a4 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
+    let a5 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
+    let a6 = 1.0 / 479_001_600.0 + r * (1.0 / 6_227_020_800.0);
+    let b0 = a0 + r2 * a1;
+    let b1 = a2 + r2 * a3;
+    let b2 = a4 + r2 * a5;
+    let d0 = b0 + r4 * b1;
+    let d1 = b2 + r4 * a6;
+    let p = d0 + r8 * d1;
     let k = (t.to_bits() as i64).wrapping_sub(SHIFT.to_bits() as i64);
     let scale = f64::from_bits(((k + 1023) << 52) as u64);
     let y = p * scale;
-    let y = if x < -708.0 { 0.0 } else { y };
-    let y = if x > 709.0 { f64::INFINITY } else { y };
-    if x.is_nan() { x } else { y }
+    if x < -708.0 { 0.0 } else { y }
 }
 
 /// The logistic function `1 / (1 + e^-z)`, in `[0, 1]` for every `z` (NaN for NaN).
@@ -91,6 +98,8 @@ mod tests {
         assert_eq!(exp(f64::INFINITY), f64::INFINITY);
         assert!(exp(f64::NAN).is_nan());
         assert!(exp(-707.9) > 0.0);
+        assert_eq!(exp_non_positive(f64::NEG_INFINITY), 0.0);
+        assert_eq!(exp_non_positive(-0.5), exp(-0.5));
     }
 
     #[test]

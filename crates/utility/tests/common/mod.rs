@@ -1,0 +1,33 @@
+//! Shared test helpers: tolerances and brute-force oracles.
+#![allow(dead_code)]
+
+pub mod tolerance {
+    //! Every tolerance of the crate's tests, each with when it applies.
+
+    /// The vectorised engine against the per-scenario `mission` loop: the same formula
+    /// summed in another order (weights applied per term or per step), a few ulps per
+    /// step on values of order 1 over at most 30 steps.
+    pub const ENGINE_VS_LOOP: f64 = 1e-12;
+
+    /// A utility against its formula written out by hand in the test (a few rounding
+    /// steps on values of order 1, the kernel's exp within 4 ulps).
+    pub const FORMULA: f64 = 1e-13;
+
+    /// Rotation and translation invariance: rotating positions of size up to 1e3 m
+    /// perturbs squared distances by ~1e-10 m² relative to 1e6 m², so a smooth utility
+    /// moves by less than this (kernels with ℓ >= 1 m).
+    pub const INVARIANCE: f64 = 1e-8;
+
+    /// The two closed forms of a disc probability (trapezoidal quadrature against the
+    /// noncentral chi-square series): both accurate to ~1e-13 absolute.
+    pub const CLOSED_FORMS: f64 = 1e-11;
+
+    /// Monte Carlo against a closed form: z-bound for one comparison, 4 standard errors
+    /// (two-sided p = 6e-5); with k comparisons in one test the Bonferroni bound for a
+    /// family-wise 1e-3 is below 4.4 for k <= 10, so tests with up to 10 use 4.5.
+    pub const MC_Z: f64 = 4.5;
+}
+
+pub fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+}
