@@ -52,10 +52,22 @@ impl DroneParams {
     /// [`Error::InvalidParameter`] for `D <= 0`, `g < 0`, `Vmax <= 0`, `q < 0`,
     /// `fix_std <= 0` or any non-finite value.
     pub fn validate(&self) -> Result<()> {
-        positive("interval D", self.interval, "must be finite and > 0 seconds")?;
-        non_negative("viscosity g", self.viscosity, "must be finite and >= 0 (1/s)")?;
+        positive(
+            "interval D",
+            self.interval,
+            "must be finite and > 0 seconds",
+        )?;
+        non_negative(
+            "viscosity g",
+            self.viscosity,
+            "must be finite and >= 0 (1/s)",
+        )?;
         positive("vmax", self.vmax, "must be finite and > 0 m/s")?;
-        non_negative("accel_psd q", self.accel_psd, "must be finite and >= 0 (m^2/s^3)")?;
+        non_negative(
+            "accel_psd q",
+            self.accel_psd,
+            "must be finite and >= 0 (m^2/s^3)",
+        )?;
         positive("fix_std", self.fix_std, "must be finite and > 0 metres")?;
         Ok(())
     }
@@ -345,12 +357,8 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         let input = continuous.discretise_input(&b_u, dt)?;
         let observation = position_observation::<f64, S, D>()?;
         let obs_cov = SMatrix::<f64, D, D>::identity() * (params.fix_std * params.fix_std);
-        let filter_model = LinearGaussian::from_matrices(
-            disc.transition,
-            disc.process_cov,
-            observation,
-            obs_cov,
-        )?;
+        let filter_model =
+            LinearGaussian::from_matrices(disc.transition, disc.process_cov, observation, obs_cov)?;
         let axis = AxisCoefficients {
             a: disc.transition[(0, D)],
             b: disc.transition[(D, D)],
@@ -483,13 +491,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
 
     /// The state `(position, velocity)`.
     pub fn state(position: &SVector<f64, D>, velocity: &SVector<f64, D>) -> SVector<f64, S> {
-        SVector::<f64, S>::from_fn(|i, _| {
-            if i < D {
-                position[i]
-            } else {
-                velocity[i - D]
-            }
-        })
+        SVector::<f64, S>::from_fn(|i, _| if i < D { position[i] } else { velocity[i - D] })
     }
 
     /// One noise-free step `E x + F u` (paper eq. 8 without `w`), using the per-axis

@@ -83,7 +83,10 @@ pub fn one_sigma_radius<const D: usize>(cov: &SMatrix<f64, D, D>) -> f64 {
         }
         _ => {
             let m = DMatrix::from_fn(D, D, |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
-            m.symmetric_eigenvalues().iter().copied().fold(0.0, f64::max)
+            m.symmetric_eigenvalues()
+                .iter()
+                .copied()
+                .fold(0.0, f64::max)
         }
     };
     lambda.max(0.0).sqrt()

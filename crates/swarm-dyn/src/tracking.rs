@@ -5,9 +5,9 @@ use nalgebra::SVector;
 use rand::Rng;
 use track_core::{Fix, Gaussian, KalmanFilter, Update};
 
+use crate::Result;
 use crate::model::{Command, DroneModel};
 use crate::rollout::{check_len, standard_normal};
-use crate::Result;
 
 /// The Kalman filter of one drone's state from its own position fixes (paper eq. 8-9).
 ///
@@ -45,7 +45,11 @@ impl<'a, const S: usize, const D: usize> DroneTracker<'a, S, D> {
     /// # Errors
     ///
     /// [`crate::Error::InadmissibleCommand`] for a command checked against a looser limit.
-    pub fn predict(&self, state: &Gaussian<f64, S>, command: &Command<D>) -> Result<Gaussian<f64, S>> {
+    pub fn predict(
+        &self,
+        state: &Gaussian<f64, S>,
+        command: &Command<D>,
+    ) -> Result<Gaussian<f64, S>> {
         self.model.check_command(command, 0)?;
         let input = self.model.input_matrix() * command.value();
         Ok(self.filter.predict_with_input(state, &input))

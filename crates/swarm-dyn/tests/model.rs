@@ -1,4 +1,5 @@
 //! The drone model against its closed forms, parameter validation and admissible commands.
+#![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a failure is a test failure
 
 mod common;
 
@@ -61,7 +62,10 @@ fn check_against_closed_form<const S: usize, const D: usize>(g: f64, dt: f64) {
             } else {
                 0.0
             };
-            assert!(close(e[(i, j)], expected, CLOSED_FORM_REL), "E[{i},{j}] g={g}");
+            assert!(
+                close(e[(i, j)], expected, CLOSED_FORM_REL),
+                "E[{i},{j}] g={g}"
+            );
         }
         for j in 0..D {
             let expected = if i == j {
@@ -71,7 +75,11 @@ fn check_against_closed_form<const S: usize, const D: usize>(g: f64, dt: f64) {
             } else {
                 0.0
             };
-            assert!(close(f[(i, j)], expected, CLOSED_FORM_REL), "F[{i},{j}] g={g}: {} vs {expected}", f[(i, j)]);
+            assert!(
+                close(f[(i, j)], expected, CLOSED_FORM_REL),
+                "F[{i},{j}] g={g}: {} vs {expected}",
+                f[(i, j)]
+            );
         }
     }
     for i in D..S {
@@ -103,7 +111,8 @@ fn structured_step_equals_dense_transition_and_input() {
     let raw: Vec<Vector2<f64>> = (0..60)
         .map(|k| {
             let t = k as f64 * 0.37;
-            Vector2::new(t.cos(), t.sin()) * (limit.command_bound() * (0.3 + 0.7 * (t * 0.5).sin().abs()))
+            Vector2::new(t.cos(), t.sin())
+                * (limit.command_bound() * (0.3 + 0.7 * (t * 0.5).sin().abs()))
         })
         .collect();
     let commands: Vec<Command<2>> = raw.iter().map(|u| drone.command(*u).unwrap()).collect();
@@ -112,7 +121,10 @@ fn structured_step_equals_dense_transition_and_input() {
     for k in 1..=commands.len() {
         let dense = dense_rollout(&drone, &start, &raw[..k]);
         let scale = 1.0 + dense.amax();
-        assert!((path[k - 1] - dense).amax() <= ROLLOUT_REL * scale, "step {k}");
+        assert!(
+            (path[k - 1] - dense).amax() <= ROLLOUT_REL * scale,
+            "step {k}"
+        );
     }
 }
 
@@ -120,17 +132,44 @@ fn structured_step_equals_dense_transition_and_input() {
 fn bad_parameters_are_typed_errors() {
     let good = DroneParams::default();
     let cases = [
-        DroneParams { interval: 0.0, ..good },
-        DroneParams { interval: -1.0, ..good },
-        DroneParams { interval: f64::NAN, ..good },
-        DroneParams { viscosity: -0.1, ..good },
-        DroneParams { viscosity: f64::INFINITY, ..good },
+        DroneParams {
+            interval: 0.0,
+            ..good
+        },
+        DroneParams {
+            interval: -1.0,
+            ..good
+        },
+        DroneParams {
+            interval: f64::NAN,
+            ..good
+        },
+        DroneParams {
+            viscosity: -0.1,
+            ..good
+        },
+        DroneParams {
+            viscosity: f64::INFINITY,
+            ..good
+        },
         DroneParams { vmax: 0.0, ..good },
         DroneParams { vmax: -3.0, ..good },
-        DroneParams { vmax: f64::NAN, ..good },
-        DroneParams { accel_psd: -1.0, ..good },
-        DroneParams { fix_std: 0.0, ..good },
-        DroneParams { fix_std: f64::NAN, ..good },
+        DroneParams {
+            vmax: f64::NAN,
+            ..good
+        },
+        DroneParams {
+            accel_psd: -1.0,
+            ..good
+        },
+        DroneParams {
+            fix_std: 0.0,
+            ..good
+        },
+        DroneParams {
+            fix_std: f64::NAN,
+            ..good
+        },
     ];
     for p in cases {
         assert!(
@@ -172,7 +211,10 @@ fn command_above_speed_limit_is_rejected() {
 #[test]
 fn non_finite_command_is_rejected() {
     let drone = paper_drone();
-    assert!(matches!(drone.command(Vector2::new(f64::NAN, 0.0)), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        drone.command(Vector2::new(f64::NAN, 0.0)),
+        Err(Error::NonFinite { .. })
+    ));
     assert!(matches!(
         drone.clamped_command(Vector2::new(0.0, f64::INFINITY)),
         Err(Error::NonFinite { .. })
@@ -185,7 +227,10 @@ fn command_checked_against_a_looser_limit_is_refused_by_the_model() {
     let loose = SpeedLimit::new(1.0, 100.0).unwrap();
     let u = Command::new(&loose, Vector2::new(1.0, 0.0)).unwrap();
     let start = Vector4::zeros();
-    assert!(matches!(drone.step_mean(&start, &u), Err(Error::InadmissibleCommand { .. })));
+    assert!(matches!(
+        drone.step_mean(&start, &u),
+        Err(Error::InadmissibleCommand { .. })
+    ));
     let mut out = [Vector2::zeros(); 2];
     let seq = [Command::zero(), u];
     match drone.position_path_into(&start, &seq, &mut out) {
@@ -216,18 +261,29 @@ fn clamped_command_is_the_radial_projection_onto_the_disc() {
 
 #[test]
 fn zero_viscosity_admits_only_coasting() {
-    let drone = PlanarDrone::new(DroneParams { viscosity: 0.0, ..DroneParams::default() }).unwrap();
+    let drone = PlanarDrone::new(DroneParams {
+        viscosity: 0.0,
+        ..DroneParams::default()
+    })
+    .unwrap();
     assert_eq!(drone.speed_limit().command_bound(), 0.0);
     assert!(drone.command(Vector2::zeros()).is_ok());
-    assert!(matches!(drone.command(Vector2::new(1e-9, 0.0)), Err(Error::InadmissibleCommand { .. })));
+    assert!(matches!(
+        drone.command(Vector2::new(1e-9, 0.0)),
+        Err(Error::InadmissibleCommand { .. })
+    ));
     // A rendezvous then coasts and reports the coasting miss.
     let start = Vector4::new(0.0, 0.0, 2.0, 0.0);
-    let (cmds, report) = drone.rendezvous(&start, &Vector2::new(10.0, 0.0), 3).unwrap();
+    let (cmds, report) = drone
+        .rendezvous(&start, &Vector2::new(10.0, 0.0), 3)
+        .unwrap();
     assert!(cmds.iter().all(|c| c.norm() == 0.0));
     assert!(!report.reached);
     assert!((report.miss - 4.0).abs() < 1e-12);
     // Exactly on the coasting path counts as reached.
-    let (_, on) = drone.rendezvous(&start, &Vector2::new(6.0, 0.0), 3).unwrap();
+    let (_, on) = drone
+        .rendezvous(&start, &Vector2::new(6.0, 0.0), 3)
+        .unwrap();
     assert!(on.reached && on.miss < 1e-12);
 }
 

@@ -1,6 +1,7 @@
 //! Rendezvous `S_ij`: reached points are hit to 1e-6 m; unreachable ones are optimal by
 //! random admissible perturbations, the KKT conditions, brute force and an independent
 //! projected-gradient solver; the follow controller and the whole matrix.
+#![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a failure is a test failure
 
 mod common;
 
@@ -90,21 +91,32 @@ fn unreachable_point_is_not_improved_by_any_random_admissible_sequence() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for case in 0..40 {
         let j = 1 + case % 12;
-        let start = Vector4::new(0.0, 0.0, 5.0 * (case as f64).cos(), 5.0 * (case as f64).sin());
+        let start = Vector4::new(
+            0.0,
+            0.0,
+            5.0 * (case as f64).cos(),
+            5.0 * (case as f64).sin(),
+        );
         let free = drone.coasting_position(&start, j);
-        let p = free + polar(drone.reach_radius(j) * (1.05 + case as f64), case as f64 * 0.9);
+        let p = free
+            + polar(
+                drone.reach_radius(j) * (1.05 + case as f64),
+                case as f64 * 0.9,
+            );
         let (cmds, report) = drone.rendezvous(&start, &p, j).unwrap();
         assert!(!report.reached);
         assert_eq!(report.saturated, j);
         let ours = values(&cmds);
         let best = miss(&drone, &start, &ours, &p);
         assert!((best - report.miss).abs() < 1e-9 * (1.0 + best));
-        assert!((report.miss - (report.free_miss - report.reach_radius)).abs() < 1e-9 * (1.0 + best));
+        assert!(
+            (report.miss - (report.free_miss - report.reach_radius)).abs() < 1e-9 * (1.0 + best)
+        );
         let slack = OPTIMALITY_REL * (1.0 + p.norm() + best);
         for trial in 0..400 {
             // Small admissible perturbations of ours, and uniformly random sequences.
             let other: Vec<V2> = if trial % 2 == 0 {
-                let eps = 10f64.powi(-(trial % 7) as i32);
+                let eps = 10f64.powi(-(trial % 7));
                 ours.iter()
                     .map(|u| {
                         let w = u + random_in_disc(&mut rng, eps * u_max);
@@ -115,7 +127,10 @@ fn unreachable_point_is_not_improved_by_any_random_admissible_sequence() {
                 (0..j).map(|_| random_in_disc(&mut rng, u_max)).collect()
             };
             assert!(other.iter().all(|u| u.norm() <= u_max));
-            assert!(miss(&drone, &start, &other, &p) >= best - slack, "case {case} trial {trial}");
+            assert!(
+                miss(&drone, &start, &other, &p) >= best - slack,
+                "case {case} trial {trial}"
+            );
         }
     }
 }
@@ -160,13 +175,18 @@ fn reachable_solution_satisfies_the_least_effort_kkt_conditions() {
             let u = values(&cmds);
             let alpha = gains_of_commands(&drone, j);
             let dhat = d.normalize();
-            let unsat: Vec<usize> = (0..j).filter(|&k| u[k].norm() < u_max * (1.0 - 1e-12)).collect();
+            let unsat: Vec<usize> = (0..j)
+                .filter(|&k| u[k].norm() < u_max * (1.0 - 1e-12))
+                .collect();
             assert!(!unsat.is_empty());
             let mu = u[unsat[0]].dot(&dhat) / alpha[unsat[0]];
             assert!(mu > 0.0);
             for k in 0..j {
                 if unsat.contains(&k) {
-                    assert!((u[k] - dhat * (mu * alpha[k])).norm() <= KKT_REL * u_max, "j {j} k {k}");
+                    assert!(
+                        (u[k] - dhat * (mu * alpha[k])).norm() <= KKT_REL * u_max,
+                        "j {j} k {k}"
+                    );
                 } else {
                     assert!((u[k] - dhat * u_max).norm() <= KKT_REL * u_max);
                     assert!(mu * alpha[k] >= u_max * (1.0 - KKT_REL));
@@ -194,7 +214,9 @@ fn reachable_solution_has_least_effort_among_random_exact_hits() {
             let s2: f64 = alpha.iter().map(|a| a * a).sum();
             for _ in 0..500 {
                 let eps = 10f64.powi(-(rng.random_range(0..5)));
-                let mut z: Vec<V2> = (0..j).map(|_| random_in_disc(&mut rng, eps * u_max)).collect();
+                let mut z: Vec<V2> = (0..j)
+                    .map(|_| random_in_disc(&mut rng, eps * u_max))
+                    .collect();
                 let sum: V2 = z.iter().zip(&alpha).map(|(zk, a)| zk * *a).sum();
                 for (zk, a) in z.iter_mut().zip(&alpha) {
                     *zk -= sum * (*a / s2);
@@ -215,7 +237,10 @@ fn disc_grid(u_max: f64, nr: usize, nt: usize) -> Vec<V2> {
     let mut out = vec![V2::zeros()];
     for ir in 1..=nr {
         for it in 0..nt {
-            out.push(polar(u_max * ir as f64 / nr as f64, std::f64::consts::TAU * it as f64 / nt as f64));
+            out.push(polar(
+                u_max * ir as f64 / nr as f64,
+                std::f64::consts::TAU * it as f64 / nt as f64,
+            ));
         }
     }
     out
@@ -235,7 +260,8 @@ fn rendezvous_agrees_with_brute_force_over_the_command_discs_for_one_and_two_ste
         let alpha = gains_of_commands(&drone, j);
         let grid_error = h * alpha.iter().sum::<f64>();
         for (case, scale) in [0.3, 0.8, 1.0, 1.3, 3.0].iter().enumerate() {
-            let p = drone.coasting_position(&start, j) + polar(scale * drone.reach_radius(j), 0.7 + case as f64);
+            let p = drone.coasting_position(&start, j)
+                + polar(scale * drone.reach_radius(j), 0.7 + case as f64);
             let (cmds, report) = drone.rendezvous(&start, &p, j).unwrap();
             let mut brute = f64::INFINITY;
             if j == 1 {
@@ -253,8 +279,14 @@ fn rendezvous_agrees_with_brute_force_over_the_command_discs_for_one_and_two_ste
                 }
             }
             let ours = miss(&drone, &start, &values(&cmds), &p);
-            assert!(ours <= brute + 1e-9, "j {j} scale {scale}: ours {ours} brute {brute}");
-            assert!(brute <= ours + grid_error, "j {j} scale {scale}: ours {ours} brute {brute}");
+            assert!(
+                ours <= brute + 1e-9,
+                "j {j} scale {scale}: ours {ours} brute {brute}"
+            );
+            assert!(
+                brute <= ours + grid_error,
+                "j {j} scale {scale}: ours {ours} brute {brute}"
+            );
             assert_eq!(report.reached, *scale <= 1.0);
         }
     }
@@ -282,7 +314,8 @@ fn least_effort_agrees_with_brute_force_for_two_steps() {
             }
         }
         // Grid step δ = 2U/n moves the effort by at most ~2 U δ (1 + α0/α1)².
-        let grid_error = 2.0 * u_max * (2.0 * u_max / n as f64) * (1.0 + alpha[0] / alpha[1]).powi(2);
+        let grid_error =
+            2.0 * u_max * (2.0 * u_max / n as f64) * (1.0 + alpha[0] / alpha[1]).powi(2);
         assert!(report.effort <= best + 1e-9, "frac {frac}");
         assert!(best <= report.effort + grid_error, "frac {frac}");
     }
@@ -305,11 +338,19 @@ fn fista_miss(drone: &PlanarDrone, start: &Vector4<f64>, p: &V2, j: usize, iters
             .zip(&alpha)
             .map(|(yk, a)| {
                 let w = yk - r * (*a / l);
-                if w.norm() > u_max { w * (u_max / w.norm()) } else { w }
+                if w.norm() > u_max {
+                    w * (u_max / w.norm())
+                } else {
+                    w
+                }
             })
             .collect();
         let t_next = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
-        y = next.iter().zip(&u).map(|(n, o)| n + (n - o) * ((t - 1.0) / t_next)).collect();
+        y = next
+            .iter()
+            .zip(&u)
+            .map(|(n, o)| n + (n - o) * ((t - 1.0) / t_next))
+            .collect();
         u = next;
         t = t_next;
     }
@@ -322,13 +363,22 @@ fn rendezvous_miss_is_never_worse_than_an_independent_projected_gradient_solver(
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     for j in [3usize, 6, 20, 50] {
         for _ in 0..10 {
-            let start = Vector4::new(0.0, 0.0, rng.random_range(-10.0..10.0), rng.random_range(-10.0..10.0));
+            let start = Vector4::new(
+                0.0,
+                0.0,
+                rng.random_range(-10.0..10.0),
+                rng.random_range(-10.0..10.0),
+            );
             let scale = rng.random_range(0.2..3.0);
-            let p = drone.coasting_position(&start, j) + random_in_disc(&mut rng, scale * drone.reach_radius(j));
+            let p = drone.coasting_position(&start, j)
+                + random_in_disc(&mut rng, scale * drone.reach_radius(j));
             let (cmds, _) = drone.rendezvous(&start, &p, j).unwrap();
             let ours = miss(&drone, &start, &values(&cmds), &p);
             let theirs = fista_miss(&drone, &start, &p, j, 3000);
-            assert!(ours <= theirs + 1e-9 * (1.0 + p.norm()), "j {j}: ours {ours} fista {theirs}");
+            assert!(
+                ours <= theirs + 1e-9 * (1.0 + p.norm()),
+                "j {j}: ours {ours} fista {theirs}"
+            );
         }
     }
 }
@@ -364,10 +414,19 @@ fn far_inside_the_reach_the_solution_is_the_minimum_norm_one() {
 fn bad_rendezvous_inputs_are_typed_errors() {
     let drone = paper_drone();
     let start = Vector4::zeros();
-    assert!(matches!(drone.rendezvous(&start, &V2::new(1.0, 1.0), 0), Err(Error::EmptySequence { .. })));
-    assert!(matches!(drone.rendezvous(&start, &V2::new(f64::NAN, 1.0), 3), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        drone.rendezvous(&start, &V2::new(1.0, 1.0), 0),
+        Err(Error::EmptySequence { .. })
+    ));
+    assert!(matches!(
+        drone.rendezvous(&start, &V2::new(f64::NAN, 1.0), 3),
+        Err(Error::NonFinite { .. })
+    ));
     let bad = Vector4::new(0.0, f64::INFINITY, 0.0, 0.0);
-    assert!(matches!(drone.rendezvous(&bad, &V2::new(1.0, 1.0), 3), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        drone.rendezvous(&bad, &V2::new(1.0, 1.0), 3),
+        Err(Error::NonFinite { .. })
+    ));
 }
 
 #[test]
@@ -383,13 +442,28 @@ fn follow_command_is_the_exact_constrained_minimiser() {
         (V2::new(y[0], y[1]) - p).norm_squared() + rho * (V2::new(y[2], y[3]) - v).norm_squared()
     };
     for (x, p, v) in [
-        (Vector4::new(0.0, 0.0, 1.0, 0.0), V2::new(2.0, 0.5), V2::new(2.0, 0.0)),
-        (Vector4::new(0.0, 0.0, 1.0, 0.0), V2::new(40.0, -30.0), V2::new(10.0, 0.0)),
-        (Vector4::new(3.0, 1.0, -5.0, 4.0), V2::new(3.0, 1.0), V2::zeros()),
+        (
+            Vector4::new(0.0, 0.0, 1.0, 0.0),
+            V2::new(2.0, 0.5),
+            V2::new(2.0, 0.0),
+        ),
+        (
+            Vector4::new(0.0, 0.0, 1.0, 0.0),
+            V2::new(40.0, -30.0),
+            V2::new(10.0, 0.0),
+        ),
+        (
+            Vector4::new(3.0, 1.0, -5.0, 4.0),
+            V2::new(3.0, 1.0),
+            V2::zeros(),
+        ),
     ] {
         let c = drone.follow_command(&x, &p, Some(&v), &settings);
         let ours = cost(&x, c.value(), &p, &v);
-        let brute = grid.iter().map(|u| cost(&x, u, &p, &v)).fold(f64::INFINITY, f64::min);
+        let brute = grid
+            .iter()
+            .map(|u| cost(&x, u, &p, &v))
+            .fold(f64::INFINITY, f64::min);
         assert!(ours <= brute + 1e-9, "ours {ours} brute {brute}");
         assert!(c.norm() <= u_max);
     }
@@ -404,7 +478,15 @@ fn follow_controller_converges_onto_a_straight_path_at_constant_speed() {
     let path: Vec<V2> = (1..=60).map(|k| w * k as f64).collect();
     let start = Vector4::new(-20.0, 15.0, 0.0, 0.0);
     let mut cmds = vec![Command::zero(); path.len()];
-    drone.follow_into(&start, &V2::zeros(), &path, &FollowSettings::default(), &mut cmds).unwrap();
+    drone
+        .follow_into(
+            &start,
+            &V2::zeros(),
+            &path,
+            &FollowSettings::default(),
+            &mut cmds,
+        )
+        .unwrap();
     let mut pos = vec![V2::zeros(); path.len()];
     drone.position_path_into(&start, &cmds, &mut pos).unwrap();
     let errors: Vec<f64> = pos.iter().zip(&path).map(|(a, b)| (a - b).norm()).collect();
@@ -416,8 +498,14 @@ fn follow_controller_converges_onto_a_straight_path_at_constant_speed() {
 #[test]
 fn rendezvous_table_entries_are_rendezvous_then_follow() {
     let drone = paper_drone();
-    let points: Vec<V2> = (1..=6).map(|k| V2::new(100.0 + 5.0 * k as f64, 40.0 - 2.0 * k as f64)).collect();
-    let starts = [Vector4::zeros(), Vector4::new(100.0, 40.0, 5.0, -2.0), Vector4::new(-100.0, 0.0, 0.0, 5.0)];
+    let points: Vec<V2> = (1..=6)
+        .map(|k| V2::new(100.0 + 5.0 * k as f64, 40.0 - 2.0 * k as f64))
+        .collect();
+    let starts = [
+        Vector4::zeros(),
+        Vector4::new(100.0, 40.0, 5.0, -2.0),
+        Vector4::new(-100.0, 0.0, 0.0, 5.0),
+    ];
     let follow = FollowSettings::default();
     let table = drone.rendezvous_table(&starts, &points, &follow).unwrap();
     assert_eq!((table.drones(), table.horizon()), (3, 6));
@@ -430,7 +518,15 @@ fn rendezvous_table_entries_are_rendezvous_then_follow() {
             let mut states = vec![Vector4::zeros(); j];
             drone.mean_path_into(start, &head, &mut states).unwrap();
             let mut tail = vec![Command::zero(); 6 - j];
-            drone.follow_into(&states[j - 1], &points[j - 1], &points[j..], &follow, &mut tail).unwrap();
+            drone
+                .follow_into(
+                    &states[j - 1],
+                    &points[j - 1],
+                    &points[j..],
+                    &follow,
+                    &mut tail,
+                )
+                .unwrap();
             assert_eq!(&plan[j..], &tail[..]);
         }
     }
@@ -447,15 +543,33 @@ fn rendezvous_table_refill_reuses_its_buffers_and_checks_inputs() {
     let points = vec![V2::new(10.0, 0.0); 4];
     let starts = vec![Vector4::zeros(); 2];
     let mut table = RendezvousTable::new();
-    table.compute_into(&models, &starts, &points, &FollowSettings::default()).unwrap();
+    table
+        .compute_into(&models, &starts, &points, &FollowSettings::default())
+        .unwrap();
     let first = table.clone();
-    table.compute_into(&models, &starts, &points, &FollowSettings::default()).unwrap();
+    table
+        .compute_into(&models, &starts, &points, &FollowSettings::default())
+        .unwrap();
     assert_eq!(first, table);
     let f = FollowSettings::default();
-    assert!(matches!(table.compute_into(&models, &[], &points, &f), Err(Error::EmptySequence { .. })));
-    assert!(matches!(table.compute_into(&models, &starts, &[], &f), Err(Error::EmptySequence { .. })));
+    assert!(matches!(
+        table.compute_into(&models, &[], &points, &f),
+        Err(Error::EmptySequence { .. })
+    ));
+    assert!(matches!(
+        table.compute_into(&models, &starts, &[], &f),
+        Err(Error::EmptySequence { .. })
+    ));
     let three = [drone.clone(), drone.clone(), drone];
-    assert!(matches!(table.compute_into(&three, &starts, &points, &f), Err(Error::DimensionMismatch { .. })));
-    let bad = FollowSettings { velocity_weight: -1.0 };
-    assert!(matches!(table.compute_into(&models, &starts, &points, &bad), Err(Error::InvalidParameter { .. })));
+    assert!(matches!(
+        table.compute_into(&three, &starts, &points, &f),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let bad = FollowSettings {
+        velocity_weight: -1.0,
+    };
+    assert!(matches!(
+        table.compute_into(&models, &starts, &points, &bad),
+        Err(Error::InvalidParameter { .. })
+    ));
 }

@@ -1,5 +1,6 @@
 //! Rollouts: the mean path and covariances against dense algebra, and against the Monte
 //! Carlo moments of stochastic rollouts within their sampling error.
+#![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a failure is a test failure
 
 mod common;
 
@@ -23,9 +24,15 @@ fn start_belief() -> Gaussian<f64, 4> {
 
 fn some_commands(drone: &PlanarDrone, n: usize) -> Vec<Command<2>> {
     let start = start_belief().mean;
-    let (mut c, _) = drone.rendezvous(&start, &Vector2::new(80.0, 10.0), n / 2).unwrap();
+    let (mut c, _) = drone
+        .rendezvous(&start, &Vector2::new(80.0, 10.0), n / 2)
+        .unwrap();
     while c.len() < n {
-        c.push(drone.clamped_command(Vector2::new(-3.0, 2.0 * c.len() as f64)).unwrap());
+        c.push(
+            drone
+                .clamped_command(Vector2::new(-3.0, 2.0 * c.len() as f64))
+                .unwrap(),
+        );
     }
     c
 }
@@ -104,11 +111,23 @@ fn check_monte_carlo(n: usize, seed: u64) {
         let sample_cov = (sum_sq[k] - mean_dev * mean_dev.transpose() * nf) / (nf - 1.0);
         for i in 0..4 {
             let se = (sigma[(i, i)] / nf).sqrt();
-            assert!(mean_dev[i].abs() <= z * se, "step {} mean {i}: {} > {}", k + 1, mean_dev[i], z * se);
+            assert!(
+                mean_dev[i].abs() <= z * se,
+                "step {} mean {i}: {} > {}",
+                k + 1,
+                mean_dev[i],
+                z * se
+            );
             for j in i..4 {
-                let se = ((sigma[(i, j)].powi(2) + sigma[(i, i)] * sigma[(j, j)]) / (nf - 1.0)).sqrt();
+                let se =
+                    ((sigma[(i, j)].powi(2) + sigma[(i, i)] * sigma[(j, j)]) / (nf - 1.0)).sqrt();
                 let dev = sample_cov[(i, j)] - sigma[(i, j)];
-                assert!(dev.abs() <= z * se, "step {} cov ({i},{j}): {dev} > {}", k + 1, z * se);
+                assert!(
+                    dev.abs() <= z * se,
+                    "step {} cov ({i},{j}): {dev} > {}",
+                    k + 1,
+                    z * se
+                );
             }
         }
     }
@@ -134,16 +153,28 @@ fn sampler_is_reproducible_from_a_seed_and_the_mean_path_is_its_noise_free_limit
     let start = start_belief();
     let cmds = some_commands(&drone, 8);
     let sampler = RolloutSampler::new(&drone, &start).unwrap();
-    let a = sampler.sample_paths(&cmds, 3, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
-    let b = sampler.sample_paths(&cmds, 3, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+    let a = sampler
+        .sample_paths(&cmds, 3, &mut ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
+    let b = sampler
+        .sample_paths(&cmds, 3, &mut ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
     assert_eq!(a, b);
     assert_ne!(a[0], a[1]);
     // A noise-free drone from a known start follows the mean path exactly.
-    let quiet = PlanarDrone::new(swarm_dyn::DroneParams { accel_psd: 0.0, ..*drone.params() }).unwrap();
-    let known = Gaussian { mean: start.mean, cov: Matrix4::zeros() };
+    let quiet = PlanarDrone::new(swarm_dyn::DroneParams {
+        accel_psd: 0.0,
+        ..*drone.params()
+    })
+    .unwrap();
+    let known = Gaussian {
+        mean: start.mean,
+        cov: Matrix4::zeros(),
+    };
     let s = RolloutSampler::new(&quiet, &known).unwrap();
     let mut path = vec![Vector4::zeros(); 8];
-    s.sample_into(&cmds, &mut ChaCha8Rng::seed_from_u64(3), &mut path).unwrap();
+    s.sample_into(&cmds, &mut ChaCha8Rng::seed_from_u64(3), &mut path)
+        .unwrap();
     let mut mean = vec![Vector4::zeros(); 8];
     quiet.mean_path_into(&start.mean, &cmds, &mut mean).unwrap();
     for (p, m) in path.iter().zip(&mean) {
@@ -158,7 +189,11 @@ fn rollout_buffers_of_the_wrong_length_are_typed_errors() {
     let mut short = vec![Vector2::zeros(); 3];
     assert!(matches!(
         drone.position_path_into(&Vector4::zeros(), &cmds, &mut short),
-        Err(Error::DimensionMismatch { expected: 4, found: 3, .. })
+        Err(Error::DimensionMismatch {
+            expected: 4,
+            found: 3,
+            ..
+        })
     ));
     let sampler = RolloutSampler::new(&drone, &start_belief()).unwrap();
     let mut path = vec![Vector4::zeros(); 5];
@@ -166,6 +201,9 @@ fn rollout_buffers_of_the_wrong_length_are_typed_errors() {
         sampler.sample_into(&cmds, &mut ChaCha8Rng::seed_from_u64(0), &mut path),
         Err(Error::DimensionMismatch { .. })
     ));
-    let bad = Gaussian { mean: Vector4::zeros(), cov: -Matrix4::identity() };
+    let bad = Gaussian {
+        mean: Vector4::zeros(),
+        cov: -Matrix4::identity(),
+    };
     assert!(matches!(drone.rollout(&bad, &cmds), Err(Error::Track(_))));
 }

@@ -1,5 +1,6 @@
 //! No admissible command sequence from an admissible start ever exceeds `Vmax`: at the
 //! samples and inside the intervals, from the exact continuous solution.
+#![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a failure is a test failure
 
 mod common;
 
@@ -109,7 +110,11 @@ proptest! {
 
 #[test]
 fn a_start_above_vmax_is_never_accelerated_and_decays_towards_vmax() {
-    let params = DroneParams { viscosity: 0.5, vmax: 10.0, ..DroneParams::default() };
+    let params = DroneParams {
+        viscosity: 0.5,
+        vmax: 10.0,
+        ..DroneParams::default()
+    };
     let drone = PlanarDrone::new(params).unwrap();
     let limit = *drone.speed_limit();
     let v0 = Vector2::new(25.0, 0.0);

@@ -1,5 +1,6 @@
 //! Drone tracking with the command as input: against a hand-written dense Kalman filter,
 //! with lost fixes, and consistent by NEES over seeded flights.
+#![allow(clippy::unwrap_used)] // helpers outside #[test] fns: a failure is a test failure
 
 mod common;
 
@@ -22,16 +23,25 @@ fn dense_step(
 ) -> Gaussian<f64, 4> {
     let m = e * state.mean + f * u;
     let p = e * state.cov * e.transpose() + q;
-    let Some(y) = y else { return Gaussian { mean: m, cov: p } };
+    let Some(y) = y else {
+        return Gaussian { mean: m, cov: p };
+    };
     let g = nalgebra::Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
     let s = g * p * g.transpose() + r;
     let k = p * g.transpose() * s.try_inverse().unwrap();
-    Gaussian { mean: m + k * (y - g * m), cov: (Matrix4::identity() - k * g) * p }
+    Gaussian {
+        mean: m + k * (y - g * m),
+        cov: (Matrix4::identity() - k * g) * p,
+    }
 }
 
 fn commands(drone: &swarm_dyn::PlanarDrone, n: usize) -> Vec<Command<2>> {
     (0..n)
-        .map(|k| drone.clamped_command(Vector2::new((k as f64 * 0.4).cos(), (k as f64 * 0.3).sin()) * 5.0).unwrap())
+        .map(|k| {
+            drone
+                .clamped_command(Vector2::new((k as f64 * 0.4).cos(), (k as f64 * 0.3).sin()) * 5.0)
+                .unwrap()
+        })
         .collect()
 }
 
@@ -39,9 +49,12 @@ fn commands(drone: &swarm_dyn::PlanarDrone, n: usize) -> Vec<Command<2>> {
 fn tracker_equals_a_dense_kalman_filter_with_input_and_lost_fixes() {
     let drone = paper_drone();
     let tracker = DroneTracker::new(&drone);
-    let prior = Gaussian::new(Vector4::new(0.0, 0.0, 1.0, 0.0), Matrix4::identity() * 25.0).unwrap();
+    let prior =
+        Gaussian::new(Vector4::new(0.0, 0.0, 1.0, 0.0), Matrix4::identity() * 25.0).unwrap();
     let cmds = commands(&drone, 30);
-    let flight = drone.simulate(&prior, &cmds, &mut ChaCha8Rng::seed_from_u64(8)).unwrap();
+    let flight = drone
+        .simulate(&prior, &cmds, &mut ChaCha8Rng::seed_from_u64(8))
+        .unwrap();
     let fixes: Vec<Fix<f64, 2>> = flight
         .fixes
         .iter()
@@ -53,7 +66,15 @@ fn tracker_equals_a_dense_kalman_filter_with_input_and_lost_fixes() {
     let mut oracle = prior;
     for k in 0..30 {
         let y = (k % 4 != 3).then(|| *flight.fixes[k].value());
-        oracle = dense_step(drone.transition(), drone.input_matrix(), drone.process_cov(), &r, &oracle, cmds[k].value(), y);
+        oracle = dense_step(
+            drone.transition(),
+            drone.input_matrix(),
+            drone.process_cov(),
+            &r,
+            &oracle,
+            cmds[k].value(),
+            y,
+        );
         assert!((filtered[k].mean - oracle.mean).amax() < 1e-9, "step {k}");
         assert!((filtered[k].cov - oracle.cov).amax() < 1e-9, "step {k}");
     }
@@ -69,7 +90,9 @@ fn lost_fix_returns_the_prediction_and_a_partial_fix_updates_one_axis() {
     let lost = tracker.update(&predicted, &Fix::missing()).unwrap();
     assert_eq!(lost.posterior, predicted);
     assert_eq!(lost.observed, 0);
-    let half = tracker.step(&state, &u, &Fix::partial([Some(10.0), None])).unwrap();
+    let half = tracker
+        .step(&state, &u, &Fix::partial([Some(10.0), None]))
+        .unwrap();
     assert_eq!(half.observed, 1);
     assert!(half.posterior.cov[(0, 0)] < predicted.cov[(0, 0)]);
     assert!((half.posterior.cov[(1, 1)] - predicted.cov[(1, 1)]).abs() < 1e-12);
@@ -82,7 +105,10 @@ fn tracker_refuses_a_command_of_a_looser_limit_and_mismatched_lengths() {
     let state = Gaussian::new(Vector4::zeros(), Matrix4::identity()).unwrap();
     let loose = swarm_dyn::SpeedLimit::new(10.0, 100.0).unwrap();
     let u = Command::new(&loose, Vector2::new(50.0, 0.0)).unwrap();
-    assert!(matches!(tracker.predict(&state, &u), Err(Error::InadmissibleCommand { .. })));
+    assert!(matches!(
+        tracker.predict(&state, &u),
+        Err(Error::InadmissibleCommand { .. })
+    ));
     let cmds = commands(&drone, 3);
     assert!(matches!(
         tracker.filter(&state, &cmds, &[Fix::missing(); 2]),
@@ -99,7 +125,8 @@ fn tracker_refuses_a_command_of_a_looser_limit_and_mismatched_lengths() {
 fn tracker_nees_is_chi_square_over_seeded_flights() {
     let drone = paper_drone();
     let tracker = DroneTracker::new(&drone);
-    let prior = Gaussian::new(Vector4::new(0.0, 0.0, 2.0, -1.0), Matrix4::identity() * 9.0).unwrap();
+    let prior =
+        Gaussian::new(Vector4::new(0.0, 0.0, 2.0, -1.0), Matrix4::identity() * 9.0).unwrap();
     let cmds = commands(&drone, 25);
     let runs = 300;
     let mut rng = ChaCha8Rng::seed_from_u64(77);
@@ -117,5 +144,8 @@ fn tracker_nees_is_chi_square_over_seeded_flights() {
     }
     let (lo, hi) = chi_square_interval(4.0, runs, 0.999).unwrap();
     let mean = total / runs as f64;
-    assert!(mean >= lo && mean <= hi, "mean NEES {mean} outside [{lo}, {hi}]");
+    assert!(
+        mean >= lo && mean <= hi,
+        "mean NEES {mean} outside [{lo}, {hi}]"
+    );
 }

@@ -1,5 +1,5 @@
 //! Shared test helpers: tolerances and independent oracles.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used)] // test helpers: a failure is a test failure
 
 pub mod tolerance;
 
