@@ -1,0 +1,232 @@
+//! Identities of the utilities as properties: order, translation and rotation
+//! invariance, monotonicity of eq. 10, the jumps of the hard counts exactly at the radii,
+//! and the logistic counts tending to the hard ones.
+
+mod common;
+
+use common::tolerance::INVARIANCE;
+use nalgebra::{Rotation2, Vector2};
+use proptest::prelude::*;
+use utility::{
+    AreaSettings, AreaSurveillance, ClosestDrone, Edge, Kernel, KernelShape, RadiusTiers,
+    TierSettings, Utility,
+};
+
+fn point() -> impl Strategy<Value = Vector2<f64>> {
+    (-500.0..500.0f64, -500.0..500.0f64).prop_map(|(x, y)| Vector2::new(x, y))
+}
+
+fn kernel() -> impl Strategy<Value = Kernel> {
+    (
+        prop_oneof![
+            Just(KernelShape::Gaussian),
+            Just(KernelShape::Cauchy),
+            Just(KernelShape::Exponential)
+        ],
+        5.0..300.0f64,
+    )
+        .prop_map(|(s, l)| Kernel::new(s, l).unwrap())
+}
+
+fn tier_settings(edge: Edge) -> impl Strategy<Value = TierSettings> {
+    (1.0..100.0f64, 0.0..300.0f64, 0.0..2.0f64, 0.0..2.0f64, 0usize..4, 0usize..6).prop_map(
+        move |(r1, extra, w1, w2, c1, c2)| TierSettings {
+            inner_radius: r1,
+            outer_radius: r1 + extra,
+            inner_weight: w1,
+            outer_weight: w2,
+            inner_cap: c1,
+            outer_cap: c2,
+            edge,
+        },
+    )
+}
+
+fn area_settings(edge: Edge) -> impl Strategy<Value = AreaSettings> {
+    (1.0..60.0f64, 0.0..2.0f64, 1.0..100.0f64, 1.0..80.0f64, 0.0..2.0f64, 0usize..4).prop_map(
+        move |(rc, wc, gap, half, wb, cap)| AreaSettings {
+            close_radius: rc,
+            close_weight: wc,
+            standoff_radius: rc + gap + half,
+            band_half_width: half,
+            band_weight: wb,
+            band_cap: cap,
+            edge,
+        },
+    )
+}
+
+fn edge() -> impl Strategy<Value = Edge> {
+    prop_oneof![Just(Edge::HARD), (0.5..20.0f64).prop_map(|w| Edge::logistic(w).unwrap())]
+}
+
+/// The radii at which a hard count of these settings jumps.
+fn tier_radii(s: &TierSettings) -> Vec<f64> {
+    vec![s.inner_radius, s.outer_radius]
+}
+
+fn area_radii(s: &AreaSettings) -> Vec<f64> {
+    vec![
+        s.close_radius,
+        s.standoff_radius - s.band_half_width,
+        s.standoff_radius + s.band_half_width,
+    ]
+}
+
+/// Whether every drone is at least `margin` metres from every radius.
+fn clear_of(target: &Vector2<f64>, drones: &[Vector2<f64>], radii: &[f64], margin: f64) -> bool {
+    drones
+        .iter()
+        .all(|p| radii.iter().all(|r| ((target - p).norm() - r).abs() > margin))
+}
+
+fn all_utilities(
+    k: Kernel,
+    t: TierSettings,
+    a: AreaSettings,
+) -> Vec<Box<dyn Utility<2>>> {
+    vec![
+        Box::new(ClosestDrone::new(k)),
+        Box::new(RadiusTiers::new(k, t).unwrap()),
+        Box::new(AreaSurveillance::new(k, a).unwrap()),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn utilities_do_not_depend_on_the_order_of_the_drones(
+        k in kernel(), e in edge(),
+        t in tier_settings(Edge::HARD), a in area_settings(Edge::HARD),
+        target in point(), drones in prop::collection::vec(point(), 0..8),
+        seed in any::<u64>(),
+    ) {
+        let t = TierSettings { edge: e, ..t };
+        let a = AreaSettings { edge: e, ..a };
+        let mut shuffled = drones.clone();
+        // A seeded Fisher-Yates shuffle by a simple LCG (no generator needed here).
+        let mut s = seed | 1;
+        for i in (1..shuffled.len()).rev() {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            shuffled.swap(i, (s >> 33) as usize % (i + 1));
+        }
+        for u in all_utilities(k, t, a) {
+            let x = u.instantaneous(&target, &drones);
+            let y = u.instantaneous(&target, &shuffled);
+            // Sums of at most 8 terms of order 1 in another order.
+            prop_assert!((x - y).abs() <= 1e-13 * (1.0 + x.abs()), "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn utilities_are_invariant_to_a_common_translation_and_rotation(
+        k in kernel(), e in edge(),
+        t in tier_settings(Edge::HARD), a in area_settings(Edge::HARD),
+        target in point(), drones in prop::collection::vec(point(), 0..8),
+        shift in point(), angle in 0.0..std::f64::consts::TAU,
+    ) {
+        let t = TierSettings { edge: e, ..t };
+        let a = AreaSettings { edge: e, ..a };
+        // A hard count flips under rounding only for a drone on a radius.
+        prop_assume!(clear_of(&target, &drones, &tier_radii(&t), 1e-6));
+        prop_assume!(clear_of(&target, &drones, &area_radii(&a), 1e-6));
+        let rot = Rotation2::new(angle);
+        let move_ = |p: &Vector2<f64>| rot * p + shift;
+        let moved: Vec<_> = drones.iter().map(move_).collect();
+        for u in all_utilities(k, t, a) {
+            let x = u.instantaneous(&target, &drones);
+            let y = u.instantaneous(&move_(&target), &moved);
+            prop_assert!((x - y).abs() <= INVARIANCE, "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn closest_drone_utility_never_decreases_when_the_closest_drone_moves_closer(
+        k in kernel(), target in point(),
+        drones in prop::collection::vec(point(), 1..8), lambda in 0.0..1.0f64,
+    ) {
+        let u = ClosestDrone::new(k);
+        let before = u.instantaneous(&target, &drones);
+        let i = (0..drones.len())
+            .min_by(|&i, &j| (target - drones[i]).norm().total_cmp(&(target - drones[j]).norm()))
+            .unwrap();
+        let mut closer = drones.clone();
+        closer[i] = target + (drones[i] - target) * lambda;
+        let after = u.instantaneous(&target, &closer);
+        prop_assert!(after >= before, "{after} < {before}");
+        // F is strictly decreasing: a real step closer is a real gain while F has not
+        // underflowed (distances within a few length scales).
+        let d = (target - drones[i]).norm();
+        if lambda < 0.9 && d > 1.0 && d < 3.0 * k.length_scale() {
+            prop_assert!(after > before, "{after} <= {before}");
+        }
+    }
+
+    #[test]
+    fn hard_tier_counts_jump_exactly_at_r1_and_r2(
+        k in kernel(), t in tier_settings(Edge::HARD),
+        target in point(), angle in 0.0..std::f64::consts::TAU,
+    ) {
+        let t = TierSettings { inner_cap: t.inner_cap.max(1), outer_cap: t.outer_cap.max(1), ..t };
+        prop_assume!(t.outer_radius > t.inner_radius * (1.0 + 1e-6));
+        let u = RadiusTiers::new(k, t).unwrap();
+        let dir = Vector2::new(angle.cos(), angle.sin());
+        let at = |d: f64| u.instantaneous(&target, &[target + dir * d]);
+        for (r, w) in [(t.inner_radius, t.inner_weight), (t.outer_radius, t.outer_weight)] {
+            // Relative 1e-9 steps: the kernel moves by < 1e-8, a count by 0 or 1.
+            let (inside, outside) = (r * (1.0 - 1e-9), r * (1.0 + 1e-9));
+            prop_assert!((at(inside) - at(outside) - w).abs() < 1e-7, "jump at {r}");
+        }
+        // No jump between the radii or beyond them.
+        let mid = 0.5 * (t.inner_radius + t.outer_radius);
+        prop_assert!((at(mid * (1.0 - 1e-9)) - at(mid * (1.0 + 1e-9))).abs() < 1e-7);
+        let far = t.outer_radius * 2.0;
+        prop_assert!((at(far * (1.0 - 1e-9)) - at(far * (1.0 + 1e-9))).abs() < 1e-7);
+    }
+
+    #[test]
+    fn hard_area_counts_jump_exactly_at_the_close_radius_and_the_band_edges(
+        k in kernel(), a in area_settings(Edge::HARD),
+        target in point(), angle in 0.0..std::f64::consts::TAU,
+    ) {
+        let a = AreaSettings { band_cap: a.band_cap.max(1), ..a };
+        let u = AreaSurveillance::new(k, a).unwrap();
+        let dir = Vector2::new(angle.cos(), angle.sin());
+        let at = |d: f64| u.instantaneous(&target, &[target + dir * d]);
+        let (inner, outer) = (a.standoff_radius - a.band_half_width, a.standoff_radius + a.band_half_width);
+        let step = |r: f64| at(r * (1.0 - 1e-9)) - at(r * (1.0 + 1e-9));
+        if inner > a.close_radius * (1.0 + 1e-6) {
+            prop_assert!((step(a.close_radius) - a.close_weight).abs() < 1e-7);
+            prop_assert!((step(inner) + a.band_weight).abs() < 1e-7);
+        }
+        prop_assert!((step(outer) - a.band_weight).abs() < 1e-7);
+    }
+
+    #[test]
+    fn logistic_counts_tend_to_the_hard_counts_as_the_width_goes_to_zero(
+        k in kernel(), t in tier_settings(Edge::HARD), a in area_settings(Edge::HARD),
+        target in point(), drones in prop::collection::vec(point(), 0..8),
+    ) {
+        // Every drone at least 1 m from every edge: the logistic error of one count is
+        // below e^{-1/w}, so at w = 0.01 m it is below 1e-43.
+        prop_assume!(clear_of(&target, &drones, &tier_radii(&t), 1.0));
+        prop_assume!(clear_of(&target, &drones, &area_radii(&a), 1.0));
+        let hard_t = RadiusTiers::new(k, t).unwrap().instantaneous(&target, &drones);
+        let hard_a = AreaSurveillance::new(k, a).unwrap().instantaneous(&target, &drones);
+        let mut last = (f64::INFINITY, f64::INFINITY);
+        for w in [10.0, 1.0, 0.1, 0.01] {
+            let e = Edge::logistic(w).unwrap();
+            let st = RadiusTiers::new(k, TierSettings { edge: e, ..t }).unwrap();
+            let sa = AreaSurveillance::new(k, AreaSettings { edge: e, ..a }).unwrap();
+            let errs = (
+                (st.instantaneous(&target, &drones) - hard_t).abs(),
+                (sa.instantaneous(&target, &drones) - hard_a).abs(),
+            );
+            // The error bound 8 (w1 + w2) e^{-1/w} shrinks with w; allow rounding.
+            prop_assert!(errs.0 <= last.0 + 1e-12 && errs.1 <= last.1 + 1e-12);
+            last = errs;
+        }
+        prop_assert!(last.0 < 1e-12 && last.1 < 1e-12, "{last:?}");
+    }
+}
