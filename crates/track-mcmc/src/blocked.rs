@@ -1,0 +1,184 @@
+//! The blocked Gibbs sampler: the whole path in one exact draw by forward-filtering
+//! backward-sampling.
+
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
+use rand::Rng;
+use track_core::{CovarianceUpdate, FilterOutput, Gaussian, filter_steps, psd_sqrt};
+
+use crate::problem::{Models, StateSpace};
+use crate::sampler::{Propagator, Sampler};
+use crate::{Error, Result};
+
+/// Forward-filtering backward-sampling (FFBS): each step is an exact, independent draw
+/// of the whole path from `p(x_{0:n} | y_{1:n})`.
+///
+/// The forward pass is `track-core`'s Kalman filter (so missing fixes, whole or per
+/// component, the Joseph update and the fast paths of the paper's model come with it).
+/// Everything that depends neither on the draw nor, with the noise fixed, on anything
+/// that changes between sweeps (the filter, the backward gains `G_k`, the offsets and the
+/// square roots of the backward conditional covariances) is computed once, by
+/// [`BlockedGibbs::refresh`]; a sweep is then one multiply-add chain per state. A sampler
+/// that changes the noise model between sweeps (learned noise levels, Student-t weights)
+/// calls `refresh` after each change.
+///
+/// # Math
+///
+/// ```text
+/// forward:   x_{k|k} = N(m_k, P_k),  x_{k+1|k} = N(m⁻_{k+1}, P⁻_{k+1})   (Kalman filter)
+/// x_n ~ N(m_n, P_n)
+/// x_k | x_{k+1}, y_{1:k} ~ N(m_k + G_k (x_{k+1} - m⁻_{k+1}), V_k)        k = n-1 .. 0
+/// G_k = P_k T_{k+1}ᵀ (P⁻_{k+1})⁻¹                     (Cholesky solve, no inverse)
+/// V_k = P_k - G_k P⁻_{k+1} G_kᵀ
+///     = (I - G_k T_{k+1}) P_k (I - G_k T_{k+1})ᵀ + G_k Q_{k+1} G_kᵀ   (PSD by construction)
+/// draw: x_k = o_k + G_k x_{k+1} + L_k z,   o_k = m_k - G_k m⁻_{k+1},  L_k L_kᵀ = V_k
+/// ```
+///
+/// `V_k` is singular when `Q` is (a noise that drives only the velocities makes the
+/// positions of `x_k` a deterministic function of `x_{k+1}` and the velocity): `L_k` is
+/// then [`track_core::psd_sqrt`]'s eigen square root, so the draw stays exact on the
+/// subspace where the posterior lives. Only `P⁻_{k+1}` must be positive definite (true
+/// whenever `P0` is and `T` is invertible).
+///
+/// # References
+///
+/// C. K. Carter and R. Kohn, "On Gibbs sampling for state space models", Biometrika
+/// 81(3), 1994; S. Frühwirth-Schnatter, "Data augmentation and dynamic linear models",
+/// J. Time Series Analysis 15(2), 1994.
+#[derive(Debug, Clone)]
+pub struct BlockedGibbs<const S: usize, const M: usize> {
+    problem: StateSpace<S, M>,
+    covariance_update: CovarianceUpdate,
+    filtered: FilterOutput<f64, S>,
+    /// `o_k`, `k = 0..n` (`o_n = m_n`).
+    offsets: Vec<SVector<f64, S>>,
+    /// `G_k`, `k = 0..n-1`.
+    gains: Vec<SMatrix<f64, S, S>>,
+    /// `L_k`, `k = 0..n` (`L_n L_nᵀ = P_n`).
+    sqrts: Vec<SMatrix<f64, S, S>>,
+    path: Vec<SVector<f64, S>>,
+    propagator: Propagator<S>,
+}
+
+impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
+    /// A sampler over `problem`, with its forward pass and backward factors computed.
+    /// The path starts at the smoother-free filter means; the first step draws it.
+    ///
+    /// # Errors
+    ///
+    /// The filter's errors ([`Error::Core`]); [`Error::NotPositiveDefinite`] when a
+    /// predicted covariance `P⁻_k` is singular (a singular prior and a noise that does
+    /// not reach every component).
+    pub fn new(problem: StateSpace<S, M>) -> Result<Self> {
+        let n = problem.len();
+        let propagator = Propagator::new(problem.model(n + 1));
+        let mut s = Self {
+            problem,
+            covariance_update: CovarianceUpdate::Joseph,
+            filtered: FilterOutput::with_capacity(n),
+            offsets: vec![SVector::zeros(); n + 1],
+            gains: vec![SMatrix::zeros(); n],
+            sqrts: vec![SMatrix::zeros(); n + 1],
+            path: vec![SVector::zeros(); n + 1],
+            propagator,
+        };
+        s.refresh()?;
+        for k in 0..n {
+            s.path[k] = s.filter_state(k).mean;
+        }
+        s.path[n] = s.offsets[n];
+        Ok(s)
+    }
+
+    /// The problem being sampled.
+    pub fn problem(&self) -> &StateSpace<S, M> {
+        &self.problem
+    }
+
+    /// The forward filter's output (`x_{k|k-1}`, `x_{k|k}`) of the last refresh.
+    pub fn filter_output(&self) -> &FilterOutput<f64, S> {
+        &self.filtered
+    }
+
+    /// Re-runs the forward filter and recomputes the backward gains, offsets and square
+    /// roots, into the preallocated buffers (no allocation, except `psd_sqrt`'s eigen
+    /// fallback for a singular `V_k`). Call after changing the noise model; a plain
+    /// sampler never needs to.
+    ///
+    /// # Errors
+    ///
+    /// As [`BlockedGibbs::new`].
+    pub fn refresh(&mut self) -> Result<()> {
+        let n = self.problem.len();
+        match &self.problem.models {
+            Models::Constant(m) => filter_steps(
+                &m,
+                self.covariance_update,
+                &self.problem.prior,
+                &self.problem.fixes,
+                &mut self.filtered,
+            )?,
+            Models::PerStep { steps, .. } => filter_steps(
+                &steps.as_slice(),
+                self.covariance_update,
+                &self.problem.prior,
+                &self.problem.fixes,
+                &mut self.filtered,
+            )?,
+        }
+        let last = self.filtered.filtered[n - 1];
+        self.offsets[n] = last.mean;
+        self.sqrts[n] = psd_sqrt(&last.cov);
+        for k in (0..n).rev() {
+            let f = *self.filter_state(k);
+            let p = &self.filtered.predicted[k];
+            let model = self.problem.model(k + 1);
+            let t = model.transition();
+            // P⁻_{k+1} = T P_k Tᵀ + Q is positive definite when P_k is or Q is.
+            let chol = Cholesky::<f64, Const<S>>::new(p.cov).ok_or(Error::NotPositiveDefinite {
+                matrix: "predicted covariance",
+                step: Some(k + 1),
+            })?;
+            // G Pp = P_k Tᵀ  <=>  Pp Gᵀ = T P_k (Pp, P_k symmetric).
+            let g = chol.solve(&(t * f.cov)).transpose();
+            let a = SMatrix::<f64, S, S>::identity() - g * t;
+            let v = a * f.cov * a.transpose() + g * model.process_cov() * g.transpose();
+            self.offsets[k] = f.mean - g * p.mean;
+            self.gains[k] = g;
+            self.sqrts[k] = psd_sqrt(&(v + v.transpose()).scale(0.5));
+        }
+        Ok(())
+    }
+
+    fn filter_state(&self, k: usize) -> &Gaussian<f64, S> {
+        if k == 0 {
+            &self.problem.prior
+        } else {
+            &self.filtered.filtered[k - 1]
+        }
+    }
+}
+
+impl<const S: usize, const M: usize> Sampler<S, M> for BlockedGibbs<S, M> {
+    /// One exact draw of the whole path (`S` standard normals per state).
+    fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        let n = self.path.len() - 1;
+        let mut next = self.offsets[n] + self.sqrts[n] * crate::normal_vector::<S, R>(rng);
+        self.path[n] = next;
+        for k in (0..n).rev() {
+            next = self.offsets[k]
+                + self.gains[k] * next
+                + self.sqrts[k] * crate::normal_vector::<S, R>(rng);
+            self.path[k] = next;
+        }
+        Ok(())
+    }
+
+    fn path(&self) -> &[SVector<f64, S>] {
+        &self.path
+    }
+
+    fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
+        let last = self.path[self.path.len() - 1];
+        self.propagator.propagate_into(&last, rng, out);
+    }
+}

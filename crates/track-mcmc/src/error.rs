@@ -1,0 +1,85 @@
+//! The error type of `track-mcmc`.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `track-mcmc`.
+///
+/// Settings are validated once before any work starts, so a bad setting fails fast with
+/// the name of the setting; numerical failures name the matrix and the time step.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// An error of the underlying model or filter (`track-core`).
+    #[error(transparent)]
+    Core(#[from] track_core::Error),
+    /// A run setting is outside its domain (zero chains, zero draws, zero thinning, ...).
+    #[error("invalid setting {name} = {value}: {reason}")]
+    InvalidSetting {
+        /// The setting.
+        name: &'static str,
+        /// Its value.
+        value: usize,
+        /// What the domain is.
+        reason: &'static str,
+    },
+    /// The thinning interval is larger than the number of post-warm-up iterations, so no
+    /// draw would be kept.
+    #[error("thinning interval {thin} is larger than the {draws} post-warm-up iterations")]
+    ThinningLargerThanDraws {
+        /// The thinning interval.
+        thin: usize,
+        /// The post-warm-up iterations.
+        draws: usize,
+    },
+    /// A requested trace `(k, component)` is outside the path `x_0 .. x_n`.
+    #[error("trace ({k}, {component}) is outside the path (k <= {n}, component < {states})")]
+    TraceOutOfRange {
+        /// The requested time index.
+        k: usize,
+        /// The requested state component.
+        component: usize,
+        /// The last time index `n`.
+        n: usize,
+        /// The state size `S`.
+        states: usize,
+    },
+    /// The single-site sampler needs `Q⁻¹` (and `P0⁻¹`); a singular process noise (a
+    /// noise that drives only some components) has none. Use the blocked sampler.
+    #[error(
+        "{matrix} is singular{} (reciprocal condition {rcond:e}): the single-site Gibbs \
+         sampler needs its inverse; use the blocked (FFBS) sampler, which handles it exactly",
+        step_suffix(*.step)
+    )]
+    SingularCovariance {
+        /// The matrix (`process covariance Q`, `prior covariance P0`).
+        matrix: &'static str,
+        /// The step of the model it belongs to (1-based), if any.
+        step: Option<usize>,
+        /// Smallest over largest eigenvalue.
+        rcond: f64,
+    },
+    /// A matrix that must be positive definite is not, numerically.
+    #[error("{matrix} is not positive definite{}", step_suffix(*.step))]
+    NotPositiveDefinite {
+        /// The matrix.
+        matrix: &'static str,
+        /// The time step where it happened, if any.
+        step: Option<usize>,
+    },
+    /// Diagnostics were asked of chains of different lengths or with too few draws.
+    #[error("diagnostics need {what}")]
+    BadChains {
+        /// What was expected.
+        what: &'static str,
+    },
+}
+
+fn step_suffix(step: Option<usize>) -> String {
+    match step {
+        Some(k) => format!(" at step {k}"),
+        None => String::new(),
+    }
+}
+
+/// Shorthand for `Result<T, track_mcmc::Error>`.
+pub type Result<T> = core::result::Result<T, Error>;

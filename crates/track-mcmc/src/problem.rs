@@ -1,0 +1,182 @@
+//! The sampling problem: models, prior and fixes of one track.
+
+use nalgebra::{SMatrix, SVector};
+use track_core::{Fix, Gaussian, LinearGaussian};
+
+use crate::{Error, Result};
+
+/// The model of the transition into each step and of its fix: one for all steps, or one
+/// per step (irregular radar intervals).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Models<const S: usize, const M: usize> {
+    Constant(LinearGaussian<f64, S, M>),
+    PerStep {
+        steps: Vec<LinearGaussian<f64, S, M>>,
+        forecast: LinearGaussian<f64, S, M>,
+    },
+}
+
+/// One track to be sampled: the Bayesian network of paper Fig. 1.
+///
+/// # Math
+///
+/// ```text
+/// x_0 ~ N(m0, P0)
+/// x_k = T_k x_{k-1} + φ_k,   φ_k ~ N(0, Q_k)        k = 1..n   (paper eq. 3)
+/// y_k = C_k x_k + M_k,       M_k ~ N(0, R_k)        observed components only (eq. 6)
+/// ```
+///
+/// The posterior `p(x_{0:n} | y_{1:n})` is what the samplers draw from; the model of
+/// step `n + h` (the posterior predictive) is the constant model, or the `forecast` model
+/// given with per-step models.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateSpace<const S: usize, const M: usize> {
+    pub(crate) models: Models<S, M>,
+    pub(crate) prior: Gaussian<f64, S>,
+    pub(crate) fixes: Vec<Fix<f64, M>>,
+}
+
+impl<const S: usize, const M: usize> StateSpace<S, M> {
+    /// A track with one model for every step.
+    ///
+    /// # Errors
+    ///
+    /// [`track_core::Error::EmptySequence`] (wrapped) for no fixes; the errors of
+    /// [`Gaussian::validate`] for a bad prior; [`track_core::Error::NonFinite`] for a
+    /// non-finite observed component.
+    pub fn new(
+        model: LinearGaussian<f64, S, M>,
+        prior: Gaussian<f64, S>,
+        fixes: Vec<Fix<f64, M>>,
+    ) -> Result<Self> {
+        Self::checked(Models::Constant(model), prior, fixes)
+    }
+
+    /// A track with one model per step (`steps[k-1]` carries `x_{k-1}` to `x_k` and
+    /// observes `y_k`) and the model of the forecast steps.
+    ///
+    /// # Errors
+    ///
+    /// As [`StateSpace::new`], and [`track_core::Error::DimensionMismatch`] when the
+    /// number of step models is not the number of fixes.
+    pub fn with_step_models(
+        steps: Vec<LinearGaussian<f64, S, M>>,
+        forecast: LinearGaussian<f64, S, M>,
+        prior: Gaussian<f64, S>,
+        fixes: Vec<Fix<f64, M>>,
+    ) -> Result<Self> {
+        if steps.len() != fixes.len() {
+            return Err(track_core::Error::DimensionMismatch {
+                what: "per-step models (one per fix)",
+                expected: fixes.len(),
+                found: steps.len(),
+            }
+            .into());
+        }
+        Self::checked(Models::PerStep { steps, forecast }, prior, fixes)
+    }
+
+    fn checked(
+        models: Models<S, M>,
+        prior: Gaussian<f64, S>,
+        fixes: Vec<Fix<f64, M>>,
+    ) -> Result<Self> {
+        if fixes.is_empty() {
+            return Err(track_core::Error::EmptySequence { what: "fixes" }.into());
+        }
+        prior.validate()?;
+        for (i, f) in fixes.iter().enumerate() {
+            for j in 0..M {
+                if let Some(v) = f.get(j)
+                    && !v.is_finite()
+                {
+                    return Err(track_core::Error::NonFinite {
+                        what: "fix",
+                        index: i + 1,
+                    }
+                    .into());
+                }
+            }
+        }
+        Ok(Self {
+            models,
+            prior,
+            fixes,
+        })
+    }
+
+    /// The number of fixes `n` (the path is `x_0 .. x_n`, `n + 1` states).
+    pub fn len(&self) -> usize {
+        self.fixes.len()
+    }
+
+    /// Always `false`: a problem has at least one fix.
+    pub fn is_empty(&self) -> bool {
+        self.fixes.is_empty()
+    }
+
+    /// The prior of `x_0`.
+    pub fn prior(&self) -> &Gaussian<f64, S> {
+        &self.prior
+    }
+
+    /// The fixes `y_1 .. y_n`.
+    pub fn fixes(&self) -> &[Fix<f64, M>] {
+        &self.fixes
+    }
+
+    /// The model of step `k` (`1..=n`), or of the forecast steps for `k > n`.
+    pub fn model(&self, k: usize) -> &LinearGaussian<f64, S, M> {
+        match &self.models {
+            Models::Constant(m) => m,
+            Models::PerStep { steps, forecast } => {
+                if k >= 1 && k <= steps.len() {
+                    &steps[k - 1]
+                } else {
+                    forecast
+                }
+            }
+        }
+    }
+
+    /// Whether all steps share one model.
+    pub fn is_constant(&self) -> bool {
+        matches!(self.models, Models::Constant(_))
+    }
+
+    /// A path `x_0 .. x_n` drawn from the prior of the network, ignoring the fixes (the
+    /// JAGS default initialisation), into `path`.
+    pub(crate) fn prior_path_into<R: rand::Rng + ?Sized>(
+        &self,
+        rng: &mut R,
+        path: &mut [SVector<f64, S>],
+    ) {
+        let l0 = track_core::psd_sqrt(&self.prior.cov);
+        let mut x = self.prior.mean + l0 * crate::normal_vector::<S, R>(rng);
+        path[0] = x;
+        let mut q_sqrt: Option<SMatrix<f64, S, S>> = None;
+        for (k, slot) in path.iter_mut().enumerate().skip(1) {
+            let model = self.model(k);
+            let l = match (&q_sqrt, self.is_constant()) {
+                (Some(l), true) => *l,
+                _ => track_core::psd_sqrt(model.process_cov()),
+            };
+            q_sqrt = Some(l);
+            x = model.transition() * x + l * crate::normal_vector::<S, R>(rng);
+            *slot = x;
+        }
+    }
+}
+
+/// Checks that `(k, component)` addresses a state of a path `x_0 .. x_n`.
+pub(crate) fn check_trace(k: usize, component: usize, n: usize, states: usize) -> Result<()> {
+    if k > n || component >= states {
+        return Err(Error::TraceOutOfRange {
+            k,
+            component,
+            n,
+            states,
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,83 @@
+//! Shared test support: tolerances, bounds and the paper-like problems.
+#![allow(dead_code)]
+
+pub mod tolerance {
+    //! Every tolerance and error rate the tests use, with when it applies.
+
+    /// Family-wise false-alarm rate of each statistical test (all its comparisons
+    /// together, by Bonferroni): one spurious failure in a thousand seeds.
+    pub const FAMILY_ALPHA: f64 = 1e-3;
+    /// Exact identities computed along different roundings (a deterministic constraint
+    /// of the singular-noise model, Welford against a two-pass mean): metres of order
+    /// 10^2, f64 rounding accumulated over tens of operations.
+    pub const EXACT_ABS: f64 = 1e-8;
+}
+
+use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use statrs::distribution::{ContinuousCDF, Normal};
+use track_core::{
+    ContinuousModel, Fix, Gaussian, LinearGaussian, PaperModel, position_observation, simulate,
+};
+use track_mcmc::StateSpace;
+
+/// The two-sided z critical value for `k` simultaneous comparisons at family-wise rate
+/// `alpha` (Bonferroni): `Φ⁻¹(1 - alpha / (2k))`.
+pub fn bonferroni_z(alpha: f64, k: usize) -> f64 {
+    Normal::standard().inverse_cdf(1.0 - alpha / (2.0 * k as f64))
+}
+
+/// The paper's target: viscous motion g = 0.1 1/s, q = 0.5 m²/s³, radar every second
+/// with 4 m noise per axis.
+pub fn paper_model() -> PaperModel {
+    let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
+    LinearGaussian::from_continuous(
+        &target,
+        1.0,
+        position_observation().unwrap(),
+        Matrix2::identity() * 16.0,
+    )
+    .unwrap()
+}
+
+/// A model whose discrete noise drives only the velocities: Q = diag(0, 0, q, q).
+pub fn singular_q_model() -> PaperModel {
+    let m = paper_model();
+    let q = Matrix4::from_diagonal(&Vector4::new(0.0, 0.0, 0.3, 0.3));
+    LinearGaussian::from_matrices(*m.transition(), q, *m.observation(), *m.obs_cov()).unwrap()
+}
+
+pub fn paper_prior() -> Gaussian<f64, 4> {
+    Gaussian::new(
+        Vector4::new(0.0, 0.0, 2.0, 1.0),
+        Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
+    )
+    .unwrap()
+}
+
+/// Loses fix 3 entirely and component `1` of fix 6 and component `0` of fix 9 (when
+/// they exist), so every sampler meets whole and per-component gaps.
+pub fn with_gaps(fixes: &mut [Fix<f64, 2>]) {
+    if fixes.len() > 3 {
+        fixes[2] = Fix::missing();
+    }
+    if fixes.len() > 6 {
+        fixes[5] = Fix::partial([fixes[5].get(0), None]);
+    }
+    if fixes.len() > 9 {
+        fixes[8] = Fix::partial([None, fixes[8].get(1)]);
+    }
+}
+
+/// A simulated track of `n` fixes with gaps, under `model`.
+pub fn problem(model: &PaperModel, n: usize, seed: u64) -> StateSpace<4, 2> {
+    let prior = paper_prior();
+    let mut sim = simulate(&model, &prior, n, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    with_gaps(&mut sim.fixes);
+    StateSpace::new(model.clone(), prior, sim.fixes).unwrap()
+}
+
+pub fn full_fix(x: f64, y: f64) -> Fix<f64, 2> {
+    Fix::full(Vector2::new(x, y))
+}
