@@ -2,8 +2,7 @@
 //! target, alternatives to (and oracles of) the Monte Carlo estimator.
 
 use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
-use statrs::function::erf::{erf, erfc};
-use statrs::function::gamma::{gamma_lr, ln_gamma};
+use libm::{erf, erfc, expm1, lgamma};
 
 use crate::error::{Error, Result, non_negative, positive};
 
@@ -163,9 +162,9 @@ pub fn expected_count(
 /// P = Σ_{j>=0} e^{-λ/2} (λ/2)^j / j!  P(D/2 + j, r² / (2σ²))
 /// ```
 ///
-/// with `P(a, x)` the regularised lower incomplete gamma function; the Poisson weights
-/// are summed over their mode `± (12 sqrt(λ/2) + 40)`, which leaves out less than
-/// `1e-20` of their mass.
+/// with `P(a, x)` the regularised lower incomplete gamma function (by its upward
+/// recurrence from `1 - e^{-x}` or `erf(sqrt x)`); the Poisson weights are summed over
+/// their mode `± (12 sqrt(λ/2) + 40)`, which leaves out less than `1e-20` of their mass.
 ///
 /// # Errors
 ///
@@ -196,18 +195,42 @@ pub fn ball_probability_isotropic<const D: usize>(
     let spread = 12.0 * half_lambda.sqrt() + 40.0;
     let lo = (half_lambda - spread).max(0.0).floor() as usize;
     let hi = (half_lambda + spread).ceil() as usize;
+    // P(a, x) for a = D/2 + j by the upward recurrence
+    // P(a + 1, x) = P(a, x) - x^a e^{-x} / Γ(a + 1), from P(1, x) = 1 - e^{-x} or
+    // P(1/2, x) = erf(sqrt x); the term is carried in logarithms so that it neither
+    // under- nor overflows. The subtraction loses only absolute accuracy (~1e-16 per
+    // step), which is what a weighted sum of probabilities needs.
+    let a0 = 0.5 * D as f64;
+    let mut p_a = if D % 2 == 0 {
+        // P(D/2, x) from P(1, x) upwards for D = 4, 6, ..
+        -expm1(-x)
+    } else {
+        erf(x.sqrt())
+    };
+    let mut a = if D % 2 == 0 { 1.0 } else { 0.5 };
+    let ln_x = x.ln();
+    let mut log_t = a * ln_x - x - lgamma(a + 1.0);
+    while a < a0 {
+        p_a -= log_t.exp();
+        log_t += ln_x - (a + 1.0).ln();
+        a += 1.0;
+    }
+    let ln_hl = half_lambda.ln();
+    let mut log_fact = 0.0;
     let mut p = 0.0;
-    for j in lo..=hi {
-        let jf = j as f64;
+    for j in 0..=hi {
         let log_w = if half_lambda == 0.0 {
             if j == 0 { 0.0 } else { f64::NEG_INFINITY }
         } else {
-            -half_lambda + jf * half_lambda.ln() - ln_gamma(jf + 1.0)
+            -half_lambda + j as f64 * ln_hl - log_fact
         };
-        let w = log_w.exp();
-        if w > 0.0 {
-            p += w * gamma_lr(0.5 * D as f64 + jf, x);
+        if j >= lo {
+            p += log_w.exp() * p_a.max(0.0);
         }
+        p_a -= log_t.exp();
+        log_t += ln_x - (a + 1.0).ln();
+        a += 1.0;
+        log_fact += ((j + 1) as f64).ln();
     }
     Ok(p.clamp(0.0, 1.0))
 }

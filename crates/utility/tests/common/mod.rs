@@ -18,9 +18,10 @@ pub mod tolerance {
     /// moves by less than this (kernels with ℓ >= 1 m).
     pub const INVARIANCE: f64 = 1e-8;
 
-    /// The two closed forms of a disc probability (trapezoidal quadrature against the
-    /// noncentral chi-square series): both accurate to ~1e-13 absolute.
-    pub const CLOSED_FORMS: f64 = 1e-11;
+    /// A closed-form probability against another closed form or a reference value
+    /// (trapezoidal quadrature, the noncentral chi-square series, mpmath): each accurate
+    /// to a few 1e-15 absolute, with erf and erfc good to an ulp.
+    pub const CLOSED_FORMS: f64 = 1e-13;
 
     /// Monte Carlo against a closed form: z-bound for one comparison, 4 standard errors
     /// (two-sided p = 6e-5); with k comparisons in one test the Bonferroni bound for a
