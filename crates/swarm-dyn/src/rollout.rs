@@ -177,7 +177,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         start_cov: &SMatrix<f64, S, S>,
         out: &mut [SMatrix<f64, S, S>],
     ) -> Result<()> {
-        check_covariance(start_cov, "start covariance")?;
+        check_start_cov(start_cov)?;
         let e = &self.transition();
         let mut p = *start_cov;
         for slot in out.iter_mut() {
@@ -199,7 +199,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         start_cov: &SMatrix<f64, S, S>,
         out: &mut [SMatrix<f64, D, D>],
     ) -> Result<()> {
-        check_covariance(start_cov, "start covariance")?;
+        check_start_cov(start_cov)?;
         let e = &self.transition();
         let mut p = *start_cov;
         for slot in out.iter_mut() {
@@ -314,6 +314,26 @@ impl<'a, const S: usize, const D: usize> RolloutSampler<'a, S, D> {
         }
         Ok(paths)
     }
+}
+
+/// Checks a start covariance without allocating in the common cases: a zero matrix (a
+/// known start) and a symmetric positive definite one (its stack Cholesky succeeds) pass
+/// at once; anything else gets `track-core`'s full check (eigenvalues), which accepts a
+/// singular positive semi-definite matrix and names what is wrong otherwise.
+fn check_start_cov<const S: usize>(m: &SMatrix<f64, S, S>) -> Result<()> {
+    if m.iter().all(|x| *x == 0.0) {
+        return Ok(());
+    }
+    if m.iter().all(|x| x.is_finite()) {
+        let scale = m.amax();
+        let asymmetry = (m - m.transpose()).amax();
+        if asymmetry <= f64::EPSILON.sqrt() * scale
+            && nalgebra::Cholesky::new((m + m.transpose()) * 0.5).is_some()
+        {
+            return Ok(());
+        }
+    }
+    Ok(check_covariance(m, "start covariance")?)
 }
 
 pub(crate) fn standard_normal<const N: usize, R: Rng + ?Sized>(rng: &mut R) -> SVector<f64, N> {

@@ -206,4 +206,27 @@ fn rollout_buffers_of_the_wrong_length_are_typed_errors() {
         cov: -Matrix4::identity(),
     };
     assert!(matches!(drone.rollout(&bad, &cmds), Err(Error::Track(_))));
+    let mut covs = vec![Matrix2::zeros(); 3];
+    assert!(matches!(
+        drone.position_covariances_into(&-Matrix4::identity(), &mut covs),
+        Err(Error::Track(_))
+    ));
+    let mut asym = Matrix4::identity();
+    asym[(0, 1)] = 0.5;
+    assert!(matches!(
+        drone.position_covariances_into(&asym, &mut covs),
+        Err(Error::Track(_))
+    ));
+    // A known start (zero) and a singular positive semi-definite start are accepted.
+    assert!(
+        drone
+            .position_covariances_into(&Matrix4::zeros(), &mut covs)
+            .is_ok()
+    );
+    let singular = Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, 0.0, 0.0));
+    assert!(
+        drone
+            .position_covariances_into(&singular, &mut covs)
+            .is_ok()
+    );
 }
