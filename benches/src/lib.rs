@@ -1,1 +1,86 @@
 //! Hand-written baselines that the criterion benches compare the workspace against.
+//!
+//! They are what an engineer would write by hand for the paper's 4x2 model with
+//! nalgebra's static sizes: no validation, no missing fixes, no structure detection. The
+//! library's general path must be no slower than [`baseline::joseph_step`], and its
+//! structured path (a selection `C`, a kinematic `T`) at most half of it, with results
+//! equal to 1e-12 relative (checked in `tests/baseline.rs`).
+
+pub mod baseline {
+    //! The hand-written static-size Kalman filter and RTS step.
+
+    use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
+
+    /// The four matrices of a 4x2 model.
+    #[derive(Debug, Clone, Copy)]
+    pub struct Model {
+        /// `T`.
+        pub t: Matrix4<f64>,
+        /// `Q`.
+        pub q: Matrix4<f64>,
+        /// `C`.
+        pub c: Matrix2x4<f64>,
+        /// `R`.
+        pub r: Matrix2<f64>,
+    }
+
+    /// One predict + Joseph update: `(m, P) -> (m', P')`; `None` when `S` is not
+    /// positive definite.
+    #[inline]
+    pub fn joseph_step(
+        model: &Model,
+        m: &Vector4<f64>,
+        p: &Matrix4<f64>,
+        y: &Vector2<f64>,
+    ) -> Option<(Vector4<f64>, Matrix4<f64>)> {
+        let mp = model.t * m;
+        let pp = model.t * p * model.t.transpose() + model.q;
+        let pct = pp * model.c.transpose();
+        let s = model.c * pct + model.r;
+        let chol = s.cholesky()?;
+        let k = chol.solve(&pct.transpose()).transpose();
+        let mn = mp + k * (y - model.c * mp);
+        let l = Matrix4::identity() - k * model.c;
+        let pn = l * pp * l.transpose() + k * model.r * k.transpose();
+        Some((mn, pn))
+    }
+
+    /// One RTS backward step in the stable form
+    /// `P_s = (I - G T) P_f (I - G T)ᵀ + G (Q + P_s') Gᵀ`, `G = P_f Tᵀ P_p⁻¹`.
+    #[inline]
+    pub fn rts_step(
+        model: &Model,
+        mf: &Vector4<f64>,
+        pf: &Matrix4<f64>,
+        mp: &Vector4<f64>,
+        pp: &Matrix4<f64>,
+        ms_next: &Vector4<f64>,
+        ps_next: &Matrix4<f64>,
+    ) -> Option<(Vector4<f64>, Matrix4<f64>)> {
+        let chol = pp.cholesky()?;
+        let g = chol.solve(&(model.t * pf)).transpose();
+        let ms = mf + g * (ms_next - mp);
+        let a = Matrix4::identity() - g * model.t;
+        let ps = a * pf * a.transpose() + g * (model.q + ps_next) * g.transpose();
+        Some((ms, ps))
+    }
+
+    /// One RTS backward step in the textbook form `P_s = P_f + G (P_s' - P_p) Gᵀ`
+    /// (cheaper, and it cancels catastrophically for a tiny `R` and a huge prior).
+    #[inline]
+    pub fn rts_step_textbook(
+        model: &Model,
+        mf: &Vector4<f64>,
+        pf: &Matrix4<f64>,
+        mp: &Vector4<f64>,
+        pp: &Matrix4<f64>,
+        ms_next: &Vector4<f64>,
+        ps_next: &Matrix4<f64>,
+    ) -> Option<(Vector4<f64>, Matrix4<f64>)> {
+        let chol = pp.cholesky()?;
+        let g = chol.solve(&(model.t * pf)).transpose();
+        let ms = mf + g * (ms_next - mp);
+        let ps = pf + g * (ps_next - pp) * g.transpose();
+        Some((ms, ps))
+    }
+}

@@ -321,12 +321,82 @@ pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
-    let mean = model.transition_times_vector(&state.mean);
-    let tp = model.transition_times(&state.cov);
-    let cov = model.transition_times(&tp.transpose()) + model.process_cov();
-    Gaussian {
-        mean,
-        cov: symmetrise(&cov),
+    match model.structure.kinematic {
+        Some((a, b)) => predict_kinematic(model, state, a, b),
+        None => {
+            let t = model.transition();
+            let cov = t * state.cov * t.transpose() + model.process_cov();
+            Gaussian {
+                mean: t * state.mean,
+                cov: symmetrise(&cov),
+            }
+        }
+    }
+}
+
+/// The prediction for `T = [[I, a I], [0, b I]]` by blocks (positions p, velocities v):
+///
+/// ```text
+/// m_p' = m_p + a m_v,  m_v' = b m_v
+/// P_pp' = P_pp + a (P_pv + P_vp) + a² P_vv + Q_pp
+/// P_pv' = b (P_pv + a P_vv) + Q_pv,        P_vv' = b² P_vv + Q_vv
+/// ```
+///
+/// computed on the upper triangle and mirrored, so the result is exactly symmetric.
+#[inline]
+fn predict_kinematic<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    state: &Gaussian<T, S>,
+    a: T,
+    b: T,
+) -> Gaussian<T, S> {
+    let d = S / 2;
+    let p = &state.cov;
+    let q = model.process_cov();
+    let mut mean = state.mean;
+    for i in 0..d {
+        mean[i] += a * state.mean[d + i];
+        mean[d + i] = b * state.mean[d + i];
+    }
+    let mut cov = SMatrix::<T, S, S>::zeros();
+    for j in 0..d {
+        for i in 0..d {
+            let pv_ij = p[(i, d + j)];
+            let vp_ij = p[(d + i, j)];
+            let vv_ij = p[(d + i, d + j)];
+            if i <= j {
+                cov[(i, j)] = p[(i, j)] + a * (pv_ij + vp_ij + a * vv_ij) + q[(i, j)];
+                cov[(d + i, d + j)] = b * b * vv_ij + q[(d + i, d + j)];
+            }
+            cov[(i, d + j)] = b * (pv_ij + a * vv_ij) + q[(i, d + j)];
+        }
+    }
+    for j in 0..S {
+        for i in (j + 1)..S {
+            cov[(i, j)] = cov[(j, i)];
+        }
+    }
+    Gaussian { mean, cov }
+}
+
+/// `ln(2π)`.
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// `ln det` from a Cholesky factor with one logarithm (the product of the diagonal),
+/// falling back to a sum of logarithms if the product leaves the floating-point range.
+#[inline]
+fn ln_det<T: Real, const M: usize>(chol: &Cholesky<T, Const<M>>) -> T {
+    let l = chol.l_dirty();
+    let mut prod = T::one();
+    for i in 0..M {
+        prod *= l[(i, i)];
+    }
+    let tiny: T = c(1e-280);
+    let huge: T = c(1e280);
+    if prod > tiny && prod < huge {
+        prod.ln() * c(2.0)
+    } else {
+        (0..M).map(|i| l[(i, i)].ln()).fold(T::zero(), |s, x| s + x) * c(2.0)
     }
 }
 
@@ -344,7 +414,8 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
             index: step.unwrap_or(i),
         });
     }
-    let observed = fix.observed_count();
+    let full = fix.is_full();
+    let observed = if full { M } else { fix.observed_count() };
     if observed == 0 {
         return Ok(Update {
             posterior: *prior,
@@ -354,6 +425,9 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
             log_likelihood: T::zero(),
             observed: 0,
         });
+    }
+    if full && model.structure.positions && form == CovarianceUpdate::Joseph {
+        return update_positions(model, prior, fix, step);
     }
     let p = &prior.cov;
     let r = model.obs_cov();
@@ -376,7 +450,6 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
         }
     }
     let mut innovation = fix.value() - predicted_y;
-    let full = observed == M;
     if !full {
         // Reduce to the observed rows: a lost component gets a zero column in P Cᵀ and a
         // unit, uncorrelated row in S, so its gain column is zero and it adds nothing to
@@ -401,35 +474,24 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
     let mean = prior.mean + gain * innovation;
     let cov = match form {
         CovarianceUpdate::Joseph => {
-            let krk = gain * r * gain.transpose();
-            match sel {
-                Some(sel) => {
-                    // (I - K C) P with C a selection: P - K P[sel, :].
-                    let c_p: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(sel[i], j)]);
-                    let lp = p - gain * c_p;
-                    // (L P) Lᵀ = L P - (L P)[:, sel] Kᵀ.
-                    let lp_ct: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| lp[(i, sel[j])]);
-                    lp - lp_ct * gain.transpose() + krk
-                }
-                None => {
-                    let l = SMatrix::<T, S, S>::identity() - gain * model.observation();
-                    l * p * l.transpose() + krk
-                }
-            }
+            // Joseph's (I - K C) P (I - K C)ᵀ + K R Kᵀ as the product (L P) Lᵀ with
+            // L P = P - K (C P) and (L P) Lᵀ = L P - (L P Cᵀ) Kᵀ; C P = (P Cᵀ)ᵀ as P is
+            // symmetric. The same products as the textbook form, without the S x S ones.
+            let lp = p - gain * pct.transpose();
+            let lp_ct: SMatrix<T, S, M> = match sel {
+                Some(sel) => SMatrix::from_fn(|i, j| lp[(i, sel[j])]),
+                None => lp * model.observation().transpose(),
+            };
+            lp - lp_ct * gain.transpose() + gain * r * gain.transpose()
         }
         CovarianceUpdate::Standard => p - gain * pct.transpose(),
     };
     let nis = mahalanobis(&chol, &innovation);
-    let ln_det = chol.ln_determinant();
-    let two_pi: T = c(std::f64::consts::TAU);
-    let log_likelihood = -(c::<T>(observed as f64) * two_pi.ln() + ln_det + nis) * c(0.5);
+    let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + ln_det(&chol) + nis) * c(0.5);
     // A fix so far out (|y| ~ 1e300) that the result overflows is an error, not an
     // infinite likelihood or a NaN state.
     if !(log_likelihood + mean.sum()).is_finite() {
-        return Err(Error::NonFinite {
-            what: "filtered state (a fix too large to condition on)",
-            index: step.unwrap_or(0),
-        });
+        return Err(overflow(step));
     }
     if !full {
         let obs = fix.observed();
@@ -449,5 +511,84 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
         nis,
         log_likelihood,
         observed,
+    })
+}
+
+fn overflow(step: Option<usize>) -> Error {
+    Error::NonFinite {
+        what: "filtered state (a fix too large to condition on)",
+        index: step.unwrap_or(0),
+    }
+}
+
+/// The Joseph update for `C = [I 0]` (the fix measures the positions), by `M x M` blocks
+/// of the state `(p, v)`: with `A = P_pp`, `B = P_pv`, `D = P_vv`,
+///
+/// ```text
+/// S = A + R,   K_p = A S⁻¹,   K_v = Bᵀ S⁻¹,   L = [[I - K_p, 0], [-K_v, I]]
+/// P_pp' = (I - K_p) A (I - K_p)ᵀ + K_p R K_pᵀ
+/// P_pv' = (I - K_p) (B - A K_vᵀ) + K_p R K_vᵀ
+/// P_vv' = D - K_v B - Bᵀ K_vᵀ + K_v A K_vᵀ + K_v R K_vᵀ
+/// ```
+///
+/// which are the blocks of `L P Lᵀ + K R Kᵀ`: the same Joseph form, without its zeros.
+#[inline]
+fn update_positions<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
+    let p = &prior.cov;
+    let r = model.obs_cov();
+    let a: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)]);
+    let b: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, M + j)]);
+    let d: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(M + i, M + j)]);
+    let s = a + r;
+    let chol = Cholesky::<T, Const<M>>::new(s).ok_or(Error::NotPositiveDefinite {
+        matrix: "innovation covariance",
+        step,
+    })?;
+    // K_pᵀ = S⁻¹ A, K_vᵀ = S⁻¹ B (A and S symmetric).
+    let kp_t = chol.solve(&a);
+    let kv_t = chol.solve(&b);
+    let kp = kp_t.transpose();
+    let kv = kv_t.transpose();
+    let innovation = fix.value() - SVector::<T, M>::from_fn(|i, _| prior.mean[i]);
+    let dp = kp * innovation;
+    let dv = kv * innovation;
+    let mut mean = prior.mean;
+    for i in 0..M {
+        mean[i] += dp[i];
+        mean[M + i] += dv[i];
+    }
+    let i_kp = SMatrix::<T, M, M>::identity() - kp;
+    let kp_r = kp * r;
+    let pp = i_kp * a * i_kp.transpose() + kp_r * kp_t;
+    let pv = i_kp * (b - a * kv_t) + kp_r * kv_t;
+    let kv_b = kv * b;
+    let vv = d - kv_b - kv_b.transpose() + kv * (a + r) * kv_t;
+    let mut cov = SMatrix::<T, S, S>::zeros();
+    let half: T = c(0.5);
+    for j in 0..M {
+        for i in 0..M {
+            cov[(i, j)] = (pp[(i, j)] + pp[(j, i)]) * half;
+            cov[(M + i, M + j)] = (vv[(i, j)] + vv[(j, i)]) * half;
+            cov[(i, M + j)] = pv[(i, j)];
+            cov[(M + j, i)] = pv[(i, j)];
+        }
+    }
+    let nis = mahalanobis(&chol, &innovation);
+    let log_likelihood = -(c::<T>(M as f64 * LN_2PI) + ln_det(&chol) + nis) * c(0.5);
+    if !(log_likelihood + mean.sum()).is_finite() {
+        return Err(overflow(step));
+    }
+    Ok(Update {
+        posterior: Gaussian { mean, cov },
+        innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed: M,
     })
 }

@@ -24,7 +24,7 @@ use crate::{Error, Gaussian, Result};
 /// use rand::distr::Distribution;
 /// use rand::SeedableRng;
 ///
-/// let target = ContinuousModel::uniform_motion(0.5).unwrap();
+/// let target = ContinuousModel::<f64, 4>::uniform_motion(0.5).unwrap();
 /// let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
 /// let model = LinearGaussian::from_continuous(&target, 1.0, c, Matrix2::identity() * 25.0).unwrap();
 /// let kf = KalmanFilter::new(&model);

@@ -29,7 +29,7 @@
 //!
 //! # fn main() -> Result<(), track_core::Error> {
 //! // Viscous motion, g = 0.1 1/s, q = 0.5 m²/s³, radar every 1 s with 4 m noise.
-//! let target = ContinuousModel::viscous(0.1, 0.5)?;
+//! let target = ContinuousModel::<f64, 4>::viscous(0.1, 0.5)?;
 //! let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
 //! let model = LinearGaussian::from_continuous(&target, 1.0, c, Matrix2::identity() * 16.0)?;
 //! let prior = Gaussian::new(Vector4::new(0.0, 0.0, 2.0, 1.0), Matrix4::identity() * 10.0)?;

@@ -2,7 +2,7 @@
 
 use std::borrow::Cow;
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SMatrix;
 
 use crate::continuous::{ContinuousModel, Discretisation};
 use crate::linalg::{
@@ -40,6 +40,20 @@ pub(crate) struct Structure<T, const M: usize> {
     pub(crate) selection: Option<[usize; M]>,
     /// `T = [[I, a I], [0, b I]]` with blocks of size `S / 2`.
     pub(crate) kinematic: Option<(T, T)>,
+    /// `C = [I 0]` with `S = 2 M`: the fix measures the positions.
+    pub(crate) positions: bool,
+}
+
+impl<T, const M: usize> Structure<T, M> {
+    fn new(selection: Option<[usize; M]>, kinematic: Option<(T, T)>, state_size: usize) -> Self {
+        let positions = state_size == 2 * M
+            && selection.is_some_and(|sel| sel.iter().enumerate().all(|(i, &j)| i == j));
+        Self {
+            selection,
+            kinematic,
+            positions,
+        }
+    }
 }
 
 impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
@@ -61,10 +75,11 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         check_covariance(&process_cov, "process covariance Q")?;
         check_finite(&observation, "observation C")?;
         check_positive_definite(&obs_cov, "measurement covariance R")?;
-        let structure = Structure {
-            selection: detect_selection(&observation),
-            kinematic: detect_kinematic(&transition),
-        };
+        let structure = Structure::new(
+            detect_selection(&observation),
+            detect_kinematic(&transition),
+            S,
+        );
         Ok(Self {
             transition,
             process_cov: symmetrise(&process_cov),
@@ -103,10 +118,7 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
             process_cov: symmetrise(&d.process_cov),
             observation: self.observation,
             obs_cov: self.obs_cov,
-            structure: Structure {
-                selection: self.structure.selection,
-                kinematic: detect_kinematic(&d.transition),
-            },
+            structure: Structure::new(self.structure.selection, detect_kinematic(&d.transition), S),
         })
     }
 
@@ -151,28 +163,8 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
     /// dense path (for benchmarks and tests of the fast paths).
     #[must_use]
     pub fn without_structure(mut self) -> Self {
-        self.structure = Structure {
-            selection: None,
-            kinematic: None,
-        };
+        self.structure = Structure::new(None, None, S);
         self
-    }
-
-    /// `T v`, using the kinematic structure when present.
-    #[inline]
-    pub(crate) fn transition_times_vector(&self, v: &SVector<T, S>) -> SVector<T, S> {
-        match self.structure.kinematic {
-            Some((a, b)) => {
-                let d = S / 2;
-                let mut out = *v;
-                for i in 0..d {
-                    out[i] = v[i] + a * v[d + i];
-                    out[d + i] = b * v[d + i];
-                }
-                out
-            }
-            None => self.transition * v,
-        }
     }
 
     /// `T X` for a square `X`, using the kinematic structure when present.
@@ -191,6 +183,25 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
                 out
             }
             None => self.transition * x,
+        }
+    }
+
+    /// `X T` for a square `X`, using the kinematic structure when present: columns of
+    /// positions are kept, a velocity column `j` becomes `a X[:, j - d] + b X[:, j]`.
+    #[inline]
+    pub(crate) fn times_transition(&self, x: &SMatrix<T, S, S>) -> SMatrix<T, S, S> {
+        match self.structure.kinematic {
+            Some((a, b)) => {
+                let d = S / 2;
+                let mut out = *x;
+                for j in 0..d {
+                    for i in 0..S {
+                        out[(i, d + j)] = a * x[(i, j)] + b * x[(i, d + j)];
+                    }
+                }
+                out
+            }
+            None => x * self.transition,
         }
     }
 

@@ -68,6 +68,28 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
     }
 }
 
+impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
+    /// One backward step of the RTS smoother: `x_{k|n}` from the filtered `x_{k|k}`, the
+    /// predicted `x_{k+1|k}` and the smoothed `x_{k+1|n}` (for fixed-lag smoothing and
+    /// custom loops; the formulas are those of [`KalmanFilter::smooth`]).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NotPositiveDefinite`] when the predicted covariance is singular.
+    #[inline]
+    pub fn smooth_step(
+        &self,
+        filtered: &Gaussian<T, S>,
+        predicted: &Gaussian<T, S>,
+        next: &Gaussian<T, S>,
+    ) -> Result<Gaussian<T, S>> {
+        smooth_step(self.model(), filtered, predicted, next).ok_or(Error::NotPositiveDefinite {
+            matrix: "predicted covariance",
+            step: None,
+        })
+    }
+}
+
 /// The RTS smoother with one model per step, matching [`crate::filter_steps`].
 ///
 /// # Errors
@@ -117,7 +139,7 @@ pub(crate) fn smooth_step<T: Real, const S: usize, const M: usize>(
 ) -> Option<Gaussian<T, S>> {
     let gain = smoother_gain(model, filtered, predicted)?;
     let mean = filtered.mean + gain * (next.mean - predicted.mean);
-    let a = SMatrix::<T, S, S>::identity() - gain * model.transition();
+    let a = SMatrix::<T, S, S>::identity() - model.times_transition(&gain);
     let cov = a * filtered.cov * a.transpose()
         + gain * (model.process_cov() + next.cov) * gain.transpose();
     Some(Gaussian {
