@@ -38,15 +38,30 @@ impl Diagnostics {
     pub fn of<C: AsRef<[f64]>>(chains: &[C]) -> Result<Self> {
         let chains = check(chains)?;
         let (mean, sd) = pooled_mean_sd(&chains);
+        // Share the pooled sort and the rank-normalised split chains between the
+        // bulk R-hat, the bulk ESS and the tail quantities.
+        let sorted = sorted_pooled(&chains);
+        let z = z_scale(&split(&chains));
+        let folded = fold_at(&chains, quantile_sorted(&sorted, 0.5));
+        let folded: Vec<&[f64]> = folded.iter().map(Vec::as_slice).collect();
+        let rhat_tail = rhat_basic(&z_scale(&split(&folded)));
+        let ess_tail = ess_indicator(&chains, quantile_sorted(&sorted, 0.05))
+            .min(ess_indicator(&chains, quantile_sorted(&sorted, 0.95)));
         Ok(Self {
             mean,
             sd,
-            rhat: rhat_of(&chains),
-            ess_bulk: ess_bulk_of(&chains),
-            ess_tail: ess_tail_of(&chains),
+            rhat: rhat_basic(&z).max(rhat_tail),
+            ess_bulk: ess_basic(&z),
+            ess_tail,
             mcse_mean: sd / ess_basic(&split(&chains)).sqrt(),
         })
     }
+}
+
+fn sorted_pooled(chains: &[&[f64]]) -> Vec<f64> {
+    let mut all: Vec<f64> = chains.iter().flat_map(|c| c.iter().copied()).collect();
+    all.sort_by(f64::total_cmp);
+    all
 }
 
 fn check<C: AsRef<[f64]>>(chains: &[C]) -> Result<Vec<&[f64]>> {
@@ -183,9 +198,11 @@ fn ess_tail_of(chains: &[&[f64]]) -> f64 {
 }
 
 fn ess_quantile(chains: &[&[f64]], prob: f64) -> f64 {
-    let mut all: Vec<f64> = chains.iter().flat_map(|c| c.iter().copied()).collect();
-    all.sort_by(f64::total_cmp);
-    let q = quantile_sorted(&all, prob);
+    ess_indicator(chains, quantile_sorted(&sorted_pooled(chains), prob))
+}
+
+/// The ESS of the split indicator chains `I(x <= q)`.
+fn ess_indicator(chains: &[&[f64]], q: f64) -> f64 {
     let ind: Vec<Vec<f64>> = chains
         .iter()
         .map(|c| c.iter().map(|&v| if v <= q { 1.0 } else { 0.0 }).collect())
@@ -215,9 +232,11 @@ fn split(chains: &[&[f64]]) -> Vec<Vec<f64>> {
 }
 
 fn fold(chains: &[&[f64]]) -> Vec<Vec<f64>> {
-    let mut all: Vec<f64> = chains.iter().flat_map(|c| c.iter().copied()).collect();
-    all.sort_by(f64::total_cmp);
-    let median = quantile_sorted(&all, 0.5);
+    fold_at(chains, quantile_sorted(&sorted_pooled(chains), 0.5))
+}
+
+/// `|x - median|`.
+fn fold_at(chains: &[&[f64]], median: f64) -> Vec<Vec<f64>> {
     chains
         .iter()
         .map(|c| c.iter().map(|v| (v - median).abs()).collect())

@@ -34,7 +34,7 @@ struct SiteFactor<const S: usize, const M: usize> {
 /// The full conditionals' precisions depend only on the model and on which components of
 /// `y_k` were observed, so they are factorised once at construction: for a constant
 /// model one factor per site kind (prior, interior, last) and observation pattern (at
-/// most `2 + 2^(M+1)` factors whatever `n`), for per-step models one per site. The data
+/// most `1 + 2^(M+1)` factors whatever `n`), for per-step models one per site. The data
 /// term `Σ_k C_kᵀ R⁻¹ y_k` is fixed too and stored per site. A sweep is then, per site,
 /// two `S x S` multiply-adds, a triangular multiply and `S` standard normals; no
 /// factorisation and no allocation.
@@ -252,7 +252,7 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
     }
 
     /// The number of distinct factorised full conditionals (for a constant model at most
-    /// `2 + 2^(M+1)`, independent of `n`).
+    /// `1 + 2^(M+1)`, independent of `n`).
     pub fn distinct_factors(&self) -> usize {
         self.factors.len()
     }

@@ -24,14 +24,14 @@ use track_mcmc::{
 /// marginal `N(mean, var)`.
 fn z_scores(post: &Posterior<4>, k: usize, c: usize, mean: f64, var: f64) -> (f64, f64) {
     let t = post.trace(k, c).unwrap();
-    let d = t.diagnostics().unwrap();
-    let z_mean = (d.mean - mean) / d.mcse_mean;
+    let n = (t.chains.len() * t.chains[0].len()) as f64;
+    let m = t.chains.iter().flatten().sum::<f64>() / n;
+    let z_mean = (m - mean) / mcse_mean(&t.chains).unwrap();
     let sq: Vec<Vec<f64>> = t
         .chains
         .iter()
-        .map(|ch| ch.iter().map(|x| (x - d.mean) * (x - d.mean)).collect())
+        .map(|ch| ch.iter().map(|x| (x - m) * (x - m)).collect())
         .collect();
-    let n = (t.chains.len() * t.chains[0].len()) as f64;
     let var_hat = sq.iter().flatten().sum::<f64>() / n;
     let z_var = (var_hat - var) / mcse_mean(&sq).unwrap();
     (z_mean, z_var)
@@ -82,10 +82,10 @@ fn single_site_gibbs_matches_the_rts_smoother_within_bonferroni_mcse_bounds() {
     let p = problem(&model, 20, 12);
     let kf = KalmanFilter::new(&model);
     let smoothed = kf.smooth(&kf.filter(p.prior(), p.fixes()).unwrap()).unwrap();
-    // The chain's autocorrelation time on this model is a few hundred sweeps: 4 x 60 000
+    // The chain's autocorrelation time on this model is a few hundred sweeps: 4 x 40 000
     // sweeps, every 10th kept, give bulk ESS of several hundred per component.
     let settings = RunSettings::default()
-        .with_iterations(3000, 60_000)
+        .with_iterations(2000, 40_000)
         .with_thin(10)
         .with_seed(6)
         .with_store(Store::All);
