@@ -315,7 +315,7 @@ fn ess_basic(chains: &[Vec<f64>]) -> f64 {
     if m > 1 {
         var_plus += var(&chain_means);
     }
-    if !(var_plus > 0.0) {
+    if var_plus.is_nan() || var_plus <= 0.0 {
         return f64::NAN;
     }
     let mut rho = vec![0.0; n];
@@ -357,7 +357,11 @@ fn autocovariance(x: &[f64]) -> Vec<f64> {
     let n = x.len();
     let m = mean(x);
     let size = (2 * n).next_power_of_two();
-    let mut re: Vec<f64> = x.iter().map(|v| v - m).chain(std::iter::repeat_n(0.0, size - n)).collect();
+    let mut re: Vec<f64> = x
+        .iter()
+        .map(|v| v - m)
+        .chain(std::iter::repeat_n(0.0, size - n))
+        .collect();
     let mut im = vec![0.0; size];
     fft(&mut re, &mut im, false);
     for i in 0..size {
@@ -418,13 +422,20 @@ mod tests {
 
     #[test]
     fn fft_autocovariance_matches_the_direct_sum() {
-        let x: Vec<f64> = (0..37).map(|i| ((i * 7919) % 13) as f64 - 0.3 * i as f64).collect();
+        let x: Vec<f64> = (0..37)
+            .map(|i| ((i * 7919) % 13) as f64 - 0.3 * i as f64)
+            .collect();
         let a = autocovariance(&x);
         let m = mean(&x);
         for t in 0..x.len() {
-            let direct: f64 = (0..x.len() - t).map(|i| (x[i] - m) * (x[i + t] - m)).sum::<f64>()
+            let direct: f64 = (0..x.len() - t)
+                .map(|i| (x[i] - m) * (x[i + t] - m))
+                .sum::<f64>()
                 / x.len() as f64;
-            assert!((a[t] - direct).abs() < 1e-10 * (1.0 + direct.abs()), "lag {t}");
+            assert!(
+                (a[t] - direct).abs() < 1e-10 * (1.0 + direct.abs()),
+                "lag {t}"
+            );
         }
     }
 

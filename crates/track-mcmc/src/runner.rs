@@ -488,7 +488,10 @@ where
             t.push(path[k][c]);
         }
         if horizon > 0 {
-            sampler.predict_into(&mut rng, &mut forecast[slot * horizon..(slot + 1) * horizon]);
+            sampler.predict_into(
+                &mut rng,
+                &mut forecast[slot * horizon..(slot + 1) * horizon],
+            );
         }
         slot += 1;
     }

@@ -84,26 +84,29 @@ fn precision<const S: usize>(
     let max = eig.eigenvalues.amax();
     let min = eig.eigenvalues.min();
     let rcond = if max > 0.0 { min / max } else { 0.0 };
-    if !(rcond >= SINGULAR_RCOND) {
+    if rcond.is_nan() || rcond < SINGULAR_RCOND {
         return Err(Error::SingularCovariance {
             matrix,
             step,
             rcond,
         });
     }
-    let chol = Cholesky::<f64, Const<S>>::new(*m)
-        .ok_or(Error::NotPositiveDefinite { matrix, step })?;
+    let chol =
+        Cholesky::<f64, Const<S>>::new(*m).ok_or(Error::NotPositiveDefinite { matrix, step })?;
     Ok(chol.inverse())
 }
 
 /// `R_obs⁻¹` embedded in `M x M`: zero rows and columns for lost components.
-fn obs_precision<const M: usize>(r: &SMatrix<f64, M, M>, observed: &[bool; M]) -> SMatrix<f64, M, M> {
+fn obs_precision<const M: usize>(
+    r: &SMatrix<f64, M, M>,
+    observed: &[bool; M],
+) -> SMatrix<f64, M, M> {
     if !observed.iter().any(|&o| o) {
         return SMatrix::zeros();
     }
     let mut reduced = *r;
-    for j in 0..M {
-        if !observed[j] {
+    for (j, &seen) in observed.iter().enumerate() {
+        if !seen {
             reduced.row_mut(j).fill(0.0);
             reduced.column_mut(j).fill(0.0);
             reduced[(j, j)] = 1.0;
@@ -113,8 +116,8 @@ fn obs_precision<const M: usize>(r: &SMatrix<f64, M, M>, observed: &[bool; M]) -
     let mut inv = Cholesky::<f64, Const<M>>::new(reduced)
         .map(|c| c.inverse())
         .unwrap_or_else(SMatrix::zeros);
-    for j in 0..M {
-        if !observed[j] {
+    for (j, &seen) in observed.iter().enumerate() {
+        if !seen {
             inv.row_mut(j).fill(0.0);
             inv.column_mut(j).fill(0.0);
         }
@@ -123,10 +126,10 @@ fn obs_precision<const M: usize>(r: &SMatrix<f64, M, M>, observed: &[bool; M]) -
 }
 
 fn mask_bits<const M: usize>(fix: &Fix<f64, M>) -> u64 {
-    fix.observed()
-        .iter()
-        .enumerate()
-        .fold(0u64, |acc, (i, &o)| if o { acc | (1 << (i % 64)) } else { acc })
+    fix.observed().iter().enumerate().fold(
+        0u64,
+        |acc, (i, &o)| if o { acc | (1 << (i % 64)) } else { acc },
+    )
 }
 
 impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
@@ -208,7 +211,10 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
     /// # Errors
     ///
     /// As [`SingleSiteGibbs::new`].
-    pub fn with_prior_start<R: Rng + ?Sized>(problem: StateSpace<S, M>, rng: &mut R) -> Result<Self> {
+    pub fn with_prior_start<R: Rng + ?Sized>(
+        problem: StateSpace<S, M>,
+        rng: &mut R,
+    ) -> Result<Self> {
         let mut s = Self::new(problem)?;
         s.restart_from_prior(rng);
         Ok(s)

@@ -1,6 +1,9 @@
 //! The diagnostics against closed forms: the ESS of AR(1) chains, R-hat on chains that
 //! do and do not mix, invariances of the rank-normalised quantities.
 
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::bonferroni_z;
@@ -108,7 +111,12 @@ fn rhat_detects_chains_that_disagree_in_location_or_in_scale() {
     // A trend inside each chain is caught by the split.
     let c: Vec<Vec<f64>> = iid(4, 1000, 6)
         .into_iter()
-        .map(|ch| ch.iter().enumerate().map(|(i, v)| v + i as f64 / 250.0).collect())
+        .map(|ch| {
+            ch.iter()
+                .enumerate()
+                .map(|(i, v)| v + i as f64 / 250.0)
+                .collect()
+        })
         .collect();
     assert!(split_rhat(&c).unwrap() > 1.2);
 }
@@ -117,7 +125,10 @@ fn rhat_detects_chains_that_disagree_in_location_or_in_scale() {
 fn diagnostics_of_bad_chains_are_typed_errors() {
     let empty: Vec<Vec<f64>> = vec![];
     assert!(matches!(split_rhat(&empty), Err(Error::BadChains { .. })));
-    assert!(matches!(ess_bulk(&[vec![1.0, 2.0, 3.0]]), Err(Error::BadChains { .. })));
+    assert!(matches!(
+        ess_bulk(&[vec![1.0, 2.0, 3.0]]),
+        Err(Error::BadChains { .. })
+    ));
     assert!(matches!(
         ess_mean(&[vec![1.0, 2.0, 3.0, 4.0], vec![1.0, 2.0, 3.0, 4.0, 5.0]]),
         Err(Error::BadChains { .. })

@@ -9,6 +9,9 @@
 //! estimate is the mean of the squared deviations `(x - mean)²`, and its MCSE is that
 //! series' MCSE (for a Gaussian marginal, `σ² sqrt(2 / ESS)`).
 
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::tolerance::{EXACT_ABS, FAMILY_ALPHA};
@@ -16,8 +19,7 @@ use common::{bonferroni_z, paper_model, paper_prior, problem, singular_q_model};
 use track_core::{CovarianceUpdate, Gaussian, KalmanFilter, filter_steps, smooth_steps};
 use track_mcmc::diagnostics::mcse_mean;
 use track_mcmc::{
-    Error, Posterior, RunSettings, SingleSiteGibbs, StateSpace, Store, run_blocked,
-    run_single_site,
+    Error, Posterior, RunSettings, SingleSiteGibbs, StateSpace, Store, run_blocked, run_single_site,
 };
 
 /// z-scores of the mean and of the variance of trace `(k, c)` against the exact
@@ -67,7 +69,9 @@ fn blocked_gibbs_matches_the_rts_smoother_within_bonferroni_mcse_bounds() {
     let model = paper_model();
     let p = problem(&model, 30, 11);
     let kf = KalmanFilter::new(&model);
-    let smoothed = kf.smooth(&kf.filter(p.prior(), p.fixes()).unwrap()).unwrap();
+    let smoothed = kf
+        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
+        .unwrap();
     let settings = RunSettings::default()
         .with_iterations(0, 4000)
         .with_seed(5)
@@ -81,7 +85,9 @@ fn single_site_gibbs_matches_the_rts_smoother_within_bonferroni_mcse_bounds() {
     let model = paper_model();
     let p = problem(&model, 20, 12);
     let kf = KalmanFilter::new(&model);
-    let smoothed = kf.smooth(&kf.filter(p.prior(), p.fixes()).unwrap()).unwrap();
+    let smoothed = kf
+        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
+        .unwrap();
     // The chain's autocorrelation time on this model is a few hundred sweeps: 4 x 40 000
     // sweeps, every 10th kept, give bulk ESS of several hundred per component.
     let settings = RunSettings::default()
@@ -101,7 +107,9 @@ fn both_samplers_match_the_filter_marginal_at_the_present() {
     let model = paper_model();
     let p = problem(&model, 40, 13);
     let n = p.len();
-    let filtered = KalmanFilter::new(&model).filter(p.prior(), p.fixes()).unwrap();
+    let filtered = KalmanFilter::new(&model)
+        .filter(p.prior(), p.fixes())
+        .unwrap();
     let exact = filtered.filtered[n - 1];
     let blocked = RunSettings::default().with_iterations(0, 5000).with_seed(1);
     let single = RunSettings::default()
@@ -116,7 +124,10 @@ fn both_samplers_match_the_filter_marginal_at_the_present() {
     for post in &posts {
         for c in 0..4 {
             let (zm, zv) = z_scores(post, n, c, exact.mean[c], exact.cov[(c, c)]);
-            assert!(zm.abs() < z_crit && zv.abs() < z_crit, "x_n[{c}]: z {zm:.2}, {zv:.2}");
+            assert!(
+                zm.abs() < z_crit && zv.abs() < z_crit,
+                "x_n[{c}]: z {zm:.2}, {zv:.2}"
+            );
         }
     }
 }
@@ -186,7 +197,9 @@ fn blocked_gibbs_with_singular_noise_is_exact() {
     let model = singular_q_model();
     let p = problem(&model, 20, 16);
     let kf = KalmanFilter::new(&model);
-    let smoothed = kf.smooth(&kf.filter(p.prior(), p.fixes()).unwrap()).unwrap();
+    let smoothed = kf
+        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
+        .unwrap();
     let settings = RunSettings::default()
         .with_iterations(0, 4000)
         .with_seed(8)
@@ -204,7 +217,10 @@ fn blocked_gibbs_with_singular_noise_is_exact() {
         for c in 0..pk.chains.len() {
             for i in 0..pk.chains[c].len() {
                 let gap = pn.chains[c][i] - pk.chains[c][i] - a * vk.chains[c][i];
-                assert!(gap.abs() < EXACT_ABS * 1e2, "k={k}: constraint violated by {gap:e}");
+                assert!(
+                    gap.abs() < EXACT_ABS * 1e2,
+                    "k={k}: constraint violated by {gap:e}"
+                );
             }
         }
     }
@@ -220,7 +236,9 @@ fn both_samplers_match_the_smoother_with_irregular_step_models() {
         nalgebra::Matrix2::identity() * 16.0,
     )
     .unwrap();
-    let times: Vec<f64> = (1..=12).map(|i| i as f64 + 0.4 * ((i * 7) % 3) as f64).collect();
+    let times: Vec<f64> = (1..=12)
+        .map(|i| i as f64 + 0.4 * ((i * 7) % 3) as f64)
+        .collect();
     let steps = model.models_for_times(0.0, &times).unwrap();
     let prior = paper_prior();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(17);
@@ -234,19 +252,33 @@ fn both_samplers_match_the_smoother_with_irregular_step_models() {
     )
     .unwrap();
     let mut out = track_core::FilterOutput::with_capacity(12);
-    filter_steps(&steps.as_slice(), CovarianceUpdate::Joseph, &prior, &sim.fixes, &mut out)
-        .unwrap();
+    filter_steps(
+        &steps.as_slice(),
+        CovarianceUpdate::Joseph,
+        &prior,
+        &sim.fixes,
+        &mut out,
+    )
+    .unwrap();
     let mut smoothed = track_core::Smoothed::with_capacity(12);
     smooth_steps(&steps.as_slice(), &out, &mut smoothed).unwrap();
     let blocked = RunSettings::default()
         .with_iterations(0, 4000)
         .with_seed(9)
         .with_store(Store::All);
-    check_against_smoother(&run_blocked(&p, &blocked).unwrap(), &smoothed.states, "blocked, irregular");
+    check_against_smoother(
+        &run_blocked(&p, &blocked).unwrap(),
+        &smoothed.states,
+        "blocked, irregular",
+    );
     let single = RunSettings::default()
         .with_iterations(3000, 40_000)
         .with_thin(10)
         .with_seed(10)
         .with_store(Store::All);
-    check_against_smoother(&run_single_site(&p, &single).unwrap(), &smoothed.states, "single-site, irregular");
+    check_against_smoother(
+        &run_single_site(&p, &single).unwrap(),
+        &smoothed.states,
+        "single-site, irregular",
+    );
 }

@@ -1,5 +1,8 @@
 //! The runner: reproducibility, parallel = sequential, storage and typed errors.
 
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::{paper_model, problem};
@@ -25,10 +28,16 @@ fn parallel_chains_are_bit_identical_to_sequential_chains() {
         let s = settings().with_parallel(parallel_first);
         let t = settings().with_parallel(!parallel_first);
         assert_eq!(run_blocked(&p, &s).unwrap(), run_blocked(&p, &t).unwrap());
-        assert_eq!(run_single_site(&p, &s).unwrap(), run_single_site(&p, &t).unwrap());
+        assert_eq!(
+            run_single_site(&p, &s).unwrap(),
+            run_single_site(&p, &t).unwrap()
+        );
     }
     // And on a pool of one thread against the default pool.
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let a = one.install(|| run_single_site(&p, &settings()).unwrap());
     assert_eq!(a, run_single_site(&p, &settings()).unwrap());
 }
@@ -64,7 +73,13 @@ fn kept_draws_follow_thinning_and_storage_choices() {
     let post = run_blocked(&p, &settings().with_iterations(0, 21).with_thin(4)).unwrap();
     assert_eq!(post.kept(), 5);
     assert_eq!(post.trace(0, 0).unwrap().chains.len(), 4);
-    assert!(post.trace(0, 0).unwrap().chains.iter().all(|c| c.len() == 5));
+    assert!(
+        post.trace(0, 0)
+            .unwrap()
+            .chains
+            .iter()
+            .all(|c| c.len() == 5)
+    );
     assert_eq!(post.forecast().unwrap().ensemble_size(), Some(20));
     assert!(post.trace(1, 0).is_none());
 
@@ -125,7 +140,10 @@ fn bad_settings_are_typed_errors() {
     ));
     // Diagnostics of too short a trace are a typed error too.
     let post = run_blocked(&p, &settings().with_iterations(0, 3).with_thin(1)).unwrap();
-    assert!(matches!(post.diagnostics(0, 0), Some(Err(Error::BadChains { .. }))));
+    assert!(matches!(
+        post.diagnostics(0, 0),
+        Some(Err(Error::BadChains { .. }))
+    ));
 }
 
 #[test]
@@ -152,7 +170,11 @@ fn the_runner_accepts_any_sampler_including_boxed_ones() {
     let boxed = run_chains(&settings(), |_, _| Ok(Box::new(proto.clone()))).unwrap();
     assert_eq!(boxed, run_blocked(&p, &settings()).unwrap());
     let ss = SingleSiteGibbs::new(p.clone()).unwrap();
-    assert_eq!(ss.distinct_factors(), 1 + 4 + 1, "prior, interior (full, missing, 2 partial), last");
+    assert_eq!(
+        ss.distinct_factors(),
+        1 + 4 + 1,
+        "prior, interior (full, missing, 2 partial), last"
+    );
     let mut s = ss.clone();
     let mut rng = settings().chain_rng(0);
     s.step(&mut rng).unwrap();

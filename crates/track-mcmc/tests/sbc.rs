@@ -17,6 +17,9 @@
 //! The thorough version runs with
 //! `cargo test -p track-mcmc --release --test sbc -- --ignored`.
 
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::tolerance::FAMILY_ALPHA;
@@ -58,7 +61,9 @@ fn sbc(plan: &Plan, quantities: &[(usize, usize)], seed: u64) -> Vec<Vec<usize>>
             rng.set_stream(r as u64);
             let mut sim = simulate(&&model, &prior, plan.n, &mut rng).unwrap();
             with_gaps(&mut sim.fixes);
-            let truth: Vec<_> = std::iter::once(sim.initial).chain(sim.states.iter().copied()).collect();
+            let truth: Vec<_> = std::iter::once(sim.initial)
+                .chain(sim.states.iter().copied())
+                .collect();
             let problem = StateSpace::new(model.clone(), prior, sim.fixes).unwrap();
             let settings = RunSettings::default()
                 .with_chains(1)
@@ -67,7 +72,10 @@ fn sbc(plan: &Plan, quantities: &[(usize, usize)], seed: u64) -> Vec<Vec<usize>>
                 .with_seed(seed ^ 0x5bc)
                 .with_parallel(false)
                 .with_store(Store::Components(quantities.to_vec()));
-            let settings = RunSettings { seed: settings.seed.wrapping_add(r as u64), ..settings };
+            let settings = RunSettings {
+                seed: settings.seed.wrapping_add(r as u64),
+                ..settings
+            };
             let post = match plan.kind {
                 Kind::Blocked => run_blocked(&problem, &settings),
                 Kind::SingleSite => run_single_site(&problem, &settings),
@@ -109,7 +117,11 @@ fn worst_ratio(plans: &[Plan], seed: u64) -> f64 {
     let tests = plans.len() * quantities.len();
     let mut worst: f64 = 0.0;
     for plan in plans {
-        assert_eq!((plan.draws + 1) % plan.bins, 0, "bins must split the ranks evenly");
+        assert_eq!(
+            (plan.draws + 1) % plan.bins,
+            0,
+            "bins must split the ranks evenly"
+        );
         let critical = ChiSquared::new((plan.bins - 1) as f64)
             .unwrap()
             .inverse_cdf(1.0 - FAMILY_ALPHA / tests as f64);
@@ -119,7 +131,10 @@ fn worst_ratio(plans: &[Plan], seed: u64) -> f64 {
                 Kind::Blocked => "blocked",
                 Kind::SingleSite => "single-site",
             };
-            println!("{name}, x_{}[{}]: chi-square {x2:.1} (critical {critical:.1}), counts {counts:?}", q.0, q.1);
+            println!(
+                "{name}, x_{}[{}]: chi-square {x2:.1} (critical {critical:.1}), counts {counts:?}",
+                q.0, q.1
+            );
             worst = worst.max(x2 / critical);
         }
     }
@@ -128,15 +143,36 @@ fn worst_ratio(plans: &[Plan], seed: u64) -> f64 {
 
 fn check(plans: &[Plan], seed: u64) {
     let w = worst_ratio(plans, seed);
-    assert!(w < 1.0, "a chi-square statistic exceeds its critical value (ratio {w:.2})");
+    assert!(
+        w < 1.0,
+        "a chi-square statistic exceeds its critical value (ratio {w:.2})"
+    );
 }
 
 #[test]
 fn ranks_of_the_truth_are_uniform_for_both_samplers() {
     check(
         &[
-            Plan { kind: Kind::Blocked, reps: 400, n: 10, draws: 49, thin: 1, warmup: 0, bins: 10, distort: 1.0 },
-            Plan { kind: Kind::SingleSite, reps: 300, n: 10, draws: 19, thin: 500, warmup: 2000, bins: 10, distort: 1.0 },
+            Plan {
+                kind: Kind::Blocked,
+                reps: 400,
+                n: 10,
+                draws: 49,
+                thin: 1,
+                warmup: 0,
+                bins: 10,
+                distort: 1.0,
+            },
+            Plan {
+                kind: Kind::SingleSite,
+                reps: 300,
+                n: 10,
+                draws: 19,
+                thin: 500,
+                warmup: 2000,
+                bins: 10,
+                distort: 1.0,
+            },
         ],
         2018,
     );
@@ -147,7 +183,16 @@ fn ranks_of_the_truth_are_uniform_for_both_samplers() {
 #[test]
 fn sbc_rejects_draws_with_an_inflated_spread() {
     let w = worst_ratio(
-        &[Plan { kind: Kind::Blocked, reps: 400, n: 10, draws: 49, thin: 1, warmup: 0, bins: 10, distort: 1.3 }],
+        &[Plan {
+            kind: Kind::Blocked,
+            reps: 400,
+            n: 10,
+            draws: 49,
+            thin: 1,
+            warmup: 0,
+            bins: 10,
+            distort: 1.3,
+        }],
         2018,
     );
     assert!(w > 1.0, "the inflated sampler passed (ratio {w:.2})");
@@ -160,8 +205,26 @@ fn sbc_rejects_draws_with_an_inflated_spread() {
 fn ranks_of_the_truth_are_uniform_for_both_samplers_thoroughly() {
     check(
         &[
-            Plan { kind: Kind::Blocked, reps: 4000, n: 30, draws: 99, thin: 1, warmup: 0, bins: 20, distort: 1.0 },
-            Plan { kind: Kind::SingleSite, reps: 1000, n: 30, draws: 99, thin: 800, warmup: 4000, bins: 20, distort: 1.0 },
+            Plan {
+                kind: Kind::Blocked,
+                reps: 4000,
+                n: 30,
+                draws: 99,
+                thin: 1,
+                warmup: 0,
+                bins: 20,
+                distort: 1.0,
+            },
+            Plan {
+                kind: Kind::SingleSite,
+                reps: 1000,
+                n: 30,
+                draws: 99,
+                thin: 800,
+                warmup: 4000,
+                bins: 20,
+                distort: 1.0,
+            },
         ],
         1994,
     );
