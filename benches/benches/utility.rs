@@ -11,8 +11,8 @@ use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 use track_core::{ContinuousModel, Gaussian, KalmanFilter, LinearGaussian};
 use utility::{
-    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Evaluator, Kernel,
-    Position, RadiusTiers, Scenarios, Strategy, TierSettings, Utility,
+    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Evaluator, Kernel, Position,
+    RadiusTiers, Scenarios, Strategy, TierSettings, Utility,
 };
 
 /// The paper-like target: viscous motion, radar every second, forecast `horizon` steps.
@@ -77,7 +77,10 @@ fn utilities() -> Vec<(&'static str, Box<dyn Utility<2>>)> {
             "area_hard",
             Box::new(AreaSurveillance::new(kernel, AreaSettings::default()).unwrap()),
         ),
-        ("closest_gaussian_scalar_baseline", Box::new(Scalar(ClosestDrone::new(kernel)))),
+        (
+            "closest_gaussian_scalar_baseline",
+            Box::new(Scalar(ClosestDrone::new(kernel))),
+        ),
         ("tiers_hard_scalar_baseline", Box::new(Scalar(tiers))),
     ]
 }

@@ -1,9 +1,10 @@
 //! The area-surveillance utility: one drone very close to the target, others in a band
 //! around a stand-off radius.
 
-use crate::edge::{Edge, add_band, add_disc, min_into};
+use crate::edge::{Edge, EdgeKind};
 use crate::error::{Error, Result, non_negative, positive};
 use crate::kernel::{DistanceMap, Kernel};
+use crate::math::logistic;
 use crate::traits::{Position, Scratch, StepBatch, Utility};
 
 /// The parameters of [`AreaSurveillance`], validated by [`AreaSurveillance::new`].
@@ -140,15 +141,39 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
         let s = &self.settings;
         let (inner, outer) = self.band();
         let n = batch.scenarios();
-        let [q, dmin, nc, nb] = scratch.buffers(n);
+        let [dmin, nc, nb, qs] = scratch.buffers(n);
+        let (dmin, nc, nb, qs) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n], &mut qs[..n]);
         dmin.fill(f64::INFINITY);
         nc.fill(0.0);
         nb.fill(0.0);
+        let rc = s.close_radius;
         for j in 0..batch.drones().len() {
-            batch.squared_distances_into(j, q);
-            min_into(dmin, q);
-            add_disc(s.edge, q, s.close_radius, nc);
-            add_band(s.edge, q, inner, outer, nb);
+            // One fused pass per drone; the edge is matched outside the loop.
+            match s.edge.0 {
+                EdgeKind::Hard => {
+                    let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
+                    batch.for_each_squared_distance(j, |i, q| {
+                        let d = dmin[i];
+                        dmin[i] = if q < d { q } else { d };
+                        nc[i] += if q <= rc2 { 1.0 } else { 0.0 };
+                        nb[i] += if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+                    });
+                }
+                EdgeKind::Logistic { width } => {
+                    // The fused pass keeps the minimum and the squared distances; the
+                    // logistic counts then run in a loop of their own, which vectorises.
+                    batch.for_each_squared_distance(j, |i, q| {
+                        let d = dmin[i];
+                        dmin[i] = if q < d { q } else { d };
+                        qs[i] = q;
+                    });
+                    for ((&q, c), b) in qs.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
+                        let dist = q.sqrt();
+                        *c += logistic((rc - dist) / width);
+                        *b += logistic((dist - inner) / width) * logistic((outer - dist) / width);
+                    }
+                }
+            }
         }
         let acc = &mut acc[..n];
         self.map.add_values_squared(dmin, weight, acc);

@@ -1,8 +1,8 @@
 //! Closed forms for the expectations of the count and kernel terms under a Gaussian
 //! target, alternatives to (and oracles of) the Monte Carlo estimator.
 
-use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
 use libm::{erf, erfc, expm1, lgamma};
+use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
 
 use crate::error::{Error, Result, non_negative, positive};
 

@@ -1,6 +1,5 @@
 //! The closest-drone utility, the paper's eq. 10.
 
-use crate::edge::min_into;
 use crate::kernel::{DistanceMap, Kernel};
 use crate::traits::{Position, Scratch, StepBatch, Utility};
 
@@ -70,11 +69,14 @@ impl<const D: usize, F: DistanceMap> Utility<D> for ClosestDrone<F> {
         scratch: &mut Scratch<D>,
     ) {
         let n = batch.scenarios();
-        let [q, dmin, _, _] = scratch.buffers(n);
+        let [dmin, _, _, _] = scratch.buffers(n);
+        let dmin = &mut dmin[..n];
         dmin.fill(f64::INFINITY);
         for j in 0..batch.drones().len() {
-            batch.squared_distances_into(j, q);
-            min_into(dmin, q);
+            batch.for_each_squared_distance(j, |s, q| {
+                let d = dmin[s];
+                dmin[s] = if q < d { q } else { d };
+            });
         }
         self.map.add_values_squared(dmin, weight, &mut acc[..n]);
     }

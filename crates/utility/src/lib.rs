@@ -68,8 +68,8 @@
 //! ```
 
 mod area;
-mod closest;
 pub mod closed_form;
+mod closest;
 mod edge;
 mod error;
 mod evaluate;

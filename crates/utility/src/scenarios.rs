@@ -199,7 +199,10 @@ impl<const D: usize> Scenarios<D> {
         let sd = non_negative("drone noise standard deviation", std_dev)?;
         self.with_drone_noise(drones, |_, out| {
             for o in out.iter_mut() {
-                *o = Position::<D>::from_fn(|_, _| { let z: f64 = StandardNormal.sample(rng); sd * z });
+                *o = Position::<D>::from_fn(|_, _| {
+                    let z: f64 = StandardNormal.sample(rng);
+                    sd * z
+                });
             }
             Ok(())
         })
@@ -222,7 +225,10 @@ impl<const D: usize> Scenarios<D> {
         self.with_drone_noise(drones, |_, out| {
             for h in 0..out.len() / drones.max(1) {
                 for j in 0..drones {
-                    let step = Position::<D>::from_fn(|_, _| { let z: f64 = StandardNormal.sample(rng); sd * z });
+                    let step = Position::<D>::from_fn(|_, _| {
+                        let z: f64 = StandardNormal.sample(rng);
+                        sd * z
+                    });
                     out[h * drones + j] = if h == 0 {
                         step
                     } else {
@@ -260,7 +266,10 @@ impl<const D: usize> Scenarios<D> {
     ///
     /// If `s >= N` or `h >= H`.
     pub fn target(&self, s: usize, h: usize) -> Position<D> {
-        assert!(s < self.count && h < self.horizon, "scenario index out of range");
+        assert!(
+            s < self.count && h < self.horizon,
+            "scenario index out of range"
+        );
         Position::<D>::from_fn(|c, _| self.targets[(h * D + c) * self.count + s])
     }
 
@@ -271,7 +280,10 @@ impl<const D: usize> Scenarios<D> {
     ///
     /// If `s >= N`, `h >= H`, or noise is present and `j >= M`.
     pub fn drone_offset(&self, s: usize, h: usize, j: usize) -> Position<D> {
-        assert!(s < self.count && h < self.horizon, "scenario index out of range");
+        assert!(
+            s < self.count && h < self.horizon,
+            "scenario index out of range"
+        );
         match &self.noise {
             None => Position::<D>::zeros(),
             Some(noise) => {

@@ -1,8 +1,9 @@
 //! The radius-tiers utility, the paper's eq. 11.
 
-use crate::edge::{Edge, add_disc, min_into};
+use crate::edge::{Edge, EdgeKind};
 use crate::error::{Error, Result, non_negative};
 use crate::kernel::{DistanceMap, Kernel};
+use crate::math::{exp, logistic};
 use crate::traits::{Position, Scratch, StepBatch, Utility};
 
 /// The parameters of [`RadiusTiers`], validated by [`RadiusTiers::new`].
@@ -100,10 +101,51 @@ impl<F: DistanceMap> RadiusTiers<F> {
         &self.settings
     }
 
+    /// `e^{(r1 - r2) / w}`, the factor that turns the inner logistic's exponential into
+    /// the outer one's; `None` when it underflows (then each count takes its own `exp`).
+    #[inline]
+    fn shared_factor(&self, width: f64) -> Option<f64> {
+        let c = exp((self.settings.inner_radius - self.settings.outer_radius) / width);
+        (c > 0.0).then_some(c)
+    }
+
     #[inline]
     fn counts_term(&self, n1: f64, n2: f64) -> f64 {
         let s = &self.settings;
         s.inner_weight * n1.min(s.inner_cap as f64) + s.outer_weight * n2.min(s.outer_cap as f64)
+    }
+}
+
+/// The logistic counts `σ((r1 - d)/w)` and `σ((r2 - d)/w)` of one drone at distance `d`,
+/// with one `exp` and one division when the shared factor `c = e^{(r1 - r2)/w}` exists:
+///
+/// ```text
+/// e = e^{(d - r1)/w},  e^{(d - r2)/w} = e c,  z = 1 / ((1 + e)(1 + e c))
+/// σ1 = (1 + e c) z,    σ2 = (1 + e) z
+/// ```
+///
+/// `e` is capped at `1e150` so that the product cannot overflow, and flushed to 0 below
+/// `1e-150` so that nothing is subnormal: a count within `1e-150` of 0 or 1 is rounded
+/// to it.
+#[inline(always)]
+fn logistic_pair(d: f64, r1: f64, r2: f64, width: f64, shared: Option<f64>) -> (f64, f64) {
+    match shared {
+        Some(c) => {
+            let e = exp((d - r1) * (1.0 / width));
+            // Capped above so that the product cannot overflow, flushed below so that
+            // `e c` is never subnormal (subnormal arithmetic is ~100 times slower).
+            let e = if e > 1e150 {
+                1e150
+            } else if e < 1e-150 {
+                0.0
+            } else {
+                e
+            };
+            let (a, b) = (1.0 + e, 1.0 + e * c);
+            let z = 1.0 / (a * b);
+            (b * z, a * z)
+        }
+        None => (logistic((r1 - d) / width), logistic((r2 - d) / width)),
     }
 }
 
@@ -114,8 +156,23 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
         for p in drones {
             let q = (target - p).norm_squared();
             dmin = if q < dmin { q } else { dmin };
-            n1 += s.edge.in_disc(q, s.inner_radius);
-            n2 += s.edge.in_disc(q, s.outer_radius);
+            match s.edge.0 {
+                EdgeKind::Hard => {
+                    n1 += s.edge.in_disc(q, s.inner_radius);
+                    n2 += s.edge.in_disc(q, s.outer_radius);
+                }
+                EdgeKind::Logistic { width } => {
+                    let (a, b) = logistic_pair(
+                        q.sqrt(),
+                        s.inner_radius,
+                        s.outer_radius,
+                        width,
+                        self.shared_factor(width),
+                    );
+                    n1 += a;
+                    n2 += b;
+                }
+            }
         }
         self.map.value_squared(dmin) + self.counts_term(n1, n2)
     }
@@ -129,15 +186,52 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
     ) {
         let s = &self.settings;
         let n = batch.scenarios();
-        let [q, dmin, n1, n2] = scratch.buffers(n);
+        let [dmin, n1, n2, qs] = scratch.buffers(n);
+        let (dmin, n1, n2, qs) = (&mut dmin[..n], &mut n1[..n], &mut n2[..n], &mut qs[..n]);
         dmin.fill(f64::INFINITY);
         n1.fill(0.0);
         n2.fill(0.0);
+        let (r1, r2) = (s.inner_radius, s.outer_radius);
         for j in 0..batch.drones().len() {
-            batch.squared_distances_into(j, q);
-            min_into(dmin, q);
-            add_disc(s.edge, q, s.inner_radius, n1);
-            add_disc(s.edge, q, s.outer_radius, n2);
+            // One fused pass per drone; the edge is matched outside the loop.
+            match s.edge.0 {
+                EdgeKind::Hard => {
+                    let (r1sq, r2sq) = (r1 * r1, r2 * r2);
+                    batch.for_each_squared_distance(j, |i, q| {
+                        let d = dmin[i];
+                        dmin[i] = if q < d { q } else { d };
+                        n1[i] += if q <= r1sq { 1.0 } else { 0.0 };
+                        n2[i] += if q <= r2sq { 1.0 } else { 0.0 };
+                    });
+                }
+                EdgeKind::Logistic { width } => {
+                    // The fused pass keeps the minimum and the squared distances; the
+                    // logistic counts then run in a loop of their own, which vectorises.
+                    batch.for_each_squared_distance(j, |i, q| {
+                        let d = dmin[i];
+                        dmin[i] = if q < d { q } else { d };
+                        qs[i] = q;
+                    });
+                    // The shared factor is matched outside the loops, so each vectorises.
+                    let counts = qs.iter().zip(n1.iter_mut()).zip(n2.iter_mut());
+                    match self.shared_factor(width) {
+                        Some(c) => {
+                            for ((&q, c1), c2) in counts {
+                                let (a, b) = logistic_pair(q.sqrt(), r1, r2, width, Some(c));
+                                *c1 += a;
+                                *c2 += b;
+                            }
+                        }
+                        None => {
+                            for ((&q, c1), c2) in counts {
+                                let (a, b) = logistic_pair(q.sqrt(), r1, r2, width, None);
+                                *c1 += a;
+                                *c2 += b;
+                            }
+                        }
+                    }
+                }
+            }
         }
         let acc = &mut acc[..n];
         self.map.add_values_squared(dmin, weight, acc);

@@ -89,7 +89,10 @@ impl<'a, const D: usize> Strategy<'a, D> {
                 found: positions.len(),
             });
         }
-        if let Some(i) = positions.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+        if let Some(i) = positions
+            .iter()
+            .position(|p| !p.iter().all(|x| x.is_finite()))
+        {
             return Err(Error::NonFinite {
                 what: "strategy drone position",
                 index: i,
@@ -245,6 +248,48 @@ impl<const D: usize> StepBatch<'_, D> {
                             *q += e * e;
                         }
                     }
+                }
+            }
+        }
+    }
+}
+
+impl<const D: usize> StepBatch<'_, D> {
+    /// Calls `f(s, q)` with `q = |target_s - drone_{j,s}|²` for `s = 0..N` in order, in
+    /// one pass over the scenarios (the fused form of
+    /// [`StepBatch::squared_distances_into`], for kernels that update several
+    /// per-scenario accumulators at once; `f` should index slices of length `N` so that
+    /// the loop vectorises).
+    ///
+    /// # Panics
+    ///
+    /// If `j >= M`.
+    #[inline(always)]
+    pub fn for_each_squared_distance<F: FnMut(usize, f64)>(&self, j: usize, mut f: F) {
+        let n = self.scenarios;
+        let p = self.drones[j];
+        let ts: [&[f64]; D] = core::array::from_fn(|c| &self.targets[c * n..(c + 1) * n]);
+        match self.noise {
+            None => {
+                for s in 0..n {
+                    let mut q = 0.0;
+                    for c in 0..D {
+                        let e = ts[c][s] - p[c];
+                        q += e * e;
+                    }
+                    f(s, q);
+                }
+            }
+            Some(noise) => {
+                let os: [&[f64]; D] =
+                    core::array::from_fn(|c| &noise[(j * D + c) * n..(j * D + c + 1) * n]);
+                for s in 0..n {
+                    let mut q = 0.0;
+                    for c in 0..D {
+                        let e = ts[c][s] - (p[c] + os[c][s]);
+                        q += e * e;
+                    }
+                    f(s, q);
                 }
             }
         }

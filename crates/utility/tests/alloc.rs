@@ -4,8 +4,8 @@ use nalgebra::Vector2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use utility::{
-    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Evaluator, Kernel,
-    RadiusTiers, Scenarios, Strategy, TierSettings, Utility,
+    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Evaluator, Kernel, RadiusTiers,
+    Scenarios, Strategy, TierSettings, Utility,
 };
 
 #[test]
@@ -19,7 +19,11 @@ fn expected_utility_and_paired_difference_allocate_nothing_per_evaluation() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (m, h, n) = (5, 8, 500);
     let paths: Vec<Vec<Vector2<f64>>> = (0..n)
-        .map(|s| (0..h).map(|k| Vector2::new(k as f64 * 3.0, s as f64 * 0.1)).collect())
+        .map(|s| {
+            (0..h)
+                .map(|k| Vector2::new(k as f64 * 3.0, s as f64 * 0.1))
+                .collect()
+        })
         .collect();
     let scenarios = Scenarios::from_paths(h, &paths)
         .unwrap()
@@ -35,7 +39,10 @@ fn expected_utility_and_paired_difference_allocate_nothing_per_evaluation() {
         Box::new(
             RadiusTiers::new(
                 Kernel::default(),
-                TierSettings { edge: soft, ..TierSettings::default() },
+                TierSettings {
+                    edge: soft,
+                    ..TierSettings::default()
+                },
             )
             .unwrap(),
         ),
@@ -52,7 +59,8 @@ fn expected_utility_and_paired_difference_allocate_nothing_per_evaluation() {
                     eval.paired_difference(u.as_ref(), &a, &b, Discount::new(0.9).unwrap())
                         .unwrap(),
                 );
-                eval.values_into(u.as_ref(), &b, Discount::NONE, &mut out).unwrap();
+                eval.values_into(u.as_ref(), &b, Discount::NONE, &mut out)
+                    .unwrap();
             }
         });
         assert_eq!(info.count_total, 0);

@@ -3,11 +3,13 @@
 mod common;
 
 use common::tolerance::{CLOSED_FORMS, MC_Z};
-use nalgebra::{Cholesky, Matrix2, Matrix2x4, Matrix3, Matrix4, SMatrix, SVector, Vector2, Vector3, Vector4};
+use libm::erf;
+use nalgebra::{
+    Cholesky, Matrix2, Matrix2x4, Matrix3, Matrix4, SMatrix, SVector, Vector2, Vector3, Vector4,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use libm::erf;
 use track_core::{ContinuousModel, Gaussian, KalmanFilter, LinearGaussian};
 use utility::closed_form::{
     ball_probability_isotropic, disc_probability, expected_count, gaussian_kernel_expectation,
@@ -17,7 +19,12 @@ use utility::{
     TierSettings,
 };
 
-fn draws<const D: usize>(mean: &SVector<f64, D>, cov: &SMatrix<f64, D, D>, n: usize, seed: u64) -> Vec<SVector<f64, D>> {
+fn draws<const D: usize>(
+    mean: &SVector<f64, D>,
+    cov: &SMatrix<f64, D, D>,
+    n: usize,
+    seed: u64,
+) -> Vec<SVector<f64, D>> {
     let l = Cholesky::new(*cov).unwrap().l();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..n)
@@ -46,7 +53,8 @@ fn isotropic_series_has_the_textbook_central_values() {
     assert!((p - (phi((2.0 - 1.3) / 0.7) - phi((-2.0 - 1.3) / 0.7))).abs() < 1e-13);
     // D = 3, centred: Maxwell, erf(x/√2) - sqrt(2/π) x e^{-x²/2}.
     let x: f64 = 1.7;
-    let maxwell = erf(x / 2f64.sqrt()) - (2.0 / std::f64::consts::PI).sqrt() * x * (-0.5 * x * x).exp();
+    let maxwell =
+        erf(x / 2f64.sqrt()) - (2.0 / std::f64::consts::PI).sqrt() * x * (-0.5 * x * x).exp();
     assert!((ball_probability_isotropic::<3>(0.0, 1.0, x).unwrap() - maxwell).abs() < 1e-14);
 }
 
@@ -72,10 +80,22 @@ fn isotropic_series_and_disc_quadrature_match_mpmath_reference_values() {
             _ => ball_probability_isotropic::<3>(delta, sigma, r),
         }
         .unwrap();
-        assert!((got - want).abs() < CLOSED_FORMS, "series δ={delta}: {got} vs {want}");
+        assert!(
+            (got - want).abs() < CLOSED_FORMS,
+            "series δ={delta}: {got} vs {want}"
+        );
         if d == 2 {
-            let quad = disc_probability(&Vector2::new(0.0, delta), &(Matrix2::identity() * sigma * sigma), &Vector2::zeros(), r).unwrap();
-            assert!((quad - want).abs() < CLOSED_FORMS, "quadrature δ={delta}: {quad} vs {want}");
+            let quad = disc_probability(
+                &Vector2::new(0.0, delta),
+                &(Matrix2::identity() * sigma * sigma),
+                &Vector2::zeros(),
+                r,
+            )
+            .unwrap();
+            assert!(
+                (quad - want).abs() < CLOSED_FORMS,
+                "quadrature δ={delta}: {quad} vs {want}"
+            );
         }
     }
 }
@@ -99,7 +119,10 @@ fn disc_quadrature_agrees_with_the_noncentral_chi_square_series() {
             r,
         )
         .unwrap();
-        assert!((series - quad).abs() < CLOSED_FORMS, "δ={delta} σ={sigma} r={r}: {series} vs {quad}");
+        assert!(
+            (series - quad).abs() < CLOSED_FORMS,
+            "δ={delta} σ={sigma} r={r}: {series} vs {quad}"
+        );
     }
 }
 
@@ -108,22 +131,63 @@ fn anisotropic_disc_probability_agrees_with_monte_carlo() {
     let n = 100_000;
     // 6 cases, MC_Z after Bonferroni.
     let cases = [
-        (Vector2::new(3.0, -2.0), Matrix2::new(25.0, 12.0, 12.0, 9.0), Vector2::new(0.0, 0.0), 5.0),
-        (Vector2::new(0.0, 0.0), Matrix2::new(100.0, -30.0, -30.0, 16.0), Vector2::new(10.0, 0.0), 8.0),
-        (Vector2::new(50.0, 20.0), Matrix2::new(400.0, 0.0, 0.0, 4.0), Vector2::new(40.0, 20.0), 15.0),
-        (Vector2::new(1.0, 1.0), Matrix2::new(1.0, 0.99, 0.99, 1.0), Vector2::new(0.0, 0.0), 1.0),
-        (Vector2::new(0.0, 0.0), Matrix2::new(9.0, 0.0, 0.0, 1.0), Vector2::new(0.0, 0.0), 30.0),
-        (Vector2::new(-20.0, 5.0), Matrix2::new(36.0, 10.0, 10.0, 49.0), Vector2::new(0.0, 0.0), 12.0),
+        (
+            Vector2::new(3.0, -2.0),
+            Matrix2::new(25.0, 12.0, 12.0, 9.0),
+            Vector2::new(0.0, 0.0),
+            5.0,
+        ),
+        (
+            Vector2::new(0.0, 0.0),
+            Matrix2::new(100.0, -30.0, -30.0, 16.0),
+            Vector2::new(10.0, 0.0),
+            8.0,
+        ),
+        (
+            Vector2::new(50.0, 20.0),
+            Matrix2::new(400.0, 0.0, 0.0, 4.0),
+            Vector2::new(40.0, 20.0),
+            15.0,
+        ),
+        (
+            Vector2::new(1.0, 1.0),
+            Matrix2::new(1.0, 0.99, 0.99, 1.0),
+            Vector2::new(0.0, 0.0),
+            1.0,
+        ),
+        (
+            Vector2::new(0.0, 0.0),
+            Matrix2::new(9.0, 0.0, 0.0, 1.0),
+            Vector2::new(0.0, 0.0),
+            30.0,
+        ),
+        (
+            Vector2::new(-20.0, 5.0),
+            Matrix2::new(36.0, 10.0, 10.0, 49.0),
+            Vector2::new(0.0, 0.0),
+            12.0,
+        ),
     ];
     for (i, (m, cov, c, r)) in cases.iter().enumerate() {
         let p = disc_probability(m, cov, c, *r).unwrap();
-        let hits = draws(m, cov, n, 100 + i as u64).iter().filter(|x| (*x - c).norm() <= *r).count();
+        let hits = draws(m, cov, n, 100 + i as u64)
+            .iter()
+            .filter(|x| (*x - c).norm() <= *r)
+            .count();
         if p > 1e-9 && p < 1.0 - 1e-9 {
             let z = z_binomial(hits, n, p);
-            assert!(z.abs() < MC_Z, "case {i}: p={p}, mc={}, z={z}", hits as f64 / n as f64);
+            assert!(
+                z.abs() < MC_Z,
+                "case {i}: p={p}, mc={}, z={z}",
+                hits as f64 / n as f64
+            );
         } else {
             // A (near) certain event: at most a couple of misses in n draws.
-            let expected_misses = if p < 0.5 { p * n as f64 } else { (1.0 - p) * n as f64 };
+            let expected_misses = if p < 0.5 {
+                p * n as f64
+            } else {
+                (1.0 - p) * n as f64
+            };
             let misses = if p < 0.5 { hits } else { n - hits };
             assert!((misses as f64) <= expected_misses + 5.0, "case {i}");
         }
@@ -143,11 +207,22 @@ fn gaussian_kernel_expectation_agrees_with_monte_carlo_in_two_and_three_dimensio
     let f = |d2: f64| (-d2 / (2.0 * l * l)).exp();
     let exact2 = gaussian_kernel_expectation(&m2, &c2, &p2, l).unwrap();
     let exact3 = gaussian_kernel_expectation(&m3, &c3, &p3, l).unwrap();
-    let v2: Vec<f64> = draws(&m2, &c2, n, 1).iter().map(|x| f((x - p2).norm_squared())).collect();
-    let v3: Vec<f64> = draws(&m3, &c3, n, 2).iter().map(|x| f((x - p3).norm_squared())).collect();
+    let v2: Vec<f64> = draws(&m2, &c2, n, 1)
+        .iter()
+        .map(|x| f((x - p2).norm_squared()))
+        .collect();
+    let v3: Vec<f64> = draws(&m3, &c3, n, 2)
+        .iter()
+        .map(|x| f((x - p3).norm_squared()))
+        .collect();
     for (exact, v) in [(exact2, v2), (exact3, v3)] {
         let e = utility::Estimate::from_values(&v).unwrap();
-        assert!((e.mean - exact).abs() < MC_Z * e.std_error, "{} vs {exact} (se {})", e.mean, e.std_error);
+        assert!(
+            (e.mean - exact).abs() < MC_Z * e.std_error,
+            "{} vs {exact} (se {})",
+            e.mean,
+            e.std_error
+        );
     }
     // A point-mass target: the kernel itself.
     let at = gaussian_kernel_expectation(&m2, &Matrix2::zeros(), &p2, l).unwrap();
@@ -162,45 +237,78 @@ fn expected_utility_over_forecast_scenarios_agrees_with_the_closed_forms() {
     let h = 6;
     let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
     let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
-    let model = LinearGaussian::from_continuous(&target, 1.0, c, Matrix2::identity() * 16.0).unwrap();
+    let model =
+        LinearGaussian::from_continuous(&target, 1.0, c, Matrix2::identity() * 16.0).unwrap();
     let now = Gaussian::new(Vector4::new(0.0, 0.0, 5.0, 2.0), Matrix4::identity() * 25.0).unwrap();
     let forecast = KalmanFilter::new(&model).forecast(&now, h).unwrap();
-    let scenarios = Scenarios::<2>::from_forecast(&forecast, 20_000, &mut ChaCha8Rng::seed_from_u64(77)).unwrap();
+    let scenarios =
+        Scenarios::<2>::from_forecast(&forecast, 20_000, &mut ChaCha8Rng::seed_from_u64(77))
+            .unwrap();
     let marginal = |k: usize| {
         let g = forecast.marginal(k + 1).unwrap();
-        (Vector2::new(g.mean[0], g.mean[1]), g.cov.fixed_view::<2, 2>(0, 0).into_owned())
+        (
+            Vector2::new(g.mean[0], g.mean[1]),
+            g.cov.fixed_view::<2, 2>(0, 0).into_owned(),
+        )
     };
     let discount = Discount::new(0.9).unwrap();
     let mut eval = Evaluator::new(&scenarios);
 
     // One drone: E[Σ γ^h F(|X_h - p_h|)] exactly.
-    let one: Vec<_> = (0..h).map(|k| Vector2::new(4.0 * k as f64, 3.0 * k as f64 - 5.0)).collect();
+    let one: Vec<_> = (0..h)
+        .map(|k| Vector2::new(4.0 * k as f64, 3.0 * k as f64 - 5.0))
+        .collect();
     let kernel = Kernel::gaussian(10.0).unwrap();
-    let mc = eval.expected(&ClosestDrone::new(kernel), &Strategy::new(&one, h).unwrap(), discount).unwrap();
+    let mc = eval
+        .expected(
+            &ClosestDrone::new(kernel),
+            &Strategy::new(&one, h).unwrap(),
+            discount,
+        )
+        .unwrap();
     let exact: f64 = (0..h)
         .map(|k| {
             let (m, cov) = marginal(k);
             discount.weight(k) * gaussian_kernel_expectation(&m, &cov, &one[k], 10.0).unwrap()
         })
         .sum();
-    assert!((mc.mean - exact).abs() < MC_Z * mc.std_error, "{mc:?} vs {exact}");
+    assert!(
+        (mc.mean - exact).abs() < MC_Z * mc.std_error,
+        "{mc:?} vs {exact}"
+    );
 
     // Three drones, caps >= 3: E[w1 n1 + w2 n2] = Σ γ^h (w1 Σ_j P(r1) + w2 Σ_j P(r2)),
     // estimated by the per-scenario difference tiers - closest (same F, same scenarios).
     let three: Vec<_> = (0..h)
         .flat_map(|k| {
             let (m, _) = marginal(k);
-            [m + Vector2::new(3.0, 0.0), m + Vector2::new(-8.0, 6.0), m + Vector2::new(0.0, -15.0)]
+            [
+                m + Vector2::new(3.0, 0.0),
+                m + Vector2::new(-8.0, 6.0),
+                m + Vector2::new(0.0, -15.0),
+            ]
         })
         .collect();
     let s3 = Strategy::new(&three, h).unwrap();
-    let settings = TierSettings { inner_radius: 6.0, outer_radius: 14.0, inner_cap: 3, outer_cap: 3, ..TierSettings::default() };
+    let settings = TierSettings {
+        inner_radius: 6.0,
+        outer_radius: 14.0,
+        inner_cap: 3,
+        outer_cap: 3,
+        ..TierSettings::default()
+    };
     let tiers = RadiusTiers::new(kernel, settings).unwrap();
     let mut with_counts = vec![0.0; scenarios.len()];
     let mut proximity = vec![0.0; scenarios.len()];
-    eval.values_into(&tiers, &s3, discount, &mut with_counts).unwrap();
-    eval.values_into(&ClosestDrone::new(kernel), &s3, discount, &mut proximity).unwrap();
-    let counts: Vec<f64> = with_counts.iter().zip(&proximity).map(|(a, b)| a - b).collect();
+    eval.values_into(&tiers, &s3, discount, &mut with_counts)
+        .unwrap();
+    eval.values_into(&ClosestDrone::new(kernel), &s3, discount, &mut proximity)
+        .unwrap();
+    let counts: Vec<f64> = with_counts
+        .iter()
+        .zip(&proximity)
+        .map(|(a, b)| a - b)
+        .collect();
     let mc = utility::Estimate::from_values(&counts).unwrap();
     let exact: f64 = (0..h)
         .map(|k| {
@@ -211,22 +319,43 @@ fn expected_utility_over_forecast_scenarios_agrees_with_the_closed_forms() {
                     + settings.outer_weight * expected_count(&m, &cov, d, 14.0).unwrap())
         })
         .sum();
-    assert!((mc.mean - exact).abs() < MC_Z * mc.std_error, "{mc:?} vs {exact}");
+    assert!(
+        (mc.mean - exact).abs() < MC_Z * mc.std_error,
+        "{mc:?} vs {exact}"
+    );
 }
 
 #[test]
 fn closed_forms_reject_bad_input() {
     let m = Vector2::zeros();
     let ok = Matrix2::identity();
-    assert!(matches!(disc_probability(&m, &ok, &m, -1.0), Err(Error::InvalidParameter { .. })));
-    assert!(matches!(disc_probability(&m, &Matrix2::new(1.0, 2.0, 2.0, 1.0), &m, 1.0), Err(Error::NotPositiveDefinite { .. })));
-    assert!(matches!(disc_probability(&m, &Matrix2::new(1.0, 0.5, 0.0, 1.0), &m, 1.0), Err(Error::NotPositiveDefinite { .. })));
-    assert!(matches!(disc_probability(&Vector2::new(f64::NAN, 0.0), &ok, &m, 1.0), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        disc_probability(&m, &ok, &m, -1.0),
+        Err(Error::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        disc_probability(&m, &Matrix2::new(1.0, 2.0, 2.0, 1.0), &m, 1.0),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        disc_probability(&m, &Matrix2::new(1.0, 0.5, 0.0, 1.0), &m, 1.0),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        disc_probability(&Vector2::new(f64::NAN, 0.0), &ok, &m, 1.0),
+        Err(Error::NonFinite { .. })
+    ));
     assert_eq!(disc_probability(&m, &ok, &m, 0.0), Ok(0.0));
-    assert!(matches!(ball_probability_isotropic::<2>(1.0, 0.0, 1.0), Err(Error::InvalidParameter { .. })));
+    assert!(matches!(
+        ball_probability_isotropic::<2>(1.0, 0.0, 1.0),
+        Err(Error::InvalidParameter { .. })
+    ));
     assert!(matches!(
         gaussian_kernel_expectation(&m, &Matrix2::new(1.0, 0.0, 0.0, -1.0), &m, 1.0),
         Err(Error::Track(_))
     ));
-    assert!(matches!(gaussian_kernel_expectation(&m, &ok, &m, 0.0), Err(Error::InvalidParameter { .. })));
+    assert!(matches!(
+        gaussian_kernel_expectation(&m, &ok, &m, 0.0),
+        Err(Error::InvalidParameter { .. })
+    ));
 }

@@ -3,7 +3,10 @@
 
 mod common;
 
-use common::{close, tolerance::{ENGINE_VS_LOOP, MC_Z}};
+use common::{
+    close,
+    tolerance::{ENGINE_VS_LOOP, MC_Z},
+};
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, SVector, Vector2, Vector3, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -29,7 +32,10 @@ fn strategy_positions(drones: usize, horizon: usize, radius: f64, phase: f64) ->
         for j in 0..drones {
             let a = phase + std::f64::consts::TAU * j as f64 / drones as f64;
             let r = radius * (1.0 - 0.1 * h as f64);
-            p.push(Vector2::new(5.0 * (h + 1) as f64, 2.0 * (h + 1) as f64) + Vector2::new(a.cos(), a.sin()) * r);
+            p.push(
+                Vector2::new(5.0 * (h + 1) as f64, 2.0 * (h + 1) as f64)
+                    + Vector2::new(a.cos(), a.sin()) * r,
+            );
         }
     }
     p
@@ -45,16 +51,37 @@ impl<const D: usize, U: Utility<D>> Utility<D> for Scalar<U> {
 
 fn utilities<const D: usize>() -> Vec<Box<dyn Utility<D>>> {
     let soft = Edge::logistic(3.0).unwrap();
-    let tiers = TierSettings { inner_radius: 15.0, outer_radius: 45.0, outer_cap: 2, ..TierSettings::default() };
-    let area = AreaSettings { close_radius: 10.0, standoff_radius: 40.0, band_half_width: 15.0, ..AreaSettings::default() };
+    let tiers = TierSettings {
+        inner_radius: 15.0,
+        outer_radius: 45.0,
+        outer_cap: 2,
+        ..TierSettings::default()
+    };
+    let area = AreaSettings {
+        close_radius: 10.0,
+        standoff_radius: 40.0,
+        band_half_width: 15.0,
+        ..AreaSettings::default()
+    };
     vec![
         Box::new(ClosestDrone::new(Kernel::gaussian(20.0).unwrap())),
         Box::new(ClosestDrone::new(Kernel::cauchy(20.0).unwrap())),
         Box::new(ClosestDrone::new(Kernel::exponential(20.0).unwrap())),
         Box::new(RadiusTiers::new(Kernel::default(), tiers).unwrap()),
-        Box::new(RadiusTiers::new(Kernel::default(), TierSettings { edge: soft, ..tiers }).unwrap()),
+        Box::new(
+            RadiusTiers::new(
+                Kernel::default(),
+                TierSettings {
+                    edge: soft,
+                    ..tiers
+                },
+            )
+            .unwrap(),
+        ),
         Box::new(AreaSurveillance::new(Kernel::cauchy(20.0).unwrap(), area).unwrap()),
-        Box::new(AreaSurveillance::new(Kernel::default(), AreaSettings { edge: soft, ..area }).unwrap()),
+        Box::new(
+            AreaSurveillance::new(Kernel::default(), AreaSettings { edge: soft, ..area }).unwrap(),
+        ),
         Box::new(Scalar(RadiusTiers::new(Kernel::default(), tiers).unwrap())),
     ]
 }
@@ -74,7 +101,8 @@ fn brute_force<const D: usize>(
             let moved: Vec<_> = (0..horizon * m)
                 .map(|i| positions[i] + scenarios.drone_offset(s, i / m, i % m))
                 .collect();
-            u.mission(&path, &Strategy::new(&moved, horizon).unwrap(), discount).unwrap()
+            u.mission(&path, &Strategy::new(&moved, horizon).unwrap(), discount)
+                .unwrap()
         })
         .collect()
 }
@@ -84,7 +112,10 @@ fn engine_matches_the_per_scenario_mission_loop_with_and_without_noise() {
     let h = 6;
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let plain = Scenarios::<2>::from_forecast(&forecast(h), 300, &mut rng).unwrap();
-    let noisy = plain.clone().with_random_walk_drone_noise(4, 3.0, &mut rng).unwrap();
+    let noisy = plain
+        .clone()
+        .with_random_walk_drone_noise(4, 3.0, &mut rng)
+        .unwrap();
     let positions = strategy_positions(4, h, 40.0, 0.3);
     let strategy = Strategy::new(&positions, h).unwrap();
     for scenarios in [&plain, &noisy] {
@@ -93,7 +124,8 @@ fn engine_matches_the_per_scenario_mission_loop_with_and_without_noise() {
             for discount in [Discount::NONE, Discount::new(0.8).unwrap()] {
                 let oracle = brute_force(u.as_ref(), scenarios, &positions, h, discount);
                 let mut got = vec![0.0; scenarios.len()];
-                eval.values_into(u.as_ref(), &strategy, discount, &mut got).unwrap();
+                eval.values_into(u.as_ref(), &strategy, discount, &mut got)
+                    .unwrap();
                 for (a, b) in got.iter().zip(&oracle) {
                     assert!(close(*a, *b, ENGINE_VS_LOOP), "{a} vs {b}");
                 }
@@ -101,7 +133,11 @@ fn engine_matches_the_per_scenario_mission_loop_with_and_without_noise() {
                 let o = Estimate::from_values(&oracle).unwrap();
                 assert!(close(e.mean, o.mean, ENGINE_VS_LOOP));
                 assert!(close(e.std_error, o.std_error, 1e-9));
-                assert!(close(eval.mean(u.as_ref(), &strategy, discount).unwrap(), o.mean, ENGINE_VS_LOOP));
+                assert!(close(
+                    eval.mean(u.as_ref(), &strategy, discount).unwrap(),
+                    o.mean,
+                    ENGINE_VS_LOOP
+                ));
             }
         }
     }
@@ -112,16 +148,31 @@ fn engine_matches_the_loop_in_three_dimensions_and_for_an_empty_drone_set() {
     let h = 4;
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     let paths: Vec<Vec<Vector3<f64>>> = (0..50)
-        .map(|s| (0..h).map(|k| Vector3::new(k as f64, s as f64 * 0.7, (s % 7) as f64 * 3.0)).collect())
+        .map(|s| {
+            (0..h)
+                .map(|k| Vector3::new(k as f64, s as f64 * 0.7, (s % 7) as f64 * 3.0))
+                .collect()
+        })
         .collect();
-    let scenarios = Scenarios::from_paths(h, &paths).unwrap().with_gaussian_drone_noise(3, 2.0, &mut rng).unwrap();
-    let positions: Vec<_> = (0..3 * h).map(|i| Vector3::new(i as f64, 10.0, 5.0 * (i % 3) as f64)).collect();
+    let scenarios = Scenarios::from_paths(h, &paths)
+        .unwrap()
+        .with_gaussian_drone_noise(3, 2.0, &mut rng)
+        .unwrap();
+    let positions: Vec<_> = (0..3 * h)
+        .map(|i| Vector3::new(i as f64, 10.0, 5.0 * (i % 3) as f64))
+        .collect();
     let strategy = Strategy::new(&positions, h).unwrap();
     let mut eval = Evaluator::new(&scenarios);
     for u in utilities::<3>() {
         let oracle = brute_force(u.as_ref(), &scenarios, &positions, h, Discount::NONE);
-        let e = eval.expected(u.as_ref(), &strategy, Discount::NONE).unwrap();
-        assert!(close(e.mean, Estimate::from_values(&oracle).unwrap().mean, ENGINE_VS_LOOP));
+        let e = eval
+            .expected(u.as_ref(), &strategy, Discount::NONE)
+            .unwrap();
+        assert!(close(
+            e.mean,
+            Estimate::from_values(&oracle).unwrap().mean,
+            ENGINE_VS_LOOP
+        ));
     }
     // No drones (scenarios without noise): every built-in utility is 0.
     let bare = Scenarios::from_paths(h, &paths).unwrap();
@@ -140,7 +191,10 @@ fn estimate_is_the_sample_mean_with_its_standard_error() {
     assert!(close(e.std_dev, (5.0f64 / 3.0).sqrt(), 1e-15));
     assert!(close(e.std_error, (5.0f64 / 3.0).sqrt() / 2.0, 1e-15));
     assert_eq!(e.count, 4);
-    assert!(matches!(Estimate::from_values(&[1.0]), Err(Error::Empty { .. })));
+    assert!(matches!(
+        Estimate::from_values(&[1.0]),
+        Err(Error::Empty { .. })
+    ));
 }
 
 /// Common random numbers: two nearby strategies are strongly correlated across
@@ -152,7 +206,10 @@ fn paired_standard_error_is_smaller_than_unpaired_on_correlated_strategies() {
     let f = forecast(h);
     let u = RadiusTiers::new(
         Kernel::gaussian(25.0).unwrap(),
-        TierSettings { edge: Edge::logistic(5.0).unwrap(), ..TierSettings::default() },
+        TierSettings {
+            edge: Edge::logistic(5.0).unwrap(),
+            ..TierSettings::default()
+        },
     )
     .unwrap();
     let a = strategy_positions(3, h, 30.0, 0.0);
@@ -160,17 +217,21 @@ fn paired_standard_error_is_smaller_than_unpaired_on_correlated_strategies() {
     let (sa, sb) = (Strategy::new(&a, h).unwrap(), Strategy::new(&b, h).unwrap());
     let mut rng = ChaCha8Rng::seed_from_u64(2016);
     let n = 1000;
-    let common = Scenarios::<2>::from_forecast(&f, n, &mut rng).unwrap()
-        .with_random_walk_drone_noise(3, 1.0, &mut rng).unwrap();
+    let common = Scenarios::<2>::from_forecast(&f, n, &mut rng)
+        .unwrap()
+        .with_random_walk_drone_noise(3, 1.0, &mut rng)
+        .unwrap();
     let mut eval = Evaluator::new(&common);
-    let p = eval.paired_difference(&u, &sa, &sb, Discount::NONE).unwrap();
+    let p = eval
+        .paired_difference(&u, &sa, &sb, Discount::NONE)
+        .unwrap();
     // The identity of the paired estimate: the mean difference is the difference of means.
     assert!(close(p.difference.mean, p.a.mean - p.b.mean, 1e-12));
     assert!(p.correlation > 0.9, "correlation {}", p.correlation);
     assert!(p.difference.std_error < 0.5 * p.unpaired_std_error, "{p:?}");
     // Var(a - b) = Var a + Var b - 2 Cov(a, b), the algebra behind it.
-    let var_identity = p.a.std_dev.powi(2) + p.b.std_dev.powi(2)
-        - 2.0 * p.correlation * p.a.std_dev * p.b.std_dev;
+    let var_identity =
+        p.a.std_dev.powi(2) + p.b.std_dev.powi(2) - 2.0 * p.correlation * p.a.std_dev * p.b.std_dev;
     assert!(close(p.difference.std_dev.powi(2), var_identity, 1e-9));
 
     // Independent scenario sets: the difference of two estimates has the unpaired error.
@@ -178,8 +239,14 @@ fn paired_standard_error_is_smaller_than_unpaired_on_correlated_strategies() {
     for rep in 0..40u64 {
         let mut r1 = ChaCha8Rng::seed_from_u64(10_000 + 2 * rep);
         let mut r2 = ChaCha8Rng::seed_from_u64(10_001 + 2 * rep);
-        let s1 = Scenarios::<2>::from_forecast(&f, n, &mut r1).unwrap().with_random_walk_drone_noise(3, 1.0, &mut r1).unwrap();
-        let s2 = Scenarios::<2>::from_forecast(&f, n, &mut r2).unwrap().with_random_walk_drone_noise(3, 1.0, &mut r2).unwrap();
+        let s1 = Scenarios::<2>::from_forecast(&f, n, &mut r1)
+            .unwrap()
+            .with_random_walk_drone_noise(3, 1.0, &mut r1)
+            .unwrap();
+        let s2 = Scenarios::<2>::from_forecast(&f, n, &mut r2)
+            .unwrap()
+            .with_random_walk_drone_noise(3, 1.0, &mut r2)
+            .unwrap();
         let ea = s1.expected(&u, &sa, Discount::NONE).unwrap();
         let eb = s2.expected(&u, &sb, Discount::NONE).unwrap();
         diffs.push(ea.mean - eb.mean);
@@ -187,7 +254,11 @@ fn paired_standard_error_is_smaller_than_unpaired_on_correlated_strategies() {
     let spread = Estimate::from_values(&diffs).unwrap().std_dev;
     // With 40 replicates the sample sd is within a factor 0.7..1.3 of the truth with
     // probability > 0.99 (chi-square with 39 dof: 0.49..1.72 for the variance).
-    assert!(spread > 0.7 * p.unpaired_std_error && spread < 1.3 * p.unpaired_std_error, "{spread} vs {}", p.unpaired_std_error);
+    assert!(
+        spread > 0.7 * p.unpaired_std_error && spread < 1.3 * p.unpaired_std_error,
+        "{spread} vs {}",
+        p.unpaired_std_error
+    );
     assert!(p.difference.std_error < 0.5 * spread);
 }
 
@@ -210,7 +281,9 @@ fn scenario_targets_follow_the_forecast_means() {
 
 #[test]
 fn from_forecast_takes_the_first_components_and_is_reproducible() {
-    let path: Vec<Vector4<f64>> = (1..=3).map(|k| Vector4::new(k as f64, -(k as f64), 9.0, 9.0)).collect();
+    let path: Vec<Vector4<f64>> = (1..=3)
+        .map(|k| Vector4::new(k as f64, -(k as f64), 9.0, 9.0))
+        .collect();
     let f = Forecast::from_paths(0, &[path.clone()]).unwrap();
     let s = Scenarios::<2>::from_forecast(&f, 2, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
     for i in 0..2 {
@@ -228,23 +301,37 @@ fn from_forecast_takes_the_first_components_and_is_reproducible() {
 fn a_state_smaller_than_the_dimension_is_rejected() {
     let f = Forecast::<f64, 2>::from_paths(0, &[vec![SVector::<f64, 2>::zeros(); 3]]).unwrap();
     let r = Scenarios::<3>::from_forecast(&f, 5, &mut ChaCha8Rng::seed_from_u64(1));
-    assert_eq!(r, Err(Error::StateTooSmall { state: 2, dimension: 3 }));
+    assert_eq!(
+        r,
+        Err(Error::StateTooSmall {
+            state: 2,
+            dimension: 3
+        })
+    );
 }
 
 #[test]
 fn random_walk_noise_grows_like_the_square_root_of_the_step() {
     let (h, n, sd) = (4, 4000, 2.0);
     let paths = vec![vec![Vector2::zeros(); h]; n];
-    let s = Scenarios::from_paths(h, &paths).unwrap()
-        .with_random_walk_drone_noise(2, sd, &mut ChaCha8Rng::seed_from_u64(8)).unwrap();
+    let s = Scenarios::from_paths(h, &paths)
+        .unwrap()
+        .with_random_walk_drone_noise(2, sd, &mut ChaCha8Rng::seed_from_u64(8))
+        .unwrap();
     // The sample variance of N(0, v) has relative sd sqrt(2/n) = 0.022; 16 comparisons,
     // Bonferroni z = 4.5: within 10 %.
     for k in 0..h {
         for j in 0..2 {
             for c in 0..2 {
-                let var = (0..n).map(|i| s.drone_offset(i, k, j)[c].powi(2)).sum::<f64>() / n as f64;
+                let var = (0..n)
+                    .map(|i| s.drone_offset(i, k, j)[c].powi(2))
+                    .sum::<f64>()
+                    / n as f64;
                 let expected = sd * sd * (k + 1) as f64;
-                assert!((var / expected - 1.0).abs() < MC_Z * (2.0 / n as f64).sqrt(), "{var} vs {expected}");
+                assert!(
+                    (var / expected - 1.0).abs() < MC_Z * (2.0 / n as f64).sqrt(),
+                    "{var} vs {expected}"
+                );
             }
         }
     }
@@ -253,31 +340,71 @@ fn random_walk_noise_grows_like_the_square_root_of_the_step() {
 #[test]
 fn mismatched_inputs_are_typed_errors() {
     let paths = vec![vec![Vector2::new(0.0, 0.0); 3]; 4];
-    assert!(matches!(Scenarios::from_paths(3, &paths[..1]), Err(Error::Empty { .. })));
-    assert!(matches!(Scenarios::from_paths(0, &paths), Err(Error::Empty { .. })));
-    assert!(matches!(Scenarios::from_paths(2, &paths), Err(Error::DimensionMismatch { .. })));
+    assert!(matches!(
+        Scenarios::from_paths(3, &paths[..1]),
+        Err(Error::Empty { .. })
+    ));
+    assert!(matches!(
+        Scenarios::from_paths(0, &paths),
+        Err(Error::Empty { .. })
+    ));
+    assert!(matches!(
+        Scenarios::from_paths(2, &paths),
+        Err(Error::DimensionMismatch { .. })
+    ));
     let mut bad = paths.clone();
     bad[2][1].x = f64::NAN;
-    assert!(matches!(Scenarios::from_paths(3, &bad), Err(Error::NonFinite { index: 7, .. })));
-    let noisy = Scenarios::from_paths(3, &paths).unwrap()
-        .with_gaussian_drone_noise(2, 1.0, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
     assert!(matches!(
-        Scenarios::from_paths(3, &paths).unwrap().with_gaussian_drone_noise(2, -1.0, &mut ChaCha8Rng::seed_from_u64(1)),
+        Scenarios::from_paths(3, &bad),
+        Err(Error::NonFinite { index: 7, .. })
+    ));
+    let noisy = Scenarios::from_paths(3, &paths)
+        .unwrap()
+        .with_gaussian_drone_noise(2, 1.0, &mut ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
+    assert!(matches!(
+        Scenarios::from_paths(3, &paths)
+            .unwrap()
+            .with_gaussian_drone_noise(2, -1.0, &mut ChaCha8Rng::seed_from_u64(1)),
         Err(Error::InvalidParameter { .. })
     ));
     let u = ClosestDrone::new(Kernel::default());
     let three = [Vector2::zeros(); 9];
     let wrong_drones = Strategy::new(&three, 3).unwrap();
     let mut eval = Evaluator::new(&noisy);
-    assert!(matches!(eval.expected(&u, &wrong_drones, Discount::NONE), Err(Error::DimensionMismatch { expected: 2, found: 3, .. })));
+    assert!(matches!(
+        eval.expected(&u, &wrong_drones, Discount::NONE),
+        Err(Error::DimensionMismatch {
+            expected: 2,
+            found: 3,
+            ..
+        })
+    ));
     let six = [Vector2::zeros(); 6];
     let wrong_horizon = Strategy::new(&six, 2).unwrap();
-    assert!(matches!(eval.expected(&u, &wrong_horizon, Discount::NONE), Err(Error::DimensionMismatch { expected: 3, found: 2, .. })));
+    assert!(matches!(
+        eval.expected(&u, &wrong_horizon, Discount::NONE),
+        Err(Error::DimensionMismatch {
+            expected: 3,
+            found: 2,
+            ..
+        })
+    ));
     let ok = Strategy::new(&six, 3).unwrap();
     let mut short = vec![0.0; 3];
-    assert!(matches!(eval.values_into(&u, &ok, Discount::NONE, &mut short), Err(Error::DimensionMismatch { .. })));
+    assert!(matches!(
+        eval.values_into(&u, &ok, Discount::NONE, &mut short),
+        Err(Error::DimensionMismatch { .. })
+    ));
     let failing = Scenarios::<2>::from_sampler(3, 2, |s, _| {
-        if s == 1 { Err(Error::Sampler { scenario: s, message: "radar log ended".into() }) } else { Ok(()) }
+        if s == 1 {
+            Err(Error::Sampler {
+                scenario: s,
+                message: "radar log ended".into(),
+            })
+        } else {
+            Ok(())
+        }
     });
     assert!(matches!(failing, Err(Error::Sampler { scenario: 1, .. })));
 }

@@ -29,8 +29,15 @@ fn kernel() -> impl Strategy<Value = Kernel> {
 }
 
 fn tier_settings(edge: Edge) -> impl Strategy<Value = TierSettings> {
-    (1.0..100.0f64, 0.0..300.0f64, 0.0..2.0f64, 0.0..2.0f64, 0usize..4, 0usize..6).prop_map(
-        move |(r1, extra, w1, w2, c1, c2)| TierSettings {
+    (
+        1.0..100.0f64,
+        0.0..300.0f64,
+        0.0..2.0f64,
+        0.0..2.0f64,
+        0usize..4,
+        0usize..6,
+    )
+        .prop_map(move |(r1, extra, w1, w2, c1, c2)| TierSettings {
             inner_radius: r1,
             outer_radius: r1 + extra,
             inner_weight: w1,
@@ -38,13 +45,19 @@ fn tier_settings(edge: Edge) -> impl Strategy<Value = TierSettings> {
             inner_cap: c1,
             outer_cap: c2,
             edge,
-        },
-    )
+        })
 }
 
 fn area_settings(edge: Edge) -> impl Strategy<Value = AreaSettings> {
-    (1.0..60.0f64, 0.0..2.0f64, 1.0..100.0f64, 1.0..80.0f64, 0.0..2.0f64, 0usize..4).prop_map(
-        move |(rc, wc, gap, half, wb, cap)| AreaSettings {
+    (
+        1.0..60.0f64,
+        0.0..2.0f64,
+        1.0..100.0f64,
+        1.0..80.0f64,
+        0.0..2.0f64,
+        0usize..4,
+    )
+        .prop_map(move |(rc, wc, gap, half, wb, cap)| AreaSettings {
             close_radius: rc,
             close_weight: wc,
             standoff_radius: rc + gap + half,
@@ -52,12 +65,14 @@ fn area_settings(edge: Edge) -> impl Strategy<Value = AreaSettings> {
             band_weight: wb,
             band_cap: cap,
             edge,
-        },
-    )
+        })
 }
 
 fn edge() -> impl Strategy<Value = Edge> {
-    prop_oneof![Just(Edge::HARD), (0.5..20.0f64).prop_map(|w| Edge::logistic(w).unwrap())]
+    prop_oneof![
+        Just(Edge::HARD),
+        (0.5..20.0f64).prop_map(|w| Edge::logistic(w).unwrap())
+    ]
 }
 
 /// The radii at which a hard count of these settings jumps.
@@ -75,16 +90,14 @@ fn area_radii(s: &AreaSettings) -> Vec<f64> {
 
 /// Whether every drone is at least `margin` metres from every radius.
 fn clear_of(target: &Vector2<f64>, drones: &[Vector2<f64>], radii: &[f64], margin: f64) -> bool {
-    drones
-        .iter()
-        .all(|p| radii.iter().all(|r| ((target - p).norm() - r).abs() > margin))
+    drones.iter().all(|p| {
+        radii
+            .iter()
+            .all(|r| ((target - p).norm() - r).abs() > margin)
+    })
 }
 
-fn all_utilities(
-    k: Kernel,
-    t: TierSettings,
-    a: AreaSettings,
-) -> Vec<Box<dyn Utility<2>>> {
+fn all_utilities(k: Kernel, t: TierSettings, a: AreaSettings) -> Vec<Box<dyn Utility<2>>> {
     vec![
         Box::new(ClosestDrone::new(k)),
         Box::new(RadiusTiers::new(k, t).unwrap()),

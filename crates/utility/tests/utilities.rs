@@ -45,9 +45,17 @@ fn closest_drone_is_the_kernel_of_the_smallest_distance() {
 #[test]
 fn a_closure_is_a_distance_map() {
     let u = ClosestDrone::new(FnMap(|d: f64| 1.0 / (1.0 + d)));
-    assert!(close(u.instantaneous(&v(1.0, 1.0), &[v(4.0, 5.0)]), 1.0 / 6.0, FORMULA));
+    assert!(close(
+        u.instantaneous(&v(1.0, 1.0), &[v(4.0, 5.0)]),
+        1.0 / 6.0,
+        FORMULA
+    ));
     let boxed: Box<dyn DistanceMap> = Box::new(Kernel::cauchy(1.0).unwrap());
-    assert!(close(ClosestDrone::new(boxed).instantaneous(&v(0.0, 0.0), &[v(1.0, 0.0)]), 0.5, FORMULA));
+    assert!(close(
+        ClosestDrone::new(boxed).instantaneous(&v(0.0, 0.0), &[v(1.0, 0.0)]),
+        0.5,
+        FORMULA
+    ));
 }
 
 #[test]
@@ -91,11 +99,19 @@ fn radius_tiers_add_saturating_count_rewards_to_the_proximity() {
     // Distances 5, 20, 60, 150: n1 = 1, n2 = 3.
     let drones = [v(5.0, 0.0), v(0.0, 20.0), v(-60.0, 0.0), v(0.0, -150.0)];
     let f5 = 1.0 / (1.0 + 0.25);
-    assert!(close(u.instantaneous(&t, &drones), f5 + 0.5 + 0.75, FORMULA));
+    assert!(close(
+        u.instantaneous(&t, &drones),
+        f5 + 0.5 + 0.75,
+        FORMULA
+    ));
     // Two more drones at 3 m and 8 m: n1 = 3 and n2 = 5, both saturate.
     let more = [drones.as_slice(), &[v(3.0, 0.0), v(0.0, 8.0)]].concat();
     let f3 = 1.0 / (1.0 + 0.09);
-    assert!(close(u.instantaneous(&t, &more), f3 + 0.5 * 1.0 + 0.25 * 3.0, FORMULA));
+    assert!(close(
+        u.instantaneous(&t, &more),
+        f3 + 0.5 * 1.0 + 0.25 * 3.0,
+        FORMULA
+    ));
 }
 
 #[test]
@@ -103,7 +119,11 @@ fn a_drone_exactly_on_a_radius_is_counted_and_a_logistic_edge_counts_it_half() {
     let hard = tiers();
     let t = v(0.0, 0.0);
     let on = [v(10.0, 0.0)];
-    assert!(close(hard.instantaneous(&t, &on), 0.5 + 0.5 + 0.25, FORMULA));
+    assert!(close(
+        hard.instantaneous(&t, &on),
+        0.5 + 0.5 + 0.25,
+        FORMULA
+    ));
     let soft = RadiusTiers::new(
         Kernel::cauchy(10.0).unwrap(),
         TierSettings {
@@ -113,7 +133,11 @@ fn a_drone_exactly_on_a_radius_is_counted_and_a_logistic_edge_counts_it_half() {
     )
     .unwrap();
     let s = 1.0 / (1.0 + (-90.0f64).exp());
-    assert!(close(soft.instantaneous(&t, &on), 0.5 + 0.5 * 0.5 + 0.25 * s, FORMULA));
+    assert!(close(
+        soft.instantaneous(&t, &on),
+        0.5 + 0.5 * 0.5 + 0.25 * s,
+        FORMULA
+    ));
 }
 
 #[test]
@@ -146,7 +170,11 @@ fn area_surveillance_rewards_one_close_drone_and_capped_band_drones() {
         at(201.0, 6.0),
     ];
     let f10 = 1.0 / (1.0 + 1.0);
-    assert!(close(u.instantaneous(&t, &drones), f10 + 1.0 + 0.5 * 2.0, 1e-9));
+    assert!(close(
+        u.instantaneous(&t, &drones),
+        f10 + 1.0 + 0.5 * 2.0,
+        1e-9
+    ));
     // Only band drones: no close reward, the proximity of the nearest (100 m).
     let band = [at(100.5, 2.0), at(150.0, 3.0)];
     let f100 = 1.0 / (1.0 + 100.5f64.powi(2) / 100.0);
@@ -170,10 +198,22 @@ fn outer_radius_below_inner_radius_is_rejected() {
 fn negative_or_non_finite_parameters_are_rejected() {
     let base = TierSettings::default();
     let bad = [
-        TierSettings { inner_radius: -1.0, ..base },
-        TierSettings { outer_radius: f64::INFINITY, ..base },
-        TierSettings { inner_weight: -0.1, ..base },
-        TierSettings { outer_weight: f64::NAN, ..base },
+        TierSettings {
+            inner_radius: -1.0,
+            ..base
+        },
+        TierSettings {
+            outer_radius: f64::INFINITY,
+            ..base
+        },
+        TierSettings {
+            inner_weight: -0.1,
+            ..base
+        },
+        TierSettings {
+            outer_weight: f64::NAN,
+            ..base
+        },
     ];
     for s in bad {
         assert!(matches!(
@@ -183,11 +223,26 @@ fn negative_or_non_finite_parameters_are_rejected() {
     }
     let a = AreaSettings::default();
     let bad = [
-        AreaSettings { close_radius: -1.0, ..a },
-        AreaSettings { close_weight: -1.0, ..a },
-        AreaSettings { band_half_width: 0.0, ..a },
-        AreaSettings { band_weight: f64::NAN, ..a },
-        AreaSettings { standoff_radius: -5.0, ..a },
+        AreaSettings {
+            close_radius: -1.0,
+            ..a
+        },
+        AreaSettings {
+            close_weight: -1.0,
+            ..a
+        },
+        AreaSettings {
+            band_half_width: 0.0,
+            ..a
+        },
+        AreaSettings {
+            band_weight: f64::NAN,
+            ..a
+        },
+        AreaSettings {
+            standoff_radius: -5.0,
+            ..a
+        },
     ];
     for s in bad {
         assert!(matches!(
@@ -196,17 +251,32 @@ fn negative_or_non_finite_parameters_are_rejected() {
         ));
     }
     assert!(matches!(
-        AreaSurveillance::new(Kernel::default(), AreaSettings { close_radius: 120.0, ..a }),
+        AreaSurveillance::new(
+            Kernel::default(),
+            AreaSettings {
+                close_radius: 120.0,
+                ..a
+            }
+        ),
         Err(Error::InconsistentParameters { .. })
     ));
     for l in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-300] {
-        assert!(matches!(Kernel::gaussian(l), Err(Error::InvalidParameter { .. })));
+        assert!(matches!(
+            Kernel::gaussian(l),
+            Err(Error::InvalidParameter { .. })
+        ));
     }
     for w in [0.0, -1.0, f64::NAN] {
-        assert!(matches!(Edge::logistic(w), Err(Error::InvalidParameter { .. })));
+        assert!(matches!(
+            Edge::logistic(w),
+            Err(Error::InvalidParameter { .. })
+        ));
     }
     for g in [0.0, -0.5, 1.5, f64::NAN] {
-        assert!(matches!(Discount::new(g), Err(Error::InvalidParameter { .. })));
+        assert!(matches!(
+            Discount::new(g),
+            Err(Error::InvalidParameter { .. })
+        ));
     }
 }
 
@@ -231,10 +301,16 @@ fn mission_utility_is_the_discounted_sum_over_the_horizon() {
 fn malformed_strategies_are_rejected() {
     let p = [v(0.0, 0.0); 5];
     assert!(matches!(Strategy::new(&p, 0), Err(Error::Empty { .. })));
-    assert!(matches!(Strategy::new(&p, 2), Err(Error::DimensionMismatch { .. })));
+    assert!(matches!(
+        Strategy::new(&p, 2),
+        Err(Error::DimensionMismatch { .. })
+    ));
     let mut q = [v(0.0, 0.0); 4];
     q[3].y = f64::NAN;
-    assert!(matches!(Strategy::new(&q, 2), Err(Error::NonFinite { index: 3, .. })));
+    assert!(matches!(
+        Strategy::new(&q, 2),
+        Err(Error::NonFinite { index: 3, .. })
+    ));
     let empty = Strategy::<2>::new(&[], 4).unwrap();
     assert_eq!((empty.horizon(), empty.drones()), (4, 0));
 }
