@@ -3,7 +3,7 @@
 use crate::edge::{Edge, EdgeKind};
 use crate::error::{Error, Result, non_negative};
 use crate::kernel::{DistanceMap, Kernel};
-use crate::math::{exp, logistic};
+use crate::math::exp;
 use crate::traits::{Position, Scratch, StepBatch, Utility};
 
 /// The parameters of [`RadiusTiers`], validated by [`RadiusTiers::new`].
@@ -101,14 +101,6 @@ impl<F: DistanceMap> RadiusTiers<F> {
         &self.settings
     }
 
-    /// `e^{(r1 - r2) / w}`, the factor that turns the inner logistic's exponential into
-    /// the outer one's; `None` when it underflows (then each count takes its own `exp`).
-    #[inline]
-    fn shared_factor(&self, width: f64) -> Option<f64> {
-        let c = exp((self.settings.inner_radius - self.settings.outer_radius) / width);
-        (c > 0.0).then_some(c)
-    }
-
     #[inline]
     fn counts_term(&self, n1: f64, n2: f64) -> f64 {
         let s = &self.settings;
@@ -117,36 +109,31 @@ impl<F: DistanceMap> RadiusTiers<F> {
 }
 
 /// The logistic counts `σ((r1 - d)/w)` and `σ((r2 - d)/w)` of one drone at distance `d`,
-/// with one `exp` and one division when the shared factor `c = e^{(r1 - r2)/w}` exists:
+/// with one division for both:
 ///
 /// ```text
-/// e = e^{(d - r1)/w},  e^{(d - r2)/w} = e c,  z = 1 / ((1 + e)(1 + e c))
-/// σ1 = (1 + e c) z,    σ2 = (1 + e) z
+/// e_i = e^{(d - r_i)/w},  z = 1 / ((1 + e_1)(1 + e_2)),  σ1 = (1 + e_2) z,  σ2 = (1 + e_1) z
 /// ```
 ///
-/// `e` is capped at `1e150` so that the product cannot overflow, and flushed to 0 below
-/// `1e-150` so that nothing is subnormal: a count within `1e-150` of 0 or 1 is rounded
-/// to it.
+/// Each `e_i` is capped at `1e150` so that the product cannot overflow, and flushed to 0
+/// below `1e-150` so that nothing is subnormal (subnormal arithmetic is ~100 times
+/// slower): a count within `1e-150` of 0 or 1 is rounded to it.
 #[inline(always)]
-fn logistic_pair(d: f64, r1: f64, r2: f64, width: f64, shared: Option<f64>) -> (f64, f64) {
-    match shared {
-        Some(c) => {
-            let e = exp((d - r1) * (1.0 / width));
-            // Capped above so that the product cannot overflow, flushed below so that
-            // `e c` is never subnormal (subnormal arithmetic is ~100 times slower).
-            let e = if e > 1e150 {
-                1e150
-            } else if e < 1e-150 {
-                0.0
-            } else {
-                e
-            };
-            let (a, b) = (1.0 + e, 1.0 + e * c);
-            let z = 1.0 / (a * b);
-            (b * z, a * z)
+fn logistic_pair(d: f64, r1: f64, r2: f64, inv_width: f64) -> (f64, f64) {
+    let clamp = |e: f64| {
+        if e > 1e150 {
+            1e150
+        } else if e < 1e-150 {
+            0.0
+        } else {
+            e
         }
-        None => (logistic((r1 - d) / width), logistic((r2 - d) / width)),
-    }
+    };
+    let e1 = clamp(exp((d - r1) * inv_width));
+    let e2 = clamp(exp((d - r2) * inv_width));
+    let (a, b) = (1.0 + e1, 1.0 + e2);
+    let z = 1.0 / (a * b);
+    (b * z, a * z)
 }
 
 impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
@@ -162,13 +149,8 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
                     n2 += s.edge.in_disc(q, s.outer_radius);
                 }
                 EdgeKind::Logistic { width } => {
-                    let (a, b) = logistic_pair(
-                        q.sqrt(),
-                        s.inner_radius,
-                        s.outer_radius,
-                        width,
-                        self.shared_factor(width),
-                    );
+                    let (a, b) =
+                        logistic_pair(q.sqrt(), s.inner_radius, s.outer_radius, 1.0 / width);
                     n1 += a;
                     n2 += b;
                 }
@@ -212,23 +194,11 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
                         dmin[i] = if q < d { q } else { d };
                         qs[i] = q;
                     });
-                    // The shared factor is matched outside the loops, so each vectorises.
-                    let counts = qs.iter().zip(n1.iter_mut()).zip(n2.iter_mut());
-                    match self.shared_factor(width) {
-                        Some(c) => {
-                            for ((&q, c1), c2) in counts {
-                                let (a, b) = logistic_pair(q.sqrt(), r1, r2, width, Some(c));
-                                *c1 += a;
-                                *c2 += b;
-                            }
-                        }
-                        None => {
-                            for ((&q, c1), c2) in counts {
-                                let (a, b) = logistic_pair(q.sqrt(), r1, r2, width, None);
-                                *c1 += a;
-                                *c2 += b;
-                            }
-                        }
+                    let inv_width = 1.0 / width;
+                    for ((&q, c1), c2) in qs.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
+                        let (a, b) = logistic_pair(q.sqrt(), r1, r2, inv_width);
+                        *c1 += a;
+                        *c2 += b;
                     }
                 }
             }
