@@ -3,6 +3,8 @@
 //!
 //! `cargo bench -p benches --bench kalman`
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::hint::black_box;
 
 use benches::baseline::{self, Model};

@@ -89,7 +89,7 @@ impl<T: Real, const S: usize> ContinuousModel<T, S> {
     ///
     /// [`Error::InvalidParameter`] for `g < 0`, `q < 0`, a non-finite value, or an odd `S`.
     pub fn viscous(viscosity: T, accel_psd: T) -> Result<Self> {
-        if S == 0 || S % 2 != 0 {
+        if S == 0 || !S.is_multiple_of(2) {
             return Err(Error::InvalidParameter {
                 name: "state size",
                 value: S as f64,
@@ -322,7 +322,7 @@ fn kinematic_closed_form<T: Real, const S: usize>(g: T, q: T, dt: T) -> Discreti
     let (a, b, qpp, qpv, qvv);
     if x < c(0.5) {
         // (1 - e^{-x}) / x, (1 - e^{-2x}) / (2x) and the two brackets over x² and x³.
-        let e1 = series(x, 1, |n| sign(n));
+        let e1 = series(x, 1, sign);
         let e2 = series(x, 1, |n| sign(n) * pow2(n - 1));
         let bpv = series(x, 2, |n| sign(n) * (1.0 - pow2(n - 1)));
         let bpp = series(x, 3, |n| sign(n) * (pow2(n - 1) - 2.0));

@@ -1,8 +1,8 @@
 //! The Kalman filter (paper eq. 7) and the batch filter over a sequence of fixes.
 
-use nalgebra::{Cholesky, Const, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 
-use crate::linalg::{Real, c, mahalanobis, symmetrise};
+use crate::linalg::{Real, SmallCholesky, c, symmetrise};
 use crate::model::LinearGaussian;
 use crate::{Error, Fix, Gaussian, Result};
 
@@ -382,24 +382,6 @@ fn predict_kinematic<T: Real, const S: usize, const M: usize>(
 /// `ln(2π)`.
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
-/// `ln det` from a Cholesky factor with one logarithm (the product of the diagonal),
-/// falling back to a sum of logarithms if the product leaves the floating-point range.
-#[inline]
-fn ln_det<T: Real, const M: usize>(chol: &Cholesky<T, Const<M>>) -> T {
-    let l = chol.l_dirty();
-    let mut prod = T::one();
-    for i in 0..M {
-        prod *= l[(i, i)];
-    }
-    let tiny: T = c(1e-280);
-    let huge: T = c(1e280);
-    if prod > tiny && prod < huge {
-        prod.ln() * c(2.0)
-    } else {
-        (0..M).map(|i| l[(i, i)].ln()).fold(T::zero(), |s, x| s + x) * c(2.0)
-    }
-}
-
 #[inline]
 pub(crate) fn update<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
@@ -465,7 +447,7 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
             }
         }
     }
-    let chol = Cholesky::<T, Const<M>>::new(s).ok_or(Error::NotPositiveDefinite {
+    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
         matrix: "innovation covariance",
         step,
     })?;
@@ -486,8 +468,8 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
         }
         CovarianceUpdate::Standard => p - gain * pct.transpose(),
     };
-    let nis = mahalanobis(&chol, &innovation);
-    let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + ln_det(&chol) + nis) * c(0.5);
+    let nis = chol.mahalanobis(&innovation);
+    let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
     // A fix so far out (|y| ~ 1e300) that the result overflows is an error, not an
     // infinite likelihood or a NaN state.
     if !(log_likelihood + mean.sum()).is_finite() {
@@ -532,7 +514,7 @@ fn overflow(step: Option<usize>) -> Error {
 /// ```
 ///
 /// which are the blocks of `L P Lᵀ + K R Kᵀ`: the same Joseph form, without its zeros.
-#[inline]
+#[inline(always)]
 fn update_positions<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     prior: &Gaussian<T, S>,
@@ -545,7 +527,7 @@ fn update_positions<T: Real, const S: usize, const M: usize>(
     let b: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, M + j)]);
     let d: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(M + i, M + j)]);
     let s = a + r;
-    let chol = Cholesky::<T, Const<M>>::new(s).ok_or(Error::NotPositiveDefinite {
+    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
         matrix: "innovation covariance",
         step,
     })?;
@@ -578,8 +560,8 @@ fn update_positions<T: Real, const S: usize, const M: usize>(
             cov[(M + j, i)] = pv[(i, j)];
         }
     }
-    let nis = mahalanobis(&chol, &innovation);
-    let log_likelihood = -(c::<T>(M as f64 * LN_2PI) + ln_det(&chol) + nis) * c(0.5);
+    let nis = chol.mahalanobis(&innovation);
+    let log_likelihood = -(c::<T>(M as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
     if !(log_likelihood + mean.sum()).is_finite() {
         return Err(overflow(step));
     }

@@ -105,7 +105,7 @@ impl<T: Real, const S: usize> Forecast<T, S> {
                 what: "forecast paths",
             });
         }
-        if flat.len() % horizon != 0 {
+        if !flat.len().is_multiple_of(horizon) {
             return Err(Error::DimensionMismatch {
                 what: "flat forecast paths (a multiple of the horizon)",
                 expected: (flat.len() / horizon + 1) * horizon,

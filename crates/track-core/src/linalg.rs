@@ -153,3 +153,110 @@ pub(crate) fn mahalanobis<T: Real, const S: usize>(
         .solve_lower_triangular_unchecked(v)
         .norm_squared()
 }
+
+/// A Cholesky factor `S = L Lᵀ` of a small fixed-size matrix, written out so that the
+/// filter's hot path inlines it.
+///
+/// nalgebra's `Cholesky` is the right tool everywhere else; in a 4x2 filter step its
+/// generic, out-of-line triangular solves were a third of the time (perf), so the step
+/// uses these few loops instead. Same algorithm (Cholesky-Banachiewicz), same results up
+/// to rounding.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SmallCholesky<T: Real, const M: usize> {
+    l: SMatrix<T, M, M>,
+    /// `1 / L_ii`: the solves multiply instead of dividing.
+    inv_diag: SVector<T, M>,
+}
+
+impl<T: Real, const M: usize> SmallCholesky<T, M> {
+    /// The factor of a symmetric matrix (its lower triangle is read), or `None` when it
+    /// is not numerically positive definite.
+    #[inline(always)]
+    pub(crate) fn new(s: &SMatrix<T, M, M>) -> Option<Self> {
+        let mut l = SMatrix::<T, M, M>::zeros();
+        let mut inv_diag = SVector::<T, M>::zeros();
+        for j in 0..M {
+            let mut d = s[(j, j)];
+            for k in 0..j {
+                d -= l[(j, k)] * l[(j, k)];
+            }
+            // Also rejects NaN.
+            if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+                return None;
+            }
+            let ljj = d.sqrt();
+            l[(j, j)] = ljj;
+            let inv = T::one() / ljj;
+            inv_diag[j] = inv;
+            for i in (j + 1)..M {
+                let mut v = s[(i, j)];
+                for k in 0..j {
+                    v -= l[(i, k)] * l[(j, k)];
+                }
+                l[(i, j)] = v * inv;
+            }
+        }
+        Some(Self { l, inv_diag })
+    }
+
+    /// Solves `L z = b` in place, column by column.
+    #[inline(always)]
+    pub(crate) fn solve_lower_in_place<const K: usize>(&self, b: &mut SMatrix<T, M, K>) {
+        for c in 0..K {
+            for i in 0..M {
+                let mut v = b[(i, c)];
+                for k in 0..i {
+                    v -= self.l[(i, k)] * b[(k, c)];
+                }
+                b[(i, c)] = v * self.inv_diag[i];
+            }
+        }
+    }
+
+    /// Solves `Lᵀ z = b` in place, column by column.
+    #[inline(always)]
+    fn solve_upper_in_place<const K: usize>(&self, b: &mut SMatrix<T, M, K>) {
+        for c in 0..K {
+            for i in (0..M).rev() {
+                let mut v = b[(i, c)];
+                for k in (i + 1)..M {
+                    v -= self.l[(k, i)] * b[(k, c)];
+                }
+                b[(i, c)] = v * self.inv_diag[i];
+            }
+        }
+    }
+
+    /// `S⁻¹ B`.
+    #[inline(always)]
+    pub(crate) fn solve<const K: usize>(&self, b: &SMatrix<T, M, K>) -> SMatrix<T, M, K> {
+        let mut x = *b;
+        self.solve_lower_in_place(&mut x);
+        self.solve_upper_in_place(&mut x);
+        x
+    }
+
+    /// `vᵀ S⁻¹ v`.
+    #[inline(always)]
+    pub(crate) fn mahalanobis(&self, v: &SVector<T, M>) -> T {
+        let mut z = *v;
+        self.solve_lower_in_place(&mut z);
+        z.norm_squared()
+    }
+
+    /// `ln det S`, with one logarithm (of the product of the diagonal) unless that product
+    /// leaves the floating-point range.
+    #[inline(always)]
+    pub(crate) fn ln_determinant(&self) -> T {
+        let mut prod = T::one();
+        for i in 0..M {
+            prod *= self.l[(i, i)];
+        }
+        let two: T = c(2.0);
+        if prod > c(1e-280) && prod < c(1e280) {
+            prod.ln() * two
+        } else {
+            (0..M).fold(T::zero(), |s, i| s + self.l[(i, i)].ln()) * two
+        }
+    }
+}

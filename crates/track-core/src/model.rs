@@ -235,7 +235,7 @@ fn detect_selection<T: Real, const S: usize, const M: usize>(
 }
 
 fn detect_kinematic<T: Real, const S: usize>(t: &SMatrix<T, S, S>) -> Option<(T, T)> {
-    if S == 0 || S % 2 != 0 {
+    if S == 0 || !S.is_multiple_of(2) {
         return None;
     }
     let d = S / 2;

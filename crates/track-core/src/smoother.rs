@@ -1,9 +1,9 @@
 //! The Rauch-Tung-Striebel smoother.
 
-use nalgebra::{Cholesky, Const, SMatrix};
+use nalgebra::SMatrix;
 
 use crate::filter::{FilterOutput, KalmanFilter, StepModels};
-use crate::linalg::{Real, symmetrise};
+use crate::linalg::{Real, SmallCholesky, symmetrise};
 use crate::{Error, Gaussian, Result};
 
 /// The smoothed beliefs `x_{k|n}` for `k = 0..n` (index 0 is the prior's state `x_0`).
@@ -155,7 +155,7 @@ pub(crate) fn smoother_gain<T: Real, const S: usize, const M: usize>(
     filtered: &Gaussian<T, S>,
     predicted: &Gaussian<T, S>,
 ) -> Option<SMatrix<T, S, S>> {
-    let chol = Cholesky::<T, Const<S>>::new(predicted.cov)?;
+    let chol = SmallCholesky::new(&predicted.cov)?;
     let tp = model.transition_times(&filtered.cov);
     Some(chol.solve(&tp).transpose())
 }

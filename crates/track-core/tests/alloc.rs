@@ -1,5 +1,7 @@
 //! The batch filter and smoother allocate nothing per step when given their buffers.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
 use nalgebra::{Matrix2, Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -1,6 +1,8 @@
 //! Statistical consistency over seeded Monte Carlo runs, and numerical health over long
 //! runs.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
 use nalgebra::{DMatrix, Matrix2, Matrix4, SymmetricEigen, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

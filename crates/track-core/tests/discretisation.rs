@@ -1,5 +1,7 @@
 //! Discretisation (paper eq. 3-5) against closed forms and a published example.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
 mod common;
 
 use common::tolerance::{DISCRETISATION_REL, PUBLISHED_8_DIGITS};

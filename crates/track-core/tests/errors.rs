@@ -1,5 +1,7 @@
 //! Bad input gets a typed error naming what is wrong, never a panic.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
 use nalgebra::{Matrix2, Matrix4, SMatrix, Vector2, Vector4};
 use proptest::prelude::*;
 use rand::SeedableRng;

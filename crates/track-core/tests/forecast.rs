@@ -1,6 +1,8 @@
 //! The forecast: exact moments, whole-path sampling as a Gauss-Markov chain, ensembles,
 //! and the reproducibility of everything that draws.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
 use nalgebra::{Matrix2, Matrix4, SMatrix, Vector4};
 use rand::SeedableRng;
 use rand::distr::Distribution;

@@ -2,6 +2,8 @@
 //! Gaussian of `x_0..x_n, y_1..y_n` conditioned by dense linear algebra
 //! (`common::DenseOracle`), on random small models with lost fixes and lost components.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
 mod common;
 
 use common::DenseOracle;

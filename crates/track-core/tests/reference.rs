@@ -3,6 +3,8 @@
 //! to about 1e-12 (see `tests/data/README.md` for their provenance, fields and time
 //! convention).
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
 mod common;
 
 use common::tolerance::{DISCRETISATION_REL, REFERENCE_REL};
