@@ -120,6 +120,59 @@ impl ConsistencyCheck {
         })
     }
 
+    /// Averages statistics with their own degrees of freedom (the NIS of fixes with lost
+    /// components has fewer): `Σ values ~ χ²(Σ dofs)`, so the interval is that of the sum,
+    /// divided by the number of statistics. Statistics with zero degrees of freedom (lost
+    /// fixes) are left out.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] for slices of different lengths;
+    /// [`Error::EmptySequence`] when no statistic has a degree of freedom; as
+    /// [`chi_square_interval`] for a bad confidence.
+    pub fn with_dofs<T: Real>(values: &[T], dofs: &[usize], confidence: f64) -> Result<Self> {
+        if values.len() != dofs.len() {
+            return Err(Error::DimensionMismatch {
+                what: "degrees of freedom per statistic",
+                expected: values.len(),
+                found: dofs.len(),
+            });
+        }
+        let (mut sum, mut total_dof, mut count) = (0.0, 0usize, 0usize);
+        for (&v, &d) in values.iter().zip(dofs) {
+            if d > 0 {
+                sum += to_f64(v);
+                total_dof += d;
+                count += 1;
+            }
+        }
+        if count == 0 {
+            return Err(Error::EmptySequence {
+                what: "consistency statistics",
+            });
+        }
+        let (lo, hi) = chi_square_interval(total_dof as f64, 1, confidence)?;
+        Ok(Self {
+            mean: sum / count as f64,
+            count,
+            lower: lo / count as f64,
+            upper: hi / count as f64,
+        })
+    }
+
+    /// The NIS check of a batch filter run: the innovations of a consistent filter are
+    /// white, so the sum of all NIS is `χ²(number of observed components)`.
+    ///
+    /// # Errors
+    ///
+    /// As [`ConsistencyCheck::with_dofs`].
+    pub fn of_nis<T: Real, const S: usize>(
+        output: &crate::FilterOutput<T, S>,
+        confidence: f64,
+    ) -> Result<Self> {
+        Self::with_dofs(&output.nis, &output.observed, confidence)
+    }
+
     /// Whether the average lies inside its interval.
     pub fn is_consistent(&self) -> bool {
         self.mean >= self.lower && self.mean <= self.upper

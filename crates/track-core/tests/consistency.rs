@@ -88,6 +88,37 @@ fn nees_bounds_reject_a_filter_with_wrong_process_noise() {
 }
 
 #[test]
+fn nis_check_counts_only_observed_components() {
+    // Lost fixes (0 dof) are left out and partial fixes count 1 dof: Σ NIS ~ χ²(Σ dof).
+    let model = paper_model(0.5);
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let kf = KalmanFilter::new(&model);
+    let mut nis = vec![];
+    let mut dofs = vec![];
+    for _ in 0..100 {
+        let mut sim = simulate(&&model, &prior(), 50, &mut rng).unwrap();
+        for (k, f) in sim.fixes.iter_mut().enumerate() {
+            if k % 3 == 0 {
+                *f = Fix::missing();
+            } else if k % 3 == 1 {
+                *f = Fix::partial([None, f.get(1)]);
+            }
+        }
+        let out = kf.filter(&prior(), &sim.fixes).unwrap();
+        assert!(ConsistencyCheck::of_nis(&out, 0.5).is_ok());
+        nis.extend_from_slice(&out.nis);
+        dofs.extend_from_slice(&out.observed);
+    }
+    // One check at level 1 - 1e-4.
+    let check = ConsistencyCheck::with_dofs(&nis, &dofs, 1.0 - 1e-4).unwrap();
+    assert!(check.is_consistent(), "{check:?}");
+    assert_eq!(check.count, 100 * (50 - 17));
+    // Treating every statistic as 2 dof (the mistake this API prevents) fails.
+    let wrong = ConsistencyCheck::new(&nis, 2.0, 1.0 - 1e-4).unwrap();
+    assert!(!wrong.is_consistent(), "{wrong:?}");
+}
+
+#[test]
 fn chi_square_interval_matches_tabulated_quantiles() {
     // χ²(4): 2.5% = 0.484419, 97.5% = 11.143287 (Abramowitz & Stegun table 26.8).
     let (lo, hi) = chi_square_interval(4.0, 1, 0.95).unwrap();
