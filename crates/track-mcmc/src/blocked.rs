@@ -164,11 +164,18 @@ impl<const S: usize, const M: usize> Sampler<S, M> for BlockedGibbs<S, M> {
         let n = self.path.len() - 1;
         let mut next = self.offsets[n] + self.sqrts[n] * crate::normal_vector::<S, R>(rng);
         self.path[n] = next;
-        for k in (0..n).rev() {
-            next = self.offsets[k]
-                + self.gains[k] * next
-                + self.sqrts[k] * crate::normal_vector::<S, R>(rng);
-            self.path[k] = next;
+        for ((slot, o), (g, l)) in self.path[..n]
+            .iter_mut()
+            .zip(&self.offsets[..n])
+            .zip(self.gains.iter().zip(&self.sqrts[..n]))
+            .rev()
+        {
+            let z = crate::normal_vector::<S, R>(rng);
+            let mut x = *o;
+            crate::mul_add(&mut x, g, &next);
+            crate::mul_add(&mut x, l, &z);
+            *slot = x;
+            next = x;
         }
         Ok(())
     }

@@ -77,6 +77,24 @@ use nalgebra::SVector;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+/// `out += m v` for a square `m`, as plain column-major loops (unrolled for the small
+/// fixed sizes of the hot sweeps).
+#[inline(always)]
+pub(crate) fn mul_add<const S: usize>(
+    out: &mut SVector<f64, S>,
+    m: &nalgebra::SMatrix<f64, S, S>,
+    v: &SVector<f64, S>,
+) {
+    let (o, m, v) = (out.as_mut_slice(), m.as_slice(), v.as_slice());
+    for j in 0..S {
+        let vj = v[j];
+        let col = &m[j * S..(j + 1) * S];
+        for i in 0..S {
+            o[i] += col[i] * vj;
+        }
+    }
+}
+
 /// `S` independent standard normals.
 #[inline]
 pub(crate) fn normal_vector<const S: usize, R: Rng + ?Sized>(rng: &mut R) -> SVector<f64, S> {

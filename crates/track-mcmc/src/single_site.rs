@@ -2,7 +2,6 @@
 
 use nalgebra::{Cholesky, Const, DMatrix, SMatrix, SVector, SymmetricEigen};
 use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
 use track_core::{Fix, LinearGaussian};
 
 use crate::problem::StateSpace;
@@ -326,17 +325,18 @@ impl<const S: usize, const M: usize> Sampler<S, M> for SingleSiteGibbs<S, M> {
             let f = &self.factors[self.site_factor[k] as usize];
             let mut x = self.data_term[k];
             if k > 0 {
-                x += f.prev * self.path[k - 1];
+                crate::mul_add(&mut x, &f.prev, &self.path[k - 1]);
             }
             if k < n {
-                x += f.next * self.path[k + 1];
+                crate::mul_add(&mut x, &f.next, &self.path[k + 1]);
             }
-            // Lower-triangular multiply by chol(Σ).
-            let z: SVector<f64, S> = SVector::from_fn(|_, _| StandardNormal.sample(rng));
+            let z = crate::normal_vector::<S, R>(rng);
+            // chol(Σ) is lower triangular: skip its upper zeros.
+            let (xs, l) = (x.as_mut_slice(), f.sqrt.as_slice());
             for j in 0..S {
                 let zj = z[j];
                 for i in j..S {
-                    x[i] += f.sqrt[(i, j)] * zj;
+                    xs[i] += l[j * S + i] * zj;
                 }
             }
             self.path[k] = x;

@@ -199,7 +199,7 @@ fn sbc_rejects_draws_with_an_inflated_spread() {
 }
 
 /// The thorough calibration: `cargo test -p track-mcmc --release --test sbc -- --ignored`
-/// (about a minute on 2 cores).
+/// (about 5 minutes on the shared 2-core VM; it passed on 2026-12-13).
 #[test]
 #[ignore]
 fn ranks_of_the_truth_are_uniform_for_both_samplers_thoroughly() {
