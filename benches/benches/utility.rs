@@ -4,6 +4,8 @@
 //! Targets: 3 drones x 6 steps x 1000 scenarios under 50 us; 20 drones x 30 steps
 //! (1000 scenarios) under 5 ms; single core, no allocation per evaluation.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // bench set-up on fixed inputs
+
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
 use rand::SeedableRng;

@@ -201,13 +201,13 @@ pub fn ball_probability_isotropic<const D: usize>(
     // under- nor overflows. The subtraction loses only absolute accuracy (~1e-16 per
     // step), which is what a weighted sum of probabilities needs.
     let a0 = 0.5 * D as f64;
-    let mut p_a = if D % 2 == 0 {
+    let mut p_a = if D.is_multiple_of(2) {
         // P(D/2, x) from P(1, x) upwards for D = 4, 6, ..
         -expm1(-x)
     } else {
         erf(x.sqrt())
     };
-    let mut a = if D % 2 == 0 { 1.0 } else { 0.5 };
+    let mut a = if D.is_multiple_of(2) { 1.0 } else { 0.5 };
     let ln_x = x.ln();
     let mut log_t = a * ln_x - x - lgamma(a + 1.0);
     while a < a0 {

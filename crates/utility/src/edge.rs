@@ -33,8 +33,8 @@ impl Edge {
     /// The hard edge (the default).
     pub const HARD: Self = Self(EdgeKind::Hard);
 
-    /// A logistic edge of width `w` metres (the distance over which the count goes from
-    /// 0.27 to 0.73).
+    /// A logistic edge of width `w` metres: the count goes from 0.27 at `r + w` to 0.73 at
+    /// `r - w`.
     ///
     /// # Errors
     ///

@@ -82,7 +82,7 @@ impl<'a, const D: usize> Strategy<'a, D> {
                 what: "strategy horizon",
             });
         }
-        if positions.len() % horizon != 0 {
+        if !positions.len().is_multiple_of(horizon) {
             return Err(Error::DimensionMismatch {
                 what: "strategy positions (a multiple of the horizon)",
                 expected: (positions.len() / horizon + 1) * horizon,
@@ -265,6 +265,8 @@ impl<const D: usize> StepBatch<'_, D> {
     ///
     /// If `j >= M`.
     #[inline(always)]
+    // The scenario index addresses D component slices at once.
+    #[allow(clippy::needless_range_loop)]
     pub fn for_each_squared_distance<F: FnMut(usize, f64)>(&self, j: usize, mut f: F) {
         let n = self.scenarios;
         let p = self.drones[j];

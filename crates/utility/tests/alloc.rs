@@ -1,5 +1,7 @@
 //! Evaluating a strategy allocates nothing once the evaluator exists.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 use nalgebra::Vector2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -1,5 +1,7 @@
 //! Closed forms against each other and against Monte Carlo within its sampling error.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::tolerance::{CLOSED_FORMS, MC_Z};
@@ -61,6 +63,7 @@ fn isotropic_series_has_the_textbook_central_values() {
 /// Reference values of the noncentral chi-square distribution function, computed with
 /// mpmath 1.3 at 40 digits by its Poisson-mixture series (`mp.gammainc(D/2 + j, 0, x/2,
 /// regularized=True)` summed with `mp.nsum`).
+#[allow(clippy::excessive_precision)] // mpmath's digits as printed
 const MPMATH: [(f64, f64, f64, usize, f64); 7] = [
     (30.0, 5.0, 25.0, 2, 0.137_485_163_769_967_252_83),
     (3.0, 1.0, 1.0, 2, 0.010_829_449_821_547_850_976),

@@ -1,6 +1,8 @@
 //! The expected-utility engine against a brute-force loop over scenarios, its standard
 //! errors, common random numbers, and the scenario constructors.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::{
@@ -284,7 +286,7 @@ fn from_forecast_takes_the_first_components_and_is_reproducible() {
     let path: Vec<Vector4<f64>> = (1..=3)
         .map(|k| Vector4::new(k as f64, -(k as f64), 9.0, 9.0))
         .collect();
-    let f = Forecast::from_paths(0, &[path.clone()]).unwrap();
+    let f = Forecast::from_paths(0, std::slice::from_ref(&path)).unwrap();
     let s = Scenarios::<2>::from_forecast(&f, 2, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
     for i in 0..2 {
         for (k, x) in path.iter().enumerate() {

@@ -2,6 +2,8 @@
 //! invariance, monotonicity of eq. 10, the jumps of the hard counts exactly at the radii,
 //! and the logistic counts tending to the hard ones.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::tolerance::INVARIANCE;

@@ -1,6 +1,8 @@
 //! The three utilities against their formulas written out by hand, their parameter
 //! checks, and the mission utility.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::{close, tolerance::FORMULA};
@@ -323,4 +325,27 @@ fn utilities_work_in_three_dimensions() {
     let t = RadiusTiers::new(Kernel::cauchy(1.0).unwrap(), TierSettings::default()).unwrap();
     let x = t.instantaneous(&Vector3::zeros(), &[Vector3::new(0.0, 0.0, 20.0)]);
     assert!(close(x, 1.0 / 401.0 + 0.5 + 0.25, FORMULA));
+}
+
+#[test]
+fn logistic_counts_of_a_drone_far_beyond_both_radii_are_zero() {
+    // Found by the width -> 0 property: a drone 228 m away, r1 = 1 m, r2 = 50 m.
+    for w in [10.0, 1.0, 0.1, 0.01] {
+        let u = RadiusTiers::new(
+            FnMap(|_: f64| 0.0),
+            TierSettings {
+                inner_radius: 1.0,
+                outer_radius: 50.0,
+                inner_weight: 1.0,
+                outer_weight: 1.0,
+                inner_cap: 1,
+                outer_cap: 1,
+                edge: Edge::logistic(w).unwrap(),
+            },
+        )
+        .unwrap();
+        let x = u.instantaneous(&v(0.0, 0.0), &[v(0.0, -228.0)]);
+        // σ((50 - 228) / w) <= e^{-178 / w}, below 2e-8 for w = 10.
+        assert!((0.0..2e-8).contains(&x), "w = {w}: {x}");
+    }
 }
