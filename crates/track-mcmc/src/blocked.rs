@@ -61,7 +61,7 @@ pub struct BlockedGibbs<const S: usize, const M: usize> {
 
 impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     /// A sampler over `problem`, with its forward pass and backward factors computed.
-    /// The path starts at the smoother-free filter means; the first step draws it.
+    /// The path starts at the filter means; the first step replaces it by an exact draw.
     ///
     /// # Errors
     ///

@@ -22,6 +22,14 @@
 //! and covariances, the filter's marginal at `k = n`, the Kalman forecast): the tests use
 //! it as the oracle of both samplers.
 //!
+//! # Testing
+//!
+//! `cargo test -p track-mcmc` checks both samplers against the RTS smoother, the filter
+//! and the Kalman forecast within MCSE-derived bounds, runs a fast simulation-based
+//! calibration, the AR(1) check of the ESS estimator and the runner's reproducibility.
+//! The thorough calibration is ignored by default:
+//! `cargo test -p track-mcmc --release --test sbc -- --ignored`.
+//!
 //! # Example
 //!
 //! ```
