@@ -56,6 +56,28 @@ impl<T: Real, const M: usize> Fix<T, M> {
         Self { value, observed }
     }
 
+    /// A fix from a runtime-sized slice (a parsed CSV line, a message): `None` marks a lost
+    /// component.
+    ///
+    /// # Errors
+    ///
+    /// [`crate::Error::DimensionMismatch`] when the slice does not have `M` entries;
+    /// [`crate::Error::NonFinite`] for a non-finite observed value.
+    pub fn from_slice(values: &[Option<T>]) -> crate::Result<Self> {
+        if values.len() != M {
+            return Err(crate::Error::DimensionMismatch {
+                what: "fix",
+                expected: M,
+                found: values.len(),
+            });
+        }
+        let fix = Self::partial(std::array::from_fn(|i| values[i]));
+        match fix.first_non_finite() {
+            Some(index) => Err(crate::Error::NonFinite { what: "fix", index }),
+            None => Ok(fix),
+        }
+    }
+
     /// The measured values; lost components read as zero.
     pub fn value(&self) -> &SVector<T, M> {
         &self.value

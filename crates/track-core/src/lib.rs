@@ -70,10 +70,15 @@ pub use filter::{CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Updat
 pub use fix::Fix;
 pub use forecast::{Forecast, forecast_steps};
 pub use gaussian::Gaussian;
-pub use linalg::{Real, check_covariance, psd_sqrt, to_f64};
+pub use linalg::{Real, check_covariance, matrix_from_rows, psd_sqrt, to_f64, vector_from_slice};
 pub use model::{IrregularModel, LinearGaussian};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};
+
+/// The README's examples, compiled and run as doctests.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
 
 /// The paper's target: 4 states (positions then velocities), 2 measured positions.
 pub type PaperModel = LinearGaussian<f64, 4, 2>;

@@ -260,3 +260,64 @@ impl<T: Real, const M: usize> SmallCholesky<T, M> {
         }
     }
 }
+
+/// A fixed-size matrix from runtime rows (a parsed configuration file), checked for shape
+/// and finiteness.
+///
+/// # Errors
+///
+/// [`Error::DimensionMismatch`] for a wrong number of rows or of entries in a row (`what`
+/// names the matrix); [`Error::NonFinite`] for a non-finite entry (row-major index).
+pub fn matrix_from_rows<T: Real, const R: usize, const C: usize>(
+    rows: &[Vec<T>],
+    what: &'static str,
+) -> Result<SMatrix<T, R, C>> {
+    if rows.len() != R {
+        return Err(Error::DimensionMismatch {
+            what,
+            expected: R,
+            found: rows.len(),
+        });
+    }
+    let mut m = SMatrix::<T, R, C>::zeros();
+    for (i, row) in rows.iter().enumerate() {
+        if row.len() != C {
+            return Err(Error::DimensionMismatch {
+                what,
+                expected: C,
+                found: row.len(),
+            });
+        }
+        for (j, &v) in row.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(Error::NonFinite {
+                    what,
+                    index: i * C + j,
+                });
+            }
+            m[(i, j)] = v;
+        }
+    }
+    Ok(m)
+}
+
+/// A fixed-size vector from a runtime slice, checked for length and finiteness.
+///
+/// # Errors
+///
+/// As [`matrix_from_rows`].
+pub fn vector_from_slice<T: Real, const R: usize>(
+    values: &[T],
+    what: &'static str,
+) -> Result<SVector<T, R>> {
+    if values.len() != R {
+        return Err(Error::DimensionMismatch {
+            what,
+            expected: R,
+            found: values.len(),
+        });
+    }
+    let v = SVector::<T, R>::from_column_slice(values);
+    check_finite(&v, what)?;
+    Ok(v)
+}

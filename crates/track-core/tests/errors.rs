@@ -316,3 +316,51 @@ proptest! {
 fn model_for_fixes() -> LinearGaussian<f64, 4, 2> {
     model()
 }
+
+#[test]
+fn runtime_sized_inputs_of_the_wrong_length_are_rejected() {
+    assert!(matches!(
+        Fix::<f64, 2>::from_slice(&[Some(1.0)]),
+        Err(Error::DimensionMismatch {
+            what: "fix",
+            expected: 2,
+            found: 1
+        })
+    ));
+    assert!(matches!(
+        Fix::<f64, 2>::from_slice(&[Some(1.0), Some(f64::NAN)]),
+        Err(Error::NonFinite { index: 1, .. })
+    ));
+    assert_eq!(
+        Fix::<f64, 2>::from_slice(&[None, Some(2.0)]).unwrap(),
+        Fix::partial([None, Some(2.0)])
+    );
+    let rows = vec![vec![1.0, 0.0], vec![0.0]];
+    assert!(matches!(
+        track_core::matrix_from_rows::<f64, 2, 2>(&rows, "R"),
+        Err(Error::DimensionMismatch {
+            what: "R",
+            expected: 2,
+            found: 1
+        })
+    ));
+    assert!(matches!(
+        track_core::matrix_from_rows::<f64, 3, 2>(&rows, "R"),
+        Err(Error::DimensionMismatch {
+            expected: 3,
+            found: 2,
+            ..
+        })
+    ));
+    let m =
+        track_core::matrix_from_rows::<f64, 2, 2>(&[vec![1.0, 2.0], vec![3.0, 4.0]], "R").unwrap();
+    assert_eq!(m[(0, 1)], 2.0);
+    assert!(matches!(
+        track_core::vector_from_slice::<f64, 4>(&[1.0, 2.0], "prior_mean"),
+        Err(Error::DimensionMismatch {
+            what: "prior_mean",
+            expected: 4,
+            found: 2
+        })
+    ));
+}
