@@ -143,21 +143,32 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
         let n = batch.scenarios();
         let [dmin, nc, nb, qs] = scratch.buffers(n);
         let (dmin, nc, nb, qs) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n], &mut qs[..n]);
-        dmin.fill(f64::INFINITY);
-        nc.fill(0.0);
-        nb.fill(0.0);
+        if batch.drones().is_empty() || s.edge != Edge::HARD {
+            dmin.fill(f64::INFINITY);
+            nc.fill(0.0);
+            nb.fill(0.0);
+        }
         let rc = s.close_radius;
         for j in 0..batch.drones().len() {
             // One fused pass per drone; the edge is matched outside the loop.
             match s.edge.0 {
                 EdgeKind::Hard => {
                     let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
-                    batch.for_each_squared_distance(j, |i, q| {
-                        let d = dmin[i];
-                        dmin[i] = if q < d { q } else { d };
-                        nc[i] += if q <= rc2 { 1.0 } else { 0.0 };
-                        nb[i] += if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
-                    });
+                    if j == 0 {
+                        // The first drone overwrites the fills (fewer memory passes).
+                        batch.for_each_squared_distance(j, |i, q| {
+                            dmin[i] = q;
+                            nc[i] = if q <= rc2 { 1.0 } else { 0.0 };
+                            nb[i] = if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+                        });
+                    } else {
+                        batch.for_each_squared_distance(j, |i, q| {
+                            let d = dmin[i];
+                            dmin[i] = if q < d { q } else { d };
+                            nc[i] += if q <= rc2 { 1.0 } else { 0.0 };
+                            nb[i] += if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+                        });
+                    }
                 }
                 EdgeKind::Logistic { width } => {
                     // The fused pass keeps the minimum and the squared distances; the

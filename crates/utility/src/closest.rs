@@ -71,12 +71,19 @@ impl<const D: usize, F: DistanceMap> Utility<D> for ClosestDrone<F> {
         let n = batch.scenarios();
         let [dmin, _, _, _] = scratch.buffers(n);
         let dmin = &mut dmin[..n];
-        dmin.fill(f64::INFINITY);
+        // The first drone initialises the minimum (no separate fill pass).
+        if batch.drones().is_empty() {
+            dmin.fill(f64::INFINITY);
+        }
         for j in 0..batch.drones().len() {
-            batch.for_each_squared_distance(j, |s, q| {
-                let d = dmin[s];
-                dmin[s] = if q < d { q } else { d };
-            });
+            if j == 0 {
+                batch.for_each_squared_distance(j, |s, q| dmin[s] = q);
+            } else {
+                batch.for_each_squared_distance(j, |s, q| {
+                    let d = dmin[s];
+                    dmin[s] = if q < d { q } else { d };
+                });
+            }
         }
         self.map.add_values_squared(dmin, weight, &mut acc[..n]);
     }

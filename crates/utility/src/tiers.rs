@@ -170,21 +170,32 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
         let n = batch.scenarios();
         let [dmin, n1, n2, qs] = scratch.buffers(n);
         let (dmin, n1, n2, qs) = (&mut dmin[..n], &mut n1[..n], &mut n2[..n], &mut qs[..n]);
-        dmin.fill(f64::INFINITY);
-        n1.fill(0.0);
-        n2.fill(0.0);
+        if batch.drones().is_empty() || s.edge != Edge::HARD {
+            dmin.fill(f64::INFINITY);
+            n1.fill(0.0);
+            n2.fill(0.0);
+        }
         let (r1, r2) = (s.inner_radius, s.outer_radius);
         for j in 0..batch.drones().len() {
             // One fused pass per drone; the edge is matched outside the loop.
             match s.edge.0 {
                 EdgeKind::Hard => {
                     let (r1sq, r2sq) = (r1 * r1, r2 * r2);
-                    batch.for_each_squared_distance(j, |i, q| {
-                        let d = dmin[i];
-                        dmin[i] = if q < d { q } else { d };
-                        n1[i] += if q <= r1sq { 1.0 } else { 0.0 };
-                        n2[i] += if q <= r2sq { 1.0 } else { 0.0 };
-                    });
+                    if j == 0 {
+                        // The first drone overwrites the fills (fewer memory passes).
+                        batch.for_each_squared_distance(j, |i, q| {
+                            dmin[i] = q;
+                            n1[i] = if q <= r1sq { 1.0 } else { 0.0 };
+                            n2[i] = if q <= r2sq { 1.0 } else { 0.0 };
+                        });
+                    } else {
+                        batch.for_each_squared_distance(j, |i, q| {
+                            let d = dmin[i];
+                            dmin[i] = if q < d { q } else { d };
+                            n1[i] += if q <= r1sq { 1.0 } else { 0.0 };
+                            n2[i] += if q <= r2sq { 1.0 } else { 0.0 };
+                        });
+                    }
                 }
                 EdgeKind::Logistic { width } => {
                     // The fused pass keeps the minimum and the squared distances; the
