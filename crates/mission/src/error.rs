@@ -1,0 +1,162 @@
+//! The error type of `mission`.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+/// Where in an input file a problem is: the file, the line (1-based) and the field.
+///
+/// Displayed as `file:line: field` (the parts that are known), the prefix of every
+/// bad-input message, so that an editor or a person can jump to it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Location {
+    /// The file as the user named it.
+    pub file: PathBuf,
+    /// The 1-based line, when known.
+    pub line: Option<usize>,
+    /// The field: a dotted TOML key (`target.prior_cov`, `drones[2].vmax`) or a CSV
+    /// column (`y2`), when known.
+    pub field: Option<String>,
+}
+
+impl Location {
+    /// A location in `file` with neither line nor field.
+    pub fn file(file: &Path) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            line: None,
+            field: None,
+        }
+    }
+
+    /// The same location at `line`.
+    #[must_use]
+    pub fn at_line(mut self, line: usize) -> Self {
+        self.line = Some(line);
+        self
+    }
+
+    /// The same location naming `field`.
+    #[must_use]
+    pub fn with_field(mut self, field: impl Into<String>) -> Self {
+        self.field = Some(field.into());
+        self
+    }
+}
+
+impl fmt::Display for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(line) = self.line {
+            write!(f, ":{line}")?;
+        }
+        if let Some(field) = &self.field {
+            write!(f, ": field `{field}`")?;
+        }
+        Ok(())
+    }
+}
+
+/// Everything that can go wrong in `mission`.
+///
+/// Bad inputs (a file that cannot be read, a malformed or inconsistent file, a flag that
+/// is not supported yet) are [`Error::is_input_error`]: the command line prints them on
+/// one line and exits with code 2, before anything is written. Errors of the lower
+/// crates on validated inputs are numerical failures and exit with code 1.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// An input file cannot be read (missing, not readable, not UTF-8).
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The system's reason.
+        source: std::io::Error,
+    },
+    /// An input file is malformed or its contents are inconsistent.
+    #[error("{location}: {message}")]
+    Input {
+        /// Where the problem is.
+        location: Location,
+        /// What is wrong, in one line.
+        message: String,
+    },
+    /// A command-line option that belongs to a later release.
+    #[error("{flag} is not supported yet: {reason}")]
+    Unsupported {
+        /// The option.
+        flag: &'static str,
+        /// Why, and what to use instead.
+        reason: &'static str,
+    },
+    /// A command-line value outside its domain.
+    #[error("invalid value for {option}: {message}")]
+    InvalidOption {
+        /// The option.
+        option: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// An output cannot be written.
+    #[error("{}: cannot write: {source}", path.display())]
+    Write {
+        /// The file or folder.
+        path: PathBuf,
+        /// The system's reason.
+        source: std::io::Error,
+    },
+    /// A figure could not be drawn.
+    #[error("figure {figure}: {message}")]
+    Plot {
+        /// The figure's file name.
+        figure: &'static str,
+        /// The drawing backend's message.
+        message: String,
+    },
+    /// An error of the target model, filter or forecast (`track-core`).
+    #[error(transparent)]
+    Track(#[from] track_core::Error),
+    /// An error of the samplers (`track-mcmc`).
+    #[error(transparent)]
+    Mcmc(#[from] track_mcmc::Error),
+    /// An error of the drone model (`swarm-dyn`).
+    #[error(transparent)]
+    Dynamics(#[from] swarm_dyn::Error),
+    /// An error of the utilities (`utility`).
+    #[error(transparent)]
+    Utility(#[from] utility::Error),
+    /// An error of the planner (`planner`).
+    #[error(transparent)]
+    Planner(#[from] planner::Error),
+}
+
+impl Error {
+    /// Whether the error is the user's input (exit code 2) rather than a failure of
+    /// the computation (exit code 1).
+    pub fn is_input_error(&self) -> bool {
+        matches!(
+            self,
+            Error::Read { .. }
+                | Error::Input { .. }
+                | Error::Unsupported { .. }
+                | Error::InvalidOption { .. }
+        )
+    }
+
+    /// The process exit code for this error: 2 for bad input, 1 otherwise.
+    pub fn exit_code(&self) -> i32 {
+        if self.is_input_error() { 2 } else { 1 }
+    }
+
+    pub(crate) fn input(location: Location, message: impl Into<String>) -> Self {
+        Error::Input {
+            location,
+            message: message.into(),
+        }
+    }
+}
+
+/// Shorthand for `Result<T, mission::Error>`.
+pub type Result<T> = core::result::Result<T, Error>;

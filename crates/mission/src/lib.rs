@@ -1,0 +1,26 @@
+//! Closed-loop surveillance missions, scenario files, the `swarm-mission` command line and
+//! the paper's figures.
+
+mod error;
+mod measurements;
+mod mission;
+mod model_file;
+mod output;
+mod sample;
+mod scenario;
+mod toml_input;
+mod track;
+
+pub use error::{Error, Location, Result};
+pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
+pub use model_file::{ContinuousTarget, TargetSpec};
+pub use output::{Output, json_text, matrix_json, state_header, state_row, states_csv};
+pub use sample::{PosteriorRow, SampleResult, SampleSettings, SamplerKind, sample};
+pub use track::{TrackResult, track};
+pub use mission::{
+    MissionRun, MissionStep, Metrics, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
+    monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
+};
+pub use scenario::{
+    BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
+};

@@ -1,0 +1,435 @@
+//! The mission: the simulated truth, the tracking up to the present, the plans at the
+//! present, the receding-horizon closed loop and its Monte Carlo repetition.
+
+use nalgebra::{Vector2, Vector4};
+use planner::{Beliefs, Models, Plan, Planner, Problem, RecedingHorizon, RecedingSettings};
+use utility::Utility;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use swarm_dyn::PlanarDrone;
+use track_core::{Fix, Forecast, Gaussian, KalmanFilter, Simulation, Smoothed, nees, simulate};
+
+use crate::error::Result;
+use crate::scenario::{BoxedUtility, Scenario, UtilityKind};
+
+/// The random streams of a mission: all from `ChaCha8Rng::seed_from_u64(seed)`, one
+/// stream per purpose, so that changing one part (say the planner's budget) leaves the
+/// simulated truth unchanged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Stream {
+    /// The target's true track and its radar fixes.
+    Target = 0,
+    /// Which fixes of the history are lost.
+    HistoryLoss = 1,
+    /// The drones' true start states, execution noise and own fixes.
+    Drones = 2,
+    /// The closed loop (losses, planner scenarios).
+    ClosedLoop = 3,
+    /// The plans at the present (one sub-stream per utility: 4, 5, 6).
+    Plans = 4,
+}
+
+/// The generator of `stream` for `seed`.
+pub fn stream(seed: u64, stream: Stream) -> ChaCha8Rng {
+    stream_at(seed, stream as u64)
+}
+
+fn stream_at(seed: u64, s: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(s);
+    rng
+}
+
+/// The simulated truth and the tracking up to the present `t_p = n = history`.
+#[derive(Debug, Clone)]
+pub struct Tracked {
+    /// The true target states `x_0 .. x_N` (`N = history + mission_steps + horizon`)
+    /// and their fixes (all components; the history's losses are applied in
+    /// [`Tracked::fixes`]).
+    pub truth: Simulation<f64, 4, 2>,
+    /// The fixes `y_1 .. y_n` of the history, lost ones missing.
+    pub fixes: Vec<Fix<f64, 2>>,
+    /// The Kalman filter's `x_{k|k}`, `k = 1..n`.
+    pub filtered: Vec<Gaussian<f64, 4>>,
+    /// The RTS smoother's `x_{k|n}`, `k = 0..n`.
+    pub smoothed: Smoothed<f64, 4>,
+    /// The Kalman forecast `x_{n+1..n+T}`.
+    pub forecast: Forecast<f64, 4>,
+}
+
+/// Simulates the target and tracks it over the history.
+///
+/// # Errors
+///
+/// The filter's errors ([`crate::Error::Track`]); never for a parsed scenario in
+/// practice.
+pub fn track_history(scn: &Scenario) -> Result<Tracked> {
+    let model = &scn.target.model;
+    let total = scn.history + scn.mission_steps + scn.horizon;
+    let truth = simulate(&model, &scn.target.prior, total, &mut stream(scn.seed, Stream::Target))?;
+    let mut loss = stream(scn.seed, Stream::HistoryLoss);
+    let fixes: Vec<Fix<f64, 2>> = truth.fixes[..scn.history]
+        .iter()
+        .map(|f| {
+            if scn.fix_loss > 0.0 && loss.random::<f64>() < scn.fix_loss {
+                Fix::missing()
+            } else {
+                *f
+            }
+        })
+        .collect();
+    let kf = KalmanFilter::new(model);
+    let out = kf.filter(&scn.target.prior, &fixes)?;
+    let smoothed = kf.smooth(&out)?;
+    let forecast = kf.forecast_after(&out, scn.horizon)?;
+    Ok(Tracked {
+        truth,
+        fixes,
+        filtered: out.filtered,
+        smoothed,
+        forecast,
+    })
+}
+
+impl Tracked {
+    /// The true state `x_k`.
+    pub fn true_state(&self, k: usize) -> Vector4<f64> {
+        if k == 0 {
+            self.truth.initial
+        } else {
+            self.truth.states[k - 1]
+        }
+    }
+
+    /// The filtered belief at the present.
+    pub fn present(&self) -> Option<&Gaussian<f64, 4>> {
+        self.filtered.last()
+    }
+}
+
+/// A plan made at the present for one utility.
+#[derive(Debug, Clone)]
+pub struct PresentPlan {
+    /// The utility it maximises.
+    pub kind: UtilityKind,
+    /// The plan.
+    pub plan: Plan<2>,
+}
+
+/// Plans at the present for the utility `kind`, from the drones' start beliefs and the
+/// Kalman forecast.
+///
+/// # Errors
+///
+/// The planner's errors ([`crate::Error::Planner`]).
+pub fn plan_at_present(scn: &Scenario, tracked: &Tracked, kind: UtilityKind) -> Result<PresentPlan> {
+    let models = scn.drone_models()?;
+    let starts: Vec<Gaussian<f64, 4>> = scn.drones.iter().map(|d| d.start).collect();
+    let utility = scn.utility.build(kind)?;
+    let problem = Problem::new(&models, &starts, &tracked.forecast, scn.horizon, &*utility)?
+        .with_discount(scn.utility.discount)
+        .with_evaluation(scn.planner.evaluation)?;
+    let index = UtilityKind::ALL.iter().position(|k| *k == kind).unwrap_or(0) as u64;
+    let mut rng = stream_at(scn.seed, Stream::Plans as u64 + index);
+    let plan = scn.planner.planner.plan(&problem, &mut rng)?;
+    Ok(PresentPlan { kind, plan })
+}
+
+/// One interval of the closed loop, recorded at its end (time `t_p + k dt`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MissionStep {
+    /// The interval `k = 1..`.
+    pub k: usize,
+    /// The true target state.
+    pub target: Vector4<f64>,
+    /// The target's filtered belief after the interval's fix.
+    pub estimate: Gaussian<f64, 4>,
+    /// Whether the interval's target fix was lost.
+    pub fix_lost: bool,
+    /// The drones' true states.
+    pub drones: Vec<Vector4<f64>>,
+    /// The commands applied over the interval.
+    pub commands: Vec<Vector2<f64>>,
+    /// The realised utility `U(true target, true drones)` at the end of the interval.
+    pub utility: f64,
+    /// The utility the plan in force expected for this step.
+    pub expected: f64,
+    /// The distance of the closest drone to the target, metres.
+    pub min_distance: f64,
+    /// The NEES of the target belief against the truth (4 degrees of freedom).
+    pub nees: f64,
+}
+
+/// The metrics of one closed-loop mission.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Metrics {
+    /// Root-mean-square position error of the target's filtered estimate over the
+    /// mission, metres.
+    pub rmse: f64,
+    /// Mean NEES of the target belief (4 degrees of freedom; 4 when consistent).
+    pub nees: f64,
+    /// Seconds after `t_p` until a drone is first within the rendezvous radius (`None`
+    /// if never).
+    pub first_rendezvous: Option<f64>,
+    /// The mission utility: the sum of the realised utility over the intervals.
+    pub utility: f64,
+    /// The mission utility the first plan expected over its horizon.
+    pub expected_first_plan: f64,
+}
+
+/// A whole closed-loop mission.
+#[derive(Debug, Clone)]
+pub struct MissionRun {
+    /// The truth and the tracking up to the present.
+    pub tracked: Tracked,
+    /// The first plan (at the present).
+    pub first_plan: Option<Plan<2>>,
+    /// The intervals.
+    pub steps: Vec<MissionStep>,
+    /// The drones' true states at the present.
+    pub drone_starts: Vec<Vector4<f64>>,
+    /// The metrics.
+    pub metrics: Metrics,
+}
+
+fn normal2<R: rand::Rng + ?Sized>(rng: &mut R) -> Vector2<f64> {
+    Vector2::new(rng.sample(StandardNormal), rng.sample(StandardNormal))
+}
+
+fn normal4<R: rand::Rng + ?Sized>(rng: &mut R) -> Vector4<f64> {
+    Vector4::new(
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+    )
+}
+
+/// Runs the closed loop of `scn` with its utility: track the history, then for each
+/// interval apply the commands to the true drones, take the new fixes, update the
+/// filters, re-plan warm-started and record the step.
+///
+/// # Errors
+///
+/// The errors of the filter, the drone model and the planner.
+pub fn run_mission(scn: &Scenario) -> Result<MissionRun> {
+    let tracked = track_history(scn)?;
+    run_mission_after(scn, tracked)
+}
+
+/// [`run_mission`] from an already tracked history.
+///
+/// # Errors
+///
+/// As [`run_mission`].
+pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun> {
+    let models = scn.drone_models()?;
+    let starts: Vec<Gaussian<f64, 4>> = scn.drones.iter().map(|d| d.start).collect();
+    let mut drng = stream(scn.seed, Stream::Drones);
+    let mut truth: Vec<Vector4<f64>> = starts
+        .iter()
+        .map(|g| g.mean + track_core::psd_sqrt(&g.cov) * normal4(&mut drng))
+        .collect();
+    let drone_starts = truth.clone();
+    let present = *tracked.present().ok_or(track_core::Error::EmptySequence {
+        what: "history",
+    })?;
+    let utility: BoxedUtility = scn.utility.build(scn.utility.kind)?;
+    let scoring: BoxedUtility = scn.utility.build(scn.utility.kind)?;
+    let settings = RecedingSettings {
+        horizon: scn.horizon,
+        mode: scn.horizon_mode,
+        target_fix_loss: scn.fix_loss,
+        drone_fix_loss: scn.drone_fix_loss,
+        discount: scn.utility.discount,
+        evaluation: scn.planner.evaluation,
+    };
+    let mut lrng = stream(scn.seed, Stream::ClosedLoop);
+    let mut control = RecedingHorizon::start(
+        scn.planner.planner,
+        utility,
+        Models {
+            target: scn.target.model.clone(),
+            drones: models.clone(),
+        },
+        Beliefs {
+            target: present,
+            drones: starts,
+        },
+        settings,
+        &mut lrng,
+    )?;
+    let first_plan = control.plan().cloned();
+    let mut steps = Vec::with_capacity(scn.mission_steps);
+    for k in 1..=scn.mission_steps {
+        let decision = control.decision();
+        if decision.commands.is_empty() {
+            break;
+        }
+        let expected = decision
+            .plan
+            .as_ref()
+            .and_then(|p| p.step_utilities().first().copied())
+            .unwrap_or(f64::NAN);
+        let commands = decision.commands.clone();
+        let mut drone_fixes = Vec::with_capacity(truth.len());
+        for (i, x) in truth.iter_mut().enumerate() {
+            let model: &PlanarDrone = &models[i];
+            *x = model.step_mean(x, &commands[i])? + model.process_cov_sqrt() * normal4(&mut drng);
+            let y = PlanarDrone::position(x) + normal2(&mut drng) * model.params().fix_std;
+            drone_fixes.push(Fix::full(y));
+        }
+        let n = scn.history + k;
+        let target = tracked.true_state(n);
+        let target_fix = tracked.truth.fixes[n - 1];
+        let tpos = Vector2::new(target[0], target[1]);
+        let dpos: Vec<Vector2<f64>> = truth.iter().map(PlanarDrone::position).collect();
+        let realised = scoring.instantaneous(&tpos, &dpos);
+        let min_distance = dpos
+            .iter()
+            .map(|p| (p - tpos).norm())
+            .fold(f64::INFINITY, f64::min);
+        let decision = control.step(&target_fix, &drone_fixes, &mut lrng)?;
+        let fix_lost = decision.target_fix_lost;
+        let estimate = control.beliefs().target;
+        steps.push(MissionStep {
+            k,
+            target,
+            estimate,
+            fix_lost,
+            drones: truth.clone(),
+            commands: commands.iter().map(|c| *c.value()).collect(),
+            utility: realised,
+            expected,
+            min_distance,
+            nees: nees(&estimate, &target)?,
+        });
+    }
+    let metrics = metrics(scn, &steps, first_plan.as_ref());
+    Ok(MissionRun {
+        tracked,
+        first_plan,
+        steps,
+        drone_starts,
+        metrics,
+    })
+}
+
+fn metrics(scn: &Scenario, steps: &[MissionStep], first: Option<&Plan<2>>) -> Metrics {
+    let n = steps.len().max(1) as f64;
+    let sq: f64 = steps
+        .iter()
+        .map(|s| (s.estimate.mean[0] - s.target[0]).powi(2) + (s.estimate.mean[1] - s.target[1]).powi(2))
+        .sum();
+    let dt = scn.target.dt.unwrap_or(1.0);
+    Metrics {
+        rmse: (sq / n).sqrt(),
+        nees: steps.iter().map(|s| s.nees).sum::<f64>() / n,
+        first_rendezvous: steps
+            .iter()
+            .find(|s| s.min_distance <= scn.rendezvous_radius)
+            .map(|s| s.k as f64 * dt),
+        utility: steps.iter().map(|s| s.utility).sum(),
+        expected_first_plan: first.map_or(f64::NAN, |p| p.expected().mean),
+    }
+}
+
+/// Mean, standard deviation and range of one metric over Monte Carlo runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    /// The number of values.
+    pub count: usize,
+    /// The mean.
+    pub mean: f64,
+    /// The sample standard deviation (`n - 1`; 0 for one value).
+    pub sd: f64,
+    /// The smallest value.
+    pub min: f64,
+    /// The largest value.
+    pub max: f64,
+}
+
+impl Spread {
+    /// The spread of `values` (NaN fields for none).
+    pub fn of(values: &[f64]) -> Self {
+        let count = values.len();
+        if count == 0 {
+            return Self {
+                count,
+                mean: f64::NAN,
+                sd: f64::NAN,
+                min: f64::NAN,
+                max: f64::NAN,
+            };
+        }
+        let mean = values.iter().sum::<f64>() / count as f64;
+        let var = if count > 1 {
+            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (count - 1) as f64
+        } else {
+            0.0
+        };
+        Self {
+            count,
+            mean,
+            sd: var.sqrt(),
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+
+    /// The standard error of the mean, `sd / sqrt(count)`.
+    pub fn std_error(&self) -> f64 {
+        self.sd / (self.count as f64).sqrt()
+    }
+}
+
+/// The result of `run --monte-carlo N`: the metrics of each run (run `i` is the mission
+/// with seed `seed + i`) and their spreads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MonteCarlo {
+    /// The base seed.
+    pub seed: u64,
+    /// The metrics of each run, in run order.
+    pub runs: Vec<Metrics>,
+}
+
+impl MonteCarlo {
+    /// The spread of a metric over the runs.
+    pub fn spread(&self, f: impl Fn(&Metrics) -> Option<f64>) -> Spread {
+        let v: Vec<f64> = self.runs.iter().filter_map(f).collect();
+        Spread::of(&v)
+    }
+
+    /// The fraction of runs with a rendezvous.
+    pub fn rendezvous_fraction(&self) -> f64 {
+        let hit = self.runs.iter().filter(|m| m.first_rendezvous.is_some()).count();
+        hit as f64 / self.runs.len().max(1) as f64
+    }
+}
+
+/// Runs `runs` missions of `scn` with the seeds `seed + i`, in parallel on the ambient
+/// rayon pool; `tick` is called after each run (for a progress bar). The result does not
+/// depend on the number of threads: each run draws only from its own seed's streams.
+///
+/// # Errors
+///
+/// The first failing run's error, in run order.
+pub fn monte_carlo(scn: &Scenario, runs: usize, tick: &(dyn Fn() + Sync)) -> Result<MonteCarlo> {
+    let results: Vec<Result<Metrics>> = (0..runs)
+        .into_par_iter()
+        .map(|i| {
+            let s = scn.clone().with_seed(scn.seed.wrapping_add(i as u64));
+            let r = run_mission(&s).map(|m| m.metrics);
+            tick();
+            r
+        })
+        .collect();
+    let runs = results.into_iter().collect::<Result<Vec<_>>>()?;
+    Ok(MonteCarlo {
+        seed: scn.seed,
+        runs,
+    })
+}

@@ -1,0 +1,240 @@
+//! The target model file `M.toml`: a continuous model discretised at the radar interval
+//! (Van Loan), or the discrete matrices, plus the prior.
+
+use std::path::Path;
+
+use nalgebra::{Matrix2, Matrix2x4};
+use serde::Deserialize;
+use toml::Spanned;
+use track_core::{ContinuousModel, Gaussian, IrregularModel, LinearGaussian, position_observation};
+
+use crate::error::{Error, Result};
+use crate::toml_input::{self, Doc};
+
+/// The `[target]` table as written in a file (continuous or `[target.discrete]` form).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct TargetSection {
+    dt: Option<Spanned<f64>>,
+    viscosity: Option<Spanned<f64>>,
+    accel_psd: Option<Spanned<f64>>,
+    meas_std: Option<Spanned<f64>>,
+    prior_mean: Spanned<Vec<f64>>,
+    prior_cov: Spanned<Vec<Vec<f64>>>,
+    prior_time: Option<Spanned<f64>>,
+    discrete: Option<DiscreteSection>,
+}
+
+/// `[target.discrete]`: the matrices of `x_k = T x_{k-1} + φ_k`, `y_k = C x_k + M_k`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DiscreteSection {
+    transition: Spanned<Vec<Vec<f64>>>,
+    process_cov: Spanned<Vec<Vec<f64>>>,
+    observation: Spanned<Vec<Vec<f64>>>,
+    obs_cov: Spanned<Vec<Vec<f64>>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFile {
+    target: TargetSection,
+}
+
+/// The continuous parameters of a target model (paper eq. 1-6, section II.B).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContinuousTarget {
+    /// The radar interval `D`, seconds.
+    pub dt: f64,
+    /// The viscosity `g`, 1/s (0 for uniform motion).
+    pub viscosity: f64,
+    /// The white-acceleration density `q`, m²/s³ (`Σ_B = diag(0, 0, q, q)`).
+    pub accel_psd: f64,
+    /// The radar's standard deviation per position component, metres (`H = σ² I`).
+    pub meas_std: f64,
+    /// The continuous model `(A, Σ_B)`.
+    pub model: ContinuousModel<f64, 4>,
+}
+
+/// A validated target model: the discrete model at the nominal interval, its continuous
+/// form when given, and the prior of `x_0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetSpec {
+    /// The discrete model `(T, Q, C, H)` at the nominal interval.
+    pub model: LinearGaussian<f64, 4, 2>,
+    /// The continuous form, when the file gave one (needed for `t,y1,y2` logs).
+    pub continuous: Option<ContinuousTarget>,
+    /// The prior `x_0 ~ N(m0, P0)`.
+    pub prior: Gaussian<f64, 4>,
+    /// The nominal interval, seconds, when known (`dt`).
+    pub dt: Option<f64>,
+    /// The time of the prior `x_0`, seconds, for timestamped logs (`prior_time`).
+    pub prior_time: Option<f64>,
+}
+
+impl TargetSpec {
+    /// Reads and validates a model file.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Read`] when the file cannot be read; [`Error::Input`] naming the line
+    /// and field for a syntax error, an unknown or missing field, a matrix of the wrong
+    /// size, a covariance that is not symmetric positive semi-definite, a parameter out
+    /// of its domain or a mixture of the two forms.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let doc = Doc::read(path)?;
+        Self::from_doc(&doc)
+    }
+
+    /// Reads a model from TOML text; `name` stands for the file in messages.
+    ///
+    /// # Errors
+    ///
+    /// As [`TargetSpec::from_file`].
+    pub fn from_toml(name: &str, text: &str) -> Result<Self> {
+        Self::from_doc(&Doc::from_text(name, text))
+    }
+
+    fn from_doc(doc: &Doc) -> Result<Self> {
+        let file: ModelFile = doc.parse()?;
+        Self::from_section(doc, &file.target, "target")
+    }
+
+    /// An irregular-interval model for timestamped logs.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Input`] (naming `file`) when the model was given in discrete form only.
+    pub(crate) fn irregular(&self, file: &Path) -> Result<IrregularModel<f64, 4, 2>> {
+        let Some(c) = &self.continuous else {
+            return Err(Error::input(
+                crate::error::Location::file(file).with_field("t"),
+                "a timestamped log (t,y1,y2) needs the model in continuous form \
+                 (dt, viscosity, accel_psd, meas_std), not [target.discrete]",
+            ));
+        };
+        Ok(IrregularModel::new(
+            c.model.clone(),
+            c.dt,
+            *self.model.observation(),
+            *self.model.obs_cov(),
+        )?)
+    }
+
+    pub(crate) fn from_section(doc: &Doc, s: &TargetSection, table: &str) -> Result<Self> {
+        let f = |name: &str| format!("{table}.{name}");
+        let prior_mean = toml_input::vector::<4>(doc, &s.prior_mean, &f("prior_mean"))?;
+        let prior_cov = toml_input::covariance::<4>(doc, &s.prior_cov, &f("prior_cov"))?;
+        let prior = Gaussian::new(prior_mean, prior_cov)?;
+        let dt = match &s.dt {
+            Some(v) => Some(toml_input::positive(doc, v, &f("dt"), "seconds")?),
+            None => None,
+        };
+        let prior_time = match &s.prior_time {
+            Some(v) => Some(toml_input::finite(doc, v, &f("prior_time"))?),
+            None => None,
+        };
+        match &s.discrete {
+            Some(d) => {
+                for (given, name) in [
+                    (&s.viscosity, "viscosity"),
+                    (&s.accel_psd, "accel_psd"),
+                    (&s.meas_std, "meas_std"),
+                ] {
+                    if let Some(v) = given {
+                        return Err(Error::input(
+                            doc.loc(v.span(), &f(name)),
+                            format!(
+                                "give either the continuous form or [{table}.discrete], not both"
+                            ),
+                        ));
+                    }
+                }
+                let df = |name: &str| format!("{table}.discrete.{name}");
+                let transition = toml_input::matrix::<4, 4>(doc, &d.transition, &df("transition"))?;
+                let process_cov =
+                    toml_input::covariance::<4>(doc, &d.process_cov, &df("process_cov"))?;
+                let observation =
+                    toml_input::matrix::<2, 4>(doc, &d.observation, &df("observation"))?;
+                let obs_cov = toml_input::covariance::<2>(doc, &d.obs_cov, &df("obs_cov"))?;
+                if nalgebra::Cholesky::new(obs_cov).is_none() {
+                    return Err(Error::input(
+                        doc.loc(d.obs_cov.span(), &df("obs_cov")),
+                        "the measurement covariance must be positive definite",
+                    ));
+                }
+                let model =
+                    LinearGaussian::from_matrices(transition, process_cov, observation, obs_cov)?;
+                Ok(Self {
+                    model,
+                    continuous: None,
+                    prior,
+                    dt,
+                    prior_time,
+                })
+            }
+            None => {
+                let need = |v: &Option<Spanned<f64>>, name: &str| -> Result<Spanned<f64>> {
+                    v.clone().ok_or_else(|| {
+                        Error::input(
+                            doc.field(&f(name)),
+                            format!(
+                                "missing field `{name}` (or give the model as [{table}.discrete])"
+                            ),
+                        )
+                    })
+                };
+                let dt = dt.ok_or_else(|| {
+                    Error::input(
+                        doc.field(&f("dt")),
+                        format!("missing field `dt` (or give the model as [{table}.discrete])"),
+                    )
+                })?;
+                let viscosity = match &s.viscosity {
+                    Some(v) => toml_input::non_negative(doc, v, &f("viscosity"), "1/s")?,
+                    None => 0.0,
+                };
+                let accel_psd = toml_input::non_negative(
+                    doc,
+                    &need(&s.accel_psd, "accel_psd")?,
+                    &f("accel_psd"),
+                    "m^2/s^3",
+                )?;
+                let meas_std = toml_input::positive(
+                    doc,
+                    &need(&s.meas_std, "meas_std")?,
+                    &f("meas_std"),
+                    "metres",
+                )?;
+                let continuous = ContinuousModel::viscous(viscosity, accel_psd)?;
+                let model = LinearGaussian::from_continuous(
+                    &continuous,
+                    dt,
+                    position_observation::<f64, 4, 2>()?,
+                    Matrix2::identity() * (meas_std * meas_std),
+                )?;
+                Ok(Self {
+                    model,
+                    continuous: Some(ContinuousTarget {
+                        dt,
+                        viscosity,
+                        accel_psd,
+                        meas_std,
+                        model: continuous,
+                    }),
+                    prior,
+                    dt: Some(dt),
+                    prior_time,
+                })
+            }
+        }
+    }
+
+    /// Whether the observation is the paper's `C = [I 0]` (position only), which the
+    /// planner and the figures assume.
+    pub fn observes_position(&self) -> bool {
+        position_observation::<f64, 4, 2>()
+            .map(|c: Matrix2x4<f64>| c == *self.model.observation())
+            .unwrap_or(false)
+    }
+}

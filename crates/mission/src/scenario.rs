@@ -1,0 +1,644 @@
+//! Scenario files (TOML): the target, the drones, the utility, the planner and the
+//! mission, with an embedded paper-like default.
+
+use std::path::Path;
+
+use nalgebra::{Matrix4, Vector2, Vector4};
+use serde::Deserialize;
+use swarm_dyn::{DroneParams, PlanarDrone};
+use toml::Spanned;
+use track_core::Gaussian;
+use utility::{
+    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Kernel, KernelShape,
+    RadiusTiers, TierSettings, Utility,
+};
+
+use crate::error::{Error, Result};
+use crate::model_file::{TargetSection, TargetSpec};
+use crate::sample::{SampleSettings, SamplerKind};
+use crate::toml_input::{self, Doc};
+
+/// The embedded paper-like scenario (three drones at different distances, horizon 6),
+/// used when `swarm-mission` runs without arguments.
+pub const DEFAULT_SCENARIO: &str = include_str!("default_scenario.toml");
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: Option<String>,
+    seed: Option<u64>,
+    history: Option<Spanned<i64>>,
+    mission_steps: Option<Spanned<i64>>,
+    horizon: Spanned<i64>,
+    horizon_mode: Option<Spanned<String>>,
+    fix_loss: Option<Spanned<f64>>,
+    drone_fix_loss: Option<Spanned<f64>>,
+    rendezvous_radius: Option<Spanned<f64>>,
+    target: TargetSection,
+    drones: Spanned<Vec<DroneSection>>,
+    utility: Option<UtilitySection>,
+    planner: Option<PlannerSection>,
+    sampler: Option<SamplerSection>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DroneSection {
+    name: Option<String>,
+    position: Spanned<Vec<f64>>,
+    velocity: Option<Spanned<Vec<f64>>>,
+    position_std: Option<Spanned<f64>>,
+    velocity_std: Option<Spanned<f64>>,
+    viscosity: Option<Spanned<f64>>,
+    vmax: Option<Spanned<f64>>,
+    accel_psd: Option<Spanned<f64>>,
+    fix_std: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UtilitySection {
+    kind: Option<Spanned<String>>,
+    kernel: Option<Spanned<String>>,
+    length_scale: Option<Spanned<f64>>,
+    discount: Option<Spanned<f64>>,
+    edge_width: Option<Spanned<f64>>,
+    tiers: Option<TiersSection>,
+    area: Option<AreaSection>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TiersSection {
+    inner_radius: Option<Spanned<f64>>,
+    outer_radius: Option<Spanned<f64>>,
+    inner_weight: Option<Spanned<f64>>,
+    outer_weight: Option<Spanned<f64>>,
+    inner_cap: Option<Spanned<i64>>,
+    outer_cap: Option<Spanned<i64>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AreaSection {
+    close_radius: Option<Spanned<f64>>,
+    close_weight: Option<Spanned<f64>>,
+    standoff_radius: Option<Spanned<f64>>,
+    band_half_width: Option<Spanned<f64>>,
+    band_weight: Option<Spanned<f64>>,
+    band_cap: Option<Spanned<i64>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlannerSection {
+    scenarios: Option<Spanned<i64>>,
+    drone_noise: Option<bool>,
+    max_evaluations: Option<Spanned<i64>>,
+    initial_step: Option<Spanned<f64>>,
+    min_step: Option<Spanned<f64>>,
+    enumeration_limit: Option<Spanned<i64>>,
+    warm_start: Option<Spanned<String>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SamplerSection {
+    kind: Option<Spanned<String>>,
+    chains: Option<Spanned<i64>>,
+    warmup: Option<Spanned<i64>>,
+    draws: Option<Spanned<i64>>,
+}
+
+/// One drone of a scenario: its model parameters and the belief of its start state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DroneSpec {
+    /// A name for tables and figures.
+    pub name: String,
+    /// The physical parameters (the interval is the target's `dt`).
+    pub params: DroneParams,
+    /// The belief of the start state `(p1, p2, v1, v2)`; the true start is drawn from it.
+    pub start: Gaussian<f64, 4>,
+}
+
+/// The three utilities of the paper (section III).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UtilityKind {
+    /// Closest drone (eq. 10).
+    Closest,
+    /// Radius tiers (eq. 11).
+    Tiers,
+    /// Area surveillance.
+    Area,
+}
+
+impl UtilityKind {
+    /// All three, in the paper's order.
+    pub const ALL: [UtilityKind; 3] = [UtilityKind::Closest, UtilityKind::Tiers, UtilityKind::Area];
+
+    /// The name used in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            UtilityKind::Closest => "closest",
+            UtilityKind::Tiers => "tiers",
+            UtilityKind::Area => "area",
+        }
+    }
+
+    /// A label for figures and tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            UtilityKind::Closest => "closest drone (eq. 10)",
+            UtilityKind::Tiers => "radius tiers (eq. 11)",
+            UtilityKind::Area => "area surveillance",
+        }
+    }
+}
+
+/// A utility as the planner uses it: any of the three behind one type.
+pub type BoxedUtility = Box<dyn Utility<2> + Send + Sync>;
+
+/// The utility settings of a scenario: the kind used by `plan` and `run`, and the
+/// parameters of all three (the default run plans with each).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UtilitySpec {
+    /// The utility of `plan` and `run`.
+    pub kind: UtilityKind,
+    /// The distance map `F`.
+    pub kernel: Kernel,
+    /// The parameters of the radius tiers.
+    pub tiers: TierSettings,
+    /// The parameters of the area surveillance.
+    pub area: AreaSettings,
+    /// The discount of the mission utility.
+    pub discount: Discount,
+}
+
+impl UtilitySpec {
+    /// The utility of `kind`.
+    ///
+    /// # Errors
+    ///
+    /// The utility's validation ([`Error::Utility`]); never for a parsed scenario.
+    pub fn build(&self, kind: UtilityKind) -> Result<BoxedUtility> {
+        Ok(match kind {
+            UtilityKind::Closest => Box::new(ClosestDrone::new(self.kernel)),
+            UtilityKind::Tiers => Box::new(RadiusTiers::new(self.kernel, self.tiers)?),
+            UtilityKind::Area => Box::new(AreaSurveillance::new(self.kernel, self.area)?),
+        })
+    }
+}
+
+/// The planner settings of a scenario (the budget of the seed and the hill-climb).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerSpec {
+    /// The planner.
+    pub planner: planner::SeedAndClimb,
+    /// How the expected utility is estimated.
+    pub evaluation: planner::EvaluationSettings,
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// A name for the report.
+    pub name: String,
+    /// The one seed every random stream derives from.
+    pub seed: u64,
+    /// The radar intervals tracked before the present `t_p` (`n`).
+    pub history: usize,
+    /// The closed-loop intervals of `run`.
+    pub mission_steps: usize,
+    /// The planning horizon `T`.
+    pub horizon: usize,
+    /// Sliding or shrinking horizon in the closed loop.
+    pub horizon_mode: planner::HorizonMode,
+    /// The probability that a target fix is lost.
+    pub fix_loss: f64,
+    /// The probability that a drone's own fix is lost.
+    pub drone_fix_loss: f64,
+    /// A drone within this distance of the target (metres) is at a rendezvous.
+    pub rendezvous_radius: f64,
+    /// The target model (continuous form) and the prior of `x_0`.
+    pub target: TargetSpec,
+    /// The drones.
+    pub drones: Vec<DroneSpec>,
+    /// The utilities.
+    pub utility: UtilitySpec,
+    /// The planner.
+    pub planner: PlannerSpec,
+    /// The Gibbs sampler of the report's Fig. 2 analogue.
+    pub sampler: SampleSettings,
+}
+
+impl Scenario {
+    /// The embedded paper-like scenario.
+    ///
+    /// # Errors
+    ///
+    /// Never in a released build (a test parses it).
+    pub fn paper() -> Result<Self> {
+        Self::from_toml("<embedded default scenario>", DEFAULT_SCENARIO)
+    }
+
+    /// Reads and validates a scenario file.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Read`] when the file cannot be read; [`Error::Input`] naming the line and
+    /// field for a syntax error, an unknown or missing field, a wrong size, a bad
+    /// covariance or a value out of its domain.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        Self::from_doc(&Doc::read(path)?)
+    }
+
+    /// A scenario from TOML text; `name` stands for the file in messages.
+    ///
+    /// # Errors
+    ///
+    /// As [`Scenario::from_file`].
+    pub fn from_toml(name: &str, text: &str) -> Result<Self> {
+        Self::from_doc(&Doc::from_text(name, text))
+    }
+
+    fn from_doc(doc: &Doc) -> Result<Self> {
+        let f: ScenarioFile = doc.parse()?;
+        let target = TargetSpec::from_section(doc, &f.target, "target")?;
+        let Some(dt) = target.continuous.as_ref().map(|c| c.dt) else {
+            return Err(Error::input(
+                doc.field("target.discrete"),
+                "a scenario needs the target in continuous form (dt, viscosity, accel_psd, \
+                 meas_std): the drones share its interval",
+            ));
+        };
+        let count = |v: &Option<Spanned<i64>>, field: &str, default: i64, min: i64| {
+            match v {
+                None => Ok(default as usize),
+                Some(s) => {
+                    let x = *s.get_ref();
+                    if x < min {
+                        Err(Error::input(
+                            doc.loc(s.span(), field),
+                            format!("{x} must be an integer >= {min}"),
+                        ))
+                    } else {
+                        Ok(x as usize)
+                    }
+                }
+            }
+        };
+        let horizon = count(&Some(f.horizon.clone()), "horizon", 6, 1)?;
+        let history = count(&f.history, "history", 20, 1)?;
+        let mission_steps = count(&f.mission_steps, "mission_steps", 12, 1)?;
+        let horizon_mode = match &f.horizon_mode {
+            None => planner::HorizonMode::Sliding,
+            Some(s) => match s.get_ref().as_str() {
+                "sliding" => planner::HorizonMode::Sliding,
+                "mission" => planner::HorizonMode::Mission,
+                other => {
+                    return Err(Error::input(
+                        doc.loc(s.span(), "horizon_mode"),
+                        format!("`{other}`: expected \"sliding\" or \"mission\""),
+                    ));
+                }
+            },
+        };
+        let probability = |v: &Option<Spanned<f64>>, field: &str| -> Result<f64> {
+            match v {
+                None => Ok(0.0),
+                Some(s) => {
+                    let p = toml_input::finite(doc, s, field)?;
+                    if (0.0..=1.0).contains(&p) {
+                        Ok(p)
+                    } else {
+                        Err(Error::input(
+                            doc.loc(s.span(), field),
+                            format!("{p} is not a probability in [0, 1]"),
+                        ))
+                    }
+                }
+            }
+        };
+        let fix_loss = probability(&f.fix_loss, "fix_loss")?;
+        let drone_fix_loss = probability(&f.drone_fix_loss, "drone_fix_loss")?;
+        let rendezvous_radius = match &f.rendezvous_radius {
+            None => 25.0,
+            Some(s) => toml_input::positive(doc, s, "rendezvous_radius", "metres")?,
+        };
+
+        if f.drones.get_ref().is_empty() {
+            return Err(Error::input(
+                doc.loc(f.drones.span(), "drones"),
+                "a scenario needs at least one [[drones]] entry",
+            ));
+        }
+        let mut drones = Vec::new();
+        for (i, d) in f.drones.get_ref().iter().enumerate() {
+            drones.push(drone(doc, d, i, dt)?);
+        }
+        let utility = utility_spec(doc, f.utility.as_ref())?;
+        let planner = planner_spec(doc, f.planner.as_ref())?;
+        let sampler = sampler_spec(doc, f.sampler.as_ref())?;
+        Ok(Self {
+            name: f.name.unwrap_or_else(|| "scenario".to_owned()),
+            seed: f.seed.unwrap_or(0),
+            history,
+            mission_steps,
+            horizon,
+            horizon_mode,
+            fix_loss,
+            drone_fix_loss,
+            rendezvous_radius,
+            target,
+            drones,
+            utility,
+            planner,
+            sampler,
+        })
+    }
+
+    /// The drone models, one per drone.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Dynamics`]; never for a parsed scenario.
+    pub fn drone_models(&self) -> Result<Vec<PlanarDrone>> {
+        self.drones
+            .iter()
+            .map(|d| Ok(PlanarDrone::new(d.params)?))
+            .collect()
+    }
+
+    /// The same scenario with another seed.
+    #[must_use]
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+}
+
+fn opt_f64(
+    doc: &Doc,
+    v: &Option<Spanned<f64>>,
+    field: &str,
+    default: f64,
+    positive: bool,
+    unit: &str,
+) -> Result<f64> {
+    match v {
+        None => Ok(default),
+        Some(s) if positive => toml_input::positive(doc, s, field, unit),
+        Some(s) => toml_input::non_negative(doc, s, field, unit),
+    }
+}
+
+fn opt_count(doc: &Doc, v: &Option<Spanned<i64>>, field: &str, default: usize, min: i64) -> Result<usize> {
+    match v {
+        None => Ok(default),
+        Some(s) => {
+            let x = *s.get_ref();
+            if x < min {
+                Err(Error::input(
+                    doc.loc(s.span(), field),
+                    format!("{x} must be an integer >= {min}"),
+                ))
+            } else {
+                Ok(x as usize)
+            }
+        }
+    }
+}
+
+fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
+    let f = |name: &str| toml_input::indexed("drones", i, name);
+    let defaults = DroneParams::default();
+    let params = DroneParams {
+        interval: dt,
+        viscosity: opt_f64(doc, &d.viscosity, &f("viscosity"), defaults.viscosity, false, "1/s")?,
+        vmax: opt_f64(doc, &d.vmax, &f("vmax"), defaults.vmax, true, "m/s")?,
+        accel_psd: opt_f64(doc, &d.accel_psd, &f("accel_psd"), defaults.accel_psd, false, "m^2/s^3")?,
+        fix_std: opt_f64(doc, &d.fix_std, &f("fix_std"), defaults.fix_std, true, "metres")?,
+    };
+    if params.viscosity == 0.0
+        && let Some(v) = &d.viscosity
+    {
+        return Err(Error::input(
+            doc.loc(v.span(), &f("viscosity")),
+            "must be > 0 1/s for a drone: with g = 0 the only command that respects the speed \
+             limit is zero",
+        ));
+    }
+    params
+        .validate()
+        .map_err(|e| Error::input(doc.field(&format!("drones[{i}]")), e.to_string()))?;
+    let p = toml_input::vector::<2>(doc, &d.position, &f("position"))?;
+    let v = match &d.velocity {
+        Some(s) => toml_input::vector::<2>(doc, s, &f("velocity"))?,
+        None => Vector2::zeros(),
+    };
+    if v.norm() > params.vmax {
+        let s = d.velocity.as_ref().map(Spanned::span).unwrap_or(0..0);
+        return Err(Error::input(
+            doc.loc(s, &f("velocity")),
+            format!("speed {} m/s exceeds vmax = {} m/s", v.norm(), params.vmax),
+        ));
+    }
+    let ps = opt_f64(doc, &d.position_std, &f("position_std"), params.fix_std, false, "metres")?;
+    let vs = opt_f64(doc, &d.velocity_std, &f("velocity_std"), 0.5, false, "m/s")?;
+    let cov = Matrix4::from_diagonal(&Vector4::new(ps * ps, ps * ps, vs * vs, vs * vs));
+    Ok(DroneSpec {
+        name: d.name.clone().unwrap_or_else(|| format!("drone {}", i + 1)),
+        params,
+        start: Gaussian::new(Vector4::new(p[0], p[1], v[0], v[1]), cov)?,
+    })
+}
+
+fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
+    let empty = UtilitySection {
+        kind: None,
+        kernel: None,
+        length_scale: None,
+        discount: None,
+        edge_width: None,
+        tiers: None,
+        area: None,
+    };
+    let u = u.unwrap_or(&empty);
+    let kind = match &u.kind {
+        None => UtilityKind::Tiers,
+        Some(s) => match s.get_ref().as_str() {
+            "closest" => UtilityKind::Closest,
+            "tiers" => UtilityKind::Tiers,
+            "area" => UtilityKind::Area,
+            other => {
+                return Err(Error::input(
+                    doc.loc(s.span(), "utility.kind"),
+                    format!("`{other}`: expected \"closest\", \"tiers\" or \"area\""),
+                ));
+            }
+        },
+    };
+    let shape = match &u.kernel {
+        None => KernelShape::Gaussian,
+        Some(s) => match s.get_ref().as_str() {
+            "gaussian" => KernelShape::Gaussian,
+            "cauchy" => KernelShape::Cauchy,
+            "exponential" => KernelShape::Exponential,
+            other => {
+                return Err(Error::input(
+                    doc.loc(s.span(), "utility.kernel"),
+                    format!("`{other}`: expected \"gaussian\", \"cauchy\" or \"exponential\""),
+                ));
+            }
+        },
+    };
+    let length = opt_f64(doc, &u.length_scale, "utility.length_scale", 50.0, true, "metres")?;
+    let kernel = Kernel::new(shape, length).map_err(|e| {
+        Error::input(doc.field("utility.length_scale"), e.to_string())
+    })?;
+    let discount = match &u.discount {
+        None => Discount::NONE,
+        Some(s) => {
+            let g = toml_input::finite(doc, s, "utility.discount")?;
+            Discount::new(g)
+                .map_err(|e| Error::input(doc.loc(s.span(), "utility.discount"), e.to_string()))?
+        }
+    };
+    let edge = match &u.edge_width {
+        None => Edge::HARD,
+        Some(s) => {
+            let w = toml_input::non_negative(doc, s, "utility.edge_width", "metres")?;
+            if w == 0.0 {
+                Edge::HARD
+            } else {
+                Edge::logistic(w).map_err(|e| {
+                    Error::input(doc.loc(s.span(), "utility.edge_width"), e.to_string())
+                })?
+            }
+        }
+    };
+    let td = TierSettings::default();
+    let tiers = match &u.tiers {
+        None => TierSettings { edge, ..td },
+        Some(t) => TierSettings {
+            inner_radius: opt_f64(doc, &t.inner_radius, "utility.tiers.inner_radius", td.inner_radius, false, "metres")?,
+            outer_radius: opt_f64(doc, &t.outer_radius, "utility.tiers.outer_radius", td.outer_radius, false, "metres")?,
+            inner_weight: opt_f64(doc, &t.inner_weight, "utility.tiers.inner_weight", td.inner_weight, false, "")?,
+            outer_weight: opt_f64(doc, &t.outer_weight, "utility.tiers.outer_weight", td.outer_weight, false, "")?,
+            inner_cap: opt_count(doc, &t.inner_cap, "utility.tiers.inner_cap", td.inner_cap, 0)?,
+            outer_cap: opt_count(doc, &t.outer_cap, "utility.tiers.outer_cap", td.outer_cap, 0)?,
+            edge,
+        },
+    };
+    RadiusTiers::new(kernel, tiers)
+        .map_err(|e| Error::input(doc.field("utility.tiers"), e.to_string()))?;
+    let ad = AreaSettings::default();
+    let area = match &u.area {
+        None => AreaSettings { edge, ..ad },
+        Some(a) => AreaSettings {
+            close_radius: opt_f64(doc, &a.close_radius, "utility.area.close_radius", ad.close_radius, false, "metres")?,
+            close_weight: opt_f64(doc, &a.close_weight, "utility.area.close_weight", ad.close_weight, false, "")?,
+            standoff_radius: opt_f64(doc, &a.standoff_radius, "utility.area.standoff_radius", ad.standoff_radius, false, "metres")?,
+            band_half_width: opt_f64(doc, &a.band_half_width, "utility.area.band_half_width", ad.band_half_width, true, "metres")?,
+            band_weight: opt_f64(doc, &a.band_weight, "utility.area.band_weight", ad.band_weight, false, "")?,
+            band_cap: opt_count(doc, &a.band_cap, "utility.area.band_cap", ad.band_cap, 0)?,
+            edge,
+        },
+    };
+    AreaSurveillance::new(kernel, area)
+        .map_err(|e| Error::input(doc.field("utility.area"), e.to_string()))?;
+    Ok(UtilitySpec {
+        kind,
+        kernel,
+        tiers,
+        area,
+        discount,
+    })
+}
+
+fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
+    let mut planner = planner::SeedAndClimb::default();
+    let mut evaluation = planner::EvaluationSettings {
+        scenarios: 200,
+        drone_noise: true,
+    };
+    planner.climb.max_evaluations = 400;
+    if let Some(p) = p {
+        evaluation.scenarios = opt_count(doc, &p.scenarios, "planner.scenarios", 200, 2)?;
+        evaluation.drone_noise = p.drone_noise.unwrap_or(true);
+        planner.climb.max_evaluations =
+            opt_count(doc, &p.max_evaluations, "planner.max_evaluations", 400, 0)?;
+        planner.seed.enumeration_limit = opt_count(
+            doc,
+            &p.enumeration_limit,
+            "planner.enumeration_limit",
+            planner.seed.enumeration_limit,
+            1,
+        )?;
+        planner.climb.initial_step = opt_f64(
+            doc,
+            &p.initial_step,
+            "planner.initial_step",
+            planner.climb.initial_step,
+            true,
+            "(fraction of g Vmax)",
+        )?;
+        planner.climb.min_step = opt_f64(
+            doc,
+            &p.min_step,
+            "planner.min_step",
+            planner.climb.min_step,
+            true,
+            "(fraction of g Vmax)",
+        )?;
+        if let Some(s) = &p.warm_start {
+            planner.warm_start = match s.get_ref().as_str() {
+                "compare" => planner::WarmStartPolicy::CompareWithSeed,
+                "skip-seed" => planner::WarmStartPolicy::SkipSeed,
+                other => {
+                    return Err(Error::input(
+                        doc.loc(s.span(), "planner.warm_start"),
+                        format!("`{other}`: expected \"compare\" or \"skip-seed\""),
+                    ));
+                }
+            };
+        }
+        let check = planner::SeedAndClimb::new(planner.seed, planner.climb);
+        if let Err(e) = check {
+            return Err(Error::input(doc.field("planner"), e.to_string()));
+        }
+    }
+    Ok(PlannerSpec {
+        planner,
+        evaluation,
+    })
+}
+
+fn sampler_spec(doc: &Doc, s: Option<&SamplerSection>) -> Result<SampleSettings> {
+    let mut out = SampleSettings {
+        sampler: SamplerKind::SingleSite,
+        chains: 4,
+        warmup: 200,
+        draws: 500,
+        seed: 0,
+        forecast: 0,
+    };
+    if let Some(s) = s {
+        if let Some(k) = &s.kind {
+            out.sampler = match k.get_ref().as_str() {
+                "ffbs" => SamplerKind::Ffbs,
+                "single-site" => SamplerKind::SingleSite,
+                other => {
+                    return Err(Error::input(
+                        doc.loc(k.span(), "sampler.kind"),
+                        format!("`{other}`: expected \"ffbs\" or \"single-site\""),
+                    ));
+                }
+            };
+        }
+        out.chains = opt_count(doc, &s.chains, "sampler.chains", out.chains, 1)?;
+        out.warmup = opt_count(doc, &s.warmup, "sampler.warmup", out.warmup, 0)?;
+        out.draws = opt_count(doc, &s.draws, "sampler.draws", out.draws, 4)?;
+    }
+    Ok(out)
+}
