@@ -149,6 +149,28 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
         Ok(())
     }
 
+    /// The backward-sampling step of `x_k`: `x_k = offset + gain x_{k+1} + sqrt z`
+    /// (`k < n`), or `x_n = offset + sqrt z` (`k = n`, `gain = 0`); `None` for `k > n`.
+    ///
+    /// Propagating means and covariances through these steps from `x_n` gives the RTS
+    /// smoother's (`m_{k|n} = o_k + G_k m_{k+1|n}`,
+    /// `P_{k|n} = L_k L_kᵀ + G_k P_{k+1|n} G_kᵀ`), the identity the tests check.
+    pub fn backward_step(&self, k: usize) -> Option<BackwardStep<S>> {
+        let n = self.path.len() - 1;
+        if k > n {
+            return None;
+        }
+        Some(BackwardStep {
+            offset: self.offsets[k],
+            gain: if k < n {
+                self.gains[k]
+            } else {
+                SMatrix::zeros()
+            },
+            sqrt: self.sqrts[k],
+        })
+    }
+
     fn filter_state(&self, k: usize) -> &Gaussian<f64, S> {
         if k == 0 {
             &self.problem.prior
@@ -156,6 +178,18 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
             &self.filtered.filtered[k - 1]
         }
     }
+}
+
+/// One step of the backward sampler, `x_k = offset + gain x_{k+1} + sqrt z`,
+/// `z ~ N(0, I)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BackwardStep<const S: usize> {
+    /// `o_k = m_{k|k} - G_k m_{k+1|k}`.
+    pub offset: SVector<f64, S>,
+    /// `G_k = P_{k|k} T_{k+1}ᵀ P_{k+1|k}⁻¹` (zero at `k = n`).
+    pub gain: SMatrix<f64, S, S>,
+    /// `L_k` with `L_k L_kᵀ = V_k`, the backward conditional covariance.
+    pub sqrt: SMatrix<f64, S, S>,
 }
 
 impl<const S: usize, const M: usize> Sampler<S, M> for BlockedGibbs<S, M> {

@@ -72,7 +72,7 @@ mod runner;
 mod sampler;
 mod single_site;
 
-pub use blocked::BlockedGibbs;
+pub use blocked::{BackwardStep, BlockedGibbs};
 pub use diagnostics::Diagnostics;
 pub use error::{Error, Result};
 pub use problem::StateSpace;

@@ -256,6 +256,27 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
         &self.problem
     }
 
+    /// The full conditional `p(x_k | x_{k-1}, x_{k+1}, y_k)` given the current path, from
+    /// the precomputed factors (`None` for `k > n`).
+    pub fn full_conditional(&self, k: usize) -> Option<track_core::Gaussian<f64, S>> {
+        let n = self.path.len() - 1;
+        if k > n {
+            return None;
+        }
+        let f = &self.factors[self.site_factor[k] as usize];
+        let mut mean = self.data_term[k];
+        if k > 0 {
+            mean += f.prev * self.path[k - 1];
+        }
+        if k < n {
+            mean += f.next * self.path[k + 1];
+        }
+        Some(track_core::Gaussian {
+            mean,
+            cov: f.sqrt * f.sqrt.transpose(),
+        })
+    }
+
     /// The number of distinct factorised full conditionals (for a constant model at most
     /// `1 + 2^(M+1)`, independent of `n`).
     pub fn distinct_factors(&self) -> usize {

@@ -183,3 +183,51 @@ fn the_runner_accepts_any_sampler_including_boxed_ones() {
     s.step(&mut rng).unwrap();
     assert_ne!(before, s.path());
 }
+
+/// Value stability: the first kept draws of each sampler for a fixed seed are pinned,
+/// so a change of the stream derivation or of the draw order is noticed (as rand's
+/// value-stability tests do). Relative tolerance 1e-12: the same operations in the same
+/// order, only a different compiler's contraction of multiply-adds may move the last bits.
+#[test]
+fn first_draws_for_a_fixed_seed_are_pinned() {
+    let p = problem(&paper_model(), 12, 7);
+    let s = RunSettings::default()
+        .with_chains(2)
+        .with_iterations(3, 2)
+        .with_seed(2016)
+        .with_store(Store::Components(vec![(12, 0), (0, 3)]));
+    let got = [
+        run_blocked(&p, &s)
+            .unwrap()
+            .trace(12, 0)
+            .unwrap()
+            .chains
+            .clone(),
+        run_single_site(&p, &s)
+            .unwrap()
+            .trace(0, 3)
+            .unwrap()
+            .chains
+            .clone(),
+    ];
+    let pinned: [[[f64; 2]; 2]; 2] = [
+        [
+            [6.489763815886052, 5.9737293880900415],
+            [7.648955307991429, 5.104797808576534],
+        ],
+        [
+            [-0.022101598539797318, -0.8405801054907047],
+            [1.0858466560724107, -1.769052602237843],
+        ],
+    ];
+    for (g, p) in got.iter().zip(pinned.iter()) {
+        for (gc, pc) in g.iter().zip(p.iter()) {
+            for (a, b) in gc.iter().zip(pc.iter()) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                    "{a} vs pinned {b}"
+                );
+            }
+        }
+    }
+}
