@@ -362,3 +362,42 @@ fn closed_forms_reject_bad_input() {
         Err(Error::InvalidParameter { .. })
     ));
 }
+
+/// The thorough version of the Monte Carlo checks: 10^7 draws per case, so the bound is
+/// 30 times tighter. Run with
+/// `cargo test -p utility --release --test closed_form -- --ignored`.
+#[test]
+#[ignore]
+fn disc_probability_agrees_with_ten_million_draws() {
+    let n = 10_000_000;
+    let cases = [
+        (
+            Vector2::new(3.0, -2.0),
+            Matrix2::new(25.0, 12.0, 12.0, 9.0),
+            Vector2::new(0.0, 0.0),
+            5.0,
+        ),
+        (
+            Vector2::new(0.0, 0.0),
+            Matrix2::new(100.0, -30.0, -30.0, 16.0),
+            Vector2::new(10.0, 0.0),
+            8.0,
+        ),
+        (
+            Vector2::new(1.0, 1.0),
+            Matrix2::new(1.0, 0.99, 0.99, 1.0),
+            Vector2::new(0.0, 0.0),
+            1.0,
+        ),
+    ];
+    // 3 cases, MC_Z after Bonferroni.
+    for (i, (m, cov, c, r)) in cases.iter().enumerate() {
+        let p = disc_probability(m, cov, c, *r).unwrap();
+        let hits = draws(m, cov, n, 900 + i as u64)
+            .iter()
+            .filter(|x| (*x - c).norm() <= *r)
+            .count();
+        let z = z_binomial(hits, n, p);
+        assert!(z.abs() < MC_Z, "case {i}: z = {z}");
+    }
+}

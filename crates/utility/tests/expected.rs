@@ -410,3 +410,55 @@ fn mismatched_inputs_are_typed_errors() {
     });
     assert!(matches!(failing, Err(Error::Sampler { scenario: 1, .. })));
 }
+
+#[test]
+fn evaluation_is_deterministic_and_independent_of_the_evaluator() {
+    let h = 6;
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let s = Scenarios::<2>::from_forecast(&forecast(h), 500, &mut rng)
+        .unwrap()
+        .with_random_walk_drone_noise(3, 1.0, &mut rng)
+        .unwrap();
+    let a = strategy_positions(3, h, 30.0, 0.0);
+    let b = strategy_positions(3, h, 60.0, 1.0);
+    let (sa, sb) = (Strategy::new(&a, h).unwrap(), Strategy::new(&b, h).unwrap());
+    for u in utilities::<2>() {
+        let mut one = Evaluator::new(&s);
+        let mut two = Evaluator::new(&s);
+        let first = one.expected(u.as_ref(), &sa, Discount::NONE).unwrap();
+        // Another strategy in between must not leak through the reused buffers.
+        one.expected(u.as_ref(), &sb, Discount::NONE).unwrap();
+        let again = one.expected(u.as_ref(), &sa, Discount::NONE).unwrap();
+        let fresh = two.expected(u.as_ref(), &sa, Discount::NONE).unwrap();
+        assert_eq!(first.mean.to_bits(), again.mean.to_bits());
+        assert_eq!(first.mean.to_bits(), fresh.mean.to_bits());
+        assert_eq!(first.std_error.to_bits(), fresh.std_error.to_bits());
+    }
+}
+
+/// Value stability: the first drone-noise draws of seed 1 are pinned, so a change of the
+/// drawing order (which would silently change every seeded experiment) fails here.
+#[test]
+fn gaussian_drone_noise_of_a_seed_is_stable() {
+    let paths = vec![vec![Vector2::zeros(); 2]; 2];
+    let s = Scenarios::from_paths(2, &paths)
+        .unwrap()
+        .with_gaussian_drone_noise(2, 1.0, &mut ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
+    let first = s.drone_offset(0, 0, 0);
+    let second = s.drone_offset(0, 0, 1);
+    // The draws are N(0, 1): pinned values, and in the order step-major, drone, component.
+    let pinned = [
+        -0.234_847_058_555_920_97,
+        -1.410_817_700_610_999_4,
+        0.333_028_629_479_271_7,
+        -1.126_766_324_374_209_2,
+    ];
+    assert_eq!([first.x, first.y, second.x, second.y], pinned);
+    // The same numbers as drawing N(0, 1) directly from the stream.
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let direct: Vec<f64> = (0..4)
+        .map(|_| rand_distr::Distribution::<f64>::sample(&rand_distr::StandardNormal, &mut rng))
+        .collect();
+    assert_eq!(direct, pinned);
+}

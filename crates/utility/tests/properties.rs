@@ -229,6 +229,17 @@ proptest! {
         prop_assume!(clear_of(&target, &drones, &area_radii(&a), 1.0));
         let hard_t = RadiusTiers::new(k, t).unwrap().instantaneous(&target, &drones);
         let hard_a = AreaSurveillance::new(k, a).unwrap().instantaneous(&target, &drones);
+        // |σ(z) - 1[z > 0]| = σ(-|z|) <= e^{-|z|}, a band is off by at most two such
+        // terms, and min(., cap) is 1-Lipschitz: with the smallest margin m to an edge,
+        // |U_soft - U_hard| <= (w1 + w2) M e^{-m/w} (tiers), (w_c + 2 w_b) M e^{-m/w} (area).
+        let margin = drones
+            .iter()
+            .flat_map(|p| {
+                let d = (target - p).norm();
+                tier_radii(&t).into_iter().chain(area_radii(&a)).map(move |r| (d - r).abs())
+            })
+            .fold(f64::INFINITY, f64::min);
+        let m = drones.len() as f64;
         let mut last = (f64::INFINITY, f64::INFINITY);
         for w in [10.0, 1.0, 0.1, 0.01] {
             let e = Edge::logistic(w).unwrap();
@@ -238,8 +249,11 @@ proptest! {
                 (st.instantaneous(&target, &drones) - hard_t).abs(),
                 (sa.instantaneous(&target, &drones) - hard_a).abs(),
             );
-            // The error bound 8 (w1 + w2) e^{-1/w} shrinks with w; allow rounding.
-            prop_assert!(errs.0 <= last.0 + 1e-12 && errs.1 <= last.1 + 1e-12);
+            let decay = (-margin / w).exp();
+            let bound_t = (t.inner_weight + t.outer_weight) * m * decay + 1e-12;
+            let bound_a = (a.close_weight + 2.0 * a.band_weight) * m * decay + 1e-12;
+            prop_assert!(errs.0 <= bound_t, "tiers, w = {w}: {} > {bound_t}", errs.0);
+            prop_assert!(errs.1 <= bound_a, "area, w = {w}: {} > {bound_a}", errs.1);
             last = errs;
         }
         prop_assert!(last.0 < 1e-12 && last.1 < 1e-12, "{last:?}");
