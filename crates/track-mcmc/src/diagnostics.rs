@@ -6,7 +6,8 @@
 //! an improved R-hat for assessing convergence of MCMC", Bayesian Analysis 16(2), 2021),
 //! including Geyer's initial monotone sequence and the `1 / log10(N)` floor on the
 //! integrated autocorrelation time. Every function takes the chains as slices of equal
-//! length (at least 4 draws each, so that split chains have at least 2).
+//! length (at least 6 draws each, so that split chains have the 3 draws an autocorrelation
+//! estimate needs).
 
 use statrs::distribution::{ContinuousCDF, Normal};
 
@@ -72,9 +73,9 @@ fn check<C: AsRef<[f64]>>(chains: &[C]) -> Result<Vec<&[f64]>> {
         });
     };
     let n = first.len();
-    if n < 4 {
+    if n < 6 {
         return Err(Error::BadChains {
-            what: "at least 4 draws per chain",
+            what: "at least 6 draws per chain",
         });
     }
     if chains.iter().any(|c| c.len() != n) {
@@ -103,7 +104,7 @@ fn check<C: AsRef<[f64]>>(chains: &[C]) -> Result<Vec<&[f64]>> {
 ///
 /// # Errors
 ///
-/// [`Error::BadChains`] for no chains, fewer than 4 draws per chain, chains of unequal
+/// [`Error::BadChains`] for no chains, fewer than 6 draws per chain, chains of unequal
 /// length or non-finite draws. Constant draws give NaN (no variance to compare).
 ///
 /// # References

@@ -234,7 +234,7 @@ impl Trace {
     ///
     /// # Errors
     ///
-    /// As [`Diagnostics::of`] (fewer than 4 kept draws per chain).
+    /// As [`Diagnostics::of`] (fewer than 6 kept draws per chain).
     pub fn diagnostics(&self) -> Result<Diagnostics> {
         Diagnostics::of(&self.chains)
     }

@@ -126,15 +126,15 @@ fn diagnostics_of_bad_chains_are_typed_errors() {
     let empty: Vec<Vec<f64>> = vec![];
     assert!(matches!(split_rhat(&empty), Err(Error::BadChains { .. })));
     assert!(matches!(
-        ess_bulk(&[vec![1.0, 2.0, 3.0]]),
+        ess_bulk(&[vec![1.0, 2.0, 3.0, 4.0, 5.0]]),
         Err(Error::BadChains { .. })
     ));
     assert!(matches!(
-        ess_mean(&[vec![1.0, 2.0, 3.0, 4.0], vec![1.0, 2.0, 3.0, 4.0, 5.0]]),
+        ess_mean(&[vec![1.0; 6], vec![2.0; 7]]),
         Err(Error::BadChains { .. })
     ));
     assert!(matches!(
-        mcse_mean(&[vec![1.0, f64::NAN, 3.0, 4.0]]),
+        mcse_mean(&[vec![1.0, f64::NAN, 3.0, 4.0, 5.0, 6.0]]),
         Err(Error::BadChains { .. })
     ));
     // Constant draws have no variance: NaN, not a number that looks fine.
@@ -163,15 +163,15 @@ proptest! {
     #[test]
     fn ess_is_affine_invariant_and_mcse_scales(seed in 0u64..1000, a in 0.1f64..10.0, b in -50f64..50.0) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let c: Vec<Vec<f64>> = (0..2).map(|_| ar1(0.3, 64, &mut rng)).collect();
+        // An odd total (3 x 65) makes the median a draw, folded to exactly 0, so folding
+        // creates no exact tie whose order rounding could break.
+        let c: Vec<Vec<f64>> = (0..3).map(|_| ar1(0.3, 65, &mut rng)).collect();
         let f: Vec<Vec<f64>> = c.iter().map(|ch| ch.iter().map(|x| a * x + b).collect()).collect();
         let (e, ef) = (ess_mean(&c).unwrap(), ess_mean(&f).unwrap());
         prop_assert!((e - ef).abs() < 1e-6 * e);
         let (m, mf) = (mcse_mean(&c).unwrap(), mcse_mean(&f).unwrap());
         prop_assert!((mf - a * m).abs() < 1e-6 * mf);
         let (r, rf) = (split_rhat(&c).unwrap(), split_rhat(&f).unwrap());
-        // The two middle draws of an even count fold to the same |x - median|, an exact
-        // tie that rounding may break after the map: one rank step of 2N, below 1e-3.
-        prop_assert!((r - rf).abs() < 1e-3, "{} vs {}", r, rf);
+        prop_assert!((r - rf).abs() < 1e-9, "{} vs {}", r, rf);
     }
 }
