@@ -1,0 +1,273 @@
+//! The local hill-climb: a compass (pattern) search over single commands, accepting a
+//! change only when its paired expected-utility gain on the common scenarios is positive.
+
+use rand::Rng;
+use swarm_dyn::Command;
+use utility::Utility;
+
+use crate::engine::{Engine, Gain, Incumbent, Move};
+use crate::error::{Result, setting};
+use crate::plan::{Outcome, Plan, StartPoint, Stats, Termination};
+use crate::planner::{IterationState, Observer, Planner};
+use crate::problem::Problem;
+use crate::scenarios::PlanningScenarios;
+
+/// The settings of the hill-climb.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HillClimbSettings {
+    /// The first step size `δ_0`, as a fraction of the command bound `g Vmax`; in
+    /// `(0, 2]`.
+    pub initial_step: f64,
+    /// The factor the step shrinks by after a pass over all commands without an
+    /// accepted move; in `(0, 1)`.
+    pub shrink: f64,
+    /// The tolerance: stop when the step falls below it (fraction of `g Vmax`, `> 0`).
+    pub min_step: f64,
+    /// Candidate moves per parallel batch (at least 1); the best improving move of a
+    /// batch is accepted. A setting, never the thread count, so that results do not
+    /// depend on the threads.
+    pub batch: usize,
+    /// Accept a move only when its paired gain exceeds `z` standard errors (`z >= 0`;
+    /// the default 0 accepts every positive gain, which never lowers the sample-average
+    /// objective).
+    pub acceptance_z: f64,
+    /// The evaluation budget of the local search (the seed's evaluations not counted;
+    /// 0 skips the search).
+    pub max_evaluations: usize,
+    /// The iteration limit (polled batches).
+    pub max_iterations: usize,
+}
+
+impl Default for HillClimbSettings {
+    /// `δ_0 = 0.25 g Vmax`, halved on failure down to `g Vmax / 64`; batches of 16; any
+    /// positive gain; at most 2000 evaluations and 10 000 iterations.
+    fn default() -> Self {
+        Self {
+            initial_step: 0.25,
+            shrink: 0.5,
+            min_step: 1.0 / 64.0,
+            batch: 16,
+            acceptance_z: 0.0,
+            max_evaluations: 2000,
+            max_iterations: 10_000,
+        }
+    }
+}
+
+impl HillClimbSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    ///
+    /// [`crate::Error::InvalidSetting`] for a setting outside its domain.
+    pub fn validate(&self) -> Result<()> {
+        setting(
+            "initial_step",
+            self.initial_step,
+            self.initial_step > 0.0 && self.initial_step <= 2.0,
+            "must be in (0, 2] (fraction of g Vmax)",
+        )?;
+        setting(
+            "shrink",
+            self.shrink,
+            self.shrink > 0.0 && self.shrink < 1.0,
+            "must be in (0, 1)",
+        )?;
+        setting(
+            "min_step",
+            self.min_step,
+            self.min_step > 0.0,
+            "must be finite and > 0",
+        )?;
+        setting("batch", self.batch as f64, self.batch >= 1, "must be >= 1")?;
+        setting(
+            "acceptance_z",
+            self.acceptance_z,
+            self.acceptance_z >= 0.0,
+            "must be finite and >= 0",
+        )
+    }
+}
+
+/// The hill-climb alone, as a planner: from the problem's warm start, or from coasting
+/// (all commands zero) without one.
+///
+/// # Math
+///
+/// A compass search (generalised pattern search) on the sample-average objective `J` of
+/// [`crate::Problem`]. The poll set of command `u^i_k` is `{Π(u^i_k ± δ U e_c) : c =
+/// 1..D}` with `U = g Vmax` and `Π` the radial projection onto the disc `|u| <= U` (so
+/// every candidate is admissible). Candidates are polled in the fixed order (drone,
+/// step, direction) in batches; the move of largest paired gain
+///
+/// ```text
+/// Δ_s = Σ_{h > k} γ^{h-1} (U_{s,h}(candidate) - U_{s,h}(incumbent)),   gain = mean_s Δ_s
+/// ```
+///
+/// is accepted when `gain > 0` and `gain > z SE(Δ)`. After a pass over every command
+/// without an accepted move the step shrinks, `δ ← shrink δ`; the search stops when
+/// `δ < min_step`, or on the budget. A change of `u_k` moves the drone only from step
+/// `k + 1` on, so only those steps are re-evaluated.
+///
+/// # References
+///
+/// T. G. Kolda, R. M. Lewis, V. Torczon, "Optimization by direct search: new
+/// perspectives on some classical and modern methods", SIAM Review 45(3), 2003
+/// (compass search); paper section IV ("small variations ... until a local maximum").
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct HillClimb {
+    /// The settings.
+    pub settings: HillClimbSettings,
+}
+
+impl HillClimb {
+    /// The hill-climb with the given settings.
+    ///
+    /// # Errors
+    ///
+    /// As [`HillClimbSettings::validate`].
+    pub fn new(settings: HillClimbSettings) -> Result<Self> {
+        settings.validate()?;
+        Ok(Self { settings })
+    }
+}
+
+impl<const S: usize, const D: usize> Planner<S, D> for HillClimb {
+    fn plan_on<U, R>(
+        &self,
+        problem: &Problem<'_, U, S, D>,
+        scenarios: &PlanningScenarios<D>,
+        _rng: &mut R,
+        observer: &mut dyn Observer<D>,
+    ) -> Result<Plan<D>>
+    where
+        U: Utility<D> + Sync + ?Sized,
+        R: Rng + ?Sized,
+    {
+        self.settings.validate()?;
+        let mut engine = Engine::new(problem, scenarios)?;
+        let (start, commands) = match problem.warm_start() {
+            Some(w) => (StartPoint::WarmStart, w.to_vec()),
+            None => (
+                StartPoint::Coast,
+                vec![Command::zero(); problem.drones() * problem.horizon()],
+            ),
+        };
+        let inc = engine.incumbent(commands)?;
+        let start_value = inc.estimate()?;
+        let mut stats = Stats::default();
+        let (inc, termination) = climb(&mut engine, inc, &self.settings, &mut stats, observer)?;
+        let plan = crate::plan::assemble(
+            &engine,
+            inc,
+            Outcome {
+                rendezvous: None,
+                seed_value: (start == StartPoint::WarmStart).then_some(start_value),
+                seed_search: None,
+                start,
+                termination,
+                stats,
+            },
+        )?;
+        observer.finished(&plan);
+        Ok(plan)
+    }
+}
+
+/// Runs the compass search from `inc`.
+pub(crate) fn climb<U, const S: usize, const D: usize>(
+    engine: &mut Engine<'_, '_, U, S, D>,
+    mut inc: Incumbent<S, D>,
+    settings: &HillClimbSettings,
+    stats: &mut Stats,
+    observer: &mut dyn Observer<D>,
+) -> Result<(Incumbent<S, D>, Termination)>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
+    let (t, nd) = (engine.horizon(), engine.drones());
+    let dirs = 2 * D;
+    let coordinates = nd * t * dirs;
+    let bounds: Vec<f64> = (0..nd)
+        .map(|i| engine.problem.model(i).speed_limit().command_bound())
+        .collect();
+    let mut moves: Vec<Move<D>> = Vec::with_capacity(settings.batch);
+    let mut gains = vec![Gain::default(); settings.batch];
+    let mut step = settings.initial_step;
+    let mut spent = 0usize;
+    let termination = 'search: loop {
+        let mut improved = false;
+        let mut any = false;
+        let mut idx = 0;
+        while idx < coordinates {
+            if spent >= settings.max_evaluations {
+                break 'search Termination::BudgetExhausted {
+                    evaluations: engine.evaluations,
+                };
+            }
+            let cap = settings.batch.min(settings.max_evaluations - spent);
+            moves.clear();
+            while idx < coordinates && moves.len() < cap {
+                let (i, k, d) = (idx / (t * dirs), (idx / dirs) % t, idx % dirs);
+                idx += 1;
+                let current = inc.commands[i * t + k];
+                let mut v = *current.value();
+                let sign = if d % 2 == 0 { 1.0 } else { -1.0 };
+                v[d / 2] += sign * step * bounds[i];
+                let command = engine.problem.model(i).clamped_command(v)?;
+                if command.value() != current.value() {
+                    moves.push(Move {
+                        drone: i,
+                        step: k,
+                        command,
+                    });
+                }
+            }
+            if moves.is_empty() {
+                break;
+            }
+            any = true;
+            let batch = &mut gains[..moves.len()];
+            engine.move_gains(&inc, &moves, batch)?;
+            spent += moves.len();
+            stats.iterations += 1;
+            let mut best = 0;
+            for (m, g) in batch.iter().enumerate() {
+                if g.mean > batch[best].mean {
+                    best = m;
+                }
+            }
+            let g = batch[best];
+            let accepted = g.mean > 0.0 && g.mean > settings.acceptance_z * g.std_error;
+            if accepted {
+                let mv = moves[best];
+                engine.apply(&mut inc, &mv)?;
+                stats.accepted += 1;
+                improved = true;
+            }
+            observer.iteration(&IterationState {
+                iteration: stats.iterations,
+                evaluations: engine.evaluations,
+                step,
+                value: inc.mean(),
+                best_gain: g.mean,
+                best_gain_std_error: g.std_error,
+                accepted,
+            });
+            if stats.iterations >= settings.max_iterations {
+                break 'search Termination::MaxIterations;
+            }
+        }
+        if !any {
+            break Termination::NoImprovement;
+        }
+        if !improved {
+            step *= settings.shrink;
+            if step < settings.min_step {
+                break Termination::StepBelowTolerance { step };
+            }
+        }
+    };
+    stats.final_step = step;
+    Ok((inc, termination))
+}

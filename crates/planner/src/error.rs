@@ -1,0 +1,100 @@
+//! The error type of `planner`.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `planner`.
+///
+/// Bad problems are rejected before any work starts, each variant naming the faulty
+/// input; errors of the lower crates are wrapped unchanged.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A problem without drones.
+    #[error("the problem has no drones")]
+    NoDrones,
+    /// A planning horizon of zero steps.
+    #[error("the planning horizon is 0 steps (at least 1 is needed)")]
+    ZeroHorizon,
+    /// The target forecast covers fewer steps than the planning horizon.
+    #[error("the target forecast covers {forecast} steps, fewer than the horizon of {horizon}")]
+    ForecastTooShort {
+        /// The forecast's number of steps.
+        forecast: usize,
+        /// The planning horizon `T`.
+        horizon: usize,
+    },
+    /// A value that must be finite is NaN or infinite.
+    #[error("{what} is not finite (at index {index})")]
+    NonFinite {
+        /// The input that holds the value.
+        what: &'static str,
+        /// The index of the first non-finite value (a drone, a step, a flat index).
+        index: usize,
+    },
+    /// Sizes that must agree do not.
+    #[error("{what}: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// The input whose size is wrong.
+        what: &'static str,
+        /// The size that was expected.
+        expected: usize,
+        /// The size that was given.
+        found: usize,
+    },
+    /// A setting is outside its domain.
+    #[error("invalid setting {name} = {value}: {reason}")]
+    InvalidSetting {
+        /// The setting.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What the domain is.
+        reason: &'static str,
+    },
+    /// A mission with a shrinking horizon has already reached its end.
+    #[error("the mission ended after {steps} intervals: nothing is left to plan")]
+    MissionComplete {
+        /// The number of intervals the mission lasted.
+        steps: usize,
+    },
+    /// An error of the drone model (`swarm-dyn`): an inadmissible warm-start command, a
+    /// bad start covariance.
+    #[error(transparent)]
+    Dynamics(#[from] swarm_dyn::Error),
+    /// An error of the utility machinery (`utility`).
+    #[error(transparent)]
+    Utility(#[from] utility::Error),
+    /// An error of the target filter or forecast (`track-core`).
+    #[error(transparent)]
+    Track(#[from] track_core::Error),
+}
+
+/// Shorthand for `Result<T, planner::Error>`.
+pub type Result<T> = core::result::Result<T, Error>;
+
+pub(crate) fn check_finite_slice<const N: usize>(
+    values: &[nalgebra::SVector<f64, N>],
+    what: &'static str,
+) -> Result<()> {
+    match values.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+        Some(index) => Err(Error::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+pub(crate) fn setting(
+    name: &'static str,
+    value: f64,
+    ok: bool,
+    reason: &'static str,
+) -> Result<()> {
+    if ok && value.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::InvalidSetting {
+            name,
+            value,
+            reason,
+        })
+    }
+}

@@ -1,0 +1,265 @@
+//! The planning problem: drones, their state estimates, the target forecast, the horizon,
+//! the utility and how its expectation is estimated.
+
+use swarm_dyn::{Command, DroneModel};
+use track_core::{Forecast, Gaussian};
+use utility::{Discount, Utility};
+
+use crate::error::{Error, Result, setting};
+
+/// How the expected utility is estimated: a sample average over a fixed set of scenarios
+/// drawn once per plan (common random numbers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvaluationSettings {
+    /// The number of scenarios `N` (target paths and drone deviations); at least 2, so
+    /// that every estimate has a standard error.
+    pub scenarios: usize,
+    /// Whether the scenarios carry the drones' execution noise (their position deviations
+    /// from the mean rollout, drawn through the drones' dynamics from their start
+    /// covariances); without it the drones are at their mean positions.
+    pub drone_noise: bool,
+}
+
+impl Default for EvaluationSettings {
+    /// 1000 scenarios with drone execution noise.
+    fn default() -> Self {
+        Self {
+            scenarios: 1000,
+            drone_noise: true,
+        }
+    }
+}
+
+impl EvaluationSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidSetting`] for fewer than 2 scenarios.
+    pub fn validate(&self) -> Result<()> {
+        setting(
+            "scenarios",
+            self.scenarios as f64,
+            self.scenarios >= 2,
+            "at least 2 scenarios are needed for a standard error",
+        )
+    }
+}
+
+/// A planning problem: `Nd` drones with their state estimates, the target forecast, the
+/// remaining horizon `T`, the utility, the discount and the evaluation settings, with an
+/// optional warm start.
+///
+/// The target state and the drone state share the layout `(p, v)` of `S = 2 D`
+/// components (positions then velocities, metres and m/s); the first `D` components of
+/// the forecast are the target's position. Step `h = 1..T` of a plan is the forecast
+/// time `n + h` after the present `n`.
+///
+/// Built only through [`Problem::new`], which checks everything (so a planner can only
+/// fail numerically on a built problem).
+///
+/// # Math
+///
+/// The planner maximises the sample average of the mission utility over the scenarios
+/// `s = 1..N` (common random numbers):
+///
+/// ```text
+/// J(u) = (1/N) Σ_s Σ_{h=1}^{T} γ^{h-1} U(x_{s,h}, {p^i_h(u) + ε^i_{s,h}})
+/// p^i_h(u) = position of m^i_h,  m^i_h = E m^i_{h-1} + F u^i_{h-1},  m^i_0 = start mean
+/// ```
+///
+/// over admissible commands `|u^i_k| <= g Vmax` (paper section IV).
+#[derive(Debug, Clone, Copy)]
+pub struct Problem<'a, U: ?Sized, const S: usize, const D: usize> {
+    pub(crate) models: &'a [DroneModel<S, D>],
+    pub(crate) starts: &'a [Gaussian<f64, S>],
+    pub(crate) forecast: &'a Forecast<f64, S>,
+    pub(crate) horizon: usize,
+    pub(crate) utility: &'a U,
+    pub(crate) discount: Discount,
+    pub(crate) evaluation: EvaluationSettings,
+    pub(crate) warm_start: Option<&'a [Command<D>]>,
+}
+
+impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, S, D> {
+    /// The problem of steering the drones with state estimates `starts` (one per drone)
+    /// for `horizon` steps against the target `forecast`, scored by `utility`. `models`
+    /// holds one drone model shared by all drones, or one per drone. No discount, the
+    /// default [`EvaluationSettings`], no warm start.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NoDrones`] for no starts; [`Error::ZeroHorizon`];
+    /// [`Error::ForecastTooShort`] when the forecast covers fewer than `horizon` steps;
+    /// [`Error::DimensionMismatch`] when `models` has neither 1 nor `starts.len()`
+    /// entries or `S != 2 D`; [`Error::NonFinite`] for a non-finite start mean or forecast
+    /// mean (index: the drone, the step); [`Error::Track`] for a start covariance that is
+    /// not one.
+    pub fn new(
+        models: &'a [DroneModel<S, D>],
+        starts: &'a [Gaussian<f64, S>],
+        forecast: &'a Forecast<f64, S>,
+        horizon: usize,
+        utility: &'a U,
+    ) -> Result<Self> {
+        if S != 2 * D {
+            return Err(Error::DimensionMismatch {
+                what: "state size (twice the spatial dimension)",
+                expected: 2 * D,
+                found: S,
+            });
+        }
+        if starts.is_empty() {
+            return Err(Error::NoDrones);
+        }
+        if horizon == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        if forecast.horizon() < horizon {
+            return Err(Error::ForecastTooShort {
+                forecast: forecast.horizon(),
+                horizon,
+            });
+        }
+        if models.len() != 1 && models.len() != starts.len() {
+            return Err(Error::DimensionMismatch {
+                what: "drone models (one shared, or one per drone)",
+                expected: starts.len(),
+                found: models.len(),
+            });
+        }
+        for (i, g) in starts.iter().enumerate() {
+            if !g.mean.iter().all(|x| x.is_finite()) || !g.cov.iter().all(|x| x.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: "drone start state",
+                    index: i,
+                });
+            }
+            g.validate()?;
+        }
+        for (h, m) in forecast.means().take(horizon).enumerate() {
+            if !m.iter().all(|x| x.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: "target forecast mean",
+                    index: h,
+                });
+            }
+        }
+        Ok(Self {
+            models,
+            starts,
+            forecast,
+            horizon,
+            utility,
+            discount: Discount::NONE,
+            evaluation: EvaluationSettings::default(),
+            warm_start: None,
+        })
+    }
+
+    /// The same problem with the discount `γ` (step `h = 1..T` weighted `γ^{h-1}`).
+    #[must_use]
+    pub fn with_discount(mut self, discount: Discount) -> Self {
+        self.discount = discount;
+        self
+    }
+
+    /// The same problem with other evaluation settings.
+    ///
+    /// # Errors
+    ///
+    /// As [`EvaluationSettings::validate`].
+    pub fn with_evaluation(mut self, evaluation: EvaluationSettings) -> Result<Self> {
+        evaluation.validate()?;
+        self.evaluation = evaluation;
+        Ok(self)
+    }
+
+    /// The same problem with a warm start: `Nd T` commands, drone-major (`commands[i T +
+    /// k]` is drone `i`'s command over step `k`), e.g. the previous plan shifted by one
+    /// step ([`crate::Plan::shifted_commands`]).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] for another length; [`Error::Dynamics`] for a command
+    /// checked against a looser speed limit than its drone's.
+    pub fn with_warm_start(mut self, commands: &'a [Command<D>]) -> Result<Self> {
+        let (nd, t) = (self.drones(), self.horizon);
+        if commands.len() != nd * t {
+            return Err(Error::DimensionMismatch {
+                what: "warm-start commands (drones x horizon)",
+                expected: nd * t,
+                found: commands.len(),
+            });
+        }
+        for i in 0..nd {
+            self.model(i).check_commands(&commands[i * t..(i + 1) * t])?;
+        }
+        self.warm_start = Some(commands);
+        Ok(self)
+    }
+
+    /// The number of drones `Nd`.
+    pub fn drones(&self) -> usize {
+        self.starts.len()
+    }
+
+    /// The horizon `T`.
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    /// The model of drone `i`.
+    ///
+    /// # Panics
+    ///
+    /// If `i >= Nd`.
+    pub fn model(&self, i: usize) -> &'a DroneModel<S, D> {
+        &self.models[if self.models.len() == 1 { 0 } else { i }]
+    }
+
+    /// The models as given (one shared, or one per drone).
+    pub fn models(&self) -> &'a [DroneModel<S, D>] {
+        self.models
+    }
+
+    /// The drones' state estimates.
+    pub fn starts(&self) -> &'a [Gaussian<f64, S>] {
+        self.starts
+    }
+
+    /// The target forecast.
+    pub fn forecast(&self) -> &'a Forecast<f64, S> {
+        self.forecast
+    }
+
+    /// The utility.
+    pub fn utility(&self) -> &'a U {
+        self.utility
+    }
+
+    /// The discount.
+    pub fn discount(&self) -> Discount {
+        self.discount
+    }
+
+    /// The evaluation settings.
+    pub fn evaluation(&self) -> &EvaluationSettings {
+        &self.evaluation
+    }
+
+    /// The warm start, if any.
+    pub fn warm_start(&self) -> Option<&'a [Command<D>]> {
+        self.warm_start
+    }
+
+    /// The paper's `P`: the forecast's most probable target positions `P_1 .. P_T`
+    /// (metres).
+    pub fn target_means(&self) -> Vec<nalgebra::SVector<f64, D>> {
+        self.forecast
+            .means()
+            .take(self.horizon)
+            .map(|m| nalgebra::SVector::<f64, D>::from_fn(|c, _| m[c]))
+            .collect()
+    }
+}

@@ -1,0 +1,357 @@
+//! Receding-horizon (closed-loop) control: each interval the new fixes update the target
+//! filter and the drone trackers, the plan is re-optimised warm-started from the previous
+//! one shifted by one step, and the first command is applied.
+
+use rand::{Rng, RngExt};
+use swarm_dyn::{Command, DroneModel, DroneTracker};
+use track_core::{Fix, Gaussian, KalmanFilter, LinearGaussian};
+use utility::{Discount, Utility};
+
+use crate::error::{Error, Result, setting};
+use crate::plan::Plan;
+use crate::planner::Planner;
+use crate::problem::{EvaluationSettings, Problem};
+
+/// How the horizon evolves from one interval to the next.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum HorizonMode {
+    /// The same horizon `T` at every interval (a sliding window; the mission never ends).
+    #[default]
+    Sliding,
+    /// A mission of `T` intervals: after interval `k` the horizon is `T - k`, and the
+    /// loop ends after `T` intervals (the paper's "time left in the surveillance").
+    Mission,
+}
+
+/// The settings of the closed loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecedingSettings {
+    /// The planning horizon `T` (at least 1).
+    pub horizon: usize,
+    /// Sliding window or shrinking mission horizon.
+    pub mode: HorizonMode,
+    /// The probability that a target fix is lost, in `[0, 1]`.
+    pub target_fix_loss: f64,
+    /// The probability that a drone's own fix is lost, in `[0, 1]` (per drone, per
+    /// interval, independently).
+    pub drone_fix_loss: f64,
+    /// The discount of the mission utility.
+    pub discount: Discount,
+    /// How each plan's expected utility is estimated.
+    pub evaluation: EvaluationSettings,
+}
+
+impl Default for RecedingSettings {
+    /// `T = 6`, sliding, no fix lost, no discount, the default evaluation.
+    fn default() -> Self {
+        Self {
+            horizon: 6,
+            mode: HorizonMode::Sliding,
+            target_fix_loss: 0.0,
+            drone_fix_loss: 0.0,
+            discount: Discount::NONE,
+            evaluation: EvaluationSettings::default(),
+        }
+    }
+}
+
+impl RecedingSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::ZeroHorizon`]; [`Error::InvalidSetting`] for a probability outside
+    /// `[0, 1]` or bad evaluation settings.
+    pub fn validate(&self) -> Result<()> {
+        if self.horizon == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        for (name, p) in [
+            ("target_fix_loss", self.target_fix_loss),
+            ("drone_fix_loss", self.drone_fix_loss),
+        ] {
+            setting(name, p, (0.0..=1.0).contains(&p), "must be a probability in [0, 1]")?;
+        }
+        self.evaluation.validate()
+    }
+}
+
+/// The models of the closed loop: the target's (position fixes) and the drones' (one
+/// shared, or one per drone).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Models<const S: usize, const D: usize> {
+    /// The target's linear-Gaussian model with position fixes (paper eq. 3-6).
+    pub target: LinearGaussian<f64, S, D>,
+    /// The drones' models (paper eq. 8-9).
+    pub drones: Vec<DroneModel<S, D>>,
+}
+
+/// The beliefs the loop starts from: the target's filtered state and each drone's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Beliefs<const S: usize> {
+    /// The target's belief `x_{n|n}`.
+    pub target: Gaussian<f64, S>,
+    /// Each drone's belief.
+    pub drones: Vec<Gaussian<f64, S>>,
+}
+
+/// The decision of one interval: the commands to apply now, the plan they come from, and
+/// which fixes of the interval were lost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision<const D: usize> {
+    /// The interval `k` (0 for the decision at the start).
+    pub interval: usize,
+    /// The horizon the plan covers (0 once a mission is over).
+    pub horizon: usize,
+    /// The plan (`None` once a mission is over).
+    pub plan: Option<Plan<D>>,
+    /// The commands to apply over the next interval, one per drone (empty once a mission
+    /// is over).
+    pub commands: Vec<Command<D>>,
+    /// Whether the target fix of this interval was lost (given as missing, or dropped).
+    pub target_fix_lost: bool,
+    /// Whether each drone's fix of this interval was lost.
+    pub drone_fixes_lost: Vec<bool>,
+}
+
+/// Receding-horizon control of the swarm (paper sections IV-V.B, closed loop).
+///
+/// [`RecedingHorizon::start`] plans from the initial beliefs; each
+/// [`RecedingHorizon::step`] is one interval: the commands of the last decision were
+/// applied, the new fixes arrive (each may be lost with its probability), the target
+/// Kalman filter and each drone's tracker are updated, the plan is re-optimised
+/// warm-started from the previous one shifted by one step, and the first commands of
+/// the new plan are the next decision.
+///
+/// # Math
+///
+/// ```text
+/// target:  x_{k|k} = KF update( T x_{k-1|k-1}, y_k )              (paper eq. 7)
+/// drone i: x^i_{k|k} = KF update( E x^i_{k-1|k-1} + F u^i_{k-1}, y^i_k )  (eq. 8-9)
+/// plan_k = planner( forecast of x_{k+1..k+T} | x_{k|k},  warm = shift(plan_{k-1}) )
+/// u^i_k  = first command of plan_k for drone i
+/// ```
+///
+/// Reproducible: per interval the generator draws, in order, one uniform for the target
+/// fix's loss and one per drone fix (only for a probability `> 0`), then the planner's
+/// scenarios and its own draws.
+#[derive(Debug, Clone)]
+pub struct RecedingHorizon<U, P, const S: usize, const D: usize> {
+    planner: P,
+    utility: U,
+    models: Models<S, D>,
+    beliefs: Beliefs<S>,
+    settings: RecedingSettings,
+    decision: Decision<D>,
+    finished: bool,
+}
+
+/// The closed loop under its other name.
+pub type ClosedLoop<U, P, const S: usize, const D: usize> = RecedingHorizon<U, P, S, D>;
+
+impl<U, P, const S: usize, const D: usize> RecedingHorizon<U, P, S, D>
+where
+    U: Utility<D> + Sync,
+    P: Planner<S, D>,
+{
+    /// The loop at interval 0: checks everything and makes the first plan.
+    ///
+    /// # Errors
+    ///
+    /// As [`RecedingSettings::validate`]; [`Error::NoDrones`];
+    /// [`Error::DimensionMismatch`] when there are neither 1 nor `Nd` drone models; the
+    /// errors of [`Problem::new`] and the planner.
+    pub fn start<R: Rng + ?Sized>(
+        planner: P,
+        utility: U,
+        models: Models<S, D>,
+        beliefs: Beliefs<S>,
+        settings: RecedingSettings,
+        rng: &mut R,
+    ) -> Result<Self> {
+        settings.validate()?;
+        if beliefs.drones.is_empty() {
+            return Err(Error::NoDrones);
+        }
+        if models.drones.len() != 1 && models.drones.len() != beliefs.drones.len() {
+            return Err(Error::DimensionMismatch {
+                what: "drone models (one shared, or one per drone)",
+                expected: beliefs.drones.len(),
+                found: models.drones.len(),
+            });
+        }
+        beliefs.target.validate()?;
+        let nd = beliefs.drones.len();
+        let mut this = Self {
+            planner,
+            utility,
+            models,
+            beliefs,
+            settings,
+            decision: Decision {
+                interval: 0,
+                horizon: settings.horizon,
+                plan: None,
+                commands: Vec::new(),
+                target_fix_lost: false,
+                drone_fixes_lost: vec![false; nd],
+            },
+            finished: false,
+        };
+        let plan = this.replan(settings.horizon, None, rng)?;
+        this.decision.commands = plan.first_commands().collect();
+        this.decision.plan = Some(plan);
+        Ok(this)
+    }
+
+    /// One interval: the last decision's commands were applied; `target_fix` and
+    /// `drone_fixes` (one per drone; any may be missing, whole or per component) are the
+    /// fixes at its end. Returns the new decision.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::MissionComplete`] after the last interval of a mission;
+    /// [`Error::DimensionMismatch`] for another number of drone fixes; [`Error::Track`]
+    /// for a non-finite observed component; the planner's errors.
+    pub fn step<R: Rng + ?Sized>(
+        &mut self,
+        target_fix: &Fix<f64, D>,
+        drone_fixes: &[Fix<f64, D>],
+        rng: &mut R,
+    ) -> Result<&Decision<D>> {
+        if self.finished {
+            return Err(Error::MissionComplete {
+                steps: self.decision.interval,
+            });
+        }
+        let nd = self.beliefs.drones.len();
+        if drone_fixes.len() != nd {
+            return Err(Error::DimensionMismatch {
+                what: "drone fixes (one per drone)",
+                expected: nd,
+                found: drone_fixes.len(),
+            });
+        }
+        // Losses first, in a fixed order, so that the draws do not depend on the data.
+        let lose_target = lost(self.settings.target_fix_loss, rng);
+        let lose_drone: Vec<bool> = (0..nd)
+            .map(|_| lost(self.settings.drone_fix_loss, rng))
+            .collect();
+
+        let missing = Fix::missing();
+        let kf = KalmanFilter::new(&self.models.target);
+        let fix = if lose_target { &missing } else { target_fix };
+        let target = kf.step(&self.beliefs.target, fix)?.posterior;
+        let mut drones = Vec::with_capacity(nd);
+        for (i, belief) in self.beliefs.drones.iter().enumerate() {
+            let model = &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
+            let tracker = DroneTracker::new(model);
+            let fix = if lose_drone[i] {
+                &missing
+            } else {
+                &drone_fixes[i]
+            };
+            let command = self.decision.commands.get(i).copied().unwrap_or_default();
+            drones.push(tracker.step(belief, &command, fix)?.posterior);
+        }
+        self.beliefs.target = target;
+        self.beliefs.drones = drones;
+
+        let interval = self.decision.interval + 1;
+        let horizon = match self.settings.mode {
+            HorizonMode::Sliding => self.settings.horizon,
+            HorizonMode::Mission => self.settings.horizon.saturating_sub(interval),
+        };
+        let target_fix_lost = lose_target || target_fix.is_missing();
+        let drone_fixes_lost = lose_drone
+            .iter()
+            .zip(drone_fixes)
+            .map(|(&l, f)| l || f.is_missing())
+            .collect();
+        if horizon == 0 {
+            self.finished = true;
+            self.decision = Decision {
+                interval,
+                horizon: 0,
+                plan: None,
+                commands: Vec::new(),
+                target_fix_lost,
+                drone_fixes_lost,
+            };
+            return Ok(&self.decision);
+        }
+        let warm = self
+            .decision
+            .plan
+            .as_ref()
+            .map(|p| p.shifted_commands(horizon));
+        let plan = self.replan(horizon, warm.as_deref(), rng)?;
+        self.decision = Decision {
+            interval,
+            horizon,
+            commands: plan.first_commands().collect(),
+            plan: Some(plan),
+            target_fix_lost,
+            drone_fixes_lost,
+        };
+        Ok(&self.decision)
+    }
+
+    fn replan<R: Rng + ?Sized>(
+        &self,
+        horizon: usize,
+        warm: Option<&[Command<D>]>,
+        rng: &mut R,
+    ) -> Result<Plan<D>> {
+        let kf = KalmanFilter::new(&self.models.target);
+        let forecast = kf.forecast(&self.beliefs.target, horizon)?;
+        let mut problem = Problem::new(
+            &self.models.drones,
+            &self.beliefs.drones,
+            &forecast,
+            horizon,
+            &self.utility,
+        )?
+        .with_discount(self.settings.discount)
+        .with_evaluation(self.settings.evaluation)?;
+        if let Some(w) = warm {
+            problem = problem.with_warm_start(w)?;
+        }
+        self.planner.plan(&problem, rng)
+    }
+
+    /// The current decision.
+    pub fn decision(&self) -> &Decision<D> {
+        &self.decision
+    }
+
+    /// The current plan (`None` once a mission is over).
+    pub fn plan(&self) -> Option<&Plan<D>> {
+        self.decision.plan.as_ref()
+    }
+
+    /// The current beliefs (target and drones).
+    pub fn beliefs(&self) -> &Beliefs<S> {
+        &self.beliefs
+    }
+
+    /// The models.
+    pub fn models(&self) -> &Models<S, D> {
+        &self.models
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &RecedingSettings {
+        &self.settings
+    }
+
+    /// Whether a mission has ended.
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+}
+
+/// `true` with probability `p` (one uniform draw when `p > 0`).
+fn lost<R: Rng + ?Sized>(p: f64, rng: &mut R) -> bool {
+    p > 0.0 && rng.random::<f64>() < p
+}

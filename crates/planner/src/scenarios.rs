@@ -1,0 +1,243 @@
+//! The common random numbers of one plan: target paths and drone deviations, stored per
+//! step so that a change late in the horizon is re-evaluated only where it matters.
+
+use nalgebra::SVector;
+use rand::Rng;
+use swarm_dyn::{Command, RolloutSampler};
+use track_core::Gaussian;
+use utility::{Position, Scenarios, Utility};
+
+use crate::error::{Error, Result, check_finite_slice};
+use crate::problem::Problem;
+
+/// The fixed scenario set every candidate of one plan is evaluated on (common random
+/// numbers): `N` target paths over the horizon `T` and, optionally, the `Nd` drones'
+/// execution deviations.
+///
+/// # Math
+///
+/// Target paths are whole paths of the forecast (`Forecast::sample_path_into`, the first
+/// `D` components, truncated to `T` steps). A drone's deviation from its mean rollout
+/// does not depend on its commands (the model is linear and the command known):
+///
+/// ```text
+/// x_k - m_k = e_k = E e_{k-1} + w_{k-1},   e_0 ~ N(0, P_0),  w ~ N(0, Q)   (paper eq. 8)
+/// ```
+///
+/// so it is drawn once per scenario (`RolloutSampler` from `N(0, P_0)` under zero
+/// commands) and added to every candidate's mean positions: in scenario `s` drone `i`
+/// is at `p^i_h(u) + ε^i_{s,h}` with `ε` the position part of `e`.
+///
+/// Reproducible: [`PlanningScenarios::draw`] draws, in order, the `N` target paths, then
+/// for each scenario the deviations of drones `0 .. Nd` (`S` normals for `e_0`, then `S`
+/// per step).
+///
+/// Storage: one `utility::Scenarios` of horizon 1 per step, so that a planner evaluates
+/// only the steps a change affects.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanningScenarios<const D: usize> {
+    count: usize,
+    horizon: usize,
+    drones: usize,
+    steps: Vec<Scenarios<D>>,
+    /// `targets[s T + h]`.
+    targets: Vec<Position<D>>,
+    /// `offsets[(s T + h) Nd + i]`.
+    offsets: Option<Vec<Position<D>>>,
+}
+
+impl<const D: usize> PlanningScenarios<D> {
+    /// Draws the scenarios of `problem` (its [`crate::EvaluationSettings`]).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Track`] if the forecast cannot be sampled; [`Error::Dynamics`] for a
+    /// start covariance that is not one; as [`PlanningScenarios::from_parts`].
+    pub fn draw<U, R, const S: usize>(problem: &Problem<'_, U, S, D>, rng: &mut R) -> Result<Self>
+    where
+        U: Utility<D> + ?Sized,
+        R: Rng + ?Sized,
+    {
+        let (n, t, nd) = (problem.evaluation.scenarios, problem.horizon, problem.drones());
+        let forecast = problem.forecast;
+        let mut path = vec![SVector::<f64, S>::zeros(); forecast.horizon()];
+        let mut targets = Vec::with_capacity(n * t);
+        for _ in 0..n {
+            forecast.sample_path_into(rng, &mut path)?;
+            targets.extend(
+                path[..t]
+                    .iter()
+                    .map(|x| Position::<D>::from_fn(|c, _| x[c])),
+            );
+        }
+        let offsets = if problem.evaluation.drone_noise {
+            let samplers = (0..nd)
+                .map(|i| {
+                    let start = Gaussian {
+                        mean: SVector::<f64, S>::zeros(),
+                        cov: problem.starts[i].cov,
+                    };
+                    RolloutSampler::new(problem.model(i), &start)
+                })
+                .collect::<core::result::Result<Vec<_>, _>>()?;
+            let zero = vec![Command::<D>::zero(); t];
+            let mut states = vec![SVector::<f64, S>::zeros(); t];
+            let mut offsets = vec![Position::<D>::zeros(); n * t * nd];
+            for s in 0..n {
+                for (i, sampler) in samplers.iter().enumerate() {
+                    sampler.sample_into(&zero, rng, &mut states)?;
+                    for (h, e) in states.iter().enumerate() {
+                        offsets[(s * t + h) * nd + i] = Position::<D>::from_fn(|c, _| e[c]);
+                    }
+                }
+            }
+            Some(offsets)
+        } else {
+            None
+        };
+        Self::from_parts(t, nd, targets, offsets)
+    }
+
+    /// Scenarios from given data (a replay, another sampler): `targets[s T + h]` the
+    /// target of scenario `s` at step `h = 0..T` (forecast time `n + 1 + h`), and
+    /// optionally `offsets[(s T + h) Nd + i]` the deviation of drone `i`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::ZeroHorizon`]; [`Error::NoDrones`]; [`Error::DimensionMismatch`] when the
+    /// lengths are not `N T` and `N T Nd`; [`Error::InvalidSetting`] for fewer than 2
+    /// scenarios; [`Error::NonFinite`].
+    pub fn from_parts(
+        horizon: usize,
+        drones: usize,
+        targets: Vec<Position<D>>,
+        offsets: Option<Vec<Position<D>>>,
+    ) -> Result<Self> {
+        if horizon == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        if drones == 0 {
+            return Err(Error::NoDrones);
+        }
+        if !targets.len().is_multiple_of(horizon) {
+            return Err(Error::DimensionMismatch {
+                what: "scenario targets (scenarios x horizon)",
+                expected: (targets.len() / horizon + 1) * horizon,
+                found: targets.len(),
+            });
+        }
+        let count = targets.len() / horizon;
+        crate::error::setting(
+            "scenarios",
+            count as f64,
+            count >= 2,
+            "at least 2 scenarios are needed for a standard error",
+        )?;
+        check_finite_slice(&targets, "scenario target")?;
+        if let Some(o) = &offsets {
+            if o.len() != count * horizon * drones {
+                return Err(Error::DimensionMismatch {
+                    what: "scenario drone offsets (scenarios x horizon x drones)",
+                    expected: count * horizon * drones,
+                    found: o.len(),
+                });
+            }
+            check_finite_slice(o, "scenario drone offset")?;
+        }
+        let mut steps = Vec::with_capacity(horizon);
+        for h in 0..horizon {
+            let mut step =
+                Scenarios::from_paths(1, (0..count).map(|s| [targets[s * horizon + h]]))?;
+            if let Some(o) = &offsets {
+                step = step.with_drone_noise(drones, |s, out| {
+                    let base = (s * horizon + h) * drones;
+                    out.copy_from_slice(&o[base..base + drones]);
+                    Ok(())
+                })?;
+            }
+            steps.push(step);
+        }
+        Ok(Self {
+            count,
+            horizon,
+            drones,
+            steps,
+            targets,
+            offsets,
+        })
+    }
+
+    /// The number of scenarios `N`.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// Always false (at least two scenarios).
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// The horizon `T`.
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    /// The number of drones `Nd` the deviations are for.
+    pub fn drones(&self) -> usize {
+        self.drones
+    }
+
+    /// Whether the scenarios carry drone deviations.
+    pub fn has_drone_noise(&self) -> bool {
+        self.offsets.is_some()
+    }
+
+    /// The one-step scenario set of step `h` (0-based).
+    pub(crate) fn step(&self, h: usize) -> &Scenarios<D> {
+        &self.steps[h]
+    }
+
+    /// The target of scenario `s` at step `h` (0-based).
+    ///
+    /// # Panics
+    ///
+    /// If `s >= N` or `h >= T`.
+    pub fn target(&self, s: usize, h: usize) -> Position<D> {
+        self.targets[s * self.horizon + h]
+    }
+
+    /// The deviation of drone `i` in scenario `s` at step `h` (zero without noise).
+    ///
+    /// # Panics
+    ///
+    /// If an index is out of range.
+    pub fn offset(&self, s: usize, h: usize, i: usize) -> Position<D> {
+        assert!(i < self.drones, "drone index out of range");
+        match &self.offsets {
+            Some(o) => o[(s * self.horizon + h) * self.drones + i],
+            None => Position::<D>::zeros(),
+        }
+    }
+
+    /// The same scenarios as one `utility::Scenarios` over the whole horizon (for an
+    /// independent evaluation with `utility::Evaluator`, or for figures). Allocates.
+    ///
+    /// # Errors
+    ///
+    /// Only if `utility` rejects data it accepted per step (never in practice).
+    pub fn full_horizon(&self) -> Result<Scenarios<D>> {
+        let t = self.horizon;
+        let mut full = Scenarios::from_paths(
+            t,
+            (0..self.count).map(|s| &self.targets[s * t..(s + 1) * t]),
+        )?;
+        if let Some(o) = &self.offsets {
+            let nd = self.drones;
+            full = full.with_drone_noise(nd, |s, out| {
+                out.copy_from_slice(&o[s * t * nd..(s + 1) * t * nd]);
+                Ok(())
+            })?;
+        }
+        Ok(full)
+    }
+}

@@ -1,0 +1,11 @@
+//! Tolerances of the planner's tests, each with when it applies.
+
+/// Relative agreement of two evaluations of the same expected utility on the same
+/// scenarios by different summation orders (per-step sets vs whole-horizon evaluator):
+/// a sum of `N T` terms of `O(1)` in double precision.
+pub const SAME_SCENARIOS_REL: f64 = 1e-12;
+
+/// Rounding slack when comparing a search result to its start on the same scenarios:
+/// the accepted gains are exactly positive, the means are recomputed by a sum of `N`
+/// values.
+pub const ROUNDING_REL: f64 = 1e-12;
