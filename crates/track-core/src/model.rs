@@ -122,6 +122,49 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         })
     }
 
+    /// The same model with its noise covariances scaled: `Q -> q_scale Q`,
+    /// `R -> r_scale R`. A positive scale keeps a covariance a covariance, so nothing is
+    /// re-validated but the scales: cheap enough for every sweep of a sampler that learns
+    /// noise levels or weights fixes (a Student-t fix is `R / w_k`).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a scale that is not finite and positive
+    /// (`q_scale` may be zero: no process noise).
+    pub fn with_noise_scales(&self, q_scale: T, r_scale: T) -> Result<Self> {
+        if !q_scale.is_finite() || q_scale < T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "process noise scale",
+                value: to_f64(q_scale),
+                reason: "must be finite and >= 0",
+            });
+        }
+        if !r_scale.is_finite() || r_scale <= T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "measurement noise scale",
+                value: to_f64(r_scale),
+                reason: "must be finite and > 0",
+            });
+        }
+        let mut out = self.clone();
+        out.process_cov *= q_scale;
+        out.obs_cov *= r_scale;
+        Ok(out)
+    }
+
+    /// The same model with another measurement covariance `R` (for a sampler that learns a
+    /// full `R`, e.g. by an inverse-Wishart step).
+    ///
+    /// # Errors
+    ///
+    /// As [`LinearGaussian::from_matrices`] for `R`.
+    pub fn with_obs_cov(&self, obs_cov: SMatrix<T, M, M>) -> Result<Self> {
+        check_positive_definite(&obs_cov, "measurement covariance R")?;
+        let mut out = self.clone();
+        out.obs_cov = symmetrise(&obs_cov);
+        Ok(out)
+    }
+
     /// The transition matrix `T`.
     #[doc(alias = "T")]
     pub fn transition(&self) -> &SMatrix<T, S, S> {

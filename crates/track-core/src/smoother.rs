@@ -69,6 +69,23 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
 }
 
 impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
+    /// The smoother gain `G = P_{k|k} Tᵀ P_{k+1|k}⁻¹` (a Cholesky solve), as used by
+    /// [`KalmanFilter::smooth`] and by backward samplers.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NotPositiveDefinite`] when the predicted covariance is singular.
+    pub fn smoother_gain(
+        &self,
+        filtered: &Gaussian<T, S>,
+        predicted: &Gaussian<T, S>,
+    ) -> Result<SMatrix<T, S, S>> {
+        smoother_gain(self.model(), filtered, predicted).ok_or(Error::NotPositiveDefinite {
+            matrix: "predicted covariance",
+            step: None,
+        })
+    }
+
     /// One backward step of the RTS smoother: `x_{k|n}` from the filtered `x_{k|k}`, the
     /// predicted `x_{k+1|k}` and the smoothed `x_{k+1|n}` (for fixed-lag smoothing and
     /// custom loops; the formulas are those of [`KalmanFilter::smooth`]).

@@ -364,3 +364,32 @@ fn runtime_sized_inputs_of_the_wrong_length_are_rejected() {
         })
     ));
 }
+
+#[test]
+fn noise_scales_scale_the_covariances_and_bad_scales_are_rejected() {
+    let m = model();
+    let s = m.with_noise_scales(2.0, 0.5).unwrap();
+    assert_eq!(*s.process_cov(), m.process_cov() * 2.0);
+    assert_eq!(*s.obs_cov(), m.obs_cov() * 0.5);
+    assert!(s.observation_is_selection() && s.transition_is_kinematic());
+    assert!(m.with_noise_scales(0.0, 1.0).is_ok());
+    for (q, r) in [
+        (-1.0, 1.0),
+        (1.0, 0.0),
+        (f64::NAN, 1.0),
+        (1.0, f64::INFINITY),
+    ] {
+        assert!(
+            matches!(
+                m.with_noise_scales(q, r),
+                Err(Error::InvalidParameter { .. })
+            ),
+            "{q} {r}"
+        );
+    }
+    assert!(m.with_obs_cov(Matrix2::new(1.0, 2.0, 2.0, 1.0)).is_err());
+    assert_eq!(
+        *m.with_obs_cov(Matrix2::identity()).unwrap().obs_cov(),
+        Matrix2::identity()
+    );
+}
