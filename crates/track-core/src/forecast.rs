@@ -306,7 +306,9 @@ fn uniform_index<R: Rng + ?Sized>(rng: &mut R, n: usize) -> usize {
 }
 
 impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
-    /// The forecast of `x_{n+1} .. x_{n+H}` from the present belief `x_{n|n}`.
+    /// The forecast of `x_{n+1} .. x_{n+H}` from the present belief `x_{n|n}`, recorded as
+    /// starting after step 0 (see [`Forecast::at_step`], or use
+    /// [`KalmanFilter::forecast_after`] on a filter run, which records `n`).
     ///
     /// # Math
     ///
