@@ -1,1 +1,319 @@
-fn main() {}
+//! `swarm-mission`: track a target from radar fixes, sample its path, plan drone commands
+//! and run closed-loop surveillance missions. Without arguments it runs the embedded
+//! paper-like scenario and writes a report and figures to `out/`.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use mission::{
+    Error, Measurements, Report, SampleSettings, SamplerKind, Scenario, TargetSpec, full_report,
+    monte_carlo, monte_carlo_report, plan_report, run_report,
+};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "swarm-mission",
+    version,
+    about = "Cooperative drone surveillance: Kalman and Gibbs target tracking, swarm planning, closed-loop missions",
+    long_about = "Without a subcommand, runs a scenario end to end (the embedded paper-like \
+                  one unless --scenario is given): tracking with the Kalman filter and a Gibbs \
+                  sampler, plans for the three utilities, a closed-loop mission; prints a \
+                  summary table and writes CSVs, summary.json, report.md and SVG figures.\n\n\
+                  Exit codes: 0 success, 1 numerical failure, 2 bad input (the message names \
+                  the file, the line and the field)."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// Output folder of the default run.
+    #[arg(long, default_value = "out", global = false)]
+    out: PathBuf,
+    /// A scenario file for the default run (default: the embedded paper-like scenario).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Print the embedded scenario (a template for your own) and exit.
+    #[arg(long)]
+    print_scenario: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum SamplerArg {
+    /// Forward-filtering backward-sampling (blocked Gibbs, exact joint draws).
+    Ffbs,
+    /// Single-site Gibbs (JAGS's way).
+    SingleSite,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Kalman filter, RTS smoother and forecast of a radar log.
+    Track {
+        /// The target model (M.toml).
+        #[arg(long)]
+        model: PathBuf,
+        /// The radar log (k,y1,y2 or t,y1,y2).
+        #[arg(long)]
+        measurements: PathBuf,
+        /// Forecast horizon H (steps); 0 for none.
+        #[arg(long, default_value_t = 6)]
+        forecast: usize,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Gibbs sampling of the target's path (the Bayesian network of the paper's Fig. 1).
+    Sample {
+        /// The target model (M.toml).
+        #[arg(long)]
+        model: PathBuf,
+        /// The radar log (k,y1,y2 or t,y1,y2).
+        #[arg(long)]
+        measurements: PathBuf,
+        /// The sampler.
+        #[arg(long, value_enum, default_value = "ffbs")]
+        sampler: SamplerArg,
+        /// Number of chains.
+        #[arg(long, default_value_t = 4)]
+        chains: usize,
+        /// Warm-up sweeps per chain.
+        #[arg(long, default_value_t = 500)]
+        warmup: usize,
+        /// Kept draws per chain.
+        #[arg(long, default_value_t = 1000)]
+        draws: usize,
+        /// Seed of the chains' streams.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Learn the noise levels q and meas_std (not supported yet).
+        #[arg(long)]
+        learn_noise: bool,
+        /// Student-t radar noise with NU degrees of freedom (not supported yet).
+        #[arg(long, value_name = "NU")]
+        student_t: Option<f64>,
+        /// Posterior-predictive horizon H (steps); 0 for none.
+        #[arg(long, default_value_t = 6)]
+        forecast: usize,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Plan the drones' commands at the present of a scenario.
+    Plan {
+        /// The scenario (S.toml); default: the embedded paper-like scenario.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Plan for all three utilities (and draw them side by side).
+        #[arg(long)]
+        all_utilities: bool,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run a closed-loop mission of a scenario (or N of them).
+    Run {
+        /// The scenario (S.toml); default: the embedded paper-like scenario.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Repeat the mission N times with the seeds seed, seed + 1, ... and report the
+        /// mean and spread of the metrics.
+        #[arg(long, value_name = "N")]
+        monte_carlo: Option<usize>,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn load_scenario(path: Option<&Path>, seed: Option<u64>) -> Result<Scenario, Error> {
+    let scn = match path {
+        Some(p) => Scenario::from_file(p)?,
+        None => Scenario::paper()?,
+    };
+    Ok(match seed {
+        Some(s) => scn.with_seed(s),
+        None => scn,
+    })
+}
+
+fn finish(report: Report, out: &Path) -> Result<(), Error> {
+    report.output.commit(out)?;
+    print!("{}", report.table);
+    let names: Vec<&str> = report.output.names().collect();
+    println!(
+        "wrote {} files to {}: {}",
+        names.len(),
+        out.display(),
+        names.join(", ")
+    );
+    Ok(())
+}
+
+fn execute(cli: Cli) -> Result<(), Error> {
+    if cli.print_scenario {
+        print!("{}", mission::DEFAULT_SCENARIO);
+        return Ok(());
+    }
+    match cli.command {
+        None => {
+            let scn = load_scenario(cli.scenario.as_deref(), None)?;
+            finish(full_report(&scn)?, &cli.out)
+        }
+        Some(Command::Track {
+            model,
+            measurements,
+            forecast,
+            out,
+        }) => {
+            let spec = TargetSpec::from_file(&model)?;
+            let meas = Measurements::from_file(&measurements)?;
+            let result = mission::track(&spec, &meas, forecast)?;
+            let output = result.output();
+            output.commit(&out)?;
+            println!(
+                "track: {} fixes, log-likelihood {:.4}; wrote {} to {}",
+                result.n(),
+                result.filtered.log_likelihood,
+                output.names().collect::<Vec<_>>().join(", "),
+                out.display()
+            );
+            Ok(())
+        }
+        Some(Command::Sample {
+            model,
+            measurements,
+            sampler,
+            chains,
+            warmup,
+            draws,
+            seed,
+            learn_noise,
+            student_t,
+            forecast,
+            out,
+        }) => {
+            if learn_noise {
+                return Err(Error::Unsupported {
+                    flag: "--learn-noise",
+                    reason: "learning q and meas_std (conjugate inverse-gamma steps) is planned \
+                             for a later release; run without it to sample with the model's \
+                             noise levels",
+                });
+            }
+            if student_t.is_some() {
+                return Err(Error::Unsupported {
+                    flag: "--student-t",
+                    reason: "heavy-tailed radar noise (Student-t scale mixture) is planned for a \
+                             later release; run without it for Gaussian radar noise",
+                });
+            }
+            let spec = TargetSpec::from_file(&model)?;
+            let meas = Measurements::from_file(&measurements)?;
+            let settings = SampleSettings {
+                sampler: match sampler {
+                    SamplerArg::Ffbs => SamplerKind::Ffbs,
+                    SamplerArg::SingleSite => SamplerKind::SingleSite,
+                },
+                chains,
+                warmup,
+                draws,
+                seed,
+                forecast,
+            };
+            let result = mission::sample(&spec, &meas, &settings)?;
+            result.output().commit(&out)?;
+            println!(
+                "sample ({}): {} chains x {} draws in {:.3} s; min ESS {:.0}, max R-hat {:.4}; \
+                 wrote posterior.csv, summary.json to {}",
+                settings.sampler.name(),
+                chains,
+                draws,
+                result.seconds,
+                result.min_ess(),
+                result.max_rhat(),
+                out.display()
+            );
+            Ok(())
+        }
+        Some(Command::Plan {
+            scenario,
+            all_utilities,
+            seed,
+            out,
+        }) => {
+            let scn = load_scenario(scenario.as_deref(), seed)?;
+            finish(plan_report(&scn, all_utilities)?, &out)
+        }
+        Some(Command::Run {
+            scenario,
+            monte_carlo: runs,
+            seed,
+            threads,
+            out,
+        }) => {
+            let scn = load_scenario(scenario.as_deref(), seed)?;
+            if let Some(t) = threads {
+                if t == 0 {
+                    return Err(Error::InvalidOption {
+                        option: "--threads",
+                        message: "at least 1 thread is needed".into(),
+                    });
+                }
+                // Only fails if a global pool already exists, which it does not here.
+                let _ = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build_global();
+            }
+            match runs {
+                None => finish(run_report(&scn)?, &out),
+                Some(0) => Err(Error::InvalidOption {
+                    option: "--monte-carlo",
+                    message: "at least 1 run is needed".into(),
+                }),
+                Some(n) => {
+                    let bar = if std::io::stderr().is_terminal() && n > 1 {
+                        ProgressBar::with_draw_target(Some(n as u64), ProgressDrawTarget::stderr())
+                    } else {
+                        ProgressBar::hidden()
+                    };
+                    if let Ok(style) = ProgressStyle::with_template(
+                        "{prefix} [{bar:40}] {pos}/{len} missions, {elapsed} (eta {eta})",
+                    ) {
+                        bar.set_style(style.progress_chars("=> "));
+                    }
+                    bar.set_prefix("run");
+                    let clock = Instant::now();
+                    let mc = monte_carlo(&scn, n, &|| bar.inc(1))?;
+                    bar.finish_and_clear();
+                    finish(
+                        monte_carlo_report(&scn, &mc, clock.elapsed().as_secs_f64()),
+                        &out,
+                    )
+                }
+            }
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match execute(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}

@@ -3,13 +3,13 @@
 
 use nalgebra::{Vector2, Vector4};
 use planner::{Beliefs, Models, Plan, Planner, Problem, RecedingHorizon, RecedingSettings};
-use utility::Utility;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use swarm_dyn::PlanarDrone;
 use track_core::{Fix, Forecast, Gaussian, KalmanFilter, Simulation, Smoothed, nees, simulate};
+use utility::Utility;
 
 use crate::error::Result;
 use crate::scenario::{BoxedUtility, Scenario, UtilityKind};
@@ -69,7 +69,12 @@ pub struct Tracked {
 pub fn track_history(scn: &Scenario) -> Result<Tracked> {
     let model = &scn.target.model;
     let total = scn.history + scn.mission_steps + scn.horizon;
-    let truth = simulate(&model, &scn.target.prior, total, &mut stream(scn.seed, Stream::Target))?;
+    let truth = simulate(
+        &model,
+        &scn.target.prior,
+        total,
+        &mut stream(scn.seed, Stream::Target),
+    )?;
     let mut loss = stream(scn.seed, Stream::HistoryLoss);
     let fixes: Vec<Fix<f64, 2>> = truth.fixes[..scn.history]
         .iter()
@@ -125,14 +130,21 @@ pub struct PresentPlan {
 /// # Errors
 ///
 /// The planner's errors ([`crate::Error::Planner`]).
-pub fn plan_at_present(scn: &Scenario, tracked: &Tracked, kind: UtilityKind) -> Result<PresentPlan> {
+pub fn plan_at_present(
+    scn: &Scenario,
+    tracked: &Tracked,
+    kind: UtilityKind,
+) -> Result<PresentPlan> {
     let models = scn.drone_models()?;
     let starts: Vec<Gaussian<f64, 4>> = scn.drones.iter().map(|d| d.start).collect();
     let utility = scn.utility.build(kind)?;
     let problem = Problem::new(&models, &starts, &tracked.forecast, scn.horizon, &*utility)?
         .with_discount(scn.utility.discount)
         .with_evaluation(scn.planner.evaluation)?;
-    let index = UtilityKind::ALL.iter().position(|k| *k == kind).unwrap_or(0) as u64;
+    let index = UtilityKind::ALL
+        .iter()
+        .position(|k| *k == kind)
+        .unwrap_or(0) as u64;
     let mut rng = stream_at(scn.seed, Stream::Plans as u64 + index);
     let plan = scn.planner.planner.plan(&problem, &mut rng)?;
     Ok(PresentPlan { kind, plan })
@@ -234,9 +246,9 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         .map(|g| g.mean + track_core::psd_sqrt(&g.cov) * normal4(&mut drng))
         .collect();
     let drone_starts = truth.clone();
-    let present = *tracked.present().ok_or(track_core::Error::EmptySequence {
-        what: "history",
-    })?;
+    let present = *tracked
+        .present()
+        .ok_or(track_core::Error::EmptySequence { what: "history" })?;
     let utility: BoxedUtility = scn.utility.build(scn.utility.kind)?;
     let scoring: BoxedUtility = scn.utility.build(scn.utility.kind)?;
     let settings = RecedingSettings {
@@ -322,7 +334,9 @@ fn metrics(scn: &Scenario, steps: &[MissionStep], first: Option<&Plan<2>>) -> Me
     let n = steps.len().max(1) as f64;
     let sq: f64 = steps
         .iter()
-        .map(|s| (s.estimate.mean[0] - s.target[0]).powi(2) + (s.estimate.mean[1] - s.target[1]).powi(2))
+        .map(|s| {
+            (s.estimate.mean[0] - s.target[0]).powi(2) + (s.estimate.mean[1] - s.target[1]).powi(2)
+        })
         .sum();
     let dt = scn.target.dt.unwrap_or(1.0);
     Metrics {
@@ -405,7 +419,11 @@ impl MonteCarlo {
 
     /// The fraction of runs with a rendezvous.
     pub fn rendezvous_fraction(&self) -> f64 {
-        let hit = self.runs.iter().filter(|m| m.first_rendezvous.is_some()).count();
+        let hit = self
+            .runs
+            .iter()
+            .filter(|m| m.first_rendezvous.is_some())
+            .count();
         hit as f64 / self.runs.len().max(1) as f64
     }
 }

@@ -170,12 +170,14 @@ fn posterior_rows(p: &Posterior<4>) -> Result<Vec<PosteriorRow>> {
         let mut rhat = SVector::<f64, 4>::zeros();
         let mut ess = SVector::<f64, 4>::zeros();
         for c in 0..4 {
-            let d = p.diagnostics(k, c).ok_or(track_mcmc::Error::TraceOutOfRange {
-                k,
-                component: c,
-                n,
-                states: 4,
-            })??;
+            let d = p
+                .diagnostics(k, c)
+                .ok_or(track_mcmc::Error::TraceOutOfRange {
+                    k,
+                    component: c,
+                    n,
+                    states: 4,
+                })??;
             rhat[c] = d.rhat;
             ess[c] = d.ess_bulk;
         }

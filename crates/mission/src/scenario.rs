@@ -9,8 +9,8 @@ use swarm_dyn::{DroneParams, PlanarDrone};
 use toml::Spanned;
 use track_core::Gaussian;
 use utility::{
-    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Kernel, KernelShape,
-    RadiusTiers, TierSettings, Utility,
+    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Kernel, KernelShape, RadiusTiers,
+    TierSettings, Utility,
 };
 
 use crate::error::{Error, Result};
@@ -271,19 +271,17 @@ impl Scenario {
                  meas_std): the drones share its interval",
             ));
         };
-        let count = |v: &Option<Spanned<i64>>, field: &str, default: i64, min: i64| {
-            match v {
-                None => Ok(default as usize),
-                Some(s) => {
-                    let x = *s.get_ref();
-                    if x < min {
-                        Err(Error::input(
-                            doc.loc(s.span(), field),
-                            format!("{x} must be an integer >= {min}"),
-                        ))
-                    } else {
-                        Ok(x as usize)
-                    }
+        let count = |v: &Option<Spanned<i64>>, field: &str, default: i64, min: i64| match v {
+            None => Ok(default as usize),
+            Some(s) => {
+                let x = *s.get_ref();
+                if x < min {
+                    Err(Error::input(
+                        doc.loc(s.span(), field),
+                        format!("{x} must be an integer >= {min}"),
+                    ))
+                } else {
+                    Ok(x as usize)
                 }
             }
         };
@@ -392,7 +390,13 @@ fn opt_f64(
     }
 }
 
-fn opt_count(doc: &Doc, v: &Option<Spanned<i64>>, field: &str, default: usize, min: i64) -> Result<usize> {
+fn opt_count(
+    doc: &Doc,
+    v: &Option<Spanned<i64>>,
+    field: &str,
+    default: usize,
+    min: i64,
+) -> Result<usize> {
     match v {
         None => Ok(default),
         Some(s) => {
@@ -414,10 +418,31 @@ fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
     let defaults = DroneParams::default();
     let params = DroneParams {
         interval: dt,
-        viscosity: opt_f64(doc, &d.viscosity, &f("viscosity"), defaults.viscosity, false, "1/s")?,
+        viscosity: opt_f64(
+            doc,
+            &d.viscosity,
+            &f("viscosity"),
+            defaults.viscosity,
+            false,
+            "1/s",
+        )?,
         vmax: opt_f64(doc, &d.vmax, &f("vmax"), defaults.vmax, true, "m/s")?,
-        accel_psd: opt_f64(doc, &d.accel_psd, &f("accel_psd"), defaults.accel_psd, false, "m^2/s^3")?,
-        fix_std: opt_f64(doc, &d.fix_std, &f("fix_std"), defaults.fix_std, true, "metres")?,
+        accel_psd: opt_f64(
+            doc,
+            &d.accel_psd,
+            &f("accel_psd"),
+            defaults.accel_psd,
+            false,
+            "m^2/s^3",
+        )?,
+        fix_std: opt_f64(
+            doc,
+            &d.fix_std,
+            &f("fix_std"),
+            defaults.fix_std,
+            true,
+            "metres",
+        )?,
     };
     if params.viscosity == 0.0
         && let Some(v) = &d.viscosity
@@ -443,7 +468,14 @@ fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
             format!("speed {} m/s exceeds vmax = {} m/s", v.norm(), params.vmax),
         ));
     }
-    let ps = opt_f64(doc, &d.position_std, &f("position_std"), params.fix_std, false, "metres")?;
+    let ps = opt_f64(
+        doc,
+        &d.position_std,
+        &f("position_std"),
+        params.fix_std,
+        false,
+        "metres",
+    )?;
     let vs = opt_f64(doc, &d.velocity_std, &f("velocity_std"), 0.5, false, "m/s")?;
     let cov = Matrix4::from_diagonal(&Vector4::new(ps * ps, ps * ps, vs * vs, vs * vs));
     Ok(DroneSpec {
@@ -492,10 +524,16 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
             }
         },
     };
-    let length = opt_f64(doc, &u.length_scale, "utility.length_scale", 50.0, true, "metres")?;
-    let kernel = Kernel::new(shape, length).map_err(|e| {
-        Error::input(doc.field("utility.length_scale"), e.to_string())
-    })?;
+    let length = opt_f64(
+        doc,
+        &u.length_scale,
+        "utility.length_scale",
+        50.0,
+        true,
+        "metres",
+    )?;
+    let kernel = Kernel::new(shape, length)
+        .map_err(|e| Error::input(doc.field("utility.length_scale"), e.to_string()))?;
     let discount = match &u.discount {
         None => Discount::NONE,
         Some(s) => {
@@ -521,12 +559,52 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
     let tiers = match &u.tiers {
         None => TierSettings { edge, ..td },
         Some(t) => TierSettings {
-            inner_radius: opt_f64(doc, &t.inner_radius, "utility.tiers.inner_radius", td.inner_radius, false, "metres")?,
-            outer_radius: opt_f64(doc, &t.outer_radius, "utility.tiers.outer_radius", td.outer_radius, false, "metres")?,
-            inner_weight: opt_f64(doc, &t.inner_weight, "utility.tiers.inner_weight", td.inner_weight, false, "")?,
-            outer_weight: opt_f64(doc, &t.outer_weight, "utility.tiers.outer_weight", td.outer_weight, false, "")?,
-            inner_cap: opt_count(doc, &t.inner_cap, "utility.tiers.inner_cap", td.inner_cap, 0)?,
-            outer_cap: opt_count(doc, &t.outer_cap, "utility.tiers.outer_cap", td.outer_cap, 0)?,
+            inner_radius: opt_f64(
+                doc,
+                &t.inner_radius,
+                "utility.tiers.inner_radius",
+                td.inner_radius,
+                false,
+                "metres",
+            )?,
+            outer_radius: opt_f64(
+                doc,
+                &t.outer_radius,
+                "utility.tiers.outer_radius",
+                td.outer_radius,
+                false,
+                "metres",
+            )?,
+            inner_weight: opt_f64(
+                doc,
+                &t.inner_weight,
+                "utility.tiers.inner_weight",
+                td.inner_weight,
+                false,
+                "",
+            )?,
+            outer_weight: opt_f64(
+                doc,
+                &t.outer_weight,
+                "utility.tiers.outer_weight",
+                td.outer_weight,
+                false,
+                "",
+            )?,
+            inner_cap: opt_count(
+                doc,
+                &t.inner_cap,
+                "utility.tiers.inner_cap",
+                td.inner_cap,
+                0,
+            )?,
+            outer_cap: opt_count(
+                doc,
+                &t.outer_cap,
+                "utility.tiers.outer_cap",
+                td.outer_cap,
+                0,
+            )?,
             edge,
         },
     };
@@ -536,11 +614,46 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
     let area = match &u.area {
         None => AreaSettings { edge, ..ad },
         Some(a) => AreaSettings {
-            close_radius: opt_f64(doc, &a.close_radius, "utility.area.close_radius", ad.close_radius, false, "metres")?,
-            close_weight: opt_f64(doc, &a.close_weight, "utility.area.close_weight", ad.close_weight, false, "")?,
-            standoff_radius: opt_f64(doc, &a.standoff_radius, "utility.area.standoff_radius", ad.standoff_radius, false, "metres")?,
-            band_half_width: opt_f64(doc, &a.band_half_width, "utility.area.band_half_width", ad.band_half_width, true, "metres")?,
-            band_weight: opt_f64(doc, &a.band_weight, "utility.area.band_weight", ad.band_weight, false, "")?,
+            close_radius: opt_f64(
+                doc,
+                &a.close_radius,
+                "utility.area.close_radius",
+                ad.close_radius,
+                false,
+                "metres",
+            )?,
+            close_weight: opt_f64(
+                doc,
+                &a.close_weight,
+                "utility.area.close_weight",
+                ad.close_weight,
+                false,
+                "",
+            )?,
+            standoff_radius: opt_f64(
+                doc,
+                &a.standoff_radius,
+                "utility.area.standoff_radius",
+                ad.standoff_radius,
+                false,
+                "metres",
+            )?,
+            band_half_width: opt_f64(
+                doc,
+                &a.band_half_width,
+                "utility.area.band_half_width",
+                ad.band_half_width,
+                true,
+                "metres",
+            )?,
+            band_weight: opt_f64(
+                doc,
+                &a.band_weight,
+                "utility.area.band_weight",
+                ad.band_weight,
+                false,
+                "",
+            )?,
             band_cap: opt_count(doc, &a.band_cap, "utility.area.band_cap", ad.band_cap, 0)?,
             edge,
         },

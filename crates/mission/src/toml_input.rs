@@ -220,7 +220,10 @@ pub(crate) fn matrix<const R: usize, const C: usize>(
     if rows.len() != R {
         return Err(Error::input(
             loc(),
-            format!("expected a {R}x{C} matrix ({R} rows), found {} rows", rows.len()),
+            format!(
+                "expected a {R}x{C} matrix ({R} rows), found {} rows",
+                rows.len()
+            ),
         ));
     }
     for (i, row) in rows.iter().enumerate() {
@@ -279,9 +282,7 @@ pub(crate) fn covariance_message(e: &track_core::Error) -> Option<String> {
             col + 1,
             row + 1
         )),
-        track_core::Error::NotPositiveDefinite { .. } => {
-            Some("not positive definite".to_owned())
-        }
+        track_core::Error::NotPositiveDefinite { .. } => Some("not positive definite".to_owned()),
         _ => None,
     }
 }

@@ -1,8 +1,8 @@
 //! `track`: the Kalman filter, the RTS smoother and the forecast of a radar log.
 
 use track_core::{
-    CovarianceUpdate, FilterOutput, Forecast, KalmanFilter, LinearGaussian, Smoothed,
-    filter_steps, forecast_steps, smooth_steps,
+    CovarianceUpdate, FilterOutput, Forecast, KalmanFilter, LinearGaussian, Smoothed, filter_steps,
+    forecast_steps, smooth_steps,
 };
 
 use crate::error::{Error, Location, Result};
@@ -47,9 +47,7 @@ pub(crate) fn step_models(
         TimeAxis::Times(times) => {
             let irregular = spec.irregular(&meas.source)?;
             let first = times[0];
-            let t0 = spec
-                .prior_time
-                .unwrap_or(first - irregular.nominal_dt());
+            let t0 = spec.prior_time.unwrap_or(first - irregular.nominal_dt());
             if t0 >= first {
                 return Err(Error::input(
                     Location::file(&meas.source)

@@ -1,0 +1,553 @@
+//! The figures, as SVG text (plotters' SVG backend, no system font library needed: the
+//! text is written as SVG `<text>` elements and rendered by the viewer).
+
+use planner::Plan;
+use plotters::prelude::*;
+use track_core::Gaussian;
+
+use crate::error::{Error, Result};
+use crate::mission::{MissionRun, Tracked};
+use crate::scenario::{Scenario, UtilityKind};
+
+const FONT: &str = "sans-serif";
+const KF: RGBColor = RGBColor(200, 30, 30);
+const GIBBS: RGBColor = RGBColor(30, 70, 200);
+const FIX: RGBColor = RGBColor(140, 140, 140);
+const SIGMA: RGBColor = RGBColor(20, 150, 50);
+const DRONES: [RGBColor; 6] = [
+    RGBColor(230, 120, 0),
+    RGBColor(120, 40, 170),
+    RGBColor(0, 150, 160),
+    RGBColor(170, 120, 20),
+    RGBColor(200, 40, 140),
+    RGBColor(90, 90, 90),
+];
+
+/// The colour of drone `i` in every figure.
+fn drone_colour(i: usize) -> RGBColor {
+    DRONES[i % DRONES.len()]
+}
+
+fn plot_err<E: std::fmt::Debug>(figure: &'static str) -> impl Fn(E) -> Error {
+    move |e| Error::Plot {
+        figure,
+        message: format!("{e:?}"),
+    }
+}
+
+/// The points of a circle of `radius` metres around `c` (a closed polyline).
+fn circle(c: (f64, f64), radius: f64) -> Vec<(f64, f64)> {
+    (0..=48)
+        .map(|i| {
+            let a = i as f64 / 48.0 * std::f64::consts::TAU;
+            (c.0 + radius * a.cos(), c.1 + radius * a.sin())
+        })
+        .collect()
+}
+
+/// Ranges covering `points` with a margin, with equal metres per pixel on both axes for a
+/// plot area of `w x h` pixels.
+fn equal_ranges(
+    points: &[(f64, f64)],
+    w: f64,
+    h: f64,
+) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let finite = points.iter().filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in finite {
+        x0 = x0.min(p.0);
+        x1 = x1.max(p.0);
+        y0 = y0.min(p.1);
+        y1 = y1.max(p.1);
+    }
+    if !x0.is_finite() {
+        return (-1.0..1.0, -1.0..1.0);
+    }
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let mut sx = (x1 - x0).max(1.0) * 1.08;
+    let mut sy = (y1 - y0).max(1.0) * 1.08;
+    if sx / w > sy / h {
+        sy = sx / w * h;
+    } else {
+        sx = sy / h * w;
+    }
+    (cx - sx / 2.0..cx + sx / 2.0, cy - sy / 2.0..cy + sy / 2.0)
+}
+
+fn xy(v: &nalgebra::SVector<f64, 4>) -> (f64, f64) {
+    (v[0], v[1])
+}
+
+fn pos_sigma(g: &Gaussian<f64, 4>) -> f64 {
+    swarm_dyn::one_sigma_radius(&nalgebra::Matrix2::new(
+        g.cov[(0, 0)],
+        g.cov[(0, 1)],
+        g.cov[(1, 0)],
+        g.cov[(1, 1)],
+    ))
+}
+
+/// The Gibbs reconstruction to draw in the Fig. 2 analogue: the posterior means of
+/// `x_0 .. x_n` and of the predictive `x_{n+1} .. x_{n+H}`, and the sampler's name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GibbsTrack {
+    /// The sampler's label.
+    pub label: String,
+    /// Posterior means `x_0 .. x_n`.
+    pub means: Vec<(f64, f64)>,
+    /// Predictive means `x_{n+1} .. x_{n+H}`.
+    pub forecast: Vec<(f64, f64)>,
+}
+
+/// Figure (a), the analogue of the paper's Fig. 2: left, the true track and the radar
+/// fixes with their one-sigma circles; right, the Kalman (RTS smoother until `t_p`, then
+/// forecast with one-sigma circles) and the Gibbs reconstructions and forecasts against
+/// the truth.
+///
+/// # Errors
+///
+/// [`Error::Plot`] if the backend fails.
+pub fn tracking_figure(
+    scn: &Scenario,
+    tracked: &Tracked,
+    gibbs: Option<&GibbsTrack>,
+) -> Result<String> {
+    const NAME: &str = "fig2_tracking.svg";
+    let e = plot_err(NAME);
+    let n = scn.history;
+    let h = tracked.forecast.horizon();
+    let truth: Vec<(f64, f64)> = (0..=n + h).map(|k| xy(&tracked.true_state(k))).collect();
+    let fixes: Vec<(f64, f64)> = tracked
+        .fixes
+        .iter()
+        .filter_map(|f| Some((f.get(0)?, f.get(1)?)))
+        .collect();
+    let meas_std = scn.target.continuous.as_ref().map_or(0.0, |c| c.meas_std);
+    let smooth: Vec<(f64, f64)> = tracked
+        .smoothed
+        .states
+        .iter()
+        .map(|g| xy(&g.mean))
+        .collect();
+    let present = tracked.present().map(|g| xy(&g.mean)).unwrap_or((0.0, 0.0));
+    let mut kf_fc = vec![*smooth.last().unwrap_or(&present)];
+    kf_fc.extend(tracked.forecast.marginals().iter().map(|g| xy(&g.mean)));
+    let mut all = truth.clone();
+    all.extend(&fixes);
+    all.extend(&kf_fc);
+    for g in tracked.forecast.marginals() {
+        let (x, y) = xy(&g.mean);
+        let r = pos_sigma(g);
+        all.extend([(x - r, y - r), (x + r, y + r)]);
+    }
+    if let Some(g) = gibbs {
+        all.extend(&g.means);
+        all.extend(&g.forecast);
+    }
+    let (w, hgt) = (1280u32, 560u32);
+    let (xr, yr) = equal_ranges(&all, (w / 2 - 80) as f64, (hgt - 90) as f64);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, hgt)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let root = root
+            .titled(
+                &format!(
+                    "Target tracking until t_p = {n} s and forecast of {h} s (cf. paper Fig. 2)"
+                ),
+                (FONT, 20),
+            )
+            .map_err(&e)?;
+        let (left, right) = root.split_horizontally(w / 2);
+        let mut a = ChartBuilder::on(&left)
+            .caption("true track and radar fixes (1-sigma circles)", (FONT, 16))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(xr.clone(), yr.clone())
+            .map_err(&e)?;
+        a.configure_mesh()
+            .x_desc("p1 (m)")
+            .y_desc("p2 (m)")
+            .light_line_style(WHITE)
+            .draw()
+            .map_err(&e)?;
+        for f in &fixes {
+            a.draw_series(std::iter::once(PathElement::new(
+                circle(*f, meas_std),
+                FIX.mix(0.5),
+            )))
+            .map_err(&e)?;
+        }
+        a.draw_series(fixes.iter().map(|p| Circle::new(*p, 3, FIX.filled())))
+            .map_err(&e)?
+            .label("radar fixes")
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, FIX.filled()));
+        a.draw_series(LineSeries::new(truth[..=n].to_vec(), BLACK.stroke_width(2)))
+            .map_err(&e)?
+            .label("true track until t_p")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+        a.draw_series(DashedLineSeries::new(
+            truth[n..].to_vec(),
+            6,
+            4,
+            BLACK.stroke_width(1),
+        ))
+        .map_err(&e)?
+        .label("true track after t_p")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        a.configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(&e)?;
+
+        let mut b = ChartBuilder::on(&right)
+            .caption("reconstruction until t_p and forecast", (FONT, 16))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(xr.clone(), yr.clone())
+            .map_err(&e)?;
+        b.configure_mesh()
+            .x_desc("p1 (m)")
+            .y_desc("p2 (m)")
+            .light_line_style(WHITE)
+            .draw()
+            .map_err(&e)?;
+        b.draw_series(LineSeries::new(truth.clone(), BLACK.stroke_width(2)))
+            .map_err(&e)?
+            .label("true track")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+        for g in tracked.forecast.marginals() {
+            b.draw_series(std::iter::once(PathElement::new(
+                circle(xy(&g.mean), pos_sigma(g)),
+                KF.mix(0.45),
+            )))
+            .map_err(&e)?;
+        }
+        b.draw_series(LineSeries::new(smooth.clone(), KF.stroke_width(2)))
+            .map_err(&e)?
+            .label("Kalman: RTS smoother")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], KF.stroke_width(2)));
+        b.draw_series(DashedLineSeries::new(
+            kf_fc.clone(),
+            6,
+            4,
+            KF.stroke_width(2),
+        ))
+        .map_err(&e)?
+        .label("Kalman: forecast (1-sigma circles)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], KF));
+        b.draw_series(kf_fc[1..].iter().map(|p| Circle::new(*p, 3, KF.filled())))
+            .map_err(&e)?;
+        if let Some(g) = gibbs {
+            b.draw_series(LineSeries::new(g.means.clone(), GIBBS.stroke_width(1)))
+                .map_err(&e)?
+                .label(format!("{}: posterior mean", g.label))
+                .legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], GIBBS.stroke_width(2))
+                });
+            let mut fc = g.means.last().copied().into_iter().collect::<Vec<_>>();
+            fc.extend(&g.forecast);
+            b.draw_series(DashedLineSeries::new(fc, 3, 3, GIBBS.stroke_width(2)))
+                .map_err(&e)?
+                .label(format!("{}: predictive mean", g.label))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GIBBS));
+            b.draw_series(g.forecast.iter().map(|p| Cross::new(*p, 4, GIBBS)))
+                .map_err(&e)?;
+        }
+        b.draw_series(std::iter::once(Circle::new(present, 5, BLACK.filled())))
+            .map_err(&e)?
+            .label("estimate at t_p")
+            .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+        b.configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(&e)?;
+        root.present().map_err(&e)?;
+    }
+    Ok(svg)
+}
+
+/// Figure (b), the analogue of the paper's Fig. 4: for each utility, the forecast target
+/// path, each drone's planned mean path and the one-sigma circle of its position at its
+/// rendezvous (the step its mean path comes closest to the forecast).
+///
+/// # Errors
+///
+/// [`Error::Plot`] if the backend fails.
+pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> Result<String> {
+    const NAME: &str = "fig4_strategies.svg";
+    let e = plot_err(NAME);
+    let starts: Vec<(f64, f64)> = scn.drones.iter().map(|d| xy(&d.start.mean)).collect();
+    let mut all = starts.clone();
+    for (_, p) in plans {
+        all.extend(p.target_means().iter().map(|v| (v[0], v[1])));
+        for i in 0..p.drones() {
+            all.extend(p.mean_path(i).iter().map(|v| (v[0], v[1])));
+        }
+    }
+    let panels = plans.len().max(1) as u32;
+    let (pw, hgt) = (520u32, 560u32);
+    let w = pw * panels;
+    let (xr, yr) = equal_ranges(&all, (pw - 80) as f64, (hgt - 110) as f64);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, hgt)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let root = root
+            .titled(
+                &format!(
+                    "Planned strategies at t_p for the three utilities, horizon {} (cf. paper Fig. 4)",
+                    scn.horizon
+                ),
+                (FONT, 20),
+            )
+            .map_err(&e)?;
+        let areas = root.split_evenly((1, plans.len().max(1)));
+        for (area, (kind, plan)) in areas.iter().zip(plans) {
+            let ex = plan.expected();
+            let mut c = ChartBuilder::on(area)
+                .caption(
+                    format!(
+                        "{}: E[U] = {:.2} ± {:.2}",
+                        kind.label(),
+                        ex.mean,
+                        ex.std_error
+                    ),
+                    (FONT, 15),
+                )
+                .margin(12)
+                .x_label_area_size(36)
+                .y_label_area_size(56)
+                .build_cartesian_2d(xr.clone(), yr.clone())
+                .map_err(&e)?;
+            c.configure_mesh()
+                .x_desc("p1 (m)")
+                .y_desc("p2 (m)")
+                .light_line_style(WHITE)
+                .draw()
+                .map_err(&e)?;
+            let target: Vec<(f64, f64)> =
+                plan.target_means().iter().map(|v| (v[0], v[1])).collect();
+            c.draw_series(LineSeries::new(target.clone(), BLACK.stroke_width(2)))
+                .map_err(&e)?
+                .label("target forecast (means P_j)")
+                .legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2))
+                });
+            c.draw_series(target.iter().map(|p| Circle::new(*p, 3, BLACK.filled())))
+                .map_err(&e)?;
+            for i in 0..plan.drones() {
+                let col = drone_colour(i);
+                let mut path = vec![starts[i]];
+                path.extend(plan.mean_path(i).iter().map(|v| (v[0], v[1])));
+                let name = scn.drones.get(i).map_or("drone", |d| d.name.as_str());
+                let meet = plan.closest_approach_step(i);
+                c.draw_series(LineSeries::new(path.clone(), col.stroke_width(2)))
+                    .map_err(&e)?
+                    .label(format!("{name}: path, meets at step {meet}"))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
+                    });
+                c.draw_series(path[1..].iter().map(|p| Circle::new(*p, 2, col.filled())))
+                    .map_err(&e)?;
+                c.draw_series(std::iter::once(TriangleMarker::new(
+                    starts[i],
+                    6,
+                    col.filled(),
+                )))
+                .map_err(&e)?;
+                if let (Some(p), Some(r)) = (
+                    plan.mean_path(i).get(meet - 1),
+                    plan.sigma_radii(i).get(meet - 1),
+                ) {
+                    c.draw_series(std::iter::once(PathElement::new(
+                        circle((p[0], p[1]), *r),
+                        SIGMA.stroke_width(2),
+                    )))
+                    .map_err(&e)?;
+                }
+            }
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(xr.start, yr.start); 1],
+                SIGMA,
+            )))
+            .map_err(&e)?
+            .label("1-sigma circle at rendezvous")
+            .legend(|(x, y)| Circle::new((x + 10, y), 5, SIGMA.stroke_width(2)));
+            c.configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.4))
+                .label_font((FONT, 12))
+                .draw()
+                .map_err(&e)?;
+        }
+        root.present().map_err(&e)?;
+    }
+    Ok(svg)
+}
+
+/// Figure (c): the closed-loop mission over time: top, the realised utility
+/// `U(true target, true drones)` and the utility the plan in force expected for that
+/// step; bottom, each drone's distance to the target with the rendezvous radius.
+///
+/// # Errors
+///
+/// [`Error::Plot`] if the backend fails.
+pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
+    const NAME: &str = "fig_mission_utility.svg";
+    let e = plot_err(NAME);
+    let dt = scn.target.dt.unwrap_or(1.0);
+    let t = |k: usize| k as f64 * dt;
+    let realised: Vec<(f64, f64)> = run.steps.iter().map(|s| (t(s.k), s.utility)).collect();
+    let expected: Vec<(f64, f64)> = run
+        .steps
+        .iter()
+        .filter(|s| s.expected.is_finite())
+        .map(|s| (t(s.k), s.expected))
+        .collect();
+    let t_end = t(run.steps.len().max(1));
+    let umax = realised
+        .iter()
+        .chain(&expected)
+        .map(|p| p.1)
+        .fold(0.0f64, f64::max)
+        * 1.15
+        + 1e-9;
+    let distances: Vec<Vec<(f64, f64)>> = (0..scn.drones.len())
+        .map(|i| {
+            let mut v = vec![(0.0, {
+                let d = run.drone_starts[i];
+                let x = run.tracked.true_state(scn.history);
+                ((d[0] - x[0]).powi(2) + (d[1] - x[1]).powi(2)).sqrt()
+            })];
+            v.extend(run.steps.iter().map(|s| {
+                let d = s.drones[i];
+                (
+                    t(s.k),
+                    ((d[0] - s.target[0]).powi(2) + (d[1] - s.target[1]).powi(2)).sqrt(),
+                )
+            }));
+            v
+        })
+        .collect();
+    let dmax = distances
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .fold(scn.rendezvous_radius, f64::max)
+        * 1.1;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (960, 680)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let root = root
+            .titled(
+                &format!(
+                    "Closed-loop mission ({} utility, horizon {}, fix loss {:.0}%)",
+                    scn.utility.kind.name(),
+                    scn.horizon,
+                    scn.fix_loss * 100.0
+                ),
+                (FONT, 20),
+            )
+            .map_err(&e)?;
+        let (top, bottom) = root.split_vertically(330);
+        let mut a = ChartBuilder::on(&top)
+            .caption("utility over time", (FONT, 16))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0.0..t_end, 0.0..umax)
+            .map_err(&e)?;
+        a.configure_mesh()
+            .x_desc("time after t_p (s)")
+            .y_desc("utility")
+            .draw()
+            .map_err(&e)?;
+        a.draw_series(LineSeries::new(realised.clone(), GIBBS.stroke_width(2)))
+            .map_err(&e)?
+            .label("realised U(true target, true drones)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GIBBS.stroke_width(2)));
+        a.draw_series(realised.iter().map(|p| Circle::new(*p, 3, GIBBS.filled())))
+            .map_err(&e)?;
+        a.draw_series(DashedLineSeries::new(
+            expected.clone(),
+            6,
+            4,
+            KF.stroke_width(2),
+        ))
+        .map_err(&e)?
+        .label("expected by the plan in force")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], KF));
+        let lost: Vec<(f64, f64)> = run
+            .steps
+            .iter()
+            .filter(|s| s.fix_lost)
+            .map(|s| (t(s.k), 0.0))
+            .collect();
+        a.draw_series(lost.iter().map(|p| Cross::new(*p, 5, BLACK)))
+            .map_err(&e)?
+            .label("target fix lost")
+            .legend(|(x, y)| Cross::new((x + 10, y), 4, BLACK));
+        a.configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(&e)?;
+
+        let mut b = ChartBuilder::on(&bottom)
+            .caption("distance of each drone to the target", (FONT, 16))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0.0..t_end, 0.0..dmax)
+            .map_err(&e)?;
+        b.configure_mesh()
+            .x_desc("time after t_p (s)")
+            .y_desc("distance (m)")
+            .draw()
+            .map_err(&e)?;
+        for (i, d) in distances.iter().enumerate() {
+            let col = drone_colour(i);
+            let name = scn.drones[i].name.clone();
+            b.draw_series(LineSeries::new(d.clone(), col.stroke_width(2)))
+                .map_err(&e)?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
+                });
+        }
+        b.draw_series(DashedLineSeries::new(
+            vec![(0.0, scn.rendezvous_radius), (t_end, scn.rendezvous_radius)],
+            6,
+            4,
+            SIGMA.stroke_width(2),
+        ))
+        .map_err(&e)?
+        .label("rendezvous radius")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SIGMA));
+        b.configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(&e)?;
+        root.present().map_err(&e)?;
+    }
+    Ok(svg)
+}

@@ -1,0 +1,587 @@
+//! What the commands write and print: the default report, `plan`, `run` and
+//! `run --monte-carlo`.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use planner::Plan;
+
+use crate::error::Result;
+use crate::figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+use crate::measurements::{Measurements, TimeAxis, fixes_to_csv};
+use crate::mission::{
+    MissionRun, MonteCarlo, PresentPlan, Spread, Tracked, plan_at_present, run_mission_after,
+    track_history,
+};
+use crate::output::{Output, json_text, states_csv};
+use crate::sample::{SampleResult, SampleSettings, sample};
+use crate::scenario::{Scenario, UtilityKind};
+
+/// A finished command: its files and the table printed on the terminal.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// The files to write.
+    pub output: Output,
+    /// The summary table.
+    pub table: String,
+}
+
+/// `plan.csv` of a plan: one row per drone and step, `drone,name,step,u1,u2,p1,p2,sigma,
+/// target1,target2` (the command held over the interval into the step, the drone's mean
+/// position at the step, its one-sigma radius, the forecast target mean).
+pub fn plan_csv(scn: &Scenario, plan: &Plan<2>) -> String {
+    let mut s = String::from("drone,name,step,u1,u2,p1,p2,sigma,target1,target2\n");
+    for i in 0..plan.drones() {
+        let name = scn.drones.get(i).map_or("", |d| d.name.as_str());
+        for (h, ((u, p), (r, t))) in plan
+            .commands(i)
+            .iter()
+            .zip(plan.mean_path(i))
+            .zip(plan.sigma_radii(i).iter().zip(plan.target_means()))
+            .enumerate()
+        {
+            let v = u.value();
+            let _ = writeln!(
+                s,
+                "{},{name},{},{},{},{},{},{r},{},{}",
+                i + 1,
+                h + 1,
+                v[0],
+                v[1],
+                p[0],
+                p[1],
+                t[0],
+                t[1]
+            );
+        }
+    }
+    s
+}
+
+/// The JSON summary of a plan.
+pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_json::Value {
+    let drones: Vec<serde_json::Value> = (0..plan.drones())
+        .map(|i| {
+            let d = &scn.drones[i];
+            let bound = d.params.viscosity * d.params.vmax;
+            let max_u = plan
+                .commands(i)
+                .iter()
+                .map(|u| u.norm())
+                .fold(0.0, f64::max);
+            serde_json::json!({
+                "name": d.name,
+                "seed_rendezvous_step": plan.rendezvous_step(i),
+                "closest_approach_step": plan.closest_approach_step(i),
+                "max_command": max_u,
+                "command_bound": bound,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "utility": kind.name(),
+        "expected_utility": plan.expected().mean,
+        "std_error": plan.expected().std_error,
+        "seed_value": plan.start_value().map(|e| e.mean),
+        "step_utilities": plan.step_utilities(),
+        "termination": format!("{:?}", plan.termination()),
+        "evaluations": plan.stats().evaluations,
+        "iterations": plan.iterations(),
+        "horizon": plan.horizon(),
+        "drones": drones,
+    })
+}
+
+fn truth_csv(tracked: &Tracked, last: usize) -> String {
+    let mut s = String::from("k,x1,x2,x3,x4\n");
+    for k in 0..=last {
+        let x = tracked.true_state(k);
+        let _ = writeln!(s, "{k},{},{},{},{}", x[0], x[1], x[2], x[3]);
+    }
+    s
+}
+
+/// `mission.csv`: one row per closed-loop interval.
+pub fn mission_csv(scn: &Scenario, run: &MissionRun) -> String {
+    let dt = scn.target.dt.unwrap_or(1.0);
+    let mut s =
+        String::from("k,t,x1,x2,x3,x4,m1,m2,m3,m4,fix_lost,utility,expected,min_distance,nees");
+    for i in 1..=scn.drones.len() {
+        let _ = write!(s, ",d{i}_p1,d{i}_p2,d{i}_u1,d{i}_u2");
+    }
+    s.push('\n');
+    for st in &run.steps {
+        let _ = write!(s, "{},{}", st.k, st.k as f64 * dt);
+        for v in st.target.iter().chain(st.estimate.mean.iter()) {
+            let _ = write!(s, ",{v}");
+        }
+        let _ = write!(
+            s,
+            ",{},{},{},{},{}",
+            u8::from(st.fix_lost),
+            st.utility,
+            st.expected,
+            st.min_distance,
+            st.nees
+        );
+        for (d, u) in st.drones.iter().zip(&st.commands) {
+            let _ = write!(s, ",{},{},{},{}", d[0], d[1], u[0], u[1]);
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn metrics_json(run: &MissionRun) -> serde_json::Value {
+    let m = &run.metrics;
+    serde_json::json!({
+        "tracking_rmse": m.rmse,
+        "mean_nees": m.nees,
+        "first_rendezvous": m.first_rendezvous,
+        "mission_utility": m.utility,
+        "expected_utility_first_plan": m.expected_first_plan,
+        "intervals": run.steps.len(),
+    })
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "never".to_owned(), |x| format!("{x:.0} s"))
+}
+
+/// The Gibbs sampler run on the history's fixes, for figure (a).
+///
+/// # Errors
+///
+/// The sampler's errors.
+pub fn gibbs_on_history(scn: &Scenario, tracked: &Tracked) -> Result<SampleResult> {
+    let meas = Measurements {
+        source: PathBuf::from("<simulated history>"),
+        axis: TimeAxis::Steps,
+        fixes: tracked.fixes.clone(),
+        lines: vec![0; tracked.fixes.len()],
+    };
+    let settings = SampleSettings {
+        seed: scn.seed,
+        forecast: scn.horizon,
+        ..scn.sampler.clone()
+    };
+    sample(&scn.target, &meas, &settings)
+}
+
+fn gibbs_track(s: &SampleResult, n: usize) -> GibbsTrack {
+    GibbsTrack {
+        label: format!("Gibbs ({})", s.settings.sampler.name()),
+        means: s
+            .rows
+            .iter()
+            .filter(|r| r.k <= n)
+            .map(|r| (r.mean[0], r.mean[1]))
+            .collect(),
+        forecast: s
+            .rows
+            .iter()
+            .filter(|r| r.k > n)
+            .map(|r| (r.mean[0], r.mean[1]))
+            .collect(),
+    }
+}
+
+/// The default run (no arguments, or `swarm-mission --scenario S.toml`): tracking with
+/// the Kalman filter and a Gibbs sampler until `t_p` (figure a), the plans for the three
+/// utilities at `t_p` (figure b), a closed-loop mission (figure c), the CSVs behind them,
+/// `summary.json` and `report.md`.
+///
+/// # Errors
+///
+/// The errors of the filter, the sampler, the planner and the figures.
+pub fn full_report(scn: &Scenario) -> Result<Report> {
+    let clock = Instant::now();
+    let tracked = track_history(scn)?;
+    let n = scn.history;
+    let h = scn.horizon;
+    let gibbs = gibbs_on_history(scn, &tracked)?;
+    let mut plans: Vec<PresentPlan> = Vec::new();
+    for kind in UtilityKind::ALL {
+        plans.push(plan_at_present(scn, &tracked, kind)?);
+    }
+    let run = run_mission_after(scn, tracked.clone())?;
+    let seconds = clock.elapsed().as_secs_f64();
+
+    let mut out = Output::new();
+    out.add(
+        "fig2_tracking.svg",
+        tracking_figure(scn, &tracked, Some(&gibbs_track(&gibbs, n)))?,
+    );
+    let plan_refs: Vec<(UtilityKind, &Plan<2>)> = plans.iter().map(|p| (p.kind, &p.plan)).collect();
+    out.add("fig4_strategies.svg", strategies_figure(scn, &plan_refs)?);
+    out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
+    out.add("measurements.csv", fixes_to_csv(&tracked.fixes));
+    out.add(
+        "truth.csv",
+        truth_csv(&tracked, n + scn.mission_steps.max(h)),
+    );
+    out.add(
+        "filtered.csv",
+        states_csv(
+            tracked
+                .filtered
+                .iter()
+                .enumerate()
+                .map(|(i, g)| (i + 1, g, vec![])),
+            &[],
+        ),
+    );
+    out.add(
+        "smoothed.csv",
+        states_csv(
+            tracked
+                .smoothed
+                .states
+                .iter()
+                .enumerate()
+                .map(|(k, g)| (k, g, vec![])),
+            &[],
+        ),
+    );
+    out.add(
+        "forecast.csv",
+        states_csv(
+            tracked
+                .forecast
+                .marginals()
+                .iter()
+                .enumerate()
+                .map(|(i, g)| (n + i + 1, g, vec![])),
+            &[],
+        ),
+    );
+    out.add("posterior.csv", gibbs.posterior_csv());
+    for p in &plans {
+        out.add(
+            &format!("plan_{}.csv", p.kind.name()),
+            plan_csv(scn, &p.plan),
+        );
+    }
+    out.add("mission.csv", mission_csv(scn, &run));
+
+    // Tracking errors at the present.
+    let x_true = tracked.true_state(n);
+    let kf_now = tracked.present().map(|g| g.mean).unwrap_or_default();
+    let gibbs_now = gibbs.rows.get(n).map(|r| r.mean).unwrap_or_default();
+    let err = |m: &nalgebra::Vector4<f64>| {
+        ((m[0] - x_true[0]).powi(2) + (m[1] - x_true[1]).powi(2)).sqrt()
+    };
+    let x_h = tracked.true_state(n + h);
+    let kf_h = tracked
+        .forecast
+        .marginals()
+        .last()
+        .map(|g| g.mean)
+        .unwrap_or_default();
+    let gibbs_h = gibbs.rows.last().map(|r| r.mean).unwrap_or_default();
+    let err_h =
+        |m: &nalgebra::Vector4<f64>| ((m[0] - x_h[0]).powi(2) + (m[1] - x_h[1]).powi(2)).sqrt();
+    let lost = tracked.fixes.iter().filter(|f| f.is_missing()).count();
+
+    let mut table = String::new();
+    let _ = writeln!(table, "scenario: {} (seed {})", scn.name, scn.seed);
+    let _ = writeln!(
+        table,
+        "tracking: {n} radar intervals ({lost} fixes lost), forecast {h} steps; log-likelihood {:.2}",
+        gibbs.kalman.filtered.log_likelihood
+    );
+    let _ = writeln!(
+        table,
+        "  {:<28} {:>14} {:>16}",
+        "estimator",
+        "error at t_p",
+        format!("error at t_p+{h}")
+    );
+    let _ = writeln!(
+        table,
+        "  {:<28} {:>12.2} m {:>14.2} m",
+        "Kalman filter / forecast",
+        err(&kf_now),
+        err_h(&kf_h)
+    );
+    let _ = writeln!(
+        table,
+        "  {:<28} {:>12.2} m {:>14.2} m",
+        format!("Gibbs ({})", gibbs.settings.sampler.name()),
+        err(&gibbs_now),
+        err_h(&gibbs_h)
+    );
+    let _ = writeln!(
+        table,
+        "  Gibbs: {} chains x {} draws in {:.3} s, min ESS {:.0}, max R-hat {:.3}",
+        gibbs.settings.chains,
+        gibbs.settings.draws,
+        gibbs.seconds,
+        gibbs.min_ess(),
+        gibbs.max_rhat()
+    );
+    let _ = writeln!(
+        table,
+        "plans at t_p (horizon {h}): rendezvous step of each drone (closest approach)"
+    );
+    let names: Vec<&str> = scn.drones.iter().map(|d| d.name.as_str()).collect();
+    let _ = writeln!(
+        table,
+        "  {:<24} {:>16} {:>7}  {}",
+        "utility",
+        "E[U] ± se",
+        "evals",
+        names.join(" / ")
+    );
+    for p in &plans {
+        let steps: Vec<String> = (0..p.plan.drones())
+            .map(|i| p.plan.closest_approach_step(i).to_string())
+            .collect();
+        let _ = writeln!(
+            table,
+            "  {:<24} {:>9.3} ± {:<5.3} {:>6}  {}",
+            p.kind.label(),
+            p.plan.expected().mean,
+            p.plan.expected().std_error,
+            p.plan.stats().evaluations,
+            steps.join(" / ")
+        );
+    }
+    let m = &run.metrics;
+    let _ = writeln!(
+        table,
+        "closed loop ({} utility, {} intervals): tracking RMSE {:.2} m, mean NEES {:.2}, first rendezvous {}, mission utility {:.3}",
+        scn.utility.kind.name(),
+        run.steps.len(),
+        m.rmse,
+        m.nees,
+        opt(m.first_rendezvous),
+        m.utility
+    );
+    let _ = writeln!(table, "computed in {seconds:.2} s");
+
+    let summary = serde_json::json!({
+        "scenario": scn.name,
+        "seed": scn.seed,
+        "seconds": seconds,
+        "tracking": {
+            "loglik": gibbs.kalman.filtered.log_likelihood,
+            "lost_fixes": lost,
+            "kf_error_at_present": err(&kf_now),
+            "gibbs_error_at_present": err(&gibbs_now),
+            "kf_forecast_error": err_h(&kf_h),
+            "gibbs_forecast_error": err_h(&gibbs_h),
+        },
+        "gibbs": gibbs.summary_json(),
+        "plans": plans.iter().map(|p| plan_json(scn, p.kind, &p.plan)).collect::<Vec<_>>(),
+        "mission": metrics_json(&run),
+    });
+    out.add("summary.json", json_text(&summary));
+    out.add("report.md", report_md(scn, &table));
+    Ok(Report { output: out, table })
+}
+
+fn report_md(scn: &Scenario, table: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# swarm-mission report: {}\n", scn.name);
+    let _ = writeln!(s, "```text\n{}```\n", table);
+    let _ = writeln!(
+        s,
+        "## Figures\n\n\
+         - `fig2_tracking.svg` (cf. paper Fig. 2): left, the true track and the radar fixes \
+         with their one-sigma circles; right, the Kalman RTS smoother until t_p and its \
+         forecast with one-sigma circles (red) and the Gibbs posterior and predictive means \
+         (blue) against the truth (black).\n\
+         - `fig4_strategies.svg` (cf. paper Fig. 4): for each utility, the target forecast, \
+         each drone's planned path and the one-sigma circle of its position where it meets \
+         the target (green).\n\
+         - `fig_mission_utility.svg`: the closed loop: realised and expected utility per \
+         interval, and each drone's distance to the target.\n\n\
+         ## Files\n\n\
+         `measurements.csv` (the radar log, `k,y1,y2`; rerun `swarm-mission track` on it), \
+         `truth.csv`, `filtered.csv`, `smoothed.csv`, `forecast.csv` \
+         (`k,m1..m4,P11..P44`), `posterior.csv` (`k,mean1..4,sd1..4,rhat1..4,ess1..4`), \
+         `plan_<utility>.csv`, `mission.csv`, `summary.json`.\n"
+    );
+    s
+}
+
+/// `plan`: the plan at `t_p` for the scenario's utility (or all three), its CSV, JSON
+/// and figure.
+///
+/// # Errors
+///
+/// The errors of the filter, the planner and the figure.
+pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
+    let tracked = track_history(scn)?;
+    let kinds: Vec<UtilityKind> = if all {
+        UtilityKind::ALL.to_vec()
+    } else {
+        vec![scn.utility.kind]
+    };
+    let mut plans = Vec::new();
+    for kind in kinds {
+        plans.push(plan_at_present(scn, &tracked, kind)?);
+    }
+    let mut out = Output::new();
+    let mut table = String::new();
+    let _ = writeln!(
+        table,
+        "plans at t_p = {} s, horizon {}:",
+        scn.history, scn.horizon
+    );
+    for p in &plans {
+        let name = if all {
+            format!("plan_{}.csv", p.kind.name())
+        } else {
+            "plan.csv".to_owned()
+        };
+        out.add(&name, plan_csv(scn, &p.plan));
+        let _ = writeln!(
+            table,
+            "  {:<24} E[U] = {:.3} ± {:.3}, meets at steps {}",
+            p.kind.label(),
+            p.plan.expected().mean,
+            p.plan.expected().std_error,
+            (0..p.plan.drones())
+                .map(|i| p.plan.closest_approach_step(i).to_string())
+                .collect::<Vec<_>>()
+                .join(" / ")
+        );
+    }
+    let refs: Vec<(UtilityKind, &Plan<2>)> = plans.iter().map(|p| (p.kind, &p.plan)).collect();
+    out.add("fig4_strategies.svg", strategies_figure(scn, &refs)?);
+    out.add(
+        "forecast.csv",
+        states_csv(
+            tracked
+                .forecast
+                .marginals()
+                .iter()
+                .enumerate()
+                .map(|(i, g)| (scn.history + i + 1, g, vec![])),
+            &[],
+        ),
+    );
+    let json = serde_json::json!({
+        "scenario": scn.name,
+        "seed": scn.seed,
+        "plans": plans.iter().map(|p| plan_json(scn, p.kind, &p.plan)).collect::<Vec<_>>(),
+    });
+    out.add("plan.json", json_text(&json));
+    Ok(Report { output: out, table })
+}
+
+/// `run`: one closed-loop mission.
+///
+/// # Errors
+///
+/// The errors of the mission and the figure.
+pub fn run_report(scn: &Scenario) -> Result<Report> {
+    let tracked = track_history(scn)?;
+    let run = run_mission_after(scn, tracked)?;
+    let mut out = Output::new();
+    out.add("mission.csv", mission_csv(scn, &run));
+    out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
+    let mut summary = metrics_json(&run);
+    summary["scenario"] = serde_json::json!(scn.name);
+    summary["seed"] = serde_json::json!(scn.seed);
+    out.add("summary.json", json_text(&summary));
+    let m = &run.metrics;
+    let mut table = String::new();
+    let _ = writeln!(
+        table,
+        "mission: {} (seed {}), {} intervals",
+        scn.name,
+        scn.seed,
+        run.steps.len()
+    );
+    let _ = writeln!(table, "  tracking RMSE      {:>10.3} m", m.rmse);
+    let _ = writeln!(table, "  mean NEES (4 dof)  {:>10.3}", m.nees);
+    let _ = writeln!(
+        table,
+        "  first rendezvous   {:>10}",
+        opt(m.first_rendezvous)
+    );
+    let _ = writeln!(table, "  mission utility    {:>10.3}", m.utility);
+    Ok(Report { output: out, table })
+}
+
+/// `run --monte-carlo N`: the metrics of every run and their spreads.
+pub fn monte_carlo_report(scn: &Scenario, mc: &MonteCarlo, seconds: f64) -> Report {
+    let mut csv = String::from(
+        "run,seed,tracking_rmse,mean_nees,first_rendezvous,mission_utility,expected_utility_first_plan\n",
+    );
+    for (i, m) in mc.runs.iter().enumerate() {
+        let _ = writeln!(
+            csv,
+            "{i},{},{},{},{},{},{}",
+            mc.seed.wrapping_add(i as u64),
+            m.rmse,
+            m.nees,
+            m.first_rendezvous.map_or(String::new(), |v| v.to_string()),
+            m.utility,
+            m.expected_first_plan
+        );
+    }
+    let metrics: [(&str, Spread); 5] = [
+        ("tracking_rmse", mc.spread(|m| Some(m.rmse))),
+        ("mean_nees", mc.spread(|m| Some(m.nees))),
+        ("first_rendezvous", mc.spread(|m| m.first_rendezvous)),
+        ("mission_utility", mc.spread(|m| Some(m.utility))),
+        (
+            "expected_utility_first_plan",
+            mc.spread(|m| Some(m.expected_first_plan)),
+        ),
+    ];
+    let mut table = String::new();
+    let _ = writeln!(
+        table,
+        "Monte Carlo: {} missions of {} (seeds {}..{}), {:.2} s",
+        mc.runs.len(),
+        scn.name,
+        mc.seed,
+        mc.seed.wrapping_add(mc.runs.len() as u64).wrapping_sub(1),
+        seconds
+    );
+    let _ = writeln!(
+        table,
+        "  {:<28} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "metric", "mean", "sd", "se", "min", "max"
+    );
+    let mut json = serde_json::Map::new();
+    for (name, s) in &metrics {
+        let _ = writeln!(
+            table,
+            "  {:<28} {:>10.3} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
+            name,
+            s.mean,
+            s.sd,
+            s.std_error(),
+            s.min,
+            s.max
+        );
+        json.insert(
+            (*name).to_owned(),
+            serde_json::json!({"mean": s.mean, "sd": s.sd, "se": s.std_error(), "min": s.min, "max": s.max, "count": s.count}),
+        );
+    }
+    let _ = writeln!(
+        table,
+        "  rendezvous reached in {:.1}% of the runs",
+        100.0 * mc.rendezvous_fraction()
+    );
+    json.insert(
+        "rendezvous_fraction".into(),
+        serde_json::json!(mc.rendezvous_fraction()),
+    );
+    json.insert("runs".into(), serde_json::json!(mc.runs.len()));
+    json.insert("seed".into(), serde_json::json!(mc.seed));
+    json.insert("seconds".into(), serde_json::json!(seconds));
+    json.insert("scenario".into(), serde_json::json!(scn.name));
+    let mut out = Output::new();
+    out.add("montecarlo.csv", csv);
+    out.add("summary.json", json_text(&serde_json::Value::Object(json)));
+    Report { output: out, table }
+}
