@@ -47,8 +47,9 @@
 //! let now = Gaussian::new(Vector4::new(0.0, 0.0, 6.0, 0.0), Matrix4::identity() * 4.0)?;
 //! let forecast = KalmanFilter::new(&model).forecast(&now, 6)?;
 //!
-//! let drone = PlanarDrone::new(DroneParams::default())?; // Vmax = 20 m/s, g = 0.5 1/s
-//! let starts = [30.0, 90.0, 160.0]
+//! let params = DroneParams { viscosity: 1.0, vmax: 30.0, ..DroneParams::default() };
+//! let drone = PlanarDrone::new(params)?;
+//! let starts = [20.0, 70.0, 130.0]
 //!     .map(|y| Gaussian::new(Vector4::new(0.0, -y, 0.0, 0.0), Matrix4::identity()).unwrap());
 //! let utility = ClosestDrone::new(Kernel::gaussian(20.0)?);
 //! let problem = Problem::new(std::slice::from_ref(&drone), &starts, &forecast, 6, &utility)?
@@ -60,9 +61,10 @@
 //! // The hill-climb never lowers the seed's value on the same scenarios.
 //! assert!(plan.expected().mean >= plan.start_value().unwrap().mean);
 //! // Every command is admissible: |u| <= g Vmax.
-//! assert!(plan.all_commands().iter().all(|u| u.norm() <= 0.5 * 20.0));
-//! // The nearest drone meets the target first.
-//! assert!(plan.rendezvous_step(0) <= plan.rendezvous_step(2));
+//! assert!(plan.all_commands().iter().all(|u| u.norm() <= 1.0 * 30.0));
+//! // The nearer a drone, the earlier its seed rendezvous (paper Fig. 3-4).
+//! assert!(plan.rendezvous_step(0) <= plan.rendezvous_step(1));
+//! assert!(plan.rendezvous_step(1) <= plan.rendezvous_step(2));
 //! # Ok(())
 //! # }
 //! ```

@@ -282,7 +282,9 @@ where
         problem
             .model(i)
             .position_covariances_into(&problem.starts()[i].cov, &mut covs)?;
-        sigma_radii.extend(covs.iter().map(one_sigma_radius));
+        for c in &covs {
+            sigma_radii.push(one_sigma_radius(c)?);
+        }
     }
     let step_utility = (0..t)
         .map(|h| inc.step_values[h * n..(h + 1) * n].iter().sum::<f64>() / n as f64)

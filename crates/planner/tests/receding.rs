@@ -1,0 +1,141 @@
+//! The closed loop: filters updated from (lost) fixes, warm-started re-plans, admissible
+//! first commands, reproducible, a mission that ends.
+
+mod common;
+
+use common::*;
+use nalgebra::{Cholesky, Matrix4, Vector2, Vector4};
+use planner::{
+    Beliefs, Error, HorizonMode, Models, RecedingHorizon, RecedingSettings, SeedAndClimb,
+    StartPoint,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use track_core::Fix;
+use utility::{ClosestDrone, Kernel};
+
+type Loop = RecedingHorizon<ClosestDrone, SeedAndClimb, 4, 2>;
+
+fn start(settings: RecedingSettings, rng: &mut ChaCha8Rng) -> Loop {
+    RecedingHorizon::start(
+        SeedAndClimb::default(),
+        ClosestDrone::new(Kernel::gaussian(20.0).unwrap()),
+        Models { target: target_model(), drones: vec![drone()] },
+        Beliefs { target: target_now(), drones: starts(&[20.0, 70.0, 130.0]) },
+        settings,
+        rng,
+    )
+    .unwrap()
+}
+
+/// Runs `n` intervals against a simulated truth; returns the final true distances and
+/// the trace of (commands, lost flags).
+fn run(seed: u64, n: usize, loss: f64) -> (Vec<f64>, Vec<(Vec<swarm_dyn::Command<2>>, bool, Vec<bool>)>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let settings = RecedingSettings {
+        target_fix_loss: loss,
+        drone_fix_loss: loss,
+        evaluation: evaluation(200),
+        ..RecedingSettings::default()
+    };
+    let mut lp = start(settings, &mut rng);
+    let model = target_model();
+    let d = drone();
+    let tq = Cholesky::new(*model.process_cov()).map(|c| c.l()).unwrap_or_else(Matrix4::zeros);
+    let mut truth = target_now().mean;
+    let mut drones: Vec<Vector4<f64>> = starts(&[20.0, 70.0, 130.0]).iter().map(|g| g.mean).collect();
+    let mut trace = Vec::new();
+    for _ in 0..n {
+        let commands = lp.decision().commands.clone();
+        for (x, u) in drones.iter_mut().zip(&commands) {
+            *x = d.step_mean(x, u).unwrap();
+        }
+        let z = Vector4::from_fn(|_, _| StandardNormal.sample(&mut rng));
+        truth = model.transition() * truth + tq * z;
+        let mut noisy = |p: Vector2<f64>, s: f64| {
+            let a: f64 = StandardNormal.sample(&mut rng);
+            let b: f64 = StandardNormal.sample(&mut rng);
+            Fix::full(p + Vector2::new(a, b) * s)
+        };
+        let tf = noisy(truth.fixed_rows::<2>(0).into_owned(), 5.0);
+        let df: Vec<_> = drones.iter().map(|x| noisy(x.fixed_rows::<2>(0).into_owned(), 2.0)).collect();
+        let decision = lp.step(&tf, &df, &mut rng).unwrap();
+        let plan = decision.plan.as_ref().unwrap();
+        assert!(matches!(plan.start(), StartPoint::Seed | StartPoint::WarmStart));
+        for (i, c) in decision.commands.iter().enumerate() {
+            assert!(c.norm() <= d.speed_limit().command_bound());
+            assert_eq!(*c, plan.commands(i)[0]);
+        }
+        trace.push((decision.commands.clone(), decision.target_fix_lost, decision.drone_fixes_lost.clone()));
+    }
+    let dist = drones.iter().map(|x| (x.fixed_rows::<2>(0) - truth.fixed_rows::<2>(0)).norm()).collect();
+    (dist, trace)
+}
+
+#[test]
+fn closed_loop_with_lost_fixes_keeps_going_and_brings_every_drone_to_the_target() {
+    let (dist, trace) = run(9, 10, 0.3);
+    let lost: usize = trace.iter().map(|(_, t, d)| usize::from(*t) + d.iter().filter(|x| **x).count()).sum();
+    // 40 fixes lost with p = 0.3: Binomial(40, 0.3) has mean 12, sd 2.9; [3, 22] is
+    // beyond +-3 sd.
+    assert!((3..=22).contains(&lost), "{lost} fixes lost");
+    for (i, d) in dist.iter().enumerate() {
+        assert!(*d < 30.0, "drone {i} ends {d} m from the target");
+    }
+}
+
+#[test]
+fn closed_loop_is_reproducible_from_a_seed() {
+    let a = run(4, 4, 0.2);
+    let b = run(4, 4, 0.2);
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.0, b.0);
+}
+
+#[test]
+fn lost_fixes_grow_the_uncertainty_and_received_fixes_shrink_it() {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut lp = start(RecedingSettings { evaluation: evaluation(50), ..RecedingSettings::default() }, &mut rng);
+    let trace0 = lp.beliefs().target.cov.trace();
+    let missing = [Fix::missing(), Fix::missing(), Fix::missing()];
+    lp.step(&Fix::missing(), &missing, &mut rng).unwrap();
+    let grown = lp.beliefs().target.cov.trace();
+    let drone_grown = lp.beliefs().drones[0].cov.trace();
+    assert!(grown > trace0);
+    assert!(lp.decision().target_fix_lost && lp.decision().drone_fixes_lost.iter().all(|x| *x));
+    let before = lp.beliefs().target;
+    let p = lp.beliefs().target.mean.fixed_rows::<2>(0).into_owned();
+    let fixes: Vec<_> = lp.beliefs().drones.iter().map(|g| Fix::full(g.mean.fixed_rows::<2>(0).into_owned())).collect();
+    lp.step(&Fix::full(p), &fixes, &mut rng).unwrap();
+    let predicted = track_core::KalmanFilter::new(&target_model()).predict(&before);
+    assert!(lp.beliefs().target.cov.trace() < predicted.cov.trace());
+    assert!(lp.beliefs().drones[0].cov.trace() < drone_grown);
+    assert!(matches!(
+        lp.step(&Fix::missing(), &missing[..2], &mut rng).unwrap_err(),
+        Error::DimensionMismatch { expected: 3, found: 2, .. }
+    ));
+}
+
+#[test]
+fn a_mission_shrinks_its_horizon_and_ends() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let settings = RecedingSettings {
+        horizon: 3,
+        mode: HorizonMode::Mission,
+        evaluation: evaluation(50),
+        ..RecedingSettings::default()
+    };
+    let mut lp = start(settings, &mut rng);
+    let missing = [Fix::missing(), Fix::missing(), Fix::missing()];
+    assert_eq!(lp.decision().horizon, 3);
+    assert_eq!(lp.step(&Fix::missing(), &missing, &mut rng).unwrap().horizon, 2);
+    assert_eq!(lp.step(&Fix::missing(), &missing, &mut rng).unwrap().horizon, 1);
+    let last = lp.step(&Fix::missing(), &missing, &mut rng).unwrap();
+    assert!(last.plan.is_none() && last.commands.is_empty());
+    assert!(lp.is_finished());
+    assert_eq!(
+        lp.step(&Fix::missing(), &missing, &mut rng).unwrap_err(),
+        Error::MissionComplete { steps: 3 }
+    );
+}
