@@ -3,7 +3,7 @@
 
 use nalgebra::{Cholesky, Const, SMatrix, SVector};
 use rand::Rng;
-use track_core::{CovarianceUpdate, FilterOutput, Gaussian, filter_steps, psd_sqrt};
+use track_core::{CovarianceUpdate, FilterOutput, Gaussian, StepModels, filter_steps, psd_sqrt};
 
 use crate::problem::{Models, StateSpace};
 use crate::sampler::{Propagator, Sampler};
@@ -108,45 +108,42 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     ///
     /// As [`BlockedGibbs::new`].
     pub fn refresh(&mut self) -> Result<()> {
-        let n = self.problem.len();
-        match &self.problem.models {
-            Models::Constant(m) => filter_steps(
-                &m,
-                self.covariance_update,
-                &self.problem.prior,
-                &self.problem.fixes,
-                &mut self.filtered,
-            )?,
-            Models::PerStep { steps, .. } => filter_steps(
-                &steps.as_slice(),
-                self.covariance_update,
-                &self.problem.prior,
-                &self.problem.fixes,
-                &mut self.filtered,
-            )?,
+        let Self {
+            problem,
+            covariance_update,
+            filtered,
+            offsets,
+            gains,
+            sqrts,
+            ..
+        } = self;
+        let mut f = Factors {
+            covariance_update: *covariance_update,
+            filtered,
+            offsets,
+            gains,
+            sqrts,
+        };
+        match &problem.models {
+            Models::Constant(m) => f.compute(&m, &problem.prior, &problem.fixes),
+            Models::PerStep { steps, .. } => {
+                f.compute(&steps.as_slice(), &problem.prior, &problem.fixes)
+            }
         }
-        let last = self.filtered.filtered[n - 1];
-        self.offsets[n] = last.mean;
-        self.sqrts[n] = psd_sqrt(&last.cov);
-        for k in (0..n).rev() {
-            let f = *self.filter_state(k);
-            let p = &self.filtered.predicted[k];
-            let model = self.problem.model(k + 1);
-            let t = model.transition();
-            // P⁻_{k+1} = T P_k Tᵀ + Q is positive definite when P_k is or Q is.
-            let chol = Cholesky::<f64, Const<S>>::new(p.cov).ok_or(Error::NotPositiveDefinite {
-                matrix: "predicted covariance",
-                step: Some(k + 1),
-            })?;
-            // G Pp = P_k Tᵀ  <=>  Pp Gᵀ = T P_k (Pp, P_k symmetric).
-            let g = chol.solve(&(t * f.cov)).transpose();
-            let a = SMatrix::<f64, S, S>::identity() - g * t;
-            let v = a * f.cov * a.transpose() + g * model.process_cov() * g.transpose();
-            self.offsets[k] = f.mean - g * p.mean;
-            self.gains[k] = g;
-            self.sqrts[k] = psd_sqrt(&(v + v.transpose()).scale(0.5));
-        }
-        Ok(())
+    }
+
+    /// [`BlockedGibbs::refresh`] under other step models than the problem's (the same
+    /// `T_k` and `C_k`, the current draw of the noise: `q Q1_k`, `R / w_k`), as the
+    /// noise-learning samplers do every sweep.
+    pub(crate) fn refresh_with<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
+        let mut f = Factors {
+            covariance_update: self.covariance_update,
+            filtered: &mut self.filtered,
+            offsets: &mut self.offsets,
+            gains: &mut self.gains,
+            sqrts: &mut self.sqrts,
+        };
+        f.compute(models, &self.problem.prior, &self.problem.fixes)
     }
 
     /// The backward-sampling step of `x_k`: `x_k = offset + gain x_{k+1} + sqrt z`
@@ -177,6 +174,54 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
         } else {
             &self.filtered.filtered[k - 1]
         }
+    }
+}
+
+/// The forward filter and backward factors, split from the sampler so they can be
+/// computed under any step models.
+struct Factors<'a, const S: usize> {
+    covariance_update: CovarianceUpdate,
+    filtered: &'a mut FilterOutput<f64, S>,
+    offsets: &'a mut [SVector<f64, S>],
+    gains: &'a mut [SMatrix<f64, S, S>],
+    sqrts: &'a mut [SMatrix<f64, S, S>],
+}
+
+impl<const S: usize> Factors<'_, S> {
+    fn compute<const M: usize, Ms: StepModels<f64, S, M>>(
+        &mut self,
+        models: &Ms,
+        prior: &Gaussian<f64, S>,
+        fixes: &[track_core::Fix<f64, M>],
+    ) -> Result<()> {
+        let n = fixes.len();
+        filter_steps(models, self.covariance_update, prior, fixes, self.filtered)?;
+        let last = self.filtered.filtered[n - 1];
+        self.offsets[n] = last.mean;
+        self.sqrts[n] = psd_sqrt(&last.cov);
+        for k in (0..n).rev() {
+            let f = if k == 0 {
+                *prior
+            } else {
+                self.filtered.filtered[k - 1]
+            };
+            let p = &self.filtered.predicted[k];
+            let model = models.at(k + 1);
+            let t = model.transition();
+            // P⁻_{k+1} = T P_k Tᵀ + Q is positive definite when P_k is or Q is.
+            let chol = Cholesky::<f64, Const<S>>::new(p.cov).ok_or(Error::NotPositiveDefinite {
+                matrix: "predicted covariance",
+                step: Some(k + 1),
+            })?;
+            // G Pp = P_k Tᵀ  <=>  Pp Gᵀ = T P_k (Pp, P_k symmetric).
+            let g = chol.solve(&(t * f.cov)).transpose();
+            let a = SMatrix::<f64, S, S>::identity() - g * t;
+            let v = a * f.cov * a.transpose() + g * model.process_cov() * g.transpose();
+            self.offsets[k] = f.mean - g * p.mean;
+            self.gains[k] = g;
+            self.sqrts[k] = psd_sqrt(&(v + v.transpose()).scale(0.5));
+        }
+        Ok(())
     }
 }
 

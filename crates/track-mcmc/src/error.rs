@@ -66,6 +66,32 @@ pub enum Error {
         /// The time step where it happened, if any.
         step: Option<usize>,
     },
+    /// A prior or model parameter of the noise-learning sampler is outside its domain
+    /// (a non-positive inverse-gamma shape or scale, degrees of freedom `ν <= 0`, ...).
+    #[error("invalid {name} = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter (`process-noise prior shape`, `degrees of freedom`, ...).
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What the domain is.
+        reason: &'static str,
+    },
+    /// A probability (a quantile, a credible level) is outside its domain.
+    #[error("invalid {name} probability {value}: must lie in [0, 1] (a level in (0, 1))")]
+    InvalidProbability {
+        /// What the probability is for.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The unit process covariance `Q1_k` of a learned intensity is zero (no process
+    /// noise at all), so `q` would not be identified.
+    #[error("unit process covariance Q1 is zero at step {step}: the intensity q cannot be learned")]
+    ZeroProcessNoise {
+        /// The step (1-based).
+        step: usize,
+    },
     /// Diagnostics were asked of chains of different lengths or with too few draws.
     #[error("diagnostics need {what}")]
     BadChains {

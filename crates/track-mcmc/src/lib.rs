@@ -67,6 +67,8 @@
 mod blocked;
 pub mod diagnostics;
 mod error;
+mod noise;
+mod noise_gibbs;
 mod problem;
 mod runner;
 mod sampler;
@@ -75,9 +77,14 @@ mod single_site;
 pub use blocked::{BackwardStep, BlockedGibbs};
 pub use diagnostics::Diagnostics;
 pub use error::{Error, Result};
+pub use noise::{
+    DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
+    NoiseSettings, ProcessNoise,
+};
+pub use noise_gibbs::{NoiseGibbs, RANK_TOL, run_noise};
 pub use problem::StateSpace;
-pub use runner::{Posterior, RunSettings, Store, Trace, run_chains};
-pub use sampler::Sampler;
+pub use runner::{ParameterTrace, Posterior, RunSettings, Store, Trace, run_chains};
+pub use sampler::{Parameter, Sampler};
 pub use single_site::{SINGULAR_RCOND, SingleSiteGibbs};
 pub use track_core::Forecast;
 

@@ -9,7 +9,7 @@ use track_core::Forecast;
 
 use crate::diagnostics::Diagnostics;
 use crate::problem::check_trace;
-use crate::sampler::Sampler;
+use crate::sampler::{Parameter, Sampler};
 use crate::{Error, Result};
 
 /// Which full draws the runner keeps (running means and variances of every state
@@ -240,11 +240,129 @@ impl Trace {
     }
 }
 
+/// The kept draws of one sampled parameter (a noise level), one vector per chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParameterTrace {
+    /// The parameter.
+    pub parameter: Parameter,
+    /// `chains[c][i]` is the `i`-th kept draw of chain `c`.
+    pub chains: Vec<Vec<f64>>,
+}
+
+impl ParameterTrace {
+    /// The diagnostics of this trace (R-hat, bulk and tail ESS, MCSE).
+    ///
+    /// # Errors
+    ///
+    /// As [`Diagnostics::of`] (fewer than 6 kept draws per chain).
+    pub fn diagnostics(&self) -> Result<Diagnostics> {
+        Diagnostics::of(&self.chains)
+    }
+
+    /// The pooled posterior mean.
+    pub fn mean(&self) -> f64 {
+        let n: usize = self.chains.iter().map(Vec::len).sum();
+        self.chains.iter().flatten().sum::<f64>() / n.max(1) as f64
+    }
+
+    /// The pooled posterior quantile of probability `p` (type-7, linear interpolation
+    /// between order statistics, as R's default and `posterior`'s quantiles).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidProbability`] for `p` outside `[0, 1]`.
+    pub fn quantile(&self, p: f64) -> Result<f64> {
+        if !(0.0..=1.0).contains(&p) {
+            return Err(Error::InvalidProbability {
+                name: "quantile",
+                value: p,
+            });
+        }
+        let mut all: Vec<f64> = self.chains.iter().flatten().copied().collect();
+        all.sort_by(f64::total_cmp);
+        Ok(quantile_sorted(&all, p))
+    }
+
+    /// The central credible interval of probability `level` (the `(1 - level) / 2` and
+    /// `(1 + level) / 2` quantiles).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidProbability`] for `level` outside `(0, 1)`.
+    pub fn interval(&self, level: f64) -> Result<(f64, f64)> {
+        if !(level > 0.0 && level < 1.0) {
+            return Err(Error::InvalidProbability {
+                name: "credible level",
+                value: level,
+            });
+        }
+        let mut all: Vec<f64> = self.chains.iter().flatten().copied().collect();
+        all.sort_by(f64::total_cmp);
+        Ok((
+            quantile_sorted(&all, 0.5 * (1.0 - level)),
+            quantile_sorted(&all, 0.5 * (1.0 + level)),
+        ))
+    }
+}
+
+/// Type-7 quantile of sorted, non-empty data.
+fn quantile_sorted(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let h = (sorted.len() - 1) as f64 * p;
+    let lo = h.floor() as usize;
+    let hi = (lo + 1).min(sorted.len() - 1);
+    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+}
+
+/// Running means of the fix weights of one chain (Welford).
+#[derive(Debug, Clone, PartialEq, Default)]
+struct RunningWeights {
+    count: usize,
+    mean: Vec<f64>,
+}
+
+impl RunningWeights {
+    fn push(&mut self, w: &[f64]) {
+        if w.is_empty() {
+            return;
+        }
+        if self.mean.is_empty() {
+            self.mean = vec![0.0; w.len()];
+        }
+        self.count += 1;
+        let inv = 1.0 / self.count as f64;
+        for (m, x) in self.mean.iter_mut().zip(w) {
+            *m += (x - *m) * inv;
+        }
+    }
+
+    fn merge(&mut self, other: &Self) {
+        if other.count == 0 {
+            return;
+        }
+        if self.count == 0 {
+            *self = other.clone();
+            return;
+        }
+        let n = (self.count + other.count) as f64;
+        let wb = other.count as f64 / n;
+        for (m, o) in self.mean.iter_mut().zip(&other.mean) {
+            *m += (o - *m) * wb;
+        }
+        self.count += other.count;
+    }
+}
+
 /// What one chain produced.
 struct ChainOutput<const S: usize> {
     running: Running<S>,
     traces: Vec<Vec<f64>>,
     forecast: Vec<SVector<f64, S>>,
+    parameters: Vec<Parameter>,
+    parameter_traces: Vec<Vec<f64>>,
+    weights: RunningWeights,
 }
 
 /// The result of a multi-chain run.
@@ -264,9 +382,41 @@ pub struct Posterior<const S: usize> {
     running: Running<S>,
     traces: Vec<Trace>,
     forecast: Option<Forecast<f64, S>>,
+    parameters: Vec<ParameterTrace>,
+    fix_weights: Vec<f64>,
 }
 
 impl<const S: usize> Posterior<S> {
+    /// The traces of the sampled parameters (noise levels), in the sampler's order;
+    /// empty for a sampler with known noise.
+    pub fn parameters(&self) -> &[ParameterTrace] {
+        &self.parameters
+    }
+
+    /// The trace of `parameter`, if the sampler drew it.
+    pub fn parameter(&self, parameter: Parameter) -> Option<&ParameterTrace> {
+        self.parameters.iter().find(|t| t.parameter == parameter)
+    }
+
+    /// The posterior mean of the latent weight `w_k` of each fix, `k = 1..n` (index
+    /// `k - 1`); empty when the sampler does not weight its fixes. A Student-t fix has
+    /// prior mean weight 1: a posterior mean far below 1 flags an outlier.
+    pub fn fix_weights(&self) -> &[f64] {
+        &self.fix_weights
+    }
+
+    /// The fixes `k` (1-based) whose posterior mean weight is below `threshold` (e.g.
+    /// 0.25: the fix is believed to be four times noisier than the radar's nominal
+    /// noise), in increasing order.
+    pub fn outliers(&self, threshold: f64) -> Vec<usize> {
+        self.fix_weights
+            .iter()
+            .enumerate()
+            .filter(|&(_, &w)| w < threshold)
+            .map(|(i, _)| i + 1)
+            .collect()
+    }
+
     /// The number of chains.
     pub fn chains(&self) -> usize {
         self.chains
@@ -414,12 +564,26 @@ where
         })
         .collect();
     let mut forecast = first.forecast;
+    let mut parameters: Vec<ParameterTrace> = first
+        .parameters
+        .iter()
+        .zip(first.parameter_traces)
+        .map(|(&parameter, t)| ParameterTrace {
+            parameter,
+            chains: vec![t],
+        })
+        .collect();
+    let mut weights = first.weights;
     for out in outputs {
         running.merge(&out.running);
         for (trace, t) in traces.iter_mut().zip(out.traces) {
             trace.chains.push(t);
         }
         forecast.extend_from_slice(&out.forecast);
+        for (trace, t) in parameters.iter_mut().zip(out.parameter_traces) {
+            trace.chains.push(t);
+        }
+        weights.merge(&out.weights);
     }
     let forecast = if settings.forecast_horizon > 0 {
         Some(Forecast::from_flat_paths(
@@ -436,6 +600,8 @@ where
         running,
         traces,
         forecast,
+        parameters,
+        fix_weights: weights.mean,
     })
 }
 
@@ -473,6 +639,12 @@ where
     let mut running = Running::new(states);
     let mut traces: Vec<Vec<f64>> = pairs.iter().map(|_| Vec::with_capacity(kept)).collect();
     let mut forecast = vec![SVector::<f64, S>::zeros(); kept * horizon];
+    let parameters = sampler.parameters().to_vec();
+    let mut parameter_traces: Vec<Vec<f64>> = parameters
+        .iter()
+        .map(|_| Vec::with_capacity(kept))
+        .collect();
+    let mut weights = RunningWeights::default();
     for _ in 0..settings.warmup {
         sampler.step(&mut rng)?;
     }
@@ -487,6 +659,10 @@ where
         for (t, &(k, c)) in traces.iter_mut().zip(&pairs) {
             t.push(path[k][c]);
         }
+        for (t, &v) in parameter_traces.iter_mut().zip(sampler.parameter_values()) {
+            t.push(v);
+        }
+        weights.push(sampler.fix_weights());
         if horizon > 0 {
             sampler.predict_into(
                 &mut rng,
@@ -499,5 +675,8 @@ where
         running,
         traces,
         forecast,
+        parameters,
+        parameter_traces,
+        weights,
     })
 }

@@ -33,6 +33,57 @@ pub trait Sampler<const S: usize, const M: usize> {
     /// One posterior-predictive path `x_{n+1} .. x_{n+H}` (`H = out.len()`) from the
     /// current `x_n`, with fresh process noise under the sampler's current model.
     fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]);
+
+    /// The scalar parameters the sampler draws alongside the path (the noise levels of
+    /// [`crate::NoiseGibbs`]), in a fixed order; none for a sampler with known noise.
+    /// The runner traces every one of them at every kept draw.
+    fn parameters(&self) -> &[Parameter] {
+        &[]
+    }
+
+    /// The current draw of each of [`Sampler::parameters`], in the same order.
+    fn parameter_values(&self) -> &[f64] {
+        &[]
+    }
+
+    /// The current latent weight `w_k` of each fix `k = 1..n` (Student-t fixes as a
+    /// scale mixture, [`crate::NoiseGibbs`]); empty when the fixes are not weighted. The
+    /// runner keeps their running posterior means ([`crate::Posterior::fix_weights`]).
+    fn fix_weights(&self) -> &[f64] {
+        &[]
+    }
+}
+
+/// A scalar model parameter a sampler draws alongside the path, traced by the runner
+/// like a state component ([`crate::Posterior::parameter`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Parameter {
+    /// The process-noise intensity `q` of `Q_k = q Q1_k` (m²/s³ for the paper's white
+    /// acceleration).
+    ProcessIntensity,
+    /// The measurement variance `s²` of `R = s² I` (m²).
+    MeasurementVariance,
+    /// The entry `(row, col)`, `row <= col`, of a full measurement covariance `R` (m²).
+    ObsCov {
+        /// The row.
+        row: usize,
+        /// The column (`>= row`).
+        col: usize,
+    },
+    /// The degrees of freedom `ν` of Student-t fixes.
+    DegreesOfFreedom,
+}
+
+impl core::fmt::Display for Parameter {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::ProcessIntensity => write!(f, "q"),
+            Self::MeasurementVariance => write!(f, "s2"),
+            Self::ObsCov { row, col } => write!(f, "R[{row},{col}]"),
+            Self::DegreesOfFreedom => write!(f, "nu"),
+        }
+    }
 }
 
 impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> for Box<X> {
@@ -45,6 +96,15 @@ impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> fo
     fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
         (**self).predict_into(rng, out)
     }
+    fn parameters(&self) -> &[Parameter] {
+        (**self).parameters()
+    }
+    fn parameter_values(&self) -> &[f64] {
+        (**self).parameter_values()
+    }
+    fn fix_weights(&self) -> &[f64] {
+        (**self).fix_weights()
+    }
 }
 
 impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> for &mut X {
@@ -56,6 +116,15 @@ impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> fo
     }
     fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
         (**self).predict_into(rng, out)
+    }
+    fn parameters(&self) -> &[Parameter] {
+        (**self).parameters()
+    }
+    fn parameter_values(&self) -> &[f64] {
+        (**self).parameter_values()
+    }
+    fn fix_weights(&self) -> &[f64] {
+        (**self).fix_weights()
     }
 }
 

@@ -1,0 +1,817 @@
+//! The noise-learning blocked Gibbs sampler: the path by FFBS given the current noise
+//! model, then the noise levels (and the Student-t weights of the fixes) given the path.
+
+use nalgebra::{Cholesky, Const, SMatrix, SVector, SymmetricEigen};
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+use statrs::function::gamma::ln_gamma;
+use track_core::{Fix, LinearGaussian, psd_sqrt};
+
+use crate::noise::{
+    DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
+    NoiseSettings, ProcessNoise, gamma_unit,
+};
+use crate::problem::{Models, StateSpace};
+use crate::sampler::{Parameter, Sampler};
+use crate::{BlockedGibbs, Error, Result};
+
+/// Relative eigenvalue threshold below which a direction of a singular `Q1_k` is taken
+/// as carrying no noise (its rank is the number of eigenvalues above it).
+pub const RANK_TOL: f64 = 1e-12;
+
+/// `W` with `Wᵀ W = Q1⁺` (the pseudo-inverse), and the rank of `Q1`: `|W w|²` is the
+/// Mahalanobis quadratic form of a process-noise increment `w`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Whitener<const S: usize> {
+    w: SMatrix<f64, S, S>,
+    rank: usize,
+}
+
+impl<const S: usize> Whitener<S> {
+    /// `W = L⁻¹` (`Q1 = L Lᵀ`, rank `S`) when `Q1` is positive definite, else
+    /// `W = Λ_r^(-1/2) V_rᵀ` from the eigen-decomposition (computed once per model, never
+    /// per sweep).
+    fn new(q1: &SMatrix<f64, S, S>, step: usize) -> Result<Self> {
+        let scale = q1.amax();
+        if scale <= 0.0 || !scale.is_finite() {
+            return Err(Error::ZeroProcessNoise { step });
+        }
+        if let Some(ch) = Cholesky::<f64, Const<S>>::new(*q1) {
+            let l = ch.l();
+            let min_diag = (0..S).map(|i| l[(i, i)]).fold(f64::INFINITY, f64::min);
+            if min_diag * min_diag > RANK_TOL * scale
+                && let Some(w) = l.solve_lower_triangular(&SMatrix::identity())
+            {
+                return Ok(Self { w, rank: S });
+            }
+        }
+        let eig = SymmetricEigen::new(nalgebra::DMatrix::from_fn(S, S, |i, j| q1[(i, j)]));
+        let max = eig.eigenvalues.amax();
+        let mut w = SMatrix::<f64, S, S>::zeros();
+        let mut rank = 0;
+        for (j, &lambda) in eig.eigenvalues.iter().enumerate() {
+            if lambda > RANK_TOL * max {
+                rank += 1;
+                let s = 1.0 / lambda.sqrt();
+                for i in 0..S {
+                    w[(j, i)] = eig.eigenvectors[(i, j)] * s;
+                }
+            }
+        }
+        Ok(Self { w, rank })
+    }
+
+    #[inline]
+    fn quad(&self, v: &SVector<f64, S>) -> f64 {
+        (self.w * v).norm_squared()
+    }
+}
+
+/// The process-noise step: prior, whiteners (one, or one per step).
+#[derive(Debug, Clone)]
+struct ProcessStep<const S: usize> {
+    prior: InverseGamma,
+    whiteners: Vec<Whitener<S>>,
+    /// `Σ_k rank(Q1_k)`.
+    dims: f64,
+}
+
+#[derive(Debug, Clone)]
+enum MeasurementStep<const M: usize> {
+    Known,
+    Isotropic { prior: InverseGamma },
+    Full { prior: InverseWishart<M> },
+}
+
+#[derive(Debug, Clone)]
+struct StudentStep {
+    dof: DegreesOfFreedom,
+    accepted: usize,
+    proposed: usize,
+}
+
+/// Blocked Gibbs with learned noise levels and Student-t fixes, over a [`StateSpace`].
+///
+/// One [`Sampler::step`] is, in order:
+///
+/// 1. the step models under the current noise draw, overwritten in place in a buffer
+///    allocated once (`Q_k = q Q1_k`, `R_k = s² I / w_k`, or `R / w_k`, or the
+///    problem's `R_k / w_k`), and [`BlockedGibbs::refresh`]'s forward filter and backward
+///    factors under them;
+/// 2. the path `x_{0:n}` by FFBS, an exact draw given the noise;
+/// 3. `q | x` (inverse gamma), if learned;
+/// 4. `s² | x, w` (inverse gamma) or `R | x, w` (inverse Wishart, the lost components of
+///    partial fixes imputed first), if learned;
+/// 5. the weights `w_k | x, R, ν` of the observed fixes (gamma), with Student-t fixes;
+/// 6. `ν | w` by random-walk Metropolis on `ln ν` (the lost fixes' weights integrated
+///    out), if learned;
+/// 7. the weights of the wholly lost fixes from their prior `Gamma(ν/2, ν/2)`.
+///
+/// With nothing learned and Gaussian fixes ([`NoiseSettings::known`]) a step is exactly
+/// [`BlockedGibbs`]'s (same draws, bit for bit). The posterior predictive propagates the
+/// current `x_n` with the current `q`: the planner's scenarios carry the uncertainty of
+/// the process noise.
+///
+/// # Math
+///
+/// ```text
+/// x_0 ~ N(m0, P0),  x_k = T_k x_{k-1} + φ_k,  φ_k ~ N(0, q Q1_k)
+/// y_k = C x_k + ε_k,  ε_k ~ N(0, R / w_k),  R = s² I (or full),  w_k ~ Gamma(ν/2, rate ν/2)
+/// q ~ IG(a_q, b_q),  s² ~ IG(a_s, b_s)  (or R ~ IW(ν_R, Ψ)),  ν ~ Gamma(a_ν, b_ν)
+///
+/// q | x      ~ IG(a_q + ½ Σ_k rank(Q1_k),  b_q + ½ Σ_k d_kᵀ Q1_k⁺ d_k),  d_k = x_k - T_k x_{k-1}
+/// s² | x, w  ~ IG(a_s + ½ Σ_k m_k,  b_s + ½ Σ_k w_k Σ_{j observed} (y_kj - (C x_k)_j)²)
+/// R | x, w   ~ IW(ν_R + K,  Ψ + Σ_k w_k e_k e_kᵀ)     (K fixes with an observed component;
+///              e_k = y_k - C x_k, its lost components drawn from N(μ_{mis|obs}, Σ_{mis|obs} / w_k))
+/// w_k | x, R ~ Gamma((ν + m_k)/2,  rate (ν + e_k,oᵀ R_oo⁻¹ e_k,o)/2)   (m_k observed components)
+/// ln ν:  propose ln ν' = ln ν + σ z, accept with probability
+///        min(1, π(ν') ν' / (π(ν) ν)),  π(ν) = p(ν) Π_{k observed} Gamma(w_k; ν/2, ν/2)
+/// ```
+///
+/// # References
+///
+/// C. K. Carter and R. Kohn, "On Gibbs sampling for state space models", Biometrika
+/// 81(3), 1994 (FFBS with conditionally Gaussian noise); K. L. Lange, R. J. A. Little,
+/// J. M. G. Taylor, "Robust statistical modeling using the t distribution", JASA 84,
+/// 1989 (the scale mixture); J. Geweke, "Bayesian treatment of the independent Student-t
+/// linear model", J. Applied Econometrics 8, 1993 (the Gibbs steps of the weights and of
+/// `ν`); D. A. van Dyk and T. Park, "Partially collapsed Gibbs samplers", JASA 103, 2008
+/// (integrating the lost fixes' weights and components out of the steps that do not need
+/// them).
+#[derive(Debug, Clone)]
+pub struct NoiseGibbs<const S: usize, const M: usize> {
+    blocked: BlockedGibbs<S, M>,
+    /// Whether anything changes between sweeps (else the cached FFBS factors are used).
+    dynamic: bool,
+    process: Option<ProcessStep<S>>,
+    measurement: MeasurementStep<M>,
+    student: Option<StudentStep>,
+    /// The base models: `Q = Q1_k` (or the problem's `Q_k` when known), `R = I`
+    /// (isotropic) or the problem's `R_k`; one, or one per step.
+    base: Vec<LinearGaussian<f64, S, M>>,
+    /// The current step models (`1` or `n`), overwritten every sweep.
+    current: Vec<LinearGaussian<f64, S, M>>,
+    /// The forecast dynamics: `T` and `sqrt(Q1)` of the forecast model.
+    forecast_transition: SMatrix<f64, S, S>,
+    forecast_sqrt: SMatrix<f64, S, S>,
+    /// Observed components per fix.
+    observed: Vec<usize>,
+    q: f64,
+    s2: f64,
+    r: SMatrix<f64, M, M>,
+    nu: f64,
+    weights: Vec<f64>,
+    names: Vec<Parameter>,
+    values: Vec<f64>,
+}
+
+impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
+    /// A sampler over `problem` learning what `settings` says. The chain starts at the
+    /// problem's nominal noise (`q = reference`, `s²` the mean diagonal of its `R`, the
+    /// given `R`, `ν` its initial value, all weights 1).
+    ///
+    /// # Errors
+    ///
+    /// The errors of [`NoiseSettings::validate`]; [`Error::ZeroProcessNoise`] when `q` is
+    /// learned and some `Q_k` is zero; the errors of [`BlockedGibbs::new`].
+    pub fn new(problem: StateSpace<S, M>, settings: &NoiseSettings<M>) -> Result<Self> {
+        settings.validate()?;
+        let n = problem.len();
+        let (models, forecast): (Vec<LinearGaussian<f64, S, M>>, LinearGaussian<f64, S, M>) =
+            match &problem.models {
+                Models::Constant(m) => (vec![m.clone()], m.clone()),
+                Models::PerStep { steps, forecast } => (steps.clone(), forecast.clone()),
+            };
+        let nominal_r = *models[0].obs_cov();
+        let nominal_s2 = nominal_r.trace() / M.max(1) as f64;
+
+        let (process, q, q_unit) = match settings.process {
+            ProcessNoise::Known => (None, 1.0, 1.0),
+            ProcessNoise::Learned { prior, reference } => {
+                let prior = match prior {
+                    Some(p) => p,
+                    None => InverseGamma::centred_on(reference)?,
+                };
+                let unit = 1.0 / reference;
+                let mut whiteners = Vec::with_capacity(models.len());
+                for (i, m) in models.iter().enumerate() {
+                    whiteners.push(Whitener::new(&(m.process_cov() * unit), i + 1)?);
+                }
+                let dims = if whiteners.len() == 1 {
+                    (whiteners[0].rank * n) as f64
+                } else {
+                    whiteners.iter().map(|w| w.rank as f64).sum()
+                };
+                (
+                    Some(ProcessStep {
+                        prior,
+                        whiteners,
+                        dims,
+                    }),
+                    reference,
+                    unit,
+                )
+            }
+        };
+        let (measurement, r_base): (MeasurementStep<M>, Option<SMatrix<f64, M, M>>) =
+            match settings.measurement {
+                MeasurementNoise::Known => (MeasurementStep::Known, None),
+                MeasurementNoise::Isotropic { prior } => (
+                    MeasurementStep::Isotropic {
+                        prior: match prior {
+                            Some(p) => p,
+                            None => InverseGamma::centred_on(nominal_s2)?,
+                        },
+                    },
+                    Some(SMatrix::identity()),
+                ),
+                MeasurementNoise::Full { prior } => (
+                    MeasurementStep::Full {
+                        prior: match prior {
+                            Some(p) => p,
+                            None => InverseWishart::centred_on(&nominal_r)?,
+                        },
+                    },
+                    None,
+                ),
+            };
+        let (student, nu) = match settings.fixes {
+            FixNoise::Gaussian => (None, f64::INFINITY),
+            FixNoise::StudentT(dof) => {
+                let nu = match dof {
+                    DegreesOfFreedom::Fixed(nu) => nu,
+                    DegreesOfFreedom::Learned { initial, .. } => initial,
+                };
+                (
+                    Some(StudentStep {
+                        dof,
+                        accepted: 0,
+                        proposed: 0,
+                    }),
+                    nu,
+                )
+            }
+        };
+        let rebase = |m: &LinearGaussian<f64, S, M>| -> Result<LinearGaussian<f64, S, M>> {
+            let m = match r_base {
+                Some(r) => m.with_obs_cov(r)?,
+                None => m.clone(),
+            };
+            Ok(m.with_noise_scales(q_unit, 1.0)?)
+        };
+        let base = models.iter().map(rebase).collect::<Result<Vec<_>>>()?;
+        let forecast_base = rebase(&forecast)?;
+        let dynamic = process.is_some()
+            || !matches!(measurement, MeasurementStep::Known)
+            || student.is_some();
+        let per_step = base.len() > 1 || student.is_some();
+        let current = if per_step {
+            (0..n)
+                .map(|k| base[k.min(base.len() - 1)].clone())
+                .collect()
+        } else {
+            base.clone()
+        };
+        let observed = problem.fixes.iter().map(Fix::observed_count).collect();
+        let mut names = Vec::new();
+        if process.is_some() {
+            names.push(Parameter::ProcessIntensity);
+        }
+        match measurement {
+            MeasurementStep::Known => {}
+            MeasurementStep::Isotropic { .. } => names.push(Parameter::MeasurementVariance),
+            MeasurementStep::Full { .. } => {
+                for row in 0..M {
+                    for col in row..M {
+                        names.push(Parameter::ObsCov { row, col });
+                    }
+                }
+            }
+        }
+        if matches!(
+            student,
+            Some(StudentStep {
+                dof: DegreesOfFreedom::Learned { .. },
+                ..
+            })
+        ) {
+            names.push(Parameter::DegreesOfFreedom);
+        }
+        let forecast_transition = *forecast_base.transition();
+        let forecast_sqrt = psd_sqrt(forecast_base.process_cov());
+        let mut s = Self {
+            blocked: BlockedGibbs::new(problem)?,
+            dynamic,
+            process,
+            measurement,
+            student,
+            base,
+            current,
+            forecast_transition,
+            forecast_sqrt,
+            observed,
+            q,
+            s2: nominal_s2,
+            r: nominal_r,
+            nu,
+            weights: if settings.fixes == FixNoise::Gaussian {
+                Vec::new()
+            } else {
+                vec![1.0; n]
+            },
+            values: vec![0.0; names.len()],
+            names,
+        };
+        s.record_values();
+        Ok(s)
+    }
+
+    /// Moves the starting noise levels by independent log-normal factors `exp(z)`,
+    /// `z ~ N(0, spread²)` (over-dispersed starts for R-hat); the path is drawn by the
+    /// first step.
+    pub fn disperse_start<R: Rng + ?Sized>(&mut self, spread: f64, rng: &mut R) {
+        let mut factor = || -> f64 {
+            let z: f64 = StandardNormal.sample(rng);
+            (spread * z).exp()
+        };
+        if self.process.is_some() {
+            self.q *= factor();
+        }
+        match self.measurement {
+            MeasurementStep::Known => {}
+            MeasurementStep::Isotropic { .. } => self.s2 *= factor(),
+            MeasurementStep::Full { .. } => self.r *= factor(),
+        }
+        if let Some(StudentStep {
+            dof: DegreesOfFreedom::Learned { .. },
+            ..
+        }) = self.student
+        {
+            self.nu *= factor();
+        }
+        self.record_values();
+    }
+
+    /// Sets the current noise levels (the next step draws the path under them).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a non-positive or non-finite value.
+    pub fn set_noise(&mut self, q: f64, s2: f64) -> Result<()> {
+        for (name, v) in [("process intensity q", q), ("measurement variance s2", s2)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: v,
+                    reason: "must be finite and > 0",
+                });
+            }
+        }
+        self.q = q;
+        self.s2 = s2;
+        self.record_values();
+        Ok(())
+    }
+
+    /// The problem being sampled.
+    pub fn problem(&self) -> &StateSpace<S, M> {
+        self.blocked.problem()
+    }
+
+    /// The current process-noise intensity `q` (`Q_k = q Q1_k`).
+    pub fn process_intensity(&self) -> f64 {
+        self.q
+    }
+
+    /// The current measurement variance `s²` (isotropic `R`).
+    pub fn measurement_variance(&self) -> f64 {
+        self.s2
+    }
+
+    /// The current full measurement covariance (`R` learned in full; the problem's `R`
+    /// otherwise).
+    pub fn obs_cov(&self) -> &SMatrix<f64, M, M> {
+        &self.r
+    }
+
+    /// The current degrees of freedom (infinite for Gaussian fixes).
+    pub fn degrees_of_freedom(&self) -> f64 {
+        self.nu
+    }
+
+    /// The acceptance rate of the Metropolis step of `ν` so far (`None` when `ν` is not
+    /// learned or no step ran).
+    pub fn dof_acceptance(&self) -> Option<f64> {
+        match &self.student {
+            Some(st) if st.proposed > 0 => Some(st.accepted as f64 / st.proposed as f64),
+            _ => None,
+        }
+    }
+
+    /// The full conditional of `q` given a path `x_0 .. x_n` (`None` when `q` is not
+    /// learned or the path has the wrong length): see the type's `# Math`.
+    pub fn process_conditional(&self, path: &[SVector<f64, S>]) -> Option<InverseGamma> {
+        let p = self.process.as_ref()?;
+        if path.len() != self.observed.len() + 1 {
+            return None;
+        }
+        let mut ss = 0.0;
+        for k in 1..path.len() {
+            let t = self.base[(k - 1).min(self.base.len() - 1)].transition();
+            let mut d = path[k];
+            d -= t * path[k - 1];
+            ss += p.whiteners[(k - 1).min(p.whiteners.len() - 1)].quad(&d);
+        }
+        Some(p.prior.posterior(p.dims, ss))
+    }
+
+    /// The full conditional of `s²` given a path and the current weights (`None` unless
+    /// `R = s² I` is learned and the path has the right length).
+    pub fn measurement_conditional(&self, path: &[SVector<f64, S>]) -> Option<InverseGamma> {
+        let MeasurementStep::Isotropic { prior } = &self.measurement else {
+            return None;
+        };
+        if path.len() != self.observed.len() + 1 {
+            return None;
+        }
+        let fixes = &self.blocked.problem().fixes;
+        let (mut count, mut ss) = (0.0, 0.0);
+        for (i, fix) in fixes.iter().enumerate() {
+            let m = self.observed[i];
+            if m == 0 {
+                continue;
+            }
+            let e = residual(&self.base[i.min(self.base.len() - 1)], fix, &path[i + 1]);
+            count += m as f64;
+            ss += self.weight(i) * e.norm_squared();
+        }
+        Some(prior.posterior(count, ss))
+    }
+
+    #[inline]
+    fn weight(&self, i: usize) -> f64 {
+        self.weights.get(i).copied().unwrap_or(1.0)
+    }
+
+    fn record_values(&mut self) {
+        let mut i = 0;
+        for p in &self.names {
+            let v = match *p {
+                Parameter::ProcessIntensity => self.q,
+                Parameter::MeasurementVariance => self.s2,
+                Parameter::ObsCov { row, col } => self.r[(row, col)],
+                Parameter::DegreesOfFreedom => self.nu,
+            };
+            self.values[i] = v;
+            i += 1;
+        }
+    }
+
+    /// Overwrites the current step models with the current noise draw and refreshes the
+    /// FFBS factors under them.
+    fn rebuild(&mut self) -> Result<()> {
+        let q_scale = if self.process.is_some() { self.q } else { 1.0 };
+        let r_full = match self.measurement {
+            MeasurementStep::Full { .. } => Some(self.r),
+            _ => None,
+        };
+        let r_unit = match self.measurement {
+            MeasurementStep::Isotropic { .. } => self.s2,
+            _ => 1.0,
+        };
+        if self.current.len() == 1 {
+            let m = match r_full {
+                Some(r) => self.base[0].with_obs_cov(r)?,
+                None => self.base[0].clone(),
+            };
+            self.current[0] = m.with_noise_scales(q_scale, r_unit)?;
+            return self.blocked.refresh_with(&&self.current[0]);
+        }
+        let shared = match r_full {
+            Some(r) if self.base.len() == 1 => Some(self.base[0].with_obs_cov(r)?),
+            _ => None,
+        };
+        for (i, slot) in self.current.iter_mut().enumerate() {
+            // A wholly lost fix's R is never used: keep its scale finite.
+            let w = if self.observed[i] == 0 {
+                1.0
+            } else {
+                self.weights
+                    .get(i)
+                    .copied()
+                    .unwrap_or(1.0)
+                    .max(f64::MIN_POSITIVE)
+            };
+            let r_scale = (r_unit / w).min(f64::MAX);
+            *slot = match (&shared, r_full) {
+                (Some(m), _) => m.with_noise_scales(q_scale, r_scale)?,
+                (None, Some(r)) => self.base[i.min(self.base.len() - 1)]
+                    .with_obs_cov(r)?
+                    .with_noise_scales(q_scale, r_scale)?,
+                (None, None) => {
+                    self.base[i.min(self.base.len() - 1)].with_noise_scales(q_scale, r_scale)?
+                }
+            };
+        }
+        self.blocked.refresh_with(&self.current.as_slice())
+    }
+
+    fn step_process<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        if let Some(post) = self.process_conditional(self.blocked.path()) {
+            self.q = post.sample(rng);
+        }
+    }
+
+    fn step_measurement<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        match &self.measurement {
+            MeasurementStep::Known => {}
+            MeasurementStep::Isotropic { .. } => {
+                if let Some(post) = self.measurement_conditional(self.blocked.path()) {
+                    self.s2 = post.sample(rng);
+                }
+            }
+            MeasurementStep::Full { prior } => {
+                let prior = *prior;
+                let path = self.blocked.path();
+                let fixes = &self.blocked.problem().fixes;
+                let precision = spd_inverse(&self.r, "measurement covariance R")?;
+                let mut psi = prior.scale;
+                let mut count = 0.0;
+                for (i, fix) in fixes.iter().enumerate() {
+                    if self.observed[i] == 0 {
+                        continue;
+                    }
+                    let w = self.weight(i);
+                    let mut e = residual(&self.base[i.min(self.base.len() - 1)], fix, &path[i + 1]);
+                    if self.observed[i] < M {
+                        impute_lost(&mut e, fix.observed(), &precision, w, rng)?;
+                    }
+                    psi += e * e.transpose() * w;
+                    count += 1.0;
+                }
+                let post = InverseWishart {
+                    dof: prior.dof + count,
+                    scale: (psi + psi.transpose()) * 0.5,
+                };
+                self.r = post.sample(rng)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn step_weights<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        let Some(student) = &self.student else {
+            return Ok(());
+        };
+        let dof = student.dof;
+        let path = self.blocked.path();
+        let fixes = &self.blocked.problem().fixes;
+        // The quadratic form e_oᵀ R_oo⁻¹ e_o of each observed fix under the current R.
+        let full_chol = match self.measurement {
+            MeasurementStep::Full { .. } => {
+                Some(spd_cholesky(&self.r, "measurement covariance R")?)
+            }
+            _ => None,
+        };
+        let mut sum_w = 0.0;
+        let mut sum_ln_w = 0.0;
+        let mut count = 0usize;
+        for (i, fix) in fixes.iter().enumerate() {
+            let m = self.observed[i];
+            if m == 0 {
+                continue;
+            }
+            let base = &self.base[i.min(self.base.len() - 1)];
+            let e = residual(base, fix, &path[i + 1]);
+            let d = match (&self.measurement, &full_chol) {
+                (MeasurementStep::Isotropic { .. }, _) => e.norm_squared() / self.s2,
+                (_, Some(ch)) if m == M => ch.solve(&e).dot(&e),
+                (MeasurementStep::Full { .. }, _) => masked_quad(&self.r, &e, fix.observed())?,
+                _ => masked_quad(base.obs_cov(), &e, fix.observed())?,
+            };
+            let shape = 0.5 * (self.nu + m as f64);
+            let rate = 0.5 * (self.nu + d);
+            let w = gamma_unit(shape, rng) / rate;
+            self.weights[i] = w;
+            sum_w += w;
+            sum_ln_w += w.ln();
+            count += 1;
+        }
+        if let DegreesOfFreedom::Learned { prior, step, .. } = dof {
+            let z: f64 = StandardNormal.sample(rng);
+            let proposal = self.nu * (step * z).exp();
+            let log_ratio = ln_dof_target(&prior, proposal, count, sum_w, sum_ln_w)
+                - ln_dof_target(&prior, self.nu, count, sum_w, sum_ln_w);
+            let u: f64 = rng.random();
+            let accepted = u.ln() < log_ratio;
+            if accepted {
+                self.nu = proposal;
+            }
+            if let Some(st) = self.student.as_mut() {
+                st.proposed += 1;
+                st.accepted += usize::from(accepted);
+            }
+        }
+        // The wholly lost fixes: from the prior given the (new) ν.
+        for (i, w) in self.weights.iter_mut().enumerate() {
+            if self.observed[i] == 0 {
+                *w = gamma_unit(0.5 * self.nu, rng) / (0.5 * self.nu);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `ln π(ν) + ln ν` (the target of the random walk on `ln ν`, with its Jacobian):
+/// `ln p(ν) + ln ν + K (ν/2 ln(ν/2) - ln Γ(ν/2)) + (ν/2 - 1) Σ ln w_k - ν/2 Σ w_k`.
+fn ln_dof_target(prior: &GammaPrior, nu: f64, count: usize, sum_w: f64, sum_ln_w: f64) -> f64 {
+    if !(nu.is_finite() && nu > 0.0) {
+        return f64::NEG_INFINITY;
+    }
+    let h = 0.5 * nu;
+    prior.ln_density(nu)
+        + nu.ln()
+        + count as f64 * (h * h.ln() - ln_gamma(h))
+        + (h - 1.0) * sum_ln_w
+        - h * sum_w
+}
+
+/// `e = y - C x` on the observed components, 0 on the lost ones.
+#[inline]
+fn residual<const S: usize, const M: usize>(
+    model: &LinearGaussian<f64, S, M>,
+    fix: &Fix<f64, M>,
+    x: &SVector<f64, S>,
+) -> SVector<f64, M> {
+    let pred = model.observation() * x;
+    let obs = fix.observed();
+    SVector::from_fn(|j, _| {
+        if obs[j] {
+            fix.value()[j] - pred[j]
+        } else {
+            0.0
+        }
+    })
+}
+
+fn spd_cholesky<const M: usize>(
+    m: &SMatrix<f64, M, M>,
+    what: &'static str,
+) -> Result<Cholesky<f64, Const<M>>> {
+    Cholesky::new(*m).ok_or(Error::NotPositiveDefinite {
+        matrix: what,
+        step: None,
+    })
+}
+
+fn spd_inverse<const M: usize>(
+    m: &SMatrix<f64, M, M>,
+    what: &'static str,
+) -> Result<SMatrix<f64, M, M>> {
+    Ok(spd_cholesky(m, what)?.inverse())
+}
+
+/// `e_oᵀ R_oo⁻¹ e_o` for the observed block: `R` with the lost rows and columns replaced
+/// by those of the identity is block diagonal (up to a permutation) with blocks `R_oo`
+/// and `I`, and `e` is zero on the lost components.
+fn masked_quad<const M: usize>(
+    r: &SMatrix<f64, M, M>,
+    e: &SVector<f64, M>,
+    observed: &[bool; M],
+) -> Result<f64> {
+    let masked = SMatrix::<f64, M, M>::from_fn(|i, j| {
+        if observed[i] && observed[j] {
+            r[(i, j)]
+        } else if i == j {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    Ok(spd_cholesky(&masked, "observed block of R")?
+        .solve(e)
+        .dot(e))
+}
+
+/// Draws the lost components of a residual `e ~ N(0, R / w)` given its observed ones:
+/// with `Λ = R⁻¹`, `e_mis | e_obs ~ N(-Λ_mm⁻¹ Λ_mo e_o, (w Λ_mm)⁻¹)`. `Λ` with the
+/// observed rows and columns replaced by the identity's is block diagonal (up to a
+/// permutation), so one `M x M` Cholesky serves for the mean and the draw.
+fn impute_lost<const M: usize, R: Rng + ?Sized>(
+    e: &mut SVector<f64, M>,
+    observed: &[bool; M],
+    precision: &SMatrix<f64, M, M>,
+    w: f64,
+    rng: &mut R,
+) -> Result<()> {
+    let a = SMatrix::<f64, M, M>::from_fn(|i, j| {
+        if !observed[i] && !observed[j] {
+            precision[(i, j)]
+        } else if i == j {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let lm = precision * *e; // e is zero on the lost components: Λ_{·o} e_o.
+    let b = SVector::<f64, M>::from_fn(|i, _| if observed[i] { 0.0 } else { -lm[i] });
+    let ch = spd_cholesky(&a, "lost block of the measurement precision")?;
+    let mean = ch.solve(&b);
+    let z = SVector::<f64, M>::from_fn(|i, _| {
+        if observed[i] {
+            0.0
+        } else {
+            StandardNormal.sample(rng)
+        }
+    });
+    // u = L⁻ᵀ z has covariance A⁻¹.
+    let u = ch
+        .l()
+        .transpose()
+        .solve_upper_triangular(&z)
+        .ok_or(Error::NotPositiveDefinite {
+            matrix: "lost block of the measurement precision",
+            step: None,
+        })?;
+    let s = 1.0 / w.sqrt();
+    for i in 0..M {
+        if !observed[i] {
+            e[i] = mean[i] + s * u[i];
+        }
+    }
+    Ok(())
+}
+
+impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
+    fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        if !self.dynamic {
+            return self.blocked.step(rng);
+        }
+        self.rebuild()?;
+        self.blocked.step(rng)?;
+        self.step_process(rng);
+        self.step_measurement(rng)?;
+        self.step_weights(rng)?;
+        self.record_values();
+        Ok(())
+    }
+
+    fn path(&self) -> &[SVector<f64, S>] {
+        self.blocked.path()
+    }
+
+    fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
+        if !self.dynamic {
+            return self.blocked.predict_into(rng, out);
+        }
+        let path = self.blocked.path();
+        let mut x = path[path.len() - 1];
+        let l = self.forecast_sqrt * self.q.sqrt();
+        let (t, l) = if self.process.is_some() {
+            (self.forecast_transition, l)
+        } else {
+            (self.forecast_transition, self.forecast_sqrt)
+        };
+        for slot in out.iter_mut() {
+            let mut next = SVector::<f64, S>::zeros();
+            crate::mul_add(&mut next, &t, &x);
+            crate::mul_add(&mut next, &l, &crate::normal_vector::<S, R>(rng));
+            x = next;
+            *slot = x;
+        }
+    }
+
+    fn parameters(&self) -> &[Parameter] {
+        &self.names
+    }
+
+    fn parameter_values(&self) -> &[f64] {
+        &self.values
+    }
+
+    fn fix_weights(&self) -> &[f64] {
+        &self.weights
+    }
+}
+
+/// Runs [`NoiseGibbs`] on `problem`: each chain starts from the nominal noise moved by
+/// log-normal factors of spread 0.5 ([`NoiseGibbs::disperse_start`], drawn from the
+/// chain's stream), so R-hat sees over-dispersed starts; give it a short warm-up (a few
+/// tens of sweeps suffice on the paper's model).
+///
+/// # Errors
+///
+/// As [`NoiseGibbs::new`] and [`crate::run_chains`].
+pub fn run_noise<const S: usize, const M: usize>(
+    problem: &StateSpace<S, M>,
+    noise: &NoiseSettings<M>,
+    settings: &crate::RunSettings,
+) -> Result<crate::Posterior<S>> {
+    settings.validate()?;
+    let proto = NoiseGibbs::new(problem.clone(), noise)?;
+    crate::run_chains(settings, |_, rng| {
+        let mut s = proto.clone();
+        s.disperse_start(0.5, rng);
+        Ok(s)
+    })
+}
