@@ -84,12 +84,15 @@ fn xy(v: &nalgebra::SVector<f64, 4>) -> (f64, f64) {
 }
 
 fn pos_sigma(g: &Gaussian<f64, 4>) -> f64 {
+    // A forecast covariance is positive semi-definite by construction: draw no circle
+    // for one that is not (swarm_dyn::one_sigma_radius returns a typed error for it).
     swarm_dyn::one_sigma_radius(&nalgebra::Matrix2::new(
         g.cov[(0, 0)],
         g.cov[(0, 1)],
         g.cov[(1, 0)],
         g.cov[(1, 1)],
     ))
+    .unwrap_or(0.0)
 }
 
 /// The Gibbs reconstruction to draw in the Fig. 2 analogue: the posterior means of

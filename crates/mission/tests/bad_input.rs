@@ -1,0 +1,228 @@
+//! Every class of bad input gets one line naming the file, the line and the field, exit
+//! code 2, and nothing in the output folder.
+
+mod common;
+
+use common::{FIXES_CSV, MODEL_TOML, SMALL_SCENARIO, bin, temp_dir, texts};
+
+/// Runs `track` with the given model and log texts; returns the one error line.
+fn track_error(model: &str, log: &str) -> String {
+    let dir = temp_dir("bad");
+    std::fs::write(dir.join("m.toml"), model).unwrap();
+    std::fs::write(dir.join("y.csv"), log).unwrap();
+    let out = bin(&dir)
+        .args([
+            "track",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--out",
+            "res",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "exit code");
+    assert!(!dir.join("res").exists(), "the output folder was created");
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name())
+        .collect();
+    assert_eq!(leftovers.len(), 2, "stray files: {leftovers:?}");
+    let (stdout, stderr) = texts(&out);
+    assert!(stdout.is_empty());
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "one line: {stderr}");
+    lines[0].to_owned()
+}
+
+#[test]
+fn an_unknown_field_is_named_with_its_line() {
+    let model = MODEL_TOML.replace("viscosity = 0.1", "visocity = 0.1");
+    let e = track_error(&model, FIXES_CSV);
+    assert!(e.contains("m.toml:3:"), "{e}");
+    assert!(
+        e.contains("target.visocity") && e.contains("unknown field"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_matrix_of_the_wrong_size_is_named_with_its_line() {
+    let model = MODEL_TOML.replace("  [0.0, 0.0, 0.0, 4.0],\n", "");
+    let e = track_error(&model, FIXES_CSV);
+    assert!(
+        e.contains("m.toml:7:") && e.contains("target.prior_cov"),
+        "{e}"
+    );
+    assert!(e.contains("4x4") && e.contains("found 3 rows"), "{e}");
+    let model = MODEL_TOML.replace(
+        "prior_mean = [0.0, 0.0, 2.0, 1.0]",
+        "prior_mean = [0.0, 0.0, 2.0]",
+    );
+    let e = track_error(&model, FIXES_CSV);
+    assert!(
+        e.contains("m.toml:6:")
+            && e.contains("target.prior_mean")
+            && e.contains("expected 4 numbers, found 3"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_covariance_that_is_not_positive_semi_definite_is_refused() {
+    // Eigenvalues of [[10, 20], [20, 10]] are 30 and -10.
+    let model = MODEL_TOML.replace(
+        "[10.0, 0.0, 0.0, 0.0],\n  [0.0, 10.0",
+        "[10.0, 20.0, 0.0, 0.0],\n  [20.0, 10.0",
+    );
+    let e = track_error(&model, FIXES_CSV);
+    assert!(
+        e.contains("m.toml:7:") && e.contains("target.prior_cov"),
+        "{e}"
+    );
+    assert!(e.contains("not positive semi-definite"), "{e}");
+    let discrete = "[target]\nprior_mean = [0.0, 0.0, 0.0, 0.0]\nprior_cov = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]\n\
+        [target.discrete]\ntransition = [[1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]\n\
+        process_cov = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]\n\
+        observation = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]\nobs_cov = [[4.0, 0.0], [0.0, -1.0]]\n";
+    let e = track_error(discrete, FIXES_CSV);
+    assert!(
+        e.contains("m.toml:8:")
+            && e.contains("target.discrete.obs_cov")
+            && e.contains("not positive semi-definite"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_malformed_csv_line_is_named_with_its_line_and_column() {
+    let e = track_error(MODEL_TOML, &FIXES_CSV.replace("3,5.9,2.8", "3,5.9x,2.8"));
+    assert!(
+        e.contains("y.csv:4:") && e.contains("field `y1`") && e.contains("`5.9x` is not a number"),
+        "{e}"
+    );
+    let e = track_error(MODEL_TOML, &FIXES_CSV.replace("5,10.2,5.1", "5,10.2"));
+    assert!(
+        e.contains("y.csv:6:") && e.contains("expected 3 comma-separated values"),
+        "{e}"
+    );
+    let e = track_error(MODEL_TOML, &FIXES_CSV.replace("7,14.9", "4,14.9"));
+    assert!(
+        e.contains("y.csv:8:") && e.contains("field `k`") && e.contains("does not increase"),
+        "{e}"
+    );
+    let e = track_error(MODEL_TOML, &FIXES_CSV.replace("k,y1,y2", "step,x,y"));
+    assert!(
+        e.contains("y.csv:1:") && e.contains("expected `k,y1,y2` or `t,y1,y2`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let dir = temp_dir("missing");
+    std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
+    let out = bin(&dir)
+        .args([
+            "track",
+            "--model",
+            "nope.toml",
+            "--measurements",
+            "y.csv",
+            "--out",
+            "res",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let (_, e) = texts(&out);
+    assert!(e.contains("nope.toml: cannot read"), "{e}");
+    assert!(!dir.join("res").exists());
+    let out = bin(&dir)
+        .args(["run", "--scenario", "gone.toml", "--out", "res"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(texts(&out).1.contains("gone.toml: cannot read"));
+}
+
+#[test]
+fn bad_scenario_fields_are_named_with_their_line() {
+    let cases = [
+        (
+            SMALL_SCENARIO.replace("vmax = 25.0", "vmax = 25.0\nspeed = 3.0"),
+            "s.toml:22:",
+            "drones[0].speed",
+        ),
+        (
+            SMALL_SCENARIO.replace("vmax = 15.0", "vmax = -15.0"),
+            "s.toml:28:",
+            "drones[1].vmax",
+        ),
+        (
+            SMALL_SCENARIO.replace("kind = \"tiers\"", "kind = \"nearest\""),
+            "s.toml:31:",
+            "utility.kind",
+        ),
+        (
+            SMALL_SCENARIO.replace("fix_loss = 0.2", "fix_loss = 1.5"),
+            "s.toml:6:",
+            "fix_loss",
+        ),
+        (
+            SMALL_SCENARIO.replace("position = [40.0, -20.0]", "position = [40.0]"),
+            "s.toml:19:",
+            "drones[0].position",
+        ),
+    ];
+    for (text, at, field) in cases {
+        let dir = temp_dir("scenario");
+        std::fs::write(dir.join("s.toml"), &text).unwrap();
+        for cmd in ["plan", "run"] {
+            let out = bin(&dir)
+                .args([cmd, "--scenario", "s.toml", "--out", "res"])
+                .output()
+                .unwrap();
+            assert_eq!(out.status.code(), Some(2), "{cmd} {field}");
+            let (_, e) = texts(&out);
+            assert!(
+                e.contains(at) && e.contains(field),
+                "{cmd}: expected {at} {field}: {e}"
+            );
+            assert!(!dir.join("res").exists());
+        }
+    }
+}
+
+#[test]
+fn bad_options_exit_with_code_2() {
+    let dir = temp_dir("options");
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
+    let out = bin(&dir)
+        .args([
+            "sample",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--draws",
+            "2",
+            "--out",
+            "res",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(texts(&out).1.contains("--draws"));
+    let out = bin(&dir)
+        .args(["run", "--monte-carlo", "0", "--out", "res"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = bin(&dir).args(["track", "--bogus"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!dir.join("res").exists());
+}
