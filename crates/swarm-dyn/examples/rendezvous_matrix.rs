@@ -64,7 +64,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("\ndrone 0, rendezvous at step {j}: mean position and one-sigma radius");
     for k in 1..=rollout.len() {
         let p = rollout.position_mean(k).ok_or("step")?;
-        let r = rollout.one_sigma_radius(k).ok_or("step")?;
+        let r = rollout.one_sigma_radius(k)?.ok_or("step")?;
         println!(
             "  k = {k}: ({:8.2}, {:8.2})  sigma {r:5.2} m  target ({:8.2}, {:8.2})",
             p[0],

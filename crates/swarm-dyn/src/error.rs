@@ -19,14 +19,15 @@ pub enum Error {
         /// What the domain is.
         reason: &'static str,
     },
-    /// A command is outside the speed-limit disc `|u| <= g Vmax`, or was checked against a
-    /// looser limit than the model it is applied to.
+    /// A command is outside the speed-limit disc `|u| <= g Vmax` of the limit or model it
+    /// is checked against (a command built under a looser limit is accepted by a model
+    /// whenever its norm is within the model's own bound).
     #[error(
         "inadmissible command{}: |u| = {norm} m/s^2 exceeds the bound g*Vmax = {bound} m/s^2",
         index_suffix(*.index)
     )]
     InadmissibleCommand {
-        /// The norm of the command (or the bound it was checked against), m/s².
+        /// The norm `|u|` of the command, m/s².
         norm: f64,
         /// The admissible bound `g Vmax` of the model, m/s².
         bound: f64,
@@ -56,6 +57,16 @@ pub enum Error {
     EmptySequence {
         /// The sequence.
         what: &'static str,
+    },
+    /// The `S_ij` table would hold more commands than can be addressed or allocated.
+    #[error(
+        "rendezvous table for {drones} drones x {horizon} points needs {drones} x {horizon}^2 commands, more than can be allocated"
+    )]
+    TableTooLarge {
+        /// The number of drones `Nd`.
+        drones: usize,
+        /// The number of points (the horizon) `T`.
+        horizon: usize,
     },
     /// An error of the underlying linear-Gaussian machinery (`track-core`).
     #[error(transparent)]

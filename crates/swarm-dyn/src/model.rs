@@ -166,7 +166,8 @@ impl SpeedLimit {
 ///
 /// It can only be built through constructors that check `|u| <= g Vmax` against a
 /// [`SpeedLimit`] (and finiteness); it remembers the bound it was checked against, and a
-/// model refuses a command checked against a looser limit than its own.
+/// model accepts it at once when that bound is at most its own, otherwise only when
+/// `|u|` is within its own bound.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Command<const D: usize> {
     value: SVector<f64, D>,
@@ -225,8 +226,16 @@ impl<const D: usize> Command<D> {
     /// Radial projection onto the disc of radius `bound` for a finite `value`, exact to
     /// rounding and never outside the disc.
     pub(crate) fn project(mut value: SVector<f64, D>, bound: f64) -> Self {
-        let norm = value.norm();
-        if norm > bound {
+        let mut norm = value.norm();
+        let outside = norm > bound;
+        if norm.is_infinite() {
+            // Finite components whose squares overflow (the true norm is far above any
+            // bound): rescale first, so the direction survives instead of collapsing to
+            // a zero command.
+            value /= value.amax();
+            norm = value.norm();
+        }
+        if outside {
             if bound > 0.0 {
                 value *= bound / norm;
                 // Rounding may leave the norm one ulp above the bound: pull it inside.
@@ -448,15 +457,21 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         Command::clamped(&self.limit, value)
     }
 
-    /// Fails unless `command` was checked against a limit at least as tight as this
-    /// model's (one comparison: cheap enough for hot loops).
+    /// Fails unless `command` is admissible for this model: checked against a limit at
+    /// least as tight as this model's (one comparison: cheap enough for hot loops), or,
+    /// on the slow path for a command of a looser limit, with `|u| <= g Vmax` of this
+    /// model (the norm is computed only then).
     #[inline]
     pub(crate) fn check_command(&self, command: &Command<D>, index: usize) -> Result<()> {
         if command.bound <= self.limit.bound {
+            return Ok(());
+        }
+        let norm = command.norm();
+        if norm <= self.limit.bound {
             Ok(())
         } else {
             Err(Error::InadmissibleCommand {
-                norm: command.bound,
+                norm,
                 bound: self.limit.bound,
                 index: Some(index),
             })
@@ -499,7 +514,8 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     ///
     /// # Errors
     ///
-    /// [`Error::InadmissibleCommand`] for a command checked against a looser limit.
+    /// [`Error::InadmissibleCommand`] for a command (of a looser limit) with `|u|` above
+    /// this model's bound `g Vmax`.
     #[inline]
     pub fn step_mean(
         &self,

@@ -8,6 +8,7 @@ use crate::{Error, Result};
 
 /// The outcome of one rendezvous solve.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[non_exhaustive]
 pub struct RendezvousReport {
     /// Whether the point is inside the reachable disc at step `j` (then the commands put
     /// the drone exactly onto it, to rounding).
@@ -32,6 +33,9 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     ///
     /// # Math
     ///
+    /// With the per-axis `E = [[1, a], [0, b]]` and `F = [f_p; f_v]` of
+    /// [`DroneModel`]:
+    ///
     /// ```text
     /// E^m F = [[α_m I], [β_m I]],   α_0 = f_p, β_0 = f_v,
     /// α_m = α_{m-1} + a β_{m-1},    β_m = b β_{m-1}
@@ -50,8 +54,12 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
 
     /// The coasting position at step `j` (all commands zero) from `start`, metres.
     ///
+    /// # Math
+    ///
+    /// With the per-axis `E = [[1, a], [0, b]]` (`a = (1 - e^{-gD}) / g`, `b = e^{-gD}`):
+    ///
     /// ```text
-    /// p_j^free = p_0 + a (1 + b + .. + b^{j-1}) v_0
+    /// p_j^free = position of E^j x_0 = p_0 + a (1 + b + .. + b^{j-1}) v_0
     /// ```
     pub fn coasting_position(&self, start: &SVector<f64, S>, steps: usize) -> SVector<f64, D> {
         let mut lever = 0.0;
@@ -64,7 +72,19 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     }
 
     /// The radius of the disc of positions reachable at step `j` around the coasting
-    /// position, metres: `g Vmax Σ_{m<j} α_m`.
+    /// position, metres.
+    ///
+    /// # Math
+    ///
+    /// With the gains `α_m` of [`DroneModel::position_gains_into`] and `U = g Vmax`:
+    ///
+    /// ```text
+    /// p_j(u) - p_j^free = Σ_{k<j} α_{j-1-k} u_k,   |u_k| <= U
+    /// reachable set = disc of radius  r_j = U Σ_{m<j} α_m   (all u_k = U d̂)
+    /// ```
+    ///
+    /// The disc is exact: the sum of discs of radii `U α_m` is the disc of radius
+    /// `U Σ α_m` (Minkowski sum of concentric balls).
     pub fn reach_radius(&self, steps: usize) -> f64 {
         let (mut alpha, mut beta, mut sum) = (self.axis.fp, self.axis.fv, 0.0);
         for _ in 0..steps {
@@ -142,11 +162,10 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         // The gains α_{j-1-k} of command k, kept in out[k] (first component) while solving:
         // the buffer is the only storage, so the solve allocates nothing.
         let (mut alpha, mut beta) = (self.axis.fp, self.axis.fv);
-        let (mut s1, mut s2) = (0.0, 0.0);
+        let mut s1 = 0.0;
         for k in (0..j).rev() {
             out[k] = gain_slot(alpha);
             s1 += alpha;
-            s2 += alpha * alpha;
             alpha += self.axis.a * beta;
             beta *= self.axis.b;
         }
@@ -168,22 +187,33 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
             }
             saturated = j;
         } else {
-            // Water-filling over the earliest (largest-gain) commands.
-            let (mut sat_sum, mut unsat_s2) = (0.0, s2);
-            let mut mu = dist / unsat_s2;
-            while saturated < j {
-                let largest_unsat = out[saturated].value()[0];
-                mu = (dist - u_max * sat_sum) / unsat_s2;
-                if mu * largest_unsat <= u_max {
+            // Water-filling over the earliest (largest-gain) commands. The candidates
+            // s (saturate out[..s]) that satisfy μ_s α_s <= U form an upper set
+            // {s*, .., j} (μ_{s+1} <= μ_s there), so scan s from the end and stop at the
+            // first failure. Σ_{k>=s} α_k² is a suffix sum accumulated from the smallest
+            // term up: no cancellation, unlike subtracting from Σ α² (the tail of small
+            // gains would drown in the rounding of the large total for long horizons).
+            saturated = j;
+            let (mut tail_s1, mut tail_s2) = (0.0, 0.0);
+            for s in (0..j).rev() {
+                let alpha = out[s].value()[0];
+                let (t1, t2) = (tail_s1 + alpha, tail_s2 + alpha * alpha);
+                // Demand left for the unsaturated tail: |d| - U Σ_{k<s} α_k.
+                let demand = dist - u_max * (s1 - t1);
+                if demand * alpha > u_max * t2 {
                     break;
                 }
-                sat_sum += largest_unsat;
-                unsat_s2 -= largest_unsat * largest_unsat;
-                saturated += 1;
-                if unsat_s2 <= 0.0 {
-                    break;
-                }
+                (tail_s1, tail_s2) = (t1, t2);
+                saturated = s;
             }
+            // μ from sums accumulated directly: the saturated head forward, the tail's
+            // squares from the end.
+            let head: f64 = out[..saturated].iter().map(|c| c.value()[0]).sum();
+            let mu = if saturated < j {
+                (dist - u_max * head) / tail_s2
+            } else {
+                0.0
+            };
             for (k, slot) in out.iter_mut().enumerate() {
                 let t = if k < saturated {
                     u_max
@@ -245,13 +275,36 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     /// `|V| < Vmax` the steady command `u = g V` makes both residuals zero: no steady-state
     /// error. Without the velocity term (`w = 0`) the pure position deadbeat makes the
     /// velocity ring at the sampling rate (a closed-loop pole near `-1` for small `g D`).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a negative or non-finite velocity weight (see
+    /// [`FollowSettings::validate`]); [`Error::NonFinite`] for a non-finite state, point
+    /// or path velocity, or for finite inputs so large that `u*` overflows.
     pub fn follow_command(
         &self,
         state: &SVector<f64, S>,
         point: &SVector<f64, D>,
         velocity: Option<&SVector<f64, D>>,
         settings: &FollowSettings,
-    ) -> Command<D> {
+    ) -> Result<Command<D>> {
+        settings.validate()?;
+        check_finite_vector(state, "follow state")?;
+        check_finite_vector(point, "follow path point")?;
+        if let Some(v) = velocity {
+            check_finite_vector(v, "follow path velocity")?;
+        }
+        self.follow_command_unchecked(state, point, velocity, settings)
+    }
+
+    /// [`DroneModel::follow_command`] for validated settings and finite inputs.
+    fn follow_command_unchecked(
+        &self,
+        state: &SVector<f64, S>,
+        point: &SVector<f64, D>,
+        velocity: Option<&SVector<f64, D>>,
+        settings: &FollowSettings,
+    ) -> Result<Command<D>> {
         let a = &self.axis;
         let p = Self::position(state);
         let v = Self::velocity(state);
@@ -268,11 +321,8 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
             _ => (r_p * a.fp, a.fp * a.fp),
         };
         let u = num / den;
-        if u.iter().all(|x| x.is_finite()) {
-            Command::project(u, self.speed_limit().command_bound())
-        } else {
-            Command::zero()
-        }
+        check_finite_vector(&u, "follow command (overflow of huge finite inputs)")?;
+        Ok(Command::project(u, self.speed_limit().command_bound()))
     }
 
     /// The follow controller over a path: the commands `u_0 .. u_{n-1}` (`n =
@@ -292,8 +342,11 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     ///
     /// # Errors
     ///
-    /// [`Error::DimensionMismatch`] when `out.len() != path.len()`; [`Error::NonFinite`]
-    /// for a non-finite start, anchor or path point.
+    /// [`Error::DimensionMismatch`] when `out.len() != path.len()`;
+    /// [`Error::InvalidParameter`] for bad settings ([`FollowSettings::validate`]);
+    /// [`Error::NonFinite`] for a non-finite start, anchor or path point, or for finite
+    /// inputs so large that the path velocity or a command overflows. On error `out` may
+    /// be partly written.
     pub fn follow_into(
         &self,
         start: &SVector<f64, S>,
@@ -303,6 +356,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         out: &mut [Command<D>],
     ) -> Result<()> {
         check_len("follow command buffer", path.len(), out.len())?;
+        settings.validate()?;
         check_finite_vector(start, "start state")?;
         check_finite_vector(anchor, "follow anchor point")?;
         for (m, q) in path.iter().enumerate() {
@@ -323,7 +377,8 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
             } else {
                 (path[m] - prev) / dt
             };
-            let c = self.follow_command(&x, &path[m], Some(&vref), settings);
+            check_finite_vector(&vref, "follow path velocity (overflow of huge points)")?;
+            let c = self.follow_command_unchecked(&x, &path[m], Some(&vref), settings)?;
             x = self.step_unchecked(&x, &c);
             out[m] = c;
         }
@@ -404,7 +459,14 @@ impl<const D: usize> RendezvousTable<D> {
     ///
     /// [`Error::EmptySequence`] for no drones or no points; [`Error::DimensionMismatch`]
     /// when `models` has neither 1 nor `starts.len()` entries; [`Error::InvalidParameter`]
-    /// for bad follow settings; [`Error::NonFinite`] for a non-finite start or point.
+    /// for bad follow settings; [`Error::NonFinite`] for a non-finite start or point;
+    /// [`Error::TableTooLarge`] when `Nd T²` commands overflow `usize` or cannot be
+    /// allocated.
+    ///
+    /// All inputs are validated before the table is touched, so these errors leave it
+    /// unchanged. The only error possible after that, [`Error::NonFinite`] from finite
+    /// inputs so huge that a rollout overflows (|values| near 1e308), leaves the table
+    /// empty (`drones() == 0`), never half old and half new.
     pub fn compute_into<const S: usize>(
         &mut self,
         models: &[DroneModel<S, D>],
@@ -430,6 +492,46 @@ impl<const D: usize> RendezvousTable<D> {
             });
         }
         follow.validate()?;
+        for start in starts {
+            check_finite_vector(start, "drone start state")?;
+        }
+        for point in points {
+            check_finite_vector(point, "rendezvous point")?;
+        }
+        let (nd, t) = (starts.len(), points.len());
+        let too_large = Error::TableTooLarge {
+            drones: nd,
+            horizon: t,
+        };
+        let total = nd
+            .checked_mul(t)
+            .and_then(|x| x.checked_mul(t))
+            .ok_or_else(|| too_large.clone())?;
+        // Reserve before touching the contents (a capacity error leaves them as they were).
+        self.commands
+            .try_reserve_exact(total.saturating_sub(self.commands.len()))
+            .map_err(|_| too_large.clone())?;
+        self.reports
+            .try_reserve_exact((nd * t).saturating_sub(self.reports.len()))
+            .map_err(|_| too_large)?;
+        let result = self.fill(models, starts, points, follow);
+        if result.is_err() {
+            self.drones = 0;
+            self.horizon = 0;
+            self.commands.clear();
+            self.reports.clear();
+        }
+        result
+    }
+
+    /// [`RendezvousTable::compute_into`] after validation, with the capacity reserved.
+    fn fill<const S: usize>(
+        &mut self,
+        models: &[DroneModel<S, D>],
+        starts: &[SVector<f64, S>],
+        points: &[SVector<f64, D>],
+        follow: &FollowSettings,
+    ) -> Result<()> {
         let (nd, t) = (starts.len(), points.len());
         self.drones = nd;
         self.horizon = t;

@@ -1,7 +1,7 @@
 //! Rollouts of a command sequence: the mean path, the covariance at every step, and
 //! seeded stochastic paths.
 
-use nalgebra::{DMatrix, SMatrix, SVector};
+use nalgebra::{Matrix3, SMatrix, SVector};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use track_core::{Gaussian, check_covariance, psd_sqrt};
@@ -14,6 +14,7 @@ use crate::{Error, Result};
 /// `states[k - 1]` is the belief of `x_k`, `k = 1..n`, after the commands
 /// `u_0 .. u_{k-1}` from the start belief of `x_0`.
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct Rollout<const S: usize, const D: usize> {
     /// The belief of `x_0`.
     pub start: Gaussian<f64, S>,
@@ -54,9 +55,16 @@ impl<const S: usize, const D: usize> Rollout<S, D> {
     }
 
     /// The radius of the one-sigma circle of the position at step `k` (the paper's green
-    /// circle), metres: see [`one_sigma_radius`].
-    pub fn one_sigma_radius(&self, k: usize) -> Option<f64> {
-        self.position_cov(k).map(|c| one_sigma_radius(&c))
+    /// circle), metres: see [`one_sigma_radius`]; `None` for `k > n`.
+    ///
+    /// # Errors
+    ///
+    /// As [`one_sigma_radius`] (the rollout's covariances are positive semi-definite by
+    /// construction, so only a hand-edited rollout can fail).
+    pub fn one_sigma_radius(&self, k: usize) -> Result<Option<f64>> {
+        self.position_cov(k)
+            .map(|c| one_sigma_radius(&c))
+            .transpose()
     }
 }
 
@@ -67,29 +75,100 @@ impl<const S: usize, const D: usize> Rollout<S, D> {
 ///
 /// ```text
 /// one-sigma ellipse  {p : (p - m)^T P^{-1} (p - m) <= 1},   radius = sqrt(λ_max(P))
-/// D = 2:  λ_max = (P11 + P22) / 2 + sqrt(((P11 - P22) / 2)² + P12²)
+/// P is symmetrised first: P <- (P + P^T) / 2
+/// D = 1:  λ = P11
+/// D = 2:  λ_max,min = (P11 + P22) / 2 ± sqrt(((P11 - P22) / 2)² + P12²)
+/// D = 3:  nalgebra's stack symmetric eigenvalues of the 3x3 matrix
+/// D >= 4: cyclic Jacobi rotations on a stack copy (Golub & Van Loan, §8.5)
+/// accepted when λ_min >= -sqrt(ε) D max|λ|   (track-core's PSD tolerance);
+/// a λ_max in [-tol, 0) (rounding of a zero covariance) gives radius 0
 /// ```
 ///
-/// For the isotropic covariances of this crate's rollouts (`P = σ² I`) it is `σ`.
-pub fn one_sigma_radius<const D: usize>(cov: &SMatrix<f64, D, D>) -> f64 {
-    let lambda = match D {
-        0 => 0.0,
-        1 => cov[(0, 0)],
+/// For the isotropic covariances of this crate's rollouts (`P = σ² I`) it is `σ`. Nothing
+/// is allocated: the planner calls it for every drone and step.
+///
+/// # Errors
+///
+/// [`Error::NonFinite`] (index in column-major order) for a NaN or infinite entry;
+/// [`Error::Track`] wrapping `track_core::Error::NotPositiveSemiDefinite` for a matrix
+/// with an eigenvalue below `-sqrt(ε) D max|λ|` (indefinite beyond rounding).
+///
+/// # References
+///
+/// G. H. Golub and C. F. Van Loan, *Matrix Computations*, 4th ed., 2013, §8.5 (Jacobi).
+pub fn one_sigma_radius<const D: usize>(cov: &SMatrix<f64, D, D>) -> Result<f64> {
+    if let Some(index) = cov.iter().position(|x| !x.is_finite()) {
+        return Err(Error::NonFinite {
+            what: "position covariance",
+            index,
+        });
+    }
+    let (min, max) = match D {
+        0 => (0.0, 0.0),
+        1 => (cov[(0, 0)], cov[(0, 0)]),
         2 => {
             let h = 0.5 * (cov[(0, 0)] + cov[(1, 1)]);
             let d = 0.5 * (cov[(0, 0)] - cov[(1, 1)]);
             let o = 0.5 * (cov[(0, 1)] + cov[(1, 0)]);
-            h + (d * d + o * o).sqrt()
+            let r = d.hypot(o);
+            (h - r, h + r)
         }
-        _ => {
-            let m = DMatrix::from_fn(D, D, |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
-            m.symmetric_eigenvalues()
-                .iter()
-                .copied()
-                .fold(0.0, f64::max)
+        3 => {
+            let m = Matrix3::from_fn(|i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
+            let eig = m.symmetric_eigenvalues();
+            (eig.min(), eig.max())
         }
+        _ => jacobi_extreme_eigenvalues(&((cov + cov.transpose()) * 0.5)),
     };
-    lambda.max(0.0).sqrt()
+    let tol = f64::EPSILON.sqrt() * D as f64 * min.abs().max(max.abs());
+    if min < -tol {
+        return Err(Error::Track(track_core::Error::NotPositiveSemiDefinite {
+            matrix: "position covariance",
+            min_eigenvalue: min,
+        }));
+    }
+    Ok(max.max(0.0).sqrt())
+}
+
+/// The smallest and largest eigenvalues of a symmetric matrix by cyclic Jacobi rotations
+/// on a stack copy (quadratically convergent; at most 64 sweeps).
+fn jacobi_extreme_eigenvalues<const D: usize>(sym: &SMatrix<f64, D, D>) -> (f64, f64) {
+    let mut a = *sym;
+    for _ in 0..64 {
+        let off: f64 = (0..D)
+            .flat_map(|p| (p + 1..D).map(move |q| (p, q)))
+            .map(|(p, q)| a[(p, q)] * a[(p, q)])
+            .sum();
+        let diag: f64 = (0..D).map(|i| a[(i, i)] * a[(i, i)]).sum();
+        if off <= f64::EPSILON * f64::EPSILON * diag || off == 0.0 {
+            break;
+        }
+        for p in 0..D {
+            for q in p + 1..D {
+                let apq = a[(p, q)];
+                if apq == 0.0 {
+                    continue;
+                }
+                // The rotation that zeroes a_pq (Golub & Van Loan, Algorithm 8.5.1).
+                let theta = (a[(q, q)] - a[(p, p)]) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + theta.hypot(1.0));
+                let c = 1.0 / t.hypot(1.0);
+                let s = t * c;
+                for k in 0..D {
+                    let (akp, akq) = (a[(k, p)], a[(k, q)]);
+                    a[(k, p)] = c * akp - s * akq;
+                    a[(k, q)] = s * akp + c * akq;
+                }
+                for k in 0..D {
+                    let (apk, aqk) = (a[(p, k)], a[(q, k)]);
+                    a[(p, k)] = c * apk - s * aqk;
+                    a[(q, k)] = s * apk + c * aqk;
+                }
+            }
+        }
+    }
+    let diag = a.diagonal();
+    (diag.min(), diag.max())
 }
 
 impl<const S: usize, const D: usize> DroneModel<S, D> {
@@ -97,8 +176,8 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     ///
     /// # Errors
     ///
-    /// [`Error::InadmissibleCommand`] (with the index) for a command checked against a
-    /// looser limit.
+    /// [`Error::InadmissibleCommand`] (with the index) for a command of a looser limit
+    /// whose norm exceeds this drone's bound.
     pub fn check_commands(&self, commands: &[Command<D>]) -> Result<()> {
         for (k, c) in commands.iter().enumerate() {
             self.check_command(c, k)?;

@@ -108,6 +108,7 @@ impl<'a, const S: usize, const D: usize> DroneTracker<'a, S, D> {
 
 /// A simulated drone flight: the true states and the drone's own fixes of them.
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct DroneFlight<const S: usize, const D: usize> {
     /// The initial state `x_0`, drawn from the start belief.
     pub initial: SVector<f64, S>,

@@ -11,7 +11,7 @@ use swarm_dyn::{Command, FollowSettings, RendezvousTable, RolloutSampler};
 use track_core::Gaussian;
 
 #[test]
-fn rendezvous_follow_rollout_and_table_refill_allocate_nothing() {
+fn rendezvous_follow_rollout_table_refill_and_sigma_radii_allocate_nothing() {
     let drone = paper_drone();
     // The counter sees allocations (so the assertions below can fail).
     let probe = allocation_counter::measure(|| {
@@ -61,6 +61,13 @@ fn rendezvous_follow_rollout_and_table_refill_allocate_nothing() {
         table
             .compute_into(&models, &starts, &points, &follow)
             .unwrap();
+        for c in &covs {
+            std::hint::black_box(swarm_dyn::one_sigma_radius(c).unwrap());
+        }
+        let c3 = nalgebra::Matrix3::new(4.0, 1.0, 0.0, 1.0, 3.0, 0.5, 0.0, 0.5, 1.0);
+        std::hint::black_box(swarm_dyn::one_sigma_radius(&c3).unwrap());
+        let c4 = nalgebra::Matrix4::<f64>::identity() * 2.0 + Matrix4::repeat(0.5);
+        std::hint::black_box(swarm_dyn::one_sigma_radius(&c4).unwrap());
     });
     assert_eq!(info.count_total, 0, "{info:?}");
 }

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::tolerance::{CLOSED_FORM_REL, ROLLOUT_REL};
+use common::tolerance::{CLOSED_FORM_REL, FEW_FLOPS_REL, ROLLOUT_REL};
 use common::{dense_rollout, paper_drone};
 use nalgebra::{Vector2, Vector3, Vector4};
 use swarm_dyn::{Command, DroneModel, DroneParams, Error, PlanarDrone, SpatialDrone, SpeedLimit};
@@ -223,9 +223,10 @@ fn non_finite_command_is_rejected() {
 
 #[test]
 fn command_checked_against_a_looser_limit_is_refused_by_the_model() {
+    // Outside the model's disc (|u| = 10 > g Vmax = 6) though inside the loose one.
     let drone = paper_drone();
     let loose = SpeedLimit::new(1.0, 100.0).unwrap();
-    let u = Command::new(&loose, Vector2::new(1.0, 0.0)).unwrap();
+    let u = Command::new(&loose, Vector2::new(6.0, 8.0)).unwrap();
     let start = Vector4::zeros();
     assert!(matches!(
         drone.step_mean(&start, &u),
@@ -245,6 +246,48 @@ fn command_checked_against_a_looser_limit_is_refused_by_the_model() {
 }
 
 #[test]
+fn command_of_a_looser_limit_within_the_model_bound_is_accepted() {
+    // |u| = 5 <= g Vmax = 6: admissible for this drone whatever limit built it.
+    let drone = paper_drone();
+    let loose = SpeedLimit::new(1.0, 100.0).unwrap();
+    let start = Vector4::new(1.0, 2.0, 3.0, -1.0);
+    let u = Command::new(&loose, Vector2::new(3.0, 4.0)).unwrap();
+    let same = drone.command(Vector2::new(3.0, 4.0)).unwrap();
+    assert_eq!(
+        drone.step_mean(&start, &u).unwrap(),
+        drone.step_mean(&start, &same).unwrap()
+    );
+    // On the model's boundary: |(3.6, 4.8)| rounds to at most 6, as
+    // command_above_speed_limit_is_rejected checks with the model's own limit.
+    let edge = Command::new(&loose, Vector2::new(3.6, 4.8)).unwrap();
+    assert!(drone.step_mean(&start, &edge).is_ok());
+    let mut out = [Vector2::zeros(); 2];
+    assert!(
+        drone
+            .position_path_into(&start, &[u, edge], &mut out)
+            .is_ok()
+    );
+}
+
+#[test]
+fn inadmissible_command_error_reports_the_true_norm() {
+    // The command of norm 10 was checked against the bound 100: the message must say
+    // |u| = 10 (its norm), not 100 (the bound it was built under).
+    let drone = paper_drone();
+    let loose = SpeedLimit::new(1.0, 100.0).unwrap();
+    let u = Command::new(&loose, Vector2::new(6.0, 8.0)).unwrap();
+    match drone.step_mean(&Vector4::zeros(), &u) {
+        Err(e @ Error::InadmissibleCommand { norm, bound, .. }) => {
+            assert_eq!(norm, 10.0);
+            assert_eq!(bound, drone.speed_limit().command_bound());
+            let msg = e.to_string();
+            assert!(msg.contains("|u| = 10 m/s^2"), "{msg}");
+        }
+        other => panic!("expected InadmissibleCommand, got {other:?}"),
+    }
+}
+
+#[test]
 fn clamped_command_is_the_radial_projection_onto_the_disc() {
     let drone = paper_drone();
     let inside = Vector2::new(1.0, -2.0);
@@ -257,6 +300,16 @@ fn clamped_command_is_the_radial_projection_onto_the_disc() {
         assert!((c.norm() - 6.0).abs() < 1e-13);
         assert!((c.value().normalize() - far.normalize()).norm() < 1e-13);
     }
+}
+
+#[test]
+fn clamping_a_huge_finite_command_keeps_its_direction() {
+    // |u|² overflows for these components: the projection must still point along u.
+    let drone = paper_drone();
+    let far = Vector2::new(1e300, -2e300);
+    let c = drone.clamped_command(far).unwrap();
+    assert!(c.norm() <= 6.0 && (c.norm() - 6.0).abs() < FEW_FLOPS_REL * 6.0);
+    assert!((c.value().normalize() - Vector2::new(1.0, -2.0).normalize()).norm() < FEW_FLOPS_REL);
 }
 
 #[test]

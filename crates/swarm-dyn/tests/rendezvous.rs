@@ -5,7 +5,10 @@
 
 mod common;
 
-use common::tolerance::{KKT_REL, OPTIMALITY_REL, REACHED_MISS};
+use common::tolerance::{
+    FEW_FLOPS_REL, KKT_REL, OPTIMALITY_REL, PARTIAL_COMMAND_REL, REACHED_MISS, ROLLOUT_REL,
+    UNREACHABLE_MARGIN,
+};
 use common::{dense_gains, dense_position, paper_drone, values};
 use nalgebra::{Vector2, Vector4};
 use proptest::prelude::*;
@@ -259,7 +262,7 @@ fn rendezvous_agrees_with_brute_force_over_the_command_discs_for_one_and_two_ste
     for j in [1usize, 2] {
         let alpha = gains_of_commands(&drone, j);
         let grid_error = h * alpha.iter().sum::<f64>();
-        for (case, scale) in [0.3, 0.8, 1.0, 1.3, 3.0].iter().enumerate() {
+        for (case, scale) in [0.3, 0.8, 0.999, 1.001, 1.3, 3.0].iter().enumerate() {
             let p = drone.coasting_position(&start, j)
                 + polar(scale * drone.reach_radius(j), 0.7 + case as f64);
             let (cmds, report) = drone.rendezvous(&start, &p, j).unwrap();
@@ -458,7 +461,7 @@ fn follow_command_is_the_exact_constrained_minimiser() {
             V2::zeros(),
         ),
     ] {
-        let c = drone.follow_command(&x, &p, Some(&v), &settings);
+        let c = drone.follow_command(&x, &p, Some(&v), &settings).unwrap();
         let ours = cost(&x, c.value(), &p, &v);
         let brute = grid
             .iter()
@@ -572,4 +575,223 @@ fn rendezvous_table_refill_reuses_its_buffers_and_checks_inputs() {
         table.compute_into(&models, &starts, &points, &bad),
         Err(Error::InvalidParameter { .. })
     ));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    /// The unreachable optimum over random drones, starts and horizons, including points
+    /// just outside the reachable disc (scale in (1, 1.01], where the residual is small
+    /// and rounding matters most): no admissible sequence, random or a small perturbation
+    /// of ours, misses by less, and the KKT conditions hold.
+    #[test]
+    fn unreachable_optimum_survives_perturbations_and_kkt_over_random_drones(
+        g in 0.05f64..2.0,
+        dt in 0.2f64..3.0,
+        vmax in 1.0f64..40.0,
+        v0 in (0.0f64..=1.0, 0.0f64..std::f64::consts::TAU),
+        j in 1usize..=50,
+        scale in prop_oneof![
+            (0.0f64..=1.0).prop_map(|x| 1.0 + UNREACHABLE_MARGIN + (0.01 - UNREACHABLE_MARGIN) * x),
+            1.01f64..5.0,
+        ],
+        angle in 0.0f64..std::f64::consts::TAU,
+        seed in any::<u64>(),
+    ) {
+        let drone = PlanarDrone::new(DroneParams { interval: dt, viscosity: g, vmax, ..DroneParams::default() }).unwrap();
+        let u_max = drone.speed_limit().command_bound();
+        let v = polar(v0.0 * vmax, v0.1);
+        let start = Vector4::new(0.0, 0.0, v[0], v[1]);
+        let p = drone.coasting_position(&start, j) + polar(scale * drone.reach_radius(j), angle);
+        let (cmds, report) = drone.rendezvous(&start, &p, j).unwrap();
+        prop_assert!(!report.reached);
+        prop_assert_eq!(report.saturated, j);
+        let ours = values(&cmds);
+        let best = miss(&drone, &start, &ours, &p);
+        // Random and perturbed admissible sequences.
+        let slack = OPTIMALITY_REL * (1.0 + p.norm() + best);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for trial in 0..100 {
+            let other: Vec<V2> = if trial % 2 == 0 {
+                let eps = 10f64.powi(-(trial % 7));
+                ours.iter()
+                    .map(|u| *Command::clamped(drone.speed_limit(), u + random_in_disc(&mut rng, eps * u_max)).unwrap().value())
+                    .collect()
+            } else {
+                (0..j).map(|_| random_in_disc(&mut rng, u_max)).collect()
+            };
+            prop_assert!(miss(&drone, &start, &other, &p) >= best - slack, "trial {}", trial);
+        }
+        // KKT of min ½|Σ α_k u_k - d|² s.t. |u_k| <= U: α_k r + λ_k u_k = 0, λ_k >= 0,
+        // every constraint active. The residual r is computed from positions of size
+        // |p|, so it carries an absolute rounding error δ; the stationarity residual may
+        // be off by α_k δ on top of the relative rounding.
+        let r = dense_position(&drone, &start, &ours) - p;
+        let delta = ROLLOUT_REL * (1.0 + p.norm());
+        for (k, (uk, ak)) in ours.iter().zip(gains_of_commands(&drone, j)).enumerate() {
+            let grad = r * ak;
+            let lambda = -grad.dot(uk) / uk.norm_squared();
+            prop_assert!(lambda >= -ak * delta / u_max, "k {}: λ {}", k, lambda);
+            let residual = (grad + uk * lambda).norm();
+            prop_assert!(residual <= KKT_REL * grad.norm() + ak * delta, "k {}: {}", k, residual);
+            prop_assert!((uk.norm() - u_max).abs() <= FEW_FLOPS_REL * u_max);
+        }
+    }
+}
+
+#[test]
+fn long_horizon_water_filling_hits_the_point_with_only_the_last_command_partial() {
+    // D = 0.01 s over 3·10^4 steps (a 300 s horizon at a fine control rate): the gains run
+    // from α_0 ≈ D²/2 to α_{j-1} ≈ j D², so Σ α² is ~10^14 times α_0². The point is
+    // placed so that all commands but the last saturate and the last one is half the
+    // bound: d = reach - U α_0 / 2. Subtracting the saturated squares from Σ α² loses
+    // most digits of the small remainder (0.5% error in the last command here); the
+    // suffix sum does not.
+    let drone = PlanarDrone::new(DroneParams {
+        interval: 0.01,
+        viscosity: 1e-3,
+        vmax: 20.0,
+        ..DroneParams::default()
+    })
+    .unwrap();
+    let u_max = drone.speed_limit().command_bound();
+    let j = 30_000;
+    let start = Vector4::new(5.0, -3.0, 1.0, 0.5);
+    let alpha = gains_of_commands(&drone, j);
+    assert!(alpha[j - 2] > 2.0 * alpha[j - 1]); // so only the last command is partial
+    let dhat = V2::new(0.6, 0.8);
+    let dist = drone.reach_radius(j) - 0.5 * u_max * alpha[j - 1];
+    let p = drone.coasting_position(&start, j) + dhat * dist;
+    let (cmds, report) = drone.rendezvous(&start, &p, j).unwrap();
+    assert!(report.reached);
+    assert_eq!(report.saturated, j - 1);
+    let u = values(&cmds);
+    let hit = miss(&drone, &start, &u, &p);
+    assert!(hit < REACHED_MISS, "miss {hit}");
+    let last = (u[j - 1] - dhat * (0.5 * u_max)).norm();
+    assert!(last <= PARTIAL_COMMAND_REL * 0.5 * u_max, "last {last}");
+    assert!(
+        u[..j - 1]
+            .iter()
+            .all(|uk| (uk - dhat * u_max).norm() <= FEW_FLOPS_REL * u_max)
+    );
+}
+
+#[test]
+fn follow_command_rejects_bad_weights_and_non_finite_inputs() {
+    let drone = paper_drone();
+    let x = Vector4::new(0.0, 0.0, 1.0, 0.0);
+    let (p, v) = (V2::new(2.0, 0.5), V2::new(2.0, 0.0));
+    for w in [f64::NAN, f64::INFINITY, -1.0] {
+        let bad = FollowSettings { velocity_weight: w };
+        assert!(
+            matches!(
+                drone.follow_command(&x, &p, Some(&v), &bad),
+                Err(Error::InvalidParameter {
+                    name: "velocity_weight",
+                    ..
+                })
+            ),
+            "weight {w}"
+        );
+        // Without a path velocity the weight is unused, but still a bad setting.
+        assert!(matches!(
+            drone.follow_command(&x, &p, None, &bad),
+            Err(Error::InvalidParameter { .. })
+        ));
+    }
+    let ok = FollowSettings::default();
+    let nan_state = Vector4::new(0.0, f64::NAN, 1.0, 0.0);
+    assert!(matches!(
+        drone.follow_command(&nan_state, &p, Some(&v), &ok),
+        Err(Error::NonFinite { index: 1, .. })
+    ));
+    assert!(matches!(
+        drone.follow_command(&x, &V2::new(f64::INFINITY, 0.0), Some(&v), &ok),
+        Err(Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        drone.follow_command(&x, &p, Some(&V2::new(0.0, f64::NAN)), &ok),
+        Err(Error::NonFinite { index: 1, .. })
+    ));
+    // Finite inputs so huge that u* overflows are an error, not a silent zero command.
+    let huge = V2::new(f64::MAX, f64::MAX);
+    assert!(matches!(
+        drone.follow_command(&x, &huge, Some(&huge), &ok),
+        Err(Error::NonFinite { .. })
+    ));
+    // Zero weight is valid: the pure position deadbeat.
+    let deadbeat = FollowSettings {
+        velocity_weight: 0.0,
+    };
+    assert!(drone.follow_command(&x, &p, Some(&v), &deadbeat).is_ok());
+}
+
+#[test]
+fn follow_into_validates_its_settings() {
+    let drone = paper_drone();
+    let path = [V2::new(1.0, 0.0), V2::new(2.0, 0.0)];
+    let mut out = [Command::zero(); 2];
+    for w in [f64::NAN, f64::INFINITY, -1.0] {
+        let bad = FollowSettings { velocity_weight: w };
+        assert!(
+            matches!(
+                drone.follow_into(&Vector4::zeros(), &V2::zeros(), &path, &bad, &mut out),
+                Err(Error::InvalidParameter { .. })
+            ),
+            "weight {w}"
+        );
+    }
+}
+
+#[test]
+fn rendezvous_table_is_unchanged_by_an_input_error() {
+    let drone = paper_drone();
+    let models = [drone];
+    let f = FollowSettings::default();
+    let mut table = RendezvousTable::new();
+    let points: Vec<V2> = (1..=5).map(|k| V2::new(10.0 * k as f64, 3.0)).collect();
+    let starts = vec![Vector4::zeros(), Vector4::new(-20.0, 5.0, 1.0, 1.0)];
+    table.compute_into(&models, &starts, &points, &f).unwrap();
+    let before = table.clone();
+    // A bad start after a good one (other points and sizes than before).
+    let other_points: Vec<V2> = (1..=3).map(|k| V2::new(-7.0 * k as f64, 1.0)).collect();
+    let bad_starts = [
+        Vector4::new(1.0, 1.0, 0.0, 0.0),
+        Vector4::new(0.0, 0.0, f64::NAN, 0.0),
+    ];
+    assert!(matches!(
+        table.compute_into(&models, &bad_starts, &other_points, &f),
+        Err(Error::NonFinite { .. })
+    ));
+    assert_eq!(table, before);
+    // A bad last point.
+    let mut bad_points = other_points.clone();
+    bad_points[2][1] = f64::INFINITY;
+    assert!(matches!(
+        table.compute_into(&models, &bad_starts[..1], &bad_points, &f),
+        Err(Error::NonFinite { .. })
+    ));
+    assert_eq!(table, before);
+}
+
+#[test]
+fn rendezvous_table_too_large_to_allocate_is_a_typed_error() {
+    // One-dimensional drones keep the inputs small. 2^16 drones x 2^16 points need 2^48
+    // commands (4 PiB): more than any allocation can give; 2^21 x 2^22 overflow usize.
+    let drone = swarm_dyn::DroneModel::<2, 1>::new(DroneParams::default()).unwrap();
+    let models = [drone];
+    let f = FollowSettings::default();
+    let mut table = RendezvousTable::new();
+    for (nd, t) in [(1usize << 16, 1usize << 16), (1 << 21, 1 << 22)] {
+        let starts = vec![nalgebra::Vector2::zeros(); nd];
+        let points = vec![nalgebra::Vector1::new(1.0); t];
+        match table.compute_into(&models, &starts, &points, &f) {
+            Err(Error::TableTooLarge { drones, horizon }) => {
+                assert_eq!((drones, horizon), (nd, t));
+            }
+            other => panic!("expected TableTooLarge, got {other:?}"),
+        }
+        assert_eq!((table.drones(), table.horizon()), (0, 0));
+    }
 }

@@ -5,9 +5,11 @@
 mod common;
 
 use common::paper_drone;
+use common::tolerance::{FEW_FLOPS_REL, ROLLOUT_REL};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 use statrs::distribution::{ContinuousCDF, Normal};
 use swarm_dyn::{Command, Error, PlanarDrone, RolloutSampler, one_sigma_radius};
 use track_core::Gaussian;
@@ -67,11 +69,11 @@ fn one_sigma_radius_is_the_root_of_the_largest_eigenvalue() {
     let c = Matrix2::<f64>::new(5.0, 2.0, 2.0, 2.0);
     let eig = c.symmetric_eigen().eigenvalues;
     let expected = eig.max().sqrt();
-    assert!((one_sigma_radius(&c) - expected).abs() < 1e-12);
-    assert!((one_sigma_radius(&(Matrix2::identity() * 9.0)) - 3.0).abs() < 1e-15);
+    assert!((one_sigma_radius(&c).unwrap() - expected).abs() < 1e-12);
+    assert!((one_sigma_radius(&(Matrix2::identity() * 9.0)).unwrap() - 3.0).abs() < 1e-15);
     let c3 = nalgebra::Matrix3::<f64>::new(4.0, 1.0, 0.0, 1.0, 3.0, 0.5, 0.0, 0.5, 1.0);
     let expected3 = c3.symmetric_eigen().eigenvalues.max().sqrt();
-    assert!((one_sigma_radius(&c3) - expected3).abs() < 1e-12);
+    assert!((one_sigma_radius(&c3).unwrap() - expected3).abs() < 1e-12);
 }
 
 /// Compares the rollout's mean and covariance at every step with the moments of `n`
@@ -229,4 +231,99 @@ fn rollout_buffers_of_the_wrong_length_are_typed_errors() {
             .position_covariances_into(&singular, &mut covs)
             .is_ok()
     );
+}
+
+#[test]
+fn sampler_draws_are_stable_in_the_documented_order() {
+    // Rebuild the path from a clone of the generator: S standard normals for x_0 (through
+    // the start covariance's square root), then S per step for w (through L, L L^T = Q).
+    let drone = paper_drone();
+    let start = Gaussian::new(
+        Vector4::new(10.0, -20.0, 4.0, 1.0),
+        Matrix4::from_diagonal(&Vector4::new(4.0, 9.0, 1.0, 0.25)),
+    )
+    .unwrap();
+    let start_sqrt = Matrix4::from_diagonal(&Vector4::new(2.0, 3.0, 1.0, 0.5));
+    let cmds = some_commands(&drone, 8);
+    let sampler = RolloutSampler::new(&drone, &start).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let mut twin = rng.clone();
+    let mut path = vec![Vector4::zeros(); 8];
+    sampler.sample_into(&cmds, &mut rng, &mut path).unwrap();
+    let l = drone.process_cov_sqrt();
+    assert!(
+        (l * l.transpose() - drone.process_cov()).amax()
+            <= FEW_FLOPS_REL * drone.process_cov().amax()
+    );
+    let normals = |rng: &mut ChaCha8Rng| Vector4::from_fn(|_, _| StandardNormal.sample(rng));
+    let mut x = start.mean + start_sqrt * normals(&mut twin);
+    for (c, got) in cmds.iter().zip(&path) {
+        x = drone.transition() * x + drone.input_matrix() * c.value() + l * normals(&mut twin);
+        assert!(
+            (got - x).amax() <= ROLLOUT_REL * (1.0 + x.amax()),
+            "{got} vs {x}"
+        );
+    }
+    // Both generators consumed exactly the documented number of draws.
+    assert_eq!(
+        rand::Rng::next_u64(&mut rng),
+        rand::Rng::next_u64(&mut twin)
+    );
+}
+
+#[test]
+fn one_sigma_radius_rejects_non_finite_and_indefinite_covariances() {
+    assert!(matches!(
+        one_sigma_radius(&Matrix2::new(1.0, 0.0, 0.0, f64::NAN)),
+        Err(Error::NonFinite { index: 3, .. })
+    ));
+    assert!(matches!(
+        one_sigma_radius(&nalgebra::Matrix3::from_diagonal_element(f64::INFINITY)),
+        Err(Error::NonFinite { index: 0, .. })
+    ));
+    // Clearly indefinite: eigenvalues 3 and -1.
+    for bad in [
+        Matrix2::new(1.0, 2.0, 2.0, 1.0),
+        Matrix2::new(-1.0, 0.0, 0.0, 4.0),
+    ] {
+        assert!(matches!(
+            one_sigma_radius(&bad),
+            Err(Error::Track(
+                track_core::Error::NotPositiveSemiDefinite { .. }
+            ))
+        ));
+    }
+    let bad3 = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(2.0, -0.5, 1.0));
+    assert!(matches!(one_sigma_radius(&bad3), Err(Error::Track(_))));
+    let bad1 = nalgebra::Matrix1::new(-1.0);
+    assert!(matches!(one_sigma_radius(&bad1), Err(Error::Track(_))));
+    // A negative eigenvalue within rounding of a singular covariance is accepted.
+    let singular = Matrix2::new(1.0, 1.0, 1.0, 1.0 - 1e-15);
+    assert!((one_sigma_radius(&singular).unwrap() - 2f64.sqrt()).abs() < FEW_FLOPS_REL);
+    assert_eq!(one_sigma_radius(&Matrix2::zeros()).unwrap(), 0.0);
+    assert_eq!(one_sigma_radius(&nalgebra::Matrix3::zeros()).unwrap(), 0.0);
+}
+
+proptest::proptest! {
+    /// The stack eigenvalue paths (closed form for D = 2, nalgebra's 3x3, Jacobi for
+    /// D >= 4) against the dense (heap) symmetric eigen-decomposition of random
+    /// covariances L Lᵀ.
+    #[test]
+    fn one_sigma_radius_matches_dense_eigenvalues_for_two_to_five_dimensions(
+        entries in proptest::collection::vec(-3.0f64..3.0, 25),
+    ) {
+        fn check<const D: usize>(entries: &[f64]) -> Result<(), proptest::test_runner::TestCaseError> {
+            let l = nalgebra::SMatrix::<f64, D, D>::from_fn(|i, j| entries[i * 5 + j]);
+            let cov = l * l.transpose();
+            let dense = nalgebra::DMatrix::from_fn(D, D, |i, j| cov[(i, j)]);
+            let lmax = dense.symmetric_eigenvalues().max().max(0.0);
+            let ours = one_sigma_radius(&cov).unwrap();
+            proptest::prop_assert!((ours - lmax.sqrt()).abs() <= FEW_FLOPS_REL * (1.0 + lmax.sqrt()), "D {}: {} vs {}", D, ours, lmax.sqrt());
+            Ok(())
+        }
+        check::<2>(&entries)?;
+        check::<3>(&entries)?;
+        check::<4>(&entries)?;
+        check::<5>(&entries)?;
+    }
 }

@@ -24,3 +24,24 @@ pub const OPTIMALITY_REL: f64 = 1e-10;
 /// Residual of the KKT stationarity conditions, relative to the size of the gradient
 /// terms: rounding only.
 pub const KKT_REL: f64 = 1e-9;
+
+/// Relative agreement of a quantity computed by a short chain of rounded operations (a
+/// norm, a projection, a few dozen steps of a recurrence) with its exact value, for
+/// values of size up to ~100: a few dozen ulps.
+pub const FEW_FLOPS_REL: f64 = 1e-12;
+
+/// Relative agreement of two different computations chained over a long horizon (up to
+/// 10^4 steps or sums of that many terms), or of two algorithms for the same optimum:
+/// rounding grows with the number of operations, ~1e4 · ε.
+pub const LONG_CHAIN_REL: f64 = 1e-9;
+
+/// How far beyond the reachable radius (relative) the "just unreachable" points are
+/// placed: far enough that `dist > reach` survives the rounding of both (~1e-13), close
+/// enough that the residual is tiny.
+pub const UNREACHABLE_MARGIN: f64 = 1e-6;
+
+/// Relative accuracy of the one partial (unsaturated) command of a long-horizon
+/// rendezvous whose point is just inside the reach: its demand `|d| - U Σ_sat α` is a
+/// difference of sums of ~10^4 terms, ~sqrt(j) ε (j/m)² relative for a tail of m
+/// commands (~1e-5 at j = 3·10^4, m = 1).
+pub const PARTIAL_COMMAND_REL: f64 = 1e-4;
