@@ -146,6 +146,54 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
         f.compute(models, &self.problem.prior, &self.problem.fixes)
     }
 
+    /// The forward filter alone under `models`, into `out` (the marginal likelihood
+    /// `ln p(y_{1:n})` of a noise proposal is `out.log_likelihood`).
+    pub(crate) fn filter_into<Ms: StepModels<f64, S, M>>(
+        &self,
+        models: &Ms,
+        out: &mut FilterOutput<f64, S>,
+    ) -> Result<()> {
+        filter_steps(
+            models,
+            self.covariance_update,
+            &self.problem.prior,
+            &self.problem.fixes,
+            out,
+        )?;
+        Ok(())
+    }
+
+    /// The forward filter alone under `models`, into the sampler's own filter output.
+    pub(crate) fn refresh_filter<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
+        filter_steps(
+            models,
+            self.covariance_update,
+            &self.problem.prior,
+            &self.problem.fixes,
+            &mut self.filtered,
+        )?;
+        Ok(())
+    }
+
+    /// Swaps the sampler's filter output with `other` (a proposal's, computed by
+    /// `filter_into`), so that `backward_with` factors it without copying.
+    pub(crate) fn swap_filter(&mut self, other: &mut FilterOutput<f64, S>) {
+        core::mem::swap(&mut self.filtered, other);
+    }
+
+    /// The backward factors from the current filter output under `models` (the models
+    /// that filter output was computed with).
+    pub(crate) fn backward_with<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
+        let mut f = Factors {
+            covariance_update: self.covariance_update,
+            filtered: &mut self.filtered,
+            offsets: &mut self.offsets,
+            gains: &mut self.gains,
+            sqrts: &mut self.sqrts,
+        };
+        f.backward(models, &self.problem.prior, self.problem.fixes.len())
+    }
+
     /// The backward-sampling step of `x_k`: `x_k = offset + gain x_{k+1} + sqrt z`
     /// (`k < n`), or `x_n = offset + sqrt z` (`k = n`, `gain = 0`); `None` for `k > n`.
     ///
@@ -194,8 +242,16 @@ impl<const S: usize> Factors<'_, S> {
         prior: &Gaussian<f64, S>,
         fixes: &[track_core::Fix<f64, M>],
     ) -> Result<()> {
-        let n = fixes.len();
         filter_steps(models, self.covariance_update, prior, fixes, self.filtered)?;
+        self.backward(models, prior, fixes.len())
+    }
+
+    fn backward<const M: usize, Ms: StepModels<f64, S, M>>(
+        &mut self,
+        models: &Ms,
+        prior: &Gaussian<f64, S>,
+        n: usize,
+    ) -> Result<()> {
         let last = self.filtered.filtered[n - 1];
         self.offsets[n] = last.mean;
         self.sqrts[n] = psd_sqrt(&last.cov);

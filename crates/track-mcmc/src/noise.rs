@@ -350,12 +350,52 @@ pub enum FixNoise {
     StudentT(DegreesOfFreedom),
 }
 
+/// The collapsed Metropolis-Hastings move of the learned `(q, s²)`, drawn from their
+/// marginal posterior `p(q, s² | y, w)` with the path integrated out by the Kalman filter
+/// (its log-likelihood), before the path is drawn given them.
+///
+/// The inverse-gamma Gibbs steps given the path are exact but mix slowly: the path pins
+/// `q` to within a few per cent while `p(q | y)` is tens of per cent wide, so a chain of
+/// Gibbs steps alone has an autocorrelation time of tens of sweeps in `q`. This move
+/// costs one more forward filter per sweep and removes that coupling.
+///
+/// # Math
+///
+/// ```text
+/// θ = (ln q, ln s²)   (the learned ones)
+/// target  π(θ) = p(y_{1:n} | q, s², w) p(q) p(s²) q s²      (the filter's ln p(y), Jacobian)
+/// sweeps 1..adapt:  random walk θ' = θ + 2.38/sqrt(d) L z,  L Lᵀ = Σ̂ (running, from sweep adapt/2)
+/// afterwards:       independence proposal θ' ~ t_5(μ̂, Σ̂) frozen at sweep adapt
+/// accept with probability min(1, π(θ') g(θ) / (π(θ) g(θ')))
+/// ```
+///
+/// The proposal adapts during the first `adapt` sweeps of each chain only, so the chain
+/// is a fixed Markov chain after them: the warm-up must be at least `adapt` sweeps
+/// ([`crate::run_noise`] checks it).
+///
+/// # References
+///
+/// H. Haario, E. Saksman, J. Tamminen, "An adaptive Metropolis algorithm", Bernoulli 7,
+/// 2001; D. A. van Dyk and T. Park, "Partially collapsed Gibbs samplers", JASA 103, 2008.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MarginalMove {
+    /// Sweeps of adaptation (0: a random walk of fixed scale 0.3 on `ln q`, `ln s²`).
+    pub adapt: usize,
+}
+
+impl Default for MarginalMove {
+    /// 200 sweeps of adaptation.
+    fn default() -> Self {
+        Self { adapt: 200 }
+    }
+}
+
 /// What the noise-learning sampler learns, with which priors.
 ///
 /// The default learns `q` (a multiplier of the problem's `Q_k`, `reference = 1`, prior
-/// `IG(2, 1)`) and `s²` of `R = s² I` (prior `IG(2, s²_nominal)`), with Gaussian fixes:
-/// the problem's model is the nominal guess, the priors are centred on it and have
-/// infinite variance.
+/// `IG(2, 1)`) and `s²` of `R = s² I` (prior `IG(2, s²_nominal)`), with Gaussian fixes
+/// and the collapsed move ([`MarginalMove`], 200 sweeps of adaptation): the problem's
+/// model is the nominal guess, the priors are centred on it and have infinite variance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseSettings<const M: usize> {
     /// The process noise.
@@ -364,6 +404,9 @@ pub struct NoiseSettings<const M: usize> {
     pub measurement: MeasurementNoise<M>,
     /// The distribution of the fix errors.
     pub fixes: FixNoise,
+    /// The collapsed move of the learned `q`, `s²` (`None`: inverse-gamma Gibbs steps
+    /// only).
+    pub marginal: Option<MarginalMove>,
 }
 
 impl<const M: usize> Default for NoiseSettings<M> {
@@ -375,6 +418,7 @@ impl<const M: usize> Default for NoiseSettings<M> {
             },
             measurement: MeasurementNoise::Isotropic { prior: None },
             fixes: FixNoise::Gaussian,
+            marginal: Some(MarginalMove::default()),
         }
     }
 }
@@ -386,7 +430,15 @@ impl<const M: usize> NoiseSettings<M> {
             process: ProcessNoise::Known,
             measurement: MeasurementNoise::Known,
             fixes: FixNoise::Gaussian,
+            marginal: None,
         }
+    }
+
+    /// The same settings with (`Some`) or without (`None`) the collapsed move of `q`, `s²`.
+    #[must_use]
+    pub fn with_marginal_move(mut self, marginal: Option<MarginalMove>) -> Self {
+        self.marginal = marginal;
+        self
     }
 
     /// The same settings with another process-noise choice.

@@ -1,11 +1,11 @@
 //! The noise-learning blocked Gibbs sampler: the path by FFBS given the current noise
 //! model, then the noise levels (and the Student-t weights of the fixes) given the path.
 
-use nalgebra::{Cholesky, Const, SMatrix, SVector, SymmetricEigen};
+use nalgebra::{Cholesky, Const, Matrix2, SMatrix, SVector, SymmetricEigen, Vector2};
 use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
+use rand_distr::{ChiSquared, Distribution, StandardNormal};
 use statrs::function::gamma::ln_gamma;
-use track_core::{Fix, LinearGaussian, psd_sqrt};
+use track_core::{FilterOutput, Fix, LinearGaussian, psd_sqrt};
 
 use crate::noise::{
     DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
@@ -83,6 +83,103 @@ enum MeasurementStep<const M: usize> {
     Full { prior: InverseWishart<M> },
 }
 
+/// The state of the collapsed move: adaptation statistics, the frozen proposal, and
+/// the proposal's model and filter buffers (allocated once).
+#[derive(Debug, Clone)]
+struct MarginalState<const S: usize, const M: usize> {
+    active: [bool; 2],
+    dims: usize,
+    adapt: usize,
+    sweeps: usize,
+    count: usize,
+    mean: Vector2<f64>,
+    m2: Matrix2<f64>,
+    /// `(μ, L)` of the frozen independence proposal.
+    frozen: Option<(Vector2<f64>, Matrix2<f64>)>,
+    /// The random walk's square root.
+    walk: Matrix2<f64>,
+    models: Vec<LinearGaussian<f64, S, M>>,
+    filtered: FilterOutput<f64, S>,
+    accepted: usize,
+    proposed: usize,
+}
+
+/// Degrees of freedom of the independence proposal.
+const PROPOSAL_DOF: f64 = 5.0;
+
+impl<const S: usize, const M: usize> MarginalState<S, M> {
+    fn mask(&self) -> Matrix2<f64> {
+        Matrix2::from_diagonal(&Vector2::new(
+            f64::from(u8::from(self.active[0])),
+            f64::from(u8::from(self.active[1])),
+        ))
+    }
+
+    fn theta(&self, q: f64, s2: f64) -> Vector2<f64> {
+        Vector2::new(
+            if self.active[0] { q.ln() } else { 0.0 },
+            if self.active[1] { s2.ln() } else { 0.0 },
+        )
+    }
+
+    fn untheta(&self, t: &Vector2<f64>, q: f64, s2: f64) -> (f64, f64) {
+        (
+            if self.active[0] { t[0].exp() } else { q },
+            if self.active[1] { t[1].exp() } else { s2 },
+        )
+    }
+
+    /// A proposal and `ln g(θ) - ln g(θ')` (0 for the random walk).
+    fn propose<R: Rng + ?Sized>(&self, theta: &Vector2<f64>, rng: &mut R) -> (Vector2<f64>, f64) {
+        let z = self.mask() * Vector2::new(StandardNormal.sample(rng), StandardNormal.sample(rng));
+        match &self.frozen {
+            None => (theta + self.walk * z, 0.0),
+            Some((mu, l)) => {
+                let g = ChiSquared::new(PROPOSAL_DOF).map_or(PROPOSAL_DOF, |c| c.sample(rng));
+                let prop = mu + l * z * (PROPOSAL_DOF / g).sqrt();
+                let ln_g = |x: &Vector2<f64>| -> f64 {
+                    let d = l
+                        .solve_lower_triangular(&(self.mask() * (x - mu)))
+                        .map_or(f64::INFINITY, |v| v.norm_squared());
+                    -0.5 * (PROPOSAL_DOF + self.dims as f64) * (1.0 + d / PROPOSAL_DOF).ln()
+                };
+                (prop, ln_g(theta) - ln_g(&prop))
+            }
+        }
+    }
+
+    fn record(&mut self, accepted: bool, theta: &Vector2<f64>) {
+        self.sweeps += 1;
+        if self.frozen.is_some() || self.sweeps > self.adapt {
+            self.proposed += 1;
+            self.accepted += usize::from(accepted);
+            return;
+        }
+        if self.sweeps == self.adapt / 2 {
+            self.count = 0;
+            self.mean = Vector2::zeros();
+            self.m2 = Matrix2::zeros();
+        }
+        self.count += 1;
+        let d = theta - self.mean;
+        self.mean += d / self.count as f64;
+        self.m2 += d * (theta - self.mean).transpose();
+        if self.count >= 20 {
+            let cov = self.m2 / (self.count - 1) as f64;
+            let m = self.mask();
+            let reg = m * cov * m + Matrix2::identity() * 1e-8 + (Matrix2::identity() - m);
+            if let Some(ch) = Cholesky::new(reg) {
+                let l = m * ch.l();
+                if self.sweeps == self.adapt {
+                    self.frozen = Some((self.mean, l));
+                } else {
+                    self.walk = l * (2.38 / (self.dims as f64).sqrt());
+                }
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct StudentStep {
     dof: DegreesOfFreedom,
@@ -103,8 +200,9 @@ struct StudentStep {
 /// 4. `s² | x, w` (inverse gamma) or `R | x, w` (inverse Wishart, the lost components of
 ///    partial fixes imputed first), if learned;
 /// 5. the weights `w_k | x, R, ν` of the observed fixes (gamma), with Student-t fixes;
-/// 6. `ν | w` by random-walk Metropolis on `ln ν` (the lost fixes' weights integrated
-///    out), if learned;
+/// 6. (before 5) `ν | x, R` by random-walk Metropolis on `ln ν` with the weights
+///    integrated out (the Student-t likelihood of the residuals), if learned, so that
+///    `(ν, w)` is one block;
 /// 7. the weights of the wholly lost fixes from their prior `Gamma(ν/2, ν/2)`.
 ///
 /// With nothing learned and Gaussian fixes ([`NoiseSettings::known`]) a step is exactly
@@ -124,8 +222,10 @@ struct StudentStep {
 /// R | x, w   ~ IW(ν_R + K,  Ψ + Σ_k w_k e_k e_kᵀ)     (K fixes with an observed component;
 ///              e_k = y_k - C x_k, its lost components drawn from N(μ_{mis|obs}, Σ_{mis|obs} / w_k))
 /// w_k | x, R ~ Gamma((ν + m_k)/2,  rate (ν + e_k,oᵀ R_oo⁻¹ e_k,o)/2)   (m_k observed components)
-/// ln ν:  propose ln ν' = ln ν + σ z, accept with probability
-///        min(1, π(ν') ν' / (π(ν) ν)),  π(ν) = p(ν) Π_{k observed} Gamma(w_k; ν/2, ν/2)
+/// ln ν:  propose ln ν' = ln ν + σ z, accept with probability min(1, π(ν') ν' / (π(ν) ν)),
+///        π(ν) = p(ν) Π_{k observed} t_ν(e_k,o; 0, R_oo)
+///        ln t_ν = ln Γ((ν+m_k)/2) - ln Γ(ν/2) - (m_k/2) ln(νπ) - ½ ln|R_oo| - ((ν+m_k)/2) ln(1 + d_k/ν)
+///        d_k = e_k,oᵀ R_oo⁻¹ e_k,o
 /// ```
 ///
 /// # References
@@ -146,6 +246,7 @@ pub struct NoiseGibbs<const S: usize, const M: usize> {
     process: Option<ProcessStep<S>>,
     measurement: MeasurementStep<M>,
     student: Option<StudentStep>,
+    marginal: Option<MarginalState<S, M>>,
     /// The base models: `Q = Q1_k` (or the problem's `Q_k` when known), `R = I`
     /// (isotropic) or the problem's `R_k`; one, or one per step.
     base: Vec<LinearGaussian<f64, S, M>>,
@@ -161,6 +262,8 @@ pub struct NoiseGibbs<const S: usize, const M: usize> {
     r: SMatrix<f64, M, M>,
     nu: f64,
     weights: Vec<f64>,
+    /// `e_k,oᵀ R_oo⁻¹ e_k,o` of each fix (scratch of the weight step).
+    quad: Vec<f64>,
     names: Vec<Parameter>,
     values: Vec<f64>,
 }
@@ -299,8 +402,38 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         }
         let forecast_transition = *forecast_base.transition();
         let forecast_sqrt = psd_sqrt(forecast_base.process_cov());
+        let active = [
+            process.is_some(),
+            matches!(measurement, MeasurementStep::Isotropic { .. }),
+        ];
+        let dims = usize::from(active[0]) + usize::from(active[1]);
+        let marginal = match settings.marginal {
+            Some(mm) if dims > 0 => {
+                let walk = Matrix2::from_diagonal(&Vector2::new(
+                    if active[0] { 0.3 } else { 0.0 },
+                    if active[1] { 0.3 } else { 0.0 },
+                ));
+                Some(MarginalState {
+                    active,
+                    dims,
+                    adapt: mm.adapt,
+                    sweeps: 0,
+                    count: 0,
+                    mean: Vector2::zeros(),
+                    m2: Matrix2::zeros(),
+                    frozen: None,
+                    walk,
+                    models: current.clone(),
+                    filtered: FilterOutput::with_capacity(n),
+                    accepted: 0,
+                    proposed: 0,
+                })
+            }
+            _ => None,
+        };
         let mut s = Self {
             blocked: BlockedGibbs::new(problem)?,
+            marginal,
             dynamic,
             process,
             measurement,
@@ -319,6 +452,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             } else {
                 vec![1.0; n]
             },
+            quad: vec![0.0; n],
             values: vec![0.0; names.len()],
             names,
         };
@@ -408,6 +542,20 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         }
     }
 
+    /// The acceptance rate of the collapsed move of `(q, s²)` after its adaptation
+    /// (`None` without the move or before any post-adaptation sweep).
+    pub fn marginal_acceptance(&self) -> Option<f64> {
+        match &self.marginal {
+            Some(m) if m.proposed > 0 => Some(m.accepted as f64 / m.proposed as f64),
+            _ => None,
+        }
+    }
+
+    /// The number of adaptation sweeps of the collapsed move (0 without it).
+    pub fn adaptation_sweeps(&self) -> usize {
+        self.marginal.as_ref().map_or(0, |m| m.adapt)
+    }
+
     /// The full conditional of `q` given a path `x_0 .. x_n` (`None` when `q` is not
     /// learned or the path has the wrong length): see the type's `# Math`.
     pub fn process_conditional(&self, path: &[SVector<f64, S>]) -> Option<InverseGamma> {
@@ -467,40 +615,36 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         }
     }
 
-    /// Overwrites the current step models with the current noise draw and refreshes the
-    /// FFBS factors under them.
-    fn rebuild(&mut self) -> Result<()> {
-        let q_scale = if self.process.is_some() { self.q } else { 1.0 };
+    /// Overwrites `buf` with the step models under intensity `q` and variance `s2` (and
+    /// the current `R`, weights).
+    fn fill_models(&self, q: f64, s2: f64, buf: &mut [LinearGaussian<f64, S, M>]) -> Result<()> {
+        let q_scale = if self.process.is_some() { q } else { 1.0 };
         let r_full = match self.measurement {
             MeasurementStep::Full { .. } => Some(self.r),
             _ => None,
         };
         let r_unit = match self.measurement {
-            MeasurementStep::Isotropic { .. } => self.s2,
+            MeasurementStep::Isotropic { .. } => s2,
             _ => 1.0,
         };
-        if self.current.len() == 1 {
+        if buf.len() == 1 {
             let m = match r_full {
                 Some(r) => self.base[0].with_obs_cov(r)?,
                 None => self.base[0].clone(),
             };
-            self.current[0] = m.with_noise_scales(q_scale, r_unit)?;
-            return self.blocked.refresh_with(&&self.current[0]);
+            buf[0] = m.with_noise_scales(q_scale, r_unit)?;
+            return Ok(());
         }
         let shared = match r_full {
             Some(r) if self.base.len() == 1 => Some(self.base[0].with_obs_cov(r)?),
             _ => None,
         };
-        for (i, slot) in self.current.iter_mut().enumerate() {
+        for (i, slot) in buf.iter_mut().enumerate() {
             // A wholly lost fix's R is never used: keep its scale finite.
             let w = if self.observed[i] == 0 {
                 1.0
             } else {
-                self.weights
-                    .get(i)
-                    .copied()
-                    .unwrap_or(1.0)
-                    .max(f64::MIN_POSITIVE)
+                self.weight(i).max(f64::MIN_POSITIVE)
             };
             let r_scale = (r_unit / w).min(f64::MAX);
             *slot = match (&shared, r_full) {
@@ -513,7 +657,98 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 }
             };
         }
-        self.blocked.refresh_with(&self.current.as_slice())
+        Ok(())
+    }
+
+    /// Overwrites the current step models with the current noise draw and refreshes the
+    /// FFBS factors under them; with the marginal move, first filters under the current
+    /// and a proposed `(q, s²)` and keeps one by Metropolis-Hastings.
+    fn rebuild<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        let mut current = core::mem::take(&mut self.current);
+        let filled = self.fill_models(self.q, self.s2, &mut current);
+        self.current = current;
+        filled?;
+        if self.marginal.is_none() {
+            return if self.current.len() == 1 {
+                self.blocked.refresh_with(&&self.current[0])
+            } else {
+                self.blocked.refresh_with(&self.current.as_slice())
+            };
+        }
+        self.marginal_move(rng)?;
+        if self.current.len() == 1 {
+            self.blocked.backward_with(&&self.current[0])
+        } else {
+            self.blocked.backward_with(&self.current.as_slice())
+        }
+    }
+
+    /// `ln p(y | θ, w) + ln p(θ)` with the Jacobian of `θ = (ln q, ln s²)`.
+    fn ln_marginal_target(&self, q: f64, s2: f64, log_likelihood: f64) -> f64 {
+        let mut lp = log_likelihood;
+        if let Some(p) = &self.process {
+            lp += -p.prior.shape * q.ln() - p.prior.scale / q;
+        }
+        if let MeasurementStep::Isotropic { prior } = &self.measurement {
+            lp += -prior.shape * s2.ln() - prior.scale / s2;
+        }
+        lp
+    }
+
+    fn marginal_move<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        let Some(mut mm) = self.marginal.take() else {
+            return Ok(());
+        };
+        let result = self.marginal_move_with(&mut mm, rng);
+        self.marginal = Some(mm);
+        result
+    }
+
+    fn marginal_move_with<R: Rng + ?Sized>(
+        &mut self,
+        mm: &mut MarginalState<S, M>,
+        rng: &mut R,
+    ) -> Result<()> {
+        // The filter under the current θ (its output serves the backward pass if the
+        // proposal is rejected).
+        if self.current.len() == 1 {
+            self.blocked.refresh_filter(&&self.current[0])?;
+        } else {
+            self.blocked.refresh_filter(&self.current.as_slice())?;
+        }
+        let theta = mm.theta(self.q, self.s2);
+        let lp =
+            self.ln_marginal_target(self.q, self.s2, self.blocked.filter_output().log_likelihood);
+        let (proposal, log_q_ratio) = mm.propose(&theta, rng);
+        let (q2, s22) = mm.untheta(&proposal, self.q, self.s2);
+        let mut buf = core::mem::take(&mut mm.models);
+        let mut out = core::mem::take(&mut mm.filtered);
+        let filled = self.fill_models(q2, s22, &mut buf).and_then(|()| {
+            if buf.len() == 1 {
+                self.blocked.filter_into(&&buf[0], &mut out)
+            } else {
+                self.blocked.filter_into(&buf.as_slice(), &mut out)
+            }
+        });
+        let accepted = match filled {
+            Ok(()) => {
+                let lp2 = self.ln_marginal_target(q2, s22, out.log_likelihood);
+                let u: f64 = rng.random();
+                lp2.is_finite() && u.ln() < lp2 - lp + log_q_ratio
+            }
+            // A proposal whose filter fails numerically is rejected.
+            Err(_) => false,
+        };
+        if accepted {
+            self.blocked.swap_filter(&mut out);
+            core::mem::swap(&mut self.current, &mut buf);
+            self.q = q2;
+            self.s2 = s22;
+        }
+        mm.models = buf;
+        mm.filtered = out;
+        mm.record(accepted, &mm.theta(self.q, self.s2));
+        Ok(())
     }
 
     fn step_process<R: Rng + ?Sized>(&mut self, rng: &mut R) {
@@ -573,9 +808,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             }
             _ => None,
         };
-        let mut sum_w = 0.0;
-        let mut sum_ln_w = 0.0;
-        let mut count = 0usize;
+        let mut quad = core::mem::take(&mut self.quad);
         for (i, fix) in fixes.iter().enumerate() {
             let m = self.observed[i];
             if m == 0 {
@@ -583,25 +816,20 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             }
             let base = &self.base[i.min(self.base.len() - 1)];
             let e = residual(base, fix, &path[i + 1]);
-            let d = match (&self.measurement, &full_chol) {
+            quad[i] = match (&self.measurement, &full_chol) {
                 (MeasurementStep::Isotropic { .. }, _) => e.norm_squared() / self.s2,
                 (_, Some(ch)) if m == M => ch.solve(&e).dot(&e),
                 (MeasurementStep::Full { .. }, _) => masked_quad(&self.r, &e, fix.observed())?,
                 _ => masked_quad(base.obs_cov(), &e, fix.observed())?,
             };
-            let shape = 0.5 * (self.nu + m as f64);
-            let rate = 0.5 * (self.nu + d);
-            let w = gamma_unit(shape, rng) / rate;
-            self.weights[i] = w;
-            sum_w += w;
-            sum_ln_w += w.ln();
-            count += 1;
         }
         if let DegreesOfFreedom::Learned { prior, step, .. } = dof {
+            // ν | x, R with the weights integrated out: the Student-t likelihood of the
+            // residuals.
             let z: f64 = StandardNormal.sample(rng);
             let proposal = self.nu * (step * z).exp();
-            let log_ratio = ln_dof_target(&prior, proposal, count, sum_w, sum_ln_w)
-                - ln_dof_target(&prior, self.nu, count, sum_w, sum_ln_w);
+            let log_ratio = ln_dof_target(&prior, proposal, &self.observed, &quad)
+                - ln_dof_target(&prior, self.nu, &self.observed, &quad);
             let u: f64 = rng.random();
             let accepted = u.ln() < log_ratio;
             if accepted {
@@ -612,6 +840,16 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 st.accepted += usize::from(accepted);
             }
         }
+        for (i, w) in self.weights.iter_mut().enumerate() {
+            let m = self.observed[i];
+            if m == 0 {
+                continue;
+            }
+            let shape = 0.5 * (self.nu + m as f64);
+            let rate = 0.5 * (self.nu + quad[i]);
+            *w = gamma_unit(shape, rng) / rate;
+        }
+        self.quad = quad;
         // The wholly lost fixes: from the prior given the (new) ν.
         for (i, w) in self.weights.iter_mut().enumerate() {
             if self.observed[i] == 0 {
@@ -622,18 +860,23 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     }
 }
 
-/// `ln π(ν) + ln ν` (the target of the random walk on `ln ν`, with its Jacobian):
-/// `ln p(ν) + ln ν + K (ν/2 ln(ν/2) - ln Γ(ν/2)) + (ν/2 - 1) Σ ln w_k - ν/2 Σ w_k`.
-fn ln_dof_target(prior: &GammaPrior, nu: f64, count: usize, sum_w: f64, sum_ln_w: f64) -> f64 {
+/// `ln p(ν) + ln ν + Σ_k ln t_ν(e_k)` (the target of the random walk on `ln ν`, with its
+/// Jacobian), the Student-t log-density of each observed fix's residual up to the terms
+/// free of `ν`: `ln Γ((ν + m_k)/2) - ln Γ(ν/2) - (m_k/2) ln ν - ((ν + m_k)/2) ln(1 + d_k/ν)`.
+fn ln_dof_target(prior: &GammaPrior, nu: f64, observed: &[usize], quad: &[f64]) -> f64 {
     if !(nu.is_finite() && nu > 0.0) {
         return f64::NEG_INFINITY;
     }
-    let h = 0.5 * nu;
-    prior.ln_density(nu)
-        + nu.ln()
-        + count as f64 * (h * h.ln() - ln_gamma(h))
-        + (h - 1.0) * sum_ln_w
-        - h * sum_w
+    let lg = ln_gamma(0.5 * nu);
+    let mut lp = prior.ln_density(nu) + nu.ln();
+    for (&m, &d) in observed.iter().zip(quad) {
+        if m == 0 {
+            continue;
+        }
+        let m = m as f64;
+        lp += ln_gamma(0.5 * (nu + m)) - lg - 0.5 * m * nu.ln() - 0.5 * (nu + m) * (d / nu).ln_1p();
+    }
+    lp
 }
 
 /// `e = y - C x` on the observed components, 0 on the lost ones.
@@ -747,7 +990,7 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
         if !self.dynamic {
             return self.blocked.step(rng);
         }
-        self.rebuild()?;
+        self.rebuild(rng)?;
         self.blocked.step(rng)?;
         self.step_process(rng);
         self.step_measurement(rng)?;
@@ -809,6 +1052,15 @@ pub fn run_noise<const S: usize, const M: usize>(
 ) -> Result<crate::Posterior<S>> {
     settings.validate()?;
     let proto = NoiseGibbs::new(problem.clone(), noise)?;
+    let adapt = proto.adaptation_sweeps();
+    if settings.warmup < adapt {
+        return Err(Error::InvalidSetting {
+            name: "warmup",
+            value: settings.warmup,
+            reason: "the collapsed noise move adapts during its first sweeps: the warm-up \
+                     must cover them (NoiseSettings::marginal.adapt)",
+        });
+    }
     crate::run_chains(settings, |_, rng| {
         let mut s = proto.clone();
         s.disperse_start(0.5, rng);

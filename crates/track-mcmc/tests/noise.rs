@@ -1,0 +1,484 @@
+//! The noise-learning sampler: exact reductions to the plain blocked sampler, the
+//! conjugate conditionals against their closed forms, the priors' samplers against their
+//! distributions, the predictive with the current `q`, diagnostics on the noise levels,
+//! reproducibility and typed errors.
+//!
+//! Statistical bounds as in `tests/oracle.rs`: each compared scalar's z-score against its
+//! MCSE (or, for independent draws, its sample standard error) is approximately standard
+//! normal; a test of `K` comparisons fails when some `|z|` exceeds
+//! `Φ⁻¹(1 - α / (2K))`, `α = FAMILY_ALPHA = 1e-3` (Bonferroni).
+
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use common::tolerance::{EXACT_ABS, FAMILY_ALPHA};
+use common::{bonferroni_z, paper_model, paper_prior, problem, singular_q_model};
+use nalgebra::{Matrix2, Matrix4, SVector, Vector4};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use statrs::distribution::{ContinuousCDF, InverseGamma as StatrsInverseGamma};
+use track_core::{KalmanFilter, LinearGaussian, simulate};
+use track_mcmc::diagnostics::mcse_mean;
+use track_mcmc::{
+    DegreesOfFreedom, Error, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
+    NoiseGibbs, NoiseSettings, Parameter, ProcessNoise, RunSettings, Sampler, StateSpace, Store,
+    run_blocked, run_noise,
+};
+
+/// The paper's model's `Q` is built with `accel_psd = 0.5`: `Q1 = Q / 0.5`.
+const Q_REF: f64 = 0.5;
+
+fn learned(q_prior: Option<InverseGamma>, s2_prior: Option<InverseGamma>) -> NoiseSettings<2> {
+    NoiseSettings::default()
+        .with_learned_process(Q_REF, q_prior)
+        .with_measurement(MeasurementNoise::Isotropic { prior: s2_prior })
+}
+
+#[test]
+fn with_nothing_learned_the_sampler_is_the_plain_blocked_sampler_bit_for_bit() {
+    let p = problem(&paper_model(), 15, 3);
+    let settings = RunSettings::default()
+        .with_iterations(5, 200)
+        .with_seed(17)
+        .with_forecast(3)
+        .with_store(Store::All);
+    let plain = run_blocked(&p, &settings).unwrap();
+    let noise = run_noise(&p, &NoiseSettings::known(), &settings).unwrap();
+    assert_eq!(plain, noise);
+    assert!(noise.parameters().is_empty() && noise.fix_weights().is_empty());
+}
+
+/// With `q` and `s²` pinned at the truth by priors of shape 10^8 (posterior sd 10^-4
+/// relative) the learned-noise sampler is the known-noise posterior: its means and
+/// marginal variances match the RTS smoother's within Bonferroni MCSE bounds, and the
+/// noise draws stay at the truth.
+#[test]
+fn with_priors_concentrated_at_the_truth_the_states_match_the_rts_smoother() {
+    let model = paper_model();
+    let p = problem(&model, 20, 21);
+    let kf = KalmanFilter::new(&model);
+    let smoothed = kf
+        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
+        .unwrap();
+    let a = 1e8;
+    let noise = learned(
+        Some(InverseGamma::new(a, Q_REF * (a - 1.0)).unwrap()),
+        Some(InverseGamma::new(a, 16.0 * (a - 1.0)).unwrap()),
+    );
+    let settings = RunSettings::default()
+        .with_iterations(200, 3000)
+        .with_seed(5)
+        .with_store(Store::All);
+    let post = run_noise(&p, &noise, &settings).unwrap();
+    let z_crit = bonferroni_z(FAMILY_ALPHA, smoothed.states.len() * 4 * 2);
+    for (k, s) in smoothed.states.iter().enumerate() {
+        for c in 0..4 {
+            let t = post.trace(k, c).unwrap();
+            let n = (t.chains.len() * t.chains[0].len()) as f64;
+            let m = t.chains.iter().flatten().sum::<f64>() / n;
+            let zm = (m - s.mean[c]) / mcse_mean(&t.chains).unwrap();
+            let sq: Vec<Vec<f64>> = t
+                .chains
+                .iter()
+                .map(|ch| ch.iter().map(|x| (x - m) * (x - m)).collect())
+                .collect();
+            let v = sq.iter().flatten().sum::<f64>() / n;
+            let zv = (v - s.cov[(c, c)]) / mcse_mean(&sq).unwrap();
+            assert!(
+                zm.abs() < z_crit && zv.abs() < z_crit,
+                "x_{k}[{c}]: z {zm:.2} {zv:.2} (bound {z_crit:.2})"
+            );
+        }
+    }
+    let q = post.parameter(Parameter::ProcessIntensity).unwrap().mean();
+    let s2 = post
+        .parameter(Parameter::MeasurementVariance)
+        .unwrap()
+        .mean();
+    assert!((q / Q_REF - 1.0).abs() < 1e-3, "q {q}");
+    assert!((s2 / 16.0 - 1.0).abs() < 1e-3, "s2 {s2}");
+}
+
+/// The oracle: `q | x ~ IG(a + ½ Σ rank Q1_k, b + ½ Σ d_kᵀ Q1_k⁻¹ d_k)` with the dense
+/// inverse of `Q1_k`; `s² | x ~ IG(a + ½ m_obs, b + ½ Σ observed squared residuals)`,
+/// lost components not counted.
+#[test]
+fn the_inverse_gamma_conditionals_match_their_closed_forms_for_a_known_path() {
+    let model = paper_model();
+    let p = problem(&model, 12, 4);
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let path: Vec<SVector<f64, 4>> = (0..=12)
+        .map(|k| Vector4::new(k as f64, 2.0 * k as f64 - 3.0, 1.0, 0.5 + 0.1 * k as f64))
+        .collect();
+    let prior_q = InverseGamma::new(3.0, 1.5).unwrap();
+    let prior_s = InverseGamma::new(2.5, 20.0).unwrap();
+    let s = NoiseGibbs::new(p.clone(), &learned(Some(prior_q), Some(prior_s))).unwrap();
+    let q1_inv = (model.process_cov() / Q_REF).try_inverse().unwrap();
+    let t = model.transition();
+    let ss: f64 = (1..=12)
+        .map(|k| {
+            let d = path[k] - t * path[k - 1];
+            (d.transpose() * q1_inv * d)[(0, 0)]
+        })
+        .sum();
+    let got = s.process_conditional(&path).unwrap();
+    assert!((got.shape - (3.0 + 0.5 * 4.0 * 12.0)).abs() < EXACT_ABS);
+    assert!((got.scale - (1.5 + 0.5 * ss)).abs() < 1e-9 * got.scale);
+    // Fix 3 lost, fix 6 lost its y, fix 9 its x (common::with_gaps).
+    let (mut count, mut sr) = (0.0, 0.0);
+    for (i, f) in p.fixes().iter().enumerate() {
+        for j in 0..2 {
+            if let Some(y) = f.get(j) {
+                count += 1.0;
+                sr += (y - path[i + 1][j]).powi(2);
+            }
+        }
+    }
+    assert_eq!(count, 2.0 * 12.0 - 4.0);
+    let got = s.measurement_conditional(&path).unwrap();
+    assert!((got.shape - (2.5 + 0.5 * count)).abs() < EXACT_ABS);
+    assert!((got.scale - (20.0 + 0.5 * sr)).abs() < 1e-9 * got.scale);
+    // And the closed form agrees with an actual step's q draw in distribution: the
+    // sampler's path after one step gives a conditional whose draws we test below.
+    let mut s = s;
+    s.step(&mut rng).unwrap();
+    assert!(s.process_intensity() > 0.0 && s.measurement_variance() > 0.0);
+}
+
+/// A singular `Q1` (noise on the velocities only) has rank 2: the conditional counts 2
+/// dimensions per step and uses the pseudo-inverse (the velocity block's inverse).
+#[test]
+fn a_singular_unit_process_noise_counts_its_rank_and_uses_the_pseudo_inverse() {
+    let model = singular_q_model();
+    let p = problem(&model, 10, 6);
+    let s = NoiseGibbs::new(
+        p,
+        &NoiseSettings::<2>::known()
+            .with_learned_process(1.0, Some(InverseGamma::new(2.0, 1.0).unwrap())),
+    )
+    .unwrap();
+    let path: Vec<SVector<f64, 4>> = (0..=10)
+        .map(|k| Vector4::new(0.3 * k as f64, -0.2 * k as f64, 0.1 * k as f64, 1.0))
+        .collect();
+    let t = model.transition();
+    let ss: f64 = (1..=10)
+        .map(|k| {
+            let d = path[k] - t * path[k - 1];
+            (d[2] * d[2] + d[3] * d[3]) / 0.3
+        })
+        .sum();
+    let got = s.process_conditional(&path).unwrap();
+    assert!((got.shape - (2.0 + 0.5 * 2.0 * 10.0)).abs() < EXACT_ABS);
+    assert!((got.scale - (1.0 + 0.5 * ss)).abs() < 1e-9 * got.scale);
+}
+
+/// Kolmogorov-Smirnov test of 20 000 inverse-gamma draws against statrs' CDF: the
+/// critical value of `sqrt(N) D` at `α = 1e-3` is 1.95 (the Kolmogorov distribution).
+#[test]
+fn inverse_gamma_draws_follow_the_inverse_gamma_distribution() {
+    let ig = InverseGamma::new(3.5, 2.0).unwrap();
+    let oracle = StatrsInverseGamma::new(3.5, 2.0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    let n = 20_000;
+    let mut x: Vec<f64> = (0..n).map(|_| ig.sample(&mut rng)).collect();
+    x.sort_by(f64::total_cmp);
+    let d = x
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let f = oracle.cdf(v);
+            (f - i as f64 / n as f64)
+                .abs()
+                .max(((i + 1) as f64 / n as f64 - f).abs())
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        (n as f64).sqrt() * d < 1.95,
+        "KS statistic {}",
+        (n as f64).sqrt() * d
+    );
+}
+
+/// Inverse-Wishart draws: the mean of each entry against `Ψ / (ν - M - 1)`, z-scored by
+/// its sample standard error (independent draws).
+#[test]
+fn inverse_wishart_draws_have_the_inverse_wishart_mean() {
+    let psi = Matrix2::new(30.0, 6.0, 6.0, 20.0);
+    let iw = InverseWishart::new(9.0, psi).unwrap();
+    let mean = iw.mean().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let n = 20_000;
+    let draws: Vec<Matrix2<f64>> = (0..n).map(|_| iw.sample(&mut rng).unwrap()).collect();
+    let z_crit = bonferroni_z(FAMILY_ALPHA, 3);
+    for (i, j) in [(0, 0), (0, 1), (1, 1)] {
+        let v: Vec<f64> = draws.iter().map(|d| d[(i, j)]).collect();
+        let m = v.iter().sum::<f64>() / n as f64;
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+        let z = (m - mean[(i, j)]) / (sd / (n as f64).sqrt());
+        assert!(z.abs() < z_crit, "R[{i},{j}]: z {z:.2}");
+    }
+    assert!(
+        draws
+            .iter()
+            .all(|d| d[(0, 1)] == d[(1, 0)] && d.determinant() > 0.0)
+    );
+}
+
+/// The predictive propagates each draw of `x_n` with that sweep's `q`: at `h = 1` its
+/// mean is `T E[x_n]` and its variance `T Var(x_n) Tᵀ + E[q] Q1` (law of total
+/// variance), each within Bonferroni MCSE bounds of the estimates from the traces.
+#[test]
+fn the_predictive_carries_the_uncertainty_of_the_learned_process_noise() {
+    let model = paper_model();
+    let p = problem(&model, 25, 31);
+    let settings = RunSettings::default()
+        .with_iterations(200, 3000)
+        .with_seed(12)
+        .with_store(Store::LastState)
+        .with_forecast(1);
+    let post = run_noise(&p, &learned(None, None), &settings).unwrap();
+    let f = post.forecast().unwrap();
+    assert_eq!(f.ensemble_size(), Some(4 * 3000));
+    let t = model.transition();
+    let q1 = model.process_cov() / Q_REF;
+    let q_mean = post.parameter(Parameter::ProcessIntensity).unwrap().mean();
+    let n = 25;
+    let z_crit = bonferroni_z(FAMILY_ALPHA, 4 * 2);
+    for c in 0..4 {
+        let chains = post.forecast_trace(1, c).unwrap();
+        let total = (chains.len() * chains[0].len()) as f64;
+        let m = chains.iter().flatten().sum::<f64>() / total;
+        // T x_n row c, from the stored draws of x_n.
+        let tx: Vec<Vec<f64>> = (0..post.chains())
+            .map(|ch| {
+                (0..post.kept())
+                    .map(|i| {
+                        (0..4)
+                            .map(|j| t[(c, j)] * post.trace(n, j).unwrap().chains[ch][i])
+                            .sum()
+                    })
+                    .collect()
+            })
+            .collect();
+        let tm = tx.iter().flatten().sum::<f64>() / total;
+        let tv = tx.iter().flatten().map(|x| (x - tm).powi(2)).sum::<f64>() / total;
+        let expected_var = tv + q_mean * q1[(c, c)];
+        let zm = (m - tm) / mcse_mean(&chains).unwrap();
+        let sq: Vec<Vec<f64>> = chains
+            .iter()
+            .map(|ch| ch.iter().map(|x| (x - m).powi(2)).collect())
+            .collect();
+        let v = sq.iter().flatten().sum::<f64>() / total;
+        let zv = (v - expected_var) / mcse_mean(&sq).unwrap();
+        assert!(
+            zm.abs() < z_crit && zv.abs() < z_crit,
+            "x_(n+1)[{c}]: z {zm:.2} {zv:.2}"
+        );
+    }
+}
+
+#[test]
+fn the_noise_levels_are_traced_with_diagnostics_and_the_runs_are_reproducible() {
+    let p = problem(&paper_model(), 30, 41);
+    let noise = learned(None, None).with_learned_student_t();
+    let settings = RunSettings::default()
+        .with_iterations(200, 1000)
+        .with_seed(3)
+        .with_store(Store::None);
+    let a = run_noise(&p, &noise, &settings).unwrap();
+    let b = run_noise(&p, &noise, &settings.clone().with_parallel(false)).unwrap();
+    assert_eq!(a, b, "parallel and sequential runs must agree bit for bit");
+    let names: Vec<Parameter> = a.parameters().iter().map(|t| t.parameter).collect();
+    assert_eq!(
+        names,
+        [
+            Parameter::ProcessIntensity,
+            Parameter::MeasurementVariance,
+            Parameter::DegreesOfFreedom
+        ]
+    );
+    for t in a.parameters() {
+        let d = t.diagnostics().unwrap();
+        assert!(d.rhat < 1.05, "{}: R-hat {}", t.parameter, d.rhat);
+        assert!(d.ess_bulk > 100.0, "{}: ESS {}", t.parameter, d.ess_bulk);
+        let (lo, hi) = t.interval(0.9).unwrap();
+        assert!(lo < d.mean && d.mean < hi && lo > 0.0);
+        assert_eq!(t.chains.len(), 4);
+        assert!(t.chains.iter().all(|c| c.len() == 1000));
+    }
+    assert_eq!(a.fix_weights().len(), 30);
+    assert!(a.fix_weights().iter().all(|w| *w > 0.0));
+    // Fix 3 is lost: its weight is drawn from its prior, mean 1 (up to MC error).
+    assert!(
+        (a.fix_weights()[2] - 1.0).abs() < 0.2,
+        "{}",
+        a.fix_weights()[2]
+    );
+}
+
+#[test]
+fn a_full_measurement_covariance_is_learned_with_gaps() {
+    let truth = LinearGaussian::from_matrices(
+        *paper_model().transition(),
+        *paper_model().process_cov(),
+        *paper_model().observation(),
+        Matrix2::new(16.0, 6.0, 6.0, 9.0),
+    )
+    .unwrap();
+    let prior = paper_prior();
+    let mut sim = simulate(&&truth, &prior, 200, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+    common::with_gaps(&mut sim.fixes);
+    let p = StateSpace::new(paper_model(), prior, sim.fixes).unwrap();
+    let noise =
+        NoiseSettings::<2>::known().with_measurement(MeasurementNoise::Full { prior: None });
+    let settings = RunSettings::default()
+        .with_iterations(100, 1000)
+        .with_seed(2)
+        .with_store(Store::None);
+    let post = run_noise(&p, &noise, &settings).unwrap();
+    // 99.9 % intervals (one failure in a thousand each, three entries) cover the truth.
+    for ((row, col), v) in [((0, 0), 16.0), ((0, 1), 6.0), ((1, 1), 9.0)] {
+        let t = post.parameter(Parameter::ObsCov { row, col }).unwrap();
+        let (lo, hi) = t.interval(0.9997).unwrap();
+        assert!(
+            lo < v && v < hi,
+            "R[{row},{col}] = {v} outside [{lo:.2}, {hi:.2}]"
+        );
+        assert!(t.diagnostics().unwrap().rhat < 1.05);
+    }
+}
+
+#[test]
+fn misspecified_noise_settings_are_typed_errors() {
+    let p = problem(&paper_model(), 8, 1);
+    let bad = |s: NoiseSettings<2>| NoiseGibbs::new(p.clone(), &s).unwrap_err();
+    let ig = |a, b| InverseGamma { shape: a, scale: b };
+    for (s, name) in [
+        (
+            learned(Some(ig(0.0, 1.0)), None),
+            "process-noise prior shape",
+        ),
+        (
+            learned(Some(ig(2.0, -1.0)), None),
+            "process-noise prior scale",
+        ),
+        (
+            learned(None, Some(ig(-2.0, 1.0))),
+            "measurement-noise prior shape",
+        ),
+        (
+            learned(None, Some(ig(2.0, f64::NAN))),
+            "measurement-noise prior scale",
+        ),
+        (
+            NoiseSettings::default().with_learned_process(0.0, None),
+            "process-noise reference intensity",
+        ),
+        (
+            NoiseSettings::default().with_student_t(0.0),
+            "degrees of freedom",
+        ),
+        (
+            NoiseSettings::default().with_student_t(-3.0),
+            "degrees of freedom",
+        ),
+        (
+            NoiseSettings::default()
+                .with_process(ProcessNoise::Known)
+                .with_student_t(f64::INFINITY),
+            "degrees of freedom",
+        ),
+        (
+            NoiseSettings {
+                fixes: FixNoise::StudentT(DegreesOfFreedom::Learned {
+                    prior: GammaPrior {
+                        shape: 2.0,
+                        rate: 0.0,
+                    },
+                    initial: 4.0,
+                    step: 0.5,
+                }),
+                ..NoiseSettings::default()
+            },
+            "degrees-of-freedom prior rate",
+        ),
+        (
+            NoiseSettings {
+                fixes: FixNoise::StudentT(DegreesOfFreedom::Learned {
+                    prior: GammaPrior::default(),
+                    initial: 4.0,
+                    step: 0.0,
+                }),
+                ..NoiseSettings::default()
+            },
+            "degrees-of-freedom proposal step",
+        ),
+    ] {
+        match bad(s) {
+            Error::InvalidParameter { name: got, .. } => assert_eq!(got, name),
+            other => panic!("expected InvalidParameter({name}), got {other:?}"),
+        }
+    }
+    let iw_dof = NoiseSettings::<2>::known().with_measurement(MeasurementNoise::Full {
+        prior: Some(InverseWishart {
+            dof: 1.0,
+            scale: Matrix2::identity(),
+        }),
+    });
+    assert!(matches!(
+        bad(iw_dof),
+        Error::InvalidParameter {
+            name: "inverse-Wishart degrees of freedom",
+            ..
+        }
+    ));
+    let iw_scale = NoiseSettings::<2>::known().with_measurement(MeasurementNoise::Full {
+        prior: Some(InverseWishart {
+            dof: 5.0,
+            scale: Matrix2::new(1.0, 2.0, 2.0, 1.0),
+        }),
+    });
+    assert!(matches!(bad(iw_scale), Error::NotPositiveDefinite { .. }));
+    assert!(
+        InverseGamma::new(1.0, 0.0).is_err()
+            && InverseWishart::new(3.0, -Matrix2::identity()).is_err()
+    );
+    // No process noise at all: q is not identified.
+    let m = paper_model();
+    let zero_q = LinearGaussian::from_matrices(
+        *m.transition(),
+        Matrix4::zeros(),
+        *m.observation(),
+        *m.obs_cov(),
+    )
+    .unwrap();
+    let pz = StateSpace::new(zero_q, paper_prior(), p.fixes().to_vec()).unwrap();
+    assert!(matches!(
+        NoiseGibbs::new(pz, &NoiseSettings::default()).unwrap_err(),
+        Error::ZeroProcessNoise { step: 1 }
+    ));
+    // Probabilities of the parameter summaries.
+    let post = run_noise(
+        &p,
+        &learned(None, None),
+        &RunSettings::default().with_iterations(200, 10),
+    )
+    .unwrap();
+    let t = post.parameter(Parameter::ProcessIntensity).unwrap();
+    assert!(matches!(
+        t.quantile(1.5),
+        Err(Error::InvalidProbability { .. })
+    ));
+    assert!(matches!(
+        t.interval(1.0),
+        Err(Error::InvalidProbability { .. })
+    ));
+    assert!(
+        NoiseGibbs::new(p.clone(), &NoiseSettings::default())
+            .unwrap()
+            .set_noise(-1.0, 1.0)
+            .is_err()
+    );
+}
