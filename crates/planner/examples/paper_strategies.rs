@@ -50,10 +50,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect::<Result<_, _>>()?;
     let kernel = Kernel::gaussian(20.0)?;
     let utilities: [(&str, Box<dyn Utility<2> + Sync>); 3] = [
-        ("closest drone (eq. 10)", Box::new(ClosestDrone::new(kernel))),
+        (
+            "closest drone (eq. 10)",
+            Box::new(ClosestDrone::new(kernel)),
+        ),
         (
             "radius tiers (eq. 11)",
-            Box::new(RadiusTiers::new(kernel, TierSettings { inner_cap: 3, ..TierSettings::default() })?),
+            Box::new(RadiusTiers::new(
+                kernel,
+                TierSettings {
+                    inner_cap: 3,
+                    ..TierSettings::default()
+                },
+            )?),
         ),
         (
             "area surveillance",
@@ -77,7 +86,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             plan.stats().evaluations,
         );
         for (i, d) in distances.iter().enumerate() {
-            let meet = plan.mean_path(i).iter().zip(plan.target_means()).position(|(p, q)| (p - q).norm() <= 15.0).map(|h| h + 1);
+            let meet = plan
+                .mean_path(i)
+                .iter()
+                .zip(plan.target_means())
+                .position(|(p, q)| (p - q).norm() <= 15.0)
+                .map(|h| h + 1);
             let end = plan.mean_path(i)[5];
             println!(
                 "  drone {i} at {d:>5.0} m: rendezvous step {:?}, closest approach at step {}, meets at {:?}, end ({:.1}, {:.1}), sigma {:.2} m",
@@ -164,7 +178,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let d = loop_.step(&target_fix, &drone_fixes, &mut rng)?;
         let dist: Vec<String> = drones
             .iter()
-            .map(|x| format!("{:.1}", (x.fixed_rows::<2>(0) - truth.fixed_rows::<2>(0)).norm()))
+            .map(|x| {
+                format!(
+                    "{:.1}",
+                    (x.fixed_rows::<2>(0) - truth.fixed_rows::<2>(0)).norm()
+                )
+            })
             .collect();
         println!(
             "interval {k}: target fix lost {}, drone fixes lost {:?}, distances [{}] m, E[J] {:.3}",

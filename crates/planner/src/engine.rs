@@ -209,27 +209,32 @@ where
         let problem = self.problem;
         let weights = &self.weights;
         let (t, nd, n) = (self.horizon(), self.drones(), self.scenarios.len());
-        evaluate_batch(&mut self.workers, &mut self.evaluations, moves, gains, |w, mv| {
-            let (i, k) = (mv.drone, mv.step);
-            let model = problem.model(i);
-            w.commands[k..t].copy_from_slice(&inc.commands[i * t + k..(i + 1) * t]);
-            w.commands[k] = mv.command;
-            let start = &inc.states[i * (t + 1) + k];
-            model.position_path_into(start, &w.commands[k..t], &mut w.path[k..t])?;
-            w.acc.fill(0.0);
-            for h in k..t {
-                w.step_positions
-                    .copy_from_slice(&inc.positions[h * nd..(h + 1) * nd]);
-                w.step_positions[i] = w.path[h];
-                w.step_values(problem.utility(), h)?;
-                let old = &inc.step_values[h * n..(h + 1) * n];
-                let g = weights[h];
-                for ((a, &v), &o) in w.acc.iter_mut().zip(&w.values).zip(old) {
-                    *a += g * (v - o);
+        evaluate_batch(
+            &mut self.workers,
+            &mut self.evaluations,
+            moves,
+            gains,
+            |w, mv| {
+                let (i, k) = (mv.drone, mv.step);
+                let model = problem.model(i);
+                w.commands[k..t].copy_from_slice(&inc.commands[i * t + k..(i + 1) * t]);
+                w.commands[k] = mv.command;
+                let start = &inc.states[i * (t + 1) + k];
+                model.position_path_into(start, &w.commands[k..t], &mut w.path[k..t])?;
+                w.acc.fill(0.0);
+                for (h, &g) in weights.iter().enumerate().skip(k) {
+                    w.step_positions
+                        .copy_from_slice(&inc.positions[h * nd..(h + 1) * nd]);
+                    w.step_positions[i] = w.path[h];
+                    w.step_values(problem.utility(), h)?;
+                    let old = &inc.step_values[h * n..(h + 1) * n];
+                    for ((a, &v), &o) in w.acc.iter_mut().zip(&w.values).zip(old) {
+                        *a += g * (v - o);
+                    }
                 }
-            }
-            Ok(gain_of(&w.acc))
-        })
+                Ok(gain_of(&w.acc))
+            },
+        )
     }
 
     /// The mean expected utility of seed assignments (`assignment[i]` in `0..T` is the
@@ -249,21 +254,27 @@ where
         let problem = self.problem;
         let weights = &self.weights;
         let (t, nd) = (self.horizon(), self.drones());
-        evaluate_batch(&mut self.workers, &mut self.evaluations, candidates, out, |w, c| {
-            decode(c, &mut w.assignment);
-            w.acc.fill(0.0);
-            for h in 0..t {
-                for i in 0..nd {
-                    w.step_positions[i] = paths[(i * t + w.assignment[i]) * t + h];
+        evaluate_batch(
+            &mut self.workers,
+            &mut self.evaluations,
+            candidates,
+            out,
+            |w, c| {
+                decode(c, &mut w.assignment);
+                w.acc.fill(0.0);
+                for h in 0..t {
+                    for i in 0..nd {
+                        w.step_positions[i] = paths[(i * t + w.assignment[i]) * t + h];
+                    }
+                    w.step_values(problem.utility(), h)?;
+                    let g = weights[h];
+                    for (a, &v) in w.acc.iter_mut().zip(&w.values) {
+                        *a += g * v;
+                    }
                 }
-                w.step_values(problem.utility(), h)?;
-                let g = weights[h];
-                for (a, &v) in w.acc.iter_mut().zip(&w.values) {
-                    *a += g * v;
-                }
-            }
-            Ok(w.acc.iter().sum::<f64>() / w.acc.len() as f64)
-        })
+                Ok(w.acc.iter().sum::<f64>() / w.acc.len() as f64)
+            },
+        )
     }
 }
 

@@ -246,9 +246,12 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
         let mut stats = Stats::default();
         let warm = problem.warm_start();
         let (start, inc, rendezvous, seed_search) = match (warm, self.warm_start) {
-            (Some(w), WarmStartPolicy::SkipSeed) => {
-                (StartPoint::WarmStart, engine.incumbent(w.to_vec())?, None, None)
-            }
+            (Some(w), WarmStartPolicy::SkipSeed) => (
+                StartPoint::WarmStart,
+                engine.incumbent(w.to_vec())?,
+                None,
+                None,
+            ),
             _ => {
                 let s = seed(&mut engine, &self.seed, rng)?;
                 observer.seed(s.search, &s.incumbent.estimate()?);

@@ -193,7 +193,8 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             });
         }
         for i in 0..nd {
-            self.model(i).check_commands(&commands[i * t..(i + 1) * t])?;
+            self.model(i)
+                .check_commands(&commands[i * t..(i + 1) * t])?;
         }
         self.warm_start = Some(commands);
         Ok(self)

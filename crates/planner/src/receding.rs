@@ -70,7 +70,12 @@ impl RecedingSettings {
             ("target_fix_loss", self.target_fix_loss),
             ("drone_fix_loss", self.drone_fix_loss),
         ] {
-            setting(name, p, (0.0..=1.0).contains(&p), "must be a probability in [0, 1]")?;
+            setting(
+                name,
+                p,
+                (0.0..=1.0).contains(&p),
+                "must be a probability in [0, 1]",
+            )?;
         }
         self.evaluation.validate()
     }

@@ -58,7 +58,11 @@ impl<const D: usize> PlanningScenarios<D> {
         U: Utility<D> + ?Sized,
         R: Rng + ?Sized,
     {
-        let (n, t, nd) = (problem.evaluation.scenarios, problem.horizon, problem.drones());
+        let (n, t, nd) = (
+            problem.evaluation.scenarios,
+            problem.horizon,
+            problem.drones(),
+        );
         let forecast = problem.forecast;
         let mut path = vec![SVector::<f64, S>::zeros(); forecast.horizon()];
         let mut targets = Vec::with_capacity(n * t);

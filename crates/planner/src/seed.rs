@@ -217,12 +217,7 @@ where
                 *slot = c % t;
                 c /= t;
             }
-            (
-                a,
-                SeedSearch::Enumeration {
-                    assignments: count,
-                },
-            )
+            (a, SeedSearch::Enumeration { assignments: count })
         }
         _ => coordinate_ascent(engine, &paths, &table, settings, rng)?,
     };

@@ -1,6 +1,8 @@
 //! The hill-climb: it never lowers the seed, its value is the independent evaluator's,
 //! every plan is admissible, and an exhaustive grid search bounds its optimality gap.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::tolerance::{ROUNDING_REL, SAME_SCENARIOS_REL};
@@ -13,7 +15,9 @@ use planner::{
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use swarm_dyn::Command;
-use utility::{AreaSettings, AreaSurveillance, ClosestDrone, Kernel, RadiusTiers, TierSettings, Utility};
+use utility::{
+    AreaSettings, AreaSurveillance, ClosestDrone, Kernel, RadiusTiers, TierSettings, Utility,
+};
 
 fn utilities() -> Vec<Box<dyn Utility<2> + Sync>> {
     let k = Kernel::gaussian(20.0).unwrap();
@@ -43,8 +47,14 @@ fn hill_climb_never_lowers_the_seed_and_reports_the_evaluators_value() {
         let seed = plan.start_value().unwrap().mean;
         let value = plan.expected().mean;
         assert_eq!(plan.start(), StartPoint::Seed);
-        assert!(value >= seed * (1.0 - ROUNDING_REL), "{value} < seed {seed}");
-        assert!(plan.stats().accepted > 0, "the seed is not a local maximum here");
+        assert!(
+            value >= seed * (1.0 - ROUNDING_REL),
+            "{value} < seed {seed}"
+        );
+        assert!(
+            plan.stats().accepted > 0,
+            "the seed is not a local maximum here"
+        );
         // The trace never goes down either.
         let mut last = seed;
         for it in &trace.iterations {
@@ -55,7 +65,10 @@ fn hill_climb_never_lowers_the_seed_and_reports_the_evaluators_value() {
         assert!(trace.finished);
         // The independent evaluation of the returned commands.
         let oracle = oracle_value(&problem, &scenarios, plan.all_commands());
-        assert!((value - oracle).abs() <= SAME_SCENARIOS_REL * oracle.abs(), "{value} vs {oracle}");
+        assert!(
+            (value - oracle).abs() <= SAME_SCENARIOS_REL * oracle.abs(),
+            "{value} vs {oracle}"
+        );
         // Per-step utilities sum to the total (no discount).
         let sum: f64 = plan.step_utilities().iter().sum();
         assert!((sum - value).abs() <= SAME_SCENARIOS_REL * value.abs());
@@ -84,7 +97,9 @@ fn step_below_tolerance_or_budget_ends_the_search() {
     };
     let plan = generous.plan(&problem, &mut rng).unwrap();
     match plan.termination() {
-        Termination::StepBelowTolerance { step } => assert!(step < HillClimbSettings::default().min_step),
+        Termination::StepBelowTolerance { step } => {
+            assert!(step < HillClimbSettings::default().min_step)
+        }
         other => panic!("expected convergence, got {other:?}"),
     }
     assert!(plan.termination().converged());
@@ -96,7 +111,10 @@ fn step_below_tolerance_or_budget_ends_the_search() {
         ..SeedAndClimb::default()
     };
     let plan = tight.plan(&problem, &mut rng).unwrap();
-    assert!(matches!(plan.termination(), Termination::BudgetExhausted { .. }));
+    assert!(matches!(
+        plan.termination(),
+        Termination::BudgetExhausted { .. }
+    ));
     assert!(plan.stats().evaluations - plan.stats().seed_evaluations <= 10);
 }
 
@@ -114,7 +132,11 @@ fn hill_climb_from_coasting_improves_and_stays_admissible() {
     let plan = HillClimb::default().plan(&problem, &mut rng).unwrap();
     assert_eq!(plan.start(), StartPoint::Coast);
     assert_eq!(plan.rendezvous_step(0), None);
-    let coast = oracle_value(&problem, &PlanningScenarios::draw(&problem, &mut ChaCha8Rng::seed_from_u64(8)).unwrap(), &[Command::zero(); 5]);
+    let coast = oracle_value(
+        &problem,
+        &PlanningScenarios::draw(&problem, &mut ChaCha8Rng::seed_from_u64(8)).unwrap(),
+        &[Command::zero(); 5],
+    );
     assert!(plan.expected().mean > coast);
     assert_admissible(&problem, &plan);
 }
@@ -145,7 +167,9 @@ fn exhaustive_grid_search_bounds_the_optimality_gap() {
         },
         ..SeedAndClimb::default()
     };
-    let plan = planner.plan_on(&problem, &scenarios, &mut rng, &mut NoObserver).unwrap();
+    let plan = planner
+        .plan_on(&problem, &scenarios, &mut rng, &mut NoObserver)
+        .unwrap();
     let model = problem.model(0);
     let bound = model.speed_limit().command_bound();
     let mut grid = Vec::new();
@@ -160,7 +184,11 @@ fn exhaustive_grid_search_bounds_the_optimality_gap() {
     }
     for k in 0..32 {
         let th = k as f64 * std::f64::consts::TAU / 32.0;
-        grid.push(model.clamped_command(Vector2::new(th.cos(), th.sin()) * bound).unwrap());
+        grid.push(
+            model
+                .clamped_command(Vector2::new(th.cos(), th.sin()) * bound)
+                .unwrap(),
+        );
     }
     let mut best = f64::NEG_INFINITY;
     for u0 in &grid {
@@ -176,5 +204,8 @@ fn exhaustive_grid_search_bounds_the_optimality_gap() {
         grid.len() * grid.len(),
         100.0 * gap / best
     );
-    assert!(gap <= 1e-3 * best, "optimality gap {gap} above 0.1 % of {best}");
+    assert!(
+        gap <= 1e-3 * best,
+        "optimality gap {gap} above 0.1 % of {best}"
+    );
 }

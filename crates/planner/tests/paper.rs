@@ -1,13 +1,17 @@
 //! The paper's qualitative result (section IV, Fig. 3-4) on the paper-like scenario:
 //! three drones at 20, 70 and 130 m from a target moving at 6 m/s, T = 6.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::*;
 use planner::{Plan, Planner, Problem, SeedAndClimb};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use utility::{AreaSettings, AreaSurveillance, ClosestDrone, Kernel, RadiusTiers, TierSettings, Utility};
+use utility::{
+    AreaSettings, AreaSurveillance, ClosestDrone, Kernel, RadiusTiers, TierSettings, Utility,
+};
 
 const DISTANCES: [f64; 3] = [20.0, 70.0, 130.0];
 /// A drone "meets" the target when its mean position is within this distance of `P_h`
@@ -75,7 +79,10 @@ fn farther_drones_meet_the_target_later_for_every_utility() {
             eprintln!("utility {n}, seed {seed}: meets {meet:?}, seed rendezvous {rendezvous:?}");
             // Strictly later with distance (the paper's Fig. 3-4); the area utility's third
             // drone holds the stand-off band and never closes in (T + 1).
-            assert!(meet[0] < meet[1] && meet[1] < meet[2], "utility {n}: {meet:?}");
+            assert!(
+                meet[0] < meet[1] && meet[1] < meet[2],
+                "utility {n}: {meet:?}"
+            );
             // The seed's rendezvous steps are nondecreasing with distance too.
             assert!(rendezvous[0] <= rendezvous[1] && rendezvous[1] <= rendezvous[2]);
             assert_eq!(meet[0], 1, "the nearest drone meets the target at once");

@@ -1,6 +1,8 @@
 //! The closed loop: filters updated from (lost) fixes, warm-started re-plans, admissible
 //! first commands, reproducible, a mission that ends.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::*;
@@ -15,14 +17,23 @@ use rand_distr::{Distribution, StandardNormal};
 use track_core::Fix;
 use utility::{ClosestDrone, Kernel};
 
+/// One interval's applied commands and lost flags.
+type Interval = (Vec<swarm_dyn::Command<2>>, bool, Vec<bool>);
+
 type Loop = RecedingHorizon<ClosestDrone, SeedAndClimb, 4, 2>;
 
 fn start(settings: RecedingSettings, rng: &mut ChaCha8Rng) -> Loop {
     RecedingHorizon::start(
         SeedAndClimb::default(),
         ClosestDrone::new(Kernel::gaussian(20.0).unwrap()),
-        Models { target: target_model(), drones: vec![drone()] },
-        Beliefs { target: target_now(), drones: starts(&[20.0, 70.0, 130.0]) },
+        Models {
+            target: target_model(),
+            drones: vec![drone()],
+        },
+        Beliefs {
+            target: target_now(),
+            drones: starts(&[20.0, 70.0, 130.0]),
+        },
         settings,
         rng,
     )
@@ -31,7 +42,7 @@ fn start(settings: RecedingSettings, rng: &mut ChaCha8Rng) -> Loop {
 
 /// Runs `n` intervals against a simulated truth; returns the final true distances and
 /// the trace of (commands, lost flags).
-fn run(seed: u64, n: usize, loss: f64) -> (Vec<f64>, Vec<(Vec<swarm_dyn::Command<2>>, bool, Vec<bool>)>) {
+fn run(seed: u64, n: usize, loss: f64) -> (Vec<f64>, Vec<Interval>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let settings = RecedingSettings {
         target_fix_loss: loss,
@@ -42,9 +53,14 @@ fn run(seed: u64, n: usize, loss: f64) -> (Vec<f64>, Vec<(Vec<swarm_dyn::Command
     let mut lp = start(settings, &mut rng);
     let model = target_model();
     let d = drone();
-    let tq = Cholesky::new(*model.process_cov()).map(|c| c.l()).unwrap_or_else(Matrix4::zeros);
+    let tq = Cholesky::new(*model.process_cov())
+        .map(|c| c.l())
+        .unwrap_or_else(Matrix4::zeros);
     let mut truth = target_now().mean;
-    let mut drones: Vec<Vector4<f64>> = starts(&[20.0, 70.0, 130.0]).iter().map(|g| g.mean).collect();
+    let mut drones: Vec<Vector4<f64>> = starts(&[20.0, 70.0, 130.0])
+        .iter()
+        .map(|g| g.mean)
+        .collect();
     let mut trace = Vec::new();
     for _ in 0..n {
         let commands = lp.decision().commands.clone();
@@ -59,24 +75,40 @@ fn run(seed: u64, n: usize, loss: f64) -> (Vec<f64>, Vec<(Vec<swarm_dyn::Command
             Fix::full(p + Vector2::new(a, b) * s)
         };
         let tf = noisy(truth.fixed_rows::<2>(0).into_owned(), 5.0);
-        let df: Vec<_> = drones.iter().map(|x| noisy(x.fixed_rows::<2>(0).into_owned(), 2.0)).collect();
+        let df: Vec<_> = drones
+            .iter()
+            .map(|x| noisy(x.fixed_rows::<2>(0).into_owned(), 2.0))
+            .collect();
         let decision = lp.step(&tf, &df, &mut rng).unwrap();
         let plan = decision.plan.as_ref().unwrap();
-        assert!(matches!(plan.start(), StartPoint::Seed | StartPoint::WarmStart));
+        assert!(matches!(
+            plan.start(),
+            StartPoint::Seed | StartPoint::WarmStart
+        ));
         for (i, c) in decision.commands.iter().enumerate() {
             assert!(c.norm() <= d.speed_limit().command_bound());
             assert_eq!(*c, plan.commands(i)[0]);
         }
-        trace.push((decision.commands.clone(), decision.target_fix_lost, decision.drone_fixes_lost.clone()));
+        trace.push((
+            decision.commands.clone(),
+            decision.target_fix_lost,
+            decision.drone_fixes_lost.clone(),
+        ));
     }
-    let dist = drones.iter().map(|x| (x.fixed_rows::<2>(0) - truth.fixed_rows::<2>(0)).norm()).collect();
+    let dist = drones
+        .iter()
+        .map(|x| (x.fixed_rows::<2>(0) - truth.fixed_rows::<2>(0)).norm())
+        .collect();
     (dist, trace)
 }
 
 #[test]
 fn closed_loop_with_lost_fixes_keeps_going_and_brings_every_drone_to_the_target() {
     let (dist, trace) = run(9, 10, 0.3);
-    let lost: usize = trace.iter().map(|(_, t, d)| usize::from(*t) + d.iter().filter(|x| **x).count()).sum();
+    let lost: usize = trace
+        .iter()
+        .map(|(_, t, d)| usize::from(*t) + d.iter().filter(|x| **x).count())
+        .sum();
     // 40 fixes lost with p = 0.3: Binomial(40, 0.3) has mean 12, sd 2.9; [3, 22] is
     // beyond +-3 sd.
     assert!((3..=22).contains(&lost), "{lost} fixes lost");
@@ -96,7 +128,13 @@ fn closed_loop_is_reproducible_from_a_seed() {
 #[test]
 fn lost_fixes_grow_the_uncertainty_and_received_fixes_shrink_it() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut lp = start(RecedingSettings { evaluation: evaluation(50), ..RecedingSettings::default() }, &mut rng);
+    let mut lp = start(
+        RecedingSettings {
+            evaluation: evaluation(50),
+            ..RecedingSettings::default()
+        },
+        &mut rng,
+    );
     let trace0 = lp.beliefs().target.cov.trace();
     let missing = [Fix::missing(), Fix::missing(), Fix::missing()];
     lp.step(&Fix::missing(), &missing, &mut rng).unwrap();
@@ -106,14 +144,24 @@ fn lost_fixes_grow_the_uncertainty_and_received_fixes_shrink_it() {
     assert!(lp.decision().target_fix_lost && lp.decision().drone_fixes_lost.iter().all(|x| *x));
     let before = lp.beliefs().target;
     let p = lp.beliefs().target.mean.fixed_rows::<2>(0).into_owned();
-    let fixes: Vec<_> = lp.beliefs().drones.iter().map(|g| Fix::full(g.mean.fixed_rows::<2>(0).into_owned())).collect();
+    let fixes: Vec<_> = lp
+        .beliefs()
+        .drones
+        .iter()
+        .map(|g| Fix::full(g.mean.fixed_rows::<2>(0).into_owned()))
+        .collect();
     lp.step(&Fix::full(p), &fixes, &mut rng).unwrap();
     let predicted = track_core::KalmanFilter::new(&target_model()).predict(&before);
     assert!(lp.beliefs().target.cov.trace() < predicted.cov.trace());
     assert!(lp.beliefs().drones[0].cov.trace() < drone_grown);
     assert!(matches!(
-        lp.step(&Fix::missing(), &missing[..2], &mut rng).unwrap_err(),
-        Error::DimensionMismatch { expected: 3, found: 2, .. }
+        lp.step(&Fix::missing(), &missing[..2], &mut rng)
+            .unwrap_err(),
+        Error::DimensionMismatch {
+            expected: 3,
+            found: 2,
+            ..
+        }
     ));
 }
 
@@ -129,8 +177,18 @@ fn a_mission_shrinks_its_horizon_and_ends() {
     let mut lp = start(settings, &mut rng);
     let missing = [Fix::missing(), Fix::missing(), Fix::missing()];
     assert_eq!(lp.decision().horizon, 3);
-    assert_eq!(lp.step(&Fix::missing(), &missing, &mut rng).unwrap().horizon, 2);
-    assert_eq!(lp.step(&Fix::missing(), &missing, &mut rng).unwrap().horizon, 1);
+    assert_eq!(
+        lp.step(&Fix::missing(), &missing, &mut rng)
+            .unwrap()
+            .horizon,
+        2
+    );
+    assert_eq!(
+        lp.step(&Fix::missing(), &missing, &mut rng)
+            .unwrap()
+            .horizon,
+        1
+    );
     let last = lp.step(&Fix::missing(), &missing, &mut rng).unwrap();
     assert!(last.plan.is_none() && last.commands.is_empty());
     assert!(lp.is_finished());

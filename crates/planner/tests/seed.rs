@@ -1,5 +1,7 @@
 //! The heuristic seed against brute force over the same assignments.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::tolerance::SAME_SCENARIOS_REL;
@@ -20,7 +22,12 @@ fn brute_force<U: Utility<2> + ?Sized>(
     let means: Vec<_> = problem.starts().iter().map(|g| g.mean).collect();
     let mut table = RendezvousTable::new();
     table
-        .compute_into(problem.models(), &means, &problem.target_means(), &FollowSettings::default())
+        .compute_into(
+            problem.models(),
+            &means,
+            &problem.target_means(),
+            &FollowSettings::default(),
+        )
         .unwrap();
     let mut out = Vec::new();
     for c in 0..t.pow(nd as u32) {
@@ -39,7 +46,11 @@ fn brute_force<U: Utility<2> + ?Sized>(
     out
 }
 
-fn check_seed_is_brute_force_optimum<U: Utility<2> + Sync>(utility: &U, distances: &[f64], t: usize) {
+fn check_seed_is_brute_force_optimum<U: Utility<2> + Sync>(
+    utility: &U,
+    distances: &[f64],
+    t: usize,
+) {
     let f = forecast(t);
     let models = [drone()];
     let s = starts(distances);
@@ -53,20 +64,23 @@ fn check_seed_is_brute_force_optimum<U: Utility<2> + Sync>(utility: &U, distance
         .plan_on(&problem, &scenarios, &mut rng, &mut planner::NoObserver)
         .unwrap();
     let all = brute_force(&problem, &scenarios);
-    let (best_value, best) = all
-        .iter()
-        .fold((f64::NEG_INFINITY, vec![]), |acc, (v, a)| if *v > acc.0 { (*v, a.clone()) } else { acc });
+    let (best_value, best) = all.iter().fold((f64::NEG_INFINITY, vec![]), |acc, (v, a)| {
+        if *v > acc.0 { (*v, a.clone()) } else { acc }
+    });
     assert_eq!(
         plan.seed_search(),
         Some(SeedSearch::Enumeration {
             assignments: t.pow(distances.len() as u32)
         })
     );
-    let chosen: Vec<usize> = (0..distances.len()).map(|i| plan.rendezvous_step(i).unwrap()).collect();
+    let chosen: Vec<usize> = (0..distances.len())
+        .map(|i| plan.rendezvous_step(i).unwrap())
+        .collect();
     // The same assignment, unless two are equal to rounding (then either is optimal).
     let chosen_value = all.iter().find(|(_, a)| *a == chosen).unwrap().0;
     assert!(
-        chosen == best || (chosen_value - best_value).abs() <= SAME_SCENARIOS_REL * best_value.abs(),
+        chosen == best
+            || (chosen_value - best_value).abs() <= SAME_SCENARIOS_REL * best_value.abs(),
         "seed {chosen:?} ({chosen_value}) vs brute force {best:?} ({best_value})"
     );
     assert!((plan.expected().mean - best_value).abs() <= SAME_SCENARIOS_REL * best_value.abs());
@@ -113,17 +127,26 @@ fn coordinate_ascent_ends_where_no_single_drone_can_improve_and_below_the_optimu
     let plan = seed
         .plan_on(&problem, &scenarios, &mut rng, &mut planner::NoObserver)
         .unwrap();
-    assert!(matches!(plan.seed_search(), Some(SeedSearch::CoordinateAscent { starts: 4, .. })));
+    assert!(matches!(
+        plan.seed_search(),
+        Some(SeedSearch::CoordinateAscent { starts: 4, .. })
+    ));
     let all = brute_force(&problem, &scenarios);
     let a: Vec<usize> = (0..3).map(|i| plan.rendezvous_step(i).unwrap()).collect();
     let value = all.iter().find(|(_, b)| *b == a).unwrap().0;
-    let optimum = all.iter().map(|(v, _)| *v).fold(f64::NEG_INFINITY, f64::max);
+    let optimum = all
+        .iter()
+        .map(|(v, _)| *v)
+        .fold(f64::NEG_INFINITY, f64::max);
     assert!(value <= optimum * (1.0 + SAME_SCENARIOS_REL));
     // A best response for every drone (Nash point of the assignment game).
     for (v, b) in &all {
         let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();
         if differing == 1 {
-            assert!(*v <= value + SAME_SCENARIOS_REL * value.abs(), "{b:?} beats {a:?}");
+            assert!(
+                *v <= value + SAME_SCENARIOS_REL * value.abs(),
+                "{b:?} beats {a:?}"
+            );
         }
     }
     eprintln!("coordinate ascent: {value:.6} vs enumeration optimum {optimum:.6}");

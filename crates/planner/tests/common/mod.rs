@@ -67,7 +67,11 @@ pub fn oracle_value<U: Utility<2> + ?Sized>(
         let mut path = vec![Vector2::zeros(); t];
         problem
             .model(i)
-            .position_path_into(&problem.starts()[i].mean, &commands[i * t..(i + 1) * t], &mut path)
+            .position_path_into(
+                &problem.starts()[i].mean,
+                &commands[i * t..(i + 1) * t],
+                &mut path,
+            )
             .unwrap();
         for h in 0..t {
             positions[h * nd + i] = path[h];

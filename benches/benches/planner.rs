@@ -1,0 +1,249 @@
+//! Benchmarks of `planner`: the whole plan (seed + hill-climb) and the seed alone for
+//! 3 x 6, 10 x 20 and 20 x 30 (drones x horizon), one receding-horizon step, the growth
+//! with the scenario count, and the parallel speed-up (1 vs 2 rayon threads).
+//!
+//! Run: `cargo bench -p benches --bench planner -- --warm-up-time 1 --measurement-time 3`.
+//! Targets (issue 7, single core): 3 x 6 whole plan with 1000 scenarios under 20 ms;
+//! 20 x 30 whole plan under 1 s.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
+use planner::{
+    Beliefs, EvaluationSettings, HeuristicSeed, HillClimbSettings, Models, Planner, Problem,
+    RecedingHorizon, RecedingSettings, SeedAndClimb,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::{ThreadPool, ThreadPoolBuilder};
+use swarm_dyn::{DroneParams, PlanarDrone};
+use track_core::{ContinuousModel, Fix, Forecast, Gaussian, KalmanFilter, LinearGaussian};
+use utility::{ClosestDrone, Kernel, RadiusTiers, TierSettings};
+
+fn target() -> LinearGaussian<f64, 4, 2> {
+    let m = ContinuousModel::viscous(0.05, 0.5).unwrap_or_else(|e| panic!("{e}"));
+    let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
+    LinearGaussian::from_continuous(&m, 1.0, c, Matrix2::identity() * 25.0)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn now() -> Gaussian<f64, 4> {
+    Gaussian::new(Vector4::new(0.0, 0.0, 6.0, 0.0), Matrix4::identity() * 4.0)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn forecast(t: usize) -> Forecast<f64, 4> {
+    KalmanFilter::new(&target())
+        .forecast(&now(), t)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn drone() -> PlanarDrone {
+    PlanarDrone::new(DroneParams {
+        interval: 1.0,
+        viscosity: 1.0,
+        vmax: 30.0,
+        accel_psd: 0.2,
+        fix_std: 2.0,
+    })
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `nd` drones at rest: the paper's three at 20, 70, 130 m, or scattered within 300 m.
+fn starts(nd: usize) -> Vec<Gaussian<f64, 4>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    (0..nd)
+        .map(|i| {
+            let p = if nd == 3 {
+                Vector2::new(0.0, -[20.0, 70.0, 130.0][i])
+            } else {
+                Vector2::new(
+                    rng.random_range(-300.0..300.0),
+                    rng.random_range(-300.0..300.0),
+                )
+            };
+            Gaussian::new(Vector4::new(p.x, p.y, 0.0, 0.0), Matrix4::identity())
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect()
+}
+
+fn pool(threads: usize) -> ThreadPool {
+    ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn tiers() -> RadiusTiers {
+    RadiusTiers::new(
+        Kernel::gaussian(25.0).unwrap_or_else(|e| panic!("{e}")),
+        TierSettings::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The whole plan of the large problems: coordinate ascent from 2 starts, then a climb
+/// with a budget of 2 evaluations per command.
+fn large_planner(nd: usize, t: usize) -> SeedAndClimb {
+    let mut p = SeedAndClimb::default();
+    p.seed.starts = 2;
+    p.seed.max_sweeps = 3;
+    p.climb = HillClimbSettings {
+        max_evaluations: 2 * nd * t,
+        batch: 32,
+        ..HillClimbSettings::default()
+    };
+    p
+}
+
+fn bench_plans(c: &mut Criterion) {
+    let u = tiers();
+    let models = [drone()];
+    let one = pool(1);
+    let mut group = c.benchmark_group("planner/whole_plan");
+    group.sample_size(10);
+    for &(nd, t, n) in &[(3usize, 6usize, 1000usize), (10, 20, 200), (20, 30, 200)] {
+        let f = forecast(t);
+        let s = starts(nd);
+        let problem = Problem::new(&models, &s, &f, t, &u)
+            .and_then(|p| {
+                p.with_evaluation(EvaluationSettings {
+                    scenarios: n,
+                    drone_noise: true,
+                })
+            })
+            .unwrap_or_else(|e| panic!("{e}"));
+        let planner = if nd == 3 {
+            SeedAndClimb::default()
+        } else {
+            large_planner(nd, t)
+        };
+        let id = format!("{nd}x{t}/N{n}");
+        group.bench_function(BenchmarkId::new("1thread", &id), |b| {
+            b.iter(|| {
+                one.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        planner
+                            .plan(&problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+        let seed = HeuristicSeed {
+            settings: planner.seed,
+        };
+        group.bench_function(BenchmarkId::new("seed_only_1thread", &id), |b| {
+            b.iter(|| {
+                one.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        seed.plan(&problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+        let two = pool(2);
+        group.bench_function(BenchmarkId::new("2threads", &id), |b| {
+            b.iter(|| {
+                two.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        planner
+                            .plan(&problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+    }
+    group.finish();
+}
+
+fn bench_scenarios(c: &mut Criterion) {
+    let u = tiers();
+    let models = [drone()];
+    let one = pool(1);
+    let mut group = c.benchmark_group("planner/seed_3x6_by_scenarios");
+    let f = forecast(6);
+    let s = starts(3);
+    for &n in &[250usize, 1000, 4000] {
+        let problem = Problem::new(&models, &s, &f, 6, &u)
+            .and_then(|p| {
+                p.with_evaluation(EvaluationSettings {
+                    scenarios: n,
+                    drone_noise: true,
+                })
+            })
+            .unwrap_or_else(|e| panic!("{e}"));
+        group.bench_with_input(BenchmarkId::from_parameter(n), &problem, |b, problem| {
+            b.iter(|| {
+                one.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        HeuristicSeed::default()
+                            .plan(problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+    }
+    group.finish();
+}
+
+fn bench_receding(c: &mut Criterion) {
+    let one = pool(1);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let settings = RecedingSettings {
+        target_fix_loss: 0.2,
+        drone_fix_loss: 0.2,
+        ..RecedingSettings::default()
+    };
+    let lp = one.install(|| {
+        RecedingHorizon::start(
+            SeedAndClimb::default(),
+            ClosestDrone::new(Kernel::gaussian(20.0).unwrap_or_else(|e| panic!("{e}"))),
+            Models {
+                target: target(),
+                drones: vec![drone()],
+            },
+            Beliefs {
+                target: now(),
+                drones: starts(3),
+            },
+            settings,
+            &mut rng,
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
+    });
+    let tf = Fix::full(Vector2::new(6.0, 0.5));
+    let df: Vec<_> = lp
+        .beliefs()
+        .drones
+        .iter()
+        .map(|g| Fix::full(Vector2::new(g.mean[0], g.mean[1] + 1.0)))
+        .collect();
+    c.bench_function("planner/receding_step_3x6_N1000_1thread", |b| {
+        b.iter_batched(
+            || (lp.clone(), ChaCha8Rng::seed_from_u64(9)),
+            |(mut l, mut r)| {
+                one.install(|| {
+                    black_box(
+                        l.step(&tf, &df, &mut r)
+                            .map(|d| d.commands.len())
+                            .unwrap_or(0),
+                    )
+                })
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
+}
+
+criterion_group!(benches, bench_plans, bench_scenarios, bench_receding);
+criterion_main!(benches);
