@@ -25,25 +25,42 @@ fn erf_diff(x1: f64, x2: f64) -> f64 {
     }
 }
 
+/// How many standard deviations beyond which a Gaussian's mass is below every `f64`
+/// probability that matters: `P(|Z| > 38) < 1e-300`, and for the norm of a `D`-variate
+/// standard normal `P(|Z| > sqrt(D) + 38) <= e^{-722}` (Gaussian concentration of the
+/// 1-Lipschitz norm).
+const FAR_SIGMAS: f64 = 38.0;
+
+/// The smallest and largest number of angles of the trapezoidal rule.
+const MIN_ANGLES: usize = 64;
+const MAX_ANGLES: usize = 1 << 24;
+
 /// The probability that a 2-D Gaussian target `X ~ N(m, Σ)` is within `r` metres of the
 /// point `c`: the expectation of one drone's hard count `1[|X - c| <= r]`.
 ///
 /// # Math
 ///
-/// In polar coordinates around `c`, with `u(θ) = (cos θ, sin θ)`, `Λ = Σ⁻¹`,
-/// `δ = m - c`, `a = uᵀΛu`, `b = uᵀΛδ`, `e = δᵀΛδ`, `μ = b / a`, the radial integral is
-/// exact:
+/// In polar coordinates around `c`, with `u(θ) = (cos θ, sin θ)`, `Σ = L Lᵀ` (Cholesky),
+/// `y = L⁻¹u`, `w = L⁻¹δ`, `δ = m - c`, `a = |y|² = uᵀΣ⁻¹u`, `b = y·w`, `e = |w|² =
+/// δᵀΣ⁻¹δ`, `μ = b / a`, `g = e - b²/a = (y × w)²/a >= 0`, `Δ = a r²/2 - b r`, the radial integral
+/// is exact:
 ///
 /// ```text
 /// P = ∫_0^{2π} I(θ) dθ,
-/// 2π sqrt|Σ| I(θ) = (e^{-e/2} - e^{-(a r² - 2 b r + e)/2}) / a
-///                 + μ sqrt(π / (2a)) e^{-(e - b²/a)/2} [erf(sqrt(a/2)(r - μ)) - erf(-sqrt(a/2) μ)]
+/// 2π sqrt|Σ| I(θ) = (e^{-e/2} - e^{-e/2 - Δ}) / a                    (by expm1)
+///                 + μ sqrt(π / (2a)) e^{-g/2} [erf(sqrt(a/2)(r - μ)) - erf(-sqrt(a/2) μ)]
 /// ```
 ///
-/// and the angular integral of this smooth periodic function is taken by the trapezoidal
-/// rule on `K` equispaced angles, which converges geometrically in `K`; `K` is doubled
-/// from 32 until two successive values differ by less than `1e-14 + 1e-12 P`
-/// (at most `2^16` angles).
+/// The angular integral of this smooth periodic function is taken by the trapezoidal
+/// rule on `K` equispaced angles, the first along `δ` (where `I` peaks), which converges
+/// geometrically in `K`. `I` has an angular peak of width about `1/sqrt(e)`, so `K`
+/// starts at `64 (1 + sqrt(e))` rounded up to a power of two (at least 64) and is doubled
+/// until two successive values differ by less than `1e-14 + 1e-12 P` (at most `2^24`
+/// angles). Only the final value is clamped to `[0, 1]`.
+///
+/// When the disc's edge is more than 38 `σ_max` (the largest principal standard
+/// deviation) from the mean, the result is 0 (mean outside) or 1 (mean inside) without
+/// quadrature: the mass beyond 38 standard deviations is below `1e-300`.
 ///
 /// For `Σ = σ² I` this is the noncentral chi-square law with 2 degrees of freedom,
 /// `P = 1 - Q_1(|δ|/σ, r/σ)` (Marcum Q), which [`ball_probability_isotropic`] computes by
@@ -54,7 +71,8 @@ fn erf_diff(x1: f64, x2: f64) -> f64 {
 /// [`Error::InvalidParameter`] for a negative or non-finite radius; [`Error::NonFinite`]
 /// for a non-finite mean or point; [`Error::NotPositiveDefinite`] when `Σ` is not
 /// (symmetric) positive definite; [`Error::NotConverged`] when the quadrature does not
-/// reach its tolerance (an extremely elongated `Σ`).
+/// reach its tolerance with `2^24` angles (`e = δᵀΣ⁻¹δ` beyond about `5e10`, a target
+/// tracked to better than `4e-6` of its distance, or an extremely elongated `Σ`).
 ///
 /// # References
 ///
@@ -83,45 +101,93 @@ pub fn disc_probability(
     if r == 0.0 {
         return Ok(0.0);
     }
-    // Λ is the 2x2 precision, used only as a quadratic form along each ray.
-    let precision = chol.inverse();
     let delta = mean - point;
-    let v = chol.solve(&delta);
-    let e = delta.dot(&v);
-    let norm = 1.0 / chol.determinant().sqrt();
-    let rule = |k: usize| -> f64 {
-        let mut sum = 0.0;
-        for i in 0..k {
-            let theta = std::f64::consts::TAU * i as f64 / k as f64;
-            let u = Vector2::new(theta.cos(), theta.sin());
-            let a = (precision * u).dot(&u);
-            let b = u.dot(&v);
-            let mu = b / a;
-            let s = (0.5 * a).sqrt();
-            let first = ((-0.5 * e).exp() - (-0.5 * (a * r * r - 2.0 * b * r + e)).exp()) / a;
-            let gap = (e - b * mu).max(0.0);
-            let second = mu
-                * (std::f64::consts::PI / (2.0 * a)).sqrt()
-                * (-0.5 * gap).exp()
-                * erf_diff(-s * mu, s * (r - mu));
-            sum += first + second;
-        }
-        // (2π / K) Σ I(θ_k), with 2π I = norm (first + second).
-        (norm * sum / k as f64).clamp(0.0, 1.0)
+    let dist = delta.norm();
+    // σ_max² is the largest eigenvalue of the 2x2 symmetric Σ.
+    let (s00, s01, s11) = (sym[(0, 0)], sym[(0, 1)], sym[(1, 1)]);
+    let sigma_max =
+        (0.5 * (s00 + s11) + (0.25 * (s00 - s11) * (s00 - s11) + s01 * s01).sqrt()).sqrt();
+    if r - dist > FAR_SIGMAS * sigma_max {
+        return Ok(1.0);
+    }
+    if dist - r > FAR_SIGMAS * sigma_max {
+        return Ok(0.0);
+    }
+    let l = chol.l();
+    let (l00, l10, l11) = (l[(0, 0)], l[(1, 0)], l[(1, 1)]);
+    // w = L⁻¹δ, and y = L⁻¹u per angle, by forward substitution.
+    let w0 = delta[0] / l00;
+    let w1 = (delta[1] - l10 * w0) / l11;
+    let e = w0 * w0 + w1 * w1;
+    let norm = 1.0 / (l00 * l11);
+    let theta0 = if dist > 0.0 {
+        delta[1].atan2(delta[0])
+    } else {
+        0.0
     };
-    let mut k = 32;
-    let mut p = rule(k);
+    let node = |theta: f64| -> f64 {
+        let (sin, cos) = theta.sin_cos();
+        let y0 = cos / l00;
+        let y1 = (sin - l10 * y0) / l11;
+        let a = y0 * y0 + y1 * y1;
+        let b = y0 * w0 + y1 * w1;
+        let mu = b / a;
+        let s = (0.5 * a).sqrt();
+        // g = |w|² - (y·w)²/|y|² = (y × w)²/|y|², without the cancellation of the
+        // difference (e and b μ are both ~e for a well-tracked target).
+        let cross = y0 * w1 - y1 * w0;
+        let gap = cross * cross / a;
+        // (e^{-e/2} - e^{-e/2 - Δ}) / a without cancellation for small r, and with both
+        // exponents <= 0 (e/2 + Δ = (a (r - μ)² + g)/2 >= 0, formed from its parts).
+        let dd = 0.5 * a * r * r - b * r;
+        let first = if dd >= 0.0 {
+            -(-0.5 * e).exp() * expm1(-dd) / a
+        } else {
+            (-0.5 * (a * (r - mu) * (r - mu) + gap)).exp() * expm1(dd) / a
+        };
+        let second = mu
+            * (std::f64::consts::PI / (2.0 * a)).sqrt()
+            * (-0.5 * gap).exp()
+            * erf_diff(-s * mu, s * (r - mu));
+        first + second
+    };
+    // Sum over the angles θ0 + 2π i / k for i ≡ offset (mod stride), i < k.
+    let partial = |k: usize, offset: usize, stride: usize| -> f64 {
+        let mut sum = 0.0;
+        let mut i = offset;
+        while i < k {
+            sum += node(theta0 + std::f64::consts::TAU * i as f64 / k as f64);
+            i += stride;
+        }
+        sum
+    };
+    let start = (MIN_ANGLES as f64 * (1.0 + e.sqrt())).min(MAX_ANGLES as f64);
+    let mut k = (start as usize)
+        .next_power_of_two()
+        .clamp(MIN_ANGLES, MAX_ANGLES);
+    // (2π / K) Σ I(θ_k), with 2π I = norm (first + second); the K-angle sum is reused
+    // as the even nodes of the 2K-angle one.
+    let mut sum = partial(k, 0, 1);
+    let mut p = norm * sum / k as f64;
     let mut iterations = 0;
     loop {
+        if k >= MAX_ANGLES {
+            return Err(Error::NotConverged {
+                what: "disc probability quadrature",
+                change: f64::NAN,
+                iterations,
+            });
+        }
         k *= 2;
         iterations += 1;
-        let next = rule(k);
+        sum += partial(k, 1, 2);
+        let next = norm * sum / k as f64;
         let change = (next - p).abs();
         p = next;
-        if change <= 1e-14 + 1e-12 * p {
-            return Ok(p);
+        if change <= 1e-14 + 1e-12 * p.abs() {
+            return Ok(p.clamp(0.0, 1.0));
         }
-        if k >= 1 << 16 {
+        if k >= MAX_ANGLES {
             return Err(Error::NotConverged {
                 what: "disc probability quadrature",
                 change,
@@ -150,6 +216,101 @@ pub fn expected_count(
         .sum()
 }
 
+/// `log1p(t) - t` without cancellation for small `t` (`t > -1`).
+fn log1pmx(t: f64) -> f64 {
+    if t.abs() < 0.01 {
+        // -t²/2 + t³/3 - ..: 14 terms leave out < 0.01^15 / 15 relative to t²/2.
+        // The series Σ_{n>=2} (-1)^{n+1} t^n / n; `term` is (-1)^{n+1} t^n.
+        let mut term = t;
+        let mut sum = 0.0;
+        for n in 2..16 {
+            term *= -t;
+            sum += term / n as f64;
+        }
+        sum
+    } else {
+        libm::log1p(t) - t
+    }
+}
+
+/// `ln(x^a e^{-x} / Γ(a + 1))` for `a >= 0`, `x >= 0` (the Poisson log-probability of
+/// `a` events at mean `x`, extended to real `a`), accurate to about `1e-14` absolute
+/// where it is not far below `ln 1e-300`: Stirling's series removes the cancellation
+/// between `a ln x`, `x` and `ln Γ(a + 1)` when `a` and `x` are large.
+fn ln_poisson(a: f64, x: f64) -> f64 {
+    if a == 0.0 {
+        return -x;
+    }
+    if x == 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if a < 15.0 {
+        return a * x.ln() - x - lgamma(a + 1.0);
+    }
+    // ln Γ(a + 1) = a ln a - a + ½ ln(2π a) + s(a), s by Stirling's series (error below
+    // 1 / (1188 a^9) < 3e-14 for a >= 15).
+    let inv = 1.0 / a;
+    let inv2 = inv * inv;
+    let s =
+        inv * (1.0 / 12.0 - inv2 * (1.0 / 360.0 - inv2 * (1.0 / 1260.0 - inv2 * (1.0 / 1680.0))));
+    a * log1pmx((x - a) / a) - 0.5 * (std::f64::consts::TAU * a).ln() - s
+}
+
+/// The regularised lower incomplete gamma function `P(a, x)` for `a > 0` by its series
+/// (`x < a + 1`) or the continued fraction of `Q = 1 - P` (modified Lentz), with the
+/// prefactor from [`ln_poisson`]; both converge in `O(sqrt(a))` steps near `x = a`.
+fn gamma_p(a: f64, x: f64) -> Result<f64> {
+    const MAX_STEPS: usize = 100_000_000;
+    if x <= 0.0 {
+        return Ok(0.0);
+    }
+    let prefactor = ln_poisson(a, x).exp();
+    if prefactor == 0.0 {
+        return Ok(if x < a { 0.0 } else { 1.0 });
+    }
+    if x < a + 1.0 {
+        // P = x^a e^{-x} / Γ(a + 1) Σ_{n>=0} x^n / ((a + 1)..(a + n)).
+        let (mut term, mut sum) = (1.0, 1.0);
+        for n in 1..MAX_STEPS {
+            term *= x / (a + n as f64);
+            sum += term;
+            if term < 1e-17 * sum {
+                return Ok((prefactor * sum).min(1.0));
+            }
+        }
+    } else {
+        // Q = a x^a e^{-x} / Γ(a + 1) / (x + 1 - a - 1(1 - a) / (x + 3 - a - ..)).
+        const TINY: f64 = 1e-300;
+        let mut b = x + 1.0 - a;
+        let mut c = 1.0 / TINY;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..MAX_STEPS {
+            let an = -(i as f64) * (i as f64 - a);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < TINY {
+                d = TINY;
+            }
+            c = b + an / c;
+            if c.abs() < TINY {
+                c = TINY;
+            }
+            d = 1.0 / d;
+            let step = d * c;
+            h *= step;
+            if (step - 1.0).abs() < 1e-16 {
+                return Ok((1.0 - a * prefactor * h).clamp(0.0, 1.0));
+            }
+        }
+    }
+    Err(Error::NotConverged {
+        what: "incomplete gamma function",
+        change: f64::NAN,
+        iterations: MAX_STEPS,
+    })
+}
+
 /// The probability that an isotropic Gaussian target `X ~ N(m, σ² I)` in `D` dimensions
 /// is within `r` metres of a point at distance `|m - c|` from its mean: the noncentral
 /// chi-square distribution function, `1 - Q_{D/2}(|m - c|/σ, r/σ)` (generalised Marcum
@@ -158,23 +319,39 @@ pub fn expected_count(
 /// # Math
 ///
 /// ```text
-/// |X - c|² / σ² ~ χ'²_D(λ),  λ = |m - c|² / σ²
-/// P = Σ_{j>=0} e^{-λ/2} (λ/2)^j / j!  P(D/2 + j, r² / (2σ²))
+/// |X - c|² / σ² ~ χ'²_D(λ),  λ = |m - c|² / σ²,  x = r² / (2σ²)
+/// P = Σ_{j>=0} e^{-λ/2} (λ/2)^j / j!  P(D/2 + j, x)
 /// ```
 ///
-/// with `P(a, x)` the regularised lower incomplete gamma function (by its upward
-/// recurrence from `1 - e^{-x}` or `erf(sqrt x)`); the Poisson weights are summed over
-/// their mode `± (12 sqrt(λ/2) + 40)`, which leaves out less than `1e-20` of their mass.
+/// with `P(a, x)` the regularised lower incomplete gamma function. The sum starts at the
+/// Poisson mode `j* = floor(λ/2)`, with `P(D/2 + j*, x)` from its series or continued
+/// fraction, and recurs both ways (`P(a + 1, x) = P(a, x) - x^a e^{-x} / Γ(a + 1)`, the
+/// weights by their ratios, both re-evaluated exactly every 64 steps) until the Poisson
+/// weights fall below `1e-22`: `O(sqrt(λ))` work.
+///
+/// Short cuts: when the sphere's edge is more than `(38 + sqrt D) σ` from the mean the
+/// result is 0 or 1 (the norm of a standard normal exceeds `sqrt D + 38` with
+/// probability below `e^{-722}`). For `ρ = r/σ >= 10^5 D` (a target tracked far more
+/// precisely than its distance) the curvature expansion of the 1-D limit is used,
+/// with `g = (r - |m - c|)/σ`, `k = D - 1`, `Φ`, `φ` the standard normal functions:
+///
+/// ```text
+/// P = E_W Φ(sqrt(ρ² - W) - ν),  W ~ χ²_k                     (exact, up to Φ(-ρ - ν))
+///   = Φ(g) - φ(g) [k / (2ρ) + g k (k + 2) / (8ρ²)] + O(k³ / ρ³)
+/// ```
 ///
 /// # Errors
 ///
 /// [`Error::InvalidParameter`] for a negative or non-finite distance or radius, or a
-/// standard deviation that is not positive and finite.
+/// standard deviation that is not positive and finite; [`Error::NotConverged`] if
+/// `x = r²/(2σ²)` is not finite where the series is needed (it cannot be with the short
+/// cuts above) or the incomplete gamma function does not converge.
 ///
 /// # References
 ///
 /// N. L. Johnson, S. Kotz and N. Balakrishnan, *Continuous Univariate Distributions*,
-/// vol. 2, ch. 29 (the noncentral chi-square), 1995.
+/// vol. 2, ch. 29 (the noncentral chi-square), 1995. W. H. Press et al., *Numerical
+/// Recipes*, 3rd ed., §6.2 (the incomplete gamma function), 2007.
 #[doc(alias = "marcum_q")]
 pub fn ball_probability_isotropic<const D: usize>(
     distance: f64,
@@ -190,49 +367,101 @@ pub fn ball_probability_isotropic<const D: usize>(
     if r == 0.0 {
         return Ok(0.0);
     }
+    let dims = D as f64;
+    // g = (r - δ)/σ without forming (r/σ)², which overflows for r/σ > 1e154.
+    let g = (r - delta) / sigma;
+    if g > FAR_SIGMAS + dims.sqrt() {
+        return Ok(1.0);
+    }
+    if g < -(FAR_SIGMAS + dims.sqrt()) {
+        return Ok(0.0);
+    }
+    let rho = r / sigma;
+    if rho >= 1e5 * dims {
+        let k = dims - 1.0;
+        let phi_g = (-0.5 * g * g).exp() / (std::f64::consts::TAU).sqrt();
+        let cdf = 0.5 * erfc(-g / std::f64::consts::SQRT_2);
+        let p = cdf - phi_g * (k / (2.0 * rho) + g * k * (k + 2.0) / (8.0 * rho * rho));
+        return Ok(p.clamp(0.0, 1.0));
+    }
     let half_lambda = 0.5 * (delta / sigma).powi(2);
-    let x = 0.5 * (r / sigma).powi(2);
-    let spread = 12.0 * half_lambda.sqrt() + 40.0;
-    let lo = (half_lambda - spread).max(0.0).floor() as usize;
-    let hi = (half_lambda + spread).ceil() as usize;
-    // P(a, x) for a = D/2 + j by the upward recurrence
-    // P(a + 1, x) = P(a, x) - x^a e^{-x} / Γ(a + 1), from P(1, x) = 1 - e^{-x} or
-    // P(1/2, x) = erf(sqrt x); the term is carried in logarithms so that it neither
-    // under- nor overflows. The subtraction loses only absolute accuracy (~1e-16 per
-    // step), which is what a weighted sum of probabilities needs.
-    let a0 = 0.5 * D as f64;
-    let mut p_a = if D.is_multiple_of(2) {
-        // P(D/2, x) from P(1, x) upwards for D = 4, 6, ..
-        -expm1(-x)
+    let x = 0.5 * rho * rho;
+    if !x.is_finite() || !half_lambda.is_finite() {
+        return Err(Error::NotConverged {
+            what: "noncentral chi-square series (r²/(2σ²) overflows)",
+            change: x,
+            iterations: 0,
+        });
+    }
+    let a0 = 0.5 * dims;
+    let mode = half_lambda.floor();
+    let p_mode = gamma_p_start(a0, mode, x)?;
+    const REFRESH: usize = 64;
+    const NEGLIGIBLE: f64 = 1e-22;
+    let weight = |j: f64| ln_poisson(j, half_lambda).exp();
+    let term = |a: f64| ln_poisson(a, x).exp();
+    // Upwards from the mode: P_{j+1} = P_j - T_j, T_j = x^{a0+j} e^{-x} / Γ(a0 + j + 1).
+    let mut total = 0.0;
+    let (mut j, mut w, mut p_j, mut t) = (mode, weight(mode), p_mode, term(a0 + mode));
+    let mut steps = 0usize;
+    loop {
+        total += w * p_j;
+        p_j = (p_j - t).max(0.0);
+        t *= x / (a0 + j + 1.0);
+        w *= half_lambda / (j + 1.0);
+        j += 1.0;
+        steps += 1;
+        if steps.is_multiple_of(REFRESH) {
+            w = weight(j);
+            t = term(a0 + j);
+        }
+        if (w < NEGLIGIBLE && j > half_lambda) || p_j < NEGLIGIBLE {
+            break;
+        }
+    }
+    // Downwards: P_{j-1} = P_j + T_{j-1}, T_{j-1} = T_j (a0 + j) / x.
+    let (mut j, mut w, mut p_j, mut t) = (mode, weight(mode), p_mode, term(a0 + mode));
+    steps = 0;
+    while j > 0.0 {
+        t *= (a0 + j) / x;
+        w *= j / half_lambda;
+        j -= 1.0;
+        steps += 1;
+        if steps.is_multiple_of(REFRESH) {
+            w = weight(j);
+            t = term(a0 + j);
+        }
+        p_j = (p_j + t).min(1.0);
+        total += w * p_j;
+        if w < NEGLIGIBLE {
+            break;
+        }
+    }
+    Ok(total.clamp(0.0, 1.0))
+}
+
+/// `P(a0 + m, x)`: for a small order by the exact upward recurrence from
+/// `P(1, x) = 1 - e^{-x}` or `P(1/2, x) = erf(sqrt x)` (absolute error ~1e-16 per step),
+/// otherwise by [`gamma_p`].
+fn gamma_p_start(a0: f64, m: f64, x: f64) -> Result<f64> {
+    let target = a0 + m;
+    if target > 50.0 || (2.0 * a0).fract() != 0.0 {
+        return gamma_p(target, x);
+    }
+    let half = (2.0 * a0) as usize % 2 == 1;
+    let (mut a, mut p) = if half {
+        (0.5, erf(x.sqrt()))
     } else {
-        erf(x.sqrt())
+        (1.0, -expm1(-x))
     };
-    let mut a = if D.is_multiple_of(2) { 1.0 } else { 0.5 };
     let ln_x = x.ln();
     let mut log_t = a * ln_x - x - lgamma(a + 1.0);
-    while a < a0 {
-        p_a -= log_t.exp();
+    while a < target {
+        p -= log_t.exp();
         log_t += ln_x - (a + 1.0).ln();
         a += 1.0;
     }
-    let ln_hl = half_lambda.ln();
-    let mut log_fact = 0.0;
-    let mut p = 0.0;
-    for j in 0..=hi {
-        let log_w = if half_lambda == 0.0 {
-            if j == 0 { 0.0 } else { f64::NEG_INFINITY }
-        } else {
-            -half_lambda + j as f64 * ln_hl - log_fact
-        };
-        if j >= lo {
-            p += log_w.exp() * p_a.max(0.0);
-        }
-        p_a -= log_t.exp();
-        log_t += ln_x - (a + 1.0).ln();
-        a += 1.0;
-        log_fact += ((j + 1) as f64).ln();
-    }
-    Ok(p.clamp(0.0, 1.0))
+    Ok(p.max(0.0))
 }
 
 /// The expectation of the Gaussian kernel `F(|X - p|) = exp(-|X - p|² / (2 ℓ²))` under

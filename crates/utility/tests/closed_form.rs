@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::tolerance::{CLOSED_FORMS, MC_Z};
+use common::tolerance::{CLOSED_FORMS, INDEPENDENT_QUADRATURE, MC_Z};
 use libm::erf;
 use nalgebra::{
     Cholesky, Matrix2, Matrix2x4, Matrix3, Matrix4, SMatrix, SVector, Vector2, Vector3, Vector4,
@@ -400,4 +400,228 @@ fn disc_probability_agrees_with_ten_million_draws() {
         let z = z_binomial(hits, n, p);
         assert!(z.abs() < MC_Z, "case {i}: z = {z}");
     }
+}
+
+/// `Φ(b) - Φ(a)` for `a <= b`, through `erfc` on a tail so that it keeps its relative
+/// accuracy far out.
+fn phi_diff(a: f64, b: f64) -> f64 {
+    let s = std::f64::consts::SQRT_2;
+    if a >= 0.0 {
+        0.5 * (libm::erfc(a / s) - libm::erfc(b / s))
+    } else if b <= 0.0 {
+        0.5 * (libm::erfc(-b / s) - libm::erfc(-a / s))
+    } else {
+        0.5 * (libm::erf(b / s) - libm::erf(a / s))
+    }
+}
+
+/// An oracle independent of the angular quadrature: `P(|X - c| <= r)` as a 1-D integral
+/// over the first coordinate `x` of the target, of its marginal density times the
+/// conditional probability that the second coordinate lies in the disc's chord
+/// `c_y ± sqrt(r² - (x - c_x)²)` (a difference of two normal distribution functions).
+/// The integrand is a smooth Gaussian-weighted function when the chord's ends
+/// `x = c_x ± r` are far from the target's mass (the cases below put the mean near the
+/// disc's edge straight above or below `c`), so the trapezoidal rule on
+/// `m_x ± 12 s_x` (mass outside below 1e-32) with 4001 nodes is exact to rounding.
+fn chord_quadrature(m: &Vector2<f64>, cov: &Matrix2<f64>, c: &Vector2<f64>, r: f64) -> f64 {
+    let sx = cov[(0, 0)].sqrt();
+    let slope = cov[(0, 1)] / cov[(0, 0)];
+    let sy = (cov[(1, 1)] - cov[(0, 1)] * slope).sqrt();
+    let n = 4000;
+    let (lo, hi) = (m[0] - 12.0 * sx, m[0] + 12.0 * sx);
+    assert!(
+        lo > c[0] - r && hi < c[0] + r,
+        "the chord's ends must be outside the mass"
+    );
+    let h = (hi - lo) / n as f64;
+    let mut sum = 0.0;
+    for i in 0..=n {
+        let x = lo + h * i as f64;
+        let density =
+            (-0.5 * ((x - m[0]) / sx).powi(2)).exp() / (sx * std::f64::consts::TAU.sqrt());
+        let half = (r * r - (x - c[0]).powi(2)).sqrt();
+        let mu = m[1] + slope * (x - m[0]);
+        let f = density * phi_diff((c[1] - half - mu) / sy, (c[1] + half - mu) / sy);
+        sum += if i == 0 || i == n { 0.5 * f } else { f };
+    }
+    sum * h
+}
+
+#[test]
+fn disc_probability_of_a_well_tracked_target_agrees_with_an_independent_quadrature() {
+    // (mean, cov, radius) with c = 0; e = δᵀΣ⁻¹δ from 1e4 to 1e8.
+    let cases = [
+        // σ = 1 m, |δ| = r = 100 m (e = 1e4): was 1.0, truth 0.498.
+        (Vector2::new(0.0, 100.0), Matrix2::identity(), 100.0),
+        // σ = 1 m at 1 km, r = 1 km (e = 1e6): was NotConverged.
+        (Vector2::new(0.0, 1000.0), Matrix2::identity(), 1000.0),
+        // σ = 0.1 m at 1 km, r = 1 km (e = 1e8): was 0.0.
+        (
+            Vector2::new(0.0, 1000.0),
+            Matrix2::identity() * 0.01,
+            1000.0,
+        ),
+        // Edge 1.5 σ inside and 2 σ outside the mean, e = 2.5e5.
+        (Vector2::new(0.0, -500.0), Matrix2::identity(), 501.5),
+        (Vector2::new(0.0, 500.0), Matrix2::identity(), 498.0),
+        // Anisotropic and correlated, e ≈ 2.6e5 and 1.2e6.
+        (
+            Vector2::new(0.0, 500.0),
+            Matrix2::new(4.0, 1.2, 1.2, 1.0),
+            500.7,
+        ),
+        (
+            Vector2::new(10.0, -300.0),
+            Matrix2::new(0.25, -0.1, -0.1, 0.09),
+            300.1,
+        ),
+    ];
+    let c = Vector2::zeros();
+    for (i, (m, cov, r)) in cases.iter().enumerate() {
+        let got = disc_probability(m, cov, &c, *r).unwrap();
+        let want = chord_quadrature(m, cov, &c, *r);
+        assert!(
+            (got - want).abs() < INDEPENDENT_QUADRATURE,
+            "case {i}: {got} vs {want}"
+        );
+        assert!(
+            want > 1e-3 && want < 1.0 - 1e-3,
+            "case {i} is not at the edge: {want}"
+        );
+    }
+    // The 1-D limit with its curvature correction: Φ(0) - φ(0) / (2 ρ) at ρ = 100.
+    let p = disc_probability(&Vector2::new(0.0, 100.0), &Matrix2::identity(), &c, 100.0).unwrap();
+    assert!(
+        (p - (0.5 - 0.398_942_280_401_432_7 / 200.0)).abs() < 1e-5,
+        "{p}"
+    );
+}
+
+#[test]
+fn disc_probability_far_from_the_edge_is_exactly_zero_or_one() {
+    let c = Vector2::zeros();
+    let cov = Matrix2::new(4.0, 1.0, 1.0, 1.0);
+    // The disc's edge 40 σ_max (σ_max ≈ 2.1 m) from the mean.
+    assert_eq!(
+        disc_probability(&Vector2::new(0.0, 1e4), &cov, &c, 1e4 - 90.0),
+        Ok(0.0)
+    );
+    assert_eq!(
+        disc_probability(&Vector2::new(0.0, 1e4), &cov, &c, 1e4 + 90.0),
+        Ok(1.0)
+    );
+    assert_eq!(
+        disc_probability(&Vector2::new(3.0, 1.0), &cov, &c, 1e300),
+        Ok(1.0)
+    );
+}
+
+/// `P(|X - c| <= r)` for `X ~ N(m, σ²I)` in 2-D by a 1-D oracle independent of the
+/// series: with `ν = |m - c|/σ`, `ρ = r/σ`, `z` the component along `m - c` and `w` the
+/// other, `P = E_w[Φ(h - ν) - Φ(-h - ν)]`, `h = sqrt(ρ² - w²)`, and `h - ν = g - w² /
+/// (ρ + h)` with `g = ρ - ν` given exactly. Trapezoidal rule on `w ∈ [-12, 12]` (mass
+/// outside below 1e-32), step 0.01: exact to rounding for a Gaussian-weighted smooth
+/// integrand.
+fn isotropic_oracle_2d(g: f64, rho: f64) -> f64 {
+    let nu = rho - g;
+    let n = 2400;
+    let step = 24.0 / n as f64;
+    (0..=n)
+        .map(|i| {
+            let w = -12.0 + step * i as f64;
+            let h = (rho * rho - w * w).sqrt();
+            let weight = (-0.5 * w * w).exp() / std::f64::consts::TAU.sqrt();
+            let f = weight * phi_diff(-h - nu, g - w * w / (rho + h));
+            if i == 0 || i == n { 0.5 * f } else { f }
+        })
+        .sum::<f64>()
+        * step
+}
+
+/// As [`isotropic_oracle_2d`] in 3-D: the two components across `m - c` by a 2-D
+/// trapezoidal rule (step 0.1 on [-12, 12]², still exact to rounding).
+fn isotropic_oracle_3d(g: f64, rho: f64) -> f64 {
+    let nu = rho - g;
+    let n = 240;
+    let step = 24.0 / n as f64;
+    let mut sum = 0.0;
+    for i in 0..=n {
+        for k in 0..=n {
+            let (u, v) = (-12.0 + step * i as f64, -12.0 + step * k as f64);
+            let w2 = u * u + v * v;
+            let h = (rho * rho - w2).sqrt();
+            let weight = (-0.5 * w2).exp() / std::f64::consts::TAU;
+            let edge =
+                f64::from(u8::from(i == 0 || i == n)) + f64::from(u8::from(k == 0 || k == n));
+            sum += weight * phi_diff(-h - nu, g - w2 / (rho + h)) * 0.5f64.powf(edge);
+        }
+    }
+    sum * step * step
+}
+
+#[test]
+fn isotropic_series_is_accurate_for_a_well_tracked_target() {
+    // (distance, radius) with σ = 1: ν = δ/σ from 1e4 to 1e6, the edge within 3 σ.
+    // The old direct series took O(λ) terms (and returned 0.5117 for 0.5000 at 1e5).
+    let cases = [
+        (1e4, 1e4),
+        (1e4, 1e4 + 2.5),
+        (1e5, 1e5),
+        (1e5, 1e5 - 1.25),
+        (3e5, 3e5 + 0.5),
+        (1e6, 1e6),
+        (1e6, 1e6 - 2.0),
+    ];
+    for &(delta, r) in &cases {
+        let (g, rho) = (r - delta, r);
+        let got2 = ball_probability_isotropic::<2>(delta, 1.0, r).unwrap();
+        let want2 = isotropic_oracle_2d(g, rho);
+        assert!(
+            (got2 - want2).abs() < INDEPENDENT_QUADRATURE,
+            "D = 2, δ = {delta}, r = {r}: {got2} vs {want2}"
+        );
+        let got3 = ball_probability_isotropic::<3>(delta, 1.0, r).unwrap();
+        let want3 = isotropic_oracle_3d(g, rho);
+        assert!(
+            (got3 - want3).abs() < INDEPENDENT_QUADRATURE,
+            "D = 3, δ = {delta}, r = {r}: {got3} vs {want3}"
+        );
+        // D = 1 has the exact Φ(ρ - ν) - Φ(-ρ - ν).
+        let got1 = ball_probability_isotropic::<1>(delta, 1.0, r).unwrap();
+        let want1 = phi_diff(-r - delta, g);
+        assert!(
+            (got1 - want1).abs() < INDEPENDENT_QUADRATURE,
+            "D = 1, δ = {delta}"
+        );
+    }
+    // The 2-D series also agrees with the disc quadrature at e = 1e4 and 1e6.
+    for delta in [1e2, 1e3] {
+        let series = ball_probability_isotropic::<2>(delta, 1.0, delta + 0.5).unwrap();
+        let quad = disc_probability(
+            &Vector2::new(0.6 * delta, 0.8 * delta),
+            &Matrix2::identity(),
+            &Vector2::zeros(),
+            delta + 0.5,
+        )
+        .unwrap();
+        assert!(
+            (series - quad).abs() < INDEPENDENT_QUADRATURE,
+            "δ = {delta}"
+        );
+    }
+}
+
+#[test]
+fn isotropic_series_handles_radii_whose_square_overflows() {
+    // r/σ = 1e160: (r/σ)² overflows; the old series returned 0.6065 instead of 1.
+    assert_eq!(ball_probability_isotropic::<2>(1.0, 1.0, 1e160), Ok(1.0));
+    assert_eq!(ball_probability_isotropic::<3>(0.0, 1e-10, 1e160), Ok(1.0));
+    assert_eq!(ball_probability_isotropic::<2>(1e160, 1.0, 1e159), Ok(0.0));
+    // The edge at the mean, ρ = 1e160: the 1-D limit Φ(0) = 1/2.
+    let p = ball_probability_isotropic::<2>(1e160, 1.0, 1e160).unwrap();
+    assert!((p - 0.5).abs() < CLOSED_FORMS, "{p}");
+    // σ so small that r/σ overflows to infinity.
+    assert_eq!(ball_probability_isotropic::<2>(0.5, 1e-308, 1.0), Ok(1.0));
+    let p = ball_probability_isotropic::<2>(1.0, 1e-308, 1.0).unwrap();
+    assert!((p - 0.5).abs() < CLOSED_FORMS, "{p}");
 }

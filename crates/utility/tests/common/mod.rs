@@ -23,6 +23,13 @@ pub mod tolerance {
     /// to a few 1e-15 absolute, with erf and erfc good to an ulp.
     pub const CLOSED_FORMS: f64 = 1e-13;
 
+    /// A closed-form probability against an independent high-resolution quadrature in the
+    /// test (a chord integral, a Gaussian-weighted trapezoidal rule): the closed form
+    /// stops at a change of `1e-14 + 1e-12 P` and the oracle sums a few thousand terms
+    /// of order 1e-3, so both are good to ~1e-13; `1e-11` leaves room for erfc's ulps at
+    /// arguments of several units and for the curvature expansion's `O(ρ^-3)` remainder.
+    pub const INDEPENDENT_QUADRATURE: f64 = 1e-11;
+
     /// Monte Carlo against a closed form: z-bound for one comparison, 4 standard errors
     /// (two-sided p = 6e-5); with k comparisons in one test the Bonferroni bound for a
     /// family-wise 1e-3 is below 4.4 for k <= 10, so tests with up to 10 use 4.5.
