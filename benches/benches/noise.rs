@@ -1,0 +1,123 @@
+//! Learned noise and Student-t fixes (issue 4): one sweep of the noise-learning samplers
+//! next to the plain blocked sweep, for n = 50, 200 and 1000 fixes of the paper's target.
+//!
+//! Run: `cargo bench -p benches --bench noise -- --warm-up-time 1 --measurement-time 3`
+//!
+//! - `blocked_cached/n`: one FFBS draw with the backward factors cached (known noise);
+//! - `blocked_refreshed/n`: forward filter + backward factors + draw, the baseline of
+//!   every sampler whose noise model changes between sweeps;
+//! - `learned_gibbs/n`: + inverse-gamma steps of q and s² (no collapsed move): the cost
+//!   of the conjugate Gibbs steps alone;
+//! - `learned/n`: the default learned-noise sweep, + the collapsed Metropolis-Hastings
+//!   move of (ln q, ln s²) (one more forward filter);
+//! - `student_t/n`: + per-fix Student-t weights (per-step models) with ν learned (its
+//!   Metropolis step), collapsed move included;
+//! - `student_t_gibbs/n`: the same without the collapsed move.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use nalgebra::{Matrix2, Matrix4, Vector4};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use track_core::{ContinuousModel, Gaussian, LinearGaussian, position_observation, simulate};
+use track_mcmc::{BlockedGibbs, NoiseGibbs, NoiseSettings, Sampler, StateSpace};
+
+const SIZES: [usize; 3] = [50, 200, 1000];
+
+fn setup(n: usize) -> StateSpace<4, 2> {
+    let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
+    let model = LinearGaussian::from_continuous(
+        &target,
+        1.0,
+        position_observation().unwrap(),
+        Matrix2::identity() * 16.0,
+    )
+    .unwrap();
+    let prior = Gaussian::new(
+        Vector4::new(0.0, 0.0, 2.0, 1.0),
+        Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
+    )
+    .unwrap();
+    let sim = simulate(&&model, &prior, n, &mut ChaCha8Rng::seed_from_u64(n as u64)).unwrap();
+    StateSpace::new(model, prior, sim.fixes).unwrap()
+}
+
+fn bench_sampler<X: Sampler<4, 2>>(
+    c: &mut Criterion,
+    group: &str,
+    make: impl Fn(StateSpace<4, 2>) -> X,
+    refresh: bool,
+) where
+    X: Refreshable,
+{
+    let mut g = c.benchmark_group(group);
+    for n in SIZES {
+        let mut s = make(setup(n));
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        // Past the collapsed move's adaptation, as in a run's draws.
+        for _ in 0..300 {
+            s.step(&mut rng).unwrap();
+        }
+        g.throughput(Throughput::Elements(n as u64 + 1));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| {
+                if refresh {
+                    s.refresh_now();
+                }
+                s.step(&mut rng).unwrap();
+                black_box(s.path());
+            })
+        });
+    }
+    g.finish();
+}
+
+trait Refreshable {
+    fn refresh_now(&mut self) {}
+}
+impl Refreshable for BlockedGibbs<4, 2> {
+    fn refresh_now(&mut self) {
+        self.refresh().unwrap();
+    }
+}
+impl Refreshable for NoiseGibbs<4, 2> {}
+
+fn noise(c: &mut Criterion) {
+    bench_sampler(
+        c,
+        "blocked_cached",
+        |p| BlockedGibbs::new(p).unwrap(),
+        false,
+    );
+    bench_sampler(
+        c,
+        "blocked_refreshed",
+        |p| BlockedGibbs::new(p).unwrap(),
+        true,
+    );
+    let learned = NoiseSettings::default().with_learned_process(0.5, None);
+    bench_sampler(
+        c,
+        "learned_gibbs",
+        |p| NoiseGibbs::new(p, &learned.with_marginal_move(None)).unwrap(),
+        false,
+    );
+    bench_sampler(
+        c,
+        "learned",
+        |p| NoiseGibbs::new(p, &learned).unwrap(),
+        false,
+    );
+    let t = learned.with_learned_student_t();
+    bench_sampler(
+        c,
+        "student_t_gibbs",
+        |p| NoiseGibbs::new(p, &t.with_marginal_move(None)).unwrap(),
+        false,
+    );
+    bench_sampler(c, "student_t", |p| NoiseGibbs::new(p, &t).unwrap(), false);
+}
+
+criterion_group!(benches, noise);
+criterion_main!(benches);
