@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::scenarios::Scenarios;
-use crate::traits::{Discount, Scratch, Strategy, Utility};
+use crate::traits::{Discount, Position, Scratch, Strategy, Utility};
 
 /// A Monte Carlo estimate: the mean of `N` per-scenario values and its standard error.
 ///
@@ -32,7 +32,8 @@ impl Estimate {
     ///
     /// # Errors
     ///
-    /// [`Error::Empty`] for fewer than two values.
+    /// [`Error::Empty`] for fewer than two values; [`Error::NonFinite`] (`what = "utility
+    /// value"`, the index of the first) for a NaN or infinite value.
     pub fn from_values(values: &[f64]) -> Result<Self> {
         let n = values.len();
         if n < 2 {
@@ -40,6 +41,7 @@ impl Estimate {
                 what: "values (at least 2 are needed for a standard error)",
             });
         }
+        check_values(values)?;
         let nf = n as f64;
         let mean = values.iter().sum::<f64>() / nf;
         let ss: f64 = values.iter().map(|v| (v - mean) * (v - mean)).sum();
@@ -76,6 +78,75 @@ pub struct PairedEstimate {
     /// The sample correlation of `J(a)` and `J(b)` across scenarios (NaN when either is
     /// constant).
     pub correlation: f64,
+}
+
+impl PairedEstimate {
+    /// The paired comparison from per-scenario values `a[s] = J_s(a)` and `b[s] = J_s(b)`
+    /// on the same scenarios (for example a stored incumbent's
+    /// [`Evaluator::last_values`] against a new candidate's), without re-evaluating
+    /// either.
+    ///
+    /// # Math
+    ///
+    /// As [`PairedEstimate`]; the correlation is `Σ_s (a_s - ā)(b_s - b̄) / ((N - 1) sd_a
+    /// sd_b)`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] when the lengths differ; as [`Estimate::from_values`]
+    /// for either.
+    pub fn from_values(a: &[f64], b: &[f64]) -> Result<Self> {
+        if a.len() != b.len() {
+            return Err(Error::DimensionMismatch {
+                what: "paired values (one per scenario of the same set)",
+                expected: a.len(),
+                found: b.len(),
+            });
+        }
+        let ea = Estimate::from_values(a)?;
+        let eb = Estimate::from_values(b)?;
+        let n = a.len() as f64;
+        let (mut sd, mut sdd, mut cov) = (0.0, 0.0, 0.0);
+        for (&x, &y) in a.iter().zip(b) {
+            sd += x - y;
+            cov += (x - ea.mean) * (y - eb.mean);
+        }
+        let dmean = sd / n;
+        for (&x, &y) in a.iter().zip(b) {
+            let e = x - y - dmean;
+            sdd += e * e;
+        }
+        let dsd = (sdd / (n - 1.0)).sqrt();
+        let correlation = cov / (n - 1.0) / (ea.std_dev * eb.std_dev);
+        Ok(Self {
+            difference: Estimate {
+                mean: dmean,
+                std_error: dsd / n.sqrt(),
+                std_dev: dsd,
+                count: a.len(),
+            },
+            a: ea,
+            b: eb,
+            unpaired_std_error: (ea.std_error * ea.std_error + eb.std_error * eb.std_error).sqrt(),
+            correlation,
+        })
+    }
+}
+
+/// [`Error::NonFinite`] at the first NaN or infinite utility value.
+fn check_values(values: &[f64]) -> Result<()> {
+    // A sum is NaN or infinite iff some term is (or the finite terms overflow, which the
+    // exact scan below then reports as no error): one vectorised pass in the common case.
+    if values.iter().sum::<f64>().is_finite() {
+        return Ok(());
+    }
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(Error::NonFinite {
+            what: "utility value",
+            index,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Evaluates strategies on a borrowed scenario set, reusing its buffers: after the first
@@ -131,7 +202,8 @@ impl<'s, const D: usize> Evaluator<'s, D> {
     ///
     /// [`Error::DimensionMismatch`] when the strategy's horizon is not the scenarios', when
     /// the scenarios carry execution noise for another number of drones, or when
-    /// `out.len()` is not the number of scenarios.
+    /// `out.len()` is not the number of scenarios; [`Error::NonFinite`] (`what = "utility
+    /// value"`, the scenario index) when a utility returns NaN or an infinity.
     pub fn values_into<U: Utility<D> + ?Sized>(
         &mut self,
         utility: &U,
@@ -236,34 +308,66 @@ impl<'s, const D: usize> Evaluator<'s, D> {
             discount,
             &mut self.second,
         )?;
-        let ea = Estimate::from_values(&self.first)?;
-        let eb = Estimate::from_values(&self.second)?;
-        let n = self.first.len() as f64;
-        let (mut sd, mut sdd, mut cov) = (0.0, 0.0, 0.0);
-        for (&x, &y) in self.first.iter().zip(&self.second) {
-            sd += x - y;
-            cov += (x - ea.mean) * (y - eb.mean);
-        }
-        let dmean = sd / n;
-        for (&x, &y) in self.first.iter().zip(&self.second) {
-            let e = x - y - dmean;
-            sdd += e * e;
-        }
-        let dsd = (sdd / (n - 1.0)).sqrt();
-        let correlation = cov / (n - 1.0) / (ea.std_dev * eb.std_dev);
-        Ok(PairedEstimate {
-            difference: Estimate {
-                mean: dmean,
-                std_error: dsd / n.sqrt(),
-                std_dev: dsd,
-                count: self.first.len(),
-            },
-            a: ea,
-            b: eb,
-            unpaired_std_error: (ea.std_error * ea.std_error + eb.std_error * eb.std_error).sqrt(),
-            correlation,
-        })
+        PairedEstimate::from_values(&self.first, &self.second)
     }
+
+    /// The undiscounted utility of one step in every scenario: `out[s] = U(x_{s,h},
+    /// drones + ε_{s,h})`, `drones` the nominal positions of the `M` drones at step `h`
+    /// (for a planner that builds a strategy step by step, or weighs the steps itself).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] when `h` is not below the scenarios' horizon, when the
+    /// scenarios carry execution noise for another number of drones, or when `out.len()`
+    /// is not the number of scenarios; [`Error::NonFinite`] for a non-finite drone
+    /// position (`what = "step drone position"`) or utility value.
+    pub fn step_values_into<U: Utility<D> + ?Sized>(
+        &mut self,
+        utility: &U,
+        step: usize,
+        drones: &[Position<D>],
+        out: &mut [f64],
+    ) -> Result<()> {
+        let sc = self.scenarios;
+        if step >= sc.horizon() {
+            return Err(Error::DimensionMismatch {
+                what: "step (below the scenarios' horizon)",
+                expected: sc.horizon(),
+                found: step,
+            });
+        }
+        check_drones(sc, drones.len(), out.len())?;
+        if let Some(index) = drones.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(Error::NonFinite {
+                what: "step drone position",
+                index,
+            });
+        }
+        out.fill(0.0);
+        utility.accumulate(&sc.batch(step, drones), 1.0, out, &mut self.scratch);
+        check_values(out)
+    }
+}
+
+/// The checks shared by every evaluation: the noisy drone count and the output length.
+fn check_drones<const D: usize>(scenarios: &Scenarios<D>, drones: usize, out: usize) -> Result<()> {
+    if let Some(m) = scenarios.noisy_drones()
+        && m != drones
+    {
+        return Err(Error::DimensionMismatch {
+            what: "strategy drones (the scenarios' noisy drones)",
+            expected: m,
+            found: drones,
+        });
+    }
+    if out != scenarios.len() {
+        return Err(Error::DimensionMismatch {
+            what: "output buffer (one value per scenario)",
+            expected: scenarios.len(),
+            found: out,
+        });
+    }
+    Ok(())
 }
 
 fn evaluate<const D: usize, U: Utility<D> + ?Sized>(
@@ -281,28 +385,13 @@ fn evaluate<const D: usize, U: Utility<D> + ?Sized>(
             found: strategy.horizon(),
         });
     }
-    if let Some(m) = scenarios.noisy_drones()
-        && m != strategy.drones()
-    {
-        return Err(Error::DimensionMismatch {
-            what: "strategy drones (the scenarios' noisy drones)",
-            expected: m,
-            found: strategy.drones(),
-        });
-    }
-    if out.len() != scenarios.len() {
-        return Err(Error::DimensionMismatch {
-            what: "output buffer (one value per scenario)",
-            expected: scenarios.len(),
-            found: out.len(),
-        });
-    }
+    check_drones(scenarios, strategy.drones(), out.len())?;
     out.fill(0.0);
     for h in 0..strategy.horizon() {
         let batch = scenarios.batch(h, strategy.at(h));
         utility.accumulate(&batch, discount.weight(h), out, scratch);
     }
-    Ok(())
+    check_values(out)
 }
 
 impl<const D: usize> Scenarios<D> {

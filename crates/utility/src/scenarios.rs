@@ -129,14 +129,38 @@ impl<const D: usize> Scenarios<D> {
         count: usize,
         rng: &mut R,
     ) -> Result<Self> {
+        Self::from_forecast_horizon(forecast, forecast.horizon(), count, rng)
+    }
+
+    /// As [`Scenarios::from_forecast`] with the first `horizon` steps of the forecast only
+    /// (a planner whose horizon is shorter than the forecast's). Whole forecast paths are
+    /// still drawn, so with the same generator state the scenarios are the first
+    /// `horizon` steps of those of [`Scenarios::from_forecast`].
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Empty`] for `horizon = 0`; [`Error::DimensionMismatch`] for a `horizon`
+    /// beyond the forecast's; as [`Scenarios::from_forecast`].
+    pub fn from_forecast_horizon<const S: usize, R: Rng + ?Sized>(
+        forecast: &Forecast<f64, S>,
+        horizon: usize,
+        count: usize,
+        rng: &mut R,
+    ) -> Result<Self> {
         if S < D {
             return Err(Error::StateTooSmall {
                 state: S,
                 dimension: D,
             });
         }
-        let horizon = forecast.horizon();
-        let mut state_path = vec![SVector::<f64, S>::zeros(); horizon];
+        if horizon > forecast.horizon() {
+            return Err(Error::DimensionMismatch {
+                what: "scenario horizon (at most the forecast's)",
+                expected: forecast.horizon(),
+                found: horizon,
+            });
+        }
+        let mut state_path = vec![SVector::<f64, S>::zeros(); forecast.horizon()];
         Self::from_sampler(count, horizon, |_, out| {
             forecast.sample_path_into(rng, &mut state_path)?;
             for (o, x) in out.iter_mut().zip(&state_path) {

@@ -7,7 +7,7 @@ mod common;
 
 use common::{
     close,
-    tolerance::{ENGINE_VS_LOOP, MC_Z},
+    tolerance::{ENGINE_VS_LOOP, FORMULA, MC_Z},
 };
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, SVector, Vector2, Vector3, Vector4};
 use rand::SeedableRng;
@@ -461,4 +461,186 @@ fn gaussian_drone_noise_of_a_seed_is_stable() {
         .map(|_| rand_distr::Distribution::<f64>::sample(&rand_distr::StandardNormal, &mut rng))
         .collect();
     assert_eq!(direct, pinned);
+}
+
+#[test]
+fn a_nan_utility_value_is_a_typed_error_not_an_estimate() {
+    let scenarios =
+        Scenarios::<2>::from_forecast(&forecast(3), 50, &mut ChaCha8Rng::seed_from_u64(8)).unwrap();
+    let p = strategy_positions(2, 3, 40.0, 0.0);
+    let s = Strategy::new(&p, 3).unwrap();
+    // A user map that is NaN beyond 30 m (a bug in the user's code, or a 0/0).
+    let nan_far = ClosestDrone::new(utility::FnMap(
+        |d: f64| if d < 30.0 { 1.0 } else { f64::NAN },
+    ));
+    let inf = ClosestDrone::new(utility::FnMap(|_: f64| f64::INFINITY));
+    let mut eval = Evaluator::new(&scenarios);
+    for result in [
+        eval.expected(&nan_far, &s, Discount::NONE).map(|e| e.mean),
+        eval.mean(&nan_far, &s, Discount::NONE),
+        eval.expected(&inf, &s, Discount::NONE).map(|e| e.mean),
+        eval.paired_difference(&nan_far, &s, &s, Discount::NONE)
+            .map(|p| p.difference.mean),
+        eval.values_into(&nan_far, &s, Discount::NONE, &mut vec![0.0; 50])
+            .map(|()| 0.0),
+        eval.step_values_into(&nan_far, 1, s.at(1), &mut vec![0.0; 50])
+            .map(|()| 0.0),
+    ] {
+        assert!(
+            matches!(
+                result,
+                Err(Error::NonFinite {
+                    what: "utility value",
+                    ..
+                })
+            ),
+            "{result:?}"
+        );
+    }
+    // The index is the first scenario whose value is not finite.
+    let mut values = vec![0.0; 50];
+    let err = eval.values_into(&nan_far, &s, Discount::NONE, &mut values);
+    let first = values.iter().position(|v| !v.is_finite()).unwrap();
+    assert_eq!(
+        err,
+        Err(Error::NonFinite {
+            what: "utility value",
+            index: first
+        })
+    );
+    assert_eq!(
+        Estimate::from_values(&[1.0, f64::NAN, 2.0]),
+        Err(Error::NonFinite {
+            what: "utility value",
+            index: 1
+        })
+    );
+}
+
+#[test]
+fn step_values_are_the_undiscounted_instantaneous_utilities_of_one_step() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let scenarios = Scenarios::<2>::from_forecast(&forecast(4), 40, &mut rng)
+        .unwrap()
+        .with_gaussian_drone_noise(3, 2.0, &mut rng)
+        .unwrap();
+    let p = strategy_positions(3, 4, 30.0, 0.3);
+    let s = Strategy::new(&p, 4).unwrap();
+    let mut eval = Evaluator::new(&scenarios);
+    let mut out = vec![0.0; 40];
+    for u in utilities::<2>() {
+        let mut sum = vec![0.0; 40];
+        for h in 0..4 {
+            eval.step_values_into(&u, h, s.at(h), &mut out).unwrap();
+            for (i, &v) in out.iter().enumerate() {
+                let drones: Vec<_> = (0..3)
+                    .map(|j| s.at(h)[j] + scenarios.drone_offset(i, h, j))
+                    .collect();
+                let want = u.instantaneous(&scenarios.target(i, h), &drones);
+                assert!(
+                    close(v, want, ENGINE_VS_LOOP),
+                    "h = {h}, s = {i}: {v} vs {want}"
+                );
+                sum[i] += 0.9f64.powi(h as i32) * v;
+            }
+        }
+        // The discounted sum of the step values is the mission value.
+        let mut mission = vec![0.0; 40];
+        eval.values_into(&u, &s, Discount::new(0.9).unwrap(), &mut mission)
+            .unwrap();
+        for (a, b) in sum.iter().zip(&mission) {
+            assert!(close(*a, *b, ENGINE_VS_LOOP));
+        }
+    }
+    // Bad input.
+    let u = ClosestDrone::<Kernel>::default();
+    assert!(matches!(
+        eval.step_values_into(&u, 4, s.at(0), &mut out),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        eval.step_values_into(&u, 0, &s.at(0)[..2], &mut out),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        eval.step_values_into(&u, 0, s.at(0), &mut [0.0; 3]),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let bad = [
+        Vector2::new(0.0, f64::NAN),
+        Vector2::zeros(),
+        Vector2::zeros(),
+    ];
+    assert!(matches!(
+        eval.step_values_into(&u, 0, &bad, &mut out),
+        Err(Error::NonFinite {
+            what: "step drone position",
+            index: 0
+        })
+    ));
+}
+
+#[test]
+fn a_paired_estimate_from_stored_values_equals_the_evaluated_one() {
+    let scenarios =
+        Scenarios::<2>::from_forecast(&forecast(5), 300, &mut ChaCha8Rng::seed_from_u64(4))
+            .unwrap();
+    let (pa, pb) = (
+        strategy_positions(2, 5, 40.0, 0.0),
+        strategy_positions(2, 5, 35.0, 0.2),
+    );
+    let (a, b) = (
+        Strategy::new(&pa, 5).unwrap(),
+        Strategy::new(&pb, 5).unwrap(),
+    );
+    let u = ClosestDrone::new(Kernel::gaussian(30.0).unwrap());
+    let mut eval = Evaluator::new(&scenarios);
+    let direct = eval.paired_difference(&u, &a, &b, Discount::NONE).unwrap();
+    // A planner stores the incumbent's values once and pairs new candidates with them.
+    eval.expected(&u, &a, Discount::NONE).unwrap();
+    let incumbent = eval.last_values().to_vec();
+    eval.expected(&u, &b, Discount::NONE).unwrap();
+    let stored = utility::PairedEstimate::from_values(&incumbent, eval.last_values()).unwrap();
+    assert_eq!(stored, direct);
+    // A hand-computed case: a = (1, 2, 3, 4), b = (1, 1, 2, 2): Δ = (0, 1, 1, 2).
+    let p =
+        utility::PairedEstimate::from_values(&[1.0, 2.0, 3.0, 4.0], &[1.0, 1.0, 2.0, 2.0]).unwrap();
+    assert!(close(p.difference.mean, 1.0, FORMULA));
+    assert!(close(p.difference.std_dev, (2.0f64 / 3.0).sqrt(), FORMULA));
+    // cov = 4/3, sd_a = sqrt(5/3), sd_b = sqrt(1/3): ρ = 4 / sqrt(5) / 2 = 0.894..
+    assert!(close(p.correlation, 2.0 / 5f64.sqrt(), FORMULA));
+    assert!(matches!(
+        utility::PairedEstimate::from_values(&[1.0, 2.0], &[1.0, 2.0, 3.0]),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        utility::PairedEstimate::from_values(&[1.0], &[1.0]),
+        Err(Error::Empty { .. })
+    ));
+}
+
+#[test]
+fn scenarios_from_a_forecast_can_stop_before_its_horizon() {
+    let f = forecast(8);
+    let full = Scenarios::<2>::from_forecast(&f, 30, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+    let same = Scenarios::<2>::from_forecast_horizon(&f, 8, 30, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    assert_eq!(full, same);
+    let short = Scenarios::<2>::from_forecast_horizon(&f, 3, 30, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    assert_eq!((short.len(), short.horizon()), (30, 3));
+    for s in 0..30 {
+        for h in 0..3 {
+            assert_eq!(short.target(s, h), full.target(s, h));
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    assert!(matches!(
+        Scenarios::<2>::from_forecast_horizon(&f, 9, 30, &mut rng),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        Scenarios::<2>::from_forecast_horizon(&f, 0, 30, &mut rng),
+        Err(Error::Empty { .. })
+    ));
 }
