@@ -17,7 +17,7 @@ pub struct AreaSettings {
     /// `r_s`, metres: the stand-off radius the band is centred on (default 150 m).
     pub standoff_radius: f64,
     /// `δ > 0`, metres: the band is `r_s - δ <= d <= r_s + δ` (default 50 m); it must lie
-    /// outside the close disc, `r_s - δ >= r_c`.
+    /// strictly outside the close disc, `r_s - δ > r_c`.
     pub band_half_width: f64,
     /// `w_b >= 0`, the reward of each drone in the band (default 0.5).
     pub band_weight: f64,
@@ -56,7 +56,7 @@ impl Default for AreaSettings {
 /// U(x, ∅) = F(+inf)   (= 0 for every built-in Kernel)
 /// ```
 ///
-/// Because the band lies outside the close disc (`r_s - δ >= r_c`, checked), with hard
+/// Because the band lies strictly outside the close disc (`r_s - δ > r_c`, checked), with hard
 /// edges no drone is rewarded twice: the best value `F(0) + w_c + w_b c_b` needs
 /// `1 + c_b` drones.
 ///
@@ -76,21 +76,22 @@ impl<F: DistanceMap> AreaSurveillance<F> {
     ///
     /// [`Error::InvalidParameter`] for a negative or non-finite radius or weight, or a
     /// band half-width that is not positive; [`Error::InconsistentParameters`] when the
-    /// band reaches into the close disc (`r_s - δ < r_c`).
+    /// band reaches into or touches the close disc (`r_s - δ <= r_c`: a drone at exactly
+    /// `r_c` would be rewarded twice).
     pub fn new(map: F, settings: AreaSettings) -> Result<Self> {
         let rc = non_negative("close radius", settings.close_radius)?;
         non_negative("close weight", settings.close_weight)?;
         let rs = non_negative("stand-off radius", settings.standoff_radius)?;
         let delta = positive("band half-width", settings.band_half_width)?;
         non_negative("band weight", settings.band_weight)?;
-        if rs - delta < rc {
+        if rs - delta <= rc {
             return Err(Error::InconsistentParameters {
                 what: "area surveillance",
                 first: "close radius",
                 first_value: rc,
                 second: "inner band edge (stand-off radius - half-width)",
                 second_value: rs - delta,
-                reason: "the band must lie outside the close disc",
+                reason: "the band must lie strictly outside the close disc",
             });
         }
         Ok(Self { map, settings })

@@ -38,11 +38,18 @@ impl Edge {
     ///
     /// # Errors
     ///
-    /// [`crate::Error::InvalidParameter`] unless `w` is finite and positive.
+    /// [`crate::Error::InvalidParameter`] unless `w` is finite and positive and `1/w` is
+    /// finite (a subnormal width would make `(r - d)/w` NaN for a drone exactly on `r`).
     pub fn logistic(width: f64) -> Result<Self> {
-        Ok(Self(EdgeKind::Logistic {
-            width: positive("logistic edge width", width)?,
-        }))
+        let width = positive("logistic edge width", width)?;
+        if !(1.0 / width).is_finite() {
+            return Err(crate::Error::InvalidParameter {
+                name: "logistic edge width",
+                value: width,
+                reason: "too small: 1/w overflows",
+            });
+        }
+        Ok(Self(EdgeKind::Logistic { width }))
     }
 
     /// The logistic width in metres, `None` for a hard edge.

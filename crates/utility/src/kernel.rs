@@ -120,7 +120,10 @@ impl Kernel {
     ///
     /// # Errors
     ///
-    /// [`crate::Error::InvalidParameter`] unless `ℓ` is finite and positive.
+    /// [`crate::Error::InvalidParameter`] unless `ℓ` is finite and positive, and neither so
+    /// small that the coefficient (`1/(2ℓ²)`, `1/ℓ²` or `1/ℓ`) overflows nor so large that
+    /// it underflows to 0 or a subnormal (then `F` would be constant, not strictly
+    /// decreasing).
     pub fn new(shape: KernelShape, length_scale: f64) -> Result<Self> {
         let l = positive("kernel length scale", length_scale)?;
         let coefficient = match shape {
@@ -133,6 +136,13 @@ impl Kernel {
                 name: "kernel length scale",
                 value: length_scale,
                 reason: "too small: 1/ℓ² overflows",
+            });
+        }
+        if coefficient < f64::MIN_POSITIVE {
+            return Err(crate::Error::InvalidParameter {
+                name: "kernel length scale",
+                value: length_scale,
+                reason: "too large: the coefficient 1/ℓ (or 1/ℓ²) underflows, so F would be constant",
             });
         }
         Ok(Self {

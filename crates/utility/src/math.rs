@@ -29,7 +29,8 @@ pub(crate) fn exp(x: f64) -> f64 {
 
 /// `e^x` for `x <= 709` (the kernels' arguments `-q / (2ℓ²) <= 0`), as [`exp`] without
 /// its overflow and NaN selects: fewer instructions in the hottest loop. Flushes results
-/// below `e^-708` to 0 (so `e^-inf = 0`).
+/// below `e^-708` to 0 (so `e^-inf = 0`); arguments above 709 are clamped to 709 (so
+/// the exponent cannot wrap into the sign bit), giving `e^709 ≈ 8.2e307`.
 #[inline(always)]
 pub(crate) fn exp_non_positive(x: f64) -> f64 {
     const LOG2E: f64 = std::f64::consts::LOG2_E;
@@ -40,6 +41,7 @@ pub(crate) fn exp_non_positive(x: f64) -> f64 {
     // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
     const SHIFT: f64 = 6_755_399_441_055_744.0;
     let xc = if x < -708.0 { -708.0 } else { x };
+    let xc = if xc > 709.0 { 709.0 } else { xc };
     let t = xc * LOG2E + SHIFT;
     let kf = t - SHIFT;
     let r = (xc - kf * LN2_HI) - kf * LN2_LO;
@@ -102,6 +104,16 @@ mod tests {
         assert!(exp(-707.9) > 0.0);
         assert_eq!(exp_non_positive(f64::NEG_INFINITY), 0.0);
         assert_eq!(exp_non_positive(-0.5), exp(-0.5));
+    }
+
+    #[test]
+    fn exp_non_positive_clamps_large_arguments_instead_of_wrapping_the_exponent() {
+        // Without the clamp, x = 800 sets the exponent field past 2047 and into the sign
+        // bit: a negative or wrong result.
+        for x in [709.5, 800.0, 1e4, f64::INFINITY] {
+            assert_eq!(exp_non_positive(x), exp(709.0), "x = {x}");
+        }
+        assert_eq!(exp_non_positive(709.0), exp(709.0));
     }
 
     #[test]

@@ -109,31 +109,92 @@ impl<F: DistanceMap> RadiusTiers<F> {
 }
 
 /// The logistic counts `σ((r1 - d)/w)` and `σ((r2 - d)/w)` of one drone at distance `d`,
-/// with one division for both:
+/// with one `exp` and one division for both (`r1 <= r2`):
 ///
 /// ```text
-/// e_i = e^{(d - r_i)/w},  z = 1 / ((1 + e_1)(1 + e_2)),  σ1 = (1 + e_2) z,  σ2 = (1 + e_1) z
+/// z_i = (d - r_i)/w,  Δ = (r2 - r1)/w >= 0,  e_i = e^{z_i},  e_2 = e_1 e^{-Δ}
+/// z = 1 / ((1 + e_1)(1 + e_2)),  σ1 = (1 + e_2) z,  σ2 = (1 + e_1) z
 /// ```
 ///
-/// Each `e_i` is capped at `1e150` so that the product cannot overflow, and flushed to 0
-/// below `1e-150` so that nothing is subnormal (subnormal arithmetic is ~100 times
-/// slower): a count within `1e-150` of 0 or 1 is rounded to it.
-#[inline(always)]
-fn logistic_pair(d: f64, r1: f64, r2: f64, inv_width: f64) -> (f64, f64) {
-    let clamp = |e: f64| {
-        if e > 1e150 {
-            1e150
-        } else if e < 1e-150 {
-            0.0
-        } else {
-            e
+/// The one `exp` is taken at the argument nearer to 0 (`z_1` for `d <= (r1 + r2)/2`,
+/// else `z_2`, each formed directly from `d`), so that the count in its transition is
+/// as accurate as with its own `exp`; the other `e` is derived by the factor `e^{∓Δ}`
+/// and is then at most `e^{-Δ/2}` (or at least `e^{Δ/2}`), where its rounding does not
+/// matter. Each `e_i` is capped at `1e150` so that the product cannot overflow (the
+/// larger is set to the cap directly once `z_1 > 345`, never derived from a capped
+/// value: the earlier single-exp attempt failed there), and flushed to 0 below
+/// `1e-150`; the product `e_1 e^{-Δ}` is formed only from an `e_1 >= 1e-150 e^{Δ}`, so
+/// that no intermediate is subnormal (subnormal arithmetic is ~100 times slower). A
+/// count within `1e-150` of 0 or 1 is rounded to it.
+#[derive(Debug, Clone, Copy)]
+struct LogisticPair {
+    r1: f64,
+    r2: f64,
+    inv_width: f64,
+    /// `(r1 + r2)/2`: where the `exp` switches from `z_1` to `z_2`.
+    mid: f64,
+    /// `r1 + 345 w`: beyond it `e_1 > 1e150` is capped.
+    cap_from: f64,
+    /// `e^{-Δ}` and `e^{Δ}` (the latter finite wherever it is used: `Δ < 2 z_1 <= 690`).
+    factor: f64,
+    inv_factor: f64,
+    /// `1e-150 e^{Δ}`: the smallest `e_1` whose product with `e^{-Δ}` is kept.
+    threshold: f64,
+}
+
+impl LogisticPair {
+    fn new(r1: f64, r2: f64, width: f64) -> Self {
+        let inv_width = 1.0 / width;
+        let gap = (r2 - r1) * inv_width;
+        let factor = (-gap).exp();
+        Self {
+            r1,
+            r2,
+            inv_width,
+            mid: 0.5 * (r1 + r2),
+            cap_from: r1 + 345.0 * width,
+            factor,
+            inv_factor: gap.exp(),
+            threshold: 1e-150 / factor,
         }
-    };
-    let e1 = clamp(exp((d - r1) * inv_width));
-    let e2 = clamp(exp((d - r2) * inv_width));
-    let (a, b) = (1.0 + e1, 1.0 + e2);
-    let z = 1.0 / (a * b);
-    (b * z, a * z)
+    }
+
+    #[inline(always)]
+    fn counts(&self, d: f64) -> (f64, f64) {
+        let clamp = |e: f64| {
+            if e > 1e150 {
+                1e150
+            } else if e < 1e-150 {
+                0.0
+            } else {
+                e
+            }
+        };
+        let second = d > self.mid;
+        let e = exp((d - if second { self.r2 } else { self.r1 }) * self.inv_width);
+        let c = clamp(e);
+        // From e_1 (d <= mid): e_2 = e_1 e^{-Δ} <= 1, kept only when >= 1e-150; max(.)
+        // keeps the unused lane from being subnormal (it may be inf * 0 = NaN).
+        let e2_from_1 = if c >= self.threshold {
+            c.max(self.threshold) * self.factor
+        } else {
+            0.0
+        };
+        // From e_2 (d > mid): e_1 = e_2 e^{Δ} >= 1, capped once z_1 > 345.
+        let e1_from_2 = if d > self.cap_from {
+            1e150
+        } else {
+            e * self.inv_factor
+        };
+        let (e1, e2) = if second {
+            (e1_from_2, c)
+        } else {
+            (c, e2_from_1)
+        };
+        let (a, b) = (1.0 + e1, 1.0 + e2);
+        let z = 1.0 / (a * b);
+        (b * z, a * z)
+    }
 }
 
 impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
@@ -150,7 +211,7 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
                 }
                 EdgeKind::Logistic { width } => {
                     let (a, b) =
-                        logistic_pair(q.sqrt(), s.inner_radius, s.outer_radius, 1.0 / width);
+                        LogisticPair::new(s.inner_radius, s.outer_radius, width).counts(q.sqrt());
                     n1 += a;
                     n2 += b;
                 }
@@ -205,9 +266,9 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
                         dmin[i] = if q < d { q } else { d };
                         qs[i] = q;
                     });
-                    let inv_width = 1.0 / width;
+                    let pair = LogisticPair::new(r1, r2, width);
                     for ((&q, c1), c2) in qs.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
-                        let (a, b) = logistic_pair(q.sqrt(), r1, r2, inv_width);
+                        let (a, b) = pair.counts(q.sqrt());
                         *c1 += a;
                         *c2 += b;
                     }
@@ -220,6 +281,61 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
         let (c1, c2) = (s.inner_cap as f64, s.outer_cap as f64);
         for ((a, &n1), &n2) in acc.iter_mut().zip(n1.iter()).zip(n2.iter()) {
             *a += w1 * n1.min(c1) + w2 * n2.min(c2);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LogisticPair;
+
+    /// `σ(z)` in plain `f64`, the oracle.
+    fn sigma(z: f64) -> f64 {
+        if z >= 0.0 {
+            1.0 / (1.0 + (-z).exp())
+        } else {
+            let e = z.exp();
+            e / (1.0 + e)
+        }
+    }
+
+    #[test]
+    fn one_exp_logistic_counts_match_two_logistics_everywhere() {
+        // Radii far apart in widths (so e_1 is far beyond its cap where σ2 is still
+        // 1/2), close together, equal; distances on, between and far beyond the radii.
+        for &(r1, r2, w) in &[
+            (0.0, 1000.0, 1.0),
+            (25.0, 100.0, 2.0),
+            (25.0, 100.0, 0.05),
+            (50.0, 50.0, 3.0),
+            (10.0, 10.5, 1e-3),
+            (0.0, 1e6, 1e-2),
+        ] {
+            let pair = LogisticPair::new(r1, r2, w);
+            let mut ds = vec![
+                0.0,
+                r1,
+                r2,
+                0.5 * (r1 + r2),
+                r1 + w,
+                r2 - w,
+                r2 + 40.0 * w,
+                1e9,
+            ];
+            ds.extend((0..200).map(|i| (r2 + 10.0 * w) * i as f64 / 200.0));
+            for d in ds {
+                let (a, b) = pair.counts(d);
+                let (ea, eb) = (sigma((r1 - d) / w), sigma((r2 - d) / w));
+                // A few ulps relative in the transition; 1e-15 absolute in the tails (a
+                // count enters an O(1) utility, whose rounding is larger), where the
+                // derived e carries the rounding of an argument of up to 345.
+                for (got, want) in [(a, ea), (b, eb)] {
+                    assert!(
+                        (got - want).abs() <= 1e-14 * want + 1e-15,
+                        "r1 = {r1}, r2 = {r2}, w = {w}, d = {d}: {got} vs {want}"
+                    );
+                }
+            }
         }
     }
 }

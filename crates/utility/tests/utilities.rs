@@ -349,3 +349,56 @@ fn logistic_counts_of_a_drone_far_beyond_both_radii_are_zero() {
         assert!((0.0..2e-8).contains(&x), "w = {w}: {x}");
     }
 }
+
+#[test]
+fn a_length_scale_whose_coefficient_underflows_is_rejected() {
+    // 1/(2ℓ²) = 0 for ℓ = 1e200: F would be the constant 1, not strictly decreasing.
+    for shape in [KernelShape::Gaussian, KernelShape::Cauchy] {
+        assert!(matches!(
+            Kernel::new(shape, 1e200),
+            Err(Error::InvalidParameter {
+                name: "kernel length scale",
+                ..
+            })
+        ));
+    }
+    assert!(Kernel::exponential(1e200).is_ok()); // 1/ℓ = 1e-200 is still positive.
+    assert!(matches!(
+        Kernel::exponential(f64::MAX),
+        Err(Error::InvalidParameter { .. })
+    ));
+    assert!(Kernel::gaussian(1e150).is_ok());
+}
+
+#[test]
+fn a_subnormal_logistic_width_is_rejected() {
+    // 1/w = inf, so a drone exactly on a radius would give (r - d)/w = 0 * inf = NaN.
+    assert!(matches!(
+        Edge::logistic(1e-310),
+        Err(Error::InvalidParameter {
+            name: "logistic edge width",
+            ..
+        })
+    ));
+    assert!(Edge::logistic(1e-300).is_ok());
+}
+
+#[test]
+fn a_band_touching_the_close_disc_is_rejected() {
+    // r_s - δ = r_c: a drone at exactly r_c would be in the disc and in the band.
+    let touching = AreaSettings {
+        close_radius: 25.0,
+        standoff_radius: 75.0,
+        band_half_width: 50.0,
+        ..AreaSettings::default()
+    };
+    assert!(matches!(
+        AreaSurveillance::new(Kernel::default(), touching),
+        Err(Error::InconsistentParameters { .. })
+    ));
+    let apart = AreaSettings {
+        standoff_radius: 75.5,
+        ..touching
+    };
+    assert!(AreaSurveillance::new(Kernel::default(), apart).is_ok());
+}

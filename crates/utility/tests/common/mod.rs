@@ -30,9 +30,10 @@ pub mod tolerance {
     /// arguments of several units and for the curvature expansion's `O(ρ^-3)` remainder.
     pub const INDEPENDENT_QUADRATURE: f64 = 1e-11;
 
-    /// Monte Carlo against a closed form: z-bound for one comparison, 4 standard errors
-    /// (two-sided p = 6e-5); with k comparisons in one test the Bonferroni bound for a
-    /// family-wise 1e-3 is below 4.4 for k <= 10, so tests with up to 10 use 4.5.
+    /// Monte Carlo against a closed form: the two-sided z-bound with a Bonferroni
+    /// correction for k comparisons at a family-wise 1e-3 is Φ⁻¹(1 - 5e-4 / k), 3.29 for
+    /// k = 1 and 3.89 for k = 10; 4.5 (two-sided p = 6.8e-6 per comparison, a family-wise
+    /// 6.8e-5 for k = 10) covers every test with up to 10 comparisons.
     pub const MC_Z: f64 = 4.5;
 }
 
