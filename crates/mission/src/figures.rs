@@ -351,9 +351,9 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
                 });
             c.draw_series(target.iter().map(|p| Circle::new(*p, 3, BLACK.filled())))
                 .map_err(&e)?;
-            for i in 0..plan.drones() {
+            for (i, &start) in starts.iter().enumerate().take(plan.drones()) {
                 let col = drone_colour(i);
-                let mut path = vec![starts[i]];
+                let mut path = vec![start];
                 path.extend(plan.mean_path(i).iter().map(|v| (v[0], v[1])));
                 let name = scn.drones.get(i).map_or("drone", |d| d.name.as_str());
                 let meet = plan.closest_approach_step(i);

@@ -1,5 +1,62 @@
 //! Closed-loop surveillance missions, scenario files, the `swarm-mission` command line and
 //! the paper's figures.
+//!
+//! This crate composes the workspace into the loop of the paper (RTSI 2016): the target
+//! is tracked from radar fixes (`track-core`'s Kalman filter and RTS smoother,
+//! `track-mcmc`'s Gibbs samplers), its forecast is handed to the planner (`planner`'s
+//! heuristic seed and hill-climb over `swarm-dyn`'s drones and `utility`'s utilities),
+//! and a receding-horizon loop measures, predicts, re-plans and commands.
+//!
+//! * Inputs: [`TargetSpec`] (`M.toml`), [`Measurements`] (`Y.csv`, `k,y1,y2` or
+//!   `t,y1,y2`), [`Scenario`] (`S.toml`, with the embedded paper-like
+//!   [`DEFAULT_SCENARIO`]). Every bad input is an [`Error::Input`] naming the file, the
+//!   line and the field ([`Location`]); [`Error::exit_code`] is 2 for them.
+//! * Commands: [`track`], [`sample`], [`plan_report`], [`run_report`], [`monte_carlo`],
+//!   [`full_report`] (the default run). Each returns its files as an [`Output`], written
+//!   all at once by [`Output::commit`] (never half-written).
+//! * Figures: [`tracking_figure`] (paper Fig. 2), [`strategies_figure`] (Fig. 4),
+//!   [`mission_figure`] (the closed loop), SVG text from plotters without system fonts.
+//!
+//! File formats and the command line: `docs/cli.md`; the metrics and their formulas:
+//! `docs/model/mission.md`.
+//!
+//! # Example
+//!
+//! Track a short radar log given as text, then run a closed-loop mission of the embedded
+//! scenario with a smaller budget:
+//!
+//! ```
+//! use std::path::Path;
+//! use mission::{Measurements, Scenario, TargetSpec, run_mission, track};
+//!
+//! # fn main() -> Result<(), mission::Error> {
+//! let model = TargetSpec::from_toml("M.toml", r#"
+//! [target]
+//! dt = 1.0
+//! viscosity = 0.1
+//! accel_psd = 0.5
+//! meas_std = 4.0
+//! prior_mean = [0.0, 0.0, 2.0, 1.0]
+//! prior_cov = [[10.0, 0, 0, 0], [0, 10.0, 0, 0], [0, 0, 4.0, 0], [0, 0, 0, 4.0]]
+//! "#)?;
+//! let log = Measurements::parse(Path::new("Y.csv"), "k,y1,y2\n1,2.1,0.7\n2,4.5,\n3,5.9,2.8\n")?;
+//! let result = track(&model, &log, 6)?;
+//! assert_eq!(result.smoothed.states.len(), 4); // x_0 .. x_3
+//! assert_eq!(result.forecast.as_ref().map(|f| f.horizon()), Some(6));
+//!
+//! // A bad field is named with its line.
+//! let bad = TargetSpec::from_toml("M.toml", "[target]\ndt = 1.0\nspeed = 3.0\n");
+//! assert!(bad.unwrap_err().to_string().starts_with("M.toml:3: field `target.speed`"));
+//!
+//! let mut scn = Scenario::paper()?;
+//! scn.mission_steps = 3;
+//! scn.planner.evaluation.scenarios = 50;
+//! let run = run_mission(&scn)?;
+//! assert_eq!(run.steps.len(), 3);
+//! assert!(run.metrics.rmse.is_finite());
+//! # Ok(())
+//! # }
+//! ```
 
 mod error;
 mod figures;
@@ -31,3 +88,9 @@ pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
 };
 pub use track::{TrackResult, track};
+
+// The README sections this crate proposes (docs/README-mission-draft.md), compiled and
+// run as doctests: the crate depends on every other crate of the workspace.
+#[doc = include_str!("../../../docs/README-mission-draft.md")]
+#[cfg(doctest)]
+pub struct ReadmeDraftDoctests;

@@ -68,7 +68,8 @@ pub(crate) fn step_models(
 ///
 /// # Errors
 ///
-/// As [`step_models`]; numerical failures of the filter ([`Error::Track`]).
+/// [`Error::Input`] for a `t` log with a discrete-only model or a prior time not before
+/// the first fix; numerical failures of the filter ([`Error::Track`]).
 pub fn track(spec: &TargetSpec, meas: &Measurements, horizon: usize) -> Result<TrackResult> {
     let (models, prior_time) = step_models(spec, meas)?;
     let n = meas.len();

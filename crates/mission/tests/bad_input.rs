@@ -1,6 +1,8 @@
 //! Every class of bad input gets one line naming the file, the line and the field, exit
 //! code 2, and nothing in the output folder.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::{FIXES_CSV, MODEL_TOML, SMALL_SCENARIO, bin, temp_dir, texts};

@@ -1,6 +1,8 @@
 //! End-to-end tests: the `swarm-mission` binary on small inputs, checked against the
 //! libraries' results (the oracle), not only for the files' existence.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::tolerance::{COMMAND_BOUND, EXACT, JSON, PATH, Z_BONFERRONI};

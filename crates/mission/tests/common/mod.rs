@@ -1,6 +1,6 @@
 //! Helpers shared by the end-to-end tests: temporary folders, the binary, CSV reading,
 //! an SVG well-formedness check and the tolerances.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
