@@ -4,7 +4,8 @@
 
 mod common;
 
-use common::tolerance::{CLOSED_FORMS, INDEPENDENT_QUADRATURE, MC_Z};
+use common::poisson_quantile;
+use common::tolerance::{CLOSED_FORMS, INDEPENDENT_QUADRATURE, MC_Z, ONE_D_LIMIT_AT_100, TEXTBOOK};
 use libm::erf;
 use nalgebra::{
     Cholesky, Matrix2, Matrix2x4, Matrix3, Matrix4, SMatrix, SVector, Vector2, Vector3, Vector4,
@@ -44,20 +45,20 @@ fn isotropic_series_has_the_textbook_central_values() {
     // D = 2, centred: Rayleigh, 1 - exp(-r²/2σ²).
     for r in [0.1, 1.0, 2.5, 6.0] {
         let p = ball_probability_isotropic::<2>(0.0, 1.0, r).unwrap();
-        assert!((p - (1.0 - (-0.5 * r * r).exp())).abs() < 1e-14);
+        assert!((p - (1.0 - (-0.5 * r * r).exp())).abs() < TEXTBOOK);
     }
     // D = 1, centred: erf(r / (σ sqrt 2)).
     let p = ball_probability_isotropic::<1>(0.0, 2.0, 3.0).unwrap();
-    assert!((p - erf(1.5 / 2f64.sqrt())).abs() < 1e-14);
+    assert!((p - erf(1.5 / 2f64.sqrt())).abs() < TEXTBOOK);
     // D = 1, off-centre: Φ((r - δ)/σ) - Φ((-r - δ)/σ).
     let phi = |x: f64| 0.5 * (1.0 + erf(x / 2f64.sqrt()));
     let p = ball_probability_isotropic::<1>(1.3, 0.7, 2.0).unwrap();
-    assert!((p - (phi((2.0 - 1.3) / 0.7) - phi((-2.0 - 1.3) / 0.7))).abs() < 1e-13);
+    assert!((p - (phi((2.0 - 1.3) / 0.7) - phi((-2.0 - 1.3) / 0.7))).abs() < CLOSED_FORMS);
     // D = 3, centred: Maxwell, erf(x/√2) - sqrt(2/π) x e^{-x²/2}.
     let x: f64 = 1.7;
     let maxwell =
         erf(x / 2f64.sqrt()) - (2.0 / std::f64::consts::PI).sqrt() * x * (-0.5 * x * x).exp();
-    assert!((ball_probability_isotropic::<3>(0.0, 1.0, x).unwrap() - maxwell).abs() < 1e-14);
+    assert!((ball_probability_isotropic::<3>(0.0, 1.0, x).unwrap() - maxwell).abs() < TEXTBOOK);
 }
 
 /// Reference values of the noncentral chi-square distribution function, computed with
@@ -185,14 +186,16 @@ fn anisotropic_disc_probability_agrees_with_monte_carlo() {
                 hits as f64 / n as f64
             );
         } else {
-            // A (near) certain event: at most a couple of misses in n draws.
+            // A (near) certain event: the misses are binomial with a rate below 1e-9,
+            // bounded by the Poisson quantile at 1e-3 / 6 (Bonferroni over the cases).
             let expected_misses = if p < 0.5 {
                 p * n as f64
             } else {
                 (1.0 - p) * n as f64
             };
             let misses = if p < 0.5 { hits } else { n - hits };
-            assert!((misses as f64) <= expected_misses + 5.0, "case {i}");
+            let bound = poisson_quantile(expected_misses, 1e-3 / cases.len() as f64);
+            assert!(misses <= bound, "case {i}: {misses} misses > {bound}");
         }
     }
 }
@@ -229,7 +232,7 @@ fn gaussian_kernel_expectation_agrees_with_monte_carlo_in_two_and_three_dimensio
     }
     // A point-mass target: the kernel itself.
     let at = gaussian_kernel_expectation(&m2, &Matrix2::zeros(), &p2, l).unwrap();
-    assert!((at - f((m2 - p2).norm_squared())).abs() < 1e-15);
+    assert!((at - f((m2 - p2).norm_squared())).abs() < TEXTBOOK);
 }
 
 /// The engine's Monte Carlo expectation over scenarios drawn from a Kalman forecast
@@ -492,7 +495,7 @@ fn disc_probability_of_a_well_tracked_target_agrees_with_an_independent_quadratu
     // The 1-D limit with its curvature correction: Φ(0) - φ(0) / (2 ρ) at ρ = 100.
     let p = disc_probability(&Vector2::new(0.0, 100.0), &Matrix2::identity(), &c, 100.0).unwrap();
     assert!(
-        (p - (0.5 - 0.398_942_280_401_432_7 / 200.0)).abs() < 1e-5,
+        (p - (0.5 - 0.398_942_280_401_432_7 / 200.0)).abs() < ONE_D_LIMIT_AT_100,
         "{p}"
     );
 }

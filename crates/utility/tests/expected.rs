@@ -7,7 +7,7 @@ mod common;
 
 use common::{
     close,
-    tolerance::{ENGINE_VS_LOOP, FORMULA, MC_Z},
+    tolerance::{ENGINE_VS_LOOP, EXACT_STATISTICS, FORMULA, MC_Z, MEAN_IDENTITY, SECOND_MOMENTS},
 };
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, SVector, Vector2, Vector3, Vector4};
 use rand::SeedableRng;
@@ -134,7 +134,7 @@ fn engine_matches_the_per_scenario_mission_loop_with_and_without_noise() {
                 let e = eval.expected(u.as_ref(), &strategy, discount).unwrap();
                 let o = Estimate::from_values(&oracle).unwrap();
                 assert!(close(e.mean, o.mean, ENGINE_VS_LOOP));
-                assert!(close(e.std_error, o.std_error, 1e-9));
+                assert!(close(e.std_error, o.std_error, SECOND_MOMENTS));
                 assert!(close(
                     eval.mean(u.as_ref(), &strategy, discount).unwrap(),
                     o.mean,
@@ -190,8 +190,12 @@ fn engine_matches_the_loop_in_three_dimensions_and_for_an_empty_drone_set() {
 fn estimate_is_the_sample_mean_with_its_standard_error() {
     let e = Estimate::from_values(&[1.0, 2.0, 3.0, 4.0]).unwrap();
     assert_eq!(e.mean, 2.5);
-    assert!(close(e.std_dev, (5.0f64 / 3.0).sqrt(), 1e-15));
-    assert!(close(e.std_error, (5.0f64 / 3.0).sqrt() / 2.0, 1e-15));
+    assert!(close(e.std_dev, (5.0f64 / 3.0).sqrt(), EXACT_STATISTICS));
+    assert!(close(
+        e.std_error,
+        (5.0f64 / 3.0).sqrt() / 2.0,
+        EXACT_STATISTICS
+    ));
     assert_eq!(e.count, 4);
     assert!(matches!(
         Estimate::from_values(&[1.0]),
@@ -228,13 +232,17 @@ fn paired_standard_error_is_smaller_than_unpaired_on_correlated_strategies() {
         .paired_difference(&u, &sa, &sb, Discount::NONE)
         .unwrap();
     // The identity of the paired estimate: the mean difference is the difference of means.
-    assert!(close(p.difference.mean, p.a.mean - p.b.mean, 1e-12));
+    assert!(close(p.difference.mean, p.a.mean - p.b.mean, MEAN_IDENTITY));
     assert!(p.correlation > 0.9, "correlation {}", p.correlation);
     assert!(p.difference.std_error < 0.5 * p.unpaired_std_error, "{p:?}");
     // Var(a - b) = Var a + Var b - 2 Cov(a, b), the algebra behind it.
     let var_identity =
         p.a.std_dev.powi(2) + p.b.std_dev.powi(2) - 2.0 * p.correlation * p.a.std_dev * p.b.std_dev;
-    assert!(close(p.difference.std_dev.powi(2), var_identity, 1e-9));
+    assert!(close(
+        p.difference.std_dev.powi(2),
+        var_identity,
+        SECOND_MOMENTS
+    ));
 
     // Independent scenario sets: the difference of two estimates has the unpaired error.
     let mut diffs = vec![];

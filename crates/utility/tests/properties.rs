@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::tolerance::INVARIANCE;
+use common::tolerance::{BOUND_SLACK, INVARIANCE, JUMP, REORDER};
 use nalgebra::{Rotation2, Vector2};
 use proptest::prelude::*;
 use utility::{
@@ -130,7 +130,7 @@ proptest! {
             let x = u.instantaneous(&target, &drones);
             let y = u.instantaneous(&target, &shuffled);
             // Sums of at most 8 terms of order 1 in another order.
-            prop_assert!((x - y).abs() <= 1e-13 * (1.0 + x.abs()), "{x} vs {y}");
+            prop_assert!((x - y).abs() <= REORDER * (1.0 + x.abs()), "{x} vs {y}");
         }
     }
 
@@ -191,13 +191,13 @@ proptest! {
         for (r, w) in [(t.inner_radius, t.inner_weight), (t.outer_radius, t.outer_weight)] {
             // Relative 1e-9 steps: the kernel moves by < 1e-8, a count by 0 or 1.
             let (inside, outside) = (r * (1.0 - 1e-9), r * (1.0 + 1e-9));
-            prop_assert!((at(inside) - at(outside) - w).abs() < 1e-7, "jump at {r}");
+            prop_assert!((at(inside) - at(outside) - w).abs() < JUMP, "jump at {r}");
         }
         // No jump between the radii or beyond them.
         let mid = 0.5 * (t.inner_radius + t.outer_radius);
-        prop_assert!((at(mid * (1.0 - 1e-9)) - at(mid * (1.0 + 1e-9))).abs() < 1e-7);
+        prop_assert!((at(mid * (1.0 - 1e-9)) - at(mid * (1.0 + 1e-9))).abs() < JUMP);
         let far = t.outer_radius * 2.0;
-        prop_assert!((at(far * (1.0 - 1e-9)) - at(far * (1.0 + 1e-9))).abs() < 1e-7);
+        prop_assert!((at(far * (1.0 - 1e-9)) - at(far * (1.0 + 1e-9))).abs() < JUMP);
     }
 
     #[test]
@@ -212,10 +212,10 @@ proptest! {
         let (inner, outer) = (a.standoff_radius - a.band_half_width, a.standoff_radius + a.band_half_width);
         let step = |r: f64| at(r * (1.0 - 1e-9)) - at(r * (1.0 + 1e-9));
         if inner > a.close_radius * (1.0 + 1e-6) {
-            prop_assert!((step(a.close_radius) - a.close_weight).abs() < 1e-7);
-            prop_assert!((step(inner) + a.band_weight).abs() < 1e-7);
+            prop_assert!((step(a.close_radius) - a.close_weight).abs() < JUMP);
+            prop_assert!((step(inner) + a.band_weight).abs() < JUMP);
         }
-        prop_assert!((step(outer) - a.band_weight).abs() < 1e-7);
+        prop_assert!((step(outer) - a.band_weight).abs() < JUMP);
     }
 
     #[test]
@@ -250,12 +250,136 @@ proptest! {
                 (sa.instantaneous(&target, &drones) - hard_a).abs(),
             );
             let decay = (-margin / w).exp();
-            let bound_t = (t.inner_weight + t.outer_weight) * m * decay + 1e-12;
-            let bound_a = (a.close_weight + 2.0 * a.band_weight) * m * decay + 1e-12;
+            let bound_t = (t.inner_weight + t.outer_weight) * m * decay + BOUND_SLACK;
+            let bound_a = (a.close_weight + 2.0 * a.band_weight) * m * decay + BOUND_SLACK;
             prop_assert!(errs.0 <= bound_t, "tiers, w = {w}: {} > {bound_t}", errs.0);
             prop_assert!(errs.1 <= bound_a, "area, w = {w}: {} > {bound_a}", errs.1);
             last = errs;
         }
-        prop_assert!(last.0 < 1e-12 && last.1 < 1e-12, "{last:?}");
+        prop_assert!(last.0 < BOUND_SLACK && last.1 < BOUND_SLACK, "{last:?}");
+    }
+}
+
+/// Target paths, the strategy's positions, per-scenario noise offsets, `H`, `M`, and the
+/// radii `[r1, r2, r_c, inner band edge, outer band edge]`.
+type EngineCase = (
+    Vec<Vec<Vector2<f64>>>,
+    Vec<Vector2<f64>>,
+    Option<Vec<Vec<Vector2<f64>>>>,
+    usize,
+    usize,
+    [f64; 5],
+);
+
+/// One randomly built case for the engine-vs-loop property: every coordinate, offset and
+/// radius is a multiple of 1/2 and every on-edge target is a drone plus `(3k, 4k)` for a
+/// radius `5k`, so a drone exactly on `r1`, `r2` or a band edge is at squared distance
+/// exactly `r²` in both code paths.
+fn engine_case(seed: u64) -> EngineCase {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let n = rng.random_range(2..10usize);
+    let h = rng.random_range(1..4usize);
+    let m = rng.random_range(0..4usize);
+    let half = |rng: &mut rand_chacha::ChaCha8Rng, lo: i32, hi: i32| {
+        f64::from(rng.random_range(lo..hi)) * 0.5
+    };
+    // Radii 5k: r1 <= r2; band edges rc < inner < outer.
+    let k1 = rng.random_range(1..10i32);
+    let k2 = k1 + rng.random_range(0..10i32);
+    let kc = rng.random_range(1..8i32);
+    let ki = kc + rng.random_range(1..6i32);
+    let ko = ki + rng.random_range(1..8i32);
+    let radii = [k1, k2, kc, ki, ko].map(|k| 5.0 * f64::from(k));
+    let drones: Vec<Vector2<f64>> = (0..h * m)
+        .map(|_| Vector2::new(half(&mut rng, -200, 200), half(&mut rng, -200, 200)))
+        .collect();
+    let noisy = rng.random_bool(0.5);
+    let noise: Option<Vec<Vec<Vector2<f64>>>> = noisy.then(|| {
+        (0..n)
+            .map(|_| {
+                (0..h * m)
+                    .map(|_| Vector2::new(half(&mut rng, -8, 8), half(&mut rng, -8, 8)))
+                    .collect()
+            })
+            .collect()
+    });
+    let paths = (0..n)
+        .map(|s| {
+            (0..h)
+                .map(|step| {
+                    if m > 0 && rng.random_bool(0.8) {
+                        let j = rng.random_range(0..m);
+                        let mut p = drones[step * m + j];
+                        if let Some(z) = &noise {
+                            p += z[s][step * m + j];
+                        }
+                        let k = radii[rng.random_range(0..5usize)] / 5.0;
+                        let (sx, sy) = (
+                            if rng.random_bool(0.5) { 1.0 } else { -1.0 },
+                            if rng.random_bool(0.5) { 1.0 } else { -1.0 },
+                        );
+                        p + Vector2::new(sx * 3.0 * k, sy * 4.0 * k)
+                    } else {
+                        Vector2::new(half(&mut rng, -200, 200), half(&mut rng, -200, 200))
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    (paths, drones, noise, h, m, radii)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// The vectorised `values_into` / `accumulate` against the per-scenario `mission`
+    /// loop (the trait's scalar definition), with drones exactly on r1, r2 and the band
+    /// edges, hard and logistic edges, with and without execution noise.
+    #[test]
+    fn vectorised_engine_matches_the_mission_loop_with_drones_on_the_edges(
+        seed in any::<u64>(), k in kernel(),
+        width in prop_oneof![Just(0.25f64), Just(2.0), Just(10.0)], gamma in 0.5..1.0f64,
+    ) {
+        use utility::{Discount, Evaluator, Scenarios, Strategy as Plan};
+        let (paths, drones, noise, h, m, [r1, r2, rc, inner, outer]) = engine_case(seed);
+        let mut scenarios = Scenarios::<2>::from_paths(h, &paths).unwrap();
+        if let Some(z) = &noise {
+            scenarios = scenarios
+                .with_drone_noise(m, |s, out| {
+                    out.copy_from_slice(&z[s]);
+                    Ok(())
+                })
+                .unwrap();
+        }
+        let plan = Plan::new(&drones, h).unwrap();
+        let discount = Discount::new(gamma).unwrap();
+        let mut eval = Evaluator::new(&scenarios);
+        for edge in [Edge::HARD, Edge::logistic(width).unwrap()] {
+            let t = TierSettings { inner_radius: r1, outer_radius: r2, inner_cap: 1, outer_cap: 2, edge, ..TierSettings::default() };
+            let a = AreaSettings {
+                close_radius: rc,
+                standoff_radius: 0.5 * (inner + outer),
+                band_half_width: 0.5 * (outer - inner),
+                band_cap: 2,
+                edge,
+                ..AreaSettings::default()
+            };
+            for u in all_utilities(k, t, a) {
+                let mut values = vec![0.0; paths.len()];
+                eval.values_into(&u, &plan, discount, &mut values).unwrap();
+                for (s, path) in paths.iter().enumerate() {
+                    let noisy: Vec<Vector2<f64>> = match &noise {
+                        None => drones.clone(),
+                        Some(z) => drones.iter().zip(&z[s]).map(|(p, o)| p + o).collect(),
+                    };
+                    let want = u.mission(path, &Plan::new(&noisy, h).unwrap(), discount).unwrap();
+                    prop_assert!(
+                        common::close(values[s], want, common::tolerance::ENGINE_VS_LOOP),
+                        "scenario {s}: {} vs {want}", values[s]
+                    );
+                }
+            }
+        }
     }
 }

@@ -5,7 +5,10 @@
 
 mod common;
 
-use common::{close, tolerance::FORMULA};
+use common::{
+    close,
+    tolerance::{FORMULA, LOGISTIC_FAR_TAIL},
+};
 use nalgebra::{Vector2, Vector3};
 use utility::{
     AreaSettings, AreaSurveillance, ClosestDrone, Discount, DistanceMap, Edge, Error, FnMap,
@@ -175,12 +178,12 @@ fn area_surveillance_rewards_one_close_drone_and_capped_band_drones() {
     assert!(close(
         u.instantaneous(&t, &drones),
         f10 + 1.0 + 0.5 * 2.0,
-        1e-9
+        FORMULA
     ));
     // Only band drones: no close reward, the proximity of the nearest (100 m).
     let band = [at(100.5, 2.0), at(150.0, 3.0)];
     let f100 = 1.0 / (1.0 + 100.5f64.powi(2) / 100.0);
-    assert!(close(u.instantaneous(&t, &band), f100 + 0.5 * 2.0, 1e-9));
+    assert!(close(u.instantaneous(&t, &band), f100 + 0.5 * 2.0, FORMULA));
 }
 
 #[test]
@@ -346,7 +349,7 @@ fn logistic_counts_of_a_drone_far_beyond_both_radii_are_zero() {
         .unwrap();
         let x = u.instantaneous(&v(0.0, 0.0), &[v(0.0, -228.0)]);
         // σ((50 - 228) / w) <= e^{-178 / w}, below 2e-8 for w = 10.
-        assert!((0.0..2e-8).contains(&x), "w = {w}: {x}");
+        assert!((0.0..LOGISTIC_FAR_TAIL).contains(&x), "w = {w}: {x}");
     }
 }
 

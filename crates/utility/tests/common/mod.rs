@@ -13,6 +13,48 @@ pub mod tolerance {
     /// steps on values of order 1, the kernel's exp within 4 ulps).
     pub const FORMULA: f64 = 1e-13;
 
+    /// The same utility with its drones in another order: sums of at most 8 terms of order
+    /// 1 (and a minimum, which is exact) rounded in another order.
+    pub const REORDER: f64 = 1e-13;
+
+    /// A hard count's jump measured across `r (1 ± 1e-9)` (relative steps on radii up to
+    /// 1e3 m): the kernel moves by less than 1e-8 over the step and a count by exactly 0
+    /// or 1, so the measured jump is the tier weight to within this.
+    pub const JUMP: f64 = 1e-7;
+
+    /// The rounding slack added to an analytic error bound (the logistic-to-hard bound
+    /// `Σ w m e^{-margin/w}`): the utilities are sums of a few terms of order 1, rounded
+    /// to ~1e-15 each.
+    pub const BOUND_SLACK: f64 = 1e-12;
+
+    /// A standard error or a variance identity recomputed by another formula (the
+    /// engine's two-pass estimate against the oracle's, `Var(a - b)` against `Var a +
+    /// Var b - 2 ρ sd_a sd_b`): square roots and differences of sums of 1e3 squares of
+    /// values of order 1, whose cancellation costs up to ~1e-12 relative; 1e-9 is safe.
+    pub const SECOND_MOMENTS: f64 = 1e-9;
+
+    /// A textbook closed form (Rayleigh, Maxwell, erf, the Gaussian kernel at a point
+    /// mass) against the library's value for arguments of order 1: a handful of
+    /// operations, each within an ulp, on values of order 1.
+    pub const TEXTBOOK: f64 = 1e-14;
+
+    /// A hand-computed mean, standard deviation or standard error of four small
+    /// integers: exact up to the final square root and division.
+    pub const EXACT_STATISTICS: f64 = 1e-15;
+
+    /// The identity `mean(a - b) = mean(a) - mean(b)` on 1e3 values of order 1: two
+    /// different summation orders, ~1e-13 relative.
+    pub const MEAN_IDENTITY: f64 = 1e-12;
+
+    /// A logistic count far outside its radius: `σ((r - d)/w) <= e^{-(d - r)/w}`; the
+    /// test's case (`d - r = 178 m`, `w <= 10 m`) bounds it by `e^{-17.8} < 2e-8`.
+    pub const LOGISTIC_FAR_TAIL: f64 = 2e-8;
+
+    /// The 1-D limit `Φ(g) - φ(g)/(2ρ)` of the disc probability at `ρ = r/σ = 100`,
+    /// `g = 0`: the next term of the curvature expansion vanishes at `g = 0`, the one after
+    /// is `O(ρ^-3) = 1e-6`.
+    pub const ONE_D_LIMIT_AT_100: f64 = 1e-5;
+
     /// Rotation and translation invariance: rotating positions of size up to 1e3 m
     /// perturbs squared distances by ~1e-10 m² relative to 1e6 m², so a smooth utility
     /// moves by less than this (kernels with ℓ >= 1 m).
@@ -35,6 +77,21 @@ pub mod tolerance {
     /// k = 1 and 3.89 for k = 10; 4.5 (two-sided p = 6.8e-6 per comparison, a family-wise
     /// 6.8e-5 for k = 10) covers every test with up to 10 comparisons.
     pub const MC_Z: f64 = 4.5;
+}
+
+/// The upper quantile of a Poisson count: the smallest `k` with `P(X > k) <= alpha` for
+/// `X ~ Poisson(mean)`. The number of misses of a near-certain event in `n` draws is
+/// binomial with a tiny rate, which this Poisson law bounds from above.
+pub fn poisson_quantile(mean: f64, alpha: f64) -> usize {
+    let mut pmf = (-mean).exp();
+    let mut cdf = pmf;
+    let mut k = 0;
+    while 1.0 - cdf > alpha {
+        k += 1;
+        pmf *= mean / k as f64;
+        cdf += pmf;
+    }
+    k
 }
 
 pub fn close(a: f64, b: f64, tol: f64) -> bool {
