@@ -82,10 +82,10 @@ impl Doc {
     fn key_at_line(&self, line: usize) -> Option<String> {
         let mut table = String::new();
         let mut arrays: Vec<(String, usize)> = Vec::new();
-        let mut key_line: Option<String> = None;
+        let mut last_key: Option<String> = None;
         for (i, raw) in self.text.lines().enumerate() {
             let text = raw.trim();
-            let is_header = text.starts_with('[') && !text.contains('=');
+            let is_header = is_table_header(text);
             if is_header {
                 let array = text.starts_with("[[");
                 let name = text
@@ -118,23 +118,41 @@ impl Doc {
                     qualified
                 };
             }
+            if is_header {
+                last_key = None;
+            } else if let Some((key, _)) = text.split_once('=')
+                && !text.starts_with('#')
+            {
+                let key = key.trim().trim_matches('"');
+                last_key = Some(if table.is_empty() {
+                    key.to_owned()
+                } else {
+                    format!("{table}.{key}")
+                });
+            }
             if i + 1 == line {
-                if is_header {
-                    return Some(table);
-                }
-                if let Some((key, _)) = text.split_once('=') {
-                    let key = key.trim().trim_matches('"');
-                    key_line = Some(if table.is_empty() {
-                        key.to_owned()
-                    } else {
-                        format!("{table}.{key}")
-                    });
-                }
-                return key_line;
+                // A line inside a multi-line value belongs to the last key above it.
+                return if is_header { Some(table) } else { last_key };
             }
         }
         None
     }
+}
+
+/// Whether a trimmed line is a table header (`[target]`, `[[drones]]`, `[utility.area]`)
+/// rather than a row of a multi-line array (`[0.0, 1.0],`).
+fn is_table_header(text: &str) -> bool {
+    let inner = text.trim_start_matches('[');
+    let Some(end) = inner.find(']') else {
+        return false;
+    };
+    let name = inner[..end].trim();
+    text.starts_with('[')
+        && !text.contains('=')
+        && name.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_' || c == '"')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '"' | ' '))
 }
 
 /// The field name of an element of an array of tables: `drones[2].vmax`.

@@ -51,6 +51,16 @@ fn an_unknown_field_is_named_with_its_line() {
 }
 
 #[test]
+fn a_wrong_type_inside_a_multi_line_matrix_names_the_matrix_and_the_line() {
+    let model = MODEL_TOML.replace("[0.0, 0.0, 4.0, 0.0]", "[0.0, 0.0, \"four\", 0.0]");
+    let e = track_error(&model, FIXES_CSV);
+    assert!(
+        e.contains("m.toml:10:") && e.contains("target.prior_cov") && e.contains("invalid type"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_matrix_of_the_wrong_size_is_named_with_its_line() {
     let model = MODEL_TOML.replace("  [0.0, 0.0, 0.0, 4.0],\n", "");
     let e = track_error(&model, FIXES_CSV);

@@ -74,3 +74,20 @@ fn commit_into_an_existing_folder_replaces_its_files_and_leaves_no_temporary_fol
     assert!(root.join("fresh/b.csv").exists());
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn in_the_paper_scenario_far_drones_meet_the_target_later_than_near_ones() {
+    // The paper's qualitative result (Fig. 3-4): with the closest-drone and tiers
+    // utilities the drones meet the target in the order of their distance.
+    let s = Scenario::paper().unwrap();
+    let tracked = mission::track_history(&s).unwrap();
+    for kind in [mission::UtilityKind::Closest, mission::UtilityKind::Tiers] {
+        let p = mission::plan_at_present(&s, &tracked, kind).unwrap().plan;
+        let steps: Vec<usize> = (0..3).map(|i| p.closest_approach_step(i)).collect();
+        assert!(
+            steps[0] <= steps[1] && steps[1] <= steps[2],
+            "{kind:?}: {steps:?}"
+        );
+        assert!(steps[0] < steps[2], "{kind:?}: {steps:?}");
+    }
+}
