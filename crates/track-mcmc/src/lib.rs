@@ -16,7 +16,15 @@
 //!   posterior predictive of `x_{n+1} .. x_{n+H}` as `track-core`'s [`Forecast`]
 //!   ensemble, which the planner consumes unchanged;
 //! - [`diagnostics`]: rank-normalised split R-hat, bulk and tail ESS and the MCSE
-//!   (Vehtari et al. 2021).
+//!   (Vehtari et al. 2021);
+//! - [`NoiseGibbs`] / [`run_noise`]: what the filter must be told, learned: the
+//!   process-noise intensity `q` of `Q_k = q Q1_k` and the radar variance `s²` of
+//!   `R = s² I` (inverse-gamma steps, plus a collapsed Metropolis-Hastings move on the
+//!   Kalman likelihood) or a full `R` (inverse-Wishart), and Student-t fixes as a
+//!   Gaussian scale mixture (a latent weight per fix, optional Metropolis step of `ν`),
+//!   whose posterior weights flag the outliers ([`Posterior::fix_weights`],
+//!   [`Posterior::outliers`]); the noise levels are traced like states
+//!   ([`Posterior::parameter`]) and the forecast carries their uncertainty.
 //!
 //! The posterior of this model is Gaussian and known exactly (the RTS smoother's means
 //! and covariances, the filter's marginal at `k = n`, the Kalman forecast): the tests use
@@ -27,8 +35,9 @@
 //! `cargo test -p track-mcmc` checks both samplers against the RTS smoother, the filter
 //! and the Kalman forecast within MCSE-derived bounds, runs a fast simulation-based
 //! calibration, the AR(1) check of the ESS estimator and the runner's reproducibility.
-//! The thorough calibration is ignored by default:
-//! `cargo test -p track-mcmc --release --test sbc -- --ignored`.
+//! The thorough calibrations are ignored by default:
+//! `cargo test -p track-mcmc --release --test sbc -- --ignored` and
+//! `cargo test -p track-mcmc --release --test noise_sbc -- --ignored`.
 //!
 //! # Example
 //!
@@ -78,8 +87,8 @@ pub use blocked::{BackwardStep, BlockedGibbs};
 pub use diagnostics::Diagnostics;
 pub use error::{Error, Result};
 pub use noise::{
-    DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
-    NoiseSettings, ProcessNoise,
+    DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MarginalMove,
+    MeasurementNoise, NoiseSettings, ProcessNoise,
 };
 pub use noise_gibbs::{NoiseGibbs, RANK_TOL, run_noise};
 pub use problem::StateSpace;

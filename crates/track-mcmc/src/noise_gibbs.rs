@@ -602,16 +602,13 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     }
 
     fn record_values(&mut self) {
-        let mut i = 0;
-        for p in &self.names {
-            let v = match *p {
+        for (slot, p) in self.values.iter_mut().zip(&self.names) {
+            *slot = match *p {
                 Parameter::ProcessIntensity => self.q,
                 Parameter::MeasurementVariance => self.s2,
                 Parameter::ObsCov { row, col } => self.r[(row, col)],
                 Parameter::DegreesOfFreedom => self.nu,
             };
-            self.values[i] = v;
-            i += 1;
         }
     }
 
@@ -1042,9 +1039,42 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
 /// chain's stream), so R-hat sees over-dispersed starts; give it a short warm-up (a few
 /// tens of sweeps suffice on the paper's model).
 ///
+/// # Example
+///
+/// ```
+/// use nalgebra::{Matrix2, Matrix4, Vector4};
+/// use rand::SeedableRng;
+/// use rand_chacha::ChaCha8Rng;
+/// use track_core::{simulate, position_observation, ContinuousModel, Gaussian, LinearGaussian};
+/// use track_mcmc::{run_noise, NoiseSettings, Parameter, RunSettings, StateSpace, Store};
+///
+/// # fn main() -> Result<(), track_mcmc::Error> {
+/// // The truth: q = 0.5 m²/s³, 4 m radar noise. The nominal model we give: q = 2, 6 m.
+/// let c = position_observation()?;
+/// let truth = LinearGaussian::from_continuous(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, c, Matrix2::identity() * 16.0)?;
+/// let nominal = LinearGaussian::from_continuous(&ContinuousModel::viscous(0.1, 2.0)?, 1.0, c, Matrix2::identity() * 36.0)?;
+/// let prior = Gaussian::new(Vector4::new(0.0, 0.0, 2.0, 1.0), Matrix4::identity() * 10.0)?;
+/// let sim = simulate(&&truth, &prior, 40, &mut ChaCha8Rng::seed_from_u64(1))?;
+///
+/// let problem = StateSpace::new(nominal, prior, sim.fixes)?;
+/// // Learn q (in m²/s³: the nominal Q was built with 2.0) and s², Student-t fixes, ν = 4.
+/// let noise = NoiseSettings::default().with_learned_process(2.0, None).with_student_t(4.0);
+/// let settings = RunSettings::default().with_chains(2).with_iterations(200, 100).with_seed(3).with_store(Store::None);
+/// let post = run_noise(&problem, &noise, &settings)?;
+///
+/// let s2 = post.parameter(Parameter::MeasurementVariance).expect("traced");
+/// let (lo, hi) = s2.interval(0.999)?;
+/// assert!(lo < 16.0 && 16.0 < hi);
+/// assert!(s2.diagnostics()?.rhat < 1.05);
+/// assert_eq!(post.fix_weights().len(), 40);
+/// # Ok(())
+/// # }
+/// ```
+///
 /// # Errors
 ///
-/// As [`NoiseGibbs::new`] and [`crate::run_chains`].
+/// As [`NoiseGibbs::new`] and [`crate::run_chains`]; [`Error::InvalidSetting`] for a
+/// warm-up shorter than the collapsed move's adaptation.
 pub fn run_noise<const S: usize, const M: usize>(
     problem: &StateSpace<S, M>,
     noise: &NoiseSettings<M>,

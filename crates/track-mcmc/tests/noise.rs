@@ -23,7 +23,7 @@ use track_core::{KalmanFilter, LinearGaussian, simulate};
 use track_mcmc::diagnostics::mcse_mean;
 use track_mcmc::{
     DegreesOfFreedom, Error, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
-    NoiseGibbs, NoiseSettings, Parameter, ProcessNoise, RunSettings, Sampler, StateSpace, Store,
+    NoiseGibbs, NoiseSettings, Parameter, ProcessNoise, RunSettings, StateSpace, Store,
     run_blocked, run_noise,
 };
 
@@ -108,7 +108,6 @@ fn with_priors_concentrated_at_the_truth_the_states_match_the_rts_smoother() {
 fn the_inverse_gamma_conditionals_match_their_closed_forms_for_a_known_path() {
     let model = paper_model();
     let p = problem(&model, 12, 4);
-    let mut rng = ChaCha8Rng::seed_from_u64(8);
     let path: Vec<SVector<f64, 4>> = (0..=12)
         .map(|k| Vector4::new(k as f64, 2.0 * k as f64 - 3.0, 1.0, 0.5 + 0.1 * k as f64))
         .collect();
@@ -129,10 +128,10 @@ fn the_inverse_gamma_conditionals_match_their_closed_forms_for_a_known_path() {
     // Fix 3 lost, fix 6 lost its y, fix 9 its x (common::with_gaps).
     let (mut count, mut sr) = (0.0, 0.0);
     for (i, f) in p.fixes().iter().enumerate() {
-        for j in 0..2 {
+        for (j, x) in path[i + 1].iter().take(2).enumerate() {
             if let Some(y) = f.get(j) {
                 count += 1.0;
-                sr += (y - path[i + 1][j]).powi(2);
+                sr += (y - x).powi(2);
             }
         }
     }
@@ -140,11 +139,6 @@ fn the_inverse_gamma_conditionals_match_their_closed_forms_for_a_known_path() {
     let got = s.measurement_conditional(&path).unwrap();
     assert!((got.shape - (2.5 + 0.5 * count)).abs() < EXACT_ABS);
     assert!((got.scale - (20.0 + 0.5 * sr)).abs() < 1e-9 * got.scale);
-    // And the closed form agrees with an actual step's q draw in distribution: the
-    // sampler's path after one step gives a conditional whose draws we test below.
-    let mut s = s;
-    s.step(&mut rng).unwrap();
-    assert!(s.process_intensity() > 0.0 && s.measurement_variance() > 0.0);
 }
 
 /// A singular `Q1` (noise on the velocities only) has rank 2: the conditional counts 2

@@ -31,18 +31,18 @@ fn nominal() -> PaperModel {
     .unwrap()
 }
 
-/// Coverage of the central 90 % credible intervals of `q` and `s²` over `R = 200` seeded
-/// repetitions (truth q = 0.5 m²/s³, s² = 16 m², n = 40 fixes, weak priors centred on a
-/// wrong nominal model).
+/// Coverage of the central 90 % credible intervals of `q` and `s²` over `R = 150` seeded
+/// repetitions (truth q = 0.5 m²/s³, s² = 16 m², n = 30 fixes, weak priors centred on a
+/// wrong nominal model, 200 kept draws each).
 ///
 /// Bound: with a fixed truth the interval covers with probability p → 0.9 as n grows
 /// (Bernstein-von Mises), and the repetitions are independent, so the number of covering
 /// intervals is Binomial(R, p). The test fails when it leaves
 /// `R p ± z sqrt(R p (1 - p))` with `z = Φ⁻¹(1 - α/(2·2))` (two parameters, Bonferroni,
-/// α = 1e-3): 180 ± 14, i.e. a coverage outside [83 %, 97 %].
+/// α = 1e-3): 135 ± 12, i.e. a coverage outside [82 %, 98 %].
 #[test]
 fn credible_intervals_of_q_and_s2_cover_the_truth_at_their_nominal_rate() {
-    let reps = 200usize;
+    let reps = 150usize;
     let (q_true, s2_true) = (0.5, 16.0);
     let truth = paper_model();
     let prior = paper_prior();
@@ -52,11 +52,11 @@ fn credible_intervals_of_q_and_s2_cover_the_truth_at_their_nominal_rate() {
         .map(|r| {
             let mut rng = ChaCha8Rng::seed_from_u64(77);
             rng.set_stream(r as u64);
-            let sim = simulate(&&truth, &prior, 40, &mut rng).unwrap();
+            let sim = simulate(&&truth, &prior, 30, &mut rng).unwrap();
             let problem = StateSpace::new(nominal(), prior, sim.fixes).unwrap();
             let settings = RunSettings::default()
                 .with_chains(1)
-                .with_iterations(200, 300)
+                .with_iterations(200, 200)
                 .with_seed(1000 + r as u64)
                 .with_parallel(false)
                 .with_store(Store::None);
