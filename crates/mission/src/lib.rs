@@ -89,8 +89,8 @@ pub use scenario::{
 };
 pub use track::{TrackResult, track};
 
-// The README sections this crate proposes (docs/README-mission-draft.md), compiled and
-// run as doctests: the crate depends on every other crate of the workspace.
-#[doc = include_str!("../../../docs/README-mission-draft.md")]
+/// The workspace README's examples, compiled and run as doctests (this crate depends on
+/// every other crate of the workspace).
+#[doc = include_str!("../../../README.md")]
 #[cfg(doctest)]
-pub struct ReadmeDraftDoctests;
+pub struct ReadmeDoctests;

@@ -75,11 +75,6 @@ pub use model::{IrregularModel, LinearGaussian};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};
 
-/// The README's examples, compiled and run as doctests.
-#[doc = include_str!("../../../README.md")]
-#[cfg(doctest)]
-pub struct ReadmeDoctests;
-
 /// The paper's target: 4 states (positions then velocities), 2 measured positions.
 pub type PaperModel = LinearGaussian<f64, 4, 2>;
 
