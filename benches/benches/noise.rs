@@ -12,7 +12,9 @@
 //!   move of (ln q, ln s²) (one more forward filter);
 //! - `student_t/n`: + per-fix Student-t weights (per-step models) with ν learned (its
 //!   Metropolis step), collapsed move included;
-//! - `student_t_gibbs/n`: the same without the collapsed move.
+//! - `student_t_gibbs/n`: the same without the collapsed move;
+//! - `student_t_fixed_nu_gibbs/n`: Student-t weights with ν = 4 known, no collapsed
+//!   move (the weight step alone on top of `learned_gibbs`).
 
 use std::hint::black_box;
 
@@ -43,14 +45,12 @@ fn setup(n: usize) -> StateSpace<4, 2> {
     StateSpace::new(model, prior, sim.fixes).unwrap()
 }
 
-fn bench_sampler<X: Sampler<4, 2>>(
+fn bench_sampler<X: Sampler<4, 2> + Refreshable>(
     c: &mut Criterion,
     group: &str,
     make: impl Fn(StateSpace<4, 2>) -> X,
     refresh: bool,
-) where
-    X: Refreshable,
-{
+) {
     let mut g = c.benchmark_group(group);
     for n in SIZES {
         let mut s = make(setup(n));
@@ -107,6 +107,13 @@ fn noise(c: &mut Criterion) {
         c,
         "learned",
         |p| NoiseGibbs::new(p, &learned).unwrap(),
+        false,
+    );
+    let t_fixed = learned.with_student_t(4.0).with_marginal_move(None);
+    bench_sampler(
+        c,
+        "student_t_fixed_nu_gibbs",
+        |p| NoiseGibbs::new(p, &t_fixed).unwrap(),
         false,
     );
     let t = learned.with_learned_student_t();

@@ -1,7 +1,7 @@
 //! The blocked Gibbs sampler: the whole path in one exact draw by forward-filtering
 //! backward-sampling.
 
-use nalgebra::{Cholesky, Const, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use rand::Rng;
 use track_core::{CovarianceUpdate, FilterOutput, Gaussian, StepModels, filter_steps, psd_sqrt};
 
@@ -265,17 +265,21 @@ impl<const S: usize> Factors<'_, S> {
             let model = models.at(k + 1);
             let t = model.transition();
             // P⁻_{k+1} = T P_k Tᵀ + Q is positive definite when P_k is or Q is.
-            let chol = Cholesky::<f64, Const<S>>::new(p.cov).ok_or(Error::NotPositiveDefinite {
+            let chol = crate::linalg::cholesky(&p.cov).ok_or(Error::NotPositiveDefinite {
                 matrix: "predicted covariance",
                 step: Some(k + 1),
             })?;
             // G Pp = P_k Tᵀ  <=>  Pp Gᵀ = T P_k (Pp, P_k symmetric).
-            let g = chol.solve(&(t * f.cov)).transpose();
+            let mut gt = t * f.cov;
+            crate::linalg::cholesky_solve_in_place(&chol, &mut gt);
+            let g = gt.transpose();
             let a = SMatrix::<f64, S, S>::identity() - g * t;
             let v = a * f.cov * a.transpose() + g * model.process_cov() * g.transpose();
+            let v = (v + v.transpose()).scale(0.5);
             self.offsets[k] = f.mean - g * p.mean;
             self.gains[k] = g;
-            self.sqrts[k] = psd_sqrt(&(v + v.transpose()).scale(0.5));
+            // The eigen square root only where V_k is singular (a singular Q).
+            self.sqrts[k] = crate::linalg::cholesky(&v).unwrap_or_else(|| psd_sqrt(&v));
         }
         Ok(())
     }

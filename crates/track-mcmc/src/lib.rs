@@ -76,6 +76,7 @@
 mod blocked;
 pub mod diagnostics;
 mod error;
+mod linalg;
 mod noise;
 mod noise_gibbs;
 mod problem;

@@ -3,13 +3,13 @@
 
 use nalgebra::{Cholesky, Const, Matrix2, SMatrix, SVector, SymmetricEigen, Vector2};
 use rand::{Rng, RngExt};
-use rand_distr::{ChiSquared, Distribution, StandardNormal};
+use rand_distr::{ChiSquared, Distribution, Gamma, StandardNormal};
 use statrs::function::gamma::ln_gamma;
 use track_core::{FilterOutput, Fix, LinearGaussian, psd_sqrt};
 
 use crate::noise::{
     DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
-    NoiseSettings, ProcessNoise, gamma_unit,
+    NoiseSettings, ProcessNoise,
 };
 use crate::problem::{Models, StateSpace};
 use crate::sampler::{Parameter, Sampler};
@@ -257,6 +257,8 @@ pub struct NoiseGibbs<const S: usize, const M: usize> {
     forecast_sqrt: SMatrix<f64, S, S>,
     /// Observed components per fix.
     observed: Vec<usize>,
+    /// `pattern_counts[m]`: the number of fixes with `m` observed components, `m = 0..=M`.
+    pattern_counts: Vec<usize>,
     q: f64,
     s2: f64,
     r: SMatrix<f64, M, M>,
@@ -375,7 +377,11 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         } else {
             base.clone()
         };
-        let observed = problem.fixes.iter().map(Fix::observed_count).collect();
+        let observed: Vec<usize> = problem.fixes.iter().map(Fix::observed_count).collect();
+        let mut pattern_counts = vec![0usize; M + 1];
+        for &m in &observed {
+            pattern_counts[m] += 1;
+        }
         let mut names = Vec::new();
         if process.is_some() {
             names.push(Parameter::ProcessIntensity);
@@ -443,6 +449,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             forecast_transition,
             forecast_sqrt,
             observed,
+            pattern_counts,
             q,
             s2: nominal_s2,
             r: nominal_r,
@@ -825,8 +832,14 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             // residuals.
             let z: f64 = StandardNormal.sample(rng);
             let proposal = self.nu * (step * z).exp();
-            let log_ratio = ln_dof_target(&prior, proposal, &self.observed, &quad)
-                - ln_dof_target(&prior, self.nu, &self.observed, &quad);
+            let log_ratio =
+                ln_dof_target(
+                    &prior,
+                    proposal,
+                    &self.pattern_counts,
+                    &self.observed,
+                    &quad,
+                ) - ln_dof_target(&prior, self.nu, &self.pattern_counts, &self.observed, &quad);
             let u: f64 = rng.random();
             let accepted = u.ln() < log_ratio;
             if accepted {
@@ -837,22 +850,27 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 st.accepted += usize::from(accepted);
             }
         }
-        for (i, w) in self.weights.iter_mut().enumerate() {
-            let m = self.observed[i];
-            if m == 0 {
+        // One gamma distribution per observation count m (the shape (ν + m)/2 is shared);
+        // m = 0, the wholly lost fixes, from the prior Gamma(ν/2, rate ν/2) given the new ν.
+        for m in 0..=M {
+            if self.pattern_counts[m] == 0 {
                 continue;
             }
-            let shape = 0.5 * (self.nu + m as f64);
-            let rate = 0.5 * (self.nu + quad[i]);
-            *w = gamma_unit(shape, rng) / rate;
-        }
-        self.quad = quad;
-        // The wholly lost fixes: from the prior given the (new) ν.
-        for (i, w) in self.weights.iter_mut().enumerate() {
-            if self.observed[i] == 0 {
-                *w = gamma_unit(0.5 * self.nu, rng) / (0.5 * self.nu);
+            let Ok(gamma) = Gamma::new(0.5 * (self.nu + m as f64), 1.0) else {
+                return Err(Error::InvalidParameter {
+                    name: "degrees of freedom",
+                    value: self.nu,
+                    reason: "must be finite and > 0",
+                });
+            };
+            for ((w, &obs), &d) in self.weights.iter_mut().zip(&self.observed).zip(&quad) {
+                if obs == m {
+                    let d = if m == 0 { 0.0 } else { d };
+                    *w = gamma.sample(rng) / (0.5 * (self.nu + d));
+                }
             }
         }
+        self.quad = quad;
         Ok(())
     }
 }
@@ -860,18 +878,29 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
 /// `ln p(ν) + ln ν + Σ_k ln t_ν(e_k)` (the target of the random walk on `ln ν`, with its
 /// Jacobian), the Student-t log-density of each observed fix's residual up to the terms
 /// free of `ν`: `ln Γ((ν + m_k)/2) - ln Γ(ν/2) - (m_k/2) ln ν - ((ν + m_k)/2) ln(1 + d_k/ν)`.
-fn ln_dof_target(prior: &GammaPrior, nu: f64, observed: &[usize], quad: &[f64]) -> f64 {
+fn ln_dof_target(
+    prior: &GammaPrior,
+    nu: f64,
+    pattern_counts: &[usize],
+    observed: &[usize],
+    quad: &[f64],
+) -> f64 {
     if !(nu.is_finite() && nu > 0.0) {
         return f64::NEG_INFINITY;
     }
-    let lg = ln_gamma(0.5 * nu);
-    let mut lp = prior.ln_density(nu) + nu.ln();
-    for (&m, &d) in observed.iter().zip(quad) {
-        if m == 0 {
-            continue;
+    let (lg, ln_nu) = (ln_gamma(0.5 * nu), nu.ln());
+    let mut lp = prior.ln_density(nu) + ln_nu;
+    // The terms that depend on a fix only through its observation count m.
+    for (m, &count) in pattern_counts.iter().enumerate().skip(1) {
+        if count > 0 {
+            let m = m as f64;
+            lp += count as f64 * (ln_gamma(0.5 * (nu + m)) - lg - 0.5 * m * ln_nu);
         }
-        let m = m as f64;
-        lp += ln_gamma(0.5 * (nu + m)) - lg - 0.5 * m * nu.ln() - 0.5 * (nu + m) * (d / nu).ln_1p();
+    }
+    for (&m, &d) in observed.iter().zip(quad) {
+        if m > 0 {
+            lp -= 0.5 * (nu + m as f64) * (d / nu).ln_1p();
+        }
     }
     lp
 }
