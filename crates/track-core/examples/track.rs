@@ -3,12 +3,11 @@
 //!
 //! `cargo run --release -p track-core --example track [-- SEED]`
 
-use nalgebra::{Matrix2, Matrix4, Vector4};
+use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use track_core::{
-    ConsistencyCheck, ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, nees,
-    position_observation, simulate,
+    ConsistencyCheck, ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, nees, simulate,
 };
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -21,12 +20,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // acceleration 0.5 m²/s³, a radar fix every second with 4 m noise per axis.
     let (g, q, dt, sigma) = (0.1, 0.5, 1.0, 4.0);
     let target = ContinuousModel::viscous(g, q)?;
-    let model = LinearGaussian::from_continuous(
-        &target,
-        dt,
-        position_observation()?,
-        Matrix2::identity() * sigma * sigma,
-    )?;
+    let model = LinearGaussian::position_radar(&target, dt, sigma)?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 5.0, 2.0),
         Matrix4::from_diagonal(&Vector4::new(100.0, 100.0, 4.0, 4.0)),

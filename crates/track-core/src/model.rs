@@ -105,6 +105,32 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         Self::from_matrices(d.transition, d.process_cov, observation, obs_cov)
     }
 
+    /// The paper's radar on a position-velocity target: `C = [I 0]` (the fix measures the
+    /// `M = S / 2` positions) and `R = σ² I`, with `σ = meas_std` metres per axis, the
+    /// target discretised over `dt` seconds.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a `meas_std` that is not finite and positive;
+    /// [`Error::DimensionMismatch`] unless `S = 2 M`; as
+    /// [`LinearGaussian::from_continuous`].
+    pub fn position_radar(continuous: &ContinuousModel<T, S>, dt: T, meas_std: T) -> Result<Self> {
+        if !meas_std.is_finite() || meas_std <= T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "meas_std",
+                value: to_f64(meas_std),
+                reason: "must be finite and > 0 (metres)",
+            });
+        }
+        let c = crate::position_observation::<T, S, M>()?;
+        Self::from_continuous(
+            continuous,
+            dt,
+            c,
+            SMatrix::<T, M, M>::identity() * (meas_std * meas_std),
+        )
+    }
+
     /// The same model with another discretisation (`T`, `Q`); `C` and `R` are kept.
     ///
     /// # Errors

@@ -393,3 +393,30 @@ fn noise_scales_scale_the_covariances_and_bad_scales_are_rejected() {
         Matrix2::identity()
     );
 }
+
+#[test]
+fn position_radar_is_the_paper_observation_and_checks_its_noise() {
+    let target = ContinuousModel::<f64, 4>::viscous(0.1, 0.5).unwrap();
+    let radar = LinearGaussian::<f64, 4, 2>::position_radar(&target, 1.0, 4.0).unwrap();
+    let manual = LinearGaussian::from_continuous(
+        &target,
+        1.0,
+        position_observation().unwrap(),
+        Matrix2::identity() * 16.0,
+    )
+    .unwrap();
+    assert_eq!(radar, manual);
+    for bad in [0.0, -1.0, f64::NAN] {
+        assert!(matches!(
+            LinearGaussian::<f64, 4, 2>::position_radar(&target, 1.0, bad),
+            Err(Error::InvalidParameter {
+                name: "meas_std",
+                ..
+            })
+        ));
+    }
+    assert!(matches!(
+        LinearGaussian::<f64, 4, 1>::position_radar(&target, 1.0, 1.0),
+        Err(Error::DimensionMismatch { .. })
+    ));
+}
