@@ -34,7 +34,8 @@ pub struct HillClimbSettings {
     /// The evaluation budget of the local search (the seed's evaluations not counted;
     /// 0 skips the search).
     pub max_evaluations: usize,
-    /// The iteration limit (polled batches).
+    /// The iteration limit (polled batches); at least 1 (`max_evaluations = 0` skips the
+    /// search).
     pub max_iterations: usize,
 }
 
@@ -80,6 +81,12 @@ impl HillClimbSettings {
             "must be finite and > 0",
         )?;
         setting("batch", self.batch as f64, self.batch >= 1, "must be >= 1")?;
+        setting(
+            "max_iterations",
+            self.max_iterations as f64,
+            self.max_iterations >= 1,
+            "must be >= 1",
+        )?;
         setting(
             "acceptance_z",
             self.acceptance_z,

@@ -51,6 +51,19 @@ pub enum Error {
         /// What the domain is.
         reason: &'static str,
     },
+    /// A buffer the inputs ask for does not fit: its element count overflows `usize`, or
+    /// the allocation fails.
+    #[error("{what} is too large: {count:?} elements (overflow or allocation failure)")]
+    TooLarge {
+        /// The buffer and the sizes it is the product of.
+        what: &'static str,
+        /// The element count asked for (`None` when it overflows `usize`).
+        count: Option<usize>,
+    },
+    /// An internal invariant failed (a bug of this crate, never bad input): reported
+    /// rather than hidden behind a fallback value.
+    #[error("internal error: {0}")]
+    Internal(&'static str),
     /// A mission with a shrinking horizon has already reached its end.
     #[error("the mission ended after {steps} intervals: nothing is left to plan")]
     MissionComplete {
@@ -80,6 +93,24 @@ pub(crate) fn check_finite_slice<const N: usize>(
         Some(index) => Err(Error::NonFinite { what, index }),
         None => Ok(()),
     }
+}
+
+/// `a * b * c` as a checked element count of the buffer `what`.
+pub(crate) fn checked_size(what: &'static str, factors: &[usize]) -> Result<usize> {
+    factors
+        .iter()
+        .try_fold(1usize, |acc, &f| acc.checked_mul(f))
+        .ok_or(Error::TooLarge { what, count: None })
+}
+
+/// An empty vector with room for `count` elements, or [`Error::TooLarge`].
+pub(crate) fn try_vec<T>(what: &'static str, count: usize) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(count).map_err(|_| Error::TooLarge {
+        what,
+        count: Some(count),
+    })?;
+    Ok(v)
 }
 
 pub(crate) fn setting(

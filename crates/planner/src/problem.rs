@@ -31,17 +31,29 @@ impl Default for EvaluationSettings {
 }
 
 impl EvaluationSettings {
+    /// The most scenarios a plan may draw (`2^24`, about 16.8 million): beyond it the
+    /// per-step scenario storage (`N T` targets, `N T Nd` offsets) is out of any
+    /// reasonable memory, and the request is a typo rather than a plan.
+    pub const MAX_SCENARIOS: usize = 1 << 24;
+
     /// Checks the settings.
     ///
     /// # Errors
     ///
-    /// [`Error::InvalidSetting`] for fewer than 2 scenarios.
+    /// [`Error::InvalidSetting`] for fewer than 2 or more than
+    /// [`EvaluationSettings::MAX_SCENARIOS`] scenarios.
     pub fn validate(&self) -> Result<()> {
         setting(
             "scenarios",
             self.scenarios as f64,
             self.scenarios >= 2,
             "at least 2 scenarios are needed for a standard error",
+        )?;
+        setting(
+            "scenarios",
+            self.scenarios as f64,
+            self.scenarios <= Self::MAX_SCENARIOS,
+            "at most EvaluationSettings::MAX_SCENARIOS = 2^24 scenarios",
         )
     }
 }

@@ -7,7 +7,7 @@ use swarm_dyn::{Command, RolloutSampler};
 use track_core::Gaussian;
 use utility::{Position, Scenarios, Utility};
 
-use crate::error::{Error, Result, check_finite_slice};
+use crate::error::{Error, Result, check_finite_slice, checked_size, try_vec};
 use crate::problem::Problem;
 
 /// The fixed scenario set every candidate of one plan is evaluated on (common random
@@ -52,7 +52,8 @@ impl<const D: usize> PlanningScenarios<D> {
     /// # Errors
     ///
     /// [`Error::Track`] if the forecast cannot be sampled; [`Error::Dynamics`] for a
-    /// start covariance that is not one; as [`PlanningScenarios::from_parts`].
+    /// start covariance that is not one; [`Error::TooLarge`] when `N T` or `N T Nd`
+    /// overflows or cannot be allocated; as [`PlanningScenarios::from_parts`].
     pub fn draw<U, R, const S: usize>(problem: &Problem<'_, U, S, D>, rng: &mut R) -> Result<Self>
     where
         U: Utility<D> + ?Sized,
@@ -65,7 +66,12 @@ impl<const D: usize> PlanningScenarios<D> {
         );
         let forecast = problem.forecast;
         let mut path = vec![SVector::<f64, S>::zeros(); forecast.horizon()];
-        let mut targets = Vec::with_capacity(n * t);
+        let nt = checked_size("scenario targets (scenarios x horizon)", &[n, t])?;
+        let ntd = checked_size(
+            "scenario drone offsets (scenarios x horizon x drones)",
+            &[n, t, nd],
+        )?;
+        let mut targets = try_vec("scenario targets (scenarios x horizon)", nt)?;
         for _ in 0..n {
             forecast.sample_path_into(rng, &mut path)?;
             targets.extend(
@@ -86,7 +92,9 @@ impl<const D: usize> PlanningScenarios<D> {
                 .collect::<core::result::Result<Vec<_>, _>>()?;
             let zero = vec![Command::<D>::zero(); t];
             let mut states = vec![SVector::<f64, S>::zeros(); t];
-            let mut offsets = vec![Position::<D>::zeros(); n * t * nd];
+            let mut offsets =
+                try_vec("scenario drone offsets (scenarios x horizon x drones)", ntd)?;
+            offsets.resize(ntd, Position::<D>::zeros());
             for s in 0..n {
                 for (i, sampler) in samplers.iter().enumerate() {
                     sampler.sample_into(&zero, rng, &mut states)?;
@@ -110,7 +118,7 @@ impl<const D: usize> PlanningScenarios<D> {
     ///
     /// [`Error::ZeroHorizon`]; [`Error::NoDrones`]; [`Error::DimensionMismatch`] when the
     /// lengths are not `N T` and `N T Nd`; [`Error::InvalidSetting`] for fewer than 2
-    /// scenarios; [`Error::NonFinite`].
+    /// scenarios; [`Error::NonFinite`]; [`Error::TooLarge`] when `N T Nd` overflows.
     pub fn from_parts(
         horizon: usize,
         drones: usize,
@@ -126,7 +134,9 @@ impl<const D: usize> PlanningScenarios<D> {
         if !targets.len().is_multiple_of(horizon) {
             return Err(Error::DimensionMismatch {
                 what: "scenario targets (scenarios x horizon)",
-                expected: (targets.len() / horizon + 1) * horizon,
+                expected: (targets.len() / horizon)
+                    .saturating_add(1)
+                    .saturating_mul(horizon),
                 found: targets.len(),
             });
         }
@@ -139,10 +149,14 @@ impl<const D: usize> PlanningScenarios<D> {
         )?;
         check_finite_slice(&targets, "scenario target")?;
         if let Some(o) = &offsets {
-            if o.len() != count * horizon * drones {
+            let expected = checked_size(
+                "scenario drone offsets (scenarios x horizon x drones)",
+                &[count, horizon, drones],
+            )?;
+            if o.len() != expected {
                 return Err(Error::DimensionMismatch {
                     what: "scenario drone offsets (scenarios x horizon x drones)",
-                    expected: count * horizon * drones,
+                    expected,
                     found: o.len(),
                 });
             }

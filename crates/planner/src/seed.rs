@@ -7,7 +7,7 @@ use swarm_dyn::{Command, FollowSettings, RendezvousTable};
 use utility::{Position, Utility};
 
 use crate::engine::{Engine, Incumbent};
-use crate::error::{Result, setting};
+use crate::error::{Error, Result, setting, try_vec};
 use crate::plan::{Outcome, Plan, SeedSearch, StartPoint, Stats, Termination};
 use crate::planner::{Observer, Planner};
 use crate::problem::Problem;
@@ -184,7 +184,9 @@ where
     let mut paths = vec![Position::<D>::zeros(); nd * t * t];
     for i in 0..nd {
         for j in 0..t {
-            let plan = table.plan(i, j + 1).unwrap_or(&[]);
+            let plan = table.plan(i, j + 1).ok_or(Error::Internal(
+                "the rendezvous table has no command set S_ij for a step 1..=T",
+            ))?;
             problem.model(i).position_path_into(
                 &means[i],
                 plan,
@@ -196,8 +198,10 @@ where
     let count = t.checked_pow(u32::try_from(nd).unwrap_or(u32::MAX));
     let (assignment, search) = match count {
         Some(count) if count <= settings.enumeration_limit => {
-            let candidates: Vec<usize> = (0..count).collect();
-            let mut values = vec![0.0; count];
+            let mut candidates = try_vec("seed assignments (T^Nd)", count)?;
+            candidates.extend(0..count);
+            let mut values = try_vec("seed assignment values (T^Nd)", count)?;
+            values.resize(count, 0.0);
             engine.assignment_values(
                 &paths,
                 &candidates,
@@ -224,9 +228,10 @@ where
 
     let mut commands = vec![Command::<D>::zero(); nd * t];
     for (i, &j) in assignment.iter().enumerate() {
-        if let Some(plan) = table.plan(i, j + 1) {
-            commands[i * t..(i + 1) * t].copy_from_slice(plan);
-        }
+        let plan = table.plan(i, j + 1).ok_or(Error::Internal(
+            "the rendezvous table has no command set for the chosen assignment",
+        ))?;
+        commands[i * t..(i + 1) * t].copy_from_slice(plan);
     }
     let incumbent = engine.incumbent(commands)?;
     Ok(SeedResult {
@@ -319,7 +324,9 @@ where
             best = Some((value, current));
         }
     }
-    let assignment = best.map(|(_, a)| a).unwrap_or_else(|| vec![0; nd]);
+    let assignment = best
+        .map(|(_, a)| a)
+        .ok_or(Error::Internal("coordinate ascent ran from no start"))?;
     Ok((
         assignment,
         SeedSearch::CoordinateAscent {
