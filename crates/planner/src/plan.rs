@@ -308,3 +308,62 @@ where
         stats,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use nalgebra::Vector2;
+    use swarm_dyn::SpeedLimit;
+
+    /// A plan of 2 drones and `T = 3` whose command `u^i_k` is `(10 i + k, 0)`.
+    fn plan() -> Plan<2> {
+        let limit = SpeedLimit::new(1.0, 100.0).unwrap();
+        let commands = (0..2)
+            .flat_map(|i| (0..3).map(move |k| (i, k)))
+            .map(|(i, k)| Command::new(&limit, Vector2::new((10 * i + k) as f64, 0.0)).unwrap())
+            .collect();
+        Plan {
+            drones: 2,
+            horizon: 3,
+            commands,
+            mean_positions: vec![Position::<2>::zeros(); 6],
+            sigma_radii: vec![0.0; 6],
+            target_means: vec![Position::<2>::zeros(); 3],
+            rendezvous: None,
+            expected: Estimate::from_values(&[0.0, 1.0]).unwrap(),
+            seed_value: None,
+            step_utility: vec![0.0; 3],
+            seed_search: None,
+            start: StartPoint::Coast,
+            termination: Termination::NoImprovement,
+            stats: Stats::default(),
+        }
+    }
+
+    fn labels(commands: &[Command<2>]) -> Vec<f64> {
+        commands.iter().map(|c| c.value()[0]).collect()
+    }
+
+    #[test]
+    fn shifting_drops_the_first_command_and_repeats_the_last_per_drone() {
+        let p = plan();
+        assert_eq!(
+            labels(&p.shifted_commands(3)),
+            [1.0, 2.0, 2.0, 11.0, 12.0, 12.0]
+        );
+    }
+
+    #[test]
+    fn shifting_to_a_shorter_horizon_truncates_and_to_a_longer_one_pads() {
+        let p = plan();
+        assert_eq!(labels(&p.shifted_commands(2)), [1.0, 2.0, 11.0, 12.0]);
+        assert_eq!(labels(&p.shifted_commands(1)), [1.0, 11.0]);
+        assert_eq!(
+            labels(&p.shifted_commands(5)),
+            [1.0, 2.0, 2.0, 2.0, 2.0, 11.0, 12.0, 12.0, 12.0, 12.0]
+        );
+        assert!(p.shifted_commands(0).is_empty());
+    }
+}

@@ -55,11 +55,23 @@ fn hill_climb_never_lowers_the_seed_and_reports_the_evaluators_value() {
             plan.stats().accepted > 0,
             "the seed is not a local maximum here"
         );
-        // The trace never goes down either.
+        // The trace's bookkeeping: an accepted move raises the value by exactly its
+        // reported paired gain (the incumbent is re-summed after the move, the gain was
+        // computed from the per-scenario differences), a rejected one leaves it alone.
         let mut last = seed;
         for it in &trace.iterations {
+            let expected = if it.accepted {
+                last + it.best_gain
+            } else {
+                last
+            };
+            assert!(
+                (it.value - expected).abs() <= SAME_SCENARIOS_REL * expected.abs(),
+                "iteration {}: value {} vs {expected}",
+                it.iteration,
+                it.value
+            );
             assert!(it.value >= last * (1.0 - ROUNDING_REL));
-            assert_eq!(it.accepted, it.best_gain > 0.0);
             last = it.value;
         }
         assert!(trace.finished);

@@ -5,16 +5,19 @@
 
 mod common;
 
+use common::tolerance::SAME_SCENARIOS_REL;
 use common::*;
 use nalgebra::{Cholesky, Matrix4, Vector2, Vector4};
 use planner::{
-    Beliefs, Error, HorizonMode, Models, RecedingHorizon, RecedingSettings, SeedAndClimb,
-    StartPoint,
+    Beliefs, Error, HorizonMode, Models, Planner, PlanningScenarios, Problem, RecedingHorizon,
+    RecedingSettings, SeedAndClimb, StartPoint, WarmStartPolicy,
 };
-use rand::SeedableRng;
+use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use swarm_dyn::DroneTracker;
 use track_core::Fix;
+use track_core::KalmanFilter;
 use utility::{ClosestDrone, Kernel};
 
 /// One interval's applied commands and lost flags.
@@ -81,10 +84,6 @@ fn run(seed: u64, n: usize, loss: f64) -> (Vec<f64>, Vec<Interval>) {
             .collect();
         let decision = lp.step(&tf, &df, &mut rng).unwrap();
         let plan = decision.plan.as_ref().unwrap();
-        assert!(matches!(
-            plan.start(),
-            StartPoint::Seed | StartPoint::WarmStart
-        ));
         for (i, c) in decision.commands.iter().enumerate() {
             assert!(c.norm() <= d.speed_limit().command_bound());
             assert_eq!(*c, plan.commands(i)[0]);
@@ -196,4 +195,151 @@ fn a_mission_shrinks_its_horizon_and_ends() {
         lp.step(&Fix::missing(), &missing, &mut rng).unwrap_err(),
         Error::MissionComplete { steps: 3 }
     );
+}
+
+/// A loop whose planner climbs from the warm start alone (no seed), so that the start
+/// value of each re-plan is the value of the shifted previous plan.
+fn start_skip_seed(
+    settings: RecedingSettings,
+    rng: &mut ChaCha8Rng,
+) -> RecedingHorizon<ClosestDrone, SeedAndClimb, 4, 2> {
+    RecedingHorizon::start(
+        SeedAndClimb::default().with_warm_start_policy(WarmStartPolicy::SkipSeed),
+        ClosestDrone::new(Kernel::gaussian(20.0).unwrap()),
+        Models {
+            target: target_model(),
+            drones: vec![drone()],
+        },
+        Beliefs {
+            target: target_now(),
+            drones: starts(&[20.0, 70.0, 130.0]),
+        },
+        settings,
+        rng,
+    )
+    .unwrap()
+}
+
+/// Fixes near the current beliefs (the target 3 m east of its mean, each drone 1 m north).
+fn fixes(
+    lp: &RecedingHorizon<ClosestDrone, SeedAndClimb, 4, 2>,
+) -> (Fix<f64, 2>, Vec<Fix<f64, 2>>) {
+    let b = lp.beliefs();
+    let tf = Fix::full(b.target.mean.fixed_rows::<2>(0) + Vector2::new(3.0, 0.0));
+    let df = b
+        .drones
+        .iter()
+        .map(|g| Fix::full(g.mean.fixed_rows::<2>(0) + Vector2::new(0.0, 1.0)))
+        .collect();
+    (tf, df)
+}
+
+/// The warm start of a re-plan is the previous plan shifted by one step: its start value
+/// equals the independent oracle's value of `shifted_commands` on the scenarios the loop
+/// drew. The loop with no fix loss draws nothing before the planner, so the scenarios
+/// are drawn again from a clone of the generator taken before the step.
+#[test]
+fn a_replan_starts_from_the_oracle_value_of_the_shifted_previous_plan() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let settings = RecedingSettings {
+        evaluation: evaluation(100),
+        ..RecedingSettings::default()
+    };
+    let mut lp = start_skip_seed(settings, &mut rng);
+    for _ in 0..2 {
+        let previous = lp.plan().unwrap().clone();
+        let (tf, df) = fixes(&lp);
+        let mut replay = rng.clone();
+        let plan = lp.step(&tf, &df, &mut rng).unwrap().plan.clone().unwrap();
+        assert_eq!(plan.start(), StartPoint::WarmStart);
+        let t = settings.horizon;
+        let shifted = previous.shifted_commands(t);
+        let beliefs = lp.beliefs();
+        let f = KalmanFilter::new(&target_model())
+            .forecast(&beliefs.target, t)
+            .unwrap();
+        let models = [drone()];
+        let u = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+        let problem = Problem::new(&models, &beliefs.drones, &f, t, &u)
+            .unwrap()
+            .with_evaluation(settings.evaluation)
+            .unwrap();
+        let scenarios = PlanningScenarios::draw(&problem, &mut replay).unwrap();
+        let oracle = oracle_value(&problem, &scenarios, &shifted);
+        let start = plan.start_value().unwrap().mean;
+        assert!(
+            (start - oracle).abs() <= SAME_SCENARIOS_REL * oracle.abs(),
+            "start {start} vs oracle {oracle} of the shifted plan"
+        );
+        // The whole re-plan is the planner's on the replayed scenarios: nothing else was
+        // drawn (no loss draws at p = 0), and the generators end in the same state.
+        let again = SeedAndClimb::default()
+            .with_warm_start_policy(WarmStartPolicy::SkipSeed)
+            .plan_on(
+                &problem.with_warm_start(&shifted).unwrap(),
+                &scenarios,
+                &mut replay,
+                &mut planner::NoObserver,
+            )
+            .unwrap();
+        assert_eq!(again, plan);
+        assert_eq!(replay.next_u64(), rng.clone().next_u64());
+    }
+}
+
+/// With loss probability 1 every fix is dropped although all are supplied: the beliefs
+/// are, bit for bit, the Kalman filter's and the trackers' predictions (a missing fix),
+/// and one uniform per fix (1 + Nd) is drawn before the planner.
+#[test]
+fn with_loss_probability_one_the_beliefs_are_the_predictions_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let settings = RecedingSettings {
+        target_fix_loss: 1.0,
+        drone_fix_loss: 1.0,
+        evaluation: evaluation(50),
+        ..RecedingSettings::default()
+    };
+    let mut lp = start_skip_seed(settings, &mut rng);
+    for _ in 0..2 {
+        let before = lp.beliefs().clone();
+        let previous = lp.plan().unwrap().clone();
+        let commands = lp.decision().commands.clone();
+        let (tf, df) = fixes(&lp);
+        let mut replay = rng.clone();
+        let decision = lp.step(&tf, &df, &mut rng).unwrap().clone();
+        assert!(decision.target_fix_lost);
+        assert!(decision.drone_fixes_lost.iter().all(|l| *l));
+        let tm = target_model();
+        let kf = KalmanFilter::new(&tm);
+        let target = kf.step(&before.target, &Fix::missing()).unwrap().posterior;
+        assert_eq!(lp.beliefs().target, target);
+        assert_eq!(target, kf.predict(&before.target));
+        let d = drone();
+        let tracker = DroneTracker::new(&d);
+        for (i, b) in before.drones.iter().enumerate() {
+            let predicted = tracker.predict(b, &commands[i]).unwrap();
+            assert_eq!(lp.beliefs().drones[i], predicted, "drone {i}");
+        }
+        // 1 + Nd uniforms, then the planner's scenarios and its own draws.
+        for _ in 0..1 + before.drones.len() {
+            let _: f64 = replay.random();
+        }
+        let t = settings.horizon;
+        let f = kf.forecast(&lp.beliefs().target, t).unwrap();
+        let models = [drone()];
+        let u = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+        let shifted = previous.shifted_commands(t);
+        let problem = Problem::new(&models, &lp.beliefs().drones, &f, t, &u)
+            .unwrap()
+            .with_evaluation(settings.evaluation)
+            .unwrap()
+            .with_warm_start(&shifted)
+            .unwrap();
+        let again = SeedAndClimb::default()
+            .with_warm_start_policy(WarmStartPolicy::SkipSeed)
+            .plan(&problem, &mut replay)
+            .unwrap();
+        assert_eq!(Some(again), decision.plan);
+        assert_eq!(replay.next_u64(), rng.clone().next_u64());
+    }
 }

@@ -107,7 +107,7 @@ fn seed_equals_brute_force_enumeration_for_radius_tiers_two_drones() {
 }
 
 #[test]
-fn coordinate_ascent_ends_where_no_single_drone_can_improve_and_below_the_optimum() {
+fn coordinate_ascent_ends_where_no_single_drone_can_improve_at_the_enumeration_optimum() {
     let u = RadiusTiers::new(Kernel::gaussian(25.0).unwrap(), TierSettings::default()).unwrap();
     let t = 5;
     let f = forecast(t);
@@ -138,7 +138,13 @@ fn coordinate_ascent_ends_where_no_single_drone_can_improve_and_below_the_optimu
         .iter()
         .map(|(v, _)| *v)
         .fold(f64::NEG_INFINITY, f64::max);
-    assert!(value <= optimum * (1.0 + SAME_SCENARIOS_REL));
+    // On this instance the best response dynamics from the four starts reach the
+    // enumeration optimum itself (a gap of 0 to rounding; measured, see the eprintln).
+    assert!(
+        (value - optimum).abs() <= SAME_SCENARIOS_REL * optimum.abs(),
+        "coordinate ascent {value} vs enumeration optimum {optimum}"
+    );
+    assert!((plan.expected().mean - value).abs() <= SAME_SCENARIOS_REL * value.abs());
     // A best response for every drone (Nash point of the assignment game).
     for (v, b) in &all {
         let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();

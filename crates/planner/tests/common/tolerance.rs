@@ -9,3 +9,9 @@ pub const SAME_SCENARIOS_REL: f64 = 1e-12;
 /// the accepted gains are exactly positive, the means are recomputed by a sum of `N`
 /// values.
 pub const ROUNDING_REL: f64 = 1e-12;
+
+/// Absolute agreement (metres) of a drone position computed two ways by linearity:
+/// swarm-dyn's noisy rollout from the start belief vs the mean rollout plus the
+/// zero-command deviation. The same operations in another order on positions of
+/// `O(100)` m over `O(10)` steps: a few hundred ulps at most.
+pub const LINEAR_SPLIT_ABS: f64 = 1e-9;
