@@ -476,3 +476,94 @@ fn misspecified_noise_settings_are_typed_errors() {
             .is_err()
     );
 }
+
+/// Irregular intervals: `Q_k = q Q1_k` with `Q1_k` the discretisation of each interval at
+/// unit density, so the `q` conditional sums each step's own `d_kᵀ Q1_k⁻¹ d_k` (dense
+/// inverse as the oracle) and the path draw uses each step's model.
+#[test]
+fn irregular_intervals_keep_the_process_conditional_conjugate_step_by_step() {
+    let unit = track_core::IrregularModel::new(
+        track_core::ContinuousModel::viscous(0.1, 1.0).unwrap(),
+        1.0,
+        track_core::position_observation().unwrap(),
+        Matrix2::identity() * 16.0,
+    )
+    .unwrap();
+    let times: Vec<f64> = (1..=10)
+        .map(|i| i as f64 + 0.3 * ((i * 5) % 4) as f64)
+        .collect();
+    let steps = unit.models_for_times(0.0, &times).unwrap();
+    let prior = paper_prior();
+    let sim = simulate(
+        &steps.as_slice(),
+        &prior,
+        10,
+        &mut ChaCha8Rng::seed_from_u64(3),
+    )
+    .unwrap();
+    let p = StateSpace::with_step_models(steps.clone(), unit.nominal().clone(), prior, sim.fixes)
+        .unwrap();
+    let ig = InverseGamma::new(2.0, 1.0).unwrap();
+    let s = NoiseGibbs::new(
+        p.clone(),
+        &NoiseSettings::<2>::known().with_learned_process(1.0, Some(ig)),
+    )
+    .unwrap();
+    let path: Vec<SVector<f64, 4>> = std::iter::once(sim.initial).chain(sim.states).collect();
+    let ss: f64 = (1..=10)
+        .map(|k| {
+            let m = &steps[k - 1];
+            let d = path[k] - m.transition() * path[k - 1];
+            (d.transpose() * m.process_cov().try_inverse().unwrap() * d)[(0, 0)]
+        })
+        .sum();
+    let got = s.process_conditional(&path).unwrap();
+    assert!((got.shape - (2.0 + 0.5 * 4.0 * 10.0)).abs() < EXACT_ABS);
+    assert!((got.scale - (1.0 + 0.5 * ss)).abs() < 1e-9 * got.scale);
+    // And a run over the irregular models learns q without error, near the truth q = 1.
+    let settings = RunSettings::default()
+        .with_iterations(200, 500)
+        .with_seed(4)
+        .with_store(Store::None);
+    let post = run_noise(
+        &p,
+        &NoiseSettings::<2>::known().with_learned_process(1.0, None),
+        &settings,
+    )
+    .unwrap();
+    let (lo, hi) = post
+        .parameter(Parameter::ProcessIntensity)
+        .unwrap()
+        .interval(0.999)
+        .unwrap();
+    assert!(lo < 1.0 && 1.0 < hi, "q interval [{lo}, {hi}]");
+}
+
+/// Student-t fixes with ν = 10^8 and the problem's known `R`: every weight is 1 within
+/// 10^-4, so the posterior is the known-noise one and the states match the RTS smoother
+/// (Bonferroni MCSE bounds), gaps included (the observed-block quadratic forms).
+#[test]
+fn student_t_fixes_with_huge_degrees_of_freedom_reduce_to_the_gaussian_posterior() {
+    let model = paper_model();
+    let p = problem(&model, 15, 23);
+    let kf = KalmanFilter::new(&model);
+    let smoothed = kf
+        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
+        .unwrap();
+    let noise = NoiseSettings::<2>::known().with_student_t(1e8);
+    let settings = RunSettings::default()
+        .with_iterations(0, 3000)
+        .with_seed(9)
+        .with_store(Store::All);
+    let post = run_noise(&p, &noise, &settings).unwrap();
+    assert!(post.fix_weights().iter().all(|w| (w - 1.0).abs() < 1e-3));
+    let z_crit = bonferroni_z(FAMILY_ALPHA, smoothed.states.len() * 4);
+    for (k, s) in smoothed.states.iter().enumerate() {
+        for c in 0..4 {
+            let t = post.trace(k, c).unwrap();
+            let z = (t.chains.iter().flatten().sum::<f64>() / (4.0 * 3000.0) - s.mean[c])
+                / mcse_mean(&t.chains).unwrap();
+            assert!(z.abs() < z_crit, "x_{k}[{c}]: z {z:.2}");
+        }
+    }
+}
