@@ -3,7 +3,7 @@
 
 use nalgebra::{SMatrix, SVector};
 use rand::Rng;
-use track_core::{CovarianceUpdate, FilterOutput, Gaussian, StepModels, filter_steps, psd_sqrt};
+use track_core::{CovarianceUpdate, FilterOutput, Gaussian, KalmanFilter, StepModels, psd_sqrt};
 
 use crate::problem::{Models, StateSpace};
 use crate::sampler::{Propagator, Sampler};
@@ -153,26 +153,24 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
         models: &Ms,
         out: &mut FilterOutput<f64, S>,
     ) -> Result<()> {
-        filter_steps(
+        run_filter(
             models,
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
             out,
-        )?;
-        Ok(())
+        )
     }
 
     /// The forward filter alone under `models`, into the sampler's own filter output.
     pub(crate) fn refresh_filter<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
-        filter_steps(
+        run_filter(
             models,
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
             &mut self.filtered,
-        )?;
-        Ok(())
+        )
     }
 
     /// Swaps the sampler's filter output with `other` (a proposal's, computed by
@@ -225,6 +223,53 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     }
 }
 
+/// The forward Kalman filter over per-step models into `out`, step by step with
+/// `track-core`'s `predict` and `update` (the same arithmetic as
+/// [`track_core::filter_steps`], bit for bit), without re-validating the prior on every
+/// call: `filter_steps` checks it by an eigen-decomposition with six heap allocations,
+/// per call, and the sampler's prior was validated once by [`StateSpace`].
+fn run_filter<const S: usize, const M: usize, Ms: StepModels<f64, S, M>>(
+    models: &Ms,
+    covariance_update: CovarianceUpdate,
+    prior: &Gaussian<f64, S>,
+    fixes: &[track_core::Fix<f64, M>],
+    out: &mut FilterOutput<f64, S>,
+) -> Result<()> {
+    out.prior = Some(*prior);
+    out.predicted.clear();
+    out.filtered.clear();
+    out.log_likelihood_terms.clear();
+    out.nis.clear();
+    out.observed.clear();
+    let mut state = *prior;
+    let mut total = 0.0;
+    for (i, fix) in fixes.iter().enumerate() {
+        let kf = KalmanFilter::new(models.at(i + 1)).with_covariance_update(covariance_update);
+        let predicted = kf.predict(&state);
+        let u = kf.update(&predicted, fix).map_err(|e| match e {
+            track_core::Error::NotPositiveDefinite { matrix, step: None } => {
+                track_core::Error::NotPositiveDefinite {
+                    matrix,
+                    step: Some(i + 1),
+                }
+            }
+            track_core::Error::NonFinite { what, .. } => {
+                track_core::Error::NonFinite { what, index: i + 1 }
+            }
+            other => other,
+        })?;
+        total += u.log_likelihood;
+        out.predicted.push(predicted);
+        out.filtered.push(u.posterior);
+        out.log_likelihood_terms.push(u.log_likelihood);
+        out.nis.push(u.nis);
+        out.observed.push(u.observed);
+        state = u.posterior;
+    }
+    out.log_likelihood = total;
+    Ok(())
+}
+
 /// The forward filter and backward factors, split from the sampler so they can be
 /// computed under any step models.
 struct Factors<'a, const S: usize> {
@@ -242,7 +287,7 @@ impl<const S: usize> Factors<'_, S> {
         prior: &Gaussian<f64, S>,
         fixes: &[track_core::Fix<f64, M>],
     ) -> Result<()> {
-        filter_steps(models, self.covariance_update, prior, fixes, self.filtered)?;
+        run_filter(models, self.covariance_update, prior, fixes, self.filtered)?;
         self.backward(models, prior, fixes.len())
     }
 

@@ -13,6 +13,10 @@ use statrs::distribution::{ContinuousCDF, Normal};
 
 use crate::{Error, Result};
 
+/// The fewest draws per chain the diagnostics accept: split chains need 3 draws each for
+/// an autocorrelation estimate.
+pub const MIN_DRAWS_PER_CHAIN: usize = 6;
+
 /// All diagnostics of one scalar quantity.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Diagnostics {
@@ -73,7 +77,7 @@ fn check<C: AsRef<[f64]>>(chains: &[C]) -> Result<Vec<&[f64]>> {
         });
     };
     let n = first.len();
-    if n < 6 {
+    if n < MIN_DRAWS_PER_CHAIN {
         return Err(Error::BadChains {
             what: "at least 6 draws per chain",
         });

@@ -20,14 +20,11 @@ fn positive(name: &'static str, value: f64) -> Result<()> {
     }
 }
 
-/// A draw of `Gamma(shape, scale = 1)`, `shape > 0` (checked by the callers).
+/// A draw of `Gamma(shape, scale = 1)`, `shape > 0` (checked by the callers; a NaN
+/// for an invalid shape, which they never pass).
 #[inline]
-pub(crate) fn gamma_unit<R: Rng + ?Sized>(shape: f64, rng: &mut R) -> f64 {
-    match Gamma::new(shape, 1.0) {
-        Ok(g) => g.sample(rng),
-        // Unreachable for a validated shape; a NaN makes the failure loud downstream.
-        Err(_) => f64::NAN,
-    }
+fn gamma_unit<R: Rng + ?Sized>(shape: f64, rng: &mut R) -> f64 {
+    Gamma::new(shape, 1.0).map_or(f64::NAN, |g| g.sample(rng))
 }
 
 /// The inverse-gamma distribution `IG(a, b)` of a variance-like parameter.
@@ -100,8 +97,14 @@ impl InverseGamma {
     }
 
     /// One draw, `b / g` with `g ~ Gamma(a, 1)`.
-    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
-        self.scale / gamma_unit(self.shape, rng)
+    ///
+    /// # Errors
+    ///
+    /// As [`InverseGamma::validate`] (the fields are public, so a literal may be
+    /// invalid).
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<f64> {
+        self.validate()?;
+        Ok(self.scale / gamma_unit(self.shape, rng))
     }
 }
 

@@ -755,10 +755,11 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         Ok(())
     }
 
-    fn step_process<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+    fn step_process<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
         if let Some(post) = self.process_conditional(self.blocked.path()) {
-            self.q = post.sample(rng);
+            self.q = post.sample(rng)?;
         }
+        Ok(())
     }
 
     fn step_measurement<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
@@ -766,7 +767,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             MeasurementStep::Known => {}
             MeasurementStep::Isotropic { .. } => {
                 if let Some(post) = self.measurement_conditional(self.blocked.path()) {
-                    self.s2 = post.sample(rng);
+                    self.s2 = post.sample(rng)?;
                 }
             }
             MeasurementStep::Full { prior } => {
@@ -1018,7 +1019,7 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
         }
         self.rebuild(rng)?;
         self.blocked.step(rng)?;
-        self.step_process(rng);
+        self.step_process(rng)?;
         self.step_measurement(rng)?;
         self.step_weights(rng)?;
         self.record_values();

@@ -482,11 +482,15 @@ impl<const S: usize> Posterior<S> {
     /// As [`Diagnostics::of`].
     pub fn worst(&self) -> Result<Option<(f64, f64)>> {
         let mut out: Option<(f64, f64)> = None;
+        // NaN (a constant or degenerate trace) propagates: `f64::max` would drop it and
+        // report a healthy chain.
+        let worse_rhat = |a: f64, b: f64| if a.is_nan() || b.is_nan() { f64::NAN } else { a.max(b) };
+        let worse_ess = |a: f64, b: f64| if a.is_nan() || b.is_nan() { f64::NAN } else { a.min(b) };
         for t in &self.traces {
             let d = t.diagnostics()?;
             out = Some(match out {
                 None => (d.rhat, d.ess_bulk),
-                Some((r, e)) => (r.max(d.rhat), e.min(d.ess_bulk)),
+                Some((r, e)) => (worse_rhat(r, d.rhat), worse_ess(e, d.ess_bulk)),
             });
         }
         Ok(out)

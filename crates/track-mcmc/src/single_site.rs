@@ -99,9 +99,10 @@ fn precision<const S: usize>(
 fn obs_precision<const M: usize>(
     r: &SMatrix<f64, M, M>,
     observed: &[bool; M],
-) -> SMatrix<f64, M, M> {
+    step: Option<usize>,
+) -> Result<SMatrix<f64, M, M>> {
     if !observed.iter().any(|&o| o) {
-        return SMatrix::zeros();
+        return Ok(SMatrix::zeros());
     }
     let mut reduced = *r;
     for (j, &seen) in observed.iter().enumerate() {
@@ -111,17 +112,21 @@ fn obs_precision<const M: usize>(
             reduced[(j, j)] = 1.0;
         }
     }
-    // R is positive definite (checked by LinearGaussian), so is any principal submatrix.
+    // R is positive definite (checked by LinearGaussian), so is any principal submatrix;
+    // a failure here is numerical and must not silently drop the fix's information.
     let mut inv = Cholesky::<f64, Const<M>>::new(reduced)
         .map(|c| c.inverse())
-        .unwrap_or_else(SMatrix::zeros);
+        .ok_or(Error::NotPositiveDefinite {
+            matrix: "observed block of R",
+            step,
+        })?;
     for (j, &seen) in observed.iter().enumerate() {
         if !seen {
             inv.row_mut(j).fill(0.0);
             inv.column_mut(j).fill(0.0);
         }
     }
-    inv
+    Ok(inv)
 }
 
 fn mask_bits<const M: usize>(fix: &Fix<f64, M>) -> u64 {
@@ -305,7 +310,7 @@ fn site_factor_of<const S: usize, const M: usize>(
     let mut data = SMatrix::<f64, S, M>::zeros();
     if let Some(fix) = fix {
         let model: &LinearGaussian<f64, S, M> = problem.model(k);
-        let ri = obs_precision(model.obs_cov(), fix.observed());
+        let ri = obs_precision(model.obs_cov(), fix.observed(), Some(k))?;
         let ct_ri = model.observation().transpose() * ri;
         lambda += ct_ri * model.observation();
         data = ct_ri;

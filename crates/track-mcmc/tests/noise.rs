@@ -176,7 +176,7 @@ fn inverse_gamma_draws_follow_the_inverse_gamma_distribution() {
     let oracle = StatrsInverseGamma::new(3.5, 2.0).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     let n = 20_000;
-    let mut x: Vec<f64> = (0..n).map(|_| ig.sample(&mut rng)).collect();
+    let mut x: Vec<f64> = (0..n).map(|_| ig.sample(&mut rng).unwrap()).collect();
     x.sort_by(f64::total_cmp);
     let d = x
         .iter()
@@ -439,6 +439,8 @@ fn misspecified_noise_settings_are_typed_errors() {
         InverseGamma::new(1.0, 0.0).is_err()
             && InverseWishart::new(3.0, -Matrix2::identity()).is_err()
     );
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    assert!(ig(-1.0, 1.0).sample(&mut rng).is_err());
     // No process noise at all: q is not identified.
     let m = paper_model();
     let zero_q = LinearGaussian::from_matrices(
@@ -565,5 +567,43 @@ fn student_t_fixes_with_huge_degrees_of_freedom_reduce_to_the_gaussian_posterior
                 / mcse_mean(&t.chains).unwrap();
             assert!(z.abs() < z_crit, "x_{k}[{c}]: z {z:.2}");
         }
+    }
+}
+
+/// The sweeps of the noise-learning samplers allocate nothing: the step models, the
+/// proposal's filter output and every scratch buffer are allocated at construction (the
+/// probe shows the counter works).
+#[test]
+fn noise_learning_sweeps_allocate_nothing() {
+    use track_mcmc::Sampler;
+    let probe = allocation_counter::measure(|| {
+        std::hint::black_box(vec![0u8; 64]);
+    });
+    assert!(probe.count_total >= 1);
+    let p = problem(&paper_model(), 30, 8);
+    for noise in [
+        learned(None, None),
+        learned(None, None).with_learned_student_t(),
+        NoiseSettings::<2>::known()
+            .with_learned_process(Q_REF, None)
+            .with_measurement(MeasurementNoise::Full { prior: None })
+            .with_student_t(5.0),
+    ] {
+        let mut s = NoiseGibbs::new(p.clone(), &noise).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        // Past the collapsed move's adaptation.
+        for _ in 0..250 {
+            s.step(&mut rng).unwrap();
+        }
+        let info = allocation_counter::measure(|| {
+            for _ in 0..20 {
+                s.step(&mut rng).unwrap();
+            }
+        });
+        assert_eq!(
+            info.count_total, 0,
+            "{noise:?}: {} allocations",
+            info.count_total
+        );
     }
 }

@@ -78,8 +78,8 @@ fn sbc(plan: &Plan, seed: u64) -> Vec<Vec<usize>> {
         .map(|r| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(r as u64);
-            let q = q_prior.sample(&mut rng);
-            let s2 = s2_prior.sample(&mut rng);
+            let q = q_prior.sample(&mut rng).unwrap();
+            let s2 = s2_prior.sample(&mut rng).unwrap();
             let truth = LinearGaussian::from_matrices(
                 *unit.transition(),
                 unit.process_cov() * q,
