@@ -43,7 +43,8 @@ pub struct SampleSettings {
     pub chains: usize,
     /// Warm-up sweeps per chain.
     pub warmup: usize,
-    /// Kept draws per chain (>= 4, for the diagnostics).
+    /// Kept draws per chain (at least [`track_mcmc::diagnostics::MIN_DRAWS_PER_CHAIN`], for
+    /// the diagnostics).
     pub draws: usize,
     /// The seed of all chain streams.
     pub seed: u64,
@@ -70,7 +71,7 @@ impl SampleSettings {
     ///
     /// # Errors
     ///
-    /// [`Error::InvalidOption`] for no chains or fewer than 4 draws.
+    /// [`Error::InvalidOption`] for no chains or fewer draws than the diagnostics need.
     pub fn validate(&self) -> Result<()> {
         if self.chains == 0 {
             return Err(Error::InvalidOption {
@@ -78,12 +79,13 @@ impl SampleSettings {
                 message: "at least 1 chain is needed".into(),
             });
         }
-        if self.draws < 4 {
+        if self.draws < track_mcmc::diagnostics::MIN_DRAWS_PER_CHAIN {
             return Err(Error::InvalidOption {
                 option: "--draws",
                 message: format!(
-                    "{} draws per chain: at least 4 are needed for R-hat and ESS",
-                    self.draws
+                    "{} draws per chain: at least {} are needed for R-hat and ESS",
+                    self.draws,
+                    track_mcmc::diagnostics::MIN_DRAWS_PER_CHAIN
                 ),
             });
         }

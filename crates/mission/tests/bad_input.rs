@@ -229,6 +229,27 @@ fn bad_options_exit_with_code_2() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(texts(&out).1.contains("--draws"));
+    // 5 draws per chain is below what the diagnostics need: refused up front, naming it.
+    let out = bin(&dir)
+        .args([
+            "sample",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--draws",
+            "5",
+            "--out",
+            "res",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        texts(&out).1.contains("--draws") && texts(&out).1.contains("at least 6"),
+        "{}",
+        texts(&out).1
+    );
     let out = bin(&dir)
         .args(["run", "--monte-carlo", "0", "--out", "res"])
         .output()

@@ -484,8 +484,20 @@ impl<const S: usize> Posterior<S> {
         let mut out: Option<(f64, f64)> = None;
         // NaN (a constant or degenerate trace) propagates: `f64::max` would drop it and
         // report a healthy chain.
-        let worse_rhat = |a: f64, b: f64| if a.is_nan() || b.is_nan() { f64::NAN } else { a.max(b) };
-        let worse_ess = |a: f64, b: f64| if a.is_nan() || b.is_nan() { f64::NAN } else { a.min(b) };
+        let worse_rhat = |a: f64, b: f64| {
+            if a.is_nan() || b.is_nan() {
+                f64::NAN
+            } else {
+                a.max(b)
+            }
+        };
+        let worse_ess = |a: f64, b: f64| {
+            if a.is_nan() || b.is_nan() {
+                f64::NAN
+            } else {
+                a.min(b)
+            }
+        };
         for t in &self.traces {
             let d = t.diagnostics()?;
             out = Some(match out {
