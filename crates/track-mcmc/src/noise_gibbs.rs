@@ -1036,11 +1036,12 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
         }
         let path = self.blocked.path();
         let mut x = path[path.len() - 1];
-        let l = self.forecast_sqrt * self.q.sqrt();
-        let (t, l) = if self.process.is_some() {
-            (self.forecast_transition, l)
+        let t = self.forecast_transition;
+        // sqrt(q Q1) = sqrt(q) sqrt(Q1); with q known the base Q is the problem's own.
+        let l = if self.process.is_some() {
+            self.forecast_sqrt * self.q.sqrt()
         } else {
-            (self.forecast_transition, self.forecast_sqrt)
+            self.forecast_sqrt
         };
         for slot in out.iter_mut() {
             let mut next = SVector::<f64, S>::zeros();
