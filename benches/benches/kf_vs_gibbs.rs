@@ -11,6 +11,9 @@
 //! - `single_site_sweep/n`: one systematic scan of the `n + 1` states (throughput in
 //!   state updates per second).
 
+// A bench panics on a broken set-up, which is what it should do.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};

@@ -16,6 +16,9 @@
 //! - `student_t_fixed_nu_gibbs/n`: Student-t weights with ν = 4 known, no collapsed
 //!   move (the weight step alone on top of `learned_gibbs`).
 
+// A bench panics on a broken set-up, which is what it should do.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};

@@ -6,6 +6,9 @@
 //! Targets (issue 7, single core): 3 x 6 whole plan with 1000 scenarios under 20 ms;
 //! 20 x 30 whole plan under 1 s.
 
+// A bench panics on a broken set-up, which is what it should do.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};

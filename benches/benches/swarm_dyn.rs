@@ -3,6 +3,9 @@
 //! Run: `cargo bench -p benches --bench swarm_dyn -- --warm-up-time 1 --measurement-time 3`.
 //! Targets (issue 5): the 3 x 6 matrix under 50 µs, 20 x 30 under 10 ms, single core.
 
+// A bench panics on a broken set-up, which is what it should do.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
