@@ -85,6 +85,12 @@ pub fn check_covariance<T: Real, const S: usize>(
     what: &'static str,
 ) -> Result<()> {
     check_symmetric(m, what)?;
+    // A positive definite matrix (the common case: a prior, a noise covariance) is settled
+    // by a stack Cholesky factor, without allocating; only a singular or indefinite one
+    // needs the eigen-decomposition.
+    if SmallCholesky::new(&symmetrise(m)).is_some() {
+        return Ok(());
+    }
     let eig = SymmetricEigen::new(to_dynamic(&symmetrise(m)));
     let min = eig.eigenvalues.min();
     let max = eig.eigenvalues.amax();

@@ -46,8 +46,6 @@ fn filter_and_smoother_over_1e5_steps_allocate_nothing_per_step() {
         assert_eq!(smoothed.states.len(), n + 1);
         counts.push(info.count_total);
     }
-    // The prior check (an eigen-decomposition on the heap) allocates a fixed number of
-    // times per call: the same for 10^3 and 10^5 steps, and few.
-    assert_eq!(counts[0], counts[1], "{counts:?}");
-    assert!(counts[1] < 10, "{counts:?}");
+    // Nothing at all: the prior (positive definite) is checked by a stack Cholesky factor.
+    assert_eq!(counts, [0, 0]);
 }
