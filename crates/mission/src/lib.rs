@@ -83,7 +83,9 @@ pub use report::{
     Report, full_report, gibbs_on_history, mission_csv, monte_carlo_report, plan_csv, plan_json,
     plan_report, run_report,
 };
-pub use sample::{PosteriorRow, SampleResult, SampleSettings, SamplerKind, sample};
+pub use sample::{
+    NoiseSummary, ParameterSummary, PosteriorRow, SampleResult, SampleSettings, SamplerKind, sample,
+};
 pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
 };

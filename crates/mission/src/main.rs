@@ -88,11 +88,13 @@ enum Command {
         /// Seed of the chains' streams.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Learn the noise levels q and meas_std (not supported yet).
+        /// Learn the noise levels q and meas_std^2 (the model's values are the starting
+        /// values); needs --sampler ffbs and --warmup >= 200.
         #[arg(long)]
         learn_noise: bool,
-        /// Student-t radar noise with NU degrees of freedom (not supported yet).
-        #[arg(long, value_name = "NU")]
+        /// Student-t radar noise with NU > 0 degrees of freedom (a latent weight per fix,
+        /// written to fix_weights.csv); needs --sampler ffbs.
+        #[arg(long, value_name = "NU", allow_negative_numbers = true)]
         student_t: Option<f64>,
         /// Posterior-predictive horizon H (steps); 0 for none.
         #[arg(long, default_value_t = 6)]
@@ -204,23 +206,6 @@ fn execute(cli: Cli) -> Result<(), Error> {
             forecast,
             out,
         }) => {
-            if learn_noise {
-                return Err(Error::Unsupported {
-                    flag: "--learn-noise",
-                    reason: "learning q and meas_std (conjugate inverse-gamma steps) is planned \
-                             for a later release; run without it to sample with the model's \
-                             noise levels",
-                });
-            }
-            if student_t.is_some() {
-                return Err(Error::Unsupported {
-                    flag: "--student-t",
-                    reason: "heavy-tailed radar noise (Student-t scale mixture) is planned for a \
-                             later release; run without it for Gaussian radar noise",
-                });
-            }
-            let spec = TargetSpec::from_file(&model)?;
-            let meas = Measurements::from_file(&measurements)?;
             let settings = SampleSettings {
                 sampler: match sampler {
                     SamplerArg::Ffbs => SamplerKind::Ffbs,
@@ -231,18 +216,33 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 draws,
                 seed,
                 forecast,
+                learn_noise,
+                student_t,
             };
+            // The options are checked before the files are read: a bad option fails fast.
+            settings.validate()?;
+            let spec = TargetSpec::from_file(&model)?;
+            let meas = Measurements::from_file(&measurements)?;
             let result = mission::sample(&spec, &meas, &settings)?;
-            result.output().commit(&out)?;
+            let output = result.output();
+            output.commit(&out)?;
+            let noise = result.noise.map_or(String::new(), |n| {
+                format!(
+                    "; q {:.4} [{:.4}, {:.4}], meas_var {:.4} [{:.4}, {:.4}]",
+                    n.q.mean, n.q.q025, n.q.q975, n.meas_var.mean, n.meas_var.q025, n.meas_var.q975
+                )
+            });
             println!(
-                "sample ({}): {} chains x {} draws in {:.3} s; min ESS {:.0}, max R-hat {:.4}; \
-                 wrote posterior.csv, summary.json to {}",
+                "sample ({}): {} chains x {} draws in {:.3} s; min ESS {:.0}, max R-hat {:.4}{}; \
+                 wrote {} to {}",
                 settings.sampler.name(),
                 chains,
                 draws,
                 result.seconds,
                 result.min_ess(),
                 result.max_rhat(),
+                noise,
+                output.names().collect::<Vec<_>>().join(", "),
                 out.display()
             );
             Ok(())

@@ -735,6 +735,8 @@ fn sampler_spec(doc: &Doc, s: Option<&SamplerSection>) -> Result<SampleSettings>
         draws: 500,
         seed: 0,
         forecast: 0,
+        learn_noise: false,
+        student_t: None,
     };
     if let Some(s) = s {
         if let Some(k) = &s.kind {

@@ -362,27 +362,195 @@ fn sample_with_the_same_seed_is_reproducible_and_single_site_runs() {
     assert_eq!(a, b);
 }
 
+/// A model file with the continuous parameters `accel_psd`, `meas_std` (the rest as
+/// `MODEL_TOML`).
+fn model_toml(accel_psd: f64, meas_std: f64) -> String {
+    MODEL_TOML
+        .replace("accel_psd = 0.5", &format!("accel_psd = {accel_psd}"))
+        .replace("meas_std = 4.0", &format!("meas_std = {meas_std}"))
+}
+
+/// `n` fixes simulated from `oracle_model()` (accel_psd 0.5, meas_std 4) with `seed`, as
+/// a `k,y1,y2` log.
+fn simulated_log(n: usize, seed: u64) -> Vec<Vector2<f64>> {
+    use rand::SeedableRng;
+    let (model, _, prior) = oracle_model();
+    let sim = track_core::simulate(
+        &&model,
+        &prior,
+        n,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+    )
+    .unwrap();
+    sim.fixes.iter().map(|f| *f.value()).collect()
+}
+
+fn log_csv(ys: &[Vector2<f64>]) -> String {
+    let mut s = String::from("k,y1,y2\n");
+    for (i, y) in ys.iter().enumerate() {
+        s.push_str(&format!("{},{},{}\n", i + 1, y[0], y[1]));
+    }
+    s
+}
+
+fn sample_args<'a>(warmup: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "sample",
+        "--model",
+        "m.toml",
+        "--measurements",
+        "y.csv",
+        "--chains",
+        "2",
+        "--warmup",
+        warmup,
+        "--draws",
+        "300",
+        "--seed",
+        "5",
+        "--forecast",
+        "2",
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
+fn read_summary(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 #[test]
-fn learned_noise_and_student_t_are_refused_as_not_yet_supported() {
-    let dir = temp_dir("unsupported");
+fn learned_noise_covers_the_true_radar_variance_and_reports_every_field() {
+    let dir = temp_dir("learn-noise");
+    // Truth: accel_psd 0.5 m²/s³, meas_std 4 m (s² = 16 m²); the model file's values,
+    // the starting values and the centres of the priors, are off by factors 2 and 1.5.
+    std::fs::write(dir.join("m.toml"), model_toml(1.0, 6.0)).unwrap();
+    std::fs::write(dir.join("y.csv"), log_csv(&simulated_log(80, 21))).unwrap();
+    bin(&dir)
+        .args(sample_args("200", &["--learn-noise", "--out", "res"]))
+        .assert()
+        .success();
+    let summary = read_summary(&dir.join("res/summary.json"));
+    assert_eq!(summary["learn_noise"], true);
+    let noise = &summary["noise"];
+    for p in ["q", "meas_var"] {
+        for f in ["mean", "sd", "q025", "q975", "ess", "rhat"] {
+            let v = noise[p][f].as_f64();
+            assert!(
+                v.is_some_and(f64::is_finite),
+                "noise.{p}.{f} = {}",
+                noise[p][f]
+            );
+        }
+        let g = |f: &str| noise[p][f].as_f64().unwrap();
+        assert!(
+            g("q025") > 0.0 && g("q025") < g("mean") && g("mean") < g("q975"),
+            "{p}"
+        );
+        assert!(g("sd") > 0.0 && g("ess") > 1.0, "{p}");
+        assert!(g("rhat") < 1.1, "{p}: rhat {}", g("rhat"));
+    }
+    // The 95 % credible interval of s² covers the truth with probability 0.95 over data
+    // sets drawn from the model and its prior (posterior calibration, which track-mcmc's
+    // noise SBC checks), and with 80 fixes the likelihood dominates the IG(2, 36) prior,
+    // so here too; the 2 x 300 draws give the interval's ends a Monte Carlo error of a few
+    // per cent of its width. Data seed and chain seed are fixed, so the test is
+    // deterministic; a fresh pair of seeds fails with probability about 1 in 20.
+    let (lo, hi) = (
+        noise["meas_var"]["q025"].as_f64().unwrap(),
+        noise["meas_var"]["q975"].as_f64().unwrap(),
+    );
+    assert!(lo < 16.0 && 16.0 < hi, "meas_var 95% interval [{lo}, {hi}]");
+    // Without Student-t fixes there are no weights to write.
+    assert!(!dir.join("res/fix_weights.csv").exists());
+    let (_, post) = read_csv(&dir.join("res/posterior.csv"));
+    assert_eq!(post.len(), 80 + 1 + 2, "k = 0..n+H");
+}
+
+#[test]
+fn student_t_weights_flag_a_60_m_outlier() {
+    let dir = temp_dir("student-t");
     write_inputs(&dir);
-    for flags in [vec!["--learn-noise"], vec!["--student-t", "4"]] {
-        let mut args = vec![
-            "sample",
-            "--model",
-            "m.toml",
-            "--measurements",
-            "y.csv",
-            "--out",
-            "res",
-        ];
-        args.extend(flags.iter());
-        let out = bin(&dir).args(&args).output().unwrap();
-        assert_eq!(out.status.code(), Some(2));
+    let mut ys = simulated_log(30, 8);
+    ys[14] += Vector2::new(60.0, 0.0);
+    std::fs::write(dir.join("y.csv"), log_csv(&ys)).unwrap();
+    bin(&dir)
+        .args(sample_args("50", &["--student-t", "4", "--out", "res"]))
+        .assert()
+        .success();
+    let (header, rows) = read_csv(&dir.join("res/fix_weights.csv"));
+    assert_eq!(header, ["k", "weight"]);
+    assert_eq!(rows.len(), 30);
+    assert!(rows.iter().enumerate().all(|(i, r)| r[0] == (i + 1) as f64));
+    assert!(rows.iter().all(|r| r[1].is_finite() && r[1] > 0.0));
+    let outlier = rows[14][1];
+    let mut others: Vec<f64> = rows
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != 14)
+        .map(|(_, r)| r[1])
+        .collect();
+    others.sort_by(f64::total_cmp);
+    let median = others[others.len() / 2];
+    // E[w | e] = (ν + 2) / (ν + e²/s²) per fix: about 0.03 for a 60 m error at s = 4 m,
+    // about 1 for an ordinary fix; far apart, so any sampler noise leaves the order.
+    assert!(outlier < 0.5 * median, "outlier {outlier}, median {median}");
+    let summary = read_summary(&dir.join("res/summary.json"));
+    assert_eq!(summary["student_t"], 4.0);
+    assert!(
+        summary["noise"].is_null(),
+        "noise is learned only with --learn-noise"
+    );
+}
+
+#[test]
+fn non_positive_student_t_degrees_of_freedom_exit_with_code_2_naming_the_option() {
+    let dir = temp_dir("student-t-bad");
+    write_inputs(&dir);
+    for nu in ["0", "-1", "NaN"] {
+        let out = bin(&dir)
+            .args(sample_args("200", &["--student-t", nu, "--out", "res"]))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "nu {nu}");
         let (_, err) = texts(&out);
         assert!(
-            err.contains(flags[0]) && err.contains("not supported yet"),
+            err.contains("--student-t") && err.lines().count() == 1,
             "{err}"
+        );
+        assert!(!dir.join("res").exists());
+    }
+}
+
+#[test]
+fn learned_noise_with_a_short_warmup_or_the_single_site_sampler_exits_with_code_2() {
+    let dir = temp_dir("learn-noise-bad");
+    write_inputs(&dir);
+    let cases: [(&str, &[&str], &str); 3] = [
+        ("199", &["--learn-noise"], "--warmup"),
+        (
+            "200",
+            &["--learn-noise", "--sampler", "single-site"],
+            "--sampler",
+        ),
+        (
+            "200",
+            &["--student-t", "4", "--sampler", "single-site"],
+            "--sampler",
+        ),
+    ];
+    for (warmup, flags, named) in cases {
+        let mut extra = flags.to_vec();
+        extra.extend(["--out", "res"]);
+        let out = bin(&dir)
+            .args(sample_args(warmup, &extra))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{flags:?}");
+        let (_, err) = texts(&out);
+        assert!(
+            err.contains(named) && err.lines().count() == 1,
+            "{flags:?}: {err}"
         );
         assert!(!dir.join("res").exists());
     }
