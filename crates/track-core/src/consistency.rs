@@ -1,9 +1,9 @@
 //! Filter consistency: NEES and NIS and their chi-square acceptance intervals.
 
-use nalgebra::{Cholesky, Const, SVector};
+use nalgebra::SVector;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
-use crate::linalg::{Real, mahalanobis, to_f64};
+use crate::linalg::{Real, SmallCholesky, to_f64};
 use crate::{Error, Gaussian, Result};
 
 /// The normalised estimation error squared `(x - m)ᵀ P⁻¹ (x - m)` of a belief against the
@@ -28,11 +28,11 @@ pub fn nees<T: Real, const S: usize>(
             index: truth.iter().position(|x| !x.is_finite()).unwrap_or(0),
         });
     }
-    let chol = Cholesky::<T, Const<S>>::new(estimate.cov).ok_or(Error::NotPositiveDefinite {
+    let chol = SmallCholesky::new(&estimate.cov).ok_or(Error::NotPositiveDefinite {
         matrix: "estimate covariance",
         step: None,
     })?;
-    Ok(mahalanobis(&chol, &(truth - estimate.mean)))
+    Ok(chol.mahalanobis(&(truth - estimate.mean)))
 }
 
 /// The two-sided acceptance interval of the average of `runs` independent chi-square

@@ -281,10 +281,10 @@ where
     }
 }
 
+/// A vector of `S` independent standard normal draws, in index order (the draw order every
+/// sampler of the workspace documents).
 #[inline]
-pub(crate) fn standard_normal<T: Real, const S: usize, R: Rng + ?Sized>(
-    rng: &mut R,
-) -> SVector<T, S>
+pub fn standard_normal<T: Real, const S: usize, R: Rng + ?Sized>(rng: &mut R) -> SVector<T, S>
 where
     StandardNormal: Distribution<T>,
 {

@@ -68,9 +68,11 @@ pub use continuous::{ContinuousModel, Discretisation, van_loan};
 pub use error::{Error, Result};
 pub use filter::{CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, filter_steps};
 pub use fix::Fix;
-pub use forecast::{Forecast, forecast_steps};
+pub use forecast::{Forecast, forecast_steps, standard_normal};
 pub use gaussian::Gaussian;
-pub use linalg::{Real, check_covariance, matrix_from_rows, psd_sqrt, to_f64, vector_from_slice};
+pub use linalg::{
+    Real, SmallCholesky, check_covariance, matrix_from_rows, psd_sqrt, to_f64, vector_from_slice,
+};
 pub use model::{IrregularModel, LinearGaussian};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};

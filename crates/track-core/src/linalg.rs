@@ -149,26 +149,27 @@ fn to_dynamic<T: Real, const S: usize>(m: &SMatrix<T, S, S>) -> DMatrix<T> {
     DMatrix::from_fn(S, S, |i, j| m[(i, j)])
 }
 
-/// The quadratic form `vᵀ m⁻¹ v` from the Cholesky factor of `m`.
-pub(crate) fn mahalanobis<T: Real, const S: usize>(
-    ch: &Cholesky<T, nalgebra::Const<S>>,
-    v: &SVector<T, S>,
-) -> T {
-    // Only the lower triangle of the factor is read; its diagonal is positive.
-    ch.l_dirty()
-        .solve_lower_triangular_unchecked(v)
-        .norm_squared()
-}
-
-/// A Cholesky factor `S = L Lᵀ` of a small fixed-size matrix, written out so that the
-/// filter's hot path inlines it.
+/// A Cholesky factor `S = L Lᵀ` of a small fixed-size matrix, written out so that hot
+/// loops (the filter's update, the smoother's gain, a backward sampler's factors) inline
+/// it.
 ///
 /// nalgebra's `Cholesky` is the right tool everywhere else; in a 4x2 filter step its
 /// generic, out-of-line triangular solves were a third of the time (perf), so the step
 /// uses these few loops instead. Same algorithm (Cholesky-Banachiewicz), same results up
-/// to rounding.
+/// to rounding; nothing is allocated.
+///
+/// ```
+/// use nalgebra::{Matrix2, Vector2};
+/// use track_core::SmallCholesky;
+/// let s = Matrix2::new(4.0, 2.0, 2.0, 3.0);
+/// let ch = SmallCholesky::new(&s).unwrap();
+/// let x = ch.solve(&Vector2::new(2.0, 1.0));
+/// assert!((s * x - Vector2::new(2.0, 1.0)).amax() < 1e-15);
+/// assert!((ch.l() * ch.l().transpose() - s).amax() < 1e-15);
+/// assert!(SmallCholesky::new(&Matrix2::new(1.0, 2.0, 2.0, 1.0)).is_none());
+/// ```
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct SmallCholesky<T: Real, const M: usize> {
+pub struct SmallCholesky<T: Real, const M: usize> {
     l: SMatrix<T, M, M>,
     /// `1 / L_ii`: the solves multiply instead of dividing.
     inv_diag: SVector<T, M>,
@@ -178,7 +179,7 @@ impl<T: Real, const M: usize> SmallCholesky<T, M> {
     /// The factor of a symmetric matrix (its lower triangle is read), or `None` when it
     /// is not numerically positive definite.
     #[inline(always)]
-    pub(crate) fn new(s: &SMatrix<T, M, M>) -> Option<Self> {
+    pub fn new(s: &SMatrix<T, M, M>) -> Option<Self> {
         let mut l = SMatrix::<T, M, M>::zeros();
         let mut inv_diag = SVector::<T, M>::zeros();
         for j in 0..M {
@@ -207,7 +208,7 @@ impl<T: Real, const M: usize> SmallCholesky<T, M> {
 
     /// Solves `L z = b` in place, column by column.
     #[inline(always)]
-    pub(crate) fn solve_lower_in_place<const K: usize>(&self, b: &mut SMatrix<T, M, K>) {
+    pub fn solve_lower_in_place<const K: usize>(&self, b: &mut SMatrix<T, M, K>) {
         for c in 0..K {
             for i in 0..M {
                 let mut v = b[(i, c)];
@@ -233,9 +234,15 @@ impl<T: Real, const M: usize> SmallCholesky<T, M> {
         }
     }
 
+    /// The lower-triangular factor `L` (its upper triangle is zero).
+    #[inline(always)]
+    pub fn l(&self) -> &SMatrix<T, M, M> {
+        &self.l
+    }
+
     /// `S⁻¹ B`.
     #[inline(always)]
-    pub(crate) fn solve<const K: usize>(&self, b: &SMatrix<T, M, K>) -> SMatrix<T, M, K> {
+    pub fn solve<const K: usize>(&self, b: &SMatrix<T, M, K>) -> SMatrix<T, M, K> {
         let mut x = *b;
         self.solve_lower_in_place(&mut x);
         self.solve_upper_in_place(&mut x);
@@ -244,7 +251,7 @@ impl<T: Real, const M: usize> SmallCholesky<T, M> {
 
     /// `vᵀ S⁻¹ v`.
     #[inline(always)]
-    pub(crate) fn mahalanobis(&self, v: &SVector<T, M>) -> T {
+    pub fn mahalanobis(&self, v: &SVector<T, M>) -> T {
         let mut z = *v;
         self.solve_lower_in_place(&mut z);
         z.norm_squared()
@@ -253,7 +260,7 @@ impl<T: Real, const M: usize> SmallCholesky<T, M> {
     /// `ln det S`, with one logarithm (of the product of the diagonal) unless that product
     /// leaves the floating-point range.
     #[inline(always)]
-    pub(crate) fn ln_determinant(&self) -> T {
+    pub fn ln_determinant(&self) -> T {
         let mut prod = T::one();
         for i in 0..M {
             prod *= self.l[(i, i)];
