@@ -3,7 +3,7 @@
 
 use nalgebra::{SMatrix, SVector};
 use rand::Rng;
-use track_core::{CovarianceUpdate, FilterOutput, Gaussian, KalmanFilter, StepModels, psd_sqrt};
+use track_core::{CovarianceUpdate, FilterOutput, Gaussian, SmallCholesky, StepModels, psd_sqrt};
 
 use crate::problem::{Models, StateSpace};
 use crate::sampler::{Propagator, Sampler};
@@ -223,11 +223,9 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     }
 }
 
-/// The forward Kalman filter over per-step models into `out`, step by step with
-/// `track-core`'s `predict` and `update` (the same arithmetic as
-/// [`track_core::filter_steps`], bit for bit), without re-validating the prior on every
-/// call: `filter_steps` checks it by an eigen-decomposition with six heap allocations,
-/// per call, and the sampler's prior was validated once by [`StateSpace`].
+/// The forward Kalman filter over per-step models into `out`: `track_core::filter_steps`,
+/// which allocates nothing with reserved buffers (a positive definite prior is checked by
+/// a stack Cholesky factor).
 fn run_filter<const S: usize, const M: usize, Ms: StepModels<f64, S, M>>(
     models: &Ms,
     covariance_update: CovarianceUpdate,
@@ -235,38 +233,7 @@ fn run_filter<const S: usize, const M: usize, Ms: StepModels<f64, S, M>>(
     fixes: &[track_core::Fix<f64, M>],
     out: &mut FilterOutput<f64, S>,
 ) -> Result<()> {
-    out.prior = Some(*prior);
-    out.predicted.clear();
-    out.filtered.clear();
-    out.log_likelihood_terms.clear();
-    out.nis.clear();
-    out.observed.clear();
-    let mut state = *prior;
-    let mut total = 0.0;
-    for (i, fix) in fixes.iter().enumerate() {
-        let kf = KalmanFilter::new(models.at(i + 1)).with_covariance_update(covariance_update);
-        let predicted = kf.predict(&state);
-        let u = kf.update(&predicted, fix).map_err(|e| match e {
-            track_core::Error::NotPositiveDefinite { matrix, step: None } => {
-                track_core::Error::NotPositiveDefinite {
-                    matrix,
-                    step: Some(i + 1),
-                }
-            }
-            track_core::Error::NonFinite { what, .. } => {
-                track_core::Error::NonFinite { what, index: i + 1 }
-            }
-            other => other,
-        })?;
-        total += u.log_likelihood;
-        out.predicted.push(predicted);
-        out.filtered.push(u.posterior);
-        out.log_likelihood_terms.push(u.log_likelihood);
-        out.nis.push(u.nis);
-        out.observed.push(u.observed);
-        state = u.posterior;
-    }
-    out.log_likelihood = total;
+    track_core::filter_steps(models, covariance_update, prior, fixes, out)?;
     Ok(())
 }
 
@@ -310,21 +277,19 @@ impl<const S: usize> Factors<'_, S> {
             let model = models.at(k + 1);
             let t = model.transition();
             // P⁻_{k+1} = T P_k Tᵀ + Q is positive definite when P_k is or Q is.
-            let chol = crate::linalg::cholesky(&p.cov).ok_or(Error::NotPositiveDefinite {
+            let chol = SmallCholesky::new(&p.cov).ok_or(Error::NotPositiveDefinite {
                 matrix: "predicted covariance",
                 step: Some(k + 1),
             })?;
             // G Pp = P_k Tᵀ  <=>  Pp Gᵀ = T P_k (Pp, P_k symmetric).
-            let mut gt = t * f.cov;
-            crate::linalg::cholesky_solve_in_place(&chol, &mut gt);
-            let g = gt.transpose();
+            let g = chol.solve(&(t * f.cov)).transpose();
             let a = SMatrix::<f64, S, S>::identity() - g * t;
             let v = a * f.cov * a.transpose() + g * model.process_cov() * g.transpose();
             let v = (v + v.transpose()).scale(0.5);
             self.offsets[k] = f.mean - g * p.mean;
             self.gains[k] = g;
             // The eigen square root only where V_k is singular (a singular Q).
-            self.sqrts[k] = crate::linalg::cholesky(&v).unwrap_or_else(|| psd_sqrt(&v));
+            self.sqrts[k] = SmallCholesky::new(&v).map_or_else(|| psd_sqrt(&v), |c| *c.l());
         }
         Ok(())
     }

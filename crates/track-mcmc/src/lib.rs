@@ -76,7 +76,6 @@
 mod blocked;
 pub mod diagnostics;
 mod error;
-mod linalg;
 mod noise;
 mod noise_gibbs;
 mod problem;
