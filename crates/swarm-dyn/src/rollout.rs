@@ -3,7 +3,6 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector};
 use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
 use track_core::{Gaussian, check_covariance, psd_sqrt};
 
 use crate::model::{Command, DroneModel, check_finite_vector};
@@ -396,27 +395,20 @@ impl<'a, const S: usize, const D: usize> RolloutSampler<'a, S, D> {
 }
 
 /// Checks a start covariance without allocating in the common cases: a zero matrix (a
-/// known start) and a symmetric positive definite one (its stack Cholesky succeeds) pass
-/// at once; anything else gets `track-core`'s full check (eigenvalues), which accepts a
-/// singular positive semi-definite matrix and names what is wrong otherwise.
+/// known start) passes at once, a positive definite one is settled by `track-core`'s
+/// stack Cholesky factor; only a singular positive semi-definite one needs its
+/// eigenvalues.
 fn check_start_cov<const S: usize>(m: &SMatrix<f64, S, S>) -> Result<()> {
     if m.iter().all(|x| *x == 0.0) {
         return Ok(());
     }
-    if m.iter().all(|x| x.is_finite()) {
-        let scale = m.amax();
-        let asymmetry = (m - m.transpose()).amax();
-        if asymmetry <= f64::EPSILON.sqrt() * scale
-            && nalgebra::Cholesky::new((m + m.transpose()) * 0.5).is_some()
-        {
-            return Ok(());
-        }
-    }
     Ok(check_covariance(m, "start covariance")?)
 }
 
+/// `N` standard normal draws in index order (`track-core`'s, so every crate draws alike).
+#[inline]
 pub(crate) fn standard_normal<const N: usize, R: Rng + ?Sized>(rng: &mut R) -> SVector<f64, N> {
-    SVector::<f64, N>::from_fn(|_, _| StandardNormal.sample(rng))
+    track_core::standard_normal::<f64, N, R>(rng)
 }
 
 pub(crate) fn check_len(what: &'static str, expected: usize, found: usize) -> Result<()> {
