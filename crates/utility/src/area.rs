@@ -132,6 +132,10 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
             + s.band_weight * nb.min(s.band_cap as f64)
     }
 
+    fn separable(&self) -> Option<&dyn crate::Separable<D>> {
+        Some(self)
+    }
+
     fn accumulate(
         &self,
         batch: &StepBatch<'_, D>,

@@ -61,6 +61,10 @@ impl<const D: usize, F: DistanceMap> Utility<D> for ClosestDrone<F> {
         self.map.value_squared(min_squared_distance(target, drones))
     }
 
+    fn separable(&self) -> Option<&dyn crate::Separable<D>> {
+        Some(self)
+    }
+
     fn accumulate(
         &self,
         batch: &StepBatch<'_, D>,

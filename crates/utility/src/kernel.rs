@@ -25,6 +25,18 @@ pub trait DistanceMap {
         self.value(squared_distance.sqrt())
     }
 
+    /// `out[s] = F(sqrt(squared[s]))` for every `s`.
+    ///
+    /// # Panics
+    ///
+    /// If `out` is shorter than `squared`.
+    #[inline]
+    fn values_squared_into(&self, squared: &[f64], out: &mut [f64]) {
+        for (o, &q) in out[..squared.len()].iter_mut().zip(squared) {
+            *o = self.value_squared(q);
+        }
+    }
+
     /// `acc[s] += weight * F(sqrt(squared[s]))` for every `s`.
     ///
     /// # Panics
@@ -51,6 +63,10 @@ impl<T: DistanceMap + ?Sized> DistanceMap for &T {
     fn add_values_squared(&self, squared: &[f64], weight: f64, acc: &mut [f64]) {
         (**self).add_values_squared(squared, weight, acc);
     }
+    #[inline]
+    fn values_squared_into(&self, squared: &[f64], out: &mut [f64]) {
+        (**self).values_squared_into(squared, out);
+    }
 }
 
 impl<T: DistanceMap + ?Sized> DistanceMap for Box<T> {
@@ -65,6 +81,10 @@ impl<T: DistanceMap + ?Sized> DistanceMap for Box<T> {
     #[inline]
     fn add_values_squared(&self, squared: &[f64], weight: f64, acc: &mut [f64]) {
         (**self).add_values_squared(squared, weight, acc);
+    }
+    #[inline]
+    fn values_squared_into(&self, squared: &[f64], out: &mut [f64]) {
+        (**self).values_squared_into(squared, out);
     }
 }
 
@@ -215,6 +235,29 @@ impl DistanceMap for Kernel {
             KernelShape::Gaussian => exp(-q * self.coefficient),
             KernelShape::Cauchy => 1.0 / (1.0 + q * self.coefficient),
             KernelShape::Exponential => exp(-q.sqrt() * self.coefficient),
+        }
+    }
+
+    fn values_squared_into(&self, squared: &[f64], out: &mut [f64]) {
+        let out = &mut out[..squared.len()];
+        let k = self.coefficient;
+        // One loop per shape, so that each vectorises.
+        match self.shape {
+            KernelShape::Gaussian => {
+                for (o, &q) in out.iter_mut().zip(squared) {
+                    *o = exp(-q * k);
+                }
+            }
+            KernelShape::Cauchy => {
+                for (o, &q) in out.iter_mut().zip(squared) {
+                    *o = 1.0 / (1.0 + q * k);
+                }
+            }
+            KernelShape::Exponential => {
+                for (o, &q) in out.iter_mut().zip(squared) {
+                    *o = exp(-q.sqrt() * k);
+                }
+            }
         }
     }
 

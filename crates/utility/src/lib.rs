@@ -76,6 +76,7 @@ mod evaluate;
 mod kernel;
 mod math;
 mod scenarios;
+mod separable;
 mod tiers;
 mod traits;
 
@@ -86,5 +87,6 @@ pub use error::{Error, Result};
 pub use evaluate::{Estimate, Evaluator, PairedEstimate};
 pub use kernel::{DistanceMap, FnMap, Kernel, KernelShape};
 pub use scenarios::Scenarios;
+pub use separable::{MAX_SUM_LANES, Separable};
 pub use tiers::{RadiusTiers, TierSettings};
 pub use traits::{Discount, Position, Scratch, StepBatch, Strategy, Utility};

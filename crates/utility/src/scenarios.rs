@@ -318,6 +318,74 @@ impl<const D: usize> Scenarios<D> {
         }
     }
 
+    /// `out[s] = |x_{s,h} - (position + ε^j_{s,h})|²`, square metres: the squared
+    /// distance from the target of every scenario at step `h` to drone `j` at the nominal
+    /// `position` plus its execution noise in that scenario (none without noise). With
+    /// [`crate::Separable::lanes_into`], one drone's contribution to a utility.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] when `h >= H`, when the scenarios carry noise and `j >=
+    /// M`, or when `out.len()` is not `N`; [`Error::NonFinite`] for a non-finite position.
+    pub fn squared_distances_into(
+        &self,
+        h: usize,
+        j: usize,
+        position: &Position<D>,
+        out: &mut [f64],
+    ) -> Result<()> {
+        if h >= self.horizon {
+            return Err(Error::DimensionMismatch {
+                what: "step (below the scenarios' horizon)",
+                expected: self.horizon,
+                found: h,
+            });
+        }
+        if self.noise.is_some() && j >= self.drones {
+            return Err(Error::DimensionMismatch {
+                what: "drone index (below the scenarios' noisy drones)",
+                expected: self.drones,
+                found: j,
+            });
+        }
+        if out.len() != self.count {
+            return Err(Error::DimensionMismatch {
+                what: "output buffer (one value per scenario)",
+                expected: self.count,
+                found: out.len(),
+            });
+        }
+        if !position.iter().all(|x| x.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "drone position",
+                index: j,
+            });
+        }
+        let n = self.count;
+        let targets = &self.targets[h * D * n..(h + 1) * D * n];
+        for c in 0..D {
+            let t = &targets[c * n..(c + 1) * n];
+            let pc = position[c];
+            match &self.noise {
+                None => {
+                    for (q, &t) in out.iter_mut().zip(t) {
+                        let e = t - pc;
+                        *q = if c == 0 { e * e } else { *q + e * e };
+                    }
+                }
+                Some(z) => {
+                    let base = ((h * self.drones + j) * D + c) * n;
+                    let o = &z[base..base + n];
+                    for ((q, &t), &o) in out.iter_mut().zip(t).zip(o) {
+                        let e = t - (pc + o);
+                        *q = if c == 0 { e * e } else { *q + e * e };
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The batch of step `h` for the drones at `drones` (a strategy's step).
     pub(crate) fn batch<'a>(&'a self, h: usize, drones: &'a [Position<D>]) -> StepBatch<'a, D> {
         let n = self.count;

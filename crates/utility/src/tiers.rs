@@ -127,7 +127,7 @@ impl<F: DistanceMap> RadiusTiers<F> {
 /// that no intermediate is subnormal (subnormal arithmetic is ~100 times slower). A
 /// count within `1e-150` of 0 or 1 is rounded to it.
 #[derive(Debug, Clone, Copy)]
-struct LogisticPair {
+pub(crate) struct LogisticPair {
     r1: f64,
     r2: f64,
     inv_width: f64,
@@ -143,7 +143,7 @@ struct LogisticPair {
 }
 
 impl LogisticPair {
-    fn new(r1: f64, r2: f64, width: f64) -> Self {
+    pub(crate) fn new(r1: f64, r2: f64, width: f64) -> Self {
         let inv_width = 1.0 / width;
         let gap = (r2 - r1) * inv_width;
         let factor = (-gap).exp();
@@ -160,7 +160,7 @@ impl LogisticPair {
     }
 
     #[inline(always)]
-    fn counts(&self, d: f64) -> (f64, f64) {
+    pub(crate) fn counts(&self, d: f64) -> (f64, f64) {
         let clamp = |e: f64| {
             if e > 1e150 {
                 1e150
@@ -218,6 +218,10 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
             }
         }
         self.map.value_squared(dmin) + self.counts_term(n1, n2)
+    }
+
+    fn separable(&self) -> Option<&dyn crate::Separable<D>> {
+        Some(self)
     }
 
     fn accumulate(

@@ -4,6 +4,7 @@
 use nalgebra::SVector;
 
 use crate::error::{Error, Result};
+use crate::separable::Separable;
 
 /// A position in `D` dimensions, metres (the paper's plane is `D = 2`).
 pub type Position<const D: usize> = SVector<f64, D>;
@@ -416,6 +417,13 @@ pub trait Utility<const D: usize> {
             *a += weight * self.instantaneous(&batch.target(s), drones);
         }
     }
+
+    /// The per-drone decomposition of this utility, when it has one (all built-in
+    /// utilities do; the default is `None`): a search that changes one drone at a time
+    /// uses it to keep the other drones' contributions.
+    fn separable(&self) -> Option<&dyn Separable<D>> {
+        None
+    }
 }
 
 impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for &T {
@@ -439,6 +447,9 @@ impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for &T {
     ) {
         (**self).accumulate(batch, weight, acc, scratch);
     }
+    fn separable(&self) -> Option<&dyn Separable<D>> {
+        (**self).separable()
+    }
 }
 
 impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for Box<T> {
@@ -461,5 +472,8 @@ impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for Box<T> {
         scratch: &mut Scratch<D>,
     ) {
         (**self).accumulate(batch, weight, acc, scratch);
+    }
+    fn separable(&self) -> Option<&dyn Separable<D>> {
+        (**self).separable()
     }
 }

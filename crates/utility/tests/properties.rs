@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::tolerance::{BOUND_SLACK, INVARIANCE, JUMP, REORDER};
+use common::tolerance::{BOUND_SLACK, FORMULA, INVARIANCE, JUMP, REORDER};
 use nalgebra::{Rotation2, Vector2};
 use proptest::prelude::*;
 use utility::{
@@ -382,4 +382,131 @@ proptest! {
             }
         }
     }
+}
+
+/// The per-drone lanes of `u` for drones at the squared distances `qs`, combined (max
+/// and sums in drone order) and finished: the utility through its decomposition.
+fn through_lanes(u: &dyn Utility<2>, qs: &[f64]) -> f64 {
+    let lanes = u.separable().expect("built-in utilities decompose");
+    let k = lanes.sum_lanes();
+    assert!(k <= utility::MAX_SUM_LANES);
+    let (mut best, mut sums) = ([lanes.empty_best()], vec![0.0; k]);
+    for &q in qs {
+        let (mut b, mut n) = ([f64::NAN], vec![f64::NAN; k]);
+        lanes.lanes_into(&[q], &mut b, &mut n);
+        best[0] = best[0].max(b[0]);
+        for (a, x) in sums.iter_mut().zip(&n) {
+            *a += x;
+        }
+    }
+    let mut value = [0.25];
+    lanes.finish_into(&best, &sums, 2.0, &mut value);
+    (value[0] - 0.25) / 2.0
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// The decomposition over drones (`Utility::separable`) is the utility: the oracle is
+    /// `instantaneous`, which takes the minimum distance first and counts per drone.
+    #[test]
+    fn per_drone_lanes_reproduce_every_utility(
+        k in kernel(), e in edge(),
+        t in tier_settings(Edge::HARD), a in area_settings(Edge::HARD),
+        target in point(), drones in prop::collection::vec(point(), 0..8),
+    ) {
+        let t = TierSettings { edge: e, ..t };
+        let a = AreaSettings { edge: e, ..a };
+        let qs: Vec<f64> = drones.iter().map(|p| (target - p).norm_squared()).collect();
+        for u in all_utilities(k, t, a) {
+            let want = u.instantaneous(&target, &drones);
+            let got = through_lanes(u.as_ref(), &qs);
+            // F per drone instead of at the minimum (the same value, or within the
+            // kernel's 4 ulps), sums of at most 8 counts in the same order, and the
+            // offset and weight of the finish undone: a few roundings on order-1 values.
+            prop_assert!((got - want).abs() <= FORMULA * (1.0 + want.abs()), "{got} vs {want}");
+        }
+    }
+
+    /// A drone exactly on a radius is counted by the lanes as by the utility (the edges
+    /// are the hard counts' `<=` / `>=`).
+    #[test]
+    fn per_drone_lanes_count_drones_on_the_radii_like_the_utility(
+        k in kernel(), t in tier_settings(Edge::HARD), a in area_settings(Edge::HARD),
+        pick in 0usize..5, extra in prop::collection::vec(point(), 0..4),
+    ) {
+        let radii = [t.inner_radius, t.outer_radius, a.close_radius,
+            a.standoff_radius - a.band_half_width, a.standoff_radius + a.band_half_width];
+        let target = Vector2::new(3.0, -2.0);
+        let mut drones = vec![target + Vector2::new(radii[pick], 0.0)];
+        drones.extend(extra);
+        let qs: Vec<f64> = drones.iter().map(|p| (target - p).norm_squared()).collect();
+        for u in all_utilities(k, t, a) {
+            let want = u.instantaneous(&target, &drones);
+            let got = through_lanes(u.as_ref(), &qs);
+            prop_assert!((got - want).abs() <= FORMULA * (1.0 + want.abs()), "{got} vs {want}");
+        }
+    }
+
+    /// `Scenarios::squared_distances_into` against the distance written out from the
+    /// scenarios' own target and offset accessors.
+    #[test]
+    fn scenario_squared_distances_match_the_accessors(seed in any::<u64>()) {
+        use utility::Scenarios;
+        let (paths, drones, noise, h, m, _) = engine_case(seed);
+        let mut scenarios = Scenarios::<2>::from_paths(h, &paths).unwrap();
+        if let Some(z) = &noise {
+            scenarios = scenarios
+                .with_drone_noise(m, |s, out| {
+                    out.copy_from_slice(&z[s]);
+                    Ok(())
+                })
+                .unwrap();
+        }
+        let mut out = vec![0.0; paths.len()];
+        for step in 0..h {
+            for j in 0..m {
+                let p = drones[step * m + j];
+                scenarios.squared_distances_into(step, j, &p, &mut out).unwrap();
+                for (s, &q) in out.iter().enumerate() {
+                    let want = (scenarios.target(s, step) - (p + scenarios.drone_offset(s, step, j)))
+                        .norm_squared();
+                    prop_assert!((q - want).abs() <= 1e-12 * (1.0 + want), "{q} vs {want}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn scenario_squared_distances_reject_bad_arguments() {
+    use utility::{Error, Scenarios};
+    let paths = [[Vector2::new(0.0, 0.0)], [Vector2::new(1.0, 0.0)]];
+    let s = Scenarios::<2>::from_paths(1, &paths)
+        .unwrap()
+        .with_gaussian_drone_noise(
+            2,
+            1.0,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1),
+        )
+        .unwrap();
+    let p = Vector2::new(1.0, 1.0);
+    let mut out = vec![0.0; 2];
+    assert!(matches!(
+        s.squared_distances_into(1, 0, &p, &mut out),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        s.squared_distances_into(0, 2, &p, &mut out),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        s.squared_distances_into(0, 0, &p, &mut out[..1]),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        s.squared_distances_into(0, 0, &Vector2::new(f64::NAN, 0.0), &mut out),
+        Err(Error::NonFinite { .. })
+    ));
+    s.squared_distances_into(0, 1, &p, &mut out).unwrap();
 }
