@@ -12,6 +12,11 @@ use crate::planner::{IterationState, Observer, Planner};
 use crate::problem::Problem;
 use crate::scenarios::PlanningScenarios;
 
+/// The smallest gain, relative to `1 + |J|`, that counts as an improvement: a change
+/// whose paired gain is within rounding of 0 (a drone far beyond every radius and the
+/// kernel's reach) is not accepted.
+const ROUNDING_FLOOR: f64 = 1e-12;
+
 /// The settings of the hill-climb.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HillClimbSettings {
@@ -40,14 +45,14 @@ pub struct HillClimbSettings {
 }
 
 impl Default for HillClimbSettings {
-    /// `δ_0 = 0.25 g Vmax`, halved on failure down to `g Vmax / 64`; batches of 16; any
+    /// `δ_0 = 0.25 g Vmax`, halved on failure down to `g Vmax / 16`; batches of 8; any
     /// positive gain; at most 2000 evaluations and 10 000 iterations.
     fn default() -> Self {
         Self {
             initial_step: 0.25,
             shrink: 0.5,
-            min_step: 1.0 / 64.0,
-            batch: 16,
+            min_step: 1.0 / 16.0,
+            batch: 8,
             acceptance_z: 0.0,
             max_evaluations: 2000,
             max_iterations: 10_000,
@@ -105,16 +110,18 @@ impl HillClimbSettings {
 /// [`crate::Problem`]. The poll set of command `u^i_k` is `{Π(u^i_k ± δ U e_c) : c =
 /// 1..D}` with `U = g Vmax` and `Π` the radial projection onto the disc `|u| <= U` (so
 /// every candidate is admissible). Candidates are polled in the fixed order (drone,
-/// step, direction) in batches; the move of largest paired gain
+/// step, direction) in batches of one drone's commands; the move of largest paired gain
 ///
 /// ```text
 /// Δ_s = Σ_{h > k} γ^{h-1} (U_{s,h}(candidate) - U_{s,h}(incumbent)),   gain = mean_s Δ_s
 /// ```
 ///
-/// is accepted when `gain > 0` and `gain > z SE(Δ)`. After a pass over every command
-/// without an accepted move the step shrinks, `δ ← shrink δ`; the search stops when
-/// `δ < min_step`, or on the budget. A change of `u_k` moves the drone only from step
-/// `k + 1` on, so only those steps are re-evaluated.
+/// is accepted when `gain > 1e-12 (1 + |J|)` (above rounding) and `gain > z SE(Δ)`.
+/// After a pass over every command without an accepted move the step shrinks, `δ ←
+/// shrink δ`; the search stops when `δ < min_step`, or on the budget. A change of `u_k`
+/// moves the drone only from step `k + 1` on, so only those steps are re-evaluated, and
+/// with a decomposable utility (`utility::Separable`) only the moved drone's terms: the
+/// other drones' combined lanes are kept per step.
 ///
 /// # References
 ///
@@ -214,8 +221,13 @@ where
             }
             let cap = settings.batch.min(settings.max_evaluations - spent);
             moves.clear();
+            // A batch changes one drone (the other drones' lanes are then shared).
+            let batch_drone = idx / (t * dirs);
             while idx < coordinates && moves.len() < cap {
                 let (i, k, d) = (idx / (t * dirs), (idx / dirs) % t, idx % dirs);
+                if i != batch_drone {
+                    break;
+                }
                 idx += 1;
                 let current = inc.commands[i * t + k];
                 let mut v = *current.value();
@@ -231,11 +243,11 @@ where
                 }
             }
             if moves.is_empty() {
-                break;
+                continue;
             }
             any = true;
             let batch = &mut gains[..moves.len()];
-            engine.move_gains(&inc, &moves, batch)?;
+            engine.move_gains(&mut inc, &moves, batch)?;
             spent += moves.len();
             stats.iterations += 1;
             let mut best = 0;
@@ -245,7 +257,10 @@ where
                 }
             }
             let g = batch[best];
-            let accepted = g.mean > 0.0 && g.mean > settings.acceptance_z * g.std_error;
+            // A gain within rounding of the incumbent's value is no gain (the lanes path
+            // forms Δ as a sum minus a precomputed tail, not term by term).
+            let floor = ROUNDING_FLOOR * (1.0 + inc.mean().abs());
+            let accepted = g.mean > floor && g.mean > settings.acceptance_z * g.std_error;
             if accepted {
                 let mv = moves[best];
                 engine.apply(&mut inc, &mv)?;

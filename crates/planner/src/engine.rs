@@ -1,10 +1,20 @@
 //! The evaluation engine: the incumbent plan with its per-step, per-scenario values, and
 //! per-thread workers that evaluate candidates in parallel without allocating.
+//!
+//! Two evaluation paths give the same values (to rounding):
+//!
+//! * *lanes*, when the utility decomposes over drones ([`utility::Separable`], all
+//!   built-in utilities): the incumbent keeps every drone's lanes per step and scenario,
+//!   and a candidate that moves drone `i` combines drone `i`'s new lanes with the other
+//!   drones' combined lanes (kept for the drone being changed): `O(1)` per scenario and
+//!   step instead of `O(Nd)`, and no kernel evaluation for the drones that did not move;
+//! * *generic*, for any other utility: the utility's own `accumulate` over all drones,
+//!   through `utility::Evaluator::step_values_into`.
 
 use nalgebra::SVector;
 use rayon::prelude::*;
 use swarm_dyn::Command;
-use utility::{Discount, Estimate, Evaluator, Position, Strategy, Utility};
+use utility::{Estimate, Evaluator, Position, Scenarios, Separable, Utility};
 
 use crate::error::{Error, Result};
 use crate::problem::Problem;
@@ -40,6 +50,15 @@ pub(crate) struct Incumbent<const S: usize, const D: usize> {
     pub(crate) step_values: Vec<f64>,
     /// `total[s] = Σ_h γ^h step_values[h N + s]`.
     pub(crate) total: Vec<f64>,
+    /// `tails[k N + s] = Σ_{h >= k} γ^h step_values[h N + s]`, `k = 0..T`: what a move
+    /// of a step-`k` command can change.
+    tails: Vec<f64>,
+    /// Lanes path only: drone `i`'s lanes at step `h`, block `(i T + h)` of `L N` values.
+    lanes: Vec<f64>,
+    /// Lanes path only: the other drones' combined lanes per step (`T` blocks of `L N`)
+    /// for the drone `rest_of`.
+    rest: Vec<f64>,
+    rest_of: Option<usize>,
 }
 
 impl<const S: usize, const D: usize> Incumbent<S, D> {
@@ -52,36 +71,154 @@ impl<const S: usize, const D: usize> Incumbent<S, D> {
     }
 }
 
-/// Per-thread buffers: one evaluator per step and the candidate's positions.
+/// The lane layout of a separable utility: `N` scenarios, `K` sum lanes; a block of one
+/// drone (or a combination of drones) at one step is `L N` values, `L = 1 + K`: the best
+/// lane, then the sum lanes.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Layout {
+    pub(crate) n: usize,
+    pub(crate) sums: usize,
+}
+
+impl Layout {
+    /// Values per block.
+    #[inline]
+    pub(crate) fn block(&self) -> usize {
+        (1 + self.sums) * self.n
+    }
+
+    /// Sets `block` to the lanes of no drone.
+    #[inline]
+    pub(crate) fn clear<const D: usize>(&self, sep: &dyn Separable<D>, block: &mut [f64]) {
+        let (best, sums) = block[..self.block()].split_at_mut(self.n);
+        best.fill(sep.empty_best());
+        sums.fill(0.0);
+    }
+
+    /// `acc` ← `acc` combined with `x`: maximum of the best lanes, sum of the sum lanes.
+    #[inline]
+    pub(crate) fn combine(&self, acc: &mut [f64], x: &[f64]) {
+        let n = self.n;
+        let (ab, asums) = acc[..self.block()].split_at_mut(n);
+        let (xb, xsums) = x[..self.block()].split_at(n);
+        for (a, &x) in ab.iter_mut().zip(xb) {
+            *a = if x > *a { x } else { *a };
+        }
+        for (a, &x) in asums.iter_mut().zip(xsums) {
+            *a += x;
+        }
+    }
+
+    /// `out` ← `a` combined with `b`.
+    #[inline]
+    pub(crate) fn combined(&self, out: &mut [f64], a: &[f64], b: &[f64]) {
+        let n = self.n;
+        let m = self.block();
+        let (ob, osums) = out[..m].split_at_mut(n);
+        let (abest, asums) = a[..m].split_at(n);
+        let (bbest, bsums) = b[..m].split_at(n);
+        for ((o, &x), &y) in ob.iter_mut().zip(abest).zip(bbest) {
+            *o = if y > x { y } else { x };
+        }
+        for ((o, &x), &y) in osums.iter_mut().zip(asums).zip(bsums) {
+            *o = x + y;
+        }
+    }
+
+    /// `acc[s] += weight U_s` for the combined lanes `block`.
+    #[inline]
+    pub(crate) fn finish<const D: usize>(
+        &self,
+        sep: &dyn Separable<D>,
+        block: &[f64],
+        weight: f64,
+        acc: &mut [f64],
+    ) {
+        let (best, sums) = block[..self.block()].split_at(self.n);
+        sep.finish_into(best, sums, weight, acc);
+    }
+
+    /// `acc[s] += weight U_s` for the combination of the blocks `a` and `b`.
+    #[inline]
+    pub(crate) fn finish_combined<const D: usize>(
+        &self,
+        sep: &dyn Separable<D>,
+        a: &[f64],
+        b: &[f64],
+        weight: f64,
+        acc: &mut [f64],
+    ) {
+        sep.finish_combined_into(
+            &a[..self.block()],
+            &b[..self.block()],
+            weight,
+            &mut acc[..self.n],
+        );
+    }
+
+    /// The lanes of drone `i` at the nominal position `p` at step `h` into `block`
+    /// (`q`: a scratch of `N` values).
+    #[inline]
+    pub(crate) fn drone<const D: usize>(
+        &self,
+        sep: &dyn Separable<D>,
+        scenarios: &Scenarios<D>,
+        (h, i): (usize, usize),
+        p: &Position<D>,
+        q: &mut [f64],
+        block: &mut [f64],
+    ) -> Result<()> {
+        scenarios.squared_distances_into(h, i, p, &mut q[..self.n])?;
+        let (best, sums) = block[..self.block()].split_at_mut(self.n);
+        sep.lanes_into(&q[..self.n], best, sums);
+        Ok(())
+    }
+}
+
+/// Per-thread buffers.
 pub(crate) struct Worker<'s, const D: usize> {
-    evaluators: Vec<Evaluator<'s, D>>,
+    evaluator: Evaluator<'s, D>,
     step_positions: Vec<Position<D>>,
     values: Vec<f64>,
-    acc: Vec<f64>,
+    pub(crate) acc: Vec<f64>,
     commands: Vec<Command<D>>,
     path: Vec<Position<D>>,
     assignment: Vec<usize>,
+    /// Lanes path: squared distances, a drone's block, a combined block.
+    pub(crate) q: Vec<f64>,
+    pub(crate) block: Vec<f64>,
+    pub(crate) combined: Vec<f64>,
+    /// Lanes path: one drone's blocks over the horizon (`T L N`), and the seed's prefix
+    /// combinations (`Nd T L N`, grown on first use).
+    pub(crate) row: Vec<f64>,
+    pub(crate) prefix: Vec<f64>,
 }
 
 impl<'s, const D: usize> Worker<'s, D> {
-    fn new(scenarios: &'s PlanningScenarios<D>) -> Self {
+    fn new(scenarios: &'s PlanningScenarios<D>, layout: Option<Layout>) -> Self {
         let (n, t, nd) = (scenarios.len(), scenarios.horizon(), scenarios.drones());
+        let m = layout.map_or(0, |l| l.block());
         Self {
-            evaluators: (0..t).map(|h| Evaluator::new(scenarios.step(h))).collect(),
+            evaluator: Evaluator::new(scenarios.scenarios()),
             step_positions: vec![Position::<D>::zeros(); nd],
             values: vec![0.0; n],
             acc: vec![0.0; n],
             commands: vec![Command::zero(); t],
             path: vec![Position::<D>::zeros(); t],
             assignment: vec![0; nd],
+            q: vec![0.0; if layout.is_some() { n } else { 0 }],
+            block: vec![0.0; m],
+            combined: vec![0.0; m],
+            row: vec![0.0; m * t],
+            prefix: Vec::new(),
         }
     }
 
-    /// `values = U` of step `h` with the drones at `step_positions`.
+    /// Generic path: `values = U` of step `h` with the drones at `step_positions`.
     #[inline]
     fn step_values<U: Utility<D> + ?Sized>(&mut self, utility: &U, h: usize) -> Result<()> {
-        let strategy = Strategy::new(&self.step_positions, 1)?;
-        self.evaluators[h].values_into(utility, &strategy, Discount::NONE, &mut self.values)?;
+        self.evaluator
+            .step_values_into(utility, h, &self.step_positions, &mut self.values)?;
         Ok(())
     }
 }
@@ -91,9 +228,21 @@ impl<'s, const D: usize> Worker<'s, D> {
 pub(crate) struct Engine<'p, 's, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) problem: &'p Problem<'p, U, S, D>,
     pub(crate) scenarios: &'s PlanningScenarios<D>,
-    weights: Vec<f64>,
-    workers: Vec<Worker<'s, D>>,
+    pub(crate) weights: Vec<f64>,
+    pub(crate) workers: Vec<Worker<'s, D>>,
     pub(crate) evaluations: usize,
+    /// `Some` when the utility decomposes over drones.
+    pub(crate) layout: Option<Layout>,
+}
+
+/// The utility's decomposition; `layout` is `Some` only when it exists.
+#[inline]
+pub(crate) fn separable<U: Utility<D> + ?Sized, const D: usize>(
+    utility: &U,
+) -> Result<&dyn Separable<D>> {
+    utility.separable().ok_or(Error::Internal(
+        "the lanes path ran for a utility without a decomposition",
+    ))
 }
 
 impl<'p, 's, U, const S: usize, const D: usize> Engine<'p, 's, U, S, D>
@@ -118,6 +267,13 @@ where
                 found: scenarios.drones(),
             });
         }
+        let layout = problem.utility().separable().and_then(|sep| {
+            let sums = sep.sum_lanes();
+            (sums <= utility::MAX_SUM_LANES).then_some(Layout {
+                n: scenarios.len(),
+                sums,
+            })
+        });
         let threads = rayon::current_num_threads().max(1);
         Ok(Self {
             problem,
@@ -125,8 +281,11 @@ where
             weights: (0..problem.horizon())
                 .map(|h| problem.discount().weight(h))
                 .collect(),
-            workers: (0..threads).map(|_| Worker::new(scenarios)).collect(),
+            workers: (0..threads)
+                .map(|_| Worker::new(scenarios, layout))
+                .collect(),
             evaluations: 0,
+            layout,
         })
     }
 
@@ -142,17 +301,22 @@ where
     /// step; counts as one evaluation.
     pub(crate) fn incumbent(&mut self, commands: Vec<Command<D>>) -> Result<Incumbent<S, D>> {
         let (t, nd, n) = (self.horizon(), self.drones(), self.scenarios.len());
+        let m = self.layout.map_or(0, |l| l.block());
         let mut inc = Incumbent {
             commands,
             states: vec![SVector::<f64, S>::zeros(); nd * (t + 1)],
             positions: vec![Position::<D>::zeros(); t * nd],
             step_values: vec![0.0; t * n],
             total: vec![0.0; n],
+            tails: vec![0.0; t * n],
+            lanes: vec![0.0; nd * t * m],
+            rest: vec![0.0; t * m],
+            rest_of: None,
         };
         for i in 0..nd {
             self.roll_drone(&mut inc, i, 0)?;
         }
-        self.refresh_values(&mut inc, 0)?;
+        self.refresh_values(&mut inc, None, 0)?;
         self.evaluations += 1;
         Ok(inc)
     }
@@ -176,18 +340,82 @@ where
         Ok(())
     }
 
-    /// Recomputes the step values from step `from` on and the totals.
-    fn refresh_values(&mut self, inc: &mut Incumbent<S, D>, from: usize) -> Result<()> {
+    /// Recomputes the step values from step `from` on and the totals; on the lanes path
+    /// first the lanes of drone `moved` (every drone for `None`) from `from` on.
+    fn refresh_values(
+        &mut self,
+        inc: &mut Incumbent<S, D>,
+        moved: Option<usize>,
+        from: usize,
+    ) -> Result<()> {
         let (t, nd, n) = (self.horizon(), self.drones(), self.scenarios.len());
         let utility = self.problem.utility();
         let w = &mut self.workers[0];
-        for h in from..t {
-            w.step_positions
-                .copy_from_slice(&inc.positions[h * nd..(h + 1) * nd]);
-            w.step_values(utility, h)?;
-            inc.step_values[h * n..(h + 1) * n].copy_from_slice(&w.values);
+        match self.layout {
+            None => {
+                for h in from..t {
+                    w.step_positions
+                        .copy_from_slice(&inc.positions[h * nd..(h + 1) * nd]);
+                    w.step_values(utility, h)?;
+                    inc.step_values[h * n..(h + 1) * n].copy_from_slice(&w.values);
+                }
+            }
+            Some(l) => {
+                let sep = separable(utility)?;
+                let sc = self.scenarios.scenarios();
+                let m = l.block();
+                let drones = match moved {
+                    Some(i) => i..i + 1,
+                    None => 0..nd,
+                };
+                for i in drones {
+                    for h in from..t {
+                        let b = (i * t + h) * m;
+                        let p = inc.positions[h * nd + i];
+                        l.drone(sep, sc, (h, i), &p, &mut w.q, &mut inc.lanes[b..b + m])?;
+                    }
+                }
+                for h in from..t {
+                    l.clear(sep, &mut w.combined);
+                    for i in 0..nd {
+                        let b = (i * t + h) * m;
+                        l.combine(&mut w.combined, &inc.lanes[b..b + m]);
+                    }
+                    let out = &mut inc.step_values[h * n..(h + 1) * n];
+                    out.fill(0.0);
+                    l.finish(sep, &w.combined, 1.0, out);
+                }
+                check_finite(&inc.step_values[from * n..])?;
+                // The rest of a drone other than the moved one has changed.
+                if moved.is_none() || inc.rest_of != moved {
+                    inc.rest_of = None;
+                }
+            }
         }
         totals_into(&inc.step_values, &self.weights, n, &mut inc.total);
+        tails_into(&inc.step_values, &self.weights, n, &mut inc.tails);
+        Ok(())
+    }
+
+    /// Lanes path: makes `inc.rest` the combined lanes of every drone but `i`.
+    fn ensure_rest(&mut self, inc: &mut Incumbent<S, D>, i: usize) -> Result<()> {
+        let Some(l) = self.layout else {
+            return Ok(());
+        };
+        if inc.rest_of == Some(i) {
+            return Ok(());
+        }
+        let sep = separable(self.problem.utility())?;
+        let (t, nd, m) = (self.horizon(), self.drones(), l.block());
+        for h in 0..t {
+            let rest = &mut inc.rest[h * m..(h + 1) * m];
+            l.clear(sep, rest);
+            for j in (0..nd).filter(|&j| j != i) {
+                let b = (j * t + h) * m;
+                l.combine(rest, &inc.lanes[b..b + m]);
+            }
+        }
+        inc.rest_of = Some(i);
         Ok(())
     }
 
@@ -196,18 +424,31 @@ where
         let t = self.horizon();
         inc.commands[mv.drone * t + mv.step] = mv.command;
         self.roll_drone(inc, mv.drone, mv.step)?;
-        self.refresh_values(inc, mv.step)
+        self.refresh_values(inc, Some(mv.drone), mv.step)
     }
 
-    /// The paired gains of single-command moves over the incumbent, in parallel.
+    /// The paired gains of single-command moves over the incumbent, in parallel. On the
+    /// lanes path every move of one call must change the same drone.
     pub(crate) fn move_gains(
         &mut self,
-        inc: &Incumbent<S, D>,
+        inc: &mut Incumbent<S, D>,
         moves: &[Move<D>],
         gains: &mut [Gain],
     ) -> Result<()> {
+        let Some(first) = moves.first() else {
+            return Ok(());
+        };
+        if self.layout.is_some() {
+            if moves.iter().any(|m| m.drone != first.drone) {
+                return Err(Error::Internal("a batch of moves spans several drones"));
+            }
+            self.ensure_rest(inc, first.drone)?;
+        }
+        let inc: &Incumbent<S, D> = inc;
         let problem = self.problem;
         let weights = &self.weights;
+        let layout = self.layout;
+        let sc = self.scenarios.scenarios();
         let (t, nd, n) = (self.horizon(), self.drones(), self.scenarios.len());
         evaluate_batch(
             &mut self.workers,
@@ -221,15 +462,33 @@ where
                 w.commands[k] = mv.command;
                 let start = &inc.states[i * (t + 1) + k];
                 model.position_path_into(start, &w.commands[k..t], &mut w.path[k..t])?;
-                w.acc.fill(0.0);
-                for (h, &g) in weights.iter().enumerate().skip(k) {
-                    w.step_positions
-                        .copy_from_slice(&inc.positions[h * nd..(h + 1) * nd]);
-                    w.step_positions[i] = w.path[h];
-                    w.step_values(problem.utility(), h)?;
-                    let old = &inc.step_values[h * n..(h + 1) * n];
-                    for ((a, &v), &o) in w.acc.iter_mut().zip(&w.values).zip(old) {
-                        *a += g * (v - o);
+                match layout {
+                    None => {
+                        w.acc.fill(0.0);
+                        for (h, &g) in weights.iter().enumerate().skip(k) {
+                            w.step_positions
+                                .copy_from_slice(&inc.positions[h * nd..(h + 1) * nd]);
+                            w.step_positions[i] = w.path[h];
+                            w.step_values(problem.utility(), h)?;
+                            let old = &inc.step_values[h * n..(h + 1) * n];
+                            for ((a, &v), &o) in w.acc.iter_mut().zip(&w.values).zip(old) {
+                                *a += g * (v - o);
+                            }
+                        }
+                    }
+                    Some(l) => {
+                        // Δ_s = Σ_{h >= k} γ^h U_{s,h}(candidate) - tails[k N + s].
+                        let sep = separable(problem.utility())?;
+                        let m = l.block();
+                        for (a, &o) in w.acc.iter_mut().zip(&inc.tails[k * n..(k + 1) * n]) {
+                            *a = -o;
+                        }
+                        for (h, &g) in weights.iter().enumerate().skip(k) {
+                            l.drone(sep, sc, (h, i), &w.path[h], &mut w.q, &mut w.block)?;
+                            let rest = &inc.rest[h * m..(h + 1) * m];
+                            l.finish_combined(sep, rest, &w.block, g, &mut w.acc);
+                        }
+                        check_finite(&w.acc)?;
                     }
                 }
                 Ok(gain_of(&w.acc))
@@ -237,9 +496,9 @@ where
         )
     }
 
-    /// The mean expected utility of seed assignments (`assignment[i]` in `0..T` is the
-    /// 0-based rendezvous step of drone `i`), given by `decode(candidate, out)`, with the
-    /// drones on the precomputed paths `paths[(i T + j) T + h]`.
+    /// Generic path: the mean expected utility of seed assignments (`assignment[i]` in
+    /// `0..T` is the 0-based rendezvous step of drone `i`), given by `decode(candidate,
+    /// out)`, with the drones on the precomputed paths `paths[(i T + j) T + h]`.
     pub(crate) fn assignment_values<C, Dec>(
         &mut self,
         paths: &[Position<D>],
@@ -278,11 +537,23 @@ where
     }
 }
 
+/// A typed error for a non-finite utility value (a user's utility returning NaN).
+fn check_finite(values: &[f64]) -> Result<()> {
+    if values.iter().sum::<f64>().is_finite() {
+        return Ok(());
+    }
+    let index = values.iter().position(|v| !v.is_finite()).unwrap_or(0);
+    Err(Error::Utility(utility::Error::NonFinite {
+        what: "utility value",
+        index,
+    }))
+}
+
 /// Evaluates `candidates` in parallel into `results` (same length), each with `f` on
 /// some worker. Each result depends only on its candidate and the shared read-only data,
 /// never on the worker or the split, so the results are bit-identical at any thread
 /// count.
-fn evaluate_batch<'s, C, T, F, const D: usize>(
+pub(crate) fn evaluate_batch<'s, C, T, F, const D: usize>(
     workers: &mut [Worker<'s, D>],
     evaluations: &mut usize,
     candidates: &[C],
@@ -328,6 +599,26 @@ fn totals_into(step_values: &[f64], weights: &[f64], n: usize, total: &mut [f64]
     for (h, &g) in weights.iter().enumerate() {
         for (a, &v) in total.iter_mut().zip(&step_values[h * n..(h + 1) * n]) {
             *a += g * v;
+        }
+    }
+}
+
+/// `tails[k N + s] = Σ_{h >= k} γ^h step_values[h N + s]`, summed from the last step.
+fn tails_into(step_values: &[f64], weights: &[f64], n: usize, tails: &mut [f64]) {
+    let t = weights.len();
+    for k in (0..t).rev() {
+        let g = weights[k];
+        let (here, later) = tails.split_at_mut((k + 1) * n);
+        let here = &mut here[k * n..];
+        let v = &step_values[k * n..(k + 1) * n];
+        if k + 1 == t {
+            for (a, &v) in here.iter_mut().zip(v) {
+                *a = g * v;
+            }
+        } else {
+            for ((a, &v), &b) in here.iter_mut().zip(v).zip(&later[..n]) {
+                *a = g * v + b;
+            }
         }
     }
 }

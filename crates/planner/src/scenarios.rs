@@ -32,18 +32,12 @@ use crate::problem::Problem;
 /// for each scenario the deviations of drones `0 .. Nd` (`S` normals for `e_0`, then `S`
 /// per step).
 ///
-/// Storage: one `utility::Scenarios` of horizon 1 per step, so that a planner evaluates
-/// only the steps a change affects.
+/// Storage: one `utility::Scenarios` over the whole horizon (component-major per step),
+/// from which a planner evaluates only the steps a change affects.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanningScenarios<const D: usize> {
-    count: usize,
-    horizon: usize,
     drones: usize,
-    steps: Vec<Scenarios<D>>,
-    /// `targets[s T + h]`.
-    targets: Vec<Position<D>>,
-    /// `offsets[(s T + h) Nd + i]`.
-    offsets: Option<Vec<Position<D>>>,
+    inner: Scenarios<D>,
 }
 
 impl<const D: usize> PlanningScenarios<D> {
@@ -162,42 +156,32 @@ impl<const D: usize> PlanningScenarios<D> {
             }
             check_finite_slice(o, "scenario drone offset")?;
         }
-        let mut steps = Vec::with_capacity(horizon);
-        for h in 0..horizon {
-            let mut step =
-                Scenarios::from_paths(1, (0..count).map(|s| [targets[s * horizon + h]]))?;
-            if let Some(o) = &offsets {
-                step = step.with_drone_noise(drones, |s, out| {
-                    let base = (s * horizon + h) * drones;
-                    out.copy_from_slice(&o[base..base + drones]);
-                    Ok(())
-                })?;
-            }
-            steps.push(step);
-        }
-        Ok(Self {
-            count,
+        let mut inner = Scenarios::from_paths(
             horizon,
-            drones,
-            steps,
-            targets,
-            offsets,
-        })
+            (0..count).map(|s| &targets[s * horizon..(s + 1) * horizon]),
+        )?;
+        if let Some(o) = &offsets {
+            inner = inner.with_drone_noise(drones, |s, out| {
+                out.copy_from_slice(&o[s * horizon * drones..(s + 1) * horizon * drones]);
+                Ok(())
+            })?;
+        }
+        Ok(Self { drones, inner })
     }
 
     /// The number of scenarios `N`.
     pub fn len(&self) -> usize {
-        self.count
+        self.inner.len()
     }
 
     /// Always false (at least two scenarios).
     pub fn is_empty(&self) -> bool {
-        self.count == 0
+        self.inner.is_empty()
     }
 
     /// The horizon `T`.
     pub fn horizon(&self) -> usize {
-        self.horizon
+        self.inner.horizon()
     }
 
     /// The number of drones `Nd` the deviations are for.
@@ -207,12 +191,14 @@ impl<const D: usize> PlanningScenarios<D> {
 
     /// Whether the scenarios carry drone deviations.
     pub fn has_drone_noise(&self) -> bool {
-        self.offsets.is_some()
+        self.inner.noisy_drones().is_some()
     }
 
-    /// The one-step scenario set of step `h` (0-based).
-    pub(crate) fn step(&self, h: usize) -> &Scenarios<D> {
-        &self.steps[h]
+    /// The scenarios as one `utility::Scenarios` over the whole horizon (with the drone
+    /// deviations as its execution noise): for an independent evaluation with
+    /// `utility::Evaluator`, or for figures.
+    pub fn scenarios(&self) -> &Scenarios<D> {
+        &self.inner
     }
 
     /// The target of scenario `s` at step `h` (0-based).
@@ -221,7 +207,7 @@ impl<const D: usize> PlanningScenarios<D> {
     ///
     /// If `s >= N` or `h >= T`.
     pub fn target(&self, s: usize, h: usize) -> Position<D> {
-        self.targets[s * self.horizon + h]
+        self.inner.target(s, h)
     }
 
     /// The deviation of drone `i` in scenario `s` at step `h` (zero without noise).
@@ -231,31 +217,15 @@ impl<const D: usize> PlanningScenarios<D> {
     /// If an index is out of range.
     pub fn offset(&self, s: usize, h: usize, i: usize) -> Position<D> {
         assert!(i < self.drones, "drone index out of range");
-        match &self.offsets {
-            Some(o) => o[(s * self.horizon + h) * self.drones + i],
-            None => Position::<D>::zeros(),
-        }
+        self.inner.drone_offset(s, h, i)
     }
 
-    /// The same scenarios as one `utility::Scenarios` over the whole horizon (for an
-    /// independent evaluation with `utility::Evaluator`, or for figures). Allocates.
+    /// A copy of [`PlanningScenarios::scenarios`]. Allocates.
     ///
     /// # Errors
     ///
-    /// Only if `utility` rejects data it accepted per step (never in practice).
+    /// Never (kept for compatibility; prefer [`PlanningScenarios::scenarios`]).
     pub fn full_horizon(&self) -> Result<Scenarios<D>> {
-        let t = self.horizon;
-        let mut full = Scenarios::from_paths(
-            t,
-            (0..self.count).map(|s| &self.targets[s * t..(s + 1) * t]),
-        )?;
-        if let Some(o) = &self.offsets {
-            let nd = self.drones;
-            full = full.with_drone_noise(nd, |s, out| {
-                out.copy_from_slice(&o[s * t * nd..(s + 1) * t * nd]);
-                Ok(())
-            })?;
-        }
-        Ok(full)
+        Ok(self.inner.clone())
     }
 }

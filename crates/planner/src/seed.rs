@@ -4,9 +4,11 @@
 use nalgebra::SVector;
 use rand::{Rng, RngExt};
 use swarm_dyn::{Command, FollowSettings, RendezvousTable};
-use utility::{Position, Utility};
+use utility::{Position, Scenarios, Utility};
 
-use crate::engine::{Engine, Incumbent};
+use rayon::prelude::*;
+
+use crate::engine::{Engine, Incumbent, Layout, separable};
 use crate::error::{Error, Result, setting, try_vec};
 use crate::plan::{Outcome, Plan, SeedSearch, StartPoint, Stats, Termination};
 use crate::planner::{Observer, Planner};
@@ -26,17 +28,24 @@ pub struct SeedSettings {
     pub starts: usize,
     /// The most sweeps over all drones per start (at least 1).
     pub max_sweeps: usize,
+    /// The most values (`f64`) of the precomputed table of every drone's lanes on every
+    /// rendezvous command set (`Nd T² (1 + K) N` values, `K` the utility's count lanes;
+    /// default `2^22`, 32 MiB). Beyond it the coordinate ascent computes a candidate's
+    /// lanes when it needs them (less memory, more time; the same values), and the
+    /// enumeration uses the generic evaluation.
+    pub lane_table_limit: usize,
 }
 
 impl Default for SeedSettings {
     /// The default follow controller, enumeration up to 10 000 assignments, 4 starts of
-    /// at most 20 sweeps.
+    /// at most 20 sweeps, a lane table of at most `2^22` values.
     fn default() -> Self {
         Self {
             follow: FollowSettings::default(),
             enumeration_limit: 10_000,
             starts: 4,
             max_sweeps: 20,
+            lane_table_limit: 1 << 22,
         }
     }
 }
@@ -198,29 +207,26 @@ where
     let count = t.checked_pow(u32::try_from(nd).unwrap_or(u32::MAX));
     let (assignment, search) = match count {
         Some(count) if count <= settings.enumeration_limit => {
-            let mut candidates = try_vec("seed assignments (T^Nd)", count)?;
-            candidates.extend(0..count);
             let mut values = try_vec("seed assignment values (T^Nd)", count)?;
             values.resize(count, 0.0);
-            engine.assignment_values(
-                &paths,
-                &candidates,
-                |&c, a| {
-                    let mut c = c;
-                    for slot in a.iter_mut().rev() {
-                        *slot = c % t;
-                        c /= t;
-                    }
-                },
-                &mut values,
-            )?;
-            let best = argmax(&values);
-            let mut a = vec![0; nd];
-            let mut c = best;
-            for slot in a.iter_mut().rev() {
-                *slot = c % t;
-                c /= t;
+            match engine.layout {
+                Some(l) if lane_table_fits(l, nd, t, settings.lane_table_limit) => {
+                    let lanes = lane_table(engine, l, &paths)?;
+                    enumerate_lanes(engine, l, &lanes, &mut values)?;
+                }
+                _ => {
+                    let mut candidates = try_vec("seed assignments (T^Nd)", count)?;
+                    candidates.extend(0..count);
+                    engine.assignment_values(
+                        &paths,
+                        &candidates,
+                        |&c, a| decode(c, t, a),
+                        &mut values,
+                    )?;
+                }
             }
+            let mut a = vec![0; nd];
+            decode(argmax(&values), t, &mut a);
             (a, SeedSearch::Enumeration { assignments: count })
         }
         _ => coordinate_ascent(engine, &paths, &table, settings, rng)?,
@@ -241,6 +247,137 @@ where
     })
 }
 
+/// Assignment number `c` (lexicographic, drone 0 the most significant digit) into `a`.
+fn decode(mut c: usize, t: usize, a: &mut [usize]) {
+    for slot in a.iter_mut().rev() {
+        *slot = c % t;
+        c /= t;
+    }
+}
+
+/// Whether the lane table (`Nd T² L N` values) is within `limit`.
+fn lane_table_fits(l: Layout, nd: usize, t: usize, limit: usize) -> bool {
+    [nd, t, t, l.block()]
+        .iter()
+        .try_fold(1usize, |a, &b| a.checked_mul(b))
+        .is_some_and(|size| size <= limit)
+}
+
+/// The lanes of every drone on every rendezvous command set: block `(i T + j) T + h` is
+/// drone `i` on `S_i,j+1` at step `h`, computed in parallel (the values do not depend on
+/// the split).
+fn lane_table<U, const S: usize, const D: usize>(
+    engine: &mut Engine<'_, '_, U, S, D>,
+    l: Layout,
+    paths: &[Position<D>],
+) -> Result<Vec<f64>>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
+    let (t, nd, m) = (engine.horizon(), engine.drones(), l.block());
+    let mut table = try_vec("seed lane table (Nd T^2 L N)", nd * t * t * m)?;
+    table.resize(nd * t * t * m, 0.0);
+    let problem = engine.problem;
+    let sc = engine.scenarios.scenarios();
+    let rows = nd * t;
+    let per = rows.div_ceil(engine.workers.len());
+    engine
+        .workers
+        .par_iter_mut()
+        .zip(table.par_chunks_mut(per * t * m))
+        .enumerate()
+        .try_for_each(|(c, (w, chunk))| -> Result<()> {
+            let sep = separable(problem.utility())?;
+            for (r, row) in chunk.chunks_mut(t * m).enumerate() {
+                let ij = c * per + r;
+                let i = ij / t;
+                for (h, block) in row.chunks_mut(m).enumerate() {
+                    l.drone(sep, sc, (h, i), &paths[ij * t + h], &mut w.q, block)?;
+                }
+            }
+            Ok(())
+        })?;
+    Ok(table)
+}
+
+/// The mean expected utility of every assignment (numbered as in [`decode`]) from the
+/// lane table, in parallel over contiguous ranges of assignments. Each worker keeps the
+/// combined lanes of drones `0..=l` for the current digits (`prefix`), so that moving
+/// to the next assignment recombines only the levels whose digit changed: about `T N L`
+/// work per assignment, whatever `Nd`.
+fn enumerate_lanes<U, const S: usize, const D: usize>(
+    engine: &mut Engine<'_, '_, U, S, D>,
+    l: Layout,
+    table: &[f64],
+    values: &mut [f64],
+) -> Result<()>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
+    let (t, nd, m) = (engine.horizon(), engine.drones(), l.block());
+    let count = values.len();
+    engine.evaluations += count;
+    let problem = engine.problem;
+    let weights = &engine.weights;
+    let per = count.div_ceil(engine.workers.len());
+    let lanes = |i: usize, j: usize, h: usize| &table[((i * t + j) * t + h) * m..][..m];
+    engine
+        .workers
+        .par_iter_mut()
+        .zip(values.par_chunks_mut(per))
+        .enumerate()
+        .try_for_each(|(c, (w, out))| -> Result<()> {
+            let sep = separable(problem.utility())?;
+            let levels = nd.saturating_sub(1) * t * m;
+            if w.prefix.len() < levels {
+                w.prefix.resize(levels, 0.0);
+            }
+            let mut a = vec![0; nd];
+            let start = c * per;
+            decode(start, t, &mut a);
+            for (k, v) in out.iter_mut().enumerate() {
+                // The first level whose digit changed since the previous assignment.
+                let mut from = 0;
+                if k > 0 {
+                    let mut d = nd - 1;
+                    loop {
+                        a[d] += 1;
+                        if a[d] < t || d == 0 {
+                            break;
+                        }
+                        a[d] = 0;
+                        d -= 1;
+                    }
+                    from = d;
+                }
+                for level in from..nd - 1 {
+                    for h in 0..t {
+                        let (before, here) = w.prefix.split_at_mut(level * t * m);
+                        let dst = &mut here[h * m..(h + 1) * m];
+                        if level == 0 {
+                            dst.copy_from_slice(lanes(0, a[0], h));
+                        } else {
+                            let prev = &before[((level - 1) * t + h) * m..][..m];
+                            l.combined(dst, prev, lanes(level, a[level], h));
+                        }
+                    }
+                }
+                w.acc.fill(0.0);
+                for (h, &g) in weights.iter().enumerate() {
+                    let last = lanes(nd - 1, a[nd - 1], h);
+                    if nd == 1 {
+                        l.finish(sep, last, g, &mut w.acc);
+                    } else {
+                        let prev = &w.prefix[((nd - 2) * t + h) * m..][..m];
+                        l.finish_combined(sep, prev, last, g, &mut w.acc);
+                    }
+                }
+                *v = w.acc.iter().sum::<f64>() / w.acc.len() as f64;
+            }
+            Ok(())
+        })
+}
+
 /// The first index of the largest value.
 fn argmax(values: &[f64]) -> usize {
     let mut best = 0;
@@ -250,6 +387,145 @@ fn argmax(values: &[f64]) -> usize {
         }
     }
     best
+}
+
+/// The lanes path of the coordinate ascent: the lanes of each drone at its current
+/// rendezvous, and either the whole lane table or the lanes of one rendezvous computed
+/// when needed.
+struct LaneAscent {
+    l: Layout,
+    table: Option<Vec<f64>>,
+    /// `cur[(i T + h) L N ..]`: drone `i` at its current choice.
+    cur: Vec<f64>,
+    /// The other drones' combined lanes per step.
+    rest: Vec<f64>,
+}
+
+impl LaneAscent {
+    fn new<U, const S: usize, const D: usize>(
+        engine: &mut Engine<'_, '_, U, S, D>,
+        l: Layout,
+        paths: &[Position<D>],
+        limit: usize,
+    ) -> Result<Self>
+    where
+        U: Utility<D> + Sync + ?Sized,
+    {
+        let (t, nd, m) = (engine.horizon(), engine.drones(), l.block());
+        let table = if lane_table_fits(l, nd, t, limit) {
+            Some(lane_table(engine, l, paths)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            l,
+            table,
+            cur: vec![0.0; nd * t * m],
+            rest: vec![0.0; t * m],
+        })
+    }
+
+    /// Drone `i`'s lanes on `S_i,j+1` over the horizon into `row` (`T L N`).
+    fn row_into<U, const S: usize, const D: usize>(
+        &self,
+        problem: &Problem<'_, U, S, D>,
+        sc: &Scenarios<D>,
+        paths: &[Position<D>],
+        (i, j): (usize, usize),
+        q: &mut [f64],
+        row: &mut [f64],
+    ) -> Result<()>
+    where
+        U: Utility<D> + Sync + ?Sized,
+    {
+        let (t, m) = (problem.horizon(), self.l.block());
+        let row = &mut row[..t * m];
+        match &self.table {
+            Some(table) => row.copy_from_slice(&table[(i * t + j) * t * m..][..t * m]),
+            None => {
+                let sep = separable(problem.utility())?;
+                for (h, block) in row.chunks_mut(m).enumerate() {
+                    self.l
+                        .drone(sep, sc, (h, i), &paths[(i * t + j) * t + h], q, block)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Sets every drone's current lanes for the assignment `a`.
+    fn set<U, const S: usize, const D: usize>(
+        &mut self,
+        engine: &mut Engine<'_, '_, U, S, D>,
+        paths: &[Position<D>],
+        a: &[usize],
+    ) -> Result<()>
+    where
+        U: Utility<D> + Sync + ?Sized,
+    {
+        let tm = engine.horizon() * self.l.block();
+        let (problem, sc) = (engine.problem, engine.scenarios.scenarios());
+        let mut cur = std::mem::take(&mut self.cur);
+        let q = &mut engine.workers[0].q;
+        let mut result = Ok(());
+        for (i, &j) in a.iter().enumerate() {
+            result = self.row_into(problem, sc, paths, (i, j), q, &mut cur[i * tm..][..tm]);
+            if result.is_err() {
+                break;
+            }
+        }
+        self.cur = cur;
+        result
+    }
+
+    /// `values[j]`: the mean expected utility with drone `i` on `S_i,j+1` and the others
+    /// at their current choices, `j` in parallel.
+    fn responses<U, const S: usize, const D: usize>(
+        &mut self,
+        engine: &mut Engine<'_, '_, U, S, D>,
+        paths: &[Position<D>],
+        i: usize,
+        steps: &[usize],
+        values: &mut [f64],
+    ) -> Result<()>
+    where
+        U: Utility<D> + Sync + ?Sized,
+    {
+        let (t, nd, m) = (engine.horizon(), engine.drones(), self.l.block());
+        let l = self.l;
+        let sep = separable(engine.problem.utility())?;
+        for h in 0..t {
+            let rest = &mut self.rest[h * m..(h + 1) * m];
+            l.clear(sep, rest);
+            for k in (0..nd).filter(|&k| k != i) {
+                l.combine(rest, &self.cur[(k * t + h) * m..][..m]);
+            }
+        }
+        let this = &*self;
+        let (problem, sc) = (engine.problem, engine.scenarios.scenarios());
+        let weights = &engine.weights;
+        crate::engine::evaluate_batch(
+            &mut engine.workers,
+            &mut engine.evaluations,
+            steps,
+            values,
+            |w, &j| {
+                let sep = separable(problem.utility())?;
+                let mut row = std::mem::take(&mut w.row);
+                let result = this.row_into(problem, sc, paths, (i, j), &mut w.q, &mut row);
+                if result.is_ok() {
+                    w.acc.fill(0.0);
+                    for (h, &g) in weights.iter().enumerate() {
+                        let (rest, lanes) = (&this.rest[h * m..][..m], &row[h * m..][..m]);
+                        l.finish_combined(sep, rest, lanes, g, &mut w.acc);
+                    }
+                }
+                w.row = row;
+                result?;
+                Ok(w.acc.iter().sum::<f64>() / w.acc.len() as f64)
+            },
+        )
+    }
 }
 
 fn coordinate_ascent<U, R, const S: usize, const D: usize>(
@@ -279,9 +555,25 @@ where
             starts.push(candidate);
         }
     }
-    while starts.len() < settings.starts {
-        starts.push((0..nd).map(|_| rng.random_range(0..t)).collect());
+    // Random starts, without repeats (a few tries each: there may be fewer distinct
+    // assignments than starts asked for).
+    let mut tries = 0;
+    while starts.len() < settings.starts && tries < 16 * settings.starts {
+        tries += 1;
+        let candidate: Vec<usize> = (0..nd).map(|_| rng.random_range(0..t)).collect();
+        if !starts.contains(&candidate) {
+            starts.push(candidate);
+        }
     }
+    let mut lanes = match engine.layout {
+        Some(l) => Some(LaneAscent::new(
+            engine,
+            l,
+            paths,
+            settings.lane_table_limit,
+        )?),
+        None => None,
+    };
 
     let steps: Vec<usize> = (0..t).collect();
     let mut values = vec![0.0; t];
@@ -290,20 +582,28 @@ where
     for start in &starts {
         let mut current = start.clone();
         let mut value = f64::NEG_INFINITY;
+        if let Some(lanes) = &mut lanes {
+            lanes.set(engine, paths, &current)?;
+        }
         for _ in 0..settings.max_sweeps {
             sweeps += 1;
             let mut changed = false;
             for i in 0..nd {
-                let frozen = &current;
-                engine.assignment_values(
-                    paths,
-                    &steps,
-                    |&j, a| {
-                        a.copy_from_slice(frozen);
-                        a[i] = j;
-                    },
-                    &mut values,
-                )?;
+                match &mut lanes {
+                    Some(lanes) => lanes.responses(engine, paths, i, &steps, &mut values)?,
+                    None => {
+                        let frozen = &current;
+                        engine.assignment_values(
+                            paths,
+                            &steps,
+                            |&j, a| {
+                                a.copy_from_slice(frozen);
+                                a[i] = j;
+                            },
+                            &mut values,
+                        )?;
+                    }
+                }
                 let mut choice = current[i];
                 for (j, &v) in values.iter().enumerate() {
                     if v > values[choice] {
@@ -314,6 +614,16 @@ where
                 if choice != current[i] {
                     current[i] = choice;
                     changed = true;
+                    if let Some(lanes) = &mut lanes {
+                        let tm = t * lanes.l.block();
+                        let mut cur = std::mem::take(&mut lanes.cur);
+                        let (problem, sc) = (engine.problem, engine.scenarios.scenarios());
+                        let q = &mut engine.workers[0].q;
+                        let row = &mut cur[i * tm..(i + 1) * tm];
+                        let result = lanes.row_into(problem, sc, paths, (i, choice), q, row);
+                        lanes.cur = cur;
+                        result?;
+                    }
                 }
             }
             if !changed {

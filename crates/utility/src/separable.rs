@@ -82,6 +82,47 @@ pub trait Separable<const D: usize> {
     ///
     /// If `acc` is shorter than `N` or `sums` shorter than `K N`.
     fn finish_into(&self, best: &[f64], sums: &[f64], weight: f64, acc: &mut [f64]);
+
+    /// `acc[s] += weight * G` of the combination of two lane blocks `a` and `b` (each the
+    /// best lane then the `K` sum lanes, `N = acc.len()` values per lane): the best lanes
+    /// combined by maximum, the sum lanes by addition, then finished as by
+    /// [`Separable::finish_into`]. The planner's step "one moved drone plus the rest".
+    ///
+    /// The provided version combines blocks of 64 scenarios on the stack and calls
+    /// `finish_into` on them (no allocation); the built-in utilities fuse the two.
+    ///
+    /// # Panics
+    ///
+    /// If `a` or `b` is shorter than `(1 + K) N`.
+    // The scenario index addresses two blocks at an offset.
+    #[allow(clippy::needless_range_loop)]
+    fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
+        const CHUNK: usize = 64;
+        let (n, k) = (acc.len(), self.sum_lanes());
+        let mut best = [0.0; CHUNK];
+        let mut sums = [0.0; CHUNK * MAX_SUM_LANES];
+        let mut start = 0;
+        while start < n {
+            let len = CHUNK.min(n - start);
+            for s in 0..len {
+                let (x, y) = (a[start + s], b[start + s]);
+                best[s] = if y > x { y } else { x };
+            }
+            for lane in 0..k.min(MAX_SUM_LANES) {
+                let off = (1 + lane) * n + start;
+                for s in 0..len {
+                    sums[lane * len + s] = a[off + s] + b[off + s];
+                }
+            }
+            self.finish_into(
+                &best[..len],
+                &sums[..k.min(MAX_SUM_LANES) * len],
+                weight,
+                &mut acc[start..start + len],
+            );
+            start += len;
+        }
+    }
 }
 
 impl<const D: usize, F: DistanceMap> Separable<D> for ClosestDrone<F> {
@@ -101,6 +142,36 @@ impl<const D: usize, F: DistanceMap> Separable<D> for ClosestDrone<F> {
         for (a, &b) in acc[..best.len()].iter_mut().zip(best) {
             *a += weight * b;
         }
+    }
+
+    fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
+        let n = acc.len();
+        for ((o, &x), &y) in acc.iter_mut().zip(&a[..n]).zip(&b[..n]) {
+            *o += weight * if y > x { y } else { x };
+        }
+    }
+}
+
+/// [`finish_two_counts`] of the combination of the blocks `a` and `b`, in one pass.
+#[inline]
+// One index addresses six lanes and the output.
+#[allow(clippy::needless_range_loop)]
+fn finish_two_counts_combined(
+    a: &[f64],
+    b: &[f64],
+    weight: f64,
+    (w1, c1, w2, c2): (f64, f64, f64, f64),
+    acc: &mut [f64],
+) {
+    let n = acc.len();
+    let (ab, a1, a2) = (&a[..n], &a[n..2 * n], &a[2 * n..3 * n]);
+    let (bb, b1, b2) = (&b[..n], &b[n..2 * n], &b[2 * n..3 * n]);
+    let (w1, w2) = (weight * w1, weight * w2);
+    for s in 0..n {
+        let (x, y) = (ab[s], bb[s]);
+        let best = if y > x { y } else { x };
+        let (n1, n2) = (a1[s] + b1[s], a2[s] + b2[s]);
+        acc[s] = (acc[s] + weight * best) + (w1 * n1.min(c1) + w2 * n2.min(c2));
     }
 }
 
@@ -166,6 +237,17 @@ impl<const D: usize, F: DistanceMap> Separable<D> for RadiusTiers<F> {
         );
         finish_two_counts(best, sums, weight, params, acc);
     }
+
+    fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
+        let s = self.settings();
+        let params = (
+            s.inner_weight,
+            s.inner_cap as f64,
+            s.outer_weight,
+            s.outer_cap as f64,
+        );
+        finish_two_counts_combined(a, b, weight, params, acc);
+    }
 }
 
 impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
@@ -210,5 +292,11 @@ impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
         let s = self.settings();
         let params = (s.close_weight, 1.0, s.band_weight, s.band_cap as f64);
         finish_two_counts(best, sums, weight, params, acc);
+    }
+
+    fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
+        let s = self.settings();
+        let params = (s.close_weight, 1.0, s.band_weight, s.band_cap as f64);
+        finish_two_counts_combined(a, b, weight, params, acc);
     }
 }

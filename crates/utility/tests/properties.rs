@@ -482,7 +482,7 @@ proptest! {
 fn scenario_squared_distances_reject_bad_arguments() {
     use utility::{Error, Scenarios};
     let paths = [[Vector2::new(0.0, 0.0)], [Vector2::new(1.0, 0.0)]];
-    let s = Scenarios::<2>::from_paths(1, &paths)
+    let s = Scenarios::<2>::from_paths(1, paths)
         .unwrap()
         .with_gaussian_drone_noise(
             2,
