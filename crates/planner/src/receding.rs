@@ -256,7 +256,9 @@ where
             } else {
                 &drone_fixes[i]
             };
-            let command = self.decision.commands.get(i).copied().unwrap_or_default();
+            let command = *self.decision.commands.get(i).ok_or(Error::Internal(
+                "the last decision has no command for every drone",
+            ))?;
             drones.push(tracker.step(belief, &command, fix)?.posterior);
         }
         self.beliefs.target = target;

@@ -343,9 +343,12 @@ fn check_grid_bounds(
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let scenarios = PlanningScenarios::draw(&problem, &mut rng).unwrap();
     let planner = SeedAndClimb {
+        // Converged on the sample-average objective the grid is searched on: every
+        // positive gain accepted, a fine final step.
         climb: HillClimbSettings {
             max_evaluations: 100_000,
             min_step: 1e-3,
+            acceptance_z: 0.0,
             ..HillClimbSettings::default()
         },
         ..SeedAndClimb::default()
