@@ -102,6 +102,14 @@ struct MarginalState<const S: usize, const M: usize> {
     filtered: FilterOutput<f64, S>,
     accepted: usize,
     proposed: usize,
+    /// Whether the move alone changes the step models between sweeps (no Student-t
+    /// weights, no inverse-Wishart `R`): then the filter and the backward factors of
+    /// the current `θ` are carried from one sweep to the next, and the inverse-gamma
+    /// steps of the moved parameters are left out (they would invalidate them).
+    carry: bool,
+    /// `ln π(θ)` of the current `θ` when the sampler's filter output and backward
+    /// factors are those of the current step models (carry mode only).
+    cached: Option<f64>,
 }
 
 /// Degrees of freedom of the independence proposal.
@@ -155,7 +163,7 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
             self.accepted += usize::from(accepted);
             return;
         }
-        if self.sweeps == self.adapt / 2 {
+        if self.sweeps == self.adapt / 4 {
             self.count = 0;
             self.mean = Vector2::zeros();
             self.m2 = Matrix2::zeros();
@@ -266,6 +274,9 @@ pub struct NoiseGibbs<const S: usize, const M: usize> {
     weights: Vec<f64>,
     /// `e_k,oᵀ R_oo⁻¹ e_k,o` of each fix (scratch of the weight step).
     quad: Vec<f64>,
+    /// `|y_k - C x_k|²` over the observed components of each fix under the current path
+    /// (isotropic `R`: computed once per sweep, shared by the `s²` step and the weights).
+    resid_sq: Vec<f64>,
     names: Vec<Parameter>,
     values: Vec<f64>,
 }
@@ -433,6 +444,9 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                     filtered: FilterOutput::with_capacity(n),
                     accepted: 0,
                     proposed: 0,
+                    carry: student.is_none()
+                        && !matches!(measurement, MeasurementStep::Full { .. }),
+                    cached: None,
                 })
             }
             _ => None,
@@ -460,6 +474,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 vec![1.0; n]
             },
             quad: vec![0.0; n],
+            resid_sq: vec![0.0; n],
             values: vec![0.0; names.len()],
             names,
         };
@@ -490,6 +505,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         {
             self.nu *= factor();
         }
+        self.invalidate();
         self.record_values();
     }
 
@@ -510,8 +526,16 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         }
         self.q = q;
         self.s2 = s2;
+        self.invalidate();
         self.record_values();
         Ok(())
+    }
+
+    /// Forgets the carried filter and factors (the noise levels were set from outside).
+    fn invalidate(&mut self) {
+        if let Some(mm) = self.marginal.as_mut() {
+            mm.cached = None;
+        }
     }
 
     /// The problem being sampled.
@@ -666,12 +690,17 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
 
     /// Overwrites the current step models with the current noise draw and refreshes the
     /// FFBS factors under them; with the marginal move, first filters under the current
-    /// and a proposed `(q, s²)` and keeps one by Metropolis-Hastings.
+    /// and a proposed `(q, s²)` and keeps one by Metropolis-Hastings. In carry mode the
+    /// current `θ`'s filter and factors come from the previous sweep, so the sweep runs
+    /// one forward filter (the proposal's) and the backward pass only on acceptance.
     fn rebuild<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
-        let mut current = core::mem::take(&mut self.current);
-        let filled = self.fill_models(self.q, self.s2, &mut current);
-        self.current = current;
-        filled?;
+        let cached = self.marginal.as_ref().and_then(|m| m.cached);
+        if cached.is_none() {
+            let mut current = core::mem::take(&mut self.current);
+            let filled = self.fill_models(self.q, self.s2, &mut current);
+            self.current = current;
+            filled?;
+        }
         if self.marginal.is_none() {
             return if self.current.len() == 1 {
                 self.blocked.refresh_with(&&self.current[0])
@@ -679,12 +708,22 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 self.blocked.refresh_with(&self.current.as_slice())
             };
         }
-        self.marginal_move(rng)?;
-        if self.current.len() == 1 {
+        let changed = self.marginal_move(rng)?;
+        if !changed {
+            return Ok(());
+        }
+        let backward = if self.current.len() == 1 {
             self.blocked.backward_with(&&self.current[0])
         } else {
             self.blocked.backward_with(&self.current.as_slice())
+        };
+        if let Some(mm) = self.marginal.as_mut() {
+            // A failed backward pass leaves no valid factors to carry.
+            if backward.is_err() {
+                mm.cached = None;
+            }
         }
+        backward
     }
 
     /// `ln p(y | θ, w) + ln p(θ)` with the Jacobian of `θ = (ln q, ln s²)`.
@@ -699,11 +738,16 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         lp
     }
 
-    fn marginal_move<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+    /// The collapsed move; `Ok(true)` when the backward factors must be recomputed
+    /// (always, except in carry mode after a rejection).
+    fn marginal_move<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<bool> {
         let Some(mut mm) = self.marginal.take() else {
-            return Ok(());
+            return Ok(true);
         };
         let result = self.marginal_move_with(&mut mm, rng);
+        if result.is_err() {
+            mm.cached = None;
+        }
         self.marginal = Some(mm);
         result
     }
@@ -712,17 +756,22 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         &mut self,
         mm: &mut MarginalState<S, M>,
         rng: &mut R,
-    ) -> Result<()> {
+    ) -> Result<bool> {
         // The filter under the current θ (its output serves the backward pass if the
-        // proposal is rejected).
-        if self.current.len() == 1 {
-            self.blocked.refresh_filter(&&self.current[0])?;
-        } else {
-            self.blocked.refresh_filter(&self.current.as_slice())?;
-        }
+        // proposal is rejected), or, in carry mode, the previous sweep's.
+        let (lp, fresh) = match mm.cached {
+            Some(lp) => (lp, false),
+            None => {
+                if self.current.len() == 1 {
+                    self.blocked.refresh_filter(&&self.current[0])?;
+                } else {
+                    self.blocked.refresh_filter(&self.current.as_slice())?;
+                }
+                let ll = self.blocked.filter_output().log_likelihood;
+                (self.ln_marginal_target(self.q, self.s2, ll), true)
+            }
+        };
         let theta = mm.theta(self.q, self.s2);
-        let lp =
-            self.ln_marginal_target(self.q, self.s2, self.blocked.filter_output().log_likelihood);
         let (proposal, log_q_ratio) = mm.propose(&theta, rng);
         let (q2, s22) = mm.untheta(&proposal, self.q, self.s2);
         let mut buf = core::mem::take(&mut mm.models);
@@ -734,14 +783,14 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 self.blocked.filter_into(&buf.as_slice(), &mut out)
             }
         });
-        let accepted = match filled {
+        let (accepted, lp_new) = match filled {
             Ok(()) => {
                 let lp2 = self.ln_marginal_target(q2, s22, out.log_likelihood);
                 let u: f64 = rng.random();
-                lp2.is_finite() && u.ln() < lp2 - lp + log_q_ratio
+                (lp2.is_finite() && u.ln() < lp2 - lp + log_q_ratio, lp2)
             }
             // A proposal whose filter fails numerically is rejected.
-            Err(_) => false,
+            Err(_) => (false, lp),
         };
         if accepted {
             self.blocked.swap_filter(&mut out);
@@ -752,10 +801,46 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         mm.models = buf;
         mm.filtered = out;
         mm.record(accepted, &mm.theta(self.q, self.s2));
-        Ok(())
+        // Carry only once the proposal is frozen: during the adaptation the inverse-gamma
+        // steps run too (they bring a dispersed start to the posterior fast, so the
+        // frozen proposal is fitted to it).
+        mm.cached = (mm.carry && mm.frozen.is_some()).then_some(if accepted { lp_new } else { lp });
+        Ok(accepted || fresh || !mm.carry)
+    }
+
+    /// Whether the inverse-gamma steps of `q` and `s²` run this sweep: always, except for
+    /// the parameters the collapsed move draws in carry mode.
+    fn gibbs_steps(&self) -> [bool; 2] {
+        match &self.marginal {
+            Some(mm) if mm.carry && mm.frozen.is_some() => [!mm.active[0], !mm.active[1]],
+            _ => [true, true],
+        }
+    }
+
+    /// The squared residuals of the observed components under the new path, when an
+    /// isotropic `R` is learned (`s²` step) and read by the weights' step.
+    fn fill_residuals(&mut self) {
+        if !matches!(self.measurement, MeasurementStep::Isotropic { .. })
+            || (!self.gibbs_steps()[1] && self.student.is_none())
+        {
+            return;
+        }
+        let path = self.blocked.path();
+        let fixes = &self.blocked.problem().fixes;
+        let last = self.base.len() - 1;
+        for (i, (fix, slot)) in fixes.iter().zip(self.resid_sq.iter_mut()).enumerate() {
+            *slot = if self.observed[i] == 0 {
+                0.0
+            } else {
+                residual(&self.base[i.min(last)], fix, &path[i + 1]).norm_squared()
+            };
+        }
     }
 
     fn step_process<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        if !self.gibbs_steps()[0] {
+            return Ok(());
+        }
         if let Some(post) = self.process_conditional(self.blocked.path()) {
             self.q = post.sample(rng)?;
         }
@@ -766,8 +851,19 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         match &self.measurement {
             MeasurementStep::Known => {}
             MeasurementStep::Isotropic { .. } => {
-                if let Some(post) = self.measurement_conditional(self.blocked.path()) {
-                    self.s2 = post.sample(rng)?;
+                if !self.gibbs_steps()[1] {
+                    return Ok(());
+                }
+                if let MeasurementStep::Isotropic { prior } = &self.measurement {
+                    let (mut count, mut ss) = (0.0, 0.0);
+                    for (i, &e2) in self.resid_sq.iter().enumerate() {
+                        let m = self.observed[i];
+                        if m > 0 {
+                            count += m as f64;
+                            ss += self.weight(i) * e2;
+                        }
+                    }
+                    self.s2 = prior.posterior(count, ss).sample(rng)?;
                 }
             }
             MeasurementStep::Full { prior } => {
@@ -813,34 +909,45 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             }
             _ => None,
         };
+        // ν | x, R with the weights integrated out (the Student-t likelihood of the
+        // residuals): the proposal first, so that the one pass over the fixes below
+        // computes each quadratic form and both ν's data terms.
+        let nu_move = match dof {
+            DegreesOfFreedom::Learned { prior, step, .. } => {
+                let z: f64 = StandardNormal.sample(rng);
+                Some((prior, self.nu * (step * z).exp()))
+            }
+            DegreesOfFreedom::Fixed(_) => None,
+        };
+        let (nu, nu2) = (self.nu, nu_move.map_or(self.nu, |(_, p)| p));
+        let (mut data, mut data2) = (0.0, 0.0);
         let mut quad = core::mem::take(&mut self.quad);
         for (i, fix) in fixes.iter().enumerate() {
             let m = self.observed[i];
             if m == 0 {
                 continue;
             }
-            let base = &self.base[i.min(self.base.len() - 1)];
-            let e = residual(base, fix, &path[i + 1]);
-            quad[i] = match (&self.measurement, &full_chol) {
-                (MeasurementStep::Isotropic { .. }, _) => e.norm_squared() / self.s2,
-                (_, Some(ch)) if m == M => ch.solve(&e).dot(&e),
-                (MeasurementStep::Full { .. }, _) => masked_quad(&self.r, &e, fix.observed())?,
-                _ => masked_quad(base.obs_cov(), &e, fix.observed())?,
+            let d = if let MeasurementStep::Isotropic { .. } = self.measurement {
+                self.resid_sq[i] / self.s2
+            } else {
+                let base = &self.base[i.min(self.base.len() - 1)];
+                let e = residual(base, fix, &path[i + 1]);
+                match (&self.measurement, &full_chol) {
+                    (_, Some(ch)) if m == M => ch.solve(&e).dot(&e),
+                    (MeasurementStep::Full { .. }, _) => masked_quad(&self.r, &e, fix.observed())?,
+                    _ => masked_quad(base.obs_cov(), &e, fix.observed())?,
+                }
             };
+            quad[i] = d;
+            if nu_move.is_some() {
+                let m = m as f64;
+                data -= 0.5 * (nu + m) * (d / nu).ln_1p();
+                data2 -= 0.5 * (nu2 + m) * (d / nu2).ln_1p();
+            }
         }
-        if let DegreesOfFreedom::Learned { prior, step, .. } = dof {
-            // ν | x, R with the weights integrated out: the Student-t likelihood of the
-            // residuals.
-            let z: f64 = StandardNormal.sample(rng);
-            let proposal = self.nu * (step * z).exp();
-            let log_ratio =
-                ln_dof_target(
-                    &prior,
-                    proposal,
-                    &self.pattern_counts,
-                    &self.observed,
-                    &quad,
-                ) - ln_dof_target(&prior, self.nu, &self.pattern_counts, &self.observed, &quad);
+        if let Some((prior, proposal)) = nu_move {
+            let log_ratio = ln_dof_target(&prior, proposal, &self.pattern_counts, data2)
+                - ln_dof_target(&prior, nu, &self.pattern_counts, data);
             let u: f64 = rng.random();
             let accepted = u.ln() < log_ratio;
             if accepted {
@@ -879,28 +986,19 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
 /// `ln p(ν) + ln ν + Σ_k ln t_ν(e_k)` (the target of the random walk on `ln ν`, with its
 /// Jacobian), the Student-t log-density of each observed fix's residual up to the terms
 /// free of `ν`: `ln Γ((ν + m_k)/2) - ln Γ(ν/2) - (m_k/2) ln ν - ((ν + m_k)/2) ln(1 + d_k/ν)`.
-fn ln_dof_target(
-    prior: &GammaPrior,
-    nu: f64,
-    pattern_counts: &[usize],
-    observed: &[usize],
-    quad: &[f64],
-) -> f64 {
+/// `data` is the sum of the last terms, `-Σ_k ((ν + m_k)/2) ln(1 + d_k/ν)`, accumulated by
+/// the weights' pass over the fixes.
+fn ln_dof_target(prior: &GammaPrior, nu: f64, pattern_counts: &[usize], data: f64) -> f64 {
     if !(nu.is_finite() && nu > 0.0) {
         return f64::NEG_INFINITY;
     }
     let (lg, ln_nu) = (ln_gamma(0.5 * nu), nu.ln());
-    let mut lp = prior.ln_density(nu) + ln_nu;
+    let mut lp = prior.ln_density(nu) + ln_nu + data;
     // The terms that depend on a fix only through its observation count m.
     for (m, &count) in pattern_counts.iter().enumerate().skip(1) {
         if count > 0 {
             let m = m as f64;
             lp += count as f64 * (ln_gamma(0.5 * (nu + m)) - lg - 0.5 * m * ln_nu);
-        }
-    }
-    for (&m, &d) in observed.iter().zip(quad) {
-        if m > 0 {
-            lp -= 0.5 * (nu + m as f64) * (d / nu).ln_1p();
         }
     }
     lp
@@ -1019,6 +1117,7 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
         }
         self.rebuild(rng)?;
         self.blocked.step(rng)?;
+        self.fill_residuals();
         self.step_process(rng)?;
         self.step_measurement(rng)?;
         self.step_weights(rng)?;

@@ -30,9 +30,11 @@ pub enum Store {
 /// The settings of a run, validated before any work starts.
 ///
 /// Each chain `c` draws from its own stream: `ChaCha8Rng::seed_from_u64(seed)` then
-/// `set_stream(c)`, used for the chain's initial values, every sweep and every
-/// predictive path, in that order. The streams do not depend on the thread that runs
-/// the chain, so a parallel run is bit-identical to a sequential one.
+/// `set_stream(c)`, used for the chain's initial values and every sweep, in that order.
+/// Its posterior-predictive paths come from a second stream of the same seed,
+/// `set_stream(2^63 + c)` ([`RunSettings::forecast_rng`]), so the chains' draws are the
+/// same with or without a forecast, for any horizon. The streams do not depend on the
+/// thread that runs the chain, so a parallel run is bit-identical to a sequential one.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunSettings {
     /// Number of chains (>= 1).
@@ -170,7 +172,19 @@ impl RunSettings {
         rng.set_stream(chain as u64);
         rng
     }
+
+    /// The stream of chain `chain`'s posterior-predictive paths:
+    /// `ChaCha8Rng::seed_from_u64(seed)` on stream `2^63 + chain` (disjoint from every
+    /// chain stream).
+    pub fn forecast_rng(&self, chain: usize) -> ChaCha8Rng {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(FORECAST_STREAM | chain as u64);
+        rng
+    }
 }
+
+/// The high bit that separates the forecast streams from the chain streams.
+const FORECAST_STREAM: u64 = 1 << 63;
 
 /// Running mean and sum of squared deviations (Welford) of every component of every
 /// state of one chain.
@@ -474,8 +488,9 @@ impl<const S: usize> Posterior<S> {
         self.trace(k, component).map(Trace::diagnostics)
     }
 
-    /// The largest R-hat and the smallest bulk ESS over the stored traces (`None` when
-    /// none was stored).
+    /// The largest R-hat and the smallest bulk ESS over the stored state traces and the
+    /// traced parameters (the noise levels `q`, `s²`, `R`, `ν`; `None` when there is
+    /// neither).
     ///
     /// # Errors
     ///
@@ -498,8 +513,13 @@ impl<const S: usize> Posterior<S> {
                 a.min(b)
             }
         };
-        for t in &self.traces {
-            let d = t.diagnostics()?;
+        let all = self
+            .traces
+            .iter()
+            .map(|t| &t.chains)
+            .chain(self.parameters.iter().map(|t| &t.chains));
+        for chains in all {
+            let d = Diagnostics::of(chains)?;
             out = Some(match out {
                 None => (d.rhat, d.ess_bulk),
                 Some((r, e)) => (worse_rhat(r, d.rhat), worse_ess(e, d.ess_bulk)),
@@ -647,6 +667,7 @@ where
     F: Fn(usize, &mut ChaCha8Rng) -> Result<X>,
 {
     let mut rng = settings.chain_rng(chain);
+    let mut forecast_rng = settings.forecast_rng(chain);
     let mut sampler = init(chain, &mut rng)?;
     let states = sampler.path().len();
     let pairs = trace_pairs(&settings.store, states - 1, S)?;
@@ -681,7 +702,7 @@ where
         weights.push(sampler.fix_weights());
         if horizon > 0 {
             sampler.predict_into(
-                &mut rng,
+                &mut forecast_rng,
                 &mut forecast[slot * horizon..(slot + 1) * horizon],
             );
         }

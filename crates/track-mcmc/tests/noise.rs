@@ -302,6 +302,16 @@ fn the_noise_levels_are_traced_with_diagnostics_and_the_runs_are_reproducible() 
         assert_eq!(t.chains.len(), 4);
         assert!(t.chains.iter().all(|c| c.len() == 1000));
     }
+    // The run's worst R-hat and smallest ESS cover the noise levels (no state stored).
+    let (rhat, ess) = a.worst().unwrap().expect("the parameters are traced");
+    let worst_param = a
+        .parameters()
+        .iter()
+        .map(|t| t.diagnostics().unwrap())
+        .fold((0.0f64, f64::INFINITY), |(r, e), d| {
+            (r.max(d.rhat), e.min(d.ess_bulk))
+        });
+    assert_eq!((rhat, ess), worst_param);
     assert_eq!(a.fix_weights().len(), 30);
     assert!(a.fix_weights().iter().all(|w| *w > 0.0));
     // Fix 3 is lost: its weight is drawn from its prior, mean 1 (up to MC error).
@@ -606,4 +616,33 @@ fn noise_learning_sweeps_allocate_nothing() {
             info.count_total
         );
     }
+}
+
+/// Carry mode: with Gaussian fixes and an isotropic `R`, the collapsed move carries the
+/// filter and backward factors of the current `(q, s²)` from one sweep to the next
+/// instead of recomputing them. The carried state must be exactly what a fresh
+/// computation gives: a clone whose cache is dropped (`set_noise` to the same values)
+/// steps bit for bit like the original, sweep after sweep, accepted or rejected.
+#[test]
+fn the_carried_filter_of_the_collapsed_move_equals_a_fresh_one_bit_for_bit() {
+    use track_mcmc::Sampler;
+    let p = problem(&paper_model(), 25, 61);
+    let mut a = NoiseGibbs::new(p, &learned(None, None)).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for _ in 0..a.adaptation_sweeps() + 20 {
+        a.step(&mut rng).unwrap();
+    }
+    for _ in 0..40 {
+        let mut b = a.clone();
+        b.set_noise(a.process_intensity(), a.measurement_variance())
+            .unwrap();
+        let mut rb = rng.clone();
+        a.step(&mut rng).unwrap();
+        b.step(&mut rb).unwrap();
+        assert_eq!(a.path(), b.path());
+        assert_eq!(a.process_intensity(), b.process_intensity());
+        assert_eq!(a.measurement_variance(), b.measurement_variance());
+    }
+    let acc = a.marginal_acceptance().unwrap();
+    assert!(acc > 0.05 && acc < 0.95, "both outcomes exercised: {acc}");
 }

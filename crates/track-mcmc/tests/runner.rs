@@ -54,6 +54,32 @@ fn seeded_runs_are_reproducible_and_seeds_and_chains_differ() {
     assert_ne!(t.chains[0], t.chains[1], "chains must use distinct streams");
 }
 
+/// The forecast paths come from their own stream per chain: asking for a forecast (of
+/// any horizon) leaves the chains' draws unchanged, and the forecast stream is
+/// `2^63 + chain` of the same seed.
+#[test]
+fn forecasts_draw_from_their_own_streams_and_leave_the_chains_unchanged() {
+    let p = problem(&paper_model(), 12, 3);
+    let without = settings().with_forecast(0);
+    for horizon in [1, 4] {
+        let with = settings().with_forecast(horizon);
+        for (a, b) in [
+            (run_blocked(&p, &without), run_blocked(&p, &with)),
+            (run_single_site(&p, &without), run_single_site(&p, &with)),
+        ] {
+            let (a, b) = (a.unwrap(), b.unwrap());
+            assert_eq!(a.means(), b.means());
+            assert_eq!(a.traces(), b.traces());
+            assert_eq!(b.forecast().map(|f| f.horizon()), Some(horizon));
+        }
+    }
+    let s = RunSettings::default().with_seed(9);
+    let mut expected = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(9);
+    expected.set_stream((1 << 63) + 2);
+    assert_eq!(s.forecast_rng(2).next_u64(), expected.next_u64());
+    assert_ne!(s.forecast_rng(2).next_u64(), s.chain_rng(2).next_u64());
+}
+
 #[test]
 fn chain_streams_derive_from_one_seed_by_stream_number() {
     let s = RunSettings::default().with_seed(9);
