@@ -80,6 +80,19 @@ fn utilities() -> Vec<(&'static str, Box<dyn Utility<2>>)> {
             Box::new(AreaSurveillance::new(kernel, AreaSettings::default()).unwrap()),
         ),
         (
+            "area_logistic",
+            Box::new(
+                AreaSurveillance::new(
+                    kernel,
+                    AreaSettings {
+                        edge: Edge::logistic(2.0).unwrap(),
+                        ..AreaSettings::default()
+                    },
+                )
+                .unwrap(),
+            ),
+        ),
+        (
             "closest_gaussian_scalar_baseline",
             Box::new(Scalar(ClosestDrone::new(kernel))),
         ),

@@ -4,7 +4,8 @@
 use crate::edge::{Edge, EdgeKind};
 use crate::error::{Error, Result, non_negative, positive};
 use crate::kernel::{DistanceMap, Kernel};
-use crate::math::logistic;
+use crate::math::exp_in_range;
+use crate::tiers::CLAMP;
 use crate::traits::{Position, Scratch, StepBatch, Utility};
 
 /// The parameters of [`AreaSurveillance`], validated by [`AreaSurveillance::new`].
@@ -121,11 +122,26 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
         let s = &self.settings;
         let (inner, outer) = self.band();
         let (mut dmin, mut nc, mut nb) = (f64::INFINITY, 0.0, 0.0);
-        for p in drones {
-            let q = (target - p).norm_squared();
-            dmin = if q < dmin { q } else { dmin };
-            nc += s.edge.in_disc(q, s.close_radius);
-            nb += s.edge.in_band(q, inner, outer);
+        match s.edge.0 {
+            EdgeKind::Hard => {
+                for p in drones {
+                    let q = (target - p).norm_squared();
+                    dmin = if q < dmin { q } else { dmin };
+                    nc += s.edge.in_disc(q, s.close_radius);
+                    nb += s.edge.in_band(q, inner, outer);
+                }
+            }
+            EdgeKind::Logistic { width } => {
+                // The vectorised kernel's formulas (one exp for the band's two edges).
+                let counts = AreaLogistic::new(s.close_radius, inner, outer, width);
+                for p in drones {
+                    let q = (target - p).norm_squared();
+                    dmin = if q < dmin { q } else { dmin };
+                    let (c, b) = counts.counts(q.sqrt());
+                    nc += c;
+                    nb += b;
+                }
+            }
         }
         self.map.value_squared(dmin)
             + s.close_weight * nc.min(1.0)
@@ -144,23 +160,27 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
         scratch: &mut Scratch<D>,
     ) {
         let s = &self.settings;
-        let (inner, outer) = self.band();
         let n = batch.scenarios();
-        let [dmin, nc, nb, qs] = scratch.buffers(n);
-        let (dmin, nc, nb, qs) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n], &mut qs[..n]);
-        if batch.drones().is_empty() || s.edge != Edge::HARD {
-            dmin.fill(f64::INFINITY);
-            nc.fill(0.0);
-            nb.fill(0.0);
-        }
+        let (inner, outer) = self.band();
         let rc = s.close_radius;
-        for j in 0..batch.drones().len() {
-            // One fused pass per drone; the edge is matched outside the loop.
-            match s.edge.0 {
-                EdgeKind::Hard => {
-                    let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
+        let (wc, wb) = (weight * s.close_weight, weight * s.band_weight);
+        let cb = s.band_cap as f64;
+        let [dmin, nc, nb, qs] = scratch.buffers(n);
+        let acc = &mut acc[..n];
+        match s.edge.0 {
+            EdgeKind::Hard => {
+                // One fused pass per drone over the scenarios (the register-blocked
+                // kernel of the tiers does not vectorise with the band's third compare);
+                // the first drone overwrites the buffers (no fill pass).
+                let (dmin, nc, nb) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n]);
+                let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
+                if batch.drones().is_empty() {
+                    dmin.fill(f64::INFINITY);
+                    nc.fill(0.0);
+                    nb.fill(0.0);
+                }
+                for j in 0..batch.drones().len() {
                     if j == 0 {
-                        // The first drone overwrites the fills (fewer memory passes).
                         batch.for_each_squared_distance(j, |i, q| {
                             dmin[i] = q;
                             nc[i] = if q <= rc2 { 1.0 } else { 0.0 };
@@ -175,28 +195,158 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
                         });
                     }
                 }
-                EdgeKind::Logistic { width } => {
-                    // The fused pass keeps the minimum and the squared distances; the
-                    // logistic counts then run in a loop of their own, which vectorises.
-                    batch.for_each_squared_distance(j, |i, q| {
-                        let d = dmin[i];
-                        dmin[i] = if q < d { q } else { d };
-                        qs[i] = q;
-                    });
-                    for ((&q, c), b) in qs.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
-                        let dist = q.sqrt();
-                        *c += logistic((rc - dist) / width);
-                        *b += logistic((dist - inner) / width) * logistic((outer - dist) / width);
+                for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
+                    *a += wc * nc.min(1.0) + wb * nb.min(cb);
+                }
+            }
+            EdgeKind::Logistic { width } => {
+                let (dmin, nc, nb, qs) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n], &mut qs[..n]);
+                dmin.fill(f64::INFINITY);
+                nc.fill(0.0);
+                nb.fill(0.0);
+                let counts = AreaLogistic::new(rc, inner, outer, width);
+                for j in 0..batch.drones().len() {
+                    // The squared distances in a pass of their own, then the minimum and
+                    // both counts in one loop over slices, which vectorises.
+                    batch.squared_distances_into(j, qs);
+                    for (((&q, m), c), b) in qs.iter().zip(&mut *dmin).zip(&mut *nc).zip(&mut *nb) {
+                        *m = if q < *m { q } else { *m };
+                        let (x, y) = counts.counts(q.sqrt());
+                        *c += x;
+                        *b += y;
                     }
+                }
+                for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
+                    *a += wc * nc.min(1.0) + wb * nb.min(cb);
                 }
             }
         }
-        let acc = &mut acc[..n];
-        self.map.add_values_squared(dmin, weight, acc);
-        let (wc, wb) = (weight * s.close_weight, weight * s.band_weight);
-        let cb = s.band_cap as f64;
-        for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
-            *a += wc * nc.min(1.0) + wb * nb.min(cb);
+        self.map.add_values_squared(&dmin[..n], weight, acc);
+    }
+}
+
+/// The logistic counts of the area utility for one drone at distance `d`: the close disc
+/// `σ((r_c - d)/w)` and the band `σ((d - a)/w) σ((b - d)/w)` (`r_c < a < b`), with one
+/// `exp` and one division for both.
+///
+/// # Math
+///
+/// ```text
+/// e_x = e^{(d - x)/w}  for x = r_c, a, b
+/// P = (1 + e_c)(1 + e_a)(1 + e_b),  disc = (1 + e_a)(1 + e_b)/P,  band = e_a (1 + e_c)/P
+/// ```
+///
+/// As in [`LogisticPair`]: the `exp` is taken at the radius nearest to `d` (regions
+/// split at the midpoints `(r_c + a)/2`, `(a + b)/2`), its argument clamped to `[-40,
+/// 40]`; the other two `e` are derived by the factors `e^{±(x - y)/w}` (those above 1
+/// capped at `1e100`, those below flushed to 0 under `1e-280`), where they are at most
+/// `e^{-gap/2}` or at least `e^{gap/2}` and their rounding does not matter. Then `P <=
+/// 1e253` cannot overflow and nothing is subnormal. Each count is within a few ulps
+/// (relative) of its logistic form where the nearest argument is within `[-40, 40]`,
+/// and within `4.3e-18` (absolute) of it everywhere.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct AreaLogistic {
+    radii: [f64; 3],
+    inv_width: f64,
+    /// `(r_c + a)/2` and `(a + b)/2`.
+    mids: [f64; 2],
+    /// The multipliers of `(e_c, e_a, e_b)` from the `exp` at `r_c`, at `a`, at `b`.
+    from: [[f64; 3]; 3],
+}
+
+impl AreaLogistic {
+    pub(crate) fn new(close: f64, inner: f64, outer: f64, width: f64) -> Self {
+        let inv_width = 1.0 / width;
+        let radii = [close, inner, outer];
+        // e_x = e_y e^{(y - x)/w}: from the exp at y, the factor of e_x.
+        let factor = |y: f64, x: f64| {
+            let f = ((y - x) * inv_width).exp();
+            if f < 1e-280 { 0.0 } else { f.min(1e100) }
+        };
+        let from = radii.map(|y| radii.map(|x| if x == y { 1.0 } else { factor(y, x) }));
+        Self {
+            radii,
+            inv_width,
+            mids: [0.5 * (close + inner), 0.5 * (inner + outer)],
+            from,
+        }
+    }
+
+    /// `(disc, band)` at distance `d`.
+    #[inline(always)]
+    pub(crate) fn counts(&self, d: f64) -> (f64, f64) {
+        let (s1, s2) = (d > self.mids[0], d > self.mids[1]);
+        let [rc, ra, rb] = self.radii;
+        let r = if s2 {
+            rb
+        } else if s1 {
+            ra
+        } else {
+            rc
+        };
+        let z = (d - r) * self.inv_width;
+        let z = if z < -CLAMP { -CLAMP } else { z };
+        let z = if z > CLAMP { CLAMP } else { z };
+        let e = exp_in_range(z);
+        // The multipliers as "base + (mask & step)" (two instructions each instead of a
+        // select): within an ulp of the table's entry, exact where it is the 1 of the
+        // exp at r_c.
+        let [fc, fa, fb] = self.from;
+        let m = |k: usize| {
+            fc[k] + if s1 { fa[k] - fc[k] } else { 0.0 } + if s2 { fb[k] - fa[k] } else { 0.0 }
+        };
+        let (ec, ea, eb) = (e * m(0), e * m(1), e * m(2));
+        let (ac, ab) = (1.0 + ec, (1.0 + ea) * (1.0 + eb));
+        let inv = 1.0 / (ac * ab);
+        (ab * inv, ea * ac * inv)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::AreaLogistic;
+
+    /// `σ(z)` in plain `f64`, the oracle.
+    fn sigma(z: f64) -> f64 {
+        if z >= 0.0 {
+            1.0 / (1.0 + (-z).exp())
+        } else {
+            let e = z.exp();
+            e / (1.0 + e)
+        }
+    }
+
+    #[test]
+    fn one_exp_area_counts_match_three_logistics_everywhere() {
+        // Gaps far apart in widths (factors capped or flushed), close together, and the
+        // default settings; distances on, between and far beyond the radii.
+        for &(rc, a, b, w) in &[
+            (25.0, 100.0, 200.0, 2.0),
+            (25.0, 100.0, 200.0, 50.0),
+            (0.0, 1000.0, 3000.0, 1.0),
+            (0.0, 1e-3, 2e-3, 1e-3),
+            (10.0, 10.5, 11.0, 0.1),
+            (0.0, 1e5, 1e6, 1e-2),
+            (1.0, 500.0, 501.0, 0.5),
+        ] {
+            let u = AreaLogistic::new(rc, a, b, w);
+            let mut ds = vec![0.0, rc, a, b, 0.5 * (rc + a), 0.5 * (a + b), rc + w, b - w];
+            ds.extend([b + 40.0 * w, b + 100.0 * w, 1e9, a - 40.0 * w, a + 40.0 * w]);
+            ds.extend((0..400).map(|i| (b + 50.0 * w) * i as f64 / 400.0));
+            ds.extend((0..200).map(|i| rc + (i as f64 - 100.0) * w / 7.0));
+            for d in ds.into_iter().filter(|d| *d >= 0.0) {
+                let (disc, band) = u.counts(d);
+                let want_disc = sigma((rc - d) / w);
+                let want_band = sigma((d - a) / w) * sigma((b - d) / w);
+                // As for the tiers' pair: a few ulps relative in the transitions, 1e-15
+                // absolute in the tails (where the clamp leaves at most 4.3e-18).
+                for (got, want) in [(disc, want_disc), (band, want_band)] {
+                    assert!(
+                        (got - want).abs() <= 1e-14 * want + 1e-15,
+                        "rc = {rc}, a = {a}, b = {b}, w = {w}, d = {d}: {got} vs {want}"
+                    );
+                }
+            }
         }
     }
 }

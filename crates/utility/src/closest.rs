@@ -1,7 +1,7 @@
 //! The closest-drone utility, the paper's eq. 10.
 
 use crate::kernel::{DistanceMap, Kernel};
-use crate::traits::{Position, Scratch, StepBatch, Utility};
+use crate::traits::{BLOCK, BlockKernel, Lanes, Position, Scratch, StepBatch, Utility};
 
 /// The closest-drone utility (eq. 10): only the drone nearest to the target counts.
 ///
@@ -74,21 +74,30 @@ impl<const D: usize, F: DistanceMap> Utility<D> for ClosestDrone<F> {
     ) {
         let n = batch.scenarios();
         let [dmin, _, _, _] = scratch.buffers(n);
-        let dmin = &mut dmin[..n];
-        // The first drone initialises the minimum (no separate fill pass).
-        if batch.drones().is_empty() {
-            dmin.fill(f64::INFINITY);
+        batch.accumulate_blocks(&MinKernel, dmin, acc);
+        self.map
+            .add_values_squared(&dmin[..n], weight, &mut acc[..n]);
+    }
+}
+
+/// The blocked minimum squared distance (the closest-drone utility's only state).
+struct MinKernel;
+
+impl BlockKernel for MinKernel {
+    type State = Lanes;
+    const COUNTS: bool = false;
+    #[inline(always)]
+    fn init(&self) -> Lanes {
+        [f64::INFINITY; BLOCK]
+    }
+    #[inline(always)]
+    fn drone(&self, dmin: &mut Lanes, q: &Lanes) {
+        for (m, &q) in dmin.iter_mut().zip(q) {
+            *m = if q < *m { q } else { *m };
         }
-        for j in 0..batch.drones().len() {
-            if j == 0 {
-                batch.for_each_squared_distance(j, |s, q| dmin[s] = q);
-            } else {
-                batch.for_each_squared_distance(j, |s, q| {
-                    let d = dmin[s];
-                    dmin[s] = if q < d { q } else { d };
-                });
-            }
-        }
-        self.map.add_values_squared(dmin, weight, &mut acc[..n]);
+    }
+    #[inline(always)]
+    fn finish(&self, dmin: &Lanes) -> (Lanes, Lanes) {
+        (*dmin, [0.0; BLOCK])
     }
 }

@@ -2,6 +2,7 @@
 
 use crate::error::{Result, positive};
 use crate::math::logistic;
+use crate::traits::{BLOCK, BlockKernel, Lanes};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum EdgeKind {
@@ -87,5 +88,45 @@ impl Edge {
 impl Default for Edge {
     fn default() -> Self {
         Self::HARD
+    }
+}
+
+/// The blocked hard counts of the radius tiers: the minimum squared distance and two
+/// counts, `n1 = #{q <= hi1}` and `n2 = #{q <= hi2}`, finished as `w1 min(n1, c1) + w2
+/// min(n2, c2)` (squared radii, weights already multiplied by the step's weight).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct HardCounts {
+    pub(crate) hi1: f64,
+    pub(crate) hi2: f64,
+    pub(crate) w1: f64,
+    pub(crate) c1: f64,
+    pub(crate) w2: f64,
+    pub(crate) c2: f64,
+}
+
+impl BlockKernel for HardCounts {
+    type State = (Lanes, Lanes, Lanes);
+    const COUNTS: bool = true;
+    #[inline(always)]
+    fn init(&self) -> Self::State {
+        ([f64::INFINITY; BLOCK], [0.0; BLOCK], [0.0; BLOCK])
+    }
+    #[inline(always)]
+    fn drone(&self, (dmin, n1, n2): &mut Self::State, q: &Lanes) {
+        for i in 0..BLOCK {
+            let q = q[i];
+            dmin[i] = if q < dmin[i] { q } else { dmin[i] };
+            n1[i] += if q <= self.hi1 { 1.0 } else { 0.0 };
+            n2[i] += if q <= self.hi2 { 1.0 } else { 0.0 };
+        }
+    }
+    #[inline(always)]
+    fn finish(&self, (dmin, n1, n2): &Self::State) -> (Lanes, Lanes) {
+        let v = core::array::from_fn(|i| {
+            let (a, b) = (n1[i], n2[i]);
+            self.w1 * if a < self.c1 { a } else { self.c1 }
+                + self.w2 * if b < self.c2 { b } else { self.c2 }
+        });
+        (*dmin, v)
     }
 }

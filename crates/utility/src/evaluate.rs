@@ -41,17 +41,23 @@ impl Estimate {
                 what: "values (at least 2 are needed for a standard error)",
             });
         }
-        check_values(values)?;
+        let total = check_values(values)?;
+        Ok(Self::from_checked(values, total))
+    }
+
+    /// The estimate from at least two finite values whose sum is `total`.
+    fn from_checked(values: &[f64], total: f64) -> Self {
+        let n = values.len();
         let nf = n as f64;
-        let mean = values.iter().sum::<f64>() / nf;
-        let ss: f64 = values.iter().map(|v| (v - mean) * (v - mean)).sum();
+        let mean = total / nf;
+        let ss = sum_of(values, |v| (v - mean) * (v - mean));
         let std_dev = (ss / (nf - 1.0)).sqrt();
-        Ok(Self {
+        Self {
             mean,
             std_error: std_dev / nf.sqrt(),
             std_dev,
             count: n,
-        })
+        }
     }
 }
 
@@ -133,19 +139,40 @@ impl PairedEstimate {
     }
 }
 
-/// [`Error::NonFinite`] at the first NaN or infinite utility value.
-fn check_values(values: &[f64]) -> Result<()> {
+/// `Σ_s f(values[s])` with eight partial sums, so that the loop vectorises and does
+/// not wait on one addition chain (its rounding error bound is the sequential sum's, or
+/// smaller).
+#[inline]
+fn sum_of(values: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let mut p = [0.0; 8];
+    let chunks = values.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (p, &v) in p.iter_mut().zip(c) {
+            *p += f(v);
+        }
+    }
+    let mut total = ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]));
+    for &v in rest {
+        total += f(v);
+    }
+    total
+}
+
+/// The sum of the values, or [`Error::NonFinite`] at the first NaN or infinite one.
+fn check_values(values: &[f64]) -> Result<f64> {
     // A sum is NaN or infinite iff some term is (or the finite terms overflow, which the
     // exact scan below then reports as no error): one vectorised pass in the common case.
-    if values.iter().sum::<f64>().is_finite() {
-        return Ok(());
+    let total = sum_of(values, |v| v);
+    if total.is_finite() {
+        return Ok(total);
     }
     match values.iter().position(|v| !v.is_finite()) {
         Some(index) => Err(Error::NonFinite {
             what: "utility value",
             index,
         }),
-        None => Ok(()),
+        None => Ok(total),
     }
 }
 
@@ -211,7 +238,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
         discount: Discount,
         out: &mut [f64],
     ) -> Result<()> {
-        evaluate(
+        evaluate_values(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -239,7 +266,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
         strategy: &Strategy<'_, D>,
         discount: Discount,
     ) -> Result<Estimate> {
-        evaluate(
+        let total = evaluate(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -247,7 +274,8 @@ impl<'s, const D: usize> Evaluator<'s, D> {
             discount,
             &mut self.first,
         )?;
-        Estimate::from_values(&self.first)
+        // A scenario set holds at least two scenarios, and the values are checked.
+        Ok(Estimate::from_checked(&self.first, total))
     }
 
     /// The expected mission utility only (no standard error), for a search that compares
@@ -262,7 +290,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
         strategy: &Strategy<'_, D>,
         discount: Discount,
     ) -> Result<f64> {
-        evaluate(
+        let total = evaluate(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -270,7 +298,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
             discount,
             &mut self.first,
         )?;
-        Ok(self.first.iter().sum::<f64>() / self.first.len() as f64)
+        Ok(total / self.first.len() as f64)
     }
 
     /// The per-scenario values of the last [`Evaluator::expected`], [`Evaluator::mean`]
@@ -292,7 +320,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
         b: &Strategy<'_, D>,
         discount: Discount,
     ) -> Result<PairedEstimate> {
-        evaluate(
+        evaluate_values(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -300,7 +328,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
             discount,
             &mut self.first,
         )?;
-        evaluate(
+        evaluate_values(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -345,7 +373,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
         }
         out.fill(0.0);
         utility.accumulate(&sc.batch(step, drones), 1.0, out, &mut self.scratch);
-        check_values(out)
+        check_values(out).map(|_| ())
     }
 }
 
@@ -377,7 +405,7 @@ fn evaluate<const D: usize, U: Utility<D> + ?Sized>(
     strategy: &Strategy<'_, D>,
     discount: Discount,
     out: &mut [f64],
-) -> Result<()> {
+) -> Result<f64> {
     if strategy.horizon() != scenarios.horizon() {
         return Err(Error::DimensionMismatch {
             what: "strategy horizon (the scenarios')",
@@ -392,6 +420,18 @@ fn evaluate<const D: usize, U: Utility<D> + ?Sized>(
         utility.accumulate(&batch, discount.weight(h), out, scratch);
     }
     check_values(out)
+}
+
+/// [`evaluate`] without the sum (for callers that only want the values).
+fn evaluate_values<const D: usize, U: Utility<D> + ?Sized>(
+    scenarios: &Scenarios<D>,
+    scratch: &mut Scratch<D>,
+    utility: &U,
+    strategy: &Strategy<'_, D>,
+    discount: Discount,
+    out: &mut [f64],
+) -> Result<()> {
+    evaluate(scenarios, scratch, utility, strategy, discount, out).map(|_| ())
 }
 
 impl<const D: usize> Scenarios<D> {

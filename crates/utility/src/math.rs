@@ -7,11 +7,10 @@
 ///
 /// ```text
 /// k = round(x / ln 2),   r = x - k ln 2   (ln 2 split in two parts, Cody-Waite)
-/// e^x = 2^k e^r,         e^r by its Taylor polynomial of degree 13 on |r| <= ln(2)/2
-///                        (evaluated by Estrin's scheme)
+/// e^x = 2^k e^r,         e^r by a degree-11 near-minimax polynomial on |r| <= ln(2)/2
+///                        (see exp_in_range)
 /// ```
 ///
-/// The truncation error of the polynomial is below `|r|^14 / 14! < 5e-18` relative.
 /// Results below `e^-708` (about `3.3e-308`, the edge of the normal range) are flushed to
 /// `0`; arguments above `709` give `+inf` (the true overflow is at `709.78`); NaN gives
 /// NaN.
@@ -33,6 +32,29 @@ pub(crate) fn exp(x: f64) -> f64 {
 /// the exponent cannot wrap into the sign bit), giving `e^709 ≈ 8.2e307`.
 #[inline(always)]
 pub(crate) fn exp_non_positive(x: f64) -> f64 {
+    let xc = if x < -708.0 { -708.0 } else { x };
+    let xc = if xc > 709.0 { 709.0 } else { xc };
+    let y = exp_in_range(xc);
+    if x < -708.0 { 0.0 } else { y }
+}
+
+/// `e^x` for `-708 <= x <= 709` only (no clamp, no select: the caller keeps its argument
+/// in range; outside it the exponent field wraps and the result is wrong).
+///
+/// # Math
+///
+/// ```text
+/// k = round(x / ln 2),   r = x - k ln 2   (ln 2 split in two parts, Cody-Waite)
+/// e^x = 2^k p(r),        p the degree-11 near-minimax polynomial of e^r on
+///                        |r| <= ln(2)/2 (Chebyshev fit; evaluated by Estrin's scheme)
+/// ```
+///
+/// The fit's error is below `3.2e-18` absolute (`4.5e-18` relative, as `e^r >= 0.7`),
+/// `1.7e-17` relative with its coefficients rounded to `f64` (0.15 ulp): the result's
+/// error is the rounding of the evaluation, checked against `f64::exp` on a dense grid
+/// (`exp_is_within_four_ulps_of_std_on_a_dense_grid`).
+#[inline(always)]
+pub(crate) fn exp_in_range(x: f64) -> f64 {
     const LOG2E: f64 = std::f64::consts::LOG2_E;
     // fdlibm's split of ln 2: the high part has 32 trailing zero bits, so k ln2_hi is
     // exact for |k| < 2^11.
@@ -40,33 +62,40 @@ pub(crate) fn exp_non_positive(x: f64) -> f64 {
     const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
     // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
     const SHIFT: f64 = 6_755_399_441_055_744.0;
-    let xc = if x < -708.0 { -708.0 } else { x };
-    let xc = if xc > 709.0 { 709.0 } else { xc };
-    let t = xc * LOG2E + SHIFT;
+    // Chebyshev fit of e^r on [-ln(2)/2, ln(2)/2] (mpmath.chebyfit, 12 terms); c0 = c1
+    // = 1 to double precision.
+    const C2: f64 = 0.500_000_000_000_001_9;
+    const C3: f64 = 0.166_666_666_666_666_8;
+    const C4: f64 = 0.041_666_666_666_488_1;
+    const C5: f64 = 0.008_333_333_333_319_601;
+    const C6: f64 = 0.001_388_888_895_231_477_5;
+    const C7: f64 = 0.000_198_412_698_900_471_13;
+    const C8: f64 = 2.480_148_548_232_849_4e-5;
+    const C9: f64 = 2.755_724_091_857_897e-6;
+    const C10: f64 = 2.763_263_963_904_103e-7;
+    const C11: f64 = 2.511_003_760_596_377_7e-8;
+    let t = x * LOG2E + SHIFT;
     let kf = t - SHIFT;
-    let r = (xc - kf * LN2_HI) - kf * LN2_LO;
-    // Taylor coefficients 1/n!, n = 0..13, by Estrin's scheme: pairs, then powers r²,
-    // r⁴, r⁸, so that the dependency chain is 4 levels deep instead of Horner's 13.
+    let r = (x - kf * LN2_HI) - kf * LN2_LO;
+    // Estrin's scheme: pairs, then powers r², r⁴, r⁸, so that the dependency chain is
+    // 4 levels deep instead of Horner's 11.
     let r2 = r * r;
     let r4 = r2 * r2;
     let r8 = r4 * r4;
     let a0 = 1.0 + r;
-    let a1 = 1.0 / 2.0 + r * (1.0 / 6.0);
-    let a2 = 1.0 / 24.0 + r * (1.0 / 120.0);
-    let a3 = 1.0 / 720.0 + r * (1.0 / 5_040.0);
-    let a4 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
-    let a5 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
-    let a6 = 1.0 / 479_001_600.0 + r * (1.0 / 6_227_020_800.0);
+    let a1 = C2 + r * C3;
+    let a2 = C4 + r * C5;
+    let a3 = C6 + r * C7;
+    let a4 = C8 + r * C9;
+    let a5 = C10 + r * C11;
     let b0 = a0 + r2 * a1;
     let b1 = a2 + r2 * a3;
     let b2 = a4 + r2 * a5;
     let d0 = b0 + r4 * b1;
-    let d1 = b2 + r4 * a6;
-    let p = d0 + r8 * d1;
+    let p = d0 + r8 * b2;
     let k = (t.to_bits() as i64).wrapping_sub(SHIFT.to_bits() as i64);
     let scale = f64::from_bits(((k + 1023) << 52) as u64);
-    let y = p * scale;
-    if x < -708.0 { 0.0 } else { y }
+    p * scale
 }
 
 /// The logistic function `1 / (1 + e^-z)`, in `[0, 1]` for every `z` (NaN for NaN).

@@ -1,9 +1,9 @@
 //! The radius-tiers utility, the paper's eq. 11.
 
-use crate::edge::{Edge, EdgeKind};
+use crate::edge::{Edge, EdgeKind, HardCounts};
 use crate::error::{Error, Result, non_negative};
 use crate::kernel::{DistanceMap, Kernel};
-use crate::math::exp;
+use crate::math::exp_in_range;
 use crate::traits::{Position, Scratch, StepBatch, Utility};
 
 /// The parameters of [`RadiusTiers`], validated by [`RadiusTiers::new`].
@@ -113,19 +113,22 @@ impl<F: DistanceMap> RadiusTiers<F> {
 ///
 /// ```text
 /// z_i = (d - r_i)/w,  Δ = (r2 - r1)/w >= 0,  e_i = e^{z_i},  e_2 = e_1 e^{-Δ}
-/// z = 1 / ((1 + e_1)(1 + e_2)),  σ1 = (1 + e_2) z,  σ2 = (1 + e_1) z
+/// P = (1 + e_1)(1 + e_2),  σ1 = (1 + e_2)/P,  σ2 = (1 + e_1)/P
 /// ```
 ///
 /// The one `exp` is taken at the argument nearer to 0 (`z_1` for `d <= (r1 + r2)/2`,
-/// else `z_2`, each formed directly from `d`), so that the count in its transition is
-/// as accurate as with its own `exp`; the other `e` is derived by the factor `e^{∓Δ}`
-/// and is then at most `e^{-Δ/2}` (or at least `e^{Δ/2}`), where its rounding does not
-/// matter. Each `e_i` is capped at `1e150` so that the product cannot overflow (the
-/// larger is set to the cap directly once `z_1 > 345`, never derived from a capped
-/// value: the earlier single-exp attempt failed there), and flushed to 0 below
-/// `1e-150`; the product `e_1 e^{-Δ}` is formed only from an `e_1 >= 1e-150 e^{Δ}`, so
-/// that no intermediate is subnormal (subnormal arithmetic is ~100 times slower). A
-/// count within `1e-150` of 0 or 1 is rounded to it.
+/// else `z_2`, each formed directly from `d`, clamped to `[-L, L]`, `L = 40`), so that
+/// the count in its transition is as accurate as with its own `exp`; the other `e` is
+/// derived by the factor `e^{-Δ}` (or `e^{Δ}`, capped at `1e200`; `e^{-Δ}` is flushed to
+/// 0 below `1e-280`), where it is at most `e^{-Δ/2}` (or at least `e^{Δ/2}`) and its
+/// rounding does not matter. The clamp keeps `e` in `[e^-40, e^40]`, so `P <= 1e235`
+/// never overflows and no intermediate is subnormal (subnormal arithmetic is ~100 times
+/// slower), and the `exp` needs no range checks.
+///
+/// Accuracy: a count is within a few ulps (relative) of its logistic where the nearer
+/// argument is within `[-40, 40]`, and within `e^-40 ≈ 4.3e-18` (absolute) of it
+/// everywhere: a count the clamp or the cap touches is below `4.3e-18` or within
+/// `4.3e-18` of 1 (a count of order 1 enters the utility, whose own rounding is larger).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct LogisticPair {
     r1: f64,
@@ -133,14 +136,14 @@ pub(crate) struct LogisticPair {
     inv_width: f64,
     /// `(r1 + r2)/2`: where the `exp` switches from `z_1` to `z_2`.
     mid: f64,
-    /// `r1 + 345 w`: beyond it `e_1 > 1e150` is capped.
-    cap_from: f64,
-    /// `e^{-Δ}` and `e^{Δ}` (the latter finite wherever it is used: `Δ < 2 z_1 <= 690`).
+    /// `e^{-Δ}` (0 below `1e-280`) and `e^{Δ}` (capped at `1e200`).
     factor: f64,
     inv_factor: f64,
-    /// `1e-150 e^{Δ}`: the smallest `e_1` whose product with `e^{-Δ}` is kept.
-    threshold: f64,
 }
+
+/// The clamp `L` of [`LogisticPair`]'s `exp` argument: `e^-40 ≈ 4.3e-18` is below half
+/// an ulp of 1, so a count the clamp touches is 0 or 1 to within `4.3e-18`.
+pub(crate) const CLAMP: f64 = 40.0;
 
 impl LogisticPair {
     pub(crate) fn new(r1: f64, r2: f64, width: f64) -> Self {
@@ -152,46 +155,33 @@ impl LogisticPair {
             r2,
             inv_width,
             mid: 0.5 * (r1 + r2),
-            cap_from: r1 + 345.0 * width,
-            factor,
-            inv_factor: gap.exp(),
-            threshold: 1e-150 / factor,
+            factor: if factor < 1e-280 { 0.0 } else { factor },
+            inv_factor: gap.exp().min(1e200),
         }
     }
 
+    /// `(1 + e_1, 1 + e_2)` at distance `d`.
+    #[inline(always)]
+    fn terms(&self, d: f64) -> (f64, f64) {
+        let second = d > self.mid;
+        let z = (d - if second { self.r2 } else { self.r1 }) * self.inv_width;
+        let z = if z < -CLAMP { -CLAMP } else { z };
+        let z = if z > CLAMP { CLAMP } else { z };
+        let e = exp_in_range(z);
+        // The multipliers `(m1, m2) = (e^Δ, 1)` (from `z_2`) or `(1, e^-Δ)` (from `z_1`),
+        // as "base + (mask & step)" (two instructions each instead of a three-instruction
+        // select): exact where it is 1 from `z_1` (`1 + 0`), and within an ulp of 1
+        // otherwise (`e^-Δ + (1 - e^-Δ)`), which changes the count by at most an ulp.
+        let m1 = 1.0 + if second { self.inv_factor - 1.0 } else { 0.0 };
+        let m2 = self.factor + if second { 1.0 - self.factor } else { 0.0 };
+        let (e1, e2) = (e * m1, e * m2);
+        (1.0 + e1, 1.0 + e2)
+    }
+
+    /// `(σ((r1 - d)/w), σ((r2 - d)/w))`.
     #[inline(always)]
     pub(crate) fn counts(&self, d: f64) -> (f64, f64) {
-        let clamp = |e: f64| {
-            if e > 1e150 {
-                1e150
-            } else if e < 1e-150 {
-                0.0
-            } else {
-                e
-            }
-        };
-        let second = d > self.mid;
-        let e = exp((d - if second { self.r2 } else { self.r1 }) * self.inv_width);
-        let c = clamp(e);
-        // From e_1 (d <= mid): e_2 = e_1 e^{-Δ} <= 1, kept only when >= 1e-150; max(.)
-        // keeps the unused lane from being subnormal (it may be inf * 0 = NaN).
-        let e2_from_1 = if c >= self.threshold {
-            c.max(self.threshold) * self.factor
-        } else {
-            0.0
-        };
-        // From e_2 (d > mid): e_1 = e_2 e^{Δ} >= 1, capped once z_1 > 345.
-        let e1_from_2 = if d > self.cap_from {
-            1e150
-        } else {
-            e * self.inv_factor
-        };
-        let (e1, e2) = if second {
-            (e1_from_2, c)
-        } else {
-            (c, e2_from_1)
-        };
-        let (a, b) = (1.0 + e1, 1.0 + e2);
+        let (a, b) = self.terms(d);
         let z = 1.0 / (a * b);
         (b * z, a * z)
     }
@@ -233,59 +223,49 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
     ) {
         let s = &self.settings;
         let n = batch.scenarios();
-        let [dmin, n1, n2, qs] = scratch.buffers(n);
-        let (dmin, n1, n2, qs) = (&mut dmin[..n], &mut n1[..n], &mut n2[..n], &mut qs[..n]);
-        if batch.drones().is_empty() || s.edge != Edge::HARD {
-            dmin.fill(f64::INFINITY);
-            n1.fill(0.0);
-            n2.fill(0.0);
-        }
         let (r1, r2) = (s.inner_radius, s.outer_radius);
-        for j in 0..batch.drones().len() {
-            // One fused pass per drone; the edge is matched outside the loop.
-            match s.edge.0 {
-                EdgeKind::Hard => {
-                    let (r1sq, r2sq) = (r1 * r1, r2 * r2);
-                    if j == 0 {
-                        // The first drone overwrites the fills (fewer memory passes).
-                        batch.for_each_squared_distance(j, |i, q| {
-                            dmin[i] = q;
-                            n1[i] = if q <= r1sq { 1.0 } else { 0.0 };
-                            n2[i] = if q <= r2sq { 1.0 } else { 0.0 };
-                        });
-                    } else {
-                        batch.for_each_squared_distance(j, |i, q| {
-                            let d = dmin[i];
-                            dmin[i] = if q < d { q } else { d };
-                            n1[i] += if q <= r1sq { 1.0 } else { 0.0 };
-                            n2[i] += if q <= r2sq { 1.0 } else { 0.0 };
-                        });
-                    }
-                }
-                EdgeKind::Logistic { width } => {
-                    // The fused pass keeps the minimum and the squared distances; the
-                    // logistic counts then run in a loop of their own, which vectorises.
-                    batch.for_each_squared_distance(j, |i, q| {
-                        let d = dmin[i];
-                        dmin[i] = if q < d { q } else { d };
-                        qs[i] = q;
-                    });
-                    let pair = LogisticPair::new(r1, r2, width);
-                    for ((&q, c1), c2) in qs.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
+        let (w1, w2) = (weight * s.inner_weight, weight * s.outer_weight);
+        let (c1, c2) = (s.inner_cap as f64, s.outer_cap as f64);
+        let [dmin, n1, n2, qs] = scratch.buffers(n);
+        let acc = &mut acc[..n];
+        match s.edge.0 {
+            EdgeKind::Hard => {
+                // The minimum and both counts of a block stay in registers across the
+                // drones; the count term goes into `acc`, the minimum into `dmin`.
+                let kernel = HardCounts {
+                    hi1: r1 * r1,
+                    hi2: r2 * r2,
+                    w1,
+                    c1,
+                    w2,
+                    c2,
+                };
+                batch.accumulate_blocks(&kernel, dmin, acc);
+            }
+            EdgeKind::Logistic { width } => {
+                let (dmin, n1, n2, qs) = (&mut dmin[..n], &mut n1[..n], &mut n2[..n], &mut qs[..n]);
+                dmin.fill(f64::INFINITY);
+                n1.fill(0.0);
+                n2.fill(0.0);
+                let pair = LogisticPair::new(r1, r2, width);
+                for j in 0..batch.drones().len() {
+                    // The squared distances in a pass of their own, then the minimum and
+                    // both counts in one loop over slices, which vectorises.
+                    batch.squared_distances_into(j, qs);
+                    for (((&q, m), c1), c2) in qs.iter().zip(&mut *dmin).zip(&mut *n1).zip(&mut *n2)
+                    {
+                        *m = if q < *m { q } else { *m };
                         let (a, b) = pair.counts(q.sqrt());
                         *c1 += a;
                         *c2 += b;
                     }
                 }
+                for ((a, &n1), &n2) in acc.iter_mut().zip(n1.iter()).zip(n2.iter()) {
+                    *a += w1 * n1.min(c1) + w2 * n2.min(c2);
+                }
             }
         }
-        let acc = &mut acc[..n];
-        self.map.add_values_squared(dmin, weight, acc);
-        let (w1, w2) = (weight * s.inner_weight, weight * s.outer_weight);
-        let (c1, c2) = (s.inner_cap as f64, s.outer_cap as f64);
-        for ((a, &n1), &n2) in acc.iter_mut().zip(n1.iter()).zip(n2.iter()) {
-            *a += w1 * n1.min(c1) + w2 * n2.min(c2);
-        }
+        self.map.add_values_squared(&dmin[..n], weight, acc);
     }
 }
 

@@ -299,6 +299,117 @@ impl<const D: usize> StepBatch<'_, D> {
     }
 }
 
+/// The number of scenarios the blocked kernels hold in registers at a time.
+pub(crate) const BLOCK: usize = 8;
+
+/// One value per scenario of a block.
+pub(crate) type Lanes = [f64; BLOCK];
+
+/// The per-drone part of a built-in utility on a block of [`BLOCK`] scenarios, for
+/// [`StepBatch::accumulate_blocks`]: a state (the minimum squared distance and the
+/// counts) updated drone by drone, then the minimum and the weighted count term.
+pub(crate) trait BlockKernel {
+    /// The per-block state, held in registers across the drones.
+    type State: Copy;
+    /// Whether [`BlockKernel::finish`] returns a count term to add (false: zeros).
+    const COUNTS: bool;
+    /// The state of a block before any drone.
+    fn init(&self) -> Self::State;
+    /// Adds one drone at the squared distances `q` (one per scenario of the block).
+    fn drone(&self, state: &mut Self::State, q: &Lanes);
+    /// The block's minimum squared distances and its weighted count terms.
+    fn finish(&self, state: &Self::State) -> (Lanes, Lanes);
+}
+
+impl<const D: usize> StepBatch<'_, D> {
+    /// The blocked kernel of the built-in utilities: for each block of [`BLOCK`]
+    /// scenarios, runs `kernel` over the drones with its state in registers (so a
+    /// scenario's minimum and counts never go through memory per drone), then writes the
+    /// block's minimum squared distances into `dmin` and adds its count terms into
+    /// `acc`. The last, partial block is padded (its extra lanes are computed and
+    /// dropped). The caller then applies `F` to `dmin` in one long loop.
+    ///
+    /// # Panics
+    ///
+    /// If `dmin.len() < N` or `acc.len() < N`.
+    #[inline(always)]
+    pub(crate) fn accumulate_blocks<K: BlockKernel>(
+        &self,
+        kernel: &K,
+        dmin: &mut [f64],
+        acc: &mut [f64],
+    ) {
+        let n = self.scenarios;
+        let (dmin, acc) = (&mut dmin[..n], &mut acc[..n]);
+        let full = n - n % BLOCK;
+        let mut s0 = 0;
+        while s0 < full {
+            self.block::<true, K>(kernel, s0, dmin, acc);
+            s0 += BLOCK;
+        }
+        if s0 < n {
+            self.block::<false, K>(kernel, s0, dmin, acc);
+        }
+    }
+
+    /// One block of [`StepBatch::accumulate_blocks`] from scenario `s0`: a full one
+    /// (`FULL`, loads of constant length) or the padded last one.
+    #[inline(always)]
+    fn block<const FULL: bool, K: BlockKernel>(
+        &self,
+        kernel: &K,
+        s0: usize,
+        dmin: &mut [f64],
+        acc: &mut [f64],
+    ) {
+        let n = self.scenarios;
+        let len = if FULL { BLOCK } else { n - s0 };
+        let load = |src: &[f64], start: usize| -> Lanes {
+            let mut a = [0.0; BLOCK];
+            if FULL {
+                a.copy_from_slice(&src[start..start + BLOCK]);
+            } else {
+                a[..len].copy_from_slice(&src[start..start + len]);
+            }
+            a
+        };
+        let t: [Lanes; D] = core::array::from_fn(|c| load(self.targets, c * n + s0));
+        let mut st = kernel.init();
+        for (j, p) in self.drones.iter().enumerate() {
+            let mut q = [0.0; BLOCK];
+            for c in 0..D {
+                // The drone's position in each scenario of the block (the nominal one
+                // plus the noise offset, as `drone` and the scalar path add it).
+                let x: Lanes = match self.noise {
+                    None => [p[c]; BLOCK],
+                    Some(z) => load(z, (j * D + c) * n + s0).map(|o| p[c] + o),
+                };
+                for i in 0..BLOCK {
+                    let e = t[c][i] - x[i];
+                    q[i] += e * e;
+                }
+            }
+            kernel.drone(&mut st, &q);
+        }
+        let (m, v) = kernel.finish(&st);
+        if FULL {
+            dmin[s0..s0 + BLOCK].copy_from_slice(&m);
+            if K::COUNTS {
+                for (a, v) in acc[s0..s0 + BLOCK].iter_mut().zip(v) {
+                    *a += v;
+                }
+            }
+        } else {
+            dmin[s0..s0 + len].copy_from_slice(&m[..len]);
+            if K::COUNTS {
+                for (a, v) in acc[s0..s0 + len].iter_mut().zip(v) {
+                    *a += v;
+                }
+            }
+        }
+    }
+}
+
 /// Reusable buffers for [`Utility::accumulate`], owned by the caller (an
 /// [`crate::Evaluator`] keeps one), so that evaluating a strategy allocates nothing once
 /// the buffers have grown to the scenario count.
