@@ -488,10 +488,14 @@ where
                             let rest = &inc.rest[h * m..(h + 1) * m];
                             l.finish_combined(sep, rest, &w.block, g, &mut w.acc);
                         }
-                        check_finite(&w.acc)?;
                     }
                 }
-                Ok(gain_of(&w.acc))
+                let gain = gain_of(&w.acc);
+                if !(gain.mean.is_finite() && gain.std_error.is_finite()) {
+                    // A non-finite value propagates into the mean or the spread.
+                    check_finite(&w.acc)?;
+                }
+                Ok(gain)
             },
         )
     }

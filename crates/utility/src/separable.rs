@@ -152,6 +152,13 @@ impl<const D: usize, F: DistanceMap> Separable<D> for ClosestDrone<F> {
     }
 }
 
+/// `min(x, c)` for the finite counts and caps here (one `minpd`, without `f64::min`'s
+/// NaN handling).
+#[inline(always)]
+fn cap(x: f64, c: f64) -> f64 {
+    if x < c { x } else { c }
+}
+
 /// [`finish_two_counts`] of the combination of the blocks `a` and `b`, in one pass.
 #[inline]
 // One index addresses six lanes and the output.
@@ -171,7 +178,7 @@ fn finish_two_counts_combined(
         let (x, y) = (ab[s], bb[s]);
         let best = if y > x { y } else { x };
         let (n1, n2) = (a1[s] + b1[s], a2[s] + b2[s]);
-        acc[s] = (acc[s] + weight * best) + (w1 * n1.min(c1) + w2 * n2.min(c2));
+        acc[s] = (acc[s] + weight * best) + (w1 * cap(n1, c1) + w2 * cap(n2, c2));
     }
 }
 
@@ -190,7 +197,7 @@ fn finish_two_counts(
     let (w1, w2) = (weight * w1, weight * w2);
     for (((a, &b), &x), &y) in acc[..n].iter_mut().zip(best).zip(n1).zip(n2) {
         // The order of the additions of the utilities' `accumulate`.
-        *a = (*a + weight * b) + (w1 * x.min(c1) + w2 * y.min(c2));
+        *a = (*a + weight * b) + (w1 * cap(x, c1) + w2 * cap(y, c2));
     }
 }
 
