@@ -4,7 +4,7 @@ use crate::edge::{Edge, EdgeKind};
 use crate::kernel::DistanceMap;
 use crate::math::logistic;
 use crate::tiers::LogisticPair;
-use crate::{AreaSurveillance, ClosestDrone, RadiusTiers};
+use crate::{AreaSettings, AreaSurveillance, ClosestDrone, RadiusTiers, TierSettings};
 
 /// The most sum lanes a [`Separable`] utility may have.
 pub const MAX_SUM_LANES: usize = 2;
@@ -201,6 +201,21 @@ fn finish_two_counts(
     }
 }
 
+/// The weights and caps `(w1, c1, w2, c2)` of the tier counts.
+fn tier_params(s: &TierSettings) -> (f64, f64, f64, f64) {
+    (
+        s.inner_weight,
+        s.inner_cap as f64,
+        s.outer_weight,
+        s.outer_cap as f64,
+    )
+}
+
+/// The weights and caps `(w_c, 1, w_b, c_b)` of the area counts.
+fn area_params(s: &AreaSettings) -> (f64, f64, f64, f64) {
+    (s.close_weight, 1.0, s.band_weight, s.band_cap as f64)
+}
+
 impl<const D: usize, F: DistanceMap> Separable<D> for RadiusTiers<F> {
     fn sum_lanes(&self) -> usize {
         2
@@ -235,24 +250,12 @@ impl<const D: usize, F: DistanceMap> Separable<D> for RadiusTiers<F> {
     }
 
     fn finish_into(&self, best: &[f64], sums: &[f64], weight: f64, acc: &mut [f64]) {
-        let s = self.settings();
-        let params = (
-            s.inner_weight,
-            s.inner_cap as f64,
-            s.outer_weight,
-            s.outer_cap as f64,
-        );
+        let params = tier_params(self.settings());
         finish_two_counts(best, sums, weight, params, acc);
     }
 
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        let s = self.settings();
-        let params = (
-            s.inner_weight,
-            s.inner_cap as f64,
-            s.outer_weight,
-            s.outer_cap as f64,
-        );
+        let params = tier_params(self.settings());
         finish_two_counts_combined(a, b, weight, params, acc);
     }
 }
@@ -296,14 +299,12 @@ impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
     }
 
     fn finish_into(&self, best: &[f64], sums: &[f64], weight: f64, acc: &mut [f64]) {
-        let s = self.settings();
-        let params = (s.close_weight, 1.0, s.band_weight, s.band_cap as f64);
+        let params = area_params(self.settings());
         finish_two_counts(best, sums, weight, params, acc);
     }
 
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        let s = self.settings();
-        let params = (s.close_weight, 1.0, s.band_weight, s.band_cap as f64);
+        let params = area_params(self.settings());
         finish_two_counts_combined(a, b, weight, params, acc);
     }
 }
