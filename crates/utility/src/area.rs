@@ -5,7 +5,7 @@ use crate::edge::{Edge, EdgeKind};
 use crate::error::{Error, Result, non_negative, positive};
 use crate::kernel::{DistanceMap, Kernel};
 use crate::math::exp_in_range;
-use crate::tiers::CLAMP;
+use crate::tiers::{CLAMP, TwoCounts, add_logistic_counts, far_squared};
 use crate::traits::{Position, Scratch, StepBatch, Utility};
 
 /// The parameters of [`AreaSurveillance`], validated by [`AreaSurveillance::new`].
@@ -209,12 +209,7 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
                     // The squared distances in a pass of their own, then the minimum and
                     // both counts in one loop over slices, which vectorises.
                     batch.squared_distances_into(j, qs);
-                    for (((&q, m), c), b) in qs.iter().zip(&mut *dmin).zip(&mut *nc).zip(&mut *nb) {
-                        *m = if q < *m { q } else { *m };
-                        let (x, y) = counts.counts(q.sqrt());
-                        *c += x;
-                        *b += y;
-                    }
+                    add_logistic_counts(&counts, qs, dmin, nc, nb);
                 }
                 for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
                     *a += wc * nc.min(1.0) + wb * nb.min(cb);
@@ -252,6 +247,16 @@ pub(crate) struct AreaLogistic {
     mids: [f64; 2],
     /// The multipliers of `(e_c, e_a, e_b)` from the `exp` at `r_c`, at `a`, at `b`.
     from: [[f64; 3]; 3],
+}
+
+impl TwoCounts for AreaLogistic {
+    #[inline(always)]
+    fn counts(&self, d: f64) -> (f64, f64) {
+        AreaLogistic::counts(self, d)
+    }
+    fn far_squared(&self) -> f64 {
+        far_squared(self.radii[2], 1.0 / self.inv_width)
+    }
 }
 
 impl AreaLogistic {

@@ -187,6 +187,90 @@ impl LogisticPair {
     }
 }
 
+/// Two logistic counts of one drone at distance `d` ([`LogisticPair`],
+/// [`crate::area::AreaLogistic`]), with the squared distance beyond which both are
+/// constant: where the nearest argument is clamped to `+40` the counts no longer depend
+/// on `d` (the far-drone shortcut of [`add_logistic_counts`]).
+pub(crate) trait TwoCounts {
+    /// The two counts at distance `d`.
+    fn counts(&self, d: f64) -> (f64, f64);
+    /// A squared distance `q_far` such that every `q >= q_far` has the outermost
+    /// argument `(sqrt(q) - r_outer)/w >= 40` (with a relative margin of `1e-9` over
+    /// the rounding of `sqrt` and of the argument), so that its counts are exactly
+    /// `counts(sqrt(q_far))`.
+    fn far_squared(&self) -> f64;
+}
+
+impl TwoCounts for LogisticPair {
+    #[inline(always)]
+    fn counts(&self, d: f64) -> (f64, f64) {
+        LogisticPair::counts(self, d)
+    }
+    fn far_squared(&self) -> f64 {
+        far_squared(self.r2, 1.0 / self.inv_width)
+    }
+}
+
+/// `((r + 40 w)(1 + 1e-9))²`: beyond it `(d - r)/w >= 40` whatever the rounding.
+pub(crate) fn far_squared(r: f64, width: f64) -> f64 {
+    let d = (r + CLAMP * width) * (1.0 + 1e-9);
+    d * d
+}
+
+/// The smallest value, by eight running minima (a single chain of compares would wait on
+/// its own latency at every element).
+#[inline(always)]
+fn min_of(values: &[f64]) -> f64 {
+    let mut m = [f64::INFINITY; 8];
+    let chunks = values.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (m, &v) in m.iter_mut().zip(c) {
+            *m = if v < *m { v } else { *m };
+        }
+    }
+    for (m, &v) in m.iter_mut().zip(rest) {
+        *m = if v < *m { v } else { *m };
+    }
+    m.iter()
+        .fold(f64::INFINITY, |a, &v| if v < a { v } else { a })
+}
+
+/// One drone's pass of the logistic utilities: `dmin[s] = min(dmin[s], qs[s])` and
+/// `(n1[s], n2[s]) += counts(sqrt(qs[s]))`. When the drone is beyond `far_squared` in
+/// every scenario (a drone far from the whole forecast), the pass adds the constant far
+/// counts instead: the same numbers bit for bit (the argument is clamped there), without
+/// a square root, an `exp` or a division per scenario. The test is one vectorised
+/// minimum over `qs`; a finer (per-chunk) test cost 5-10% in the bench, where no drone
+/// is far.
+#[inline(always)]
+pub(crate) fn add_logistic_counts<K: TwoCounts>(
+    counts: &K,
+    qs: &[f64],
+    dmin: &mut [f64],
+    n1: &mut [f64],
+    n2: &mut [f64],
+) {
+    let n = qs.len();
+    let (dmin, n1, n2) = (&mut dmin[..n], &mut n1[..n], &mut n2[..n]);
+    let far = counts.far_squared();
+    if min_of(qs) >= far {
+        let (f1, f2) = counts.counts(far.sqrt());
+        for (((&q, m), c1), c2) in qs.iter().zip(dmin).zip(n1).zip(n2) {
+            *m = if q < *m { q } else { *m };
+            *c1 += f1;
+            *c2 += f2;
+        }
+    } else {
+        for (((&q, m), c1), c2) in qs.iter().zip(dmin).zip(n1).zip(n2) {
+            *m = if q < *m { q } else { *m };
+            let (a, b) = counts.counts(q.sqrt());
+            *c1 += a;
+            *c2 += b;
+        }
+    }
+}
+
 impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
     fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
         let s = &self.settings;
@@ -252,13 +336,7 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
                     // The squared distances in a pass of their own, then the minimum and
                     // both counts in one loop over slices, which vectorises.
                     batch.squared_distances_into(j, qs);
-                    for (((&q, m), c1), c2) in qs.iter().zip(&mut *dmin).zip(&mut *n1).zip(&mut *n2)
-                    {
-                        *m = if q < *m { q } else { *m };
-                        let (a, b) = pair.counts(q.sqrt());
-                        *c1 += a;
-                        *c2 += b;
-                    }
+                    add_logistic_counts(&pair, qs, dmin, n1, n2);
                 }
                 for ((a, &n1), &n2) in acc.iter_mut().zip(n1.iter()).zip(n2.iter()) {
                     *a += w1 * n1.min(c1) + w2 * n2.min(c2);

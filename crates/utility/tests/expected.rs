@@ -652,3 +652,149 @@ fn scenarios_from_a_forecast_can_stop_before_its_horizon() {
         Err(Error::Empty { .. })
     ));
 }
+
+/// Targets of `n` scenarios spread within 5 m of the origin (one step).
+fn targets_near_origin(n: usize) -> Vec<Vec<Vector2<f64>>> {
+    (0..n)
+        .map(|s| {
+            let a = s as f64 * 0.7;
+            vec![Vector2::new(5.0 * a.cos(), 5.0 * a.sin()) * (s % 5) as f64 / 4.0]
+        })
+        .collect()
+}
+
+#[test]
+fn logistic_counts_of_a_drone_far_from_every_scenario_match_the_scalar_loop_bit_for_bit() {
+    // A drone beyond r + 40 w in every scenario takes the far-drone shortcut (constant
+    // counts, no sqrt/exp/division); moving one target next to it forces the full path.
+    // Either way the engine must reproduce `instantaneous` exactly: with F = 0 and one
+    // step the two add the same terms in the same order. The tiers' outer edge is at
+    // 100 + 40 * 2 = 180 m, the area's at 200 + 80 = 280 m.
+    use utility::FnMap;
+    let zero = FnMap(|_: f64| 0.0);
+    let soft = Edge::logistic(2.0).unwrap();
+    let tiers = RadiusTiers::new(
+        zero,
+        TierSettings {
+            edge: soft,
+            ..TierSettings::default()
+        },
+    )
+    .unwrap();
+    let area = AreaSurveillance::new(
+        zero,
+        AreaSettings {
+            edge: soft,
+            ..AreaSettings::default()
+        },
+    )
+    .unwrap();
+    let n = 37; // not a multiple of any block or chunk size
+    for (far_everywhere, paths) in [
+        (true, targets_near_origin(n)),
+        (false, {
+            let mut p = targets_near_origin(n);
+            p[20][0] = Vector2::new(290.0, 0.0); // 10 m from the drone: in transition
+            p
+        }),
+    ] {
+        let scenarios = Scenarios::from_paths(1, &paths).unwrap();
+        let drone = [Vector2::new(300.0, 0.0)];
+        let strategy = Strategy::new(&drone, 1).unwrap();
+        let mut eval = Evaluator::new(&scenarios);
+        for u in [&tiers as &dyn Utility<2>, &area] {
+            let mut values = vec![0.0; n];
+            eval.values_into(u, &strategy, Discount::NONE, &mut values)
+                .unwrap();
+            for (s, path) in paths.iter().enumerate() {
+                let want = u.instantaneous(&path[0], &drone);
+                assert_eq!(values[s], want, "far everywhere: {far_everywhere}, s = {s}");
+                // The far counts are the logistic ones within the clamp's 4.3e-18 (per
+                // count, times the weights of at most 1).
+                if (path[0] - drone[0]).norm() > 290.0 {
+                    assert!((0.0..2e-17).contains(&values[s]), "{}", values[s]);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn far_and_near_drones_together_match_the_mission_loop_with_noise() {
+    // Four drones: one beyond the far edges in every scenario (shortcut), one in the
+    // transitions, and two crossing the far edge (tiers: 100 + 40 * 1.5 = 160 m, area:
+    // 260 m) in some scenarios only (full path), over four steps with execution noise
+    // and a discount. The targets are within 10 m of (k, 0) at step k.
+    let soft = Edge::logistic(1.5).unwrap();
+    let kernel = Kernel::gaussian(40.0).unwrap();
+    let utilities: Vec<Box<dyn Utility<2>>> = vec![
+        Box::new(
+            RadiusTiers::new(
+                kernel,
+                TierSettings {
+                    edge: soft,
+                    ..TierSettings::default()
+                },
+            )
+            .unwrap(),
+        ),
+        Box::new(
+            AreaSurveillance::new(
+                kernel,
+                AreaSettings {
+                    edge: soft,
+                    ..AreaSettings::default()
+                },
+            )
+            .unwrap(),
+        ),
+    ];
+    let (n, h, m) = (70, 4, 4);
+    let paths: Vec<Vec<Vector2<f64>>> = (0..n)
+        .map(|s| {
+            (0..h)
+                .map(|k| Vector2::new(k as f64, 0.0) + targets_near_origin(n)[s][0] * 2.0)
+                .collect()
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(61);
+    let scenarios = Scenarios::from_paths(h, &paths)
+        .unwrap()
+        .with_random_walk_drone_noise(m, 1.0, &mut rng)
+        .unwrap();
+    let drones: Vec<Vector2<f64>> = (0..h)
+        .flat_map(|_| {
+            [
+                Vector2::new(0.0, 500.0),
+                Vector2::new(90.0, 0.0),
+                Vector2::new(-161.0, 0.0),
+                Vector2::new(0.0, -262.0),
+            ]
+        })
+        .collect();
+    let strategy = Strategy::new(&drones, h).unwrap();
+    let discount = Discount::new(0.9).unwrap();
+    let mut eval = Evaluator::new(&scenarios);
+    for u in &utilities {
+        let mut values = vec![0.0; n];
+        eval.values_into(u.as_ref(), &strategy, discount, &mut values)
+            .unwrap();
+        for (s, path) in paths.iter().enumerate() {
+            let noisy: Vec<Vector2<f64>> = (0..h)
+                .flat_map(|k| {
+                    let drones = &drones;
+                    let scenarios = &scenarios;
+                    (0..m).map(move |j| drones[k * m + j] + scenarios.drone_offset(s, k, j))
+                })
+                .collect();
+            let want = u
+                .mission(path, &Strategy::new(&noisy, h).unwrap(), discount)
+                .unwrap();
+            assert!(
+                close(values[s], want, ENGINE_VS_LOOP),
+                "s = {s}: {} vs {want}",
+                values[s]
+            );
+        }
+    }
+}
