@@ -8,10 +8,13 @@
 //!   every sampler whose noise model changes between sweeps;
 //! - `learned_gibbs/n`: + inverse-gamma steps of q and s² (no collapsed move): the cost
 //!   of the conjugate Gibbs steps alone;
-//! - `learned/n`: the default learned-noise sweep, + the collapsed Metropolis-Hastings
-//!   move of (ln q, ln s²) (one more forward filter);
+//! - `learned/n`: the default learned-noise sweep: the collapsed Metropolis-Hastings
+//!   move of (ln q, ln s²) in carry mode (past its adaptation it replaces the
+//!   inverse-gamma steps and carries the current value's filter and backward factors: one
+//!   forward filter per sweep, the backward pass only on acceptance);
 //! - `student_t/n`: + per-fix Student-t weights (per-step models) with ν learned (its
-//!   Metropolis step), collapsed move included;
+//!   Metropolis step), collapsed move included (the weights change the step models every
+//!   sweep, so the move filters under the current and the proposed value);
 //! - `student_t_gibbs/n`: the same without the collapsed move;
 //! - `student_t_fixed_nu_gibbs/n`: Student-t weights with ν = 4 known, no collapsed
 //!   move (the weight step alone on top of `learned_gibbs`).

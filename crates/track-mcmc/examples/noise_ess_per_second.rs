@@ -1,8 +1,8 @@
 //! ESS per second of the learned noise levels `q` and `s²` (issue 4), at n = 50 and
 //! n = 1000, 4 chains of 1000 warm-up and 10 000 kept sweeps (the JAGS reference setting),
-//! for the default learned-noise sampler (collapsed move of `(ln q, ln s²)` plus the
-//! inverse-gamma Gibbs steps), the Gibbs steps alone, and the Student-t model with `ν`
-//! learned.
+//! for the default learned-noise sampler (the collapsed move of `(ln q, ln s²)`, which
+//! past its adaptation runs in carry mode without the inverse-gamma steps), the
+//! inverse-gamma Gibbs steps alone, and the Student-t model with `ν` learned.
 //!
 //! Run: `cargo run --release -p track-mcmc --example noise_ess_per_second`
 //!

@@ -360,7 +360,8 @@ pub enum FixNoise {
 /// The inverse-gamma Gibbs steps given the path are exact but mix slowly: the path pins
 /// `q` to within a few per cent while `p(q | y)` is tens of per cent wide, so a chain of
 /// Gibbs steps alone has an autocorrelation time of tens of sweeps in `q`. This move
-/// costs one more forward filter per sweep and removes that coupling.
+/// removes that coupling; it costs no more than the Gibbs steps in carry mode (below),
+/// one more forward filter per sweep otherwise.
 ///
 /// # Math
 ///
@@ -372,9 +373,20 @@ pub enum FixNoise {
 /// accept with probability min(1, π(θ') g(θ) / (π(θ) g(θ')))
 /// ```
 ///
-/// The proposal adapts during the first `adapt` sweeps of each chain only, so the chain
-/// is a fixed Markov chain after them: the warm-up must be at least `adapt` sweeps
-/// ([`crate::run_noise`] checks it).
+/// The proposal adapts during the first `adapt` sweeps of each chain only (the running
+/// moments from sweep `adapt / 4` on), so the chain is a fixed Markov chain after them:
+/// the warm-up must be at least `adapt` sweeps ([`crate::run_noise`] checks it, and
+/// lengthens the adaptation to half of a longer warm-up).
+///
+/// With Gaussian fixes and `R = s² I` or known (nothing but this move changes the step
+/// models between sweeps), the frozen move runs in *carry mode*: the forward filter and
+/// the backward factors of the current `θ` are kept from the previous sweep, so a sweep
+/// costs one forward filter (the proposal's), the backward pass only when the proposal
+/// is accepted, and the path draw; the inverse-gamma steps of the moved parameters run
+/// during the adaptation only (after it they would invalidate the carried filter, for
+/// less mixing than the move's). Otherwise (Student-t weights, a full `R`) the move
+/// filters under the current and the proposed `θ` every sweep and the Gibbs steps run
+/// every sweep.
 ///
 /// # References
 ///

@@ -202,15 +202,19 @@ struct StudentStep {
 /// 1. the step models under the current noise draw, overwritten in place in a buffer
 ///    allocated once (`Q_k = q Q1_k`, `R_k = s² I / w_k`, or `R / w_k`, or the
 ///    problem's `R_k / w_k`), and [`BlockedGibbs::refresh`]'s forward filter and backward
-///    factors under them;
+///    factors under them; with the collapsed move ([`crate::MarginalMove`]), first the
+///    move of `(ln q, ln s²)` on the Kalman likelihood, and the factors of the value it
+///    keeps (in its carry mode the current value's filter and factors are those of the
+///    previous sweep, and a rejection leaves the factors as they are);
 /// 2. the path `x_{0:n}` by FFBS, an exact draw given the noise;
-/// 3. `q | x` (inverse gamma), if learned;
+/// 3. `q | x` (inverse gamma), if learned (in carry mode only during the adaptation);
 /// 4. `s² | x, w` (inverse gamma) or `R | x, w` (inverse Wishart, the lost components of
-///    partial fixes imputed first), if learned;
+///    partial fixes imputed first), if learned (`s²` as `q` in carry mode);
 /// 5. the weights `w_k | x, R, ν` of the observed fixes (gamma), with Student-t fixes;
 /// 6. (before 5) `ν | x, R` by random-walk Metropolis on `ln ν` with the weights
 ///    integrated out (the Student-t likelihood of the residuals), if learned, so that
-///    `(ν, w)` is one block;
+///    `(ν, w)` is one block (one pass over the fixes computes their quadratic forms
+///    and the likelihood terms of both the current and the proposed `ν`);
 /// 7. the weights of the wholly lost fixes from their prior `Gamma(ν/2, ν/2)`.
 ///
 /// With nothing learned and Gaussian fixes ([`NoiseSettings::known`]) a step is exactly
@@ -585,6 +589,19 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     /// The number of adaptation sweeps of the collapsed move (0 without it).
     pub fn adaptation_sweeps(&self) -> usize {
         self.marginal.as_ref().map_or(0, |m| m.adapt)
+    }
+
+    /// Lengthens the collapsed move's adaptation to at least `sweeps` (a move with
+    /// `adapt = 0`, the fixed random walk, stays as it is), before the first step.
+    /// [`run_noise`] adapts over half of the warm-up: the frozen proposal is fitted to more
+    /// draws and accepts more often.
+    pub fn extend_adaptation(&mut self, sweeps: usize) {
+        if let Some(mm) = self.marginal.as_mut()
+            && mm.adapt > 0
+            && mm.sweeps == 0
+        {
+            mm.adapt = mm.adapt.max(sweeps);
+        }
     }
 
     /// The full conditional of `q` given a path `x_0 .. x_n` (`None` when `q` is not
@@ -1167,7 +1184,9 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
 /// Runs [`NoiseGibbs`] on `problem`: each chain starts from the nominal noise moved by
 /// log-normal factors of spread 0.5 ([`NoiseGibbs::disperse_start`], drawn from the
 /// chain's stream), so R-hat sees over-dispersed starts; give it a short warm-up (a few
-/// tens of sweeps suffice on the paper's model).
+/// tens of sweeps suffice on the paper's model). The collapsed move adapts over
+/// `max(adapt, warmup / 2)` sweeps ([`NoiseGibbs::extend_adaptation`]): a longer warm-up
+/// buys a better fitted proposal.
 ///
 /// # Example
 ///
@@ -1211,7 +1230,7 @@ pub fn run_noise<const S: usize, const M: usize>(
     settings: &crate::RunSettings,
 ) -> Result<crate::Posterior<S>> {
     settings.validate()?;
-    let proto = NoiseGibbs::new(problem.clone(), noise)?;
+    let mut proto = NoiseGibbs::new(problem.clone(), noise)?;
     let adapt = proto.adaptation_sweeps();
     if settings.warmup < adapt {
         return Err(Error::InvalidSetting {
@@ -1221,6 +1240,7 @@ pub fn run_noise<const S: usize, const M: usize>(
                      must cover them (NoiseSettings::marginal.adapt)",
         });
     }
+    proto.extend_adaptation(settings.warmup / 2);
     crate::run_chains(settings, |_, rng| {
         let mut s = proto.clone();
         s.disperse_start(0.5, rng);

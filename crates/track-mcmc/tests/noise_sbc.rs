@@ -11,9 +11,10 @@
 //! of freedom, critical value at `1 - α / K` (`K` tests, `α = 1e-3` family-wise,
 //! Bonferroni; statrs quantile); every expected bin count is at least 30.
 //!
-//! The chains are thinned by 2 (the collapsed move of `(q, s²)` accepts about half its
-//! proposals after adaptation, so `q` and `s²` have an autocorrelation time of about 2
-//! sweeps; the path is an exact draw given them).
+//! The chains are thinned by 2 (the collapsed move of `(q, s²)` accepts about 60-75 % of
+//! its proposals after adaptation, and in the Gaussian plan's carry mode it is the only
+//! move of `q` and `s²`, so they have an autocorrelation time of about 2 sweeps; the path
+//! is an exact draw given them).
 //!
 //! The thorough version runs with
 //! `cargo test -p track-mcmc --release --test noise_sbc -- --ignored`.
