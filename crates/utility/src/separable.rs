@@ -1,8 +1,8 @@
 //! The per-drone decomposition of a utility, for searches that change one drone at a time.
 
+use crate::area::AreaLogistic;
 use crate::edge::{Edge, EdgeKind};
 use crate::kernel::DistanceMap;
-use crate::math::logistic;
 use crate::tiers::LogisticPair;
 use crate::{AreaSettings, AreaSurveillance, ClosestDrone, RadiusTiers, TierSettings};
 
@@ -289,10 +289,10 @@ impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
                 }
             }
             Edge(EdgeKind::Logistic { width }) => {
+                // The counts of `instantaneous`: one exp and one division for both.
+                let counts = AreaLogistic::new(rc, inner, outer, width);
                 for ((&q, c), b) in squared.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
-                    let d = q.sqrt();
-                    *c = logistic((rc - d) / width);
-                    *b = logistic((d - inner) / width) * logistic((outer - d) / width);
+                    (*c, *b) = counts.counts(q.sqrt());
                 }
             }
         }
