@@ -14,7 +14,7 @@
 use nalgebra::SVector;
 use rayon::prelude::*;
 use swarm_dyn::Command;
-use utility::{Estimate, Evaluator, Position, Scenarios, Separable, Utility};
+use utility::{Estimate, Evaluator, Position, Separable, Utility};
 
 use crate::error::{Error, Result};
 use crate::problem::Problem;
@@ -162,15 +162,89 @@ impl Layout {
     pub(crate) fn drone<const D: usize>(
         &self,
         sep: &dyn Separable<D>,
-        scenarios: &Scenarios<D>,
+        relative: &Relative,
         (h, i): (usize, usize),
         p: &Position<D>,
         q: &mut [f64],
         block: &mut [f64],
     ) -> Result<()> {
-        scenarios.squared_distances_into(h, i, p, &mut q[..self.n])?;
+        relative.squared_distances_into((h, i), p, &mut q[..self.n])?;
         let (best, sums) = block[..self.block()].split_at_mut(self.n);
         sep.lanes_into(&q[..self.n], best, sums);
+        Ok(())
+    }
+}
+
+/// Lanes path: every drone's targets less its execution noise, `x_{s,h} - ε^i_{s,h}`
+/// (`[((i T + h) D + c) N + s]`), so that a drone at the nominal `p` is at the squared
+/// distance `|x_{s,h} - ε^i_{s,h} - p|²` in scenario `s`: two loads per component
+/// instead of three.
+pub(crate) struct Relative {
+    data: Vec<f64>,
+    t: usize,
+    n: usize,
+}
+
+impl Relative {
+    /// Empty (the generic path does not use it).
+    fn empty() -> Self {
+        Self {
+            data: Vec::new(),
+            t: 0,
+            n: 0,
+        }
+    }
+
+    fn new<const D: usize>(scenarios: &PlanningScenarios<D>) -> Result<Self> {
+        let (n, t, nd) = (scenarios.len(), scenarios.horizon(), scenarios.drones());
+        let sc = scenarios.scenarios();
+        let mut data = vec![0.0; nd * t * D * n];
+        for (k, out) in data.chunks_exact_mut(n).enumerate() {
+            let (i, h, c) = (k / (t * D), (k / D) % t, k % D);
+            let x = sc
+                .target_component(h, c)
+                .ok_or(Error::Internal("a target component out of range"))?;
+            match sc.noise_component(h, i, c) {
+                Some(o) => {
+                    for ((d, &x), &o) in out.iter_mut().zip(x).zip(o) {
+                        *d = x - o;
+                    }
+                }
+                None => out.copy_from_slice(x),
+            }
+        }
+        Ok(Self { data, t, n })
+    }
+
+    /// `out[s] = |x_{s,h} - ε^i_{s,h} - p|²`, the subtraction in the order of
+    /// `utility::Scenarios::squared_distances_into` up to the association of the noise.
+    #[inline]
+    fn squared_distances_into<const D: usize>(
+        &self,
+        (h, i): (usize, usize),
+        p: &Position<D>,
+        out: &mut [f64],
+    ) -> Result<()> {
+        if !p.iter().all(|x| x.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "drone position",
+                index: i,
+            });
+        }
+        let n = self.n;
+        let base = (i * self.t + h) * D * n;
+        let rel = self
+            .data
+            .get(base..base + D * n)
+            .ok_or(Error::Internal("relative targets out of range"))?;
+        for c in 0..D {
+            let x = &rel[c * n..(c + 1) * n];
+            let pc = p[c];
+            for (q, &x) in out[..n].iter_mut().zip(x) {
+                let e = x - pc;
+                *q = if c == 0 { e * e } else { *q + e * e };
+            }
+        }
         Ok(())
     }
 }
@@ -233,6 +307,8 @@ pub(crate) struct Engine<'p, 's, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) evaluations: usize,
     /// `Some` when the utility decomposes over drones.
     pub(crate) layout: Option<Layout>,
+    /// Lanes path: the targets relative to each drone's noise.
+    pub(crate) relative: Relative,
 }
 
 /// The utility's decomposition; `layout` is `Some` only when it exists.
@@ -286,6 +362,11 @@ where
                 .collect(),
             evaluations: 0,
             layout,
+            relative: if layout.is_some() {
+                Relative::new(scenarios)?
+            } else {
+                Relative::empty()
+            },
         })
     }
 
@@ -362,7 +443,7 @@ where
             }
             Some(l) => {
                 let sep = separable(utility)?;
-                let sc = self.scenarios.scenarios();
+                let sc = &self.relative;
                 let m = l.block();
                 let drones = match moved {
                     Some(i) => i..i + 1,
@@ -448,7 +529,7 @@ where
         let problem = self.problem;
         let weights = &self.weights;
         let layout = self.layout;
-        let sc = self.scenarios.scenarios();
+        let sc = &self.relative;
         let (t, nd, n) = (self.horizon(), self.drones(), self.scenarios.len());
         evaluate_batch(
             &mut self.workers,
@@ -627,13 +708,74 @@ fn tails_into(step_values: &[f64], weights: &[f64], n: usize, tails: &mut [f64])
     }
 }
 
-/// Mean and standard error of per-scenario differences (two passes).
+/// Mean and standard error of per-scenario differences, in one pass over the values
+/// shifted by the first (the shifted-data variance: exact in exact arithmetic, and
+/// without the cancellation of the raw sum of squares when the values sit near a common
+/// level), with four partial sums so that the loop vectorises.
 fn gain_of(diff: &[f64]) -> Gain {
     let n = diff.len() as f64;
-    let mean = diff.iter().sum::<f64>() / n;
-    let ss: f64 = diff.iter().map(|d| (d - mean) * (d - mean)).sum();
+    let c = diff.first().copied().unwrap_or(0.0);
+    let (mut s, mut ss) = ([0.0; 4], [0.0; 4]);
+    let mut chunks = diff.chunks_exact(4);
+    for x in &mut chunks {
+        for k in 0..4 {
+            let d = x[k] - c;
+            s[k] += d;
+            ss[k] += d * d;
+        }
+    }
+    let (mut s1, mut s2) = (
+        (s[0] + s[1]) + (s[2] + s[3]),
+        (ss[0] + ss[1]) + (ss[2] + ss[3]),
+    );
+    for &x in chunks.remainder() {
+        let d = x - c;
+        s1 += d;
+        s2 += d * d;
+    }
+    let shifted_mean = s1 / n;
+    let var = ((s2 - s1 * shifted_mean) / (n - 1.0)).max(0.0);
     Gain {
-        mean,
-        std_error: (ss / (n - 1.0) / n).sqrt(),
+        mean: c + shifted_mean,
+        std_error: (var / n).sqrt(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::gain_of;
+
+    /// The textbook two-pass mean and standard error.
+    fn two_pass(x: &[f64]) -> (f64, f64) {
+        let n = x.len() as f64;
+        let mean = x.iter().sum::<f64>() / n;
+        let ss: f64 = x.iter().map(|d| (d - mean) * (d - mean)).sum();
+        (mean, (ss / (n - 1.0) / n).sqrt())
+    }
+
+    #[test]
+    fn one_pass_gain_matches_the_two_pass_formula_also_far_from_zero() {
+        // A deterministic spread (a scrambled sequence), at levels 0 and 1e6, lengths
+        // that do and do not fill the four partial sums.
+        for &level in &[0.0, -0.3, 1e6] {
+            for len in [2usize, 3, 7, 1000, 1001] {
+                let x: Vec<f64> = (0..len)
+                    .map(|k| level + ((k * 7919) % 101) as f64 / 101.0 - 0.5)
+                    .collect();
+                let g = gain_of(&x);
+                let (m, se) = two_pass(&x);
+                assert!(
+                    (g.mean - m).abs() <= 1e-12 * (1.0 + m.abs()),
+                    "{len} {level}"
+                );
+                assert!(
+                    (g.std_error - se).abs() <= 1e-9 * se,
+                    "{len} {level}: {} vs {se}",
+                    g.std_error
+                );
+            }
+        }
+        // All equal: zero spread, exactly.
+        assert_eq!(gain_of(&[0.25; 9]).std_error, 0.0);
     }
 }

@@ -4,11 +4,11 @@
 use nalgebra::SVector;
 use rand::{Rng, RngExt};
 use swarm_dyn::{Command, FollowSettings, RendezvousTable};
-use utility::{Position, Scenarios, Utility};
+use utility::{Position, Utility};
 
 use rayon::prelude::*;
 
-use crate::engine::{Engine, Incumbent, Layout, separable};
+use crate::engine::{Engine, Incumbent, Layout, Relative, separable};
 use crate::error::{Error, Result, setting, try_vec};
 use crate::plan::{Outcome, Plan, SeedSearch, StartPoint, Stats, Termination};
 use crate::planner::{Observer, Planner};
@@ -278,7 +278,7 @@ where
     let mut table = try_vec("seed lane table (Nd T^2 L N)", nd * t * t * m)?;
     table.resize(nd * t * t * m, 0.0);
     let problem = engine.problem;
-    let sc = engine.scenarios.scenarios();
+    let sc = &engine.relative;
     let rows = nd * t;
     let per = rows.div_ceil(engine.workers.len());
     engine
@@ -429,7 +429,7 @@ impl LaneAscent {
     fn row_into<U, const S: usize, const D: usize>(
         &self,
         problem: &Problem<'_, U, S, D>,
-        sc: &Scenarios<D>,
+        sc: &Relative,
         paths: &[Position<D>],
         (i, j): (usize, usize),
         q: &mut [f64],
@@ -464,7 +464,7 @@ impl LaneAscent {
         U: Utility<D> + Sync + ?Sized,
     {
         let tm = engine.horizon() * self.l.block();
-        let (problem, sc) = (engine.problem, engine.scenarios.scenarios());
+        let (problem, sc) = (engine.problem, &engine.relative);
         let mut cur = std::mem::take(&mut self.cur);
         let q = &mut engine.workers[0].q;
         let mut result = Ok(());
@@ -502,7 +502,7 @@ impl LaneAscent {
             }
         }
         let this = &*self;
-        let (problem, sc) = (engine.problem, engine.scenarios.scenarios());
+        let (problem, sc) = (engine.problem, &engine.relative);
         let weights = &engine.weights;
         crate::engine::evaluate_batch(
             &mut engine.workers,
@@ -617,7 +617,7 @@ where
                     if let Some(lanes) = &mut lanes {
                         let tm = t * lanes.l.block();
                         let mut cur = std::mem::take(&mut lanes.cur);
-                        let (problem, sc) = (engine.problem, engine.scenarios.scenarios());
+                        let (problem, sc) = (engine.problem, &engine.relative);
                         let q = &mut engine.workers[0].q;
                         let row = &mut cur[i * tm..(i + 1) * tm];
                         let result = lanes.row_into(problem, sc, paths, (i, choice), q, row);

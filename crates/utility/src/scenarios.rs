@@ -318,6 +318,24 @@ impl<const D: usize> Scenarios<D> {
         }
     }
 
+    /// Component `c` of the target at step `h` in every scenario (`N` values, metres);
+    /// `None` when `h >= H` or `c >= D`.
+    pub fn target_component(&self, h: usize, c: usize) -> Option<&[f64]> {
+        let n = self.count;
+        (h < self.horizon && c < D).then(|| &self.targets[(h * D + c) * n..(h * D + c + 1) * n])
+    }
+
+    /// Component `c` of drone `j`'s execution-noise offset at step `h` in every scenario
+    /// (`N` values, metres); `None` without noise or when an index is out of range.
+    pub fn noise_component(&self, h: usize, j: usize, c: usize) -> Option<&[f64]> {
+        let n = self.count;
+        let noise = self.noise.as_deref()?;
+        (h < self.horizon && j < self.drones && c < D).then(|| {
+            let base = ((h * self.drones + j) * D + c) * n;
+            &noise[base..base + n]
+        })
+    }
+
     /// `out[s] = |x_{s,h} - (position + ε^j_{s,h})|²`, square metres: the squared
     /// distance from the target of every scenario at step `h` to drone `j` at the nominal
     /// `position` plus its execution noise in that scenario (none without noise). With

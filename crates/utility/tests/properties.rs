@@ -448,8 +448,8 @@ proptest! {
         }
     }
 
-    /// `Scenarios::squared_distances_into` against the distance written out from the
-    /// scenarios' own target and offset accessors.
+    /// `Scenarios::squared_distances_into`, `target_component` and `noise_component`
+    /// against the scenarios' own per-scenario target and offset accessors.
     #[test]
     fn scenario_squared_distances_match_the_accessors(seed in any::<u64>()) {
         use utility::Scenarios;
@@ -465,6 +465,24 @@ proptest! {
         }
         let mut out = vec![0.0; paths.len()];
         for step in 0..h {
+            for c in 0..2 {
+                let x = scenarios.target_component(step, c).unwrap();
+                for (s, &x) in x.iter().enumerate() {
+                    prop_assert_eq!(x, scenarios.target(s, step)[c]);
+                }
+                for j in 0..m {
+                    match scenarios.noise_component(step, j, c) {
+                        Some(o) => {
+                            for (s, &o) in o.iter().enumerate() {
+                                prop_assert_eq!(o, scenarios.drone_offset(s, step, j)[c]);
+                            }
+                        }
+                        None => prop_assert!(noise.is_none()),
+                    }
+                }
+            }
+            prop_assert!(scenarios.target_component(step, 2).is_none());
+            prop_assert!(scenarios.noise_component(step, m, 0).is_none());
             for j in 0..m {
                 let p = drones[step * m + j];
                 scenarios.squared_distances_into(step, j, &p, &mut out).unwrap();
