@@ -48,11 +48,11 @@ pub(crate) struct Incumbent<const S: usize, const D: usize> {
     pub(crate) positions: Vec<Position<D>>,
     /// `step_values[h N + s]`: the undiscounted utility of step `h` in scenario `s`.
     pub(crate) step_values: Vec<f64>,
-    /// `total[s] = Σ_h γ^h step_values[h N + s]`.
-    pub(crate) total: Vec<f64>,
     /// `tails[k N + s] = Σ_{h >= k} γ^h step_values[h N + s]`, `k = 0..T`: what a move
-    /// of a step-`k` command can change.
+    /// of a step-`k` command can change; `k = 0` is the mission utility per scenario.
     tails: Vec<f64>,
+    /// `N`.
+    scenarios: usize,
     /// Lanes path only: drone `i`'s lanes at step `h`, block `(i T + h)` of `L N` values.
     lanes: Vec<f64>,
     /// Lanes path only: the other drones' combined lanes per step (`T` blocks of `L N`)
@@ -62,12 +62,18 @@ pub(crate) struct Incumbent<const S: usize, const D: usize> {
 }
 
 impl<const S: usize, const D: usize> Incumbent<S, D> {
+    /// `total[s] = Σ_h γ^h step_values[h N + s]`, the mission utility per scenario.
+    pub(crate) fn total(&self) -> &[f64] {
+        &self.tails[..self.scenarios]
+    }
+
     pub(crate) fn mean(&self) -> f64 {
-        self.total.iter().sum::<f64>() / self.total.len() as f64
+        let total = self.total();
+        total.iter().sum::<f64>() / total.len() as f64
     }
 
     pub(crate) fn estimate(&self) -> Result<Estimate> {
-        Ok(Estimate::from_values(&self.total)?)
+        Ok(Estimate::from_values(self.total())?)
     }
 }
 
@@ -89,7 +95,7 @@ impl Layout {
 
     /// Sets `block` to the lanes of no drone.
     #[inline]
-    pub(crate) fn clear<const D: usize>(&self, sep: &dyn Separable<D>, block: &mut [f64]) {
+    fn clear<const D: usize>(&self, sep: &dyn Separable<D>, block: &mut [f64]) {
         let (best, sums) = block[..self.block()].split_at_mut(self.n);
         best.fill(sep.empty_best());
         sums.fill(0.0);
@@ -97,7 +103,7 @@ impl Layout {
 
     /// `acc` ← `acc` combined with `x`: maximum of the best lanes, sum of the sum lanes.
     #[inline]
-    pub(crate) fn combine(&self, acc: &mut [f64], x: &[f64]) {
+    fn combine(&self, acc: &mut [f64], x: &[f64]) {
         let n = self.n;
         let (ab, asums) = acc[..self.block()].split_at_mut(n);
         let (xb, xsums) = x[..self.block()].split_at(n);
@@ -122,6 +128,25 @@ impl Layout {
         }
         for ((o, &x), &y) in osums.iter_mut().zip(asums).zip(bsums) {
             *o = x + y;
+        }
+    }
+
+    /// `dst` ← the combined lanes at step `h` of every drone but `except` (`None`: all),
+    /// in drone order, from per-drone blocks laid out `lanes[(i T + h) L N ..]`.
+    #[inline]
+    pub(crate) fn combine_drones<const D: usize>(
+        &self,
+        sep: &dyn Separable<D>,
+        lanes: &[f64],
+        (t, h): (usize, usize),
+        except: Option<usize>,
+        dst: &mut [f64],
+    ) {
+        let m = self.block();
+        self.clear(sep, dst);
+        let drones = lanes.len() / (t * m);
+        for i in (0..drones).filter(|&i| Some(i) != except) {
+            self.combine(dst, &lanes[(i * t + h) * m..][..m]);
         }
     }
 
@@ -388,8 +413,8 @@ where
             states: vec![SVector::<f64, S>::zeros(); nd * (t + 1)],
             positions: vec![Position::<D>::zeros(); t * nd],
             step_values: vec![0.0; t * n],
-            total: vec![0.0; n],
             tails: vec![0.0; t * n],
+            scenarios: n,
             lanes: vec![0.0; nd * t * m],
             rest: vec![0.0; t * m],
             rest_of: None,
@@ -457,11 +482,7 @@ where
                     }
                 }
                 for h in from..t {
-                    l.clear(sep, &mut w.combined);
-                    for i in 0..nd {
-                        let b = (i * t + h) * m;
-                        l.combine(&mut w.combined, &inc.lanes[b..b + m]);
-                    }
+                    l.combine_drones(sep, &inc.lanes, (t, h), None, &mut w.combined);
                     let out = &mut inc.step_values[h * n..(h + 1) * n];
                     out.fill(0.0);
                     l.finish(sep, &w.combined, 1.0, out);
@@ -473,7 +494,6 @@ where
                 }
             }
         }
-        totals_into(&inc.step_values, &self.weights, n, &mut inc.total);
         tails_into(&inc.step_values, &self.weights, n, &mut inc.tails);
         Ok(())
     }
@@ -487,14 +507,9 @@ where
             return Ok(());
         }
         let sep = separable(self.problem.utility())?;
-        let (t, nd, m) = (self.horizon(), self.drones(), l.block());
-        for h in 0..t {
-            let rest = &mut inc.rest[h * m..(h + 1) * m];
-            l.clear(sep, rest);
-            for j in (0..nd).filter(|&j| j != i) {
-                let b = (j * t + h) * m;
-                l.combine(rest, &inc.lanes[b..b + m]);
-            }
+        let (t, m) = (self.horizon(), l.block());
+        for (h, rest) in inc.rest.chunks_exact_mut(m).enumerate() {
+            l.combine_drones(sep, &inc.lanes, (t, h), Some(i), rest);
         }
         inc.rest_of = Some(i);
         Ok(())
@@ -674,18 +689,6 @@ where
             }
             Ok(())
         })
-}
-
-/// `total[s] = Σ_h γ^h step_values[h N + s]`, summed in step order from 0 (the order the
-/// candidate evaluations use, so a candidate's value and the incumbent built from it
-/// agree to the bit).
-fn totals_into(step_values: &[f64], weights: &[f64], n: usize, total: &mut [f64]) {
-    total.fill(0.0);
-    for (h, &g) in weights.iter().enumerate() {
-        for (a, &v) in total.iter_mut().zip(&step_values[h * n..(h + 1) * n]) {
-            *a += g * v;
-        }
-    }
 }
 
 /// `tails[k N + s] = Σ_{h >= k} γ^h step_values[h N + s]`, summed from the last step.

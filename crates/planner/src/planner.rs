@@ -258,7 +258,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                 match warm {
                     Some(w) => {
                         let wi = engine.incumbent(w.to_vec())?;
-                        let gain = paired_mean(&wi.total, &s.incumbent.total);
+                        let gain = paired_mean(wi.total(), s.incumbent.total());
                         if gain > 0.0 {
                             (StartPoint::WarmStart, wi, None, Some(s.search))
                         } else {

@@ -425,7 +425,34 @@ impl LaneAscent {
         })
     }
 
-    /// Drone `i`'s lanes on `S_i,j+1` over the horizon into `row` (`T L N`).
+    /// Drone `i`'s lanes on `S_i,j+1` over the horizon (`T L N`): the table's row, or
+    /// computed into `scratch`.
+    fn row<'a, U, const S: usize, const D: usize>(
+        &'a self,
+        problem: &Problem<'_, U, S, D>,
+        sc: &Relative,
+        paths: &[Position<D>],
+        (i, j): (usize, usize),
+        q: &mut [f64],
+        scratch: &'a mut [f64],
+    ) -> Result<&'a [f64]>
+    where
+        U: Utility<D> + Sync + ?Sized,
+    {
+        let (t, m) = (problem.horizon(), self.l.block());
+        if let Some(table) = &self.table {
+            return Ok(&table[(i * t + j) * t * m..][..t * m]);
+        }
+        let sep = separable(problem.utility())?;
+        let row = &mut scratch[..t * m];
+        for (h, block) in row.chunks_mut(m).enumerate() {
+            self.l
+                .drone(sep, sc, (h, i), &paths[(i * t + j) * t + h], q, block)?;
+        }
+        Ok(row)
+    }
+
+    /// [`LaneAscent::row`] copied into `out` (a drone's current lanes).
     fn row_into<U, const S: usize, const D: usize>(
         &self,
         problem: &Problem<'_, U, S, D>,
@@ -433,21 +460,19 @@ impl LaneAscent {
         paths: &[Position<D>],
         (i, j): (usize, usize),
         q: &mut [f64],
-        row: &mut [f64],
+        out: &mut [f64],
     ) -> Result<()>
     where
         U: Utility<D> + Sync + ?Sized,
     {
-        let (t, m) = (problem.horizon(), self.l.block());
-        let row = &mut row[..t * m];
+        let tm = problem.horizon() * self.l.block();
         match &self.table {
-            Some(table) => row.copy_from_slice(&table[(i * t + j) * t * m..][..t * m]),
+            Some(table) => {
+                out[..tm].copy_from_slice(&table[(i * problem.horizon() + j) * tm..][..tm])
+            }
             None => {
-                let sep = separable(problem.utility())?;
-                for (h, block) in row.chunks_mut(m).enumerate() {
-                    self.l
-                        .drone(sep, sc, (h, i), &paths[(i * t + j) * t + h], q, block)?;
-                }
+                // Computed in place: no copy.
+                self.row(problem, sc, paths, (i, j), q, out)?;
             }
         }
         Ok(())
@@ -491,15 +516,11 @@ impl LaneAscent {
     where
         U: Utility<D> + Sync + ?Sized,
     {
-        let (t, nd, m) = (engine.horizon(), engine.drones(), self.l.block());
+        let (t, m) = (engine.horizon(), self.l.block());
         let l = self.l;
         let sep = separable(engine.problem.utility())?;
-        for h in 0..t {
-            let rest = &mut self.rest[h * m..(h + 1) * m];
-            l.clear(sep, rest);
-            for k in (0..nd).filter(|&k| k != i) {
-                l.combine(rest, &self.cur[(k * t + h) * m..][..m]);
-            }
+        for (h, rest) in self.rest.chunks_exact_mut(m).enumerate() {
+            l.combine_drones(sep, &self.cur, (t, h), Some(i), rest);
         }
         let this = &*self;
         let (problem, sc) = (engine.problem, &engine.relative);
@@ -511,18 +532,14 @@ impl LaneAscent {
             values,
             |w, &j| {
                 let sep = separable(problem.utility())?;
-                let mut row = std::mem::take(&mut w.row);
-                let result = this.row_into(problem, sc, paths, (i, j), &mut w.q, &mut row);
-                if result.is_ok() {
-                    w.acc.fill(0.0);
-                    for (h, &g) in weights.iter().enumerate() {
-                        let (rest, lanes) = (&this.rest[h * m..][..m], &row[h * m..][..m]);
-                        l.finish_combined(sep, rest, lanes, g, &mut w.acc);
-                    }
+                let (scratch, q, acc) = (&mut w.row, &mut w.q, &mut w.acc);
+                let row = this.row(problem, sc, paths, (i, j), q, scratch)?;
+                acc.fill(0.0);
+                for (h, &g) in weights.iter().enumerate() {
+                    let (rest, lanes) = (&this.rest[h * m..][..m], &row[h * m..][..m]);
+                    l.finish_combined(sep, rest, lanes, g, acc);
                 }
-                w.row = row;
-                result?;
-                Ok(w.acc.iter().sum::<f64>() / w.acc.len() as f64)
+                Ok(acc.iter().sum::<f64>() / acc.len() as f64)
             },
         )
     }
