@@ -489,7 +489,8 @@ proptest! {
                 for (s, &q) in out.iter().enumerate() {
                     let want = (scenarios.target(s, step) - (p + scenarios.drone_offset(s, step, j)))
                         .norm_squared();
-                    prop_assert!((q - want).abs() <= 1e-12 * (1.0 + want), "{q} vs {want}");
+                    // The same operations in the same order: equal to the bit.
+                    prop_assert_eq!(q, want);
                 }
             }
         }
