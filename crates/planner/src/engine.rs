@@ -767,6 +767,9 @@ mod tests {
                     .collect();
                 let g = gain_of(&x);
                 let (m, se) = two_pass(&x);
+                // Both sum at most 1001 values rounded to 1e-16 relative each (the mean:
+                // ~1e-13 relative), and the deviations of spread 0.3 from a level up to
+                // 1e6 keep ~1e-10 relative: 1e-12 and 1e-9 leave a factor 10 of margin.
                 assert!(
                     (g.mean - m).abs() <= 1e-12 * (1.0 + m.abs()),
                     "{len} {level}"
