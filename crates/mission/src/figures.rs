@@ -1,12 +1,16 @@
 //! The figures, as SVG text (plotters' SVG backend, no system font library needed: the
 //! text is written as SVG `<text>` elements and rendered by the viewer).
 
+use std::ops::Range;
+
 use planner::Plan;
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use track_core::Gaussian;
 
 use crate::error::{Error, Result};
-use crate::mission::{MissionRun, Tracked};
+use crate::mission::{MissionRun, Tracked, position_distance};
 use crate::scenario::{Scenario, UtilityKind};
 
 const FONT: &str = "sans-serif";
@@ -35,6 +39,71 @@ fn plot_err<E: std::fmt::Debug>(figure: &'static str) -> impl Fn(E) -> Error {
     }
 }
 
+/// A chart of figure coordinates in metres or seconds.
+type Chart<'a, 's> = ChartContext<'a, SVGBackend<'s>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The plot error of one figure's backend.
+type PlotError = DrawingAreaErrorKind<std::io::Error>;
+
+/// Which mesh lines a chart draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Grid {
+    /// The bold mesh lines only (the light ones drawn white): the map panels.
+    BoldOnly,
+    /// Bold and light mesh lines: the time series.
+    Full,
+}
+
+/// A chart on `area` with the layout every figure shares (margin, label areas), its
+/// caption, the `ranges` `(x, y)`, the axis descriptions `(x, y)` and its mesh drawn.
+fn chart<'a, 's>(
+    area: &'a DrawingArea<SVGBackend<'s>, Shift>,
+    caption: impl AsRef<str>,
+    caption_size: u32,
+    ranges: (Range<f64>, Range<f64>),
+    descriptions: (&str, &str),
+    grid: Grid,
+    e: &impl Fn(PlotError) -> Error,
+) -> Result<Chart<'a, 's>> {
+    let mut c = ChartBuilder::on(area)
+        .caption(caption, (FONT, caption_size))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(ranges.0, ranges.1)
+        .map_err(e)?;
+    let mut mesh = c.configure_mesh();
+    mesh.x_desc(descriptions.0).y_desc(descriptions.1);
+    if grid == Grid::BoldOnly {
+        mesh.light_line_style(WHITE);
+    }
+    mesh.draw().map_err(e)?;
+    Ok(c)
+}
+
+/// Draws the legend box of `c` at `position` in the house style.
+fn draw_legend<'a, 's: 'a>(
+    c: &mut Chart<'a, 's>,
+    position: SeriesLabelPosition,
+    font_size: u32,
+    e: &impl Fn(PlotError) -> Error,
+) -> Result<()> {
+    c.configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((FONT, font_size))
+        .draw()
+        .map_err(e)
+}
+
+/// The legend key of a line series: a 20-pixel stroke in `style`.
+fn line_key(
+    style: impl Into<ShapeStyle> + Copy + 'static,
+) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style)
+}
+
 /// The points of a circle of `radius` metres around `c` (a closed polyline).
 fn circle(c: (f64, f64), radius: f64) -> Vec<(f64, f64)> {
     (0..=48)
@@ -47,11 +116,7 @@ fn circle(c: (f64, f64), radius: f64) -> Vec<(f64, f64)> {
 
 /// Ranges covering `points` with a margin, with equal metres per pixel on both axes for a
 /// plot area of `w x h` pixels.
-fn equal_ranges(
-    points: &[(f64, f64)],
-    w: f64,
-    h: f64,
-) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+fn equal_ranges(points: &[(f64, f64)], w: f64, h: f64) -> (Range<f64>, Range<f64>) {
     let finite = points.iter().filter(|p| p.0.is_finite() && p.1.is_finite());
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
@@ -167,19 +232,15 @@ pub fn tracking_figure(
             )
             .map_err(&e)?;
         let (left, right) = root.split_horizontally(w / 2);
-        let mut a = ChartBuilder::on(&left)
-            .caption("true track and radar fixes (1-sigma circles)", (FONT, 16))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(xr.clone(), yr.clone())
-            .map_err(&e)?;
-        a.configure_mesh()
-            .x_desc("p1 (m)")
-            .y_desc("p2 (m)")
-            .light_line_style(WHITE)
-            .draw()
-            .map_err(&e)?;
+        let mut a = chart(
+            &left,
+            "true track and radar fixes (1-sigma circles)",
+            16,
+            (xr.clone(), yr.clone()),
+            ("p1 (m)", "p2 (m)"),
+            Grid::BoldOnly,
+            &e,
+        )?;
         for f in &fixes {
             a.draw_series(std::iter::once(PathElement::new(
                 circle(*f, meas_std),
@@ -194,7 +255,7 @@ pub fn tracking_figure(
         a.draw_series(LineSeries::new(truth[..=n].to_vec(), BLACK.stroke_width(2)))
             .map_err(&e)?
             .label("true track until t_p")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            .legend(line_key(BLACK.stroke_width(2)));
         a.draw_series(DashedLineSeries::new(
             truth[n..].to_vec(),
             6,
@@ -203,31 +264,22 @@ pub fn tracking_figure(
         ))
         .map_err(&e)?
         .label("true track after t_p")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-        a.configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(&e)?;
+        .legend(line_key(BLACK));
+        draw_legend(&mut a, SeriesLabelPosition::MiddleRight, 13, &e)?;
 
-        let mut b = ChartBuilder::on(&right)
-            .caption("reconstruction until t_p and forecast", (FONT, 16))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(xr.clone(), yr.clone())
-            .map_err(&e)?;
-        b.configure_mesh()
-            .x_desc("p1 (m)")
-            .y_desc("p2 (m)")
-            .light_line_style(WHITE)
-            .draw()
-            .map_err(&e)?;
+        let mut b = chart(
+            &right,
+            "reconstruction until t_p and forecast",
+            16,
+            (xr.clone(), yr.clone()),
+            ("p1 (m)", "p2 (m)"),
+            Grid::BoldOnly,
+            &e,
+        )?;
         b.draw_series(LineSeries::new(truth.clone(), BLACK.stroke_width(2)))
             .map_err(&e)?
             .label("true track")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            .legend(line_key(BLACK.stroke_width(2)));
         for g in tracked.forecast.marginals() {
             b.draw_series(std::iter::once(PathElement::new(
                 circle(xy(&g.mean), pos_sigma(g)),
@@ -238,7 +290,7 @@ pub fn tracking_figure(
         b.draw_series(LineSeries::new(smooth.clone(), KF.stroke_width(2)))
             .map_err(&e)?
             .label("Kalman: RTS smoother")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], KF.stroke_width(2)));
+            .legend(line_key(KF.stroke_width(2)));
         b.draw_series(DashedLineSeries::new(
             kf_fc.clone(),
             6,
@@ -247,22 +299,20 @@ pub fn tracking_figure(
         ))
         .map_err(&e)?
         .label("Kalman: forecast (1-sigma circles)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], KF));
+        .legend(line_key(KF));
         b.draw_series(kf_fc[1..].iter().map(|p| Circle::new(*p, 3, KF.filled())))
             .map_err(&e)?;
         if let Some(g) = gibbs {
             b.draw_series(LineSeries::new(g.means.clone(), GIBBS.stroke_width(1)))
                 .map_err(&e)?
                 .label(format!("{}: posterior mean", g.label))
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], GIBBS.stroke_width(2))
-                });
+                .legend(line_key(GIBBS.stroke_width(2)));
             let mut fc = g.means.last().copied().into_iter().collect::<Vec<_>>();
             fc.extend(&g.forecast);
             b.draw_series(DashedLineSeries::new(fc, 3, 3, GIBBS.stroke_width(2)))
                 .map_err(&e)?
                 .label(format!("{}: predictive mean", g.label))
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GIBBS));
+                .legend(line_key(GIBBS));
             b.draw_series(g.forecast.iter().map(|p| Cross::new(*p, 4, GIBBS)))
                 .map_err(&e)?;
         }
@@ -270,13 +320,7 @@ pub fn tracking_figure(
             .map_err(&e)?
             .label("estimate at t_p")
             .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
-        b.configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(&e)?;
+        draw_legend(&mut b, SeriesLabelPosition::LowerRight, 13, &e)?;
         root.present().map_err(&e)?;
     }
     Ok(svg)
@@ -320,35 +364,26 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
         let areas = root.split_evenly((1, plans.len().max(1)));
         for (area, (kind, plan)) in areas.iter().zip(plans) {
             let ex = plan.expected();
-            let mut c = ChartBuilder::on(area)
-                .caption(
-                    format!(
-                        "{}: E[U] = {:.2} ± {:.2}",
-                        kind.label(),
-                        ex.mean,
-                        ex.std_error
-                    ),
-                    (FONT, 15),
-                )
-                .margin(12)
-                .x_label_area_size(36)
-                .y_label_area_size(56)
-                .build_cartesian_2d(xr.clone(), yr.clone())
-                .map_err(&e)?;
-            c.configure_mesh()
-                .x_desc("p1 (m)")
-                .y_desc("p2 (m)")
-                .light_line_style(WHITE)
-                .draw()
-                .map_err(&e)?;
+            let mut c = chart(
+                area,
+                format!(
+                    "{}: E[U] = {:.2} ± {:.2}",
+                    kind.label(),
+                    ex.mean,
+                    ex.std_error
+                ),
+                15,
+                (xr.clone(), yr.clone()),
+                ("p1 (m)", "p2 (m)"),
+                Grid::BoldOnly,
+                &e,
+            )?;
             let target: Vec<(f64, f64)> =
                 plan.target_means().iter().map(|v| (v[0], v[1])).collect();
             c.draw_series(LineSeries::new(target.clone(), BLACK.stroke_width(2)))
                 .map_err(&e)?
                 .label("target forecast (means P_j)")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2))
-                });
+                .legend(line_key(BLACK.stroke_width(2)));
             c.draw_series(target.iter().map(|p| Circle::new(*p, 3, BLACK.filled())))
                 .map_err(&e)?;
             for (i, &start) in starts.iter().enumerate().take(plan.drones()) {
@@ -360,9 +395,7 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
                 c.draw_series(LineSeries::new(path.clone(), col.stroke_width(2)))
                     .map_err(&e)?
                     .label(format!("{name}: path, meets at step {meet}"))
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
-                    });
+                    .legend(line_key(col.stroke_width(2)));
                 c.draw_series(path[1..].iter().map(|p| Circle::new(*p, 2, col.filled())))
                     .map_err(&e)?;
                 c.draw_series(std::iter::once(TriangleMarker::new(
@@ -389,13 +422,7 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
             .map_err(&e)?
             .label("1-sigma circle at rendezvous")
             .legend(|(x, y)| Circle::new((x + 10, y), 5, SIGMA.stroke_width(2)));
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font((FONT, 12))
-                .draw()
-                .map_err(&e)?;
+            draw_legend(&mut c, SeriesLabelPosition::LowerRight, 12, &e)?;
         }
         root.present().map_err(&e)?;
     }
@@ -431,18 +458,13 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
         + 1e-9;
     let distances: Vec<Vec<(f64, f64)>> = (0..scn.drones.len())
         .map(|i| {
-            let mut v = vec![(0.0, {
-                let d = run.drone_starts[i];
-                let x = run.tracked.true_state(scn.history);
-                ((d[0] - x[0]).powi(2) + (d[1] - x[1]).powi(2)).sqrt()
-            })];
-            v.extend(run.steps.iter().map(|s| {
-                let d = s.drones[i];
-                (
-                    t(s.k),
-                    ((d[0] - s.target[0]).powi(2) + (d[1] - s.target[1]).powi(2)).sqrt(),
-                )
-            }));
+            let start = run.tracked.true_state(scn.history);
+            let mut v = vec![(0.0, position_distance(&run.drone_starts[i], &start))];
+            v.extend(
+                run.steps
+                    .iter()
+                    .map(|s| (t(s.k), position_distance(&s.drones[i], &s.target))),
+            );
             v
         })
         .collect();
@@ -468,22 +490,19 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
             )
             .map_err(&e)?;
         let (top, bottom) = root.split_vertically(330);
-        let mut a = ChartBuilder::on(&top)
-            .caption("utility over time", (FONT, 16))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..t_end, 0.0..umax)
-            .map_err(&e)?;
-        a.configure_mesh()
-            .x_desc("time after t_p (s)")
-            .y_desc("utility")
-            .draw()
-            .map_err(&e)?;
+        let mut a = chart(
+            &top,
+            "utility over time",
+            16,
+            (0.0..t_end, 0.0..umax),
+            ("time after t_p (s)", "utility"),
+            Grid::Full,
+            &e,
+        )?;
         a.draw_series(LineSeries::new(realised.clone(), GIBBS.stroke_width(2)))
             .map_err(&e)?
             .label("realised U(true target, true drones)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GIBBS.stroke_width(2)));
+            .legend(line_key(GIBBS.stroke_width(2)));
         a.draw_series(realised.iter().map(|p| Circle::new(*p, 3, GIBBS.filled())))
             .map_err(&e)?;
         a.draw_series(DashedLineSeries::new(
@@ -494,7 +513,7 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
         ))
         .map_err(&e)?
         .label("expected by the plan in force")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], KF));
+        .legend(line_key(KF));
         let lost: Vec<(f64, f64)> = run
             .steps
             .iter()
@@ -505,35 +524,24 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
             .map_err(&e)?
             .label("target fix lost")
             .legend(|(x, y)| Cross::new((x + 10, y), 4, BLACK));
-        a.configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(&e)?;
+        draw_legend(&mut a, SeriesLabelPosition::LowerRight, 13, &e)?;
 
-        let mut b = ChartBuilder::on(&bottom)
-            .caption("distance of each drone to the target", (FONT, 16))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..t_end, 0.0..dmax)
-            .map_err(&e)?;
-        b.configure_mesh()
-            .x_desc("time after t_p (s)")
-            .y_desc("distance (m)")
-            .draw()
-            .map_err(&e)?;
+        let mut b = chart(
+            &bottom,
+            "distance of each drone to the target",
+            16,
+            (0.0..t_end, 0.0..dmax),
+            ("time after t_p (s)", "distance (m)"),
+            Grid::Full,
+            &e,
+        )?;
         for (i, d) in distances.iter().enumerate() {
             let col = drone_colour(i);
             let name = scn.drones[i].name.clone();
             b.draw_series(LineSeries::new(d.clone(), col.stroke_width(2)))
                 .map_err(&e)?
                 .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
-                });
+                .legend(line_key(col.stroke_width(2)));
         }
         b.draw_series(DashedLineSeries::new(
             vec![(0.0, scn.rendezvous_radius), (t_end, scn.rendezvous_radius)],
@@ -543,13 +551,8 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
         ))
         .map_err(&e)?
         .label("rendezvous radius")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SIGMA));
-        b.configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(&e)?;
+        .legend(line_key(SIGMA));
+        draw_legend(&mut b, SeriesLabelPosition::MiddleRight, 13, &e)?;
         root.present().map_err(&e)?;
     }
     Ok(svg)

@@ -5,10 +5,11 @@ use nalgebra::{Vector2, Vector4};
 use planner::{Beliefs, Models, Plan, Planner, Problem, RecedingHorizon, RecedingSettings};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use swarm_dyn::PlanarDrone;
-use track_core::{Fix, Forecast, Gaussian, KalmanFilter, Simulation, Smoothed, nees, simulate};
+use track_core::{
+    Fix, Forecast, Gaussian, KalmanFilter, Simulation, Smoothed, nees, simulate, standard_normal,
+};
 use utility::Utility;
 
 use crate::error::Result;
@@ -207,17 +208,10 @@ pub struct MissionRun {
     pub metrics: Metrics,
 }
 
-fn normal2<R: rand::Rng + ?Sized>(rng: &mut R) -> Vector2<f64> {
-    Vector2::new(rng.sample(StandardNormal), rng.sample(StandardNormal))
-}
-
-fn normal4<R: rand::Rng + ?Sized>(rng: &mut R) -> Vector4<f64> {
-    Vector4::new(
-        rng.sample(StandardNormal),
-        rng.sample(StandardNormal),
-        rng.sample(StandardNormal),
-        rng.sample(StandardNormal),
-    )
+/// The distance between the positions `(p1, p2)` of two states `(p1, p2, v1, v2)`,
+/// metres.
+pub(crate) fn position_distance(a: &Vector4<f64>, b: &Vector4<f64>) -> f64 {
+    (PlanarDrone::position(a) - PlanarDrone::position(b)).norm()
 }
 
 /// Runs the closed loop of `scn` with its utility: track the history, then for each
@@ -243,7 +237,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
     let mut drng = stream(scn.seed, Stream::Drones);
     let mut truth: Vec<Vector4<f64>> = starts
         .iter()
-        .map(|g| g.mean + track_core::psd_sqrt(&g.cov) * normal4(&mut drng))
+        .map(|g| g.mean + track_core::psd_sqrt(&g.cov) * standard_normal::<f64, 4, _>(&mut drng))
         .collect();
     let drone_starts = truth.clone();
     let present = *tracked
@@ -290,8 +284,10 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         let mut drone_fixes = Vec::with_capacity(truth.len());
         for (i, x) in truth.iter_mut().enumerate() {
             let model: &PlanarDrone = &models[i];
-            *x = model.step_mean(x, &commands[i])? + model.process_cov_sqrt() * normal4(&mut drng);
-            let y = PlanarDrone::position(x) + normal2(&mut drng) * model.params().fix_std;
+            *x = model.step_mean(x, &commands[i])?
+                + model.process_cov_sqrt() * standard_normal::<f64, 4, _>(&mut drng);
+            let y = PlanarDrone::position(x)
+                + standard_normal::<f64, 2, _>(&mut drng) * model.params().fix_std;
             drone_fixes.push(Fix::full(y));
         }
         let n = scn.history + k;
@@ -335,7 +331,8 @@ fn metrics(scn: &Scenario, steps: &[MissionStep], first: Option<&Plan<2>>) -> Me
     let sq: f64 = steps
         .iter()
         .map(|s| {
-            (s.estimate.mean[0] - s.target[0]).powi(2) + (s.estimate.mean[1] - s.target[1]).powi(2)
+            (PlanarDrone::position(&s.estimate.mean) - PlanarDrone::position(&s.target))
+                .norm_squared()
         })
         .sum();
     let dt = scn.target.dt.unwrap_or(1.0);

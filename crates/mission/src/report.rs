@@ -11,8 +11,8 @@ use crate::error::Result;
 use crate::figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
 use crate::measurements::{Measurements, TimeAxis, fixes_to_csv};
 use crate::mission::{
-    MissionRun, MonteCarlo, PresentPlan, Spread, Tracked, plan_at_present, run_mission_after,
-    track_history,
+    MissionRun, MonteCarlo, PresentPlan, Spread, Tracked, plan_at_present, position_distance,
+    run_mission_after, track_history,
 };
 use crate::output::{Output, json_text, states_csv};
 use crate::sample::{SampleResult, SampleSettings, sample};
@@ -133,6 +133,54 @@ pub fn mission_csv(scn: &Scenario, run: &MissionRun) -> String {
     s
 }
 
+/// The plans at the present for each of `kinds`, in that order.
+fn plans_at_present(
+    scn: &Scenario,
+    tracked: &Tracked,
+    kinds: &[UtilityKind],
+) -> Result<Vec<PresentPlan>> {
+    kinds
+        .iter()
+        .map(|&kind| plan_at_present(scn, tracked, kind))
+        .collect()
+}
+
+/// Figure (b) of `plans`.
+fn plans_figure(scn: &Scenario, plans: &[PresentPlan]) -> Result<String> {
+    let refs: Vec<(UtilityKind, &Plan<2>)> = plans.iter().map(|p| (p.kind, &p.plan)).collect();
+    strategies_figure(scn, &refs)
+}
+
+/// The JSON summaries of `plans`, in order.
+fn plans_json(scn: &Scenario, plans: &[PresentPlan]) -> Vec<serde_json::Value> {
+    plans
+        .iter()
+        .map(|p| plan_json(scn, p.kind, &p.plan))
+        .collect()
+}
+
+/// `forecast.csv` of the Kalman forecast after the history's `n` fixes: rows
+/// `k = n + 1 ..= n + H`.
+fn forecast_csv(tracked: &Tracked, n: usize) -> String {
+    states_csv(
+        tracked
+            .forecast
+            .marginals()
+            .iter()
+            .enumerate()
+            .map(|(i, g)| (n + i + 1, g, vec![])),
+        &[],
+    )
+}
+
+/// The closest-approach step of each drone of `plan`, `a / b / c`.
+fn meeting_steps(plan: &Plan<2>) -> String {
+    (0..plan.drones())
+        .map(|i| plan.closest_approach_step(i).to_string())
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
 fn metrics_json(run: &MissionRun) -> serde_json::Value {
     let m = &run.metrics;
     serde_json::json!({
@@ -201,10 +249,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
     let n = scn.history;
     let h = scn.horizon;
     let gibbs = gibbs_on_history(scn, &tracked)?;
-    let mut plans: Vec<PresentPlan> = Vec::new();
-    for kind in UtilityKind::ALL {
-        plans.push(plan_at_present(scn, &tracked, kind)?);
-    }
+    let plans = plans_at_present(scn, &tracked, &UtilityKind::ALL)?;
     let run = run_mission_after(scn, tracked.clone())?;
     let seconds = clock.elapsed().as_secs_f64();
 
@@ -213,8 +258,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
         "fig2_tracking.svg",
         tracking_figure(scn, &tracked, Some(&gibbs_track(&gibbs, n)))?,
     );
-    let plan_refs: Vec<(UtilityKind, &Plan<2>)> = plans.iter().map(|p| (p.kind, &p.plan)).collect();
-    out.add("fig4_strategies.svg", strategies_figure(scn, &plan_refs)?);
+    out.add("fig4_strategies.svg", plans_figure(scn, &plans)?);
     out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
     out.add("measurements.csv", fixes_to_csv(&tracked.fixes));
     out.add(
@@ -244,18 +288,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
             &[],
         ),
     );
-    out.add(
-        "forecast.csv",
-        states_csv(
-            tracked
-                .forecast
-                .marginals()
-                .iter()
-                .enumerate()
-                .map(|(i, g)| (n + i + 1, g, vec![])),
-            &[],
-        ),
-    );
+    out.add("forecast.csv", forecast_csv(&tracked, n));
     out.add("posterior.csv", gibbs.posterior_csv());
     for p in &plans {
         out.add(
@@ -269,9 +302,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
     let x_true = tracked.true_state(n);
     let kf_now = tracked.present().map(|g| g.mean).unwrap_or_default();
     let gibbs_now = gibbs.rows.get(n).map(|r| r.mean).unwrap_or_default();
-    let err = |m: &nalgebra::Vector4<f64>| {
-        ((m[0] - x_true[0]).powi(2) + (m[1] - x_true[1]).powi(2)).sqrt()
-    };
+    let err = |m: &nalgebra::Vector4<f64>| position_distance(m, &x_true);
     let x_h = tracked.true_state(n + h);
     let kf_h = tracked
         .forecast
@@ -280,8 +311,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
         .map(|g| g.mean)
         .unwrap_or_default();
     let gibbs_h = gibbs.rows.last().map(|r| r.mean).unwrap_or_default();
-    let err_h =
-        |m: &nalgebra::Vector4<f64>| ((m[0] - x_h[0]).powi(2) + (m[1] - x_h[1]).powi(2)).sqrt();
+    let err_h = |m: &nalgebra::Vector4<f64>| position_distance(m, &x_h);
     let lost = tracked.fixes.iter().filter(|f| f.is_missing()).count();
 
     let mut table = String::new();
@@ -335,9 +365,6 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
         names.join(" / ")
     );
     for p in &plans {
-        let steps: Vec<String> = (0..p.plan.drones())
-            .map(|i| p.plan.closest_approach_step(i).to_string())
-            .collect();
         let _ = writeln!(
             table,
             "  {:<24} {:>9.3} ± {:<5.3} {:>6}  {}",
@@ -345,7 +372,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
             p.plan.expected().mean,
             p.plan.expected().std_error,
             p.plan.stats().evaluations,
-            steps.join(" / ")
+            meeting_steps(&p.plan)
         );
     }
     let m = &run.metrics;
@@ -374,7 +401,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
             "gibbs_forecast_error": err_h(&gibbs_h),
         },
         "gibbs": gibbs.summary_json(),
-        "plans": plans.iter().map(|p| plan_json(scn, p.kind, &p.plan)).collect::<Vec<_>>(),
+        "plans": plans_json(scn, &plans),
         "mission": metrics_json(&run),
     });
     out.add("summary.json", json_text(&summary));
@@ -420,10 +447,7 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
     } else {
         vec![scn.utility.kind]
     };
-    let mut plans = Vec::new();
-    for kind in kinds {
-        plans.push(plan_at_present(scn, &tracked, kind)?);
-    }
+    let plans = plans_at_present(scn, &tracked, &kinds)?;
     let mut out = Output::new();
     let mut table = String::new();
     let _ = writeln!(
@@ -444,30 +468,15 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
             p.kind.label(),
             p.plan.expected().mean,
             p.plan.expected().std_error,
-            (0..p.plan.drones())
-                .map(|i| p.plan.closest_approach_step(i).to_string())
-                .collect::<Vec<_>>()
-                .join(" / ")
+            meeting_steps(&p.plan)
         );
     }
-    let refs: Vec<(UtilityKind, &Plan<2>)> = plans.iter().map(|p| (p.kind, &p.plan)).collect();
-    out.add("fig4_strategies.svg", strategies_figure(scn, &refs)?);
-    out.add(
-        "forecast.csv",
-        states_csv(
-            tracked
-                .forecast
-                .marginals()
-                .iter()
-                .enumerate()
-                .map(|(i, g)| (scn.history + i + 1, g, vec![])),
-            &[],
-        ),
-    );
+    out.add("fig4_strategies.svg", plans_figure(scn, &plans)?);
+    out.add("forecast.csv", forecast_csv(&tracked, scn.history));
     let json = serde_json::json!({
         "scenario": scn.name,
         "seed": scn.seed,
-        "plans": plans.iter().map(|p| plan_json(scn, p.kind, &p.plan)).collect::<Vec<_>>(),
+        "plans": plans_json(scn, &plans),
     });
     out.add("plan.json", json_text(&json));
     Ok(Report { output: out, table })

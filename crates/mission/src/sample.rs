@@ -405,20 +405,26 @@ fn posterior_rows(p: &Posterior<4>) -> Result<Vec<PosteriorRow>> {
 impl SampleResult {
     /// The smallest bulk ESS over every row and component (NaN-free values only).
     pub fn min_ess(&self) -> f64 {
-        self.rows
-            .iter()
-            .flat_map(|r| r.ess.iter().copied())
-            .filter(|v| v.is_finite())
-            .fold(f64::INFINITY, f64::min)
+        self.fold_finite(|r| &r.ess, f64::INFINITY, f64::min)
     }
 
     /// The largest R-hat over every row and component (NaN-free values only).
     pub fn max_rhat(&self) -> f64 {
+        self.fold_finite(|r| &r.rhat, f64::NEG_INFINITY, f64::max)
+    }
+
+    /// `fold` of the finite components of one diagnostic over every row.
+    fn fold_finite(
+        &self,
+        column: impl Fn(&PosteriorRow) -> &SVector<f64, 4>,
+        init: f64,
+        fold: fn(f64, f64) -> f64,
+    ) -> f64 {
         self.rows
             .iter()
-            .flat_map(|r| r.rhat.iter().copied())
+            .flat_map(|r| column(r).iter().copied())
             .filter(|v| v.is_finite())
-            .fold(f64::NEG_INFINITY, f64::max)
+            .fold(init, fold)
     }
 
     /// `posterior.csv`: `k,mean1..mean4,sd1..sd4,rhat1..rhat4,ess1..ess4`.

@@ -55,7 +55,7 @@ struct DroneSection {
     fix_std: Option<Spanned<f64>>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct UtilitySection {
     kind: Option<Spanned<String>>,
@@ -271,35 +271,20 @@ impl Scenario {
                  meas_std): the drones share its interval",
             ));
         };
-        let count = |v: &Option<Spanned<i64>>, field: &str, default: i64, min: i64| match v {
-            None => Ok(default as usize),
-            Some(s) => {
-                let x = *s.get_ref();
-                if x < min {
-                    Err(Error::input(
-                        doc.loc(s.span(), field),
-                        format!("{x} must be an integer >= {min}"),
-                    ))
-                } else {
-                    Ok(x as usize)
-                }
-            }
-        };
-        let horizon = count(&Some(f.horizon.clone()), "horizon", 6, 1)?;
-        let history = count(&f.history, "history", 20, 1)?;
-        let mission_steps = count(&f.mission_steps, "mission_steps", 12, 1)?;
+        let horizon = opt_count(doc, &Some(f.horizon.clone()), "horizon", 6, 1)?;
+        let history = opt_count(doc, &f.history, "history", 20, 1)?;
+        let mission_steps = opt_count(doc, &f.mission_steps, "mission_steps", 12, 1)?;
         let horizon_mode = match &f.horizon_mode {
             None => planner::HorizonMode::Sliding,
-            Some(s) => match s.get_ref().as_str() {
-                "sliding" => planner::HorizonMode::Sliding,
-                "mission" => planner::HorizonMode::Mission,
-                other => {
-                    return Err(Error::input(
-                        doc.loc(s.span(), "horizon_mode"),
-                        format!("`{other}`: expected \"sliding\" or \"mission\""),
-                    ));
-                }
-            },
+            Some(s) => choice(
+                doc,
+                s,
+                "horizon_mode",
+                &[
+                    ("sliding", planner::HorizonMode::Sliding),
+                    ("mission", planner::HorizonMode::Mission),
+                ],
+            )?,
         };
         let probability = |v: &Option<Spanned<f64>>, field: &str| -> Result<f64> {
             match v {
@@ -413,6 +398,29 @@ fn opt_count(
     }
 }
 
+/// The value of `options` named by the keyword `s`, or an input error naming `field`
+/// and listing the accepted keywords (`expected "a", "b" or "c"`).
+fn choice<T: Copy>(
+    doc: &Doc,
+    s: &Spanned<String>,
+    field: &str,
+    options: &[(&str, T)],
+) -> Result<T> {
+    let word = s.get_ref().as_str();
+    if let Some((_, v)) = options.iter().find(|(name, _)| *name == word) {
+        return Ok(*v);
+    }
+    let quoted: Vec<String> = options.iter().map(|(n, _)| format!("\"{n}\"")).collect();
+    let expected = match quoted.split_last() {
+        Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+        _ => quoted.join(""),
+    };
+    Err(Error::input(
+        doc.loc(s.span(), field),
+        format!("`{word}`: expected {expected}"),
+    ))
+}
+
 fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
     let f = |name: &str| toml_input::indexed("drones", i, name);
     let defaults = DroneParams::default();
@@ -486,43 +494,29 @@ fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
 }
 
 fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
-    let empty = UtilitySection {
-        kind: None,
-        kernel: None,
-        length_scale: None,
-        discount: None,
-        edge_width: None,
-        tiers: None,
-        area: None,
-    };
+    let empty = UtilitySection::default();
     let u = u.unwrap_or(&empty);
     let kind = match &u.kind {
         None => UtilityKind::Tiers,
-        Some(s) => match s.get_ref().as_str() {
-            "closest" => UtilityKind::Closest,
-            "tiers" => UtilityKind::Tiers,
-            "area" => UtilityKind::Area,
-            other => {
-                return Err(Error::input(
-                    doc.loc(s.span(), "utility.kind"),
-                    format!("`{other}`: expected \"closest\", \"tiers\" or \"area\""),
-                ));
-            }
-        },
+        Some(s) => choice(
+            doc,
+            s,
+            "utility.kind",
+            &UtilityKind::ALL.map(|k| (k.name(), k)),
+        )?,
     };
     let shape = match &u.kernel {
         None => KernelShape::Gaussian,
-        Some(s) => match s.get_ref().as_str() {
-            "gaussian" => KernelShape::Gaussian,
-            "cauchy" => KernelShape::Cauchy,
-            "exponential" => KernelShape::Exponential,
-            other => {
-                return Err(Error::input(
-                    doc.loc(s.span(), "utility.kernel"),
-                    format!("`{other}`: expected \"gaussian\", \"cauchy\" or \"exponential\""),
-                ));
-            }
-        },
+        Some(s) => choice(
+            doc,
+            s,
+            "utility.kernel",
+            &[
+                ("gaussian", KernelShape::Gaussian),
+                ("cauchy", KernelShape::Cauchy),
+                ("exponential", KernelShape::Exponential),
+            ],
+        )?,
     };
     let length = opt_f64(
         doc,
@@ -705,16 +699,15 @@ fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
             "(fraction of g Vmax)",
         )?;
         if let Some(s) = &p.warm_start {
-            planner.warm_start = match s.get_ref().as_str() {
-                "compare" => planner::WarmStartPolicy::CompareWithSeed,
-                "skip-seed" => planner::WarmStartPolicy::SkipSeed,
-                other => {
-                    return Err(Error::input(
-                        doc.loc(s.span(), "planner.warm_start"),
-                        format!("`{other}`: expected \"compare\" or \"skip-seed\""),
-                    ));
-                }
-            };
+            planner.warm_start = choice(
+                doc,
+                s,
+                "planner.warm_start",
+                &[
+                    ("compare", planner::WarmStartPolicy::CompareWithSeed),
+                    ("skip-seed", planner::WarmStartPolicy::SkipSeed),
+                ],
+            )?;
         }
         let check = planner::SeedAndClimb::new(planner.seed, planner.climb);
         if let Err(e) = check {
@@ -740,20 +733,47 @@ fn sampler_spec(doc: &Doc, s: Option<&SamplerSection>) -> Result<SampleSettings>
     };
     if let Some(s) = s {
         if let Some(k) = &s.kind {
-            out.sampler = match k.get_ref().as_str() {
-                "ffbs" => SamplerKind::Ffbs,
-                "single-site" => SamplerKind::SingleSite,
-                other => {
-                    return Err(Error::input(
-                        doc.loc(k.span(), "sampler.kind"),
-                        format!("`{other}`: expected \"ffbs\" or \"single-site\""),
-                    ));
-                }
-            };
+            out.sampler = choice(
+                doc,
+                k,
+                "sampler.kind",
+                &[SamplerKind::Ffbs, SamplerKind::SingleSite].map(|k| (k.name(), k)),
+            )?;
         }
         out.chains = opt_count(doc, &s.chains, "sampler.chains", out.chains, 1)?;
         out.warmup = opt_count(doc, &s.warmup, "sampler.warmup", out.warmup, 0)?;
         out.draws = opt_count(doc, &s.draws, "sampler.draws", out.draws, 4)?;
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unknown_keyword_lists_every_accepted_one() {
+        let doc = Doc::from_text("s.toml", "\nkind = \"nearest\"\n");
+        let two = Spanned::new(6..15, "nearest".to_owned());
+        let e = choice(
+            &doc,
+            &two,
+            "sampler.kind",
+            &[("ffbs", 1), ("single-site", 2)],
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.toml:2: field `sampler.kind`: `nearest`: expected \"ffbs\" or \"single-site\""
+        );
+        let three = [("closest", 1), ("tiers", 2), ("area", 3)];
+        let e = choice(&doc, &two, "utility.kind", &three).unwrap_err();
+        assert!(
+            e.to_string()
+                .ends_with("`nearest`: expected \"closest\", \"tiers\" or \"area\""),
+            "{e}"
+        );
+        let tiers = Spanned::new(0..1, "tiers".to_owned());
+        assert_eq!(choice(&doc, &tiers, "utility.kind", &three).unwrap(), 2);
+    }
 }

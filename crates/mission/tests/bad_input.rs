@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{FIXES_CSV, MODEL_TOML, SMALL_SCENARIO, bin, temp_dir, texts};
+use common::{FIXES_CSV, MODEL_TOML, SMALL_SCENARIO, bin, log_args, temp_dir, texts, write_inputs};
 
 /// Runs `track` with the given model and log texts; returns the one error line.
 fn track_error(model: &str, log: &str) -> String {
@@ -13,15 +13,7 @@ fn track_error(model: &str, log: &str) -> String {
     std::fs::write(dir.join("m.toml"), model).unwrap();
     std::fs::write(dir.join("y.csv"), log).unwrap();
     let out = bin(&dir)
-        .args([
-            "track",
-            "--model",
-            "m.toml",
-            "--measurements",
-            "y.csv",
-            "--out",
-            "res",
-        ])
+        .args(log_args("track", "m.toml", "y.csv", &["--out", "res"]))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2), "exit code");
@@ -137,15 +129,7 @@ fn a_missing_file_is_named() {
     let dir = temp_dir("missing");
     std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
     let out = bin(&dir)
-        .args([
-            "track",
-            "--model",
-            "nope.toml",
-            "--measurements",
-            "y.csv",
-            "--out",
-            "res",
-        ])
+        .args(log_args("track", "nope.toml", "y.csv", &["--out", "res"]))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
@@ -211,37 +195,26 @@ fn bad_scenario_fields_are_named_with_their_line() {
 #[test]
 fn bad_options_exit_with_code_2() {
     let dir = temp_dir("options");
-    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
-    std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
+    write_inputs(&dir);
     let out = bin(&dir)
-        .args([
+        .args(log_args(
             "sample",
-            "--model",
             "m.toml",
-            "--measurements",
             "y.csv",
-            "--draws",
-            "2",
-            "--out",
-            "res",
-        ])
+            &["--draws", "2", "--out", "res"],
+        ))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(texts(&out).1.contains("--draws"));
     // 5 draws per chain is below what the diagnostics need: refused up front, naming it.
     let out = bin(&dir)
-        .args([
+        .args(log_args(
             "sample",
-            "--model",
             "m.toml",
-            "--measurements",
             "y.csv",
-            "--draws",
-            "5",
-            "--out",
-            "res",
-        ])
+            &["--draws", "5", "--out", "res"],
+        ))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));

@@ -6,7 +6,10 @@
 mod common;
 
 use common::tolerance::{COMMAND_BOUND, EXACT, JSON, PATH, Z_BONFERRONI};
-use common::{FIXES_CSV, MODEL_TOML, SMALL_SCENARIO, bin, check_svg, read_csv, temp_dir, texts};
+use common::{
+    MODEL_TOML, SMALL_SCENARIO, bin, check_svg, json_close, log_args, read_csv, read_json,
+    temp_dir, texts, write_inputs,
+};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use swarm_dyn::{DroneParams, PlanarDrone};
 use track_core::{
@@ -73,27 +76,17 @@ fn assert_rows_equal(rows: &[Vec<f64>], expected: &[(usize, Gaussian<f64, 4>)], 
     }
 }
 
-fn write_inputs(dir: &std::path::Path) {
-    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
-    std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
-}
-
 #[test]
 fn track_csvs_equal_the_kalman_filter_smoother_and_forecast_of_track_core() {
     let dir = temp_dir("track");
     write_inputs(&dir);
     bin(&dir)
-        .args([
+        .args(log_args(
             "track",
-            "--model",
             "m.toml",
-            "--measurements",
             "y.csv",
-            "--forecast",
-            "3",
-            "--out",
-            "res",
-        ])
+            &["--forecast", "3", "--out", "res"],
+        ))
         .assert()
         .success();
     let (model, _, prior) = oracle_model();
@@ -128,21 +121,18 @@ fn track_csvs_equal_the_kalman_filter_smoother_and_forecast_of_track_core() {
         .collect();
     assert_rows_equal(&rows, &exp, "forecast");
 
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("res/summary.json")).unwrap())
-            .unwrap();
-    let close = |a: f64, b: f64| (a - b).abs() <= JSON * b.abs();
-    assert!(close(
+    let summary: serde_json::Value = read_json(&dir.join("res/summary.json"));
+    assert!(json_close(
         summary["loglik"].as_f64().unwrap(),
         out.log_likelihood
     ));
     for i in 0..4 {
         for j in 0..4 {
-            assert!(close(
+            assert!(json_close(
                 summary["transition"][i][j].as_f64().unwrap(),
                 model.transition()[(i, j)]
             ));
-            assert!(close(
+            assert!(json_close(
                 summary["process_cov"][i][j].as_f64().unwrap(),
                 model.process_cov()[(i, j)]
             ));
@@ -160,17 +150,12 @@ fn track_of_a_timestamped_log_discretises_every_interval() {
     )
     .unwrap();
     bin(&dir)
-        .args([
+        .args(log_args(
             "track",
-            "--model",
             "m.toml",
-            "--measurements",
             "y.csv",
-            "--forecast",
-            "2",
-            "--out",
-            "res",
-        ])
+            &["--forecast", "2", "--out", "res"],
+        ))
         .assert()
         .success();
     let (model, cont, prior) = oracle_model();
@@ -227,41 +212,36 @@ fn sample_agrees_with_track_within_its_monte_carlo_error() {
     let dir = temp_dir("sample");
     write_inputs(&dir);
     bin(&dir)
-        .args([
+        .args(log_args(
             "track",
-            "--model",
             "m.toml",
-            "--measurements",
             "y.csv",
-            "--forecast",
-            "3",
-            "--out",
-            "kf",
-        ])
+            &["--forecast", "3", "--out", "kf"],
+        ))
         .assert()
         .success();
     bin(&dir)
-        .args([
+        .args(log_args(
             "sample",
-            "--model",
             "m.toml",
-            "--measurements",
             "y.csv",
-            "--sampler",
-            "ffbs",
-            "--chains",
-            "4",
-            "--warmup",
-            "20",
-            "--draws",
-            "1000",
-            "--seed",
-            "11",
-            "--forecast",
-            "3",
-            "--out",
-            "mc",
-        ])
+            &[
+                "--sampler",
+                "ffbs",
+                "--chains",
+                "4",
+                "--warmup",
+                "20",
+                "--draws",
+                "1000",
+                "--seed",
+                "11",
+                "--forecast",
+                "3",
+                "--out",
+                "mc",
+            ],
+        ))
         .assert()
         .success();
     let (header, post) = read_csv(&dir.join("mc/posterior.csv"));
@@ -301,9 +281,7 @@ fn sample_agrees_with_track_within_its_monte_carlo_error() {
             );
         }
     }
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("mc/summary.json")).unwrap())
-            .unwrap();
+    let summary: serde_json::Value = read_json(&dir.join("mc/summary.json"));
     for key in [
         "loglik",
         "transition",
@@ -335,25 +313,25 @@ fn sample_with_the_same_seed_is_reproducible_and_single_site_runs() {
     write_inputs(&dir);
     for out in ["a", "b"] {
         bin(&dir)
-            .args([
+            .args(log_args(
                 "sample",
-                "--model",
                 "m.toml",
-                "--measurements",
                 "y.csv",
-                "--sampler",
-                "single-site",
-                "--chains",
-                "2",
-                "--warmup",
-                "50",
-                "--draws",
-                "200",
-                "--seed",
-                "3",
-                "--out",
-                out,
-            ])
+                &[
+                    "--sampler",
+                    "single-site",
+                    "--chains",
+                    "2",
+                    "--warmup",
+                    "50",
+                    "--draws",
+                    "200",
+                    "--seed",
+                    "3",
+                    "--out",
+                    out,
+                ],
+            ))
             .assert()
             .success();
     }
@@ -394,29 +372,25 @@ fn log_csv(ys: &[Vector2<f64>]) -> String {
 }
 
 fn sample_args<'a>(warmup: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut args = vec![
+    let mut args = log_args(
         "sample",
-        "--model",
         "m.toml",
-        "--measurements",
         "y.csv",
-        "--chains",
-        "2",
-        "--warmup",
-        warmup,
-        "--draws",
-        "300",
-        "--seed",
-        "5",
-        "--forecast",
-        "2",
-    ];
+        &[
+            "--chains",
+            "2",
+            "--warmup",
+            warmup,
+            "--draws",
+            "300",
+            "--seed",
+            "5",
+            "--forecast",
+            "2",
+        ],
+    );
     args.extend_from_slice(extra);
     args
-}
-
-fn read_summary(path: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 #[test]
@@ -430,7 +404,7 @@ fn learned_noise_covers_the_true_radar_variance_and_reports_every_field() {
         .args(sample_args("200", &["--learn-noise", "--out", "res"]))
         .assert()
         .success();
-    let summary = read_summary(&dir.join("res/summary.json"));
+    let summary = read_json(&dir.join("res/summary.json"));
     assert_eq!(summary["learn_noise"], true);
     let noise = &summary["noise"];
     for p in ["q", "meas_var"] {
@@ -495,7 +469,7 @@ fn student_t_weights_flag_a_60_m_outlier() {
     // E[w | e] = (ν + 2) / (ν + e²/s²) per fix: about 0.03 for a 60 m error at s = 4 m,
     // about 1 for an ordinary fix; far apart, so any sampler noise leaves the order.
     assert!(outlier < 0.5 * median, "outlier {outlier}, median {median}");
-    let summary = read_summary(&dir.join("res/summary.json"));
+    let summary = read_json(&dir.join("res/summary.json"));
     assert_eq!(summary["student_t"], 4.0);
     assert!(
         summary["noise"].is_null(),
@@ -655,9 +629,7 @@ fn run_monte_carlo_reports_the_spread_and_run_i_is_the_mission_with_seed_plus_i(
     let (header, rows) = read_csv(&dir.join("mc/montecarlo.csv"));
     assert_eq!(header[2], "tracking_rmse");
     assert_eq!(rows.len(), 3);
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("mc/summary.json")).unwrap())
-            .unwrap();
+    let summary: serde_json::Value = read_json(&dir.join("mc/summary.json"));
     let mean = rows.iter().map(|r| r[2]).sum::<f64>() / 3.0;
     assert!((summary["tracking_rmse"]["mean"].as_f64().unwrap() - mean).abs() <= 1e-12 * mean);
     let sd = (rows.iter().map(|r| (r[2] - mean).powi(2)).sum::<f64>() / 2.0).sqrt();
@@ -667,12 +639,15 @@ fn run_monte_carlo_reports_the_spread_and_run_i_is_the_mission_with_seed_plus_i(
         .args(["run", "--scenario", "s.toml", "--seed", "6", "--out", "one"])
         .assert()
         .success();
-    let one: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("one/summary.json")).unwrap())
-            .unwrap();
-    let close = |a: f64, b: f64| (a - b).abs() <= JSON * b.abs();
-    assert!(close(one["tracking_rmse"].as_f64().unwrap(), rows[1][2]));
-    assert!(close(one["mission_utility"].as_f64().unwrap(), rows[1][5]));
+    let one: serde_json::Value = read_json(&dir.join("one/summary.json"));
+    assert!(json_close(
+        one["tracking_rmse"].as_f64().unwrap(),
+        rows[1][2]
+    ));
+    assert!(json_close(
+        one["mission_utility"].as_f64().unwrap(),
+        rows[1][5]
+    ));
     let (mh, mrows) = read_csv(&dir.join("one/mission.csv"));
     assert_eq!(mh[..3], ["k", "t", "x1"].map(String::from));
     assert_eq!(mrows.len(), 4);
@@ -754,15 +729,12 @@ fn the_default_run_is_reproducible_and_writes_well_formed_figures() {
     )
     .unwrap();
     bin(&dir)
-        .args([
+        .args(log_args(
             "track",
-            "--model",
             "m.toml",
-            "--measurements",
             "out/measurements.csv",
-            "--out",
-            "tr",
-        ])
+            &["--out", "tr"],
+        ))
         .assert()
         .success();
     assert_eq!(

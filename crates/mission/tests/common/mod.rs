@@ -48,6 +48,30 @@ pub fn bin(dir: &Path) -> assert_cmd::Command {
     c
 }
 
+/// Writes `MODEL_TOML` as `m.toml` and `FIXES_CSV` as `y.csv` into `dir`.
+pub fn write_inputs(dir: &Path) {
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
+}
+
+/// The arguments of `cmd` (`track` or `sample`) on the model file `model` and the radar
+/// log `log`, followed by `extra`.
+pub fn log_args<'a>(cmd: &'a str, model: &'a str, log: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![cmd, "--model", model, "--measurements", log];
+    args.extend_from_slice(extra);
+    args
+}
+
+/// A JSON file, parsed.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Whether a number read back from JSON equals `expected` within [`tolerance::JSON`].
+pub fn json_close(read: f64, expected: f64) -> bool {
+    (read - expected).abs() <= tolerance::JSON * expected.abs()
+}
+
 /// Stdout and stderr as text.
 pub fn texts(out: &Output) -> (String, String) {
     (
