@@ -9,10 +9,10 @@
 
 use std::time::Instant;
 
-use nalgebra::{Matrix2, Matrix4, Vector4};
+use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{ContinuousModel, Gaussian, LinearGaussian, position_observation, simulate};
+use track_core::{ContinuousModel, Gaussian, PaperModel, simulate};
 use track_mcmc::{RunSettings, StateSpace, Store, run_blocked, run_single_site};
 
 /// JAGS 4.3.1 on this model, measured on this kind of machine (issue 3): ESS/s of px at
@@ -20,13 +20,7 @@ use track_mcmc::{RunSettings, StateSpace, Store, run_blocked, run_single_site};
 const JAGS_ESS_PER_S: [(usize, f64); 2] = [(50, 65.0), (1000, 3.0)];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let target = ContinuousModel::viscous(0.1, 0.5)?;
-    let model = LinearGaussian::from_continuous(
-        &target,
-        1.0,
-        position_observation()?,
-        Matrix2::identity() * 16.0,
-    )?;
+    let model = PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, 4.0)?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 2.0, 1.0),
         Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),

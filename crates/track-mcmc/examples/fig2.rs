@@ -10,23 +10,15 @@
 //! the exact predictive is the Kalman forecast from `x_{n|n}`. A correct sampler's
 //! differences are of the order of its Monte Carlo error, `1 / sqrt(ESS)` sd.
 
-use nalgebra::{Matrix2, Matrix4, Vector4};
+use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{
-    ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, position_observation, simulate,
-};
+use track_core::{ContinuousModel, Fix, Gaussian, KalmanFilter, PaperModel, simulate};
 use track_mcmc::{RunSettings, StateSpace, Store, run_blocked, run_single_site};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Viscous motion (g = 0.1 1/s, q = 0.5 m²/s³), radar every 1 s with 4 m noise.
-    let target = ContinuousModel::viscous(0.1, 0.5)?;
-    let model = LinearGaussian::from_continuous(
-        &target,
-        1.0,
-        position_observation()?,
-        Matrix2::identity() * 16.0,
-    )?;
+    let model = PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, 4.0)?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 2.0, 1.0),
         Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),

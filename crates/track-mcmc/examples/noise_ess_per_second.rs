@@ -10,10 +10,10 @@
 
 use std::time::Instant;
 
-use nalgebra::{Matrix2, Matrix4, Vector4};
+use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{ContinuousModel, Gaussian, LinearGaussian, position_observation, simulate};
+use track_core::{ContinuousModel, Gaussian, PaperModel, simulate};
 use track_mcmc::{NoiseSettings, Parameter, RunSettings, StateSpace, Store, run_noise};
 
 /// JAGS 4.3.1 on the unknown-noise model at n = 50 (issue 4): ESS/s of s² and of q.
@@ -21,12 +21,7 @@ const JAGS_S2: f64 = 36.0;
 const JAGS_Q: f64 = 16.0;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let model = LinearGaussian::from_continuous(
-        &ContinuousModel::viscous(0.1, 0.5)?,
-        1.0,
-        position_observation()?,
-        Matrix2::identity() * 16.0,
-    )?;
+    let model = PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, 4.0)?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 2.0, 1.0),
         Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),

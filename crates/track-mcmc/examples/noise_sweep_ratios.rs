@@ -10,10 +10,10 @@
 
 use std::time::Instant;
 
-use nalgebra::{Matrix2, Matrix4, Vector4};
+use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{ContinuousModel, Gaussian, LinearGaussian, position_observation, simulate};
+use track_core::{ContinuousModel, Gaussian, PaperModel, simulate};
 use track_mcmc::{BlockedGibbs, NoiseGibbs, NoiseSettings, Result, Sampler, StateSpace};
 
 /// A sampler of the comparison.
@@ -53,12 +53,7 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         Some(r) => r.parse()?,
         None => 15,
     };
-    let model = LinearGaussian::from_continuous(
-        &ContinuousModel::viscous(0.1, 0.5)?,
-        1.0,
-        position_observation()?,
-        Matrix2::identity() * 16.0,
-    )?;
+    let model = PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, 4.0)?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 2.0, 1.0),
         Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),

@@ -10,22 +10,16 @@
 //!
 //! Run: `cargo run --release -p track-mcmc --example robust_tracking`
 
-use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix4, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{
-    ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, position_observation, simulate,
-};
+use track_core::{ContinuousModel, Fix, Gaussian, KalmanFilter, PaperModel, simulate};
 use track_mcmc::{NoiseSettings, Parameter, RunSettings, StateSpace, Store, run_noise};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (g, q_true, sigma) = (0.1, 0.5, 4.0);
-    let truth_model = LinearGaussian::from_continuous(
-        &ContinuousModel::viscous(g, q_true)?,
-        1.0,
-        position_observation()?,
-        Matrix2::identity() * (sigma * sigma),
-    )?;
+    let truth_model =
+        PaperModel::position_radar(&ContinuousModel::viscous(g, q_true)?, 1.0, sigma)?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 2.0, 1.0),
         Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
@@ -49,12 +43,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // The robust sampler from a wrong nominal model.
     let (q_nominal, sigma_nominal) = (2.0, 8.0);
-    let nominal = LinearGaussian::from_continuous(
-        &ContinuousModel::viscous(g, q_nominal)?,
-        1.0,
-        position_observation()?,
-        Matrix2::identity() * (sigma_nominal * sigma_nominal),
-    )?;
+    let nominal =
+        PaperModel::position_radar(&ContinuousModel::viscous(g, q_nominal)?, 1.0, sigma_nominal)?;
     let problem = StateSpace::new(nominal, prior, fixes.clone())?;
     let noise = NoiseSettings::default()
         .with_learned_process(q_nominal, None)

@@ -108,22 +108,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     ///
     /// As [`BlockedGibbs::new`].
     pub fn refresh(&mut self) -> Result<()> {
-        let Self {
-            problem,
-            covariance_update,
-            filtered,
-            offsets,
-            gains,
-            sqrts,
-            ..
-        } = self;
-        let mut f = Factors {
-            covariance_update: *covariance_update,
-            filtered,
-            offsets,
-            gains,
-            sqrts,
-        };
+        let (mut f, problem) = self.factors();
         match &problem.models {
             Models::Constant(m) => f.compute(&m, &problem.prior, &problem.fixes),
             Models::PerStep { steps, .. } => {
@@ -136,14 +121,8 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     /// `T_k` and `C_k`, the current draw of the noise: `q Q1_k`, `R / w_k`), as the
     /// noise-learning samplers do every sweep.
     pub(crate) fn refresh_with<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
-        let mut f = Factors {
-            covariance_update: self.covariance_update,
-            filtered: &mut self.filtered,
-            offsets: &mut self.offsets,
-            gains: &mut self.gains,
-            sqrts: &mut self.sqrts,
-        };
-        f.compute(models, &self.problem.prior, &self.problem.fixes)
+        let (mut f, problem) = self.factors();
+        f.compute(models, &problem.prior, &problem.fixes)
     }
 
     /// The forward filter alone under `models`, into `out` (the marginal likelihood
@@ -182,14 +161,8 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     /// The backward factors from the current filter output under `models` (the models
     /// that filter output was computed with).
     pub(crate) fn backward_with<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
-        let mut f = Factors {
-            covariance_update: self.covariance_update,
-            filtered: &mut self.filtered,
-            offsets: &mut self.offsets,
-            gains: &mut self.gains,
-            sqrts: &mut self.sqrts,
-        };
-        f.backward(models, &self.problem.prior, self.problem.fixes.len())
+        let (mut f, problem) = self.factors();
+        f.backward(models, &problem.prior, problem.fixes.len())
     }
 
     /// The backward-sampling step of `x_k`: `x_k = offset + gain x_{k+1} + sqrt z`
@@ -212,6 +185,18 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
             },
             sqrt: self.sqrts[k],
         })
+    }
+
+    /// The factor buffers, borrowed apart from the problem they are computed for.
+    fn factors(&mut self) -> (Factors<'_, S>, &StateSpace<S, M>) {
+        let f = Factors {
+            covariance_update: self.covariance_update,
+            filtered: &mut self.filtered,
+            offsets: &mut self.offsets,
+            gains: &mut self.gains,
+            sqrts: &mut self.sqrts,
+        };
+        (f, &self.problem)
     }
 
     fn filter_state(&self, k: usize) -> &Gaussian<f64, S> {
@@ -311,7 +296,8 @@ impl<const S: usize, const M: usize> Sampler<S, M> for BlockedGibbs<S, M> {
     /// One exact draw of the whole path (`S` standard normals per state).
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
         let n = self.path.len() - 1;
-        let mut next = self.offsets[n] + self.sqrts[n] * crate::normal_vector::<S, R>(rng);
+        let mut next =
+            self.offsets[n] + self.sqrts[n] * track_core::standard_normal::<f64, S, R>(rng);
         self.path[n] = next;
         for ((slot, o), (g, l)) in self.path[..n]
             .iter_mut()
@@ -319,7 +305,7 @@ impl<const S: usize, const M: usize> Sampler<S, M> for BlockedGibbs<S, M> {
             .zip(self.gains.iter().zip(&self.sqrts[..n]))
             .rev()
         {
-            let z = crate::normal_vector::<S, R>(rng);
+            let z = track_core::standard_normal::<f64, S, R>(rng);
             let mut x = *o;
             crate::mul_add(&mut x, g, &next);
             crate::mul_add(&mut x, l, &z);

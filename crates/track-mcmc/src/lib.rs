@@ -98,8 +98,6 @@ pub use single_site::{SINGULAR_RCOND, SingleSiteGibbs};
 pub use track_core::Forecast;
 
 use nalgebra::SVector;
-use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 /// `out += m v` for a square `m`, as plain column-major loops (unrolled for the small
 /// fixed sizes of the hot sweeps).
@@ -117,12 +115,6 @@ pub(crate) fn mul_add<const S: usize>(
             o[i] += col[i] * vj;
         }
     }
-}
-
-/// `S` independent standard normals.
-#[inline]
-pub(crate) fn normal_vector<const S: usize, R: Rng + ?Sized>(rng: &mut R) -> SVector<f64, S> {
-    SVector::from_fn(|_, _| StandardNormal.sample(rng))
 }
 
 /// Runs the blocked (FFBS) sampler on `problem` with `settings`. The backward factors are

@@ -1162,7 +1162,11 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
         for slot in out.iter_mut() {
             let mut next = SVector::<f64, S>::zeros();
             crate::mul_add(&mut next, &t, &x);
-            crate::mul_add(&mut next, &l, &crate::normal_vector::<S, R>(rng));
+            crate::mul_add(
+                &mut next,
+                &l,
+                &track_core::standard_normal::<f64, S, R>(rng),
+            );
             x = next;
             *slot = x;
         }

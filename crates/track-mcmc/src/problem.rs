@@ -152,7 +152,7 @@ impl<const S: usize, const M: usize> StateSpace<S, M> {
         path: &mut [SVector<f64, S>],
     ) {
         let l0 = track_core::psd_sqrt(&self.prior.cov);
-        let mut x = self.prior.mean + l0 * crate::normal_vector::<S, R>(rng);
+        let mut x = self.prior.mean + l0 * track_core::standard_normal::<f64, S, R>(rng);
         path[0] = x;
         let mut q_sqrt: Option<SMatrix<f64, S, S>> = None;
         for (k, slot) in path.iter_mut().enumerate().skip(1) {
@@ -162,7 +162,7 @@ impl<const S: usize, const M: usize> StateSpace<S, M> {
                 _ => track_core::psd_sqrt(model.process_cov()),
             };
             q_sqrt = Some(l);
-            x = model.transition() * x + l * crate::normal_vector::<S, R>(rng);
+            x = model.transition() * x + l * track_core::standard_normal::<f64, S, R>(rng);
             *slot = x;
         }
     }

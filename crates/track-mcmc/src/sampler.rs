@@ -86,47 +86,35 @@ impl core::fmt::Display for Parameter {
     }
 }
 
-impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> for Box<X> {
-    fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
-        (**self).step(rng)
-    }
-    fn path(&self) -> &[SVector<f64, S>] {
-        (**self).path()
-    }
-    fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
-        (**self).predict_into(rng, out)
-    }
-    fn parameters(&self) -> &[Parameter] {
-        (**self).parameters()
-    }
-    fn parameter_values(&self) -> &[f64] {
-        (**self).parameter_values()
-    }
-    fn fix_weights(&self) -> &[f64] {
-        (**self).fix_weights()
-    }
+/// `Sampler` for a pointer to a sampler, every method forwarded (the defaulted ones too,
+/// so that a boxed noise sampler still reports its parameters and weights): one body for
+/// every pointer type, so that a method added to the trait is forwarded by all of them.
+macro_rules! forward_sampler {
+    ($($pointer:ty),+) => {$(
+        impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> for $pointer {
+            fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+                (**self).step(rng)
+            }
+            fn path(&self) -> &[SVector<f64, S>] {
+                (**self).path()
+            }
+            fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
+                (**self).predict_into(rng, out)
+            }
+            fn parameters(&self) -> &[Parameter] {
+                (**self).parameters()
+            }
+            fn parameter_values(&self) -> &[f64] {
+                (**self).parameter_values()
+            }
+            fn fix_weights(&self) -> &[f64] {
+                (**self).fix_weights()
+            }
+        }
+    )+};
 }
 
-impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> for &mut X {
-    fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
-        (**self).step(rng)
-    }
-    fn path(&self) -> &[SVector<f64, S>] {
-        (**self).path()
-    }
-    fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
-        (**self).predict_into(rng, out)
-    }
-    fn parameters(&self) -> &[Parameter] {
-        (**self).parameters()
-    }
-    fn parameter_values(&self) -> &[f64] {
-        (**self).parameter_values()
-    }
-    fn fix_weights(&self) -> &[f64] {
-        (**self).fix_weights()
-    }
-}
+forward_sampler!(Box<X>, &mut X);
 
 /// The forecast dynamics `x_{k+1} = T x_k + sqrt(Q) z`, with `sqrt(Q)` computed once
 /// (exact also for a singular `Q`).
@@ -161,7 +149,8 @@ impl<const S: usize> Propagator<S> {
     ) {
         let mut x = *start;
         for slot in out.iter_mut() {
-            x = self.transition * x + self.noise_sqrt * crate::normal_vector::<S, R>(rng);
+            x = self.transition * x
+                + self.noise_sqrt * track_core::standard_normal::<f64, S, R>(rng);
             *slot = x;
         }
     }

@@ -356,7 +356,7 @@ impl<const S: usize, const M: usize> Sampler<S, M> for SingleSiteGibbs<S, M> {
             if k < n {
                 crate::mul_add(&mut x, &f.next, &self.path[k + 1]);
             }
-            let z = crate::normal_vector::<S, R>(rng);
+            let z = track_core::standard_normal::<f64, S, R>(rng);
             // chol(Σ) is lower triangular: skip its upper zeros.
             let (xs, l) = (x.as_mut_slice(), f.sqrt.as_slice());
             for j in 0..S {

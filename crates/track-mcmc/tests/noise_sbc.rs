@@ -25,16 +25,14 @@
 mod common;
 
 use common::tolerance::FAMILY_ALPHA;
-use common::{paper_prior, with_gaps};
+use common::{chi_square, paper_prior, rank_histograms, with_gaps};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{ChiSquared as ChiSquaredDraw, Distribution, StandardNormal};
 use rayon::prelude::*;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
-use track_core::{
-    ContinuousModel, Fix, LinearGaussian, PaperModel, position_observation, simulate,
-};
+use track_core::{ContinuousModel, Fix, LinearGaussian, PaperModel, simulate};
 use track_mcmc::{
     InverseGamma, MeasurementNoise, NoiseSettings, Parameter, RunSettings, StateSpace, Store,
     run_noise,
@@ -58,13 +56,7 @@ const Q_PRIOR: (f64, f64) = (4.0, 1.5);
 const S2_PRIOR: (f64, f64) = (4.0, 48.0);
 
 fn unit_model() -> PaperModel {
-    LinearGaussian::from_continuous(
-        &ContinuousModel::viscous(0.1, 1.0).unwrap(),
-        1.0,
-        position_observation().unwrap(),
-        Matrix2::identity() * 16.0,
-    )
-    .unwrap()
+    PaperModel::position_radar(&ContinuousModel::viscous(0.1, 1.0).unwrap(), 1.0, 4.0).unwrap()
 }
 
 /// The rank counts per bin of `q`, `s²`, `x_0[2]`, `x_{n/2}[1]`, `x_n[0]`.
@@ -145,21 +137,7 @@ fn sbc(plan: &Plan, seed: u64) -> Vec<Vec<usize>> {
             out
         })
         .collect();
-    (0..5)
-        .map(|i| {
-            let mut counts = vec![0usize; plan.bins];
-            for r in &ranks {
-                counts[r[i] * plan.bins / (plan.draws + 1)] += 1;
-            }
-            counts
-        })
-        .collect()
-}
-
-fn chi_square(counts: &[usize]) -> f64 {
-    let total: usize = counts.iter().sum();
-    let e = total as f64 / counts.len() as f64;
-    counts.iter().map(|&c| (c as f64 - e).powi(2) / e).sum()
+    rank_histograms(&ranks, 5, plan.bins, plan.draws)
 }
 
 /// The largest chi-square statistic over its critical value, over the plans' quantities

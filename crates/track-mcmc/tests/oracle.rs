@@ -16,7 +16,9 @@ mod common;
 
 use common::tolerance::{EXACT_ABS, FAMILY_ALPHA};
 use common::{bonferroni_z, paper_model, paper_prior, problem, singular_q_model};
-use track_core::{CovarianceUpdate, Gaussian, KalmanFilter, filter_steps, smooth_steps};
+use track_core::{
+    CovarianceUpdate, Gaussian, KalmanFilter, PaperModel, filter_steps, smooth_steps,
+};
 use track_mcmc::diagnostics::mcse_mean;
 use track_mcmc::{
     Error, Posterior, RunSettings, SingleSiteGibbs, StateSpace, Store, run_blocked, run_single_site,
@@ -28,15 +30,28 @@ fn z_scores(post: &Posterior<4>, k: usize, c: usize, mean: f64, var: f64) -> (f6
     let t = post.trace(k, c).unwrap();
     let n = (t.chains.len() * t.chains[0].len()) as f64;
     let m = t.chains.iter().flatten().sum::<f64>() / n;
-    let z_mean = (m - mean) / mcse_mean(&t.chains).unwrap();
-    let sq: Vec<Vec<f64>> = t
-        .chains
+    z_scores_about(&t.chains, m, mean, var)
+}
+
+/// z-scores of the sample mean `m` of `chains` and of their variance about `m` against
+/// the exact marginal `N(mean, var)`.
+fn z_scores_about(chains: &[Vec<f64>], m: f64, mean: f64, var: f64) -> (f64, f64) {
+    let n = (chains.len() * chains[0].len()) as f64;
+    let z_mean = (m - mean) / mcse_mean(chains).unwrap();
+    let sq: Vec<Vec<f64>> = chains
         .iter()
         .map(|ch| ch.iter().map(|x| (x - m) * (x - m)).collect())
         .collect();
     let var_hat = sq.iter().flatten().sum::<f64>() / n;
     let z_var = (var_hat - var) / mcse_mean(&sq).unwrap();
     (z_mean, z_var)
+}
+
+/// The RTS smoother's marginals of `problem` under `model`, the exact posterior.
+fn rts_marginals(model: &PaperModel, problem: &StateSpace<4, 2>) -> Vec<Gaussian<f64, 4>> {
+    let kf = KalmanFilter::new(model);
+    let filtered = kf.filter(problem.prior(), problem.fixes()).unwrap();
+    kf.smooth(&filtered).unwrap().states
 }
 
 fn check_against_smoother(post: &Posterior<4>, smoothed: &[Gaussian<f64, 4>], what: &str) {
@@ -68,26 +83,20 @@ fn check_against_smoother(post: &Posterior<4>, smoothed: &[Gaussian<f64, 4>], wh
 fn blocked_gibbs_matches_the_rts_smoother_within_bonferroni_mcse_bounds() {
     let model = paper_model();
     let p = problem(&model, 30, 11);
-    let kf = KalmanFilter::new(&model);
-    let smoothed = kf
-        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
-        .unwrap();
+    let smoothed = rts_marginals(&model, &p);
     let settings = RunSettings::default()
         .with_iterations(0, 4000)
         .with_seed(5)
         .with_store(Store::All);
     let post = run_blocked(&p, &settings).unwrap();
-    check_against_smoother(&post, &smoothed.states, "blocked");
+    check_against_smoother(&post, &smoothed, "blocked");
 }
 
 #[test]
 fn single_site_gibbs_matches_the_rts_smoother_within_bonferroni_mcse_bounds() {
     let model = paper_model();
     let p = problem(&model, 20, 12);
-    let kf = KalmanFilter::new(&model);
-    let smoothed = kf
-        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
-        .unwrap();
+    let smoothed = rts_marginals(&model, &p);
     // The chain's autocorrelation time on this model is a few hundred sweeps: 4 x 40 000
     // sweeps, every 10th kept, give bulk ESS of several hundred per component.
     let settings = RunSettings::default()
@@ -96,7 +105,7 @@ fn single_site_gibbs_matches_the_rts_smoother_within_bonferroni_mcse_bounds() {
         .with_seed(6)
         .with_store(Store::All);
     let post = run_single_site(&p, &settings).unwrap();
-    check_against_smoother(&post, &smoothed.states, "single-site");
+    check_against_smoother(&post, &smoothed, "single-site");
     let (rhat, ess) = post.worst().unwrap().unwrap();
     assert!(rhat < 1.05, "max R-hat {rhat}");
     assert!(ess > 100.0, "min bulk ESS {ess}");
@@ -164,14 +173,7 @@ fn posterior_predictive_matches_the_kalman_forecast() {
             for c in 0..4 {
                 let chains = post.forecast_trace(h, c).unwrap();
                 let m = f.marginal(h).unwrap().mean[c];
-                let zm = (m - g.mean[c]) / mcse_mean(&chains).unwrap();
-                let sq: Vec<Vec<f64>> = chains
-                    .iter()
-                    .map(|ch| ch.iter().map(|x| (x - m) * (x - m)).collect())
-                    .collect();
-                let n = (chains.len() * chains[0].len()) as f64;
-                let v = sq.iter().flatten().sum::<f64>() / n;
-                let zv = (v - g.cov[(c, c)]) / mcse_mean(&sq).unwrap();
+                let (zm, zv) = z_scores_about(&chains, m, g.mean[c], g.cov[(c, c)]);
                 assert!(
                     zm.abs() < z_crit && zv.abs() < z_crit,
                     "x_(n+{h})[{c}]: z {zm:.2}, {zv:.2} (bound {z_crit:.2})"
@@ -196,16 +198,13 @@ fn single_site_refuses_a_singular_process_noise() {
 fn blocked_gibbs_with_singular_noise_is_exact() {
     let model = singular_q_model();
     let p = problem(&model, 20, 16);
-    let kf = KalmanFilter::new(&model);
-    let smoothed = kf
-        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
-        .unwrap();
+    let smoothed = rts_marginals(&model, &p);
     let settings = RunSettings::default()
         .with_iterations(0, 4000)
         .with_seed(8)
         .with_store(Store::All);
     let post = run_blocked(&p, &settings).unwrap();
-    check_against_smoother(&post, &smoothed.states, "blocked, singular Q");
+    check_against_smoother(&post, &smoothed, "blocked, singular Q");
     // Q drives only the velocities: every draw satisfies p_{k+1} = p_k + a v_k exactly.
     let a = model.transition()[(0, 2)];
     for k in 0..20 {

@@ -10,25 +10,17 @@ mod common;
 
 use common::tolerance::FAMILY_ALPHA;
 use common::{bonferroni_z, paper_model, paper_prior};
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::Vector2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use track_core::{
-    ContinuousModel, Fix, KalmanFilter, LinearGaussian, PaperModel, position_observation, simulate,
-};
+use track_core::{ContinuousModel, Fix, KalmanFilter, PaperModel, simulate};
 use track_mcmc::{NoiseSettings, Parameter, RunSettings, StateSpace, Store, run_noise};
 
 /// A wrong nominal model (q = 2 m²/s³ instead of 0.5, 5 m radar noise instead of 4): the
 /// default priors `IG(2, 2)` and `IG(2, 25)` are centred on it, not on the truth.
 fn nominal() -> PaperModel {
-    LinearGaussian::from_continuous(
-        &ContinuousModel::viscous(0.1, 2.0).unwrap(),
-        1.0,
-        position_observation().unwrap(),
-        Matrix2::identity() * 25.0,
-    )
-    .unwrap()
+    PaperModel::position_radar(&ContinuousModel::viscous(0.1, 2.0).unwrap(), 1.0, 5.0).unwrap()
 }
 
 /// Coverage of the central 90 % credible intervals of `q` and `s²` over `R = 150` seeded

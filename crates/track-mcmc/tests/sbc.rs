@@ -23,7 +23,7 @@
 mod common;
 
 use common::tolerance::FAMILY_ALPHA;
-use common::{paper_model, paper_prior, with_gaps};
+use common::{chi_square, paper_model, paper_prior, rank_histograms, with_gaps};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -94,21 +94,7 @@ fn sbc(plan: &Plan, quantities: &[(usize, usize)], seed: u64) -> Vec<Vec<usize>>
                 .collect()
         })
         .collect();
-    (0..quantities.len())
-        .map(|q| {
-            let mut counts = vec![0usize; plan.bins];
-            for r in &ranks {
-                counts[r[q] * plan.bins / (plan.draws + 1)] += 1;
-            }
-            counts
-        })
-        .collect()
-}
-
-fn chi_square(counts: &[usize]) -> f64 {
-    let total: usize = counts.iter().sum();
-    let e = total as f64 / counts.len() as f64;
-    counts.iter().map(|&c| (c as f64 - e).powi(2) / e).sum()
+    rank_histograms(&ranks, quantities.len(), plan.bins, plan.draws)
 }
 
 fn worst_ratio(plans: &[Plan], seed: u64) -> f64 {

@@ -13,13 +13,11 @@ pub mod tolerance {
     pub const EXACT_ABS: f64 = 1e-8;
 }
 
-use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix4, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use statrs::distribution::{ContinuousCDF, Normal};
-use track_core::{
-    ContinuousModel, Fix, Gaussian, LinearGaussian, PaperModel, position_observation, simulate,
-};
+use track_core::{ContinuousModel, Fix, Gaussian, LinearGaussian, PaperModel, simulate};
 use track_mcmc::StateSpace;
 
 /// The two-sided z critical value for `k` simultaneous comparisons at family-wise rate
@@ -31,14 +29,7 @@ pub fn bonferroni_z(alpha: f64, k: usize) -> f64 {
 /// The paper's target: viscous motion g = 0.1 1/s, q = 0.5 m²/s³, radar every second
 /// with 4 m noise per axis.
 pub fn paper_model() -> PaperModel {
-    let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
-    LinearGaussian::from_continuous(
-        &target,
-        1.0,
-        position_observation().unwrap(),
-        Matrix2::identity() * 16.0,
-    )
-    .unwrap()
+    PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5).unwrap(), 1.0, 4.0).unwrap()
 }
 
 /// A model whose discrete noise drives only the velocities: Q = diag(0, 0, q, q).
@@ -76,6 +67,33 @@ pub fn problem(model: &PaperModel, n: usize, seed: u64) -> StateSpace<4, 2> {
     let mut sim = simulate(&model, &prior, n, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
     with_gaps(&mut sim.fixes);
     StateSpace::new(model.clone(), prior, sim.fixes).unwrap()
+}
+
+/// Simulation-based calibration: the histogram of each quantity's ranks over `bins`
+/// equal bins, from `ranks[replication][quantity]`, each rank in `0..=draws`.
+pub fn rank_histograms(
+    ranks: &[Vec<usize>],
+    quantities: usize,
+    bins: usize,
+    draws: usize,
+) -> Vec<Vec<usize>> {
+    (0..quantities)
+        .map(|q| {
+            let mut counts = vec![0usize; bins];
+            for r in ranks {
+                counts[r[q] * bins / (draws + 1)] += 1;
+            }
+            counts
+        })
+        .collect()
+}
+
+/// Pearson's statistic of `counts` against equal expected counts (chi-square with
+/// `counts.len() - 1` degrees of freedom under uniformity).
+pub fn chi_square(counts: &[usize]) -> f64 {
+    let total: usize = counts.iter().sum();
+    let e = total as f64 / counts.len() as f64;
+    counts.iter().map(|&c| (c as f64 - e).powi(2) / e).sum()
 }
 
 pub fn full_fix(x: f64, y: f64) -> Fix<f64, 2> {
