@@ -9,24 +9,10 @@ use std::hint::black_box;
 
 use benches::baseline::{self, Model};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix4, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{
-    ContinuousModel, FilterOutput, Fix, Gaussian, KalmanFilter, LinearGaussian, Smoothed,
-    position_observation, simulate,
-};
-
-fn paper_model() -> LinearGaussian<f64, 4, 2> {
-    let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
-    LinearGaussian::from_continuous(
-        &target,
-        1.0,
-        position_observation().unwrap(),
-        Matrix2::identity() * 16.0,
-    )
-    .unwrap()
-}
+use track_core::{FilterOutput, Fix, Gaussian, KalmanFilter, LinearGaussian, Smoothed, simulate};
 
 fn baseline_of(m: &LinearGaussian<f64, 4, 2>) -> Model {
     Model {
@@ -45,7 +31,7 @@ fn state() -> Gaussian<f64, 4> {
 }
 
 fn step(c: &mut Criterion) {
-    let structured = paper_model();
+    let structured = benches::paper::model().unwrap();
     let general = structured.clone().without_structure();
     let base = baseline_of(&structured);
     let x = state();
@@ -129,7 +115,7 @@ fn step(c: &mut Criterion) {
 }
 
 fn passes(c: &mut Criterion) {
-    let model = paper_model();
+    let model = benches::paper::model().unwrap();
     let kf = KalmanFilter::new(&model);
     let prior = Gaussian::new(Vector4::zeros(), Matrix4::identity() * 100.0).unwrap();
     let mut g = c.benchmark_group("filter_rts_pass");

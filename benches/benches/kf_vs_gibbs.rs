@@ -16,32 +16,17 @@
 
 use std::hint::black_box;
 
+use benches::paper;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use nalgebra::{Matrix2, Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{
-    ContinuousModel, FilterOutput, Gaussian, KalmanFilter, LinearGaussian, PaperModel, Smoothed,
-    position_observation, simulate,
-};
+use track_core::{FilterOutput, KalmanFilter, PaperModel, Smoothed, simulate};
 use track_mcmc::{BlockedGibbs, Sampler, SingleSiteGibbs, StateSpace};
 
 const SIZES: [usize; 3] = [50, 200, 1000];
 
 fn setup(n: usize) -> (PaperModel, StateSpace<4, 2>) {
-    let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
-    let model = LinearGaussian::from_continuous(
-        &target,
-        1.0,
-        position_observation().unwrap(),
-        Matrix2::identity() * 16.0,
-    )
-    .unwrap();
-    let prior = Gaussian::new(
-        Vector4::new(0.0, 0.0, 2.0, 1.0),
-        Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
-    )
-    .unwrap();
+    let (model, prior) = (paper::model().unwrap(), paper::prior().unwrap());
     let sim = simulate(&&model, &prior, n, &mut ChaCha8Rng::seed_from_u64(n as u64)).unwrap();
     let problem = StateSpace::new(model.clone(), prior, sim.fixes).unwrap();
     (model, problem)
@@ -66,36 +51,8 @@ fn kf_vs_gibbs(c: &mut Criterion) {
     }
     g.finish();
 
-    let mut g = c.benchmark_group("blocked_sweep");
-    for n in SIZES {
-        let (_, problem) = setup(n);
-        let mut s = BlockedGibbs::new(problem).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        g.throughput(Throughput::Elements(n as u64 + 1));
-        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| {
-                s.step(&mut rng).unwrap();
-                black_box(s.path());
-            })
-        });
-    }
-    g.finish();
-
-    let mut g = c.benchmark_group("blocked_sweep_refreshed");
-    for n in SIZES {
-        let (_, problem) = setup(n);
-        let mut s = BlockedGibbs::new(problem).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(2);
-        g.throughput(Throughput::Elements(n as u64 + 1));
-        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| {
-                s.refresh().unwrap();
-                s.step(&mut rng).unwrap();
-                black_box(s.path());
-            })
-        });
-    }
-    g.finish();
+    blocked_sweeps(c, "blocked_sweep", 1, false);
+    blocked_sweeps(c, "blocked_sweep_refreshed", 2, true);
 
     let mut g = c.benchmark_group("single_site_sweep");
     for n in SIZES {
@@ -105,6 +62,28 @@ fn kf_vs_gibbs(c: &mut Criterion) {
         g.throughput(Throughput::Elements(n as u64 + 1));
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
             b.iter(|| {
+                s.step(&mut rng).unwrap();
+                black_box(s.path());
+            })
+        });
+    }
+    g.finish();
+}
+
+/// One FFBS draw per iteration, after recomputing the filter and backward factors when
+/// `refresh` (a loop-invariant branch, predicted for free next to a sweep).
+fn blocked_sweeps(c: &mut Criterion, group: &str, seed: u64, refresh: bool) {
+    let mut g = c.benchmark_group(group);
+    for n in SIZES {
+        let (_, problem) = setup(n);
+        let mut s = BlockedGibbs::new(problem).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        g.throughput(Throughput::Elements(n as u64 + 1));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| {
+                if refresh {
+                    s.refresh().unwrap();
+                }
                 s.step(&mut rng).unwrap();
                 black_box(s.path());
             })

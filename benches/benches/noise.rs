@@ -24,29 +24,17 @@
 
 use std::hint::black_box;
 
+use benches::paper;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use nalgebra::{Matrix2, Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{ContinuousModel, Gaussian, LinearGaussian, position_observation, simulate};
+use track_core::simulate;
 use track_mcmc::{BlockedGibbs, NoiseGibbs, NoiseSettings, Sampler, StateSpace};
 
 const SIZES: [usize; 3] = [50, 200, 1000];
 
 fn setup(n: usize) -> StateSpace<4, 2> {
-    let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
-    let model = LinearGaussian::from_continuous(
-        &target,
-        1.0,
-        position_observation().unwrap(),
-        Matrix2::identity() * 16.0,
-    )
-    .unwrap();
-    let prior = Gaussian::new(
-        Vector4::new(0.0, 0.0, 2.0, 1.0),
-        Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
-    )
-    .unwrap();
+    let (model, prior) = (paper::model().unwrap(), paper::prior().unwrap());
     let sim = simulate(&&model, &prior, n, &mut ChaCha8Rng::seed_from_u64(n as u64)).unwrap();
     StateSpace::new(model, prior, sim.fixes).unwrap()
 }

@@ -7,11 +7,11 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // bench set-up on fixed inputs
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix4, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
-use track_core::{ContinuousModel, Gaussian, KalmanFilter, LinearGaussian};
+use track_core::{Gaussian, KalmanFilter};
 use utility::{
     AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Evaluator, Kernel, Position,
     RadiusTiers, Scenarios, Strategy, TierSettings, Utility,
@@ -19,10 +19,7 @@ use utility::{
 
 /// The paper-like target: viscous motion, radar every second, forecast `horizon` steps.
 fn scenarios(horizon: usize, count: usize, noisy_drones: Option<usize>) -> Scenarios<2> {
-    let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
-    let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
-    let model =
-        LinearGaussian::from_continuous(&target, 1.0, c, Matrix2::identity() * 16.0).unwrap();
+    let model = benches::paper::model().unwrap();
     let now = Gaussian::new(Vector4::new(0.0, 0.0, 5.0, 2.0), Matrix4::identity() * 9.0).unwrap();
     let forecast = KalmanFilter::new(&model).forecast(&now, horizon).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(2016);

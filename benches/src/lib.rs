@@ -6,6 +6,37 @@
 //! structured path (a selection `C`, a kinematic `T`) at most half of it, with results
 //! equal to 1e-12 relative (checked in `tests/baseline.rs`).
 
+pub mod paper {
+    //! The paper's set-up that the tracking benches share.
+
+    use nalgebra::{Matrix4, Vector4};
+    use track_core::{ContinuousModel, Gaussian, PaperModel, Result};
+
+    /// The paper's target and radar: viscous motion (`g = 0.1` 1/s, `q = 0.5` m²/s³),
+    /// a fix of both positions every second with 4 m noise per axis
+    /// ([`PaperModel::position_radar`]).
+    ///
+    /// # Errors
+    ///
+    /// None for these constants; as [`PaperModel::position_radar`].
+    pub fn model() -> Result<PaperModel> {
+        PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, 4.0)
+    }
+
+    /// The prior of the first state: at the origin (5 m sd), moving at `(2, 1)` m/s
+    /// (2 m/s sd).
+    ///
+    /// # Errors
+    ///
+    /// None for these constants; as [`Gaussian::new`].
+    pub fn prior() -> Result<Gaussian<f64, 4>> {
+        Gaussian::new(
+            Vector4::new(0.0, 0.0, 2.0, 1.0),
+            Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
+        )
+    }
+}
+
 pub mod baseline {
     //! The hand-written static-size Kalman filter and RTS step.
 
