@@ -310,16 +310,7 @@ impl AreaLogistic {
 #[cfg(test)]
 mod tests {
     use super::AreaLogistic;
-
-    /// `σ(z)` in plain `f64`, the oracle.
-    fn sigma(z: f64) -> f64 {
-        if z >= 0.0 {
-            1.0 / (1.0 + (-z).exp())
-        } else {
-            let e = z.exp();
-            e / (1.0 + e)
-        }
-    }
+    use crate::tiers::tests::sigma;
 
     #[test]
     fn one_exp_area_counts_match_three_logistics_everywhere() {

@@ -348,11 +348,11 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::LogisticPair;
 
-    /// `σ(z)` in plain `f64`, the oracle.
-    fn sigma(z: f64) -> f64 {
+    /// `σ(z)` in plain `f64`, the oracle (of the area's one-exp counts too).
+    pub(crate) fn sigma(z: f64) -> f64 {
         if z >= 0.0 {
             1.0 / (1.0 + (-z).exp())
         } else {

@@ -130,11 +130,13 @@ fn disc_quadrature_agrees_with_the_noncentral_chi_square_series() {
     }
 }
 
-#[test]
-fn anisotropic_disc_probability_agrees_with_monte_carlo() {
-    let n = 100_000;
-    // 6 cases, MC_Z after Bonferroni.
-    let cases = [
+/// A Gaussian target and a disc: `(mean, covariance, centre, radius)`.
+type DiscCase = (Vector2<f64>, Matrix2<f64>, Vector2<f64>, f64);
+
+/// Discs and anisotropic Gaussians for the Monte Carlo checks of `disc_probability`,
+/// from a disc off the mean to a nearly degenerate covariance and a near-certain hit.
+fn disc_cases() -> [DiscCase; 6] {
+    [
         (
             Vector2::new(3.0, -2.0),
             Matrix2::new(25.0, 12.0, 12.0, 9.0),
@@ -171,13 +173,32 @@ fn anisotropic_disc_probability_agrees_with_monte_carlo() {
             Vector2::new(0.0, 0.0),
             12.0,
         ),
-    ];
+    ]
+}
+
+/// How many of `n` seeded draws of `N(m, cov)` fall in the disc of radius `r` about `c`.
+fn disc_hits(
+    m: &Vector2<f64>,
+    cov: &Matrix2<f64>,
+    c: &Vector2<f64>,
+    r: f64,
+    n: usize,
+    seed: u64,
+) -> usize {
+    draws(m, cov, n, seed)
+        .iter()
+        .filter(|x| (*x - c).norm() <= r)
+        .count()
+}
+
+#[test]
+fn anisotropic_disc_probability_agrees_with_monte_carlo() {
+    let n = 100_000;
+    // 6 cases, MC_Z after Bonferroni.
+    let cases = disc_cases();
     for (i, (m, cov, c, r)) in cases.iter().enumerate() {
         let p = disc_probability(m, cov, c, *r).unwrap();
-        let hits = draws(m, cov, n, 100 + i as u64)
-            .iter()
-            .filter(|x| (*x - c).norm() <= *r)
-            .count();
+        let hits = disc_hits(m, cov, c, *r, n, 100 + i as u64);
         if p > 1e-9 && p < 1.0 - 1e-9 {
             let z = z_binomial(hits, n, p);
             assert!(
@@ -373,33 +394,12 @@ fn closed_forms_reject_bad_input() {
 #[ignore]
 fn disc_probability_agrees_with_ten_million_draws() {
     let n = 10_000_000;
-    let cases = [
-        (
-            Vector2::new(3.0, -2.0),
-            Matrix2::new(25.0, 12.0, 12.0, 9.0),
-            Vector2::new(0.0, 0.0),
-            5.0,
-        ),
-        (
-            Vector2::new(0.0, 0.0),
-            Matrix2::new(100.0, -30.0, -30.0, 16.0),
-            Vector2::new(10.0, 0.0),
-            8.0,
-        ),
-        (
-            Vector2::new(1.0, 1.0),
-            Matrix2::new(1.0, 0.99, 0.99, 1.0),
-            Vector2::new(0.0, 0.0),
-            1.0,
-        ),
-    ];
+    let [c0, c1, _, c3, _, _] = disc_cases();
+    let cases = [c0, c1, c3];
     // 3 cases, MC_Z after Bonferroni.
     for (i, (m, cov, c, r)) in cases.iter().enumerate() {
         let p = disc_probability(m, cov, c, *r).unwrap();
-        let hits = draws(m, cov, n, 900 + i as u64)
-            .iter()
-            .filter(|x| (*x - c).norm() <= *r)
-            .count();
+        let hits = disc_hits(m, cov, c, *r, n, 900 + i as u64);
         let z = z_binomial(hits, n, p);
         assert!(z.abs() < MC_Z, "case {i}: z = {z}");
     }

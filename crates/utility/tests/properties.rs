@@ -404,6 +404,29 @@ fn through_lanes(u: &dyn Utility<2>, qs: &[f64]) -> f64 {
     (value[0] - 0.25) / 2.0
 }
 
+/// Every utility of `(k, t, a)` through the per-drone lanes against `instantaneous`.
+fn lanes_match_instantaneous(
+    k: Kernel,
+    t: TierSettings,
+    a: AreaSettings,
+    target: &Vector2<f64>,
+    drones: &[Vector2<f64>],
+) -> Result<(), TestCaseError> {
+    let qs: Vec<f64> = drones.iter().map(|p| (target - p).norm_squared()).collect();
+    for u in all_utilities(k, t, a) {
+        let want = u.instantaneous(target, drones);
+        let got = through_lanes(u.as_ref(), &qs);
+        // F per drone instead of at the minimum (the same value, or within the kernel's
+        // 4 ulps), sums of at most 8 counts in the same order, and the offset and weight
+        // of the finish undone: a few roundings on order-1 values.
+        prop_assert!(
+            (got - want).abs() <= FORMULA * (1.0 + want.abs()),
+            "{got} vs {want}"
+        );
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
@@ -417,15 +440,7 @@ proptest! {
     ) {
         let t = TierSettings { edge: e, ..t };
         let a = AreaSettings { edge: e, ..a };
-        let qs: Vec<f64> = drones.iter().map(|p| (target - p).norm_squared()).collect();
-        for u in all_utilities(k, t, a) {
-            let want = u.instantaneous(&target, &drones);
-            let got = through_lanes(u.as_ref(), &qs);
-            // F per drone instead of at the minimum (the same value, or within the
-            // kernel's 4 ulps), sums of at most 8 counts in the same order, and the
-            // offset and weight of the finish undone: a few roundings on order-1 values.
-            prop_assert!((got - want).abs() <= FORMULA * (1.0 + want.abs()), "{got} vs {want}");
-        }
+        lanes_match_instantaneous(k, t, a, &target, &drones)?;
     }
 
     /// A drone exactly on a radius is counted by the lanes as by the utility (the edges
@@ -440,12 +455,7 @@ proptest! {
         let target = Vector2::new(3.0, -2.0);
         let mut drones = vec![target + Vector2::new(radii[pick], 0.0)];
         drones.extend(extra);
-        let qs: Vec<f64> = drones.iter().map(|p| (target - p).norm_squared()).collect();
-        for u in all_utilities(k, t, a) {
-            let want = u.instantaneous(&target, &drones);
-            let got = through_lanes(u.as_ref(), &qs);
-            prop_assert!((got - want).abs() <= FORMULA * (1.0 + want.abs()), "{got} vs {want}");
-        }
+        lanes_match_instantaneous(k, t, a, &target, &drones)?;
     }
 
     /// `Scenarios::squared_distances_into`, `target_component` and `noise_component`
