@@ -88,13 +88,13 @@ pub(crate) struct Layout {
 
 impl Layout {
     /// Values per block.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn block(&self) -> usize {
         (1 + self.sums) * self.n
     }
 
     /// Sets `block` to the lanes of no drone.
-    #[inline]
+    #[inline(always)]
     fn clear<const D: usize>(&self, sep: &dyn Separable<D>, block: &mut [f64]) {
         let (best, sums) = block[..self.block()].split_at_mut(self.n);
         best.fill(sep.empty_best());
@@ -102,7 +102,7 @@ impl Layout {
     }
 
     /// `acc` ← `acc` combined with `x`: maximum of the best lanes, sum of the sum lanes.
-    #[inline]
+    #[inline(always)]
     fn combine(&self, acc: &mut [f64], x: &[f64]) {
         let n = self.n;
         let (ab, asums) = acc[..self.block()].split_at_mut(n);
@@ -116,7 +116,7 @@ impl Layout {
     }
 
     /// `out` ← `a` combined with `b`.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn combined(&self, out: &mut [f64], a: &[f64], b: &[f64]) {
         let n = self.n;
         let m = self.block();
@@ -133,7 +133,7 @@ impl Layout {
 
     /// `dst` ← the combined lanes at step `h` of every drone but `except` (`None`: all),
     /// in drone order, from per-drone blocks laid out `lanes[(i T + h) L N ..]`.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn combine_drones<const D: usize>(
         &self,
         sep: &dyn Separable<D>,
@@ -151,7 +151,7 @@ impl Layout {
     }
 
     /// `acc[s] += weight U_s` for the combined lanes `block`.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn finish<const D: usize>(
         &self,
         sep: &dyn Separable<D>,
@@ -164,7 +164,7 @@ impl Layout {
     }
 
     /// `acc[s] += weight U_s` for the combination of the blocks `a` and `b`.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn finish_combined<const D: usize>(
         &self,
         sep: &dyn Separable<D>,
@@ -183,7 +183,7 @@ impl Layout {
 
     /// The lanes of drone `i` at the nominal position `p` at step `h` into `block`
     /// (`q`: a scratch of `N` values).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn drone<const D: usize>(
         &self,
         sep: &dyn Separable<D>,
@@ -243,7 +243,7 @@ impl Relative {
 
     /// `out[s] = |x_{s,h} - ε^i_{s,h} - p|²`, the subtraction in the order of
     /// `utility::Scenarios::squared_distances_into` up to the association of the noise.
-    #[inline]
+    #[inline(always)]
     fn squared_distances_into<const D: usize>(
         &self,
         (h, i): (usize, usize),
@@ -551,6 +551,7 @@ where
             &mut self.evaluations,
             moves,
             gains,
+            #[inline(always)]
             |w, mv| {
                 let (i, k) = (mv.drone, mv.step);
                 let model = problem.model(i);
@@ -618,6 +619,7 @@ where
             &mut self.evaluations,
             candidates,
             out,
+            #[inline(always)]
             |w, c| {
                 decode(c, &mut w.assignment);
                 w.acc.fill(0.0);
@@ -674,7 +676,10 @@ where
     if workers.len() == 1 || n == 1 {
         let w = &mut workers[0];
         for (c, r) in candidates.iter().zip(results.iter_mut()) {
-            *r = f(w, c)?;
+            *r = utility::simd::vectorized(
+                #[inline(always)]
+                || f(w, c),
+            )?;
         }
         return Ok(());
     }
@@ -685,7 +690,10 @@ where
         .zip(results.par_chunks_mut(chunk))
         .try_for_each(|((w, cs), rs)| {
             for (c, r) in cs.iter().zip(rs.iter_mut()) {
-                *r = f(w, c)?;
+                *r = utility::simd::vectorized(
+                    #[inline(always)]
+                    || f(w, c),
+                )?;
             }
             Ok(())
         })
@@ -715,6 +723,7 @@ fn tails_into(step_values: &[f64], weights: &[f64], n: usize, tails: &mut [f64])
 /// shifted by the first (the shifted-data variance: exact in exact arithmetic, and
 /// without the cancellation of the raw sum of squares when the values sit near a common
 /// level), with four partial sums so that the loop vectorises.
+#[inline(always)]
 fn gain_of(diff: &[f64]) -> Gain {
     let n = diff.len() as f64;
     let c = diff.first().copied().unwrap_or(0.0);

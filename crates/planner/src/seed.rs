@@ -530,6 +530,7 @@ impl LaneAscent {
             &mut engine.evaluations,
             steps,
             values,
+            #[inline(always)]
             |w, &j| {
                 let sep = separable(problem.utility())?;
                 let (scratch, q, acc) = (&mut w.row, &mut w.q, &mut w.acc);

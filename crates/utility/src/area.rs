@@ -159,64 +159,70 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
         acc: &mut [f64],
         scratch: &mut Scratch<D>,
     ) {
-        let s = &self.settings;
-        let n = batch.scenarios();
-        let (inner, outer) = self.band();
-        let rc = s.close_radius;
-        let (wc, wb) = (weight * s.close_weight, weight * s.band_weight);
-        let cb = s.band_cap as f64;
-        let [dmin, nc, nb, qs] = scratch.buffers(n);
-        let acc = &mut acc[..n];
-        match s.edge.0 {
-            EdgeKind::Hard => {
-                // One fused pass per drone over the scenarios (the register-blocked
-                // kernel of the tiers does not vectorise with the band's third compare);
-                // the first drone overwrites the buffers (no fill pass).
-                let (dmin, nc, nb) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n]);
-                let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
-                if batch.drones().is_empty() {
-                    dmin.fill(f64::INFINITY);
-                    nc.fill(0.0);
-                    nb.fill(0.0);
-                }
-                for j in 0..batch.drones().len() {
-                    if j == 0 {
-                        batch.for_each_squared_distance(j, |i, q| {
-                            dmin[i] = q;
-                            nc[i] = if q <= rc2 { 1.0 } else { 0.0 };
-                            nb[i] = if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
-                        });
-                    } else {
-                        batch.for_each_squared_distance(j, |i, q| {
-                            let d = dmin[i];
-                            dmin[i] = if q < d { q } else { d };
-                            nc[i] += if q <= rc2 { 1.0 } else { 0.0 };
-                            nb[i] += if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
-                        });
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let s = &self.settings;
+                let n = batch.scenarios();
+                let (inner, outer) = self.band();
+                let rc = s.close_radius;
+                let (wc, wb) = (weight * s.close_weight, weight * s.band_weight);
+                let cb = s.band_cap as f64;
+                let [dmin, nc, nb, qs] = scratch.buffers(n);
+                let acc = &mut acc[..n];
+                match s.edge.0 {
+                    EdgeKind::Hard => {
+                        // One fused pass per drone over the scenarios (the register-blocked
+                        // kernel of the tiers does not vectorise with the band's third compare);
+                        // the first drone overwrites the buffers (no fill pass).
+                        let (dmin, nc, nb) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n]);
+                        let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
+                        if batch.drones().is_empty() {
+                            dmin.fill(f64::INFINITY);
+                            nc.fill(0.0);
+                            nb.fill(0.0);
+                        }
+                        for j in 0..batch.drones().len() {
+                            if j == 0 {
+                                batch.for_each_squared_distance(j, |i, q| {
+                                    dmin[i] = q;
+                                    nc[i] = if q <= rc2 { 1.0 } else { 0.0 };
+                                    nb[i] = if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+                                });
+                            } else {
+                                batch.for_each_squared_distance(j, |i, q| {
+                                    let d = dmin[i];
+                                    dmin[i] = if q < d { q } else { d };
+                                    nc[i] += if q <= rc2 { 1.0 } else { 0.0 };
+                                    nb[i] += if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+                                });
+                            }
+                        }
+                        for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
+                            *a += wc * nc.min(1.0) + wb * nb.min(cb);
+                        }
+                    }
+                    EdgeKind::Logistic { width } => {
+                        let (dmin, nc, nb, qs) =
+                            (&mut dmin[..n], &mut nc[..n], &mut nb[..n], &mut qs[..n]);
+                        dmin.fill(f64::INFINITY);
+                        nc.fill(0.0);
+                        nb.fill(0.0);
+                        let counts = AreaLogistic::new(rc, inner, outer, width);
+                        for j in 0..batch.drones().len() {
+                            // The squared distances in a pass of their own, then the minimum and
+                            // both counts in one loop over slices, which vectorises.
+                            batch.squared_distances_into(j, qs);
+                            add_logistic_counts(&counts, qs, dmin, nc, nb);
+                        }
+                        for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
+                            *a += wc * nc.min(1.0) + wb * nb.min(cb);
+                        }
                     }
                 }
-                for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
-                    *a += wc * nc.min(1.0) + wb * nb.min(cb);
-                }
-            }
-            EdgeKind::Logistic { width } => {
-                let (dmin, nc, nb, qs) = (&mut dmin[..n], &mut nc[..n], &mut nb[..n], &mut qs[..n]);
-                dmin.fill(f64::INFINITY);
-                nc.fill(0.0);
-                nb.fill(0.0);
-                let counts = AreaLogistic::new(rc, inner, outer, width);
-                for j in 0..batch.drones().len() {
-                    // The squared distances in a pass of their own, then the minimum and
-                    // both counts in one loop over slices, which vectorises.
-                    batch.squared_distances_into(j, qs);
-                    add_logistic_counts(&counts, qs, dmin, nc, nb);
-                }
-                for ((a, &nc), &nb) in acc.iter_mut().zip(nc.iter()).zip(nb.iter()) {
-                    *a += wc * nc.min(1.0) + wb * nb.min(cb);
-                }
-            }
-        }
-        self.map.add_values_squared(&dmin[..n], weight, acc);
+                self.map.add_values_squared(&dmin[..n], weight, acc);
+            },
+        )
     }
 }
 

@@ -72,11 +72,16 @@ impl<const D: usize, F: DistanceMap> Utility<D> for ClosestDrone<F> {
         acc: &mut [f64],
         scratch: &mut Scratch<D>,
     ) {
-        let n = batch.scenarios();
-        let [dmin, _, _, _] = scratch.buffers(n);
-        batch.accumulate_blocks(&MinKernel, dmin, acc);
-        self.map
-            .add_values_squared(&dmin[..n], weight, &mut acc[..n]);
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let n = batch.scenarios();
+                let [dmin, _, _, _] = scratch.buffers(n);
+                batch.accumulate_blocks(&MinKernel, dmin, acc);
+                self.map
+                    .add_values_squared(&dmin[..n], weight, &mut acc[..n]);
+            },
+        )
     }
 }
 

@@ -47,17 +47,22 @@ impl Estimate {
 
     /// The estimate from at least two finite values whose sum is `total`.
     fn from_checked(values: &[f64], total: f64) -> Self {
-        let n = values.len();
-        let nf = n as f64;
-        let mean = total / nf;
-        let ss = sum_of(values, |v| (v - mean) * (v - mean));
-        let std_dev = (ss / (nf - 1.0)).sqrt();
-        Self {
-            mean,
-            std_error: std_dev / nf.sqrt(),
-            std_dev,
-            count: n,
-        }
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let n = values.len();
+                let nf = n as f64;
+                let mean = total / nf;
+                let ss = sum_of(values, |v| (v - mean) * (v - mean));
+                let std_dev = (ss / (nf - 1.0)).sqrt();
+                Self {
+                    mean,
+                    std_error: std_dev / nf.sqrt(),
+                    std_dev,
+                    count: n,
+                }
+            },
+        )
     }
 }
 
@@ -142,7 +147,7 @@ impl PairedEstimate {
 /// `Σ_s f(values[s])` with eight partial sums, so that the loop vectorises and does
 /// not wait on one addition chain (its rounding error bound is the sequential sum's, or
 /// smaller).
-#[inline]
+#[inline(always)]
 fn sum_of(values: &[f64], f: impl Fn(f64) -> f64) -> f64 {
     let mut p = [0.0; 8];
     let chunks = values.chunks_exact(8);
@@ -406,20 +411,25 @@ fn evaluate<const D: usize, U: Utility<D> + ?Sized>(
     discount: Discount,
     out: &mut [f64],
 ) -> Result<f64> {
-    if strategy.horizon() != scenarios.horizon() {
-        return Err(Error::DimensionMismatch {
-            what: "strategy horizon (the scenarios')",
-            expected: scenarios.horizon(),
-            found: strategy.horizon(),
-        });
-    }
-    check_drones(scenarios, strategy.drones(), out.len())?;
-    out.fill(0.0);
-    for h in 0..strategy.horizon() {
-        let batch = scenarios.batch(h, strategy.at(h));
-        utility.accumulate(&batch, discount.weight(h), out, scratch);
-    }
-    check_values(out)
+    crate::simd::vectorized(
+        #[inline(always)]
+        || {
+            if strategy.horizon() != scenarios.horizon() {
+                return Err(Error::DimensionMismatch {
+                    what: "strategy horizon (the scenarios')",
+                    expected: scenarios.horizon(),
+                    found: strategy.horizon(),
+                });
+            }
+            check_drones(scenarios, strategy.drones(), out.len())?;
+            out.fill(0.0);
+            for h in 0..strategy.horizon() {
+                let batch = scenarios.batch(h, strategy.at(h));
+                utility.accumulate(&batch, discount.weight(h), out, scratch);
+            }
+            check_values(out)
+        },
+    )
 }
 
 /// [`evaluate`] without the sum (for callers that only want the values).

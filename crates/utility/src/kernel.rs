@@ -238,7 +238,7 @@ impl DistanceMap for Kernel {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn values_squared_into(&self, squared: &[f64], out: &mut [f64]) {
         let out = &mut out[..squared.len()];
         let k = self.coefficient;
@@ -262,7 +262,7 @@ impl DistanceMap for Kernel {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn add_values_squared(&self, squared: &[f64], weight: f64, acc: &mut [f64]) {
         let acc = &mut acc[..squared.len()];
         let k = self.coefficient;

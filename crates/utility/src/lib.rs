@@ -77,6 +77,7 @@ mod kernel;
 mod math;
 mod scenarios;
 mod separable;
+pub mod simd;
 mod tiers;
 mod traits;
 

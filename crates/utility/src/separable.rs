@@ -97,31 +97,36 @@ pub trait Separable<const D: usize> {
     // The scenario index addresses two blocks at an offset.
     #[allow(clippy::needless_range_loop)]
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        const CHUNK: usize = 64;
-        let (n, k) = (acc.len(), self.sum_lanes());
-        let mut best = [0.0; CHUNK];
-        let mut sums = [0.0; CHUNK * MAX_SUM_LANES];
-        let mut start = 0;
-        while start < n {
-            let len = CHUNK.min(n - start);
-            for s in 0..len {
-                let (x, y) = (a[start + s], b[start + s]);
-                best[s] = if y > x { y } else { x };
-            }
-            for lane in 0..k.min(MAX_SUM_LANES) {
-                let off = (1 + lane) * n + start;
-                for s in 0..len {
-                    sums[lane * len + s] = a[off + s] + b[off + s];
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                const CHUNK: usize = 64;
+                let (n, k) = (acc.len(), self.sum_lanes());
+                let mut best = [0.0; CHUNK];
+                let mut sums = [0.0; CHUNK * MAX_SUM_LANES];
+                let mut start = 0;
+                while start < n {
+                    let len = CHUNK.min(n - start);
+                    for s in 0..len {
+                        let (x, y) = (a[start + s], b[start + s]);
+                        best[s] = if y > x { y } else { x };
+                    }
+                    for lane in 0..k.min(MAX_SUM_LANES) {
+                        let off = (1 + lane) * n + start;
+                        for s in 0..len {
+                            sums[lane * len + s] = a[off + s] + b[off + s];
+                        }
+                    }
+                    self.finish_into(
+                        &best[..len],
+                        &sums[..k.min(MAX_SUM_LANES) * len],
+                        weight,
+                        &mut acc[start..start + len],
+                    );
+                    start += len;
                 }
-            }
-            self.finish_into(
-                &best[..len],
-                &sums[..k.min(MAX_SUM_LANES) * len],
-                weight,
-                &mut acc[start..start + len],
-            );
-            start += len;
-        }
+            },
+        )
     }
 }
 
@@ -135,20 +140,35 @@ impl<const D: usize, F: DistanceMap> Separable<D> for ClosestDrone<F> {
     }
 
     fn lanes_into(&self, squared: &[f64], best: &mut [f64], _sums: &mut [f64]) {
-        self.map.values_squared_into(squared, best);
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                self.map.values_squared_into(squared, best);
+            },
+        )
     }
 
     fn finish_into(&self, best: &[f64], _sums: &[f64], weight: f64, acc: &mut [f64]) {
-        for (a, &b) in acc[..best.len()].iter_mut().zip(best) {
-            *a += weight * b;
-        }
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                for (a, &b) in acc[..best.len()].iter_mut().zip(best) {
+                    *a += weight * b;
+                }
+            },
+        )
     }
 
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        let n = acc.len();
-        for ((o, &x), &y) in acc.iter_mut().zip(&a[..n]).zip(&b[..n]) {
-            *o += weight * if y > x { y } else { x };
-        }
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let n = acc.len();
+                for ((o, &x), &y) in acc.iter_mut().zip(&a[..n]).zip(&b[..n]) {
+                    *o += weight * if y > x { y } else { x };
+                }
+            },
+        )
     }
 }
 
@@ -160,7 +180,7 @@ fn cap(x: f64, c: f64) -> f64 {
 }
 
 /// [`finish_two_counts`] of the combination of the blocks `a` and `b`, in one pass.
-#[inline]
+#[inline(always)]
 // One index addresses six lanes and the output.
 #[allow(clippy::needless_range_loop)]
 fn finish_two_counts_combined(
@@ -184,7 +204,7 @@ fn finish_two_counts_combined(
 
 /// `acc[s] += weight (b_s + w1 min(n1_s, c1) + w2 min(n2_s, c2))`, the `G` of both
 /// count utilities.
-#[inline]
+#[inline(always)]
 fn finish_two_counts(
     best: &[f64],
     sums: &[f64],
@@ -226,37 +246,52 @@ impl<const D: usize, F: DistanceMap> Separable<D> for RadiusTiers<F> {
     }
 
     fn lanes_into(&self, squared: &[f64], best: &mut [f64], sums: &mut [f64]) {
-        let n = squared.len();
-        let s = self.settings();
-        self.map().values_squared_into(squared, best);
-        let (n1, rest) = sums.split_at_mut(n);
-        let n2 = &mut rest[..n];
-        let (r1, r2) = (s.inner_radius, s.outer_radius);
-        match s.edge.0 {
-            EdgeKind::Hard => {
-                let (r1sq, r2sq) = (r1 * r1, r2 * r2);
-                for ((&q, a), b) in squared.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
-                    *a = if q <= r1sq { 1.0 } else { 0.0 };
-                    *b = if q <= r2sq { 1.0 } else { 0.0 };
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let n = squared.len();
+                let s = self.settings();
+                self.map().values_squared_into(squared, best);
+                let (n1, rest) = sums.split_at_mut(n);
+                let n2 = &mut rest[..n];
+                let (r1, r2) = (s.inner_radius, s.outer_radius);
+                match s.edge.0 {
+                    EdgeKind::Hard => {
+                        let (r1sq, r2sq) = (r1 * r1, r2 * r2);
+                        for ((&q, a), b) in squared.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
+                            *a = if q <= r1sq { 1.0 } else { 0.0 };
+                            *b = if q <= r2sq { 1.0 } else { 0.0 };
+                        }
+                    }
+                    EdgeKind::Logistic { width } => {
+                        let pair = LogisticPair::new(r1, r2, width);
+                        for ((&q, a), b) in squared.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
+                            (*a, *b) = pair.counts(q.sqrt());
+                        }
+                    }
                 }
-            }
-            EdgeKind::Logistic { width } => {
-                let pair = LogisticPair::new(r1, r2, width);
-                for ((&q, a), b) in squared.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
-                    (*a, *b) = pair.counts(q.sqrt());
-                }
-            }
-        }
+            },
+        )
     }
 
     fn finish_into(&self, best: &[f64], sums: &[f64], weight: f64, acc: &mut [f64]) {
-        let params = tier_params(self.settings());
-        finish_two_counts(best, sums, weight, params, acc);
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let params = tier_params(self.settings());
+                finish_two_counts(best, sums, weight, params, acc);
+            },
+        )
     }
 
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        let params = tier_params(self.settings());
-        finish_two_counts_combined(a, b, weight, params, acc);
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let params = tier_params(self.settings());
+                finish_two_counts_combined(a, b, weight, params, acc);
+            },
+        )
     }
 }
 
@@ -270,41 +305,56 @@ impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
     }
 
     fn lanes_into(&self, squared: &[f64], best: &mut [f64], sums: &mut [f64]) {
-        let n = squared.len();
-        let s = self.settings();
-        let (inner, outer) = (
-            s.standoff_radius - s.band_half_width,
-            s.standoff_radius + s.band_half_width,
-        );
-        self.map().values_squared_into(squared, best);
-        let (nc, rest) = sums.split_at_mut(n);
-        let nb = &mut rest[..n];
-        let rc = s.close_radius;
-        match s.edge {
-            Edge(EdgeKind::Hard) => {
-                let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
-                for ((&q, c), b) in squared.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
-                    *c = if q <= rc2 { 1.0 } else { 0.0 };
-                    *b = if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let n = squared.len();
+                let s = self.settings();
+                let (inner, outer) = (
+                    s.standoff_radius - s.band_half_width,
+                    s.standoff_radius + s.band_half_width,
+                );
+                self.map().values_squared_into(squared, best);
+                let (nc, rest) = sums.split_at_mut(n);
+                let nb = &mut rest[..n];
+                let rc = s.close_radius;
+                match s.edge {
+                    Edge(EdgeKind::Hard) => {
+                        let (rc2, a2, b2) = (rc * rc, inner * inner, outer * outer);
+                        for ((&q, c), b) in squared.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
+                            *c = if q <= rc2 { 1.0 } else { 0.0 };
+                            *b = if q >= a2 && q <= b2 { 1.0 } else { 0.0 };
+                        }
+                    }
+                    Edge(EdgeKind::Logistic { width }) => {
+                        // The counts of `instantaneous`: one exp and one division for both.
+                        let counts = AreaLogistic::new(rc, inner, outer, width);
+                        for ((&q, c), b) in squared.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
+                            (*c, *b) = counts.counts(q.sqrt());
+                        }
+                    }
                 }
-            }
-            Edge(EdgeKind::Logistic { width }) => {
-                // The counts of `instantaneous`: one exp and one division for both.
-                let counts = AreaLogistic::new(rc, inner, outer, width);
-                for ((&q, c), b) in squared.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
-                    (*c, *b) = counts.counts(q.sqrt());
-                }
-            }
-        }
+            },
+        )
     }
 
     fn finish_into(&self, best: &[f64], sums: &[f64], weight: f64, acc: &mut [f64]) {
-        let params = area_params(self.settings());
-        finish_two_counts(best, sums, weight, params, acc);
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let params = area_params(self.settings());
+                finish_two_counts(best, sums, weight, params, acc);
+            },
+        )
     }
 
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        let params = area_params(self.settings());
-        finish_two_counts_combined(a, b, weight, params, acc);
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let params = area_params(self.settings());
+                finish_two_counts_combined(a, b, weight, params, acc);
+            },
+        )
     }
 }

@@ -101,7 +101,7 @@ impl<F: DistanceMap> RadiusTiers<F> {
         &self.settings
     }
 
-    #[inline]
+    #[inline(always)]
     fn counts_term(&self, n1: f64, n2: f64) -> f64 {
         let s = &self.settings;
         s.inner_weight * n1.min(s.inner_cap as f64) + s.outer_weight * n2.min(s.outer_cap as f64)
@@ -305,45 +305,51 @@ impl<const D: usize, F: DistanceMap> Utility<D> for RadiusTiers<F> {
         acc: &mut [f64],
         scratch: &mut Scratch<D>,
     ) {
-        let s = &self.settings;
-        let n = batch.scenarios();
-        let (r1, r2) = (s.inner_radius, s.outer_radius);
-        let (w1, w2) = (weight * s.inner_weight, weight * s.outer_weight);
-        let (c1, c2) = (s.inner_cap as f64, s.outer_cap as f64);
-        let [dmin, n1, n2, qs] = scratch.buffers(n);
-        let acc = &mut acc[..n];
-        match s.edge.0 {
-            EdgeKind::Hard => {
-                // The minimum and both counts of a block stay in registers across the
-                // drones; the count term goes into `acc`, the minimum into `dmin`.
-                let kernel = HardCounts {
-                    hi1: r1 * r1,
-                    hi2: r2 * r2,
-                    w1,
-                    c1,
-                    w2,
-                    c2,
-                };
-                batch.accumulate_blocks(&kernel, dmin, acc);
-            }
-            EdgeKind::Logistic { width } => {
-                let (dmin, n1, n2, qs) = (&mut dmin[..n], &mut n1[..n], &mut n2[..n], &mut qs[..n]);
-                dmin.fill(f64::INFINITY);
-                n1.fill(0.0);
-                n2.fill(0.0);
-                let pair = LogisticPair::new(r1, r2, width);
-                for j in 0..batch.drones().len() {
-                    // The squared distances in a pass of their own, then the minimum and
-                    // both counts in one loop over slices, which vectorises.
-                    batch.squared_distances_into(j, qs);
-                    add_logistic_counts(&pair, qs, dmin, n1, n2);
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                let s = &self.settings;
+                let n = batch.scenarios();
+                let (r1, r2) = (s.inner_radius, s.outer_radius);
+                let (w1, w2) = (weight * s.inner_weight, weight * s.outer_weight);
+                let (c1, c2) = (s.inner_cap as f64, s.outer_cap as f64);
+                let [dmin, n1, n2, qs] = scratch.buffers(n);
+                let acc = &mut acc[..n];
+                match s.edge.0 {
+                    EdgeKind::Hard => {
+                        // The minimum and both counts of a block stay in registers across the
+                        // drones; the count term goes into `acc`, the minimum into `dmin`.
+                        let kernel = HardCounts {
+                            hi1: r1 * r1,
+                            hi2: r2 * r2,
+                            w1,
+                            c1,
+                            w2,
+                            c2,
+                        };
+                        batch.accumulate_blocks(&kernel, dmin, acc);
+                    }
+                    EdgeKind::Logistic { width } => {
+                        let (dmin, n1, n2, qs) =
+                            (&mut dmin[..n], &mut n1[..n], &mut n2[..n], &mut qs[..n]);
+                        dmin.fill(f64::INFINITY);
+                        n1.fill(0.0);
+                        n2.fill(0.0);
+                        let pair = LogisticPair::new(r1, r2, width);
+                        for j in 0..batch.drones().len() {
+                            // The squared distances in a pass of their own, then the minimum and
+                            // both counts in one loop over slices, which vectorises.
+                            batch.squared_distances_into(j, qs);
+                            add_logistic_counts(&pair, qs, dmin, n1, n2);
+                        }
+                        for ((a, &n1), &n2) in acc.iter_mut().zip(n1.iter()).zip(n2.iter()) {
+                            *a += w1 * n1.min(c1) + w2 * n2.min(c2);
+                        }
+                    }
                 }
-                for ((a, &n1), &n2) in acc.iter_mut().zip(n1.iter()).zip(n2.iter()) {
-                    *a += w1 * n1.min(c1) + w2 * n2.min(c2);
-                }
-            }
-        }
-        self.map.add_values_squared(&dmin[..n], weight, acc);
+                self.map.add_values_squared(&dmin[..n], weight, acc);
+            },
+        )
     }
 }
 

@@ -210,7 +210,7 @@ impl<const D: usize> StepBatch<'_, D> {
     /// # Panics
     ///
     /// If `j >= M` or `out.len() < N`.
-    #[inline]
+    #[inline(always)]
     pub fn squared_distances_into(&self, j: usize, out: &mut [f64]) {
         let n = self.scenarios;
         let out = &mut out[..n];

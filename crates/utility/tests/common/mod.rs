@@ -97,3 +97,93 @@ pub fn poisson_quantile(mean: f64, alpha: f64) -> usize {
 pub fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
 }
+
+pub mod fixtures {
+    //! The scenario, strategy and utility set shared by the engine tests.
+
+    use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
+    use track_core::{ContinuousModel, Forecast, Gaussian, KalmanFilter, LinearGaussian};
+    use utility::{
+        AreaSettings, AreaSurveillance, ClosestDrone, Edge, Kernel, Position, RadiusTiers,
+        TierSettings, Utility,
+    };
+
+    /// The forecast of a viscous target now at the origin moving at (5, 2) m/s, `horizon`
+    /// one-second steps ahead.
+    pub fn forecast(horizon: usize) -> Forecast<f64, 4> {
+        let target = ContinuousModel::viscous(0.1, 0.5).unwrap();
+        let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
+        let model =
+            LinearGaussian::from_continuous(&target, 1.0, c, Matrix2::identity() * 16.0).unwrap();
+        let now =
+            Gaussian::new(Vector4::new(0.0, 0.0, 5.0, 2.0), Matrix4::identity() * 25.0).unwrap();
+        KalmanFilter::new(&model).forecast(&now, horizon).unwrap()
+    }
+
+    /// Drones on a circle of radius 40 m around the forecast mean, then closing in.
+    pub fn strategy_positions(
+        drones: usize,
+        horizon: usize,
+        radius: f64,
+        phase: f64,
+    ) -> Vec<Vector2<f64>> {
+        let mut p = vec![];
+        for h in 0..horizon {
+            for j in 0..drones {
+                let a = phase + std::f64::consts::TAU * j as f64 / drones as f64;
+                let r = radius * (1.0 - 0.1 * h as f64);
+                p.push(
+                    Vector2::new(5.0 * (h + 1) as f64, 2.0 * (h + 1) as f64)
+                        + Vector2::new(a.cos(), a.sin()) * r,
+                );
+            }
+        }
+        p
+    }
+
+    /// A utility that keeps the provided per-scenario `accumulate`.
+    pub struct Scalar<U>(pub U);
+    impl<const D: usize, U: Utility<D>> Utility<D> for Scalar<U> {
+        fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
+            self.0.instantaneous(target, drones)
+        }
+    }
+
+    pub fn utilities<const D: usize>() -> Vec<Box<dyn Utility<D>>> {
+        let soft = Edge::logistic(3.0).unwrap();
+        let tiers = TierSettings {
+            inner_radius: 15.0,
+            outer_radius: 45.0,
+            outer_cap: 2,
+            ..TierSettings::default()
+        };
+        let area = AreaSettings {
+            close_radius: 10.0,
+            standoff_radius: 40.0,
+            band_half_width: 15.0,
+            ..AreaSettings::default()
+        };
+        vec![
+            Box::new(ClosestDrone::new(Kernel::gaussian(20.0).unwrap())),
+            Box::new(ClosestDrone::new(Kernel::cauchy(20.0).unwrap())),
+            Box::new(ClosestDrone::new(Kernel::exponential(20.0).unwrap())),
+            Box::new(RadiusTiers::new(Kernel::default(), tiers).unwrap()),
+            Box::new(
+                RadiusTiers::new(
+                    Kernel::default(),
+                    TierSettings {
+                        edge: soft,
+                        ..tiers
+                    },
+                )
+                .unwrap(),
+            ),
+            Box::new(AreaSurveillance::new(Kernel::cauchy(20.0).unwrap(), area).unwrap()),
+            Box::new(
+                AreaSurveillance::new(Kernel::default(), AreaSettings { edge: soft, ..area })
+                    .unwrap(),
+            ),
+            Box::new(Scalar(RadiusTiers::new(Kernel::default(), tiers).unwrap())),
+        ]
+    }
+}
