@@ -136,6 +136,22 @@ fn bench_plans(c: &mut Criterion) {
                 })
             })
         });
+        // The same plan restricted to the baseline instruction set (SSE2), for the
+        // speed-up of the AVX2 dispatch measured in the same run.
+        utility::simd::set_baseline_only(true);
+        group.bench_function(BenchmarkId::new("1thread_baseline_isa", &id), |b| {
+            b.iter(|| {
+                one.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        planner
+                            .plan(&problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+        utility::simd::set_baseline_only(false);
         let seed = HeuristicSeed {
             settings: planner.seed,
         };

@@ -97,6 +97,14 @@ fn utilities() -> Vec<(&'static str, Box<dyn Utility<2>>)> {
     ]
 }
 
+/// The utilities also measured with the wide instruction set turned off.
+const BASELINE_ISA: [&str; 4] = [
+    "closest_gaussian",
+    "tiers_hard",
+    "area_hard",
+    "tiers_logistic",
+];
+
 fn bench_case(c: &mut Criterion, group: &str, drones: usize, horizon: usize, count: usize) {
     let mut g = c.benchmark_group(group);
     for noise in [false, true] {
@@ -106,7 +114,7 @@ fn bench_case(c: &mut Criterion, group: &str, drones: usize, horizon: usize, cou
         let mut eval = Evaluator::new(&s);
         for (name, u) in utilities() {
             let id = format!("{name}/{}", if noise { "noise" } else { "no_noise" });
-            g.bench_function(BenchmarkId::new(id, count), |b| {
+            g.bench_function(BenchmarkId::new(&id, count), |b| {
                 b.iter(|| {
                     black_box(
                         eval.expected(u.as_ref(), black_box(&strat), Discount::NONE)
@@ -114,6 +122,24 @@ fn bench_case(c: &mut Criterion, group: &str, drones: usize, horizon: usize, cou
                     )
                 })
             });
+            // The same evaluation restricted to the baseline instruction set (SSE2), for
+            // the speed-up of the AVX2 dispatch measured in the same run.
+            if BASELINE_ISA.contains(&name) {
+                utility::simd::set_baseline_only(true);
+                let id = format!(
+                    "{name}_baseline_isa/{}",
+                    if noise { "noise" } else { "no_noise" }
+                );
+                g.bench_function(BenchmarkId::new(id, count), |b| {
+                    b.iter(|| {
+                        black_box(
+                            eval.expected(u.as_ref(), black_box(&strat), Discount::NONE)
+                                .unwrap(),
+                        )
+                    })
+                });
+                utility::simd::set_baseline_only(false);
+            }
         }
     }
     g.finish();

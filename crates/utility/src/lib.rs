@@ -25,7 +25,8 @@
 //! `F(+inf)`, which is 0 for every built-in kernel.
 //!
 //! Evaluation is single-threaded, deterministic and allocates nothing once an
-//! [`Evaluator`]'s buffers exist; the loops over scenarios are laid out to vectorise.
+//! [`Evaluator`]'s buffers exist; the loops over scenarios are laid out to vectorise, and
+//! run with AVX2 where the CPU has it, to the same bits as without ([`simd`]).
 //!
 //! # Example
 //!
