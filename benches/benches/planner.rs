@@ -124,33 +124,23 @@ fn bench_plans(c: &mut Criterion) {
             large_planner(nd, t)
         };
         let id = format!("{nd}x{t}/N{n}");
-        group.bench_function(BenchmarkId::new("1thread", &id), |b| {
-            b.iter(|| {
-                one.install(|| {
-                    let mut rng = ChaCha8Rng::seed_from_u64(1);
-                    black_box(
-                        planner
-                            .plan(&problem, &mut rng)
-                            .unwrap_or_else(|e| panic!("{e}")),
-                    )
+        // "1thread", then the same plan restricted to the baseline instruction set
+        // (SSE2): the speed-up of the AVX2 dispatch, measured in the same run.
+        for (name, baseline_only) in [("1thread", false), ("1thread_baseline_isa", true)] {
+            utility::simd::set_baseline_only(baseline_only);
+            group.bench_function(BenchmarkId::new(name, &id), |b| {
+                b.iter(|| {
+                    one.install(|| {
+                        let mut rng = ChaCha8Rng::seed_from_u64(1);
+                        black_box(
+                            planner
+                                .plan(&problem, &mut rng)
+                                .unwrap_or_else(|e| panic!("{e}")),
+                        )
+                    })
                 })
-            })
-        });
-        // The same plan restricted to the baseline instruction set (SSE2), for the
-        // speed-up of the AVX2 dispatch measured in the same run.
-        utility::simd::set_baseline_only(true);
-        group.bench_function(BenchmarkId::new("1thread_baseline_isa", &id), |b| {
-            b.iter(|| {
-                one.install(|| {
-                    let mut rng = ChaCha8Rng::seed_from_u64(1);
-                    black_box(
-                        planner
-                            .plan(&problem, &mut rng)
-                            .unwrap_or_else(|e| panic!("{e}")),
-                    )
-                })
-            })
-        });
+            });
+        }
         utility::simd::set_baseline_only(false);
         let seed = HeuristicSeed {
             settings: planner.seed,

@@ -113,23 +113,17 @@ fn bench_case(c: &mut Criterion, group: &str, drones: usize, horizon: usize, cou
         let strat = Strategy::new(&positions, horizon).unwrap();
         let mut eval = Evaluator::new(&s);
         for (name, u) in utilities() {
-            let id = format!("{name}/{}", if noise { "noise" } else { "no_noise" });
-            g.bench_function(BenchmarkId::new(&id, count), |b| {
-                b.iter(|| {
-                    black_box(
-                        eval.expected(u.as_ref(), black_box(&strat), Discount::NONE)
-                            .unwrap(),
-                    )
-                })
-            });
-            // The same evaluation restricted to the baseline instruction set (SSE2), for
-            // the speed-up of the AVX2 dispatch measured in the same run.
-            if BASELINE_ISA.contains(&name) {
-                utility::simd::set_baseline_only(true);
-                let id = format!(
-                    "{name}_baseline_isa/{}",
-                    if noise { "noise" } else { "no_noise" }
-                );
+            let suffix = if noise { "noise" } else { "no_noise" };
+            // Then, for some, the same evaluation restricted to the baseline instruction
+            // set (SSE2): the speed-up of the AVX2 dispatch, measured in the same run.
+            let variants: &[(&str, bool)] = if BASELINE_ISA.contains(&name) {
+                &[("", false), ("_baseline_isa", true)]
+            } else {
+                &[("", false)]
+            };
+            for &(tag, baseline_only) in variants {
+                utility::simd::set_baseline_only(baseline_only);
+                let id = format!("{name}{tag}/{suffix}");
                 g.bench_function(BenchmarkId::new(id, count), |b| {
                     b.iter(|| {
                         black_box(
@@ -138,8 +132,8 @@ fn bench_case(c: &mut Criterion, group: &str, drones: usize, horizon: usize, cou
                         )
                     })
                 });
-                utility::simd::set_baseline_only(false);
             }
+            utility::simd::set_baseline_only(false);
         }
     }
     g.finish();

@@ -12,29 +12,7 @@ use planner::{
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use utility::{
-    AreaSettings, AreaSurveillance, Edge, Kernel, Position, RadiusTiers, Scratch, StepBatch,
-    TierSettings, Utility,
-};
-
-/// A utility that hides the decomposition of the one it wraps: the planner must take
-/// its generic path.
-struct Opaque<U>(U);
-
-impl<U: Utility<2>> Utility<2> for Opaque<U> {
-    fn instantaneous(&self, target: &Position<2>, drones: &[Position<2>]) -> f64 {
-        self.0.instantaneous(target, drones)
-    }
-    fn accumulate(
-        &self,
-        batch: &StepBatch<'_, 2>,
-        weight: f64,
-        acc: &mut [f64],
-        scratch: &mut Scratch<2>,
-    ) {
-        self.0.accumulate(batch, weight, acc, scratch);
-    }
-}
+use utility::{Kernel, RadiusTiers, TierSettings, Utility};
 
 fn plan_with<U: Utility<2> + Sync, P: Planner<4, 2>>(u: &U, planner: &P, seed: u64) -> Plan<2> {
     let t = 5;
@@ -69,22 +47,8 @@ fn assert_same_plan(a: &Plan<2>, b: &Plan<2>, what: &str) {
 
 #[test]
 fn the_decomposed_and_the_generic_evaluation_give_the_same_plans() {
-    let tiers = RadiusTiers::new(Kernel::gaussian(25.0).unwrap(), TierSettings::default()).unwrap();
-    let area = AreaSurveillance::new(
-        Kernel::cauchy(40.0).unwrap(),
-        AreaSettings {
-            edge: Edge::logistic(3.0).unwrap(),
-            ..AreaSettings::default()
-        },
-    )
-    .unwrap();
-    let ascent = SeedAndClimb {
-        seed: SeedSettings {
-            enumeration_limit: 1,
-            ..SeedSettings::default()
-        },
-        ..SeedAndClimb::default()
-    };
+    let (tiers, area) = tiers_and_logistic_area();
+    let ascent = coordinate_ascent_planner();
     for seed in [1, 2] {
         let whole = SeedAndClimb::default();
         assert_same_plan(

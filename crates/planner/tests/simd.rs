@@ -10,24 +10,12 @@
 mod common;
 
 use common::*;
-use planner::{Plan, Planner, PlanningScenarios, Problem, SeedAndClimb, SeedSettings};
+use planner::{Plan, Planner, PlanningScenarios, Problem, SeedAndClimb};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::ThreadPoolBuilder;
 use utility::simd::{self, InstructionSet};
-use utility::{
-    AreaSettings, AreaSurveillance, ClosestDrone, Edge, Kernel, Position, RadiusTiers,
-    TierSettings, Utility,
-};
-
-/// A utility without a per-drone decomposition: the planner's generic path.
-struct Opaque<U>(U);
-
-impl<U: Utility<2>> Utility<2> for Opaque<U> {
-    fn instantaneous(&self, target: &Position<2>, drones: &[Position<2>]) -> f64 {
-        self.0.instantaneous(target, drones)
-    }
-}
+use utility::{ClosestDrone, Kernel, Utility};
 
 fn plan<U: Utility<2> + Sync, P: Planner<4, 2> + Sync>(
     u: &U,
@@ -72,23 +60,9 @@ fn bits(p: &Plan<2>) -> Vec<u64> {
 #[test]
 fn plans_are_the_same_bits_at_every_instruction_set() {
     let closest = ClosestDrone::new(Kernel::gaussian(30.0).unwrap());
-    let tiers = RadiusTiers::new(Kernel::gaussian(25.0).unwrap(), TierSettings::default()).unwrap();
-    let area = AreaSurveillance::new(
-        Kernel::cauchy(40.0).unwrap(),
-        AreaSettings {
-            edge: Edge::logistic(3.0).unwrap(),
-            ..AreaSettings::default()
-        },
-    )
-    .unwrap();
+    let (tiers, area) = tiers_and_logistic_area();
     let whole = SeedAndClimb::default();
-    let ascent = SeedAndClimb {
-        seed: SeedSettings {
-            enumeration_limit: 1,
-            ..SeedSettings::default()
-        },
-        ..SeedAndClimb::default()
-    };
+    let ascent = coordinate_ascent_planner();
     let wide = simd::active();
     println!("comparing {} with {}", InstructionSet::Baseline, wide);
     let cases: Vec<(&str, Box<PlanFn>)> = vec![

@@ -108,3 +108,52 @@ pub fn assert_admissible<U: Utility<2> + ?Sized>(problem: &Problem<'_, U, 4, 2>,
 pub fn no_discount() -> Discount {
     Discount::NONE
 }
+
+/// A utility that hides the decomposition of the one it wraps (no `separable`): the
+/// planner must take its generic path.
+pub struct Opaque<U>(pub U);
+
+impl<U: Utility<2>> Utility<2> for Opaque<U> {
+    fn instantaneous(&self, target: &Position<2>, drones: &[Position<2>]) -> f64 {
+        self.0.instantaneous(target, drones)
+    }
+    fn accumulate(
+        &self,
+        batch: &utility::StepBatch<'_, 2>,
+        weight: f64,
+        acc: &mut [f64],
+        scratch: &mut utility::Scratch<2>,
+    ) {
+        self.0.accumulate(batch, weight, acc, scratch);
+    }
+}
+
+/// The radius tiers (Gaussian kernel, 25 m, default tiers) and the area utility with
+/// logistic edges of 3 m (Cauchy kernel, 40 m) that the path-agreement tests plan with.
+pub fn tiers_and_logistic_area() -> (
+    utility::RadiusTiers<utility::Kernel>,
+    utility::AreaSurveillance<utility::Kernel>,
+) {
+    use utility::{AreaSettings, AreaSurveillance, Edge, Kernel, RadiusTiers, TierSettings};
+    let tiers = RadiusTiers::new(Kernel::gaussian(25.0).unwrap(), TierSettings::default()).unwrap();
+    let area = AreaSurveillance::new(
+        Kernel::cauchy(40.0).unwrap(),
+        AreaSettings {
+            edge: Edge::logistic(3.0).unwrap(),
+            ..AreaSettings::default()
+        },
+    )
+    .unwrap();
+    (tiers, area)
+}
+
+/// The default planner with the seed forced to coordinate ascent (enumeration limit 1).
+pub fn coordinate_ascent_planner() -> planner::SeedAndClimb {
+    planner::SeedAndClimb {
+        seed: planner::SeedSettings {
+            enumeration_limit: 1,
+            ..planner::SeedSettings::default()
+        },
+        ..planner::SeedAndClimb::default()
+    }
+}
