@@ -19,7 +19,7 @@
 //! let isa = simd::active();
 //! assert!(matches!(isa, InstructionSet::Baseline | InstructionSet::Avx2));
 //! // The closure runs with the active instruction set; its result is the same either way.
-//! let s: f64 = simd::vectorized(|| (1..=100).map(|i| (i as f64).sqrt()).sum());
+//! let s: f64 = simd::vectorized(#[inline(always)] || (1..=100).map(|i| (i as f64).sqrt()).sum());
 //! assert!((s - 671.4629).abs() < 1e-4);
 //! ```
 
@@ -66,9 +66,10 @@ pub fn active() -> InstructionSet {
 
 /// Runs `f` compiled for the [`active`] instruction set.
 ///
-/// Only code inlined into `f` is recompiled: the hot loops it calls must be
-/// `#[inline(always)]` (calls through a trait object or to an outlined function run at the
-/// baseline). Nested calls are fine and cheap (one relaxed atomic load and a branch).
+/// Only code inlined into `f` is recompiled: mark the closure itself
+/// `#[inline(always)]` (`vectorized(#[inline(always)] || ...)`), and the functions with the
+/// hot loops it calls too; calls through a trait object or to an outlined function run at
+/// the baseline. Nested calls are fine and cheap (one relaxed atomic load and a branch).
 #[inline(always)]
 pub fn vectorized<R>(f: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]
