@@ -3,7 +3,9 @@
 
 mod common;
 
-use common::tolerance::{CLOSED_FORM_REL, FEW_FLOPS_REL, ROLLOUT_REL};
+use common::tolerance::{
+    CLOSED_FORM_REL, FEW_FLOPS_ABS, FEW_FLOPS_REL, FEW_ULPS, ONE_ULP, ROLLOUT_REL,
+};
 use common::{dense_rollout, paper_drone};
 use nalgebra::{Vector2, Vector3, Vector4};
 use swarm_dyn::{Command, DroneModel, DroneParams, Error, PlanarDrone, SpatialDrone, SpeedLimit};
@@ -197,12 +199,12 @@ fn state_size_other_than_twice_the_dimension_is_rejected() {
 fn command_above_speed_limit_is_rejected() {
     let drone = paper_drone(); // g Vmax = 0.4 * 15 = 6 m/s²
     let bound = drone.speed_limit().command_bound();
-    assert!((bound - 6.0).abs() < 1e-15);
+    assert!((bound - 6.0).abs() < ONE_ULP);
     assert!(drone.command(Vector2::new(6.0, 0.0)).is_ok());
     assert!(drone.command(Vector2::new(3.6, 4.8)).is_ok()); // norm exactly 6
     match drone.command(Vector2::new(4.3, 4.3)) {
         Err(Error::InadmissibleCommand { norm, bound, .. }) => {
-            assert!(norm > bound && (bound - 6.0).abs() < 1e-15);
+            assert!(norm > bound && (bound - 6.0).abs() < ONE_ULP);
         }
         other => panic!("expected InadmissibleCommand, got {other:?}"),
     }
@@ -297,8 +299,8 @@ fn clamped_command_is_the_radial_projection_onto_the_disc() {
         let far = Vector2::new(t.cos(), t.sin()) * (6.0 + 1e3 * (k as f64 + 1.0) / 100.0);
         let c = drone.clamped_command(far).unwrap();
         assert!(c.norm() <= 6.0);
-        assert!((c.norm() - 6.0).abs() < 1e-13);
-        assert!((c.value().normalize() - far.normalize()).norm() < 1e-13);
+        assert!((c.norm() - 6.0).abs() < FEW_ULPS);
+        assert!((c.value().normalize() - far.normalize()).norm() < FEW_ULPS);
     }
 }
 
@@ -332,12 +334,12 @@ fn zero_viscosity_admits_only_coasting() {
         .unwrap();
     assert!(cmds.iter().all(|c| c.norm() == 0.0));
     assert!(!report.reached);
-    assert!((report.miss - 4.0).abs() < 1e-12);
+    assert!((report.miss - 4.0).abs() < FEW_FLOPS_ABS);
     // Exactly on the coasting path counts as reached.
     let (_, on) = drone
         .rendezvous(&start, &Vector2::new(6.0, 0.0), 3)
         .unwrap();
-    assert!(on.reached && on.miss < 1e-12);
+    assert!(on.reached && on.miss < FEW_FLOPS_ABS);
 }
 
 #[test]
@@ -347,5 +349,5 @@ fn spatial_drone_steps_per_axis() {
     let u = drone.command(Vector3::new(1.0, -2.0, 0.5)).unwrap();
     let x = drone.step_mean(&start, &u).unwrap();
     let dense = dense_rollout(&drone, &start, &[*u.value()]);
-    assert!((x - dense).amax() < 1e-12);
+    assert!((x - dense).amax() < FEW_FLOPS_ABS);
 }

@@ -6,7 +6,8 @@
 mod common;
 
 use common::tolerance::{
-    FEW_FLOPS_REL, KKT_REL, OPTIMALITY_REL, PARTIAL_COMMAND_REL, REACHED_MISS, ROLLOUT_REL,
+    BRUTE_FORCE_SLACK, FEW_FLOPS_ABS, FEW_FLOPS_REL, FEW_ULPS, FOLLOW_CONVERGED, FOLLOW_SETTLED,
+    INSIDE_MARGIN, KKT_REL, OPTIMALITY_REL, PARTIAL_COMMAND_REL, REACHED_MISS, ROLLOUT_REL,
     UNREACHABLE_MARGIN,
 };
 use common::{dense_gains, dense_position, paper_drone, values};
@@ -51,9 +52,9 @@ proptest! {
         let drone = PlanarDrone::new(DroneParams { interval: dt, viscosity: g, vmax, ..DroneParams::default() }).unwrap();
         let v = polar(v0.0 * vmax, v0.1);
         let start = Vector4::new(100.0, -40.0, v[0], v[1]);
-        // A point inside the reachable disc (1 - 1e-9 keeps it strictly inside at frac = 1).
+        // A point inside the reachable disc (the margin keeps it strictly inside at frac = 1).
         let free = drone.coasting_position(&start, j);
-        let p = free + polar(frac * (1.0 - 1e-9) * drone.reach_radius(j), angle);
+        let p = free + polar(frac * (1.0 - INSIDE_MARGIN) * drone.reach_radius(j), angle);
         let (cmds, report) = drone.rendezvous(&start, &p, j).unwrap();
         prop_assert!(report.reached);
         prop_assert!(report.miss < REACHED_MISS, "miss {}", report.miss);
@@ -75,14 +76,17 @@ fn coasting_position_and_reach_radius_match_dense_algebra() {
     let start = Vector4::new(1.0, 2.0, -3.0, 4.0);
     for j in [1, 2, 6, 20, 50] {
         let coast = dense_position(&drone, &start, &vec![V2::zeros(); j]);
-        assert!((drone.coasting_position(&start, j) - coast).norm() < 1e-9);
+        assert!(
+            (drone.coasting_position(&start, j) - coast).norm()
+                < FEW_FLOPS_REL * (1.0 + coast.norm())
+        );
         let sum: f64 = dense_gains(&drone, j).iter().sum();
         let r = drone.speed_limit().command_bound() * sum;
-        assert!((drone.reach_radius(j) - r).abs() < 1e-9 * r);
+        assert!((drone.reach_radius(j) - r).abs() < FEW_FLOPS_REL * r);
         let mut gains = vec![0.0; j];
         drone.position_gains_into(&mut gains);
         for (a, b) in gains.iter().zip(dense_gains(&drone, j)) {
-            assert!((a - b).abs() < 1e-12 * (1.0 + b));
+            assert!((a - b).abs() < FEW_FLOPS_REL * (1.0 + b));
         }
     }
 }
@@ -111,9 +115,10 @@ fn unreachable_point_is_not_improved_by_any_random_admissible_sequence() {
         assert_eq!(report.saturated, j);
         let ours = values(&cmds);
         let best = miss(&drone, &start, &ours, &p);
-        assert!((best - report.miss).abs() < 1e-9 * (1.0 + best));
+        assert!((best - report.miss).abs() < ROLLOUT_REL * (1.0 + best));
         assert!(
-            (report.miss - (report.free_miss - report.reach_radius)).abs() < 1e-9 * (1.0 + best)
+            (report.miss - (report.free_miss - report.reach_radius)).abs()
+                < ROLLOUT_REL * (1.0 + best)
         );
         let slack = OPTIMALITY_REL * (1.0 + p.norm() + best);
         for trial in 0..400 {
@@ -156,7 +161,7 @@ fn unreachable_solution_satisfies_the_kkt_conditions() {
             assert!(lambda >= 0.0, "j {j} k {k}");
             let residual = (grad + uk * lambda).norm();
             assert!(residual <= KKT_REL * grad.norm(), "j {j} k {k}: {residual}");
-            assert!((uk.norm() - u_max).abs() <= 1e-12 * u_max); // active: slackness holds
+            assert!((uk.norm() - u_max).abs() <= FEW_FLOPS_REL * u_max); // active: slackness holds
         }
     }
 }
@@ -179,7 +184,7 @@ fn reachable_solution_satisfies_the_least_effort_kkt_conditions() {
             let alpha = gains_of_commands(&drone, j);
             let dhat = d.normalize();
             let unsat: Vec<usize> = (0..j)
-                .filter(|&k| u[k].norm() < u_max * (1.0 - 1e-12))
+                .filter(|&k| u[k].norm() < u_max * (1.0 - FEW_FLOPS_REL))
                 .collect();
             assert!(!unsat.is_empty());
             let mu = u[unsat[0]].dot(&dhat) / alpha[unsat[0]];
@@ -283,7 +288,7 @@ fn rendezvous_agrees_with_brute_force_over_the_command_discs_for_one_and_two_ste
             }
             let ours = miss(&drone, &start, &values(&cmds), &p);
             assert!(
-                ours <= brute + 1e-9,
+                ours <= brute + BRUTE_FORCE_SLACK,
                 "j {j} scale {scale}: ours {ours} brute {brute}"
             );
             assert!(
@@ -319,7 +324,7 @@ fn least_effort_agrees_with_brute_force_for_two_steps() {
         // Grid step δ = 2U/n moves the effort by at most ~2 U δ (1 + α0/α1)².
         let grid_error =
             2.0 * u_max * (2.0 * u_max / n as f64) * (1.0 + alpha[0] / alpha[1]).powi(2);
-        assert!(report.effort <= best + 1e-9, "frac {frac}");
+        assert!(report.effort <= best + BRUTE_FORCE_SLACK, "frac {frac}");
         assert!(best <= report.effort + grid_error, "frac {frac}");
     }
 }
@@ -379,7 +384,7 @@ fn rendezvous_miss_is_never_worse_than_an_independent_projected_gradient_solver(
             let ours = miss(&drone, &start, &values(&cmds), &p);
             let theirs = fista_miss(&drone, &start, &p, j, 3000);
             assert!(
-                ours <= theirs + 1e-9 * (1.0 + p.norm()),
+                ours <= theirs + OPTIMALITY_REL * (1.0 + p.norm()),
                 "j {j}: ours {ours} fista {theirs}"
             );
         }
@@ -392,7 +397,7 @@ fn point_on_the_coasting_path_needs_no_command() {
     let start = Vector4::new(5.0, 5.0, 2.0, -1.0);
     let p = drone.coasting_position(&start, 4);
     let (cmds, report) = drone.rendezvous(&start, &p, 4).unwrap();
-    assert!(report.reached && report.effort == 0.0 && report.miss < 1e-12);
+    assert!(report.reached && report.effort == 0.0 && report.miss < FEW_FLOPS_ABS);
     assert!(cmds.iter().all(|c| c.norm() == 0.0));
 }
 
@@ -409,7 +414,7 @@ fn far_inside_the_reach_the_solution_is_the_minimum_norm_one() {
     let alpha = gains_of_commands(&drone, j);
     let s2: f64 = alpha.iter().map(|a| a * a).sum();
     for (c, a) in cmds.iter().zip(&alpha) {
-        assert!((c.value() - d * (a / s2)).norm() < 1e-13);
+        assert!((c.value() - d * (a / s2)).norm() < FEW_ULPS);
     }
 }
 
@@ -467,7 +472,10 @@ fn follow_command_is_the_exact_constrained_minimiser() {
             .iter()
             .map(|u| cost(&x, u, &p, &v))
             .fold(f64::INFINITY, f64::min);
-        assert!(ours <= brute + 1e-9, "ours {ours} brute {brute}");
+        assert!(
+            ours <= brute + BRUTE_FORCE_SLACK,
+            "ours {ours} brute {brute}"
+        );
         assert!(c.norm() <= u_max);
     }
 }
@@ -494,8 +502,8 @@ fn follow_controller_converges_onto_a_straight_path_at_constant_speed() {
     drone.position_path_into(&start, &cmds, &mut pos).unwrap();
     let errors: Vec<f64> = pos.iter().zip(&path).map(|(a, b)| (a - b).norm()).collect();
     assert!(errors[0] > 1.0);
-    assert!(errors[59] < 1e-6, "final error {}", errors[59]);
-    assert!(errors[30..].iter().all(|e| *e < 1e-2));
+    assert!(errors[59] < FOLLOW_CONVERGED, "final error {}", errors[59]);
+    assert!(errors[30..].iter().all(|e| *e < FOLLOW_SETTLED));
 }
 
 #[test]

@@ -5,7 +5,7 @@
 mod common;
 
 use common::paper_drone;
-use common::tolerance::{FEW_FLOPS_REL, ROLLOUT_REL};
+use common::tolerance::{FEW_FLOPS_ABS, FEW_FLOPS_REL, ONE_ULP, ROLLOUT_REL};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -55,9 +55,9 @@ fn rollout_covariance_equals_the_closed_sum() {
             ek = e * ek;
         }
         let oracle = ek * start.cov * ek.transpose() + sum;
-        assert!((r.at(k).unwrap().cov - oracle).amax() < 1e-10 * oracle.amax());
+        assert!((r.at(k).unwrap().cov - oracle).amax() < FEW_FLOPS_REL * oracle.amax());
         let pos = r.position_cov(k).unwrap();
-        assert!((pos - oracle.fixed_view::<2, 2>(0, 0)).amax() < 1e-10 * oracle.amax());
+        assert!((pos - oracle.fixed_view::<2, 2>(0, 0)).amax() < FEW_FLOPS_REL * oracle.amax());
     }
     assert_eq!(r.len(), 12);
     assert_eq!(r.at(0), Some(&start));
@@ -69,11 +69,11 @@ fn one_sigma_radius_is_the_root_of_the_largest_eigenvalue() {
     let c = Matrix2::<f64>::new(5.0, 2.0, 2.0, 2.0);
     let eig = c.symmetric_eigen().eigenvalues;
     let expected = eig.max().sqrt();
-    assert!((one_sigma_radius(&c).unwrap() - expected).abs() < 1e-12);
-    assert!((one_sigma_radius(&(Matrix2::identity() * 9.0)).unwrap() - 3.0).abs() < 1e-15);
+    assert!((one_sigma_radius(&c).unwrap() - expected).abs() < FEW_FLOPS_ABS);
+    assert!((one_sigma_radius(&(Matrix2::identity() * 9.0)).unwrap() - 3.0).abs() < ONE_ULP);
     let c3 = nalgebra::Matrix3::<f64>::new(4.0, 1.0, 0.0, 1.0, 3.0, 0.5, 0.0, 0.5, 1.0);
     let expected3 = c3.symmetric_eigen().eigenvalues.max().sqrt();
-    assert!((one_sigma_radius(&c3).unwrap() - expected3).abs() < 1e-12);
+    assert!((one_sigma_radius(&c3).unwrap() - expected3).abs() < FEW_FLOPS_ABS);
 }
 
 /// Compares the rollout's mean and covariance at every step with the moments of `n`
@@ -83,7 +83,12 @@ fn one_sigma_radius_is_the_root_of_the_largest_eigenvalue() {
 /// covariance of Gaussian draws has variance (Σ_ij² + Σ_ii Σ_jj) / (n - 1) (Wishart
 /// moments, Anderson 2003, §3.3). Over `steps` steps there are 4 mean and 10 covariance
 /// tests per step; with a family-wise level of 1e-3 split by Bonferroni, each two-sided
-/// z-test uses z = Φ⁻¹(1 - 1e-3 / (2 · 14 · steps)) (about 4.5 for 12 steps).
+/// z-test uses z = Φ⁻¹(1 - 1e-3 / (2 · 14 · steps)) (4.53 for 12 steps: 168 tests at
+/// 6.0e-6 each). The means are exactly Gaussian; a sample variance is a scaled
+/// χ²(n - 1) with skewness sqrt(8 / (n - 1)) = 0.045 at n = 4000 (an off-diagonal entry
+/// is less skewed), whose one-term Edgeworth correction multiplies the upper tail at
+/// z = 4.53 by 1.7 and the lower one by 0.3: the two-sided level of each test is
+/// unchanged to first order, and at most 1.7 times the nominal one in any case.
 fn check_monte_carlo(n: usize, seed: u64) {
     let drone = paper_drone();
     let start = start_belief();
@@ -180,7 +185,7 @@ fn sampler_is_reproducible_from_a_seed_and_the_mean_path_is_its_noise_free_limit
     let mut mean = vec![Vector4::zeros(); 8];
     quiet.mean_path_into(&start.mean, &cmds, &mut mean).unwrap();
     for (p, m) in path.iter().zip(&mean) {
-        assert!((p - m).amax() < 1e-12);
+        assert!((p - m).amax() < FEW_FLOPS_ABS);
     }
 }
 

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::tolerance::SPEED_REL;
+use common::tolerance::{CLOSED_FORM_REL, SPEED_REL};
 use nalgebra::{Vector2, Vector4};
 use proptest::prelude::*;
 use swarm_dyn::{Command, DroneParams, FollowSettings, PlanarDrone};
@@ -68,7 +68,7 @@ proptest! {
             // The sample of the discrete model agrees with the exact solution at t = D.
             let exact_end = exact_velocity(g, v, *c.value(), params.interval);
             let sample = PlanarDrone::velocity(&path[k]);
-            prop_assert!((sample - exact_end).norm() <= 1e-9 * (1.0 + vmax));
+            prop_assert!((sample - exact_end).norm() <= CLOSED_FORM_REL * (1.0 + vmax));
             prop_assert!(sample.norm() <= ceiling);
             prop_assert!(drone.max_speed_over_interval(&v, c.value()) <= ceiling);
             v = sample;

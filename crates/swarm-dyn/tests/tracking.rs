@@ -5,6 +5,7 @@
 mod common;
 
 use common::paper_drone;
+use common::tolerance::{FEW_FLOPS_ABS, FILTER_REL};
 use nalgebra::{Matrix2, Matrix4, Matrix4x2, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -75,8 +76,13 @@ fn tracker_equals_a_dense_kalman_filter_with_input_and_lost_fixes() {
             cmds[k].value(),
             y,
         );
-        assert!((filtered[k].mean - oracle.mean).amax() < 1e-9, "step {k}");
-        assert!((filtered[k].cov - oracle.cov).amax() < 1e-9, "step {k}");
+        let mean_tol = FILTER_REL * (1.0 + oracle.mean.amax());
+        let cov_tol = FILTER_REL * (1.0 + oracle.cov.amax());
+        assert!(
+            (filtered[k].mean - oracle.mean).amax() < mean_tol,
+            "step {k}"
+        );
+        assert!((filtered[k].cov - oracle.cov).amax() < cov_tol, "step {k}");
     }
 }
 
@@ -95,7 +101,7 @@ fn lost_fix_returns_the_prediction_and_a_partial_fix_updates_one_axis() {
         .unwrap();
     assert_eq!(half.observed, 1);
     assert!(half.posterior.cov[(0, 0)] < predicted.cov[(0, 0)]);
-    assert!((half.posterior.cov[(1, 1)] - predicted.cov[(1, 1)]).abs() < 1e-12);
+    assert!((half.posterior.cov[(1, 1)] - predicted.cov[(1, 1)]).abs() < FEW_FLOPS_ABS);
 }
 
 #[test]
@@ -119,8 +125,11 @@ fn tracker_refuses_a_command_of_a_looser_limit_and_mismatched_lengths() {
 }
 
 /// The tracker is consistent: the NEES of the final state over `runs` seeded flights
-/// averages to the state dimension. `runs · mean NEES ~ χ²(4 runs)`; the two-sided 99.9%
-/// interval of [`chi_square_interval`] fails a correct filter with probability 1e-3.
+/// averages to the state dimension. For a consistent filter each run's NEES is χ²(4)
+/// (Bar-Shalom, Li & Kirubarajan 2001, §5.4.2) and the runs are independent (disjoint
+/// draws of one seeded stream), so `runs · mean NEES ~ χ²(4 runs) = χ²(1200)`; the
+/// two-sided 99.9% interval of [`chi_square_interval`], `[χ²_{5e-4}(1200), χ²_{1-5e-4}(1200)]
+/// / 300 = [3.48, 4.56]`, fails a correct filter with probability 1e-3.
 #[test]
 fn tracker_nees_is_chi_square_over_seeded_flights() {
     let drone = paper_drone();
