@@ -61,8 +61,9 @@ impl fmt::Display for Location {
 /// Everything that can go wrong in `mission`.
 ///
 /// Bad inputs (a file that cannot be read, a malformed or inconsistent file, a flag that
-/// is not supported yet) are [`Error::is_input_error`]: the command line prints them on
-/// one line and exits with code 2, before anything is written. Errors of the lower
+/// is not supported yet, an output path that is not a folder) are
+/// [`Error::is_input_error`]: the command line prints them on one line and exits with
+/// code 2, before anything is written. Errors of the lower
 /// crates on validated inputs are numerical failures and exit with code 1.
 #[derive(Debug, Error)]
 #[non_exhaustive]
@@ -107,6 +108,38 @@ pub enum Error {
         /// The system's reason.
         source: std::io::Error,
     },
+    /// The output folder's path exists and is not a folder (a file, say). It is left as
+    /// it is.
+    #[error("{}: the output folder exists and is not a folder; it was left as it is", path.display())]
+    NotAFolder {
+        /// The output folder's path.
+        path: PathBuf,
+    },
+    /// A file the command writes exists in the output folder as something else than a
+    /// file (a folder, say). The output folder is left as it was.
+    #[error("{}: exists and is not a file; the output folder was left as it was", path.display())]
+    NotAFile {
+        /// The entry in the output folder.
+        path: PathBuf,
+    },
+    /// Replacing the output folder failed (`cause`) and the previous folder could not be
+    /// put back whole; nothing was deleted: what is not back in place is in `kept`.
+    #[error(
+        "{}: {cause}; the previous output could not be put back ({source}), it is kept in {}",
+        path.display(),
+        paths(kept)
+    )]
+    Restore {
+        /// The output folder.
+        path: PathBuf,
+        /// The folders that hold the previous contents (the tool's backup folder next to
+        /// the output folder and, rarely, its temporary one).
+        kept: Vec<PathBuf>,
+        /// Why the replacement failed.
+        cause: Box<Error>,
+        /// Why putting the previous folder back failed.
+        source: std::io::Error,
+    },
     /// A figure could not be drawn.
     #[error("figure {figure}: {message}")]
     Plot {
@@ -142,6 +175,8 @@ impl Error {
                 | Error::Input { .. }
                 | Error::Unsupported { .. }
                 | Error::InvalidOption { .. }
+                | Error::NotAFolder { .. }
+                | Error::NotAFile { .. }
         )
     }
 
@@ -156,6 +191,11 @@ impl Error {
             message: message.into(),
         }
     }
+}
+
+fn paths(ps: &[PathBuf]) -> String {
+    let v: Vec<String> = ps.iter().map(|p| p.display().to_string()).collect();
+    v.join(" and ")
 }
 
 /// Shorthand for `Result<T, mission::Error>`.

@@ -12,8 +12,9 @@
 //!   [`DEFAULT_SCENARIO`]). Every bad input is an [`Error::Input`] naming the file, the
 //!   line and the field ([`Location`]); [`Error::exit_code`] is 2 for them.
 //! * Commands: [`track`], [`sample`], [`plan_report`], [`run_report`], [`monte_carlo`],
-//!   [`full_report`] (the default run). Each returns its files as an [`Output`], written
-//!   all at once by [`Output::commit`] (never half-written).
+//!   [`full_report`] (the default run). Each returns its files as an [`Output`];
+//!   [`Output::commit`] replaces the output folder with them all at once (never
+//!   half-written, never mixing two runs' files, the user's own files kept).
 //! * Figures: [`tracking_figure`] (paper Fig. 2), [`strategies_figure`] (Fig. 4),
 //!   [`mission_figure`] (the closed loop), SVG text from plotters without system fonts.
 //!
@@ -78,7 +79,9 @@ pub use mission::{
     monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
 };
 pub use model_file::{ContinuousTarget, TargetSpec};
-pub use output::{Output, json_text, matrix_json, state_header, state_row, states_csv};
+pub use output::{
+    OUTPUT_FILE_NAMES, Output, json_text, matrix_json, state_header, state_row, states_csv,
+};
 pub use report::{
     Report, full_report, gibbs_on_history, mission_csv, monte_carlo_report, plan_csv, plan_json,
     plan_report, run_report,

@@ -10,8 +10,8 @@ use std::time::Instant;
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mission::{
-    Error, Measurements, Report, SampleSettings, SamplerKind, Scenario, TargetSpec, full_report,
-    monte_carlo, monte_carlo_report, plan_report, run_report,
+    Error, Measurements, Output, Report, SampleSettings, SamplerKind, Scenario, TargetSpec,
+    full_report, monte_carlo, monte_carlo_report, plan_report, run_report,
 };
 
 #[derive(Debug, Parser)]
@@ -170,6 +170,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
     }
     match cli.command {
         None => {
+            Output::check_destination(&cli.out)?;
             let scn = load_scenario(cli.scenario.as_deref(), None)?;
             finish(full_report(&scn)?, &cli.out)
         }
@@ -179,6 +180,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             forecast,
             out,
         }) => {
+            Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::from_file(&measurements)?;
             let result = mission::track(&spec, &meas, forecast)?;
@@ -221,6 +223,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             };
             // The options are checked before the files are read: a bad option fails fast.
             settings.validate()?;
+            Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::from_file(&measurements)?;
             let result = mission::sample(&spec, &meas, &settings)?;
@@ -253,6 +256,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             seed,
             out,
         }) => {
+            Output::check_destination(&out)?;
             let scn = load_scenario(scenario.as_deref(), seed)?;
             finish(plan_report(&scn, all_utilities)?, &out)
         }
@@ -263,6 +267,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             threads,
             out,
         }) => {
+            Output::check_destination(&out)?;
             let scn = load_scenario(scenario.as_deref(), seed)?;
             if let Some(t) = threads {
                 if t == 0 {
