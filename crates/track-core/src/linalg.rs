@@ -30,10 +30,16 @@ pub(crate) fn sqrt_eps<T: Real>() -> T {
 }
 
 /// Fails with [`Error::NonFinite`] at the first non-finite entry (column-major index).
+#[inline]
 pub(crate) fn check_finite<T: Real, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
     what: &'static str,
 ) -> Result<()> {
+    // A branch-free scan first (it vectorises: hot per-step checks of small matrices),
+    // the position only on failure.
+    if m.iter().fold(true, |ok, x| ok & x.is_finite()) {
+        return Ok(());
+    }
     match m.iter().position(|x| !x.is_finite()) {
         Some(index) => Err(Error::NonFinite { what, index }),
         None => Ok(()),

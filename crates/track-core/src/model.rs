@@ -178,6 +178,112 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         Ok(out)
     }
 
+    /// Overwrites this model's process covariance in place with another model's, scaled:
+    /// `Q <- scale Q_source`. `T`, `C` and `R` (and the structure the filter exploits) are
+    /// kept. `self` stays valid without re-validating anything but the scale and the
+    /// product, because `source`'s `Q` was validated when `source` was built and a
+    /// non-negative scale keeps a covariance a covariance.
+    ///
+    /// This is the in-place form of [`LinearGaussian::with_noise_scales`] for a sampler
+    /// that keeps per-step working copies of unit-noise reference models, allocated once,
+    /// and rescales them every sweep (`Q_k = q Q1_k` for a learned intensity `q`): it
+    /// writes the `S x S` entries of `Q` and nothing else. When `self` is a copy of
+    /// `source` up to its noise, the result equals, bit for bit,
+    /// `source.with_noise_scales(scale, 1)` with `self`'s `R`.
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// Q_ij <- scale · (Q_source)_ij        (entrywise; PSD for scale >= 0)
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a scale that is not finite and `>= 0` (zero: no
+    /// process noise); [`Error::NonFinite`] when the product overflows. On error `self`
+    /// is left unchanged.
+    #[doc(alias = "Q")]
+    #[inline]
+    pub fn set_process_cov_scaled(&mut self, source: &Self, scale: T) -> Result<()> {
+        if !scale.is_finite() || scale < T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "process noise scale",
+                value: to_f64(scale),
+                reason: "must be finite and >= 0",
+            });
+        }
+        let scaled = source.process_cov * scale;
+        check_finite(&scaled, "scaled process covariance Q")?;
+        self.process_cov = scaled;
+        Ok(())
+    }
+
+    /// Overwrites this model's measurement covariance in place with another model's,
+    /// scaled: `R <- scale R_source`. `T`, `C` and `Q` (and the structure the filter
+    /// exploits) are kept. `self` stays valid without re-validating anything but the
+    /// scale and the product, because `source`'s `R` was validated positive definite when
+    /// `source` was built and a positive scale keeps it so.
+    ///
+    /// This is the in-place form of [`LinearGaussian::with_noise_scales`] for per-step
+    /// working models allocated once and rescaled every sweep, such as a Student-t fix
+    /// as a scale mixture, `R_k = R / w_k` with a fresh weight `w_k` per sweep: it writes
+    /// the `M x M` entries of `R` and nothing else. When `self` is a copy of `source` up
+    /// to its noise, the result equals, bit for bit, `source.with_noise_scales(1, scale)`
+    /// with `self`'s `Q`. (The model caches no factor of `R`: the filter factorises the
+    /// innovation covariance `C P Cᵀ + R` at each update.)
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// R_ij <- scale · (R_source)_ij        (entrywise; positive definite for scale > 0)
+    /// ```
+    ///
+    /// A scale small enough that `R`'s entries underflow leaves a model on which the
+    /// filter can fail numerically ([`Error::NotPositiveDefinite`] of the innovation
+    /// covariance), as for any model.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a scale that is not finite and `> 0`;
+    /// [`Error::NonFinite`] when the product overflows. On error `self` is left
+    /// unchanged.
+    ///
+    /// # Example
+    ///
+    /// ```
+    /// use track_core::{ContinuousModel, PaperModel};
+    /// # fn main() -> Result<(), track_core::Error> {
+    /// let unit = PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, 1.0)?;
+    /// // Per-step working copies, made once.
+    /// let mut steps = vec![unit.clone(); 3];
+    /// // Every sweep: R_k = s² I / w_k in place.
+    /// let (s2, weights) = (16.0, [1.0, 0.25, 2.0]);
+    /// for (m, w) in steps.iter_mut().zip(weights) {
+    ///     m.set_obs_cov_scaled(&unit, s2 / w)?;
+    /// }
+    /// assert_eq!(steps[1].obs_cov()[(0, 0)], 64.0);
+    /// assert_eq!(steps[1], unit.with_noise_scales(1.0, 64.0)?);
+    /// assert!(steps[0].set_obs_cov_scaled(&unit, f64::NAN).is_err());
+    /// assert_eq!(steps[0].obs_cov()[(0, 0)], 16.0); // unchanged on error
+    /// # Ok(())
+    /// # }
+    /// ```
+    #[doc(alias = "R")]
+    #[inline]
+    pub fn set_obs_cov_scaled(&mut self, source: &Self, scale: T) -> Result<()> {
+        if !scale.is_finite() || scale <= T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "measurement noise scale",
+                value: to_f64(scale),
+                reason: "must be finite and > 0",
+            });
+        }
+        let scaled = source.obs_cov * scale;
+        check_finite(&scaled, "scaled measurement covariance R")?;
+        self.obs_cov = scaled;
+        Ok(())
+    }
+
     /// The same model with another measurement covariance `R` (for a sampler that learns a
     /// full `R`, e.g. by an inverse-Wishart step).
     ///

@@ -283,6 +283,9 @@ pub struct NoiseGibbs<const S: usize, const M: usize> {
     resid_sq: Vec<f64>,
     names: Vec<Parameter>,
     values: Vec<f64>,
+    /// Test oracle: fill the step models by the former clone-based construction.
+    #[cfg(test)]
+    fill_by_cloning: bool,
 }
 
 impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
@@ -481,6 +484,8 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             resid_sq: vec![0.0; n],
             values: vec![0.0; names.len()],
             names,
+            #[cfg(test)]
+            fill_by_cloning: false,
         };
         s.record_values();
         Ok(s)
@@ -663,6 +668,10 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     /// Overwrites `buf` with the step models under intensity `q` and variance `s2` (and
     /// the current `R`, weights).
     fn fill_models(&self, q: f64, s2: f64, buf: &mut [LinearGaussian<f64, S, M>]) -> Result<()> {
+        #[cfg(test)]
+        if self.fill_by_cloning {
+            return tests::fill_models_by_cloning(self, q, s2, buf);
+        }
         let q_scale = if self.process.is_some() { q } else { 1.0 };
         let r_full = match self.measurement {
             MeasurementStep::Full { .. } => Some(self.r),
@@ -680,10 +689,15 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             buf[0] = m.with_noise_scales(q_scale, r_unit)?;
             return Ok(());
         }
-        let shared = match r_full {
-            Some(r) if self.base.len() == 1 => Some(self.base[0].with_obs_cov(r)?),
-            _ => None,
+        // Per-step buffers: every slot is a copy of its base model (allocated once, at
+        // construction) whose T and C never change, so only Q and R are overwritten in
+        // place, and Q only when q is learned (else it stays the base's, as copied). A
+        // learned full R is validated once per sweep, in `r_source`.
+        let r_source = match r_full {
+            Some(r) => Some(self.base[0].with_obs_cov(r)?),
+            None => None,
         };
+        let last = self.base.len() - 1;
         for (i, slot) in buf.iter_mut().enumerate() {
             // A wholly lost fix's R is never used: keep its scale finite.
             let w = if self.observed[i] == 0 {
@@ -692,15 +706,11 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 self.weight(i).max(f64::MIN_POSITIVE)
             };
             let r_scale = (r_unit / w).min(f64::MAX);
-            *slot = match (&shared, r_full) {
-                (Some(m), _) => m.with_noise_scales(q_scale, r_scale)?,
-                (None, Some(r)) => self.base[i.min(self.base.len() - 1)]
-                    .with_obs_cov(r)?
-                    .with_noise_scales(q_scale, r_scale)?,
-                (None, None) => {
-                    self.base[i.min(self.base.len() - 1)].with_noise_scales(q_scale, r_scale)?
-                }
-            };
+            let base = &self.base[i.min(last)];
+            if self.process.is_some() {
+                slot.set_process_cov_scaled(base, q_scale)?;
+            }
+            slot.set_obs_cov_scaled(r_source.as_ref().unwrap_or(base), r_scale)?;
         }
         Ok(())
     }
@@ -1250,4 +1260,177 @@ pub fn run_noise<const S: usize, const M: usize>(
         s.disperse_start(0.5, rng);
         Ok(s)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    //! The in-place refill of the step models against the construction it replaced.
+
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use nalgebra::{Matrix2, Matrix4, Vector4};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use track_core::{ContinuousModel, Fix, Gaussian, IrregularModel, PaperModel, simulate};
+
+    use super::*;
+    use crate::noise::{MeasurementNoise, NoiseSettings};
+
+    /// The former `fill_models` of the per-step case, verbatim: each step model cloned
+    /// from its base by `with_obs_cov` / `with_noise_scales`, every sweep (the oracle for
+    /// "the sampler's output does not change").
+    pub(super) fn fill_models_by_cloning<const S: usize, const M: usize>(
+        s: &NoiseGibbs<S, M>,
+        q: f64,
+        s2: f64,
+        buf: &mut [LinearGaussian<f64, S, M>],
+    ) -> Result<()> {
+        let q_scale = if s.process.is_some() { q } else { 1.0 };
+        let r_full = match s.measurement {
+            MeasurementStep::Full { .. } => Some(s.r),
+            _ => None,
+        };
+        let r_unit = match s.measurement {
+            MeasurementStep::Isotropic { .. } => s2,
+            _ => 1.0,
+        };
+        if buf.len() == 1 {
+            let m = match r_full {
+                Some(r) => s.base[0].with_obs_cov(r)?,
+                None => s.base[0].clone(),
+            };
+            buf[0] = m.with_noise_scales(q_scale, r_unit)?;
+            return Ok(());
+        }
+        let shared = match r_full {
+            Some(r) if s.base.len() == 1 => Some(s.base[0].with_obs_cov(r)?),
+            _ => None,
+        };
+        for (i, slot) in buf.iter_mut().enumerate() {
+            let w = if s.observed[i] == 0 {
+                1.0
+            } else {
+                s.weight(i).max(f64::MIN_POSITIVE)
+            };
+            let r_scale = (r_unit / w).min(f64::MAX);
+            *slot = match (&shared, r_full) {
+                (Some(m), _) => m.with_noise_scales(q_scale, r_scale)?,
+                (None, Some(r)) => s.base[i.min(s.base.len() - 1)]
+                    .with_obs_cov(r)?
+                    .with_noise_scales(q_scale, r_scale)?,
+                (None, None) => {
+                    s.base[i.min(s.base.len() - 1)].with_noise_scales(q_scale, r_scale)?
+                }
+            };
+        }
+        Ok(())
+    }
+
+    fn prior() -> Gaussian<f64, 4> {
+        Gaussian::new(
+            Vector4::new(0.0, 0.0, 2.0, 1.0),
+            Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
+        )
+        .unwrap()
+    }
+
+    /// Whole and per-component gaps, and two 60 m outliers (weights far from 1).
+    fn spoil(fixes: &mut [Fix<f64, 2>]) {
+        fixes[2] = Fix::missing();
+        fixes[5] = Fix::partial([fixes[5].get(0), None]);
+        fixes[8] = Fix::partial([None, fixes[8].get(1)]);
+        for k in [4, 11] {
+            fixes[k] = Fix::full(nalgebra::Vector2::new(
+                fixes[k].get(0).unwrap() + 60.0,
+                fixes[k].get(1).unwrap() - 60.0,
+            ));
+        }
+    }
+
+    /// A constant model and an irregular one (a model per step), both with the spoilt
+    /// fixes.
+    fn problems() -> Vec<StateSpace<4, 2>> {
+        let model =
+            PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5).unwrap(), 1.0, 4.0)
+                .unwrap();
+        let mut sim = simulate(&&model, &prior(), 24, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+        spoil(&mut sim.fixes);
+        let constant = StateSpace::new(model, prior(), sim.fixes).unwrap();
+        let irregular = IrregularModel::new(
+            ContinuousModel::viscous(0.1, 0.5).unwrap(),
+            1.0,
+            track_core::position_observation().unwrap(),
+            Matrix2::identity() * 16.0,
+        )
+        .unwrap();
+        let times: Vec<f64> = (1..=24)
+            .map(|k| f64::from(k) + 0.3 * f64::from(k % 3))
+            .collect();
+        let steps = irregular.models_for_times(0.0, &times).unwrap();
+        let mut sim = simulate(
+            &steps.as_slice(),
+            &prior(),
+            24,
+            &mut ChaCha8Rng::seed_from_u64(4),
+        )
+        .unwrap();
+        spoil(&mut sim.fixes);
+        let per_step =
+            StateSpace::with_step_models(steps, irregular.nominal().clone(), prior(), sim.fixes)
+                .unwrap();
+        vec![constant, per_step]
+    }
+
+    /// Every Student-t configuration whose step models the weights rescale: learned or
+    /// known `q`; isotropic, full or known `R`; fixed or learned `ν`; with and without the
+    /// collapsed move (which fills a second set of models, the proposal's).
+    fn student_settings() -> Vec<NoiseSettings<2>> {
+        let learned = NoiseSettings::<2>::default().with_learned_process(0.5, None);
+        let full = MeasurementNoise::Full { prior: None };
+        vec![
+            learned.with_learned_student_t(),
+            learned.with_learned_student_t().with_marginal_move(None),
+            learned.with_student_t(4.0),
+            learned.with_measurement(full).with_student_t(5.0),
+            learned.with_measurement(full).with_learned_student_t(),
+            NoiseSettings::<2>::known().with_student_t(3.0),
+            NoiseSettings::<2>::known()
+                .with_measurement(full)
+                .with_learned_student_t(),
+        ]
+    }
+
+    /// The in-place refill (`set_process_cov_scaled` / `set_obs_cov_scaled` on step
+    /// models allocated once) gives the sampler that the clone-based construction gave,
+    /// bit for bit: from the same seed, every sweep's path, noise draws and weights are
+    /// equal, and so are the step models themselves.
+    #[test]
+    fn in_place_step_models_give_the_clone_based_chain_bit_for_bit() {
+        for p in problems() {
+            for settings in student_settings() {
+                let mut fast = NoiseGibbs::new(p.clone(), &settings).unwrap();
+                let mut oracle = fast.clone();
+                oracle.fill_by_cloning = true;
+                let mut rng_fast = ChaCha8Rng::seed_from_u64(11);
+                fast.disperse_start(0.5, &mut rng_fast);
+                let mut rng_oracle = ChaCha8Rng::seed_from_u64(11);
+                oracle.disperse_start(0.5, &mut rng_oracle);
+                // Through the collapsed move's adaptation (200 sweeps) and past it.
+                for sweep in 0..260 {
+                    fast.step(&mut rng_fast).unwrap();
+                    oracle.step(&mut rng_oracle).unwrap();
+                    let what = format!("{settings:?}, {} step models, sweep {sweep}", p.len());
+                    assert_eq!(fast.path(), oracle.path(), "path: {what}");
+                    assert_eq!(fast.parameter_values(), oracle.parameter_values(), "{what}");
+                    assert_eq!(fast.fix_weights(), oracle.fix_weights(), "weights: {what}");
+                    assert_eq!(fast.current, oracle.current, "step models: {what}");
+                }
+                // The weights moved away from 1 (the outliers' far below), so the test
+                // exercised distinct per-fix scales.
+                let w = fast.fix_weights();
+                assert!(w[4] < 0.2 && w[11] < 0.2, "{settings:?}: {w:?}");
+                assert_eq!(fast.current.len(), p.len());
+            }
+        }
+    }
 }
