@@ -65,8 +65,8 @@ pub const REACHED_MISS: f64 = 1e-6;
 
 /// How much a competing admissible command sequence (a random or perturbed one, or the
 /// independent FISTA solver's) may "improve" on the rendezvous miss or effort before it
-/// counts as a real improvement: rounding of sums of up to 50 terms of size up to 1e4
-/// (metres), relative 1e-12.
+/// counts as a real improvement: the rounding of sums of up to 50 terms of size up to 1e4
+/// (metres) is about 1e-12 relative; the constant leaves a 100x margin over it.
 pub const OPTIMALITY_REL: f64 = 1e-10;
 
 /// How much a brute-force grid minimum (which can never beat the true optimum) may
