@@ -79,7 +79,10 @@ fn tracker_equals_a_dense_kalman_filter_with_input_and_lost_fixes() {
         // In this seeded run |mean| <= 76 m, so the mean bound is at most 7.7e-10 m: tighter
         // than the 1e-9 m absolute bound it replaced.
         let mean_tol = FILTER_REL * (1.0 + oracle.mean.amax());
-        assert!(mean_tol < 1e-9, "step {k}: the bound would be looser than before");
+        assert!(
+            mean_tol < 1e-9,
+            "step {k}: the bound would be looser than before"
+        );
         let cov_tol = FILTER_REL * (1.0 + oracle.cov.amax());
         assert!(
             (filtered[k].mean - oracle.mean).amax() < mean_tol,
