@@ -122,22 +122,24 @@ pub enum Error {
         /// The entry in the output folder.
         path: PathBuf,
     },
-    /// Replacing the output folder failed (`cause`) and the previous folder could not be
-    /// put back whole; nothing was deleted: what is not back in place is in `kept`.
+    /// Replacing the output folder's files failed (`cause`) and undoing the renames
+    /// done so far failed too; nothing was deleted: the previous files not back in place
+    /// are in `kept` (their hidden set-aside names in the output folder).
     #[error(
-        "{}: {cause}; the previous output could not be put back ({source}), it is kept in {}",
+        "{}: {cause}; the previous files could not all be put back ({source}); still set aside: {}",
         path.display(),
         paths(kept)
     )]
     Restore {
         /// The output folder.
         path: PathBuf,
-        /// The folders that hold the previous contents (the tool's backup folder next to
-        /// the output folder and, rarely, its temporary one).
+        /// The set-aside files (`.NAME.swarm-mission-old-*` in the output folder) that
+        /// hold previous contents not back under their names; empty when only a new
+        /// file could not be removed again.
         kept: Vec<PathBuf>,
         /// Why the replacement failed.
         cause: Box<Error>,
-        /// Why putting the previous folder back failed.
+        /// Why putting the previous files back failed.
         source: std::io::Error,
     },
     /// A figure could not be drawn.
@@ -194,6 +196,9 @@ impl Error {
 }
 
 fn paths(ps: &[PathBuf]) -> String {
+    if ps.is_empty() {
+        return "none".to_owned();
+    }
     let v: Vec<String> = ps.iter().map(|p| p.display().to_string()).collect();
     v.join(" and ")
 }

@@ -13,8 +13,9 @@
 //!   line and the field ([`Location`]); [`Error::exit_code`] is 2 for them.
 //! * Commands: [`track`], [`sample`], [`plan_report`], [`run_report`], [`monte_carlo`],
 //!   [`full_report`] (the default run). Each returns its files as an [`Output`];
-//!   [`Output::commit`] replaces the output folder with them all at once (never
-//!   half-written, never mixing two runs' files, the user's own files kept).
+//!   [`Output::commit`] writes them all in full under temporary names, then renames
+//!   each into place (a file is never half-written; an error puts the previous files
+//!   back), and removes only the stale files it wrote there itself, never the user's.
 //! * Figures: [`tracking_figure`] (paper Fig. 2), [`strategies_figure`] (Fig. 4),
 //!   [`mission_figure`] (the closed loop), SVG text from plotters without system fonts.
 //!
@@ -80,7 +81,7 @@ pub use mission::{
 };
 pub use model_file::{ContinuousTarget, TargetSpec};
 pub use output::{
-    OUTPUT_FILE_NAMES, Output, json_text, matrix_json, state_header, state_row, states_csv,
+    MANIFEST_FILE_NAME, Output, json_text, matrix_json, state_header, state_row, states_csv,
 };
 pub use report::{
     Report, full_report, gibbs_on_history, mission_csv, monte_carlo_report, plan_csv, plan_json,

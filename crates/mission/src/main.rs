@@ -150,7 +150,10 @@ fn load_scenario(path: Option<&Path>, seed: Option<u64>) -> Result<Scenario, Err
     })
 }
 
-fn finish(report: Report, out: &Path) -> Result<(), Error> {
+fn finish(mut report: Report, scenario: Option<&Path>, out: &Path) -> Result<(), Error> {
+    if let Some(s) = scenario {
+        report.output.add_input(s);
+    }
     report.output.commit(out)?;
     print!("{}", report.table);
     let names: Vec<&str> = report.output.names().collect();
@@ -172,7 +175,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
         None => {
             Output::check_destination(&cli.out)?;
             let scn = load_scenario(cli.scenario.as_deref(), None)?;
-            finish(full_report(&scn)?, &cli.out)
+            finish(full_report(&scn)?, cli.scenario.as_deref(), &cli.out)
         }
         Some(Command::Track {
             model,
@@ -184,7 +187,9 @@ fn execute(cli: Cli) -> Result<(), Error> {
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::from_file(&measurements)?;
             let result = mission::track(&spec, &meas, forecast)?;
-            let output = result.output();
+            let mut output = result.output();
+            output.add_input(&model);
+            output.add_input(&measurements);
             output.commit(&out)?;
             println!(
                 "track: {} fixes, log-likelihood {:.4}; wrote {} to {}",
@@ -227,7 +232,9 @@ fn execute(cli: Cli) -> Result<(), Error> {
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::from_file(&measurements)?;
             let result = mission::sample(&spec, &meas, &settings)?;
-            let output = result.output();
+            let mut output = result.output();
+            output.add_input(&model);
+            output.add_input(&measurements);
             output.commit(&out)?;
             let noise = result.noise.map_or(String::new(), |n| {
                 format!(
@@ -258,7 +265,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
         }) => {
             Output::check_destination(&out)?;
             let scn = load_scenario(scenario.as_deref(), seed)?;
-            finish(plan_report(&scn, all_utilities)?, &out)
+            finish(plan_report(&scn, all_utilities)?, scenario.as_deref(), &out)
         }
         Some(Command::Run {
             scenario,
@@ -282,7 +289,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
                     .build_global();
             }
             match runs {
-                None => finish(run_report(&scn)?, &out),
+                None => finish(run_report(&scn)?, scenario.as_deref(), &out),
                 Some(0) => Err(Error::InvalidOption {
                     option: "--monte-carlo",
                     message: "at least 1 run is needed".into(),
@@ -304,6 +311,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
                     bar.finish_and_clear();
                     finish(
                         monte_carlo_report(&scn, &mc, clock.elapsed().as_secs_f64()),
+                        scenario.as_deref(),
                         &out,
                     )
                 }

@@ -1,7 +1,6 @@
-//! Output files: the CSV and JSON formats, and an output folder that is replaced all at
-//! once or not at all.
+//! Output files: the CSV and JSON formats, and the output folder, whose files are each
+//! replaced atomically and only once every new file is written in full.
 
-use std::ffi::{OsStr, OsString};
 use std::fmt::Write as _;
 use std::io::ErrorKind;
 use std::path::{Component, Path, PathBuf};
@@ -12,12 +11,14 @@ use crate::error::{Error, Result};
 
 /// The files of one command, kept in memory until [`Output::commit`] writes them.
 ///
-/// Everything is computed and validated first; `commit` then writes the files into a
-/// fresh temporary folder next to the destination and swaps it into place, so an error
-/// never leaves a half-written output folder, nor one mixing two runs' files, behind.
+/// Everything is computed and validated first; `commit` then writes every file in full
+/// under a temporary name before any file of the output folder is replaced, so an error
+/// while writing leaves the output folder as it was. See [`Output::commit`] for exactly
+/// what is and is not guaranteed.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Output {
     files: Vec<(String, Vec<u8>)>,
+    inputs: Vec<PathBuf>,
 }
 
 impl Output {
@@ -33,6 +34,12 @@ impl Output {
             Some(slot) => slot.1 = contents,
             None => self.files.push((name.to_owned(), contents)),
         }
+    }
+
+    /// Marks `path` as one of the command's inputs: [`Output::commit`] never removes it
+    /// as a stale file, and refuses to replace it by an output file.
+    pub fn add_input(&mut self, path: impl Into<PathBuf>) {
+        self.inputs.push(path.into());
     }
 
     /// The file names, in the order they were added.
@@ -63,43 +70,59 @@ impl Output {
         }
     }
 
-    /// Replaces the output folder `dir` by these files, all at once.
+    /// Writes these files into the output folder `dir`, each replacing the file of the
+    /// same name, and removes the stale files the tool itself wrote there last time.
     ///
-    /// Afterwards `dir` holds exactly these files plus the entries that are not the
-    /// tool's: an entry whose name is neither in [`OUTPUT_FILE_NAMES`] nor one of these
-    /// files (a user's notes, a sub-folder) is kept as it is; the tool's files of an
-    /// earlier run that this one does not write are removed. `dir` and its missing
-    /// parents are created; a link to a folder is followed.
+    /// * A missing `dir` is created (with its missing parents) whole: the files are
+    ///   written into a hidden temporary folder next to it, which is then renamed to
+    ///   `dir`. On an error nothing is left behind.
+    /// * An existing `dir` (a link to a folder is followed) is never renamed, removed or
+    ///   recreated: its permissions, owner and mount stay as they are. Every new file is
+    ///   first written in full to a hidden temporary name inside `dir`
+    ///   (`.NAME.swarm-mission-new-*`); if any write fails, the temporary files are
+    ///   removed and `dir` is left untouched. Then each file is renamed into place, one
+    ///   rename each (a reader sees the old or the new file, never a partial one); the
+    ///   file it replaces is first renamed aside (`.NAME.swarm-mission-old-*`), so that
+    ///   an error in the middle puts every previous file back. Once all are in place the
+    ///   set-aside files are removed.
+    /// * Stale files: `dir` holds a hidden manifest, [`MANIFEST_FILE_NAME`], listing the
+    ///   files the tool wrote there and a hash of each. A file the tool wrote last time
+    ///   and this run does not write is removed only if it is listed there, is still a
+    ///   plain file with exactly the bytes the tool wrote, and is not one of the inputs
+    ///   ([`Output::add_input`]). Every other entry of `dir` (your notes, a sub-folder,
+    ///   an edited or a hand-copied file that happens to be called `report.md`) is kept.
+    ///   The manifest is rewritten, atomically, on every commit.
     ///
-    /// The files are written into a temporary folder next to `dir` (same parent, so
-    /// same file system). If `dir` exists it is renamed aside to a backup folder next to
-    /// it, the user's entries are moved from the backup into the temporary folder, the
-    /// temporary folder is renamed to `dir`, and only then the backup (the previous
-    /// run's files) is removed. On an error every step is undone: `dir` is put back as
-    /// it was and the temporary folder removed. `dir` thus never mixes two runs' files;
-    /// it is missing only between two renames.
-    ///
-    /// When `dir` cannot be renamed (it is the working folder or contains it, or it is
-    /// a mount point), the files are replaced one by one inside it instead: each file
-    /// is written in full before it is renamed into place, the previous files are
-    /// parked in a backup folder inside `dir` and put back on an error.
+    /// Not guaranteed: during the rename pass (a few renames) `dir` briefly holds files
+    /// of both runs; concurrent commits into one folder are not supported (they may mix
+    /// files or fail, though they never remove a file the tool did not write). A process
+    /// killed during a commit leaves the hidden `.NAME.swarm-mission-new-*` /
+    /// `-old-*` files (and, on creation, a `.DIR.swarm-mission-new-*` folder) behind; a
+    /// later commit neither uses nor removes them. An `-old-` file holds the previous
+    /// version of `NAME`: if `NAME` is missing, rename it back. The manifest is renamed
+    /// into place first and then lists both runs' files, so the next commit still
+    /// removes the stale ones; only a kill between setting the old manifest aside and
+    /// placing that one leaves no manifest, and the next commit then keeps every file.
     ///
     /// # Errors
     ///
     /// * [`Error::NotAFolder`] when `dir` exists and is not a folder (it is left alone);
-    /// * [`Error::NotAFile`] when one of the files to write exists in `dir` as a folder;
+    /// * [`Error::NotAFile`] when one of the files to write (or the manifest) exists in
+    ///   `dir` as a folder; `dir` is left alone;
     /// * [`Error::Write`] naming the path that failed (an output file as it would be
-    ///   named in `dir`, or `dir` itself, or the temporary folder); `dir` is as before;
-    /// * [`Error::Restore`], rarely (another run writing the same folder at the same
-    ///   time), when the previous folder could not be put back: it names where the
-    ///   previous contents are kept; nothing is deleted.
+    ///   named in `dir`, `dir` itself or the temporary folder next to it), or an output
+    ///   file that is one of the inputs; `dir` is as before;
+    /// * [`Error::Restore`], rarely (the folder changed under the commit), when a
+    ///   previous file could not be put back after an error: it names the set-aside
+    ///   files that still hold the previous contents; nothing is deleted.
     pub fn commit(&self, dir: &Path) -> Result<()> {
         self.commit_with(dir, |path, contents| std::fs::write(path, contents))
     }
 
     /// [`Output::commit`] with each file written by `write(path, contents)` instead of
     /// [`std::fs::write`]: to sync files to disk, set their permissions, or inject
-    /// failures in tests. `path` is the file in the temporary folder.
+    /// failures in tests. `path` is the file's temporary name (the manifest is written
+    /// this way too).
     ///
     /// # Errors
     ///
@@ -110,320 +133,383 @@ impl Output {
         W: FnMut(&Path, &[u8]) -> std::io::Result<()>,
     {
         let dest = resolve(dir)?;
-        let mode = mode_of(&dest)?;
-        self.commit_inner(&dest, mode, &mut write, &mut |_| Ok(()))
+        self.commit_inner(&dest, &mut write, &mut |_| Ok(()))
     }
 
-    /// The commit proper; `fault(step)` is called before each step that changes the
-    /// file system, so tests can fail any of them.
+    /// The commit proper; `fault(step)` is called before each rename, so tests can fail
+    /// any of them.
     fn commit_inner(
         &self,
         dest: &Path,
-        mode: Mode,
         write: &mut dyn FnMut(&Path, &[u8]) -> std::io::Result<()>,
         fault: &mut dyn FnMut(Step) -> std::io::Result<()>,
     ) -> Result<()> {
         for (name, _) in &self.files {
             let plain = matches!(
                 Path::new(name).components().collect::<Vec<_>>().as_slice(),
-                [Component::Normal(n)] if *n == OsStr::new(name)
-            );
-            if !plain {
-                return Err(Error::Write {
-                    path: dest.join(name),
-                    source: std::io::Error::new(
-                        std::io::ErrorKind::InvalidInput,
-                        "an output file name must be a plain file name",
-                    ),
-                });
-            }
+                [Component::Normal(n)] if *n == std::ffi::OsStr::new(name)
+            ) && !name.contains('\n')
+                && !name.contains(".swarm-mission-");
+            let reason = if !plain {
+                "an output file name must be a plain file name"
+            } else if name == MANIFEST_FILE_NAME {
+                "this name is the tool's manifest"
+            } else {
+                continue;
+            };
+            return Err(Error::Write {
+                path: dest.join(name),
+                source: std::io::Error::new(ErrorKind::InvalidInput, reason),
+            });
         }
         let tag = format!("{}-{}", std::process::id(), unique());
-        match mode {
-            Mode::Swap => {
-                let parent = parent_of(dest);
-                std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
-                let base = dest
-                    .file_name()
-                    .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-                let stage = parent.join(format!(".{base}.swarm-mission-new-{tag}"));
-                let backup = parent.join(format!(".{base}.swarm-mission-old-{tag}"));
-                self.write_stage(dest, &stage, write)?;
-                let result = self.swap(dest, &stage, &backup, fault);
-                if result.is_err() {
-                    self.remove_stage(&stage);
+        match std::fs::symlink_metadata(dest) {
+            Err(e) if e.kind() == ErrorKind::NotFound => {
+                if self.create(dest, &tag, write, fault)? {
+                    return Ok(());
                 }
-                result
+                // Created meanwhile by someone else: write into it in place.
             }
-            Mode::InPlace => {
-                let stage = dest.join(format!(".swarm-mission-new-{tag}"));
-                let old = dest.join(format!(".swarm-mission-old-{tag}"));
-                self.write_stage(dest, &stage, write)?;
-                let result = self.in_place(dest, &stage, &old, fault);
-                self.remove_stage(&stage);
-                result
+            Err(source) => return Err(werr(dest)(source)),
+            Ok(m) if !m.is_dir() => {
+                return Err(Error::NotAFolder {
+                    path: dest.to_path_buf(),
+                });
             }
+            Ok(_) => {}
         }
+        self.in_place(dest, &tag, write, fault)
     }
 
-    /// Creates `stage` and writes every file into it; on an error removes it again.
-    fn write_stage(
+    /// The manifest listing exactly these files.
+    fn manifest(&self) -> Vec<(u64, String)> {
+        self.files
+            .iter()
+            .map(|(n, c)| (fnv1a(c), n.clone()))
+            .collect()
+    }
+
+    /// Creates the missing `dest` through a sibling temporary folder; `Ok(false)` when
+    /// `dest` appeared meanwhile (nothing was changed).
+    fn create(
         &self,
         dest: &Path,
-        stage: &Path,
+        tag: &str,
         write: &mut dyn FnMut(&Path, &[u8]) -> std::io::Result<()>,
-    ) -> Result<()> {
-        std::fs::create_dir(stage).map_err(werr(stage))?;
-        for (name, contents) in &self.files {
-            if let Err(source) = write(&stage.join(name), contents) {
-                self.remove_stage(stage);
+        fault: &mut dyn FnMut(Step) -> std::io::Result<()>,
+    ) -> Result<bool> {
+        let parent = parent_of(dest);
+        std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
+        let base = dest
+            .file_name()
+            .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+        let stage = parent.join(format!(".{base}.swarm-mission-new-{tag}"));
+        std::fs::create_dir(&stage).map_err(werr(&stage))?;
+        let manifest = manifest_text(&self.manifest());
+        let all = self
+            .files
+            .iter()
+            .map(|(n, c)| (n.as_str(), c.as_slice()))
+            .chain([(MANIFEST_FILE_NAME, manifest.as_bytes())]);
+        let mut written: Vec<PathBuf> = Vec::new();
+        let cleanup = |written: &[PathBuf]| {
+            for p in written {
+                let _ = std::fs::remove_file(p);
+            }
+            let _ = std::fs::remove_dir(&stage);
+        };
+        for (name, contents) in all {
+            let path = stage.join(name);
+            written.push(path.clone());
+            if let Err(source) = write(&path, contents) {
+                cleanup(&written);
                 return Err(Error::Write {
                     path: dest.join(name),
                     source,
                 });
             }
         }
-        Ok(())
-    }
-
-    /// Removes the files of this output from `stage`, then `stage` if it is empty
-    /// (never anything else: a user's file that is still there stays).
-    fn remove_stage(&self, stage: &Path) {
-        let names: Vec<OsString> = self.files.iter().map(|(n, _)| n.into()).collect();
-        remove_named(stage, &names);
-    }
-
-    /// Whether `name` in an existing output folder is the tool's file (replaced or
-    /// removed) rather than the user's (kept).
-    fn owns(&self, name: &OsStr) -> bool {
-        name.to_str()
-            .is_some_and(|n| OUTPUT_FILE_NAMES.contains(&n) || self.get(n).is_some())
-    }
-
-    /// The entries of `dir` split into the tool's files and the others.
-    fn classify(&self, dir: &Path, shown: &Path) -> Result<(Vec<OsString>, Vec<OsString>)> {
-        let mut owned = Vec::new();
-        let mut other = Vec::new();
-        for entry in std::fs::read_dir(dir).map_err(werr(shown))? {
-            let entry = entry.map_err(werr(shown))?;
-            let name = entry.file_name();
-            if self.owns(&name) {
-                let kind = entry.file_type().map_err(werr(&shown.join(&name)))?;
-                if kind.is_dir() {
-                    return Err(Error::NotAFile {
-                        path: shown.join(&name),
-                    });
-                }
-                owned.push(name);
-            } else {
-                other.push(name);
-            }
-        }
-        Ok((owned, other))
-    }
-
-    /// Moves the complete `stage` into place at `dest` (see [`Output::commit`]).
-    fn swap(
-        &self,
-        dest: &Path,
-        stage: &Path,
-        backup: &Path,
-        fault: &mut dyn FnMut(Step) -> std::io::Result<()>,
-    ) -> Result<()> {
-        // A few attempts: another run may create or move `dest` in between.
-        for _ in 0..3 {
-            match std::fs::symlink_metadata(dest) {
-                Err(e) if e.kind() == ErrorKind::NotFound => {
-                    match fault(Step::Swap).and_then(|()| std::fs::rename(stage, dest)) {
-                        Ok(()) => return Ok(()),
-                        Err(_) if std::fs::symlink_metadata(dest).is_ok() => continue,
-                        Err(source) => return Err(werr(dest)(source)),
-                    }
-                }
-                Err(source) => return Err(werr(dest)(source)),
-                Ok(m) if !m.is_dir() => {
-                    return Err(Error::NotAFolder {
-                        path: dest.to_path_buf(),
-                    });
-                }
-                Ok(_) => {}
-            }
-            match fault(Step::Backup).and_then(|()| std::fs::rename(dest, backup)) {
-                Ok(()) => return self.swap_from_backup(dest, stage, backup, fault),
-                Err(e) if e.kind() == ErrorKind::NotFound => continue,
-                Err(source) => return Err(werr(dest)(source)),
-            }
-        }
-        Err(werr(dest)(std::io::Error::other(
-            "it kept changing while it was being replaced (another run writing it?)",
-        )))
-    }
-
-    /// The swap once the previous folder is at `backup`: carries the user's entries
-    /// over, renames `stage` to `dest`, removes `backup`; or undoes it all.
-    fn swap_from_backup(
-        &self,
-        dest: &Path,
-        stage: &Path,
-        backup: &Path,
-        fault: &mut dyn FnMut(Step) -> std::io::Result<()>,
-    ) -> Result<()> {
-        let mut carried: Vec<OsString> = Vec::new();
-        let mut attempt = || -> Result<Vec<OsString>> {
-            let (owned, other) = self.classify(backup, dest)?;
-            for name in other {
-                let to = stage.join(&name);
-                fault(Step::Carry)
-                    .and_then(|()| std::fs::rename(backup.join(&name), &to))
-                    .map_err(werr(&dest.join(&name)))?;
-                carried.push(name);
-            }
-            fault(Step::Swap)
-                .and_then(|()| std::fs::rename(stage, dest))
-                .map_err(werr(dest))?;
-            Ok(owned)
-        };
-        match attempt() {
-            Ok(owned) => {
-                // The previous run's files; the new folder is in place whatever happens.
-                remove_named(backup, &owned);
-                Ok(())
-            }
-            Err(cause) => {
-                let mut kept = Vec::new();
-                let mut failure = None;
-                for name in carried.iter().rev() {
-                    if let Err(e) = std::fs::rename(stage.join(name), backup.join(name)) {
-                        failure.get_or_insert(e);
-                        if !kept.iter().any(|k| k == stage) {
-                            kept.push(stage.to_path_buf());
-                        }
-                    }
-                }
-                if let Err(e) = std::fs::rename(backup, dest) {
-                    failure.get_or_insert(e);
-                    kept.insert(0, backup.to_path_buf());
-                }
-                match failure {
-                    None => Err(cause),
-                    Some(source) => Err(Error::Restore {
-                        path: dest.to_path_buf(),
-                        kept,
-                        cause: Box::new(cause),
-                        source,
-                    }),
+        match fault(Step::Create).and_then(|()| std::fs::rename(&stage, dest)) {
+            Ok(()) => Ok(true),
+            Err(source) => {
+                cleanup(&written);
+                if std::fs::symlink_metadata(dest).is_ok() {
+                    Ok(false)
+                } else {
+                    Err(werr(dest)(source))
                 }
             }
         }
     }
 
-    /// Replaces the tool's files inside `dest` one by one (see [`Output::commit`]).
+    /// Replaces the files inside the existing folder `dest` (see [`Output::commit`]).
     fn in_place(
         &self,
         dest: &Path,
-        stage: &Path,
-        old: &Path,
+        tag: &str,
+        write: &mut dyn FnMut(&Path, &[u8]) -> std::io::Result<()>,
         fault: &mut dyn FnMut(Step) -> std::io::Result<()>,
     ) -> Result<()> {
-        // The staging folders (ours and a concurrent run's) are not the tool's files.
-        let (owned, _) = self.classify(dest, dest)?;
-        std::fs::create_dir(old).map_err(werr(old))?;
-        let mut parked: Vec<OsString> = Vec::new();
-        let mut placed: Vec<OsString> = Vec::new();
+        let inputs: Vec<FileId> = self.inputs.iter().filter_map(|p| input_id(p)).collect();
+        let is_input = |p: &Path| entry_id(p).is_some_and(|id| inputs.contains(&id));
+        for name in self.names().chain([MANIFEST_FILE_NAME]) {
+            let path = dest.join(name);
+            match std::fs::symlink_metadata(&path) {
+                Ok(m) if m.is_dir() => return Err(Error::NotAFile { path }),
+                Ok(_) if is_input(&path) => {
+                    return Err(Error::Write {
+                        path,
+                        source: std::io::Error::new(
+                            ErrorKind::InvalidInput,
+                            "it is one of this command's inputs and is not replaced; \
+                             choose another output folder",
+                        ),
+                    });
+                }
+                _ => {}
+            }
+        }
+        // The previous run's files that this one does not write, exactly as it left them.
+        let stale: Vec<(u64, String)> = read_manifest(dest)?
+            .into_iter()
+            .filter(|(hash, name)| {
+                let path = dest.join(name);
+                self.get(name).is_none()
+                    && std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_file())
+                    && !is_input(&path)
+                    && std::fs::read(&path).is_ok_and(|c| fnv1a(&c) == *hash)
+            })
+            .collect();
+        let fresh = self.manifest();
+        // Placed first: while the files are renamed, it lists both runs' files, so a
+        // commit killed half-way leaves no tool file unlisted.
+        let mut union = fresh.clone();
+        union.extend(stale.iter().cloned());
+        let (union, fresh) = (manifest_text(&union), manifest_text(&fresh));
+
+        // 1. Every new file in full under a temporary name.
+        let union_temp = side(MANIFEST_FILE_NAME, "new", tag);
+        let fresh_temp = side(MANIFEST_FILE_NAME, "next", tag);
+        let mut temps: Vec<(&str, String)> = Vec::new();
+        let all = self
+            .files
+            .iter()
+            .map(|(n, c)| (n.as_str(), side(n, "new", tag), c.as_slice()))
+            .chain([
+                (MANIFEST_FILE_NAME, union_temp.clone(), union.as_bytes()),
+                (MANIFEST_FILE_NAME, fresh_temp.clone(), fresh.as_bytes()),
+            ]);
+        for (name, temp, contents) in all {
+            let path = dest.join(&temp);
+            temps.push((name, temp));
+            if let Err(source) = write(&path, contents) {
+                remove_all(dest, temps.iter().map(|(_, t)| t));
+                return Err(Error::Write {
+                    path: dest.join(name),
+                    source,
+                });
+            }
+        }
+
+        // 2. The renames, each journalled so that an error undoes the earlier ones.
+        let mut journal: Vec<Undo> = Vec::new();
         let mut attempt = || -> Result<()> {
-            for name in &owned {
-                fault(Step::Park)
-                    .and_then(|()| std::fs::rename(dest.join(name), old.join(name)))
-                    .map_err(werr(&dest.join(name)))?;
-                parked.push(name.clone());
-            }
-            for (name, _) in &self.files {
+            // The union manifest first, then the files.
+            let placing = [(MANIFEST_FILE_NAME, union_temp.as_str())]
+                .into_iter()
+                .chain(
+                    temps
+                        .iter()
+                        .filter(|(n, _)| *n != MANIFEST_FILE_NAME)
+                        .map(|(n, t)| (*n, t.as_str())),
+                );
+            for (name, temp) in placing {
                 let to = dest.join(name);
+                if std::fs::symlink_metadata(&to).is_ok() {
+                    fault(Step::Aside)
+                        .and_then(|()| std::fs::rename(&to, dest.join(side(name, "old", tag))))
+                        .map_err(werr(&to))?;
+                    journal.push(Undo::SetAside(name.to_owned()));
+                }
                 fault(Step::Place)
-                    .and_then(|()| std::fs::rename(stage.join(name), &to))
+                    .and_then(|()| std::fs::rename(dest.join(temp), &to))
                     .map_err(werr(&to))?;
-                placed.push(name.into());
+                journal.push(Undo::Placed(name.to_owned()));
             }
-            Ok(())
+            for (_, name) in &stale {
+                let from = dest.join(name);
+                fault(Step::Aside)
+                    .and_then(|()| std::fs::rename(&from, dest.join(side(name, "old", tag))))
+                    .map_err(werr(&from))?;
+                journal.push(Undo::SetAside(name.clone()));
+            }
+            let manifest = dest.join(MANIFEST_FILE_NAME);
+            fault(Step::Finish)
+                .and_then(|()| std::fs::rename(dest.join(&fresh_temp), &manifest))
+                .map_err(werr(&manifest))
         };
         let result = attempt();
         if let Err(cause) = result {
             let mut failure = None;
-            for name in placed.iter().filter(|n| !parked.contains(n)) {
-                if let Err(e) = std::fs::remove_file(dest.join(name)) {
+            let mut kept = Vec::new();
+            for undo in journal.iter().rev() {
+                let done = match undo {
+                    Undo::Placed(name) => std::fs::remove_file(dest.join(name)),
+                    Undo::SetAside(name) => {
+                        let aside = dest.join(side(name, "old", tag));
+                        let r = std::fs::rename(&aside, dest.join(name));
+                        if r.is_err() {
+                            kept.push(aside);
+                        }
+                        r
+                    }
+                };
+                if let Err(e) = done {
                     failure.get_or_insert(e);
                 }
             }
-            for name in parked.iter().rev() {
-                if let Err(e) = std::fs::rename(old.join(name), dest.join(name)) {
-                    failure.get_or_insert(e);
-                }
-            }
+            remove_all(dest, temps.iter().map(|(_, t)| t));
             return match failure {
-                None => {
-                    let _ = std::fs::remove_dir(old);
-                    Err(cause)
-                }
+                None => Err(cause),
                 Some(source) => Err(Error::Restore {
                     path: dest.to_path_buf(),
-                    kept: vec![old.to_path_buf()],
+                    kept,
                     cause: Box::new(cause),
                     source,
                 }),
             };
         }
-        remove_named(old, &parked);
+        // 3. The previous files, now replaced or stale.
+        let asides: Vec<String> = journal
+            .iter()
+            .filter_map(|u| match u {
+                Undo::SetAside(name) => Some(side(name, "old", tag)),
+                Undo::Placed(_) => None,
+            })
+            .collect();
+        remove_all(dest, asides.iter());
         Ok(())
     }
 }
 
-/// Every file name a command of this crate writes. In an existing output folder, an
-/// entry of one of these names is the tool's (replaced, or removed when the new run
-/// does not write it); any other entry is the user's and kept.
-pub const OUTPUT_FILE_NAMES: &[&str] = &[
-    "fig2_tracking.svg",
-    "fig4_strategies.svg",
-    "fig_mission_utility.svg",
-    "measurements.csv",
-    "truth.csv",
-    "filtered.csv",
-    "smoothed.csv",
-    "forecast.csv",
-    "posterior.csv",
-    "fix_weights.csv",
-    "plan.csv",
-    "plan_closest.csv",
-    "plan_tiers.csv",
-    "plan_area.csv",
-    "plan.json",
-    "mission.csv",
-    "montecarlo.csv",
-    "summary.json",
-    "report.md",
-];
+/// The hidden file in an output folder that lists the files [`Output::commit`] wrote
+/// there, one `HASH NAME` line each (`HASH` the 64-bit FNV-1a hash of the contents, 16
+/// hex digits). Only a file listed there with unchanged contents is ever removed as
+/// stale.
+pub const MANIFEST_FILE_NAME: &str = ".swarm-mission-files";
 
-/// How an output folder is replaced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Mode {
-    /// Write a sibling folder and rename it into place.
-    Swap,
-    /// Replace the files inside the folder (it cannot be renamed).
-    InPlace,
+const MANIFEST_HEADER: &str =
+    "# swarm-mission: the files it wrote into this folder (HASH NAME); do not edit\n";
+
+fn manifest_text(entries: &[(u64, String)]) -> String {
+    let mut s = String::from(MANIFEST_HEADER);
+    for (hash, name) in entries {
+        let _ = writeln!(s, "{hash:016x} {name}");
+    }
+    s
 }
 
-/// The steps that change the file system, for the fault injection of the tests.
+/// The entries of `dir`'s manifest; none if it is missing. Lines that do not parse, or
+/// that name anything but a plain file name, are skipped (so never removed).
+fn read_manifest(dir: &Path) -> Result<Vec<(u64, String)>> {
+    let path = dir.join(MANIFEST_FILE_NAME);
+    let bytes = match std::fs::read(&path) {
+        Err(e) if e.kind() == ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(source) => return Err(werr(&path)(source)),
+        Ok(b) => b,
+    };
+    let text = String::from_utf8_lossy(&bytes);
+    Ok(text
+        .lines()
+        .filter_map(|line| {
+            let (hash, name) = line.split_once(' ')?;
+            if hash.len() != 16 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+                return None;
+            }
+            let hash = u64::from_str_radix(hash, 16).ok()?;
+            let plain = matches!(
+                Path::new(name).components().collect::<Vec<_>>().as_slice(),
+                [Component::Normal(n)] if *n == std::ffi::OsStr::new(name)
+            );
+            (plain && name != MANIFEST_FILE_NAME).then(|| (hash, name.to_owned()))
+        })
+        .collect())
+}
+
+/// The 64-bit FNV-1a hash.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The hidden name of `name`'s temporary (`kind` "new"/"next") or set-aside ("old") file.
+fn side(name: &str, kind: &str, tag: &str) -> String {
+    let dot = if name.starts_with('.') { "" } else { "." };
+    format!("{dot}{name}.swarm-mission-{kind}-{tag}")
+}
+
+/// Removes the files `names` from `dir`: best effort.
+fn remove_all<'a>(dir: &Path, names: impl Iterator<Item = &'a String>) {
+    for name in names {
+        let _ = std::fs::remove_file(dir.join(name));
+    }
+}
+
+/// One rename of the commit, as undone on an error.
+enum Undo {
+    /// The new file was renamed to this name: remove it.
+    Placed(String),
+    /// The previous file of this name was set aside: rename it back.
+    SetAside(String),
+}
+
+/// The renames, for the fault injection of the tests.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
-    /// Rename the previous folder to the backup.
-    Backup,
-    /// Move one of the user's entries into the new folder.
-    Carry,
-    /// Rename the new folder into place.
-    Swap,
-    /// (In place) move one of the previous files into the backup.
-    Park,
-    /// (In place) rename one new file into place.
+    /// Rename the new folder into place (a missing output folder).
+    Create,
+    /// Set a previous file aside.
+    Aside,
+    /// Rename a new file into place.
     Place,
+    /// Rename the final manifest into place.
+    Finish,
+}
+
+#[cfg(unix)]
+type FileId = (u64, u64);
+#[cfg(not(unix))]
+type FileId = PathBuf;
+
+/// The file an input path names (links followed).
+#[cfg(unix)]
+fn input_id(p: &Path) -> Option<FileId> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()))
+}
+
+/// The file an entry of the output folder is (a link is itself, not its target).
+#[cfg(unix)]
+fn entry_id(p: &Path) -> Option<FileId> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::symlink_metadata(p)
+        .ok()
+        .filter(|m| !m.file_type().is_symlink())
+        .map(|m| (m.dev(), m.ino()))
+}
+
+#[cfg(not(unix))]
+fn input_id(p: &Path) -> Option<FileId> {
+    std::fs::canonicalize(p).ok()
+}
+
+#[cfg(not(unix))]
+fn entry_id(p: &Path) -> Option<FileId> {
+    std::fs::symlink_metadata(p)
+        .ok()
+        .filter(|m| !m.file_type().is_symlink())
+        .and_then(|_| std::fs::canonicalize(p).ok())
 }
 
 fn werr(path: &Path) -> impl FnOnce(std::io::Error) -> Error + use<> {
@@ -451,49 +537,6 @@ fn parent_of(dir: &Path) -> PathBuf {
     }
 }
 
-/// How `dest` is replaced: in place when it cannot be renamed (it holds the working
-/// folder, or it is a mount point), else swapped.
-fn mode_of(dest: &Path) -> Result<Mode> {
-    let meta = match std::fs::symlink_metadata(dest) {
-        Err(e) if e.kind() == ErrorKind::NotFound => return Ok(Mode::Swap),
-        Err(source) => return Err(werr(dest)(source)),
-        Ok(m) => m,
-    };
-    if !meta.is_dir() {
-        return Err(Error::NotAFolder {
-            path: dest.to_path_buf(),
-        });
-    }
-    let canonical = match std::fs::canonicalize(dest) {
-        // Moved away meanwhile (another run's swap): the swap copes with that.
-        Err(e) if e.kind() == ErrorKind::NotFound => return Ok(Mode::Swap),
-        Err(source) => return Err(werr(dest)(source)),
-        Ok(c) => c,
-    };
-    let holds_cwd = std::env::current_dir()
-        .and_then(std::fs::canonicalize)
-        .is_ok_and(|cwd| cwd.starts_with(&canonical));
-    if holds_cwd || is_mount_point(&canonical, &meta) {
-        Ok(Mode::InPlace)
-    } else {
-        Ok(Mode::Swap)
-    }
-}
-
-#[cfg(unix)]
-fn is_mount_point(dir: &Path, meta: &std::fs::Metadata) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    match dir.parent() {
-        None => true,
-        Some(p) => std::fs::metadata(p).is_ok_and(|pm| pm.dev() != meta.dev()),
-    }
-}
-
-#[cfg(not(unix))]
-fn is_mount_point(dir: &Path, _meta: &std::fs::Metadata) -> bool {
-    dir.parent().is_none()
-}
-
 /// A number that differs between the calls of one process.
 fn unique() -> u64 {
     use std::sync::atomic::{AtomicU64, Ordering};
@@ -503,15 +546,6 @@ fn unique() -> u64 {
         .map(|d| u64::from(d.subsec_nanos()))
         .unwrap_or(0);
     nanos ^ (COUNTER.fetch_add(1, Ordering::Relaxed) << 32)
-}
-
-/// Removes the files `names` from `dir`, then `dir` if it is empty: best effort, and
-/// never anything else.
-fn remove_named(dir: &Path, names: &[OsString]) {
-    for name in names {
-        let _ = std::fs::remove_file(dir.join(name));
-    }
-    let _ = std::fs::remove_dir(dir);
 }
 
 /// The header of the state CSVs: `k,m1,m2,m3,m4,P11,P12,...,P44` (covariance
@@ -581,8 +615,8 @@ pub fn json_text(v: &serde_json::Value) -> String {
 
 #[cfg(test)]
 mod tests {
-    //! Every step of a commit that changes the file system is failed in turn: the
-    //! previous folder must come back exactly, with no temporary or backup folder left.
+    //! Every rename of a commit is failed in turn, and every write: the previous folder
+    //! must come back exactly, with no temporary or set-aside file left.
 
     use super::*;
     use std::collections::BTreeMap;
@@ -617,20 +651,28 @@ mod tests {
         out
     }
 
-    /// A previous run's folder with the user's file and sub-folder; returns the root.
+    fn plain(o: &Output, dest: &Path) -> Result<()> {
+        o.commit_inner(dest, &mut |p, c| std::fs::write(p, c), &mut |_| Ok(()))
+    }
+
+    /// A previous run's folder (summary.json and forecast.csv, committed by the tool)
+    /// with the user's files and sub-folder; returns the root.
     fn previous(name: &str) -> PathBuf {
         let root = root(name);
         let dest = root.join("out");
-        std::fs::create_dir(&dest).unwrap();
-        std::fs::write(dest.join("summary.json"), "old summary").unwrap();
-        std::fs::write(dest.join("forecast.csv"), "old forecast").unwrap();
+        let mut o = Output::new();
+        o.add("summary.json", "old summary");
+        o.add("forecast.csv", "old forecast");
+        plain(&o, &dest).unwrap();
         std::fs::write(dest.join("notes.txt"), "mine").unwrap();
-        std::fs::write(dest.join("zz.txt"), "mine too").unwrap();
+        std::fs::write(dest.join("report.md"), "my report").unwrap();
         std::fs::create_dir(dest.join("sub")).unwrap();
         std::fs::write(dest.join("sub/x"), "x").unwrap();
         root
     }
 
+    /// Writes summary.json, filtered.csv (new) and smoothed.csv (new); forecast.csv is
+    /// stale.
     fn new_output() -> Output {
         let mut o = Output::new();
         o.add("summary.json", "new summary");
@@ -639,8 +681,8 @@ mod tests {
         o
     }
 
-    /// Commits `new_output()` in `mode` failing the `nth` (0-based) call of `step`.
-    fn fail_at(mode: Mode, step: Step, nth: usize) {
+    /// Commits `new_output()` failing the `nth` (0-based) call of `step`.
+    fn fail_at(step: Step, nth: usize) {
         let root = previous(&format!("{step:?}-{nth}"));
         let dest = root.join("out");
         let before = tree(&root);
@@ -655,77 +697,134 @@ mod tests {
             Ok(())
         };
         let err = new_output()
-            .commit_inner(&dest, mode, &mut |p, c| std::fs::write(p, c), &mut fault)
+            .commit_inner(&dest, &mut |p, c| std::fs::write(p, c), &mut fault)
             .unwrap_err();
-        assert!(
-            matches!(err, Error::Write { .. }),
-            "{mode:?} {step:?} {nth}: {err}"
-        );
+        assert_eq!(seen, nth + 1, "{step:?} {nth}: the step was not reached");
+        assert!(matches!(err, Error::Write { .. }), "{step:?} {nth}: {err}");
         assert!(err.to_string().contains("injected"), "{err}");
-        assert_eq!(tree(&root), before, "{mode:?} {step:?} {nth}");
+        assert_eq!(tree(&root), before, "{step:?} {nth}");
         std::fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]
-    fn a_failure_at_any_step_of_a_swap_restores_the_previous_folder() {
-        fail_at(Mode::Swap, Step::Backup, 0);
-        // Three user entries (notes.txt, sub, zz.txt): fail the first and the last.
-        fail_at(Mode::Swap, Step::Carry, 0);
-        fail_at(Mode::Swap, Step::Carry, 2);
-        fail_at(Mode::Swap, Step::Swap, 0);
+    fn a_failure_at_any_rename_restores_the_previous_files() {
+        // Set aside: the manifest, summary.json, then the stale forecast.csv.
+        for nth in 0..3 {
+            fail_at(Step::Aside, nth);
+        }
+        // Placed: the union manifest, then the three files.
+        for nth in 0..4 {
+            fail_at(Step::Place, nth);
+        }
+        fail_at(Step::Finish, 0);
     }
 
     #[test]
-    fn a_failure_at_any_step_in_place_restores_the_previous_files() {
-        fail_at(Mode::InPlace, Step::Park, 0);
-        fail_at(Mode::InPlace, Step::Park, 1);
-        fail_at(Mode::InPlace, Step::Place, 0);
-        fail_at(Mode::InPlace, Step::Place, 2);
+    fn a_failure_at_any_write_leaves_the_folder_untouched() {
+        // Two manifests and three files.
+        for nth in 0..5 {
+            let root = previous(&format!("write-{nth}"));
+            let dest = root.join("out");
+            let before = tree(&root);
+            let mut n = 0;
+            let err = new_output()
+                .commit_inner(
+                    &dest,
+                    &mut |p, c| {
+                        n += 1;
+                        if n == nth + 1 {
+                            return Err(std::io::Error::other("injected"));
+                        }
+                        std::fs::write(p, c)
+                    },
+                    &mut |_| Ok(()),
+                )
+                .unwrap_err();
+            assert!(matches!(err, Error::Write { .. }), "{nth}: {err}");
+            assert_eq!(tree(&root), before, "{nth}");
+            std::fs::remove_dir_all(&root).unwrap();
+        }
     }
 
     #[test]
-    fn both_ways_give_the_same_folder() {
+    fn a_commit_replaces_the_tools_files_removes_its_stale_ones_and_keeps_the_users() {
+        let root = previous("ok");
+        let dest = root.join("out");
+        let o = new_output();
+        plain(&o, &dest).unwrap();
         let mut expected: BTreeMap<PathBuf, Option<Vec<u8>>> = BTreeMap::new();
         for (name, contents) in [
             ("summary.json", "new summary"),
             ("filtered.csv", "new filtered"),
             ("smoothed.csv", "new smoothed"),
             ("notes.txt", "mine"),
-            ("zz.txt", "mine too"),
+            ("report.md", "my report"),
             ("sub/x", "x"),
         ] {
             expected.insert(name.into(), Some(contents.as_bytes().to_vec()));
         }
         expected.insert("sub".into(), None);
-        for mode in [Mode::Swap, Mode::InPlace] {
-            let root = previous(&format!("{mode:?}"));
-            let dest = root.join("out");
-            new_output()
-                .commit_inner(&dest, mode, &mut |p, c| std::fs::write(p, c), &mut |_| {
-                    Ok(())
-                })
-                .unwrap();
-            assert_eq!(tree(&dest), expected, "{mode:?}");
-            assert_eq!(
-                tree(&root)
-                    .keys()
-                    .filter(|k| k.parent() == Some(Path::new("")))
-                    .count(),
-                1
-            );
-            std::fs::remove_dir_all(&root).unwrap();
-        }
+        expected.insert(
+            MANIFEST_FILE_NAME.into(),
+            Some(manifest_text(&o.manifest()).into_bytes()),
+        );
+        assert_eq!(tree(&dest), expected);
+        assert_eq!(
+            tree(&root)
+                .keys()
+                .filter(|k| k.parent() == Some(Path::new("")))
+                .count(),
+            1
+        );
+        std::fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]
-    fn a_file_name_with_a_folder_in_it_is_refused() {
+    fn a_failure_to_create_a_missing_folder_leaves_nothing() {
+        let root = root("create");
+        let err = new_output()
+            .commit_inner(
+                &root.join("a/out"),
+                &mut |p, c| std::fs::write(p, c),
+                &mut |_| Err(std::io::Error::other("injected")),
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("injected"), "{err}");
+        // The missing parent is created; nothing else.
+        assert_eq!(tree(&root), BTreeMap::from([("a".into(), None)]));
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn the_manifest_reads_back_what_was_written_and_skips_bad_lines() {
+        let root = root("manifest");
+        let entries = vec![(fnv1a(b"a"), "a.csv".to_owned()), (7, "b c.csv".to_owned())];
+        let mut text = manifest_text(&entries);
+        text.push_str("zz not-hex\n0000000000000001 ../escape\n0000000000000001 sub/x\n");
+        std::fs::write(root.join(MANIFEST_FILE_NAME), text).unwrap();
+        assert_eq!(read_manifest(&root).unwrap(), entries);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn fnv1a_matches_its_published_test_vectors() {
+        // From the FNV reference test suite (Fowler, Noll, Vo).
+        assert_eq!(fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn a_file_name_with_a_folder_in_it_or_the_manifests_name_is_refused() {
         let root = root("bad-name");
-        let mut o = Output::new();
-        o.add("../escape.csv", "x");
-        assert!(matches!(
-            o.commit(&root.join("out")),
-            Err(Error::Write { .. })
-        ));
+        for bad in ["../escape.csv", MANIFEST_FILE_NAME, "a.swarm-mission-old-1"] {
+            let mut o = Output::new();
+            o.add(bad, "x");
+            assert!(
+                matches!(o.commit(&root.join("out")), Err(Error::Write { .. })),
+                "{bad}"
+            );
+        }
         assert_eq!(tree(&root), BTreeMap::new());
         std::fs::remove_dir_all(&root).unwrap();
     }

@@ -1,6 +1,7 @@
-//! The output folder is replaced whole: a rerun leaves exactly the new run's files (and
-//! the user's own files), a failure leaves the previous folder as it was, and nothing
-//! of the tool's temporary or backup folders stays behind.
+//! The output folder's files are replaced in place: a rerun leaves exactly the new run's
+//! files and the user's own files (only the stale files the tool listed in its manifest
+//! are removed), a failure leaves the previous folder as it was, and nothing of the
+//! tool's temporary or set-aside files stays behind.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
@@ -10,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use common::{SMALL_SCENARIO, bin, log_args, temp_dir, texts, write_inputs};
-use mission::{Error, OUTPUT_FILE_NAMES, Output};
+use mission::{Error, MANIFEST_FILE_NAME, Output};
 
 /// Every entry of `dir`: a file's name maps to its bytes, a folder's to `None`.
 fn snapshot(dir: &Path) -> BTreeMap<String, Option<Vec<u8>>> {
@@ -33,11 +34,11 @@ fn names(dir: &Path) -> Vec<String> {
     snapshot(dir).into_keys().collect()
 }
 
-/// The entries of `dir` that are the tool's temporary or backup folders.
+/// The entries of `dir` that are the tool's temporary or set-aside files or folders.
 fn leftovers(dir: &Path) -> Vec<String> {
     names(dir)
         .into_iter()
-        .filter(|n| n.contains("swarm-mission"))
+        .filter(|n| n.contains("swarm-mission") && n != MANIFEST_FILE_NAME)
         .collect()
 }
 
@@ -73,7 +74,12 @@ fn a_rerun_into_an_existing_folder_leaves_exactly_the_new_runs_files_and_the_use
     let mut expected = snapshot(&dir.join("fresh"));
     assert_eq!(
         expected.keys().collect::<Vec<_>>(),
-        ["filtered.csv", "smoothed.csv", "summary.json"]
+        [
+            MANIFEST_FILE_NAME,
+            "filtered.csv",
+            "smoothed.csv",
+            "summary.json"
+        ]
     );
     expected.insert("notes.txt".into(), Some(b"my notes".to_vec()));
     expected.insert("mine".into(), None);
@@ -89,8 +95,7 @@ fn a_rerun_into_an_existing_folder_leaves_exactly_the_new_runs_files_and_the_use
 
 #[test]
 fn a_rerun_into_the_current_folder_replaces_the_tools_files_in_place() {
-    // `--out .` cannot be swapped whole (it is the working folder): the files are
-    // replaced one by one, stale ones removed, the inputs kept.
+    // `--out .`, the working folder: stale tool files removed, the inputs kept.
     let dir = temp_dir("rerun-dot");
     write_inputs(&dir);
     assert!(track(&dir, "6", ".").status.success());
@@ -100,6 +105,7 @@ fn a_rerun_into_the_current_folder_replaces_the_tools_files_in_place() {
     assert_eq!(
         names(&dir),
         [
+            MANIFEST_FILE_NAME,
             "filtered.csv",
             "m.toml",
             "smoothed.csv",
@@ -127,7 +133,12 @@ fn an_output_symlink_to_a_folder_is_written_through_and_stays_a_link() {
     );
     assert_eq!(
         names(&dir.join("real")),
-        ["filtered.csv", "smoothed.csv", "summary.json"]
+        [
+            MANIFEST_FILE_NAME,
+            "filtered.csv",
+            "smoothed.csv",
+            "summary.json"
+        ]
     );
     assert_ne!(
         std::fs::read(dir.join("real/summary.json")).unwrap(),
@@ -174,9 +185,8 @@ fn a_failure_on_the_third_file_leaves_the_previous_folder_intact_and_no_temporar
 
 #[test]
 fn a_folder_in_place_of_an_output_file_fails_with_code_2_and_changes_nothing() {
-    // The failure comes after the new files are written (at the swap): the previous
-    // folder must come back whole.
-    let dir = temp_dir("fail-swap");
+    // Found before anything is written or renamed.
+    let dir = temp_dir("folder-in-the-way");
     write_inputs(&dir);
     assert!(track(&dir, "6", "out").status.success());
     std::fs::remove_file(dir.join("out/summary.json")).unwrap();
@@ -222,72 +232,20 @@ fn an_output_path_that_is_a_file_is_refused_with_code_2_and_left_as_it_is() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn concurrent_commits_never_mix_two_runs_files() {
-    let root = temp_dir("concurrent");
-    let dir = root.join("out");
-    // Both write summary.json, each a file of its own; all are the tool's files.
-    let outputs: Vec<Output> = [("x", "filtered.csv"), ("y", "posterior.csv")]
-        .iter()
-        .map(|(tag, own)| {
-            let mut o = Output::new();
-            o.add("summary.json", *tag);
-            o.add(own, format!("{tag} only"));
-            o
-        })
+/// The names the manifest of `dir` lists.
+fn listed(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join(MANIFEST_FILE_NAME)).unwrap();
+    let mut v: Vec<String> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split_once(' ').unwrap().1.to_owned())
         .collect();
-    let kept: Vec<_> = std::thread::scope(|s| {
-        let handles: Vec<_> = outputs
-            .iter()
-            .map(|o| {
-                let dir = &dir;
-                s.spawn(move || {
-                    let mut kept = Vec::new();
-                    for _ in 0..100 {
-                        match o.commit(dir) {
-                            Ok(()) => {}
-                            // Losing a race is allowed, with the previous folder kept.
-                            Err(Error::Restore { kept: k, .. }) => kept.extend(k),
-                            Err(Error::Write { .. }) => {}
-                            Err(e) => panic!("{e}"),
-                        }
-                    }
-                    kept
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap())
-            .collect()
-    });
-    let found = snapshot(&dir);
-    let whole = outputs.iter().any(|o| {
-        let expected: BTreeMap<_, _> = o
-            .names()
-            .map(|n| (n.to_owned(), o.get(n).map(<[u8]>::to_vec)))
-            .collect();
-        expected == found
-    });
-    assert!(whole, "a mixed folder: {:?}", found.keys());
-    for k in &kept {
-        assert!(k.starts_with(&root), "{}", k.display());
-    }
-    let kept_names: Vec<String> = kept
-        .iter()
-        .filter(|k| k.exists())
-        .map(|k| k.file_name().unwrap().to_string_lossy().into_owned())
-        .collect();
-    let mut stray = leftovers(&root);
-    stray.retain(|n| !kept_names.contains(n));
-    assert_eq!(stray, Vec::<String>::new());
-    std::fs::remove_dir_all(&root).unwrap();
+    v.sort();
+    v
 }
 
 #[test]
-fn every_file_a_command_writes_is_one_of_the_tools_file_names() {
-    // The rerun semantics rely on this list: a name missing from it would be kept as a
-    // user file, stale, by the next run.
+fn every_file_a_command_writes_is_listed_in_the_manifest() {
     let dir = temp_dir("names");
     write_inputs(&dir);
     let ts = track(&dir, "6", "out");
@@ -313,24 +271,154 @@ fn every_file_a_command_writes_is_one_of_the_tools_file_names() {
         .output()
         .unwrap();
     assert!(sample.status.success(), "{:?}", texts(&sample));
-    for folder in ["out", "out2"] {
-        for n in names(&dir.join(folder)) {
-            assert!(OUTPUT_FILE_NAMES.contains(&n.as_str()), "{n}");
-        }
-    }
-    let scn = mission::Scenario::from_toml("s.toml", SMALL_SCENARIO).unwrap();
-    let mc = mission::monte_carlo(&scn, 2, &|| {}).unwrap();
-    let reports = [
-        mission::full_report(&scn).unwrap(),
-        mission::plan_report(&scn, true).unwrap(),
-        mission::plan_report(&scn, false).unwrap(),
-        mission::run_report(&scn).unwrap(),
-        mission::monte_carlo_report(&scn, &mc, 0.0),
-    ];
-    for r in &reports {
-        for n in r.output.names() {
-            assert!(OUTPUT_FILE_NAMES.contains(&n), "{n}");
-        }
+    std::fs::write(dir.join("s.toml"), SMALL_SCENARIO).unwrap();
+    let plan = bin(&dir)
+        .args(["plan", "--scenario", "s.toml", "--out", "out3"])
+        .output()
+        .unwrap();
+    assert!(plan.status.success(), "{:?}", texts(&plan));
+    for folder in ["out", "out2", "out3"] {
+        let mut files = names(&dir.join(folder));
+        files.retain(|n| n != MANIFEST_FILE_NAME);
+        assert!(!files.is_empty());
+        assert_eq!(listed(&dir.join(folder)), files, "{folder}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn users_files_named_like_tool_files_but_not_in_the_manifest_survive_every_rerun() {
+    // The review's data-loss case: `track --measurements data/measurements.csv --out
+    // data`, with the user's own report.md next to it.
+    let dir = temp_dir("user-named");
+    write_inputs(&dir);
+    std::fs::create_dir(dir.join("data")).unwrap();
+    std::fs::copy(dir.join("y.csv"), dir.join("data/measurements.csv")).unwrap();
+    std::fs::write(dir.join("data/report.md"), "my report").unwrap();
+    let before_meas = std::fs::read(dir.join("data/measurements.csv")).unwrap();
+    for forecast in ["6", "0", "0"] {
+        let run = bin(&dir)
+            .args(log_args(
+                "track",
+                "m.toml",
+                "data/measurements.csv",
+                &["--forecast", forecast, "--out", "data"],
+            ))
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{:?}", texts(&run));
+        assert_eq!(
+            std::fs::read(dir.join("data/measurements.csv")).unwrap(),
+            before_meas
+        );
+        assert_eq!(
+            std::fs::read(dir.join("data/report.md")).unwrap(),
+            b"my report"
+        );
+    }
+    // The forecast of the first run was the tool's, listed, and is gone.
+    assert!(!dir.join("data/forecast.csv").exists());
+    assert_eq!(
+        listed(&dir.join("data")),
+        ["filtered.csv", "smoothed.csv", "summary.json"]
+    );
+    assert_eq!(leftovers(&dir.join("data")), Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_stale_tool_file_listed_in_the_manifest_is_removed_unless_it_was_edited() {
+    let dir = temp_dir("stale");
+    write_inputs(&dir);
+    assert!(track(&dir, "6", "out").status.success());
+    assert!(listed(&dir.join("out")).contains(&"forecast.csv".to_owned()));
+    assert!(track(&dir, "0", "out").status.success());
+    assert!(!dir.join("out/forecast.csv").exists());
+
+    // Edited after the tool wrote it: the user's now, kept and no longer listed.
+    assert!(track(&dir, "6", "out").status.success());
+    std::fs::write(dir.join("out/forecast.csv"), "edited").unwrap();
+    assert!(track(&dir, "0", "out").status.success());
+    assert_eq!(
+        std::fs::read(dir.join("out/forecast.csv")).unwrap(),
+        b"edited"
+    );
+    assert!(!listed(&dir.join("out")).contains(&"forecast.csv".to_owned()));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn an_input_is_never_removed_as_stale_nor_replaced() {
+    let root = temp_dir("input");
+    let dir = root.join("data");
+    let mut first = Output::new();
+    first.add("measurements.csv", "k,y1,y2\n");
+    first.add("summary.json", "{}");
+    first.commit(&dir).unwrap();
+
+    // Listed in the manifest, unchanged, not written by this run, but an input: kept.
+    let mut second = Output::new();
+    second.add("summary.json", "{\"second\": 1}");
+    second.add_input(dir.join("measurements.csv"));
+    second.commit(&dir).unwrap();
+    assert_eq!(
+        std::fs::read(dir.join("measurements.csv")).unwrap(),
+        b"k,y1,y2\n"
+    );
+    // No longer the tool's: a later run without it as an input keeps it too.
+    let mut third = Output::new();
+    third.add("summary.json", "{\"third\": 1}");
+    third.commit(&dir).unwrap();
+    assert!(dir.join("measurements.csv").exists());
+
+    // An output file that is one of the inputs is refused, with nothing changed.
+    let before = snapshot(&dir);
+    let mut fourth = Output::new();
+    fourth.add("measurements.csv", "new");
+    fourth.add_input(dir.join("measurements.csv"));
+    match fourth.commit(&dir) {
+        Err(Error::Write { path, source }) => {
+            assert_eq!(path, dir.join("measurements.csv"));
+            assert!(source.to_string().contains("inputs"), "{source}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(snapshot(&dir), before);
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn an_existing_output_folder_is_kept_itself_with_its_permissions() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let root = temp_dir("same-folder");
+    let dir = root.join("out");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o750)).unwrap();
+    let before = std::fs::metadata(&dir).unwrap();
+    let mut out = Output::new();
+    out.add("a.csv", "a");
+    out.commit(&dir).unwrap();
+    out.commit(&dir).unwrap();
+    let after = std::fs::metadata(&dir).unwrap();
+    assert_eq!(after.ino(), before.ino());
+    assert_eq!(after.mode() & 0o7777, 0o750);
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn leftovers_of_a_killed_commit_are_left_alone() {
+    let root = temp_dir("leftovers");
+    let dir = root.join("out");
+    let mut out = Output::new();
+    out.add("a.csv", "a");
+    out.commit(&dir).unwrap();
+    let old = ".a.csv.swarm-mission-old-1-2";
+    let new = ".a.csv.swarm-mission-new-1-2";
+    std::fs::write(dir.join(old), "previous a").unwrap();
+    std::fs::write(dir.join(new), "partial").unwrap();
+    out.commit(&dir).unwrap();
+    assert_eq!(std::fs::read(dir.join(old)).unwrap(), b"previous a");
+    assert_eq!(std::fs::read(dir.join(new)).unwrap(), b"partial");
+    assert_eq!(leftovers(&dir), [new, old]);
+    std::fs::remove_dir_all(&root).unwrap();
 }
