@@ -190,16 +190,21 @@ fn finish_two_counts_combined(
     (w1, c1, w2, c2): (f64, f64, f64, f64),
     acc: &mut [f64],
 ) {
-    let n = acc.len();
-    let (ab, a1, a2) = (&a[..n], &a[n..2 * n], &a[2 * n..3 * n]);
-    let (bb, b1, b2) = (&b[..n], &b[n..2 * n], &b[2 * n..3 * n]);
-    let (w1, w2) = (weight * w1, weight * w2);
-    for s in 0..n {
-        let (x, y) = (ab[s], bb[s]);
-        let best = if y > x { y } else { x };
-        let (n1, n2) = (a1[s] + b1[s], a2[s] + b2[s]);
-        acc[s] = (acc[s] + weight * best) + (w1 * cap(n1, c1) + w2 * cap(n2, c2));
-    }
+    crate::simd::vectorized(
+        #[inline(always)]
+        || {
+            let n = acc.len();
+            let (ab, a1, a2) = (&a[..n], &a[n..2 * n], &a[2 * n..3 * n]);
+            let (bb, b1, b2) = (&b[..n], &b[n..2 * n], &b[2 * n..3 * n]);
+            let (w1, w2) = (weight * w1, weight * w2);
+            for s in 0..n {
+                let (x, y) = (ab[s], bb[s]);
+                let best = if y > x { y } else { x };
+                let (n1, n2) = (a1[s] + b1[s], a2[s] + b2[s]);
+                acc[s] = (acc[s] + weight * best) + (w1 * cap(n1, c1) + w2 * cap(n2, c2));
+            }
+        },
+    )
 }
 
 /// `acc[s] += weight (b_s + w1 min(n1_s, c1) + w2 min(n2_s, c2))`, the `G` of both
@@ -212,13 +217,18 @@ fn finish_two_counts(
     (w1, c1, w2, c2): (f64, f64, f64, f64),
     acc: &mut [f64],
 ) {
-    let n = best.len();
-    let (n1, n2) = (&sums[..n], &sums[n..2 * n]);
-    let (w1, w2) = (weight * w1, weight * w2);
-    for (((a, &b), &x), &y) in acc[..n].iter_mut().zip(best).zip(n1).zip(n2) {
-        // The order of the additions of the utilities' `accumulate`.
-        *a = (*a + weight * b) + (w1 * cap(x, c1) + w2 * cap(y, c2));
-    }
+    crate::simd::vectorized(
+        #[inline(always)]
+        || {
+            let n = best.len();
+            let (n1, n2) = (&sums[..n], &sums[n..2 * n]);
+            let (w1, w2) = (weight * w1, weight * w2);
+            for (((a, &b), &x), &y) in acc[..n].iter_mut().zip(best).zip(n1).zip(n2) {
+                // The order of the additions of the utilities' `accumulate`.
+                *a = (*a + weight * b) + (w1 * cap(x, c1) + w2 * cap(y, c2));
+            }
+        },
+    )
 }
 
 /// The weights and caps `(w1, c1, w2, c2)` of the tier counts.
@@ -275,23 +285,13 @@ impl<const D: usize, F: DistanceMap> Separable<D> for RadiusTiers<F> {
     }
 
     fn finish_into(&self, best: &[f64], sums: &[f64], weight: f64, acc: &mut [f64]) {
-        crate::simd::vectorized(
-            #[inline(always)]
-            || {
-                let params = tier_params(self.settings());
-                finish_two_counts(best, sums, weight, params, acc);
-            },
-        )
+        let params = tier_params(self.settings());
+        finish_two_counts(best, sums, weight, params, acc);
     }
 
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        crate::simd::vectorized(
-            #[inline(always)]
-            || {
-                let params = tier_params(self.settings());
-                finish_two_counts_combined(a, b, weight, params, acc);
-            },
-        )
+        let params = tier_params(self.settings());
+        finish_two_counts_combined(a, b, weight, params, acc);
     }
 }
 
@@ -339,22 +339,12 @@ impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
     }
 
     fn finish_into(&self, best: &[f64], sums: &[f64], weight: f64, acc: &mut [f64]) {
-        crate::simd::vectorized(
-            #[inline(always)]
-            || {
-                let params = area_params(self.settings());
-                finish_two_counts(best, sums, weight, params, acc);
-            },
-        )
+        let params = area_params(self.settings());
+        finish_two_counts(best, sums, weight, params, acc);
     }
 
     fn finish_combined_into(&self, a: &[f64], b: &[f64], weight: f64, acc: &mut [f64]) {
-        crate::simd::vectorized(
-            #[inline(always)]
-            || {
-                let params = area_params(self.settings());
-                finish_two_counts_combined(a, b, weight, params, acc);
-            },
-        )
+        let params = area_params(self.settings());
+        finish_two_counts_combined(a, b, weight, params, acc);
     }
 }
