@@ -108,7 +108,8 @@ impl<F: DistanceMap> AreaSurveillance<F> {
         &self.settings
     }
 
-    fn band(&self) -> (f64, f64) {
+    /// The band `(inner, outer) = (standoff - half width, standoff + half width)`.
+    pub(crate) fn band(&self) -> (f64, f64) {
         let s = &self.settings;
         (
             s.standoff_radius - s.band_half_width,

@@ -243,7 +243,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
         discount: Discount,
         out: &mut [f64],
     ) -> Result<()> {
-        evaluate_values(
+        evaluate(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -251,6 +251,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
             discount,
             out,
         )
+        .map(|_| ())
     }
 
     /// The expected mission utility of `strategy` over the scenarios, with its Monte
@@ -325,7 +326,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
         b: &Strategy<'_, D>,
         discount: Discount,
     ) -> Result<PairedEstimate> {
-        evaluate_values(
+        evaluate(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -333,7 +334,7 @@ impl<'s, const D: usize> Evaluator<'s, D> {
             discount,
             &mut self.first,
         )?;
-        evaluate_values(
+        evaluate(
             self.scenarios,
             &mut self.scratch,
             utility,
@@ -430,18 +431,6 @@ fn evaluate<const D: usize, U: Utility<D> + ?Sized>(
             check_values(out)
         },
     )
-}
-
-/// [`evaluate`] without the sum (for callers that only want the values).
-fn evaluate_values<const D: usize, U: Utility<D> + ?Sized>(
-    scenarios: &Scenarios<D>,
-    scratch: &mut Scratch<D>,
-    utility: &U,
-    strategy: &Strategy<'_, D>,
-    discount: Discount,
-    out: &mut [f64],
-) -> Result<()> {
-    evaluate(scenarios, scratch, utility, strategy, discount, out).map(|_| ())
 }
 
 impl<const D: usize> Scenarios<D> {

@@ -3,7 +3,7 @@
 use crate::area::AreaLogistic;
 use crate::edge::{Edge, EdgeKind};
 use crate::kernel::DistanceMap;
-use crate::tiers::LogisticPair;
+use crate::tiers::{LogisticPair, TwoCounts};
 use crate::{AreaSettings, AreaSurveillance, ClosestDrone, RadiusTiers, TierSettings};
 
 /// The most sum lanes a [`Separable`] utility may have.
@@ -231,6 +231,14 @@ fn finish_two_counts(
     )
 }
 
+/// The logistic sum lanes of one drone: `(a[s], b[s]) = counts(sqrt(squared[s]))`.
+#[inline(always)]
+fn logistic_lanes<K: TwoCounts>(counts: &K, squared: &[f64], a: &mut [f64], b: &mut [f64]) {
+    for ((&q, a), b) in squared.iter().zip(a.iter_mut()).zip(b.iter_mut()) {
+        (*a, *b) = counts.counts(q.sqrt());
+    }
+}
+
 /// The weights and caps `(w1, c1, w2, c2)` of the tier counts.
 fn tier_params(s: &TierSettings) -> (f64, f64, f64, f64) {
     (
@@ -274,10 +282,7 @@ impl<const D: usize, F: DistanceMap> Separable<D> for RadiusTiers<F> {
                         }
                     }
                     EdgeKind::Logistic { width } => {
-                        let pair = LogisticPair::new(r1, r2, width);
-                        for ((&q, a), b) in squared.iter().zip(n1.iter_mut()).zip(n2.iter_mut()) {
-                            (*a, *b) = pair.counts(q.sqrt());
-                        }
+                        logistic_lanes(&LogisticPair::new(r1, r2, width), squared, n1, n2);
                     }
                 }
             },
@@ -310,10 +315,7 @@ impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
             || {
                 let n = squared.len();
                 let s = self.settings();
-                let (inner, outer) = (
-                    s.standoff_radius - s.band_half_width,
-                    s.standoff_radius + s.band_half_width,
-                );
+                let (inner, outer) = self.band();
                 self.map().values_squared_into(squared, best);
                 let (nc, rest) = sums.split_at_mut(n);
                 let nb = &mut rest[..n];
@@ -329,9 +331,7 @@ impl<const D: usize, F: DistanceMap> Separable<D> for AreaSurveillance<F> {
                     Edge(EdgeKind::Logistic { width }) => {
                         // The counts of `instantaneous`: one exp and one division for both.
                         let counts = AreaLogistic::new(rc, inner, outer, width);
-                        for ((&q, c), b) in squared.iter().zip(nc.iter_mut()).zip(nb.iter_mut()) {
-                            (*c, *b) = counts.counts(q.sqrt());
-                        }
+                        logistic_lanes(&counts, squared, nc, nb);
                     }
                 }
             },
