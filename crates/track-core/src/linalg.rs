@@ -35,8 +35,9 @@ pub(crate) fn check_finite<T: Real, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
     what: &'static str,
 ) -> Result<()> {
-    // A branch-free scan first (it vectorises: hot per-step checks of small matrices),
-    // the position only on failure.
+    // A scan without early exit first (so that the compiler may vectorise it; these are
+    // hot per-step checks of small matrices, not measured on their own), the position
+    // only on failure.
     if m.iter().fold(true, |ok, x| ok & x.is_finite()) {
         return Ok(());
     }
