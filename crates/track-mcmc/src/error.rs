@@ -92,6 +92,25 @@ pub enum Error {
         /// The step (1-based).
         step: usize,
     },
+    /// A Metropolis-Hastings move could not be evaluated: the log-density of the current
+    /// state, of the proposal, or the proposal's density ratio is not a number (or the
+    /// current state has zero density). The sampler stops with this error instead of
+    /// rejecting: a chain whose every proposal is rejected keeps one value without a word.
+    #[error(
+        "the {mv} move cannot be evaluated at its proposal {proposal}: {what} is {value} \
+         (a move that cannot be evaluated is an error, never a silent rejection)"
+    )]
+    MoveNotEvaluable {
+        /// The move (`collapsed (q, s²)`, `degrees of freedom`).
+        mv: &'static str,
+        /// Which term failed (`current log-density`, `proposal log-density`,
+        /// `proposal density ratio`).
+        what: &'static str,
+        /// Its value.
+        value: f64,
+        /// The 1-based count of the move's proposals when it failed.
+        proposal: usize,
+    },
     /// Diagnostics were asked of chains of different lengths or with too few draws.
     #[error("diagnostics need {what}")]
     BadChains {

@@ -110,7 +110,23 @@ struct MarginalState<const S: usize, const M: usize> {
     /// `ln π(θ)` of the current `θ` when the sampler's filter output and backward
     /// factors are those of the current step models (carry mode only).
     cached: Option<f64>,
+    /// Consecutive rejections since the last acceptance.
+    rejections: usize,
+    /// Set for one sweep when the proposal's filter failed numerically: that sweep runs
+    /// the inverse-gamma steps of the moved parameters (the fallback), in carry mode too.
+    fallback: bool,
+    /// The sweep at which carry mode was switched off after [`STALL_LIMIT`] consecutive
+    /// rejections (the inverse-gamma steps run every sweep from then on).
+    stalled_at: Option<usize>,
 }
+
+/// Consecutive rejections of the frozen move after which carry mode is left for good.
+///
+/// In carry mode the collapsed move is the only move of the parameters it draws, so a
+/// move that stopped accepting would freeze them. The frozen proposal accepts about
+/// 60-75 % of its proposals on the paper's model; 50 consecutive rejections at even a 30 %
+/// acceptance rate have probability `0.7^50 ≈ 2e-8`, so a healthy move never trips this.
+const STALL_LIMIT: usize = 50;
 
 /// Degrees of freedom of the independence proposal.
 const PROPOSAL_DOF: f64 = 5.0;
@@ -138,20 +154,44 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
     }
 
     /// A proposal and `ln g(θ) - ln g(θ')` (0 for the random walk).
-    fn propose<R: Rng + ?Sized>(&self, theta: &Vector2<f64>, rng: &mut R) -> (Vector2<f64>, f64) {
+    ///
+    /// The factors `L` (the walk's and the frozen proposal's) are the lower Cholesky
+    /// factors of the regularised covariance `M Σ M + (I - M)` (`M` the mask of the learned
+    /// coordinates): block diagonal with a unit block on an unlearned coordinate, so `L` is
+    /// invertible whether one or both coordinates are learned, and `L z` with a masked `z`
+    /// leaves an unlearned coordinate at 0.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::MoveNotEvaluable`] when the proposal density cannot be evaluated (a
+    /// singular factor): the move must not reject silently.
+    fn propose<R: Rng + ?Sized>(
+        &self,
+        theta: &Vector2<f64>,
+        rng: &mut R,
+    ) -> Result<(Vector2<f64>, f64)> {
         let z = self.mask() * Vector2::new(StandardNormal.sample(rng), StandardNormal.sample(rng));
         match &self.frozen {
-            None => (theta + self.walk * z, 0.0),
+            None => Ok((theta + self.walk * z, 0.0)),
             Some((mu, l)) => {
                 let g = ChiSquared::new(PROPOSAL_DOF).map_or(PROPOSAL_DOF, |c| c.sample(rng));
                 let prop = mu + l * z * (PROPOSAL_DOF / g).sqrt();
                 let ln_g = |x: &Vector2<f64>| -> f64 {
                     let d = l
                         .solve_lower_triangular(&(self.mask() * (x - mu)))
-                        .map_or(f64::INFINITY, |v| v.norm_squared());
+                        .map_or(f64::NAN, |v| v.norm_squared());
                     -0.5 * (PROPOSAL_DOF + self.dims as f64) * (1.0 + d / PROPOSAL_DOF).ln()
                 };
-                (prop, ln_g(theta) - ln_g(&prop))
+                let ratio = ln_g(theta) - ln_g(&prop);
+                if !ratio.is_finite() {
+                    return Err(Error::MoveNotEvaluable {
+                        mv: "collapsed (q, s²)",
+                        what: "proposal density ratio",
+                        value: ratio,
+                        proposal: self.sweeps + 1,
+                    });
+                }
+                Ok((prop, ratio))
             }
         }
     }
@@ -177,7 +217,9 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
             let m = self.mask();
             let reg = m * cov * m + Matrix2::identity() * 1e-8 + (Matrix2::identity() - m);
             if let Some(ch) = Cholesky::new(reg) {
-                let l = m * ch.l();
+                // Not masked: an unlearned coordinate keeps its unit diagonal, so the
+                // frozen proposal's density can be evaluated (`propose`).
+                let l = ch.l();
                 if self.sweeps == self.adapt {
                     self.frozen = Some((self.mean, l));
                 } else {
@@ -454,6 +496,9 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                     carry: student.is_none()
                         && !matches!(measurement, MeasurementStep::Full { .. }),
                     cached: None,
+                    rejections: 0,
+                    fallback: false,
+                    stalled_at: None,
                 })
             }
             _ => None,
@@ -589,6 +634,13 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             Some(m) if m.proposed > 0 => Some(m.accepted as f64 / m.proposed as f64),
             _ => None,
         }
+    }
+
+    /// The sweep at which the collapsed move, after [`STALL_LIMIT`] (50) consecutive
+    /// rejections in carry mode, handed the parameters it draws back to their
+    /// inverse-gamma steps for good (`None`: it never stalled, or there is no move).
+    pub fn marginal_stalled_at(&self) -> Option<usize> {
+        self.marginal.as_ref().and_then(|m| m.stalled_at)
     }
 
     /// The number of adaptation sweeps of the collapsed move (0 without it).
@@ -798,8 +850,9 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 (self.ln_marginal_target(self.q, self.s2, ll), true)
             }
         };
+        mm.fallback = false;
         let theta = mm.theta(self.q, self.s2);
-        let (proposal, log_q_ratio) = mm.propose(&theta, rng);
+        let (proposal, log_q_ratio) = mm.propose(&theta, rng)?;
         let (q2, s22) = mm.untheta(&proposal, self.q, self.s2);
         let mut buf = core::mem::take(&mut mm.models);
         let mut out = core::mem::take(&mut mm.filtered);
@@ -814,10 +867,25 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             Ok(()) => {
                 let lp2 = self.ln_marginal_target(q2, s22, out.log_likelihood);
                 let u: f64 = rng.random();
-                (lp2.is_finite() && u.ln() < lp2 - lp + log_q_ratio, lp2)
+                let accepted =
+                    metropolis("collapsed (q, s²)", mm.sweeps + 1, lp, lp2, log_q_ratio, u);
+                (accepted, lp2)
             }
-            // A proposal whose filter fails numerically is rejected.
-            Err(_) => (false, lp),
+            // A proposal whose filter fails numerically (an extreme q or s²) has no
+            // density to compare: the move is rejected and this sweep falls back to the
+            // inverse-gamma steps, so the parameters still move.
+            Err(_) => {
+                mm.fallback = true;
+                (Ok(false), lp)
+            }
+        };
+        let accepted = match accepted {
+            Ok(a) => a,
+            Err(e) => {
+                mm.models = buf;
+                mm.filtered = out;
+                return Err(e);
+            }
         };
         if accepted {
             self.blocked.swap_filter(&mut out);
@@ -828,10 +896,19 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         mm.models = buf;
         mm.filtered = out;
         mm.record(accepted, &mm.theta(self.q, self.s2));
+        mm.rejections = if accepted { 0 } else { mm.rejections + 1 };
+        if mm.carry && mm.frozen.is_some() && mm.rejections >= STALL_LIMIT {
+            // The move alone no longer moves the parameters: leave carry mode for good,
+            // so the inverse-gamma steps run every sweep from now on.
+            mm.carry = false;
+            mm.stalled_at = Some(mm.sweeps);
+        }
         // Carry only once the proposal is frozen: during the adaptation the inverse-gamma
         // steps run too (they bring a dispersed start to the posterior fast, so the
-        // frozen proposal is fitted to it).
-        mm.cached = (mm.carry && mm.frozen.is_some()).then_some(if accepted { lp_new } else { lp });
+        // frozen proposal is fitted to it). A fallback sweep's inverse-gamma steps change
+        // the step models, so nothing is carried from it.
+        let carry = mm.carry && mm.frozen.is_some() && !mm.fallback;
+        mm.cached = carry.then_some(if accepted { lp_new } else { lp });
         Ok(accepted || fresh || !mm.carry)
     }
 
@@ -839,7 +916,9 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     /// the parameters the collapsed move draws in carry mode.
     fn gibbs_steps(&self) -> [bool; 2] {
         match &self.marginal {
-            Some(mm) if mm.carry && mm.frozen.is_some() => [!mm.active[0], !mm.active[1]],
+            Some(mm) if mm.carry && mm.frozen.is_some() && !mm.fallback => {
+                [!mm.active[0], !mm.active[1]]
+            }
             _ => [true, true],
         }
     }
@@ -973,10 +1052,18 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             }
         }
         if let Some((prior, proposal)) = nu_move {
-            let log_ratio = ln_dof_target(&prior, proposal, &self.pattern_counts, data2)
-                - ln_dof_target(&prior, nu, &self.pattern_counts, data);
+            let current = ln_dof_target(&prior, nu, &self.pattern_counts, data);
+            let proposed = ln_dof_target(&prior, proposal, &self.pattern_counts, data2);
             let u: f64 = rng.random();
-            let accepted = u.ln() < log_ratio;
+            let count = student.proposed + 1;
+            let accepted = metropolis("degrees of freedom", count, current, proposed, 0.0, u);
+            let accepted = match accepted {
+                Ok(a) => a,
+                Err(e) => {
+                    self.quad = quad;
+                    return Err(e);
+                }
+            };
             if accepted {
                 self.nu = proposal;
             }
@@ -1008,6 +1095,41 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         self.quad = quad;
         Ok(())
     }
+}
+
+/// The Metropolis-Hastings decision `ln u < ln π(θ') - ln π(θ) + ln g(θ) - ln g(θ')`
+/// (`log_q_ratio` the last two terms), refusing to decide on values that are not numbers.
+///
+/// A proposal of zero density (`ln π(θ') = -∞`) is rejected; a current state of zero or
+/// undefined density, a proposal density that is NaN or `+∞`, or a non-finite proposal
+/// ratio is [`Error::MoveNotEvaluable`]: comparing with NaN would reject every proposal
+/// without a word and freeze the chain.
+fn metropolis(
+    mv: &'static str,
+    proposal: usize,
+    current: f64,
+    proposed: f64,
+    log_q_ratio: f64,
+    u: f64,
+) -> Result<bool> {
+    let fail = |what: &'static str, value: f64| {
+        Err(Error::MoveNotEvaluable {
+            mv,
+            what,
+            value,
+            proposal,
+        })
+    };
+    if !current.is_finite() {
+        return fail("current log-density", current);
+    }
+    if !log_q_ratio.is_finite() {
+        return fail("proposal density ratio", log_q_ratio);
+    }
+    if proposed.is_nan() || proposed == f64::INFINITY {
+        return fail("proposal log-density", proposed);
+    }
+    Ok(u.ln() < proposed - current + log_q_ratio)
 }
 
 /// `ln p(ν) + ln ν + Σ_k ln t_ν(e_k)` (the target of the random walk on `ln ν`, with its
@@ -1432,5 +1554,107 @@ mod tests {
                 assert_eq!(fast.current.len(), p.len());
             }
         }
+    }
+
+    /// A learned `q` alone (`s²` known): the problem of issue 13, shortened.
+    fn q_only() -> NoiseGibbs<4, 2> {
+        let model =
+            PaperModel::position_radar(&ContinuousModel::viscous(0.1, 0.5).unwrap(), 1.0, 4.0)
+                .unwrap();
+        let sim = simulate(&&model, &prior(), 60, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+        let settings = NoiseSettings::default()
+            .with_learned_process(0.5, None)
+            .with_measurement(MeasurementNoise::Known);
+        NoiseGibbs::new(
+            StateSpace::new(model, prior(), sim.fixes).unwrap(),
+            &settings,
+        )
+        .unwrap()
+    }
+
+    /// With `q` learned alone, the frozen proposal's factor keeps a unit diagonal on the
+    /// unlearned coordinate, so its density is finite and the move accepts (the bug of
+    /// issue 13: a zero there made every proposal a silent rejection).
+    #[test]
+    fn the_frozen_proposal_of_one_learned_level_has_a_finite_density_and_accepts() {
+        let mut s = q_only();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..400 {
+            s.step(&mut rng).unwrap();
+        }
+        let mm = s.marginal.as_ref().unwrap();
+        let (_, l) = mm.frozen.unwrap();
+        assert!(
+            l[(1, 1)] > 0.5,
+            "unit block on the unlearned coordinate: {l}"
+        );
+        let rate = s.marginal_acceptance().unwrap();
+        assert!(rate > 0.3, "acceptance {rate}");
+        assert_eq!(s.marginal_stalled_at(), None);
+    }
+
+    /// The negative control of the test above: the factor the bug produced (its unlearned
+    /// diagonal zeroed) makes the proposal density non-finite, which is now a typed error
+    /// instead of a rejection.
+    #[test]
+    fn a_proposal_whose_density_cannot_be_evaluated_is_an_error_not_a_rejection() {
+        let mut s = q_only();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..400 {
+            s.step(&mut rng).unwrap();
+        }
+        let mm = s.marginal.as_mut().unwrap();
+        let (mu, l) = mm.frozen.unwrap();
+        mm.frozen = Some((mu, mm.mask() * l));
+        let err = s.step(&mut rng).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                Error::MoveNotEvaluable {
+                    what: "proposal density ratio",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+
+    /// A frozen move that no longer accepts (here its proposal is moved far into the
+    /// tail, `q` about e^8 times the posterior's) hands `q` back to its inverse-gamma
+    /// step after [`STALL_LIMIT`] rejections: `q` keeps moving. Before the hand-over,
+    /// the same chain keeps one `q` (the control: the guard is what moves it).
+    #[test]
+    fn a_stalled_collapsed_move_falls_back_to_the_gibbs_step() {
+        let mut s = q_only();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..400 {
+            s.step(&mut rng).unwrap();
+        }
+        let mm = s.marginal.as_mut().unwrap();
+        let (mu, _) = mm.frozen.unwrap();
+        mm.frozen = Some((mu + Vector2::new(8.0, 0.0), Matrix2::identity() * 1e-3));
+        mm.rejections = 0;
+        let mut before = Vec::new();
+        for _ in 0..STALL_LIMIT - 1 {
+            s.step(&mut rng).unwrap();
+            before.push(s.process_intensity());
+        }
+        assert!(
+            before.windows(2).all(|w| w[0] == w[1]),
+            "frozen before the guard"
+        );
+        assert_eq!(s.marginal_stalled_at(), None);
+        let mut after = Vec::new();
+        for _ in 0..50 {
+            s.step(&mut rng).unwrap();
+            after.push(s.process_intensity());
+        }
+        assert!(s.marginal_stalled_at().is_some());
+        after.dedup();
+        assert!(
+            after.len() > 45,
+            "q moves again: {} distinct of 50",
+            after.len()
+        );
     }
 }
