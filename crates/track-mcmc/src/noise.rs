@@ -306,6 +306,17 @@ pub enum MeasurementNoise<const M: usize> {
         /// mean diagonal entry of the problem's `R` (of its first step).
         prior: Option<InverseGamma>,
     },
+    /// `R = s² R1` with `s²` unknown and `R1` a known shape: anisotropic (different
+    /// variances per axis) or correlated, a user's calibration of the radar up to its
+    /// overall level. `Isotropic` is the case `R1 = I`.
+    Scaled {
+        /// The unit covariance `R1` (symmetric positive definite, any units: `s²` is
+        /// dimensionless relative to it).
+        unit: SMatrix<f64, M, M>,
+        /// The prior of `s²`; `None` for the default `IG(2, s²_nominal)`, `s²_nominal =
+        /// tr(R1⁻¹ R) / M` for the problem's `R` of its first step (1 when `R = R1`).
+        prior: Option<InverseGamma>,
+    },
     /// A full `R` unknown.
     Full {
         /// The prior of `R`; `None` for the default `IW(M + 3, 2 R_nominal)` (mean
@@ -512,6 +523,22 @@ impl<const M: usize> NoiseSettings<M> {
         match self.measurement {
             MeasurementNoise::Known => {}
             MeasurementNoise::Isotropic { prior } => {
+                if let Some(p) = prior {
+                    positive("measurement-noise prior shape", p.shape)?;
+                    positive("measurement-noise prior scale", p.scale)?;
+                }
+            }
+            MeasurementNoise::Scaled { unit, prior } => {
+                let asym = (unit - unit.transpose()).amax();
+                if !unit.iter().all(|v| v.is_finite())
+                    || asym > 1e-12 * unit.amax().max(f64::MIN_POSITIVE)
+                    || Cholesky::<f64, Const<M>>::new(unit).is_none()
+                {
+                    return Err(Error::NotPositiveDefinite {
+                        matrix: "unit measurement covariance R1 (of R = s² R1)",
+                        step: None,
+                    });
+                }
                 if let Some(p) = prior {
                     positive("measurement-noise prior shape", p.shape)?;
                     positive("measurement-noise prior scale", p.scale)?;

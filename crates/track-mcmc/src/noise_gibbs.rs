@@ -79,8 +79,15 @@ struct ProcessStep<const S: usize> {
 #[derive(Debug, Clone)]
 enum MeasurementStep<const M: usize> {
     Known,
-    Isotropic { prior: InverseGamma },
-    Full { prior: InverseWishart<M> },
+    /// `R = s² R1`; `unit` is `None` for `R1 = I` (the isotropic case: residuals'
+    /// plain squared norms), else `R1` and its Cholesky factor.
+    Isotropic {
+        prior: InverseGamma,
+        unit: Option<(SMatrix<f64, M, M>, Cholesky<f64, Const<M>>)>,
+    },
+    Full {
+        prior: InverseWishart<M>,
+    },
 }
 
 /// The state of the collapsed move: adaptation statistics, the frozen proposal, and
@@ -349,6 +356,16 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             };
         let nominal_r = *models[0].obs_cov();
         let nominal_s2 = nominal_r.trace() / M.max(1) as f64;
+        // tr(R1⁻¹ R) / M: the level of the problem's R relative to a user's shape R1.
+        let nominal_scaled = match &settings.measurement {
+            MeasurementNoise::Scaled { unit, .. } => {
+                spd_cholesky(unit, "unit measurement covariance R1")?
+                    .solve(&nominal_r)
+                    .trace()
+                    / M.max(1) as f64
+            }
+            _ => nominal_s2,
+        };
 
         let (process, q, q_unit) = match settings.process {
             ProcessNoise::Known => (None, 1.0, 1.0),
@@ -387,9 +404,23 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                             Some(p) => p,
                             None => InverseGamma::centred_on(nominal_s2)?,
                         },
+                        unit: None,
                     },
                     Some(SMatrix::identity()),
                 ),
+                MeasurementNoise::Scaled { unit, prior } => {
+                    let chol = spd_cholesky(&unit, "unit measurement covariance R1")?;
+                    (
+                        MeasurementStep::Isotropic {
+                            prior: match prior {
+                                Some(p) => p,
+                                None => InverseGamma::centred_on(nominal_scaled)?,
+                            },
+                            unit: Some((unit, chol)),
+                        },
+                        Some(unit),
+                    )
+                }
                 MeasurementNoise::Full { prior } => (
                     MeasurementStep::Full {
                         prior: match prior {
@@ -517,7 +548,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             observed,
             pattern_counts,
             q,
-            s2: nominal_s2,
+            s2: nominal_scaled,
             r: nominal_r,
             nu,
             weights: if settings.fixes == FixNoise::Gaussian {
@@ -681,7 +712,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     /// The full conditional of `s²` given a path and the current weights (`None` unless
     /// `R = s² I` is learned and the path has the right length).
     pub fn measurement_conditional(&self, path: &[SVector<f64, S>]) -> Option<InverseGamma> {
-        let MeasurementStep::Isotropic { prior } = &self.measurement else {
+        let MeasurementStep::Isotropic { prior, .. } = &self.measurement else {
             return None;
         };
         if path.len() != self.observed.len() + 1 {
@@ -696,9 +727,28 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             }
             let e = residual(&self.base[i.min(self.base.len() - 1)], fix, &path[i + 1]);
             count += m as f64;
-            ss += self.weight(i) * e.norm_squared();
+            ss += self.weight(i) * self.unit_quad(&e, fix).ok()?;
         }
         Some(prior.posterior(count, ss))
+    }
+
+    /// `e_oᵀ (R1_oo)⁻¹ e_o` over the observed components of `fix` (`|e|²` for `R1 = I`:
+    /// `e` is 0 on the lost components).
+    #[inline]
+    fn unit_quad(&self, e: &SVector<f64, M>, fix: &Fix<f64, M>) -> Result<f64> {
+        match &self.measurement {
+            MeasurementStep::Isotropic {
+                unit: Some((r1, chol)),
+                ..
+            } => {
+                if fix.observed_count() == M {
+                    Ok(chol.solve(e).dot(e))
+                } else {
+                    masked_quad(r1, e, fix.observed())
+                }
+            }
+            _ => Ok(e.norm_squared()),
+        }
     }
 
     #[inline]
@@ -811,7 +861,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         if let Some(p) = &self.process {
             lp += -p.prior.shape * q.ln() - p.prior.scale / q;
         }
-        if let MeasurementStep::Isotropic { prior } = &self.measurement {
+        if let MeasurementStep::Isotropic { prior, .. } = &self.measurement {
             lp += -prior.shape * s2.ln() - prior.scale / s2;
         }
         lp
@@ -925,22 +975,33 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
 
     /// The squared residuals of the observed components under the new path, when an
     /// isotropic `R` is learned (`s²` step) and read by the weights' step.
-    fn fill_residuals(&mut self) {
+    fn fill_residuals(&mut self) -> Result<()> {
         if !matches!(self.measurement, MeasurementStep::Isotropic { .. })
             || (!self.gibbs_steps()[1] && self.student.is_none())
         {
-            return;
+            return Ok(());
         }
+        let mut resid_sq = core::mem::take(&mut self.resid_sq);
         let path = self.blocked.path();
         let fixes = &self.blocked.problem().fixes;
         let last = self.base.len() - 1;
-        for (i, (fix, slot)) in fixes.iter().zip(self.resid_sq.iter_mut()).enumerate() {
+        let mut filled = Ok(());
+        for (i, (fix, slot)) in fixes.iter().zip(resid_sq.iter_mut()).enumerate() {
             *slot = if self.observed[i] == 0 {
                 0.0
             } else {
-                residual(&self.base[i.min(last)], fix, &path[i + 1]).norm_squared()
+                let e = residual(&self.base[i.min(last)], fix, &path[i + 1]);
+                match self.unit_quad(&e, fix) {
+                    Ok(d) => d,
+                    Err(err) => {
+                        filled = Err(err);
+                        break;
+                    }
+                }
             };
         }
+        self.resid_sq = resid_sq;
+        filled
     }
 
     fn step_process<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
@@ -960,7 +1021,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 if !self.gibbs_steps()[1] {
                     return Ok(());
                 }
-                if let MeasurementStep::Isotropic { prior } = &self.measurement {
+                if let MeasurementStep::Isotropic { prior, .. } = &self.measurement {
                     let (mut count, mut ss) = (0.0, 0.0);
                     for (i, &e2) in self.resid_sq.iter().enumerate() {
                         let m = self.observed[i];
@@ -1266,7 +1327,7 @@ impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
         }
         self.rebuild(rng)?;
         self.blocked.step(rng)?;
-        self.fill_residuals();
+        self.fill_residuals()?;
         self.step_process(rng)?;
         self.step_measurement(rng)?;
         self.step_weights(rng)?;

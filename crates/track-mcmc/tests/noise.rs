@@ -195,24 +195,88 @@ fn inverse_gamma_draws_follow_the_inverse_gamma_distribution() {
     );
 }
 
-/// Inverse-Wishart draws: the mean of each entry against `Ψ / (ν - M - 1)`, z-scored by
-/// its sample standard error (independent draws).
+/// Inverse-Wishart draws: the mean of each entry against `Ψ / (ν - p - 1)` and its
+/// second moments against their closed forms (Press 1982; `p = 2`, `c = (ν - p)
+/// (ν - p - 1)² (ν - p - 3)`):
+///
+/// ```text
+/// Cov(X_ij, X_kl) = [2 ψ_ij ψ_kl + (ν - p - 1)(ψ_ik ψ_jl + ψ_il ψ_kj)] / c
+/// ```
+///
+/// each z-scored by its sample standard error from independent draws (the fourth
+/// moments exist for `ν > p + 7`: ν = 14). The negative control: Wishart-free draws with
+/// the right mean and the wrong spread (the same mean from ν' = 20, rescaled) pass the
+/// mean test but must fail the second-moment test.
 #[test]
-fn inverse_wishart_draws_have_the_inverse_wishart_mean() {
+fn inverse_wishart_draws_have_the_inverse_wishart_mean_and_covariances() {
     let psi = Matrix2::new(30.0, 6.0, 6.0, 20.0);
-    let iw = InverseWishart::new(9.0, psi).unwrap();
-    let mean = iw.mean().unwrap();
+    let nu = 14.0;
+    let iw = InverseWishart::new(nu, psi).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let n = 20_000;
+    let n = 40_000;
     let draws: Vec<Matrix2<f64>> = (0..n).map(|_| iw.sample(&mut rng).unwrap()).collect();
-    let z_crit = bonferroni_z(FAMILY_ALPHA, 3);
-    for (i, j) in [(0, 0), (0, 1), (1, 1)] {
-        let v: Vec<f64> = draws.iter().map(|d| d[(i, j)]).collect();
-        let m = v.iter().sum::<f64>() / n as f64;
-        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
-        let z = (m - mean[(i, j)]) / (sd / (n as f64).sqrt());
-        assert!(z.abs() < z_crit, "R[{i},{j}]: z {z:.2}");
-    }
+    // The control: IW(20, Ψ (20 - 3) / (14 - 3)) has the same mean, a smaller spread.
+    let other = InverseWishart::new(20.0, psi * (17.0 / 11.0)).unwrap();
+    let wrong: Vec<Matrix2<f64>> = (0..n).map(|_| other.sample(&mut rng).unwrap()).collect();
+    let p = 2.0;
+    let c = (nu - p) * (nu - p - 1.0).powi(2) * (nu - p - 3.0);
+    let cov = |i: usize, j: usize, k: usize, l: usize| {
+        (2.0 * psi[(i, j)] * psi[(k, l)]
+            + (nu - p - 1.0) * (psi[(i, k)] * psi[(j, l)] + psi[(i, l)] * psi[(k, j)]))
+            / c
+    };
+    let mean = iw.mean().unwrap();
+    let entries = [(0, 0), (0, 1), (1, 1)];
+    let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+    let z_crit = bonferroni_z(FAMILY_ALPHA, entries.len() + pairs.len());
+    // The z-scores of the means and of the covariances of entry pairs (a, b).
+    let scores = |draws: &[Matrix2<f64>]| -> (Vec<f64>, Vec<f64>) {
+        let cols: Vec<Vec<f64>> = entries
+            .iter()
+            .map(|&(i, j)| draws.iter().map(|d| d[(i, j)]).collect())
+            .collect();
+        let m: Vec<f64> = cols
+            .iter()
+            .map(|v| v.iter().sum::<f64>() / n as f64)
+            .collect();
+        let z_mean = entries
+            .iter()
+            .enumerate()
+            .map(|(e, &(i, j))| {
+                let sd = (cols[e].iter().map(|x| (x - m[e]).powi(2)).sum::<f64>() / (n - 1) as f64)
+                    .sqrt();
+                (m[e] - mean[(i, j)]) / (sd / (n as f64).sqrt())
+            })
+            .collect();
+        let z_cov = pairs
+            .iter()
+            .map(|&(a, b)| {
+                let prod: Vec<f64> = (0..n)
+                    .map(|t| (cols[a][t] - m[a]) * (cols[b][t] - m[b]))
+                    .collect();
+                let s = prod.iter().sum::<f64>() / (n - 1) as f64;
+                let sd =
+                    (prod.iter().map(|x| (x - s).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+                let (i, j) = entries[a];
+                let (k, l) = entries[b];
+                (s - cov(i, j, k, l)) / (sd / (n as f64).sqrt())
+            })
+            .collect();
+        (z_mean, z_cov)
+    };
+    let (z_mean, z_cov) = scores(&draws);
+    println!("means {z_mean:.2?}, covariances {z_cov:.2?}");
+    assert!(z_mean.iter().chain(&z_cov).all(|z| z.abs() < z_crit));
+    let (zw_mean, zw_cov) = scores(&wrong);
+    println!("control: means {zw_mean:.2?}, covariances {zw_cov:.2?}");
+    assert!(
+        zw_mean.iter().all(|z| z.abs() < z_crit),
+        "the control has the right mean"
+    );
+    assert!(
+        zw_cov.iter().any(|z| z.abs() > z_crit),
+        "the control's spread passed"
+    );
     assert!(
         draws
             .iter()
@@ -322,37 +386,8 @@ fn the_noise_levels_are_traced_with_diagnostics_and_the_runs_are_reproducible() 
     );
 }
 
-#[test]
-fn a_full_measurement_covariance_is_learned_with_gaps() {
-    let truth = LinearGaussian::from_matrices(
-        *paper_model().transition(),
-        *paper_model().process_cov(),
-        *paper_model().observation(),
-        Matrix2::new(16.0, 6.0, 6.0, 9.0),
-    )
-    .unwrap();
-    let prior = paper_prior();
-    let mut sim = simulate(&&truth, &prior, 200, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
-    common::with_gaps(&mut sim.fixes);
-    let p = StateSpace::new(paper_model(), prior, sim.fixes).unwrap();
-    let noise =
-        NoiseSettings::<2>::known().with_measurement(MeasurementNoise::Full { prior: None });
-    let settings = RunSettings::default()
-        .with_iterations(100, 1000)
-        .with_seed(2)
-        .with_store(Store::None);
-    let post = run_noise(&p, &noise, &settings).unwrap();
-    // 99.9 % intervals (one failure in a thousand each, three entries) cover the truth.
-    for ((row, col), v) in [((0, 0), 16.0), ((0, 1), 6.0), ((1, 1), 9.0)] {
-        let t = post.parameter(Parameter::ObsCov { row, col }).unwrap();
-        let (lo, hi) = t.interval(0.9997).unwrap();
-        assert!(
-            lo < v && v < hi,
-            "R[{row},{col}] = {v} outside [{lo:.2}, {hi:.2}]"
-        );
-        assert!(t.diagnostics().unwrap().rhat < 1.05);
-    }
-}
+// The learned full `R` with lost fixes is calibrated in `tests/noise_sbc.rs`
+// (`a_full_measurement_covariance_is_calibrated`: 2 of every 10 fixes partial, 1 lost).
 
 #[test]
 fn misspecified_noise_settings_are_typed_errors() {
@@ -551,33 +586,92 @@ fn irregular_intervals_keep_the_process_conditional_conjugate_step_by_step() {
     assert!(lo < 1.0 && 1.0 < hi, "q interval [{lo}, {hi}]");
 }
 
-/// Student-t fixes with ν = 10^8 and the problem's known `R`: every weight is 1 within
-/// 10^-4, so the posterior is the known-noise one and the states match the RTS smoother
-/// (Bonferroni MCSE bounds), gaps included (the observed-block quadratic forms).
+/// Student-t fixes with ν known and the problem's `R`: given the path, each weight's full
+/// conditional is `Gamma((ν + m_k)/2, rate (ν + d_k)/2)` (`d_k` the residual's quadratic
+/// form in `R` over its `m_k` observed components; the prior for a lost fix). With the
+/// path pinned at the truth by a near-singular prior and `Q` (so that `d_k` is known),
+/// the mean of each weight's draws must be `(ν + m_k) / (ν + d_k)` within Bonferroni
+/// bounds of their sample standard error. ν = 3 and a 40 m outlier make the weights range
+/// from about 0.02 to 1.6, so a sampler that ignores the residual (weights from the
+/// prior, mean 1) or uses the wrong count (`m_k = 2` for a partial fix) is far outside:
+/// the negative control computes the wrong-count mean and asserts the test rejects it.
 #[test]
-fn student_t_fixes_with_huge_degrees_of_freedom_reduce_to_the_gaussian_posterior() {
-    let model = paper_model();
-    let p = problem(&model, 15, 23);
-    let kf = KalmanFilter::new(&model);
-    let smoothed = kf
-        .smooth(&kf.filter(p.prior(), p.fixes()).unwrap())
-        .unwrap();
-    let noise = NoiseSettings::<2>::known().with_student_t(1e8);
-    let settings = RunSettings::default()
-        .with_iterations(0, 3000)
-        .with_seed(9)
-        .with_store(Store::All);
-    let post = run_noise(&p, &noise, &settings).unwrap();
-    assert!(post.fix_weights().iter().all(|w| (w - 1.0).abs() < 1e-3));
-    let z_crit = bonferroni_z(FAMILY_ALPHA, smoothed.states.len() * 4);
-    for (k, s) in smoothed.states.iter().enumerate() {
-        for c in 0..4 {
-            let t = post.trace(k, c).unwrap();
-            let z = (t.chains.iter().flatten().sum::<f64>() / (4.0 * 3000.0) - s.mean[c])
-                / mcse_mean(&t.chains).unwrap();
-            assert!(z.abs() < z_crit, "x_{k}[{c}]: z {z:.2}");
+fn student_t_weights_follow_their_conditional_given_the_path() {
+    use track_mcmc::Sampler;
+    let base = paper_model();
+    let tiny = 1e-12;
+    let model = LinearGaussian::from_matrices(
+        *base.transition(),
+        base.process_cov() * tiny,
+        *base.observation(),
+        *base.obs_cov(),
+    )
+    .unwrap();
+    let prior_tight =
+        track_core::Gaussian::new(Vector4::new(0.0, 0.0, 2.0, 1.0), Matrix4::identity() * tiny)
+            .unwrap();
+    let mut sim = simulate(&&model, &prior_tight, 12, &mut ChaCha8Rng::seed_from_u64(4)).unwrap();
+    common::with_gaps(&mut sim.fixes);
+    sim.fixes[6] = common::full_fix(
+        sim.fixes[6].get(0).unwrap() + 40.0,
+        sim.fixes[6].get(1).unwrap(),
+    );
+    let nu = 3.0;
+    let r_inv = base.obs_cov().try_inverse().unwrap();
+    let expected: Vec<(f64, f64)> = sim
+        .fixes
+        .iter()
+        .zip(&sim.states)
+        .map(|(f, x)| {
+            let obs = f.observed();
+            let m = f.observed_count() as f64;
+            let mut d = 0.0;
+            for i in 0..2 {
+                for j in 0..2 {
+                    if obs[i] && obs[j] {
+                        // R is diagonal: the observed block's inverse is the block of R⁻¹.
+                        d +=
+                            (f.get(i).unwrap() - x[i]) * r_inv[(i, j)] * (f.get(j).unwrap() - x[j]);
+                    }
+                }
+            }
+            // (right, wrong count m = 2 for every observed fix)
+            let wrong_m = if m > 0.0 { 2.0 } else { 0.0 };
+            ((nu + m) / (nu + d), (nu + wrong_m) / (nu + d))
+        })
+        .collect();
+    let p = StateSpace::new(model, prior_tight, sim.fixes).unwrap();
+    let noise = NoiseSettings::<2>::known().with_student_t(nu);
+    let mut s = NoiseGibbs::new(p, &noise).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let sweeps = 4000;
+    let mut sums = vec![(0.0, 0.0); expected.len()];
+    for _ in 0..sweeps {
+        s.step(&mut rng).unwrap();
+        for (acc, w) in sums.iter_mut().zip(s.fix_weights()) {
+            acc.0 += w;
+            acc.1 += w * w;
         }
     }
+    let z_crit = bonferroni_z(FAMILY_ALPHA, expected.len());
+    let n = sweeps as f64;
+    let mut wrong_rejected = false;
+    for (k, ((sum, sum2), (right, wrong))) in sums.iter().zip(&expected).enumerate() {
+        let mean = sum / n;
+        let se = ((sum2 / n - mean * mean) / n).sqrt();
+        let z = (mean - right) / se;
+        assert!(
+            z.abs() < z_crit,
+            "weight {k}: mean {mean:.4}, expected {right:.4}, z {z:.1}"
+        );
+        wrong_rejected |= ((mean - wrong) / se).abs() > z_crit;
+    }
+    assert!(
+        expected[6].0 < 0.1,
+        "the outlier's weight is small: {}",
+        expected[6].0
+    );
+    assert!(wrong_rejected, "the wrong-count control was not rejected");
 }
 
 /// The sweeps of the noise-learning samplers allocate nothing: the step models, the

@@ -1,22 +1,33 @@
-//! Simulation-based calibration (Talts et al. 2018) of the noise-learning sampler: the
-//! process-noise intensity `q`, the measurement variance `s²` and the states.
+//! Simulation-based calibration (Talts et al. 2018) of every learned configuration of the
+//! noise-learning sampler, each by its own test, with its power stated and its negative
+//! controls: `q` alone, `s²` alone, both, a full `R` (inverse-Wishart), `R = s² R1` for a
+//! correlated anisotropic `R1`, Student-t fixes with `ν` known and learned, irregular
+//! intervals; every replication loses fix 3 whole and one component of fixes 6 and 9.
 //!
-//! Each replication draws `q ~ IG(4, 1.5)` and `s² ~ IG(4, 48)` (means 0.5 m²/s³ and
-//! 16 m², the paper's values), then a track from the network with `Q = q Q1` (`Q1` the
-//! viscous model's discretisation at unit density) and `R = s² I` — with Student-t(5)
-//! fix errors in the Student-t plan — loses fixes 3, 6 (y) and 9 (x), runs
-//! [`track_mcmc::run_noise`] with the same priors, and records the rank of the truth
-//! among `L` kept draws. For a correct sampler whose kept draws are near-independent the
-//! rank is uniform on `0..=L`. Pearson's chi-square over `B` equal bins, `B - 1` degrees
-//! of freedom, critical value at `1 - α / K` (`K` tests, `α = 1e-3` family-wise,
-//! Bonferroni; statrs quantile); every expected bin count is at least 30.
+//! Each replication draws the learned levels from the sampler's priors (the known ones
+//! are fixed at the paper's values: `q = 0.5 m²/s³`, `R = 16 I m²`), a track from the
+//! network, runs [`track_mcmc::run_noise`] with the same priors and records the rank of
+//! the truth among `L` kept draws for every learned level (positive ones on the log
+//! scale, a covariance on the linear one) and three states (`x_0[2]`, `x_{n/2}[1]`,
+//! `x_n[0]`). The tests of the ranks, their power and the controls are those of
+//! `tests/common/calibration.rs`: Pearson's chi-square and the two-sided dispersion
+//! test of normal scores, each at `α / (2K)` for `K` quantities (`α = 1e-3` family-wise,
+//! Bonferroni). The controls take the same chains' draws spread 1.2 and 0.8 times about
+//! their mean (a posterior 20 % too wide and 20 % too narrow): each control must be
+//! rejected, by at least one learned level and by at least one state.
 //!
-//! The chains are thinned by 2 (the collapsed move of `(q, s²)` accepts about 60-75 % of
-//! its proposals after adaptation, and in the Gaussian plan's carry mode it is the only
-//! move of `q` and `s²`, so they have an autocorrelation time of about 2 sweeps; the path
-//! is an exact draw given them).
+//! Power (computed by `common::calibration::power`, checked against a simulation in
+//! `tests/calibration_power.rs`): the default plans (R = 600 replications, L = 49 draws,
+//! B = 10 bins, K = 4 to 6 quantities) have power at least 0.94 against 20 % too wide and
+//! 0.99 against 20 % too narrow, per quantity; the thorough plans (R = 2000, L = 99,
+//! B = 20) at least 0.999 against both. Each test asserts its computed power (at least
+//! 0.9 by default, 0.8 thorough) before it samples.
 //!
-//! The thorough version runs with
+//! The chains are thinned (the collapsed move accepts about 60-75 % of its proposals;
+//! the learned `ν` and the full `R` move by Gibbs steps and a random walk, more slowly),
+//! so that the kept draws are near independent, as the ranks' uniformity needs.
+//!
+//! The thorough versions run with
 //! `cargo test -p track-mcmc --release --test noise_sbc -- --ignored`.
 
 // Test helpers outside #[test] functions unwrap too: a failure is a test failure.
@@ -24,243 +35,466 @@
 
 mod common;
 
+use common::calibration::{Scale, power, ranks_with_controls, test_ranks};
 use common::tolerance::FAMILY_ALPHA;
-use common::{chi_square, paper_prior, rank_histograms, with_gaps};
+use common::{paper_prior, with_gaps};
 use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{ChiSquared as ChiSquaredDraw, Distribution, StandardNormal};
+use rand_distr::{ChiSquared as ChiSquaredDraw, Distribution, Gamma, StandardNormal};
 use rayon::prelude::*;
-use statrs::distribution::{ChiSquared, ContinuousCDF};
-use track_core::{ContinuousModel, Fix, LinearGaussian, PaperModel, simulate};
+use track_core::{
+    ContinuousModel, Fix, IrregularModel, LinearGaussian, PaperModel, position_observation,
+    simulate,
+};
 use track_mcmc::{
-    InverseGamma, MeasurementNoise, NoiseSettings, Parameter, RunSettings, StateSpace, Store,
-    run_noise,
+    DegreesOfFreedom, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise, NoiseSettings,
+    Parameter, ProcessNoise, RunSettings, StateSpace, Store, run_noise,
 };
 
+/// The configurations, each calibrated by its own test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Config {
+    QOnly,
+    S2Only,
+    Both,
+    FullR,
+    ScaledR,
+    StudentKnown,
+    StudentLearned,
+    Irregular,
+}
+
 struct Plan {
-    name: &'static str,
+    config: Config,
     reps: usize,
     n: usize,
     draws: usize,
     thin: usize,
     bins: usize,
-    /// Student-t(ν) fix errors (and model), or Gaussian.
-    student: Option<f64>,
-    /// The sampler's prior scale of `q` (1.5 is the truth's; another value is a negative
-    /// control).
-    sampler_q_scale: f64,
+    seed: u64,
 }
 
 const Q_PRIOR: (f64, f64) = (4.0, 1.5);
 const S2_PRIOR: (f64, f64) = (4.0, 48.0);
+const Q_KNOWN: f64 = 0.5;
+const S2_KNOWN: f64 = 16.0;
+/// `R1` of `R = s² R1`: axes of different variance, correlation 0.5.
+const R1: [[f64; 2]; 2] = [[1.0, 0.75], [0.75, 2.25]];
+/// The known Student-t degrees of freedom.
+const NU_KNOWN: f64 = 5.0;
+/// The learned `ν`'s prior `Gamma(8, 2)` (mean 4: heavy tails the fixes can show in a
+/// short track; the default `Gamma(2, 0.1)` is nearly flat over `ν > 10`, where the fixes
+/// carry no information).
+const NU_PRIOR: GammaPrior = GammaPrior {
+    shape: 8.0,
+    rate: 2.0,
+};
 
-fn unit_model() -> PaperModel {
-    PaperModel::position_radar(&ContinuousModel::viscous(0.1, 1.0).unwrap(), 1.0, 4.0).unwrap()
+fn r1() -> Matrix2<f64> {
+    Matrix2::new(R1[0][0], R1[0][1], R1[1][0], R1[1][1])
 }
 
-/// The rank counts per bin of `q`, `s²`, `x_0[2]`, `x_{n/2}[1]`, `x_n[0]`.
-fn sbc(plan: &Plan, seed: u64) -> Vec<Vec<usize>> {
-    let unit = unit_model();
-    let prior = paper_prior();
+/// The inverse-Wishart prior of a full `R`: 7 degrees of freedom, mean
+/// `[[16, 6], [6, 25]]`.
+fn iw_prior() -> InverseWishart<2> {
+    InverseWishart::new(7.0, Matrix2::new(16.0, 6.0, 6.0, 25.0) * 4.0).unwrap()
+}
+
+fn unit_model() -> PaperModel {
+    PaperModel::position_radar(&ContinuousModel::viscous(0.1, 1.0).unwrap(), 1.0, 1.0).unwrap()
+}
+
+/// One replication's truth and the quantities to rank.
+struct Truth {
+    q: f64,
+    r: Matrix2<f64>,
+    nu: Option<f64>,
+}
+
+fn learns_q(c: Config) -> bool {
+    !matches!(c, Config::S2Only)
+}
+
+fn learns_s2(c: Config) -> bool {
+    !matches!(c, Config::QOnly | Config::FullR)
+}
+
+fn draw_truth(c: Config, rng: &mut ChaCha8Rng) -> Truth {
     let q_prior = InverseGamma::new(Q_PRIOR.0, Q_PRIOR.1).unwrap();
     let s2_prior = InverseGamma::new(S2_PRIOR.0, S2_PRIOR.1).unwrap();
+    let q = if learns_q(c) {
+        q_prior.sample(rng).unwrap()
+    } else {
+        Q_KNOWN
+    };
+    let r = match c {
+        Config::FullR => iw_prior().sample(rng).unwrap(),
+        Config::ScaledR => r1() * s2_prior.sample(rng).unwrap(),
+        Config::QOnly => Matrix2::identity() * S2_KNOWN,
+        _ => Matrix2::identity() * s2_prior.sample(rng).unwrap(),
+    };
+    let nu = match c {
+        Config::StudentKnown => Some(NU_KNOWN),
+        Config::StudentLearned => Some(
+            Gamma::new(NU_PRIOR.shape, 1.0 / NU_PRIOR.rate)
+                .unwrap()
+                .sample(rng),
+        ),
+        _ => None,
+    };
+    Truth { q, r, nu }
+}
+
+fn settings_for(c: Config) -> NoiseSettings<2> {
+    let q_prior = Some(InverseGamma::new(Q_PRIOR.0, Q_PRIOR.1).unwrap());
+    let s2_prior = Some(InverseGamma::new(S2_PRIOR.0, S2_PRIOR.1).unwrap());
+    let base = NoiseSettings::default().with_learned_process(1.0, q_prior);
+    match c {
+        Config::QOnly => base.with_measurement(MeasurementNoise::Known),
+        Config::S2Only => base
+            .with_process(ProcessNoise::Known)
+            .with_measurement(MeasurementNoise::Isotropic { prior: s2_prior }),
+        Config::Both | Config::Irregular => {
+            base.with_measurement(MeasurementNoise::Isotropic { prior: s2_prior })
+        }
+        Config::FullR => base.with_measurement(MeasurementNoise::Full {
+            prior: Some(iw_prior()),
+        }),
+        Config::ScaledR => base.with_measurement(MeasurementNoise::Scaled {
+            unit: r1(),
+            prior: s2_prior,
+        }),
+        Config::StudentKnown => base
+            .with_measurement(MeasurementNoise::Isotropic { prior: s2_prior })
+            .with_student_t(NU_KNOWN),
+        Config::StudentLearned => {
+            let mut s = base.with_measurement(MeasurementNoise::Isotropic { prior: s2_prior });
+            s.fixes = track_mcmc::FixNoise::StudentT(DegreesOfFreedom::Learned {
+                prior: NU_PRIOR,
+                initial: 4.0,
+                step: 0.5,
+            });
+            s
+        }
+    }
+}
+
+/// The learned quantities of a configuration: (parameter, scale, truth).
+fn learned(c: Config, t: &Truth) -> Vec<(Parameter, Scale, f64)> {
+    let mut out = Vec::new();
+    if learns_q(c) {
+        out.push((Parameter::ProcessIntensity, Scale::Log, t.q));
+    }
+    match c {
+        Config::FullR => {
+            out.push((
+                Parameter::ObsCov { row: 0, col: 0 },
+                Scale::Log,
+                t.r[(0, 0)],
+            ));
+            out.push((
+                Parameter::ObsCov { row: 0, col: 1 },
+                Scale::Linear,
+                t.r[(0, 1)],
+            ));
+            out.push((
+                Parameter::ObsCov { row: 1, col: 1 },
+                Scale::Log,
+                t.r[(1, 1)],
+            ));
+        }
+        Config::ScaledR => out.push((
+            Parameter::MeasurementVariance,
+            Scale::Log,
+            t.r[(0, 0)] / R1[0][0],
+        )),
+        _ if learns_s2(c) => out.push((Parameter::MeasurementVariance, Scale::Log, t.r[(0, 0)])),
+        _ => {}
+    }
+    if c == Config::StudentLearned {
+        out.push((Parameter::DegreesOfFreedom, Scale::Log, t.nu.unwrap()));
+    }
+    out
+}
+
+/// `ranks[quantity][variant][replication]`: variant 0 the sampler's, 1 spread 1.2x, 2
+/// spread 0.8x; and the quantities' names.
+fn sbc(plan: &Plan) -> (Vec<String>, Vec<[Vec<usize>; 3]>) {
+    let unit = unit_model();
+    let prior = paper_prior();
+    let c = plan.config;
     let states = [(0usize, 2usize), (plan.n / 2, 1), (plan.n, 0)];
-    let ranks: Vec<Vec<usize>> = (0..plan.reps)
+    let irregular_times: Vec<f64> = (1..=plan.n)
+        .map(|k| k as f64 + 0.35 * (k % 3) as f64)
+        .collect();
+    let per_rep: Vec<(Vec<String>, Vec<Vec<usize>>)> = (0..plan.reps)
         .into_par_iter()
         .map(|r| {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
             rng.set_stream(r as u64);
-            let q = q_prior.sample(&mut rng).unwrap();
-            let s2 = s2_prior.sample(&mut rng).unwrap();
-            let truth = LinearGaussian::from_matrices(
-                *unit.transition(),
-                unit.process_cov() * q,
-                *unit.observation(),
-                Matrix2::identity() * s2,
-            )
-            .unwrap();
-            let mut sim = simulate(&&truth, &prior, plan.n, &mut rng).unwrap();
-            if let Some(nu) = plan.student {
-                // y_k = C x_k + ε / sqrt(w_k), w_k ~ Gamma(ν/2, ν/2) = χ²_ν / ν.
+            let t = draw_truth(c, &mut rng);
+            // The unit models (Q1 at unit intensity) and the truth's models.
+            let unit_steps: Vec<LinearGaussian<f64, 4, 2>> = if c == Config::Irregular {
+                IrregularModel::new(
+                    ContinuousModel::viscous(0.1, 1.0).unwrap(),
+                    1.0,
+                    position_observation().unwrap(),
+                    Matrix2::identity(),
+                )
+                .unwrap()
+                .models_for_times(0.0, &irregular_times)
+                .unwrap()
+            } else {
+                vec![unit.clone()]
+            };
+            let truth_steps: Vec<LinearGaussian<f64, 4, 2>> = unit_steps
+                .iter()
+                .map(|m| {
+                    LinearGaussian::from_matrices(
+                        *m.transition(),
+                        m.process_cov() * t.q,
+                        *m.observation(),
+                        t.r,
+                    )
+                    .unwrap()
+                })
+                .collect();
+            let mut sim = if truth_steps.len() == 1 {
+                simulate(&&truth_steps[0], &prior, plan.n, &mut rng).unwrap()
+            } else {
+                simulate(&truth_steps.as_slice(), &prior, plan.n, &mut rng).unwrap()
+            };
+            if let Some(nu) = t.nu {
+                // y_k = C x_k + ε / sqrt(w_k), ε ~ N(0, R), w_k ~ χ²_ν / ν.
                 let chi = ChiSquaredDraw::new(nu).unwrap();
+                let l = t.r.cholesky().unwrap().l();
                 for (f, x) in sim.fixes.iter_mut().zip(&sim.states) {
                     let w = chi.sample(&mut rng) / nu;
-                    let e = Vector2::new(
+                    let z = Vector2::new(
                         StandardNormal.sample(&mut rng),
                         StandardNormal.sample(&mut rng),
-                    ) * (s2 / w).sqrt();
-                    *f = Fix::full(Vector2::new(x[0], x[1]) + e);
+                    );
+                    *f = Fix::full(Vector2::new(x[0], x[1]) + l * z / w.sqrt());
                 }
             }
             with_gaps(&mut sim.fixes);
             let truth_path: Vec<_> = std::iter::once(sim.initial)
                 .chain(sim.states.iter().copied())
                 .collect();
-            let problem = StateSpace::new(unit.clone(), prior, sim.fixes).unwrap();
-            let mut noise = NoiseSettings::default()
-                .with_learned_process(
-                    1.0,
-                    Some(InverseGamma::new(Q_PRIOR.0, plan.sampler_q_scale).unwrap()),
+            // The sampler's nominal model: Q1 (q learned) or the known q's Q; R the
+            // known one (or a nominal start when learned).
+            let nominal = |m: &LinearGaussian<f64, 4, 2>| {
+                let q_scale = if learns_q(c) { 1.0 } else { Q_KNOWN };
+                let r = match c {
+                    Config::QOnly => Matrix2::identity() * S2_KNOWN,
+                    Config::ScaledR => r1() * 16.0,
+                    _ => Matrix2::identity() * 16.0,
+                };
+                LinearGaussian::from_matrices(
+                    *m.transition(),
+                    m.process_cov() * q_scale,
+                    *m.observation(),
+                    r,
                 )
-                .with_measurement(MeasurementNoise::Isotropic {
-                    prior: Some(s2_prior),
-                });
-            if let Some(nu) = plan.student {
-                noise = noise.with_student_t(nu);
-            }
+                .unwrap()
+            };
+            let problem = if unit_steps.len() == 1 {
+                StateSpace::new(nominal(&unit_steps[0]), prior, sim.fixes).unwrap()
+            } else {
+                let steps: Vec<_> = unit_steps.iter().map(nominal).collect();
+                let forecast = steps[steps.len() - 1].clone();
+                StateSpace::with_step_models(steps, forecast, prior, sim.fixes).unwrap()
+            };
             let settings = RunSettings::default()
                 .with_chains(1)
                 .with_iterations(200, plan.draws * plan.thin)
                 .with_thin(plan.thin)
-                .with_seed(seed ^ 0x5bc ^ r as u64)
+                .with_seed(plan.seed ^ 0x5bc ^ r as u64)
                 .with_parallel(false)
                 .with_store(Store::Components(states.to_vec()));
-            let post = run_noise(&problem, &noise, &settings).unwrap();
-            let rank = |draws: &[f64], truth: f64| draws.iter().filter(|&&d| d < truth).count();
-            let mut out = vec![
-                rank(
-                    &post.parameter(Parameter::ProcessIntensity).unwrap().chains[0],
-                    q,
-                ),
-                rank(
-                    &post
-                        .parameter(Parameter::MeasurementVariance)
-                        .unwrap()
-                        .chains[0],
-                    s2,
-                ),
-            ];
-            for &(k, c) in &states {
-                out.push(rank(&post.trace(k, c).unwrap().chains[0], truth_path[k][c]));
+            let post = run_noise(&problem, &settings_for(c), &settings).unwrap();
+            let mut names = Vec::new();
+            let mut ranks = Vec::new();
+            for (p, scale, truth) in learned(c, &t) {
+                let draws = &post.parameter(p).unwrap().chains[0];
+                names.push(format!("{p:?}"));
+                ranks.push(ranks_with_controls(draws, truth, scale, &[1.2, 0.8]));
             }
-            out
+            for &(k, comp) in &states {
+                let draws = &post.trace(k, comp).unwrap().chains[0];
+                names.push(format!("x_{k}[{comp}]"));
+                ranks.push(ranks_with_controls(
+                    draws,
+                    truth_path[k][comp],
+                    Scale::Linear,
+                    &[1.2, 0.8],
+                ));
+            }
+            (names, ranks)
         })
         .collect();
-    rank_histograms(&ranks, 5, plan.bins, plan.draws)
+    let names = per_rep[0].0.clone();
+    let out = (0..names.len())
+        .map(|q| {
+            let col = |v: usize| per_rep.iter().map(|(_, r)| r[q][v]).collect::<Vec<_>>();
+            [col(0), col(1), col(2)]
+        })
+        .collect();
+    (names, out)
 }
 
-/// The largest chi-square statistic over its critical value, over the plans' quantities
-/// (`only_q`: the `q` test alone).
-fn worst_ratio(plans: &[Plan], seed: u64, only_q: bool) -> f64 {
-    let names = ["q", "s2", "x_0[2]", "x_n/2[1]", "x_n[0]"];
-    let per_plan = if only_q { 1 } else { names.len() };
-    let tests = plans.len() * per_plan;
-    let mut worst: f64 = 0.0;
-    for plan in plans {
-        assert_eq!(
-            (plan.draws + 1) % plan.bins,
-            0,
-            "bins must split the ranks evenly"
-        );
-        assert!(
-            plan.reps / plan.bins >= 30,
-            "expected counts of at least 30"
-        );
-        let critical = ChiSquared::new((plan.bins - 1) as f64)
-            .unwrap()
-            .inverse_cdf(1.0 - FAMILY_ALPHA / tests as f64);
-        for (counts, name) in sbc(plan, seed).iter().zip(names).take(per_plan) {
-            let x2 = chi_square(counts);
-            println!(
-                "{}, {name}: chi-square {x2:.1} (critical {critical:.1}), counts {counts:?}",
-                plan.name
-            );
-            worst = worst.max(x2 / critical);
+/// Runs the plan: every quantity's ranks are accepted, and each control (1.2x wide,
+/// 0.8x narrow) is rejected by at least one learned level and at least one state (the
+/// family-wise test fails, and it fails on the noise levels themselves); the computed
+/// power per quantity is at least `min_power`.
+fn calibrate(plan: &Plan, min_power: f64) {
+    let (names, ranks) = sbc(plan);
+    let k = names.len();
+    let levels = k - 3;
+    let alpha = FAMILY_ALPHA / (2 * k) as f64;
+    let (wide, narrow) = (
+        power(1.2, plan.reps, plan.draws, plan.bins, alpha),
+        power(0.8, plan.reps, plan.draws, plan.bins, alpha),
+    );
+    println!(
+        "{:?}: {k} quantities, R {}, L {}, B {}: power 1.2x {wide:.3}, 0.8x {narrow:.3}",
+        plan.config, plan.reps, plan.draws, plan.bins
+    );
+    assert!(
+        wide >= min_power && narrow >= min_power,
+        "the plan lacks power"
+    );
+    let mut failures = Vec::new();
+    // rejected[v][0]: some learned level rejects variant v; [1]: some state does.
+    let mut rejected = [[false; 2]; 3];
+    for (q, (name, r)) in names.iter().zip(&ranks).enumerate() {
+        for (v, label) in ["sampler", "1.2x wide", "0.8x narrow"].iter().enumerate() {
+            let verdict = test_ranks(&r[v], plan.draws, plan.bins, alpha, plan.seed ^ (q as u64));
+            println!("  {:?} {name}, {label}: {verdict}", plan.config);
+            if !verdict.accepts() {
+                rejected[v][usize::from(q >= levels)] = true;
+            }
+            if v == 0 && !verdict.accepts() {
+                failures.push(format!("{name}: {verdict}"));
+            }
         }
     }
-    worst
-}
-
-#[test]
-fn ranks_of_the_true_noise_levels_and_states_are_uniform() {
-    let w = worst_ratio(
-        &[
-            Plan {
-                name: "gaussian",
-                reps: 400,
-                n: 10,
-                draws: 49,
-                thin: 2,
-                bins: 10,
-                student: None,
-                sampler_q_scale: Q_PRIOR.1,
-            },
-            Plan {
-                name: "student-t(5)",
-                reps: 400,
-                n: 10,
-                draws: 49,
-                thin: 2,
-                bins: 10,
-                student: Some(5.0),
-                sampler_q_scale: Q_PRIOR.1,
-            },
-        ],
-        2018,
-        false,
-    );
     assert!(
-        w < 1.0,
-        "a chi-square statistic exceeds its critical value (ratio {w:.2})"
+        failures.is_empty(),
+        "{:?} is miscalibrated: {failures:#?}",
+        plan.config
     );
+    for (v, label) in [(1, "1.2x wide"), (2, "0.8x narrow")] {
+        assert!(
+            rejected[v][0] && rejected[v][1],
+            "{:?}: the {label} control was not rejected (levels {}, states {})",
+            plan.config,
+            rejected[v][0],
+            rejected[v][1]
+        );
+    }
 }
 
-/// A negative control: a sampler whose prior of `q` has three times the scale of the one the
-/// truth is drawn from is miscalibrated in `q`, and the test must see it.
+fn default_plan(config: Config, seed: u64) -> Plan {
+    Plan {
+        config,
+        reps: 600,
+        n: 10,
+        draws: 49,
+        thin: 2,
+        bins: 10,
+        seed,
+    }
+}
+
+fn thorough_plan(config: Config, seed: u64) -> Plan {
+    Plan {
+        config,
+        reps: 2000,
+        n: 30,
+        draws: 99,
+        thin: 3,
+        bins: 20,
+        seed,
+    }
+}
+
 #[test]
-fn sbc_rejects_a_sampler_with_the_wrong_prior_of_q() {
-    let w = worst_ratio(
-        &[Plan {
-            name: "wrong q prior",
-            reps: 400,
-            n: 10,
-            draws: 49,
-            thin: 2,
-            bins: 10,
-            student: None,
-            sampler_q_scale: 3.0 * Q_PRIOR.1,
-        }],
-        2018,
-        true,
-    );
-    assert!(w > 1.0, "the miscalibrated sampler passed (ratio {w:.2})");
+fn q_alone_is_calibrated() {
+    calibrate(&default_plan(Config::QOnly, 2018), 0.9);
 }
 
-/// The thorough calibration:
-/// `cargo test -p track-mcmc --release --test noise_sbc -- --ignored`
-/// (about 2 minutes on the shared 2-core VM).
+#[test]
+fn s2_alone_is_calibrated() {
+    calibrate(&default_plan(Config::S2Only, 2019), 0.9);
+}
+
+#[test]
+fn q_and_s2_together_are_calibrated() {
+    calibrate(&default_plan(Config::Both, 2020), 0.9);
+}
+
+#[test]
+fn a_full_measurement_covariance_is_calibrated() {
+    calibrate(
+        &Plan {
+            thin: 3,
+            ..default_plan(Config::FullR, 2021)
+        },
+        0.9,
+    );
+}
+
+#[test]
+fn a_scaled_anisotropic_correlated_measurement_covariance_is_calibrated() {
+    calibrate(&default_plan(Config::ScaledR, 2022), 0.9);
+}
+
+#[test]
+fn student_t_fixes_with_known_degrees_of_freedom_are_calibrated() {
+    calibrate(&default_plan(Config::StudentKnown, 2023), 0.9);
+}
+
+#[test]
+fn student_t_fixes_with_learned_degrees_of_freedom_are_calibrated() {
+    calibrate(
+        &Plan {
+            n: 20,
+            thin: 4,
+            ..default_plan(Config::StudentLearned, 2024)
+        },
+        0.9,
+    );
+}
+
+#[test]
+fn irregular_intervals_are_calibrated() {
+    calibrate(&default_plan(Config::Irregular, 2025), 0.9);
+}
+
+/// The thorough calibration of every configuration:
+/// `cargo test -p track-mcmc --release --test noise_sbc -- --ignored`.
 #[test]
 #[ignore]
-fn ranks_of_the_true_noise_levels_and_states_are_uniform_thoroughly() {
-    let w = worst_ratio(
-        &[
-            Plan {
-                name: "gaussian",
-                reps: 2000,
-                n: 30,
-                draws: 99,
-                thin: 3,
-                bins: 20,
-                student: None,
-                sampler_q_scale: Q_PRIOR.1,
-            },
-            Plan {
-                name: "student-t(5)",
-                reps: 2000,
-                n: 30,
-                draws: 99,
-                thin: 3,
-                bins: 20,
-                student: Some(5.0),
-                sampler_q_scale: Q_PRIOR.1,
-            },
-        ],
-        1994,
-        false,
-    );
-    assert!(
-        w < 1.0,
-        "a chi-square statistic exceeds its critical value (ratio {w:.2})"
-    );
+fn every_configuration_is_calibrated_thoroughly() {
+    for (i, config) in [
+        Config::QOnly,
+        Config::S2Only,
+        Config::Both,
+        Config::FullR,
+        Config::ScaledR,
+        Config::StudentKnown,
+        Config::StudentLearned,
+        Config::Irregular,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut plan = thorough_plan(config, 1994 + i as u64);
+        if matches!(config, Config::FullR | Config::StudentLearned) {
+            plan.thin = 6;
+        }
+        calibrate(&plan, 0.8);
+    }
 }

@@ -99,3 +99,5 @@ pub fn chi_square(counts: &[usize]) -> f64 {
 pub fn full_fix(x: f64, y: f64) -> Fix<f64, 2> {
     Fix::full(Vector2::new(x, y))
 }
+
+pub mod calibration;
