@@ -141,6 +141,97 @@ fn the_inverse_gamma_conditionals_match_their_closed_forms_for_a_known_path() {
     assert!((got.scale - (20.0 + 0.5 * sr)).abs() < 1e-9 * got.scale);
 }
 
+/// `R = s² R1` for a correlated anisotropic `R1`: `s² | x ~ IG(a + ½ m_obs, b + ½ Σ_k
+/// e_kᵀ (R1_oo)⁻¹ e_k)`, the quadratic form of each fix's residual over its observed
+/// block (for a partial fix the scalar `e_j² / R1_jj`), computed here with the dense
+/// 2x2 inverse. The control: the isotropic conditional (`|e|²`) on the same path differs
+/// from it by far more than the tolerance.
+#[test]
+fn the_scaled_measurement_conditional_uses_the_observed_block_of_r1() {
+    let model = paper_model();
+    let p = problem(&model, 12, 4);
+    let path: Vec<SVector<f64, 4>> = (0..=12)
+        .map(|k| Vector4::new(k as f64, 2.0 * k as f64 - 3.0, 1.0, 0.5 + 0.1 * k as f64))
+        .collect();
+    let r1 = Matrix2::new(1.0, 0.75, 0.75, 2.25);
+    let prior_s = InverseGamma::new(2.5, 20.0).unwrap();
+    let settings = NoiseSettings::default()
+        .with_process(ProcessNoise::Known)
+        .with_measurement(MeasurementNoise::Scaled {
+            unit: r1,
+            prior: Some(prior_s),
+        });
+    let s = NoiseGibbs::new(p.clone(), &settings).unwrap();
+    let r1_inv = r1.try_inverse().unwrap();
+    let (mut count, mut ss, mut iso) = (0.0, 0.0, 0.0);
+    for (i, f) in p.fixes().iter().enumerate() {
+        let x = path[i + 1];
+        match (f.get(0), f.get(1)) {
+            (Some(a), Some(b)) => {
+                let e = nalgebra::Vector2::new(a - x[0], b - x[1]);
+                count += 2.0;
+                ss += (e.transpose() * r1_inv * e)[(0, 0)];
+                iso += e.norm_squared();
+            }
+            (Some(a), None) => {
+                count += 1.0;
+                ss += (a - x[0]).powi(2) / r1[(0, 0)];
+                iso += (a - x[0]).powi(2);
+            }
+            (None, Some(b)) => {
+                count += 1.0;
+                ss += (b - x[1]).powi(2) / r1[(1, 1)];
+                iso += (b - x[1]).powi(2);
+            }
+            (None, None) => {}
+        }
+    }
+    let got = s.measurement_conditional(&path).unwrap();
+    assert!((got.shape - (2.5 + 0.5 * count)).abs() < EXACT_ABS);
+    assert!((got.scale - (20.0 + 0.5 * ss)).abs() < 1e-9 * got.scale);
+    assert!((got.scale - (20.0 + 0.5 * iso)).abs() > 1e-3 * got.scale);
+    // The chain starts at s² = tr(R1⁻¹ R) / 2 for the problem's R = 16 I.
+    assert!((s.measurement_variance() - 16.0 * r1_inv.trace() / 2.0).abs() < 1e-12 * 16.0);
+}
+
+/// `R = s² R1` with `R1 = I` is the isotropic sampler, bit for bit.
+#[test]
+fn a_scaled_measurement_noise_with_unit_shape_is_the_isotropic_sampler_bit_for_bit() {
+    let p = problem(&paper_model(), 15, 3);
+    let settings = RunSettings::default()
+        .with_iterations(250, 100)
+        .with_seed(17)
+        .with_forecast(2)
+        .with_store(Store::All);
+    let iso = run_noise(&p, &learned(None, None), &settings).unwrap();
+    let scaled = NoiseSettings::default()
+        .with_learned_process(Q_REF, None)
+        .with_measurement(MeasurementNoise::Scaled {
+            unit: Matrix2::identity(),
+            prior: None,
+        });
+    assert_eq!(iso, run_noise(&p, &scaled, &settings).unwrap());
+}
+
+/// A unit shape `R1` that is not symmetric positive definite is a typed error.
+#[test]
+fn a_scaled_measurement_noise_with_a_bad_shape_is_a_typed_error() {
+    let p = problem(&paper_model(), 8, 1);
+    for unit in [
+        Matrix2::new(1.0, 2.0, 2.0, 1.0),
+        Matrix2::new(1.0, 0.5, 0.4, 1.0),
+        Matrix2::new(1.0, 0.0, 0.0, f64::NAN),
+    ] {
+        let settings = NoiseSettings::default()
+            .with_measurement(MeasurementNoise::Scaled { unit, prior: None });
+        let err = NoiseGibbs::new(p.clone(), &settings).unwrap_err();
+        assert!(
+            matches!(err, Error::NotPositiveDefinite { .. }),
+            "{unit}: {err}"
+        );
+    }
+}
+
 /// A singular `Q1` (noise on the velocities only) has rank 2: the conditional counts 2
 /// dimensions per step and uses the pseudo-inverse (the velocity block's inverse).
 #[test]

@@ -15,9 +15,7 @@
 //! API, so the control takes the frozen chains' signature directly: one value per
 //! chain) and checks that the same assertions reject it.
 //!
-//! The cheap configurations (q only, s² only, both) run in the default suite; the
-//! slower ones (full R, `R = s² R1`, Student-t fixes) behind `#[ignore]`:
-//! `cargo test -p track-mcmc --release --test noise_mixing -- --ignored`.
+//! Every configuration runs in the default suite (about 10 s on 2 cores).
 
 // Test helpers outside #[test] functions unwrap too: a failure is a test failure.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -124,28 +122,29 @@ fn the_mixing_bounds_reject_chains_that_each_keep_one_value() {
     assert_mixes("frozen", &chains, Q_TRUE);
 }
 
-/// The other learned configurations, slower: a full `R` (inverse-Wishart, Gibbs steps
-/// only), Student-t fixes with ν known and learned (the move is not in carry mode).
+/// The other learned configurations: a full `R` (inverse-Wishart, Gibbs steps only),
+/// `R = s² R1` for a correlated `R1`, Student-t fixes with ν known and learned (the move
+/// is not in carry mode there). Every traced level must mix; each is within 4 sd of its
+/// truth (ν excepted: the fixes are Gaussian, ν's truth is infinite).
 #[test]
-#[ignore]
-fn the_other_learned_configurations_mix() {
-    let full = run(&NoiseSettings::default()
-        .with_learned_process(Q_TRUE, None)
-        .with_measurement(MeasurementNoise::Full { prior: None }));
-    assert_mixes(
-        "q (full R)",
-        &full.parameter(Parameter::ProcessIntensity).unwrap().chains,
-        Q_TRUE,
-    );
-    assert_mixes(
-        "R11 (full R)",
-        &full
-            .parameter(Parameter::ObsCov { row: 0, col: 0 })
-            .unwrap()
-            .chains,
-        STD_TRUE * STD_TRUE,
-    );
+fn every_other_learned_configuration_mixes() {
+    let r1 = Matrix2::new(1.0, 0.6, 0.6, 2.0);
     for (name, noise) in [
+        (
+            "full R",
+            NoiseSettings::default()
+                .with_learned_process(Q_TRUE, None)
+                .with_measurement(MeasurementNoise::Full { prior: None }),
+        ),
+        (
+            "s2 of R = s2 R1 alone",
+            NoiseSettings::default()
+                .with_process(ProcessNoise::Known)
+                .with_measurement(MeasurementNoise::Scaled {
+                    unit: r1,
+                    prior: None,
+                }),
+        ),
         (
             "student-t known nu, q only",
             NoiseSettings::default()
@@ -161,10 +160,33 @@ fn the_other_learned_configurations_mix() {
         ),
     ] {
         let post = run(&noise);
+        assert!(!post.parameters().is_empty());
         for p in post.parameters() {
-            if matches!(p.parameter, Parameter::ProcessIntensity) {
-                assert_mixes(name, &p.chains, Q_TRUE);
+            let label = format!("{name}: {:?}", p.parameter);
+            match p.parameter {
+                Parameter::ProcessIntensity => assert_mixes(&label, &p.chains, Q_TRUE),
+                Parameter::MeasurementVariance if name.contains("R1") => {
+                    // R = s² R1 = 16 I: s² = tr(R1⁻¹ 16 I) / 2 is no truth; the level
+                    // whose R is the truth has no single s². Check mixing only.
+                    assert_mixes_only(&label, &p.chains);
+                }
+                Parameter::MeasurementVariance => {
+                    assert_mixes(&label, &p.chains, STD_TRUE * STD_TRUE);
+                }
+                Parameter::ObsCov { row, col } => {
+                    let truth = if row == col { STD_TRUE * STD_TRUE } else { 0.0 };
+                    assert_mixes(&label, &p.chains, truth);
+                }
+                _ => assert_mixes_only(&label, &p.chains),
             }
         }
     }
+}
+
+/// R-hat and ESS alone (no truth to compare with).
+fn assert_mixes_only(name: &str, chains: &[Vec<f64>]) {
+    let d = Diagnostics::of(chains).unwrap();
+    println!("{name}: R-hat {:.4}, bulk ESS {:.0}", d.rhat, d.ess_bulk);
+    assert!(d.rhat < 1.01, "{name}: R-hat {} >= 1.01", d.rhat);
+    assert!(d.ess_bulk > 400.0, "{name}: bulk ESS {} <= 400", d.ess_bulk);
 }

@@ -8,14 +8,19 @@
 
 mod common;
 
+use common::calibration::{Scale, central_interval, coverage_band, coverage_power, distort};
 use common::tolerance::FAMILY_ALPHA;
-use common::{bonferroni_z, paper_model, paper_prior};
+use common::{paper_model, paper_prior};
+use nalgebra::Matrix2;
 use nalgebra::Vector2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use track_core::LinearGaussian;
 use track_core::{ContinuousModel, Fix, KalmanFilter, PaperModel, simulate};
-use track_mcmc::{NoiseSettings, Parameter, RunSettings, StateSpace, Store, run_noise};
+use track_mcmc::{
+    InverseGamma, NoiseSettings, Parameter, RunSettings, StateSpace, Store, run_noise,
+};
 
 /// A wrong nominal model (q = 2 m²/s³ instead of 0.5, 5 m radar noise instead of 4): the
 /// default priors `IG(2, 2)` and `IG(2, 25)` are centred on it, not on the truth.
@@ -23,27 +28,34 @@ fn nominal() -> PaperModel {
     PaperModel::position_radar(&ContinuousModel::viscous(0.1, 2.0).unwrap(), 1.0, 5.0).unwrap()
 }
 
-/// Coverage of the central 90 % credible intervals of `q` and `s²` over `R = 150` seeded
-/// repetitions (truth q = 0.5 m²/s³, s² = 16 m², n = 30 fixes, weak priors centred on a
-/// wrong nominal model, 200 kept draws each).
-///
-/// Bound: with a fixed truth the interval covers with probability p → 0.9 as n grows
-/// (Bernstein-von Mises), and the repetitions are independent, so the number of covering
-/// intervals is Binomial(R, p). The test fails when it leaves
-/// `R p ± z sqrt(R p (1 - p))` with `z = Φ⁻¹(1 - α/(2·2))` (two parameters, Bonferroni,
-/// α = 1e-3): 135 ± 12, i.e. a coverage outside [82 %, 98 %].
-#[test]
-fn credible_intervals_of_q_and_s2_cover_the_truth_at_their_nominal_rate() {
-    let reps = 150usize;
-    let (q_true, s2_true) = (0.5, 16.0);
-    let truth = paper_model();
+/// The coverage counts of `q` and `s²` (`[parameter][level][variant]`) over `reps`
+/// seeded repetitions, each with its truth drawn from the sampler's default priors
+/// (`IG(2, 2)` and `IG(2, 25)`, centred on the nominal model q = 2 m²/s³, 5 m; n = 30
+/// fixes, 200 kept draws each); variant 0 is the sampler, 1 and 2 the same draws spread
+/// 1.2 and 0.8 times on the log scale.
+fn coverage(reps: usize, levels: &[f64], seed: u64) -> Vec<Vec<[usize; 3]>> {
+    let unit =
+        PaperModel::position_radar(&ContinuousModel::viscous(0.1, 1.0).unwrap(), 1.0, 1.0).unwrap();
     let prior = paper_prior();
     let noise = NoiseSettings::default().with_learned_process(2.0, None);
-    let covered: Vec<[bool; 2]> = (0..reps)
+    let (q_prior, s2_prior) = (
+        InverseGamma::centred_on(2.0).unwrap(),
+        InverseGamma::centred_on(25.0).unwrap(),
+    );
+    let per_rep: Vec<Vec<Vec<[bool; 3]>>> = (0..reps)
         .into_par_iter()
         .map(|r| {
-            let mut rng = ChaCha8Rng::seed_from_u64(77);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(r as u64);
+            let q_true = q_prior.sample(&mut rng).unwrap();
+            let s2_true = s2_prior.sample(&mut rng).unwrap();
+            let truth = LinearGaussian::from_matrices(
+                *unit.transition(),
+                unit.process_cov() * q_true,
+                *unit.observation(),
+                Matrix2::identity() * s2_true,
+            )
+            .unwrap();
             let sim = simulate(&&truth, &prior, 30, &mut rng).unwrap();
             let problem = StateSpace::new(nominal(), prior, sim.fixes).unwrap();
             let settings = RunSettings::default()
@@ -53,28 +65,112 @@ fn credible_intervals_of_q_and_s2_cover_the_truth_at_their_nominal_rate() {
                 .with_parallel(false)
                 .with_store(Store::None);
             let post = run_noise(&problem, &noise, &settings).unwrap();
-            let cover = |p: Parameter, v: f64| {
-                let (lo, hi) = post.parameter(p).unwrap().interval(0.9).unwrap();
-                lo < v && v < hi
-            };
             [
-                cover(Parameter::ProcessIntensity, q_true),
-                cover(Parameter::MeasurementVariance, s2_true),
+                (Parameter::ProcessIntensity, q_true),
+                (Parameter::MeasurementVariance, s2_true),
             ]
+            .iter()
+            .map(|&(p, v)| {
+                let draws = &post.parameter(p).unwrap().chains[0];
+                levels
+                    .iter()
+                    .map(|&level| {
+                        let mut out = [false; 3];
+                        for (slot, c) in out.iter_mut().zip([1.0, 1.2, 0.8]) {
+                            let (lo, hi) = central_interval(&distort(draws, c, Scale::Log), level);
+                            *slot = lo < v.ln() && v.ln() < hi;
+                        }
+                        out
+                    })
+                    .collect()
+            })
+            .collect()
         })
         .collect();
-    let p = 0.9;
-    let z = bonferroni_z(FAMILY_ALPHA, 2);
-    let half = z * (reps as f64 * p * (1.0 - p)).sqrt();
-    for (i, name) in ["q", "s2"].iter().enumerate() {
-        let count = covered.iter().filter(|c| c[i]).count() as f64;
-        println!("{name}: {count} of {reps} intervals cover the truth");
+    (0..2)
+        .map(|p| {
+            (0..levels.len())
+                .map(|l| {
+                    let mut counts = [0usize; 3];
+                    for rep in &per_rep {
+                        for (c, &hit) in counts.iter_mut().zip(&rep[p][l]) {
+                            *c += usize::from(hit);
+                        }
+                    }
+                    counts
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Runs the coverage test: the sampler's counts lie in their binomial bands at every
+/// level; each control leaves some band; the computed power of the most powerful level
+/// is at least `min_power` against each error.
+fn check_coverage(reps: usize, seed: u64, min_power: f64) {
+    let levels = [0.5, 0.9];
+    let alpha = FAMILY_ALPHA / (2 * levels.len()) as f64;
+    for (c, label) in [(1.2, "1.2x wide"), (0.8, "0.8x narrow")] {
+        let best = levels
+            .iter()
+            .map(|&l| coverage_power(c, l, reps, alpha))
+            .fold(0.0, f64::max);
+        println!("power against {label}: {best:.3} (best level)");
         assert!(
-            (count - reps as f64 * p).abs() < half,
-            "{name}: {count} of {reps} 90 % intervals cover the truth (bound {:.0} ± {half:.0})",
-            reps as f64 * p
+            best >= min_power,
+            "the coverage test lacks power against {label}"
         );
     }
+    let counts = coverage(reps, &levels, seed);
+    let mut rejected = [false; 3];
+    for (p, name) in ["q", "s2"].iter().enumerate() {
+        for (l, &level) in levels.iter().enumerate() {
+            let (lo, hi) = coverage_band(level, reps, alpha);
+            for (v, label) in ["sampler", "1.2x wide", "0.8x narrow"].iter().enumerate() {
+                let k = counts[p][l][v];
+                let inside = (lo..=hi).contains(&k);
+                println!("{name} {level}: {label} {k} of {reps} cover (band [{lo}, {hi}])");
+                if v == 0 {
+                    assert!(
+                        inside,
+                        "{name}: {k} of {reps} {level} intervals cover, band [{lo}, {hi}]"
+                    );
+                }
+                rejected[v] |= !inside;
+            }
+        }
+    }
+    assert!(rejected[1] && rejected[2], "a control passed: {rejected:?}");
+}
+
+/// Coverage of the central 50 % and 90 % credible intervals of `q` and `s²` under the
+/// default priors, over `R = 600` seeded repetitions whose truths are drawn from those
+/// priors (see [`coverage`]).
+///
+/// Bound: a truth drawn from the prior lies in the exact posterior's central interval
+/// with probability equal to its level, at any n; the repetitions are independent, so the
+/// number of covering intervals is Binomial(R, level) (up to the Monte Carlo error of
+/// 200 near-independent draws' quantiles); the test fails when it leaves the central
+/// `1 - α/4` range (two parameters, two levels, Bonferroni, α = 1e-3), computed exactly.
+/// (A fixed truth, as in an earlier version of this test, has coverage only
+/// asymptotically: at n = 30 and priors centred 4x off the truth, `q`'s 50 % intervals
+/// cover 39 %, which a test with this power rejects.)
+///
+/// Power (`common::calibration::coverage_power`: a Gaussian posterior `c` times too wide
+/// covers with probability `2Φ(c z) - 1`): 0.85 against 20 % too wide (the 50 % level)
+/// and 0.999 against 20 % too narrow (the 90 % level). The negative controls (the same
+/// draws spread 1.2x and 0.8x on the log scale) must each leave a band.
+#[test]
+fn credible_intervals_of_q_and_s2_cover_the_truth_at_their_nominal_rate() {
+    check_coverage(600, 77, 0.8);
+}
+
+/// The thorough coverage test, `R = 2000` (power above 0.999 against both errors):
+/// `cargo test -p track-mcmc --release --test robust -- --ignored`.
+#[test]
+#[ignore]
+fn credible_intervals_of_q_and_s2_cover_the_truth_at_their_nominal_rate_thoroughly() {
+    check_coverage(2000, 1977, 0.99);
 }
 
 struct Rmse {

@@ -257,3 +257,53 @@ fn alternative_moments(c: f64, draws: usize, bins: usize) -> (Vec<f64>, f64, f64
     }
     (probs, e2, e4 - e2 * e2)
 }
+
+/// The central credible interval at `level` of `draws` (type-7 quantiles).
+pub fn central_interval(draws: &[f64], level: f64) -> (f64, f64) {
+    let mut d = draws.to_vec();
+    d.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        let h = (d.len() - 1) as f64 * p;
+        let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+        d[lo] + (h - lo as f64) * (d[hi] - d[lo])
+    };
+    (q(0.5 - level / 2.0), q(0.5 + level / 2.0))
+}
+
+/// The acceptance band `[lo, hi]` of the number of `reps` independent intervals at `level`
+/// that cover the truth: the central `1 - alpha` range of `Binomial(reps, level)`.
+pub fn coverage_band(level: f64, reps: usize, alpha: f64) -> (usize, usize) {
+    let ln_pmf = |k: usize, p: f64| {
+        ln_binomial(reps as u64, k as u64) + k as f64 * p.ln() + (reps - k) as f64 * (1.0 - p).ln()
+    };
+    let (mut lo, mut cdf) = (0usize, 0.0);
+    while cdf + ln_pmf(lo, level).exp() <= alpha / 2.0 {
+        cdf += ln_pmf(lo, level).exp();
+        lo += 1;
+    }
+    let (mut hi, mut sf) = (reps, 0.0);
+    while sf + ln_pmf(hi, level).exp() <= alpha / 2.0 {
+        sf += ln_pmf(hi, level).exp();
+        hi -= 1;
+    }
+    (lo, hi)
+}
+
+/// The power of the coverage test at `level` (count outside [`coverage_band`]) against a
+/// posterior `c` times too wide or narrow: the interval covers a Gaussian posterior's
+/// truth with probability `2 Φ(c z) - 1`, `z = Φ⁻¹((1 + level) / 2)`; exact binomial.
+pub fn coverage_power(c: f64, level: f64, reps: usize, alpha: f64) -> f64 {
+    let normal = Normal::standard();
+    let z = normal.inverse_cdf(0.5 + level / 2.0);
+    let p = 2.0 * normal.cdf(c * z) - 1.0;
+    let (lo, hi) = coverage_band(level, reps, alpha);
+    (0..=reps)
+        .filter(|&k| k < lo || k > hi)
+        .map(|k| {
+            (ln_binomial(reps as u64, k as u64)
+                + k as f64 * p.ln()
+                + (reps - k) as f64 * (1.0 - p).ln())
+            .exp()
+        })
+        .sum()
+}
