@@ -63,6 +63,11 @@ fn monte_carlo(
 const CONFIDENCE: f64 = 1.0 - 0.001 / 5.0;
 const STEPS: [usize; 4] = [1, 10, 50, 100];
 
+/// A matched filter's NEES (4 steps) and NIS lie in their chi-square intervals. Power of
+/// each check against a covariance whose sd is 20 % too wide or narrow: above 0.999
+/// (computed exactly by `nees_power`; the controls are
+/// `nees_and_nis_bounds_reject_a_filter_twenty_percent_too_wide_or_narrow` and
+/// `nees_bounds_reject_a_filter_with_wrong_process_noise`).
 #[test]
 fn nees_and_nis_lie_within_chi_square_bounds_for_a_matched_filter() {
     let model = paper_model(0.5);
@@ -85,6 +90,46 @@ fn nees_bounds_reject_a_filter_with_wrong_process_noise() {
     assert!(!late.is_consistent() && late.mean > late.upper, "{late:?}");
     let check = ConsistencyCheck::new(&nis, 2.0, CONFIDENCE).unwrap();
     assert!(!check.is_consistent(), "{check:?}");
+}
+
+/// The power of the NEES check at one step (`R` runs, `dof` each) against a filter whose
+/// covariance is `c²` times the right one (its sd `c` times): its NEES is the right one
+/// over `c²`, so `R · mean ~ χ²(R dof) / c²` and the power is
+/// `P(χ²(R dof) < c² R lo) + P(χ²(R dof) > c² R hi)`, exact.
+fn nees_power(c: f64, runs: usize, dof: f64, confidence: f64) -> f64 {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    let (lo, hi) = chi_square_interval(dof, runs, confidence).unwrap();
+    let chi = ChiSquared::new(dof * runs as f64).unwrap();
+    let r = runs as f64;
+    chi.cdf(c * c * r * lo) + chi.sf(c * c * r * hi)
+}
+
+/// The negative controls of `nees_and_nis_lie_within_chi_square_bounds_for_a_matched_filter`
+/// against a covariance error of 20 % in sd: the same runs' NEES and NIS as a filter 1.2x
+/// too wide (statistics / 1.44) or 0.8x too narrow (statistics / 0.64) would report them
+/// must each fail every check. Power of each check (`nees_power`, 200 runs, `χ²(800)` for a
+/// NEES step, `χ²(40000)` for the NIS): above 0.999 against both errors (0.9998 for a NEES
+/// step 1.2x too wide), asserted.
+#[test]
+fn nees_and_nis_bounds_reject_a_filter_twenty_percent_too_wide_or_narrow() {
+    let model = paper_model(0.5);
+    let (nees_at, nis) = monte_carlo(&model, &model, 200, 100, &STEPS, 2024);
+    for c in [1.2, 0.8] {
+        let p_nees = nees_power(c, 200, 4.0, CONFIDENCE);
+        let p_nis = nees_power(c, nis.len(), 2.0, CONFIDENCE);
+        println!("c = {c}: power of a NEES check {p_nees:.6}, of the NIS check {p_nis:.6}");
+        assert!(p_nees > 0.999 && p_nis > 0.999);
+        let scaled = |v: &[f64]| v.iter().map(|x| x / (c * c)).collect::<Vec<_>>();
+        for (k, values) in STEPS.iter().zip(&nees_at) {
+            let check = ConsistencyCheck::new(&scaled(values), 4.0, CONFIDENCE).unwrap();
+            assert!(
+                !check.is_consistent(),
+                "c = {c}, NEES at step {k} passed: {check:?}"
+            );
+        }
+        let check = ConsistencyCheck::new(&scaled(&nis), 2.0, CONFIDENCE).unwrap();
+        assert!(!check.is_consistent(), "c = {c}, NIS passed: {check:?}");
+    }
 }
 
 #[test]
