@@ -24,7 +24,10 @@
 //!   Gaussian scale mixture (a latent weight per fix, optional Metropolis step of `ν`),
 //!   whose posterior weights flag the outliers ([`Posterior::fix_weights`],
 //!   [`Posterior::outliers`]); the noise levels are traced like states
-//!   ([`Posterior::parameter`]) and the forecast carries their uncertainty.
+//!   ([`Posterior::parameter`]) and the forecast carries their uncertainty;
+//! - [`ExtendedGibbs`] / [`GibbsBlock`]: a Gibbs block of the user's own (a parameter of
+//!   their model, drawn given the path) added to the blocked sweep, rewriting the step
+//!   models in place: see the [`extend`] module for the contract and a worked example.
 //!
 //! The posterior of this model is Gaussian and known exactly (the RTS smoother's means
 //! and covariances, the filter's marginal at `k = n`, the Kalman forecast): the tests use
@@ -76,6 +79,7 @@
 mod blocked;
 pub mod diagnostics;
 mod error;
+pub mod extend;
 mod noise;
 mod noise_gibbs;
 mod problem;
@@ -86,6 +90,7 @@ mod single_site;
 pub use blocked::{BackwardStep, BlockedGibbs};
 pub use diagnostics::Diagnostics;
 pub use error::{Error, Result};
+pub use extend::{BlockContext, ExtendedGibbs, GibbsBlock};
 pub use noise::{
     DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MarginalMove,
     MeasurementNoise, NoiseSettings, ProcessNoise,
@@ -93,7 +98,7 @@ pub use noise::{
 pub use noise_gibbs::{NoiseGibbs, RANK_TOL, run_noise};
 pub use problem::StateSpace;
 pub use runner::{ParameterTrace, Posterior, RunSettings, Store, Trace, run_chains};
-pub use sampler::{Parameter, Sampler};
+pub use sampler::{DynSampler, Parameter, Sampler};
 pub use single_site::{SINGULAR_RCOND, SingleSiteGibbs};
 pub use track_core::Forecast;
 

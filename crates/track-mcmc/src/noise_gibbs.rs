@@ -667,7 +667,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         }
     }
 
-    /// The sweep at which the collapsed move, after [`STALL_LIMIT`] (50) consecutive
+    /// The sweep at which the collapsed move, after 50 consecutive
     /// rejections in carry mode, handed the parameters it draws back to their
     /// inverse-gamma steps for good (`None`: it never stalled, or there is no move).
     pub fn marginal_stalled_at(&self) -> Option<usize> {
@@ -763,6 +763,8 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 Parameter::MeasurementVariance => self.s2,
                 Parameter::ObsCov { row, col } => self.r[(row, col)],
                 Parameter::DegreesOfFreedom => self.nu,
+                // NoiseGibbs names no parameter of a user's block.
+                Parameter::Custom(_) => f64::NAN,
             };
         }
     }

@@ -73,6 +73,8 @@ pub enum Parameter {
     },
     /// The degrees of freedom `ν` of Student-t fixes.
     DegreesOfFreedom,
+    /// A parameter of a user's own [`crate::GibbsBlock`], by its name.
+    Custom(&'static str),
 }
 
 impl core::fmt::Display for Parameter {
@@ -82,6 +84,7 @@ impl core::fmt::Display for Parameter {
             Self::MeasurementVariance => write!(f, "s2"),
             Self::ObsCov { row, col } => write!(f, "R[{row},{col}]"),
             Self::DegreesOfFreedom => write!(f, "nu"),
+            Self::Custom(name) => write!(f, "{name}"),
         }
     }
 }
@@ -115,6 +118,111 @@ macro_rules! forward_sampler {
 }
 
 forward_sampler!(Box<X>, &mut X);
+
+/// The object-safe face of [`Sampler`], for a sampler chosen at run time or a
+/// collection of different samplers: `Box<dyn DynSampler<S, M> + Send>` is itself a
+/// [`Sampler`] (through the `Box` forwarding), so it goes to [`crate::run_chains`] like
+/// any other.
+///
+/// Every [`Sampler`] is a `DynSampler`; implement [`Sampler`], never this trait. The
+/// generator reaches the boxed sampler as `&mut dyn Rng`: the draws are the same as
+/// through the generic path (the same generator, the same calls), one virtual call per
+/// draw dearer.
+///
+/// ```
+/// use rand::SeedableRng;
+/// use rand_chacha::ChaCha8Rng;
+/// # use nalgebra::{Matrix2, Matrix4, Vector4};
+/// # use track_core::{simulate, position_observation, ContinuousModel, Gaussian, LinearGaussian};
+/// use track_mcmc::{BlockedGibbs, DynSampler, RunSettings, SingleSiteGibbs, StateSpace, run_chains};
+///
+/// # fn main() -> Result<(), track_mcmc::Error> {
+/// # let model = LinearGaussian::from_continuous(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, position_observation()?, Matrix2::identity() * 16.0)?;
+/// # let prior = Gaussian::new(Vector4::new(0.0, 0.0, 2.0, 1.0), Matrix4::identity() * 10.0)?;
+/// # let sim = simulate(&&model, &prior, 10, &mut ChaCha8Rng::seed_from_u64(1))?;
+/// let problem = StateSpace::new(model, prior, sim.fixes)?;
+/// let use_blocked = true; // a choice made at run time
+/// let settings = RunSettings::default().with_iterations(10, 50);
+/// let post = run_chains(&settings, |_, _| -> Result<Box<dyn DynSampler<4, 2> + Send>, _> {
+///     Ok(if use_blocked {
+///         Box::new(BlockedGibbs::new(problem.clone())?)
+///     } else {
+///         Box::new(SingleSiteGibbs::new(problem.clone())?)
+///     })
+/// })?;
+/// assert_eq!(post.n(), 10);
+/// # Ok(())
+/// # }
+/// ```
+pub trait DynSampler<const S: usize, const M: usize> {
+    /// [`Sampler::step`] with a type-erased generator.
+    ///
+    /// # Errors
+    ///
+    /// As [`Sampler::step`].
+    fn step_dyn(&mut self, rng: &mut dyn Rng) -> Result<()>;
+    /// [`Sampler::path`].
+    fn path_dyn(&self) -> &[SVector<f64, S>];
+    /// [`Sampler::predict_into`] with a type-erased generator.
+    fn predict_into_dyn(&self, rng: &mut dyn Rng, out: &mut [SVector<f64, S>]);
+    /// [`Sampler::parameters`].
+    fn parameters_dyn(&self) -> &[Parameter];
+    /// [`Sampler::parameter_values`].
+    fn parameter_values_dyn(&self) -> &[f64];
+    /// [`Sampler::fix_weights`].
+    fn fix_weights_dyn(&self) -> &[f64];
+}
+
+impl<const S: usize, const M: usize, X: Sampler<S, M>> DynSampler<S, M> for X {
+    fn step_dyn(&mut self, rng: &mut dyn Rng) -> Result<()> {
+        self.step(rng)
+    }
+    fn path_dyn(&self) -> &[SVector<f64, S>] {
+        self.path()
+    }
+    fn predict_into_dyn(&self, rng: &mut dyn Rng, out: &mut [SVector<f64, S>]) {
+        self.predict_into(rng, out)
+    }
+    fn parameters_dyn(&self) -> &[Parameter] {
+        self.parameters()
+    }
+    fn parameter_values_dyn(&self) -> &[f64] {
+        self.parameter_values()
+    }
+    fn fix_weights_dyn(&self) -> &[f64] {
+        self.fix_weights()
+    }
+}
+
+/// A trait object is a [`Sampler`] (and so is its `Box`, by the forwarding above).
+macro_rules! dyn_sampler {
+    ($($object:ty),+) => {$(
+        impl<const S: usize, const M: usize> Sampler<S, M> for $object {
+            fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+                let mut rng = rng;
+                self.step_dyn(&mut rng)
+            }
+            fn path(&self) -> &[SVector<f64, S>] {
+                self.path_dyn()
+            }
+            fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
+                let mut rng = rng;
+                self.predict_into_dyn(&mut rng, out)
+            }
+            fn parameters(&self) -> &[Parameter] {
+                self.parameters_dyn()
+            }
+            fn parameter_values(&self) -> &[f64] {
+                self.parameter_values_dyn()
+            }
+            fn fix_weights(&self) -> &[f64] {
+                self.fix_weights_dyn()
+            }
+        }
+    )+};
+}
+
+dyn_sampler!(dyn DynSampler<S, M> + '_, dyn DynSampler<S, M> + Send + '_);
 
 /// The forecast dynamics `x_{k+1} = T x_k + sqrt(Q) z`, with `sqrt(Q)` computed once
 /// (exact also for a singular `Q`).
