@@ -17,7 +17,10 @@
 //!   sweep, so the move filters under the current and the proposed value);
 //! - `student_t_gibbs/n`: the same without the collapsed move;
 //! - `student_t_fixed_nu_gibbs/n`: Student-t weights with ν = 4 known, no collapsed
-//!   move (the weight step alone on top of `learned_gibbs`).
+//!   move (the weight step alone on top of `learned_gibbs`);
+//! - `learned_g/n`: `learned` with the viscosity `g` in the collapsed move too (the
+//!   proposal's dynamics rebuilt from the closed form, the base models swapped on
+//!   acceptance).
 
 // A bench panics on a broken set-up, which is what it should do.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -118,6 +121,8 @@ fn noise(c: &mut Criterion) {
         false,
     );
     bench_sampler(c, "student_t", |p| NoiseGibbs::new(p, &t).unwrap(), false);
+    let g = learned.with_learned_viscosity(0.1, None);
+    bench_sampler(c, "learned_g", |p| NoiseGibbs::new(p, &g).unwrap(), false);
 }
 
 criterion_group!(benches, noise);

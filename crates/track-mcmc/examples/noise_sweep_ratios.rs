@@ -38,7 +38,7 @@ impl Timed {
     }
 }
 
-const NAMES: [&str; 7] = [
+const NAMES: [&str; 8] = [
     "blocked_cached",
     "blocked_refreshed",
     "learned_gibbs",
@@ -46,6 +46,7 @@ const NAMES: [&str; 7] = [
     "student_t_fixed_nu_gibbs",
     "student_t_gibbs",
     "student_t",
+    "learned_g",
 ];
 
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
@@ -66,6 +67,7 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         learned.with_student_t(4.0).with_marginal_move(None),
         t.with_marginal_move(None),
         t,
+        learned.with_learned_viscosity(0.1, None),
     ];
     println!("median µs per sweep over {rounds} interleaved rounds (ratio to blocked_refreshed)");
     for n in [50usize, 200, 1000] {

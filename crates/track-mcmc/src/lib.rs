@@ -93,7 +93,7 @@ pub use error::{Error, Result};
 pub use extend::{BlockContext, ExtendedGibbs, GibbsBlock};
 pub use noise::{
     DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MarginalMove,
-    MeasurementNoise, NoiseSettings, ProcessNoise,
+    MeasurementNoise, NoiseSettings, ProcessNoise, Viscosity,
 };
 pub use noise_gibbs::{NoiseGibbs, RANK_TOL, run_noise};
 pub use problem::StateSpace;

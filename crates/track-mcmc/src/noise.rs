@@ -325,6 +325,26 @@ pub enum MeasurementNoise<const M: usize> {
     },
 }
 
+/// What the sampler knows about the viscosity `g` (1/s) of the target's motion
+/// (`dv/dt = -g v + noise`, `ContinuousModel::viscous`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Viscosity {
+    /// The problem's transitions are the truth.
+    Known,
+    /// `g` unknown. The problem's models must be the viscous model discretised at
+    /// viscosity `reference` (any intervals: each step's interval is recovered from its
+    /// transition, and checked against the closed form); the transition `T_k(g)` and the
+    /// unit process covariance `Q1_k(g)` follow `g` through the exact discretisation.
+    /// `g` joins the collapsed move ([`MarginalMove`], required), on the log scale.
+    Learned {
+        /// The prior of `g`; `None` for `Gamma(2, rate 2 / reference)` (mean `reference`).
+        prior: Option<GammaPrior>,
+        /// The viscosity (1/s, > 0) the problem's models were discretised with; the chain
+        /// starts there.
+        reference: f64,
+    },
+}
+
 /// The Student-t degrees of freedom.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum DegreesOfFreedom {
@@ -433,6 +453,8 @@ pub struct NoiseSettings<const M: usize> {
     /// The collapsed move of the learned `q`, `s²` (`None`: inverse-gamma Gibbs steps
     /// only).
     pub marginal: Option<MarginalMove>,
+    /// The viscosity of the target's motion.
+    pub viscosity: Viscosity,
 }
 
 impl<const M: usize> Default for NoiseSettings<M> {
@@ -445,6 +467,7 @@ impl<const M: usize> Default for NoiseSettings<M> {
             measurement: MeasurementNoise::Isotropic { prior: None },
             fixes: FixNoise::Gaussian,
             marginal: Some(MarginalMove::default()),
+            viscosity: Viscosity::Known,
         }
     }
 }
@@ -457,6 +480,7 @@ impl<const M: usize> NoiseSettings<M> {
             measurement: MeasurementNoise::Known,
             fixes: FixNoise::Gaussian,
             marginal: None,
+            viscosity: Viscosity::Known,
         }
     }
 
@@ -486,6 +510,14 @@ impl<const M: usize> NoiseSettings<M> {
     #[must_use]
     pub fn with_measurement(mut self, measurement: MeasurementNoise<M>) -> Self {
         self.measurement = measurement;
+        self
+    }
+
+    /// The same settings learning the viscosity `g` of a problem discretised at viscosity
+    /// `reference`, with `prior` (`None`: `Gamma(2, rate 2 / reference)`).
+    #[must_use]
+    pub fn with_learned_viscosity(mut self, reference: f64, prior: Option<GammaPrior>) -> Self {
+        self.viscosity = Viscosity::Learned { prior, reference };
         self
     }
 
@@ -548,6 +580,21 @@ impl<const M: usize> NoiseSettings<M> {
                 if let Some(p) = prior {
                     p.validate()?;
                 }
+            }
+        }
+        if let Viscosity::Learned { prior, reference } = self.viscosity {
+            positive("viscosity reference", reference)?;
+            if let Some(p) = prior {
+                positive("viscosity prior shape", p.shape)?;
+                positive("viscosity prior rate", p.rate)?;
+            }
+            if self.marginal.is_none() {
+                return Err(Error::InvalidSetting {
+                    name: "marginal",
+                    value: 0,
+                    reason: "learning the viscosity needs the collapsed move \
+                             (NoiseSettings::marginal = Some(..)): g has no conjugate step",
+                });
             }
         }
         match self.fixes {

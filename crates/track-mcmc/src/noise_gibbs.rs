@@ -1,15 +1,15 @@
 //! The noise-learning blocked Gibbs sampler: the path by FFBS given the current noise
 //! model, then the noise levels (and the Student-t weights of the fixes) given the path.
 
-use nalgebra::{Cholesky, Const, Matrix2, SMatrix, SVector, SymmetricEigen, Vector2};
+use nalgebra::{Cholesky, Const, Matrix3, SMatrix, SVector, SymmetricEigen, Vector3};
 use rand::{Rng, RngExt};
 use rand_distr::{ChiSquared, Distribution, Gamma, StandardNormal};
 use statrs::function::gamma::ln_gamma;
-use track_core::{FilterOutput, Fix, LinearGaussian, psd_sqrt};
+use track_core::{ContinuousModel, Discretisation, FilterOutput, Fix, LinearGaussian, psd_sqrt};
 
 use crate::noise::{
     DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MeasurementNoise,
-    NoiseSettings, ProcessNoise,
+    NoiseSettings, ProcessNoise, Viscosity,
 };
 use crate::problem::{Models, StateSpace};
 use crate::sampler::{Parameter, Sampler};
@@ -94,17 +94,18 @@ enum MeasurementStep<const M: usize> {
 /// the proposal's model and filter buffers (allocated once).
 #[derive(Debug, Clone)]
 struct MarginalState<const S: usize, const M: usize> {
-    active: [bool; 2],
+    /// Which of `(ln q, ln s², ln g)` the move draws.
+    active: [bool; 3],
     dims: usize,
     adapt: usize,
     sweeps: usize,
     count: usize,
-    mean: Vector2<f64>,
-    m2: Matrix2<f64>,
+    mean: Vector3<f64>,
+    m2: Matrix3<f64>,
     /// `(μ, L)` of the frozen independence proposal.
-    frozen: Option<(Vector2<f64>, Matrix2<f64>)>,
+    frozen: Option<(Vector3<f64>, Matrix3<f64>)>,
     /// The random walk's square root.
-    walk: Matrix2<f64>,
+    walk: Matrix3<f64>,
     models: Vec<LinearGaussian<f64, S, M>>,
     filtered: FilterOutput<f64, S>,
     accepted: usize,
@@ -139,25 +140,20 @@ const STALL_LIMIT: usize = 50;
 const PROPOSAL_DOF: f64 = 5.0;
 
 impl<const S: usize, const M: usize> MarginalState<S, M> {
-    fn mask(&self) -> Matrix2<f64> {
-        Matrix2::from_diagonal(&Vector2::new(
+    fn mask(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal(&Vector3::new(
             f64::from(u8::from(self.active[0])),
             f64::from(u8::from(self.active[1])),
+            f64::from(u8::from(self.active[2])),
         ))
     }
 
-    fn theta(&self, q: f64, s2: f64) -> Vector2<f64> {
-        Vector2::new(
-            if self.active[0] { q.ln() } else { 0.0 },
-            if self.active[1] { s2.ln() } else { 0.0 },
-        )
+    fn theta(&self, v: [f64; 3]) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| if self.active[i] { v[i].ln() } else { 0.0 })
     }
 
-    fn untheta(&self, t: &Vector2<f64>, q: f64, s2: f64) -> (f64, f64) {
-        (
-            if self.active[0] { t[0].exp() } else { q },
-            if self.active[1] { t[1].exp() } else { s2 },
-        )
+    fn untheta(&self, t: &Vector3<f64>, v: [f64; 3]) -> [f64; 3] {
+        core::array::from_fn(|i| if self.active[i] { t[i].exp() } else { v[i] })
     }
 
     /// A proposal and `ln g(θ) - ln g(θ')` (0 for the random walk).
@@ -174,16 +170,25 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
     /// singular factor): the move must not reject silently.
     fn propose<R: Rng + ?Sized>(
         &self,
-        theta: &Vector2<f64>,
+        theta: &Vector3<f64>,
         rng: &mut R,
-    ) -> Result<(Vector2<f64>, f64)> {
-        let z = self.mask() * Vector2::new(StandardNormal.sample(rng), StandardNormal.sample(rng));
+    ) -> Result<(Vector3<f64>, f64)> {
+        // The third normal only when g is learned: the draws of (q, s²) alone are those
+        // of the two-coordinate move.
+        let z0: f64 = StandardNormal.sample(rng);
+        let z1: f64 = StandardNormal.sample(rng);
+        let z2: f64 = if self.active[2] {
+            StandardNormal.sample(rng)
+        } else {
+            0.0
+        };
+        let z = self.mask() * Vector3::new(z0, z1, z2);
         match &self.frozen {
             None => Ok((theta + self.walk * z, 0.0)),
             Some((mu, l)) => {
                 let g = ChiSquared::new(PROPOSAL_DOF).map_or(PROPOSAL_DOF, |c| c.sample(rng));
                 let prop = mu + l * z * (PROPOSAL_DOF / g).sqrt();
-                let ln_g = |x: &Vector2<f64>| -> f64 {
+                let ln_g = |x: &Vector3<f64>| -> f64 {
                     let d = l
                         .solve_lower_triangular(&(self.mask() * (x - mu)))
                         .map_or(f64::NAN, |v| v.norm_squared());
@@ -203,7 +208,7 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
         }
     }
 
-    fn record(&mut self, accepted: bool, theta: &Vector2<f64>) {
+    fn record(&mut self, accepted: bool, theta: &Vector3<f64>) {
         self.sweeps += 1;
         if self.frozen.is_some() || self.sweeps > self.adapt {
             self.proposed += 1;
@@ -212,8 +217,8 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
         }
         if self.sweeps == self.adapt / 4 {
             self.count = 0;
-            self.mean = Vector2::zeros();
-            self.m2 = Matrix2::zeros();
+            self.mean = Vector3::zeros();
+            self.m2 = Matrix3::zeros();
         }
         self.count += 1;
         let d = theta - self.mean;
@@ -222,7 +227,7 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
         if self.count >= 20 {
             let cov = self.m2 / (self.count - 1) as f64;
             let m = self.mask();
-            let reg = m * cov * m + Matrix2::identity() * 1e-8 + (Matrix2::identity() - m);
+            let reg = m * cov * m + Matrix3::identity() * 1e-8 + (Matrix3::identity() - m);
             if let Some(ch) = Cholesky::new(reg) {
                 // Not masked: an unlearned coordinate keeps its unit diagonal, so the
                 // frozen proposal's density can be evaluated (`propose`).
@@ -235,6 +240,70 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
             }
         }
     }
+}
+
+/// The learned viscosity: its prior, each base model's interval and noise scale, and the
+/// base models at a proposed `g` (filled per proposal, swapped in on acceptance).
+#[derive(Debug, Clone)]
+struct ViscosityStep<const S: usize, const M: usize> {
+    prior: GammaPrior,
+    /// `(D_k, c_k)` of each base model: `T_k = T(g, D_k)`, `Q_k = c_k Q1(g, D_k)` with
+    /// `Q1` the unit-intensity viscous covariance.
+    intervals: Vec<(f64, f64)>,
+    /// `(D, c)` of the forecast model.
+    forecast: (f64, f64),
+    proposal_base: Vec<LinearGaussian<f64, S, M>>,
+}
+
+/// `(D, c)` such that `model`'s transition and process covariance are those of the
+/// viscous model at viscosity `g0` over the interval `D`, its `Q` scaled by `c`:
+/// `T_22 = e^{-g0 D}` gives `D`, the closed form at `(g0, D)` is then checked entry by
+/// entry (relative 1e-9).
+fn viscous_interval<const S: usize, const M: usize>(
+    model: &LinearGaussian<f64, S, M>,
+    g0: f64,
+) -> Result<(f64, f64)> {
+    let not_viscous = |value: f64| Error::InvalidParameter {
+        name: "viscosity reference",
+        value,
+        reason: "learning g needs the problem's models to be the 4-state viscous model \
+                 (ContinuousModel::viscous) discretised at this viscosity",
+    };
+    if S != 4 {
+        return Err(not_viscous(g0));
+    }
+    let t = model.transition();
+    let b = t[(2, 2)];
+    if !(b > 0.0 && b < 1.0) {
+        return Err(not_viscous(g0));
+    }
+    let dt = -b.ln() / g0;
+    let d = viscous_dynamics::<S>(g0, dt, 1.0).map_err(|_| not_viscous(g0))?;
+    let q = model.process_cov();
+    let c = q[(2, 2)] / d.process_cov[(2, 2)];
+    let close = |a: f64, e: f64, scale: f64| (a - e).abs() <= 1e-9 * scale.max(f64::MIN_POSITIVE);
+    let t_scale = t.amax().max(1.0);
+    let q_scale = q.amax();
+    for i in 0..S {
+        for j in 0..S {
+            if !close(t[(i, j)], d.transition[(i, j)], t_scale)
+                || !close(q[(i, j)], c * d.process_cov[(i, j)], q_scale)
+            {
+                return Err(not_viscous(g0));
+            }
+        }
+    }
+    Ok((dt, c))
+}
+
+/// `T(g, D)` and `c Q1(g, D)` of the viscous model (closed form), as `S x S` matrices
+/// (`S = 4`, checked by [`viscous_interval`]).
+fn viscous_dynamics<const S: usize>(g: f64, dt: f64, c: f64) -> Result<Discretisation<f64, S>> {
+    let d = ContinuousModel::<f64, 4>::viscous(g, 1.0)?.discretise(dt)?;
+    Ok(Discretisation {
+        transition: SMatrix::from_fn(|i, j| d.transition[(i, j)]),
+        process_cov: SMatrix::from_fn(|i, j| c * d.process_cov[(i, j)]),
+    })
 }
 
 #[derive(Debug, Clone)]
@@ -307,6 +376,9 @@ pub struct NoiseGibbs<const S: usize, const M: usize> {
     process: Option<ProcessStep<S>>,
     measurement: MeasurementStep<M>,
     student: Option<StudentStep>,
+    viscosity: Option<ViscosityStep<S, M>>,
+    /// The current viscosity (1/s; 0 when it is not learned).
+    g: f64,
     marginal: Option<MarginalState<S, M>>,
     /// The base models: `Q = Q1_k` (or the problem's `Q_k` when known), `R = I`
     /// (isotropic) or the problem's `R_k`; one, or one per step.
@@ -457,7 +529,27 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         };
         let base = models.iter().map(rebase).collect::<Result<Vec<_>>>()?;
         let forecast_base = rebase(&forecast)?;
-        let dynamic = process.is_some()
+        let viscosity = match settings.viscosity {
+            Viscosity::Known => None,
+            Viscosity::Learned { prior, reference } => Some(ViscosityStep {
+                prior: prior.unwrap_or(GammaPrior {
+                    shape: 2.0,
+                    rate: 2.0 / reference,
+                }),
+                intervals: base
+                    .iter()
+                    .map(|m| viscous_interval(m, reference))
+                    .collect::<Result<Vec<_>>>()?,
+                forecast: viscous_interval(&forecast_base, reference)?,
+                proposal_base: base.clone(),
+            }),
+        };
+        let g = match settings.viscosity {
+            Viscosity::Learned { reference, .. } => reference,
+            Viscosity::Known => 0.0,
+        };
+        let dynamic = viscosity.is_some()
+            || process.is_some()
             || !matches!(measurement, MeasurementStep::Known)
             || student.is_some();
         let per_step = base.len() > 1 || student.is_some();
@@ -488,6 +580,9 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 }
             }
         }
+        if viscosity.is_some() {
+            names.push(Parameter::Viscosity);
+        }
         if matches!(
             student,
             Some(StudentStep {
@@ -502,13 +597,15 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         let active = [
             process.is_some(),
             matches!(measurement, MeasurementStep::Isotropic { .. }),
+            viscosity.is_some(),
         ];
-        let dims = usize::from(active[0]) + usize::from(active[1]);
+        let dims = active.iter().map(|&a| usize::from(a)).sum();
         let marginal = match settings.marginal {
             Some(mm) if dims > 0 => {
-                let walk = Matrix2::from_diagonal(&Vector2::new(
+                let walk = Matrix3::from_diagonal(&Vector3::new(
                     if active[0] { 0.3 } else { 0.0 },
                     if active[1] { 0.3 } else { 0.0 },
+                    if active[2] { 0.1 } else { 0.0 },
                 ));
                 Some(MarginalState {
                     active,
@@ -516,8 +613,8 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                     adapt: mm.adapt,
                     sweeps: 0,
                     count: 0,
-                    mean: Vector2::zeros(),
-                    m2: Matrix2::zeros(),
+                    mean: Vector3::zeros(),
+                    m2: Matrix3::zeros(),
                     frozen: None,
                     walk,
                     models: current.clone(),
@@ -541,6 +638,8 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             process,
             measurement,
             student,
+            viscosity,
+            g,
             base,
             current,
             forecast_transition,
@@ -589,6 +688,15 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         }) = self.student
         {
             self.nu *= factor();
+        }
+        if self.viscosity.is_some() {
+            // g stays finite and positive, where the closed form and the whiteners cannot
+            // fail (the forecast's discretisation, the only other failure, comes first in
+            // `accept_viscosity`); should they, the chain keeps its reference start.
+            let g = self.g * factor();
+            self.viscous_proposal_base(g, true)
+                .and_then(|()| self.accept_viscosity(g))
+                .ok();
         }
         self.invalidate();
         self.record_values();
@@ -763,6 +871,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 Parameter::MeasurementVariance => self.s2,
                 Parameter::ObsCov { row, col } => self.r[(row, col)],
                 Parameter::DegreesOfFreedom => self.nu,
+                Parameter::Viscosity => self.g,
                 // NoiseGibbs names no parameter of a user's block.
                 Parameter::Custom(_) => f64::NAN,
             };
@@ -772,6 +881,17 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     /// Overwrites `buf` with the step models under intensity `q` and variance `s2` (and
     /// the current `R`, weights).
     fn fill_models(&self, q: f64, s2: f64, buf: &mut [LinearGaussian<f64, S, M>]) -> Result<()> {
+        self.fill_models_from(&self.base, q, s2, buf)
+    }
+
+    /// [`NoiseGibbs::fill_models`] from other base models (those at a proposed `g`).
+    fn fill_models_from(
+        &self,
+        bases: &[LinearGaussian<f64, S, M>],
+        q: f64,
+        s2: f64,
+        buf: &mut [LinearGaussian<f64, S, M>],
+    ) -> Result<()> {
         #[cfg(test)]
         if self.fill_by_cloning {
             return tests::fill_models_by_cloning(self, q, s2, buf);
@@ -787,8 +907,8 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         };
         if buf.len() == 1 {
             let m = match r_full {
-                Some(r) => self.base[0].with_obs_cov(r)?,
-                None => self.base[0].clone(),
+                Some(r) => bases[0].with_obs_cov(r)?,
+                None => bases[0].clone(),
             };
             buf[0] = m.with_noise_scales(q_scale, r_unit)?;
             return Ok(());
@@ -798,10 +918,10 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         // place, and Q only when q is learned (else it stays the base's, as copied). A
         // learned full R is validated once per sweep, in `r_source`.
         let r_source = match r_full {
-            Some(r) => Some(self.base[0].with_obs_cov(r)?),
+            Some(r) => Some(bases[0].with_obs_cov(r)?),
             None => None,
         };
-        let last = self.base.len() - 1;
+        let last = bases.len() - 1;
         for (i, slot) in buf.iter_mut().enumerate() {
             // A wholly lost fix's R is never used: keep its scale finite.
             let w = if self.observed[i] == 0 {
@@ -810,7 +930,11 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                 self.weight(i).max(f64::MIN_POSITIVE)
             };
             let r_scale = (r_unit / w).min(f64::MAX);
-            let base = &self.base[i.min(last)];
+            let base = &bases[i.min(last)];
+            if self.viscosity.is_some() {
+                // T_k follows g: copy the base's dynamics (and structure) first.
+                slot.clone_from(base);
+            }
             if self.process.is_some() {
                 slot.set_process_cov_scaled(base, q_scale)?;
             }
@@ -858,8 +982,12 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
     }
 
     /// `ln p(y | θ, w) + ln p(θ)` with the Jacobian of `θ = (ln q, ln s²)`.
-    fn ln_marginal_target(&self, q: f64, s2: f64, log_likelihood: f64) -> f64 {
+    fn ln_marginal_target(&self, q: f64, s2: f64, g: f64, log_likelihood: f64) -> f64 {
         let mut lp = log_likelihood;
+        if let Some(v) = &self.viscosity {
+            // ln p(g) + ln g: the prior and the Jacobian of θ = ln g.
+            lp += v.prior.ln_density(g) + g.ln();
+        }
         if let Some(p) = &self.process {
             lp += -p.prior.shape * q.ln() - p.prior.scale / q;
         }
@@ -899,25 +1027,32 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                     self.blocked.refresh_filter(&self.current.as_slice())?;
                 }
                 let ll = self.blocked.filter_output().log_likelihood;
-                (self.ln_marginal_target(self.q, self.s2, ll), true)
+                (self.ln_marginal_target(self.q, self.s2, self.g, ll), true)
             }
         };
         mm.fallback = false;
-        let theta = mm.theta(self.q, self.s2);
+        let theta = mm.theta([self.q, self.s2, self.g]);
         let (proposal, log_q_ratio) = mm.propose(&theta, rng)?;
-        let (q2, s22) = mm.untheta(&proposal, self.q, self.s2);
+        let [q2, s22, g2] = mm.untheta(&proposal, [self.q, self.s2, self.g]);
         let mut buf = core::mem::take(&mut mm.models);
         let mut out = core::mem::take(&mut mm.filtered);
-        let filled = self.fill_models(q2, s22, &mut buf).and_then(|()| {
-            if buf.len() == 1 {
-                self.blocked.filter_into(&&buf[0], &mut out)
-            } else {
-                self.blocked.filter_into(&buf.as_slice(), &mut out)
-            }
-        });
+        let new_g = self.viscosity.is_some() && g2 != self.g;
+        let filled = self
+            .viscous_proposal_base(g2, new_g)
+            .and_then(|()| match (&self.viscosity, new_g) {
+                (Some(v), true) => self.fill_models_from(&v.proposal_base, q2, s22, &mut buf),
+                _ => self.fill_models(q2, s22, &mut buf),
+            })
+            .and_then(|()| {
+                if buf.len() == 1 {
+                    self.blocked.filter_into(&&buf[0], &mut out)
+                } else {
+                    self.blocked.filter_into(&buf.as_slice(), &mut out)
+                }
+            });
         let (accepted, lp_new) = match filled {
             Ok(()) => {
-                let lp2 = self.ln_marginal_target(q2, s22, out.log_likelihood);
+                let lp2 = self.ln_marginal_target(q2, s22, g2, out.log_likelihood);
                 let u: f64 = rng.random();
                 let accepted =
                     metropolis("collapsed (q, s²)", mm.sweeps + 1, lp, lp2, log_q_ratio, u);
@@ -940,6 +1075,11 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             }
         };
         if accepted {
+            if new_g && let Err(e) = self.accept_viscosity(g2) {
+                mm.models = buf;
+                mm.filtered = out;
+                return Err(e);
+            }
             self.blocked.swap_filter(&mut out);
             core::mem::swap(&mut self.current, &mut buf);
             self.q = q2;
@@ -947,12 +1087,15 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         }
         mm.models = buf;
         mm.filtered = out;
-        mm.record(accepted, &mm.theta(self.q, self.s2));
+        mm.record(accepted, &mm.theta([self.q, self.s2, self.g]));
         mm.rejections = if accepted { 0 } else { mm.rejections + 1 };
-        if mm.carry && mm.frozen.is_some() && mm.rejections >= STALL_LIMIT {
-            // The move alone no longer moves the parameters: leave carry mode for good,
-            // so the inverse-gamma steps run every sweep from now on.
+        if mm.frozen.is_some() && mm.rejections >= STALL_LIMIT {
+            // The frozen move no longer moves the parameters: leave carry mode for good
+            // (the inverse-gamma steps run every sweep from now on) and propose by the
+            // adapted random walk instead (the only move of a learned g), which always
+            // accepts small enough steps.
             mm.carry = false;
+            mm.frozen = None;
             mm.stalled_at = Some(mm.sweeps);
         }
         // Carry only once the proposal is frozen: during the adaptation the inverse-gamma
@@ -962,6 +1105,41 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         let carry = mm.carry && mm.frozen.is_some() && !mm.fallback;
         mm.cached = carry.then_some(if accepted { lp_new } else { lp });
         Ok(accepted || fresh || !mm.carry)
+    }
+
+    /// Fills the viscosity's proposal base models at `g` (when `new_g`).
+    fn viscous_proposal_base(&mut self, g: f64, new_g: bool) -> Result<()> {
+        let Some(v) = self.viscosity.as_mut() else {
+            return Ok(());
+        };
+        if !new_g {
+            return Ok(());
+        }
+        for ((slot, base), &(dt, c)) in v.proposal_base.iter_mut().zip(&self.base).zip(&v.intervals)
+        {
+            *slot = base.with_dynamics(&viscous_dynamics(g, dt, c)?)?;
+        }
+        Ok(())
+    }
+
+    /// Makes `g` (whose base models are in the proposal buffer) the current viscosity:
+    /// the base models, the whiteners of `q`'s conditional and the forecast dynamics.
+    fn accept_viscosity(&mut self, g: f64) -> Result<()> {
+        let Some(v) = self.viscosity.as_mut() else {
+            return Ok(());
+        };
+        let (dt, c) = v.forecast;
+        let forecast = viscous_dynamics::<S>(g, dt, c)?;
+        if let Some(p) = self.process.as_mut() {
+            for (i, (w, m)) in p.whiteners.iter_mut().zip(&v.proposal_base).enumerate() {
+                *w = Whitener::new(m.process_cov(), i + 1)?;
+            }
+        }
+        core::mem::swap(&mut self.base, &mut v.proposal_base);
+        self.forecast_transition = forecast.transition;
+        self.forecast_sqrt = psd_sqrt(&forecast.process_cov);
+        self.g = g;
+        Ok(())
     }
 
     /// Whether the inverse-gamma steps of `q` and `s²` run this sweep: always, except for
@@ -1695,7 +1873,7 @@ mod tests {
         }
         let mm = s.marginal.as_mut().unwrap();
         let (mu, _) = mm.frozen.unwrap();
-        mm.frozen = Some((mu + Vector2::new(8.0, 0.0), Matrix2::identity() * 1e-3));
+        mm.frozen = Some((mu + Vector3::new(8.0, 0.0, 0.0), Matrix3::identity() * 1e-3));
         mm.rejections = 0;
         let mut before = Vec::new();
         for _ in 0..STALL_LIMIT - 1 {

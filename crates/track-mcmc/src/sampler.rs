@@ -73,6 +73,8 @@ pub enum Parameter {
     },
     /// The degrees of freedom `ν` of Student-t fixes.
     DegreesOfFreedom,
+    /// The viscosity `g` of the target's motion (1/s).
+    Viscosity,
     /// A parameter of a user's own [`crate::GibbsBlock`], by its name.
     Custom(&'static str),
 }
@@ -84,6 +86,7 @@ impl core::fmt::Display for Parameter {
             Self::MeasurementVariance => write!(f, "s2"),
             Self::ObsCov { row, col } => write!(f, "R[{row},{col}]"),
             Self::DegreesOfFreedom => write!(f, "nu"),
+            Self::Viscosity => write!(f, "g"),
             Self::Custom(name) => write!(f, "{name}"),
         }
     }

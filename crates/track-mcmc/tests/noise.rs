@@ -480,6 +480,79 @@ fn the_noise_levels_are_traced_with_diagnostics_and_the_runs_are_reproducible() 
 // The learned full `R` with lost fixes is calibrated in `tests/noise_sbc.rs`
 // (`a_full_measurement_covariance_is_calibrated`: 2 of every 10 fixes partial, 1 lost).
 
+/// Learning `g` needs the collapsed move and a problem discretised from the viscous model
+/// at the stated reference: a uniform-motion model, a model whose `Q` is not the viscous
+/// one, a wrong reference and a bad prior are typed errors; the right set-up is accepted,
+/// its interval recovered from each step's transition (irregular intervals too).
+#[test]
+fn a_learned_viscosity_checks_its_model_and_settings() {
+    use track_core::{ContinuousModel, IrregularModel, position_observation};
+    let viscous = NoiseSettings::default().with_learned_viscosity(0.1, None);
+    let p = problem(&paper_model(), 8, 1);
+    assert!(NoiseGibbs::new(p.clone(), &viscous).is_ok());
+    let irregular = IrregularModel::new(
+        ContinuousModel::viscous(0.1, 0.5).unwrap(),
+        1.0,
+        position_observation().unwrap(),
+        Matrix2::identity() * 16.0,
+    )
+    .unwrap();
+    let steps = irregular
+        .models_for_times(0.0, &[0.7, 1.9, 2.2, 3.5, 4.0])
+        .unwrap();
+    let fixes = p.fixes()[..5].to_vec();
+    let ip = StateSpace::with_step_models(steps.clone(), steps[0].clone(), paper_prior(), fixes)
+        .unwrap();
+    let s = NoiseGibbs::new(ip, &viscous.with_learned_process(0.5, None)).unwrap();
+    assert!(track_mcmc::Sampler::parameters(&s).contains(&Parameter::Viscosity));
+    let names = |e: Error| match e {
+        Error::InvalidParameter { name, .. } => name,
+        Error::InvalidSetting { name, .. } => name,
+        other => panic!("{other}"),
+    };
+    let uniform = LinearGaussian::from_continuous(
+        &ContinuousModel::uniform_motion(0.5).unwrap(),
+        1.0,
+        position_observation().unwrap(),
+        Matrix2::identity() * 16.0,
+    )
+    .unwrap();
+    let bad = |p: StateSpace<4, 2>, s: NoiseSettings<2>| names(NoiseGibbs::new(p, &s).unwrap_err());
+    assert_eq!(bad(problem(&uniform, 8, 1), viscous), "viscosity reference");
+    assert_eq!(
+        bad(problem(&singular_q_model(), 8, 1), viscous),
+        "viscosity reference"
+    );
+    assert_eq!(
+        bad(
+            p.clone(),
+            NoiseSettings::default().with_learned_viscosity(0.3, None)
+        ),
+        "viscosity reference"
+    );
+    assert_eq!(
+        bad(
+            p.clone(),
+            NoiseSettings::default().with_learned_viscosity(-0.1, None)
+        ),
+        "viscosity reference"
+    );
+    assert_eq!(
+        bad(
+            p.clone(),
+            NoiseSettings::default().with_learned_viscosity(
+                0.1,
+                Some(GammaPrior {
+                    shape: 0.0,
+                    rate: 1.0
+                })
+            )
+        ),
+        "viscosity prior shape"
+    );
+    assert_eq!(bad(p, viscous.with_marginal_move(None)), "marginal");
+}
+
 #[test]
 fn misspecified_noise_settings_are_typed_errors() {
     let p = problem(&paper_model(), 8, 1);

@@ -123,7 +123,7 @@ fn the_mixing_bounds_reject_chains_that_each_keep_one_value() {
 }
 
 /// The other learned configurations: a full `R` (inverse-Wishart, Gibbs steps only),
-/// `R = s² R1` for a correlated `R1`, Student-t fixes with ν known and learned (the move
+/// `R = s² R1` for a correlated `R1`, the viscosity `g` with `q` and `s²`, Student-t fixes with ν known and learned (the move
 /// is not in carry mode there). Every traced level must mix; each is within 4 sd of its
 /// truth (ν excepted: the fixes are Gaussian, ν's truth is infinite).
 #[test]
@@ -146,6 +146,12 @@ fn every_other_learned_configuration_mixes() {
                 }),
         ),
         (
+            "g, q and s2",
+            NoiseSettings::default()
+                .with_learned_process(Q_TRUE, None)
+                .with_learned_viscosity(0.1, None),
+        ),
+        (
             "student-t known nu, q only",
             NoiseSettings::default()
                 .with_learned_process(Q_TRUE, None)
@@ -165,6 +171,7 @@ fn every_other_learned_configuration_mixes() {
             let label = format!("{name}: {:?}", p.parameter);
             match p.parameter {
                 Parameter::ProcessIntensity => assert_mixes(&label, &p.chains, Q_TRUE),
+                Parameter::Viscosity => assert_mixes(&label, &p.chains, 0.1),
                 Parameter::MeasurementVariance if name.contains("R1") => {
                     // R = s² R1 = 16 I: s² = tr(R1⁻¹ 16 I) / 2 is no truth; the level
                     // whose R is the truth has no single s². Check mixing only.

@@ -2,7 +2,8 @@
 //! noise-learning sampler, each by its own test, with its power stated and its negative
 //! controls: `q` alone, `s²` alone, both, a full `R` (inverse-Wishart), `R = s² R1` for a
 //! correlated anisotropic `R1`, Student-t fixes with `ν` known and learned, irregular
-//! intervals; every replication loses fix 3 whole and one component of fixes 6 and 9.
+//! intervals, the viscosity `g` (with `q` and `s²`, on irregular intervals); every
+//! replication loses fix 3 whole and one component of fixes 6 and 9.
 //!
 //! Each replication draws the learned levels from the sampler's priors (the known ones
 //! are fixed at the paper's values: `q = 0.5 m²/s³`, `R = 16 I m²`), a track from the
@@ -63,6 +64,8 @@ enum Config {
     StudentKnown,
     StudentLearned,
     Irregular,
+    /// The viscosity g with q and s², on irregular intervals.
+    Viscosity,
 }
 
 struct Plan {
@@ -90,6 +93,13 @@ const NU_PRIOR: GammaPrior = GammaPrior {
     shape: 8.0,
     rate: 2.0,
 };
+/// The learned viscosity's prior `Gamma(4, 40)` (mean 0.1 1/s, the paper's; sd 0.05),
+/// and the reference the problem's models are discretised at.
+const G_PRIOR: GammaPrior = GammaPrior {
+    shape: 4.0,
+    rate: 40.0,
+};
+const G_REFERENCE: f64 = 0.1;
 
 fn r1() -> Matrix2<f64> {
     Matrix2::new(R1[0][0], R1[0][1], R1[1][0], R1[1][1])
@@ -107,6 +117,7 @@ fn unit_model() -> PaperModel {
 
 /// One replication's truth and the quantities to rank.
 struct Truth {
+    g: f64,
     q: f64,
     r: Matrix2<f64>,
     nu: Option<f64>,
@@ -143,7 +154,14 @@ fn draw_truth(c: Config, rng: &mut ChaCha8Rng) -> Truth {
         ),
         _ => None,
     };
-    Truth { q, r, nu }
+    let g = if c == Config::Viscosity {
+        Gamma::new(G_PRIOR.shape, 1.0 / G_PRIOR.rate)
+            .unwrap()
+            .sample(rng)
+    } else {
+        G_REFERENCE
+    };
+    Truth { g, q, r, nu }
 }
 
 fn settings_for(c: Config) -> NoiseSettings<2> {
@@ -158,6 +176,9 @@ fn settings_for(c: Config) -> NoiseSettings<2> {
         Config::Both | Config::Irregular => {
             base.with_measurement(MeasurementNoise::Isotropic { prior: s2_prior })
         }
+        Config::Viscosity => base
+            .with_measurement(MeasurementNoise::Isotropic { prior: s2_prior })
+            .with_learned_viscosity(G_REFERENCE, Some(G_PRIOR)),
         Config::FullR => base.with_measurement(MeasurementNoise::Full {
             prior: Some(iw_prior()),
         }),
@@ -215,6 +236,9 @@ fn learned(c: Config, t: &Truth) -> Vec<(Parameter, Scale, f64)> {
     if c == Config::StudentLearned {
         out.push((Parameter::DegreesOfFreedom, Scale::Log, t.nu.unwrap()));
     }
+    if c == Config::Viscosity {
+        out.push((Parameter::Viscosity, Scale::Log, t.g));
+    }
     out
 }
 
@@ -234,21 +258,24 @@ fn sbc(plan: &Plan) -> (Vec<String>, Vec<[Vec<usize>; 3]>) {
             let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
             rng.set_stream(r as u64);
             let t = draw_truth(c, &mut rng);
-            // The unit models (Q1 at unit intensity) and the truth's models.
-            let unit_steps: Vec<LinearGaussian<f64, 4, 2>> = if c == Config::Irregular {
-                IrregularModel::new(
-                    ContinuousModel::viscous(0.1, 1.0).unwrap(),
-                    1.0,
-                    position_observation().unwrap(),
-                    Matrix2::identity(),
-                )
-                .unwrap()
-                .models_for_times(0.0, &irregular_times)
-                .unwrap()
-            } else {
-                vec![unit.clone()]
+            // The unit models (Q1 at unit intensity, at viscosity g) and the truth's models.
+            let unit_at = |g: f64| -> Vec<LinearGaussian<f64, 4, 2>> {
+                if matches!(c, Config::Irregular | Config::Viscosity) {
+                    IrregularModel::new(
+                        ContinuousModel::viscous(g, 1.0).unwrap(),
+                        1.0,
+                        position_observation().unwrap(),
+                        Matrix2::identity(),
+                    )
+                    .unwrap()
+                    .models_for_times(0.0, &irregular_times)
+                    .unwrap()
+                } else {
+                    vec![unit.clone()]
+                }
             };
-            let truth_steps: Vec<LinearGaussian<f64, 4, 2>> = unit_steps
+            let unit_steps = unit_at(G_REFERENCE);
+            let truth_steps: Vec<LinearGaussian<f64, 4, 2>> = unit_at(t.g)
                 .iter()
                 .map(|m| {
                     LinearGaussian::from_matrices(
@@ -469,6 +496,18 @@ fn student_t_fixes_with_learned_degrees_of_freedom_are_calibrated() {
 }
 
 #[test]
+fn a_learned_viscosity_is_calibrated_with_q_and_s2_on_irregular_intervals() {
+    calibrate(
+        &Plan {
+            n: 20,
+            thin: 3,
+            ..default_plan(Config::Viscosity, 2026)
+        },
+        0.9,
+    );
+}
+
+#[test]
 fn irregular_intervals_are_calibrated() {
     calibrate(&default_plan(Config::Irregular, 2025), 0.9);
 }
@@ -487,12 +526,16 @@ fn every_configuration_is_calibrated_thoroughly() {
         Config::StudentKnown,
         Config::StudentLearned,
         Config::Irregular,
+        Config::Viscosity,
     ]
     .into_iter()
     .enumerate()
     {
         let mut plan = thorough_plan(config, 1994 + i as u64);
-        if matches!(config, Config::FullR | Config::StudentLearned) {
+        if matches!(
+            config,
+            Config::FullR | Config::StudentLearned | Config::Viscosity
+        ) {
             plan.thin = 6;
         }
         calibrate(&plan, 0.8);
