@@ -84,7 +84,7 @@ mod sampler;
 mod single_site;
 
 pub use blocked::{BackwardStep, BlockedGibbs};
-pub use diagnostics::Diagnostics;
+pub use diagnostics::{Diagnostics, WorstDiagnostics};
 pub use error::{Error, Result};
 pub use noise::{
     DegreesOfFreedom, FixNoise, GammaPrior, InverseGamma, InverseWishart, MarginalMove,

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use track_core::Forecast;
 
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, WorstDiagnostics};
 use crate::problem::check_trace;
 use crate::sampler::{Parameter, Sampler};
 use crate::{Error, Result};
@@ -488,31 +488,15 @@ impl<const S: usize> Posterior<S> {
         self.trace(k, component).map(Trace::diagnostics)
     }
 
-    /// The largest R-hat and the smallest bulk ESS over the stored state traces and the
-    /// traced parameters (the noise levels `q`, `s²`, `R`, `ν`; `None` when there is
-    /// neither).
+    /// The largest R-hat and the smallest bulk and tail ESS over the stored state traces
+    /// and the traced parameters (the noise levels `q`, `s²`, `R`, `ν`; `None` when there
+    /// is neither). A NaN R-hat or ESS (a constant trace) propagates.
     ///
     /// # Errors
     ///
     /// As [`Diagnostics::of`].
-    pub fn worst(&self) -> Result<Option<(f64, f64)>> {
-        let mut out: Option<(f64, f64)> = None;
-        // NaN (a constant or degenerate trace) propagates: `f64::max` would drop it and
-        // report a healthy chain.
-        let worse_rhat = |a: f64, b: f64| {
-            if a.is_nan() || b.is_nan() {
-                f64::NAN
-            } else {
-                a.max(b)
-            }
-        };
-        let worse_ess = |a: f64, b: f64| {
-            if a.is_nan() || b.is_nan() {
-                f64::NAN
-            } else {
-                a.min(b)
-            }
-        };
+    pub fn worst(&self) -> Result<Option<WorstDiagnostics>> {
+        let mut out: Option<WorstDiagnostics> = None;
         let all = self
             .traces
             .iter()
@@ -521,8 +505,8 @@ impl<const S: usize> Posterior<S> {
         for chains in all {
             let d = Diagnostics::of(chains)?;
             out = Some(match out {
-                None => (d.rhat, d.ess_bulk),
-                Some((r, e)) => (worse_rhat(r, d.rhat), worse_ess(e, d.ess_bulk)),
+                None => WorstDiagnostics::of(&d),
+                Some(w) => w.include(&d),
             });
         }
         Ok(out)

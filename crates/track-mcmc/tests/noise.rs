@@ -303,15 +303,18 @@ fn the_noise_levels_are_traced_with_diagnostics_and_the_runs_are_reproducible() 
         assert!(t.chains.iter().all(|c| c.len() == 1000));
     }
     // The run's worst R-hat and smallest ESS cover the noise levels (no state stored).
-    let (rhat, ess) = a.worst().unwrap().expect("the parameters are traced");
+    let worst = a.worst().unwrap().expect("the parameters are traced");
     let worst_param = a
         .parameters()
         .iter()
         .map(|t| t.diagnostics().unwrap())
-        .fold((0.0f64, f64::INFINITY), |(r, e), d| {
-            (r.max(d.rhat), e.min(d.ess_bulk))
+        .fold((0.0f64, f64::INFINITY, f64::INFINITY), |(r, e, t), d| {
+            (r.max(d.rhat), e.min(d.ess_bulk), t.min(d.ess_tail))
         });
-    assert_eq!((rhat, ess), worst_param);
+    assert_eq!(
+        (worst.max_rhat, worst.min_ess_bulk, worst.min_ess_tail),
+        worst_param
+    );
     assert_eq!(a.fix_weights().len(), 30);
     assert!(a.fix_weights().iter().all(|w| *w > 0.0));
     // Fix 3 is lost: its weight is drawn from its prior, mean 1 (up to MC error).

@@ -106,9 +106,18 @@ fn single_site_gibbs_matches_the_rts_smoother_within_bonferroni_mcse_bounds() {
         .with_store(Store::All);
     let post = run_single_site(&p, &settings).unwrap();
     check_against_smoother(&post, &smoothed, "single-site");
-    let (rhat, ess) = post.worst().unwrap().unwrap();
-    assert!(rhat < 1.05, "max R-hat {rhat}");
-    assert!(ess > 100.0, "min bulk ESS {ess}");
+    let worst = post.worst().unwrap().unwrap();
+    assert!(worst.max_rhat < 1.05, "max R-hat {}", worst.max_rhat);
+    assert!(
+        worst.min_ess_bulk > 100.0,
+        "min bulk ESS {}",
+        worst.min_ess_bulk
+    );
+    assert!(
+        worst.min_ess_tail > 100.0,
+        "min tail ESS {}",
+        worst.min_ess_tail
+    );
 }
 
 #[test]

@@ -11,6 +11,12 @@ pub mod tolerance {
     /// of the singular-noise model, Welford against a two-pass mean): metres of order
     /// 10^2, f64 rounding accumulated over tens of operations.
     pub const EXACT_ABS: f64 = 1e-8;
+    /// Diagnostics against the committed ArviZ values (`tests/data/diagnostics/`): the same
+    /// definitions evaluated along different roundings (numpy's pairwise sums and pocketfft
+    /// against sequential sums and a radix-2 FFT, scipy's `ndtri` and `beta.ppf` against
+    /// statrs), which agree to about 1e-12; 1e-6 relative is the bar and still far
+    /// below any change of definition (the negative controls miss it by 1e-4 or more).
+    pub const REFERENCE_REL: f64 = 1e-6;
 }
 
 use nalgebra::{Matrix4, Vector2, Vector4};
