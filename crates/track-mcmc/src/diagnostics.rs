@@ -35,10 +35,13 @@
 //!   splits the one chain in two and computes it (a trend within the chain still shows).
 //!   Here: `posterior`'s choice, with ArviZ's formulas (the committed reference is the
 //!   body of ArviZ's method without its two-chain guard).
-//! - Very short chains: `posterior` stops Geyer's sequence one lag earlier (`t < n - 5`
-//!   against ArviZ's `t < n - 3` in ArviZ's indexing) and, when the sequence stops at lag
-//!   0, sums `ρ̂_0` once more (R's `1:0`); here: ArviZ. Both only matter for split halves of
-//!   a handful of draws.
+//! - Very short chains: `posterior` stops Geyer's positive sequence one lag pair earlier
+//!   (while `t < n - 5` against ArviZ's `t < n - 4`, `t` the last even lag) and, when the
+//!   sequence stops at lag 0, sums `ρ̂_0` once more (R's `1:0`, so `τ̂ = 2` where ArviZ has
+//!   `0`, floored); here: ArviZ. Both only matter for split halves of a handful of draws.
+//!
+//! `tests/diagnostics.rs` also checks `posterior` 1.4.0's output on the same chains: it
+//! agrees to 1e-6 everywhere except exactly where these differences apply.
 //!
 //! # References
 //!
@@ -94,10 +97,11 @@ impl Diagnostics {
         // the tail quantities and the mean's and sd's ESS.
         let sorted = sorted_pooled(&chains);
         let halves = split(&chains);
-        let z = z_scale(&halves);
+        let scores = normal_scores(halves.iter().map(Vec::len).sum());
+        let z = z_scale_with(&halves, &scores);
         let rhat_bulk = rhat_basic(&z);
         let ess_bulk = ess_basic(&z);
-        let rhat_folded = rhat_basic(&z_scale(&fold_split(&halves)));
+        let rhat_folded = rhat_basic(&z_scale_with(&fold_split(&halves), &scores));
         let ess_tail = ess_indicator(&chains, quantile_sorted(&sorted, TAIL_PROBS.0)).min(
             ess_indicator(&chains, quantile_sorted(&sorted, TAIL_PROBS.1)),
         );
@@ -285,7 +289,9 @@ pub fn rhat<C: AsRef<[f64]>>(chains: &[C], method: RhatMethod) -> Result<f64> {
     Ok(match method {
         RhatMethod::Rank => {
             let halves = split(&chains);
-            rhat_basic(&z_scale(&halves)).max(rhat_basic(&z_scale(&fold_split(&halves))))
+            let scores = normal_scores(halves.iter().map(Vec::len).sum());
+            rhat_basic(&z_scale_with(&halves, &scores))
+                .max(rhat_basic(&z_scale_with(&fold_split(&halves), &scores)))
         }
         RhatMethod::Bulk => rhat_basic(&z_scale(&split(&chains))),
         RhatMethod::Folded => rhat_basic(&z_scale(&fold_split(&split(&chains)))),
@@ -620,8 +626,25 @@ fn median_in_place(values: &mut [f64]) -> f64 {
     (lower + upper) / 2.0
 }
 
+/// `Φ⁻¹((r - 3/8) / (N + 1/4))` for the integer ranks `r = 1..=N`: the normal scores
+/// shared by every rank normalisation of `N` values (the bulk and the folded R-hat).
+fn normal_scores(total: usize) -> Vec<f64> {
+    let normal = Normal::standard();
+    let denom = total as f64 + 0.25;
+    (1..=total)
+        .map(|r| normal.inverse_cdf((r as f64 - 0.375) / denom))
+        .collect()
+}
+
 /// Rank normalisation with average ranks for ties.
 fn z_scale(chains: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let total: usize = chains.iter().map(Vec::len).sum();
+    z_scale_with(chains, &normal_scores(total))
+}
+
+/// [`z_scale`] with the normal scores of `N` values computed once ([`normal_scores`]);
+/// a tie's half-integer average rank is transformed on its own, by the same formula.
+fn z_scale_with(chains: &[Vec<f64>], scores: &[f64]) -> Vec<Vec<f64>> {
     let total: usize = chains.iter().map(Vec::len).sum();
     let mut idx: Vec<(f64, usize)> = chains
         .iter()
@@ -630,30 +653,30 @@ fn z_scale(chains: &[Vec<f64>]) -> Vec<Vec<f64>> {
         .map(|(i, v)| (v, i))
         .collect();
     idx.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut ranks = vec![0.0; total];
+    let normal = Normal::standard();
+    let denom = total as f64 + 0.25;
+    let mut z = vec![0.0; total];
     let mut i = 0;
     while i < total {
         let mut j = i + 1;
         while j < total && idx[j].0 == idx[i].0 {
             j += 1;
         }
-        // Ranks i+1 ..= j share their average.
-        let r = (i + 1 + j) as f64 / 2.0;
+        // Ranks i+1 ..= j share their average (i + 1 + j) / 2.
+        let score = if (i + 1 + j) % 2 == 0 {
+            scores[(i + 1 + j) / 2 - 1]
+        } else {
+            normal.inverse_cdf(((i + 1 + j) as f64 / 2.0 - 0.375) / denom)
+        };
         for item in &idx[i..j] {
-            ranks[item.1] = r;
+            z[item.1] = score;
         }
         i = j;
     }
-    let normal = Normal::standard();
-    let denom = total as f64 + 0.25;
     let mut out = Vec::with_capacity(chains.len());
     let mut pos = 0;
     for c in chains {
-        out.push(
-            (0..c.len())
-                .map(|j| normal.inverse_cdf((ranks[pos + j] - 0.375) / denom))
-                .collect(),
-        );
+        out.push(z[pos..pos + c.len()].to_vec());
         pos += c.len();
     }
     out
@@ -695,8 +718,8 @@ fn ess_basic<C: AsRef<[f64]>>(chains: &[C]) -> f64 {
     if n < 3 {
         return f64::NAN;
     }
-    let acovs: Vec<Vec<f64>> = chains.iter().map(|c| autocovariance(c.as_ref())).collect();
-    let acov = |t: usize| acovs.iter().map(|a| a[t]).sum::<f64>() / m as f64;
+    let mut acovs = MeanAutocovariance::new(chains);
+    let mut acov = |t: usize| acovs.at(t);
     let chain_means: Vec<f64> = chains.iter().map(|c| mean(c.as_ref())).collect();
     let nf = n as f64;
     let mean_var = acov(0) * nf / (nf - 1.0);
@@ -710,7 +733,8 @@ fn ess_basic<C: AsRef<[f64]>>(chains: &[C]) -> f64 {
     rho[0] = even;
     let mut odd = 1.0 - (mean_var - acov(1)) / var_plus;
     rho[1] = odd;
-    // Geyer's initial positive sequence (ArviZ's bound `t < n - 3` with its t = ours + 1).
+    // Geyer's initial positive sequence, while t < n - 4 (ArviZ's `t < n_draw - 3` with
+    // its t = ours + 1; posterior's bound is t < n - 5).
     while t + 4 < n && even + odd > 0.0 {
         t += 2;
         even = 1.0 - (mean_var - acov(t)) / var_plus;
@@ -740,27 +764,107 @@ fn ess_basic<C: AsRef<[f64]>>(chains: &[C]) -> f64 {
     total / tau
 }
 
-/// The biased autocovariance `acov_t = (1/n) Σ_i (x_i - x̄)(x_{i+t} - x̄)`, `t = 0..n-1`,
-/// by FFT (zero-padded to a power of two of at least `2n`, so there is no wrap-around).
-fn autocovariance(x: &[f64]) -> Vec<f64> {
-    let n = x.len();
-    let m = mean(x);
-    let size = (2 * n).next_power_of_two();
-    let mut re: Vec<f64> = x
-        .iter()
-        .map(|v| v - m)
-        .chain(std::iter::repeat_n(0.0, size - n))
-        .collect();
-    let mut im = vec![0.0; size];
-    fft(&mut re, &mut im, false);
-    for i in 0..size {
-        re[i] = re[i] * re[i] + im[i] * im[i];
-        im[i] = 0.0;
+/// The chain-averaged biased autocovariance `(1/m) Σ_c acov_c(t)`, lag by lag as Geyer's
+/// sequence asks for it: direct sums for the first [`direct_lags`] lags (the sequence of a
+/// well-mixed chain stops after a few, and a lag costs `2n` flops per chain against the
+/// FFT's `~10 n log2(2n)` for all of them), then the FFT of every lag, once
+/// ([`mean_autocovariance_fft`]).
+struct MeanAutocovariance {
+    centred: Vec<Vec<f64>>,
+    all: Option<Vec<f64>>,
+}
+
+/// Lags computed by direct sums before [`MeanAutocovariance`] switches to the FFT:
+/// `2 log2(n)` (18 for `n` = 500), so a chain that needs the FFT spends at most ~20 % more
+/// than the FFT alone.
+fn direct_lags(n: usize) -> usize {
+    2 * (usize::BITS - n.leading_zeros()) as usize
+}
+
+impl MeanAutocovariance {
+    fn new<C: AsRef<[f64]>>(chains: &[C]) -> Self {
+        let centred = chains
+            .iter()
+            .map(|c| {
+                let c = c.as_ref();
+                let m = mean(c);
+                c.iter().map(|v| v - m).collect()
+            })
+            .collect();
+        Self { centred, all: None }
     }
+
+    fn at(&mut self, t: usize) -> f64 {
+        let m = self.centred.len() as f64;
+        let n = self.centred[0].len();
+        if self.all.is_none() && t >= direct_lags(n) {
+            self.all = Some(mean_autocovariance_fft(&self.centred));
+        }
+        if let Some(all) = &self.all {
+            return all[t];
+        }
+        self.centred
+            .iter()
+            .map(|c| {
+                c[..n - t]
+                    .iter()
+                    .zip(&c[t..])
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>()
+                    / n as f64
+            })
+            .sum::<f64>()
+            / m
+    }
+}
+
+/// The biased autocovariance `acov_t = (1/n) Σ_i (x_i - x̄)(x_{i+t} - x̄)`, `t = 0..n-1`,
+/// by FFT (one chain; [`mean_autocovariance_fft`]).
+#[cfg(test)]
+fn autocovariance(x: &[f64]) -> Vec<f64> {
+    let m = mean(x);
+    let centred: Vec<f64> = x.iter().map(|v| v - m).collect();
+    mean_autocovariance_fft(&[centred])
+}
+
+/// The chain-averaged biased autocovariance of centred chains at every lag `0..n-1`, by
+/// FFT, zero-padded to a power of two of at least `2n` (so there is no wrap-around).
+///
+/// # Math
+///
+/// ```text
+/// acov_c = IFFT(|FFT(x_c)|²) / (size n)  ⇒  mean_c acov_c = IFFT(mean_c |X_c|²) / (size n)
+/// two real chains a, b in one transform Z = FFT(a + i b):
+///   |A_k|² + |B_k|² = (|Z_k|² + |Z_{size-k}|²) / 2
+/// ```
+///
+/// so `m` chains take `ceil(m/2)` forward transforms and one inverse (instead of `2m`).
+fn mean_autocovariance_fft(centred: &[Vec<f64>]) -> Vec<f64> {
+    let n = centred[0].len();
+    let size = (2 * n).next_power_of_two();
+    let mut power = vec![0.0; size];
+    let (mut re, mut im) = (vec![0.0; size], vec![0.0; size]);
+    for pair in centred.chunks(2) {
+        re.fill(0.0);
+        im.fill(0.0);
+        re[..n].copy_from_slice(&pair[0]);
+        if let Some(b) = pair.get(1) {
+            im[..n].copy_from_slice(b);
+        }
+        fft(&mut re, &mut im, false);
+        for (k, p) in power.iter_mut().enumerate() {
+            let r = (size - k) % size;
+            *p += 0.5 * (re[k] * re[k] + im[k] * im[k] + re[r] * re[r] + im[r] * im[r]);
+        }
+    }
+    // The summed power spectrum is real and even: its inverse transform is real.
+    re.copy_from_slice(&power);
+    im.fill(0.0);
     fft(&mut re, &mut im, true);
     re.truncate(n);
+    let scale = size as f64 * n as f64 * centred.len() as f64;
     for v in &mut re {
-        *v /= size as f64 * n as f64;
+        *v /= scale;
     }
     re
 }
@@ -825,6 +929,58 @@ mod tests {
                 (a[t] - direct).abs() < 1e-10 * (1.0 + direct.abs()),
                 "lag {t}"
             );
+        }
+    }
+
+    /// `m` chains of `n` draws, deterministic and autocorrelated.
+    fn centred_chains(m: usize, n: usize) -> Vec<Vec<f64>> {
+        (0..m)
+            .map(|c| {
+                let x: Vec<f64> = (0..n)
+                    .map(|i| (((i + 17 * c) * 7919) % 29) as f64 + 0.1 * i as f64)
+                    .collect();
+                let mu = mean(&x);
+                x.iter().map(|v| v - mu).collect()
+            })
+            .collect()
+    }
+
+    fn direct_mean_acov(chains: &[Vec<f64>], t: usize) -> f64 {
+        let n = chains[0].len();
+        chains
+            .iter()
+            .map(|c| (0..n - t).map(|i| c[i] * c[i + t]).sum::<f64>() / n as f64)
+            .sum::<f64>()
+            / chains.len() as f64
+    }
+
+    #[test]
+    fn fft_mean_autocovariance_of_paired_chains_matches_the_direct_sum() {
+        // 1 and 3 chains leave one chain unpaired; 2 and 4 pair them all.
+        for m in 1..=4 {
+            let chains = centred_chains(m, 37);
+            let a = mean_autocovariance_fft(&chains);
+            for (t, &got) in a.iter().enumerate() {
+                let exact = direct_mean_acov(&chains, t);
+                assert!(
+                    (got - exact).abs() < 1e-10 * (1.0 + exact.abs()),
+                    "m {m}, lag {t}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lazy_mean_autocovariance_matches_the_direct_sum_at_every_lag() {
+        let chains = centred_chains(3, 101);
+        let mut lazy = MeanAutocovariance::new(&chains);
+        assert!(direct_lags(101) < 100);
+        for t in 0..101 {
+            let exact = direct_mean_acov(&chains, t);
+            let got = lazy.at(t);
+            assert!((got - exact).abs() < 1e-10 * (1.0 + exact.abs()), "lag {t}");
+            // The switch to the FFT happens at direct_lags(n) and not before.
+            assert_eq!(lazy.all.is_some(), t >= direct_lags(101), "lag {t}");
         }
     }
 

@@ -682,3 +682,72 @@ fn worst_over_the_committed_cases_is_the_largest_rhat_and_the_smallest_bulk_and_
     assert_eq!(with_constant.min_ess_bulk, w.min_ess_bulk.min(16.0));
     assert_eq!(with_constant.min_ess_tail, w.min_ess_tail.min(16.0));
 }
+
+/// The second implementation, R's `posterior` 1.4.0 (`tests/data/diagnostics/posterior.R`,
+/// `reference_posterior.json`), agrees with ours to `REFERENCE_REL` on every quantity of
+/// every committed case except exactly the documented differences of definition (module
+/// documentation of `track_mcmc::diagnostics`): its ESS of the sd is that of `|x - mean|`
+/// (all cases but the 0/1 one, where that is an affine map of `(x - mean)²`), its ESS of a constant indicator is NA where ArviZ's is the draw count (the
+/// 0/1 case's 75 % and 95 % quantiles and so its tail ESS), and with split halves of 3
+/// draws its Geyer sum counts `ρ̂_0` twice (R's `1:0`), so every ESS and MCSE of the
+/// 7-draw case differs.
+#[test]
+fn diagnostics_match_r_posterior_except_where_its_definitions_differ() {
+    let (cases, probs) = committed_cases();
+    let posterior: serde_json::Value =
+        serde_json::from_str(include_str!("data/diagnostics/reference_posterior.json")).unwrap();
+    let refs = posterior["cases"].as_array().unwrap();
+    let mut differ = Vec::new();
+    let mut expected = Vec::new();
+    for case in &cases {
+        let r = refs
+            .iter()
+            .find(|r| r["name"] == case.name.as_str())
+            .unwrap();
+        let c = &case.chains;
+        let d = Diagnostics::of(c).unwrap();
+        let mut rows = vec![
+            ("mean", d.mean, r["mean"].as_f64()),
+            ("sd", d.sd, r["sd"].as_f64()),
+            ("rhat", d.rhat, r["rhat"].as_f64()),
+            ("ess_bulk", d.ess_bulk, r["ess_bulk"].as_f64()),
+            ("ess_tail", d.ess_tail, r["ess_tail"].as_f64()),
+            ("ess_mean", ess_mean(c).unwrap(), r["ess_mean"].as_f64()),
+            ("ess_sd", d.ess_sd, r["ess_sd"].as_f64()),
+            ("mcse_mean", d.mcse_mean, r["mcse_mean"].as_f64()),
+            ("mcse_sd", d.mcse_sd, r["mcse_sd"].as_f64()),
+        ];
+        for (i, &p) in probs.iter().enumerate() {
+            let key: &'static str = ["q05", "q25", "q50", "q75", "q95"][i];
+            rows.push((
+                key,
+                ess_quantile(c, p).unwrap(),
+                r["ess_quantile"][i].as_f64(),
+            ));
+            rows.push((
+                key,
+                mcse_quantile(c, p).unwrap(),
+                r["mcse_quantile"][i].as_f64(),
+            ));
+        }
+        for (key, ours, theirs) in rows {
+            let theirs = theirs.unwrap_or(f64::NAN);
+            let what = format!("{} {key}", case.name);
+            if !agrees(ours, theirs) {
+                differ.push(what.clone());
+            }
+            // For 0/1 draws |x - m| and (x - m)² are affine maps of each other: the same ESS.
+            let documented = (key == "ess_sd" && case.name != "bernoulli_4x250")
+                || (case.name == "short_2x7" && !matches!(key, "mean" | "sd" | "rhat"))
+                || (case.name == "bernoulli_4x250" && theirs.is_nan());
+            if documented {
+                expected.push(what);
+            }
+        }
+    }
+    assert_eq!(differ, expected);
+    assert!(
+        expected.len() > cases.len(),
+        "the differences are exercised"
+    );
+}

@@ -16,6 +16,7 @@ import json
 import math
 import pathlib
 import sys
+import warnings
 
 import numpy as np
 import scipy
@@ -110,6 +111,9 @@ def rhat_of(x):
 
 
 def main():
+    # One chain: the non-split R-hat's between-chain variance of one mean is NaN (numpy
+    # warns "degrees of freedom <= 0"); that NaN is the reference value.
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
     chains_out, ref_out = [], []
     for name, what, x in cases():
         x = np.asarray(x, dtype=float)
