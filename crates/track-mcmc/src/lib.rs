@@ -88,7 +88,7 @@ mod sampler;
 mod single_site;
 
 pub use blocked::{BackwardStep, BlockedGibbs};
-pub use diagnostics::Diagnostics;
+pub use diagnostics::{Diagnostics, WorstDiagnostics};
 pub use error::{Error, Result};
 pub use extend::{BlockContext, ExtendedGibbs, GibbsBlock};
 pub use noise::{
