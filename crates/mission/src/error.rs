@@ -142,6 +142,22 @@ pub enum Error {
         /// Why putting the previous files back failed.
         source: std::io::Error,
     },
+    /// A command would need more memory or work than [`crate::Limits`] allows: refused
+    /// before anything is computed, naming the input that asks for it.
+    #[error("{culprit}: {what} would need about {}, more than the limit of {} (raise it with {})",
+        resource_amount(*resource, *estimate), resource_limit(*resource, *limit), resource_flag(*resource))]
+    TooLarge {
+        /// The field or flag that asks for it.
+        culprit: crate::limits::Culprit,
+        /// What would be computed.
+        what: String,
+        /// The limit exceeded.
+        resource: crate::limits::Resource,
+        /// The estimate, bytes or operations.
+        estimate: f64,
+        /// The limit, bytes or operations.
+        limit: f64,
+    },
     /// A figure could not be drawn.
     #[error("figure {figure}: {message}")]
     Plot {
@@ -179,6 +195,7 @@ impl Error {
                 | Error::InvalidOption { .. }
                 | Error::NotAFolder { .. }
                 | Error::NotAFile { .. }
+                | Error::TooLarge { .. }
         )
     }
 
@@ -192,6 +209,27 @@ impl Error {
             location,
             message: message.into(),
         }
+    }
+}
+
+fn resource_amount(r: crate::limits::Resource, v: f64) -> String {
+    match r {
+        crate::limits::Resource::Memory => format!("{} of memory", crate::limits::bytes(v)),
+        crate::limits::Resource::Work => format!("{} operations", crate::limits::operations(v)),
+    }
+}
+
+fn resource_limit(r: crate::limits::Resource, v: f64) -> String {
+    match r {
+        crate::limits::Resource::Memory => crate::limits::bytes(v),
+        crate::limits::Resource::Work => crate::limits::operations(v),
+    }
+}
+
+fn resource_flag(r: crate::limits::Resource) -> &'static str {
+    match r {
+        crate::limits::Resource::Memory => "--max-memory SIZE",
+        crate::limits::Resource::Work => "--max-work N",
     }
 }
 

@@ -62,6 +62,7 @@
 
 mod error;
 mod figures;
+mod limits;
 mod measurements;
 mod mission;
 mod model_file;
@@ -74,6 +75,7 @@ mod track;
 
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
 pub use mission::{
     Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,

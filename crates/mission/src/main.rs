@@ -10,8 +10,9 @@ use std::time::Instant;
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mission::{
-    Error, Measurements, Output, Report, SampleSettings, SamplerKind, Scenario, TargetSpec,
-    full_report, monte_carlo, monte_carlo_report, plan_report, run_report,
+    Culprit, Error, Limits, Measurements, Need, Output, Report, SampleSettings, SamplerKind,
+    Scenario, ScenarioCommand, TargetSpec, full_report, monte_carlo, monte_carlo_report,
+    plan_report, run_report,
 };
 
 #[derive(Debug, Parser)]
@@ -38,6 +39,22 @@ struct Cli {
     /// Print the embedded scenario (a template for your own) and exit.
     #[arg(long)]
     print_scenario: bool,
+    /// The most memory a command may need (estimated from its inputs before anything is
+    /// computed): bytes, or with a unit K, M, G, T (powers of 1024).
+    #[arg(long, global = true, value_name = "SIZE", default_value = "2G", value_parser = parse_size, allow_negative_numbers = true)]
+    max_memory: f64,
+    /// The most work a command may need, in elementary operations (estimated from its
+    /// inputs before anything is computed; 1e12 is of the order of ten minutes).
+    #[arg(long, global = true, value_name = "N", default_value = "1e12", value_parser = parse_work, allow_negative_numbers = true)]
+    max_work: f64,
+}
+
+fn parse_size(s: &str) -> Result<f64, String> {
+    Limits::parse_size(s)
+}
+
+fn parse_work(s: &str) -> Result<f64, String> {
+    Limits::parse_work(s)
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -167,6 +184,10 @@ fn finish(mut report: Report, scenario: Option<&Path>, out: &Path) -> Result<(),
 }
 
 fn execute(cli: Cli) -> Result<(), Error> {
+    let limits = Limits {
+        max_memory: cli.max_memory,
+        max_work: cli.max_work,
+    };
     if cli.print_scenario {
         print!("{}", mission::DEFAULT_SCENARIO);
         return Ok(());
@@ -175,6 +196,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
         None => {
             Output::check_destination(&cli.out)?;
             let scn = load_scenario(cli.scenario.as_deref(), None)?;
+            scn.check_limits(&limits, ScenarioCommand::Report)?;
             finish(full_report(&scn)?, cli.scenario.as_deref(), &cli.out)
         }
         Some(Command::Track {
@@ -185,7 +207,13 @@ fn execute(cli: Cli) -> Result<(), Error> {
         }) => {
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
-            let meas = Measurements::from_file(&measurements)?;
+            let meas = Measurements::read(&measurements, &limits)?;
+            // The log itself passed the reader's check: what is left is the forecast.
+            limits.check(&Need::track(
+                meas.len(),
+                forecast,
+                Culprit::flag("--forecast"),
+            ))?;
             let result = mission::track(&spec, &meas, forecast)?;
             let mut output = result.output();
             output.add_input(&model);
@@ -230,7 +258,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             settings.validate()?;
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
-            let meas = Measurements::from_file(&measurements)?;
+            let meas = Measurements::read(&measurements, &limits)?;
             let result = mission::sample(&spec, &meas, &settings)?;
             let mut output = result.output();
             output.add_input(&model);
@@ -265,6 +293,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
         }) => {
             Output::check_destination(&out)?;
             let scn = load_scenario(scenario.as_deref(), seed)?;
+            scn.check_limits(&limits, ScenarioCommand::Plan { all_utilities })?;
             finish(plan_report(&scn, all_utilities)?, scenario.as_deref(), &out)
         }
         Some(Command::Run {
@@ -287,6 +316,35 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 let _ = rayon::ThreadPoolBuilder::new()
                     .num_threads(t)
                     .build_global();
+            }
+            let command = match runs {
+                None | Some(0) => ScenarioCommand::Run,
+                Some(n) => ScenarioCommand::MonteCarlo {
+                    runs: n,
+                    threads: rayon::current_num_threads(),
+                },
+            };
+            if let Err(Error::TooLarge {
+                culprit,
+                what,
+                resource,
+                estimate,
+                limit,
+            }) = scn.check_limits(&limits, command)
+            {
+                // Blame the repetition when one mission alone fits.
+                let one = scn.check_limits(&limits, ScenarioCommand::Run).is_ok();
+                return Err(Error::TooLarge {
+                    culprit: if one {
+                        Culprit::flag("--monte-carlo")
+                    } else {
+                        culprit
+                    },
+                    what,
+                    resource,
+                    estimate,
+                    limit,
+                });
             }
             match runs {
                 None => finish(run_report(&scn)?, scenario.as_deref(), &out),

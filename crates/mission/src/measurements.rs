@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use track_core::Fix;
 
 use crate::error::{Error, Location, Result};
+use crate::limits::{Culprit, Limits, Need};
 
 /// How the fixes are placed in time.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,34 +32,77 @@ pub struct Measurements {
 }
 
 impl Measurements {
-    /// Reads and parses a log.
+    /// The largest magnitude of a position, metres (`1e9`, 2.6 times the distance to the
+    /// Moon): beyond it the filter's squares leave the range where a covariance keeps
+    /// any precision, and such a value is a unit or a typing error.
+    pub const MAX_POSITION: f64 = 1e9;
+    /// The largest magnitude of a time stamp, seconds (`1e12`, 31 700 years).
+    pub const MAX_TIME: f64 = 1e12;
+
+    /// Reads and parses a log with the default [`Limits`].
     ///
     /// # Errors
     ///
-    /// [`Error::Read`] when the file cannot be read; [`Error::Input`] naming the line and
-    /// the column otherwise (see [`Measurements::parse`]).
+    /// As [`Measurements::read`].
     pub fn from_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(path, &text)
+        Self::read(path, &Limits::default())
     }
 
-    /// Parses a log from text; `path` names it in messages.
-    ///
-    /// Blank lines and lines starting with `#` are skipped. The header is `k,y1,y2` or
-    /// `t,y1,y2`. In a `k` log, `k` is an integer `>= 1` that increases strictly; steps
-    /// left out are lost fixes. In a `t` log, `t` is a finite time in seconds that
-    /// increases strictly. `y1` and `y2` are finite numbers, metres, or empty when lost.
+    /// Reads and parses a log, refusing a file or a step number whose tracking would
+    /// exceed `limits` before reading or allocating for it.
     ///
     /// # Errors
     ///
-    /// [`Error::Input`] with the line and column for a wrong header, a wrong number of
-    /// values, a value that is not a number, a non-increasing `k` or `t`, or a log
-    /// without any line.
+    /// [`Error::Read`] when the file cannot be read; [`Error::TooLarge`] for a file or a
+    /// step number beyond `limits`; [`Error::Input`] naming the line and the column
+    /// otherwise (see [`Measurements::parse`]).
+    pub fn read(path: &Path, limits: &Limits) -> Result<Self> {
+        let read_error = |source| Error::Read {
+            path: path.to_path_buf(),
+            source,
+        };
+        let size = std::fs::metadata(path).map_err(read_error)?.len();
+        // The text, its lines and the parsed fixes: a few copies of the file's bytes.
+        limits.check(&Need::new(
+            Culprit::Field(Location::file(path)),
+            format!("reading a file of {}", crate::limits::bytes(size as f64)),
+            size as f64 * 4.0,
+            size as f64,
+        ))?;
+        let text = std::fs::read_to_string(path).map_err(read_error)?;
+        Self::parse_with(path, &text, limits)
+    }
+
+    /// Parses a log from text with the default [`Limits`]; `path` names it in messages.
+    ///
+    /// Blank lines and lines starting with `#` are skipped, and a leading UTF-8
+    /// byte-order mark (as spreadsheets write) is ignored. The header names the columns,
+    /// in any order: `k` or `t`, `y1` and `y2` (`k,y1,y2`, `y2,y1,t`, ...; a name may be
+    /// quoted). In a `k` log, `k` is an integer `>= 1` that increases strictly; steps
+    /// left out are lost fixes. In a `t` log, `t` is a time in seconds,
+    /// `|t| <= MAX_TIME`, that increases strictly. `y1` and `y2` are positions, metres,
+    /// `|y| <= MAX_POSITION`, or empty when lost.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Input`] with the line and column for a wrong header (with a hint when the
+    /// file is separated by `;` or tabs), a wrong number of values, a value that is not a
+    /// number or out of its range, a non-increasing `k` or `t`, or a log without any
+    /// line; [`Error::TooLarge`] for a step number whose tracking exceeds the default
+    /// [`Limits`].
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        Self::parse_with(path, text, &Limits::default())
+    }
+
+    /// [`Measurements::parse`] with explicit `limits`: a step number `k` whose tracking
+    /// would exceed them is refused before the lost steps up to it are allocated.
+    ///
+    /// # Errors
+    ///
+    /// As [`Measurements::parse`].
+    pub fn parse_with(path: &Path, text: &str, limits: &Limits) -> Result<Self> {
         let loc = |line: usize, field: &str| Location::file(path).at_line(line).with_field(field);
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text
             .lines()
             .enumerate()
@@ -70,29 +114,22 @@ impl Measurements {
                 "empty file: expected the header `k,y1,y2` or `t,y1,y2`",
             ));
         };
-        let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        let timed = match names.as_slice() {
-            ["k", "y1", "y2"] => false,
-            ["t", "y1", "y2"] => true,
-            _ => {
-                return Err(Error::input(
-                    Location::file(path).at_line(hline),
-                    format!("header `{header}`: expected `k,y1,y2` or `t,y1,y2`"),
-                ));
-            }
-        };
-        let first = if timed { "t" } else { "k" };
+        let columns = Columns::of(header)
+            .map_err(|message| Error::input(Location::file(path).at_line(hline), message))?;
+        let timed = columns.timed;
         let mut fixes = Vec::new();
         let mut fix_lines = Vec::new();
         let mut times = Vec::new();
         let mut last_k = 0usize;
         for (line, text) in lines {
-            let values: Vec<&str> = text.split(',').map(str::trim).collect();
-            if values.len() != 3 {
+            let values: Vec<&str> = text.split(',').map(unquote).collect();
+            if values.len() != columns.count {
+                let hint = separator_hint(text);
                 return Err(Error::input(
                     Location::file(path).at_line(line),
                     format!(
-                        "expected 3 comma-separated values ({first},y1,y2), found {}",
+                        "expected {} comma-separated values (as the header `{header}`), found {}{hint}",
+                        columns.count,
                         values.len()
                     ),
                 ));
@@ -103,7 +140,15 @@ impl Measurements {
                     return Ok(None);
                 }
                 match v.parse::<f64>() {
-                    Ok(x) if x.is_finite() => Ok(Some(x)),
+                    Ok(x) if x.is_finite() && x.abs() <= Self::MAX_POSITION => Ok(Some(x)),
+                    Ok(x) if x.is_finite() => Err(Error::input(
+                        loc(line, name),
+                        format!(
+                            "{v} m is out of range: a position must be within ±{:e} m \
+                             (check the unit)",
+                            Self::MAX_POSITION
+                        ),
+                    )),
                     Ok(_) => Err(Error::input(
                         loc(line, name),
                         format!("`{v}` is not finite (leave the value empty for a lost fix)"),
@@ -114,16 +159,20 @@ impl Measurements {
                     )),
                 }
             };
-            let fix = Fix::partial([y(1, "y1")?, y(2, "y2")?]);
+            let fix = Fix::partial([y(columns.y1, "y1")?, y(columns.y2, "y2")?]);
+            let axis = values[columns.axis];
             if timed {
-                let t: f64 = values[0]
+                let t: f64 = axis
                     .parse()
                     .ok()
-                    .filter(|t: &f64| t.is_finite())
+                    .filter(|t: &f64| t.is_finite() && t.abs() <= Self::MAX_TIME)
                     .ok_or_else(|| {
                         Error::input(
                             loc(line, "t"),
-                            format!("`{}` is not a finite time in seconds", values[0]),
+                            format!(
+                                "`{axis}` is not a time in seconds (a number within ±{:e})",
+                                Self::MAX_TIME
+                            ),
                         )
                     })?;
                 if let Some(&prev) = times.last()
@@ -134,14 +183,18 @@ impl Measurements {
                         format!("t = {t} does not increase (previous t = {prev})"),
                     ));
                 }
+                if (times.len() + 1) as f64 > limits.max_track_steps() {
+                    let n = times.len() + 1;
+                    limits.check(&Need::track(n, 0, Culprit::Field(loc(line, "t"))))?;
+                }
                 times.push(t);
                 fixes.push(fix);
                 fix_lines.push(line);
             } else {
-                let k: usize = values[0].parse().ok().filter(|&k| k >= 1).ok_or_else(|| {
+                let k: usize = axis.parse().ok().filter(|&k| k >= 1).ok_or_else(|| {
                     Error::input(
                         loc(line, "k"),
-                        format!("`{}` is not a step number (an integer >= 1)", values[0]),
+                        format!("`{axis}` is not a step number (an integer >= 1)"),
                     )
                 })?;
                 if k <= last_k {
@@ -149,6 +202,11 @@ impl Measurements {
                         loc(line, "k"),
                         format!("k = {k} does not increase (previous k = {last_k})"),
                     ));
+                }
+                // Every step up to k is stored (the ones left out as lost fixes) and
+                // tracked: refuse a step number beyond the limits before allocating.
+                if k as f64 > limits.max_track_steps() {
+                    limits.check(&Need::track(k, 0, Culprit::Field(loc(line, "k"))))?;
                 }
                 while fixes.len() + 1 < k {
                     fixes.push(Fix::missing());
@@ -185,6 +243,97 @@ impl Measurements {
     /// Whether there are no fixes (never true for a parsed log).
     pub fn is_empty(&self) -> bool {
         self.fixes.is_empty()
+    }
+}
+
+/// The positions of the columns named by a header.
+#[derive(Debug, Clone, Copy)]
+struct Columns {
+    /// Whether the first column is `t` (else `k`).
+    timed: bool,
+    /// The column of `k` or `t`.
+    axis: usize,
+    /// The column of `y1`.
+    y1: usize,
+    /// The column of `y2`.
+    y2: usize,
+    /// The number of columns.
+    count: usize,
+}
+
+impl Columns {
+    /// The columns of `header`, by name in any order, or a message saying what is wrong.
+    fn of(header: &str) -> core::result::Result<Self, String> {
+        let expected = "expected the columns `k,y1,y2` or `t,y1,y2` (in any order)";
+        let names: Vec<&str> = header.split(',').map(unquote).collect();
+        let hint = separator_hint(header);
+        if names.len() == 1 && !hint.is_empty() {
+            return Err(format!(
+                "header `{header}`: the columns are not separated by commas{hint}"
+            ));
+        }
+        let find = |name: &str| names.iter().position(|n| *n == name);
+        let mut seen: Vec<&str> = Vec::new();
+        for n in &names {
+            if !matches!(*n, "k" | "t" | "y1" | "y2") {
+                return Err(format!(
+                    "header `{header}`: unknown column `{n}`; {expected}{hint}"
+                ));
+            }
+            if seen.contains(n) {
+                return Err(format!("header `{header}`: column `{n}` appears twice"));
+            }
+            seen.push(n);
+        }
+        let (axis, timed) = match (find("k"), find("t")) {
+            (Some(_), Some(_)) => {
+                return Err(format!(
+                    "header `{header}`: give `k` (step numbers) or `t` (seconds), not both"
+                ));
+            }
+            (Some(i), None) => (i, false),
+            (None, Some(i)) => (i, true),
+            (None, None) => {
+                return Err(format!(
+                    "header `{header}`: no column `k` or `t`; {expected}{hint}"
+                ));
+            }
+        };
+        let (Some(y1), Some(y2)) = (find("y1"), find("y2")) else {
+            let missing = if find("y1").is_none() { "y1" } else { "y2" };
+            return Err(format!(
+                "header `{header}`: no column `{missing}`; {expected}{hint}"
+            ));
+        };
+        Ok(Self {
+            timed,
+            axis,
+            y1,
+            y2,
+            count: names.len(),
+        })
+    }
+}
+
+/// A value or column name without surrounding blanks and double quotes (`"y1"`).
+fn unquote(v: &str) -> &str {
+    let v = v.trim();
+    v.strip_prefix('"')
+        .and_then(|x| x.strip_suffix('"'))
+        .map_or(v, str::trim)
+}
+
+/// A hint for a line that looks separated by `;` or tabs (as spreadsheets write in
+/// locales with a decimal comma), or nothing.
+fn separator_hint(line: &str) -> &'static str {
+    if line.contains(';') {
+        " (the line is separated by `;`: save the file with commas as separators and \
+         points as decimal marks, e.g. `k,y1,y2` and `1,2.5,0.7`)"
+    } else if line.contains('\t') {
+        " (the line is separated by tabs: save the file with commas as separators, \
+         e.g. `k,y1,y2`)"
+    } else {
+        ""
     }
 }
 

@@ -13,7 +13,7 @@ use utility::{
     TierSettings, Utility,
 };
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Location, Result};
 use crate::model_file::{TargetSection, TargetSpec};
 use crate::sample::{SampleSettings, SamplerKind};
 use crate::toml_input::{self, Doc};
@@ -27,9 +27,9 @@ pub const DEFAULT_SCENARIO: &str = include_str!("default_scenario.toml");
 struct ScenarioFile {
     name: Option<String>,
     seed: Option<u64>,
-    history: Option<Spanned<i64>>,
-    mission_steps: Option<Spanned<i64>>,
-    horizon: Spanned<i64>,
+    history: Option<Spanned<Count>>,
+    mission_steps: Option<Spanned<Count>>,
+    horizon: Spanned<Count>,
     horizon_mode: Option<Spanned<String>>,
     fix_loss: Option<Spanned<f64>>,
     drone_fix_loss: Option<Spanned<f64>>,
@@ -39,6 +39,15 @@ struct ScenarioFile {
     utility: Option<UtilitySection>,
     planner: Option<PlannerSection>,
     sampler: Option<SamplerSection>,
+}
+
+/// A count as written in a file: an integer, or a float with an integral value (`1e8`,
+/// as people write large numbers).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(untagged)]
+enum Count {
+    Int(i64),
+    Float(f64),
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -74,8 +83,8 @@ struct TiersSection {
     outer_radius: Option<Spanned<f64>>,
     inner_weight: Option<Spanned<f64>>,
     outer_weight: Option<Spanned<f64>>,
-    inner_cap: Option<Spanned<i64>>,
-    outer_cap: Option<Spanned<i64>>,
+    inner_cap: Option<Spanned<Count>>,
+    outer_cap: Option<Spanned<Count>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -86,18 +95,18 @@ struct AreaSection {
     standoff_radius: Option<Spanned<f64>>,
     band_half_width: Option<Spanned<f64>>,
     band_weight: Option<Spanned<f64>>,
-    band_cap: Option<Spanned<i64>>,
+    band_cap: Option<Spanned<Count>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PlannerSection {
-    scenarios: Option<Spanned<i64>>,
+    scenarios: Option<Spanned<Count>>,
     drone_noise: Option<bool>,
-    max_evaluations: Option<Spanned<i64>>,
+    max_evaluations: Option<Spanned<Count>>,
     initial_step: Option<Spanned<f64>>,
     min_step: Option<Spanned<f64>>,
-    enumeration_limit: Option<Spanned<i64>>,
+    enumeration_limit: Option<Spanned<Count>>,
     warm_start: Option<Spanned<String>>,
 }
 
@@ -105,9 +114,9 @@ struct PlannerSection {
 #[serde(deny_unknown_fields)]
 struct SamplerSection {
     kind: Option<Spanned<String>>,
-    chains: Option<Spanned<i64>>,
-    warmup: Option<Spanned<i64>>,
-    draws: Option<Spanned<i64>>,
+    chains: Option<Spanned<Count>>,
+    warmup: Option<Spanned<Count>>,
+    draws: Option<Spanned<Count>>,
 }
 
 /// One drone of a scenario: its model parameters and the belief of its start state.
@@ -229,6 +238,9 @@ pub struct Scenario {
     pub planner: PlannerSpec,
     /// The Gibbs sampler of the report's Fig. 2 analogue.
     pub sampler: SampleSettings,
+    /// Where the size fields (`horizon`, `planner.scenarios`, `drones`, ...) are in the
+    /// file, for messages about [`crate::Limits`].
+    pub(crate) locations: Vec<(&'static str, Location)>,
 }
 
 impl Scenario {
@@ -322,6 +334,32 @@ impl Scenario {
         let utility = utility_spec(doc, f.utility.as_ref())?;
         let planner = planner_spec(doc, f.planner.as_ref())?;
         let sampler = sampler_spec(doc, f.sampler.as_ref())?;
+        let at = |field: &'static str, v: Option<&Spanned<Count>>| {
+            (
+                field,
+                v.map_or_else(|| doc.field(field), |s| doc.loc(s.span(), field)),
+            )
+        };
+        let p = f.planner.as_ref();
+        let smp = f.sampler.as_ref();
+        let locations = vec![
+            at("horizon", Some(&f.horizon)),
+            at("history", f.history.as_ref()),
+            at("mission_steps", f.mission_steps.as_ref()),
+            ("drones", doc.loc(f.drones.span(), "drones")),
+            at("planner.scenarios", p.and_then(|p| p.scenarios.as_ref())),
+            at(
+                "planner.max_evaluations",
+                p.and_then(|p| p.max_evaluations.as_ref()),
+            ),
+            at(
+                "planner.enumeration_limit",
+                p.and_then(|p| p.enumeration_limit.as_ref()),
+            ),
+            at("sampler.chains", smp.and_then(|s| s.chains.as_ref())),
+            at("sampler.warmup", smp.and_then(|s| s.warmup.as_ref())),
+            at("sampler.draws", smp.and_then(|s| s.draws.as_ref())),
+        ];
         Ok(Self {
             name: f.name.unwrap_or_else(|| "scenario".to_owned()),
             seed: f.seed.unwrap_or(0),
@@ -337,7 +375,23 @@ impl Scenario {
             utility,
             planner,
             sampler,
+            locations,
         })
+    }
+
+    /// Where `field` (a size field such as `horizon` or `planner.scenarios`) is in the
+    /// scenario's file: its line when the file gives it, else the file and the field.
+    pub fn field_location(&self, field: &str) -> Location {
+        self.locations
+            .iter()
+            .find(|(f, _)| *f == field)
+            .map_or_else(
+                || {
+                    let file = self.locations.first().map(|(_, l)| l.file.clone());
+                    Location::file(&file.unwrap_or_default()).with_field(field)
+                },
+                |(_, l)| l.clone(),
+            )
     }
 
     /// The drone models, one per drone.
@@ -377,7 +431,7 @@ fn opt_f64(
 
 fn opt_count(
     doc: &Doc,
-    v: &Option<Spanned<i64>>,
+    v: &Option<Spanned<Count>>,
     field: &str,
     default: usize,
     min: i64,
@@ -385,12 +439,18 @@ fn opt_count(
     match v {
         None => Ok(default),
         Some(s) => {
-            let x = *s.get_ref();
+            let bad = |what: String| Err(Error::input(doc.loc(s.span(), field), what));
+            let x = match *s.get_ref() {
+                Count::Int(x) => x,
+                // Integral floats up to 2^53 are exact; larger ones are far beyond every
+                // limit anyway and are refused below as such.
+                Count::Float(x) if x.is_finite() && x.fract() == 0.0 && x.abs() < 9.0e15 => {
+                    x as i64
+                }
+                Count::Float(x) => return bad(format!("{x} is not an integer")),
+            };
             if x < min {
-                Err(Error::input(
-                    doc.loc(s.span(), field),
-                    format!("{x} must be an integer >= {min}"),
-                ))
+                bad(format!("{x} must be an integer >= {min}"))
             } else {
                 Ok(x as usize)
             }
