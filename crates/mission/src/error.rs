@@ -212,6 +212,16 @@ impl Error {
     }
 }
 
+/// A number for messages: plain when moderate (`0.25`, `150000`), in scientific notation
+/// when huge or tiny (`1e200`, `1e-200`), so that a message stays one readable line.
+pub(crate) fn num(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 fn resource_amount(r: crate::limits::Resource, v: f64) -> String {
     match r {
         crate::limits::Resource::Memory => format!("{} of memory", crate::limits::bytes(v)),

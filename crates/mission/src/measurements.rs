@@ -155,7 +155,10 @@ impl Measurements {
                     )),
                     Err(_) => Err(Error::input(
                         loc(line, name),
-                        format!("`{v}` is not a number (leave the value empty for a lost fix)"),
+                        format!(
+                            "`{v}` is not a number (leave the value empty for a lost fix){}",
+                            separator_hint(text)
+                        ),
                     )),
                 }
             };
@@ -194,7 +197,10 @@ impl Measurements {
                 let k: usize = axis.parse().ok().filter(|&k| k >= 1).ok_or_else(|| {
                     Error::input(
                         loc(line, "k"),
-                        format!("`{axis}` is not a step number (an integer >= 1)"),
+                        format!(
+                            "`{axis}` is not a step number (an integer >= 1){}",
+                            separator_hint(text)
+                        ),
                     )
                 })?;
                 if k <= last_k {

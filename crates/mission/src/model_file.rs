@@ -131,7 +131,20 @@ impl TargetSpec {
             None => None,
         };
         let prior_time = match &s.prior_time {
-            Some(v) => Some(toml_input::finite(doc, v, &f("prior_time"))?),
+            Some(v) => {
+                let t = toml_input::finite(doc, v, &f("prior_time"))?;
+                if t.abs() > crate::Measurements::MAX_TIME {
+                    return Err(Error::input(
+                        doc.loc(v.span(), &f("prior_time")),
+                        format!(
+                            "{} s is out of range: expected a magnitude of at most {:e} s",
+                            crate::error::num(t),
+                            crate::Measurements::MAX_TIME
+                        ),
+                    ));
+                }
+                Some(t)
+            }
             None => None,
         };
         match &s.discrete {
@@ -177,7 +190,7 @@ impl TargetSpec {
                 let need = |v: &Option<Spanned<f64>>, name: &str| -> Result<Spanned<f64>> {
                     v.clone().ok_or_else(|| {
                         Error::input(
-                            doc.field(&f(name)),
+                            doc.table(table).with_field(f(name)),
                             format!(
                                 "missing field `{name}` (or give the model as [{table}.discrete])"
                             ),
@@ -186,7 +199,7 @@ impl TargetSpec {
                 };
                 let dt = dt.ok_or_else(|| {
                     Error::input(
-                        doc.field(&f("dt")),
+                        doc.table(table).with_field(f("dt")),
                         format!("missing field `dt` (or give the model as [{table}.discrete])"),
                     )
                 })?;

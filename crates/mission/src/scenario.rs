@@ -278,7 +278,7 @@ impl Scenario {
         let target = TargetSpec::from_section(doc, &f.target, "target")?;
         let Some(dt) = target.continuous.as_ref().map(|c| c.dt) else {
             return Err(Error::input(
-                doc.field("target.discrete"),
+                doc.table("target.discrete"),
                 "a scenario needs the target in continuous form (dt, viscosity, accel_psd, \
                  meas_std): the drones share its interval",
             ));
@@ -521,9 +521,12 @@ fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
              limit is zero",
         ));
     }
-    params
-        .validate()
-        .map_err(|e| Error::input(doc.field(&format!("drones[{i}]")), e.to_string()))?;
+    params.validate().map_err(|e| {
+        Error::input(
+            doc.loc(d.position.span(), &format!("drones[{i}]")),
+            e.to_string(),
+        )
+    })?;
     let p = toml_input::vector::<2>(doc, &d.position, &f("position"))?;
     let v = match &d.velocity {
         Some(s) => toml_input::vector::<2>(doc, s, &f("velocity"))?,
@@ -586,8 +589,13 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
         true,
         "metres",
     )?;
-    let kernel = Kernel::new(shape, length)
-        .map_err(|e| Error::input(doc.field("utility.length_scale"), e.to_string()))?;
+    let kernel = Kernel::new(shape, length).map_err(|e| {
+        let loc = match &u.length_scale {
+            Some(v) => doc.loc(v.span(), "utility.length_scale"),
+            None => doc.table("utility"),
+        };
+        Error::input(loc, e.to_string())
+    })?;
     let discount = match &u.discount {
         None => Discount::NONE,
         Some(s) => {
@@ -662,8 +670,19 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
             edge,
         },
     };
-    RadiusTiers::new(kernel, tiers)
-        .map_err(|e| Error::input(doc.field("utility.tiers"), e.to_string()))?;
+    RadiusTiers::new(kernel, tiers).map_err(|e| {
+        // The only joint condition is r2 >= r1: point at the outer radius, else the inner.
+        let t = u.tiers.as_ref();
+        let loc = match (
+            t.and_then(|t| t.outer_radius.as_ref()),
+            t.and_then(|t| t.inner_radius.as_ref()),
+        ) {
+            (Some(v), _) => doc.loc(v.span(), "utility.tiers.outer_radius"),
+            (None, Some(v)) => doc.loc(v.span(), "utility.tiers.inner_radius"),
+            (None, None) => doc.table("utility.tiers"),
+        };
+        Error::input(loc, e.to_string())
+    })?;
     let ad = AreaSettings::default();
     let area = match &u.area {
         None => AreaSettings { edge, ..ad },
@@ -712,8 +731,30 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
             edge,
         },
     };
-    AreaSurveillance::new(kernel, area)
-        .map_err(|e| Error::input(doc.field("utility.area"), e.to_string()))?;
+    AreaSurveillance::new(kernel, area).map_err(|e| {
+        // The only joint condition is standoff_radius - band_half_width > close_radius:
+        // point at the first of them the file gives.
+        let a = u.area.as_ref();
+        let given = [
+            (
+                "utility.area.band_half_width",
+                a.and_then(|a| a.band_half_width.as_ref()),
+            ),
+            (
+                "utility.area.standoff_radius",
+                a.and_then(|a| a.standoff_radius.as_ref()),
+            ),
+            (
+                "utility.area.close_radius",
+                a.and_then(|a| a.close_radius.as_ref()),
+            ),
+        ];
+        let loc = given
+            .iter()
+            .find_map(|(f, v)| v.map(|v| doc.loc(v.span(), f)))
+            .unwrap_or_else(|| doc.table("utility.area"));
+        Error::input(loc, e.to_string())
+    })?;
     Ok(UtilitySpec {
         kind,
         kernel,
@@ -771,7 +812,19 @@ fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
         }
         let check = planner::SeedAndClimb::new(planner.seed, planner.climb);
         if let Err(e) = check {
-            return Err(Error::input(doc.field("planner"), e.to_string()));
+            return Err(Error::input(doc.table("planner"), e.to_string()));
+        }
+        let most = planner::EvaluationSettings::MAX_SCENARIOS;
+        if evaluation.scenarios > most
+            && let Some(v) = &p.scenarios
+        {
+            return Err(Error::input(
+                doc.loc(v.span(), "planner.scenarios"),
+                format!(
+                    "{} scenarios: at most {most} (2^24) per plan",
+                    evaluation.scenarios
+                ),
+            ));
         }
     }
     Ok(PlannerSpec {

@@ -8,7 +8,7 @@ use serde::de::DeserializeOwned;
 use toml::Spanned;
 use track_core::check_covariance;
 
-use crate::error::{Error, Location, Result};
+use crate::error::{Error, Location, Result, num};
 
 /// A TOML document being read: its path (for messages) and its text (for line numbers).
 #[derive(Debug, Clone)]
@@ -53,6 +53,21 @@ impl Doc {
         Location::file(&self.path)
             .at_line(self.line_of(span.start))
             .with_field(field)
+    }
+
+    /// The location of the table `name` (`utility.tiers`), at the line of its header
+    /// `[name]` when the file has one.
+    pub(crate) fn table(&self, name: &str) -> Location {
+        let header = format!("[{name}]");
+        let line = self.text.lines().position(|l| {
+            let code = l.split('#').next().unwrap_or("").trim();
+            code.replace(' ', "") == header
+        });
+        let loc = Location::file(&self.path).with_field(name);
+        match line {
+            Some(i) => loc.at_line(i + 1),
+            None => loc,
+        }
     }
 
     /// The location of `field` without a line (a missing field, a whole-file problem).
@@ -173,16 +188,37 @@ pub(crate) fn finite(doc: &Doc, value: &Spanned<f64>, field: &str) -> Result<f64
     }
 }
 
-/// A finite number `> 0`.
+/// The largest magnitude of a scalar parameter, of a vector entry (a position, a
+/// velocity) and of a time (`1e9`: metres, m/s, seconds, 1/s, m²/s³, ...): beyond it the
+/// squares and products of the filters leave the range where `f64` keeps precision, and
+/// such a value is a unit or typing error.
+pub(crate) const MAX_MAGNITUDE: f64 = 1e9;
+/// The smallest value of a parameter that must be `> 0` (`1e-9`: a standard deviation of
+/// a nanometre, an interval of a nanosecond): its square must stay a normal `f64` far
+/// from underflow (`1e-200` squared is 0).
+pub(crate) const MIN_POSITIVE: f64 = 1e-9;
+/// The largest magnitude of a matrix entry (`1e18`, a variance of `(1e9 m)²`).
+pub(crate) const MAX_MATRIX_ENTRY: f64 = 1e18;
+
+/// A finite number in `[MIN_POSITIVE, MAX_MAGNITUDE]` (so `> 0`).
 pub(crate) fn positive(doc: &Doc, value: &Spanned<f64>, field: &str, unit: &str) -> Result<f64> {
     let v = finite(doc, value, field)?;
-    if v > 0.0 {
-        Ok(v)
-    } else {
+    if v <= 0.0 {
         Err(Error::input(
             doc.loc(value.span(), field),
-            format!("{v} must be > 0 {unit}"),
+            format!("{} must be > 0 {unit}", num(v)),
         ))
+    } else if !(MIN_POSITIVE..=MAX_MAGNITUDE).contains(&v) {
+        Err(Error::input(
+            doc.loc(value.span(), field),
+            format!(
+                "{} is out of range: expected {MIN_POSITIVE:e} to {MAX_MAGNITUDE:e} {unit} \
+                 (check the unit)",
+                num(v)
+            ),
+        ))
+    } else {
+        Ok(v)
     }
 }
 
@@ -194,17 +230,25 @@ pub(crate) fn non_negative(
     unit: &str,
 ) -> Result<f64> {
     let v = finite(doc, value, field)?;
-    if v >= 0.0 {
-        Ok(v)
-    } else {
+    if v < 0.0 {
         Err(Error::input(
             doc.loc(value.span(), field),
-            format!("{v} must be >= 0 {unit}"),
+            format!("{} must be >= 0 {unit}", num(v)),
         ))
+    } else if v > MAX_MAGNITUDE {
+        Err(Error::input(
+            doc.loc(value.span(), field),
+            format!(
+                "{} is out of range: expected at most {MAX_MAGNITUDE:e} {unit} (check the unit)",
+                num(v)
+            ),
+        ))
+    } else {
+        Ok(v)
     }
 }
 
-/// A vector of exactly `R` finite numbers.
+/// A vector of exactly `R` finite numbers of magnitude at most `MAX_MAGNITUDE`.
 pub(crate) fn vector<const R: usize>(
     doc: &Doc,
     value: &Spanned<Vec<f64>>,
@@ -224,10 +268,22 @@ pub(crate) fn vector<const R: usize>(
             format!("entry {} is not a finite number", i + 1),
         ));
     }
+    if let Some(i) = v.iter().position(|x| x.abs() > MAX_MAGNITUDE) {
+        return Err(Error::input(
+            loc(),
+            format!(
+                "entry {} = {} is out of range: expected a magnitude of at most \
+                 {MAX_MAGNITUDE:e} (metres, m/s; check the unit)",
+                i + 1,
+                num(v[i])
+            ),
+        ));
+    }
     Ok(SVector::<f64, R>::from_column_slice(v))
 }
 
-/// A matrix of exactly `R` rows of `C` finite numbers, given as rows.
+/// A matrix of exactly `R` rows of `C` finite numbers of magnitude at most
+/// `MAX_MATRIX_ENTRY`, given as rows.
 pub(crate) fn matrix<const R: usize, const C: usize>(
     doc: &Doc,
     value: &Spanned<Vec<Vec<f64>>>,
@@ -259,6 +315,18 @@ pub(crate) fn matrix<const R: usize, const C: usize>(
             return Err(Error::input(
                 loc(),
                 format!("entry ({}, {}) is not a finite number", i + 1, j + 1),
+            ));
+        }
+        if let Some(j) = row.iter().position(|x| x.abs() > MAX_MATRIX_ENTRY) {
+            return Err(Error::input(
+                loc(),
+                format!(
+                    "entry ({}, {}) = {} is out of range: expected a magnitude of at most \
+                     {MAX_MATRIX_ENTRY:e} (check the unit)",
+                    i + 1,
+                    j + 1,
+                    num(row[j])
+                ),
             ));
         }
     }

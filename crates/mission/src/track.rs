@@ -64,6 +64,20 @@ pub(crate) fn step_models(
     }
 }
 
+/// A numerical failure of the filter on a log as an input error naming the log: every
+/// value was in range when read, so it is their combination (a model and fixes whose
+/// scales are many orders of magnitude apart) that the filter cannot represent.
+fn numerical_input_error(meas: &Measurements, e: track_core::Error) -> Error {
+    Error::input(
+        Location::file(&meas.source),
+        format!(
+            "the Kalman filter cannot track this log with this model ({e}): the fixes and \
+             the model's noise levels and prior are too many orders of magnitude apart \
+             (check their units)"
+        ),
+    )
+}
+
 /// Filters, smooths and forecasts `H = horizon` steps.
 ///
 /// # Errors
@@ -75,10 +89,15 @@ pub fn track(spec: &TargetSpec, meas: &Measurements, horizon: usize) -> Result<T
     let n = meas.len();
     let mut filtered = FilterOutput::with_capacity(n);
     let mut smoothed = Smoothed::with_capacity(n);
+    // The inputs are range-checked when read, so a numerical failure here comes from
+    // their combination (scales many orders of magnitude apart): name the log.
+    let attribute = |e: track_core::Error| numerical_input_error(meas, e);
     if models.len() == 1 {
         let kf = KalmanFilter::new(&models[0]);
-        kf.filter_into(&spec.prior, &meas.fixes, &mut filtered)?;
-        kf.smooth_into(&filtered, &mut smoothed)?;
+        kf.filter_into(&spec.prior, &meas.fixes, &mut filtered)
+            .map_err(attribute)?;
+        kf.smooth_into(&filtered, &mut smoothed)
+            .map_err(attribute)?;
     } else {
         let steps = models.as_slice();
         filter_steps(
@@ -87,8 +106,9 @@ pub fn track(spec: &TargetSpec, meas: &Measurements, horizon: usize) -> Result<T
             &spec.prior,
             &meas.fixes,
             &mut filtered,
-        )?;
-        smooth_steps(&steps, &filtered, &mut smoothed)?;
+        )
+        .map_err(attribute)?;
+        smooth_steps(&steps, &filtered, &mut smoothed).map_err(attribute)?;
     }
     let forecast = if horizon == 0 {
         None

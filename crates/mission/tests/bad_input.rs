@@ -119,7 +119,7 @@ fn a_malformed_csv_line_is_named_with_its_line_and_column() {
     );
     let e = track_error(MODEL_TOML, &FIXES_CSV.replace("k,y1,y2", "step,x,y"));
     assert!(
-        e.contains("y.csv:1:") && e.contains("expected `k,y1,y2` or `t,y1,y2`"),
+        e.contains("y.csv:1:") && e.contains("`k,y1,y2` or `t,y1,y2`"),
         "{e}"
     );
 }
@@ -231,4 +231,171 @@ fn bad_options_exit_with_code_2() {
     let out = bin(&dir).args(["track", "--bogus"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(!dir.join("res").exists());
+}
+
+#[test]
+fn a_fix_of_1e200_is_refused_naming_the_line_and_column() {
+    let e = track_error(MODEL_TOML, &FIXES_CSV.replace("3,5.9,2.8", "3,1e200,2.8"));
+    assert!(
+        e.contains("y.csv:4: field `y1`") && e.contains("out of range"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_meas_std_of_1e_minus_200_is_refused_naming_the_line_and_field() {
+    let model = MODEL_TOML.replace("meas_std = 4.0", "meas_std = 1e-200");
+    let e = track_error(&model, FIXES_CSV);
+    assert!(
+        e.contains("m.toml:5: field `target.meas_std`") && e.contains("1e-200"),
+        "{e}"
+    );
+}
+
+/// Replaces the value of `key = ...` on its line of `text` by `value`.
+fn set(text: &str, key: &str, value: &str) -> String {
+    text.lines()
+        .map(|l| {
+            if l.trim_start().starts_with(&format!("{key} =")) {
+                format!("{key} = {value}")
+            } else {
+                l.to_owned()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n"
+}
+
+/// Every scalar of the model and every value of the log, set to extreme magnitudes
+/// (huge, tiny, negative), gives exit code 0 or 2: never 1 (a numerical failure that
+/// should have been an input error), never a signal. The control is in the other
+/// direction: the same binary does exit with 2 on many of them, so the test sees the
+/// codes it classifies.
+#[test]
+fn extreme_values_in_any_field_exit_with_0_or_2_never_1() {
+    let dir = temp_dir("extreme");
+    let extremes = [
+        "1e300", "1e200", "1e-200", "1e-300", "-1e200", "1e9", "1e-9", "0",
+    ];
+    let mut twos = 0;
+    let mut runs = 0;
+    let mut check = |model: &str, log: &str, what: &str| {
+        std::fs::write(dir.join("m.toml"), model).unwrap();
+        std::fs::write(dir.join("y.csv"), log).unwrap();
+        let out = bin(&dir)
+            .args(log_args("track", "m.toml", "y.csv", &["--out", "res"]))
+            .output()
+            .unwrap();
+        let code = out.status.code();
+        assert!(
+            matches!(code, Some(0) | Some(2)),
+            "{what}: exit {code:?}: {}",
+            texts(&out).1
+        );
+        runs += 1;
+        twos += usize::from(code == Some(2));
+        let _ = std::fs::remove_dir_all(dir.join("res"));
+    };
+    for key in ["dt", "viscosity", "accel_psd", "meas_std"] {
+        for v in extremes {
+            check(&set(MODEL_TOML, key, v), FIXES_CSV, &format!("{key} = {v}"));
+        }
+    }
+    for v in extremes {
+        let mean = format!("[{v}, 0.0, {v}, 1.0]");
+        check(
+            &set(MODEL_TOML, "prior_mean", &mean),
+            FIXES_CSV,
+            "prior_mean",
+        );
+        let cov = MODEL_TOML.replace("[10.0, 0.0, 0.0, 0.0]", &format!("[{v}, 0.0, 0.0, 0.0]"));
+        check(&cov, FIXES_CSV, "prior_cov");
+        check(
+            MODEL_TOML,
+            &FIXES_CSV.replace("5,10.2,5.1", &format!("5,{v},{v}")),
+            "fix",
+        );
+        // Tiny radar noise and a huge fix together.
+        let sharp = set(MODEL_TOML, "meas_std", "1e-9");
+        check(
+            &sharp,
+            &FIXES_CSV.replace("5,10.2,5.1", &format!("5,{v},0")),
+            "sharp fix",
+        );
+    }
+    assert!(twos >= 10 && twos < runs, "{twos} of {runs} exited with 2");
+}
+
+#[test]
+fn a_tiers_or_area_inconsistency_is_named_with_its_line() {
+    let scn = SMALL_SCENARIO.replace(
+        "[utility]\nkind = \"tiers\"\nlength_scale = 30.0\n",
+        "[utility]\nkind = \"tiers\"\nlength_scale = 30.0\n\n[utility.tiers]\ninner_radius = 50.0\nouter_radius = 20.0\n\n[utility.area]\nclose_radius = 120.0\n",
+    );
+    let dir = temp_dir("utility-lines");
+    std::fs::write(dir.join("s.toml"), &scn).unwrap();
+    let line_of = |key: &str| scn.lines().position(|l| l.starts_with(key)).unwrap() + 1;
+    let out = bin(&dir)
+        .args(["plan", "--scenario", "s.toml", "--out", "res"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let e = texts(&out).1;
+    let at = format!(
+        "s.toml:{}: field `utility.tiers.outer_radius`",
+        line_of("outer_radius")
+    );
+    assert!(e.contains(&at), "expected {at}: {e}");
+    // With the tiers fixed, the area's band inside its close disc is named.
+    std::fs::write(
+        dir.join("s.toml"),
+        scn.replace("outer_radius = 20.0", "outer_radius = 80.0"),
+    )
+    .unwrap();
+    let out = bin(&dir)
+        .args(["plan", "--scenario", "s.toml", "--out", "res"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let e = texts(&out).1;
+    let at = format!(
+        "s.toml:{}: field `utility.area.close_radius`",
+        line_of("close_radius")
+    );
+    assert!(e.contains(&at), "expected {at}: {e}");
+}
+
+#[test]
+fn a_missing_model_field_is_named_with_its_tables_line() {
+    let model = MODEL_TOML.replace("accel_psd = 0.5\n", "");
+    let e = track_error(&model, FIXES_CSV);
+    assert!(e.contains("m.toml:1: field `target.accel_psd`"), "{e}");
+}
+
+#[test]
+fn a_semicolon_separated_log_gets_a_hint() {
+    let e = track_error(MODEL_TOML, "k;y1;y2\n1;2,1;0,7\n");
+    assert!(
+        e.contains("y.csv:1:") && e.contains("separated by `;`"),
+        "{e}"
+    );
+    let e = track_error(MODEL_TOML, "k,y1,y2\n1;2,1;0,7\n");
+    assert!(
+        e.contains("y.csv:2:") && e.contains("separated by `;`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_header_without_y2_or_with_an_unknown_column_is_refused_naming_it() {
+    let e = track_error(MODEL_TOML, "k,y1\n1,2.0\n");
+    assert!(
+        e.contains("y.csv:1:") && e.contains("no column `y2`"),
+        "{e}"
+    );
+    let e = track_error(MODEL_TOML, "k,y1,y2,z\n1,2.0,1.0,3\n");
+    assert!(e.contains("unknown column `z`"), "{e}");
+    let e = track_error(MODEL_TOML, "k,t,y1,y2\n1,1,2.0,1.0\n");
+    assert!(e.contains("not both"), "{e}");
 }
