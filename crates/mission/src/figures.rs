@@ -6,6 +6,7 @@ use std::ops::Range;
 use planner::Plan;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
+use plotters::element::ComposedElement;
 use plotters::prelude::*;
 use track_core::Gaussian;
 
@@ -18,6 +19,7 @@ const KF: RGBColor = RGBColor(200, 30, 30);
 const GIBBS: RGBColor = RGBColor(30, 70, 200);
 const FIX: RGBColor = RGBColor(140, 140, 140);
 const SIGMA: RGBColor = RGBColor(20, 150, 50);
+const LOST: RGBColor = RGBColor(210, 60, 0);
 const DRONES: [RGBColor; 6] = [
     RGBColor(230, 120, 0),
     RGBColor(120, 40, 170),
@@ -102,6 +104,28 @@ fn line_key(
     style: impl Into<ShapeStyle> + Copy + 'static,
 ) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style)
+}
+
+/// The legend key of a dashed line series: two 8-pixel dashes in `style` with a gap, as
+/// the series is drawn.
+fn dashed_key<DB: DrawingBackend>(
+    style: impl Into<ShapeStyle> + Copy + 'static,
+) -> impl Fn(
+    (i32, i32),
+) -> ComposedElement<(i32, i32), DB, PathElement<(i32, i32)>, PathElement<(i32, i32)>>
++ 'static {
+    move |(x, y)| {
+        EmptyElement::at((x, y))
+            + PathElement::new(vec![(0, 0), (8, 0)], style)
+            + PathElement::new(vec![(12, 0), (20, 0)], style)
+    }
+}
+
+/// A title font size at most `size` that fits `text` in `width` pixels (a sans-serif
+/// glyph is about 0.55 em wide on average).
+fn fitting_size(text: &str, width: u32, size: u32) -> u32 {
+    let fit = (width as f64 * 0.95 / (0.55 * text.chars().count().max(1) as f64)) as u32;
+    size.min(fit).max(9)
 }
 
 /// The points of a circle of `radius` metres around `c` (a closed polyline).
@@ -264,12 +288,26 @@ pub fn tracking_figure(
         ))
         .map_err(&e)?
         .label("true track after t_p")
-        .legend(line_key(BLACK));
-        draw_legend(&mut a, SeriesLabelPosition::MiddleRight, 13, &e)?;
+        .legend(dashed_key(BLACK.stroke_width(1)));
+        // Lost fixes (either component): the true position at that step, crossed.
+        let lost: Vec<(f64, f64)> = tracked
+            .fixes
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.get(0).is_none() || f.get(1).is_none())
+            .map(|(i, _)| truth[i + 1])
+            .collect();
+        if !lost.is_empty() {
+            a.draw_series(lost.iter().map(|p| Cross::new(*p, 6, LOST.stroke_width(2))))
+                .map_err(&e)?
+                .label(format!("lost fix ({}): true position", lost.len()))
+                .legend(|(x, y)| Cross::new((x + 10, y), 5, LOST.stroke_width(2)));
+        }
+        draw_legend(&mut a, SeriesLabelPosition::UpperLeft, 13, &e)?;
 
         let mut b = chart(
             &right,
-            "reconstruction until t_p and forecast",
+            "reconstruction until t_p and forecast, with 1-sigma circles",
             16,
             (xr.clone(), yr.clone()),
             ("p1 (m)", "p2 (m)"),
@@ -287,9 +325,17 @@ pub fn tracking_figure(
             )))
             .map_err(&e)?;
         }
+        // The smoother's uncertainty before t_p (every other step, lighter).
+        for g in tracked.smoothed.states.iter().skip(1).step_by(2) {
+            b.draw_series(std::iter::once(PathElement::new(
+                circle(xy(&g.mean), pos_sigma(g)),
+                KF.mix(0.25),
+            )))
+            .map_err(&e)?;
+        }
         b.draw_series(LineSeries::new(smooth.clone(), KF.stroke_width(2)))
             .map_err(&e)?
-            .label("Kalman: RTS smoother")
+            .label("Kalman: RTS smoother (1-sigma circles, every 2nd step)")
             .legend(line_key(KF.stroke_width(2)));
         b.draw_series(DashedLineSeries::new(
             kf_fc.clone(),
@@ -299,7 +345,7 @@ pub fn tracking_figure(
         ))
         .map_err(&e)?
         .label("Kalman: forecast (1-sigma circles)")
-        .legend(line_key(KF));
+        .legend(dashed_key(KF.stroke_width(2)));
         b.draw_series(kf_fc[1..].iter().map(|p| Circle::new(*p, 3, KF.filled())))
             .map_err(&e)?;
         if let Some(g) = gibbs {
@@ -311,8 +357,8 @@ pub fn tracking_figure(
             fc.extend(&g.forecast);
             b.draw_series(DashedLineSeries::new(fc, 3, 3, GIBBS.stroke_width(2)))
                 .map_err(&e)?
-                .label(format!("{}: predictive mean", g.label))
-                .legend(line_key(GIBBS));
+                .label(format!("{}: predictive mean (crosses)", g.label))
+                .legend(dashed_key(GIBBS.stroke_width(2)));
             b.draw_series(g.forecast.iter().map(|p| Cross::new(*p, 4, GIBBS)))
                 .map_err(&e)?;
         }
@@ -327,8 +373,11 @@ pub fn tracking_figure(
 }
 
 /// Figure (b), the analogue of the paper's Fig. 4: for each utility, the forecast target
-/// path, each drone's planned mean path and the one-sigma circle of its position at its
-/// rendezvous (the step its mean path comes closest to the forecast).
+/// path `P_h` (black, its steps numbered), each drone's planned mean path from its start
+/// (triangle; its steps numbered in its colour) and the one-sigma circle of its position
+/// where it meets the target (green: the first step within the rendezvous radius of
+/// `P_h`, see [`crate::Meeting`]) or, for a drone that never does, at its closest
+/// approach (grey). The legend is below each panel, so it covers nothing.
 ///
 /// # Errors
 ///
@@ -345,88 +394,167 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
         }
     }
     let panels = plans.len().max(1) as u32;
-    let (pw, hgt) = (520u32, 560u32);
+    let nd = scn.drones.len() as u32;
+    let legend_rows = nd + 3;
+    let legend_h = 16 * legend_rows + 14;
+    let (pw, plot_h) = (560u32, 540u32);
+    let hgt = plot_h + legend_h + 40;
     let w = pw * panels;
-    let (xr, yr) = equal_ranges(&all, (pw - 80) as f64, (hgt - 110) as f64);
+    let (xr, yr) = equal_ranges(&all, (pw - 80) as f64, (plot_h - 90) as f64);
+    let dt = scn.target.dt.unwrap_or(1.0);
+    let title = if plans.len() == 1 {
+        format!(
+            "Plan at t_p = {} s over {} steps (cf. paper Fig. 4)",
+            scn.history as f64 * dt,
+            scn.horizon
+        )
+    } else {
+        format!(
+            "Planned drone paths at t_p = {} s over {} steps, {} utilities (cf. paper Fig. 4)",
+            scn.history as f64 * dt,
+            scn.horizon,
+            plans.len()
+        )
+    };
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (w, hgt)).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
         let root = root
-            .titled(
-                &format!(
-                    "Planned strategies at t_p for the three utilities, horizon {} (cf. paper Fig. 4)",
-                    scn.horizon
-                ),
-                (FONT, 20),
-            )
+            .titled(&title, (FONT, fitting_size(&title, w, 20)))
             .map_err(&e)?;
         let areas = root.split_evenly((1, plans.len().max(1)));
         for (area, (kind, plan)) in areas.iter().zip(plans) {
+            let (top, legend) = area.split_vertically(plot_h);
             let ex = plan.expected();
+            let caption = format!(
+                "{}: E[U] = {:.2} ± {:.2}",
+                kind.label(),
+                ex.mean,
+                ex.std_error
+            );
             let mut c = chart(
-                area,
-                format!(
-                    "{}: E[U] = {:.2} ± {:.2}",
-                    kind.label(),
-                    ex.mean,
-                    ex.std_error
-                ),
-                15,
+                &top,
+                &caption,
+                fitting_size(&caption, pw, 15),
                 (xr.clone(), yr.clone()),
                 ("p1 (m)", "p2 (m)"),
                 Grid::BoldOnly,
                 &e,
             )?;
+            let step_font = (FONT, 10).into_font();
             let target: Vec<(f64, f64)> =
                 plan.target_means().iter().map(|v| (v[0], v[1])).collect();
             c.draw_series(LineSeries::new(target.clone(), BLACK.stroke_width(2)))
-                .map_err(&e)?
-                .label("target forecast (means P_j)")
-                .legend(line_key(BLACK.stroke_width(2)));
+                .map_err(&e)?;
             c.draw_series(target.iter().map(|p| Circle::new(*p, 3, BLACK.filled())))
                 .map_err(&e)?;
+            c.draw_series(target.iter().enumerate().map(|(h, p)| {
+                Text::new(format!("{}", h + 1), *p, step_font.clone().color(&BLACK))
+            }))
+            .map_err(&e)?;
+            let mut rows: Vec<(LegendMark, String)> = vec![(
+                LegendMark::Line(BLACK),
+                "target forecast P_h (steps numbered)".into(),
+            )];
             for (i, &start) in starts.iter().enumerate().take(plan.drones()) {
                 let col = drone_colour(i);
                 let mut path = vec![start];
                 path.extend(plan.mean_path(i).iter().map(|v| (v[0], v[1])));
                 let name = scn.drones.get(i).map_or("drone", |d| d.name.as_str());
-                let meet = plan.closest_approach_step(i);
+                let m = crate::Meeting::of(plan, i, scn.rendezvous_radius);
                 c.draw_series(LineSeries::new(path.clone(), col.stroke_width(2)))
-                    .map_err(&e)?
-                    .label(format!("{name}: path, meets at step {meet}"))
-                    .legend(line_key(col.stroke_width(2)));
+                    .map_err(&e)?;
                 c.draw_series(path[1..].iter().map(|p| Circle::new(*p, 2, col.filled())))
                     .map_err(&e)?;
-                c.draw_series(std::iter::once(TriangleMarker::new(
-                    starts[i],
-                    6,
-                    col.filled(),
-                )))
+                c.draw_series(path[1..].iter().enumerate().map(|(h, p)| {
+                    Text::new(format!("{}", h + 1), *p, step_font.clone().color(&col))
+                }))
                 .map_err(&e)?;
+                c.draw_series(std::iter::once(TriangleMarker::new(start, 6, col.filled())))
+                    .map_err(&e)?;
+                let (step, ring) = match m.meets {
+                    Some(h) => (h, SIGMA),
+                    None => (m.closest_step, FIX),
+                };
                 if let (Some(p), Some(r)) = (
-                    plan.mean_path(i).get(meet - 1),
-                    plan.sigma_radii(i).get(meet - 1),
+                    plan.mean_path(i).get(step - 1),
+                    plan.sigma_radii(i).get(step - 1),
                 ) {
                     c.draw_series(std::iter::once(PathElement::new(
                         circle((p[0], p[1]), *r),
-                        SIGMA.stroke_width(2),
+                        ring.stroke_width(2),
                     )))
                     .map_err(&e)?;
                 }
+                let text = match m.meets {
+                    Some(h) => format!(
+                        "{name} (start ▲): meets at step {h}; closest {:.0} m at step {}",
+                        m.closest_distance, m.closest_step
+                    ),
+                    None => format!(
+                        "{name} (start ▲): never within {} m; closest {:.0} m at step {}",
+                        scn.rendezvous_radius, m.closest_distance, m.closest_step
+                    ),
+                };
+                rows.push((LegendMark::Line(col), text));
             }
-            c.draw_series(std::iter::once(PathElement::new(
-                vec![(xr.start, yr.start); 1],
-                SIGMA,
-            )))
-            .map_err(&e)?
-            .label("1-sigma circle at rendezvous")
-            .legend(|(x, y)| Circle::new((x + 10, y), 5, SIGMA.stroke_width(2)));
-            draw_legend(&mut c, SeriesLabelPosition::LowerRight, 12, &e)?;
+            rows.push((
+                LegendMark::Ring(SIGMA),
+                format!(
+                    "1-sigma circle where a drone meets the target (first step within {} m)",
+                    scn.rendezvous_radius
+                ),
+            ));
+            rows.push((
+                LegendMark::Ring(FIX),
+                "1-sigma circle at the closest approach of a drone that never meets it".into(),
+            ));
+            draw_legend_strip(&legend, &rows, &e)?;
         }
         root.present().map_err(&e)?;
     }
     Ok(svg)
+}
+
+/// The mark of a row of a legend strip.
+#[derive(Debug, Clone, Copy)]
+enum LegendMark {
+    /// A solid line.
+    Line(RGBColor),
+    /// A circle outline.
+    Ring(RGBColor),
+}
+
+/// A legend drawn as rows below a chart (so that it covers no data).
+fn draw_legend_strip(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    rows: &[(LegendMark, String)],
+    e: &impl Fn(PlotError) -> Error,
+) -> Result<()> {
+    let font = (FONT, 12).into_font();
+    for (r, (mark, text)) in rows.iter().enumerate() {
+        let y = 10 + 16 * r as i32;
+        let x = 64;
+        match mark {
+            LegendMark::Line(c) => area
+                .draw(&PathElement::new(
+                    vec![(x, y), (x + 22, y)],
+                    c.stroke_width(2),
+                ))
+                .map_err(e)?,
+            LegendMark::Ring(c) => area
+                .draw(&Circle::new((x + 11, y), 5, c.stroke_width(2)))
+                .map_err(e)?,
+        }
+        area.draw(&Text::new(
+            text.clone(),
+            (x + 30, y - 6),
+            font.clone().color(&BLACK),
+        ))
+        .map_err(e)?;
+    }
+    Ok(())
 }
 
 /// Figure (c): the closed-loop mission over time: top, the realised utility
@@ -513,7 +641,7 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
         ))
         .map_err(&e)?
         .label("expected by the plan in force")
-        .legend(line_key(KF));
+        .legend(dashed_key(KF.stroke_width(2)));
         let lost: Vec<(f64, f64)> = run
             .steps
             .iter()
@@ -551,7 +679,7 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
         ))
         .map_err(&e)?
         .label("rendezvous radius")
-        .legend(line_key(SIGMA));
+        .legend(dashed_key(SIGMA.stroke_width(2)));
         draw_legend(&mut b, SeriesLabelPosition::MiddleRight, 13, &e)?;
         root.present().map_err(&e)?;
     }

@@ -78,7 +78,7 @@ pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
 pub use mission::{
-    Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
+    Meeting, Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
     monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
 };
 pub use model_file::{ContinuousTarget, TargetSpec};

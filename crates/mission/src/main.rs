@@ -173,6 +173,9 @@ fn finish(mut report: Report, scenario: Option<&Path>, out: &Path) -> Result<(),
     }
     report.output.commit(out)?;
     print!("{}", report.table);
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     let names: Vec<&str> = report.output.names().collect();
     println!(
         "wrote {} files to {}: {}",

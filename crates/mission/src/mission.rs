@@ -151,6 +151,53 @@ pub fn plan_at_present(
     Ok(PresentPlan { kind, plan })
 }
 
+/// How a planned drone meets the forecast target: the first step its mean path is within
+/// the rendezvous radius of the forecast mean `P_h` (or never), next to its closest
+/// approach.
+///
+/// # Math
+///
+/// ```text
+/// d_h = |p^i_h - P_h|,  h = 1..T   (p^i_h: the drone's planned mean position at step h)
+/// meets   = min { h : d_h <= rendezvous_radius }   (None when the set is empty)
+/// closest = argmin_h d_h (the first on ties),  closest_distance = d_closest
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Meeting {
+    /// The first step `h` (`1..=T`) with `d_h <= rendezvous_radius`; `None` if none.
+    pub meets: Option<usize>,
+    /// The distance at [`Meeting::meets`], metres.
+    pub meets_distance: Option<f64>,
+    /// The step of the closest approach (`Plan::closest_approach_step`).
+    pub closest_step: usize,
+    /// The distance at the closest approach, metres.
+    pub closest_distance: f64,
+}
+
+impl Meeting {
+    /// The meeting of drone `i` of `plan` with its forecast target, for `radius` metres.
+    ///
+    /// # Panics
+    ///
+    /// If `i >= plan.drones()`.
+    pub fn of(plan: &Plan<2>, i: usize, radius: f64) -> Self {
+        let d: Vec<f64> = plan
+            .mean_path(i)
+            .iter()
+            .zip(plan.target_means())
+            .map(|(p, q)| (p - q).norm())
+            .collect();
+        let meets = d.iter().position(|&x| x <= radius);
+        let closest_step = plan.closest_approach_step(i);
+        Self {
+            meets: meets.map(|h| h + 1),
+            meets_distance: meets.map(|h| d[h]),
+            closest_step,
+            closest_distance: d.get(closest_step - 1).copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
 /// One interval of the closed loop, recorded at its end (time `t_p + k dt`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MissionStep {
@@ -206,6 +253,9 @@ pub struct MissionRun {
     pub drone_starts: Vec<Vector4<f64>>,
     /// The metrics.
     pub metrics: Metrics,
+    /// The plans of the loop (the first one and every re-plan) and how many of them
+    /// stopped on their budget or iteration limit rather than at a local maximum.
+    pub plans_on_budget: (usize, usize),
 }
 
 /// The distance between the positions `(p1, p2)` of two states `(p1, p2, v1, v2)`,
@@ -269,6 +319,10 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         &mut lrng,
     )?;
     let first_plan = control.plan().cloned();
+    let on_budget =
+        |p: Option<&Plan<2>>| usize::from(p.is_some_and(|p| !p.termination().converged()));
+    let mut plans = usize::from(first_plan.is_some());
+    let mut budget_stops = on_budget(first_plan.as_ref());
     let mut steps = Vec::with_capacity(scn.mission_steps);
     for k in 1..=scn.mission_steps {
         let decision = control.decision();
@@ -302,6 +356,10 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             .fold(f64::INFINITY, f64::min);
         let decision = control.step(&target_fix, &drone_fixes, &mut lrng)?;
         let fix_lost = decision.target_fix_lost;
+        if let Some(p) = decision.plan.as_ref() {
+            plans += 1;
+            budget_stops += on_budget(Some(p));
+        }
         let estimate = control.beliefs().target;
         steps.push(MissionStep {
             k,
@@ -323,6 +381,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         steps,
         drone_starts,
         metrics,
+        plans_on_budget: (plans, budget_stops),
     })
 }
 

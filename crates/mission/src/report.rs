@@ -5,26 +5,106 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use planner::Plan;
+use planner::{Plan, Termination};
 
 use crate::error::Result;
 use crate::figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
 use crate::measurements::{Measurements, TimeAxis, fixes_to_csv};
 use crate::mission::{
-    MissionRun, MonteCarlo, PresentPlan, Spread, Tracked, plan_at_present, position_distance,
-    run_mission_after, track_history,
+    Meeting, MissionRun, MonteCarlo, PresentPlan, Spread, Tracked, plan_at_present,
+    position_distance, run_mission_after, track_history,
 };
 use crate::output::{Output, json_text, states_csv};
 use crate::sample::{SampleResult, SampleSettings, sample};
 use crate::scenario::{Scenario, UtilityKind};
 
-/// A finished command: its files and the table printed on the terminal.
+/// A finished command: its files, the table printed on the terminal and the warnings
+/// printed on stderr.
 #[derive(Debug, Clone)]
 pub struct Report {
     /// The files to write.
     pub output: Output,
     /// The summary table.
     pub table: String,
+    /// Things the user should know that do not stop the command (a plan that stopped on
+    /// its budget), one line each, without the `warning: ` prefix.
+    pub warnings: Vec<String>,
+}
+
+/// `plan.json`'s `termination`: why the planner stopped, as a structured value:
+/// `{"reason": "...", "converged": bool}` plus the reason's numbers (`evaluations` of
+/// `budget_exhausted`, `step` of `step_below_tolerance`).
+pub fn termination_json(t: Termination) -> serde_json::Value {
+    let converged = t.converged();
+    match t {
+        Termination::SeedOnly => {
+            serde_json::json!({"reason": "seed_only", "converged": converged})
+        }
+        Termination::StepBelowTolerance { step } => serde_json::json!({
+            "reason": "step_below_tolerance", "converged": converged, "step": step,
+        }),
+        Termination::NoImprovement => {
+            serde_json::json!({"reason": "no_improvement", "converged": converged})
+        }
+        Termination::MaxIterations => {
+            serde_json::json!({"reason": "max_iterations", "converged": converged})
+        }
+        Termination::BudgetExhausted { evaluations } => serde_json::json!({
+            "reason": "budget_exhausted", "converged": converged, "evaluations": evaluations,
+        }),
+        _ => serde_json::json!({"reason": "other", "converged": converged}),
+    }
+}
+
+/// The warning for a plan that stopped on a limit rather than at a local maximum, or
+/// `None` for a converged plan.
+fn budget_warning(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> Option<String> {
+    if plan.termination().converged() {
+        return None;
+    }
+    Some(format!(
+        "the {} plan stopped on its budget ({} evaluations, planner.max_evaluations = {}) \
+         before a local maximum: its expected utility may still improve; raise \
+         planner.max_evaluations",
+        kind.name(),
+        plan.stats().evaluations,
+        scn.planner.planner.climb.max_evaluations
+    ))
+}
+
+/// The warning for a closed loop some of whose plans stopped on their budget.
+fn loop_budget_warning(scn: &Scenario, run: &MissionRun) -> Option<String> {
+    let (plans, stops) = run.plans_on_budget;
+    (stops > 0).then(|| {
+        format!(
+            "{stops} of the closed loop's {plans} plans stopped on their budget \
+             (planner.max_evaluations = {}) before a local maximum; raise \
+             planner.max_evaluations",
+            scn.planner.planner.climb.max_evaluations
+        )
+    })
+}
+
+/// The lines of a plan's drones in the tables: where each meets the target (the first
+/// step within the rendezvous radius of the forecast mean, or never) and its closest
+/// approach.
+fn meeting_lines(scn: &Scenario, plan: &Plan<2>, indent: &str) -> String {
+    let width = scn.drones.iter().map(|d| d.name.len()).max().unwrap_or(5);
+    let mut s = String::new();
+    for i in 0..plan.drones() {
+        let m = Meeting::of(plan, i, scn.rendezvous_radius);
+        let name = scn.drones.get(i).map_or("", |d| d.name.as_str());
+        let meets = match (m.meets, m.meets_distance) {
+            (Some(h), Some(d)) => format!("meets at step {h} ({d:.1} m)"),
+            _ => format!("never within {} m", scn.rendezvous_radius),
+        };
+        let _ = writeln!(
+            s,
+            "{indent}{name:<width$}  {meets}; closest {:.1} m at step {}",
+            m.closest_distance, m.closest_step
+        );
+    }
+    s
 }
 
 /// `plan.csv` of a plan: one row per drone and step, `drone,name,step,u1,u2,p1,p2,sigma,
@@ -70,10 +150,14 @@ pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_jso
                 .iter()
                 .map(|u| u.norm())
                 .fold(0.0, f64::max);
+            let m = Meeting::of(plan, i, scn.rendezvous_radius);
             serde_json::json!({
                 "name": d.name,
+                "meets_step": m.meets,
+                "meets_distance": m.meets_distance,
+                "closest_approach_step": m.closest_step,
+                "closest_approach_distance": m.closest_distance,
                 "seed_rendezvous_step": plan.rendezvous_step(i),
-                "closest_approach_step": plan.closest_approach_step(i),
                 "max_command": max_u,
                 "command_bound": bound,
             })
@@ -85,7 +169,8 @@ pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_jso
         "std_error": plan.expected().std_error,
         "seed_value": plan.start_value().map(|e| e.mean),
         "step_utilities": plan.step_utilities(),
-        "termination": format!("{:?}", plan.termination()),
+        "termination": termination_json(plan.termination()),
+        "rendezvous_radius": scn.rendezvous_radius,
         "evaluations": plan.stats().evaluations,
         "iterations": plan.iterations(),
         "horizon": plan.horizon(),
@@ -173,14 +258,6 @@ fn forecast_csv(tracked: &Tracked, n: usize) -> String {
     )
 }
 
-/// The closest-approach step of each drone of `plan`, `a / b / c`.
-fn meeting_steps(plan: &Plan<2>) -> String {
-    (0..plan.drones())
-        .map(|i| plan.closest_approach_step(i).to_string())
-        .collect::<Vec<_>>()
-        .join(" / ")
-}
-
 fn metrics_json(run: &MissionRun) -> serde_json::Value {
     let m = &run.metrics;
     serde_json::json!({
@@ -195,6 +272,16 @@ fn metrics_json(run: &MissionRun) -> serde_json::Value {
 
 fn opt(v: Option<f64>) -> String {
     v.map_or_else(|| "never".to_owned(), |x| format!("{x:.0} s"))
+}
+
+/// A short description of why a planner stopped, for the tables.
+fn stop_label(t: Termination) -> &'static str {
+    match t {
+        Termination::BudgetExhausted { .. } => "on its budget",
+        Termination::MaxIterations => "on its iteration limit",
+        _ if t.converged() => "at a local maximum",
+        _ => "on a limit",
+    }
 }
 
 /// The Gibbs sampler run on the history's fixes, for figure (a).
@@ -313,13 +400,34 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
     let gibbs_h = gibbs.rows.last().map(|r| r.mean).unwrap_or_default();
     let err_h = |m: &nalgebra::Vector4<f64>| position_distance(m, &x_h);
     let lost = tracked.fixes.iter().filter(|f| f.is_missing()).count();
+    // Each drone's distance at t_p to the true target (start belief means).
+    let drone_distances: Vec<f64> = scn
+        .drones
+        .iter()
+        .map(|d| position_distance(&d.start.mean, &x_true))
+        .collect();
 
     let mut table = String::new();
     let _ = writeln!(table, "scenario: {} (seed {})", scn.name, scn.seed);
+    let dt = scn.target.dt.unwrap_or(1.0);
     let _ = writeln!(
         table,
-        "tracking: {n} radar intervals ({lost} fixes lost), forecast {h} steps; log-likelihood {:.2}",
+        "tracking: {n} radar intervals until t_p = {} s ({lost} of {n} fixes lost, each with \
+         probability {}), forecast {h} steps; log-likelihood {:.2}",
+        n as f64 * dt,
+        scn.fix_loss,
         gibbs.kalman.filtered.log_likelihood
+    );
+    let at_present: Vec<String> = scn
+        .drones
+        .iter()
+        .zip(&drone_distances)
+        .map(|(d, r)| format!("{} {r:.0} m", d.name))
+        .collect();
+    let _ = writeln!(
+        table,
+        "drones at t_p, distance to the true target: {}",
+        at_present.join(", ")
     );
     let _ = writeln!(
         table,
@@ -353,16 +461,14 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
     );
     let _ = writeln!(
         table,
-        "plans at t_p (horizon {h}): rendezvous step of each drone (closest approach)"
+        "plans at t_p (horizon {h}): a drone meets the target at the first step its planned \
+         mean is within rendezvous_radius = {} m of the forecast mean",
+        scn.rendezvous_radius
     );
-    let names: Vec<&str> = scn.drones.iter().map(|d| d.name.as_str()).collect();
     let _ = writeln!(
         table,
-        "  {:<24} {:>16} {:>7}  {}",
-        "utility",
-        "E[U] ± se",
-        "evals",
-        names.join(" / ")
+        "  {:<24} {:>16} {:>7}  stopped",
+        "utility", "E[U] ± se", "evals"
     );
     for p in &plans {
         let _ = writeln!(
@@ -372,8 +478,9 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
             p.plan.expected().mean,
             p.plan.expected().std_error,
             p.plan.stats().evaluations,
-            meeting_steps(&p.plan)
+            stop_label(p.plan.termination())
         );
+        table.push_str(&meeting_lines(scn, &p.plan, "    "));
     }
     let m = &run.metrics;
     let _ = writeln!(
@@ -403,10 +510,26 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
         "gibbs": gibbs.summary_json(),
         "plans": plans_json(scn, &plans),
         "mission": metrics_json(&run),
+        "drones_at_present": scn.drones.iter().zip(&drone_distances).map(|(d, r)| {
+            serde_json::json!({"name": d.name, "distance_to_target": r})
+        }).collect::<Vec<_>>(),
+        "history": n,
+        "horizon": h,
+        "dt": dt,
+        "fix_loss": scn.fix_loss,
     });
     out.add("summary.json", json_text(&summary));
     out.add("report.md", report_md(scn, &table));
-    Ok(Report { output: out, table })
+    let mut warnings: Vec<String> = plans
+        .iter()
+        .filter_map(|p| budget_warning(scn, p.kind, &p.plan))
+        .collect();
+    warnings.extend(loop_budget_warning(scn, &run));
+    Ok(Report {
+        output: out,
+        table,
+        warnings,
+    })
 }
 
 fn report_md(scn: &Scenario, table: &str) -> String {
@@ -450,11 +573,16 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
     let plans = plans_at_present(scn, &tracked, &kinds)?;
     let mut out = Output::new();
     let mut table = String::new();
+    let dt = scn.target.dt.unwrap_or(1.0);
     let _ = writeln!(
         table,
-        "plans at t_p = {} s, horizon {}:",
-        scn.history, scn.horizon
+        "plans at t_p = {} s, horizon {} (a drone meets the target at the first step its \
+         planned mean is within rendezvous_radius = {} m of the forecast mean):",
+        scn.history as f64 * dt,
+        scn.horizon,
+        scn.rendezvous_radius
     );
+    let mut warnings = Vec::new();
     for p in &plans {
         let name = if all {
             format!("plan_{}.csv", p.kind.name())
@@ -464,12 +592,15 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
         out.add(&name, plan_csv(scn, &p.plan));
         let _ = writeln!(
             table,
-            "  {:<24} E[U] = {:.3} ± {:.3}, meets at steps {}",
+            "  {:<24} E[U] = {:.3} ± {:.3}, {} evaluations, stopped {}",
             p.kind.label(),
             p.plan.expected().mean,
             p.plan.expected().std_error,
-            meeting_steps(&p.plan)
+            p.plan.stats().evaluations,
+            stop_label(p.plan.termination())
         );
+        table.push_str(&meeting_lines(scn, &p.plan, "    "));
+        warnings.extend(budget_warning(scn, p.kind, &p.plan));
     }
     out.add("fig4_strategies.svg", plans_figure(scn, &plans)?);
     out.add("forecast.csv", forecast_csv(&tracked, scn.history));
@@ -479,7 +610,11 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
         "plans": plans_json(scn, &plans),
     });
     out.add("plan.json", json_text(&json));
-    Ok(Report { output: out, table })
+    Ok(Report {
+        output: out,
+        table,
+        warnings,
+    })
 }
 
 /// `run`: one closed-loop mission.
@@ -514,7 +649,11 @@ pub fn run_report(scn: &Scenario) -> Result<Report> {
         opt(m.first_rendezvous)
     );
     let _ = writeln!(table, "  mission utility    {:>10.3}", m.utility);
-    Ok(Report { output: out, table })
+    Ok(Report {
+        output: out,
+        table,
+        warnings: loop_budget_warning(scn, &run).into_iter().collect(),
+    })
 }
 
 /// `run --monte-carlo N`: the metrics of every run and their spreads.
@@ -592,5 +731,9 @@ pub fn monte_carlo_report(scn: &Scenario, mc: &MonteCarlo, seconds: f64) -> Repo
     let mut out = Output::new();
     out.add("montecarlo.csv", csv);
     out.add("summary.json", json_text(&serde_json::Value::Object(json)));
-    Report { output: out, table }
+    Report {
+        output: out,
+        table,
+        warnings: Vec::new(),
+    }
 }
