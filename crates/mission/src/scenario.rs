@@ -764,18 +764,28 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
     })
 }
 
+/// The default hill-climb budget of a scenario's plans (`planner.max_evaluations`): the
+/// embedded scenario's plans converge within it (they need 430 to 720 after their seed).
+const DEFAULT_MAX_EVALUATIONS: usize = 1000;
+
 fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
     let mut planner = planner::SeedAndClimb::default();
     let mut evaluation = planner::EvaluationSettings {
         scenarios: 200,
         drone_noise: true,
     };
-    planner.climb.max_evaluations = 400;
+    planner.climb.max_evaluations = DEFAULT_MAX_EVALUATIONS;
     if let Some(p) = p {
         evaluation.scenarios = opt_count(doc, &p.scenarios, "planner.scenarios", 200, 2)?;
         evaluation.drone_noise = p.drone_noise.unwrap_or(true);
         planner.climb.max_evaluations =
-            opt_count(doc, &p.max_evaluations, "planner.max_evaluations", 400, 0)?;
+            opt_count(
+                doc,
+                &p.max_evaluations,
+                "planner.max_evaluations",
+                DEFAULT_MAX_EVALUATIONS,
+                0,
+            )?;
         planner.seed.enumeration_limit = opt_count(
             doc,
             &p.enumeration_limit,
