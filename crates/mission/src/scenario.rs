@@ -778,14 +778,13 @@ fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
     if let Some(p) = p {
         evaluation.scenarios = opt_count(doc, &p.scenarios, "planner.scenarios", 200, 2)?;
         evaluation.drone_noise = p.drone_noise.unwrap_or(true);
-        planner.climb.max_evaluations =
-            opt_count(
-                doc,
-                &p.max_evaluations,
-                "planner.max_evaluations",
-                DEFAULT_MAX_EVALUATIONS,
-                0,
-            )?;
+        planner.climb.max_evaluations = opt_count(
+            doc,
+            &p.max_evaluations,
+            "planner.max_evaluations",
+            DEFAULT_MAX_EVALUATIONS,
+            0,
+        )?;
         planner.seed.enumeration_limit = opt_count(
             doc,
             &p.enumeration_limit,

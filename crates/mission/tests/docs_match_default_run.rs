@@ -69,7 +69,11 @@ fn quoted_sentences(r: &Report) -> Vec<String> {
     let closest = drones("closest");
     let meets: Vec<String> = closest
         .iter()
-        .map(|x| x["meets_step"].as_u64().map_or("never".into(), |h| h.to_string()))
+        .map(|x| {
+            x["meets_step"]
+                .as_u64()
+                .map_or("never".into(), |h| h.to_string())
+        })
         .collect();
     let area = drones("area");
     let lost_text = if lost == 0 {
@@ -119,7 +123,10 @@ fn every_number_the_readme_quotes_matches_the_default_run() {
     }
     // The table prints the same distances and steps the README quotes.
     let table = &report(None).table;
-    assert!(table.contains("near 54 m, middle 88 m, far 160 m"), "{table}");
+    assert!(
+        table.contains("near 54 m, middle 88 m, far 160 m"),
+        "{table}"
+    );
     assert!(table.contains("0 of 12 fixes lost"), "{table}");
     // The embedded scenario's name quotes them too.
     let name = &Scenario::paper().unwrap().name;

@@ -85,7 +85,11 @@ fn in_the_paper_scenario_far_drones_meet_the_target_later_than_near_ones() {
         let p = mission::plan_at_present(&s, &tracked, kind).unwrap().plan;
         // "Meets" is the first step within the rendezvous radius; every drone does.
         let steps: Vec<usize> = (0..3)
-            .map(|i| mission::Meeting::of(&p, i, s.rendezvous_radius).meets.unwrap())
+            .map(|i| {
+                mission::Meeting::of(&p, i, s.rendezvous_radius)
+                    .meets
+                    .unwrap()
+            })
             .collect();
         assert!(
             steps[0] <= steps[1] && steps[1] <= steps[2],

@@ -1,0 +1,110 @@
+//! What `plan` reports: "meets" is the first step within the rendezvous radius (checked
+//! against the distances recomputed from `plan.csv`), next to the closest approach; a
+//! plan that stops on its budget warns on stderr; `plan.json` holds structured values.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
+mod common;
+
+use common::{SMALL_SCENARIO, bin, read_csv, read_json, temp_dir, texts};
+
+/// Runs `plan --all-utilities` on `scenario` (the embedded one when `None`); returns the
+/// folder, stdout and stderr.
+fn plan(scenario: Option<&str>) -> (std::path::PathBuf, String, String) {
+    let dir = temp_dir("plan-report");
+    let mut args = vec!["plan", "--all-utilities", "--out", "res"];
+    if let Some(text) = scenario {
+        std::fs::write(dir.join("s.toml"), text).unwrap();
+        args.extend(["--scenario", "s.toml"]);
+    }
+    let out = bin(&dir).args(&args).output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", texts(&out).1);
+    let (o, e) = texts(&out);
+    (dir, o, e)
+}
+
+/// Per drone, the distances `|p_h - P_h|`, `h = 1..T`, recomputed from a plan CSV.
+fn distances(csv: &std::path::Path) -> Vec<Vec<f64>> {
+    let (header, rows) = read_csv(csv);
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let (d, p1, p2, t1, t2) = (
+        col("drone"),
+        col("p1"),
+        col("p2"),
+        col("target1"),
+        col("target2"),
+    );
+    let mut out: Vec<Vec<f64>> = Vec::new();
+    for r in rows {
+        let i = r[d] as usize - 1;
+        if out.len() <= i {
+            out.resize(i + 1, Vec::new());
+        }
+        out[i].push((r[p1] - r[t1]).hypot(r[p2] - r[t2]));
+    }
+    out
+}
+
+#[test]
+fn meets_is_the_first_step_within_the_radius_and_closest_the_argmin() {
+    let (dir, stdout, _) = plan(None);
+    let json = read_json(&dir.join("res/plan.json"));
+    let mut differs = 0;
+    for p in json["plans"].as_array().unwrap() {
+        let radius = p["rendezvous_radius"].as_f64().unwrap();
+        let name = p["utility"].as_str().unwrap();
+        let d = distances(&dir.join(format!("res/plan_{name}.csv")));
+        for (i, drone) in p["drones"].as_array().unwrap().iter().enumerate() {
+            let first = d[i].iter().position(|&x| x <= radius).map(|h| h as u64 + 1);
+            assert_eq!(drone["meets_step"].as_u64(), first, "{name} drone {i}");
+            let (h, min) =
+                d[i].iter().enumerate().fold(
+                    (0, f64::INFINITY),
+                    |b, (h, &x)| if x < b.1 { (h, x) } else { b },
+                );
+            assert_eq!(drone["closest_approach_step"].as_u64(), Some(h as u64 + 1));
+            let reported = drone["closest_approach_distance"].as_f64().unwrap();
+            assert!(
+                (reported - min).abs() <= 1e-9 * min.max(1.0),
+                "{reported} vs {min}"
+            );
+            differs += usize::from(first != Some(h as u64 + 1));
+        }
+    }
+    // The control: in the embedded scenario "meets" and the closest approach differ for
+    // some drones (the near drone is within 20 m at step 2 and closest later; the area's
+    // band drones never meet), so the old closest-approach reading would fail above.
+    assert!(differs >= 3, "{differs}");
+    assert!(stdout.contains("never within 20 m"), "{stdout}");
+}
+
+#[test]
+fn a_plan_stopped_on_its_budget_warns_and_plan_json_says_so_structurally() {
+    let scn = SMALL_SCENARIO.replace("max_evaluations = 40", "max_evaluations = 2");
+    let (dir, _, stderr) = plan(Some(&scn));
+    assert!(
+        stderr.contains("warning: the tiers plan stopped on its budget"),
+        "{stderr}"
+    );
+    let json = read_json(&dir.join("res/plan.json"));
+    let t = &json["plans"][1]["termination"];
+    assert_eq!(t["reason"], "budget_exhausted", "{t}");
+    assert_eq!(t["converged"], false);
+    assert!(t["evaluations"].as_u64().unwrap() > 0);
+    let text = std::fs::read_to_string(dir.join("res/plan.json")).unwrap();
+    assert!(
+        !text.contains("BudgetExhausted") && !text.contains("StepBelow"),
+        "a debug string"
+    );
+}
+
+#[test]
+fn a_converged_plan_rejects_a_warning() {
+    let scn = SMALL_SCENARIO.replace("max_evaluations = 40", "max_evaluations = 5000");
+    let (dir, _, stderr) = plan(Some(&scn));
+    assert!(!stderr.contains("warning"), "{stderr}");
+    let json = read_json(&dir.join("res/plan.json"));
+    for p in json["plans"].as_array().unwrap() {
+        assert_eq!(p["termination"]["converged"], true, "{}", p["termination"]);
+    }
+}
