@@ -110,16 +110,17 @@ fn line_key(
 /// the series is drawn.
 fn dashed_key<DB: DrawingBackend>(
     style: impl Into<ShapeStyle> + Copy + 'static,
-) -> impl Fn(
-    (i32, i32),
-) -> ComposedElement<(i32, i32), DB, PathElement<(i32, i32)>, PathElement<(i32, i32)>>
-+ 'static {
+) -> impl Fn((i32, i32)) -> DashedKey<DB> + 'static {
     move |(x, y)| {
         EmptyElement::at((x, y))
             + PathElement::new(vec![(0, 0), (8, 0)], style)
             + PathElement::new(vec![(12, 0), (20, 0)], style)
     }
 }
+
+/// The element [`dashed_key`] draws: two dashes.
+type DashedKey<DB> =
+    ComposedElement<(i32, i32), DB, PathElement<(i32, i32)>, PathElement<(i32, i32)>>;
 
 /// A title font size at most `size` that fits `text` in `width` pixels (a sans-serif
 /// glyph is about 0.55 em wide on average).

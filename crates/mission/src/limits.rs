@@ -108,8 +108,9 @@ impl Limits {
     /// The default memory limit: 2 GiB, a quarter of a small laptop, far above the
     /// embedded scenario's needs (a few MB) and a radar log of a million fixes.
     pub const DEFAULT_MAX_MEMORY: f64 = 2.0 * 1024.0 * 1024.0 * 1024.0;
-    /// The default work limit: `10^12` elementary operations, of the order of ten
-    /// minutes on one core; the embedded default run needs about `10^9`.
+    /// The default work limit: `10^12` elementary operations, 250 times the embedded
+    /// default run's estimate (`4e9`; it takes 6.5 s in a debug build, well under that
+    /// in a release build): minutes of work in a release build.
     pub const DEFAULT_MAX_WORK: f64 = 1e12;
 
     /// Bytes per step of a radar log for the filter, the smoother and their CSV text:
@@ -143,11 +144,12 @@ impl Limits {
             estimate,
             limit,
         };
-        // `!(a <= b)` also refuses a NaN estimate.
-        if !(need.memory <= self.max_memory) {
+        // A NaN estimate (never from the constructors) is refused too.
+        let fits = |estimate: f64, limit: f64| estimate.is_finite() && estimate <= limit;
+        if !fits(need.memory, self.max_memory) {
             return Err(over(Resource::Memory, need.memory, self.max_memory));
         }
-        if !(need.work <= self.max_work) {
+        if !fits(need.work, self.max_work) {
             return Err(over(Resource::Work, need.work, self.max_work));
         }
         Ok(())

@@ -44,7 +44,7 @@ struct Cli {
     #[arg(long, global = true, value_name = "SIZE", default_value = "2G", value_parser = parse_size, allow_negative_numbers = true)]
     max_memory: f64,
     /// The most work a command may need, in elementary operations (estimated from its
-    /// inputs before anything is computed; 1e12 is of the order of ten minutes).
+    /// inputs before anything is computed; 1e12 is 250 default runs).
     #[arg(long, global = true, value_name = "N", default_value = "1e12", value_parser = parse_work, allow_negative_numbers = true)]
     max_work: f64,
 }

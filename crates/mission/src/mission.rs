@@ -238,6 +238,9 @@ pub struct Metrics {
     pub utility: f64,
     /// The mission utility the first plan expected over its horizon.
     pub expected_first_plan: f64,
+    /// The plans of the loop (the first one and every re-plan) and how many of them
+    /// stopped on their budget or iteration limit rather than at a local maximum.
+    pub plans_on_budget: (usize, usize),
 }
 
 /// A whole closed-loop mission.
@@ -253,9 +256,6 @@ pub struct MissionRun {
     pub drone_starts: Vec<Vector4<f64>>,
     /// The metrics.
     pub metrics: Metrics,
-    /// The plans of the loop (the first one and every re-plan) and how many of them
-    /// stopped on their budget or iteration limit rather than at a local maximum.
-    pub plans_on_budget: (usize, usize),
 }
 
 /// The distance between the positions `(p1, p2)` of two states `(p1, p2, v1, v2)`,
@@ -374,14 +374,14 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             nees: nees(&estimate, &target)?,
         });
     }
-    let metrics = metrics(scn, &steps, first_plan.as_ref());
+    let mut metrics = metrics(scn, &steps, first_plan.as_ref());
+    metrics.plans_on_budget = (plans, budget_stops);
     Ok(MissionRun {
         tracked,
         first_plan,
         steps,
         drone_starts,
         metrics,
-        plans_on_budget: (plans, budget_stops),
     })
 }
 
@@ -404,6 +404,7 @@ fn metrics(scn: &Scenario, steps: &[MissionStep], first: Option<&Plan<2>>) -> Me
             .map(|s| s.k as f64 * dt),
         utility: steps.iter().map(|s| s.utility).sum(),
         expected_first_plan: first.map_or(f64::NAN, |p| p.expected().mean),
+        plans_on_budget: (0, 0),
     }
 }
 

@@ -74,7 +74,7 @@ fn budget_warning(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> Option<S
 
 /// The warning for a closed loop some of whose plans stopped on their budget.
 fn loop_budget_warning(scn: &Scenario, run: &MissionRun) -> Option<String> {
-    let (plans, stops) = run.plans_on_budget;
+    let (plans, stops) = run.metrics.plans_on_budget;
     (stops > 0).then(|| {
         format!(
             "{stops} of the closed loop's {plans} plans stopped on their budget \
@@ -731,9 +731,23 @@ pub fn monte_carlo_report(scn: &Scenario, mc: &MonteCarlo, seconds: f64) -> Repo
     let mut out = Output::new();
     out.add("montecarlo.csv", csv);
     out.add("summary.json", json_text(&serde_json::Value::Object(json)));
+    let (plans, stops) = mc.runs.iter().fold((0, 0), |(p, s), m| {
+        (p + m.plans_on_budget.0, s + m.plans_on_budget.1)
+    });
+    let warnings = if stops > 0 {
+        vec![format!(
+            "{stops} of the {plans} plans of the {} missions stopped on their budget \
+             (planner.max_evaluations = {}) before a local maximum; raise \
+             planner.max_evaluations",
+            mc.runs.len(),
+            scn.planner.planner.climb.max_evaluations
+        )]
+    } else {
+        Vec::new()
+    };
     Report {
         output: out,
         table,
-        warnings: Vec::new(),
+        warnings,
     }
 }
