@@ -49,6 +49,9 @@ struct Cli {
     max_work: f64,
 }
 
+/// The most worker threads `--threads` accepts (each reserves a stack).
+const MAX_THREADS: usize = 4096;
+
 fn parse_size(s: &str) -> Result<f64, String> {
     Limits::parse_size(s)
 }
@@ -309,10 +312,10 @@ fn execute(cli: Cli) -> Result<(), Error> {
             Output::check_destination(&out)?;
             let scn = load_scenario(scenario.as_deref(), seed)?;
             if let Some(t) = threads {
-                if t == 0 {
+                if t == 0 || t > MAX_THREADS {
                     return Err(Error::InvalidOption {
                         option: "--threads",
-                        message: "at least 1 thread is needed".into(),
+                        message: format!("{t}: expected 1 to {MAX_THREADS} threads"),
                     });
                 }
                 // Only fails if a global pool already exists, which it does not here.

@@ -253,3 +253,103 @@ fn a_bad_limit_value_exits_with_code_2() {
         assert!(texts(&out).1.contains(v[0]), "{}", texts(&out).1);
     }
 }
+
+#[test]
+fn huge_history_mission_steps_and_sampler_sizes_are_refused_naming_each_field() {
+    let cases = [
+        (
+            "history = 6",
+            "history = 1000000000",
+            "s.toml:3: field `history`: ",
+        ),
+        (
+            "mission_steps = 4",
+            "mission_steps = 1000000000",
+            "s.toml:4: field `mission_steps`: ",
+        ),
+        (
+            "draws = 100",
+            "draws = 1000000000",
+            "field `sampler.draws`: ",
+        ),
+        (
+            "chains = 2",
+            "chains = 100000000",
+            "field `sampler.chains`: ",
+        ),
+    ];
+    for (from, to, prefix) in cases {
+        let dir = scenario_dir("limit-fields", from, to);
+        let e = assert_refused(&dir, &["--scenario", "s.toml", "--out", "res"], "s.toml:");
+        assert!(e.contains(prefix), "{to}: {e}");
+    }
+}
+
+#[test]
+fn too_many_threads_are_refused() {
+    let dir = scenario_dir("limit-threads", "horizon = 3", "horizon = 3");
+    assert_refused(
+        &dir,
+        &[
+            "run",
+            "--monte-carlo",
+            "2",
+            "--threads",
+            "1000000",
+            "--scenario",
+            "s.toml",
+            "--out",
+            "res",
+        ],
+        "invalid value for --threads",
+    );
+}
+
+/// The address space of the binary doing almost nothing (a 1-fix `track`), KiB: it ran
+/// under 12 MB (measured); a margin for other builds.
+const BASELINE_KB: u64 = 32 * 1024;
+
+/// Runs `track` on a `steps`-step log under `ulimit -v kb`; returns the exit code.
+fn track_under(dir: &Path, steps: usize, kb: u64) -> Option<i32> {
+    let mut log = String::from("k,y1,y2\n");
+    for k in 1..=steps {
+        log.push_str(&format!("{k},{},{}\n", 2.0 * k as f64, k as f64));
+    }
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), log).unwrap();
+    let _ = std::fs::remove_dir_all(dir.join("res"));
+    let exe = assert_cmd::cargo::cargo_bin("swarm-mission");
+    let script = format!(
+        "ulimit -v {kb}; exec '{}' track --model m.toml --measurements y.csv --forecast 0 --out res",
+        exe.display()
+    );
+    let out = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(&script)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    out.status.code()
+}
+
+/// The memory estimate of `track` is an upper bound: 50 000 steps run under an address
+/// space of the estimate (`Need::track`, about 98 MB) plus the baseline.
+#[test]
+fn track_runs_within_its_memory_estimate() {
+    let dir = temp_dir("limit-estimate");
+    let steps = 50_000;
+    let estimate = mission::Need::track(steps, 0, mission::Culprit::flag("--forecast")).memory;
+    let kb = BASELINE_KB + (estimate / 1024.0) as u64;
+    assert_eq!(track_under(&dir, steps, kb), Some(0));
+}
+
+/// The control: under a third of the estimate the same run fails (the allocator aborts),
+/// so the bound above is not vacuous.
+#[test]
+fn track_within_a_third_of_its_memory_estimate_rejects_the_run() {
+    let dir = temp_dir("limit-estimate-low");
+    let steps = 50_000;
+    let estimate = mission::Need::track(steps, 0, mission::Culprit::flag("--forecast")).memory;
+    let kb = (estimate / 3.0 / 1024.0) as u64;
+    assert_ne!(track_under(&dir, steps, kb), Some(0));
+}
