@@ -16,6 +16,9 @@
 //!   [`Output::commit`] writes them all in full under temporary names, then renames
 //!   each into place (a file is never half-written; an error puts the previous files
 //!   back), and removes only the stale files it wrote there itself, never the user's.
+//! * Limits: [`Limits`] (`--max-memory`, `--max-work`) and [`Need`]: the memory and
+//!   work of a command estimated from its inputs and refused, naming the input, before
+//!   anything is computed ([`Scenario::check_limits`], [`Measurements::read`]).
 //! * Figures: [`tracking_figure`] (paper Fig. 2), [`strategies_figure`] (Fig. 4),
 //!   [`mission_figure`] (the closed loop), SVG text from plotters without system fonts.
 //!

@@ -287,9 +287,8 @@ impl Need {
     /// The same need repeated `times` times in sequence (re-plans of a closed loop,
     /// Monte Carlo runs): the work adds up, the memory does not.
     #[must_use]
-    pub fn repeated(mut self, times: usize, what: &str) -> Self {
+    pub fn repeated(mut self, times: usize) -> Self {
         self.work *= times as f64;
-        self.what = format!("{} {what}", self.what);
         self
     }
 
@@ -302,10 +301,11 @@ impl Need {
     }
 
     /// This need and `other` one after the other, blaming `self`'s culprit: the work
-    /// adds up, the memory is the larger (freed in between) plus, as a margin, nothing.
+    /// adds up, and so does the memory (the commands keep the first step's results, the
+    /// tracked history or the Gibbs draws, while the next one runs).
     #[must_use]
     pub fn then(mut self, other: &Need) -> Self {
-        self.memory = self.memory.max(other.memory);
+        self.memory += other.memory;
         self.work += other.work;
         self
     }
@@ -371,11 +371,9 @@ impl Scenario {
             self.planner.planner.climb.max_evaluations,
             culprit.clone(),
         );
-        let mission = simulate.clone().then(
-            &plan
-                .clone()
-                .repeated(self.mission_steps + 1, "in a closed loop"),
-        );
+        let mission = simulate
+            .clone()
+            .then(&plan.clone().repeated(self.mission_steps + 1));
         let what = match command {
             ScenarioCommand::Plan {
                 all_utilities: false,
@@ -390,12 +388,12 @@ impl Scenario {
         let mut need = match command {
             ScenarioCommand::Plan { all_utilities } => {
                 let plans = if all_utilities { 3 } else { 1 };
-                simulate.then(&plan.repeated(plans, "per utility"))
+                simulate.then(&plan.repeated(plans))
             }
             ScenarioCommand::Run => mission,
             ScenarioCommand::MonteCarlo { runs, threads } => mission
                 .in_parallel(threads.clamp(1, runs.max(1)))
-                .repeated(runs, "in each Monte Carlo run"),
+                .repeated(runs),
             ScenarioCommand::Report => {
                 let s = &self.sampler;
                 let gibbs = Need::sample(
@@ -406,7 +404,7 @@ impl Scenario {
                     s.draws,
                     culprit.clone(),
                 );
-                mission.then(&plan.repeated(3, "per utility")).then(&gibbs)
+                mission.then(&plan.repeated(3)).then(&gibbs)
             }
         };
         need.what = format!(
