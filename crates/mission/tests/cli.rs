@@ -596,9 +596,9 @@ fn plan_respects_every_drones_speed_limit_and_its_paths_follow_the_dynamics() {
         "radius tiers (eq. 11)",
         "area surveillance",
         "target forecast",
-        "a: path",
-        "b: path",
-        "1-sigma circle at rendezvous",
+        "a (start ▲): ",
+        "b (start ▲): ",
+        "1-sigma circle where a drone meets the target (first step within 20 m)",
     ] {
         assert!(t.contains(label), "figure lacks {label}");
     }
@@ -714,7 +714,12 @@ fn the_default_run_is_reproducible_and_writes_well_formed_figures() {
     }
     let fig4 = check_svg(&std::fs::read_to_string(dir.join("out/fig4_strategies.svg")).unwrap())
         .join("\n");
-    for label in ["near: path", "middle: path", "far: path", "E[U]"] {
+    for label in [
+        "near (start ▲): meets at step 2;",
+        "middle (start ▲): meets at step 4;",
+        "far (start ▲): never within 20 m;",
+        "E[U]",
+    ] {
         assert!(fig4.contains(label), "Fig. 4 analogue lacks {label}");
     }
     check_svg(&std::fs::read_to_string(dir.join("out/fig_mission_utility.svg")).unwrap());
