@@ -399,3 +399,40 @@ fn a_header_without_y2_or_with_an_unknown_column_is_refused_naming_it() {
     let e = track_error(MODEL_TOML, "k,t,y1,y2\n1,1,2.0,1.0\n");
     assert!(e.contains("not both"), "{e}");
 }
+
+/// The scenario's scalars at extreme magnitudes give exit code 0 or 2 for `plan`, never
+/// 1 or a signal; the control: some of them do exit with 2 and some with 0.
+#[test]
+fn extreme_scenario_values_exit_with_0_or_2_never_1() {
+    let dir = temp_dir("extreme-scenario");
+    let keys = [
+        "viscosity",
+        "vmax",
+        "length_scale",
+        "meas_std",
+        "accel_psd",
+        "fix_loss",
+        "rendezvous_radius",
+        "dt",
+    ];
+    let (mut zeros, mut twos) = (0, 0);
+    for key in keys {
+        for v in ["1e300", "1e9", "1e-9", "0", "-1e9"] {
+            std::fs::write(dir.join("s.toml"), set(SMALL_SCENARIO, key, v)).unwrap();
+            let out = bin(&dir)
+                .args(["plan", "--scenario", "s.toml", "--out", "res"])
+                .output()
+                .unwrap();
+            let code = out.status.code();
+            assert!(
+                matches!(code, Some(0) | Some(2)),
+                "{key} = {v}: exit {code:?}: {}",
+                texts(&out).1
+            );
+            zeros += usize::from(code == Some(0));
+            twos += usize::from(code == Some(2));
+            let _ = std::fs::remove_dir_all(dir.join("res"));
+        }
+    }
+    assert!(zeros >= 10 && twos >= 10, "{zeros} zeros, {twos} twos");
+}
