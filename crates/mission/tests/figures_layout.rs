@@ -1,0 +1,139 @@
+//! The strategy figure's layout: its title fits the figure's width, its legend lies
+//! below every drone's start (so it covers none), and every step is labelled. Each check
+//! has its control: the same check on elements that are inside the plot must fail.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
+use mission::{Scenario, UtilityKind, plan_at_present, strategies_figure, track_history};
+
+/// A `<text>` element: its position, font size and content.
+struct Text {
+    x: f64,
+    y: f64,
+    size: f64,
+    content: String,
+}
+
+fn attr(tag: &str, name: &str) -> Option<f64> {
+    let key = format!(" {name}=\"");
+    let start = tag.find(&key)? + key.len();
+    let end = tag[start..].find('"')? + start;
+    tag[start..end].parse().ok()
+}
+
+fn texts(svg: &str) -> Vec<Text> {
+    let mut out = Vec::new();
+    let mut rest = svg;
+    while let Some(i) = rest.find("<text") {
+        let close = rest[i..].find('>').unwrap() + i;
+        let tag = &rest[i..close];
+        let end = rest[close..].find("</text>").unwrap() + close;
+        out.push(Text {
+            x: attr(tag, "x").unwrap(),
+            y: attr(tag, "y").unwrap(),
+            size: attr(tag, "font-size").unwrap(),
+            content: rest[close + 1..end].trim().to_owned(),
+        });
+        rest = &rest[end..];
+    }
+    out
+}
+
+/// The largest pixel `y` of the drone start triangles (`<polygon>`s).
+fn lowest_triangle(svg: &str) -> f64 {
+    let mut y = f64::NEG_INFINITY;
+    for part in svg.split("<polygon").skip(1) {
+        let start = part.find("points=\"").unwrap() + 8;
+        let end = part[start..].find('"').unwrap() + start;
+        for pt in part[start..end].split_whitespace() {
+            y = y.max(pt.split(',').nth(1).unwrap().parse().unwrap());
+        }
+    }
+    y
+}
+
+fn width(svg: &str) -> f64 {
+    attr(&svg[..svg.find('>').unwrap()], "width").unwrap()
+}
+
+/// The figure for `kinds` of the embedded scenario.
+fn figure(kinds: &[UtilityKind]) -> String {
+    let scn = Scenario::paper().unwrap();
+    let tracked = track_history(&scn).unwrap();
+    let plans: Vec<_> = kinds
+        .iter()
+        .map(|&k| plan_at_present(&scn, &tracked, k).unwrap())
+        .collect();
+    let refs: Vec<_> = plans.iter().map(|p| (p.kind, &p.plan)).collect();
+    strategies_figure(&scn, &refs).unwrap()
+}
+
+/// A sans-serif glyph is at most about 0.6 em wide on average (digits and lower case).
+const GLYPH_EM: f64 = 0.6;
+
+#[test]
+fn the_title_fits_the_width_for_one_and_three_panels() {
+    for kinds in [&[UtilityKind::Tiers][..], &UtilityKind::ALL[..]] {
+        let svg = figure(kinds);
+        let title = &texts(&svg)[0];
+        let needed = GLYPH_EM * title.size * title.content.chars().count() as f64;
+        assert!(needed <= width(&svg), "{} needs {needed} px", title.content);
+        assert!(title.content.contains("Plan") || title.content.contains("paths"));
+    }
+}
+
+#[test]
+fn the_legend_lies_below_every_drones_start() {
+    let svg = figure(&UtilityKind::ALL);
+    let floor = lowest_triangle(&svg);
+    let legend: Vec<Text> = texts(&svg)
+        .into_iter()
+        .filter(|t| t.content.contains("(start ▲)") || t.content.contains("1-sigma"))
+        .collect();
+    assert_eq!(legend.len(), 3 * (3 + 2));
+    for t in legend {
+        assert!(
+            t.y > floor,
+            "`{}` at y {} above a start at {floor}",
+            t.content,
+            t.y
+        );
+    }
+}
+
+#[test]
+fn the_legend_check_rejects_labels_inside_the_plot() {
+    // The step numbers are drawn on the paths, above the lowest start: the same check
+    // on them fails.
+    let svg = figure(&UtilityKind::ALL);
+    let floor = lowest_triangle(&svg);
+    let steps: Vec<Text> = texts(&svg)
+        .into_iter()
+        .filter(|t| t.content.parse::<usize>().is_ok())
+        .collect();
+    assert!(steps.iter().any(|t| t.y <= floor));
+}
+
+#[test]
+fn every_step_of_the_target_and_of_every_drone_is_labelled() {
+    let svg = figure(&[UtilityKind::Closest]);
+    let horizon = Scenario::paper().unwrap().horizon;
+    for h in 1..=horizon {
+        let n = texts(&svg)
+            .iter()
+            .filter(|t| t.content == h.to_string() && t.x > 60.0)
+            .count();
+        // The target and the three drones; the axes' tick labels are not integers here
+        // ("20.0"), so they are not counted.
+        assert_eq!(n, 4, "step {h}");
+    }
+}
+
+#[test]
+fn the_title_check_rejects_the_old_title_in_one_panel() {
+    // The title the figure had before, at the size plotters wrote it (20 pt requested,
+    // 16.1 written), in one 560-pixel panel: the same check fails.
+    let old = "Planned strategies at t_p for the three utilities, horizon 6 (cf. paper Fig. 4)";
+    let needed = GLYPH_EM * 16.1 * old.chars().count() as f64;
+    assert!(needed > width(&figure(&[UtilityKind::Tiers])));
+}
