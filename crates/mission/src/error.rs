@@ -61,7 +61,8 @@ impl fmt::Display for Location {
 /// Everything that can go wrong in `mission`.
 ///
 /// Bad inputs (a file that cannot be read, a malformed or inconsistent file, a flag that
-/// is not supported yet, an output path that is not a folder) are
+/// is not supported yet, an output path that is not a folder, an input that asks for more
+/// memory or work than the [`crate::Limits`]) are
 /// [`Error::is_input_error`]: the command line prints them on one line and exits with
 /// code 2, before anything is written. Errors of the lower
 /// crates on validated inputs are numerical failures and exit with code 1.

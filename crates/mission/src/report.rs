@@ -540,12 +540,13 @@ fn report_md(scn: &Scenario, table: &str) -> String {
         s,
         "## Figures\n\n\
          - `fig2_tracking.svg` (cf. paper Fig. 2): left, the true track and the radar fixes \
-         with their one-sigma circles; right, the Kalman RTS smoother until t_p and its \
-         forecast with one-sigma circles (red) and the Gibbs posterior and predictive means \
+         with their one-sigma circles, lost fixes crossed; right, the Kalman RTS smoother until \
+         t_p with its one-sigma circles and its forecast with one-sigma circles (red) and the Gibbs posterior and predictive means \
          (blue) against the truth (black).\n\
          - `fig4_strategies.svg` (cf. paper Fig. 4): for each utility, the target forecast, \
-         each drone's planned path and the one-sigma circle of its position where it meets \
-         the target (green).\n\
+         each drone's planned path (steps numbered) and the one-sigma circle of its position \
+         where it meets the target, the first step within the rendezvous radius (green; grey \
+         at the closest approach of a drone that never meets it).\n\
          - `fig_mission_utility.svg`: the closed loop: realised and expected utility per \
          interval, and each drone's distance to the target.\n\n\
          ## Files\n\n\

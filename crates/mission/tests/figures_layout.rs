@@ -137,3 +137,62 @@ fn the_title_check_rejects_the_old_title_in_one_panel() {
     let needed = GLYPH_EM * 16.1 * old.chars().count() as f64;
     assert!(needed > width(&figure(&[UtilityKind::Tiers])));
 }
+
+/// The tracking figure of the embedded scenario with `seed`.
+fn tracking(seed: u64) -> String {
+    let scn = Scenario::paper().unwrap().with_seed(seed);
+    let tracked = track_history(&scn).unwrap();
+    mission::tracking_figure(&scn, &tracked, None).unwrap()
+}
+
+/// The number of lost fixes of the embedded scenario's history with `seed`.
+fn lost(seed: u64) -> usize {
+    let scn = Scenario::paper().unwrap().with_seed(seed);
+    let tracked = track_history(&scn).unwrap();
+    tracked
+        .fixes
+        .iter()
+        .filter(|f| f.get(0).is_none() || f.get(1).is_none())
+        .count()
+}
+
+#[test]
+fn the_tracking_figure_marks_every_lost_fix() {
+    assert!(lost(7) > 0);
+    let svg = tracking(7);
+    let label = format!("lost fix ({}): true position", lost(7));
+    assert!(
+        texts(&svg).iter().any(|t| t.content == label),
+        "no `{label}`"
+    );
+}
+
+#[test]
+fn the_lost_fix_mark_rejects_a_history_without_losses() {
+    assert_eq!(lost(2016), 0);
+    assert!(
+        !texts(&tracking(2016))
+            .iter()
+            .any(|t| t.content.starts_with("lost fix"))
+    );
+}
+
+#[test]
+fn the_tracking_figure_shows_the_smoothers_uncertainty_before_t_p() {
+    // One circle (a red polyline) every second smoothed state x_1, x_3, ..: 6 for
+    // n = 12, drawn at 25 % opacity; the forecast's 6 circles are at 45 %.
+    let svg = tracking(2016);
+    let count = |opacity: &str| {
+        svg.split("<polyline")
+            .skip(1)
+            .filter(|p| p.contains(&format!("opacity=\"{opacity}\" stroke=\"#C81E1E\"")))
+            .count()
+    };
+    assert!(
+        texts(&svg)
+            .iter()
+            .any(|t| t.content.contains("RTS smoother (1-sigma circles"))
+    );
+    assert_eq!(count("0.25"), 6);
+    assert_eq!(count("0.45"), 6);
+}
