@@ -196,3 +196,48 @@ fn the_tracking_figure_shows_the_smoothers_uncertainty_before_t_p() {
     assert_eq!(count("0.25"), 6);
     assert_eq!(count("0.45"), 6);
 }
+
+/// The legend keys of `svg`: `(dashed, solid)`, counting a dashed key as its two 8-pixel
+/// dashes and a solid key as one 20-pixel stroke (horizontal two-point polylines).
+fn legend_keys(svg: &str) -> (usize, usize) {
+    let (mut dashes, mut solid) = (0, 0);
+    for part in svg.split("<polyline").skip(1) {
+        let start = part.find("points=\"").unwrap() + 8;
+        let end = part[start..].find('"').unwrap() + start;
+        let pts: Vec<(i64, i64)> = part[start..end]
+            .split_whitespace()
+            .map(|p| {
+                let (x, y) = p.split_once(',').unwrap();
+                (x.parse().unwrap(), y.parse().unwrap())
+            })
+            .collect();
+        if let [a, b] = pts[..]
+            && a.1 == b.1
+        {
+            dashes += usize::from(b.0 - a.0 == 8);
+            solid += usize::from(b.0 - a.0 == 20);
+        }
+    }
+    (dashes / 2, solid)
+}
+
+#[test]
+fn dashed_series_have_dashed_legend_keys() {
+    // fig2: dashed are the true track after t_p, the Kalman forecast and the Gibbs
+    // predictive mean; solid the true track (both panels), the smoother and the Gibbs
+    // posterior mean.
+    let fig2 = tracking(2016);
+    assert_eq!(legend_keys(&fig2), (2, 3), "fig2 without Gibbs");
+    let report = mission::full_report(&Scenario::paper().unwrap()).unwrap();
+    let svg = |n: &str| String::from_utf8(report.output.get(n).unwrap().to_vec()).unwrap();
+    assert_eq!(legend_keys(&svg("fig2_tracking.svg")), (3, 4));
+    // The mission figure: dashed the expected utility and the rendezvous radius; solid
+    // the realised utility and the three drones' distances.
+    assert_eq!(legend_keys(&svg("fig_mission_utility.svg")), (2, 4));
+}
+
+#[test]
+fn the_legend_key_count_rejects_a_figure_without_dashed_series() {
+    // The control: the strategy figure draws no dashed series, and the count finds none.
+    assert_eq!(legend_keys(&figure(&UtilityKind::ALL)).0, 0);
+}
