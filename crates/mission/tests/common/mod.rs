@@ -20,6 +20,11 @@ pub mod tolerance {
     /// A drone mean path recomputed from the commands by `swarm-dyn` against the planner's
     /// (same arithmetic in another order): relative to the path's scale, metres.
     pub const PATH: f64 = 1e-9;
+    /// A distance `plan.json` reports against the same distance recomputed from
+    /// `plan.csv`'s positions, relative: both come from the same `f64` positions (the CSV
+    /// round-trips exactly), `norm` and `hypot` differ by a few units in the last place
+    /// and the JSON read-back by at most one more; 1e-12 leaves a margin of ~1000.
+    pub const RECOMPUTED_DISTANCE: f64 = 1e-12;
     /// Bonferroni z-bound for the sampler-vs-Kalman comparisons: about 100 comparisons
     /// at a family-wise level of 1e-3 gives a per-comparison two-sided level of 1e-5,
     /// z = 4.42; rounded up.
