@@ -83,7 +83,9 @@ fn numerical_input_error(meas: &Measurements, e: track_core::Error) -> Error {
 /// # Errors
 ///
 /// [`Error::Input`] for a `t` log with a discrete-only model or a prior time not before
-/// the first fix; numerical failures of the filter ([`Error::Track`]).
+/// the first fix, and for a numerical failure of the filter or the smoother on the log
+/// (the inputs are range-checked when read, so such a failure comes from their
+/// combination: the error names the log); the forecast's errors ([`Error::Track`]).
 pub fn track(spec: &TargetSpec, meas: &Measurements, horizon: usize) -> Result<TrackResult> {
     let (models, prior_time) = step_models(spec, meas)?;
     let n = meas.len();

@@ -65,7 +65,7 @@ fn meets_is_the_first_step_within_the_radius_and_closest_the_argmin() {
             assert_eq!(drone["closest_approach_step"].as_u64(), Some(h as u64 + 1));
             let reported = drone["closest_approach_distance"].as_f64().unwrap();
             assert!(
-                (reported - min).abs() <= 1e-9 * min.max(1.0),
+                (reported - min).abs() <= common::tolerance::RECOMPUTED_DISTANCE * min.max(1.0),
                 "{reported} vs {min}"
             );
             differs += usize::from(first != Some(h as u64 + 1));
