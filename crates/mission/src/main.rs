@@ -25,7 +25,9 @@ use mission::{
                   sampler, plans for the three utilities, a closed-loop mission; prints a \
                   summary table and writes CSVs, summary.json, report.md and SVG figures.\n\n\
                   Exit codes: 0 success, 1 numerical failure, 2 bad input (the message names \
-                  the file, the line and the field)."
+                  the file, the line and the field), including an input that would need more \
+                  than --max-memory or --max-work (estimated before anything is computed). \
+                  Warnings (a plan stopped on its budget) go to stderr."
 )]
 struct Cli {
     #[command(subcommand)]
