@@ -342,7 +342,7 @@ const SIZE_FIELDS: [(&str, usize); 8] = [
     ("mission_steps", 12),
     ("drones", 3),
     ("planner.scenarios", 200),
-    ("planner.max_evaluations", 300),
+    ("planner.max_evaluations", 1000),
     ("sampler.chains", 4),
     ("sampler.draws", 1000),
 ];
@@ -420,7 +420,8 @@ impl Scenario {
     ///
     /// [`Error::TooLarge`] naming the size field (`horizon`, `planner.scenarios`,
     /// `drones`, ...) with its line: of the fields larger than in the embedded scenario,
-    /// the one whose reset to the embedded value lowers the exceeded estimate most.
+    /// the one whose reset to the embedded value lowers the exceeded estimate most (the
+    /// file alone when none is larger).
     pub fn check_limits(&self, limits: &Limits, command: ScenarioCommand) -> Result<()> {
         let need = self.need(command);
         let Err(e) = limits.check(&need) else {
@@ -459,7 +460,12 @@ impl Scenario {
                 blame = Some((field, saved));
             }
         }
-        let culprit = Culprit::Field(self.field_location(blame.map_or("horizon", |b| b.0)));
+        // No size field above the embedded scenario's: the limit is below what even a
+        // scenario of the embedded size needs, so blame the file as a whole.
+        let culprit = Culprit::Field(match blame {
+            Some((field, _)) => self.field_location(field),
+            None => Location::file(&self.field_location("horizon").file),
+        });
         let estimate = amount(&need);
         Err(Error::TooLarge {
             culprit,
@@ -517,6 +523,38 @@ mod tests {
         assert_eq!(bytes(100.0), "100 bytes");
         assert_eq!(bytes(2048.0), "2.0 KB");
         assert_eq!(bytes(Limits::DEFAULT_MAX_MEMORY), "2.0 GB");
+    }
+
+    #[test]
+    fn the_reference_sizes_are_the_embedded_scenarios() {
+        let s = Scenario::paper().unwrap();
+        let actual = [
+            s.horizon,
+            s.history,
+            s.mission_steps,
+            s.drones.len(),
+            s.planner.evaluation.scenarios,
+            s.planner.planner.climb.max_evaluations,
+            s.sampler.chains,
+            s.sampler.draws,
+        ];
+        for ((field, reference), value) in SIZE_FIELDS.iter().zip(actual) {
+            assert_eq!(*reference, value, "{field}");
+        }
+        // So the embedded scenario itself blames no field when a limit is lowered.
+        let e = s
+            .check_limits(
+                &Limits {
+                    max_memory: 1.0,
+                    max_work: 1.0,
+                },
+                ScenarioCommand::Report,
+            )
+            .unwrap_err();
+        assert!(
+            e.to_string().starts_with("<embedded default scenario>: "),
+            "{e}"
+        );
     }
 
     #[test]
