@@ -61,7 +61,8 @@ impl fmt::Display for Location {
 /// Everything that can go wrong in `mission`.
 ///
 /// Bad inputs (a file that cannot be read, a malformed or inconsistent file, a flag that
-/// is not supported yet, an output path that is not a folder) are
+/// is not supported yet, an output path that is not a folder, an input that asks for more
+/// memory or work than the [`crate::Limits`]) are
 /// [`Error::is_input_error`]: the command line prints them on one line and exits with
 /// code 2, before anything is written. Errors of the lower
 /// crates on validated inputs are numerical failures and exit with code 1.
@@ -142,6 +143,22 @@ pub enum Error {
         /// Why putting the previous files back failed.
         source: std::io::Error,
     },
+    /// A command would need more memory or work than [`crate::Limits`] allows: refused
+    /// before anything is computed, naming the input that asks for it.
+    #[error("{culprit}: {what} would need about {}, more than the limit of {} (raise it with {})",
+        resource_amount(*resource, *estimate), resource_limit(*resource, *limit), resource_flag(*resource))]
+    TooLarge {
+        /// The field or flag that asks for it.
+        culprit: crate::limits::Culprit,
+        /// What would be computed.
+        what: String,
+        /// The limit exceeded.
+        resource: crate::limits::Resource,
+        /// The estimate, bytes or operations.
+        estimate: f64,
+        /// The limit, bytes or operations.
+        limit: f64,
+    },
     /// A figure could not be drawn.
     #[error("figure {figure}: {message}")]
     Plot {
@@ -179,6 +196,7 @@ impl Error {
                 | Error::InvalidOption { .. }
                 | Error::NotAFolder { .. }
                 | Error::NotAFile { .. }
+                | Error::TooLarge { .. }
         )
     }
 
@@ -192,6 +210,37 @@ impl Error {
             location,
             message: message.into(),
         }
+    }
+}
+
+/// A number for messages: plain when moderate (`0.25`, `150000`), in scientific notation
+/// when huge or tiny (`1e200`, `1e-200`), so that a message stays one readable line.
+pub(crate) fn num(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+fn resource_amount(r: crate::limits::Resource, v: f64) -> String {
+    match r {
+        crate::limits::Resource::Memory => format!("{} of memory", crate::limits::bytes(v)),
+        crate::limits::Resource::Work => format!("{} operations", crate::limits::operations(v)),
+    }
+}
+
+fn resource_limit(r: crate::limits::Resource, v: f64) -> String {
+    match r {
+        crate::limits::Resource::Memory => crate::limits::bytes(v),
+        crate::limits::Resource::Work => crate::limits::operations(v),
+    }
+}
+
+fn resource_flag(r: crate::limits::Resource) -> &'static str {
+    match r {
+        crate::limits::Resource::Memory => "--max-memory SIZE",
+        crate::limits::Resource::Work => "--max-work N",
     }
 }
 

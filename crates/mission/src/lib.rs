@@ -16,6 +16,9 @@
 //!   [`Output::commit`] writes them all in full under temporary names, then renames
 //!   each into place (a file is never half-written; an error puts the previous files
 //!   back), and removes only the stale files it wrote there itself, never the user's.
+//! * Limits: [`Limits`] (`--max-memory`, `--max-work`) and [`Need`]: the memory and
+//!   work of a command estimated from its inputs and refused, naming the input, before
+//!   anything is computed ([`Scenario::check_limits`], [`Measurements::read`]).
 //! * Figures: [`tracking_figure`] (paper Fig. 2), [`strategies_figure`] (Fig. 4),
 //!   [`mission_figure`] (the closed loop), SVG text from plotters without system fonts.
 //!
@@ -62,6 +65,7 @@
 
 mod error;
 mod figures;
+mod limits;
 mod measurements;
 mod mission;
 mod model_file;
@@ -74,9 +78,10 @@ mod track;
 
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
 pub use mission::{
-    Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
+    Meeting, Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
     monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
 };
 pub use model_file::{ContinuousTarget, TargetSpec};

@@ -10,8 +10,9 @@ use std::time::Instant;
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mission::{
-    Error, Measurements, Output, Report, SampleSettings, SamplerKind, Scenario, TargetSpec,
-    full_report, monte_carlo, monte_carlo_report, plan_report, run_report,
+    Culprit, Error, Limits, Measurements, Need, Output, Report, SampleSettings, SamplerKind,
+    Scenario, ScenarioCommand, TargetSpec, full_report, monte_carlo, monte_carlo_report,
+    plan_report, run_report,
 };
 
 #[derive(Debug, Parser)]
@@ -24,7 +25,9 @@ use mission::{
                   sampler, plans for the three utilities, a closed-loop mission; prints a \
                   summary table and writes CSVs, summary.json, report.md and SVG figures.\n\n\
                   Exit codes: 0 success, 1 numerical failure, 2 bad input (the message names \
-                  the file, the line and the field)."
+                  the file, the line and the field), including an input that would need more \
+                  than --max-memory or --max-work (estimated before anything is computed). \
+                  Warnings (a plan stopped on its budget) go to stderr."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -38,6 +41,25 @@ struct Cli {
     /// Print the embedded scenario (a template for your own) and exit.
     #[arg(long)]
     print_scenario: bool,
+    /// The most memory a command may need (estimated from its inputs before anything is
+    /// computed): bytes, or with a unit K, M, G, T (powers of 1024).
+    #[arg(long, global = true, value_name = "SIZE", default_value = "2G", value_parser = parse_size, allow_negative_numbers = true)]
+    max_memory: f64,
+    /// The most work a command may need, in elementary operations (estimated from its
+    /// inputs before anything is computed; 1e12 is 250 default runs).
+    #[arg(long, global = true, value_name = "N", default_value = "1e12", value_parser = parse_work, allow_negative_numbers = true)]
+    max_work: f64,
+}
+
+/// The most worker threads `--threads` accepts (each reserves a stack).
+const MAX_THREADS: usize = 4096;
+
+fn parse_size(s: &str) -> Result<f64, String> {
+    Limits::parse_size(s)
+}
+
+fn parse_work(s: &str) -> Result<f64, String> {
+    Limits::parse_work(s)
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -156,6 +178,9 @@ fn finish(mut report: Report, scenario: Option<&Path>, out: &Path) -> Result<(),
     }
     report.output.commit(out)?;
     print!("{}", report.table);
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     let names: Vec<&str> = report.output.names().collect();
     println!(
         "wrote {} files to {}: {}",
@@ -167,6 +192,10 @@ fn finish(mut report: Report, scenario: Option<&Path>, out: &Path) -> Result<(),
 }
 
 fn execute(cli: Cli) -> Result<(), Error> {
+    let limits = Limits {
+        max_memory: cli.max_memory,
+        max_work: cli.max_work,
+    };
     if cli.print_scenario {
         print!("{}", mission::DEFAULT_SCENARIO);
         return Ok(());
@@ -175,6 +204,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
         None => {
             Output::check_destination(&cli.out)?;
             let scn = load_scenario(cli.scenario.as_deref(), None)?;
+            scn.check_limits(&limits, ScenarioCommand::Report)?;
             finish(full_report(&scn)?, cli.scenario.as_deref(), &cli.out)
         }
         Some(Command::Track {
@@ -185,7 +215,13 @@ fn execute(cli: Cli) -> Result<(), Error> {
         }) => {
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
-            let meas = Measurements::from_file(&measurements)?;
+            let meas = Measurements::read(&measurements, &limits)?;
+            // The log itself passed the reader's check: what is left is the forecast.
+            limits.check(&Need::track(
+                meas.len(),
+                forecast,
+                Culprit::flag("--forecast"),
+            ))?;
             let result = mission::track(&spec, &meas, forecast)?;
             let mut output = result.output();
             output.add_input(&model);
@@ -230,7 +266,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             settings.validate()?;
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
-            let meas = Measurements::from_file(&measurements)?;
+            let meas = Measurements::read(&measurements, &limits)?;
             let result = mission::sample(&spec, &meas, &settings)?;
             let mut output = result.output();
             output.add_input(&model);
@@ -265,6 +301,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
         }) => {
             Output::check_destination(&out)?;
             let scn = load_scenario(scenario.as_deref(), seed)?;
+            scn.check_limits(&limits, ScenarioCommand::Plan { all_utilities })?;
             finish(plan_report(&scn, all_utilities)?, scenario.as_deref(), &out)
         }
         Some(Command::Run {
@@ -277,16 +314,45 @@ fn execute(cli: Cli) -> Result<(), Error> {
             Output::check_destination(&out)?;
             let scn = load_scenario(scenario.as_deref(), seed)?;
             if let Some(t) = threads {
-                if t == 0 {
+                if t == 0 || t > MAX_THREADS {
                     return Err(Error::InvalidOption {
                         option: "--threads",
-                        message: "at least 1 thread is needed".into(),
+                        message: format!("{t}: expected 1 to {MAX_THREADS} threads"),
                     });
                 }
                 // Only fails if a global pool already exists, which it does not here.
                 let _ = rayon::ThreadPoolBuilder::new()
                     .num_threads(t)
                     .build_global();
+            }
+            let command = match runs {
+                None | Some(0) => ScenarioCommand::Run,
+                Some(n) => ScenarioCommand::MonteCarlo {
+                    runs: n,
+                    threads: rayon::current_num_threads(),
+                },
+            };
+            if let Err(Error::TooLarge {
+                culprit,
+                what,
+                resource,
+                estimate,
+                limit,
+            }) = scn.check_limits(&limits, command)
+            {
+                // Blame the repetition when one mission alone fits.
+                let one = scn.check_limits(&limits, ScenarioCommand::Run).is_ok();
+                return Err(Error::TooLarge {
+                    culprit: if one {
+                        Culprit::flag("--monte-carlo")
+                    } else {
+                        culprit
+                    },
+                    what,
+                    resource,
+                    estimate,
+                    limit,
+                });
             }
             match runs {
                 None => finish(run_report(&scn)?, scenario.as_deref(), &out),

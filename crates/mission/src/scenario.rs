@@ -13,7 +13,7 @@ use utility::{
     TierSettings, Utility,
 };
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Location, Result};
 use crate::model_file::{TargetSection, TargetSpec};
 use crate::sample::{SampleSettings, SamplerKind};
 use crate::toml_input::{self, Doc};
@@ -27,9 +27,9 @@ pub const DEFAULT_SCENARIO: &str = include_str!("default_scenario.toml");
 struct ScenarioFile {
     name: Option<String>,
     seed: Option<u64>,
-    history: Option<Spanned<i64>>,
-    mission_steps: Option<Spanned<i64>>,
-    horizon: Spanned<i64>,
+    history: Option<Spanned<Count>>,
+    mission_steps: Option<Spanned<Count>>,
+    horizon: Spanned<Count>,
     horizon_mode: Option<Spanned<String>>,
     fix_loss: Option<Spanned<f64>>,
     drone_fix_loss: Option<Spanned<f64>>,
@@ -39,6 +39,15 @@ struct ScenarioFile {
     utility: Option<UtilitySection>,
     planner: Option<PlannerSection>,
     sampler: Option<SamplerSection>,
+}
+
+/// A count as written in a file: an integer, or a float with an integral value (`1e8`,
+/// as people write large numbers).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(untagged)]
+enum Count {
+    Int(i64),
+    Float(f64),
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -74,8 +83,8 @@ struct TiersSection {
     outer_radius: Option<Spanned<f64>>,
     inner_weight: Option<Spanned<f64>>,
     outer_weight: Option<Spanned<f64>>,
-    inner_cap: Option<Spanned<i64>>,
-    outer_cap: Option<Spanned<i64>>,
+    inner_cap: Option<Spanned<Count>>,
+    outer_cap: Option<Spanned<Count>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -86,18 +95,18 @@ struct AreaSection {
     standoff_radius: Option<Spanned<f64>>,
     band_half_width: Option<Spanned<f64>>,
     band_weight: Option<Spanned<f64>>,
-    band_cap: Option<Spanned<i64>>,
+    band_cap: Option<Spanned<Count>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PlannerSection {
-    scenarios: Option<Spanned<i64>>,
+    scenarios: Option<Spanned<Count>>,
     drone_noise: Option<bool>,
-    max_evaluations: Option<Spanned<i64>>,
+    max_evaluations: Option<Spanned<Count>>,
     initial_step: Option<Spanned<f64>>,
     min_step: Option<Spanned<f64>>,
-    enumeration_limit: Option<Spanned<i64>>,
+    enumeration_limit: Option<Spanned<Count>>,
     warm_start: Option<Spanned<String>>,
 }
 
@@ -105,9 +114,9 @@ struct PlannerSection {
 #[serde(deny_unknown_fields)]
 struct SamplerSection {
     kind: Option<Spanned<String>>,
-    chains: Option<Spanned<i64>>,
-    warmup: Option<Spanned<i64>>,
-    draws: Option<Spanned<i64>>,
+    chains: Option<Spanned<Count>>,
+    warmup: Option<Spanned<Count>>,
+    draws: Option<Spanned<Count>>,
 }
 
 /// One drone of a scenario: its model parameters and the belief of its start state.
@@ -229,6 +238,9 @@ pub struct Scenario {
     pub planner: PlannerSpec,
     /// The Gibbs sampler of the report's Fig. 2 analogue.
     pub sampler: SampleSettings,
+    /// Where the size fields (`horizon`, `planner.scenarios`, `drones`, ...) are in the
+    /// file, for messages about [`crate::Limits`].
+    pub(crate) locations: Vec<(&'static str, Location)>,
 }
 
 impl Scenario {
@@ -266,7 +278,7 @@ impl Scenario {
         let target = TargetSpec::from_section(doc, &f.target, "target")?;
         let Some(dt) = target.continuous.as_ref().map(|c| c.dt) else {
             return Err(Error::input(
-                doc.field("target.discrete"),
+                doc.table("target.discrete"),
                 "a scenario needs the target in continuous form (dt, viscosity, accel_psd, \
                  meas_std): the drones share its interval",
             ));
@@ -322,6 +334,32 @@ impl Scenario {
         let utility = utility_spec(doc, f.utility.as_ref())?;
         let planner = planner_spec(doc, f.planner.as_ref())?;
         let sampler = sampler_spec(doc, f.sampler.as_ref())?;
+        let at = |field: &'static str, v: Option<&Spanned<Count>>| {
+            (
+                field,
+                v.map_or_else(|| doc.field(field), |s| doc.loc(s.span(), field)),
+            )
+        };
+        let p = f.planner.as_ref();
+        let smp = f.sampler.as_ref();
+        let locations = vec![
+            at("horizon", Some(&f.horizon)),
+            at("history", f.history.as_ref()),
+            at("mission_steps", f.mission_steps.as_ref()),
+            ("drones", doc.loc(f.drones.span(), "drones")),
+            at("planner.scenarios", p.and_then(|p| p.scenarios.as_ref())),
+            at(
+                "planner.max_evaluations",
+                p.and_then(|p| p.max_evaluations.as_ref()),
+            ),
+            at(
+                "planner.enumeration_limit",
+                p.and_then(|p| p.enumeration_limit.as_ref()),
+            ),
+            at("sampler.chains", smp.and_then(|s| s.chains.as_ref())),
+            at("sampler.warmup", smp.and_then(|s| s.warmup.as_ref())),
+            at("sampler.draws", smp.and_then(|s| s.draws.as_ref())),
+        ];
         Ok(Self {
             name: f.name.unwrap_or_else(|| "scenario".to_owned()),
             seed: f.seed.unwrap_or(0),
@@ -337,7 +375,23 @@ impl Scenario {
             utility,
             planner,
             sampler,
+            locations,
         })
+    }
+
+    /// Where `field` (a size field such as `horizon` or `planner.scenarios`) is in the
+    /// scenario's file: its line when the file gives it, else the file and the field.
+    pub fn field_location(&self, field: &str) -> Location {
+        self.locations
+            .iter()
+            .find(|(f, _)| *f == field)
+            .map_or_else(
+                || {
+                    let file = self.locations.first().map(|(_, l)| l.file.clone());
+                    Location::file(&file.unwrap_or_default()).with_field(field)
+                },
+                |(_, l)| l.clone(),
+            )
     }
 
     /// The drone models, one per drone.
@@ -377,7 +431,7 @@ fn opt_f64(
 
 fn opt_count(
     doc: &Doc,
-    v: &Option<Spanned<i64>>,
+    v: &Option<Spanned<Count>>,
     field: &str,
     default: usize,
     min: i64,
@@ -385,12 +439,18 @@ fn opt_count(
     match v {
         None => Ok(default),
         Some(s) => {
-            let x = *s.get_ref();
+            let bad = |what: String| Err(Error::input(doc.loc(s.span(), field), what));
+            let x = match *s.get_ref() {
+                Count::Int(x) => x,
+                // Integral floats up to 2^53 are exact; larger ones are far beyond every
+                // limit anyway and are refused below as such.
+                Count::Float(x) if x.is_finite() && x.fract() == 0.0 && x.abs() < 9.0e15 => {
+                    x as i64
+                }
+                Count::Float(x) => return bad(format!("{x} is not an integer")),
+            };
             if x < min {
-                Err(Error::input(
-                    doc.loc(s.span(), field),
-                    format!("{x} must be an integer >= {min}"),
-                ))
+                bad(format!("{x} must be an integer >= {min}"))
             } else {
                 Ok(x as usize)
             }
@@ -461,9 +521,12 @@ fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
              limit is zero",
         ));
     }
-    params
-        .validate()
-        .map_err(|e| Error::input(doc.field(&format!("drones[{i}]")), e.to_string()))?;
+    params.validate().map_err(|e| {
+        Error::input(
+            doc.loc(d.position.span(), &format!("drones[{i}]")),
+            e.to_string(),
+        )
+    })?;
     let p = toml_input::vector::<2>(doc, &d.position, &f("position"))?;
     let v = match &d.velocity {
         Some(s) => toml_input::vector::<2>(doc, s, &f("velocity"))?,
@@ -526,8 +589,13 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
         true,
         "metres",
     )?;
-    let kernel = Kernel::new(shape, length)
-        .map_err(|e| Error::input(doc.field("utility.length_scale"), e.to_string()))?;
+    let kernel = Kernel::new(shape, length).map_err(|e| {
+        let loc = match &u.length_scale {
+            Some(v) => doc.loc(v.span(), "utility.length_scale"),
+            None => doc.table("utility"),
+        };
+        Error::input(loc, e.to_string())
+    })?;
     let discount = match &u.discount {
         None => Discount::NONE,
         Some(s) => {
@@ -602,8 +670,19 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
             edge,
         },
     };
-    RadiusTiers::new(kernel, tiers)
-        .map_err(|e| Error::input(doc.field("utility.tiers"), e.to_string()))?;
+    RadiusTiers::new(kernel, tiers).map_err(|e| {
+        // The only joint condition is r2 >= r1: point at the outer radius, else the inner.
+        let t = u.tiers.as_ref();
+        let loc = match (
+            t.and_then(|t| t.outer_radius.as_ref()),
+            t.and_then(|t| t.inner_radius.as_ref()),
+        ) {
+            (Some(v), _) => doc.loc(v.span(), "utility.tiers.outer_radius"),
+            (None, Some(v)) => doc.loc(v.span(), "utility.tiers.inner_radius"),
+            (None, None) => doc.table("utility.tiers"),
+        };
+        Error::input(loc, e.to_string())
+    })?;
     let ad = AreaSettings::default();
     let area = match &u.area {
         None => AreaSettings { edge, ..ad },
@@ -652,8 +731,30 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
             edge,
         },
     };
-    AreaSurveillance::new(kernel, area)
-        .map_err(|e| Error::input(doc.field("utility.area"), e.to_string()))?;
+    AreaSurveillance::new(kernel, area).map_err(|e| {
+        // The only joint condition is standoff_radius - band_half_width > close_radius:
+        // point at the first of them the file gives.
+        let a = u.area.as_ref();
+        let given = [
+            (
+                "utility.area.band_half_width",
+                a.and_then(|a| a.band_half_width.as_ref()),
+            ),
+            (
+                "utility.area.standoff_radius",
+                a.and_then(|a| a.standoff_radius.as_ref()),
+            ),
+            (
+                "utility.area.close_radius",
+                a.and_then(|a| a.close_radius.as_ref()),
+            ),
+        ];
+        let loc = given
+            .iter()
+            .find_map(|(f, v)| v.map(|v| doc.loc(v.span(), f)))
+            .unwrap_or_else(|| doc.table("utility.area"));
+        Error::input(loc, e.to_string())
+    })?;
     Ok(UtilitySpec {
         kind,
         kernel,
@@ -663,18 +764,27 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
     })
 }
 
+/// The default hill-climb budget of a scenario's plans (`planner.max_evaluations`): the
+/// embedded scenario's plans converge within it (they need 430 to 720 after their seed).
+const DEFAULT_MAX_EVALUATIONS: usize = 1000;
+
 fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
     let mut planner = planner::SeedAndClimb::default();
     let mut evaluation = planner::EvaluationSettings {
         scenarios: 200,
         drone_noise: true,
     };
-    planner.climb.max_evaluations = 400;
+    planner.climb.max_evaluations = DEFAULT_MAX_EVALUATIONS;
     if let Some(p) = p {
         evaluation.scenarios = opt_count(doc, &p.scenarios, "planner.scenarios", 200, 2)?;
         evaluation.drone_noise = p.drone_noise.unwrap_or(true);
-        planner.climb.max_evaluations =
-            opt_count(doc, &p.max_evaluations, "planner.max_evaluations", 400, 0)?;
+        planner.climb.max_evaluations = opt_count(
+            doc,
+            &p.max_evaluations,
+            "planner.max_evaluations",
+            DEFAULT_MAX_EVALUATIONS,
+            0,
+        )?;
         planner.seed.enumeration_limit = opt_count(
             doc,
             &p.enumeration_limit,
@@ -711,7 +821,19 @@ fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
         }
         let check = planner::SeedAndClimb::new(planner.seed, planner.climb);
         if let Err(e) = check {
-            return Err(Error::input(doc.field("planner"), e.to_string()));
+            return Err(Error::input(doc.table("planner"), e.to_string()));
+        }
+        let most = planner::EvaluationSettings::MAX_SCENARIOS;
+        if evaluation.scenarios > most
+            && let Some(v) = &p.scenarios
+        {
+            return Err(Error::input(
+                doc.loc(v.span(), "planner.scenarios"),
+                format!(
+                    "{} scenarios: at most {most} (2^24) per plan",
+                    evaluation.scenarios
+                ),
+            ));
         }
     }
     Ok(PlannerSpec {
