@@ -88,7 +88,9 @@ pub use report::{
     plan_report, run_report,
 };
 pub use sample::{
-    NoiseSummary, ParameterSummary, PosteriorRow, SampleResult, SampleSettings, SamplerKind, sample,
+    DIAGNOSTIC_BUDGET, ESS_WARNING, NoiseSummary, ParameterSummary, PosteriorRow, RHAT_WARNING,
+    SampleEstimate, SampleLimits, SampleResult, SampleSettings, SamplerKind, Warning, WarningKind,
+    diagnosed_states, sample,
 };
 pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,

@@ -82,9 +82,12 @@ enum Command {
         /// Warm-up sweeps per chain.
         #[arg(long, default_value_t = 500)]
         warmup: usize,
-        /// Kept draws per chain.
+        /// Kept draws per chain (the chain runs draws x thin sweeps after the warm-up).
         #[arg(long, default_value_t = 1000)]
         draws: usize,
+        /// Keep every THIN-th sweep after the warm-up.
+        #[arg(long, default_value_t = 1, value_name = "THIN")]
+        thin: usize,
         /// Seed of the chains' streams.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -99,6 +102,18 @@ enum Command {
         /// Posterior-predictive horizon H (steps); 0 for none.
         #[arg(long, default_value_t = 6)]
         forecast: usize,
+        /// The most draw values kept for R-hat and ESS of the states x_0..x_n: all states
+        /// when they fit, else evenly spaced ones and x_n (means and sds of every state
+        /// are always computed).
+        #[arg(long, default_value_t = mission::DIAGNOSTIC_BUDGET, value_name = "VALUES")]
+        diagnostic_budget: usize,
+        /// Refuse a run whose estimated peak memory exceeds MIB mebibytes.
+        #[arg(long, default_value_t = mission::SampleLimits::default().max_memory_mib, value_name = "MIB")]
+        max_memory_mib: u64,
+        /// Refuse a run of more than N state updates (chains x (warmup + draws x thin) x
+        /// (n + 1)).
+        #[arg(long, default_value_t = mission::SampleLimits::default().max_state_updates, value_name = "N")]
+        max_state_updates: u64,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -207,12 +222,17 @@ fn execute(cli: Cli) -> Result<(), Error> {
             chains,
             warmup,
             draws,
+            thin,
             seed,
             learn_noise,
             student_t,
             forecast,
+            diagnostic_budget,
+            max_memory_mib,
+            max_state_updates,
             out,
         }) => {
+            let clock = Instant::now();
             let settings = SampleSettings {
                 sampler: match sampler {
                     SamplerArg::Ffbs => SamplerKind::Ffbs,
@@ -222,16 +242,24 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 warmup,
                 draws,
                 seed,
+                thin,
                 forecast,
                 learn_noise,
                 student_t,
+                diagnostic_budget,
+                limits: mission::SampleLimits {
+                    max_memory_mib,
+                    max_state_updates,
+                },
             };
-            // The options are checked before the files are read: a bad option fails fast.
+            // The options are checked before the files are read: a bad option (or one
+            // whose cost exceeds a limit whatever the log) fails fast.
             settings.validate()?;
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::from_file(&measurements)?;
-            let result = mission::sample(&spec, &meas, &settings)?;
+            let mut result = mission::sample(&spec, &meas, &settings)?;
+            result.started = clock;
             let mut output = result.output();
             output.add_input(&model);
             output.add_input(&measurements);
@@ -242,13 +270,17 @@ fn execute(cli: Cli) -> Result<(), Error> {
                     n.q.mean, n.q.q025, n.q.q975, n.meas_var.mean, n.meas_var.q025, n.meas_var.q975
                 )
             });
+            for w in result.warnings() {
+                eprintln!("{}", w.message());
+            }
             println!(
-                "sample ({}): {} chains x {} draws in {:.3} s; min ESS {:.0}, max R-hat {:.4}{}; \
-                 wrote {} to {}",
+                "sample ({}): {} chains x {} draws, sampled in {:.3} s, {:.3} s in all; min ESS \
+                 {:.0}, max R-hat {:.4}{}; wrote {} to {}",
                 settings.sampler.name(),
                 chains,
                 draws,
                 result.seconds,
+                clock.elapsed().as_secs_f64(),
                 result.min_ess(),
                 result.max_rhat(),
                 noise,

@@ -2,13 +2,17 @@
 //! radar log, with convergence diagnostics and the posterior predictive.
 
 use std::fmt::Write as _;
+use std::path::Path;
 use std::time::Instant;
 
 use nalgebra::SVector;
+use rayon::prelude::*;
 use track_mcmc::{
     Diagnostics, NoiseSettings, Parameter, ParameterTrace, Posterior, RunSettings, StateSpace,
     Store,
 };
+
+use crate::error::Location;
 
 use crate::error::{Error, Result};
 use crate::measurements::Measurements;
@@ -47,8 +51,11 @@ pub struct SampleSettings {
     /// Warm-up sweeps per chain.
     pub warmup: usize,
     /// Kept draws per chain (at least [`track_mcmc::diagnostics::MIN_DRAWS_PER_CHAIN`], for
-    /// the diagnostics).
+    /// the diagnostics): the chain runs `draws · thin` sweeps after the warm-up.
     pub draws: usize,
+    /// Thinning interval (>= 1): every `thin`-th post-warm-up sweep is kept (summaries,
+    /// diagnostics and the predictive all use the kept draws only).
+    pub thin: usize,
     /// The seed of all chain streams.
     pub seed: u64,
     /// Posterior-predictive horizon `H`.
@@ -61,20 +68,79 @@ pub struct SampleSettings {
     /// Student-t radar noise with `ν` known degrees of freedom (a Gaussian scale mixture
     /// with one latent weight per fix); `None` for Gaussian fixes. Needs the FFBS sampler.
     pub student_t: Option<f64>,
+    /// The most draw values (`f64`) kept for the diagnostics of the states `x_0 .. x_n`
+    /// (see [`diagnosed_states`]); the means and sds of every state are streamed and
+    /// need none.
+    pub diagnostic_budget: usize,
+    /// The limits checked before any computation ([`SampleSettings::check_limits`]).
+    pub limits: SampleLimits,
+}
+
+/// The default [`SampleSettings::diagnostic_budget`]: `2^23` values (64 MiB of draws).
+/// With the defaults (4 chains x 1000 draws, 16 000 values per state) that is every
+/// state of a log of up to 523 fixes and 524 states of a longer one; their diagnostics
+/// take about 2 s on two cores.
+pub const DIAGNOSTIC_BUDGET: usize = 1 << 23;
+
+/// R-hat above this gets a warning (Vehtari et al. 2021, section 4: "R-hat < 1.01").
+pub const RHAT_WARNING: f64 = 1.01;
+
+/// A bulk or tail ESS below this gets a warning (Vehtari et al. 2021, section 4: an ESS
+/// of at least 400, 100 per chain with 4 chains, for reliable R-hat and MCSE).
+pub const ESS_WARNING: f64 = 400.0;
+
+/// The limits of `sample` on its estimated cost, checked before any computation
+/// ([`SampleSettings::check_limits`]); both are overridable on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SampleLimits {
+    /// The largest estimated peak memory, MiB (`--max-memory-mib`).
+    pub max_memory_mib: u64,
+    /// The largest number of state updates `chains · (warmup + draws · thin) · (n + 1)`
+    /// (`--max-state-updates`): about 40 ns each for FFBS on one core of the
+    /// reference machine, 150 ns for the noise sampler.
+    pub max_state_updates: u64,
+}
+
+impl Default for SampleLimits {
+    /// 4096 MiB and `10^10` state updates (about 4 to 10 minutes on two cores): the
+    /// defaults on `n = 10^6` fixes fit (about 2 GiB, `6 · 10^9`).
+    fn default() -> Self {
+        Self {
+            max_memory_mib: 4096,
+            max_state_updates: 10_000_000_000,
+        }
+    }
+}
+
+/// The cost of a `sample` run estimated from its settings and the log's length
+/// ([`SampleSettings::estimate`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleEstimate {
+    /// Estimated peak memory, bytes.
+    pub bytes: f64,
+    /// The part of `bytes` that grows with the draws and not with `n` (the predictive
+    /// ensemble, the diagnosed draws and their work space).
+    pub draw_bytes: f64,
+    /// State updates, `chains · (warmup + draws · thin) · (n + 1)`.
+    pub state_updates: f64,
 }
 
 impl Default for SampleSettings {
-    /// FFBS, 4 chains, 500 warm-up sweeps, 1000 draws, seed 0, a 6-step forecast.
+    /// FFBS, 4 chains, 500 warm-up sweeps, 1000 draws, no thinning, seed 0, a 6-step
+    /// forecast, the [`DIAGNOSTIC_BUDGET`] and the default [`SampleLimits`].
     fn default() -> Self {
         Self {
             sampler: SamplerKind::Ffbs,
             chains: 4,
             warmup: 500,
             draws: 1000,
+            thin: 1,
             seed: 0,
             forecast: 6,
             learn_noise: false,
             student_t: None,
+            diagnostic_budget: DIAGNOSTIC_BUDGET,
+            limits: SampleLimits::default(),
         }
     }
 }
@@ -134,8 +200,193 @@ impl SampleSettings {
                 ),
             });
         }
-        Ok(())
+        if self.thin == 0 {
+            return Err(Error::InvalidOption {
+                option: "--thin",
+                message: "the thinning interval is at least 1 (keep every sweep)".into(),
+            });
+        }
+        if self.draws.checked_mul(self.thin).is_none() {
+            return Err(Error::InvalidOption {
+                option: "--thin",
+                message: format!(
+                    "{} draws x thinning {} sweeps overflow",
+                    self.draws, self.thin
+                ),
+            });
+        }
+        // The options alone (a log of no fixes: one state) must fit the limits.
+        self.check_limits(0, None)
     }
+
+    /// The cost of a run on a log of `n` fixes: peak memory and state updates.
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// states  = n + 1,   kept = draws,   sweeps = warmup + draws · thin
+    /// work    = chains · sweeps · states                           (state updates)
+    /// memory  = states · (b_shared + b_chain · chains + b_sampler · min(chains, threads))
+    ///         + 8 · chains · kept · (4 · diagnosed + p)             (kept draws)
+    ///         + 32 · chains · kept · H                              (predictive paths)
+    ///         + 8 · 12 · chains · kept · threads                    (diagnostics' work space)
+    /// ```
+    ///
+    /// with `b_shared` the per-state bytes of the Kalman filter and smoother, the log,
+    /// the rows and the text of `posterior.csv`; `b_chain` a chain's running means and
+    /// variances; `b_sampler` a live sampler's per-state factors; `p` the number of
+    /// learned noise levels. The constants are set from the types' sizes and checked
+    /// against measured peaks in `docs/benchmarks/mission.md`.
+    pub fn estimate(&self, n: usize) -> SampleEstimate {
+        let f = |x: usize| x as f64;
+        let states = f(n) + 1.0;
+        let chains = f(self.chains);
+        let kept = f(self.draws);
+        let threads = f(rayon::current_num_threads().max(1));
+        let live = chains.min(threads);
+        let sweeps = f(self.warmup) + kept * f(self.thin);
+        let sampler = if self.uses_noise_sampler() {
+            SAMPLER_BYTES_NOISE
+        } else {
+            match self.sampler {
+                SamplerKind::Ffbs => SAMPLER_BYTES_FFBS,
+                SamplerKind::SingleSite => SAMPLER_BYTES_SINGLE_SITE,
+            }
+        };
+        let diagnosed = f(diagnosed_states(n, self.chains, self.draws, self.diagnostic_budget)
+            .0
+            .len());
+        let parameters = if self.learn_noise { 2.0 } else { 0.0 };
+        let draw_bytes = 8.0 * chains * kept * (4.0 * diagnosed + parameters)
+            + 32.0 * chains * kept * f(self.forecast)
+            + 96.0 * chains * kept * threads;
+        SampleEstimate {
+            bytes: states * (SHARED_BYTES + CHAIN_BYTES * chains + sampler * live)
+                + draw_bytes
+                + BASE_BYTES,
+            draw_bytes,
+            state_updates: chains * sweeps * states,
+        }
+    }
+
+    /// Refuses a run whose [`SampleSettings::estimate`] on `n` fixes exceeds
+    /// [`SampleSettings::limits`], before any computation. `measurements` is the log's
+    /// file, `None` for the options alone (`n = 0`).
+    ///
+    /// This is the one place `sample` checks its cost; a crate-wide limits module can
+    /// take its place without changing the callers.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidOption`] naming `--draws` (or `--warmup`) when the options alone
+    /// exceed a limit; [`Error::Input`] naming the log's field `k` when its length does.
+    /// Both messages name the override (`--max-memory-mib`, `--max-state-updates`).
+    pub fn check_limits(&self, n: usize, measurements: Option<&Path>) -> Result<()> {
+        const MIB: f64 = 1024.0 * 1024.0;
+        let e = self.estimate(n);
+        let alone = self.estimate(0);
+        let limits = self.limits;
+        let what = if e.bytes > limits.max_memory_mib as f64 * MIB {
+            Some((
+                format!(
+                    "about {:.0} MiB of memory ({:.0} MiB of them for the kept draws: chains x \
+                     draws x (forecast steps and diagnosed states))",
+                    e.bytes / MIB,
+                    e.draw_bytes / MIB
+                ),
+                format!(
+                    "the limit --max-memory-mib {} (raise it, or lower --draws, --chains, \
+                     --forecast, --diagnostic-budget)",
+                    limits.max_memory_mib
+                ),
+                alone.bytes > limits.max_memory_mib as f64 * MIB,
+            ))
+        } else if e.state_updates > limits.max_state_updates as f64 {
+            Some((
+                format!(
+                    "{:.3e} state updates (chains x (warmup + draws x thin) x (n + 1))",
+                    e.state_updates
+                ),
+                format!(
+                    "the limit --max-state-updates {} (raise it, or lower --chains, --warmup, \
+                     --draws, --thin)",
+                    limits.max_state_updates
+                ),
+                alone.state_updates > limits.max_state_updates as f64,
+            ))
+        } else {
+            None
+        };
+        let Some((need, limit, options_alone)) = what else {
+            return Ok(());
+        };
+        match measurements {
+            Some(path) if !options_alone => Err(Error::input(
+                Location::file(path).with_field("k"),
+                format!("{n} fixes: sampling them needs {need}, above {limit}"),
+            )),
+            _ => {
+                let option = if self.warmup > self.draws.saturating_mul(self.thin) {
+                    "--warmup"
+                } else {
+                    "--draws"
+                };
+                Err(Error::InvalidOption {
+                    option,
+                    message: format!(
+                        "{} chains x {} warm-up + {} draws (thin {}), forecast {}: needs {need} \
+                         even for one state, above {limit}",
+                        self.chains, self.warmup, self.draws, self.thin, self.forecast
+                    ),
+                })
+            }
+        }
+    }
+}
+
+/// Per-state bytes independent of the chains: the Kalman filter's predicted and filtered
+/// and the smoother's Gaussians (3 x 160), the log and its line numbers (40), the
+/// sampler's problem (32), one [`PosteriorRow`] (~208) and its line of `posterior.csv`
+/// (17 numbers of up to 24 characters, ~400); rounded up.
+const SHARED_BYTES: f64 = 1200.0;
+/// Per-state bytes of each chain's running means and variances, kept until merged.
+const CHAIN_BYTES: f64 = 64.0;
+/// Per-state bytes of a live FFBS sampler (offset, gain, square root, path, fixes).
+const SAMPLER_BYTES_FFBS: f64 = 360.0;
+/// Per-state bytes of a live single-site sampler (data term, factor index, path, fixes).
+const SAMPLER_BYTES_SINGLE_SITE: f64 = 120.0;
+/// Per-state bytes of a live noise sampler (the FFBS factors, the per-step models and
+/// weights).
+const SAMPLER_BYTES_NOISE: f64 = 1400.0;
+/// The program itself (code, thread stacks, allocator slack).
+const BASE_BYTES: f64 = 16.0 * 1024.0 * 1024.0;
+
+/// The states `x_k` whose draws are kept for R-hat and ESS, and the stride between them.
+///
+/// Each diagnosed state keeps `4 · chains · draws` values. When all `n + 1` states fit
+/// in `budget` values they are all diagnosed (stride 1). Otherwise at most
+/// `cap = max(1, budget / (4 · chains · draws))` are: `k = 0, m, 2m, ... < n` and the
+/// present `k = n`, with `m = ceil(n / (cap - 1))` (only `x_n` when `cap = 1`, stride
+/// `n`). The predictive states `k > n` are always diagnosed (their draws are kept for the
+/// forecast anyway).
+pub fn diagnosed_states(
+    n: usize,
+    chains: usize,
+    draws: usize,
+    budget: usize,
+) -> (Vec<usize>, usize) {
+    let per_state = chains.saturating_mul(draws).saturating_mul(4).max(1);
+    let cap = (budget / per_state).max(1);
+    if cap > n {
+        return ((0..=n).collect(), 1);
+    }
+    if cap == 1 {
+        return (vec![n], n.max(1));
+    }
+    let stride = n.div_ceil(cap - 1);
+    let mut ks: Vec<usize> = (0..n).step_by(stride).collect();
+    ks.push(n);
+    (ks, stride)
 }
 
 /// The posterior summary of one state `x_k`: mean, sd, split R-hat and bulk ESS of each
@@ -148,21 +399,116 @@ pub struct PosteriorRow {
     pub mean: SVector<f64, 4>,
     /// Posterior standard deviations.
     pub sd: SVector<f64, 4>,
-    /// Rank-normalised split R-hat (Vehtari et al. 2021).
+    /// Rank-normalised split R-hat (Vehtari et al. 2021); NaN when not `diagnosed`.
     pub rhat: SVector<f64, 4>,
-    /// Bulk effective sample size.
+    /// Bulk effective sample size; NaN when not `diagnosed`.
     pub ess: SVector<f64, 4>,
+    /// Tail effective sample size; NaN when not `diagnosed`.
+    pub ess_tail: SVector<f64, 4>,
+    /// Whether the state's draws were kept for diagnostics ([`diagnosed_states`]).
+    pub diagnosed: bool,
+}
+
+/// Which diagnostic crossed its threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WarningKind {
+    /// The largest R-hat is above [`RHAT_WARNING`].
+    Rhat,
+    /// The smallest bulk ESS is below [`ESS_WARNING`].
+    EssBulk,
+    /// The smallest tail ESS is below [`ESS_WARNING`].
+    EssTail,
+}
+
+impl WarningKind {
+    /// The name in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            WarningKind::Rhat => "max_rhat",
+            WarningKind::EssBulk => "min_ess",
+            WarningKind::EssTail => "min_ess_tail",
+        }
+    }
+}
+
+/// A convergence warning of `sample`: the worst value of one diagnostic and where it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Warning {
+    /// The diagnostic.
+    pub kind: WarningKind,
+    /// Its worst value.
+    pub value: f64,
+    /// The threshold it crossed.
+    pub threshold: f64,
+    /// The state `k` and component (1-based, as the columns of `posterior.csv`), or
+    /// `None` for a learned noise level.
+    pub at: Option<(usize, usize)>,
+    /// The learned noise level (`"q"`, `"meas_var"`), when it is the worst.
+    pub parameter: Option<&'static str>,
+}
+
+impl Warning {
+    /// The line printed on stderr.
+    pub fn message(&self) -> String {
+        let place = match (self.at, self.parameter) {
+            (Some((k, c)), _) => format!("x_{k} component {c}"),
+            (None, Some(p)) => p.to_owned(),
+            (None, None) => "?".to_owned(),
+        };
+        match self.kind {
+            WarningKind::Rhat => format!(
+                "warning: max R-hat {:.3} > {} (at {place}): the chains have not mixed; the \
+                 posterior summaries are unreliable (run longer: --warmup, --draws; or use \
+                 --sampler ffbs)",
+                self.value, self.threshold
+            ),
+            WarningKind::EssBulk | WarningKind::EssTail => format!(
+                "warning: {} ESS {:.0} < {} (at {place}): too few effective draws for reliable \
+                 R-hat and Monte Carlo errors (run longer: --draws)",
+                if self.kind == WarningKind::EssBulk {
+                    "min bulk"
+                } else {
+                    "min tail"
+                },
+                self.value,
+                self.threshold
+            ),
+        }
+    }
+
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "kind": self.kind.name(),
+            "value": self.value,
+            "threshold": self.threshold,
+            "k": self.at.map(|a| a.0),
+            "component": self.at.map(|a| a.1),
+            "parameter": self.parameter,
+        })
+    }
 }
 
 /// The result of `sample`.
 #[derive(Debug, Clone)]
 pub struct SampleResult {
-    /// The multi-chain posterior (every state stored, and the predictive ensemble).
+    /// The multi-chain posterior: the streamed means and sds of every state, the draws of
+    /// the diagnosed states ([`diagnosed_states`]), the noise levels' draws and the
+    /// predictive ensemble.
     pub posterior: Posterior<4>,
     /// One row per `k = 0..n+H`.
     pub rows: Vec<PosteriorRow>,
     /// Sampling wall time, seconds, warm-up included.
     pub seconds: f64,
+    /// Diagnostics wall time (R-hat, ESS of the diagnosed states and the predictive).
+    pub diagnostics_seconds: f64,
+    /// The start of the whole command: [`sample`] sets its own start; the command line
+    /// sets it to before the inputs are read. `total_seconds` in `summary.json` is the
+    /// time from it to the rendering of `summary.json`.
+    pub started: Instant,
+    /// The diagnosed states `k <= n` and their stride ([`diagnosed_states`]).
+    pub diagnosed: (Vec<usize>, usize),
+    /// The cost estimated before the run ([`SampleSettings::estimate`]).
+    pub estimate: SampleEstimate,
     /// The settings used.
     pub settings: SampleSettings,
     /// The Kalman filter's results on the same log (log-likelihood, the matrices).
@@ -182,7 +528,17 @@ pub fn sample(
     meas: &Measurements,
     settings: &SampleSettings,
 ) -> Result<SampleResult> {
+    let started = Instant::now();
     settings.validate()?;
+    let n = meas.fixes.len();
+    settings.check_limits(n, Some(&meas.source))?;
+    let estimate = settings.estimate(n);
+    let diagnosed = diagnosed_states(n, settings.chains, settings.draws, settings.diagnostic_budget);
+    let store = if diagnosed.0.len() == n + 1 {
+        Store::All
+    } else {
+        Store::states::<4>(diagnosed.0.iter().copied())
+    };
     let kalman = track(spec, meas, settings.forecast)?;
     let (models, _) = step_models(spec, meas)?;
     let problem = if models.len() == 1 {
@@ -192,9 +548,10 @@ pub fn sample(
     };
     let run = RunSettings::default()
         .with_chains(settings.chains)
-        .with_iterations(settings.warmup, settings.draws)
+        .with_iterations(settings.warmup, settings.draws * settings.thin)
+        .with_thin(settings.thin)
         .with_seed(settings.seed)
-        .with_store(Store::All)
+        .with_store(store)
         .with_forecast(settings.forecast);
     let start = Instant::now();
     let posterior = if settings.uses_noise_sampler() {
@@ -207,7 +564,9 @@ pub fn sample(
         }
     };
     let seconds = start.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let rows = posterior_rows(&posterior)?;
+    let diagnostics_seconds = clock.elapsed().as_secs_f64();
     let noise = if settings.learn_noise {
         let summary = |p: Parameter| -> Result<ParameterSummary> {
             let trace =
@@ -229,6 +588,10 @@ pub fn sample(
         posterior,
         rows,
         seconds,
+        diagnostics_seconds,
+        started,
+        diagnosed,
+        estimate,
         settings: settings.clone(),
         kalman,
         noise,
@@ -313,6 +676,8 @@ pub struct ParameterSummary {
     pub q975: f64,
     /// Bulk effective sample size.
     pub ess: f64,
+    /// Tail effective sample size.
+    pub ess_tail: f64,
     /// Rank-normalised split R-hat.
     pub rhat: f64,
 }
@@ -327,6 +692,7 @@ impl ParameterSummary {
             q025,
             q975,
             ess: d.ess_bulk,
+            ess_tail: d.ess_tail,
             rhat: d.rhat,
         })
     }
@@ -353,59 +719,135 @@ pub struct NoiseSummary {
     pub meas_var: ParameterSummary,
 }
 
+/// The rows of `posterior.csv`: the streamed mean and sd of every state, the
+/// diagnostics of the stored ones and of the predictive, computed in parallel (one rayon
+/// task per trace, results collected in trace order, so any number of threads gives the
+/// same bits).
 fn posterior_rows(p: &Posterior<4>) -> Result<Vec<PosteriorRow>> {
     let n = p.n();
-    let mut rows = Vec::new();
-    for k in 0..=n {
-        let mut rhat = SVector::<f64, 4>::zeros();
-        let mut ess = SVector::<f64, 4>::zeros();
-        for c in 0..4 {
-            let d = p
-                .diagnostics(k, c)
-                .ok_or(track_mcmc::Error::TraceOutOfRange {
-                    k,
-                    component: c,
-                    n,
-                    states: 4,
-                })??;
-            rhat[c] = d.rhat;
-            ess[c] = d.ess_bulk;
-        }
-        rows.push(PosteriorRow {
+    let nan = SVector::<f64, 4>::repeat(f64::NAN);
+    let mut rows: Vec<PosteriorRow> = (0..=n)
+        .map(|k| PosteriorRow {
             k,
             mean: p.mean(k).unwrap_or_default(),
             sd: p.sd(k).unwrap_or_default(),
-            rhat,
-            ess,
-        });
+            rhat: nan,
+            ess: nan,
+            ess_tail: nan,
+            diagnosed: false,
+        })
+        .collect();
+    for (t, d) in p.traces().iter().zip(p.trace_diagnostics()) {
+        let d = d?;
+        let row = &mut rows[t.k];
+        row.rhat[t.component] = d.rhat;
+        row.ess[t.component] = d.ess_bulk;
+        row.ess_tail[t.component] = d.ess_tail;
+        row.diagnosed = true;
     }
     if let Some(f) = p.forecast() {
-        for h in 1..=f.horizon() {
-            let mut row = PosteriorRow {
-                k: n + h,
-                mean: SVector::zeros(),
-                sd: SVector::zeros(),
-                rhat: SVector::zeros(),
-                ess: SVector::zeros(),
-            };
-            for c in 0..4 {
+        let pairs: Vec<(usize, usize)> = (1..=f.horizon())
+            .flat_map(|h| (0..4).map(move |c| (h, c)))
+            .collect();
+        let diags: Vec<Result<Diagnostics>> = pairs
+            .par_iter()
+            .map(|&(h, c)| {
                 let chains = p.forecast_trace(h, c).unwrap_or_default();
-                let d = Diagnostics::of(&chains)?;
-                row.mean[c] = d.mean;
-                row.sd[c] = d.sd;
-                row.rhat[c] = d.rhat;
-                row.ess[c] = d.ess_bulk;
-            }
-            rows.push(row);
+                Ok(Diagnostics::of(&chains)?)
+            })
+            .collect();
+        for h in 1..=f.horizon() {
+            rows.push(PosteriorRow {
+                k: n + h,
+                mean: nan,
+                sd: nan,
+                rhat: nan,
+                ess: nan,
+                ess_tail: nan,
+                diagnosed: true,
+            });
+        }
+        for (&(h, c), d) in pairs.iter().zip(diags) {
+            let d = d?;
+            let row = &mut rows[n + h];
+            row.mean[c] = d.mean;
+            row.sd[c] = d.sd;
+            row.rhat[c] = d.rhat;
+            row.ess[c] = d.ess_bulk;
+            row.ess_tail[c] = d.ess_tail;
         }
     }
     Ok(rows)
 }
 
 impl SampleResult {
-    /// The smallest bulk ESS over every row and component (NaN-free values only).
+    /// The smallest bulk ESS over every diagnosed row and component (NaN-free values
+    /// only).
     pub fn min_ess(&self) -> f64 {
         self.fold_finite(|r| &r.ess, f64::INFINITY, f64::min)
+    }
+
+    /// The smallest tail ESS over every diagnosed row and component (NaN-free values
+    /// only).
+    pub fn min_ess_tail(&self) -> f64 {
+        self.fold_finite(|r| &r.ess_tail, f64::INFINITY, f64::min)
+    }
+
+    /// The convergence warnings: the largest R-hat above [`RHAT_WARNING`], the smallest
+    /// bulk and tail ESS below [`ESS_WARNING`], over the diagnosed states, the
+    /// predictive and the learned noise levels; at most one of each kind, at its worst
+    /// place.
+    pub fn warnings(&self) -> Vec<Warning> {
+        let mut out = Vec::new();
+        let kinds = [
+            (WarningKind::Rhat, RHAT_WARNING),
+            (WarningKind::EssBulk, ESS_WARNING),
+            (WarningKind::EssTail, ESS_WARNING),
+        ];
+        for (kind, threshold) in kinds {
+            let worse = |a: f64, b: f64| match kind {
+                WarningKind::Rhat => a > b,
+                _ => a < b,
+            };
+            let mut worst: Option<Warning> = None;
+            let mut consider = |value: f64, at: Option<(usize, usize)>, parameter| {
+                if value.is_finite() && worst.is_none_or(|w| worse(value, w.value)) {
+                    worst = Some(Warning {
+                        kind,
+                        value,
+                        threshold,
+                        at,
+                        parameter,
+                    });
+                }
+            };
+            for r in &self.rows {
+                let column = match kind {
+                    WarningKind::Rhat => &r.rhat,
+                    WarningKind::EssBulk => &r.ess,
+                    WarningKind::EssTail => &r.ess_tail,
+                };
+                for (c, &v) in column.iter().enumerate() {
+                    consider(v, Some((r.k, c + 1)), None);
+                }
+            }
+            if let Some(n) = &self.noise {
+                for (name, p) in [("q", &n.q), ("meas_var", &n.meas_var)] {
+                    let v = match kind {
+                        WarningKind::Rhat => p.rhat,
+                        WarningKind::EssBulk => p.ess,
+                        WarningKind::EssTail => p.ess_tail,
+                    };
+                    consider(v, None, Some(name));
+                }
+            }
+            if let Some(w) = worst
+                && worse(w.value, threshold)
+            {
+                out.push(w);
+            }
+        }
+        out
     }
 
     /// The largest R-hat over every row and component (NaN-free values only).
@@ -436,11 +878,21 @@ impl SampleResult {
             }
         }
         s.push('\n');
+        s.reserve(self.rows.len() * 400);
         for r in &self.rows {
             let _ = write!(s, "{}", r.k);
-            for v in [&r.mean, &r.sd, &r.rhat, &r.ess] {
+            for v in [&r.mean, &r.sd] {
                 for x in v.iter() {
                     let _ = write!(s, ",{x}");
+                }
+            }
+            for v in [&r.rhat, &r.ess] {
+                for x in v.iter() {
+                    if r.diagnosed {
+                        let _ = write!(s, ",{x}");
+                    } else {
+                        s.push(',');
+                    }
                 }
             }
             s.push('\n');
@@ -448,8 +900,10 @@ impl SampleResult {
         s
     }
 
-    /// The `summary.json` of `sample`.
+    /// The `summary.json` of `sample`; `total_seconds` is the time from
+    /// [`SampleResult::started`] to this call.
     pub fn summary_json(&self) -> serde_json::Value {
+        let total_seconds = self.started.elapsed().as_secs_f64();
         let min_ess = self.min_ess();
         let mut summary = serde_json::json!({
             "loglik": self.kalman.filtered.log_likelihood,
@@ -457,7 +911,10 @@ impl SampleResult {
             "process_cov": matrix_json(self.kalman.nominal.process_cov()),
             "sampler": self.settings.sampler.name(),
             "seconds": self.seconds,
+            "diagnostics_seconds": self.diagnostics_seconds,
+            "total_seconds": total_seconds,
             "draws": self.settings.draws,
+            "thin": self.settings.thin,
             "warmup": self.settings.warmup,
             "chains": self.settings.chains,
             "seed": self.settings.seed,
@@ -465,7 +922,20 @@ impl SampleResult {
             "n": self.posterior.n(),
             "min_ess": min_ess,
             "max_rhat": self.max_rhat(),
+            "min_ess_tail": self.min_ess_tail(),
             "ess_per_second": min_ess / self.seconds.max(f64::MIN_POSITIVE),
+            "ess_per_second_total": min_ess / total_seconds.max(f64::MIN_POSITIVE),
+            "diagnostics": {
+                "states": self.diagnosed.0.len(),
+                "all_states": self.diagnosed.0.len() == self.posterior.n() + 1,
+                "stride": self.diagnosed.1,
+                "budget": self.settings.diagnostic_budget,
+            },
+            "estimate": {
+                "memory_mib": self.estimate.bytes / (1024.0 * 1024.0),
+                "state_updates": self.estimate.state_updates,
+            },
+            "warnings": self.warnings().iter().map(Warning::json).collect::<Vec<_>>(),
             "learn_noise": self.settings.learn_noise,
             "student_t": self.settings.student_t,
         });
@@ -494,14 +964,15 @@ impl SampleResult {
     }
 
     /// The files of `sample`: `posterior.csv`, `summary.json` and, with Student-t fixes,
-    /// `fix_weights.csv`.
+    /// `fix_weights.csv`. `summary.json` is rendered last, so its `total_seconds`
+    /// includes the formatting of the other files (only their writing to disk is not).
     pub fn output(&self) -> Output {
         let mut out = Output::new();
         out.add("posterior.csv", self.posterior_csv());
-        out.add("summary.json", json_text(&self.summary_json()));
         if let Some(w) = self.fix_weights_csv() {
             out.add("fix_weights.csv", w);
         }
+        out.add("summary.json", json_text(&self.summary_json()));
         out
     }
 }

@@ -730,6 +730,7 @@ fn sampler_spec(doc: &Doc, s: Option<&SamplerSection>) -> Result<SampleSettings>
         forecast: 0,
         learn_noise: false,
         student_t: None,
+        ..SampleSettings::default()
     };
     if let Some(s) = s {
         if let Some(k) = &s.kind {

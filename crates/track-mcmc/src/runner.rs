@@ -27,6 +27,20 @@ pub enum Store {
     All,
 }
 
+impl Store {
+    /// Every component `0..S` of each state `k` in `states`, in that order (a
+    /// [`Store::Components`]): the bounded choice for long paths, whose `Store::All`
+    /// would hold `chains · kept · (n + 1) · S` numbers.
+    pub fn states<const S: usize>(states: impl IntoIterator<Item = usize>) -> Self {
+        Store::Components(
+            states
+                .into_iter()
+                .flat_map(|k| (0..S).map(move |c| (k, c)))
+                .collect(),
+        )
+    }
+}
+
 /// The settings of a run, validated before any work starts.
 ///
 /// Each chain `c` draws from its own stream: `ChaCha8Rng::seed_from_u64(seed)` then
@@ -486,6 +500,14 @@ impl<const S: usize> Posterior<S> {
     /// As [`Diagnostics::of`].
     pub fn diagnostics(&self, k: usize, component: usize) -> Option<Result<Diagnostics>> {
         self.trace(k, component).map(Trace::diagnostics)
+    }
+
+    /// The diagnostics of every stored trace, in the order of [`Posterior::traces`],
+    /// computed in parallel on rayon's thread pool (one task per trace; each result
+    /// depends only on its trace, so the output is bit-identical for any number of
+    /// threads). Memory beyond the traces: a few copies of one trace per thread.
+    pub fn trace_diagnostics(&self) -> Vec<Result<Diagnostics>> {
+        self.traces.par_iter().map(Trace::diagnostics).collect()
     }
 
     /// The largest R-hat and the smallest bulk ESS over the stored state traces and the

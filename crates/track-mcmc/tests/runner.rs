@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{paper_model, problem};
+use common::{paper_model, problem, tolerance};
 use rand::Rng;
 use track_mcmc::{
     BlockedGibbs, Error, RunSettings, Sampler, SingleSiteGibbs, Store, run_blocked, run_chains,
@@ -256,4 +256,133 @@ fn first_draws_for_a_fixed_seed_are_pinned() {
             }
         }
     }
+}
+
+/// The pooled mean and sd (`N - 1`) of the draws of every chain, by two passes.
+fn two_pass(chains: &[Vec<f64>]) -> (f64, f64) {
+    let all: Vec<f64> = chains.iter().flatten().copied().collect();
+    let n = all.len() as f64;
+    let m = all.iter().sum::<f64>() / n;
+    let v = all.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+    (m, v.sqrt())
+}
+
+/// A plausible wrong pooling: the mean of the chain means and the mean of the chain sds
+/// (ignores the spread between chains).
+fn mean_of_chain_sds(chains: &[Vec<f64>]) -> (f64, f64) {
+    let per: Vec<(f64, f64)> = chains.iter().map(|c| two_pass(&[c.clone()])).collect();
+    let k = per.len() as f64;
+    (
+        per.iter().map(|p| p.0).sum::<f64>() / k,
+        per.iter().map(|p| p.1).sum::<f64>() / k,
+    )
+}
+
+/// The largest relative difference, over every state and component, between the
+/// posterior's streamed mean and sd and `reference` of its stored draws (all stored).
+fn streamed_error(post: &track_mcmc::Posterior<4>, reference: fn(&[Vec<f64>]) -> (f64, f64)) -> f64 {
+    let mut worst: f64 = 0.0;
+    for t in post.traces() {
+        let (m, sd) = reference(&t.chains);
+        let scale = m.abs() + sd;
+        let streamed_m = post.mean(t.k).unwrap()[t.component];
+        let streamed_sd = post.sd(t.k).unwrap()[t.component];
+        worst = worst
+            .max((streamed_m - m).abs() / scale)
+            .max((streamed_sd - sd).abs() / scale);
+    }
+    worst
+}
+
+fn streamed_posteriors() -> Vec<track_mcmc::Posterior<4>> {
+    let p = problem(&paper_model(), 15, 6);
+    let s = RunSettings::default()
+        .with_chains(3)
+        .with_iterations(30, 301)
+        .with_thin(3)
+        .with_seed(8)
+        .with_store(Store::All);
+    vec![
+        run_blocked(&p, &s).unwrap(),
+        run_single_site(&p, &s).unwrap(),
+    ]
+}
+
+/// The means and sds of every state are streamed (nothing stored): they equal the
+/// two-pass mean and sd of all stored draws of all chains to 1e-12 relative, for both
+/// samplers, with thinning and unequal chain contributions to the pooled spread.
+#[test]
+fn streamed_means_and_sds_match_the_stored_draws_to_1e_12() {
+    for post in streamed_posteriors() {
+        assert_eq!(post.traces().len(), 16 * 4);
+        let e = streamed_error(&post, two_pass);
+        assert!(e <= tolerance::STREAMING_REL, "relative error {e}");
+    }
+}
+
+/// Negative control of the test above: the same comparison against a wrong pooling (the
+/// average of the chains' sds, which ignores the spread of the chain means) fails.
+#[test]
+fn streamed_means_and_sds_check_rejects_the_average_of_chain_sds() {
+    for post in streamed_posteriors() {
+        let e = streamed_error(&post, mean_of_chain_sds);
+        assert!(e > tolerance::STREAMING_REL, "relative error {e}");
+    }
+}
+
+/// `Posterior::trace_diagnostics` runs on rayon's pool: on 1 and on 2 threads its
+/// results are bit-identical, and equal to the serial `Trace::diagnostics` in order.
+#[test]
+fn trace_diagnostics_on_one_and_two_threads_are_bit_identical() {
+    let p = problem(&paper_model(), 20, 7);
+    let post = run_single_site(&p, &settings().with_store(Store::All)).unwrap();
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| post.trace_diagnostics())
+    };
+    let bits = |d: &[track_mcmc::Result<track_mcmc::Diagnostics>]| -> Vec<[u64; 6]> {
+        d.iter()
+            .map(|d| {
+                let d = d.as_ref().unwrap();
+                [d.mean, d.sd, d.rhat, d.ess_bulk, d.ess_tail, d.mcse_mean].map(f64::to_bits)
+            })
+            .collect()
+    };
+    let serial: Vec<_> = post.traces().iter().map(|t| t.diagnostics()).collect();
+    assert_eq!(bits(&on(1)), bits(&serial));
+    assert_eq!(bits(&on(2)), bits(&serial));
+}
+
+/// Negative control of the bit-identity check: the diagnostics of the same draws
+/// reduced in another order (the chains reversed) differ in the last bits for some
+/// trace, so a non-deterministic reduction order would be caught.
+#[test]
+fn trace_diagnostics_bit_check_rejects_another_reduction_order() {
+    let p = problem(&paper_model(), 20, 7);
+    let post = run_single_site(&p, &settings().with_store(Store::All)).unwrap();
+    let differs = post.traces().iter().any(|t| {
+        let mut rev = t.chains.clone();
+        rev.reverse();
+        let (a, b) = (
+            t.diagnostics().unwrap(),
+            track_mcmc::Diagnostics::of(&rev).unwrap(),
+        );
+        a.mean.to_bits() != b.mean.to_bits() || a.sd.to_bits() != b.sd.to_bits()
+    });
+    assert!(differs);
+}
+
+#[test]
+fn store_states_keeps_every_component_of_the_chosen_states() {
+    assert_eq!(
+        Store::states::<2>([3, 0]),
+        Store::Components(vec![(3, 0), (3, 1), (0, 0), (0, 1)])
+    );
+    let p = problem(&paper_model(), 12, 3);
+    let post = run_blocked(&p, &settings().with_store(Store::states::<4>([12, 4]))).unwrap();
+    assert_eq!(post.traces().len(), 8);
+    assert!(post.trace(4, 3).is_some() && post.trace(5, 0).is_none());
 }

@@ -11,6 +11,11 @@ pub mod tolerance {
     /// of the singular-noise model, Welford against a two-pass mean): metres of order
     /// 10^2, f64 rounding accumulated over tens of operations.
     pub const EXACT_ABS: f64 = 1e-8;
+    /// Streamed (Welford per chain, Chan et al. across chains) against two-pass means and
+    /// sds of the same stored draws, relative to `|mean| + sd`: both are sums of a few
+    /// thousand terms, each rounding error about `f64::EPSILON` times the scale, so their
+    /// difference is of order `sqrt(N) ε ≈ 1e-14`; 1e-12 leaves a factor 100.
+    pub const STREAMING_REL: f64 = 1e-12;
 }
 
 use nalgebra::{Matrix4, Vector2, Vector4};
