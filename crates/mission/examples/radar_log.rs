@@ -32,10 +32,18 @@ prior_cov = [
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let n: usize = args.next().map(|s| s.parse()).transpose()?.unwrap_or(10_000);
+    let n: usize = args
+        .next()
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(10_000);
     let seed: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(2016);
     let dir = PathBuf::from(args.next().unwrap_or_else(|| "radar-log".into()));
-    let model = LinearGaussian::<f64, 4, 2>::position_radar(&ContinuousModel::viscous(0.1, 0.5)?, 1.0, 4.0)?;
+    let model = LinearGaussian::<f64, 4, 2>::position_radar(
+        &ContinuousModel::viscous(0.1, 0.5)?,
+        1.0,
+        4.0,
+    )?;
     let prior = Gaussian::new(
         Vector4::new(0.0, 0.0, 2.0, 1.0),
         Matrix4::from_diagonal(&Vector4::new(10.0, 10.0, 1.0, 1.0)),

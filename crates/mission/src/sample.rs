@@ -226,7 +226,7 @@ impl SampleSettings {
     /// ```text
     /// states  = n + 1,   kept = draws,   sweeps = warmup + draws · thin
     /// work    = chains · sweeps · states                           (state updates)
-    /// memory  = states · (b_shared + b_chain · chains + b_sampler · min(chains, threads))
+    /// memory  = states · (b_shared + b_chain · chains + b_sampler · (min(chains, threads) + 1))
     ///         + 8 · chains · kept · (4 · diagnosed + p)             (kept draws)
     ///         + 32 · chains · kept · H                              (predictive paths)
     ///         + 8 · 12 · chains · kept · threads                    (diagnostics' work space)
@@ -234,7 +234,8 @@ impl SampleSettings {
     ///
     /// with `b_shared` the per-state bytes of the Kalman filter and smoother, the log,
     /// the rows and the text of `posterior.csv`; `b_chain` a chain's running means and
-    /// variances; `b_sampler` a live sampler's per-state factors; `p` the number of
+    /// variances; `b_sampler` a sampler's per-state factors (the running ones and the
+    /// prototype they are cloned from); `p` the number of
     /// learned noise levels. The constants are set from the types' sizes and checked
     /// against measured peaks in `docs/benchmarks/mission.md`.
     pub fn estimate(&self, n: usize) -> SampleEstimate {
@@ -243,7 +244,8 @@ impl SampleSettings {
         let chains = f(self.chains);
         let kept = f(self.draws);
         let threads = f(rayon::current_num_threads().max(1));
-        let live = chains.min(threads);
+        // Each chain's sampler is cloned from a prototype that lives through the run.
+        let live = chains.min(threads) + 1.0;
         let sweeps = f(self.warmup) + kept * f(self.thin);
         let sampler = if self.uses_noise_sampler() {
             SAMPLER_BYTES_NOISE
@@ -253,9 +255,11 @@ impl SampleSettings {
                 SamplerKind::SingleSite => SAMPLER_BYTES_SINGLE_SITE,
             }
         };
-        let diagnosed = f(diagnosed_states(n, self.chains, self.draws, self.diagnostic_budget)
-            .0
-            .len());
+        let diagnosed = f(
+            diagnosed_states(n, self.chains, self.draws, self.diagnostic_budget)
+                .0
+                .len(),
+        );
         let parameters = if self.learn_noise { 2.0 } else { 0.0 };
         let draw_bytes = 8.0 * chains * kept * (4.0 * diagnosed + parameters)
             + 32.0 * chains * kept * f(self.forecast)
@@ -346,9 +350,11 @@ impl SampleSettings {
 
 /// Per-state bytes independent of the chains: the Kalman filter's predicted and filtered
 /// and the smoother's Gaussians (3 x 160), the log and its line numbers (40), the
-/// sampler's problem (32), one [`PosteriorRow`] (~208) and its line of `posterior.csv`
-/// (17 numbers of up to 24 characters, ~400); rounded up.
-const SHARED_BYTES: f64 = 1200.0;
+/// sampler's problem and its copies (~100), one [`PosteriorRow`] (~208) and its line of
+/// `posterior.csv` (17 numbers, ~170 to ~400 characters), allocator slack; set so that
+/// the estimate is at or above the peak measured at `n = 10^6` (2954 bytes per state in
+/// all with FFBS, `docs/benchmarks/mission.md`).
+const SHARED_BYTES: f64 = 1600.0;
 /// Per-state bytes of each chain's running means and variances, kept until merged.
 const CHAIN_BYTES: f64 = 64.0;
 /// Per-state bytes of a live FFBS sampler (offset, gain, square root, path, fixes).
@@ -533,7 +539,12 @@ pub fn sample(
     let n = meas.fixes.len();
     settings.check_limits(n, Some(&meas.source))?;
     let estimate = settings.estimate(n);
-    let diagnosed = diagnosed_states(n, settings.chains, settings.draws, settings.diagnostic_budget);
+    let diagnosed = diagnosed_states(
+        n,
+        settings.chains,
+        settings.draws,
+        settings.diagnostic_budget,
+    );
     let store = if diagnosed.0.len() == n + 1 {
         Store::All
     } else {

@@ -270,7 +270,7 @@ fn two_pass(chains: &[Vec<f64>]) -> (f64, f64) {
 /// A plausible wrong pooling: the mean of the chain means and the mean of the chain sds
 /// (ignores the spread between chains).
 fn mean_of_chain_sds(chains: &[Vec<f64>]) -> (f64, f64) {
-    let per: Vec<(f64, f64)> = chains.iter().map(|c| two_pass(&[c.clone()])).collect();
+    let per: Vec<(f64, f64)> = chains.iter().map(|c| two_pass(std::slice::from_ref(c))).collect();
     let k = per.len() as f64;
     (
         per.iter().map(|p| p.0).sum::<f64>() / k,
@@ -280,7 +280,10 @@ fn mean_of_chain_sds(chains: &[Vec<f64>]) -> (f64, f64) {
 
 /// The largest relative difference, over every state and component, between the
 /// posterior's streamed mean and sd and `reference` of its stored draws (all stored).
-fn streamed_error(post: &track_mcmc::Posterior<4>, reference: fn(&[Vec<f64>]) -> (f64, f64)) -> f64 {
+fn streamed_error(
+    post: &track_mcmc::Posterior<4>,
+    reference: fn(&[Vec<f64>]) -> (f64, f64),
+) -> f64 {
     let mut worst: f64 = 0.0;
     for t in post.traces() {
         let (m, sd) = reference(&t.chains);
