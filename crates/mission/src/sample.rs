@@ -12,9 +12,7 @@ use track_mcmc::{
     Store,
 };
 
-use crate::error::Location;
-
-use crate::error::{Error, Result};
+use crate::error::{Error, Location, Result};
 use crate::measurements::Measurements;
 use crate::model_file::TargetSpec;
 use crate::output::{Output, json_text, matrix_json};
@@ -79,7 +77,7 @@ pub struct SampleSettings {
 /// The default [`SampleSettings::diagnostic_budget`]: `2^23` values (64 MiB of draws).
 /// With the defaults (4 chains x 1000 draws, 16 000 values per state) that is every
 /// state of a log of up to 523 fixes and 524 states of a longer one; their diagnostics
-/// take about 2 s on two cores.
+/// take about 4 s of CPU (`docs/benchmarks/mission.md`).
 pub const DIAGNOSTIC_BUDGET: usize = 1 << 23;
 
 /// R-hat above this gets a warning (Vehtari et al. 2021, section 4: "R-hat < 1.01").
@@ -162,8 +160,11 @@ impl SampleSettings {
     ///
     /// [`Error::InvalidOption`] for no chains, fewer draws than the diagnostics need,
     /// degrees of freedom that are not finite and positive (`--student-t`), the
-    /// single-site sampler with `--learn-noise` or `--student-t` (`--sampler`), or a
-    /// warm-up shorter than [`SampleSettings::NOISE_WARMUP`] with `--learn-noise` (`--warmup`).
+    /// single-site sampler with `--learn-noise` or `--student-t` (`--sampler`), a
+    /// warm-up shorter than [`SampleSettings::NOISE_WARMUP`] with `--learn-noise`
+    /// (`--warmup`), a zero or overflowing thinning (`--thin`), or options whose cost
+    /// exceeds [`SampleSettings::limits`] even on a log of no fixes (as
+    /// [`SampleSettings::check_limits`]).
     pub fn validate(&self) -> Result<()> {
         if let Some(nu) = self.student_t
             && !(nu.is_finite() && nu > 0.0)
@@ -523,12 +524,15 @@ pub struct SampleResult {
     pub noise: Option<NoiseSummary>,
 }
 
-/// Runs the sampler on a log.
+/// Runs the sampler on a log: the streamed means and sds of every state, R-hat and ESS
+/// of the [`diagnosed_states`] and of the predictive (computed in parallel), after the
+/// cost check of [`SampleSettings::check_limits`].
 ///
 /// # Errors
 ///
-/// [`Error::InvalidOption`] for bad settings; as [`track`]; the samplers' errors
-/// ([`Error::Mcmc`], e.g. a singular `Q` for the single-site sampler).
+/// [`Error::InvalidOption`] for bad settings; [`Error::Input`] (the log's field `k`) for
+/// a log too long for the limits; as [`track`]; the samplers' errors ([`Error::Mcmc`],
+/// e.g. a singular `Q` for the single-site sampler).
 pub fn sample(
     spec: &TargetSpec,
     meas: &Measurements,

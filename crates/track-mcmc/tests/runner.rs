@@ -270,7 +270,10 @@ fn two_pass(chains: &[Vec<f64>]) -> (f64, f64) {
 /// A plausible wrong pooling: the mean of the chain means and the mean of the chain sds
 /// (ignores the spread between chains).
 fn mean_of_chain_sds(chains: &[Vec<f64>]) -> (f64, f64) {
-    let per: Vec<(f64, f64)> = chains.iter().map(|c| two_pass(std::slice::from_ref(c))).collect();
+    let per: Vec<(f64, f64)> = chains
+        .iter()
+        .map(|c| two_pass(std::slice::from_ref(c)))
+        .collect();
     let k = per.len() as f64;
     (
         per.iter().map(|p| p.0).sum::<f64>() / k,
