@@ -74,11 +74,11 @@ pub struct SampleSettings {
     pub limits: SampleLimits,
 }
 
-/// The default [`SampleSettings::diagnostic_budget`]: `2^23` values (64 MiB of draws).
+/// The default [`SampleSettings::diagnostic_budget`]: `2^22` values (32 MiB of draws).
 /// With the defaults (4 chains x 1000 draws, 16 000 values per state) that is every
-/// state of a log of up to 523 fixes and 524 states of a longer one; their diagnostics
-/// take about 4 s of CPU (`docs/benchmarks/mission.md`).
-pub const DIAGNOSTIC_BUDGET: usize = 1 << 23;
+/// state of a log of up to 261 fixes and 262 states of a longer one; their diagnostics
+/// take about 2 s of CPU (`docs/benchmarks/mission.md`).
+pub const DIAGNOSTIC_BUDGET: usize = 1 << 22;
 
 /// R-hat above this gets a warning (Vehtari et al. 2021, section 4: "R-hat < 1.01").
 pub const RHAT_WARNING: f64 = 1.01;
