@@ -94,14 +94,15 @@ pub struct SampleLimits {
     /// The largest estimated peak memory, MiB (`--max-memory-mib`).
     pub max_memory_mib: u64,
     /// The largest number of state updates `chains · (warmup + draws · thin) · (n + 1)`
-    /// (`--max-state-updates`): about 40 ns each for FFBS on one core of the
-    /// reference machine, 150 ns for the noise sampler.
+    /// (`--max-state-updates`): about 40 ns of CPU each for FFBS and the single-site
+    /// sampler on the reference machine, 375 ns for the noise sampler
+    /// (`docs/benchmarks/mission.md`).
     pub max_state_updates: u64,
 }
 
 impl Default for SampleLimits {
-    /// 4096 MiB and `10^10` state updates (about 4 to 10 minutes on two cores): the
-    /// defaults on `n = 10^6` fixes fit (about 2 GiB, `6 · 10^9`).
+    /// 4096 MiB and `10^10` state updates (about 390 s of CPU with FFBS): the
+    /// defaults on `n = 10^6` fixes fit (about 2.8 GiB, `6 · 10^9`).
     fn default() -> Self {
         Self {
             max_memory_mib: 4096,
