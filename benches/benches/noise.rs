@@ -42,7 +42,7 @@ fn setup(n: usize) -> StateSpace<4, 2> {
     StateSpace::new(model, prior, sim.fixes).unwrap()
 }
 
-fn bench_sampler<X: Sampler<4, 2> + Refreshable>(
+fn bench_sampler<X: Sampler<4> + Refreshable>(
     c: &mut Criterion,
     group: &str,
     make: impl Fn(StateSpace<4, 2>) -> X,

@@ -292,7 +292,7 @@ pub struct BackwardStep<const S: usize> {
     pub sqrt: SMatrix<f64, S, S>,
 }
 
-impl<const S: usize, const M: usize> Sampler<S, M> for BlockedGibbs<S, M> {
+impl<const S: usize, const M: usize> Sampler<S> for BlockedGibbs<S, M> {
     /// One exact draw of the whole path (`S` standard normals per state).
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
         let n = self.path.len() - 1;

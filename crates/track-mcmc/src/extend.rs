@@ -249,7 +249,7 @@ fn refresh<const S: usize, const M: usize>(
     }
 }
 
-impl<const S: usize, const M: usize, B: GibbsBlock<S, M>> Sampler<S, M> for ExtendedGibbs<S, M, B> {
+impl<const S: usize, const M: usize, B: GibbsBlock<S, M>> Sampler<S> for ExtendedGibbs<S, M, B> {
     /// The path under the current models, then the block given the path, then the
     /// backward factors under the block's new models (for the next sweep).
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {

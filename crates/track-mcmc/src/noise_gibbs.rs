@@ -1500,7 +1500,7 @@ fn impute_lost<const M: usize, R: Rng + ?Sized>(
     Ok(())
 }
 
-impl<const S: usize, const M: usize> Sampler<S, M> for NoiseGibbs<S, M> {
+impl<const S: usize, const M: usize> Sampler<S> for NoiseGibbs<S, M> {
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
         if !self.dynamic {
             return self.blocked.step(rng);

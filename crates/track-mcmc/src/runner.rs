@@ -569,16 +569,16 @@ impl<const S: usize> Posterior<S> {
 /// The errors of [`RunSettings::validate`]; [`Error::TraceOutOfRange`] for a requested
 /// trace outside the path; the errors of `init` and of the sampler's steps (the first in
 /// chain order).
-pub fn run_chains<const S: usize, const M: usize, X, F>(
+pub fn run_chains<const S: usize, X, F>(
     settings: &RunSettings,
     init: F,
 ) -> Result<Posterior<S>>
 where
-    X: Sampler<S, M> + Send,
+    X: Sampler<S> + Send,
     F: Fn(usize, &mut ChaCha8Rng) -> Result<X> + Sync,
 {
     settings.validate()?;
-    let run = |c: usize| run_chain::<S, M, X, F>(settings, c, &init);
+    let run = |c: usize| run_chain::<S, X, F>(settings, c, &init);
     let outputs: Vec<Result<ChainOutput<S>>> = if settings.parallel && settings.chains > 1 {
         (0..settings.chains).into_par_iter().map(run).collect()
     } else {
@@ -663,13 +663,13 @@ fn trace_pairs(store: &Store, n: usize, states: usize) -> Result<Vec<(usize, usi
     })
 }
 
-fn run_chain<const S: usize, const M: usize, X, F>(
+fn run_chain<const S: usize, X, F>(
     settings: &RunSettings,
     chain: usize,
     init: &F,
 ) -> Result<ChainOutput<S>>
 where
-    X: Sampler<S, M>,
+    X: Sampler<S>,
     F: Fn(usize, &mut ChaCha8Rng) -> Result<X>,
 {
     let mut rng = settings.chain_rng(chain);

@@ -18,7 +18,7 @@ use crate::Result;
 /// noise given the path", reading [`Sampler::path`], and its [`Sampler::predict_into`]
 /// propagates with the current noise draw, so the runner, the storage, the diagnostics
 /// and the forecast need no change.
-pub trait Sampler<const S: usize, const M: usize> {
+pub trait Sampler<const S: usize> {
     /// One sweep of the chain.
     ///
     /// # Errors
@@ -97,7 +97,7 @@ impl core::fmt::Display for Parameter {
 /// every pointer type, so that a method added to the trait is forwarded by all of them.
 macro_rules! forward_sampler {
     ($($pointer:ty),+) => {$(
-        impl<const S: usize, const M: usize, X: Sampler<S, M> + ?Sized> Sampler<S, M> for $pointer {
+        impl<const S: usize, X: Sampler<S> + ?Sized> Sampler<S> for $pointer {
             fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
                 (**self).step(rng)
             }
@@ -123,7 +123,7 @@ macro_rules! forward_sampler {
 forward_sampler!(Box<X>, &mut X);
 
 /// The object-safe face of [`Sampler`], for a sampler chosen at run time or a
-/// collection of different samplers: `Box<dyn DynSampler<S, M> + Send>` is itself a
+/// collection of different samplers: `Box<dyn DynSampler<S> + Send>` is itself a
 /// [`Sampler`] (through the `Box` forwarding), so it goes to [`crate::run_chains`] like
 /// any other.
 ///
@@ -146,7 +146,7 @@ forward_sampler!(Box<X>, &mut X);
 /// let problem = StateSpace::new(model, prior, sim.fixes)?;
 /// let use_blocked = true; // a choice made at run time
 /// let settings = RunSettings::default().with_iterations(10, 50);
-/// let post = run_chains(&settings, |_, _| -> Result<Box<dyn DynSampler<4, 2> + Send>, _> {
+/// let post = run_chains(&settings, |_, _| -> Result<Box<dyn DynSampler<4> + Send>, _> {
 ///     Ok(if use_blocked {
 ///         Box::new(BlockedGibbs::new(problem.clone())?)
 ///     } else {
@@ -157,7 +157,7 @@ forward_sampler!(Box<X>, &mut X);
 /// # Ok(())
 /// # }
 /// ```
-pub trait DynSampler<const S: usize, const M: usize> {
+pub trait DynSampler<const S: usize> {
     /// [`Sampler::step`] with a type-erased generator.
     ///
     /// # Errors
@@ -176,7 +176,7 @@ pub trait DynSampler<const S: usize, const M: usize> {
     fn fix_weights_dyn(&self) -> &[f64];
 }
 
-impl<const S: usize, const M: usize, X: Sampler<S, M>> DynSampler<S, M> for X {
+impl<const S: usize, X: Sampler<S>> DynSampler<S> for X {
     fn step_dyn(&mut self, rng: &mut dyn Rng) -> Result<()> {
         self.step(rng)
     }
@@ -200,7 +200,7 @@ impl<const S: usize, const M: usize, X: Sampler<S, M>> DynSampler<S, M> for X {
 /// A trait object is a [`Sampler`] (and so is its `Box`, by the forwarding above).
 macro_rules! dyn_sampler {
     ($($object:ty),+) => {$(
-        impl<const S: usize, const M: usize> Sampler<S, M> for $object {
+        impl<const S: usize> Sampler<S> for $object {
             fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
                 let mut rng = rng;
                 self.step_dyn(&mut rng)
@@ -225,7 +225,7 @@ macro_rules! dyn_sampler {
     )+};
 }
 
-dyn_sampler!(dyn DynSampler<S, M> + '_, dyn DynSampler<S, M> + Send + '_);
+dyn_sampler!(dyn DynSampler<S> + '_, dyn DynSampler<S> + Send + '_);
 
 /// The forecast dynamics `x_{k+1} = T x_k + sqrt(Q) z`, with `sqrt(Q)` computed once
 /// (exact also for a singular `Q`).

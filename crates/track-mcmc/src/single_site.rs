@@ -343,7 +343,7 @@ fn site_factor_of<const S: usize, const M: usize>(
     })
 }
 
-impl<const S: usize, const M: usize> Sampler<S, M> for SingleSiteGibbs<S, M> {
+impl<const S: usize, const M: usize> Sampler<S> for SingleSiteGibbs<S, M> {
     /// One systematic scan `x_0, .., x_n`.
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
         let n = self.path.len() - 1;

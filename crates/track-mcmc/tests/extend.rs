@@ -122,7 +122,7 @@ fn with_a_block_that_changes_nothing_the_sampler_is_the_blocked_sampler_bit_for_
 #[test]
 fn boxed_trait_object_samplers_draw_what_the_concrete_samplers_draw() {
     use track_mcmc::{BlockedGibbs, DynSampler, NoiseGibbs, NoiseSettings, SingleSiteGibbs};
-    type Boxed = Box<dyn DynSampler<4, 2> + Send>;
+    type Boxed = Box<dyn DynSampler<4> + Send>;
     let p = problem(&paper_model(), 12, 5);
     let settings = RunSettings::default()
         .with_iterations(250, 100)
