@@ -118,23 +118,21 @@ struct MarginalState<const S: usize, const M: usize> {
     /// `ln π(θ)` of the current `θ` when the sampler's filter output and backward
     /// factors are those of the current step models (carry mode only).
     cached: Option<f64>,
-    /// Consecutive rejections since the last acceptance.
-    rejections: usize,
     /// Set for one sweep when the proposal's filter failed numerically: that sweep runs
     /// the inverse-gamma steps of the moved parameters (the fallback), in carry mode too.
     fallback: bool,
-    /// The sweep at which carry mode was switched off after [`STALL_LIMIT`] consecutive
-    /// rejections (the inverse-gamma steps run every sweep from then on).
-    stalled_at: Option<usize>,
 }
 
-/// Consecutive rejections of the frozen move after which carry mode is left for good.
+/// Every `RANDOM_WALK_EVERY`-th proposal of the frozen move is the adapted random walk
+/// instead of the independence proposal (a fixed systematic cycle of two kernels, each
+/// leaving the target invariant).
 ///
-/// In carry mode the collapsed move is the only move of the parameters it draws, so a
-/// move that stopped accepting would freeze them. The frozen proposal accepts about
-/// 60-75 % of its proposals on the paper's model; 50 consecutive rejections at even a 30 %
-/// acceptance rate have probability `0.7^50 ≈ 2e-8`, so a healthy move never trips this.
-const STALL_LIMIT: usize = 50;
+/// In carry mode the collapsed move is the only move of the parameters it draws (and of
+/// `g` always), and an independence proposal can reject for long stretches from a state
+/// in the tail of its proposal: the random-walk sweeps always accept small enough steps,
+/// so the chain cannot stop moving. The cycle depends on the sweep count only, never on
+/// the chain's history, so the kernel after the adaptation is fixed.
+const RANDOM_WALK_EVERY: usize = 5;
 
 /// Degrees of freedom of the independence proposal.
 const PROPOSAL_DOF: f64 = 5.0;
@@ -185,6 +183,9 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
         let z = self.mask() * Vector3::new(z0, z1, z2);
         match &self.frozen {
             None => Ok((theta + self.walk * z, 0.0)),
+            Some(_) if (self.sweeps + 1).is_multiple_of(RANDOM_WALK_EVERY) => {
+                Ok((theta + self.walk * z, 0.0))
+            }
             Some((mu, l)) => {
                 let g = ChiSquared::new(PROPOSAL_DOF).map_or(PROPOSAL_DOF, |c| c.sample(rng));
                 let prop = mu + l * z * (PROPOSAL_DOF / g).sqrt();
@@ -197,7 +198,7 @@ impl<const S: usize, const M: usize> MarginalState<S, M> {
                 let ratio = ln_g(theta) - ln_g(&prop);
                 if !ratio.is_finite() {
                     return Err(Error::MoveNotEvaluable {
-                        mv: "collapsed (q, s²)",
+                        mv: "collapsed (q, s², g)",
                         what: "proposal density ratio",
                         value: ratio,
                         proposal: self.sweeps + 1,
@@ -624,9 +625,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                     carry: student.is_none()
                         && !matches!(measurement, MeasurementStep::Full { .. }),
                     cached: None,
-                    rejections: 0,
                     fallback: false,
-                    stalled_at: None,
                 })
             }
             _ => None,
@@ -773,13 +772,6 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             Some(m) if m.proposed > 0 => Some(m.accepted as f64 / m.proposed as f64),
             _ => None,
         }
-    }
-
-    /// The sweep at which the collapsed move, after 50 consecutive
-    /// rejections in carry mode, handed the parameters it draws back to their
-    /// inverse-gamma steps for good (`None`: it never stalled, or there is no move).
-    pub fn marginal_stalled_at(&self) -> Option<usize> {
-        self.marginal.as_ref().and_then(|m| m.stalled_at)
     }
 
     /// The number of adaptation sweeps of the collapsed move (0 without it).
@@ -1054,8 +1046,14 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             Ok(()) => {
                 let lp2 = self.ln_marginal_target(q2, s22, g2, out.log_likelihood);
                 let u: f64 = rng.random();
-                let accepted =
-                    metropolis("collapsed (q, s²)", mm.sweeps + 1, lp, lp2, log_q_ratio, u);
+                let accepted = metropolis(
+                    "collapsed (q, s², g)",
+                    mm.sweeps + 1,
+                    lp,
+                    lp2,
+                    log_q_ratio,
+                    u,
+                );
                 (accepted, lp2)
             }
             // A proposal whose filter fails numerically (an extreme q or s²) has no
@@ -1088,16 +1086,6 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         mm.models = buf;
         mm.filtered = out;
         mm.record(accepted, &mm.theta([self.q, self.s2, self.g]));
-        mm.rejections = if accepted { 0 } else { mm.rejections + 1 };
-        if mm.frozen.is_some() && mm.rejections >= STALL_LIMIT {
-            // The frozen move no longer moves the parameters: leave carry mode for good
-            // (the inverse-gamma steps run every sweep from now on) and propose by the
-            // adapted random walk instead (the only move of a learned g), which always
-            // accepts small enough steps.
-            mm.carry = false;
-            mm.frozen = None;
-            mm.stalled_at = Some(mm.sweeps);
-        }
         // Carry only once the proposal is frozen: during the adaptation the inverse-gamma
         // steps run too (they bring a dispersed start to the posterior fast, so the
         // frozen proposal is fitted to it). A fallback sweep's inverse-gamma steps change
@@ -1831,7 +1819,6 @@ mod tests {
         );
         let rate = s.marginal_acceptance().unwrap();
         assert!(rate > 0.3, "acceptance {rate}");
-        assert_eq!(s.marginal_stalled_at(), None);
     }
 
     /// The negative control of the test above: the factor the bug produced (its unlearned
@@ -1860,12 +1847,12 @@ mod tests {
         );
     }
 
-    /// A frozen move that no longer accepts (here its proposal is moved far into the
-    /// tail, `q` about e^8 times the posterior's) hands `q` back to its inverse-gamma
-    /// step after [`STALL_LIMIT`] rejections: `q` keeps moving. Before the hand-over,
-    /// the same chain keeps one `q` (the control: the guard is what moves it).
+    /// A frozen move that no longer accepts (its proposal moved far into the tail, `q`
+    /// about e^8 times the posterior's): its independence sweeps all reject, and the
+    /// random-walk sweeps of the cycle ([`RANDOM_WALK_EVERY`]) keep `q` moving. The
+    /// control: `q` changes only on those sweeps, so they are what moves it.
     #[test]
-    fn a_stalled_collapsed_move_falls_back_to_the_gibbs_step() {
+    fn a_frozen_move_far_in_the_tail_still_moves_by_its_random_walk_sweeps() {
         let mut s = q_only();
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         for _ in 0..400 {
@@ -1874,28 +1861,60 @@ mod tests {
         let mm = s.marginal.as_mut().unwrap();
         let (mu, _) = mm.frozen.unwrap();
         mm.frozen = Some((mu + Vector3::new(8.0, 0.0, 0.0), Matrix3::identity() * 1e-3));
-        mm.rejections = 0;
-        let mut before = Vec::new();
-        for _ in 0..STALL_LIMIT - 1 {
+        let (mut moved_rw, mut moved_other) = (0, 0);
+        for _ in 0..200 {
+            let before = s.process_intensity();
+            let sweep = s.marginal.as_ref().unwrap().sweeps;
             s.step(&mut rng).unwrap();
-            before.push(s.process_intensity());
+            if s.process_intensity() != before {
+                if (sweep + 1).is_multiple_of(RANDOM_WALK_EVERY) {
+                    moved_rw += 1;
+                } else {
+                    moved_other += 1;
+                }
+            }
         }
+        assert_eq!(moved_other, 0, "the independence sweeps all reject");
         assert!(
-            before.windows(2).all(|w| w[0] == w[1]),
-            "frozen before the guard"
+            moved_rw > 10,
+            "the random-walk sweeps move q: {moved_rw} of 40"
         );
-        assert_eq!(s.marginal_stalled_at(), None);
-        let mut after = Vec::new();
-        for _ in 0..50 {
+    }
+
+    /// A proposal whose filter fails (here `q = e^800`, an infinite `Q`) is rejected and
+    /// that sweep falls back to the inverse-gamma step, in carry mode too: `q` moves on
+    /// every such sweep. The control: a sweep whose proposal is merely rejected (the
+    /// random-walk sweeps, whose small steps are sometimes accepted) does not always move.
+    #[test]
+    fn a_proposal_whose_filter_fails_falls_back_to_the_gibbs_step() {
+        let mut s = q_only();
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        for _ in 0..400 {
             s.step(&mut rng).unwrap();
-            after.push(s.process_intensity());
         }
-        assert!(s.marginal_stalled_at().is_some());
-        after.dedup();
-        assert!(
-            after.len() > 45,
-            "q moves again: {} distinct of 50",
-            after.len()
-        );
+        let mm = s.marginal.as_mut().unwrap();
+        assert!(mm.carry);
+        let (mu, _) = mm.frozen.unwrap();
+        mm.frozen = Some((
+            mu + Vector3::new(800.0, 0.0, 0.0),
+            Matrix3::identity() * 1e-3,
+        ));
+        let mut rw_moves = 0;
+        for _ in 0..100 {
+            let before = s.process_intensity();
+            let sweep = s.marginal.as_ref().unwrap().sweeps;
+            s.step(&mut rng).unwrap();
+            let moved = s.process_intensity() != before;
+            if (sweep + 1).is_multiple_of(RANDOM_WALK_EVERY) {
+                rw_moves += usize::from(moved);
+            } else {
+                assert!(
+                    moved,
+                    "sweep {sweep}: the failed proposal's fallback moves q"
+                );
+                assert!(s.process_intensity().is_finite());
+            }
+        }
+        assert!(rw_moves < 20, "{rw_moves}");
     }
 }

@@ -569,10 +569,7 @@ impl<const S: usize> Posterior<S> {
 /// The errors of [`RunSettings::validate`]; [`Error::TraceOutOfRange`] for a requested
 /// trace outside the path; the errors of `init` and of the sampler's steps (the first in
 /// chain order).
-pub fn run_chains<const S: usize, X, F>(
-    settings: &RunSettings,
-    init: F,
-) -> Result<Posterior<S>>
+pub fn run_chains<const S: usize, X, F>(settings: &RunSettings, init: F) -> Result<Posterior<S>>
 where
     X: Sampler<S> + Send,
     F: Fn(usize, &mut ChaCha8Rng) -> Result<X> + Sync,

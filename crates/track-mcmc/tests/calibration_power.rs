@@ -4,10 +4,10 @@
 //! The oracle: `E` experiments, each of `R` replications whose truth is `N(0, 1)` and
 //! whose `L` draws are independent `N(0, c²)`, run through the same `test_ranks`; the
 //! fraction of experiments rejected estimates the power with binomial standard error
-//! `sqrt(p (1 - p) / E)`. The computed power must lie within 4 such errors (plus the
-//! 0.02 the normal approximation of the dispersion test and the "at least the larger of
-//! the two" bound may lose: the computed value is a lower bound of the pair's power, so
-//! it may lie below the simulated one by more, never above it by more).
+//! `sqrt(p (1 - p) / E)`. The computed power is the larger of the two tests' powers, a
+//! lower bound of the pair's, with the dispersion test's by a normal approximation: it
+//! must lie no more than 4 such errors plus 0.02 (that approximation) above the
+//! simulated one, and no more than 4 errors plus 0.15 (the pair's union) below it.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -94,7 +94,7 @@ fn powers_of_the_plans() {
     ] {
         let alpha = 1e-3 / k as f64;
         println!(
-            "R {reps}, L {draws}, B {bins}, K {k}: power 1.2x {:.3}, 0.8x {:.3}",
+            "R {reps}, L {draws}, B {bins}, {k} Bonferroni tests: power 1.2x {:.3}, 0.8x {:.3}",
             power(1.2, reps, draws, bins, alpha),
             power(0.8, reps, draws, bins, alpha)
         );

@@ -19,14 +19,17 @@
 //!
 //! Power (computed by `common::calibration::power`, checked against a simulation in
 //! `tests/calibration_power.rs`): the default plans (R = 600 replications, L = 49 draws,
-//! B = 10 bins, K = 4 to 6 quantities) have power at least 0.94 against 20 % too wide and
-//! 0.99 against 20 % too narrow, per quantity; the thorough plans (R = 2000, L = 99,
-//! B = 20) at least 0.999 against both. Each test asserts its computed power (at least
-//! 0.9 by default, 0.8 thorough) before it samples.
+//! B = 10 bins, K = 4 to 7 quantities) have power 0.92 to 0.94 against 20 % too wide and
+//! 0.99 against 20 % too narrow, per quantity; the thorough plans (R = 2000, L = 99, B = 20) at least 0.999 against both. Each
+//! test asserts its computed power (at least 0.9 by default, 0.8 thorough) once its
+//! quantities are known, after sampling.
 //!
 //! The chains are thinned (the collapsed move accepts about 60-75 % of its proposals;
-//! the learned `ν` and the full `R` move by Gibbs steps and a random walk, more slowly),
-//! so that the kept draws are near independent, as the ranks' uniformity needs.
+//! the learned `ν` and the full `R` move by Gibbs steps and a random walk, more slowly;
+//! with `g` learned, `ln g` keeps an autocorrelation of about 0.2 at lag 6, so that plan
+//! is thinned by 20, the thorough one by 25), so that the kept draws are near
+//! independent, as the ranks' uniformity needs (autocorrelated draws over-disperse the
+//! ranks and inflate the dispersion statistic).
 //!
 //! The thorough versions run with
 //! `cargo test -p track-mcmc --release --test noise_sbc -- --ignored`.
@@ -488,7 +491,7 @@ fn student_t_fixes_with_learned_degrees_of_freedom_are_calibrated() {
     calibrate(
         &Plan {
             n: 20,
-            thin: 4,
+            thin: 8,
             ..default_plan(Config::StudentLearned, 2024)
         },
         0.9,
@@ -500,7 +503,7 @@ fn a_learned_viscosity_is_calibrated_with_q_and_s2_on_irregular_intervals() {
     calibrate(
         &Plan {
             n: 20,
-            thin: 3,
+            thin: 20,
             ..default_plan(Config::Viscosity, 2026)
         },
         0.9,
@@ -532,11 +535,12 @@ fn every_configuration_is_calibrated_thoroughly() {
     .enumerate()
     {
         let mut plan = thorough_plan(config, 1994 + i as u64);
-        if matches!(
-            config,
-            Config::FullR | Config::StudentLearned | Config::Viscosity
-        ) {
-            plan.thin = 6;
+        match config {
+            Config::FullR => plan.thin = 6,
+            Config::StudentLearned => plan.thin = 12,
+            // ln g has a lag-6 autocorrelation of about 0.2 at n = 20: thinned to 25.
+            Config::Viscosity => plan.thin = 25,
+            _ => {}
         }
         calibrate(&plan, 0.8);
     }

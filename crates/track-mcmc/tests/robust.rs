@@ -144,7 +144,7 @@ fn check_coverage(reps: usize, seed: u64, min_power: f64) {
 }
 
 /// Coverage of the central 50 % and 90 % credible intervals of `q` and `s²` under the
-/// default priors, over `R = 600` seeded repetitions whose truths are drawn from those
+/// default priors, over `R = 1000` seeded repetitions whose truths are drawn from those
 /// priors (see [`coverage`]).
 ///
 /// Bound: a truth drawn from the prior lies in the exact posterior's central interval
@@ -157,12 +157,15 @@ fn check_coverage(reps: usize, seed: u64, min_power: f64) {
 /// cover 39 %, which a test with this power rejects.)
 ///
 /// Power (`common::calibration::coverage_power`: a Gaussian posterior `c` times too wide
-/// covers with probability `2Φ(c z) - 1`): 0.85 against 20 % too wide (the 50 % level)
-/// and 0.999 against 20 % too narrow (the 90 % level). The negative controls (the same
+/// covers with probability `2Φ(c z) - 1`), at the more powerful level: 0.995 against
+/// 20 % too wide and 1.000 against 20 % too narrow (the 90 % level; at R = 600 it was
+/// 0.85 and 0.996). The Gaussian model overstates it for `q`, whose 200 autocorrelated
+/// draws give noisy interval ends: on this seed `q`'s 1.2x control covers 93.2 % (inside
+/// the band), `s²`'s 94.8 % (outside), so the family fails as it must, by `s²`. The negative controls (the same
 /// draws spread 1.2x and 0.8x on the log scale) must each leave a band.
 #[test]
 fn credible_intervals_of_q_and_s2_cover_the_truth_at_their_nominal_rate() {
-    check_coverage(600, 77, 0.8);
+    check_coverage(1000, 77, 0.9);
 }
 
 /// The thorough coverage test, `R = 2000` (power above 0.999 against both errors):

@@ -24,7 +24,9 @@
 //! numerically; the chi-square's power is that of the non-central chi-square with the
 //! resulting non-centrality (a Poisson mixture of central chi-squares), the dispersion
 //! test's that of the normal approximation to the sum of `R` independent `z²`. The power
-//! of the pair is at least the larger of the two, which is what is reported. The
+//! of the pair is at least the larger of the two, which is what is reported (up to that
+//! normal approximation, which can put it a little above a simulated value:
+//! `tests/calibration_power.rs` checks it against a direct simulation). The
 //! computation assumes a Gaussian posterior (exact for the states given the noise;
 //! approximately so for the noise levels, which are tested on the log scale, where their
 //! posteriors are nearly Gaussian) and independent draws (the chains are thinned).
