@@ -62,6 +62,15 @@ pub enum Error {
         /// The sequence.
         what: &'static str,
     },
+    /// An input's entry at one time step is invalid (a hand-edited [`crate::FilterOutput`]
+    /// given to the smoother, for instance): `source` says how.
+    #[error("step {step}: {source}")]
+    AtStep {
+        /// The time step (0 for the prior's `x_0`, else 1-based as the measurements).
+        step: usize,
+        /// What is wrong with the entry.
+        source: Box<Error>,
+    },
     /// A scalar parameter is outside its domain.
     #[error("invalid {name} = {value}: {reason}")]
     InvalidParameter {

@@ -2,7 +2,10 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::linalg::{Real, SmallCholesky, c, symmetrise};
+use crate::linalg::{
+    Real, SmallCholesky, c, check_covariance, check_finite, check_finite_scalar, check_symmetric,
+    symmetrise,
+};
 use crate::model::LinearGaussian;
 use crate::{Error, Fix, Gaussian, Result};
 
@@ -88,6 +91,85 @@ impl<T: Real, const S: usize> FilterOutput<T, S> {
         self.filtered.last()
     }
 
+    /// Checks that this output is one the smoother can trust: what the filter writes, or a
+    /// hand-edited copy that kept its shape. The smoother makes the same checks, step by
+    /// step as it goes.
+    ///
+    /// - a prior whenever there are steps, and `predicted`, `log_likelihood_terms`, `nis`
+    ///   and `observed` as long as `filtered`;
+    /// - every mean, log-likelihood term, NIS value and the total finite;
+    /// - every covariance finite, symmetric and positive semi-definite, to the rounding
+    ///   tolerance of [`crate::check_covariance`].
+    ///
+    /// It does not check that the entries are the filter's recursion of each other (a
+    /// consistent but different output is smoothed as given).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::EmptySequence`] for steps without a prior; [`Error::DimensionMismatch`]
+    /// for a field of the wrong length; [`Error::AtStep`] (step 0 for the prior, `k` for
+    /// `predicted[k-1]`, `filtered[k-1]` and the scalars of step `k`) around
+    /// [`Error::NonFinite`], [`Error::NotSymmetric`] or [`Error::NotPositiveSemiDefinite`];
+    /// [`Error::NonFinite`] for a non-finite total log-likelihood.
+    pub fn validate(&self) -> Result<()> {
+        self.check_shape()?;
+        if let Some(prior) = &self.prior {
+            check_belief(prior, BeliefKind::Prior, 0)?;
+        }
+        for k in 1..=self.len() {
+            check_belief(&self.predicted[k - 1], BeliefKind::Predicted, k)?;
+            check_belief(&self.filtered[k - 1], BeliefKind::Filtered, k)?;
+            self.check_scalars(k)?;
+        }
+        check_finite_scalar(self.log_likelihood, "filter output log-likelihood")
+    }
+
+    /// The lengths and the prior's presence, as [`FilterOutput::validate`] checks them.
+    pub(crate) fn check_shape(&self) -> Result<()> {
+        let n = self.filtered.len();
+        let lengths = [
+            ("filter output predicted states", self.predicted.len()),
+            (
+                "filter output log-likelihood terms",
+                self.log_likelihood_terms.len(),
+            ),
+            ("filter output NIS values", self.nis.len()),
+            ("filter output observed counts", self.observed.len()),
+        ];
+        for (what, found) in lengths {
+            if found != n {
+                return Err(Error::DimensionMismatch {
+                    what,
+                    expected: n,
+                    found,
+                });
+            }
+        }
+        if self.prior.is_none() && n > 0 {
+            return Err(Error::EmptySequence {
+                what: "filter output prior",
+            });
+        }
+        Ok(())
+    }
+
+    /// The log-likelihood term and NIS of step `k` (1-based; the shape already checked).
+    #[inline]
+    pub(crate) fn check_scalars(&self, k: usize) -> Result<()> {
+        let (l, v) = (self.log_likelihood_terms[k - 1], self.nis[k - 1]);
+        if (l + v).is_finite() {
+            return Ok(());
+        }
+        let e = check_finite_scalar(l, "log-likelihood term")
+            .and_then(|()| check_finite_scalar(v, "NIS"))
+            .err()
+            .unwrap_or(Error::NonFinite {
+                what: "log-likelihood term + NIS (overflow)",
+                index: 0,
+            });
+        Err(at_step(k, e))
+    }
+
     fn clear(&mut self) {
         self.prior = None;
         self.predicted.clear();
@@ -97,6 +179,86 @@ impl<T: Real, const S: usize> FilterOutput<T, S> {
         self.observed.clear();
         self.log_likelihood = T::zero();
     }
+}
+
+/// Which belief of a [`FilterOutput`] is checked, for the names in errors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum BeliefKind {
+    /// The prior of `x_0`.
+    Prior,
+    /// `x_{k|k-1}`, covariance finite, symmetric and PSD.
+    Predicted,
+    /// `x_{k|k-1}`, covariance finite and symmetric only.
+    PredictedSymmetric,
+    /// `x_{k|k}`.
+    Filtered,
+}
+
+fn at_step(step: usize, e: Error) -> Error {
+    Error::AtStep {
+        step,
+        source: Box::new(e),
+    }
+}
+
+/// A finite mean and a covariance as [`crate::check_covariance`] wants it (for
+/// [`BeliefKind::PredictedSymmetric`]: finite and symmetric only), errors wrapped in
+/// [`Error::AtStep`] with `step`.
+///
+/// The filter's covariances are exactly symmetric and positive definite, which a
+/// branch-free scan and a stack Cholesky factor settle; anything else (a singular but
+/// PSD matrix, rounding asymmetry, a bad entry) takes the full check, which names the
+/// fault.
+#[inline(always)]
+pub(crate) fn check_belief<T: Real, const S: usize>(
+    g: &Gaussian<T, S>,
+    kind: BeliefKind,
+    step: usize,
+) -> Result<()> {
+    let p = &g.cov;
+    let mut ok = g
+        .mean
+        .iter()
+        .chain(p.iter())
+        .fold(true, |ok, x| ok & x.is_finite());
+    for j in 0..S {
+        for i in (j + 1)..S {
+            ok &= p[(i, j)] == p[(j, i)];
+        }
+    }
+    // Exactly symmetric and finite: the factor of the lower triangle decides.
+    if ok && (kind == BeliefKind::PredictedSymmetric || SmallCholesky::new(p).is_some()) {
+        return Ok(());
+    }
+    check_belief_slow(g, kind, step)
+}
+
+/// The full checks of [`check_belief`], which name the fault.
+#[cold]
+#[inline(never)]
+fn check_belief_slow<T: Real, const S: usize>(
+    g: &Gaussian<T, S>,
+    kind: BeliefKind,
+    step: usize,
+) -> Result<()> {
+    let p = &g.cov;
+    let psd = kind != BeliefKind::PredictedSymmetric;
+    let (mean, cov) = match kind {
+        BeliefKind::Prior => ("prior mean", "prior covariance"),
+        BeliefKind::Predicted | BeliefKind::PredictedSymmetric => {
+            ("predicted mean", "predicted covariance")
+        }
+        BeliefKind::Filtered => ("filtered mean", "filtered covariance"),
+    };
+    check_finite(&g.mean, mean)
+        .and_then(|()| {
+            if psd {
+                check_covariance(p, cov)
+            } else {
+                check_symmetric(p, cov)
+            }
+        })
+        .map_err(|e| at_step(step, e))
 }
 
 /// A source of the discrete model of each step: one model for all steps, or one per step

@@ -2,7 +2,8 @@
 
 use nalgebra::SMatrix;
 
-use crate::filter::{FilterOutput, KalmanFilter, StepModels};
+use crate::filter::{BeliefKind, FilterOutput, KalmanFilter, StepModels, check_belief};
+use crate::linalg::check_finite_scalar;
 use crate::linalg::{Real, SmallCholesky, symmetrise};
 use crate::{Error, Gaussian, Result};
 
@@ -40,9 +41,11 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
     ///
     /// # Errors
     ///
-    /// [`Error::EmptySequence`] for an empty output; [`Error::NotPositiveDefinite`] when a
-    /// predicted covariance is singular (a model with no process noise on some direction
-    /// and a prior without uncertainty there).
+    /// [`Error::EmptySequence`] for an empty output; the errors of
+    /// [`FilterOutput::validate`] for an output whose fields were edited into an
+    /// inconsistent shape; [`Error::NotPositiveDefinite`] when a predicted covariance is
+    /// singular (a model with no process noise on some direction and a prior without
+    /// uncertainty there); [`Error::NonFinite`] when the smoothed state overflows.
     ///
     /// # References
     ///
@@ -107,11 +110,13 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
     }
 }
 
-/// The RTS smoother with one model per step, matching [`crate::filter_steps`].
+/// The RTS smoother with one model per step, matching [`crate::filter_steps`]:
+/// `models.at(k)` carries `x_{k-1}` to `x_k`.
 ///
 /// # Errors
 ///
-/// As [`KalmanFilter::smooth`].
+/// As [`KalmanFilter::smooth`], and [`Error::DimensionMismatch`] when the models cover
+/// fewer steps than the output has.
 pub fn smooth_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
     models: &Ms,
     filtered: &FilterOutput<T, S>,
@@ -119,11 +124,46 @@ pub fn smooth_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
 ) -> Result<()> {
     out.states.clear();
     let n = filtered.len();
+    if n == 0 {
+        return Err(Error::EmptySequence {
+            what: "filter output",
+        });
+    }
+    if let Some(m) = models.steps()
+        && m < n
+    {
+        return Err(Error::DimensionMismatch {
+            what: "per-step models",
+            expected: n,
+            found: m,
+        });
+    }
+    // The fields are public: an edited output must give an error, not a panic on an
+    // index or silently wrong numbers. The shape first, the entries of each step as the
+    // loop reaches them (checked there, they overlap the latency-bound recursion), the
+    // predicted covariances' definiteness decided by the gain's factor.
+    filtered.check_shape()?;
+    let result = smooth_checked(models, filtered, out);
+    if result.is_err() {
+        out.states.clear();
+    }
+    result
+}
+
+fn smooth_checked<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+    models: &Ms,
+    filtered: &FilterOutput<T, S>,
+    out: &mut Smoothed<T, S>,
+) -> Result<()> {
+    let n = filtered.len();
     let (Some(prior), Some(last)) = (filtered.prior, filtered.last()) else {
         return Err(Error::EmptySequence {
             what: "filter output",
         });
     };
+    check_belief(&prior, BeliefKind::Prior, 0)?;
+    check_belief(last, BeliefKind::Filtered, n)?;
+    check_finite_scalar(filtered.log_likelihood, "filter output log-likelihood")?;
     // Fill back to front: states[k] for k = n down to 0, then reverse.
     out.states.push(*last);
     let mut next = *last;
@@ -134,11 +174,25 @@ pub fn smooth_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
             &filtered.filtered[k - 1]
         };
         let p = &filtered.predicted[k];
+        // The entries this step reads (the prior and x_{n|n} were checked above), and
+        // step k + 1's scalars.
+        check_belief(p, BeliefKind::PredictedSymmetric, k + 1)?;
+        if k > 0 {
+            check_belief(f, BeliefKind::Filtered, k)?;
+        }
+        filtered.check_scalars(k + 1)?;
         let model = models.at(k + 1);
         let s = smooth_step(model, f, p, &next).ok_or(Error::NotPositiveDefinite {
             matrix: "predicted covariance",
             step: Some(k + 1),
         })?;
+        // Valid but huge inputs (entries near 1e300) can overflow: an error, not NaN.
+        if !(s.mean.sum() + s.cov.sum()).is_finite() {
+            return Err(Error::NonFinite {
+                what: "smoothed state (the inputs overflow)",
+                index: k,
+            });
+        }
         out.states.push(s);
         next = s;
     }
