@@ -12,12 +12,30 @@ use crate::{Error, Fix, Gaussian, Result};
 /// How the filtered covariance is formed after a fix.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CovarianceUpdate {
-    /// Joseph's form `(I - K C) P (I - K C)^T + K R K^T`: symmetric positive semi-definite
-    /// by construction, also with a tiny `R` and a huge `P` (the default).
+    /// Joseph's form `(I - K C) P (I - K C)^T + K R K^T` (the default).
+    ///
+    /// What holds for the computed matrix (tested in `tests/joseph.rs`):
+    ///
+    /// - it is exactly symmetric: averaged with its transpose, bit for bit;
+    /// - in exact arithmetic it is positive semi-definite for *any* gain (two congruences
+    ///   of covariances), so an error `δ` in the computed gain only adds the PSD term
+    ///   `δ S δ^T`: unlike the short form, it is insensitive to the gain's rounding to
+    ///   first order;
+    /// - in floating point (unit roundoff `u`, 1.1e-16 for `f64`) it is not positive
+    ///   semi-definite by construction: its products (`K (C P)` and the like) round at
+    ///   the scale of `P`, and its smallest eigenvalue lies within about
+    ///   `u max|P_ij| (1 + max|K_ij|)^2` of the exact posterior's (measured at most 1.11
+    ///   times that, tested at 2). So it is positive definite whenever the exact
+    ///   posterior's smallest eigenvalue exceeds twice that bound, which for a position
+    ///   fix means a radar variance `R` above about `2 u max|P_ij| (1 + max|K_ij|)^2`;
+    ///   with `R` below it, a slightly negative eigenvalue can appear (observed in `f32`
+    ///   with `R` of `1e-9 max|P_ij|`), as with any form.
     #[default]
     Joseph,
-    /// The short form `P - K S K^T`: cheaper, loses definiteness when `R` is tiny
-    /// relative to `P`.
+    /// The short form `P - K S K^T`: cheaper, first-order sensitive to the gain's
+    /// rounding, and it loses accuracy and definiteness when `R` is tiny relative to `P`
+    /// (in random `f32` cases with `R` down to `1e-9 max|P_ij|`, about 15 % of results
+    /// were indefinite, against 0.1-0.4 % for Joseph).
     Standard,
 }
 
@@ -316,7 +334,8 @@ impl<T: Real, const S: usize, const M: usize> StepModels<T, S, M>
 /// ```
 ///
 /// Lost components are removed from `y`, `C` and `R` before the update (the reduced
-/// measurement equation); `S` is factorised by Cholesky, never inverted.
+/// measurement equation); `S` is factorised by Cholesky, never inverted. What the
+/// Joseph form guarantees in floating point: [`CovarianceUpdate::Joseph`].
 ///
 /// # References
 ///

@@ -19,6 +19,12 @@ pub mod tolerance {
     /// The dense oracle conditions an (S(n+1) + Mn)-dimensional Gaussian: its rounding,
     /// relative to the largest entry, stays below 1e-8 for the small random models used.
     pub const ORACLE_REL: f64 = 1e-8;
+    /// The Joseph update's smallest eigenvalue against the exact posterior's, in units of
+    /// `u ‖P⁻‖_max (1 + ‖K‖_max)²` (`u` the unit roundoff): the rounding of its products
+    /// `K (C P)` scales so. Measured at most 1.11 over 4.8e5 random f32 updates (prior
+    /// condition numbers up to 1e8, R down to 1e-9 ‖P⁻‖), so 2 has a margin; the short
+    /// form with a gain 1e-3 off breaks it by orders of magnitude.
+    pub const JOSEPH_EIGEN_ROUNDING: f64 = 2.0;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
