@@ -29,13 +29,14 @@ pub enum CovarianceUpdate {
     ///   posterior's smallest eigenvalue exceeds twice that bound, which for a position
     ///   fix means a radar variance `R` above about `2 u max|P_ij| (1 + max|K_ij|)^2`;
     ///   with `R` below it, a slightly negative eigenvalue can appear (observed in `f32`
-    ///   with `R` of `1e-9 max|P_ij|`), as with any form.
+    ///   with `R` of `1e-9 max|P_ij|`: up to 0.4 % of random cases), as with any form.
     #[default]
     Joseph,
     /// The short form `P - K S K^T`: cheaper, first-order sensitive to the gain's
     /// rounding, and it loses accuracy and definiteness when `R` is tiny relative to `P`
     /// (in random `f32` cases with `R` down to `1e-9 max|P_ij|`, about 15 % of results
-    /// were indefinite, against 0.1-0.4 % for Joseph).
+    /// for full fixes and 3 % for partial ones were indefinite, against at most 0.4 % for
+    /// Joseph).
     Standard,
 }
 

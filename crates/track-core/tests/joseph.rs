@@ -250,7 +250,7 @@ fn eigenvalue_bound_rejects_a_gain_sensitive_update() {
 fn joseph_update_can_lose_definiteness_below_the_rounding_bound() {
     // Not PSD by construction: with R below u ‖P⁻‖ the exact posterior's smallest
     // eigenvalue is under the rounding level, and the computed f32 Joseph result can be
-    // indefinite (about 0.1-0.4 % of these random cases; the short form: about 15 %).
+    // indefinite (up to 0.4 % of such random cases; the short form: about 15 %).
     let mut rng = ChaCha8Rng::seed_from_u64(24);
     let found = (0..20_000).find_map(|i| {
         let c = random_case(&mut rng);

@@ -21,7 +21,7 @@ pub mod tolerance {
     pub const ORACLE_REL: f64 = 1e-8;
     /// The Joseph update's smallest eigenvalue against the exact posterior's, in units of
     /// `u ‖P⁻‖_max (1 + ‖K‖_max)²` (`u` the unit roundoff): the rounding of its products
-    /// `K (C P)` scales so. Measured at most 1.11 over 4.8e5 random f32 updates (prior
+    /// `K (C P)` scales so. Measured at most 1.11 over 2.4e5 random f32 updates (prior
     /// condition numbers up to 1e8, R down to 1e-9 ‖P⁻‖), so 2 has a margin; the short
     /// form with a gain 1e-3 off breaks it by orders of magnitude.
     pub const JOSEPH_EIGEN_ROUNDING: f64 = 2.0;
