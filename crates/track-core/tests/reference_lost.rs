@@ -59,8 +59,11 @@ fn case(name: &str) -> Case {
         // The irregular path the CLI takes for a `t,y1,y2` log: one discretisation per
         // interval, the prior at `t0`.
         let times: Vec<f64> = times.iter().map(f).collect();
+        // The nominal interval is one of the log's (step 6's), so that step takes the
+        // cached model and the others are discretised on the fly.
+        let nominal = times[5] - times[4];
         let irregular =
-            IrregularModel::new(target, 1.0, position_observation().unwrap(), obs_cov).unwrap();
+            IrregularModel::new(target, nominal, position_observation().unwrap(), obs_cov).unwrap();
         irregular.models_for_times(f(&data["t0"]), &times).unwrap()
     } else {
         let model = LinearGaussian::from_continuous(
