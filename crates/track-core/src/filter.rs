@@ -179,14 +179,10 @@ impl<T: Real, const S: usize> FilterOutput<T, S> {
         if (l + v).is_finite() {
             return Ok(());
         }
-        let e = check_finite_scalar(l, "log-likelihood term")
+        // Either is not finite (or both are but their sum overflows: fine).
+        check_finite_scalar(l, "log-likelihood term")
             .and_then(|()| check_finite_scalar(v, "NIS"))
-            .err()
-            .unwrap_or(Error::NonFinite {
-                what: "log-likelihood term + NIS (overflow)",
-                index: 0,
-            });
-        Err(at_step(k, e))
+            .map_err(|e| at_step(k, e))
     }
 
     fn clear(&mut self) {

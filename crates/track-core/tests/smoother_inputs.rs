@@ -201,6 +201,11 @@ fn edited_output_with_non_finite_entries_is_a_typed_error() {
     let mut o = out.clone();
     o.nis[7] = f64::NAN;
     assert_eq!(at_step(smooth(&o)).0, 8);
+    // Finite values whose sum overflows are no error.
+    let mut o = out.clone();
+    o.nis[2] = f64::MAX;
+    o.log_likelihood_terms[2] = f64::MAX;
+    assert!(o.validate().is_ok() && smooth(&o).is_ok());
     let mut o = out.clone();
     o.log_likelihood = f64::NEG_INFINITY;
     assert!(matches!(smooth(&o), Err(Error::NonFinite { .. })));
