@@ -187,7 +187,12 @@ fn smooth_checked<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, 
             step: Some(k + 1),
         })?;
         // Valid but huge inputs (entries near 1e300) can overflow: an error, not NaN.
-        if !(s.mean.sum() + s.cov.sum()).is_finite() {
+        if !s
+            .mean
+            .iter()
+            .chain(s.cov.iter())
+            .fold(true, |ok, x| ok & x.is_finite())
+        {
             return Err(Error::NonFinite {
                 what: "smoothed state (the inputs overflow)",
                 index: k,
