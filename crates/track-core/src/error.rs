@@ -72,6 +72,47 @@ pub enum Error {
         /// What the domain is.
         reason: &'static str,
     },
+    /// A model cannot be fitted: too few components were observed.
+    #[error(
+        "too few fixes to fit the model: {observed} observed components, at least {needed} needed"
+    )]
+    TooFewFixes {
+        /// The observed components (each fix counts its observed coordinates).
+        observed: usize,
+        /// The fewest the fit accepts.
+        needed: usize,
+    },
+    /// An optimiser did not converge; its last state is kept.
+    #[error(
+        "the fit did not converge after {iterations} iterations ({reason}); last state: \
+         viscosity {:e}, accel_psd {:e}, meas_std {:e}, log-likelihood {log_likelihood}",
+        last[0], last[1], last[2]
+    )]
+    NotConverged {
+        /// Why it stopped.
+        reason: String,
+        /// The iterations done.
+        iterations: u64,
+        /// The last parameters `[g, q, σ]` (1/s, m²/s³, metres).
+        last: [f64; 3],
+        /// The log-likelihood there (NaN if it could not be evaluated).
+        log_likelihood: f64,
+    },
+    /// The observed information at a fit's estimate is not positive definite, or so flat in
+    /// some direction that a parameter is not identified (a saddle or a ridge towards 0 or
+    /// infinity): no standard errors.
+    #[error(
+        "the observed information at the estimate (viscosity {:e}, accel_psd {:e}, meas_std {:e}) \
+         is not positive definite or is numerically flat (smallest eigenvalue {min_eigenvalue:e}): \
+         a parameter is not identified by the log",
+        estimate[0], estimate[1], estimate[2]
+    )]
+    InformationNotPositiveDefinite {
+        /// The estimate `[g, q, σ]`.
+        estimate: [f64; 3],
+        /// The smallest eigenvalue of the information (log coordinates).
+        min_eigenvalue: f64,
+    },
 }
 
 fn step_suffix(step: Option<usize>) -> String {

@@ -55,6 +55,7 @@ mod consistency;
 mod continuous;
 mod error;
 mod filter;
+mod fit;
 mod fix;
 mod forecast;
 mod gaussian;
@@ -67,6 +68,10 @@ pub use consistency::{ConsistencyCheck, chi_square_interval, nees};
 pub use continuous::{ContinuousModel, Discretisation, van_loan};
 pub use error::{Error, Result};
 pub use filter::{CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, filter_steps};
+pub use fit::{
+    Estimate, FitReport, FitSettings, FixTimes, MAX_LOG_STD_ERROR, MIN_OBSERVED_PER_PARAMETER,
+    MaximumLikelihood, ViscousParameters,
+};
 pub use fix::Fix;
 pub use forecast::{Forecast, forecast_steps, standard_normal};
 pub use gaussian::Gaussian;

@@ -19,6 +19,15 @@ pub mod tolerance {
     /// The dense oracle conditions an (S(n+1) + Mn)-dimensional Gaussian: its rounding,
     /// relative to the largest entry, stays below 1e-8 for the small random models used.
     pub const ORACLE_REL: f64 = 1e-8;
+    /// A converged fit's log-likelihood against the best point of a brute-force grid:
+    /// at a gradient norm `g` of `-ln L / m` the fit is below the maximum by about
+    /// `m² g² / (2 λ_min)`, under 1e-9 for the tolerances used; the remaining slack is
+    /// the filter's rounding of `ln L` (1e-13 relative of a few thousand).
+    pub const FIT_LOGLIK_ABS: f64 = 1e-6;
+    /// Standard errors from the fit's Hessian step (1e-2) against the curvature of a grid
+    /// of step 0.25 standard errors: two second differences of a near-quadratic surface,
+    /// whose truncation errors (fourth derivative times h²/12) stay below 1%.
+    pub const SE_CURVATURE_REL: f64 = 0.02;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
