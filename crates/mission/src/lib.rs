@@ -11,7 +11,7 @@
 //!   `t,y1,y2`), [`Scenario`] (`S.toml`, with the embedded paper-like
 //!   [`DEFAULT_SCENARIO`]). Every bad input is an [`Error::Input`] naming the file, the
 //!   line and the field ([`Location`]); [`Error::exit_code`] is 2 for them.
-//! * Commands: [`track`], [`sample`], [`plan_report`], [`run_report`], [`monte_carlo`],
+//! * Commands: [`track`], [`sample`], [`fit`], [`plan_report`], [`run_report`], [`monte_carlo`],
 //!   [`full_report`] (the default run). Each returns its files as an [`Output`];
 //!   [`Output::commit`] writes them all in full under temporary names, then renames
 //!   each into place (a file is never half-written; an error puts the previous files
@@ -65,6 +65,7 @@
 
 mod error;
 mod figures;
+mod fit;
 mod limits;
 mod measurements;
 mod mission;
@@ -78,6 +79,7 @@ mod track;
 
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+pub use fit::{FitResult, fit};
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
 pub use mission::{

@@ -125,6 +125,19 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Maximum-likelihood estimates of the model's viscosity, accel_psd and meas_std (a
+    /// continuous [target]; its values are the starting point), with standard errors.
+    Fit {
+        /// The target model (M.toml, continuous form).
+        #[arg(long)]
+        model: PathBuf,
+        /// The radar log (k,y1,y2 or t,y1,y2).
+        #[arg(long)]
+        measurements: PathBuf,
+        /// Output folder: fit.json and the fitted model (under the model file's name).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Plan the drones' commands at the present of a scenario.
     Plan {
         /// The scenario (S.toml); default: the embedded paper-like scenario.
@@ -288,6 +301,38 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 result.min_ess(),
                 result.max_rhat(),
                 noise,
+                output.names().collect::<Vec<_>>().join(", "),
+                out.display()
+            );
+            Ok(())
+        }
+        Some(Command::Fit {
+            model,
+            measurements,
+            out,
+        }) => {
+            Output::check_destination(&out)?;
+            let spec = TargetSpec::from_file(&model)?;
+            let meas = Measurements::read(&measurements, &limits)?;
+            let result = mission::fit(&spec, &meas, &model)?;
+            let mut output = result.output();
+            output.add_input(&model);
+            output.add_input(&measurements);
+            output.commit(&out)?;
+            let r = &result.report;
+            println!(
+                "fit: {} fixes, {} iterations; viscosity {:.6} ± {:.6}, accel_psd {:.6} ± {:.6}, \
+                 meas_std {:.6} ± {:.6}; log-likelihood {:.4} (start {:.4}); wrote {} to {}",
+                result.n,
+                r.iterations,
+                r.viscosity.estimate,
+                r.viscosity.std_error,
+                r.accel_psd.estimate,
+                r.accel_psd.std_error,
+                r.meas_std.estimate,
+                r.meas_std.std_error,
+                r.log_likelihood,
+                result.start_log_likelihood,
                 output.names().collect::<Vec<_>>().join(", "),
                 out.display()
             );

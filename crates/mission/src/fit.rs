@@ -1,0 +1,182 @@
+//! `fit`: maximum-likelihood estimates of the target model's `g`, `q` and radar `σ`.
+
+use std::path::Path;
+
+use track_core::{FitReport, FitSettings, FixTimes, MaximumLikelihood, ViscousParameters};
+
+use crate::error::{Error, Location, Result, num};
+use crate::measurements::{Measurements, TimeAxis};
+use crate::model_file::TargetSpec;
+use crate::output::{Output, json_text};
+
+/// The fit of one radar log: the estimates and the model file with them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitResult {
+    /// The estimates, standard errors, log-likelihood and iterations.
+    pub report: FitReport,
+    /// The log-likelihood at the model file's values (the starting point).
+    pub start_log_likelihood: f64,
+    /// The number of fixes and of observed components.
+    pub n: usize,
+    /// The observed components.
+    pub observed: usize,
+    /// The fitted model: a `[target]` table with the three estimates and the input's
+    /// `dt`, prior (and `prior_time`).
+    pub model_toml: String,
+    /// The file name of the fitted model (the input model's name).
+    pub model_name: String,
+    /// Whether the log was timestamped (`t,y1,y2`).
+    pub timestamped: bool,
+}
+
+/// Fits `viscosity`, `accel_psd` and `meas_std` of a continuous `[target]` to a radar log
+/// by maximum likelihood, starting from the model file's values
+/// ([`track_core::MaximumLikelihood::fit`]). The prior and `dt` are kept.
+///
+/// # Errors
+///
+/// [`Error::Input`] naming `model_file` for a `[target.discrete]` model or a starting
+/// viscosity of 0 (uniform motion is not fitted); naming the log for too few observed
+/// components, a prior time not before the first fix, an optimiser that does not
+/// converge (the message gives its last state) or a log that does not identify a
+/// parameter (a flat or indefinite observed information).
+pub fn fit(spec: &TargetSpec, meas: &Measurements, model_file: &Path) -> Result<FitResult> {
+    let Some(c) = &spec.continuous else {
+        return Err(Error::input(
+            Location::file(model_file).with_field("target.discrete"),
+            "fit needs the model in continuous form (dt, viscosity, accel_psd, meas_std), \
+             not [target.discrete]",
+        ));
+    };
+    if c.viscosity <= 0.0 || c.accel_psd <= 0.0 {
+        let (field, value) = if c.viscosity <= 0.0 {
+            ("target.viscosity", c.viscosity)
+        } else {
+            ("target.accel_psd", c.accel_psd)
+        };
+        return Err(Error::input(
+            Location::file(model_file).with_field(field),
+            format!(
+                "{}: fit starts from the model's values and needs them > 0 (the viscous \
+                 model; uniform motion, viscosity = 0, is not fitted)",
+                num(value)
+            ),
+        ));
+    }
+    // The prior's time and its check come with the per-interval models of `track`.
+    let (_, prior_time) = crate::track::step_models(spec, meas)?;
+    let times = match (&meas.axis, prior_time) {
+        (TimeAxis::Times(t), Some(t0)) => FixTimes::Timestamped { t0, times: t },
+        _ => FixTimes::Regular { dt: c.dt },
+    };
+    let log = || Location::file(&meas.source);
+    let attribute = |e: track_core::Error| match e {
+        track_core::Error::TooFewFixes { .. }
+        | track_core::Error::NotConverged { .. }
+        | track_core::Error::InformationNotPositiveDefinite { .. } => {
+            Error::input(log(), format!("cannot fit the model to this log: {e}"))
+        }
+        other => Error::Track(other),
+    };
+    let problem =
+        MaximumLikelihood::<4, 2>::new(&meas.fixes, &spec.prior, times).map_err(attribute)?;
+    let start = ViscousParameters {
+        viscosity: c.viscosity,
+        accel_psd: c.accel_psd,
+        meas_std: c.meas_std,
+    };
+    let start_log_likelihood = problem.log_likelihood(&start).map_err(attribute)?;
+    let report = problem
+        .fit(&start, &FitSettings::default())
+        .map_err(attribute)?;
+    let model_name = model_file
+        .file_name()
+        .map_or_else(|| "M.toml".to_owned(), |n| n.to_string_lossy().into_owned());
+    let model_toml = fitted_toml(spec, c.dt, &report, &meas.source);
+    Ok(FitResult {
+        start_log_likelihood,
+        n: meas.len(),
+        observed: problem.observed_components(),
+        report,
+        model_toml,
+        model_name,
+        timestamped: matches!(meas.axis, TimeAxis::Times(_)),
+    })
+}
+
+/// A float as TOML: Rust's shortest round-trip form, always with a fraction or exponent.
+fn toml_float(v: f64) -> String {
+    format!("{v:?}")
+}
+
+/// The fitted `M.toml`: the `[target]` table with the estimates and the input's prior.
+fn fitted_toml(spec: &TargetSpec, dt: f64, r: &FitReport, log: &Path) -> String {
+    let mean: Vec<String> = spec.prior.mean.iter().map(|v| toml_float(*v)).collect();
+    let rows: Vec<String> = (0..4)
+        .map(|i| {
+            let row: Vec<String> = (0..4).map(|j| toml_float(spec.prior.cov[(i, j)])).collect();
+            format!("    [{}],", row.join(", "))
+        })
+        .collect();
+    let mut s = format!(
+        "# Fitted by `swarm-mission fit` to {} (maximum likelihood, log-likelihood {}).\n\
+         [target]\n\
+         dt = {}\n\
+         viscosity = {}  # std error {}\n\
+         accel_psd = {}  # std error {}\n\
+         meas_std = {}  # std error {}\n\
+         prior_mean = [{}]\n\
+         prior_cov = [\n{}\n]\n",
+        log.display(),
+        r.log_likelihood,
+        toml_float(dt),
+        toml_float(r.viscosity.estimate),
+        r.viscosity.std_error,
+        toml_float(r.accel_psd.estimate),
+        r.accel_psd.std_error,
+        toml_float(r.meas_std.estimate),
+        r.meas_std.std_error,
+        mean.join(", "),
+        rows.join("\n"),
+    );
+    if let Some(t0) = spec.prior_time {
+        s.push_str(&format!("prior_time = {}\n", toml_float(t0)));
+    }
+    s
+}
+
+impl FitResult {
+    /// The files of `fit`: `fit.json` and the fitted model under the input model's name.
+    pub fn output(&self) -> Output {
+        let mut out = Output::new();
+        out.add("fit.json", json_text(&self.fit_json()));
+        out.add(&self.model_name, self.model_toml.clone());
+        out
+    }
+
+    /// The `fit.json` of `fit`: each parameter's `{estimate, std_error}` (and the standard
+    /// error of its log), `loglik` at the estimate, `converged`, `iterations`.
+    pub fn fit_json(&self) -> serde_json::Value {
+        let e = |x: &track_core::Estimate| {
+            serde_json::json!({
+                "estimate": x.estimate,
+                "std_error": x.std_error,
+                "log_std_error": x.log_std_error,
+            })
+        };
+        let r = &self.report;
+        serde_json::json!({
+            "viscosity": e(&r.viscosity),
+            "accel_psd": e(&r.accel_psd),
+            "meas_std": e(&r.meas_std),
+            "loglik": r.log_likelihood,
+            "start_loglik": self.start_log_likelihood,
+            "converged": true,
+            "iterations": r.iterations,
+            "gradient_norm": r.gradient_norm,
+            "n": self.n,
+            "observed_components": self.observed,
+            "timestamped": self.timestamped,
+        })
+    }
+}

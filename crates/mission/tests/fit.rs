@@ -1,0 +1,232 @@
+//! `swarm-mission fit`: the files it writes against track-core's fit of the same log (the
+//! oracle), the fitted model read back, and the bad inputs that exit 2 naming the file.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
+mod common;
+
+use common::{FIXES_CSV, MODEL_TOML, bin, json_close, log_args, read_json, temp_dir, texts};
+use nalgebra::{Matrix4, Vector4};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use track_core::{
+    ContinuousModel, FitSettings, Fix, FixTimes, Gaussian, LinearGaussian, MaximumLikelihood,
+    ViscousParameters, simulate,
+};
+
+/// `MODEL_TOML`'s prior.
+fn prior() -> Gaussian<f64, 4> {
+    Gaussian::new(
+        Vector4::new(0.0, 0.0, 2.0, 1.0),
+        Matrix4::from_diagonal(&Vector4::new(10.0, 10.0, 4.0, 4.0)),
+    )
+    .unwrap()
+}
+
+/// 300 fixes of g = 0.4, q = 1.5, σ = 2 (every 9th lost), from `MODEL_TOML`'s prior.
+fn log(seed: u64) -> Vec<Fix<f64, 2>> {
+    let m = LinearGaussian::position_radar(&ContinuousModel::viscous(0.4, 1.5).unwrap(), 1.0, 2.0)
+        .unwrap();
+    let mut fixes = simulate(&&m, &prior(), 300, &mut ChaCha8Rng::seed_from_u64(seed))
+        .unwrap()
+        .fixes;
+    for f in fixes.iter_mut().step_by(9) {
+        *f = Fix::missing();
+    }
+    fixes
+}
+
+/// The start: `MODEL_TOML`'s values.
+const START: ViscousParameters = ViscousParameters {
+    viscosity: 0.1,
+    accel_psd: 0.5,
+    meas_std: 4.0,
+};
+
+fn run_fit(dir: &std::path::Path) -> std::process::Output {
+    bin(dir)
+        .args(log_args("fit", "m.toml", "y.csv", &["--out", "res"]))
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn fit_json_matches_track_core_fit() {
+    let dir = temp_dir("fit");
+    let fixes = log(3);
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), mission::fixes_to_csv(&fixes)).unwrap();
+    let out = run_fit(&dir);
+    assert!(out.status.success(), "{}", texts(&out).1);
+
+    // The oracle: the library on the fixes as the CSV holds them.
+    let text = std::fs::read_to_string(dir.join("y.csv")).unwrap();
+    let meas = mission::Measurements::parse(std::path::Path::new("y.csv"), &text).unwrap();
+    let prior = prior();
+    let ml =
+        MaximumLikelihood::<4, 2>::new(&meas.fixes, &prior, FixTimes::Regular { dt: 1.0 }).unwrap();
+    let fit = ml.fit(&START, &FitSettings::default()).unwrap();
+
+    let json = read_json(&dir.join("res/fit.json"));
+    for (name, e) in ["viscosity", "accel_psd", "meas_std"]
+        .iter()
+        .zip(fit.estimates())
+    {
+        let read = |f: &str| json[name][f].as_f64().unwrap();
+        assert!(json_close(read("estimate"), e.estimate), "{name}");
+        assert!(json_close(read("std_error"), e.std_error), "{name}");
+    }
+    assert!(json_close(
+        json["loglik"].as_f64().unwrap(),
+        fit.log_likelihood
+    ));
+    assert_eq!(json["converged"], true);
+    assert_eq!(json["iterations"].as_u64(), Some(fit.iterations));
+
+    // The fitted model reads back with the estimates and the input's dt and prior.
+    let fitted = mission::TargetSpec::from_file(&dir.join("res/m.toml")).unwrap();
+    let c = fitted.continuous.unwrap();
+    assert_eq!(
+        [c.viscosity, c.accel_psd, c.meas_std],
+        fit.parameters().to_array()
+    );
+    assert_eq!(c.dt, 1.0);
+    assert_eq!(fitted.prior, prior);
+}
+
+#[test]
+fn fit_json_check_rejects_the_starting_values() {
+    // The negative control: the estimates are not the model file's values echoed back
+    // (each moves by more than 1.5 standard errors from the start).
+    let dir = temp_dir("fit-start");
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), mission::fixes_to_csv(&log(3))).unwrap();
+    assert!(run_fit(&dir).status.success());
+    let json = read_json(&dir.join("res/fit.json"));
+    for (name, start) in ["viscosity", "accel_psd", "meas_std"]
+        .iter()
+        .zip(START.to_array())
+    {
+        let est = json[name]["estimate"].as_f64().unwrap();
+        let se = json[name]["std_error"].as_f64().unwrap();
+        assert!(
+            !json_close(est, start) && (est - start).abs() > 1.5 * se,
+            "{name}: {est} ± {se} vs {start}"
+        );
+    }
+    assert!(json["loglik"].as_f64().unwrap() > json["start_loglik"].as_f64().unwrap());
+}
+
+#[test]
+fn timestamped_log_is_fitted_per_interval() {
+    let dir = temp_dir("fit-t");
+    let fixes = log(4);
+    let mut csv = String::from("t,y1,y2\n");
+    let mut times = vec![];
+    for (k, f) in fixes.iter().enumerate() {
+        let t = k as f64 + 1.0 + 0.3 * ((k * 7 % 5) as f64 / 4.0);
+        times.push(t);
+        let c = |j: usize| f.get(j).map(|v| v.to_string()).unwrap_or_default();
+        csv.push_str(&format!("{t},{},{}\n", c(0), c(1)));
+    }
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), &csv).unwrap();
+    let out = run_fit(&dir);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let meas = mission::Measurements::parse(std::path::Path::new("y.csv"), &csv).unwrap();
+    let prior = prior();
+    // The prior one nominal interval before the first fix, as `track` does.
+    let ml = MaximumLikelihood::<4, 2>::new(
+        &meas.fixes,
+        &prior,
+        FixTimes::Timestamped {
+            t0: times[0] - 1.0,
+            times: &times,
+        },
+    )
+    .unwrap();
+    let fit = ml.fit(&START, &FitSettings::default()).unwrap();
+    let json = read_json(&dir.join("res/fit.json"));
+    assert!(json_close(
+        json["viscosity"]["estimate"].as_f64().unwrap(),
+        fit.viscosity.estimate
+    ));
+    assert!(json_close(
+        json["loglik"].as_f64().unwrap(),
+        fit.log_likelihood
+    ));
+    assert_eq!(json["timestamped"], true);
+}
+
+/// Runs `fit` on the given texts; returns the one error line (exit 2, nothing written).
+fn fit_error(model: &str, log: &str) -> String {
+    let dir = temp_dir("fit-bad");
+    std::fs::write(dir.join("m.toml"), model).unwrap();
+    std::fs::write(dir.join("y.csv"), log).unwrap();
+    let out = run_fit(&dir);
+    assert_eq!(out.status.code(), Some(2), "exit code: {}", texts(&out).1);
+    assert!(!dir.join("res").exists(), "the output folder was created");
+    let (stdout, stderr) = texts(&out);
+    assert!(stdout.is_empty());
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "one line: {stderr}");
+    lines[0].to_owned()
+}
+
+#[test]
+fn discrete_model_exits_2_naming_the_model_file() {
+    let model = "[target]
+prior_mean = [0.0, 0.0, 0.0, 0.0]
+prior_cov = [[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]]
+[target.discrete]
+transition = [[1.0, 0, 1.0, 0], [0, 1.0, 0, 1.0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]]
+process_cov = [[0.1, 0, 0, 0], [0, 0.1, 0, 0], [0, 0, 0.1, 0], [0, 0, 0, 0.1]]
+observation = [[1.0, 0, 0, 0], [0, 1.0, 0, 0]]
+obs_cov = [[1.0, 0], [0, 1.0]]
+";
+    let e = fit_error(model, FIXES_CSV);
+    assert!(
+        e.starts_with("error: m.toml: field `target.discrete`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn uniform_motion_start_exits_2_naming_the_viscosity() {
+    let model = MODEL_TOML.replace("viscosity = 0.1", "viscosity = 0.0");
+    let e = fit_error(&model, FIXES_CSV);
+    assert!(
+        e.starts_with("error: m.toml: field `target.viscosity`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn too_few_fixes_exit_2_naming_the_log() {
+    let e = fit_error(
+        MODEL_TOML,
+        "k,y1,y2\n1,1.0,2.0\n2,1.5,\n3,2.0,2.5\n4,,\n5,3.0,3.1\n",
+    );
+    assert!(e.starts_with("error: y.csv: cannot fit"), "{e}");
+    assert!(
+        e.contains("7 observed components, at least 9 needed"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unidentified_viscosity_exits_2_naming_the_log() {
+    // A target in uniform motion with almost no acceleration noise: ln L grows as g -> 0,
+    // so the optimiser cannot converge to an interior maximum.
+    let m =
+        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.001).unwrap(), 1.0, 4.0)
+            .unwrap();
+    let fixes = simulate(&&m, &prior(), 60, &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap()
+        .fixes;
+    let e = fit_error(MODEL_TOML, &mission::fixes_to_csv(&fixes));
+    assert!(
+        e.starts_with("error: y.csv: cannot fit the model to this log"),
+        "{e}"
+    );
+}
