@@ -439,7 +439,7 @@ const STUDY_ALPHA: f64 = 0.01 / 6.0;
 /// `Binomial(300, 0.95)` and `Σ z²` in the `χ²_300` band, each at level 0.01/6.
 ///
 /// Power (computed by `power`, asserted in `wald_coverage_power_is_as_stated`): per
-/// parameter at least 0.99 against standard errors 20% too small and 0.71 against 20%
+/// parameter at least 0.99 against standard errors 20% too small and 0.88 against 20%
 /// too large; the negative controls below use the same fits.
 #[test]
 fn wald_intervals_cover_at_95_percent() {
