@@ -6,7 +6,7 @@
 //! ...) and calls [`Limits::check`] *before* it allocates: an input that asks for more is
 //! refused within milliseconds with exit code 2 and one line naming the file and field
 //! (or the flag) that asked for it, instead of exhausting the machine. The limits are
-//! [`Limits::DEFAULT_MAX_MEMORY`] (2 GiB) and [`Limits::DEFAULT_MAX_WORK`] (`1e12`
+//! [`Limits::DEFAULT_MAX_MEMORY`] (4 GiB) and [`Limits::DEFAULT_MAX_WORK`] (`1e12`
 //! elementary operations); `--max-memory SIZE` and `--max-work N` override them.
 //!
 //! The estimates are upper bounds of the same order as the real use (the constants below
@@ -105,9 +105,10 @@ pub enum Resource {
 }
 
 impl Limits {
-    /// The default memory limit: 2 GiB, a quarter of a small laptop, far above the
-    /// embedded scenario's needs (a few MB) and a radar log of a million fixes.
-    pub const DEFAULT_MAX_MEMORY: f64 = 2.0 * 1024.0 * 1024.0 * 1024.0;
+    /// The default memory limit: 4 GiB, half of a small laptop, far above the embedded
+    /// scenario's needs (a few MB); `sample` with its defaults on a radar log of a million
+    /// fixes fits (about 2.8 GiB, `docs/benchmarks/mission.md`).
+    pub const DEFAULT_MAX_MEMORY: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
     /// The default work limit: `10^12` elementary operations, 250 times the embedded
     /// default run's estimate (`4e9`; it takes 6.5 s in a debug build, well under that
     /// in a release build): minutes of work in a release build.
@@ -124,8 +125,13 @@ impl Limits {
     pub const BYTES_PER_FORECAST_STEP: f64 = 2048.0;
     /// Operations per step of the filter and smoother (4x4 products, a 2x2 Cholesky).
     pub const WORK_PER_TRACK_STEP: f64 = 2000.0;
-    /// Operations per sweep and step of a Gibbs sampler (a filter step, a backward draw).
-    pub const WORK_PER_SAMPLE_STEP: f64 = 3000.0;
+    /// Operations per sweep and state of a Gibbs sampler (a backward draw, or a filter
+    /// step and a draw): the FFBS and single-site samplers took about 40 ns of CPU per
+    /// state update, the noise sampler about 375 ns (`docs/benchmarks/mission.md`); 100
+    /// operations is the FFBS figure at about 2.5 operations per ns, so the default work
+    /// limit allows `10^10` state updates (the defaults on a million fixes need
+    /// `6 · 10^9`).
+    pub const WORK_PER_SAMPLE_STEP: f64 = 100.0;
     /// Operations of one utility evaluation at one scenario, step and drone (a distance,
     /// a kernel, the tier counts).
     pub const WORK_PER_UTILITY_TERM: f64 = 50.0;
@@ -522,7 +528,7 @@ mod tests {
     fn byte_counts_are_written_with_binary_units() {
         assert_eq!(bytes(100.0), "100 bytes");
         assert_eq!(bytes(2048.0), "2.0 KB");
-        assert_eq!(bytes(Limits::DEFAULT_MAX_MEMORY), "2.0 GB");
+        assert_eq!(bytes(Limits::DEFAULT_MAX_MEMORY), "4.0 GB");
     }
 
     #[test]

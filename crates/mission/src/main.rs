@@ -43,10 +43,11 @@ struct Cli {
     print_scenario: bool,
     /// The most memory a command may need (estimated from its inputs before anything is
     /// computed): bytes, or with a unit K, M, G, T (powers of 1024).
-    #[arg(long, global = true, value_name = "SIZE", default_value = "2G", value_parser = parse_size, allow_negative_numbers = true)]
+    #[arg(long, global = true, value_name = "SIZE", default_value = "4G", value_parser = parse_size, allow_negative_numbers = true)]
     max_memory: f64,
     /// The most work a command may need, in elementary operations (estimated from its
-    /// inputs before anything is computed; 1e12 is 250 default runs).
+    /// inputs before anything is computed; 1e12 is 250 default runs, or 10^10 state updates
+    /// of `sample`).
     #[arg(long, global = true, value_name = "N", default_value = "1e12", value_parser = parse_work, allow_negative_numbers = true)]
     max_work: f64,
 }
@@ -104,9 +105,12 @@ enum Command {
         /// Warm-up sweeps per chain.
         #[arg(long, default_value_t = 500)]
         warmup: usize,
-        /// Kept draws per chain.
+        /// Kept draws per chain (the chain runs draws x thin sweeps after the warm-up).
         #[arg(long, default_value_t = 1000)]
         draws: usize,
+        /// Keep every THIN-th sweep after the warm-up.
+        #[arg(long, default_value_t = 1, value_name = "THIN")]
+        thin: usize,
         /// Seed of the chains' streams.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -121,6 +125,11 @@ enum Command {
         /// Posterior-predictive horizon H (steps); 0 for none.
         #[arg(long, default_value_t = 6)]
         forecast: usize,
+        /// The most draw values kept for R-hat and ESS of the states x_0..x_n: all states
+        /// when they fit, else evenly spaced ones and x_n (means and sds of every state
+        /// are always computed).
+        #[arg(long, default_value_t = mission::DIAGNOSTIC_BUDGET, value_name = "VALUES")]
+        diagnostic_budget: usize,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -256,12 +265,15 @@ fn execute(cli: Cli) -> Result<(), Error> {
             chains,
             warmup,
             draws,
+            thin,
             seed,
             learn_noise,
             student_t,
             forecast,
+            diagnostic_budget,
             out,
         }) => {
+            let clock = Instant::now();
             let settings = SampleSettings {
                 sampler: match sampler {
                     SamplerArg::Ffbs => SamplerKind::Ffbs,
@@ -271,16 +283,21 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 warmup,
                 draws,
                 seed,
+                thin,
                 forecast,
                 learn_noise,
                 student_t,
+                diagnostic_budget,
+                limits,
             };
-            // The options are checked before the files are read: a bad option fails fast.
+            // The options are checked before the files are read: a bad option (or one
+            // whose cost exceeds a limit whatever the log) fails fast.
             settings.validate()?;
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::read(&measurements, &limits)?;
-            let result = mission::sample(&spec, &meas, &settings)?;
+            let mut result = mission::sample(&spec, &meas, &settings)?;
+            result.started = clock;
             let mut output = result.output();
             output.add_input(&model);
             output.add_input(&measurements);
@@ -291,13 +308,17 @@ fn execute(cli: Cli) -> Result<(), Error> {
                     n.q.mean, n.q.q025, n.q.q975, n.meas_var.mean, n.meas_var.q025, n.meas_var.q975
                 )
             });
+            for w in result.warnings() {
+                eprintln!("{}", w.message());
+            }
             println!(
-                "sample ({}): {} chains x {} draws in {:.3} s; min ESS {:.0}, max R-hat {:.4}{}; \
-                 wrote {} to {}",
+                "sample ({}): {} chains x {} draws, sampled in {:.3} s, {:.3} s in all; min ESS \
+                 {:.0}, max R-hat {:.4}{}; wrote {} to {}",
                 settings.sampler.name(),
                 chains,
                 draws,
                 result.seconds,
+                clock.elapsed().as_secs_f64(),
                 result.min_ess(),
                 result.max_rhat(),
                 noise,

@@ -17,6 +17,11 @@ pub mod tolerance {
     /// statrs), which agree to about 1e-12; 1e-6 relative is the bar and still far
     /// below any change of definition (the negative controls miss it by 1e-4 or more).
     pub const REFERENCE_REL: f64 = 1e-6;
+    /// Streamed (Welford per chain, Chan et al. across chains) against two-pass means and
+    /// sds of the same stored draws, relative to `|mean| + sd`: both are sums of a few
+    /// thousand terms, each rounding error about `f64::EPSILON` times the scale, so their
+    /// difference is of order `sqrt(N) ε ≈ 1e-14`; 1e-12 leaves a factor 100.
+    pub const STREAMING_REL: f64 = 1e-12;
 }
 
 use nalgebra::{Matrix4, Vector2, Vector4};
