@@ -13,11 +13,11 @@ use track_mcmc::{
 };
 
 use crate::error::{Error, Location, Result};
+use crate::limits::Limits;
 use crate::measurements::Measurements;
 use crate::model_file::TargetSpec;
 use crate::output::{Output, json_text, matrix_json};
 use crate::track::{TrackResult, step_models, track};
-use crate::limits::Limits;
 
 /// Which Gibbs sampler draws the path.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -90,7 +90,6 @@ pub const RHAT_WARNING: f64 = 1.01;
 /// A bulk or tail ESS below this gets a warning (Vehtari et al. 2021, section 4: an ESS
 /// of at least 400, 100 per chain with 4 chains, for reliable R-hat and MCSE).
 pub const ESS_WARNING: f64 = 400.0;
-
 
 /// The cost of a `sample` run estimated from its settings and the log's length
 /// ([`SampleSettings::estimate`]).

@@ -590,7 +590,9 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
         // A direction so flat that the 95% interval of a parameter spans a factor of more
         // than 2e4 is a ridge towards 0 or infinity (uniform motion fitted with g -> 0):
         // no meaningful standard error.
-        if (0..3).any(|i| !(log_covariance[(i, i)].sqrt() <= MAX_LOG_STD_ERROR)) {
+        // (A NaN standard error counts as flat too.)
+        let identified = |i: usize| log_covariance[(i, i)].sqrt() <= MAX_LOG_STD_ERROR;
+        if !(0..3).all(identified) {
             return Err(singular());
         }
         let estimate = |i: usize| {

@@ -3,6 +3,8 @@
 //! grid's curvature and, in a seeded simulation study, the coverage of the 95% Wald
 //! intervals and the spread of the estimates; typed errors for bad input.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::DenseOracle;
@@ -444,14 +446,14 @@ const STUDY_ALPHA: f64 = 0.01 / 6.0;
 #[test]
 fn wald_intervals_cover_at_95_percent() {
     let z = default_study();
-    assert!(study_passes(&z, 1.0, STUDY_ALPHA));
+    assert!(study_passes(z, 1.0, STUDY_ALPHA));
 }
 
 #[test]
 fn wald_coverage_rejects_std_errors_twenty_percent_off() {
     let z = default_study();
-    assert!(!study_passes(&z, 0.8, STUDY_ALPHA), "too narrow accepted");
-    assert!(!study_passes(&z, 1.2, STUDY_ALPHA), "too wide accepted");
+    assert!(!study_passes(z, 0.8, STUDY_ALPHA), "too narrow accepted");
+    assert!(!study_passes(z, 1.2, STUDY_ALPHA), "too wide accepted");
 }
 
 #[test]
@@ -462,11 +464,14 @@ fn wald_coverage_power_is_as_stated() {
     assert!(narrow >= 0.99 && wide >= 0.88, "{narrow} {wide}");
 }
 
-/// The thorough study: 2000 logs of 1000 fixes (about a minute on 2 cores). Run with
+/// The thorough study: 2000 logs of 1000 fixes, with negative controls at 0.9x and 1.1x
+/// the standard errors (a few minutes on 2 cores). Run with
 /// `cargo test -p track-core --test fit -- --ignored`.
 #[test]
 #[ignore]
 fn wald_intervals_cover_at_95_percent_thorough() {
+    let (narrow, wide) = (power(2000, 0.9, STUDY_ALPHA), power(2000, 1.1, STUDY_ALPHA));
+    eprintln!("power against 0.9x / 1.1x standard errors: {narrow:.4} / {wide:.4}");
     let z = study(1000, 2000, 50_000);
     assert!(study_passes(&z, 1.0, STUDY_ALPHA));
     assert!(!study_passes(&z, 0.9, STUDY_ALPHA));
