@@ -135,7 +135,7 @@ enum Command {
         out: PathBuf,
     },
     /// Maximum-likelihood estimates of the model's viscosity, accel_psd and meas_std (a
-    /// continuous [target]; its values are the starting point), with standard errors.
+    /// continuous target table; its values are the starting point), with standard errors.
     Fit {
         /// The target model (M.toml, continuous form).
         #[arg(long)]
