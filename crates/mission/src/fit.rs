@@ -9,6 +9,11 @@ use crate::measurements::{Measurements, TimeAxis};
 use crate::model_file::TargetSpec;
 use crate::output::{Output, json_text};
 
+/// The filter passes a fit is budgeted for in the `--max-work` check: a typical fit does
+/// about 250 (16 BFGS iterations with their line searches and central-difference
+/// gradients, the final check and the 19-pass observed information).
+pub const FIT_FILTER_PASSES: usize = 300;
+
 /// The fit of one radar log: the estimates and the model file with them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitResult {

@@ -79,7 +79,7 @@ mod track;
 
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
-pub use fit::{FitResult, fit};
+pub use fit::{FIT_FILTER_PASSES, FitResult, fit};
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
 pub use mission::{

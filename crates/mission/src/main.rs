@@ -335,6 +335,16 @@ fn execute(cli: Cli) -> Result<(), Error> {
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::read(&measurements, &limits)?;
+            // About 250 filter passes for a fit (16 BFGS iterations, measured at
+            // n = 1000): the log's length is what scales it.
+            let mut need = Need::track(
+                meas.len(),
+                0,
+                Culprit::Field(mission::Location::file(&measurements).with_field("k")),
+            )
+            .repeated(mission::FIT_FILTER_PASSES);
+            need.what = format!("fitting the model to {} fixes", meas.len());
+            limits.check(&need)?;
             let result = mission::fit(&spec, &meas, &model)?;
             let mut output = result.output();
             output.add_input(&model);

@@ -230,3 +230,43 @@ fn unidentified_viscosity_exits_2_naming_the_log() {
         "{e}"
     );
 }
+
+#[test]
+fn fit_beyond_max_work_exits_2_naming_the_log() {
+    // 8 fixes x 300 passes x 2000 operations = 4.8e6 > 1e6.
+    let dir = temp_dir("fit-work");
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
+    let out = bin(&dir)
+        .args(log_args(
+            "fit",
+            "m.toml",
+            "y.csv",
+            &["--max-work", "1e6", "--out", "res"],
+        ))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let e = texts(&out).1;
+    assert!(
+        e.starts_with("error: y.csv: field `k`: fitting the model to 8 fixes"),
+        "{e}"
+    );
+    assert!(!dir.join("res").exists());
+    // The negative control: a limit above the estimate lets the same fit through the
+    // check (whatever the fit of 8 fixes then gives).
+    let out = bin(&dir)
+        .args(log_args(
+            "fit",
+            "m.toml",
+            "y.csv",
+            &["--max-work", "1e7", "--out", "res"],
+        ))
+        .output()
+        .unwrap();
+    assert!(
+        !texts(&out).1.contains("fitting the model to"),
+        "{}",
+        texts(&out).1
+    );
+}

@@ -465,7 +465,9 @@ fn wald_coverage_power_is_as_stated() {
 }
 
 /// The thorough study: 2000 logs of 1000 fixes, with negative controls at 0.9x and 1.1x
-/// the standard errors (a few minutes on 2 cores). Run with
+/// the standard errors (power 0.9998 and 0.998 per parameter, computed by `power`). On
+/// 2026-12-17 it covered 1900, 1899 and 1903 of 2000 (g, q, σ) in 168 s on the loaded
+/// 2-core VM. Run with
 /// `cargo test -p track-core --test fit -- --ignored`.
 #[test]
 #[ignore]
