@@ -91,9 +91,11 @@ pub enum Error {
     NotConverged {
         /// Why it stopped.
         reason: String,
-        /// The iterations done.
+        /// The iterations done (0 when the optimiser stopped with an error, whose count of
+        /// evaluations is then in `reason`).
         iterations: u64,
-        /// The last parameters `[g, q, σ]` (1/s, m²/s³, metres).
+        /// The last parameters `[g, q, σ]` (1/s, m²/s³, metres): the optimiser's last
+        /// state, or the best point evaluated when it stopped with an error.
         last: [f64; 3],
         /// The log-likelihood there (NaN if it could not be evaluated).
         log_likelihood: f64,

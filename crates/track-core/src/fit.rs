@@ -503,10 +503,13 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
                 });
             }
         }
+        // The best point evaluated so far, for the last state of a run that errs.
+        let best = std::cell::Cell::new((start.to_log(), f64::INFINITY, 0u64));
         let objective = Objective {
             problem: self,
             scale: 1.0 / self.observed as f64,
             step: settings.gradient_step,
+            best: &best,
         };
         let u0 = start.to_log().to_vec();
         let g0 = objective.gradient_at(&u0)?;
@@ -544,10 +547,14 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
         let result = match run {
             Ok(r) => r,
             Err(e) => {
+                let (u_best, _, evaluations) = best.get();
                 return Err(not_converged(
-                    format!("the optimiser stopped with an error: {e}"),
+                    format!(
+                        "the optimiser stopped with an error after {evaluations} \
+                         log-likelihood evaluations: {e}; last state: the best point evaluated"
+                    ),
                     0,
-                    &u0,
+                    &u_best,
                 ));
             }
         };
@@ -626,12 +633,20 @@ struct Objective<'p, 'a, const S: usize, const M: usize> {
     problem: &'p MaximumLikelihood<'a, S, M>,
     scale: f64,
     step: f64,
+    /// The best point evaluated, its objective and the number of evaluations.
+    best: &'p std::cell::Cell<([f64; 3], f64, u64)>,
 }
 
 impl<const S: usize, const M: usize> Objective<'_, '_, S, M> {
     fn value(&self, u: &[f64]) -> Result<f64> {
         let u = [u[0], u[1], u[2]];
-        Ok(-self.problem.log_likelihood_at_log(&u)? * self.scale)
+        let (b, fb, count) = self.best.get();
+        self.best.set((b, fb, count + 1));
+        let f = -self.problem.log_likelihood_at_log(&u)? * self.scale;
+        if f < fb {
+            self.best.set((u, f, count + 1));
+        }
+        Ok(f)
     }
 
     /// Central differences, step [`FitSettings::gradient_step`] (6 evaluations).

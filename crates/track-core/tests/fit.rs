@@ -363,6 +363,11 @@ fn std_error_check_rejects_errors_twenty_percent_off() {
 /// The simulation study: `r` logs of `n` regular fixes (with lost fixes) from the truth,
 /// each fitted from [`START`]; per parameter, the z-scores `(ln θ̂ - ln θ) / se(ln θ̂)`.
 fn study(n: usize, r: usize, seed: u64) -> Vec<[f64; 3]> {
+    study_on(n, r, seed, false)
+}
+
+/// As [`study`], with the natural-scale z-scores `(θ̂ - θ) / se(θ̂)` when `natural`.
+fn study_on(n: usize, r: usize, seed: u64, natural: bool) -> Vec<[f64; 3]> {
     let prior = prior();
     let truth = TRUTH.to_log();
     (0..r)
@@ -373,7 +378,14 @@ fn study(n: usize, r: usize, seed: u64) -> Vec<[f64; 3]> {
             let fit = ml.fit(&START, &FitSettings::default()).unwrap();
             let u = fit.parameters().to_log();
             let se = log_se(&fit);
-            [0, 1, 2].map(|j| (u[j] - truth[j]) / se[j])
+            let est = fit.estimates();
+            [0, 1, 2].map(|j| {
+                if natural {
+                    (est[j].estimate - truth[j].exp()) / est[j].std_error
+                } else {
+                    (u[j] - truth[j]) / se[j]
+                }
+            })
         })
         .collect()
 }
@@ -478,6 +490,19 @@ fn wald_intervals_cover_at_95_percent_thorough() {
     assert!(study_passes(&z, 1.0, STUDY_ALPHA));
     assert!(!study_passes(&z, 0.9, STUDY_ALPHA));
     assert!(!study_passes(&z, 1.1, STUDY_ALPHA));
+}
+
+/// The natural-scale Wald intervals `θ̂ ± 1.96 se(θ̂)` (the standard errors `fit.json`
+/// reports) on 2000 logs of 1000 fixes, same bands. On 2026-12-17 they covered 1886,
+/// 1890 and 1902 of 2000 (g, q, σ) in 52 s. On short logs they undercover (g and q: about
+/// 0.90 at 300 fixes in a 100-log probe), which is why the default study checks the
+/// log-scale intervals. Run with
+/// `cargo test -p track-core --test fit -- --ignored`.
+#[test]
+#[ignore]
+fn natural_scale_wald_intervals_cover_at_95_percent_thorough() {
+    let z = study_on(1000, 2000, 50_000, true);
+    assert!(study_passes(&z, 1.0, STUDY_ALPHA));
 }
 
 #[test]
