@@ -134,6 +134,19 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Maximum-likelihood estimates of the model's viscosity, accel_psd and meas_std (a
+    /// continuous target table; its values are the starting point), with standard errors.
+    Fit {
+        /// The target model (M.toml, continuous form).
+        #[arg(long)]
+        model: PathBuf,
+        /// The radar log (k,y1,y2 or t,y1,y2).
+        #[arg(long)]
+        measurements: PathBuf,
+        /// Output folder: fit.json and the fitted model (under the model file's name).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Plan the drones' commands at the present of a scenario.
     Plan {
         /// The scenario (S.toml); default: the embedded paper-like scenario.
@@ -309,6 +322,48 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 result.min_ess(),
                 result.max_rhat(),
                 noise,
+                output.names().collect::<Vec<_>>().join(", "),
+                out.display()
+            );
+            Ok(())
+        }
+        Some(Command::Fit {
+            model,
+            measurements,
+            out,
+        }) => {
+            Output::check_destination(&out)?;
+            let spec = TargetSpec::from_file(&model)?;
+            let meas = Measurements::read(&measurements, &limits)?;
+            // About 250 filter passes for a fit (16 BFGS iterations, measured at
+            // n = 1000): the log's length is what scales it.
+            let mut need = Need::track(
+                meas.len(),
+                0,
+                Culprit::Field(mission::Location::file(&measurements).with_field("k")),
+            )
+            .repeated(mission::FIT_FILTER_PASSES);
+            need.what = format!("fitting the model to {} fixes", meas.len());
+            limits.check(&need)?;
+            let result = mission::fit(&spec, &meas, &model)?;
+            let mut output = result.output();
+            output.add_input(&model);
+            output.add_input(&measurements);
+            output.commit(&out)?;
+            let r = &result.report;
+            println!(
+                "fit: {} fixes, {} iterations; viscosity {:.6} ± {:.6}, accel_psd {:.6} ± {:.6}, \
+                 meas_std {:.6} ± {:.6}; log-likelihood {:.4} (start {:.4}); wrote {} to {}",
+                result.n,
+                r.iterations,
+                r.viscosity.estimate,
+                r.viscosity.std_error,
+                r.accel_psd.estimate,
+                r.accel_psd.std_error,
+                r.meas_std.estimate,
+                r.meas_std.std_error,
+                r.log_likelihood,
+                result.start_log_likelihood,
                 output.names().collect::<Vec<_>>().join(", "),
                 out.display()
             );
