@@ -233,28 +233,20 @@ impl Need {
         )
     }
 
-    /// A Gibbs run on an `n`-step log storing every draw: `chains x draws` paths of
-    /// `n + 1 + forecast` states of 4 `f64` (and their diagnostics), plus
-    /// `chains x (warmup + draws)` sweeps of `n` steps.
-    pub fn sample(
-        n: usize,
-        forecast: usize,
-        chains: usize,
-        warmup: usize,
-        draws: usize,
-        culprit: Culprit,
-    ) -> Self {
-        let states = (n + 1 + forecast) as f64;
-        let kept = chains as f64 * draws as f64;
-        let sweeps = chains as f64 * (warmup as f64 + draws as f64);
-        // 4 components of 8 bytes per stored state, and one more copy for the
-        // rank-normalised diagnostics of one component at a time.
-        let memory = kept * states * 32.0 * 1.25 + Need::track(n, forecast, culprit.clone()).memory;
+    /// A Gibbs run of `settings` on an `n`-step log, as `sample` estimates it
+    /// ([`crate::SampleSettings::estimate`]: streamed summaries, the diagnosed states'
+    /// draws, the predictive ensemble; state updates at
+    /// [`Limits::WORK_PER_SAMPLE_STEP`]).
+    pub fn sample(settings: &crate::SampleSettings, n: usize, culprit: Culprit) -> Self {
+        let e = settings.estimate(n);
         Self::new(
             culprit,
-            format!("{chains} chains x {draws} draws of {states} states"),
-            memory,
-            sweeps * states * Limits::WORK_PER_SAMPLE_STEP,
+            format!(
+                "{} chains x ({} warm-up + {} draws x thin {}) of {n} steps",
+                settings.chains, settings.warmup, settings.draws, settings.thin
+            ),
+            e.bytes,
+            e.state_updates * Limits::WORK_PER_SAMPLE_STEP,
         )
     }
 
@@ -401,15 +393,12 @@ impl Scenario {
                 .in_parallel(threads.clamp(1, runs.max(1)))
                 .repeated(runs),
             ScenarioCommand::Report => {
-                let s = &self.sampler;
-                let gibbs = Need::sample(
-                    self.history,
-                    t,
-                    s.chains,
-                    s.warmup,
-                    s.draws,
-                    culprit.clone(),
-                );
+                // As `report::gibbs_on_history` runs it: forecast over the horizon.
+                let s = crate::SampleSettings {
+                    forecast: t,
+                    ..self.sampler.clone()
+                };
+                let gibbs = Need::sample(&s, self.history, culprit.clone());
                 mission.then(&plan.repeated(3)).then(&gibbs)
             }
         };

@@ -27,7 +27,8 @@ use mission::{
                   Exit codes: 0 success, 1 numerical failure, 2 bad input (the message names \
                   the file, the line and the field), including an input that would need more \
                   than --max-memory or --max-work (estimated before anything is computed). \
-                  Warnings (a plan stopped on its budget) go to stderr."
+                  Warnings (a plan stopped on its budget, a Gibbs sampler that has not \
+                  mixed) go to stderr."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -225,7 +226,9 @@ fn execute(cli: Cli) -> Result<(), Error> {
     match cli.command {
         None => {
             Output::check_destination(&cli.out)?;
-            let scn = load_scenario(cli.scenario.as_deref(), None)?;
+            let mut scn = load_scenario(cli.scenario.as_deref(), None)?;
+            // The default run's Gibbs step is checked against the same limits.
+            scn.sampler.limits = limits;
             scn.check_limits(&limits, ScenarioCommand::Report)?;
             finish(full_report(&scn)?, cli.scenario.as_deref(), &cli.out)
         }

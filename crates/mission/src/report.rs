@@ -525,6 +525,11 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
         .filter_map(|p| budget_warning(scn, p.kind, &p.plan))
         .collect();
     warnings.extend(loop_budget_warning(scn, &run));
+    // The Gibbs sampler's convergence warnings, as `sample` prints them.
+    warnings.extend(gibbs.warnings().iter().map(|w| {
+        let m = w.message();
+        m.strip_prefix("warning: ").map_or(m.clone(), str::to_owned)
+    }));
     Ok(Report {
         output: out,
         table,

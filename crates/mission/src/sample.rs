@@ -13,7 +13,7 @@ use track_mcmc::{
 };
 
 use crate::error::{Error, Location, Result};
-use crate::limits::Limits;
+use crate::limits::{Culprit, Limits, Resource};
 use crate::measurements::Measurements;
 use crate::model_file::TargetSpec;
 use crate::output::{Output, json_text, matrix_json};
@@ -265,71 +265,111 @@ impl SampleSettings {
     ///
     /// # Errors
     ///
-    /// [`Error::InvalidOption`] naming `--draws` (or `--warmup`) when the options alone
-    /// exceed a limit; [`Error::Input`] naming the log's field `k` when its length does.
-    /// Both messages name the override (`--max-memory`, `--max-work`).
+    /// [`Error::TooLarge`] naming the option whose reset to its default lowers the
+    /// estimate most when the options alone exceed a limit, or the log's field `k` when
+    /// its length does; the message names the override (`--max-memory`, `--max-work`).
     pub fn check_limits(&self, n: usize, measurements: Option<&Path>) -> Result<()> {
-        const MIB: f64 = 1024.0 * 1024.0;
-        let e = self.estimate(n);
-        let alone = self.estimate(0);
-        let limits = self.limits;
-        let max_updates = limits.max_work / Limits::WORK_PER_SAMPLE_STEP;
-        let what = if e.bytes > limits.max_memory {
-            Some((
-                format!(
-                    "about {:.0} MiB of memory ({:.0} MiB of them for the kept draws: chains x \
-                     draws x (forecast steps and diagnosed states))",
-                    e.bytes / MIB,
-                    e.draw_bytes / MIB
-                ),
-                format!(
-                    "the limit --max-memory {} (raise it, or lower --draws, --chains, \
-                     --forecast, --diagnostic-budget)",
-                    crate::limits::bytes(limits.max_memory)
-                ),
-                alone.bytes > limits.max_memory,
-            ))
-        } else if e.state_updates > max_updates {
-            Some((
-                format!(
-                    "{:.3e} state updates (chains x (warmup + draws x thin) x (n + 1))",
-                    e.state_updates
-                ),
-                format!(
-                    "the limit --max-work {} ({max_updates:.3e} state updates at {} \
-                     operations each; raise it, or lower --chains, --warmup, --draws, --thin)",
-                    crate::limits::operations(limits.max_work),
-                    Limits::WORK_PER_SAMPLE_STEP
-                ),
-                alone.state_updates > max_updates,
-            ))
-        } else {
-            None
-        };
-        let Some((need, limit, options_alone)) = what else {
+        let Some((resource, estimate, limit)) = self.exceeded(n) else {
             return Ok(());
         };
-        match measurements {
-            Some(path) if !options_alone => Err(Error::input(
-                Location::file(path).with_field("k"),
-                format!("{n} fixes: sampling them needs {need}, above {limit}"),
-            )),
-            _ => {
-                let option = if self.warmup > self.draws.saturating_mul(self.thin) {
-                    "--warmup"
-                } else {
-                    "--draws"
-                };
-                Err(Error::InvalidOption {
-                    option,
-                    message: format!(
-                        "{} chains x {} warm-up + {} draws (thin {}), forecast {}: needs {need} \
-                         even for one state, above {limit}",
-                        self.chains, self.warmup, self.draws, self.thin, self.forecast
-                    ),
-                })
+        // The log is to blame when the options alone fit; else the option whose reset to
+        // its default lowers the exceeded estimate most.
+        let culprit = match measurements {
+            Some(path) if self.exceeded(0).is_none() => {
+                Culprit::Field(Location::file(path).with_field("k"))
+            }
+            _ => Culprit::flag(self.costliest_option(n, resource)),
+        };
+        Err(Error::TooLarge {
+            culprit,
+            what: format!(
+                "sampling {n} fixes with {} chains x ({} warm-up + {} draws x thin {}) and a \
+                 {}-step forecast",
+                self.chains, self.warmup, self.draws, self.thin, self.forecast
+            ),
+            resource,
+            estimate,
+            limit,
+        })
+    }
+
+    /// The first limit the run on `n` fixes exceeds: (resource, estimate, limit), memory
+    /// in bytes, work in operations (state updates at [`Limits::WORK_PER_SAMPLE_STEP`]).
+    fn exceeded(&self, n: usize) -> Option<(Resource, f64, f64)> {
+        let e = self.estimate(n);
+        let work = e.state_updates * Limits::WORK_PER_SAMPLE_STEP;
+        if e.bytes > self.limits.max_memory {
+            Some((Resource::Memory, e.bytes, self.limits.max_memory))
+        } else if work > self.limits.max_work {
+            Some((Resource::Work, work, self.limits.max_work))
+        } else {
+            None
+        }
+    }
+
+    /// The option whose reset to [`SampleSettings::default`] lowers the estimate of
+    /// `resource` most (the first of them on a tie).
+    fn costliest_option(&self, n: usize, resource: Resource) -> &'static str {
+        let d = SampleSettings::default();
+        let candidates = [
+            (
+                "--chains",
+                Self {
+                    chains: d.chains,
+                    ..self.clone()
+                },
+            ),
+            (
+                "--draws",
+                Self {
+                    draws: d.draws,
+                    ..self.clone()
+                },
+            ),
+            (
+                "--warmup",
+                Self {
+                    warmup: d.warmup,
+                    ..self.clone()
+                },
+            ),
+            (
+                "--thin",
+                Self {
+                    thin: d.thin,
+                    ..self.clone()
+                },
+            ),
+            (
+                "--forecast",
+                Self {
+                    forecast: d.forecast,
+                    ..self.clone()
+                },
+            ),
+            (
+                "--diagnostic-budget",
+                Self {
+                    diagnostic_budget: d.diagnostic_budget,
+                    ..self.clone()
+                },
+            ),
+        ];
+        let cost = |s: &Self| {
+            let e = s.estimate(n);
+            match resource {
+                Resource::Memory => e.bytes,
+                Resource::Work => e.state_updates,
+            }
+        };
+        let mut best = ("--draws", cost(self));
+        for (name, s) in &candidates {
+            let c = cost(s);
+            if c < best.1 {
+                best = (name, c);
             }
         }
+        best.0
     }
 }
 

@@ -285,6 +285,18 @@ fn huge_history_mission_steps_and_sampler_sizes_are_refused_naming_each_field() 
     }
 }
 
+/// The default run's Gibbs step is refused naming its scenario field, never a `sample`
+/// flag the default run does not have (the control: `--draws` appears nowhere).
+#[test]
+fn the_default_runs_gibbs_step_is_refused_naming_the_scenario_field() {
+    let dir = scenario_dir("limit-gibbs", "draws = 100", "draws = 100000000");
+    let e = assert_refused(&dir, &["--scenario", "s.toml", "--out", "res"], "s.toml:");
+    assert!(
+        e.contains("field `sampler.draws`") && !e.contains("--draws"),
+        "{e}"
+    );
+}
+
 #[test]
 fn too_many_threads_are_refused() {
     let dir = scenario_dir("limit-threads", "horizon = 3", "horizon = 3");

@@ -108,3 +108,34 @@ fn a_converged_plan_rejects_a_warning() {
         assert_eq!(p["termination"]["converged"], true, "{}", p["termination"]);
     }
 }
+
+/// The default run (`--scenario S`) warns on stderr when its Gibbs reconstruction has
+/// not mixed, as `sample` does: a single-site sampler with no warm-up on the small
+/// scenario ends far above R-hat 1.01. The control: the same scenario with FFBS (exact
+/// independent draws, 2 x 2000 of them) gives no R-hat warning.
+#[test]
+fn the_default_run_warns_when_its_gibbs_sampler_has_not_mixed() {
+    let run = |kind: &str, draws: &str| {
+        let dir = temp_dir("gibbs-warn");
+        let scenario = SMALL_SCENARIO
+            .replace("kind = \"ffbs\"", &format!("kind = \"{kind}\""))
+            .replace("warmup = 10", "warmup = 0")
+            .replace("draws = 100", draws);
+        std::fs::write(dir.join("s.toml"), scenario).unwrap();
+        let out = bin(&dir)
+            .args(["--scenario", "s.toml", "--out", "res"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", texts(&out).1);
+        texts(&out).1
+    };
+    assert!(SMALL_SCENARIO.contains("kind = \"ffbs\"") && SMALL_SCENARIO.contains("warmup = 10"));
+    let single = run("single-site", "draws = 100");
+    assert!(
+        single.lines().any(|l| l.starts_with("warning: max R-hat")),
+        "{single}"
+    );
+    // 2 x 2000 exact draws: R-hat - 1 is of order 1e-3 over the 40 traces.
+    let ffbs = run("ffbs", "draws = 2000");
+    assert!(!ffbs.contains("R-hat"), "{ffbs}");
+}

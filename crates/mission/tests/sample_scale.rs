@@ -298,7 +298,9 @@ fn a_log_too_long_for_the_limit_is_refused_naming_the_file_and_field_and_the_ove
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8(out.stderr).unwrap();
     assert!(
-        stderr.contains("y.csv: field `k`") && stderr.contains("--max-work 1.0e5"),
+        stderr.contains("y.csv: field `k`")
+            && stderr.contains("limit of 1.0e5")
+            && stderr.contains("--max-work"),
         "{stderr}"
     );
     assert!(!dir.join("res").exists());
@@ -332,6 +334,37 @@ fn the_defaults_on_a_million_fixes_fit_the_default_limits() {
     );
 }
 
+/// Each option that alone asks for too much is the one named: `--forecast 100000000`
+/// (the input), `--chains 100000000`, `--draws 1000000000`; exit 2 within a
+/// second, one line in the common form, nothing written. The control: the same options
+/// at sizes that fit run (the small-log tests above).
+#[test]
+fn the_option_that_asks_for_too_much_is_the_one_named() {
+    let dir = temp_dir("blame");
+    for (flag, value) in [
+        ("--forecast", "100000000"),
+        ("--chains", "100000000"),
+        ("--draws", "1000000000"),
+    ] {
+        let clock = Instant::now();
+        let out = bin(&dir)
+            .args(sample_args(&[flag, value, "--out", "res"]))
+            .output()
+            .unwrap();
+        let elapsed = clock.elapsed();
+        assert_eq!(out.status.code(), Some(2), "{flag}");
+        let stderr = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.starts_with(&format!("error: {flag}: sampling"))
+                && stderr.contains("(raise it with --max-"),
+            "{flag}: {stderr}"
+        );
+        assert!(elapsed < Duration::from_secs(1), "{elapsed:?}");
+        assert!(!dir.join("res").exists());
+    }
+}
+
 #[test]
 fn thinning_is_reported_with_both_times_and_zero_is_refused() {
     let dir = temp_dir("thin");
@@ -346,7 +379,18 @@ fn thinning_is_reported_with_both_times_and_zero_is_refused() {
     assert_eq!(summary["thin"], 3);
     assert_eq!(summary["draws"], 50);
     let total = summary["total_seconds"].as_f64().unwrap();
-    assert!(total >= summary["seconds"].as_f64().unwrap());
+    // End to end covers the sampling and the diagnostics (the control: a total that
+    // reported the sampling time alone, the old bug, fails this whenever the
+    // diagnostics took any time).
+    let (seconds, diagnostics) = (
+        summary["seconds"].as_f64().unwrap(),
+        summary["diagnostics_seconds"].as_f64().unwrap(),
+    );
+    assert!(diagnostics > 0.0);
+    assert!(
+        total >= seconds + diagnostics,
+        "{total} < {seconds} + {diagnostics}"
+    );
     assert!(
         summary["ess_per_second_total"].as_f64().unwrap()
             <= summary["ess_per_second"].as_f64().unwrap()
