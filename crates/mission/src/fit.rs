@@ -81,6 +81,12 @@ pub fn fit(spec: &TargetSpec, meas: &Measurements, model_file: &Path) -> Result<
         | track_core::Error::InformationNotPositiveDefinite { .. } => {
             Error::input(log(), format!("cannot fit the model to this log: {e}"))
         }
+        // A parameter leaving the fit's domain comes from the starting values the model
+        // file gave (e.g. a viscosity of 1e-300) or from a log that drives it there.
+        track_core::Error::InvalidParameter { .. } => Error::input(
+            Location::file(model_file),
+            format!("cannot fit from the model's starting values and this log: {e}"),
+        ),
         other => Error::Track(other),
     };
     let problem =

@@ -201,6 +201,16 @@ fn uniform_motion_start_exits_2_naming_the_viscosity() {
     );
 }
 
+/// Starting values the fit cannot leave (a viscosity of 1e-300: its log-likelihood has no
+/// finite maximum from there) are an input error naming the model file, exit 2, not a
+/// numerical failure (exit 1).
+#[test]
+fn a_vanishing_starting_viscosity_exits_2_naming_the_model() {
+    let model = MODEL_TOML.replace("viscosity = 0.1", "viscosity = 1e-300");
+    let e = fit_error(&model, FIXES_CSV);
+    assert!(e.starts_with("error: m.toml: cannot fit from"), "{e}");
+}
+
 #[test]
 fn too_few_fixes_exit_2_naming_the_log() {
     let e = fit_error(
