@@ -6,6 +6,8 @@
 //! structured path (a selection `C`, a kinematic `T`) at most half of it, with results
 //! equal to 1e-12 relative (checked in `tests/baseline.rs`).
 
+pub mod hand_kf;
+
 pub mod paper {
     //! The paper's set-up that the tracking benches share.
 

@@ -412,6 +412,33 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
         self.update(&predicted, fix)
     }
 
+    /// [`KalmanFilter::update`] returning only the posterior: the log-likelihood term
+    /// (its logarithm) is not computed, nor the innovation and its covariance returned.
+    /// The posterior is the one [`KalmanFilter::update`] returns, bit for bit, and so are
+    /// the errors (a lost fix returns `prior`).
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::update`].
+    #[inline]
+    pub fn update_lean(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
+        update_scored::<T, S, M, false>(self.model, self.covariance_update, prior, fix, None)
+            .map(|u| u.posterior)
+    }
+
+    /// Predict then [`KalmanFilter::update_lean`]: `x_{k|k}` from `x_{k-1|k-1}` when the
+    /// log-likelihood and NIS are not wanted (a tracker's hot loop). Bit for bit the
+    /// posterior of [`KalmanFilter::step`], with its errors; tested in `tests/lean.rs`.
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::update`].
+    #[inline]
+    pub fn step_lean(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
+        let predicted = self.predict(state);
+        self.update_lean(&predicted, fix)
+    }
+
     /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
     ///
     /// # Errors
@@ -568,6 +595,21 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
+    update_scored::<T, S, M, true>(model, form, prior, fix, step)
+}
+
+/// The update; with `SCORE = false` the log-likelihood term is left at zero (its
+/// logarithm skipped). The overflow check is the same either way: the term is finite
+/// exactly when the NIS and the factor's diagonal are (`ln det S` of a finite positive
+/// diagonal is finite), which [`score_or_overflow`] tests without the logarithm.
+#[inline(always)]
+fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    model: &LinearGaussian<T, S, M>,
+    form: CovarianceUpdate,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
     if let Some(i) = fix.first_non_finite() {
         return Err(Error::NonFinite {
             what: "fix",
@@ -587,7 +629,7 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
         });
     }
     if full && model.structure.positions && form == CovarianceUpdate::Joseph {
-        return update_positions(model, prior, fix, step);
+        return update_positions::<T, S, M, SCORE>(model, prior, fix, step);
     }
     let p = &prior.cov;
     let r = model.obs_cov();
@@ -647,12 +689,9 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
         CovarianceUpdate::Standard => p - gain * pct.transpose(),
     };
     let nis = chol.mahalanobis(&innovation);
-    let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
     // A fix so far out (|y| ~ 1e300) that the result overflows is an error, not an
     // infinite likelihood or a NaN state.
-    if !(log_likelihood + mean.sum()).is_finite() {
-        return Err(overflow(step));
-    }
+    let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, observed, &mean, step)?;
     if !full {
         let obs = fix.observed();
         for j in 0..M {
@@ -674,6 +713,35 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
     })
 }
 
+/// `ln N(y_obs; C_obs m⁻, S_obs) = -½ (m_obs ln 2π + ln det S + NIS)` (zero when not
+/// `SCORE`), or the overflow error when it or the updated mean is not finite. The two
+/// variants reject the same updates: with the factor's diagonal finite and positive,
+/// `ln det S` is finite, so the term is finite exactly when the NIS is (the sums of the
+/// two checks can differ only where they themselves pass 1e307, far beyond any
+/// covariance the filter can factor).
+#[inline(always)]
+fn score_or_overflow<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    chol: &SmallCholesky<T, M>,
+    nis: T,
+    observed: usize,
+    mean: &SVector<T, S>,
+    step: Option<usize>,
+) -> Result<T> {
+    if SCORE {
+        let log_likelihood =
+            -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
+        if !(log_likelihood + mean.sum()).is_finite() {
+            return Err(overflow(step));
+        }
+        Ok(log_likelihood)
+    } else {
+        if !(nis + mean.sum() + chol.diagonal_sum()).is_finite() {
+            return Err(overflow(step));
+        }
+        Ok(T::zero())
+    }
+}
+
 fn overflow(step: Option<usize>) -> Error {
     Error::NonFinite {
         what: "filtered state (a fix too large to condition on)",
@@ -693,7 +761,7 @@ fn overflow(step: Option<usize>) -> Error {
 ///
 /// which are the blocks of `L P Lᵀ + K R Kᵀ`: the same Joseph form, without its zeros.
 #[inline(always)]
-fn update_positions<T: Real, const S: usize, const M: usize>(
+fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
     prior: &Gaussian<T, S>,
     fix: &Fix<T, M>,
@@ -739,10 +807,7 @@ fn update_positions<T: Real, const S: usize, const M: usize>(
         }
     }
     let nis = chol.mahalanobis(&innovation);
-    let log_likelihood = -(c::<T>(M as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
-    if !(log_likelihood + mean.sum()).is_finite() {
-        return Err(overflow(step));
-    }
+    let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, M, &mean, step)?;
     Ok(Update {
         posterior: Gaussian { mean, cov },
         innovation,

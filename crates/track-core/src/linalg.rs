@@ -264,6 +264,13 @@ impl<T: Real, const M: usize> SmallCholesky<T, M> {
         z.norm_squared()
     }
 
+    /// `Σ L_ii`: finite exactly when every `L_ii` is (they are positive), and then so is
+    /// [`SmallCholesky::ln_determinant`] (unless the sum itself overflows, beyond 1e308).
+    #[inline(always)]
+    pub(crate) fn diagonal_sum(&self) -> T {
+        (0..M).fold(T::zero(), |s, i| s + self.l[(i, i)])
+    }
+
     /// `ln det S`, with one logarithm (of the product of the diagonal) unless that product
     /// leaves the floating-point range.
     #[inline(always)]

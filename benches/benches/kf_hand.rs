@@ -1,0 +1,286 @@
+//! Issue 14: `KalmanFilter::step` and `step_lean` against the hand-written static filter
+//! of `benches/src/hand_kf.rs` (the baseline issue 2's targets quoted), on the same
+//! 100 000 precomputed fixes of the 2-D constant-velocity model (`q = 0.5`, `R = 25 I`,
+//! `dt = 1`) from a broad prior, in one run and one build profile:
+//!
+//! `nice cargo bench -p benches --bench kf_hand --profile bench-lto`
+//!
+//! First an interleaved A/B run (every round times one 100 000-step pass of each side,
+//! in a rotated order, so a load change hits all sides alike; `KF_AB_ROUNDS` rounds,
+//! 21 by default), printing the median ns per step of each side and the median of the
+//! per-round ratios; then the same passes as one criterion group (`kf_hand_100k`).
+//! Targets: the general step at most 1.0x `step_joseph`, the paper-structure step at most
+//! 1.0x `step_struct_cv`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use benches::hand_kf::{self, M4, Model, V2, V4};
+use criterion::Criterion;
+use nalgebra::{Matrix4, Vector4};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use track_core::{ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, simulate};
+
+const STEPS: usize = 100_000;
+
+struct Inputs {
+    structured: LinearGaussian<f64, 4, 2>,
+    general: LinearGaussian<f64, 4, 2>,
+    hand: Model,
+    prior: Gaussian<f64, 4>,
+    fixes: Vec<Fix<f64, 2>>,
+    zs: Vec<V2>,
+}
+
+fn inputs() -> Inputs {
+    let structured =
+        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.5).unwrap(), 1.0, 5.0)
+            .unwrap();
+    assert!(structured.observation_is_selection() && structured.transition_is_kinematic());
+    let general = structured.clone().without_structure();
+    let t = *structured.transition();
+    let c = *structured.observation();
+    let hand = Model {
+        T: t,
+        Tt: t.transpose(),
+        Q: *structured.process_cov(),
+        C: c,
+        Ct: c.transpose(),
+        R: *structured.obs_cov(),
+    };
+    let prior = Gaussian::new(
+        Vector4::zeros(),
+        Matrix4::from_diagonal(&Vector4::new(1e4, 1e4, 1e2, 1e2)),
+    )
+    .unwrap();
+    let sim = simulate(
+        &&structured,
+        &prior,
+        STEPS,
+        &mut ChaCha8Rng::seed_from_u64(14),
+    )
+    .unwrap();
+    let zs = sim.fixes.iter().map(|f| *f.value()).collect();
+    Inputs {
+        structured,
+        general,
+        hand,
+        prior,
+        fixes: sim.fixes,
+        zs,
+    }
+}
+
+/// One pass of a hand-written step over all fixes; the final state.
+#[inline(never)]
+fn hand_pass(inp: &Inputs, step: impl Fn(&Model, &mut V4, &mut M4, &V2) -> bool) -> (V4, M4) {
+    let m = black_box(&inp.hand);
+    let mut x = inp.prior.mean;
+    let mut p = inp.prior.cov;
+    for z in black_box(&inp.zs) {
+        assert!(step(m, &mut x, &mut p, z));
+    }
+    (x, p)
+}
+
+#[inline(never)]
+fn hand_joseph(inp: &Inputs) -> (V4, M4) {
+    hand_pass(inp, hand_kf::step_joseph)
+}
+
+#[inline(never)]
+fn hand_struct(inp: &Inputs) -> (V4, M4) {
+    hand_pass(inp, hand_kf::step_struct)
+}
+
+#[inline(never)]
+fn hand_struct_cv(inp: &Inputs) -> (V4, M4) {
+    hand_pass(inp, |m, x, p, z| hand_kf::step_struct_cv(m, 1.0, x, p, z))
+}
+
+/// `KalmanFilter::step` over all fixes; the final state and the summed log-likelihood.
+#[inline(never)]
+fn lib_step(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> (Gaussian<f64, 4>, f64) {
+    let kf = KalmanFilter::new(black_box(model));
+    let mut state = inp.prior;
+    let mut ll = 0.0;
+    for fix in black_box(&inp.fixes) {
+        let u = kf.step(&state, fix).unwrap();
+        ll += u.log_likelihood;
+        state = u.posterior;
+    }
+    (state, ll)
+}
+
+/// `KalmanFilter::step_lean` over all fixes; the final state.
+#[inline(never)]
+fn lib_lean(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> Gaussian<f64, 4> {
+    let kf = KalmanFilter::new(black_box(model));
+    let mut state = inp.prior;
+    for fix in black_box(&inp.fixes) {
+        state = kf.step_lean(&state, fix).unwrap();
+    }
+    state
+}
+
+type Side = (&'static str, Box<dyn Fn(&Inputs)>);
+
+fn sides() -> Vec<Side> {
+    vec![
+        (
+            "hand_step_joseph",
+            Box::new(|i| {
+                black_box(hand_joseph(i));
+            }),
+        ),
+        (
+            "hand_step_struct",
+            Box::new(|i| {
+                black_box(hand_struct(i));
+            }),
+        ),
+        (
+            "hand_step_struct_cv",
+            Box::new(|i| {
+                black_box(hand_struct_cv(i));
+            }),
+        ),
+        (
+            "lib_general_step",
+            Box::new(|i| {
+                black_box(lib_step(&i.general, i));
+            }),
+        ),
+        (
+            "lib_general_lean",
+            Box::new(|i| {
+                black_box(lib_lean(&i.general, i));
+            }),
+        ),
+        (
+            "lib_paper_step",
+            Box::new(|i| {
+                black_box(lib_step(&i.structured, i));
+            }),
+        ),
+        (
+            "lib_paper_lean",
+            Box::new(|i| {
+                black_box(lib_lean(&i.structured, i));
+            }),
+        ),
+    ]
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The same final state from every side (the passes compute the same filter).
+fn check_agreement(inp: &Inputs) {
+    let (xj, pj) = hand_joseph(inp);
+    let (xs, ps) = hand_struct_cv(inp);
+    let (g, _) = lib_step(&inp.general, inp);
+    let (s, _) = lib_step(&inp.structured, inp);
+    let gl = lib_lean(&inp.general, inp);
+    let sl = lib_lean(&inp.structured, inp);
+    for (m, p) in [
+        (xs, ps),
+        (g.mean, g.cov),
+        (s.mean, s.cov),
+        (gl.mean, gl.cov),
+        (sl.mean, sl.cov),
+    ] {
+        let dm = (m - xj).amax() / xj.amax();
+        let dp = (p - pj).amax() / pj.amax();
+        assert!(dm < 1e-9 && dp < 1e-9, "sides disagree: {dm:e} {dp:e}");
+    }
+    assert_eq!(g, gl);
+    assert_eq!(s, sl);
+}
+
+fn ab(inp: &Inputs) {
+    let rounds: usize = std::env::var("KF_AB_ROUNDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(21);
+    let sides = sides();
+    let n = sides.len();
+    let mut ns = vec![Vec::with_capacity(rounds); n];
+    // Warm-up.
+    for (_, f) in &sides {
+        f(inp);
+    }
+    for r in 0..rounds {
+        for k in 0..n {
+            let i = (k + r) % n;
+            let t0 = Instant::now();
+            (sides[i].1)(inp);
+            ns[i].push(t0.elapsed().as_secs_f64() * 1e9 / STEPS as f64);
+        }
+    }
+    println!("kf_hand A/B: {rounds} rounds of {STEPS} steps per side, ns per step");
+    for (i, (name, _)) in sides.iter().enumerate() {
+        let mut v = ns[i].clone();
+        let med = median(&mut v);
+        println!(
+            "  {name:22} median {med:7.1}  range {:7.1} - {:7.1}",
+            v[0],
+            v[v.len() - 1]
+        );
+    }
+    let idx = |name: &str| sides.iter().position(|s| s.0 == name).unwrap();
+    for (a, b) in [
+        ("lib_general_step", "hand_step_joseph"),
+        ("lib_general_lean", "hand_step_joseph"),
+        ("lib_paper_step", "hand_step_joseph"),
+        ("lib_paper_step", "hand_step_struct_cv"),
+        ("lib_paper_lean", "hand_step_struct_cv"),
+        ("lib_paper_lean", "hand_step_struct"),
+    ] {
+        let (ia, ib) = (idx(a), idx(b));
+        let mut ratios: Vec<f64> = ns[ia].iter().zip(&ns[ib]).map(|(x, y)| x / y).collect();
+        let med = median(&mut ratios);
+        println!(
+            "  {a} / {b}: median ratio {med:.3} (per-round range {:.3} - {:.3})",
+            ratios[0],
+            ratios[ratios.len() - 1]
+        );
+    }
+}
+
+fn criterion_group(c: &mut Criterion, inp: &Inputs) {
+    let mut g = c.benchmark_group("kf_hand_100k");
+    g.sample_size(10);
+    for (name, f) in sides() {
+        g.bench_function(name, |b| b.iter(|| f(inp)));
+    }
+    g.finish();
+}
+
+fn main() {
+    let inp = inputs();
+    check_agreement(&inp);
+    if std::env::args().any(|a| a == "--test") {
+        // `cargo test --benches` runs this binary with `--test`: one pass of each side.
+        for (_, f) in sides() {
+            f(&inp);
+        }
+        return;
+    }
+    ab(&inp);
+    if std::env::var_os("KF_AB_ONLY").is_none() {
+        let mut c = Criterion::default().configure_from_args();
+        criterion_group(&mut c, &inp);
+        c.final_summary();
+    }
+}
