@@ -10,7 +10,8 @@
 //! 21 by default), printing the median ns per step of each side and the median of the
 //! per-round ratios; then the same passes as one criterion group (`kf_hand_100k`).
 //! Targets: the general step at most 1.0x `step_joseph`, the paper-structure step at most
-//! 1.0x `step_struct_cv`.
+//! 1.0x `step_struct_cv`. `KF_AB_ONLY=1` skips the criterion group; `KF_AB_SIDES=a,b` runs
+//! only the named sides (and skips the agreement check).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -213,7 +214,16 @@ fn ab(inp: &Inputs) {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(21);
-    let sides = sides();
+    // `KF_AB_SIDES=a,b`: only those sides (e.g. to count instructions per side under
+    // callgrind).
+    let only = std::env::var("KF_AB_SIDES").ok();
+    let sides: Vec<Side> = sides()
+        .into_iter()
+        .filter(|s| {
+            only.as_deref()
+                .is_none_or(|o| o.split(',').any(|n| n == s.0))
+        })
+        .collect();
     let n = sides.len();
     let mut ns = vec![Vec::with_capacity(rounds); n];
     // Warm-up.
@@ -238,7 +248,7 @@ fn ab(inp: &Inputs) {
             v[v.len() - 1]
         );
     }
-    let idx = |name: &str| sides.iter().position(|s| s.0 == name).unwrap();
+    let idx = |name: &str| sides.iter().position(|s| s.0 == name);
     for (a, b) in [
         ("lib_general_step", "hand_step_joseph"),
         ("lib_general_lean", "hand_step_joseph"),
@@ -247,7 +257,9 @@ fn ab(inp: &Inputs) {
         ("lib_paper_lean", "hand_step_struct_cv"),
         ("lib_paper_lean", "hand_step_struct"),
     ] {
-        let (ia, ib) = (idx(a), idx(b));
+        let (Some(ia), Some(ib)) = (idx(a), idx(b)) else {
+            continue;
+        };
         let mut ratios: Vec<f64> = ns[ia].iter().zip(&ns[ib]).map(|(x, y)| x / y).collect();
         let med = median(&mut ratios);
         println!(
@@ -269,7 +281,9 @@ fn criterion_group(c: &mut Criterion, inp: &Inputs) {
 
 fn main() {
     let inp = inputs();
-    check_agreement(&inp);
+    if std::env::var_os("KF_AB_SIDES").is_none() {
+        check_agreement(&inp);
+    }
     if std::env::args().any(|a| a == "--test") {
         // `cargo test --benches` runs this binary with `--test`: one pass of each side.
         for (_, f) in sides() {

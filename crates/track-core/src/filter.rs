@@ -521,7 +521,7 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
 }
 
 /// `x_{k|k-1}` from `x_{k-1|k-1}` under `model`.
-#[inline]
+#[inline(always)]
 pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     state: &Gaussian<T, S>,
