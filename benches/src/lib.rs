@@ -1,10 +1,12 @@
 //! Hand-written baselines that the criterion benches compare the workspace against.
 //!
 //! They are what an engineer would write by hand for the paper's 4x2 model with
-//! nalgebra's static sizes: no validation, no missing fixes, no structure detection. The
-//! library's general path must be no slower than [`baseline::joseph_step`], and its
-//! structured path (a selection `C`, a kinematic `T`) at most half of it, with results
-//! equal to 1e-12 relative (checked in `tests/baseline.rs`).
+//! nalgebra's static sizes: no validation, no missing fixes, no structure detection.
+//! [`baseline`] (nalgebra's out-of-line Cholesky and solve) gives the library's results
+//! to 1e-12 relative (checked in `tests/baseline.rs`). The speed targets are measured
+//! against [`hand_kf`] (the 2x2 factor inlined; issue 14): the library's general step at
+//! most [`hand_kf::step_joseph`], its structured step at most [`hand_kf::step_struct_cv`]
+//! (`benches/kf_hand.rs`, `docs/benchmarks/track-core.md`).
 
 pub mod hand_kf;
 
