@@ -38,6 +38,13 @@ pub enum CovarianceUpdate {
     /// for full fixes and 3 % for partial ones were indefinite, against at most 0.4 % for
     /// Joseph).
     Standard,
+    /// The square-root (array) form: the covariance is carried as a factor `L` with
+    /// `L Lᵀ = P` and updated by orthogonal transformations, so every covariance it forms
+    /// is a Gram matrix, positive semi-definite whatever the rounding (where Joseph's can
+    /// lose definiteness: `tests/square_root.rs`). The batch filter carries the factor
+    /// from step to step; a single [`KalmanFilter::update`] factors its prior first. For
+    /// the factors themselves: [`crate::SquareRootFilter`].
+    SquareRoot,
 }
 
 /// The result of one measurement update.
@@ -185,7 +192,7 @@ impl<T: Real, const S: usize> FilterOutput<T, S> {
             .map_err(|e| at_step(k, e))
     }
 
-    fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.prior = None;
         self.predicted.clear();
         self.filtered.clear();
@@ -472,6 +479,10 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
             found: n,
         });
     }
+    if covariance_update == CovarianceUpdate::SquareRoot {
+        return crate::square_root::filter_sqrt_core(models, None, prior, fixes, out, |_, _| {})
+            .map(|_| ());
+    }
     models.at(1).check_prior(prior)?;
     out.prior = Some(*prior);
     let mut state = *prior;
@@ -586,6 +597,9 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
             observed: 0,
         });
     }
+    if form == CovarianceUpdate::SquareRoot {
+        return crate::square_root::update_gaussian(model, prior, fix, step);
+    }
     if full && model.structure.positions && form == CovarianceUpdate::Joseph {
         return update_positions(model, prior, fix, step);
     }
@@ -644,7 +658,8 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
             };
             lp - lp_ct * gain.transpose() + gain * r * gain.transpose()
         }
-        CovarianceUpdate::Standard => p - gain * pct.transpose(),
+        // SquareRoot returned above; the short form's product if ever reached.
+        CovarianceUpdate::Standard | CovarianceUpdate::SquareRoot => p - gain * pct.transpose(),
     };
     let nis = chol.mahalanobis(&innovation);
     let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);

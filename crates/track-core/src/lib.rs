@@ -63,6 +63,7 @@ mod linalg;
 mod model;
 mod simulate;
 mod smoother;
+mod square_root;
 
 pub use consistency::{ConsistencyCheck, chi_square_interval, nees};
 pub use continuous::{ContinuousModel, Discretisation, van_loan};
@@ -81,6 +82,10 @@ pub use linalg::{
 pub use model::{IrregularModel, LinearGaussian};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};
+pub use square_root::{
+    NoiseFactors, SqrtGaussian, SquareRootFilter, SquareRootOutput, SquareRootSmoothed,
+    filter_sqrt_steps, smooth_sqrt_steps,
+};
 
 /// The paper's target: 4 states (positions then velocities), 2 measured positions.
 pub type PaperModel = LinearGaussian<f64, 4, 2>;

@@ -97,7 +97,11 @@ fn problem<const S: usize, const M: usize>(
 
 fn check<const S: usize, const M: usize>(p: &Problem<S, M>) -> Result<(), TestCaseError> {
     let oracle = DenseOracle::new(&p.model, &p.prior, &p.fixes);
-    for form in [CovarianceUpdate::Joseph, CovarianceUpdate::Standard] {
+    for form in [
+        CovarianceUpdate::Joseph,
+        CovarianceUpdate::Standard,
+        CovarianceUpdate::SquareRoot,
+    ] {
         for general in [false, true] {
             let model = if general {
                 p.model.clone().without_structure()

@@ -34,6 +34,14 @@ pub mod tolerance {
     /// of step 0.25 standard errors: two second differences of a near-quadratic surface,
     /// whose truncation errors (fourth derivative times h²/12) stay below 1%.
     pub const SE_CURVATURE_REL: f64 = 0.02;
+    /// The f32 square-root update's posterior `L⁺ L⁺ᵀ` against the exact one (f64), in
+    /// units of `u ‖P⁻‖_max`, on tests/joseph.rs's cases where the f32 Joseph result is
+    /// indefinite (priors with condition numbers up to 1e8, R down to 1e-9 ‖P⁻‖): the
+    /// inputs' conditioning dominates (the posterior's sensitivity to an `O(u)` change of
+    /// `P⁻` grows with the gain), so every form is off by hundreds of `u ‖P⁻‖` there.
+    /// Measured: square root 1170, Joseph 705, short form 686 (76 cases); 2500 leaves a
+    /// margin. The factored form's gain on these cases is definiteness, not accuracy.
+    pub const SQRT_VS_EXACT_F32: f64 = 2500.0;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};

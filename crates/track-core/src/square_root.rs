@@ -1,0 +1,855 @@
+//! The square-root (array) Kalman filter and RTS smoother: a factor `L` with
+//! `L Lᵀ = P` is carried through predict, update and the backward pass, so every
+//! covariance the filter forms is a product `L Lᵀ`, positive semi-definite whatever the
+//! rounding.
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::filter::{FilterOutput, StepModels, Update};
+use crate::linalg::{Real, c, check_finite, psd_sqrt, symmetrise};
+use crate::model::LinearGaussian;
+use crate::smoother::Smoothed;
+use crate::{Error, Fix, Gaussian, Result};
+
+/// `ln(2π)`.
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// A Gaussian belief held by a square root of its covariance: `x ~ N(mean, L Lᵀ)`.
+///
+/// `sqrt_cov` is any square root (`S x S`); after a prediction it is lower triangular
+/// with a non-negative diagonal (the Cholesky factor when `P` is positive definite),
+/// after an update it need not be triangular.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqrtGaussian<T: Real, const S: usize> {
+    /// The mean.
+    pub mean: SVector<T, S>,
+    /// A square root `L` of the covariance, `L Lᵀ = P`.
+    pub sqrt_cov: SMatrix<T, S, S>,
+}
+
+impl<T: Real, const S: usize> SqrtGaussian<T, S> {
+    /// The factored form of a validated Gaussian: its Cholesky factor, or an eigen square
+    /// root when the covariance is only semi-definite ([`crate::psd_sqrt`]).
+    ///
+    /// # Errors
+    ///
+    /// The errors of [`Gaussian::validate`] (a non-finite mean, a covariance that is not
+    /// symmetric or not positive semi-definite).
+    pub fn from_gaussian(g: &Gaussian<T, S>) -> Result<Self> {
+        g.validate()?;
+        Ok(Self {
+            mean: g.mean,
+            sqrt_cov: psd_sqrt(&g.cov),
+        })
+    }
+
+    /// `N(mean, L Lᵀ)`; the product is symmetrised (it is symmetric up to the order of
+    /// the sums) and positive semi-definite as a Gram matrix.
+    pub fn to_gaussian(&self) -> Gaussian<T, S> {
+        Gaussian {
+            mean: self.mean,
+            cov: gram(&self.sqrt_cov),
+        }
+    }
+
+    /// Checks that the mean and the factor are finite.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NonFinite`] naming the mean or the factor.
+    pub fn validate(&self) -> Result<()> {
+        check_finite(&self.mean, "square-root belief mean")?;
+        check_finite(&self.sqrt_cov, "square-root belief covariance factor")
+    }
+}
+
+/// `L Lᵀ`, symmetrised.
+#[inline]
+fn gram<T: Real, const R: usize, const C: usize>(l: &SMatrix<T, R, C>) -> SMatrix<T, R, R> {
+    symmetrise(&(l * l.transpose()))
+}
+
+/// The square roots of a model's noise covariances, computed once per model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseFactors<T: Real, const S: usize, const M: usize> {
+    /// A square root of `Q` ([`crate::psd_sqrt`]: exact for a singular `Q`).
+    pub process: SMatrix<T, S, S>,
+    /// A lower-triangular square root of `R` (its Cholesky factor; when `R` is so
+    /// ill-conditioned that rounding makes it semi-definite, a triangularised eigen
+    /// square root).
+    pub obs: SMatrix<T, M, M>,
+}
+
+impl<T: Real, const S: usize, const M: usize> NoiseFactors<T, S, M> {
+    /// The factors of `model`'s `Q` and `R`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NotPositiveDefinite`] if `R` has a non-finite entry (a built model's
+    /// never has).
+    pub fn of(model: &LinearGaussian<T, S, M>) -> Result<Self> {
+        let obs = lower_cholesky(model.obs_cov()).ok_or(Error::NotPositiveDefinite {
+            matrix: "radar covariance",
+            step: None,
+        })?;
+        Ok(Self {
+            process: psd_sqrt(model.process_cov()),
+            obs,
+        })
+    }
+}
+
+/// A lower-triangular square root of a symmetric PSD matrix: its Cholesky factor, or,
+/// when rounding leaves it (numerically) semi-definite, the triangularised eigen square
+/// root ([`crate::psd_sqrt`]); `None` only for a non-finite matrix.
+fn lower_cholesky<T: Real, const M: usize>(s: &SMatrix<T, M, M>) -> Option<SMatrix<T, M, M>> {
+    if let Some(ch) = crate::SmallCholesky::new(s) {
+        return Some(*ch.l());
+    }
+    if !s.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    Some(compress([psd_sqrt(s)]))
+}
+
+/// Lower-triangularises the `S x (N S)` array `[A_1, ..., A_N]` by Householder
+/// reflections from the right and returns its first block, `L` with
+/// `L Lᵀ = Σ A_i A_iᵀ`, its diagonal made non-negative.
+///
+/// Row `i`'s reflection maps the row's entries in columns `i..N S` onto column `i`; it
+/// is orthogonal, so `A Aᵀ` is kept exactly in exact arithmetic and to the backward
+/// rounding of an orthogonal transformation (`O(u) ‖A‖²`) in floating point.
+#[inline]
+fn compress<T: Real, const S: usize, const N: usize>(
+    mut a: [SMatrix<T, S, S>; N],
+) -> SMatrix<T, S, S> {
+    let two: T = c(2.0);
+    for i in 0..S {
+        // x = row i, columns i.. of the whole array; v = x - α e_i.
+        let mut sigma = T::zero();
+        let mut v = [SVector::<T, S>::zeros(); N];
+        for (b, blk) in a.iter().enumerate() {
+            let start = if b == 0 { i } else { 0 };
+            for j in start..S {
+                let x = blk[(i, j)];
+                v[b][j] = x;
+                sigma += x * x;
+            }
+        }
+        if sigma == T::zero() {
+            continue;
+        }
+        let x0 = v[0][i];
+        let norm = sigma.sqrt();
+        // α of the opposite sign to x0: no cancellation in v0 = x0 - α.
+        let alpha = if x0 > T::zero() { -norm } else { norm };
+        v[0][i] = x0 - alpha;
+        let vnorm2 = sigma - x0 * x0 + v[0][i] * v[0][i];
+        if vnorm2 == T::zero() {
+            continue;
+        }
+        let scale = two / vnorm2;
+        for r in i..S {
+            let mut w = T::zero();
+            for (b, blk) in a.iter().enumerate() {
+                let start = if b == 0 { i } else { 0 };
+                for j in start..S {
+                    w += blk[(r, j)] * v[b][j];
+                }
+            }
+            let w = w * scale;
+            for (b, blk) in a.iter_mut().enumerate() {
+                let start = if b == 0 { i } else { 0 };
+                for j in start..S {
+                    blk[(r, j)] -= w * v[b][j];
+                }
+            }
+        }
+    }
+    let mut l = a[0];
+    for j in 0..S {
+        // The entries above the diagonal are zero to rounding: make them exactly so.
+        for i in 0..j {
+            l[(i, j)] = T::zero();
+        }
+        if l[(j, j)] < T::zero() {
+            for i in j..S {
+                l[(i, j)] = -l[(i, j)];
+            }
+        }
+    }
+    l
+}
+
+/// `x_{k|k-1}` in factored form: `m⁻ = T m`, `L⁻ = tria([T L, Q^{1/2}])`.
+#[inline]
+pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    q_sqrt: &SMatrix<T, S, S>,
+    state: &SqrtGaussian<T, S>,
+) -> SqrtGaussian<T, S> {
+    let tl = model.transition_times(&state.sqrt_cov);
+    SqrtGaussian {
+        mean: model.transition() * state.mean,
+        sqrt_cov: compress([tl, *q_sqrt]),
+    }
+}
+
+/// The array update of a factored prior with `fix`; `r_sqrt` is the Cholesky factor of
+/// the full `R` (used for full fixes; a partial fix refactors the observed block).
+pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    r_sqrt: &SMatrix<T, M, M>,
+    prior: &SqrtGaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
+    if let Some(i) = fix.first_non_finite() {
+        return Err(Error::NonFinite {
+            what: "fix",
+            index: step.unwrap_or(i),
+        });
+    }
+    let full = fix.is_full();
+    let observed = if full { M } else { fix.observed_count() };
+    if observed == 0 {
+        let u = Update {
+            posterior: prior.to_gaussian(),
+            innovation: SVector::zeros(),
+            innovation_cov: SMatrix::zeros(),
+            nis: T::zero(),
+            log_likelihood: T::zero(),
+            observed: 0,
+        };
+        return Ok((*prior, u));
+    }
+    let l = &prior.sqrt_cov;
+    // C L⁻ (M x S) and the predicted measurement C m⁻.
+    let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection
+    {
+        Some(sel) => (
+            SMatrix::from_fn(|i, j| l[(sel[i], j)]),
+            SVector::from_fn(|i, _| prior.mean[sel[i]]),
+        ),
+        None => (model.observation() * l, model.observation() * prior.mean),
+    };
+    let mut innovation = fix.value() - predicted_y;
+    // The pre-array [[R^{1/2}, C L⁻], [0, L⁻]]; a lost component j gets the row
+    // [e_j, 0] (a unit, uncorrelated measurement of nothing), which the reflections
+    // leave as it is: exactly the reduced measurement equation.
+    let mut a11 = if full {
+        *r_sqrt
+    } else {
+        let obs = fix.observed();
+        let r = model.obs_cov();
+        let r_obs = SMatrix::<T, M, M>::from_fn(|i, j| {
+            if obs[i] && obs[j] {
+                r[(i, j)]
+            } else if i == j {
+                T::one()
+            } else {
+                T::zero()
+            }
+        });
+        for j in 0..M {
+            if !obs[j] {
+                innovation[j] = T::zero();
+                cl.row_mut(j).fill(T::zero());
+            }
+        }
+        lower_cholesky(&r_obs).ok_or(Error::NotPositiveDefinite {
+            matrix: "radar covariance of the observed components",
+            step,
+        })?
+    };
+    let mut a21 = SMatrix::<T, S, M>::zeros();
+    let mut a22 = *l;
+    let two: T = c(2.0);
+    // Row i's reflection acts on column i of the first block column (the entries of row
+    // i right of the diagonal there are zero, R^{1/2} being lower triangular) and on
+    // the whole second block column.
+    for i in 0..M {
+        let x0 = a11[(i, i)];
+        let mut sigma = x0 * x0;
+        for j in 0..S {
+            sigma += cl[(i, j)] * cl[(i, j)];
+        }
+        let norm = sigma.sqrt();
+        let alpha = if x0 > T::zero() { -norm } else { norm };
+        let v0 = x0 - alpha;
+        let vnorm2 = sigma - x0 * x0 + v0 * v0;
+        if vnorm2 == T::zero() {
+            continue;
+        }
+        let scale = two / vnorm2;
+        let vrow: SVector<T, S> = cl.row(i).transpose();
+        for r in i..M {
+            let w = (a11[(r, i)] * v0 + cl.row(r).dot(&vrow.transpose())) * scale;
+            a11[(r, i)] -= w * v0;
+            for j in 0..S {
+                cl[(r, j)] -= w * vrow[j];
+            }
+        }
+        for r in 0..S {
+            let w = (a21[(r, i)] * v0 + a22.row(r).dot(&vrow.transpose())) * scale;
+            a21[(r, i)] -= w * v0;
+            for j in 0..S {
+                a22[(r, j)] -= w * vrow[j];
+            }
+        }
+    }
+    // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
+    // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
+    // sign flip of columns (orthogonal).
+    let mut s_sqrt = SMatrix::<T, M, M>::zeros();
+    for j in 0..M {
+        let flip = a11[(j, j)] < T::zero();
+        for i in j..M {
+            s_sqrt[(i, j)] = if flip { -a11[(i, j)] } else { a11[(i, j)] };
+        }
+        if flip {
+            for i in 0..S {
+                a21[(i, j)] = -a21[(i, j)];
+            }
+        }
+    }
+    // w = S^{-1/2} ν by forward substitution; NIS = |w|²; ln det S = 2 Σ ln S^{1/2}_ii.
+    let mut w = innovation;
+    let mut ln_det = T::zero();
+    for i in 0..M {
+        let d = s_sqrt[(i, i)];
+        if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "innovation covariance",
+                step,
+            });
+        }
+        let mut v = w[i];
+        for k in 0..i {
+            v -= s_sqrt[(i, k)] * w[k];
+        }
+        w[i] = v / d;
+        ln_det += d.ln();
+    }
+    let nis = w.norm_squared();
+    let mean = prior.mean + a21 * w;
+    let log_likelihood =
+        -(c::<T>(observed as f64 * LN_2PI) + ln_det * two + nis) * c::<T>(0.5);
+    if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
+        return Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        });
+    }
+    let mut innovation_cov = gram(&s_sqrt);
+    if !full {
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                innovation_cov.row_mut(j).fill(T::zero());
+                innovation_cov.column_mut(j).fill(T::zero());
+            }
+        }
+    }
+    let posterior = SqrtGaussian {
+        mean,
+        sqrt_cov: a22,
+    };
+    let u = Update {
+        posterior: posterior.to_gaussian(),
+        innovation,
+        innovation_cov,
+        nis,
+        log_likelihood,
+        observed,
+    };
+    Ok((posterior, u))
+}
+
+/// The [`crate::CovarianceUpdate::SquareRoot`] update of an unfactored prior, as
+/// [`crate::KalmanFilter::update`] calls it: the prior is factored
+/// ([`crate::psd_sqrt`]), updated by the array form, and multiplied back.
+pub(crate) fn update_gaussian<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
+    let r_sqrt = lower_cholesky(model.obs_cov()).ok_or(Error::NotPositiveDefinite {
+        matrix: "radar covariance",
+        step,
+    })?;
+    let factored = SqrtGaussian {
+        mean: prior.mean,
+        sqrt_cov: psd_sqrt(&prior.cov),
+    };
+    update_sqrt(model, &r_sqrt, &factored, fix, step).map(|(_, u)| u)
+}
+
+/// The output of the square-root batch filter: the same [`FilterOutput`] as the other
+/// forms (covariances `L Lᵀ`), and the factors themselves.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SquareRootOutput<T: Real, const S: usize> {
+    /// Beliefs, log-likelihood terms, NIS and observed counts, as every form gives them.
+    pub output: FilterOutput<T, S>,
+    /// The prior's factor.
+    pub prior_sqrt: Option<SMatrix<T, S, S>>,
+    /// The factors of `x_{k|k-1}`, `k = 1..n` (lower triangular).
+    pub predicted_sqrt: Vec<SMatrix<T, S, S>>,
+    /// The factors of `x_{k|k}`, `k = 1..n`.
+    pub filtered_sqrt: Vec<SMatrix<T, S, S>>,
+}
+
+impl<T: Real, const S: usize> SquareRootOutput<T, S> {
+    /// An empty output with room for `n` steps.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            output: FilterOutput::with_capacity(n),
+            prior_sqrt: None,
+            predicted_sqrt: Vec::with_capacity(n),
+            filtered_sqrt: Vec::with_capacity(n),
+        }
+    }
+
+    /// The number of steps.
+    pub fn len(&self) -> usize {
+        self.output.len()
+    }
+
+    /// Whether there are no steps.
+    pub fn is_empty(&self) -> bool {
+        self.output.is_empty()
+    }
+}
+
+/// The square-root Kalman filter over a borrowed model: the same recursion as
+/// [`crate::KalmanFilter`], carried by covariance factors.
+///
+/// # Math
+///
+/// With `L` a square root of `P` (`L Lᵀ = P`) and `tria(A)` the lower-triangular `L'`
+/// with `L' L'ᵀ = A Aᵀ` (Householder reflections from the right, i.e. a QR of `Aᵀ`):
+///
+/// ```text
+/// predict:  m⁻ = T m,        L⁻ = tria([T L, Q^{1/2}])
+/// update:   [[R^{1/2}, C L⁻], [0, L⁻]] Θ = [[S^{1/2}, 0], [K̄, L⁺]]   (Θ orthogonal)
+///           so S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,  K̄ = P⁻ Cᵀ S^{-T/2},  L⁺ L⁺ᵀ = P⁺
+///           w = S^{-1/2} ν,  m = m⁻ + K̄ w,  NIS = |w|²
+/// ln p(y) = -½ (m_obs ln 2π + 2 Σ ln S^{1/2}_ii + |w|²)
+/// ```
+///
+/// Every covariance is a product `L Lᵀ`: positive semi-definite whatever the rounding,
+/// where Joseph's form can lose definiteness ([`crate::CovarianceUpdate::Joseph`]) with
+/// a radar variance far below the prior's (`tests/square_root.rs`). A lost component
+/// gets the pre-array row `[e_j, 0]`, which the reflections leave unchanged: the reduced
+/// measurement equation, as in the other forms. A singular `Q` is factored exactly by
+/// [`crate::psd_sqrt`].
+///
+/// # References
+///
+/// P. G. Kaminski, A. E. Bryson, S. F. Schmidt, "Discrete square root filtering: a survey
+/// of current techniques", IEEE Trans. Automatic Control 16(6), 1971; M. Morf,
+/// T. Kailath, "Square-root algorithms for least-squares estimation", IEEE TAC 20(4),
+/// 1975; M. S. Grewal, A. P. Andrews, *Kalman Filtering: Theory and Practice*, ch. 6.
+#[derive(Debug, Clone, Copy)]
+pub struct SquareRootFilter<'a, T: Real, const S: usize, const M: usize> {
+    model: &'a LinearGaussian<T, S, M>,
+    noise: NoiseFactors<T, S, M>,
+}
+
+impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> {
+    /// A square-root filter over `model` (its noise factors computed once).
+    ///
+    /// # Errors
+    ///
+    /// As [`NoiseFactors::of`].
+    pub fn new(model: &'a LinearGaussian<T, S, M>) -> Result<Self> {
+        Ok(Self {
+            model,
+            noise: NoiseFactors::of(model)?,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &'a LinearGaussian<T, S, M> {
+        self.model
+    }
+
+    /// The noise factors in use.
+    pub fn noise_factors(&self) -> &NoiseFactors<T, S, M> {
+        &self.noise
+    }
+
+    /// One prediction `x_{k|k-1}` from `x_{k-1|k-1}`; the factor comes out lower
+    /// triangular.
+    #[inline]
+    pub fn predict(&self, state: &SqrtGaussian<T, S>) -> SqrtGaussian<T, S> {
+        predict_sqrt(self.model, &self.noise.process, state)
+    }
+
+    /// One measurement update of the factored prior with `fix`: the factored posterior,
+    /// and the same [`Update`] as [`crate::KalmanFilter::update`] gives (its posterior
+    /// covariance `L⁺ L⁺ᵀ`).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NonFinite`] for a non-finite observed component or an overflowing result;
+    /// [`Error::NotPositiveDefinite`] when the innovation covariance is numerically
+    /// singular.
+    #[inline]
+    pub fn update(
+        &self,
+        prior: &SqrtGaussian<T, S>,
+        fix: &Fix<T, M>,
+    ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
+        update_sqrt(self.model, &self.noise.obs, prior, fix, None)
+    }
+
+    /// Predict then update.
+    ///
+    /// # Errors
+    ///
+    /// As [`SquareRootFilter::update`].
+    #[inline]
+    pub fn step(
+        &self,
+        state: &SqrtGaussian<T, S>,
+        fix: &Fix<T, M>,
+    ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
+        self.update(&self.predict(state), fix)
+    }
+
+    /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::EmptySequence`] for no fixes; [`Error::NonFinite`],
+    /// [`Error::NotSymmetric`] or [`Error::NotPositiveSemiDefinite`] for a bad prior;
+    /// the errors of [`SquareRootFilter::update`], with the step.
+    pub fn filter(
+        &self,
+        prior: &Gaussian<T, S>,
+        fixes: &[Fix<T, M>],
+    ) -> Result<SquareRootOutput<T, S>> {
+        let mut out = SquareRootOutput::with_capacity(fixes.len());
+        self.filter_into(prior, fixes, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`SquareRootFilter::filter`] into a caller-owned output.
+    ///
+    /// # Errors
+    ///
+    /// As [`SquareRootFilter::filter`].
+    pub fn filter_into(
+        &self,
+        prior: &Gaussian<T, S>,
+        fixes: &[Fix<T, M>],
+        out: &mut SquareRootOutput<T, S>,
+    ) -> Result<()> {
+        filter_sqrt_steps(&self.model, Some(&self.noise), prior, fixes, out)
+    }
+
+    /// The square-root RTS smoother over this filter's output: [`smooth_sqrt_steps`].
+    ///
+    /// # Errors
+    ///
+    /// As [`smooth_sqrt_steps`].
+    pub fn smooth(&self, filtered: &SquareRootOutput<T, S>) -> Result<SquareRootSmoothed<T, S>> {
+        let mut out = SquareRootSmoothed {
+            smoothed: Smoothed::with_capacity(filtered.len()),
+            sqrt_covs: Vec::with_capacity(filtered.len() + 1),
+        };
+        smooth_sqrt_steps(&self.model, Some(&self.noise), filtered, &mut out)?;
+        Ok(out)
+    }
+}
+
+/// The square-root batch filter with one model per step (as [`crate::filter_steps`]);
+/// `noise` are the factors of every step's model when they share `Q` and `R` (else
+/// `None`: each step's are computed).
+///
+/// # Errors
+///
+/// As [`SquareRootFilter::filter`], and [`Error::DimensionMismatch`] when there are
+/// fewer models than fixes.
+pub fn filter_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+    models: &Ms,
+    noise: Option<&NoiseFactors<T, S, M>>,
+    prior: &Gaussian<T, S>,
+    fixes: &[Fix<T, M>],
+    out: &mut SquareRootOutput<T, S>,
+) -> Result<()> {
+    out.prior_sqrt = None;
+    out.predicted_sqrt.clear();
+    out.filtered_sqrt.clear();
+    let (pred, filt) = (&mut out.predicted_sqrt, &mut out.filtered_sqrt);
+    let prior_sqrt = filter_sqrt_core(models, noise, prior, fixes, &mut out.output, |p, f| {
+        pred.push(p);
+        filt.push(f);
+    })?;
+    out.prior_sqrt = Some(prior_sqrt);
+    Ok(())
+}
+
+/// The square-root recursion into a [`FilterOutput`], each step's predicted and
+/// filtered factors handed to `sink`; returns the prior's factor. `noise`: as
+/// [`filter_sqrt_steps`]; without it, the factors are computed whenever the step's model
+/// differs from the previous step's (by address).
+pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+    models: &Ms,
+    noise: Option<&NoiseFactors<T, S, M>>,
+    prior: &Gaussian<T, S>,
+    fixes: &[Fix<T, M>],
+    out: &mut FilterOutput<T, S>,
+    mut sink: impl FnMut(SMatrix<T, S, S>, SMatrix<T, S, S>),
+) -> Result<SMatrix<T, S, S>> {
+    out.clear();
+    if fixes.is_empty() {
+        return Err(Error::EmptySequence { what: "fixes" });
+    }
+    if let Some(n) = models.steps()
+        && n < fixes.len()
+    {
+        return Err(Error::DimensionMismatch {
+            what: "per-step models",
+            expected: fixes.len(),
+            found: n,
+        });
+    }
+    models.at(1).check_prior(prior)?;
+    let mut state = SqrtGaussian {
+        mean: prior.mean,
+        sqrt_cov: psd_sqrt(&prior.cov),
+    };
+    let prior_sqrt = state.sqrt_cov;
+    out.prior = Some(*prior);
+    let mut total = T::zero();
+    let mut cached: Option<(&LinearGaussian<T, S, M>, NoiseFactors<T, S, M>)> = None;
+    for (i, fix) in fixes.iter().enumerate() {
+        let k = i + 1;
+        let model = models.at(k);
+        let factors = match noise {
+            Some(f) => *f,
+            None => match cached {
+                Some((m, f)) if std::ptr::eq(m, model) => f,
+                _ => {
+                    let f = NoiseFactors::of(model).map_err(|e| at_step(k, e))?;
+                    cached = Some((model, f));
+                    f
+                }
+            },
+        };
+        let predicted = predict_sqrt(model, &factors.process, &state);
+        let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, fix, Some(k))?;
+        total += u.log_likelihood;
+        out.predicted.push(predicted.to_gaussian());
+        out.filtered.push(u.posterior);
+        out.log_likelihood_terms.push(u.log_likelihood);
+        out.nis.push(u.nis);
+        out.observed.push(u.observed);
+        sink(predicted.sqrt_cov, posterior.sqrt_cov);
+        state = posterior;
+    }
+    out.log_likelihood = total;
+    Ok(prior_sqrt)
+}
+
+fn at_step(step: usize, e: Error) -> Error {
+    Error::AtStep {
+        step,
+        source: Box::new(e),
+    }
+}
+
+/// The output of the square-root smoother: the smoothed beliefs (covariances `L Lᵀ`)
+/// and their factors.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SquareRootSmoothed<T: Real, const S: usize> {
+    /// `x_{k|n}`, `k = 0..n`, as [`crate::KalmanFilter::smooth`] gives them.
+    pub smoothed: Smoothed<T, S>,
+    /// The factors of `x_{k|n}`, `k = 0..n` (lower triangular).
+    pub sqrt_covs: Vec<SMatrix<T, S, S>>,
+}
+
+/// Solves `L X = B` for a lower-triangular `L`, or `None` if a diagonal entry is not
+/// positive.
+fn solve_lower<T: Real, const S: usize>(
+    l: &SMatrix<T, S, S>,
+    b: &SMatrix<T, S, S>,
+) -> Option<SMatrix<T, S, S>> {
+    let mut x = *b;
+    for col in 0..S {
+        for i in 0..S {
+            let d = l[(i, i)];
+            if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+                return None;
+            }
+            let mut v = x[(i, col)];
+            for k in 0..i {
+                v -= l[(i, k)] * x[(k, col)];
+            }
+            x[(i, col)] = v / d;
+        }
+    }
+    Some(x)
+}
+
+/// Solves `Lᵀ X = B` for a lower-triangular `L` with a positive diagonal.
+fn solve_upper_t<T: Real, const S: usize>(
+    l: &SMatrix<T, S, S>,
+    b: &SMatrix<T, S, S>,
+) -> SMatrix<T, S, S> {
+    let mut x = *b;
+    for col in 0..S {
+        for i in (0..S).rev() {
+            let mut v = x[(i, col)];
+            for k in (i + 1)..S {
+                v -= l[(k, i)] * x[(k, col)];
+            }
+            x[(i, col)] = v / l[(i, i)];
+        }
+    }
+    x
+}
+
+/// The square-root RTS smoother with one model per step, over the output of
+/// [`filter_sqrt_steps`] (or [`SquareRootFilter::filter`]).
+///
+/// # Math
+///
+/// ```text
+/// G_k     = P_{k|k} Tᵀ P_{k+1|k}⁻¹        (two triangular solves with L⁻_{k+1})
+/// m_{k|n} = m_{k|k} + G_k (m_{k+1|n} - m_{k+1|k})
+/// L_{k|n} = tria([(I - G_k T) L_{k|k}, G_k Q^{1/2}, G_k L_{k+1|n}])
+/// ```
+///
+/// the factored form of the Joseph-like covariance of [`crate::KalmanFilter::smooth`]
+/// (`L_{k|n} L_{k|n}ᵀ` is that sum of three Gram matrices), positive semi-definite by
+/// construction.
+///
+/// # Errors
+///
+/// [`Error::EmptySequence`] for an empty output; [`Error::DimensionMismatch`] when the
+/// factors' or the models' count does not match the steps; [`Error::NonFinite`] for a
+/// non-finite mean or factor (with [`Error::AtStep`]); [`Error::NotPositiveDefinite`]
+/// when a predicted factor is singular.
+///
+/// # References
+///
+/// H. E. Rauch, F. Tung, C. T. Striebel, AIAA Journal 3(8), 1965; P. Park, T. Kailath,
+/// "New square-root smoothing algorithms", IEEE TAC 41(5), 1996.
+pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+    models: &Ms,
+    noise: Option<&NoiseFactors<T, S, M>>,
+    filtered: &SquareRootOutput<T, S>,
+    out: &mut SquareRootSmoothed<T, S>,
+) -> Result<()> {
+    out.smoothed.states.clear();
+    out.sqrt_covs.clear();
+    let n = filtered.len();
+    if n == 0 {
+        return Err(Error::EmptySequence {
+            what: "filter output",
+        });
+    }
+    filtered.output.check_shape()?;
+    for (what, found) in [
+        ("square-root output predicted factors", filtered.predicted_sqrt.len()),
+        ("square-root output filtered factors", filtered.filtered_sqrt.len()),
+    ] {
+        if found != n {
+            return Err(Error::DimensionMismatch {
+                what,
+                expected: n,
+                found,
+            });
+        }
+    }
+    if let Some(m) = models.steps()
+        && m < n
+    {
+        return Err(Error::DimensionMismatch {
+            what: "per-step models",
+            expected: n,
+            found: m,
+        });
+    }
+    let (Some(prior), Some(prior_sqrt)) = (filtered.output.prior, filtered.prior_sqrt) else {
+        return Err(Error::EmptySequence {
+            what: "filter output prior",
+        });
+    };
+    let belief = |k: usize| -> Result<SqrtGaussian<T, S>> {
+        let g = if k == 0 {
+            SqrtGaussian {
+                mean: prior.mean,
+                sqrt_cov: prior_sqrt,
+            }
+        } else {
+            SqrtGaussian {
+                mean: filtered.output.filtered[k - 1].mean,
+                sqrt_cov: filtered.filtered_sqrt[k - 1],
+            }
+        };
+        g.validate().map_err(|e| at_step(k, e))?;
+        Ok(g)
+    };
+    let last = belief(n)?;
+    out.smoothed.states.push(last.to_gaussian());
+    out.sqrt_covs.push(last.sqrt_cov);
+    let mut next = last;
+    let result = (|| {
+        for k in (0..n).rev() {
+            let f = belief(k)?;
+            let pred = SqrtGaussian {
+                mean: filtered.output.predicted[k].mean,
+                sqrt_cov: filtered.predicted_sqrt[k],
+            };
+            pred.validate().map_err(|e| at_step(k + 1, e))?;
+            let model = models.at(k + 1);
+            let own;
+            let factors = match noise {
+                Some(f) => f,
+                None => {
+                    own = NoiseFactors::of(model).map_err(|e| at_step(k + 1, e))?;
+                    &own
+                }
+            };
+            // Gᵀ = P⁻⁻¹ T P = L⁻^{-T} L⁻^{-1} (T L) Lᵀ.
+            let tl = model.transition_times(&f.sqrt_cov);
+            let tp = tl * f.sqrt_cov.transpose();
+            let z = solve_lower(&pred.sqrt_cov, &tp).ok_or(Error::NotPositiveDefinite {
+                matrix: "predicted covariance",
+                step: Some(k + 1),
+            })?;
+            let gain = solve_upper_t(&pred.sqrt_cov, &z).transpose();
+            let mean = f.mean + gain * (next.mean - pred.mean);
+            let a = SMatrix::<T, S, S>::identity() - model.times_transition(&gain);
+            let sqrt_cov = compress([
+                a * f.sqrt_cov,
+                gain * factors.process,
+                gain * next.sqrt_cov,
+            ]);
+            if !mean.iter().chain(sqrt_cov.iter()).all(|x| x.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: "smoothed state (the inputs overflow)",
+                    index: k,
+                });
+            }
+            let s = SqrtGaussian { mean, sqrt_cov };
+            out.smoothed.states.push(s.to_gaussian());
+            out.sqrt_covs.push(sqrt_cov);
+            next = s;
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        out.smoothed.states.clear();
+        out.sqrt_covs.clear();
+        return result;
+    }
+    out.smoothed.states.reverse();
+    out.sqrt_covs.reverse();
+    Ok(())
+}
