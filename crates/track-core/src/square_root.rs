@@ -3,6 +3,9 @@
 //! covariance the filter forms is a product `L Lᵀ`, positive semi-definite whatever the
 //! rounding.
 
+// Index loops over fixed-size blocks read as the algebra they implement.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{SMatrix, SVector};
 
 use crate::filter::{FilterOutput, StepModels, Update};
@@ -120,65 +123,87 @@ fn lower_cholesky<T: Real, const M: usize>(s: &SMatrix<T, M, M>) -> Option<SMatr
 /// is orthogonal, so `A Aᵀ` is kept exactly in exact arithmetic and to the backward
 /// rounding of an orthogonal transformation (`O(u) ‖A‖²`) in floating point.
 #[inline]
-fn compress<T: Real, const S: usize, const N: usize>(
-    mut a: [SMatrix<T, S, S>; N],
-) -> SMatrix<T, S, S> {
-    let two: T = c(2.0);
-    for i in 0..S {
-        // x = row i, columns i.. of the whole array; v = x - α e_i.
-        let mut sigma = T::zero();
-        let mut v = [SVector::<T, S>::zeros(); N];
-        for (b, blk) in a.iter().enumerate() {
-            let start = if b == 0 { i } else { 0 };
-            for j in start..S {
-                let x = blk[(i, j)];
-                v[b][j] = x;
-                sigma += x * x;
-            }
-        }
-        if sigma == T::zero() {
-            continue;
-        }
-        let x0 = v[0][i];
-        let norm = sigma.sqrt();
-        // α of the opposite sign to x0: no cancellation in v0 = x0 - α.
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        v[0][i] = x0 - alpha;
-        let vnorm2 = sigma - x0 * x0 + v[0][i] * v[0][i];
-        if vnorm2 == T::zero() {
-            continue;
-        }
-        let scale = two / vnorm2;
-        for r in i..S {
-            let mut w = T::zero();
-            for (b, blk) in a.iter().enumerate() {
-                let start = if b == 0 { i } else { 0 };
-                for j in start..S {
-                    w += blk[(r, j)] * v[b][j];
-                }
-            }
-            let w = w * scale;
-            for (b, blk) in a.iter_mut().enumerate() {
-                let start = if b == 0 { i } else { 0 };
-                for j in start..S {
-                    blk[(r, j)] -= w * v[b][j];
-                }
+fn compress<T: Real, const S: usize, const N: usize>(a: [SMatrix<T, S, S>; N]) -> SMatrix<T, S, S> {
+    // Row-major copy: rows[r][b] is row r of block b, so each reflection streams rows.
+    let mut rows = [[[T::zero(); S]; N]; S];
+    for (b, blk) in a.iter().enumerate() {
+        for j in 0..S {
+            for r in 0..S {
+                rows[r][b][j] = blk[(r, j)];
             }
         }
     }
-    let mut l = a[0];
-    for j in 0..S {
-        // The entries above the diagonal are zero to rounding: make them exactly so.
-        for i in 0..j {
-            l[(i, j)] = T::zero();
+    let mut l = SMatrix::<T, S, S>::zeros();
+    for i in 0..S {
+        let (head, tail) = rows.split_at_mut(i + 1);
+        // x = row i, columns i.. of the whole array. The reflection is I - v vᵀ / d with
+        // v = x - α e_i, α = -sign(x0) ‖x‖ (no cancellation in x0 - α) and
+        // d = vᵀv / 2 = σ + |x0| ‖x‖. A row r maps to r - (r·v / d) v with
+        // r·v = r·x - α r_i: its dot with x does not wait for the square root.
+        let x = &head[i];
+        let sigma = dot_from(x, x, i);
+        let mut dots = [T::zero(); S];
+        for (r, row) in tail.iter().enumerate() {
+            dots[r] = dot_from(row, x, i);
         }
-        if l[(j, j)] < T::zero() {
-            for i in j..S {
-                l[(i, j)] = -l[(i, j)];
+        let x0 = x[0][i];
+        let norm = sigma.sqrt();
+        let alpha = if x0 > T::zero() { -norm } else { norm };
+        let denom = sigma + x0.abs() * norm;
+        l[(i, i)] = alpha.abs();
+        // Sign flip of column i (orthogonal) for a non-negative diagonal.
+        let sign = if alpha < T::zero() {
+            -T::one()
+        } else {
+            T::one()
+        };
+        if denom > T::zero() {
+            let mut v = *x;
+            v[0][i] = x0 - alpha;
+            let inv = T::one() / denom;
+            for (r, row) in tail.iter_mut().enumerate() {
+                let w = (dots[r] - alpha * row[0][i]) * inv;
+                for j in i..S {
+                    row[0][j] -= w * v[0][j];
+                }
+                for b in 1..N {
+                    for j in 0..S {
+                        row[b][j] -= w * v[b][j];
+                    }
+                }
             }
+        }
+        for (r, row) in tail.iter().enumerate() {
+            l[(i + 1 + r, i)] = row[0][i] * sign;
         }
     }
     l
+}
+
+/// `Σ_b Σ_j a[b][j] c[b][j]` over the columns `from..` of block 0 and all of the others,
+/// with two accumulators per block (a shorter dependency chain than one running sum).
+#[inline(always)]
+fn dot_from<T: Real, const S: usize, const N: usize>(
+    a: &[[T; S]; N],
+    c: &[[T; S]; N],
+    from: usize,
+) -> T {
+    let mut total = T::zero();
+    for b in 0..N {
+        let start = if b == 0 { from } else { 0 };
+        let (mut even, mut odd) = (T::zero(), T::zero());
+        let mut j = start;
+        while j + 1 < S {
+            even += a[b][j] * c[b][j];
+            odd += a[b][j + 1] * c[b][j + 1];
+            j += 2;
+        }
+        if j < S {
+            even += a[b][j] * c[b][j];
+        }
+        total += even + odd;
+    }
+    total
 }
 
 /// `x_{k|k-1}` in factored form: `m⁻ = T m`, `L⁻ = tria([T L, Q^{1/2}])`.
@@ -225,8 +250,7 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     }
     let l = &prior.sqrt_cov;
     // C L⁻ (M x S) and the predicted measurement C m⁻.
-    let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection
-    {
+    let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection {
         Some(sel) => (
             SMatrix::from_fn(|i, j| l[(sel[i], j)]),
             SVector::from_fn(|i, _| prior.mean[sel[i]]),
@@ -237,7 +261,7 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     // The pre-array [[R^{1/2}, C L⁻], [0, L⁻]]; a lost component j gets the row
     // [e_j, 0] (a unit, uncorrelated measurement of nothing), which the reflections
     // leave as it is: exactly the reduced measurement equation.
-    let mut a11 = if full {
+    let a11 = if full {
         *r_sqrt
     } else {
         let obs = fix.observed();
@@ -262,40 +286,81 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
             step,
         })?
     };
-    let mut a21 = SMatrix::<T, S, M>::zeros();
-    let mut a22 = *l;
-    let two: T = c(2.0);
+    // Row-major copies of the blocks: top rows [a11 | cl], bottom rows [a21 | a22].
+    let mut top_l = [[T::zero(); M]; M];
+    let mut top_r = [[T::zero(); S]; M];
+    for r in 0..M {
+        for j in 0..M {
+            top_l[r][j] = a11[(r, j)];
+        }
+        for j in 0..S {
+            top_r[r][j] = cl[(r, j)];
+        }
+    }
+    let mut bot_l = [[T::zero(); M]; S];
+    let mut bot_r = [[T::zero(); S]; S];
+    for r in 0..S {
+        for j in 0..S {
+            bot_r[r][j] = l[(r, j)];
+        }
+    }
     // Row i's reflection acts on column i of the first block column (the entries of row
     // i right of the diagonal there are zero, R^{1/2} being lower triangular) and on
-    // the whole second block column.
+    // the whole second block column: v = (x0 - α, C L⁻ row i), vᵀv = 2 (σ + |x0| ‖x‖).
     for i in 0..M {
-        let x0 = a11[(i, i)];
-        let mut sigma = x0 * x0;
-        for j in 0..S {
-            sigma += cl[(i, j)] * cl[(i, j)];
+        let x0 = top_l[i][i];
+        let vr = [top_r[i]];
+        let sigma = x0 * x0 + dot_from(&vr, &vr, 0);
+        // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
+        let mut dots_top = [T::zero(); M];
+        for r in (i + 1)..M {
+            dots_top[r] = top_l[r][i] * x0 + dot_from(&[top_r[r]], &vr, 0);
+        }
+        let mut dots_bot = [T::zero(); S];
+        for r in 0..S {
+            dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
         }
         let norm = sigma.sqrt();
         let alpha = if x0 > T::zero() { -norm } else { norm };
-        let v0 = x0 - alpha;
-        let vnorm2 = sigma - x0 * x0 + v0 * v0;
-        if vnorm2 == T::zero() {
+        let denom = sigma + x0.abs() * norm;
+        top_l[i][i] = alpha;
+        top_r[i] = [T::zero(); S];
+        if denom == T::zero() {
             continue;
         }
-        let scale = two / vnorm2;
-        let vrow: SVector<T, S> = cl.row(i).transpose();
-        for r in i..M {
-            let w = (a11[(r, i)] * v0 + cl.row(r).dot(&vrow.transpose())) * scale;
-            a11[(r, i)] -= w * v0;
+        let v0 = x0 - alpha;
+        let inv = T::one() / denom;
+        let vr = vr[0];
+        let reflect = |left: &mut T, right: &mut [T; S], dot: T| {
+            let w = (dot - alpha * *left) * inv;
+            *left -= w * v0;
             for j in 0..S {
-                cl[(r, j)] -= w * vrow[j];
+                right[j] -= w * vr[j];
             }
+        };
+        for r in (i + 1)..M {
+            let (left, right) = (&mut top_l[r][i], &mut top_r[r]);
+            reflect(left, right, dots_top[r]);
         }
         for r in 0..S {
-            let w = (a21[(r, i)] * v0 + a22.row(r).dot(&vrow.transpose())) * scale;
-            a21[(r, i)] -= w * v0;
-            for j in 0..S {
-                a22[(r, j)] -= w * vrow[j];
-            }
+            let (left, right) = (&mut bot_l[r][i], &mut bot_r[r]);
+            reflect(left, right, dots_bot[r]);
+        }
+    }
+    let mut a11 = SMatrix::<T, M, M>::zeros();
+    for r in 0..M {
+        for j in 0..M {
+            a11[(r, j)] = top_l[r][j];
+        }
+    }
+    let mut a21 = SMatrix::<T, S, M>::zeros();
+    let mut a22 = SMatrix::<T, S, S>::zeros();
+    for r in 0..S {
+        for j in 0..M {
+            a21[(r, j)] = bot_l[r][j];
+        }
+        for j in 0..S {
+            a22[(r, j)] = bot_r[r][j];
         }
     }
     // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
@@ -334,7 +399,7 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     let nis = w.norm_squared();
     let mean = prior.mean + a21 * w;
     let log_likelihood =
-        -(c::<T>(observed as f64 * LN_2PI) + ln_det * two + nis) * c::<T>(0.5);
+        -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
     if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
         return Err(Error::NonFinite {
             what: "filtered state (a fix too large to condition on)",
@@ -755,8 +820,14 @@ pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels
     }
     filtered.output.check_shape()?;
     for (what, found) in [
-        ("square-root output predicted factors", filtered.predicted_sqrt.len()),
-        ("square-root output filtered factors", filtered.filtered_sqrt.len()),
+        (
+            "square-root output predicted factors",
+            filtered.predicted_sqrt.len(),
+        ),
+        (
+            "square-root output filtered factors",
+            filtered.filtered_sqrt.len(),
+        ),
     ] {
         if found != n {
             return Err(Error::DimensionMismatch {
@@ -826,11 +897,7 @@ pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels
             let gain = solve_upper_t(&pred.sqrt_cov, &z).transpose();
             let mean = f.mean + gain * (next.mean - pred.mean);
             let a = SMatrix::<T, S, S>::identity() - model.times_transition(&gain);
-            let sqrt_cov = compress([
-                a * f.sqrt_cov,
-                gain * factors.process,
-                gain * next.sqrt_cov,
-            ]);
+            let sqrt_cov = compress([a * f.sqrt_cov, gain * factors.process, gain * next.sqrt_cov]);
             if !mean.iter().chain(sqrt_cov.iter()).all(|x| x.is_finite()) {
                 return Err(Error::NonFinite {
                     what: "smoothed state (the inputs overflow)",

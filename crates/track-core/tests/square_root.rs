@@ -104,8 +104,7 @@ fn problem<const S: usize, const M: usize>(
                         )
                     })
                     .collect();
-                let prior =
-                    Gaussian::new(SVector::from_iterator(m0), cov::<S>(&p0, 0.1)).unwrap();
+                let prior = Gaussian::new(SVector::from_iterator(m0), cov::<S>(&p0, 0.1)).unwrap();
                 let fixes = (0..n)
                     .map(|k| {
                         let vals: [Option<f64>; M] = std::array::from_fn(|a| {
@@ -133,29 +132,67 @@ fn check<const S: usize, const M: usize>(p: &Problem<S, M>) -> Result<(), TestCa
     let mut via_enum = track_core::FilterOutput::default();
     if regular {
         let m = &models[0];
-        filter_steps(&m, CovarianceUpdate::Joseph, &p.prior, &p.fixes, &mut joseph).unwrap();
+        filter_steps(
+            &m,
+            CovarianceUpdate::Joseph,
+            &p.prior,
+            &p.fixes,
+            &mut joseph,
+        )
+        .unwrap();
         filter_sqrt_steps(&m, None, &p.prior, &p.fixes, &mut sqrt).unwrap();
-        filter_steps(&m, CovarianceUpdate::SquareRoot, &p.prior, &p.fixes, &mut via_enum)
-            .unwrap();
+        filter_steps(
+            &m,
+            CovarianceUpdate::SquareRoot,
+            &p.prior,
+            &p.fixes,
+            &mut via_enum,
+        )
+        .unwrap();
     } else {
-        filter_steps(&models, CovarianceUpdate::Joseph, &p.prior, &p.fixes, &mut joseph).unwrap();
+        filter_steps(
+            &models,
+            CovarianceUpdate::Joseph,
+            &p.prior,
+            &p.fixes,
+            &mut joseph,
+        )
+        .unwrap();
         filter_sqrt_steps(&models, None, &p.prior, &p.fixes, &mut sqrt).unwrap();
-        filter_steps(&models, CovarianceUpdate::SquareRoot, &p.prior, &p.fixes, &mut via_enum)
-            .unwrap();
+        filter_steps(
+            &models,
+            CovarianceUpdate::SquareRoot,
+            &p.prior,
+            &p.fixes,
+            &mut via_enum,
+        )
+        .unwrap();
     }
     prop_assert_eq!(&sqrt.output, &via_enum);
     let o = &sqrt.output;
     prop_assert_eq!(&o.observed, &joseph.observed);
     close(&o.nis, &joseph.nis, "NIS")?;
-    close(&o.log_likelihood_terms, &joseph.log_likelihood_terms, "ln L terms")?;
+    close(
+        &o.log_likelihood_terms,
+        &joseph.log_likelihood_terms,
+        "ln L terms",
+    )?;
     close(&[o.log_likelihood], &[joseph.log_likelihood], "ln L")?;
     for k in 0..p.fixes.len() {
         for (a, b, what) in [
             (&o.predicted[k], &joseph.predicted[k], "predicted"),
             (&o.filtered[k], &joseph.filtered[k], "filtered"),
         ] {
-            close(a.mean.as_slice(), b.mean.as_slice(), &format!("{what} mean {k}"))?;
-            close(a.cov.as_slice(), b.cov.as_slice(), &format!("{what} cov {k}"))?;
+            close(
+                a.mean.as_slice(),
+                b.mean.as_slice(),
+                &format!("{what} mean {k}"),
+            )?;
+            close(
+                a.cov.as_slice(),
+                b.cov.as_slice(),
+                &format!("{what} cov {k}"),
+            )?;
         }
         // The factors are square roots of the reported covariances.
         let l = sqrt.filtered_sqrt[k];
@@ -179,8 +216,16 @@ fn check<const S: usize, const M: usize>(p: &Problem<S, M>) -> Result<(), TestCa
     }
     prop_assert_eq!(sq.smoothed.states.len(), rts.states.len());
     for (k, (a, b)) in sq.smoothed.states.iter().zip(&rts.states).enumerate() {
-        close(a.mean.as_slice(), b.mean.as_slice(), &format!("smoothed mean {k}"))?;
-        close(a.cov.as_slice(), b.cov.as_slice(), &format!("smoothed cov {k}"))?;
+        close(
+            a.mean.as_slice(),
+            b.mean.as_slice(),
+            &format!("smoothed mean {k}"),
+        )?;
+        close(
+            a.cov.as_slice(),
+            b.cov.as_slice(),
+            &format!("smoothed cov {k}"),
+        )?;
     }
     Ok(())
 }
@@ -246,7 +291,13 @@ fn square_root_comparison_rejects_a_filter_that_drops_partial_fixes() {
         let joseph = KalmanFilter::new(&wrong.models[0])
             .filter(&wrong.prior, &wrong.fixes)
             .unwrap();
-        if close(&[sqrt.output.log_likelihood], &[joseph.log_likelihood], "ln L").is_err() {
+        if close(
+            &[sqrt.output.log_likelihood],
+            &[joseph.log_likelihood],
+            "ln L",
+        )
+        .is_err()
+        {
             rejected += 1;
         }
     }
@@ -261,11 +312,15 @@ const U32: f64 = f32::EPSILON as f64 / 2.0;
 /// `tests/joseph.rs`'s random update cases: priors with condition numbers up to 1e8,
 /// radar variances `10^U(-9, 0) ‖P⁻‖_max`, rounded to f32 so both precisions see them.
 fn random_case(rng: &mut ChaCha8Rng) -> (Matrix4<f64>, Matrix2<f64>, Vector2<f64>) {
-    let v = Matrix4::from_fn(|_, _| rng.random_range(-1.0..1.0)).qr().q();
+    let v = Matrix4::from_fn(|_, _| rng.random_range(-1.0..1.0))
+        .qr()
+        .q();
     let lam = Vector4::from_fn(|_, _| 10f64.powf(rng.random_range(-4.0..4.0)));
     let p = v * Matrix4::from_diagonal(&lam) * v.transpose();
     let p = ((p + p.transpose()) * 0.5).cast::<f32>().cast::<f64>();
-    let w = Matrix2::from_fn(|_, _| rng.random_range(-1.0..1.0)).qr().q();
+    let w = Matrix2::from_fn(|_, _| rng.random_range(-1.0..1.0))
+        .qr()
+        .q();
     let scale = p.amax();
     let rho = Vector2::from_fn(|_, _| scale * 10f64.powf(rng.random_range(-9.0..0.0)));
     let r = w * Matrix2::from_diagonal(&rho) * w.transpose();
@@ -496,7 +551,10 @@ fn square_root_filter_rejects_bad_inputs_with_typed_errors() {
         mean: Vector4::zeros(),
         sqrt_cov: Matrix4::from_element(f64::NAN),
     };
-    assert!(matches!(nan_factor.validate(), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        nan_factor.validate(),
+        Err(Error::NonFinite { .. })
+    ));
     // The smoother: a factor vector edited to the wrong length, and a singular predicted
     // factor.
     let mut out = f.filter(&prior, &[Fix::missing(), Fix::missing()]).unwrap();
