@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::tolerance::{REFERENCE_REL, SQRT_VS_EXACT_F32};
+use common::tolerance::{LONG_RUN_F32_LOGLIK_ABS, REFERENCE_REL, SQRT_VS_EXACT_F32};
 use nalgebra::{Matrix2, Matrix4, SMatrix, SVector, SymmetricEigen, Vector2, Vector4};
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
@@ -443,12 +443,18 @@ fn definiteness_test_rejects_the_joseph_form() {
     }
 }
 
-#[test]
-fn square_root_long_run_with_singular_noise_stays_positive_definite() {
-    // A long f32 run of the paper's model with Q = 0 on the positions (white
-    // acceleration of the velocities only, a singular Q), a prior of 1e6 m² and a radar
-    // variance of 1e-6 m²: the square-root filter runs to the end, every filtered
-    // factor has a positive diagonal, and its log-likelihood agrees with an f64 run.
+/// A long f32 run of the paper's model with Q = 0 on the positions (white acceleration
+/// of the velocities only, a singular Q), a prior of 1e6 m² and a radar variance of
+/// 1e-6 m², and its f64 reference (the square-root filter in f64, checked against the
+/// f64 Joseph filter). Returns the f32 fixes, the f32 model and prior, and the reference
+/// log-likelihood.
+#[allow(clippy::type_complexity)]
+fn long_run() -> (
+    Vec<Fix<f32, 2>>,
+    LinearGaussian<f32, 4, 2>,
+    Gaussian<f32, 4>,
+    f64,
+) {
     let (n, dt) = (400, 1.0f64);
     let q = Matrix4::from_diagonal(&Vector4::new(0.0, 0.0, 1e-3, 1e-3));
     let t = Matrix4::new(
@@ -477,18 +483,53 @@ fn square_root_long_run_with_singular_noise_stays_positive_definite() {
         .unwrap()
         .filter(&prior64, &fixes)
         .unwrap();
-    let out = SquareRootFilter::new(&m32)
-        .unwrap()
-        .filter(&prior32, &fixes32)
-        .unwrap();
-    for l in &out.filtered_sqrt {
-        let l = l.cast::<f64>();
-        assert!(min_eigenvalue(&(l * l.transpose())) >= 0.0);
-    }
     let joseph = KalmanFilter::new(&m64).filter(&prior64, &fixes).unwrap();
     let rel = (reference.output.log_likelihood - joseph.log_likelihood).abs()
         / joseph.log_likelihood.abs();
-    assert!(rel <= 1e-6, "{rel}");
+    assert!(rel <= REFERENCE_REL, "f64 reference: {rel}");
+    (fixes32, m32, prior32, reference.output.log_likelihood)
+}
+
+#[test]
+fn square_root_long_run_with_singular_noise_stays_positive_definite() {
+    // The f32 square-root filter runs to the end, every predicted factor (lower
+    // triangular) has a positive diagonal, so every P⁻ is positive definite, and its
+    // log-likelihood is within LONG_RUN_F32_LOGLIK_ABS of the f64 reference (measured
+    // 0.008 of 1982).
+    let (fixes, model, prior, reference) = long_run();
+    let out = SquareRootFilter::new(&model)
+        .unwrap()
+        .filter(&prior, &fixes)
+        .unwrap();
+    for (k, l) in out.predicted_sqrt.iter().enumerate() {
+        for i in 0..4 {
+            assert!(l[(i, i)] > 0.0, "step {}: L⁻ diagonal {}", k + 1, l[(i, i)]);
+        }
+    }
+    let err = (f64::from(out.output.log_likelihood) - reference).abs();
+    assert!(err <= LONG_RUN_F32_LOGLIK_ABS, "{err}");
+    // The same through the enum.
+    let via = KalmanFilter::new(&model)
+        .with_covariance_update(CovarianceUpdate::SquareRoot)
+        .filter(&prior, &fixes)
+        .unwrap();
+    assert_eq!(via.log_likelihood, out.output.log_likelihood);
+}
+
+#[test]
+fn long_run_check_rejects_the_joseph_form() {
+    // Negative control: the f32 Joseph filter on the same run loses definiteness (a
+    // filtered covariance with a negative eigenvalue; measured -6e-7) and its
+    // log-likelihood is off by more than the tolerance (measured 5.1).
+    let (fixes, model, prior, reference) = long_run();
+    let out = KalmanFilter::new(&model).filter(&prior, &fixes).unwrap();
+    let indefinite = out
+        .filtered
+        .iter()
+        .any(|g| min_eigenvalue(&g.cov.cast::<f64>()) < 0.0);
+    assert!(indefinite, "no indefinite Joseph covariance");
+    let err = (f64::from(out.log_likelihood) - reference).abs();
+    assert!(err > LONG_RUN_F32_LOGLIK_ABS, "{err}");
 }
 
 // --- Typed errors ------------------------------------------------------------------------

@@ -42,6 +42,11 @@ pub mod tolerance {
     /// Measured: square root 1170, Joseph 705, short form 686 (76 cases); 2500 leaves a
     /// margin. The factored form's gain on these cases is definiteness, not accuracy.
     pub const SQRT_VS_EXACT_F32: f64 = 2500.0;
+    /// An f32 filter's total log-likelihood over the 400-step long run of
+    /// tests/square_root.rs against the f64 reference: the f32 rounding of 400 terms of
+    /// a few units each, up to about `n u Σ|terms|` = 400 x 6e-8 x 2000 = 0.05 in the
+    /// worst case (the square-root filter: 0.008 measured); 0.1.
+    pub const LONG_RUN_F32_LOGLIK_ABS: f64 = 0.1;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
