@@ -38,6 +38,13 @@ pub enum CovarianceUpdate {
     /// for full fixes and 3 % for partial ones were indefinite, against at most 0.4 % for
     /// Joseph).
     Standard,
+    /// The square-root (array) form: the covariance is carried as a factor `L` with
+    /// `L Lᵀ = P` and updated by orthogonal transformations, so every covariance it forms
+    /// is a Gram matrix, positive semi-definite whatever the rounding (where Joseph's can
+    /// lose definiteness: `tests/square_root.rs`). The batch filter carries the factor
+    /// from step to step; a single [`KalmanFilter::update`] factors its prior first. For
+    /// the factors themselves: [`crate::SquareRootFilter`].
+    SquareRoot,
 }
 
 /// The result of one measurement update.
@@ -185,7 +192,7 @@ impl<T: Real, const S: usize> FilterOutput<T, S> {
             .map_err(|e| at_step(k, e))
     }
 
-    fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.prior = None;
         self.predicted.clear();
         self.filtered.clear();
@@ -499,6 +506,10 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
             found: n,
         });
     }
+    if covariance_update == CovarianceUpdate::SquareRoot {
+        return crate::square_root::filter_sqrt_core(models, None, prior, fixes, out, |_, _| {})
+            .map(|_| ());
+    }
     models.at(1).check_prior(prior)?;
     out.prior = Some(*prior);
     let mut state = *prior;
@@ -628,6 +639,9 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
             observed: 0,
         });
     }
+    if form == CovarianceUpdate::SquareRoot {
+        return crate::square_root::update_gaussian(model, prior, fix, step);
+    }
     if full && model.structure.positions && form == CovarianceUpdate::Joseph {
         return update_positions::<T, S, M, SCORE>(model, prior, fix, step);
     }
@@ -686,7 +700,8 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
             };
             lp - lp_ct * gain.transpose() + gain * r * gain.transpose()
         }
-        CovarianceUpdate::Standard => p - gain * pct.transpose(),
+        // SquareRoot returned above; the short form's product if ever reached.
+        CovarianceUpdate::Standard | CovarianceUpdate::SquareRoot => p - gain * pct.transpose(),
     };
     let nis = chol.mahalanobis(&innovation);
     // A fix so far out (|y| ~ 1e300) that the result overflows is an error, not an
