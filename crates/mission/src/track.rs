@@ -68,8 +68,18 @@ pub(crate) fn step_models(
 /// value was in range when read, so it is their combination (a model and fixes whose
 /// scales are many orders of magnitude apart) that the filter cannot represent.
 fn numerical_input_error(meas: &Measurements, e: track_core::Error) -> Error {
+    // The step the filter names, if any, is the fix's line of the log.
+    let step = match &e {
+        track_core::Error::NotPositiveDefinite { step: Some(k), .. } => Some(*k),
+        track_core::Error::AtStep { step, .. } => Some(*step),
+        _ => None,
+    };
+    let location = match step.and_then(|k| meas.lines.get(k.checked_sub(1)?)) {
+        Some(&line) if line > 0 => Location::file(&meas.source).at_line(line).with_field("fix"),
+        _ => Location::file(&meas.source),
+    };
     Error::input(
-        Location::file(&meas.source),
+        location,
         format!(
             "the Kalman filter cannot track this log with this model ({e}): the fixes and \
              the model's noise levels and prior are too many orders of magnitude apart \
