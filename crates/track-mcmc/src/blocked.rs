@@ -29,7 +29,7 @@ use crate::{Error, Result};
 /// x_k | x_{k+1}, y_{1:k} ~ N(m_k + G_k (x_{k+1} - m⁻_{k+1}), V_k)        k = n-1 .. 0
 /// G_k = P_k T_{k+1}ᵀ (P⁻_{k+1})⁻¹                     (Cholesky solve, no inverse)
 /// V_k = P_k - G_k P⁻_{k+1} G_kᵀ
-///     = (I - G_k T_{k+1}) P_k (I - G_k T_{k+1})ᵀ + G_k Q_{k+1} G_kᵀ   (PSD by construction)
+///     = (I - G_k T_{k+1}) P_k (I - G_k T_{k+1})ᵀ + G_k Q_{k+1} G_kᵀ   (PSD in exact arithmetic)
 /// draw: x_k = o_k + G_k x_{k+1} + L_k z,   o_k = m_k - G_k m⁻_{k+1},  L_k L_kᵀ = V_k
 /// ```
 ///
