@@ -174,8 +174,9 @@ fn xy(v: &nalgebra::SVector<f64, 4>) -> (f64, f64) {
 }
 
 fn pos_sigma(g: &Gaussian<f64, 4>) -> f64 {
-    // A forecast covariance is positive semi-definite in exact arithmetic (rounding can leave it slightly indefinite): draw no circle
-    // for one that is not (swarm_dyn::one_sigma_radius returns a typed error for it).
+    // A forecast covariance is positive semi-definite in exact arithmetic (rounding can
+    // leave it slightly indefinite): draw no circle for one that is not
+    // (swarm_dyn::one_sigma_radius returns a typed error for it).
     swarm_dyn::one_sigma_radius(&nalgebra::Matrix2::new(
         g.cov[(0, 0)],
         g.cov[(0, 1)],
