@@ -450,3 +450,56 @@ fn thinned_draws_are_every_third_sweep_of_the_unthinned_run() {
         }
     }
 }
+
+/// The warning thresholds are the documented ones, tested at their edges: a real run's
+/// diagnostics set to R-hat 1.009 and ESS 401 everywhere give no warning; one state at
+/// R-hat 1.011, bulk ESS 399 or tail ESS 399 gives exactly that warning, with its value,
+/// threshold and place. A threshold of 1.05 or an ESS floor of 100 (the obvious loose
+/// variants) would miss the 1.011 / 399 cases.
+#[test]
+fn warnings_fire_just_past_their_thresholds_and_not_before() {
+    use mission::WarningKind;
+    let dir = temp_dir("thresholds");
+    write_log(&dir, 8, 9);
+    let spec = TargetSpec::from_file(&dir.join("m.toml")).unwrap();
+    let meas = Measurements::from_file(&dir.join("y.csv")).unwrap();
+    let settings = SampleSettings {
+        chains: 2,
+        warmup: 5,
+        draws: 40,
+        forecast: 0,
+        ..SampleSettings::default()
+    };
+    let mut base = mission::sample(&spec, &meas, &settings).unwrap();
+    for r in &mut base.rows {
+        r.rhat.fill(1.009);
+        r.ess.fill(401.0);
+        r.ess_tail.fill(401.0);
+    }
+    assert!(base.warnings().is_empty(), "{:?}", base.warnings());
+    let cases: [(WarningKind, f64); 3] = [
+        (WarningKind::Rhat, 1.011),
+        (WarningKind::EssBulk, 399.0),
+        (WarningKind::EssTail, 399.0),
+    ];
+    for (kind, value) in cases {
+        let mut r = base.clone();
+        let row = &mut r.rows[3];
+        match kind {
+            WarningKind::Rhat => row.rhat[1] = value,
+            WarningKind::EssBulk => row.ess[1] = value,
+            WarningKind::EssTail => row.ess_tail[1] = value,
+        }
+        let w = r.warnings();
+        assert_eq!(w.len(), 1, "{kind:?}: {w:?}");
+        assert_eq!(w[0].kind, kind);
+        assert_eq!(w[0].value, value);
+        assert_eq!(w[0].at, Some((r.rows[3].k, 2)));
+        let expected = if kind == WarningKind::Rhat {
+            1.01
+        } else {
+            400.0
+        };
+        assert_eq!(w[0].threshold, expected);
+    }
+}
