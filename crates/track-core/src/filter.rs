@@ -284,12 +284,26 @@ fn check_belief_slow<T: Real, const S: usize>(
 }
 
 /// A source of the discrete model of each step: one model for all steps, or one per step
-/// (irregular intervals). Implemented for `&LinearGaussian` and `&[LinearGaussian]`.
+/// (irregular intervals). Implemented for `&LinearGaussian` and `&[LinearGaussian]`, and
+/// with known control inputs by [`crate::WithInputs`].
 pub trait StepModels<T: Real, const S: usize, const M: usize> {
     /// The model of the transition into step `k` (1-based) and of its fix.
     fn at(&self, k: usize) -> &LinearGaussian<T, S, M>;
     /// The number of steps the source covers (`None` for any number).
     fn steps(&self) -> Option<usize>;
+    /// The known effect `b_k = B u_k` of a control input on the transition into step `k`
+    /// (`x_k = T_k x_{k-1} + b_k + φ_k`), `None` for none: the default, which the batch
+    /// functions compile to the code without inputs. See [`crate::ControlInputs`].
+    #[inline(always)]
+    fn input(&self, _k: usize) -> Option<SVector<T, S>> {
+        None
+    }
+    /// The number of steps the inputs cover (`None`, the default, without inputs); the
+    /// batch functions refuse inputs that cover fewer steps than they run.
+    #[inline(always)]
+    fn input_steps(&self) -> Option<usize> {
+        None
+    }
 }
 
 impl<T: Real, const S: usize, const M: usize> StepModels<T, S, M> for &LinearGaussian<T, S, M> {
@@ -480,12 +494,13 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
 }
 
 /// The batch filter with one model per step (irregular intervals, time-varying models):
-/// `models[k-1]` carries `x_{k-1}` to `x_k` and observes `y_k`.
+/// `models[k-1]` carries `x_{k-1}` to `x_k` and observes `y_k`; with known inputs
+/// ([`crate::WithInputs`]) the prediction is `m⁻_k = T_k m_{k-1} + b_k`.
 ///
 /// # Errors
 ///
 /// As [`KalmanFilter::filter`], and [`Error::DimensionMismatch`] when there are fewer
-/// models than fixes.
+/// models, or inputs, than fixes.
 pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
     models: &Ms,
     covariance_update: CovarianceUpdate,
@@ -506,6 +521,7 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
             found: n,
         });
     }
+    crate::inputs::check_input_steps(models, fixes.len(), "control inputs (one per fix)")?;
     if covariance_update == CovarianceUpdate::SquareRoot {
         return crate::square_root::filter_sqrt_core(models, None, prior, fixes, out, |_, _| {})
             .map(|_| ());
@@ -517,7 +533,10 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
     for (i, fix) in fixes.iter().enumerate() {
         let k = i + 1;
         let model = models.at(k);
-        let predicted = predict(model, &state);
+        let mut predicted = predict(model, &state);
+        if let Some(b) = models.input(k) {
+            predicted.mean += b;
+        }
         let u = update(model, covariance_update, &predicted, fix, Some(k))?;
         total += u.log_likelihood;
         out.predicted.push(predicted);

@@ -50,6 +50,8 @@ enum Kind<T: Real, const S: usize> {
         start_sqrt: SMatrix<T, S, S>,
         /// `(T, sqrt(Q))` of each step; one entry when all steps share them.
         steps: Vec<(SMatrix<T, S, S>, SMatrix<T, S, S>)>,
+        /// The known inputs `b_{n+h}` of each step (empty without inputs).
+        inputs: Vec<SVector<T, S>>,
     },
     Ensemble {
         /// Path `i` is `paths[i * H .. (i + 1) * H]`.
@@ -207,7 +209,7 @@ impl<T: Real, const S: usize> Forecast<T, S> {
     /// Draws one whole path `x_{n+1} .. x_{n+H}` into `path`, allocating nothing.
     ///
     /// A Gaussian forecast draws `x_n` from its belief and runs the chain
-    /// `x_{k+1} = T x_k + sqrt(Q) z`; an ensemble picks one of its paths uniformly.
+    /// `x_{k+1} = T x_k + sqrt(Q) z` (plus the known input `b_{k+1}`, if any); an ensemble picks one of its paths uniformly.
     ///
     /// # Errors
     ///
@@ -233,11 +235,15 @@ impl<T: Real, const S: usize> Forecast<T, S> {
                 start_mean,
                 start_sqrt,
                 steps,
+                inputs,
             } => {
                 let mut x = start_mean + start_sqrt * standard_normal::<T, S, R>(rng);
                 for (i, slot) in path.iter_mut().enumerate() {
                     let (t, q) = &steps[i.min(steps.len() - 1)];
                     x = t * x + q * standard_normal::<T, S, R>(rng);
+                    if let Some(b) = inputs.get(i) {
+                        x += b;
+                    }
                     *slot = x;
                 }
             }
@@ -255,6 +261,7 @@ impl<T: Real, const S: usize> Forecast<T, S> {
         start: &Gaussian<T, S>,
         marginals: Vec<Gaussian<T, S>>,
         steps: Vec<(SMatrix<T, S, S>, SMatrix<T, S, S>)>,
+        inputs: Vec<SVector<T, S>>,
     ) -> Self {
         Self {
             present,
@@ -263,6 +270,7 @@ impl<T: Real, const S: usize> Forecast<T, S> {
                 start_mean: start.mean,
                 start_sqrt: psd_sqrt(&start.cov),
                 steps,
+                inputs,
             },
         }
     }
@@ -342,13 +350,14 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
     }
 }
 
-/// The forecast with one model per step: `models.at(k)` carries `x_{n+k-1}` to `x_{n+k}`.
+/// The forecast with one model per step: `models.at(k)` carries `x_{n+k-1}` to `x_{n+k}`
+/// (with known inputs, `models.input(k)` is `b_{n+k}`: [`crate::ControlInputs::after`]).
 /// `present_step` is recorded as the forecast's `n`.
 ///
 /// # Errors
 ///
-/// As [`KalmanFilter::forecast`]; [`Error::DimensionMismatch`] when the models cover
-/// fewer than `horizon` steps.
+/// As [`KalmanFilter::forecast`]; [`Error::DimensionMismatch`] when the models, or the
+/// inputs, cover fewer than `horizon` steps.
 pub fn forecast_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
     models: &Ms,
     present_step: usize,
@@ -371,13 +380,22 @@ pub fn forecast_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T,
             found: n,
         });
     }
+    crate::inputs::check_input_steps(models, horizon, "control inputs (one per forecast step)")?;
     present.validate()?;
     let mut marginals = Vec::with_capacity(horizon);
     let mut steps = Vec::with_capacity(if models.steps().is_some() { horizon } else { 1 });
     let mut state = *present;
+    let mut inputs = Vec::new();
     for k in 1..=horizon {
         let model = models.at(k);
         state = predict(model, &state);
+        let b = models.input(k);
+        if let Some(b) = b {
+            state.mean += b;
+        }
+        if models.input_steps().is_some() {
+            inputs.push(b.unwrap_or_else(SVector::zeros));
+        }
         marginals.push(Gaussian {
             mean: state.mean,
             cov: symmetrise(&state.cov),
@@ -386,5 +404,11 @@ pub fn forecast_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T,
             steps.push((*model.transition(), psd_sqrt(model.process_cov())));
         }
     }
-    Ok(Forecast::gaussian(present_step, present, marginals, steps))
+    Ok(Forecast::gaussian(
+        present_step,
+        present,
+        marginals,
+        steps,
+        inputs,
+    ))
 }

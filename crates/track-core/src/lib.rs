@@ -59,6 +59,7 @@ mod fit;
 mod fix;
 mod forecast;
 mod gaussian;
+mod inputs;
 mod linalg;
 mod model;
 mod simulate;
@@ -76,6 +77,7 @@ pub use fit::{
 pub use fix::Fix;
 pub use forecast::{Forecast, forecast_steps, standard_normal};
 pub use gaussian::Gaussian;
+pub use inputs::{ControlInputs, WithInputs};
 pub use linalg::{
     Real, SmallCholesky, check_covariance, matrix_from_rows, psd_sqrt, to_f64, vector_from_slice,
 };

@@ -22,7 +22,8 @@ pub struct Simulation<T: Real, const S: usize, const M: usize> {
 }
 
 /// Simulates `x_0 ~ prior`, `x_k = T x_{k-1} + φ_k`, `y_k = C x_k + M_k` for
-/// `k = 1..n` (paper eq. 3 and 6). Singular covariances are sampled exactly (an
+/// `k = 1..n` (paper eq. 3 and 6); with known inputs ([`crate::WithInputs`]),
+/// `x_k = T x_{k-1} + b_k + φ_k` (the same draws, shifted). Singular covariances are sampled exactly (an
 /// eigen-decomposition square root).
 ///
 /// Reproducible: the same generator state gives the same track; the draws are, in order,
@@ -31,7 +32,8 @@ pub struct Simulation<T: Real, const S: usize, const M: usize> {
 /// # Errors
 ///
 /// [`Error::EmptySequence`] for `n = 0`; the errors of [`Gaussian::validate`] for a bad
-/// prior; [`Error::DimensionMismatch`] when per-step models cover fewer than `n` steps.
+/// prior; [`Error::DimensionMismatch`] when per-step models, or inputs, cover fewer than
+/// `n` steps.
 pub fn simulate<T, const S: usize, const M: usize, Ms, R>(
     models: &Ms,
     prior: &Gaussian<T, S>,
@@ -58,6 +60,7 @@ where
             found: steps,
         });
     }
+    crate::inputs::check_input_steps(models, n, "control inputs (one per simulated step)")?;
     prior.validate()?;
     let initial = prior.mean + psd_sqrt(&prior.cov) * standard_normal::<T, S, R>(rng);
     let mut states = Vec::with_capacity(n);
@@ -73,6 +76,9 @@ where
             r_sqrt = psd_sqrt(model.obs_cov());
         }
         x = model.transition() * x + q_sqrt * standard_normal::<T, S, R>(rng);
+        if let Some(b) = models.input(k) {
+            x += b;
+        }
         let y = model.observation() * x + r_sqrt * standard_normal::<T, M, R>(rng);
         states.push(x);
         fixes.push(Fix::full(y));

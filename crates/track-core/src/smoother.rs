@@ -111,7 +111,10 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
 }
 
 /// The RTS smoother with one model per step, matching [`crate::filter_steps`]:
-/// `models.at(k)` carries `x_{k-1}` to `x_k`.
+/// `models.at(k)` carries `x_{k-1}` to `x_k`. Known inputs need nothing more: they are in
+/// the filter's predicted means `m_{k+1|k} = T m_{k|k} + b_{k+1}`, which the backward
+/// pass reads (the gains do not depend on them), so an output of the filter with inputs
+/// smooths with or without them here.
 ///
 /// # Errors
 ///

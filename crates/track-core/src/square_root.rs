@@ -682,6 +682,7 @@ pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: Step
             found: n,
         });
     }
+    crate::inputs::check_input_steps(models, fixes.len(), "control inputs (one per fix)")?;
     models.at(1).check_prior(prior)?;
     let mut state = SqrtGaussian {
         mean: prior.mean,
@@ -705,7 +706,10 @@ pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: Step
                 }
             },
         };
-        let predicted = predict_sqrt(model, &factors.process, &state);
+        let mut predicted = predict_sqrt(model, &factors.process, &state);
+        if let Some(b) = models.input(k) {
+            predicted.mean += b;
+        }
         let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, fix, Some(k))?;
         total += u.log_likelihood;
         out.predicted.push(predicted.to_gaussian());

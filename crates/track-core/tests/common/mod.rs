@@ -106,7 +106,23 @@ impl<const S: usize> DenseOracle<S> {
         prior: &Gaussian<f64, S>,
         fixes: &[Fix<f64, M>],
     ) -> Self {
+        Self::with_inputs(model, prior, fixes, &[])
+    }
+
+    /// The oracle of `x_k = T x_{k-1} + b_k + w_k` with known inputs `effects[k-1] = b_k`
+    /// (none when empty): a known shift of the stacked mean,
+    /// `E x_k = T^k m0 + Σ_{j=1..k} T^{k-j} b_j`, the covariance unchanged.
+    pub fn with_inputs<const M: usize>(
+        model: &LinearGaussian<f64, S, M>,
+        prior: &Gaussian<f64, S>,
+        fixes: &[Fix<f64, M>],
+        effects: &[SVector<f64, S>],
+    ) -> Self {
         let n = fixes.len();
+        assert!(
+            effects.is_empty() || effects.len() >= n,
+            "oracle: too few inputs"
+        );
         let nx = S * (n + 1);
         let ny = M * n;
         let nxi = S * (n + 1) + M * n; // (x0 - m0, w_1..w_n, v_1..v_n)
@@ -119,8 +135,12 @@ impl<const S: usize> DenseOracle<S> {
         for k in 1..=n {
             powers.push(t * powers[k - 1]);
         }
+        let mut shift = SVector::<f64, S>::zeros();
         for k in 0..=n {
-            let mk = powers[k] * prior.mean;
+            if k > 0 && !effects.is_empty() {
+                shift = t * shift + effects[k - 1];
+            }
+            let mk = powers[k] * prior.mean + shift;
             for i in 0..S {
                 mu[S * k + i] = mk[i];
             }
