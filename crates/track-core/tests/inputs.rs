@@ -310,7 +310,7 @@ fn sampled_forecast_paths_with_inputs_have_the_forecast_mean() {
     let plain = kf.forecast(&now, 5).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(17);
     let count = 20_000;
-    let mut sums = vec![SVector::<f64, 4>::zeros(); 5];
+    let mut sums = [SVector::<f64, 4>::zeros(); 5];
     for _ in 0..count {
         let path: Vec<SVector<f64, 4>> = forecast.sample(&mut rng);
         for (s, x) in sums.iter_mut().zip(&path) {

@@ -3,7 +3,10 @@
 
 use nalgebra::{SMatrix, SVector};
 use rand::Rng;
-use track_core::{CovarianceUpdate, FilterOutput, Gaussian, SmallCholesky, StepModels, psd_sqrt};
+use track_core::{
+    ControlInputs, CovarianceUpdate, FilterOutput, Gaussian, LinearGaussian, SmallCholesky,
+    StepModels, psd_sqrt,
+};
 
 use crate::problem::{Models, StateSpace};
 use crate::sampler::{Propagator, Sampler};
@@ -32,6 +35,11 @@ use crate::{Error, Result};
 ///     = (I - G_k T_{k+1}) P_k (I - G_k T_{k+1})ᵀ + G_k Q_{k+1} G_kᵀ   (PSD in exact arithmetic)
 /// draw: x_k = o_k + G_k x_{k+1} + L_k z,   o_k = m_k - G_k m⁻_{k+1},  L_k L_kᵀ = V_k
 /// ```
+///
+/// With known inputs `b_k` ([`StateSpace::with_inputs`]) the filter's predicted means
+/// are `m⁻_{k+1} = T_{k+1} m_k + b_{k+1}`, so the backward draw conditions on
+/// `x_{k+1} - b_{k+1}` through `o_k` (the gains and `V_k` do not depend on the inputs),
+/// and the forecast adds `b_{n+h}`.
 ///
 /// `V_k` is singular when `Q` is (a noise that drives only the velocities makes the
 /// positions of `x_k` a deterministic function of `x_{k+1}` and the velocity): `L_k` is
@@ -70,7 +78,8 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     /// not reach every component).
     pub fn new(problem: StateSpace<S, M>) -> Result<Self> {
         let n = problem.len();
-        let propagator = Propagator::new(problem.model(n + 1));
+        let propagator =
+            Propagator::new(problem.model(n + 1)).with_inputs(problem.forecast_inputs());
         let mut s = Self {
             problem,
             covariance_update: CovarianceUpdate::Joseph,
@@ -110,10 +119,8 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     pub fn refresh(&mut self) -> Result<()> {
         let (mut f, problem) = self.factors();
         match &problem.models {
-            Models::Constant(m) => f.compute(&m, &problem.prior, &problem.fixes),
-            Models::PerStep { steps, .. } => {
-                f.compute(&steps.as_slice(), &problem.prior, &problem.fixes)
-            }
+            Models::Constant(m) => f.compute(&m, problem),
+            Models::PerStep { steps, .. } => f.compute(&steps.as_slice(), problem),
         }
     }
 
@@ -122,7 +129,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     /// noise-learning samplers do every sweep.
     pub(crate) fn refresh_with<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
         let (mut f, problem) = self.factors();
-        f.compute(models, &problem.prior, &problem.fixes)
+        f.compute(models, problem)
     }
 
     /// The forward filter alone under `models`, into `out` (the marginal likelihood
@@ -134,6 +141,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     ) -> Result<()> {
         run_filter(
             models,
+            self.problem.inputs.as_ref(),
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
@@ -145,6 +153,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     pub(crate) fn refresh_filter<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
         run_filter(
             models,
+            self.problem.inputs.as_ref(),
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
@@ -210,16 +219,43 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
 
 /// The forward Kalman filter over per-step models into `out`: `track_core::filter_steps`,
 /// which allocates nothing with reserved buffers (a positive definite prior is checked by
-/// a stack Cholesky factor).
+/// a stack Cholesky factor). With known inputs the predicted means carry them
+/// (`m⁻_k = T_k m_{k-1} + b_k`), and so do the backward offsets computed from them.
 fn run_filter<const S: usize, const M: usize, Ms: StepModels<f64, S, M>>(
     models: &Ms,
+    inputs: Option<&ControlInputs<f64, S>>,
     covariance_update: CovarianceUpdate,
     prior: &Gaussian<f64, S>,
     fixes: &[track_core::Fix<f64, M>],
     out: &mut FilterOutput<f64, S>,
 ) -> Result<()> {
-    track_core::filter_steps(models, covariance_update, prior, fixes, out)?;
+    match inputs {
+        None => track_core::filter_steps(models, covariance_update, prior, fixes, out)?,
+        Some(inputs) => track_core::filter_steps(
+            &inputs.over(Borrowed(models)),
+            covariance_update,
+            prior,
+            fixes,
+            out,
+        )?,
+    }
     Ok(())
+}
+
+/// Step models by reference, so that a borrowed source can carry inputs.
+#[derive(Clone, Copy)]
+struct Borrowed<'a, Ms>(&'a Ms);
+
+impl<const S: usize, const M: usize, Ms: StepModels<f64, S, M>> StepModels<f64, S, M>
+    for Borrowed<'_, Ms>
+{
+    #[inline]
+    fn at(&self, k: usize) -> &LinearGaussian<f64, S, M> {
+        self.0.at(k)
+    }
+    fn steps(&self) -> Option<usize> {
+        self.0.steps()
+    }
 }
 
 /// The forward filter and backward factors, split from the sampler so they can be
@@ -236,11 +272,17 @@ impl<const S: usize> Factors<'_, S> {
     fn compute<const M: usize, Ms: StepModels<f64, S, M>>(
         &mut self,
         models: &Ms,
-        prior: &Gaussian<f64, S>,
-        fixes: &[track_core::Fix<f64, M>],
+        problem: &StateSpace<S, M>,
     ) -> Result<()> {
-        run_filter(models, self.covariance_update, prior, fixes, self.filtered)?;
-        self.backward(models, prior, fixes.len())
+        run_filter(
+            models,
+            problem.inputs.as_ref(),
+            self.covariance_update,
+            &problem.prior,
+            &problem.fixes,
+            self.filtered,
+        )?;
+        self.backward(models, &problem.prior, problem.fixes.len())
     }
 
     fn backward<const M: usize, Ms: StepModels<f64, S, M>>(
@@ -322,5 +364,9 @@ impl<const S: usize, const M: usize> Sampler<S> for BlockedGibbs<S, M> {
     fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
         let last = self.path[self.path.len() - 1];
         self.propagator.propagate_into(&last, rng, out);
+    }
+
+    fn forecast_limit(&self) -> Option<usize> {
+        self.problem.forecast_limit()
     }
 }

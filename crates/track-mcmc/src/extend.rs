@@ -136,7 +136,10 @@ pub struct BlockContext<'a, const S: usize, const M: usize> {
     /// The current path `x_0 .. x_n` (the FFBS draw of this sweep; at
     /// [`GibbsBlock::initialise`], the filter means).
     pub path: &'a [SVector<f64, S>],
-    /// The problem: the fixes, the prior and the problem's own (nominal) models.
+    /// The problem: the fixes, the prior, the problem's own (nominal) models and its known
+    /// control inputs ([`StateSpace::inputs`]: a block whose draw reads the transition
+    /// residuals takes `x_k - T_k x_{k-1} - b_k`; the sampler itself applies the inputs
+    /// to the rewritten models).
     pub problem: &'a StateSpace<S, M>,
     /// The step models the next path is drawn under, to rewrite in place: one for a
     /// problem with a constant model, else one per fix (`models[k-1]` carries `x_{k-1}` to
@@ -210,6 +213,7 @@ impl<const S: usize, const M: usize, B: GibbsBlock<S, M>> ExtendedGibbs<S, M, B>
             Models::Constant(m) => (vec![m.clone()], m.clone()),
             Models::PerStep { steps, forecast } => (steps.clone(), forecast.clone()),
         };
+        let inputs = problem.forecast_inputs().to_vec();
         let mut blocked = BlockedGibbs::new(problem)?;
         block.initialise(BlockContext {
             path: blocked.path(),
@@ -220,7 +224,7 @@ impl<const S: usize, const M: usize, B: GibbsBlock<S, M>> ExtendedGibbs<S, M, B>
         refresh(&mut blocked, &models)?;
         Ok(Self {
             blocked,
-            propagator: Propagator::new(&forecast),
+            propagator: Propagator::new(&forecast).with_inputs(&inputs),
             models,
             forecast,
             block,
@@ -265,7 +269,8 @@ impl<const S: usize, const M: usize, B: GibbsBlock<S, M>> Sampler<S> for Extende
             rng,
         )?;
         if t0 != *self.forecast.transition() || q0 != *self.forecast.process_cov() {
-            self.propagator = Propagator::new(&self.forecast);
+            let inputs = self.propagator.inputs().to_vec();
+            self.propagator = Propagator::new(&self.forecast).with_inputs(&inputs);
         }
         refresh(&mut self.blocked, &self.models)
     }
@@ -278,6 +283,10 @@ impl<const S: usize, const M: usize, B: GibbsBlock<S, M>> Sampler<S> for Extende
         let path = self.blocked.path();
         self.propagator
             .propagate_into(&path[path.len() - 1], rng, out);
+    }
+
+    fn forecast_limit(&self) -> Option<usize> {
+        self.blocked.problem().forecast_limit()
     }
 
     fn parameters(&self) -> &[Parameter] {

@@ -341,14 +341,20 @@ struct StudentStep {
 /// current `x_n` with the current `q`: the planner's scenarios carry the uncertainty of
 /// the process noise.
 ///
+/// Known control inputs ([`StateSpace::with_inputs`]) enter every step: the forward
+/// filter of the FFBS draw and of the collapsed moves (of `(q, s²)` and of `g`)
+/// predicts `T_k m + b_k`, the residuals of the `q` step are `x_k - T_k x_{k-1} - b_k`,
+/// and the forecast adds `b_{n+h}`. With the viscosity learned the effects `b_k` are
+/// held as given (a command's effect `B u_k` computed at the reference `g`).
+///
 /// # Math
 ///
 /// ```text
-/// x_0 ~ N(m0, P0),  x_k = T_k x_{k-1} + φ_k,  φ_k ~ N(0, q Q1_k)
+/// x_0 ~ N(m0, P0),  x_k = T_k x_{k-1} + b_k + φ_k,  φ_k ~ N(0, q Q1_k)   (b_k = 0 without inputs)
 /// y_k = C x_k + ε_k,  ε_k ~ N(0, R / w_k),  R = s² I (or full),  w_k ~ Gamma(ν/2, rate ν/2)
 /// q ~ IG(a_q, b_q),  s² ~ IG(a_s, b_s)  (or R ~ IW(ν_R, Ψ)),  ν ~ Gamma(a_ν, b_ν)
 ///
-/// q | x      ~ IG(a_q + ½ Σ_k rank(Q1_k),  b_q + ½ Σ_k d_kᵀ Q1_k⁺ d_k),  d_k = x_k - T_k x_{k-1}
+/// q | x      ~ IG(a_q + ½ Σ_k rank(Q1_k),  b_q + ½ Σ_k d_kᵀ Q1_k⁺ d_k),  d_k = x_k - T_k x_{k-1} - b_k
 /// s² | x, w  ~ IG(a_s + ½ Σ_k m_k,  b_s + ½ Σ_k w_k Σ_{j observed} (y_kj - (C x_k)_j)²)
 /// R | x, w   ~ IW(ν_R + K,  Ψ + Σ_k w_k e_k e_kᵀ)     (K fixes with an observed component;
 ///              e_k = y_k - C x_k, its lost components drawn from N(μ_{mis|obs}, Σ_{mis|obs} / w_k))
@@ -804,6 +810,9 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             let t = self.base[(k - 1).min(self.base.len() - 1)].transition();
             let mut d = path[k];
             d -= t * path[k - 1];
+            if let Some(b) = self.blocked.problem().input(k) {
+                d -= b;
+            }
             ss += p.whiteners[(k - 1).min(p.whiteners.len() - 1)].quad(&d);
         }
         Some(p.prior.posterior(p.dims, ss))
@@ -1520,7 +1529,8 @@ impl<const S: usize, const M: usize> Sampler<S> for NoiseGibbs<S, M> {
         } else {
             self.forecast_sqrt
         };
-        for slot in out.iter_mut() {
+        let inputs = self.blocked.problem().forecast_inputs();
+        for (h, slot) in out.iter_mut().enumerate() {
             let mut next = SVector::<f64, S>::zeros();
             crate::mul_add(&mut next, &t, &x);
             crate::mul_add(
@@ -1528,6 +1538,9 @@ impl<const S: usize, const M: usize> Sampler<S> for NoiseGibbs<S, M> {
                 &l,
                 &track_core::standard_normal::<f64, S, R>(rng),
             );
+            if let Some(b) = inputs.get(h) {
+                next += b;
+            }
             x = next;
             *slot = x;
         }
@@ -1543,6 +1556,10 @@ impl<const S: usize, const M: usize> Sampler<S> for NoiseGibbs<S, M> {
 
     fn fix_weights(&self) -> &[f64] {
         &self.weights
+    }
+
+    fn forecast_limit(&self) -> Option<usize> {
+        self.blocked.problem().forecast_limit()
     }
 }
 

@@ -1,7 +1,7 @@
 //! The sampling problem: models, prior and fixes of one track.
 
 use nalgebra::{SMatrix, SVector};
-use track_core::{Fix, Gaussian, LinearGaussian};
+use track_core::{ControlInputs, Fix, Gaussian, LinearGaussian};
 
 use crate::{Error, Result};
 
@@ -29,11 +29,17 @@ pub(crate) enum Models<const S: usize, const M: usize> {
 /// The posterior `p(x_{0:n} | y_{1:n})` is what the samplers draw from; the model of
 /// step `n + h` (the posterior predictive) is the constant model, or the `forecast` model
 /// given with per-step models.
+///
+/// With known control inputs ([`StateSpace::with_inputs`]) the transition is
+/// `x_k = T_k x_{k-1} + b_k + φ_k`, `b_k = B u_k` (the forecast steps' `b_{n+h}` from the
+/// same source): every sampler, and every noise level they learn, uses it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateSpace<const S: usize, const M: usize> {
     pub(crate) models: Models<S, M>,
     pub(crate) prior: Gaussian<f64, S>,
     pub(crate) fixes: Vec<Fix<f64, M>>,
+    /// The known inputs `b_1 .. b_N`, `N >= n` (`None`: none).
+    pub(crate) inputs: Option<ControlInputs<f64, S>>,
 }
 
 impl<const S: usize, const M: usize> StateSpace<S, M> {
@@ -102,7 +108,59 @@ impl<const S: usize, const M: usize> StateSpace<S, M> {
             models,
             prior,
             fixes,
+            inputs: None,
         })
+    }
+
+    /// The same track with known control inputs: `inputs` gives `b_k = B u_k` for the
+    /// measured steps `k = 1..n` and, if it covers more, for the forecast steps
+    /// `k = n+1 .. N` (a posterior-predictive forecast of `H` steps needs `N >= n + H`:
+    /// the runner refuses a longer horizon, [`crate::Sampler::forecast_limit`]).
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// x_k = T_k x_{k-1} + b_k + φ_k,   φ_k ~ N(0, Q_k)
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// [`track_core::Error::DimensionMismatch`] (wrapped) when `inputs` covers fewer
+    /// than `n` steps. The inputs themselves were validated by [`ControlInputs::new`].
+    pub fn with_inputs(mut self, inputs: ControlInputs<f64, S>) -> Result<Self> {
+        if inputs.len() < self.fixes.len() {
+            return Err(track_core::Error::DimensionMismatch {
+                what: "control inputs (at least one per fix)",
+                expected: self.fixes.len(),
+                found: inputs.len(),
+            }
+            .into());
+        }
+        self.inputs = Some(inputs);
+        Ok(self)
+    }
+
+    /// The known control inputs, if any.
+    pub fn inputs(&self) -> Option<&ControlInputs<f64, S>> {
+        self.inputs.as_ref()
+    }
+
+    /// The input `b_k` of step `k` (`None` without inputs or beyond them).
+    #[inline]
+    pub(crate) fn input(&self, k: usize) -> Option<&SVector<f64, S>> {
+        self.inputs.as_ref().and_then(|i| i.effect(k))
+    }
+
+    /// The inputs of the forecast steps `b_{n+1} .. b_N` (empty without inputs).
+    pub(crate) fn forecast_inputs(&self) -> &[SVector<f64, S>] {
+        self.inputs
+            .as_ref()
+            .map_or(&[], |i| &i.effects()[self.fixes.len()..])
+    }
+
+    /// The longest forecast the inputs cover (`None` without inputs: any).
+    pub(crate) fn forecast_limit(&self) -> Option<usize> {
+        self.inputs.as_ref().map(|i| i.len() - self.fixes.len())
     }
 
     /// The number of fixes `n` (the path is `x_0 .. x_n`, `n + 1` states).
@@ -144,8 +202,8 @@ impl<const S: usize, const M: usize> StateSpace<S, M> {
         matches!(self.models, Models::Constant(_))
     }
 
-    /// A path `x_0 .. x_n` drawn from the prior of the network, ignoring the fixes (the
-    /// JAGS default initialisation), into `path`.
+    /// A path `x_0 .. x_n` drawn from the prior of the network (inputs included),
+    /// ignoring the fixes (the JAGS default initialisation), into `path`.
     pub(crate) fn prior_path_into<R: rand::Rng + ?Sized>(
         &self,
         rng: &mut R,
@@ -163,6 +221,9 @@ impl<const S: usize, const M: usize> StateSpace<S, M> {
             };
             q_sqrt = Some(l);
             x = model.transition() * x + l * track_core::standard_normal::<f64, S, R>(rng);
+            if let Some(b) = self.input(k) {
+                x += b;
+            }
             *slot = x;
         }
     }

@@ -672,6 +672,16 @@ where
     let mut rng = settings.chain_rng(chain);
     let mut forecast_rng = settings.forecast_rng(chain);
     let mut sampler = init(chain, &mut rng)?;
+    if let Some(limit) = sampler.forecast_limit()
+        && settings.forecast_horizon > limit
+    {
+        return Err(track_core::Error::DimensionMismatch {
+            what: "control inputs of the forecast steps (one per step of the horizon)",
+            expected: settings.forecast_horizon,
+            found: limit,
+        }
+        .into());
+    }
     let states = sampler.path().len();
     let pairs = trace_pairs(&settings.store, states - 1, S)?;
     let kept = settings.kept();

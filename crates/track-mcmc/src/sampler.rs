@@ -52,6 +52,13 @@ pub trait Sampler<const S: usize> {
     fn fix_weights(&self) -> &[f64] {
         &[]
     }
+
+    /// The longest posterior-predictive horizon [`Sampler::predict_into`] can propagate
+    /// (`None`, the default: any). A problem with known control inputs covers only the
+    /// forecast steps it has inputs for; the runner refuses a longer horizon.
+    fn forecast_limit(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// A scalar model parameter a sampler draws alongside the path, traced by the runner
@@ -116,6 +123,9 @@ macro_rules! forward_sampler {
             fn fix_weights(&self) -> &[f64] {
                 (**self).fix_weights()
             }
+            fn forecast_limit(&self) -> Option<usize> {
+                (**self).forecast_limit()
+            }
         }
     )+};
 }
@@ -174,6 +184,8 @@ pub trait DynSampler<const S: usize> {
     fn parameter_values_dyn(&self) -> &[f64];
     /// [`Sampler::fix_weights`].
     fn fix_weights_dyn(&self) -> &[f64];
+    /// [`Sampler::forecast_limit`].
+    fn forecast_limit_dyn(&self) -> Option<usize>;
 }
 
 impl<const S: usize, X: Sampler<S>> DynSampler<S> for X {
@@ -194,6 +206,9 @@ impl<const S: usize, X: Sampler<S>> DynSampler<S> for X {
     }
     fn fix_weights_dyn(&self) -> &[f64] {
         self.fix_weights()
+    }
+    fn forecast_limit_dyn(&self) -> Option<usize> {
+        self.forecast_limit()
     }
 }
 
@@ -221,6 +236,9 @@ macro_rules! dyn_sampler {
             fn fix_weights(&self) -> &[f64] {
                 self.fix_weights_dyn()
             }
+            fn forecast_limit(&self) -> Option<usize> {
+                self.forecast_limit_dyn()
+            }
         }
     )+};
 }
@@ -233,7 +251,7 @@ dyn_sampler!(dyn DynSampler<S> + '_, dyn DynSampler<S> + Send + '_);
 /// # Math
 ///
 /// ```text
-/// x_{n+h} = T x_{n+h-1} + L_Q z_h,   L_Q L_Qᵀ = Q,   z_h ~ N(0, I)     h = 1..H
+/// x_{n+h} = T x_{n+h-1} + L_Q z_h (+ b_{n+h}),   L_Q L_Qᵀ = Q,   z_h ~ N(0, I)   h = 1..H
 /// ```
 ///
 /// Given a posterior draw of `x_n` this is a draw of `p(x_{n+1:n+H} | y_{1:n})`.
@@ -241,6 +259,8 @@ dyn_sampler!(dyn DynSampler<S> + '_, dyn DynSampler<S> + Send + '_);
 pub(crate) struct Propagator<const S: usize> {
     transition: SMatrix<f64, S, S>,
     noise_sqrt: SMatrix<f64, S, S>,
+    /// The known inputs `b_{n+h}` of the forecast steps (empty: none).
+    inputs: Vec<SVector<f64, S>>,
 }
 
 impl<const S: usize> Propagator<S> {
@@ -248,7 +268,19 @@ impl<const S: usize> Propagator<S> {
         Self {
             transition: *model.transition(),
             noise_sqrt: track_core::psd_sqrt(model.process_cov()),
+            inputs: Vec::new(),
         }
+    }
+
+    /// The same dynamics with the forecast steps' known inputs `b_{n+1}, ..`.
+    pub(crate) fn with_inputs(mut self, inputs: &[SVector<f64, S>]) -> Self {
+        self.inputs = inputs.to_vec();
+        self
+    }
+
+    /// The known inputs of the forecast steps.
+    pub(crate) fn inputs(&self) -> &[SVector<f64, S>] {
+        &self.inputs
     }
 
     #[inline]
@@ -259,9 +291,12 @@ impl<const S: usize> Propagator<S> {
         out: &mut [SVector<f64, S>],
     ) {
         let mut x = *start;
-        for slot in out.iter_mut() {
+        for (h, slot) in out.iter_mut().enumerate() {
             x = self.transition * x
                 + self.noise_sqrt * track_core::standard_normal::<f64, S, R>(rng);
+            if let Some(b) = self.inputs.get(h) {
+                x += b;
+            }
             *slot = x;
         }
     }

@@ -48,6 +48,11 @@ struct SiteFactor<const S: usize, const M: usize> {
 /// x_k | x_{-k}, y ~ N(Σ_k h_k, Σ_k),   Σ_k = Λ_k⁻¹,   x_k = Σ_k h_k + chol(Σ_k) z
 /// ```
 ///
+/// With known inputs `b_k` ([`StateSpace::with_inputs`]) `T_k x_{k-1}` becomes
+/// `T_k x_{k-1} + b_k` and `x_{k+1}` becomes `x_{k+1} - b_{k+1}` in `h_k`: the fixed part
+/// `Σ_k (Q_k⁻¹ b_k - T_{k+1}ᵀ Q_{k+1}⁻¹ b_{k+1})` joins the stored data term, so a sweep
+/// costs the same.
+///
 /// `R_obs` keeps the observed rows and columns of `R` (a lost component contributes
 /// nothing). The sampler needs `Q_k⁻¹` and `P0⁻¹`: a singular `Q` (or prior) is refused
 /// with [`Error::SingularCovariance`], never sampled wrongly. Consecutive states are
@@ -195,10 +200,19 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
                 // Σ_0 P0⁻¹ m0 = (Σ_0 P0⁻¹) m0, from the lower factor: Σ = L Lᵀ.
                 d += f.sqrt * (f.sqrt.transpose() * (p0_inv * problem.prior.mean));
             }
+            // Known inputs: Σ_k (Q_k⁻¹ b_k - T_{k+1}ᵀ Q_{k+1}⁻¹ b_{k+1}), fixed per site.
+            if let Some(b) = problem.input(k).filter(|_| k > 0) {
+                let qi = &q_inv[if constant { 0 } else { k - 1 }];
+                d += f.sqrt * (f.sqrt.transpose() * (qi * b));
+            }
+            if let Some(b) = problem.input(k + 1).filter(|_| k < n) {
+                d -= f.next * b;
+            }
             site_factor.push(index as u32);
             data_term.push(d);
         }
-        let propagator = Propagator::new(problem.model(n + 1));
+        let propagator =
+            Propagator::new(problem.model(n + 1)).with_inputs(problem.forecast_inputs());
         Ok(Self {
             problem,
             factors,
@@ -377,5 +391,9 @@ impl<const S: usize, const M: usize> Sampler<S> for SingleSiteGibbs<S, M> {
     fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
         let last = self.path[self.path.len() - 1];
         self.propagator.propagate_into(&last, rng, out);
+    }
+
+    fn forecast_limit(&self) -> Option<usize> {
+        self.problem.forecast_limit()
     }
 }
