@@ -7,6 +7,11 @@
 //! (eq. 3-5) by Van Loan's method, the position-only radar fix (eq. 6) and the Kalman
 //! filter (eq. 7), with the smoother and the forecast the planner needs.
 //!
+//! Known control inputs `x_k = T x_{k-1} + B u_k + φ_k` (a drone tracked with its
+//! commands) go through the batch filter, the square-root filter, the smoother, forecasts
+//! and simulation: wrap the step models with [`ControlInputs::over`] (or call
+//! [`KalmanFilter::filter_with_inputs`]); without them every number is the same as before.
+//!
 //! Sizes are const generics: the paper's target has `S = 4` states (two positions in
 //! metres, two velocities in m/s) and `M = 2` measured components; a 3-D user has 6 and
 //! 3. Everything is generic over `f32` and `f64`.

@@ -29,6 +29,9 @@
 //!   their model, drawn given the path) added to the blocked sweep, rewriting the step
 //!   models in place: see the [`extend`] module for the contract and a worked example.
 //!
+//! Known control inputs `b_k = B u_k` ([`StateSpace::with_inputs`]) reach every sampler
+//! above, the noise levels they learn and the posterior predictive.
+//!
 //! The posterior of this model is Gaussian and known exactly (the RTS smoother's means
 //! and covariances, the filter's marginal at `k = n`, the Kalman forecast): the tests use
 //! it as the oracle of both samplers.

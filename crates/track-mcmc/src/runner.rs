@@ -567,8 +567,9 @@ impl<const S: usize> Posterior<S> {
 /// # Errors
 ///
 /// The errors of [`RunSettings::validate`]; [`Error::TraceOutOfRange`] for a requested
-/// trace outside the path; the errors of `init` and of the sampler's steps (the first in
-/// chain order).
+/// trace outside the path; [`track_core::Error::DimensionMismatch`] (wrapped) for a
+/// forecast horizon beyond [`Sampler::forecast_limit`] (the known inputs of the forecast
+/// steps); the errors of `init` and of the sampler's steps (the first in chain order).
 pub fn run_chains<const S: usize, X, F>(settings: &RunSettings, init: F) -> Result<Posterior<S>>
 where
     X: Sampler<S> + Send,

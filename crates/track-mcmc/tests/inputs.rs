@@ -530,3 +530,54 @@ fn learned_noise_with_inputs_equals_the_shifted_problem_without_them() {
     let ignoring = gap(&run_noise(&without_inputs(&p), &noise, &settings).unwrap());
     assert!(ignoring > 1e-2, "ignoring the inputs: gap {ignoring:e}");
 }
+
+/// Changes nothing.
+struct Nothing;
+
+impl track_mcmc::GibbsBlock<4, 2> for Nothing {
+    fn update<R: rand::Rng + ?Sized>(
+        &mut self,
+        _: track_mcmc::BlockContext<'_, 4, 2>,
+        _: &mut R,
+    ) -> Result<(), Error> {
+        Ok(())
+    }
+}
+
+/// A user's block in the sweep ([`track_mcmc::ExtendedGibbs`]) and a boxed trait-object
+/// sampler keep the inputs: with a block that changes nothing, the extended sampler is
+/// the blocked sampler with inputs draw for draw (the forecast too), and both refuse a
+/// horizon beyond the inputs, through the box as well.
+#[test]
+fn extended_and_boxed_samplers_carry_the_inputs_and_their_forecast_limit() {
+    use track_mcmc::{BlockedGibbs, DynSampler, ExtendedGibbs, run_chains};
+    let p = problem_with(&paper_model(), 15, &inputs(15 + 3, 10), 20);
+    let settings = |h: usize| {
+        RunSettings::default()
+            .with_iterations(5, 200)
+            .with_seed(17)
+            .with_forecast(h)
+            .with_store(Store::All)
+    };
+    let plain = run_blocked(&p, &settings(3)).unwrap();
+    let extended = run_chains(&settings(3), |_, _| ExtendedGibbs::new(p.clone(), Nothing)).unwrap();
+    assert_eq!(plain, extended);
+    // Negative control: the extended sampler without the inputs draws otherwise.
+    let ignoring = run_chains(&settings(3), |_, _| {
+        ExtendedGibbs::new(without_inputs(&p), Nothing)
+    })
+    .unwrap();
+    assert_ne!(plain, ignoring);
+    assert!(run_chains(&settings(4), |_, _| ExtendedGibbs::new(p.clone(), Nothing)).is_err());
+    type Boxed = Box<dyn DynSampler<4> + Send>;
+    let boxed = |h: usize| {
+        run_chains(&settings(h), |_, _| -> Result<Boxed, Error> {
+            Ok(Box::new(BlockedGibbs::new(p.clone())?))
+        })
+    };
+    assert_eq!(boxed(3).unwrap(), plain);
+    assert!(matches!(
+        boxed(4),
+        Err(Error::Core(track_core::Error::DimensionMismatch { .. }))
+    ));
+}
