@@ -124,6 +124,14 @@ pub enum Error {
         /// The smallest eigenvalue of the information (log coordinates).
         min_eigenvalue: f64,
     },
+    /// An observation model's measurement function or Jacobian is undefined at the state
+    /// (a range-bearing radar at the target's position: range zero). The filters wrap it
+    /// in [`Error::AtStep`] with the step.
+    #[error("the observation is undefined: {what}")]
+    ObservationUndefined {
+        /// What is undefined, and why.
+        what: &'static str,
+    },
 }
 
 fn step_suffix(step: Option<usize>) -> String {

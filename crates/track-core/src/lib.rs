@@ -61,6 +61,8 @@ mod forecast;
 mod gaussian;
 mod linalg;
 mod model;
+mod nonlinear;
+mod observation;
 mod simulate;
 mod smoother;
 mod square_root;
@@ -80,6 +82,11 @@ pub use linalg::{
     Real, SmallCholesky, check_covariance, matrix_from_rows, psd_sqrt, to_f64, vector_from_slice,
 };
 pub use model::{IrregularModel, LinearGaussian};
+pub use nonlinear::{
+    Iterations, Linearisation, NonlinearFilter, SigmaPoints, SigmaWeights,
+    filter_nonlinear_steps, sigma_points_of, smooth_nonlinear_steps,
+};
+pub use observation::{Observation, RangeBearing, simulate_observed, wrap_angle};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};
 pub use square_root::{

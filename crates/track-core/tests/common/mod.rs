@@ -47,6 +47,19 @@ pub mod tolerance {
     /// a few units each, up to about `n u Σ|terms|` = 400 x 6e-8 x 2000 = 0.05 in the
     /// worst case (the square-root filter: 0.008 measured); 0.1.
     pub const LONG_RUN_F32_LOGLIK_ABS: f64 = 0.1;
+    /// The nonlinear filters and smoothers on a range-bearing radar against filterpy and
+    /// the numpy IEKF (`tests/data/make_radar_cases.py`): the same equations in another
+    /// order of operations (numpy's `inv`/`solve` against a Cholesky solve), float64
+    /// rounding amplified by the conditioning of 40 updates. Measured worst 1.1e-13 (the
+    /// close pass, UKF with α = 0.3); 1e-9 (as `REFERENCE_REL`) leaves a wide margin, and
+    /// the negative controls (unwrapped innovation, arithmetic bearing mean) miss by 4.6
+    /// or more, 1e9 times it.
+    pub const NONLINEAR_REFERENCE_REL: f64 = 1e-9;
+    /// A nonlinear filter on a linear observation against the Kalman filter (and the
+    /// smoothers against RTS): the same algebra in another order (a general Joseph
+    /// product against the position fast path, sigma-point sums against `C P Cᵀ`), so
+    /// rounding of entries of order `max|P|` over 60 steps of a well-conditioned model.
+    pub const LINEAR_REDUCTION_REL: f64 = 1e-10;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};

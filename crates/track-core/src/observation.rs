@@ -1,0 +1,393 @@
+//! Observation models `y = h(x) + v` behind a small trait: the linear radar of the paper
+//! and a range-bearing radar at a known position.
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::linalg::{Real, c, check_positive_definite, to_f64};
+use crate::model::LinearGaussian;
+use crate::{Error, Result};
+
+/// A measurement model `y = h(x) + v`, `v ~ N(0, R)`, with `S` states and `M` measured
+/// components, any of which may be an angle.
+///
+/// The nonlinear filters ([`crate::NonlinearFilter`]) and the exact samplers need only
+/// this: the measurement function, its Jacobian and the noise covariance. Angle
+/// components (see [`Observation::angular`]) are wrapped into `(-π, π]` by the provided
+/// [`Observation::residual`] and averaged on the circle by
+/// [`Observation::weighted_mean`]; override those two only to change that convention.
+///
+/// A lost component is handled by the filters as for the linear radar (the measurement
+/// equation reduced to the observed rows), so implementations never see a [`crate::Fix`].
+///
+/// # Math
+///
+/// ```text
+/// y = h(x) + v,          v ~ N(0, R)
+/// H(x) = ∂h/∂x (x)       (M x S)
+/// ```
+pub trait Observation<T: Real, const S: usize, const M: usize> {
+    /// The noise-free measurement `h(x)`; angle components in `(-π, π]`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::ObservationUndefined`] where `h` is not defined (a range-bearing radar at
+    /// the target's position).
+    fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>>;
+
+    /// The Jacobian `∂h/∂x` at `x`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::ObservationUndefined`] where it is not defined.
+    fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>>;
+
+    /// The measurement noise covariance `R` (positive definite).
+    fn noise_cov(&self) -> &SMatrix<T, M, M>;
+
+    /// Which components are angles in radians (none by default).
+    fn angular(&self) -> [bool; M] {
+        [false; M]
+    }
+
+    /// The residual `y ⊖ ŷ`: `y - ŷ`, with angle components wrapped into `(-π, π]`.
+    fn residual(&self, y: &SVector<T, M>, y_hat: &SVector<T, M>) -> SVector<T, M> {
+        let angular = self.angular();
+        let mut r = y - y_hat;
+        for (i, &a) in angular.iter().enumerate() {
+            if a {
+                r[i] = wrap_angle(r[i]);
+            }
+        }
+        r
+    }
+
+    /// The weighted mean of measurement points (sigma points of the UKF): `center` with
+    /// weight `w0`, each of `others` with weight `wi`. Linear components are averaged
+    /// arithmetically; angle components by the circular mean
+    /// `atan2(Σ w sin θ, Σ w cos θ)`, which is in `(-π, π]`.
+    fn weighted_mean(
+        &self,
+        center: &SVector<T, M>,
+        w0: T,
+        others: &[SVector<T, M>],
+        wi: T,
+    ) -> SVector<T, M> {
+        let angular = self.angular();
+        let mut mean = center * w0;
+        for p in others {
+            mean += p * wi;
+        }
+        for (i, &a) in angular.iter().enumerate() {
+            if a {
+                let (mut s, mut co) = (center[i].sin() * w0, center[i].cos() * w0);
+                for p in others {
+                    s += p[i].sin() * wi;
+                    co += p[i].cos() * wi;
+                }
+                mean[i] = wrap_angle(s.atan2(co));
+            }
+        }
+        mean
+    }
+}
+
+impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized>
+    Observation<T, S, M> for &O
+{
+    fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
+        (**self).measure(x)
+    }
+    fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
+        (**self).jacobian(x)
+    }
+    fn noise_cov(&self) -> &SMatrix<T, M, M> {
+        (**self).noise_cov()
+    }
+    fn angular(&self) -> [bool; M] {
+        (**self).angular()
+    }
+    fn residual(&self, y: &SVector<T, M>, y_hat: &SVector<T, M>) -> SVector<T, M> {
+        (**self).residual(y, y_hat)
+    }
+    fn weighted_mean(
+        &self,
+        center: &SVector<T, M>,
+        w0: T,
+        others: &[SVector<T, M>],
+        wi: T,
+    ) -> SVector<T, M> {
+        (**self).weighted_mean(center, w0, others, wi)
+    }
+}
+
+impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized>
+    Observation<T, S, M> for Box<O>
+{
+    fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
+        (**self).measure(x)
+    }
+    fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
+        (**self).jacobian(x)
+    }
+    fn noise_cov(&self) -> &SMatrix<T, M, M> {
+        (**self).noise_cov()
+    }
+    fn angular(&self) -> [bool; M] {
+        (**self).angular()
+    }
+    fn residual(&self, y: &SVector<T, M>, y_hat: &SVector<T, M>) -> SVector<T, M> {
+        (**self).residual(y, y_hat)
+    }
+    fn weighted_mean(
+        &self,
+        center: &SVector<T, M>,
+        w0: T,
+        others: &[SVector<T, M>],
+        wi: T,
+    ) -> SVector<T, M> {
+        (**self).weighted_mean(center, w0, others, wi)
+    }
+}
+
+/// The paper's linear radar `y = C x + v`, `v ~ N(0, R)` (eq. 6): `h(x) = C x`, the
+/// Jacobian `C`, no angle components. The nonlinear filters on this observation reduce
+/// to the Kalman filter (tested in `tests/nonlinear_linear.rs`).
+impl<T: Real, const S: usize, const M: usize> Observation<T, S, M> for LinearGaussian<T, S, M> {
+    fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
+        Ok(self.observation() * x)
+    }
+    fn jacobian(&self, _x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
+        Ok(*self.observation())
+    }
+    fn noise_cov(&self) -> &SMatrix<T, M, M> {
+        self.obs_cov()
+    }
+}
+
+/// `x` wrapped into `(-π, π]` (an angle in radians).
+///
+/// ```
+/// use std::f64::consts::PI;
+/// use track_core::wrap_angle;
+/// assert_eq!(wrap_angle(-PI), PI);
+/// assert_eq!(wrap_angle(PI), PI);
+/// assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-15);
+/// ```
+#[inline]
+pub fn wrap_angle<T: Real>(x: T) -> T {
+    let pi = T::pi();
+    if x > -pi && x <= pi {
+        return x;
+    }
+    let two_pi = T::two_pi();
+    let w = x - two_pi * ((x - pi) / two_pi).ceil();
+    // Rounding of the subtraction can land on -π (or just outside): map it back.
+    if w <= -pi { w + two_pi } else if w > pi { w - two_pi } else { w }
+}
+
+/// A radar at a known position measuring range and bearing to the target:
+/// `h(x) = (r, θ)` with `r = √(dx² + dy²)`, `θ = atan2(dy, dx)`, `(dx, dy) = (p1 - x_r,
+/// p2 - y_r)` where `p1, p2` are the first two state components (metres) and `(x_r, y_r)`
+/// the radar's position.
+///
+/// The bearing is counter-clockwise from the `p1` axis, in radians in `(-π, π]` (DESIGN.md,
+/// "Beyond the paper"); it is the only angle component.
+///
+/// # Math
+///
+/// ```text
+/// h(x) = (√(dx² + dy²), atan2(dy, dx))
+/// H    = [[ dx/r,   dy/r,  0 ...],
+///         [-dy/r²,  dx/r², 0 ...]]
+/// R    = diag(σ_r², σ_θ²)
+/// ```
+///
+/// At `r = 0` (the target on the radar) neither the bearing nor the Jacobian is defined:
+/// [`Observation::measure`] and [`Observation::jacobian`] return
+/// [`Error::ObservationUndefined`] rather than NaN.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeBearing<T: Real> {
+    position: [T; 2],
+    range_std: T,
+    bearing_std: T,
+    noise_cov: SMatrix<T, 2, 2>,
+}
+
+impl<T: Real> RangeBearing<T> {
+    /// A radar at `position` (metres) with range noise `range_std` (metres) and bearing
+    /// noise `bearing_std` (radians).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NonFinite`] for a non-finite position; [`Error::InvalidParameter`] for a
+    /// standard deviation that is not finite and positive.
+    pub fn new(position: [T; 2], range_std: T, bearing_std: T) -> Result<Self> {
+        if let Some(i) = position.iter().position(|p| !p.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "radar position",
+                index: i,
+            });
+        }
+        for (name, v, unit) in [
+            ("range_std", range_std, "must be finite and > 0 (metres)"),
+            ("bearing_std", bearing_std, "must be finite and > 0 (radians)"),
+        ] {
+            if !v.is_finite() || v <= T::zero() {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: to_f64(v),
+                    reason: unit,
+                });
+            }
+        }
+        let noise_cov = SMatrix::<T, 2, 2>::new(
+            range_std * range_std,
+            T::zero(),
+            T::zero(),
+            bearing_std * bearing_std,
+        );
+        check_positive_definite(&noise_cov, "range-bearing noise covariance")?;
+        Ok(Self {
+            position,
+            range_std,
+            bearing_std,
+            noise_cov,
+        })
+    }
+
+    /// The radar's position (metres).
+    pub fn position(&self) -> [T; 2] {
+        self.position
+    }
+
+    /// The range noise's standard deviation (metres).
+    pub fn range_std(&self) -> T {
+        self.range_std
+    }
+
+    /// The bearing noise's standard deviation (radians).
+    pub fn bearing_std(&self) -> T {
+        self.bearing_std
+    }
+
+    /// `(dx, dy, r²)` of a state, or the error at `r = 0` (or a state with fewer than two
+    /// components).
+    #[inline]
+    fn offset<const S: usize>(&self, x: &SVector<T, S>) -> Result<(T, T, T)> {
+        if S < 2 {
+            return Err(Error::DimensionMismatch {
+                what: "range-bearing state (needs two position components)",
+                expected: 2,
+                found: S,
+            });
+        }
+        let dx = x[0] - self.position[0];
+        let dy = x[1] - self.position[1];
+        let r2 = dx * dx + dy * dy;
+        // r² below the smallest normal number: the bearing is undefined (or the Jacobian
+        // overflows); a NaN state is caught here too.
+        if r2.partial_cmp(&c::<T>(f64::MIN_POSITIVE)) != Some(std::cmp::Ordering::Greater) {
+            return Err(Error::ObservationUndefined {
+                what: "range-bearing at range zero (the target on the radar)",
+            });
+        }
+        Ok((dx, dy, r2))
+    }
+}
+
+impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
+    #[inline]
+    fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, 2>> {
+        let (dx, dy, r2) = self.offset(x)?;
+        Ok(SVector::<T, 2>::new(r2.sqrt(), wrap_angle(dy.atan2(dx))))
+    }
+
+    #[inline]
+    fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, 2, S>> {
+        let (dx, dy, r2) = self.offset(x)?;
+        let r = r2.sqrt();
+        let mut h = SMatrix::<T, 2, S>::zeros();
+        h[(0, 0)] = dx / r;
+        h[(0, 1)] = dy / r;
+        h[(1, 0)] = -dy / r2;
+        h[(1, 1)] = dx / r2;
+        Ok(h)
+    }
+
+    fn noise_cov(&self) -> &SMatrix<T, 2, 2> {
+        &self.noise_cov
+    }
+
+    fn angular(&self) -> [bool; 2] {
+        [false, true]
+    }
+}
+
+/// Simulates `x_0 ~ prior`, `x_k = T x_{k-1} + φ_k` under the dynamics of `models`, and
+/// `y_k = h(x_k) + v_k` through `observation` (angle components wrapped into
+/// `(-π, π]`), for `k = 1..n`.
+///
+/// Reproducible: the draws are, in order, `x_0`, then for each step the process noise
+/// and the measurement noise (as [`crate::simulate`]).
+///
+/// # Errors
+///
+/// As [`crate::simulate`]; the observation's errors (inside [`Error::AtStep`]) when a
+/// simulated state is where `h` is undefined.
+pub fn simulate_observed<T, const S: usize, const MD: usize, const M: usize, Ms, O, R>(
+    models: &Ms,
+    observation: &O,
+    prior: &crate::Gaussian<T, S>,
+    n: usize,
+    rng: &mut R,
+) -> Result<crate::Simulation<T, S, M>>
+where
+    T: Real,
+    Ms: crate::StepModels<T, S, MD>,
+    O: Observation<T, S, M>,
+    R: rand::Rng + ?Sized,
+    rand_distr::StandardNormal: rand::distr::Distribution<T>,
+{
+    if n == 0 {
+        return Err(Error::EmptySequence {
+            what: "simulated steps",
+        });
+    }
+    if let Some(steps) = models.steps()
+        && steps < n
+    {
+        return Err(Error::DimensionMismatch {
+            what: "per-step models",
+            expected: n,
+            found: steps,
+        });
+    }
+    prior.validate()?;
+    let sn = crate::standard_normal::<T, S, R>;
+    let initial = prior.mean + crate::psd_sqrt(&prior.cov) * sn(rng);
+    let r_sqrt = crate::psd_sqrt(observation.noise_cov());
+    let angular = observation.angular();
+    let mut states = Vec::with_capacity(n);
+    let mut fixes = Vec::with_capacity(n);
+    let mut x = initial;
+    for k in 1..=n {
+        let model = models.at(k);
+        x = model.transition() * x + crate::psd_sqrt(model.process_cov()) * sn(rng);
+        let mut y = observation.measure(&x).map_err(|e| Error::AtStep {
+            step: k,
+            source: Box::new(e),
+        })? + r_sqrt * crate::standard_normal::<T, M, R>(rng);
+        for (i, &a) in angular.iter().enumerate() {
+            if a {
+                y[i] = wrap_angle(y[i]);
+            }
+        }
+        states.push(x);
+        fixes.push(crate::Fix::full(y));
+    }
+    Ok(crate::Simulation {
+        initial,
+        states,
+        fixes,
+    })
+}
