@@ -83,8 +83,8 @@ pub use linalg::{
 };
 pub use model::{IrregularModel, LinearGaussian};
 pub use nonlinear::{
-    Iterations, Linearisation, NonlinearFilter, SigmaPoints, SigmaWeights,
-    filter_nonlinear_steps, sigma_points_of, smooth_nonlinear_steps,
+    Iterations, Linearisation, NonlinearFilter, SigmaPoints, SigmaWeights, filter_nonlinear_steps,
+    sigma_points_of, smooth_nonlinear_steps,
 };
 pub use observation::{Observation, RangeBearing, simulate_observed, wrap_angle};
 pub use simulate::{Simulation, simulate};

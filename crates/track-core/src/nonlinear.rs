@@ -177,7 +177,7 @@ impl<T: Real> Linearisation<T> {
                         reason: "must be >= 1",
                     });
                 }
-                if !(it.tolerance >= T::zero()) || !it.tolerance.is_finite() {
+                if !it.tolerance.is_finite() || it.tolerance < T::zero() {
                     return Err(Error::InvalidParameter {
                         name: "iekf tolerance",
                         value: to_f64(it.tolerance),
@@ -325,7 +325,14 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
         fixes: &[Fix<T, M>],
         out: &mut FilterOutput<T, S>,
     ) -> Result<()> {
-        filter_with(&self.dynamics, self.observation, &self.method, prior, fixes, out)
+        filter_with(
+            &self.dynamics,
+            self.observation,
+            &self.method,
+            prior,
+            fixes,
+            out,
+        )
     }
 
     /// The smoother matching the filter: the extended RTS smoother for the EKF and IEKF,
@@ -566,7 +573,8 @@ fn smooth_unscented<T: Real, const S: usize, const MD: usize, Ms: StepModels<T, 
             cross += dx * dxf.transpose() * w.other;
         }
         let p_pred = symmetrise(&p_pred);
-        let chol = SmallCholesky::new(&p_pred).ok_or_else(|| not_pd("predicted covariance", k + 1))?;
+        let chol =
+            SmallCholesky::new(&p_pred).ok_or_else(|| not_pd("predicted covariance", k + 1))?;
         // G = D P⁻⁻¹: P⁻ Gᵀ = Dᵀ.
         let gain = chol.solve(&cross.transpose()).transpose();
         let mean = f.mean + gain * (next.mean - m_pred);
@@ -596,6 +604,9 @@ fn not_pd(matrix: &'static str, step: usize) -> Error {
     }
 }
 
+/// The `2 S` non-central sigma points: `[plus, minus]`.
+type SigmaSpread<T, const S: usize> = [[SVector<T, S>; S]; 2];
+
 /// The sigma points of `g`: the centre, then `[plus, minus]` with
 /// `X_{±i} = m ± scale L_i` (`L` the lower Cholesky factor), or `None` when the
 /// covariance is not numerically positive definite.
@@ -603,7 +614,7 @@ fn not_pd(matrix: &'static str, step: usize) -> Error {
 fn sigma_points<T: Real, const S: usize>(
     g: &Gaussian<T, S>,
     w: &SigmaWeights<T>,
-) -> Option<(SVector<T, S>, [[SVector<T, S>; S]; 2])> {
+) -> Option<(SVector<T, S>, SigmaSpread<T, S>)> {
     let chol = SmallCholesky::new(&g.cov)?;
     let l = chol.l() * w.scale;
     let plus = std::array::from_fn(|i| g.mean + l.column(i));
@@ -822,8 +833,7 @@ fn finish<T: Real, const S: usize, const M: usize>(
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
     let nis = chol.mahalanobis(&innovation);
-    let log_likelihood =
-        -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
+    let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
     let cov = symmetrise(&cov);
     if !(log_likelihood + mean.sum() + cov.sum()).is_finite() {
         return Err(Error::NonFinite {

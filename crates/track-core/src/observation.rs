@@ -91,8 +91,8 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
     }
 }
 
-impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized>
-    Observation<T, S, M> for &O
+impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> Observation<T, S, M>
+    for &O
 {
     fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
         (**self).measure(x)
@@ -120,8 +120,8 @@ impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized>
     }
 }
 
-impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized>
-    Observation<T, S, M> for Box<O>
+impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> Observation<T, S, M>
+    for Box<O>
 {
     fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
         (**self).measure(x)
@@ -182,7 +182,13 @@ pub fn wrap_angle<T: Real>(x: T) -> T {
     let two_pi = T::two_pi();
     let w = x - two_pi * ((x - pi) / two_pi).ceil();
     // Rounding of the subtraction can land on -π (or just outside): map it back.
-    if w <= -pi { w + two_pi } else if w > pi { w - two_pi } else { w }
+    if w <= -pi {
+        w + two_pi
+    } else if w > pi {
+        w - two_pi
+    } else {
+        w
+    }
 }
 
 /// A radar at a known position measuring range and bearing to the target:
@@ -230,7 +236,11 @@ impl<T: Real> RangeBearing<T> {
         }
         for (name, v, unit) in [
             ("range_std", range_std, "must be finite and > 0 (metres)"),
-            ("bearing_std", bearing_std, "must be finite and > 0 (radians)"),
+            (
+                "bearing_std",
+                bearing_std,
+                "must be finite and > 0 (radians)",
+            ),
         ] {
             if !v.is_finite() || v <= T::zero() {
                 return Err(Error::InvalidParameter {

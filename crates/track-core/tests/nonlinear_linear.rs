@@ -33,13 +33,9 @@ fn case() -> Case {
     let model = LinearGaussian::position_radar(&target, 1.0, 4.0).unwrap();
     let (s, co) = (0.3f64.sin(), 0.3f64.cos());
     let c = Matrix2x4::new(co, -s, 0.0, 0.0, s, co, 0.0, 0.5);
-    let general = LinearGaussian::from_continuous(
-        &target,
-        1.0,
-        c,
-        Matrix2::new(9.0, 2.0, 2.0, 16.0),
-    )
-    .unwrap();
+    let general =
+        LinearGaussian::from_continuous(&target, 1.0, c, Matrix2::new(9.0, 2.0, 2.0, 16.0))
+            .unwrap();
     let prior = Gaussian::new(
         Vector4::new(10.0, -5.0, 2.0, 1.0),
         Matrix4::from_diagonal(&Vector4::new(100.0, 100.0, 4.0, 4.0)),
@@ -84,7 +80,11 @@ fn worst(
     let mut w = 0.0f64;
     let mut g = |x: &Gaussian<f64, 4>, y: &Gaussian<f64, 4>| {
         for i in 0..4 {
-            w = w.max(rel(x.mean[i], y.mean[i], x.mean[i].abs().max(y.mean[i].abs())));
+            w = w.max(rel(
+                x.mean[i],
+                y.mean[i],
+                x.mean[i].abs().max(y.mean[i].abs()),
+            ));
         }
         let scale = x.cov.amax().max(y.cov.amax());
         for (p, q) in x.cov.iter().zip(y.cov.iter()) {

@@ -21,8 +21,8 @@ use common::tolerance::NONLINEAR_REFERENCE_REL;
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, SMatrix, SVector, Vector4};
 use serde_json::Value;
 use track_core::{
-    Error, FilterOutput, Fix, Gaussian, Iterations, LinearGaussian, Linearisation,
-    NonlinearFilter, Observation, RangeBearing, Result, SigmaPoints, Smoothed,
+    Error, FilterOutput, Fix, Gaussian, Iterations, LinearGaussian, Linearisation, NonlinearFilter,
+    Observation, RangeBearing, Result, SigmaPoints, Smoothed,
 };
 
 fn load(name: &str) -> Value {
@@ -56,13 +56,9 @@ fn case(name: &str) -> Case {
     // The dynamics from the file's T and Q (its observation is not used by the nonlinear
     // filters).
     let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
-    let dynamics = LinearGaussian::from_matrices(
-        mat4(&data["T"]),
-        mat4(&data["Q"]),
-        c,
-        Matrix2::identity(),
-    )
-    .unwrap();
+    let dynamics =
+        LinearGaussian::from_matrices(mat4(&data["T"]), mat4(&data["Q"]), c, Matrix2::identity())
+            .unwrap();
     let radar = RangeBearing::new(
         [f(&data["radar"][0]), f(&data["radar"][1])],
         f(&data["range_std"]),
@@ -101,7 +97,12 @@ fn worst(out: &FilterOutput<f64, 4>, smoothed: &Smoothed<f64, 4>, r: &Value) -> 
                     what: &str| {
         let t = vec4(theirs);
         for i in 0..4 {
-            see(ours[i], t[i], ours[i].abs().max(t[i].abs()), format!("{what} mean[{i}]"));
+            see(
+                ours[i],
+                t[i],
+                ours[i].abs().max(t[i].abs()),
+                format!("{what} mean[{i}]"),
+            );
         }
     };
     let cov_cmp = |see: &mut dyn FnMut(f64, f64, f64, String),
@@ -112,24 +113,64 @@ fn worst(out: &FilterOutput<f64, 4>, smoothed: &Smoothed<f64, 4>, r: &Value) -> 
         let scale = ours.amax().max(t.amax());
         for i in 0..4 {
             for j in 0..4 {
-                see(ours[(i, j)], t[(i, j)], scale, format!("{what} cov[{i},{j}]"));
+                see(
+                    ours[(i, j)],
+                    t[(i, j)],
+                    scale,
+                    format!("{what} cov[{i},{j}]"),
+                );
             }
         }
     };
     let n = out.len();
     for k in 0..n {
-        mean_cmp(&mut see, &out.predicted[k].mean, &r["predicted_means"][k], &format!("predicted {}", k + 1));
-        cov_cmp(&mut see, &out.predicted[k].cov, &r["predicted_covs"][k], &format!("predicted {}", k + 1));
-        mean_cmp(&mut see, &out.filtered[k].mean, &r["filtered_means"][k], &format!("filtered {}", k + 1));
-        cov_cmp(&mut see, &out.filtered[k].cov, &r["filtered_covs"][k], &format!("filtered {}", k + 1));
+        mean_cmp(
+            &mut see,
+            &out.predicted[k].mean,
+            &r["predicted_means"][k],
+            &format!("predicted {}", k + 1),
+        );
+        cov_cmp(
+            &mut see,
+            &out.predicted[k].cov,
+            &r["predicted_covs"][k],
+            &format!("predicted {}", k + 1),
+        );
+        mean_cmp(
+            &mut see,
+            &out.filtered[k].mean,
+            &r["filtered_means"][k],
+            &format!("filtered {}", k + 1),
+        );
+        cov_cmp(
+            &mut see,
+            &out.filtered[k].cov,
+            &r["filtered_covs"][k],
+            &format!("filtered {}", k + 1),
+        );
         let l = f(&r["loglik_terms"][k]);
-        see(out.log_likelihood_terms[k], l, l.abs(), format!("loglik term {}", k + 1));
+        see(
+            out.log_likelihood_terms[k],
+            l,
+            l.abs(),
+            format!("loglik term {}", k + 1),
+        );
     }
     let l = f(&r["loglik"]);
     see(out.log_likelihood, l, l.abs(), "loglik".into());
     for k in 0..=n {
-        mean_cmp(&mut see, &smoothed.states[k].mean, &r["smoothed_means"][k], &format!("smoothed {k}"));
-        cov_cmp(&mut see, &smoothed.states[k].cov, &r["smoothed_covs"][k], &format!("smoothed {k}"));
+        mean_cmp(
+            &mut see,
+            &smoothed.states[k].mean,
+            &r["smoothed_means"][k],
+            &format!("smoothed {k}"),
+        );
+        cov_cmp(
+            &mut see,
+            &smoothed.states[k].cov,
+            &r["smoothed_covs"][k],
+            &format!("smoothed {k}"),
+        );
     }
     worst
 }
@@ -154,7 +195,11 @@ fn iekf_params(r: &Value) -> Linearisation<f64> {
 fn mismatches<O: Observation<f64, 4, 2>>(c: &Case, obs: &O) -> Vec<(String, f64, String)> {
     let mut runs = vec![
         ("ekf".to_string(), Linearisation::Extended, &c.data["ekf"]),
-        ("iekf".to_string(), iekf_params(&c.data["iekf"]), &c.data["iekf"]),
+        (
+            "iekf".to_string(),
+            iekf_params(&c.data["iekf"]),
+            &c.data["iekf"],
+        ),
     ];
     for (i, u) in c.data["ukf"].as_array().unwrap().iter().enumerate() {
         runs.push((format!("ukf #{i}"), ukf_params(u), u));
@@ -208,7 +253,10 @@ fn iekf_iteration_counts_are_those_of_the_reference() {
         .iter()
         .map(|v| v.as_u64().unwrap())
         .collect();
-    assert!(iters.iter().any(|&i| i > 2), "the case makes the IEKF iterate");
+    assert!(
+        iters.iter().any(|&i| i > 2),
+        "the case makes the IEKF iterate"
+    );
 }
 
 /// A range-bearing radar whose residual is plain subtraction (no wrapping): the

@@ -64,9 +64,8 @@ impl Observation<f64, 4, 2> for WrongJacobian {
 }
 
 fn state() -> impl Strategy<Value = Vector4<f64>> {
-    (1.0f64..5000.0, -PI..PI, -30.0f64..30.0, -30.0f64..30.0).prop_map(|(r, th, v1, v2)| {
-        Vector4::new(50.0 + r * th.cos(), -20.0 + r * th.sin(), v1, v2)
-    })
+    (1.0f64..5000.0, -PI..PI, -30.0f64..30.0, -30.0f64..30.0)
+        .prop_map(|(r, th, v1, v2)| Vector4::new(50.0 + r * th.cos(), -20.0 + r * th.sin(), v1, v2))
 }
 
 proptest! {
@@ -130,7 +129,11 @@ fn circular_mean_of_points_straddling_the_cut_is_near_pi() {
     let o = radar();
     let pts = [Vector2::new(1.0, PI - 0.02), Vector2::new(1.0, -PI + 0.02)];
     let m = Observation::<f64, 4, 2>::weighted_mean(&o, &Vector2::new(1.0, PI), 0.5, &pts, 0.25);
-    assert!((m[1] - PI).abs() < 1e-12 || (m[1] + PI).abs() < 1e-12, "{}", m[1]);
+    assert!(
+        (m[1] - PI).abs() < 1e-12 || (m[1] + PI).abs() < 1e-12,
+        "{}",
+        m[1]
+    );
     assert!(m[1] > -PI);
     assert!((m[0] - 1.0).abs() < 1e-15);
 }
@@ -156,11 +159,17 @@ fn range_zero_is_a_typed_error_not_nan() {
 fn bad_radar_parameters_are_rejected() {
     assert!(matches!(
         RangeBearing::new([0.0, 0.0], 0.0, 0.01),
-        Err(Error::InvalidParameter { name: "range_std", .. })
+        Err(Error::InvalidParameter {
+            name: "range_std",
+            ..
+        })
     ));
     assert!(matches!(
         RangeBearing::new([0.0, 0.0], 1.0, -0.01),
-        Err(Error::InvalidParameter { name: "bearing_std", .. })
+        Err(Error::InvalidParameter {
+            name: "bearing_std",
+            ..
+        })
     ));
     assert!(matches!(
         RangeBearing::new([f64::INFINITY, 0.0], 1.0, 0.01),
