@@ -117,6 +117,16 @@ pub enum Error {
         /// What was expected.
         what: &'static str,
     },
+    /// Every particle of the particle Gibbs sampler has zero weight at a step (each one
+    /// lands where the fix has zero density, numerically): the fix is incompatible with
+    /// the model, or the model's noise is far too small for it.
+    #[error(
+        "every particle has zero weight at step {step}: fix {step} is incompatible with the          model (an outlier beyond what its noise allows, or a range of zero)"
+    )]
+    ParticlesDegenerate {
+        /// The step (1-based).
+        step: usize,
+    },
 }
 
 fn step_suffix(step: Option<usize>) -> String {

@@ -82,6 +82,7 @@ mod error;
 pub mod extend;
 mod noise;
 mod noise_gibbs;
+mod particle;
 mod problem;
 mod runner;
 mod sampler;
@@ -96,6 +97,7 @@ pub use noise::{
     MeasurementNoise, NoiseSettings, ProcessNoise, Viscosity,
 };
 pub use noise_gibbs::{NoiseGibbs, RANK_TOL, run_noise};
+pub use particle::{ParticleGibbs, ParticleSettings, Proposal, run_particle_gibbs};
 pub use problem::StateSpace;
 pub use runner::{ParameterTrace, Posterior, RunSettings, Store, Trace, run_chains};
 pub use sampler::{DynSampler, Parameter, Sampler};

@@ -1,0 +1,532 @@
+//! Particle Gibbs with ancestor sampling (Lindsten, Jordan and Schön 2014): an exact
+//! sampler of the path `x_0 .. x_n` under a nonlinear observation (a range-bearing
+//! radar), with no linearisation in the target distribution.
+
+use nalgebra::{SMatrix, SVector};
+use rand::{Rng, RngExt};
+use track_core::{
+    Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter, Observation, SmallCholesky,
+    standard_normal,
+};
+
+use crate::sampler::{Propagator, Sampler};
+use crate::{Error, Result};
+
+/// `ln(2π)`.
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// How the particles of step `k` are proposed from their ancestors at `k - 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum Proposal {
+    /// From the dynamics, `x_k ~ N(T x_{k-1}, Q)` (the bootstrap filter): weights are the
+    /// likelihood of the fix.
+    Bootstrap,
+    /// From the EKF update of `N(T x_{k-1}, Q)` with the fix `y_k` (linearised at
+    /// `T x_{k-1}`), weighted by the exact `p(y_k | x_k) p(x_k | x_{k-1}) / q(x_k)`: the
+    /// linearisation only shapes the proposal, never the target (the default).
+    #[default]
+    Linearised,
+}
+
+/// The settings of [`ParticleGibbs`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParticleSettings {
+    /// The number of particles `N` (>= 2), the reference path included.
+    pub particles: usize,
+    /// Ancestor sampling (the default): the reference path's ancestor at each step is
+    /// redrawn, which breaks the path degeneracy of plain particle Gibbs near `x_0`.
+    pub ancestor_sampling: bool,
+    /// The proposal.
+    pub proposal: Proposal,
+    /// The spread of the proposal of `x_0`: the UKF smoother's `x_0 | y_{1:n}` with its
+    /// covariance times this factor (>= 1; weighted by `N(x_0; m0, P0) / q(x_0)`). `None`
+    /// proposes `x_0` from its prior `N(m0, P0)`, which leaves few particles where the
+    /// posterior is when the fixes are much more precise than the prior.
+    pub initial_inflation: Option<f64>,
+}
+
+impl Default for ParticleSettings {
+    /// 64 particles, ancestor sampling, the linearised proposal, `x_0` proposed from the
+    /// UKF smoother with twice its covariance.
+    fn default() -> Self {
+        Self {
+            particles: 64,
+            ancestor_sampling: true,
+            proposal: Proposal::Linearised,
+            initial_inflation: Some(2.0),
+        }
+    }
+}
+
+/// Particle Gibbs with ancestor sampling (PGAS) for the path of the target's network
+/// with linear-Gaussian dynamics and a nonlinear observation `y_k = h(x_k) + v_k`: each
+/// [`Sampler::step`] is one conditional SMC sweep, a Markov kernel that leaves the exact
+/// posterior `p(x_{0:n} | y_{1:n})` invariant for any number of particles `N >= 2`.
+///
+/// # Math
+///
+/// With the reference path `x'_{0:n}` kept as particle `N`:
+///
+/// ```text
+/// k = 0:  x_0^i ~ q_0 (i < N),  x_0^N = x'_0,  w_0^i ∝ N(x_0^i; m0, P0) / q_0(x_0^i)
+/// k >= 1: a_k^i ~ Cat(w_{k-1})                                  (i < N)
+///         a_k^N ~ Cat(w_{k-1}^j N(x'_k; T x_{k-1}^j, Q))        (ancestor sampling)
+///         x_k^i ~ q(· | x_{k-1}^{a_k^i}, y_k) (i < N),  x_k^N = x'_k
+///         w_k^i ∝ p(y_k | x_k^i) N(x_k^i; T x_{k-1}^{a_k^i}, Q) / q(x_k^i | ...)
+/// new reference: b ~ Cat(w_n), traced back through the ancestors
+/// p(y_k | x) = N(y_k ⊖ h(x); 0, R)    (observed components only; bearing wrapped)
+/// ```
+///
+/// `q_0` is the UKF smoother's `x_0 | y_{1:n}` with an inflated covariance
+/// ([`ParticleSettings::initial_inflation`]) or the prior; either way the weights make the
+/// kernel exact, the choice only decides how many particles start where the posterior is.
+///
+/// The likelihood of a bearing takes the wrapped residual in `(-π, π]`, i.e. the nearest
+/// branch of the wrapped normal density: exact up to a relative `exp(-π² / (2 σ_θ²))`
+/// (below 1e-300 for the 0.02 rad of a radar, 3e-9 at σ_θ = 0.5 rad).
+///
+/// The first sweep has no reference: it is a plain particle filter whose drawn path
+/// starts the chain. Without ancestor sampling the kernel is plain particle Gibbs
+/// (Andrieu, Doucet and Holenstein 2010), valid but slow to move `x_0`
+/// (`tests/particle_mixing.rs` measures both).
+///
+/// # References
+///
+/// F. Lindsten, M. I. Jordan and T. B. Schön, "Particle Gibbs with ancestor sampling",
+/// JMLR 15, 2014; C. Andrieu, A. Doucet and R. Holenstein, "Particle Markov chain Monte
+/// Carlo methods", JRSS B 72(3), 2010.
+#[derive(Debug, Clone)]
+pub struct ParticleGibbs<O, const S: usize, const MD: usize, const M: usize> {
+    dynamics: LinearGaussian<f64, S, MD>,
+    observation: O,
+    prior: Gaussian<f64, S>,
+    fixes: Vec<Fix<f64, M>>,
+    settings: ParticleSettings,
+    q_chol: SmallCholesky<f64, S>,
+    q_ln_det: f64,
+    p0_chol: SmallCholesky<f64, S>,
+    p0_ln_det: f64,
+    /// The proposal of `x_0`: its mean, the factor of its covariance and `ln det`, or
+    /// `None` for the prior.
+    initial: Option<(SVector<f64, S>, SmallCholesky<f64, S>, f64)>,
+    /// Per step: the factor of `R` over the observed components (lost ones masked to a
+    /// unit, uncorrelated row) and `ln det` of the observed block.
+    r_chol: Vec<(SmallCholesky<f64, M>, f64)>,
+    propagator: Propagator<S>,
+    path: Vec<SVector<f64, S>>,
+    has_reference: bool,
+    /// `particles[k * N + i]`.
+    particles: Vec<SVector<f64, S>>,
+    /// `ancestors[k * N + i]` (k >= 1).
+    ancestors: Vec<usize>,
+    log_w: Vec<f64>,
+    w: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
+    ParticleGibbs<O, S, MD, M>
+{
+    /// A sampler of `x_{0:n} | y_{1:n}` for the dynamics of `dynamics` (its `T` and `Q`;
+    /// its own observation is not used), observed through `observation`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidSetting`] for fewer than 2 particles; [`Error::NotPositiveDefinite`]
+    /// for a singular process noise `Q` (its density weighs the particles) or a
+    /// measurement noise `R` that is not positive definite; the prior's checks
+    /// ([`Error::Core`]); [`Error::Core`] with [`track_core::Error::EmptySequence`] for no
+    /// fixes.
+    pub fn new(
+        dynamics: LinearGaussian<f64, S, MD>,
+        observation: O,
+        prior: Gaussian<f64, S>,
+        fixes: Vec<Fix<f64, M>>,
+        settings: ParticleSettings,
+    ) -> Result<Self> {
+        if settings.particles < 2 {
+            return Err(Error::InvalidSetting {
+                name: "particles",
+                value: settings.particles,
+                reason: "particle Gibbs needs at least 2 particles (one is the reference)",
+            });
+        }
+        if fixes.is_empty() {
+            return Err(track_core::Error::EmptySequence { what: "fixes" }.into());
+        }
+        prior.validate()?;
+        if let Some(i) = fixes.iter().position(|f| {
+            (0..M).any(|j| f.get(j).is_some_and(|v| !v.is_finite()))
+        }) {
+            return Err(track_core::Error::NonFinite {
+                what: "fix",
+                index: i + 1,
+            }
+            .into());
+        }
+        let q_chol = SmallCholesky::new(dynamics.process_cov()).ok_or(
+            Error::NotPositiveDefinite {
+                matrix: "process covariance Q (particle Gibbs weighs by its density)",
+                step: None,
+            },
+        )?;
+        let q_ln_det = q_chol.ln_determinant();
+        let r = *observation.noise_cov();
+        let mut r_chol = Vec::with_capacity(fixes.len());
+        for (i, fix) in fixes.iter().enumerate() {
+            let mut rm = r;
+            let obs = fix.observed();
+            for j in 0..M {
+                if !obs[j] {
+                    rm.row_mut(j).fill(0.0);
+                    rm.column_mut(j).fill(0.0);
+                    rm[(j, j)] = 1.0;
+                }
+            }
+            let ch = SmallCholesky::new(&rm).ok_or(Error::NotPositiveDefinite {
+                matrix: "measurement covariance R",
+                step: Some(i + 1),
+            })?;
+            let ld = ch.ln_determinant();
+            r_chol.push((ch, ld));
+        }
+        let n = fixes.len();
+        let np = settings.particles;
+        let p0_chol = SmallCholesky::new(&prior.cov).ok_or(Error::NotPositiveDefinite {
+            matrix: "prior covariance P0 (particle Gibbs weighs by its density)",
+            step: None,
+        })?;
+        let initial = match settings.initial_inflation {
+            None => None,
+            Some(c) => {
+                if !(c.is_finite() && c >= 1.0) {
+                    return Err(track_core::Error::InvalidParameter {
+                        name: "initial_inflation",
+                        value: c,
+                        reason: "must be finite and >= 1",
+                    }
+                    .into());
+                }
+                // Where the UKF cannot run (range zero on the way), the prior is used.
+                NonlinearFilter::new(&dynamics, &observation, Linearisation::default())
+                    .and_then(|f| f.smooth(&f.filter(&prior, &fixes)?))
+                    .ok()
+                    .and_then(|s| {
+                        let g = s.states[0];
+                        SmallCholesky::new(&(g.cov * c)).map(|ch| {
+                            let ld = ch.ln_determinant();
+                            (g.mean, ch, ld)
+                        })
+                    })
+            }
+        };
+        Ok(Self {
+            propagator: Propagator::new(&dynamics),
+            p0_ln_det: p0_chol.ln_determinant(),
+            p0_chol,
+            initial,
+            dynamics,
+            observation,
+            prior,
+            fixes,
+            settings,
+            q_chol,
+            q_ln_det,
+            r_chol,
+            path: vec![prior.mean; n + 1],
+            has_reference: false,
+            particles: vec![SVector::zeros(); (n + 1) * np],
+            ancestors: vec![0; (n + 1) * np],
+            log_w: vec![0.0; np],
+            w: vec![0.0; np],
+            scratch: vec![0.0; np],
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ParticleSettings {
+        &self.settings
+    }
+
+    /// Starts the chain from `path` (`x_0 .. x_n`) as the reference instead of a first
+    /// unconditional sweep.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Core`] with [`track_core::Error::DimensionMismatch`] for a path of the
+    /// wrong length.
+    pub fn set_reference(&mut self, path: &[SVector<f64, S>]) -> Result<()> {
+        if path.len() != self.path.len() {
+            return Err(track_core::Error::DimensionMismatch {
+                what: "reference path",
+                expected: self.path.len(),
+                found: path.len(),
+            }
+            .into());
+        }
+        self.path.copy_from_slice(path);
+        self.has_reference = true;
+        Ok(())
+    }
+
+    /// The exact log-likelihood `ln p(y_k | x)` of fix `k` (1-based), `-∞` where `h` is
+    /// undefined (range zero).
+    pub fn log_likelihood(&self, k: usize, x: &SVector<f64, S>) -> f64 {
+        let fix = &self.fixes[k - 1];
+        let observed = fix.observed_count();
+        if observed == 0 {
+            return 0.0;
+        }
+        let Ok(y_hat) = self.observation.measure(x) else {
+            return f64::NEG_INFINITY;
+        };
+        let mut nu = self.observation.residual(fix.value(), &y_hat);
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                nu[j] = 0.0;
+            }
+        }
+        let (ch, ld) = &self.r_chol[k - 1];
+        -0.5 * (observed as f64 * LN_2PI + ld + ch.mahalanobis(&nu))
+    }
+
+    /// `ln N(x_0; m0, P0) - ln q(x_0)` (zero for the prior proposal).
+    fn log_initial_weight(&self, x: &SVector<f64, S>) -> f64 {
+        match &self.initial {
+            None => 0.0,
+            Some((m, ch, ld)) => {
+                let lp = -0.5 * (self.p0_ln_det + self.p0_chol.mahalanobis(&(x - self.prior.mean)));
+                let lq = -0.5 * (ld + ch.mahalanobis(&(x - m)));
+                lp - lq
+            }
+        }
+    }
+
+    /// `ln N(x; T prev, Q)`.
+    #[inline]
+    fn log_transition(&self, x: &SVector<f64, S>, prev: &SVector<f64, S>) -> f64 {
+        let d = x - self.dynamics.transition() * prev;
+        -0.5 * (S as f64 * LN_2PI + self.q_ln_det + self.q_chol.mahalanobis(&d))
+    }
+
+    /// Draws `x_k` from the proposal given the ancestor, with `ln q(x_k)` (or `None` for
+    /// the bootstrap, whose ratio to the transition is 1).
+    fn propose<R: Rng + ?Sized>(
+        &self,
+        k: usize,
+        prev: &SVector<f64, S>,
+        rng: &mut R,
+    ) -> (SVector<f64, S>, Option<f64>) {
+        let z = standard_normal::<f64, S, R>(rng);
+        let mean = self.dynamics.transition() * prev;
+        if self.settings.proposal == Proposal::Linearised {
+            let predicted = Gaussian {
+                mean,
+                cov: *self.dynamics.process_cov(),
+            };
+            // The EKF posterior of this one step; where it cannot be formed (range zero at
+            // the predicted mean, a singular result) the bootstrap proposal is used for
+            // this particle, which is equally valid.
+            if let Ok(filter) =
+                NonlinearFilter::new(&self.dynamics, &self.observation, Linearisation::Extended)
+                && let Ok(u) = filter.update(&predicted, &self.fixes[k - 1])
+                && let Some(ch) = SmallCholesky::new(&u.posterior.cov)
+            {
+                let x = u.posterior.mean + ch.l() * z;
+                let log_q =
+                    -0.5 * (S as f64 * LN_2PI + ch.ln_determinant() + z.norm_squared());
+                return (x, Some(log_q));
+            }
+        }
+        (mean + self.q_chol.l() * z, None)
+    }
+
+    /// One conditional SMC sweep (an unconditional one when there is no reference yet)
+    /// and the draw of the new reference.
+    fn sweep<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        let np = self.settings.particles;
+        let n = self.fixes.len();
+        let conditional = self.has_reference;
+        let free = if conditional { np - 1 } else { np };
+        // k = 0.
+        for i in 0..free {
+            let z = standard_normal::<f64, S, R>(rng);
+            self.particles[i] = match &self.initial {
+                Some((m, ch, _)) => m + ch.l() * z,
+                None => self.prior.mean + self.p0_chol.l() * z,
+            };
+        }
+        if conditional {
+            self.particles[np - 1] = self.path[0];
+        }
+        for i in 0..np {
+            self.log_w[i] = self.log_initial_weight(&self.particles[i]);
+        }
+        if !normalise(&self.log_w, &mut self.w) {
+            return Err(Error::ParticlesDegenerate { step: 0 });
+        }
+        for k in 1..=n {
+            let (p0, c0) = ((k - 1) * np, k * np);
+            // Ancestors of the free particles: multinomial from w_{k-1}.
+            cumulative(&self.w, &mut self.scratch);
+            for i in 0..free {
+                self.ancestors[k * np + i] = pick(&self.scratch, rng.random::<f64>());
+            }
+            if conditional {
+                let x_ref = self.path[k];
+                let a = if self.settings.ancestor_sampling {
+                    // w_{k-1}^j N(x'_k; T x_{k-1}^j, Q): the log weights plus the
+                    // transition's quadratic part (its constant cancels).
+                    for j in 0..np {
+                        let d = x_ref - self.dynamics.transition() * self.particles[p0 + j];
+                        self.scratch[j] =
+                            self.log_w[j] - 0.5 * self.q_chol.mahalanobis(&d);
+                    }
+                    // w_{k-1} has served the free particles' ancestors: its buffer
+                    // takes the ancestor-sampling probabilities.
+                    if normalise(&self.scratch, &mut self.w) {
+                        cumulative(&self.w, &mut self.scratch);
+                        pick(&self.scratch, rng.random::<f64>())
+                    } else {
+                        np - 1
+                    }
+                } else {
+                    np - 1
+                };
+                self.ancestors[k * np + np - 1] = a;
+                self.particles[c0 + np - 1] = x_ref;
+            }
+            // Propagate and weigh.
+            for i in 0..np {
+                let a = self.ancestors[k * np + i];
+                let anc = self.particles[p0 + a];
+                let (x, log_q) = if i < free {
+                    self.propose(k, &anc, rng)
+                } else {
+                    (self.particles[c0 + i], None)
+                };
+                self.particles[c0 + i] = x;
+                let ll = self.log_likelihood(k, &x);
+                self.log_w[i] = match (self.settings.proposal, log_q, i < free) {
+                    // Proposed from the dynamics: the ratio is 1.
+                    (_, None, true) => ll,
+                    (_, Some(lq), _) => ll + self.log_transition(&x, &anc) - lq,
+                    // The reference particle: its weight under the proposal it would have
+                    // had from its ancestor.
+                    (Proposal::Bootstrap, None, false) => ll,
+                    (_, None, false) => ll + self.log_transition(&x, &anc)
+                        - self.log_proposal_density(k, &anc, &x),
+                };
+            }
+            if !normalise(&self.log_w, &mut self.w) {
+                return Err(Error::ParticlesDegenerate { step: k });
+            }
+        }
+        // The new reference: b ~ Cat(w_n), traced back.
+        cumulative(&self.w, &mut self.scratch);
+        let mut b = pick(&self.scratch, rng.random::<f64>());
+        for k in (0..=n).rev() {
+            self.path[k] = self.particles[k * np + b];
+            if k > 0 {
+                b = self.ancestors[k * np + b];
+            }
+        }
+        self.has_reference = true;
+        Ok(())
+    }
+
+    /// `ln q(x | prev, y_k)` of the linearised proposal (the reference particle's), or the
+    /// transition's when the proposal falls back to the bootstrap at `prev`.
+    fn log_proposal_density(&self, k: usize, prev: &SVector<f64, S>, x: &SVector<f64, S>) -> f64 {
+        let mean = self.dynamics.transition() * prev;
+        let predicted = Gaussian {
+            mean,
+            cov: *self.dynamics.process_cov(),
+        };
+        if let Ok(filter) =
+            NonlinearFilter::new(&self.dynamics, &self.observation, Linearisation::Extended)
+            && let Ok(u) = filter.update(&predicted, &self.fixes[k - 1])
+            && let Some(ch) = SmallCholesky::new(&u.posterior.cov)
+        {
+            let d = x - u.posterior.mean;
+            return -0.5 * (S as f64 * LN_2PI + ch.ln_determinant() + ch.mahalanobis(&d));
+        }
+        self.log_transition(x, prev)
+    }
+}
+
+/// `w = exp(log_w - max) / Σ`; false when every weight is zero (or NaN).
+fn normalise(log_w: &[f64], w: &mut [f64]) -> bool {
+    let max = log_w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return false;
+    }
+    let mut sum = 0.0;
+    for (o, l) in w.iter_mut().zip(log_w) {
+        *o = (l - max).exp();
+        sum += *o;
+    }
+    if !(sum.is_finite() && sum > 0.0) {
+        return false;
+    }
+    for o in w.iter_mut() {
+        *o /= sum;
+    }
+    true
+}
+
+/// Running sums of `w` into `c` (the last forced to 1).
+fn cumulative(w: &[f64], c: &mut [f64]) {
+    let mut s = 0.0;
+    for (o, x) in c.iter_mut().zip(w) {
+        s += x;
+        *o = s;
+    }
+    if let Some(last) = c.last_mut() {
+        *last = f64::INFINITY;
+    }
+}
+
+/// The first index whose cumulative weight exceeds `u` in `[0, 1)`.
+fn pick(c: &[f64], u: f64) -> usize {
+    c.partition_point(|&x| x <= u).min(c.len() - 1)
+}
+
+impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize> Sampler<S>
+    for ParticleGibbs<O, S, MD, M>
+{
+    fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
+        self.sweep(rng)
+    }
+
+    fn path(&self) -> &[SVector<f64, S>] {
+        &self.path
+    }
+
+    fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
+        if let Some(last) = self.path.last() {
+            self.propagator.propagate_into(last, rng, out);
+        }
+    }
+}
+
+/// Runs [`ParticleGibbs`] chains from `proto` with `settings` (each chain a clone of
+/// `proto`, with its own ChaCha stream). The first sweep of a chain without a reference
+/// is a plain particle filter's draw, not yet exact: give the chains a warm-up (a few
+/// tens of sweeps suffice on the tested cases, `tests/particle_mixing.rs`).
+///
+/// # Errors
+///
+/// As [`crate::run_chains`] and [`Sampler::step`] ([`Error::ParticlesDegenerate`]).
+pub fn run_particle_gibbs<O, const S: usize, const MD: usize, const M: usize>(
+    proto: &ParticleGibbs<O, S, MD, M>,
+    settings: &crate::RunSettings,
+) -> Result<crate::Posterior<S>>
+where
+    O: Observation<f64, S, M> + Clone + Send + Sync,
+{
+    settings.validate()?;
+    crate::run_chains(settings, |_, _| Ok(proto.clone()))
+}
