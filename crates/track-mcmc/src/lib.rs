@@ -25,6 +25,10 @@
 //!   whose posterior weights flag the outliers ([`Posterior::fix_weights`],
 //!   [`Posterior::outliers`]); the noise levels are traced like states
 //!   ([`Posterior::parameter`]) and the forecast carries their uncertainty;
+//! - [`ParticleGibbs`] / [`run_particle_gibbs`]: the exact path posterior under a
+//!   nonlinear radar (`track_core::Observation`, a range-bearing radar), by particle
+//!   Gibbs with ancestor sampling (Lindsten, Jordan and Schön 2014), with no
+//!   linearisation in the target;
 //! - [`ExtendedGibbs`] / [`GibbsBlock`]: a Gibbs block of the user's own (a parameter of
 //!   their model, drawn given the path) added to the blocked sweep, rewriting the step
 //!   models in place: see the [`extend`] module for the contract and a worked example.

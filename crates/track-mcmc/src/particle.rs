@@ -2,7 +2,7 @@
 //! sampler of the path `x_0 .. x_n` under a nonlinear observation (a range-bearing
 //! radar), with no linearisation in the target distribution.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 use rand::{Rng, RngExt};
 use track_core::{
     Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter, Observation, SmallCholesky,
@@ -20,12 +20,15 @@ const LN_2PI: f64 = 1.837_877_066_409_345_5;
 #[non_exhaustive]
 pub enum Proposal {
     /// From the dynamics, `x_k ~ N(T x_{k-1}, Q)` (the bootstrap filter): weights are the
-    /// likelihood of the fix.
+    /// likelihood of the fix (the default: where the process noise over one interval is
+    /// small against the radar's, as for the paper's target, it mixes as well as the
+    /// linearised proposal at a quarter of its cost, `tests/particle_mixing.rs`).
+    #[default]
     Bootstrap,
     /// From the EKF update of `N(T x_{k-1}, Q)` with the fix `y_k` (linearised at
     /// `T x_{k-1}`), weighted by the exact `p(y_k | x_k) p(x_k | x_{k-1}) / q(x_k)`: the
-    /// linearisation only shapes the proposal, never the target (the default).
-    #[default]
+    /// linearisation only shapes the proposal, never the target. Worth its cost when the
+    /// process noise over one interval is large against the radar's.
     Linearised,
 }
 
@@ -47,13 +50,13 @@ pub struct ParticleSettings {
 }
 
 impl Default for ParticleSettings {
-    /// 64 particles, ancestor sampling, the linearised proposal, `x_0` proposed from the
+    /// 64 particles, ancestor sampling, the bootstrap proposal, `x_0` proposed from the
     /// UKF smoother with twice its covariance.
     fn default() -> Self {
         Self {
             particles: 64,
             ancestor_sampling: true,
-            proposal: Proposal::Linearised,
+            proposal: Proposal::Bootstrap,
             initial_inflation: Some(2.0),
         }
     }
@@ -156,21 +159,21 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             return Err(track_core::Error::EmptySequence { what: "fixes" }.into());
         }
         prior.validate()?;
-        if let Some(i) = fixes.iter().position(|f| {
-            (0..M).any(|j| f.get(j).is_some_and(|v| !v.is_finite()))
-        }) {
+        if let Some(i) = fixes
+            .iter()
+            .position(|f| (0..M).any(|j| f.get(j).is_some_and(|v| !v.is_finite())))
+        {
             return Err(track_core::Error::NonFinite {
                 what: "fix",
                 index: i + 1,
             }
             .into());
         }
-        let q_chol = SmallCholesky::new(dynamics.process_cov()).ok_or(
-            Error::NotPositiveDefinite {
+        let q_chol =
+            SmallCholesky::new(dynamics.process_cov()).ok_or(Error::NotPositiveDefinite {
                 matrix: "process covariance Q (particle Gibbs weighs by its density)",
                 step: None,
-            },
-        )?;
+            })?;
         let q_ln_det = q_chol.ln_determinant();
         let r = *observation.noise_cov();
         let mut r_chol = Vec::with_capacity(fixes.len());
@@ -335,8 +338,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                 && let Some(ch) = SmallCholesky::new(&u.posterior.cov)
             {
                 let x = u.posterior.mean + ch.l() * z;
-                let log_q =
-                    -0.5 * (S as f64 * LN_2PI + ch.ln_determinant() + z.norm_squared());
+                let log_q = -0.5 * (S as f64 * LN_2PI + ch.ln_determinant() + z.norm_squared());
                 return (x, Some(log_q));
             }
         }
@@ -381,8 +383,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                     // transition's quadratic part (its constant cancels).
                     for j in 0..np {
                         let d = x_ref - self.dynamics.transition() * self.particles[p0 + j];
-                        self.scratch[j] =
-                            self.log_w[j] - 0.5 * self.q_chol.mahalanobis(&d);
+                        self.scratch[j] = self.log_w[j] - 0.5 * self.q_chol.mahalanobis(&d);
                     }
                     // w_{k-1} has served the free particles' ancestors: its buffer
                     // takes the ancestor-sampling probabilities.
@@ -416,8 +417,9 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                     // The reference particle: its weight under the proposal it would have
                     // had from its ancestor.
                     (Proposal::Bootstrap, None, false) => ll,
-                    (_, None, false) => ll + self.log_transition(&x, &anc)
-                        - self.log_proposal_density(k, &anc, &x),
+                    (_, None, false) => {
+                        ll + self.log_transition(&x, &anc) - self.log_proposal_density(k, &anc, &x)
+                    }
                 };
             }
             if !normalise(&self.log_w, &mut self.w) {

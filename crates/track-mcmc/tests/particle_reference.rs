@@ -10,11 +10,11 @@
 //! `FAMILY_ALPHA` over the 40 comparisons (z = 4.06). Negative control beside it: the
 //! same comparison of the sds on the chains' draws spread 1.2 times about their mean (a
 //! sampler 20 % too wide) must fail. Power: the sds' relative standard errors are 2-4 %
-//! for the sampler (8000 draws, bulk ESS 330-4000 per state) and about 1.5-2 % for the
+//! for the sampler (8000 draws, bulk ESS 500-4000 per state) and about 1.5-2 % for the
 //! reference (IS ESS 4500), so a 20 % error is 4-8 combined standard errors away per
 //! state: power about 0.5 at the worst-mixing state and above 0.99 at most others; the
-//! control needs one of 20 (measured: z = 13.1 against the bound 4.21; the sampler's own
-//! worst z is 1.98 for the means and 1.88 for the sds).
+//! control needs one of 20 (measured: z = 12.9 against the bound 4.21; the sampler's own
+//! worst z is 2.31 for the means and 1.14 for the sds).
 //!
 //! A further check on the same case: the UKF smoother's means differ from the exact
 //! posterior by more than the Monte Carlo error somewhere (the linearisation is biased
@@ -33,9 +33,7 @@ use track_core::{
     ContinuousModel, Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter, RangeBearing,
     simulate_observed, standard_normal,
 };
-use track_mcmc::{
-    ParticleGibbs, ParticleSettings, RunSettings, Store, run_particle_gibbs,
-};
+use track_mcmc::{ParticleGibbs, ParticleSettings, RunSettings, Store, run_particle_gibbs};
 
 const N_STEPS: usize = 4;
 const RADAR: [f64; 2] = [0.0, 0.0];
@@ -106,10 +104,16 @@ fn importance_sampling(c: &Case, paths: usize, seed: u64) -> (Vec<[[f64; 4]; 4]>
     // then the dynamics; the weight p(x_0) / q(x_0) · Π p(y_k | x_k) makes it exact
     // whatever the proposal (it only decides the ESS).
     let f = NonlinearFilter::new(&c.dynamics, &c.radar, Linearisation::Extended).unwrap();
-    let s0 = f.smooth(&f.filter(&c.prior, &c.fixes).unwrap()).unwrap().states[0];
+    let s0 = f
+        .smooth(&f.filter(&c.prior, &c.fixes).unwrap())
+        .unwrap()
+        .states[0];
     let q0 = s0.cov * 3.0;
     let l0 = q0.cholesky().unwrap().l();
-    let (p0_inv, q0_inv) = (c.prior.cov.try_inverse().unwrap(), q0.try_inverse().unwrap());
+    let (p0_inv, q0_inv) = (
+        c.prior.cov.try_inverse().unwrap(),
+        q0.try_inverse().unwrap(),
+    );
     let half_ln_ratio = 0.5 * (q0.determinant() / c.prior.cov.determinant()).ln();
     let q = c.dynamics.process_cov().cholesky().unwrap().l();
     let t = *c.dynamics.transition();
@@ -274,6 +278,9 @@ fn linearised_smoothers_are_biased_on_the_close_pass() {
             }
         }
         println!("{lin:?}: worst mean z {worst:.1}");
-        assert!(worst > bound, "{lin:?} matched the exact posterior (z {worst})");
+        assert!(
+            worst > bound,
+            "{lin:?} matched the exact posterior (z {worst})"
+        );
     }
 }
