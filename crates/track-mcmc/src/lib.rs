@@ -25,6 +25,10 @@
 //!   whose posterior weights flag the outliers ([`Posterior::fix_weights`],
 //!   [`Posterior::outliers`]); the noise levels are traced like states
 //!   ([`Posterior::parameter`]) and the forecast carries their uncertainty;
+//! - [`ParticleGibbs`] / [`run_particle_gibbs`]: the exact path posterior under a
+//!   nonlinear radar (`track_core::Observation`, a range-bearing radar), by particle
+//!   Gibbs with ancestor sampling (Lindsten, Jordan and Schön 2014), with no
+//!   linearisation in the target;
 //! - [`ExtendedGibbs`] / [`GibbsBlock`]: a Gibbs block of the user's own (a parameter of
 //!   their model, drawn given the path) added to the blocked sweep, rewriting the step
 //!   models in place: see the [`extend`] module for the contract and a worked example.
@@ -85,6 +89,7 @@ mod error;
 pub mod extend;
 mod noise;
 mod noise_gibbs;
+mod particle;
 mod problem;
 mod runner;
 mod sampler;
@@ -99,6 +104,7 @@ pub use noise::{
     MeasurementNoise, NoiseSettings, ProcessNoise, Viscosity,
 };
 pub use noise_gibbs::{NoiseGibbs, RANK_TOL, run_noise};
+pub use particle::{ParticleGibbs, ParticleSettings, Proposal, run_particle_gibbs};
 pub use problem::StateSpace;
 pub use runner::{ParameterTrace, Posterior, RunSettings, Store, Trace, run_chains};
 pub use sampler::{DynSampler, Parameter, Sampler};
