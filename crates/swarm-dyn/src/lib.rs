@@ -52,13 +52,16 @@
 //! ```
 
 mod error;
+mod exact_rendezvous;
 mod model;
 mod rendezvous;
 mod rollout;
+mod speed_limit;
 mod tracking;
 
 pub use error::{Error, Result};
 pub use model::{Command, DroneModel, DroneParams, PlanarDrone, SpatialDrone, SpeedLimit};
 pub use rendezvous::{FollowSettings, RendezvousReport, RendezvousTable};
 pub use rollout::{Rollout, RolloutSampler, one_sigma_radius};
+pub use speed_limit::{AdmissibleDisc, SPEED_SLACK, SpeedLimitKind};
 pub use tracking::{DroneFlight, DroneTracker};

@@ -3,6 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 use track_core::{ContinuousModel, LinearGaussian, position_observation, psd_sqrt};
 
+use crate::speed_limit::SpeedLimitKind;
 use crate::{Error, Result};
 
 /// The physical parameters of a drone, in SI units.
@@ -249,6 +250,12 @@ impl<const D: usize> Command<D> {
         Self { value, bound }
     }
 
+    /// A command of the exact limit (see [`crate::SpeedLimitKind::Exact`]), projected
+    /// onto its disc by the caller; `bound` is the largest norm over that disc.
+    pub(crate) fn exact(value: SVector<f64, D>, bound: f64) -> Self {
+        Self { value, bound }
+    }
+
     /// Solver scratch: a value that is not checked, with bound 0 (never returned).
     pub(crate) fn unchecked_scratch(value: SVector<f64, D>) -> Self {
         Self { value, bound: 0.0 }
@@ -331,6 +338,7 @@ pub struct DroneModel<const S: usize, const D: usize> {
     filter_model: LinearGaussian<f64, S, D>,
     limit: SpeedLimit,
     pub(crate) axis: AxisCoefficients,
+    pub(crate) kind: SpeedLimitKind,
 }
 
 /// The paper's drone: planar, state `(p1, p2, v1, v2)`, command `(u1, u2)`.
@@ -385,6 +393,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
             filter_model,
             limit,
             axis,
+            kind: SpeedLimitKind::Disc,
         })
     }
 
@@ -461,9 +470,13 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     /// least as tight as this model's (one comparison: cheap enough for hot loops), or,
     /// on the slow path for a command of a looser limit, with `|u| <= g Vmax` of this
     /// model (the norm is computed only then).
+    ///
+    /// Under [`SpeedLimitKind::Exact`] admissibility depends on the velocity, so a finite
+    /// command passes here and the path is checked where the state is known
+    /// ([`DroneModel::path_max_speed`], [`DroneModel::make_admissible`]).
     #[inline]
     pub(crate) fn check_command(&self, command: &Command<D>, index: usize) -> Result<()> {
-        if command.bound <= self.limit.bound {
+        if command.bound <= self.limit.bound || self.kind == SpeedLimitKind::Exact {
             return Ok(());
         }
         let norm = command.norm();

@@ -4,6 +4,7 @@ use nalgebra::SVector;
 
 use crate::model::{Command, DroneModel, check_finite_vector};
 use crate::rollout::check_len;
+use crate::speed_limit::SpeedLimitKind;
 use crate::{Error, Result};
 
 /// The outcome of one rendezvous solve.
@@ -23,8 +24,14 @@ pub struct RendezvousReport {
     pub reach_radius: f64,
     /// The control effort `Σ_k |u_k|²`, m²/s⁴.
     pub effort: f64,
-    /// How many commands are on the limit `|u_k| = g Vmax`.
+    /// How many commands are on the limit `|u_k| = g Vmax` (under the exact limit: how
+    /// many velocities `v_1 .. v_j` are on `|v| = Vmax`).
     pub saturated: usize,
+    /// Whether the effort is the certified least among the sequences with this miss: always
+    /// for the disc limit (closed form); under the exact limit when the conic solver
+    /// converged (otherwise the commands are the constant-velocity sequence, which still
+    /// meets a reachable point exactly).
+    pub least_effort: bool,
 }
 
 impl<const S: usize, const D: usize> DroneModel<S, D> {
@@ -85,7 +92,13 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     ///
     /// The disc is exact: the sum of discs of radii `U α_m` is the disc of radius
     /// `U Σ α_m` (Minkowski sum of concentric balls).
+    ///
+    /// Under [`SpeedLimitKind::Exact`] the disc is the one of
+    /// [`DroneModel::exact_reach_radius`] instead (centred elsewhere).
     pub fn reach_radius(&self, steps: usize) -> f64 {
+        if self.kind == SpeedLimitKind::Exact {
+            return self.exact_reach_radius(steps);
+        }
         let (mut alpha, mut beta, mut sum) = (self.axis.fp, self.axis.fv, 0.0);
         for _ in 0..steps {
             sum += alpha;
@@ -154,6 +167,9 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         }
         check_finite_vector(start, "start state")?;
         check_finite_vector(point, "rendezvous point")?;
+        if self.kind == SpeedLimitKind::Exact {
+            return self.exact_rendezvous_into(start, point, out);
+        }
         let u_max = self.speed_limit().command_bound();
         let free = self.coasting_position(start, j);
         let d = point - free;
@@ -238,6 +254,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
             reach_radius: reach,
             effort,
             saturated,
+            least_effort: true,
         })
     }
 
@@ -322,7 +339,9 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
         };
         let u = num / den;
         check_finite_vector(&u, "follow command (overflow of huge finite inputs)")?;
-        Ok(Command::project(u, self.speed_limit().command_bound()))
+        // J is isotropic around u*, so the radial projection onto the admissible disc
+        // (fixed, or moving with v under the exact limit) is the constrained minimiser.
+        Ok(self.project_unchecked(&v, &u))
     }
 
     /// The follow controller over a path: the commands `u_0 .. u_{n-1}` (`n =

@@ -113,3 +113,24 @@ pub const FOLLOW_SETTLED: f64 = 1e-2;
 /// rounding floor of positions of ~500 m (`ulp(512) = 1.1e-13`); 1e-9 leaves a factor
 /// 200 for a slower decay.
 pub const FOLLOW_CONVERGED: f64 = 1e-9;
+
+// --- The exact speed limit (conic solver) -------------------------------------------------
+
+/// The final miss of a reachable exact rendezvous, relative to `1 + |P|` (metres): the
+/// solver's answer is made exactly feasible (the equality residual spread, the cones
+/// enforced by blending), so only the rounding of the rollout (~1e-14 relative) and of
+/// the command-from-velocity algebra remain; 1e-9 leaves a wide margin.
+pub const EXACT_HIT: f64 = 1e-9;
+
+/// How far a competing feasible sequence (a grid point, a random perturbation) may
+/// undercut the conic solver's effort, relative: Clarabel's default duality-gap tolerance
+/// is 1e-8 (relative to the objective), and the feasibility repair moves the answer by
+/// ~1e-8 of `Vmax`; 1e-6 leaves a 100x margin over their sum.
+pub const EXACT_EFFORT_REL: f64 = 1e-6;
+
+/// How far above the optimum the best of a 401 x 401 grid over `v_1` (spacing
+/// `2 Vmax / 400 = 0.075 m/s`) may stay, relative: the effort is quadratic in `v_1`
+/// around an interior optimum, so the nearest grid point is within `(0.075 / sqrt 2)²`
+/// times the curvature (`~3 / f_v² ≈ 4.4`): ~1e-2 absolute on efforts of ~1-100; 5 %
+/// relative covers the smallest efforts of the test's cases.
+pub const GRID_EFFORT_REL: f64 = 5e-2;
