@@ -108,6 +108,7 @@ struct PlannerSection {
     min_step: Option<Spanned<f64>>,
     enumeration_limit: Option<Spanned<Count>>,
     warm_start: Option<Spanned<String>>,
+    speed_limit: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -205,6 +206,10 @@ pub struct PlannerSpec {
     pub planner: planner::SeedAndClimb,
     /// How the expected utility is estimated.
     pub evaluation: planner::EvaluationSettings,
+    /// The drones' admissible commands (`[planner] speed_limit`): the paper's fixed disc
+    /// `|u| <= g Vmax` (`"disc"`, the default) or the exact disc that moves with the
+    /// velocity (`"exact"`, see `swarm_dyn::SpeedLimitKind`).
+    pub speed_limit: swarm_dyn::SpeedLimitKind,
 }
 
 /// A validated scenario.
@@ -402,7 +407,7 @@ impl Scenario {
     pub fn drone_models(&self) -> Result<Vec<PlanarDrone>> {
         self.drones
             .iter()
-            .map(|d| Ok(PlanarDrone::new(d.params)?))
+            .map(|d| Ok(PlanarDrone::new(d.params)?.with_speed_limit_kind(self.planner.speed_limit)))
             .collect()
     }
 
@@ -775,7 +780,19 @@ fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
         drone_noise: true,
     };
     planner.climb.max_evaluations = DEFAULT_MAX_EVALUATIONS;
+    let mut speed_limit = swarm_dyn::SpeedLimitKind::Disc;
     if let Some(p) = p {
+        if let Some(s) = &p.speed_limit {
+            speed_limit = choice(
+                doc,
+                s,
+                "planner.speed_limit",
+                &[
+                    ("disc", swarm_dyn::SpeedLimitKind::Disc),
+                    ("exact", swarm_dyn::SpeedLimitKind::Exact),
+                ],
+            )?;
+        }
         evaluation.scenarios = opt_count(doc, &p.scenarios, "planner.scenarios", 200, 2)?;
         evaluation.drone_noise = p.drone_noise.unwrap_or(true);
         planner.climb.max_evaluations = opt_count(
@@ -839,6 +856,7 @@ fn planner_spec(doc: &Doc, p: Option<&PlannerSection>) -> Result<PlannerSpec> {
     Ok(PlannerSpec {
         planner,
         evaluation,
+        speed_limit,
     })
 }
 

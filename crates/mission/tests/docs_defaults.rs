@@ -98,6 +98,10 @@ fn actual(s: &Scenario, key: &str) -> Option<String> {
             planner::WarmStartPolicy::CompareWithSeed => "\"compare\"".into(),
             _ => "\"skip-seed\"".into(),
         },
+        "[planner] speed_limit" => match s.planner.speed_limit {
+            swarm_dyn::SpeedLimitKind::Disc => "\"disc\"".into(),
+            _ => "\"exact\"".into(),
+        },
         "[sampler] kind" => format!("\"{}\"", s.sampler.sampler.name()),
         "[sampler] chains" => s.sampler.chains.to_string(),
         "[sampler] warmup" => s.sampler.warmup.to_string(),

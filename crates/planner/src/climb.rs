@@ -2,7 +2,7 @@
 //! change only when its paired expected-utility gain on the common scenarios is positive.
 
 use rand::Rng;
-use swarm_dyn::Command;
+use swarm_dyn::{Command, SpeedLimitKind};
 use utility::Utility;
 
 use crate::engine::{Engine, Gain, Incumbent, Move};
@@ -112,7 +112,11 @@ impl HillClimbSettings {
 /// A compass search (generalised pattern search) on the sample-average objective `J` of
 /// [`crate::Problem`]. The poll set of command `u^i_k` is `{Π(u^i_k ± δ U e_c) : c =
 /// 1..D}` with `U = g Vmax` and `Π` the radial projection onto the disc `|u| <= U` (so
-/// every candidate is admissible). Candidates are polled in the fixed order (drone,
+/// every candidate is admissible). Under the exact speed limit
+/// (`swarm_dyn::SpeedLimitKind::Exact`) `Π` projects onto the disc of `u^i_k` at the
+/// incumbent's velocity `v^i_k` and then pulls the candidate back along the move until
+/// every later velocity of the drone stays within `Vmax`
+/// (`swarm_dyn::DroneModel::retract_command`). Candidates are polled in the fixed order (drone,
 /// step, direction) in batches of one drone's commands; the move of largest paired gain
 ///
 /// ```text
@@ -236,7 +240,19 @@ where
                 let mut v = *current.value();
                 let sign = if d % 2 == 0 { 1.0 } else { -1.0 };
                 v[d / 2] += sign * step * bounds[i];
-                let command = engine.problem.model(i).clamped_command(v)?;
+                let model = engine.problem.model(i);
+                let command = match model.speed_limit_kind() {
+                    SpeedLimitKind::Disc => model.clamped_command(v)?,
+                    // The exact disc moves with the velocity, and a change of u_k moves
+                    // every later velocity: project onto its own disc, then pull back
+                    // until the later (unchanged) commands stay admissible.
+                    _ => model.retract_command(
+                        &inc.states[i * (t + 1)..(i + 1) * (t + 1)],
+                        k,
+                        &current,
+                        &v,
+                    )?,
+                };
                 if command.value() != current.value() {
                     moves.push(Move {
                         drone: i,

@@ -3,7 +3,7 @@
 //! one shifted by one step, and the first command is applied.
 
 use rand::{Rng, RngExt};
-use swarm_dyn::{Command, DroneModel, DroneTracker};
+use swarm_dyn::{Command, DroneModel, DroneTracker, SpeedLimitKind};
 use track_core::{Fix, Gaussian, KalmanFilter, LinearGaussian};
 use utility::{Discount, Utility};
 
@@ -321,6 +321,22 @@ where
         )?
         .with_discount(self.settings.discount)
         .with_evaluation(self.settings.evaluation)?;
+        // Under the exact speed limit the admissible commands depend on the velocity, and
+        // the drones' estimates moved since the plan was made: repair the shifted plan
+        // from the new estimates (the disc limit needs no repair).
+        let repaired;
+        let warm = match warm {
+            Some(w) if self.models.drones.iter().any(|m| m.speed_limit_kind() != SpeedLimitKind::Disc) => {
+                let mut v = w.to_vec();
+                for (i, belief) in self.beliefs.drones.iter().enumerate() {
+                    let model = &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
+                    model.make_admissible(&belief.mean, &mut v[i * horizon..(i + 1) * horizon])?;
+                }
+                repaired = v;
+                Some(repaired.as_slice())
+            }
+            other => other,
+        };
         if let Some(w) = warm {
             problem = problem.with_warm_start(w)?;
         }

@@ -8,6 +8,11 @@
 //! * [`Command`]: an acceleration that can only be built inside the disc
 //!   `|u| <= g Vmax`, which keeps the speed below `Vmax` at every instant
 //!   ([`SpeedLimit`] has the proof).
+//! * The exact speed limit ([`SpeedLimitKind::Exact`]): the admissible commands given the
+//!   current velocity, a disc that moves with it ([`DroneModel::admissible_disc`]), used
+//!   by the rendezvous (a small second-order-cone problem), the follow controller and the
+//!   projections ([`DroneModel::project_command`], [`DroneModel::retract_command`],
+//!   [`DroneModel::make_admissible`]).
 //! * Rollouts: the mean path and the covariance at every step
 //!   ([`DroneModel::rollout`], [`one_sigma_radius`]), allocation-free mean paths for hot
 //!   loops ([`DroneModel::position_path_into`]) and seeded stochastic paths

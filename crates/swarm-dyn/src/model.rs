@@ -111,7 +111,10 @@ fn non_negative(name: &'static str, value: f64, reason: &'static str) -> Result<
 /// `v(t)` is a convex combination of `v_0` and `u / g` for every `t >= 0`, so
 /// `|v_0| <= Vmax` and `|u| <= g Vmax` give `|v(t)| <= Vmax` at every instant, not only at
 /// the samples, and by induction over all intervals. This state-independent disc
-/// `|u| <= g Vmax` is the admissible set used everywhere in this crate.
+/// `|u| <= g Vmax` is the admissible set of a model by default
+/// ([`crate::SpeedLimitKind::Disc`], the paper's case); a model built
+/// `with_speed_limit_kind(SpeedLimitKind::Exact)` uses the exact disc instead
+/// ([`DroneModel::admissible_disc`]).
 ///
 /// It is sufficient, not necessary: the exact condition for one interval is
 /// `max(|v_0|, |v(D)|) <= Vmax` (the velocity moves on a straight segment and the norm is
