@@ -7,9 +7,7 @@
 //! `cargo run --profile test -p mission --example speed_limit_gain` (the numbers of
 //! `docs/speed_limit.md`).
 
-use mission::{
-    Meeting, Scenario, UtilityKind, plan_at_present, run_mission, track_history,
-};
+use mission::{Meeting, Scenario, UtilityKind, plan_at_present, run_mission, track_history};
 use nalgebra::Vector2;
 use planner::{EvaluationSettings, PlanningScenarios, Problem};
 use rand::SeedableRng;
@@ -17,7 +15,12 @@ use rand_chacha::ChaCha8Rng;
 use swarm_dyn::{FollowSettings, PlanarDrone, SpeedLimitKind};
 use utility::{Evaluator, Position, Strategy};
 
-fn positions(models: &[PlanarDrone], starts: &[nalgebra::Vector4<f64>], plan: &planner::Plan<2>, t: usize) -> Vec<Position<2>> {
+fn positions(
+    models: &[PlanarDrone],
+    starts: &[nalgebra::Vector4<f64>],
+    plan: &planner::Plan<2>,
+    t: usize,
+) -> Vec<Position<2>> {
     let nd = starts.len();
     let mut out = vec![Position::<2>::zeros(); t * nd];
     for i in 0..nd {
@@ -34,7 +37,9 @@ fn positions(models: &[PlanarDrone], starts: &[nalgebra::Vector4<f64>], plan: &p
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let seeds = [2016u64, 1, 2, 3, 4];
-    println!("seed | utility | earliest reach disc / exact | planned meets disc / exact | fresh E[J] disc | fresh E[J] exact | exact - disc (paired SE)");
+    println!(
+        "seed | utility | earliest reach disc / exact | planned meets disc / exact | fresh E[J] disc | fresh E[J] exact | exact - disc (paired SE)"
+    );
     let mut loop_rows = Vec::new();
     for &seed in &seeds {
         let disc = Scenario::paper()?.with_seed(seed);
@@ -67,7 +72,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let pe = plan_at_present(&exact, &tracked, kind)?.plan;
             let meets = |p: &planner::Plan<2>| -> String {
                 (0..p.drones())
-                    .map(|i| Meeting::of(p, i, disc.rendezvous_radius).meets.map_or("-".into(), |s| s.to_string()))
+                    .map(|i| {
+                        Meeting::of(p, i, disc.rendezvous_radius)
+                            .meets
+                            .map_or("-".into(), |s| s.to_string())
+                    })
                     .collect::<Vec<_>>()
                     .join(",")
             };
@@ -81,10 +90,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mut rng = ChaCha8Rng::seed_from_u64(0xF00D ^ seed);
             let fresh = PlanningScenarios::draw(&problem, &mut rng)?;
             let full = fresh.full_horizon()?;
-            let (a, b) = (positions(&models, &starts, &pe, t), positions(&models, &starts, &pd, t));
+            let (a, b) = (
+                positions(&models, &starts, &pe, t),
+                positions(&models, &starts, &pd, t),
+            );
             let sa = Strategy::new(&a, t)?;
             let sb = Strategy::new(&b, t)?;
-            let paired = Evaluator::new(&full).paired_difference(&*utility, &sa, &sb, exact.utility.discount)?;
+            let paired = Evaluator::new(&full).paired_difference(
+                &*utility,
+                &sa,
+                &sb,
+                exact.utility.discount,
+            )?;
             println!(
                 "{seed} | {} | {} / {} | {} / {} | {:.3} | {:.3} | {:+.3} ({:.3})",
                 kind.name(),

@@ -407,7 +407,9 @@ impl Scenario {
     pub fn drone_models(&self) -> Result<Vec<PlanarDrone>> {
         self.drones
             .iter()
-            .map(|d| Ok(PlanarDrone::new(d.params)?.with_speed_limit_kind(self.planner.speed_limit)))
+            .map(
+                |d| Ok(PlanarDrone::new(d.params)?.with_speed_limit_kind(self.planner.speed_limit)),
+            )
             .collect()
     }
 

@@ -17,12 +17,24 @@ fn with_key(value: &str) -> String {
 fn speed_limit_defaults_to_the_disc_and_parses_exact() {
     let d = Scenario::from_toml("s.toml", DEFAULT_SCENARIO).unwrap();
     assert_eq!(d.planner.speed_limit, SpeedLimitKind::Disc);
-    assert!(d.drone_models().unwrap().iter().all(|m| m.speed_limit_kind() == SpeedLimitKind::Disc));
+    assert!(
+        d.drone_models()
+            .unwrap()
+            .iter()
+            .all(|m| m.speed_limit_kind() == SpeedLimitKind::Disc)
+    );
     let e = Scenario::from_toml("s.toml", &with_key("\"exact\"")).unwrap();
     assert_eq!(e.planner.speed_limit, SpeedLimitKind::Exact);
-    assert!(e.drone_models().unwrap().iter().all(|m| m.speed_limit_kind() == SpeedLimitKind::Exact));
+    assert!(
+        e.drone_models()
+            .unwrap()
+            .iter()
+            .all(|m| m.speed_limit_kind() == SpeedLimitKind::Exact)
+    );
     let explicit = Scenario::from_toml("s.toml", &with_key("\"disc\"")).unwrap();
-    assert_eq!(explicit, d);
+    // The same scenario but for where its fields are (one line more).
+    assert_eq!(explicit.planner, d.planner);
+    assert_eq!(explicit.drones, d.drones);
 }
 
 #[test]
@@ -33,9 +45,14 @@ fn an_unknown_speed_limit_is_rejected_naming_the_file_line_and_field() {
         .position(|l| l.starts_with("speed_limit"))
         .unwrap()
         + 1;
-    let e = Scenario::from_toml("s.toml", &text).unwrap_err().to_string();
+    let e = Scenario::from_toml("s.toml", &text)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains(&format!("s.toml:{line}:")), "{e}");
-    assert!(e.contains("planner.speed_limit") && e.contains("\"exact\""), "{e}");
+    assert!(
+        e.contains("planner.speed_limit") && e.contains("\"exact\""),
+        "{e}"
+    );
     assert_eq!(e.lines().count(), 1, "{e}");
 }
 
@@ -56,7 +73,11 @@ fn exact_plans_of_the_embedded_scenario_stay_within_vmax() {
                 .unwrap();
             assert!(first.is_none(), "{kind:?} drone {i}: {max}");
             let bound = models[i].speed_limit().command_bound();
-            beyond += plan.commands(i).iter().filter(|u| u.norm() > bound * (1.0 + 1e-9)).count();
+            beyond += plan
+                .commands(i)
+                .iter()
+                .filter(|u| u.norm() > bound * (1.0 + 1e-9))
+                .count();
         }
     }
     assert!(beyond > 0);

@@ -326,10 +326,17 @@ where
         // from the new estimates (the disc limit needs no repair).
         let repaired;
         let warm = match warm {
-            Some(w) if self.models.drones.iter().any(|m| m.speed_limit_kind() != SpeedLimitKind::Disc) => {
+            Some(w)
+                if self
+                    .models
+                    .drones
+                    .iter()
+                    .any(|m| m.speed_limit_kind() != SpeedLimitKind::Disc) =>
+            {
                 let mut v = w.to_vec();
                 for (i, belief) in self.beliefs.drones.iter().enumerate() {
-                    let model = &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
+                    let model =
+                        &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
                     model.make_admissible(&belief.mean, &mut v[i * horizon..(i + 1) * horizon])?;
                 }
                 repaired = v;

@@ -75,7 +75,10 @@ fn exact_plan_keeps_speed_within_vmax_at_every_instant_with_commands_beyond_the_
             .filter(|u| u.norm() > bound * (1.0 + 1e-9))
             .count();
     }
-    assert!(beyond > 0, "the exact plan uses commands the fixed disc refuses");
+    assert!(
+        beyond > 0,
+        "the exact plan uses commands the fixed disc refuses"
+    );
 }
 
 /// Negative control of the dense-time check: the exact plan's commands replayed from a
@@ -159,7 +162,9 @@ fn exact_receding_horizon_plans_stay_within_vmax_from_each_estimate() {
                 max <= ceiling(&model).max(start_speed),
                 "drone {i}: {max} (start {start_speed})"
             );
-            let (_, first) = model.path_max_speed(&belief.mean, plan.commands(i)).unwrap();
+            let (_, first) = model
+                .path_max_speed(&belief.mean, plan.commands(i))
+                .unwrap();
             assert!(first.is_none());
         }
     }

@@ -1,9 +1,7 @@
 //! The rendezvous `S_ij` under the exact speed limit: a small second-order-cone problem.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::SVector;
 
 use crate::Result;
@@ -124,15 +122,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
             velocities.fill(dir * speed);
         } else {
             let mean = d / sum_gamma;
-            match solve_socp::<D>(
-                self.axis.b,
-                &v0,
-                &d,
-                vmax,
-                self.interval(),
-                j,
-                &gamma,
-            ) {
+            match solve_socp::<D>(self.axis.b, &v0, &d, vmax, self.interval(), j, &gamma) {
                 Some(y) => {
                     for (m, slot) in velocities.iter_mut().enumerate() {
                         *slot = SVector::<f64, D>::from_fn(|a, _| y[m * D + a] * vmax);

@@ -78,7 +78,9 @@ fn exact_disc_from_rest_is_1_58_times_the_fixed_disc_at_g_d_equal_1() {
     assert!((ratio - 1.581_976_7).abs() < 1e-7, "ratio {ratio}");
     assert!(disc.center.norm() == 0.0);
     // The first command on its boundary reaches Vmax exactly at t = D, and not before.
-    let u = drone.project_command(&V2::zeros(), &V2::new(1e6, 0.0)).unwrap();
+    let u = drone
+        .project_command(&V2::zeros(), &V2::new(1e6, 0.0))
+        .unwrap();
     assert!((u.norm() - closed * 20.0).abs() <= CLOSED_FORM_REL * 40.0);
     let end = exact_velocity(1.0, V2::zeros(), *u.value(), 1.0);
     assert!((end.norm() - 20.0).abs() <= CLOSED_FORM_REL * 20.0);
@@ -103,7 +105,11 @@ fn exact_disc_rejects_any_command_just_outside_it() {
         let u = disc.center + polar(disc.radius * (1.0 + 1e-6), rng.random::<f64>() * 6.3);
         assert!(dense_max_speed(g, 1.0, v0, &[Command::zero()]) <= vmax * (1.0 + SPEED_REL));
         let end = exact_velocity(g, v0, u, 1.0);
-        assert!(end.norm() > vmax, "outside the disc but |v(D)| = {}", end.norm());
+        assert!(
+            end.norm() > vmax,
+            "outside the disc but |v(D)| = {}",
+            end.norm()
+        );
         assert!(drone.admissible_command(&v0, &u).is_err());
     }
     let fixed = 0.4 * 15.0;
@@ -209,8 +215,14 @@ fn exact_reach_radius_matches_the_full_speed_rollout() {
             }
             let reach = dense_position(&drone, &Vector4::zeros(), &cmds)[0];
             let r = drone.exact_reach_radius(j);
-            assert!((reach - r).abs() <= CLOSED_FORM_REL * (1.0 + r), "g {g} j {j}");
-            assert!(r >= disc.reach_radius(j), "the exact set reaches at least as far");
+            assert!(
+                (reach - r).abs() <= CLOSED_FORM_REL * (1.0 + r),
+                "g {g} j {j}"
+            );
+            assert!(
+                r >= disc.reach_radius(j),
+                "the exact set reaches at least as far"
+            );
         }
     }
 }
@@ -257,7 +269,10 @@ fn exact_rendezvous_effort_matches_a_brute_force_grid() {
     for case in 0..6 {
         let v0 = polar(rng.random::<f64>() * vmax, rng.random::<f64>() * 6.3);
         let frac = [0.2, 0.5, 0.8, 0.95, 0.99, 0.6][case];
-        let p = polar(frac * drone.exact_reach_radius(2), rng.random::<f64>() * 6.3) + v0 * c1;
+        let p = polar(
+            frac * drone.exact_reach_radius(2),
+            rng.random::<f64>() * 6.3,
+        ) + v0 * c1;
         let start = state(V2::zeros(), v0);
         let (cmds, report) = drone.rendezvous(&start, &p, 2).unwrap();
         assert!(report.reached && report.least_effort);
@@ -336,7 +351,11 @@ fn perturbation_improvement(
         for dl in delta.iter_mut() {
             *dl -= corr;
         }
-        let cand: Vec<V2> = velocities.iter().zip(&delta).map(|(v, dl)| v + dl).collect();
+        let cand: Vec<V2> = velocities
+            .iter()
+            .zip(&delta)
+            .map(|(v, dl)| v + dl)
+            .collect();
         if cand.iter().any(|v| v.norm() > 15.0) {
             continue;
         }
@@ -368,7 +387,10 @@ fn exact_rendezvous_effort_survives_feasible_perturbations() {
         assert!(report.reached && report.least_effort);
         let vs = rolled_velocities(&drone, &start, &cmds);
         let gain = perturbation_improvement(&drone, &start, &vs, case as u64);
-        assert!(gain <= EXACT_EFFORT_REL, "case {case} j {j}: perturbation gains {gain}");
+        assert!(
+            gain <= EXACT_EFFORT_REL,
+            "case {case} j {j}: perturbation gains {gain}"
+        );
     }
 }
 
@@ -403,7 +425,11 @@ fn retracted_command_keeps_later_velocities_within_vmax() {
     let mut states = vec![x];
     for k in 0..5 {
         let v = PlanarDrone::velocity(&x);
-        let want = if k == 0 { V2::zeros() } else { V2::new(15.0, 0.0) };
+        let want = if k == 0 {
+            V2::zeros()
+        } else {
+            V2::new(15.0, 0.0)
+        };
         let c = drone.project_command(&v, &((want - v * b) / fv)).unwrap();
         x = drone.step_mean(&x, &c).unwrap();
         cmds.push(c);
@@ -418,7 +444,10 @@ fn retracted_command_keeps_later_velocities_within_vmax() {
     let mut naive = cmds.clone();
     naive[k] = own;
     let (_, first) = drone.path_max_speed(&start, &naive).unwrap();
-    assert!(first.is_some(), "the own-disc projection alone breaks a later step");
+    assert!(
+        first.is_some(),
+        "the own-disc projection alone breaks a later step"
+    );
     assert!(dense_max_speed(0.4, 1.0, V2::zeros(), &naive) > 15.0 * (1.0 + SPEED_REL));
     let r = drone.retract_command(&states, k, &cmds[k], &wish).unwrap();
     let mut moved = cmds.clone();
@@ -448,7 +477,10 @@ fn make_admissible_repairs_a_shifted_sequence_and_keeps_an_admissible_one() {
     assert_eq!(before, cmds);
     let moved = state(V2::zeros(), V2::new(14.5, 3.0));
     let (_, first) = drone.path_max_speed(&moved, &cmds).unwrap();
-    assert!(first.is_some(), "the sequence breaks the limit from the moved start");
+    assert!(
+        first.is_some(),
+        "the sequence breaks the limit from the moved start"
+    );
     assert!(drone.make_admissible(&moved, &mut cmds).unwrap() > 0);
     let (_, first) = drone.path_max_speed(&moved, &cmds).unwrap();
     assert!(first.is_none());
