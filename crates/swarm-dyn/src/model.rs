@@ -3,6 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 use track_core::{ContinuousModel, LinearGaussian, position_observation, psd_sqrt};
 
+use crate::speed_limit::SpeedLimitKind;
 use crate::{Error, Result};
 
 /// The physical parameters of a drone, in SI units.
@@ -110,7 +111,10 @@ fn non_negative(name: &'static str, value: f64, reason: &'static str) -> Result<
 /// `v(t)` is a convex combination of `v_0` and `u / g` for every `t >= 0`, so
 /// `|v_0| <= Vmax` and `|u| <= g Vmax` give `|v(t)| <= Vmax` at every instant, not only at
 /// the samples, and by induction over all intervals. This state-independent disc
-/// `|u| <= g Vmax` is the admissible set used everywhere in this crate.
+/// `|u| <= g Vmax` is the admissible set of a model by default
+/// ([`crate::SpeedLimitKind::Disc`], the paper's case); a model built
+/// `with_speed_limit_kind(SpeedLimitKind::Exact)` uses the exact disc instead
+/// ([`DroneModel::admissible_disc`]).
 ///
 /// It is sufficient, not necessary: the exact condition for one interval is
 /// `max(|v_0|, |v(D)|) <= Vmax` (the velocity moves on a straight segment and the norm is
@@ -249,6 +253,12 @@ impl<const D: usize> Command<D> {
         Self { value, bound }
     }
 
+    /// A command of the exact limit (see [`crate::SpeedLimitKind::Exact`]), projected
+    /// onto its disc by the caller; `bound` is the largest norm over that disc.
+    pub(crate) fn exact(value: SVector<f64, D>, bound: f64) -> Self {
+        Self { value, bound }
+    }
+
     /// Solver scratch: a value that is not checked, with bound 0 (never returned).
     pub(crate) fn unchecked_scratch(value: SVector<f64, D>) -> Self {
         Self { value, bound: 0.0 }
@@ -331,6 +341,7 @@ pub struct DroneModel<const S: usize, const D: usize> {
     filter_model: LinearGaussian<f64, S, D>,
     limit: SpeedLimit,
     pub(crate) axis: AxisCoefficients,
+    pub(crate) kind: SpeedLimitKind,
 }
 
 /// The paper's drone: planar, state `(p1, p2, v1, v2)`, command `(u1, u2)`.
@@ -385,6 +396,7 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
             filter_model,
             limit,
             axis,
+            kind: SpeedLimitKind::Disc,
         })
     }
 
@@ -461,9 +473,13 @@ impl<const S: usize, const D: usize> DroneModel<S, D> {
     /// least as tight as this model's (one comparison: cheap enough for hot loops), or,
     /// on the slow path for a command of a looser limit, with `|u| <= g Vmax` of this
     /// model (the norm is computed only then).
+    ///
+    /// Under [`SpeedLimitKind::Exact`] admissibility depends on the velocity, so a finite
+    /// command passes here and the path is checked where the state is known
+    /// ([`DroneModel::path_max_speed`], [`DroneModel::make_admissible`]).
     #[inline]
     pub(crate) fn check_command(&self, command: &Command<D>, index: usize) -> Result<()> {
-        if command.bound <= self.limit.bound {
+        if command.bound <= self.limit.bound || self.kind == SpeedLimitKind::Exact {
             return Ok(());
         }
         let norm = command.norm();
