@@ -71,6 +71,33 @@ pub enum Error {
     /// An error of the underlying linear-Gaussian machinery (`track-core`).
     #[error(transparent)]
     Track(#[from] track_core::Error),
+    /// The mean wind is at least a drone's airspeed limit: the drone cannot hold its
+    /// position (the scenario is meaningless for it).
+    #[error(
+        "the mean wind of {wind_speed} m/s is not below {}'s airspeed limit vmax = {vmax} m/s: it cannot hold its position",
+        drone_name(*.drone)
+    )]
+    WindExceedsAirspeed {
+        /// The drone (its index in the list checked), if known.
+        drone: Option<usize>,
+        /// `|w̄|`, m/s.
+        wind_speed: f64,
+        /// The drone's `Vmax`, m/s.
+        vmax: f64,
+    },
+    /// A wind grid is malformed.
+    #[error("invalid wind grid: {reason}")]
+    InvalidWindGrid {
+        /// What is wrong.
+        reason: &'static str,
+    },
+}
+
+fn drone_name(drone: Option<usize>) -> String {
+    match drone {
+        Some(i) => format!("drone {i}"),
+        None => "the drone".to_string(),
+    }
 }
 
 fn index_suffix(index: Option<usize>) -> String {

@@ -56,9 +56,11 @@ mod model;
 mod rendezvous;
 mod rollout;
 mod tracking;
+mod wind;
 
 pub use error::{Error, Result};
 pub use model::{Command, DroneModel, DroneParams, PlanarDrone, SpatialDrone, SpeedLimit};
 pub use rendezvous::{FollowSettings, RendezvousReport, RendezvousTable};
 pub use rollout::{Rollout, RolloutSampler, one_sigma_radius};
 pub use tracking::{DroneFlight, DroneTracker};
+pub use wind::{PlanarWindyDrone, Wind, WindAxis, WindFlight, WindGrid, WindyDrone, wind_axis};
