@@ -57,6 +57,7 @@ mod rendezvous;
 mod rollout;
 mod tracking;
 mod wind;
+mod wind_tracking;
 
 pub use error::{Error, Result};
 pub use model::{Command, DroneModel, DroneParams, PlanarDrone, SpatialDrone, SpeedLimit};
@@ -64,3 +65,4 @@ pub use rendezvous::{FollowSettings, RendezvousReport, RendezvousTable};
 pub use rollout::{Rollout, RolloutSampler, one_sigma_radius};
 pub use tracking::{DroneFlight, DroneTracker};
 pub use wind::{PlanarWindyDrone, Wind, WindAxis, WindFlight, WindGrid, WindyDrone, wind_axis};
+pub use wind_tracking::{SharedWindTracker, SwarmFlight, WindBelief};
