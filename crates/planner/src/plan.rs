@@ -289,6 +289,24 @@ where
     let step_utility = (0..t)
         .map(|h| inc.step_values[h * n..(h + 1) * n].iter().sum::<f64>() / n as f64)
         .collect();
+    // Back to the ground frame (a no-op without wind: the drift is then zero and the
+    // target means are the forecast's).
+    let mut target_means = problem.target_means();
+    if problem.wind().is_some() {
+        let drift = problem.mean_drift();
+        for i in 0..nd {
+            for (h, d) in drift.iter().enumerate() {
+                mean_positions[i * t + h] += d;
+            }
+        }
+        // The forecast's own means (not `(P - Δ) + Δ`, which rounds).
+        target_means = problem
+            .forecast()
+            .means()
+            .take(t)
+            .map(|m| Position::<D>::from_fn(|c, _| m[c]))
+            .collect();
+    }
     let mut stats = outcome.stats;
     stats.evaluations = engine.evaluations;
     Ok(Plan {
@@ -298,7 +316,7 @@ where
         commands: inc.commands,
         mean_positions,
         sigma_radii,
-        target_means: problem.target_means(),
+        target_means,
         rendezvous: outcome.rendezvous,
         seed_value: outcome.seed_value,
         step_utility,

@@ -1,7 +1,7 @@
 //! The planning problem: drones, their state estimates, the target forecast, the horizon,
 //! the utility and how its expectation is estimated.
 
-use swarm_dyn::{Command, DroneModel};
+use swarm_dyn::{Command, DroneModel, WindDrift};
 use track_core::{Forecast, Gaussian};
 use utility::{Discount, Utility};
 
@@ -91,6 +91,7 @@ pub struct Problem<'a, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) discount: Discount,
     pub(crate) evaluation: EvaluationSettings,
     pub(crate) warm_start: Option<&'a [Command<D>]>,
+    pub(crate) wind: Option<&'a WindDrift<D>>,
 }
 
 impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, S, D> {
@@ -166,6 +167,7 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             discount: Discount::NONE,
             evaluation: EvaluationSettings::default(),
             warm_start: None,
+            wind: None,
         })
     }
 
@@ -267,12 +269,52 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
     }
 
     /// The paper's `P`: the forecast's most probable target positions `P_1 .. P_T`
-    /// (metres).
+    /// (metres), in the frame the drones are planned in: with a wind
+    /// ([`Problem::with_wind`]) the air frame, `P_h - E[Δ_h]`.
     pub fn target_means(&self) -> Vec<nalgebra::SVector<f64, D>> {
-        self.forecast
+        let mut out: Vec<_> = self
+            .forecast
             .means()
             .take(self.horizon)
             .map(|m| nalgebra::SVector::<f64, D>::from_fn(|c, _| m[c]))
-            .collect()
+            .collect();
+        for (p, d) in out.iter_mut().zip(self.mean_drift()) {
+            *p -= d;
+        }
+        out
+    }
+
+    /// The same problem planned in the wind `wind` (the baseline, `[planner] wind_aware =
+    /// false`, is the problem without it: still air).
+    ///
+    /// # Math
+    ///
+    /// A drone's position in wind is its still-air position plus the drift `Δ_h`, the
+    /// same for every drone and independent of the commands ([`WindDrift`]). For a
+    /// utility of the drones' positions relative to the target (all of this workspace's:
+    /// they depend on distances to the target only), scoring drones at `p_h + Δ_h`
+    /// against the target at `P_h` is scoring `p_h` against `P_h - Δ_h`: the planner
+    /// works in the air frame, with the rendezvous points `P_h - E[Δ_h]` (exact drift
+    /// compensation for a known mean wind) and per scenario the target path minus a
+    /// drawn drift path (the wind's uncertainty on common random numbers). The plan's
+    /// reported paths are shifted back to the ground by `E[Δ_h]`.
+    #[must_use]
+    pub fn with_wind(mut self, wind: &'a WindDrift<D>) -> Self {
+        self.wind = Some(wind);
+        self
+    }
+
+    /// The wind the problem is planned in, if any.
+    pub fn wind(&self) -> Option<&'a WindDrift<D>> {
+        self.wind
+    }
+
+    /// The expected drift `E[Δ_h]`, `h = 1..T` (zero without a wind), metres.
+    pub fn mean_drift(&self) -> Vec<nalgebra::SVector<f64, D>> {
+        let mut out = vec![nalgebra::SVector::<f64, D>::zeros(); self.horizon];
+        if let Some(w) = self.wind {
+            w.mean_drift_into(&mut out);
+        }
+        out
     }
 }

@@ -30,7 +30,9 @@ use crate::problem::Problem;
 ///
 /// Reproducible: [`PlanningScenarios::draw`] draws, in order, the `N` target paths, then
 /// for each scenario the deviations of drones `0 .. Nd` (`S` normals for `e_0`, then `S`
-/// per step).
+/// per step), then, with a wind ([`Problem::with_wind`]), one drift path per scenario
+/// (`swarm_dyn::WindDrift::sample_drift_into`), subtracted from the target path (the air
+/// frame).
 ///
 /// Storage: one `utility::Scenarios` over the whole horizon (component-major per step),
 /// from which a planner evaluates only the steps a change affects.
@@ -101,6 +103,17 @@ impl<const D: usize> PlanningScenarios<D> {
         } else {
             None
         };
+        if let Some(wind) = problem.wind {
+            // The wind's uncertainty, drawn last (the still-air draws are unchanged): in
+            // the air frame the target of scenario s is its path minus a drift path.
+            let mut drift = vec![SVector::<f64, D>::zeros(); t];
+            for s in 0..n {
+                wind.sample_drift_into(rng, &mut drift);
+                for (h, d) in drift.iter().enumerate() {
+                    targets[s * t + h] -= d;
+                }
+            }
+        }
         Self::from_parts(t, nd, targets, offsets)
     }
 

@@ -64,5 +64,7 @@ pub use model::{Command, DroneModel, DroneParams, PlanarDrone, SpatialDrone, Spe
 pub use rendezvous::{FollowSettings, RendezvousReport, RendezvousTable};
 pub use rollout::{Rollout, RolloutSampler, one_sigma_radius};
 pub use tracking::{DroneFlight, DroneTracker};
-pub use wind::{PlanarWindyDrone, Wind, WindAxis, WindFlight, WindGrid, WindyDrone, wind_axis};
+pub use wind::{
+    PlanarWindyDrone, Wind, WindAxis, WindDrift, WindFlight, WindGrid, WindyDrone, wind_axis,
+};
 pub use wind_tracking::{SharedWindTracker, SwarmFlight, WindBelief};

@@ -643,3 +643,157 @@ impl WindGrid {
             + at(i + 1, j + 1) * (s * t)
     }
 }
+
+/// The wind as a planner sees it: the belief of the mean wind and the gust now, and the
+/// gust's dynamics; gives the expected drift path and draws drift paths (for scenarios on
+/// common random numbers).
+///
+/// # Math
+///
+/// With `(w̄, γ_0) ~ N(m, P)` (`2 D` components: the mean wind, then the gust) and the
+/// exact discretisation of [`WindAxis`]:
+///
+/// ```text
+/// Δ_h = Σ_{k<h} (D w̄ + τ (1 - φ) γ_k + e_k),   γ_{k+1} = φ γ_k + η_k
+/// E[Δ_h] = h D m_w̄ + τ (1 - φ^h) m_γ
+/// ```
+///
+/// `(e_k, η_k)` is the gust's noise over `(p, γ)` (one draw for all drones: the gust is
+/// uniform). The drift does not depend on the commands, so a drone's position in wind is
+/// its still-air position plus `Δ_h`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindDrift<const D: usize> {
+    mean_wind: SVector<f64, D>,
+    gust: SVector<f64, D>,
+    sqrt: nalgebra::DMatrix<f64>,
+    wind_gain: f64,
+    gust_gain: f64,
+    gust_decay: f64,
+    gust_sqrt: SMatrix<f64, 2, 2>,
+    gusty: bool,
+}
+
+impl<const D: usize> WindDrift<D> {
+    /// The drift of `model`'s wind, with the belief `mean` (length `2 D`: mean wind then
+    /// gust, m/s) and covariance `cov` (`2 D x 2 D`) of `(w̄, γ_0)`; without a gust the
+    /// gust entries must be zero. A zero covariance is a known wind.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] for sizes other than `2 D`; [`Error::NonFinite`] for a
+    /// non-finite entry; [`Error::Track`] for a covariance that is not one.
+    pub fn new<const S: usize>(
+        model: &WindyDrone<S, D>,
+        mean: &nalgebra::DVector<f64>,
+        cov: &nalgebra::DMatrix<f64>,
+    ) -> Result<Self> {
+        let n = 2 * D;
+        for found in [mean.len(), cov.nrows(), cov.ncols()] {
+            if found != n {
+                return Err(Error::DimensionMismatch {
+                    what: "wind belief (mean wind, gust)",
+                    expected: n,
+                    found,
+                });
+            }
+        }
+        if let Some(index) = mean.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "wind belief mean",
+                index,
+            });
+        }
+        if let Some(index) = cov.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "wind belief covariance",
+                index,
+            });
+        }
+        let sym = (cov + cov.transpose()) * 0.5;
+        let eig = sym.clone().symmetric_eigen();
+        let scale = eig.eigenvalues.amax();
+        if eig.eigenvalues.min() < -1e-9 * scale.max(1e-300) {
+            return Err(Error::Track(track_core::Error::NotPositiveSemiDefinite {
+                matrix: "wind belief covariance",
+                min_eigenvalue: eig.eigenvalues.min(),
+            }));
+        }
+        // Symmetric square root V diag(sqrt λ) (PSD: λ clipped at 0 from rounding).
+        let root =
+            nalgebra::DVector::from_iterator(n, eig.eigenvalues.iter().map(|l| l.max(0.0).sqrt()));
+        let sqrt = &eig.eigenvectors * nalgebra::DMatrix::from_diagonal(&root);
+        let gc = model.axis().gust_cov;
+        Ok(Self {
+            mean_wind: SVector::<f64, D>::from_fn(|i, _| mean[i]),
+            gust: SVector::<f64, D>::from_fn(|i, _| mean[D + i]),
+            sqrt,
+            wind_gain: model.wind_gain(),
+            gust_gain: model.gust_gain(),
+            gust_decay: model.gust_decay(),
+            gust_sqrt: psd_sqrt(&SMatrix::<f64, 2, 2>::new(
+                gc[(0, 0)],
+                gc[(0, 2)],
+                gc[(2, 0)],
+                gc[(2, 2)],
+            )),
+            gusty: model.wind().has_gust(),
+        })
+    }
+
+    /// The model's own wind, known exactly (its mean, the gust `gust` now).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NonFinite`] for a non-finite gust.
+    pub fn known<const S: usize>(model: &WindyDrone<S, D>, gust: &SVector<f64, D>) -> Result<Self> {
+        let mean = nalgebra::DVector::from_iterator(
+            2 * D,
+            model.wind().mean.iter().chain(gust.iter()).copied(),
+        );
+        Self::new(model, &mean, &nalgebra::DMatrix::zeros(2 * D, 2 * D))
+    }
+
+    /// The expected mean wind, m/s.
+    pub fn mean_wind(&self) -> &SVector<f64, D> {
+        &self.mean_wind
+    }
+
+    /// The expected drift `E[Δ_h]`, `h = 1 ..= out.len()`, metres, into `out`.
+    pub fn mean_drift_into(&self, out: &mut [SVector<f64, D>]) {
+        let mut acc = SVector::<f64, D>::zeros();
+        let mut g = self.gust;
+        for slot in out.iter_mut() {
+            acc += self.mean_wind * self.wind_gain + g * self.gust_gain;
+            g *= self.gust_decay;
+            *slot = acc;
+        }
+    }
+
+    /// Draws one drift path `Δ_1 .. Δ_T` (`T = out.len()`) into `out`, allocating
+    /// nothing. Draws, in order: `2 D` normals for `(w̄, γ_0)`, then per step and axis 2
+    /// for the gust's noise (only with a gust).
+    pub fn sample_drift_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, D>]) {
+        let mut w = self.mean_wind;
+        let mut g = self.gust;
+        for c in 0..2 * D {
+            let z = standard_normal::<1, R>(rng)[0];
+            for r in 0..D {
+                w[r] += self.sqrt[(r, c)] * z;
+                g[r] += self.sqrt[(D + r, c)] * z;
+            }
+        }
+        let mut acc = SVector::<f64, D>::zeros();
+        for slot in out.iter_mut() {
+            acc += w * self.wind_gain + g * self.gust_gain;
+            g *= self.gust_decay;
+            if self.gusty {
+                for a in 0..D {
+                    let e = self.gust_sqrt * standard_normal::<2, R>(rng);
+                    acc[a] += e[0];
+                    g[a] += e[1];
+                }
+            }
+            *slot = acc;
+        }
+    }
+}

@@ -7,7 +7,7 @@ use track_core::{Fix, Gaussian, psd_sqrt};
 
 use crate::model::{Command, DroneModel, check_finite_vector};
 use crate::rollout::standard_normal;
-use crate::wind::WindyDrone;
+use crate::wind::{WindDrift, WindyDrone};
 use crate::{Error, Result};
 
 /// The joint Gaussian belief of the drones' states and the shared wind.
@@ -332,6 +332,24 @@ impl<'a, const S: usize, const D: usize> SharedWindTracker<'a, S, D> {
     pub fn gust(&self, belief: &WindBelief) -> Result<Option<Gaussian<f64, D>>> {
         self.check_belief(belief)?;
         Ok(self.gusty.then(|| block(belief, self.drones() * S + D)))
+    }
+
+    /// The wind as the planner sees it ([`WindDrift`]): the joint belief of the mean wind
+    /// and the gust now, with the gust dynamics of drone 0's model.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] for a belief of the wrong size; as [`WindDrift::new`].
+    pub fn drift(&self, belief: &WindBelief) -> Result<WindDrift<D>> {
+        self.check_belief(belief)?;
+        let w0 = self.drones() * S;
+        let k = self.state_len() - w0;
+        let mut mean = DVector::<f64>::zeros(2 * D);
+        let mut cov = DMatrix::<f64>::zeros(2 * D, 2 * D);
+        mean.rows_mut(0, k).copy_from(&belief.mean.rows(w0, k));
+        cov.view_mut((0, 0), (k, k))
+            .copy_from(&belief.cov.view((w0, w0), (k, k)));
+        WindDrift::new(&self.drones[0], &mean, &cov)
     }
 
     /// The belief of drone `i`'s state (position, airspeed).
