@@ -76,6 +76,7 @@ mod sample;
 mod scenario;
 mod toml_input;
 mod track;
+mod wind_input;
 
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
@@ -103,6 +104,7 @@ pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
 };
 pub use track::{TrackResult, track};
+pub use wind_input::{DEFAULT_GUST_TIME, WindSpec};
 
 /// The workspace README's examples, compiled and run as doctests (this crate depends on
 /// every other crate of the workspace).

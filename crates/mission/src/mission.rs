@@ -142,6 +142,11 @@ pub fn plan_at_present(
     let problem = Problem::new(&models, &starts, &tracked.forecast, scn.horizon, &*utility)?
         .with_discount(scn.utility.discount)
         .with_evaluation(scn.planner.evaluation)?;
+    let drift = crate::wind_input::present_drift(scn, &models)?;
+    let problem = match (&drift, scn.wind_aware) {
+        (Some(d), true) => problem.with_wind(d),
+        _ => problem,
+    };
     let index = UtilityKind::ALL
         .iter()
         .position(|k| *k == kind)
@@ -282,6 +287,7 @@ pub fn run_mission(scn: &Scenario) -> Result<MissionRun> {
 ///
 /// As [`run_mission`].
 pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun> {
+    crate::wind_input::refuse_wind_in_closed_loop(scn)?;
     let models = scn.drone_models()?;
     let starts: Vec<Gaussian<f64, 4>> = scn.drones.iter().map(|d| d.start).collect();
     let mut drng = stream(scn.seed, Stream::Drones);

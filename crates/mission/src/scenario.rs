@@ -39,6 +39,7 @@ struct ScenarioFile {
     utility: Option<UtilitySection>,
     planner: Option<PlannerSection>,
     sampler: Option<SamplerSection>,
+    wind: Option<crate::wind_input::WindSection>,
 }
 
 /// A count as written in a file: an integer, or a float with an integral value (`1e8`,
@@ -108,6 +109,7 @@ struct PlannerSection {
     min_step: Option<Spanned<f64>>,
     enumeration_limit: Option<Spanned<Count>>,
     warm_start: Option<Spanned<String>>,
+    wind_aware: Option<bool>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -241,6 +243,11 @@ pub struct Scenario {
     /// Where the size fields (`horizon`, `planner.scenarios`, `drones`, ...) are in the
     /// file, for messages about [`crate::Limits`].
     pub(crate) locations: Vec<(&'static str, Location)>,
+    /// The wind (`[wind]`); `None`: still air, the paper's case.
+    pub wind: Option<crate::wind_input::WindSpec>,
+    /// `[planner] wind_aware` (default `true`): plan in the estimated wind; `false` plans
+    /// as if the air were still (the baseline).
+    pub wind_aware: bool,
 }
 
 impl Scenario {
@@ -333,6 +340,19 @@ impl Scenario {
         }
         let utility = utility_spec(doc, f.utility.as_ref())?;
         let planner = planner_spec(doc, f.planner.as_ref())?;
+        let wind = match &f.wind {
+            None => None,
+            Some(w) => {
+                let named: Vec<(String, DroneParams)> =
+                    drones.iter().map(|d| (d.name.clone(), d.params)).collect();
+                Some(crate::wind_input::wind_spec(doc, w, &named)?)
+            }
+        };
+        let wind_aware = f
+            .planner
+            .as_ref()
+            .and_then(|p| p.wind_aware)
+            .unwrap_or(true);
         let sampler = sampler_spec(doc, f.sampler.as_ref())?;
         let at = |field: &'static str, v: Option<&Spanned<Count>>| {
             (
@@ -376,6 +396,8 @@ impl Scenario {
             planner,
             sampler,
             locations,
+            wind,
+            wind_aware,
         })
     }
 

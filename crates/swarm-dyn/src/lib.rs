@@ -18,6 +18,13 @@
 //!   at step `j`, then least effort" ([`DroneModel::rendezvous_into`]), the follow
 //!   controller ([`DroneModel::follow_into`]) and the whole matrix
 //!   ([`RendezvousTable`]).
+//! * Wind ([`Wind`], [`WindyDrone`]): a mean wind plus an Ornstein-Uhlenbeck gust acting on
+//!   the drones (ground velocity = air velocity + wind, `Vmax` limits the airspeed), the
+//!   exact discretisation of the joint (position, airspeed, gust) system ([`WindAxis`]),
+//!   a mean wind field on a grid ([`WindGrid`]), the drift-compensating rendezvous, and
+//!   the planner's view of the wind ([`WindDrift`]).
+//! * [`SharedWindTracker`]: one exact Kalman filter over all drones' states and the wind
+//!   they share, from their own position fixes (the command centre's wind estimate).
 //!
 //! Sizes are const generics, `S = 2 D` checked at construction: [`PlanarDrone`] is the
 //! paper's (`S = 4`, `D = 2`), [`SpatialDrone`] the 3-D one. Units are SI: metres,
