@@ -69,6 +69,7 @@
 //! # }
 //! ```
 
+mod assess;
 mod climb;
 mod engine;
 mod error;
@@ -79,6 +80,7 @@ mod receding;
 mod scenarios;
 mod seed;
 
+pub use assess::{evaluate_commands, fresh_estimate};
 pub use climb::{HillClimb, HillClimbSettings};
 pub use error::{Error, Result};
 pub use plan::{Plan, SeedSearch, StartPoint, Stats, Termination};

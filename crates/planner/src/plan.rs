@@ -109,6 +109,7 @@ pub struct Plan<const D: usize> {
     pub(crate) start: StartPoint,
     pub(crate) termination: Termination,
     pub(crate) stats: Stats,
+    pub(crate) fresh: Option<Estimate>,
 }
 
 impl<const D: usize> Plan<D> {
@@ -252,6 +253,42 @@ impl<const D: usize> Plan<D> {
     pub fn stats(&self) -> &Stats {
         &self.stats
     }
+
+    /// The plan's expected utility re-estimated on independent scenarios, with its
+    /// standard error, once [`Plan::with_fresh_estimate`] has computed it (`None`
+    /// before). Unlike [`Plan::expected`], which is measured on the scenarios the plan was
+    /// chosen on and so biased upward, it is an unbiased value of the plan.
+    pub fn fresh(&self) -> Option<&Estimate> {
+        self.fresh.as_ref()
+    }
+
+    /// The plan with its fresh value ([`Plan::fresh`]): its commands evaluated on
+    /// `scenarios` scenarios of `problem` drawn with `rng`, which must be a stream
+    /// independent of the one the plan was made with (e.g. the same seed on another
+    /// ChaCha stream), see [`crate::fresh_estimate`].
+    ///
+    /// # Errors
+    ///
+    /// As [`crate::fresh_estimate`]; [`crate::Error::DimensionMismatch`] when the plan is
+    /// not for this problem's drones and horizon.
+    pub fn with_fresh_estimate<U, R, const S: usize>(
+        mut self,
+        problem: &crate::Problem<'_, U, S, D>,
+        scenarios: usize,
+        rng: &mut R,
+    ) -> Result<Self>
+    where
+        U: Utility<D> + Sync + ?Sized,
+        R: rand::Rng + ?Sized,
+    {
+        self.fresh = Some(crate::assess::fresh_estimate(
+            problem,
+            &self.commands,
+            scenarios,
+            rng,
+        )?);
+        Ok(self)
+    }
 }
 
 /// What a planner knows about how it got to the final incumbent.
@@ -306,6 +343,7 @@ where
         start: outcome.start,
         termination: outcome.termination,
         stats,
+        fresh: None,
     })
 }
 
@@ -339,6 +377,7 @@ mod tests {
             start: StartPoint::Coast,
             termination: Termination::NoImprovement,
             stats: Stats::default(),
+            fresh: None,
         }
     }
 

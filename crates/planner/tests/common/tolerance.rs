@@ -15,3 +15,8 @@ pub const ROUNDING_REL: f64 = 1e-12;
 /// zero-command deviation. The same operations in another order on positions of
 /// `O(100)` m over `O(10)` steps: a few hundred ulps at most.
 pub const LINEAR_SPLIT_ABS: f64 = 1e-9;
+
+/// Two-sided bound, in estimated standard errors, for a mean of `R = 40` independent
+/// paired differences to count as zero: `P(|t_39| > 4) ≈ 3e-4` (Student t, 39 degrees of
+/// freedom), so an unbiased estimator fails it about once in 3500 seeds.
+pub const UNBIASED_T: f64 = 4.0;
