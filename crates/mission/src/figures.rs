@@ -428,12 +428,12 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
         let areas = root.split_evenly((1, plans.len().max(1)));
         for (area, (kind, plan)) in areas.iter().zip(plans) {
             let (top, legend) = area.split_vertically(plot_h);
-            let ex = plan.expected();
+            let (fm, fs) = crate::report::fresh_pair(plan);
             let caption = format!(
-                "{}: E[U] = {:.2} ± {:.2}",
+                "{}: E[U] = {:.2} ± {:.2} (fresh scenarios)",
                 kind.label(),
-                ex.mean,
-                ex.std_error
+                fm,
+                fs
             );
             let mut c = chart(
                 &top,

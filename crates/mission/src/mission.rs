@@ -31,6 +31,9 @@ pub enum Stream {
     ClosedLoop = 3,
     /// The plans at the present (one sub-stream per utility: 4, 5, 6).
     Plans = 4,
+    /// The fresh scenarios that re-estimate each plan at the present (one sub-stream per
+    /// utility: 40, 41, 42), independent of the scenarios the plan was chosen on.
+    FreshValues = 40,
 }
 
 /// The generator of `stream` for `seed`.
@@ -126,7 +129,8 @@ pub struct PresentPlan {
 }
 
 /// Plans at the present for the utility `kind`, from the drones' start beliefs and the
-/// Kalman forecast.
+/// Kalman forecast, with the plan's fresh value ([`planner::Plan::fresh`]) on as many
+/// independent scenarios as it was planned on ([`Stream::FreshValues`]).
 ///
 /// # Errors
 ///
@@ -148,6 +152,9 @@ pub fn plan_at_present(
         .unwrap_or(0) as u64;
     let mut rng = stream_at(scn.seed, Stream::Plans as u64 + index);
     let plan = scn.planner.planner.plan(&problem, &mut rng)?;
+    // The honest value: the same count of scenarios on an independent stream.
+    let mut fresh = stream_at(scn.seed, Stream::FreshValues as u64 + index);
+    let plan = plan.with_fresh_estimate(&problem, scn.planner.evaluation.scenarios, &mut fresh)?;
     Ok(PresentPlan { kind, plan })
 }
 

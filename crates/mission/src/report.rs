@@ -139,7 +139,16 @@ pub fn plan_csv(scn: &Scenario, plan: &Plan<2>) -> String {
     s
 }
 
-/// The JSON summary of a plan.
+/// The fresh value of a plan and its standard error (`NaN` when not computed; the
+/// mission's plans always have it).
+pub(crate) fn fresh_pair(plan: &Plan<2>) -> (f64, f64) {
+    plan.fresh()
+        .map_or((f64::NAN, f64::NAN), |e| (e.mean, e.std_error))
+}
+
+/// The JSON summary of a plan: `expected_utility` and `std_error` on the scenarios it
+/// was chosen on, `fresh_expected_utility` and `fresh_std_error` re-estimated on
+/// independent ones.
 pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_json::Value {
     let drones: Vec<serde_json::Value> = (0..plan.drones())
         .map(|i| {
@@ -167,6 +176,8 @@ pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_jso
         "utility": kind.name(),
         "expected_utility": plan.expected().mean,
         "std_error": plan.expected().std_error,
+        "fresh_expected_utility": plan.fresh().map(|e| e.mean),
+        "fresh_std_error": plan.fresh().map(|e| e.std_error),
         "seed_value": plan.start_value().map(|e| e.mean),
         "step_utilities": plan.step_utilities(),
         "termination": termination_json(plan.termination()),
@@ -467,16 +478,19 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
     );
     let _ = writeln!(
         table,
-        "  {:<24} {:>16} {:>7}  stopped",
-        "utility", "E[U] ± se", "evals"
+        "  {:<24} {:>16} {:>16} {:>7}  stopped",
+        "utility", "E[U] ± se", "fresh E[U] ± se", "evals"
     );
     for p in &plans {
+        let (fm, fs) = fresh_pair(&p.plan);
         let _ = writeln!(
             table,
-            "  {:<24} {:>9.3} ± {:<5.3} {:>6}  {}",
+            "  {:<24} {:>9.3} ± {:<5.3} {:>9.3} ± {:<5.3} {:>6}  {}",
             p.kind.label(),
             p.plan.expected().mean,
             p.plan.expected().std_error,
+            fm,
+            fs,
             p.plan.stats().evaluations,
             stop_label(p.plan.termination())
         );
@@ -598,10 +612,12 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
         out.add(&name, plan_csv(scn, &p.plan));
         let _ = writeln!(
             table,
-            "  {:<24} E[U] = {:.3} ± {:.3}, {} evaluations, stopped {}",
+            "  {:<24} E[U] = {:.3} ± {:.3} (fresh {:.3} ± {:.3}), {} evaluations, stopped {}",
             p.kind.label(),
             p.plan.expected().mean,
             p.plan.expected().std_error,
+            fresh_pair(&p.plan).0,
+            fresh_pair(&p.plan).1,
             p.plan.stats().evaluations,
             stop_label(p.plan.termination())
         );

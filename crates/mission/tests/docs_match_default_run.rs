@@ -98,6 +98,20 @@ fn quoted_sentences(r: &Report) -> Vec<String> {
             meets[0], meets[1], meets[2]
         ),
     ];
+    // The honest (fresh) values of the three plans.
+    let fresh = |name: &str| {
+        format!(
+            "{:.2} ± {:.2}",
+            f(&plan(name)["fresh_expected_utility"]),
+            f(&plan(name)["fresh_std_error"])
+        )
+    };
+    v.push(format!(
+        "the closest-drone plan's is {}, the radius tiers' {}, the area plan's {}",
+        fresh("closest"),
+        fresh("tiers"),
+        fresh("area")
+    ));
     // The area utility's middle and far drones never meet the target (the band).
     if area[1]["meets_step"].is_null() && area[2]["meets_step"].is_null() {
         v.push(format!(

@@ -139,3 +139,49 @@ fn the_default_run_warns_when_its_gibbs_sampler_has_not_mixed() {
     let ffbs = run("ffbs", "draws = 2000");
     assert!(!ffbs.contains("R-hat"), "{ffbs}");
 }
+
+/// `plan.json`'s fresh values are the plan's commands re-evaluated, by the planner's
+/// `fresh_estimate`, on the scenario count of the plan drawn from the seed's stream
+/// `40 + utility index`: recomputed here from the library, they agree to the JSON
+/// round trip (a relative 1e-14: the writer's shortest representation);
+/// and they differ from the in-sample values (other scenarios).
+#[test]
+fn plan_json_fresh_values_are_the_commands_on_the_independent_stream() {
+    use mission::{Scenario, UtilityKind, plan_at_present, track_history};
+    use rand::SeedableRng;
+    let (dir, stdout, _) = plan(None);
+    assert!(stdout.contains("(fresh "), "{stdout}");
+    let json = read_json(&dir.join("res/plan.json"));
+    let scn = Scenario::paper().unwrap();
+    let tracked = track_history(&scn).unwrap();
+    for (index, kind) in UtilityKind::ALL.iter().enumerate() {
+        let p = &json["plans"][index];
+        assert_eq!(p["utility"], kind.name());
+        let present = plan_at_present(&scn, &tracked, *kind).unwrap();
+        let models = scn.drone_models().unwrap();
+        let starts: Vec<_> = scn.drones.iter().map(|d| d.start).collect();
+        let utility = scn.utility.build(*kind).unwrap();
+        let problem =
+            planner::Problem::new(&models, &starts, &tracked.forecast, scn.horizon, &*utility)
+                .unwrap()
+                .with_discount(scn.utility.discount)
+                .with_evaluation(scn.planner.evaluation)
+                .unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(scn.seed);
+        rng.set_stream(40 + index as u64);
+        let want = planner::fresh_estimate(
+            &problem,
+            present.plan.all_commands(),
+            scn.planner.evaluation.scenarios,
+            &mut rng,
+        )
+        .unwrap();
+        let close = |v: &serde_json::Value, w: f64| {
+            let v = v.as_f64().unwrap();
+            assert!((v - w).abs() <= 1e-14 * w.abs(), "{v} vs {w}");
+        };
+        close(&p["fresh_expected_utility"], want.mean);
+        close(&p["fresh_std_error"], want.std_error);
+        assert_ne!(p["fresh_expected_utility"], p["expected_utility"]);
+    }
+}
