@@ -33,6 +33,39 @@ pub fn evaluate_commands<U, const S: usize, const D: usize>(
 where
     U: Utility<D> + Sync + ?Sized,
 {
+    check_commands(problem, commands)?;
+    let mut engine = Engine::new(problem, scenarios)?;
+    engine.incumbent(commands.to_vec())?.estimate()
+}
+
+/// The mission utility of drone-major `commands` in each of the given scenarios, `J_s(u)`,
+/// `s = 1..N` (discounted sum over the horizon): for paired comparisons of plans on
+/// common scenarios (the paired standard error of `J(a) - J(b)` is the standard error of
+/// the per-scenario differences).
+///
+/// # Errors
+///
+/// As [`evaluate_commands`].
+pub fn scenario_values<U, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    scenarios: &PlanningScenarios<D>,
+    commands: &[Command<D>],
+) -> Result<Vec<f64>>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
+    check_commands(problem, commands)?;
+    let mut engine = Engine::new(problem, scenarios)?;
+    Ok(engine.incumbent(commands.to_vec())?.total().to_vec())
+}
+
+fn check_commands<U, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    commands: &[Command<D>],
+) -> Result<()>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
     let (nd, t) = (problem.drones(), problem.horizon());
     if commands.len() != nd * t {
         return Err(Error::DimensionMismatch {
@@ -46,8 +79,7 @@ where
             .model(i)
             .check_commands(&commands[i * t..(i + 1) * t])?;
     }
-    let mut engine = Engine::new(problem, scenarios)?;
-    engine.incumbent(commands.to_vec())?.estimate()
+    Ok(())
 }
 
 /// The expected mission utility of drone-major `commands` re-estimated on `scenarios`

@@ -194,7 +194,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for HillClimb {
 /// Runs the compass search from `inc`.
 pub(crate) fn climb<U, const S: usize, const D: usize>(
     engine: &mut Engine<'_, '_, U, S, D>,
-    mut inc: Incumbent<S, D>,
+    inc: Incumbent<S, D>,
     settings: &HillClimbSettings,
     stats: &mut Stats,
     observer: &mut dyn Observer<D>,
@@ -202,9 +202,27 @@ pub(crate) fn climb<U, const S: usize, const D: usize>(
 where
     U: Utility<D> + Sync + ?Sized,
 {
+    let nd = engine.drones();
+    climb_drones(engine, inc, settings, stats, observer, 0..nd)
+}
+
+/// Runs the compass search from `inc` over the commands of the drones in `drones` only
+/// (the others keep theirs).
+pub(crate) fn climb_drones<U, const S: usize, const D: usize>(
+    engine: &mut Engine<'_, '_, U, S, D>,
+    mut inc: Incumbent<S, D>,
+    settings: &HillClimbSettings,
+    stats: &mut Stats,
+    observer: &mut dyn Observer<D>,
+    drones: core::ops::Range<usize>,
+) -> Result<(Incumbent<S, D>, Termination)>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
     let (t, nd) = (engine.horizon(), engine.drones());
     let dirs = 2 * D;
-    let coordinates = nd * t * dirs;
+    let first = drones.start.min(nd) * t * dirs;
+    let coordinates = drones.end.min(nd) * t * dirs;
     let bounds: Vec<f64> = (0..nd)
         .map(|i| engine.problem.model(i).speed_limit().command_bound())
         .collect();
@@ -215,7 +233,7 @@ where
     let termination = 'search: loop {
         let mut improved = false;
         let mut any = false;
-        let mut idx = 0;
+        let mut idx = first;
         while idx < coordinates {
             if spent >= settings.max_evaluations {
                 break 'search Termination::BudgetExhausted {

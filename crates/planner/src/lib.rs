@@ -15,6 +15,11 @@
 //! * [`HillClimb`]: a compass search over single commands, admissible by projection,
 //!   accepting only positive paired gains; the step shrinks on failure.
 //! * [`SeedAndClimb`]: the whole planner (seed, or warm start when better, then climb).
+//! * Baselines behind the same trait, at a given evaluation budget: [`Greedy`] (one
+//!   drone at a time), [`RandomShooting`], [`CrossEntropy`] (the cross-entropy method).
+//! * Honest values: [`fresh_estimate`] (and [`Plan::with_fresh_estimate`]) re-estimate
+//!   a plan on scenarios independent of the ones it was chosen on; [`evaluate_commands`]
+//!   and [`scenario_values`] evaluate given commands on given scenarios.
 //! * [`RecedingHorizon`] (alias [`ClosedLoop`]): per interval, fixes (each possibly lost)
 //!   update the target KF and the drone trackers, the plan is re-optimised warm-started
 //!   from the previous one shifted by a step, and the first commands are applied.
@@ -70,6 +75,7 @@
 //! ```
 
 mod assess;
+mod baselines;
 mod climb;
 mod engine;
 mod error;
@@ -80,7 +86,8 @@ mod receding;
 mod scenarios;
 mod seed;
 
-pub use assess::{evaluate_commands, fresh_estimate};
+pub use assess::{evaluate_commands, fresh_estimate, scenario_values};
+pub use baselines::{CrossEntropy, Greedy, RandomShooting};
 pub use climb::{HillClimb, HillClimbSettings};
 pub use error::{Error, Result};
 pub use plan::{Plan, SeedSearch, StartPoint, Stats, Termination};

@@ -1,0 +1,425 @@
+//! Baseline planners behind the same [`Planner`] trait, to measure the default planner
+//! against: greedy (one drone at a time), random shooting and the cross-entropy method.
+//! Each spends at most a given number of candidate evaluations on the same common
+//! scenarios, and each is deterministic from the generator it is given.
+
+use nalgebra::SVector;
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+use swarm_dyn::{Command, FollowSettings, RendezvousTable};
+use utility::Utility;
+
+use crate::climb::{HillClimbSettings, climb_drones};
+use crate::engine::{Engine, Incumbent};
+use crate::error::{Error, Result, setting};
+use crate::plan::{Outcome, Plan, StartPoint, Stats, Termination};
+use crate::planner::{Observer, Planner};
+use crate::problem::Problem;
+use crate::scenarios::PlanningScenarios;
+
+/// The greedy baseline: one drone at a time, in index order, each choosing its commands
+/// with the drones before it fixed and the drones after it coasting (zero commands).
+///
+/// # Math
+///
+/// ```text
+/// for i = 1..Nd:
+///     u^i ← argmax_{j ∈ {coast, 1..T}} J(u^1 .. u^{i-1}, S_ij, 0 .. 0)     (T + 1 candidates)
+///     u^i ← compass search over u^i alone from there (budget (B - Nd T) / Nd)
+/// ```
+///
+/// It never revisits an earlier drone: what the joint search (the paper's seed over all
+/// `T^Nd` assignments, then a climb over every command) gains over it is the value of
+/// coordination.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Greedy {
+    /// The follow controller of the rendezvous command sets `S_ij`.
+    pub follow: FollowSettings,
+    /// The per-drone compass search (its `max_evaluations` is replaced by the drone's
+    /// share of [`Greedy::max_evaluations`]).
+    pub climb: HillClimbSettings,
+    /// The evaluation budget in all (at least 1).
+    pub max_evaluations: usize,
+}
+
+impl Default for Greedy {
+    /// The default follow controller and compass search, 1000 evaluations.
+    fn default() -> Self {
+        Self {
+            follow: FollowSettings::default(),
+            climb: HillClimbSettings::default(),
+            max_evaluations: 1000,
+        }
+    }
+}
+
+impl Greedy {
+    /// The greedy baseline with a budget of `max_evaluations` (and default settings
+    /// otherwise).
+    #[must_use]
+    pub fn with_budget(max_evaluations: usize) -> Self {
+        Self {
+            max_evaluations,
+            ..Self::default()
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        self.climb.validate()?;
+        setting(
+            "max_evaluations",
+            self.max_evaluations as f64,
+            self.max_evaluations >= 1,
+            "must be >= 1",
+        )
+    }
+}
+
+impl<const S: usize, const D: usize> Planner<S, D> for Greedy {
+    fn plan_on<U, R>(
+        &self,
+        problem: &Problem<'_, U, S, D>,
+        scenarios: &PlanningScenarios<D>,
+        _rng: &mut R,
+        observer: &mut dyn Observer<D>,
+    ) -> Result<Plan<D>>
+    where
+        U: Utility<D> + Sync + ?Sized,
+        R: Rng + ?Sized,
+    {
+        self.validate()?;
+        let mut engine = Engine::new(problem, scenarios)?;
+        let (t, nd) = (problem.horizon(), problem.drones());
+        let means: Vec<SVector<f64, S>> = problem.starts().iter().map(|g| g.mean).collect();
+        let mut table = RendezvousTable::new();
+        table.compute_into(
+            problem.models(),
+            &means,
+            &problem.target_means(),
+            &self.follow,
+        )?;
+        let mut inc = engine.incumbent(vec![Command::zero(); nd * t])?;
+        let mut stats = Stats::default();
+        let mut assignment = Vec::with_capacity(nd);
+        let mut termination = Termination::NoImprovement;
+        let share = self.max_evaluations.saturating_sub(1 + nd * t) / nd;
+        for i in 0..nd {
+            let mut chosen = None;
+            for j in 1..=t {
+                if engine.evaluations >= self.max_evaluations {
+                    break;
+                }
+                let plan = table.plan(i, j).ok_or(Error::Internal(
+                    "the rendezvous table has no command set S_ij for a step 1..=T",
+                ))?;
+                let mut commands = inc.commands.clone();
+                commands[i * t..(i + 1) * t].copy_from_slice(plan);
+                let cand = engine.incumbent(commands)?;
+                if cand.mean() > inc.mean() {
+                    inc = cand;
+                    chosen = Some(j);
+                }
+            }
+            assignment.push(chosen);
+            let budget = share.min(self.max_evaluations.saturating_sub(engine.evaluations));
+            if budget > 0 {
+                let settings = HillClimbSettings {
+                    max_evaluations: budget,
+                    ..self.climb
+                };
+                let (next, term) =
+                    climb_drones(&mut engine, inc, &settings, &mut stats, observer, i..i + 1)?;
+                inc = next;
+                termination = term;
+            }
+        }
+        if engine.evaluations >= self.max_evaluations {
+            termination = Termination::BudgetExhausted {
+                evaluations: engine.evaluations,
+            };
+        }
+        let rendezvous = assignment.iter().copied().collect::<Option<Vec<usize>>>();
+        finish(engine, inc, rendezvous, termination, stats, observer)
+    }
+}
+
+/// The random-shooting baseline: `max_evaluations` candidate plans, every command drawn
+/// uniformly from its drone's admissible disc, the best on the common scenarios kept.
+///
+/// # Math
+///
+/// ```text
+/// u^{i,(c)}_k ~ Uniform{ |u| <= g Vmax },  c = 1..B,   u* = argmax_c J(u^(c))
+/// ```
+///
+/// Draws from `rng`: for each candidate, drone-major then step, one rejection-sampled
+/// point of the cube `[-1, 1]^D` inside the unit ball, scaled by `g Vmax`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RandomShooting {
+    /// The number of candidates `B` (at least 1).
+    pub max_evaluations: usize,
+}
+
+impl Default for RandomShooting {
+    /// 1000 candidates.
+    fn default() -> Self {
+        Self {
+            max_evaluations: 1000,
+        }
+    }
+}
+
+impl<const S: usize, const D: usize> Planner<S, D> for RandomShooting {
+    fn plan_on<U, R>(
+        &self,
+        problem: &Problem<'_, U, S, D>,
+        scenarios: &PlanningScenarios<D>,
+        rng: &mut R,
+        observer: &mut dyn Observer<D>,
+    ) -> Result<Plan<D>>
+    where
+        U: Utility<D> + Sync + ?Sized,
+        R: Rng + ?Sized,
+    {
+        setting(
+            "max_evaluations",
+            self.max_evaluations as f64,
+            self.max_evaluations >= 1,
+            "must be >= 1",
+        )?;
+        let mut engine = Engine::new(problem, scenarios)?;
+        let (t, nd) = (problem.horizon(), problem.drones());
+        let mut best: Option<Incumbent<S, D>> = None;
+        for _ in 0..self.max_evaluations {
+            let mut commands = Vec::with_capacity(nd * t);
+            for i in 0..nd {
+                let model = problem.model(i);
+                let bound = model.speed_limit().command_bound();
+                for _ in 0..t {
+                    let v = loop {
+                        let v = SVector::<f64, D>::from_fn(|_, _| 2.0 * rng.random::<f64>() - 1.0);
+                        if v.norm_squared() <= 1.0 {
+                            break v;
+                        }
+                    };
+                    commands.push(model.clamped_command(v * bound)?);
+                }
+            }
+            let cand = engine.incumbent(commands)?;
+            if best.as_ref().is_none_or(|b| cand.mean() > b.mean()) {
+                best = Some(cand);
+            }
+        }
+        let inc = best.ok_or(Error::Internal("random shooting evaluated no candidate"))?;
+        let termination = Termination::BudgetExhausted {
+            evaluations: engine.evaluations,
+        };
+        finish(engine, inc, None, termination, Stats::default(), observer)
+    }
+}
+
+/// The cross-entropy method: a diagonal Gaussian over all `Nd T D` command components,
+/// refitted to the elite of each generation.
+///
+/// # Math
+///
+/// ```text
+/// generation g:  u^(c) = Π(μ + σ ⊙ z^(c)),  z ~ N(0, I),  c = 1..M   (Π: onto |u| <= g Vmax)
+///                E = the ceil(ρ M) candidates of largest J
+///                μ ← α mean_E(u) + (1 - α) μ,   σ ← α sd_E(u) + (1 - α) σ,  σ >= σ_min
+/// ```
+///
+/// from `μ = 0` (coasting), `σ = σ_0 g Vmax`, until the budget is spent; the best
+/// candidate ever evaluated is the plan.
+///
+/// # References
+///
+/// R. Y. Rubinstein, D. P. Kroese, *The Cross-Entropy Method*, Springer 2004; P.-T. de
+/// Boer, D. P. Kroese, S. Mannor, R. Y. Rubinstein, "A tutorial on the cross-entropy
+/// method", Annals of Operations Research 134, 2005 (smoothed updates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossEntropy {
+    /// Candidates per generation `M` (at least 2).
+    pub population: usize,
+    /// The elite fraction `ρ`, in `(0, 1]`.
+    pub elite_fraction: f64,
+    /// The smoothing `α`, in `(0, 1]`.
+    pub smoothing: f64,
+    /// The initial standard deviation `σ_0`, a fraction of `g Vmax` (`> 0`).
+    pub initial_std: f64,
+    /// The floor `σ_min` of the standard deviation, a fraction of `g Vmax` (`>= 0`).
+    pub min_std: f64,
+    /// The evaluation budget in all (at least 1).
+    pub max_evaluations: usize,
+}
+
+impl Default for CrossEntropy {
+    /// 50 candidates per generation, elite 10 %, smoothing 0.7, `σ_0 = 0.5 g Vmax`,
+    /// `σ_min = 0.01 g Vmax`, 1000 evaluations.
+    fn default() -> Self {
+        Self {
+            population: 50,
+            elite_fraction: 0.1,
+            smoothing: 0.7,
+            initial_std: 0.5,
+            min_std: 0.01,
+            max_evaluations: 1000,
+        }
+    }
+}
+
+impl CrossEntropy {
+    /// The default method with a budget of `max_evaluations`.
+    #[must_use]
+    pub fn with_budget(max_evaluations: usize) -> Self {
+        Self {
+            max_evaluations,
+            ..Self::default()
+        }
+    }
+
+    /// Checks the settings.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidSetting`] for a setting outside its domain.
+    pub fn validate(&self) -> Result<()> {
+        setting(
+            "population",
+            self.population as f64,
+            self.population >= 2,
+            "must be >= 2",
+        )?;
+        setting(
+            "elite_fraction",
+            self.elite_fraction,
+            self.elite_fraction > 0.0 && self.elite_fraction <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        setting(
+            "smoothing",
+            self.smoothing,
+            self.smoothing > 0.0 && self.smoothing <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        setting(
+            "initial_std",
+            self.initial_std,
+            self.initial_std > 0.0,
+            "must be finite and > 0 (fraction of g Vmax)",
+        )?;
+        setting(
+            "min_std",
+            self.min_std,
+            self.min_std >= 0.0,
+            "must be finite and >= 0 (fraction of g Vmax)",
+        )?;
+        setting(
+            "max_evaluations",
+            self.max_evaluations as f64,
+            self.max_evaluations >= 1,
+            "must be >= 1",
+        )
+    }
+}
+
+impl<const S: usize, const D: usize> Planner<S, D> for CrossEntropy {
+    fn plan_on<U, R>(
+        &self,
+        problem: &Problem<'_, U, S, D>,
+        scenarios: &PlanningScenarios<D>,
+        rng: &mut R,
+        observer: &mut dyn Observer<D>,
+    ) -> Result<Plan<D>>
+    where
+        U: Utility<D> + Sync + ?Sized,
+        R: Rng + ?Sized,
+    {
+        self.validate()?;
+        let mut engine = Engine::new(problem, scenarios)?;
+        let (t, nd) = (problem.horizon(), problem.drones());
+        let dims = nd * t * D;
+        let bound = |c: usize| problem.model(c / (t * D)).speed_limit().command_bound();
+        let mut mu = vec![0.0; dims];
+        let mut sigma: Vec<f64> = (0..dims).map(|c| self.initial_std * bound(c)).collect();
+        let elite = ((self.elite_fraction * self.population as f64).ceil() as usize)
+            .clamp(1, self.population);
+        let mut best: Option<Incumbent<S, D>> = None;
+        let mut generation: Vec<(f64, Vec<f64>)> = Vec::with_capacity(self.population);
+        let mut stats = Stats::default();
+        while engine.evaluations < self.max_evaluations {
+            generation.clear();
+            let m = self
+                .population
+                .min(self.max_evaluations - engine.evaluations);
+            for _ in 0..m {
+                let mut commands = Vec::with_capacity(nd * t);
+                let mut flat = Vec::with_capacity(dims);
+                for i in 0..nd {
+                    for k in 0..t {
+                        let base = (i * t + k) * D;
+                        let v = SVector::<f64, D>::from_fn(|d, _| {
+                            let z: f64 = StandardNormal.sample(rng);
+                            mu[base + d] + sigma[base + d] * z
+                        });
+                        let u = problem.model(i).clamped_command(v)?;
+                        flat.extend(u.value().iter());
+                        commands.push(u);
+                    }
+                }
+                let cand = engine.incumbent(commands)?;
+                generation.push((cand.mean(), flat));
+                if best.as_ref().is_none_or(|b| cand.mean() > b.mean()) {
+                    best = Some(cand);
+                }
+            }
+            stats.iterations += 1;
+            if generation.len() < self.population {
+                break;
+            }
+            // Descending by value; ties keep the draw order (a stable sort).
+            generation.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let e = &generation[..elite];
+            for c in 0..dims {
+                let mean = e.iter().map(|x| x.1[c]).sum::<f64>() / elite as f64;
+                let var = e.iter().map(|x| (x.1[c] - mean).powi(2)).sum::<f64>() / elite as f64;
+                mu[c] = self.smoothing * mean + (1.0 - self.smoothing) * mu[c];
+                sigma[c] = (self.smoothing * var.sqrt() + (1.0 - self.smoothing) * sigma[c])
+                    .max(self.min_std * bound(c));
+            }
+        }
+        let inc = best.ok_or(Error::Internal("the cross-entropy method evaluated nothing"))?;
+        let termination = Termination::BudgetExhausted {
+            evaluations: engine.evaluations,
+        };
+        finish(engine, inc, None, termination, stats, observer)
+    }
+}
+
+/// Assembles a baseline's plan (started from coasting, no seed).
+fn finish<U, const S: usize, const D: usize>(
+    engine: Engine<'_, '_, U, S, D>,
+    inc: Incumbent<S, D>,
+    rendezvous: Option<Vec<usize>>,
+    termination: Termination,
+    stats: Stats,
+    observer: &mut dyn Observer<D>,
+) -> Result<Plan<D>>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
+    let plan = crate::plan::assemble(
+        &engine,
+        inc,
+        Outcome {
+            rendezvous,
+            seed_value: None,
+            seed_search: None,
+            start: StartPoint::Coast,
+            termination,
+            stats,
+        },
+    )?;
+    observer.finished(&plan);
+    Ok(plan)
+}
