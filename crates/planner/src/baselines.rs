@@ -139,7 +139,15 @@ impl<const S: usize, const D: usize> Planner<S, D> for Greedy {
             };
         }
         let rendezvous = assignment.iter().copied().collect::<Option<Vec<usize>>>();
-        finish(engine, inc, rendezvous, termination, stats, observer)
+        finish(
+            engine,
+            inc,
+            rendezvous,
+            termination,
+            stats,
+            observer,
+            StartPoint::Coast,
+        )
     }
 }
 
@@ -214,7 +222,15 @@ impl<const S: usize, const D: usize> Planner<S, D> for RandomShooting {
         let termination = Termination::BudgetExhausted {
             evaluations: engine.evaluations,
         };
-        finish(engine, inc, None, termination, Stats::default(), observer)
+        finish(
+            engine,
+            inc,
+            None,
+            termination,
+            Stats::default(),
+            observer,
+            StartPoint::Coast,
+        )
     }
 }
 
@@ -229,8 +245,8 @@ impl<const S: usize, const D: usize> Planner<S, D> for RandomShooting {
 ///                μ ← α mean_E(u) + (1 - α) μ,   σ ← α sd_E(u) + (1 - α) σ,  σ >= σ_min
 /// ```
 ///
-/// from `μ = 0` (coasting), `σ = σ_0 g Vmax`, until the budget is spent; the best
-/// candidate ever evaluated is the plan.
+/// from `μ = 0` (coasting), or the problem's warm start when it has one, and `σ = σ_0 g
+/// Vmax`, until the budget is spent; the best candidate ever evaluated is the plan.
 ///
 /// # References
 ///
@@ -340,7 +356,10 @@ impl<const S: usize, const D: usize> Planner<S, D> for CrossEntropy {
         let (t, nd) = (problem.horizon(), problem.drones());
         let dims = nd * t * D;
         let bound = |c: usize| problem.model(c / (t * D)).speed_limit().command_bound();
-        let mut mu = vec![0.0; dims];
+        let mut mu = match problem.warm_start() {
+            Some(w) => w.iter().flat_map(|u| u.value().iter().copied()).collect(),
+            None => vec![0.0; dims],
+        };
         let mut sigma: Vec<f64> = (0..dims).map(|c| self.initial_std * bound(c)).collect();
         let elite = ((self.elite_fraction * self.population as f64).ceil() as usize)
             .clamp(1, self.population);
@@ -392,11 +411,78 @@ impl<const S: usize, const D: usize> Planner<S, D> for CrossEntropy {
         let termination = Termination::BudgetExhausted {
             evaluations: engine.evaluations,
         };
-        finish(engine, inc, None, termination, stats, observer)
+        let start = if problem.warm_start().is_some() {
+            StartPoint::WarmStart
+        } else {
+            StartPoint::Coast
+        };
+        finish(engine, inc, None, termination, stats, observer, start)
     }
 }
 
-/// Assembles a baseline's plan (started from coasting, no seed).
+/// The all-rush planner: every drone meets the target at the earliest step `j*` that
+/// every drone can reach (the rendezvous command sets `S_{i j*}`, then follow), with no
+/// search. The negative control of the paper's collaborative result (staggered
+/// rendezvous): it is what physics alone would give when every drone can make the same
+/// early step.
+///
+/// # Math
+///
+/// ```text
+/// j* = min { j : S_ij reaches P_j for every drone i }   (T when no step is reachable by all)
+/// u^i = S_{i j*},  i = 1..Nd                            (1 evaluation)
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AllRush {
+    /// The follow controller of the rendezvous command sets.
+    pub follow: FollowSettings,
+}
+
+impl<const S: usize, const D: usize> Planner<S, D> for AllRush {
+    fn plan_on<U, R>(
+        &self,
+        problem: &Problem<'_, U, S, D>,
+        scenarios: &PlanningScenarios<D>,
+        _rng: &mut R,
+        observer: &mut dyn Observer<D>,
+    ) -> Result<Plan<D>>
+    where
+        U: Utility<D> + Sync + ?Sized,
+        R: Rng + ?Sized,
+    {
+        self.follow.validate()?;
+        let mut engine = Engine::new(problem, scenarios)?;
+        let (t, nd) = (problem.horizon(), problem.drones());
+        let means: Vec<SVector<f64, S>> = problem.starts().iter().map(|g| g.mean).collect();
+        let mut table = RendezvousTable::new();
+        table.compute_into(
+            problem.models(),
+            &means,
+            &problem.target_means(),
+            &self.follow,
+        )?;
+        let reached = |j: usize| (0..nd).all(|i| table.report(i, j).is_some_and(|r| r.reached));
+        let j = (1..=t).find(|&j| reached(j)).unwrap_or(t);
+        let mut commands = Vec::with_capacity(nd * t);
+        for i in 0..nd {
+            commands.extend_from_slice(table.plan(i, j).ok_or(Error::Internal(
+                "the rendezvous table has no command set S_ij for a step 1..=T",
+            ))?);
+        }
+        let inc = engine.incumbent(commands)?;
+        finish(
+            engine,
+            inc,
+            Some(vec![j; nd]),
+            Termination::SeedOnly,
+            Stats::default(),
+            observer,
+            StartPoint::Seed,
+        )
+    }
+}
+
+/// Assembles a baseline's plan (no seed).
 fn finish<U, const S: usize, const D: usize>(
     engine: Engine<'_, '_, U, S, D>,
     inc: Incumbent<S, D>,
@@ -404,6 +490,7 @@ fn finish<U, const S: usize, const D: usize>(
     termination: Termination,
     stats: Stats,
     observer: &mut dyn Observer<D>,
+    start: StartPoint,
 ) -> Result<Plan<D>>
 where
     U: Utility<D> + Sync + ?Sized,
@@ -415,7 +502,7 @@ where
             rendezvous,
             seed_value: None,
             seed_search: None,
-            start: StartPoint::Coast,
+            start,
             termination,
             stats,
         },

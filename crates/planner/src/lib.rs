@@ -16,7 +16,8 @@
 //!   accepting only positive paired gains; the step shrinks on failure.
 //! * [`SeedAndClimb`]: the whole planner (seed, or warm start when better, then climb).
 //! * Baselines behind the same trait, at a given evaluation budget: [`Greedy`] (one
-//!   drone at a time), [`RandomShooting`], [`CrossEntropy`] (the cross-entropy method).
+//!   drone at a time), [`RandomShooting`], [`CrossEntropy`] (the cross-entropy method),
+//!   and [`AllRush`] (every drone to the earliest common rendezvous step; a control).
 //! * Honest values: [`fresh_estimate`] (and [`Plan::with_fresh_estimate`]) re-estimate
 //!   a plan on scenarios independent of the ones it was chosen on; [`evaluate_commands`]
 //!   and [`scenario_values`] evaluate given commands on given scenarios.
@@ -87,7 +88,7 @@ mod scenarios;
 mod seed;
 
 pub use assess::{evaluate_commands, fresh_estimate, scenario_values};
-pub use baselines::{CrossEntropy, Greedy, RandomShooting};
+pub use baselines::{AllRush, CrossEntropy, Greedy, RandomShooting};
 pub use climb::{HillClimb, HillClimbSettings};
 pub use error::{Error, Result};
 pub use plan::{Plan, SeedSearch, StartPoint, Stats, Termination};

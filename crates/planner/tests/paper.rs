@@ -1,6 +1,12 @@
 //! The paper's qualitative result (section IV, Fig. 3-4) on the paper-like scenario:
 //! three drones at 20, 70 and 130 m from a target moving at 6 m/s, T = 6, five seeds.
 //!
+//! In this geometry the order is forced by physics (the nearer drone can reach the target
+//! sooner), so these checks describe the plans rather than test the paper's claim: a
+//! planner that sends each drone at its own earliest reachable step passes the ordering.
+//! The claim is tested where it is a choice, with an all-rush negative control, in
+//! `tests/paper_result.rs`.
+//!
 //! What is claimed, precisely (measured numbers in docs/model/planner.md):
 //!
 //! * eq. 10 (closest drone) and eq. 11 (radius tiers, either cap): every drone meets the

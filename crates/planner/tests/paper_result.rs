@@ -1,0 +1,187 @@
+//! The paper's collaborative result (section IV, Fig. 3-4), tested where it is a choice
+//! and not physics (DESIGN.md, "Planner", last paragraph).
+//!
+//! Geometry: a target at 30 m/s (east), faster than the drones (`Vmax = 20 m/s`, `g = 1`
+//! 1/s): a drone that meets it cannot hold it. Three drones at rest 15 m from the
+//! forecast mean `P_2` at bearings `β, β + 120°, β + 240°`, `β ∈ {0°, 40°, 80°}`: every
+//! one of them can reach the target at step 2 (checked: the all-rush plan has every
+//! drone on `P_2`), so physics does not force an order. Seeds 1 and 2; 500 planning
+//! scenarios; fresh values on 4000 independent scenarios.
+//!
+//! Claims, for a planner `P` (the default [`SeedAndClimb`]):
+//!
+//! * eq. 10 (closest drone): the rendezvous stagger: the drones' meeting steps (the first
+//!   step within [`MEET`] of `P_h`) are not all equal and at no step are all three
+//!   within [`MEET`]; and the plan beats the all-rush plan on fresh scenarios by at
+//!   least 2 paired standard errors;
+//! * eq. 11 with `inner_cap = 3` (up to three drones rewarded within `r1 = 25 m`): more
+//!   drones are with the target at once (the most drones within [`MEET`] of `P_h` at one
+//!   step) than under eq. 10, on every geometry and seed.
+//!
+//! Negative control: the same claims for [`AllRush`] (every drone to the earliest step
+//! all can reach, the plan physics alone suggests) fail. Measured (docs/model/planner.md):
+//! eq. 10 gains 1.68-1.81 ± 0.012 over all-rush (> 100 paired SE); eq. 11 cap 3 has all
+//! three drones within 12.5 m at one step on every case, eq. 10 at most two. The default
+//! tiers (`inner_cap = 1`) do not reproduce the "more eager" behaviour (1 or 2 drones
+//! together, as eq. 10): it needs a cap of at least 2 on the inner tier.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
+mod common;
+
+use common::*;
+use nalgebra::{Matrix4, Vector4};
+use planner::{AllRush, Plan, Planner, PlanningScenarios, Problem, SeedAndClimb, scenario_values};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use swarm_dyn::{DroneParams, PlanarDrone};
+use track_core::{Forecast, Gaussian, KalmanFilter};
+use utility::{ClosestDrone, Kernel, RadiusTiers, TierSettings, Utility};
+
+const T: usize = 6;
+const BETAS: [f64; 3] = [0.0, 40.0, 80.0];
+const SEEDS: [u64; 2] = [1, 2];
+/// A drone is with the target when its mean is within this distance of `P_h` (metres):
+/// half the inner radius `r1 = 25 m` of eq. 11, well inside the kernel length 20 m.
+const MEET: f64 = 12.5;
+/// The least paired gain over the all-rush plan, in paired standard errors.
+const Z: f64 = 2.0;
+
+fn fast_target() -> Forecast<f64, 4> {
+    let now = Gaussian::new(Vector4::new(0.0, 0.0, 30.0, 0.0), Matrix4::identity() * 4.0).unwrap();
+    KalmanFilter::new(&target_model()).forecast(&now, T).unwrap()
+}
+
+fn slow_drone() -> PlanarDrone {
+    PlanarDrone::new(DroneParams {
+        interval: 1.0,
+        viscosity: 1.0,
+        vmax: 20.0,
+        accel_psd: 0.2,
+        fix_std: 2.0,
+    })
+    .unwrap()
+}
+
+/// Three drones at rest 15 m from `P_2` at bearings `β + 120° i`.
+fn ring_at_p2(f: &Forecast<f64, 4>, beta: f64) -> Vec<Gaussian<f64, 4>> {
+    let p = f.means().nth(1).unwrap();
+    (0..3)
+        .map(|i| {
+            let a = (beta + 120.0 * i as f64).to_radians();
+            Gaussian::new(
+                Vector4::new(p[0] + 15.0 * a.cos(), p[1] + 15.0 * a.sin(), 0.0, 0.0),
+                Matrix4::identity(),
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+fn dist(plan: &Plan<2>, i: usize, h: usize) -> f64 {
+    (plan.mean_path(i)[h] - plan.target_means()[h]).norm()
+}
+
+/// The first step (1-based) drone `i` is within [`MEET`]; `T + 1` if never.
+fn meeting_step(plan: &Plan<2>, i: usize) -> usize {
+    (0..T).find(|&h| dist(plan, i, h) <= MEET).map_or(T + 1, |h| h + 1)
+}
+
+/// The most drones within [`MEET`] of the target at one step.
+fn together(plan: &Plan<2>) -> usize {
+    (0..T)
+        .map(|h| (0..3).filter(|&i| dist(plan, i, h) <= MEET).count())
+        .max()
+        .unwrap()
+}
+
+/// Plans with `planner` and the all-rush plan for `u`; returns (plan, fresh paired gain
+/// over all-rush and its standard error).
+fn plan_and_gain<P: Planner<4, 2>>(
+    planner: &P,
+    u: &(dyn Utility<2> + Sync),
+    beta: f64,
+    seed: u64,
+) -> (Plan<2>, f64, f64) {
+    let f = fast_target();
+    let models = [slow_drone()];
+    let s = ring_at_p2(&f, beta);
+    let make = |n| {
+        Problem::new(&models, &s, &f, T, u)
+            .unwrap()
+            .with_evaluation(evaluation(n))
+            .unwrap()
+    };
+    let problem = make(500);
+    let plan = planner
+        .plan(&problem, &mut ChaCha8Rng::seed_from_u64(seed))
+        .unwrap();
+    assert_admissible(&problem, &plan);
+    let rush = AllRush::default()
+        .plan(&problem, &mut ChaCha8Rng::seed_from_u64(seed))
+        .unwrap();
+    // Precondition: every drone can be on the target at step 2.
+    assert_eq!(rush.rendezvous_step(0), Some(2));
+    assert!((0..3).all(|i| dist(&rush, i, 1) <= 1e-6));
+    let fresh_problem = make(4000);
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(1);
+    let fresh = PlanningScenarios::draw(&fresh_problem, &mut r).unwrap();
+    let a = scenario_values(&fresh_problem, &fresh, plan.all_commands()).unwrap();
+    let b = scenario_values(&fresh_problem, &fresh, rush.all_commands()).unwrap();
+    let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
+    let n = d.len() as f64;
+    let m = d.iter().sum::<f64>() / n;
+    let se = (d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+    (plan, m, se)
+}
+
+/// Checks the claims for `planner`; the first failure as an error.
+fn claims<P: Planner<4, 2>>(planner: &P) -> Result<(), String> {
+    let k = Kernel::gaussian(20.0).unwrap();
+    let closest = ClosestDrone::new(k);
+    let tiers = RadiusTiers::new(
+        k,
+        TierSettings {
+            inner_cap: 3,
+            ..TierSettings::default()
+        },
+    )
+    .unwrap();
+    for beta in BETAS {
+        for seed in SEEDS {
+            let (p10, gain, se) = plan_and_gain(planner, &closest, beta, seed);
+            let steps: Vec<usize> = (0..3).map(|i| meeting_step(&p10, i)).collect();
+            let case = format!("β = {beta}°, seed {seed}");
+            eprintln!("{case}: eq. 10 meets at {steps:?}, gain {gain:.3} ± {se:.3}");
+            if steps.iter().all(|&s| s == steps[0]) || together(&p10) == 3 {
+                return Err(format!("{case}: eq. 10 does not stagger ({steps:?})"));
+            }
+            if !(gain > Z * se) {
+                return Err(format!(
+                    "{case}: eq. 10 gains {gain} ± {se} over all-rush"
+                ));
+            }
+            let (p11, _, _) = plan_and_gain(planner, &tiers, beta, seed);
+            let (a, b) = (together(&p11), together(&p10));
+            eprintln!("{case}: together eq. 11 cap 3 {a}, eq. 10 {b}");
+            if a <= b {
+                return Err(format!(
+                    "{case}: eq. 11 cap 3 has {a} drones together, eq. 10 {b}"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn closest_drone_plans_stagger_and_beat_all_rush_and_tiers_meet_together() {
+    claims(&SeedAndClimb::default()).unwrap();
+}
+
+#[test]
+fn paper_result_check_rejects_the_all_rush_planner() {
+    let e = claims(&AllRush::default()).unwrap_err();
+    assert!(e.contains("does not stagger"), "{e}");
+}
