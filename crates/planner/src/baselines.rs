@@ -407,7 +407,9 @@ impl<const S: usize, const D: usize> Planner<S, D> for CrossEntropy {
                     .max(self.min_std * bound(c));
             }
         }
-        let inc = best.ok_or(Error::Internal("the cross-entropy method evaluated nothing"))?;
+        let inc = best.ok_or(Error::Internal(
+            "the cross-entropy method evaluated nothing",
+        ))?;
         let termination = Termination::BudgetExhausted {
             evaluations: engine.evaluations,
         };

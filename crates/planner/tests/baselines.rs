@@ -153,7 +153,10 @@ fn baselines_reject_bad_settings() {
     let problem = Problem::new(&models, &s, &f, 2, &u).unwrap();
     let mut r = ChaCha8Rng::seed_from_u64(1);
     let bad = |e: planner::Result<planner::Plan<2>>| {
-        assert!(matches!(e, Err(planner::Error::InvalidSetting { .. })), "{e:?}");
+        assert!(
+            matches!(e, Err(planner::Error::InvalidSetting { .. })),
+            "{e:?}"
+        );
     };
     bad(Greedy::with_budget(0).plan(&problem, &mut r));
     bad(RandomShooting { max_evaluations: 0 }.plan(&problem, &mut r));

@@ -22,8 +22,8 @@ mod common;
 use common::*;
 use nalgebra::{Matrix4, Vector4};
 use planner::{
-    CrossEntropy, Greedy, Plan, Planner, PlanningScenarios, Problem,
-    RandomShooting, SeedAndClimb, scenario_values,
+    CrossEntropy, Greedy, Plan, Planner, PlanningScenarios, Problem, RandomShooting, SeedAndClimb,
+    scenario_values,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -65,6 +65,15 @@ fn mean(a: &[f64]) -> (f64, f64) {
     let z = vec![0.0; a.len()];
     paired(a, &z)
 }
+
+/// A problem of the table: label, drones, horizon, utility, the long search's budget.
+type Case<'a> = (
+    &'a str,
+    &'a [Gaussian<f64, 4>],
+    usize,
+    &'a (dyn Utility<2> + Sync),
+    usize,
+);
 
 struct Row {
     label: String,
@@ -156,36 +165,41 @@ fn default_planner_against_the_baselines_at_equal_budgets() {
     let tiers = RadiusTiers::new(k, TierSettings::default()).unwrap();
     let paper = starts(&[20.0, 70.0, 130.0]);
     let ring10 = ring(10);
-    let mut rows = Vec::new();
-    for seed in [1, 2, 3] {
-        rows.push(compare("3x6 eq. 10", &paper, 6, &closest, seed, 20_000));
-        rows.push(compare("3x6 eq. 11", &paper, 6, &tiers, seed, 20_000));
-        rows.push(compare("10x15 eq. 10", &ring10, 15, &closest, seed, 10_000));
-        rows.push(compare("10x15 eq. 11", &ring10, 15, &tiers, seed, 10_000));
-    }
     println!(
         "| problem | B | default | greedy | random shooting | CEM | default - greedy | default - shooting | default - CEM | long search - default |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let mut worst = f64::INFINITY;
-    for r in &rows {
-        let f: Vec<String> = r
-            .fresh
-            .iter()
-            .map(|(m, s)| format!("{m:.3} ± {s:.3}"))
-            .collect();
-        let g: Vec<String> = r
-            .gains
-            .iter()
-            .map(|(m, s)| format!("{m:+.3} ± {s:.3} ({:.1} SE)", m / s))
-            .collect();
-        for (m, s) in &r.gains {
-            worst = worst.min(m / s);
+    let cases: [Case<'_>; 4] = [
+        ("3x6 eq. 10", &paper, 6, &closest, 10_000),
+        ("3x6 eq. 11", &paper, 6, &tiers, 10_000),
+        ("10x15 eq. 10", &ring10, 15, &closest, 4_000),
+        ("10x15 eq. 11", &ring10, 15, &tiers, 4_000),
+    ];
+    for (label, s, t, u, long) in cases {
+        for seed in [1, 2] {
+            let r = compare(label, s, t, u, seed, long);
+            let f: Vec<String> = r
+                .fresh
+                .iter()
+                .map(|(m, s)| format!("{m:.3} ± {s:.3}"))
+                .collect();
+            let g: Vec<String> = r
+                .gains
+                .iter()
+                .map(|(m, s)| format!("{m:+.3} ± {s:.3} ({:.1} SE)", m / s))
+                .collect();
+            for (m, s) in &r.gains {
+                worst = worst.min(m / s);
+            }
+            println!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:+.3} ± {:.3} |",
+                r.label, r.budget, f[0], f[1], f[2], f[3], g[0], g[1], g[2], r.gap.0, r.gap.1
+            );
         }
-        println!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:+.3} ± {:.3} |",
-            r.label, r.budget, f[0], f[1], f[2], f[3], g[0], g[1], g[2], r.gap.0, r.gap.1
-        );
     }
     println!("smallest gain: {worst:.1} paired SE");
+    // The claim of docs/planner-baselines.md: the default planner beats every baseline
+    // by at least 2 paired standard errors on every row.
+    assert!(worst >= 2.0, "smallest gain {worst} paired SE");
 }

@@ -49,7 +49,9 @@ fn evaluating_a_plan_on_its_own_scenarios_reproduces_its_in_sample_value() {
     assert!((oracle - want.mean).abs() <= SAME_SCENARIOS_REL * want.mean.abs());
     // A fresh estimate is reproducible from its seed and stored on the plan.
     let a = fresh_estimate(&problem, plan.all_commands(), 300, &mut rng(3, 1)).unwrap();
-    let plan = plan.with_fresh_estimate(&problem, 300, &mut rng(3, 1)).unwrap();
+    let plan = plan
+        .with_fresh_estimate(&problem, 300, &mut rng(3, 1))
+        .unwrap();
     assert_eq!(plan.fresh(), Some(&a));
 }
 
@@ -109,8 +111,8 @@ fn values() -> &'static Values {
                 .unwrap()
                 .with_fresh_estimate(&problem, FEW, &mut rng(100 + r, 1))
                 .unwrap();
-            let long = fresh_estimate(&problem, plan.all_commands(), LONG, &mut rng(100 + r, 2))
-                .unwrap();
+            let long =
+                fresh_estimate(&problem, plan.all_commands(), LONG, &mut rng(100 + r, 2)).unwrap();
             v.in_sample.push(plan.expected().mean);
             v.fresh.push(plan.fresh().unwrap().mean);
             v.long_run.push(long.mean);

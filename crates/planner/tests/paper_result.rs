@@ -49,7 +49,9 @@ const Z: f64 = 2.0;
 
 fn fast_target() -> Forecast<f64, 4> {
     let now = Gaussian::new(Vector4::new(0.0, 0.0, 30.0, 0.0), Matrix4::identity() * 4.0).unwrap();
-    KalmanFilter::new(&target_model()).forecast(&now, T).unwrap()
+    KalmanFilter::new(&target_model())
+        .forecast(&now, T)
+        .unwrap()
 }
 
 fn slow_drone() -> PlanarDrone {
@@ -84,7 +86,9 @@ fn dist(plan: &Plan<2>, i: usize, h: usize) -> f64 {
 
 /// The first step (1-based) drone `i` is within [`MEET`]; `T + 1` if never.
 fn meeting_step(plan: &Plan<2>, i: usize) -> usize {
-    (0..T).find(|&h| dist(plan, i, h) <= MEET).map_or(T + 1, |h| h + 1)
+    (0..T)
+        .find(|&h| dist(plan, i, h) <= MEET)
+        .map_or(T + 1, |h| h + 1)
 }
 
 /// The most drones within [`MEET`] of the target at one step.
@@ -157,10 +161,9 @@ fn claims<P: Planner<4, 2>>(planner: &P) -> Result<(), String> {
             if steps.iter().all(|&s| s == steps[0]) || together(&p10) == 3 {
                 return Err(format!("{case}: eq. 10 does not stagger ({steps:?})"));
             }
-            if !(gain > Z * se) {
-                return Err(format!(
-                    "{case}: eq. 10 gains {gain} ± {se} over all-rush"
-                ));
+            let beats = gain > Z * se;
+            if !beats {
+                return Err(format!("{case}: eq. 10 gains {gain} ± {se} over all-rush"));
             }
             let (p11, _, _) = plan_and_gain(planner, &tiers, beta, seed);
             let (a, b) = (together(&p11), together(&p10));
