@@ -11,7 +11,9 @@
 //!   likelihoods (detection probability, gate probability, clutter density);
 //! - [`gnn`]: the global nearest neighbour, an optimal assignment (the `lsap` crate);
 //! - [`jpda`]: exact JPDA marginals by enumerating the joint events of each cluster
-//!   ([`clusters`]), and [`pda_update`].
+//!   ([`clusters`]), and [`pda_update`];
+//! - [`Tracker`]: M-of-N initiation with the model's velocity prior, confirmation,
+//!   deletion after misses ([`TrackRules`]), stable integer ids.
 //!
 //! # Example
 //!
@@ -62,6 +64,7 @@ mod gnn;
 mod hypotheses;
 mod jpda;
 mod simulate;
+mod tracker;
 
 pub use detection::{Area, DetectionSettings, Scan, Scans};
 pub use error::{Error, Result};
@@ -69,3 +72,4 @@ pub use gnn::{Assignment, gnn};
 pub use hypotheses::{Gate, Hypotheses, PredictedMeasurement};
 pub use jpda::{Cluster, JpdaSettings, Marginals, clusters, jpda, pda_update};
 pub use simulate::{Origin, Scene, TargetSpec, simulate_scene};
+pub use tracker::{Method, ScanReport, Track, TrackEstimate, TrackRules, TrackStatus, Tracker};
