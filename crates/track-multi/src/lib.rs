@@ -13,7 +13,9 @@
 //! - [`jpda`]: exact JPDA marginals by enumerating the joint events of each cluster
 //!   ([`clusters`]), and [`pda_update`];
 //! - [`Tracker`]: M-of-N initiation with the model's velocity prior, confirmation,
-//!   deletion after misses ([`TrackRules`]), stable integer ids.
+//!   deletion after misses ([`TrackRules`]), stable integer ids;
+//! - [`gospa`] (with its localisation, missed and false parts), [`ospa`] and
+//!   [`id_switches`] against a simulated truth.
 //!
 //! # Example
 //!
@@ -63,6 +65,7 @@ mod error;
 mod gnn;
 mod hypotheses;
 mod jpda;
+mod metrics;
 mod simulate;
 mod tracker;
 
@@ -71,5 +74,6 @@ pub use error::{Error, Result};
 pub use gnn::{Assignment, gnn};
 pub use hypotheses::{Gate, Hypotheses, PredictedMeasurement};
 pub use jpda::{Cluster, JpdaSettings, Marginals, clusters, jpda, pda_update};
+pub use metrics::{Gospa, MetricSettings, gospa, id_switches, ospa};
 pub use simulate::{Origin, Scene, TargetSpec, simulate_scene};
 pub use tracker::{Method, ScanReport, Track, TrackEstimate, TrackRules, TrackStatus, Tracker};
