@@ -165,7 +165,7 @@ impl Hypotheses {
                     .filter_map(|(j, z)| {
                         let d2 = p.distance2(z);
                         (d2 <= gate.threshold())
-                            .then(|| (j, ln_pd_over_lambda + p.ln_norm - 0.5 * d2))
+                            .then_some((j, ln_pd_over_lambda + p.ln_norm - 0.5 * d2))
                     })
                     .collect()
             })

@@ -171,16 +171,18 @@ pub fn jpda(hyp: &Hypotheses, settings: &JpdaSettings) -> Result<Marginals> {
         acc.enumerate(0, 0.0)?;
         events += acc.events;
         let (sums, total) = (acc.sums, acc.total);
+        // The all-missed event has weight μ^n > 0 (μ = 1 - P_D P_G with P_G < 1), so the
+        // total is positive unless it underflowed, which the scaling prevents.
+        if total.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+            return Err(Error::Assignment {
+                reason: "every joint event of a cluster has weight zero",
+            });
+        }
         for (t, &i) in cluster.tracks.iter().enumerate() {
             miss[i] = sums[t][0] / total;
             for (r, b) in beta[i].iter_mut().enumerate() {
                 b.1 = sums[t][r + 1] / total;
             }
-        }
-        if cluster.tracks.len() > 0 && !(total > 0.0) {
-            return Err(Error::Assignment {
-                reason: "every joint event of a cluster has weight zero",
-            });
         }
     }
     Ok(Marginals {

@@ -1,4 +1,5 @@
 //! Gating, GNN and JPDA against brute force on small scans.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)] // test helpers outside #[test] fns
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! The detection inputs' validation, and the simulator against its distributions.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)] // test helpers outside #[test] fns
 
 mod common;
 

@@ -1,5 +1,12 @@
 //! GOSPA, OSPA and id switches on hand-made cases and against brute force over all
 //! assignments.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::needless_range_loop,
+    clippy::too_many_arguments,
+    clippy::type_complexity
+)] // test helpers outside #[test] fns
 
 mod common;
 

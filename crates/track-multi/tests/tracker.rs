@@ -1,5 +1,6 @@
 //! Track management: M-of-N confirmation and deletion against their definition, the
 //! velocity prior of new tracks, stable ids on a simulated scene.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)] // test helpers outside #[test] fns
 
 mod common;
 
@@ -198,14 +199,14 @@ fn non_finite_detection_is_a_typed_error_in_step() {
     );
 }
 
+/// `truth[k][i]`: target i's state at scan k + 1.
+type Truth = Vec<Vec<Option<SVector<f64, 4>>>>;
+
 /// Three targets 800 m apart, 60 scans, p_detect 0.9, 4 false alarms per scan. With
 /// `confirm = [3, 4]` a false alarm's tentative track (gate about 1600 m², so 1.6e-3
 /// false alarms in it per scan) is confirmed with probability about 3 (1.6e-3)² ≈ 8e-6,
 /// 2e-3 over the 240 born in the run.
-fn three_target_run(
-    rules: TrackRules,
-    method: Method,
-) -> (Vec<Vec<Option<SVector<f64, 4>>>>, Vec<TrackEstimate<4>>) {
+fn three_target_run(rules: TrackRules, method: Method) -> (Truth, Vec<TrackEstimate<4>>) {
     let m = model();
     let area = Area::new([0.0, 0.0], [2000.0, 2000.0]).unwrap();
     let targets: Vec<_> = [
@@ -227,7 +228,7 @@ fn three_target_run(
 
 /// From scan 20 on (confirmation takes 3 hits in 4 scans, retried after a failure), each target is followed by exactly one confirmed track within 30 m,
 /// always the same id, and no other confirmed track exists.
-fn ids_stable(truth: &[Vec<Option<SVector<f64, 4>>>], est: &[TrackEstimate<4>]) -> bool {
+fn ids_stable(truth: &Truth, est: &[TrackEstimate<4>]) -> bool {
     let mut owner: Vec<Option<u64>> = vec![None; 3];
     for (k, states) in truth.iter().enumerate().skip(19) {
         let here: Vec<_> = est.iter().filter(|e| e.k == k + 1).collect();
