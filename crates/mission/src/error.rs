@@ -182,6 +182,9 @@ pub enum Error {
     /// An error of the planner (`planner`).
     #[error(transparent)]
     Planner(#[from] planner::Error),
+    /// An error of the multi-target tracker (`track-multi`).
+    #[error(transparent)]
+    Multi(#[from] track_multi::Error),
 }
 
 impl Error {

@@ -63,6 +63,7 @@
 //! # }
 //! ```
 
+mod associate;
 mod error;
 mod figures;
 mod fit;
@@ -77,6 +78,7 @@ mod scenario;
 mod toml_input;
 mod track;
 
+pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
 pub use fit::{FIT_FILTER_PASSES, FitResult, fit};

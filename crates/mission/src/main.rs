@@ -65,6 +65,14 @@ fn parse_work(s: &str) -> Result<f64, String> {
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
+enum MethodArg {
+    /// Global nearest neighbour (an optimal assignment per scan).
+    Gnn,
+    /// Joint probabilistic data association (exact per cluster of gated tracks).
+    Jpda,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
 enum SamplerArg {
     /// Forward-filtering backward-sampling (blocked Gibbs, exact joint draws).
     Ffbs,
@@ -178,6 +186,22 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Several targets from unlabelled detections with clutter: association, M-of-N
+    /// track management; writes tracks.csv, summary.json and tracks.svg.
+    Associate {
+        /// The model (M.toml, with optional [detections], [area], [tracks]).
+        #[arg(long)]
+        model: PathBuf,
+        /// The detections (k,y1,y2, several rows per k; `k,,` for a scan with none).
+        #[arg(long)]
+        measurements: PathBuf,
+        /// The association method.
+        #[arg(long, value_enum, default_value = "gnn")]
+        method: MethodArg,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -383,6 +407,12 @@ fn execute(cli: Cli) -> Result<(), Error> {
             scn.check_limits(&limits, ScenarioCommand::Plan { all_utilities })?;
             finish(plan_report(&scn, all_utilities)?, scenario.as_deref(), &out)
         }
+        Some(Command::Associate {
+            model,
+            measurements,
+            method,
+            out,
+        }) => associate_command(&model, &measurements, method, &out),
         Some(Command::Run {
             scenario,
             monte_carlo: runs,
@@ -463,6 +493,35 @@ fn execute(cli: Cli) -> Result<(), Error> {
             }
         }
     }
+}
+
+fn associate_command(
+    model: &Path,
+    measurements: &Path,
+    method: MethodArg,
+    out: &Path,
+) -> Result<(), Error> {
+    Output::check_destination(out)?;
+    let spec = mission::MultiTargetSpec::from_file(model)?;
+    let log = mission::DetectionLog::read(measurements)?;
+    let method = match method {
+        MethodArg::Gnn => mission::AssociationMethod::Gnn,
+        MethodArg::Jpda => mission::AssociationMethod::Jpda,
+    };
+    let result = mission::associate(&spec, &log, method)?;
+    let mut output = result.output()?;
+    output.add_input(model);
+    output.add_input(measurements);
+    output.commit(out)?;
+    println!(
+        "associate ({}): {} scans, {} confirmed tracks; wrote {} to {}",
+        method.name(),
+        result.scans.len(),
+        result.track_ids().len(),
+        output.names().collect::<Vec<_>>().join(", "),
+        out.display()
+    );
+    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -100,6 +100,9 @@ pub struct ScanReport {
     pub confirmed: Vec<u64>,
     /// Ids of the tracks deleted (tentative ones that failed, confirmed ones lost).
     pub deleted: Vec<u64>,
+    /// `explained[j]`: whether detection `j` was explained by an existing track (else it
+    /// started a new tentative track).
+    pub explained: Vec<bool>,
 }
 
 /// A confirmed track's estimate at one scan (a row of `tracks.csv`).
@@ -296,7 +299,10 @@ impl<'a, const S: usize, const M: usize> Tracker<'a, S, M> {
                 }
             }
         }
-        let mut report = ScanReport::default();
+        let mut report = ScanReport {
+            explained: explained.clone(),
+            ..ScanReport::default()
+        };
         let [m_of, n_of] = self.rules.confirm;
         let delete_after = self.rules.delete_after;
         for (t, h) in self.tracks.iter_mut().zip(&hit) {
