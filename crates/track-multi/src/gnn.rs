@@ -35,7 +35,9 @@ impl Assignment {
 /// cost(θ) = Σ_{(i,j) ∈ θ} -ln ℓ_ij + Σ_{i missed} -ln μ
 /// ```
 ///
-/// as a rectangular assignment of `n` rows (tracks) to `m + n` columns: column `j < m` is
+/// per cluster of gated tracks and detections ([`crate::clusters`]: the cost separates over
+/// them, so the union of the clusters' optima is optimal), each as a rectangular
+/// assignment of `n` rows (tracks) to `m + n` columns: column `j < m` is
 /// detection `j` (cost `-ln ℓ_ij` inside the gate), column `m + i` is track `i`'s own miss
 /// (cost `-ln μ`), every other entry forbidden. Forbidden entries get a finite cost `B`
 /// larger than the spread `Σ_i (max_i - min_i)` of the allowed costs, so that any
@@ -53,18 +55,41 @@ impl Assignment {
 /// (the solver, via the `lsap` crate).
 pub fn gnn(hyp: &Hypotheses) -> Result<Assignment> {
     let n = hyp.n_tracks();
-    let m = hyp.n_detections;
-    if n == 0 {
-        return Ok(Assignment {
-            detection: Vec::new(),
-            cost: 0.0,
-        });
+    let miss = -hyp.ln_miss;
+    let mut detection = vec![None; n];
+    let mut total = 0.0;
+    // The cost is a sum over clusters of terms that involve only that cluster's tracks and
+    // detections: the optimum is the union of the clusters' optima.
+    for cluster in crate::clusters(hyp) {
+        if cluster.detections.is_empty() {
+            total += miss * cluster.tracks.len() as f64;
+            continue;
+        }
+        let (chosen, cost) = assign_cluster(hyp, &cluster.tracks, &cluster.detections)?;
+        for (&i, c) in cluster.tracks.iter().zip(chosen) {
+            detection[i] = c;
+        }
+        total += cost;
     }
+    Ok(Assignment {
+        detection,
+        cost: total,
+    })
+}
+
+/// The optimal assignment of one cluster's `tracks` to its `dets` (global indices).
+fn assign_cluster(
+    hyp: &Hypotheses,
+    tracks: &[usize],
+    dets: &[usize],
+) -> Result<(Vec<Option<usize>>, f64)> {
+    let n = tracks.len();
+    let m = dets.len();
     let miss = -hyp.ln_miss;
     let mut spread = 0.0;
-    for row in &hyp.gated {
+    for &i in tracks {
         let (mut lo, mut hi) = (miss, miss);
-        for (_, l) in row {
+        for (_, l) in &hyp.gated[i] {
             lo = f64::min(lo, -l);
             hi = f64::max(hi, -l);
         }
@@ -80,27 +105,29 @@ pub fn gnn(hyp: &Hypotheses) -> Result<Assignment> {
     let big = 2.0 * spread + miss.abs() + 1.0;
     let cols = m + n;
     let mut cost = vec![big; n * cols];
-    for (i, row) in hyp.gated.iter().enumerate() {
-        for &(j, l) in row {
-            cost[i * cols + j] = -l;
+    for (r, &i) in tracks.iter().enumerate() {
+        for &(j, l) in &hyp.gated[i] {
+            if let Ok(c) = dets.binary_search(&j) {
+                cost[r * cols + c] = -l;
+            }
         }
-        cost[i * cols + m + i] = miss;
+        cost[r * cols + m + r] = miss;
     }
     let (rows, col_of_row) = lsap::solve(n, cols, &cost, false).map_err(|_| Error::Assignment {
         reason: "the assignment solver rejected the costs",
     })?;
-    let mut detection = vec![None; n];
+    let mut chosen = vec![None; n];
     let mut total = 0.0;
-    for (&i, &c) in rows.iter().zip(&col_of_row) {
+    for (&r, &c) in rows.iter().zip(&col_of_row) {
         if c < m {
-            if hyp.ln_ratio(i, c).is_none() {
+            if hyp.ln_ratio(tracks[r], dets[c]).is_none() {
                 return Err(Error::Assignment {
                     reason: "the solver returned a pair outside the gate",
                 });
             }
-            detection[i] = Some(c);
-            total += cost[i * cols + c];
-        } else if c == m + i {
+            chosen[r] = Some(dets[c]);
+            total += cost[r * cols + c];
+        } else if c == m + r {
             total += miss;
         } else {
             return Err(Error::Assignment {
@@ -108,8 +135,5 @@ pub fn gnn(hyp: &Hypotheses) -> Result<Assignment> {
             });
         }
     }
-    Ok(Assignment {
-        detection,
-        cost: total,
-    })
+    Ok((chosen, total))
 }
