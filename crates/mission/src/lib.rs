@@ -63,6 +63,7 @@
 //! # }
 //! ```
 
+mod associate;
 mod error;
 mod figures;
 mod fit;
@@ -78,6 +79,7 @@ mod toml_input;
 mod track;
 mod wind_input;
 
+pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
 pub use fit::{FIT_FILTER_PASSES, FitResult, fit};
