@@ -14,6 +14,8 @@
 //!   ([`RolloutSampler`]).
 //! * [`DroneTracker`]: the drone's own (possibly lost) fixes through `track-core`'s
 //!   Kalman filter with the command as input.
+//! * Sensors: [`DroneSensor`] (what a drone sees of the target and the fix it reports,
+//!   its own position uncertainty included) and the range-scaled [`RangeSensor`].
 //! * Rendezvous: the exact solution of the convex problem "as close as possible to `P_j`
 //!   at step `j`, then least effort" ([`DroneModel::rendezvous_into`]), the follow
 //!   controller ([`DroneModel::follow_into`]) and the whole matrix
@@ -55,10 +57,12 @@ mod error;
 mod model;
 mod rendezvous;
 mod rollout;
+mod sensor;
 mod tracking;
 
 pub use error::{Error, Result};
 pub use model::{Command, DroneModel, DroneParams, PlanarDrone, SpatialDrone, SpeedLimit};
 pub use rendezvous::{FollowSettings, RendezvousReport, RendezvousTable};
 pub use rollout::{Rollout, RolloutSampler, one_sigma_radius};
+pub use sensor::{DroneSensor, RangeSensor, SensorResponse};
 pub use tracking::{DroneFlight, DroneTracker};

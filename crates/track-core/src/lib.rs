@@ -58,6 +58,7 @@ mod filter;
 mod fit;
 mod fix;
 mod forecast;
+mod fusion;
 mod gaussian;
 mod linalg;
 mod model;
@@ -75,6 +76,7 @@ pub use fit::{
 };
 pub use fix::Fix;
 pub use forecast::{Forecast, forecast_steps, standard_normal};
+pub use fusion::{FusedStep, FusedUpdate, SensorFix, filter_fused_steps};
 pub use gaussian::Gaussian;
 pub use linalg::{
     Real, SmallCholesky, check_covariance, matrix_from_rows, psd_sqrt, to_f64, vector_from_slice,

@@ -385,6 +385,13 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         check_finite(&prior.mean, "prior mean")?;
         check_covariance(&prior.cov, "prior covariance")
     }
+
+    /// Overwrites `R` with an already validated, symmetric covariance (the fused filter's
+    /// scratch model for another sensor's fix: `crate::SensorFix` checked it when built).
+    #[inline]
+    pub(crate) fn set_obs_cov_unchecked(&mut self, obs_cov: &SMatrix<T, M, M>) {
+        self.obs_cov = *obs_cov;
+    }
 }
 
 fn detect_selection<T: Real, const S: usize, const M: usize>(

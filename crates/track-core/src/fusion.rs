@@ -1,0 +1,300 @@
+//! Multi-sensor fusion: at each step the radar fix plus any number of fixes of other
+//! sensors (drone-borne ones), each with its own covariance.
+
+use nalgebra::SMatrix;
+
+use crate::filter::{CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, update};
+use crate::linalg::{Real, SmallCholesky, check_symmetric, symmetrise};
+use crate::model::LinearGaussian;
+use crate::{Error, Fix, Gaussian, Result};
+
+/// A fix of a sensor other than the radar at one step: the model's measured quantity
+/// `C x_k` (for the paper's target, its position) with this fix's own noise covariance.
+///
+/// # Math
+///
+/// ```text
+/// z_k = C x_k + e,   e ~ N(0, R_z)   independent of the radar's noise and of x
+/// ```
+///
+/// Any component may be lost (as in a radar [`Fix`]); a lost sensor fix is simply not
+/// given. The covariance must be finite, symmetric and positive definite, checked once
+/// by [`SensorFix::new`], so a filter step can fail only numerically.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorFix<T: Real, const M: usize> {
+    fix: Fix<T, M>,
+    cov: SMatrix<T, M, M>,
+}
+
+impl<T: Real, const M: usize> SensorFix<T, M> {
+    /// A sensor fix with its covariance `R_z` (metres² for a position fix).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NonFinite`] for a non-finite observed component or covariance entry;
+    /// [`Error::NotSymmetric`] or [`Error::NotPositiveDefinite`] for a covariance that
+    /// is not a positive definite matrix.
+    pub fn new(fix: Fix<T, M>, cov: SMatrix<T, M, M>) -> Result<Self> {
+        if let Some(index) = fix.first_non_finite() {
+            return Err(Error::NonFinite {
+                what: "sensor fix",
+                index,
+            });
+        }
+        check_symmetric(&cov, "sensor fix covariance")?;
+        let cov = symmetrise(&cov);
+        if SmallCholesky::new(&cov).is_none() {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "sensor fix covariance",
+                step: None,
+            });
+        }
+        Ok(Self { fix, cov })
+    }
+
+    /// The measured values (lost components marked).
+    pub fn fix(&self) -> &Fix<T, M> {
+        &self.fix
+    }
+
+    /// The noise covariance `R_z`.
+    pub fn cov(&self) -> &SMatrix<T, M, M> {
+        &self.cov
+    }
+}
+
+/// What the command centre receives in one interval: the radar fix (any component may be
+/// lost) and the fixes of the other sensors that reported (each may be missing: it is then
+/// not in `sensors`).
+///
+/// With `sensors` empty this is the paper's radar-only step, and the fused filter gives
+/// bit for bit what [`KalmanFilter::filter`] gives (Joseph and short forms; the
+/// square-root form is updated step by step here, equal up to rounding).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FusedStep<T: Real, const M: usize> {
+    /// The radar's fix, with the model's covariance `R`.
+    pub radar: Fix<T, M>,
+    /// The other sensors' fixes, each with its own covariance, in the order they are
+    /// fused (the posterior does not depend on it, up to rounding).
+    pub sensors: Vec<SensorFix<T, M>>,
+}
+
+impl<T: Real, const M: usize> FusedStep<T, M> {
+    /// A radar-only step.
+    pub fn radar_only(radar: Fix<T, M>) -> Self {
+        Self {
+            radar,
+            sensors: Vec::new(),
+        }
+    }
+
+    /// A step with the radar fix and other sensors' fixes.
+    pub fn new(radar: Fix<T, M>, sensors: Vec<SensorFix<T, M>>) -> Self {
+        Self { radar, sensors }
+    }
+
+    /// The observed components over all sensors (the radar's included).
+    pub fn observed_count(&self) -> usize {
+        self.radar.observed_count()
+            + self
+                .sensors
+                .iter()
+                .map(|s| s.fix.observed_count())
+                .sum::<usize>()
+    }
+}
+
+/// The result of fusing one step's fixes into a predicted belief.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusedUpdate<T: Real, const S: usize> {
+    /// The filtered belief `x_{k|k}` given every fix of the step.
+    pub posterior: Gaussian<T, S>,
+    /// `ln p(radar, z_1, .., z_J | y_{1:k-1})` over the observed components.
+    pub log_likelihood: T,
+    /// The NIS of the stacked measurement, chi-square with [`FusedUpdate::observed`]
+    /// degrees of freedom under the model.
+    pub nis: T,
+    /// The observed components over all the step's fixes.
+    pub observed: usize,
+}
+
+impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
+    /// The update of `prior` with one other sensor's fix: [`KalmanFilter::update`] with
+    /// the fix's covariance in place of the radar's `R`.
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::update`].
+    pub fn update_sensor(
+        &self,
+        prior: &Gaussian<T, S>,
+        fix: &SensorFix<T, M>,
+    ) -> Result<Update<T, S, M>> {
+        let mut scratch = self.model().clone();
+        scratch.set_obs_cov_unchecked(&fix.cov);
+        update(&scratch, self.covariance_update(), prior, &fix.fix, None)
+    }
+
+    /// The update of `prior` with every fix of one step.
+    ///
+    /// # Math
+    ///
+    /// The step's fixes are independent given `x_k`, so stacking them,
+    ///
+    /// ```text
+    /// [y; z_1; ..; z_J] = [C; C; ..; C] x_k + [v; e_1; ..; e_J],
+    /// cov = blockdiag(R, R_1, .., R_J)
+    /// ```
+    ///
+    /// is the same as updating sequentially with each (radar first, then the sensors
+    /// in order): the posterior after the last is `x_k | y, z_1..z_J`, and by the chain
+    /// rule `ln p(y, z_1..z_J) = ln p(y) + Σ_j ln p(z_j | y, z_{<j})` and the stacked
+    /// NIS is the sum of the sequential ones (the sequential innovations are the stacked
+    /// innovation whitened block by block). Each update is [`KalmanFilter::update`]'s
+    /// (the form in [`KalmanFilter::covariance_update`], lost components removed).
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::update`].
+    ///
+    /// # References
+    ///
+    /// Y. Bar-Shalom, X. R. Li, T. Kirubarajan, "Estimation with Applications to
+    /// Tracking and Navigation", 2001, section 3.4 (sequential processing of
+    /// independent measurements).
+    pub fn update_fused(
+        &self,
+        prior: &Gaussian<T, S>,
+        step: &FusedStep<T, M>,
+    ) -> Result<FusedUpdate<T, S>> {
+        let mut scratch = None;
+        fused_update(
+            self.model(),
+            &mut scratch,
+            self.covariance_update(),
+            prior,
+            step,
+            None,
+        )
+    }
+
+    /// The batch filter over fused steps `1..n` from the prior of `x_0`: its output is a
+    /// [`FilterOutput`], so the RTS smoother ([`KalmanFilter::smooth`]) and the forecasts
+    /// ([`KalmanFilter::forecast_after`]) take it unchanged (they need only the predicted
+    /// and filtered beliefs and the dynamics). Per step, `log_likelihood_terms`, `nis`
+    /// and `observed` are those of the whole step ([`FusedUpdate`]).
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::filter`].
+    pub fn filter_fused(
+        &self,
+        prior: &Gaussian<T, S>,
+        steps: &[FusedStep<T, M>],
+    ) -> Result<FilterOutput<T, S>> {
+        let mut out = FilterOutput::with_capacity(steps.len());
+        filter_fused_steps(
+            &self.model(),
+            self.covariance_update(),
+            prior,
+            steps,
+            &mut out,
+        )?;
+        Ok(out)
+    }
+}
+
+/// [`KalmanFilter::filter_fused`] with one model per step (irregular intervals), into a
+/// caller-owned output: `models.at(k)` carries `x_{k-1}` to `x_k` and its `R` is the
+/// radar's at step `k`.
+///
+/// # Errors
+///
+/// As [`crate::filter_steps`].
+pub fn filter_fused_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+    models: &Ms,
+    covariance_update: CovarianceUpdate,
+    prior: &Gaussian<T, S>,
+    steps: &[FusedStep<T, M>],
+    out: &mut FilterOutput<T, S>,
+) -> Result<()> {
+    out.prior = None;
+    out.predicted.clear();
+    out.filtered.clear();
+    out.log_likelihood_terms.clear();
+    out.nis.clear();
+    out.observed.clear();
+    out.log_likelihood = T::zero();
+    if steps.is_empty() {
+        return Err(Error::EmptySequence { what: "fixes" });
+    }
+    if let Some(n) = models.steps()
+        && n < steps.len()
+    {
+        return Err(Error::DimensionMismatch {
+            what: "per-step models",
+            expected: steps.len(),
+            found: n,
+        });
+    }
+    models.at(1).check_prior(prior)?;
+    out.prior = Some(*prior);
+    let per_step = models.steps().is_some();
+    let mut scratch: Option<LinearGaussian<T, S, M>> = None;
+    let mut state = *prior;
+    let mut total = T::zero();
+    for (i, step) in steps.iter().enumerate() {
+        let k = i + 1;
+        let model = models.at(k);
+        if per_step {
+            scratch = None;
+        }
+        let predicted = crate::filter::predict(model, &state);
+        let u = fused_update(
+            model,
+            &mut scratch,
+            covariance_update,
+            &predicted,
+            step,
+            Some(k),
+        )?;
+        total += u.log_likelihood;
+        out.predicted.push(predicted);
+        out.filtered.push(u.posterior);
+        out.log_likelihood_terms.push(u.log_likelihood);
+        out.nis.push(u.nis);
+        out.observed.push(u.observed);
+        state = u.posterior;
+    }
+    out.log_likelihood = total;
+    Ok(())
+}
+
+/// The sequential update of [`KalmanFilter::update_fused`]; `scratch` is a copy of
+/// `model` whose `R` is overwritten by each sensor's (made on first use and kept).
+fn fused_update<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    scratch: &mut Option<LinearGaussian<T, S, M>>,
+    form: CovarianceUpdate,
+    prior: &Gaussian<T, S>,
+    step: &FusedStep<T, M>,
+    k: Option<usize>,
+) -> Result<FusedUpdate<T, S>> {
+    let radar = update(model, form, prior, &step.radar, k)?;
+    let mut out = FusedUpdate {
+        posterior: radar.posterior,
+        log_likelihood: radar.log_likelihood,
+        nis: radar.nis,
+        observed: radar.observed,
+    };
+    for sensor in &step.sensors {
+        let m = scratch.get_or_insert_with(|| model.clone());
+        m.set_obs_cov_unchecked(&sensor.cov);
+        let u = update(m, form, &out.posterior, &sensor.fix, k)?;
+        out.posterior = u.posterior;
+        out.log_likelihood += u.log_likelihood;
+        out.nis += u.nis;
+        out.observed += u.observed;
+    }
+    Ok(out)
+}
