@@ -226,3 +226,154 @@ impl<const S: usize> DenseOracle<S> {
         }
     }
 }
+
+/// One observed block of the stacked Gaussian of [`FusedDenseOracle`]: at step `k`
+/// (1-based), `C x_k + e` with `e ~ N(0, cov)`, independent of every other block, with
+/// lost components marked in `fix`.
+pub struct OracleBlock<const M: usize> {
+    pub step: usize,
+    pub fix: Fix<f64, M>,
+    pub cov: SMatrix<f64, M, M>,
+}
+
+/// The exact posterior of `(x_0..x_N, every block)` by dense linear algebra, for any
+/// number of independent fixes per step with their own covariances (the multi-sensor
+/// oracle). `N` may exceed the last observed step: the states beyond it are the
+/// forecast.
+pub struct FusedDenseOracle<const S: usize> {
+    /// `x_k | every block at steps <= k` (`k = 1..N`).
+    pub filtered: Vec<Gaussian<f64, S>>,
+    /// `x_k | every block` (`k = 0..N`).
+    pub smoothed: Vec<Gaussian<f64, S>>,
+    /// `ln p(every block)` over the observed components.
+    pub log_likelihood: f64,
+}
+
+impl<const S: usize> FusedDenseOracle<S> {
+    pub fn new<const M: usize>(
+        model: &LinearGaussian<f64, S, M>,
+        prior: &Gaussian<f64, S>,
+        steps: usize,
+        blocks: &[OracleBlock<M>],
+    ) -> Self {
+        let n = steps;
+        let nx = S * (n + 1);
+        // Latent noises: x0 - m0, w_1..w_n; each block's noise.
+        let nb = blocks.len();
+        let nxi = nx + M * nb;
+        let t = model.transition();
+        let c = model.observation();
+        let mut powers = vec![SMatrix::<f64, S, S>::identity()];
+        for k in 1..=n {
+            powers.push(t * powers[k - 1]);
+        }
+        // State rows: x_k = T^k m0 + Σ_{j<=k} T^{k-j} ξ_j.
+        let mut lx = DMatrix::<f64>::zeros(nx, nxi);
+        let mut mux = DVector::<f64>::zeros(nx);
+        for k in 0..=n {
+            let mk = powers[k] * prior.mean;
+            for i in 0..S {
+                mux[S * k + i] = mk[i];
+            }
+            for j in 0..=k {
+                let block = powers[k - j];
+                for a in 0..S {
+                    for b in 0..S {
+                        lx[(S * k + a, S * j + b)] = block[(a, b)];
+                    }
+                }
+            }
+        }
+        // Observed rows only: (block, component).
+        let mut rows: Vec<(usize, usize)> = vec![];
+        for (bi, b) in blocks.iter().enumerate() {
+            assert!(b.step >= 1 && b.step <= n, "block step out of range");
+            for a in 0..M {
+                if b.fix.observed()[a] {
+                    rows.push((bi, a));
+                }
+            }
+        }
+        let ny = rows.len();
+        let mut ly = DMatrix::<f64>::zeros(ny, nxi);
+        let mut muy = DVector::<f64>::zeros(ny);
+        let mut yv = DVector::<f64>::zeros(ny);
+        for (r, &(bi, a)) in rows.iter().enumerate() {
+            let k = blocks[bi].step;
+            for col in 0..nxi {
+                let mut s = 0.0;
+                for b in 0..S {
+                    s += c[(a, b)] * lx[(S * k + b, col)];
+                }
+                ly[(r, col)] = s;
+            }
+            let mut m = 0.0;
+            for b in 0..S {
+                m += c[(a, b)] * mux[S * k + b];
+            }
+            muy[r] = m;
+            ly[(r, nx + M * bi + a)] = 1.0;
+            yv[r] = blocks[bi].fix.value()[a];
+        }
+        let mut d = DMatrix::<f64>::zeros(nxi, nxi);
+        for a in 0..S {
+            for b in 0..S {
+                d[(a, b)] = prior.cov[(a, b)];
+                for j in 1..=n {
+                    d[(S * j + a, S * j + b)] = model.process_cov()[(a, b)];
+                }
+            }
+        }
+        for (bi, b) in blocks.iter().enumerate() {
+            for i in 0..M {
+                for j in 0..M {
+                    d[(nx + M * bi + i, nx + M * bi + j)] = b.cov[(i, j)];
+                }
+            }
+        }
+        let sxx = &lx * &d * lx.transpose();
+        let sxy = &lx * &d * ly.transpose();
+        let syy = &ly * &d * ly.transpose();
+        let condition = |upto: usize, k: usize| -> Gaussian<f64, S> {
+            let sel: Vec<usize> = (0..ny)
+                .filter(|&r| blocks[rows[r].0].step <= upto)
+                .collect();
+            let mut mean = SVector::<f64, S>::from_fn(|i, _| mux[S * k + i]);
+            let mut cov = SMatrix::<f64, S, S>::from_fn(|i, j| sxx[(S * k + i, S * k + j)]);
+            if !sel.is_empty() {
+                let m = sel.len();
+                let s = DMatrix::from_fn(m, m, |i, j| syy[(sel[i], sel[j])]);
+                let g = DMatrix::from_fn(S, m, |i, j| sxy[(S * k + i, sel[j])]);
+                let resid = DVector::from_fn(m, |i, _| yv[sel[i]] - muy[sel[i]]);
+                let ch = s.cholesky().expect("oracle S_yy positive definite");
+                let dm = &g * ch.solve(&resid);
+                let dc = &g * ch.solve(&g.transpose());
+                for i in 0..S {
+                    mean[i] += dm[i];
+                    for j in 0..S {
+                        cov[(i, j)] -= dc[(i, j)];
+                    }
+                }
+            }
+            Gaussian { mean, cov }
+        };
+        let filtered = (1..=n).map(|k| condition(k, k)).collect();
+        let smoothed = (0..=n).map(|k| condition(n, k)).collect();
+        let log_likelihood = if ny == 0 {
+            0.0
+        } else {
+            let resid = &yv - &muy;
+            let ch = syy
+                .clone()
+                .cholesky()
+                .expect("oracle S_yy positive definite");
+            let q = resid.dot(&ch.solve(&resid));
+            -0.5 * (ny as f64 * (2.0 * std::f64::consts::PI).ln() + ch.ln_determinant() + q)
+        };
+        Self {
+            filtered,
+            smoothed,
+            log_likelihood,
+        }
+    }
+}

@@ -1,0 +1,319 @@
+//! Multi-sensor fusion (issue 16, point 2): the fused filter, the RTS smoother on its
+//! output, the forecast and the log-likelihood against the dense joint Gaussian of the
+//! states and every sensor's fix (`common::FusedDenseOracle`), with lost fixes of any
+//! sensor and lost radar components; the negative controls drop a drone fix or give it
+//! the radar's `R`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
+mod common;
+
+use common::tolerance::ORACLE_REL;
+use common::{FusedDenseOracle, OracleBlock};
+use nalgebra::{Matrix2, Matrix2x4, SMatrix, SVector, Vector2};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use track_core::{
+    ContinuousModel, CovarianceUpdate, Error, FilterOutput, Fix, FusedStep, Gaussian, KalmanFilter,
+    LinearGaussian, SensorFix, filter_fused_steps,
+};
+
+const FORMS: [CovarianceUpdate; 3] = [
+    CovarianceUpdate::Joseph,
+    CovarianceUpdate::Standard,
+    CovarianceUpdate::SquareRoot,
+];
+
+struct Case {
+    model: LinearGaussian<f64, 4, 2>,
+    prior: Gaussian<f64, 4>,
+    steps: Vec<FusedStep<f64, 2>>,
+}
+
+fn random_cov(rng: &mut ChaCha8Rng, scale: f64) -> Matrix2<f64> {
+    let a = Matrix2::from_fn(|_, _| rng.random_range(-1.0..1.0) * scale);
+    a * a.transpose() + Matrix2::identity() * (0.05 * scale * scale)
+}
+
+fn random_fix(rng: &mut ChaCha8Rng, truth: &Vector2<f64>, p_lost: f64) -> Fix<f64, 2> {
+    let mut v = [None; 2];
+    for (i, slot) in v.iter_mut().enumerate() {
+        if rng.random::<f64>() >= p_lost {
+            *slot = Some(truth[i] + rng.random_range(-10.0..10.0));
+        }
+    }
+    Fix::partial(v)
+}
+
+/// A random case: `paper = true` the paper's viscous target (the filter's structured
+/// fast paths: kinematic transition, position fix), else a random `T` and `C` (the
+/// general paths). `n` steps; each has a radar fix (each component lost with
+/// probability 0.25) and 0 to 3 drone fixes (each component lost with probability 0.1),
+/// with covariances from 0.5 m² to a few hundred; step 1 always has one full drone fix.
+fn case(seed: u64, paper: bool, n: usize) -> Case {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let model = if paper {
+        let target = ContinuousModel::viscous(rng.random_range(0.0..0.3), 0.5).unwrap();
+        LinearGaussian::from_continuous(
+            &target,
+            1.0,
+            track_core::position_observation().unwrap(),
+            Matrix2::identity() * 225.0,
+        )
+        .unwrap()
+    } else {
+        let t = SMatrix::<f64, 4, 4>::from_fn(|i, j| {
+            f64::from(u8::from(i == j)) + rng.random_range(-0.3..0.3)
+        });
+        let q = {
+            let a = SMatrix::<f64, 4, 4>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            a * a.transpose() + SMatrix::identity() * 0.1
+        };
+        let c = Matrix2x4::from_fn(|_, _| rng.random_range(-1.5..1.5));
+        LinearGaussian::from_matrices(t, q, c, random_cov(&mut rng, 6.0)).unwrap()
+    };
+    let prior = Gaussian::new(
+        SVector::from_fn(|_, _| rng.random_range(-5.0..5.0)),
+        SMatrix::<f64, 4, 4>::identity() * 20.0,
+    )
+    .unwrap();
+    let steps = (1..=n)
+        .map(|k| {
+            let truth = Vector2::new(k as f64 * 3.0, -(k as f64));
+            let radar = random_fix(&mut rng, &truth, 0.25);
+            let count = if k == 1 {
+                1
+            } else {
+                rng.random_range(0..4usize)
+            };
+            let sensors = (0..count)
+                .map(|j| {
+                    let scale = rng.random_range(0.7..15.0);
+                    let cov = random_cov(&mut rng, scale);
+                    let p_lost = if k == 1 && j == 0 { 0.0 } else { 0.1 };
+                    SensorFix::new(random_fix(&mut rng, &truth, p_lost), cov).unwrap()
+                })
+                .collect();
+            FusedStep::new(radar, sensors)
+        })
+        .collect();
+    Case {
+        model,
+        prior,
+        steps,
+    }
+}
+
+fn blocks(c: &Case) -> Vec<OracleBlock<2>> {
+    let mut out = vec![];
+    for (i, s) in c.steps.iter().enumerate() {
+        out.push(OracleBlock {
+            step: i + 1,
+            fix: s.radar,
+            cov: *c.model.obs_cov(),
+        });
+        for f in &s.sensors {
+            out.push(OracleBlock {
+                step: i + 1,
+                fix: *f.fix(),
+                cov: *f.cov(),
+            });
+        }
+    }
+    out
+}
+
+/// The largest mismatch, relative to the scale of each compared quantity, of the fused
+/// filter, smoother, forecast (horizon 3) and log-likelihood against the oracle.
+fn worst_mismatch(c: &Case, steps: &[FusedStep<f64, 2>], form: CovarianceUpdate) -> f64 {
+    let n = c.steps.len();
+    let h = 3;
+    let oracle = FusedDenseOracle::new(&c.model, &c.prior, n + h, &blocks(c));
+    let kf = KalmanFilter::new(&c.model).with_covariance_update(form);
+    let out = kf.filter_fused(&c.prior, steps).unwrap();
+    let smoothed = kf.smooth(&out).unwrap();
+    let forecast = kf.forecast_after(&out, h).unwrap();
+    let mut worst = 0f64;
+    let mut cmp = |a: &Gaussian<f64, 4>, b: &Gaussian<f64, 4>| {
+        let scale = a
+            .mean
+            .iter()
+            .chain(a.cov.iter())
+            .chain(b.mean.iter())
+            .chain(b.cov.iter())
+            .fold(1f64, |m, x| m.max(x.abs()));
+        let d = (a.mean - b.mean)
+            .abs()
+            .max()
+            .max((a.cov - b.cov).abs().max());
+        worst = worst.max(d / scale);
+    };
+    for k in 1..=n {
+        cmp(&out.filtered[k - 1], &oracle.filtered[k - 1]);
+    }
+    for k in 0..=n {
+        cmp(&smoothed.states[k], &oracle.smoothed[k]);
+    }
+    for j in 1..=h {
+        cmp(forecast.marginal(j).unwrap(), &oracle.filtered[n + j - 1]);
+    }
+    let l = oracle.log_likelihood;
+    worst.max((out.log_likelihood - l).abs() / l.abs().max(1.0))
+}
+
+const CASES: u64 = 40;
+
+#[test]
+fn fused_filter_smoother_forecast_match_dense_oracle_with_lost_fixes() {
+    for seed in 0..CASES {
+        for paper in [true, false] {
+            let c = case(seed, paper, 6);
+            for form in FORMS {
+                let w = worst_mismatch(&c, &c.steps, form);
+                assert!(
+                    w <= ORACLE_REL,
+                    "seed {seed} paper {paper} {form:?}: worst relative mismatch {w:e}"
+                );
+            }
+        }
+    }
+}
+
+/// Negative control: a filter that drops one drone fix (the first step's) is off the
+/// oracle by far more than the tolerance, in every case and form.
+#[test]
+fn fused_filter_rejects_dropping_a_drone_fix() {
+    for seed in 0..CASES {
+        for paper in [true, false] {
+            let c = case(seed, paper, 6);
+            let mut steps = c.steps.clone();
+            steps[0].sensors.pop();
+            for form in FORMS {
+                let w = worst_mismatch(&c, &steps, form);
+                assert!(w > 1e3 * ORACLE_REL, "seed {seed} paper {paper}: {w:e}");
+            }
+        }
+    }
+}
+
+/// Negative control: a filter that gives the drone fixes the radar's `R` is off the
+/// oracle by far more than the tolerance.
+#[test]
+fn fused_filter_rejects_radar_r_for_drone_fixes() {
+    for seed in 0..CASES {
+        for paper in [true, false] {
+            let c = case(seed, paper, 6);
+            let steps: Vec<_> = c
+                .steps
+                .iter()
+                .map(|s| {
+                    FusedStep::new(
+                        s.radar,
+                        s.sensors
+                            .iter()
+                            .map(|f| SensorFix::new(*f.fix(), *c.model.obs_cov()).unwrap())
+                            .collect(),
+                    )
+                })
+                .collect();
+            for form in FORMS {
+                let w = worst_mismatch(&c, &steps, form);
+                assert!(w > 1e3 * ORACLE_REL, "seed {seed} paper {paper}: {w:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn radar_only_fused_steps_equal_the_plain_filter_bit_for_bit() {
+    for seed in 0..10 {
+        for paper in [true, false] {
+            let c = case(seed, paper, 8);
+            let fixes: Vec<_> = c.steps.iter().map(|s| s.radar).collect();
+            let steps: Vec<_> = fixes.iter().map(|f| FusedStep::radar_only(*f)).collect();
+            for form in [CovarianceUpdate::Joseph, CovarianceUpdate::Standard] {
+                let kf = KalmanFilter::new(&c.model).with_covariance_update(form);
+                assert_eq!(
+                    kf.filter_fused(&c.prior, &steps).unwrap(),
+                    kf.filter(&c.prior, &fixes).unwrap()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn fused_step_scores_add_up_over_sensors() {
+    let c = case(3, true, 6);
+    let kf = KalmanFilter::new(&c.model);
+    let out = kf.filter_fused(&c.prior, &c.steps).unwrap();
+    for (k, s) in c.steps.iter().enumerate() {
+        assert_eq!(out.observed[k], s.observed_count());
+    }
+    let sum: f64 = out.log_likelihood_terms.iter().sum();
+    assert!((sum - out.log_likelihood).abs() <= 1e-12 * sum.abs());
+}
+
+#[test]
+fn per_step_models_give_the_constant_model_result() {
+    let c = case(5, true, 6);
+    let models = vec![c.model.clone(); c.steps.len()];
+    let mut out = FilterOutput::default();
+    filter_fused_steps(
+        &models.as_slice(),
+        CovarianceUpdate::Joseph,
+        &c.prior,
+        &c.steps,
+        &mut out,
+    )
+    .unwrap();
+    let kf = KalmanFilter::new(&c.model);
+    assert_eq!(out, kf.filter_fused(&c.prior, &c.steps).unwrap());
+    // Too few models: a typed error.
+    assert!(matches!(
+        filter_fused_steps(
+            &&models[..3],
+            CovarianceUpdate::Joseph,
+            &c.prior,
+            &c.steps,
+            &mut out
+        ),
+        Err(Error::DimensionMismatch { .. })
+    ));
+}
+
+#[test]
+fn bad_sensor_fixes_are_typed_errors() {
+    let ok = Matrix2::new(2.0, 0.5, 0.5, 1.0);
+    assert!(matches!(
+        SensorFix::new(Fix::full(Vector2::new(f64::NAN, 0.0)), ok),
+        Err(Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        SensorFix::new(
+            Fix::full(Vector2::zeros()),
+            Matrix2::new(2.0, 0.5, 0.4, 1.0)
+        ),
+        Err(Error::NotSymmetric { .. })
+    ));
+    assert!(matches!(
+        SensorFix::new(
+            Fix::full(Vector2::zeros()),
+            Matrix2::new(1.0, 2.0, 2.0, 1.0)
+        ),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        SensorFix::new(
+            Fix::full(Vector2::zeros()),
+            Matrix2::new(f64::INFINITY, 0.0, 0.0, 1.0)
+        ),
+        Err(Error::NonFinite { .. })
+    ));
+    let c = case(1, true, 2);
+    let kf = KalmanFilter::new(&c.model);
+    assert!(matches!(
+        kf.filter_fused(&c.prior, &[]),
+        Err(Error::EmptySequence { .. })
+    ));
+}
