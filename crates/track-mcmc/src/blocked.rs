@@ -13,7 +13,9 @@ use crate::{Error, Result};
 /// of the whole path from `p(x_{0:n} | y_{1:n})`.
 ///
 /// The forward pass is `track-core`'s Kalman filter (so missing fixes, whole or per
-/// component, the Joseph update and the fast paths of the paper's model come with it).
+/// component, the Joseph update and the fast paths of the paper's model come with it),
+/// or its fused filter when the problem has other sensors' fixes
+/// ([`StateSpace::with_sensor_fixes`]); the backward pass is the same for both.
 /// Everything that depends neither on the draw nor, with the noise fixed, on anything
 /// that changes between sweeps (the filter, the backward gains `G_k`, the offsets and the
 /// square roots of the backward conditional covariances) is computed once, by
@@ -110,10 +112,13 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     pub fn refresh(&mut self) -> Result<()> {
         let (mut f, problem) = self.factors();
         match &problem.models {
-            Models::Constant(m) => f.compute(&m, &problem.prior, &problem.fixes),
-            Models::PerStep { steps, .. } => {
-                f.compute(&steps.as_slice(), &problem.prior, &problem.fixes)
-            }
+            Models::Constant(m) => f.compute(&m, &problem.prior, &problem.fixes, &problem.fused),
+            Models::PerStep { steps, .. } => f.compute(
+                &steps.as_slice(),
+                &problem.prior,
+                &problem.fixes,
+                &problem.fused,
+            ),
         }
     }
 
@@ -122,7 +127,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     /// noise-learning samplers do every sweep.
     pub(crate) fn refresh_with<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
         let (mut f, problem) = self.factors();
-        f.compute(models, &problem.prior, &problem.fixes)
+        f.compute(models, &problem.prior, &problem.fixes, &problem.fused)
     }
 
     /// The forward filter alone under `models`, into `out` (the marginal likelihood
@@ -137,6 +142,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
+            &self.problem.fused,
             out,
         )
     }
@@ -148,6 +154,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
+            &self.problem.fused,
             &mut self.filtered,
         )
     }
@@ -210,15 +217,22 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
 
 /// The forward Kalman filter over per-step models into `out`: `track_core::filter_steps`,
 /// which allocates nothing with reserved buffers (a positive definite prior is checked by
-/// a stack Cholesky factor).
+/// a stack Cholesky factor). With other sensors' fixes (`fused` not empty) the fused
+/// filter, whose radar update uses the models' `R` (the learned one) and the sensors'
+/// updates their own covariances.
 fn run_filter<const S: usize, const M: usize, Ms: StepModels<f64, S, M>>(
     models: &Ms,
     covariance_update: CovarianceUpdate,
     prior: &Gaussian<f64, S>,
     fixes: &[track_core::Fix<f64, M>],
+    fused: &[track_core::FusedStep<f64, M>],
     out: &mut FilterOutput<f64, S>,
 ) -> Result<()> {
-    track_core::filter_steps(models, covariance_update, prior, fixes, out)?;
+    if fused.is_empty() {
+        track_core::filter_steps(models, covariance_update, prior, fixes, out)?;
+    } else {
+        track_core::filter_fused_steps(models, covariance_update, prior, fused, out)?;
+    }
     Ok(())
 }
 
@@ -238,8 +252,16 @@ impl<const S: usize> Factors<'_, S> {
         models: &Ms,
         prior: &Gaussian<f64, S>,
         fixes: &[track_core::Fix<f64, M>],
+        fused: &[track_core::FusedStep<f64, M>],
     ) -> Result<()> {
-        run_filter(models, self.covariance_update, prior, fixes, self.filtered)?;
+        run_filter(
+            models,
+            self.covariance_update,
+            prior,
+            fixes,
+            fused,
+            self.filtered,
+        )?;
         self.backward(models, prior, fixes.len())
     }
 

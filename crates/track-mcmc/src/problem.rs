@@ -1,7 +1,7 @@
 //! The sampling problem: models, prior and fixes of one track.
 
 use nalgebra::{SMatrix, SVector};
-use track_core::{Fix, Gaussian, LinearGaussian};
+use track_core::{Fix, FusedStep, Gaussian, LinearGaussian, SensorFix};
 
 use crate::{Error, Result};
 
@@ -34,6 +34,9 @@ pub struct StateSpace<const S: usize, const M: usize> {
     pub(crate) models: Models<S, M>,
     pub(crate) prior: Gaussian<f64, S>,
     pub(crate) fixes: Vec<Fix<f64, M>>,
+    /// With other sensors' fixes ([`StateSpace::with_sensor_fixes`]): one fused step per
+    /// fix, its radar part equal to `fixes[k-1]`; empty for the radar-only network.
+    pub(crate) fused: Vec<FusedStep<f64, M>>,
 }
 
 impl<const S: usize, const M: usize> StateSpace<S, M> {
@@ -102,6 +105,7 @@ impl<const S: usize, const M: usize> StateSpace<S, M> {
             models,
             prior,
             fixes,
+            fused: Vec::new(),
         })
     }
 
@@ -136,6 +140,54 @@ impl<const S: usize, const M: usize> StateSpace<S, M> {
                     forecast
                 }
             }
+        }
+    }
+
+    /// The same track with the fixes of other sensors (drone-borne ones) at each step:
+    /// `sensors[k-1]` holds the fixes of step `k` that arrived (any number, each with
+    /// its own covariance; a missing one is absent), measuring the same `C_k x_k` as the
+    /// radar. Both samplers then draw from `p(x_{0:n} | radar and sensor fixes)`; a
+    /// learned radar noise ([`crate::NoiseGibbs`]: `q`, `R`, Student-t weights) applies
+    /// to the radar's fixes only, the sensors' covariances are known.
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// y_k   = C_k x_k + M_k,     M_k ~ N(0, R_k)          (the radar, eq. 6)
+    /// z_k,j = C_k x_k + e_k,j,   e_k,j ~ N(0, R_k,j)      (sensor j at step k)
+    /// ```
+    ///
+    /// all noises independent: each adds `C_kᵀ R_k,j⁻¹ C_k` to the precision of `x_k`'s
+    /// full conditional (single-site) and one sequential update to the forward filter
+    /// (blocked, [`track_core::KalmanFilter::update_fused`]).
+    ///
+    /// # Errors
+    ///
+    /// [`track_core::Error::DimensionMismatch`] (wrapped) unless there is one list per
+    /// fix.
+    pub fn with_sensor_fixes(mut self, sensors: Vec<Vec<SensorFix<f64, M>>>) -> Result<Self> {
+        if sensors.len() != self.fixes.len() {
+            return Err(track_core::Error::DimensionMismatch {
+                what: "sensor fixes (one list per step)",
+                expected: self.fixes.len(),
+                found: sensors.len(),
+            }
+            .into());
+        }
+        self.fused = self
+            .fixes
+            .iter()
+            .zip(sensors)
+            .map(|(radar, sensors)| FusedStep::new(*radar, sensors))
+            .collect();
+        Ok(self)
+    }
+
+    /// The other sensors' fixes of step `k` (`1..=n`; empty without them).
+    pub fn sensor_fixes(&self, k: usize) -> &[SensorFix<f64, M>] {
+        match k.checked_sub(1).and_then(|i| self.fused.get(i)) {
+            Some(step) => &step.sensors,
+            None => &[],
         }
     }
 

@@ -2,7 +2,7 @@
 
 use nalgebra::{Cholesky, Const, DMatrix, SMatrix, SVector, SymmetricEigen};
 use rand::Rng;
-use track_core::{Fix, LinearGaussian};
+use track_core::{Fix, LinearGaussian, SensorFix};
 
 use crate::problem::StateSpace;
 use crate::sampler::{Propagator, Sampler};
@@ -49,7 +49,9 @@ struct SiteFactor<const S: usize, const M: usize> {
 /// ```
 ///
 /// `R_obs` keeps the observed rows and columns of `R` (a lost component contributes
-/// nothing). The sampler needs `Q_k⁻¹` and `P0⁻¹`: a singular `Q` (or prior) is refused
+/// nothing). Other sensors' fixes `z_k,j` (covariance `R_k,j`, see
+/// [`StateSpace::with_sensor_fixes`]) add `Σ_j C_kᵀ R_k,j,obs⁻¹ C_k` to `Λ_k` and
+/// `Σ_j C_kᵀ R_k,j,obs⁻¹ z_k,j` to `h_k`; their sites get factors of their own. The sampler needs `Q_k⁻¹` and `P0⁻¹`: a singular `Q` (or prior) is refused
 /// with [`Error::SingularCovariance`], never sampled wrongly. Consecutive states are
 /// strongly correlated on this model, so its draws are autocorrelated: compare samplers
 /// by ESS per second, not per sweep.
@@ -172,7 +174,10 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
             };
             let fix = (k > 0).then(|| problem.fixes[k - 1]);
             let mask = fix.as_ref().map_or(0, mask_bits);
-            let cached = if constant {
+            // A site with other sensors' fixes has a precision of its own (their
+            // covariances differ from step to step): never shared.
+            let sensors = problem.sensor_fixes(k);
+            let cached = if constant && sensors.is_empty() {
                 keys.iter().position(|&key| key == (kind, mask))
             } else {
                 None
@@ -180,9 +185,11 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
             let index = match cached {
                 Some(i) => i,
                 None => {
-                    let factor = site_factor_of(&problem, k, &p0_inv, &q_inv, fix.as_ref())?;
+                    let factor =
+                        site_factor_of(&problem, k, &p0_inv, &q_inv, fix.as_ref(), sensors)?;
                     factors.push(factor);
-                    keys.push((kind, mask));
+                    // Kind 3 is never looked up: a sensor site's factor is its own.
+                    keys.push((if sensors.is_empty() { kind } else { 3 }, mask));
                     factors.len() - 1
                 }
             };
@@ -191,6 +198,16 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
                 Some(fix) => f.data * fix.value(),
                 None => SVector::zeros(),
             };
+            if !sensors.is_empty() {
+                // Σ_k Σ_j C_kᵀ R_k,j,obs⁻¹ z_k,j, with Σ = L Lᵀ.
+                let model = problem.model(k);
+                let mut h = SVector::<f64, S>::zeros();
+                for sf in sensors {
+                    let ri = obs_precision(sf.cov(), sf.fix().observed(), Some(k))?;
+                    h += model.observation().transpose() * (ri * sf.fix().value());
+                }
+                d += f.sqrt * (f.sqrt.transpose() * h);
+            }
             if k == 0 {
                 // Σ_0 P0⁻¹ m0 = (Σ_0 P0⁻¹) m0, from the lower factor: Σ = L Lᵀ.
                 d += f.sqrt * (f.sqrt.transpose() * (p0_inv * problem.prior.mean));
@@ -282,8 +299,9 @@ impl<const S: usize, const M: usize> SingleSiteGibbs<S, M> {
         })
     }
 
-    /// The number of distinct factorised full conditionals (for a constant model at most
-    /// `1 + 2^(M+1)`, independent of `n`).
+    /// The number of distinct factorised full conditionals (for a constant model without
+    /// other sensors' fixes at most `1 + 2^(M+1)`, independent of `n`; each site with
+    /// sensor fixes adds its own).
     pub fn distinct_factors(&self) -> usize {
         self.factors.len()
     }
@@ -295,6 +313,7 @@ fn site_factor_of<const S: usize, const M: usize>(
     p0_inv: &SMatrix<f64, S, S>,
     q_inv: &[SMatrix<f64, S, S>],
     fix: Option<&Fix<f64, M>>,
+    sensors: &[SensorFix<f64, M>],
 ) -> Result<SiteFactor<S, M>> {
     // One precision for a constant model, one per step otherwise.
     let qi = |k: usize| &q_inv[if q_inv.len() == 1 { 0 } else { k - 1 }];
@@ -314,6 +333,11 @@ fn site_factor_of<const S: usize, const M: usize>(
         let ct_ri = model.observation().transpose() * ri;
         lambda += ct_ri * model.observation();
         data = ct_ri;
+    }
+    for sf in sensors {
+        let model: &LinearGaussian<f64, S, M> = problem.model(k);
+        let ri = obs_precision(sf.cov(), sf.fix().observed(), Some(k))?;
+        lambda += model.observation().transpose() * ri * model.observation();
     }
     let lambda = (lambda + lambda.transpose()).scale(0.5);
     // Λ is Q⁻¹ (or P0⁻¹, positive definite) plus positive semi-definite terms.
