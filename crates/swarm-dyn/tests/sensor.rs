@@ -3,6 +3,8 @@
 //! physical process (relative measurement plus the drone's own navigation error), the
 //! detection rate, the trait's pluggability and the typed errors of bad parameters.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::tolerance::{FEW_FLOPS_ABS, ONE_ULP};
@@ -216,8 +218,7 @@ fn a_user_sensor_plugs_into_the_trait() {
         .unwrap();
     assert_eq!(*fix.cov(), Matrix2::identity() * 1.25);
     assert!(
-        (&Camera)
-            .simulate(&drone, &drone, &pd, &behind, &mut rng)
+        <&Camera as DroneSensor<2>>::simulate(&&Camera, &drone, &drone, &pd, &behind, &mut rng)
             .unwrap()
             .is_none()
     );
