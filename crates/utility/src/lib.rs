@@ -13,6 +13,10 @@
 //! - [`AreaSurveillance`]: one drone very close plus one or more in a band around a
 //!   stand-off radius.
 //!
+//! A fourth, beyond the paper: [`InformationUtility`], the expected reduction of the
+//! target's position uncertainty (`ln det`, nats) that the drones' own sensors bring,
+//! combinable with the others by [`WeightedSum`].
+//!
 //! Counts have a hard edge or a logistic one ([`Edge`]) so that a local search sees a
 //! slope. The expected utility of a strategy is the mean over a [`Scenarios`] set (target
 //! paths from any sampler or a `track_core::Forecast`, and drone execution noise), with
@@ -74,6 +78,7 @@ mod closest;
 mod edge;
 mod error;
 mod evaluate;
+mod information;
 mod kernel;
 mod math;
 mod scenarios;
@@ -87,6 +92,9 @@ pub use closest::ClosestDrone;
 pub use edge::Edge;
 pub use error::{Error, Result};
 pub use evaluate::{Estimate, Evaluator, PairedEstimate};
+pub use information::{
+    FixModel, InformationUtility, MAX_SENSING_DRONES, WeightedSum, radar_only_position_covs,
+};
 pub use kernel::{DistanceMap, FnMap, Kernel, KernelShape};
 pub use scenarios::Scenarios;
 pub use separable::{MAX_SUM_LANES, Separable};

@@ -38,6 +38,13 @@ pub mod tolerance {
     /// operations, each within an ulp, on values of order 1.
     pub const TEXTBOOK: f64 = 1e-14;
 
+    /// The information utility (2 x 2 information form, Cholesky log-determinants)
+    /// against the brute-force full-state recursion (4 x 4 textbook Kalman updates with
+    /// explicit inverses, one per detected drone): gains of order 1 nat computed from
+    /// covariances of condition number below 1e3, so rounding of ~1e-13 relative;
+    /// 1e-10 absolute leaves a margin of 1000.
+    pub const INFORMATION_ORACLE: f64 = 1e-10;
+
     /// A hand-computed mean, standard deviation or standard error of four small
     /// integers: exact up to the final square root and division.
     pub const EXACT_STATISTICS: f64 = 1e-15;

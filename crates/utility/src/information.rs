@@ -1,0 +1,342 @@
+//! The information utility: the expected reduction of the target's position
+//! uncertainty that the drones' own sensors bring, and the weighted sum that combines
+//! it with the paper's utilities.
+
+use nalgebra::SMatrix;
+use track_core::{Fix, Gaussian, KalmanFilter, SmallCholesky};
+
+use crate::error::{Error, Result};
+use crate::traits::{Discount, Position, Scratch, StepBatch, Strategy, Utility};
+
+/// The most drones with a sensor an [`InformationUtility`] takes: its expectation over
+/// detections enumerates the `2^J` subsets of the drones that can see the target.
+pub const MAX_SENSING_DRONES: usize = 10;
+
+/// What a drone's sensor would report about a target: the probability of a detection and
+/// the covariance (metres²) of the absolute position fix it would give, the drone's own
+/// position uncertainty included (`swarm_dyn::DroneSensor::fix_cov` computes it for the
+/// range-scaled sensor). Closures `Fn(&drone, &target) -> (p, cov)` are fix models.
+pub trait FixModel<const D: usize> {
+    /// `(p_detect, fix covariance)` for a drone at `drone` and a target at `target`.
+    fn look(&self, drone: &Position<D>, target: &Position<D>) -> (f64, SMatrix<f64, D, D>);
+}
+
+impl<const D: usize, F> FixModel<D> for F
+where
+    F: Fn(&Position<D>, &Position<D>) -> (f64, SMatrix<f64, D, D>),
+{
+    fn look(&self, drone: &Position<D>, target: &Position<D>) -> (f64, SMatrix<f64, D, D>) {
+        self(drone, target)
+    }
+}
+
+/// The expected information gain of the drones' fixes about the target's position.
+///
+/// # Math
+///
+/// At step `h` of the horizon the command centre's position covariance without the
+/// drones is `P_h`, the `D x D` position block of the radar-only filter's covariance
+/// (known in advance: for a linear-Gaussian model the covariance does not depend on the
+/// measured values, so [`radar_only_position_covs`] computes it exactly). Drone `j`
+/// at `x^D_j` sees the target at `x` with probability `p_j` and then gives a fix of
+/// covariance `R_j` (both from its [`FixModel`]); the fixes are independent. A position
+/// fix updates only the position marginal, so with the detected set `A`
+///
+/// ```text
+/// P_h⁺(A)⁻¹ = P_h⁻¹ + Σ_{j ∈ A} R_j⁻¹
+/// gain_h(A) = ln det P_h - ln det P_h⁺(A) = ln det(P_h⁻¹ + Σ_{j∈A} R_j⁻¹) + ln det P_h
+/// U_h(x, x^D) = E_A[gain_h(A)] = Σ_A Π_{j∈A} p_j Π_{j∉A} (1 - p_j) gain_h(A)   (nats)
+/// J = Σ_h γ^h U_h                                                     (mission utility)
+/// ```
+///
+/// The expectation over detections is exact (the `2^J` subsets of the drones with
+/// `p_j > 0` are enumerated, [`MAX_SENSING_DRONES`] at most), so it has no Monte Carlo
+/// error at all; the target's position and the drones' execution noise are the
+/// scenarios' (common random numbers), and `R_j` depends on them through the distance.
+///
+/// Each step's gain is measured against the radar-only `P_h`, not against a covariance
+/// already reduced by the drones' earlier fixes: the utility is a sum of per-step
+/// terms, as the planner's incremental evaluation needs (a change of the commands at
+/// step `k` re-evaluates steps `k..H` from the drones' positions there only). It
+/// rewards seeing the target well at every step; the compounding gain (where a fix at
+/// step `h` also lowers `P_{h+1}`, with diminishing returns) is not what it computes.
+///
+/// [`Utility::instantaneous`] has no step, so it uses `P_0`; [`Utility::mission`] and
+/// the evaluation over scenarios use `P_h` at step `h`. Drone `j` of a strategy carries
+/// `sensors[j]`; drones beyond the list carry none (so the utility is invariant to the
+/// order of drones with the same sensor). A step beyond the covariances given, or a fix
+/// model returning a probability outside `[0, 1]` or a covariance that is not positive
+/// definite, makes the value NaN, which the evaluator reports as
+/// [`Error::NonFinite`]: never a silently wrong number.
+///
+/// # References
+///
+/// The expected entropy reduction of sensor management: F. Zhao, J. Shin, J. Reich,
+/// "Information-driven dynamic sensor collaboration", IEEE Signal Processing Magazine
+/// 19(2), 2002; Stone Soup's `ExpectedKLDivergence` reward.
+#[derive(Debug, Clone)]
+pub struct InformationUtility<F, const D: usize> {
+    sensors: Vec<F>,
+    /// `P_h⁻¹` and `ln det P_h`, `h = 0..H`.
+    priors: Vec<(SMatrix<f64, D, D>, f64)>,
+}
+
+impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
+    /// The utility with the radar-only position covariances `position_covs[h]` of the
+    /// horizon's steps and one fix model per drone (drone `j` has `sensors[j]`).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Empty`] for no covariances; [`Error::InvalidParameter`] (`name =
+    /// "sensing drones"`) for more than [`MAX_SENSING_DRONES`] sensors;
+    /// [`Error::NonFinite`] or [`Error::InvalidParameter`] (`name = "position
+    /// covariance"`, the value its step) for a covariance that is not finite, symmetric
+    /// and positive definite.
+    pub fn new(position_covs: &[SMatrix<f64, D, D>], sensors: Vec<F>) -> Result<Self> {
+        if position_covs.is_empty() {
+            return Err(Error::Empty {
+                what: "radar-only position covariances (one per step)",
+            });
+        }
+        if sensors.len() > MAX_SENSING_DRONES {
+            return Err(Error::InvalidParameter {
+                name: "sensing drones",
+                value: sensors.len() as f64,
+                reason: "at most MAX_SENSING_DRONES = 10 drones with sensors",
+            });
+        }
+        let mut priors = Vec::with_capacity(position_covs.len());
+        for (h, p) in position_covs.iter().enumerate() {
+            if let Some(i) = p.iter().position(|x| !x.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: "radar-only position covariance",
+                    index: h * D * D + i,
+                });
+            }
+            let symmetric = (p - p.transpose()).abs().max() <= 1e-9 * p.abs().max();
+            let chol =
+                SmallCholesky::new(p)
+                    .filter(|_| symmetric)
+                    .ok_or(Error::InvalidParameter {
+                        name: "position covariance",
+                        value: h as f64,
+                        reason: "must be symmetric positive definite (the value is its step)",
+                    })?;
+            let inv = chol.solve(&SMatrix::<f64, D, D>::identity());
+            priors.push(((inv + inv.transpose()) * 0.5, chol.ln_determinant()));
+        }
+        Ok(Self { sensors, priors })
+    }
+
+    /// The number of steps whose covariances were given.
+    pub fn horizon(&self) -> usize {
+        self.priors.len()
+    }
+
+    /// The expected gain `U_h` (nats) of drones at `drones` for a target at `target` at
+    /// step `h` (NaN for a step beyond the horizon or a bad fix model output).
+    pub fn gain_at(&self, h: usize, target: &Position<D>, drones: &[Position<D>]) -> f64 {
+        let Some((lambda0, ln_det_p)) = self.priors.get(h) else {
+            return f64::NAN;
+        };
+        let mut infos = [SMatrix::<f64, D, D>::zeros(); MAX_SENSING_DRONES];
+        let mut probs = [0.0; MAX_SENSING_DRONES];
+        let mut active = 0;
+        for (sensor, drone) in self.sensors.iter().zip(drones) {
+            let (p, r) = sensor.look(drone, target);
+            if !(0.0..=1.0).contains(&p) {
+                return f64::NAN;
+            }
+            if p == 0.0 {
+                continue;
+            }
+            let Some(chol) = SmallCholesky::new(&r) else {
+                return f64::NAN;
+            };
+            let inv = chol.solve(&SMatrix::<f64, D, D>::identity());
+            infos[active] = (inv + inv.transpose()) * 0.5;
+            probs[active] = p;
+            active += 1;
+        }
+        let mut expected = 0.0;
+        // Subset `mask` of the active drones: probability and gain.
+        for mask in 1usize..(1 << active) {
+            let mut prob = 1.0;
+            let mut lambda = *lambda0;
+            for j in 0..active {
+                if mask & (1 << j) != 0 {
+                    prob *= probs[j];
+                    lambda += infos[j];
+                } else {
+                    prob *= 1.0 - probs[j];
+                }
+            }
+            if prob == 0.0 {
+                continue;
+            }
+            // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
+            let Some(chol) = SmallCholesky::new(&lambda) else {
+                return f64::NAN;
+            };
+            expected += prob * (chol.ln_determinant() + ln_det_p);
+        }
+        expected
+    }
+}
+
+impl<F: FixModel<D>, const D: usize> Utility<D> for InformationUtility<F, D> {
+    /// The gain at the first step's covariance `P_0` (see the type's docs).
+    fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
+        self.gain_at(0, target, drones)
+    }
+
+    fn mission(
+        &self,
+        target_path: &[Position<D>],
+        strategy: &Strategy<'_, D>,
+        discount: Discount,
+    ) -> Result<f64> {
+        if target_path.len() != strategy.horizon() {
+            return Err(Error::DimensionMismatch {
+                what: "target path length (the strategy's horizon)",
+                expected: strategy.horizon(),
+                found: target_path.len(),
+            });
+        }
+        Ok(target_path
+            .iter()
+            .enumerate()
+            .map(|(h, x)| discount.weight(h) * self.gain_at(h, x, strategy.at(h)))
+            .sum())
+    }
+
+    fn accumulate(
+        &self,
+        batch: &StepBatch<'_, D>,
+        weight: f64,
+        acc: &mut [f64],
+        scratch: &mut Scratch<D>,
+    ) {
+        let h = batch.step();
+        let m = batch.drones().len();
+        let drones = scratch.drones(m);
+        for (s, a) in acc[..batch.scenarios()].iter_mut().enumerate() {
+            for (j, d) in drones.iter_mut().enumerate() {
+                *d = batch.drone(j, s);
+            }
+            *a += weight * self.gain_at(h, &batch.target(s), drones);
+        }
+    }
+}
+
+/// The radar-only position covariances `P_h` (the `D x D` position block, the target
+/// state being positions then velocities) of the steps `n+1 .. n+H` after the present
+/// belief `present`, when the radar's fixes arrive whole at every step (`radar = true`)
+/// or not at all (`false`: the forecast's covariances).
+///
+/// # Math
+///
+/// ```text
+/// P⁻_{h} = T P_{h-1} Tᵀ + Q,   P_h = P⁻_h - P⁻_h Cᵀ (C P⁻_h Cᵀ + R)⁻¹ C P⁻_h   (radar)
+/// ```
+///
+/// by `track-core`'s filter on a placeholder fix (the covariance does not depend on the
+/// value).
+///
+/// # Errors
+///
+/// [`Error::StateTooSmall`] when `S < D`; a [`track_core::Error`] of the filter.
+pub fn radar_only_position_covs<const S: usize, const M: usize, const D: usize>(
+    filter: &KalmanFilter<'_, f64, S, M>,
+    present: &Gaussian<f64, S>,
+    horizon: usize,
+    radar: bool,
+) -> Result<Vec<SMatrix<f64, D, D>>> {
+    if S < D {
+        return Err(Error::StateTooSmall {
+            state: S,
+            dimension: D,
+        });
+    }
+    let mut state = *present;
+    let mut out = Vec::with_capacity(horizon);
+    for _ in 0..horizon {
+        let predicted = filter.predict(&state);
+        state = if radar {
+            let y = filter.model().observation() * predicted.mean;
+            filter.update(&predicted, &Fix::full(y))?.posterior
+        } else {
+            predicted
+        };
+        out.push(SMatrix::from_fn(|i, j| state.cov[(i, j)]));
+    }
+    Ok(out)
+}
+
+/// A weighted sum of two utilities, `w_a U_a + w_b U_b` (an information utility plus
+/// the paper's closest-drone utility, say): the mission utility and the evaluation over
+/// scenarios are the weighted sums of the two's.
+#[derive(Debug, Clone)]
+pub struct WeightedSum<A, B> {
+    a: A,
+    weight_a: f64,
+    b: B,
+    weight_b: f64,
+}
+
+impl<A, B> WeightedSum<A, B> {
+    /// `weight_a · a + weight_b · b`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a non-finite weight.
+    pub fn new(a: A, weight_a: f64, b: B, weight_b: f64) -> Result<Self> {
+        for (name, w) in [("weight_a", weight_a), ("weight_b", weight_b)] {
+            if !w.is_finite() {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: w,
+                    reason: "must be finite",
+                });
+            }
+        }
+        Ok(Self {
+            a,
+            weight_a,
+            b,
+            weight_b,
+        })
+    }
+}
+
+impl<const D: usize, A: Utility<D>, B: Utility<D>> Utility<D> for WeightedSum<A, B> {
+    fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
+        self.weight_a * self.a.instantaneous(target, drones)
+            + self.weight_b * self.b.instantaneous(target, drones)
+    }
+
+    fn mission(
+        &self,
+        target_path: &[Position<D>],
+        strategy: &Strategy<'_, D>,
+        discount: Discount,
+    ) -> Result<f64> {
+        Ok(
+            self.weight_a * self.a.mission(target_path, strategy, discount)?
+                + self.weight_b * self.b.mission(target_path, strategy, discount)?,
+        )
+    }
+
+    fn accumulate(
+        &self,
+        batch: &StepBatch<'_, D>,
+        weight: f64,
+        acc: &mut [f64],
+        scratch: &mut Scratch<D>,
+    ) {
+        self.a
+            .accumulate(batch, weight * self.weight_a, acc, scratch);
+        self.b
+            .accumulate(batch, weight * self.weight_b, acc, scratch);
+    }
+}
