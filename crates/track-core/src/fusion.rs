@@ -147,7 +147,9 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
     /// ```
     ///
     /// is the same as updating sequentially with each (radar first, then the sensors
-    /// in order): the posterior after the last is `x_k | y, z_1..z_J`, and by the chain
+    /// in order; two to eight full sensor fixes are first merged into their
+    /// information-weighted mean, one update for all, with the likelihood's
+    /// `x`-free factor added back: see `combined_update` in the source): the posterior after the last is `x_k | y, z_1..z_J`, and by the chain
     /// rule `ln p(y, z_1..z_J) = ln p(y) + Σ_j ln p(z_j | y, z_{<j})` and the stacked
     /// NIS is the sum of the sequential ones (the sequential innovations are the stacked
     /// innovation whitened block by block). Each update is [`KalmanFilter::update`]'s
@@ -287,6 +289,10 @@ fn fused_update<T: Real, const S: usize, const M: usize>(
         nis: radar.nis,
         observed: radar.observed,
     };
+    let j = step.sensors.len();
+    if (2..=MAX_COMBINED).contains(&j) && step.sensors.iter().all(|s| s.fix.is_full()) {
+        return combined_update(model, scratch, form, out, &step.sensors, k);
+    }
     for sensor in &step.sensors {
         let m = scratch.get_or_insert_with(|| model.clone());
         m.set_obs_cov_unchecked(&sensor.cov);
@@ -296,5 +302,88 @@ fn fused_update<T: Real, const S: usize, const M: usize>(
         out.nis += u.nis;
         out.observed += u.observed;
     }
+    Ok(out)
+}
+
+/// The most full sensor fixes of one step that [`combined_update`] merges.
+const MAX_COMBINED: usize = 8;
+
+/// `ln(2π)`.
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// The update with `J` full sensor fixes at once, merged into their information-weighted
+/// mean (one update instead of `J`):
+///
+/// ```text
+/// Λ = Σ_j R_j⁻¹,   R* = Λ⁻¹,   y* = R* Σ_j R_j⁻¹ z_j
+/// Π_j N(z_j; C x, R_j) = N(y*; C x, R*) · c,   c independent of x:
+/// ln c = -½ [(J-1) M ln 2π + Σ_j ln det R_j - ln det R* + Σ_j (z_j - y*)ᵀ R_j⁻¹ (z_j - y*)]
+/// ```
+///
+/// so the posterior is the update with `(y*, R*)`, the log-likelihood that update's plus
+/// `ln c`, and the stacked NIS that update's plus the within-sensor quadratic form (the
+/// stacked innovation's quadratic form splits so). Falls back to the sequential updates
+/// when a covariance cannot be factorised numerically.
+fn combined_update<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    scratch: &mut Option<LinearGaussian<T, S, M>>,
+    form: CovarianceUpdate,
+    mut out: FusedUpdate<T, S>,
+    sensors: &[SensorFix<T, M>],
+    k: Option<usize>,
+) -> Result<FusedUpdate<T, S>> {
+    let eye = SMatrix::<T, M, M>::identity();
+    let mut infos = [SMatrix::<T, M, M>::zeros(); MAX_COMBINED];
+    let mut lambda = SMatrix::<T, M, M>::zeros();
+    let mut h = nalgebra::SVector::<T, M>::zeros();
+    let mut ln_det_sum = T::zero();
+    let mut ok = true;
+    for (slot, s) in infos.iter_mut().zip(sensors) {
+        // Each R_j was checked positive definite by `SensorFix::new`.
+        let Some(ch) = SmallCholesky::new(&s.cov) else {
+            ok = false;
+            break;
+        };
+        *slot = symmetrise(&ch.solve(&eye));
+        lambda += *slot;
+        h += *slot * s.fix.value();
+        ln_det_sum += ch.ln_determinant();
+    }
+    // Λ is a sum of positive definite information matrices.
+    let lambda = symmetrise(&lambda);
+    let chl = if ok {
+        SmallCholesky::new(&lambda)
+    } else {
+        None
+    };
+    let Some(chl) = chl else {
+        for sensor in sensors {
+            let m = scratch.get_or_insert_with(|| model.clone());
+            m.set_obs_cov_unchecked(&sensor.cov);
+            let u = update(m, form, &out.posterior, &sensor.fix, k)?;
+            out.posterior = u.posterior;
+            out.log_likelihood += u.log_likelihood;
+            out.nis += u.nis;
+            out.observed += u.observed;
+        }
+        return Ok(out);
+    };
+    let r_star = symmetrise(&chl.solve(&eye));
+    let y_star = chl.solve(&h);
+    let mut within = T::zero();
+    for (info, s) in infos.iter().zip(sensors) {
+        let d = s.fix.value() - y_star;
+        within += d.dot(&(info * d));
+    }
+    let m = scratch.get_or_insert_with(|| model.clone());
+    m.set_obs_cov_unchecked(&r_star);
+    let u = update(m, form, &out.posterior, &Fix::full(y_star), k)?;
+    let j: T = crate::linalg::c((sensors.len() - 1) as f64 * M as f64 * LN_2PI);
+    // ln det R* = -ln det Λ.
+    let ln_c = -(j + ln_det_sum + chl.ln_determinant() + within) * crate::linalg::c(0.5);
+    out.posterior = u.posterior;
+    out.log_likelihood += u.log_likelihood + ln_c;
+    out.nis += u.nis + within;
+    out.observed += u.observed * sensors.len();
     Ok(out)
 }

@@ -317,3 +317,57 @@ fn bad_sensor_fixes_are_typed_errors() {
         Err(Error::EmptySequence { .. })
     ));
 }
+
+/// Full sensor fixes of a step are merged into one information-weighted fix (one update
+/// instead of `J`): the same posterior, log-likelihood and NIS as updating with each in
+/// turn, to rounding (`MERGED_FIXES_REL`).
+#[test]
+fn merged_full_sensor_fixes_equal_sequential_updates() {
+    use common::tolerance::MERGED_FIXES_REL;
+    for seed in 0..20 {
+        for paper in [true, false] {
+            let c = case(seed, paper, 1);
+            let kf = KalmanFilter::new(&c.model);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
+            let sensors: Vec<_> = (0..3)
+                .map(|_| {
+                    let scale = rng.random_range(0.7..15.0);
+                    let cov = random_cov(&mut rng, scale);
+                    let v =
+                        Vector2::new(rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0));
+                    SensorFix::new(Fix::full(v), cov).unwrap()
+                })
+                .collect();
+            let step = FusedStep::new(c.steps[0].radar, sensors.clone());
+            let predicted = kf.predict(&c.prior);
+            let merged = kf.update_fused(&predicted, &step).unwrap();
+            let mut seq = kf.update(&predicted, &step.radar).unwrap();
+            let (mut ll, mut nis, mut obs) = (seq.log_likelihood, seq.nis, seq.observed);
+            for s in &sensors {
+                seq = kf.update_sensor(&seq.posterior, s).unwrap();
+                ll += seq.log_likelihood;
+                nis += seq.nis;
+                obs += seq.observed;
+            }
+            let scale = |a: f64, b: f64| 1f64.max(a.abs()).max(b.abs());
+            assert!(
+                (merged.log_likelihood - ll).abs()
+                    <= MERGED_FIXES_REL * scale(ll, merged.log_likelihood)
+            );
+            assert!((merged.nis - nis).abs() <= MERGED_FIXES_REL * scale(nis, merged.nis));
+            assert_eq!(merged.observed, obs);
+            let d = (merged.posterior.cov - seq.posterior.cov)
+                .abs()
+                .max()
+                .max((merged.posterior.mean - seq.posterior.mean).abs().max());
+            let sc = seq
+                .posterior
+                .cov
+                .abs()
+                .max()
+                .max(seq.posterior.mean.abs().max())
+                .max(1.0);
+            assert!(d <= MERGED_FIXES_REL * sc, "seed {seed}: {d:e}");
+        }
+    }
+}

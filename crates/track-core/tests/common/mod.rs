@@ -47,6 +47,13 @@ pub mod tolerance {
     /// a few units each, up to about `n u Σ|terms|` = 400 x 6e-8 x 2000 = 0.05 in the
     /// worst case (the square-root filter: 0.008 measured); 0.1.
     pub const LONG_RUN_F32_LOGLIK_ABS: f64 = 0.1;
+    /// The fused update with a step's full sensor fixes merged into one
+    /// information-weighted fix against the sequential updates, one per fix: the same
+    /// quantities through 2 x 2 inverses and a within-sensor quadratic form instead of
+    /// `J` Kalman updates, on covariances of condition number up to ~1e3 (random
+    /// sensor covariances 0.05 to 225 m², priors of 20): rounding amplified by the
+    /// conditioning, ~1e-12 measured; 1e-9 relative leaves a margin.
+    pub const MERGED_FIXES_REL: f64 = 1e-9;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
