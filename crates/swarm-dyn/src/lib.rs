@@ -19,6 +19,8 @@
 //!   ([`RolloutSampler`]).
 //! * [`DroneTracker`]: the drone's own (possibly lost) fixes through `track-core`'s
 //!   Kalman filter with the command as input.
+//! * Sensors: [`DroneSensor`] (what a drone sees of the target and the fix it reports,
+//!   its own position uncertainty included) and the range-scaled [`RangeSensor`].
 //! * Rendezvous: the exact solution of the convex problem "as close as possible to `P_j`
 //!   at step `j`, then least effort" ([`DroneModel::rendezvous_into`]), the follow
 //!   controller ([`DroneModel::follow_into`]) and the whole matrix
@@ -69,6 +71,7 @@ mod model;
 mod rendezvous;
 mod rollout;
 mod speed_limit;
+mod sensor;
 mod tracking;
 mod wind;
 mod wind_tracking;
@@ -78,6 +81,7 @@ pub use model::{Command, DroneModel, DroneParams, PlanarDrone, SpatialDrone, Spe
 pub use rendezvous::{FollowSettings, RendezvousReport, RendezvousTable};
 pub use rollout::{Rollout, RolloutSampler, one_sigma_radius};
 pub use speed_limit::{AdmissibleDisc, SPEED_SLACK, SpeedLimitKind};
+pub use sensor::{DroneSensor, RangeSensor, SensorResponse};
 pub use tracking::{DroneFlight, DroneTracker};
 pub use wind::{
     PlanarWindyDrone, Wind, WindAxis, WindDrift, WindFlight, WindGrid, WindyDrone, wind_axis,

@@ -63,6 +63,7 @@ mod filter;
 mod fit;
 mod fix;
 mod forecast;
+mod fusion;
 mod gaussian;
 mod inputs;
 mod linalg;
@@ -83,6 +84,7 @@ pub use fit::{
 };
 pub use fix::Fix;
 pub use forecast::{Forecast, forecast_steps, standard_normal};
+pub use fusion::{FusedStep, FusedUpdate, SensorFix, filter_fused_steps};
 pub use gaussian::Gaussian;
 pub use inputs::{ControlInputs, WithInputs};
 pub use linalg::{

@@ -16,7 +16,9 @@ use crate::{Error, Result};
 /// of the whole path from `p(x_{0:n} | y_{1:n})`.
 ///
 /// The forward pass is `track-core`'s Kalman filter (so missing fixes, whole or per
-/// component, the Joseph update and the fast paths of the paper's model come with it).
+/// component, the Joseph update and the fast paths of the paper's model come with it),
+/// or its fused filter when the problem has other sensors' fixes
+/// ([`StateSpace::with_sensor_fixes`]); the backward pass is the same for both.
 /// Everything that depends neither on the draw nor, with the noise fixed, on anything
 /// that changes between sweeps (the filter, the backward gains `G_k`, the offsets and the
 /// square roots of the backward conditional covariances) is computed once, by
@@ -145,6 +147,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
+            &self.problem.fused,
             out,
         )
     }
@@ -157,6 +160,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
             self.covariance_update,
             &self.problem.prior,
             &self.problem.fixes,
+            &self.problem.fused,
             &mut self.filtered,
         )
     }
@@ -221,21 +225,35 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
 /// which allocates nothing with reserved buffers (a positive definite prior is checked by
 /// a stack Cholesky factor). With known inputs the predicted means carry them
 /// (`m⁻_k = T_k m_{k-1} + b_k`), and so do the backward offsets computed from them.
+/// With other sensors' fixes (`fused` not empty) the fused filter, whose radar update
+/// uses the models' `R` (the learned one) and the sensors' updates their own
+/// covariances.
 fn run_filter<const S: usize, const M: usize, Ms: StepModels<f64, S, M>>(
     models: &Ms,
     inputs: Option<&ControlInputs<f64, S>>,
     covariance_update: CovarianceUpdate,
     prior: &Gaussian<f64, S>,
     fixes: &[track_core::Fix<f64, M>],
+    fused: &[track_core::FusedStep<f64, M>],
     out: &mut FilterOutput<f64, S>,
 ) -> Result<()> {
-    match inputs {
-        None => track_core::filter_steps(models, covariance_update, prior, fixes, out)?,
-        Some(inputs) => track_core::filter_steps(
+    match (inputs, fused.is_empty()) {
+        (None, true) => track_core::filter_steps(models, covariance_update, prior, fixes, out)?,
+        (Some(inputs), true) => track_core::filter_steps(
             &inputs.over(Borrowed(models)),
             covariance_update,
             prior,
             fixes,
+            out,
+        )?,
+        (None, false) => {
+            track_core::filter_fused_steps(models, covariance_update, prior, fused, out)?
+        }
+        (Some(inputs), false) => track_core::filter_fused_steps(
+            &inputs.over(Borrowed(models)),
+            covariance_update,
+            prior,
+            fused,
             out,
         )?,
     }
@@ -280,6 +298,7 @@ impl<const S: usize> Factors<'_, S> {
             self.covariance_update,
             &problem.prior,
             &problem.fixes,
+            &problem.fused,
             self.filtered,
         )?;
         self.backward(models, &problem.prior, problem.fixes.len())
