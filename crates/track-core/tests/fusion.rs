@@ -371,3 +371,94 @@ fn merged_full_sensor_fixes_equal_sequential_updates() {
         }
     }
 }
+
+/// Shifts every observed component of `fix` by `-shift`.
+fn shifted(fix: &Fix<f64, 2>, shift: &Vector2<f64>) -> Fix<f64, 2> {
+    Fix::partial([fix.get(0).map(|v| v - shift[0]), fix.get(1).map(|v| v - shift[1])])
+}
+
+/// Known control inputs through the fused filter (issues 14 and 16 together). Oracle:
+/// with the deterministic offset `d_k = T d_{k-1} + b_k`, `d_0 = 0`, the state
+/// `z_k = x_k - d_k` follows the model without inputs and every sensor's fix becomes
+/// `y - C d_k`; so the fused filter with inputs must equal the fused filter without
+/// them on the shifted fixes, its means moved by `d_k` and its covariances and
+/// log-likelihood unchanged (the no-input fused filter is checked against the dense
+/// joint Gaussian above). Negative control: the same comparison without the inputs in
+/// the filter misses by the size of the inputs (about 1, against `ORACLE_REL`).
+#[test]
+fn fused_filter_with_inputs_matches_the_offset_oracle() {
+    for seed in 0..6 {
+        for paper in [true, false] {
+            let c = case(40 + seed, paper, 10);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let effects: Vec<SVector<f64, 4>> = (0..10)
+                .map(|_| SVector::from_fn(|_, _| rng.random_range(-2.0..2.0)))
+                .collect();
+            let inputs = track_core::ControlInputs::from_effects(effects.clone()).unwrap();
+            let t = *c.model.transition();
+            let cm = *c.model.observation();
+            let mut d = SVector::<f64, 4>::zeros();
+            let mut offsets = vec![];
+            let shifted_steps: Vec<_> = c
+                .steps
+                .iter()
+                .zip(&effects)
+                .map(|(s, b)| {
+                    d = t * d + b;
+                    offsets.push(d);
+                    let y = cm * d;
+                    FusedStep::new(
+                        shifted(&s.radar, &y),
+                        s.sensors
+                            .iter()
+                            .map(|f| SensorFix::new(shifted(f.fix(), &y), *f.cov()).unwrap())
+                            .collect(),
+                    )
+                })
+                .collect();
+            for form in FORMS {
+                let run = |with_inputs: bool| {
+                    let mut out = FilterOutput::default();
+                    if with_inputs {
+                        filter_fused_steps(
+                            &inputs.over(&c.model),
+                            form,
+                            &c.prior,
+                            &c.steps,
+                            &mut out,
+                        )
+                    } else {
+                        filter_fused_steps(&&c.model, form, &c.prior, &c.steps, &mut out)
+                    }
+                    .unwrap();
+                    out
+                };
+                let mut oracle = FilterOutput::default();
+                filter_fused_steps(&&c.model, form, &c.prior, &shifted_steps, &mut oracle)
+                    .unwrap();
+                let mismatch = |out: &FilterOutput<f64, 4>| {
+                    let mut worst: f64 = 0.0;
+                    for k in 0..10 {
+                        let scale = 1.0 + offsets[k].amax() + oracle.filtered[k].mean.amax();
+                        let dm = (out.filtered[k].mean - oracle.filtered[k].mean - offsets[k])
+                            .amax()
+                            / scale;
+                        let dp = (out.filtered[k].cov - oracle.filtered[k].cov).amax()
+                            / oracle.filtered[k].cov.amax();
+                        worst = worst.max(dm).max(dp);
+                    }
+                    let dl = (out.log_likelihood - oracle.log_likelihood).abs()
+                        / (1.0 + oracle.log_likelihood.abs());
+                    worst.max(dl)
+                };
+                let good = mismatch(&run(true));
+                assert!(good <= ORACLE_REL, "seed {seed} paper {paper} {form:?}: {good:e}");
+                let control = mismatch(&run(false));
+                assert!(
+                    control > 1e3 * ORACLE_REL,
+                    "control seed {seed} paper {paper} {form:?}: {control:e}"
+                );
+            }
+        }
+    }
+}
