@@ -10,7 +10,8 @@
 //! 21 by default), printing the median ns per step of each side and the median of the
 //! per-round ratios; then the same passes as one criterion group (`kf_hand_100k`).
 //! Targets: the general step at most 1.0x `step_joseph`, the paper-structure step at most
-//! 1.0x `step_struct_cv`. `KF_AB_ONLY=1` skips the criterion group; `KF_AB_SIDES=a,b` runs
+//! 1.0x `step_struct_cv`. The `lib_*_upper_*` sides use `CovarianceUpdate::JosephUpper`
+//! (Joseph's form evaluated on the upper triangle; not the default). `KF_AB_ONLY=1` skips the criterion group; `KF_AB_SIDES=a,b` runs
 //! only the named sides (and skips the agreement check).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -23,7 +24,9 @@ use criterion::Criterion;
 use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, simulate};
+use track_core::{
+    ContinuousModel, CovarianceUpdate, Fix, Gaussian, KalmanFilter, LinearGaussian, simulate,
+};
 
 const STEPS: usize = 100_000;
 
@@ -105,7 +108,24 @@ fn hand_struct_cv(inp: &Inputs) -> (V4, M4) {
 /// `KalmanFilter::step` over all fixes; the final state and the summed log-likelihood.
 #[inline(never)]
 fn lib_step(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> (Gaussian<f64, 4>, f64) {
-    let kf = KalmanFilter::new(black_box(model));
+    lib_step_with(model, CovarianceUpdate::Joseph, inp)
+}
+
+/// `KalmanFilter::step` with [`UPPER`].
+#[inline(never)]
+fn lib_step_upper(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> (Gaussian<f64, 4>, f64) {
+    lib_step_with(model, UPPER, inp)
+}
+
+/// `KalmanFilter::step` with the covariance update `form`, inlined into each caller so
+/// that the form is a constant there (as in an embedder's filter).
+#[inline(always)]
+fn lib_step_with(
+    model: &LinearGaussian<f64, 4, 2>,
+    form: CovarianceUpdate,
+    inp: &Inputs,
+) -> (Gaussian<f64, 4>, f64) {
+    let kf = KalmanFilter::new(black_box(model)).with_covariance_update(form);
     let mut state = inp.prior;
     let mut ll = 0.0;
     for fix in black_box(&inp.fixes) {
@@ -119,7 +139,23 @@ fn lib_step(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> (Gaussian<f64, 4
 /// `KalmanFilter::step_lean` over all fixes; the final state.
 #[inline(never)]
 fn lib_lean(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> Gaussian<f64, 4> {
-    let kf = KalmanFilter::new(black_box(model));
+    lib_lean_with(model, CovarianceUpdate::Joseph, inp)
+}
+
+/// `KalmanFilter::step_lean` with [`UPPER`].
+#[inline(never)]
+fn lib_lean_upper(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> Gaussian<f64, 4> {
+    lib_lean_with(model, UPPER, inp)
+}
+
+/// `KalmanFilter::step_lean` with the covariance update `form` (inlined, as above).
+#[inline(always)]
+fn lib_lean_with(
+    model: &LinearGaussian<f64, 4, 2>,
+    form: CovarianceUpdate,
+    inp: &Inputs,
+) -> Gaussian<f64, 4> {
+    let kf = KalmanFilter::new(black_box(model)).with_covariance_update(form);
     let mut state = inp.prior;
     for fix in black_box(&inp.fixes) {
         state = kf.step_lean(&state, fix).unwrap();
@@ -128,6 +164,9 @@ fn lib_lean(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> Gaussian<f64, 4>
 }
 
 type Side = (&'static str, Box<dyn Fn(&Inputs)>);
+
+/// The faster evaluation of Joseph's form (not the default: other rounding).
+const UPPER: CovarianceUpdate = CovarianceUpdate::JosephUpper;
 
 fn sides() -> Vec<Side> {
     vec![
@@ -173,6 +212,30 @@ fn sides() -> Vec<Side> {
                 black_box(lib_lean(&i.structured, i));
             }),
         ),
+        (
+            "lib_general_upper_step",
+            Box::new(|i| {
+                black_box(lib_step_upper(&i.general, i));
+            }),
+        ),
+        (
+            "lib_general_upper_lean",
+            Box::new(|i| {
+                black_box(lib_lean_upper(&i.general, i));
+            }),
+        ),
+        (
+            "lib_paper_upper_step",
+            Box::new(|i| {
+                black_box(lib_step_upper(&i.structured, i));
+            }),
+        ),
+        (
+            "lib_paper_upper_lean",
+            Box::new(|i| {
+                black_box(lib_lean_upper(&i.structured, i));
+            }),
+        ),
     ]
 }
 
@@ -194,12 +257,18 @@ fn check_agreement(inp: &Inputs) {
     let (s, _) = lib_step(&inp.structured, inp);
     let gl = lib_lean(&inp.general, inp);
     let sl = lib_lean(&inp.structured, inp);
+    let (gu, _) = lib_step_upper(&inp.general, inp);
+    let (su, _) = lib_step_upper(&inp.structured, inp);
+    let gul = lib_lean_upper(&inp.general, inp);
+    let sul = lib_lean_upper(&inp.structured, inp);
     for (m, p) in [
         (xs, ps),
         (g.mean, g.cov),
         (s.mean, s.cov),
         (gl.mean, gl.cov),
         (sl.mean, sl.cov),
+        (gu.mean, gu.cov),
+        (su.mean, su.cov),
     ] {
         let dm = (m - xj).amax() / xj.amax();
         let dp = (p - pj).amax() / pj.amax();
@@ -207,6 +276,8 @@ fn check_agreement(inp: &Inputs) {
     }
     assert_eq!(g, gl);
     assert_eq!(s, sl);
+    assert_eq!(gu, gul);
+    assert_eq!(su, sul);
 }
 
 fn ab(inp: &Inputs) {
@@ -256,6 +327,10 @@ fn ab(inp: &Inputs) {
         ("lib_paper_step", "hand_step_struct_cv"),
         ("lib_paper_lean", "hand_step_struct_cv"),
         ("lib_paper_lean", "hand_step_struct"),
+        ("lib_general_upper_step", "hand_step_joseph"),
+        ("lib_general_upper_lean", "hand_step_joseph"),
+        ("lib_paper_upper_step", "hand_step_struct_cv"),
+        ("lib_paper_upper_lean", "hand_step_struct_cv"),
     ] {
         let (Some(ia), Some(ib)) = (idx(a), idx(b)) else {
             continue;

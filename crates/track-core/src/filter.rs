@@ -45,6 +45,20 @@ pub enum CovarianceUpdate {
     /// from step to step; a single [`KalmanFilter::update`] factors its prior first. For
     /// the factors themselves: [`crate::SquareRootFilter`].
     SquareRoot,
+    /// Joseph's form, as [`CovarianceUpdate::Joseph`], evaluated with fewer operations:
+    /// `(I - K C) P (I - K C)ᵀ + K R Kᵀ = L P - F Kᵀ` with `L P = P - K C P` and
+    /// `F = (L P) Cᵀ - K R` on the upper triangle, mirrored, and the predict's
+    /// `T P Tᵀ + Q` on the upper triangle (whole columns with the paper's `T`), mirrored.
+    ///
+    /// The same guarantees as `Joseph` (an identity in the gain, so insensitive to its
+    /// rounding to first order; accurate where the short form cancels; exactly symmetric
+    /// outputs; the same checks and errors), tested beside it in `tests/joseph.rs` and
+    /// `tests/joseph_upper.rs`; the same results up to rounding, not bit for bit (which
+    /// is why it is not the default: the default's numbers, such as those the README
+    /// quotes, stay as they are). About 25 % fewer instructions per 4x2 step than
+    /// `Joseph` (`docs/benchmarks/track-core.md`, "Kalman step against the hand-written
+    /// filter").
+    JosephUpper,
 }
 
 /// The result of one measurement update.
@@ -380,7 +394,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// One prediction `x_{k|k-1}` from `x_{k-1|k-1}`.
     #[inline]
     pub fn predict(&self, state: &Gaussian<T, S>) -> Gaussian<T, S> {
-        predict(self.model, state)
+        predict_for(self.model, self.covariance_update, state)
     }
 
     /// One prediction with a known input: `m⁻ = T m + input`, where `input = B u` is the
@@ -391,7 +405,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
         state: &Gaussian<T, S>,
         input: &SVector<T, S>,
     ) -> Gaussian<T, S> {
-        let mut p = predict(self.model, state);
+        let mut p = predict_for(self.model, self.covariance_update, state);
         p.mean += input;
         p
     }
@@ -517,7 +531,7 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
     for (i, fix) in fixes.iter().enumerate() {
         let k = i + 1;
         let model = models.at(k);
-        let predicted = predict(model, &state);
+        let predicted = predict_for(model, covariance_update, &state);
         let u = update(model, covariance_update, &predicted, fix, Some(k))?;
         total += u.log_likelihood;
         out.predicted.push(predicted);
@@ -529,6 +543,21 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
     }
     out.log_likelihood = total;
     Ok(())
+}
+
+/// The prediction of the filter with covariance update `form`: [`predict_upper`] for
+/// [`CovarianceUpdate::JosephUpper`], [`predict`] otherwise.
+#[inline(always)]
+pub(crate) fn predict_for<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    form: CovarianceUpdate,
+    state: &Gaussian<T, S>,
+) -> Gaussian<T, S> {
+    if form == CovarianceUpdate::JosephUpper {
+        predict_upper(model, state)
+    } else {
+        predict(model, state)
+    }
 }
 
 /// `x_{k|k-1}` from `x_{k-1|k-1}` under `model`.
@@ -595,6 +624,141 @@ fn predict_kinematic<T: Real, const S: usize, const M: usize>(
     Gaussian { mean, cov }
 }
 
+/// The prediction of [`CovarianceUpdate::JosephUpper`]: [`predict`] with `T P Tᵀ + Q`
+/// on the upper triangle, mirrored (the same up to rounding).
+#[inline(always)]
+fn predict_upper<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    state: &Gaussian<T, S>,
+) -> Gaussian<T, S> {
+    match model.structure.kinematic {
+        Some((a, b)) => predict_kinematic_columns(model, state, a, b),
+        None => {
+            let t = model.transition();
+            Gaussian {
+                mean: t * state.mean,
+                cov: congruence_upper(t, &state.cov, model.process_cov()),
+            }
+        }
+    }
+}
+
+/// [`predict_kinematic`] for [`CovarianceUpdate::JosephUpper`]: the same blocks
+/// (positions p, velocities v),
+///
+/// ```text
+/// m_p' = m_p + a m_v,  m_v' = b m_v
+/// P_pp' = P_pp + a (P_pv + P_vp) + a² P_vv + Q_pp
+/// P_pv' = b (P_pv + a P_vv) + Q_pv,        P_vv' = b² P_vv + Q_vv
+/// ```
+///
+/// computed as `T P` then `(T P) Tᵀ` by whole columns, its upper triangle mirrored, so
+/// the result is exactly symmetric.
+#[inline(always)]
+fn predict_kinematic_columns<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    state: &Gaussian<T, S>,
+    a: T,
+    b: T,
+) -> Gaussian<T, S> {
+    let d = S / 2;
+    let mut mean = state.mean;
+    for i in 0..d {
+        mean[i] += a * state.mean[d + i];
+        mean[d + i] = b * state.mean[d + i];
+    }
+    // T P: in every column, the position rows gain a times the velocity rows, which are
+    // scaled by b; then (T P) Tᵀ the same on the columns. Whole columns, so that the
+    // compiler vectorises them; the upper triangle is mirrored for exact symmetry.
+    let mut cov = state.cov;
+    for col in 0..S {
+        for i in 0..d {
+            let v = cov[(d + i, col)];
+            cov[(i, col)] += a * v;
+            cov[(d + i, col)] = b * v;
+        }
+    }
+    for j in 0..d {
+        for i in 0..S {
+            let v = cov[(i, d + j)];
+            cov[(i, j)] += a * v;
+            cov[(i, d + j)] = b * v;
+        }
+    }
+    cov += model.process_cov();
+    mirror_upper(&mut cov);
+    Gaussian { mean, cov }
+}
+
+/// `T P Tᵀ + Q` on the upper triangle, column by column, mirrored: exactly symmetric
+/// (`Q` is, by construction of the model) with 40 of the second product's 64
+/// multiplications for `S = 4`.
+#[inline(always)]
+fn congruence_upper<T: Real, const S: usize>(
+    t: &SMatrix<T, S, S>,
+    p: &SMatrix<T, S, S>,
+    q: &SMatrix<T, S, S>,
+) -> SMatrix<T, S, S> {
+    let tp = t * p;
+    let mut out = *q;
+    for j in 0..S {
+        for l in 0..S {
+            let tjl = t[(j, l)];
+            for i in 0..=j {
+                out[(i, j)] += tp[(i, l)] * tjl;
+            }
+        }
+    }
+    mirror_upper(&mut out);
+    out
+}
+
+/// Copies the upper triangle onto the lower one.
+#[inline(always)]
+fn mirror_upper<T: Real, const S: usize>(m: &mut SMatrix<T, S, S>) {
+    for j in 0..S {
+        for i in (j + 1)..S {
+            m[(i, j)] = m[(j, i)];
+        }
+    }
+}
+
+/// Joseph's form `(I - K C) P (I - K C)ᵀ + K R Kᵀ` for the gain `K`, from `L P` and
+/// `F = (L P) Cᵀ - K R` (`L = I - K C`), on the upper triangle, mirrored:
+///
+/// ```text
+/// L P Lᵀ + K R Kᵀ = L P - (L P) Cᵀ Kᵀ + K R Kᵀ = L P - F Kᵀ
+/// entry (i, j), i <= j:   (L P)_ij - F_i·K_j        (rows F_i, K_j)
+/// ```
+///
+/// An identity in `K`, so this is Joseph's form (insensitive to the gain's rounding to
+/// first order), and it keeps the form's accuracy where the short one cancels
+/// (`tests/consistency.rs`): the rounding of `L P` enters both terms alike, and `F`
+/// (about `-(K S - P Cᵀ)`, the gain's residual) is small. Exactly symmetric by the
+/// mirroring. For `S = 4`, `M = 2` the two terms cost 16 + 20 multiplications, where
+/// `(L P) Lᵀ + K R Kᵀ` as products and symmetrised cost 32 + 48.
+///
+/// A lost component `j` has a zero column `j` of `K`, so column `j` of `F` is not used:
+/// the reduced update.
+#[inline(always)]
+fn joseph_from<T: Real, const S: usize, const M: usize>(
+    lp: &SMatrix<T, S, S>,
+    f: &SMatrix<T, S, M>,
+    k: &SMatrix<T, S, M>,
+) -> SMatrix<T, S, S> {
+    let mut out = *lp;
+    for j in 0..S {
+        for l in 0..M {
+            let kjl = k[(j, l)];
+            for i in 0..=j {
+                out[(i, j)] -= f[(i, l)] * kjl;
+            }
+        }
+    }
+    mirror_upper(&mut out);
+    out
+}
+
 /// `ln(2π)`.
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
@@ -642,8 +806,14 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     if form == CovarianceUpdate::SquareRoot {
         return crate::square_root::update_gaussian(model, prior, fix, step);
     }
-    if full && model.structure.positions && form == CovarianceUpdate::Joseph {
-        return update_positions::<T, S, M, SCORE>(model, prior, fix, step);
+    if full
+        && model.structure.positions
+        && matches!(
+            form,
+            CovarianceUpdate::Joseph | CovarianceUpdate::JosephUpper
+        )
+    {
+        return update_positions::<T, S, M, SCORE>(model, form, prior, fix, step);
     }
     let p = &prior.cov;
     let r = model.obs_cov();
@@ -698,10 +868,21 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
                 Some(sel) => SMatrix::from_fn(|i, j| lp[(i, sel[j])]),
                 None => lp * model.observation().transpose(),
             };
-            lp - lp_ct * gain.transpose() + gain * r * gain.transpose()
+            symmetrise(&(lp - lp_ct * gain.transpose() + gain * r * gain.transpose()))
+        }
+        CovarianceUpdate::JosephUpper => {
+            // Joseph's form as L P - F Kᵀ (joseph_from), with the same L P and (L P) Cᵀ.
+            let lp = p - gain * pct.transpose();
+            let lp_ct: SMatrix<T, S, M> = match sel {
+                Some(sel) => SMatrix::from_fn(|i, j| lp[(i, sel[j])]),
+                None => lp * model.observation().transpose(),
+            };
+            joseph_from(&lp, &(lp_ct - gain * r), &gain)
         }
         // SquareRoot returned above; the short form's product if ever reached.
-        CovarianceUpdate::Standard | CovarianceUpdate::SquareRoot => p - gain * pct.transpose(),
+        CovarianceUpdate::Standard | CovarianceUpdate::SquareRoot => {
+            symmetrise(&(p - gain * pct.transpose()))
+        }
     };
     let nis = chol.mahalanobis(&innovation);
     // A fix so far out (|y| ~ 1e300) that the result overflows is an error, not an
@@ -716,10 +897,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
         }
     }
     Ok(Update {
-        posterior: Gaussian {
-            mean,
-            cov: symmetrise(&cov),
-        },
+        posterior: Gaussian { mean, cov },
         innovation,
         innovation_cov: s,
         nis,
@@ -775,9 +953,13 @@ fn overflow(step: Option<usize>) -> Error {
 /// ```
 ///
 /// which are the blocks of `L P Lᵀ + K R Kᵀ`: the same Joseph form, without its zeros.
+/// For [`CovarianceUpdate::JosephUpper`] (`form`), the covariance is instead
+/// `L P - F Kᵀ` of [`joseph_from`], with `K = [K_p; K_v]`, `C P = [A B]` and
+/// `(L P) Cᵀ` the first `M` columns of `L P`.
 #[inline(always)]
 fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
+    form: CovarianceUpdate,
     prior: &Gaussian<T, S>,
     fix: &Fix<T, M>,
     step: Option<usize>,
@@ -804,6 +986,25 @@ fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     for i in 0..M {
         mean[i] += dp[i];
         mean[M + i] += dv[i];
+    }
+    if form == CovarianceUpdate::JosephUpper {
+        let gain: SMatrix<T, S, M> =
+            SMatrix::from_fn(|i, j| if i < M { kp[(i, j)] } else { kv[(i - M, j)] });
+        let cp: SMatrix<T, M, S> =
+            SMatrix::from_fn(|i, j| if j < M { a[(i, j)] } else { b[(i, j - M)] });
+        let lp = p - gain * cp;
+        let lp_ct: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| lp[(i, j)]);
+        let cov = joseph_from(&lp, &(lp_ct - gain * r), &gain);
+        let nis = chol.mahalanobis(&innovation);
+        let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, M, &mean, step)?;
+        return Ok(Update {
+            posterior: Gaussian { mean, cov },
+            innovation,
+            innovation_cov: s,
+            nis,
+            log_likelihood,
+            observed: M,
+        });
     }
     let i_kp = SMatrix::<T, M, M>::identity() - kp;
     let kp_r = kp * r;

@@ -277,3 +277,36 @@ fn joseph_update_is_accurate_where_the_short_form_cancels() {
         short.posterior.cov[(0, 0)]
     );
 }
+
+#[test]
+fn joseph_upper_update_is_accurate_where_the_short_form_cancels() {
+    // As `joseph_update_is_accurate_where_the_short_form_cancels`, for
+    // `CovarianceUpdate::JosephUpper` (the short form there is the negative control):
+    // `L P - F Kᵀ` subtracts the same rounded `L P` twice, so its rounding cancels.
+    let target = ContinuousModel::uniform_motion(0.5).unwrap();
+    let r: f64 = 1e-6;
+    let p: f64 = 1e8;
+    let exact = p * r / (p + r);
+    for general in [false, true] {
+        let model = LinearGaussian::from_continuous(
+            &target,
+            1.0,
+            position_observation().unwrap(),
+            Matrix2::identity() * r,
+        )
+        .unwrap();
+        let model = if general {
+            model.without_structure()
+        } else {
+            model
+        };
+        let prior = Gaussian::new(Vector4::zeros(), Matrix4::identity() * p).unwrap();
+        let fix = Fix::full(nalgebra::Vector2::new(3.0, -4.0));
+        let upper = KalmanFilter::new(&model)
+            .with_covariance_update(CovarianceUpdate::JosephUpper)
+            .update(&prior, &fix)
+            .unwrap();
+        let v = upper.posterior.cov[(0, 0)];
+        assert!(((v - exact) / exact).abs() < 1e-9, "general {general}: {v}");
+    }
+}

@@ -262,3 +262,67 @@ fn joseph_update_can_lose_definiteness_below_the_rounding_bound() {
         "no indefinite Joseph result in 20000 cases"
     );
 }
+
+// `CovarianceUpdate::JosephUpper` (Joseph's form evaluated as `L P - F Kᵀ` on the upper
+// triangle) has the same guarantees: the same tests, the same bound, the same negative
+// controls (`unsymmetrised_joseph_products_are_not_bitwise_symmetric`,
+// `eigenvalue_bound_rejects_a_gain_sensitive_update`).
+
+#[test]
+fn joseph_upper_update_is_bitwise_symmetric() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut checked = 0;
+    for _ in 0..500 {
+        let c = random_case(&mut rng);
+        for (partial, general) in PATHS {
+            let Some((p32, p64, _)) = both(&c, CovarianceUpdate::JosephUpper, partial, general)
+            else {
+                continue;
+            };
+            assert_eq!(
+                p32,
+                p32.transpose(),
+                "f32, partial {partial}, general {general}"
+            );
+            assert_eq!(
+                p64,
+                p64.transpose(),
+                "f64, partial {partial}, general {general}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 1900, "{checked}");
+}
+
+#[test]
+fn joseph_upper_smallest_eigenvalue_is_within_the_rounding_bound_of_the_exact() {
+    let worst = worst_eigen_drop(CovarianceUpdate::JosephUpper, 22, 2000);
+    assert!(
+        worst <= JOSEPH_EIGEN_ROUNDING,
+        "λ_min fell {worst} x u ‖P‖ (1 + ‖K‖)² below the exact one"
+    );
+}
+
+#[test]
+fn joseph_upper_is_positive_definite_when_the_exact_posterior_clears_the_bound() {
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let mut cleared = 0;
+    for _ in 0..2000 {
+        let c = random_case(&mut rng);
+        for (partial, general) in PATHS {
+            let Some((p32, p64, scale)) = both(&c, CovarianceUpdate::JosephUpper, partial, general)
+            else {
+                continue;
+            };
+            if min_eigenvalue(&p64) > JOSEPH_EIGEN_ROUNDING * scale {
+                cleared += 1;
+                assert!(
+                    SmallCholesky::new(&p32).is_some(),
+                    "not positive definite: partial {partial}, general {general}"
+                );
+            }
+        }
+    }
+    assert!(cleared > 1000, "{cleared}");
+}

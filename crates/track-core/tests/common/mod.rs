@@ -47,6 +47,16 @@ pub mod tolerance {
     /// a few units each, up to about `n u Σ|terms|` = 400 x 6e-8 x 2000 = 0.05 in the
     /// worst case (the square-root filter: 0.008 measured); 0.1.
     pub const LONG_RUN_F32_LOGLIK_ABS: f64 = 0.1;
+    /// `CovarianceUpdate::JosephUpper` against `Joseph`, relative to the belief's largest
+    /// entry (or 1), one step from the same state, in f64: the same algebra with the
+    /// products grouped otherwise, so rounding of the unit roundoff `u` amplified by the
+    /// gain and the conditioning of `tests/joseph_upper.rs`'s random dense models.
+    /// Measured worst over its 400 tracks of 20 steps: 3.5e-13 (about 3200 `u`, f64) and
+    /// 1.16e-4 (about 1900 `u`, f32); the tolerance is 1e4 `u` in each precision. The
+    /// negative control's 1e-6 error in `R` is five orders of magnitude above it.
+    pub const UPPER_VS_JOSEPH_F64: f64 = 1e4 * f64::EPSILON / 2.0;
+    /// The same in f32: 1e4 `u` with `u = 6e-8`.
+    pub const UPPER_VS_JOSEPH_F32: f64 = 1e4 * f32::EPSILON as f64 / 2.0;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
