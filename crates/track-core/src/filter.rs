@@ -47,16 +47,18 @@ pub enum CovarianceUpdate {
     SquareRoot,
     /// Joseph's form, as [`CovarianceUpdate::Joseph`], evaluated with fewer operations:
     /// `(I - K C) P (I - K C)ᵀ + K R Kᵀ = L P - F Kᵀ` with `L P = P - K C P` and
-    /// `F = (L P) Cᵀ - K R` on the upper triangle, mirrored, and the predict's
-    /// `T P Tᵀ + Q` on the upper triangle (whole columns with the paper's `T`), mirrored.
+    /// `F = (L P) Cᵀ - K R` on the upper triangle, mirrored, and a general `T`'s
+    /// `T P Tᵀ + Q` on the upper triangle, mirrored (the paper's kinematic `T` keeps
+    /// `Joseph`'s prediction, which already is).
     ///
     /// The same guarantees as `Joseph` (an identity in the gain, so insensitive to its
     /// rounding to first order; accurate where the short form cancels; exactly symmetric
-    /// outputs; the same checks and errors), tested beside it in `tests/joseph.rs` and
-    /// `tests/joseph_upper.rs`; the same results up to rounding, not bit for bit (which
-    /// is why it is not the default: the default's numbers, such as those the README
-    /// quotes, stay as they are). About 25 % fewer instructions per 4x2 step than
-    /// `Joseph` (`docs/benchmarks/track-core.md`, "Kalman step against the hand-written
+    /// outputs, within the same eigenvalue bound; the same checks and errors), tested
+    /// beside it in `tests/joseph.rs`, `tests/consistency.rs` and `tests/joseph_upper.rs`;
+    /// the same results up to rounding, not bit for bit, which is why it is not the
+    /// default (the default's numbers, such as the README's default run, would move).
+    /// A 4x2 step executes about a quarter fewer instructions than with `Joseph`
+    /// (`docs/benchmarks/track-core.md`, "Kalman step against the hand-written
     /// filter").
     JosephUpper,
 }
@@ -624,15 +626,18 @@ fn predict_kinematic<T: Real, const S: usize, const M: usize>(
     Gaussian { mean, cov }
 }
 
-/// The prediction of [`CovarianceUpdate::JosephUpper`]: [`predict`] with `T P Tᵀ + Q`
-/// on the upper triangle, mirrored (the same up to rounding).
+/// The prediction of [`CovarianceUpdate::JosephUpper`]: [`predict`] with a general `T`'s
+/// `T P Tᵀ + Q` on the upper triangle, mirrored (the same up to rounding); with the
+/// paper's `T`, [`predict`]'s own (tried: whole-column products for it, no fewer
+/// instructions).
 #[inline(always)]
 fn predict_upper<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
     match model.structure.kinematic {
-        Some((a, b)) => predict_kinematic_columns(model, state, a, b),
+        // Already on the upper triangle: the same prediction as Joseph's, bit for bit.
+        Some((a, b)) => predict_kinematic(model, state, a, b),
         None => {
             let t = model.transition();
             Gaussian {
@@ -641,53 +646,6 @@ fn predict_upper<T: Real, const S: usize, const M: usize>(
             }
         }
     }
-}
-
-/// [`predict_kinematic`] for [`CovarianceUpdate::JosephUpper`]: the same blocks
-/// (positions p, velocities v),
-///
-/// ```text
-/// m_p' = m_p + a m_v,  m_v' = b m_v
-/// P_pp' = P_pp + a (P_pv + P_vp) + a² P_vv + Q_pp
-/// P_pv' = b (P_pv + a P_vv) + Q_pv,        P_vv' = b² P_vv + Q_vv
-/// ```
-///
-/// computed as `T P` then `(T P) Tᵀ` by whole columns, its upper triangle mirrored, so
-/// the result is exactly symmetric.
-#[inline(always)]
-fn predict_kinematic_columns<T: Real, const S: usize, const M: usize>(
-    model: &LinearGaussian<T, S, M>,
-    state: &Gaussian<T, S>,
-    a: T,
-    b: T,
-) -> Gaussian<T, S> {
-    let d = S / 2;
-    let mut mean = state.mean;
-    for i in 0..d {
-        mean[i] += a * state.mean[d + i];
-        mean[d + i] = b * state.mean[d + i];
-    }
-    // T P: in every column, the position rows gain a times the velocity rows, which are
-    // scaled by b; then (T P) Tᵀ the same on the columns. Whole columns, so that the
-    // compiler vectorises them; the upper triangle is mirrored for exact symmetry.
-    let mut cov = state.cov;
-    for col in 0..S {
-        for i in 0..d {
-            let v = cov[(d + i, col)];
-            cov[(i, col)] += a * v;
-            cov[(d + i, col)] = b * v;
-        }
-    }
-    for j in 0..d {
-        for i in 0..S {
-            let v = cov[(i, d + j)];
-            cov[(i, j)] += a * v;
-            cov[(i, d + j)] = b * v;
-        }
-    }
-    cov += model.process_cov();
-    mirror_upper(&mut cov);
-    Gaussian { mean, cov }
 }
 
 /// `T P Tᵀ + Q` on the upper triangle, column by column, mirrored: exactly symmetric
