@@ -70,8 +70,8 @@ mod exact_rendezvous;
 mod model;
 mod rendezvous;
 mod rollout;
-mod speed_limit;
 mod sensor;
+mod speed_limit;
 mod tracking;
 mod wind;
 mod wind_tracking;
@@ -80,8 +80,8 @@ pub use error::{Error, Result};
 pub use model::{Command, DroneModel, DroneParams, PlanarDrone, SpatialDrone, SpeedLimit};
 pub use rendezvous::{FollowSettings, RendezvousReport, RendezvousTable};
 pub use rollout::{Rollout, RolloutSampler, one_sigma_radius};
-pub use speed_limit::{AdmissibleDisc, SPEED_SLACK, SpeedLimitKind};
 pub use sensor::{DroneSensor, RangeSensor, SensorResponse};
+pub use speed_limit::{AdmissibleDisc, SPEED_SLACK, SpeedLimitKind};
 pub use tracking::{DroneFlight, DroneTracker};
 pub use wind::{
     PlanarWindyDrone, Wind, WindAxis, WindDrift, WindFlight, WindGrid, WindyDrone, wind_axis,

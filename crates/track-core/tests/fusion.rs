@@ -18,8 +18,9 @@ use track_core::{
     LinearGaussian, SensorFix, filter_fused_steps,
 };
 
-const FORMS: [CovarianceUpdate; 3] = [
+const FORMS: [CovarianceUpdate; 4] = [
     CovarianceUpdate::Joseph,
+    CovarianceUpdate::JosephUpper,
     CovarianceUpdate::Standard,
     CovarianceUpdate::SquareRoot,
 ];
@@ -374,7 +375,10 @@ fn merged_full_sensor_fixes_equal_sequential_updates() {
 
 /// Shifts every observed component of `fix` by `-shift`.
 fn shifted(fix: &Fix<f64, 2>, shift: &Vector2<f64>) -> Fix<f64, 2> {
-    Fix::partial([fix.get(0).map(|v| v - shift[0]), fix.get(1).map(|v| v - shift[1])])
+    Fix::partial([
+        fix.get(0).map(|v| v - shift[0]),
+        fix.get(1).map(|v| v - shift[1]),
+    ])
 }
 
 /// Known control inputs through the fused filter (issues 14 and 16 together). Oracle:
@@ -434,8 +438,7 @@ fn fused_filter_with_inputs_matches_the_offset_oracle() {
                     out
                 };
                 let mut oracle = FilterOutput::default();
-                filter_fused_steps(&&c.model, form, &c.prior, &shifted_steps, &mut oracle)
-                    .unwrap();
+                filter_fused_steps(&&c.model, form, &c.prior, &shifted_steps, &mut oracle).unwrap();
                 let mismatch = |out: &FilterOutput<f64, 4>| {
                     let mut worst: f64 = 0.0;
                     for k in 0..10 {
@@ -452,7 +455,10 @@ fn fused_filter_with_inputs_matches_the_offset_oracle() {
                     worst.max(dl)
                 };
                 let good = mismatch(&run(true));
-                assert!(good <= ORACLE_REL, "seed {seed} paper {paper} {form:?}: {good:e}");
+                assert!(
+                    good <= ORACLE_REL,
+                    "seed {seed} paper {paper} {form:?}: {good:e}"
+                );
                 let control = mismatch(&run(false));
                 assert!(
                     control > 1e3 * ORACLE_REL,

@@ -132,8 +132,9 @@ fn cases() -> Vec<(Model, ControlInputs<f64, 4>, Vec<Fix<f64, 2>>)> {
     out
 }
 
-const FORMS: [CovarianceUpdate; 3] = [
+const FORMS: [CovarianceUpdate; 4] = [
     CovarianceUpdate::Joseph,
+    CovarianceUpdate::JosephUpper,
     CovarianceUpdate::Standard,
     CovarianceUpdate::SquareRoot,
 ];

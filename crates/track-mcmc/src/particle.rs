@@ -274,8 +274,16 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     }
 
     /// The exact log-likelihood `ln p(y_k | x)` of fix `k` (1-based), `-∞` where `h` is
-    /// undefined (range zero).
-    pub fn log_likelihood(&self, k: usize, x: &SVector<f64, S>) -> f64 {
+    /// undefined (range zero); `None` for a `k` outside `1..=n`.
+    pub fn log_likelihood(&self, k: usize, x: &SVector<f64, S>) -> Option<f64> {
+        if k == 0 || k > self.fixes.len() {
+            return None;
+        }
+        Some(self.fix_log_likelihood(k, x))
+    }
+
+    /// [`ParticleGibbs::log_likelihood`] for a `k` in `1..=n`.
+    fn fix_log_likelihood(&self, k: usize, x: &SVector<f64, S>) -> f64 {
         let fix = &self.fixes[k - 1];
         let observed = fix.observed_count();
         if observed == 0 {
@@ -409,7 +417,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                     (self.particles[c0 + i], None)
                 };
                 self.particles[c0 + i] = x;
-                let ll = self.log_likelihood(k, &x);
+                let ll = self.fix_log_likelihood(k, &x);
                 self.log_w[i] = match (self.settings.proposal, log_q, i < free) {
                     // Proposed from the dynamics: the ratio is 1.
                     (_, None, true) => ll,
