@@ -193,7 +193,7 @@ enum Command {
     /// Several targets from unlabelled detections with clutter: association, M-of-N
     /// track management; writes tracks.csv, summary.json and tracks.svg.
     Associate {
-        /// The model (M.toml, with optional [detections], [area], [tracks]).
+        /// The model (M.toml, with optional detections, area and tracks sections).
         #[arg(long)]
         model: PathBuf,
         /// The detections (k,y1,y2, several rows per k; `k,,` for a scan with none).

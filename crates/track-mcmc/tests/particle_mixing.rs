@@ -60,7 +60,9 @@ fn mixing(settings: ParticleSettings, n: usize, draws: usize) -> (f64, f64, f64)
     (min_ess(0), min_ess(n), secs)
 }
 
-fn compare(n: usize, particles: usize, draws: usize) {
+/// `timed`: also assert the per-second comparison (wall time: only in the `#[ignore]`
+/// run, never in the default suite on a shared machine, where the load decides it).
+fn compare(n: usize, particles: usize, draws: usize, timed: bool) {
     let base = ParticleSettings {
         particles,
         ..ParticleSettings::default()
@@ -108,10 +110,12 @@ fn compare(n: usize, particles: usize, draws: usize) {
     let (default, plain, linearised) = (results[0], results[1], results[3]);
     assert!(default.0 >= 2.0 * plain.0, "{default:?} vs {plain:?}");
     // The bootstrap default is at least as good per second as the EKF-guided proposal.
-    assert!(
-        default.0 / default.2 >= linearised.0 / linearised.2,
-        "{default:?} vs {linearised:?}"
-    );
+    if timed {
+        assert!(
+            default.0 / default.2 >= linearised.0 / linearised.2,
+            "{default:?} vs {linearised:?}"
+        );
+    }
     // The present mixes well (its particles are fresh each sweep).
     assert!(default.1 > 0.1, "{default:?}");
 }
@@ -119,12 +123,12 @@ fn compare(n: usize, particles: usize, draws: usize) {
 /// The fast version: n = 25, 32 particles, 2 x 300 kept sweeps.
 #[test]
 fn ancestor_sampling_mixes_x0_faster_than_plain_particle_gibbs() {
-    compare(25, 32, 300);
+    compare(25, 32, 300, false);
 }
 
 /// The size: `cargo test -p track-mcmc --release --test particle_mixing -- --ignored`.
 #[test]
 #[ignore]
 fn ancestor_sampling_mixes_x0_faster_than_plain_particle_gibbs_at_n_50() {
-    compare(50, 64, 400);
+    compare(50, 64, 400, true);
 }
