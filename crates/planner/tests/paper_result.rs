@@ -18,7 +18,8 @@
 //!   drones are with the target at once (the most drones within [`MEET`] of `P_h` at one
 //!   step) than under eq. 10, on every geometry and seed.
 //!
-//! Negative control: the same claims for [`AllRush`] (every drone to the earliest step
+//! Negative controls: eq. 11 with the default `inner_cap = 1` fails the tiers claim;
+//! the same claims for [`AllRush`] (every drone to the earliest step
 //! all can reach, the plan physics alone suggests) fail. Measured (docs/model/planner.md):
 //! eq. 10 gains 1.68-1.81 ± 0.012 over all-rush (> 100 paired SE); eq. 11 cap 3 has all
 //! three drones within 12.5 m at one step on every case, eq. 10 at most two. The default
@@ -140,14 +141,15 @@ fn plan_and_gain<P: Planner<4, 2>>(
     (plan, m, se)
 }
 
-/// Checks the claims for `planner`; the first failure as an error.
-fn claims<P: Planner<4, 2>>(planner: &P) -> Result<(), String> {
+/// Checks the claims for `planner`, eq. 11 with `inner_cap` (3 for the claim); the
+/// first failure as an error.
+fn claims<P: Planner<4, 2>>(planner: &P, inner_cap: usize) -> Result<(), String> {
     let k = Kernel::gaussian(20.0).unwrap();
     let closest = ClosestDrone::new(k);
     let tiers = RadiusTiers::new(
         k,
         TierSettings {
-            inner_cap: 3,
+            inner_cap,
             ..TierSettings::default()
         },
     )
@@ -180,11 +182,20 @@ fn claims<P: Planner<4, 2>>(planner: &P) -> Result<(), String> {
 
 #[test]
 fn closest_drone_plans_stagger_and_beat_all_rush_and_tiers_meet_together() {
-    claims(&SeedAndClimb::default()).unwrap();
+    claims(&SeedAndClimb::default(), 3).unwrap();
+}
+
+/// The negative control of the tiers claim: with the default `inner_cap = 1` eq. 11
+/// rewards one drone in the inner tier, as eq. 10 does, so the "more drones together"
+/// check must fail (the stagger and all-rush checks before it pass for this planner).
+#[test]
+fn tiers_check_rejects_an_inner_cap_of_one() {
+    let e = claims(&SeedAndClimb::default(), 1).unwrap_err();
+    assert!(e.contains("drones together"), "{e}");
 }
 
 #[test]
 fn paper_result_check_rejects_the_all_rush_planner() {
-    let e = claims(&AllRush::default()).unwrap_err();
+    let e = claims(&AllRush::default(), 3).unwrap_err();
     assert!(e.contains("does not stagger"), "{e}");
 }
