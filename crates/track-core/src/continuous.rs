@@ -233,6 +233,54 @@ impl<T: Real, const S: usize> ContinuousModel<T, S> {
     }
 }
 
+impl<T: Real, const S: usize> ContinuousModel<T, S> {
+    /// The integral `Φ = ∫_0^D exp(A s) ds` of the transition over an interval `dt`: a
+    /// command `u` held constant over the interval through the input matrix `B_u` moves
+    /// the state by `Φ B_u u` (zero-order hold, paper eq. 8; `Φ B_u` is
+    /// [`ContinuousModel::discretise_input`]'s `F`).
+    ///
+    /// # Math
+    ///
+    /// The position-velocity family in closed form, per axis, with `x = g D` and
+    /// `a = (1 - e^{-x}) / g` (`a = D` at `g = 0`):
+    ///
+    /// ```text
+    /// Φ = [[D, (D - a) / g], [0, a]],     (D - a) / g = D² (x - 1 + e^{-x}) / x²   (D² / 2 at g = 0)
+    /// ```
+    ///
+    /// the bracket by its power series `Σ_{n≥2} (-1)^n x^{n-2} / n!` below `x = 0.5`
+    /// (where the difference cancels); any other model by the augmented exponential
+    /// `exp([[A, I], [0, 0]] D) = [[T, Φ], [0, I]]` (Van Loan 1978, Theorem 1).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for `dt <= 0` or non-finite.
+    pub fn input_integral(&self, dt: T) -> Result<SMatrix<T, S, S>> {
+        check_interval(dt)?;
+        let Some(k) = self.kinematic else {
+            return self.discretise_input(&SMatrix::<T, S, S>::identity(), dt);
+        };
+        let (g, x) = (k.viscosity, k.viscosity * dt);
+        let (a, pv) = if x < c(0.5) {
+            (
+                dt * series(x, 1, sign),
+                dt * dt * series(x, 2, |n| -sign(n)),
+            )
+        } else {
+            let a = (T::one() - (-x).exp()) / g;
+            (a, (dt - a) / g)
+        };
+        let d = S / 2;
+        let mut phi = SMatrix::<T, S, S>::zeros();
+        for i in 0..d {
+            phi[(i, i)] = dt;
+            phi[(i, d + i)] = pv;
+            phi[(d + i, d + i)] = a;
+        }
+        Ok(phi)
+    }
+}
+
 fn check_interval<T: Real>(dt: T) -> Result<()> {
     check_finite_scalar(dt, "interval dt")?;
     if dt <= T::zero() {

@@ -5,10 +5,12 @@ use std::cell::RefCell;
 use argmin::core::{CostFunction, Executor, Gradient, State, TerminationReason};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::BFGS;
-use nalgebra::{Matrix3, SMatrix};
+use nalgebra::{Matrix3, SMatrix, SVector};
 
 use crate::filter::{CovarianceUpdate, FilterOutput, filter_steps};
-use crate::{ContinuousModel, Error, Fix, Gaussian, IrregularModel, LinearGaussian, Result};
+use crate::{
+    ContinuousModel, ControlInputs, Error, Fix, Gaussian, IrregularModel, LinearGaussian, Result,
+};
 
 /// The three parameters of the viscous position radar model: `dx/dt = A x + B(t)` with
 /// `A = [[0, I], [0, -g I]]`, `Σ_B = diag(0, q I)`, and `y_k = [I 0] x_k + M_k`,
@@ -253,6 +255,7 @@ pub struct MaximumLikelihood<'a, const S: usize, const M: usize> {
     prior: &'a Gaussian<f64, S>,
     times: FixTimes<'a>,
     observed: usize,
+    accelerations: Option<&'a [SVector<f64, M>]>,
     buffer: RefCell<FilterOutput<f64, S>>,
 }
 
@@ -349,8 +352,58 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             prior,
             times,
             observed,
+            accelerations: None,
             buffer: RefCell::new(FilterOutput::with_capacity(fixes.len())),
         })
+    }
+
+    /// The problem with known acceleration commands: `commands[k-1] = u_k` (m/s², one
+    /// component per position axis) is held over the interval into fix `k` and drives
+    /// the velocities, `dx/dt = A x + [0; I] u(t) + B(t)`.
+    ///
+    /// # Math
+    ///
+    /// The exact discretisation over each interval `D_k` (paper eq. 8, zero-order hold):
+    ///
+    /// ```text
+    /// x_k = T(D_k) x_{k-1} + b_k + φ_k,   b_k = Φ(D_k) [0; I] u_k,   Φ(D) = ∫_0^D exp(A s) ds
+    /// ```
+    ///
+    /// ([`ContinuousModel::input_integral`]); `b_k` depends on `g`, so it is recomputed
+    /// with every evaluation of the log-likelihood. The inputs shift the predicted means
+    /// (`m⁻_k = T m_{k-1} + b_k`), the covariances are those without them.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] for a number of commands that is not the number of
+    /// fixes; [`Error::AtStep`] with the step `k` around [`Error::NonFinite`] (the
+    /// component) for a non-finite command.
+    pub fn with_accelerations(mut self, commands: &'a [SVector<f64, M>]) -> Result<Self> {
+        if commands.len() != self.fixes.len() {
+            return Err(Error::DimensionMismatch {
+                what: "acceleration commands (one per fix)",
+                expected: self.fixes.len(),
+                found: commands.len(),
+            });
+        }
+        for (i, u) in commands.iter().enumerate() {
+            if let Some(index) = u.iter().position(|v| !v.is_finite()) {
+                return Err(Error::AtStep {
+                    step: i + 1,
+                    source: Box::new(Error::NonFinite {
+                        what: "acceleration command",
+                        index,
+                    }),
+                });
+            }
+        }
+        self.accelerations = Some(commands);
+        Ok(self)
+    }
+
+    /// The acceleration commands given to [`MaximumLikelihood::with_accelerations`].
+    pub fn accelerations(&self) -> Option<&'a [SVector<f64, M>]> {
+        self.accelerations
     }
 
     /// The number of observed components `m` (each fix counts its observed coordinates).
@@ -373,13 +426,27 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             FixTimes::Regular { dt } => {
                 let model =
                     LinearGaussian::<f64, S, M>::position_radar(&continuous, dt, theta.meas_std)?;
-                filter_steps(
-                    &&model,
-                    CovarianceUpdate::Joseph,
-                    self.prior,
-                    self.fixes,
-                    &mut out,
-                )?;
+                match self.accelerations {
+                    None => filter_steps(
+                        &&model,
+                        CovarianceUpdate::Joseph,
+                        self.prior,
+                        self.fixes,
+                        &mut out,
+                    )?,
+                    Some(commands) => {
+                        let f = continuous.input_integral(dt)? * velocity_input::<S, M>();
+                        let inputs =
+                            ControlInputs::from_effects(commands.iter().map(|u| f * u).collect())?;
+                        filter_steps(
+                            &inputs.over(&model),
+                            CovarianceUpdate::Joseph,
+                            self.prior,
+                            self.fixes,
+                            &mut out,
+                        )?;
+                    }
+                }
             }
             FixTimes::Timestamped { t0, times } => {
                 let first = times.first().map_or(1.0, |t| t - t0);
@@ -387,13 +454,30 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
                 let r = SMatrix::<f64, M, M>::identity() * (theta.meas_std * theta.meas_std);
                 let irregular = IrregularModel::new(continuous, first, c, r)?;
                 let models = irregular.models_for_times(t0, times)?;
-                filter_steps(
-                    &models.as_slice(),
-                    CovarianceUpdate::Joseph,
-                    self.prior,
-                    self.fixes,
-                    &mut out,
-                )?;
+                match self.accelerations {
+                    None => filter_steps(
+                        &models.as_slice(),
+                        CovarianceUpdate::Joseph,
+                        self.prior,
+                        self.fixes,
+                        &mut out,
+                    )?,
+                    Some(commands) => {
+                        let inputs = irregular.inputs_for_times(
+                            t0,
+                            times,
+                            &velocity_input::<S, M>(),
+                            commands,
+                        )?;
+                        filter_steps(
+                            &inputs.over(models.as_slice()),
+                            CovarianceUpdate::Joseph,
+                            self.prior,
+                            self.fixes,
+                            &mut out,
+                        )?;
+                    }
+                }
             }
         }
         Ok(out.log_likelihood)
@@ -621,6 +705,12 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             log_covariance,
         })
     }
+}
+
+/// `B_u = [0; I]`: an acceleration command drives the velocities (`S = 2 M`, checked by
+/// [`MaximumLikelihood::new`]).
+fn velocity_input<const S: usize, const M: usize>() -> SMatrix<f64, S, M> {
+    SMatrix::from_fn(|i, j| if i == M + j { 1.0 } else { 0.0 })
 }
 
 fn norm(v: &[f64]) -> f64 {

@@ -2,13 +2,13 @@
 
 use std::borrow::Cow;
 
-use nalgebra::SMatrix;
+use nalgebra::{SMatrix, SVector};
 
 use crate::continuous::{ContinuousModel, Discretisation};
 use crate::linalg::{
     Real, check_covariance, check_finite, check_positive_definite, symmetrise, to_f64,
 };
-use crate::{Error, Gaussian, Result};
+use crate::{ControlInputs, Error, Gaussian, Result};
 
 /// A validated discrete linear-Gaussian model with `S` states and `M` measured components.
 ///
@@ -556,5 +556,60 @@ impl<T: Real, const S: usize, const M: usize> IrregularModel<T, S, M> {
             prev = t;
         }
         Ok(out)
+    }
+
+    /// The effects of commands held over each interval for fixes at `times` (the prior at
+    /// `t0`): `commands[k-1] = u_k` is held from the fix before (or `t0`) to fix `k`, and
+    /// moves the state by `b_k = Φ(D_k) B_u u_k`, `Φ(D) = ∫_0^D exp(A s) ds`
+    /// ([`ContinuousModel::input_integral`]): the exact discretisation of
+    /// `dx/dt = A x + B_u u(t) + B(t)` over each interval `D_k` (paper eq. 8). Hand the
+    /// result with [`ControlInputs::over`] to the batch functions together with
+    /// [`IrregularModel::models_for_times`]'s models.
+    ///
+    /// # Errors
+    ///
+    /// As [`IrregularModel::models_for_times`]; [`Error::DimensionMismatch`] for a number
+    /// of commands that is not the number of times; as [`ControlInputs::new`] for a
+    /// non-finite `B_u` or command (with the step).
+    pub fn inputs_for_times<const U: usize>(
+        &self,
+        t0: T,
+        times: &[T],
+        input: &SMatrix<T, S, U>,
+        commands: &[SVector<T, U>],
+    ) -> Result<ControlInputs<T, S>> {
+        if times.is_empty() {
+            return Err(Error::EmptySequence { what: "fix times" });
+        }
+        if commands.len() != times.len() {
+            return Err(Error::DimensionMismatch {
+                what: "control input commands (one per fix time)",
+                expected: times.len(),
+                found: commands.len(),
+            });
+        }
+        // Validates B_u and the commands (typed errors with the step) before any work.
+        ControlInputs::new(input, commands)?;
+        let mut effects = Vec::with_capacity(times.len());
+        let mut prev = t0;
+        for (k, (&t, u)) in times.iter().zip(commands).enumerate() {
+            if !t.is_finite() {
+                return Err(Error::NonFinite {
+                    what: "fix time",
+                    index: k,
+                });
+            }
+            let dt = t - prev;
+            if dt <= T::zero() {
+                return Err(Error::InvalidParameter {
+                    name: "fix time",
+                    value: to_f64(t),
+                    reason: "times must increase strictly (and follow the prior's time)",
+                });
+            }
+            effects.push(self.continuous.input_integral(dt)? * (input * u));
+            prev = t;
+        }
+        ControlInputs::from_effects(effects)
     }
 }
