@@ -99,8 +99,8 @@ pub use observation::{Observation, RangeBearing, simulate_observed, wrap_angle};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};
 pub use square_root::{
-    NoiseFactors, SqrtGaussian, SquareRootFilter, SquareRootOutput, SquareRootSmoothed,
-    filter_sqrt_steps, smooth_sqrt_steps,
+    NoiseFactors, SqrtBackwardSampler, SqrtGaussian, SquareRootFilter, SquareRootOutput,
+    SquareRootSmoothed, filter_sqrt_steps, smooth_sqrt_steps,
 };
 
 /// The paper's target: 4 states (positions then velocities), 2 measured positions.

@@ -7,6 +7,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{SMatrix, SVector};
+use rand::Rng;
+use rand::distr::Distribution;
+use rand_distr::StandardNormal;
 
 use crate::filter::{FilterOutput, StepModels, Update};
 use crate::linalg::{Real, c, check_finite, psd_sqrt, symmetrise};
@@ -923,4 +926,289 @@ pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels
     out.smoothed.states.reverse();
     out.sqrt_covs.reverse();
     Ok(())
+}
+
+/// Forward-filtering backward-sampling in factored form: exact draws of the whole path
+/// `x_{0:n}` from `p(x_{0:n} | y_{1:n})` whose every covariance is a product `L Lᵀ`.
+///
+/// Built from a square-root filter's output ([`filter_sqrt_steps`] or
+/// [`SquareRootFilter::filter`]); each draw is then one multiply-add chain per state.
+///
+/// # Math
+///
+/// With `L_k` the filtered factor (`L_k L_kᵀ = P_{k|k}`), `L⁻_{k+1}` the predicted one
+/// and `tria` as in [`SquareRootFilter`]:
+///
+/// ```text
+/// x_n ~ N(m_n, L_n L_nᵀ)
+/// x_k | x_{k+1}, y_{1:k} ~ N(o_k + G_k x_{k+1}, V_k)                 k = n-1 .. 0
+/// G_k = P_{k|k} T_{k+1}ᵀ P⁻_{k+1}⁻¹       (two triangular solves with L⁻_{k+1})
+/// o_k = m_k - G_k m⁻_{k+1}                (m⁻ carries the known inputs b_{k+1})
+/// V_k^{1/2} = tria([(I - G_k T_{k+1}) L_k, G_k Q_{k+1}^{1/2}])
+/// ```
+///
+/// `V_k = (I - G T) P (I - G T)ᵀ + G Q Gᵀ` is the Joseph-like form of `P - G P⁻ Gᵀ`
+/// (Carter and Kohn 1994), held as its factor: positive semi-definite whatever the
+/// rounding, where the covariance-form sampler (`track-mcmc`'s `BlockedGibbs`) forms
+/// `V_k` from covariances that rounding can leave indefinite (tiny radar noise against a
+/// huge prior, a singular `Q`; `tests/square_root_ffbs.rs`). A singular `V_k` (a `Q`
+/// that does not reach every component) needs no eigen fallback: its factor has zero
+/// columns. Only `L⁻_{k+1}` must have a positive diagonal.
+///
+/// # References
+///
+/// C. K. Carter and R. Kohn, "On Gibbs sampling for state space models", Biometrika
+/// 81(3), 1994; S. Frühwirth-Schnatter, J. Time Series Analysis 15(2), 1994; P. Park,
+/// T. Kailath, IEEE TAC 41(5), 1996 (the factored backward recursion).
+///
+/// # Example
+///
+/// ```
+/// use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+/// use rand::SeedableRng;
+/// use rand_chacha::ChaCha8Rng;
+/// use track_core::{ContinuousModel, Fix, Gaussian, LinearGaussian, SqrtBackwardSampler,
+///                  SquareRootFilter};
+///
+/// # fn main() -> Result<(), track_core::Error> {
+/// let model = LinearGaussian::position_radar(&ContinuousModel::viscous(0.2, 0.5)?, 1.0, 4.0)?;
+/// let prior = Gaussian::new(Vector4::zeros(), Matrix4::identity() * 10.0)?;
+/// let fixes = vec![Fix::full(Vector2::new(1.0, 2.0)), Fix::missing(), Fix::full(Vector2::new(2.0, 3.0))];
+/// let filter = SquareRootFilter::new(&model)?;
+/// let out = filter.filter(&prior, &fixes)?;
+/// let sampler = SqrtBackwardSampler::new(&&model, Some(filter.noise_factors()), &out)?;
+/// let path = sampler.draw(&mut ChaCha8Rng::seed_from_u64(1));
+/// assert_eq!(path.len(), 4); // x_0 .. x_3
+/// # Ok(())
+/// # }
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct SqrtBackwardSampler<T: Real, const S: usize> {
+    /// `o_k`, `k = 0..n` (`o_n = m_n`).
+    offsets: Vec<SVector<T, S>>,
+    /// `G_k`, `k = 0..n-1`.
+    gains: Vec<SMatrix<T, S, S>>,
+    /// `V_k^{1/2}`, `k = 0..n` (`L_n` at `n`).
+    sqrts: Vec<SMatrix<T, S, S>>,
+}
+
+impl<T: Real, const S: usize> SqrtBackwardSampler<T, S> {
+    /// The backward factors from a square-root filter's output under the models it was
+    /// computed with (`noise` as in [`filter_sqrt_steps`]).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::EmptySequence`] for an empty output; [`Error::DimensionMismatch`] when
+    /// the factors' or the models' count does not match the steps; [`Error::NonFinite`]
+    /// (with [`Error::AtStep`]) for a non-finite mean, factor or result;
+    /// [`Error::NotPositiveDefinite`] when a predicted factor is singular.
+    pub fn new<const M: usize, Ms: StepModels<T, S, M>>(
+        models: &Ms,
+        noise: Option<&NoiseFactors<T, S, M>>,
+        filtered: &SquareRootOutput<T, S>,
+    ) -> Result<Self> {
+        let mut s = Self {
+            offsets: Vec::new(),
+            gains: Vec::new(),
+            sqrts: Vec::new(),
+        };
+        s.refresh(models, noise, filtered)?;
+        Ok(s)
+    }
+
+    /// Recomputes the factors into the existing buffers (after a new filter run, for a
+    /// sampler whose noise changes between sweeps).
+    ///
+    /// # Errors
+    ///
+    /// As [`SqrtBackwardSampler::new`]; on error the sampler is left empty.
+    pub fn refresh<const M: usize, Ms: StepModels<T, S, M>>(
+        &mut self,
+        models: &Ms,
+        noise: Option<&NoiseFactors<T, S, M>>,
+        filtered: &SquareRootOutput<T, S>,
+    ) -> Result<()> {
+        self.offsets.clear();
+        self.gains.clear();
+        self.sqrts.clear();
+        let result = self.compute(models, noise, filtered);
+        if result.is_err() {
+            self.offsets.clear();
+            self.gains.clear();
+            self.sqrts.clear();
+        }
+        result
+    }
+
+    fn compute<const M: usize, Ms: StepModels<T, S, M>>(
+        &mut self,
+        models: &Ms,
+        noise: Option<&NoiseFactors<T, S, M>>,
+        filtered: &SquareRootOutput<T, S>,
+    ) -> Result<()> {
+        let n = filtered.len();
+        if n == 0 {
+            return Err(Error::EmptySequence {
+                what: "filter output",
+            });
+        }
+        filtered.output.check_shape()?;
+        for (what, found) in [
+            (
+                "square-root output predicted factors",
+                filtered.predicted_sqrt.len(),
+            ),
+            (
+                "square-root output filtered factors",
+                filtered.filtered_sqrt.len(),
+            ),
+        ] {
+            if found != n {
+                return Err(Error::DimensionMismatch {
+                    what,
+                    expected: n,
+                    found,
+                });
+            }
+        }
+        if let Some(m) = models.steps()
+            && m < n
+        {
+            return Err(Error::DimensionMismatch {
+                what: "per-step models",
+                expected: n,
+                found: m,
+            });
+        }
+        let (Some(prior), Some(prior_sqrt)) = (filtered.output.prior, filtered.prior_sqrt) else {
+            return Err(Error::EmptySequence {
+                what: "filter output prior",
+            });
+        };
+        let belief = |k: usize| -> Result<SqrtGaussian<T, S>> {
+            let g = if k == 0 {
+                SqrtGaussian {
+                    mean: prior.mean,
+                    sqrt_cov: prior_sqrt,
+                }
+            } else {
+                SqrtGaussian {
+                    mean: filtered.output.filtered[k - 1].mean,
+                    sqrt_cov: filtered.filtered_sqrt[k - 1],
+                }
+            };
+            g.validate().map_err(|e| at_step(k, e))?;
+            Ok(g)
+        };
+        self.offsets.resize(n + 1, SVector::zeros());
+        self.gains.resize(n, SMatrix::zeros());
+        self.sqrts.resize(n + 1, SMatrix::zeros());
+        let last = belief(n)?;
+        self.offsets[n] = last.mean;
+        self.sqrts[n] = last.sqrt_cov;
+        let mut cached: Option<(&LinearGaussian<T, S, M>, NoiseFactors<T, S, M>)> = None;
+        for k in (0..n).rev() {
+            let f = belief(k)?;
+            let pred = SqrtGaussian {
+                mean: filtered.output.predicted[k].mean,
+                sqrt_cov: filtered.predicted_sqrt[k],
+            };
+            pred.validate().map_err(|e| at_step(k + 1, e))?;
+            let model = models.at(k + 1);
+            let factors = match noise {
+                Some(f) => *f,
+                None => match cached {
+                    Some((m, f)) if std::ptr::eq(m, model) => f,
+                    _ => {
+                        let f = NoiseFactors::of(model).map_err(|e| at_step(k + 1, e))?;
+                        cached = Some((model, f));
+                        f
+                    }
+                },
+            };
+            // Gᵀ = P⁻⁻¹ T P = L⁻^{-T} L⁻^{-1} (T L) Lᵀ.
+            let tl = model.transition_times(&f.sqrt_cov);
+            let tp = tl * f.sqrt_cov.transpose();
+            let z = solve_lower(&pred.sqrt_cov, &tp).ok_or(Error::NotPositiveDefinite {
+                matrix: "predicted covariance",
+                step: Some(k + 1),
+            })?;
+            let gain = solve_upper_t(&pred.sqrt_cov, &z).transpose();
+            let a = SMatrix::<T, S, S>::identity() - model.times_transition(&gain);
+            let sqrt = compress([a * f.sqrt_cov, gain * factors.process]);
+            let offset = f.mean - gain * pred.mean;
+            if !offset
+                .iter()
+                .chain(gain.iter())
+                .chain(sqrt.iter())
+                .all(|x| x.is_finite())
+            {
+                return Err(at_step(
+                    k,
+                    Error::NonFinite {
+                        what: "backward sampling factor",
+                        index: k,
+                    },
+                ));
+            }
+            self.offsets[k] = offset;
+            self.gains[k] = gain;
+            self.sqrts[k] = sqrt;
+        }
+        Ok(())
+    }
+
+    /// The number of steps `n` (a path has `n + 1` states).
+    pub fn len(&self) -> usize {
+        self.gains.len()
+    }
+
+    /// Whether there are no steps (only after a failed [`SqrtBackwardSampler::refresh`]).
+    pub fn is_empty(&self) -> bool {
+        self.offsets.is_empty()
+    }
+
+    /// The backward step of `x_k`: `(o_k, G_k, V_k^{1/2})`, with `G_n = 0`; `None` for
+    /// `k > n`. Propagating means and covariances through them from `x_n` gives the
+    /// RTS smoother's (`m_{k|n} = o_k + G_k m_{k+1|n}`,
+    /// `P_{k|n} = V_k + G_k P_{k+1|n} G_kᵀ`).
+    pub fn backward_step(
+        &self,
+        k: usize,
+    ) -> Option<(SVector<T, S>, SMatrix<T, S, S>, SMatrix<T, S, S>)> {
+        let offset = *self.offsets.get(k)?;
+        let gain = self.gains.get(k).copied().unwrap_or_else(SMatrix::zeros);
+        Some((offset, gain, self.sqrts[k]))
+    }
+
+    /// One exact draw of `x_0 .. x_n` into `out` (resized to `n + 1`; `S` standard
+    /// normals per state, `x_n` first, in index order).
+    pub fn draw_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut Vec<SVector<T, S>>)
+    where
+        StandardNormal: Distribution<T>,
+    {
+        let n = self.len();
+        out.resize(self.offsets.len(), SVector::zeros());
+        if self.offsets.is_empty() {
+            return;
+        }
+        let mut next = self.offsets[n] + self.sqrts[n] * crate::standard_normal::<T, S, R>(rng);
+        out[n] = next;
+        for k in (0..n).rev() {
+            let z = crate::standard_normal::<T, S, R>(rng);
+            let x = self.offsets[k] + self.gains[k] * next + self.sqrts[k] * z;
+            out[k] = x;
+            next = x;
+        }
+    }
+
+    /// One exact draw of `x_0 .. x_n`.
+    pub fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> Vec<SVector<T, S>>
+    where
+        StandardNormal: Distribution<T>,
+    {
+        let mut out = Vec::with_capacity(self.offsets.len());
+        self.draw_into(rng, &mut out);
+        out
+    }
 }

@@ -128,6 +128,10 @@ pub struct DenseOracle<const S: usize> {
     pub smoothed: Vec<Gaussian<f64, S>>,
     /// `ln p(y_{1:n})` over the observed components.
     pub log_likelihood: f64,
+    /// The mean of the whole path `(x_0, .., x_n) | y_{1:n}`, stacked.
+    pub joint_mean: DVector<f64>,
+    /// Its covariance.
+    pub joint_cov: DMatrix<f64>,
 }
 
 impl<const S: usize> DenseOracle<S> {
@@ -259,6 +263,17 @@ impl<const S: usize> DenseOracle<S> {
         let filtered = (1..=n).map(|k| condition(&observed_rows(k), k)).collect();
         let all = observed_rows(n);
         let smoothed = (0..=n).map(|k| condition(&all, k)).collect();
+        let mut joint_mean = DVector::from_fn(nx, |i, _| mu[i]);
+        let mut joint_cov = DMatrix::from_fn(nx, nx, |i, j| sigma[(i, j)]);
+        if !all.is_empty() {
+            let m = all.len();
+            let syy = DMatrix::from_fn(m, m, |i, j| sigma[(nx + all[i], nx + all[j])]);
+            let sxy = DMatrix::from_fn(nx, m, |i, j| sigma[(i, nx + all[j])]);
+            let resid = DVector::from_fn(m, |i, _| y_full[all[i]] - mu[nx + all[i]]);
+            let ch = syy.cholesky().expect("oracle S_yy positive definite");
+            joint_mean += &sxy * ch.solve(&resid);
+            joint_cov -= &sxy * ch.solve(&sxy.transpose());
+        }
         let log_likelihood = if all.is_empty() {
             0.0
         } else {
@@ -273,6 +288,8 @@ impl<const S: usize> DenseOracle<S> {
             filtered,
             smoothed,
             log_likelihood,
+            joint_mean,
+            joint_cov,
         }
     }
 }
