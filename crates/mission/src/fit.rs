@@ -41,7 +41,7 @@ pub struct FitResult {
 /// # Errors
 ///
 /// [`Error::Input`] naming `model_file` for a `[target.discrete]` model or a starting
-/// viscosity of 0 (uniform motion is not fitted); naming the log for too few observed
+/// viscosity of 0 (the fit starts in log coordinates; it reaches g = 0 at the boundary); naming the log for too few observed
 /// components, a prior time not before the first fix, an optimiser that does not
 /// converge (the message gives its last state) or a log that does not identify a
 /// parameter (a flat or indefinite observed information).
@@ -62,8 +62,9 @@ pub fn fit(spec: &TargetSpec, meas: &Measurements, model_file: &Path) -> Result<
         return Err(Error::input(
             Location::file(model_file).with_field(field),
             format!(
-                "{}: fit starts from the model's values and needs them > 0 (the viscous \
-                 model; uniform motion, viscosity = 0, is not fitted)",
+                "{}: fit starts from the model's values and needs them > 0 (start from a \
+                 small positive viscosity: a log of uniform motion is then fitted at the \
+                 boundary viscosity = 0)",
                 num(value)
             ),
         ));
@@ -142,7 +143,15 @@ fn fitted_toml(spec: &TargetSpec, dt: f64, r: &FitReport, log: &Path) -> String 
         r.log_likelihood,
         toml_float(dt),
         toml_float(r.viscosity.estimate),
-        r.viscosity.std_error,
+        if r.viscosity_at_boundary {
+            format!(
+                "{} (at the boundary g = 0: one-sided 95% upper bound {})",
+                r.viscosity.std_error,
+                r.viscosity.upper_bound(1.645)
+            )
+        } else {
+            r.viscosity.std_error.to_string()
+        },
         toml_float(r.accel_psd.estimate),
         r.accel_psd.std_error,
         toml_float(r.meas_std.estimate),
@@ -166,7 +175,11 @@ impl FitResult {
     }
 
     /// The `fit.json` of `fit`: each parameter's `{estimate, std_error}` (and the standard
-    /// error of its log), `loglik` at the estimate, `converged`, `iterations`.
+    /// error of its log), `loglik` at the estimate, `converged`, `iterations`, and
+    /// `viscosity_at_boundary` (the estimate is `g = 0`, its `std_error` the one-sided
+    /// scale of [`track_core::FitReport::viscosity_at_boundary`], its `log_std_error`
+    /// null) and `viscosity_natural_scale` (the viscosity's standard error is from the
+    /// information in `g`, not `ln g`).
     pub fn fit_json(&self) -> serde_json::Value {
         let e = |x: &track_core::Estimate| {
             serde_json::json!({
@@ -183,6 +196,8 @@ impl FitResult {
             "loglik": r.log_likelihood,
             "start_loglik": self.start_log_likelihood,
             "converged": true,
+            "viscosity_at_boundary": r.viscosity_at_boundary,
+            "viscosity_natural_scale": r.viscosity_natural_scale,
             "iterations": r.iterations,
             "gradient_norm": r.gradient_norm,
             "n": self.n,

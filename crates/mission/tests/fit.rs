@@ -225,20 +225,27 @@ fn too_few_fixes_exit_2_naming_the_log() {
 }
 
 #[test]
-fn unidentified_viscosity_exits_2_naming_the_log() {
+fn uniform_motion_log_is_fitted_at_the_boundary() {
     // A target in uniform motion with almost no acceleration noise: ln L grows as g -> 0,
-    // so the optimiser cannot converge to an interior maximum.
+    // so there is no interior maximum. Before issue 14 this exited 2 ("cannot fit");
+    // the fit now reports the boundary g = 0 in fit.json and the fitted M.toml.
     let m =
         LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.001).unwrap(), 1.0, 4.0)
             .unwrap();
     let fixes = simulate(&&m, &prior(), 60, &mut ChaCha8Rng::seed_from_u64(9))
         .unwrap()
         .fixes;
-    let e = fit_error(MODEL_TOML, &mission::fixes_to_csv(&fixes));
-    assert!(
-        e.starts_with("error: y.csv: cannot fit the model to this log"),
-        "{e}"
-    );
+    let dir = temp_dir("fit-boundary");
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), mission::fixes_to_csv(&fixes)).unwrap();
+    let out = run_fit(&dir);
+    assert_eq!(out.status.code(), Some(0), "{}", texts(&out).1);
+    let json = read_json(&dir.join("res/fit.json"));
+    assert_eq!(json["viscosity_at_boundary"], true, "{json}");
+    assert_eq!(json["viscosity"]["estimate"], 0.0);
+    assert!(json["viscosity"]["std_error"].as_f64().unwrap() > 0.0);
+    let toml = std::fs::read_to_string(dir.join("res/m.toml")).unwrap();
+    assert!(toml.contains("viscosity = 0.0  # std error"), "{toml}");
 }
 
 #[test]

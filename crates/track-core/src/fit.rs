@@ -155,6 +155,12 @@ impl Estimate {
         )
     }
 
+    /// The one-sided upper confidence bound `θ + z se(θ)` (for `z = 1.645`, 95%): the
+    /// interval for a parameter at its boundary ([`FitReport::viscosity_at_boundary`]).
+    pub fn upper_bound(&self, z: f64) -> f64 {
+        self.estimate + z * self.std_error
+    }
+
     /// The Wald interval on the log scale, mapped back: `θ exp(± z se(ln θ))` (always
     /// positive).
     pub fn log_wald_interval(&self, z: f64) -> (f64, f64) {
@@ -183,7 +189,40 @@ pub struct FitReport {
     /// The observed information `-∇² ln L` in log coordinates `[ln g, ln q, ln σ]`.
     pub log_information: Matrix3<f64>,
     /// Its inverse, the asymptotic covariance of `[ln ĝ, ln q̂, ln σ̂]`.
+    ///
+    /// With [`FitReport::viscosity_natural_scale`] (at the boundary, where `ln g` is not
+    /// defined, and next to it) both are in the coordinates `[g, ln q, ln σ]`.
     pub log_covariance: Matrix3<f64>,
+    /// Whether the estimate is at the boundary `g = 0` (uniform motion, paper eq. 2):
+    /// the log-likelihood has no interior maximum and decreases into `g > 0`.
+    ///
+    /// Then `viscosity.estimate = 0`, `viscosity.log_std_error = inf`, and
+    /// `viscosity.std_error` is `sqrt((I⁻¹)_gg)` of the observed information in
+    /// `[g, ln q, ln σ]` at `(0, q̂, σ̂)` (one-sided differences in `g`): the scale of the
+    /// boundary distribution of `ĝ`, which for a true `g = 0` is 0 with probability
+    /// one half and `|N(0, se²)|` otherwise (Self and Liang 1987), so that a one-sided
+    /// upper bound `z_{1-α} se` ([`Estimate::upper_bound`]) covers `g` with probability
+    /// `1 - α` asymptotically; the symmetric Wald interval does not apply. The standard
+    /// errors of `q` and `σ` are from the same `3 x 3` inverse (the uncertainty about
+    /// `g` included). `gradient_norm` is that of the boundary fit in `[ln q, ln σ]`, or
+    /// the one-sided score in `g` if larger.
+    ///
+    /// S. G. Self and K.-Y. Liang, "Asymptotic properties of maximum likelihood
+    /// estimators and likelihood ratio tests under nonstandard conditions", JASA 82(398),
+    /// 1987.
+    pub viscosity_at_boundary: bool,
+    /// Whether [`FitReport::log_information`] and [`FitReport::log_covariance`] are in
+    /// `[g, ln q, ln σ]` and `viscosity.std_error` is from them directly: at the
+    /// boundary, and for an interior `ĝ` so close to it that `ln g` is not identified
+    /// (`se(ln g) >` [`MAX_LOG_STD_ERROR`]) while `g` is (then
+    /// `viscosity.log_std_error = se(g) / ĝ`, and the Wald interval, cut at 0, is the
+    /// interval to use: the log-scale one is not).
+    pub viscosity_natural_scale: bool,
+    /// At the boundary, the standardised one-sided score
+    /// `z = ∂ ln L/∂g |_{g=0} / sqrt(I_gg)`, at most [`BOUNDARY_SCORE`] (a negative `z`:
+    /// `ln L` decreases into `g > 0`; a positive one: an interior maximum about
+    /// `z se(g)` from 0, higher by about `z² / 2`); 0 for an interior fit.
+    pub boundary_score: f64,
 }
 
 impl FitReport {
@@ -266,6 +305,13 @@ pub const MIN_OBSERVED_PER_PARAMETER: usize = 3;
 /// How far the optimiser may go in log coordinates (`e^40` is 2e17): a log-likelihood that
 /// still grows there has no interior maximum (a parameter drifts to 0 or infinity).
 const MAX_LOG_PARAMETER: f64 = 40.0;
+
+/// The largest standardised one-sided score `z` at `g = 0` for which the fit reports the
+/// boundary ([`FitReport::viscosity_at_boundary`]): an interior maximum, if any, is then
+/// within `0.05` standard errors of `g = 0` and higher by at most `z² / 2 ≈ 1.3e-3` in
+/// `ln L`, far below any difference the data can tell (a likelihood-ratio test rejects
+/// at `ΔlnL ≈ 1.35`).
+pub const BOUNDARY_SCORE: f64 = 0.05;
 
 /// The largest standard error of `ln θ` the fit reports: beyond it the 95% interval spans
 /// more than a factor `e^(2 x 1.96 x 2.5) ≈ 2e4` and the parameter is not identified by
@@ -420,6 +466,11 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
     /// filter's errors (a numerical failure at extreme parameters).
     pub fn log_likelihood(&self, theta: &ViscousParameters) -> Result<f64> {
         theta.validate("parameter")?;
+        self.evaluate(theta)
+    }
+
+    /// The log-likelihood for `g >= 0` (the boundary `g = 0` included).
+    fn evaluate(&self, theta: &ViscousParameters) -> Result<f64> {
         let continuous = ContinuousModel::<f64, S>::viscous(theta.viscosity, theta.accel_psd)?;
         let mut out = self.buffer.borrow_mut();
         match self.times {
@@ -587,85 +638,19 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
                 });
             }
         }
-        // The best point evaluated so far, for the last state of a run that errs.
-        let best = std::cell::Cell::new((start.to_log(), f64::INFINITY, 0u64));
-        let objective = Objective {
-            problem: self,
-            scale: 1.0 / self.observed as f64,
-            step: settings.gradient_step,
-            best: &best,
-        };
-        let u0 = start.to_log().to_vec();
-        let g0 = objective.gradient_at(&u0)?;
-        let g0_norm = norm(&g0);
-        let h0 = 1.0 / g0_norm.max(1.0);
-        let inv_hessian: Vec<Vec<f64>> = (0..3)
-            .map(|i| (0..3).map(|j| if i == j { h0 } else { 0.0 }).collect())
-            .collect();
-        let not_converged = |reason: String, iterations: u64, last: &[f64]| {
-            let u = [last[0], last[1], last[2]];
-            Error::NotConverged {
-                reason,
-                iterations,
-                last: ViscousParameters::from_log(u).to_array(),
-                log_likelihood: self.log_likelihood_at_log(&u).unwrap_or(f64::NAN),
-            }
-        };
-        let solver = BFGS::new(MoreThuenteLineSearch::new())
-            .with_tolerance_grad(settings.gradient_tolerance)
-            .and_then(|s| s.with_tolerance_cost(0.0))
-            .map_err(|_| Error::InvalidParameter {
-                name: "gradient_tolerance",
-                value: settings.gradient_tolerance,
-                reason: "rejected by the optimiser",
-            })?;
-        let run = Executor::new(objective.clone(), solver)
-            .configure(|state| {
-                state
-                    .param(u0.clone())
-                    .gradient(g0)
-                    .inv_hessian(inv_hessian)
-                    .max_iters(settings.max_iterations)
-            })
-            .run();
-        let result = match run {
-            Ok(r) => r,
-            Err(e) => {
-                let (u_best, _, evaluations) = best.get();
-                return Err(not_converged(
-                    format!(
-                        "the optimiser stopped with an error after {evaluations} \
-                         log-likelihood evaluations: {e}; last state: the best point evaluated"
-                    ),
-                    0,
-                    &u_best,
-                ));
-            }
-        };
-        let state = result.state();
-        let iterations = state.get_iter();
-        let u: Vec<f64> = state
-            .get_best_param()
-            .or(state.get_param())
-            .cloned()
-            .unwrap_or(u0);
-        if let Some(reason) = state.get_termination_reason()
-            && *reason != TerminationReason::SolverConverged
-        {
-            return Err(not_converged(reason.text().to_owned(), iterations, &u));
+        match self.fit_interior(start, settings) {
+            Ok(report) => Ok(report),
+            Err(
+                e @ (Error::NotConverged { .. } | Error::InformationNotPositiveDefinite { .. }),
+            ) => self.fit_at_boundary(start, &e, settings).unwrap_or(Err(e)),
+            Err(e) => Err(e),
         }
-        let gradient = objective.gradient_at(&u)?;
-        let gradient_norm = norm(&gradient);
-        if gradient_norm > settings.accept_gradient {
-            return Err(not_converged(
-                format!(
-                    "the optimiser stopped with a gradient norm {gradient_norm:e} above {:e}",
-                    settings.accept_gradient
-                ),
-                iterations,
-                &u,
-            ));
-        }
+    }
+
+    /// The interior fit in log coordinates (the paper's case, `g > 0`).
+    fn fit_interior(&self, start: &ViscousParameters, settings: &FitSettings) -> Result<FitReport> {
+        let (u, iterations, gradient_norm) =
+            self.minimise(start.to_log().to_vec(), false, settings)?;
         let u = [u[0], u[1], u[2]];
         let log_likelihood = self.log_likelihood_at_log(&u)?;
         let log_information = self.log_information(&u, settings.hessian_step)?;
@@ -703,7 +688,369 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             gradient_norm,
             log_information,
             log_covariance,
+            viscosity_at_boundary: false,
+            viscosity_natural_scale: false,
+            boundary_score: 0.0,
         })
+    }
+
+    /// BFGS on `-ln L / m` from `u0`: in `[ln g, ln q, ln σ]`, or at the boundary `g = 0`
+    /// in `[ln q, ln σ]`. Returns the point, the iterations and the final gradient norm.
+    fn minimise(
+        &self,
+        u0: Vec<f64>,
+        boundary: bool,
+        settings: &FitSettings,
+    ) -> Result<(Vec<f64>, u64, f64)> {
+        let dim = u0.len();
+        let full = |u: &[f64]| -> [f64; 3] {
+            if boundary {
+                [f64::NEG_INFINITY, u[0], u[1]]
+            } else {
+                [u[0], u[1], u[2]]
+            }
+        };
+        // The best point evaluated so far, for the last state of a run that errs.
+        let best = std::cell::Cell::new((full(&u0), f64::INFINITY, 0u64));
+        let objective = Objective {
+            problem: self,
+            scale: 1.0 / self.observed as f64,
+            step: settings.gradient_step,
+            best: &best,
+            boundary,
+        };
+        let g0 = objective.gradient_at(&u0)?;
+        let g0_norm = norm(&g0);
+        let h0 = 1.0 / g0_norm.max(1.0);
+        let inv_hessian: Vec<Vec<f64>> = (0..dim)
+            .map(|i| (0..dim).map(|j| if i == j { h0 } else { 0.0 }).collect())
+            .collect();
+        let not_converged = |reason: String, iterations: u64, last: [f64; 3]| {
+            let theta = ViscousParameters::from_log(last);
+            Error::NotConverged {
+                reason,
+                iterations,
+                last: theta.to_array(),
+                log_likelihood: self.evaluate(&theta).unwrap_or(f64::NAN),
+            }
+        };
+        let solver = BFGS::new(MoreThuenteLineSearch::new())
+            .with_tolerance_grad(settings.gradient_tolerance)
+            .and_then(|s| s.with_tolerance_cost(0.0))
+            .map_err(|_| Error::InvalidParameter {
+                name: "gradient_tolerance",
+                value: settings.gradient_tolerance,
+                reason: "rejected by the optimiser",
+            })?;
+        let run = Executor::new(objective.clone(), solver)
+            .configure(|state| {
+                state
+                    .param(u0.clone())
+                    .gradient(g0)
+                    .inv_hessian(inv_hessian)
+                    .max_iters(settings.max_iterations)
+            })
+            .run();
+        let result = match run {
+            Ok(r) => r,
+            Err(e) => {
+                let (u_best, _, evaluations) = best.get();
+                return Err(not_converged(
+                    format!(
+                        "the optimiser stopped with an error after {evaluations} \
+                         log-likelihood evaluations: {e}; last state: the best point evaluated"
+                    ),
+                    0,
+                    u_best,
+                ));
+            }
+        };
+        let state = result.state();
+        let iterations = state.get_iter();
+        let u: Vec<f64> = state
+            .get_best_param()
+            .or(state.get_param())
+            .cloned()
+            .unwrap_or(u0);
+        if let Some(reason) = state.get_termination_reason()
+            && *reason != TerminationReason::SolverConverged
+        {
+            return Err(not_converged(
+                reason.text().to_owned(),
+                iterations,
+                full(&u),
+            ));
+        }
+        let gradient = objective.gradient_at(&u)?;
+        let gradient_norm = norm(&gradient);
+        if gradient_norm > settings.accept_gradient {
+            return Err(not_converged(
+                format!(
+                    "the optimiser stopped with a gradient norm {gradient_norm:e} above {:e}",
+                    settings.accept_gradient
+                ),
+                iterations,
+                full(&u),
+            ));
+        }
+        Ok((u, iterations, gradient_norm))
+    }
+
+    /// [`MaximumLikelihood::log_likelihood`] at the boundary `g = 0` (uniform motion,
+    /// paper eq. 2) at `v = [ln q, ln σ]`.
+    ///
+    /// # Errors
+    ///
+    /// As [`MaximumLikelihood::log_likelihood_at_log`].
+    pub fn log_likelihood_at_boundary(&self, v: &[f64; 2]) -> Result<f64> {
+        for (name, &x) in ["ln accel_psd", "ln meas_std"].iter().zip(v) {
+            if !x.is_finite() || x.abs() > MAX_LOG_PARAMETER {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: x,
+                    reason: "the log-likelihood has no maximum at a finite, positive value \
+                             (the parameter drifts to 0 or infinity)",
+                });
+            }
+        }
+        self.evaluate(&ViscousParameters {
+            viscosity: 0.0,
+            accel_psd: v[0].exp(),
+            meas_std: v[1].exp(),
+        })
+    }
+
+    /// `ln L` at `(g, ln q, ln σ)` with `g >= 0` (the boundary's coordinates).
+    fn log_likelihood_boundary_coords(&self, w: &[f64; 3]) -> Result<f64> {
+        if !w[0].is_finite() || w[0] < 0.0 {
+            return Err(Error::InvalidParameter {
+                name: "viscosity",
+                value: w[0],
+                reason: "must be finite and >= 0",
+            });
+        }
+        let v = [w[1], w[2]];
+        if w[0] == 0.0 {
+            return self.log_likelihood_at_boundary(&v);
+        }
+        self.log_likelihood_at_boundary(&v)?;
+        self.evaluate(&ViscousParameters {
+            viscosity: w[0],
+            accel_psd: w[1].exp(),
+            meas_std: w[2].exp(),
+        })
+    }
+
+    /// The observed information `-∇² ln L` in `(g, ln q, ln σ)` at `(g0, v)`, `g0 >= 0`
+    /// (the boundary at `g0 = 0`): one-sided (forward) second-order differences in `g`
+    /// (step `hg`, so that no point has `g < g0`), central ones (step `h`) in the others.
+    ///
+    /// ```text
+    /// ∂²f/∂g²   ≈ (2 f_0 - 5 f_1 + 4 f_2 - f_3) / hg²           (f_i = f(i hg, v))
+    /// ∂²f/∂g∂v_j ≈ (-3 D_j(0) + 4 D_j(hg) - D_j(2 hg)) / (2 hg),  D_j(g) = ∂f/∂v_j (central)
+    /// ```
+    fn boundary_information(&self, g0: f64, v: &[f64; 2], hg: f64, h: f64) -> Result<Matrix3<f64>> {
+        let f = |g: f64, dq: f64, ds: f64| {
+            self.log_likelihood_boundary_coords(&[g0 + g, v[0] + dq, v[1] + ds])
+        };
+        let mut info = Matrix3::zeros();
+        let fg: Vec<f64> = (0..4)
+            .map(|i| f(hg * i as f64, 0.0, 0.0))
+            .collect::<Result<_>>()?;
+        info[(0, 0)] = -(2.0 * fg[0] - 5.0 * fg[1] + 4.0 * fg[2] - fg[3]) / (hg * hg);
+        let d = |g: f64, j: usize| -> Result<f64> {
+            let (a, b) = if j == 1 { (h, 0.0) } else { (0.0, h) };
+            Ok((f(g, a, b)? - f(g, -a, -b)?) / (2.0 * h))
+        };
+        for j in 1..3 {
+            let mixed = (-3.0 * d(0.0, j)? + 4.0 * d(hg, j)? - d(2.0 * hg, j)?) / (2.0 * hg);
+            info[(0, j)] = -mixed;
+            info[(j, 0)] = -mixed;
+        }
+        let f0 = fg[0];
+        info[(1, 1)] = -(f(0.0, h, 0.0)? - 2.0 * f0 + f(0.0, -h, 0.0)?) / (h * h);
+        info[(2, 2)] = -(f(0.0, 0.0, h)? - 2.0 * f0 + f(0.0, 0.0, -h)?) / (h * h);
+        let m = (f(0.0, h, h)? - f(0.0, h, -h)? - f(0.0, -h, h)? + f(0.0, -h, -h)?) / (4.0 * h * h);
+        info[(1, 2)] = -m;
+        info[(2, 1)] = -m;
+        Ok(info)
+    }
+
+    /// An interior estimate `ĝ > 0` so close to the boundary that `ln g` is not
+    /// identified (`se(ln g) > MAX_LOG_STD_ERROR`) while `g` is: its standard errors
+    /// from the information in `(g, ln q, ln σ)` (forward differences in `g` of step
+    /// `hg`, the boundary's). `None` when that information is not positive definite or
+    /// `q` or `σ` is not identified either.
+    fn near_boundary(
+        &self,
+        estimate: &[f64; 3],
+        hg: f64,
+        settings: &FitSettings,
+    ) -> Option<Result<FitReport>> {
+        let theta = ViscousParameters::from_array(*estimate);
+        let u = theta.to_log();
+        let v = [u[1], u[2]];
+        let information = self
+            .boundary_information(estimate[0], &v, hg, settings.hessian_step)
+            .ok()?;
+        let covariance = information.cholesky()?.inverse();
+        if !(1..3).all(|i| covariance[(i, i)].sqrt() <= MAX_LOG_STD_ERROR)
+            || !covariance[(0, 0)].is_finite()
+        {
+            return None;
+        }
+        let log_likelihood = self.log_likelihood_at_log(&u).ok()?;
+        // The gradient of -ln L / m in log coordinates, as the interior fit accepted it.
+        let h = settings.gradient_step;
+        let mut gradient = [0.0; 3];
+        for (i, g) in gradient.iter_mut().enumerate() {
+            let (mut up, mut down) = (u, u);
+            up[i] += h;
+            down[i] -= h;
+            let (fp, fm) = (
+                self.log_likelihood_at_log(&up).ok()?,
+                self.log_likelihood_at_log(&down).ok()?,
+            );
+            *g = -(fp - fm) / (2.0 * h) / self.observed as f64;
+        }
+        let se_g = covariance[(0, 0)].sqrt();
+        let log_estimate = |i: usize| {
+            let log_se = covariance[(i, i)].sqrt();
+            Estimate {
+                estimate: estimate[i],
+                std_error: estimate[i] * log_se,
+                log_std_error: log_se,
+            }
+        };
+        Some(Ok(FitReport {
+            viscosity: Estimate {
+                estimate: estimate[0],
+                std_error: se_g,
+                log_std_error: se_g / estimate[0],
+            },
+            accel_psd: log_estimate(1),
+            meas_std: log_estimate(2),
+            log_likelihood,
+            iterations: 0,
+            gradient_norm: norm(&gradient),
+            boundary_score: 0.0,
+            log_information: information,
+            log_covariance: covariance,
+            viscosity_at_boundary: false,
+            viscosity_natural_scale: true,
+        }))
+    }
+
+    /// The fit at the boundary `g = 0` after the interior fit failed (`failure`): the
+    /// maximum over `(q, σ)` of uniform motion, reported when it is the maximum over
+    /// `g >= 0` as well (the one-sided score `∂(ln L / m)/∂g` at `g = 0` is at most
+    /// [`FitSettings::accept_gradient`] and `ln L` there is not below the failed fit's
+    /// last state). `None` when it is not (the failure stands).
+    fn fit_at_boundary(
+        &self,
+        start: &ViscousParameters,
+        failure: &Error,
+        settings: &FitSettings,
+    ) -> Option<Result<FitReport>> {
+        let (last, last_ll) = match failure {
+            Error::NotConverged {
+                last,
+                log_likelihood,
+                ..
+            } => (*last, *log_likelihood),
+            Error::InformationNotPositiveDefinite { estimate, .. } => (
+                *estimate,
+                self.evaluate(&ViscousParameters::from_array(*estimate))
+                    .unwrap_or(f64::NAN),
+            ),
+            _ => return None,
+        };
+        // Start from the failed fit's q and σ when they are usable, else from `start`.
+        let v0 = if last[1..].iter().all(|x| x.is_finite() && *x > 0.0) {
+            vec![last[1].ln(), last[2].ln()]
+        } else {
+            vec![start.accel_psd.ln(), start.meas_std.ln()]
+        };
+        let (v, iterations, gradient_norm) = self.minimise(v0, true, settings).ok()?;
+        let v = [v[0], v[1]];
+        let log_likelihood = self.log_likelihood_at_boundary(&v).ok()?;
+        let m = self.observed as f64;
+        // A pilot step for g: 1e-4 of the inverse time span (where the likelihood varies
+        // on the scale of 1/span), then hessian_step standard errors of g.
+        let span = match self.times {
+            FixTimes::Regular { dt } => dt * self.fixes.len() as f64,
+            FixTimes::Timestamped { t0, times } => times.last().map_or(1.0, |t| t - t0),
+        };
+        let pilot = 1e-4 / span;
+        let score = |hg: f64| -> Result<f64> {
+            let f = |g: f64| self.log_likelihood_boundary_coords(&[g, v[0], v[1]]);
+            Ok((-3.0 * f(0.0)? + 4.0 * f(hg)? - f(2.0 * hg)?) / (2.0 * hg) / m)
+        };
+        let pilot_info = self
+            .boundary_information(0.0, &v, pilot, settings.hessian_step)
+            .ok()?;
+        let pilot_se = 1.0 / pilot_info[(0, 0)].max(f64::MIN_POSITIVE).sqrt();
+        let hg = (settings.hessian_step * pilot_se).max(pilot);
+        let fallback = || match failure {
+            Error::InformationNotPositiveDefinite { estimate, .. } if estimate[0] > 0.0 => {
+                self.near_boundary(estimate, hg, settings)
+            }
+            _ => None,
+        };
+        let max_gain = 0.5 * BOUNDARY_SCORE * BOUNDARY_SCORE;
+        if last_ll.is_finite() && log_likelihood < last_ll - max_gain - 1e-12 * last_ll.abs() {
+            return fallback();
+        }
+        let s = score(hg).ok()?;
+        let theta = [0.0, v[0].exp(), v[1].exp()];
+        let information = match self.boundary_information(0.0, &v, hg, settings.hessian_step) {
+            Ok(i) => i,
+            Err(e) => return Some(Err(e)),
+        };
+        // The standardised one-sided score: an interior maximum, if any, lies about
+        // z se(g) from 0 and gains about z² / 2 in ln L.
+        let z = s * m / information[(0, 0)].max(f64::MIN_POSITIVE).sqrt();
+        if !(z <= BOUNDARY_SCORE) {
+            return fallback();
+        }
+        let singular = || Error::InformationNotPositiveDefinite {
+            estimate: theta,
+            min_eigenvalue: information.symmetric_eigenvalues().min(),
+        };
+        let Some(cholesky) = information.cholesky() else {
+            return Some(Err(singular()));
+        };
+        let covariance = cholesky.inverse();
+        if !(1..3).all(|i| covariance[(i, i)].sqrt() <= MAX_LOG_STD_ERROR)
+            || !covariance[(0, 0)].is_finite()
+        {
+            return Some(Err(singular()));
+        }
+        let log_estimate = |i: usize| {
+            let log_se = covariance[(i, i)].sqrt();
+            Estimate {
+                estimate: theta[i],
+                std_error: theta[i] * log_se,
+                log_std_error: log_se,
+            }
+        };
+        Some(Ok(FitReport {
+            viscosity: Estimate {
+                estimate: 0.0,
+                std_error: covariance[(0, 0)].sqrt(),
+                log_std_error: f64::INFINITY,
+            },
+            accel_psd: log_estimate(1),
+            meas_std: log_estimate(2),
+            log_likelihood,
+            iterations,
+            gradient_norm: gradient_norm.max(s.max(0.0)),
+            boundary_score: z,
+            log_information: information,
+            log_covariance: covariance,
+            viscosity_at_boundary: true,
+            viscosity_natural_scale: true,
+        }))
     }
 }
 
@@ -723,16 +1070,28 @@ struct Objective<'p, 'a, const S: usize, const M: usize> {
     problem: &'p MaximumLikelihood<'a, S, M>,
     scale: f64,
     step: f64,
-    /// The best point evaluated, its objective and the number of evaluations.
+    /// The best point evaluated (as `[ln g, ln q, ln σ]`, `ln g = -inf` at the
+    /// boundary), its objective and the number of evaluations.
     best: &'p std::cell::Cell<([f64; 3], f64, u64)>,
+    /// Whether the point is `[ln q, ln σ]` at `g = 0`.
+    boundary: bool,
 }
 
 impl<const S: usize, const M: usize> Objective<'_, '_, S, M> {
     fn value(&self, u: &[f64]) -> Result<f64> {
-        let u = [u[0], u[1], u[2]];
         let (b, fb, count) = self.best.get();
         self.best.set((b, fb, count + 1));
-        let f = -self.problem.log_likelihood_at_log(&u)? * self.scale;
+        let (u, ll) = if self.boundary {
+            let v = [u[0], u[1]];
+            (
+                [f64::NEG_INFINITY, u[0], u[1]],
+                self.problem.log_likelihood_at_boundary(&v)?,
+            )
+        } else {
+            let u = [u[0], u[1], u[2]];
+            (u, self.problem.log_likelihood_at_log(&u)?)
+        };
+        let f = -ll * self.scale;
         if f < fb {
             self.best.set((u, f, count + 1));
         }
@@ -742,9 +1101,9 @@ impl<const S: usize, const M: usize> Objective<'_, '_, S, M> {
     /// Central differences, step [`FitSettings::gradient_step`] (6 evaluations).
     fn gradient_at(&self, u: &[f64]) -> Result<Vec<f64>> {
         let h = self.step;
-        let mut g = vec![0.0; 3];
+        let mut g = vec![0.0; u.len()];
         let mut x = u.to_vec();
-        for i in 0..3 {
+        for i in 0..u.len() {
             x[i] = u[i] + h;
             let fp = self.value(&x)?;
             x[i] = u[i] - h;

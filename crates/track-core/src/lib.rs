@@ -79,8 +79,8 @@ pub use continuous::{ContinuousModel, Discretisation, van_loan};
 pub use error::{Error, Result};
 pub use filter::{CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, filter_steps};
 pub use fit::{
-    Estimate, FitReport, FitSettings, FixTimes, MAX_LOG_STD_ERROR, MIN_OBSERVED_PER_PARAMETER,
-    MaximumLikelihood, ViscousParameters,
+    BOUNDARY_SCORE, Estimate, FitReport, FitSettings, FixTimes, MAX_LOG_STD_ERROR,
+    MIN_OBSERVED_PER_PARAMETER, MaximumLikelihood, ViscousParameters,
 };
 pub use fix::Fix;
 pub use forecast::{Forecast, forecast_steps, standard_normal};

@@ -591,9 +591,12 @@ fn non_finite_fix_and_bad_times_are_typed_errors() {
 }
 
 #[test]
-fn unidentifiable_viscosity_is_not_reported_as_success() {
+fn uniform_motion_is_reported_at_the_boundary() {
     // Uniform motion (g = 0): the likelihood grows as ln g -> -inf, so there is no
-    // interior maximum: a typed error with the last state, never a converged fit.
+    // interior maximum in log coordinates. Before issue 14 this was a typed failure; the
+    // fit now reports the boundary estimate g = 0 with its one-sided treatment
+    // (tests/fit_boundary.rs checks it against a grid), never a converged log-scale fit
+    // of a vanishing g.
     let prior = prior();
     let m =
         LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.01).unwrap(), 1.0, 3.0)
@@ -601,9 +604,11 @@ fn unidentifiable_viscosity_is_not_reported_as_success() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let fixes = simulate(&&m, &prior, 60, &mut rng).unwrap().fixes;
     let ml = MaximumLikelihood::<4, 2>::new(&fixes, &prior, FixTimes::Regular { dt: 1.0 }).unwrap();
-    match ml.fit(&START, &FitSettings::default()) {
-        Err(Error::NotConverged { last, .. }) => assert!(last.iter().all(|v| v.is_finite())),
-        Err(Error::InformationNotPositiveDefinite { .. }) => {}
-        other => panic!("expected a typed failure, got {other:?}"),
-    }
+    let fit = ml.fit(&START, &FitSettings::default()).unwrap();
+    assert!(
+        fit.viscosity_at_boundary && fit.viscosity_natural_scale,
+        "{fit:?}"
+    );
+    assert_eq!(fit.viscosity.estimate, 0.0);
+    assert!(fit.viscosity.std_error.is_finite());
 }
