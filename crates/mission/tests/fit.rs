@@ -225,16 +225,46 @@ fn too_few_fixes_exit_2_naming_the_log() {
 }
 
 #[test]
-fn uniform_motion_log_is_fitted_at_the_boundary() {
-    // A target in uniform motion with almost no acceleration noise: ln L grows as g -> 0,
-    // so there is no interior maximum. Before issue 14 this exited 2 ("cannot fit");
-    // the fit now reports the boundary g = 0 in fit.json and the fitted M.toml.
+fn unidentified_viscosity_exits_2_naming_the_log() {
+    // A target in uniform motion with almost no acceleration noise: ln L grows as g -> 0
+    // and as q -> 0, so there is no maximum with q > 0 (the boundary g = 0 is fitted,
+    // the boundary q = 0 is not): exit 2 naming the log.
     let m =
         LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.001).unwrap(), 1.0, 4.0)
             .unwrap();
     let fixes = simulate(&&m, &prior(), 60, &mut ChaCha8Rng::seed_from_u64(9))
         .unwrap()
         .fixes;
+    let e = fit_error(MODEL_TOML, &mission::fixes_to_csv(&fixes));
+    assert!(
+        e.starts_with("error: y.csv: cannot fit the model to this log"),
+        "{e}"
+    );
+}
+
+#[test]
+fn uniform_motion_log_is_fitted_at_the_boundary() {
+    // A target in uniform motion (g = 0, q = 1.5, σ = 2): the first seed whose library
+    // fit (the oracle) is at the boundary g = 0; the CLI reports the same (before
+    // issue 14 such logs exited 2, "not identified").
+    let m =
+        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(1.5).unwrap(), 1.0, 2.0)
+            .unwrap();
+    let prior = prior();
+    let (fixes, fit) = (0..20u64)
+        .find_map(|seed| {
+            let fixes = simulate(&&m, &prior, 300, &mut ChaCha8Rng::seed_from_u64(seed))
+                .unwrap()
+                .fixes;
+            let csv = mission::fixes_to_csv(&fixes);
+            let meas = mission::Measurements::parse(std::path::Path::new("y.csv"), &csv).unwrap();
+            let ml =
+                MaximumLikelihood::<4, 2>::new(&meas.fixes, &prior, FixTimes::Regular { dt: 1.0 })
+                    .unwrap();
+            let fit = ml.fit(&START, &FitSettings::default()).ok()?;
+            fit.viscosity_at_boundary.then_some((fixes, fit))
+        })
+        .expect("a boundary fit among 20 seeds (each is one with probability about 1/2)");
     let dir = temp_dir("fit-boundary");
     std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
     std::fs::write(dir.join("y.csv"), mission::fixes_to_csv(&fixes)).unwrap();
@@ -242,10 +272,19 @@ fn uniform_motion_log_is_fitted_at_the_boundary() {
     assert_eq!(out.status.code(), Some(0), "{}", texts(&out).1);
     let json = read_json(&dir.join("res/fit.json"));
     assert_eq!(json["viscosity_at_boundary"], true, "{json}");
+    assert_eq!(json["viscosity_natural_scale"], true, "{json}");
     assert_eq!(json["viscosity"]["estimate"], 0.0);
-    assert!(json["viscosity"]["std_error"].as_f64().unwrap() > 0.0);
+    let se = json["viscosity"]["std_error"].as_f64().unwrap();
+    assert!(
+        (se - fit.viscosity.std_error).abs() <= 1e-9 * se,
+        "{se} vs {:?}",
+        fit.viscosity
+    );
+    let q = json["accel_psd"]["estimate"].as_f64().unwrap();
+    assert!((q - fit.accel_psd.estimate).abs() <= 1e-9 * q);
     let toml = std::fs::read_to_string(dir.join("res/m.toml")).unwrap();
     assert!(toml.contains("viscosity = 0.0  # std error"), "{toml}");
+    assert!(toml.contains("one-sided 95% upper bound"), "{toml}");
 }
 
 #[test]

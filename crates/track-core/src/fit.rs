@@ -613,6 +613,16 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
     /// factor `e`. Then the observed information by central second differences
     /// ([`FitSettings::hessian_step`]) and its Cholesky factor.
     ///
+    /// When that interior fit fails (it does not converge, or its information is flat
+    /// in `ln g`), the fit at the boundary `g = 0` is tried: BFGS over `[ln q, ln σ]`
+    /// of uniform motion, the one-sided score and information in `g`. It is reported
+    /// ([`FitReport::viscosity_at_boundary`]) when the standardised score is at most
+    /// [`BOUNDARY_SCORE`] and its log-likelihood is not below the failed fit's; an
+    /// interior `ĝ` next to the boundary whose `g` (not `ln g`) is identified is
+    /// reported with the standard error of `g` ([`FitReport::viscosity_natural_scale`]);
+    /// otherwise the interior failure stands. A fit that succeeds in the interior is
+    /// never changed by this.
+    ///
     /// # Errors
     ///
     /// [`Error::InvalidParameter`] for a starting value that is not finite and > 0 or bad
@@ -621,7 +631,8 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
     /// or the final gradient exceeds [`FitSettings::accept_gradient`];
     /// [`Error::InformationNotPositiveDefinite`] when the observed information at the end
     /// is not positive definite, or so flat that some `se(ln θ)` exceeds
-    /// [`MAX_LOG_STD_ERROR`] (a saddle or a ridge: no standard errors).
+    /// [`MAX_LOG_STD_ERROR`] (a saddle or a ridge: no standard errors), and neither the
+    /// boundary nor the natural scale of `g` rescues it.
     pub fn fit(&self, start: &ViscousParameters, settings: &FitSettings) -> Result<FitReport> {
         start.validate("start")?;
         for (name, v) in [

@@ -449,3 +449,54 @@ fn bad_commands_are_typed_errors() {
         })
     ));
 }
+
+#[test]
+fn bad_settings_and_a_stopped_optimiser_are_typed_errors() {
+    // Settings are validated before any work; an optimiser given no iterations is
+    // NotConverged with its last state (the start) and the log-likelihood there, never a
+    // success, also with the commands (the boundary fallback does not hide it).
+    let n = 40;
+    let t = times(n);
+    let u = commands(n);
+    let fixes = simulated_log(&t, &u, 4);
+    let prior = prior();
+    let ml = MaximumLikelihood::<4, 2>::new(
+        &fixes,
+        &prior,
+        FixTimes::Timestamped { t0: 0.0, times: &t },
+    )
+    .unwrap()
+    .with_accelerations(&u)
+    .unwrap();
+    let nan = FitSettings {
+        accept_gradient: f64::NAN,
+        ..FitSettings::default()
+    };
+    assert!(matches!(
+        ml.fit(&START, &nan),
+        Err(Error::InvalidParameter {
+            name: "accept_gradient",
+            ..
+        })
+    ));
+    let none = FitSettings {
+        max_iterations: 0,
+        ..FitSettings::default()
+    };
+    match ml.fit(&START, &none) {
+        Err(Error::NotConverged {
+            iterations,
+            last,
+            log_likelihood,
+            ..
+        }) => {
+            assert_eq!(iterations, 0);
+            for (a, b) in last.iter().zip(START.to_array()) {
+                assert!((a - b).abs() <= 1e-12 * b, "{last:?}");
+            }
+            let at_start = ml.log_likelihood(&START).unwrap();
+            assert!((log_likelihood - at_start).abs() <= 1e-9 * at_start.abs());
+        }
+        other => panic!("expected NotConverged, got {other:?}"),
+    }
+}
