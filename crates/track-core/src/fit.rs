@@ -1021,7 +1021,8 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
         // The standardised one-sided score: an interior maximum, if any, lies about
         // z se(g) from 0 and gains about z² / 2 in ln L.
         let z = s * m / information[(0, 0)].max(f64::MIN_POSITIVE).sqrt();
-        if !(z <= BOUNDARY_SCORE) {
+        // (A NaN score is not a boundary either.)
+        if z.is_nan() || z > BOUNDARY_SCORE {
             return fallback();
         }
         let singular = || Error::InformationNotPositiveDefinite {

@@ -141,8 +141,8 @@ fn dense_log_likelihood(
     // Cov(x_k, x_j), k >= j.
     let cross = |k: usize, j: usize| -> Matrix4<f64> {
         let mut m = cov[j];
-        for i in (j + 1)..=k {
-            m = trans[i] * m;
+        for t in &trans[(j + 1)..=k] {
+            m = t * m;
         }
         m
     };
