@@ -79,8 +79,8 @@ pub use continuous::{ContinuousModel, Discretisation, van_loan};
 pub use error::{Error, Result};
 pub use filter::{CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, filter_steps};
 pub use fit::{
-    Estimate, FitReport, FitSettings, FixTimes, MAX_LOG_STD_ERROR, MIN_OBSERVED_PER_PARAMETER,
-    MaximumLikelihood, ViscousParameters,
+    BOUNDARY_SCORE, Estimate, FitReport, FitSettings, FixTimes, MAX_LOG_STD_ERROR,
+    MIN_OBSERVED_PER_PARAMETER, MaximumLikelihood, ViscousParameters,
 };
 pub use fix::Fix;
 pub use forecast::{Forecast, forecast_steps, standard_normal};
@@ -99,8 +99,8 @@ pub use observation::{Observation, RangeBearing, simulate_observed, wrap_angle};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};
 pub use square_root::{
-    NoiseFactors, SqrtGaussian, SquareRootFilter, SquareRootOutput, SquareRootSmoothed,
-    filter_sqrt_steps, smooth_sqrt_steps,
+    NoiseFactors, SqrtBackwardSampler, SqrtGaussian, SquareRootFilter, SquareRootOutput,
+    SquareRootSmoothed, filter_sqrt_steps, smooth_sqrt_steps,
 };
 
 /// The paper's target: 4 states (positions then velocities), 2 measured positions.
