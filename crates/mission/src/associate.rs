@@ -97,6 +97,7 @@ impl MultiTargetSpec {
     fn from_doc(doc: &Doc) -> Result<Self> {
         let file: MultiFile = doc.parse()?;
         let target = TargetSpec::from_section(doc, &file.target, "target")?;
+        target.require_linear_radar(doc, "target", "associate")?;
         if !target.observes_position() {
             return Err(Error::input(
                 doc.table("target")

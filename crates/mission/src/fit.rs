@@ -40,12 +40,20 @@ pub struct FitResult {
 ///
 /// # Errors
 ///
-/// [`Error::Input`] naming `model_file` for a `[target.discrete]` model or a starting
+/// [`Error::Input`] naming `model_file` for a `[target.discrete]` model, a range-bearing
+/// `[target.radar]` (not fitted yet) or a starting
 /// viscosity of 0 (uniform motion is not fitted); naming the log for too few observed
 /// components, a prior time not before the first fix, an optimiser that does not
 /// converge (the message gives its last state) or a log that does not identify a
 /// parameter (a flat or indefinite observed information).
 pub fn fit(spec: &TargetSpec, meas: &Measurements, model_file: &Path) -> Result<FitResult> {
+    if spec.radar.is_some() {
+        return Err(Error::input(
+            Location::file(model_file).with_field("target.radar"),
+            "fit supports only the Cartesian radar (meas_std) so far, not a range-bearing \
+             [target.radar]",
+        ));
+    }
     let Some(c) = &spec.continuous else {
         return Err(Error::input(
             Location::file(model_file).with_field("target.discrete"),

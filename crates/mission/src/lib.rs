@@ -84,7 +84,7 @@ pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
 pub use fit::{FIT_FILTER_PASSES, FitResult, fit};
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
-pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
+pub use measurements::{Measurements, Quantity, TimeAxis, fixes_to_csv, quantity_to_csv};
 pub use mission::{
     Meeting, Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
     monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
@@ -105,7 +105,7 @@ pub use sample::{
 pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
 };
-pub use track::{TrackResult, track};
+pub use track::{TrackResult, check_filter, filter_name, track, track_with};
 pub use wind_input::{DEFAULT_GUST_TIME, WindSpec};
 
 /// The workspace README's examples, compiled and run as doctests (this crate depends on

@@ -78,6 +78,18 @@ enum SamplerArg {
     Ffbs,
     /// Single-site Gibbs (JAGS's way).
     SingleSite,
+    /// Particle Gibbs with ancestor sampling: exact under a range-bearing radar.
+    Pgas,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum FilterArg {
+    /// Extended Kalman filter, extended RTS smoother.
+    Ekf,
+    /// Iterated EKF (Gauss-Newton update), extended RTS smoother.
+    Iekf,
+    /// Unscented Kalman filter (scaled sigma points), unscented RTS smoother.
+    Ukf,
 }
 
 #[derive(Debug, Subcommand)]
@@ -87,12 +99,26 @@ enum Command {
         /// The target model (M.toml).
         #[arg(long)]
         model: PathBuf,
-        /// The radar log (k,y1,y2 or t,y1,y2).
+        /// The radar log (k,y1,y2 or t,y1,y2; k,range,bearing or t,range,bearing for a
+        /// range-bearing radar, the bearing in radians).
         #[arg(long)]
         measurements: PathBuf,
         /// Forecast horizon H (steps); 0 for none.
         #[arg(long, default_value_t = 6)]
         forecast: usize,
+        /// The nonlinear filter (and its smoother) for a range-bearing radar [default: ukf];
+        /// with the Cartesian radar the Kalman filter runs unless this is given.
+        #[arg(long, value_enum)]
+        filter: Option<FilterArg>,
+        /// The UKF's sigma-point spread alpha (> 0) [default: 1].
+        #[arg(long, value_name = "A", allow_negative_numbers = true)]
+        ukf_alpha: Option<f64>,
+        /// The UKF's prior-knowledge weight beta [default: 2].
+        #[arg(long, value_name = "B", allow_negative_numbers = true)]
+        ukf_beta: Option<f64>,
+        /// The UKF's secondary scaling kappa (4 + kappa > 0) [default: 0].
+        #[arg(long, value_name = "K", allow_negative_numbers = true)]
+        ukf_kappa: Option<f64>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -105,9 +131,12 @@ enum Command {
         /// The radar log (k,y1,y2 or t,y1,y2).
         #[arg(long)]
         measurements: PathBuf,
-        /// The sampler.
-        #[arg(long, value_enum, default_value = "ffbs")]
-        sampler: SamplerArg,
+        /// The sampler [default: ffbs; pgas for a range-bearing radar].
+        #[arg(long, value_enum)]
+        sampler: Option<SamplerArg>,
+        /// Particles per sweep of --sampler pgas (>= 2).
+        #[arg(long, default_value_t = 64)]
+        particles: usize,
         /// Number of chains.
         #[arg(long, default_value_t = 4)]
         chains: usize,
@@ -208,6 +237,43 @@ enum Command {
     },
 }
 
+/// The nonlinear filter chosen on the command line: `--filter`, with the UKF's
+/// `--ukf-*` parameters (which imply `--filter ukf` when it is not given).
+fn filter_choice(
+    filter: Option<FilterArg>,
+    alpha: Option<f64>,
+    beta: Option<f64>,
+    kappa: Option<f64>,
+) -> Result<Option<track_core::Linearisation<f64>>, Error> {
+    use track_core::{Iterations, Linearisation, SigmaPoints};
+    let ukf_given = [("--ukf-alpha", alpha), ("--ukf-beta", beta), ("--ukf-kappa", kappa)]
+        .into_iter()
+        .find(|(_, v)| v.is_some());
+    let chosen = match (filter, ukf_given) {
+        (Some(FilterArg::Ekf | FilterArg::Iekf), Some((option, _))) => {
+            return Err(Error::InvalidOption {
+                option,
+                message: "the sigma-point parameters apply to --filter ukf only".into(),
+            });
+        }
+        (Some(FilterArg::Ekf), None) => Some(Linearisation::Extended),
+        (Some(FilterArg::Iekf), None) => Some(Linearisation::Iterated(Iterations::default())),
+        (Some(FilterArg::Ukf), _) | (None, Some(_)) => {
+            let d = SigmaPoints::default();
+            Some(Linearisation::Unscented(SigmaPoints {
+                alpha: alpha.unwrap_or(d.alpha),
+                beta: beta.unwrap_or(d.beta),
+                kappa: kappa.unwrap_or(d.kappa),
+            }))
+        }
+        (None, None) => None,
+    };
+    if let Some(f) = &chosen {
+        mission::check_filter(f)?;
+    }
+    Ok(chosen)
+}
+
 fn load_scenario(path: Option<&Path>, seed: Option<u64>) -> Result<Scenario, Error> {
     let scn = match path {
         Some(p) => Scenario::from_file(p)?,
@@ -260,8 +326,13 @@ fn execute(cli: Cli) -> Result<(), Error> {
             model,
             measurements,
             forecast,
+            filter,
+            ukf_alpha,
+            ukf_beta,
+            ukf_kappa,
             out,
         }) => {
+            let filter = filter_choice(filter, ukf_alpha, ukf_beta, ukf_kappa)?;
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::read(&measurements, &limits)?;
@@ -271,7 +342,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 forecast,
                 Culprit::flag("--forecast"),
             ))?;
-            let result = mission::track(&spec, &meas, forecast)?;
+            let result = mission::track_with(&spec, &meas, forecast, filter)?;
             let mut output = result.output();
             output.add_input(&model);
             output.add_input(&measurements);
@@ -289,6 +360,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             model,
             measurements,
             sampler,
+            particles,
             chains,
             warmup,
             draws,
@@ -301,11 +373,13 @@ fn execute(cli: Cli) -> Result<(), Error> {
             out,
         }) => {
             let clock = Instant::now();
-            let settings = SampleSettings {
+            let mut settings = SampleSettings {
                 sampler: match sampler {
-                    SamplerArg::Ffbs => SamplerKind::Ffbs,
-                    SamplerArg::SingleSite => SamplerKind::SingleSite,
+                    Some(SamplerArg::Ffbs) | None => SamplerKind::Ffbs,
+                    Some(SamplerArg::SingleSite) => SamplerKind::SingleSite,
+                    Some(SamplerArg::Pgas) => SamplerKind::ParticleGibbs,
                 },
+                particles,
                 chains,
                 warmup,
                 draws,
@@ -322,6 +396,11 @@ fn execute(cli: Cli) -> Result<(), Error> {
             settings.validate()?;
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
+            if sampler.is_none() {
+                // The default follows the model's radar (checked again with it).
+                settings.sampler = SamplerKind::default_for(&spec);
+                settings.validate()?;
+            }
             let meas = Measurements::read(&measurements, &limits)?;
             let mut result = mission::sample(&spec, &meas, &settings)?;
             result.started = clock;

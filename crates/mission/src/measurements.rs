@@ -29,6 +29,33 @@ pub struct Measurements {
     pub fixes: Vec<Fix<f64, 2>>,
     /// The line of the file each fix came from (0 for a step left out of a `k` log).
     pub lines: Vec<usize>,
+    /// What the fixes measure: Cartesian positions `(y1, y2)` or `(range, bearing)`.
+    pub quantity: Quantity,
+    /// The line of the header (for messages; 0 for a log not read from a file).
+    pub header_line: usize,
+}
+
+/// What the two components of a fix are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Quantity {
+    /// `y1,y2`: the target's position, metres (the paper's radar).
+    #[default]
+    Position,
+    /// `range,bearing`: the range, metres (`>= 0`), and the bearing, radians in
+    /// `(-π, π]`, counter-clockwise from the `p1` axis, of a range-bearing radar. A
+    /// column `bearing_deg` instead of `bearing` gives the bearing in degrees
+    /// (`[-180, 180]`), converted to radians when read.
+    RangeBearing,
+}
+
+impl Quantity {
+    /// The names of the two measured columns, as in the header.
+    pub fn columns(self) -> [&'static str; 2] {
+        match self {
+            Quantity::Position => ["y1", "y2"],
+            Quantity::RangeBearing => ["range", "bearing"],
+        }
+    }
 }
 
 impl Measurements {
@@ -38,6 +65,10 @@ impl Measurements {
     pub const MAX_POSITION: f64 = 1e9;
     /// The largest magnitude of a time stamp, seconds (`1e12`, 31 700 years).
     pub const MAX_TIME: f64 = 1e12;
+    /// How far beyond `±π` a bearing in radians is accepted (and wrapped into `(-π, π]`):
+    /// `1e-6` rad, for a `π` printed with a few digits (`3.1415927`); anything further
+    /// out is refused (it is most likely in degrees).
+    pub const BEARING_SLACK: f64 = 1e-6;
 
     /// Reads and parses a log with the default [`Limits`].
     ///
@@ -77,8 +108,11 @@ impl Measurements {
     ///
     /// Blank lines and lines starting with `#` are skipped, and a leading UTF-8
     /// byte-order mark (as spreadsheets write) is ignored. The header names the columns,
-    /// in any order: `k` or `t`, `y1` and `y2` (`k,y1,y2`, `y2,y1,t`, ...; a name may be
-    /// quoted). In a `k` log, `k` is an integer `>= 1` that increases strictly; steps
+    /// in any order: `k` or `t`, then `y1` and `y2` (`k,y1,y2`, `y2,y1,t`, ...; a name may
+    /// be quoted) or, for a range-bearing radar, `range` and `bearing` (`k,range,bearing`;
+    /// or `bearing_deg` for degrees). `range` is in metres, `>= 0`; `bearing` in radians,
+    /// within `[-π, π]` (up to [`Measurements::BEARING_SLACK`]), wrapped into `(-π, π]`:
+    /// degrees are refused unless the column says so (`bearing_deg`, `[-180, 180]`). In a `k` log, `k` is an integer `>= 1` that increases strictly; steps
     /// left out are lost fixes. In a `t` log, `t` is a time in seconds,
     /// `|t| <= MAX_TIME`, that increases strictly. `y1` and `y2` are positions, metres,
     /// `|y| <= MAX_POSITION`, or empty when lost.
@@ -87,7 +121,7 @@ impl Measurements {
     ///
     /// [`Error::Input`] with the line and column for a wrong header (with a hint when the
     /// file is separated by `;` or tabs), a wrong number of values, a value that is not a
-    /// number or out of its range, a non-increasing `k` or `t`, or a log without any
+    /// number or out of its range (a negative range, a bearing outside `[-π, π]`), a non-increasing `k` or `t`, or a log without any
     /// line; [`Error::TooLarge`] for a step number whose tracking exceeds the default
     /// [`Limits`].
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
@@ -162,7 +196,35 @@ impl Measurements {
                     )),
                 }
             };
-            let fix = Fix::partial([y(columns.y1, "y1")?, y(columns.y2, "y2")?]);
+            let fix = match columns.quantity {
+                Quantity::Position => Fix::partial([y(columns.y1, "y1")?, y(columns.y2, "y2")?]),
+                Quantity::RangeBearing => {
+                    let range = y(columns.y1, "range")?;
+                    if let Some(r) = range
+                        && r < 0.0
+                    {
+                        return Err(Error::input(
+                            loc(line, "range"),
+                            format!("{} m: a range must be >= 0 metres", values[columns.y1]),
+                        ));
+                    }
+                    let bearing_name = if columns.degrees {
+                        "bearing_deg"
+                    } else {
+                        "bearing"
+                    };
+                    let bearing = match y(columns.y2, bearing_name)? {
+                        Some(b) => Some(bearing_radians(b, columns.degrees).map_err(|m| {
+                            Error::input(
+                                loc(line, bearing_name),
+                                format!("{}{m}", values[columns.y2]),
+                            )
+                        })?),
+                        None => None,
+                    };
+                    Fix::partial([range, bearing])
+                }
+            };
             let axis = values[columns.axis];
             if timed {
                 let t: f64 = axis
@@ -238,6 +300,8 @@ impl Measurements {
             },
             fixes,
             lines: fix_lines,
+            quantity: columns.quantity,
+            header_line: hline,
         })
     }
 
@@ -259,18 +323,23 @@ struct Columns {
     timed: bool,
     /// The column of `k` or `t`.
     axis: usize,
-    /// The column of `y1`.
+    /// The column of `y1` (or `range`).
     y1: usize,
-    /// The column of `y2`.
+    /// The column of `y2` (or `bearing`).
     y2: usize,
     /// The number of columns.
     count: usize,
+    /// What the fixes measure.
+    quantity: Quantity,
+    /// Whether the bearing is in degrees (`bearing_deg`).
+    degrees: bool,
 }
 
 impl Columns {
     /// The columns of `header`, by name in any order, or a message saying what is wrong.
     fn of(header: &str) -> core::result::Result<Self, String> {
-        let expected = "expected the columns `k,y1,y2` or `t,y1,y2` (in any order)";
+        let expected = "expected the columns `k,y1,y2` or `t,y1,y2` (in any order), or \
+                        `k,range,bearing` or `t,range,bearing` for a range-bearing radar";
         let names: Vec<&str> = header.split(',').map(unquote).collect();
         let hint = separator_hint(header);
         if names.len() == 1 && !hint.is_empty() {
@@ -281,9 +350,17 @@ impl Columns {
         let find = |name: &str| names.iter().position(|n| *n == name);
         let mut seen: Vec<&str> = Vec::new();
         for n in &names {
-            if !matches!(*n, "k" | "t" | "y1" | "y2") {
+            if !matches!(
+                *n,
+                "k" | "t" | "y1" | "y2" | "range" | "bearing" | "bearing_deg"
+            ) {
+                let unit = if n.starts_with("bearing") {
+                    " (a bearing is `bearing` in radians or `bearing_deg` in degrees)"
+                } else {
+                    ""
+                };
                 return Err(format!(
-                    "header `{header}`: unknown column `{n}`; {expected}{hint}"
+                    "header `{header}`: unknown column `{n}`{unit}; {expected}{hint}"
                 ));
             }
             if seen.contains(n) {
@@ -305,6 +382,44 @@ impl Columns {
                 ));
             }
         };
+        let cartesian = find("y1").is_some() || find("y2").is_some();
+        let polar = ["range", "bearing", "bearing_deg"]
+            .iter()
+            .any(|n| find(n).is_some());
+        if cartesian && polar {
+            return Err(format!(
+                "header `{header}`: give positions (`y1,y2`) or range and bearing \
+                 (`range,bearing`), not both"
+            ));
+        }
+        if polar {
+            if find("bearing").is_some() && find("bearing_deg").is_some() {
+                return Err(format!(
+                    "header `{header}`: give `bearing` (radians) or `bearing_deg` (degrees), \
+                     not both"
+                ));
+            }
+            let bearing = find("bearing").or(find("bearing_deg"));
+            let (Some(y1), Some(y2)) = (find("range"), bearing) else {
+                let missing = if find("range").is_none() {
+                    "range"
+                } else {
+                    "bearing"
+                };
+                return Err(format!(
+                    "header `{header}`: no column `{missing}`; {expected}{hint}"
+                ));
+            };
+            return Ok(Self {
+                timed,
+                axis,
+                y1,
+                y2,
+                count: names.len(),
+                quantity: Quantity::RangeBearing,
+                degrees: find("bearing_deg").is_some(),
+            });
+        }
         let (Some(y1), Some(y2)) = (find("y1"), find("y2")) else {
             let missing = if find("y1").is_none() { "y1" } else { "y2" };
             return Err(format!(
@@ -317,8 +432,29 @@ impl Columns {
             y1,
             y2,
             count: names.len(),
+            quantity: Quantity::Position,
+            degrees: false,
         })
     }
+}
+
+/// A bearing read from a log in radians (`degrees = false`, within `[-π, π]` up to
+/// [`Measurements::BEARING_SLACK`]) or degrees (`[-180, 180]`), as radians in `(-π, π]`;
+/// else the end of the message after the value.
+fn bearing_radians(b: f64, degrees: bool) -> core::result::Result<f64, String> {
+    use std::f64::consts::PI;
+    if degrees {
+        if b.abs() > 180.0 {
+            return Err(" degrees is outside [-180, 180]".into());
+        }
+        return Ok(track_core::wrap_angle(b.to_radians()));
+    }
+    if b.abs() > PI + Measurements::BEARING_SLACK {
+        return Err(" is outside [-pi, pi]: a bearing is in radians (degrees are accepted \
+                    only in a column named `bearing_deg`)"
+            .into());
+    }
+    Ok(track_core::wrap_angle(b))
 }
 
 /// A value or column name without surrounding blanks and double quotes (`"y1"`).
@@ -346,7 +482,14 @@ fn separator_hint(line: &str) -> &'static str {
 /// Writes fixes as a `k,y1,y2` log (an empty value for a lost component), the format
 /// [`Measurements::parse`] reads.
 pub fn fixes_to_csv(fixes: &[Fix<f64, 2>]) -> String {
-    let mut s = String::from("k,y1,y2\n");
+    quantity_to_csv(fixes, Quantity::Position)
+}
+
+/// Writes fixes as a `k,y1,y2` or `k,range,bearing` log (an empty value for a lost
+/// component; the bearing in radians), the format [`Measurements::parse`] reads.
+pub fn quantity_to_csv(fixes: &[Fix<f64, 2>], quantity: Quantity) -> String {
+    let [a, b] = quantity.columns();
+    let mut s = format!("k,{a},{b}\n");
     for (i, f) in fixes.iter().enumerate() {
         let c = |j: usize| f.get(j).map(|v| v.to_string()).unwrap_or_default();
         let _ = writeln!(s, "{},{},{}", i + 1, c(0), c(1));

@@ -6,7 +6,9 @@ use std::path::Path;
 use nalgebra::{Matrix2, Matrix2x4};
 use serde::Deserialize;
 use toml::Spanned;
-use track_core::{ContinuousModel, Gaussian, IrregularModel, LinearGaussian, position_observation};
+use track_core::{
+    ContinuousModel, Gaussian, IrregularModel, LinearGaussian, RangeBearing, position_observation,
+};
 
 use crate::error::{Error, Result};
 use crate::toml_input::{self, Doc};
@@ -23,6 +25,18 @@ pub(crate) struct TargetSection {
     prior_cov: Spanned<Vec<Vec<f64>>>,
     prior_time: Option<Spanned<f64>>,
     discrete: Option<DiscreteSection>,
+    radar: Option<RadarSection>,
+}
+
+/// `[target.radar]`: a range-bearing radar at a known position (DESIGN.md, "Beyond the
+/// paper").
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RadarSection {
+    kind: Spanned<String>,
+    position: Spanned<Vec<f64>>,
+    range_std: Spanned<f64>,
+    bearing_std: Spanned<f64>,
 }
 
 /// `[target.discrete]`: the matrices of `x_k = T x_{k-1} + φ_k`, `y_k = C x_k + M_k`.
@@ -70,6 +84,11 @@ pub struct TargetSpec {
     pub dt: Option<f64>,
     /// The time of the prior `x_0`, seconds, for timestamped logs (`prior_time`).
     pub prior_time: Option<f64>,
+    /// The range-bearing radar of `[target.radar]`, when given: the fixes are then
+    /// `(range, bearing)` and the observation of [`TargetSpec::model`] is not used (it
+    /// holds the paper's `C = [I 0]` with `H = range_std² I`, a placeholder that only the
+    /// dynamics are read from).
+    pub radar: Option<RangeBearing<f64>>,
 }
 
 impl TargetSpec {
@@ -163,6 +182,15 @@ impl TargetSpec {
                         ));
                     }
                 }
+                if s.radar.is_some() {
+                    return Err(Error::input(
+                        doc.table(&f("radar")),
+                        format!(
+                            "[{table}.radar] needs the continuous form of the model (dt, \
+                             viscosity, accel_psd), not [{table}.discrete]"
+                        ),
+                    ));
+                }
                 let df = |name: &str| format!("{table}.discrete.{name}");
                 let transition = toml_input::matrix::<4, 4>(doc, &d.transition, &df("transition"))?;
                 let process_cov =
@@ -184,6 +212,7 @@ impl TargetSpec {
                     prior,
                     dt,
                     prior_time,
+                    radar: None,
                 })
             }
             None => {
@@ -213,12 +242,32 @@ impl TargetSpec {
                     &f("accel_psd"),
                     "m^2/s^3",
                 )?;
-                let meas_std = toml_input::positive(
-                    doc,
-                    &need(&s.meas_std, "meas_std")?,
-                    &f("meas_std"),
-                    "metres",
-                )?;
+                let radar = match &s.radar {
+                    Some(r) => {
+                        if let Some(m) = &s.meas_std {
+                            return Err(Error::input(
+                                doc.loc(m.span(), &f("meas_std")),
+                                format!(
+                                    "give meas_std (a Cartesian radar) or [{table}.radar] \
+                                     (range_std, bearing_std), not both"
+                                ),
+                            ));
+                        }
+                        Some(radar(doc, r, &f("radar"))?)
+                    }
+                    None => None,
+                };
+                // With a range-bearing radar the linear observation is a placeholder
+                // (never used): the paper's C with the range's variance.
+                let meas_std = match &radar {
+                    Some(r) => r.range_std(),
+                    None => toml_input::positive(
+                        doc,
+                        &need(&s.meas_std, "meas_std")?,
+                        &f("meas_std"),
+                        "metres",
+                    )?,
+                };
                 let continuous = ContinuousModel::viscous(viscosity, accel_psd)?;
                 let model = LinearGaussian::from_continuous(
                     &continuous,
@@ -238,16 +287,76 @@ impl TargetSpec {
                     prior,
                     dt: Some(dt),
                     prior_time,
+                    radar,
                 })
             }
         }
     }
 
+    /// Refuses a model with a range-bearing radar where only the linear radar is
+    /// supported yet (`what` names the command or file kind in the message).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Input`] naming the table `{table}.radar` of `doc`.
+    pub(crate) fn require_linear_radar(&self, doc: &Doc, table: &str, what: &str) -> Result<()> {
+        if self.radar.is_some() {
+            return Err(Error::input(
+                doc.table(&format!("{table}.radar")),
+                format!(
+                    "{what} supports only the Cartesian radar (meas_std) so far, not a \
+                     range-bearing [{table}.radar]"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Whether the observation is the paper's `C = [I 0]` (position only), which the
-    /// planner and the figures assume.
+    /// planner and the figures assume (false with a range-bearing radar).
     pub fn observes_position(&self) -> bool {
+        if self.radar.is_some() {
+            return false;
+        }
         position_observation::<f64, 4, 2>()
             .map(|c: Matrix2x4<f64>| c == *self.model.observation())
             .unwrap_or(false)
     }
+}
+
+/// The largest `bearing_std`, radians (π: a larger spread covers the whole circle, and
+/// such a value is most likely given in degrees).
+const MAX_BEARING_STD: f64 = std::f64::consts::PI;
+
+/// A validated `[target.radar]`.
+fn radar(doc: &Doc, r: &RadarSection, table: &str) -> Result<RangeBearing<f64>> {
+    let f = |name: &str| format!("{table}.{name}");
+    if r.kind.get_ref() != "range-bearing" {
+        return Err(Error::input(
+            doc.loc(r.kind.span(), &f("kind")),
+            format!(
+                "unknown radar kind `{}`: expected \"range-bearing\" (a Cartesian radar is \
+                 given by meas_std without a radar table)",
+                r.kind.get_ref()
+            ),
+        ));
+    }
+    let position = toml_input::vector::<2>(doc, &r.position, &f("position"))?;
+    let range_std = toml_input::positive(doc, &r.range_std, &f("range_std"), "metres")?;
+    let bearing_std = toml_input::positive(doc, &r.bearing_std, &f("bearing_std"), "radians")?;
+    if bearing_std > MAX_BEARING_STD {
+        return Err(Error::input(
+            doc.loc(r.bearing_std.span(), &f("bearing_std")),
+            format!(
+                "{} rad is more than pi: bearing_std is in radians (not degrees), e.g. 0.01 \
+                 for about 0.57 degrees",
+                crate::error::num(bearing_std)
+            ),
+        ));
+    }
+    Ok(RangeBearing::new(
+        [position[0], position[1]],
+        range_std,
+        bearing_std,
+    )?)
 }

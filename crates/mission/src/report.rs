@@ -306,6 +306,8 @@ pub fn gibbs_on_history(scn: &Scenario, tracked: &Tracked) -> Result<SampleResul
         axis: TimeAxis::Steps,
         fixes: tracked.fixes.clone(),
         lines: vec![0; tracked.fixes.len()],
+        quantity: crate::measurements::Quantity::Position,
+        header_line: 0,
     };
     let settings = SampleSettings {
         seed: scn.seed,

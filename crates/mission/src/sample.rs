@@ -8,13 +8,13 @@ use std::time::Instant;
 use nalgebra::SVector;
 use rayon::prelude::*;
 use track_mcmc::{
-    Diagnostics, NoiseSettings, Parameter, ParameterTrace, Posterior, RunSettings, StateSpace,
-    Store,
+    Diagnostics, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs, ParticleSettings,
+    Posterior, RunSettings, StateSpace, Store,
 };
 
 use crate::error::{Error, Location, Result};
 use crate::limits::{Culprit, Limits, Resource};
-use crate::measurements::Measurements;
+use crate::measurements::{Measurements, TimeAxis};
 use crate::model_file::TargetSpec;
 use crate::output::{Output, json_text, matrix_json};
 use crate::track::{TrackResult, step_models, track};
@@ -28,6 +28,11 @@ pub enum SamplerKind {
     Ffbs,
     /// Single-site Gibbs, one `x_k` at a time from its full conditional (JAGS's way).
     SingleSite,
+    /// Particle Gibbs with ancestor sampling (Lindsten, Jordan and Schön 2014,
+    /// [`track_mcmc::ParticleGibbs`]): exact under any observation, the sampler of a
+    /// range-bearing radar (no linearisation in the target distribution). Each sweep is
+    /// one conditional SMC pass with [`SampleSettings::particles`] particles.
+    ParticleGibbs,
 }
 
 impl SamplerKind {
@@ -36,7 +41,24 @@ impl SamplerKind {
         match self {
             SamplerKind::Ffbs => "ffbs",
             SamplerKind::SingleSite => "single-site",
+            SamplerKind::ParticleGibbs => "pgas",
         }
+    }
+
+    /// The default sampler for a model: [`SamplerKind::ParticleGibbs`] for a
+    /// range-bearing radar (the others assume the linear radar), else
+    /// [`SamplerKind::Ffbs`].
+    pub fn default_for(spec: &TargetSpec) -> Self {
+        if spec.radar.is_some() {
+            SamplerKind::ParticleGibbs
+        } else {
+            SamplerKind::Ffbs
+        }
+    }
+
+    /// Whether the sampler assumes the linear (Cartesian) radar.
+    pub fn is_linear_only(self) -> bool {
+        !matches!(self, SamplerKind::ParticleGibbs)
     }
 }
 
@@ -57,6 +79,9 @@ pub struct SampleSettings {
     pub thin: usize,
     /// The seed of all chain streams.
     pub seed: u64,
+    /// Particles per conditional SMC sweep of [`SamplerKind::ParticleGibbs`] (>= 2; the
+    /// reference path included); unused by the other samplers.
+    pub particles: usize,
     /// Posterior-predictive horizon `H`.
     pub forecast: usize,
     /// Learn the process-noise intensity `q` and the radar variance `s²` of `R = s² I`
@@ -105,8 +130,8 @@ pub struct SampleEstimate {
 }
 
 impl Default for SampleSettings {
-    /// FFBS, 4 chains, 500 warm-up sweeps, 1000 draws, no thinning, seed 0, a 6-step
-    /// forecast, the [`DIAGNOSTIC_BUDGET`] and the default [`Limits`] (the command line's
+    /// FFBS, 4 chains, 500 warm-up sweeps, 1000 draws, no thinning, seed 0, 64 particles
+    /// (for particle Gibbs), a 6-step forecast, the [`DIAGNOSTIC_BUDGET`] and the default [`Limits`] (the command line's
     /// `--max-memory`, `--max-work`).
     fn default() -> Self {
         Self {
@@ -116,6 +141,7 @@ impl Default for SampleSettings {
             draws: 1000,
             thin: 1,
             seed: 0,
+            particles: track_mcmc::ParticleSettings::default().particles,
             forecast: 6,
             learn_noise: false,
             student_t: None,
@@ -156,12 +182,24 @@ impl SampleSettings {
                 message: format!("{nu} degrees of freedom: NU must be finite and > 0"),
             });
         }
-        if self.uses_noise_sampler() && self.sampler == SamplerKind::SingleSite {
+        if self.uses_noise_sampler() && self.sampler != SamplerKind::Ffbs {
             return Err(Error::InvalidOption {
                 option: "--sampler",
-                message: "single-site cannot be combined with --learn-noise or --student-t: \
-                          the noise sampler draws the path by FFBS; use --sampler ffbs"
-                    .into(),
+                message: format!(
+                    "{} cannot be combined with --learn-noise or --student-t: the noise \
+                     sampler draws the path by FFBS (under the linear radar); use --sampler \
+                     ffbs",
+                    self.sampler.name()
+                ),
+            });
+        }
+        if self.sampler == SamplerKind::ParticleGibbs && self.particles < 2 {
+            return Err(Error::InvalidOption {
+                option: "--particles",
+                message: format!(
+                    "{} particles: particle Gibbs needs at least 2 (one is the reference path)",
+                    self.particles
+                ),
             });
         }
         if self.learn_noise && self.warmup < Self::NOISE_WARMUP {
@@ -236,7 +274,16 @@ impl SampleSettings {
             match self.sampler {
                 SamplerKind::Ffbs => SAMPLER_BYTES_FFBS,
                 SamplerKind::SingleSite => SAMPLER_BYTES_SINGLE_SITE,
+                SamplerKind::ParticleGibbs => {
+                    SAMPLER_BYTES_PARTICLE_BASE + SAMPLER_BYTES_PER_PARTICLE * f(self.particles)
+                }
             }
+        };
+        // A particle Gibbs sweep updates every particle of every state.
+        let per_state_updates = if self.sampler == SamplerKind::ParticleGibbs {
+            f(self.particles)
+        } else {
+            1.0
         };
         let diagnosed = f(
             diagnosed_states(n, self.chains, self.draws, self.diagnostic_budget)
@@ -252,7 +299,7 @@ impl SampleSettings {
                 + draw_bytes
                 + BASE_BYTES,
             draw_bytes,
-            state_updates: chains * sweeps * states,
+            state_updates: chains * sweeps * states * per_state_updates,
         }
     }
 
@@ -389,6 +436,11 @@ const SAMPLER_BYTES_SINGLE_SITE: f64 = 120.0;
 /// Per-state bytes of a live noise sampler (the FFBS factors, the per-step models and
 /// weights).
 const SAMPLER_BYTES_NOISE: f64 = 1400.0;
+/// Per-state bytes of a live particle Gibbs sampler besides its particles (path, fixes,
+/// the factors of `R`).
+const SAMPLER_BYTES_PARTICLE_BASE: f64 = 200.0;
+/// Per-state bytes of each particle (its state and ancestor index).
+const SAMPLER_BYTES_PER_PARTICLE: f64 = 48.0;
 /// The program itself (code, thread stacks, allocator slack).
 const BASE_BYTES: f64 = 16.0 * 1024.0 * 1024.0;
 
@@ -578,20 +630,66 @@ pub fn sample(
     } else {
         Store::states::<4>(diagnosed.0.iter().copied())
     };
+    check_sampler(spec, meas, settings)?;
     let kalman = track(spec, meas, settings.forecast)?;
+    let run = RunSettings::default()
+        .with_chains(settings.chains)
+        .with_iterations(settings.warmup, settings.draws * settings.thin)
+        .with_thin(settings.thin)
+        .with_seed(settings.seed)
+        .with_store(store.clone())
+        .with_forecast(settings.forecast);
+    if settings.sampler == SamplerKind::ParticleGibbs {
+        let particle = ParticleSettings {
+            particles: settings.particles,
+            ..ParticleSettings::default()
+        };
+        let start = Instant::now();
+        let posterior = match &spec.radar {
+            Some(radar) => {
+                let proto = ParticleGibbs::new(
+                    spec.model.clone(),
+                    *radar,
+                    spec.prior,
+                    meas.fixes.clone(),
+                    particle,
+                )?;
+                track_mcmc::run_particle_gibbs(&proto, &run)?
+            }
+            None => {
+                let proto = ParticleGibbs::new(
+                    spec.model.clone(),
+                    spec.model.clone(),
+                    spec.prior,
+                    meas.fixes.clone(),
+                    particle,
+                )?;
+                track_mcmc::run_particle_gibbs(&proto, &run)?
+            }
+        };
+        let seconds = start.elapsed().as_secs_f64();
+        let clock = Instant::now();
+        let rows = posterior_rows(&posterior)?;
+        let diagnostics_seconds = clock.elapsed().as_secs_f64();
+        return Ok(SampleResult {
+            posterior,
+            rows,
+            seconds,
+            diagnostics_seconds,
+            started,
+            diagnosed,
+            estimate,
+            settings: settings.clone(),
+            kalman,
+            noise: None,
+        });
+    }
     let (models, _) = step_models(spec, meas)?;
     let problem = if models.len() == 1 {
         StateSpace::new(spec.model.clone(), spec.prior, meas.fixes.clone())?
     } else {
         StateSpace::with_step_models(models, spec.model.clone(), spec.prior, meas.fixes.clone())?
     };
-    let run = RunSettings::default()
-        .with_chains(settings.chains)
-        .with_iterations(settings.warmup, settings.draws * settings.thin)
-        .with_thin(settings.thin)
-        .with_seed(settings.seed)
-        .with_store(store)
-        .with_forecast(settings.forecast);
     let start = Instant::now();
     let posterior = if settings.uses_noise_sampler() {
         let noise = noise_settings(spec, settings);
@@ -600,6 +698,8 @@ pub fn sample(
         match settings.sampler {
             SamplerKind::Ffbs => track_mcmc::run_blocked(&problem, &run)?,
             SamplerKind::SingleSite => track_mcmc::run_single_site(&problem, &run)?,
+            // Returned above.
+            SamplerKind::ParticleGibbs => unreachable_particle()?,
         }
     };
     let seconds = start.elapsed().as_secs_f64();
@@ -635,6 +735,60 @@ pub fn sample(
         kalman,
         noise,
     })
+}
+
+/// The particle Gibbs branch returns before the linear samplers' match: an internal
+/// error rather than a panic should that ever change.
+fn unreachable_particle() -> Result<Posterior<4>> {
+    Err(Error::Mcmc(track_mcmc::Error::BadChains {
+        what: "particle Gibbs dispatched to the linear samplers",
+    }))
+}
+
+/// Refuses a sampler that cannot draw from this model's posterior: a linear-only sampler
+/// (FFBS, single-site, the noise sampler) for a range-bearing radar, and particle Gibbs
+/// on a timestamped log (it takes one interval).
+///
+/// # Errors
+///
+/// [`Error::InvalidOption`] naming `--sampler`, `--learn-noise` or `--student-t`;
+/// [`Error::Input`] naming the log's field `t`.
+fn check_sampler(spec: &TargetSpec, meas: &Measurements, settings: &SampleSettings) -> Result<()> {
+    if spec.radar.is_some() {
+        if settings.learn_noise || settings.student_t.is_some() {
+            return Err(Error::InvalidOption {
+                option: if settings.learn_noise {
+                    "--learn-noise"
+                } else {
+                    "--student-t"
+                },
+                message: "the noise sampler assumes the linear (Cartesian) radar; the model \
+                          has a range-bearing [target.radar]"
+                    .into(),
+            });
+        }
+        if settings.sampler.is_linear_only() {
+            return Err(Error::InvalidOption {
+                option: "--sampler",
+                message: format!(
+                    "{} draws the path under the linear (Cartesian) radar only; the model has \
+                     a range-bearing [target.radar]: use --sampler pgas (its default), the \
+                     exact particle Gibbs sampler",
+                    settings.sampler.name()
+                ),
+            });
+        }
+    }
+    if settings.sampler == SamplerKind::ParticleGibbs && matches!(meas.axis, TimeAxis::Times(_)) {
+        return Err(Error::input(
+            Location::file(&meas.source)
+                .at_line(meas.header_line)
+                .with_field("t"),
+            "particle Gibbs takes a step-indexed log (k, one interval dt), not a timestamped one \
+             (t) yet",
+        ));
+    }
+    Ok(())
 }
 
 /// The noise sampler's settings: `q` relative to the model's `accel_psd` (so in m²/s³)
@@ -978,6 +1132,22 @@ impl SampleResult {
             "learn_noise": self.settings.learn_noise,
             "student_t": self.settings.student_t,
         });
+        if let Some(obj) = summary.as_object_mut() {
+            if self.settings.sampler == SamplerKind::ParticleGibbs {
+                obj.insert("particles".into(), self.settings.particles.into());
+            }
+            if let Some(r) = &self.kalman.radar {
+                obj.insert(
+                    "radar".into(),
+                    serde_json::json!({
+                        "kind": "range-bearing",
+                        "position": r.position(),
+                        "range_std": r.range_std(),
+                        "bearing_std": r.bearing_std(),
+                    }),
+                );
+            }
+        }
         if let (Some(n), Some(obj)) = (&self.noise, summary.as_object_mut()) {
             obj.insert(
                 "noise".into(),

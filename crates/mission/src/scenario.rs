@@ -288,6 +288,7 @@ impl Scenario {
     fn from_doc(doc: &Doc) -> Result<Self> {
         let f: ScenarioFile = doc.parse()?;
         let target = TargetSpec::from_section(doc, &f.target, "target")?;
+        target.require_linear_radar(doc, "target", "a scenario (the closed-loop mission)")?;
         let Some(dt) = target.continuous.as_ref().map(|c| c.dt) else {
             return Err(Error::input(
                 doc.table("target.discrete"),

@@ -1,12 +1,14 @@
-//! `track`: the Kalman filter, the RTS smoother and the forecast of a radar log.
+//! `track`: the Kalman filter, the RTS smoother and the forecast of a radar log; for a
+//! range-bearing radar the EKF, IEKF or UKF with the matching smoother.
 
 use track_core::{
-    CovarianceUpdate, FilterOutput, Forecast, KalmanFilter, LinearGaussian, Smoothed, filter_steps,
-    forecast_steps, smooth_steps,
+    CovarianceUpdate, FilterOutput, Forecast, KalmanFilter, LinearGaussian, Linearisation,
+    Observation, RangeBearing, Smoothed, filter_nonlinear_steps, filter_steps, forecast_steps,
+    smooth_nonlinear_steps, smooth_steps,
 };
 
 use crate::error::{Error, Location, Result};
-use crate::measurements::{Measurements, TimeAxis};
+use crate::measurements::{Measurements, Quantity, TimeAxis};
 use crate::model_file::TargetSpec;
 use crate::output::{Output, json_text, matrix_json, states_csv};
 
@@ -29,6 +31,76 @@ pub struct TrackResult {
     pub nominal: LinearGaussian<f64, 4, 2>,
     /// The nominal interval, seconds, when known.
     pub dt: Option<f64>,
+    /// The range-bearing radar the fixes came from, when the model has one.
+    pub radar: Option<RangeBearing<f64>>,
+    /// The nonlinear filter that ran (`None`: the Kalman filter of a linear radar).
+    pub filter: Option<Linearisation<f64>>,
+}
+
+/// The name of a nonlinear filter on the command line and in `summary.json`: `ekf`,
+/// `iekf` or `ukf`.
+pub fn filter_name(l: &Linearisation<f64>) -> &'static str {
+    match l {
+        Linearisation::Extended => "ekf",
+        Linearisation::Iterated(_) => "iekf",
+        Linearisation::Unscented(_) => "ukf",
+        _ => "nonlinear",
+    }
+}
+
+/// Checks that the log measures what the model's radar measures: `y1,y2` for the
+/// Cartesian radar, `range,bearing` for `[target.radar]`.
+///
+/// # Errors
+///
+/// [`Error::Input`] naming the log's header line and first measured column.
+pub(crate) fn check_quantity(spec: &TargetSpec, meas: &Measurements) -> Result<()> {
+    let wanted = if spec.radar.is_some() {
+        Quantity::RangeBearing
+    } else {
+        Quantity::Position
+    };
+    if meas.quantity == wanted {
+        return Ok(());
+    }
+    let [found, _] = meas.quantity.columns();
+    let [a, b] = wanted.columns();
+    let why = match wanted {
+        Quantity::RangeBearing => "the model has a range-bearing [target.radar]",
+        Quantity::Position => {
+            "the model's radar measures positions (meas_std; give [target.radar] with \
+             kind = \"range-bearing\" for range and bearing)"
+        }
+    };
+    Err(Error::input(
+        Location::file(&meas.source)
+            .at_line(meas.header_line)
+            .with_field(found),
+        format!("the log has the columns of {found}, but {why}: expected the columns `{a},{b}`"),
+    ))
+}
+
+/// A linearisation's parameters as the command-line options that set them.
+///
+/// # Errors
+///
+/// [`Error::InvalidOption`] (`--ukf-alpha`, `--ukf-beta`, `--ukf-kappa`) for sigma-point
+/// parameters the UKF refuses.
+pub fn check_filter(filter: &Linearisation<f64>) -> Result<()> {
+    if let Linearisation::Unscented(p) = filter
+        && let Err(e) = p.weights(4)
+    {
+        let option = match &e {
+            track_core::Error::InvalidParameter { name: "ukf alpha", .. } => "--ukf-alpha",
+            track_core::Error::InvalidParameter { name: "ukf beta", .. } => "--ukf-beta",
+            _ => "--ukf-kappa",
+        };
+        return Err(Error::InvalidOption {
+            option,
+            message: e.to_string(),
+        });
+    }
+    Ok(())
 }
 
 /// The per-step models of a log: the nominal model for a `k` log, one discretisation
@@ -88,15 +160,100 @@ fn numerical_input_error(meas: &Measurements, e: track_core::Error) -> Error {
     )
 }
 
-/// Filters, smooths and forecasts `H = horizon` steps.
+/// The range-bearing radar's undefined observation (the filter's predicted target
+/// position on the radar) as an input error at the fix's line, or `None` for another
+/// error.
+fn range_zero_error(meas: &Measurements, e: &track_core::Error) -> Option<Error> {
+    let track_core::Error::AtStep { step, source } = e else {
+        return None;
+    };
+    if !matches!(**source, track_core::Error::ObservationUndefined { .. }) {
+        return None;
+    }
+    let location = match meas.lines.get(step.checked_sub(1)?) {
+        Some(&line) if line > 0 => Location::file(&meas.source)
+            .at_line(line)
+            .with_field("range"),
+        _ => Location::file(&meas.source).with_field("range"),
+    };
+    Some(Error::input(
+        location,
+        format!(
+            "at step {step} the filter's predicted target position is at the radar (range \
+             zero), where the bearing and the Jacobian are undefined: check \
+             target.radar.position and the prior"
+        ),
+    ))
+}
+
+/// The nonlinear filter and its smoother over the per-step dynamics of `models`.
+fn nonlinear_into<O: Observation<f64, 4, 2>>(
+    models: &[LinearGaussian<f64, 4, 2>],
+    observation: &O,
+    filter: Linearisation<f64>,
+    spec: &TargetSpec,
+    meas: &Measurements,
+    filtered: &mut FilterOutput<f64, 4>,
+    smoothed: &mut Smoothed<f64, 4>,
+) -> Result<()> {
+    let attribute =
+        |e: track_core::Error| range_zero_error(meas, &e).unwrap_or_else(|| numerical_input_error(meas, e));
+    if models.len() == 1 {
+        let one = &models[0];
+        filter_nonlinear_steps(&one, observation, filter, &spec.prior, &meas.fixes, filtered)
+            .map_err(attribute)?;
+        smooth_nonlinear_steps(&one, filter, filtered, smoothed).map_err(attribute)?;
+    } else {
+        let steps = models;
+        filter_nonlinear_steps(&steps, observation, filter, &spec.prior, &meas.fixes, filtered)
+            .map_err(attribute)?;
+        smooth_nonlinear_steps(&steps, filter, filtered, smoothed).map_err(attribute)?;
+    }
+    Ok(())
+}
+
+/// Filters, smooths and forecasts `H = horizon` steps: the Kalman filter and RTS
+/// smoother for the Cartesian radar, the default UKF ([`Linearisation::default`]) and the
+/// unscented RTS smoother for a range-bearing radar (as [`track_with`] with `None`).
 ///
 /// # Errors
 ///
-/// [`Error::Input`] for a `t` log with a discrete-only model or a prior time not before
-/// the first fix, and for a numerical failure of the filter or the smoother on the log
-/// (the inputs are range-checked when read, so such a failure comes from their
-/// combination: the error names the log); the forecast's errors ([`Error::Track`]).
+/// As [`track_with`].
 pub fn track(spec: &TargetSpec, meas: &Measurements, horizon: usize) -> Result<TrackResult> {
+    track_with(spec, meas, horizon, None)
+}
+
+/// Filters, smooths and forecasts `H = horizon` steps with `filter`: `None` runs the
+/// Kalman filter and the RTS smoother for the Cartesian radar (paper eq. 7) and the UKF
+/// with the default sigma points for a range-bearing radar; `Some` runs that nonlinear
+/// filter and its smoother ([`track_core::NonlinearFilter`]; on the Cartesian radar they
+/// reduce to the Kalman filter to rounding). The forecast is the Kalman filter's from the
+/// last filtered state (the dynamics are linear).
+///
+/// # Errors
+///
+/// [`Error::Input`] for a log whose columns do not match the model's radar (`y1,y2`
+/// against `range,bearing`), a `t` log with a discrete-only model or a prior time not
+/// before the first fix, a filter whose predicted target position is at the radar
+/// (range zero: naming the fix's line), and for a numerical failure of the filter or
+/// the smoother on the log (the inputs are range-checked when read, so such a failure
+/// comes from their combination: the error names the log); [`Error::InvalidOption`] for
+/// bad sigma-point parameters ([`check_filter`]); the forecast's errors
+/// ([`Error::Track`]).
+pub fn track_with(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    horizon: usize,
+    filter: Option<Linearisation<f64>>,
+) -> Result<TrackResult> {
+    check_quantity(spec, meas)?;
+    let filter = match (filter, &spec.radar) {
+        (None, Some(_)) => Some(Linearisation::default()),
+        (f, _) => f,
+    };
+    if let Some(f) = &filter {
+        check_filter(f)?;
+    }
     let (models, prior_time) = step_models(spec, meas)?;
     let n = meas.len();
     let mut filtered = FilterOutput::with_capacity(n);
@@ -104,7 +261,28 @@ pub fn track(spec: &TargetSpec, meas: &Measurements, horizon: usize) -> Result<T
     // The inputs are range-checked when read, so a numerical failure here comes from
     // their combination (scales many orders of magnitude apart): name the log.
     let attribute = |e: track_core::Error| numerical_input_error(meas, e);
-    if models.len() == 1 {
+    if let Some(f) = filter {
+        match &spec.radar {
+            Some(radar) => nonlinear_into(
+                &models,
+                radar,
+                f,
+                spec,
+                meas,
+                &mut filtered,
+                &mut smoothed,
+            )?,
+            None => nonlinear_into(
+                &models,
+                &spec.model,
+                f,
+                spec,
+                meas,
+                &mut filtered,
+                &mut smoothed,
+            )?,
+        }
+    } else if models.len() == 1 {
         let kf = KalmanFilter::new(&models[0]);
         kf.filter_into(&spec.prior, &meas.fixes, &mut filtered)
             .map_err(attribute)?;
@@ -143,6 +321,8 @@ pub fn track(spec: &TargetSpec, meas: &Measurements, horizon: usize) -> Result<T
         models,
         nominal: spec.model.clone(),
         dt: spec.dt,
+        radar: spec.radar,
+        filter,
     })
 }
 
@@ -223,7 +403,7 @@ impl TrackResult {
                 .fold((0.0, 0usize), |(s, c), (v, o)| (s + v, c + o));
             if c > 0 { s / c as f64 } else { f64::NAN }
         };
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "loglik": self.filtered.log_likelihood,
             "transition": matrix_json(self.nominal.transition()),
             "process_cov": matrix_json(self.nominal.process_cov()),
@@ -234,6 +414,36 @@ impl TrackResult {
             "nis_per_component": nis_mean,
             "forecast_horizon": self.forecast.as_ref().map_or(0, Forecast::horizon),
             "timestamped": self.times.is_some(),
-        })
+        });
+        // A range-bearing radar: no observation matrix (h is nonlinear), its noise
+        // covariance diag(range_std², bearing_std²), the radar and the filter that ran.
+        if let Some(obj) = v.as_object_mut() {
+            if let Some(r) = &self.radar {
+                obj.insert("observation".into(), serde_json::Value::Null);
+                obj.insert(
+                    "obs_cov".into(),
+                    matrix_json(Observation::<f64, 4, 2>::noise_cov(r)),
+                );
+                obj.insert(
+                    "radar".into(),
+                    serde_json::json!({
+                        "kind": "range-bearing",
+                        "position": r.position(),
+                        "range_std": r.range_std(),
+                        "bearing_std": r.bearing_std(),
+                    }),
+                );
+            }
+            if let Some(f) = &self.filter {
+                obj.insert("filter".into(), filter_name(f).into());
+                if let Linearisation::Unscented(p) = f {
+                    obj.insert(
+                        "ukf".into(),
+                        serde_json::json!({"alpha": p.alpha, "beta": p.beta, "kappa": p.kappa}),
+                    );
+                }
+            }
+        }
+        v
     }
 }
