@@ -246,9 +246,13 @@ fn filter_choice(
     kappa: Option<f64>,
 ) -> Result<Option<track_core::Linearisation<f64>>, Error> {
     use track_core::{Iterations, Linearisation, SigmaPoints};
-    let ukf_given = [("--ukf-alpha", alpha), ("--ukf-beta", beta), ("--ukf-kappa", kappa)]
-        .into_iter()
-        .find(|(_, v)| v.is_some());
+    let ukf_given = [
+        ("--ukf-alpha", alpha),
+        ("--ukf-beta", beta),
+        ("--ukf-kappa", kappa),
+    ]
+    .into_iter()
+    .find(|(_, v)| v.is_some());
     let chosen = match (filter, ukf_given) {
         (Some(FilterArg::Ekf | FilterArg::Iekf), Some((option, _))) => {
             return Err(Error::InvalidOption {
@@ -397,9 +401,8 @@ fn execute(cli: Cli) -> Result<(), Error> {
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             if sampler.is_none() {
-                // The default follows the model's radar (checked again with it).
+                // The default follows the model's radar (`sample` checks it again).
                 settings.sampler = SamplerKind::default_for(&spec);
-                settings.validate()?;
             }
             let meas = Measurements::read(&measurements, &limits)?;
             let mut result = mission::sample(&spec, &meas, &settings)?;

@@ -450,9 +450,11 @@ fn bearing_radians(b: f64, degrees: bool) -> core::result::Result<f64, String> {
         return Ok(track_core::wrap_angle(b.to_radians()));
     }
     if b.abs() > PI + Measurements::BEARING_SLACK {
-        return Err(" is outside [-pi, pi]: a bearing is in radians (degrees are accepted \
+        return Err(
+            " is outside [-pi, pi]: a bearing is in radians (degrees are accepted \
                     only in a column named `bearing_deg`)"
-            .into());
+                .into(),
+        );
     }
     Ok(track_core::wrap_angle(b))
 }

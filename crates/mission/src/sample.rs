@@ -615,6 +615,7 @@ pub fn sample(
     settings: &SampleSettings,
 ) -> Result<SampleResult> {
     let started = Instant::now();
+    check_sampler(spec, meas, settings)?;
     settings.validate()?;
     let n = meas.fixes.len();
     settings.check_limits(n, Some(&meas.source))?;
@@ -630,7 +631,6 @@ pub fn sample(
     } else {
         Store::states::<4>(diagnosed.0.iter().copied())
     };
-    check_sampler(spec, meas, settings)?;
     let kalman = track(spec, meas, settings.forecast)?;
     let run = RunSettings::default()
         .with_chains(settings.chains)

@@ -91,8 +91,12 @@ pub fn check_filter(filter: &Linearisation<f64>) -> Result<()> {
         && let Err(e) = p.weights(4)
     {
         let option = match &e {
-            track_core::Error::InvalidParameter { name: "ukf alpha", .. } => "--ukf-alpha",
-            track_core::Error::InvalidParameter { name: "ukf beta", .. } => "--ukf-beta",
+            track_core::Error::InvalidParameter {
+                name: "ukf alpha", ..
+            } => "--ukf-alpha",
+            track_core::Error::InvalidParameter {
+                name: "ukf beta", ..
+            } => "--ukf-beta",
             _ => "--ukf-kappa",
         };
         return Err(Error::InvalidOption {
@@ -196,17 +200,32 @@ fn nonlinear_into<O: Observation<f64, 4, 2>>(
     filtered: &mut FilterOutput<f64, 4>,
     smoothed: &mut Smoothed<f64, 4>,
 ) -> Result<()> {
-    let attribute =
-        |e: track_core::Error| range_zero_error(meas, &e).unwrap_or_else(|| numerical_input_error(meas, e));
+    let attribute = |e: track_core::Error| {
+        range_zero_error(meas, &e).unwrap_or_else(|| numerical_input_error(meas, e))
+    };
     if models.len() == 1 {
         let one = &models[0];
-        filter_nonlinear_steps(&one, observation, filter, &spec.prior, &meas.fixes, filtered)
-            .map_err(attribute)?;
+        filter_nonlinear_steps(
+            &one,
+            observation,
+            filter,
+            &spec.prior,
+            &meas.fixes,
+            filtered,
+        )
+        .map_err(attribute)?;
         smooth_nonlinear_steps(&one, filter, filtered, smoothed).map_err(attribute)?;
     } else {
         let steps = models;
-        filter_nonlinear_steps(&steps, observation, filter, &spec.prior, &meas.fixes, filtered)
-            .map_err(attribute)?;
+        filter_nonlinear_steps(
+            &steps,
+            observation,
+            filter,
+            &spec.prior,
+            &meas.fixes,
+            filtered,
+        )
+        .map_err(attribute)?;
         smooth_nonlinear_steps(&steps, filter, filtered, smoothed).map_err(attribute)?;
     }
     Ok(())
@@ -263,15 +282,9 @@ pub fn track_with(
     let attribute = |e: track_core::Error| numerical_input_error(meas, e);
     if let Some(f) = filter {
         match &spec.radar {
-            Some(radar) => nonlinear_into(
-                &models,
-                radar,
-                f,
-                spec,
-                meas,
-                &mut filtered,
-                &mut smoothed,
-            )?,
+            Some(radar) => {
+                nonlinear_into(&models, radar, f, spec, meas, &mut filtered, &mut smoothed)?
+            }
             None => nonlinear_into(
                 &models,
                 &spec.model,
