@@ -17,9 +17,9 @@
 //!
 //! Measured (2026-12-17, the table in the docs): EKF 2.459, IEKF 2.235, UKF 2.240, PGAS
 //! 2.329 at the closest approach against the interval [1.655, 2.383]; the EKF is only 3 %
-//! above the bound, so this control is weak. Over all steps PGAS averages 3.18, outside
-//! the interval and not asserted: see the docs (unexplained, most likely too few
-//! effective draws at some steps with these settings).
+//! above the bound, so this control is weak (on the first 100 runs alone the EKF is
+//! inside). Over all steps PGAS averages 3.18, outside the interval and not asserted: it
+//! is far off at the first steps (NEES 21.7 at k = 1 over 100 runs), see the docs; open.
 //!
 //! Power: the PG average's own Monte Carlo error (400 kept sweeps, ESS of the position
 //! at the closest approach around 100-300 per run) inflates its NEES by about
