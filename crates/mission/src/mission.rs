@@ -6,9 +6,10 @@ use planner::{Beliefs, Models, Plan, Planner, Problem, RecedingHorizon, Receding
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use swarm_dyn::PlanarDrone;
+use swarm_dyn::{DroneSensor, PlanarDrone, RangeSensor};
 use track_core::{
-    Fix, Forecast, Gaussian, KalmanFilter, Simulation, Smoothed, nees, simulate, standard_normal,
+    Fix, Forecast, Gaussian, KalmanFilter, SensorFix, Simulation, Smoothed, nees, simulate,
+    standard_normal,
 };
 use utility::Utility;
 
@@ -33,7 +34,12 @@ pub enum Stream {
     Plans = 4,
     /// The fresh scenarios that re-estimate each plan at the present (one sub-stream per
     /// utility: 40, 41, 42), independent of the scenarios the plan was chosen on.
+    /// (The information utility's plan and fresh value use 7 and 43.)
     FreshValues = 40,
+    /// The drones' sensor looks in the closed loop (detections and measurement noise),
+    /// apart from every other stream so that sensors leave the rest of the mission
+    /// unchanged.
+    Sensors = 50,
 }
 
 /// The generator of `stream` for `seed`.
@@ -142,7 +148,10 @@ pub fn plan_at_present(
 ) -> Result<PresentPlan> {
     let models = scn.drone_models()?;
     let starts: Vec<Gaussian<f64, 4>> = scn.drones.iter().map(|d| d.start).collect();
-    let utility = scn.utility.build(kind)?;
+    let present = tracked
+        .present()
+        .ok_or(track_core::Error::EmptySequence { what: "history" })?;
+    let utility = scn.build_utility(kind, present)?;
     let problem = Problem::new(&models, &starts, &tracked.forecast, scn.horizon, &*utility)?
         .with_discount(scn.utility.discount)
         .with_evaluation(scn.planner.evaluation)?;
@@ -151,10 +160,7 @@ pub fn plan_at_present(
         (Some(d), true) => problem.with_wind(d),
         _ => problem,
     };
-    let index = UtilityKind::ALL
-        .iter()
-        .position(|k| *k == kind)
-        .unwrap_or(0) as u64;
+    let index = kind.stream_index();
     let mut rng = stream_at(scn.seed, Stream::Plans as u64 + index);
     let plan = scn.planner.planner.plan(&problem, &mut rng)?;
     // The honest value: the same count of scenarios on an independent stream.
@@ -233,6 +239,10 @@ pub struct MissionStep {
     pub min_distance: f64,
     /// The NEES of the target belief against the truth (4 degrees of freedom).
     pub nees: f64,
+    /// The drones' sensor fixes of the interval fused into the target's belief, each
+    /// with the index of its drone (empty without `[drones.sensor]`, or when no sensor
+    /// saw the target).
+    pub sensor_fixes: Vec<(usize, SensorFix<f64, 2>)>,
 }
 
 /// The metrics of one closed-loop mission.
@@ -306,8 +316,15 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
     let present = *tracked
         .present()
         .ok_or(track_core::Error::EmptySequence { what: "history" })?;
-    let utility: BoxedUtility = scn.utility.build(scn.utility.kind)?;
-    let scoring: BoxedUtility = scn.utility.build(scn.utility.kind)?;
+    let utility: BoxedUtility = scn.build_utility(scn.utility.kind, &present)?;
+    let scoring: BoxedUtility = scn.build_utility(scn.utility.kind, &present)?;
+    let sensors: Vec<(usize, RangeSensor)> = scn
+        .drones
+        .iter()
+        .enumerate()
+        .filter_map(|(i, d)| d.sensor.map(|s| (i, s)))
+        .collect();
+    let mut srng = stream(scn.seed, Stream::Sensors);
     let settings = RecedingSettings {
         horizon: scn.horizon,
         mode: scn.horizon_mode,
@@ -367,7 +384,25 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             .iter()
             .map(|p| (p - tpos).norm())
             .fold(f64::INFINITY, f64::min);
-        let decision = control.step(&target_fix, &drone_fixes, &mut lrng)?;
+        // Each sensor looks at the true target from the drone's true position and
+        // reports the absolute fix `navigation fix + relative measurement`, its
+        // covariance `R_rel + fix_std² I` (`DroneSensor::simulate`).
+        let mut sensor_fixes = Vec::with_capacity(sensors.len());
+        for (i, sensor) in &sensors {
+            let nav = drone_fixes[*i].value();
+            if let Some(f) = DroneSensor::<2>::simulate(
+                sensor,
+                &dpos[*i],
+                nav,
+                &scn.navigation_cov(*i),
+                &tpos,
+                &mut srng,
+            )? {
+                sensor_fixes.push((*i, f));
+            }
+        }
+        let fused: Vec<SensorFix<f64, 2>> = sensor_fixes.iter().map(|(_, f)| *f).collect();
+        let decision = control.step_fused(&target_fix, &fused, &drone_fixes, &mut lrng)?;
         let fix_lost = decision.target_fix_lost;
         if let Some(p) = decision.plan.as_ref() {
             plans += 1;
@@ -385,6 +420,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             expected,
             min_distance,
             nees: nees(&estimate, &target)?,
+            sensor_fixes,
         });
     }
     let mut metrics = metrics(scn, &steps, first_plan.as_ref());

@@ -3,14 +3,14 @@
 
 use std::path::Path;
 
-use nalgebra::{Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use serde::Deserialize;
-use swarm_dyn::{DroneParams, PlanarDrone};
+use swarm_dyn::{DroneParams, DroneSensor, PlanarDrone, RangeSensor};
 use toml::Spanned;
 use track_core::Gaussian;
 use utility::{
-    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Kernel, KernelShape, RadiusTiers,
-    TierSettings, Utility,
+    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, FixModel, InformationUtility,
+    Kernel, KernelShape, RadiusTiers, TierSettings, Utility, WeightedSum, radar_only_position_covs,
 };
 
 use crate::error::{Error, Location, Result};
@@ -63,6 +63,23 @@ struct DroneSection {
     vmax: Option<Spanned<f64>>,
     accel_psd: Option<Spanned<f64>>,
     fix_std: Option<Spanned<f64>>,
+    sensor: Option<SensorSection>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SensorSection {
+    range_std0: Spanned<f64>,
+    range_scale: Spanned<f64>,
+    p_detect: Option<Spanned<f64>>,
+    max_range: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InformationSection {
+    combine: Option<Spanned<String>>,
+    weight: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -75,6 +92,7 @@ struct UtilitySection {
     edge_width: Option<Spanned<f64>>,
     tiers: Option<TiersSection>,
     area: Option<AreaSection>,
+    information: Option<InformationSection>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -131,9 +149,13 @@ pub struct DroneSpec {
     pub params: DroneParams,
     /// The belief of the start state `(p1, p2, v1, v2)`; the true start is drawn from it.
     pub start: Gaussian<f64, 4>,
+    /// The drone's own sensor (`[drones.sensor]`); `None`: the drone only flies (the
+    /// paper's case).
+    pub sensor: Option<RangeSensor>,
 }
 
-/// The three utilities of the paper (section III).
+/// The three utilities of the paper (section III), and the information utility of the
+/// drones' sensors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum UtilityKind {
     /// Closest drone (eq. 10).
@@ -142,10 +164,15 @@ pub enum UtilityKind {
     Tiers,
     /// Area surveillance.
     Area,
+    /// The expected reduction of the target's position uncertainty by the drones'
+    /// sensors (`utility::InformationUtility`), optionally plus a weighted paper utility
+    /// (`[utility.information]`). Needs at least one `[drones.sensor]`.
+    Information,
 }
 
 impl UtilityKind {
-    /// All three, in the paper's order.
+    /// The paper's three, in the paper's order (the default run plans with each; the
+    /// information utility is not among them).
     pub const ALL: [UtilityKind; 3] = [UtilityKind::Closest, UtilityKind::Tiers, UtilityKind::Area];
 
     /// The name used in files.
@@ -154,6 +181,7 @@ impl UtilityKind {
             UtilityKind::Closest => "closest",
             UtilityKind::Tiers => "tiers",
             UtilityKind::Area => "area",
+            UtilityKind::Information => "information",
         }
     }
 
@@ -163,6 +191,18 @@ impl UtilityKind {
             UtilityKind::Closest => "closest drone (eq. 10)",
             UtilityKind::Tiers => "radius tiers (eq. 11)",
             UtilityKind::Area => "area surveillance",
+            UtilityKind::Information => "information gain",
+        }
+    }
+
+    /// The index of the kind's random sub-streams ([`crate::Stream::Plans`] + index):
+    /// the paper's three keep 0, 1, 2.
+    pub(crate) fn stream_index(self) -> u64 {
+        match self {
+            UtilityKind::Closest => 0,
+            UtilityKind::Tiers => 1,
+            UtilityKind::Area => 2,
+            UtilityKind::Information => 3,
         }
     }
 }
@@ -184,20 +224,55 @@ pub struct UtilitySpec {
     pub area: AreaSettings,
     /// The discount of the mission utility.
     pub discount: Discount,
+    /// `[utility.information]`: the paper utility added to the information utility and
+    /// its weight (`combine`, `weight`); `None`: the information utility alone.
+    pub information_plus: Option<(UtilityKind, f64)>,
 }
 
 impl UtilitySpec {
-    /// The utility of `kind`.
+    /// The paper utility of `kind`.
     ///
     /// # Errors
     ///
     /// The utility's validation ([`Error::Utility`]); never for a parsed scenario.
+    /// [`Error::Unsupported`] for [`UtilityKind::Information`], which needs the drones and
+    /// the target's belief: [`Scenario::build_utility`] builds it.
     pub fn build(&self, kind: UtilityKind) -> Result<BoxedUtility> {
         Ok(match kind {
             UtilityKind::Closest => Box::new(ClosestDrone::new(self.kernel)),
             UtilityKind::Tiers => Box::new(RadiusTiers::new(self.kernel, self.tiers)?),
             UtilityKind::Area => Box::new(AreaSurveillance::new(self.kernel, self.area)?),
+            UtilityKind::Information => {
+                return Err(Error::Unsupported {
+                    flag: "utility.kind = \"information\"",
+                    reason: "the information utility needs the drones and the target's belief: \
+                             build it with Scenario::build_utility",
+                });
+            }
         })
+    }
+}
+
+/// What a drone's sensor would report (the information utility's fix model): the
+/// range-scaled sensor's detection probability and the covariance `R_rel + P_d` of the
+/// absolute fix, `P_d = fix_std² I` the drone's own navigation fix (the closed loop forms
+/// the sensor fix from it, see `docs/drone-sensors.md`). A drone without a sensor never
+/// detects.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SensorLook {
+    sensor: Option<RangeSensor>,
+    nav_cov: Matrix2<f64>,
+}
+
+impl FixModel<2> for SensorLook {
+    fn look(&self, drone: &Vector2<f64>, target: &Vector2<f64>) -> (f64, Matrix2<f64>) {
+        match &self.sensor {
+            None => (0.0, Matrix2::identity()),
+            Some(s) => {
+                let r = DroneSensor::<2>::response(s, drone, target);
+                (r.p_detect, r.relative_cov + self.nav_cov)
+            }
+        }
     }
 }
 
@@ -344,6 +419,33 @@ impl Scenario {
             drones.push(drone(doc, d, i, dt)?);
         }
         let utility = utility_spec(doc, f.utility.as_ref())?;
+        if utility.kind == UtilityKind::Information {
+            let sensing = drones.iter().filter(|d| d.sensor.is_some()).count();
+            let at = f
+                .utility
+                .as_ref()
+                .and_then(|u| u.kind.as_ref())
+                .map_or_else(
+                    || doc.field("utility.kind"),
+                    |k| doc.loc(k.span(), "utility.kind"),
+                );
+            if sensing == 0 {
+                return Err(Error::input(
+                    at,
+                    "the information utility needs at least one drone with a [drones.sensor]",
+                ));
+            }
+            if drones.len() > utility::MAX_SENSING_DRONES {
+                return Err(Error::input(
+                    at,
+                    format!(
+                        "the information utility takes at most {} drones ({} given)",
+                        utility::MAX_SENSING_DRONES,
+                        drones.len()
+                    ),
+                ));
+            }
+        }
         let planner = planner_spec(doc, f.planner.as_ref())?;
         let wind = match &f.wind {
             None => None,
@@ -433,6 +535,56 @@ impl Scenario {
                 |d| Ok(PlanarDrone::new(d.params)?.with_speed_limit_kind(self.planner.speed_limit)),
             )
             .collect()
+    }
+
+    /// Whether any drone carries a sensor (`[drones.sensor]`): then `run` fuses the
+    /// drones' fixes into the target's track.
+    pub fn has_sensors(&self) -> bool {
+        self.drones.iter().any(|d| d.sensor.is_some())
+    }
+
+    /// The covariance `P_d = fix_std² I` of drone `i`'s own navigation fix, the drone
+    /// position uncertainty of its sensor fixes.
+    ///
+    /// # Panics
+    ///
+    /// If `i` is not a drone of the scenario.
+    pub fn navigation_cov(&self, i: usize) -> Matrix2<f64> {
+        let s = self.drones[i].params.fix_std;
+        Matrix2::identity() * (s * s)
+    }
+
+    /// The utility of `kind` for plans from the target belief `present`: a paper utility
+    /// ([`UtilitySpec::build`]) or the information utility, whose radar-only position
+    /// covariances `P_1 .. P_T` are those after `present` (radar fixes at every step,
+    /// `utility::radar_only_position_covs`), plus the `[utility.information]` paper
+    /// utility with its weight.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Utility`] or [`Error::Track`] for a belief that is not a proper
+    /// covariance; never for a parsed scenario and a filtered belief.
+    pub fn build_utility(
+        &self,
+        kind: UtilityKind,
+        present: &Gaussian<f64, 4>,
+    ) -> Result<BoxedUtility> {
+        if kind != UtilityKind::Information {
+            return self.utility.build(kind);
+        }
+        let kf = track_core::KalmanFilter::new(&self.target.model);
+        let covs = radar_only_position_covs::<4, 2, 2>(&kf, present, self.horizon, true)?;
+        let looks: Vec<SensorLook> = (0..self.drones.len())
+            .map(|i| SensorLook {
+                sensor: self.drones[i].sensor,
+                nav_cov: self.navigation_cov(i),
+            })
+            .collect();
+        let info = InformationUtility::new(&covs, looks)?;
+        Ok(match self.utility.information_plus {
+            None => Box::new(info),
+            Some((k, w)) => Box::new(WeightedSum::new(info, 1.0, self.utility.build(k)?, w)?),
+        })
     }
 
     /// The same scenario with another seed.
@@ -582,20 +734,85 @@ fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
         name: d.name.clone().unwrap_or_else(|| format!("drone {}", i + 1)),
         params,
         start: Gaussian::new(Vector4::new(p[0], p[1], v[0], v[1]), cov)?,
+        sensor: match &d.sensor {
+            None => None,
+            Some(s) => Some(sensor(doc, s, i)?),
+        },
+    })
+}
+
+/// `[drones.sensor]` of drone `i`: `range_std0` and `range_scale` (metres, > 0),
+/// `p_detect` (in `[0, 1]`, default 1) and `max_range` (metres, > 0, default unlimited).
+fn sensor(doc: &Doc, s: &SensorSection, i: usize) -> Result<RangeSensor> {
+    let f = |name: &str| toml_input::indexed("drones", i, &format!("sensor.{name}"));
+    let range_std0 = toml_input::positive(doc, &s.range_std0, &f("range_std0"), "metres")?;
+    let range_scale = toml_input::positive(doc, &s.range_scale, &f("range_scale"), "metres")?;
+    let p_detect = match &s.p_detect {
+        None => 1.0,
+        Some(v) => {
+            let p = toml_input::finite(doc, v, &f("p_detect"))?;
+            if !(0.0..=1.0).contains(&p) {
+                return Err(Error::input(
+                    doc.loc(v.span(), &f("p_detect")),
+                    format!("{p} is not a probability in [0, 1]"),
+                ));
+            }
+            p
+        }
+    };
+    let max_range = match &s.max_range {
+        None => toml_input::MAX_MAGNITUDE,
+        Some(v) => toml_input::positive(doc, v, &f("max_range"), "metres")?,
+    };
+    RangeSensor::new(range_std0, range_scale, p_detect, max_range).map_err(|e| {
+        Error::input(
+            doc.loc(s.range_std0.span(), &f("range_std0")),
+            e.to_string(),
+        )
     })
 }
 
 fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
     let empty = UtilitySection::default();
     let u = u.unwrap_or(&empty);
+    let all_kinds = [
+        UtilityKind::Closest,
+        UtilityKind::Tiers,
+        UtilityKind::Area,
+        UtilityKind::Information,
+    ];
     let kind = match &u.kind {
         None => UtilityKind::Tiers,
-        Some(s) => choice(
-            doc,
-            s,
-            "utility.kind",
-            &UtilityKind::ALL.map(|k| (k.name(), k)),
-        )?,
+        Some(s) => choice(doc, s, "utility.kind", &all_kinds.map(|k| (k.name(), k)))?,
+    };
+    let information_plus = match &u.information {
+        None => None,
+        Some(info) => {
+            let weight = match &info.weight {
+                None => 1.0,
+                Some(w) => toml_input::non_negative(doc, w, "utility.information.weight", "")?,
+            };
+            match &info.combine {
+                None => {
+                    if let Some(w) = &info.weight {
+                        return Err(Error::input(
+                            doc.loc(w.span(), "utility.information.weight"),
+                            "a weight needs `combine`, the paper utility it weighs",
+                        ));
+                    }
+                    None
+                }
+                Some(c) => Some((
+                    choice(
+                        doc,
+                        c,
+                        "utility.information.combine",
+                        &UtilityKind::ALL.map(|k| (k.name(), k)),
+                    )?,
+                    weight,
+                )),
+            }
+        }
     };
     let shape = match &u.kernel {
         None => KernelShape::Gaussian,
@@ -790,6 +1007,7 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
         tiers,
         area,
         discount,
+        information_plus,
     })
 }
 

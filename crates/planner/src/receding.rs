@@ -4,7 +4,7 @@
 
 use rand::{Rng, RngExt};
 use swarm_dyn::{Command, DroneModel, DroneTracker, SpeedLimitKind};
-use track_core::{Fix, Gaussian, KalmanFilter, LinearGaussian};
+use track_core::{Fix, FusedStep, Gaussian, KalmanFilter, LinearGaussian, SensorFix};
 use utility::{Discount, Utility};
 
 use crate::error::{Error, Result, setting};
@@ -224,6 +224,33 @@ where
         drone_fixes: &[Fix<f64, D>],
         rng: &mut R,
     ) -> Result<&Decision<D>> {
+        self.step_fused(target_fix, &[], drone_fixes, rng)
+    }
+
+    /// [`RecedingHorizon::step`] with the fixes of other sensors (drone-borne ones) fused
+    /// into the target's belief with the radar fix: the target update is
+    /// [`KalmanFilter::update_fused`] of the radar fix (lost with its probability, as in
+    /// `step`) and `sensor_fixes` (each with its own covariance; a sensor that saw
+    /// nothing is simply not in the slice). With `sensor_fixes` empty this is `step`
+    /// exactly (the same code path, bit for bit). The random draws are `step`'s: the
+    /// sensor fixes are never lost here (their detection is the caller's).
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// x_{k|k} = KF update( T x_{k-1|k-1}, [y_k; z_1; ..; z_J] ),  cov blockdiag(R, R_1, .., R_J)
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// As [`RecedingHorizon::step`].
+    pub fn step_fused<R: Rng + ?Sized>(
+        &mut self,
+        target_fix: &Fix<f64, D>,
+        sensor_fixes: &[SensorFix<f64, D>],
+        drone_fixes: &[Fix<f64, D>],
+        rng: &mut R,
+    ) -> Result<&Decision<D>> {
         if self.finished {
             return Err(Error::MissionComplete {
                 steps: self.decision.interval,
@@ -246,7 +273,13 @@ where
         let missing = Fix::missing();
         let kf = KalmanFilter::new(&self.models.target);
         let fix = if lose_target { &missing } else { target_fix };
-        let target = kf.step(&self.beliefs.target, fix)?.posterior;
+        let target = if sensor_fixes.is_empty() {
+            kf.step(&self.beliefs.target, fix)?.posterior
+        } else {
+            let predicted = kf.predict(&self.beliefs.target);
+            let step = FusedStep::new(*fix, sensor_fixes.to_vec());
+            kf.update_fused(&predicted, &step)?.posterior
+        };
         let mut drones = Vec::with_capacity(nd);
         for (i, belief) in self.beliefs.drones.iter().enumerate() {
             let model = &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
