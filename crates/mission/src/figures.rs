@@ -687,3 +687,182 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
     }
     Ok(svg)
 }
+
+/// The file name of [`sensors_figure`].
+pub const SENSORS_FIGURE: &str = "fig_drone_sensors.svg";
+
+/// The drone-sensor figure (issue 16), written by `run` when a drone carries a sensor:
+/// left, the map: the true target track (black), the fused track's estimates with their
+/// one-sigma position circles (red; `swarm_dyn::one_sigma_radius`, the circle of the
+/// covariance's larger axis), each drone's true path and the sensor fixes it reported
+/// (its colour); right, over time, the fused one-sigma radius and each drone's distance
+/// to the target, on a log scale: the circles shrink as the drones approach.
+///
+/// # Errors
+///
+/// [`Error::Plot`] if the backend fails.
+pub fn sensors_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
+    let e = plot_err(SENSORS_FIGURE);
+    let dt = scn.target.dt.unwrap_or(1.0);
+    let t = |k: usize| k as f64 * dt;
+    let present = run.tracked.true_state(scn.history);
+    let truth: Vec<(f64, f64)> = std::iter::once(xy(&present))
+        .chain(run.steps.iter().map(|s| xy(&s.target)))
+        .collect();
+    let estimates: Vec<((f64, f64), f64)> = run
+        .tracked
+        .present()
+        .into_iter()
+        .chain(run.steps.iter().map(|s| &s.estimate))
+        .map(|g| (xy(&g.mean), pos_sigma(g)))
+        .collect();
+    let paths: Vec<Vec<(f64, f64)>> = (0..scn.drones.len())
+        .map(|i| {
+            std::iter::once(xy(&run.drone_starts[i]))
+                .chain(run.steps.iter().map(|s| xy(&s.drones[i])))
+                .collect()
+        })
+        .collect();
+    let fixes: Vec<(usize, (f64, f64))> = run
+        .steps
+        .iter()
+        .flat_map(|s| {
+            s.sensor_fixes
+                .iter()
+                .map(|(i, f)| (*i, (f.fix().value()[0], f.fix().value()[1])))
+        })
+        .collect();
+    let mut points: Vec<(f64, f64)> = truth.clone();
+    points.extend(paths.iter().flatten());
+    points.extend(
+        estimates
+            .iter()
+            .flat_map(|(c, r)| [(c.0 - r, c.1 - r), (c.0 + r, c.1 + r)]),
+    );
+    let (xr, yr) = equal_ranges(&points, 520.0, 560.0);
+    let sigma: Vec<(f64, f64)> = estimates
+        .iter()
+        .enumerate()
+        .map(|(k, (_, r))| (t(k), *r))
+        .filter(|p| p.1 > 0.0)
+        .collect();
+    let distances: Vec<Vec<(f64, f64)>> = (0..scn.drones.len())
+        .map(|i| {
+            std::iter::once((0.0, position_distance(&run.drone_starts[i], &present)))
+                .chain(
+                    run.steps
+                        .iter()
+                        .map(|s| (t(s.k), position_distance(&s.drones[i], &s.target))),
+                )
+                .collect()
+        })
+        .collect();
+    let t_end = t(run.steps.len().max(1));
+    let all: Vec<f64> = sigma
+        .iter()
+        .map(|p| p.1)
+        .chain(distances.iter().flatten().map(|p| p.1))
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    let lo = all.iter().copied().fold(f64::INFINITY, f64::min).max(1e-3) * 0.7;
+    let hi = all.iter().copied().fold(0.0f64, f64::max).max(lo * 10.0) * 1.4;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1180, 680)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let root = root
+            .titled(
+                &format!(
+                    "Drone sensors fused into the track ({} utility, radar {} m)",
+                    scn.utility.kind.name(),
+                    scn.target
+                        .continuous
+                        .as_ref()
+                        .map_or(f64::NAN, |c| c.meas_std)
+                ),
+                (FONT, 20),
+            )
+            .map_err(&e)?;
+        let (left, right) = root.split_horizontally(600);
+        let mut a = chart(
+            &left,
+            "map: the fused track's one-sigma circles",
+            16,
+            (xr, yr),
+            ("p1 (m)", "p2 (m)"),
+            Grid::BoldOnly,
+            &e,
+        )?;
+        a.draw_series(LineSeries::new(truth.clone(), BLACK.stroke_width(2)))
+            .map_err(&e)?
+            .label("true target")
+            .legend(line_key(BLACK.stroke_width(2)));
+        for (i, p) in paths.iter().enumerate() {
+            let col = drone_colour(i);
+            a.draw_series(LineSeries::new(p.clone(), col.stroke_width(2)))
+                .map_err(&e)?
+                .label(format!("{} (its fixes: dots)", scn.drones[i].name))
+                .legend(line_key(col.stroke_width(2)));
+            a.draw_series(
+                fixes
+                    .iter()
+                    .filter(|(j, _)| *j == i)
+                    .map(|(_, q)| Circle::new(*q, 2, col.filled())),
+            )
+            .map_err(&e)?;
+        }
+        a.draw_series(
+            estimates
+                .iter()
+                .map(|(c, r)| PathElement::new(circle(*c, *r), KF.stroke_width(1))),
+        )
+        .map_err(&e)?
+        .label("fused estimate, one sigma")
+        .legend(line_key(KF.stroke_width(1)));
+        a.draw_series(
+            estimates
+                .iter()
+                .map(|(c, _)| Circle::new(*c, 2, KF.filled())),
+        )
+        .map_err(&e)?;
+        draw_legend(&mut a, SeriesLabelPosition::UpperLeft, 12, &e)?;
+
+        let mut b = ChartBuilder::on(&right)
+            .caption("one-sigma radius and drone distances", (FONT, 16))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0.0..t_end, (lo..hi).log_scale())
+            .map_err(&e)?;
+        b.configure_mesh()
+            .x_desc("time after t_p (s)")
+            .y_desc("metres (log scale)")
+            .draw()
+            .map_err(&e)?;
+        b.draw_series(LineSeries::new(sigma.clone(), KF.stroke_width(3)))
+            .map_err(&e)?
+            .label("fused one-sigma radius")
+            .legend(line_key(KF.stroke_width(3)));
+        for (i, d) in distances.iter().enumerate() {
+            let col = drone_colour(i);
+            b.draw_series(DashedLineSeries::new(
+                d.iter().copied().filter(|p| p.1 > 0.0),
+                6,
+                4,
+                col.stroke_width(2),
+            ))
+            .map_err(&e)?
+            .label(format!("{} distance", scn.drones[i].name))
+            .legend(dashed_key(col.stroke_width(2)));
+        }
+        b.configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font((FONT, 12))
+            .draw()
+            .map_err(&e)?;
+        root.present().map_err(&e)?;
+    }
+    Ok(svg)
+}

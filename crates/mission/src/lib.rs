@@ -20,7 +20,8 @@
 //!   work of a command estimated from its inputs and refused, naming the input, before
 //!   anything is computed ([`Scenario::check_limits`], [`Measurements::read`]).
 //! * Figures: [`tracking_figure`] (paper Fig. 2), [`strategies_figure`] (Fig. 4),
-//!   [`mission_figure`] (the closed loop), SVG text from plotters without system fonts.
+//!   [`mission_figure`] (the closed loop), [`sensors_figure`] (the drones' sensors fused
+//!   into the track, issue 16), SVG text from plotters without system fonts.
 //!
 //! File formats and the command line: `docs/cli.md`; the metrics and their formulas:
 //! `docs/model/mission.md`.
@@ -81,7 +82,9 @@ mod wind_input;
 
 pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
 pub use error::{Error, Location, Result};
-pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+pub use figures::{
+    GibbsTrack, SENSORS_FIGURE, mission_figure, sensors_figure, strategies_figure, tracking_figure,
+};
 pub use fit::{FIT_FILTER_PASSES, FitResult, fit};
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, TimeAxis, fixes_to_csv};

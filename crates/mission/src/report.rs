@@ -8,7 +8,9 @@ use std::time::Instant;
 use planner::{Plan, Termination};
 
 use crate::error::Result;
-use crate::figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+use crate::figures::{
+    GibbsTrack, SENSORS_FIGURE, mission_figure, sensors_figure, strategies_figure, tracking_figure,
+};
 use crate::measurements::{Measurements, TimeAxis, fixes_to_csv};
 use crate::mission::{
     Meeting, MissionRun, MonteCarlo, PresentPlan, Spread, Tracked, plan_at_present,
@@ -650,6 +652,9 @@ pub fn run_report(scn: &Scenario) -> Result<Report> {
     let mut out = Output::new();
     out.add("mission.csv", mission_csv(scn, &run));
     out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
+    if scn.has_sensors() {
+        out.add(SENSORS_FIGURE, sensors_figure(scn, &run)?);
+    }
     let mut summary = metrics_json(&run);
     summary["scenario"] = serde_json::json!(scn.name);
     summary["seed"] = serde_json::json!(scn.seed);

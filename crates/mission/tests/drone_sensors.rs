@@ -15,6 +15,8 @@ use nalgebra::Matrix2;
 use rayon::prelude::*;
 use track_core::{Fix, FusedStep, KalmanFilter, SensorFix, chi_square_interval, nees};
 
+mod common;
+
 use mission::{MissionRun, Scenario, run_mission};
 
 /// A poor radar (15 m), three drones with good sensors 60 to 130 m from the target at
@@ -249,4 +251,43 @@ fn the_information_utility_runs_in_the_closed_loop() {
     let want = info.instantaneous(&target, &drones) + 2.0 * closest.instantaneous(&target, &drones);
     assert!((sum.instantaneous(&target, &drones) - want).abs() < 1e-12 * want.abs());
     assert!(info.instantaneous(&target, &drones) > 0.0);
+}
+
+/// `run` writes the sensor figure when a drone carries a sensor, and only then (the
+/// paper's runs keep their files): a well-formed SVG with one red one-sigma circle per
+/// fused belief (the present and every interval), and the fused one-sigma radius shrinks
+/// as the drones approach: the last interval's is below half the present's (radar only,
+/// 15 m). Negative control: with blind sensors (`p_detect = 0`) the radius does not
+/// shrink so, the same check fails.
+#[test]
+fn run_draws_the_fused_tracks_shrinking_circles() {
+    let radius = |g: &track_core::Gaussian<f64, 4>| {
+        swarm_dyn::one_sigma_radius(&g.cov.fixed_view::<2, 2>(0, 0).into_owned()).unwrap()
+    };
+    let shrinks = |scn: &Scenario| {
+        let run = run_mission(scn).unwrap();
+        let first = radius(run.tracked.present().unwrap());
+        let last = radius(&run.steps.last().unwrap().estimate);
+        last < 0.5 * first
+    };
+    let scn = scenario(0.9, "closest");
+    assert!(shrinks(&scn));
+    assert!(!shrinks(&scenario(0.0, "closest")));
+
+    let report = mission::run_report(&scn).unwrap();
+    let svg =
+        String::from_utf8(report.output.get(mission::SENSORS_FIGURE).unwrap().to_vec()).unwrap();
+    let texts = common::check_svg(&svg);
+    assert!(
+        texts.iter().any(|t| t.contains("Drone sensors fused")),
+        "{texts:?}"
+    );
+    let red_circles = svg.matches("stroke=\"#C81E1E\"").count();
+    assert!(red_circles > scn.mission_steps, "{red_circles} red strokes");
+    let mut plain = scn.clone();
+    for d in &mut plain.drones {
+        d.sensor = None;
+    }
+    let report = mission::run_report(&plain).unwrap();
+    assert!(report.output.get(mission::SENSORS_FIGURE).is_none());
 }
