@@ -428,42 +428,15 @@ impl<'a, const S: usize, const D: usize> SharedWindTracker<'a, S, D> {
         };
         let initial = x.clone();
         let initial_gust = g;
-        let gc = first.axis().gust_cov;
-        let gust_sqrt = psd_sqrt(&SMatrix::<f64, 2, 2>::new(
-            gc[(0, 0)],
-            gc[(0, 2)],
-            gc[(2, 0)],
-            gc[(2, 2)],
-        ));
+        let means = vec![*mean; n_d];
         let mut states = Vec::with_capacity(steps);
         let mut gusts = Vec::with_capacity(steps);
         let mut fixes = Vec::with_capacity(steps);
-        #[allow(clippy::needless_range_loop)] // k indexes every drone's sequence
+        let mut step_commands = Vec::with_capacity(n_d);
         for k in 0..steps {
-            for (i, d) in self.drones.iter().enumerate() {
-                let mut next = d.drone().step_mean(&x[i], &commands[i][k])?
-                    + d.drone().process_cov_sqrt() * standard_normal::<S, R>(rng);
-                for a in 0..D {
-                    next[a] += d.wind_gain() * mean[a] + d.gust_gain() * g[a];
-                }
-                x[i] = next;
-            }
-            g *= first.gust_decay();
-            if self.gusty {
-                for a in 0..D {
-                    let e = gust_sqrt * standard_normal::<2, R>(rng);
-                    for xi in x.iter_mut() {
-                        xi[a] += e[0];
-                    }
-                    g[a] += e[1];
-                }
-            }
-            let mut row = Vec::with_capacity(n_d);
-            for (i, d) in self.drones.iter().enumerate() {
-                let y = DroneModel::<S, D>::position(&x[i])
-                    + standard_normal::<D, R>(rng) * d.drone().params().fix_std;
-                row.push(Fix::full(y));
-            }
+            step_commands.clear();
+            step_commands.extend(commands.iter().map(|c| c[k]));
+            let row = self.fly(&mut x, &mut g, &means, &step_commands, rng)?;
             states.push(x.clone());
             gusts.push(g);
             fixes.push(row);
@@ -475,6 +448,87 @@ impl<'a, const S: usize, const D: usize> SharedWindTracker<'a, S, D> {
             gusts,
             fixes,
         })
+    }
+
+    /// One interval of the true flight in wind, in place: the drones' states `states`
+    /// (one per drone) and the shared gust `gust` move on under the commands `commands`
+    /// (one per drone) and the mean wind `means[i]` at drone `i` (uniform: all equal; a
+    /// [`crate::WindGrid`]'s value at the drone's position at the start of the interval),
+    /// with the joint noise of the model above; returns the drones' fixes at the end.
+    ///
+    /// The closed loop's truth: one call per interval, the commands chosen from the fixes
+    /// so far. Draws, in order: the acceleration noise of each drone (`S` each), the
+    /// shared gust noise over `(p, γ)` (`2` per axis, with a gust) and the fixes (`D`
+    /// each): a fixed count per interval, independent of the commands.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] for another number of states, means or commands than
+    /// drones; [`Error::NonFinite`] for a non-finite mean wind or gust;
+    /// [`Error::InadmissibleCommand`] (index = drone).
+    pub fn fly<R: Rng + ?Sized>(
+        &self,
+        states: &mut [SVector<f64, S>],
+        gust: &mut SVector<f64, D>,
+        means: &[SVector<f64, D>],
+        commands: &[Command<D>],
+        rng: &mut R,
+    ) -> Result<Vec<Fix<f64, D>>> {
+        let n_d = self.drones();
+        for (what, found) in [
+            ("drone states (one per drone)", states.len()),
+            ("mean winds (one per drone)", means.len()),
+            ("commands (one per drone)", commands.len()),
+        ] {
+            if found != n_d {
+                return Err(Error::DimensionMismatch {
+                    what,
+                    expected: n_d,
+                    found,
+                });
+            }
+        }
+        check_finite_vector(gust, "gust")?;
+        for m in means {
+            check_finite_vector(m, "wind velocity")?;
+        }
+        let first = &self.drones[0];
+        let g = *gust;
+        for (i, d) in self.drones.iter().enumerate() {
+            let mut next = d
+                .drone()
+                .step_mean(&states[i], &commands[i])
+                .map_err(|e| reindex(e, i))?
+                + d.drone().process_cov_sqrt() * standard_normal::<S, R>(rng);
+            for a in 0..D {
+                next[a] += d.wind_gain() * means[i][a] + d.gust_gain() * g[a];
+            }
+            states[i] = next;
+        }
+        *gust *= first.gust_decay();
+        if self.gusty {
+            let gc = first.axis().gust_cov;
+            let gust_sqrt = psd_sqrt(&SMatrix::<f64, 2, 2>::new(
+                gc[(0, 0)],
+                gc[(0, 2)],
+                gc[(2, 0)],
+                gc[(2, 2)],
+            ));
+            for a in 0..D {
+                let e = gust_sqrt * standard_normal::<2, R>(rng);
+                for xi in states.iter_mut() {
+                    xi[a] += e[0];
+                }
+                gust[a] += e[1];
+            }
+        }
+        let mut row = Vec::with_capacity(n_d);
+        for (i, d) in self.drones.iter().enumerate() {
+            let y = DroneModel::<S, D>::position(&states[i])
+                + standard_normal::<D, R>(rng) * d.drone().params().fix_std;
+            row.push(Fix::full(y));
+        }
+        Ok(row)
     }
 
     fn check_belief(&self, belief: &WindBelief) -> Result<()> {
