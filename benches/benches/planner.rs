@@ -20,7 +20,7 @@ use planner::{
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::{ThreadPool, ThreadPoolBuilder};
-use swarm_dyn::{DroneParams, PlanarDrone};
+use swarm_dyn::{DroneParams, PlanarDrone, Wind, WindDrift, WindyDrone};
 use track_core::{ContinuousModel, Fix, Forecast, Gaussian, KalmanFilter, LinearGaussian};
 use utility::{ClosestDrone, Kernel, RadiusTiers, TierSettings};
 
@@ -254,5 +254,76 @@ fn bench_receding(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_plans, bench_scenarios, bench_receding);
+/// Issue 18: the 3 x 6 whole plan (N = 1000) and its seed alone (the rendezvous matrix
+/// and the seed's sweeps) in a gusty 9 m/s wind, its belief uncertain (the closed loop's
+/// case: 2 m/s on the mean wind), against still air, in the same run. Target: at most
+/// 1.2x the still-air cost.
+fn bench_wind(c: &mut Criterion) {
+    let u = tiers();
+    let models = [drone()];
+    let one = pool(1);
+    let (nd, t, n) = (3usize, 6usize, 1000usize);
+    let f = forecast(t);
+    let s = starts(nd);
+    let wind = Wind {
+        mean: Vector2::new(-5.4, 7.2),
+        gust_std: 2.0,
+        gust_time: 10.0,
+    };
+    let windy = WindyDrone::new(drone(), wind).unwrap_or_else(|e| panic!("{e}"));
+    let mean = nalgebra::DVector::from_vec(vec![-5.4, 7.2, 0.5, -0.5]);
+    let cov = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+        4.0, 4.0, 1.0, 1.0,
+    ]));
+    let drift = WindDrift::new(&windy, &mean, &cov).unwrap_or_else(|e| panic!("{e}"));
+    let still = Problem::new(&models, &s, &f, t, &u)
+        .and_then(|p| {
+            p.with_evaluation(EvaluationSettings {
+                scenarios: n,
+                drone_noise: true,
+            })
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+    let in_wind = still.with_wind(&drift);
+    let planner = SeedAndClimb::default();
+    let seed = HeuristicSeed {
+        settings: planner.seed,
+    };
+    let mut group = c.benchmark_group("planner/wind_3x6_N1000_1thread");
+    group.sample_size(10);
+    for (name, problem) in [("still_air", &still), ("wind", &in_wind)] {
+        group.bench_function(BenchmarkId::new("whole_plan", name), |b| {
+            b.iter(|| {
+                one.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        planner
+                            .plan(problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+        group.bench_function(BenchmarkId::new("seed_only", name), |b| {
+            b.iter(|| {
+                one.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        seed.plan(problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_plans,
+    bench_scenarios,
+    bench_receding,
+    bench_wind
+);
 criterion_main!(benches);

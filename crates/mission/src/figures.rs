@@ -687,3 +687,173 @@ pub fn mission_figure(scn: &Scenario, run: &MissionRun) -> Result<String> {
     }
     Ok(svg)
 }
+
+/// A wind arrow from `from` along `v` (metres on the map), with a two-stroke head.
+fn arrow(from: (f64, f64), v: (f64, f64)) -> [Vec<(f64, f64)>; 2] {
+    let to = (from.0 + v.0, from.1 + v.1);
+    let (a, b) = (-v.0 * 0.3, -v.1 * 0.3);
+    // The head's strokes: the reversed shaft turned by +-25 degrees.
+    let (c, s) = (25f64.to_radians().cos(), 25f64.to_radians().sin());
+    let h1 = (to.0 + a * c - b * s, to.1 + a * s + b * c);
+    let h2 = (to.0 + a * c + b * s, to.1 - a * s + b * c);
+    [vec![from, to], vec![h1, to, h2]]
+}
+
+/// The wind figure of a closed-loop mission in wind (`fig_wind.svg`, written when the
+/// scenario has `[wind]`): the mission's true mean wind as arrows over the area (the
+/// grid's value plus the mission's forecast error where a grid is given), the true target
+/// track, and for each drone the first plan's path (dashed) against the path it flew
+/// (solid) over the first plan's horizon, with the drift between them (grey segments
+/// joining the planned and the flown position of each step). Planned blind, the plan's
+/// path is the still-air one and the segments are the wind's drift; planned wind-aware,
+/// it is the expected ground path and the segments are only the gust and the noise.
+///
+/// `None` without `[wind]`.
+///
+/// # Errors
+///
+/// [`Error::Plot`] if the backend fails.
+pub fn wind_figure(scn: &Scenario, run: &MissionRun) -> Result<Option<String>> {
+    const NAME: &str = "fig_wind.svg";
+    let Some(spec) = scn.wind.as_ref() else {
+        return Ok(None);
+    };
+    let e = plot_err(NAME);
+    let offset = run
+        .steps
+        .first()
+        .and_then(|s| s.wind.as_ref())
+        .map_or(spec.wind.mean, |w| w.mean)
+        - spec.wind.mean;
+    let nd = scn.drones.len();
+    let planned: Vec<Vec<(f64, f64)>> = (0..nd)
+        .map(|i| {
+            let mut v = vec![xy(&run.drone_starts[i])];
+            if let Some(p) = run.first_plan.as_ref() {
+                v.extend(p.mean_path(i).iter().map(|q| (q[0], q[1])));
+            }
+            v
+        })
+        .collect();
+    let flown: Vec<Vec<(f64, f64)>> = (0..nd)
+        .map(|i| {
+            let mut v = vec![xy(&run.drone_starts[i])];
+            v.extend(run.steps.iter().map(|s| xy(&s.drones[i])));
+            v
+        })
+        .collect();
+    let target: Vec<(f64, f64)> = (scn.history..=scn.history + run.steps.len())
+        .map(|k| xy(&run.tracked.true_state(k)))
+        .collect();
+    let all: Vec<(f64, f64)> = planned
+        .iter()
+        .chain(&flown)
+        .flatten()
+        .chain(&target)
+        .copied()
+        .collect();
+    let (w, h) = (960.0, 760.0);
+    let (xr, yr) = equal_ranges(&all, w - 80.0, h - 110.0);
+    let wind_at = |p: (f64, f64)| -> (f64, f64) {
+        let m = spec.grid.as_ref().map_or(spec.wind.mean, |g| {
+            g.mean_at(&nalgebra::Vector2::new(p.0, p.1))
+        }) + offset;
+        (m[0], m[1])
+    };
+    let cells = 7;
+    let nodes: Vec<(f64, f64)> = (0..cells)
+        .flat_map(|a| {
+            let (xr, yr) = (xr.clone(), yr.clone());
+            (0..cells).map(move |b| {
+                (
+                    xr.start + (a as f64 + 0.5) / cells as f64 * (xr.end - xr.start),
+                    yr.start + (b as f64 + 0.5) / cells as f64 * (yr.end - yr.start),
+                )
+            })
+        })
+        .collect();
+    let fastest = nodes
+        .iter()
+        .map(|p| {
+            let v = wind_at(*p);
+            v.0.hypot(v.1)
+        })
+        .fold(0.0f64, f64::max);
+    // The longest arrow is 0.8 of a cell.
+    let scale = 0.8 * (xr.end - xr.start) / cells as f64 / fastest.max(1e-9);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w as u32, h as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let title = format!(
+            "Wind {:.1} m/s, gust {:.1} m/s: planned (dashed) and flown (solid) paths, {}",
+            (spec.wind.mean + offset).norm(),
+            spec.wind.gust_std,
+            if scn.wind_aware {
+                "wind-aware plan"
+            } else {
+                "wind-blind plan"
+            }
+        );
+        let size = fitting_size(&title, w as u32, 18);
+        let root = root.titled(&title, (FONT, size)).map_err(&e)?;
+        let mut c = chart(
+            &root,
+            "",
+            1,
+            (xr, yr),
+            ("p1 (m)", "p2 (m)"),
+            Grid::BoldOnly,
+            &e,
+        )?;
+        let air = RGBColor(120, 160, 220);
+        for (k, node) in nodes.iter().enumerate() {
+            let v = wind_at(*node);
+            let [shaft, head] = arrow(*node, (v.0 * scale, v.1 * scale));
+            let s = c
+                .draw_series(std::iter::once(PathElement::new(
+                    shaft,
+                    air.stroke_width(2),
+                )))
+                .map_err(&e)?;
+            if k == 0 {
+                s.label(format!("mean wind (arrow of a cell = {fastest:.1} m/s)"))
+                    .legend(line_key(air.stroke_width(2)));
+            }
+            c.draw_series(std::iter::once(PathElement::new(head, air.stroke_width(2))))
+                .map_err(&e)?;
+        }
+        c.draw_series(LineSeries::new(target.clone(), BLACK.stroke_width(2)))
+            .map_err(&e)?
+            .label("true target")
+            .legend(line_key(BLACK.stroke_width(2)));
+        let steps = planned.iter().map(Vec::len).max().unwrap_or(0);
+        for i in 0..nd {
+            let col = drone_colour(i);
+            let horizon_flown: Vec<(f64, f64)> = flown[i].iter().take(steps).copied().collect();
+            for (p, f) in planned[i].iter().zip(&horizon_flown).skip(1) {
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![*p, *f],
+                    FIX.stroke_width(1),
+                )))
+                .map_err(&e)?;
+            }
+            c.draw_series(DashedLineSeries::new(
+                planned[i].clone(),
+                6,
+                4,
+                col.stroke_width(2),
+            ))
+            .map_err(&e)?
+            .label(format!("{}: first plan", scn.drones[i].name))
+            .legend(dashed_key(col.stroke_width(2)));
+            c.draw_series(LineSeries::new(flown[i].clone(), col.stroke_width(2)))
+                .map_err(&e)?
+                .label(format!("{}: flown", scn.drones[i].name))
+                .legend(line_key(col.stroke_width(2)));
+        }
+        draw_legend(&mut c, SeriesLabelPosition::UpperRight, 12, &e)?;
+        root.present().map_err(&e)?;
+    }
+    Ok(Some(svg))
+}

@@ -81,13 +81,13 @@ mod wind_input;
 
 pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
 pub use error::{Error, Location, Result};
-pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure, wind_figure};
 pub use fit::{FIT_FILTER_PASSES, FitResult, fit};
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, TimeAxis, fixes_to_csv};
 pub use mission::{
     Meeting, Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
-    monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
+    WindStep, monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
 };
 pub use model_file::{ContinuousTarget, TargetSpec};
 pub use output::{
@@ -106,7 +106,7 @@ pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
 };
 pub use track::{TrackResult, track};
-pub use wind_input::{DEFAULT_GUST_TIME, WindSpec};
+pub use wind_input::{DEFAULT_GUST_TIME, MEAN_WIND_PRIOR_STD, WindSpec};
 
 /// The workspace README's examples, compiled and run as doctests (this crate depends on
 /// every other crate of the workspace).

@@ -1,12 +1,12 @@
 //! The mission: the simulated truth, the tracking up to the present, the plans at the
 //! present, the receding-horizon closed loop and its Monte Carlo repetition.
 
-use nalgebra::{Vector2, Vector4};
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2, Vector4};
 use planner::{Beliefs, Models, Plan, Planner, Problem, RecedingHorizon, RecedingSettings};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use swarm_dyn::PlanarDrone;
+use swarm_dyn::{PlanarDrone, PlanarWindyDrone, SharedWindTracker, WindyDrone};
 use track_core::{
     Fix, Forecast, Gaussian, KalmanFilter, Simulation, Smoothed, nees, simulate, standard_normal,
 };
@@ -233,6 +233,34 @@ pub struct MissionStep {
     pub min_distance: f64,
     /// The NEES of the target belief against the truth (4 degrees of freedom).
     pub nees: f64,
+    /// The wind at the end of the interval (`None` in still air).
+    pub wind: Option<WindStep>,
+}
+
+/// The wind of one interval of the closed loop, at its end.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindStep {
+    /// The true mean wind `w̄ = velocity + δ` of the mission, m/s (with a grid, the wind
+    /// at each drone is the grid's value there plus `δ`).
+    pub mean: Vector2<f64>,
+    /// The true gust `γ_k`, m/s (zero without a gust).
+    pub gust: Vector2<f64>,
+    /// The command centre's belief of `(w̄, γ_k)` (`(w̄)` alone without a gust) when it
+    /// plans wind-aware; `None` when blind.
+    pub estimate: Option<(DVector<f64>, DMatrix<f64>)>,
+}
+
+impl WindStep {
+    /// The NEES of the wind estimate against the truth: `e^T P^-1 e` with
+    /// `e = (w̄, γ) - m` (4 degrees of freedom with a gust, 2 without); `None` when blind
+    /// or for a singular covariance.
+    pub fn nees(&self) -> Option<f64> {
+        let (m, p) = self.estimate.as_ref()?;
+        let truth: Vec<f64> = self.mean.iter().chain(self.gust.iter()).copied().collect();
+        let e = DVector::from_iterator(m.len(), (0..m.len()).map(|i| truth[i] - m[i]));
+        let chol = p.clone().cholesky()?;
+        Some(e.dot(&chol.solve(&e)))
+    }
 }
 
 /// The metrics of one closed-loop mission.
@@ -280,6 +308,18 @@ pub(crate) fn position_distance(a: &Vector4<f64>, b: &Vector4<f64>) -> f64 {
 /// interval apply the commands to the true drones, take the new fixes, update the
 /// filters, re-plan warm-started and record the step.
 ///
+/// With `[wind]` the true drones fly in the true wind: the scenario's mean wind (or its
+/// grid's value at each drone) plus the forecast error `δ ~ N(0, forecast_std² I)`, plus
+/// one Ornstein-Uhlenbeck gust for all, `δ` and the gust's start drawn in this order on
+/// [`Stream::Drones`] after the drones' start states;
+/// [`SharedWindTracker::fly`]). Wind-aware (`[planner] wind_aware`, the default) the
+/// command centre estimates the wind from the drones' own fixes and plans in it
+/// ([`RecedingHorizon::start_in_wind`], the mean wind's prior `N(velocity,
+/// forecast_std² I)`, [`crate::WindSpec::forecast_std`]); wind-blind it is the paper's command centre (still-air
+/// trackers and plans). The truth's draws do not depend on the commands, so the aware and
+/// the blind mission of one seed fly through the same noise (paired). Without `[wind]`
+/// nothing changes (the same draws and numbers as before wind existed).
+///
 /// # Errors
 ///
 /// The errors of the filter, the drone model and the planner.
@@ -294,7 +334,6 @@ pub fn run_mission(scn: &Scenario) -> Result<MissionRun> {
 ///
 /// As [`run_mission`].
 pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun> {
-    crate::wind_input::refuse_wind_in_closed_loop(scn)?;
     let models = scn.drone_models()?;
     let starts: Vec<Gaussian<f64, 4>> = scn.drones.iter().map(|d| d.start).collect();
     let mut drng = stream(scn.seed, Stream::Drones);
@@ -317,20 +356,65 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         evaluation: scn.planner.evaluation,
     };
     let mut lrng = stream(scn.seed, Stream::ClosedLoop);
-    let mut control = RecedingHorizon::start(
-        scn.planner.planner,
-        utility,
-        Models {
-            target: scn.target.model.clone(),
-            drones: models.clone(),
-        },
-        Beliefs {
-            target: present,
-            drones: starts,
-        },
-        settings,
-        &mut lrng,
-    )?;
+    let loop_models = Models {
+        target: scn.target.model.clone(),
+        drones: models.clone(),
+    };
+    let beliefs = Beliefs {
+        target: present,
+        drones: starts,
+    };
+    // The true wind: the drones in it (for the truth's flight) and the gust now, drawn
+    // after the drones' start states on their stream (nothing drawn in still air).
+    let windy: Option<Vec<PlanarWindyDrone>> = match &scn.wind {
+        None => None,
+        Some(w) => Some(
+            models
+                .iter()
+                .map(|m| WindyDrone::new(m.clone(), w.wind))
+                .collect::<swarm_dyn::Result<Vec<_>>>()?,
+        ),
+    };
+    let truth_wind = windy.as_deref().map(SharedWindTracker::new).transpose()?;
+    let mut forecast_error = Vector2::zeros();
+    let mut gust = Vector2::zeros();
+    if let Some(w) = scn.wind.as_ref() {
+        if !(w.forecast_std.is_finite() && w.forecast_std >= 0.0) {
+            return Err(crate::Error::input(
+                scn.field_location("wind"),
+                format!(
+                    "the mean wind's forecast_std {} must be finite and >= 0 m/s",
+                    w.forecast_std
+                ),
+            ));
+        }
+        if w.forecast_std > 0.0 {
+            forecast_error = standard_normal::<f64, 2, _>(&mut drng) * w.forecast_std;
+        }
+        if w.wind.has_gust() {
+            gust = standard_normal::<f64, 2, _>(&mut drng) * w.wind.gust_std;
+        }
+    }
+    let mut control = match scn.wind.as_ref() {
+        Some(w) if scn.wind_aware => RecedingHorizon::start_in_wind(
+            scn.planner.planner,
+            utility,
+            loop_models,
+            beliefs,
+            settings,
+            w.wind,
+            Matrix2::identity() * w.forecast_std.powi(2),
+            &mut lrng,
+        )?,
+        _ => RecedingHorizon::start(
+            scn.planner.planner,
+            utility,
+            loop_models,
+            beliefs,
+            settings,
+            &mut lrng,
+        )?,
+    };
     let first_plan = control.plan().cloned();
     let on_budget =
         |p: Option<&Plan<2>>| usize::from(p.is_some_and(|p| !p.termination().converged()));
@@ -349,13 +433,26 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             .unwrap_or(f64::NAN);
         let commands = decision.commands.clone();
         let mut drone_fixes = Vec::with_capacity(truth.len());
-        for (i, x) in truth.iter_mut().enumerate() {
-            let model: &PlanarDrone = &models[i];
-            *x = model.step_mean(x, &commands[i])?
-                + model.process_cov_sqrt() * standard_normal::<f64, 4, _>(&mut drng);
-            let y = PlanarDrone::position(x)
-                + standard_normal::<f64, 2, _>(&mut drng) * model.params().fix_std;
-            drone_fixes.push(Fix::full(y));
+        if let (Some(flight), Some(w)) = (truth_wind.as_ref(), scn.wind.as_ref()) {
+            let means: Vec<Vector2<f64>> = truth
+                .iter()
+                .map(|x| {
+                    w.grid
+                        .as_ref()
+                        .map_or(w.wind.mean, |g| g.mean_at(&PlanarDrone::position(x)))
+                        + forecast_error
+                })
+                .collect();
+            drone_fixes = flight.fly(&mut truth, &mut gust, &means, &commands, &mut drng)?;
+        } else {
+            for (i, x) in truth.iter_mut().enumerate() {
+                let model: &PlanarDrone = &models[i];
+                *x = model.step_mean(x, &commands[i])?
+                    + model.process_cov_sqrt() * standard_normal::<f64, 4, _>(&mut drng);
+                let y = PlanarDrone::position(x)
+                    + standard_normal::<f64, 2, _>(&mut drng) * model.params().fix_std;
+                drone_fixes.push(Fix::full(y));
+            }
         }
         let n = scn.history + k;
         let target = tracked.true_state(n);
@@ -374,6 +471,11 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             budget_stops += on_budget(Some(p));
         }
         let estimate = control.beliefs().target;
+        let wind = scn.wind.as_ref().map(|w| WindStep {
+            mean: w.wind.mean + forecast_error,
+            gust,
+            estimate: control.wind().map(|c| c.wind_block()),
+        });
         steps.push(MissionStep {
             k,
             target,
@@ -385,6 +487,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             expected,
             min_distance,
             nees: nees(&estimate, &target)?,
+            wind,
         });
     }
     let mut metrics = metrics(scn, &steps, first_plan.as_ref());

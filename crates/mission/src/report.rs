@@ -8,7 +8,7 @@ use std::time::Instant;
 use planner::{Plan, Termination};
 
 use crate::error::Result;
-use crate::figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};
+use crate::figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure, wind_figure};
 use crate::measurements::{Measurements, TimeAxis, fixes_to_csv};
 use crate::mission::{
     Meeting, MissionRun, MonteCarlo, PresentPlan, Spread, Tracked, plan_at_present,
@@ -358,6 +358,9 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
     );
     out.add("fig4_strategies.svg", plans_figure(scn, &plans)?);
     out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
+    if let Some(svg) = wind_figure(scn, &run)? {
+        out.add("fig_wind.svg", svg);
+    }
     out.add("measurements.csv", fixes_to_csv(&tracked.fixes));
     out.add(
         "truth.csv",
@@ -650,6 +653,9 @@ pub fn run_report(scn: &Scenario) -> Result<Report> {
     let mut out = Output::new();
     out.add("mission.csv", mission_csv(scn, &run));
     out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
+    if let Some(svg) = wind_figure(scn, &run)? {
+        out.add("fig_wind.svg", svg);
+    }
     let mut summary = metrics_json(&run);
     summary["scenario"] = serde_json::json!(scn.name);
     summary["seed"] = serde_json::json!(scn.seed);

@@ -38,7 +38,18 @@ pub struct WindSpec {
     pub wind: Wind<2>,
     /// The mean wind field on a grid (m/s), if given.
     pub grid: Option<WindGrid>,
+    /// The standard deviation (m/s, per axis) of the forecast error of the mean wind in
+    /// the closed loop ([`MEAN_WIND_PRIOR_STD`] for a parsed scenario): the true mean
+    /// wind of a mission is `velocity + δ`, `δ ~ N(0, forecast_std² I)` drawn from its
+    /// seed, and the command centre's prior of it is `N(velocity, forecast_std² I)`.
+    /// `0`: the mean wind is known. Must be finite and `>= 0`.
+    pub forecast_std: f64,
 }
+
+/// The forecast error of the mean wind of a parsed scenario (m/s per axis, see
+/// [`WindSpec::forecast_std`]): a forecast good to about 2 m/s, which the drones' own
+/// fixes then refine.
+pub const MEAN_WIND_PRIOR_STD: f64 = 2.0;
 
 /// The default gust correlation time when `gust_time` is absent, seconds.
 pub const DEFAULT_GUST_TIME: f64 = 10.0;
@@ -97,7 +108,11 @@ pub(crate) fn wind_spec(
             ),
         ));
     }
-    Ok(WindSpec { wind, grid })
+    Ok(WindSpec {
+        wind,
+        grid,
+        forecast_std: MEAN_WIND_PRIOR_STD,
+    })
 }
 
 fn grid(doc: &Doc, g: &Spanned<GridSection>) -> Result<WindGrid> {
@@ -171,17 +186,4 @@ pub(crate) fn present_drift(
     let drift = swarm_dyn::WindDrift::new(&windy, &mean, &cov)
         .map_err(|e| Error::input(scn.field_location("wind"), e.to_string()))?;
     Ok(Some(drift))
-}
-
-/// `run` does not fly the drones in the wind yet: a scenario with `[wind]` is refused
-/// there (one line naming the file and `wind`, exit 2) instead of giving still-air numbers.
-pub(crate) fn refuse_wind_in_closed_loop(scn: &crate::Scenario) -> Result<()> {
-    if scn.wind.is_some() {
-        return Err(Error::input(
-            scn.field_location("wind"),
-            "the closed loop (`run`, Monte Carlo) does not fly the drones in the wind yet; \
-             `plan` plans in it (remove [wind] to run in still air)",
-        ));
-    }
-    Ok(())
 }

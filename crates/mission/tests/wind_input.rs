@@ -147,24 +147,27 @@ fn bad_wind_values_reject_nothing_below_the_airspeed_limit() {
     assert!(Scenario::from_toml("s.toml", &with_wind("velocity = [15.0, 0.0]")).is_err());
 }
 
-/// `plan` plans in the wind (exit 0); `run` refuses `[wind]` (it does not fly the drones
-/// in the wind yet) with one line naming the file and `wind`, exit 2, rather than giving
-/// still-air numbers.
+/// `plan` and `run` (one mission and `--monte-carlo`) accept `[wind]` (exit 0): the
+/// closed loop flies the drones in it (`wind_closed_loop.rs` checks the numbers).
 #[test]
-fn plan_accepts_wind_and_run_refuses_it_naming_the_field() {
+fn plan_and_run_accept_wind() {
     let text = with_wind("velocity = [6.0, 0.0]\ngust_std = 1.0");
     let dir = temp_dir("wind-plan");
     std::fs::write(dir.join("s.toml"), &text).unwrap();
-    let out = bin(&dir)
-        .args(["plan", "--scenario", "s.toml", "--out", "res"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", texts(&out).1);
-    let out = bin(&dir)
-        .args(["run", "--scenario", "s.toml", "--out", "res2"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let (_, e) = texts(&out);
-    assert!(e.contains("s.toml") && e.contains("wind"), "{e}");
+    for args in [
+        &["plan", "--scenario", "s.toml", "--out", "res"][..],
+        &["run", "--scenario", "s.toml", "--out", "res2"][..],
+        &[
+            "run",
+            "--scenario",
+            "s.toml",
+            "--monte-carlo",
+            "3",
+            "--out",
+            "res3",
+        ][..],
+    ] {
+        let out = bin(&dir).args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {}", texts(&out).1);
+    }
 }

@@ -98,6 +98,7 @@ pub use planner::{
 pub use problem::{EvaluationSettings, Problem};
 pub use receding::{
     Beliefs, ClosedLoop, Decision, HorizonMode, Models, RecedingHorizon, RecedingSettings,
+    WindCentre,
 };
 pub use scenarios::PlanningScenarios;
 pub use seed::{HeuristicSeed, SeedSettings};

@@ -3,7 +3,10 @@
 //! one shifted by one step, and the first command is applied.
 
 use rand::{Rng, RngExt};
-use swarm_dyn::{Command, DroneModel, DroneTracker, SpeedLimitKind};
+use swarm_dyn::{
+    Command, DroneModel, DroneTracker, SharedWindTracker, SpeedLimitKind, Wind, WindBelief,
+    WindyDrone,
+};
 use track_core::{Fix, Gaussian, KalmanFilter, LinearGaussian};
 use utility::{Discount, Utility};
 
@@ -100,6 +103,43 @@ pub struct Beliefs<const S: usize> {
     pub drones: Vec<Gaussian<f64, S>>,
 }
 
+/// The command centre's wind in the closed loop ([`RecedingHorizon::start_in_wind`]):
+/// the drones in the wind (one per drone) and the joint belief of their states and the
+/// shared wind, kept by a [`SharedWindTracker`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindCentre<const S: usize, const D: usize> {
+    drones: Vec<WindyDrone<S, D>>,
+    belief: WindBelief,
+}
+
+impl<const S: usize, const D: usize> WindCentre<S, D> {
+    /// The joint belief of the drones' states and the wind (layout of [`WindBelief`]).
+    pub fn belief(&self) -> &WindBelief {
+        &self.belief
+    }
+
+    /// The belief of the mean wind and (with a gust) the gust now, as one Gaussian of
+    /// `2 D` (without a gust) or `D` components: `(w̄, γ)` as laid out in the joint
+    /// belief.
+    pub fn wind_block(&self) -> (nalgebra::DVector<f64>, nalgebra::DMatrix<f64>) {
+        let w0 = self.drones.len() * S;
+        let k = self.belief.mean.len() - w0;
+        (
+            self.belief.mean.rows(w0, k).into_owned(),
+            self.belief.cov.view((w0, w0), (k, k)).into_owned(),
+        )
+    }
+
+    /// The drones in the wind.
+    pub fn drones(&self) -> &[WindyDrone<S, D>] {
+        &self.drones
+    }
+
+    fn tracker(&self) -> Result<SharedWindTracker<'_, S, D>> {
+        Ok(SharedWindTracker::new(&self.drones)?)
+    }
+}
+
 /// The decision of one interval: the commands to apply now, the plan they come from, and
 /// which fixes of the interval were lost.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,6 +189,7 @@ pub struct RecedingHorizon<U, P, const S: usize, const D: usize> {
     settings: RecedingSettings,
     decision: Decision<D>,
     finished: bool,
+    wind: Option<WindCentre<S, D>>,
 }
 
 /// The closed loop under its other name.
@@ -202,6 +243,92 @@ where
                 drone_fixes_lost: vec![false; nd],
             },
             finished: false,
+            wind: None,
+        };
+        let plan = this.replan(settings.horizon, None, rng)?;
+        this.decision.commands = plan.first_commands().collect();
+        this.decision.plan = Some(plan);
+        Ok(this)
+    }
+
+    /// The loop at interval 0 in the wind, planned wind-aware: the command centre keeps
+    /// one [`SharedWindTracker`] over all drones' states and the shared wind (mean and
+    /// gust), updated by every drone's own fixes, and plans each interval in the wind it
+    /// estimates ([`Problem::with_wind`] with [`SharedWindTracker::drift`]).
+    ///
+    /// `wind` gives the gust's law (`gust_std`, `gust_time`) and the forecast of the mean
+    /// wind (`wind.mean`); `mean_wind_cov` is the forecast's covariance (m²/s², the prior
+    /// of `w̄`; zero for a known mean wind). The drones' beliefs and the gust start
+    /// independent, the gust at its stationary law. The wind-blind baseline is
+    /// [`RecedingHorizon::start`] (the paper's command centre: still-air trackers and
+    /// plans).
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// z_k = (x^1_k, .., x^N_k, w̄, γ_k),   z_{k|k} = KF update(T z_{k-1|k-1} + F u_{k-1}, y^{1..N}_k)
+    /// plan_k = planner( forecast | x^i_{k|k},  drift Δ_h ~ (w̄, γ_k)_{k|k} )
+    /// ```
+    ///
+    /// Reproducible as [`RecedingHorizon::start`] (the same draws in the same order).
+    ///
+    /// # Errors
+    ///
+    /// As [`RecedingHorizon::start`]; [`Error::Dynamics`] for a wind a drone cannot hold
+    /// its position in (`|w̄| >= Vmax`), a bad gust or a `mean_wind_cov` that is not a
+    /// covariance.
+    #[allow(clippy::too_many_arguments)] // `start`'s six plus the wind and its prior
+    pub fn start_in_wind<R: Rng + ?Sized>(
+        planner: P,
+        utility: U,
+        models: Models<S, D>,
+        beliefs: Beliefs<S>,
+        settings: RecedingSettings,
+        wind: Wind<D>,
+        mean_wind_cov: nalgebra::SMatrix<f64, D, D>,
+        rng: &mut R,
+    ) -> Result<Self> {
+        settings.validate()?;
+        if beliefs.drones.is_empty() {
+            return Err(Error::NoDrones);
+        }
+        if models.drones.len() != 1 && models.drones.len() != beliefs.drones.len() {
+            return Err(Error::DimensionMismatch {
+                what: "drone models (one shared, or one per drone)",
+                expected: beliefs.drones.len(),
+                found: models.drones.len(),
+            });
+        }
+        beliefs.target.validate()?;
+        let nd = beliefs.drones.len();
+        let shared = models.drones.len() == 1;
+        let drones = (0..nd)
+            .map(|i| WindyDrone::new(models.drones[if shared { 0 } else { i }].clone(), wind))
+            .collect::<swarm_dyn::Result<Vec<_>>>()?;
+        let tracker = SharedWindTracker::new(&drones)?;
+        let belief = tracker.prior(
+            &beliefs.drones,
+            &Gaussian {
+                mean: wind.mean,
+                cov: mean_wind_cov,
+            },
+        )?;
+        let mut this = Self {
+            planner,
+            utility,
+            models,
+            beliefs,
+            settings,
+            decision: Decision {
+                interval: 0,
+                horizon: settings.horizon,
+                plan: None,
+                commands: Vec::new(),
+                target_fix_lost: false,
+                drone_fixes_lost: vec![false; nd],
+            },
+            finished: false,
+            wind: Some(WindCentre { drones, belief }),
         };
         let plan = this.replan(settings.horizon, None, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -248,18 +375,43 @@ where
         let fix = if lose_target { &missing } else { target_fix };
         let target = kf.step(&self.beliefs.target, fix)?.posterior;
         let mut drones = Vec::with_capacity(nd);
-        for (i, belief) in self.beliefs.drones.iter().enumerate() {
-            let model = &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
-            let tracker = DroneTracker::new(model);
-            let fix = if lose_drone[i] {
-                &missing
-            } else {
-                &drone_fixes[i]
-            };
-            let command = *self.decision.commands.get(i).ok_or(Error::Internal(
-                "the last decision has no command for every drone",
-            ))?;
-            drones.push(tracker.step(belief, &command, fix)?.posterior);
+        if let Some(centre) = self.wind.as_ref() {
+            let fixes: Vec<Fix<f64, D>> = (0..nd)
+                .map(|i| {
+                    if lose_drone[i] {
+                        missing
+                    } else {
+                        drone_fixes[i]
+                    }
+                })
+                .collect();
+            if self.decision.commands.len() != nd {
+                return Err(Error::Internal(
+                    "the last decision has no command for every drone",
+                ));
+            }
+            let tracker = centre.tracker()?;
+            let belief = tracker.step(&centre.belief, &self.decision.commands, &fixes)?;
+            for i in 0..nd {
+                drones.push(tracker.drone_state(&belief, i)?);
+            }
+            if let Some(c) = self.wind.as_mut() {
+                c.belief = belief;
+            }
+        } else {
+            for (i, belief) in self.beliefs.drones.iter().enumerate() {
+                let model = &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
+                let tracker = DroneTracker::new(model);
+                let fix = if lose_drone[i] {
+                    &missing
+                } else {
+                    &drone_fixes[i]
+                };
+                let command = *self.decision.commands.get(i).ok_or(Error::Internal(
+                    "the last decision has no command for every drone",
+                ))?;
+                drones.push(tracker.step(belief, &command, fix)?.posterior);
+            }
         }
         self.beliefs.target = target;
         self.beliefs.drones = drones;
@@ -321,6 +473,13 @@ where
         )?
         .with_discount(self.settings.discount)
         .with_evaluation(self.settings.evaluation)?;
+        let drift = match self.wind.as_ref() {
+            Some(c) => Some(c.tracker()?.drift(&c.belief)?),
+            None => None,
+        };
+        if let Some(d) = drift.as_ref() {
+            problem = problem.with_wind(d);
+        }
         // Under the exact speed limit the admissible commands depend on the velocity, and
         // the drones' estimates moved since the plan was made: repair the shifted plan
         // from the new estimates (the disc limit needs no repair).
@@ -363,6 +522,12 @@ where
     /// The current beliefs (target and drones).
     pub fn beliefs(&self) -> &Beliefs<S> {
         &self.beliefs
+    }
+
+    /// The command centre's wind (`None` unless started by
+    /// [`RecedingHorizon::start_in_wind`]).
+    pub fn wind(&self) -> Option<&WindCentre<S, D>> {
+        self.wind.as_ref()
     }
 
     /// The models.
