@@ -272,9 +272,8 @@ fn bench_wind(c: &mut Criterion) {
     };
     let windy = WindyDrone::new(drone(), wind).unwrap_or_else(|e| panic!("{e}"));
     let mean = nalgebra::DVector::from_vec(vec![-5.4, 7.2, 0.5, -0.5]);
-    let cov = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-        4.0, 4.0, 1.0, 1.0,
-    ]));
+    let cov =
+        nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![4.0, 4.0, 1.0, 1.0]));
     let drift = WindDrift::new(&windy, &mean, &cov).unwrap_or_else(|e| panic!("{e}"));
     let still = Problem::new(&models, &s, &f, t, &u)
         .and_then(|p| {

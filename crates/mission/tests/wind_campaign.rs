@@ -3,7 +3,7 @@
 //! against the wind-blind command centre, paired over the same seeds (the truth's draws
 //! do not depend on the commands, so both fly through the same target, wind and noise).
 //!
-//! `cargo test --release -p mission --test wind_campaign -- --ignored --nocapture`
+//! `cargo test -p mission --test wind_campaign -- --ignored --nocapture`
 //! (`WIND_CAMPAIGN_RUNS`, default 40, missions per arm).
 #![allow(clippy::unwrap_used)] // tests
 
@@ -30,7 +30,7 @@ fn paired(a: &MonteCarlo, b: &MonteCarlo, f: impl Fn(&Metrics) -> f64) -> Spread
 }
 
 #[test]
-#[ignore = "campaign: 2 x 40 closed-loop missions, minutes in release"]
+#[ignore = "campaign: 2 x 40 closed-loop missions, about a minute"]
 fn wind_campaign_aware_against_blind() {
     let runs = std::env::var("WIND_CAMPAIGN_RUNS")
         .ok()
