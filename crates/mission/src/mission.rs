@@ -25,7 +25,9 @@ pub enum Stream {
     Target = 0,
     /// Which fixes of the history are lost.
     HistoryLoss = 1,
-    /// The drones' true start states, execution noise and own fixes.
+    /// The drones' true start states, execution noise and own fixes; with `[wind]` also
+    /// the mission's forecast error of the mean wind, the gust and its noise
+    /// ([`run_mission`]).
     Drones = 2,
     /// The closed loop (losses, planner scenarios).
     ClosedLoop = 3,
