@@ -10,6 +10,7 @@ use planner::{Plan, Termination};
 use crate::error::Result;
 use crate::figures::{
     GibbsTrack, SENSORS_FIGURE, mission_figure, sensors_figure, strategies_figure, tracking_figure,
+    wind_figure,
 };
 use crate::measurements::{Measurements, TimeAxis, fixes_to_csv};
 use crate::mission::{
@@ -362,6 +363,9 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
     );
     out.add("fig4_strategies.svg", plans_figure(scn, &plans)?);
     out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
+    if let Some(svg) = wind_figure(scn, &run)? {
+        out.add("fig_wind.svg", svg);
+    }
     out.add("measurements.csv", fixes_to_csv(&tracked.fixes));
     out.add(
         "truth.csv",
@@ -656,6 +660,9 @@ pub fn run_report(scn: &Scenario) -> Result<Report> {
     out.add("fig_mission_utility.svg", mission_figure(scn, &run)?);
     if scn.has_sensors() {
         out.add(SENSORS_FIGURE, sensors_figure(scn, &run)?);
+    }
+    if let Some(svg) = wind_figure(scn, &run)? {
+        out.add("fig_wind.svg", svg);
     }
     let mut summary = metrics_json(&run);
     summary["scenario"] = serde_json::json!(scn.name);
