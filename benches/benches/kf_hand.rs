@@ -11,7 +11,9 @@
 //! per-round ratios; then the same passes as one criterion group (`kf_hand_100k`).
 //! Targets: the general step at most 1.0x `step_joseph`, the paper-structure step at most
 //! 1.0x `step_struct_cv`. The `lib_*_upper_*` sides use `CovarianceUpdate::JosephUpper`
-//! (Joseph's form evaluated on the upper triangle; not the default). `KF_AB_ONLY=1` skips the criterion group; `KF_AB_SIDES=a,b` runs
+//! (Joseph's form evaluated on the upper triangle; since issue 14 also the default's
+//! evaluation for a dense `C`). The `sqrt_*` sides are `SquareRootFilter::step` and
+//! `step_lean` (issue 14's target: at most 1.5x the Joseph step). `KF_AB_ONLY=1` skips the criterion group; `KF_AB_SIDES=a,b` runs
 //! only the named sides (and skips the agreement check).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -25,7 +27,8 @@ use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use track_core::{
-    ContinuousModel, CovarianceUpdate, Fix, Gaussian, KalmanFilter, LinearGaussian, simulate,
+    ContinuousModel, CovarianceUpdate, Fix, Gaussian, KalmanFilter, LinearGaussian, SqrtGaussian,
+    SquareRootFilter, simulate,
 };
 
 const STEPS: usize = 100_000;
@@ -163,6 +166,33 @@ fn lib_lean_with(
     state
 }
 
+/// `SquareRootFilter::step` over all fixes (the factored state carried; the `Update`
+/// with `L Lᵀ` and the log-likelihood formed each step); the final belief and the
+/// summed log-likelihood.
+#[inline(never)]
+fn sqrt_step(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> (Gaussian<f64, 4>, f64) {
+    let f = SquareRootFilter::new(black_box(model)).unwrap();
+    let mut state = SqrtGaussian::from_gaussian(&inp.prior).unwrap();
+    let mut ll = 0.0;
+    for fix in black_box(&inp.fixes) {
+        let (s, u) = f.step(&state, fix).unwrap();
+        ll += u.log_likelihood;
+        state = s;
+    }
+    (state.to_gaussian(), ll)
+}
+
+/// `SquareRootFilter::step_lean` over all fixes; the final belief.
+#[inline(never)]
+fn sqrt_lean(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> Gaussian<f64, 4> {
+    let f = SquareRootFilter::new(black_box(model)).unwrap();
+    let mut state = SqrtGaussian::from_gaussian(&inp.prior).unwrap();
+    for fix in black_box(&inp.fixes) {
+        state = f.step_lean(&state, fix).unwrap();
+    }
+    state.to_gaussian()
+}
+
 type Side = (&'static str, Box<dyn Fn(&Inputs)>);
 
 /// The faster evaluation of Joseph's form (not the default: other rounding).
@@ -236,6 +266,30 @@ fn sides() -> Vec<Side> {
                 black_box(lib_lean_upper(&i.structured, i));
             }),
         ),
+        (
+            "sqrt_paper_step",
+            Box::new(|i| {
+                black_box(sqrt_step(&i.structured, i));
+            }),
+        ),
+        (
+            "sqrt_paper_lean",
+            Box::new(|i| {
+                black_box(sqrt_lean(&i.structured, i));
+            }),
+        ),
+        (
+            "sqrt_general_step",
+            Box::new(|i| {
+                black_box(sqrt_step(&i.general, i));
+            }),
+        ),
+        (
+            "sqrt_general_lean",
+            Box::new(|i| {
+                black_box(sqrt_lean(&i.general, i));
+            }),
+        ),
     ]
 }
 
@@ -261,7 +315,15 @@ fn check_agreement(inp: &Inputs) {
     let (su, _) = lib_step_upper(&inp.structured, inp);
     let gul = lib_lean_upper(&inp.general, inp);
     let sul = lib_lean_upper(&inp.structured, inp);
+    let (qs, _) = sqrt_step(&inp.structured, inp);
+    let ql = sqrt_lean(&inp.structured, inp);
+    let (qg, _) = sqrt_step(&inp.general, inp);
+    let qgl = sqrt_lean(&inp.general, inp);
+    assert_eq!(qs, ql);
+    assert_eq!(qg, qgl);
     for (m, p) in [
+        (qs.mean, qs.cov),
+        (qg.mean, qg.cov),
         (xs, ps),
         (g.mean, g.cov),
         (s.mean, s.cov),
@@ -331,6 +393,10 @@ fn ab(inp: &Inputs) {
         ("lib_general_upper_lean", "hand_step_joseph"),
         ("lib_paper_upper_step", "hand_step_struct_cv"),
         ("lib_paper_upper_lean", "hand_step_struct_cv"),
+        ("sqrt_paper_step", "lib_paper_step"),
+        ("sqrt_paper_lean", "lib_paper_lean"),
+        ("sqrt_general_step", "lib_general_step"),
+        ("sqrt_general_lean", "lib_general_lean"),
     ] {
         let (Some(ia), Some(ib)) = (idx(a), idx(b)) else {
             continue;

@@ -14,6 +14,13 @@ use crate::{Error, Fix, Gaussian, Result};
 pub enum CovarianceUpdate {
     /// Joseph's form `(I - K C) P (I - K C)^T + K R K^T` (the default).
     ///
+    /// How it is evaluated: for a `C` that selects components (the paper's radar, full
+    /// or partial fixes) as `(L P) Lᵀ + K R Kᵀ`, symmetrised; for a dense `C` as
+    /// [`CovarianceUpdate::JosephUpper`] does, and a general `T`'s prediction on the
+    /// upper triangle (since issue 14: the same form with a quarter fewer operations;
+    /// the selecting path keeps its rounding, on which the default run's published
+    /// numbers rest).
+    ///
     /// What holds for the computed matrix (tested in `tests/joseph.rs`):
     ///
     /// - it is exactly symmetric: averaged with its transpose, bit for bit;
@@ -55,9 +62,11 @@ pub enum CovarianceUpdate {
     /// rounding to first order; accurate where the short form cancels; exactly symmetric
     /// outputs, within the same eigenvalue bound; the same checks and errors), tested
     /// beside it in `tests/joseph.rs`, `tests/consistency.rs` and `tests/joseph_upper.rs`;
-    /// the same results up to rounding, not bit for bit, which is why it is not the
-    /// default (the default's numbers, such as the README's default run, would move).
-    /// A 4x2 step executes about a quarter fewer instructions than with `Joseph`
+    /// the same results up to rounding, not bit for bit. For a dense `C` it is what
+    /// `Joseph` computes, bit for bit (the prediction is the same for every `T`); it differs from `Joseph` only for
+    /// a `C` that selects components, where it is not the default because the default's
+    /// numbers (the README's default run) would move. A 4x2 step executes about a
+    /// quarter fewer instructions than `Joseph`'s selecting path
     /// (`docs/benchmarks/track-core.md`, "Kalman step against the hand-written
     /// filter").
     JosephUpper,
@@ -566,19 +575,16 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
     Ok(())
 }
 
-/// The prediction of the filter with covariance update `form`: [`predict_upper`] for
-/// [`CovarianceUpdate::JosephUpper`], [`predict`] otherwise.
+/// The prediction of the filter with covariance update `form`: [`predict`] for every
+/// form (since issue 14 the default's general-`T` prediction is `JosephUpper`'s upper
+/// triangle, and the paper's kinematic `T` was already computed that way).
 #[inline(always)]
 pub(crate) fn predict_for<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
-    form: CovarianceUpdate,
+    _form: CovarianceUpdate,
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
-    if form == CovarianceUpdate::JosephUpper {
-        predict_upper(model, state)
-    } else {
-        predict(model, state)
-    }
+    predict(model, state)
 }
 
 /// `x_{k|k-1}` from `x_{k-1|k-1}` under `model`.
@@ -589,12 +595,13 @@ pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
 ) -> Gaussian<T, S> {
     match model.structure.kinematic {
         Some((a, b)) => predict_kinematic(model, state, a, b),
+        // A general `T`: `T P Tᵀ + Q` on the upper triangle, mirrored (issue 14: the
+        // symmetrised full product rounded otherwise, with 24 more multiplications).
         None => {
             let t = model.transition();
-            let cov = t * state.cov * t.transpose() + model.process_cov();
             Gaussian {
                 mean: t * state.mean,
-                cov: symmetrise(&cov),
+                cov: congruence_upper(t, &state.cov, model.process_cov()),
             }
         }
     }
@@ -643,28 +650,6 @@ fn predict_kinematic<T: Real, const S: usize, const M: usize>(
         }
     }
     Gaussian { mean, cov }
-}
-
-/// The prediction of [`CovarianceUpdate::JosephUpper`]: [`predict`] with a general `T`'s
-/// `T P Tᵀ + Q` on the upper triangle, mirrored (the same up to rounding); with the
-/// paper's `T`, [`predict`]'s own (tried: whole-column products for it, no fewer
-/// instructions).
-#[inline(always)]
-fn predict_upper<T: Real, const S: usize, const M: usize>(
-    model: &LinearGaussian<T, S, M>,
-    state: &Gaussian<T, S>,
-) -> Gaussian<T, S> {
-    match model.structure.kinematic {
-        // Already on the upper triangle: the same prediction as Joseph's, bit for bit.
-        Some((a, b)) => predict_kinematic(model, state, a, b),
-        None => {
-            let t = model.transition();
-            Gaussian {
-                mean: t * state.mean,
-                cov: congruence_upper(t, &state.cov, model.process_cov()),
-            }
-        }
-    }
 }
 
 /// `T P Tᵀ + Q` on the upper triangle, column by column, mirrored: exactly symmetric
@@ -836,10 +821,13 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     let gain: SMatrix<T, S, M> = chol.solve(&pct.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
     let cov = match form {
-        CovarianceUpdate::Joseph => {
+        CovarianceUpdate::Joseph if sel.is_some() => {
             // Joseph's (I - K C) P (I - K C)ᵀ + K R Kᵀ as the product (L P) Lᵀ with
             // L P = P - K (C P) and (L P) Lᵀ = L P - (L P Cᵀ) Kᵀ; C P = (P Cᵀ)ᵀ as P is
             // symmetric. The same products as the textbook form, without the S x S ones.
+            // Kept (not `joseph_from`) for a selecting `C` (the paper's radar, and the
+            // general path of its partial fixes): the default run's numbers rest on this
+            // rounding.
             let lp = p - gain * pct.transpose();
             let lp_ct: SMatrix<T, S, M> = match sel {
                 Some(sel) => SMatrix::from_fn(|i, j| lp[(i, sel[j])]),
@@ -847,7 +835,9 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
             };
             symmetrise(&(lp - lp_ct * gain.transpose() + gain * r * gain.transpose()))
         }
-        CovarianceUpdate::JosephUpper => {
+        // A dense `C` (issue 14): `Joseph` is evaluated as `JosephUpper`, the same form
+        // with fewer operations (`joseph_from`).
+        CovarianceUpdate::Joseph | CovarianceUpdate::JosephUpper => {
             // Joseph's form as L P - F Kᵀ (joseph_from), with the same L P and (L P) Cᵀ.
             let lp = p - gain * pct.transpose();
             let lp_ct: SMatrix<T, S, M> = match sel {

@@ -75,7 +75,9 @@ fn gram<T: Real, const R: usize, const C: usize>(l: &SMatrix<T, R, C>) -> SMatri
 /// The square roots of a model's noise covariances, computed once per model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseFactors<T: Real, const S: usize, const M: usize> {
-    /// A square root of `Q` ([`crate::psd_sqrt`]: exact for a singular `Q`).
+    /// A lower-triangular square root of `Q`: its Cholesky factor, or for a singular
+    /// `Q` the eigen square root ([`crate::psd_sqrt`]) triangularised. (Any square root
+    /// is accepted by the filter; a lower-triangular one makes the prediction cheaper.)
     pub process: SMatrix<T, S, S>,
     /// A lower-triangular square root of `R` (its Cholesky factor; when `R` is so
     /// ill-conditioned that rounding makes it semi-definite, a triangularised eigen
@@ -95,10 +97,15 @@ impl<T: Real, const S: usize, const M: usize> NoiseFactors<T, S, M> {
             matrix: "radar covariance",
             step: None,
         })?;
-        Ok(Self {
-            process: psd_sqrt(model.process_cov()),
-            obs,
-        })
+        // Lower triangular (its Cholesky factor, or the eigen root of a singular `Q`
+        // triangularised), so that the prediction can skip its zeros.
+        let process = psd_sqrt(model.process_cov());
+        let process = if is_lower(&process) {
+            process
+        } else {
+            compress([process])
+        };
+        Ok(Self { process, obs })
     }
 }
 
@@ -214,10 +221,91 @@ pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
     state: &SqrtGaussian<T, S>,
 ) -> SqrtGaussian<T, S> {
     let tl = model.transition_times(&state.sqrt_cov);
+    let sqrt_cov = if is_lower(q_sqrt) {
+        compress_lower_second(&tl, q_sqrt)
+    } else {
+        compress([tl, *q_sqrt])
+    };
     SqrtGaussian {
         mean: model.transition() * state.mean,
-        sqrt_cov: compress([tl, *q_sqrt]),
+        sqrt_cov,
     }
+}
+
+/// [`compress`] of `[A, B]` with `B` lower triangular (the Cholesky factor of `Q`, as
+/// [`NoiseFactors::of`] gives it): issue 14's specialisation for the prediction, the
+/// same reflections without the products with zeros.
+///
+/// Reflection `i` changes a row `r > i` of the second block only in the columns where
+/// the pivot row `i` is non-zero, and those are `0..=i` (by induction: row `i` of `B` is
+/// zero right of column `i`, and earlier reflections touched only columns `0..=k`,
+/// `k < i`). So the second block stays lower triangular, and reflection `i` runs over
+/// `i + 1` of its columns instead of all `S` (10 of 16 column visits for `S = 4`).
+#[inline]
+fn compress_lower_second<T: Real, const S: usize>(
+    a: &SMatrix<T, S, S>,
+    b: &SMatrix<T, S, S>,
+) -> SMatrix<T, S, S> {
+    // Row-major copies: ra[r] is row r of A, rb[r] row r of B.
+    let mut ra = [[T::zero(); S]; S];
+    let mut rb = [[T::zero(); S]; S];
+    for j in 0..S {
+        for r in 0..S {
+            ra[r][j] = a[(r, j)];
+            rb[r][j] = b[(r, j)];
+        }
+    }
+    let mut l = SMatrix::<T, S, S>::zeros();
+    for i in 0..S {
+        let (xa, xb) = (ra[i], rb[i]);
+        let mut sigma = T::zero();
+        for j in i..S {
+            sigma += xa[j] * xa[j];
+        }
+        for j in 0..=i {
+            sigma += xb[j] * xb[j];
+        }
+        // A row's dot with x before the square root, as in `compress`.
+        let mut dots = [T::zero(); S];
+        for r in (i + 1)..S {
+            let mut d = T::zero();
+            for j in i..S {
+                d += ra[r][j] * xa[j];
+            }
+            for j in 0..=i {
+                d += rb[r][j] * xb[j];
+            }
+            dots[r] = d;
+        }
+        let x0 = xa[i];
+        let norm = sigma.sqrt();
+        let alpha = if x0 > T::zero() { -norm } else { norm };
+        let denom = sigma + x0.abs() * norm;
+        l[(i, i)] = alpha.abs();
+        let sign = if alpha < T::zero() {
+            -T::one()
+        } else {
+            T::one()
+        };
+        if denom > T::zero() {
+            let mut va = xa;
+            va[i] = x0 - alpha;
+            let inv = T::one() / denom;
+            for r in (i + 1)..S {
+                let w = (dots[r] - alpha * ra[r][i]) * inv;
+                for j in i..S {
+                    ra[r][j] -= w * va[j];
+                }
+                for j in 0..=i {
+                    rb[r][j] -= w * xb[j];
+                }
+            }
+        }
+        for r in (i + 1)..S {
+            l[(r, i)] = ra[r][i] * sign;
+        }
+    }
+    l
 }
 
 /// The array update of a factored prior with `fix`; `r_sqrt` is the Cholesky factor of
@@ -229,6 +317,28 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
+    let (posterior, u) = update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, fix, step)?;
+    match u {
+        Some(u) => Ok((posterior, u)),
+        // SCORE = true always returns the update.
+        None => Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        }),
+    }
+}
+
+/// The array update; with `SCORE` also the [`Update`] (the posterior's `L Lᵀ`, the
+/// innovation covariance and the log-likelihood term), without it only the factored
+/// posterior (the same, bit for bit) and the same errors.
+#[inline(always)]
+fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    model: &LinearGaussian<T, S, M>,
+    r_sqrt: &SMatrix<T, M, M>,
+    prior: &SqrtGaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)> {
     if let Some(i) = fix.first_non_finite() {
         return Err(Error::NonFinite {
             what: "fix",
@@ -238,16 +348,221 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     let full = fix.is_full();
     let observed = if full { M } else { fix.observed_count() };
     if observed == 0 {
-        let u = Update {
+        let u = SCORE.then(|| Update {
             posterior: prior.to_gaussian(),
             innovation: SVector::zeros(),
             innovation_cov: SMatrix::zeros(),
             nis: T::zero(),
             log_likelihood: T::zero(),
             observed: 0,
-        };
+        });
         return Ok((*prior, u));
     }
+    let l = &prior.sqrt_cov;
+    let (a11, a21, a22, innovation) = if full && model.structure.positions && is_lower(l) {
+        let innovation = fix.value() - SVector::<T, M>::from_fn(|i, _| prior.mean[i]);
+        let (a11, a21, a22) = reflect_positions_lower(r_sqrt, l);
+        (a11, a21, a22, innovation)
+    } else {
+        reflect_general(model, r_sqrt, prior, fix, full, step)?
+    };
+    let mut a21 = a21;
+    // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
+    // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
+    // sign flip of columns (orthogonal).
+    let mut s_sqrt = SMatrix::<T, M, M>::zeros();
+    for j in 0..M {
+        let flip = a11[(j, j)] < T::zero();
+        for i in j..M {
+            s_sqrt[(i, j)] = if flip { -a11[(i, j)] } else { a11[(i, j)] };
+        }
+        if flip {
+            for i in 0..S {
+                a21[(i, j)] = -a21[(i, j)];
+            }
+        }
+    }
+    // w = S^{-1/2} ν by forward substitution; NIS = |w|²; ln det S = 2 Σ ln S^{1/2}_ii.
+    let mut w = innovation;
+    for i in 0..M {
+        let d = s_sqrt[(i, i)];
+        if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "innovation covariance",
+                step,
+            });
+        }
+        let mut v = w[i];
+        for k in 0..i {
+            v -= s_sqrt[(i, k)] * w[k];
+        }
+        w[i] = v / d;
+    }
+    let nis = w.norm_squared();
+    let mean = prior.mean + a21 * w;
+    let posterior = SqrtGaussian {
+        mean,
+        sqrt_cov: a22,
+    };
+    if !SCORE {
+        // The same rejections as below: with every S^{1/2}_ii finite and positive (checked
+        // above), ln det S is finite, so the term is finite exactly when the NIS is (the
+        // sums differ only beyond 1e307, far past any factor the reflections produce).
+        let diag: T = (0..M).map(|i| s_sqrt[(i, i)]).fold(T::zero(), |a, b| a + b);
+        if !(nis + mean.sum() + diag).is_finite() || !a22.iter().all(|x| x.is_finite()) {
+            return Err(overflow(step));
+        }
+        return Ok((posterior, None));
+    }
+    let mut ln_det = T::zero();
+    for i in 0..M {
+        ln_det += s_sqrt[(i, i)].ln();
+    }
+    let log_likelihood =
+        -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
+    if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
+        return Err(overflow(step));
+    }
+    let mut innovation_cov = gram(&s_sqrt);
+    if !full {
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                innovation_cov.row_mut(j).fill(T::zero());
+                innovation_cov.column_mut(j).fill(T::zero());
+            }
+        }
+    }
+    let u = Update {
+        posterior: posterior.to_gaussian(),
+        innovation,
+        innovation_cov,
+        nis,
+        log_likelihood,
+        observed,
+    };
+    Ok((posterior, Some(u)))
+}
+
+fn overflow(step: Option<usize>) -> Error {
+    Error::NonFinite {
+        what: "filtered state (a fix too large to condition on)",
+        index: step.unwrap_or(0),
+    }
+}
+
+/// Whether `l` is lower triangular (exact zeros above the diagonal), as every
+/// prediction's factor is.
+#[inline(always)]
+fn is_lower<T: Real, const S: usize>(l: &SMatrix<T, S, S>) -> bool {
+    for j in 1..S {
+        for i in 0..j {
+            if l[(i, j)] != T::zero() {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// The post-array blocks `(A11, A21, A22)` of the update when `C = [I 0]` measures the
+/// first `M` components, the fix is full and the prior's factor `L⁻` is lower
+/// triangular (as after every prediction): issue 14's specialisation of
+/// [`reflect_general`], the same reflections without the products with zeros.
+///
+/// The pre-array is `[[R^{1/2}, L⁻_top], [0, L⁻]]` with `L⁻_top` the first `M` rows of
+/// `L⁻`. Row `i` of `L⁻_top` is zero right of column `i`, and reflection `k` changes the
+/// second block column only in columns `0..=k` (those of its pivot row), so at
+/// reflection `i` the pivot row's second block is zero right of column `i`: its dots and
+/// updates run over columns `0..=i` (one and two of four for the 4x2 model, where the
+/// general form runs over all four). The first block's column `i` is zero in the bottom
+/// rows before reflection `i` touches it.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reflect_positions_lower<T: Real, const S: usize, const M: usize>(
+    r_sqrt: &SMatrix<T, M, M>,
+    l: &SMatrix<T, S, S>,
+) -> (SMatrix<T, M, M>, SMatrix<T, S, M>, SMatrix<T, S, S>) {
+    let mut a11 = *r_sqrt;
+    let mut top_r = SMatrix::<T, M, S>::from_fn(|i, j| l[(i, j)]);
+    let mut a21 = SMatrix::<T, S, M>::zeros();
+    let mut a22 = *l;
+    for i in 0..M {
+        let x0 = a11[(i, i)];
+        let mut sigma = x0 * x0;
+        for j in 0..=i {
+            sigma += top_r[(i, j)] * top_r[(i, j)];
+        }
+        // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
+        let mut dots_top = [T::zero(); M];
+        for r in (i + 1)..M {
+            let mut d = a11[(r, i)] * x0;
+            for j in 0..=i {
+                d += top_r[(r, j)] * top_r[(i, j)];
+            }
+            dots_top[r] = d;
+        }
+        let mut dots_bot = [T::zero(); S];
+        for r in 0..S {
+            let mut d = T::zero();
+            for j in 0..=i {
+                d += a22[(r, j)] * top_r[(i, j)];
+            }
+            dots_bot[r] = d;
+        }
+        let norm = sigma.sqrt();
+        let alpha = if x0 > T::zero() { -norm } else { norm };
+        let denom = sigma + x0.abs() * norm;
+        a11[(i, i)] = alpha;
+        if denom == T::zero() {
+            for j in 0..=i {
+                top_r[(i, j)] = T::zero();
+            }
+            continue;
+        }
+        let v0 = x0 - alpha;
+        let inv = T::one() / denom;
+        let vr: [T; S] = std::array::from_fn(|j| top_r[(i, j)]);
+        for r in (i + 1)..M {
+            let w = (dots_top[r] - alpha * a11[(r, i)]) * inv;
+            a11[(r, i)] -= w * v0;
+            for j in 0..=i {
+                top_r[(r, j)] -= w * vr[j];
+            }
+        }
+        for r in 0..S {
+            // The bottom row's first-block entry in column i is still zero.
+            let w = dots_bot[r] * inv;
+            a21[(r, i)] = -(w * v0);
+            for j in 0..=i {
+                a22[(r, j)] -= w * vr[j];
+            }
+        }
+        for j in 0..=i {
+            top_r[(i, j)] = T::zero();
+        }
+    }
+    (a11, a21, a22)
+}
+
+/// The post-array blocks `(A11, A21, A22)` and the innovation (zero in lost components)
+/// of the update of `prior` with `fix`, for any `C` and factor: the pre-array
+/// `[[R^{1/2}, C L⁻], [0, L⁻]]` lower-triangularised by `M` Householder reflections.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reflect_general<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    r_sqrt: &SMatrix<T, M, M>,
+    prior: &SqrtGaussian<T, S>,
+    fix: &Fix<T, M>,
+    full: bool,
+    step: Option<usize>,
+) -> Result<(
+    SMatrix<T, M, M>,
+    SMatrix<T, S, M>,
+    SMatrix<T, S, S>,
+    SVector<T, M>,
+)> {
     let l = &prior.sqrt_cov;
     // C L⁻ (M x S) and the predicted measurement C m⁻.
     let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection {
@@ -363,72 +678,7 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
             a22[(r, j)] = bot_r[r][j];
         }
     }
-    // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
-    // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
-    // sign flip of columns (orthogonal).
-    let mut s_sqrt = SMatrix::<T, M, M>::zeros();
-    for j in 0..M {
-        let flip = a11[(j, j)] < T::zero();
-        for i in j..M {
-            s_sqrt[(i, j)] = if flip { -a11[(i, j)] } else { a11[(i, j)] };
-        }
-        if flip {
-            for i in 0..S {
-                a21[(i, j)] = -a21[(i, j)];
-            }
-        }
-    }
-    // w = S^{-1/2} ν by forward substitution; NIS = |w|²; ln det S = 2 Σ ln S^{1/2}_ii.
-    let mut w = innovation;
-    let mut ln_det = T::zero();
-    for i in 0..M {
-        let d = s_sqrt[(i, i)];
-        if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
-            return Err(Error::NotPositiveDefinite {
-                matrix: "innovation covariance",
-                step,
-            });
-        }
-        let mut v = w[i];
-        for k in 0..i {
-            v -= s_sqrt[(i, k)] * w[k];
-        }
-        w[i] = v / d;
-        ln_det += d.ln();
-    }
-    let nis = w.norm_squared();
-    let mean = prior.mean + a21 * w;
-    let log_likelihood =
-        -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
-    if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
-        return Err(Error::NonFinite {
-            what: "filtered state (a fix too large to condition on)",
-            index: step.unwrap_or(0),
-        });
-    }
-    let mut innovation_cov = gram(&s_sqrt);
-    if !full {
-        let obs = fix.observed();
-        for j in 0..M {
-            if !obs[j] {
-                innovation_cov.row_mut(j).fill(T::zero());
-                innovation_cov.column_mut(j).fill(T::zero());
-            }
-        }
-    }
-    let posterior = SqrtGaussian {
-        mean,
-        sqrt_cov: a22,
-    };
-    let u = Update {
-        posterior: posterior.to_gaussian(),
-        innovation,
-        innovation_cov,
-        nis,
-        log_likelihood,
-        observed,
-    };
-    Ok((posterior, u))
+    Ok((a11, a21, a22, innovation))
 }
 
 /// The [`crate::CovarianceUpdate::SquareRoot`] update of an unfactored prior, as
@@ -582,6 +832,41 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
         self.update(&self.predict(state), fix)
+    }
+
+    /// [`SquareRootFilter::update`] returning only the factored posterior: neither
+    /// `L Lᵀ`, nor the innovation covariance, nor the log-likelihood term (its
+    /// logarithms) is formed. The posterior is the one [`SquareRootFilter::update`]
+    /// returns, bit for bit, and so are the errors (a lost fix returns `prior`); tested
+    /// in `tests/square_root_lean.rs`.
+    ///
+    /// # Errors
+    ///
+    /// As [`SquareRootFilter::update`].
+    #[inline]
+    pub fn update_lean(
+        &self,
+        prior: &SqrtGaussian<T, S>,
+        fix: &Fix<T, M>,
+    ) -> Result<SqrtGaussian<T, S>> {
+        update_sqrt_scored::<T, S, M, false>(self.model, &self.noise.obs, prior, fix, None)
+            .map(|(posterior, _)| posterior)
+    }
+
+    /// Predict then [`SquareRootFilter::update_lean`]: the factored `x_{k|k}` from
+    /// `x_{k-1|k-1}` when the log-likelihood, the NIS and the covariance itself are not
+    /// wanted (a tracker's hot loop), as [`crate::KalmanFilter::step_lean`].
+    ///
+    /// # Errors
+    ///
+    /// As [`SquareRootFilter::update`].
+    #[inline]
+    pub fn step_lean(
+        &self,
+        state: &SqrtGaussian<T, S>,
+        fix: &Fix<T, M>,
+    ) -> Result<SqrtGaussian<T, S>> {
+        self.update_lean(&self.predict(state), fix)
     }
 
     /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.

@@ -1,0 +1,137 @@
+//! Issue 14: a small driver for counting the instructions of one filter step under
+//! `valgrind --tool=callgrind` (which a loaded machine does not disturb):
+//!
+//! ```text
+//! cargo build -p benches --bin kf_count --profile bench-lto
+//! valgrind --tool=callgrind --callgrind-out-file=/dev/null \
+//!     target/bench-lto/kf_count <side> <steps>
+//! ```
+//!
+//! Instructions per step of a side = (count at 200 000 steps - count at 100 000) /
+//! 100 000, so the setup cancels. The fixes are the 2-D constant-velocity model of
+//! `benches/benches/kf_hand.rs` (`q = 0.5`, `R = 25 I`, `dt = 1`, broad prior), its noise
+//! from a fixed xorshift stream (this binary has no `rand`). Sides: `hand_joseph`,
+//! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::hint::black_box;
+
+use benches::hand_kf::{self, Model, V2};
+use nalgebra::{Matrix4, Vector2, Vector4};
+use track_core::{
+    ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, SqrtGaussian, SquareRootFilter,
+};
+
+/// A uniform draw in (-1, 1) from a xorshift64 state.
+fn uniform(s: &mut u64) -> f64 {
+    *s ^= *s << 13;
+    *s ^= *s >> 7;
+    *s ^= *s << 17;
+    (*s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let side = args.get(1).map(String::as_str).unwrap_or("lib_paper_lean");
+    let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(100_000);
+    let structured =
+        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.5).unwrap(), 1.0, 5.0)
+            .unwrap();
+    let general = structured.clone().without_structure();
+    let t = *structured.transition();
+    let c = *structured.observation();
+    let hand = Model {
+        T: t,
+        Tt: t.transpose(),
+        Q: *structured.process_cov(),
+        C: c,
+        Ct: c.transpose(),
+        R: *structured.obs_cov(),
+    };
+    let prior = Gaussian::new(
+        Vector4::zeros(),
+        Matrix4::from_diagonal(&Vector4::new(1e4, 1e4, 1e2, 1e2)),
+    )
+    .unwrap();
+    // A target moving at about (3, -2) m/s, fixes with about 5 m of noise per axis
+    // (uniform of that variance).
+    let mut s = 14u64;
+    let zs: Vec<V2> = (0..steps)
+        .map(|k| {
+            let k = k as f64;
+            Vector2::new(
+                3.0 * k + 8.66 * uniform(&mut s),
+                -2.0 * k + 8.66 * uniform(&mut s),
+            )
+        })
+        .collect();
+    let fixes: Vec<Fix<f64, 2>> = zs.iter().map(|z| Fix::full(*z)).collect();
+    let model = |name: &str| {
+        if name.contains("general") {
+            &general
+        } else {
+            &structured
+        }
+    };
+    let out: f64 = match side {
+        "hand_joseph" | "hand_struct_cv" => {
+            let m = black_box(&hand);
+            let (mut x, mut p) = (prior.mean, prior.cov);
+            for z in black_box(&zs) {
+                let ok = if side == "hand_joseph" {
+                    hand_kf::step_joseph(m, &mut x, &mut p, z)
+                } else {
+                    hand_kf::step_struct_cv(m, 1.0, &mut x, &mut p, z)
+                };
+                assert!(ok);
+            }
+            x.sum() + p.sum()
+        }
+        "lib_general_step" | "lib_paper_step" => {
+            let kf = KalmanFilter::new(black_box(model(side)));
+            let mut state = prior;
+            let mut ll = 0.0;
+            for fix in black_box(&fixes) {
+                let u = kf.step(&state, fix).unwrap();
+                ll += u.log_likelihood;
+                state = u.posterior;
+            }
+            state.mean.sum() + state.cov.sum() + ll
+        }
+        "lib_general_lean" | "lib_paper_lean" => {
+            let kf = KalmanFilter::new(black_box(model(side)));
+            let mut state = prior;
+            for fix in black_box(&fixes) {
+                state = kf.step_lean(&state, fix).unwrap();
+            }
+            state.mean.sum() + state.cov.sum()
+        }
+        "sqrt_general_step" | "sqrt_paper_step" => {
+            let f = SquareRootFilter::new(black_box(model(side))).unwrap();
+            let mut state = SqrtGaussian::from_gaussian(&prior).unwrap();
+            let mut ll = 0.0;
+            for fix in black_box(&fixes) {
+                let (st, u) = f.step(&state, fix).unwrap();
+                ll += u.log_likelihood;
+                state = st;
+            }
+            let g = state.to_gaussian();
+            g.mean.sum() + g.cov.sum() + ll
+        }
+        "sqrt_general_lean" | "sqrt_paper_lean" => {
+            let f = SquareRootFilter::new(black_box(model(side))).unwrap();
+            let mut state = SqrtGaussian::from_gaussian(&prior).unwrap();
+            for fix in black_box(&fixes) {
+                state = f.step_lean(&state, fix).unwrap();
+            }
+            let g = state.to_gaussian();
+            g.mean.sum() + g.cov.sum()
+        }
+        other => {
+            eprintln!("kf_count: unknown side {other}");
+            std::process::exit(2);
+        }
+    };
+    println!("{side} {steps} {out:.6e}");
+}
