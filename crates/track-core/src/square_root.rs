@@ -75,9 +75,7 @@ fn gram<T: Real, const R: usize, const C: usize>(l: &SMatrix<T, R, C>) -> SMatri
 /// The square roots of a model's noise covariances, computed once per model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseFactors<T: Real, const S: usize, const M: usize> {
-    /// A lower-triangular square root of `Q`: its Cholesky factor, or for a singular
-    /// `Q` the eigen square root ([`crate::psd_sqrt`]) triangularised. (Any square root
-    /// is accepted by the filter; a lower-triangular one makes the prediction cheaper.)
+    /// A square root of `Q` ([`crate::psd_sqrt`]: exact for a singular `Q`).
     pub process: SMatrix<T, S, S>,
     /// A lower-triangular square root of `R` (its Cholesky factor; when `R` is so
     /// ill-conditioned that rounding makes it semi-definite, a triangularised eigen
@@ -97,15 +95,10 @@ impl<T: Real, const S: usize, const M: usize> NoiseFactors<T, S, M> {
             matrix: "radar covariance",
             step: None,
         })?;
-        // Lower triangular (its Cholesky factor, or the eigen root of a singular `Q`
-        // triangularised), so that the prediction can skip its zeros.
-        let process = psd_sqrt(model.process_cov());
-        let process = if is_lower(&process) {
-            process
-        } else {
-            compress([process])
-        };
-        Ok(Self { process, obs })
+        Ok(Self {
+            process: psd_sqrt(model.process_cov()),
+            obs,
+        })
     }
 }
 
@@ -221,91 +214,10 @@ pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
     state: &SqrtGaussian<T, S>,
 ) -> SqrtGaussian<T, S> {
     let tl = model.transition_times(&state.sqrt_cov);
-    let sqrt_cov = if is_lower(q_sqrt) {
-        compress_lower_second(&tl, q_sqrt)
-    } else {
-        compress([tl, *q_sqrt])
-    };
     SqrtGaussian {
         mean: model.transition() * state.mean,
-        sqrt_cov,
+        sqrt_cov: compress([tl, *q_sqrt]),
     }
-}
-
-/// [`compress`] of `[A, B]` with `B` lower triangular (the Cholesky factor of `Q`, as
-/// [`NoiseFactors::of`] gives it): issue 14's specialisation for the prediction, the
-/// same reflections without the products with zeros.
-///
-/// Reflection `i` changes a row `r > i` of the second block only in the columns where
-/// the pivot row `i` is non-zero, and those are `0..=i` (by induction: row `i` of `B` is
-/// zero right of column `i`, and earlier reflections touched only columns `0..=k`,
-/// `k < i`). So the second block stays lower triangular, and reflection `i` runs over
-/// `i + 1` of its columns instead of all `S` (10 of 16 column visits for `S = 4`).
-#[inline]
-fn compress_lower_second<T: Real, const S: usize>(
-    a: &SMatrix<T, S, S>,
-    b: &SMatrix<T, S, S>,
-) -> SMatrix<T, S, S> {
-    // Row-major copies: ra[r] is row r of A, rb[r] row r of B.
-    let mut ra = [[T::zero(); S]; S];
-    let mut rb = [[T::zero(); S]; S];
-    for j in 0..S {
-        for r in 0..S {
-            ra[r][j] = a[(r, j)];
-            rb[r][j] = b[(r, j)];
-        }
-    }
-    let mut l = SMatrix::<T, S, S>::zeros();
-    for i in 0..S {
-        let (xa, xb) = (ra[i], rb[i]);
-        let mut sigma = T::zero();
-        for j in i..S {
-            sigma += xa[j] * xa[j];
-        }
-        for j in 0..=i {
-            sigma += xb[j] * xb[j];
-        }
-        // A row's dot with x before the square root, as in `compress`.
-        let mut dots = [T::zero(); S];
-        for r in (i + 1)..S {
-            let mut d = T::zero();
-            for j in i..S {
-                d += ra[r][j] * xa[j];
-            }
-            for j in 0..=i {
-                d += rb[r][j] * xb[j];
-            }
-            dots[r] = d;
-        }
-        let x0 = xa[i];
-        let norm = sigma.sqrt();
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        let denom = sigma + x0.abs() * norm;
-        l[(i, i)] = alpha.abs();
-        let sign = if alpha < T::zero() {
-            -T::one()
-        } else {
-            T::one()
-        };
-        if denom > T::zero() {
-            let mut va = xa;
-            va[i] = x0 - alpha;
-            let inv = T::one() / denom;
-            for r in (i + 1)..S {
-                let w = (dots[r] - alpha * ra[r][i]) * inv;
-                for j in i..S {
-                    ra[r][j] -= w * va[j];
-                }
-                for j in 0..=i {
-                    rb[r][j] -= w * xb[j];
-                }
-            }
-        }
-        for r in (i + 1)..S {
-            l[(r, i)] = ra[r][i] * sign;
-        }
-    }
-    l
 }
 
 /// The array update of a factored prior with `fix`; `r_sqrt` is the Cholesky factor of
@@ -358,15 +270,7 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         });
         return Ok((*prior, u));
     }
-    let l = &prior.sqrt_cov;
-    let (a11, a21, a22, innovation) = if full && model.structure.positions && is_lower(l) {
-        let innovation = fix.value() - SVector::<T, M>::from_fn(|i, _| prior.mean[i]);
-        let (a11, a21, a22) = reflect_positions_lower(r_sqrt, l);
-        (a11, a21, a22, innovation)
-    } else {
-        reflect_general(model, r_sqrt, prior, fix, full, step)?
-    };
-    let mut a21 = a21;
+    let (a11, mut a21, a22, innovation) = reflect_array(model, r_sqrt, prior, fix, full, step)?;
     // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
     // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
     // sign flip of columns (orthogonal).
@@ -451,106 +355,12 @@ fn overflow(step: Option<usize>) -> Error {
     }
 }
 
-/// Whether `l` is lower triangular (exact zeros above the diagonal), as every
-/// prediction's factor is.
-#[inline(always)]
-fn is_lower<T: Real, const S: usize>(l: &SMatrix<T, S, S>) -> bool {
-    for j in 1..S {
-        for i in 0..j {
-            if l[(i, j)] != T::zero() {
-                return false;
-            }
-        }
-    }
-    true
-}
-
-/// The post-array blocks `(A11, A21, A22)` of the update when `C = [I 0]` measures the
-/// first `M` components, the fix is full and the prior's factor `L⁻` is lower
-/// triangular (as after every prediction): issue 14's specialisation of
-/// [`reflect_general`], the same reflections without the products with zeros.
-///
-/// The pre-array is `[[R^{1/2}, L⁻_top], [0, L⁻]]` with `L⁻_top` the first `M` rows of
-/// `L⁻`. Row `i` of `L⁻_top` is zero right of column `i`, and reflection `k` changes the
-/// second block column only in columns `0..=k` (those of its pivot row), so at
-/// reflection `i` the pivot row's second block is zero right of column `i`: its dots and
-/// updates run over columns `0..=i` (one and two of four for the 4x2 model, where the
-/// general form runs over all four). The first block's column `i` is zero in the bottom
-/// rows before reflection `i` touches it.
-#[inline(always)]
-#[allow(clippy::type_complexity)]
-fn reflect_positions_lower<T: Real, const S: usize, const M: usize>(
-    r_sqrt: &SMatrix<T, M, M>,
-    l: &SMatrix<T, S, S>,
-) -> (SMatrix<T, M, M>, SMatrix<T, S, M>, SMatrix<T, S, S>) {
-    let mut a11 = *r_sqrt;
-    let mut top_r = SMatrix::<T, M, S>::from_fn(|i, j| l[(i, j)]);
-    let mut a21 = SMatrix::<T, S, M>::zeros();
-    let mut a22 = *l;
-    for i in 0..M {
-        let x0 = a11[(i, i)];
-        let mut sigma = x0 * x0;
-        for j in 0..=i {
-            sigma += top_r[(i, j)] * top_r[(i, j)];
-        }
-        // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
-        let mut dots_top = [T::zero(); M];
-        for r in (i + 1)..M {
-            let mut d = a11[(r, i)] * x0;
-            for j in 0..=i {
-                d += top_r[(r, j)] * top_r[(i, j)];
-            }
-            dots_top[r] = d;
-        }
-        let mut dots_bot = [T::zero(); S];
-        for r in 0..S {
-            let mut d = T::zero();
-            for j in 0..=i {
-                d += a22[(r, j)] * top_r[(i, j)];
-            }
-            dots_bot[r] = d;
-        }
-        let norm = sigma.sqrt();
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        let denom = sigma + x0.abs() * norm;
-        a11[(i, i)] = alpha;
-        if denom == T::zero() {
-            for j in 0..=i {
-                top_r[(i, j)] = T::zero();
-            }
-            continue;
-        }
-        let v0 = x0 - alpha;
-        let inv = T::one() / denom;
-        let vr: [T; S] = std::array::from_fn(|j| top_r[(i, j)]);
-        for r in (i + 1)..M {
-            let w = (dots_top[r] - alpha * a11[(r, i)]) * inv;
-            a11[(r, i)] -= w * v0;
-            for j in 0..=i {
-                top_r[(r, j)] -= w * vr[j];
-            }
-        }
-        for r in 0..S {
-            // The bottom row's first-block entry in column i is still zero.
-            let w = dots_bot[r] * inv;
-            a21[(r, i)] = -(w * v0);
-            for j in 0..=i {
-                a22[(r, j)] -= w * vr[j];
-            }
-        }
-        for j in 0..=i {
-            top_r[(i, j)] = T::zero();
-        }
-    }
-    (a11, a21, a22)
-}
-
 /// The post-array blocks `(A11, A21, A22)` and the innovation (zero in lost components)
 /// of the update of `prior` with `fix`, for any `C` and factor: the pre-array
 /// `[[R^{1/2}, C L⁻], [0, L⁻]]` lower-triangularised by `M` Householder reflections.
 #[inline(always)]
 #[allow(clippy::type_complexity)]
-fn reflect_general<T: Real, const S: usize, const M: usize>(
+fn reflect_array<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,

@@ -1,19 +1,22 @@
-//! Issue 14's faster square-root step, against independent references:
+//! Issue 14: the square-root filter's array update and prediction against independent
+//! references, and its lean step:
 //!
-//! - the update's specialisation (`C = [I 0]`, full fix, lower-triangular prior factor)
-//!   against the general array update, reached with the same prior factor times an
-//!   orthogonal matrix (same covariance, not triangular) and against the dense model
-//!   (`without_structure`), to 1e-12;
-//! - the prediction's specialisation (lower-triangular `Q^{1/2}`) against the general
-//!   array prediction, reached with a rotated process factor: both return the unique
-//!   Cholesky factor of `P⁻`, compared entry by entry to 1e-12;
-//! - both against the covariance form (`KalmanFilter`, Joseph) to 1e-9 over a run;
+//! - the update of a lower-triangular prior factor against the update of the same
+//!   factor times an orthogonal matrix (same covariance, not triangular) and against the
+//!   dense model (`without_structure`), to 1e-12;
+//! - the prediction with the model's process factor against the batch filter's with a
+//!   rotated one: both return the unique Cholesky factor of `P⁻`, compared entry by
+//!   entry to 1e-12;
+//! - a run against the covariance form (`KalmanFilter`, Joseph) to 1e-9;
 //! - `step_lean` / `update_lean` equal to `step` / `update` bit for bit, with the same
 //!   errors.
 //!
+//! (A specialisation of the update for `C = [I 0]` with a triangular prior, and of the
+//! prediction for a triangular `Q` factor, skipping the products with zeros, was tried
+//! against these tests and dropped: it executed more instructions, not fewer.)
+//!
 //! Negative controls: each comparison run against a reference whose radar variance (or
-//! process noise) is one part per million off must fail; a zero-skipping bug (a dropped
-//! column of the second block) would move results by far more than that.
+//! process noise) is one part per million off must fail.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -97,15 +100,26 @@ fn compare_update(seed: u64, r_off: f64) -> Result<(), String> {
             mean: x.mean,
             sqrt_cov: l * q,
         };
-        let y = Vector2::new(x.mean[0], x.mean[1]) + Vector2::from_fn(|_, _| rng.random_range(-20.0..20.0));
+        let y = Vector2::new(x.mean[0], x.mean[1])
+            + Vector2::from_fn(|_, _| rng.random_range(-20.0..20.0));
         let fix = Fix::full(y);
         let fast = SquareRootFilter::new(&fast_model).unwrap();
         let general = SquareRootFilter::new(&ref_model).unwrap();
         let (pf, uf) = fast.update(&tri, &fix).unwrap();
         let (pg, ug) = general.update(&rotated, &fix).unwrap();
         within(&pf.mean, &pg.mean, 1e-12, "update mean")?;
-        within(&uf.posterior.cov, &ug.posterior.cov, 1e-12, "update covariance")?;
-        within(&uf.innovation_cov, &ug.innovation_cov, 1e-12, "innovation covariance")?;
+        within(
+            &uf.posterior.cov,
+            &ug.posterior.cov,
+            1e-12,
+            "update covariance",
+        )?;
+        within(
+            &uf.innovation_cov,
+            &ug.innovation_cov,
+            1e-12,
+            "innovation covariance",
+        )?;
         let ll = (uf.log_likelihood - ug.log_likelihood).abs() / ug.log_likelihood.abs();
         if ll > 1e-12 {
             return Err(format!("log-likelihood: relative error {ll:e}"));
@@ -169,7 +183,12 @@ fn compare_predict(seed: u64, q_off: f64) -> Result<(), String> {
         // input is the same covariance to rounding, so compare to 1e-12 entrywise (both
         // are the Cholesky factor of P⁻, unique with a positive diagonal).
         within(&a.sqrt_cov, &b, 1e-12, "predicted factor")?;
-        within(&a.mean, &out.output.predicted[0].mean, 1e-12, "predicted mean")?;
+        within(
+            &a.mean,
+            &out.output.predicted[0].mean,
+            1e-12,
+            "predicted mean",
+        )?;
         if a.sqrt_cov != a.sqrt_cov.lower_triangle() {
             return Err("the predicted factor is not lower triangular".into());
         }
@@ -252,7 +271,10 @@ fn lean_step_is_the_full_step_bit_for_bit_with_the_same_errors() {
             let b = f.step_lean(&lean, &fix).unwrap();
             assert_eq!(a, b, "step {k}, structured {structured}");
             let predicted = f.predict(&full);
-            assert_eq!(f.update(&predicted, &fix).unwrap().0, f.update_lean(&predicted, &fix).unwrap());
+            assert_eq!(
+                f.update(&predicted, &fix).unwrap().0,
+                f.update_lean(&predicted, &fix).unwrap()
+            );
             full = a;
             lean = b;
         }
