@@ -232,6 +232,28 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
+    let (posterior, u) = update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, fix, step)?;
+    match u {
+        Some(u) => Ok((posterior, u)),
+        // SCORE = true always returns the update.
+        None => Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        }),
+    }
+}
+
+/// The array update; with `SCORE` also the [`Update`] (the posterior's `L Lᵀ`, the
+/// innovation covariance and the log-likelihood term), without it only the factored
+/// posterior (the same, bit for bit) and the same errors.
+#[inline(always)]
+fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    model: &LinearGaussian<T, S, M>,
+    r_sqrt: &SMatrix<T, M, M>,
+    prior: &SqrtGaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)> {
     if let Some(i) = fix.first_non_finite() {
         return Err(Error::NonFinite {
             what: "fix",
@@ -241,16 +263,119 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     let full = fix.is_full();
     let observed = if full { M } else { fix.observed_count() };
     if observed == 0 {
-        let u = Update {
+        let u = SCORE.then(|| Update {
             posterior: prior.to_gaussian(),
             innovation: SVector::zeros(),
             innovation_cov: SMatrix::zeros(),
             nis: T::zero(),
             log_likelihood: T::zero(),
             observed: 0,
-        };
+        });
         return Ok((*prior, u));
     }
+    let (a11, mut a21, a22, innovation) = reflect_array(model, r_sqrt, prior, fix, full, step)?;
+    // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
+    // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
+    // sign flip of columns (orthogonal).
+    let mut s_sqrt = SMatrix::<T, M, M>::zeros();
+    for j in 0..M {
+        let flip = a11[(j, j)] < T::zero();
+        for i in j..M {
+            s_sqrt[(i, j)] = if flip { -a11[(i, j)] } else { a11[(i, j)] };
+        }
+        if flip {
+            for i in 0..S {
+                a21[(i, j)] = -a21[(i, j)];
+            }
+        }
+    }
+    // w = S^{-1/2} ν by forward substitution; NIS = |w|²; ln det S = 2 Σ ln S^{1/2}_ii.
+    let mut w = innovation;
+    for i in 0..M {
+        let d = s_sqrt[(i, i)];
+        if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "innovation covariance",
+                step,
+            });
+        }
+        let mut v = w[i];
+        for k in 0..i {
+            v -= s_sqrt[(i, k)] * w[k];
+        }
+        w[i] = v / d;
+    }
+    let nis = w.norm_squared();
+    let mean = prior.mean + a21 * w;
+    let posterior = SqrtGaussian {
+        mean,
+        sqrt_cov: a22,
+    };
+    if !SCORE {
+        // The same rejections as below: with every S^{1/2}_ii finite and positive (checked
+        // above), ln det S is finite, so the term is finite exactly when the NIS is (the
+        // sums differ only beyond 1e307, far past any factor the reflections produce).
+        let diag: T = (0..M).map(|i| s_sqrt[(i, i)]).fold(T::zero(), |a, b| a + b);
+        if !(nis + mean.sum() + diag).is_finite() || !a22.iter().all(|x| x.is_finite()) {
+            return Err(overflow(step));
+        }
+        return Ok((posterior, None));
+    }
+    let mut ln_det = T::zero();
+    for i in 0..M {
+        ln_det += s_sqrt[(i, i)].ln();
+    }
+    let log_likelihood =
+        -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
+    if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
+        return Err(overflow(step));
+    }
+    let mut innovation_cov = gram(&s_sqrt);
+    if !full {
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                innovation_cov.row_mut(j).fill(T::zero());
+                innovation_cov.column_mut(j).fill(T::zero());
+            }
+        }
+    }
+    let u = Update {
+        posterior: posterior.to_gaussian(),
+        innovation,
+        innovation_cov,
+        nis,
+        log_likelihood,
+        observed,
+    };
+    Ok((posterior, Some(u)))
+}
+
+fn overflow(step: Option<usize>) -> Error {
+    Error::NonFinite {
+        what: "filtered state (a fix too large to condition on)",
+        index: step.unwrap_or(0),
+    }
+}
+
+/// The post-array blocks `(A11, A21, A22)` and the innovation (zero in lost components)
+/// of the update of `prior` with `fix`, for any `C` and factor: the pre-array
+/// `[[R^{1/2}, C L⁻], [0, L⁻]]` lower-triangularised by `M` Householder reflections.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reflect_array<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    r_sqrt: &SMatrix<T, M, M>,
+    prior: &SqrtGaussian<T, S>,
+    fix: &Fix<T, M>,
+    full: bool,
+    step: Option<usize>,
+) -> Result<(
+    SMatrix<T, M, M>,
+    SMatrix<T, S, M>,
+    SMatrix<T, S, S>,
+    SVector<T, M>,
+)> {
     let l = &prior.sqrt_cov;
     // C L⁻ (M x S) and the predicted measurement C m⁻.
     let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection {
@@ -366,72 +491,7 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
             a22[(r, j)] = bot_r[r][j];
         }
     }
-    // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
-    // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
-    // sign flip of columns (orthogonal).
-    let mut s_sqrt = SMatrix::<T, M, M>::zeros();
-    for j in 0..M {
-        let flip = a11[(j, j)] < T::zero();
-        for i in j..M {
-            s_sqrt[(i, j)] = if flip { -a11[(i, j)] } else { a11[(i, j)] };
-        }
-        if flip {
-            for i in 0..S {
-                a21[(i, j)] = -a21[(i, j)];
-            }
-        }
-    }
-    // w = S^{-1/2} ν by forward substitution; NIS = |w|²; ln det S = 2 Σ ln S^{1/2}_ii.
-    let mut w = innovation;
-    let mut ln_det = T::zero();
-    for i in 0..M {
-        let d = s_sqrt[(i, i)];
-        if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
-            return Err(Error::NotPositiveDefinite {
-                matrix: "innovation covariance",
-                step,
-            });
-        }
-        let mut v = w[i];
-        for k in 0..i {
-            v -= s_sqrt[(i, k)] * w[k];
-        }
-        w[i] = v / d;
-        ln_det += d.ln();
-    }
-    let nis = w.norm_squared();
-    let mean = prior.mean + a21 * w;
-    let log_likelihood =
-        -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
-    if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
-        return Err(Error::NonFinite {
-            what: "filtered state (a fix too large to condition on)",
-            index: step.unwrap_or(0),
-        });
-    }
-    let mut innovation_cov = gram(&s_sqrt);
-    if !full {
-        let obs = fix.observed();
-        for j in 0..M {
-            if !obs[j] {
-                innovation_cov.row_mut(j).fill(T::zero());
-                innovation_cov.column_mut(j).fill(T::zero());
-            }
-        }
-    }
-    let posterior = SqrtGaussian {
-        mean,
-        sqrt_cov: a22,
-    };
-    let u = Update {
-        posterior: posterior.to_gaussian(),
-        innovation,
-        innovation_cov,
-        nis,
-        log_likelihood,
-        observed,
-    };
-    Ok((posterior, u))
+    Ok((a11, a21, a22, innovation))
 }
 
 /// The [`crate::CovarianceUpdate::SquareRoot`] update of an unfactored prior, as
@@ -585,6 +645,41 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
         self.update(&self.predict(state), fix)
+    }
+
+    /// [`SquareRootFilter::update`] returning only the factored posterior: neither
+    /// `L Lᵀ`, nor the innovation covariance, nor the log-likelihood term (its
+    /// logarithms) is formed. The posterior is the one [`SquareRootFilter::update`]
+    /// returns, bit for bit, and so are the errors (a lost fix returns `prior`); tested
+    /// in `tests/square_root_lean.rs`.
+    ///
+    /// # Errors
+    ///
+    /// As [`SquareRootFilter::update`].
+    #[inline]
+    pub fn update_lean(
+        &self,
+        prior: &SqrtGaussian<T, S>,
+        fix: &Fix<T, M>,
+    ) -> Result<SqrtGaussian<T, S>> {
+        update_sqrt_scored::<T, S, M, false>(self.model, &self.noise.obs, prior, fix, None)
+            .map(|(posterior, _)| posterior)
+    }
+
+    /// Predict then [`SquareRootFilter::update_lean`]: the factored `x_{k|k}` from
+    /// `x_{k-1|k-1}` when the log-likelihood, the NIS and the covariance itself are not
+    /// wanted (a tracker's hot loop), as [`crate::KalmanFilter::step_lean`].
+    ///
+    /// # Errors
+    ///
+    /// As [`SquareRootFilter::update`].
+    #[inline]
+    pub fn step_lean(
+        &self,
+        state: &SqrtGaussian<T, S>,
+        fix: &Fix<T, M>,
+    ) -> Result<SqrtGaussian<T, S>> {
+        self.update_lean(&self.predict(state), fix)
     }
 
     /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
