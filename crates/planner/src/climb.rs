@@ -230,6 +230,22 @@ where
     let bounds: Vec<f64> = (0..nd)
         .map(|i| engine.problem.model(i).speed_limit().command_bound())
         .collect();
+    // No-fly zones: whether each drone's incumbent path keeps out (moves of a drone that
+    // does must keep it out; a drone already in violation is not held to it).
+    let zones = engine.problem.no_fly().is_some();
+    let mut keeps_out: Vec<bool> = (0..nd)
+        .map(|i| {
+            engine
+                .problem
+                .zone_violation(
+                    i,
+                    &inc.states[i * (t + 1)],
+                    &inc.commands[i * t..(i + 1) * t],
+                )
+                .map(|v| v.is_none())
+        })
+        .collect::<Result<_>>()?;
+    let mut tail: Vec<Command<D>> = Vec::with_capacity(t);
     let mut moves: Vec<Move<D>> = Vec::with_capacity(settings.batch);
     let mut gains = vec![Gain::default(); settings.batch];
     let mut step = settings.initial_step;
@@ -271,6 +287,16 @@ where
                         &v,
                     )?,
                 };
+                if zones && keeps_out[i] && command.value() != current.value() {
+                    tail.clear();
+                    tail.extend_from_slice(&inc.commands[i * t + k..(i + 1) * t]);
+                    tail[0] = command;
+                    let from = &inc.states[i * (t + 1) + k];
+                    if engine.problem.zone_violation(i, from, &tail)?.is_some() {
+                        stats.zone_rejections += 1;
+                        continue;
+                    }
+                }
                 if command.value() != current.value() {
                     moves.push(Move {
                         drone: i,
@@ -301,6 +327,17 @@ where
             if accepted {
                 let mv = moves[best];
                 engine.apply(&mut inc, &mv)?;
+                if zones && !keeps_out[mv.drone] {
+                    let i = mv.drone;
+                    keeps_out[i] = engine
+                        .problem
+                        .zone_violation(
+                            i,
+                            &inc.states[i * (t + 1)],
+                            &inc.commands[i * t..(i + 1) * t],
+                        )?
+                        .is_none();
+                }
                 stats.accepted += 1;
                 improved = true;
             }

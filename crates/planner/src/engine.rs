@@ -368,6 +368,11 @@ where
                 found: scenarios.drones(),
             });
         }
+        if problem.wind().is_some() && problem.no_fly().is_some() {
+            return Err(Error::Unsupported(
+                "no-fly zones together with a wind (planned in the air frame)",
+            ));
+        }
         let layout = problem.utility().separable().and_then(|sep| {
             let sums = sep.sum_lanes();
             (sums <= utility::MAX_SUM_LANES).then_some(Layout {

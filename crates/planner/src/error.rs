@@ -70,6 +70,32 @@ pub enum Error {
         /// The number of intervals the mission lasted.
         steps: usize,
     },
+    /// A no-fly zone whose polygon is not a simple polygon with area.
+    #[error("no-fly zone '{zone}': {defect}")]
+    InvalidZone {
+        /// The zone's name (empty for a bare [`crate::Polygon`]).
+        zone: String,
+        /// What is wrong with its polygon.
+        defect: crate::no_fly::PolygonDefect,
+    },
+    /// Two no-fly zones of the same name.
+    #[error("two no-fly zones are named '{zone}'")]
+    DuplicateZone {
+        /// The name.
+        zone: String,
+    },
+    /// A drone whose start (mean position) lies in a no-fly zone: no path from it keeps
+    /// out of the zone.
+    #[error("drone {drone} starts inside no-fly zone '{zone}'")]
+    StartsInZone {
+        /// The drone (0-based).
+        drone: usize,
+        /// The zone's name.
+        zone: String,
+    },
+    /// A combination of options this crate does not plan for yet.
+    #[error("unsupported: {0}")]
+    Unsupported(&'static str),
     /// An error of the drone model (`swarm-dyn`): an inadmissible warm-start command, a
     /// bad start covariance.
     #[error(transparent)]

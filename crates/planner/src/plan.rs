@@ -85,6 +85,9 @@ pub struct Stats {
     pub accepted: usize,
     /// The last step size of the local search, as a fraction of `g Vmax` (0 without one).
     pub final_step: f64,
+    /// Candidate moves of the local search left out because the drone's path would touch
+    /// a no-fly zone (0 without zones).
+    pub zone_rejections: usize,
 }
 
 /// A plan: admissible commands for every drone and step, the predicted mean drone paths
@@ -110,6 +113,8 @@ pub struct Plan<const D: usize> {
     pub(crate) termination: Termination,
     pub(crate) stats: Stats,
     pub(crate) fresh: Option<Estimate>,
+    pub(crate) rendezvous_status: Option<Vec<crate::no_fly::RendezvousStatus>>,
+    pub(crate) zone_violations: Vec<(usize, crate::no_fly::Violation)>,
 }
 
 impl<const D: usize> Plan<D> {
@@ -135,6 +140,21 @@ impl<const D: usize> Plan<D> {
     /// All commands, drone-major (`[i T + k]`).
     pub fn all_commands(&self) -> &[Command<D>] {
         &self.commands
+    }
+
+    /// How each drone's seed rendezvous keeps out of the no-fly zones (`None` when the
+    /// plan did not start from the seed): [`crate::RendezvousStatus::Unreachable`] marks a
+    /// rendezvous no admissible path reaches.
+    pub fn rendezvous_status(&self) -> Option<&[crate::no_fly::RendezvousStatus]> {
+        self.rendezvous_status.as_deref()
+    }
+
+    /// The drones whose planned path touches a no-fly zone, with the first interval that
+    /// does (checked exactly between the samples on the final commands). Empty without
+    /// zones, and whenever every drone has an admissible path (the seed's repair or its
+    /// fallbacks found one, and the climb keeps it).
+    pub fn zone_violations(&self) -> &[(usize, crate::no_fly::Violation)] {
+        &self.zone_violations
     }
 
     /// The commands to apply now, one per drone (`u_0` of each).
@@ -346,6 +366,15 @@ where
     }
     let mut stats = outcome.stats;
     stats.evaluations = engine.evaluations;
+    // The final plan checked against the no-fly zones, independently of how the planner
+    // kept to them (empty without zones).
+    let mut zone_violations = Vec::new();
+    for i in 0..nd {
+        let start = &problem.starts()[i].mean;
+        if let Some(v) = problem.zone_violation(i, start, &inc.commands[i * t..(i + 1) * t])? {
+            zone_violations.push((i, v));
+        }
+    }
     Ok(Plan {
         drones: nd,
         horizon: t,
@@ -362,6 +391,8 @@ where
         termination: outcome.termination,
         stats,
         fresh: None,
+        rendezvous_status: None,
+        zone_violations,
     })
 }
 
@@ -396,6 +427,8 @@ mod tests {
             termination: Termination::NoImprovement,
             stats: Stats::default(),
             fresh: None,
+            rendezvous_status: None,
+            zone_violations: Vec::new(),
         }
     }
 

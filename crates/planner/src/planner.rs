@@ -245,10 +245,11 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
         let mut engine = Engine::new(problem, scenarios)?;
         let mut stats = Stats::default();
         let warm = problem.warm_start();
-        let (start, inc, rendezvous, seed_search) = match (warm, self.warm_start) {
+        let (start, inc, rendezvous, seed_search, status) = match (warm, self.warm_start) {
             (Some(w), WarmStartPolicy::SkipSeed) => (
                 StartPoint::WarmStart,
                 engine.incumbent(w.to_vec())?,
+                None,
                 None,
                 None,
             ),
@@ -259,14 +260,19 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                     Some(w) => {
                         let wi = engine.incumbent(w.to_vec())?;
                         let gain = paired_mean(wi.total(), s.incumbent.total());
-                        if gain > 0.0 {
-                            (StartPoint::WarmStart, wi, None, Some(s.search))
+                        // With no-fly zones the warm start (the previous plan shifted) may
+                        // now cross one: it wins only when it keeps out as well as the seed.
+                        let keeps_out = crate::no_fly::violations(problem, &wi.commands)?
+                            <= crate::no_fly::violations(problem, &s.incumbent.commands)?;
+                        if gain > 0.0 && keeps_out {
+                            (StartPoint::WarmStart, wi, None, Some(s.search), None)
                         } else {
                             (
                                 StartPoint::Seed,
                                 s.incumbent,
                                 Some(s.assignment),
                                 Some(s.search),
+                                Some(s.status),
                             )
                         }
                     }
@@ -275,6 +281,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                         s.incumbent,
                         Some(s.assignment),
                         Some(s.search),
+                        Some(s.status),
                     ),
                 }
             }
@@ -282,7 +289,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
         stats.seed_evaluations = engine.evaluations;
         let seed_value = Some(inc.estimate()?);
         let (inc, termination) = climb(&mut engine, inc, &self.climb, &mut stats, observer)?;
-        let plan = crate::plan::assemble(
+        let mut plan = crate::plan::assemble(
             &engine,
             inc,
             Outcome {
@@ -294,6 +301,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                 stats,
             },
         )?;
+        plan.rendezvous_status = status;
         observer.finished(&plan);
         Ok(plan)
     }

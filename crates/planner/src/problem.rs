@@ -6,6 +6,7 @@ use track_core::{Forecast, Gaussian};
 use utility::{Discount, Utility};
 
 use crate::error::{Error, Result, setting};
+use crate::no_fly::NoFlyZones;
 
 /// How the expected utility is estimated: a sample average over a fixed set of scenarios
 /// drawn once per plan (common random numbers).
@@ -92,6 +93,7 @@ pub struct Problem<'a, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) evaluation: EvaluationSettings,
     pub(crate) warm_start: Option<&'a [Command<D>]>,
     pub(crate) wind: Option<&'a WindDrift<D>>,
+    pub(crate) no_fly: Option<&'a NoFlyZones>,
 }
 
 impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, S, D> {
@@ -168,6 +170,7 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             evaluation: EvaluationSettings::default(),
             warm_start: None,
             wind: None,
+            no_fly: None,
         })
     }
 
@@ -316,5 +319,73 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             w.mean_drift_into(&mut out);
         }
         out
+    }
+
+    /// The same problem with no-fly zones: no planned path may touch one at any instant
+    /// (checked exactly between the samples, [`NoFlyZones::path_violation`]). The seed
+    /// repairs a rendezvous command set that would cross a zone (a go-around through
+    /// outward-offset zone corners) or reports it unreachable
+    /// ([`crate::RendezvousStatus`]); the hill-climb only accepts moves that keep a
+    /// drone's path out of every zone. An empty set is open airspace: the plan is the
+    /// one without zones, exactly.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::StartsInZone`] for a drone whose start mean lies in a zone (closed
+    /// region); [`Error::DimensionMismatch`] for a spatial dimension below 2;
+    /// [`Error::Unsupported`] for a problem planned in a wind (the zones are on the
+    /// ground, the plan in the air frame: not combined yet).
+    pub fn with_no_fly(mut self, zones: &'a NoFlyZones) -> Result<Self> {
+        if zones.is_empty() {
+            self.no_fly = None;
+            return Ok(self);
+        }
+        if D < 2 {
+            return Err(Error::DimensionMismatch {
+                what: "spatial dimension of a drone in no-fly zones (at least 2)",
+                expected: 2,
+                found: D,
+            });
+        }
+        if self.wind.is_some() {
+            return Err(Error::Unsupported(
+                "no-fly zones together with a wind (planned in the air frame)",
+            ));
+        }
+        for (i, g) in self.starts.iter().enumerate() {
+            let p = nalgebra::SVector::<f64, D>::from_fn(|c, _| g.mean[c]);
+            if let Some(z) = zones.zone_containing(&p) {
+                return Err(Error::StartsInZone {
+                    drone: i,
+                    zone: zones.zones()[z].name().to_owned(),
+                });
+            }
+        }
+        self.no_fly = Some(zones);
+        Ok(self)
+    }
+
+    /// The no-fly zones, if any.
+    pub fn no_fly(&self) -> Option<&'a NoFlyZones> {
+        self.no_fly
+    }
+
+    /// The one feasibility check of the planners (seed, climb, receding horizon, the
+    /// plan's report): the first interval of drone `i`'s noise-free path from `start`
+    /// under `commands` that touches a no-fly zone (`None` without zones).
+    ///
+    /// # Errors
+    ///
+    /// As [`NoFlyZones::path_violation`].
+    pub fn zone_violation(
+        &self,
+        i: usize,
+        start: &nalgebra::SVector<f64, S>,
+        commands: &[Command<D>],
+    ) -> Result<Option<crate::no_fly::Violation>> {
+        match self.no_fly {
+            None => Ok(None),
+            Some(z) => z.path_violation(self.model(i), start, commands),
+        }
     }
 }

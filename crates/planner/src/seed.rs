@@ -151,7 +151,8 @@ impl<const S: usize, const D: usize> Planner<S, D> for HeuristicSeed {
             seed_evaluations: engine.evaluations,
             ..Stats::default()
         };
-        let plan = crate::plan::assemble(
+        let status = s.status;
+        let mut plan = crate::plan::assemble(
             &engine,
             s.incumbent,
             Outcome {
@@ -163,6 +164,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for HeuristicSeed {
                 stats,
             },
         )?;
+        plan.rendezvous_status = Some(status);
         observer.finished(&plan);
         Ok(plan)
     }
@@ -172,6 +174,8 @@ impl<const S: usize, const D: usize> Planner<S, D> for HeuristicSeed {
 pub(crate) struct SeedResult<const S: usize, const D: usize> {
     pub(crate) incumbent: Incumbent<S, D>,
     pub(crate) assignment: Vec<usize>,
+    /// How each drone's chosen rendezvous keeps out of the no-fly zones.
+    pub(crate) status: Vec<crate::no_fly::RendezvousStatus>,
     pub(crate) search: SeedSearch,
 }
 
@@ -190,12 +194,13 @@ where
     let points = problem.target_means();
     let mut table = RendezvousTable::new();
     table.compute_into(problem.models(), &means, &points, &settings.follow)?;
+    // The no-fly zones' feasibility check and go-around repair (the table's own sets
+    // without zones).
+    let options = crate::no_fly::seed_options(problem, &table, &points, &settings.follow)?;
     let mut paths = vec![Position::<D>::zeros(); nd * t * t];
     for i in 0..nd {
         for j in 0..t {
-            let plan = table.plan(i, j + 1).ok_or(Error::Internal(
-                "the rendezvous table has no command set S_ij for a step 1..=T",
-            ))?;
+            let plan = &options.commands[(i * t + j) * t..(i * t + j + 1) * t];
             problem.model(i).position_path_into(
                 &means[i],
                 plan,
@@ -229,19 +234,22 @@ where
             decode(argmax(&values), t, &mut a);
             (a, SeedSearch::Enumeration { assignments: count })
         }
-        _ => coordinate_ascent(engine, &paths, &table, settings, rng)?,
+        _ => coordinate_ascent(engine, &paths, &table, &options.status, settings, rng)?,
     };
 
     let mut commands = vec![Command::<D>::zero(); nd * t];
     for (i, &j) in assignment.iter().enumerate() {
-        let plan = table.plan(i, j + 1).ok_or(Error::Internal(
-            "the rendezvous table has no command set for the chosen assignment",
-        ))?;
+        let plan = &options.commands[(i * t + j) * t..(i * t + j + 1) * t];
         commands[i * t..(i + 1) * t].copy_from_slice(plan);
     }
     let incumbent = engine.incumbent(commands)?;
     Ok(SeedResult {
         incumbent,
+        status: assignment
+            .iter()
+            .enumerate()
+            .map(|(i, &j)| options.status[i * t + j])
+            .collect(),
         assignment: assignment.iter().map(|j| j + 1).collect(),
         search,
     })
@@ -550,6 +558,7 @@ fn coordinate_ascent<U, R, const S: usize, const D: usize>(
     engine: &mut Engine<'_, '_, U, S, D>,
     paths: &[Position<D>],
     table: &RendezvousTable<D>,
+    status: &[crate::no_fly::RendezvousStatus],
     settings: &SeedSettings,
     rng: &mut R,
 ) -> Result<(Vec<usize>, SeedSearch)>
@@ -563,7 +572,10 @@ where
     let earliest: Vec<usize> = (0..nd)
         .map(|i| {
             (1..=t)
-                .find(|&j| table.report(i, j).is_some_and(|r| r.reached))
+                .find(|&j| {
+                    table.report(i, j).is_some_and(|r| r.reached)
+                        && status[i * t + j - 1].is_reachable()
+                })
                 .unwrap_or(t)
                 - 1
         })

@@ -1,0 +1,858 @@
+//! No-fly zones: simple polygons (convex or not, either orientation) that no planned
+//! path may enter at any instant, and the exact test of a drone's continuous-time path
+//! against them.
+//!
+//! * [`Polygon`]: validated at construction (at least 3 distinct vertices, non-zero
+//!   area, no self-intersection); the closed region it bounds is the forbidden set.
+//! * [`NoFlyZone`] (a name and a polygon) and [`NoFlyZones`] (a set of them), given to a
+//!   problem with [`crate::Problem::with_no_fly`].
+//! * [`NoFlyZones::path_violation`]: the first interval of a drone's noise-free path that
+//!   touches a zone, decided exactly between the samples, not only at them.
+//!
+//! Zones are planar: in three dimensions a zone is the vertical prism over its polygon
+//! (the first two coordinates are tested).
+//!
+//! # Math
+//!
+//! Over one interval the command `u` is constant and per axis `dv/dt = -g v + u`, so
+//! (the exact discretisation of paper eq. 8, at any `t` in `[0, D]`)
+//!
+//! ```text
+//! v(t) = v_0 + φ(t) (u - g v_0),      p(t) = p_0 + φ(t) v_0 + ψ(t) u
+//! φ(t) = (1 - e^{-g t}) / g,          ψ(t) = (t - φ(t)) / g        (φ = t, ψ = t²/2 at g = 0)
+//! ```
+//!
+//! For an edge from `a` to `b` with normal `n`, the signed distance (times `|b - a|`)
+//! `f(t) = n·(p(t) - a)` has `f'(t) = n·v(t)`, affine in the increasing `φ(t)`: `f'` is
+//! monotone, `f` convex or concave, and `f` has at most two zeros on `[0, D]`, one on
+//! each side of the zero of `f'` (known in closed form, `t* = -ln(1 - g φ*)/g`). Each
+//! zero is bracketed by a sign change and located by bisection to rounding; the path
+//! touches the edge when the zero's projection onto the edge lies in it. The path
+//! touches the closed polygon iff its start lies in it or it touches an edge (the path
+//! is connected). The same monotonicity gives each coordinate's exact range over the
+//! interval, a bounding box that skips the zones far from the path.
+//!
+//! # References
+//!
+//! J. O'Rourke, *Computational Geometry in C*, 2nd ed., 1998, §1.5 and §7.4 (segment
+//! intersection from orientation tests, point in polygon by crossing number); paper
+//! eq. 8 (the drone model).
+
+use nalgebra::{SVector, Vector2};
+use swarm_dyn::{Command, DroneModel};
+
+use crate::error::{Error, Result};
+
+/// What is wrong with a polygon.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum PolygonDefect {
+    /// Fewer than 3 vertices (after dropping a closing vertex equal to the first).
+    TooFewVertices {
+        /// The number of vertices given.
+        found: usize,
+    },
+    /// A coordinate is NaN or infinite.
+    NonFinite {
+        /// The vertex (0-based).
+        vertex: usize,
+    },
+    /// Two vertices coincide (a polygon through the same point twice is not simple).
+    RepeatedVertex {
+        /// The first of the two (0-based).
+        first: usize,
+        /// The second.
+        second: usize,
+    },
+    /// The vertices enclose no area (all on one line).
+    ZeroArea,
+    /// Two edges intersect (edge `k` runs from vertex `k` to vertex `k + 1`), or two
+    /// consecutive edges fold back onto each other.
+    SelfIntersecting {
+        /// The first edge (0-based).
+        first: usize,
+        /// The second edge.
+        second: usize,
+    },
+}
+
+impl core::fmt::Display for PolygonDefect {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Self::TooFewVertices { found } => {
+                write!(f, "{found} vertices (at least 3 distinct are needed)")
+            }
+            Self::NonFinite { vertex } => write!(f, "vertex {vertex} is not finite"),
+            Self::RepeatedVertex { first, second } => {
+                write!(f, "vertices {first} and {second} coincide")
+            }
+            Self::ZeroArea => write!(f, "the vertices enclose no area (collinear)"),
+            Self::SelfIntersecting { first, second } => write!(
+                f,
+                "edges {first} and {second} intersect (the polygon is not simple)"
+            ),
+        }
+    }
+}
+
+/// `(b - a) × (c - a)`: positive when `a, b, c` turn counter-clockwise. Exact for
+/// coordinates that are small integers (or multiples of a common power of 2).
+#[inline]
+fn orient(a: &Vector2<f64>, b: &Vector2<f64>, c: &Vector2<f64>) -> f64 {
+    (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x)
+}
+
+/// Whether `p`, known to be collinear with `a` and `b`, lies on the closed segment.
+#[inline]
+fn within_box(a: &Vector2<f64>, b: &Vector2<f64>, p: &Vector2<f64>) -> bool {
+    p.x >= a.x.min(b.x) && p.x <= a.x.max(b.x) && p.y >= a.y.min(b.y) && p.y <= a.y.max(b.y)
+}
+
+/// Whether the closed segments `[a, b]` and `[c, d]` have a point in common (touching
+/// and collinear overlap included), from the signs of four orientation tests.
+///
+/// # References
+///
+/// O'Rourke 1998, §1.5 (`Intersect` with the `Between` test for collinear points).
+pub fn segments_intersect(
+    a: &Vector2<f64>,
+    b: &Vector2<f64>,
+    c: &Vector2<f64>,
+    d: &Vector2<f64>,
+) -> bool {
+    let (o1, o2) = (orient(a, b, c), orient(a, b, d));
+    let (o3, o4) = (orient(c, d, a), orient(c, d, b));
+    if ((o1 > 0.0 && o2 < 0.0) || (o1 < 0.0 && o2 > 0.0))
+        && ((o3 > 0.0 && o4 < 0.0) || (o3 < 0.0 && o4 > 0.0))
+    {
+        return true;
+    }
+    (o1 == 0.0 && within_box(a, b, c))
+        || (o2 == 0.0 && within_box(a, b, d))
+        || (o3 == 0.0 && within_box(c, d, a))
+        || (o4 == 0.0 && within_box(c, d, b))
+}
+
+/// A simple polygon in the plane (metres), convex or not, in either orientation; the
+/// closed region it bounds.
+///
+/// Built only by [`Polygon::new`], which checks it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polygon {
+    vertices: Vec<Vector2<f64>>,
+    min: Vector2<f64>,
+    max: Vector2<f64>,
+    signed_area: f64,
+}
+
+impl Polygon {
+    /// The polygon through `vertices` in order (the last joined to the first; a closing
+    /// vertex equal to the first is dropped).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidZone`] (with an empty name) for fewer than 3 vertices, a
+    /// non-finite coordinate, two coinciding vertices, zero area, or two intersecting
+    /// edges (touching included, and consecutive edges folding back).
+    ///
+    /// # Formula
+    ///
+    /// Area by the shoelace formula `A = ½ Σ_k (x_k y_{k+1} - x_{k+1} y_k)`; simplicity
+    /// by the O(n²) test of every pair of edges ([`segments_intersect`]).
+    pub fn new(vertices: &[[f64; 2]]) -> Result<Self> {
+        Self::check(vertices).map_err(|defect| Error::InvalidZone {
+            zone: String::new(),
+            defect,
+        })
+    }
+
+    fn check(vertices: &[[f64; 2]]) -> core::result::Result<Self, PolygonDefect> {
+        if let Some(vertex) = vertices
+            .iter()
+            .position(|v| !(v[0].is_finite() && v[1].is_finite()))
+        {
+            return Err(PolygonDefect::NonFinite { vertex });
+        }
+        let mut v: Vec<Vector2<f64>> = vertices.iter().map(|p| Vector2::new(p[0], p[1])).collect();
+        if v.len() > 3 && v.first() == v.last() {
+            v.pop();
+        }
+        let n = v.len();
+        if n < 3 {
+            return Err(PolygonDefect::TooFewVertices { found: n });
+        }
+        for first in 0..n {
+            for second in first + 1..n {
+                if v[first] == v[second] {
+                    return Err(PolygonDefect::RepeatedVertex { first, second });
+                }
+            }
+        }
+        let signed_area = 0.5
+            * (0..n)
+                .map(|k| {
+                    let (p, q) = (&v[k], &v[(k + 1) % n]);
+                    p.x * q.y - q.x * p.y
+                })
+                .sum::<f64>();
+        let (mut min, mut max) = (v[0], v[0]);
+        for p in &v {
+            min = min.inf(p);
+            max = max.sup(p);
+        }
+        let scale = (max - min).norm_squared();
+        if signed_area.abs() <= 1e-12 * scale {
+            return Err(PolygonDefect::ZeroArea);
+        }
+        for i in 0..n {
+            let (a, b) = (&v[i], &v[(i + 1) % n]);
+            for j in i + 1..n {
+                let (c, d) = (&v[j], &v[(j + 1) % n]);
+                let bad = if j == i + 1 {
+                    // Consecutive edges a-b, b-d share b: they fold back iff d lies on
+                    // a-b or a on b-d (collinear, pointing back).
+                    orient(a, b, d) == 0.0 && (within_box(a, b, d) || within_box(b, d, a))
+                } else if i == 0 && j == n - 1 {
+                    // The closing edge c-a and a-b share a.
+                    orient(c, a, b) == 0.0 && (within_box(c, a, b) || within_box(a, b, c))
+                } else {
+                    segments_intersect(a, b, c, d)
+                };
+                if bad {
+                    return Err(PolygonDefect::SelfIntersecting {
+                        first: i,
+                        second: j,
+                    });
+                }
+            }
+        }
+        Ok(Self {
+            vertices: v,
+            min,
+            max,
+            signed_area,
+        })
+    }
+
+    /// The vertices, in the order given.
+    pub fn vertices(&self) -> &[Vector2<f64>] {
+        &self.vertices
+    }
+
+    /// The area (m², positive).
+    pub fn area(&self) -> f64 {
+        self.signed_area.abs()
+    }
+
+    /// Whether the vertices run counter-clockwise.
+    pub fn is_counter_clockwise(&self) -> bool {
+        self.signed_area > 0.0
+    }
+
+    /// The bounding box `(min, max)`.
+    pub fn bounding_box(&self) -> (Vector2<f64>, Vector2<f64>) {
+        (self.min, self.max)
+    }
+
+    /// Edge `k`: from vertex `k` to vertex `k + 1` (mod n).
+    fn edges(&self) -> impl Iterator<Item = (&Vector2<f64>, &Vector2<f64>)> {
+        let n = self.vertices.len();
+        (0..n).map(move |k| (&self.vertices[k], &self.vertices[(k + 1) % n]))
+    }
+
+    /// Whether `p` lies in the closed region (interior or boundary).
+    ///
+    /// # Formula
+    ///
+    /// On an edge (an exact orientation test and a box test), or inside by the crossing
+    /// number of the ray towards `+x` (half-open rule on the vertices' `y`).
+    pub fn contains(&self, p: &Vector2<f64>) -> bool {
+        if p.x < self.min.x || p.x > self.max.x || p.y < self.min.y || p.y > self.max.y {
+            return false;
+        }
+        let mut inside = false;
+        for (a, b) in self.edges() {
+            if orient(a, b, p) == 0.0 && within_box(a, b, p) {
+                return true;
+            }
+            if (a.y > p.y) != (b.y > p.y) {
+                let x = a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y);
+                if x > p.x {
+                    inside = !inside;
+                }
+            }
+        }
+        inside
+    }
+
+    /// The vertices pushed outward by `margin` metres along their bisectors (by
+    /// `margin / sin(θ/2)` at an interior angle `θ`, capped at `4 margin`), the way
+    /// points of a path that goes around the polygon. Reflex vertices (where a path
+    /// cannot turn around the polygon) are left out.
+    pub fn outward_corners(&self, margin: f64) -> Vec<Vector2<f64>> {
+        let n = self.vertices.len();
+        let sign = if self.is_counter_clockwise() {
+            1.0
+        } else {
+            -1.0
+        };
+        let mut out = Vec::with_capacity(n);
+        for k in 0..n {
+            let (prev, here, next) = (
+                &self.vertices[(k + n - 1) % n],
+                &self.vertices[k],
+                &self.vertices[(k + 1) % n],
+            );
+            // Convex in the polygon's own orientation.
+            if sign * orient(prev, here, next) <= 0.0 {
+                continue;
+            }
+            let (e1, e2) = ((here - prev).normalize(), (next - here).normalize());
+            // Outward normals of the two edges (to the right of a counter-clockwise edge).
+            let n1 = Vector2::new(e1.y, -e1.x) * sign;
+            let n2 = Vector2::new(e2.y, -e2.x) * sign;
+            let bisector = n1 + n2;
+            let len = bisector.norm();
+            if len <= 1e-12 {
+                continue;
+            }
+            let dir = bisector / len;
+            // dir · n1 = cos of the half turn: offset so that both edges are `margin` away.
+            let c = dir.dot(&n1).max(0.25);
+            out.push(here + dir * (margin / c));
+        }
+        out
+    }
+}
+
+/// A named no-fly zone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoFlyZone {
+    name: String,
+    polygon: Polygon,
+}
+
+impl NoFlyZone {
+    /// The zone `name` bounded by the polygon through `vertices`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidZone`] naming the zone, as [`Polygon::new`].
+    pub fn new(name: impl Into<String>, vertices: &[[f64; 2]]) -> Result<Self> {
+        let name = name.into();
+        let polygon = Polygon::check(vertices).map_err(|defect| Error::InvalidZone {
+            zone: name.clone(),
+            defect,
+        })?;
+        Ok(Self { name, polygon })
+    }
+
+    /// The zone's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The zone's polygon.
+    pub fn polygon(&self) -> &Polygon {
+        &self.polygon
+    }
+}
+
+/// Where a path first touches a zone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Violation {
+    /// The zone (index into the set).
+    pub zone: usize,
+    /// The interval (0-based: from step `k` to `k + 1` of the path given).
+    pub interval: usize,
+}
+
+/// A set of no-fly zones (possibly empty: open airspace).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct NoFlyZones {
+    zones: Vec<NoFlyZone>,
+}
+
+/// One interval of a drone's noise-free path in the plane: start position and velocity,
+/// the command, the viscosity and the length.
+#[derive(Debug, Clone, Copy)]
+struct Arc {
+    p0: Vector2<f64>,
+    v0: Vector2<f64>,
+    u: Vector2<f64>,
+    g: f64,
+    dt: f64,
+}
+
+impl Arc {
+    /// `(φ(t), ψ(t))`, with the series of `ψ` for small `g t` (no cancellation).
+    #[inline]
+    fn weights(&self, t: f64) -> (f64, f64) {
+        let x = self.g * t;
+        if x == 0.0 {
+            return (t, 0.5 * t * t);
+        }
+        let phi = -(-x).exp_m1() / self.g;
+        let psi = if x < 1e-3 {
+            // t²/2 - g t³/6 + g² t⁴/24 - g³ t⁵/120: the next term is below 1e-15 relative.
+            t * t * (0.5 - x / 6.0 + x * x / 24.0 - x * x * x / 120.0)
+        } else {
+            (t - phi) / self.g
+        };
+        (phi, psi)
+    }
+
+    #[inline]
+    fn position(&self, t: f64) -> Vector2<f64> {
+        let (phi, psi) = self.weights(t);
+        self.p0 + self.v0 * phi + self.u * psi
+    }
+
+    /// The time in `(0, dt)` at which `w · v(t) = 0`, if any (`w · v` is monotone).
+    #[inline]
+    fn turning_time(&self, w: &Vector2<f64>) -> Option<f64> {
+        let (a, b) = (w.dot(&self.v0), w.dot(&(self.u - self.v0 * self.g)));
+        if b == 0.0 {
+            return None;
+        }
+        let phi = -a / b;
+        let (phi_end, _) = self.weights(self.dt);
+        if !(phi > 0.0 && phi < phi_end) {
+            return None;
+        }
+        let t = if self.g == 0.0 {
+            phi
+        } else {
+            -(-self.g * phi).ln_1p() / self.g
+        };
+        (t > 0.0 && t < self.dt).then_some(t)
+    }
+
+    /// The exact range of `w · p(t)` over the interval.
+    fn range(&self, w: &Vector2<f64>) -> (f64, f64) {
+        let (a, b) = (w.dot(&self.p0), w.dot(&self.position(self.dt)));
+        let (mut lo, mut hi) = (a.min(b), a.max(b));
+        if let Some(t) = self.turning_time(w) {
+            let c = w.dot(&self.position(t));
+            lo = lo.min(c);
+            hi = hi.max(c);
+        }
+        (lo, hi)
+    }
+
+    /// Whether the arc touches the closed segment `[a, b]`.
+    fn touches_segment(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
+        let e = b - a;
+        let n = Vector2::new(-e.y, e.x);
+        let f = |t: f64| n.dot(&(self.position(t) - a));
+        let on_segment = |t: f64| {
+            let s = e.dot(&(self.position(t) - a)) / e.norm_squared();
+            (-1e-12..=1.0 + 1e-12).contains(&s)
+        };
+        let mut cuts = [0.0, self.dt, self.dt];
+        if let Some(t) = self.turning_time(&n) {
+            cuts[1] = t;
+        }
+        let pieces = if cuts[1] < self.dt { 2 } else { 1 };
+        for k in 0..pieces {
+            let (mut lo, mut hi) = (cuts[k], cuts[k + 1]);
+            let (flo, fhi) = (f(lo), f(hi));
+            if flo == 0.0 && fhi == 0.0 {
+                // f ≡ 0 on the piece (monotone between two zeros): the arc runs along the
+                // edge's line; it touches the segment iff its range along e meets [0, |e|²].
+                let sub = Arc {
+                    p0: self.position(lo),
+                    v0: self.v0 + (self.u - self.v0 * self.g) * self.weights(lo).0,
+                    dt: hi - lo,
+                    ..*self
+                };
+                let (rlo, rhi) = sub.range(&e);
+                let (s0, s1) = (e.dot(a), e.dot(b));
+                if rhi >= s0 && rlo <= s1 {
+                    return true;
+                }
+                continue;
+            }
+            if flo == 0.0 {
+                if on_segment(lo) {
+                    return true;
+                }
+                continue;
+            }
+            if fhi == 0.0 {
+                if on_segment(hi) {
+                    return true;
+                }
+                continue;
+            }
+            if (flo > 0.0) == (fhi > 0.0) {
+                continue;
+            }
+            // Bisection on a monotone piece with a sign change: to rounding.
+            let up = fhi > 0.0;
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if mid <= lo || mid >= hi {
+                    break;
+                }
+                let fm = f(mid);
+                if fm == 0.0 {
+                    lo = mid;
+                    hi = mid;
+                    break;
+                }
+                if (fm > 0.0) == up {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            if on_segment(lo) || on_segment(hi) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether the arc touches the closed polygon.
+    fn touches(&self, polygon: &Polygon) -> bool {
+        let (xlo, xhi) = self.range(&Vector2::x());
+        let (ylo, yhi) = self.range(&Vector2::y());
+        let (min, max) = polygon.bounding_box();
+        if xhi < min.x || xlo > max.x || yhi < min.y || ylo > max.y {
+            return false;
+        }
+        polygon.contains(&self.p0) || polygon.edges().any(|(a, b)| self.touches_segment(a, b))
+    }
+}
+
+impl NoFlyZones {
+    /// No zones: open airspace.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The zones given.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DuplicateZone`] for two zones of the same name (the name is what error
+    /// messages and plans identify a zone by).
+    pub fn from_zones(zones: Vec<NoFlyZone>) -> Result<Self> {
+        for (k, z) in zones.iter().enumerate() {
+            if zones[..k].iter().any(|o| o.name == z.name) {
+                return Err(Error::DuplicateZone {
+                    zone: z.name.clone(),
+                });
+            }
+        }
+        Ok(Self { zones })
+    }
+
+    /// The zones.
+    pub fn zones(&self) -> &[NoFlyZone] {
+        &self.zones
+    }
+
+    /// Whether there are no zones.
+    pub fn is_empty(&self) -> bool {
+        self.zones.is_empty()
+    }
+
+    /// The first zone whose closed region contains the point `(p[0], p[1])`.
+    pub fn zone_containing<const D: usize>(&self, p: &SVector<f64, D>) -> Option<usize> {
+        if D < 2 {
+            return None;
+        }
+        let q = Vector2::new(p[0], p[1]);
+        self.zones.iter().position(|z| z.polygon.contains(&q))
+    }
+
+    /// The first interval of the noise-free path of a drone of `model` from the state
+    /// `start` under `commands` whose continuous-time path touches a zone (`None`: the
+    /// whole path keeps out of every zone, at every instant).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] for a spatial dimension below 2;
+    /// [`Error::Dynamics`] for a command inadmissible for the model or a non-finite state.
+    pub fn path_violation<const S: usize, const D: usize>(
+        &self,
+        model: &DroneModel<S, D>,
+        start: &SVector<f64, S>,
+        commands: &[Command<D>],
+    ) -> Result<Option<Violation>> {
+        if self.zones.is_empty() {
+            return Ok(None);
+        }
+        if D < 2 {
+            return Err(Error::DimensionMismatch {
+                what: "spatial dimension of a drone in no-fly zones (at least 2)",
+                expected: 2,
+                found: D,
+            });
+        }
+        let (g, dt) = (model.params().viscosity, model.interval());
+        let mut x = *start;
+        for (k, c) in commands.iter().enumerate() {
+            let arc = Arc {
+                p0: Vector2::new(x[0], x[1]),
+                v0: Vector2::new(x[D], x[D + 1]),
+                u: Vector2::new(c.value()[0], c.value()[1]),
+                g,
+                dt,
+            };
+            if let Some(zone) = self.zones.iter().position(|z| arc.touches(&z.polygon)) {
+                return Ok(Some(Violation { zone, interval: k }));
+            }
+            x = model.step_mean(&x, c)?;
+        }
+        Ok(None)
+    }
+
+    /// Whether the noise-free path touches a zone at one of its sample instants `1..=n`
+    /// only (the start not counted). The weak check the exact one replaces: kept as a
+    /// negative control for the tests (a path may cut a corner between two samples).
+    ///
+    /// # Errors
+    ///
+    /// As [`NoFlyZones::path_violation`].
+    pub fn sample_violation<const S: usize, const D: usize>(
+        &self,
+        model: &DroneModel<S, D>,
+        start: &SVector<f64, S>,
+        commands: &[Command<D>],
+    ) -> Result<Option<Violation>> {
+        let mut x = *start;
+        for (k, c) in commands.iter().enumerate() {
+            x = model.step_mean(&x, c)?;
+            let p = DroneModel::<S, D>::position(&x);
+            if let Some(zone) = self.zone_containing(&p) {
+                return Ok(Some(Violation { zone, interval: k }));
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// How the seed's rendezvous command set `S_ij` of a drone keeps out of the no-fly zones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum RendezvousStatus {
+    /// The direct command set (rendezvous, then follow) keeps out of every zone (always
+    /// so in open airspace).
+    Direct,
+    /// The direct set would touch a zone; it was replaced by a go-around through
+    /// `waypoints` outward-offset zone corners, then the rendezvous and the follow.
+    Repaired {
+        /// The number of way points (1 or 2).
+        waypoints: usize,
+    },
+    /// No direct or go-around command set found keeps out of the zones: the rendezvous is
+    /// unreachable by an admissible path. The drone flies another admissible command set
+    /// of its own instead (the nearest rendezvous step that is reachable, else coasting
+    /// when that keeps out), or, when it has none, the direct set, which the plan then
+    /// reports in [`crate::Plan::zone_violations`].
+    Unreachable,
+}
+
+impl RendezvousStatus {
+    /// Whether the rendezvous is met by an admissible path (direct or repaired).
+    pub fn is_reachable(&self) -> bool {
+        !matches!(self, Self::Unreachable)
+    }
+}
+
+/// The seed's command sets with the zones respected: `options[(i T + j) T ..][..T]` is
+/// drone `i`'s set for the rendezvous at step `j + 1`, `status[i T + j]` how it was made.
+pub(crate) struct SeedOptions<const D: usize> {
+    pub(crate) commands: Vec<Command<D>>,
+    pub(crate) status: Vec<RendezvousStatus>,
+}
+
+/// The go-around candidates of one rendezvous: a chain of way points, each reached at
+/// its step, then the rendezvous point at step `j`, then the follow controller.
+#[allow(clippy::too_many_arguments)]
+fn chain<const S: usize, const D: usize>(
+    model: &DroneModel<S, D>,
+    start: &SVector<f64, S>,
+    stops: &[(SVector<f64, D>, usize)],
+    points: &[SVector<f64, D>],
+    j: usize,
+    follow: &swarm_dyn::FollowSettings,
+    out: &mut [Command<D>],
+) -> Result<(f64, f64)> {
+    let mut x = *start;
+    let mut from = 0;
+    for (w, m) in stops
+        .iter()
+        .copied()
+        .chain(core::iter::once((points[j - 1], j)))
+    {
+        model.rendezvous_into(&x, &w, &mut out[from..m])?;
+        for c in &out[from..m] {
+            x = model.step_mean(&x, c)?;
+        }
+        from = m;
+    }
+    let miss = (DroneModel::<S, D>::position(&x) - points[j - 1]).norm();
+    if j < out.len() {
+        model.follow_into(&x, &points[j - 1], &points[j..], follow, &mut out[j..])?;
+    }
+    let effort = out.iter().map(|c| c.value().norm_squared()).sum();
+    Ok((miss, effort))
+}
+
+/// The seed's command sets for the problem: the table's own when there are no zones (the
+/// same numbers as without this module), else each set checked and, when it would touch a
+/// zone, repaired by a go-around (one outward-offset convex corner of any zone, or two
+/// consecutive corners of one zone, at every choice of steps before the rendezvous; the
+/// admissible candidate of least miss at `P_j`, then least effort `Σ|u|²`) or replaced
+/// ([`RendezvousStatus::Unreachable`]).
+pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &crate::Problem<'_, U, S, D>,
+    table: &swarm_dyn::RendezvousTable<D>,
+    points: &[SVector<f64, D>],
+    follow: &swarm_dyn::FollowSettings,
+) -> Result<SeedOptions<D>> {
+    let (t, nd) = (problem.horizon, problem.starts.len());
+    let mut commands = Vec::with_capacity(nd * t * t);
+    for i in 0..nd {
+        for j in 1..=t {
+            commands.extend_from_slice(table.plan(i, j).ok_or(Error::Internal(
+                "the rendezvous table has no command set S_ij for a step 1..=T",
+            ))?);
+        }
+    }
+    let mut status = vec![RendezvousStatus::Direct; nd * t];
+    let Some(zones) = problem.no_fly else {
+        return Ok(SeedOptions { commands, status });
+    };
+    // Way points: every zone's convex corners pushed out by 10 % and 30 % of its size.
+    let mut singles: Vec<Vector2<f64>> = Vec::new();
+    let mut pairs: Vec<(Vector2<f64>, Vector2<f64>)> = Vec::new();
+    for z in zones.zones() {
+        let (min, max) = z.polygon().bounding_box();
+        let size = (max - min).norm();
+        for f in [0.1, 0.3] {
+            let corners = z.polygon().outward_corners(f * size);
+            for (k, w) in corners.iter().enumerate() {
+                singles.push(*w);
+                let next = corners[(k + 1) % corners.len()];
+                if corners.len() > 1 {
+                    pairs.push((*w, next));
+                    pairs.push((next, *w));
+                }
+            }
+        }
+    }
+    let mut buf = vec![Command::<D>::zero(); t];
+    for i in 0..nd {
+        let model = problem.model(i);
+        let start = problem.starts[i].mean;
+        for j in 1..=t {
+            let base = (i * t + (j - 1)) * t;
+            if problem
+                .zone_violation(i, &start, &commands[base..base + t])?
+                .is_none()
+            {
+                continue;
+            }
+            let mut best: Option<((f64, f64), usize)> = None;
+            let keep = |best: &mut Option<((f64, f64), usize)>,
+                        buf: &[Command<D>],
+                        score: (f64, f64),
+                        n: usize,
+                        found: &mut [Command<D>]| {
+                if best.is_none_or(|(b, _)| score < b) {
+                    *best = Some((score, n));
+                    found.copy_from_slice(buf);
+                }
+            };
+            let mut found = vec![Command::<D>::zero(); t];
+            // Keep 3-D way points at the drone's own height.
+            let at_height = |w: &Vector2<f64>| {
+                SVector::<f64, D>::from_fn(|c, _| if c < 2 { w[c] } else { start[c] })
+            };
+            for w in &singles {
+                for m in 1..j {
+                    let score = chain(
+                        model,
+                        &start,
+                        &[(at_height(w), m)],
+                        points,
+                        j,
+                        follow,
+                        &mut buf,
+                    )?;
+                    if problem.zone_violation(i, &start, &buf)?.is_none() {
+                        keep(&mut best, &buf, score, 1, &mut found);
+                    }
+                }
+            }
+            if best.is_none() {
+                for (a, b) in &pairs {
+                    for m1 in 1..j {
+                        for m2 in m1 + 1..j {
+                            let stops = [(at_height(a), m1), (at_height(b), m2)];
+                            let score = chain(model, &start, &stops, points, j, follow, &mut buf)?;
+                            if problem.zone_violation(i, &start, &buf)?.is_none() {
+                                keep(&mut best, &buf, score, 2, &mut found);
+                            }
+                        }
+                    }
+                }
+            }
+            match best {
+                Some((_, waypoints)) => {
+                    commands[base..base + t].copy_from_slice(&found);
+                    status[i * t + (j - 1)] = RendezvousStatus::Repaired { waypoints };
+                }
+                None => status[i * t + (j - 1)] = RendezvousStatus::Unreachable,
+            }
+        }
+        // The unreachable rendezvous fly the nearest reachable one's set, else coast when
+        // coasting keeps out, else stay as they are (reported by the plan).
+        let coast = vec![Command::<D>::zero(); t];
+        let coast_ok = problem.zone_violation(i, &start, &coast)?.is_none();
+        for j in 0..t {
+            if status[i * t + j].is_reachable() {
+                continue;
+            }
+            let nearest = (0..t)
+                .filter(|&k| status[i * t + k].is_reachable())
+                .min_by_key(|&k| (k.abs_diff(j), k));
+            let base = (i * t + j) * t;
+            match nearest {
+                Some(k) => {
+                    let src = (i * t + k) * t;
+                    commands.copy_within(src..src + t, base);
+                }
+                None if coast_ok => commands[base..base + t].copy_from_slice(&coast),
+                None => {}
+            }
+        }
+    }
+    Ok(SeedOptions { commands, status })
+}
+
+/// The number of drones whose path under `commands` (drone-major, `Nd T`) touches a zone.
+pub(crate) fn violations<U: utility::Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &crate::Problem<'_, U, S, D>,
+    commands: &[Command<D>],
+) -> Result<usize> {
+    if problem.no_fly.is_none() {
+        return Ok(0);
+    }
+    let t = problem.horizon;
+    let mut count = 0;
+    for (i, g) in problem.starts.iter().enumerate() {
+        if problem
+            .zone_violation(i, &g.mean, &commands[i * t..(i + 1) * t])?
+            .is_some()
+        {
+            count += 1;
+        }
+    }
+    Ok(count)
+}
