@@ -92,7 +92,9 @@ pub use assess::{evaluate_commands, fresh_estimate, scenario_values};
 pub use baselines::{AllRush, CrossEntropy, Greedy, RandomShooting};
 pub use climb::{HillClimb, HillClimbSettings};
 pub use error::{Error, Result};
-pub use no_fly::{NoFlyZone, NoFlyZones, Polygon, PolygonDefect, Violation, segments_intersect};
+pub use no_fly::{
+    NoFlyZone, NoFlyZones, Polygon, PolygonDefect, RendezvousStatus, Violation, segments_intersect,
+};
 pub use plan::{Plan, SeedSearch, StartPoint, Stats, Termination};
 pub use planner::{
     IterationState, NoObserver, Observer, Planner, SeedAndClimb, Trace, WarmStartPolicy,

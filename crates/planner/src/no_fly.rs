@@ -706,8 +706,9 @@ fn chain<const S: usize, const D: usize>(
 /// The seed's command sets for the problem: the table's own when there are no zones (the
 /// same numbers as without this module), else each set checked and, when it would touch a
 /// zone, repaired by a go-around (one outward-offset convex corner of any zone, or two
-/// consecutive corners of one zone, at every choice of steps before the rendezvous; the
-/// admissible candidate of least miss at `P_j`, then least effort `Σ|u|²`) or replaced
+/// consecutive corners of one zone, at every choice of steps before the rendezvous; among
+/// the admissible candidates that meet `P_j` as closely as the direct set, to 1 mm, the
+/// one of least miss, then least effort `Σ|u|²`) or replaced
 /// ([`RendezvousStatus::Unreachable`]).
 pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, const D: usize>(
     problem: &crate::Problem<'_, U, S, D>,
@@ -758,6 +759,20 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
             {
                 continue;
             }
+            // A go-around must meet P_j as closely as the direct set does (to 1 mm): an
+            // admissible path that misses the rendezvous is no repair of it.
+            let direct_miss = table
+                .report(i, j)
+                .ok_or(Error::Internal(
+                    "the rendezvous table has no report for S_ij",
+                ))?
+                .miss;
+            let tolerance = direct_miss + 1e-3;
+            // A rendezvous point inside a zone is met by no admissible path.
+            if zones.zone_containing(&points[j - 1]).is_some() {
+                status[i * t + (j - 1)] = RendezvousStatus::Unreachable;
+                continue;
+            }
             let mut best: Option<((f64, f64), usize)> = None;
             let keep = |best: &mut Option<((f64, f64), usize)>,
                         buf: &[Command<D>],
@@ -796,7 +811,9 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
                         for m2 in m1 + 1..j {
                             let stops = [(at_height(a), m1), (at_height(b), m2)];
                             let score = chain(model, &start, &stops, points, j, follow, &mut buf)?;
-                            if problem.zone_violation(i, &start, &buf)?.is_none() {
+                            if score.0 <= tolerance
+                                && problem.zone_violation(i, &start, &buf)?.is_none()
+                            {
                                 keep(&mut best, &buf, score, 2, &mut found);
                             }
                         }
