@@ -8,6 +8,7 @@ use track_core::{Fix, Gaussian, KalmanFilter, LinearGaussian};
 use utility::{Discount, Utility};
 
 use crate::error::{Error, Result, setting};
+use crate::no_fly::NoFlyZones;
 use crate::plan::Plan;
 use crate::planner::Planner;
 use crate::problem::{EvaluationSettings, Problem};
@@ -149,6 +150,7 @@ pub struct RecedingHorizon<U, P, const S: usize, const D: usize> {
     settings: RecedingSettings,
     decision: Decision<D>,
     finished: bool,
+    no_fly: NoFlyZones,
 }
 
 /// The closed loop under its other name.
@@ -172,6 +174,34 @@ where
         models: Models<S, D>,
         beliefs: Beliefs<S>,
         settings: RecedingSettings,
+        rng: &mut R,
+    ) -> Result<Self> {
+        Self::start_with_no_fly(
+            planner,
+            utility,
+            models,
+            beliefs,
+            settings,
+            NoFlyZones::new(),
+            rng,
+        )
+    }
+
+    /// [`RecedingHorizon::start`] in an airspace with no-fly zones: every re-plan is
+    /// made with [`Problem::with_no_fly`] from the current estimates (an empty set is
+    /// [`RecedingHorizon::start`] exactly).
+    ///
+    /// # Errors
+    ///
+    /// As [`RecedingHorizon::start`]; [`Error::StartsInZone`] when a drone's estimate
+    /// lies in a zone at a re-plan.
+    pub fn start_with_no_fly<R: Rng + ?Sized>(
+        planner: P,
+        utility: U,
+        models: Models<S, D>,
+        beliefs: Beliefs<S>,
+        settings: RecedingSettings,
+        no_fly: NoFlyZones,
         rng: &mut R,
     ) -> Result<Self> {
         settings.validate()?;
@@ -202,6 +232,7 @@ where
                 drone_fixes_lost: vec![false; nd],
             },
             finished: false,
+            no_fly,
         };
         let plan = this.replan(settings.horizon, None, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -320,7 +351,8 @@ where
             &self.utility,
         )?
         .with_discount(self.settings.discount)
-        .with_evaluation(self.settings.evaluation)?;
+        .with_evaluation(self.settings.evaluation)?
+        .with_no_fly(&self.no_fly)?;
         // Under the exact speed limit the admissible commands depend on the velocity, and
         // the drones' estimates moved since the plan was made: repair the shifted plan
         // from the new estimates (the disc limit needs no repair).

@@ -706,3 +706,62 @@ fn bad_inputs_are_typed_errors_naming_the_drone_and_the_zone() {
         Err(Error::StartsInZone { drone: 0, .. })
     ));
 }
+
+#[test]
+fn the_receding_horizon_keeps_every_flown_interval_out_of_the_zone() {
+    // Closed loop behind the wall, exact fixes of noise-free drones (so that the flown
+    // path is the planned one): every flown interval is checked densely, and every plan
+    // reports no violation.
+    use planner::{Beliefs, Models, RecedingHorizon, RecedingSettings};
+    use track_core::Fix;
+    let (name, verts, rects) = barriers().remove(0);
+    let zones = NoFlyZones::from_zones(vec![NoFlyZone::new(name, &verts).unwrap()]).unwrap();
+    let s = setup(&[(0.0, -55.0), (10.0, -90.0)], 5);
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let mut lp = RecedingHorizon::start_with_no_fly(
+        SeedAndClimb::default(),
+        ClosestDrone::new(Kernel::gaussian(20.0).unwrap()),
+        Models {
+            target: target_model(),
+            drones: vec![drone()],
+        },
+        Beliefs {
+            target: target_now(),
+            drones: s.starts.clone(),
+        },
+        RecedingSettings {
+            evaluation: evaluation(100),
+            ..RecedingSettings::default()
+        },
+        zones,
+        &mut rng,
+    )
+    .unwrap();
+    let p = *s.models[0].params();
+    let mut x: Vec<Vector4<f64>> = s.starts.iter().map(|g| g.mean).collect();
+    let mut target = target_now().mean;
+    for _ in 0..5 {
+        let d = lp.decision();
+        assert!(d.plan.as_ref().unwrap().zone_violations().is_empty());
+        let commands = d.commands.clone();
+        for (xi, u) in x.iter_mut().zip(&commands) {
+            let dense = dense_path(p, xi, std::slice::from_ref(u), 200);
+            assert!(
+                dense.iter().all(|q| !in_rects(&rects, q)),
+                "flew into the wall"
+            );
+            *xi = s.models[0].step_mean(xi, u).unwrap();
+        }
+        target = target_model().transition() * target;
+        let fixes: Vec<_> = x
+            .iter()
+            .map(|xi| Fix::full(Vector2::new(xi[0], xi[1])))
+            .collect();
+        lp.step(
+            &Fix::full(Vector2::new(target[0], target[1])),
+            &fixes,
+            &mut rng,
+        )
+        .unwrap();
+    }
+}
