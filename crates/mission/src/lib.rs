@@ -71,6 +71,7 @@ mod limits;
 mod measurements;
 mod mission;
 mod model_file;
+mod no_fly_input;
 mod output;
 mod report;
 mod sample;

@@ -145,7 +145,8 @@ pub fn plan_at_present(
     let utility = scn.utility.build(kind)?;
     let problem = Problem::new(&models, &starts, &tracked.forecast, scn.horizon, &*utility)?
         .with_discount(scn.utility.discount)
-        .with_evaluation(scn.planner.evaluation)?;
+        .with_evaluation(scn.planner.evaluation)?
+        .with_no_fly(&scn.no_fly)?;
     let drift = crate::wind_input::present_drift(scn, &models)?;
     let problem = match (&drift, scn.wind_aware) {
         (Some(d), true) => problem.with_wind(d),
@@ -317,7 +318,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         evaluation: scn.planner.evaluation,
     };
     let mut lrng = stream(scn.seed, Stream::ClosedLoop);
-    let mut control = RecedingHorizon::start(
+    let mut control = RecedingHorizon::start_with_no_fly(
         scn.planner.planner,
         utility,
         Models {
@@ -329,6 +330,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             drones: starts,
         },
         settings,
+        scn.no_fly.clone(),
         &mut lrng,
     )?;
     let first_plan = control.plan().cloned();

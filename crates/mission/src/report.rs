@@ -169,6 +169,15 @@ pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_jso
                 "seed_rendezvous_step": plan.rendezvous_step(i),
                 "max_command": max_u,
                 "command_bound": bound,
+                "rendezvous_status": plan
+                    .rendezvous_status()
+                    .and_then(|s| s.get(i))
+                    .map(rendezvous_status_name),
+                "enters_no_fly_zone": plan
+                    .zone_violations()
+                    .iter()
+                    .find(|(d, _)| *d == i)
+                    .map(|(_, v)| scn.no_fly.zones()[v.zone].name().to_owned()),
             })
         })
         .collect();
@@ -185,8 +194,55 @@ pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_jso
         "evaluations": plan.stats().evaluations,
         "iterations": plan.iterations(),
         "horizon": plan.horizon(),
+        "no_fly_zones": scn.no_fly.zones().iter().map(|z| z.name()).collect::<Vec<_>>(),
         "drones": drones,
     })
+}
+
+/// The name of a rendezvous status in `plan.json` and the CLI's table.
+pub(crate) fn rendezvous_status_name(s: &planner::RendezvousStatus) -> &'static str {
+    match s {
+        planner::RendezvousStatus::Direct => "direct",
+        planner::RendezvousStatus::Repaired { .. } => "go-around",
+        planner::RendezvousStatus::Unreachable => "unreachable",
+        _ => "unknown",
+    }
+}
+
+/// The CLI's lines on the no-fly zones for one plan (empty without zones): which seed
+/// rendezvous go around a zone or are unreachable, and any drone whose path enters one.
+pub(crate) fn no_fly_lines(scn: &Scenario, plan: &Plan<2>, indent: &str) -> String {
+    let mut s = String::new();
+    if scn.no_fly.is_empty() {
+        return s;
+    }
+    if let Some(status) = plan.rendezvous_status() {
+        for (i, st) in status.iter().enumerate() {
+            if *st != planner::RendezvousStatus::Direct {
+                let _ = writeln!(
+                    s,
+                    "{indent}{}: seed rendezvous {} ({})",
+                    scn.drones[i].name,
+                    rendezvous_status_name(st),
+                    if st.is_reachable() {
+                        "around a no-fly zone"
+                    } else {
+                        "no admissible path reaches it"
+                    }
+                );
+            }
+        }
+    }
+    for (i, v) in plan.zone_violations() {
+        let _ = writeln!(
+            s,
+            "{indent}{}: planned path enters no-fly zone '{}' (interval {})",
+            scn.drones[*i].name,
+            scn.no_fly.zones()[v.zone].name(),
+            v.interval
+        );
+    }
+    s
 }
 
 fn truth_csv(tracked: &Tracked, last: usize) -> String {
@@ -495,6 +551,7 @@ pub fn full_report(scn: &Scenario) -> Result<Report> {
             stop_label(p.plan.termination())
         );
         table.push_str(&meeting_lines(scn, &p.plan, "    "));
+        table.push_str(&no_fly_lines(scn, &p.plan, "    "));
     }
     let m = &run.metrics;
     let _ = writeln!(
@@ -622,6 +679,7 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
             stop_label(p.plan.termination())
         );
         table.push_str(&meeting_lines(scn, &p.plan, "    "));
+        table.push_str(&no_fly_lines(scn, &p.plan, "    "));
         warnings.extend(budget_warning(scn, p.kind, &p.plan));
     }
     out.add("fig4_strategies.svg", plans_figure(scn, &plans)?);

@@ -40,6 +40,7 @@ struct ScenarioFile {
     planner: Option<PlannerSection>,
     sampler: Option<SamplerSection>,
     wind: Option<crate::wind_input::WindSection>,
+    airspace: Option<crate::no_fly_input::AirspaceSection>,
 }
 
 /// A count as written in a file: an integer, or a float with an integral value (`1e8`,
@@ -253,6 +254,8 @@ pub struct Scenario {
     /// `[planner] wind_aware` (default `true`): plan in the estimated wind; `false` plans
     /// as if the air were still (the baseline).
     pub wind_aware: bool,
+    /// The no-fly zones (`[[airspace.no_fly]]`); empty: open airspace, the paper's case.
+    pub no_fly: planner::NoFlyZones,
 }
 
 impl Scenario {
@@ -343,6 +346,32 @@ impl Scenario {
         for (i, d) in f.drones.get_ref().iter().enumerate() {
             drones.push(drone(doc, d, i, dt)?);
         }
+        let starts: Vec<_> = f
+            .drones
+            .get_ref()
+            .iter()
+            .zip(&drones)
+            .enumerate()
+            .map(|(i, (d, spec))| {
+                let at = doc.loc(
+                    d.position.span(),
+                    &toml_input::indexed("drones", i, "position"),
+                );
+                (
+                    spec.name.clone(),
+                    Vector2::new(spec.start.mean[0], spec.start.mean[1]),
+                    at,
+                )
+            })
+            .collect();
+        let no_fly = crate::no_fly_input::no_fly_zones(doc, f.airspace.as_ref(), &starts)?;
+        if !no_fly.is_empty() && f.wind.is_some() {
+            return Err(Error::input(
+                doc.table("wind"),
+                "no-fly zones together with [wind] are not planned for yet (the zones are on \
+                 the ground, the plan in the air frame): remove one of them",
+            ));
+        }
         let utility = utility_spec(doc, f.utility.as_ref())?;
         let planner = planner_spec(doc, f.planner.as_ref())?;
         let wind = match &f.wind {
@@ -403,6 +432,7 @@ impl Scenario {
             locations,
             wind,
             wind_aware,
+            no_fly,
         })
     }
 
