@@ -14,8 +14,8 @@ use std::hint::black_box;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
 use planner::{
-    Beliefs, EvaluationSettings, HeuristicSeed, HillClimbSettings, Models, Planner, Problem,
-    RecedingHorizon, RecedingSettings, SeedAndClimb,
+    Beliefs, EvaluationSettings, HeuristicSeed, HillClimbSettings, Models, NoFlyZone, NoFlyZones,
+    Planner, Problem, RecedingHorizon, RecedingSettings, SeedAndClimb,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -254,5 +254,71 @@ fn bench_receding(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_plans, bench_scenarios, bench_receding);
+/// Issue 15: the 3 x 6 whole plan (N = 1000, 1 thread) with two no-fly zones (a wall
+/// between the near drone and the others, an L between the middle and the far drone,
+/// both crossed by the unconstrained plan's paths) against the same plan without zones,
+/// in the same run. Target: at most 1.5x.
+fn bench_no_fly(c: &mut Criterion) {
+    let u = tiers();
+    let models = [drone()];
+    let one = pool(1);
+    let (t, nd) = (6, 3);
+    let f = forecast(t);
+    let s = starts(nd);
+    let zones = NoFlyZones::from_zones(vec![
+        NoFlyZone::new(
+            "wall",
+            &[[-40.0, -50.0], [40.0, -50.0], [40.0, -40.0], [-40.0, -40.0]],
+        )
+        .unwrap_or_else(|e| panic!("{e}")),
+        NoFlyZone::new(
+            "L",
+            &[
+                [-30.0, -110.0],
+                [-30.0, -90.0],
+                [30.0, -90.0],
+                [30.0, -100.0],
+                [-20.0, -100.0],
+                [-20.0, -110.0],
+            ],
+        )
+        .unwrap_or_else(|e| panic!("{e}")),
+    ])
+    .unwrap_or_else(|e| panic!("{e}"));
+    let base = Problem::new(&models, &s, &f, t, &u)
+        .and_then(|p| {
+            p.with_evaluation(EvaluationSettings {
+                scenarios: 1000,
+                drone_noise: true,
+            })
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+    let zoned = base.with_no_fly(&zones).unwrap_or_else(|e| panic!("{e}"));
+    let planner = SeedAndClimb::default();
+    let mut group = c.benchmark_group("planner/no_fly");
+    group.sample_size(10);
+    for (name, problem) in [("unconstrained", &base), ("two_zones", &zoned)] {
+        group.bench_function(BenchmarkId::new(name, "3x6/N1000/1thread"), |b| {
+            b.iter(|| {
+                one.install(|| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(1);
+                    black_box(
+                        planner
+                            .plan(problem, &mut rng)
+                            .unwrap_or_else(|e| panic!("{e}")),
+                    )
+                })
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_plans,
+    bench_scenarios,
+    bench_receding,
+    bench_no_fly
+);
 criterion_main!(benches);
