@@ -80,6 +80,9 @@ fn v(p: P) -> Vector2<f64> {
 /// Closed axis-aligned rectangles `[x0, x1] x [y0, y1]`.
 type Rect = [f64; 4];
 
+/// A named zone: its polygon and the same region as a union of rectangles.
+type Shape = (&'static str, Vec<[f64; 2]>, Vec<Rect>);
+
 fn in_rects(rects: &[Rect], p: &Vector2<f64>) -> bool {
     rects
         .iter()
@@ -100,7 +103,7 @@ fn rect_distance(rects: &[Rect], p: &Vector2<f64>) -> f64 {
 
 /// The test zones as unions of rectangles (the oracle's view) and as polygons (the
 /// view under test): a square, an L and a U (non-convex), in both orientations.
-fn shapes() -> Vec<(&'static str, Vec<[f64; 2]>, Vec<Rect>)> {
+fn shapes() -> Vec<Shape> {
     vec![
         (
             "square",
@@ -537,7 +540,7 @@ fn dense_enters(s: &Setup, plan: &Plan<2>, rects: &[Rect]) -> bool {
 
 /// The zones between the drones (south) and the target's path (east from the origin):
 /// a wall, an L and a U opening towards the drones, as (polygon, rectangles).
-fn barriers() -> Vec<(&'static str, Vec<[f64; 2]>, Vec<Rect>)> {
+fn barriers() -> Vec<Shape> {
     vec![
         (
             "wall",
