@@ -158,7 +158,8 @@ pub fn plan_at_present(
     let utility = scn.build_utility(kind, present)?;
     let problem = Problem::new(&models, &starts, &tracked.forecast, scn.horizon, &*utility)?
         .with_discount(scn.utility.discount)
-        .with_evaluation(scn.planner.evaluation)?;
+        .with_evaluation(scn.planner.evaluation)?
+        .with_no_fly(&scn.no_fly)?;
     let drift = crate::wind_input::present_drift(scn, &models)?;
     let problem = match (&drift, scn.wind_aware) {
         (Some(d), true) => problem.with_wind(d),
@@ -427,12 +428,15 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             Matrix2::identity() * w.forecast_std.powi(2),
             &mut lrng,
         )?,
-        _ => RecedingHorizon::start(
+        // The scenario refuses no-fly zones together with [wind]; in still air (or
+        // planned blind) the zones hold.
+        _ => RecedingHorizon::start_with_no_fly(
             scn.planner.planner,
             utility,
             loop_models,
             beliefs,
             settings,
+            scn.no_fly.clone(),
             &mut lrng,
         )?,
     };

@@ -11,6 +11,7 @@ use track_core::{Fix, FusedStep, Gaussian, KalmanFilter, LinearGaussian, SensorF
 use utility::{Discount, Utility};
 
 use crate::error::{Error, Result, setting};
+use crate::no_fly::NoFlyZones;
 use crate::plan::Plan;
 use crate::planner::Planner;
 use crate::problem::{EvaluationSettings, Problem};
@@ -190,6 +191,7 @@ pub struct RecedingHorizon<U, P, const S: usize, const D: usize> {
     decision: Decision<D>,
     finished: bool,
     wind: Option<WindCentre<S, D>>,
+    no_fly: NoFlyZones,
 }
 
 /// The closed loop under its other name.
@@ -213,6 +215,34 @@ where
         models: Models<S, D>,
         beliefs: Beliefs<S>,
         settings: RecedingSettings,
+        rng: &mut R,
+    ) -> Result<Self> {
+        Self::start_with_no_fly(
+            planner,
+            utility,
+            models,
+            beliefs,
+            settings,
+            NoFlyZones::new(),
+            rng,
+        )
+    }
+
+    /// [`RecedingHorizon::start`] in an airspace with no-fly zones: every re-plan is
+    /// made with [`Problem::with_no_fly`] from the current estimates (an empty set is
+    /// [`RecedingHorizon::start`] exactly).
+    ///
+    /// # Errors
+    ///
+    /// As [`RecedingHorizon::start`]; [`Error::StartsInZone`] when a drone's estimate
+    /// lies in a zone at a re-plan.
+    pub fn start_with_no_fly<R: Rng + ?Sized>(
+        planner: P,
+        utility: U,
+        models: Models<S, D>,
+        beliefs: Beliefs<S>,
+        settings: RecedingSettings,
+        no_fly: NoFlyZones,
         rng: &mut R,
     ) -> Result<Self> {
         settings.validate()?;
@@ -244,6 +274,7 @@ where
             },
             finished: false,
             wind: None,
+            no_fly,
         };
         let plan = this.replan(settings.horizon, None, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -329,6 +360,9 @@ where
             },
             finished: false,
             wind: Some(WindCentre { drones, belief }),
+            // Zones are on the ground and this plan is in the air frame: none in wind
+            // (`Problem::with_no_fly` refuses the pair).
+            no_fly: NoFlyZones::default(),
         };
         let plan = this.replan(settings.horizon, None, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -505,7 +539,8 @@ where
             &self.utility,
         )?
         .with_discount(self.settings.discount)
-        .with_evaluation(self.settings.evaluation)?;
+        .with_evaluation(self.settings.evaluation)?
+        .with_no_fly(&self.no_fly)?;
         let drift = match self.wind.as_ref() {
             Some(c) => Some(c.tracker()?.drift(&c.belief)?),
             None => None,
