@@ -63,6 +63,7 @@
 //! # }
 //! ```
 
+mod airspace_input;
 mod associate;
 mod error;
 mod figures;
@@ -79,6 +80,7 @@ mod toml_input;
 mod track;
 mod wind_input;
 
+pub use airspace_input::{AirspaceSpec, RawZone};
 pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
 pub use error::{Error, Location, Result};
 pub use figures::{GibbsTrack, mission_figure, strategies_figure, tracking_figure};

@@ -151,6 +151,11 @@ pub fn plan_at_present(
         (Some(d), true) => problem.with_wind(d),
         _ => problem,
     };
+    // `[airspace] separation` (its start distances were checked with the scenario).
+    let problem = match scn.airspace.separation {
+        Some(s) => problem.with_separation(s)?,
+        None => problem,
+    };
     let index = UtilityKind::ALL
         .iter()
         .position(|k| *k == kind)
@@ -315,6 +320,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         drone_fix_loss: scn.drone_fix_loss,
         discount: scn.utility.discount,
         evaluation: scn.planner.evaluation,
+        separation: scn.airspace.separation,
     };
     let mut lrng = stream(scn.seed, Stream::ClosedLoop);
     let mut control = RecedingHorizon::start(

@@ -40,6 +40,7 @@ struct ScenarioFile {
     planner: Option<PlannerSection>,
     sampler: Option<SamplerSection>,
     wind: Option<crate::wind_input::WindSection>,
+    airspace: Option<crate::airspace_input::AirspaceSection>,
 }
 
 /// A count as written in a file: an integer, or a float with an integral value (`1e8`,
@@ -253,6 +254,9 @@ pub struct Scenario {
     /// `[planner] wind_aware` (default `true`): plan in the estimated wind; `false` plans
     /// as if the air were still (the baseline).
     pub wind_aware: bool,
+    /// The airspace (`[airspace]`): the separation between drones and the no-fly zones;
+    /// the default (no section) is open airspace, the paper's case.
+    pub airspace: crate::airspace_input::AirspaceSpec,
 }
 
 impl Scenario {
@@ -358,6 +362,10 @@ impl Scenario {
             .as_ref()
             .and_then(|p| p.wind_aware)
             .unwrap_or(true);
+        let airspace = match &f.airspace {
+            None => crate::airspace_input::AirspaceSpec::default(),
+            Some(a) => crate::airspace_input::airspace_spec(doc, a, &drones)?,
+        };
         let sampler = sampler_spec(doc, f.sampler.as_ref())?;
         let at = |field: &'static str, v: Option<&Spanned<Count>>| {
             (
@@ -403,6 +411,7 @@ impl Scenario {
             locations,
             wind,
             wind_aware,
+            airspace,
         })
     }
 

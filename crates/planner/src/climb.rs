@@ -175,6 +175,10 @@ impl<const S: usize, const D: usize> Planner<S, D> for HillClimb {
             ),
         };
         let inc = engine.incumbent(commands)?;
+        // The climb keeps the airspace from a start that keeps it.
+        if let Some(c) = crate::separation::plan_conflict(problem, &inc.states, &inc.commands) {
+            return Err(crate::separation::conflict_error(c));
+        }
         let start_value = inc.estimate()?;
         let mut stats = Stats::default();
         let (inc, termination) = climb(&mut engine, inc, &self.settings, &mut stats, observer)?;
@@ -234,6 +238,7 @@ where
     let mut gains = vec![Gain::default(); settings.batch];
     let mut step = settings.initial_step;
     let mut spent = 0usize;
+    let mut scratch = crate::separation::MoveScratch::default();
     let termination = 'search: loop {
         let mut improved = false;
         let mut any = false;
@@ -271,12 +276,18 @@ where
                         &v,
                     )?,
                 };
-                if command.value() != current.value() {
-                    moves.push(Move {
-                        drone: i,
-                        step: k,
-                        command,
-                    });
+                let mv = Move {
+                    drone: i,
+                    step: k,
+                    command,
+                };
+                // The airspace: a move that would bring the drone closer to another
+                // than the separation, at any instant, is not polled.
+                if command.value() != current.value()
+                    && crate::separation::move_conflict(engine.problem, &inc, &mv, &mut scratch)?
+                        .is_none()
+                {
+                    moves.push(mv);
                 }
             }
             if moves.is_empty() {

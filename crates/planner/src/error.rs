@@ -70,6 +70,35 @@ pub enum Error {
         /// The number of intervals the mission lasted.
         steps: usize,
     },
+    /// Two drones start closer than the separation asked for
+    /// ([`crate::Problem::with_separation`]).
+    #[error(
+        "drones {first} and {second} start {distance} m apart, closer than the separation of {separation} m"
+    )]
+    DronesTooClose {
+        /// The first drone (0-based, the lower index).
+        first: usize,
+        /// The second drone.
+        second: usize,
+        /// Their distance, metres.
+        distance: f64,
+        /// The separation, metres.
+        separation: f64,
+    },
+    /// No plan the planner could form keeps every pair of drones separated at every
+    /// instant (the seed's assignments, its stations and coasting all conflict): the
+    /// first conflict of the last candidate tried.
+    #[error(
+        "no separated plan: drones {first} and {second} come closer than the separation over interval {step}"
+    )]
+    NoSeparatedPlan {
+        /// The first drone (0-based, the lower index).
+        first: usize,
+        /// The second drone.
+        second: usize,
+        /// The interval (0-based) of the conflict.
+        step: usize,
+    },
     /// An error of the drone model (`swarm-dyn`): an inadmissible warm-start command, a
     /// bad start covariance.
     #[error(transparent)]

@@ -86,6 +86,7 @@ mod problem;
 mod receding;
 mod scenarios;
 mod seed;
+pub mod separation;
 
 pub use assess::{evaluate_commands, fresh_estimate, scenario_values};
 pub use baselines::{AllRush, CrossEntropy, Greedy, RandomShooting};

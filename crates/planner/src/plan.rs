@@ -110,6 +110,7 @@ pub struct Plan<const D: usize> {
     pub(crate) termination: Termination,
     pub(crate) stats: Stats,
     pub(crate) fresh: Option<Estimate>,
+    pub(crate) closest: Option<crate::separation::ClosestApproach>,
 }
 
 impl<const D: usize> Plan<D> {
@@ -204,6 +205,13 @@ impl<const D: usize> Plan<D> {
             }
         }
         best.1
+    }
+
+    /// With a separation ([`crate::Problem::with_separation`]), the closest approach of
+    /// any two drones over every instant of the plan's mean paths (where the separation
+    /// binds); `None` without one.
+    pub fn closest_approach(&self) -> Option<&crate::separation::ClosestApproach> {
+        self.closest.as_ref()
     }
 
     /// The expected mission utility of the plan on the planning scenarios, with its
@@ -310,6 +318,12 @@ where
     U: Utility<D> + Sync + ?Sized,
 {
     let problem = engine.problem;
+    // Every planner's plan passes the airspace check (the seed, the climb and the warm
+    // starts keep it by construction; a baseline that breaks it fails here).
+    if let Some(c) = crate::separation::plan_conflict(problem, &inc.states, &inc.commands) {
+        return Err(crate::separation::conflict_error(c));
+    }
+    let closest = crate::separation::plan_closest(problem, &inc.states, &inc.commands)?;
     let (t, nd, n) = (problem.horizon(), problem.drones(), engine.scenarios.len());
     let mut mean_positions = Vec::with_capacity(nd * t);
     let mut sigma_radii = Vec::with_capacity(nd * t);
@@ -362,6 +376,7 @@ where
         termination: outcome.termination,
         stats,
         fresh: None,
+        closest,
     })
 }
 
@@ -396,6 +411,7 @@ mod tests {
             termination: Termination::NoImprovement,
             stats: Stats::default(),
             fresh: None,
+            closest: None,
         }
     }
 

@@ -245,37 +245,32 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
         let mut engine = Engine::new(problem, scenarios)?;
         let mut stats = Stats::default();
         let warm = problem.warm_start();
+        // A warm start that breaks the airspace (the drones' estimates moved since it
+        // was planned) is not a start: the seed runs instead.
+        let warm = match warm {
+            Some(w) => {
+                let wi = engine.incumbent(w.to_vec())?;
+                let clear =
+                    crate::separation::plan_conflict(problem, &wi.states, &wi.commands).is_none();
+                clear.then_some(wi)
+            }
+            None => None,
+        };
         let (start, inc, rendezvous, seed_search) = match (warm, self.warm_start) {
-            (Some(w), WarmStartPolicy::SkipSeed) => (
-                StartPoint::WarmStart,
-                engine.incumbent(w.to_vec())?,
-                None,
-                None,
-            ),
-            _ => {
+            (Some(wi), WarmStartPolicy::SkipSeed) => (StartPoint::WarmStart, wi, None, None),
+            (warm, _) => {
                 let s = seed(&mut engine, &self.seed, rng)?;
                 observer.seed(s.search, &s.incumbent.estimate()?);
                 match warm {
-                    Some(w) => {
-                        let wi = engine.incumbent(w.to_vec())?;
+                    Some(wi) => {
                         let gain = paired_mean(wi.total(), s.incumbent.total());
                         if gain > 0.0 {
                             (StartPoint::WarmStart, wi, None, Some(s.search))
                         } else {
-                            (
-                                StartPoint::Seed,
-                                s.incumbent,
-                                Some(s.assignment),
-                                Some(s.search),
-                            )
+                            (StartPoint::Seed, s.incumbent, s.assignment, Some(s.search))
                         }
                     }
-                    None => (
-                        StartPoint::Seed,
-                        s.incumbent,
-                        Some(s.assignment),
-                        Some(s.search),
-                    ),
+                    None => (StartPoint::Seed, s.incumbent, s.assignment, Some(s.search)),
                 }
             }
         };

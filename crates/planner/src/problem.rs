@@ -92,6 +92,8 @@ pub struct Problem<'a, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) evaluation: EvaluationSettings,
     pub(crate) warm_start: Option<&'a [Command<D>]>,
     pub(crate) wind: Option<&'a WindDrift<D>>,
+    pub(crate) separation: Option<f64>,
+    pub(crate) relaxed_separation: bool,
 }
 
 impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, S, D> {
@@ -168,6 +170,8 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             evaluation: EvaluationSettings::default(),
             warm_start: None,
             wind: None,
+            separation: None,
+            relaxed_separation: false,
         })
     }
 
@@ -302,6 +306,79 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
     pub fn with_wind(mut self, wind: &'a WindDrift<D>) -> Self {
         self.wind = Some(wind);
         self
+    }
+
+    /// The same problem with a separation of `metres` between every two drones at every
+    /// instant of their planned noise-free paths (`[airspace] separation`): the seed,
+    /// the hill-climb and the receding horizon only return plans that keep it
+    /// ([`crate::separation`]). `0` keeps the drones from colliding only. Without it
+    /// (the default) the plans are exactly those of the paper's planner.
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// |p^i(t) - p^j(t)| >= s   for all t in [0, T D], all i != j
+    /// ```
+    ///
+    /// with `p^i(t)` the mean path of drone `i` between the samples (the zero-order hold
+    /// of the exact discretisation, [`crate::separation::IntervalMotion`]).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidSetting`] for a negative or non-finite separation;
+    /// [`Error::DronesTooClose`] for two drones whose start means are closer than
+    /// `metres` (the lowest pair).
+    pub fn with_separation(mut self, metres: f64) -> Result<Self> {
+        setting(
+            "separation",
+            metres,
+            metres >= 0.0,
+            "must be finite and >= 0 metres",
+        )?;
+        let nd = self.drones();
+        for i in 0..nd {
+            for j in i + 1..nd {
+                let d = (DroneModel::<S, D>::position(&self.starts[i].mean)
+                    - DroneModel::<S, D>::position(&self.starts[j].mean))
+                .norm();
+                if d < metres {
+                    return Err(Error::DronesTooClose {
+                        first: i,
+                        second: j,
+                        distance: d,
+                        separation: metres,
+                    });
+                }
+            }
+        }
+        self.separation = Some(metres);
+        self.relaxed_separation = false;
+        Ok(self)
+    }
+
+    /// [`Problem::with_separation`] for a problem of the receding horizon: a pair of
+    /// drones whose estimates execution noise has brought closer than `metres` is held
+    /// to half its present distance instead (so that a plan exists), every other pair
+    /// to `metres`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidSetting`] for a negative or non-finite separation.
+    pub fn with_separation_recovering(mut self, metres: f64) -> Result<Self> {
+        setting(
+            "separation",
+            metres,
+            metres >= 0.0,
+            "must be finite and >= 0 metres",
+        )?;
+        self.separation = Some(metres);
+        self.relaxed_separation = true;
+        Ok(self)
+    }
+
+    /// The separation between drones, metres, if any.
+    pub fn separation(&self) -> Option<f64> {
+        self.separation
     }
 
     /// The wind the problem is planned in, if any.

@@ -39,10 +39,17 @@ pub struct RecedingSettings {
     pub discount: Discount,
     /// How each plan's expected utility is estimated.
     pub evaluation: EvaluationSettings,
+    /// The separation between drones, metres ([`Problem::with_separation`]), if any:
+    /// every plan keeps it at every instant of its mean paths. At the start two drones
+    /// closer than it are an error; later, a pair that execution noise has brought
+    /// closer is held to half its present distance
+    /// ([`Problem::with_separation_recovering`]).
+    pub separation: Option<f64>,
 }
 
 impl Default for RecedingSettings {
-    /// `T = 6`, sliding, no fix lost, no discount, the default evaluation.
+    /// `T = 6`, sliding, no fix lost, no discount, the default evaluation, no
+    /// separation.
     fn default() -> Self {
         Self {
             horizon: 6,
@@ -51,6 +58,7 @@ impl Default for RecedingSettings {
             drone_fix_loss: 0.0,
             discount: Discount::NONE,
             evaluation: EvaluationSettings::default(),
+            separation: None,
         }
     }
 }
@@ -76,6 +84,9 @@ impl RecedingSettings {
                 (0.0..=1.0).contains(&p),
                 "must be a probability in [0, 1]",
             )?;
+        }
+        if let Some(s) = self.separation {
+            setting("separation", s, s >= 0.0, "must be finite and >= 0 metres")?;
         }
         self.evaluation.validate()
     }
@@ -203,7 +214,7 @@ where
             },
             finished: false,
         };
-        let plan = this.replan(settings.horizon, None, rng)?;
+        let plan = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
         this.decision.plan = Some(plan);
         Ok(this)
@@ -292,7 +303,7 @@ where
             .plan
             .as_ref()
             .map(|p| p.shifted_commands(horizon));
-        let plan = self.replan(horizon, warm.as_deref(), rng)?;
+        let plan = self.replan(horizon, warm.as_deref(), false, rng)?;
         self.decision = Decision {
             interval,
             horizon,
@@ -308,6 +319,7 @@ where
         &self,
         horizon: usize,
         warm: Option<&[Command<D>]>,
+        first: bool,
         rng: &mut R,
     ) -> Result<Plan<D>> {
         let kf = KalmanFilter::new(&self.models.target);
@@ -321,6 +333,11 @@ where
         )?
         .with_discount(self.settings.discount)
         .with_evaluation(self.settings.evaluation)?;
+        problem = match (self.settings.separation, first) {
+            (Some(s), true) => problem.with_separation(s)?,
+            (Some(s), false) => problem.with_separation_recovering(s)?,
+            (None, _) => problem,
+        };
         // Under the exact speed limit the admissible commands depend on the velocity, and
         // the drones' estimates moved since the plan was made: repair the shifted plan
         // from the new estimates (the disc limit needs no repair).

@@ -155,7 +155,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for HeuristicSeed {
             &engine,
             s.incumbent,
             Outcome {
-                rendezvous: Some(s.assignment),
+                rendezvous: s.assignment,
                 seed_value: Some(value),
                 seed_search: Some(s.search),
                 start: StartPoint::Seed,
@@ -171,7 +171,8 @@ impl<const S: usize, const D: usize> Planner<S, D> for HeuristicSeed {
 /// The seed's result: the incumbent, the assignment (1-based steps) and how it was found.
 pub(crate) struct SeedResult<const S: usize, const D: usize> {
     pub(crate) incumbent: Incumbent<S, D>,
-    pub(crate) assignment: Vec<usize>,
+    /// `None` when no assignment is separated and the seed coasts instead.
+    pub(crate) assignment: Option<Vec<usize>>,
     pub(crate) search: SeedSearch,
 }
 
@@ -188,21 +189,21 @@ where
     let (t, nd) = (problem.horizon(), problem.drones());
     let means: Vec<SVector<f64, S>> = problem.starts().iter().map(|g| g.mean).collect();
     let points = problem.target_means();
-    let mut table = RendezvousTable::new();
-    table.compute_into(problem.models(), &means, &points, &settings.follow)?;
+    let table = Rendezvous::compute(problem, &means, &points, &settings.follow)?;
     let mut paths = vec![Position::<D>::zeros(); nd * t * t];
     for i in 0..nd {
         for j in 0..t {
-            let plan = table.plan(i, j + 1).ok_or(Error::Internal(
-                "the rendezvous table has no command set S_ij for a step 1..=T",
-            ))?;
             problem.model(i).position_path_into(
                 &means[i],
-                plan,
+                table.plan(i, j + 1)?,
                 &mut paths[(i * t + j) * t..(i * t + j + 1) * t],
             )?;
         }
     }
+    let mut pairs = match problem.separation() {
+        Some(_) => Some(PairTable::new(problem, &table)?),
+        None => None,
+    };
 
     let count = t.checked_pow(u32::try_from(nd).unwrap_or(u32::MAX));
     let (assignment, search) = match count {
@@ -226,25 +227,189 @@ where
                 }
             }
             let mut a = vec![0; nd];
-            decode(argmax(&values), t, &mut a);
+            match &mut pairs {
+                None => decode(argmax(&values), t, &mut a),
+                Some(pairs) => {
+                    // The best separated assignment: in decreasing value (ties in
+                    // lexicographic order, as argmax), the first without a conflict.
+                    let mut order: Vec<usize> = (0..count).collect();
+                    order.sort_by(|&x, &y| values[y].total_cmp(&values[x]));
+                    decode(order[0], t, &mut a);
+                    for c in order {
+                        decode(c, t, &mut a);
+                        if pairs.assignment_clear(&a) {
+                            break;
+                        }
+                    }
+                }
+            }
             (a, SeedSearch::Enumeration { assignments: count })
         }
-        _ => coordinate_ascent(engine, &paths, &table, settings, rng)?,
+        _ => coordinate_ascent(engine, &paths, &table, pairs.as_mut(), settings, rng)?,
     };
 
     let mut commands = vec![Command::<D>::zero(); nd * t];
     for (i, &j) in assignment.iter().enumerate() {
-        let plan = table.plan(i, j + 1).ok_or(Error::Internal(
-            "the rendezvous table has no command set for the chosen assignment",
-        ))?;
-        commands[i * t..(i + 1) * t].copy_from_slice(plan);
+        commands[i * t..(i + 1) * t].copy_from_slice(table.plan(i, j + 1)?);
     }
-    let incumbent = engine.incumbent(commands)?;
+    let separated = pairs
+        .as_mut()
+        .is_none_or(|p| p.assignment_clear(&assignment));
+    if separated {
+        let incumbent = engine.incumbent(commands)?;
+        return Ok(SeedResult {
+            incumbent,
+            assignment: Some(assignment.iter().map(|j| j + 1).collect()),
+            search,
+        });
+    }
+    // No assignment keeps the drones apart: coast (every command zero), if that does.
+    let coast = vec![Command::<D>::zero(); nd * t];
+    let states = crate::separation::mean_states(problem, &coast)?;
+    if let Some(c) = crate::separation::plan_conflict(problem, &states, &coast) {
+        return Err(crate::separation::conflict_error(c));
+    }
     Ok(SeedResult {
-        incumbent,
-        assignment: assignment.iter().map(|j| j + 1).collect(),
+        incumbent: engine.incumbent(coast)?,
+        assignment: None,
         search,
     })
+}
+
+/// The rendezvous command sets `S_ij`: one table for all drones (towards the forecast
+/// means), or with a separation one per drone, towards its station around them
+/// ([`crate::separation::stations`]).
+struct Rendezvous<const D: usize> {
+    tables: Vec<RendezvousTable<D>>,
+}
+
+impl<const D: usize> Rendezvous<D> {
+    fn compute<U: Utility<D> + ?Sized, const S: usize>(
+        problem: &Problem<'_, U, S, D>,
+        means: &[SVector<f64, S>],
+        points: &[SVector<f64, D>],
+        follow: &FollowSettings,
+    ) -> Result<Self> {
+        let offsets = match points.first() {
+            Some(first) => crate::separation::stations(problem, first),
+            None => Vec::new(),
+        };
+        if offsets.iter().all(|o| *o == SVector::<f64, D>::zeros()) {
+            let mut table = RendezvousTable::new();
+            table.compute_into(problem.models(), means, points, follow)?;
+            return Ok(Self {
+                tables: vec![table],
+            });
+        }
+        let mut tables = Vec::with_capacity(means.len());
+        for (i, o) in offsets.iter().enumerate() {
+            let station: Vec<SVector<f64, D>> = points.iter().map(|p| p + o).collect();
+            let mut table = RendezvousTable::new();
+            table.compute_into(
+                std::slice::from_ref(problem.model(i)),
+                &means[i..i + 1],
+                &station,
+                follow,
+            )?;
+            tables.push(table);
+        }
+        Ok(Self { tables })
+    }
+
+    /// `S_ij`, `j = 1..=T`.
+    fn plan(&self, i: usize, j: usize) -> Result<&[Command<D>]> {
+        let found = match self.tables.as_slice() {
+            [one] => one.plan(i, j),
+            many => many.get(i).and_then(|t| t.plan(0, j)),
+        };
+        found.ok_or(Error::Internal(
+            "the rendezvous table has no command set S_ij for a step 1..=T",
+        ))
+    }
+
+    /// The report of `S_ij`.
+    fn report(&self, i: usize, j: usize) -> Option<&swarm_dyn::RendezvousReport> {
+        match self.tables.as_slice() {
+            [one] => one.report(i, j),
+            many => many.get(i).and_then(|t| t.report(0, j)),
+        }
+    }
+}
+
+/// Whether two drones' rendezvous command sets keep them separated, per pair of choices,
+/// computed when first asked (`Nd² T²` entries: 0 unknown, 1 clear, 2 conflict).
+struct PairTable<'p, U: ?Sized, const S: usize, const D: usize> {
+    problem: &'p Problem<'p, U, S, D>,
+    /// `states[(i T + j) (T + 1) + k]`: drone `i` on `S_i,j+1` at step `k`.
+    states: Vec<SVector<f64, S>>,
+    commands: Vec<Command<D>>,
+    known: Vec<u8>,
+}
+
+impl<'p, U: Utility<D> + ?Sized, const S: usize, const D: usize> PairTable<'p, U, S, D> {
+    fn new(problem: &'p Problem<'p, U, S, D>, table: &Rendezvous<D>) -> Result<Self> {
+        let (t, nd) = (problem.horizon(), problem.drones());
+        let size = crate::error::checked_size("seed pair table (Nd^2 T^2)", &[nd, nd, t, t])?;
+        let mut states = vec![SVector::<f64, S>::zeros(); nd * t * (t + 1)];
+        let mut commands = vec![Command::<D>::zero(); nd * t * t];
+        for i in 0..nd {
+            for j in 0..t {
+                let plan = table.plan(i, j + 1)?;
+                commands[(i * t + j) * t..(i * t + j + 1) * t].copy_from_slice(plan);
+                let row = &mut states[(i * t + j) * (t + 1)..(i * t + j + 1) * (t + 1)];
+                row[0] = problem.starts()[i].mean;
+                let (head, tail) = row.split_at_mut(1);
+                problem.model(i).mean_path_into(&head[0], plan, tail)?;
+            }
+        }
+        let mut known = try_vec("seed pair table (Nd^2 T^2)", size)?;
+        known.resize(size, 0);
+        Ok(Self {
+            problem,
+            states,
+            commands,
+            known,
+        })
+    }
+
+    /// Whether drone `i` on `S_i,a+1` and drone `j` on `S_j,b+1` stay separated.
+    fn clear(&mut self, (i, a): (usize, usize), (j, b): (usize, usize)) -> bool {
+        let (t, nd) = (self.problem.horizon(), self.problem.drones());
+        let ((i, a), (j, b)) = if i < j {
+            ((i, a), (j, b))
+        } else {
+            ((j, b), (i, a))
+        };
+        let slot = ((i * nd + j) * t + a) * t + b;
+        match self.known[slot] {
+            1 => return true,
+            2 => return false,
+            _ => {}
+        }
+        let path = |d: usize, c: usize| {
+            (
+                self.problem.model(d),
+                &self.states[(d * t + c) * (t + 1)..(d * t + c + 1) * (t + 1)],
+                &self.commands[(d * t + c) * t..(d * t + c + 1) * t],
+            )
+        };
+        let required = crate::separation::required(self.problem, i, j);
+        let ok = crate::separation::pair_clear(path(i, a), path(j, b), 0, required).is_none();
+        self.known[slot] = if ok { 1 } else { 2 };
+        ok
+    }
+
+    /// Whether the assignment `a` (0-based steps) keeps every pair separated.
+    fn assignment_clear(&mut self, a: &[usize]) -> bool {
+        (0..a.len()).all(|i| (i + 1..a.len()).all(|j| self.clear((i, a[i]), (j, a[j]))))
+    }
+
+    /// Whether drone `i` on `S_i,c+1` clears every other drone at its choice in `a`.
+    fn choice_clear(&mut self, a: &[usize], i: usize, c: usize) -> bool {
+        (0..a.len())
+            .filter(|&j| j != i)
+            .all(|j| self.clear((i, c), (j, a[j])))
+    }
 }
 
 /// Assignment number `c` (lexicographic, drone 0 the most significant digit) into `a`.
@@ -549,7 +714,8 @@ impl LaneAscent {
 fn coordinate_ascent<U, R, const S: usize, const D: usize>(
     engine: &mut Engine<'_, '_, U, S, D>,
     paths: &[Position<D>],
-    table: &RendezvousTable<D>,
+    table: &Rendezvous<D>,
+    mut pairs: Option<&mut PairTable<'_, U, S, D>>,
     settings: &SeedSettings,
     rng: &mut R,
 ) -> Result<(Vec<usize>, SeedSearch)>
@@ -622,6 +788,15 @@ where
                         )?;
                     }
                 }
+                if let Some(pairs) = pairs.as_deref_mut() {
+                    // The airspace: a choice that conflicts with another drone's current
+                    // one is no response.
+                    for (j, v) in values.iter_mut().enumerate() {
+                        if !pairs.choice_clear(&current, i, j) {
+                            *v = f64::NEG_INFINITY;
+                        }
+                    }
+                }
                 let mut choice = current[i];
                 for (j, &v) in values.iter().enumerate() {
                     if v > values[choice] {
@@ -649,7 +824,12 @@ where
             }
         }
         if best.as_ref().is_none_or(|(v, _)| value > *v) {
-            best = Some((value, current));
+            let separated = pairs
+                .as_deref_mut()
+                .is_none_or(|p| p.assignment_clear(&current));
+            if separated || best.is_none() {
+                best = Some((if separated { value } else { f64::NEG_INFINITY }, current));
+            }
         }
     }
     let assignment = best

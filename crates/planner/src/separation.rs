@@ -1,0 +1,663 @@
+//! Separation between drones at every instant of their planned (noise-free) paths, and
+//! the distinct stations the seed gives drones that meet the target together.
+//!
+//! The planner checks separation on the drones' *continuous* mean paths, not only at
+//! the sample instants: between two samples a drone's noise-free position is known in
+//! closed form from the exact discretisation of its dynamics ([`IntervalMotion`]), and
+//! the minimum distance between two such arcs over an interval is bracketed rigorously
+//! by a branch and bound on a curvature bound ([`min_distance`], [`clears`]).
+//!
+//! Every plan the seed, the hill-climb and the receding horizon return with a
+//! separation switched on passes [`plan_conflict`]; a candidate path is checked by
+//! [`drone_conflict`] (the one airspace check of a candidate path: other airspace
+//! checks, such as no-fly zones, sit beside it at the same call sites).
+
+use nalgebra::SVector;
+use swarm_dyn::{Command, DroneModel};
+use utility::Utility;
+
+use crate::error::{Error, Result};
+use crate::problem::Problem;
+
+/// The relative width below which the branch and bound stops splitting an interval it
+/// cannot decide, and reports a conflict (conservative): `1e-9` of the interval `D`.
+/// Only a minimum distance within about `M (1e-9 D)² / 8` (`M` the relative
+/// acceleration bound) of the requirement is undecidable this way.
+const MIN_RELATIVE_WIDTH: f64 = 1e-9;
+
+/// The most intervals the branch and bound examines for one pair and one step before it
+/// reports a conflict (conservative); far beyond what any decidable case needs (a
+/// certified answer typically takes 1 to 30).
+const MAX_NODES: usize = 4096;
+
+/// The rounding margin, relative to the distances involved: the endpoint positions come
+/// from the matrix recursion `E x + F u` and the interior ones from the closed form, so
+/// the two agree to rounding only; every lower bound is lowered by this much.
+const ROUNDING_MARGIN: f64 = 1e-10;
+
+/// The noise-free motion of one drone over one interval: its state at the start of the
+/// interval and the command held over it.
+///
+/// # Math
+///
+/// Per axis, `dv/dt = -g v + u` with `u` held over `[0, D]` (paper eq. 8, the
+/// zero-order hold of the exact discretisation), so for `0 <= τ <= D`
+///
+/// ```text
+/// p(τ) = p_0 + α(τ) v_0 + β(τ) u,     α(τ) = (1 - e^{-g τ}) / g,   β(τ) = (τ - α(τ)) / g
+/// v(τ) = e^{-g τ} v_0 + (1 - e^{-g τ}) u / g
+/// a(τ) = dv/dτ = e^{-g τ} (u - g v_0),        so  |a(τ)| <= |u - g v_0|
+/// ```
+///
+/// (`α = τ`, `β = τ²/2` at `g = 0`); at `τ = D` this is the position of `E x + F u`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntervalMotion<const D: usize> {
+    /// The position at the start of the interval, metres.
+    pub position: SVector<f64, D>,
+    /// The velocity at the start of the interval, m/s.
+    pub velocity: SVector<f64, D>,
+    /// The command held over the interval, m/s².
+    pub command: SVector<f64, D>,
+    /// The viscosity `g`, 1/s.
+    pub viscosity: f64,
+}
+
+impl<const D: usize> IntervalMotion<D> {
+    /// The motion of a drone of `model` from `state` (positions then velocities) under
+    /// `command`.
+    pub fn new<const S: usize>(
+        model: &DroneModel<S, D>,
+        state: &SVector<f64, S>,
+        command: &Command<D>,
+    ) -> Self {
+        Self {
+            position: DroneModel::<S, D>::position(state),
+            velocity: DroneModel::<S, D>::velocity(state),
+            command: *command.value(),
+            viscosity: model.params().viscosity,
+        }
+    }
+
+    /// The position at time `tau` (seconds) into the interval.
+    pub fn position_at(&self, tau: f64) -> SVector<f64, D> {
+        let (a, b) = coefficients(self.viscosity, tau);
+        self.position + self.velocity * a + self.command * b
+    }
+
+    /// A bound on the acceleration over the interval, `|u - g v_0|`, m/s².
+    pub fn acceleration_bound(&self) -> f64 {
+        (self.command - self.velocity * self.viscosity).norm()
+    }
+}
+
+/// `(α(τ), β(τ))` of [`IntervalMotion`], without cancellation for small `g τ`.
+fn coefficients(g: f64, tau: f64) -> (f64, f64) {
+    let x = g * tau;
+    if x < 1e-4 {
+        // Taylor series to the term below rounding: α = τ (1 - x/2 + x²/6 - x³/24),
+        // β = τ² (1/2 - x/6 + x²/24 - x³/120); the next terms are below x⁴/120 < 1e-18.
+        let a = tau * (1.0 - x / 2.0 + x * x / 6.0 - x * x * x / 24.0);
+        let b = tau * tau * (0.5 - x / 6.0 + x * x / 24.0 - x * x * x / 120.0);
+        (a, b)
+    } else {
+        let a = -(-x).exp_m1() / g;
+        (a, (tau - a) / g)
+    }
+}
+
+/// A rigorous bracket of the minimum distance between two drones over one interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DistanceBracket {
+    /// A certified lower bound on the minimum distance, metres.
+    pub lower: f64,
+    /// An attained distance (an upper bound on the minimum), metres.
+    pub upper: f64,
+    /// The time into the interval (seconds) where `upper` is attained.
+    pub at: f64,
+}
+
+/// The distance from the origin to the segment `[p, q]`.
+fn segment_distance<const D: usize>(p: &SVector<f64, D>, q: &SVector<f64, D>) -> f64 {
+    let e = q - p;
+    let ee = e.norm_squared();
+    if ee == 0.0 || !ee.is_finite() {
+        return p.norm().min(q.norm());
+    }
+    let t = (-p.dot(&e) / ee).clamp(0.0, 1.0);
+    (p + e * t).norm()
+}
+
+/// The relative motion `d(τ) = p_a(τ) - p_b(τ)` and the bound `M >= |d''(τ)|`.
+struct Relative<'m, const D: usize> {
+    a: &'m IntervalMotion<D>,
+    b: &'m IntervalMotion<D>,
+    curvature: f64,
+}
+
+impl<'m, const D: usize> Relative<'m, D> {
+    fn new(a: &'m IntervalMotion<D>, b: &'m IntervalMotion<D>) -> Self {
+        // With one viscosity, d'' = e^{-g τ} (Δu - g Δv): one norm, tighter than the sum.
+        let curvature = if a.viscosity == b.viscosity {
+            ((a.command - b.command) - (a.velocity - b.velocity) * a.viscosity).norm()
+        } else {
+            a.acceleration_bound() + b.acceleration_bound()
+        };
+        Self { a, b, curvature }
+    }
+
+    fn at(&self, tau: f64) -> SVector<f64, D> {
+        self.a.position_at(tau) - self.b.position_at(tau)
+    }
+
+    /// A lower bound on `min |d|` over `[lo, hi]` from the endpoint values: the chord's
+    /// distance less the interpolation error `M (hi - lo)² / 8`.
+    ///
+    /// # Math
+    ///
+    /// `d(τ) - ℓ(τ) = -∫ G(τ, s) d''(s) ds` with `ℓ` the chord through `d(lo)`, `d(hi)`
+    /// and the Green's function `G >= 0`, `∫ G(τ, s) ds = (τ - lo)(hi - τ)/2 <= w²/8`,
+    /// so `|d(τ) - ℓ(τ)| <= M w² / 8` for vectors as well.
+    fn lower(&self, (lo, dlo): (f64, &SVector<f64, D>), (hi, dhi): (f64, &SVector<f64, D>)) -> f64 {
+        let w = hi - lo;
+        let scale = dlo.norm().max(dhi.norm());
+        segment_distance(dlo, dhi) - self.curvature * w * w / 8.0 - ROUNDING_MARGIN * (1.0 + scale)
+    }
+}
+
+/// The minimum distance between two drones' noise-free positions over one interval of
+/// `interval` seconds, bracketed to within `tolerance` metres.
+///
+/// `start` and `end` are the relative positions `p_a - p_b` at `τ = 0` and `τ =
+/// interval` (from the drones' mean states, so that the bracket agrees with the sampled
+/// path exactly there); [`IntervalMotion::position_at`] gives the interior.
+///
+/// # Math
+///
+/// A branch and bound: on `[lo, hi]` the minimum of `|d|` lies in
+/// `[dist(0, chord) - M w²/8, min(|d(lo)|, |d(hi)|)]`
+/// (see [`IntervalMotion`] for `M`); intervals whose lower bound is within
+/// `tolerance` of the best distance found are closed, the others are halved.
+/// The error bound falls as `w²`, so a few halvings suffice.
+///
+/// # References
+///
+/// R. Horst, H. Tuy, *Global Optimization: Deterministic Approaches*, Springer 1996,
+/// ch. IV (branch and bound with Lipschitz-type bounds).
+pub fn min_distance<const D: usize>(
+    a: &IntervalMotion<D>,
+    b: &IntervalMotion<D>,
+    interval: f64,
+    start: &SVector<f64, D>,
+    end: &SVector<f64, D>,
+    tolerance: f64,
+) -> DistanceBracket {
+    let rel = Relative::new(a, b);
+    let tolerance = tolerance.max(0.0);
+    let (mut upper, mut at) = if start.norm() <= end.norm() {
+        (start.norm(), 0.0)
+    } else {
+        (end.norm(), interval)
+    };
+    let mut closed = f64::INFINITY;
+    let mut stack = vec![(0.0, *start, interval, *end)];
+    let mut nodes = 0;
+    while let Some((lo, dlo, hi, dhi)) = stack.pop() {
+        nodes += 1;
+        let lower = rel.lower((lo, &dlo), (hi, &dhi));
+        if lower >= upper - tolerance {
+            closed = closed.min(lower);
+            continue;
+        }
+        if hi - lo <= MIN_RELATIVE_WIDTH * interval || nodes > 64 * MAX_NODES {
+            closed = closed.min(lower);
+            continue;
+        }
+        let mid = 0.5 * (lo + hi);
+        let dm = rel.at(mid);
+        if dm.norm() < upper {
+            upper = dm.norm();
+            at = mid;
+        }
+        stack.push((mid, dm, hi, dhi));
+        stack.push((lo, dlo, mid, dm));
+    }
+    DistanceBracket {
+        lower: closed.min(upper).max(0.0),
+        upper,
+        at,
+    }
+}
+
+/// Whether two drones stay at least `required` metres apart over the whole interval,
+/// certified: `true` only when the branch and bound proves it. A distance below
+/// `required` at any examined instant is a conflict, and so (conservatively) is a case
+/// the bound cannot decide within [`MIN_RELATIVE_WIDTH`] (a minimum within rounding of
+/// `required`).
+///
+/// `start` and `end` as in [`min_distance`].
+pub fn clears<const D: usize>(
+    a: &IntervalMotion<D>,
+    b: &IntervalMotion<D>,
+    interval: f64,
+    start: &SVector<f64, D>,
+    end: &SVector<f64, D>,
+    required: f64,
+) -> bool {
+    if start.norm() < required || end.norm() < required {
+        return false;
+    }
+    let rel = Relative::new(a, b);
+    // The common case (drones far apart) is decided by the first bound, with no stack.
+    if rel.lower((0.0, start), (interval, end)) >= required {
+        return true;
+    }
+    let mut stack = [(0.0, *start, interval, *end); 64];
+    let mut top = 1;
+    let mut nodes = 0;
+    while top > 0 {
+        top -= 1;
+        let (lo, dlo, hi, dhi) = stack[top];
+        nodes += 1;
+        if rel.lower((lo, &dlo), (hi, &dhi)) >= required {
+            continue;
+        }
+        if hi - lo <= MIN_RELATIVE_WIDTH * interval || nodes > MAX_NODES || top + 2 > 64 {
+            return false;
+        }
+        let mid = 0.5 * (lo + hi);
+        let dm = rel.at(mid);
+        if dm.norm() < required {
+            return false;
+        }
+        stack[top] = (mid, dm, hi, dhi);
+        stack[top + 1] = (lo, dlo, mid, dm);
+        top += 2;
+    }
+    true
+}
+
+/// Two drones of a plan closer than the separation: which, over which interval, and
+/// the best bracket of how close.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conflict {
+    /// The first drone (the lower index).
+    pub first: usize,
+    /// The second drone.
+    pub second: usize,
+    /// The interval `k` (0-based: from step `k` to step `k + 1`).
+    pub step: usize,
+}
+
+/// The separation a pair of drones is held to.
+pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    i: usize,
+    j: usize,
+) -> f64 {
+    let Some(sep) = problem.separation else {
+        return 0.0;
+    };
+    if !problem.relaxed_separation {
+        return sep;
+    }
+    // The receding horizon: execution noise may have brought a pair closer than the
+    // separation; it is then held to half its present distance, so that a plan exists.
+    let starts = problem.starts();
+    let d0 = (DroneModel::<S, D>::position(&starts[i].mean)
+        - DroneModel::<S, D>::position(&starts[j].mean))
+    .norm();
+    sep.min(0.5 * d0)
+}
+
+/// Whether drone `a` on `(states_a, commands_a)` and drone `b` on theirs clear each
+/// other by `required` over the intervals `from..T`. `states_*` hold the mean states of
+/// steps `0..=T` (`T + 1`), `commands_*` the `T` commands.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn pair_clear<const S: usize, const D: usize>(
+    (model_a, states_a, commands_a): (&DroneModel<S, D>, &[SVector<f64, S>], &[Command<D>]),
+    (model_b, states_b, commands_b): (&DroneModel<S, D>, &[SVector<f64, S>], &[Command<D>]),
+    from: usize,
+    required: f64,
+) -> Option<usize> {
+    let t = commands_a.len();
+    let interval = model_a.interval();
+    let pos = |x: &SVector<f64, S>| DroneModel::<S, D>::position(x);
+    for k in from..t {
+        let start = pos(&states_a[k]) - pos(&states_b[k]);
+        let end = pos(&states_a[k + 1]) - pos(&states_b[k + 1]);
+        // Far apart: the speeds bound how much closer the drones can get over the
+        // interval before any closed form is evaluated.
+        let a = IntervalMotion::new(model_a, &states_a[k], &commands_a[k]);
+        let b = IntervalMotion::new(model_b, &states_b[k], &commands_b[k]);
+        if !clears(&a, &b, interval, &start, &end, required) {
+            return Some(k);
+        }
+    }
+    None
+}
+
+/// The first conflict of drone `i` on the candidate `(states, commands)` (steps
+/// `0..=T` and `0..T`) with the other drones of the incumbent (`all_states[j (T + 1) +
+/// k]`, `all_commands[j T + k]`), over the intervals `from..T`; `None` without a
+/// separation.
+///
+/// This is the airspace check of a candidate path: the hill-climb's moves, the seed's
+/// assignments and the warm starts pass through it.
+pub(crate) fn drone_conflict<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    (all_states, all_commands): (&[SVector<f64, S>], &[Command<D>]),
+    i: usize,
+    (states, commands): (&[SVector<f64, S>], &[Command<D>]),
+    from: usize,
+) -> Option<Conflict> {
+    problem.separation?;
+    let (t, nd) = (problem.horizon(), problem.drones());
+    for j in (0..nd).filter(|&j| j != i) {
+        let other = (
+            problem.model(j),
+            &all_states[j * (t + 1)..(j + 1) * (t + 1)],
+            &all_commands[j * t..(j + 1) * t],
+        );
+        let req = required(problem, i, j);
+        if let Some(step) = pair_clear((problem.model(i), states, commands), other, from, req) {
+            return Some(Conflict {
+                first: i.min(j),
+                second: i.max(j),
+                step,
+            });
+        }
+    }
+    None
+}
+
+/// The first conflict of a whole plan (`states[i (T + 1) + k]`, `commands[i T + k]`);
+/// `None` when every pair clears the separation at every instant, or without one.
+pub(crate) fn plan_conflict<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    states: &[SVector<f64, S>],
+    commands: &[Command<D>],
+) -> Option<Conflict> {
+    problem.separation?;
+    let (t, nd) = (problem.horizon(), problem.drones());
+    for i in 0..nd {
+        for j in i + 1..nd {
+            let a = (
+                problem.model(i),
+                &states[i * (t + 1)..(i + 1) * (t + 1)],
+                &commands[i * t..(i + 1) * t],
+            );
+            let b = (
+                problem.model(j),
+                &states[j * (t + 1)..(j + 1) * (t + 1)],
+                &commands[j * t..(j + 1) * t],
+            );
+            if let Some(step) = pair_clear(a, b, 0, required(problem, i, j)) {
+                return Some(Conflict {
+                    first: i,
+                    second: j,
+                    step,
+                });
+            }
+        }
+    }
+    None
+}
+
+/// The typed error of a plan that cannot be separated.
+pub(crate) fn conflict_error(c: Conflict) -> Error {
+    Error::NoSeparatedPlan {
+        first: c.first,
+        second: c.second,
+        step: c.step,
+    }
+}
+
+/// The mean states `0..=T` of every drone under drone-major `commands` (`[i (T + 1) +
+/// k]`).
+pub(crate) fn mean_states<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    commands: &[Command<D>],
+) -> Result<Vec<SVector<f64, S>>> {
+    let (t, nd) = (problem.horizon(), problem.drones());
+    let mut states = vec![SVector::<f64, S>::zeros(); nd * (t + 1)];
+    for i in 0..nd {
+        let row = &mut states[i * (t + 1)..(i + 1) * (t + 1)];
+        row[0] = problem.starts()[i].mean;
+        let (head, tail) = row.split_at_mut(1);
+        problem
+            .model(i)
+            .mean_path_into(&head[0], &commands[i * t..(i + 1) * t], tail)?;
+    }
+    Ok(states)
+}
+
+/// The closest approach of two drone paths over every instant of their `T` intervals:
+/// `(bracket, interval k)` of the smallest minimum distance, to within `tolerance`
+/// metres.
+///
+/// `states_*` hold the mean states of steps `0..=T`, `commands_*` the `T` commands.
+///
+/// # Errors
+///
+/// [`Error::DimensionMismatch`] unless both paths have `T + 1` states and `T >= 1`
+/// commands.
+pub fn closest_approach<const S: usize, const D: usize>(
+    (model_a, states_a, commands_a): (&DroneModel<S, D>, &[SVector<f64, S>], &[Command<D>]),
+    (model_b, states_b, commands_b): (&DroneModel<S, D>, &[SVector<f64, S>], &[Command<D>]),
+    tolerance: f64,
+) -> Result<(DistanceBracket, usize)> {
+    let t = commands_a.len();
+    for (what, found, expected) in [
+        ("second path's commands", commands_b.len(), t),
+        ("first path's states (T + 1)", states_a.len(), t + 1),
+        ("second path's states (T + 1)", states_b.len(), t + 1),
+    ] {
+        if found != expected || t == 0 {
+            return Err(Error::DimensionMismatch {
+                what,
+                expected,
+                found,
+            });
+        }
+    }
+    let pos = |x: &SVector<f64, S>| DroneModel::<S, D>::position(x);
+    let mut best: Option<(DistanceBracket, usize)> = None;
+    for k in 0..t {
+        let a = IntervalMotion::new(model_a, &states_a[k], &commands_a[k]);
+        let b = IntervalMotion::new(model_b, &states_b[k], &commands_b[k]);
+        let start = pos(&states_a[k]) - pos(&states_b[k]);
+        let end = pos(&states_a[k + 1]) - pos(&states_b[k + 1]);
+        let r = min_distance(&a, &b, model_a.interval(), &start, &end, tolerance);
+        match &mut best {
+            Some((bb, bk)) => {
+                if r.upper < bb.upper {
+                    *bb = DistanceBracket {
+                        lower: r.lower.min(bb.lower),
+                        ..r
+                    };
+                    *bk = k;
+                } else {
+                    bb.lower = bb.lower.min(r.lower);
+                }
+            }
+            None => best = Some((r, k)),
+        }
+    }
+    best.ok_or(Error::ZeroHorizon)
+}
+
+/// The seed's stations: the offset (metres, from the target) at which each drone meets
+/// and then follows the target, so that drones that meet it together stay apart.
+///
+/// # Math
+///
+/// `Nd >= 2` stations on a circle of radius `r = 1.05 s / (2 sin(π / Nd))` (adjacent
+/// stations `1.05 s` apart, `s` the separation) in the plane of the first two axes,
+/// in the angular order of the drones' bearings from the target's first forecast
+/// position, rotated to the circular mean of `bearing_(k) - 2 π k / Nd` so that each
+/// drone's station faces it. In one dimension: points `1.05 s` apart in the drones'
+/// order along the axis. One drone, or no separation: no offset.
+pub(crate) fn stations<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    target: &SVector<f64, D>,
+) -> Vec<SVector<f64, D>> {
+    let nd = problem.drones();
+    let mut out = vec![SVector::<f64, D>::zeros(); nd];
+    let Some(sep) = problem.separation else {
+        return out;
+    };
+    if nd < 2 || sep <= 0.0 || D == 0 {
+        return out;
+    }
+    let spacing = 1.05 * sep;
+    let rel: Vec<SVector<f64, D>> = problem
+        .starts()
+        .iter()
+        .map(|g| DroneModel::<S, D>::position(&g.mean) - target)
+        .collect();
+    let mut order: Vec<usize> = (0..nd).collect();
+    if D == 1 {
+        order.sort_by(|&a, &b| rel[a][0].total_cmp(&rel[b][0]));
+        for (k, &i) in order.iter().enumerate() {
+            out[i][0] = (k as f64 - (nd - 1) as f64 / 2.0) * spacing;
+        }
+        return out;
+    }
+    let bearing: Vec<f64> = rel.iter().map(|r| r[1].atan2(r[0])).collect();
+    order.sort_by(|&a, &b| bearing[a].total_cmp(&bearing[b]).then(a.cmp(&b)));
+    let step = 2.0 * std::f64::consts::PI / nd as f64;
+    let (mut c, mut s) = (0.0, 0.0);
+    for (k, &i) in order.iter().enumerate() {
+        let phi = bearing[i] - step * k as f64;
+        c += phi.cos();
+        s += phi.sin();
+    }
+    let rotation = s.atan2(c);
+    let radius = spacing / (2.0 * (std::f64::consts::PI / nd as f64).sin());
+    for (k, &i) in order.iter().enumerate() {
+        let theta = rotation + step * k as f64;
+        out[i][0] = radius * theta.cos();
+        out[i][1] = radius * theta.sin();
+    }
+    out
+}
+
+/// Scratch of [`move_conflict`]: one drone's candidate states and commands.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct MoveScratch<const S: usize, const D: usize> {
+    states: Vec<SVector<f64, S>>,
+    commands: Vec<Command<D>>,
+}
+
+/// The first conflict the move `mv` of the incumbent `inc` would create (the moved
+/// drone against every other, from the moved step on); `None` without a separation.
+///
+/// # Errors
+///
+/// As `swarm_dyn::DroneModel::mean_path_into` (never for an admissible move).
+pub(crate) fn move_conflict<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    inc: &crate::engine::Incumbent<S, D>,
+    mv: &crate::engine::Move<D>,
+    scratch: &mut MoveScratch<S, D>,
+) -> Result<Option<Conflict>> {
+    if problem.separation.is_none() {
+        return Ok(None);
+    }
+    let (t, i, k) = (problem.horizon(), mv.drone, mv.step);
+    scratch.states.clear();
+    scratch
+        .states
+        .extend_from_slice(&inc.states[i * (t + 1)..(i + 1) * (t + 1)]);
+    scratch.commands.clear();
+    scratch
+        .commands
+        .extend_from_slice(&inc.commands[i * t..(i + 1) * t]);
+    scratch.commands[k] = mv.command;
+    let (head, tail) = scratch.states.split_at_mut(k + 1);
+    problem
+        .model(i)
+        .mean_path_into(&head[k], &scratch.commands[k..], tail)?;
+    Ok(drone_conflict(
+        problem,
+        (&inc.states, &inc.commands),
+        i,
+        (&scratch.states, &scratch.commands),
+        k,
+    ))
+}
+
+/// The closest approach of any two drones of a plan over every instant of its mean
+/// paths ([`crate::Plan::closest_approach`]): where the separation binds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClosestApproach {
+    /// The first drone (the lower index).
+    pub first: usize,
+    /// The second drone.
+    pub second: usize,
+    /// The interval `k` (0-based) of the closest approach.
+    pub step: usize,
+    /// The time into the interval, seconds.
+    pub time: f64,
+    /// The distance attained there, metres (within [`ClosestApproach::TOLERANCE`] of the
+    /// true minimum, and never below [`ClosestApproach::lower`]).
+    pub distance: f64,
+    /// A certified lower bound on the distance of every pair at every instant, metres.
+    pub lower: f64,
+    /// The separation the plan was held to, metres.
+    pub separation: f64,
+}
+
+impl ClosestApproach {
+    /// The bracket's width: 1 mm.
+    pub const TOLERANCE: f64 = 1e-3;
+
+    /// Whether the separation binds: the closest approach within 1 % (or 1 cm) of it.
+    pub fn binds(&self) -> bool {
+        self.distance <= self.separation + (0.01 * self.separation).max(0.01)
+    }
+}
+
+/// The closest approach of a plan with a separation (`None` without one, or with one
+/// drone).
+pub(crate) fn plan_closest<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    states: &[SVector<f64, S>],
+    commands: &[Command<D>],
+) -> Result<Option<ClosestApproach>> {
+    let Some(separation) = problem.separation else {
+        return Ok(None);
+    };
+    let (t, nd) = (problem.horizon(), problem.drones());
+    let mut best: Option<ClosestApproach> = None;
+    for i in 0..nd {
+        for j in i + 1..nd {
+            let a = (
+                problem.model(i),
+                &states[i * (t + 1)..(i + 1) * (t + 1)],
+                &commands[i * t..(i + 1) * t],
+            );
+            let b = (
+                problem.model(j),
+                &states[j * (t + 1)..(j + 1) * (t + 1)],
+                &commands[j * t..(j + 1) * t],
+            );
+            let (r, step) = closest_approach(a, b, ClosestApproach::TOLERANCE)?;
+            let lower = best.map_or(r.lower, |c| c.lower.min(r.lower));
+            if best.is_none_or(|c| r.upper < c.distance) {
+                best = Some(ClosestApproach {
+                    first: i,
+                    second: j,
+                    step,
+                    time: r.at,
+                    distance: r.upper,
+                    lower,
+                    separation,
+                });
+            } else if let Some(c) = &mut best {
+                c.lower = lower;
+            }
+        }
+    }
+    Ok(best)
+}

@@ -1,0 +1,544 @@
+//! Separation between drones at every instant (issue 15): the continuous-time minimum
+//! distance against dense brute-force sampling, the planner's plans checked by dense
+//! sampling independent of its own check, and bad input.
+//!
+//! The dense oracle never uses the closed form of `planner::separation`: it steps each
+//! drone with a model discretised (Van Loan, in `track-core`) at a sub-interval `D / m`,
+//! so the samples `k D / m` come from an independent matrix exponential.
+
+mod common;
+
+use common::{drone, evaluation, forecast};
+use nalgebra::{Matrix4, Vector2, Vector4};
+use planner::separation::{
+    ClosestApproach, IntervalMotion, clears, closest_approach, min_distance,
+};
+use planner::{
+    Beliefs, Error, HillClimb, Models, Planner, Problem, RecedingHorizon, RecedingSettings,
+    SeedAndClimb, SeedSearch,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use swarm_dyn::{Command, DroneModel, DroneParams, PlanarDrone};
+use track_core::{Fix, Gaussian};
+use utility::{ClosestDrone, Kernel};
+
+/// Sub-steps per interval of the dense oracle.
+const DENSE: usize = 400;
+
+/// The model of `model` discretised at `D / m`.
+fn sub_model(model: &PlanarDrone, m: usize) -> PlanarDrone {
+    let mut p = *model.params();
+    p.interval /= m as f64;
+    DroneModel::new(p).unwrap()
+}
+
+/// Drone positions at `m` sub-steps of each interval (`T m + 1` of them) by the
+/// sub-interval model: the independent oracle of the continuous path.
+fn dense_path(
+    model: &PlanarDrone,
+    start: &Vector4<f64>,
+    commands: &[Command<2>],
+    m: usize,
+) -> Vec<Vector2<f64>> {
+    let fine = sub_model(model, m);
+    let mut x = *start;
+    let mut out = vec![PlanarDrone::position(&x)];
+    for c in commands {
+        // The command was checked against the same g Vmax: admissible for `fine` too.
+        for _ in 0..m {
+            x = fine.step_mean(&x, c).unwrap();
+            out.push(PlanarDrone::position(&x));
+        }
+    }
+    out
+}
+
+/// The smallest distance of any two drones over the dense samples.
+fn dense_min_distance(
+    model: &PlanarDrone,
+    starts: &[Vector4<f64>],
+    commands: &[Command<2>],
+    t: usize,
+    m: usize,
+) -> f64 {
+    let paths: Vec<_> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, s)| dense_path(model, s, &commands[i * t..(i + 1) * t], m))
+        .collect();
+    let mut best = f64::INFINITY;
+    for i in 0..paths.len() {
+        for j in i + 1..paths.len() {
+            for (p, q) in paths[i].iter().zip(&paths[j]) {
+                best = best.min((p - q).norm());
+            }
+        }
+    }
+    best
+}
+
+/// The smallest distance of each pair `(i, j)`, `i < j`, over the dense samples.
+fn dense_pair_distances(
+    model: &PlanarDrone,
+    starts: &[Vector4<f64>],
+    commands: &[Command<2>],
+    t: usize,
+    m: usize,
+) -> Vec<((usize, usize), f64)> {
+    let paths: Vec<_> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, s)| dense_path(model, s, &commands[i * t..(i + 1) * t], m))
+        .collect();
+    let mut out = Vec::new();
+    for i in 0..paths.len() {
+        for j in i + 1..paths.len() {
+            let d = paths[i]
+                .iter()
+                .zip(&paths[j])
+                .map(|(p, q)| (p - q).norm())
+                .fold(f64::INFINITY, f64::min);
+            out.push(((i, j), d));
+        }
+    }
+    out
+}
+
+/// The negative control's check: the smallest distance at the sample instants only.
+fn sampled_min_distance(
+    model: &PlanarDrone,
+    starts: &[Vector4<f64>],
+    commands: &[Command<2>],
+    t: usize,
+) -> f64 {
+    dense_min_distance(model, starts, commands, t, 1)
+}
+
+fn mean_states(
+    model: &PlanarDrone,
+    start: &Vector4<f64>,
+    commands: &[Command<2>],
+) -> Vec<Vector4<f64>> {
+    let mut states = vec![*start; commands.len() + 1];
+    model
+        .mean_path_into(start, commands, &mut states[1..])
+        .unwrap();
+    states
+}
+
+/// A random drone of viscosity `g` (0, tiny, moderate, fast) with a random start and
+/// command within its limit.
+fn random_motion(rng: &mut ChaCha8Rng, g: f64) -> (PlanarDrone, Vector4<f64>, Command<2>) {
+    let model = PlanarDrone::new(DroneParams {
+        interval: 1.0,
+        viscosity: g,
+        vmax: 30.0,
+        ..DroneParams::default()
+    })
+    .unwrap();
+    let speed = 30.0 * rng.random::<f64>();
+    let heading = std::f64::consts::TAU * rng.random::<f64>();
+    let start = Vector4::new(
+        40.0 * (rng.random::<f64>() - 0.5),
+        40.0 * (rng.random::<f64>() - 0.5),
+        speed * heading.cos(),
+        speed * heading.sin(),
+    );
+    let bound = model.speed_limit().command_bound();
+    let a = std::f64::consts::TAU * rng.random::<f64>();
+    let r = bound * rng.random::<f64>();
+    let command = model
+        .command(Vector2::new(r * a.cos(), r * a.sin()))
+        .unwrap();
+    (model, start, command)
+}
+
+/// Whether a claimed minimum `[lower, upper]` is consistent with the dense samples: the
+/// true minimum lies below every sample (`lower <= brute`), the attained distance is
+/// within the tolerance of the samples' minimum (`upper <= brute + tol`), and the
+/// samples can overshoot the true minimum by at most `slack`.
+fn consistent(lower: f64, upper: f64, brute: f64, tol: f64, slack: f64) -> bool {
+    lower <= brute + 1e-9 && upper <= brute + tol + 1e-9 && brute <= upper + slack
+}
+
+#[test]
+fn closed_form_position_matches_the_exact_discretisation_inside_the_interval() {
+    // Oracle: the Van Loan discretisation at the sub-interval tau (a matrix
+    // exponential), one step from the same state and command.
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for &g in &[0.0, 1e-7, 0.5, 1.0, 3.0] {
+        for _ in 0..5 {
+            let (model, start, command) = random_motion(&mut rng, g);
+            let motion = IntervalMotion::new(&model, &start, &command);
+            for &tau in &[0.0, 1e-6, 0.13, 0.5, 0.99, 1.0] {
+                let p = motion.position_at(tau);
+                let want = if tau == 0.0 {
+                    PlanarDrone::position(&start)
+                } else {
+                    let mut params = *model.params();
+                    params.interval = tau;
+                    let fine = PlanarDrone::new(params).unwrap();
+                    PlanarDrone::position(&fine.step_mean(&start, &command).unwrap())
+                };
+                // Positions of O(100) m from two exact formulas: rounding only.
+                assert!((p - want).norm() <= 1e-9, "g {g} tau {tau}: {p} vs {want}");
+            }
+        }
+    }
+}
+
+#[test]
+fn min_distance_brackets_dense_brute_force_sampling() {
+    // 200 random pairs (equal and different viscosities, g = 0 included), each against
+    // 20 000 samples of the independent sub-interval model. The samples' minimum exceeds
+    // the true one by at most V h / 2 (V <= 2 * 60 m/s relative speed bound, h = 1/20000
+    // s): 3 mm, plus the bracket's tolerance.
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let tol = 1e-3;
+    let m = 20_000;
+    let gs = [0.0, 0.5, 1.0, 2.0];
+    for case in 0..200 {
+        let ga = gs[case % 4];
+        let gb = if case % 3 == 0 {
+            gs[(case / 4) % 4]
+        } else {
+            ga
+        };
+        let (ma, sa, ua) = random_motion(&mut rng, ga);
+        let (mb, sb, ub) = random_motion(&mut rng, gb);
+        let pa = dense_path(&ma, &sa, &[ua], m);
+        let pb = dense_path(&mb, &sb, &[ub], m);
+        let brute = pa
+            .iter()
+            .zip(&pb)
+            .map(|(p, q)| (p - q).norm())
+            .fold(f64::INFINITY, f64::min);
+        let (a, b) = (
+            IntervalMotion::new(&ma, &sa, &ua),
+            IntervalMotion::new(&mb, &sb, &ub),
+        );
+        let (ea, eb) = (mean_states(&ma, &sa, &[ua]), mean_states(&mb, &sb, &[ub]));
+        let start = PlanarDrone::position(&ea[0]) - PlanarDrone::position(&eb[0]);
+        let end = PlanarDrone::position(&ea[1]) - PlanarDrone::position(&eb[1]);
+        let r = min_distance(&a, &b, 1.0, &start, &end, tol);
+        assert!(r.upper - r.lower <= tol + 1e-9, "case {case}: {r:?}");
+        assert!(
+            consistent(r.lower, r.upper, brute, tol, 3.1e-3),
+            "case {case}: {r:?} vs brute {brute}"
+        );
+        // The certified check agrees with the samples away from the boundary, and is
+        // never wrong on the unsafe side.
+        for margin in [-0.5, -0.01, 0.01, 0.5] {
+            let required = brute + margin;
+            let ok = clears(&a, &b, 1.0, &start, &end, required);
+            if required > brute {
+                assert!(
+                    !ok,
+                    "case {case}: clears {required} above a sampled {brute}"
+                );
+            } else if required < brute - 3.2e-3 {
+                assert!(ok, "case {case}: fails to certify {required} below {brute}");
+            }
+        }
+    }
+}
+
+/// Two drones that pass within 0.5 m of each other between two samples, 30 m and 8 m
+/// apart at the samples.
+fn crossing() -> (PlanarDrone, [Vector4<f64>; 2], Vec<Command<2>>) {
+    let model = drone();
+    let starts = [
+        Vector4::new(-15.0, 0.0, 30.0, 0.0),
+        Vector4::new(15.0, 0.5, -30.0, 0.0),
+    ];
+    (model, starts, vec![Command::zero(); 2])
+}
+
+#[test]
+fn crossing_between_samples_is_caught_by_the_continuous_check() {
+    let (model, starts, commands) = crossing();
+    let brute = dense_min_distance(&model, &starts, &commands, 1, 20_000);
+    assert!((brute - 0.5).abs() < 1e-3, "{brute}");
+    let (ea, eb) = (
+        mean_states(&model, &starts[0], &commands[..1]),
+        mean_states(&model, &starts[1], &commands[1..]),
+    );
+    let (r, step) = closest_approach(
+        (&model, &ea, &commands[..1]),
+        (&model, &eb, &commands[1..]),
+        1e-3,
+    )
+    .unwrap();
+    assert_eq!(step, 0);
+    assert!(consistent(r.lower, r.upper, brute, 1e-3, 2e-3), "{r:?}");
+}
+
+#[test]
+fn crossing_between_samples_defeats_a_sample_instant_check() {
+    // The negative control: the same claim made by a check that only looks at the
+    // sample instants is inconsistent with the dense samples (it reports 8 m where the
+    // drones pass at 0.5 m), so the oracle comparison above can fail.
+    let (model, starts, commands) = crossing();
+    let brute = dense_min_distance(&model, &starts, &commands, 1, 20_000);
+    let sampled = sampled_min_distance(&model, &starts, &commands, 1);
+    assert!(sampled > 7.0, "{sampled}");
+    assert!(!consistent(sampled, sampled, brute, 1e-3, 2e-3));
+    // And a separation of 5 m: kept at the samples, broken in between.
+    assert!(sampled >= 5.0 && brute < 5.0);
+}
+
+/// Drones at rest around the target (at the origin, moving east at 6 m/s): `(distance,
+/// bearing in degrees)` each.
+fn ring(spec: &[(f64, f64)]) -> Vec<Gaussian<f64, 4>> {
+    spec.iter()
+        .map(|&(d, deg)| {
+            let a = deg.to_radians();
+            Gaussian::new(
+                Vector4::new(d * a.cos(), d * a.sin(), 0.0, 0.0),
+                Matrix4::identity(),
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+/// Geometries where the unconstrained plans bring drones together: drones in a line
+/// south of the target, two close abreast, four around it, six around it (coordinate
+/// ascent: 8^6 assignments).
+fn geometries() -> Vec<(Vec<Gaussian<f64, 4>>, usize)> {
+    vec![
+        (ring(&[(20.0, -90.0), (70.0, -90.0), (130.0, -90.0)]), 6),
+        (ring(&[(60.0, -95.0), (60.0, -80.0)]), 6),
+        (
+            ring(&[(50.0, -90.0), (60.0, 0.0), (80.0, 90.0), (70.0, 180.0)]),
+            5,
+        ),
+        (
+            ring(&[
+                (40.0, -90.0),
+                (60.0, -60.0),
+                (80.0, -30.0),
+                (55.0, 30.0),
+                (90.0, 120.0),
+                (45.0, 200.0),
+            ]),
+            8,
+        ),
+    ]
+}
+
+#[test]
+fn planned_paths_keep_the_separation_at_every_instant_by_dense_sampling() {
+    // For every geometry and 2 seeds: the plan of the whole planner with a separation of
+    // 15 m keeps every pair >= 15 m at every one of DENSE samples per interval (the
+    // independent oracle), while the plan without it breaks 15 m somewhere (so the
+    // constraint binds and the check has something to catch). The samples' minimum
+    // bounds the true one from above, so a plan that dips below 15 m between samples by
+    // more than V h / 2 = 0.15 m is caught; the planner's own certificate
+    // (`closest_approach().lower >= 15`) is the exact statement.
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let sep = 15.0;
+    let mut bound = 0;
+    for (g, (starts, t)) in geometries().into_iter().enumerate() {
+        let fc = forecast(t);
+        let means: Vec<_> = starts.iter().map(|s| s.mean).collect();
+        for seed in [3u64, 4] {
+            let base = Problem::new(std::slice::from_ref(&model), &starts, &fc, t, &utility)
+                .unwrap()
+                .with_evaluation(evaluation(200))
+                .unwrap();
+            let free = SeedAndClimb::default()
+                .plan(&base, &mut ChaCha8Rng::seed_from_u64(seed))
+                .unwrap();
+            if dense_min_distance(&model, &means, free.all_commands(), t, DENSE) < sep {
+                bound += 1;
+            }
+            let problem = base.with_separation(sep).unwrap();
+            let plan = SeedAndClimb::default()
+                .plan(&problem, &mut ChaCha8Rng::seed_from_u64(seed))
+                .unwrap();
+            let dense = dense_min_distance(&model, &means, plan.all_commands(), t, DENSE);
+            assert!(dense >= sep - 1e-9, "geometry {g} seed {seed}: {dense}");
+            let closest = plan.closest_approach().unwrap();
+            assert!(
+                closest.lower >= sep,
+                "geometry {g} seed {seed}: {closest:?}"
+            );
+            // The attained distance is within the bracket's tolerance of the true minimum,
+            // which the samples bound from above.
+            assert!(
+                closest.distance <= dense + ClosestApproach::TOLERANCE + 1e-9,
+                "{closest:?} vs {dense}"
+            );
+            if g == 3 {
+                assert!(matches!(
+                    plan.seed_search(),
+                    Some(SeedSearch::CoordinateAscent { .. })
+                ));
+            }
+        }
+    }
+    // The unconstrained plans of most cases break the separation (the test has teeth).
+    assert!(bound >= 4, "only {bound} unconstrained plans break 15 m");
+}
+
+#[test]
+fn separated_plans_still_surveil_the_target() {
+    // The stations cost little: the drones that meet the target take distinct stations
+    // a few metres off it, so the plan keeps most of the unconstrained value.
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let (starts, t) = geometries().swap_remove(0);
+    let fc = forecast(t);
+    let base = Problem::new(std::slice::from_ref(&model), &starts, &fc, t, &utility)
+        .unwrap()
+        .with_evaluation(evaluation(200))
+        .unwrap();
+    let free = SeedAndClimb::default()
+        .plan(&base, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    let problem = base.with_separation(10.0).unwrap();
+    let plan = SeedAndClimb::default()
+        .plan(&problem, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    assert!(
+        plan.expected().mean >= 0.8 * free.expected().mean,
+        "{} vs {}",
+        plan.expected().mean,
+        free.expected().mean
+    );
+}
+
+#[test]
+fn the_hill_climb_alone_keeps_the_separation_of_its_start() {
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let (starts, t) = geometries().swap_remove(1);
+    let fc = forecast(t);
+    let means: Vec<_> = starts.iter().map(|s| s.mean).collect();
+    let problem = Problem::new(std::slice::from_ref(&model), &starts, &fc, t, &utility)
+        .unwrap()
+        .with_evaluation(evaluation(200))
+        .unwrap()
+        .with_separation(12.0)
+        .unwrap();
+    let plan = HillClimb::default()
+        .plan(&problem, &mut ChaCha8Rng::seed_from_u64(6))
+        .unwrap();
+    assert!(dense_min_distance(&model, &means, plan.all_commands(), t, DENSE) >= 12.0);
+    assert!(plan.closest_approach().unwrap().lower >= 12.0);
+}
+
+#[test]
+fn receding_horizon_plans_keep_the_separation() {
+    // Six intervals of the closed loop with the true drones perturbed by execution
+    // noise: every plan is separated at every instant (the pairs held to 12 m, or to
+    // half their distance if noise brought them closer).
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let starts = ring(&[(30.0, -90.0), (45.0, -70.0), (60.0, -110.0)]);
+    let settings = RecedingSettings {
+        horizon: 5,
+        evaluation: evaluation(100),
+        separation: Some(12.0),
+        ..RecedingSettings::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut truth: Vec<Vector4<f64>> = starts.iter().map(|s| s.mean).collect();
+    let mut target = common::target_now().mean;
+    let mut control = RecedingHorizon::start(
+        SeedAndClimb::default(),
+        utility,
+        Models {
+            target: common::target_model(),
+            drones: vec![model.clone()],
+        },
+        Beliefs {
+            target: common::target_now(),
+            drones: starts.clone(),
+        },
+        settings,
+        &mut rng,
+    )
+    .unwrap();
+    for _ in 0..6 {
+        let plan = control.plan().unwrap();
+        let c = plan.closest_approach().unwrap();
+        let means: Vec<_> = control.beliefs().drones.iter().map(|b| b.mean).collect();
+        for ((i, j), dense) in dense_pair_distances(&model, &means, plan.all_commands(), 5, 100) {
+            let d0 = (PlanarDrone::position(&means[i]) - PlanarDrone::position(&means[j])).norm();
+            let required = 12.0_f64.min(0.5 * d0);
+            assert!(
+                dense >= required - 1e-9,
+                "pair {i} {j}: {dense} < {required}"
+            );
+            assert!(dense >= c.lower - 1e-9, "{dense} vs {c:?}");
+        }
+        let commands = control.decision().commands.clone();
+        for (x, u) in truth.iter_mut().zip(&commands) {
+            *x = model.step_mean(x, u).unwrap() + Vector4::new(0.3, -0.2, 0.0, 0.0);
+        }
+        target = common::target_model().transition() * target;
+        let fixes: Vec<Fix<f64, 2>> = truth
+            .iter()
+            .map(|x| Fix::full(PlanarDrone::position(x)))
+            .collect();
+        let tfix = Fix::full(Vector2::new(target[0], target[1]));
+        control.step(&tfix, &fixes, &mut rng).unwrap();
+    }
+}
+
+#[test]
+fn negative_or_non_finite_separation_is_rejected() {
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let starts = ring(&[(20.0, -90.0), (70.0, -90.0)]);
+    let fc = forecast(4);
+    let problem = Problem::new(std::slice::from_ref(&model), &starts, &fc, 4, &utility).unwrap();
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            problem.with_separation(bad),
+            Err(Error::InvalidSetting {
+                name: "separation",
+                ..
+            })
+        ));
+    }
+    let settings = RecedingSettings {
+        separation: Some(-3.0),
+        ..RecedingSettings::default()
+    };
+    assert!(matches!(
+        settings.validate(),
+        Err(Error::InvalidSetting {
+            name: "separation",
+            ..
+        })
+    ));
+}
+
+#[test]
+fn drones_starting_closer_than_the_separation_are_named() {
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    // Drones 1 and 2 are 8 m apart; 0 is far from both.
+    let starts = ring(&[(100.0, 0.0), (50.0, -90.0), (58.0, -90.0)]);
+    let fc = forecast(4);
+    let problem = Problem::new(std::slice::from_ref(&model), &starts, &fc, 4, &utility).unwrap();
+    match problem.with_separation(10.0) {
+        Err(Error::DronesTooClose {
+            first: 1,
+            second: 2,
+            distance,
+            separation,
+        }) => {
+            assert!((distance - 8.0).abs() < 1e-9);
+            assert_eq!(separation, 10.0);
+        }
+        other => panic!("{other:?}"),
+    }
+    // At 8 m exactly they are far enough.
+    assert!(problem.with_separation(8.0).is_ok());
+}
