@@ -4,7 +4,9 @@
 //!
 //! Run: `cargo bench -p benches --bench planner -- --warm-up-time 1 --measurement-time 3`.
 //! Targets (issue 7, single core): 3 x 6 whole plan with 1000 scenarios under 20 ms;
-//! 20 x 30 whole plan under 1 s.
+//! 20 x 30 whole plan under 1 s. Issue 15 (`planner/separation`): 3 x 6 with a
+//! separation at most 1.5x the unconstrained plan of the same run; 20 x 30 with a
+//! separation under 1 s.
 
 // A bench panics on a broken set-up, which is what it should do.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -254,5 +256,56 @@ fn bench_receding(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_plans, bench_scenarios, bench_receding);
+/// Issue 15: the whole plan with a separation between drones against the unconstrained
+/// plan, in the same run (target: 3 x 6 at most 1.5x, together with no-fly zones; 20 x
+/// 30 with separation under 1 s on one core).
+fn bench_separation(c: &mut Criterion) {
+    let u = tiers();
+    let models = [drone()];
+    let one = pool(1);
+    let mut group = c.benchmark_group("planner/separation");
+    group.sample_size(10);
+    for &(nd, t, n) in &[(3usize, 6usize, 1000usize), (20, 30, 200)] {
+        let f = forecast(t);
+        let s = starts(nd);
+        let free = Problem::new(&models, &s, &f, t, &u)
+            .and_then(|p| {
+                p.with_evaluation(EvaluationSettings {
+                    scenarios: n,
+                    drone_noise: true,
+                })
+            })
+            .unwrap_or_else(|e| panic!("{e}"));
+        let separated = free.with_separation(10.0).unwrap_or_else(|e| panic!("{e}"));
+        let planner = if nd == 3 {
+            SeedAndClimb::default()
+        } else {
+            large_planner(nd, t)
+        };
+        let id = format!("{nd}x{t}/N{n}");
+        for (name, problem) in [("unconstrained", &free), ("separation_10m", &separated)] {
+            group.bench_function(BenchmarkId::new(name, &id), |b| {
+                b.iter(|| {
+                    one.install(|| {
+                        let mut rng = ChaCha8Rng::seed_from_u64(1);
+                        black_box(
+                            planner
+                                .plan(problem, &mut rng)
+                                .unwrap_or_else(|e| panic!("{e}")),
+                        )
+                    })
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_plans,
+    bench_scenarios,
+    bench_receding,
+    bench_separation
+);
 criterion_main!(benches);
