@@ -23,7 +23,7 @@ pub(crate) struct AirspaceSection {
 pub struct RawZone {
     /// The table's keys and values.
     pub table: toml::Table,
-    /// The 1-based line where the table's content starts.
+    /// The 1-based line of the table's header `[[airspace.no_fly]]`.
     pub line: usize,
     /// Its index among the `[[airspace.no_fly]]` tables.
     pub index: usize,

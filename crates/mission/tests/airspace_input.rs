@@ -30,9 +30,10 @@ fn airspace_section_is_parsed_and_absent_means_open_airspace() {
     let first = &z.airspace.no_fly[0];
     assert_eq!(first.index, 0);
     assert_eq!(first.table["name"].as_str(), Some("tower"));
+    // The line of the first table's header `[[airspace.no_fly]]`.
     let line = zones
         .lines()
-        .position(|l| l.starts_with("name = \"tower\""))
+        .position(|l| l.starts_with("[[airspace.no_fly]]"))
         .unwrap()
         + 1;
     assert_eq!(first.line, line);
