@@ -8,8 +8,8 @@
 //! by a branch and bound on a curvature bound ([`min_distance`], [`clears`]).
 //!
 //! Every plan the seed, the hill-climb and the receding horizon return with a
-//! separation switched on passes [`plan_conflict`]; a candidate path is checked by
-//! [`drone_conflict`] (the one airspace check of a candidate path: other airspace
+//! separation switched on passes `plan_conflict`; a candidate path is checked by
+//! `drone_conflict` (the one airspace check of a candidate path: other airspace
 //! checks, such as no-fly zones, sit beside it at the same call sites).
 
 use nalgebra::SVector;
@@ -231,7 +231,7 @@ pub fn min_distance<const D: usize>(
 /// Whether two drones stay at least `required` metres apart over the whole interval,
 /// certified: `true` only when the branch and bound proves it. A distance below
 /// `required` at any examined instant is a conflict, and so (conservatively) is a case
-/// the bound cannot decide within [`MIN_RELATIVE_WIDTH`] (a minimum within rounding of
+/// the bound cannot decide within a width of `1e-9 D` (a minimum within rounding of
 /// `required`).
 ///
 /// `start` and `end` as in [`min_distance`].

@@ -6,6 +6,8 @@
 //! drone with a model discretised (Van Loan, in `track-core`) at a sub-interval `D / m`,
 //! so the samples `k D / m` come from an independent matrix exponential.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+
 mod common;
 
 use common::{drone, evaluation, forecast};
