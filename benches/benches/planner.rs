@@ -276,14 +276,18 @@ fn bench_separation(c: &mut Criterion) {
                 })
             })
             .unwrap_or_else(|e| panic!("{e}"));
-        let separated = free.with_separation(10.0).unwrap_or_else(|e| panic!("{e}"));
+        // 10 m for the paper's three; the 20 scattered starts have a pair 3.06 m apart.
+        let metres = if nd == 3 { 10.0 } else { 2.5 };
+        let separated = free
+            .with_separation(metres)
+            .unwrap_or_else(|e| panic!("{e}"));
         let planner = if nd == 3 {
             SeedAndClimb::default()
         } else {
             large_planner(nd, t)
         };
         let id = format!("{nd}x{t}/N{n}");
-        for (name, problem) in [("unconstrained", &free), ("separation_10m", &separated)] {
+        for (name, problem) in [("unconstrained", &free), ("separated", &separated)] {
             group.bench_function(BenchmarkId::new(name, &id), |b| {
                 b.iter(|| {
                     one.install(|| {
