@@ -64,6 +64,7 @@
 //! # }
 //! ```
 
+mod airspace_input;
 mod associate;
 mod error;
 mod figures;
@@ -81,6 +82,7 @@ mod toml_input;
 mod track;
 mod wind_input;
 
+pub use airspace_input::AirspaceSpec;
 pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
 pub use error::{Error, Location, Result};
 pub use figures::{

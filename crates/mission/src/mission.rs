@@ -165,6 +165,11 @@ pub fn plan_at_present(
         (Some(d), true) => problem.with_wind(d),
         _ => problem,
     };
+    // `[airspace] separation` (its start distances were checked with the scenario).
+    let problem = match scn.airspace.separation {
+        Some(s) => problem.with_separation(s)?,
+        None => problem,
+    };
     let index = kind.stream_index();
     let mut rng = stream_at(scn.seed, Stream::Plans as u64 + index);
     let plan = scn.planner.planner.plan(&problem, &mut rng)?;
@@ -376,6 +381,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         drone_fix_loss: scn.drone_fix_loss,
         discount: scn.utility.discount,
         evaluation: scn.planner.evaluation,
+        separation: scn.airspace.separation,
     };
     let mut lrng = stream(scn.seed, Stream::ClosedLoop);
     let loop_models = Models {

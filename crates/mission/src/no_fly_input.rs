@@ -9,17 +9,10 @@ use toml::Spanned;
 use crate::error::{Error, Result};
 use crate::toml_input::{self, Doc};
 
-/// The `[airspace]` table as this module reads it: the no-fly zones.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct AirspaceSection {
-    no_fly: Option<Spanned<Vec<NoFlySection>>>,
-}
-
 /// One `[[airspace.no_fly]]` table as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct NoFlySection {
+pub(crate) struct NoFlySection {
     name: Spanned<String>,
     polygon: Spanned<Vec<Vec<f64>>>,
 }
@@ -32,7 +25,7 @@ struct NoFlySection {
 /// `position` field.
 pub(crate) fn no_fly_zones(
     doc: &Doc,
-    section: Option<&AirspaceSection>,
+    section: Option<&crate::airspace_input::AirspaceSection>,
     drones: &[(String, Vector2<f64>, crate::error::Location)],
 ) -> Result<NoFlyZones> {
     let Some(tables) = section.and_then(|s| s.no_fly.as_ref()) else {

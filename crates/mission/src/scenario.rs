@@ -40,7 +40,7 @@ struct ScenarioFile {
     planner: Option<PlannerSection>,
     sampler: Option<SamplerSection>,
     wind: Option<crate::wind_input::WindSection>,
-    airspace: Option<crate::no_fly_input::AirspaceSection>,
+    airspace: Option<crate::airspace_input::AirspaceSection>,
 }
 
 /// A count as written in a file: an integer, or a float with an integral value (`1e8`,
@@ -331,6 +331,9 @@ pub struct Scenario {
     pub wind_aware: bool,
     /// The no-fly zones (`[[airspace.no_fly]]`); empty: open airspace, the paper's case.
     pub no_fly: planner::NoFlyZones,
+    /// The separation between drones (`[airspace] separation`); the default (no
+    /// section) lets drones pass through each other, the paper's case.
+    pub airspace: crate::airspace_input::AirspaceSpec,
 }
 
 impl Scenario {
@@ -490,6 +493,10 @@ impl Scenario {
             .as_ref()
             .and_then(|p| p.wind_aware)
             .unwrap_or(true);
+        let airspace = match &f.airspace {
+            None => crate::airspace_input::AirspaceSpec::default(),
+            Some(a) => crate::airspace_input::airspace_spec(doc, a, &drones)?,
+        };
         let sampler = sampler_spec(doc, f.sampler.as_ref())?;
         let at = |field: &'static str, v: Option<&Spanned<Count>>| {
             (
@@ -536,6 +543,7 @@ impl Scenario {
             wind,
             wind_aware,
             no_fly,
+            airspace,
         })
     }
 

@@ -712,7 +712,7 @@ fn chain<const S: usize, const D: usize>(
 /// ([`RendezvousStatus::Unreachable`]).
 pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, const D: usize>(
     problem: &crate::Problem<'_, U, S, D>,
-    table: &swarm_dyn::RendezvousTable<D>,
+    table: &crate::seed::Rendezvous<D>,
     points: &[SVector<f64, D>],
     follow: &swarm_dyn::FollowSettings,
 ) -> Result<SeedOptions<D>> {
@@ -720,9 +720,7 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
     let mut commands = Vec::with_capacity(nd * t * t);
     for i in 0..nd {
         for j in 1..=t {
-            commands.extend_from_slice(table.plan(i, j).ok_or(Error::Internal(
-                "the rendezvous table has no command set S_ij for a step 1..=T",
-            ))?);
+            commands.extend_from_slice(table.plan(i, j)?);
         }
     }
     let mut status = vec![RendezvousStatus::Direct; nd * t];

@@ -115,6 +115,7 @@ pub struct Plan<const D: usize> {
     pub(crate) fresh: Option<Estimate>,
     pub(crate) rendezvous_status: Option<Vec<crate::no_fly::RendezvousStatus>>,
     pub(crate) zone_violations: Vec<(usize, crate::no_fly::Violation)>,
+    pub(crate) closest: Option<crate::separation::ClosestApproach>,
 }
 
 impl<const D: usize> Plan<D> {
@@ -226,6 +227,13 @@ impl<const D: usize> Plan<D> {
         best.1
     }
 
+    /// With a separation ([`crate::Problem::with_separation`]), the closest approach of
+    /// any two drones over every instant of the plan's mean paths (where the separation
+    /// binds); `None` without one.
+    pub fn closest_approach(&self) -> Option<&crate::separation::ClosestApproach> {
+        self.closest.as_ref()
+    }
+
     /// The expected mission utility of the plan on the planning scenarios, with its
     /// Monte Carlo standard error.
     pub fn expected(&self) -> &Estimate {
@@ -330,6 +338,12 @@ where
     U: Utility<D> + Sync + ?Sized,
 {
     let problem = engine.problem;
+    // Every planner's plan passes the airspace check (the seed, the climb and the warm
+    // starts keep it by construction; a baseline that breaks it fails here).
+    if let Some(c) = crate::separation::plan_conflict(problem, &inc.states, &inc.commands) {
+        return Err(crate::separation::conflict_error(c));
+    }
+    let closest = crate::separation::plan_closest(problem, &inc.states, &inc.commands)?;
     let (t, nd, n) = (problem.horizon(), problem.drones(), engine.scenarios.len());
     let mut mean_positions = Vec::with_capacity(nd * t);
     let mut sigma_radii = Vec::with_capacity(nd * t);
@@ -393,6 +407,7 @@ where
         fresh: None,
         rendezvous_status: None,
         zone_violations,
+        closest,
     })
 }
 
@@ -429,6 +444,7 @@ mod tests {
             fresh: None,
             rendezvous_status: None,
             zone_violations: Vec::new(),
+            closest: None,
         }
     }
 

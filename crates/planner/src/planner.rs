@@ -245,20 +245,24 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
         let mut engine = Engine::new(problem, scenarios)?;
         let mut stats = Stats::default();
         let warm = problem.warm_start();
+        // A warm start that breaks the airspace (the drones' estimates moved since it
+        // was planned) is not a start: the seed runs instead.
+        let warm = match warm {
+            Some(w) => {
+                let wi = engine.incumbent(w.to_vec())?;
+                let clear =
+                    crate::separation::plan_conflict(problem, &wi.states, &wi.commands).is_none();
+                clear.then_some(wi)
+            }
+            None => None,
+        };
         let (start, inc, rendezvous, seed_search, status) = match (warm, self.warm_start) {
-            (Some(w), WarmStartPolicy::SkipSeed) => (
-                StartPoint::WarmStart,
-                engine.incumbent(w.to_vec())?,
-                None,
-                None,
-                None,
-            ),
-            _ => {
+            (Some(wi), WarmStartPolicy::SkipSeed) => (StartPoint::WarmStart, wi, None, None, None),
+            (warm, _) => {
                 let s = seed(&mut engine, &self.seed, rng)?;
                 observer.seed(s.search, &s.incumbent.estimate()?);
                 match warm {
-                    Some(w) => {
-                        let wi = engine.incumbent(w.to_vec())?;
+                    Some(wi) => {
                         let gain = paired_mean(wi.total(), s.incumbent.total());
                         // With no-fly zones the warm start (the previous plan shifted) may
                         // now cross one: it wins only when it keeps out as well as the seed.
@@ -270,7 +274,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                             (
                                 StartPoint::Seed,
                                 s.incumbent,
-                                Some(s.assignment),
+                                s.assignment,
                                 Some(s.search),
                                 Some(s.status),
                             )
@@ -279,7 +283,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                     None => (
                         StartPoint::Seed,
                         s.incumbent,
-                        Some(s.assignment),
+                        s.assignment,
                         Some(s.search),
                         Some(s.status),
                     ),

@@ -43,10 +43,17 @@ pub struct RecedingSettings {
     pub discount: Discount,
     /// How each plan's expected utility is estimated.
     pub evaluation: EvaluationSettings,
+    /// The separation between drones, metres ([`Problem::with_separation`]), if any:
+    /// every plan keeps it at every instant of its mean paths. At the start two drones
+    /// closer than it are an error; later, a pair that execution noise has brought
+    /// closer is held to half its present distance
+    /// ([`Problem::with_separation_recovering`]).
+    pub separation: Option<f64>,
 }
 
 impl Default for RecedingSettings {
-    /// `T = 6`, sliding, no fix lost, no discount, the default evaluation.
+    /// `T = 6`, sliding, no fix lost, no discount, the default evaluation, no
+    /// separation.
     fn default() -> Self {
         Self {
             horizon: 6,
@@ -55,6 +62,7 @@ impl Default for RecedingSettings {
             drone_fix_loss: 0.0,
             discount: Discount::NONE,
             evaluation: EvaluationSettings::default(),
+            separation: None,
         }
     }
 }
@@ -80,6 +88,9 @@ impl RecedingSettings {
                 (0.0..=1.0).contains(&p),
                 "must be a probability in [0, 1]",
             )?;
+        }
+        if let Some(s) = self.separation {
+            setting("separation", s, s >= 0.0, "must be finite and >= 0 metres")?;
         }
         self.evaluation.validate()
     }
@@ -276,7 +287,7 @@ where
             wind: None,
             no_fly,
         };
-        let plan = this.replan(settings.horizon, None, rng)?;
+        let plan = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
         this.decision.plan = Some(plan);
         Ok(this)
@@ -364,7 +375,7 @@ where
             // (`Problem::with_no_fly` refuses the pair).
             no_fly: NoFlyZones::default(),
         };
-        let plan = this.replan(settings.horizon, None, rng)?;
+        let plan = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
         this.decision.plan = Some(plan);
         Ok(this)
@@ -511,7 +522,7 @@ where
             .plan
             .as_ref()
             .map(|p| p.shifted_commands(horizon));
-        let plan = self.replan(horizon, warm.as_deref(), rng)?;
+        let plan = self.replan(horizon, warm.as_deref(), false, rng)?;
         self.decision = Decision {
             interval,
             horizon,
@@ -527,6 +538,7 @@ where
         &self,
         horizon: usize,
         warm: Option<&[Command<D>]>,
+        first: bool,
         rng: &mut R,
     ) -> Result<Plan<D>> {
         let kf = KalmanFilter::new(&self.models.target);
@@ -541,6 +553,11 @@ where
         .with_discount(self.settings.discount)
         .with_evaluation(self.settings.evaluation)?
         .with_no_fly(&self.no_fly)?;
+        problem = match (self.settings.separation, first) {
+            (Some(s), true) => problem.with_separation(s)?,
+            (Some(s), false) => problem.with_separation_recovering(s)?,
+            (None, _) => problem,
+        };
         let drift = match self.wind.as_ref() {
             Some(c) => Some(c.tracker()?.drift(&c.belief)?),
             None => None,
