@@ -880,40 +880,17 @@ fn solve_upper_t<T: Real, const S: usize>(
     x
 }
 
-/// The square-root RTS smoother with one model per step, over the output of
-/// [`filter_sqrt_steps`] (or [`SquareRootFilter::filter`]).
-///
-/// # Math
-///
-/// ```text
-/// G_k     = P_{k|k} Tᵀ P_{k+1|k}⁻¹        (two triangular solves with L⁻_{k+1})
-/// m_{k|n} = m_{k|k} + G_k (m_{k+1|n} - m_{k+1|k})
-/// L_{k|n} = tria([(I - G_k T) L_{k|k}, G_k Q^{1/2}, G_k L_{k+1|n}])
-/// ```
-///
-/// the factored form of the Joseph-like covariance of [`crate::KalmanFilter::smooth`]
-/// (`L_{k|n} L_{k|n}ᵀ` is that sum of three Gram matrices), positive semi-definite by
-/// construction.
-///
-/// # Errors
-///
-/// [`Error::EmptySequence`] for an empty output; [`Error::DimensionMismatch`] when the
-/// factors' or the models' count does not match the steps; [`Error::NonFinite`] for a
-/// non-finite mean or factor (with [`Error::AtStep`]); [`Error::NotPositiveDefinite`]
-/// when a predicted factor is singular.
-///
-/// # References
-///
-/// H. E. Rauch, F. Tung, C. T. Striebel, AIAA Journal 3(8), 1965; P. Park, T. Kailath,
-/// "New square-root smoothing algorithms", IEEE TAC 41(5), 1996.
-pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+/// The checks the backward passes over a square-root filter's output share (a non-empty
+/// output of consistent shape, its factors, enough per-step models, a prior), with the
+/// number of steps `n` and the filtered beliefs `x_{k|k}` (`k = 0` the prior) they run
+/// over, each validated when asked for.
+fn backward_beliefs<'f, T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
     models: &Ms,
-    noise: Option<&NoiseFactors<T, S, M>>,
-    filtered: &SquareRootOutput<T, S>,
-    out: &mut SquareRootSmoothed<T, S>,
-) -> Result<()> {
-    out.smoothed.states.clear();
-    out.sqrt_covs.clear();
+    filtered: &'f SquareRootOutput<T, S>,
+) -> Result<(
+    usize,
+    impl Fn(usize) -> Result<SqrtGaussian<T, S>> + use<'f, T, S, M, Ms>,
+)> {
     let n = filtered.len();
     if n == 0 {
         return Err(Error::EmptySequence {
@@ -953,7 +930,7 @@ pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels
             what: "filter output prior",
         });
     };
-    let belief = |k: usize| -> Result<SqrtGaussian<T, S>> {
+    let belief = move |k: usize| -> Result<SqrtGaussian<T, S>> {
         let g = if k == 0 {
             SqrtGaussian {
                 mean: prior.mean,
@@ -968,6 +945,44 @@ pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels
         g.validate().map_err(|e| at_step(k, e))?;
         Ok(g)
     };
+    Ok((n, belief))
+}
+
+/// The square-root RTS smoother with one model per step, over the output of
+/// [`filter_sqrt_steps`] (or [`SquareRootFilter::filter`]).
+///
+/// # Math
+///
+/// ```text
+/// G_k     = P_{k|k} Tᵀ P_{k+1|k}⁻¹        (two triangular solves with L⁻_{k+1})
+/// m_{k|n} = m_{k|k} + G_k (m_{k+1|n} - m_{k+1|k})
+/// L_{k|n} = tria([(I - G_k T) L_{k|k}, G_k Q^{1/2}, G_k L_{k+1|n}])
+/// ```
+///
+/// the factored form of the Joseph-like covariance of [`crate::KalmanFilter::smooth`]
+/// (`L_{k|n} L_{k|n}ᵀ` is that sum of three Gram matrices), positive semi-definite by
+/// construction.
+///
+/// # Errors
+///
+/// [`Error::EmptySequence`] for an empty output; [`Error::DimensionMismatch`] when the
+/// factors' or the models' count does not match the steps; [`Error::NonFinite`] for a
+/// non-finite mean or factor (with [`Error::AtStep`]); [`Error::NotPositiveDefinite`]
+/// when a predicted factor is singular.
+///
+/// # References
+///
+/// H. E. Rauch, F. Tung, C. T. Striebel, AIAA Journal 3(8), 1965; P. Park, T. Kailath,
+/// "New square-root smoothing algorithms", IEEE TAC 41(5), 1996.
+pub fn smooth_sqrt_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S, M>>(
+    models: &Ms,
+    noise: Option<&NoiseFactors<T, S, M>>,
+    filtered: &SquareRootOutput<T, S>,
+    out: &mut SquareRootSmoothed<T, S>,
+) -> Result<()> {
+    out.smoothed.states.clear();
+    out.sqrt_covs.clear();
+    let (n, belief) = backward_beliefs(models, filtered)?;
     let last = belief(n)?;
     out.smoothed.states.push(last.to_gaussian());
     out.sqrt_covs.push(last.sqrt_cov);
@@ -1141,60 +1156,7 @@ impl<T: Real, const S: usize> SqrtBackwardSampler<T, S> {
         noise: Option<&NoiseFactors<T, S, M>>,
         filtered: &SquareRootOutput<T, S>,
     ) -> Result<()> {
-        let n = filtered.len();
-        if n == 0 {
-            return Err(Error::EmptySequence {
-                what: "filter output",
-            });
-        }
-        filtered.output.check_shape()?;
-        for (what, found) in [
-            (
-                "square-root output predicted factors",
-                filtered.predicted_sqrt.len(),
-            ),
-            (
-                "square-root output filtered factors",
-                filtered.filtered_sqrt.len(),
-            ),
-        ] {
-            if found != n {
-                return Err(Error::DimensionMismatch {
-                    what,
-                    expected: n,
-                    found,
-                });
-            }
-        }
-        if let Some(m) = models.steps()
-            && m < n
-        {
-            return Err(Error::DimensionMismatch {
-                what: "per-step models",
-                expected: n,
-                found: m,
-            });
-        }
-        let (Some(prior), Some(prior_sqrt)) = (filtered.output.prior, filtered.prior_sqrt) else {
-            return Err(Error::EmptySequence {
-                what: "filter output prior",
-            });
-        };
-        let belief = |k: usize| -> Result<SqrtGaussian<T, S>> {
-            let g = if k == 0 {
-                SqrtGaussian {
-                    mean: prior.mean,
-                    sqrt_cov: prior_sqrt,
-                }
-            } else {
-                SqrtGaussian {
-                    mean: filtered.output.filtered[k - 1].mean,
-                    sqrt_cov: filtered.filtered_sqrt[k - 1],
-                }
-            };
-            g.validate().map_err(|e| at_step(k, e))?;
-            Ok(g)
-        };
+        let (n, belief) = backward_beliefs(models, filtered)?;
         self.offsets.resize(n + 1, SVector::zeros());
         self.gains.resize(n, SMatrix::zeros());
         self.sqrts.resize(n + 1, SMatrix::zeros());
