@@ -13,94 +13,26 @@
 
 use std::hint::black_box;
 
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
-use planner::{
-    Beliefs, EvaluationSettings, HeuristicSeed, HillClimbSettings, Models, NoFlyZone, NoFlyZones,
-    Planner, Problem, RecedingHorizon, RecedingSettings, SeedAndClimb,
+use benches::planner_setup::{
+    drone, forecast, large_planner, now, starts, target, tiers, two_zones, wind_drift,
 };
-use rand::{RngExt, SeedableRng};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use nalgebra::Vector2;
+use planner::{
+    Beliefs, EvaluationSettings, HeuristicSeed, Models, Planner, Problem, RecedingHorizon,
+    RecedingSettings, SeedAndClimb,
+};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::{ThreadPool, ThreadPoolBuilder};
-use swarm_dyn::{DroneParams, PlanarDrone, Wind, WindDrift, WindyDrone};
-use track_core::{ContinuousModel, Fix, Forecast, Gaussian, KalmanFilter, LinearGaussian};
-use utility::{ClosestDrone, Kernel, RadiusTiers, TierSettings};
-
-fn target() -> LinearGaussian<f64, 4, 2> {
-    let m = ContinuousModel::viscous(0.05, 0.5).unwrap_or_else(|e| panic!("{e}"));
-    let c = Matrix2x4::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
-    LinearGaussian::from_continuous(&m, 1.0, c, Matrix2::identity() * 25.0)
-        .unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn now() -> Gaussian<f64, 4> {
-    Gaussian::new(Vector4::new(0.0, 0.0, 6.0, 0.0), Matrix4::identity() * 4.0)
-        .unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn forecast(t: usize) -> Forecast<f64, 4> {
-    KalmanFilter::new(&target())
-        .forecast(&now(), t)
-        .unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn drone() -> PlanarDrone {
-    PlanarDrone::new(DroneParams {
-        interval: 1.0,
-        viscosity: 1.0,
-        vmax: 30.0,
-        accel_psd: 0.2,
-        fix_std: 2.0,
-    })
-    .unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// `nd` drones at rest: the paper's three at 20, 70, 130 m, or scattered within 300 m.
-fn starts(nd: usize) -> Vec<Gaussian<f64, 4>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    (0..nd)
-        .map(|i| {
-            let p = if nd == 3 {
-                Vector2::new(0.0, -[20.0, 70.0, 130.0][i])
-            } else {
-                Vector2::new(
-                    rng.random_range(-300.0..300.0),
-                    rng.random_range(-300.0..300.0),
-                )
-            };
-            Gaussian::new(Vector4::new(p.x, p.y, 0.0, 0.0), Matrix4::identity())
-                .unwrap_or_else(|e| panic!("{e}"))
-        })
-        .collect()
-}
+use track_core::Fix;
+use utility::{ClosestDrone, Kernel};
 
 fn pool(threads: usize) -> ThreadPool {
     ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn tiers() -> RadiusTiers {
-    RadiusTiers::new(
-        Kernel::gaussian(25.0).unwrap_or_else(|e| panic!("{e}")),
-        TierSettings::default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// The whole plan of the large problems: coordinate ascent from 2 starts, then a climb
-/// with a budget of 2 evaluations per command.
-fn large_planner(nd: usize, t: usize) -> SeedAndClimb {
-    let mut p = SeedAndClimb::default();
-    p.seed.starts = 2;
-    p.seed.max_sweeps = 3;
-    p.climb = HillClimbSettings {
-        max_evaluations: 2 * nd * t,
-        batch: 32,
-        ..HillClimbSettings::default()
-    };
-    p
 }
 
 fn bench_plans(c: &mut Criterion) {
@@ -267,16 +199,7 @@ fn bench_wind(c: &mut Criterion) {
     let (nd, t, n) = (3usize, 6usize, 1000usize);
     let f = forecast(t);
     let s = starts(nd);
-    let wind = Wind {
-        mean: Vector2::new(-5.4, 7.2),
-        gust_std: 2.0,
-        gust_time: 10.0,
-    };
-    let windy = WindyDrone::new(drone(), wind).unwrap_or_else(|e| panic!("{e}"));
-    let mean = nalgebra::DVector::from_vec(vec![-5.4, 7.2, 0.5, -0.5]);
-    let cov =
-        nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![4.0, 4.0, 1.0, 1.0]));
-    let drift = WindDrift::new(&windy, &mean, &cov).unwrap_or_else(|e| panic!("{e}"));
+    let drift = wind_drift();
     let still = Problem::new(&models, &s, &f, t, &u)
         .and_then(|p| {
             p.with_evaluation(EvaluationSettings {
@@ -331,26 +254,7 @@ fn bench_no_fly(c: &mut Criterion) {
     let (t, nd) = (6, 3);
     let f = forecast(t);
     let s = starts(nd);
-    let zones = NoFlyZones::from_zones(vec![
-        NoFlyZone::new(
-            "wall",
-            &[[-40.0, -50.0], [40.0, -50.0], [40.0, -40.0], [-40.0, -40.0]],
-        )
-        .unwrap_or_else(|e| panic!("{e}")),
-        NoFlyZone::new(
-            "L",
-            &[
-                [-30.0, -110.0],
-                [-30.0, -90.0],
-                [30.0, -90.0],
-                [30.0, -100.0],
-                [-20.0, -100.0],
-                [-20.0, -110.0],
-            ],
-        )
-        .unwrap_or_else(|e| panic!("{e}")),
-    ])
-    .unwrap_or_else(|e| panic!("{e}"));
+    let zones = two_zones();
     let base = Problem::new(&models, &s, &f, t, &u)
         .and_then(|p| {
             p.with_evaluation(EvaluationSettings {

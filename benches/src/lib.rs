@@ -9,6 +9,7 @@
 //! (`benches/kf_hand.rs`, `docs/benchmarks/track-core.md`).
 
 pub mod hand_kf;
+pub mod planner_setup;
 
 pub mod paper {
     //! The paper's set-up that the tracking benches share.
