@@ -1,6 +1,7 @@
 //! The planner under the exact speed limit (issue 15, point 1): seed, climb and receding
 //! horizon keep `|v(t)| <= Vmax` at every instant of every planned noise-free path, with
-//! commands the fixed disc would refuse; the exact set reaches no later than the disc.
+//! commands the fixed disc would refuse; the exact set reaches no later than the disc. In
+//! the wind (issue 18) the moving disc bounds the airspeed, not the ground speed.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
@@ -13,7 +14,9 @@ use planner::{
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use swarm_dyn::{Command, FollowSettings, PlanarDrone, SpeedLimitKind};
+use swarm_dyn::{
+    Command, FollowSettings, PlanarDrone, SpeedLimitKind, Wind, WindDrift, WindyDrone,
+};
 use track_core::Fix;
 use utility::{ClosestDrone, Kernel};
 
@@ -168,4 +171,88 @@ fn exact_receding_horizon_plans_stay_within_vmax_from_each_estimate() {
             assert!(first.is_none());
         }
     }
+}
+
+/// Drones 20, 70, 130 m south of the target, flying north at 20 m/s of airspeed.
+fn moving_starts(velocity: Vector2<f64>) -> Vec<track_core::Gaussian<f64, 4>> {
+    starts(&[20.0, 70.0, 130.0])
+        .into_iter()
+        .map(|mut g| {
+            g.mean[2] = velocity.x;
+            g.mean[3] = velocity.y;
+            g
+        })
+        .collect()
+}
+
+/// The wind-aware whole plan of exact-limit drones in the known steady `wind`, from
+/// `start_velocity` (the planner's belief of each drone's airspeed vector).
+fn plan_in_wind(start_velocity: Vector2<f64>, wind: Vector2<f64>) -> Plan<2> {
+    let model = exact_drone();
+    let windy = WindyDrone::new(model.clone(), Wind::steady(wind)).unwrap();
+    let drift = WindDrift::known(&windy, &Vector2::zeros()).unwrap();
+    let f = forecast(6);
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let st = moving_starts(start_velocity);
+    let problem = Problem::new(std::slice::from_ref(&model), &st, &f, 6, &utility)
+        .unwrap()
+        .with_evaluation(evaluation(200))
+        .unwrap()
+        .with_wind(&drift);
+    SeedAndClimb::default()
+        .plan(&problem, &mut ChaCha8Rng::seed_from_u64(3))
+        .unwrap()
+}
+
+/// Issue 18 with issue 15's exact limit: in the wind `Vmax` limits the airspeed. The
+/// wind-aware plan of exact-limit drones flying north at 20 m/s of airspeed in a 9 m/s
+/// wind (7.2 m/s of it from behind) keeps the air velocity within `Vmax` at every instant
+/// (dense oracle from the true air velocity), while the ground speed `|v_air + w|` goes
+/// beyond `Vmax`: the moving disc is the airspeed's, not the ground speed's.
+#[test]
+fn exact_limit_in_wind_bounds_the_airspeed_at_every_instant() {
+    let model = exact_drone();
+    let air = Vector2::new(0.0, 20.0);
+    let wind = Vector2::new(-5.4, 7.2);
+    let plan = plan_in_wind(air, wind);
+    let (g, dt) = (model.params().viscosity, model.interval());
+    let mut ground_max: f64 = 0.0;
+    for i in 0..plan.drones() {
+        let max = dense_max_speed(&model, air, plan.commands(i));
+        assert!(max <= ceiling(&model), "drone {i}: airspeed {max}");
+        let mut v = air;
+        for c in plan.commands(i) {
+            for s in 1..=64 {
+                let t = dt * f64::from(s) / 64.0;
+                ground_max = ground_max.max((exact_velocity(g, v, *c.value(), t) + wind).norm());
+            }
+            v = exact_velocity(g, v, *c.value(), dt);
+        }
+    }
+    assert!(
+        ground_max > model.params().vmax,
+        "the ground speed never exceeds Vmax ({ground_max}): the check cannot tell airspeed from ground speed"
+    );
+}
+
+/// Negative control of the airspeed check: the obvious wrong implementation, the moving
+/// disc started from the ground velocity `v_air + w` (the fixes' velocity) instead of the
+/// airspeed, plans commands that take the true air velocity beyond `Vmax` when the drones
+/// accelerate into the wind (here a 9 m/s headwind), and the dense check above catches
+/// it. (With the tailwind of the test above the wrong start is faster than the true one
+/// along the path and its commands happen to stay admissible: 29.6 m/s at most.)
+#[test]
+fn airspeed_check_rejects_a_disc_started_from_the_ground_velocity() {
+    let model = exact_drone();
+    let air = Vector2::new(0.0, 20.0);
+    let wind = Vector2::new(5.4, -7.2);
+    let wrong = plan_in_wind(air + wind, wind);
+    let worst = |plan: &Plan<2>| {
+        (0..plan.drones())
+            .map(|i| dense_max_speed(&model, air, plan.commands(i)))
+            .fold(0.0, f64::max)
+    };
+    let right = plan_in_wind(air, wind);
+    assert!(worst(&right) <= ceiling(&model), "{}", worst(&right));
+    assert!(worst(&wrong) > ceiling(&model), "{}", worst(&wrong));
 }
