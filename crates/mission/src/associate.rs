@@ -53,6 +53,7 @@ struct AreaSection {
 struct TracksSection {
     confirm: Option<Spanned<Vec<i64>>>,
     delete_after: Option<Spanned<i64>>,
+    tentative_delete_after: Option<Spanned<i64>>,
 }
 
 /// A validated multi-target model file: the target model and prior, the detection
@@ -191,6 +192,16 @@ impl MultiTargetSpec {
                     ));
                 }
                 tracks.delete_after = v as usize;
+            }
+            if let Some(d) = &t.tentative_delete_after {
+                let v = *d.get_ref();
+                if !(1..=1_000_000).contains(&v) {
+                    return Err(Error::input(
+                        doc.loc(d.span(), "tracks.tentative_delete_after"),
+                        format!("{v}: expected 1 to 1000000 missed scans"),
+                    ));
+                }
+                tracks.tentative_delete_after = Some(v as usize);
             }
         }
         Ok(Self {
@@ -495,6 +506,7 @@ impl AssociateResult {
             "gate_probability": d.gate_probability,
             "confirm": self.spec.tracks.confirm,
             "delete_after": self.spec.tracks.delete_after,
+            "tentative_delete_after": self.spec.tracks.tentative_delete_after,
             "seconds": self.seconds,
         })
     }

@@ -254,6 +254,17 @@ fn bad_track_rules_name_the_line_and_field() {
     );
     assert!(e.contains("m.toml:20: field `tracks.delete_after`"), "{e}");
     let e = error_line(
+        &MODEL.replace(
+            "delete_after = 4",
+            "delete_after = 4\ntentative_delete_after = 0",
+        ),
+        GOOD_LOG,
+    );
+    assert!(
+        e.contains("m.toml:21: field `tracks.tentative_delete_after`"),
+        "{e}"
+    );
+    let e = error_line(
         &MODEL.replace("delete_after = 4", "delete_afterr = 4"),
         GOOD_LOG,
     );

@@ -3,9 +3,13 @@
 //! the detections and the truth, then times this crate's GNN and JPDA trackers on them
 //! (median of 5 runs) and scores them by mean GOSPA (c = 30 m, p = 2, alpha = 2).
 //!
-//! `cargo run --release -p track-multi --example comparison_scene -- DIR`
-//! (default DIR: `docs/benchmarks/track-multi`); then
-//! `python3 docs/benchmarks/track-multi/stonesoup_compare.py DIR`.
+//! `cargo run --release -p track-multi --example comparison_scene -- DIR [SEED [M N [K]]]`
+//! (default DIR: `docs/benchmarks/track-multi`, SEED 19, confirmation `M` hits in the
+//! first `N` scans 3 of 4, a tentative track deleted after `K` misses in a row: none); then
+//! `python3 docs/benchmarks/track-multi/stonesoup_compare.py DIR`. Both sides also write
+//! their per-scan GOSPA with its parts (`DIR/gospa_trackmulti.csv`,
+//! `DIR/gospa_stonesoup.csv`: `method,k,distance,localisation,missed,false`, the parts
+//! as `Σ d^p` and `c^p / 2` times the counts), for the paired comparison over seeds.
 
 use std::fmt::Write as _;
 use std::time::Instant;
@@ -23,6 +27,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "docs/benchmarks/track-multi".to_string());
+    let seed: u64 = match std::env::args().nth(2) {
+        Some(s) => s.parse()?,
+        None => 19,
+    };
+    let confirm: [usize; 2] = match (std::env::args().nth(3), std::env::args().nth(4)) {
+        (Some(m), Some(n)) => [m.parse()?, n.parse()?],
+        _ => [3, 4],
+    };
+    let tentative_delete_after: Option<usize> =
+        std::env::args().nth(5).map(|k| k.parse()).transpose()?;
     std::fs::create_dir_all(&dir)?;
     // Viscous motion g = 0.1 1/s, q = 0.5 m²/s³, radar every 1 s with 5 m noise.
     let motion = ContinuousModel::<f64, 4>::viscous(0.1, 0.5)?;
@@ -33,7 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         clutter_density: 5e-6, // 20 false alarms per scan on 4e6 m²
         gate_probability: 0.99,
     };
-    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let targets = (0..10)
         .map(|_| {
             let m = Vector4::new(
@@ -69,12 +83,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(format!("{dir}/truth.csv"), truth)?;
     std::fs::write(
         format!("{dir}/M.toml"),
-        "[target]\ndt = 1.0\nviscosity = 0.1\naccel_psd = 0.5\nmeas_std = 5.0\n\
+        format!(
+            "[target]\ndt = 1.0\nviscosity = 0.1\naccel_psd = 0.5\nmeas_std = 5.0\n\
          prior_mean = [0.0, 0.0, 0.0, 0.0]\n\
          prior_cov = [[1e6, 0, 0, 0], [0, 1e6, 0, 0], [0, 0, 4.0, 0], [0, 0, 0, 4.0]]\n\n\
          [detections]\np_detect = 0.9\nclutter_density = 5e-6\ngate_probability = 0.99\n\n\
          [area]\nmin = [0.0, 0.0]\nmax = [2000.0, 2000.0]\n\n\
-         [tracks]\nconfirm = [3, 4]\ndelete_after = 4\n",
+         [tracks]\nconfirm = [{}, {}]\ndelete_after = 4\n{}",
+            confirm[0],
+            confirm[1],
+            tentative_delete_after
+                .map(|k| format!("tentative_delete_after = {k}\n"))
+                .unwrap_or_default()
+        ),
     )?;
 
     let prior = Gaussian::new(
@@ -82,13 +103,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Matrix4::from_diagonal(&Vector4::new(1e6, 1e6, 4.0, 4.0)),
     )?;
     let rules = TrackRules {
-        confirm: [3, 4],
+        confirm,
         delete_after: 4,
+        tentative_delete_after,
     };
     let metric = MetricSettings {
         cutoff: 30.0,
         order: 2.0,
     };
+    let mut per_scan = String::from("method,k,distance,localisation,missed,false\n");
     for (name, method) in [
         ("gnn", Method::Gnn),
         ("jpda", Method::Jpda(JpdaSettings::default())),
@@ -114,7 +137,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .filter(|e| e.k == k + 1)
                 .map(|e| e.state.mean.fixed_rows::<2>(0).into_owned())
                 .collect();
-            mean_gospa += gospa(&xs, &ys, &metric)?.distance / n as f64;
+            let g = gospa(&xs, &ys, &metric)?;
+            mean_gospa += g.distance / n as f64;
+            writeln!(
+                per_scan,
+                "{name},{},{},{},{},{}",
+                k + 1,
+                g.distance,
+                g.localisation,
+                g.missed,
+                g.false_tracks
+            )?;
         }
         println!(
             "track-multi {name}: {n} scans in {:.3} ms (median of 5), {:.2} µs per scan; mean GOSPA {mean_gospa:.3} m",
@@ -122,5 +155,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             times[2] * 1e6 / n as f64
         );
     }
+    std::fs::write(format!("{dir}/gospa_trackmulti.csv"), per_scan)?;
     Ok(())
 }

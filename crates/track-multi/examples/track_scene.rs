@@ -52,6 +52,7 @@ fn main() -> Result<(), track_multi::Error> {
     let rules = TrackRules {
         confirm: [3, 4],
         delete_after: 4,
+        tentative_delete_after: None,
     };
     let metric = MetricSettings {
         cutoff: 30.0,

@@ -29,20 +29,28 @@ pub struct TrackRules {
     pub confirm: [usize; 2],
     /// A confirmed track is deleted after this many consecutive missed scans.
     pub delete_after: usize,
+    /// A tentative track is also deleted after this many consecutive missed scans
+    /// (`[tracks] tentative_delete_after`; `None`, the default: only the `N`-scan window
+    /// of [`TrackRules::confirm`] ends it). With `confirm = [M, N]` for a large `N` this is
+    /// the rule of Stone Soup's `MultiMeasurementInitiator` (`min_points = M`) behind an
+    /// `UpdateTimeStepsDeleter(time_steps_since_update = k)`: `M` hits, never `k` misses
+    /// in a row.
+    pub tentative_delete_after: Option<usize>,
 }
 
 impl Default for TrackRules {
-    /// `confirm = [2, 3]`, `delete_after = 3`.
+    /// `confirm = [2, 3]`, `delete_after = 3`, no tentative deletion before the window ends.
     fn default() -> Self {
         Self {
             confirm: [2, 3],
             delete_after: 3,
+            tentative_delete_after: None,
         }
     }
 }
 
 impl TrackRules {
-    /// Checks `1 <= M <= N` and `delete_after >= 1`.
+    /// Checks `1 <= M <= N`, `delete_after >= 1` and `tentative_delete_after >= 1`.
     ///
     /// # Errors
     ///
@@ -58,6 +66,12 @@ impl TrackRules {
         if self.delete_after == 0 {
             return Err(Error::InvalidTrackRule {
                 name: "delete_after",
+                reason: "must be at least 1 missed scan".to_string(),
+            });
+        }
+        if self.tentative_delete_after == Some(0) {
+            return Err(Error::InvalidTrackRule {
+                name: "tentative_delete_after",
                 reason: "must be at least 1 missed scan".to_string(),
             });
         }
@@ -320,7 +334,13 @@ impl<'a, const S: usize, const M: usize> Tracker<'a, S, M> {
         }
         self.tracks.retain(|t| {
             let dead = match t.status {
-                TrackStatus::Tentative => t.age >= n_of,
+                TrackStatus::Tentative => {
+                    t.age >= n_of
+                        || self
+                            .rules
+                            .tentative_delete_after
+                            .is_some_and(|k| t.misses >= k)
+                }
                 TrackStatus::Confirmed => t.misses >= delete_after,
             };
             if dead {

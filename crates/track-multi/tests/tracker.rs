@@ -63,9 +63,21 @@ fn life(pattern: &[bool], rules: TrackRules, method: Method) -> (Option<usize>, 
 /// hits more required than `M` (0: the rule; 1: the off-by-one variant).
 fn definition(pattern: &[bool], rules: TrackRules, extra: usize) -> (Option<usize>, Option<usize>) {
     let [m, n] = rules.confirm;
-    let mut hits = 0;
+    let (mut hits, mut tentative_misses) = (0, 0);
     for t in 1..=n.min(pattern.len()) {
         hits += usize::from(pattern[t - 1]);
+        tentative_misses = if pattern[t - 1] {
+            0
+        } else {
+            tentative_misses + 1
+        };
+        if rules
+            .tentative_delete_after
+            .is_some_and(|k| tentative_misses >= k)
+        {
+            // A tentative track closing `k` misses in a row (no confirmation on a miss).
+            return (None, Some(t));
+        }
         if hits >= m + extra {
             // Confirmed at t; deleted at the first scan closing `delete_after` misses.
             let mut misses = 0;
@@ -84,11 +96,15 @@ fn definition(pattern: &[bool], rules: TrackRules, extra: usize) -> (Option<usiz
 fn rules_agree_on_all_patterns(extra: usize) -> bool {
     let length = 8;
     let mut all = true;
-    for confirm in [[1, 1], [2, 3], [3, 3], [2, 4], [3, 5]] {
-        for delete_after in [1, 2, 3] {
+    for confirm in [[1, 1], [2, 3], [3, 3], [2, 4], [3, 5], [3, 8]] {
+        for (delete_after, tentative_delete_after) in [1, 2, 3]
+            .into_iter()
+            .flat_map(|d| [(d, None), (d, Some(1)), (d, Some(2))])
+        {
             let rules = TrackRules {
                 confirm,
                 delete_after,
+                tentative_delete_after,
             };
             for code in 0..(1u32 << (length - 1)) {
                 let mut pattern = vec![true];
@@ -102,7 +118,8 @@ fn rules_agree_on_all_patterns(extra: usize) -> bool {
     all
 }
 
-/// Every hit pattern of 8 scans, 5 confirmation rules, 3 deletion rules, GNN and JPDA.
+/// Every hit pattern of 8 scans, 6 confirmation rules, 3 deletion rules, without and with
+/// a tentative deletion after 1 or 2 misses in a row, GNN and JPDA.
 #[test]
 fn m_of_n_confirmation_and_deletion_match_definition() {
     assert!(rules_agree_on_all_patterns(0));
@@ -151,6 +168,7 @@ fn bad_track_rules_are_typed_errors() {
             TrackRules {
                 confirm,
                 delete_after,
+                tentative_delete_after: None,
             },
             Method::Gnn,
         )
@@ -160,6 +178,25 @@ fn bad_track_rules_are_typed_errors() {
             "{err}"
         );
     }
+}
+
+#[test]
+fn zero_tentative_deletion_is_a_typed_error() {
+    let rules = TrackRules {
+        tentative_delete_after: Some(0),
+        ..TrackRules::default()
+    };
+    let err = Tracker::new(&model(), &prior(), SETTINGS, rules, Method::Gnn).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            Error::InvalidTrackRule {
+                name: "tentative_delete_after",
+                ..
+            }
+        ),
+        "{err}"
+    );
 }
 
 #[test]
@@ -257,6 +294,7 @@ fn ids_stay_stable_on_three_separated_targets() {
             TrackRules {
                 confirm: [3, 4],
                 delete_after: 4,
+                tentative_delete_after: None,
             },
             method,
         );
@@ -274,6 +312,7 @@ fn id_stability_test_rejects_deletion_at_first_miss() {
             TrackRules {
                 confirm: [3, 4],
                 delete_after: 1,
+                tentative_delete_after: None,
             },
             method,
         );

@@ -61,16 +61,23 @@ def discretise():
     return t, (qd + qd.T) / 2
 
 
-def gospa(xs, ys):
+def gospa_parts(xs, ys):
+    """GOSPA (alpha = 2) and its parts: localisation sum d^p, c^p/2 times missed, c^p/2 times false."""
     if len(xs) == 0 or len(ys) == 0:
-        return (C**P / 2 * (len(xs) + len(ys))) ** (1 / P)
+        missed, false = C**P / 2 * len(xs), C**P / 2 * len(ys)
+        return (missed + false) ** (1 / P), 0.0, missed, false
     d = np.linalg.norm(np.asarray(xs)[:, None, :] - np.asarray(ys)[None, :, :], axis=2)
     cost = np.minimum(d, C) ** P
     r, c = linear_sum_assignment(cost)
     pairs = d[r, c] < C
     loc = float((d[r, c][pairs] ** P).sum())
     n = int(pairs.sum())
-    return (loc + C**P / 2 * (len(xs) + len(ys) - 2 * n)) ** (1 / P)
+    missed, false = C**P / 2 * (len(xs) - n), C**P / 2 * (len(ys) - n)
+    return (loc + missed + false) ** (1 / P), loc, missed, false
+
+
+def gospa(xs, ys):
+    return gospa_parts(xs, ys)[0]
 
 
 def main():
@@ -109,6 +116,7 @@ def main():
         )
 
     results = {}
+    rows = ["method,k,distance,localisation,missed,false"]
     for name in (sys.argv[2].split(",") if len(sys.argv) > 2 else ["gnn", "jpda"]):
         assoc = GNNWith2DAssignment(hypothesiser()) if name == "gnn" else JPDA(hypothesiser())
         init_assoc = GNNWith2DAssignment(hypothesiser())
@@ -129,7 +137,12 @@ def main():
             per_scan.append([tuple(np.asarray(tr.state_vector[:2]).ravel()) for tr in tracks])
         seconds = time.perf_counter() - clock
         mean = sum(gospa(truth[k], per_scan[k - 1]) for k in range(1, n_scans + 1)) / n_scans
+        for k in range(1, n_scans + 1):
+            parts = gospa_parts(truth[k], per_scan[k - 1])
+            rows.append(f"{name},{k}," + ",".join(repr(float(x)) for x in parts))
         results[name] = (seconds, mean)
+        with open(f"{DIR}/gospa_stonesoup.csv", "w") as f:
+            f.write("\n".join(rows) + "\n")
         print(f"stonesoup {name}: {n_scans} scans in {seconds * 1e3:.1f} ms, {seconds * 1e6 / n_scans:.1f} us per scan; mean GOSPA {mean:.3f} m")
 
 
