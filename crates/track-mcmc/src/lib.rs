@@ -104,7 +104,9 @@ pub use noise::{
     MeasurementNoise, NoiseSettings, ProcessNoise, Viscosity,
 };
 pub use noise_gibbs::{NoiseGibbs, RANK_TOL, run_noise};
-pub use particle::{ParticleGibbs, ParticleSettings, Proposal, run_particle_gibbs};
+pub use particle::{
+    DEFAULT_PATH_MOVE_INFLATION, ParticleGibbs, ParticleSettings, Proposal, run_particle_gibbs,
+};
 pub use problem::StateSpace;
 pub use runner::{ParameterTrace, Posterior, RunSettings, Store, Trace, run_chains};
 pub use sampler::{DynSampler, Parameter, Sampler};

@@ -2,7 +2,7 @@
 //! sampler of the path `x_0 .. x_n` under a nonlinear observation (a range-bearing
 //! radar), with no linearisation in the target distribution.
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use rand::{Rng, RngExt};
 use track_core::{
     Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter, Observation, SmallCholesky,
@@ -14,6 +14,9 @@ use crate::{Error, Result};
 
 /// `ln(2π)`.
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// The default [`ParticleSettings::path_move_inflation`].
+pub const DEFAULT_PATH_MOVE_INFLATION: f64 = 1.0;
 
 /// How the particles of step `k` are proposed from their ancestors at `k - 1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -47,17 +50,27 @@ pub struct ParticleSettings {
     /// proposes `x_0` from its prior `N(m0, P0)`, which leaves few particles where the
     /// posterior is when the fixes are much more precise than the prior.
     pub initial_inflation: Option<f64>,
+    /// An independence Metropolis-Hastings move of the whole path after every sweep,
+    /// proposed from the UKF filter's backward (RTS) kernels with their covariances times
+    /// this factor (>= 1) and accepted with the exact nonlinear posterior's ratio (see
+    /// [`ParticleGibbs`], "The joint path move"). `None` is PGAS alone. Where the process
+    /// noise over one interval is small against the posterior's spread, PGAS alone
+    /// barely moves `x_0` (its ancestor-sampling weights `N(x'_k; T x_{k-1}^j, Q)` pick
+    /// the reference's own lineage); this move shifts the whole path at once.
+    pub path_move_inflation: Option<f64>,
 }
 
 impl Default for ParticleSettings {
     /// 64 particles, ancestor sampling, the bootstrap proposal, `x_0` proposed from the
-    /// UKF smoother with twice its covariance.
+    /// UKF smoother with twice its covariance, the joint path move with the UKF backward
+    /// kernels unwidened (factor 1, the best measured mixing, `tests/close_pass_calibration.rs`).
     fn default() -> Self {
         Self {
             particles: 64,
             ancestor_sampling: true,
             proposal: Proposal::Bootstrap,
             initial_inflation: Some(2.0),
+            path_move_inflation: Some(DEFAULT_PATH_MOVE_INFLATION),
         }
     }
 }
@@ -89,6 +102,23 @@ impl Default for ParticleSettings {
 /// branch of the wrapped normal density: exact up to a relative `exp(-π² / (2 σ_θ²))`
 /// (below 1e-300 for the 0.02 rad of a radar, 3e-9 at σ_θ = 0.5 rad).
 ///
+/// ## The joint path move
+///
+/// With [`ParticleSettings::path_move_inflation`] set, every sweep is followed by an
+/// independence Metropolis-Hastings move of the whole path (Tierney 1994): `x* ~ q`, the
+/// UKF's backward kernels (the joint Gaussian whose marginals are the unscented RTS
+/// smoother's, covariances times the factor), accepted with probability
+///
+/// ```text
+/// min(1, π(x*) q(x) / (π(x) q(x*))),  π(x) = N(x_0; m0, P0) Π_k N(x_k; T x_{k-1}, Q) p(y_k | x_k)
+/// ```
+///
+/// the exact nonlinear posterior (unnormalised): the linearisation only shapes the
+/// proposal. Each of the two kernels leaves the posterior invariant, so their composition
+/// does. The move is what shifts the track as a whole: where `Q` over one interval is small
+/// against the posterior's spread, PGAS alone moves `x_0` at about 0.01 ESS per sweep on a
+/// 30-step pass, with the move at 0.7 (`tests/close_pass_calibration.rs`).
+///
 /// The first sweep has no reference: it is a plain particle filter whose drawn path
 /// starts the chain. Without ancestor sampling the kernel is plain particle Gibbs
 /// (Andrieu, Doucet and Holenstein 2010), valid but slow to move `x_0`
@@ -116,6 +146,10 @@ pub struct ParticleGibbs<O, const S: usize, const MD: usize, const M: usize> {
     /// Per step: the factor of `R` over the observed components (lost ones masked to a
     /// unit, uncorrelated row) and `ln det` of the observed block.
     r_chol: Vec<(SmallCholesky<f64, M>, f64)>,
+    /// The joint path move's proposal, `None` when it is off or the UKF could not run.
+    backward: Option<BackwardKernels<S>>,
+    /// Joint path moves proposed and accepted so far.
+    moves: (u64, u64),
     propagator: Propagator<S>,
     path: Vec<SVector<f64, S>>,
     has_reference: bool,
@@ -224,7 +258,27 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                     })
             }
         };
+        let backward = match settings.path_move_inflation {
+            None => None,
+            Some(c) => {
+                if !(c.is_finite() && c >= 1.0) {
+                    return Err(track_core::Error::InvalidParameter {
+                        name: "path_move_inflation",
+                        value: c,
+                        reason: "must be finite and >= 1",
+                    }
+                    .into());
+                }
+                // Where the UKF cannot run (range zero on the way), PGAS runs alone.
+                NonlinearFilter::new(&dynamics, &observation, Linearisation::default())
+                    .and_then(|f| f.filter(&prior, &fixes))
+                    .ok()
+                    .and_then(|out| BackwardKernels::new(&dynamics, &prior, &out.filtered, c))
+            }
+        };
         Ok(Self {
+            backward,
+            moves: (0, 0),
             propagator: Propagator::new(&dynamics),
             p0_ln_det: p0_chol.ln_determinant(),
             p0_chol,
@@ -250,6 +304,49 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     /// The settings.
     pub fn settings(&self) -> &ParticleSettings {
         &self.settings
+    }
+
+    /// Whether the joint path move runs: asked for, and its UKF proposal could be formed
+    /// (it cannot where the UKF meets range zero; PGAS then runs alone, still exact).
+    pub fn path_move_active(&self) -> bool {
+        self.backward.is_some()
+    }
+
+    /// The joint path moves `(proposed, accepted)` so far (both zero when it is off).
+    pub fn path_moves(&self) -> (u64, u64) {
+        self.moves
+    }
+
+    /// `ln p(x_{0:n}, y_{1:n})` up to a constant: the exact unnormalised posterior of a
+    /// path of `n + 1` states (prior, transitions and the nonlinear likelihood; `-∞`
+    /// where `h` is undefined).
+    fn log_target(&self, path: &[SVector<f64, S>]) -> f64 {
+        let mut l = -0.5 * self.p0_chol.mahalanobis(&(path[0] - self.prior.mean));
+        for k in 1..path.len() {
+            l += self.log_transition(&path[k], &path[k - 1]) + self.fix_log_likelihood(k, &path[k]);
+        }
+        l
+    }
+
+    /// The independence Metropolis-Hastings move of the whole path from the backward
+    /// kernels (a no-op when they are off).
+    fn path_move<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        let Some(bk) = &self.backward else {
+            return;
+        };
+        let n = self.fixes.len();
+        let mut proposal = vec![SVector::<f64, S>::zeros(); n + 1];
+        let log_q_new = bk.draw(&mut proposal, rng);
+        let log_q_old = bk.log_density(&self.path);
+        let log_ratio =
+            self.log_target(&proposal) - log_q_new - (self.log_target(&self.path) - log_q_old);
+        self.moves.0 += 1;
+        // u in (0, 1]: ln u <= log_ratio accepts; NaN or -∞ (range zero) rejects.
+        let u = 1.0 - rng.random::<f64>();
+        if u.ln() <= log_ratio {
+            self.path = proposal;
+            self.moves.1 += 1;
+        }
     }
 
     /// Starts the chain from `path` (`x_0 .. x_n`) as the reference instead of a first
@@ -467,6 +564,94 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     }
 }
 
+/// The linearised joint posterior of the path as a product of backward kernels, the
+/// proposal of the joint path move:
+///
+/// ```text
+/// q(x_{0:n}) = N(x_n; m_n, c P_n) · Π_{k<n} N(x_k; m_k + G_k (x_{k+1} - T m_k), c B_k)
+/// G_k = P_k Tᵀ (T P_k Tᵀ + Q)⁻¹,   B_k = P_k - G_k (T P_k Tᵀ + Q) G_kᵀ
+/// ```
+///
+/// with `(m_k, P_k)` the UKF's filtered beliefs (`k = 0`: the prior) and `c` the
+/// inflation: for `c = 1` the joint Gaussian whose marginals are the unscented RTS
+/// smoother's (Rauch, Tung and Striebel 1965; backward simulation as in Frühwirth-Schnatter
+/// 1994, Carter and Kohn 1994, with the linearisation only in `m_k, P_k`).
+#[derive(Debug, Clone)]
+struct BackwardKernels<const S: usize> {
+    /// `(m_n, factor of c P_n, ln det)`.
+    last: (SVector<f64, S>, SmallCholesky<f64, S>, f64),
+    /// Per `k < n`: `(G_k, m_k - G_k T m_k, factor of c B_k, ln det)`.
+    kernels: Vec<(
+        SMatrix<f64, S, S>,
+        SVector<f64, S>,
+        SmallCholesky<f64, S>,
+        f64,
+    )>,
+}
+
+impl<const S: usize> BackwardKernels<S> {
+    /// `None` where a covariance is not positive definite.
+    fn new<const MD: usize>(
+        dynamics: &LinearGaussian<f64, S, MD>,
+        prior: &Gaussian<f64, S>,
+        filtered: &[Gaussian<f64, S>],
+        c: f64,
+    ) -> Option<Self> {
+        let t = dynamics.transition();
+        let q = dynamics.process_cov();
+        let belief = |k: usize| if k == 0 { prior } else { &filtered[k - 1] };
+        let n = filtered.len();
+        let mut kernels = Vec::with_capacity(n);
+        for k in 0..n {
+            let f = belief(k);
+            let pred = t * f.cov * t.transpose() + q;
+            let pred_chol = SmallCholesky::new(&pred)?;
+            // G = P Tᵀ pred⁻¹ = (pred⁻¹ T P)ᵀ.
+            let g = pred_chol.solve(&(t * f.cov)).transpose();
+            let b = f.cov - g * pred * g.transpose();
+            let b = (b + b.transpose()) * (0.5 * c);
+            let ch = SmallCholesky::new(&b)?;
+            let ld = ch.ln_determinant();
+            kernels.push((g, f.mean - g * t * f.mean, ch, ld));
+        }
+        let f = belief(n);
+        let ch = SmallCholesky::new(&(f.cov * c))?;
+        let ld = ch.ln_determinant();
+        Some(Self {
+            last: (f.mean, ch, ld),
+            kernels,
+        })
+    }
+
+    /// Draws a path into `out` (`n + 1` states); returns `ln q` up to the constant
+    /// [`BackwardKernels::log_density`] drops too.
+    fn draw<R: Rng + ?Sized>(&self, out: &mut [SVector<f64, S>], rng: &mut R) -> f64 {
+        let n = self.kernels.len();
+        let (m, ch, ld) = &self.last;
+        let z = standard_normal::<f64, S, R>(rng);
+        out[n] = m + ch.l() * z;
+        let mut lq = -0.5 * (ld + z.norm_squared());
+        for k in (0..n).rev() {
+            let (g, o, ch, ld) = &self.kernels[k];
+            let z = standard_normal::<f64, S, R>(rng);
+            out[k] = o + g * out[k + 1] + ch.l() * z;
+            lq -= 0.5 * (ld + z.norm_squared());
+        }
+        lq
+    }
+
+    /// `ln q(path)` up to a constant.
+    fn log_density(&self, path: &[SVector<f64, S>]) -> f64 {
+        let n = self.kernels.len();
+        let (m, ch, ld) = &self.last;
+        let mut lq = -0.5 * (ld + ch.mahalanobis(&(path[n] - m)));
+        for (k, (g, o, ch, ld)) in self.kernels.iter().enumerate() {
+            lq -= 0.5 * (ld + ch.mahalanobis(&(path[k] - o - g * path[k + 1])));
+        }
+        lq
+    }
+}
+
 /// `w = exp(log_w - max) / Σ`; false when every weight is zero (or NaN).
 fn normalise(log_w: &[f64], w: &mut [f64]) -> bool {
     let max = log_w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -508,7 +693,9 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     for ParticleGibbs<O, S, MD, M>
 {
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
-        self.sweep(rng)
+        self.sweep(rng)?;
+        self.path_move(rng);
+        Ok(())
     }
 
     fn path(&self) -> &[SVector<f64, S>] {

@@ -63,13 +63,17 @@ fn mixing(settings: ParticleSettings, n: usize, draws: usize) -> (f64, f64, f64)
 /// `timed`: also assert the per-second comparison (wall time: only in the `#[ignore]`
 /// run, never in the default suite on a shared machine, where the load decides it).
 fn compare(n: usize, particles: usize, draws: usize, timed: bool) {
+    // PGAS alone: the variants below differ in the particle kernel only (the joint path
+    // move, the default since the close-pass calibration, is measured last and in
+    // `tests/close_pass_calibration.rs`).
     let base = ParticleSettings {
         particles,
+        path_move_inflation: None,
         ..ParticleSettings::default()
     };
     let variants = [
         (
-            "PGAS, bootstrap proposal, smoother x_0 proposal (default)",
+            "PGAS alone, bootstrap proposal, smoother x_0 proposal",
             base,
         ),
         (
@@ -91,6 +95,13 @@ fn compare(n: usize, particles: usize, draws: usize, timed: bool) {
             ParticleSettings {
                 proposal: Proposal::Linearised,
                 ..base
+            },
+        ),
+        (
+            "PGAS + joint path move (the default)",
+            ParticleSettings {
+                particles,
+                ..ParticleSettings::default()
             },
         ),
     ];
