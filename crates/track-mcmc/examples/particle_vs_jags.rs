@@ -137,12 +137,23 @@ fn write(dir: &Path) -> Result<()> {
     writeln!(data, "x_init_sd <- matrix({}, 4)", r_vector(sd))?;
     std::fs::write(dir.join("data.R"), data)?;
 
-    let (ess, rhat, seconds) = pgas(&c)?;
+    // PGAS alone (the default before the joint path move), for the before/after figure.
+    let alone = ParticleSettings {
+        path_move_inflation: None,
+        ..ParticleSettings::default()
+    };
+    let (ess, rhat, seconds) = pgas(&c, alone)?;
+    println!(
+        "PGAS alone (no path move): bulk ESS of px at t_p {ess:.0} (split R-hat {rhat:.3}) \
+         in {seconds:.2} CPU s = {:.0} ESS/s",
+        ess / seconds
+    );
+    let (ess, rhat, seconds) = pgas(&c, ParticleSettings::default())?;
     let rate = ess / seconds;
     let line = format!("{ess} {seconds}\n");
     std::fs::write(dir.join("pgas.txt"), line)?;
     println!(
-        "PGAS (64 particles, {CHAINS} chains x (100 + 2000) sweeps, one core): \
+        "PGAS + path move (default; 64 particles, {CHAINS} chains x (100 + 2000) sweeps, one core): \
          bulk ESS of px at t_p {ess:.0} (split R-hat {rhat:.3}) in {seconds:.2} CPU s = \
          {rate:.0} ESS/s"
     );
@@ -150,14 +161,8 @@ fn write(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-fn pgas(c: &Case) -> Result<(f64, f64, f64)> {
-    let pg = ParticleGibbs::new(
-        c.model.clone(),
-        c.radar,
-        c.prior,
-        c.fixes.clone(),
-        ParticleSettings::default(),
-    )?;
+fn pgas(c: &Case, settings: ParticleSettings) -> Result<(f64, f64, f64)> {
+    let pg = ParticleGibbs::new(c.model.clone(), c.radar, c.prior, c.fixes.clone(), settings)?;
     let run = RunSettings::default()
         .with_chains(CHAINS)
         .with_iterations(100, 2000)
