@@ -22,19 +22,20 @@
 //! covariance from a handful of draws is far too small: the NEES of 21.7 at k = 1.
 //!
 //! The fix: the joint path move (an independence Metropolis-Hastings step of the whole
-//! path, proposed from the UKF's backward kernels with 1.2 times their covariance and
-//! corrected by the exact nonlinear posterior), interleaved with every PGAS sweep.
+//! path, proposed from the UKF's backward kernels, their covariances times
+//! `DEFAULT_PATH_MOVE_INFLATION` = 1, and corrected by the exact nonlinear posterior),
+//! interleaved with every PGAS sweep.
 //!
 //! Default-suite tests: the default sampler (PGAS + path move) matches the reference, and
 //! its negative control, the same proposal with the Metropolis-Hastings correction
 //! skipped (every proposal accepted: the chain's draws are then the proposal's, whose
-//! marginals are exactly the UKF smoother's with 1.2 times its covariance), must not.
+//! marginals are exactly the UKF smoother's, covariances times the inflation), must not.
 //! Power: with 4 x 1500 draws of ESS >= 1000 per state, the sampler's sds have relative
 //! standard errors of about 2-3 %, the reference's (IS ESS > 5000) about 1-2 %; the
 //! control differs from the exact posterior by its bias (the UKF's, several IS standard
-//! errors on this case, `tests/particle_reference.rs` measures 105 on a closer pass) and
-//! by its sqrt(1.2) = 1.095 wider sds (about 3-4 combined standard errors each): measured
-//! in the printout.
+//! errors on this case, `tests/particle_reference.rs` measures 105 on a closer pass):
+//! measured z 8.8 for the means, 6.3 for the sds against the bound 4.39 (with 1.2 times
+//! the covariance: 8.2 and 14.8).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
 
