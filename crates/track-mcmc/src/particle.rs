@@ -580,13 +580,21 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
 struct BackwardKernels<const S: usize> {
     /// `(m_n, factor of c P_n, ln det)`.
     last: (SVector<f64, S>, SmallCholesky<f64, S>, f64),
-    /// Per `k < n`: `(G_k, m_k - G_k T m_k, factor of c B_k, ln det)`.
-    kernels: Vec<(
-        SMatrix<f64, S, S>,
-        SVector<f64, S>,
-        SmallCholesky<f64, S>,
-        f64,
-    )>,
+    /// Per `k < n`.
+    kernels: Vec<Kernel<S>>,
+}
+
+/// One backward kernel `N(x_k; o_k + G_k x_{k+1}, c B_k)`.
+#[derive(Debug, Clone)]
+struct Kernel<const S: usize> {
+    /// `G_k`.
+    gain: SMatrix<f64, S, S>,
+    /// `o_k = m_k - G_k T m_k`.
+    offset: SVector<f64, S>,
+    /// The factor of `c B_k`.
+    chol: SmallCholesky<f64, S>,
+    /// `ln det(c B_k)`.
+    ln_det: f64,
 }
 
 impl<const S: usize> BackwardKernels<S> {
@@ -612,7 +620,12 @@ impl<const S: usize> BackwardKernels<S> {
             let b = (b + b.transpose()) * (0.5 * c);
             let ch = SmallCholesky::new(&b)?;
             let ld = ch.ln_determinant();
-            kernels.push((g, f.mean - g * t * f.mean, ch, ld));
+            kernels.push(Kernel {
+                gain: g,
+                offset: f.mean - g * t * f.mean,
+                chol: ch,
+                ln_det: ld,
+            });
         }
         let f = belief(n);
         let ch = SmallCholesky::new(&(f.cov * c))?;
@@ -632,10 +645,10 @@ impl<const S: usize> BackwardKernels<S> {
         out[n] = m + ch.l() * z;
         let mut lq = -0.5 * (ld + z.norm_squared());
         for k in (0..n).rev() {
-            let (g, o, ch, ld) = &self.kernels[k];
+            let kn = &self.kernels[k];
             let z = standard_normal::<f64, S, R>(rng);
-            out[k] = o + g * out[k + 1] + ch.l() * z;
-            lq -= 0.5 * (ld + z.norm_squared());
+            out[k] = kn.offset + kn.gain * out[k + 1] + kn.chol.l() * z;
+            lq -= 0.5 * (kn.ln_det + z.norm_squared());
         }
         lq
     }
@@ -645,8 +658,9 @@ impl<const S: usize> BackwardKernels<S> {
         let n = self.kernels.len();
         let (m, ch, ld) = &self.last;
         let mut lq = -0.5 * (ld + ch.mahalanobis(&(path[n] - m)));
-        for (k, (g, o, ch, ld)) in self.kernels.iter().enumerate() {
-            lq -= 0.5 * (ld + ch.mahalanobis(&(path[k] - o - g * path[k + 1])));
+        for (k, kn) in self.kernels.iter().enumerate() {
+            let d = path[k] - kn.offset - kn.gain * path[k + 1];
+            lq -= 0.5 * (kn.ln_det + kn.chol.mahalanobis(&d));
         }
         lq
     }
