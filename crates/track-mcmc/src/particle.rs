@@ -741,3 +741,93 @@ where
     settings.validate()?;
     crate::run_chains(settings, |_, _| Ok(proto.clone()))
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use nalgebra::{Matrix4, Vector4};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use track_core::{ContinuousModel, RangeBearing, simulate_observed};
+
+    fn case() -> (
+        LinearGaussian<f64, 4, 2>,
+        RangeBearing<f64>,
+        Gaussian<f64, 4>,
+        Vec<Fix<f64, 2>>,
+    ) {
+        let c = ContinuousModel::<f64, 4>::viscous(0.05, 1.0).unwrap();
+        let dynamics = LinearGaussian::position_radar(&c, 1.0, 1.0).unwrap();
+        let radar = RangeBearing::new([0.0, 0.0], 5.0, 0.2).unwrap();
+        let prior = Gaussian::new(
+            Vector4::new(-60.0, 40.0, 10.0, 0.0),
+            Matrix4::from_diagonal(&Vector4::new(400.0, 400.0, 4.0, 4.0)),
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let sim = simulate_observed(&&dynamics, &radar, &prior, 8, &mut rng).unwrap();
+        (dynamics, radar, prior, sim.fixes)
+    }
+
+    /// The backward kernels' joint has the unscented RTS smoother's marginals times the
+    /// inflation (the oracle: the library's URTS smoother, a different recursion), by the
+    /// closed-form moments of the kernels' chain `mean_k = o_k + G_k mean_{k+1}`,
+    /// `cov_k = c B_k + G_k cov_{k+1} G_kᵀ`. A wrong gain or a missing inflation of one
+    /// term moves them by far more than the 1e-8 tolerance.
+    #[test]
+    fn backward_kernels_have_the_unscented_smoothers_marginals() {
+        let (dynamics, radar, prior, fixes) = case();
+        let f = NonlinearFilter::new(&dynamics, &radar, Linearisation::default()).unwrap();
+        let out = f.filter(&prior, &fixes).unwrap();
+        let smoothed = f.smooth(&out).unwrap();
+        for c in [1.0, 1.7] {
+            let bk = BackwardKernels::new(&dynamics, &prior, &out.filtered, c).unwrap();
+            let n = fixes.len();
+            let mut mean = bk.last.0;
+            let l = bk.last.1.l();
+            let mut cov = l * l.transpose();
+            for k in (0..=n).rev() {
+                if k < n {
+                    let kn = &bk.kernels[k];
+                    let lb = kn.chol.l();
+                    mean = kn.offset + kn.gain * mean;
+                    cov = lb * lb.transpose() + kn.gain * cov * kn.gain.transpose();
+                }
+                let s = &smoothed.states[k];
+                let scale = s.cov.abs().max();
+                assert!((mean - s.mean).abs().max() < 1e-8 * s.mean.abs().max().max(1.0));
+                assert!(
+                    (cov - s.cov * c).abs().max() < 1e-8 * scale,
+                    "k {k}, c {c}: {cov} vs {}",
+                    s.cov * c
+                );
+                // Negative control: the uninflated smoother is caught at c = 1.7.
+                if c > 1.0 {
+                    assert!((cov - s.cov).abs().max() > 0.1 * scale);
+                }
+            }
+        }
+    }
+
+    /// The density of a drawn path equals the log-density returned with the draw (the MH
+    /// ratio uses both): a sign or factor slip in either breaks the equality.
+    #[test]
+    fn a_drawn_paths_density_is_the_one_returned_with_it() {
+        let (dynamics, radar, prior, fixes) = case();
+        let f = NonlinearFilter::new(&dynamics, &radar, Linearisation::default()).unwrap();
+        let out = f.filter(&prior, &fixes).unwrap();
+        let bk = BackwardKernels::new(&dynamics, &prior, &out.filtered, 1.3).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let mut path = vec![SVector::<f64, 4>::zeros(); fixes.len() + 1];
+        for _ in 0..20 {
+            let lq = bk.draw(&mut path, &mut rng);
+            let again = bk.log_density(&path);
+            assert!(
+                (lq - again).abs() < 1e-9 * lq.abs().max(1.0),
+                "{lq} vs {again}"
+            );
+        }
+    }
+}
