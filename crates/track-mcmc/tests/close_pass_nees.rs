@@ -309,6 +309,32 @@ fn smoothers_are_overconfident_where_the_bearing_is_coarse_against_the_range() {
     }
 }
 
+/// The fast version in the default suite: the 60 m pass over 10 steps and 40 runs
+/// (per-step interval about [2.6, 5.7]). The default sampler must be inside at every
+/// step and the EKF smoother above at some step (its negative control: measured 6.3-10.2
+/// over the full study). Power: the interval's half-width is about 40 % here, the EKF's
+/// excess 60-150 % at every step; the sampler's finite-ESS inflation (ESS about 50 of 400
+/// kept) is about 10 %.
+#[test]
+fn fast_close_pass_the_exact_posterior_is_calibrated_and_the_ekf_smoother_is_not() {
+    let g = Geometry {
+        n: 10,
+        runs: 40,
+        kept: 400,
+        ..BANANA_PASS
+    };
+    let (avg, closest) = study(&g);
+    let (lo, hi) = print(&g, &avg, closest);
+    for (k, v) in avg[3].iter().enumerate() {
+        assert!(
+            (lo..=hi).contains(v),
+            "default sampler's NEES {v} outside [{lo}, {hi}] at k = {}",
+            k + 1
+        );
+    }
+    assert!(avg[0].iter().any(|v| *v > hi), "EKF inside: {:?}", avg[0]);
+}
+
 /// Mixing on the banana pass: ESS per sweep of `x_1` and the path move's acceptance for
 /// a few inflations, on three seeded runs (a diagnostic, printed only).
 #[test]
