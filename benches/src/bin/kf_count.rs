@@ -11,7 +11,8 @@
 //! 100 000, so the setup cancels. The fixes are the 2-D constant-velocity model of
 //! `benches/benches/kf_hand.rs` (`q = 0.5`, `R = 25 I`, `dt = 1`, broad prior), its noise
 //! from a fixed xorshift stream (this binary has no `rand`). Sides: `hand_joseph`,
-//! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`.
+//! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`, and
+//! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -20,7 +21,8 @@ use std::hint::black_box;
 use benches::hand_kf::{self, Model, V2};
 use nalgebra::{Matrix4, Vector2, Vector4};
 use track_core::{
-    ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, SqrtGaussian, SquareRootFilter,
+    ContinuousModel, CovarianceUpdate, Fix, Gaussian, KalmanFilter, LinearGaussian, SqrtGaussian,
+    SquareRootFilter,
 };
 
 /// A uniform draw in (-1, 1) from a xorshift64 state.
@@ -74,7 +76,12 @@ fn main() {
             &structured
         }
     };
-    let out: f64 = match side {
+    let form = if side.ends_with("_upper") {
+        CovarianceUpdate::JosephUpper
+    } else {
+        CovarianceUpdate::Joseph
+    };
+    let out: f64 = match side.trim_end_matches("_upper") {
         "hand_joseph" | "hand_struct_cv" => {
             let m = black_box(&hand);
             let (mut x, mut p) = (prior.mean, prior.cov);
@@ -89,7 +96,7 @@ fn main() {
             x.sum() + p.sum()
         }
         "lib_general_step" | "lib_paper_step" => {
-            let kf = KalmanFilter::new(black_box(model(side)));
+            let kf = KalmanFilter::new(black_box(model(side))).with_covariance_update(form);
             let mut state = prior;
             let mut ll = 0.0;
             for fix in black_box(&fixes) {
@@ -100,7 +107,7 @@ fn main() {
             state.mean.sum() + state.cov.sum() + ll
         }
         "lib_general_lean" | "lib_paper_lean" => {
-            let kf = KalmanFilter::new(black_box(model(side)));
+            let kf = KalmanFilter::new(black_box(model(side))).with_covariance_update(form);
             let mut state = prior;
             for fix in black_box(&fixes) {
                 state = kf.step_lean(&state, fix).unwrap();

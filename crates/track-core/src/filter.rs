@@ -813,7 +813,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
             }
         }
     }
-    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
+    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
         matrix: "innovation covariance",
         step,
     })?;
@@ -880,7 +880,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
 /// two checks can differ only where they themselves pass 1e307, far beyond any
 /// covariance the filter can factor).
 #[inline(always)]
-fn score_or_overflow<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+pub(crate) fn score_or_overflow<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     chol: &SmallCholesky<T, M>,
     nis: T,
     observed: usize,
@@ -922,7 +922,7 @@ fn overflow(step: Option<usize>) -> Error {
 /// which are the blocks of `L P Lᵀ + K R Kᵀ`: the same Joseph form, without its zeros.
 /// For [`CovarianceUpdate::JosephUpper`] (`form`), the covariance is instead
 /// `L P - F Kᵀ` of [`joseph_from`], with `K = [K_p; K_v]`, `C P = [A B]` and
-/// `(L P) Cᵀ` the first `M` columns of `L P`.
+/// `(L P) Cᵀ` the first `M` columns of `L P`: [`crate::hot::update_positions_upper`].
 #[inline(always)]
 fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
@@ -931,13 +931,16 @@ fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
+    if form == CovarianceUpdate::JosephUpper {
+        return crate::hot::update_positions_upper::<T, S, M, SCORE>(model, prior, fix, step);
+    }
     let p = &prior.cov;
     let r = model.obs_cov();
     let a: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let b: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, M + j)]);
     let d: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(M + i, M + j)]);
     let s = a + r;
-    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
+    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
         matrix: "innovation covariance",
         step,
     })?;
@@ -953,25 +956,6 @@ fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     for i in 0..M {
         mean[i] += dp[i];
         mean[M + i] += dv[i];
-    }
-    if form == CovarianceUpdate::JosephUpper {
-        let gain: SMatrix<T, S, M> =
-            SMatrix::from_fn(|i, j| if i < M { kp[(i, j)] } else { kv[(i - M, j)] });
-        let cp: SMatrix<T, M, S> =
-            SMatrix::from_fn(|i, j| if j < M { a[(i, j)] } else { b[(i, j - M)] });
-        let lp = p - gain * cp;
-        let lp_ct: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| lp[(i, j)]);
-        let cov = joseph_from(&lp, &(lp_ct - gain * r), &gain);
-        let nis = chol.mahalanobis(&innovation);
-        let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, M, &mean, step)?;
-        return Ok(Update {
-            posterior: Gaussian { mean, cov },
-            innovation,
-            innovation_cov: s,
-            nis,
-            log_likelihood,
-            observed: M,
-        });
     }
     let i_kp = SMatrix::<T, M, M>::identity() - kp;
     let kp_r = kp * r;

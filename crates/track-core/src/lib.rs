@@ -65,6 +65,7 @@ mod fix;
 mod forecast;
 mod fusion;
 mod gaussian;
+mod hot;
 mod inputs;
 mod linalg;
 mod model;
