@@ -13,6 +13,12 @@
 //! from a fixed xorshift stream (this binary has no `rand`). Sides: `hand_joseph`,
 //! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`, and
 //! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`).
+//!
+//! Issue 17's sides repeat one step from the fixed state of `benches/benches/nonlinear.rs`
+//! (the paper's model, a range-bearing radar about 330 m away; the same state every
+//! step, so each step costs the same): `one_{paper,general}` (`KalmanFilter::step` with
+//! the position fix), `one_{ekf,ukf}` (`NonlinearFilter::step` with the range-bearing
+//! fix).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -21,8 +27,8 @@ use std::hint::black_box;
 use benches::hand_kf::{self, Model, V2};
 use nalgebra::{Matrix4, Vector2, Vector4};
 use track_core::{
-    ContinuousModel, CovarianceUpdate, Fix, Gaussian, KalmanFilter, LinearGaussian, SqrtGaussian,
-    SquareRootFilter,
+    ContinuousModel, CovarianceUpdate, Fix, Gaussian, KalmanFilter, LinearGaussian, Linearisation,
+    NonlinearFilter, RangeBearing, SigmaPoints, SqrtGaussian, SquareRootFilter,
 };
 
 /// A uniform draw in (-1, 1) from a xorshift64 state.
@@ -81,6 +87,11 @@ fn main() {
     } else {
         CovarianceUpdate::Joseph
     };
+    if side.starts_with("one_") {
+        let out = one_step(side, steps);
+        println!("{side} {steps} {out:.6e}");
+        return;
+    }
     let out: f64 = match side.trim_end_matches("_upper") {
         "hand_joseph" | "hand_struct_cv" => {
             let m = black_box(&hand);
@@ -141,4 +152,54 @@ fn main() {
         }
     };
     println!("{side} {steps} {out:.6e}");
+}
+
+/// Issue 17's sides: `steps` times one step from the same state (as the criterion bench).
+fn one_step(side: &str, steps: usize) -> f64 {
+    let model = benches::paper::model().unwrap();
+    let general = model.clone().without_structure();
+    let radar = RangeBearing::new([50.0, -20.0], 5.0, 0.02).unwrap();
+    let a = Matrix4::new(
+        3.0, 0.0, 0.0, 0.0, 0.4, 2.5, 0.0, 0.0, 0.3, 0.1, 0.8, 0.0, -0.2, 0.4, 0.1, 0.6,
+    );
+    let x = Gaussian::new(Vector4::new(-250.0, 120.0, 2.0, -8.0), a * a.transpose()).unwrap();
+    let linear_fix = Fix::full(Vector2::new(-246.0, 112.0));
+    let rb_fix = Fix::full(Vector2::new(330.0, 2.70));
+    let mut out = 0.0;
+    match side {
+        "one_paper" | "one_general" => {
+            let kf = KalmanFilter::new(if side == "one_paper" {
+                &model
+            } else {
+                &general
+            });
+            for _ in 0..steps {
+                out += kf
+                    .step(black_box(&x), black_box(&linear_fix))
+                    .unwrap()
+                    .posterior
+                    .cov[(0, 0)];
+            }
+        }
+        "one_ekf" | "one_ukf" => {
+            let lin = if side == "one_ekf" {
+                Linearisation::Extended
+            } else {
+                Linearisation::Unscented(SigmaPoints::default())
+            };
+            let f = NonlinearFilter::new(&model, &radar, lin).unwrap();
+            for _ in 0..steps {
+                out += f
+                    .step(black_box(&x), black_box(&rb_fix))
+                    .unwrap()
+                    .posterior
+                    .cov[(0, 0)];
+            }
+        }
+        other => {
+            eprintln!("kf_count: unknown side {other}");
+            std::process::exit(2);
+        }
+    }
+    out
 }

@@ -677,7 +677,7 @@ fn congruence_upper<T: Real, const S: usize>(
 
 /// Copies the upper triangle onto the lower one.
 #[inline(always)]
-fn mirror_upper<T: Real, const S: usize>(m: &mut SMatrix<T, S, S>) {
+pub(crate) fn mirror_upper<T: Real, const S: usize>(m: &mut SMatrix<T, S, S>) {
     for j in 0..S {
         for i in (j + 1)..S {
             m[(i, j)] = m[(j, i)];
@@ -703,7 +703,7 @@ fn mirror_upper<T: Real, const S: usize>(m: &mut SMatrix<T, S, S>) {
 /// A lost component `j` has a zero column `j` of `K`, so column `j` of `F` is not used:
 /// the reduced update.
 #[inline(always)]
-fn joseph_from<T: Real, const S: usize, const M: usize>(
+pub(crate) fn joseph_from<T: Real, const S: usize, const M: usize>(
     lp: &SMatrix<T, S, S>,
     f: &SMatrix<T, S, M>,
     k: &SMatrix<T, S, M>,

@@ -636,7 +636,7 @@ pub fn sigma_points_of<T: Real, const S: usize>(
     points: &SigmaPoints<T>,
 ) -> Result<(Vec<SVector<T, S>>, SigmaWeights<T>)> {
     let w = points.weights(S)?;
-    let (center, others) = sigma_points(belief, &w).ok_or(Error::NotPositiveDefinite {
+    let (center, others) = sigma_points(belief, &w).ok_or_else(|| Error::NotPositiveDefinite {
         matrix: "covariance of the sigma points",
         step: None,
     })?;
@@ -738,16 +738,19 @@ fn linearised_update<T: Real, const S: usize, const M: usize>(
     let mut pht: SMatrix<T, S, M> = p * h.transpose();
     let mut s: SMatrix<T, M, M> = h * pht + r;
     mask(fix, &mut innovation, &mut pht, &mut s);
-    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
+    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
         matrix: "innovation covariance",
         step,
     })?;
     let gain: SMatrix<T, S, M> = chol.solve(&pht.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
-    // Joseph: (I - K H) P (I - K H)ᵀ + K R Kᵀ; a lost component's gain column is zero,
-    // so its row of H and its entries of R drop out.
-    let a = SMatrix::<T, S, S>::identity() - gain * h;
-    let cov = a * p * a.transpose() + gain * r * gain.transpose();
+    // Joseph: (I - K H) P (I - K H)ᵀ + K R Kᵀ, evaluated as the linear filter's dense
+    // path does (`joseph_from`: L P - F Kᵀ on the upper triangle, mirrored, with
+    // L P = P - K (H P), F = (L P) Hᵀ - K R; issue 17: 208 multiplications to 100);
+    // a lost component's gain column is zero, so its row of H and its entries of R drop
+    // out.
+    let lp = p - gain * pht.transpose();
+    let cov = crate::filter::joseph_from(&lp, &(lp * h.transpose() - gain * r), &gain);
     finish(mean, cov, innovation, s, &chol, fix, observed, step)
 }
 
@@ -760,17 +763,14 @@ fn unscented_update<T: Real, const S: usize, const M: usize, O: Observation<T, S
     observed: usize,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    let (center, others) = sigma_points(prior, w).ok_or(Error::NotPositiveDefinite {
+    let (center, others) = sigma_points(prior, w).ok_or_else(|| Error::NotPositiveDefinite {
         matrix: "predicted covariance",
         step,
     })?;
-    let y0 = observation.measure(&center).map_err(|e| at_step(step, e))?;
     let mut ys = [[SVector::<T, M>::zeros(); S]; 2];
-    for (side, pts) in ys.iter_mut().zip(&others) {
-        for (y, x) in side.iter_mut().zip(pts) {
-            *y = observation.measure(x).map_err(|e| at_step(step, e))?;
-        }
-    }
+    let y0 = observation
+        .measure_around(&center, others.as_flattened(), ys.as_flattened_mut())
+        .map_err(|e| at_step(step, e))?;
     let flat_y = ys.as_flattened();
     let y_hat = observation.weighted_mean(&y0, w.mean0, flat_y, w.other);
     let d0 = observation.residual(&y0, &y_hat);
@@ -785,13 +785,24 @@ fn unscented_update<T: Real, const S: usize, const M: usize, O: Observation<T, S
     let mut s = symmetrise(&s);
     let mut innovation = observation.residual(fix.value(), &y_hat);
     mask(fix, &mut innovation, &mut cross, &mut s);
-    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
+    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
         matrix: "innovation covariance",
         step,
     })?;
     let gain: SMatrix<T, S, M> = chol.solve(&cross.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
-    let cov = prior.cov - gain * s * gain.transpose();
+    // P - (K S) Kᵀ on the upper triangle, mirrored (exactly symmetric).
+    let ks = gain * s;
+    let mut cov = prior.cov;
+    for j in 0..S {
+        for l in 0..M {
+            let kjl = gain[(j, l)];
+            for i in 0..=j {
+                cov[(i, j)] -= ks[(i, l)] * kjl;
+            }
+        }
+    }
+    crate::filter::mirror_upper(&mut cov);
     finish(mean, cov, innovation, s, &chol, fix, observed, step)
 }
 
@@ -834,7 +845,7 @@ fn finish<T: Real, const S: usize, const M: usize>(
 ) -> Result<Update<T, S, M>> {
     let nis = chol.mahalanobis(&innovation);
     let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
-    let cov = symmetrise(&cov);
+    // Both updates form `cov` exactly symmetric (upper triangle mirrored).
     if !(log_likelihood + mean.sum() + cov.sum()).is_finite() {
         return Err(Error::NonFinite {
             what: "filtered state (a fix too large to condition on)",

@@ -41,6 +41,28 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
     /// [`Error::ObservationUndefined`] where it is not defined.
     fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>>;
 
+    /// `h(center)`, and `ys[i] = h(xs[i])` for points close to `center` (the UKF's
+    /// sigma points), `ys` at least as long as `xs`. The default is
+    /// [`Observation::measure`] of each; an implementation may exploit the points'
+    /// closeness, equal to `measure` to rounding ([`RangeBearing`] measures the bearings
+    /// relative to the centre's).
+    ///
+    /// # Errors
+    ///
+    /// As [`Observation::measure`], at the centre or the first point where it fails.
+    fn measure_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, M>],
+    ) -> Result<SVector<T, M>> {
+        let y0 = self.measure(center)?;
+        for (y, x) in ys.iter_mut().zip(xs) {
+            *y = self.measure(x)?;
+        }
+        Ok(y0)
+    }
+
     /// The measurement noise covariance `R` (positive definite).
     fn noise_cov(&self) -> &SMatrix<T, M, M>;
 
@@ -79,12 +101,17 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
         }
         for (i, &a) in angular.iter().enumerate() {
             if a {
-                let (mut s, mut co) = (center[i].sin() * w0, center[i].cos() * w0);
+                // atan2(Σ w sin θ, Σ w cos θ), rotated by the centre's angle θ₀ (the sums
+                // rotate with it): θ₀ + atan2(Σ w sin(θ - θ₀), Σ w cos(θ - θ₀)), the
+                // differences small angles (`hot::sin_cos_small`).
+                let a0 = center[i];
+                let (mut s, mut co) = (T::zero(), w0);
                 for p in others {
-                    s += p[i].sin() * wi;
-                    co += p[i].cos() * wi;
+                    let (sd, cd) = crate::hot::sin_cos_small(wrap_angle(p[i] - a0));
+                    s += sd * wi;
+                    co += cd * wi;
                 }
-                mean[i] = wrap_angle(s.atan2(co));
+                mean[i] = wrap_angle(a0 + crate::hot::atan2_small(s, co));
             }
         }
         mean
@@ -99,6 +126,14 @@ impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> 
     }
     fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
         (**self).jacobian(x)
+    }
+    fn measure_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, M>],
+    ) -> Result<SVector<T, M>> {
+        (**self).measure_around(center, xs, ys)
     }
     fn noise_cov(&self) -> &SMatrix<T, M, M> {
         (**self).noise_cov()
@@ -128,6 +163,14 @@ impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> 
     }
     fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
         (**self).jacobian(x)
+    }
+    fn measure_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, M>],
+    ) -> Result<SVector<T, M>> {
+        (**self).measure_around(center, xs, ys)
     }
     fn noise_cov(&self) -> &SMatrix<T, M, M> {
         (**self).noise_cov()
@@ -310,6 +353,28 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, 2>> {
         let (dx, dy, r2) = self.offset(x)?;
         Ok(SVector::<T, 2>::new(r2.sqrt(), wrap_angle(dy.atan2(dx))))
+    }
+
+    /// Each bearing as the centre's plus the rotation from the centre's direction `u₀`
+    /// to the point's `u`, `atan2(u₀ × u, u₀ · u)`: a small angle for sigma points,
+    /// taken by a polynomial (`hot::atan2_small`; libm's `atan2` beyond a tenth of a
+    /// radian and behind the radar), so one `atan2` call for all points. Equal to
+    /// [`Observation::measure`] to rounding (`tests/hot_trig.rs`); the centre's
+    /// measurement is `measure`'s bit for bit.
+    fn measure_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, 2>],
+    ) -> Result<SVector<T, 2>> {
+        let (dx0, dy0, r20) = self.offset(center)?;
+        let theta0 = dy0.atan2(dx0);
+        for (y, x) in ys.iter_mut().zip(xs) {
+            let (dx, dy, r2) = self.offset(x)?;
+            let phi = crate::hot::atan2_small(dx0 * dy - dy0 * dx, dx0 * dx + dy0 * dy);
+            *y = SVector::<T, 2>::new(r2.sqrt(), wrap_angle(theta0 + phi));
+        }
+        Ok(SVector::<T, 2>::new(r20.sqrt(), wrap_angle(theta0)))
     }
 
     #[inline]
