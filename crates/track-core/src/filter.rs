@@ -813,10 +813,13 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
             }
         }
     }
-    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
-        matrix: "innovation covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
     // Kᵀ = S⁻¹ (P Cᵀ)ᵀ.
     let gain: SMatrix<T, S, M> = chol.solve(&pct.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
@@ -940,10 +943,13 @@ fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     let b: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, M + j)]);
     let d: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(M + i, M + j)]);
     let s = a + r;
-    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
-        matrix: "innovation covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
     // K_pᵀ = S⁻¹ A, K_vᵀ = S⁻¹ B (A and S symmetric).
     let kp_t = chol.solve(&a);
     let kv_t = chol.solve(&b);

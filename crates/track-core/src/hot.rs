@@ -51,10 +51,13 @@ pub(crate) fn update_positions_upper<T: Real, const S: usize, const M: usize, co
     let p = &prior.cov;
     let r = model.obs_cov();
     let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
-    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
-        matrix: "innovation covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
     // C P (M x S) and Kᵀ = S⁻¹ C P.
     let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let kt = chol.solve(&cp);

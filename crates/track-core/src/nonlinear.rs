@@ -636,10 +636,13 @@ pub fn sigma_points_of<T: Real, const S: usize>(
     points: &SigmaPoints<T>,
 ) -> Result<(Vec<SVector<T, S>>, SigmaWeights<T>)> {
     let w = points.weights(S)?;
-    let (center, others) = sigma_points(belief, &w).ok_or_else(|| Error::NotPositiveDefinite {
-        matrix: "covariance of the sigma points",
-        step: None,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some((center, others)) = sigma_points(belief, &w) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "covariance of the sigma points",
+            step: None,
+        });
+    };
     let mut v = Vec::with_capacity(2 * S + 1);
     v.push(center);
     v.extend_from_slice(others.as_flattened());
@@ -738,10 +741,13 @@ fn linearised_update<T: Real, const S: usize, const M: usize>(
     let mut pht: SMatrix<T, S, M> = p * h.transpose();
     let mut s: SMatrix<T, M, M> = h * pht + r;
     mask(fix, &mut innovation, &mut pht, &mut s);
-    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
-        matrix: "innovation covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
     let gain: SMatrix<T, S, M> = chol.solve(&pht.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
     // Joseph: (I - K H) P (I - K H)ᵀ + K R Kᵀ, evaluated as the linear filter's dense
@@ -763,10 +769,13 @@ fn unscented_update<T: Real, const S: usize, const M: usize, O: Observation<T, S
     observed: usize,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    let (center, others) = sigma_points(prior, w).ok_or_else(|| Error::NotPositiveDefinite {
-        matrix: "predicted covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some((center, others)) = sigma_points(prior, w) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "predicted covariance",
+            step,
+        });
+    };
     let mut ys = [[SVector::<T, M>::zeros(); S]; 2];
     let y0 = observation
         .measure_around(&center, others.as_flattened(), ys.as_flattened_mut())
@@ -785,10 +794,13 @@ fn unscented_update<T: Real, const S: usize, const M: usize, O: Observation<T, S
     let mut s = symmetrise(&s);
     let mut innovation = observation.residual(fix.value(), &y_hat);
     mask(fix, &mut innovation, &mut cross, &mut s);
-    let chol = SmallCholesky::new(&s).ok_or_else(|| Error::NotPositiveDefinite {
-        matrix: "innovation covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
     let gain: SMatrix<T, S, M> = chol.solve(&cross.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
     // P - (K S) Kᵀ on the upper triangle, mirrored (exactly symmetric).
