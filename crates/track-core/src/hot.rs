@@ -5,17 +5,21 @@
 //! so that LLVM keeps the small matrices in registers and does no work on entries that
 //! are known zeros or mirror images. Why each exists, with the instruction counts that
 //! justified it (callgrind, `benches/src/bin/kf_count.rs`, profile `bench-lto`; see
-//! `docs/benchmarks/track-core.md`, "issue 14 and 17, session K"):
+//! `docs/benchmarks/track-core.md`, "Issues 14 and 17, session K"):
 //!
 //! - [`update_positions_upper`]: the update of [`crate::CovarianceUpdate::JosephUpper`]
 //!   for the paper's radar `C = [I 0]` (a full fix of the positions). Joseph's form as
 //!   `L P - F Kᵀ` ([`crate::filter`]'s `joseph_from`), with `L P` formed only on the
 //!   entries the form reads (the upper triangle and the first `M` columns) and `Kᵀ` kept
-//!   transposed (rows of `C P` solved in place), so no `S x S` product is formed.
-//!   Issue 14's target (the paper-structure step at most 1.0x the hand-written
-//!   `step_struct_cv`, which uses the short form `P - K C P`) is measured on it.
+//!   transposed (rows of `C P` solved in place), so no `S x S` product is formed: a lean
+//!   paper step of 499-560 instructions against 533 before (the range is codegen of
+//!   binaries that differ elsewhere). Issue 14's target (the paper-structure step at
+//!   most 1.0x the hand-written `step_struct_cv`, 374, which uses the short form
+//!   `P - K C P`) is not met by it: Joseph's form needs about twice the short form's
+//!   multiplications.
 //! - [`sin_cos_small`] and [`atan2_small`]: the trigonometry of the UKF's sigma points on
-//!   a range-bearing radar (issue 17), where libm's calls were 60 % of the step.
+//!   a range-bearing radar (issue 17), where libm's calls were 60 % of the step: the UKF
+//!   step 4097 -> 2333 instructions, 2.72x the general linear step (target 3x).
 
 use nalgebra::{SMatrix, SVector};
 
