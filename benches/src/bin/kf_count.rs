@@ -11,7 +11,14 @@
 //! 100 000, so the setup cancels. The fixes are the 2-D constant-velocity model of
 //! `benches/benches/kf_hand.rs` (`q = 0.5`, `R = 25 I`, `dt = 1`, broad prior), its noise
 //! from a fixed xorshift stream (this binary has no `rand`). Sides: `hand_joseph`,
-//! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`.
+//! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`, and
+//! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`).
+//!
+//! Issue 17's sides repeat one step from the fixed state of `benches/benches/nonlinear.rs`
+//! (the paper's model, a range-bearing radar about 330 m away; the same state every
+//! step, so each step costs the same): `one_{paper,general}` (`KalmanFilter::step` with
+//! the position fix), `one_{ekf,ukf}` (`NonlinearFilter::step` with the range-bearing
+//! fix).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -20,7 +27,8 @@ use std::hint::black_box;
 use benches::hand_kf::{self, Model, V2};
 use nalgebra::{Matrix4, Vector2, Vector4};
 use track_core::{
-    ContinuousModel, Fix, Gaussian, KalmanFilter, LinearGaussian, SqrtGaussian, SquareRootFilter,
+    ContinuousModel, CovarianceUpdate, Fix, Gaussian, KalmanFilter, LinearGaussian, Linearisation,
+    NonlinearFilter, RangeBearing, SigmaPoints, SqrtGaussian, SquareRootFilter,
 };
 
 /// A uniform draw in (-1, 1) from a xorshift64 state.
@@ -74,7 +82,17 @@ fn main() {
             &structured
         }
     };
-    let out: f64 = match side {
+    let form = if side.ends_with("_upper") {
+        CovarianceUpdate::JosephUpper
+    } else {
+        CovarianceUpdate::Joseph
+    };
+    if side.starts_with("one_") {
+        let out = one_step(side, steps);
+        println!("{side} {steps} {out:.6e}");
+        return;
+    }
+    let out: f64 = match side.trim_end_matches("_upper") {
         "hand_joseph" | "hand_struct_cv" => {
             let m = black_box(&hand);
             let (mut x, mut p) = (prior.mean, prior.cov);
@@ -89,7 +107,7 @@ fn main() {
             x.sum() + p.sum()
         }
         "lib_general_step" | "lib_paper_step" => {
-            let kf = KalmanFilter::new(black_box(model(side)));
+            let kf = KalmanFilter::new(black_box(model(side))).with_covariance_update(form);
             let mut state = prior;
             let mut ll = 0.0;
             for fix in black_box(&fixes) {
@@ -100,7 +118,7 @@ fn main() {
             state.mean.sum() + state.cov.sum() + ll
         }
         "lib_general_lean" | "lib_paper_lean" => {
-            let kf = KalmanFilter::new(black_box(model(side)));
+            let kf = KalmanFilter::new(black_box(model(side))).with_covariance_update(form);
             let mut state = prior;
             for fix in black_box(&fixes) {
                 state = kf.step_lean(&state, fix).unwrap();
@@ -134,4 +152,54 @@ fn main() {
         }
     };
     println!("{side} {steps} {out:.6e}");
+}
+
+/// Issue 17's sides: `steps` times one step from the same state (as the criterion bench).
+fn one_step(side: &str, steps: usize) -> f64 {
+    let model = benches::paper::model().unwrap();
+    let general = model.clone().without_structure();
+    let radar = RangeBearing::new([50.0, -20.0], 5.0, 0.02).unwrap();
+    let a = Matrix4::new(
+        3.0, 0.0, 0.0, 0.0, 0.4, 2.5, 0.0, 0.0, 0.3, 0.1, 0.8, 0.0, -0.2, 0.4, 0.1, 0.6,
+    );
+    let x = Gaussian::new(Vector4::new(-250.0, 120.0, 2.0, -8.0), a * a.transpose()).unwrap();
+    let linear_fix = Fix::full(Vector2::new(-246.0, 112.0));
+    let rb_fix = Fix::full(Vector2::new(330.0, 2.70));
+    let mut out = 0.0;
+    match side {
+        "one_paper" | "one_general" => {
+            let kf = KalmanFilter::new(if side == "one_paper" {
+                &model
+            } else {
+                &general
+            });
+            for _ in 0..steps {
+                out += kf
+                    .step(black_box(&x), black_box(&linear_fix))
+                    .unwrap()
+                    .posterior
+                    .cov[(0, 0)];
+            }
+        }
+        "one_ekf" | "one_ukf" => {
+            let lin = if side == "one_ekf" {
+                Linearisation::Extended
+            } else {
+                Linearisation::Unscented(SigmaPoints::default())
+            };
+            let f = NonlinearFilter::new(&model, &radar, lin).unwrap();
+            for _ in 0..steps {
+                out += f
+                    .step(black_box(&x), black_box(&rb_fix))
+                    .unwrap()
+                    .posterior
+                    .cov[(0, 0)];
+            }
+        }
+        other => {
+            eprintln!("kf_count: unknown side {other}");
+            std::process::exit(2);
+        }
+    }
+    out
 }

@@ -677,7 +677,7 @@ fn congruence_upper<T: Real, const S: usize>(
 
 /// Copies the upper triangle onto the lower one.
 #[inline(always)]
-fn mirror_upper<T: Real, const S: usize>(m: &mut SMatrix<T, S, S>) {
+pub(crate) fn mirror_upper<T: Real, const S: usize>(m: &mut SMatrix<T, S, S>) {
     for j in 0..S {
         for i in (j + 1)..S {
             m[(i, j)] = m[(j, i)];
@@ -703,7 +703,7 @@ fn mirror_upper<T: Real, const S: usize>(m: &mut SMatrix<T, S, S>) {
 /// A lost component `j` has a zero column `j` of `K`, so column `j` of `F` is not used:
 /// the reduced update.
 #[inline(always)]
-fn joseph_from<T: Real, const S: usize, const M: usize>(
+pub(crate) fn joseph_from<T: Real, const S: usize, const M: usize>(
     lp: &SMatrix<T, S, S>,
     f: &SMatrix<T, S, M>,
     k: &SMatrix<T, S, M>,
@@ -813,10 +813,13 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
             }
         }
     }
-    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
-        matrix: "innovation covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
     // Kᵀ = S⁻¹ (P Cᵀ)ᵀ.
     let gain: SMatrix<T, S, M> = chol.solve(&pct.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
@@ -880,7 +883,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
 /// two checks can differ only where they themselves pass 1e307, far beyond any
 /// covariance the filter can factor).
 #[inline(always)]
-fn score_or_overflow<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+pub(crate) fn score_or_overflow<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     chol: &SmallCholesky<T, M>,
     nis: T,
     observed: usize,
@@ -922,7 +925,7 @@ fn overflow(step: Option<usize>) -> Error {
 /// which are the blocks of `L P Lᵀ + K R Kᵀ`: the same Joseph form, without its zeros.
 /// For [`CovarianceUpdate::JosephUpper`] (`form`), the covariance is instead
 /// `L P - F Kᵀ` of [`joseph_from`], with `K = [K_p; K_v]`, `C P = [A B]` and
-/// `(L P) Cᵀ` the first `M` columns of `L P`.
+/// `(L P) Cᵀ` the first `M` columns of `L P`: [`crate::hot::update_positions_upper`].
 #[inline(always)]
 fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
@@ -931,16 +934,22 @@ fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
+    if form == CovarianceUpdate::JosephUpper {
+        return crate::hot::update_positions_upper::<T, S, M, SCORE>(model, prior, fix, step);
+    }
     let p = &prior.cov;
     let r = model.obs_cov();
     let a: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let b: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, M + j)]);
     let d: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(M + i, M + j)]);
     let s = a + r;
-    let chol = SmallCholesky::new(&s).ok_or(Error::NotPositiveDefinite {
-        matrix: "innovation covariance",
-        step,
-    })?;
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
     // K_pᵀ = S⁻¹ A, K_vᵀ = S⁻¹ B (A and S symmetric).
     let kp_t = chol.solve(&a);
     let kv_t = chol.solve(&b);
@@ -953,25 +962,6 @@ fn update_positions<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     for i in 0..M {
         mean[i] += dp[i];
         mean[M + i] += dv[i];
-    }
-    if form == CovarianceUpdate::JosephUpper {
-        let gain: SMatrix<T, S, M> =
-            SMatrix::from_fn(|i, j| if i < M { kp[(i, j)] } else { kv[(i - M, j)] });
-        let cp: SMatrix<T, M, S> =
-            SMatrix::from_fn(|i, j| if j < M { a[(i, j)] } else { b[(i, j - M)] });
-        let lp = p - gain * cp;
-        let lp_ct: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| lp[(i, j)]);
-        let cov = joseph_from(&lp, &(lp_ct - gain * r), &gain);
-        let nis = chol.mahalanobis(&innovation);
-        let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, M, &mean, step)?;
-        return Ok(Update {
-            posterior: Gaussian { mean, cov },
-            innovation,
-            innovation_cov: s,
-            nis,
-            log_likelihood,
-            observed: M,
-        });
     }
     let i_kp = SMatrix::<T, M, M>::identity() - kp;
     let kp_r = kp * r;
