@@ -16,6 +16,111 @@ use crate::plan::{Outcome, Plan, StartPoint, Stats, Termination};
 use crate::planner::{Observer, Planner};
 use crate::problem::Problem;
 use crate::scenarios::PlanningScenarios;
+use crate::seed::Rendezvous;
+
+/// Draws of one drone's commands (random shooting, the cross-entropy method) before a
+/// candidate whose drone cannot be placed in the airspace is given up.
+const DRONE_DRAWS: usize = 100;
+
+/// Candidates given up per evaluation, at most, before a baseline stops drawing: the
+/// search always ends, on a problem whose admissible set is tiny or empty too.
+const CANDIDATE_DRAWS: usize = 20;
+
+/// The airspace check of a baseline's candidate, built one drone at a time: drone `i`'s
+/// path under `commands` (its `T` commands) keeps out of every no-fly zone and clears the
+/// drones `0..i` already placed (`prior_states[j (T + 1) + k]`, `prior_commands[j T +
+/// k]`) by the separation at every instant; `states` receives drone `i`'s mean states
+/// `0..=T`. The exact checks of [`crate::no_fly`] and [`crate::separation`], the same the
+/// plan is finally held to, so that a plan assembled from admissible drones is admissible.
+fn drone_admissible<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    i: usize,
+    commands: &[Command<D>],
+    (prior_states, prior_commands): (&[SVector<f64, S>], &[Command<D>]),
+    states: &mut Vec<SVector<f64, S>>,
+) -> Result<bool> {
+    let t = problem.horizon();
+    let start = problem.starts()[i].mean;
+    if problem.zone_violation(i, &start, commands)?.is_some() {
+        return Ok(false);
+    }
+    if problem.separation().is_none() {
+        return Ok(true);
+    }
+    states.clear();
+    states.resize(t + 1, start);
+    problem.model(i).mean_path_into(&start, commands, &mut states[1..])?;
+    for j in 0..i {
+        let other = (
+            problem.model(j),
+            &prior_states[j * (t + 1)..(j + 1) * (t + 1)],
+            &prior_commands[j * t..(j + 1) * t],
+        );
+        let req = crate::separation::required(problem, i, j);
+        if crate::separation::pair_clear((problem.model(i), states, commands), other, 0, req)
+            .is_some()
+        {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// Whether the problem has an airspace (zones or a separation) the baselines must keep.
+fn has_airspace<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+) -> bool {
+    problem.no_fly().is_some() || problem.separation().is_some()
+}
+
+/// A candidate built one drone at a time under the airspace: the states and commands of
+/// the drones placed so far, drone-major.
+struct Placed<const S: usize, const D: usize> {
+    states: Vec<SVector<f64, S>>,
+    commands: Vec<Command<D>>,
+    scratch: Vec<SVector<f64, S>>,
+}
+
+impl<const S: usize, const D: usize> Placed<S, D> {
+    fn new() -> Self {
+        Self {
+            states: Vec::new(),
+            commands: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    fn clear(&mut self) {
+        self.states.clear();
+        self.commands.clear();
+    }
+
+    /// Places drone `i = self.drones()` on `commands` when they are admissible against
+    /// the drones placed before it; `Ok(false)` (nothing placed) otherwise.
+    fn try_place<U: Utility<D> + ?Sized>(
+        &mut self,
+        problem: &Problem<'_, U, S, D>,
+        commands: &[Command<D>],
+    ) -> Result<bool> {
+        let i = self.commands.len() / problem.horizon().max(1);
+        if has_airspace(problem)
+            && !drone_admissible(
+                problem,
+                i,
+                commands,
+                (&self.states, &self.commands),
+                &mut self.scratch,
+            )?
+        {
+            return Ok(false);
+        }
+        if problem.separation().is_some() {
+            self.states.extend_from_slice(&self.scratch);
+        }
+        self.commands.extend_from_slice(commands);
+        Ok(true)
+    }
+}
 
 /// The greedy baseline: one drone at a time, in index order, each choosing its commands
 /// with the drones before it fixed and the drones after it coasting (zero commands).
@@ -91,34 +196,60 @@ impl<const S: usize, const D: usize> Planner<S, D> for Greedy {
         let mut engine = Engine::new(problem, scenarios)?;
         let (t, nd) = (problem.horizon(), problem.drones());
         let means: Vec<SVector<f64, S>> = problem.starts().iter().map(|g| g.mean).collect();
-        let mut table = RendezvousTable::new();
-        table.compute_into(
-            problem.models(),
-            &means,
-            &problem.target_means(),
-            &self.follow,
-        )?;
+        let points = problem.target_means();
+        // The seed's command sets: `S_ij` towards each drone's station under a
+        // separation, repaired around the no-fly zones (the plain table without either).
+        let table = Rendezvous::compute(problem, &means, &points, &self.follow)?;
+        let options = crate::no_fly::seed_options(problem, &table, &points, &self.follow)?;
+        let option = |i: usize, j: usize| &options.commands[(i * t + j - 1) * t..][..t];
         let mut inc = engine.incumbent(vec![Command::zero(); nd * t])?;
         let mut stats = Stats::default();
         let mut assignment = Vec::with_capacity(nd);
         let mut termination = Termination::NoImprovement;
         let share = self.max_evaluations.saturating_sub(1 + nd * t) / nd;
+        let airspace = has_airspace(problem);
+        let mut scratch = Vec::new();
         for i in 0..nd {
+            // Under an airspace drone i is held to the zones and to the drones before it
+            // (final: greedy never revisits them); the drones after it are checked
+            // against it in their turn. Coasting is kept only when it is admissible.
+            let mut admissible = |engine_inc: &Incumbent<S, D>, commands: &[Command<D>]| {
+                if !airspace {
+                    return Ok::<bool, Error>(true);
+                }
+                drone_admissible(
+                    problem,
+                    i,
+                    commands,
+                    (&engine_inc.states, &engine_inc.commands),
+                    &mut scratch,
+                )
+            };
+            let mut placed = admissible(&inc, &inc.commands[i * t..(i + 1) * t])?;
             let mut chosen = None;
             for j in 1..=t {
                 if engine.evaluations >= self.max_evaluations {
                     break;
                 }
-                let plan = table.plan(i, j).ok_or(Error::Internal(
-                    "the rendezvous table has no command set S_ij for a step 1..=T",
-                ))?;
+                let plan = option(i, j);
+                if !admissible(&inc, plan)? {
+                    stats.airspace_rejections += 1;
+                    continue;
+                }
                 let mut commands = inc.commands.clone();
                 commands[i * t..(i + 1) * t].copy_from_slice(plan);
                 let cand = engine.incumbent(commands)?;
-                if cand.mean() > inc.mean() {
+                if !placed || cand.mean() > inc.mean() {
                     inc = cand;
                     chosen = Some(j);
+                    placed = true;
                 }
+            }
+            if !placed {
+                return Err(Error::NoAdmissibleCandidate {
+                    planner: "greedy",
+                    draws: t + 1,
+                });
             }
             assignment.push(chosen);
             let budget = share.min(self.max_evaluations.saturating_sub(engine.evaluations));
@@ -198,27 +329,48 @@ impl<const S: usize, const D: usize> Planner<S, D> for RandomShooting {
         let mut engine = Engine::new(problem, scenarios)?;
         let (t, nd) = (problem.horizon(), problem.drones());
         let mut best: Option<Incumbent<S, D>> = None;
-        for _ in 0..self.max_evaluations {
-            let mut commands = Vec::with_capacity(nd * t);
-            for i in 0..nd {
+        let mut stats = Stats::default();
+        let mut placed = Placed::new();
+        let mut drone = Vec::with_capacity(t);
+        let max_draws = self.max_evaluations.saturating_mul(CANDIDATE_DRAWS);
+        let mut draws = 0usize;
+        while engine.evaluations < self.max_evaluations && draws < max_draws {
+            draws += 1;
+            placed.clear();
+            'drones: for i in 0..nd {
                 let model = problem.model(i);
                 let bound = model.speed_limit().command_bound();
-                for _ in 0..t {
-                    let v = loop {
-                        let v = SVector::<f64, D>::from_fn(|_, _| 2.0 * rng.random::<f64>() - 1.0);
-                        if v.norm_squared() <= 1.0 {
-                            break v;
-                        }
-                    };
-                    commands.push(model.clamped_command(v * bound)?);
+                for _ in 0..DRONE_DRAWS {
+                    drone.clear();
+                    for _ in 0..t {
+                        let v = loop {
+                            let v =
+                                SVector::<f64, D>::from_fn(|_, _| 2.0 * rng.random::<f64>() - 1.0);
+                            if v.norm_squared() <= 1.0 {
+                                break v;
+                            }
+                        };
+                        drone.push(model.clamped_command(v * bound)?);
+                    }
+                    if placed.try_place(problem, &drone)? {
+                        continue 'drones;
+                    }
                 }
+                break;
             }
-            let cand = engine.incumbent(commands)?;
+            if placed.commands.len() < nd * t {
+                stats.airspace_rejections += 1;
+                continue;
+            }
+            let cand = engine.incumbent(placed.commands.clone())?;
             if best.as_ref().is_none_or(|b| cand.mean() > b.mean()) {
                 best = Some(cand);
             }
         }
-        let inc = best.ok_or(Error::Internal("random shooting evaluated no candidate"))?;
+        let inc = best.ok_or(Error::NoAdmissibleCandidate {
+            planner: "random shooting",
+            draws,
+        })?;
         let termination = Termination::BudgetExhausted {
             evaluations: engine.evaluations,
         };
@@ -227,7 +379,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for RandomShooting {
             inc,
             None,
             termination,
-            Stats::default(),
+            stats,
             observer,
             StartPoint::Coast,
         )
@@ -366,38 +518,65 @@ impl<const S: usize, const D: usize> Planner<S, D> for CrossEntropy {
         let mut best: Option<Incumbent<S, D>> = None;
         let mut generation: Vec<(f64, Vec<f64>)> = Vec::with_capacity(self.population);
         let mut stats = Stats::default();
+        let mut placed = Placed::new();
+        let mut drone = Vec::with_capacity(t);
+        let mut draws = 0usize;
         while engine.evaluations < self.max_evaluations {
             generation.clear();
             let m = self
                 .population
                 .min(self.max_evaluations - engine.evaluations);
-            for _ in 0..m {
-                let mut commands = Vec::with_capacity(nd * t);
-                let mut flat = Vec::with_capacity(dims);
-                for i in 0..nd {
-                    for k in 0..t {
-                        let base = (i * t + k) * D;
-                        let v = SVector::<f64, D>::from_fn(|d, _| {
-                            let z: f64 = StandardNormal.sample(rng);
-                            mu[base + d] + sigma[base + d] * z
-                        });
-                        let u = problem.model(i).clamped_command(v)?;
-                        flat.extend(u.value().iter());
-                        commands.push(u);
+            // Under an airspace the generation is drawn from the admissible samples only
+            // (each drone redrawn until it keeps out of the zones and clears the drones
+            // before it); inadmissible samples are never evaluated and never elite.
+            let mut attempts = 0usize;
+            while generation.len() < m && attempts < m.saturating_mul(CANDIDATE_DRAWS) {
+                attempts += 1;
+                draws += 1;
+                placed.clear();
+                'drones: for i in 0..nd {
+                    for _ in 0..DRONE_DRAWS {
+                        drone.clear();
+                        for k in 0..t {
+                            let base = (i * t + k) * D;
+                            let v = SVector::<f64, D>::from_fn(|d, _| {
+                                let z: f64 = StandardNormal.sample(rng);
+                                mu[base + d] + sigma[base + d] * z
+                            });
+                            drone.push(problem.model(i).clamped_command(v)?);
+                        }
+                        if placed.try_place(problem, &drone)? {
+                            continue 'drones;
+                        }
                     }
+                    break;
                 }
-                let cand = engine.incumbent(commands)?;
+                if placed.commands.len() < nd * t {
+                    stats.airspace_rejections += 1;
+                    continue;
+                }
+                let flat: Vec<f64> = placed
+                    .commands
+                    .iter()
+                    .flat_map(|u| u.value().iter().copied())
+                    .collect();
+                let cand = engine.incumbent(placed.commands.clone())?;
                 generation.push((cand.mean(), flat));
                 if best.as_ref().is_none_or(|b| cand.mean() > b.mean()) {
                     best = Some(cand);
                 }
             }
             stats.iterations += 1;
-            if generation.len() < self.population {
+            // The last (partial) generation is not refitted; neither is an empty one.
+            if m < self.population || generation.is_empty() {
                 break;
             }
             // Descending by value; ties keep the draw order (a stable sort).
             generation.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let elite = elite.min(
+                ((self.elite_fraction * generation.len() as f64).ceil() as usize)
+                    .clamp(1, generation.len()),
+            );
             let e = &generation[..elite];
             for c in 0..dims {
                 let mean = e.iter().map(|x| x.1[c]).sum::<f64>() / elite as f64;
@@ -407,9 +586,10 @@ impl<const S: usize, const D: usize> Planner<S, D> for CrossEntropy {
                     .max(self.min_std * bound(c));
             }
         }
-        let inc = best.ok_or(Error::Internal(
-            "the cross-entropy method evaluated nothing",
-        ))?;
+        let inc = best.ok_or(Error::NoAdmissibleCandidate {
+            planner: "the cross-entropy method",
+            draws,
+        })?;
         let termination = Termination::BudgetExhausted {
             evaluations: engine.evaluations,
         };

@@ -125,6 +125,17 @@ pub enum Error {
         /// The interval (0-based) of the conflict.
         step: usize,
     },
+    /// A baseline planner found no candidate plan that keeps out of the no-fly zones and
+    /// keeps the separation within its draw limit.
+    #[error(
+        "{planner}: no admissible candidate (out of the no-fly zones and separated) in {draws} draws"
+    )]
+    NoAdmissibleCandidate {
+        /// The baseline.
+        planner: &'static str,
+        /// The candidate draws tried.
+        draws: usize,
+    },
     /// An error of the drone model (`swarm-dyn`): an inadmissible warm-start command, a
     /// bad start covariance.
     #[error(transparent)]

@@ -310,7 +310,7 @@ pub(crate) struct Rendezvous<const D: usize> {
 }
 
 impl<const D: usize> Rendezvous<D> {
-    fn compute<U: Utility<D> + ?Sized, const S: usize>(
+    pub(crate) fn compute<U: Utility<D> + ?Sized, const S: usize>(
         problem: &Problem<'_, U, S, D>,
         means: &[SVector<f64, S>],
         points: &[SVector<f64, D>],
