@@ -2,6 +2,23 @@
 //! against: greedy (one drone at a time), random shooting and the cross-entropy method.
 //! Each spends at most a given number of candidate evaluations on the same common
 //! scenarios, and each is deterministic from the generator it is given.
+//!
+//! # Airspace
+//!
+//! Under no-fly zones ([`Problem::with_no_fly`]) or a separation
+//! ([`Problem::with_separation`]) every baseline returns an admissible plan or a typed
+//! error ([`Error::NoAdmissibleCandidate`], [`Error::NoSeparatedPlan`]): a candidate is
+//! built one drone at a time, and drone `i`'s commands are kept only when its
+//! continuous-time path keeps out of every zone and clears the drones `0..i` by the
+//! separation at every instant (the exact checks of [`crate::no_fly`] and
+//! [`crate::separation`]); otherwise they are redrawn (random shooting, the cross-entropy
+//! method: at most 100 draws per drone, then the candidate is given up; at most 20 given
+//! up candidates per evaluation in all) or left out (greedy's rendezvous sets, which are
+//! the seed's: towards the drones' stations and repaired around the zones). A rejected
+//! candidate is never evaluated, so the budget counts admissible evaluations only, as for
+//! the default planner; [`crate::Stats::airspace_rejections`] counts the rejections.
+//! Without zones or separation every draw is kept and the plans are exactly those of the
+//! unconstrained baselines.
 
 use nalgebra::SVector;
 use rand::{Rng, RngExt};
@@ -135,7 +152,11 @@ impl<const S: usize, const D: usize> Placed<S, D> {
 ///
 /// It never revisits an earlier drone: what the joint search (the paper's seed over all
 /// `T^Nd` assignments, then a climb over every command) gains over it is the value of
-/// coordination.
+/// coordination. Under an airspace (module docs) `S_ij` is the seed's zone-repaired set
+/// towards drone `i`'s station, only sets admissible against the zones and drones
+/// `1..i-1` are evaluated, coasting is kept only when admissible, and the compass search
+/// polls only moves that keep the zones and the separation from every other drone
+/// (the later ones coasting), so the plan stays admissible.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Greedy {
     /// The follow controller of the rendezvous command sets `S_ij`.
@@ -292,7 +313,9 @@ impl<const S: usize, const D: usize> Planner<S, D> for Greedy {
 /// ```
 ///
 /// Draws from `rng`: for each candidate, drone-major then step, one rejection-sampled
-/// point of the cube `[-1, 1]^D` inside the unit ball, scaled by `g Vmax`.
+/// point of the cube `[-1, 1]^D` inside the unit ball, scaled by `g Vmax`. Under an
+/// airspace a drone's `T` commands are redrawn until its path is admissible against the
+/// zones and the drones before it (module docs): a uniform draw conditioned on that.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RandomShooting {
     /// The number of candidates `B` (at least 1).
@@ -355,11 +378,11 @@ impl<const S: usize, const D: usize> Planner<S, D> for RandomShooting {
                     if placed.try_place(problem, &drone)? {
                         continue 'drones;
                     }
+                    stats.airspace_rejections += 1;
                 }
                 break;
             }
             if placed.commands.len() < nd * t {
-                stats.airspace_rejections += 1;
                 continue;
             }
             let cand = engine.incumbent(placed.commands.clone())?;
@@ -398,7 +421,12 @@ impl<const S: usize, const D: usize> Planner<S, D> for RandomShooting {
 /// ```
 ///
 /// from `μ = 0` (coasting), or the problem's warm start when it has one, and `σ = σ_0 g
-/// Vmax`, until the budget is spent; the best candidate ever evaluated is the plan.
+/// Vmax`, until the budget is spent; the best candidate ever evaluated is the plan. Under
+/// an airspace (module docs) each generation holds admissible samples only (a drone's
+/// sample redrawn until its path keeps the zones and the separation from the drones
+/// before it), so the elite set, and the refit, are drawn from admissible plans; a
+/// generation cut short by the draw limit is refitted from the `ceil(ρ M')` best of its
+/// `M'` samples.
 ///
 /// # References
 ///
@@ -548,11 +576,11 @@ impl<const S: usize, const D: usize> Planner<S, D> for CrossEntropy {
                         if placed.try_place(problem, &drone)? {
                             continue 'drones;
                         }
+                        stats.airspace_rejections += 1;
                     }
                     break;
                 }
                 if placed.commands.len() < nd * t {
-                    stats.airspace_rejections += 1;
                     continue;
                 }
                 let flat: Vec<f64> = placed

@@ -88,8 +88,8 @@ pub struct Stats {
     /// Candidate moves of the local search left out because the drone's path would touch
     /// a no-fly zone (0 without zones).
     pub zone_rejections: usize,
-    /// Baselines only: candidate draws (random shooting, the cross-entropy method) or
-    /// rendezvous sets (greedy) left out unevaluated because a drone's path would touch a
+    /// Baselines only: draws of one drone's commands (random shooting, the cross-entropy
+    /// method) or rendezvous sets (greedy) left out unevaluated because a drone's path would touch a
     /// no-fly zone or come closer to another than the separation (0 without either).
     pub airspace_rejections: usize,
 }
