@@ -156,7 +156,9 @@ pub fn plan_json(scn: &Scenario, kind: UtilityKind, plan: &Plan<2>) -> serde_jso
     let drones: Vec<serde_json::Value> = (0..plan.drones())
         .map(|i| {
             let d = &scn.drones[i];
-            let bound = d.params.viscosity * d.params.vmax;
+            // g Vmax under the disc; under the exact limit the largest admissible first
+            // command (`null` only if the drone model fails, never for a parsed scenario).
+            let bound = scn.first_command_bound(d).ok();
             let max_u = plan
                 .commands(i)
                 .iter()

@@ -576,6 +576,41 @@ impl Scenario {
             .collect()
     }
 
+    /// `plan.json`'s `command_bound` of the drone `d` (one of [`Scenario::drones`]), m/s²: the largest admissible first
+    /// command from the mean of its start belief (the state its plans at the present
+    /// start from).
+    ///
+    /// # Math
+    ///
+    /// The far edge of the admissible disc of the first interval
+    /// (`swarm_dyn::DroneModel::admissible_disc`):
+    ///
+    /// ```text
+    /// disc  (the paper's):  g Vmax
+    /// exact:                |c(v_0)| + r = (b / f_v) |v_0| + Vmax / f_v,
+    ///                       b = e^{-g D},  f_v = (1 - b) / g  (D at g = 0)
+    /// ```
+    ///
+    /// From rest with `g D = 1` the exact bound is `1.582 g Vmax`. Later commands have
+    /// their own discs (they move with the velocity), so under the exact limit a plan's
+    /// `max_command` may exceed this bound; every command keeps `|v(t)| <= Vmax`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Dynamics`]; never for a parsed scenario.
+    pub fn first_command_bound(&self, d: &DroneSpec) -> Result<f64> {
+        match self.planner.speed_limit {
+            // Today's number, as it always was.
+            swarm_dyn::SpeedLimitKind::Disc => Ok(d.params.viscosity * d.params.vmax),
+            _ => {
+                let model =
+                    PlanarDrone::new(d.params)?.with_speed_limit_kind(self.planner.speed_limit);
+                let v0 = PlanarDrone::velocity(&d.start.mean);
+                Ok(model.admissible_disc(&v0).max_norm())
+            }
+        }
+    }
+
     /// Whether any drone carries a sensor (`[drones.sensor]`): then `run` fuses the
     /// drones' fixes into the target's track.
     pub fn has_sensors(&self) -> bool {
