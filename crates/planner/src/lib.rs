@@ -94,7 +94,8 @@ pub use baselines::{AllRush, CrossEntropy, Greedy, RandomShooting};
 pub use climb::{HillClimb, HillClimbSettings};
 pub use error::{Error, Result};
 pub use no_fly::{
-    NoFlyZone, NoFlyZones, Polygon, PolygonDefect, RendezvousStatus, Violation, segments_intersect,
+    NoFlyZone, NoFlyZones, Polygon, PolygonDefect, RECOVERY_MARGIN, RendezvousStatus, Violation,
+    segments_intersect,
 };
 pub use plan::{Plan, SeedSearch, StartPoint, Stats, Termination};
 pub use planner::{

@@ -367,6 +367,10 @@ pub struct Violation {
     pub interval: usize,
 }
 
+/// How far outside a zone's boundary [`NoFlyZones::recovered_state`] puts a drone whose
+/// estimate fell inside the zone, metres.
+pub const RECOVERY_MARGIN: f64 = 1.0;
+
 /// A set of no-fly zones (possibly empty: open airspace).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct NoFlyZones {
@@ -566,6 +570,85 @@ impl NoFlyZones {
         }
         let q = Vector2::new(p[0], p[1]);
         self.zones.iter().position(|z| z.polygon.contains(&q))
+    }
+
+    /// The nearest state outside every zone of a drone whose estimated position lies in
+    /// one (`None` when it lies in none): the closed loop's recovery from estimation
+    /// noise ([`crate::RecedingHorizon`]), so that a mission is not aborted because the
+    /// command centre's estimate of a drone flying along a zone's edge fell inside it.
+    ///
+    /// # Math
+    ///
+    /// With `q` the position in zone `Z`, `b` the nearest point of `Z`'s boundary (the
+    /// nearest of the edges' orthogonal projections) and `n = (b - q) / |b - q|` the way
+    /// out (the edge's outward normal when `q` is on it):
+    ///
+    /// ```text
+    /// q' = b + m n,        m = RECOVERY_MARGIN = 1 m
+    /// v' = v - min(0, v·n) n           (the inward normal speed removed)
+    /// ```
+    ///
+    /// repeated from `q'` when it lies in another zone (at most 8 times; `None` then
+    /// would be wrong, so the last state is returned and the zone check of
+    /// [`crate::Problem::with_no_fly`] names the zone). Other state components are kept.
+    /// The state moves by `|q - b| + m`: the least distance that leaves the zone, plus
+    /// the margin.
+    pub fn recovered_state<const S: usize, const D: usize>(
+        &self,
+        state: &SVector<f64, S>,
+    ) -> Option<SVector<f64, S>> {
+        if D < 2 || S < 2 * D {
+            return None;
+        }
+        let mut x = *state;
+        let mut z = self.zone_containing(&SVector::<f64, D>::from_fn(|c, _| x[c]))?;
+        for _ in 0..8 {
+            let q = Vector2::new(x[0], x[1]);
+            let poly = &self.zones[z].polygon;
+            let ccw = poly.is_counter_clockwise();
+            let mut best: Option<(f64, Vector2<f64>, Vector2<f64>)> = None;
+            for (a, c) in poly.edges() {
+                let e = c - a;
+                let len2 = e.norm_squared();
+                let t = if len2 > 0.0 {
+                    ((q - a).dot(&e) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let b = a + e * t;
+                let d = (b - q).norm();
+                // The edge's outward normal: right of the edge for a counter-clockwise
+                // polygon, left for a clockwise one.
+                let out = if ccw {
+                    Vector2::new(e.y, -e.x)
+                } else {
+                    Vector2::new(-e.y, e.x)
+                };
+                if best.is_none_or(|(bd, _, _)| d < bd) {
+                    best = Some((d, b, out));
+                }
+            }
+            let (d, b, out) = best?;
+            let n = if d > 0.0 {
+                (b - q) / d
+            } else {
+                out.normalize()
+            };
+            let p = b + n * RECOVERY_MARGIN;
+            x[0] = p.x;
+            x[1] = p.y;
+            let v = Vector2::new(x[D], x[D + 1]);
+            let vn = v.dot(&n);
+            if vn < 0.0 {
+                x[D] -= vn * n.x;
+                x[D + 1] -= vn * n.y;
+            }
+            match self.zone_containing(&SVector::<f64, D>::from_fn(|c, _| x[c])) {
+                Some(next) => z = next,
+                None => break,
+            }
+        }
+        Some(x)
     }
 
     /// The first interval of the noise-free path of a drone of `model` from the state

@@ -169,6 +169,11 @@ pub struct Decision<const D: usize> {
     pub target_fix_lost: bool,
     /// Whether each drone's fix of this interval was lost.
     pub drone_fixes_lost: Vec<bool>,
+    /// The drones whose estimate lay inside a no-fly zone at this re-plan: the plan
+    /// starts them from the nearest state outside the zones
+    /// ([`crate::NoFlyZones::recovered_state`]) instead of aborting the mission (empty
+    /// without zones, and at the start, where a drone inside a zone is an error).
+    pub recovered: Vec<usize>,
 }
 
 /// Receding-horizon control of the swarm (paper sections IV-V.B, closed loop).
@@ -282,12 +287,13 @@ where
                 commands: Vec::new(),
                 target_fix_lost: false,
                 drone_fixes_lost: vec![false; nd],
+                recovered: Vec::new(),
             },
             finished: false,
             wind: None,
             no_fly,
         };
-        let plan = this.replan(settings.horizon, None, true, rng)?;
+        let (plan, _) = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
         this.decision.plan = Some(plan);
         Ok(this)
@@ -368,6 +374,7 @@ where
                 commands: Vec::new(),
                 target_fix_lost: false,
                 drone_fixes_lost: vec![false; nd],
+                recovered: Vec::new(),
             },
             finished: false,
             wind: Some(WindCentre { drones, belief }),
@@ -375,7 +382,7 @@ where
             // (`Problem::with_no_fly` refuses the pair).
             no_fly: NoFlyZones::default(),
         };
-        let plan = this.replan(settings.horizon, None, true, rng)?;
+        let (plan, _) = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
         this.decision.plan = Some(plan);
         Ok(this)
@@ -514,6 +521,7 @@ where
                 commands: Vec::new(),
                 target_fix_lost,
                 drone_fixes_lost,
+                recovered: Vec::new(),
             };
             return Ok(&self.decision);
         }
@@ -522,7 +530,7 @@ where
             .plan
             .as_ref()
             .map(|p| p.shifted_commands(horizon));
-        let plan = self.replan(horizon, warm.as_deref(), false, rng)?;
+        let (plan, recovered) = self.replan(horizon, warm.as_deref(), false, rng)?;
         self.decision = Decision {
             interval,
             horizon,
@@ -530,6 +538,7 @@ where
             plan: Some(plan),
             target_fix_lost,
             drone_fixes_lost,
+            recovered,
         };
         Ok(&self.decision)
     }
@@ -540,12 +549,25 @@ where
         warm: Option<&[Command<D>]>,
         first: bool,
         rng: &mut R,
-    ) -> Result<Plan<D>> {
+    ) -> Result<(Plan<D>, Vec<usize>)> {
         let kf = KalmanFilter::new(&self.models.target);
         let forecast = kf.forecast(&self.beliefs.target, horizon)?;
+        // A re-plan from an estimate that noise put inside a zone starts that drone from
+        // the nearest state outside (the first plan's starts are the user's: a drone
+        // inside a zone there is an error).
+        let mut recovered = Vec::new();
+        let mut starts = std::borrow::Cow::Borrowed(self.beliefs.drones.as_slice());
+        if !first && !self.no_fly.is_empty() {
+            for (i, b) in self.beliefs.drones.iter().enumerate() {
+                if let Some(x) = self.no_fly.recovered_state::<S, D>(&b.mean) {
+                    starts.to_mut()[i].mean = x;
+                    recovered.push(i);
+                }
+            }
+        }
         let mut problem = Problem::new(
             &self.models.drones,
-            &self.beliefs.drones,
+            &starts,
             &forecast,
             horizon,
             &self.utility,
@@ -578,7 +600,7 @@ where
                     .any(|m| m.speed_limit_kind() != SpeedLimitKind::Disc) =>
             {
                 let mut v = w.to_vec();
-                for (i, belief) in self.beliefs.drones.iter().enumerate() {
+                for (i, belief) in starts.iter().enumerate() {
                     let model =
                         &self.models.drones[if self.models.drones.len() == 1 { 0 } else { i }];
                     model.make_admissible(&belief.mean, &mut v[i * horizon..(i + 1) * horizon])?;
@@ -591,7 +613,7 @@ where
         if let Some(w) = warm {
             problem = problem.with_warm_start(w)?;
         }
-        self.planner.plan(&problem, rng)
+        Ok((self.planner.plan(&problem, rng)?, recovered))
     }
 
     /// The current decision.
