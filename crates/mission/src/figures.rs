@@ -19,6 +19,10 @@ const KF: RGBColor = RGBColor(200, 30, 30);
 const GIBBS: RGBColor = RGBColor(30, 70, 200);
 const FIX: RGBColor = RGBColor(140, 140, 140);
 const SIGMA: RGBColor = RGBColor(20, 150, 50);
+/// No-fly zones in the strategy figure.
+const ZONE: RGBColor = RGBColor(200, 40, 40);
+/// The closest approach of two drones (where the separation binds).
+const APPROACH: RGBColor = RGBColor(0, 0, 0);
 const LOST: RGBColor = RGBColor(210, 60, 0);
 const DRONES: [RGBColor; 6] = [
     RGBColor(230, 120, 0),
@@ -389,6 +393,24 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
     let e = plot_err(NAME);
     let starts: Vec<(f64, f64)> = scn.drones.iter().map(|d| xy(&d.start.mean)).collect();
     let mut all = starts.clone();
+    // The no-fly zones are part of the picture (none without `[airspace]`: the figure is
+    // then as it was).
+    let zones: Vec<(&str, Vec<(f64, f64)>)> = scn
+        .no_fly
+        .zones()
+        .iter()
+        .map(|z| {
+            let v = z.polygon().vertices().iter().map(|v| (v.x, v.y)).collect();
+            (z.name(), v)
+        })
+        .collect();
+    for (_, v) in &zones {
+        all.extend(v.iter().copied());
+    }
+    let approaches: Vec<Option<Approach>> = plans
+        .iter()
+        .map(|(_, p)| closest_approach_positions(scn, p))
+        .collect::<Result<_>>()?;
     for (_, p) in plans {
         all.extend(p.target_means().iter().map(|v| (v[0], v[1])));
         for i in 0..p.drones() {
@@ -397,7 +419,10 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
     }
     let panels = plans.len().max(1) as u32;
     let nd = scn.drones.len() as u32;
-    let legend_rows = nd + 3;
+    let legend_rows = nd
+        + 3
+        + u32::from(!zones.is_empty())
+        + u32::from(approaches.iter().any(Option::is_some));
     let legend_h = 16 * legend_rows + 14;
     let (pw, plot_h) = (560u32, 540u32);
     let hgt = plot_h + legend_h + 40;
@@ -426,7 +451,7 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
             .titled(&title, (FONT, fitting_size(&title, w, 20)))
             .map_err(&e)?;
         let areas = root.split_evenly((1, plans.len().max(1)));
-        for (area, (kind, plan)) in areas.iter().zip(plans) {
+        for ((area, (kind, plan)), approach) in areas.iter().zip(plans).zip(&approaches) {
             let (top, legend) = area.split_vertically(plot_h);
             let (fm, fs) = crate::report::fresh_pair(plan);
             let caption = format!(
@@ -445,6 +470,25 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
                 &e,
             )?;
             let step_font = (FONT, 10).into_font();
+            for (name, v) in &zones {
+                c.draw_series(std::iter::once(Polygon::new(v.clone(), ZONE.mix(0.18).filled())))
+                    .map_err(&e)?;
+                let mut ring = v.clone();
+                ring.extend(v.first().copied());
+                c.draw_series(std::iter::once(PathElement::new(ring, ZONE.stroke_width(1))))
+                    .map_err(&e)?;
+                let n = v.len().max(1) as f64;
+                let centre = (
+                    v.iter().map(|p| p.0).sum::<f64>() / n,
+                    v.iter().map(|p| p.1).sum::<f64>() / n,
+                );
+                c.draw_series(std::iter::once(Text::new(
+                    (*name).to_owned(),
+                    centre,
+                    step_font.clone().color(&ZONE),
+                )))
+                .map_err(&e)?;
+            }
             let target: Vec<(f64, f64)> =
                 plan.target_means().iter().map(|v| (v[0], v[1])).collect();
             c.draw_series(LineSeries::new(target.clone(), BLACK.stroke_width(2)))
@@ -512,11 +556,87 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
                 LegendMark::Ring(FIX),
                 "1-sigma circle at the closest approach of a drone that never meets it".into(),
             ));
+            if !zones.is_empty() {
+                let names: Vec<&str> = zones.iter().map(|z| z.0).collect();
+                rows.push((
+                    LegendMark::Line(ZONE),
+                    format!("no-fly zone: {}", names.join(", ")),
+                ));
+            }
+            if let Some(a) = approach {
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![a.a, a.b],
+                    APPROACH.stroke_width(2),
+                )))
+                .map_err(&e)?;
+                c.draw_series(
+                    [a.a, a.b]
+                        .into_iter()
+                        .map(|p| Cross::new(p, 5, APPROACH.stroke_width(2))),
+                )
+                .map_err(&e)?;
+                let name = |i: usize| scn.drones.get(i).map_or("drone", |d| d.name.as_str());
+                let c = &a.closest;
+                rows.push((
+                    LegendMark::Line(APPROACH),
+                    format!(
+                        "closest approach {:.1} m: {} and {} at t_p + {:.2} s (separation {} m, {})",
+                        c.distance,
+                        name(c.first),
+                        name(c.second),
+                        c.step as f64 * dt + c.time,
+                        c.separation,
+                        if c.binds() { "binds" } else { "not binding" }
+                    ),
+                ));
+            }
             draw_legend_strip(&legend, &rows, &e)?;
         }
         root.present().map_err(&e)?;
     }
     Ok(svg)
+}
+
+/// Where a plan's closest approach of two drones is: the two drones' positions at that
+/// instant.
+struct Approach {
+    closest: planner::separation::ClosestApproach,
+    a: (f64, f64),
+    b: (f64, f64),
+}
+
+/// The two drones' mean positions at the plan's closest approach (`None` without a
+/// separation), from the exact motion within the interval
+/// (`planner::separation::IntervalMotion`).
+fn closest_approach_positions(scn: &Scenario, plan: &Plan<2>) -> Result<Option<Approach>> {
+    let Some(closest) = plan.closest_approach().copied() else {
+        return Ok(None);
+    };
+    let models = scn.drone_models()?;
+    let at = |i: usize| -> Result<(f64, f64)> {
+        let missing = || {
+            Error::Planner(planner::Error::Internal(
+                "the closest approach names a drone the scenario does not have",
+            ))
+        };
+        let model = models.get(i).ok_or_else(missing)?;
+        let commands = plan.commands(i);
+        let mut x = scn.drones.get(i).ok_or_else(missing)?.start.mean;
+        for u in &commands[..closest.step.min(commands.len())] {
+            x = model.step_mean(&x, u)?;
+        }
+        let u = commands
+            .get(closest.step)
+            .copied()
+            .unwrap_or_else(swarm_dyn::Command::zero);
+        let p = planner::separation::IntervalMotion::new(model, &x, &u).position_at(closest.time);
+        Ok((p[0], p[1]))
+    };
+    Ok(Some(Approach {
+        closest,
+        a: at(closest.first)?,
+        b: at(closest.second)?,
+    }))
 }
 
 /// The mark of a row of a legend strip.

@@ -241,3 +241,173 @@ fn the_legend_key_count_rejects_a_figure_without_dashed_series() {
     // The control: the strategy figure draws no dashed series, and the count finds none.
     assert_eq!(legend_keys(&figure(&UtilityKind::ALL)).0, 0);
 }
+
+/// The plot frames of `svg`, one per panel: `(x0, x1, y_top, y_bottom)` from the axes
+/// (a vertical and a horizontal black 1-pixel polyline of two points meeting, to a
+/// pixel, at the frame's lower left corner).
+fn frames(svg: &str) -> Vec<(f64, f64, f64, f64)> {
+    let mut vertical = Vec::new();
+    let mut horizontal = Vec::new();
+    for part in svg.split("<polyline").skip(1) {
+        let tag = &part[..part.find('>').unwrap()];
+        if !tag.contains("stroke=\"#000000\" stroke-width=\"1\"") {
+            continue;
+        }
+        let start = tag.find("points=\"").unwrap() + 8;
+        let end = tag[start..].find('"').unwrap() + start;
+        let pts: Vec<(f64, f64)> = tag[start..end]
+            .split_whitespace()
+            .map(|p| {
+                let (x, y) = p.split_once(',').unwrap();
+                (x.parse().unwrap(), y.parse().unwrap())
+            })
+            .collect();
+        if let [a, b] = pts[..] {
+            if a.0 == b.0 && (a.1 - b.1).abs() > 300.0 {
+                vertical.push((a.0, a.1.min(b.1), a.1.max(b.1)));
+            } else if a.1 == b.1 && (a.0 - b.0).abs() > 300.0 {
+                horizontal.push((a.0.min(b.0), a.0.max(b.0), a.1));
+            }
+        }
+    }
+    vertical
+        .iter()
+        .filter_map(|&(x, top, bottom)| {
+            horizontal
+                .iter()
+                .find(|h| (h.0 - x).abs() <= 1.0 && (h.2 - bottom).abs() <= 1.0)
+                .map(|h| (x, h.1, top, bottom))
+        })
+        .collect()
+}
+
+/// The centres of the drone start triangles (`<polygon>`s of three points).
+fn start_centres(svg: &str) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for part in svg.split("<polygon").skip(1) {
+        let start = part.find("points=\"").unwrap() + 8;
+        let end = part[start..].find('"').unwrap() + start;
+        let pts: Vec<(f64, f64)> = part[start..end]
+            .split_whitespace()
+            .map(|p| {
+                let (x, y) = p.split_once(',').unwrap();
+                (x.parse().unwrap(), y.parse().unwrap())
+            })
+            .collect();
+        if pts.len() == 3 {
+            out.push((
+                pts.iter().map(|p| p.0).sum::<f64>() / 3.0,
+                pts.iter().map(|p| p.1).sum::<f64>() / 3.0,
+            ));
+        }
+    }
+    out
+}
+
+fn inside_a_frame(frames: &[(f64, f64, f64, f64)], p: (f64, f64)) -> bool {
+    frames
+        .iter()
+        .any(|f| p.0 >= f.0 && p.0 <= f.1 && p.1 >= f.2 && p.1 <= f.3)
+}
+
+/// The embedded scenario with `[airspace]`: a separation of 12 m and one zone, `field`,
+/// across the far drone's way to the target.
+fn airspace_scenario() -> Scenario {
+    let text = format!(
+        "{}\n[airspace]\nseparation = 12.0\n\n[[airspace.no_fly]]\nname = \"field\"\n\
+         polygon = [[110.0, 60.0], [150.0, 60.0], [150.0, 100.0], [110.0, 100.0]]\n",
+        mission::DEFAULT_SCENARIO
+    );
+    Scenario::from_toml("airspace.toml", &text).unwrap()
+}
+
+fn figure_of(scn: &Scenario, kinds: &[UtilityKind]) -> String {
+    let tracked = track_history(scn).unwrap();
+    let plans: Vec<_> = kinds
+        .iter()
+        .map(|&k| plan_at_present(scn, &tracked, k).unwrap())
+        .collect();
+    let refs: Vec<_> = plans.iter().map(|p| (p.kind, &p.plan)).collect();
+    strategies_figure(scn, &refs).unwrap()
+}
+
+#[test]
+fn every_drones_start_lies_inside_the_plot_frame() {
+    // The paper's figure (three panels) and the one with an airspace: each panel's three
+    // start triangles are drawn inside its frame (none falls off the plot).
+    for svg in [
+        figure(&UtilityKind::ALL),
+        figure_of(&airspace_scenario(), &UtilityKind::ALL),
+    ] {
+        let f = frames(&svg);
+        assert_eq!(f.len(), 3, "{f:?}");
+        let starts = start_centres(&svg);
+        assert_eq!(starts.len(), 9);
+        for p in starts {
+            assert!(inside_a_frame(&f, p), "start at {p:?} outside {f:?}");
+        }
+    }
+}
+
+#[test]
+fn the_frame_check_rejects_the_legend_rows_below_the_plot() {
+    // The control: the legend's texts are below the frames, and the same check fails.
+    let svg = figure(&UtilityKind::ALL);
+    let f = frames(&svg);
+    assert_eq!(f.len(), 3, "{f:?}");
+    let legend: Vec<Text> = texts(&svg)
+        .into_iter()
+        .filter(|t| t.content.contains("(start ▲)"))
+        .collect();
+    assert_eq!(legend.len(), 9);
+    assert!(legend.iter().all(|t| !inside_a_frame(&f, (t.x, t.y))));
+}
+
+/// The zones' fill (the figure's ZONE colour).
+const ZONE_FILL: &str = "fill=\"#C82828\"";
+
+#[test]
+fn the_airspace_figure_shows_the_zones_and_the_closest_approach() {
+    let scn = airspace_scenario();
+    let svg = figure_of(&scn, &UtilityKind::ALL);
+    // One filled zone per panel, its name on it, a legend row per panel.
+    assert_eq!(svg.matches(&format!("<polygon opacity=\"0.18\" {ZONE_FILL}")).count(), 3);
+    let all = texts(&svg);
+    assert_eq!(all.iter().filter(|t| t.content == "field").count(), 3);
+    assert_eq!(
+        all.iter()
+            .filter(|t| t.content == "no-fly zone: field")
+            .count(),
+        3
+    );
+    // The closest approach of every panel, with the plan's own numbers.
+    let tracked = track_history(&scn).unwrap();
+    for kind in UtilityKind::ALL {
+        let plan = plan_at_present(&scn, &tracked, kind).unwrap().plan;
+        let c = plan.closest_approach().unwrap();
+        assert!(c.distance >= 12.0 - 1e-9);
+        let row = format!("closest approach {:.1} m:", c.distance);
+        assert!(
+            all.iter().any(|t| t.content.starts_with(&row)),
+            "{kind:?}: no `{row}`"
+        );
+    }
+    // The legend still lies below every start (zones and approach rows added below).
+    let frames = frames(&svg);
+    assert_eq!(frames.len(), 3, "{frames:?}");
+    for t in all.iter().filter(|t| t.content.starts_with("closest approach")) {
+        assert!(!inside_a_frame(&frames, (t.x, t.y)));
+    }
+}
+
+#[test]
+fn without_an_airspace_the_figure_draws_no_zone_and_no_approach() {
+    // The control of the test above: the paper's figure has neither.
+    let svg = figure(&UtilityKind::ALL);
+    assert!(!svg.contains(ZONE_FILL));
+    assert!(
+        !texts(&svg)
+            .iter()
+            .any(|t| t.content.starts_with("closest approach") || t.content.contains("no-fly"))
+    );
+}
