@@ -419,10 +419,8 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
     }
     let panels = plans.len().max(1) as u32;
     let nd = scn.drones.len() as u32;
-    let legend_rows = nd
-        + 3
-        + u32::from(!zones.is_empty())
-        + u32::from(approaches.iter().any(Option::is_some));
+    let legend_rows =
+        nd + 3 + u32::from(!zones.is_empty()) + u32::from(approaches.iter().any(Option::is_some));
     let legend_h = 16 * legend_rows + 14;
     let (pw, plot_h) = (560u32, 540u32);
     let hgt = plot_h + legend_h + 40;
@@ -471,12 +469,18 @@ pub fn strategies_figure(scn: &Scenario, plans: &[(UtilityKind, &Plan<2>)]) -> R
             )?;
             let step_font = (FONT, 10).into_font();
             for (name, v) in &zones {
-                c.draw_series(std::iter::once(Polygon::new(v.clone(), ZONE.mix(0.18).filled())))
-                    .map_err(&e)?;
+                c.draw_series(std::iter::once(Polygon::new(
+                    v.clone(),
+                    ZONE.mix(0.18).filled(),
+                )))
+                .map_err(&e)?;
                 let mut ring = v.clone();
                 ring.extend(v.first().copied());
-                c.draw_series(std::iter::once(PathElement::new(ring, ZONE.stroke_width(1))))
-                    .map_err(&e)?;
+                c.draw_series(std::iter::once(PathElement::new(
+                    ring,
+                    ZONE.stroke_width(1),
+                )))
+                .map_err(&e)?;
                 let n = v.len().max(1) as f64;
                 let centre = (
                     v.iter().map(|p| p.0).sum::<f64>() / n,

@@ -371,7 +371,11 @@ fn the_airspace_figure_shows_the_zones_and_the_closest_approach() {
     let scn = airspace_scenario();
     let svg = figure_of(&scn, &UtilityKind::ALL);
     // One filled zone per panel, its name on it, a legend row per panel.
-    assert_eq!(svg.matches(&format!("<polygon opacity=\"0.18\" {ZONE_FILL}")).count(), 3);
+    assert_eq!(
+        svg.matches(&format!("<polygon opacity=\"0.18\" {ZONE_FILL}"))
+            .count(),
+        3
+    );
     let all = texts(&svg);
     assert_eq!(all.iter().filter(|t| t.content == "field").count(), 3);
     assert_eq!(
@@ -395,7 +399,10 @@ fn the_airspace_figure_shows_the_zones_and_the_closest_approach() {
     // The legend still lies below every start (zones and approach rows added below).
     let frames = frames(&svg);
     assert_eq!(frames.len(), 3, "{frames:?}");
-    for t in all.iter().filter(|t| t.content.starts_with("closest approach")) {
+    for t in all
+        .iter()
+        .filter(|t| t.content.starts_with("closest approach"))
+    {
         assert!(!inside_a_frame(&frames, (t.x, t.y)));
     }
 }

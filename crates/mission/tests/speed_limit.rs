@@ -142,7 +142,9 @@ fn command_bound_under_the_exact_limit_is_the_largest_admissible_first_command()
     for (label, t) in [("as embedded", text.clone()), ("moving", moving)] {
         let scn = Scenario::from_toml("s.toml", &t).unwrap();
         let tracked = track_history(&scn).unwrap();
-        let plan = plan_at_present(&scn, &tracked, UtilityKind::Closest).unwrap().plan;
+        let plan = plan_at_present(&scn, &tracked, UtilityKind::Closest)
+            .unwrap()
+            .plan;
         let json = mission::plan_json(&scn, UtilityKind::Closest, &plan);
         for (i, d) in scn.drones.iter().enumerate() {
             let bound = scn.first_command_bound(d).unwrap();

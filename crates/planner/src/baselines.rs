@@ -66,7 +66,9 @@ fn drone_admissible<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
     }
     states.clear();
     states.resize(t + 1, start);
-    problem.model(i).mean_path_into(&start, commands, &mut states[1..])?;
+    problem
+        .model(i)
+        .mean_path_into(&start, commands, &mut states[1..])?;
     for j in 0..i {
         let other = (
             problem.model(j),

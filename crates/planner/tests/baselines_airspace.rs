@@ -56,7 +56,11 @@ fn starts() -> Vec<Gaussian<f64, 4>> {
         .collect()
 }
 
-fn dense_path(model: &PlanarDrone, start: &Vector4<f64>, commands: &[Command<2>]) -> Vec<Vector2<f64>> {
+fn dense_path(
+    model: &PlanarDrone,
+    start: &Vector4<f64>,
+    commands: &[Command<2>],
+) -> Vec<Vector2<f64>> {
     let mut p = *model.params();
     p.interval /= DENSE as f64;
     let fine = PlanarDrone::new(p).unwrap();
@@ -121,7 +125,8 @@ fn plans(airspace: bool, seed: u64) -> Vec<(&'static str, Plan<2>)> {
     }
     let mut r = ChaCha8Rng::seed_from_u64(seed);
     let sc = PlanningScenarios::draw(&problem, &mut r).unwrap();
-    let run = |p: &dyn Fn(&mut ChaCha8Rng) -> Plan<2>| p(&mut ChaCha8Rng::seed_from_u64(seed + 100));
+    let run =
+        |p: &dyn Fn(&mut ChaCha8Rng) -> Plan<2>| p(&mut ChaCha8Rng::seed_from_u64(seed + 100));
     vec![
         (
             "greedy",
@@ -192,7 +197,11 @@ fn negative_control_the_unconstrained_baselines_fail_the_oracle() {
     // can fail.
     for seed in [1, 2] {
         for (name, plan) in plans(false, seed) {
-            assert!(!admissible(&plan), "{name} {seed}: {:?}", dense_check(&plan));
+            assert!(
+                !admissible(&plan),
+                "{name} {seed}: {:?}",
+                dense_check(&plan)
+            );
         }
     }
 }
@@ -208,7 +217,12 @@ fn a_zone_no_path_touches_leaves_every_baseline_exactly_as_without_it() {
     let far = NoFlyZones::from_zones(vec![
         NoFlyZone::new(
             "far",
-            &[[5000.0, 5000.0], [5100.0, 5000.0], [5100.0, 5100.0], [5000.0, 5100.0]],
+            &[
+                [5000.0, 5000.0],
+                [5100.0, 5000.0],
+                [5100.0, 5100.0],
+                [5000.0, 5100.0],
+            ],
         )
         .unwrap(),
     ])

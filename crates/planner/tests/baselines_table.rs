@@ -22,8 +22,8 @@ mod common;
 use common::*;
 use nalgebra::{Matrix4, Vector4};
 use planner::{
-    CrossEntropy, Greedy, Plan, Planner, PlanningScenarios, Problem, RandomShooting, SeedAndClimb,
-    scenario_values,
+    CrossEntropy, Greedy, NoFlyZone, NoFlyZones, Plan, Planner, PlanningScenarios, Problem,
+    RandomShooting, SeedAndClimb, scenario_values,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -91,13 +91,31 @@ fn compare(
     seed: u64,
     long: usize,
 ) -> Row {
+    compare_in(label, starts, t, u, seed, long, None)
+}
+
+/// [`compare`] in an airspace (zones and a separation), every plan checked admissible;
+/// `long = 0` skips the long search (the gap is then `NaN`).
+fn compare_in(
+    label: &str,
+    starts: &[Gaussian<f64, 4>],
+    t: usize,
+    u: &(dyn Utility<2> + Sync),
+    seed: u64,
+    long: usize,
+    airspace: Option<(&NoFlyZones, f64)>,
+) -> Row {
     let f = forecast(t);
     let models = [drone()];
     let make = |n: usize| {
-        Problem::new(&models, starts, &f, t, u)
+        let p = Problem::new(&models, starts, &f, t, u)
             .unwrap()
             .with_evaluation(evaluation(n))
-            .unwrap()
+            .unwrap();
+        match airspace {
+            Some((z, sep)) => p.with_no_fly(z).unwrap().with_separation(sep).unwrap(),
+            None => p,
+        }
     };
     let problem = make(200);
     let mut r = rng(seed, 0);
@@ -116,36 +134,46 @@ fn compare(
     let cem = CrossEntropy::with_budget(b)
         .plan_on(&problem, &scenarios, &mut r, &mut obs)
         .unwrap();
+    if airspace.is_some() {
+        for p in [&default, &greedy, &shooting, &cem] {
+            assert!(p.zone_violations().is_empty(), "{label} {seed}");
+            assert!(p.closest_approach().unwrap().lower >= airspace.unwrap().1 - 1e-9);
+        }
+    }
     // The long search, on its own 1000 scenarios.
-    let long_problem = make(1000);
-    let long_scn = PlanningScenarios::draw(&long_problem, &mut rng(seed, 2)).unwrap();
-    let cold = CrossEntropy {
-        population: 100,
-        ..CrossEntropy::with_budget(long)
-    }
-    .plan_on(&long_problem, &long_scn, &mut rng(seed, 3), &mut obs)
-    .unwrap();
-    let warm_commands = default.all_commands().to_vec();
-    let warm_problem = make(1000).with_warm_start(&warm_commands).unwrap();
-    let warm = CrossEntropy {
-        population: 100,
-        initial_std: 0.05,
-        ..CrossEntropy::with_budget(long)
-    }
-    .plan_on(&warm_problem, &long_scn, &mut rng(seed, 4), &mut obs)
-    .unwrap();
-    let best_long: &Plan<2> = if cold.expected().mean > warm.expected().mean {
-        &cold
-    } else {
-        &warm
-    };
+    let best_long: Option<Plan<2>> = (long > 0).then(|| {
+        let long_problem = make(1000);
+        let long_scn = PlanningScenarios::draw(&long_problem, &mut rng(seed, 2)).unwrap();
+        let cold = CrossEntropy {
+            population: 100,
+            ..CrossEntropy::with_budget(long)
+        }
+        .plan_on(&long_problem, &long_scn, &mut rng(seed, 3), &mut obs)
+        .unwrap();
+        let warm_commands = default.all_commands().to_vec();
+        let warm_problem = make(1000).with_warm_start(&warm_commands).unwrap();
+        let warm = CrossEntropy {
+            population: 100,
+            initial_std: 0.05,
+            ..CrossEntropy::with_budget(long)
+        }
+        .plan_on(&warm_problem, &long_scn, &mut rng(seed, 4), &mut obs)
+        .unwrap();
+        if cold.expected().mean > warm.expected().mean {
+            cold
+        } else {
+            warm
+        }
+    });
     // Fresh, common scenarios for every plan.
     let fresh_problem = make(5000);
     let fresh = PlanningScenarios::draw(&fresh_problem, &mut rng(seed, 1)).unwrap();
     let values = |p: &Plan<2>| scenario_values(&fresh_problem, &fresh, p.all_commands()).unwrap();
     let d = values(&default);
     let others: Vec<Vec<f64>> = [&greedy, &shooting, &cem].map(values).into();
-    let l = values(best_long);
+    let gap = best_long
+        .as_ref()
+        .map_or((f64::NAN, f64::NAN), |l| paired(&values(l), &d));
     Row {
         label: format!("{label}, seed {seed}"),
         budget: b,
@@ -153,7 +181,7 @@ fn compare(
             .chain(others.iter().map(|o| mean(o)))
             .collect(),
         gains: others.iter().map(|o| paired(&d, o)).collect(),
-        gap: paired(&l, &d),
+        gap,
     }
 }
 
@@ -202,4 +230,106 @@ fn default_planner_against_the_baselines_at_equal_budgets() {
     // The claim of docs/planner-baselines.md: the default planner beats every baseline
     // by at least 2 paired standard errors on every row.
     assert!(worst >= 2.0, "smallest gain {worst} paired SE");
+}
+
+/// The zones of the airspace rows: for 3x6 a wall between the near drone (20 m south,
+/// north of it) and the other two; for 10x15 a square west of the target (between the
+/// drones at bearings 161° and 197° and the target) and a bar south of it (across the
+/// drone at 269°). Separation 10 m in both.
+fn zones_3x6() -> NoFlyZones {
+    NoFlyZones::from_zones(vec![
+        NoFlyZone::new(
+            "wall",
+            &[[-30.0, -50.0], [30.0, -50.0], [30.0, -42.0], [-30.0, -42.0]],
+        )
+        .unwrap(),
+    ])
+    .unwrap()
+}
+
+fn zones_10x15() -> NoFlyZones {
+    NoFlyZones::from_zones(vec![
+        NoFlyZone::new(
+            "west",
+            &[
+                [-120.0, -30.0],
+                [-60.0, -30.0],
+                [-60.0, 30.0],
+                [-120.0, 30.0],
+            ],
+        )
+        .unwrap(),
+        NoFlyZone::new(
+            "south",
+            &[
+                [-40.0, -200.0],
+                [40.0, -200.0],
+                [40.0, -150.0],
+                [-40.0, -150.0],
+            ],
+        )
+        .unwrap(),
+    ])
+    .unwrap()
+}
+
+/// The airspace rows of docs/planner-baselines.md: the same comparison with the zones
+/// above and a 10 m separation (no long search). Heavy:
+///
+/// ```text
+/// cargo test -p planner --test baselines_table airspace -- --ignored --nocapture
+/// ```
+#[test]
+#[ignore = "heavy: the airspace rows of docs/planner-baselines.md"]
+fn default_planner_against_the_baselines_in_an_airspace() {
+    let k = Kernel::gaussian(20.0).unwrap();
+    let closest = ClosestDrone::new(k);
+    let tiers = RadiusTiers::new(k, TierSettings::default()).unwrap();
+    let paper = starts(&[20.0, 70.0, 130.0]);
+    let ring10 = ring(10);
+    let (z3, z10) = (zones_3x6(), zones_10x15());
+    let sep = 10.0;
+    println!(
+        "| problem (zones + 10 m separation) | B | default | greedy | random shooting | CEM | default - greedy | default - shooting | default - CEM |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let cases: [(
+        &str,
+        &[Gaussian<f64, 4>],
+        usize,
+        &(dyn Utility<2> + Sync),
+        &NoFlyZones,
+    ); 4] = [
+        ("3x6 eq. 10, wall", &paper, 6, &closest, &z3),
+        ("3x6 eq. 11, wall", &paper, 6, &tiers, &z3),
+        ("10x15 eq. 10, west + south", &ring10, 15, &closest, &z10),
+        ("10x15 eq. 11, west + south", &ring10, 15, &tiers, &z10),
+    ];
+    let mut below = Vec::new();
+    for (label, s, t, u, z) in cases {
+        for seed in [1, 2] {
+            let r = compare_in(label, s, t, u, seed, 0, Some((z, sep)));
+            let f: Vec<String> = r
+                .fresh
+                .iter()
+                .map(|(m, s)| format!("{m:.3} ± {s:.3}"))
+                .collect();
+            let g: Vec<String> = r
+                .gains
+                .iter()
+                .map(|(m, s)| format!("{m:+.3} ± {s:.3} ({:.1} SE)", m / s))
+                .collect();
+            for (name, (m, s)) in ["greedy", "shooting", "CEM"].iter().zip(&r.gains) {
+                if m / s < 2.0 {
+                    below.push(format!("{}: {name} {:.1} SE", r.label, m / s));
+                }
+            }
+            println!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                r.label, r.budget, f[0], f[1], f[2], f[3], g[0], g[1], g[2]
+            );
+        }
+    }
+    // Reported, not asserted: the doc says where the default does not win by 2 SE.
+    println!("below 2 paired SE: {below:?}");
 }

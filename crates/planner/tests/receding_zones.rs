@@ -86,7 +86,10 @@ fn the_recovered_state_is_the_nearest_point_outside_plus_the_margin() {
             let x = Vector4::new(q.x, q.y, vel.x, vel.y);
             let r = z.recovered_state::<4, 2>(&x).unwrap();
             let p = Vector2::new(r[0], r[1]);
-            assert!(z.zone_containing(&p).is_none(), "{q:?} -> {p:?} still inside");
+            assert!(
+                z.zone_containing(&p).is_none(),
+                "{q:?} -> {p:?} still inside"
+            );
             let moved = (p - q).norm();
             let want = brute_boundary_distance(v, &q) + RECOVERY_MARGIN;
             // The dense boundary samples are 80 m / 20 000 = 4 mm apart at most: the
@@ -181,12 +184,19 @@ fn a_drone_estimated_inside_a_zone_is_replanned_from_outside_not_aborted() {
     let raw = Problem::new(&models, &lp.beliefs().drones, &f, 3, &u)
         .unwrap()
         .with_no_fly(&z);
-    assert!(matches!(raw, Err(Error::StartsInZone { drone: 0, .. })), "{raw:?}");
+    assert!(
+        matches!(raw, Err(Error::StartsInZone { drone: 0, .. })),
+        "{raw:?}"
+    );
     // The loop did not abort: drone 0 was re-planned from the nearest state outside.
     let d = r.unwrap();
     assert_eq!(d.recovered, vec![0]);
     let plan = d.plan.as_ref().unwrap();
-    assert!(plan.zone_violations().is_empty(), "{:?}", plan.zone_violations());
+    assert!(
+        plan.zone_violations().is_empty(),
+        "{:?}",
+        plan.zone_violations()
+    );
     let from = z.recovered_state::<4, 2>(&estimate).unwrap();
     assert!(
         dense_path(&from, plan.commands(0), 200)
@@ -211,9 +221,16 @@ fn a_drone_estimated_inside_a_zone_is_replanned_from_outside_not_aborted() {
                 drone().step_mean(&m, &c).unwrap()
             })
             .collect();
-        let fixes: Vec<_> = x.iter().map(|x| Fix::full(Vector2::new(x[0], x[1]))).collect();
+        let fixes: Vec<_> = x
+            .iter()
+            .map(|x| Fix::full(Vector2::new(x[0], x[1])))
+            .collect();
         let d = lp
-            .step(&Fix::full(Vector2::new(target[0], target[1])), &fixes, &mut rng)
+            .step(
+                &Fix::full(Vector2::new(target[0], target[1])),
+                &fixes,
+                &mut rng,
+            )
             .unwrap();
         assert!(d.plan.as_ref().unwrap().zone_violations().is_empty());
     }
