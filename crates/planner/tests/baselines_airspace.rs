@@ -24,7 +24,7 @@ use planner::{
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use swarm_dyn::{Command, DroneModel, PlanarDrone};
+use swarm_dyn::{Command, PlanarDrone};
 use track_core::Gaussian;
 use utility::{ClosestDrone, Kernel};
 

@@ -134,10 +134,10 @@ fn compare_in(
     let cem = CrossEntropy::with_budget(b)
         .plan_on(&problem, &scenarios, &mut r, &mut obs)
         .unwrap();
-    if airspace.is_some() {
+    if let Some((_, sep)) = airspace {
         for p in [&default, &greedy, &shooting, &cem] {
             assert!(p.zone_violations().is_empty(), "{label} {seed}");
-            assert!(p.closest_approach().unwrap().lower >= airspace.unwrap().1 - 1e-9);
+            assert!(p.closest_approach().unwrap().lower >= sep - 1e-9);
         }
     }
     // The long search, on its own 1000 scenarios.
@@ -232,6 +232,15 @@ fn default_planner_against_the_baselines_at_equal_budgets() {
     assert!(worst >= 2.0, "smallest gain {worst} paired SE");
 }
 
+/// An airspace row's problem: label, drones, horizon, utility, zones.
+type ZonedCase<'a> = (
+    &'a str,
+    &'a [Gaussian<f64, 4>],
+    usize,
+    &'a (dyn Utility<2> + Sync),
+    &'a NoFlyZones,
+);
+
 /// The zones of the airspace rows: for 3x6 a wall between the near drone (20 m south,
 /// north of it) and the other two; for 10x15 a square west of the target (between the
 /// drones at bearings 161° and 197° and the target) and a bar south of it (across the
@@ -293,13 +302,7 @@ fn default_planner_against_the_baselines_in_an_airspace() {
         "| problem (zones + 10 m separation) | B | default | greedy | random shooting | CEM | default - greedy | default - shooting | default - CEM |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
-    let cases: [(
-        &str,
-        &[Gaussian<f64, 4>],
-        usize,
-        &(dyn Utility<2> + Sync),
-        &NoFlyZones,
-    ); 4] = [
+    let cases: [ZonedCase<'_>; 4] = [
         ("3x6 eq. 10, wall", &paper, 6, &closest, &z3),
         ("3x6 eq. 11, wall", &paper, 6, &tiers, &z3),
         ("10x15 eq. 10, west + south", &ring10, 15, &closest, &z10),

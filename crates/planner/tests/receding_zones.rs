@@ -171,7 +171,7 @@ fn a_drone_estimated_inside_a_zone_is_replanned_from_outside_not_aborted() {
             &fixes,
             &mut rng,
         )
-        .map(|d| d.clone());
+        .cloned();
     let estimate = lp.beliefs().drones[0].mean;
     assert!(
         inside(&Vector2::new(estimate[0], estimate[1])),
@@ -207,7 +207,7 @@ fn a_drone_estimated_inside_a_zone_is_replanned_from_outside_not_aborted() {
     assert!(
         dense_path(&estimate, plan.commands(0), 200)
             .iter()
-            .any(|q| inside(q)),
+            .any(inside),
         "from the raw estimate the same commands start inside (the recovery mattered)"
     );
     // The mission goes on: good fixes again, the estimate leaves the wall, no recovery.
