@@ -514,8 +514,73 @@ impl Arc {
         false
     }
 
-    /// Whether the arc touches the closed polygon.
+    /// A certified box around the arc from its end points and its curvature: one `exp`
+    /// instead of the exact ranges' four or more, `(min, max)`.
+    ///
+    /// # Math
+    ///
+    /// Per axis `c`, `p_c'' = a_c(t) = e^{-g t} (u_c - g v0_c)`, so `|p_c''| <= M_c =
+    /// |u_c - g v0_c|` (`g >= 0`), and the interpolation error against the chord `ℓ_c`
+    /// through `p_c(0)` and `p_c(dt)` is `|p_c(t) - ℓ_c(t)| <= M_c dt² / 8` (the
+    /// Green's function bound of `crate::separation`). `ℓ_c` lies between its end
+    /// values, so `p_c(t)` lies in `[min - M_c dt²/8, max + M_c dt²/8]` of them; the box
+    /// is widened by a rounding margin of `1e-9 (1 + |p|)`.
+    #[inline]
+    fn hull_box(&self) -> (Vector2<f64>, Vector2<f64>) {
+        let p1 = self.position(self.dt);
+        let a = self.u - self.v0 * self.g;
+        let w = self.dt * self.dt / 8.0;
+        let scale = 1.0 + self.p0.amax().max(p1.amax());
+        let margin = HULL_MARGIN * scale;
+        let r = Vector2::new(a.x.abs() * w + margin, a.y.abs() * w + margin);
+        (self.p0.inf(&p1) - r, self.p0.sup(&p1) + r)
+    }
+
+    /// Whether the arc touches the closed polygon: the exact check ([`Arc::touches_exact`])
+    /// behind two certified filters that decide the common cases cheaply.
+    ///
+    /// 1. The arc's curvature box ([`Arc::hull_box`]) misses the polygon's bounding box:
+    ///    no touch, with no exact range computed.
+    /// 2. Edges whose bounding box (widened by the exact check's own tolerance on the
+    ///    segment parameter, `1e-12 |e|`, and a rounding margin) the arc's exact box
+    ///    misses are not examined: the arc cannot touch them.
+    ///
+    /// Both only skip a case the exact check decides as "no touch" (up to its rounding);
+    /// `tests::filtered_touches_agrees_with_the_exact_check` compares the two on random
+    /// arcs and polygons.
+    #[inline]
     fn touches(&self, polygon: &Polygon) -> bool {
+        let (min, max) = polygon.bounding_box();
+        let (lo, hi) = self.hull_box();
+        if hi.x < min.x || lo.x > max.x || hi.y < min.y || lo.y > max.y {
+            return false;
+        }
+        let (xlo, xhi) = self.range(&Vector2::x());
+        let (ylo, yhi) = self.range(&Vector2::y());
+        if xhi < min.x || xlo > max.x || yhi < min.y || ylo > max.y {
+            return false;
+        }
+        if polygon.contains(&self.p0) {
+            return true;
+        }
+        let scale = 1.0 + self.p0.amax();
+        let margin = HULL_MARGIN * scale;
+        let (lo, hi) = (
+            Vector2::new(xlo - margin, ylo - margin),
+            Vector2::new(xhi + margin, yhi + margin),
+        );
+        polygon.edges().any(|(a, b)| {
+            let slack = SEGMENT_SLACK * (b - a).amax();
+            let (elo, ehi) = (a.inf(b).add_scalar(-slack), a.sup(b).add_scalar(slack));
+            let apart = hi.x < elo.x || lo.x > ehi.x || hi.y < elo.y || lo.y > ehi.y;
+            !apart && self.touches_segment(a, b)
+        })
+    }
+
+    /// The exact check of [`Arc::touches`] without its filters: the exact ranges against
+    /// the polygon's bounding box, then the start inside, then every edge.
+    #[cfg(test)]
+    fn touches_exact(&self, polygon: &Polygon) -> bool {
         let (xlo, xhi) = self.range(&Vector2::x());
         let (ylo, yhi) = self.range(&Vector2::y());
         let (min, max) = polygon.bounding_box();
@@ -525,6 +590,14 @@ impl Arc {
         polygon.contains(&self.p0) || polygon.edges().any(|(a, b)| self.touches_segment(a, b))
     }
 }
+
+/// The rounding margin of the arc filters, relative to the coordinates: far above the
+/// closed forms' rounding (a few ulps of `|p|`), far below any distance that matters.
+const HULL_MARGIN: f64 = 1e-9;
+
+/// The widening of an edge's box by the exact check's tolerance on the segment
+/// parameter (`s` in `[-1e-12, 1 + 1e-12]`), with room to spare: `1e-9 |e|_∞`.
+const SEGMENT_SLACK: f64 = 1e-9;
 
 impl NoFlyZones {
     /// No zones: open airspace.
@@ -870,4 +943,105 @@ pub(crate) fn violations<U: utility::Utility<D> + ?Sized, const S: usize, const 
         }
     }
     Ok(count)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use nalgebra::Vector2;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{Arc, Polygon};
+
+    /// The obvious wrong filter: the box of the chord alone, without the curvature term,
+    /// in front of the exact check. An arc bowing into a zone between two end points
+    /// outside its box is missed.
+    fn touches_chord_only(arc: &Arc, polygon: &Polygon) -> bool {
+        let p1 = arc.position(arc.dt);
+        let (lo, hi) = (arc.p0.inf(&p1), arc.p0.sup(&p1));
+        let (min, max) = polygon.bounding_box();
+        if hi.x < min.x || lo.x > max.x || hi.y < min.y || lo.y > max.y {
+            return false;
+        }
+        arc.touches_exact(polygon)
+    }
+
+    fn polygons() -> Vec<Polygon> {
+        [
+            // The bench's wall and L, a triangle and a thin sliver.
+            vec![[-40.0, -50.0], [40.0, -50.0], [40.0, -40.0], [-40.0, -40.0]],
+            vec![
+                [-30.0, -110.0],
+                [-30.0, -90.0],
+                [30.0, -90.0],
+                [30.0, -100.0],
+                [-20.0, -100.0],
+                [-20.0, -110.0],
+            ],
+            vec![[10.0, 10.0], [60.0, 20.0], [25.0, 55.0]],
+            vec![[-80.0, 30.0], [-20.0, 30.0], [-20.0, 30.5], [-80.0, 30.5]],
+        ]
+        .iter()
+        .map(|v| Polygon::new(v).unwrap())
+        .collect()
+    }
+
+    #[test]
+    fn filtered_touches_agrees_with_the_exact_check() {
+        // 40 000 random arcs (g = 1 and 0.2, dt = 1 and 2.5, |v0|, |u| up to 40), half
+        // of them aimed to end near a vertex or an edge point of a polygon (grazing
+        // cases), against 4 polygons: the filtered and the exact check must agree on
+        // every one. Of these, thousands touch and thousands are decided by a filter.
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let zones = polygons();
+        let (mut agree_touch, mut chord_wrong) = (0, 0);
+        for n in 0..40_000 {
+            let g = if n % 2 == 0 { 1.0 } else { 0.2 };
+            let dt = if n % 3 == 0 { 2.5 } else { 1.0 };
+            let mut v =
+                || Vector2::new(rng.random_range(-40.0..40.0), rng.random_range(-40.0..40.0));
+            let (v0, u) = (v(), v());
+            let mut arc = Arc {
+                p0: Vector2::zeros(),
+                v0,
+                u,
+                g,
+                dt,
+            };
+            let polygon = &zones[n % zones.len()];
+            if n % 2 == 0 {
+                arc.p0 = Vector2::new(
+                    rng.random_range(-150.0..150.0),
+                    rng.random_range(-150.0..150.0),
+                );
+            } else {
+                // End near a point of the boundary: a vertex, or a point along an edge,
+                // plus up to 1 m.
+                let vs = polygon.vertices();
+                let k = rng.random_range(0..vs.len());
+                let s = if rng.random_bool(0.5) {
+                    0.0
+                } else {
+                    rng.random_range(0.0..1.0)
+                };
+                let target = vs[k] + (vs[(k + 1) % vs.len()] - vs[k]) * s;
+                let jitter = Vector2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+                let end = arc.position(dt);
+                arc.p0 = target + jitter - end;
+            }
+            let exact = arc.touches_exact(polygon);
+            assert_eq!(arc.touches(polygon), exact, "{arc:?} against {polygon:?}");
+            if exact {
+                agree_touch += 1;
+            }
+            if touches_chord_only(&arc, polygon) != exact {
+                chord_wrong += 1;
+            }
+        }
+        assert!(agree_touch > 2000, "only {agree_touch} touching arcs");
+        // Negative control: without the curvature term the box filter misses touches.
+        assert!(chord_wrong > 0, "the chord-only filter was never wrong");
+    }
 }

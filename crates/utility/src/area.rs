@@ -64,10 +64,29 @@ impl Default for AreaSettings {
 /// # References
 ///
 /// The paper, section III (the third utility).
+///
+/// # Area by bearing (optional)
+///
+/// With [`AreaSurveillance::with_bearing_sectors`]`(N)` the band term rewards drones
+/// spread in bearing around the target, not only at the right distance: the band count
+/// `n_b` becomes
+///
+/// ```text
+/// m_b = max { |A| : A ⊆ band drones, every two of A at bearings >= 2π/N apart }
+/// U   = F(min_j d_j) + w_c min(n_c, 1) + w_b min(m_b, c_b)
+/// ```
+///
+/// (bearing `atan2(y, x)` of `x^D_j - x` in the plane of the first two axes, circular
+/// differences; in one dimension the two sides). Two drones on one spot count once, at
+/// most `N` band drones count, and `m_b = n_b` when the band drones are spread at least
+/// `2π/N` apart. It is invariant to rotations about the target (no fixed sectors).
+/// Hard edges only. Without the option the utility is the paper's, bit for bit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AreaSurveillance<F = Kernel> {
     map: F,
     settings: AreaSettings,
+    /// `N` of the area-by-bearing option; `None`: the paper's band count.
+    bearing_sectors: Option<usize>,
 }
 
 impl<F: DistanceMap> AreaSurveillance<F> {
@@ -95,7 +114,45 @@ impl<F: DistanceMap> AreaSurveillance<F> {
                 reason: "the band must lie strictly outside the close disc",
             });
         }
-        Ok(Self { map, settings })
+        Ok(Self {
+            map,
+            settings,
+            bearing_sectors: None,
+        })
+    }
+
+    /// The area-by-bearing option: band drones count only as far as their bearings from
+    /// the target are at least `2π / sectors` apart (see the type's documentation).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for `sectors = 0`; [`Error::InconsistentParameters`]
+    /// with logistic edges (the bearing count is defined for hard band membership).
+    pub fn with_bearing_sectors(mut self, sectors: usize) -> Result<Self> {
+        if sectors == 0 {
+            return Err(Error::InvalidParameter {
+                name: "bearing sectors",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        if let EdgeKind::Logistic { width } = self.settings.edge.0 {
+            return Err(Error::InconsistentParameters {
+                what: "area surveillance by bearing",
+                first: "bearing sectors",
+                first_value: sectors as f64,
+                second: "logistic edge width",
+                second_value: width,
+                reason: "the bearing count needs hard edges",
+            });
+        }
+        self.bearing_sectors = Some(sectors);
+        Ok(self)
+    }
+
+    /// `N` of the area-by-bearing option, `None` without it.
+    pub fn bearing_sectors(&self) -> Option<usize> {
+        self.bearing_sectors
     }
 
     /// The distance map `F`.
@@ -122,6 +179,9 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
     fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
         let s = &self.settings;
         let (inner, outer) = self.band();
+        if let Some(sectors) = self.bearing_sectors {
+            return by_bearing(self, sectors, target, drones);
+        }
         let (mut dmin, mut nc, mut nb) = (f64::INFINITY, 0.0, 0.0);
         match s.edge.0 {
             EdgeKind::Hard => {
@@ -150,7 +210,11 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
     }
 
     fn separable(&self) -> Option<&dyn crate::Separable<D>> {
-        Some(self)
+        // The bearing count couples the drones: no per-drone decomposition.
+        match self.bearing_sectors {
+            None => Some(self),
+            Some(_) => None,
+        }
     }
 
     fn accumulate(
@@ -160,6 +224,18 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
         acc: &mut [f64],
         scratch: &mut Scratch<D>,
     ) {
+        if self.bearing_sectors.is_some() {
+            // Per scenario, as the trait's provided version.
+            let m = batch.drones().len();
+            let drones = scratch.drones(m);
+            for (s, a) in acc[..batch.scenarios()].iter_mut().enumerate() {
+                for (j, d) in drones.iter_mut().enumerate() {
+                    *d = batch.drone(j, s);
+                }
+                *a += weight * self.instantaneous(&batch.target(s), drones);
+            }
+            return;
+        }
         crate::simd::vectorized(
             #[inline(always)]
             || {
@@ -225,6 +301,104 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
             },
         )
     }
+}
+
+/// The relative tolerance of the bearing gap: drones `2π/N` apart up to rounding of
+/// `atan2` are apart.
+const GAP_TOLERANCE: f64 = 1e-9;
+
+/// The area utility with the bearing count `m_b` (hard edges).
+fn by_bearing<F: DistanceMap, const D: usize>(
+    u: &AreaSurveillance<F>,
+    sectors: usize,
+    target: &Position<D>,
+    drones: &[Position<D>],
+) -> f64 {
+    let s = &u.settings;
+    let (inner, outer) = u.band();
+    let (mut dmin, mut nc) = (f64::INFINITY, 0.0);
+    // Small swarms on the stack; the bearings of the band drones only.
+    let mut small = [0.0f64; 32];
+    let mut large = Vec::new();
+    let mut nb = 0usize;
+    for p in drones {
+        let r = p - target;
+        let q = r.norm_squared();
+        dmin = if q < dmin { q } else { dmin };
+        nc += s.edge.in_disc(q, s.close_radius);
+        if s.edge.in_band(q, inner, outer) > 0.0 {
+            let y = if D >= 2 { r[1] } else { 0.0 };
+            let x = if D >= 1 { r[0] } else { 0.0 };
+            let b = y.atan2(x);
+            if nb < small.len() {
+                small[nb] = b;
+            } else {
+                if large.is_empty() {
+                    large.extend_from_slice(&small);
+                }
+                large.push(b);
+            }
+            nb += 1;
+        }
+    }
+    let bearings = if nb <= small.len() {
+        &mut small[..nb]
+    } else {
+        &mut large[..]
+    };
+    let gap = std::f64::consts::TAU / sectors as f64;
+    let mb = spread_count(bearings, gap);
+    u.map.value_squared(dmin)
+        + s.close_weight * nc.min(1.0)
+        + s.band_weight * mb.min(s.band_cap) as f64
+}
+
+/// The largest number of the angles `bearings` (radians) whose circular differences are
+/// pairwise at least `gap` (`0 < gap <= 2π`, less a relative `1e-9` for rounding).
+/// Sorts `bearings` in place.
+///
+/// # Math
+///
+/// Sort the angles on `[0, 2π)`. An optimal set contains some angle `a_i`; given it,
+/// the rest lie on the arc `[a_i + gap, a_i + 2π - gap]` with consecutive differences
+/// `>= gap`, an interval scheduling problem that the greedy choice of the earliest
+/// admissible angle solves exactly (an exchange argument). The answer is the best over
+/// the `n` starts: `O(n²)`.
+pub fn spread_count(bearings: &mut [f64], gap: f64) -> usize {
+    let n = bearings.len();
+    if n == 0 {
+        return 0;
+    }
+    let tau = std::f64::consts::TAU;
+    for b in bearings.iter_mut() {
+        *b = b.rem_euclid(tau);
+    }
+    bearings.sort_by(f64::total_cmp);
+    let gap = gap * (1.0 - GAP_TOLERANCE);
+    let mut best = 1;
+    for i in 0..n {
+        let (mut count, mut last) = (1, bearings[i]);
+        let limit = bearings[i] + tau - gap;
+        for k in 1..n {
+            let x = if i + k < n {
+                bearings[i + k]
+            } else {
+                bearings[i + k - n] + tau
+            };
+            if x > limit {
+                break;
+            }
+            if x - last >= gap {
+                count += 1;
+                last = x;
+            }
+        }
+        best = best.max(count);
+        if best == n {
+            break;
+        }
+    }
+    best
 }
 
 /// The logistic counts of the area utility for one drone at distance `d`: the close disc
