@@ -323,7 +323,9 @@ fn bench_wind(c: &mut Criterion) {
 /// Issue 15: the 3 x 6 whole plan (N = 1000, 1 thread) with two no-fly zones (a wall
 /// between the near drone and the others, an L between the middle and the far drone,
 /// both crossed by the unconstrained plan's paths) against the same plan without zones,
-/// in the same run. Target: at most 1.5x.
+/// in the same run; with a separation of 10 m alone and with the zones (the issue's
+/// target: "the 3x6 plan with separation and two zones at most 1.5x the unconstrained
+/// plan in the same run").
 fn bench_no_fly(c: &mut Criterion) {
     let u = tiers();
     let models = [drone()];
@@ -360,10 +362,21 @@ fn bench_no_fly(c: &mut Criterion) {
         })
         .unwrap_or_else(|e| panic!("{e}"));
     let zoned = base.with_no_fly(&zones).unwrap_or_else(|e| panic!("{e}"));
+    // The issue's target case: separation (10 m) and the two zones together; and the
+    // separation alone, in the same run.
+    let both = zoned
+        .with_separation(10.0)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let separated = base.with_separation(10.0).unwrap_or_else(|e| panic!("{e}"));
     let planner = SeedAndClimb::default();
     let mut group = c.benchmark_group("planner/no_fly");
     group.sample_size(10);
-    for (name, problem) in [("unconstrained", &base), ("two_zones", &zoned)] {
+    for (name, problem) in [
+        ("unconstrained", &base),
+        ("two_zones", &zoned),
+        ("separated", &separated),
+        ("separated_two_zones", &both),
+    ] {
         group.bench_function(BenchmarkId::new(name, "3x6/N1000/1thread"), |b| {
             b.iter(|| {
                 one.install(|| {

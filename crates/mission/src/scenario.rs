@@ -116,6 +116,9 @@ struct AreaSection {
     band_half_width: Option<Spanned<f64>>,
     band_weight: Option<Spanned<f64>>,
     band_cap: Option<Spanned<Count>>,
+    /// Issue 15: the area-by-bearing option (`docs/model.md`, "Area by bearing").
+    by_bearing: Option<Spanned<bool>>,
+    bearing_sectors: Option<Spanned<Count>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -223,6 +226,11 @@ pub struct UtilitySpec {
     pub tiers: TierSettings,
     /// The parameters of the area surveillance.
     pub area: AreaSettings,
+    /// `[utility.area] by_bearing = true`: the area utility's band drones count only as
+    /// far as their bearings from the target are `2π / N` apart, `N` =
+    /// `bearing_sectors` (`utility::AreaSurveillance::with_bearing_sectors`); `None`:
+    /// the paper's band count.
+    pub area_bearing_sectors: Option<usize>,
     /// The discount of the mission utility.
     pub discount: Discount,
     /// `[utility.information]`: the paper utility added to the information utility and
@@ -242,7 +250,13 @@ impl UtilitySpec {
         Ok(match kind {
             UtilityKind::Closest => Box::new(ClosestDrone::new(self.kernel)),
             UtilityKind::Tiers => Box::new(RadiusTiers::new(self.kernel, self.tiers)?),
-            UtilityKind::Area => Box::new(AreaSurveillance::new(self.kernel, self.area)?),
+            UtilityKind::Area => {
+                let area = AreaSurveillance::new(self.kernel, self.area)?;
+                Box::new(match self.area_bearing_sectors {
+                    Some(n) => area.with_bearing_sectors(n)?,
+                    None => area,
+                })
+            }
             UtilityKind::Information => {
                 return Err(Error::Unsupported {
                     flag: "utility.kind = \"information\"",
@@ -1040,14 +1054,61 @@ fn utility_spec(doc: &Doc, u: Option<&UtilitySection>) -> Result<UtilitySpec> {
             .unwrap_or_else(|| doc.table("utility.area"));
         Error::input(loc, e.to_string())
     })?;
+    let area_bearing_sectors = area_bearing(doc, u.area.as_ref(), &area, kernel)?;
     Ok(UtilitySpec {
         kind,
         kernel,
         tiers,
         area,
+        area_bearing_sectors,
         discount,
         information_plus,
     })
+}
+
+/// The default `N` of `[utility.area] bearing_sectors`: drones 90° apart count.
+const DEFAULT_BEARING_SECTORS: usize = 4;
+
+/// `[utility.area] by_bearing` and `bearing_sectors`: `Some(N)` with the option on.
+/// `bearing_sectors` without `by_bearing = true` is an error (it would be ignored), and
+/// so is the option with logistic edges.
+fn area_bearing(
+    doc: &Doc,
+    a: Option<&AreaSection>,
+    area: &AreaSettings,
+    kernel: Kernel,
+) -> Result<Option<usize>> {
+    let Some(a) = a else {
+        return Ok(None);
+    };
+    let on = a.by_bearing.as_ref().is_some_and(|b| *b.get_ref());
+    if !on {
+        return match &a.bearing_sectors {
+            Some(s) => Err(Error::input(
+                doc.loc(s.span(), "utility.area.bearing_sectors"),
+                "is only used with `by_bearing = true`".to_string(),
+            )),
+            None => Ok(None),
+        };
+    }
+    let n = opt_count(
+        doc,
+        &a.bearing_sectors,
+        "utility.area.bearing_sectors",
+        DEFAULT_BEARING_SECTORS,
+        1,
+    )?;
+    AreaSurveillance::new(kernel, *area)
+        .and_then(|u| u.with_bearing_sectors(n))
+        .map_err(|e| {
+            let loc = match (&a.by_bearing, &a.bearing_sectors) {
+                (_, Some(s)) => doc.loc(s.span(), "utility.area.bearing_sectors"),
+                (Some(b), None) => doc.loc(b.span(), "utility.area.by_bearing"),
+                (None, None) => doc.table("utility.area"),
+            };
+            Error::input(loc, e.to_string())
+        })?;
+    Ok(Some(n))
 }
 
 /// The default hill-climb budget of a scenario's plans (`planner.max_evaluations`): the

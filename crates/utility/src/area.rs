@@ -68,19 +68,22 @@ impl Default for AreaSettings {
 /// # Area by bearing (optional)
 ///
 /// With [`AreaSurveillance::with_bearing_sectors`]`(N)` the band term rewards drones
-/// spread in bearing around the target, not only at the right distance: the band count
-/// `n_b` becomes
+/// spread in bearing around the target, not only at the right distance: each band drone
+/// covers the arc of bearings of width `w = 2π/N` centred on its own bearing from the
+/// target, and the band count `n_b` becomes the covered angle in units of `w`:
 ///
 /// ```text
-/// m_b = max { |A| : A ⊆ band drones, every two of A at bearings >= 2π/N apart }
+/// β_j = atan2(y_j - y, x_j - x)               (the plane of the first two axes)
+/// m_b = |∪_{j in band} [β_j - w/2, β_j + w/2]| / w  =  Σ_k min(g_k, w) / w
 /// U   = F(min_j d_j) + w_c min(n_c, 1) + w_b min(m_b, c_b)
 /// ```
 ///
-/// (bearing `atan2(y, x)` of `x^D_j - x` in the plane of the first two axes, circular
-/// differences; in one dimension the two sides). Two drones on one spot count once, at
-/// most `N` band drones count, and `m_b = n_b` when the band drones are spread at least
-/// `2π/N` apart. It is invariant to rotations about the target (no fixed sectors).
-/// Hard edges only. Without the option the utility is the paper's, bit for bit.
+/// with `g_k` the circular gaps between consecutive sorted bearings of the band drones
+/// (one drone: `g = 2π`). Two drones on one spot count once, `m_b <= N`, and `m_b = n_b`
+/// when the band drones are at least `w` apart; in between `m_b` grows linearly with
+/// their spread, so a local search is led towards spreading them. No fixed sectors: it
+/// is invariant to rotations about the target. Hard edges only (band membership by
+/// distance). Without the option the utility is the paper's, bit for bit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AreaSurveillance<F = Kernel> {
     map: F,
@@ -121,8 +124,8 @@ impl<F: DistanceMap> AreaSurveillance<F> {
         })
     }
 
-    /// The area-by-bearing option: band drones count only as far as their bearings from
-    /// the target are at least `2π / sectors` apart (see the type's documentation).
+    /// The area-by-bearing option: the band drones count by the angle their bearings
+    /// from the target cover, arcs of `2π / sectors` each (see the type's documentation).
     ///
     /// # Errors
     ///
@@ -303,11 +306,7 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
     }
 }
 
-/// The relative tolerance of the bearing gap: drones `2π/N` apart up to rounding of
-/// `atan2` are apart.
-const GAP_TOLERANCE: f64 = 1e-9;
-
-/// The area utility with the bearing count `m_b` (hard edges).
+/// The area utility with the bearing coverage `m_b` (hard edges).
 fn by_bearing<F: DistanceMap, const D: usize>(
     u: &AreaSurveillance<F>,
     sectors: usize,
@@ -346,59 +345,42 @@ fn by_bearing<F: DistanceMap, const D: usize>(
     } else {
         &mut large[..]
     };
-    let gap = std::f64::consts::TAU / sectors as f64;
-    let mb = spread_count(bearings, gap);
+    let mb = bearing_coverage(bearings, std::f64::consts::TAU / sectors as f64);
     u.map.value_squared(dmin)
         + s.close_weight * nc.min(1.0)
-        + s.band_weight * mb.min(s.band_cap) as f64
+        + s.band_weight * mb.min(s.band_cap as f64)
 }
 
-/// The largest number of the angles `bearings` (radians) whose circular differences are
-/// pairwise at least `gap` (`0 < gap <= 2π`, less a relative `1e-9` for rounding).
-/// Sorts `bearings` in place.
+/// The angle covered by arcs of width `width` (radians, `0 < width <= 2π`) centred on
+/// `bearings` (radians, any range), in units of `width`: `Σ_k min(g_k, width) / width`
+/// over the circular gaps `g_k` between consecutive sorted bearings (one bearing: 1;
+/// none: 0). Sorts `bearings` in place.
 ///
 /// # Math
 ///
-/// Sort the angles on `[0, 2π)`. An optimal set contains some angle `a_i`; given it,
-/// the rest lie on the arc `[a_i + gap, a_i + 2π - gap]` with consecutive differences
-/// `>= gap`, an interval scheduling problem that the greedy choice of the earliest
-/// admissible angle solves exactly (an exchange argument). The answer is the best over
-/// the `n` starts: `O(n²)`.
-pub fn spread_count(bearings: &mut [f64], gap: f64) -> usize {
+/// On the circle, the union of the arcs is the disjoint union over `k` of the part of
+/// arc `k` before the next arc starts: `min(g_k, width)` each.
+pub fn bearing_coverage(bearings: &mut [f64], width: f64) -> f64 {
     let n = bearings.len();
     if n == 0 {
-        return 0;
+        return 0.0;
     }
     let tau = std::f64::consts::TAU;
+    let width = width.min(tau);
     for b in bearings.iter_mut() {
         *b = b.rem_euclid(tau);
     }
     bearings.sort_by(f64::total_cmp);
-    let gap = gap * (1.0 - GAP_TOLERANCE);
-    let mut best = 1;
-    for i in 0..n {
-        let (mut count, mut last) = (1, bearings[i]);
-        let limit = bearings[i] + tau - gap;
-        for k in 1..n {
-            let x = if i + k < n {
-                bearings[i + k]
-            } else {
-                bearings[i + k - n] + tau
-            };
-            if x > limit {
-                break;
-            }
-            if x - last >= gap {
-                count += 1;
-                last = x;
-            }
-        }
-        best = best.max(count);
-        if best == n {
-            break;
-        }
+    let mut covered = 0.0;
+    for k in 0..n {
+        let gap = if k + 1 < n {
+            bearings[k + 1] - bearings[k]
+        } else {
+            bearings[0] + tau - bearings[k]
+        };
+        covered += gap.min(width);
     }
-    best
+    covered / width
 }
 
 /// The logistic counts of the area utility for one drone at distance `d`: the close disc

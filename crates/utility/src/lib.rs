@@ -87,7 +87,7 @@ pub mod simd;
 mod tiers;
 mod traits;
 
-pub use area::{AreaSettings, AreaSurveillance, spread_count};
+pub use area::{AreaSettings, AreaSurveillance, bearing_coverage};
 pub use closest::ClosestDrone;
 pub use edge::Edge;
 pub use error::{Error, Result};

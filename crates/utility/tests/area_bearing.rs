@@ -1,6 +1,7 @@
-//! The area-by-bearing option of the area utility (issue 15): the bearing count against
-//! brute force over subsets, hand-made swarms against the definition, two drones on one
-//! spot counted once, and the option off leaving the paper's utility as it was.
+//! The area-by-bearing option of the area utility (issue 15): the bearing coverage
+//! against an interval merge and dense sampling of the circle, hand-made swarms against
+//! the definition, two drones on one spot counted once, and drones already spread
+//! scoring as without the option.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -10,7 +11,7 @@ use nalgebra::Vector2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use utility::{
-    AreaSettings, AreaSurveillance, DistanceMap, Edge, Error, Kernel, Utility, spread_count,
+    AreaSettings, AreaSurveillance, DistanceMap, Edge, Error, Kernel, Utility, bearing_coverage,
 };
 
 /// The circular difference of two angles, in `[0, π]`.
@@ -19,57 +20,77 @@ fn circular(a: f64, b: f64) -> f64 {
     d.min(TAU - d)
 }
 
-/// The oracle: the largest subset whose pairwise circular differences are all `>= gap`,
-/// by enumerating all `2^n` subsets.
-fn brute_force(angles: &[f64], gap: f64) -> usize {
-    let n = angles.len();
-    let mut best = 0;
-    for mask in 0u32..(1 << n) {
-        let chosen: Vec<f64> = (0..n)
-            .filter(|&i| mask & (1 << i) != 0)
-            .map(|i| angles[i])
-            .collect();
-        let ok = chosen
-            .iter()
-            .enumerate()
-            .all(|(i, &a)| chosen[i + 1..].iter().all(|&b| circular(a, b) >= gap));
-        if ok {
-            best = best.max(chosen.len());
+/// Oracle 1: the measure of the union of the arcs `[b - w/2, b + w/2]`, by unrolling
+/// them onto `[0, 2π)` (an arc across 0 split in two), sorting and merging intervals;
+/// in units of `w`.
+fn union_merge(angles: &[f64], w: f64) -> f64 {
+    let mut pieces: Vec<(f64, f64)> = Vec::new();
+    for &b in angles {
+        let lo = (b - w / 2.0).rem_euclid(TAU);
+        let hi = lo + w;
+        if hi <= TAU {
+            pieces.push((lo, hi));
+        } else {
+            pieces.push((lo, TAU));
+            pieces.push((0.0, hi - TAU));
         }
     }
-    best
+    pieces.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut total, mut cur): (f64, Option<(f64, f64)>) = (0.0, None);
+    for (lo, hi) in pieces {
+        cur = match cur {
+            Some((a, b)) if lo <= b => Some((a, b.max(hi))),
+            Some((a, b)) => {
+                total += b - a;
+                Some((lo, hi))
+            }
+            None => Some((lo, hi)),
+        };
+    }
+    if let Some((a, b)) = cur {
+        total += b - a;
+    }
+    total.min(TAU) / w
 }
 
-/// The obvious wrong implementation: one greedy pass from the smallest angle (no
-/// multi-start), which misses sets that must skip the first angle.
-fn greedy_from_first(angles: &[f64], gap: f64) -> usize {
-    let mut a: Vec<f64> = angles.iter().map(|b| b.rem_euclid(TAU)).collect();
+/// Oracle 2: dense sampling of the circle, `m` points; in units of `w`.
+fn union_sampled(angles: &[f64], w: f64, m: usize) -> f64 {
+    let covered = (0..m)
+        .filter(|&k| {
+            let x = (k as f64 + 0.5) * TAU / m as f64;
+            angles.iter().any(|&b| circular(x, b) <= w / 2.0)
+        })
+        .count();
+    covered as f64 * TAU / m as f64 / w
+}
+
+/// The obvious wrong implementation: the gaps of the sorted bearings on a line, without
+/// the gap across ±π (plus one arc for the last), so a cluster straddling the cut is
+/// counted as spread.
+fn linear_gaps(angles: &[f64], w: f64) -> f64 {
+    let mut a = angles.to_vec();
     a.sort_by(f64::total_cmp);
-    let Some(&first) = a.first() else { return 0 };
-    let (mut count, mut last) = (1, first);
-    for &x in &a[1..] {
-        if x - last >= gap && x <= first + TAU - gap {
-            count += 1;
-            last = x;
-        }
+    if a.is_empty() {
+        return 0.0;
     }
-    count
+    let inner: f64 = a.windows(2).map(|p| (p[1] - p[0]).min(w)).sum();
+    (inner + w) / w
 }
 
 #[test]
-fn spread_count_matches_brute_force_and_catches_a_single_greedy_pass() {
-    // 4000 random sets of 0..=9 angles (clustered in 3 clumps half the time, so that
-    // near-ties of the gap occur) and gaps 2π/N, N = 1..=12, with angles kept away from
-    // the tolerance (1e-9 relative) by at least 1e-6 rad: the counts must agree exactly.
+fn bearing_coverage_matches_two_oracles_and_catches_the_linear_gaps() {
+    // 3000 random sets of 0..=9 bearings (clustered in 3 clumps half the time, one clump
+    // at the ±π cut) and widths 2π/N, N = 1..=12: against the interval merge to 1e-9,
+    // and, for the first 300, against 20 000-point dense sampling to its resolution
+    // (n arcs, two ends each, 2π/20 000 per end).
     let mut rng = ChaCha8Rng::seed_from_u64(15);
-    let mut greedy_wrong = 0;
-    let mut cases = 0;
-    while cases < 4000 {
+    let mut linear_wrong = 0;
+    for case in 0..3000 {
         let n = rng.random_range(0..=9usize);
         let sectors = rng.random_range(1..=12usize);
-        let gap = TAU / sectors as f64;
+        let w = TAU / sectors as f64;
         let clumped = rng.random_bool(0.5);
-        let centres: [f64; 3] = [rng.random_range(-PI..PI), rng.random_range(-PI..PI), 0.0];
+        let centres: [f64; 3] = [rng.random_range(-PI..PI), rng.random_range(-PI..PI), PI];
         let angles: Vec<f64> = (0..n)
             .map(|_| {
                 if clumped {
@@ -79,29 +100,28 @@ fn spread_count_matches_brute_force_and_catches_a_single_greedy_pass() {
                 }
             })
             .collect();
-        let near_tie = angles.iter().enumerate().any(|(i, &a)| {
-            angles[i + 1..]
-                .iter()
-                .any(|&b| (circular(a, b) - gap).abs() < 1e-6)
-        });
-        if near_tie {
-            continue;
-        }
-        cases += 1;
-        let want = brute_force(&angles, gap);
-        let mut sorted = angles.clone();
-        assert_eq!(
-            spread_count(&mut sorted, gap),
-            want,
-            "{angles:?}, gap {gap}"
+        let got = bearing_coverage(&mut angles.clone(), w);
+        let want = union_merge(&angles, w);
+        assert!(
+            (got - want).abs() <= 1e-9,
+            "{angles:?}, w {w}: {got} vs {want}"
         );
-        if greedy_from_first(&angles, gap) != want {
-            greedy_wrong += 1;
+        if case < 300 {
+            let m = 20_000;
+            let sampled = union_sampled(&angles, w, m);
+            let resolution = 2.0 * n as f64 * TAU / m as f64 / w;
+            assert!(
+                (got - sampled).abs() <= resolution + 1e-12,
+                "{angles:?}, w {w}: {got} vs sampled {sampled}"
+            );
+        }
+        if (linear_gaps(&angles, w) - want).abs() > 1e-6 {
+            linear_wrong += 1;
         }
     }
-    // Negative control: the single pass is wrong on some of these sets, so the oracle
-    // comparison can fail.
-    assert!(greedy_wrong > 0, "the single greedy pass was never wrong");
+    // Negative control: the linear version is wrong on some of these sets, so the
+    // comparison with the oracles can fail.
+    assert!(linear_wrong > 0, "the linear gaps were never wrong");
 }
 
 fn area() -> AreaSettings {
@@ -122,43 +142,48 @@ fn hand_made_swarms_count_by_bearing() {
     let plain = AreaSurveillance::new(Kernel::default(), area()).unwrap();
     let target = Vector2::new(10.0, -20.0);
     let around = |d: f64, b: f64| target + at(d, b);
-    // (drones, N, band count m_b by the definition)
-    let cases: Vec<(Vec<Vector2<f64>>, usize, usize)> = vec![
+    // (drones, N, band coverage m_b by the definition)
+    let cases: Vec<(Vec<Vector2<f64>>, usize, f64)> = vec![
         // Two drones on one spot: one.
-        (vec![around(150.0, 30.0), around(150.0, 30.0)], 4, 1),
+        (vec![around(150.0, 30.0), around(150.0, 30.0)], 4, 1.0),
         // Same bearing, different distances in the band: one.
-        (vec![around(110.0, 30.0), around(190.0, 30.0)], 4, 1),
-        // The four compass points: four for N = 4 (exactly 90° apart) and N = 5.
+        (vec![around(110.0, 30.0), around(190.0, 30.0)], 4, 1.0),
+        // The four compass points: four for N = 4 (arcs of 90°, touching) and N = 5 ...
         (
             (0..4).map(|k| around(150.0, 90.0 * k as f64)).collect(),
             4,
-            4,
+            4.0,
         ),
         (
             (0..4).map(|k| around(150.0, 90.0 * k as f64)).collect(),
             5,
-            4,
+            4.0,
         ),
-        // ... but only two for N = 3 (120°): opposite points only.
+        // ... the whole circle, 360°/120° = 3, for N = 3.
         (
             (0..4).map(|k| around(150.0, 90.0 * k as f64)).collect(),
             3,
-            2,
+            3.0,
         ),
-        // 30° apart: two for N = 12, one for N = 11.
-        (vec![around(150.0, 0.0), around(150.0, 30.0)], 12, 2),
-        (vec![around(150.0, 0.0), around(150.0, 30.0)], 11, 1),
-        // Across the ±180° cut: 350° and 10° are 20° apart.
-        (vec![around(150.0, 170.0), around(150.0, -170.0)], 18, 2),
-        (vec![around(150.0, 170.0), around(150.0, -170.0)], 17, 1),
+        // 45° apart with arcs of 90°: 135°/90°.
+        (vec![around(150.0, 0.0), around(150.0, 45.0)], 4, 1.5),
+        // 30° apart: two for N = 12; (30° + 360°/11)/(360°/11) for N = 11.
+        (vec![around(150.0, 0.0), around(150.0, 30.0)], 12, 2.0),
+        (
+            vec![around(150.0, 0.0), around(150.0, 30.0)],
+            11,
+            1.0 + 30.0 / (360.0 / 11.0),
+        ),
+        // Across the ±180° cut: 170° and -170° are 20° apart (arcs of 40° for N = 9).
+        (vec![around(150.0, 170.0), around(150.0, -170.0)], 9, 1.5),
         // A drone outside the band (and one in the close disc) does not count in it.
         (
             vec![around(10.0, 0.0), around(250.0, 90.0), around(150.0, 180.0)],
             4,
-            1,
+            1.0,
         ),
-        // N = 1: at most one.
-        (vec![around(150.0, 0.0), around(150.0, 180.0)], 1, 1),
+        // N = 1: the arc is the whole circle, at most one.
+        (vec![around(150.0, 0.0), around(150.0, 180.0)], 1, 1.0),
     ];
     for (drones, sectors, mb) in cases {
         let by = plain.with_bearing_sectors(sectors).unwrap();
@@ -175,7 +200,7 @@ fn hand_made_swarms_count_by_bearing() {
             .min(1);
         let want = Kernel::default().value(dmin)
             + s.close_weight * nc as f64
-            + s.band_weight * mb.min(s.band_cap) as f64;
+            + s.band_weight * mb.min(s.band_cap as f64);
         let got = by.instantaneous(&target, &drones);
         assert!(
             (got - want).abs() <= 1e-12,
@@ -207,7 +232,7 @@ fn two_drones_on_one_spot_count_once_and_the_plain_band_counts_them_twice() {
 
 #[test]
 fn spread_drones_score_the_same_with_and_without_the_option() {
-    // Band drones at least 2π/N apart: m_b = n_b, the option changes nothing (random
+    // Band drones at least 2π/N apart: m_b = n_b (to rounding), the option changes nothing (random
     // swarms of 1..=6 drones on 6 equally spaced bearings, random distances in the band
     // and a random rotation, N = 6).
     let plain = AreaSurveillance::new(Kernel::default(), area()).unwrap();
@@ -225,10 +250,11 @@ fn spread_drones_score_the_same_with_and_without_the_option() {
             })
             .collect();
         let target = Vector2::zeros();
-        assert_eq!(
+        let (a, b) = (
             by.instantaneous(&target, &drones),
-            plain.instantaneous(&target, &drones)
+            plain.instantaneous(&target, &drones),
         );
+        assert!((a - b).abs() <= 1e-12, "{drones:?}: {a} vs {b}");
     }
 }
 
