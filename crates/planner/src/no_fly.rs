@@ -440,8 +440,10 @@ impl Arc {
         (lo, hi)
     }
 
-    /// Whether the arc touches the closed segment `[a, b]`.
-    fn touches_segment(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
+    /// Whether the arc touches the closed segment `[a, b]`; `shortcut`: decide a
+    /// bisection early by the certified bracket of the crossing's edge parameter (the
+    /// plain bisection to rounding without; the two agree, `tests`).
+    fn touches_segment(&self, a: &Vector2<f64>, b: &Vector2<f64>, shortcut: bool) -> bool {
         let e = b - a;
         let n = Vector2::new(-e.y, e.x);
         let f = |t: f64| n.dot(&(self.position(t) - a));
@@ -488,14 +490,42 @@ impl Arc {
             if (flo > 0.0) == (fhi > 0.0) {
                 continue;
             }
-            // Bisection on a monotone piece with a sign change: to rounding.
+            // Bisection on a monotone piece with a sign change: to rounding. The crossing
+            // lies in [lo, hi]; its parameter along the edge is bracketed by the end
+            // values and the curvature along e (`|s''| <= |e · (u - g v0)| / |e|²`, the
+            // interpolation bound `w²/8` of `hull_box`), which decides most pieces
+            // after a few halvings: inside (0, 1) a touch, outside the exact check's
+            // tolerance none. Undecided brackets are halved to rounding as before.
             let up = fhi > 0.0;
+            let ee = e.norm_squared();
+            let bend = e.dot(&(self.u - self.v0 * self.g)).abs() / (8.0 * ee);
+            let s_at = |t: f64| e.dot(&(self.position(t) - a)) / ee;
+            let (mut slo, mut shi) = (s_at(lo), s_at(hi));
+            let decide = |w: f64, slo: f64, shi: f64| {
+                let pad = bend * w * w + SEGMENT_SLACK * (1.0 + slo.abs().max(shi.abs()));
+                let (smin, smax) = (slo.min(shi) - pad, slo.max(shi) + pad);
+                if smin > 0.0 && smax < 1.0 {
+                    Some(true)
+                } else if smax < -1e-12 || smin > 1.0 + 1e-12 {
+                    Some(false)
+                } else {
+                    None
+                }
+            };
+            let mut decided = None;
             for _ in 0..80 {
+                let w = hi - lo;
+                // Without the shortcut: the plain bisection (the tests' reference).
+                if let Some(d) = decide(w, slo, shi).filter(|_| shortcut) {
+                    decided = Some(d);
+                    break;
+                }
                 let mid = 0.5 * (lo + hi);
                 if mid <= lo || mid >= hi {
                     break;
                 }
-                let fm = f(mid);
+                let pm = self.position(mid) - a;
+                let fm = n.dot(&pm);
                 if fm == 0.0 {
                     lo = mid;
                     hi = mid;
@@ -503,9 +533,16 @@ impl Arc {
                 }
                 if (fm > 0.0) == up {
                     hi = mid;
+                    shi = e.dot(&pm) / ee;
                 } else {
                     lo = mid;
+                    slo = e.dot(&pm) / ee;
                 }
+            }
+            match decided {
+                Some(true) => return true,
+                Some(false) => continue,
+                None => {}
             }
             if on_segment(lo) || on_segment(hi) {
                 return true;
@@ -573,7 +610,7 @@ impl Arc {
             let slack = SEGMENT_SLACK * (b - a).amax();
             let (elo, ehi) = (a.inf(b).add_scalar(-slack), a.sup(b).add_scalar(slack));
             let apart = hi.x < elo.x || lo.x > ehi.x || hi.y < elo.y || lo.y > ehi.y;
-            !apart && self.touches_segment(a, b)
+            !apart && self.touches_segment(a, b, true)
         })
     }
 
@@ -587,7 +624,10 @@ impl Arc {
         if xhi < min.x || xlo > max.x || yhi < min.y || ylo > max.y {
             return false;
         }
-        polygon.contains(&self.p0) || polygon.edges().any(|(a, b)| self.touches_segment(a, b))
+        polygon.contains(&self.p0)
+            || polygon
+                .edges()
+                .any(|(a, b)| self.touches_segment(a, b, false))
     }
 }
 
