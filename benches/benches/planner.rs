@@ -4,9 +4,10 @@
 //!
 //! Run: `cargo bench -p benches --bench planner -- --warm-up-time 1 --measurement-time 3`.
 //! Targets (issue 7, single core): 3 x 6 whole plan with 1000 scenarios under 20 ms;
-//! 20 x 30 whole plan under 1 s. Issue 15 (`planner/separation`): 3 x 6 with a
-//! separation at most 1.5x the unconstrained plan of the same run; 20 x 30 with a
-//! separation under 1 s.
+//! 20 x 30 whole plan under 1 s. Issue 15 (`planner/no_fly`, row
+//! `separated_two_zones`): 3 x 6 with a separation and two zones at most 1.5x the
+//! unconstrained plan of the same run; (`planner/separation`) 20 x 30 with a separation
+//! under 1 s. Instruction counts of the 3 x 6 cases: `src/bin/plan_count.rs`.
 
 // A bench panics on a broken set-up, which is what it should do.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
