@@ -440,10 +440,11 @@ impl Arc {
         (lo, hi)
     }
 
-    /// Whether the arc touches the closed segment `[a, b]`; `shortcut`: decide a
-    /// bisection early by the certified bracket of the crossing's edge parameter (the
-    /// plain bisection to rounding without; the two agree, `tests`).
-    fn touches_segment(&self, a: &Vector2<f64>, b: &Vector2<f64>, shortcut: bool) -> bool {
+    /// Whether the arc touches the closed segment `[a, b]`; `shortcut = Some(1.0)`:
+    /// decide a bisection early by the certified bracket of the crossing's edge
+    /// parameter (`None`: the plain bisection to rounding; the two agree, `tests`; the
+    /// factor scales the bracket's curvature term, for the tests' negative control).
+    fn touches_segment(&self, a: &Vector2<f64>, b: &Vector2<f64>, shortcut: Option<f64>) -> bool {
         let e = b - a;
         let n = Vector2::new(-e.y, e.x);
         let f = |t: f64| n.dot(&(self.position(t) - a));
@@ -498,7 +499,8 @@ impl Arc {
             // tolerance none. Undecided brackets are halved to rounding as before.
             let up = fhi > 0.0;
             let ee = e.norm_squared();
-            let bend = e.dot(&(self.u - self.v0 * self.g)).abs() / (8.0 * ee);
+            let bend =
+                shortcut.unwrap_or(1.0) * e.dot(&(self.u - self.v0 * self.g)).abs() / (8.0 * ee);
             let s_at = |t: f64| e.dot(&(self.position(t) - a)) / ee;
             let (mut slo, mut shi) = (s_at(lo), s_at(hi));
             let decide = |w: f64, slo: f64, shi: f64| {
@@ -516,7 +518,7 @@ impl Arc {
             for _ in 0..80 {
                 let w = hi - lo;
                 // Without the shortcut: the plain bisection (the tests' reference).
-                if let Some(d) = decide(w, slo, shi).filter(|_| shortcut) {
+                if let Some(d) = decide(w, slo, shi).filter(|_| shortcut.is_some()) {
                     decided = Some(d);
                     break;
                 }
@@ -610,7 +612,7 @@ impl Arc {
             let slack = SEGMENT_SLACK * (b - a).amax();
             let (elo, ehi) = (a.inf(b).add_scalar(-slack), a.sup(b).add_scalar(slack));
             let apart = hi.x < elo.x || lo.x > ehi.x || hi.y < elo.y || lo.y > ehi.y;
-            !apart && self.touches_segment(a, b, true)
+            !apart && self.touches_segment(a, b, Some(1.0))
         })
     }
 
@@ -627,7 +629,7 @@ impl Arc {
         polygon.contains(&self.p0)
             || polygon
                 .edges()
-                .any(|(a, b)| self.touches_segment(a, b, false))
+                .any(|(a, b)| self.touches_segment(a, b, None))
     }
 }
 
@@ -1008,6 +1010,15 @@ mod tests {
         arc.touches_exact(polygon)
     }
 
+    /// The second wrong variant: the exact check with the bisection shortcut's bracket
+    /// lacking its curvature term (the end values alone).
+    fn touches_flat_bracket(arc: &Arc, polygon: &Polygon) -> bool {
+        polygon.contains(&arc.p0)
+            || polygon
+                .edges()
+                .any(|(a, b)| arc.touches_segment(a, b, Some(0.0)))
+    }
+
     fn polygons() -> Vec<Polygon> {
         [
             // The bench's wall and L, a triangle and a thin sliver.
@@ -1036,7 +1047,7 @@ mod tests {
         // every one. Of these, thousands touch and thousands are decided by a filter.
         let mut rng = ChaCha8Rng::seed_from_u64(15);
         let zones = polygons();
-        let (mut agree_touch, mut chord_wrong) = (0, 0);
+        let (mut agree_touch, mut chord_wrong, mut flat_wrong) = (0, 0, 0);
         for n in 0..40_000 {
             let g = if n % 2 == 0 { 1.0 } else { 0.2 };
             let dt = if n % 3 == 0 { 2.5 } else { 1.0 };
@@ -1079,9 +1090,15 @@ mod tests {
             if touches_chord_only(&arc, polygon) != exact {
                 chord_wrong += 1;
             }
+            if touches_flat_bracket(&arc, polygon) != exact {
+                flat_wrong += 1;
+            }
         }
         assert!(agree_touch > 2000, "only {agree_touch} touching arcs");
         // Negative control: without the curvature term the box filter misses touches.
         assert!(chord_wrong > 0, "the chord-only filter was never wrong");
+        // And without it the bisection's bracket decides some crossings wrongly (466 and
+        // 33 of the 40 000 with this seed).
+        assert!(flat_wrong > 0, "the flat bracket was never wrong");
     }
 }
