@@ -4,9 +4,10 @@
 //!
 //! Run: `cargo bench -p benches --bench planner -- --warm-up-time 1 --measurement-time 3`.
 //! Targets (issue 7, single core): 3 x 6 whole plan with 1000 scenarios under 20 ms;
-//! 20 x 30 whole plan under 1 s. Issue 15 (`planner/separation`): 3 x 6 with a
-//! separation at most 1.5x the unconstrained plan of the same run; 20 x 30 with a
-//! separation under 1 s.
+//! 20 x 30 whole plan under 1 s. Issue 15 (`planner/no_fly`, row
+//! `separated_two_zones`): 3 x 6 with a separation and two zones at most 1.5x the
+//! unconstrained plan of the same run; (`planner/separation`) 20 x 30 with a separation
+//! under 1 s. Instruction counts of the 3 x 6 cases: `src/bin/plan_count.rs`.
 
 // A bench panics on a broken set-up, which is what it should do.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -246,7 +247,9 @@ fn bench_wind(c: &mut Criterion) {
 /// Issue 15: the 3 x 6 whole plan (N = 1000, 1 thread) with two no-fly zones (a wall
 /// between the near drone and the others, an L between the middle and the far drone,
 /// both crossed by the unconstrained plan's paths) against the same plan without zones,
-/// in the same run. Target: at most 1.5x.
+/// in the same run; with a separation of 10 m alone and with the zones (the issue's
+/// target: "the 3x6 plan with separation and two zones at most 1.5x the unconstrained
+/// plan in the same run").
 fn bench_no_fly(c: &mut Criterion) {
     let u = tiers();
     let models = [drone()];
@@ -264,10 +267,21 @@ fn bench_no_fly(c: &mut Criterion) {
         })
         .unwrap_or_else(|e| panic!("{e}"));
     let zoned = base.with_no_fly(&zones).unwrap_or_else(|e| panic!("{e}"));
+    // The issue's target case: separation (10 m) and the two zones together; and the
+    // separation alone, in the same run.
+    let both = zoned
+        .with_separation(10.0)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let separated = base.with_separation(10.0).unwrap_or_else(|e| panic!("{e}"));
     let planner = SeedAndClimb::default();
     let mut group = c.benchmark_group("planner/no_fly");
     group.sample_size(10);
-    for (name, problem) in [("unconstrained", &base), ("two_zones", &zoned)] {
+    for (name, problem) in [
+        ("unconstrained", &base),
+        ("two_zones", &zoned),
+        ("separated", &separated),
+        ("separated_two_zones", &both),
+    ] {
         group.bench_function(BenchmarkId::new(name, "3x6/N1000/1thread"), |b| {
             b.iter(|| {
                 one.install(|| {

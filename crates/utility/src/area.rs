@@ -64,10 +64,32 @@ impl Default for AreaSettings {
 /// # References
 ///
 /// The paper, section III (the third utility).
+///
+/// # Area by bearing (optional)
+///
+/// With [`AreaSurveillance::with_bearing_sectors`]`(N)` the band term rewards drones
+/// spread in bearing around the target, not only at the right distance: each band drone
+/// covers the arc of bearings of width `w = 2π/N` centred on its own bearing from the
+/// target, and the band count `n_b` becomes the covered angle in units of `w`:
+///
+/// ```text
+/// β_j = atan2(y_j - y, x_j - x)               (the plane of the first two axes)
+/// m_b = |∪_{j in band} [β_j - w/2, β_j + w/2]| / w  =  Σ_k min(g_k, w) / w
+/// U   = F(min_j d_j) + w_c min(n_c, 1) + w_b min(m_b, c_b)
+/// ```
+///
+/// with `g_k` the circular gaps between consecutive sorted bearings of the band drones
+/// (one drone: `g = 2π`). Two drones on one spot count once, `m_b <= N`, and `m_b = n_b`
+/// when the band drones are at least `w` apart; in between `m_b` grows linearly with
+/// their spread, so a local search is led towards spreading them. No fixed sectors: it
+/// is invariant to rotations about the target. Hard edges only (band membership by
+/// distance). Without the option the utility is the paper's, bit for bit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AreaSurveillance<F = Kernel> {
     map: F,
     settings: AreaSettings,
+    /// `N` of the area-by-bearing option; `None`: the paper's band count.
+    bearing_sectors: Option<usize>,
 }
 
 impl<F: DistanceMap> AreaSurveillance<F> {
@@ -95,7 +117,45 @@ impl<F: DistanceMap> AreaSurveillance<F> {
                 reason: "the band must lie strictly outside the close disc",
             });
         }
-        Ok(Self { map, settings })
+        Ok(Self {
+            map,
+            settings,
+            bearing_sectors: None,
+        })
+    }
+
+    /// The area-by-bearing option: the band drones count by the angle their bearings
+    /// from the target cover, arcs of `2π / sectors` each (see the type's documentation).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for `sectors = 0`; [`Error::InconsistentParameters`]
+    /// with logistic edges (the bearing count is defined for hard band membership).
+    pub fn with_bearing_sectors(mut self, sectors: usize) -> Result<Self> {
+        if sectors == 0 {
+            return Err(Error::InvalidParameter {
+                name: "bearing sectors",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        if let EdgeKind::Logistic { width } = self.settings.edge.0 {
+            return Err(Error::InconsistentParameters {
+                what: "area surveillance by bearing",
+                first: "bearing sectors",
+                first_value: sectors as f64,
+                second: "logistic edge width",
+                second_value: width,
+                reason: "the bearing count needs hard edges",
+            });
+        }
+        self.bearing_sectors = Some(sectors);
+        Ok(self)
+    }
+
+    /// `N` of the area-by-bearing option, `None` without it.
+    pub fn bearing_sectors(&self) -> Option<usize> {
+        self.bearing_sectors
     }
 
     /// The distance map `F`.
@@ -122,6 +182,9 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
     fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
         let s = &self.settings;
         let (inner, outer) = self.band();
+        if let Some(sectors) = self.bearing_sectors {
+            return by_bearing(self, sectors, target, drones);
+        }
         let (mut dmin, mut nc, mut nb) = (f64::INFINITY, 0.0, 0.0);
         match s.edge.0 {
             EdgeKind::Hard => {
@@ -150,7 +213,11 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
     }
 
     fn separable(&self) -> Option<&dyn crate::Separable<D>> {
-        Some(self)
+        // The bearing count couples the drones: no per-drone decomposition.
+        match self.bearing_sectors {
+            None => Some(self),
+            Some(_) => None,
+        }
     }
 
     fn accumulate(
@@ -160,6 +227,18 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
         acc: &mut [f64],
         scratch: &mut Scratch<D>,
     ) {
+        if self.bearing_sectors.is_some() {
+            // Per scenario, as the trait's provided version.
+            let m = batch.drones().len();
+            let drones = scratch.drones(m);
+            for (s, a) in acc[..batch.scenarios()].iter_mut().enumerate() {
+                for (j, d) in drones.iter_mut().enumerate() {
+                    *d = batch.drone(j, s);
+                }
+                *a += weight * self.instantaneous(&batch.target(s), drones);
+            }
+            return;
+        }
         crate::simd::vectorized(
             #[inline(always)]
             || {
@@ -225,6 +304,83 @@ impl<const D: usize, F: DistanceMap> Utility<D> for AreaSurveillance<F> {
             },
         )
     }
+}
+
+/// The area utility with the bearing coverage `m_b` (hard edges).
+fn by_bearing<F: DistanceMap, const D: usize>(
+    u: &AreaSurveillance<F>,
+    sectors: usize,
+    target: &Position<D>,
+    drones: &[Position<D>],
+) -> f64 {
+    let s = &u.settings;
+    let (inner, outer) = u.band();
+    let (mut dmin, mut nc) = (f64::INFINITY, 0.0);
+    // Small swarms on the stack; the bearings of the band drones only.
+    let mut small = [0.0f64; 32];
+    let mut large = Vec::new();
+    let mut nb = 0usize;
+    for p in drones {
+        let r = p - target;
+        let q = r.norm_squared();
+        dmin = if q < dmin { q } else { dmin };
+        nc += s.edge.in_disc(q, s.close_radius);
+        if s.edge.in_band(q, inner, outer) > 0.0 {
+            let y = if D >= 2 { r[1] } else { 0.0 };
+            let x = if D >= 1 { r[0] } else { 0.0 };
+            let b = y.atan2(x);
+            if nb < small.len() {
+                small[nb] = b;
+            } else {
+                if large.is_empty() {
+                    large.extend_from_slice(&small);
+                }
+                large.push(b);
+            }
+            nb += 1;
+        }
+    }
+    let bearings = if nb <= small.len() {
+        &mut small[..nb]
+    } else {
+        &mut large[..]
+    };
+    let mb = bearing_coverage(bearings, std::f64::consts::TAU / sectors as f64);
+    u.map.value_squared(dmin)
+        + s.close_weight * nc.min(1.0)
+        + s.band_weight * mb.min(s.band_cap as f64)
+}
+
+/// The angle covered by arcs of width `width` (radians, `0 < width <= 2π`) centred on
+/// `bearings` (radians, any range), in units of `width`: `Σ_k min(g_k, width) / width`
+/// over the circular gaps `g_k` between consecutive sorted bearings (one bearing: 1;
+/// none: 0). Sorts `bearings` in place.
+///
+/// # Math
+///
+/// On the circle, the union of the arcs is the disjoint union over `k` of the part of
+/// arc `k` before the next arc starts: `min(g_k, width)` each.
+pub fn bearing_coverage(bearings: &mut [f64], width: f64) -> f64 {
+    let n = bearings.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let tau = std::f64::consts::TAU;
+    let width = width.min(tau);
+    for b in bearings.iter_mut() {
+        *b = b.rem_euclid(tau);
+    }
+    bearings.sort_by(f64::total_cmp);
+    let mut covered = 0.0;
+    for k in 0..n {
+        let gap = if k + 1 < n {
+            bearings[k + 1] - bearings[k]
+        } else {
+            bearings[0] + tau - bearings[k]
+        };
+        covered += gap.min(width);
+    }
+    covered / width
 }
 
 /// The logistic counts of the area utility for one drone at distance `d`: the close disc
