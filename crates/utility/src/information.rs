@@ -139,6 +139,9 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
         let Some((lambda0, ln_det_p)) = self.priors.get(h) else {
             return f64::NAN;
         };
+        if D == 2 {
+            return self.gain_planar(lambda0, *ln_det_p, target, drones);
+        }
         let mut infos = [SMatrix::<f64, D, D>::zeros(); MAX_SENSING_DRONES];
         let mut probs = [0.0; MAX_SENSING_DRONES];
         let mut active = 0;
@@ -179,6 +182,107 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
                 return f64::NAN;
             };
             expected += prob * (chol.ln_determinant() + ln_det_p);
+        }
+        expected
+    }
+}
+
+impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
+    /// [`InformationUtility::gain_at`] in the plane (`D = 2`), in closed form: the
+    /// planner's hot loop.
+    ///
+    /// # Math
+    ///
+    /// A symmetric `2 x 2` matrix `[a b; b c]` is positive definite iff `a > 0` and
+    /// `det = ac - b² > 0`; its inverse is `[c -b; -b a] / det` and `ln det` one
+    /// logarithm. The subsets `A` of the `J` drones that can see are enumerated by size
+    /// (Gosper's order), and consecutive subsets of bitwise equal probability `p_A`
+    /// (all subsets of one size when the drones share a `p_detect`) share one
+    /// logarithm: `Σ_A p (ln det Λ_A + ln det P) = p (ln Π_A det Λ_A + |group| ln det P)`,
+    /// the product kept inside `[1e-280, 1e280]` (a new group starts before it would
+    /// leave it). Agrees with the Cholesky form of the general `D` to rounding
+    /// (`tests/information.rs` keeps that form as the oracle). Nothing is allocated.
+    #[inline]
+    fn gain_planar(
+        &self,
+        lambda0: &SMatrix<f64, D, D>,
+        ln_det_p: f64,
+        target: &Position<D>,
+        drones: &[Position<D>],
+    ) -> f64 {
+        // [a, b, c] of [a b; b c], from the lower triangle as the Cholesky form reads it.
+        let mut infos = [[0.0; 3]; MAX_SENSING_DRONES];
+        let mut probs = [0.0; MAX_SENSING_DRONES];
+        let mut active = 0;
+        for (sensor, drone) in self.sensors.iter().zip(drones) {
+            let (p, r) = sensor.look(drone, target);
+            if !(0.0..=1.0).contains(&p) {
+                return f64::NAN;
+            }
+            if p == 0.0 {
+                continue;
+            }
+            let (a, b, c) = (r[(0, 0)], r[(1, 0)], r[(1, 1)]);
+            let det = a * c - b * b;
+            if !(a > 0.0 && det > 0.0 && det.is_finite() && c.is_finite()) {
+                return f64::NAN;
+            }
+            infos[active] = [c / det, -b / det, a / det];
+            probs[active] = p;
+            active += 1;
+        }
+        if active == 0 {
+            return 0.0;
+        }
+        let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
+        let full = (1usize << active) - 1;
+        let mut expected = 0.0;
+        let (mut group_p, mut group_prod, mut group_len) = (0.0, 1.0, 0.0);
+        for size in 1..=active {
+            // The smallest mask with `size` bits, then Gosper's next permutation.
+            let mut mask = (1usize << size) - 1;
+            while mask <= full {
+                let mut prob = 1.0;
+                let mut l = l0;
+                for j in 0..active {
+                    if mask & (1 << j) != 0 {
+                        prob *= probs[j];
+                        let i = &infos[j];
+                        l[0] += i[0];
+                        l[1] += i[1];
+                        l[2] += i[2];
+                    } else {
+                        prob *= 1.0 - probs[j];
+                    }
+                }
+                if prob != 0.0 {
+                    let det = l[0] * l[2] - l[1] * l[1];
+                    // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
+                    if !(l[0] > 0.0 && det > 0.0 && det.is_finite()) {
+                        return f64::NAN;
+                    }
+                    let product = group_prod * det;
+                    if group_len > 0.0 && prob == group_p && product > 1e-280 && product < 1e280
+                    {
+                        group_prod = product;
+                        group_len += 1.0;
+                    } else {
+                        if group_len > 0.0 {
+                            expected += group_p * (group_prod.ln() + group_len * ln_det_p);
+                        }
+                        (group_p, group_prod, group_len) = (prob, det, 1.0);
+                    }
+                }
+                if size == active {
+                    break;
+                }
+                let low = mask & mask.wrapping_neg();
+                let ripple = mask + low;
+                mask = (((ripple ^ mask) >> 2) / low) | ripple;
+            }
+        }
+        if group_len > 0.0 {
+            expected += group_p * (group_prod.ln() + group_len * ln_det_p);
         }
         expected
     }
