@@ -203,6 +203,27 @@ pub struct RecedingHorizon<U, P, const S: usize, const D: usize> {
     finished: bool,
     wind: Option<WindCentre<S, D>>,
     no_fly: NoFlyZones,
+    refresh: Option<UtilityRefresh<U, S>>,
+}
+
+/// The function that rebuilds a closed loop's utility from the target's current belief
+/// at every re-plan ([`RecedingHorizon::with_utility_refresh`]): given the filtered
+/// belief `x_{k|k}` and the re-plan's horizon, the utility to plan with.
+type RefreshFn<U, const S: usize> = dyn Fn(&Gaussian<f64, S>, usize) -> Result<U> + Send + Sync;
+
+/// A shared [`RefreshFn`] (cloned with the loop).
+struct UtilityRefresh<U, const S: usize>(std::sync::Arc<RefreshFn<U, S>>);
+
+impl<U, const S: usize> Clone for UtilityRefresh<U, S> {
+    fn clone(&self) -> Self {
+        Self(std::sync::Arc::clone(&self.0))
+    }
+}
+
+impl<U, const S: usize> std::fmt::Debug for UtilityRefresh<U, S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("UtilityRefresh(..)")
+    }
 }
 
 /// The closed loop under its other name.
@@ -286,6 +307,7 @@ where
             finished: false,
             wind: None,
             no_fly,
+            refresh: None,
         };
         let plan = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -374,6 +396,7 @@ where
             // Zones are on the ground and this plan is in the air frame: none in wind
             // (`Problem::with_no_fly` refuses the pair).
             no_fly: NoFlyZones::default(),
+            refresh: None,
         };
         let plan = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -517,6 +540,9 @@ where
             };
             return Ok(&self.decision);
         }
+        if let Some(refresh) = self.refresh.as_ref() {
+            self.utility = (refresh.0)(&self.beliefs.target, horizon)?;
+        }
         let warm = self
             .decision
             .plan
@@ -592,6 +618,34 @@ where
             problem = problem.with_warm_start(w)?;
         }
         self.planner.plan(&problem, rng)
+    }
+
+    /// Rebuilds the utility from the target's current belief before every re-plan:
+    /// after each interval's update, `refresh(x_{k|k}, horizon)` is the utility the
+    /// re-plan optimises (the plan made at the start keeps the utility given to it).
+    ///
+    /// For a utility that depends on the target's belief, as the information utility's
+    /// radar-only position covariances `P_1..P_T` do (`utility::radar_only_position_covs`
+    /// from `x_{k|k}`): without the refresh every re-plan would measure the drones' gain
+    /// against the covariances of the start, too large once the drones' fixes have been
+    /// fused. A utility that does not depend on the belief needs none (and without one the
+    /// loop is exactly as before).
+    ///
+    /// # Errors
+    ///
+    /// [`RecedingHorizon::step_fused`] returns the refresh's error.
+    #[must_use]
+    pub fn with_utility_refresh<F>(mut self, refresh: F) -> Self
+    where
+        F: Fn(&Gaussian<f64, S>, usize) -> Result<U> + Send + Sync + 'static,
+    {
+        self.refresh = Some(UtilityRefresh(std::sync::Arc::new(refresh)));
+        self
+    }
+
+    /// The utility the last plan was made with.
+    pub fn utility(&self) -> &U {
+        &self.utility
     }
 
     /// The current decision.

@@ -5,11 +5,14 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
-use planner::{EvaluationSettings, NoObserver, Planner, PlanningScenarios, Problem, SeedAndClimb};
+use planner::{
+    Beliefs, EvaluationSettings, Models, NoObserver, Planner, PlanningScenarios, Problem,
+    RecedingHorizon, RecedingSettings, SeedAndClimb,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use swarm_dyn::{DroneParams, PlanarDrone};
-use track_core::{ContinuousModel, Gaussian, KalmanFilter, PaperModel};
+use track_core::{ContinuousModel, Fix, Gaussian, KalmanFilter, PaperModel, SensorFix};
 use utility::{Discount, Evaluator, InformationUtility, Strategy, radar_only_position_covs};
 
 /// The range-scaled sensor (σ0 = 1 m, scale 100 m, p = 0.9 inside 200 m) plus the
@@ -89,4 +92,116 @@ fn the_planner_optimises_the_information_utility_unchanged() {
             "drone {i} ends {last} vs {target}"
         );
     }
+}
+
+type Look = fn(&Vector2<f64>, &Vector2<f64>) -> (f64, Matrix2<f64>);
+
+/// The information utility from a target belief: the radar-only covariances after it.
+fn information_from(
+    model: &PaperModel,
+    belief: &Gaussian<f64, 4>,
+    horizon: usize,
+) -> InformationUtility<Look, 2> {
+    let kf = KalmanFilter::new(model);
+    let covs = radar_only_position_covs(&kf, belief, horizon, true).unwrap();
+    InformationUtility::new(&covs, vec![sensor as Look; 3]).unwrap()
+}
+
+#[test]
+fn a_replan_after_a_fused_step_uses_the_current_covariance() {
+    // The radar is poor (15 m) and the prior wide; three precise drone fixes at the
+    // first interval shrink the position covariance a lot, so the radar-only covariances
+    // from the new belief are far smaller than those from the start: a re-plan that kept
+    // the start's (the stale utility) would overrate every drone's gain.
+    let model =
+        PaperModel::position_radar(&ContinuousModel::viscous(0.05, 0.5).unwrap(), 1.0, 15.0)
+            .unwrap();
+    let now = Gaussian::new(
+        Vector4::new(0.0, 0.0, 4.0, 0.0),
+        Matrix4::from_diagonal(&Vector4::new(400.0, 400.0, 4.0, 4.0)),
+    )
+    .unwrap();
+    let drone = PlanarDrone::new(DroneParams {
+        viscosity: 0.5,
+        vmax: 25.0,
+        ..DroneParams::default()
+    })
+    .unwrap();
+    let starts: Vec<_> = [(0.0, -80.0), (40.0, 90.0), (-70.0, 0.0)]
+        .iter()
+        .map(|&(x, y)| Gaussian::new(Vector4::new(x, y, 0.0, 0.0), Matrix4::identity()).unwrap())
+        .collect();
+    let settings = RecedingSettings {
+        horizon: 4,
+        evaluation: EvaluationSettings {
+            scenarios: 40,
+            drone_noise: false,
+        },
+        ..RecedingSettings::default()
+    };
+    let start = |refresh: bool| {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let lp = RecedingHorizon::start(
+            SeedAndClimb::default(),
+            information_from(&model, &now, 4),
+            Models {
+                target: model.clone(),
+                drones: vec![drone.clone()],
+            },
+            Beliefs {
+                target: now,
+                drones: starts.clone(),
+            },
+            settings,
+            &mut rng,
+        )
+        .unwrap();
+        let lp = if refresh {
+            let model = model.clone();
+            lp.with_utility_refresh(move |belief, h| Ok(information_from(&model, belief, h)))
+        } else {
+            lp
+        };
+        (lp, rng)
+    };
+    let radar = Fix::full(Vector2::new(4.0, 1.0));
+    let fixes: Vec<SensorFix<f64, 2>> = [(3.0, 0.5), (4.5, -0.5), (3.5, 1.0)]
+        .iter()
+        .map(|&(x, y)| SensorFix::new(Fix::full(Vector2::new(x, y)), Matrix2::identity() * 2.0).unwrap())
+        .collect();
+    let own: Vec<Fix<f64, 2>> = starts
+        .iter()
+        .map(|g| Fix::full(Vector2::new(g.mean[0], g.mean[1])))
+        .collect();
+
+    let (mut fresh, mut rng_a) = start(true);
+    let (mut stale, mut rng_b) = start(false);
+    fresh.step_fused(&radar, &fixes, &own, &mut rng_a).unwrap();
+    stale.step_fused(&radar, &fixes, &own, &mut rng_b).unwrap();
+    // Both loops hold the same fused belief, far tighter than the start's.
+    assert_eq!(fresh.beliefs().target, stale.beliefs().target);
+    let belief = fresh.beliefs().target;
+    assert!(belief.cov[(0, 0)] < 0.1 * now.cov[(0, 0)]);
+
+    // The oracle: the utility built from the current belief, by hand.
+    let want = information_from(&model, &belief, 4);
+    let start_utility = information_from(&model, &now, 4);
+    let target = Vector2::new(8.0, 0.0);
+    let drones = [
+        Vector2::new(20.0, 10.0),
+        Vector2::new(-30.0, 40.0),
+        Vector2::new(60.0, -20.0),
+    ];
+    for h in 0..4 {
+        let oracle = want.gain_at(h, &target, &drones);
+        assert_eq!(fresh.utility().gain_at(h, &target, &drones), oracle, "step {h}");
+        // Negative control: the stale loop still plans with the start's covariances,
+        // and the same equality check rejects them (by far more than rounding).
+        let old = stale.utility().gain_at(h, &target, &drones);
+        assert_eq!(old, start_utility.gain_at(h, &target, &drones));
+        assert!(old > oracle + 0.5, "step {h}: stale {old}, current {oracle}");
+    }
+    // And the plans differ: the re-plan optimised the refreshed utility.
+    let (a, b) = (fresh.plan().unwrap(), stale.plan().unwrap());
+    assert!(a.expected().mean < b.expected().mean);
 }
