@@ -235,9 +235,34 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
             return 0.0;
         }
         let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
+        let mut groups = Groups::new(ln_det_p);
+        if active <= SMALL_SET {
+            // Every subset's probability and information by doubling the table once per
+            // drone: the factors and terms are taken in drone order, as the general form
+            // below (and the Cholesky form) take them, so the numbers are the same.
+            let mut q = [0.0; 1 << SMALL_SET];
+            let mut lam = [[0.0; 3]; 1 << SMALL_SET];
+            q[0] = 1.0;
+            lam[0] = l0;
+            for j in 0..active {
+                let bit = 1 << j;
+                let (p, i) = (probs[j], infos[j]);
+                for m in 0..bit {
+                    q[m | bit] = q[m] * p;
+                    q[m] *= 1.0 - p;
+                    let l = lam[m];
+                    lam[m | bit] = [l[0] + i[0], l[1] + i[1], l[2] + i[2]];
+                }
+            }
+            for &mask in BY_SIZE[active] {
+                let m = usize::from(mask);
+                if !groups.add(q[m], &lam[m]) {
+                    return f64::NAN;
+                }
+            }
+            return groups.finish();
+        }
         let full = (1usize << active) - 1;
-        let mut expected = 0.0;
-        let (mut group_p, mut group_prod, mut group_len) = (0.0, 1.0, 0.0);
         for size in 1..=active {
             // The smallest mask with `size` bits, then Gosper's next permutation.
             let mut mask = (1usize << size) - 1;
@@ -255,23 +280,8 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
                         prob *= 1.0 - probs[j];
                     }
                 }
-                if prob != 0.0 {
-                    let det = l[0] * l[2] - l[1] * l[1];
-                    // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
-                    if !(l[0] > 0.0 && det > 0.0 && det.is_finite()) {
-                        return f64::NAN;
-                    }
-                    let product = group_prod * det;
-                    if group_len > 0.0 && prob == group_p && product > 1e-280 && product < 1e280
-                    {
-                        group_prod = product;
-                        group_len += 1.0;
-                    } else {
-                        if group_len > 0.0 {
-                            expected += group_p * (group_prod.ln() + group_len * ln_det_p);
-                        }
-                        (group_p, group_prod, group_len) = (prob, det, 1.0);
-                    }
+                if !groups.add(prob, &l) {
+                    return f64::NAN;
                 }
                 if size == active {
                     break;
@@ -281,10 +291,79 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
                 mask = (((ripple ^ mask) >> 2) / low) | ripple;
             }
         }
-        if group_len > 0.0 {
-            expected += group_p * (group_prod.ln() + group_len * ln_det_p);
+        groups.finish()
+    }
+}
+
+/// The most drones that see whose subsets [`InformationUtility`]'s planar form tabulates
+/// (beyond, it enumerates them one by one).
+const SMALL_SET: usize = 4;
+
+/// The non-empty subsets of `J <= SMALL_SET` drones by size, then in Gosper's order.
+const BY_SIZE: [&[u8]; SMALL_SET + 1] = [
+    &[],
+    &[1],
+    &[1, 2, 3],
+    &[1, 2, 4, 3, 5, 6, 7],
+    &[1, 2, 4, 8, 3, 5, 6, 9, 10, 12, 7, 11, 13, 14, 15],
+];
+
+/// The running sum `Σ_A p_A (ln det Λ_A + ln det P)` over subsets of equal probability
+/// sharing one logarithm (see [`InformationUtility::gain_planar`]).
+struct Groups {
+    ln_det_p: f64,
+    expected: f64,
+    p: f64,
+    product: f64,
+    len: f64,
+}
+
+impl Groups {
+    #[inline(always)]
+    fn new(ln_det_p: f64) -> Self {
+        Self {
+            ln_det_p,
+            expected: 0.0,
+            p: 0.0,
+            product: 1.0,
+            len: 0.0,
         }
-        expected
+    }
+
+    /// Adds the subset of probability `prob` and information `[a, b, c]`; `false` when
+    /// the information is not positive definite.
+    #[inline(always)]
+    fn add(&mut self, prob: f64, l: &[f64; 3]) -> bool {
+        if prob == 0.0 {
+            return true;
+        }
+        let det = l[0] * l[2] - l[1] * l[1];
+        // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
+        if !(l[0] > 0.0 && det > 0.0 && det.is_finite()) {
+            return false;
+        }
+        let product = self.product * det;
+        if self.len > 0.0 && prob == self.p && product > 1e-280 && product < 1e280 {
+            self.product = product;
+            self.len += 1.0;
+        } else {
+            self.flush();
+            (self.p, self.product, self.len) = (prob, det, 1.0);
+        }
+        true
+    }
+
+    #[inline(always)]
+    fn flush(&mut self) {
+        if self.len > 0.0 {
+            self.expected += self.p * (self.product.ln() + self.len * self.ln_det_p);
+        }
+    }
+
+    #[inline(always)]
+    fn finish(mut self) -> f64 {
+        self.flush();
+        self.expected
     }
 }
 
