@@ -7,8 +7,10 @@
 //! differences are paired per seed; their standard errors are `sd / sqrt(runs)` of the
 //! per-seed differences.
 //!
-//! `cargo run --profile test -p mission --example drone_sensors_campaign [RUNS]`
-//! (default 200).
+//! `cargo run --profile test -p mission --example drone_sensors_campaign [RUNS] [SEED]
+//! [SCENARIO]` (default 200 runs from the scenario's seed, `docs/drone-sensors.toml`);
+//! `SCENARIO` another scenario file (`docs/drone-sensors-spread.toml`, say), `SEED` the
+//! first seed (settings are chosen on seeds apart from those reported).
 
 use mission::{MonteCarlo, Scenario, UtilityKind, monte_carlo};
 
@@ -29,7 +31,15 @@ fn paired(a: &MonteCarlo, b: &MonteCarlo) -> (f64, f64) {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let runs: usize = std::env::args().nth(1).map_or(Ok(200), |s| s.parse())?;
-    let info = Scenario::from_toml("docs/drone-sensors.toml", SCENARIO)?;
+    let seed: Option<u64> = std::env::args().nth(2).map(|s| s.parse()).transpose()?;
+    let mut info = match std::env::args().nth(3) {
+        None => Scenario::from_toml("docs/drone-sensors.toml", SCENARIO)?,
+        Some(path) => Scenario::from_toml(&path, &std::fs::read_to_string(&path)?)?,
+    };
+    if let Some(s) = seed {
+        info.seed = s;
+    }
+    println!("{}", info.name);
     let mut closest = info.clone();
     closest.utility.kind = UtilityKind::Closest;
     let mut radar = closest.clone();

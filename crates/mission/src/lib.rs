@@ -66,6 +66,7 @@
 
 mod airspace_input;
 mod associate;
+mod drone_fixes;
 mod error;
 mod figures;
 mod fit;
@@ -84,6 +85,7 @@ mod wind_input;
 
 pub use airspace_input::AirspaceSpec;
 pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
+pub use drone_fixes::{DroneFixes, ModelDrone};
 pub use error::{Error, Location, Result};
 pub use figures::{
     GibbsTrack, SENSORS_FIGURE, mission_figure, sensors_figure, strategies_figure, tracking_figure,
@@ -112,7 +114,7 @@ pub use sample::{
 pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
 };
-pub use track::{TrackResult, check_filter, filter_name, track, track_with};
+pub use track::{TrackResult, check_filter, filter_name, track, track_fused, track_with};
 pub use wind_input::{DEFAULT_GUST_TIME, MEAN_WIND_PRIOR_STD, WindSpec};
 
 /// The workspace README's examples, compiled and run as doctests (this crate depends on

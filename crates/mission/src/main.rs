@@ -106,6 +106,13 @@ enum Command {
         /// Forecast horizon H (steps); 0 for none.
         #[arg(long, default_value_t = 6)]
         forecast: usize,
+        /// The drones' sensor fixes to fuse with the radar's (header
+        /// k,drone,z1,z2,drone_x,drone_y,drone_std: the target relative to the drone, the
+        /// drone's own position estimate and its std, metres; `drone` a [[drones]] name of
+        /// the model file, whose [drones.sensor] gives the fix's covariance; see
+        /// docs/drone-fixes.md). Cartesian radar and Kalman filter only.
+        #[arg(long, value_name = "F.csv")]
+        drone_fixes: Option<PathBuf>,
         /// The nonlinear filter (and its smoother) for a range-bearing radar [default: ukf];
         /// with the Cartesian radar the Kalman filter runs unless this is given.
         #[arg(long, value_enum)]
@@ -330,6 +337,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             model,
             measurements,
             forecast,
+            drone_fixes,
             filter,
             ukf_alpha,
             ukf_beta,
@@ -346,14 +354,37 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 forecast,
                 Culprit::flag("--forecast"),
             ))?;
-            let result = mission::track_with(&spec, &meas, forecast, filter)?;
+            let result = match &drone_fixes {
+                None => mission::track_with(&spec, &meas, forecast, filter)?,
+                Some(path) => {
+                    if filter.is_some() {
+                        return Err(Error::InvalidOption {
+                            option: "--drone-fixes",
+                            message: "drone fixes are fused by the Kalman filter of the \
+                                      Cartesian radar: leave out --filter and --ukf-*"
+                                .into(),
+                        });
+                    }
+                    let drones = mission::ModelDrone::from_model_file(&model)?;
+                    let fixes = mission::DroneFixes::read(path, &drones, &meas)?;
+                    mission::track_fused(&spec, &meas, &fixes, forecast)?
+                }
+            };
             let mut output = result.output();
             output.add_input(&model);
             output.add_input(&measurements);
+            if let Some(path) = &drone_fixes {
+                output.add_input(path);
+            }
             output.commit(&out)?;
             println!(
-                "track: {} fixes, log-likelihood {:.4}; wrote {} to {}",
+                "track: {} fixes{}, log-likelihood {:.4}; wrote {} to {}",
                 result.n(),
+                if result.drone_fixes > 0 {
+                    format!(" and {} drone fixes", result.drone_fixes)
+                } else {
+                    String::new()
+                },
                 result.filtered.log_likelihood,
                 output.names().collect::<Vec<_>>().join(", "),
                 out.display()

@@ -446,6 +446,22 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             &mut lrng,
         )?,
     };
+    // The information utility's radar-only covariances follow the fused belief: each
+    // re-plan measures the drones' gain from the current `x_{k|k}` (the paper's
+    // utilities do not depend on the belief and keep the loop as it was).
+    if scn.utility.kind == UtilityKind::Information {
+        let rebuild = scn.clone();
+        control = control.with_utility_refresh(move |belief, _horizon| {
+            rebuild
+                .build_utility(UtilityKind::Information, belief)
+                .map_err(|e| match e {
+                    crate::Error::Utility(u) => planner::Error::Utility(u),
+                    crate::Error::Track(t) => planner::Error::Track(t),
+                    crate::Error::Planner(p) => p,
+                    _ => planner::Error::Internal("the information utility could not be rebuilt"),
+                })
+        });
+    }
     let first_plan = control.plan().cloned();
     let on_budget =
         |p: Option<&Plan<2>>| usize::from(p.is_some_and(|p| !p.termination().converged()));

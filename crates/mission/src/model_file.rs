@@ -53,6 +53,10 @@ struct DiscreteSection {
 #[serde(deny_unknown_fields)]
 struct ModelFile {
     target: TargetSection,
+    /// The drones of `track --drone-fixes` (read by `ModelDrone::from_model_file`).
+    #[serde(default)]
+    #[allow(dead_code)]
+    drones: Option<toml::Value>,
 }
 
 /// The continuous parameters of a target model (paper eq. 1-6, section II.B).

@@ -69,7 +69,7 @@ struct DroneSection {
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct SensorSection {
+pub(crate) struct SensorSection {
     range_std0: Spanned<f64>,
     range_scale: Spanned<f64>,
     p_detect: Option<Spanned<f64>>,
@@ -782,7 +782,7 @@ fn drone(doc: &Doc, d: &DroneSection, i: usize, dt: f64) -> Result<DroneSpec> {
 
 /// `[drones.sensor]` of drone `i`: `range_std0` and `range_scale` (metres, > 0),
 /// `p_detect` (in `[0, 1]`, default 1) and `max_range` (metres, > 0, default unlimited).
-fn sensor(doc: &Doc, s: &SensorSection, i: usize) -> Result<RangeSensor> {
+pub(crate) fn sensor(doc: &Doc, s: &SensorSection, i: usize) -> Result<RangeSensor> {
     let f = |name: &str| toml_input::indexed("drones", i, &format!("sensor.{name}"));
     let range_std0 = toml_input::positive(doc, &s.range_std0, &f("range_std0"), "metres")?;
     let range_scale = toml_input::positive(doc, &s.range_scale, &f("range_scale"), "metres")?;

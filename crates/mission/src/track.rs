@@ -7,6 +7,9 @@ use track_core::{
     smooth_nonlinear_steps, smooth_steps,
 };
 
+use track_core::{FusedStep, filter_fused_steps};
+
+use crate::drone_fixes::DroneFixes;
 use crate::error::{Error, Location, Result};
 use crate::measurements::{Measurements, Quantity, TimeAxis};
 use crate::model_file::TargetSpec;
@@ -35,6 +38,8 @@ pub struct TrackResult {
     pub radar: Option<RangeBearing<f64>>,
     /// The nonlinear filter that ran (`None`: the Kalman filter of a linear radar).
     pub filter: Option<Linearisation<f64>>,
+    /// The drone fixes fused with the radar's (`track --drone-fixes`; 0 without).
+    pub drone_fixes: usize,
 }
 
 /// The name of a nonlinear filter on the command line and in `summary.json`: `ekf`,
@@ -336,6 +341,96 @@ pub fn track_with(
         dt: spec.dt,
         radar: spec.radar,
         filter,
+        drone_fixes: 0,
+    })
+}
+
+/// [`track`] with the drones' sensor fixes fused into the radar's (`track
+/// --drone-fixes`): the Kalman filter over fused steps ([`KalmanFilter::filter_fused`],
+/// one model; `filter_fused_steps` with per-interval models for a `t` log), the RTS
+/// smoother on its output and the forecast from its last state.
+///
+/// # Errors
+///
+/// As [`track`]; [`Error::Input`] naming the drone fix file for a range-bearing radar
+/// (drone fixes are positions, fused with the Cartesian radar only) or a fix file made
+/// for a log of another length.
+pub fn track_fused(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    fixes: &DroneFixes,
+    horizon: usize,
+) -> Result<TrackResult> {
+    check_quantity(spec, meas)?;
+    if spec.radar.is_some() {
+        return Err(Error::input(
+            Location::file(&fixes.source).with_field("drone"),
+            "drone fixes are positions and are fused with the Cartesian radar only (the \
+             model has a range-bearing [target.radar])",
+        ));
+    }
+    if fixes.steps.len() != meas.len() {
+        return Err(Error::input(
+            Location::file(&fixes.source).with_field("k"),
+            format!(
+                "the drone fixes cover {} steps, the radar log {}",
+                fixes.steps.len(),
+                meas.len()
+            ),
+        ));
+    }
+    let (models, prior_time) = step_models(spec, meas)?;
+    let n = meas.len();
+    let steps: Vec<FusedStep<f64, 2>> = meas
+        .fixes
+        .iter()
+        .zip(&fixes.steps)
+        .map(|(radar, sensors)| FusedStep::new(*radar, sensors.clone()))
+        .collect();
+    let mut filtered = FilterOutput::with_capacity(n);
+    let mut smoothed = Smoothed::with_capacity(n);
+    let attribute = |e: track_core::Error| numerical_input_error(meas, e);
+    if models.len() == 1 {
+        let kf = KalmanFilter::new(&models[0]);
+        filtered = kf.filter_fused(&spec.prior, &steps).map_err(attribute)?;
+        kf.smooth_into(&filtered, &mut smoothed)
+            .map_err(attribute)?;
+    } else {
+        let per_step = models.as_slice();
+        filter_fused_steps(
+            &per_step,
+            CovarianceUpdate::Joseph,
+            &spec.prior,
+            &steps,
+            &mut filtered,
+        )
+        .map_err(attribute)?;
+        smooth_steps(&per_step, &filtered, &mut smoothed).map_err(attribute)?;
+    }
+    let forecast = if horizon == 0 {
+        None
+    } else {
+        let last = filtered.last().ok_or(track_core::Error::EmptySequence {
+            what: "filter output",
+        })?;
+        Some(forecast_steps(&&spec.model, n, last, horizon)?)
+    };
+    let times = match &meas.axis {
+        TimeAxis::Times(t) => Some(t.clone()),
+        TimeAxis::Steps => None,
+    };
+    Ok(TrackResult {
+        filtered,
+        smoothed,
+        forecast,
+        times,
+        prior_time,
+        models,
+        nominal: spec.model.clone(),
+        dt: spec.dt,
+        radar: None,
+        filter: None,
+        drone_fixes: fixes.len(),
     })
 }
 
@@ -428,6 +523,11 @@ impl TrackResult {
             "forecast_horizon": self.forecast.as_ref().map_or(0, Forecast::horizon),
             "timestamped": self.times.is_some(),
         });
+        if self.drone_fixes > 0
+            && let Some(obj) = v.as_object_mut()
+        {
+            obj.insert("drone_fixes".into(), self.drone_fixes.into());
+        }
         // A range-bearing radar: no observation matrix (h is nonlinear), its noise
         // covariance diag(range_std², bearing_std²), the radar and the filter that ran.
         if let Some(obj) = v.as_object_mut() {
