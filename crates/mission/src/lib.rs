@@ -109,7 +109,7 @@ pub use report::{
 pub use sample::{
     DIAGNOSTIC_BUDGET, ESS_WARNING, NoiseSummary, ParameterSummary, PosteriorRow, RHAT_WARNING,
     SampleEstimate, SampleResult, SampleSettings, SamplerKind, Warning, WarningKind,
-    diagnosed_states, sample,
+    diagnosed_states, sample, sample_fused,
 };
 pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,

@@ -141,6 +141,10 @@ enum Command {
         /// The sampler [default: ffbs; pgas for a range-bearing radar].
         #[arg(long, value_enum)]
         sampler: Option<SamplerArg>,
+        /// The drones' sensor fixes, children of the target's state like the radar's (as
+        /// track --drone-fixes; docs/drone-fixes.md). --sampler ffbs or single-site only.
+        #[arg(long, value_name = "F.csv")]
+        drone_fixes: Option<PathBuf>,
         /// Particles per sweep of --sampler pgas (>= 2).
         #[arg(long, default_value_t = 64)]
         particles: usize,
@@ -395,6 +399,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             model,
             measurements,
             sampler,
+            drone_fixes,
             particles,
             chains,
             warmup,
@@ -436,11 +441,21 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 settings.sampler = SamplerKind::default_for(&spec);
             }
             let meas = Measurements::read(&measurements, &limits)?;
-            let mut result = mission::sample(&spec, &meas, &settings)?;
+            let mut result = match &drone_fixes {
+                None => mission::sample(&spec, &meas, &settings)?,
+                Some(path) => {
+                    let drones = mission::ModelDrone::from_model_file(&model)?;
+                    let fixes = mission::DroneFixes::read(path, &drones, &meas)?;
+                    mission::sample_fused(&spec, &meas, &fixes, &settings)?
+                }
+            };
             result.started = clock;
             let mut output = result.output();
             output.add_input(&model);
             output.add_input(&measurements);
+            if let Some(path) = &drone_fixes {
+                output.add_input(path);
+            }
             output.commit(&out)?;
             let noise = result.noise.map_or(String::new(), |n| {
                 format!(

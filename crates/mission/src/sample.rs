@@ -12,6 +12,7 @@ use track_mcmc::{
     Posterior, RunSettings, StateSpace, Store,
 };
 
+use crate::drone_fixes::DroneFixes;
 use crate::error::{Error, Location, Result};
 use crate::limits::{Culprit, Limits, Resource};
 use crate::measurements::{Measurements, TimeAxis};
@@ -614,6 +615,46 @@ pub fn sample(
     meas: &Measurements,
     settings: &SampleSettings,
 ) -> Result<SampleResult> {
+    sample_with(spec, meas, None, settings)
+}
+
+/// [`sample`] with the drones' sensor fixes (`sample --drone-fixes`) in the Bayesian
+/// network: each step's drone fixes are children of `x_k` like the radar's
+/// (`track_mcmc::StateSpace::with_sensor_fixes`), so the blocked (FFBS) sampler draws
+/// from the fused filter's backward pass and the single-site one adds their factors;
+/// the Kalman baseline is [`crate::track_fused`].
+///
+/// # Errors
+///
+/// As [`sample`]; [`Error::InvalidOption`] (`--drone-fixes`) for the particle-Gibbs
+/// sampler, a range-bearing radar, `--learn-noise` or `--student-t` (which do not take
+/// other sensors' fixes).
+pub fn sample_fused(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    fixes: &DroneFixes,
+    settings: &SampleSettings,
+) -> Result<SampleResult> {
+    if settings.sampler == SamplerKind::ParticleGibbs
+        || settings.uses_noise_sampler()
+        || spec.radar.is_some()
+    {
+        return Err(Error::InvalidOption {
+            option: "--drone-fixes",
+            message: "drone fixes are sampled by --sampler ffbs or single-site with the \
+                      Cartesian radar, without --learn-noise and --student-t"
+                .into(),
+        });
+    }
+    sample_with(spec, meas, Some(fixes), settings)
+}
+
+fn sample_with(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    fixes: Option<&DroneFixes>,
+    settings: &SampleSettings,
+) -> Result<SampleResult> {
     let started = Instant::now();
     check_sampler(spec, meas, settings)?;
     settings.validate()?;
@@ -631,7 +672,10 @@ pub fn sample(
     } else {
         Store::states::<4>(diagnosed.0.iter().copied())
     };
-    let kalman = track(spec, meas, settings.forecast)?;
+    let kalman = match fixes {
+        None => track(spec, meas, settings.forecast)?,
+        Some(f) => crate::track::track_fused(spec, meas, f, settings.forecast)?,
+    };
     let run = RunSettings::default()
         .with_chains(settings.chains)
         .with_iterations(settings.warmup, settings.draws * settings.thin)
@@ -689,6 +733,10 @@ pub fn sample(
         StateSpace::new(spec.model.clone(), spec.prior, meas.fixes.clone())?
     } else {
         StateSpace::with_step_models(models, spec.model.clone(), spec.prior, meas.fixes.clone())?
+    };
+    let problem = match fixes {
+        None => problem,
+        Some(f) => problem.with_sensor_fixes(f.steps.clone())?,
     };
     let start = Instant::now();
     let posterior = if settings.uses_noise_sampler() {

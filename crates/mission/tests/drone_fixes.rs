@@ -257,3 +257,55 @@ fn bad_drone_fix_files_name_the_file_line_and_field() {
         .unwrap_err();
     assert!(matches!(e, Error::Input { .. }));
 }
+
+#[test]
+fn cli_sample_with_drone_fixes_draws_the_fused_posterior() {
+    // FFBS draws from the exact posterior given the radar and drone fixes, whose means
+    // are the fused RTS smoother's. Bound: 4.5 Monte Carlo standard errors (sd / sqrt
+    // of the number of draws, 2 chains x 1000 exact FFBS draws), Bonferroni over the
+    // 2 x 9 position means. Power: the radar-only smoother's means differ from the
+    // fused ones by metres where the drones saw (the negative control below), hundreds
+    // of standard errors of ~0.03 m.
+    let dir = temp_dir("drone-fixes-sample");
+    write(&dir, FIXES);
+    let out = bin(&dir)
+        .args([
+            "sample", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes",
+            "f.csv", "--sampler", "ffbs", "--chains", "2", "--warmup", "20", "--draws", "1000",
+            "--seed", "5", "--forecast", "0", "--out", "res",
+        ])
+        .output()
+        .unwrap();
+    let (_, stderr) = texts(&out);
+    assert!(out.status.success(), "{stderr}");
+    let (header, rows) = read_csv(&dir.join("res/posterior.csv"));
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let spec = TargetSpec::from_file(&dir.join("m.toml")).unwrap();
+    let radar = Measurements::from_file(&dir.join("y.csv")).unwrap();
+    let kf = KalmanFilter::new(&spec.model);
+    let fused = kf.smooth(&kf.filter_fused(&spec.prior, &steps(&radar, true)).unwrap()).unwrap();
+    let alone = kf.smooth(&kf.filter(&spec.prior, &radar.fixes).unwrap()).unwrap();
+    let within = |states: &[track_core::Gaussian<f64, 4>]| -> bool {
+        rows.iter().all(|r| {
+            let k = r[0] as usize;
+            (0..2).all(|i| {
+                let se = r[col(&format!("sd{}", i + 1))] / 2000f64.sqrt();
+                (r[col(&format!("mean{}", i + 1))] - states[k].mean[i]).abs() <= 4.5 * se
+            })
+        })
+    };
+    assert_eq!(rows.len(), 9);
+    assert!(within(&fused.states));
+    // Negative control: the radar-only posterior is rejected by the same check.
+    assert!(!within(&alone.states));
+    // Samplers that do not take other sensors' fixes: refused as an option.
+    let out = bin(&dir)
+        .args([
+            "sample", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes",
+            "f.csv", "--sampler", "pgas", "--out", "res2",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(texts(&out).1.contains("--drone-fixes"));
+}
