@@ -175,7 +175,10 @@ impl DroneFixes {
                 format!("empty file: expected the header `{}`", COLUMNS.join(",")),
             ));
         };
-        let names: Vec<&str> = header.split(',').map(|s| s.trim().trim_matches('"')).collect();
+        let names: Vec<&str> = header
+            .split(',')
+            .map(|s| s.trim().trim_matches('"'))
+            .collect();
         let mut index = [0usize; 7];
         for (slot, want) in index.iter_mut().zip(COLUMNS) {
             *slot = names.iter().position(|c| *c == want).ok_or_else(|| {

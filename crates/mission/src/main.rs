@@ -108,8 +108,8 @@ enum Command {
         forecast: usize,
         /// The drones' sensor fixes to fuse with the radar's (header
         /// k,drone,z1,z2,drone_x,drone_y,drone_std: the target relative to the drone, the
-        /// drone's own position estimate and its std, metres; `drone` a [[drones]] name of
-        /// the model file, whose [drones.sensor] gives the fix's covariance; see
+        /// drone's own position estimate and its std, metres; `drone` a `[[drones]]` name of
+        /// the model file, whose `[drones.sensor]` gives the fix's covariance; see
         /// docs/drone-fixes.md). Cartesian radar and Kalman filter only.
         #[arg(long, value_name = "F.csv")]
         drone_fixes: Option<PathBuf>,

@@ -7,7 +7,7 @@
 //! from the CLI's output by far more than the tolerance. Bad input: one line naming the
 //! file, line and field, exit code 2, each with its valid neighbour accepted.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)] // test helpers
 
 mod common;
 
@@ -16,7 +16,7 @@ use std::path::Path;
 use common::{FIXES_CSV, MODEL_TOML, bin, read_csv, temp_dir, texts};
 use mission::{DroneFixes, Error, Measurements, ModelDrone, TargetSpec};
 use nalgebra::{Matrix2, Vector2};
-use track_core::{Fix, FilterOutput, FusedStep, KalmanFilter, SensorFix};
+use track_core::{FilterOutput, Fix, FusedStep, KalmanFilter, SensorFix};
 
 /// Two drones with sensors (σ(d) = σ0 (1 + (d / scale)²)).
 const DRONES: &str = "
@@ -47,8 +47,11 @@ k,drone,z1,z2,drone_x,drone_y,drone_std
 7,north,0.0,-3.1,15.0,10.0,1.0
 ";
 
-/// `(k, σ0, scale, z, drone, drone_std)` of each row of `FIXES`, by hand.
-fn rows() -> Vec<(usize, f64, f64, [f64; 2], [f64; 2], f64)> {
+/// `(k, σ0, scale, z, drone, drone_std)` of a row.
+type Row = (usize, f64, f64, [f64; 2], [f64; 2], f64);
+
+/// Each row of `FIXES`, by hand.
+fn rows() -> Vec<Row> {
     let (n, e) = ((0.5, 20.0), (1.0, 40.0));
     vec![
         (1, n.0, n.1, [-3.0, -9.5], [5.0, 10.0], 1.5),
@@ -64,8 +67,11 @@ fn rows() -> Vec<(usize, f64, f64, [f64; 2], [f64; 2], f64)> {
 /// The oracle's fused steps; `own_std` false leaves out the drone's uncertainty (the
 /// negative control).
 fn steps(radar: &Measurements, own_std: bool) -> Vec<FusedStep<f64, 2>> {
-    let mut out: Vec<FusedStep<f64, 2>> =
-        radar.fixes.iter().map(|f| FusedStep::radar_only(*f)).collect();
+    let mut out: Vec<FusedStep<f64, 2>> = radar
+        .fixes
+        .iter()
+        .map(|f| FusedStep::radar_only(*f))
+        .collect();
     for (k, s0, scale, z, at, std) in rows() {
         let d = (z[0] * z[0] + z[1] * z[1]).sqrt();
         let sigma = s0 * (1.0 + (d / scale) * (d / scale));
@@ -89,7 +95,12 @@ fn worst(rows: &[Vec<f64>], beliefs: &[track_core::Gaussian<f64, 4>]) -> f64 {
     assert_eq!(rows.len(), beliefs.len());
     let mut worst: f64 = 0.0;
     for (r, g) in rows.iter().zip(beliefs) {
-        let want: Vec<f64> = g.mean.iter().chain(g.cov.iter().copied().collect::<Vec<_>>().iter()).copied().collect();
+        let want: Vec<f64> = g
+            .mean
+            .iter()
+            .chain(g.cov.iter().copied().collect::<Vec<_>>().iter())
+            .copied()
+            .collect();
         // Columns: k, m1..m4, then the covariance row by row (symmetric, so the order of
         // nalgebra's column-major iteration does not matter).
         for (a, b) in r[1..17].iter().zip(&want) {
@@ -105,8 +116,15 @@ fn cli_track_with_drone_fixes_is_the_librarys_fused_filter() {
     write(&dir, FIXES);
     let out = bin(&dir)
         .args([
-            "track", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes", "f.csv",
-            "--out", "res",
+            "track",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--drone-fixes",
+            "f.csv",
+            "--out",
+            "res",
         ])
         .output()
         .unwrap();
@@ -159,7 +177,11 @@ fn the_library_reader_builds_the_same_fixes() {
     }
     // The model file with drones is still a target model (and without them too).
     assert!(TargetSpec::from_toml("m.toml", &format!("{MODEL_TOML}{DRONES}")).is_ok());
-    assert!(ModelDrone::from_toml("m.toml", MODEL_TOML).unwrap().is_empty());
+    assert!(
+        ModelDrone::from_toml("m.toml", MODEL_TOML)
+            .unwrap()
+            .is_empty()
+    );
 }
 
 /// Runs `track` on `fixes`; returns its stderr after asserting exit code 2 and one line.
@@ -168,8 +190,15 @@ fn refused(fixes: &str) -> String {
     write(&dir, fixes);
     let out = bin(&dir)
         .args([
-            "track", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes", "f.csv",
-            "--out", "res",
+            "track",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--drone-fixes",
+            "f.csv",
+            "--out",
+            "res",
         ])
         .output()
         .unwrap();
@@ -185,16 +214,31 @@ fn bad_drone_fix_files_name_the_file_line_and_field() {
     let header = "k,drone,z1,z2,drone_x,drone_y,drone_std\n";
     let good = "1,north,1.0,2.0,3.0,4.0,1.0\n";
     for (rows, line, field, says) in [
-        ("1,south,1.0,2.0,3.0,4.0,1.0\n", 2, "drone", "unknown drone `south`"),
+        (
+            "1,south,1.0,2.0,3.0,4.0,1.0\n",
+            2,
+            "drone",
+            "unknown drone `south`",
+        ),
         ("1,3,1.0,2.0,3.0,4.0,1.0\n", 2, "drone", "unknown drone `3`"),
         ("1,north,NaN,2.0,3.0,4.0,1.0\n", 2, "z1", "not a finite"),
         ("1,north,1.0,inf,3.0,4.0,1.0\n", 2, "z2", "not a finite"),
         ("1,north,1.0,2.0,x,4.0,1.0\n", 2, "drone_x", "not a finite"),
         ("1,north,1.0,2.0,3.0,4.0,-1.0\n", 2, "drone_std", ">= 0"),
-        ("3,north,1.0,2.0,3.0,4.0,1.0\n2,east,1.0,2.0,3.0,4.0,1.0\n", 3, "k", "step order"),
+        (
+            "3,north,1.0,2.0,3.0,4.0,1.0\n2,east,1.0,2.0,3.0,4.0,1.0\n",
+            3,
+            "k",
+            "step order",
+        ),
         ("9,north,1.0,2.0,3.0,4.0,1.0\n", 2, "k", "1..=8"),
         ("0,north,1.0,2.0,3.0,4.0,1.0\n", 2, "k", "1..=8"),
-        ("1,north,1.0,2.0,3.0,4.0,1.0\n1,north,1.0,2.0,3.0,4.0,1.0\n", 3, "drone", "two fixes"),
+        (
+            "1,north,1.0,2.0,3.0,4.0,1.0\n1,north,1.0,2.0,3.0,4.0,1.0\n",
+            3,
+            "drone",
+            "two fixes",
+        ),
     ] {
         let msg = refused(&format!("{header}{rows}"));
         assert!(msg.contains(&format!("f.csv:{line}:")), "{msg}");
@@ -202,7 +246,10 @@ fn bad_drone_fix_files_name_the_file_line_and_field() {
         assert!(msg.contains(says), "{msg}");
     }
     let msg = refused("k,drone,z1,z2,drone_x,drone_y\n1,north,1,2,3,4\n");
-    assert!(msg.contains("f.csv:1:") && msg.contains("field `drone_std`"), "{msg}");
+    assert!(
+        msg.contains("f.csv:1:") && msg.contains("field `drone_std`"),
+        "{msg}"
+    );
     // A drone in the model file without a sensor.
     let dir = temp_dir("drone-fixes-no-sensor");
     std::fs::write(
@@ -214,21 +261,40 @@ fn bad_drone_fix_files_name_the_file_line_and_field() {
     std::fs::write(dir.join("f.csv"), format!("{header}{good}")).unwrap();
     let out = bin(&dir)
         .args([
-            "track", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes", "f.csv",
-            "--out", "res",
+            "track",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--drone-fixes",
+            "f.csv",
+            "--out",
+            "res",
         ])
         .output()
         .unwrap();
     let (_, stderr) = texts(&out);
     assert_eq!(out.status.code(), Some(2));
-    assert!(stderr.contains("m.toml") && stderr.contains("drones[0].sensor"), "{stderr}");
+    assert!(
+        stderr.contains("m.toml") && stderr.contains("drones[0].sensor"),
+        "{stderr}"
+    );
     // With --filter: refused as an option.
     let dir = temp_dir("drone-fixes-filter");
     write(&dir, &format!("{header}{good}"));
     let out = bin(&dir)
         .args([
-            "track", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes", "f.csv",
-            "--filter", "ukf", "--out", "res",
+            "track",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--drone-fixes",
+            "f.csv",
+            "--filter",
+            "ukf",
+            "--out",
+            "res",
         ])
         .output()
         .unwrap();
@@ -244,8 +310,15 @@ fn bad_drone_fix_files_name_the_file_line_and_field() {
         write(&dir, &format!("{header}{rows}"));
         let out = bin(&dir)
             .args([
-                "track", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes",
-                "f.csv", "--out", "res",
+                "track",
+                "--model",
+                "m.toml",
+                "--measurements",
+                "y.csv",
+                "--drone-fixes",
+                "f.csv",
+                "--out",
+                "res",
             ])
             .output()
             .unwrap();
@@ -253,8 +326,13 @@ fn bad_drone_fix_files_name_the_file_line_and_field() {
     }
     // The library error is typed.
     let drones = ModelDrone::from_toml("m.toml", &format!("{MODEL_TOML}{DRONES}")).unwrap();
-    let e = DroneFixes::parse(Path::new("f.csv"), "k,drone,z1,z2,drone_x,drone_y,drone_std\n1,x,1,2,3,4,1\n", &drones, 8)
-        .unwrap_err();
+    let e = DroneFixes::parse(
+        Path::new("f.csv"),
+        "k,drone,z1,z2,drone_x,drone_y,drone_std\n1,x,1,2,3,4,1\n",
+        &drones,
+        8,
+    )
+    .unwrap_err();
     assert!(matches!(e, Error::Input { .. }));
 }
 
@@ -270,9 +348,27 @@ fn cli_sample_with_drone_fixes_draws_the_fused_posterior() {
     write(&dir, FIXES);
     let out = bin(&dir)
         .args([
-            "sample", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes",
-            "f.csv", "--sampler", "ffbs", "--chains", "2", "--warmup", "20", "--draws", "1000",
-            "--seed", "5", "--forecast", "0", "--out", "res",
+            "sample",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--drone-fixes",
+            "f.csv",
+            "--sampler",
+            "ffbs",
+            "--chains",
+            "2",
+            "--warmup",
+            "20",
+            "--draws",
+            "1000",
+            "--seed",
+            "5",
+            "--forecast",
+            "0",
+            "--out",
+            "res",
         ])
         .output()
         .unwrap();
@@ -283,8 +379,12 @@ fn cli_sample_with_drone_fixes_draws_the_fused_posterior() {
     let spec = TargetSpec::from_file(&dir.join("m.toml")).unwrap();
     let radar = Measurements::from_file(&dir.join("y.csv")).unwrap();
     let kf = KalmanFilter::new(&spec.model);
-    let fused = kf.smooth(&kf.filter_fused(&spec.prior, &steps(&radar, true)).unwrap()).unwrap();
-    let alone = kf.smooth(&kf.filter(&spec.prior, &radar.fixes).unwrap()).unwrap();
+    let fused = kf
+        .smooth(&kf.filter_fused(&spec.prior, &steps(&radar, true)).unwrap())
+        .unwrap();
+    let alone = kf
+        .smooth(&kf.filter(&spec.prior, &radar.fixes).unwrap())
+        .unwrap();
     let within = |states: &[track_core::Gaussian<f64, 4>]| -> bool {
         rows.iter().all(|r| {
             let k = r[0] as usize;
@@ -301,8 +401,17 @@ fn cli_sample_with_drone_fixes_draws_the_fused_posterior() {
     // Samplers that do not take other sensors' fixes: refused as an option.
     let out = bin(&dir)
         .args([
-            "sample", "--model", "m.toml", "--measurements", "y.csv", "--drone-fixes",
-            "f.csv", "--sampler", "pgas", "--out", "res2",
+            "sample",
+            "--model",
+            "m.toml",
+            "--measurements",
+            "y.csv",
+            "--drone-fixes",
+            "f.csv",
+            "--sampler",
+            "pgas",
+            "--out",
+            "res2",
         ])
         .output()
         .unwrap();

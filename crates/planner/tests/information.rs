@@ -167,7 +167,9 @@ fn a_replan_after_a_fused_step_uses_the_current_covariance() {
     let radar = Fix::full(Vector2::new(4.0, 1.0));
     let fixes: Vec<SensorFix<f64, 2>> = [(3.0, 0.5), (4.5, -0.5), (3.5, 1.0)]
         .iter()
-        .map(|&(x, y)| SensorFix::new(Fix::full(Vector2::new(x, y)), Matrix2::identity() * 2.0).unwrap())
+        .map(|&(x, y)| {
+            SensorFix::new(Fix::full(Vector2::new(x, y)), Matrix2::identity() * 2.0).unwrap()
+        })
         .collect();
     let own: Vec<Fix<f64, 2>> = starts
         .iter()
@@ -194,12 +196,19 @@ fn a_replan_after_a_fused_step_uses_the_current_covariance() {
     ];
     for h in 0..4 {
         let oracle = want.gain_at(h, &target, &drones);
-        assert_eq!(fresh.utility().gain_at(h, &target, &drones), oracle, "step {h}");
+        assert_eq!(
+            fresh.utility().gain_at(h, &target, &drones),
+            oracle,
+            "step {h}"
+        );
         // Negative control: the stale loop still plans with the start's covariances,
         // and the same equality check rejects them (by far more than rounding).
         let old = stale.utility().gain_at(h, &target, &drones);
         assert_eq!(old, start_utility.gain_at(h, &target, &drones));
-        assert!(old > oracle + 0.5, "step {h}: stale {old}, current {oracle}");
+        assert!(
+            old > oracle + 0.5,
+            "step {h}: stale {old}, current {oracle}"
+        );
     }
     // And the plans differ: the re-plan optimised the refreshed utility.
     let (a, b) = (fresh.plan().unwrap(), stale.plan().unwrap());

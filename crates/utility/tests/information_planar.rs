@@ -8,7 +8,12 @@
 //! Also: the three-dimensional form (still the Cholesky one) is unchanged, and bad fix
 //! models give NaN on both paths.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::needless_range_loop,
+    clippy::type_complexity
+)]
 
 use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
 use rand::{Rng, RngExt, SeedableRng};
@@ -164,7 +169,10 @@ fn close(a: f64, b: f64) -> bool {
 }
 
 fn random_point<R: Rng + ?Sized>(rng: &mut R) -> Vector2<f64> {
-    Vector2::new(rng.random_range(-200.0..200.0), rng.random_range(-200.0..200.0))
+    Vector2::new(
+        rng.random_range(-200.0..200.0),
+        rng.random_range(-200.0..200.0),
+    )
 }
 
 #[test]
@@ -180,7 +188,8 @@ fn planar_closed_form_equals_the_cholesky_form() {
         for _ in 0..10 {
             let h = rng.random_range(0..3);
             let target = random_point(&mut rng);
-            let positions: Vec<Vector2<f64>> = (0..drones).map(|_| random_point(&mut rng)).collect();
+            let positions: Vec<Vector2<f64>> =
+                (0..drones).map(|_| random_point(&mut rng)).collect();
             let looks: Vec<_> = (0..drones)
                 .map(|j| case.look(j, &positions[j], &target))
                 .collect();
@@ -212,12 +221,18 @@ fn the_check_rejects_grouping_by_size_alone() {
         let positions: Vec<Vector2<f64>> = (0..3)
             .map(|_| Vector2::new(rng.random_range(-80.0..80.0), rng.random_range(-80.0..80.0)))
             .collect();
-        let looks: Vec<_> = (0..3).map(|j| case.look(j, &positions[j], &target)).collect();
+        let looks: Vec<_> = (0..3)
+            .map(|j| case.look(j, &positions[j], &target))
+            .collect();
         let (lambda0, ln_det_p) = case.prior(0);
         let want = oracle(&lambda0, ln_det_p, &looks);
         rejected += usize::from(!close(wrong_grouping(&lambda0, ln_det_p, &looks), want));
     }
-    assert!(rejected >= 40, "the wrong grouping passed {} of 50", 50 - rejected);
+    assert!(
+        rejected >= 40,
+        "the wrong grouping passed {} of 50",
+        50 - rejected
+    );
     // And with a shared probability the shortcut is right (so the control tests the
     // grouping, not something else).
     let case = Case {
@@ -231,7 +246,9 @@ fn the_check_rejects_grouping_by_size_alone() {
         Vector2::new(-50.0, 5.0),
     ];
     let target = Vector2::zeros();
-    let looks: Vec<_> = (0..3).map(|j| case.look(j, &positions[j], &target)).collect();
+    let looks: Vec<_> = (0..3)
+        .map(|j| case.look(j, &positions[j], &target))
+        .collect();
     let (lambda0, ln_det_p) = case.prior(0);
     assert!(close(
         wrong_grouping(&lambda0, ln_det_p, &looks),
@@ -269,15 +286,26 @@ fn bad_fix_models_give_nan_on_the_planar_path() {
         (0.5, Matrix2::new(1.0, 0.0, 0.0, f64::NAN)),
     ];
     for (prob, r) in cases {
-        let u = InformationUtility::new(&p, vec![move |_: &Vector2<f64>, _: &Vector2<f64>| (prob, r)])
-            .unwrap();
+        let u = InformationUtility::new(
+            &p,
+            vec![move |_: &Vector2<f64>, _: &Vector2<f64>| (prob, r)],
+        )
+        .unwrap();
         assert!(u.gain_at(0, &t, &drone).is_nan(), "p = {prob}, R = {r}");
-        assert!(oracle(&(Matrix2::identity() / 50.0), 50f64.ln() * 2.0, &[(prob, r)]).is_nan());
+        assert!(
+            oracle(
+                &(Matrix2::identity() / 50.0),
+                50f64.ln() * 2.0,
+                &[(prob, r)]
+            )
+            .is_nan()
+        );
     }
     // A drone that cannot see and no drones at all: exactly zero.
-    let blind = InformationUtility::new(&p, vec![|_: &Vector2<f64>, _: &Vector2<f64>| {
-        (0.0, Matrix2::identity())
-    }])
+    let blind = InformationUtility::new(
+        &p,
+        vec![|_: &Vector2<f64>, _: &Vector2<f64>| (0.0, Matrix2::identity())],
+    )
     .unwrap();
     assert_eq!(blind.gain_at(0, &t, &drone), 0.0);
     assert_eq!(blind.gain_at(0, &t, &[]), 0.0);
