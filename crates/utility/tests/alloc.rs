@@ -2,12 +2,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
-use nalgebra::Vector2;
+use nalgebra::{Matrix2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use utility::{
-    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Evaluator, Kernel, RadiusTiers,
-    Scenarios, Strategy, TierSettings, Utility,
+    AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, Evaluator, InformationUtility,
+    Kernel, RadiusTiers, Scenarios, Strategy, TierSettings, Utility,
 };
 
 #[test]
@@ -49,6 +49,21 @@ fn expected_utility_and_paired_difference_allocate_nothing_per_evaluation() {
             .unwrap(),
         ),
         Box::new(AreaSurveillance::new(Kernel::default(), AreaSettings::default()).unwrap()),
+        // The information utility's planar closed form (5 drones that always see: the
+        // enumeration beyond the subset table of up to 4; the table is on the stack).
+        Box::new(
+            InformationUtility::new(
+                &vec![Matrix2::new(90.0, 5.0, 5.0, 70.0); h],
+                vec![
+                    |d: &Vector2<f64>, t: &Vector2<f64>| {
+                        let s = 1.0 + (t - d).norm_squared() / 1e4;
+                        (0.7, Matrix2::identity() * (s * s + 1.0))
+                    };
+                    m
+                ],
+            )
+            .unwrap(),
+        ),
     ];
     let mut eval = Evaluator::new(&scenarios);
     let mut out = vec![0.0; n];
