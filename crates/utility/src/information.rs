@@ -139,6 +139,9 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
         let Some((lambda0, ln_det_p)) = self.priors.get(h) else {
             return f64::NAN;
         };
+        if D == 2 {
+            return self.gain_planar(lambda0, *ln_det_p, target, drones);
+        }
         let mut infos = [SMatrix::<f64, D, D>::zeros(); MAX_SENSING_DRONES];
         let mut probs = [0.0; MAX_SENSING_DRONES];
         let mut active = 0;
@@ -181,6 +184,186 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
             expected += prob * (chol.ln_determinant() + ln_det_p);
         }
         expected
+    }
+}
+
+impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
+    /// [`InformationUtility::gain_at`] in the plane (`D = 2`), in closed form: the
+    /// planner's hot loop.
+    ///
+    /// # Math
+    ///
+    /// A symmetric `2 x 2` matrix `[a b; b c]` is positive definite iff `a > 0` and
+    /// `det = ac - b² > 0`; its inverse is `[c -b; -b a] / det` and `ln det` one
+    /// logarithm. The subsets `A` of the `J` drones that can see are enumerated by size
+    /// (Gosper's order), and consecutive subsets of bitwise equal probability `p_A`
+    /// (all subsets of one size when the drones share a `p_detect`) share one
+    /// logarithm: `Σ_A p (ln det Λ_A + ln det P) = p (ln Π_A det Λ_A + |group| ln det P)`,
+    /// the product kept inside `[1e-280, 1e280]` (a new group starts before it would
+    /// leave it). Agrees with the Cholesky form of the general `D` to rounding
+    /// (`tests/information.rs` keeps that form as the oracle). Nothing is allocated.
+    #[inline]
+    fn gain_planar(
+        &self,
+        lambda0: &SMatrix<f64, D, D>,
+        ln_det_p: f64,
+        target: &Position<D>,
+        drones: &[Position<D>],
+    ) -> f64 {
+        // [a, b, c] of [a b; b c], from the lower triangle as the Cholesky form reads it.
+        let mut infos = [[0.0; 3]; MAX_SENSING_DRONES];
+        let mut probs = [0.0; MAX_SENSING_DRONES];
+        let mut active = 0;
+        for (sensor, drone) in self.sensors.iter().zip(drones) {
+            let (p, r) = sensor.look(drone, target);
+            if !(0.0..=1.0).contains(&p) {
+                return f64::NAN;
+            }
+            if p == 0.0 {
+                continue;
+            }
+            let (a, b, c) = (r[(0, 0)], r[(1, 0)], r[(1, 1)]);
+            let det = a * c - b * b;
+            if !(a > 0.0 && det > 0.0 && det.is_finite() && c.is_finite()) {
+                return f64::NAN;
+            }
+            infos[active] = [c / det, -b / det, a / det];
+            probs[active] = p;
+            active += 1;
+        }
+        if active == 0 {
+            return 0.0;
+        }
+        let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
+        let mut groups = Groups::new(ln_det_p);
+        if active <= SMALL_SET {
+            // Every subset's probability and information by doubling the table once per
+            // drone: the factors and terms are taken in drone order, as the general form
+            // below (and the Cholesky form) take them, so the numbers are the same.
+            let mut q = [0.0; 1 << SMALL_SET];
+            let mut lam = [[0.0; 3]; 1 << SMALL_SET];
+            q[0] = 1.0;
+            lam[0] = l0;
+            for j in 0..active {
+                let bit = 1 << j;
+                let (p, i) = (probs[j], infos[j]);
+                for m in 0..bit {
+                    q[m | bit] = q[m] * p;
+                    q[m] *= 1.0 - p;
+                    let l = lam[m];
+                    lam[m | bit] = [l[0] + i[0], l[1] + i[1], l[2] + i[2]];
+                }
+            }
+            for &mask in BY_SIZE[active] {
+                let m = usize::from(mask);
+                if !groups.add(q[m], &lam[m]) {
+                    return f64::NAN;
+                }
+            }
+            return groups.finish();
+        }
+        let full = (1usize << active) - 1;
+        for size in 1..=active {
+            // The smallest mask with `size` bits, then Gosper's next permutation.
+            let mut mask = (1usize << size) - 1;
+            while mask <= full {
+                let mut prob = 1.0;
+                let mut l = l0;
+                for j in 0..active {
+                    if mask & (1 << j) != 0 {
+                        prob *= probs[j];
+                        let i = &infos[j];
+                        l[0] += i[0];
+                        l[1] += i[1];
+                        l[2] += i[2];
+                    } else {
+                        prob *= 1.0 - probs[j];
+                    }
+                }
+                if !groups.add(prob, &l) {
+                    return f64::NAN;
+                }
+                if size == active {
+                    break;
+                }
+                let low = mask & mask.wrapping_neg();
+                let ripple = mask + low;
+                mask = (((ripple ^ mask) >> 2) / low) | ripple;
+            }
+        }
+        groups.finish()
+    }
+}
+
+/// The most drones that see whose subsets [`InformationUtility`]'s planar form tabulates
+/// (beyond, it enumerates them one by one).
+const SMALL_SET: usize = 4;
+
+/// The non-empty subsets of `J <= SMALL_SET` drones by size, then in Gosper's order.
+const BY_SIZE: [&[u8]; SMALL_SET + 1] = [
+    &[],
+    &[1],
+    &[1, 2, 3],
+    &[1, 2, 4, 3, 5, 6, 7],
+    &[1, 2, 4, 8, 3, 5, 6, 9, 10, 12, 7, 11, 13, 14, 15],
+];
+
+/// The running sum `Σ_A p_A (ln det Λ_A + ln det P)` over subsets of equal probability
+/// sharing one logarithm (see [`InformationUtility::gain_planar`]).
+struct Groups {
+    ln_det_p: f64,
+    expected: f64,
+    p: f64,
+    product: f64,
+    len: f64,
+}
+
+impl Groups {
+    #[inline(always)]
+    fn new(ln_det_p: f64) -> Self {
+        Self {
+            ln_det_p,
+            expected: 0.0,
+            p: 0.0,
+            product: 1.0,
+            len: 0.0,
+        }
+    }
+
+    /// Adds the subset of probability `prob` and information `[a, b, c]`; `false` when
+    /// the information is not positive definite.
+    #[inline(always)]
+    fn add(&mut self, prob: f64, l: &[f64; 3]) -> bool {
+        if prob == 0.0 {
+            return true;
+        }
+        let det = l[0] * l[2] - l[1] * l[1];
+        // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
+        if !(l[0] > 0.0 && det > 0.0 && det.is_finite()) {
+            return false;
+        }
+        let product = self.product * det;
+        if self.len > 0.0 && prob == self.p && product > 1e-280 && product < 1e280 {
+            self.product = product;
+            self.len += 1.0;
+        } else {
+            self.flush();
+            (self.p, self.product, self.len) = (prob, det, 1.0);
+        }
+        true
+    }
+
+    #[inline(always)]
+    fn flush(&mut self) {
+        if self.len > 0.0 {
+            self.expected += self.p * (self.product.ln() + self.len * self.ln_det_p);
+        }
+    }
+
+    #[inline(always)]
+    fn finish(mut self) -> f64 {
+        self.flush();
+        self.expected
     }
 }
 
