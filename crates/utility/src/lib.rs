@@ -17,6 +17,11 @@
 //! target's position uncertainty (`ln det`, nats) that the drones' own sensors bring,
 //! combinable with the others by [`WeightedSum`].
 //!
+//! Several targets (beyond the paper): [`MultiTarget`] scores each target with one of
+//! the above and combines them ([`Combine::Sum`] or the worst target,
+//! [`Combine::Worst`]), on scenarios that carry every target
+//! ([`Scenarios::with_targets`]).
+//!
 //! Counts have a hard edge or a logistic one ([`Edge`]) so that a local search sees a
 //! slope. The expected utility of a strategy is the mean over a [`Scenarios`] set (target
 //! paths from any sampler or a `track_core::Forecast`, and drone execution noise), with
@@ -81,6 +86,7 @@ mod evaluate;
 mod information;
 mod kernel;
 mod math;
+mod multi;
 mod scenarios;
 mod separable;
 pub mod simd;
@@ -96,6 +102,7 @@ pub use information::{
     FixModel, InformationUtility, MAX_SENSING_DRONES, WeightedSum, radar_only_position_covs,
 };
 pub use kernel::{DistanceMap, FnMap, Kernel, KernelShape};
+pub use multi::{Combine, MultiTarget};
 pub use scenarios::Scenarios;
 pub use separable::{MAX_SUM_LANES, Separable};
 pub use tiers::{RadiusTiers, TierSettings};

@@ -37,6 +37,11 @@ pub struct Scenarios<const D: usize> {
     targets: Vec<f64>,
     drones: usize,
     noise: Option<Vec<f64>>,
+    /// The targets after the first (several targets, [`Scenarios::with_targets`]):
+    /// `extra[((h (K - 1) + k - 1) D + c) N + s]` for target `k = 1..K`; empty for one.
+    extra: Vec<f64>,
+    /// The number of targets `K` (1 unless [`Scenarios::with_targets`]).
+    targets_count: usize,
 }
 
 impl<const D: usize> Scenarios<D> {
@@ -112,6 +117,8 @@ impl<const D: usize> Scenarios<D> {
             targets,
             drones: 0,
             noise: None,
+            extra: Vec::new(),
+            targets_count: 1,
         })
     }
 
@@ -264,6 +271,80 @@ impl<const D: usize> Scenarios<D> {
         })
     }
 
+    /// The same scenarios with further targets: scenario `s` of `others[k - 1]` is the
+    /// path of target `k` in scenario `s` (`k = 1..K`, `K = 1 + others.len()`); this
+    /// set's own paths are target 0, and its execution noise (if any) is kept. A
+    /// utility over several targets ([`crate::MultiTarget`]) scores them all; a
+    /// single-target utility scores target 0 only, as before.
+    ///
+    /// The scenarios of the targets are joint: draw them so that scenario `s` of every
+    /// set belongs to the same world (independent targets: independent draws).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::DimensionMismatch`] when a set has another scenario count or horizon;
+    /// [`Error::InvalidParameter`] when this set already has several targets or a set
+    /// in `others` has.
+    pub fn with_targets(mut self, others: &[Scenarios<D>]) -> Result<Self> {
+        if self.targets_count != 1 || others.iter().any(|o| o.targets_count != 1) {
+            return Err(Error::InvalidParameter {
+                name: "target count of a scenario set given to with_targets",
+                value: self.targets_count.max(2) as f64,
+                reason: "each set must hold exactly one target",
+            });
+        }
+        for o in others {
+            if o.count != self.count {
+                return Err(Error::DimensionMismatch {
+                    what: "scenario count of a further target (the first target's)",
+                    expected: self.count,
+                    found: o.count,
+                });
+            }
+            if o.horizon != self.horizon {
+                return Err(Error::DimensionMismatch {
+                    what: "horizon of a further target (the first target's)",
+                    expected: self.horizon,
+                    found: o.horizon,
+                });
+            }
+        }
+        let (n, k1) = (self.count, others.len());
+        let step = D * n;
+        let mut extra = Vec::with_capacity(self.horizon * k1 * step);
+        for h in 0..self.horizon {
+            for o in others {
+                extra.extend_from_slice(&o.targets[h * step..(h + 1) * step]);
+            }
+        }
+        self.extra = extra;
+        self.targets_count = 1 + k1;
+        Ok(self)
+    }
+
+    /// The number of targets `K` in every scenario (1 unless [`Scenarios::with_targets`]).
+    pub fn targets(&self) -> usize {
+        self.targets_count
+    }
+
+    /// Target `k` of scenario `s` at step `h` (`k = 0` is [`Scenarios::target`]).
+    ///
+    /// # Panics
+    ///
+    /// If `k >= K`, `s >= N` or `h >= H`.
+    pub fn target_of(&self, k: usize, s: usize, h: usize) -> Position<D> {
+        assert!(k < self.targets_count, "target index out of range");
+        if k == 0 {
+            return self.target(s, h);
+        }
+        assert!(
+            s < self.count && h < self.horizon,
+            "scenario index out of range"
+        );
+        let (n, k1) = (self.count, self.targets_count - 1);
+        Position::<D>::from_fn(|c, _| self.extra[((h * k1 + k - 1) * D + c) * n + s])
+    }
+
     /// The number of scenarios `N`.
     pub fn len(&self) -> usize {
         self.count
@@ -408,10 +489,12 @@ impl<const D: usize> Scenarios<D> {
     pub(crate) fn batch<'a>(&'a self, h: usize, drones: &'a [Position<D>]) -> StepBatch<'a, D> {
         let n = self.count;
         let m = drones.len();
+        let k1 = self.targets_count - 1;
         StepBatch {
             step: h,
             scenarios: n,
             targets: &self.targets[h * D * n..(h + 1) * D * n],
+            extra: &self.extra[h * k1 * D * n..(h + 1) * k1 * D * n],
             drones,
             noise: self
                 .noise

@@ -144,6 +144,9 @@ pub struct StepBatch<'a, const D: usize> {
     pub(crate) scenarios: usize,
     /// Component `c` of scenario `s`: `targets[c * N + s]`.
     pub(crate) targets: &'a [f64],
+    /// The targets after the first: target `k = 1..K`, component `c`, scenario `s`:
+    /// `extra[((k - 1) D + c) N + s]` (empty for one target).
+    pub(crate) extra: &'a [f64],
     pub(crate) drones: &'a [Position<D>],
     /// Drone `j`, component `c`, scenario `s`: `noise[(j * D + c) * N + s]`.
     pub(crate) noise: Option<&'a [f64]>,
@@ -163,6 +166,33 @@ impl<const D: usize> StepBatch<'_, D> {
     /// The drones' nominal positions (the strategy's, before execution noise).
     pub fn drones(&self) -> &[Position<D>] {
         self.drones
+    }
+
+    /// The number of targets `K` in each scenario (1 unless the scenarios were built
+    /// with `Scenarios::with_targets`). The batch's own target accessors
+    /// ([`StepBatch::target`], [`StepBatch::target_component`]) are target 0's.
+    pub fn targets(&self) -> usize {
+        1 + self.extra.len() / (D * self.scenarios).max(1)
+    }
+
+    /// The batch of target `k` alone (`k = 0..K`; target 0 is this batch's own), with
+    /// the same drones and execution noise: what a single-target utility scores for
+    /// that target. `None` for `k >= K`.
+    pub fn for_target(&self, k: usize) -> Option<StepBatch<'_, D>> {
+        let dn = D * self.scenarios;
+        let targets = if k == 0 {
+            self.targets
+        } else {
+            self.extra.get((k - 1) * dn..k * dn)?
+        };
+        Some(StepBatch {
+            step: self.step,
+            scenarios: self.scenarios,
+            targets,
+            extra: &[],
+            drones: self.drones,
+            noise: self.noise,
+        })
     }
 
     /// Whether the drones carry per-scenario execution-noise offsets.
@@ -417,6 +447,9 @@ impl<const D: usize> StepBatch<'_, D> {
 pub struct Scratch<const D: usize> {
     values: Vec<f64>,
     drones: Vec<Position<D>>,
+    /// [`crate::MultiTarget`]'s per-target values (taken out while it calls the
+    /// per-target utility, which may use the other buffers).
+    pub(crate) multi: Vec<f64>,
 }
 
 impl<const D: usize> Scratch<D> {
@@ -430,6 +463,7 @@ impl<const D: usize> Scratch<D> {
         Self {
             values: vec![0.0; 4 * scenarios],
             drones: vec![Position::<D>::zeros(); drones],
+            multi: Vec::new(),
         }
     }
 
