@@ -368,6 +368,22 @@ where
                 found: scenarios.drones(),
             });
         }
+        if problem.targets().len() > 1
+            && (problem.wind().is_some()
+                || problem.no_fly().is_some()
+                || problem.separation().is_some())
+        {
+            return Err(Error::Unsupported(
+                "several targets together with a wind, no-fly zones or a separation",
+            ));
+        }
+        if scenarios.scenarios().targets() != problem.targets().len() {
+            return Err(Error::DimensionMismatch {
+                what: "scenario targets (the problem's forecasts)",
+                expected: problem.targets().len(),
+                found: scenarios.scenarios().targets(),
+            });
+        }
         if problem.wind().is_some() && problem.no_fly().is_some() {
             return Err(Error::Unsupported(
                 "no-fly zones together with a wind (planned in the air frame)",
@@ -603,11 +619,14 @@ where
     }
 
     /// Generic path: the mean expected utility of seed assignments (`assignment[i]` in
-    /// `0..T` is the 0-based rendezvous step of drone `i`), given by `decode(candidate,
-    /// out)`, with the drones on the precomputed paths `paths[(i T + j) T + h]`.
+    /// `0..C` is drone `i`'s choice: the 0-based rendezvous step for one target, `C =
+    /// T`; target `k` at step `j` as `k T + j` for several, `C = K T`), given by
+    /// `decode(candidate, out)`, with the drones on the precomputed paths
+    /// `paths[(i C + c) T + h]`.
     pub(crate) fn assignment_values<C, Dec>(
         &mut self,
         paths: &[Position<D>],
+        choices: usize,
         candidates: &[C],
         decode: Dec,
         out: &mut [f64],
@@ -630,7 +649,7 @@ where
                 w.acc.fill(0.0);
                 for h in 0..t {
                     for i in 0..nd {
-                        w.step_positions[i] = paths[(i * t + w.assignment[i]) * t + h];
+                        w.step_positions[i] = paths[(i * choices + w.assignment[i]) * t + h];
                     }
                     w.step_values(problem.utility(), h)?;
                     let g = weights[h];

@@ -12,6 +12,9 @@ pub enum Error {
     /// A problem without drones.
     #[error("the problem has no drones")]
     NoDrones,
+    /// A problem of several targets without any ([`crate::Problem::new_multi`]).
+    #[error("the problem has no targets (at least one forecast is needed)")]
+    NoTargets,
     /// A planning horizon of zero steps.
     #[error("the planning horizon is 0 steps (at least 1 is needed)")]
     ZeroHorizon,

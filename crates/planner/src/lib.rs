@@ -80,6 +80,7 @@ mod baselines;
 mod climb;
 mod engine;
 mod error;
+mod multi;
 mod no_fly;
 mod plan;
 mod planner;

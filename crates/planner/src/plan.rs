@@ -114,6 +114,8 @@ pub struct Plan<const D: usize> {
     pub(crate) stats: Stats,
     pub(crate) fresh: Option<Estimate>,
     pub(crate) rendezvous_status: Option<Vec<crate::no_fly::RendezvousStatus>>,
+    /// Several targets: the seed's target (0-based) per drone.
+    pub(crate) rendezvous_targets: Option<Vec<usize>>,
     pub(crate) zone_violations: Vec<(usize, crate::no_fly::Violation)>,
     pub(crate) closest: Option<crate::separation::ClosestApproach>,
 }
@@ -207,6 +209,16 @@ impl<const D: usize> Plan<D> {
     /// when the plan did not start from the seed, or `i >= Nd`.
     pub fn rendezvous_step(&self, i: usize) -> Option<usize> {
         self.rendezvous.as_ref().and_then(|r| r.get(i).copied())
+    }
+
+    /// Several targets ([`crate::Problem::new_multi`]): the target `k` (0-based, the
+    /// index into the problem's forecasts) drone `i` was sent to in the seed this plan
+    /// started from, at step [`Plan::rendezvous_step`]. `None` for a problem of one
+    /// target, when the plan did not start from the seed, or `i >= Nd`.
+    pub fn rendezvous_target(&self, i: usize) -> Option<usize> {
+        self.rendezvous_targets
+            .as_ref()
+            .and_then(|r| r.get(i).copied())
     }
 
     /// The step `h` (`1 ..= T`) at which drone `i`'s mean path comes closest to `P_h`
@@ -406,6 +418,7 @@ where
         stats,
         fresh: None,
         rendezvous_status: None,
+        rendezvous_targets: None,
         zone_violations,
         closest,
     })
@@ -443,6 +456,7 @@ mod tests {
             stats: Stats::default(),
             fresh: None,
             rendezvous_status: None,
+            rendezvous_targets: None,
             zone_violations: Vec::new(),
             closest: None,
         }

@@ -256,11 +256,13 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
             }
             None => None,
         };
+        let mut targets = None;
         let (start, inc, rendezvous, seed_search, status) = match (warm, self.warm_start) {
             (Some(wi), WarmStartPolicy::SkipSeed) => (StartPoint::WarmStart, wi, None, None, None),
             (warm, _) => {
                 let s = seed(&mut engine, &self.seed, rng)?;
                 observer.seed(s.search, &s.incumbent.estimate()?);
+                let seed_targets = s.targets;
                 match warm {
                     Some(wi) => {
                         let gain = paired_mean(wi.total(), s.incumbent.total());
@@ -271,6 +273,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                         if gain > 0.0 && keeps_out {
                             (StartPoint::WarmStart, wi, None, Some(s.search), None)
                         } else {
+                            targets = seed_targets;
                             (
                                 StartPoint::Seed,
                                 s.incumbent,
@@ -280,13 +283,16 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
                             )
                         }
                     }
-                    None => (
-                        StartPoint::Seed,
-                        s.incumbent,
-                        s.assignment,
-                        Some(s.search),
-                        Some(s.status),
-                    ),
+                    None => {
+                        targets = seed_targets;
+                        (
+                            StartPoint::Seed,
+                            s.incumbent,
+                            s.assignment,
+                            Some(s.search),
+                            Some(s.status),
+                        )
+                    }
                 }
             }
         };
@@ -306,6 +312,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for SeedAndClimb {
             },
         )?;
         plan.rendezvous_status = status;
+        plan.rendezvous_targets = targets;
         observer.finished(&plan);
         Ok(plan)
     }

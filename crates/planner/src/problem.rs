@@ -87,6 +87,8 @@ pub struct Problem<'a, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) models: &'a [DroneModel<S, D>],
     pub(crate) starts: &'a [Gaussian<f64, S>],
     pub(crate) forecast: &'a Forecast<f64, S>,
+    /// Every target's forecast (`forecast` is the first); one for [`Problem::new`].
+    pub(crate) targets: &'a [Forecast<f64, S>],
     pub(crate) horizon: usize,
     pub(crate) utility: &'a U,
     pub(crate) discount: Discount,
@@ -166,6 +168,7 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             models,
             starts,
             forecast,
+            targets: std::slice::from_ref(forecast),
             horizon,
             utility,
             discount: Discount::NONE,
@@ -176,6 +179,71 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             separation: None,
             relaxed_separation: false,
         })
+    }
+
+    /// The problem of steering the drones against several targets (beyond the paper,
+    /// issue 19): `forecasts[k]` is target `k`'s, the utility scores them all (a
+    /// `utility::MultiTarget`; a single-target utility would see target 0 only). The
+    /// planner's scenarios then carry every target ([`crate::PlanningScenarios::draw`])
+    /// and the seed chooses a (target, step) rendezvous per drone
+    /// ([`crate::HeuristicSeed`]). With one forecast this is [`Problem::new`].
+    ///
+    /// Several targets are planned in open, still air: [`Problem::with_wind`],
+    /// [`Problem::with_no_fly`] and [`Problem::with_separation`] are refused by the
+    /// planner for them ([`Error::Unsupported`]).
+    ///
+    /// # Errors
+    ///
+    /// [`Error::NoTargets`] for no forecast; as [`Problem::new`] for each forecast (a
+    /// non-finite mean: index `k T + h`).
+    pub fn new_multi(
+        models: &'a [DroneModel<S, D>],
+        starts: &'a [Gaussian<f64, S>],
+        forecasts: &'a [Forecast<f64, S>],
+        horizon: usize,
+        utility: &'a U,
+    ) -> Result<Self> {
+        let first = forecasts.first().ok_or(Error::NoTargets)?;
+        let mut problem = Self::new(models, starts, first, horizon, utility)?;
+        for (k, f) in forecasts.iter().enumerate().skip(1) {
+            if f.horizon() < horizon {
+                return Err(Error::ForecastTooShort {
+                    forecast: f.horizon(),
+                    horizon,
+                });
+            }
+            for (h, m) in f.means().take(horizon).enumerate() {
+                if !m.iter().all(|x| x.is_finite()) {
+                    return Err(Error::NonFinite {
+                        what: "target forecast mean",
+                        index: k * horizon + h,
+                    });
+                }
+            }
+        }
+        problem.targets = forecasts;
+        Ok(problem)
+    }
+
+    /// Every target's forecast: one for [`Problem::new`], `K` for
+    /// [`Problem::new_multi`] (the first is [`Problem::forecast`]).
+    pub fn targets(&self) -> &'a [Forecast<f64, S>] {
+        self.targets
+    }
+
+    /// The paper's `P` of target `k`: its forecast's mean positions `P_1 .. P_T`
+    /// (metres; still air). `None` for `k >= K`.
+    pub fn target_means_of(&self, k: usize) -> Option<Vec<nalgebra::SVector<f64, D>>> {
+        if k == 0 {
+            return Some(self.target_means());
+        }
+        let f = self.targets.get(k)?;
+        Some(
+            f.means()
+                .take(self.horizon)
+                .map(|m| nalgebra::SVector::<f64, D>::from_fn(|c, _| m[c]))
+                .collect(),
+        )
     }
 
     /// The same problem with the discount `γ` (step `h = 1..T` weighted `γ^{h-1}`).

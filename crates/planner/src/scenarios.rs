@@ -114,7 +114,42 @@ impl<const D: usize> PlanningScenarios<D> {
                 }
             }
         }
-        Self::from_parts(t, nd, targets, offsets)
+        let mut planning = Self::from_parts(t, nd, targets, offsets)?;
+        if problem.targets.len() > 1 {
+            if problem.wind.is_some() {
+                return Err(Error::Unsupported("several targets together with a wind"));
+            }
+            // Several targets, drawn after everything else (so that the first target's
+            // scenarios are those of the same problem with one target): N paths of
+            // target 1, then of target 2, ..., independently (the targets' forecasts are
+            // independent).
+            let mut others = Vec::with_capacity(problem.targets.len() - 1);
+            for f in &problem.targets[1..] {
+                let mut path = vec![SVector::<f64, S>::zeros(); f.horizon()];
+                let mut paths = try_vec("scenario targets (scenarios x horizon)", nt)?;
+                for _ in 0..n {
+                    f.sample_path_into(rng, &mut path)?;
+                    paths.extend(
+                        path[..t]
+                            .iter()
+                            .map(|x| Position::<D>::from_fn(|c, _| x[c])),
+                    );
+                }
+                check_finite_slice(&paths, "scenario target")?;
+                others.push(Scenarios::from_paths(
+                    t,
+                    (0..n).map(|s| &paths[s * t..(s + 1) * t]),
+                )?);
+            }
+            planning.inner = planning.inner.with_targets(&others)?;
+        }
+        Ok(planning)
+    }
+
+    /// The number of targets `K` in every scenario (1 but for
+    /// [`crate::Problem::new_multi`]).
+    pub fn targets(&self) -> usize {
+        self.inner.targets()
     }
 
     /// Scenarios from given data (a replay, another sampler): `targets[s T + h]` the

@@ -165,6 +165,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for HeuristicSeed {
             },
         )?;
         plan.rendezvous_status = Some(status);
+        plan.rendezvous_targets = s.targets;
         observer.finished(&plan);
         Ok(plan)
     }
@@ -178,6 +179,8 @@ pub(crate) struct SeedResult<const S: usize, const D: usize> {
     /// How each drone's chosen rendezvous keeps out of the no-fly zones.
     pub(crate) status: Vec<crate::no_fly::RendezvousStatus>,
     pub(crate) search: SeedSearch,
+    /// Several targets: the chosen target (0-based) per drone.
+    pub(crate) targets: Option<Vec<usize>>,
 }
 
 pub(crate) fn seed<U, R, const S: usize, const D: usize>(
@@ -190,6 +193,9 @@ where
     R: Rng + ?Sized,
 {
     let problem = engine.problem;
+    if problem.targets().len() > 1 {
+        return crate::multi::seed(engine, settings, rng);
+    }
     let (t, nd) = (problem.horizon(), problem.drones());
     let means: Vec<SVector<f64, S>> = problem.starts().iter().map(|g| g.mean).collect();
     let points = problem.target_means();
@@ -229,6 +235,7 @@ where
                     candidates.extend(0..count);
                     engine.assignment_values(
                         &paths,
+                        t,
                         &candidates,
                         |&c, a| decode(c, t, a),
                         &mut values,
@@ -285,6 +292,7 @@ where
             status: status(&assignment),
             assignment: Some(assignment.iter().map(|j| j + 1).collect()),
             search,
+            targets: None,
         });
     }
     // No assignment keeps the drones apart: coast (every command zero), if that does.
@@ -299,6 +307,7 @@ where
         status: vec![crate::no_fly::RendezvousStatus::Direct; nd],
         assignment: None,
         search,
+        targets: None,
     })
 }
 
@@ -442,7 +451,7 @@ impl<'p, U: Utility<D> + ?Sized, const S: usize, const D: usize> PairTable<'p, U
 }
 
 /// Assignment number `c` (lexicographic, drone 0 the most significant digit) into `a`.
-fn decode(mut c: usize, t: usize, a: &mut [usize]) {
+pub(crate) fn decode(mut c: usize, t: usize, a: &mut [usize]) {
     for slot in a.iter_mut().rev() {
         *slot = c % t;
         c /= t;
@@ -573,7 +582,7 @@ where
 }
 
 /// The first index of the largest value.
-fn argmax(values: &[f64]) -> usize {
+pub(crate) fn argmax(values: &[f64]) -> usize {
     let mut best = 0;
     for (k, &v) in values.iter().enumerate() {
         if v > values[best] {
@@ -812,6 +821,7 @@ where
                         let frozen = &current;
                         engine.assignment_values(
                             paths,
+                            t,
                             &steps,
                             |&j, a| {
                                 a.copy_from_slice(frozen);
