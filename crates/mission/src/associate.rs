@@ -35,7 +35,7 @@ struct MultiFile {
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct DetectionsSection {
+pub(crate) struct DetectionsSection {
     p_detect: Option<Spanned<f64>>,
     clutter_density: Option<Spanned<f64>>,
     gate_probability: Option<Spanned<f64>>,
@@ -43,14 +43,14 @@ struct DetectionsSection {
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct AreaSection {
+pub(crate) struct AreaSection {
     min: Spanned<Vec<f64>>,
     max: Spanned<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct TracksSection {
+pub(crate) struct TracksSection {
     confirm: Option<Spanned<Vec<i64>>>,
     delete_after: Option<Spanned<i64>>,
 }
@@ -105,94 +105,12 @@ impl MultiTargetSpec {
                 "associate needs the position radar C = [I 0] (new tracks start at a detection)",
             ));
         }
-        let mut detections = DetectionSettings::default();
-        if let Some(d) = &file.detections {
-            let unit = |doc: &Doc, v: &Spanned<f64>, field: &str, ok: bool, what: &str| {
-                if ok {
-                    Ok(())
-                } else {
-                    Err(Error::input(
-                        doc.loc(v.span(), field),
-                        format!("{} is outside {what}", num(*v.get_ref())),
-                    ))
-                }
-            };
-            if let Some(v) = &d.p_detect {
-                let p = toml_input::finite(doc, v, "detections.p_detect")?;
-                unit(doc, v, "detections.p_detect", p > 0.0 && p <= 1.0, "(0, 1]")?;
-                detections.p_detect = p;
-            }
-            if let Some(v) = &d.clutter_density {
-                let c = toml_input::finite(doc, v, "detections.clutter_density")?;
-                if c <= 0.0 {
-                    return Err(Error::input(
-                        doc.loc(v.span(), "detections.clutter_density"),
-                        format!(
-                            "{} must be > 0 false alarms per m² per scan (association weighs \
-                             every detection against clutter)",
-                            num(c)
-                        ),
-                    ));
-                }
-                detections.clutter_density = c;
-            }
-            if let Some(v) = &d.gate_probability {
-                let g = toml_input::finite(doc, v, "detections.gate_probability")?;
-                unit(
-                    doc,
-                    v,
-                    "detections.gate_probability",
-                    g > 0.0 && g < 1.0,
-                    "(0, 1)",
-                )?;
-                detections.gate_probability = g;
-            }
-        }
-        let area = match &file.area {
-            Some(a) => {
-                let min = toml_input::vector::<2>(doc, &a.min, "area.min")?;
-                let max = toml_input::vector::<2>(doc, &a.max, "area.max")?;
-                Some(Area::new([min[0], min[1]], [max[0], max[1]]).map_err(|e| {
-                    Error::input(
-                        doc.loc(a.min.span(), "area.min"),
-                        match e {
-                            track_multi::Error::InvalidArea { axis, min, max } => format!(
-                                "min must be below max on every axis: axis {} has min {} >= max {}",
-                                axis + 1,
-                                num(min),
-                                num(max)
-                            ),
-                            other => other.to_string(),
-                        },
-                    )
-                })?)
-            }
-            None => None,
-        };
-        let mut tracks = TrackRules::default();
-        if let Some(t) = &file.tracks {
-            if let Some(c) = &t.confirm {
-                let v = c.get_ref();
-                let ok = v.len() == 2 && v[0] >= 1 && v[0] <= v[1] && v[1] <= 64;
-                if !ok {
-                    return Err(Error::input(
-                        doc.loc(c.span(), "tracks.confirm"),
-                        format!("{v:?}: expected [M, N] with 1 <= M <= N <= 64"),
-                    ));
-                }
-                tracks.confirm = [v[0] as usize, v[1] as usize];
-            }
-            if let Some(d) = &t.delete_after {
-                let v = *d.get_ref();
-                if !(1..=1_000_000).contains(&v) {
-                    return Err(Error::input(
-                        doc.loc(d.span(), "tracks.delete_after"),
-                        format!("{v}: expected 1 to 1000000 missed scans"),
-                    ));
-                }
-                tracks.delete_after = v as usize;
-            }
-        }
+        let (detections, area, tracks) = multi_sections(
+            doc,
+            file.detections.as_ref(),
+            file.area.as_ref(),
+            file.tracks.as_ref(),
+        )?;
         Ok(Self {
             target,
             detections,
@@ -200,6 +118,105 @@ impl MultiTargetSpec {
             tracks,
         })
     }
+}
+
+/// `[detections]`, `[area]` and `[tracks]` of a model or scenario file, validated (the
+/// defaults of [`DetectionSettings`] and [`TrackRules`] for missing sections).
+pub(crate) fn multi_sections(
+    doc: &Doc,
+    detections_section: Option<&DetectionsSection>,
+    area_section: Option<&AreaSection>,
+    tracks_section: Option<&TracksSection>,
+) -> Result<(DetectionSettings, Option<Area<2>>, TrackRules)> {
+    let mut detections = DetectionSettings::default();
+    if let Some(d) = detections_section {
+        let unit = |doc: &Doc, v: &Spanned<f64>, field: &str, ok: bool, what: &str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(Error::input(
+                    doc.loc(v.span(), field),
+                    format!("{} is outside {what}", num(*v.get_ref())),
+                ))
+            }
+        };
+        if let Some(v) = &d.p_detect {
+            let p = toml_input::finite(doc, v, "detections.p_detect")?;
+            unit(doc, v, "detections.p_detect", p > 0.0 && p <= 1.0, "(0, 1]")?;
+            detections.p_detect = p;
+        }
+        if let Some(v) = &d.clutter_density {
+            let c = toml_input::finite(doc, v, "detections.clutter_density")?;
+            if c <= 0.0 {
+                return Err(Error::input(
+                    doc.loc(v.span(), "detections.clutter_density"),
+                    format!(
+                        "{} must be > 0 false alarms per m² per scan (association weighs \
+                             every detection against clutter)",
+                        num(c)
+                    ),
+                ));
+            }
+            detections.clutter_density = c;
+        }
+        if let Some(v) = &d.gate_probability {
+            let g = toml_input::finite(doc, v, "detections.gate_probability")?;
+            unit(
+                doc,
+                v,
+                "detections.gate_probability",
+                g > 0.0 && g < 1.0,
+                "(0, 1)",
+            )?;
+            detections.gate_probability = g;
+        }
+    }
+    let area = match area_section {
+        Some(a) => {
+            let min = toml_input::vector::<2>(doc, &a.min, "area.min")?;
+            let max = toml_input::vector::<2>(doc, &a.max, "area.max")?;
+            Some(Area::new([min[0], min[1]], [max[0], max[1]]).map_err(|e| {
+                Error::input(
+                    doc.loc(a.min.span(), "area.min"),
+                    match e {
+                        track_multi::Error::InvalidArea { axis, min, max } => format!(
+                            "min must be below max on every axis: axis {} has min {} >= max {}",
+                            axis + 1,
+                            num(min),
+                            num(max)
+                        ),
+                        other => other.to_string(),
+                    },
+                )
+            })?)
+        }
+        None => None,
+    };
+    let mut tracks = TrackRules::default();
+    if let Some(t) = tracks_section {
+        if let Some(c) = &t.confirm {
+            let v = c.get_ref();
+            let ok = v.len() == 2 && v[0] >= 1 && v[0] <= v[1] && v[1] <= 64;
+            if !ok {
+                return Err(Error::input(
+                    doc.loc(c.span(), "tracks.confirm"),
+                    format!("{v:?}: expected [M, N] with 1 <= M <= N <= 64"),
+                ));
+            }
+            tracks.confirm = [v[0] as usize, v[1] as usize];
+        }
+        if let Some(d) = &t.delete_after {
+            let v = *d.get_ref();
+            if !(1..=1_000_000).contains(&v) {
+                return Err(Error::input(
+                    doc.loc(d.span(), "tracks.delete_after"),
+                    format!("{v}: expected 1 to 1000000 missed scans"),
+                ));
+            }
+            tracks.delete_after = v as usize;
+        }
+    }
+    Ok((detections, area, tracks))
 }
 
 /// A detections log: scans `k = 1..n` of unlabelled position detections, with the line

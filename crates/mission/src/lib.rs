@@ -73,6 +73,7 @@ mod limits;
 mod measurements;
 mod mission;
 mod model_file;
+mod multi_mission;
 mod no_fly_input;
 mod output;
 mod report;
@@ -97,6 +98,10 @@ pub use mission::{
     WindStep, monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
 };
 pub use model_file::{ContinuousTarget, TargetSpec};
+pub use multi_mission::{
+    DEFAULT_AREA_MARGIN, MultiRun, MultiScan, MultiStep, TargetSplit, TargetsSpec,
+    run_multi_mission,
+};
 pub use output::{
     MANIFEST_FILE_NAME, Output, json_text, matrix_json, state_header, state_row, states_csv,
 };

@@ -51,7 +51,7 @@ pub fn stream(seed: u64, stream: Stream) -> ChaCha8Rng {
     stream_at(seed, stream as u64)
 }
 
-fn stream_at(seed: u64, s: u64) -> ChaCha8Rng {
+pub(crate) fn stream_at(seed: u64, s: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(s);
     rng
@@ -631,6 +631,9 @@ pub struct MonteCarlo {
     pub seed: u64,
     /// The metrics of each run, in run order.
     pub runs: Vec<Metrics>,
+    /// With `[[targets]]`: how the drones split among the targets in each run, in run
+    /// order (empty for one target).
+    pub splits: Vec<crate::multi_mission::TargetSplit>,
 }
 
 impl MonteCarlo {
@@ -659,18 +662,25 @@ impl MonteCarlo {
 ///
 /// The first failing run's error, in run order.
 pub fn monte_carlo(scn: &Scenario, runs: usize, tick: &(dyn Fn() + Sync)) -> Result<MonteCarlo> {
-    let results: Vec<Result<Metrics>> = (0..runs)
+    type One = (Metrics, Option<crate::multi_mission::TargetSplit>);
+    let results: Vec<Result<One>> = (0..runs)
         .into_par_iter()
         .map(|i| {
             let s = scn.clone().with_seed(scn.seed.wrapping_add(i as u64));
-            let r = run_mission(&s).map(|m| m.metrics);
+            let r = if s.multi.is_some() {
+                crate::multi_mission::run_multi_mission(&s).map(|m| (m.metrics, Some(m.split)))
+            } else {
+                run_mission(&s).map(|m| (m.metrics, None))
+            };
             tick();
             r
         })
         .collect();
-    let runs = results.into_iter().collect::<Result<Vec<_>>>()?;
+    let all = results.into_iter().collect::<Result<Vec<_>>>()?;
+    let splits = all.iter().filter_map(|(_, s)| s.clone()).collect();
     Ok(MonteCarlo {
         seed: scn.seed,
-        runs,
+        runs: all.into_iter().map(|(m, _)| m).collect(),
+        splits,
     })
 }

@@ -403,6 +403,7 @@ fn gibbs_track(s: &SampleResult, n: usize) -> GibbsTrack {
 ///
 /// The errors of the filter, the sampler, the planner and the figures.
 pub fn full_report(scn: &Scenario) -> Result<Report> {
+    refuse_several_targets(scn, "the full report")?;
     let clock = Instant::now();
     let tracked = track_history(scn)?;
     let n = scn.history;
@@ -649,6 +650,7 @@ fn report_md(scn: &Scenario, table: &str) -> String {
 ///
 /// The errors of the filter, the planner and the figure.
 pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
+    refuse_several_targets(scn, "`plan`")?;
     let tracked = track_history(scn)?;
     let kinds: Vec<UtilityKind> = if all {
         UtilityKind::ALL.to_vec()
@@ -711,6 +713,9 @@ pub fn plan_report(scn: &Scenario, all: bool) -> Result<Report> {
 ///
 /// The errors of the mission and the figure.
 pub fn run_report(scn: &Scenario) -> Result<Report> {
+    if scn.multi.is_some() {
+        return multi_run_report(scn);
+    }
     let tracked = track_history(scn)?;
     let run = run_mission_after(scn, tracked)?;
     let mut out = Output::new();
@@ -750,13 +755,96 @@ pub fn run_report(scn: &Scenario) -> Result<Report> {
     })
 }
 
-/// `run --monte-carlo N`: the metrics of every run and their spreads.
-pub fn monte_carlo_report(scn: &Scenario, mc: &MonteCarlo, seconds: f64) -> Report {
-    let mut csv = String::from(
-        "run,seed,tracking_rmse,mean_nees,first_rendezvous,mission_utility,expected_utility_first_plan\n",
+/// A typed error for a command that does not take `[[targets]]` yet.
+fn refuse_several_targets(scn: &Scenario, what: &str) -> Result<()> {
+    if scn.multi.is_some() {
+        return Err(crate::Error::input(
+            scn.field_location("targets"),
+            format!(
+                "{what} with [[targets]] is not supported yet: use `run` (or `run --monte-carlo N`)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `run` of a scenario with `[[targets]]`: `mission.csv` (per-target and per-drone
+/// columns, [`crate::multi_mission::multi_mission_csv`]), `tracks.csv`, `summary.json`
+/// and `fig_targets.svg`.
+fn multi_run_report(scn: &Scenario) -> Result<Report> {
+    use crate::multi_mission as mm;
+    let run = mm::run_multi_mission(scn)?;
+    let mut out = Output::new();
+    out.add("mission.csv", mm::multi_mission_csv(scn, &run));
+    out.add("tracks.csv", mm::multi_tracks_csv(&run));
+    out.add("fig_targets.svg", mm::multi_figure(scn, &run)?);
+    out.add("summary.json", json_text(&mm::multi_summary(scn, &run)));
+    let m = &run.metrics;
+    let mut table = String::new();
+    let _ = writeln!(
+        table,
+        "mission: {} (seed {}), {} targets, {} intervals",
+        scn.name,
+        scn.seed,
+        run.truth.len(),
+        run.steps.len()
     );
-    for (i, m) in mc.runs.iter().enumerate() {
+    let _ = writeln!(table, "  tracking RMSE      {:>10.3} m", m.rmse);
+    let _ = writeln!(table, "  mean NEES (4 dof)  {:>10.3}", m.nees);
+    let _ = writeln!(table, "  mean GOSPA         {:>10.3} m", run.split.gospa);
+    let _ = writeln!(
+        table,
+        "  first rendezvous   {:>10}",
+        opt(m.first_rendezvous)
+    );
+    let _ = writeln!(table, "  mission utility    {:>10.3}", m.utility);
+    for (j, (c, d)) in run.split.coverage.iter().zip(&run.split.drones).enumerate() {
         let _ = writeln!(
+            table,
+            "  target {:<3} covered {:>5.1}% of the intervals, {:.2} drones nearest",
+            j + 1,
+            100.0 * c,
+            d
+        );
+    }
+    let (plans, stops) = m.plans_on_budget;
+    let warnings = if stops > 0 {
+        vec![format!(
+            "{stops} of the {plans} plans of the mission stopped on their budget \
+             (planner.max_evaluations = {}) before a local maximum; raise \
+             planner.max_evaluations",
+            scn.planner.planner.climb.max_evaluations
+        )]
+    } else {
+        Vec::new()
+    };
+    Ok(Report {
+        output: out,
+        table,
+        warnings,
+    })
+}
+
+/// `run --monte-carlo N`: the metrics of every run and their spreads. With
+/// `[[targets]]`, `montecarlo.csv` gets the columns `gospa`, `target{j}_coverage` and
+/// `target{j}_drones` (`j = 1..K`) after the single-target ones.
+pub fn monte_carlo_report(scn: &Scenario, mc: &MonteCarlo, seconds: f64) -> Report {
+    let nk = mc.splits.first().map_or(0, |s| s.coverage.len());
+    let mut csv = String::from(
+        "run,seed,tracking_rmse,mean_nees,first_rendezvous,mission_utility,expected_utility_first_plan",
+    );
+    if nk > 0 {
+        csv.push_str(",gospa");
+        for j in 1..=nk {
+            let _ = write!(csv, ",target{j}_coverage");
+        }
+        for j in 1..=nk {
+            let _ = write!(csv, ",target{j}_drones");
+        }
+    }
+    csv.push('\n');
+    for (i, m) in mc.runs.iter().enumerate() {
+        let _ = write!(
             csv,
             "{i},{},{},{},{},{},{}",
             mc.seed.wrapping_add(i as u64),
@@ -766,6 +854,13 @@ pub fn monte_carlo_report(scn: &Scenario, mc: &MonteCarlo, seconds: f64) -> Repo
             m.utility,
             m.expected_first_plan
         );
+        if let Some(s) = mc.splits.get(i) {
+            let _ = write!(csv, ",{}", s.gospa);
+            for v in s.coverage.iter().chain(&s.drones) {
+                let _ = write!(csv, ",{v}");
+            }
+        }
+        csv.push('\n');
     }
     let metrics: [(&str, Spread); 5] = [
         ("tracking_rmse", mc.spread(|m| Some(m.rmse))),
@@ -818,6 +913,33 @@ pub fn monte_carlo_report(scn: &Scenario, mc: &MonteCarlo, seconds: f64) -> Repo
         "rendezvous_fraction".into(),
         serde_json::json!(mc.rendezvous_fraction()),
     );
+    if nk > 0 {
+        let spread = |f: &dyn Fn(&crate::multi_mission::TargetSplit) -> f64| {
+            let s = Spread::of(&mc.splits.iter().map(f).collect::<Vec<_>>());
+            serde_json::json!({"mean": s.mean, "sd": s.sd, "se": s.std_error(), "min": s.min, "max": s.max, "count": s.count})
+        };
+        json.insert("gospa".into(), spread(&|s| s.gospa));
+        let mut per = Vec::new();
+        for j in 0..nk {
+            let c = Spread::of(&mc.splits.iter().map(|s| s.coverage[j]).collect::<Vec<_>>());
+            let d = Spread::of(&mc.splits.iter().map(|s| s.drones[j]).collect::<Vec<_>>());
+            let _ = writeln!(
+                table,
+                "  target {:<3} covered {:>5.1}% ± {:.1}% of the intervals, {:.2} ± {:.2} drones nearest",
+                j + 1,
+                100.0 * c.mean,
+                100.0 * c.std_error(),
+                d.mean,
+                d.std_error()
+            );
+            per.push(serde_json::json!({
+                "target": j + 1,
+                "coverage": spread(&|s| s.coverage[j]),
+                "drones": spread(&|s| s.drones[j]),
+            }));
+        }
+        json.insert("targets".into(), serde_json::json!(per));
+    }
     json.insert("runs".into(), serde_json::json!(mc.runs.len()));
     json.insert("seed".into(), serde_json::json!(mc.seed));
     json.insert("seconds".into(), serde_json::json!(seconds));

@@ -34,7 +34,11 @@ struct ScenarioFile {
     fix_loss: Option<Spanned<f64>>,
     drone_fix_loss: Option<Spanned<f64>>,
     rendezvous_radius: Option<Spanned<f64>>,
-    target: TargetSection,
+    target: Option<TargetSection>,
+    targets: Option<Spanned<Vec<TargetSection>>>,
+    detections: Option<crate::associate::DetectionsSection>,
+    area: Option<crate::associate::AreaSection>,
+    tracks: Option<crate::associate::TracksSection>,
     drones: Spanned<Vec<DroneSection>>,
     utility: Option<UtilitySection>,
     planner: Option<PlannerSection>,
@@ -94,6 +98,7 @@ struct UtilitySection {
     tiers: Option<TiersSection>,
     area: Option<AreaSection>,
     information: Option<InformationSection>,
+    over_targets: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -334,6 +339,9 @@ pub struct Scenario {
     /// The separation between drones (`[airspace] separation`); the default (no
     /// section) lets drones pass through each other, the paper's case.
     pub airspace: crate::airspace_input::AirspaceSpec,
+    /// Several targets (`[[targets]]`, issue 19): `None` for `[target]`, the paper's
+    /// case. With it, [`Scenario::target`] is the first of them.
+    pub multi: Option<crate::multi_mission::TargetsSpec>,
 }
 
 impl Scenario {
@@ -368,8 +376,56 @@ impl Scenario {
 
     fn from_doc(doc: &Doc) -> Result<Self> {
         let f: ScenarioFile = doc.parse()?;
-        let target = TargetSpec::from_section(doc, &f.target, "target")?;
-        target.require_linear_radar(doc, "target", "a scenario (the closed-loop mission)")?;
+        let (section, table) = match (&f.target, &f.targets) {
+            (Some(_), Some(ts)) => {
+                return Err(Error::input(
+                    doc.loc(ts.span(), "targets"),
+                    "give either [target] (one target) or [[targets]] (several), not both",
+                ));
+            }
+            (None, None) => {
+                return Err(Error::input(
+                    doc.field("target"),
+                    "missing field `target` (a [target] table, or [[targets]] tables for \
+                     several targets)",
+                ));
+            }
+            (Some(t), None) => (t, "target".to_owned()),
+            (None, Some(ts)) => match ts.get_ref().first() {
+                Some(t) => (t, "targets[0]".to_owned()),
+                None => {
+                    return Err(Error::input(
+                        doc.loc(ts.span(), "targets"),
+                        "[[targets]] needs at least one table",
+                    ));
+                }
+            },
+        };
+        if f.targets.is_none() {
+            for (present, name) in [
+                (f.detections.is_some(), "detections"),
+                (f.area.is_some(), "area"),
+                (f.tracks.is_some(), "tracks"),
+            ] {
+                if present {
+                    return Err(Error::input(
+                        doc.table(name),
+                        format!(
+                            "[{name}] is for several targets: it needs [[targets]] tables \
+                             instead of [target]"
+                        ),
+                    ));
+                }
+            }
+            if let Some(o) = f.utility.as_ref().and_then(|u| u.over_targets.as_ref()) {
+                return Err(Error::input(
+                    doc.loc(o.span(), "utility.over_targets"),
+                    "utility.over_targets is for several targets: it needs [[targets]] tables",
+                ));
+            }
+        }
+        let target = TargetSpec::from_section(doc, section, &table)?;
+        target.require_linear_radar(doc, &table, "a scenario (the closed-loop mission)")?;
         let Some(dt) = target.continuous.as_ref().map(|c| c.dt) else {
             return Err(Error::input(
                 doc.table("target.discrete"),
@@ -498,6 +554,24 @@ impl Scenario {
             Some(a) => crate::airspace_input::airspace_spec(doc, a, &drones)?,
         };
         let sampler = sampler_spec(doc, f.sampler.as_ref())?;
+        let multi = match &f.targets {
+            None => None,
+            Some(ts) => Some(crate::multi_mission::targets_spec(
+                doc,
+                crate::multi_mission::TargetsInput {
+                    targets: ts,
+                    first: &target,
+                    detections: f.detections.as_ref(),
+                    area: f.area.as_ref(),
+                    tracks: f.tracks.as_ref(),
+                    over_targets: f.utility.as_ref().and_then(|u| u.over_targets.as_ref()),
+                    fix_loss,
+                },
+                &drones,
+                &utility,
+                (f.wind.is_some(), f.airspace.is_some()),
+            )?),
+        };
         let at = |field: &'static str, v: Option<&Spanned<Count>>| {
             (
                 field,
@@ -544,6 +618,7 @@ impl Scenario {
             wind_aware,
             no_fly,
             airspace,
+            multi,
         })
     }
 
@@ -680,7 +755,7 @@ fn opt_count(
 
 /// The value of `options` named by the keyword `s`, or an input error naming `field`
 /// and listing the accepted keywords (`expected "a", "b" or "c"`).
-fn choice<T: Copy>(
+pub(crate) fn choice<T: Copy>(
     doc: &Doc,
     s: &Spanned<String>,
     field: &str,
