@@ -36,8 +36,9 @@ const DETECTION_STREAM: u64 = 59;
 #[derive(Debug, Clone, PartialEq)]
 pub struct TargetsSpec {
     /// The targets, each with its own motion model and prior (`[[targets]]` tables,
-    /// each like `[target]`). The tracker runs the first one's model for every track,
-    /// and its prior's velocity block starts new tracks.
+    /// each like `[target]`). The tracker runs the first one's model for every track; a
+    /// new track's velocity prior is the moment-matched mixture of the targets' prior
+    /// velocities.
     pub targets: Vec<TargetSpec>,
     /// The detection settings of the tracker and of the simulation: `[detections]`,
     /// or without it `p_detect = 1 - fix_loss` and the default clutter density (used by
@@ -320,9 +321,10 @@ pub fn run_multi_mission(scn: &Scenario) -> Result<MultiRun> {
             clutter: dets.iter().map(|d| d.1).collect(),
         })
     };
+    let birth = birth_prior(&spec.targets)?;
     let mut tracker = Tracker::new(
         first_model,
-        &spec.targets[0].prior,
+        &birth,
         spec.detections,
         spec.tracks,
         Method::Gnn,
@@ -481,6 +483,35 @@ pub fn run_multi_mission(scn: &Scenario) -> Result<MultiRun> {
         metrics,
         split,
     })
+}
+
+/// The prior of a new track's velocity: the moment-matched Gaussian of the targets'
+/// prior velocities (an equal-weight mixture), so that a track born on any target starts
+/// with a velocity belief that covers it (the first target's prior alone would start
+/// every track at its velocity). The position block is unused (a track is born at its
+/// detection, with the radar covariance).
+///
+/// ```text
+/// v̄ = (1/K) Σ_k m^k_v,   P_v = (1/K) Σ_k (P^k_vv + (m^k_v - v̄)(m^k_v - v̄)^T)
+/// ```
+fn birth_prior(targets: &[TargetSpec]) -> Result<Gaussian<f64, 4>> {
+    let k = targets.len().max(1) as f64;
+    let vel = |t: &TargetSpec| Vector2::new(t.prior.mean[2], t.prior.mean[3]);
+    let mean_v = targets.iter().map(vel).sum::<Vector2<f64>>() / k;
+    let mut cov = nalgebra::Matrix4::<f64>::identity();
+    let mut pv = nalgebra::Matrix2::<f64>::zeros();
+    for t in targets {
+        let d = vel(t) - mean_v;
+        pv += t.prior.cov.fixed_view::<2, 2>(2, 2) + d * d.transpose();
+    }
+    pv /= k;
+    // Symmetrise: a sum of symmetric matrices, up to rounding.
+    pv = (pv + pv.transpose()) * 0.5;
+    cov.fixed_view_mut::<2, 2>(2, 2).copy_from(&pv);
+    Ok(Gaussian::new(
+        Vector4::new(0.0, 0.0, mean_v[0], mean_v[1]),
+        cov,
+    )?)
 }
 
 /// The squared position error and NEES of the confirmed track nearest to `x` when it is

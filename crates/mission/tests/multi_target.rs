@@ -123,7 +123,7 @@ fn small_text() -> String {
     CAMPAIGN
         .replace("mission_steps = 20", "mission_steps = 3")
         .replace("scenarios = 100", "scenarios = 20")
-        .replace("max_evaluations = 300", "max_evaluations = 30")
+        .replace("max_evaluations = 1000", "max_evaluations = 30")
 }
 
 #[test]
