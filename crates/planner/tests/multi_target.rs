@@ -46,6 +46,8 @@ fn drones_at(points: &[(f64, f64)]) -> Vec<Gaussian<f64, 4>> {
 /// The expected multi-target utility of drone-major commands by a direct loop: swarm-dyn's
 /// mean rollout, the scenario's targets and deviations, `instantaneous_over` per scenario
 /// and step (no batch, no engine).
+// The step index addresses every drone's path and the scenario's targets at once.
+#[allow(clippy::needless_range_loop)]
 fn direct_value(
     problem: &Problem<'_, U, 4, 2>,
     scenarios: &PlanningScenarios<2>,

@@ -288,7 +288,7 @@ fn targets_of_another_count_or_horizon_are_rejected() {
             ..
         })
     ));
-    let two = a.clone().with_targets(&[a.clone()]).unwrap();
+    let two = a.clone().with_targets(std::slice::from_ref(&a)).unwrap();
     assert!(matches!(
         two.with_targets(&[a]),
         Err(Error::InvalidParameter { .. })
