@@ -34,8 +34,9 @@ fn three_targets_are_tracked_through_clutter_and_the_drones_split_among_them() {
     // The history's scans hold clutter (1.2 false alarms per scan on average: P(none in
     // 8 scans) = e^{-9.6} < 1e-4).
     assert!(run.history.iter().any(|s| s.clutter.iter().any(|&c| c)));
-    // Three tracks are confirmed by the present (2 of 3 scans at p_detect 0.9 over 8
-    // scans) and each true target has one within the cut-off at the end.
+    // A plan exists at the present, and at the end each true target has a track within
+    // the cut-off (confirmation is 2 of 3 scans at p_detect 0.9; the number of confirmed
+    // tracks is not asserted here).
     let first = run.first_plan.as_ref().expect("a plan at the present");
     assert!(first.rendezvous_target(0).is_some());
     let last = run.steps.last().unwrap();

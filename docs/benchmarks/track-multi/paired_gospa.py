@@ -6,7 +6,10 @@ scene's mean GOSPA for both sides, the paired difference (ours - Stone Soup) wit
 standard error over the scenes, and the totals of the GOSPA parts (missed and false
 target-scans, mean localisation sum of squares per scan).
 
-Run (outside CI): python3 docs/benchmarks/track-multi/paired_gospa.py DIR [DIR ...]
+Run (outside CI): python3 docs/benchmarks/track-multi/paired_gospa.py [--ours FILE] DIR [DIR ...]
+(FILE: our per-scan file's name in each DIR, default gospa_trackmulti.csv). The ten scenes
+of `docs/benchmarks/track-multi.md` are kept in `scenes/seed-N/`, ours under each rule:
+`--ours gospa_trackmulti_confirm_3_4.csv`, `..._confirm_3_5.csv`, `..._stonesoup_rules.csv`.
 """
 
 import csv
@@ -36,12 +39,16 @@ def summary(rows):
 
 
 def main():
-    dirs = sys.argv[1:]
+    args = sys.argv[1:]
+    ours_name = "gospa_trackmulti.csv"
+    if args[:1] == ["--ours"]:
+        ours_name, args = args[1], args[2:]
+    dirs = args
     for method in ("gnn", "jpda"):
         diffs = []
         print(f"== {method}: scene, ours, stone soup, difference; missed, false, localisation (ours / stone soup)")
         for d in dirs:
-            ours, theirs = load(f"{d}/gospa_trackmulti.csv"), load(f"{d}/gospa_stonesoup.csv")
+            ours, theirs = load(f"{d}/{ours_name}"), load(f"{d}/gospa_stonesoup.csv")
             if method not in ours or method not in theirs:
                 continue
             a, b = summary(ours[method]), summary(theirs[method])
