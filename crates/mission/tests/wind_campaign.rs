@@ -85,5 +85,18 @@ fn wind_campaign_aware_against_blind() {
         fb.std_error(),
         fb.count
     );
-    assert!(du.mean.is_finite() && dh.mean.is_finite());
+    // The documented claim: the wind-aware centre's mission utility beats the blind one's
+    // by more than 4 paired standard errors (documented 9.15 +- 0.50, z about 18, so the
+    // check has ample power), and it meets the target no less often.
+    let beats = |d: &Spread| d.mean > 4.0 * d.std_error();
+    assert!(
+        beats(&du),
+        "aware - blind {} +- {}",
+        du.mean,
+        du.std_error()
+    );
+    assert!(dh.mean >= 0.0, "rendezvous rate aware - blind {}", dh.mean);
+    // Negative control: a centre that ignores the wind on both arms gains nothing, and the
+    // same check rejects it.
+    assert!(!beats(&paired(&blind, &blind, u)));
 }
