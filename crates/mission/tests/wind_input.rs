@@ -171,3 +171,32 @@ fn plan_and_run_accept_wind() {
         assert_eq!(out.status.code(), Some(0), "{args:?}: {}", texts(&out).1);
     }
 }
+
+/// `run` in wind writes `fig_wind.svg` (a well-formed SVG with the wind's arrows' legend);
+/// the same `run` in still air does not (the control: the file is the wind's, not every
+/// run's).
+#[test]
+fn run_in_wind_writes_the_wind_figure_and_still_air_does_not() {
+    let dir = temp_dir("wind-figure");
+    std::fs::write(
+        dir.join("windy.toml"),
+        with_wind("velocity = [6.0, 0.0]\ngust_std = 1.0"),
+    )
+    .unwrap();
+    std::fs::write(dir.join("still.toml"), SMALL_SCENARIO).unwrap();
+    for (file, out_dir) in [("windy.toml", "w"), ("still.toml", "s")] {
+        let out = bin(&dir)
+            .args(["run", "--scenario", file, "--out", out_dir])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(0), "{file}: {}", texts(&out).1);
+    }
+    let svg = std::fs::read_to_string(dir.join("w/fig_wind.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") || svg.starts_with("<?xml"),
+        "{}",
+        &svg[..60.min(svg.len())]
+    );
+    assert!(svg.trim_end().ends_with("</svg>"));
+    assert!(!dir.join("s/fig_wind.svg").exists());
+}
