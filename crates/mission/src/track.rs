@@ -236,6 +236,28 @@ fn nonlinear_into<O: Observation<f64, 4, 2>>(
     Ok(())
 }
 
+/// The forecast `horizon` steps past the last filtered belief (none for `horizon = 0`),
+/// shared by [`track_with`] and [`track_fused`].
+fn forecast_after(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    filtered: &FilterOutput<f64, 4>,
+    horizon: usize,
+) -> Result<Option<Forecast<f64, 4>>> {
+    if horizon == 0 {
+        return Ok(None);
+    }
+    let last = filtered.last().ok_or(track_core::Error::EmptySequence {
+        what: "filter output",
+    })?;
+    Ok(Some(forecast_steps(
+        &&spec.model,
+        meas.len(),
+        last,
+        horizon,
+    )?))
+}
+
 /// Filters, smooths and forecasts `H = horizon` steps: the Kalman filter and RTS
 /// smoother for the Cartesian radar, the default UKF ([`Linearisation::default`]) and the
 /// unscented RTS smoother for a range-bearing radar (as [`track_with`] with `None`).
@@ -318,14 +340,7 @@ pub fn track_with(
         .map_err(attribute)?;
         smooth_steps(&steps, &filtered, &mut smoothed).map_err(attribute)?;
     }
-    let forecast = if horizon == 0 {
-        None
-    } else {
-        let last = filtered.last().ok_or(track_core::Error::EmptySequence {
-            what: "filter output",
-        })?;
-        Some(forecast_steps(&&spec.model, n, last, horizon)?)
-    };
+    let forecast = forecast_after(spec, meas, &filtered, horizon)?;
     let times = match &meas.axis {
         TimeAxis::Times(t) => Some(t.clone()),
         TimeAxis::Steps => None,
@@ -407,14 +422,7 @@ pub fn track_fused(
         .map_err(attribute)?;
         smooth_steps(&per_step, &filtered, &mut smoothed).map_err(attribute)?;
     }
-    let forecast = if horizon == 0 {
-        None
-    } else {
-        let last = filtered.last().ok_or(track_core::Error::EmptySequence {
-            what: "filter output",
-        })?;
-        Some(forecast_steps(&&spec.model, n, last, horizon)?)
-    };
+    let forecast = forecast_after(spec, meas, &filtered, horizon)?;
     let times = match &meas.axis {
         TimeAxis::Times(t) => Some(t.clone()),
         TimeAxis::Steps => None,

@@ -176,6 +176,21 @@ pub struct Decision<const D: usize> {
     pub recovered: Vec<usize>,
 }
 
+impl<const D: usize> Decision<D> {
+    /// The decision at interval 0 before the first plan: no plan, no command, nothing lost.
+    fn before_the_first_plan(horizon: usize, drones: usize) -> Self {
+        Self {
+            interval: 0,
+            horizon,
+            plan: None,
+            commands: Vec::new(),
+            target_fix_lost: false,
+            drone_fixes_lost: vec![false; drones],
+            recovered: Vec::new(),
+        }
+    }
+}
+
 /// Receding-horizon control of the swarm (paper sections IV-V.B, closed loop).
 ///
 /// [`RecedingHorizon::start`] plans from the initial beliefs; each
@@ -301,15 +316,7 @@ where
             models,
             beliefs,
             settings,
-            decision: Decision {
-                interval: 0,
-                horizon: settings.horizon,
-                plan: None,
-                commands: Vec::new(),
-                target_fix_lost: false,
-                drone_fixes_lost: vec![false; nd],
-                recovered: Vec::new(),
-            },
+            decision: Decision::before_the_first_plan(settings.horizon, nd),
             finished: false,
             wind: None,
             no_fly,
@@ -389,15 +396,7 @@ where
             models,
             beliefs,
             settings,
-            decision: Decision {
-                interval: 0,
-                horizon: settings.horizon,
-                plan: None,
-                commands: Vec::new(),
-                target_fix_lost: false,
-                drone_fixes_lost: vec![false; nd],
-                recovered: Vec::new(),
-            },
+            decision: Decision::before_the_first_plan(settings.horizon, nd),
             finished: false,
             wind: Some(WindCentre { drones, belief }),
             // Zones are on the ground and this plan is in the air frame: none in wind
