@@ -501,20 +501,26 @@ pub(crate) fn stations<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
     problem: &Problem<'_, U, S, D>,
     target: &SVector<f64, D>,
 ) -> Vec<SVector<f64, D>> {
-    let nd = problem.drones();
-    let mut out = vec![SVector::<f64, D>::zeros(); nd];
     let Some(sep) = problem.separation else {
-        return out;
+        return vec![SVector::<f64, D>::zeros(); problem.drones()];
     };
-    if nd < 2 || sep <= 0.0 || D == 0 {
-        return out;
-    }
-    let spacing = 1.05 * sep;
     let rel: Vec<SVector<f64, D>> = problem
         .starts()
         .iter()
         .map(|g| DroneModel::<S, D>::position(&g.mean) - target)
         .collect();
+    stations_around(&rel, sep)
+}
+
+/// [`stations`] for drones at `rel` (their positions relative to the target) and the
+/// separation `sep`.
+fn stations_around<const D: usize>(rel: &[SVector<f64, D>], sep: f64) -> Vec<SVector<f64, D>> {
+    let nd = rel.len();
+    let mut out = vec![SVector::<f64, D>::zeros(); nd];
+    if nd < 2 || sep <= 0.0 || D == 0 {
+        return out;
+    }
+    let spacing = 1.05 * sep;
     let mut order: Vec<usize> = (0..nd).collect();
     if D == 1 {
         order.sort_by(|&a, &b| rel[a][0].total_cmp(&rel[b][0]));
@@ -660,4 +666,166 @@ pub(crate) fn plan_closest<U: Utility<D> + ?Sized, const S: usize, const D: usiz
         }
     }
     Ok(best)
+}
+
+#[cfg(test)]
+mod tests {
+    //! The seed's stations and the figure's "binds" label against their specifications,
+    //! each check run on a deliberately wrong layout as its negative control.
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::{ClosestApproach, stations_around};
+    use nalgebra::{SVector, Vector1, Vector2};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use std::f64::consts::PI;
+
+    /// Every pair of stations at least `1.05 s` apart (to rounding).
+    fn spaced(out: &[Vector2<f64>], sep: f64) -> bool {
+        (0..out.len()).all(|i| {
+            (i + 1..out.len()).all(|j| (out[i] - out[j]).norm() >= 1.05 * sep * (1.0 - 1e-12))
+        })
+    }
+
+    /// The stations lie in the drones' cyclic bearing order, on one circle, evenly
+    /// spaced, and rotated so that `Σ cos(bearing_i - station_angle_i)` is largest: a
+    /// dense scan of 36 000 rotations of the same layout finds nothing better.
+    fn facing(rel: &[Vector2<f64>], out: &[Vector2<f64>]) -> bool {
+        let n = rel.len();
+        let bearing: Vec<f64> = rel.iter().map(|r| r[1].atan2(r[0])).collect();
+        let angle: Vec<f64> = out.iter().map(|s| s[1].atan2(s[0])).collect();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| bearing[a].total_cmp(&bearing[b]));
+        // Consecutive drones in bearing order have stations 2π/n apart counter-clockwise.
+        let step = 2.0 * PI / n as f64;
+        // (Compared as unit vectors: a half turn is +π or -π by rounding.)
+        let even = (0..n).all(|k| {
+            let (a, b) = (order[k], order[(k + 1) % n]);
+            let d = angle[b] - angle[a];
+            (d.cos() - step.cos()).abs() < 1e-9 && (d.sin() - step.sin()).abs() < 1e-9
+        });
+        let radius = out[0].norm();
+        let circle = out
+            .iter()
+            .all(|s| (s.norm() - radius).abs() < 1e-9 * radius);
+        let score = |rot: f64| -> f64 {
+            order
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| (bearing[i] - rot - step * k as f64).cos())
+                .sum()
+        };
+        let rot = angle[order[0]];
+        let best = (0..36_000)
+            .map(|m| score(2.0 * PI * m as f64 / 36_000.0))
+            .fold(f64::NEG_INFINITY, f64::max);
+        even && circle && score(rot) >= best - 1e-6
+    }
+
+    #[test]
+    fn planar_stations_are_spaced_ordered_and_face_their_drones() {
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        for case in 0..200 {
+            let n = 2 + case % 5;
+            let sep = rng.random_range(1.0..50.0);
+            let rel: Vec<Vector2<f64>> = (0..n)
+                .map(|_| {
+                    let (r, a) = (rng.random_range(10.0..3000.0), rng.random_range(-PI..PI));
+                    Vector2::new(r * a.cos(), r * a.sin())
+                })
+                .collect();
+            let out = stations_around(&rel, sep);
+            assert!(spaced(&out, sep), "case {case}: {out:?}");
+            assert!(facing(&rel, &out), "case {case}: {rel:?} -> {out:?}");
+            // Adjacent stations exactly 1.05 s apart: the circle is no larger than needed.
+            let min = (1..n)
+                .map(|j| (out[0] - out[j]).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!((min - 1.05 * sep).abs() < 1e-9 * sep, "case {case}: {min}");
+
+            // Negative controls: the same layout in index order (a station not in front
+            // of its drone when the index and bearing orders differ), and the layout
+            // rotated by half a step.
+            let bearing: Vec<f64> = rel.iter().map(|r| r[1].atan2(r[0])).collect();
+            let mut by_bearing: Vec<usize> = (0..n).collect();
+            by_bearing.sort_by(|&a, &b| bearing[a].total_cmp(&bearing[b]));
+            let mut shuffled = out.clone();
+            for (k, &i) in by_bearing.iter().enumerate() {
+                shuffled[k] = out[i];
+            }
+            if n > 2 && shuffled != out {
+                let cyclic_shift = (0..n).any(|s| (0..n).all(|k| shuffled[k] == out[(k + s) % n]));
+                if !cyclic_shift {
+                    assert!(
+                        !facing(&rel, &shuffled),
+                        "case {case}: index order accepted"
+                    );
+                }
+            }
+            let half = PI / n as f64;
+            let rotated: Vec<Vector2<f64>> = out
+                .iter()
+                .map(|s| {
+                    let (c, si) = (half.cos(), half.sin());
+                    Vector2::new(c * s[0] - si * s[1], si * s[0] + c * s[1])
+                })
+                .collect();
+            assert!(
+                !facing(&rel, &rotated),
+                "case {case}: rotated layout accepted"
+            );
+            // A circle one tenth too small breaks the spacing.
+            let small: Vec<Vector2<f64>> = out.iter().map(|s| s * 0.9).collect();
+            assert!(!spaced(&small, sep), "case {case}: small circle accepted");
+        }
+    }
+
+    #[test]
+    fn stations_on_a_line_are_centred_and_in_the_drones_order() {
+        let rel = [
+            Vector1::new(40.0),
+            Vector1::new(-300.0),
+            Vector1::new(5.0),
+            Vector1::new(900.0),
+        ];
+        let out = stations_around(&rel, 10.0);
+        // Order along the axis: drones 1, 2, 0, 3, at -1.5, -0.5, 0.5, 1.5 spacings.
+        let want = [0.5, -1.5, -0.5, 1.5];
+        for (s, w) in out.iter().zip(want) {
+            assert!((s[0] - w * 10.5).abs() < 1e-12, "{out:?}");
+        }
+    }
+
+    #[test]
+    fn one_drone_or_no_separation_gets_no_offset() {
+        let rel = [Vector2::new(100.0, 0.0), Vector2::new(0.0, 100.0)];
+        assert!(
+            stations_around(&rel, 0.0)
+                .iter()
+                .all(|s| *s == Vector2::zeros())
+        );
+        assert!(stations_around(&rel[..1], 10.0)[0] == SVector::<f64, 2>::zeros());
+    }
+
+    #[test]
+    fn binds_within_one_percent_or_one_centimetre() {
+        let at = |distance: f64, separation: f64| ClosestApproach {
+            first: 0,
+            second: 1,
+            step: 0,
+            time: 0.0,
+            distance,
+            lower: distance,
+            separation,
+        };
+        // 1 % of 20 m is 0.2 m.
+        assert!(at(20.0, 20.0).binds());
+        assert!(at(20.19, 20.0).binds());
+        assert!(!at(20.21, 20.0).binds());
+        // Below 1 m separation the 1 cm floor rules.
+        assert!(at(0.509, 0.5).binds());
+        assert!(!at(0.511, 0.5).binds());
+        // Far apart: the label is off (the figure's control).
+        assert!(!at(80.0, 20.0).binds());
+    }
 }
