@@ -96,8 +96,9 @@ pub use fit::{FIT_FILTER_PASSES, FitResult, fit};
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, Quantity, TimeAxis, fixes_to_csv, quantity_to_csv};
 pub use mission::{
-    Meeting, Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, Spread, Stream, Tracked,
-    WindStep, monte_carlo, plan_at_present, run_mission, run_mission_after, stream, track_history,
+    Meeting, Metrics, MissionRun, MissionStep, MonteCarlo, PresentPlan, SCENARIO_LINEARISATION,
+    Spread, Stream, Tracked, WindStep, monte_carlo, plan_at_present, run_mission,
+    run_mission_after, stream, track_history,
 };
 pub use model_file::{ContinuousTarget, TargetSpec};
 pub use multi_mission::{

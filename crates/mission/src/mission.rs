@@ -10,8 +10,8 @@ use swarm_dyn::{
     DroneSensor, PlanarDrone, PlanarWindyDrone, RangeSensor, SharedWindTracker, WindyDrone,
 };
 use track_core::{
-    Fix, Forecast, Gaussian, KalmanFilter, SensorFix, Simulation, Smoothed, nees, simulate,
-    standard_normal,
+    Fix, Forecast, Gaussian, KalmanFilter, Linearisation, NonlinearFilter, SensorFix, Simulation,
+    Smoothed, nees, simulate, simulate_observed, standard_normal,
 };
 use utility::Utility;
 
@@ -64,9 +64,10 @@ pub struct Tracked {
     /// and their fixes (all components; the history's losses are applied in
     /// [`Tracked::fixes`]).
     pub truth: Simulation<f64, 4, 2>,
-    /// The fixes `y_1 .. y_n` of the history, lost ones missing.
+    /// The fixes `y_1 .. y_n` of the history, lost ones missing (`(range, bearing)` with
+    /// a range-bearing radar).
     pub fixes: Vec<Fix<f64, 2>>,
-    /// The Kalman filter's `x_{k|k}`, `k = 1..n`.
+    /// The filter's `x_{k|k}`, `k = 1..n` (the Kalman filter's, or the UKF's).
     pub filtered: Vec<Gaussian<f64, 4>>,
     /// The RTS smoother's `x_{k|n}`, `k = 0..n`.
     pub smoothed: Smoothed<f64, 4>,
@@ -74,7 +75,20 @@ pub struct Tracked {
     pub forecast: Forecast<f64, 4>,
 }
 
-/// Simulates the target and tracks it over the history.
+/// The filter of a scenario with a range-bearing radar (`[target.radar]`): the UKF with
+/// the default scaled sigma points (`α = 1, β = 2, κ = 0`, DESIGN.md), over the history
+/// and in the closed loop.
+pub const SCENARIO_LINEARISATION: Linearisation<f64> =
+    Linearisation::Unscented(track_core::SigmaPoints {
+        alpha: 1.0,
+        beta: 2.0,
+        kappa: 0.0,
+    });
+
+/// Simulates the target and tracks it over the history: with the Kalman filter and the
+/// RTS smoother for the Cartesian radar, with the UKF ([`SCENARIO_LINEARISATION`]) and
+/// the unscented RTS smoother for a range-bearing radar (`[target.radar]`, whose fixes
+/// [`Tracked::fixes`] then holds as `(range, bearing)`).
 ///
 /// # Errors
 ///
@@ -83,12 +97,24 @@ pub struct Tracked {
 pub fn track_history(scn: &Scenario) -> Result<Tracked> {
     let model = &scn.target.model;
     let total = scn.history + scn.mission_steps + scn.horizon;
-    let truth = simulate(
-        &model,
-        &scn.target.prior,
-        total,
-        &mut stream(scn.seed, Stream::Target),
-    )?;
+    // With a range-bearing radar the fixes are `(range, bearing)` of the same true states:
+    // `simulate_observed` draws in `simulate`'s order (x_0, then per step the process
+    // noise and the two measurement normals), so the truth is the Cartesian radar's.
+    let truth = match scn.target.radar.as_ref() {
+        None => simulate(
+            &model,
+            &scn.target.prior,
+            total,
+            &mut stream(scn.seed, Stream::Target),
+        )?,
+        Some(radar) => simulate_observed(
+            &model,
+            radar,
+            &scn.target.prior,
+            total,
+            &mut stream(scn.seed, Stream::Target),
+        )?,
+    };
     let mut loss = stream(scn.seed, Stream::HistoryLoss);
     let fixes: Vec<Fix<f64, 2>> = truth.fixes[..scn.history]
         .iter()
@@ -100,10 +126,24 @@ pub fn track_history(scn: &Scenario) -> Result<Tracked> {
             }
         })
         .collect();
-    let kf = KalmanFilter::new(model);
-    let out = kf.filter(&scn.target.prior, &fixes)?;
-    let smoothed = kf.smooth(&out)?;
-    let forecast = kf.forecast_after(&out, scn.horizon)?;
+    let (out, smoothed, forecast) = match scn.target.radar.as_ref() {
+        None => {
+            let kf = KalmanFilter::new(model);
+            let out = kf.filter(&scn.target.prior, &fixes)?;
+            let smoothed = kf.smooth(&out)?;
+            let forecast = kf.forecast_after(&out, scn.horizon)?;
+            (out, smoothed, forecast)
+        }
+        // The UKF with DESIGN's default sigma points (`swarm-mission track`'s default),
+        // its unscented RTS smoother and the Kalman forecast (the dynamics are linear).
+        Some(radar) => {
+            let f = NonlinearFilter::new(model, radar, SCENARIO_LINEARISATION)?;
+            let out = f.filter(&scn.target.prior, &fixes)?;
+            let smoothed = f.smooth(&out)?;
+            let forecast = f.forecast_after(&out, scn.horizon)?;
+            (out, smoothed, forecast)
+        }
+    };
     Ok(Tracked {
         truth,
         fixes,
@@ -446,6 +486,11 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
             &mut lrng,
         )?,
     };
+    // A range-bearing radar: the command centre tracks the target with the UKF (the
+    // planner gets its Kalman forecast as it gets the Kalman filter's).
+    if let Some(radar) = scn.target.radar {
+        control = control.with_target_observation(radar, SCENARIO_LINEARISATION)?;
+    }
     // The information utility's radar-only covariances follow the fused belief: each
     // re-plan measures the drones' gain from the current `x_{k|k}` (the paper's
     // utilities do not depend on the belief and keep the loop as it was).

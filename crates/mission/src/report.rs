@@ -406,6 +406,14 @@ fn gibbs_track(s: &SampleResult, n: usize) -> GibbsTrack {
 /// The errors of the filter, the sampler, the planner and the figures.
 pub fn full_report(scn: &Scenario) -> Result<Report> {
     refuse_several_targets(scn, "the full report")?;
+    if scn.target.radar.is_some() {
+        return Err(crate::Error::input(
+            scn.field_location("target.radar"),
+            "the full report (figure 2's Cartesian fixes and a linear Gibbs sampler) does \
+             not take a range-bearing [target.radar] yet: use `plan` or `run` (or \
+             `track` / `sample` on a radar log)",
+        ));
+    }
     let clock = Instant::now();
     let tracked = track_history(scn)?;
     let n = scn.history;

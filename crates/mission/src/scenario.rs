@@ -7,7 +7,7 @@ use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use serde::Deserialize;
 use swarm_dyn::{DroneParams, DroneSensor, PlanarDrone, RangeSensor};
 use toml::Spanned;
-use track_core::Gaussian;
+use track_core::{Gaussian, Observation};
 use utility::{
     AreaSettings, AreaSurveillance, ClosestDrone, Discount, Edge, FixModel, InformationUtility,
     Kernel, KernelShape, RadiusTiers, TierSettings, Utility, WeightedSum, radar_only_position_covs,
@@ -439,7 +439,30 @@ impl Scenario {
             }
         }
         let target = TargetSpec::from_section(doc, section, &table)?;
-        target.require_linear_radar(doc, &table, "a scenario (the closed-loop mission)")?;
+        if f.targets.is_some() {
+            target.require_linear_radar(
+                doc,
+                &table,
+                "a scenario with [[targets]] (tracked from detections)",
+            )?;
+        }
+        if let Some(radar) = target.radar.as_ref() {
+            // The radar at the target's start: the range is zero there, so the bearing
+            // and the Jacobian are undefined (a typed error, never NaN).
+            let start = target.prior.mean;
+            if Observation::<f64, 4, 2>::measure(radar, &start).is_err() {
+                return Err(Error::input(
+                    doc.table(&format!("{table}.radar"))
+                        .with_field(format!("{table}.radar.position")),
+                    format!(
+                        "the radar is at the target's start (prior_mean position [{}, {}]): \
+                         the range is zero there and the bearing undefined; move the radar",
+                        crate::error::num(start[0]),
+                        crate::error::num(start[1])
+                    ),
+                ));
+            }
+        }
         let Some(dt) = target.continuous.as_ref().map(|c| c.dt) else {
             return Err(Error::input(
                 doc.table("target.discrete"),
@@ -549,6 +572,19 @@ impl Scenario {
                 ));
             }
         }
+        if target.radar.is_some()
+            && let Some(i) = drones.iter().position(|d| d.sensor.is_some())
+        {
+            // The first [drones.sensor] header is the first sensing drone's.
+            return Err(Error::input(
+                doc.table("drones.sensor")
+                    .with_field(toml_input::indexed("drones", i, "sensor")),
+                format!(
+                    "drone sensors together with a range-bearing [{table}.radar] are not \
+                     supported yet (the fused update is linear): remove one of them"
+                ),
+            ));
+        }
         let planner = planner_spec(doc, f.planner.as_ref())?;
         let wind = match &f.wind {
             None => None,
@@ -611,6 +647,7 @@ impl Scenario {
             at("sampler.chains", smp.and_then(|s| s.chains.as_ref())),
             at("sampler.warmup", smp.and_then(|s| s.warmup.as_ref())),
             at("sampler.draws", smp.and_then(|s| s.draws.as_ref())),
+            ("target.radar", doc.table(&format!("{table}.radar"))),
         ];
         Ok(Self {
             name: f.name.unwrap_or_else(|| "scenario".to_owned()),

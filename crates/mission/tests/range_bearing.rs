@@ -408,9 +408,7 @@ fn commands_without_a_range_bearing_radar_yet_refuse_it() {
     let dir = inputs("rb-fit", RADAR_TOML, &csv);
     let e = input_error(&dir, "fit", &[]);
     assert!(e.contains("m.toml") && e.contains("target.radar"), "{e}");
+    // Scenarios take the radar since issue 17's closed loop (tests/radar_scenario.rs).
     let scenario = format!("horizon = 4\n{RADAR_TOML}\n[[drones]]\nposition = [10.0, 0.0]\n");
-    let e = mission::Scenario::from_toml("s.toml", &scenario)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("s.toml:9:") && e.contains("target.radar"), "{e}");
+    assert!(mission::Scenario::from_toml("s.toml", &scenario).is_ok());
 }

@@ -7,7 +7,10 @@ use swarm_dyn::{
     Command, DroneModel, DroneTracker, SharedWindTracker, SpeedLimitKind, Wind, WindBelief,
     WindyDrone,
 };
-use track_core::{Fix, FusedStep, Gaussian, KalmanFilter, LinearGaussian, SensorFix};
+use track_core::{
+    Fix, FusedStep, Gaussian, KalmanFilter, LinearGaussian, Linearisation, NonlinearFilter,
+    Observation, SensorFix,
+};
 use utility::{Discount, Utility};
 
 use crate::error::{Error, Result, setting};
@@ -224,6 +227,31 @@ pub struct RecedingHorizon<U, P, const S: usize, const D: usize> {
     wind: Option<WindCentre<S, D>>,
     no_fly: NoFlyZones,
     refresh: Option<UtilityRefresh<U, S>>,
+    observation: Option<TargetObservation<S, D>>,
+}
+
+/// A nonlinear observation of the target (a range-bearing radar) and the filter's
+/// linearisation ([`RecedingHorizon::with_target_observation`]).
+struct TargetObservation<const S: usize, const D: usize> {
+    observation: std::sync::Arc<dyn Observation<f64, S, D> + Send + Sync>,
+    linearisation: Linearisation<f64>,
+}
+
+impl<const S: usize, const D: usize> Clone for TargetObservation<S, D> {
+    fn clone(&self) -> Self {
+        Self {
+            observation: std::sync::Arc::clone(&self.observation),
+            linearisation: self.linearisation,
+        }
+    }
+}
+
+impl<const S: usize, const D: usize> std::fmt::Debug for TargetObservation<S, D> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TargetObservation")
+            .field("linearisation", &self.linearisation)
+            .finish_non_exhaustive()
+    }
 }
 
 /// The function that rebuilds a closed loop's utility from the target's current belief
@@ -321,6 +349,7 @@ where
             wind: None,
             no_fly,
             refresh: None,
+            observation: None,
         };
         let (plan, _) = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -403,6 +432,7 @@ where
             // (`Problem::with_no_fly` refuses the pair).
             no_fly: NoFlyZones::default(),
             refresh: None,
+            observation: None,
         };
         let (plan, _) = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
@@ -474,7 +504,18 @@ where
         let missing = Fix::missing();
         let kf = KalmanFilter::new(&self.models.target);
         let fix = if lose_target { &missing } else { target_fix };
-        let target = if sensor_fixes.is_empty() {
+        let target = if let Some(o) = self.observation.as_ref() {
+            if !sensor_fixes.is_empty() {
+                return Err(Error::Unsupported(
+                    "drone sensor fixes fused with a nonlinear target observation",
+                ));
+            }
+            // A borrow of the trait object is itself an `Observation` (the blanket impl).
+            let observation: &(dyn Observation<f64, S, D> + Send + Sync) = &*o.observation;
+            NonlinearFilter::new(&self.models.target, &observation, o.linearisation)?
+                .step(&self.beliefs.target, fix)?
+                .posterior
+        } else if sensor_fixes.is_empty() {
             kf.step(&self.beliefs.target, fix)?.posterior
         } else {
             let predicted = kf.predict(&self.beliefs.target);
@@ -662,6 +703,45 @@ where
     {
         self.refresh = Some(UtilityRefresh(std::sync::Arc::new(refresh)));
         self
+    }
+
+    /// The target observed through a nonlinear `observation` (a range-bearing radar,
+    /// `track_core::RangeBearing`) instead of the linear radar of
+    /// [`Models::target`]: each interval's target update is then the nonlinear filter's
+    /// ([`NonlinearFilter::step`] with `linearisation`: EKF, IEKF or UKF) over the same
+    /// linear dynamics, so the forecasts the re-plans use are unchanged in form (the
+    /// Kalman forecast from the filtered belief). `target_fix` of
+    /// [`RecedingHorizon::step`] is then the observation's measurement (range and bearing).
+    /// The random draws are the same as without it. Without this call the loop is the
+    /// linear one exactly.
+    ///
+    /// # Math
+    ///
+    /// ```text
+    /// x_{k|k} = UKF (or EKF, IEKF) update( T x_{k-1|k-1}, y_k ),  y_k = h(x_k) + v_k
+    /// plan_k  = planner( Kalman forecast of x_{k+1..k+T} | x_{k|k} )
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// [`Error::Track`] for bad sigma-point or iteration parameters. Later,
+    /// [`RecedingHorizon::step_fused`] returns [`Error::Unsupported`] for drone sensor
+    /// fixes (a fused nonlinear update is not implemented) and the filter's errors (range
+    /// zero: the target on the radar).
+    pub fn with_target_observation<O>(
+        mut self,
+        observation: O,
+        linearisation: Linearisation<f64>,
+    ) -> Result<Self>
+    where
+        O: Observation<f64, S, D> + Send + Sync + 'static,
+    {
+        NonlinearFilter::new(&self.models.target, &observation, linearisation)?;
+        self.observation = Some(TargetObservation {
+            observation: std::sync::Arc::new(observation),
+            linearisation,
+        });
+        Ok(self)
     }
 
     /// The utility the last plan was made with.
