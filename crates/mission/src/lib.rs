@@ -65,6 +65,7 @@
 //! ```
 
 mod airspace_input;
+pub mod close_pass;
 mod associate;
 mod drone_fixes;
 mod error;
