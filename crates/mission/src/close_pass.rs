@@ -229,7 +229,12 @@ impl ClosePassStudy {
         let radar = RangeBearing::new([0.0, 0.0], self.range_std, self.bearing_std)?;
         let (sp, sv) = (self.prior_sd[0].powi(2), self.prior_sd[1].powi(2));
         let prior = Gaussian::new(
-            Vector4::new(self.start[0], self.start[1], self.velocity[0], self.velocity[1]),
+            Vector4::new(
+                self.start[0],
+                self.start[1],
+                self.velocity[0],
+                self.velocity[1],
+            ),
             nalgebra::Matrix4::from_diagonal(&Vector4::new(sp, sp, sv, sv)),
         )?;
         Ok((dynamics, radar, prior))
@@ -323,8 +328,8 @@ pub fn compare_pass(study: &ClosePassStudy, seed: u64) -> Result<PassComparison>
     };
     let planner = SeedAndClimb::default();
     let plan_with = |forecast: &Forecast<f64, 4>| -> Result<planner::Plan<2>> {
-        let problem = Problem::new(&models, &starts, forecast, h, &utility)?
-            .with_evaluation(evaluation)?;
+        let problem =
+            Problem::new(&models, &starts, forecast, h, &utility)?.with_evaluation(evaluation)?;
         Ok(planner.plan(&problem, &mut rng(seed, PassStream::Planner))?)
     };
     let exact_plan = plan_with(&planning)?;
@@ -336,7 +341,8 @@ pub fn compare_pass(study: &ClosePassStudy, seed: u64) -> Result<PassComparison>
             ..evaluation
         },
     )?;
-    let scenarios = PlanningScenarios::draw(&valuation, &mut rng(seed, PassStream::FreshScenarios))?;
+    let scenarios =
+        PlanningScenarios::draw(&valuation, &mut rng(seed, PassStream::FreshScenarios))?;
     let a = planner::scenario_values(&valuation, &scenarios, exact_plan.all_commands())?;
     let b = planner::scenario_values(&valuation, &scenarios, ukf_plan.all_commands())?;
     let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();

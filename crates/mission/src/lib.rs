@@ -65,8 +65,8 @@
 //! ```
 
 mod airspace_input;
-pub mod close_pass;
 mod associate;
+pub mod close_pass;
 mod drone_fixes;
 mod error;
 mod figures;

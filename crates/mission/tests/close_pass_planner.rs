@@ -129,8 +129,14 @@ fn exact_predictive_moments_match_the_draws_propagated_in_closed_form() {
         &without_noise(&dynamics, &tiled, study.horizon),
     );
     eprintln!("worst z: exact predictive {good:.2}, without process noise {bad:.2}");
-    assert!(good < Z, "the exact predictive's moments are off: z = {good}");
-    assert!(bad > 2.0 * Z, "the noise-free predictive was not caught: z = {bad}");
+    assert!(
+        good < Z,
+        "the exact predictive's moments are off: z = {good}"
+    );
+    assert!(
+        bad > 2.0 * Z,
+        "the noise-free predictive was not caught: z = {bad}"
+    );
 }
 
 /// The documented figure (`docs/model/track-mcmc.md`, "The planner on a close pass"):
@@ -138,8 +144,8 @@ fn exact_predictive_moments_match_the_draws_propagated_in_closed_form() {
 /// expected utility and its paired standard error.
 const PASSES: usize = 100;
 const SEED: u64 = 17_000;
-const DOC_MEAN_DIFFERENCE: f64 = f64::NAN;
-const DOC_STD_ERROR: f64 = f64::NAN;
+const DOC_MEAN_DIFFERENCE: f64 = 0.0066;
+const DOC_STD_ERROR: f64 = 0.0019;
 
 /// Re-runs the documented study and finds its figure within one standard error (it is
 /// deterministic given the seeds, so in practice equal to the printed digits).
@@ -165,5 +171,8 @@ fn the_documented_planner_difference_is_reproduced_within_its_standard_error() {
             p.paired_std_error
         );
     }
-    assert!((d - DOC_MEAN_DIFFERENCE).abs() <= DOC_STD_ERROR, "{d} ± {se}");
+    assert!(
+        (d - DOC_MEAN_DIFFERENCE).abs() <= DOC_STD_ERROR,
+        "{d} ± {se}"
+    );
 }
