@@ -8,13 +8,19 @@
 //!   and a candidate that moves drone `i` combines drone `i`'s new lanes with the other
 //!   drones' combined lanes (kept for the drone being changed): `O(1)` per scenario and
 //!   step instead of `O(Nd)`, and no kernel evaluation for the drones that did not move;
+//! * *looks*, when the utility has per-drone looks ([`utility::DroneLooks`], the
+//!   information utility): the incumbent keeps every drone's look per step and scenario
+//!   (its fix's information, detection probability) and, for the drone being changed, a
+//!   summary of the other drones' looks; a candidate that moves drone `i` computes drone
+//!   `i`'s looks only and combines them with that summary. The seed's assignments are
+//!   scored from a table of every drone's looks on every rendezvous path;
 //! * *generic*, for any other utility: the utility's own `accumulate` over all drones,
 //!   through `utility::Evaluator::step_values_into`.
 
 use nalgebra::SVector;
 use rayon::prelude::*;
 use swarm_dyn::Command;
-use utility::{Estimate, Evaluator, Position, Separable, Utility};
+use utility::{DroneLooks, Estimate, Evaluator, Position, Scenarios, Separable, Utility};
 
 use crate::error::{Error, Result};
 use crate::problem::Problem;
@@ -59,6 +65,12 @@ pub(crate) struct Incumbent<const S: usize, const D: usize> {
     /// for the drone `rest_of`.
     rest: Vec<f64>,
     rest_of: Option<usize>,
+    /// Looks path only: drone `j`'s look at step `h` in scenario `s`,
+    /// `looks[((h N + s) Nd + j) W ..][..W]`.
+    looks: Vec<f64>,
+    /// Looks path only: the rest summary of every drone but `rest_of` at step `h` in
+    /// scenario `s`, `look_rest[(h N + s) R ..][..R]` (empty when `R` is `None`).
+    look_rest: Vec<f64>,
 }
 
 impl<const S: usize, const D: usize> Incumbent<S, D> {
@@ -200,6 +212,69 @@ impl Layout {
     }
 }
 
+/// The looks path's sizes: `W` values per look, `R` per rest summary of `Nd - 1` drones
+/// (`None`: too many drones, a candidate re-combines all the looks instead).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LooksLayout {
+    pub(crate) w: usize,
+    pub(crate) rest: Option<usize>,
+}
+
+/// The looks of drone `j` at the nominal position `p` at step `h`, one scenario after
+/// another: `f(s, look)`, the drone at `p + ε^j_{s,h}` (exactly as
+/// `utility::StepBatch::drone` places it) and the target at `x_{s,h}`. `buf` holds
+/// `W` values.
+#[inline(always)]
+fn for_each_look<const D: usize>(
+    lk: &dyn DroneLooks<D>,
+    sc: &Scenarios<D>,
+    (h, j): (usize, usize),
+    p: &Position<D>,
+    buf: &mut [f64],
+    mut f: impl FnMut(usize, &[f64]),
+) -> Result<()> {
+    if !p.iter().all(|x| x.is_finite()) {
+        return Err(Error::NonFinite {
+            what: "drone position",
+            index: j,
+        });
+    }
+    let mut targets: [&[f64]; D] = [&[]; D];
+    let mut noise: [&[f64]; D] = [&[]; D];
+    let noisy = sc.noise_component(h, j, 0).is_some();
+    for c in 0..D {
+        targets[c] = sc
+            .target_component(h, c)
+            .ok_or(Error::Internal("a target component out of range"))?;
+        if noisy {
+            noise[c] = sc
+                .noise_component(h, j, c)
+                .ok_or(Error::Internal("a noise component out of range"))?;
+        }
+    }
+    for s in 0..sc.len() {
+        let target = Position::<D>::from_fn(|c, _| targets[c][s]);
+        let drone = if noisy {
+            Position::<D>::from_fn(|c, _| p[c] + noise[c][s])
+        } else {
+            *p
+        };
+        lk.look(j, &drone, &target, buf);
+        f(s, buf);
+    }
+    Ok(())
+}
+
+/// The utility's looks; `looks` is `Some` only when they exist.
+#[inline]
+pub(crate) fn looks_of<U: Utility<D> + ?Sized, const D: usize>(
+    utility: &U,
+) -> Result<&dyn DroneLooks<D>> {
+    utility.looks().ok_or(Error::Internal(
+        "the looks path ran for a utility without looks",
+    ))
+}
+
 /// Lanes path: every drone's targets less its execution noise, `x_{s,h} - ε^i_{s,h}`
 /// (`[((i T + h) D + c) N + s]`), so that a drone at the nominal `p` is at the squared
 /// distance `|x_{s,h} - ε^i_{s,h} - p|²` in scenario `s`: two loads per component
@@ -291,10 +366,17 @@ pub(crate) struct Worker<'s, const D: usize> {
     /// combinations (`Nd T L N`, grown on first use).
     pub(crate) row: Vec<f64>,
     pub(crate) prefix: Vec<f64>,
+    /// Looks path: one look, and one scenario's looks of every drone.
+    look: Vec<f64>,
+    all_looks: Vec<f64>,
 }
 
 impl<'s, const D: usize> Worker<'s, D> {
-    fn new(scenarios: &'s PlanningScenarios<D>, layout: Option<Layout>) -> Self {
+    fn new(
+        scenarios: &'s PlanningScenarios<D>,
+        layout: Option<Layout>,
+        looks: Option<LooksLayout>,
+    ) -> Self {
         let (n, t, nd) = (scenarios.len(), scenarios.horizon(), scenarios.drones());
         let m = layout.map_or(0, |l| l.block());
         Self {
@@ -310,6 +392,8 @@ impl<'s, const D: usize> Worker<'s, D> {
             combined: vec![0.0; m],
             row: vec![0.0; m * t],
             prefix: Vec::new(),
+            look: vec![0.0; looks.map_or(0, |l| l.w)],
+            all_looks: vec![0.0; looks.map_or(0, |l| l.w * nd)],
         }
     }
 
@@ -334,6 +418,8 @@ pub(crate) struct Engine<'p, 's, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) layout: Option<Layout>,
     /// Lanes path: the targets relative to each drone's noise.
     pub(crate) relative: Relative,
+    /// `Some` when the utility has per-drone looks and no lanes (one target).
+    pub(crate) looks: Option<LooksLayout>,
 }
 
 /// The utility's decomposition; `layout` is `Some` only when it exists.
@@ -396,6 +482,14 @@ where
                 sums,
             })
         });
+        let nd = problem.drones();
+        let looks = match (layout, problem.utility().looks()) {
+            (None, Some(lk)) if problem.targets().len() == 1 => Some(LooksLayout {
+                w: lk.look_len(),
+                rest: lk.rest_len(nd.saturating_sub(1)),
+            }),
+            _ => None,
+        };
         let threads = rayon::current_num_threads().max(1);
         Ok(Self {
             problem,
@@ -404,7 +498,7 @@ where
                 .map(|h| problem.discount().weight(h))
                 .collect(),
             workers: (0..threads)
-                .map(|_| Worker::new(scenarios, layout))
+                .map(|_| Worker::new(scenarios, layout, looks))
                 .collect(),
             evaluations: 0,
             layout,
@@ -413,6 +507,7 @@ where
             } else {
                 Relative::empty()
             },
+            looks,
         })
     }
 
@@ -439,6 +534,8 @@ where
             lanes: vec![0.0; nd * t * m],
             rest: vec![0.0; t * m],
             rest_of: None,
+            looks: vec![0.0; self.looks.map_or(0, |l| t * n * nd * l.w)],
+            look_rest: vec![0.0; self.looks.and_then(|l| l.rest).map_or(0, |r| t * n * r)],
         };
         for i in 0..nd {
             self.roll_drone(&mut inc, i, 0)?;
@@ -478,6 +575,35 @@ where
         let (t, nd, n) = (self.horizon(), self.drones(), self.scenarios.len());
         let utility = self.problem.utility();
         let w = &mut self.workers[0];
+        if let Some(ll) = self.looks {
+            let lk = looks_of(utility)?;
+            let sc = self.scenarios.scenarios();
+            let drones = match moved {
+                Some(i) => i..i + 1,
+                None => 0..nd,
+            };
+            let (wl, looks) = (ll.w, &mut inc.looks);
+            for i in drones {
+                for h in from..t {
+                    let p = inc.positions[h * nd + i];
+                    for_each_look(lk, sc, (h, i), &p, &mut w.look, |s, look| {
+                        looks[((h * n + s) * nd + i) * wl..][..wl].copy_from_slice(look);
+                    })?;
+                }
+            }
+            for h in from..t {
+                for s in 0..n {
+                    let all = &inc.looks[(h * n + s) * nd * wl..][..nd * wl];
+                    inc.step_values[h * n + s] = lk.value(h, all);
+                }
+            }
+            check_finite(&inc.step_values[from * n..])?;
+            if moved.is_none() || inc.rest_of != moved {
+                inc.rest_of = None;
+            }
+            tails_into(&inc.step_values, &self.weights, n, &mut inc.tails);
+            return Ok(());
+        }
         match self.layout {
             None => {
                 for h in from..t {
@@ -521,6 +647,27 @@ where
 
     /// Lanes path: makes `inc.rest` the combined lanes of every drone but `i`.
     fn ensure_rest(&mut self, inc: &mut Incumbent<S, D>, i: usize) -> Result<()> {
+        if let Some(LooksLayout {
+            w: wl,
+            rest: Some(r),
+        }) = self.looks
+        {
+            if inc.rest_of == Some(i) {
+                return Ok(());
+            }
+            let lk = looks_of(self.problem.utility())?;
+            let (nd, n) = (self.drones(), self.scenarios.len());
+            let others = &mut self.workers[0].all_looks;
+            for (hs, out) in inc.look_rest.chunks_exact_mut(r).enumerate() {
+                let all = &inc.looks[hs * nd * wl..][..nd * wl];
+                // The other drones' looks in drone order.
+                others[..i * wl].copy_from_slice(&all[..i * wl]);
+                others[i * wl..(nd - 1) * wl].copy_from_slice(&all[(i + 1) * wl..]);
+                lk.rest(hs / n, &others[..(nd - 1) * wl], out);
+            }
+            inc.rest_of = Some(i);
+            return Ok(());
+        }
         let Some(l) = self.layout else {
             return Ok(());
         };
@@ -555,7 +702,7 @@ where
         let Some(first) = moves.first() else {
             return Ok(());
         };
-        if self.layout.is_some() {
+        if self.layout.is_some() || self.looks.is_some_and(|l| l.rest.is_some()) {
             if moves.iter().any(|m| m.drone != first.drone) {
                 return Err(Error::Internal("a batch of moves spans several drones"));
             }
@@ -565,7 +712,9 @@ where
         let problem = self.problem;
         let weights = &self.weights;
         let layout = self.layout;
+        let looks = self.looks;
         let sc = &self.relative;
+        let scenarios = self.scenarios.scenarios();
         let (t, nd, n) = (self.horizon(), self.drones(), self.scenarios.len());
         evaluate_batch(
             &mut self.workers,
@@ -580,8 +729,55 @@ where
                 w.commands[k] = mv.command;
                 let start = &inc.states[i * (t + 1) + k];
                 model.position_path_into(start, &w.commands[k..t], &mut w.path[k..t])?;
-                match layout {
-                    None => {
+                match (layout, looks) {
+                    (None, Some(ll)) => {
+                        // Δ_s = Σ_{h >= k} γ^h (U_{s,h}(candidate) - U_{s,h}(incumbent)),
+                        // drone i's looks new, the others' from the incumbent.
+                        let lk = looks_of(problem.utility())?;
+                        let wl = ll.w;
+                        w.acc.fill(0.0);
+                        for (h, &g) in weights.iter().enumerate().skip(k) {
+                            let old = &inc.step_values[h * n..(h + 1) * n];
+                            let acc = &mut w.acc;
+                            let all = &mut w.all_looks;
+                            let p = w.path[h];
+                            match ll.rest {
+                                Some(r) => {
+                                    let rest = &inc.look_rest[h * n * r..(h + 1) * n * r];
+                                    for_each_look(
+                                        lk,
+                                        scenarios,
+                                        (h, i),
+                                        &p,
+                                        &mut w.look,
+                                        |s, l| {
+                                            let v = lk.value_with(h, &rest[s * r..(s + 1) * r], l);
+                                            acc[s] += g * (v - old[s]);
+                                        },
+                                    )?;
+                                }
+                                None => {
+                                    let mine = &inc.looks[h * n * nd * wl..(h + 1) * n * nd * wl];
+                                    for_each_look(
+                                        lk,
+                                        scenarios,
+                                        (h, i),
+                                        &p,
+                                        &mut w.look,
+                                        |s, l| {
+                                            all.copy_from_slice(
+                                                &mine[s * nd * wl..(s + 1) * nd * wl],
+                                            );
+                                            all[i * wl..(i + 1) * wl].copy_from_slice(l);
+                                            let v = lk.value(h, all);
+                                            acc[s] += g * (v - old[s]);
+                                        },
+                                    )?;
+                                }
+                            }
+                        }
+                    }
+                    (None, None) => {
                         w.acc.fill(0.0);
                         for (h, &g) in weights.iter().enumerate().skip(k) {
                             w.step_positions
@@ -594,7 +790,7 @@ where
                             }
                         }
                     }
-                    Some(l) => {
+                    (Some(l), _) => {
                         // Δ_s = Σ_{h >= k} γ^h U_{s,h}(candidate) - tails[k N + s].
                         let sep = separable(problem.utility())?;
                         let m = l.block();
@@ -635,6 +831,9 @@ where
         C: Sync,
         Dec: Fn(&C, &mut [usize]) + Sync,
     {
+        if let Some(ll) = self.looks {
+            return self.assignment_values_by_looks(ll, paths, choices, candidates, decode, out);
+        }
         let problem = self.problem;
         let weights = &self.weights;
         let (t, nd) = (self.horizon(), self.drones());
@@ -657,6 +856,76 @@ where
                         *a += g * v;
                     }
                 }
+                Ok(w.acc.iter().sum::<f64>() / w.acc.len() as f64)
+            },
+        )
+    }
+}
+
+impl<'p, 's, U, const S: usize, const D: usize> Engine<'p, 's, U, S, D>
+where
+    U: Utility<D> + Sync + ?Sized,
+{
+    /// Looks path of [`Engine::assignment_values`]: every drone's looks on every path
+    /// once (`table[(((i C + c) T + h) N + s) W ..]`), then each assignment's step
+    /// values from the table, `U_h` of the looks exactly as on the incumbent.
+    fn assignment_values_by_looks<C, Dec>(
+        &mut self,
+        ll: LooksLayout,
+        paths: &[Position<D>],
+        choices: usize,
+        candidates: &[C],
+        decode: Dec,
+        out: &mut [f64],
+    ) -> Result<()>
+    where
+        C: Sync,
+        Dec: Fn(&C, &mut [usize]) + Sync,
+    {
+        let lk = looks_of(self.problem.utility())?;
+        let weights = &self.weights;
+        let (t, nd, n, wl) = (self.horizon(), self.drones(), self.scenarios.len(), ll.w);
+        let sc = self.scenarios.scenarios();
+        let size = nd
+            .checked_mul(choices)
+            .and_then(|x| x.checked_mul(t * n * wl))
+            .ok_or(Error::Internal("the seed's look table overflows"))?;
+        let mut table = crate::error::try_vec("the seed's look table (Nd C T N W)", size)?;
+        table.resize(size, 0.0);
+        let buf = &mut self.workers[0].look;
+        for i in 0..nd {
+            for c in 0..choices {
+                for h in 0..t {
+                    let path = (i * choices + c) * t;
+                    let block = &mut table[(path + h) * n * wl..(path + h + 1) * n * wl];
+                    for_each_look(lk, sc, (h, i), &paths[path + h], buf, |s, l| {
+                        block[s * wl..(s + 1) * wl].copy_from_slice(l);
+                    })?;
+                }
+            }
+        }
+        let table = &table;
+        let problem = self.problem;
+        evaluate_batch(
+            &mut self.workers,
+            &mut self.evaluations,
+            candidates,
+            out,
+            #[inline(always)]
+            |w, c| {
+                let lk = looks_of(problem.utility())?;
+                decode(c, &mut w.assignment);
+                w.acc.fill(0.0);
+                for (h, &g) in weights.iter().enumerate() {
+                    for (s, a) in w.acc.iter_mut().enumerate() {
+                        for (j, &choice) in w.assignment.iter().enumerate() {
+                            let at = (((j * choices + choice) * t + h) * n + s) * wl;
+                            w.all_looks[j * wl..(j + 1) * wl].copy_from_slice(&table[at..at + wl]);
+                        }
+                        *a += g * lk.value(h, &w.all_looks);
+                    }
+                }
+                check_finite(&w.acc)?;
                 Ok(w.acc.iter().sum::<f64>() / w.acc.len() as f64)
             },
         )
@@ -816,5 +1085,244 @@ mod tests {
         }
         // All equal: zero spread, exactly.
         assert_eq!(gain_of(&[0.25; 9]).std_error, 0.0);
+    }
+}
+
+/// The looks path (the information utility's incremental evaluation) against the full
+/// re-evaluation of the generic path, the oracle: the same utility behind a wrapper that
+/// hides its looks, so the engine re-scores every drone for every candidate.
+#[cfg(test)]
+mod looks_tests {
+    use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+    use proptest::prelude::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use swarm_dyn::{DroneParams, PlanarDrone};
+    use track_core::{ContinuousModel, Forecast, Gaussian, KalmanFilter, PaperModel};
+    use utility::{FixModel, InformationUtility, Scratch, StepBatch, radar_only_position_covs};
+
+    use super::*;
+    use crate::EvaluationSettings;
+
+    /// The range-scaled sensor: std `σ0 (1 + (d / scale)²)` plus 1 m² of drone
+    /// position variance, `p_detect` inside `max_range`, nothing beyond.
+    #[derive(Debug, Clone, Copy)]
+    struct RangeSensor {
+        p: f64,
+        max_range: f64,
+    }
+
+    impl FixModel<2> for RangeSensor {
+        fn look(&self, drone: &Vector2<f64>, target: &Vector2<f64>) -> (f64, Matrix2<f64>) {
+            let d = (target - drone).norm();
+            let s = 2.0 * (1.0 + (d / 80.0) * (d / 80.0));
+            let p = if d <= self.max_range { self.p } else { 0.0 };
+            // An anisotropic fix (the cross term exercises b of [a b; b c]).
+            (
+                p,
+                Matrix2::new(s * s + 1.0, 0.3 * s, 0.3 * s, 1.5 * s * s + 1.0),
+            )
+        }
+    }
+
+    /// A utility without looks: the generic path's full re-evaluation.
+    struct Plain<U>(U);
+
+    impl<U: Utility<2>> Utility<2> for Plain<U> {
+        fn instantaneous(&self, target: &Position<2>, drones: &[Position<2>]) -> f64 {
+            self.0.instantaneous(target, drones)
+        }
+        fn accumulate(
+            &self,
+            batch: &StepBatch<'_, 2>,
+            weight: f64,
+            acc: &mut [f64],
+            scratch: &mut Scratch<2>,
+        ) {
+            self.0.accumulate(batch, weight, acc, scratch);
+        }
+    }
+
+    struct Fixture {
+        models: [PlanarDrone; 1],
+        starts: Vec<Gaussian<f64, 4>>,
+        forecast: Forecast<f64, 4>,
+        utility: InformationUtility<RangeSensor, 2>,
+    }
+
+    const T: usize = 5;
+
+    /// `nd` drones scattered 60-260 m around a target moving east, sensors with the
+    /// detection probabilities `ps` (cycled) and a 150 m range: some drones out of range
+    /// at some steps, detections missed with probability `1 - p`.
+    fn fixture(nd: usize, ps: &[f64]) -> Fixture {
+        let model =
+            PaperModel::position_radar(&ContinuousModel::viscous(0.05, 0.5).unwrap(), 1.0, 15.0)
+                .unwrap();
+        let now = Gaussian::new(
+            Vector4::new(0.0, 0.0, 4.0, 0.0),
+            Matrix4::from_diagonal(&Vector4::new(100.0, 100.0, 4.0, 4.0)),
+        )
+        .unwrap();
+        let kf = KalmanFilter::new(&model);
+        let forecast = kf.forecast(&now, T).unwrap();
+        let covs = radar_only_position_covs(&kf, &now, T, true).unwrap();
+        let sensors = (0..nd)
+            .map(|j| RangeSensor {
+                p: ps[j % ps.len()],
+                max_range: 150.0,
+            })
+            .collect();
+        let utility = InformationUtility::new(&covs, sensors).unwrap();
+        let drone = PlanarDrone::new(DroneParams {
+            viscosity: 0.5,
+            vmax: 25.0,
+            ..DroneParams::default()
+        })
+        .unwrap();
+        let starts = (0..nd)
+            .map(|j| {
+                let a = j as f64 * 2.1;
+                let r = 60.0 + 200.0 * ((j * 37) % 11) as f64 / 10.0;
+                Gaussian::new(
+                    Vector4::new(r * a.cos(), r * a.sin(), 0.0, 0.0),
+                    Matrix4::identity(),
+                )
+                .unwrap()
+            })
+            .collect();
+        Fixture {
+            models: [drone],
+            starts,
+            forecast,
+            utility,
+        }
+    }
+
+    fn problem<'a, U: Utility<2> + ?Sized>(f: &'a Fixture, u: &'a U) -> Problem<'a, U, 4, 2> {
+        Problem::new(&f.models, &f.starts, &f.forecast, T, u)
+            .unwrap()
+            .with_evaluation(EvaluationSettings {
+                scenarios: 40,
+                drone_noise: true,
+            })
+            .unwrap()
+    }
+
+    /// A command of drone model `m` from a point of the unit square (scaled to the
+    /// speed limit's box, then clamped onto it).
+    fn command(m: &PlanarDrone, (x, y): (f64, f64)) -> Command<2> {
+        m.clamped_command(Vector2::new(x, y) * 30.0).unwrap()
+    }
+
+    /// Whether two paired gains agree to rounding: the incremental value is the full
+    /// one summed in another order (the detection subsets split by the moved drone), so
+    /// each `Δ_s` carries a few ulps of the `O(10)` nats summed: 1e-9 leaves a factor
+    /// 1e4 over them, and a stale look (a drone tens of metres off) moves `Δ` by
+    /// `O(0.01-1)`.
+    fn agree(a: &Gain, b: &Gain) -> bool {
+        (a.mean - b.mean).abs() <= 1e-9 * (1.0 + b.mean.abs())
+            && (a.std_error - b.std_error).abs() <= 1e-9 * (1.0 + b.std_error.abs())
+    }
+
+    /// Runs the moves `script` (`(drone, step, command point)`, each batch four
+    /// directions of one drone, the first applied) on the looks engine and on the
+    /// generic one; `stale` applies on the looks engine without refreshing its looks
+    /// (the negative control). Returns whether every gain and total agreed.
+    fn run_script(
+        nd: usize,
+        ps: &[f64],
+        start: &[(f64, f64)],
+        script: &[(usize, usize, (f64, f64))],
+        stale: bool,
+    ) -> bool {
+        let f = fixture(nd, ps);
+        let plain = Plain(f.utility.clone());
+        let (pa, pb) = (problem(&f, &f.utility), problem(&f, &plain));
+        let scenarios = PlanningScenarios::draw(&pa, &mut ChaCha8Rng::seed_from_u64(7)).unwrap();
+        let mut ea = Engine::new(&pa, &scenarios).unwrap();
+        let mut eb = Engine::new(&pb, &scenarios).unwrap();
+        assert!(ea.looks.is_some() && ea.layout.is_none());
+        assert!(eb.looks.is_none() && eb.layout.is_none());
+        let m = &f.models[0];
+        let commands: Vec<Command<2>> = (0..nd * T)
+            .map(|k| command(m, start[k % start.len()]))
+            .collect();
+        let mut ia = ea.incumbent(commands.clone()).unwrap();
+        let mut ib = eb.incumbent(commands).unwrap();
+        // The incumbent's values from the looks are gain_at's arithmetic: bit for bit.
+        assert_eq!(ia.total(), ib.total());
+        let mut ok = true;
+        for &(i, k, point) in script {
+            let (i, k) = (i % nd, k % T);
+            let moves: Vec<Move<2>> = [(1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)]
+                .iter()
+                .map(|&(sx, sy)| Move {
+                    drone: i,
+                    step: k,
+                    command: command(m, (point.0 * sx, point.1 * sy)),
+                })
+                .collect();
+            let mut ga = vec![Gain::default(); moves.len()];
+            let mut gb = ga.clone();
+            ea.move_gains(&mut ia, &moves, &mut ga).unwrap();
+            eb.move_gains(&mut ib, &moves, &mut gb).unwrap();
+            ok &= ga.iter().zip(&gb).all(|(a, b)| agree(a, b));
+            if stale {
+                ia.commands[i * T + k] = moves[0].command;
+                ea.roll_drone(&mut ia, i, k).unwrap();
+            } else {
+                ea.apply(&mut ia, &moves[0]).unwrap();
+            }
+            eb.apply(&mut ib, &moves[0]).unwrap();
+            ok &= ia
+                .total()
+                .iter()
+                .zip(ib.total())
+                .all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + b.abs()));
+        }
+        ok
+    }
+
+    fn unit() -> impl Strategy<Value = (f64, f64)> {
+        (-1.0..1.0f64, -1.0..1.0f64)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        /// Three drones (the rest summary: the other two drones' four detection
+        /// subsets), detection probabilities below 1 and unequal, a 150 m range.
+        #[test]
+        fn incremental_information_gains_match_the_full_reevaluation(
+            start in proptest::collection::vec(unit(), 1..6),
+            script in proptest::collection::vec((0..3usize, 0..T, unit()), 1..8),
+            p in 0.3..1.0f64,
+        ) {
+            prop_assert!(run_script(3, &[p, 0.9, 1.0], &start, &script, false));
+        }
+
+        /// Six drones: beyond MAX_REST_DRONES others, the candidate re-combines every
+        /// drone's cached looks with the moved drone's new one.
+        #[test]
+        fn incremental_information_gains_match_with_six_drones(
+            start in proptest::collection::vec(unit(), 1..6),
+            script in proptest::collection::vec((0..6usize, 0..T, unit()), 1..6),
+        ) {
+            prop_assert!(run_script(6, &[0.7, 0.95], &start, &script, false));
+        }
+    }
+
+    /// The negative control: applying accepted moves without refreshing the moved
+    /// drone's looks (a stale cache) is caught by the same comparison, for the rest
+    /// summary and for the six-drone re-combination.
+    #[test]
+    fn incremental_information_gains_reject_a_stale_cache() {
+        let start = [(0.3, -0.2), (0.9, 0.1)];
+        let script = [(0, 0, (1.0, 0.2)), (1, 1, (0.5, -0.8)), (2, 0, (-0.4, 0.6))];
+        assert!(run_script(3, &[0.8], &start, &script, false));
+        assert!(!run_script(3, &[0.8], &start, &script, true));
+        assert!(run_script(6, &[0.8], &start, &script, false));
+        assert!(!run_script(6, &[0.8], &start, &script, true));
     }
 }

@@ -6,6 +6,7 @@ use nalgebra::SMatrix;
 use track_core::{Fix, Gaussian, KalmanFilter, SmallCholesky};
 
 use crate::error::{Error, Result};
+use crate::looks::DroneLooks;
 use crate::traits::{Discount, Position, Scratch, StepBatch, Strategy, Utility};
 
 /// The most drones with a sensor an [`InformationUtility`] takes: its expectation over
@@ -136,163 +137,203 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
     /// The expected gain `U_h` (nats) of drones at `drones` for a target at `target` at
     /// step `h` (NaN for a step beyond the horizon or a bad fix model output).
     pub fn gain_at(&self, h: usize, target: &Position<D>, drones: &[Position<D>]) -> f64 {
-        let Some((lambda0, ln_det_p)) = self.priors.get(h) else {
+        let Some(prior) = self.priors.get(h) else {
             return f64::NAN;
         };
-        if D == 2 {
-            return self.gain_planar(lambda0, *ln_det_p, target, drones);
-        }
         let mut infos = [SMatrix::<f64, D, D>::zeros(); MAX_SENSING_DRONES];
         let mut probs = [0.0; MAX_SENSING_DRONES];
         let mut active = 0;
         for (sensor, drone) in self.sensors.iter().zip(drones) {
-            let (p, r) = sensor.look(drone, target);
-            if !(0.0..=1.0).contains(&p) {
+            let Some((p, info)) = look_of(sensor, drone, target) else {
                 return f64::NAN;
-            }
+            };
             if p == 0.0 {
                 continue;
             }
-            let Some(chol) = SmallCholesky::new(&r) else {
-                return f64::NAN;
-            };
-            let inv = chol.solve(&SMatrix::<f64, D, D>::identity());
-            infos[active] = (inv + inv.transpose()) * 0.5;
+            infos[active] = info;
             probs[active] = p;
             active += 1;
         }
-        let mut expected = 0.0;
-        // Subset `mask` of the active drones: probability and gain.
-        for mask in 1usize..(1 << active) {
+        combine(prior, &probs[..active], &infos[..active])
+    }
+}
+
+/// Drone's look through `sensor`: `(p, R⁻¹)`, `(0, 0)` when it cannot see, `None` for a
+/// probability outside `[0, 1]` or a covariance that is not positive definite.
+///
+/// In the plane the inverse is the closed form `[c -b; -b a] / (ac - b²)` of `R = [a b;
+/// b c]` (read from its lower triangle, as the Cholesky form reads it), else the
+/// symmetrised Cholesky inverse.
+#[inline(always)]
+fn look_of<F: FixModel<D>, const D: usize>(
+    sensor: &F,
+    drone: &Position<D>,
+    target: &Position<D>,
+) -> Option<(f64, SMatrix<f64, D, D>)> {
+    let (p, r) = sensor.look(drone, target);
+    if !(0.0..=1.0).contains(&p) {
+        return None;
+    }
+    if p == 0.0 {
+        return Some((0.0, SMatrix::zeros()));
+    }
+    if D == 2 {
+        let (a, b, c) = (r[(0, 0)], r[(1, 0)], r[(1, 1)]);
+        let det = a * c - b * b;
+        if !(a > 0.0 && det > 0.0 && det.is_finite() && c.is_finite()) {
+            return None;
+        }
+        let mut info = SMatrix::<f64, D, D>::zeros();
+        info[(0, 0)] = c / det;
+        info[(1, 0)] = -b / det;
+        info[(0, 1)] = -b / det;
+        info[(1, 1)] = a / det;
+        return Some((p, info));
+    }
+    let chol = SmallCholesky::new(&r)?;
+    let inv = chol.solve(&SMatrix::<f64, D, D>::identity());
+    Some((p, (inv + inv.transpose()) * 0.5))
+}
+
+/// `U_h = E_A[ln det(P⁻¹ + Σ_{j∈A} R_j⁻¹) + ln det P]` over the detected subsets `A` of
+/// the drones that can see (`probs[j] > 0`, information `infos[j]`), with the prior
+/// `(P⁻¹, ln det P)`: the planar closed form for `D = 2`, else Cholesky.
+#[inline(always)]
+fn combine<const D: usize>(
+    (lambda0, ln_det_p): &(SMatrix<f64, D, D>, f64),
+    probs: &[f64],
+    infos: &[SMatrix<f64, D, D>],
+) -> f64 {
+    if D == 2 {
+        return gain_planar(lambda0, *ln_det_p, probs, infos);
+    }
+    let active = probs.len();
+    let mut expected = 0.0;
+    // Subset `mask` of the active drones: probability and gain.
+    for mask in 1usize..(1 << active) {
+        let mut prob = 1.0;
+        let mut lambda = *lambda0;
+        for j in 0..active {
+            if mask & (1 << j) != 0 {
+                prob *= probs[j];
+                lambda += infos[j];
+            } else {
+                prob *= 1.0 - probs[j];
+            }
+        }
+        if prob == 0.0 {
+            continue;
+        }
+        // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
+        let Some(chol) = SmallCholesky::new(&lambda) else {
+            return f64::NAN;
+        };
+        expected += prob * (chol.ln_determinant() + ln_det_p);
+    }
+    expected
+}
+
+/// [`InformationUtility::gain_at`] in the plane (`D = 2`), in closed form: the
+/// planner's hot loop.
+///
+/// # Math
+///
+/// A symmetric `2 x 2` matrix `[a b; b c]` is positive definite iff `a > 0` and
+/// `det = ac - b² > 0`; its inverse is `[c -b; -b a] / det` and `ln det` one
+/// logarithm. The subsets `A` of the `J` drones that can see are enumerated by size
+/// (Gosper's order), and consecutive subsets of bitwise equal probability `p_A`
+/// (all subsets of one size when the drones share a `p_detect`) share one
+/// logarithm: `Σ_A p (ln det Λ_A + ln det P) = p (ln Π_A det Λ_A + |group| ln det P)`,
+/// the product kept inside `[1e-280, 1e280]` (a new group starts before it would
+/// leave it). Agrees with the Cholesky form of the general `D` to rounding
+/// (`tests/information.rs` keeps that form as the oracle). Nothing is allocated.
+#[inline(always)]
+fn gain_planar<const D: usize>(
+    lambda0: &SMatrix<f64, D, D>,
+    ln_det_p: f64,
+    probs: &[f64],
+    infos_full: &[SMatrix<f64, D, D>],
+) -> f64 {
+    let active = probs.len();
+    if active == 0 {
+        return 0.0;
+    }
+    // [a, b, c] of [a b; b c], from the lower triangle.
+    let mut infos = [[0.0; 3]; MAX_SENSING_DRONES];
+    for (o, i) in infos.iter_mut().zip(infos_full) {
+        *o = [i[(0, 0)], i[(1, 0)], i[(1, 1)]];
+    }
+    let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
+    let mut groups = Groups::new(ln_det_p);
+    if active <= SMALL_SET {
+        // Every subset's probability and information by doubling the table once per
+        // drone: the factors and terms are taken in drone order, as the general form
+        // below (and the Cholesky form) take them, so the numbers are the same.
+        let (q, lam) = subset_table(l0, probs, &infos[..active]);
+        for &mask in BY_SIZE[active] {
+            let m = usize::from(mask);
+            if !groups.add(q[m], &lam[m]) {
+                return f64::NAN;
+            }
+        }
+        return groups.finish();
+    }
+    let full = (1usize << active) - 1;
+    for size in 1..=active {
+        // The smallest mask with `size` bits, then Gosper's next permutation.
+        let mut mask = (1usize << size) - 1;
+        while mask <= full {
             let mut prob = 1.0;
-            let mut lambda = *lambda0;
+            let mut l = l0;
             for j in 0..active {
                 if mask & (1 << j) != 0 {
                     prob *= probs[j];
-                    lambda += infos[j];
+                    let i = &infos[j];
+                    l[0] += i[0];
+                    l[1] += i[1];
+                    l[2] += i[2];
                 } else {
                     prob *= 1.0 - probs[j];
                 }
             }
-            if prob == 0.0 {
-                continue;
-            }
-            // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
-            let Some(chol) = SmallCholesky::new(&lambda) else {
+            if !groups.add(prob, &l) {
                 return f64::NAN;
-            };
-            expected += prob * (chol.ln_determinant() + ln_det_p);
+            }
+            if size == active {
+                break;
+            }
+            let low = mask & mask.wrapping_neg();
+            let ripple = mask + low;
+            mask = (((ripple ^ mask) >> 2) / low) | ripple;
         }
-        expected
     }
+    groups.finish()
 }
 
-impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
-    /// [`InformationUtility::gain_at`] in the plane (`D = 2`), in closed form: the
-    /// planner's hot loop.
-    ///
-    /// # Math
-    ///
-    /// A symmetric `2 x 2` matrix `[a b; b c]` is positive definite iff `a > 0` and
-    /// `det = ac - b² > 0`; its inverse is `[c -b; -b a] / det` and `ln det` one
-    /// logarithm. The subsets `A` of the `J` drones that can see are enumerated by size
-    /// (Gosper's order), and consecutive subsets of bitwise equal probability `p_A`
-    /// (all subsets of one size when the drones share a `p_detect`) share one
-    /// logarithm: `Σ_A p (ln det Λ_A + ln det P) = p (ln Π_A det Λ_A + |group| ln det P)`,
-    /// the product kept inside `[1e-280, 1e280]` (a new group starts before it would
-    /// leave it). Agrees with the Cholesky form of the general `D` to rounding
-    /// (`tests/information.rs` keeps that form as the oracle). Nothing is allocated.
-    #[inline]
-    fn gain_planar(
-        &self,
-        lambda0: &SMatrix<f64, D, D>,
-        ln_det_p: f64,
-        target: &Position<D>,
-        drones: &[Position<D>],
-    ) -> f64 {
-        // [a, b, c] of [a b; b c], from the lower triangle as the Cholesky form reads it.
-        let mut infos = [[0.0; 3]; MAX_SENSING_DRONES];
-        let mut probs = [0.0; MAX_SENSING_DRONES];
-        let mut active = 0;
-        for (sensor, drone) in self.sensors.iter().zip(drones) {
-            let (p, r) = sensor.look(drone, target);
-            if !(0.0..=1.0).contains(&p) {
-                return f64::NAN;
-            }
-            if p == 0.0 {
-                continue;
-            }
-            let (a, b, c) = (r[(0, 0)], r[(1, 0)], r[(1, 1)]);
-            let det = a * c - b * b;
-            if !(a > 0.0 && det > 0.0 && det.is_finite() && c.is_finite()) {
-                return f64::NAN;
-            }
-            infos[active] = [c / det, -b / det, a / det];
-            probs[active] = p;
-            active += 1;
+/// Every subset's probability `q[mask]` and information `lam[mask]` (`[a, b, c]`) of
+/// `J = probs.len() <= SMALL_SET` drones, by doubling the table once per drone (the
+/// factors and terms in drone order).
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn subset_table(
+    l0: [f64; 3],
+    probs: &[f64],
+    infos: &[[f64; 3]],
+) -> ([f64; 1 << SMALL_SET], [[f64; 3]; 1 << SMALL_SET]) {
+    let mut q = [0.0; 1 << SMALL_SET];
+    let mut lam = [[0.0; 3]; 1 << SMALL_SET];
+    q[0] = 1.0;
+    lam[0] = l0;
+    for (j, (&p, i)) in probs.iter().zip(infos).enumerate() {
+        let bit = 1 << j;
+        for m in 0..bit {
+            q[m | bit] = q[m] * p;
+            q[m] *= 1.0 - p;
+            let l = lam[m];
+            lam[m | bit] = [l[0] + i[0], l[1] + i[1], l[2] + i[2]];
         }
-        if active == 0 {
-            return 0.0;
-        }
-        let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
-        let mut groups = Groups::new(ln_det_p);
-        if active <= SMALL_SET {
-            // Every subset's probability and information by doubling the table once per
-            // drone: the factors and terms are taken in drone order, as the general form
-            // below (and the Cholesky form) take them, so the numbers are the same.
-            let mut q = [0.0; 1 << SMALL_SET];
-            let mut lam = [[0.0; 3]; 1 << SMALL_SET];
-            q[0] = 1.0;
-            lam[0] = l0;
-            for j in 0..active {
-                let bit = 1 << j;
-                let (p, i) = (probs[j], infos[j]);
-                for m in 0..bit {
-                    q[m | bit] = q[m] * p;
-                    q[m] *= 1.0 - p;
-                    let l = lam[m];
-                    lam[m | bit] = [l[0] + i[0], l[1] + i[1], l[2] + i[2]];
-                }
-            }
-            for &mask in BY_SIZE[active] {
-                let m = usize::from(mask);
-                if !groups.add(q[m], &lam[m]) {
-                    return f64::NAN;
-                }
-            }
-            return groups.finish();
-        }
-        let full = (1usize << active) - 1;
-        for size in 1..=active {
-            // The smallest mask with `size` bits, then Gosper's next permutation.
-            let mut mask = (1usize << size) - 1;
-            while mask <= full {
-                let mut prob = 1.0;
-                let mut l = l0;
-                for j in 0..active {
-                    if mask & (1 << j) != 0 {
-                        prob *= probs[j];
-                        let i = &infos[j];
-                        l[0] += i[0];
-                        l[1] += i[1];
-                        l[2] += i[2];
-                    } else {
-                        prob *= 1.0 - probs[j];
-                    }
-                }
-                if !groups.add(prob, &l) {
-                    return f64::NAN;
-                }
-                if size == active {
-                    break;
-                }
-                let low = mask & mask.wrapping_neg();
-                let ripple = mask + low;
-                mask = (((ripple ^ mask) >> 2) / low) | ripple;
-            }
-        }
-        groups.finish()
     }
+    (q, lam)
 }
 
 /// The most drones that see whose subsets [`InformationUtility`]'s planar form tabulates
@@ -367,6 +408,183 @@ impl Groups {
     }
 }
 
+/// The most other drones whose detection subsets [`InformationUtility`]'s rest summary
+/// ([`DroneLooks::rest`]) tabulates: `2^4` subsets.
+pub const MAX_REST_DRONES: usize = SMALL_SET;
+
+/// Drone `j`'s look is `[p_j, R_j⁻¹]` (`1 + D²` values, the matrix column-major; `[0,
+/// 0..]` when it cannot see, NaN for a bad fix model output), and the rest summary of
+/// the other drones' looks is their detection subsets `B` (by size, in Gosper's order)
+/// with probability and information, plus their own gain:
+///
+/// ```text
+/// rest = [R_0, |subsets|, (q_B, Λ_B = P⁻¹ + Σ_{j∈B} R_j⁻¹) for every subset B]
+/// R_0  = Σ_{B ≠ ∅} q_B (ln det Λ_B + ln det P)            (the others' gain alone)
+/// U_h  = (1 - p_i) R_0 + p_i Σ_B q_B (ln det(Λ_B + R_i⁻¹) + ln det P)
+/// ```
+///
+/// (split the subsets `A` of all drones by whether drone `i` is in them). Equal to
+/// [`InformationUtility::gain_at`] to rounding; [`DroneLooks::value`] is `gain_at`'s
+/// arithmetic exactly.
+impl<F: FixModel<D>, const D: usize> DroneLooks<D> for InformationUtility<F, D> {
+    fn look_len(&self) -> usize {
+        1 + D * D
+    }
+
+    #[inline]
+    fn look(&self, drone: usize, position: &Position<D>, target: &Position<D>, out: &mut [f64]) {
+        let out = &mut out[..1 + D * D];
+        let parts = match self.sensors.get(drone) {
+            None => Some((0.0, SMatrix::<f64, D, D>::zeros())),
+            Some(sensor) => look_of(sensor, position, target),
+        };
+        match parts {
+            Some((p, info)) => {
+                out[0] = p;
+                out[1..].copy_from_slice(info.as_slice());
+            }
+            None => out.fill(f64::NAN),
+        }
+    }
+
+    #[inline]
+    fn value(&self, step: usize, looks: &[f64]) -> f64 {
+        let Some(prior) = self.priors.get(step) else {
+            return f64::NAN;
+        };
+        let mut infos = [SMatrix::<f64, D, D>::zeros(); MAX_SENSING_DRONES];
+        let mut probs = [0.0; MAX_SENSING_DRONES];
+        let mut active = 0;
+        for look in looks.chunks_exact(1 + D * D).take(self.sensors.len()) {
+            let p = look[0];
+            if !(0.0..=1.0).contains(&p) {
+                return f64::NAN;
+            }
+            if p == 0.0 {
+                continue;
+            }
+            probs[active] = p;
+            infos[active] = SMatrix::from_column_slice(&look[1..]);
+            active += 1;
+        }
+        combine(prior, &probs[..active], &infos[..active])
+    }
+
+    fn rest_len(&self, others: usize) -> Option<usize> {
+        (others <= MAX_REST_DRONES).then(|| 2 + (1 << others) * (1 + D * D))
+    }
+
+    #[inline]
+    fn rest(&self, step: usize, others: &[f64], out: &mut [f64]) {
+        let w = 1 + D * D;
+        let Some((lambda0, ln_det_p)) = self.priors.get(step) else {
+            out[..2].fill(f64::NAN);
+            return;
+        };
+        let mut infos = [[0.0; 3]; SMALL_SET];
+        let mut full = [SMatrix::<f64, D, D>::zeros(); SMALL_SET];
+        let mut probs = [0.0; SMALL_SET];
+        let mut active = 0;
+        for look in others.chunks_exact(w) {
+            let p = look[0];
+            if !(0.0..=1.0).contains(&p) || active == SMALL_SET {
+                out[..2].fill(f64::NAN);
+                return;
+            }
+            if p == 0.0 {
+                continue;
+            }
+            probs[active] = p;
+            full[active] = SMatrix::from_column_slice(&look[1..]);
+            infos[active] = [look[1], look[2], look[w - 1]];
+            active += 1;
+        }
+        let subsets = 1usize << active;
+        out[1] = subsets as f64;
+        // Subset `∅` first, then by size (Gosper's order), as the planar form sums.
+        let order = std::iter::once(&0u8).chain(BY_SIZE[active]);
+        if D == 2 {
+            let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
+            let (q, lam) = subset_table(l0, &probs[..active], &infos[..active]);
+            let mut groups = Groups::new(*ln_det_p);
+            let mut ok = true;
+            for (k, &mask) in order.enumerate() {
+                let m = usize::from(mask);
+                let [a, b, c] = lam[m];
+                out[2 + k * w..2 + (k + 1) * w].copy_from_slice(&[q[m], a, b, b, c][..w]);
+                if m != 0 {
+                    ok &= groups.add(q[m], &lam[m]);
+                }
+            }
+            out[0] = if ok { groups.finish() } else { f64::NAN };
+            return;
+        }
+        let mut r0 = 0.0;
+        for (k, &mask) in order.enumerate() {
+            let mut prob = 1.0;
+            let mut lambda = *lambda0;
+            for j in 0..active {
+                if usize::from(mask) & (1 << j) != 0 {
+                    prob *= probs[j];
+                    lambda += full[j];
+                } else {
+                    prob *= 1.0 - probs[j];
+                }
+            }
+            let o = &mut out[2 + k * w..2 + (k + 1) * w];
+            o[0] = prob;
+            o[1..].copy_from_slice(lambda.as_slice());
+            if mask != 0 && prob != 0.0 {
+                r0 += match SmallCholesky::new(&lambda) {
+                    Some(chol) => prob * (chol.ln_determinant() + ln_det_p),
+                    None => f64::NAN,
+                };
+            }
+        }
+        out[0] = r0;
+    }
+
+    #[inline]
+    fn value_with(&self, step: usize, rest: &[f64], look: &[f64]) -> f64 {
+        let w = 1 + D * D;
+        let Some((_, ln_det_p)) = self.priors.get(step) else {
+            return f64::NAN;
+        };
+        let (r0, p) = (rest[0], look[0]);
+        if !(0.0..=1.0).contains(&p) {
+            return f64::NAN;
+        }
+        if p == 0.0 {
+            return r0;
+        }
+        let subsets = rest[1] as usize;
+        let table = &rest[2..2 + subsets * w];
+        if D == 2 {
+            let (ia, ib, ic) = (look[1], look[2], look[4]);
+            let mut groups = Groups::new(*ln_det_p);
+            for b in table.chunks_exact(w) {
+                if !groups.add(b[0], &[b[1] + ia, b[2] + ib, b[4] + ic]) {
+                    return f64::NAN;
+                }
+            }
+            return (1.0 - p) * r0 + p * groups.finish();
+        }
+        let info = SMatrix::<f64, D, D>::from_column_slice(&look[1..]);
+        let mut r1 = 0.0;
+        for b in table.chunks_exact(w) {
+            if b[0] == 0.0 {
+                continue;
+            }
+            let lambda = SMatrix::<f64, D, D>::from_column_slice(&b[1..]) + info;
+            let Some(chol) = SmallCholesky::new(&lambda) else {
+                return f64::NAN;
+            };
+            r1 += b[0] * (chol.ln_determinant() + ln_det_p);
+        }
+        (1.0 - p) * r0 + p * r1
+    }
+}
+
 impl<F: FixModel<D>, const D: usize> Utility<D> for InformationUtility<F, D> {
     /// The gain at the first step's covariance `P_0` (see the type's docs).
     fn instantaneous(&self, target: &Position<D>, drones: &[Position<D>]) -> f64 {
@@ -409,6 +627,9 @@ impl<F: FixModel<D>, const D: usize> Utility<D> for InformationUtility<F, D> {
             }
             *a += weight * self.gain_at(h, &batch.target(s), drones);
         }
+    }
+    fn looks(&self) -> Option<&dyn DroneLooks<D>> {
+        Some(self)
     }
 }
 

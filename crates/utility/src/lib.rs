@@ -85,6 +85,7 @@ mod error;
 mod evaluate;
 mod information;
 mod kernel;
+mod looks;
 mod math;
 mod multi;
 mod scenarios;
@@ -99,9 +100,11 @@ pub use edge::Edge;
 pub use error::{Error, Result};
 pub use evaluate::{Estimate, Evaluator, PairedEstimate};
 pub use information::{
-    FixModel, InformationUtility, MAX_SENSING_DRONES, WeightedSum, radar_only_position_covs,
+    FixModel, InformationUtility, MAX_REST_DRONES, MAX_SENSING_DRONES, WeightedSum,
+    radar_only_position_covs,
 };
 pub use kernel::{DistanceMap, FnMap, Kernel, KernelShape};
+pub use looks::DroneLooks;
 pub use multi::{Combine, MultiTarget};
 pub use scenarios::Scenarios;
 pub use separable::{MAX_SUM_LANES, Separable};

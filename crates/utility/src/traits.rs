@@ -4,6 +4,7 @@
 use nalgebra::SVector;
 
 use crate::error::{Error, Result};
+use crate::looks::DroneLooks;
 use crate::separable::Separable;
 
 /// A position in `D` dimensions, metres (the paper's plane is `D = 2`).
@@ -569,6 +570,14 @@ pub trait Utility<const D: usize> {
     fn separable(&self) -> Option<&dyn Separable<D>> {
         None
     }
+
+    /// The per-drone looks of this utility, when it has them (the information utility
+    /// does; the default is `None`): a search that changes one drone at a time keeps the
+    /// other drones' looks ([`DroneLooks`]). A utility with a [`Utility::separable`]
+    /// decomposition is evaluated through that one instead.
+    fn looks(&self) -> Option<&dyn DroneLooks<D>> {
+        None
+    }
 }
 
 impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for &T {
@@ -595,6 +604,9 @@ impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for &T {
     fn separable(&self) -> Option<&dyn Separable<D>> {
         (**self).separable()
     }
+    fn looks(&self) -> Option<&dyn DroneLooks<D>> {
+        (**self).looks()
+    }
 }
 
 impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for Box<T> {
@@ -620,5 +632,8 @@ impl<const D: usize, T: Utility<D> + ?Sized> Utility<D> for Box<T> {
     }
     fn separable(&self) -> Option<&dyn Separable<D>> {
         (**self).separable()
+    }
+    fn looks(&self) -> Option<&dyn DroneLooks<D>> {
+        (**self).looks()
     }
 }
