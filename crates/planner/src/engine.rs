@@ -369,6 +369,11 @@ pub(crate) struct Worker<'s, const D: usize> {
     /// Looks path: one look, and one scenario's looks of every drone.
     look: Vec<f64>,
     all_looks: Vec<f64>,
+    /// Looks path, the seed: the rest summary (`T N R`) of the first `Nd - 1` drones on
+    /// the paths `seed_rest_of` (their choices), reused while only the last drone's
+    /// choice changes (the enumeration's fastest digit).
+    seed_rest: Vec<f64>,
+    seed_rest_of: Option<Vec<usize>>,
 }
 
 impl<'s, const D: usize> Worker<'s, D> {
@@ -394,6 +399,8 @@ impl<'s, const D: usize> Worker<'s, D> {
             prefix: Vec::new(),
             look: vec![0.0; looks.map_or(0, |l| l.w)],
             all_looks: vec![0.0; looks.map_or(0, |l| l.w * nd)],
+            seed_rest: Vec::new(),
+            seed_rest_of: None,
         }
     }
 
@@ -906,6 +913,13 @@ where
         }
         let table = &table;
         let problem = self.problem;
+        // The summaries of an earlier call were of other paths.
+        for w in &mut self.workers {
+            w.seed_rest_of = None;
+        }
+        let look_at = move |j: usize, choice: usize, h: usize, s: usize| {
+            (((j * choices + choice) * t + h) * n + s) * wl
+        };
         evaluate_batch(
             &mut self.workers,
             &mut self.evaluations,
@@ -916,6 +930,37 @@ where
                 let lk = looks_of(problem.utility())?;
                 decode(c, &mut w.assignment);
                 w.acc.fill(0.0);
+                if let (Some(r), true) = (ll.rest, nd >= 2) {
+                    // U_h = value_with(rest of drones 0..Nd-1, look of drone Nd-1).
+                    let last = nd - 1;
+                    if w.seed_rest_of.as_deref() != Some(&w.assignment[..last]) {
+                        w.seed_rest.resize(t * n * r, 0.0);
+                        for h in 0..t {
+                            for s in 0..n {
+                                for (j, &choice) in w.assignment[..last].iter().enumerate() {
+                                    let at = look_at(j, choice, h, s);
+                                    w.all_looks[j * wl..(j + 1) * wl]
+                                        .copy_from_slice(&table[at..at + wl]);
+                                }
+                                let out = &mut w.seed_rest[(h * n + s) * r..(h * n + s + 1) * r];
+                                lk.rest(h, &w.all_looks[..last * wl], out);
+                            }
+                        }
+                        w.seed_rest_of = Some(w.assignment[..last].to_vec());
+                    }
+                    let choice = w.assignment[last];
+                    for (h, &g) in weights.iter().enumerate() {
+                        let rest = &w.seed_rest[h * n * r..(h + 1) * n * r];
+                        for (s, a) in w.acc.iter_mut().enumerate() {
+                            let at = look_at(last, choice, h, s);
+                            let v =
+                                lk.value_with(h, &rest[s * r..(s + 1) * r], &table[at..at + wl]);
+                            *a += g * v;
+                        }
+                    }
+                    check_finite(&w.acc)?;
+                    return Ok(w.acc.iter().sum::<f64>() / w.acc.len() as f64);
+                }
                 for (h, &g) in weights.iter().enumerate() {
                     for (s, a) in w.acc.iter_mut().enumerate() {
                         for (j, &choice) in w.assignment.iter().enumerate() {

@@ -13,7 +13,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use swarm_dyn::{DroneParams, PlanarDrone};
 use track_core::{ContinuousModel, Fix, Gaussian, KalmanFilter, PaperModel, SensorFix};
-use utility::{Discount, Evaluator, InformationUtility, Strategy, radar_only_position_covs};
+use utility::{
+    Discount, Evaluator, InformationUtility, Scratch, StepBatch, Strategy, Utility,
+    radar_only_position_covs,
+};
 
 /// The range-scaled sensor (σ0 = 1 m, scale 100 m, p = 0.9 inside 200 m) plus the
 /// drone's own 1 m² position variance.
@@ -92,6 +95,87 @@ fn the_planner_optimises_the_information_utility_unchanged() {
             "drone {i} ends {last} vs {target}"
         );
     }
+}
+
+/// The information utility without its looks (`Utility::looks` left at `None`): the
+/// planner's generic path, which re-scores every drone for every candidate.
+struct Plain<U>(U);
+
+impl<U: Utility<2>> Utility<2> for Plain<U> {
+    fn instantaneous(&self, target: &Vector2<f64>, drones: &[Vector2<f64>]) -> f64 {
+        self.0.instantaneous(target, drones)
+    }
+    fn accumulate(
+        &self,
+        batch: &StepBatch<'_, 2>,
+        weight: f64,
+        acc: &mut [f64],
+        s: &mut Scratch<2>,
+    ) {
+        self.0.accumulate(batch, weight, acc, s);
+    }
+}
+
+/// The whole plan (seed and hill-climb) on the incremental looks path equals the plan
+/// of the full re-evaluation: the seed's values (the rest summary of the first drones'
+/// looks plus the last drone's) and the climb's gains equal the full ones to rounding,
+/// so the same assignment is chosen and the same moves are accepted. The obvious wrong implementation (a stale cache) is
+/// the negative control of `engine::looks_tests`; here a different plan would show.
+#[test]
+fn the_information_plan_on_the_looks_path_equals_the_full_reevaluation() {
+    let model =
+        PaperModel::position_radar(&ContinuousModel::viscous(0.05, 0.5).unwrap(), 1.0, 15.0)
+            .unwrap();
+    let now = Gaussian::new(
+        Vector4::new(0.0, 0.0, 4.0, 0.0),
+        Matrix4::from_diagonal(&Vector4::new(100.0, 100.0, 4.0, 4.0)),
+    )
+    .unwrap();
+    let kf = KalmanFilter::new(&model);
+    let forecast = kf.forecast(&now, 6).unwrap();
+    let utility = information_from(&model, &now, 6);
+    let plain = Plain(utility.clone());
+    let drone = PlanarDrone::new(DroneParams {
+        viscosity: 0.5,
+        vmax: 25.0,
+        ..DroneParams::default()
+    })
+    .unwrap();
+    let starts = [(0.0, -180.0), (40.0, 230.0), (-150.0, 0.0)]
+        .map(|(x, y)| Gaussian::new(Vector4::new(x, y, 0.0, 0.0), Matrix4::identity()).unwrap());
+    let evaluation = EvaluationSettings {
+        scenarios: 100,
+        drone_noise: true,
+    };
+    let models = std::slice::from_ref(&drone);
+    let fast = Problem::new(models, &starts, &forecast, 6, &utility)
+        .unwrap()
+        .with_evaluation(evaluation)
+        .unwrap();
+    let full = Problem::new(models, &starts, &forecast, 6, &plain)
+        .unwrap()
+        .with_evaluation(evaluation)
+        .unwrap();
+    let a = SeedAndClimb::default()
+        .plan(&fast, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    let b = SeedAndClimb::default()
+        .plan(&full, &mut ChaCha8Rng::seed_from_u64(5))
+        .unwrap();
+    assert_eq!(a.stats().evaluations, b.stats().evaluations);
+    for i in 0..3 {
+        for (x, y) in a.commands(i).iter().zip(b.commands(i)) {
+            assert!(
+                (x.value() - y.value()).norm() <= 1e-9,
+                "drone {i}: {x:?} vs {y:?}"
+            );
+        }
+    }
+    let (ea, eb) = (a.expected(), b.expected());
+    assert!(
+        (ea.mean - eb.mean).abs() <= 1e-9 * (1.0 + eb.mean.abs()),
+        "{ea:?} vs {eb:?}"
+    );
 }
 
 type Look = fn(&Vector2<f64>, &Vector2<f64>) -> (f64, Matrix2<f64>);
