@@ -75,6 +75,24 @@ fn gram<T: Real, const R: usize, const C: usize>(l: &SMatrix<T, R, C>) -> SMatri
     symmetrise(&(l * l.transpose()))
 }
 
+/// `L Lᵀ` of a lower-triangular `L`: the lower triangle over the non-zero products,
+/// mirrored (exactly symmetric).
+#[inline]
+fn gram_lower<T: Real, const S: usize>(l: &SMatrix<T, S, S>) -> SMatrix<T, S, S> {
+    let mut g = SMatrix::<T, S, S>::zeros();
+    for i in 0..S {
+        for j in 0..=i {
+            let mut s = T::zero();
+            for k in 0..=j {
+                s += l[(i, k)] * l[(j, k)];
+            }
+            g[(i, j)] = s;
+            g[(j, i)] = s;
+        }
+    }
+    g
+}
+
 /// The square roots of a model's noise covariances, computed once per model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseFactors<T: Real, const S: usize, const M: usize> {
@@ -273,7 +291,16 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         });
         return Ok((*prior, u));
     }
-    let (a11, mut a21, a22, innovation) = reflect_array(model, r_sqrt, prior, fix, full, step)?;
+    let (a11, cl, innovation) = pre_array_top(model, r_sqrt, prior, fix, full, step)?;
+    // The paper's structure (`C = [I 0]`) with a lower-triangular prior factor (every
+    // predicted one is) takes the reduced array; anything else the full one. Both give
+    // the same post-array blocks up to rounding (`tests/square_root_paper.rs`).
+    let lower = model.structure.positions && is_lower_triangular(&prior.sqrt_cov);
+    let (a11, mut a21, a22) = if lower {
+        reflect_positions(a11, &cl, &prior.sqrt_cov)
+    } else {
+        reflect_array(a11, &cl, &prior.sqrt_cov)
+    };
     // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
     // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
     // sign flip of columns (orthogonal).
@@ -330,7 +357,7 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
     if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
         return Err(overflow(step));
     }
-    let mut innovation_cov = gram(&s_sqrt);
+    let mut innovation_cov = gram_lower(&s_sqrt);
     if !full {
         let obs = fix.observed();
         for j in 0..M {
@@ -341,7 +368,10 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         }
     }
     let u = Update {
-        posterior: posterior.to_gaussian(),
+        posterior: Gaussian {
+            mean,
+            cov: if lower { gram_lower(&a22) } else { gram(&a22) },
+        },
         innovation,
         innovation_cov,
         nis,
@@ -358,24 +388,20 @@ fn overflow(step: Option<usize>) -> Error {
     }
 }
 
-/// The post-array blocks `(A11, A21, A22)` and the innovation (zero in lost components)
-/// of the update of `prior` with `fix`, for any `C` and factor: the pre-array
-/// `[[R^{1/2}, C L⁻], [0, L⁻]]` lower-triangularised by `M` Householder reflections.
+/// The top block row of the update's pre-array `[[R^{1/2}, C L⁻], [0, L⁻]]`: `R^{1/2}`
+/// (of the observed block), `C L⁻`, and the innovation, for any `C`. A lost component
+/// `j` gets the row `[e_j, 0]` (a unit, uncorrelated measurement of nothing), which the
+/// reflections leave as it is: exactly the reduced measurement equation.
 #[inline(always)]
 #[allow(clippy::type_complexity)]
-fn reflect_array<T: Real, const S: usize, const M: usize>(
+fn pre_array_top<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
     fix: &Fix<T, M>,
     full: bool,
     step: Option<usize>,
-) -> Result<(
-    SMatrix<T, M, M>,
-    SMatrix<T, S, M>,
-    SMatrix<T, S, S>,
-    SVector<T, M>,
-)> {
+) -> Result<(SMatrix<T, M, M>, SMatrix<T, M, S>, SVector<T, M>)> {
     let l = &prior.sqrt_cov;
     // C L⁻ (M x S) and the predicted measurement C m⁻.
     let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection {
@@ -414,6 +440,75 @@ fn reflect_array<T: Real, const S: usize, const M: usize>(
             step,
         })?
     };
+    Ok((a11, cl, innovation))
+}
+
+/// Lower-triangularises the pre-array's rows `0..M` (`[top_l | top_r]` over
+/// `[bot_l | bot_r]`) by `M` Householder reflections from the right: row `i`'s acts on
+/// column `i` of the left block column (the entries right of the diagonal there are
+/// zero, `R^{1/2}` being lower triangular) and on the whole right block column:
+/// `v = (x0 - α, top_r[i])`, `vᵀv = 2 (σ + |x0| ‖x‖)`. The right block column of the
+/// top rows comes out zero.
+#[inline(always)]
+fn reflect_top_rows<T: Real, const M: usize, const W: usize, const B: usize>(
+    top_l: &mut [[T; M]; M],
+    top_r: &mut [[T; W]; M],
+    bot_l: &mut [[T; M]; B],
+    bot_r: &mut [[T; W]; B],
+) {
+    for i in 0..M {
+        let x0 = top_l[i][i];
+        let vr = [top_r[i]];
+        let sigma = x0 * x0 + dot_from(&vr, &vr, 0);
+        // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
+        let mut dots_top = [T::zero(); M];
+        for r in (i + 1)..M {
+            dots_top[r] = top_l[r][i] * x0 + dot_from(&[top_r[r]], &vr, 0);
+        }
+        let mut dots_bot = [T::zero(); B];
+        for r in 0..B {
+            dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
+        }
+        let norm = sigma.sqrt();
+        let alpha = if x0 > T::zero() { -norm } else { norm };
+        let denom = sigma + x0.abs() * norm;
+        top_l[i][i] = alpha;
+        top_r[i] = [T::zero(); W];
+        if denom == T::zero() {
+            continue;
+        }
+        let v0 = x0 - alpha;
+        let inv = T::one() / denom;
+        let vr = vr[0];
+        let reflect = |left: &mut T, right: &mut [T; W], dot: T| {
+            let w = (dot - alpha * *left) * inv;
+            *left -= w * v0;
+            for j in 0..W {
+                right[j] -= w * vr[j];
+            }
+        };
+        for r in (i + 1)..M {
+            let (left, right) = (&mut top_l[r][i], &mut top_r[r]);
+            reflect(left, right, dots_top[r]);
+        }
+        for r in 0..B {
+            let (left, right) = (&mut bot_l[r][i], &mut bot_r[r]);
+            reflect(left, right, dots_bot[r]);
+        }
+    }
+}
+
+/// The post-array blocks `(A11, A21, A22)` of the update for any `C` and prior factor
+/// `l`: the pre-array `[[R^{1/2}, C L⁻], [0, L⁻]]` (`a11 = R^{1/2}`, `cl = C L⁻` from
+/// [`pre_array_top`]) lower-triangularised by `M` Householder reflections. `A22` need
+/// not be triangular.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reflect_array<T: Real, const S: usize, const M: usize>(
+    a11: SMatrix<T, M, M>,
+    cl: &SMatrix<T, M, S>,
+    l: &SMatrix<T, S, S>,
+) -> (SMatrix<T, M, M>, SMatrix<T, S, M>, SMatrix<T, S, S>) {
     // Row-major copies of the blocks: top rows [a11 | cl], bottom rows [a21 | a22].
     let mut top_l = [[T::zero(); M]; M];
     let mut top_r = [[T::zero(); S]; M];
@@ -432,49 +527,7 @@ fn reflect_array<T: Real, const S: usize, const M: usize>(
             bot_r[r][j] = l[(r, j)];
         }
     }
-    // Row i's reflection acts on column i of the first block column (the entries of row
-    // i right of the diagonal there are zero, R^{1/2} being lower triangular) and on
-    // the whole second block column: v = (x0 - α, C L⁻ row i), vᵀv = 2 (σ + |x0| ‖x‖).
-    for i in 0..M {
-        let x0 = top_l[i][i];
-        let vr = [top_r[i]];
-        let sigma = x0 * x0 + dot_from(&vr, &vr, 0);
-        // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
-        let mut dots_top = [T::zero(); M];
-        for r in (i + 1)..M {
-            dots_top[r] = top_l[r][i] * x0 + dot_from(&[top_r[r]], &vr, 0);
-        }
-        let mut dots_bot = [T::zero(); S];
-        for r in 0..S {
-            dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
-        }
-        let norm = sigma.sqrt();
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        let denom = sigma + x0.abs() * norm;
-        top_l[i][i] = alpha;
-        top_r[i] = [T::zero(); S];
-        if denom == T::zero() {
-            continue;
-        }
-        let v0 = x0 - alpha;
-        let inv = T::one() / denom;
-        let vr = vr[0];
-        let reflect = |left: &mut T, right: &mut [T; S], dot: T| {
-            let w = (dot - alpha * *left) * inv;
-            *left -= w * v0;
-            for j in 0..S {
-                right[j] -= w * vr[j];
-            }
-        };
-        for r in (i + 1)..M {
-            let (left, right) = (&mut top_l[r][i], &mut top_r[r]);
-            reflect(left, right, dots_top[r]);
-        }
-        for r in 0..S {
-            let (left, right) = (&mut bot_l[r][i], &mut bot_r[r]);
-            reflect(left, right, dots_bot[r]);
-        }
-    }
+    reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
     let mut a11 = SMatrix::<T, M, M>::zeros();
     for r in 0..M {
         for j in 0..M {
@@ -491,7 +544,101 @@ fn reflect_array<T: Real, const S: usize, const M: usize>(
             a22[(r, j)] = bot_r[r][j];
         }
     }
-    Ok((a11, a21, a22, innovation))
+    (a11, a21, a22)
+}
+
+/// Whether a square matrix is lower triangular (every entry right of the diagonal
+/// exactly zero).
+#[inline(always)]
+fn is_lower_triangular<T: Real, const S: usize>(l: &SMatrix<T, S, S>) -> bool {
+    let mut zero = true;
+    for j in 1..S {
+        for i in 0..j {
+            zero &= l[(i, j)] == T::zero();
+        }
+    }
+    zero
+}
+
+/// The post-array blocks `(A11, A21, A22)` of the update when `C = [I 0]` (`S = 2 M`,
+/// the paper's position radar) and the prior factor `l` is lower triangular; `A22` comes
+/// out lower triangular.
+///
+/// # Math
+///
+/// `C L⁻ = [F, 0]` with `F` the leading `M x M` block of `L⁻` (lower triangular), so the
+/// full pre-array's reflections mix only its first `2 M` columns and act on the bottom
+/// rows `[0, X, Y]` (`X = L⁻[:, ..M]`, `Y = L⁻[:, M..]`) through the reduced array
+///
+/// ```text
+/// [[R^{1/2}, F], [0, I_M]] Θ = [[S^{1/2}, 0], [K̄₂, N]]     (Θ orthogonal, 2M x 2M)
+/// ```
+///
+/// as `[0, X] Θ = [X K̄₂, X N]`: `K̄ = X K̄₂`, `L⁺ = [X N, Y]`. Reflecting the reduced
+/// array's bottom rows too (its `N` block, columns the top rows no longer touch) makes
+/// `N` lower triangular, hence `L⁺`: the next prediction starts from a triangular
+/// factor and the next update comes back here. `2 M` reflections of `2 M` columns
+/// instead of `M` of `M + S` over `M + S` rows.
+///
+/// # References
+///
+/// M. Morf, T. Kailath, IEEE TAC 20(4), 1975 (the array form); the reduction is the
+/// block structure of the pre-array (Kailath, Sayed, Hassibi, *Linear Estimation*,
+/// 2000, sec. 12.3, on exploiting zero patterns of array algorithms).
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reflect_positions<T: Real, const S: usize, const M: usize>(
+    a11: SMatrix<T, M, M>,
+    cl: &SMatrix<T, M, S>,
+    l: &SMatrix<T, S, S>,
+) -> (SMatrix<T, M, M>, SMatrix<T, S, M>, SMatrix<T, S, S>) {
+    let mut top_l = [[T::zero(); M]; M];
+    let mut top_r = [[T::zero(); M]; M];
+    let mut bot_l = [[T::zero(); M]; M];
+    let mut bot_r = [[T::zero(); M]; M];
+    for r in 0..M {
+        for j in 0..M {
+            top_l[r][j] = a11[(r, j)];
+            // F (a lost component's row zeroed by `pre_array_top`); right of column M,
+            // C L⁻ is zero.
+            top_r[r][j] = cl[(r, j)];
+        }
+        bot_r[r][r] = T::one();
+    }
+    reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
+    let n = compress([SMatrix::<T, M, M>::from_fn(|i, j| bot_r[i][j])]);
+    let (a21, a22) = positions_post(l, &bot_l, &n);
+    let a11 = SMatrix::<T, M, M>::from_fn(|i, j| top_l[i][j]);
+    (a11, a21, a22)
+}
+
+/// `(X K̄₂, [X N, Y])` for the lower-triangular `l = [X, Y]` and the lower-triangular
+/// `N`: the products over the non-zero entries only (`X[i, k] = 0` for `k > i`,
+/// `N[k, j] = 0` for `k < j`), so `X N` is exactly lower triangular.
+#[inline(always)]
+fn positions_post<T: Real, const S: usize, const M: usize>(
+    l: &SMatrix<T, S, S>,
+    k2: &[[T; M]; M],
+    n: &SMatrix<T, M, M>,
+) -> (SMatrix<T, S, M>, SMatrix<T, S, S>) {
+    let mut a21 = SMatrix::<T, S, M>::zeros();
+    let mut a22 = *l;
+    for i in 0..S {
+        let top = if i < M { i } else { M - 1 };
+        for j in 0..M {
+            let mut g = T::zero();
+            for k in 0..=top {
+                g += l[(i, k)] * k2[k][j];
+            }
+            a21[(i, j)] = g;
+            let mut x = T::zero();
+            for k in j..=top {
+                x += l[(i, k)] * n[(k, j)];
+            }
+            a22[(i, j)] = x;
+        }
+    }
+    (a21, a22)
 }
 
 /// The [`crate::CovarianceUpdate::SquareRoot`] update of an unfactored prior, as
@@ -1267,5 +1414,141 @@ impl<T: Real, const S: usize> SqrtBackwardSampler<T, S> {
         let mut out = Vec::with_capacity(self.offsets.len());
         self.draw_into(rng, &mut out);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The reduced (paper-structure) update's post-array blocks against a dense
+    //! covariance-form oracle (`P⁺ = P - P Cᵀ S⁻¹ C P` with an explicit inverse, over
+    //! the observed rows only) and against the full array's; every check is invariant
+    //! under the column signs a factor may carry. Negative control: the same check on a
+    //! reduced update that drops the cross terms of `X N` fails.
+
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use crate::{ContinuousModel, position_observation};
+    use nalgebra::{DMatrix, Matrix2, Matrix4, Vector2, Vector4};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    type Blocks = (Matrix2<f64>, SMatrix<f64, 4, 2>, Matrix4<f64>);
+    type Variant = fn(Matrix2<f64>, &SMatrix<f64, 2, 4>, &Matrix4<f64>) -> Blocks;
+
+    /// Agreement bound, relative to the largest entry: rounding of a 4x4 problem with
+    /// conditioning up to about 1e4 (`R` down to 1e-2 against priors up to 1e2).
+    const REL: f64 = 1e-9;
+
+    /// The reduced update with the cross terms `X[i, k] N[k, j]` (`k > j`) dropped from
+    /// `L⁺ = [X N, Y]`: the obvious slip in assembling it.
+    fn dropped_cross_term(a11: Matrix2<f64>, cl: &SMatrix<f64, 2, 4>, l: &Matrix4<f64>) -> Blocks {
+        let mut top_l = [[0.0; 2]; 2];
+        let mut top_r = [[0.0; 2]; 2];
+        let mut bot_l = [[0.0; 2]; 2];
+        let mut bot_r = [[1.0, 0.0], [0.0, 1.0]];
+        for r in 0..2 {
+            for j in 0..2 {
+                top_l[r][j] = a11[(r, j)];
+                top_r[r][j] = cl[(r, j)];
+            }
+        }
+        reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
+        let n = compress([Matrix2::from_fn(|i, j| bot_r[i][j])]);
+        let (a21, mut a22) = positions_post(l, &bot_l, &n);
+        for i in 0..4 {
+            for j in 0..2 {
+                a22[(i, j)] = if i >= j { l[(i, j)] * n[(j, j)] } else { 0.0 };
+            }
+        }
+        (Matrix2::from_fn(|i, j| top_l[i][j]), a21, a22)
+    }
+
+    fn rel_err<const R: usize, const C: usize>(
+        a: &SMatrix<f64, R, C>,
+        b: &SMatrix<f64, R, C>,
+    ) -> f64 {
+        (a - b).amax() / b.amax().max(1e-300)
+    }
+
+    /// The worst relative error of `variant`'s innovation covariance, mean and posterior
+    /// covariance against the dense oracle over `cases` random paper-structure updates
+    /// (a random lower-triangular prior factor; full fixes, one or the other component
+    /// lost), and whether every `A22` was lower triangular.
+    fn worst(variant: Variant, cases: usize, seed: u64) -> (f64, bool) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut err = 0f64;
+        let mut lower = true;
+        for case in 0..cases {
+            let b = Matrix2::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let r = b * b.transpose() + Matrix2::identity() * rng.random_range(0.01..10.0);
+            let model = LinearGaussian::from_continuous(
+                &ContinuousModel::viscous(rng.random_range(0.0..1.0), 0.5).unwrap(),
+                1.0,
+                position_observation().unwrap(),
+                r,
+            )
+            .unwrap();
+            let a = Matrix4::from_fn(|_, _| rng.random_range(-3.0..3.0));
+            let p = a * a.transpose() + Matrix4::identity() * 0.1;
+            let prior = SqrtGaussian {
+                mean: Vector4::from_fn(|_, _| rng.random_range(-50.0..50.0)),
+                sqrt_cov: lower_cholesky(&p).unwrap(),
+            };
+            let y = Vector2::from_fn(|_, _| rng.random_range(-60.0..60.0));
+            let fix = match case % 3 {
+                0 => Fix::full(y),
+                1 => Fix::partial([Some(y[0]), None]),
+                _ => Fix::partial([None, Some(y[1])]),
+            };
+            let noise = NoiseFactors::of(&model).unwrap();
+            let (a11, cl, nu) =
+                pre_array_top(&model, &noise.obs, &prior, &fix, fix.is_full(), None).unwrap();
+            let (a11, a21, a22) = variant(a11, &cl, &prior.sqrt_cov);
+            lower &= is_lower_triangular(&a22);
+            // Dense oracle over the observed rows.
+            let obs: Vec<usize> = (0..2).filter(|&j| fix.observed()[j]).collect();
+            let c = DMatrix::from_fn(obs.len(), 4, |i, j| if j == obs[i] { 1.0 } else { 0.0 });
+            let rr = DMatrix::from_fn(obs.len(), obs.len(), |i, j| r[(obs[i], obs[j])]);
+            let pd = DMatrix::from_fn(4, 4, |i, j| p[(i, j)]);
+            let s = &c * &pd * c.transpose() + rr;
+            let k = &pd * c.transpose() * s.clone().try_inverse().unwrap();
+            let nu_obs = DMatrix::from_fn(obs.len(), 1, |i, _| y[obs[i]] - prior.mean[obs[i]]);
+            let mean = prior.mean + Vector4::from_fn(|i, _| (&k * &nu_obs)[(i, 0)]);
+            let post = &pd - &k * &s * k.transpose();
+            let post = Matrix4::from_fn(|i, j| post[(i, j)]);
+            // The array's: S = A11 A11ᵀ on the observed block (the lost rows are units),
+            // m = m⁻ + A21 A11⁻¹ ν (invariant under column signs), P⁺ = A22 A22ᵀ.
+            let s_arr = a11 * a11.transpose();
+            for (i, &oi) in obs.iter().enumerate() {
+                for (j, &oj) in obs.iter().enumerate() {
+                    err = err.max((s_arr[(oi, oj)] - s[(i, j)]).abs() / s.amax());
+                }
+            }
+            let mean_arr = prior.mean + a21 * a11.try_inverse().unwrap() * nu;
+            err = err.max(rel_err(&mean_arr, &mean));
+            err = err.max(rel_err(&(a22 * a22.transpose()), &post));
+        }
+        (err, lower)
+    }
+
+    #[test]
+    fn reduced_update_matches_the_dense_oracle_and_keeps_the_factor_triangular() {
+        let (err, lower) = worst(reflect_positions::<f64, 4, 2>, 3000, 14);
+        assert!(err <= REL, "reduced array: {err}");
+        assert!(
+            lower,
+            "a posterior factor of the reduced array is not triangular"
+        );
+        // The full array on the same cases (its A22 is not triangular).
+        let (err, lower) = worst(reflect_array::<f64, 4, 2>, 3000, 14);
+        assert!(err <= REL, "full array: {err}");
+        assert!(!lower);
+    }
+
+    #[test]
+    fn dense_oracle_check_rejects_a_reduced_update_without_its_cross_terms() {
+        let (err, _) = worst(dropped_cross_term, 3000, 14);
+        assert!(err > 1e3 * REL, "the dropped cross term passed: {err}");
     }
 }
