@@ -228,16 +228,137 @@ fn dot_from<T: Real, const S: usize, const N: usize>(
 }
 
 /// `x_{k|k-1}` in factored form: `m⁻ = T m`, `L⁻ = tria([T L, Q^{1/2}])`.
-#[inline]
+#[inline(always)]
 pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     q_sqrt: &SMatrix<T, S, S>,
     state: &SqrtGaussian<T, S>,
 ) -> SqrtGaussian<T, S> {
     let tl = model.transition_times(&state.sqrt_cov);
+    // The paper's transition with triangular factors (every factor the paper-structure
+    // update returns, a Cholesky `Q^{1/2}`): the reflections over the array's non-zero
+    // columns only; anything else the dense array.
+    let sqrt_cov = if S <= 12
+        && model.structure.kinematic.is_some()
+        && is_lower_triangular(&state.sqrt_cov)
+        && is_lower_triangular(q_sqrt)
+    {
+        compress_kinematic(&tl, q_sqrt)
+    } else {
+        compress([tl, *q_sqrt])
+    };
     SqrtGaussian {
         mean: model.transition() * state.mean,
-        sqrt_cov: compress([tl, *q_sqrt]),
+        sqrt_cov,
+    }
+}
+
+/// [`compress`]`([T L, Q^{1/2}])` when `T = [[I, a I], [0, b I]]` (blocks of `d = S / 2`)
+/// and both `L` and `Q^{1/2}` are lower triangular: the same reflections, over the
+/// columns that can be non-zero only.
+///
+/// Row `i` of `T L` is zero right of column `d + i` (`L[i, j] + a L[d + i, j]` for a
+/// position row, `b L[i, j]` for a velocity row) and row `i` of `Q^{1/2}` right of
+/// column `i`. Reflection `k` mixes columns `k..=d + k` of the first block and `0..=k`
+/// of the second, inside row `i`'s pattern for every `k < i`, so row `i` meets
+/// reflection `i` with that pattern still: `min(d + 1, S - i) + i + 1` columns instead
+/// of `2 S - i` (for the 4x2 model 4, 5, 5, 5 instead of 8, 7, 6, 5).
+#[inline(always)]
+fn compress_kinematic<T: Real, const S: usize>(
+    tl: &SMatrix<T, S, S>,
+    q_sqrt: &SMatrix<T, S, S>,
+) -> SMatrix<T, S, S> {
+    compress_kinematic_by(tl, q_sqrt, |i| (S / 2 + i + 1).min(S))
+}
+
+/// [`compress_kinematic`] with the end `hi(i)` of row `i`'s columns in `T L` given (a
+/// constant function of the row, folded at compile time).
+#[inline(always)]
+fn compress_kinematic_by<T: Real, const S: usize>(
+    tl: &SMatrix<T, S, S>,
+    q_sqrt: &SMatrix<T, S, S>,
+    hi: impl Fn(usize) -> usize + Copy,
+) -> SMatrix<T, S, S> {
+    // Row-major copies: a[r] is row r of T L, b[r] of Q^{1/2}.
+    let mut a = [[T::zero(); S]; S];
+    let mut b = [[T::zero(); S]; S];
+    for r in 0..S {
+        for j in 0..S {
+            a[r][j] = tl[(r, j)];
+            b[r][j] = q_sqrt[(r, j)];
+        }
+    }
+    let mut l = SMatrix::<T, S, S>::zeros();
+    // One call per row with the row as a constant, so that every column range is known
+    // at compile time and the loops unroll (with a runtime row index they did not, and
+    // the skipped columns cost more than they saved).
+    macro_rules! rows {
+        ($($i:literal)*) => {
+            $(
+                if $i < S {
+                    reflect_kinematic_row::<T, S, $i>(&mut a, &mut b, &mut l, hi($i));
+                }
+            )*
+        };
+    }
+    rows!(0 1 2 3 4 5 6 7 8 9 10 11);
+    l
+}
+
+/// Reflection `I` of [`compress_kinematic`]: row `I`'s columns `a[I][I..hi]` and
+/// `b[I][..=I]` (`hi = min(d + I + 1, S)` there) mapped onto column `I`, as in [`compress`]
+/// (`I - v vᵀ / d` with `v = x - α e_I`, `α = -sign(x0) ‖x‖`, `d = σ + |x0| ‖x‖`, each
+/// row's dot with `x` taken before the square root); column `I` of `l` written.
+#[inline(always)]
+fn reflect_kinematic_row<T: Real, const S: usize, const I: usize>(
+    a: &mut [[T; S]; S],
+    b: &mut [[T; S]; S],
+    l: &mut SMatrix<T, S, S>,
+    hi: usize,
+) {
+    let xa = a[I];
+    let xb = b[I];
+    let dot = |ra: &[T; S], rb: &[T; S]| {
+        let (mut sa, mut sb) = (T::zero(), T::zero());
+        for j in I..hi {
+            sa += ra[j] * xa[j];
+        }
+        for j in 0..=I {
+            sb += rb[j] * xb[j];
+        }
+        sa + sb
+    };
+    let sigma = dot(&xa, &xb);
+    let mut dots = [T::zero(); S];
+    for r in (I + 1)..S {
+        dots[r] = dot(&a[r], &b[r]);
+    }
+    let x0 = xa[I];
+    let norm = sigma.sqrt();
+    let alpha = if x0 > T::zero() { -norm } else { norm };
+    let denom = sigma + x0.abs() * norm;
+    l[(I, I)] = alpha.abs();
+    let sign = if alpha < T::zero() {
+        -T::one()
+    } else {
+        T::one()
+    };
+    if denom > T::zero() {
+        let mut va = xa;
+        va[I] = x0 - alpha;
+        let inv = T::one() / denom;
+        for r in (I + 1)..S {
+            let w = (dots[r] - alpha * a[r][I]) * inv;
+            for j in I..hi {
+                a[r][j] -= w * va[j];
+            }
+            for j in 0..=I {
+                b[r][j] -= w * xb[j];
+            }
+        }
+    }
+    for r in (I + 1)..S {
+        l[(r, I)] = a[r][I] * sign;
     }
 }
 
@@ -456,45 +577,72 @@ fn reflect_top_rows<T: Real, const M: usize, const W: usize, const B: usize>(
     bot_l: &mut [[T; M]; B],
     bot_r: &mut [[T; W]; B],
 ) {
-    for i in 0..M {
-        let x0 = top_l[i][i];
-        let vr = [top_r[i]];
-        let sigma = x0 * x0 + dot_from(&vr, &vr, 0);
-        // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
-        let mut dots_top = [T::zero(); M];
-        for r in (i + 1)..M {
-            dots_top[r] = top_l[r][i] * x0 + dot_from(&[top_r[r]], &vr, 0);
+    // One call per row with the row as a constant (see `compress_kinematic`); beyond 12
+    // measured components, a loop.
+    if M > 12 {
+        for i in 0..M {
+            reflect_top_row(i, top_l, top_r, bot_l, bot_r);
         }
-        let mut dots_bot = [T::zero(); B];
-        for r in 0..B {
-            dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
-        }
-        let norm = sigma.sqrt();
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        let denom = sigma + x0.abs() * norm;
-        top_l[i][i] = alpha;
-        top_r[i] = [T::zero(); W];
-        if denom == T::zero() {
-            continue;
-        }
-        let v0 = x0 - alpha;
-        let inv = T::one() / denom;
-        let vr = vr[0];
-        let reflect = |left: &mut T, right: &mut [T; W], dot: T| {
-            let w = (dot - alpha * *left) * inv;
-            *left -= w * v0;
-            for j in 0..W {
-                right[j] -= w * vr[j];
-            }
+        return;
+    }
+    macro_rules! rows {
+        ($($i:literal)*) => {
+            $(
+                if $i < M {
+                    reflect_top_row($i, top_l, top_r, bot_l, bot_r);
+                }
+            )*
         };
-        for r in (i + 1)..M {
-            let (left, right) = (&mut top_l[r][i], &mut top_r[r]);
-            reflect(left, right, dots_top[r]);
+    }
+    rows!(0 1 2 3 4 5 6 7 8 9 10 11);
+}
+
+/// Reflection `i` of [`reflect_top_rows`].
+#[inline(always)]
+fn reflect_top_row<T: Real, const M: usize, const W: usize, const B: usize>(
+    i: usize,
+    top_l: &mut [[T; M]; M],
+    top_r: &mut [[T; W]; M],
+    bot_l: &mut [[T; M]; B],
+    bot_r: &mut [[T; W]; B],
+) {
+    let x0 = top_l[i][i];
+    let vr = [top_r[i]];
+    let sigma = x0 * x0 + dot_from(&vr, &vr, 0);
+    // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
+    let mut dots_top = [T::zero(); M];
+    for r in (i + 1)..M {
+        dots_top[r] = top_l[r][i] * x0 + dot_from(&[top_r[r]], &vr, 0);
+    }
+    let mut dots_bot = [T::zero(); B];
+    for r in 0..B {
+        dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
+    }
+    let norm = sigma.sqrt();
+    let alpha = if x0 > T::zero() { -norm } else { norm };
+    let denom = sigma + x0.abs() * norm;
+    top_l[i][i] = alpha;
+    top_r[i] = [T::zero(); W];
+    if denom == T::zero() {
+        return;
+    }
+    let v0 = x0 - alpha;
+    let inv = T::one() / denom;
+    let vr = vr[0];
+    let reflect = |left: &mut T, right: &mut [T; W], dot: T| {
+        let w = (dot - alpha * *left) * inv;
+        *left -= w * v0;
+        for j in 0..W {
+            right[j] -= w * vr[j];
         }
-        for r in 0..B {
-            let (left, right) = (&mut bot_l[r][i], &mut bot_r[r]);
-            reflect(left, right, dots_bot[r]);
-        }
+    };
+    for r in (i + 1)..M {
+        let (left, right) = (&mut top_l[r][i], &mut top_r[r]);
+        reflect(left, right, dots_top[r]);
+    }
+    for r in 0..B {
+        let (left, right) = (&mut bot_l[r][i], &mut bot_r[r]);
+        reflect(left, right, dots_bot[r]);
     }
 }
 
@@ -592,6 +740,20 @@ fn reflect_positions<T: Real, const S: usize, const M: usize>(
     cl: &SMatrix<T, M, S>,
     l: &SMatrix<T, S, S>,
 ) -> (SMatrix<T, M, M>, SMatrix<T, S, M>, SMatrix<T, S, S>) {
+    let (a11, k2, n) = reduced_array(a11, cl);
+    let (a21, a22) = positions_post(l, &k2, &n);
+    (a11, a21, a22)
+}
+
+/// The reduced array `[[R^{1/2}, F], [0, I_M]]` of [`reflect_positions`] lower
+/// triangularised: `(S^{1/2}` up to column signs`, K̄₂, N)`, `N` lower triangular with a
+/// non-negative diagonal.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reduced_array<T: Real, const S: usize, const M: usize>(
+    a11: SMatrix<T, M, M>,
+    cl: &SMatrix<T, M, S>,
+) -> (SMatrix<T, M, M>, SMatrix<T, M, M>, SMatrix<T, M, M>) {
     let mut top_l = [[T::zero(); M]; M];
     let mut top_r = [[T::zero(); M]; M];
     let mut bot_l = [[T::zero(); M]; M];
@@ -606,38 +768,30 @@ fn reflect_positions<T: Real, const S: usize, const M: usize>(
         bot_r[r][r] = T::one();
     }
     reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
+    // N: the bottom rows' right block, reflected on its own (the top rows are zero
+    // there now).
     let n = compress([SMatrix::<T, M, M>::from_fn(|i, j| bot_r[i][j])]);
-    let (a21, a22) = positions_post(l, &bot_l, &n);
-    let a11 = SMatrix::<T, M, M>::from_fn(|i, j| top_l[i][j]);
-    (a11, a21, a22)
+    (
+        SMatrix::from_fn(|i, j| top_l[i][j]),
+        SMatrix::from_fn(|i, j| bot_l[i][j]),
+        n,
+    )
 }
 
 /// `(X K̄₂, [X N, Y])` for the lower-triangular `l = [X, Y]` and the lower-triangular
-/// `N`: the products over the non-zero entries only (`X[i, k] = 0` for `k > i`,
-/// `N[k, j] = 0` for `k < j`), so `X N` is exactly lower triangular.
+/// `N`. The products run over whole (fixed) ranges: the terms with `X[i, k]`, `k > i`,
+/// or `N[k, j]`, `k < j`, are exact zeros, so `X N` comes out exactly lower triangular.
 #[inline(always)]
 fn positions_post<T: Real, const S: usize, const M: usize>(
     l: &SMatrix<T, S, S>,
-    k2: &[[T; M]; M],
+    k2: &SMatrix<T, M, M>,
     n: &SMatrix<T, M, M>,
 ) -> (SMatrix<T, S, M>, SMatrix<T, S, S>) {
-    let mut a21 = SMatrix::<T, S, M>::zeros();
+    let x = l.fixed_columns::<M>(0);
+    let a21 = x * k2;
+    let xn = x * n;
     let mut a22 = *l;
-    for i in 0..S {
-        let top = if i < M { i } else { M - 1 };
-        for j in 0..M {
-            let mut g = T::zero();
-            for k in 0..=top {
-                g += l[(i, k)] * k2[k][j];
-            }
-            a21[(i, j)] = g;
-            let mut x = T::zero();
-            for k in j..=top {
-                x += l[(i, k)] * n[(k, j)];
-            }
-            a22[(i, j)] = x;
-        }
-    }
+    a22.fixed_columns_mut::<M>(0).copy_from(&xn);
     (a21, a22)
 }
 
@@ -1443,25 +1597,14 @@ mod tests {
     /// The reduced update with the cross terms `X[i, k] N[k, j]` (`k > j`) dropped from
     /// `L⁺ = [X N, Y]`: the obvious slip in assembling it.
     fn dropped_cross_term(a11: Matrix2<f64>, cl: &SMatrix<f64, 2, 4>, l: &Matrix4<f64>) -> Blocks {
-        let mut top_l = [[0.0; 2]; 2];
-        let mut top_r = [[0.0; 2]; 2];
-        let mut bot_l = [[0.0; 2]; 2];
-        let mut bot_r = [[1.0, 0.0], [0.0, 1.0]];
-        for r in 0..2 {
-            for j in 0..2 {
-                top_l[r][j] = a11[(r, j)];
-                top_r[r][j] = cl[(r, j)];
-            }
-        }
-        reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
-        let n = compress([Matrix2::from_fn(|i, j| bot_r[i][j])]);
-        let (a21, mut a22) = positions_post(l, &bot_l, &n);
+        let (a11, k2, n) = reduced_array(a11, cl);
+        let (a21, mut a22) = positions_post(l, &k2, &n);
         for i in 0..4 {
             for j in 0..2 {
                 a22[(i, j)] = if i >= j { l[(i, j)] * n[(j, j)] } else { 0.0 };
             }
         }
-        (Matrix2::from_fn(|i, j| top_l[i][j]), a21, a22)
+        (a11, a21, a22)
     }
 
     fn rel_err<const R: usize, const C: usize>(
@@ -1544,6 +1687,74 @@ mod tests {
         let (err, lower) = worst(reflect_array::<f64, 4, 2>, 3000, 14);
         assert!(err <= REL, "full array: {err}");
         assert!(!lower);
+    }
+
+    /// The worst relative difference between `predict`'s factor and the Cholesky factor
+    /// of the formed `P⁻ = (T L)(T L)ᵀ + Q` (unique with a positive diagonal; nalgebra's
+    /// decomposition, an independent implementation), over random paper-structure
+    /// models and lower-triangular factors; and whether every factor was triangular.
+    fn worst_predict(predict: fn(&Matrix4<f64>, &Matrix4<f64>) -> Matrix4<f64>) -> (f64, bool) {
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let mut err = 0f64;
+        let mut lower = true;
+        for _ in 0..3000 {
+            let model = LinearGaussian::<f64, 4, 2>::from_continuous(
+                &ContinuousModel::viscous(rng.random_range(0.0..1.0), rng.random_range(0.01..5.0))
+                    .unwrap(),
+                rng.random_range(0.1..3.0),
+                position_observation().unwrap(),
+                Matrix2::identity(),
+            )
+            .unwrap();
+            assert!(model.transition_is_kinematic());
+            let q_sqrt = NoiseFactors::of(&model).unwrap().process;
+            assert!(is_lower_triangular(&q_sqrt));
+            let a = Matrix4::from_fn(|_, _| rng.random_range(-3.0..3.0));
+            let l = lower_cholesky(&(a * a.transpose() + Matrix4::identity() * 0.1)).unwrap();
+            let tl = model.transition_times(&l);
+            let p = tl * tl.transpose() + model.process_cov();
+            let exact = nalgebra::Cholesky::new(p).unwrap().l();
+            let got = predict(&tl, &q_sqrt);
+            lower &= is_lower_triangular(&got);
+            err = err.max(rel_err(&got, &exact));
+        }
+        (err, lower)
+    }
+
+    #[test]
+    fn kinematic_prediction_is_the_cholesky_factor_of_the_predicted_covariance() {
+        let (err, lower) = worst_predict(|tl, q| compress_kinematic(tl, q));
+        assert!(err <= REL, "kinematic array: {err}");
+        assert!(lower);
+        let (err, _) = worst_predict(|tl, q| compress([*tl, *q]));
+        assert!(err <= REL, "dense array: {err}");
+        // The path `predict_sqrt` takes for these models.
+        let model = LinearGaussian::<f64, 4, 2>::position_radar(
+            &ContinuousModel::viscous(0.1, 0.5).unwrap(),
+            1.0,
+            4.0,
+        )
+        .unwrap();
+        let q_sqrt = NoiseFactors::of(&model).unwrap().process;
+        let state = SqrtGaussian {
+            mean: Vector4::new(1.0, 2.0, 3.0, 4.0),
+            sqrt_cov: lower_cholesky(&Matrix4::from_diagonal(&Vector4::new(9.0, 4.0, 1.0, 2.0)))
+                .unwrap(),
+        };
+        let tl = model.transition_times(&state.sqrt_cov);
+        assert_eq!(
+            predict_sqrt(&model, &q_sqrt, &state).sqrt_cov,
+            compress_kinematic(&tl, &q_sqrt)
+        );
+    }
+
+    #[test]
+    fn prediction_check_rejects_a_kinematic_array_one_column_short() {
+        // Negative control: the position rows' last column of `T L` (the `a L22` term)
+        // left out of the reflections.
+        let (err, _) =
+            worst_predict(|tl, q| compress_kinematic_by(tl, q, |i| (2 + i).min(4).max(i + 1)));
+        assert!(err > 1e3 * REL, "the short array passed: {err}");
     }
 
     #[test]
