@@ -232,25 +232,26 @@ fn dot_from<T: Real, const S: usize, const N: usize>(
 pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     q_sqrt: &SMatrix<T, S, S>,
+    q_lower: bool,
     state: &SqrtGaussian<T, S>,
 ) -> SqrtGaussian<T, S> {
     let tl = model.transition_times(&state.sqrt_cov);
     // The paper's transition with triangular factors (every factor the paper-structure
     // update returns, a Cholesky `Q^{1/2}`): the reflections over the array's non-zero
     // columns only; anything else the dense array.
-    let sqrt_cov = if S <= 12
-        && model.structure.kinematic.is_some()
-        && is_lower_triangular(&state.sqrt_cov)
-        && is_lower_triangular(q_sqrt)
-    {
-        compress_kinematic(&tl, q_sqrt)
-    } else {
-        compress([tl, *q_sqrt])
+    // (`q_lower`: whether `q_sqrt` is lower triangular, checked once by the caller.)
+    let (mean, sqrt_cov) = match model.structure.kinematic {
+        Some((a, b)) if S <= 12 && q_lower && is_lower_triangular(&state.sqrt_cov) => {
+            // T m = (p + a v, b v), as `transition_times`.
+            let d = S / 2;
+            let m = &state.mean;
+            let mean =
+                SVector::<T, S>::from_fn(|i, _| if i < d { m[i] + a * m[d + i] } else { b * m[i] });
+            (mean, compress_kinematic(&tl, q_sqrt))
+        }
+        _ => (model.transition() * state.mean, compress([tl, *q_sqrt])),
     };
-    SqrtGaussian {
-        mean: model.transition() * state.mean,
-        sqrt_cov,
-    }
+    SqrtGaussian { mean, sqrt_cov }
 }
 
 /// [`compress`]`([T L, Q^{1/2}])` when `T = [[I, a I], [0, b I]]` (blocks of `d = S / 2`)
@@ -368,10 +369,12 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
+    prior_lower: bool,
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-    let (posterior, u) = update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, fix, step)?;
+    let (posterior, u) =
+        update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, prior_lower, fix, step)?;
     match u {
         Some(u) => Ok((posterior, u)),
         // SCORE = true always returns the update.
@@ -384,12 +387,14 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
 
 /// The array update; with `SCORE` also the [`Update`] (the posterior's `L Lᵀ`, the
 /// innovation covariance and the log-likelihood term), without it only the factored
-/// posterior (the same, bit for bit) and the same errors.
+/// posterior (the same, bit for bit) and the same errors. `prior_lower`: the caller
+/// knows the prior factor is lower triangular (a prediction's); else it is checked.
 #[inline(always)]
 fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
+    prior_lower: bool,
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)> {
@@ -416,7 +421,7 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
     // The paper's structure (`C = [I 0]`) with a lower-triangular prior factor (every
     // predicted one is) takes the reduced array; anything else the full one. Both give
     // the same post-array blocks up to rounding (`tests/square_root_paper.rs`).
-    let lower = model.structure.positions && is_lower_triangular(&prior.sqrt_cov);
+    let lower = model.structure.positions && (prior_lower || is_lower_triangular(&prior.sqrt_cov));
     let (a11, mut a21, a22) = if lower {
         reflect_positions(a11, &cl, &prior.sqrt_cov)
     } else {
@@ -469,10 +474,17 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         }
         return Ok((posterior, None));
     }
-    let mut ln_det = T::zero();
+    // ½ ln det S: one logarithm of the diagonal's product unless the product leaves the
+    // floating-point range (as `SmallCholesky::ln_determinant`).
+    let mut prod = T::one();
     for i in 0..M {
-        ln_det += s_sqrt[(i, i)].ln();
+        prod *= s_sqrt[(i, i)];
     }
+    let ln_det = if prod > c(1e-280) && prod < c(1e280) {
+        prod.ln()
+    } else {
+        (0..M).fold(T::zero(), |s, i| s + s_sqrt[(i, i)].ln())
+    };
     let log_likelihood =
         -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
     if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
@@ -770,12 +782,84 @@ fn reduced_array<T: Real, const S: usize, const M: usize>(
     reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
     // N: the bottom rows' right block, reflected on its own (the top rows are zero
     // there now).
-    let n = compress([SMatrix::<T, M, M>::from_fn(|i, j| bot_r[i][j])]);
+    let n = tria_square(bot_r);
     (
         SMatrix::from_fn(|i, j| top_l[i][j]),
         SMatrix::from_fn(|i, j| bot_l[i][j]),
         n,
     )
+}
+
+/// [`compress`]`([A])` of one square block held by rows, one reflection per row as a
+/// constant (see [`compress_kinematic`]); the last row's is its entry's absolute value.
+#[inline(always)]
+fn tria_square<T: Real, const M: usize>(mut rows: [[T; M]; M]) -> SMatrix<T, M, M> {
+    let mut l = SMatrix::<T, M, M>::zeros();
+    if M > 12 {
+        return compress([SMatrix::<T, M, M>::from_fn(|i, j| rows[i][j])]);
+    }
+    macro_rules! rows {
+        ($($i:literal)*) => {
+            $(
+                if $i < M {
+                    tria_square_row::<T, M, $i>(&mut rows, &mut l);
+                }
+            )*
+        };
+    }
+    rows!(0 1 2 3 4 5 6 7 8 9 10 11);
+    l
+}
+
+/// Reflection `I` of [`tria_square`]: row `I`'s columns `I..M` onto column `I`, as in
+/// [`compress`].
+#[inline(always)]
+fn tria_square_row<T: Real, const M: usize, const I: usize>(
+    rows: &mut [[T; M]; M],
+    l: &mut SMatrix<T, M, M>,
+) {
+    let x = rows[I];
+    let x0 = x[I];
+    if I + 1 == M {
+        // One column: the reflection is a sign.
+        l[(I, I)] = x0.abs();
+        return;
+    }
+    let dot = |r: &[T; M]| {
+        let mut s = T::zero();
+        for j in I..M {
+            s += r[j] * x[j];
+        }
+        s
+    };
+    let sigma = dot(&x);
+    let mut dots = [T::zero(); M];
+    for r in (I + 1)..M {
+        dots[r] = dot(&rows[r]);
+    }
+    let norm = sigma.sqrt();
+    let alpha = if x0 > T::zero() { -norm } else { norm };
+    let denom = sigma + x0.abs() * norm;
+    l[(I, I)] = alpha.abs();
+    let sign = if alpha < T::zero() {
+        -T::one()
+    } else {
+        T::one()
+    };
+    if denom > T::zero() {
+        let mut v = x;
+        v[I] = x0 - alpha;
+        let inv = T::one() / denom;
+        for r in (I + 1)..M {
+            let w = (dots[r] - alpha * rows[r][I]) * inv;
+            for j in I..M {
+                rows[r][j] -= w * v[j];
+            }
+        }
+    }
+    for r in (I + 1)..M {
+        l[(r, I)] = rows[r][I] * sign;
+    }
 }
 
 /// `(X K̄₂, [X N, Y])` for the lower-triangular `l = [X, Y]` and the lower-triangular
@@ -812,7 +896,7 @@ pub(crate) fn update_gaussian<T: Real, const S: usize, const M: usize>(
         mean: prior.mean,
         sqrt_cov: psd_sqrt(&prior.cov),
     };
-    update_sqrt(model, &r_sqrt, &factored, fix, step).map(|(_, u)| u)
+    update_sqrt(model, &r_sqrt, &factored, false, fix, step).map(|(_, u)| u)
 }
 
 /// The output of the square-root batch filter: the same [`FilterOutput`] as the other
@@ -884,6 +968,8 @@ impl<T: Real, const S: usize> SquareRootOutput<T, S> {
 pub struct SquareRootFilter<'a, T: Real, const S: usize, const M: usize> {
     model: &'a LinearGaussian<T, S, M>,
     noise: NoiseFactors<T, S, M>,
+    /// Whether `noise.process` is lower triangular (a Cholesky factor of `Q`).
+    process_lower: bool,
 }
 
 impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> {
@@ -893,9 +979,11 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     ///
     /// As [`NoiseFactors::of`].
     pub fn new(model: &'a LinearGaussian<T, S, M>) -> Result<Self> {
+        let noise = NoiseFactors::of(model)?;
         Ok(Self {
             model,
-            noise: NoiseFactors::of(model)?,
+            noise,
+            process_lower: is_lower_triangular(&noise.process),
         })
     }
 
@@ -913,7 +1001,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// triangular.
     #[inline]
     pub fn predict(&self, state: &SqrtGaussian<T, S>) -> SqrtGaussian<T, S> {
-        predict_sqrt(self.model, &self.noise.process, state)
+        predict_sqrt(self.model, &self.noise.process, self.process_lower, state)
     }
 
     /// One measurement update of the factored prior with `fix`: the factored posterior,
@@ -931,7 +1019,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         prior: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-        update_sqrt(self.model, &self.noise.obs, prior, fix, None)
+        update_sqrt(self.model, &self.noise.obs, prior, false, fix, None)
     }
 
     /// Predict then update.
@@ -945,7 +1033,15 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         state: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-        self.update(&self.predict(state), fix)
+        // A prediction's factor is lower triangular.
+        update_sqrt(
+            self.model,
+            &self.noise.obs,
+            &self.predict(state),
+            true,
+            fix,
+            None,
+        )
     }
 
     /// [`SquareRootFilter::update`] returning only the factored posterior: neither
@@ -963,7 +1059,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         prior: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<SqrtGaussian<T, S>> {
-        update_sqrt_scored::<T, S, M, false>(self.model, &self.noise.obs, prior, fix, None)
+        update_sqrt_scored::<T, S, M, false>(self.model, &self.noise.obs, prior, false, fix, None)
             .map(|(posterior, _)| posterior)
     }
 
@@ -980,7 +1076,16 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         state: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<SqrtGaussian<T, S>> {
-        self.update_lean(&self.predict(state), fix)
+        // A prediction's factor is lower triangular.
+        update_sqrt_scored::<T, S, M, false>(
+            self.model,
+            &self.noise.obs,
+            &self.predict(state),
+            true,
+            fix,
+            None,
+        )
+        .map(|(posterior, _)| posterior)
     }
 
     /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
@@ -1105,11 +1210,12 @@ pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: Step
                 }
             },
         };
-        let mut predicted = predict_sqrt(model, &factors.process, &state);
+        let q_lower = is_lower_triangular(&factors.process);
+        let mut predicted = predict_sqrt(model, &factors.process, q_lower, &state);
         if let Some(b) = models.input(k) {
             predicted.mean += b;
         }
-        let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, fix, Some(k))?;
+        let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, true, fix, Some(k))?;
         total += u.log_likelihood;
         out.predicted.push(predicted.to_gaussian());
         out.filtered.push(u.posterior);
@@ -1743,7 +1849,7 @@ mod tests {
         };
         let tl = model.transition_times(&state.sqrt_cov);
         assert_eq!(
-            predict_sqrt(&model, &q_sqrt, &state).sqrt_cov,
+            predict_sqrt(&model, &q_sqrt, true, &state).sqrt_cov,
             compress_kinematic(&tl, &q_sqrt)
         );
     }
