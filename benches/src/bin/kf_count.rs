@@ -12,7 +12,9 @@
 //! `benches/benches/kf_hand.rs` (`q = 0.5`, `R = 25 I`, `dt = 1`, broad prior), its noise
 //! from a fixed xorshift stream (this binary has no `rand`). Sides: `hand_joseph`,
 //! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`, and
-//! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`).
+//! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`); `setup`
+//! only generates the fixes (which also grows with the steps, about 60 instructions
+//! per step: subtract it for a side's net count).
 //!
 //! Issue 17's sides repeat one step from the fixed state of `benches/benches/nonlinear.rs`
 //! (the paper's model, a range-bearing radar about 330 m away; the same state every
@@ -93,6 +95,9 @@ fn main() {
         return;
     }
     let out: f64 = match side.trim_end_matches("_upper") {
+        // The fixes alone (their generation grows with `steps` too): subtracted from a
+        // side's count, the net instructions of its steps.
+        "setup" => black_box(&zs).iter().map(|z| z.sum()).sum::<f64>() + fixes.len() as f64,
         "hand_joseph" | "hand_struct_cv" => {
             let m = black_box(&hand);
             let (mut x, mut p) = (prior.mean, prior.cov);

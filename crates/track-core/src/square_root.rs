@@ -538,6 +538,11 @@ fn pre_array_top<T: Real, const S: usize, const M: usize>(
     let l = &prior.sqrt_cov;
     // C L⁻ (M x S) and the predicted measurement C m⁻.
     let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection {
+        // `C = [I 0]`: the selection's indices known at compile time.
+        _ if model.structure.positions => (
+            SMatrix::from_fn(|i, j| l[(i, j)]),
+            SVector::from_fn(|i, _| prior.mean[i]),
+        ),
         Some(sel) => (
             SMatrix::from_fn(|i, j| l[(sel[i], j)]),
             SVector::from_fn(|i, _| prior.mean[sel[i]]),
