@@ -24,7 +24,8 @@ const LN_2PI: f64 = 1.837_877_066_409_345_5;
 ///
 /// `sqrt_cov` is any square root (`S x S`); after a prediction it is lower triangular
 /// with a non-negative diagonal (the Cholesky factor when `P` is positive definite),
-/// after an update it need not be triangular.
+/// after an update it need not be triangular (it is when the radar measures the
+/// positions, `C = [I 0]`: the paper's structure).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SqrtGaussian<T: Real, const S: usize> {
     /// The mean.
@@ -963,6 +964,14 @@ impl<T: Real, const S: usize> SquareRootOutput<T, S> {
 /// measurement equation, as in the other forms. A singular `Q` is factored exactly by
 /// [`crate::psd_sqrt`].
 ///
+/// With the paper's structure (`C = [I 0]`, `T = [[I, a I], [0, b I]]`, a Cholesky
+/// `Q^{1/2}`) the same arrays are reduced to their non-zero blocks: the update reflects
+/// the `2M x 2M` array `[[R^{1/2}, F], [0, I]]` (`F` the leading block of `L⁻`) and keeps
+/// the posterior factor lower triangular, and the prediction reflects only the columns
+/// of `[T L, Q^{1/2}]` that a triangular `L` can fill. The results are those of the full
+/// arrays to rounding (`tests/square_root_paper.rs`); any other model, or a factor that
+/// is not triangular, takes the full arrays.
+///
 /// # References
 ///
 /// P. G. Kaminski, A. E. Bryson, S. F. Schmidt, "Discrete square root filtering: a survey
@@ -1834,7 +1843,7 @@ mod tests {
 
     #[test]
     fn kinematic_prediction_is_the_cholesky_factor_of_the_predicted_covariance() {
-        let (err, lower) = worst_predict(|tl, q| compress_kinematic(tl, q));
+        let (err, lower) = worst_predict(compress_kinematic);
         assert!(err <= REL, "kinematic array: {err}");
         assert!(lower);
         let (err, _) = worst_predict(|tl, q| compress([*tl, *q]));

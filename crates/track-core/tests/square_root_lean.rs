@@ -12,8 +12,10 @@
 //!   errors.
 //!
 //! (A specialisation of the update for `C = [I 0]` with a triangular prior, and of the
-//! prediction for a triangular `Q` factor, skipping the products with zeros, was tried
-//! against these tests and dropped: it executed more instructions, not fewer.)
+//! prediction for a triangular `Q` factor, skipping the products with zeros, was first
+//! tried with runtime loop bounds and dropped: it executed more instructions. With the
+//! row index a compile-time constant it is in, and checked in
+//! `tests/square_root_paper.rs`; these tests run through it too.)
 //!
 //! Negative controls: each comparison run against a reference whose radar variance (or
 //! process noise) is one part per million off must fail.
