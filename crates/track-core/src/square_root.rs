@@ -1711,8 +1711,9 @@ mod tests {
     type Variant = fn(Matrix2<f64>, &SMatrix<f64, 2, 4>, &Matrix4<f64>) -> Blocks;
 
     /// Agreement bound, relative to the largest entry: rounding of a 4x4 problem with
-    /// conditioning up to about 1e4 (`R` down to 1e-2 against priors up to 1e2).
-    const REL: f64 = 1e-9;
+    /// conditioning up to about 1e4 (`R` down to 1e-2 against priors up to 1e2); the
+    /// worst seen is about 4e-15 (seeds 14 and 15), the wrong variants about 1.
+    const REL: f64 = 1e-12;
 
     /// The reduced update with the cross terms `X[i, k] N[k, j]` (`k > j`) dropped from
     /// `L⁺ = [X N, Y]`: the obvious slip in assembling it.
