@@ -24,7 +24,8 @@ const LN_2PI: f64 = 1.837_877_066_409_345_5;
 ///
 /// `sqrt_cov` is any square root (`S x S`); after a prediction it is lower triangular
 /// with a non-negative diagonal (the Cholesky factor when `P` is positive definite),
-/// after an update it need not be triangular.
+/// after an update it need not be triangular (it is when the radar measures the
+/// positions, `C = [I 0]`: the paper's structure).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SqrtGaussian<T: Real, const S: usize> {
     /// The mean.
@@ -73,6 +74,24 @@ impl<T: Real, const S: usize> SqrtGaussian<T, S> {
 #[inline]
 fn gram<T: Real, const R: usize, const C: usize>(l: &SMatrix<T, R, C>) -> SMatrix<T, R, R> {
     symmetrise(&(l * l.transpose()))
+}
+
+/// `L Lᵀ` of a lower-triangular `L`: the lower triangle over the non-zero products,
+/// mirrored (exactly symmetric).
+#[inline]
+fn gram_lower<T: Real, const S: usize>(l: &SMatrix<T, S, S>) -> SMatrix<T, S, S> {
+    let mut g = SMatrix::<T, S, S>::zeros();
+    for i in 0..S {
+        for j in 0..=i {
+            let mut s = T::zero();
+            for k in 0..=j {
+                s += l[(i, k)] * l[(j, k)];
+            }
+            g[(i, j)] = s;
+            g[(j, i)] = s;
+        }
+    }
+    g
 }
 
 /// The square roots of a model's noise covariances, computed once per model.
@@ -210,16 +229,138 @@ fn dot_from<T: Real, const S: usize, const N: usize>(
 }
 
 /// `x_{k|k-1}` in factored form: `m⁻ = T m`, `L⁻ = tria([T L, Q^{1/2}])`.
-#[inline]
+#[inline(always)]
 pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     q_sqrt: &SMatrix<T, S, S>,
+    q_lower: bool,
     state: &SqrtGaussian<T, S>,
 ) -> SqrtGaussian<T, S> {
     let tl = model.transition_times(&state.sqrt_cov);
-    SqrtGaussian {
-        mean: model.transition() * state.mean,
-        sqrt_cov: compress([tl, *q_sqrt]),
+    // The paper's transition with triangular factors (every factor the paper-structure
+    // update returns, a Cholesky `Q^{1/2}`): the reflections over the array's non-zero
+    // columns only; anything else the dense array.
+    // (`q_lower`: whether `q_sqrt` is lower triangular, checked once by the caller.)
+    let (mean, sqrt_cov) = match model.structure.kinematic {
+        Some((a, b)) if S <= 12 && q_lower && is_lower_triangular(&state.sqrt_cov) => {
+            // T m = (p + a v, b v), as `transition_times`.
+            let d = S / 2;
+            let m = &state.mean;
+            let mean =
+                SVector::<T, S>::from_fn(|i, _| if i < d { m[i] + a * m[d + i] } else { b * m[i] });
+            (mean, compress_kinematic(&tl, q_sqrt))
+        }
+        _ => (model.transition() * state.mean, compress([tl, *q_sqrt])),
+    };
+    SqrtGaussian { mean, sqrt_cov }
+}
+
+/// [`compress`]`([T L, Q^{1/2}])` when `T = [[I, a I], [0, b I]]` (blocks of `d = S / 2`)
+/// and both `L` and `Q^{1/2}` are lower triangular: the same reflections, over the
+/// columns that can be non-zero only.
+///
+/// Row `i` of `T L` is zero right of column `d + i` (`L[i, j] + a L[d + i, j]` for a
+/// position row, `b L[i, j]` for a velocity row) and row `i` of `Q^{1/2}` right of
+/// column `i`. Reflection `k` mixes columns `k..=d + k` of the first block and `0..=k`
+/// of the second, inside row `i`'s pattern for every `k < i`, so row `i` meets
+/// reflection `i` with that pattern still: `min(d + 1, S - i) + i + 1` columns instead
+/// of `2 S - i` (for the 4x2 model 4, 5, 5, 5 instead of 8, 7, 6, 5).
+#[inline(always)]
+fn compress_kinematic<T: Real, const S: usize>(
+    tl: &SMatrix<T, S, S>,
+    q_sqrt: &SMatrix<T, S, S>,
+) -> SMatrix<T, S, S> {
+    compress_kinematic_by(tl, q_sqrt, |i| (S / 2 + i + 1).min(S))
+}
+
+/// [`compress_kinematic`] with the end `hi(i)` of row `i`'s columns in `T L` given (a
+/// constant function of the row, folded at compile time).
+#[inline(always)]
+fn compress_kinematic_by<T: Real, const S: usize>(
+    tl: &SMatrix<T, S, S>,
+    q_sqrt: &SMatrix<T, S, S>,
+    hi: impl Fn(usize) -> usize + Copy,
+) -> SMatrix<T, S, S> {
+    // Row-major copies: a[r] is row r of T L, b[r] of Q^{1/2}.
+    let mut a = [[T::zero(); S]; S];
+    let mut b = [[T::zero(); S]; S];
+    for r in 0..S {
+        for j in 0..S {
+            a[r][j] = tl[(r, j)];
+            b[r][j] = q_sqrt[(r, j)];
+        }
+    }
+    let mut l = SMatrix::<T, S, S>::zeros();
+    // One call per row with the row as a constant, so that every column range is known
+    // at compile time and the loops unroll (with a runtime row index they did not, and
+    // the skipped columns cost more than they saved).
+    macro_rules! rows {
+        ($($i:literal)*) => {
+            $(
+                if $i < S {
+                    reflect_kinematic_row::<T, S, $i>(&mut a, &mut b, &mut l, hi($i));
+                }
+            )*
+        };
+    }
+    rows!(0 1 2 3 4 5 6 7 8 9 10 11);
+    l
+}
+
+/// Reflection `I` of [`compress_kinematic`]: row `I`'s columns `a[I][I..hi]` and
+/// `b[I][..=I]` (`hi = min(d + I + 1, S)` there) mapped onto column `I`, as in [`compress`]
+/// (`I - v vᵀ / d` with `v = x - α e_I`, `α = -sign(x0) ‖x‖`, `d = σ + |x0| ‖x‖`, each
+/// row's dot with `x` taken before the square root); column `I` of `l` written.
+#[inline(always)]
+fn reflect_kinematic_row<T: Real, const S: usize, const I: usize>(
+    a: &mut [[T; S]; S],
+    b: &mut [[T; S]; S],
+    l: &mut SMatrix<T, S, S>,
+    hi: usize,
+) {
+    let xa = a[I];
+    let xb = b[I];
+    let dot = |ra: &[T; S], rb: &[T; S]| {
+        let (mut sa, mut sb) = (T::zero(), T::zero());
+        for j in I..hi {
+            sa += ra[j] * xa[j];
+        }
+        for j in 0..=I {
+            sb += rb[j] * xb[j];
+        }
+        sa + sb
+    };
+    let sigma = dot(&xa, &xb);
+    let mut dots = [T::zero(); S];
+    for r in (I + 1)..S {
+        dots[r] = dot(&a[r], &b[r]);
+    }
+    let x0 = xa[I];
+    let norm = sigma.sqrt();
+    let alpha = if x0 > T::zero() { -norm } else { norm };
+    let denom = sigma + x0.abs() * norm;
+    l[(I, I)] = alpha.abs();
+    let sign = if alpha < T::zero() {
+        -T::one()
+    } else {
+        T::one()
+    };
+    if denom > T::zero() {
+        let mut va = xa;
+        va[I] = x0 - alpha;
+        let inv = T::one() / denom;
+        for r in (I + 1)..S {
+            let w = (dots[r] - alpha * a[r][I]) * inv;
+            for j in I..hi {
+                a[r][j] -= w * va[j];
+            }
+            for j in 0..=I {
+                b[r][j] -= w * xb[j];
+            }
+        }
+    }
+    for r in (I + 1)..S {
+        l[(r, I)] = a[r][I] * sign;
     }
 }
 
@@ -229,10 +370,12 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
+    prior_lower: bool,
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-    let (posterior, u) = update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, fix, step)?;
+    let (posterior, u) =
+        update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, prior_lower, fix, step)?;
     match u {
         Some(u) => Ok((posterior, u)),
         // SCORE = true always returns the update.
@@ -245,12 +388,14 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
 
 /// The array update; with `SCORE` also the [`Update`] (the posterior's `L Lᵀ`, the
 /// innovation covariance and the log-likelihood term), without it only the factored
-/// posterior (the same, bit for bit) and the same errors.
+/// posterior (the same, bit for bit) and the same errors. `prior_lower`: the caller
+/// knows the prior factor is lower triangular (a prediction's); else it is checked.
 #[inline(always)]
 fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
+    prior_lower: bool,
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)> {
@@ -273,7 +418,16 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         });
         return Ok((*prior, u));
     }
-    let (a11, mut a21, a22, innovation) = reflect_array(model, r_sqrt, prior, fix, full, step)?;
+    let (a11, cl, innovation) = pre_array_top(model, r_sqrt, prior, fix, full, step)?;
+    // The paper's structure (`C = [I 0]`) with a lower-triangular prior factor (every
+    // predicted one is) takes the reduced array; anything else the full one. Both give
+    // the same post-array blocks up to rounding (`tests/square_root_paper.rs`).
+    let lower = model.structure.positions && (prior_lower || is_lower_triangular(&prior.sqrt_cov));
+    let (a11, mut a21, a22) = if lower {
+        reflect_positions(a11, &cl, &prior.sqrt_cov)
+    } else {
+        reflect_array(a11, &cl, &prior.sqrt_cov)
+    };
     // Post-array [[S^{1/2}, 0], [K̄, L⁺]]: S^{1/2} S^{T/2} = C P⁻ Cᵀ + R,
     // K̄ = P⁻ Cᵀ S^{-T/2} (so K = K̄ S^{-1/2}), L⁺ L⁺ᵀ = P⁺. Positive diagonal by a
     // sign flip of columns (orthogonal).
@@ -321,16 +475,23 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         }
         return Ok((posterior, None));
     }
-    let mut ln_det = T::zero();
+    // ½ ln det S: one logarithm of the diagonal's product unless the product leaves the
+    // floating-point range (as `SmallCholesky::ln_determinant`).
+    let mut prod = T::one();
     for i in 0..M {
-        ln_det += s_sqrt[(i, i)].ln();
+        prod *= s_sqrt[(i, i)];
     }
+    let ln_det = if prod > c(1e-280) && prod < c(1e280) {
+        prod.ln()
+    } else {
+        (0..M).fold(T::zero(), |s, i| s + s_sqrt[(i, i)].ln())
+    };
     let log_likelihood =
         -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
     if !(log_likelihood + mean.sum()).is_finite() || !a22.iter().all(|x| x.is_finite()) {
         return Err(overflow(step));
     }
-    let mut innovation_cov = gram(&s_sqrt);
+    let mut innovation_cov = gram_lower(&s_sqrt);
     if !full {
         let obs = fix.observed();
         for j in 0..M {
@@ -341,7 +502,10 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         }
     }
     let u = Update {
-        posterior: posterior.to_gaussian(),
+        posterior: Gaussian {
+            mean,
+            cov: if lower { gram_lower(&a22) } else { gram(&a22) },
+        },
         innovation,
         innovation_cov,
         nis,
@@ -358,27 +522,28 @@ fn overflow(step: Option<usize>) -> Error {
     }
 }
 
-/// The post-array blocks `(A11, A21, A22)` and the innovation (zero in lost components)
-/// of the update of `prior` with `fix`, for any `C` and factor: the pre-array
-/// `[[R^{1/2}, C L⁻], [0, L⁻]]` lower-triangularised by `M` Householder reflections.
+/// The top block row of the update's pre-array `[[R^{1/2}, C L⁻], [0, L⁻]]`: `R^{1/2}`
+/// (of the observed block), `C L⁻`, and the innovation, for any `C`. A lost component
+/// `j` gets the row `[e_j, 0]` (a unit, uncorrelated measurement of nothing), which the
+/// reflections leave as it is: exactly the reduced measurement equation.
 #[inline(always)]
 #[allow(clippy::type_complexity)]
-fn reflect_array<T: Real, const S: usize, const M: usize>(
+fn pre_array_top<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
     fix: &Fix<T, M>,
     full: bool,
     step: Option<usize>,
-) -> Result<(
-    SMatrix<T, M, M>,
-    SMatrix<T, S, M>,
-    SMatrix<T, S, S>,
-    SVector<T, M>,
-)> {
+) -> Result<(SMatrix<T, M, M>, SMatrix<T, M, S>, SVector<T, M>)> {
     let l = &prior.sqrt_cov;
     // C L⁻ (M x S) and the predicted measurement C m⁻.
     let (mut cl, predicted_y): (SMatrix<T, M, S>, SVector<T, M>) = match model.structure.selection {
+        // `C = [I 0]`: the selection's indices known at compile time.
+        _ if model.structure.positions => (
+            SMatrix::from_fn(|i, j| l[(i, j)]),
+            SVector::from_fn(|i, _| prior.mean[i]),
+        ),
         Some(sel) => (
             SMatrix::from_fn(|i, j| l[(sel[i], j)]),
             SVector::from_fn(|i, _| prior.mean[sel[i]]),
@@ -414,6 +579,102 @@ fn reflect_array<T: Real, const S: usize, const M: usize>(
             step,
         })?
     };
+    Ok((a11, cl, innovation))
+}
+
+/// Lower-triangularises the pre-array's rows `0..M` (`[top_l | top_r]` over
+/// `[bot_l | bot_r]`) by `M` Householder reflections from the right: row `i`'s acts on
+/// column `i` of the left block column (the entries right of the diagonal there are
+/// zero, `R^{1/2}` being lower triangular) and on the whole right block column:
+/// `v = (x0 - α, top_r[i])`, `vᵀv = 2 (σ + |x0| ‖x‖)`. The right block column of the
+/// top rows comes out zero.
+#[inline(always)]
+fn reflect_top_rows<T: Real, const M: usize, const W: usize, const B: usize>(
+    top_l: &mut [[T; M]; M],
+    top_r: &mut [[T; W]; M],
+    bot_l: &mut [[T; M]; B],
+    bot_r: &mut [[T; W]; B],
+) {
+    // One call per row with the row as a constant (see `compress_kinematic`); beyond 12
+    // measured components, a loop.
+    if M > 12 {
+        for i in 0..M {
+            reflect_top_row(i, top_l, top_r, bot_l, bot_r);
+        }
+        return;
+    }
+    macro_rules! rows {
+        ($($i:literal)*) => {
+            $(
+                if $i < M {
+                    reflect_top_row($i, top_l, top_r, bot_l, bot_r);
+                }
+            )*
+        };
+    }
+    rows!(0 1 2 3 4 5 6 7 8 9 10 11);
+}
+
+/// Reflection `i` of [`reflect_top_rows`].
+#[inline(always)]
+fn reflect_top_row<T: Real, const M: usize, const W: usize, const B: usize>(
+    i: usize,
+    top_l: &mut [[T; M]; M],
+    top_r: &mut [[T; W]; M],
+    bot_l: &mut [[T; M]; B],
+    bot_r: &mut [[T; W]; B],
+) {
+    let x0 = top_l[i][i];
+    let vr = [top_r[i]];
+    let sigma = x0 * x0 + dot_from(&vr, &vr, 0);
+    // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
+    let mut dots_top = [T::zero(); M];
+    for r in (i + 1)..M {
+        dots_top[r] = top_l[r][i] * x0 + dot_from(&[top_r[r]], &vr, 0);
+    }
+    let mut dots_bot = [T::zero(); B];
+    for r in 0..B {
+        dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
+    }
+    let norm = sigma.sqrt();
+    let alpha = if x0 > T::zero() { -norm } else { norm };
+    let denom = sigma + x0.abs() * norm;
+    top_l[i][i] = alpha;
+    top_r[i] = [T::zero(); W];
+    if denom == T::zero() {
+        return;
+    }
+    let v0 = x0 - alpha;
+    let inv = T::one() / denom;
+    let vr = vr[0];
+    let reflect = |left: &mut T, right: &mut [T; W], dot: T| {
+        let w = (dot - alpha * *left) * inv;
+        *left -= w * v0;
+        for j in 0..W {
+            right[j] -= w * vr[j];
+        }
+    };
+    for r in (i + 1)..M {
+        let (left, right) = (&mut top_l[r][i], &mut top_r[r]);
+        reflect(left, right, dots_top[r]);
+    }
+    for r in 0..B {
+        let (left, right) = (&mut bot_l[r][i], &mut bot_r[r]);
+        reflect(left, right, dots_bot[r]);
+    }
+}
+
+/// The post-array blocks `(A11, A21, A22)` of the update for any `C` and prior factor
+/// `l`: the pre-array `[[R^{1/2}, C L⁻], [0, L⁻]]` (`a11 = R^{1/2}`, `cl = C L⁻` from
+/// [`pre_array_top`]) lower-triangularised by `M` Householder reflections. `A22` need
+/// not be triangular.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reflect_array<T: Real, const S: usize, const M: usize>(
+    a11: SMatrix<T, M, M>,
+    cl: &SMatrix<T, M, S>,
+    l: &SMatrix<T, S, S>,
+) -> (SMatrix<T, M, M>, SMatrix<T, S, M>, SMatrix<T, S, S>) {
     // Row-major copies of the blocks: top rows [a11 | cl], bottom rows [a21 | a22].
     let mut top_l = [[T::zero(); M]; M];
     let mut top_r = [[T::zero(); S]; M];
@@ -432,49 +693,7 @@ fn reflect_array<T: Real, const S: usize, const M: usize>(
             bot_r[r][j] = l[(r, j)];
         }
     }
-    // Row i's reflection acts on column i of the first block column (the entries of row
-    // i right of the diagonal there are zero, R^{1/2} being lower triangular) and on
-    // the whole second block column: v = (x0 - α, C L⁻ row i), vᵀv = 2 (σ + |x0| ‖x‖).
-    for i in 0..M {
-        let x0 = top_l[i][i];
-        let vr = [top_r[i]];
-        let sigma = x0 * x0 + dot_from(&vr, &vr, 0);
-        // r·v = r·x - α r_i, the dot with x before the square root (as in `compress`).
-        let mut dots_top = [T::zero(); M];
-        for r in (i + 1)..M {
-            dots_top[r] = top_l[r][i] * x0 + dot_from(&[top_r[r]], &vr, 0);
-        }
-        let mut dots_bot = [T::zero(); S];
-        for r in 0..S {
-            dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
-        }
-        let norm = sigma.sqrt();
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        let denom = sigma + x0.abs() * norm;
-        top_l[i][i] = alpha;
-        top_r[i] = [T::zero(); S];
-        if denom == T::zero() {
-            continue;
-        }
-        let v0 = x0 - alpha;
-        let inv = T::one() / denom;
-        let vr = vr[0];
-        let reflect = |left: &mut T, right: &mut [T; S], dot: T| {
-            let w = (dot - alpha * *left) * inv;
-            *left -= w * v0;
-            for j in 0..S {
-                right[j] -= w * vr[j];
-            }
-        };
-        for r in (i + 1)..M {
-            let (left, right) = (&mut top_l[r][i], &mut top_r[r]);
-            reflect(left, right, dots_top[r]);
-        }
-        for r in 0..S {
-            let (left, right) = (&mut bot_l[r][i], &mut bot_r[r]);
-            reflect(left, right, dots_bot[r]);
-        }
-    }
+    reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
     let mut a11 = SMatrix::<T, M, M>::zeros();
     for r in 0..M {
         for j in 0..M {
@@ -491,7 +710,179 @@ fn reflect_array<T: Real, const S: usize, const M: usize>(
             a22[(r, j)] = bot_r[r][j];
         }
     }
-    Ok((a11, a21, a22, innovation))
+    (a11, a21, a22)
+}
+
+/// Whether a square matrix is lower triangular (every entry right of the diagonal
+/// exactly zero).
+#[inline(always)]
+fn is_lower_triangular<T: Real, const S: usize>(l: &SMatrix<T, S, S>) -> bool {
+    let mut zero = true;
+    for j in 1..S {
+        for i in 0..j {
+            zero &= l[(i, j)] == T::zero();
+        }
+    }
+    zero
+}
+
+/// The post-array blocks `(A11, A21, A22)` of the update when `C = [I 0]` (`S = 2 M`,
+/// the paper's position radar) and the prior factor `l` is lower triangular; `A22` comes
+/// out lower triangular.
+///
+/// # Math
+///
+/// `C L⁻ = [F, 0]` with `F` the leading `M x M` block of `L⁻` (lower triangular), so the
+/// full pre-array's reflections mix only its first `2 M` columns and act on the bottom
+/// rows `[0, X, Y]` (`X = L⁻[:, ..M]`, `Y = L⁻[:, M..]`) through the reduced array
+///
+/// ```text
+/// [[R^{1/2}, F], [0, I_M]] Θ = [[S^{1/2}, 0], [K̄₂, N]]     (Θ orthogonal, 2M x 2M)
+/// ```
+///
+/// as `[0, X] Θ = [X K̄₂, X N]`: `K̄ = X K̄₂`, `L⁺ = [X N, Y]`. Reflecting the reduced
+/// array's bottom rows too (its `N` block, columns the top rows no longer touch) makes
+/// `N` lower triangular, hence `L⁺`: the next prediction starts from a triangular
+/// factor and the next update comes back here. `2 M` reflections of `2 M` columns
+/// instead of `M` of `M + S` over `M + S` rows.
+///
+/// # References
+///
+/// M. Morf, T. Kailath, IEEE TAC 20(4), 1975 (the array form); the reduction is the
+/// block structure of the pre-array (Kailath, Sayed, Hassibi, *Linear Estimation*,
+/// 2000, sec. 12.3, on exploiting zero patterns of array algorithms).
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reflect_positions<T: Real, const S: usize, const M: usize>(
+    a11: SMatrix<T, M, M>,
+    cl: &SMatrix<T, M, S>,
+    l: &SMatrix<T, S, S>,
+) -> (SMatrix<T, M, M>, SMatrix<T, S, M>, SMatrix<T, S, S>) {
+    let (a11, k2, n) = reduced_array(a11, cl);
+    let (a21, a22) = positions_post(l, &k2, &n);
+    (a11, a21, a22)
+}
+
+/// The reduced array `[[R^{1/2}, F], [0, I_M]]` of [`reflect_positions`] lower
+/// triangularised: `(S^{1/2}` up to column signs`, K̄₂, N)`, `N` lower triangular with a
+/// non-negative diagonal.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn reduced_array<T: Real, const S: usize, const M: usize>(
+    a11: SMatrix<T, M, M>,
+    cl: &SMatrix<T, M, S>,
+) -> (SMatrix<T, M, M>, SMatrix<T, M, M>, SMatrix<T, M, M>) {
+    let mut top_l = [[T::zero(); M]; M];
+    let mut top_r = [[T::zero(); M]; M];
+    let mut bot_l = [[T::zero(); M]; M];
+    let mut bot_r = [[T::zero(); M]; M];
+    for r in 0..M {
+        for j in 0..M {
+            top_l[r][j] = a11[(r, j)];
+            // F (a lost component's row zeroed by `pre_array_top`); right of column M,
+            // C L⁻ is zero.
+            top_r[r][j] = cl[(r, j)];
+        }
+        bot_r[r][r] = T::one();
+    }
+    reflect_top_rows(&mut top_l, &mut top_r, &mut bot_l, &mut bot_r);
+    // N: the bottom rows' right block, reflected on its own (the top rows are zero
+    // there now).
+    let n = tria_square(bot_r);
+    (
+        SMatrix::from_fn(|i, j| top_l[i][j]),
+        SMatrix::from_fn(|i, j| bot_l[i][j]),
+        n,
+    )
+}
+
+/// [`compress`]`([A])` of one square block held by rows, one reflection per row as a
+/// constant (see [`compress_kinematic`]); the last row's is its entry's absolute value.
+#[inline(always)]
+fn tria_square<T: Real, const M: usize>(mut rows: [[T; M]; M]) -> SMatrix<T, M, M> {
+    let mut l = SMatrix::<T, M, M>::zeros();
+    if M > 12 {
+        return compress([SMatrix::<T, M, M>::from_fn(|i, j| rows[i][j])]);
+    }
+    macro_rules! rows {
+        ($($i:literal)*) => {
+            $(
+                if $i < M {
+                    tria_square_row::<T, M, $i>(&mut rows, &mut l);
+                }
+            )*
+        };
+    }
+    rows!(0 1 2 3 4 5 6 7 8 9 10 11);
+    l
+}
+
+/// Reflection `I` of [`tria_square`]: row `I`'s columns `I..M` onto column `I`, as in
+/// [`compress`].
+#[inline(always)]
+fn tria_square_row<T: Real, const M: usize, const I: usize>(
+    rows: &mut [[T; M]; M],
+    l: &mut SMatrix<T, M, M>,
+) {
+    let x = rows[I];
+    let x0 = x[I];
+    if I + 1 == M {
+        // One column: the reflection is a sign.
+        l[(I, I)] = x0.abs();
+        return;
+    }
+    let dot = |r: &[T; M]| {
+        let mut s = T::zero();
+        for j in I..M {
+            s += r[j] * x[j];
+        }
+        s
+    };
+    let sigma = dot(&x);
+    let mut dots = [T::zero(); M];
+    for r in (I + 1)..M {
+        dots[r] = dot(&rows[r]);
+    }
+    let norm = sigma.sqrt();
+    let alpha = if x0 > T::zero() { -norm } else { norm };
+    let denom = sigma + x0.abs() * norm;
+    l[(I, I)] = alpha.abs();
+    let sign = if alpha < T::zero() {
+        -T::one()
+    } else {
+        T::one()
+    };
+    if denom > T::zero() {
+        let mut v = x;
+        v[I] = x0 - alpha;
+        let inv = T::one() / denom;
+        for r in (I + 1)..M {
+            let w = (dots[r] - alpha * rows[r][I]) * inv;
+            for j in I..M {
+                rows[r][j] -= w * v[j];
+            }
+        }
+    }
+    for r in (I + 1)..M {
+        l[(r, I)] = rows[r][I] * sign;
+    }
+}
+
+/// `(X K̄₂, [X N, Y])` for the lower-triangular `l = [X, Y]` and the lower-triangular
+/// `N`. The products run over whole (fixed) ranges: the terms with `X[i, k]`, `k > i`,
+/// or `N[k, j]`, `k < j`, are exact zeros, so `X N` comes out exactly lower triangular.
+#[inline(always)]
+fn positions_post<T: Real, const S: usize, const M: usize>(
+    l: &SMatrix<T, S, S>,
+    k2: &SMatrix<T, M, M>,
+    n: &SMatrix<T, M, M>,
+) -> (SMatrix<T, S, M>, SMatrix<T, S, S>) {
+    let x = l.fixed_columns::<M>(0);
+    let a21 = x * k2;
+    let xn = x * n;
+    let mut a22 = *l;
+    a22.fixed_columns_mut::<M>(0).copy_from(&xn);
+    (a21, a22)
 }
 
 /// The [`crate::CovarianceUpdate::SquareRoot`] update of an unfactored prior, as
@@ -511,7 +902,7 @@ pub(crate) fn update_gaussian<T: Real, const S: usize, const M: usize>(
         mean: prior.mean,
         sqrt_cov: psd_sqrt(&prior.cov),
     };
-    update_sqrt(model, &r_sqrt, &factored, fix, step).map(|(_, u)| u)
+    update_sqrt(model, &r_sqrt, &factored, false, fix, step).map(|(_, u)| u)
 }
 
 /// The output of the square-root batch filter: the same [`FilterOutput`] as the other
@@ -573,6 +964,14 @@ impl<T: Real, const S: usize> SquareRootOutput<T, S> {
 /// measurement equation, as in the other forms. A singular `Q` is factored exactly by
 /// [`crate::psd_sqrt`].
 ///
+/// With the paper's structure (`C = [I 0]`, `T = [[I, a I], [0, b I]]`, a Cholesky
+/// `Q^{1/2}`) the same arrays are reduced to their non-zero blocks: the update reflects
+/// the `2M x 2M` array `[[R^{1/2}, F], [0, I]]` (`F` the leading block of `L⁻`) and keeps
+/// the posterior factor lower triangular, and the prediction reflects only the columns
+/// of `[T L, Q^{1/2}]` that a triangular `L` can fill. The results are those of the full
+/// arrays to rounding (`tests/square_root_paper.rs`); any other model, or a factor that
+/// is not triangular, takes the full arrays.
+///
 /// # References
 ///
 /// P. G. Kaminski, A. E. Bryson, S. F. Schmidt, "Discrete square root filtering: a survey
@@ -583,6 +982,8 @@ impl<T: Real, const S: usize> SquareRootOutput<T, S> {
 pub struct SquareRootFilter<'a, T: Real, const S: usize, const M: usize> {
     model: &'a LinearGaussian<T, S, M>,
     noise: NoiseFactors<T, S, M>,
+    /// Whether `noise.process` is lower triangular (a Cholesky factor of `Q`).
+    process_lower: bool,
 }
 
 impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> {
@@ -592,9 +993,11 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     ///
     /// As [`NoiseFactors::of`].
     pub fn new(model: &'a LinearGaussian<T, S, M>) -> Result<Self> {
+        let noise = NoiseFactors::of(model)?;
         Ok(Self {
             model,
-            noise: NoiseFactors::of(model)?,
+            noise,
+            process_lower: is_lower_triangular(&noise.process),
         })
     }
 
@@ -612,7 +1015,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// triangular.
     #[inline]
     pub fn predict(&self, state: &SqrtGaussian<T, S>) -> SqrtGaussian<T, S> {
-        predict_sqrt(self.model, &self.noise.process, state)
+        predict_sqrt(self.model, &self.noise.process, self.process_lower, state)
     }
 
     /// One measurement update of the factored prior with `fix`: the factored posterior,
@@ -630,7 +1033,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         prior: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-        update_sqrt(self.model, &self.noise.obs, prior, fix, None)
+        update_sqrt(self.model, &self.noise.obs, prior, false, fix, None)
     }
 
     /// Predict then update.
@@ -644,7 +1047,15 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         state: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-        self.update(&self.predict(state), fix)
+        // A prediction's factor is lower triangular.
+        update_sqrt(
+            self.model,
+            &self.noise.obs,
+            &self.predict(state),
+            true,
+            fix,
+            None,
+        )
     }
 
     /// [`SquareRootFilter::update`] returning only the factored posterior: neither
@@ -662,7 +1073,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         prior: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<SqrtGaussian<T, S>> {
-        update_sqrt_scored::<T, S, M, false>(self.model, &self.noise.obs, prior, fix, None)
+        update_sqrt_scored::<T, S, M, false>(self.model, &self.noise.obs, prior, false, fix, None)
             .map(|(posterior, _)| posterior)
     }
 
@@ -679,7 +1090,16 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         state: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<SqrtGaussian<T, S>> {
-        self.update_lean(&self.predict(state), fix)
+        // A prediction's factor is lower triangular.
+        update_sqrt_scored::<T, S, M, false>(
+            self.model,
+            &self.noise.obs,
+            &self.predict(state),
+            true,
+            fix,
+            None,
+        )
+        .map(|(posterior, _)| posterior)
     }
 
     /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
@@ -804,11 +1224,12 @@ pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: Step
                 }
             },
         };
-        let mut predicted = predict_sqrt(model, &factors.process, &state);
+        let q_lower = is_lower_triangular(&factors.process);
+        let mut predicted = predict_sqrt(model, &factors.process, q_lower, &state);
         if let Some(b) = models.input(k) {
             predicted.mean += b;
         }
-        let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, fix, Some(k))?;
+        let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, true, fix, Some(k))?;
         total += u.log_likelihood;
         out.predicted.push(predicted.to_gaussian());
         out.filtered.push(u.posterior);
@@ -1267,5 +1688,199 @@ impl<T: Real, const S: usize> SqrtBackwardSampler<T, S> {
         let mut out = Vec::with_capacity(self.offsets.len());
         self.draw_into(rng, &mut out);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The reduced (paper-structure) update's post-array blocks against a dense
+    //! covariance-form oracle (`P⁺ = P - P Cᵀ S⁻¹ C P` with an explicit inverse, over
+    //! the observed rows only) and against the full array's; every check is invariant
+    //! under the column signs a factor may carry. Negative control: the same check on a
+    //! reduced update that drops the cross terms of `X N` fails.
+
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use crate::{ContinuousModel, position_observation};
+    use nalgebra::{DMatrix, Matrix2, Matrix4, Vector2, Vector4};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    type Blocks = (Matrix2<f64>, SMatrix<f64, 4, 2>, Matrix4<f64>);
+    type Variant = fn(Matrix2<f64>, &SMatrix<f64, 2, 4>, &Matrix4<f64>) -> Blocks;
+
+    /// Agreement bound, relative to the largest entry: rounding of a 4x4 problem with
+    /// conditioning up to about 1e4 (`R` down to 1e-2 against priors up to 1e2); the
+    /// worst seen is about 4e-15 (seeds 14 and 15), the wrong variants about 1.
+    const REL: f64 = 1e-12;
+
+    /// The reduced update with the cross terms `X[i, k] N[k, j]` (`k > j`) dropped from
+    /// `L⁺ = [X N, Y]`: the obvious slip in assembling it.
+    fn dropped_cross_term(a11: Matrix2<f64>, cl: &SMatrix<f64, 2, 4>, l: &Matrix4<f64>) -> Blocks {
+        let (a11, k2, n) = reduced_array(a11, cl);
+        let (a21, mut a22) = positions_post(l, &k2, &n);
+        for i in 0..4 {
+            for j in 0..2 {
+                a22[(i, j)] = if i >= j { l[(i, j)] * n[(j, j)] } else { 0.0 };
+            }
+        }
+        (a11, a21, a22)
+    }
+
+    fn rel_err<const R: usize, const C: usize>(
+        a: &SMatrix<f64, R, C>,
+        b: &SMatrix<f64, R, C>,
+    ) -> f64 {
+        (a - b).amax() / b.amax().max(1e-300)
+    }
+
+    /// The worst relative error of `variant`'s innovation covariance, mean and posterior
+    /// covariance against the dense oracle over `cases` random paper-structure updates
+    /// (a random lower-triangular prior factor; full fixes, one or the other component
+    /// lost), and whether every `A22` was lower triangular.
+    fn worst(variant: Variant, cases: usize, seed: u64) -> (f64, bool) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut err = 0f64;
+        let mut lower = true;
+        for case in 0..cases {
+            let b = Matrix2::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let r = b * b.transpose() + Matrix2::identity() * rng.random_range(0.01..10.0);
+            let model = LinearGaussian::from_continuous(
+                &ContinuousModel::viscous(rng.random_range(0.0..1.0), 0.5).unwrap(),
+                1.0,
+                position_observation().unwrap(),
+                r,
+            )
+            .unwrap();
+            let a = Matrix4::from_fn(|_, _| rng.random_range(-3.0..3.0));
+            let p = a * a.transpose() + Matrix4::identity() * 0.1;
+            let prior = SqrtGaussian {
+                mean: Vector4::from_fn(|_, _| rng.random_range(-50.0..50.0)),
+                sqrt_cov: lower_cholesky(&p).unwrap(),
+            };
+            let y = Vector2::from_fn(|_, _| rng.random_range(-60.0..60.0));
+            let fix = match case % 3 {
+                0 => Fix::full(y),
+                1 => Fix::partial([Some(y[0]), None]),
+                _ => Fix::partial([None, Some(y[1])]),
+            };
+            let noise = NoiseFactors::of(&model).unwrap();
+            let (a11, cl, nu) =
+                pre_array_top(&model, &noise.obs, &prior, &fix, fix.is_full(), None).unwrap();
+            let (a11, a21, a22) = variant(a11, &cl, &prior.sqrt_cov);
+            lower &= is_lower_triangular(&a22);
+            // Dense oracle over the observed rows.
+            let obs: Vec<usize> = (0..2).filter(|&j| fix.observed()[j]).collect();
+            let c = DMatrix::from_fn(obs.len(), 4, |i, j| if j == obs[i] { 1.0 } else { 0.0 });
+            let rr = DMatrix::from_fn(obs.len(), obs.len(), |i, j| r[(obs[i], obs[j])]);
+            let pd = DMatrix::from_fn(4, 4, |i, j| p[(i, j)]);
+            let s = &c * &pd * c.transpose() + rr;
+            let k = &pd * c.transpose() * s.clone().try_inverse().unwrap();
+            let nu_obs = DMatrix::from_fn(obs.len(), 1, |i, _| y[obs[i]] - prior.mean[obs[i]]);
+            let mean = prior.mean + Vector4::from_fn(|i, _| (&k * &nu_obs)[(i, 0)]);
+            let post = &pd - &k * &s * k.transpose();
+            let post = Matrix4::from_fn(|i, j| post[(i, j)]);
+            // The array's: S = A11 A11ᵀ on the observed block (the lost rows are units),
+            // m = m⁻ + A21 A11⁻¹ ν (invariant under column signs), P⁺ = A22 A22ᵀ.
+            let s_arr = a11 * a11.transpose();
+            for (i, &oi) in obs.iter().enumerate() {
+                for (j, &oj) in obs.iter().enumerate() {
+                    err = err.max((s_arr[(oi, oj)] - s[(i, j)]).abs() / s.amax());
+                }
+            }
+            let mean_arr = prior.mean + a21 * a11.try_inverse().unwrap() * nu;
+            err = err.max(rel_err(&mean_arr, &mean));
+            err = err.max(rel_err(&(a22 * a22.transpose()), &post));
+        }
+        (err, lower)
+    }
+
+    #[test]
+    fn reduced_update_matches_the_dense_oracle_and_keeps_the_factor_triangular() {
+        let (err, lower) = worst(reflect_positions::<f64, 4, 2>, 3000, 14);
+        assert!(err <= REL, "reduced array: {err}");
+        assert!(
+            lower,
+            "a posterior factor of the reduced array is not triangular"
+        );
+        // The full array on the same cases (its A22 is not triangular).
+        let (err, lower) = worst(reflect_array::<f64, 4, 2>, 3000, 14);
+        assert!(err <= REL, "full array: {err}");
+        assert!(!lower);
+    }
+
+    /// The worst relative difference between `predict`'s factor and the Cholesky factor
+    /// of the formed `P⁻ = (T L)(T L)ᵀ + Q` (unique with a positive diagonal; nalgebra's
+    /// decomposition, an independent implementation), over random paper-structure
+    /// models and lower-triangular factors; and whether every factor was triangular.
+    fn worst_predict(predict: fn(&Matrix4<f64>, &Matrix4<f64>) -> Matrix4<f64>) -> (f64, bool) {
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let mut err = 0f64;
+        let mut lower = true;
+        for _ in 0..3000 {
+            let model = LinearGaussian::<f64, 4, 2>::from_continuous(
+                &ContinuousModel::viscous(rng.random_range(0.0..1.0), rng.random_range(0.01..5.0))
+                    .unwrap(),
+                rng.random_range(0.1..3.0),
+                position_observation().unwrap(),
+                Matrix2::identity(),
+            )
+            .unwrap();
+            assert!(model.transition_is_kinematic());
+            let q_sqrt = NoiseFactors::of(&model).unwrap().process;
+            assert!(is_lower_triangular(&q_sqrt));
+            let a = Matrix4::from_fn(|_, _| rng.random_range(-3.0..3.0));
+            let l = lower_cholesky(&(a * a.transpose() + Matrix4::identity() * 0.1)).unwrap();
+            let tl = model.transition_times(&l);
+            let p = tl * tl.transpose() + model.process_cov();
+            let exact = nalgebra::Cholesky::new(p).unwrap().l();
+            let got = predict(&tl, &q_sqrt);
+            lower &= is_lower_triangular(&got);
+            err = err.max(rel_err(&got, &exact));
+        }
+        (err, lower)
+    }
+
+    #[test]
+    fn kinematic_prediction_is_the_cholesky_factor_of_the_predicted_covariance() {
+        let (err, lower) = worst_predict(compress_kinematic);
+        assert!(err <= REL, "kinematic array: {err}");
+        assert!(lower);
+        let (err, _) = worst_predict(|tl, q| compress([*tl, *q]));
+        assert!(err <= REL, "dense array: {err}");
+        // The path `predict_sqrt` takes for these models.
+        let model = LinearGaussian::<f64, 4, 2>::position_radar(
+            &ContinuousModel::viscous(0.1, 0.5).unwrap(),
+            1.0,
+            4.0,
+        )
+        .unwrap();
+        let q_sqrt = NoiseFactors::of(&model).unwrap().process;
+        let state = SqrtGaussian {
+            mean: Vector4::new(1.0, 2.0, 3.0, 4.0),
+            sqrt_cov: lower_cholesky(&Matrix4::from_diagonal(&Vector4::new(9.0, 4.0, 1.0, 2.0)))
+                .unwrap(),
+        };
+        let tl = model.transition_times(&state.sqrt_cov);
+        assert_eq!(
+            predict_sqrt(&model, &q_sqrt, true, &state).sqrt_cov,
+            compress_kinematic(&tl, &q_sqrt)
+        );
+    }
+
+    #[test]
+    fn prediction_check_rejects_a_kinematic_array_one_column_short() {
+        // Negative control: the position rows' last column of `T L` (the `a L22` term)
+        // left out of the reflections.
+        let (err, _) =
+            worst_predict(|tl, q| compress_kinematic_by(tl, q, |i| (2 + i).min(4).max(i + 1)));
+        assert!(err > 1e3 * REL, "the short array passed: {err}");
+    }
+
+    #[test]
+    fn dense_oracle_check_rejects_a_reduced_update_without_its_cross_terms() {
+        let (err, _) = worst(dropped_cross_term, 3000, 14);
+        assert!(err > 1e3 * REL, "the dropped cross term passed: {err}");
     }
 }
