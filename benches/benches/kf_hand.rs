@@ -12,7 +12,8 @@
 //! Targets: the general step at most 1.0x `step_joseph`, the paper-structure step at most
 //! 1.0x `step_struct_cv`. The `lib_*_upper_*` sides use `CovarianceUpdate::JosephUpper`
 //! (Joseph's form evaluated on the upper triangle; since issue 14 also the default's
-//! evaluation for a dense `C`). The `sqrt_*` sides are `SquareRootFilter::step` and
+//! evaluation for a dense `C`). The `lib_paper_short_*` sides use `CovarianceUpdate::Standard`,
+//! the short form `P - K C P` of `step_struct_cv` (like for like). The `sqrt_*` sides are `SquareRootFilter::step` and
 //! `step_lean` (issue 14's target: at most 1.5x the Joseph step). `KF_AB_ONLY=1` skips the criterion group; `KF_AB_SIDES=a,b` runs
 //! only the named sides (and skips the agreement check).
 
@@ -166,6 +167,18 @@ fn lib_lean_with(
     state
 }
 
+/// `KalmanFilter::step` with [`SHORT`] (the baseline's form, like for like).
+#[inline(never)]
+fn lib_step_short(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> (Gaussian<f64, 4>, f64) {
+    lib_step_with(model, SHORT, inp)
+}
+
+/// `KalmanFilter::step_lean` with [`SHORT`].
+#[inline(never)]
+fn lib_lean_short(model: &LinearGaussian<f64, 4, 2>, inp: &Inputs) -> Gaussian<f64, 4> {
+    lib_lean_with(model, SHORT, inp)
+}
+
 /// `SquareRootFilter::step` over all fixes (the factored state carried; the `Update`
 /// with `L Lᵀ` and the log-likelihood formed each step); the final belief and the
 /// summed log-likelihood.
@@ -197,6 +210,10 @@ type Side = (&'static str, Box<dyn Fn(&Inputs)>);
 
 /// The faster evaluation of Joseph's form (not the default: other rounding).
 const UPPER: CovarianceUpdate = CovarianceUpdate::JosephUpper;
+
+/// The short form `P - K C P` of the hand-written `step_struct_cv` (issue 14, session B:
+/// the structured fast path of `CovarianceUpdate::Standard`).
+const SHORT: CovarianceUpdate = CovarianceUpdate::Standard;
 
 fn sides() -> Vec<Side> {
     vec![
@@ -267,6 +284,18 @@ fn sides() -> Vec<Side> {
             }),
         ),
         (
+            "lib_paper_short_step",
+            Box::new(|i| {
+                black_box(lib_step_short(&i.structured, i));
+            }),
+        ),
+        (
+            "lib_paper_short_lean",
+            Box::new(|i| {
+                black_box(lib_lean_short(&i.structured, i));
+            }),
+        ),
+        (
             "sqrt_paper_step",
             Box::new(|i| {
                 black_box(sqrt_step(&i.structured, i));
@@ -315,6 +344,9 @@ fn check_agreement(inp: &Inputs) {
     let (su, _) = lib_step_upper(&inp.structured, inp);
     let gul = lib_lean_upper(&inp.general, inp);
     let sul = lib_lean_upper(&inp.structured, inp);
+    let (ss, _) = lib_step_short(&inp.structured, inp);
+    let ssl = lib_lean_short(&inp.structured, inp);
+    assert_eq!(ss, ssl);
     let (qs, _) = sqrt_step(&inp.structured, inp);
     let ql = sqrt_lean(&inp.structured, inp);
     let (qg, _) = sqrt_step(&inp.general, inp);
@@ -331,6 +363,7 @@ fn check_agreement(inp: &Inputs) {
         (sl.mean, sl.cov),
         (gu.mean, gu.cov),
         (su.mean, su.cov),
+        (ss.mean, ss.cov),
     ] {
         let dm = (m - xj).amax() / xj.amax();
         let dp = (p - pj).amax() / pj.amax();
@@ -393,6 +426,8 @@ fn ab(inp: &Inputs) {
         ("lib_general_upper_lean", "hand_step_joseph"),
         ("lib_paper_upper_step", "hand_step_struct_cv"),
         ("lib_paper_upper_lean", "hand_step_struct_cv"),
+        ("lib_paper_short_step", "hand_step_struct_cv"),
+        ("lib_paper_short_lean", "hand_step_struct_cv"),
         ("sqrt_paper_step", "lib_paper_step"),
         ("sqrt_paper_lean", "lib_paper_lean"),
         ("sqrt_general_step", "lib_general_step"),

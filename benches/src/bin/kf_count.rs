@@ -12,7 +12,9 @@
 //! `benches/benches/kf_hand.rs` (`q = 0.5`, `R = 25 I`, `dt = 1`, broad prior), its noise
 //! from a fixed xorshift stream (this binary has no `rand`). Sides: `hand_joseph`,
 //! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`, and
-//! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`).
+//! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`) and
+//! `lib_{general,paper}_{step,lean}_short` (`CovarianceUpdate::Standard`, the baseline's
+//! short form).
 //!
 //! Issue 17's sides repeat one step from the fixed state of `benches/benches/nonlinear.rs`
 //! (the paper's model, a range-bearing radar about 330 m away; the same state every
@@ -84,6 +86,8 @@ fn main() {
     };
     let form = if side.ends_with("_upper") {
         CovarianceUpdate::JosephUpper
+    } else if side.ends_with("_short") {
+        CovarianceUpdate::Standard
     } else {
         CovarianceUpdate::Joseph
     };
@@ -92,7 +96,7 @@ fn main() {
         println!("{side} {steps} {out:.6e}");
         return;
     }
-    let out: f64 = match side.trim_end_matches("_upper") {
+    let out: f64 = match side.trim_end_matches("_upper").trim_end_matches("_short") {
         "hand_joseph" | "hand_struct_cv" => {
             let m = black_box(&hand);
             let (mut x, mut p) = (prior.mean, prior.cov);

@@ -594,7 +594,11 @@ pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
     match model.structure.kinematic {
-        Some((a, b)) => predict_kinematic(model, state, a, b),
+        // `b = 1` (uniform motion, `g = 0`): the same arithmetic without the products by
+        // `b`, which are exact there (`1 x = x`), so bit for bit the general branch's
+        // result (issue 14: like the hand-written `predict_cv`, which assumes it).
+        Some((a, b)) if b == T::one() => predict_kinematic::<T, S, M, true>(model, state, a, b),
+        Some((a, b)) => predict_kinematic::<T, S, M, false>(model, state, a, b),
         // A general `T`: `T P Tᵀ + Q` on the upper triangle, mirrored (issue 14: the
         // symmetrised full product rounded otherwise, with 24 more multiplications).
         None => {
@@ -616,8 +620,9 @@ pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
 /// ```
 ///
 /// computed on the upper triangle and mirrored, so the result is exactly symmetric.
+/// `UNIT` (only for `b = 1`) skips the products by `b`, which are exact there.
 #[inline]
-fn predict_kinematic<T: Real, const S: usize, const M: usize>(
+fn predict_kinematic<T: Real, const S: usize, const M: usize, const UNIT: bool>(
     model: &LinearGaussian<T, S, M>,
     state: &Gaussian<T, S>,
     a: T,
@@ -626,10 +631,11 @@ fn predict_kinematic<T: Real, const S: usize, const M: usize>(
     let d = S / 2;
     let p = &state.cov;
     let q = model.process_cov();
+    let by = |x: T| if UNIT { x } else { b * x };
     let mut mean = state.mean;
     for i in 0..d {
         mean[i] += a * state.mean[d + i];
-        mean[d + i] = b * state.mean[d + i];
+        mean[d + i] = by(state.mean[d + i]);
     }
     let mut cov = SMatrix::<T, S, S>::zeros();
     for j in 0..d {
@@ -639,9 +645,11 @@ fn predict_kinematic<T: Real, const S: usize, const M: usize>(
             let vv_ij = p[(d + i, d + j)];
             if i <= j {
                 cov[(i, j)] = p[(i, j)] + a * (pv_ij + vp_ij + a * vv_ij) + q[(i, j)];
-                cov[(d + i, d + j)] = b * b * vv_ij + q[(d + i, d + j)];
+                // (b b) v, as before: grouped as b (b v) it would round otherwise.
+                let bbv = if UNIT { vv_ij } else { b * b * vv_ij };
+                cov[(d + i, d + j)] = bbv + q[(d + i, d + j)];
             }
-            cov[(i, d + j)] = b * (pv_ij + a * vv_ij) + q[(i, d + j)];
+            cov[(i, d + j)] = by(pv_ij + a * vv_ij) + q[(i, d + j)];
         }
     }
     for j in 0..S {
@@ -776,6 +784,11 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
         )
     {
         return update_positions::<T, S, M, SCORE>(model, form, prior, fix, step);
+    }
+    if full && model.structure.positions && form == CovarianceUpdate::Standard {
+        // Issue 14: the short form on the paper's radar, like for like with the
+        // hand-written structured baseline (`crate::hot::update_positions_short`).
+        return crate::hot::update_positions_short::<T, S, M, SCORE>(model, prior, fix, step);
     }
     let p = &prior.cov;
     let r = model.obs_cov();

@@ -120,6 +120,80 @@ pub(crate) fn update_positions_upper<T: Real, const S: usize, const M: usize, co
     })
 }
 
+/// The update of [`crate::CovarianceUpdate::Standard`] (the short form `P - K C P`) for
+/// `C = [I 0]` (`S = 2 M`, the fix full and finite, checked by the caller): the
+/// like-for-like step of the hand-written baseline `hand_kf::step_struct_cv`, which uses
+/// the same form. With `C P = [A  B]` (the first `M` rows of `P`) and `S = A + R`:
+///
+/// ```text
+/// Kᵀ = S⁻¹ C P                          (M x S, by the Cholesky factor of S)
+/// m' = m + K ν,                         ν = y - m_p
+/// P'_ij = P_ij - Σ_l Kᵀ_li (C P)_lj     for i <= j, mirrored
+/// ```
+///
+/// which is the general path's `symmetrise(P - K (P Cᵀ)ᵀ)` of [`crate::filter`] with the
+/// product formed only on the upper triangle (`K C P = P Cᵀ S⁻¹ C P` is symmetric in exact
+/// arithmetic, so the mirrored upper triangle is the same matrix up to rounding; its
+/// oracle in `tests/hot_short.rs`). The short form's caveats hold (see
+/// [`crate::CovarianceUpdate::Standard`]): first-order sensitive to the gain's rounding,
+/// it cancels when `R` is tiny against `P`. The output is exactly symmetric.
+#[inline(always)]
+pub(crate) fn update_positions_short<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    model: &LinearGaussian<T, S, M>,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
+    let p = &prior.cov;
+    let r = model.obs_cov();
+    let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
+    // C P (M x S) and Kᵀ = S⁻¹ C P.
+    let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
+    let kt = chol.solve(&cp);
+    let innovation: SVector<T, M> = SVector::from_fn(|i, _| fix.value()[i] - prior.mean[i]);
+    let mut mean = prior.mean;
+    for i in 0..S {
+        let mut d = T::zero();
+        for l in 0..M {
+            d += kt[(l, i)] * innovation[l];
+        }
+        mean[i] += d;
+    }
+    // P - K C P on the upper triangle, mirrored.
+    let mut cov = *p;
+    for j in 0..S {
+        for i in 0..=j {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += kt[(l, i)] * cp[(l, j)];
+            }
+            cov[(i, j)] -= d;
+        }
+    }
+    for j in 0..S {
+        for i in (j + 1)..S {
+            cov[(i, j)] = cov[(j, i)];
+        }
+    }
+    let nis = chol.mahalanobis(&innovation);
+    let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, M, &mean, step)?;
+    Ok(Update {
+        posterior: Gaussian { mean, cov },
+        innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed: M,
+    })
+}
+
 /// `(sin d, cos d)` of a small angle by its Taylor polynomials, libm beyond `|d| <= 0.1`.
 ///
 /// The UKF's circular mean of the bearings ([`crate::Observation::weighted_mean`]) takes
