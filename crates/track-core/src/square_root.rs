@@ -1156,13 +1156,57 @@ impl<T: Real, const S: usize> SqrtBackwardSampler<T, S> {
         noise: Option<&NoiseFactors<T, S, M>>,
         filtered: &SquareRootOutput<T, S>,
     ) -> Result<()> {
-        let (n, belief) = backward_beliefs(models, filtered)?;
+        let n = filtered.len();
         self.offsets.resize(n + 1, SVector::zeros());
         self.gains.resize(n, SMatrix::zeros());
         self.sqrts.resize(n + 1, SMatrix::zeros());
+        Self::factors_into(
+            models,
+            noise,
+            filtered,
+            &mut self.offsets,
+            &mut self.gains,
+            &mut self.sqrts,
+        )
+    }
+
+    /// The backward factors of [`SqrtBackwardSampler::new`] into caller-owned buffers:
+    /// `offsets[k] = o_k` and `sqrts[k] = V_k^{1/2}` for `k = 0..n` (`m_n` and `L_n` at
+    /// `n`), `gains[k] = G_k` for `k = 0..n-1`, so that a sampler that keeps its own
+    /// buffers (`track-mcmc`'s blocked Gibbs sampler) refreshes them without allocating.
+    /// The draw is then `x_k = o_k + G_k x_{k+1} + V_k^{1/2} z`, as
+    /// [`SqrtBackwardSampler::draw_into`] makes it.
+    ///
+    /// # Errors
+    ///
+    /// As [`SqrtBackwardSampler::new`], and [`Error::DimensionMismatch`] when a buffer's
+    /// length is not `n + 1` (offsets, square roots) or `n` (gains). On error the buffers
+    /// hold a partial result.
+    pub fn factors_into<const M: usize, Ms: StepModels<T, S, M>>(
+        models: &Ms,
+        noise: Option<&NoiseFactors<T, S, M>>,
+        filtered: &SquareRootOutput<T, S>,
+        offsets: &mut [SVector<T, S>],
+        gains: &mut [SMatrix<T, S, S>],
+        sqrts: &mut [SMatrix<T, S, S>],
+    ) -> Result<()> {
+        let (n, belief) = backward_beliefs(models, filtered)?;
+        for (what, expected, found) in [
+            ("backward offsets", n + 1, offsets.len()),
+            ("backward gains", n, gains.len()),
+            ("backward square roots", n + 1, sqrts.len()),
+        ] {
+            if found != expected {
+                return Err(Error::DimensionMismatch {
+                    what,
+                    expected,
+                    found,
+                });
+            }
+        }
         let last = belief(n)?;
-        self.offsets[n] = last.mean;
-        self.sqrts[n] = last.sqrt_cov;
+        offsets[n] = last.mean;
+        sqrts[n] = last.sqrt_cov;
         let mut cached: Option<(&LinearGaussian<T, S, M>, NoiseFactors<T, S, M>)> = None;
         for k in (0..n).rev() {
             let f = belief(k)?;
@@ -1208,9 +1252,9 @@ impl<T: Real, const S: usize> SqrtBackwardSampler<T, S> {
                     },
                 ));
             }
-            self.offsets[k] = offset;
-            self.gains[k] = gain;
-            self.sqrts[k] = sqrt;
+            offsets[k] = offset;
+            gains[k] = gain;
+            sqrts[k] = sqrt;
         }
         Ok(())
     }

@@ -5,7 +5,7 @@ use nalgebra::{SMatrix, SVector};
 use rand::Rng;
 use track_core::{
     ControlInputs, CovarianceUpdate, FilterOutput, Gaussian, LinearGaussian, SmallCholesky,
-    StepModels, psd_sqrt,
+    SqrtBackwardSampler, SquareRootOutput, StepModels, filter_sqrt_steps, psd_sqrt,
 };
 
 use crate::problem::{Models, StateSpace};
@@ -49,6 +49,20 @@ use crate::{Error, Result};
 /// subspace where the posterior lives. Only `P⁻_{k+1}` must be positive definite (true
 /// whenever `P0` is and `T` is invertible).
 ///
+/// # The factored backward sampler
+///
+/// With [`CovarianceUpdate::SquareRoot`] ([`BlockedGibbs::with_covariance_update`]) the
+/// forward pass is the square-root filter ([`track_core::filter_sqrt_steps`]) and the
+/// backward factors are [`track_core::SqrtBackwardSampler`]'s, written into the same
+/// buffers: `V_k^{1/2} = tria([(I - G_k T) L_k, G_k Q^{1/2}])` from the filtered factor
+/// `L_k`, every covariance a Gram matrix. The same posterior, and the same draw for a
+/// given `z` up to rounding and the choice of square root (the factor of `V_k` is
+/// another square root than its Cholesky factor, so the paths of one seed differ);
+/// where the covariance form loses definiteness (a tiny radar variance against a huge
+/// prior with a singular `Q`) it still samples (`tests/blocked_sqrt.rs`). The buffers
+/// (the factored filter output, offsets, gains, square roots) are kept across sweeps.
+/// Not with other sensors' fixes ([`Error::Unsupported`]).
+///
 /// # References
 ///
 /// C. K. Carter and R. Kohn, "On Gibbs sampling for state space models", Biometrika
@@ -59,6 +73,9 @@ pub struct BlockedGibbs<const S: usize, const M: usize> {
     problem: StateSpace<S, M>,
     covariance_update: CovarianceUpdate,
     filtered: FilterOutput<f64, S>,
+    /// The factored forward pass's factors (empty unless the form is `SquareRoot`); its
+    /// `output` is swapped with `filtered` around each factored refresh.
+    sqrt_out: SquareRootOutput<f64, S>,
     /// `o_k`, `k = 0..n` (`o_n = m_n`).
     offsets: Vec<SVector<f64, S>>,
     /// `G_k`, `k = 0..n-1`.
@@ -86,6 +103,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
             problem,
             covariance_update: CovarianceUpdate::Joseph,
             filtered: FilterOutput::with_capacity(n),
+            sqrt_out: SquareRootOutput::default(),
             offsets: vec![SVector::zeros(); n + 1],
             gains: vec![SMatrix::zeros(); n],
             sqrts: vec![SMatrix::zeros(); n + 1],
@@ -98,6 +116,39 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
         }
         s.path[n] = s.offsets[n];
         Ok(s)
+    }
+
+    /// The same sampler with another covariance form for its forward filter, its
+    /// factors recomputed (the path is kept). `Joseph` (the default), `JosephUpper` and
+    /// `Standard` choose the Kalman filter's update, the backward factors staying in
+    /// covariance form; [`CovarianceUpdate::SquareRoot`] selects the factored sampler
+    /// (square-root filter and [`track_core::SqrtBackwardSampler`]'s factors; see the
+    /// type's documentation). The noise-learning internals' refreshes
+    /// (`refresh_with`, `backward_with`) keep the form.
+    ///
+    /// # Errors
+    ///
+    /// As [`BlockedGibbs::refresh`]; [`Error::Unsupported`] for `SquareRoot` with other
+    /// sensors' fixes.
+    pub fn with_covariance_update(mut self, form: CovarianceUpdate) -> Result<Self> {
+        if form == CovarianceUpdate::SquareRoot && !self.problem.fused.is_empty() {
+            return Err(Error::Unsupported {
+                what: "the factored backward sampler (CovarianceUpdate::SquareRoot) with other \
+                       sensors' fixes: the fused filter has no square-root form",
+            });
+        }
+        self.covariance_update = form;
+        if form == CovarianceUpdate::SquareRoot {
+            self.sqrt_out = SquareRootOutput::with_capacity(self.problem.len());
+        }
+        self.refresh()?;
+        Ok(self)
+    }
+
+    /// The covariance form of the forward filter (and, for `SquareRoot`, of the
+    /// backward factors).
+    pub fn covariance_update(&self) -> CovarianceUpdate {
+        self.covariance_update
     }
 
     /// The problem being sampled.
@@ -172,9 +223,14 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
     }
 
     /// The backward factors from the current filter output under `models` (the models
-    /// that filter output was computed with).
+    /// that filter output was computed with). The factored form needs the filter's
+    /// factors, which a plain filter output does not hold: it re-runs the factored
+    /// forward pass under `models` (the same filter output, with its factors).
     pub(crate) fn backward_with<Ms: StepModels<f64, S, M>>(&mut self, models: &Ms) -> Result<()> {
         let (mut f, problem) = self.factors();
+        if f.covariance_update == CovarianceUpdate::SquareRoot {
+            return f.compute(models, problem);
+        }
         f.backward(models, &problem.prior, problem.fixes.len())
     }
 
@@ -205,6 +261,7 @@ impl<const S: usize, const M: usize> BlockedGibbs<S, M> {
         let f = Factors {
             covariance_update: self.covariance_update,
             filtered: &mut self.filtered,
+            sqrt_out: &mut self.sqrt_out,
             offsets: &mut self.offsets,
             gains: &mut self.gains,
             sqrts: &mut self.sqrts,
@@ -281,6 +338,7 @@ impl<const S: usize, const M: usize, Ms: StepModels<f64, S, M>> StepModels<f64, 
 struct Factors<'a, const S: usize> {
     covariance_update: CovarianceUpdate,
     filtered: &'a mut FilterOutput<f64, S>,
+    sqrt_out: &'a mut SquareRootOutput<f64, S>,
     offsets: &'a mut [SVector<f64, S>],
     gains: &'a mut [SMatrix<f64, S, S>],
     sqrts: &'a mut [SMatrix<f64, S, S>],
@@ -292,6 +350,9 @@ impl<const S: usize> Factors<'_, S> {
         models: &Ms,
         problem: &StateSpace<S, M>,
     ) -> Result<()> {
+        if self.covariance_update == CovarianceUpdate::SquareRoot {
+            return self.compute_factored(models, problem);
+        }
         run_filter(
             models,
             problem.inputs.as_ref(),
@@ -302,6 +363,40 @@ impl<const S: usize> Factors<'_, S> {
             self.filtered,
         )?;
         self.backward(models, &problem.prior, problem.fixes.len())
+    }
+
+    /// The factored forward pass into `sqrt_out` (its `output` the sampler's filter
+    /// output, swapped in and back out, so nothing is copied or allocated once the
+    /// buffers have their capacity) and [`SqrtBackwardSampler::factors_into`] the
+    /// buffers. The backward pass reads the predicted means, which carry the inputs.
+    fn compute_factored<const M: usize, Ms: StepModels<f64, S, M>>(
+        &mut self,
+        models: &Ms,
+        problem: &StateSpace<S, M>,
+    ) -> Result<()> {
+        core::mem::swap(self.filtered, &mut self.sqrt_out.output);
+        let forward = match problem.inputs.as_ref() {
+            None => filter_sqrt_steps(models, None, &problem.prior, &problem.fixes, self.sqrt_out),
+            Some(inputs) => filter_sqrt_steps(
+                &inputs.over(Borrowed(models)),
+                None,
+                &problem.prior,
+                &problem.fixes,
+                self.sqrt_out,
+            ),
+        };
+        let result = forward.and_then(|()| {
+            SqrtBackwardSampler::factors_into(
+                models,
+                None,
+                self.sqrt_out,
+                self.offsets,
+                self.gains,
+                self.sqrts,
+            )
+        });
+        core::mem::swap(self.filtered, &mut self.sqrt_out.output);
+        Ok(result?)
     }
 
     fn backward<const M: usize, Ms: StepModels<f64, S, M>>(

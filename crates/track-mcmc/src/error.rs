@@ -117,6 +117,13 @@ pub enum Error {
         /// What was expected.
         what: &'static str,
     },
+    /// Two options that this sampler cannot combine (the factored backward sampler of
+    /// [`crate::BlockedGibbs::with_covariance_update`] and other sensors' fixes).
+    #[error("unsupported combination: {what}")]
+    Unsupported {
+        /// What was asked for, and why it cannot be done.
+        what: &'static str,
+    },
     /// Every particle of the particle Gibbs sampler has zero weight at a step (each one
     /// lands where the fix has zero density, numerically): the fix is incompatible with
     /// the model, or the model's noise is far too small for it.
