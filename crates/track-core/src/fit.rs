@@ -223,6 +223,23 @@ pub struct FitReport {
     /// `ln L` decreases into `g > 0`; a positive one: an interior maximum about
     /// `z se(g)` from 0, higher by about `z² / 2`); 0 for an interior fit.
     pub boundary_score: f64,
+    /// Whether the intensity is at its boundary `q = 0` (no acceleration noise: the
+    /// log-likelihood has no interior maximum in `q` and decreases into `q > 0`), found
+    /// when neither the interior fit nor the boundary `g = 0` with `q > 0` is one.
+    ///
+    /// Reported as the boundary `g = 0` is: `accel_psd.estimate = 0`,
+    /// `accel_psd.log_std_error = inf`, and `accel_psd.std_error` is `sqrt((I⁻¹)_qq)` of
+    /// the observed information with `q` itself as the coordinate (one-sided differences
+    /// in `q` at 0), the scale of the boundary distribution of `q̂` (0 with probability
+    /// one half for a true `q = 0`, Self and Liang 1987): use the one-sided upper bound
+    /// ([`Estimate::upper_bound`]). [`FitReport::log_information`] and
+    /// [`FitReport::log_covariance`] then have `q` (not `ln q`) as their second
+    /// coordinate. `g` is fitted with it: interior (`ln g`), or at its own boundary
+    /// `g = 0` too ([`FitReport::viscosity_at_boundary`], coordinate `g`).
+    pub accel_psd_at_boundary: bool,
+    /// At the boundary `q = 0`, the standardised one-sided score
+    /// `∂ ln L/∂q |_{q=0} / sqrt(I_qq)`, at most [`BOUNDARY_SCORE`]; 0 otherwise.
+    pub accel_psd_boundary_score: f64,
 }
 
 impl FitReport {
@@ -653,7 +670,15 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             Ok(report) => Ok(report),
             Err(
                 e @ (Error::NotConverged { .. } | Error::InformationNotPositiveDefinite { .. }),
-            ) => self.fit_at_boundary(start, &e, settings).unwrap_or(Err(e)),
+            ) => match self.fit_at_boundary(start, &e, settings) {
+                Some(Ok(report)) => Ok(report),
+                // Not at g = 0 with q > 0 either: the boundary q = 0 (issue 14), which
+                // only turns a failure into a fit; otherwise today's error stands.
+                other => match self.fit_at_intensity_boundary(start, &e, settings) {
+                    Some(report) => Ok(report),
+                    None => other.unwrap_or(Err(e)),
+                },
+            },
             Err(e) => Err(e),
         }
     }
@@ -661,7 +686,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
     /// The interior fit in log coordinates (the paper's case, `g > 0`).
     fn fit_interior(&self, start: &ViscousParameters, settings: &FitSettings) -> Result<FitReport> {
         let (u, iterations, gradient_norm) =
-            self.minimise(start.to_log().to_vec(), false, settings)?;
+            self.minimise(start.to_log().to_vec(), INTERIOR, settings)?;
         let u = [u[0], u[1], u[2]];
         let log_likelihood = self.log_likelihood_at_log(&u)?;
         let log_information = self.log_information(&u, settings.hessian_step)?;
@@ -702,6 +727,8 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             viscosity_at_boundary: false,
             viscosity_natural_scale: false,
             boundary_score: 0.0,
+            accel_psd_at_boundary: false,
+            accel_psd_boundary_score: 0.0,
         })
     }
 
@@ -710,17 +737,11 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
     fn minimise(
         &self,
         u0: Vec<f64>,
-        boundary: bool,
+        zero: [bool; 3],
         settings: &FitSettings,
     ) -> Result<(Vec<f64>, u64, f64)> {
         let dim = u0.len();
-        let full = |u: &[f64]| -> [f64; 3] {
-            if boundary {
-                [f64::NEG_INFINITY, u[0], u[1]]
-            } else {
-                [u[0], u[1], u[2]]
-            }
-        };
+        let full = |u: &[f64]| full_coordinates(u, zero);
         // The best point evaluated so far, for the last state of a run that errs.
         let best = std::cell::Cell::new((full(&u0), f64::INFINITY, 0u64));
         let objective = Objective {
@@ -728,7 +749,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             scale: 1.0 / self.observed as f64,
             step: settings.gradient_step,
             best: &best,
-            boundary,
+            zero,
         };
         let g0 = objective.gradient_at(&u0)?;
         let g0_norm = norm(&g0);
@@ -949,6 +970,8 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             log_covariance: covariance,
             viscosity_at_boundary: false,
             viscosity_natural_scale: true,
+            accel_psd_at_boundary: false,
+            accel_psd_boundary_score: 0.0,
         }))
     }
 
@@ -982,7 +1005,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
         } else {
             vec![start.accel_psd.ln(), start.meas_std.ln()]
         };
-        let (v, iterations, gradient_norm) = self.minimise(v0, true, settings).ok()?;
+        let (v, iterations, gradient_norm) = self.minimise(v0, VISCOSITY_ZERO, settings).ok()?;
         let v = [v[0], v[1]];
         let log_likelihood = self.log_likelihood_at_boundary(&v).ok()?;
         let m = self.observed as f64;
@@ -1062,7 +1085,371 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             log_covariance: covariance,
             viscosity_at_boundary: true,
             viscosity_natural_scale: true,
+            accel_psd_at_boundary: false,
+            accel_psd_boundary_score: 0.0,
         }))
+    }
+
+    /// [`MaximumLikelihood::log_likelihood`] with both boundaries included: `g >= 0` and
+    /// `q >= 0` (uniform motion, no acceleration noise), `σ > 0`. At `q = 0` the model is
+    /// deterministic between fixes (`Q = 0`) and the filter's covariances are the prior's
+    /// propagated and conditioned.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for a `g` or `q` that is not finite and >= 0 or a `σ`
+    /// that is not finite and > 0; the filter's errors.
+    pub fn log_likelihood_with_boundary(&self, theta: &ViscousParameters) -> Result<f64> {
+        for (name, v, zero_ok) in [
+            ("viscosity", theta.viscosity, true),
+            ("accel_psd", theta.accel_psd, true),
+            ("meas_std", theta.meas_std, false),
+        ] {
+            let ok = v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
+            if !ok {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: v,
+                    reason: if zero_ok {
+                        "must be finite and >= 0"
+                    } else {
+                        "must be finite and > 0"
+                    },
+                });
+            }
+        }
+        self.evaluate(theta)
+    }
+
+    /// `ln L` at mixed coordinates `w`: `θ_i = w_i` (`>= 0`) where `natural[i]`, else
+    /// `θ_i = exp(w_i)` (`|w_i| <= 40`).
+    fn log_likelihood_mixed(&self, w: &[f64; 3], natural: [bool; 3]) -> Result<f64> {
+        let names = ["viscosity", "accel_psd", "meas_std"];
+        let mut theta = [0.0; 3];
+        for i in 0..3 {
+            if natural[i] {
+                if !w[i].is_finite() || w[i] < 0.0 {
+                    return Err(Error::InvalidParameter {
+                        name: names[i],
+                        value: w[i],
+                        reason: "must be finite and >= 0",
+                    });
+                }
+                theta[i] = w[i];
+            } else {
+                if !w[i].is_finite() || w[i].abs() > MAX_LOG_PARAMETER {
+                    return Err(Error::InvalidParameter {
+                        name: names[i],
+                        value: w[i],
+                        reason: "the log-likelihood has no maximum at a finite, positive \
+                                 value (the parameter drifts to 0 or infinity)",
+                    });
+                }
+                theta[i] = w[i].exp();
+            }
+        }
+        self.evaluate(&ViscousParameters::from_array(theta))
+    }
+
+    /// The observed information `-∇² ln L` at mixed coordinates `w0` (as
+    /// `log_likelihood_mixed`): in a natural coordinate `i` (at or near its boundary 0)
+    /// one-sided (forward) differences of step `hn[i]`, so that no point leaves
+    /// `θ_i >= w0_i`; in a log coordinate central ones of step `h`. The first derivative
+    /// along `j` at a point `x` is
+    ///
+    /// ```text
+    /// D_j(x) = (-3 f(x) + 4 f(x + hn_j e_j) - f(x + 2 hn_j e_j)) / (2 hn_j)   (natural j)
+    ///        = (f(x + h e_j) - f(x - h e_j)) / (2 h)                           (log j)
+    /// ```
+    ///
+    /// the diagonal `(2 f_0 - 5 f_1 + 4 f_2 - f_3) / hn_i²` (natural) or the central second
+    /// difference (log), and the mixed terms the same one-sided or central difference of
+    /// `D_j` along `i`: for `natural = [true, false, false]` the formulas of the boundary
+    /// `g = 0`'s information (all second order in the steps).
+    fn mixed_information(
+        &self,
+        w0: &[f64; 3],
+        natural: [bool; 3],
+        hn: [f64; 3],
+        h: f64,
+    ) -> Result<Matrix3<f64>> {
+        let f = |d: [f64; 3]| {
+            let w = [w0[0] + d[0], w0[1] + d[1], w0[2] + d[2]];
+            self.log_likelihood_mixed(&w, natural)
+        };
+        let shift = |x: [f64; 3], i: usize, by: f64| {
+            let mut y = x;
+            y[i] += by;
+            y
+        };
+        let derivative = |x: [f64; 3], j: usize| -> Result<f64> {
+            if natural[j] {
+                let hj = hn[j];
+                Ok(
+                    (-3.0 * f(x)? + 4.0 * f(shift(x, j, hj))? - f(shift(x, j, 2.0 * hj))?)
+                        / (2.0 * hj),
+                )
+            } else {
+                Ok((f(shift(x, j, h))? - f(shift(x, j, -h))?) / (2.0 * h))
+            }
+        };
+        let zero = [0.0; 3];
+        let f0 = f(zero)?;
+        let mut info = Matrix3::zeros();
+        for i in 0..3 {
+            info[(i, i)] = if natural[i] {
+                let hi = hn[i];
+                let fi: Vec<f64> = (1..4)
+                    .map(|k| f(shift(zero, i, hi * f64::from(k))))
+                    .collect::<Result<_>>()?;
+                -(2.0 * f0 - 5.0 * fi[0] + 4.0 * fi[1] - fi[2]) / (hi * hi)
+            } else {
+                -(f(shift(zero, i, h))? - 2.0 * f0 + f(shift(zero, i, -h))?) / (h * h)
+            };
+            for j in 0..i {
+                // Differentiate D along the natural coordinate one-sidedly when there is
+                // one, so that every point stays in the domain.
+                let (a, b) = if natural[j] { (j, i) } else { (i, j) };
+                let mixed = if natural[a] {
+                    let ha = hn[a];
+                    (-3.0 * derivative(zero, b)? + 4.0 * derivative(shift(zero, a, ha), b)?
+                        - derivative(shift(zero, a, 2.0 * ha), b)?)
+                        / (2.0 * ha)
+                } else {
+                    (derivative(shift(zero, a, h), b)? - derivative(shift(zero, a, -h), b)?)
+                        / (2.0 * h)
+                };
+                info[(i, j)] = -mixed;
+                info[(j, i)] = -mixed;
+            }
+        }
+        Ok(info)
+    }
+
+    /// The fit at the boundary `q = 0` after the interior fit failed (`failure`) and the
+    /// boundary `g = 0` with `q > 0` did not rescue it: the maximum over `(g, σ)` with
+    /// `Q = 0`, first with `g` free (`[ln g, ln σ]`), then, when `ln g` drifts to 0 or is
+    /// not identified, at `g = 0` too (`[ln σ]`). Reported (see
+    /// [`FitReport::accel_psd_at_boundary`]) when it is the maximum over `q >= 0` as well:
+    /// the standardised one-sided score in `q` (and in `g` at `g = 0`) is at most
+    /// [`BOUNDARY_SCORE`], the observed information (with `q`, and `g` at 0, as natural
+    /// coordinates) is positive definite with every standard error finite, and `ln L`
+    /// there is not below the failed fit's last state by more than the boundary rule
+    /// allows. `None` otherwise (the failure stands).
+    fn fit_at_intensity_boundary(
+        &self,
+        start: &ViscousParameters,
+        failure: &Error,
+        settings: &FitSettings,
+    ) -> Option<FitReport> {
+        let (last, last_ll) = match failure {
+            Error::NotConverged {
+                last,
+                log_likelihood,
+                ..
+            } => (*last, *log_likelihood),
+            Error::InformationNotPositiveDefinite { estimate, .. } => (
+                *estimate,
+                self.evaluate(&ViscousParameters::from_array(*estimate))
+                    .unwrap_or(f64::NAN),
+            ),
+            _ => return None,
+        };
+        let usable = |x: f64| x.is_finite() && x > 0.0;
+        let ln_g0 = if usable(last[0]) {
+            last[0].ln().max(-MAX_LOG_PARAMETER / 2.0)
+        } else {
+            start.viscosity.ln()
+        };
+        let ln_s0 = if usable(last[2]) {
+            last[2].ln()
+        } else {
+            start.meas_std.ln()
+        };
+        let interior_g = self
+            .minimise(vec![ln_g0, ln_s0], INTENSITY_ZERO, settings)
+            .ok()
+            .and_then(|(u, it, gn)| {
+                self.intensity_boundary_report(&[u[0], 0.0, u[1]], false, it, gn, settings)
+            });
+        let report = match interior_g {
+            Some(r) => r,
+            None => {
+                let (u, it, gn) = self.minimise(vec![ln_s0], BOTH_ZERO, settings).ok()?;
+                self.intensity_boundary_report(&[0.0, 0.0, u[0]], true, it, gn, settings)?
+            }
+        };
+        let max_gain = 0.5 * BOUNDARY_SCORE * BOUNDARY_SCORE;
+        if last_ll.is_finite()
+            && report.log_likelihood < last_ll - max_gain - 1e-12 * last_ll.abs()
+        {
+            return None;
+        }
+        Some(report)
+    }
+
+    /// The report of a fit at `q = 0` at mixed coordinates `w = [ln g or 0, 0, ln σ]`
+    /// (`g_zero`: `g = 0` too), or `None` when it is not a boundary maximum.
+    ///
+    /// The log-likelihood of a track without acceleration noise is not quadratic in `q`
+    /// at 0: with `Q = 0` the filter's covariance collapses along the track, and `ln L`
+    /// falls on the scale `q₀ ~ σ² / span³` like `-c ln(1 + q / q₀)` (convex: the
+    /// observed information in `q` is negative there, so the curvature gives no standard
+    /// error). The standard error of `q` is therefore the likelihood-ratio one: with
+    /// `q_u > 0` where `ln L(0) - ln L(q_u) = z²/2`, `z = 1.645` (the one-sided 95%
+    /// bound of a parameter at its boundary: the ratio statistic is `½ χ²₀ + ½ χ²₁`,
+    /// Self and Liang 1987), `se(q) = q_u / z`, so that [`Estimate::upper_bound`] at
+    /// 1.645 is `q_u`; for a quadratic log-likelihood this is `sqrt((I⁻¹)_qq)` with the
+    /// other parameters held, as at the boundary `g = 0`. `ln L` is conditional on the
+    /// fitted `g` and `σ` (not profiled), which makes `q_u` no larger than the profile
+    /// bound. The standard errors of `g` and `σ` are from the observed information of
+    /// those coordinates at `q = 0` (`g` itself at `g = 0`, one-sided as there).
+    ///
+    /// Reported when `ln L` decreases into `q > 0` (the one-sided score in `q`, and in
+    /// `g` at `g = 0`, standardised by the scale, at most [`BOUNDARY_SCORE`]), the
+    /// information of `g` and `σ` is positive definite with finite standard errors (of
+    /// `ln g` at most [`MAX_LOG_STD_ERROR`]) and `q_u` is found.
+    fn intensity_boundary_report(
+        &self,
+        w: &[f64; 3],
+        g_zero: bool,
+        iterations: u64,
+        gradient_norm: f64,
+        settings: &FitSettings,
+    ) -> Option<FitReport> {
+        let natural = [g_zero, true, false];
+        let log_likelihood = self.log_likelihood_mixed(w, natural).ok()?;
+        let m = self.observed as f64;
+        let sigma = w[2].exp();
+        let at_q = |q: f64| {
+            let mut y = *w;
+            y[1] = q;
+            self.log_likelihood_mixed(&y, natural)
+        };
+        // q_u by bracketing (decades up from 1e-12 σ² / τ³) and bisection on ln q.
+        let (span, tau) = match self.times {
+            FixTimes::Regular { dt } => (dt * self.fixes.len() as f64, dt),
+            FixTimes::Timestamped { t0, times } => {
+                let span = times.last().map_or(1.0, |t| t - t0);
+                (span, span / times.len().max(1) as f64)
+            }
+        };
+        let target = 0.5 * INTENSITY_UPPER_Z * INTENSITY_UPPER_Z;
+        let drop = |q: f64| at_q(q).map(|l| log_likelihood - l);
+        let mut lo = 0.0;
+        let mut hi = 1e-12 * sigma * sigma / (tau * tau * tau);
+        let mut found = false;
+        for _ in 0..30 {
+            if drop(hi).ok()? >= target {
+                found = true;
+                break;
+            }
+            lo = hi;
+            hi *= 10.0;
+        }
+        if !found {
+            return None;
+        }
+        for _ in 0..60 {
+            let mid = if lo > 0.0 { (lo * hi).sqrt() } else { 0.5 * hi };
+            if drop(mid).ok()? >= target {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+            if hi - lo <= 1e-9 * hi {
+                break;
+            }
+        }
+        let q_upper = hi;
+        let se_q = q_upper / INTENSITY_UPPER_Z;
+        // The one-sided score in q at a step of 1e-3 q_u, standardised by the scale.
+        let hq = 1e-3 * q_upper;
+        let score_q =
+            (-3.0 * log_likelihood + 4.0 * at_q(hq).ok()? - at_q(2.0 * hq).ok()?) / (2.0 * hq);
+        let z_q = score_q * se_q;
+        if z_q.is_nan() || z_q > BOUNDARY_SCORE {
+            return None;
+        }
+        // The information of g and σ at q = 0 (the q row of the 3 x 3 is not used).
+        let (span_g, h) = (1e-4 / span, settings.hessian_step);
+        let mut hn = [span_g, hq, 0.0];
+        if g_zero {
+            let pilot = self.mixed_information(w, natural, hn, h).ok()?;
+            let se = 1.0 / pilot[(0, 0)].max(f64::MIN_POSITIVE).sqrt();
+            hn[0] = (h * se).max(span_g);
+        }
+        let full = self.mixed_information(w, natural, hn, h).ok()?;
+        let block = nalgebra::Matrix2::new(full[(0, 0)], full[(0, 2)], full[(2, 0)], full[(2, 2)]);
+        let block_cov = block.cholesky()?.inverse();
+        let (se_g, se_s) = (block_cov[(0, 0)].sqrt(), block_cov[(1, 1)].sqrt());
+        let finite = se_g.is_finite() && se_s.is_finite();
+        if !finite || se_s > MAX_LOG_STD_ERROR || (!g_zero && se_g > MAX_LOG_STD_ERROR) {
+            return None;
+        }
+        let mut z_g = 0.0;
+        if g_zero {
+            let f = |g: f64| {
+                let mut y = *w;
+                y[0] = g;
+                self.log_likelihood_mixed(&y, natural)
+            };
+            let hg = hn[0];
+            let score = (-3.0 * f(0.0).ok()? + 4.0 * f(hg).ok()? - f(2.0 * hg).ok()?) / (2.0 * hg);
+            z_g = score / full[(0, 0)].max(f64::MIN_POSITIVE).sqrt();
+            if z_g.is_nan() || z_g > BOUNDARY_SCORE {
+                return None;
+            }
+        }
+        // The reported information and covariance: the g-σ block, and q's scale
+        // (uncorrelated: it is not from the curvature).
+        let mut information = Matrix3::zeros();
+        let mut covariance = Matrix3::zeros();
+        for (a, i) in [(0, 0), (1, 2)] {
+            for (b, j) in [(0, 0), (1, 2)] {
+                information[(i, j)] = block[(a, b)];
+                covariance[(i, j)] = block_cov[(a, b)];
+            }
+        }
+        information[(1, 1)] = 1.0 / (se_q * se_q);
+        covariance[(1, 1)] = se_q * se_q;
+        let g_hat = if g_zero { 0.0 } else { w[0].exp() };
+        let score_norm = (score_q.max(0.0)).max(if g_zero { z_g.max(0.0) } else { 0.0 }) / m;
+        Some(FitReport {
+            viscosity: if g_zero {
+                Estimate {
+                    estimate: 0.0,
+                    std_error: se_g,
+                    log_std_error: f64::INFINITY,
+                }
+            } else {
+                Estimate {
+                    estimate: g_hat,
+                    std_error: g_hat * se_g,
+                    log_std_error: se_g,
+                }
+            },
+            accel_psd: Estimate {
+                estimate: 0.0,
+                std_error: se_q,
+                log_std_error: f64::INFINITY,
+            },
+            meas_std: Estimate {
+                estimate: sigma,
+                std_error: sigma * se_s,
+                log_std_error: se_s,
+            },
+            log_likelihood,
+            iterations,
+            gradient_norm: gradient_norm.max(score_norm),
+            log_information: information,
+            log_covariance: covariance,
+            viscosity_at_boundary: g_zero,
+            viscosity_natural_scale: g_zero,
+            boundary_score: z_g,
+            accel_psd_at_boundary: true,
+            accel_psd_boundary_score: z_q,
+        })
     }
 }
 
@@ -1070,6 +1457,32 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
 /// [`MaximumLikelihood::new`]).
 fn velocity_input<const S: usize, const M: usize>() -> SMatrix<f64, S, M> {
     SMatrix::from_fn(|i, j| if i == M + j { 1.0 } else { 0.0 })
+}
+
+/// The one-sided normal quantile of the likelihood-ratio upper bound of `q` at the
+/// boundary `q = 0` (95%): `FitReport::accel_psd.std_error` is that bound over it.
+const INTENSITY_UPPER_Z: f64 = 1.645;
+
+/// No parameter held at 0: the interior fit in `[ln g, ln q, ln σ]`.
+const INTERIOR: [bool; 3] = [false, false, false];
+/// `g = 0`: the boundary fit in `[ln q, ln σ]`.
+const VISCOSITY_ZERO: [bool; 3] = [true, false, false];
+/// `q = 0`: the boundary fit in `[ln g, ln σ]`.
+const INTENSITY_ZERO: [bool; 3] = [false, true, false];
+/// `g = q = 0`: the fit in `[ln σ]`.
+const BOTH_ZERO: [bool; 3] = [true, true, false];
+
+/// `[ln g, ln q, ln σ]` from the free log coordinates `u` (in order), `-inf` (the log of
+/// 0) for the parameters held at 0.
+fn full_coordinates(u: &[f64], zero: [bool; 3]) -> [f64; 3] {
+    let mut free = u.iter();
+    zero.map(|z| {
+        if z {
+            f64::NEG_INFINITY
+        } else {
+            free.next().copied().unwrap_or(f64::NAN)
+        }
+    })
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -1085,23 +1498,33 @@ struct Objective<'p, 'a, const S: usize, const M: usize> {
     /// The best point evaluated (as `[ln g, ln q, ln σ]`, `ln g = -inf` at the
     /// boundary), its objective and the number of evaluations.
     best: &'p std::cell::Cell<([f64; 3], f64, u64)>,
-    /// Whether the point is `[ln q, ln σ]` at `g = 0`.
-    boundary: bool,
+    /// The parameters held at 0 (the others are the point's log coordinates, in order):
+    /// none inside, `g` at the boundary `g = 0` (`[ln q, ln σ]`), `q` or both at `q = 0`.
+    zero: [bool; 3],
 }
 
 impl<const S: usize, const M: usize> Objective<'_, '_, S, M> {
     fn value(&self, u: &[f64]) -> Result<f64> {
         let (b, fb, count) = self.best.get();
         self.best.set((b, fb, count + 1));
-        let (u, ll) = if self.boundary {
-            let v = [u[0], u[1]];
-            (
-                [f64::NEG_INFINITY, u[0], u[1]],
-                self.problem.log_likelihood_at_boundary(&v)?,
-            )
-        } else {
-            let u = [u[0], u[1], u[2]];
-            (u, self.problem.log_likelihood_at_log(&u)?)
+        let (u, ll) = match self.zero {
+            INTERIOR => {
+                let u = [u[0], u[1], u[2]];
+                (u, self.problem.log_likelihood_at_log(&u)?)
+            }
+            VISCOSITY_ZERO => {
+                let v = [u[0], u[1]];
+                (
+                    [f64::NEG_INFINITY, u[0], u[1]],
+                    self.problem.log_likelihood_at_boundary(&v)?,
+                )
+            }
+            zero => {
+                let full = full_coordinates(u, zero);
+                let natural = zero;
+                let w = full.map(|x| if x == f64::NEG_INFINITY { 0.0 } else { x });
+                (full, self.problem.log_likelihood_mixed(&w, natural)?)
+            }
         };
         let f = -ll * self.scale;
         if f < fb {
