@@ -161,7 +161,15 @@ fn fitted_toml(spec: &TargetSpec, dt: f64, r: &FitReport, log: &Path) -> String 
             r.viscosity.std_error.to_string()
         },
         toml_float(r.accel_psd.estimate),
-        r.accel_psd.std_error,
+        if r.accel_psd_at_boundary {
+            format!(
+                "{} (at the boundary q = 0: one-sided 95% upper bound {})",
+                r.accel_psd.std_error,
+                r.accel_psd.upper_bound(1.645)
+            )
+        } else {
+            r.accel_psd.std_error.to_string()
+        },
         toml_float(r.meas_std.estimate),
         r.meas_std.std_error,
         mean.join(", "),
@@ -186,8 +194,10 @@ impl FitResult {
     /// error of its log), `loglik` at the estimate, `converged`, `iterations`, and
     /// `viscosity_at_boundary` (the estimate is `g = 0`, its `std_error` the one-sided
     /// scale of [`track_core::FitReport::viscosity_at_boundary`], its `log_std_error`
-    /// null) and `viscosity_natural_scale` (the viscosity's standard error is from the
-    /// information in `g`, not `ln g`).
+    /// null), `viscosity_natural_scale` (the viscosity's standard error is from the
+    /// information in `g`, not `ln g`) and `accel_psd_at_boundary` (the estimate is
+    /// `q = 0`, a log without acceleration noise; its `std_error` the one-sided scale of
+    /// [`track_core::FitReport::accel_psd_at_boundary`], its `log_std_error` null).
     pub fn fit_json(&self) -> serde_json::Value {
         let e = |x: &track_core::Estimate| {
             serde_json::json!({
@@ -206,6 +216,7 @@ impl FitResult {
             "converged": true,
             "viscosity_at_boundary": r.viscosity_at_boundary,
             "viscosity_natural_scale": r.viscosity_natural_scale,
+            "accel_psd_at_boundary": r.accel_psd_at_boundary,
             "iterations": r.iterations,
             "gradient_norm": r.gradient_norm,
             "n": self.n,

@@ -224,22 +224,60 @@ fn too_few_fixes_exit_2_naming_the_log() {
     );
 }
 
+/// A target in uniform motion without acceleration noise (`g = 0`, `q = 0`, `σ = 4`,
+/// 60 fixes): `ln L` grows as `g -> 0` and as `q -> 0`, so there is no maximum with
+/// `q > 0`; before issue 14's boundary `q = 0` this log exited 2 ("cannot fit"). The
+/// library fit (the oracle) is at the boundary `q = 0` (and `g = 0`); the CLI exits 0 and
+/// `fit.json` names the boundary with the library's estimates and standard errors.
 #[test]
-fn unidentified_viscosity_exits_2_naming_the_log() {
-    // A target in uniform motion with almost no acceleration noise: ln L grows as g -> 0
-    // and as q -> 0, so there is no maximum with q > 0 (the boundary g = 0 is fitted,
-    // the boundary q = 0 is not): exit 2 naming the log.
-    let m =
-        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.001).unwrap(), 1.0, 4.0)
-            .unwrap();
-    let fixes = simulate(&&m, &prior(), 60, &mut ChaCha8Rng::seed_from_u64(9))
+fn log_without_acceleration_noise_is_fitted_at_the_boundary_q_zero() {
+    let m = LinearGaussian::position_radar(&ContinuousModel::viscous(0.0, 0.0).unwrap(), 1.0, 4.0)
+        .unwrap();
+    let prior = prior();
+    let fixes = simulate(&&m, &prior, 60, &mut ChaCha8Rng::seed_from_u64(9))
         .unwrap()
         .fixes;
-    let e = fit_error(MODEL_TOML, &mission::fixes_to_csv(&fixes));
+    let csv = mission::fixes_to_csv(&fixes);
+    let meas = mission::Measurements::parse(std::path::Path::new("y.csv"), &csv).unwrap();
+    let ml =
+        MaximumLikelihood::<4, 2>::new(&meas.fixes, &prior, FixTimes::Regular { dt: 1.0 }).unwrap();
+    let fit = ml.fit(&START, &FitSettings::default()).unwrap();
+    assert!(fit.accel_psd_at_boundary, "{fit:?}");
+    let dir = temp_dir("fit-q-boundary");
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), &csv).unwrap();
+    let out = run_fit(&dir);
+    assert_eq!(out.status.code(), Some(0), "{}", texts(&out).1);
+    let json = read_json(&dir.join("res/fit.json"));
+    assert_eq!(json["accel_psd_at_boundary"], true, "{json}");
+    assert_eq!(json["accel_psd"]["estimate"], 0.0);
+    assert!(json["accel_psd"]["log_std_error"].is_null(), "{json}");
+    let se = json["accel_psd"]["std_error"].as_f64().unwrap();
     assert!(
-        e.starts_with("error: y.csv: cannot fit the model to this log"),
-        "{e}"
+        (se - fit.accel_psd.std_error).abs() <= 1e-9 * se,
+        "{se} vs {:?}",
+        fit.accel_psd
     );
+    assert_eq!(json["viscosity_at_boundary"], fit.viscosity_at_boundary);
+    let s = json["meas_std"]["estimate"].as_f64().unwrap();
+    assert!((s - fit.meas_std.estimate).abs() <= 1e-9 * s);
+    let toml = std::fs::read_to_string(dir.join("res/m.toml")).unwrap();
+    assert!(toml.contains("accel_psd = 0.0  # std error"), "{toml}");
+    assert!(toml.contains("at the boundary q = 0"), "{toml}");
+}
+
+/// The control: a log with real acceleration noise (`fit_json_matches_track_core_fit`'s)
+/// is fitted in the interior, and `fit.json` says so.
+#[test]
+fn log_with_acceleration_noise_is_not_at_the_boundary_q_zero() {
+    let dir = temp_dir("fit-q-interior");
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), mission::fixes_to_csv(&log(3))).unwrap();
+    let out = run_fit(&dir);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let json = read_json(&dir.join("res/fit.json"));
+    assert_eq!(json["accel_psd_at_boundary"], false, "{json}");
+    assert!(json["accel_psd"]["estimate"].as_f64().unwrap() > 0.5);
 }
 
 #[test]

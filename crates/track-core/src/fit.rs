@@ -1280,8 +1280,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             }
         };
         let max_gain = 0.5 * BOUNDARY_SCORE * BOUNDARY_SCORE;
-        if last_ll.is_finite()
-            && report.log_likelihood < last_ll - max_gain - 1e-12 * last_ll.abs()
+        if last_ll.is_finite() && report.log_likelihood < last_ll - max_gain - 1e-12 * last_ll.abs()
         {
             return None;
         }

@@ -57,25 +57,25 @@ fn ll(ml: &MaximumLikelihood<4, 2>, g: f64, q: f64, s: f64) -> f64 {
 /// (an interior maximum each boundary rule may pass over, `z² / 2` each) plus rounding.
 /// 9 x 5 x 5 (or 9 x 9 x 5) filter passes.
 fn q_boundary_beats_grid(ml: &MaximumLikelihood<4, 2>, fit: &FitReport, q_se: f64) -> bool {
-    let best = ll(
-        ml,
-        fit.viscosity.estimate,
-        0.0,
-        fit.meas_std.estimate,
-    );
+    let best = ll(ml, fit.viscosity.estimate, 0.0, fit.meas_std.estimate);
     let slack = BOUNDARY_SCORE * BOUNDARY_SCORE + 1e-9;
     let gs: Vec<f64> = if fit.viscosity.estimate == 0.0 {
-        (0..=8).map(|i| 0.25 * fit.viscosity.std_error * f64::from(i)).collect()
+        (0..=8)
+            .map(|i| 0.25 * fit.viscosity.std_error * f64::from(i))
+            .collect()
     } else {
         (-2i32..=2)
-            .map(|i| fit.viscosity.estimate * (0.25 * fit.viscosity.log_std_error * f64::from(i)).exp())
+            .map(|i| {
+                fit.viscosity.estimate * (0.25 * fit.viscosity.log_std_error * f64::from(i)).exp()
+            })
             .collect()
     };
     for i in 0..=8 {
         let q = 0.25 * q_se * f64::from(i);
         for &g in &gs {
             for k in -2i32..=2 {
-                let s = fit.meas_std.estimate * (0.25 * fit.meas_std.log_std_error * f64::from(k)).exp();
+                let s = fit.meas_std.estimate
+                    * (0.25 * fit.meas_std.log_std_error * f64::from(k)).exp();
                 if ll(ml, g, q, s) > best + slack {
                     return false;
                 }
@@ -148,5 +148,9 @@ fn log_with_acceleration_noise_stays_interior_and_its_q_zero_point_fails_the_gri
     // interior q̂, which the interior maximum beats by far) rejects it.
     let mut at_zero = fit.clone();
     at_zero.accel_psd.estimate = 0.0;
-    assert!(!q_boundary_beats_grid(&ml, &at_zero, fit.accel_psd.estimate));
+    assert!(!q_boundary_beats_grid(
+        &ml,
+        &at_zero,
+        fit.accel_psd.estimate
+    ));
 }

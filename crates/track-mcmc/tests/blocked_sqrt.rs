@@ -27,12 +27,12 @@ use common::{bonferroni_z, paper_model, paper_prior};
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix4, SVector, Vector2, Vector4};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use track_core::SensorFix;
 use track_core::{
     ControlInputs, CovarianceUpdate, Fix, Gaussian, LinearGaussian, SmallCholesky,
     position_observation, simulate,
 };
 use track_mcmc::{BlockedGibbs, Error, Sampler, StateSpace};
-use track_core::SensorFix;
 
 const ALPHA: f64 = 1e-3;
 const DRAWS: usize = 4000;
@@ -63,7 +63,9 @@ fn joint_posterior(
         for j in i..=n {
             // c = cov(x_j, x_i) = T^{j-i} P_i.
             sigma.view_mut((4 * j, 4 * i), (4, 4)).copy_from(&c);
-            sigma.view_mut((4 * i, 4 * j), (4, 4)).copy_from(&c.transpose());
+            sigma
+                .view_mut((4 * i, 4 * j), (4, 4))
+                .copy_from(&c.transpose());
             c = t * c;
         }
     }
@@ -250,9 +252,13 @@ fn factored_backward_steps_propagate_to_the_dense_posterior() {
 
     // Negative control: R 1e-4 larger moves the posterior by about 1e-5, above `tol`.
     let m = paper_model();
-    let wrong_model =
-        LinearGaussian::from_matrices(*m.transition(), *m.process_cov(), *m.observation(), m.obs_cov() * (1.0 + 1e-4))
-            .unwrap();
+    let wrong_model = LinearGaussian::from_matrices(
+        *m.transition(),
+        *m.process_cov(),
+        *m.observation(),
+        m.obs_cov() * (1.0 + 1e-4),
+    )
+    .unwrap();
     let wrong = StateSpace::new(wrong_model, *c.problem.prior(), c.problem.fixes().to_vec())
         .unwrap()
         .with_inputs(c.problem.inputs().unwrap().clone())
@@ -262,7 +268,9 @@ fn factored_backward_steps_propagate_to_the_dense_posterior() {
         .with_covariance_update(CovarianceUpdate::SquareRoot)
         .unwrap();
     let d_wrong = diff(&propagate(&wrong));
-    eprintln!("propagated: factored {d_sqrt:e}, covariance form {d_plain:e}, R 1e-4 off {d_wrong:e}");
+    eprintln!(
+        "propagated: factored {d_sqrt:e}, covariance form {d_plain:e}, R 1e-4 off {d_wrong:e}"
+    );
     assert!(d_wrong > tol, "R 1e-4 off not told apart: {d_wrong:e}");
 }
 
@@ -355,7 +363,13 @@ fn factored_sampler_samples_where_the_short_form_loses_definiteness() {
     }
     for k in 0..=problem.len() {
         let b = sqrt.backward_step(k).unwrap();
-        assert!(b.offset.iter().chain(b.gain.iter()).chain(b.sqrt.iter()).all(|x| x.is_finite()));
+        assert!(
+            b.offset
+                .iter()
+                .chain(b.gain.iter())
+                .chain(b.sqrt.iter())
+                .all(|x| x.is_finite())
+        );
     }
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for _ in 0..20 {
@@ -374,7 +388,10 @@ fn factored_sampler_samples_where_the_short_form_loses_definiteness() {
         .map(|(x, y)| (x - y).amax())
         .fold(0.0, f64::max);
     eprintln!("tiny noise: smoothed means differ by {worst:e}");
-    assert!(worst < TINY_NOISE_MEANS_ABS, "smoothed means differ by {worst:e}");
+    assert!(
+        worst < TINY_NOISE_MEANS_ABS,
+        "smoothed means differ by {worst:e}"
+    );
 
     // The negative control: the covariance form with the short update loses definiteness
     // on the same problem (a filtered variance <= 0), and its sampler does not say so.
