@@ -17,6 +17,11 @@
 //!   most 1.0x the hand-written `step_struct_cv`, 374, which uses the short form
 //!   `P - K C P`) is not met by it: Joseph's form needs about twice the short form's
 //!   multiplications.
+//! - [`update_positions_short`]: the update of [`crate::CovarianceUpdate::Standard`] for
+//!   the same radar, `P - K C P` on the upper triangle (issue 14, session B): the
+//!   baseline's own form, so the like-for-like step; with the kinematic prediction's
+//!   `b = 1` branch, 372 instructions per lean step against `step_struct_cv`'s 375 in the
+//!   same binary (`docs/benchmarks.md`, "The structured short-form step").
 //! - [`sin_cos_small`] and [`atan2_small`]: the trigonometry of the UKF's sigma points on
 //!   a range-bearing radar (issue 17), where libm's calls were 60 % of the step: the UKF
 //!   step 4097 -> 2333 instructions, 2.72x the general linear step (target 3x).
