@@ -24,7 +24,12 @@
 //! eq. 10 gains 1.68-1.81 ± 0.012 over all-rush (> 100 paired SE); eq. 11 cap 3 has all
 //! three drones within 12.5 m at one step on every case, eq. 10 at most two. The default
 //! tiers (`inner_cap = 1`) do not reproduce the "more eager" behaviour (1 or 2 drones
-//! together, as eq. 10): it needs a cap of at least 2 on the inner tier.
+//! together, as eq. 10): it needs `inner_cap = 3` here. At `inner_cap = 2` the claim is
+//! false for these geometries as a property of the utility, not a planner gap: eq. 10
+//! already has two drones together (β = 0°, 80°), cap 2 rewards at most two within
+//! `r1`, and a long search finds no cap-2 plan with three together (the cap-3 plan is
+//! 0.417 ± 0.006 worse under cap 2 at β = 0°, seed 1);
+//! `tiers_cap_two_counterexample_is_a_property_of_the_utility` pins it.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
@@ -32,7 +37,10 @@ mod common;
 
 use common::*;
 use nalgebra::{Matrix4, Vector4};
-use planner::{AllRush, Plan, Planner, PlanningScenarios, Problem, SeedAndClimb, scenario_values};
+use planner::{
+    AllRush, CrossEntropy, NoObserver, Plan, Planner, PlanningScenarios, Problem, SeedAndClimb,
+    scenario_values,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use swarm_dyn::{DroneParams, PlanarDrone};
@@ -141,19 +149,23 @@ fn plan_and_gain<P: Planner<4, 2>>(
     (plan, m, se)
 }
 
-/// Checks the claims for `planner`, eq. 11 with `inner_cap` (3 for the claim); the
-/// first failure as an error.
-fn claims<P: Planner<4, 2>>(planner: &P, inner_cap: usize) -> Result<(), String> {
-    let k = Kernel::gaussian(20.0).unwrap();
-    let closest = ClosestDrone::new(k);
-    let tiers = RadiusTiers::new(
-        k,
+/// Eq. 11 with the default settings but `inner_cap`.
+fn tiers(inner_cap: usize) -> RadiusTiers {
+    RadiusTiers::new(
+        Kernel::gaussian(20.0).unwrap(),
         TierSettings {
             inner_cap,
             ..TierSettings::default()
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// Checks the claims for `planner`, eq. 11 with `inner_cap` (3 for the claim); the
+/// first failure as an error.
+fn claims<P: Planner<4, 2>>(planner: &P, inner_cap: usize) -> Result<(), String> {
+    let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let tiers = tiers(inner_cap);
     for beta in BETAS {
         for seed in SEEDS {
             let (p10, gain, se) = plan_and_gain(planner, &closest, beta, seed);
@@ -169,10 +181,10 @@ fn claims<P: Planner<4, 2>>(planner: &P, inner_cap: usize) -> Result<(), String>
             }
             let (p11, _, _) = plan_and_gain(planner, &tiers, beta, seed);
             let (a, b) = (together(&p11), together(&p10));
-            eprintln!("{case}: together eq. 11 cap 3 {a}, eq. 10 {b}");
+            eprintln!("{case}: together eq. 11 cap {inner_cap} {a}, eq. 10 {b}");
             if a <= b {
                 return Err(format!(
-                    "{case}: eq. 11 cap 3 has {a} drones together, eq. 10 {b}"
+                    "{case}: eq. 11 cap {inner_cap} has {a} drones together, eq. 10 {b}"
                 ));
             }
         }
@@ -198,4 +210,145 @@ fn tiers_check_rejects_an_inner_cap_of_one() {
 fn paper_result_check_rejects_the_all_rush_planner() {
     let e = claims(&AllRush::default(), 3).unwrap_err();
     assert!(e.contains("does not stagger"), "{e}");
+}
+
+/// The paired fresh value `J(a) - J(b)` under `u` (4000 scenarios, stream 1 of `seed`),
+/// mean and standard error.
+fn paired_fresh(
+    u: &(dyn Utility<2> + Sync),
+    beta: f64,
+    seed: u64,
+    a: &Plan<2>,
+    b: &Plan<2>,
+) -> (f64, f64) {
+    let f = fast_target();
+    let models = [slow_drone()];
+    let s = ring_at_p2(&f, beta);
+    let problem = Problem::new(&models, &s, &f, T, u)
+        .unwrap()
+        .with_evaluation(evaluation(4000))
+        .unwrap();
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(1);
+    let fresh = PlanningScenarios::draw(&problem, &mut r).unwrap();
+    let va = scenario_values(&problem, &fresh, a.all_commands()).unwrap();
+    let vb = scenario_values(&problem, &fresh, b.all_commands()).unwrap();
+    let d: Vec<f64> = va.iter().zip(&vb).map(|(x, y)| x - y).collect();
+    let n = d.len() as f64;
+    let m = d.iter().sum::<f64>() / n;
+    let se = (d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+    (m, se)
+}
+
+/// The cap-2 counterexample, pinned (docs/model/planner.md, "The paper's result where it
+/// is a choice"). At β = 0°, seed 1 eq. 10 already has two drones together, and eq. 11
+/// with `inner_cap = 2` rewards at most two drones within `r1`: its plan has two
+/// together too, so "more than eq. 10" fails. It is the utility, not the planner: the
+/// cap-3 plan (three together) is *worse* under the cap-2 utility than the cap-2 plan
+/// (paired, fresh scenarios, by more than 2 SE), so no planner should move the third
+/// drone in; the long search (`cap_two_optimum_is_no_more_eager_than_eq_10`, ignored)
+/// finds no cap-2 plan with three together on any case. Control: under the cap-3 utility the same comparison
+/// goes the other way (the cap-3 plan wins by more than 2 SE), so the comparison can tell.
+#[test]
+fn tiers_cap_two_counterexample_is_a_property_of_the_utility() {
+    let (beta, seed) = (0.0, 1);
+    let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let (cap2, cap3) = (tiers(2), tiers(3));
+    let planner = SeedAndClimb::default();
+    let (p10, _, _) = plan_and_gain(&planner, &closest, beta, seed);
+    let (p2, _, _) = plan_and_gain(&planner, &cap2, beta, seed);
+    let (p3, _, _) = plan_and_gain(&planner, &cap3, beta, seed);
+    let t = [together(&p10), together(&p2), together(&p3)];
+    eprintln!("together: eq. 10, cap 2, cap 3 = {t:?}");
+    assert_eq!(t, [2, 2, 3]);
+    let (m2, se2) = paired_fresh(&cap2, beta, seed, &p3, &p2);
+    let (m3, se3) = paired_fresh(&cap3, beta, seed, &p3, &p2);
+    eprintln!(
+        "cap-3 plan - cap-2 plan: under cap 2 {m2:.4} ± {se2:.4}, under cap 3 {m3:.4} ± {se3:.4}"
+    );
+    assert!(m2 < -Z * se2, "under cap 2: {m2} ± {se2}");
+    // Control: the comparison detects a utility that does reward the third drone.
+    assert!(m3 > Z * se3, "under cap 3: {m3} ± {se3}");
+    // And the full check fails at cap 2 exactly there.
+    let e = claims(&planner, 2).unwrap_err();
+    assert!(
+        e.contains("β = 0°, seed 1") && e.contains("2 drones together, eq. 10 2"),
+        "{e}"
+    );
+}
+
+/// The long search (the best of a cold cross-entropy run and one warm-started at the
+/// default plan, 30 000 evaluations each, population 100, on the planning scenarios):
+/// under eq. 11 cap 2 its plan never has three drones together, and at β = 0°, seed 1
+/// no more than its plan under eq. 10 (the claim fails for the optimum, not only for the
+/// default planner; measured: on five of the six cases, 2 against 2), while its plan
+/// under cap 3 has more than under eq. 10 on every case (the claim holds). Heavy (about 2 min
+/// in release): `cargo test -p planner --release --test paper_result -- --ignored`.
+#[test]
+#[ignore]
+fn cap_two_optimum_is_no_more_eager_than_eq_10() {
+    let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let (cap2, cap3) = (tiers(2), tiers(3));
+    let us: [&(dyn Utility<2> + Sync); 3] = [&closest, &cap2, &cap3];
+    for beta in BETAS {
+        for seed in SEEDS {
+            let f = fast_target();
+            let models = [slow_drone()];
+            let s = ring_at_p2(&f, beta);
+            let t: Vec<(usize, f64, f64)> = us
+                .iter()
+                .map(|&u| {
+                    let problem = Problem::new(&models, &s, &f, T, u)
+                        .unwrap()
+                        .with_evaluation(evaluation(500))
+                        .unwrap();
+                    let mut r = ChaCha8Rng::seed_from_u64(seed);
+                    let scn = PlanningScenarios::draw(&problem, &mut r).unwrap();
+                    let default = SeedAndClimb::default()
+                        .plan_on(&problem, &scn, &mut r, &mut NoObserver)
+                        .unwrap();
+                    let mut best = default.clone();
+                    for (stream, std) in [(0u64, 0.5), (1, 0.05)] {
+                        let warm = default.all_commands().to_vec();
+                        let p = Problem::new(&models, &s, &f, T, u)
+                            .unwrap()
+                            .with_evaluation(evaluation(500))
+                            .unwrap();
+                        let p = if stream == 1 {
+                            p.with_warm_start(&warm).unwrap()
+                        } else {
+                            p
+                        };
+                        let mut rr = ChaCha8Rng::seed_from_u64(100 + stream);
+                        let c = CrossEntropy {
+                            population: 100,
+                            initial_std: std,
+                            ..CrossEntropy::with_budget(30_000)
+                        }
+                        .plan_on(&p, &scn, &mut rr, &mut NoObserver)
+                        .unwrap();
+                        if c.expected().mean > best.expected().mean {
+                            best = c;
+                        }
+                    }
+                    (
+                        together(&best),
+                        best.expected().mean,
+                        default.expected().mean,
+                    )
+                })
+                .collect();
+            eprintln!(
+                "β = {beta}°, seed {seed}: (together, long J, default J) eq. 10, cap 2, cap 3: {t:?}"
+            );
+            // Cap 2 never brings a third drone in; at β = 0°, seed 1 its optimum is no
+            // more eager than eq. 10's (measured: the same on four more cases, and at
+            // β = 80°, seed 2 it is, 2 against 1).
+            assert!(t[1].0 <= 2, "β = {beta}°, seed {seed}: {t:?}");
+            if beta == 0.0 && seed == 1 {
+                assert!(t[1].0 <= t[0].0, "β = {beta}°, seed {seed}: {t:?}");
+            }
+            assert!(t[2].0 > t[0].0, "β = {beta}°, seed {seed}: {t:?}");
+        }
+    }
 }
