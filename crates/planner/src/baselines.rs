@@ -223,7 +223,7 @@ impl<const S: usize, const D: usize> Planner<S, D> for Greedy {
         // The seed's command sets: `S_ij` towards each drone's station under a
         // separation, repaired around the no-fly zones (the plain table without either).
         let table = Rendezvous::compute(problem, &means, &points, &self.follow)?;
-        let options = crate::no_fly::seed_options(problem, &table, &points, &self.follow)?;
+        let options = crate::no_fly::seed_options(problem, &table, &points, &self.follow, true)?;
         let option = |i: usize, j: usize| &options.commands[(i * t + j - 1) * t..][..t];
         let mut inc = engine.incumbent(vec![Command::zero(); nd * t])?;
         let mut stats = Stats::default();

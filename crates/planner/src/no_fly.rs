@@ -841,13 +841,17 @@ pub enum RendezvousStatus {
     /// so in open airspace).
     Direct,
     /// The direct set would touch a zone; it was replaced by a go-around through
-    /// `waypoints` outward-offset zone corners, then the rendezvous and the follow.
+    /// `waypoints` outward-offset zone corners, then the rendezvous and the follow: one
+    /// corner, two consecutive corners of one zone, or (a maze) the shortest path through
+    /// the visibility graph of every zone's offset corners.
     Repaired {
-        /// The number of way points (1 or 2).
+        /// The number of way points (1 or more).
         waypoints: usize,
     },
     /// No direct or go-around command set found keeps out of the zones: the rendezvous is
-    /// unreachable by an admissible path. The drone flies another admissible command set
+    /// unreachable by an admissible path (its point lies in a zone, or no path of the
+    /// visibility graph of the offset corners is flown within the horizon, meeting `P_j`
+    /// and keeping out). The drone flies another admissible command set
     /// of its own instead (the nearest rendezvous step that is reachable, else coasting
     /// when that keeps out), or, when it has none, the direct set, which the plan then
     /// reports in [`crate::Plan::zone_violations`].
@@ -901,18 +905,142 @@ fn chain<const S: usize, const D: usize>(
     Ok((miss, effort))
 }
 
+/// Whether the closed segment `[a, b]` keeps out of every zone: neither end in a zone's
+/// closed region and no zone edge meeting it (touching counts as entering).
+fn segment_clear(zones: &NoFlyZones, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
+    let (lo, hi) = (
+        Vector2::new(a.x.min(b.x), a.y.min(b.y)),
+        Vector2::new(a.x.max(b.x), a.y.max(b.y)),
+    );
+    zones.zones().iter().all(|z| {
+        let p = z.polygon();
+        let (min, max) = p.bounding_box();
+        if hi.x < min.x || lo.x > max.x || hi.y < min.y || lo.y > max.y {
+            return true;
+        }
+        !p.contains(a) && !p.contains(b) && !p.edges().any(|(c, d)| segments_intersect(a, b, c, d))
+    })
+}
+
+/// The shortest path from `from` to `to` in the visibility graph of `nodes` (every pair
+/// joined by a straight segment that keeps out of the zones, [`segment_clear`]; `open`
+/// caches the node-to-node visibility), as the intermediate nodes in order; `None` when
+/// `to` is not connected to `from`.
+///
+/// # Math
+///
+/// Dijkstra's algorithm on the dense graph, `O(n²)` (E. W. Dijkstra, "A note on two
+/// problems in connexion with graphs", Numerische Mathematik 1, 1959); the visibility
+/// graph contains a shortest obstacle-avoiding path between two points through obstacle
+/// vertices (Lozano-Pérez & Wesley, CACM 22, 1979), here through their outward offsets.
+fn visibility_path(
+    zones: &NoFlyZones,
+    nodes: &[Vector2<f64>],
+    open: &[bool],
+    from: &Vector2<f64>,
+    to: &Vector2<f64>,
+) -> Option<Vec<Vector2<f64>>> {
+    let n = nodes.len();
+    if segment_clear(zones, from, to) {
+        return Some(Vec::new());
+    }
+    // Node n is `from`, n + 1 is `to`.
+    let from_sees: Vec<bool> = nodes
+        .iter()
+        .map(|w| segment_clear(zones, from, w))
+        .collect();
+    let to_sees: Vec<bool> = nodes.iter().map(|w| segment_clear(zones, w, to)).collect();
+    let mut dist = vec![f64::INFINITY; n];
+    let mut prev = vec![usize::MAX; n];
+    let mut done = vec![false; n];
+    for k in 0..n {
+        if from_sees[k] {
+            dist[k] = (nodes[k] - from).norm();
+        }
+    }
+    let (mut best, mut last) = (f64::INFINITY, usize::MAX);
+    loop {
+        let Some(u) = (0..n)
+            .filter(|&k| !done[k] && dist[k].is_finite())
+            .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+        else {
+            break;
+        };
+        if dist[u] >= best {
+            break;
+        }
+        done[u] = true;
+        if to_sees[u] {
+            let d = dist[u] + (to - nodes[u]).norm();
+            if d < best {
+                (best, last) = (d, u);
+            }
+        }
+        for k in 0..n {
+            if !done[k] && open[u * n + k] {
+                let d = dist[u] + (nodes[k] - nodes[u]).norm();
+                if d < dist[k] {
+                    dist[k] = d;
+                    prev[k] = u;
+                }
+            }
+        }
+    }
+    if last == usize::MAX {
+        return None;
+    }
+    let mut path = vec![nodes[last]];
+    let mut k = last;
+    while prev[k] != usize::MAX {
+        k = prev[k];
+        path.push(nodes[k]);
+    }
+    path.reverse();
+    Some(path)
+}
+
+/// The points at arc lengths `s` along the polyline `nodes` (cumulative lengths
+/// `lengths`, `lengths[0] = 0`), clamped to its ends.
+fn along(nodes: &[Vector2<f64>], lengths: &[f64], s: f64) -> Vector2<f64> {
+    let k = lengths.partition_point(|&l| l <= s);
+    if k == 0 {
+        return nodes[0];
+    }
+    if k >= nodes.len() {
+        return nodes[nodes.len() - 1];
+    }
+    let (l0, l1) = (lengths[k - 1], lengths[k]);
+    let w = if l1 > l0 { (s - l0) / (l1 - l0) } else { 0.0 };
+    nodes[k - 1] + (nodes[k] - nodes[k - 1]) * w
+}
+
+/// The speed fractions of the maze repair's timings: the drone is sent along the path
+/// at `κ` times the distance a full command covers from rest, `κ` in this list (slower
+/// turns overshoot the corners less), and at uniform speed.
+const MAZE_PACES: [f64; 5] = [1.0, 0.8, 0.6, 0.45, 0.3];
+
+/// The corner offsets of the maze repair's visibility graphs, as fractions of each zone's
+/// size (its bounding-box diagonal), one graph each: besides the corner go-arounds' 10 %
+/// and 30 %, 2 % and 5 %, since in a maze the passages are narrow against a long wall's
+/// size.
+const MAZE_MARGINS: [f64; 4] = [0.02, 0.05, 0.1, 0.3];
+
 /// The seed's command sets for the problem: the table's own when there are no zones (the
 /// same numbers as without this module), else each set checked and, when it would touch a
 /// zone, repaired by a go-around (one outward-offset convex corner of any zone, or two
 /// consecutive corners of one zone, at every choice of steps before the rendezvous; among
 /// the admissible candidates that meet `P_j` as closely as the direct set, to 1 mm, the
-/// one of least miss, then least effort `Σ|u|²`) or replaced
-/// ([`RendezvousStatus::Unreachable`]).
+/// one of least miss, then least effort `Σ|u|²`), else by the shortest path through the
+/// visibility graph of the offset corners (a maze of zones: [`visibility_path`]; the drone
+/// sent along that polyline, one point per step at the paces [`MAZE_PACES`]; the same
+/// admissibility and score), or replaced ([`RendezvousStatus::Unreachable`]: no graph path whose commands
+/// meet `P_j` within the horizon and keep out).
 pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, const D: usize>(
     problem: &crate::Problem<'_, U, S, D>,
     table: &crate::seed::Rendezvous<D>,
     points: &[SVector<f64, D>],
     follow: &swarm_dyn::FollowSettings,
+    maze: bool,
 ) -> Result<SeedOptions<D>> {
     let (t, nd) = (problem.horizon, problem.starts.len());
     let mut commands = Vec::with_capacity(nd * t * t);
@@ -943,6 +1071,35 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
             }
         }
     }
+    // The visibility graphs (one per offset, corners outside every zone), built on first
+    // need: the maze repair runs only where the one- and two-corner repairs fail.
+    let mut graphs: Option<Vec<(Vec<Vector2<f64>>, Vec<bool>)>> = None;
+    let build_graphs = || -> Vec<(Vec<Vector2<f64>>, Vec<bool>)> {
+        MAZE_MARGINS
+            .iter()
+            .map(|&f| {
+                let nodes: Vec<Vector2<f64>> = zones
+                    .zones()
+                    .iter()
+                    .flat_map(|z| {
+                        let (min, max) = z.polygon().bounding_box();
+                        z.polygon().outward_corners(f * (max - min).norm())
+                    })
+                    .filter(|w| zones.zone_containing(w).is_none())
+                    .collect();
+                let n = nodes.len();
+                let mut open = vec![false; n * n];
+                for a in 0..n {
+                    for b in a + 1..n {
+                        let clear = segment_clear(zones, &nodes[a], &nodes[b]);
+                        open[a * n + b] = clear;
+                        open[b * n + a] = clear;
+                    }
+                }
+                (nodes, open)
+            })
+            .collect()
+    };
     let mut buf = vec![Command::<D>::zero(); t];
     for i in 0..nd {
         let model = problem.model(i);
@@ -1012,6 +1169,62 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
                             {
                                 keep(&mut best, &buf, score, 2, &mut found);
                             }
+                        }
+                    }
+                }
+            }
+            // A one-corner candidate is kept whatever its miss (as before the maze
+            // search); one that misses `P_j` by more than the direct set is no repair of
+            // it, so the maze search runs then too, and its candidates (which meet `P_j`)
+            // win on the miss.
+            let unrepaired = best.is_none_or(|((miss, _), _)| miss > tolerance);
+            if maze && unrepaired && D >= 2 && j > 1 {
+                // A maze: the shortest path through the visibility graph of the corners.
+                let graphs = graphs.get_or_insert_with(build_graphs);
+                let from = Vector2::new(start[0], start[1]);
+                let to = Vector2::new(points[j - 1][0], points[j - 1][1]);
+                for (nodes, open) in graphs.iter() {
+                    let Some(path) = visibility_path(zones, nodes, open, &from, &to) else {
+                        continue;
+                    };
+                    if path.is_empty() {
+                        continue;
+                    }
+                    let mut nodes = Vec::with_capacity(path.len() + 2);
+                    nodes.push(from);
+                    nodes.extend_from_slice(&path);
+                    nodes.push(to);
+                    let mut lengths = vec![0.0];
+                    for w in nodes.windows(2) {
+                        lengths.push(lengths[lengths.len() - 1] + (w[1] - w[0]).norm());
+                    }
+                    let total = lengths[lengths.len() - 1];
+                    // Full-command distance from rest: Vmax (τ - (1 - e^{-g τ}) / g).
+                    let prm = model.params();
+                    let (g, vmax, dt) = (prm.viscosity, prm.vmax, prm.interval);
+                    let reach = |tau: f64| {
+                        if g > 1e-12 {
+                            vmax * (tau - (1.0 - (-g * tau).exp()) / g)
+                        } else {
+                            vmax * tau
+                        }
+                    };
+                    let paces = MAZE_PACES.iter().map(Some).chain(core::iter::once(None));
+                    for pace in paces {
+                        let stops: Vec<(SVector<f64, D>, usize)> = (1..j)
+                            .map(|m| {
+                                let s = match pace {
+                                    Some(k) => (k * reach(m as f64 * dt)).min(total),
+                                    None => total * m as f64 / j as f64,
+                                };
+                                (at_height(&along(&nodes, &lengths, s)), m)
+                            })
+                            .collect();
+                        let score = chain(model, &start, &stops, points, j, follow, &mut buf)?;
+                        if score.0 <= tolerance
+                            && problem.zone_violation(i, &start, &buf)?.is_none()
+                        {
+                            keep(&mut best, &buf, score, path.len(), &mut found);
                         }
                     }
                 }

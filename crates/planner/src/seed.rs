@@ -34,11 +34,16 @@ pub struct SeedSettings {
     /// lanes when it needs them (less memory, more time; the same values), and the
     /// enumeration uses the generic evaluation.
     pub lane_table_limit: usize,
+    /// Whether a rendezvous that the one- and two-corner go-arounds cannot repair is
+    /// searched through the visibility graph of the zones' offset corners (a maze;
+    /// default `true`). `false` keeps only the corner go-arounds, the repair before the
+    /// maze search (a rendezvous behind several zones is then reported unreachable).
+    pub maze_repair: bool,
 }
 
 impl Default for SeedSettings {
     /// The default follow controller, enumeration up to 10 000 assignments, 4 starts of
-    /// at most 20 sweeps, a lane table of at most `2^22` values.
+    /// at most 20 sweeps, a lane table of at most `2^22` values, the maze repair on.
     fn default() -> Self {
         Self {
             follow: FollowSettings::default(),
@@ -46,6 +51,7 @@ impl Default for SeedSettings {
             starts: 4,
             max_sweeps: 20,
             lane_table_limit: 1 << 22,
+            maze_repair: true,
         }
     }
 }
@@ -203,7 +209,13 @@ where
     // The no-fly zones' feasibility check and go-around repair (the table's own sets
     // without zones): `options.commands[(i T + j) T ..]` is drone `i`'s set for step
     // `j + 1`, what the seed and the separation's pair table use.
-    let options = crate::no_fly::seed_options(problem, &table, &points, &settings.follow)?;
+    let options = crate::no_fly::seed_options(
+        problem,
+        &table,
+        &points,
+        &settings.follow,
+        settings.maze_repair,
+    )?;
     let option = |i: usize, j: usize| &options.commands[(i * t + j) * t..(i * t + j + 1) * t];
     let mut paths = vec![Position::<D>::zeros(); nd * t * t];
     for i in 0..nd {
