@@ -296,8 +296,14 @@ pub struct Metrics {
     pub first_rendezvous: Option<f64>,
     /// The mission utility: the sum of the realised utility over the intervals.
     pub utility: f64,
-    /// The mission utility the first plan expected over its horizon.
+    /// The mission utility the first plan expected over its horizon, on the scenarios it
+    /// was chosen on (in-sample: biased upward).
     pub expected_first_plan: f64,
+    /// The first plan's expected utility re-estimated on as many independent scenarios
+    /// (`planner.scenarios`, from [`Stream::FreshValues`] + the utility's index, as
+    /// `plan.json`'s fresh value), with its standard error; `None` without a first plan
+    /// or with `[[targets]]` (not computed there yet).
+    pub fresh_first_plan: Option<utility::Estimate>,
     /// The plans of the loop (the first one and every re-plan) and how many of them
     /// stopped on their budget or iteration limit rather than at a local maximum.
     pub plans_on_budget: (usize, usize),
@@ -463,6 +469,14 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         });
     }
     let first_plan = control.plan().cloned();
+    // The first plan's honest value: the problem it was made for, on scenarios drawn from
+    // a stream independent of the closed loop's (which the planner drew from).
+    let mut fresh_rng = stream_at(
+        scn.seed,
+        Stream::FreshValues as u64 + scn.utility.kind.stream_index(),
+    );
+    let fresh_first_plan =
+        control.fresh_estimate(scn.planner.evaluation.scenarios, &mut fresh_rng)?;
     let on_budget =
         |p: Option<&Plan<2>>| usize::from(p.is_some_and(|p| !p.termination().converged()));
     let mut plans = usize::from(first_plan.is_some());
@@ -558,6 +572,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
     }
     let mut metrics = metrics(scn, &steps, first_plan.as_ref());
     metrics.plans_on_budget = (plans, budget_stops);
+    metrics.fresh_first_plan = fresh_first_plan;
     Ok(MissionRun {
         tracked,
         first_plan,
@@ -586,6 +601,7 @@ fn metrics(scn: &Scenario, steps: &[MissionStep], first: Option<&Plan<2>>) -> Me
             .map(|s| s.k as f64 * dt),
         utility: steps.iter().map(|s| s.utility).sum(),
         expected_first_plan: first.map_or(f64::NAN, |p| p.expected().mean),
+        fresh_first_plan: None,
         plans_on_budget: (0, 0),
     }
 }

@@ -566,6 +566,7 @@ fn multi_metrics(
             .map(|s| s.k as f64 * dt),
         utility: steps.iter().map(|s| s.utility).sum(),
         expected_first_plan: first.map_or(f64::NAN, |p| p.expected().mean),
+        fresh_first_plan: None,
         plans_on_budget,
     }
 }

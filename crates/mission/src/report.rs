@@ -338,6 +338,8 @@ fn metrics_json(run: &MissionRun) -> serde_json::Value {
         "first_rendezvous": m.first_rendezvous,
         "mission_utility": m.utility,
         "expected_utility_first_plan": m.expected_first_plan,
+        "fresh_expected_utility_first_plan": m.fresh_first_plan.map(|e| e.mean),
+        "fresh_std_error_first_plan": m.fresh_first_plan.map(|e| e.std_error),
         "intervals": run.steps.len(),
     })
 }
@@ -750,6 +752,18 @@ pub fn run_report(scn: &Scenario) -> Result<Report> {
         opt(m.first_rendezvous)
     );
     let _ = writeln!(table, "  mission utility    {:>10.3}", m.utility);
+    let _ = writeln!(
+        table,
+        "  first plan's value {:>10.3} in-sample (optimistic)",
+        m.expected_first_plan
+    );
+    if let Some(e) = m.fresh_first_plan {
+        let _ = writeln!(
+            table,
+            "  first plan's value {:>10.3} ± {:.3} fresh (independent scenarios)",
+            e.mean, e.std_error
+        );
+    }
     Ok(Report {
         output: out,
         table,

@@ -5,7 +5,7 @@
 use rand::{Rng, RngExt};
 use swarm_dyn::{
     Command, DroneModel, DroneTracker, SharedWindTracker, SpeedLimitKind, Wind, WindBelief,
-    WindyDrone,
+    WindDrift, WindyDrone,
 };
 use track_core::{Fix, FusedStep, Gaussian, KalmanFilter, LinearGaussian, SensorFix};
 use utility::{Discount, Utility};
@@ -568,32 +568,53 @@ where
         Ok(&self.decision)
     }
 
-    fn replan<R: Rng + ?Sized>(
+    /// The inputs of a (re-)plan from the current beliefs: the forecast over `horizon`,
+    /// the drones' starts (a re-plan's estimate that noise put inside a zone moved to the
+    /// nearest state outside; the first plan's starts are the user's: a drone inside a
+    /// zone there is an error), the drones so moved, and the wind drift.
+    #[allow(clippy::type_complexity)]
+    fn plan_inputs(
         &self,
         horizon: usize,
-        warm: Option<&[Command<D>]>,
         first: bool,
-        rng: &mut R,
-    ) -> Result<(Plan<D>, Vec<usize>)> {
+    ) -> Result<(
+        track_core::Forecast<f64, S>,
+        Vec<Gaussian<f64, S>>,
+        Vec<usize>,
+        Option<WindDrift<D>>,
+    )> {
         let kf = KalmanFilter::new(&self.models.target);
         let forecast = kf.forecast(&self.beliefs.target, horizon)?;
-        // A re-plan from an estimate that noise put inside a zone starts that drone from
-        // the nearest state outside (the first plan's starts are the user's: a drone
-        // inside a zone there is an error).
         let mut recovered = Vec::new();
-        let mut starts = std::borrow::Cow::Borrowed(self.beliefs.drones.as_slice());
+        let mut starts = self.beliefs.drones.clone();
         if !first && !self.no_fly.is_empty() {
             for (i, b) in self.beliefs.drones.iter().enumerate() {
                 if let Some(x) = self.no_fly.recovered_state::<S, D>(&b.mean) {
-                    starts.to_mut()[i].mean = x;
+                    starts[i].mean = x;
                     recovered.push(i);
                 }
             }
         }
+        let drift = match self.wind.as_ref() {
+            Some(c) => Some(c.tracker()?.drift(&c.belief)?),
+            None => None,
+        };
+        Ok((forecast, starts, recovered, drift))
+    }
+
+    /// The problem of a (re-)plan from [`Self::plan_inputs`].
+    fn plan_problem<'p>(
+        &'p self,
+        forecast: &'p track_core::Forecast<f64, S>,
+        starts: &'p [Gaussian<f64, S>],
+        horizon: usize,
+        first: bool,
+        drift: Option<&'p WindDrift<D>>,
+    ) -> Result<Problem<'p, U, S, D>> {
         let mut problem = Problem::new(
             &self.models.drones,
-            &starts,
-            &forecast,
+            starts,
+            forecast,
             horizon,
             &self.utility,
         )?
@@ -605,13 +626,45 @@ where
             (Some(s), false) => problem.with_separation_recovering(s)?,
             (None, _) => problem,
         };
-        let drift = match self.wind.as_ref() {
-            Some(c) => Some(c.tracker()?.drift(&c.belief)?),
-            None => None,
-        };
-        if let Some(d) = drift.as_ref() {
+        if let Some(d) = drift {
             problem = problem.with_wind(d);
         }
+        Ok(problem)
+    }
+
+    /// The expected utility of the current decision's plan re-estimated on `scenarios`
+    /// scenarios drawn with `rng` ([`crate::fresh_estimate`] on the problem the plan was
+    /// made for: the same beliefs, horizon, utility, zones, separation and wind), with
+    /// its standard error; `None` when there is no plan (a finished mission). With `rng`
+    /// independent of the planner's generator it is an unbiased value of the plan, unlike
+    /// its in-sample [`Plan::expected`].
+    ///
+    /// # Errors
+    ///
+    /// As [`crate::fresh_estimate`].
+    pub fn fresh_estimate<R: Rng + ?Sized>(
+        &self,
+        scenarios: usize,
+        rng: &mut R,
+    ) -> Result<Option<utility::Estimate>> {
+        let Some(plan) = self.decision.plan.as_ref() else {
+            return Ok(None);
+        };
+        let (horizon, first) = (self.decision.horizon, self.decision.interval == 0);
+        let (forecast, starts, _, drift) = self.plan_inputs(horizon, first)?;
+        let problem = self.plan_problem(&forecast, &starts, horizon, first, drift.as_ref())?;
+        crate::fresh_estimate(&problem, plan.all_commands(), scenarios, rng).map(Some)
+    }
+
+    fn replan<R: Rng + ?Sized>(
+        &self,
+        horizon: usize,
+        warm: Option<&[Command<D>]>,
+        first: bool,
+        rng: &mut R,
+    ) -> Result<(Plan<D>, Vec<usize>)> {
+        let (forecast, starts, recovered, drift) = self.plan_inputs(horizon, first)?;
+        let mut problem = self.plan_problem(&forecast, &starts, horizon, first, drift.as_ref())?;
         // Under the exact speed limit the admissible commands depend on the velocity, and
         // the drones' estimates moved since the plan was made: repair the shifted plan
         // from the new estimates (the disc limit needs no repair).

@@ -218,7 +218,10 @@ fn a_maze_rendezvous_is_found_where_the_corner_repair_says_unreachable() {
     // that stops 76 m short: the miss, not the label, is the verdict.)
     let old = plan_with(&c, &z, &seed(false));
     let old_status = old.rendezvous_status().unwrap();
-    eprintln!("corner repair: {old_status:?}, closest {:.1} m", closest(&old));
+    eprintln!(
+        "corner repair: {old_status:?}, closest {:.1} m",
+        closest(&old)
+    );
     assert!(closest(&old) > 50.0, "{}", closest(&old));
     // The maze repair: the target met, no zone entered at any instant (the planner's
     // exact check and the dense oracle). (The seed's status is that of the assigned
