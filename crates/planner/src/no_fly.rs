@@ -959,13 +959,10 @@ fn visibility_path(
         }
     }
     let (mut best, mut last) = (f64::INFINITY, usize::MAX);
-    loop {
-        let Some(u) = (0..n)
-            .filter(|&k| !done[k] && dist[k].is_finite())
-            .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
-        else {
-            break;
-        };
+    while let Some(u) = (0..n)
+        .filter(|&k| !done[k] && dist[k].is_finite())
+        .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+    {
         if dist[u] >= best {
             break;
         }
@@ -998,6 +995,10 @@ fn visibility_path(
     path.reverse();
     Some(path)
 }
+
+/// A visibility graph of offset corners: the nodes and the dense node-to-node visibility
+/// (`open[a n + b]`).
+type VisibilityGraph = (Vec<Vector2<f64>>, Vec<bool>);
 
 /// The points at arc lengths `s` along the polyline `nodes` (cumulative lengths
 /// `lengths`, `lengths[0] = 0`), clamped to its ends.
@@ -1073,8 +1074,8 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
     }
     // The visibility graphs (one per offset, corners outside every zone), built on first
     // need: the maze repair runs only where the one- and two-corner repairs fail.
-    let mut graphs: Option<Vec<(Vec<Vector2<f64>>, Vec<bool>)>> = None;
-    let build_graphs = || -> Vec<(Vec<Vector2<f64>>, Vec<bool>)> {
+    let mut graphs: Option<Vec<VisibilityGraph>> = None;
+    let build_graphs = || -> Vec<VisibilityGraph> {
         MAZE_MARGINS
             .iter()
             .map(|&f| {

@@ -1,5 +1,5 @@
 //! The go-around repair in a maze of zones: the visibility-graph search against a grid
-//! breadth-first search (the brute-force oracle of reachability) and a dense-sampling
+//! shortest-path search (the brute-force oracle of reachability) and a dense-sampling
 //! check of every planned path (independent of the planner's exact arc test); the
 //! corner-only repair (`SeedSettings::maze_repair = false`, the repair before the maze
 //! search) is the negative control, and a truly enclosed target the control that
@@ -74,7 +74,8 @@ fn enclosed() -> Vec<Rect> {
     ]
 }
 
-/// The grid oracle: breadth-first search over the points of a 2 m grid in `[-400, 400]²`
+/// The grid oracle: a shortest-path search (FIFO label correcting, exact on the grid) over
+/// the points of a 2 m grid in `[-400, 400]²`
 /// farther than `sqrt(2)` m from every rectangle, 8-neighbours (every segment between two
 /// such neighbours, at most `2 sqrt(2)` m long, keeps out: its points are within
 /// `sqrt(2)` m of an end). Returns the length of the shortest grid path from `from` to
@@ -95,7 +96,8 @@ fn grid_path_length(rects: &[Rect], from: Vector2<f64>, to: Vector2<f64>) -> Opt
     if !free(s.0, s.1) || !free(g.0, g.1) {
         return None;
     }
-    // Breadth-first search counts steps; a Dijkstra on the 8-grid gives the length.
+    // Label correcting: a point is re-queued whenever its length improves, so the
+    // lengths are the grid's shortest when the queue empties.
     let mut dist = vec![f64::INFINITY; n * n];
     dist[s.0 * n + s.1] = 0.0;
     let mut queue = VecDeque::from([s]);
