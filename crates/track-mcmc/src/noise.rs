@@ -323,6 +323,15 @@ pub enum MeasurementNoise<const M: usize> {
         /// `R_nominal`, the problem's `R` of its first step).
         prior: Option<InverseWishart<M>>,
     },
+    /// A diagonal `R = diag(s_1², .., s_M²)` with each variance unknown: the range and
+    /// bearing variances of a range-bearing radar (m², rad²), learned by
+    /// [`crate::ParticleGibbs::with_noise`] (the linear [`crate::NoiseGibbs`] learns
+    /// `Isotropic`, `Scaled` or `Full` instead and refuses this one).
+    PerComponent {
+        /// The prior of each `s_j²`; `None` for the default `IG(2, R_jj)` centred on the
+        /// observation's variance.
+        priors: [Option<InverseGamma>; M],
+    },
 }
 
 /// What the sampler knows about the viscosity `g` (1/s) of the target's motion
@@ -579,6 +588,12 @@ impl<const M: usize> NoiseSettings<M> {
             MeasurementNoise::Full { prior } => {
                 if let Some(p) = prior {
                     p.validate()?;
+                }
+            }
+            MeasurementNoise::PerComponent { priors } => {
+                for p in priors.iter().flatten() {
+                    positive("measurement-noise prior shape", p.shape)?;
+                    positive("measurement-noise prior scale", p.scale)?;
                 }
             }
         }

@@ -500,6 +500,15 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                         Some(unit),
                     )
                 }
+                MeasurementNoise::PerComponent { .. } => {
+                    return Err(Error::InvalidSetting {
+                        name: "measurement",
+                        value: 0,
+                        reason: "the blocked noise sampler learns an isotropic, scaled or full \
+                                 R; a diagonal R learned component by component \
+                                 (PerComponent) is particle Gibbs's",
+                    });
+                }
                 MeasurementNoise::Full { prior } => (
                     MeasurementStep::Full {
                         prior: match prior {

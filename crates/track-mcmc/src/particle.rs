@@ -9,8 +9,10 @@ use track_core::{
     standard_normal,
 };
 
-use crate::sampler::{Propagator, Sampler};
+use crate::sampler::{Parameter, Propagator, Sampler};
 use crate::{Error, Result};
+
+mod noise;
 
 /// `ln(2π)`.
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
@@ -160,6 +162,33 @@ pub struct ParticleGibbs<O, const S: usize, const MD: usize, const M: usize> {
     log_w: Vec<f64>,
     w: Vec<f64>,
     scratch: Vec<f64>,
+    /// The learned noise levels and the fixes' weights ([`ParticleGibbs::with_noise`]),
+    /// `None` when the noise is known and the fixes Gaussian.
+    noise: Option<noise::PathNoise<S, MD, M>>,
+}
+
+/// The factor of `r` over the observed components of `fix` (lost ones masked to a unit,
+/// uncorrelated row) and `ln det` of the observed block.
+fn masked_chol<const M: usize>(
+    r: &SMatrix<f64, M, M>,
+    fix: &Fix<f64, M>,
+    step: usize,
+) -> Result<(SmallCholesky<f64, M>, f64)> {
+    let mut rm = *r;
+    let obs = fix.observed();
+    for j in 0..M {
+        if !obs[j] {
+            rm.row_mut(j).fill(0.0);
+            rm.column_mut(j).fill(0.0);
+            rm[(j, j)] = 1.0;
+        }
+    }
+    let ch = SmallCholesky::new(&rm).ok_or(Error::NotPositiveDefinite {
+        matrix: "measurement covariance R",
+        step: Some(step),
+    })?;
+    let ld = ch.ln_determinant();
+    Ok((ch, ld))
 }
 
 impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
@@ -212,21 +241,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
         let r = *observation.noise_cov();
         let mut r_chol = Vec::with_capacity(fixes.len());
         for (i, fix) in fixes.iter().enumerate() {
-            let mut rm = r;
-            let obs = fix.observed();
-            for j in 0..M {
-                if !obs[j] {
-                    rm.row_mut(j).fill(0.0);
-                    rm.column_mut(j).fill(0.0);
-                    rm[(j, j)] = 1.0;
-                }
-            }
-            let ch = SmallCholesky::new(&rm).ok_or(Error::NotPositiveDefinite {
-                matrix: "measurement covariance R",
-                step: Some(i + 1),
-            })?;
-            let ld = ch.ln_determinant();
-            r_chol.push((ch, ld));
+            r_chol.push(masked_chol(&r, fix, i + 1)?);
         }
         let n = fixes.len();
         let np = settings.particles;
@@ -298,6 +313,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             log_w: vec![0.0; np],
             w: vec![0.0; np],
             scratch: vec![0.0; np],
+            noise: None,
         })
     }
 
@@ -437,12 +453,10 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             // The EKF posterior of this one step; where it cannot be formed (range zero at
             // the predicted mean, a singular result) the bootstrap proposal is used for
             // this particle, which is equally valid.
-            if let Ok(filter) =
-                NonlinearFilter::new(&self.dynamics, &self.observation, Linearisation::Extended)
-                && let Ok(u) = filter.update(&predicted, &self.fixes[k - 1])
-                && let Some(ch) = SmallCholesky::new(&u.posterior.cov)
+            if let Some(u) = self.step_update(k, &predicted)
+                && let Some(ch) = SmallCholesky::new(&u.cov)
             {
-                let x = u.posterior.mean + ch.l() * z;
+                let x = u.mean + ch.l() * z;
                 let log_q = -0.5 * (S as f64 * LN_2PI + ch.ln_determinant() + z.norm_squared());
                 return (x, Some(log_q));
             }
@@ -552,12 +566,10 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             mean,
             cov: *self.dynamics.process_cov(),
         };
-        if let Ok(filter) =
-            NonlinearFilter::new(&self.dynamics, &self.observation, Linearisation::Extended)
-            && let Ok(u) = filter.update(&predicted, &self.fixes[k - 1])
-            && let Some(ch) = SmallCholesky::new(&u.posterior.cov)
+        if let Some(u) = self.step_update(k, &predicted)
+            && let Some(ch) = SmallCholesky::new(&u.cov)
         {
-            let d = x - u.posterior.mean;
+            let d = x - u.mean;
             return -0.5 * (S as f64 * LN_2PI + ch.ln_determinant() + ch.mahalanobis(&d));
         }
         self.log_transition(x, prev)
@@ -709,11 +721,23 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Result<()> {
         self.sweep(rng)?;
         self.path_move(rng);
-        Ok(())
+        self.noise_step(rng)
     }
 
     fn path(&self) -> &[SVector<f64, S>] {
         &self.path
+    }
+
+    fn parameters(&self) -> &[Parameter] {
+        self.noise.as_ref().map_or(&[], |n| &n.names)
+    }
+
+    fn parameter_values(&self) -> &[f64] {
+        self.noise.as_ref().map_or(&[], |n| &n.values)
+    }
+
+    fn fix_weights(&self) -> &[f64] {
+        self.noise.as_ref().map_or(&[], |n| &n.weights)
     }
 
     fn predict_into<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [SVector<f64, S>]) {
@@ -739,7 +763,12 @@ where
     O: Observation<f64, S, M> + Clone + Send + Sync,
 {
     settings.validate()?;
-    crate::run_chains(settings, |_, _| Ok(proto.clone()))
+    crate::run_chains(settings, |_, rng| {
+        let mut s = proto.clone();
+        // Learned noise levels start dispersed about the nominal ones (no draw otherwise).
+        s.disperse_start(0.5, rng)?;
+        Ok(s)
+    })
 }
 
 #[cfg(test)]

@@ -71,7 +71,9 @@ pub enum Parameter {
     ProcessIntensity,
     /// The measurement variance `s²` of `R = s² I` (m²).
     MeasurementVariance,
-    /// The entry `(row, col)`, `row <= col`, of a full measurement covariance `R` (m²).
+    /// The entry `(row, col)`, `row <= col`, of a full measurement covariance `R` (m² for
+    /// a Cartesian radar), or a learned variance `(j, j)` of a diagonal one (particle Gibbs:
+    /// `(0, 0)` the range variance in m², `(1, 1)` the bearing variance in rad²).
     ObsCov {
         /// The row.
         row: usize,
