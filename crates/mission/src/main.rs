@@ -432,8 +432,16 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 limits,
             };
             // The options are checked before the files are read: a bad option (or one
-            // whose cost exceeds a limit whatever the log) fails fast.
-            settings.validate()?;
+            // whose cost exceeds a limit whatever the log) fails fast. Without --sampler
+            // the sampler follows the model's radar, so the warm-up that only FFBS's
+            // collapsed move needs is checked by `sample` once it is known.
+            if sampler.is_none() {
+                let mut early = settings.clone();
+                early.warmup = early.warmup.max(SampleSettings::NOISE_WARMUP);
+                early.validate()?;
+            } else {
+                settings.validate()?;
+            }
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             if sampler.is_none() {
@@ -458,10 +466,13 @@ fn execute(cli: Cli) -> Result<(), Error> {
             }
             output.commit(&out)?;
             let noise = result.noise.map_or(String::new(), |n| {
-                format!(
-                    "; q {:.4} [{:.4}, {:.4}], meas_var {:.4} [{:.4}, {:.4}]",
-                    n.q.mean, n.q.q025, n.q.q975, n.meas_var.mean, n.meas_var.q025, n.meas_var.q975
-                )
+                n.levels()
+                    .iter()
+                    .map(|(name, p)| {
+                        format!("; {name} {:.4} [{:.4}, {:.4}]", p.mean, p.q025, p.q975)
+                    })
+                    .collect::<Vec<_>>()
+                    .join("")
             });
             for w in result.warnings() {
                 eprintln!("{}", w.message());

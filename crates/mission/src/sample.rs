@@ -8,7 +8,7 @@ use std::time::Instant;
 use nalgebra::SVector;
 use rayon::prelude::*;
 use track_mcmc::{
-    Diagnostics, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs, ParticleSettings,
+    Diagnostics, MeasurementNoise, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs, ParticleSettings,
     Posterior, RunSettings, StateSpace, Store,
 };
 
@@ -183,13 +183,13 @@ impl SampleSettings {
                 message: format!("{nu} degrees of freedom: NU must be finite and > 0"),
             });
         }
-        if self.uses_noise_sampler() && self.sampler != SamplerKind::Ffbs {
+        if self.uses_noise_sampler() && self.sampler == SamplerKind::SingleSite {
             return Err(Error::InvalidOption {
                 option: "--sampler",
                 message: format!(
                     "{} cannot be combined with --learn-noise or --student-t: the noise \
-                     sampler draws the path by FFBS (under the linear radar); use --sampler \
-                     ffbs",
+                     sampler draws the path by FFBS (under the linear radar) or by particle \
+                     Gibbs (a range-bearing radar); use --sampler ffbs or pgas",
                     self.sampler.name()
                 ),
             });
@@ -203,7 +203,8 @@ impl SampleSettings {
                 ),
             });
         }
-        if self.learn_noise && self.warmup < Self::NOISE_WARMUP {
+        if self.learn_noise && self.sampler == SamplerKind::Ffbs && self.warmup < Self::NOISE_WARMUP
+        {
             return Err(noise_warmup_error(self.warmup));
         }
         if self.chains == 0 {
@@ -527,7 +528,8 @@ pub struct Warning {
     /// The state `k` and component (1-based, as the columns of `posterior.csv`), or
     /// `None` for a learned noise level.
     pub at: Option<(usize, usize)>,
-    /// The learned noise level (`"q"`, `"meas_var"`), when it is the worst.
+    /// The learned noise level (`"q"`, `"meas_var"`, `"range_var"`, `"bearing_var"`), when
+    /// it is the worst.
     pub parameter: Option<&'static str>,
 }
 
@@ -697,7 +699,9 @@ fn sample_with(
                     spec.prior,
                     meas.fixes.clone(),
                     particle,
-                )?;
+                )?
+                .with_noise(&particle_noise_settings(spec, settings))
+                .map_err(noise_error)?;
                 track_mcmc::run_particle_gibbs(&proto, &run)?
             }
             None => {
@@ -715,6 +719,22 @@ fn sample_with(
         let clock = Instant::now();
         let rows = posterior_rows(&posterior)?;
         let diagnostics_seconds = clock.elapsed().as_secs_f64();
+        let noise = if settings.learn_noise {
+            Some(NoiseSummary {
+                q: parameter_summary(&posterior, Parameter::ProcessIntensity)?,
+                meas_var: None,
+                range_var: Some(parameter_summary(
+                    &posterior,
+                    Parameter::ObsCov { row: 0, col: 0 },
+                )?),
+                bearing_var: Some(parameter_summary(
+                    &posterior,
+                    Parameter::ObsCov { row: 1, col: 1 },
+                )?),
+            })
+        } else {
+            None
+        };
         return Ok(SampleResult {
             posterior,
             rows,
@@ -725,7 +745,7 @@ fn sample_with(
             estimate,
             settings: settings.clone(),
             kalman,
-            noise: None,
+            noise,
         });
     }
     let (models, _) = step_models(spec, meas)?;
@@ -755,18 +775,14 @@ fn sample_with(
     let rows = posterior_rows(&posterior)?;
     let diagnostics_seconds = clock.elapsed().as_secs_f64();
     let noise = if settings.learn_noise {
-        let summary = |p: Parameter| -> Result<ParameterSummary> {
-            let trace =
-                posterior
-                    .parameter(p)
-                    .ok_or(Error::Mcmc(track_mcmc::Error::BadChains {
-                        what: "a trace of every learned noise level",
-                    }))?;
-            ParameterSummary::of(trace)
-        };
         Some(NoiseSummary {
-            q: summary(Parameter::ProcessIntensity)?,
-            meas_var: summary(Parameter::MeasurementVariance)?,
+            q: parameter_summary(&posterior, Parameter::ProcessIntensity)?,
+            meas_var: Some(parameter_summary(
+                &posterior,
+                Parameter::MeasurementVariance,
+            )?),
+            range_var: None,
+            bearing_var: None,
         })
     } else {
         None
@@ -783,6 +799,16 @@ fn sample_with(
         kalman,
         noise,
     })
+}
+
+/// The posterior summary of the learned level `p`.
+fn parameter_summary(posterior: &Posterior<4>, p: Parameter) -> Result<ParameterSummary> {
+    let trace = posterior
+        .parameter(p)
+        .ok_or(Error::Mcmc(track_mcmc::Error::BadChains {
+            what: "a trace of every learned noise level",
+        }))?;
+    ParameterSummary::of(trace)
 }
 
 /// The particle Gibbs branch returns before the linear samplers' match: an internal
@@ -802,19 +828,19 @@ fn unreachable_particle() -> Result<Posterior<4>> {
 /// [`Error::InvalidOption`] naming `--sampler`, `--learn-noise` or `--student-t`;
 /// [`Error::Input`] naming the log's field `t`.
 fn check_sampler(spec: &TargetSpec, meas: &Measurements, settings: &SampleSettings) -> Result<()> {
+    if spec.radar.is_none()
+        && settings.sampler == SamplerKind::ParticleGibbs
+        && settings.uses_noise_sampler()
+    {
+        return Err(Error::InvalidOption {
+            option: "--sampler",
+            message: "pgas learns the noise levels and takes Student-t fixes for a \
+                      range-bearing [target.radar] only; with the Cartesian radar use \
+                      --sampler ffbs (exact there)"
+                .into(),
+        });
+    }
     if spec.radar.is_some() {
-        if settings.learn_noise || settings.student_t.is_some() {
-            return Err(Error::InvalidOption {
-                option: if settings.learn_noise {
-                    "--learn-noise"
-                } else {
-                    "--student-t"
-                },
-                message: "the noise sampler assumes the linear (Cartesian) radar; the model \
-                          has a range-bearing [target.radar]"
-                    .into(),
-            });
-        }
         if settings.sampler.is_linear_only() {
             return Err(Error::InvalidOption {
                 option: "--sampler",
@@ -849,6 +875,27 @@ fn noise_settings(spec: &TargetSpec, settings: &SampleSettings) -> NoiseSettings
     } else {
         NoiseSettings::<2>::known()
     };
+    if let Some(nu) = settings.student_t {
+        noise = noise.with_student_t(nu);
+    }
+    noise
+}
+
+/// Particle Gibbs's noise settings for a range-bearing radar: `q` as for the noise
+/// sampler ([`noise_settings`], prior `IG(2, accel_psd)`), the range and bearing
+/// variances of `R = diag(range_std², bearing_std²)` each with the prior
+/// `IG(2, std²)` centred on the model's, Student-t fixes of `ν` degrees of freedom; the
+/// levels are drawn given the path (no collapsed move).
+fn particle_noise_settings(spec: &TargetSpec, settings: &SampleSettings) -> NoiseSettings<2> {
+    let mut noise = NoiseSettings::<2>::known();
+    if settings.learn_noise {
+        let reference = spec.continuous.as_ref().map_or(1.0, |c| c.accel_psd);
+        noise = noise
+            .with_learned_process(reference, None)
+            .with_measurement(MeasurementNoise::PerComponent {
+                priors: [None, None],
+            });
+    }
     if let Some(nu) = settings.student_t {
         noise = noise.with_student_t(nu);
     }
@@ -956,8 +1003,29 @@ pub struct NoiseSummary {
     /// The process-noise intensity `q` (m²/s³ for a continuous model; a multiplier of
     /// the discrete `Q` otherwise).
     pub q: ParameterSummary,
-    /// The radar variance `s²` of `R = s² I`, m².
-    pub meas_var: ParameterSummary,
+    /// The radar variance `s²` of `R = s² I`, m² (the Cartesian radar).
+    pub meas_var: Option<ParameterSummary>,
+    /// The range variance `range_std²`, m² (a range-bearing radar).
+    pub range_var: Option<ParameterSummary>,
+    /// The bearing variance `bearing_std²`, rad² (a range-bearing radar).
+    pub bearing_var: Option<ParameterSummary>,
+}
+
+impl NoiseSummary {
+    /// The learned levels by their `summary.json` names, `q` first.
+    pub fn levels(&self) -> Vec<(&'static str, &ParameterSummary)> {
+        let mut out = vec![("q", &self.q)];
+        for (name, p) in [
+            ("meas_var", &self.meas_var),
+            ("range_var", &self.range_var),
+            ("bearing_var", &self.bearing_var),
+        ] {
+            if let Some(p) = p {
+                out.push((name, p));
+            }
+        }
+        out
+    }
 }
 
 /// The rows of `posterior.csv`: the streamed mean and sd of every state, the
@@ -1073,7 +1141,7 @@ impl SampleResult {
                 }
             }
             if let Some(n) = &self.noise {
-                for (name, p) in [("q", &n.q), ("meas_var", &n.meas_var)] {
+                for (name, p) in n.levels() {
                     let v = match kind {
                         WarningKind::Rhat => p.rhat,
                         WarningKind::EssBulk => p.ess,
@@ -1197,10 +1265,12 @@ impl SampleResult {
             }
         }
         if let (Some(n), Some(obj)) = (&self.noise, summary.as_object_mut()) {
-            obj.insert(
-                "noise".into(),
-                serde_json::json!({ "q": n.q.json(), "meas_var": n.meas_var.json() }),
-            );
+            let levels: serde_json::Map<String, serde_json::Value> = n
+                .levels()
+                .into_iter()
+                .map(|(name, p)| (name.to_owned(), p.json()))
+                .collect();
+            obj.insert("noise".into(), levels.into());
         }
         summary
     }

@@ -335,6 +335,123 @@ fn sample_on_a_range_bearing_radar_is_the_libraries_particle_gibbs_exactly() {
     assert!(worst(&library(6)) > DISCRIMINATES);
 }
 
+/// `sample --learn-noise --student-t 4` on a range-bearing radar (pgas, its default) is
+/// the library's particle Gibbs with the same noise settings exactly: the learned `q`,
+/// range and bearing variances in `summary.json`, `posterior.csv` and `fix_weights.csv`.
+/// Negative control: the library with another seed differs. (The levels' calibration
+/// is `track-mcmc`'s `tests/particle_noise_sbc.rs`; these chains are far too short for a
+/// coverage check.)
+#[test]
+fn sample_pgas_learns_the_noise_levels_and_takes_student_t_fixes_as_the_library() {
+    let (fx, csv) = fixes(20);
+    let dir = inputs("rb-sample-noise", RADAR_TOML, &csv);
+    let mut args = SAMPLE_ARGS.to_vec();
+    args.extend(["--learn-noise", "--student-t", "4"]);
+    let out = bin(&dir)
+        .args(log_args("sample", "m.toml", "y.csv", &args))
+        .output()
+        .unwrap();
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stdout}{stderr}");
+    assert!(stdout.contains("range_var") && stdout.contains("bearing_var"), "{stdout}");
+    let summary = read_json(&dir.join("res/summary.json"));
+    assert_eq!(summary["sampler"], "pgas");
+    assert_eq!(summary["learn_noise"], true);
+    assert_eq!(summary["student_t"], 4.0);
+    let noise = &summary["noise"];
+    assert!(noise.get("meas_var").is_none(), "{noise}");
+    let (m, radar, prior) = model();
+    let library = |seed: u64| {
+        let settings = track_mcmc::NoiseSettings::<2>::known()
+            .with_learned_process(0.5, None)
+            .with_measurement(track_mcmc::MeasurementNoise::PerComponent {
+                priors: [None, None],
+            })
+            .with_student_t(4.0);
+        let proto = track_mcmc::ParticleGibbs::new(
+            m.clone(),
+            radar,
+            prior,
+            fx.clone(),
+            track_mcmc::ParticleSettings {
+                particles: 32,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .with_noise(&settings)
+        .unwrap();
+        let run = track_mcmc::RunSettings::default()
+            .with_chains(2)
+            .with_iterations(30, 100)
+            .with_thin(1)
+            .with_seed(seed)
+            .with_store(track_mcmc::Store::All)
+            .with_forecast(3);
+        track_mcmc::run_particle_gibbs(&proto, &run).unwrap()
+    };
+    let levels = [
+        ("q", track_mcmc::Parameter::ProcessIntensity),
+        ("range_var", track_mcmc::Parameter::ObsCov { row: 0, col: 0 }),
+        ("bearing_var", track_mcmc::Parameter::ObsCov { row: 1, col: 1 }),
+    ];
+    let worst = |p: &track_mcmc::Posterior<4>| {
+        let mut w = 0.0f64;
+        for (name, param) in levels {
+            let mean = p.parameter(param).unwrap().mean();
+            w = w.max((noise[name]["mean"].as_f64().unwrap() - mean).abs() / mean);
+        }
+        let (_, rows) = read_csv(&dir.join("res/posterior.csv"));
+        for r in rows.iter().filter(|r| r[0] <= 20.0) {
+            let mean = p.mean(r[0] as usize).unwrap();
+            for i in 0..4 {
+                w = w.max((r[1 + i] - mean[i]).abs());
+            }
+        }
+        let (header, weights) = read_csv(&dir.join("res/fix_weights.csv"));
+        assert_eq!(header, ["k", "weight"]);
+        assert_eq!(weights.len(), 20);
+        for (r, lw) in weights.iter().zip(p.fix_weights()) {
+            w = w.max((r[1] - lw).abs());
+        }
+        w
+    };
+    assert_eq!(worst(&library(5)), 0.0);
+    assert!(worst(&library(6)) > DISCRIMINATES, "the control");
+    for (name, _) in levels {
+        let (lo, mean, hi) = (
+            noise[name]["q025"].as_f64().unwrap(),
+            noise[name]["mean"].as_f64().unwrap(),
+            noise[name]["q975"].as_f64().unwrap(),
+        );
+        assert!(0.0 < lo && lo < mean && mean < hi, "{name}: {lo} {mean} {hi}");
+        assert!(noise[name]["ess"].as_f64().unwrap() > 0.0);
+    }
+}
+
+/// The noise options' bad input with pgas: `--student-t` out of its domain, and pgas
+/// asked to learn the noise of a Cartesian radar (FFBS is exact there), each one line
+/// naming the option, exit code 2, no output folder.
+#[test]
+fn pgas_noise_options_out_of_their_domain_are_exit_2() {
+    let (_, csv) = fixes(10);
+    let dir = inputs("rb-noise-bad", RADAR_TOML, &csv);
+    for nu in ["0", "-2"] {
+        let e = input_error(&dir, "sample", &["--student-t", nu]);
+        assert!(e.contains("--student-t"), "{e}");
+    }
+    let e = input_error(&dir, "sample", &["--learn-noise", "--sampler", "single-site"]);
+    assert!(e.contains("--sampler"), "{e}");
+    let lin = temp_dir("rb-noise-linear");
+    common::write_inputs(&lin);
+    for flags in [&["--learn-noise"][..], &["--student-t", "4"][..]] {
+        let mut extra = vec!["--sampler", "pgas", "--warmup", "200"];
+        extra.extend_from_slice(flags);
+        let e = input_error(&lin, "sample", &extra);
+        assert!(e.contains("--sampler") && e.contains("ffbs"), "{flags:?}: {e}");
+    }
+}
+
 /// Runs `cmd` with `extra` and returns the one stderr line of its exit code 2.
 fn input_error(dir: &Path, cmd: &str, extra: &[&str]) -> String {
     let mut args = vec!["--out", "res"];
@@ -362,13 +479,11 @@ fn a_linear_only_sampler_asked_for_a_range_bearing_radar_is_exit_2() {
             "{e}"
         );
     }
-    let e = input_error(&dir, "sample", &["--learn-noise"]);
-    assert!(
-        e.contains("--learn-noise") && e.contains("range-bearing"),
-        "{e}"
-    );
-    let e = input_error(&dir, "sample", &["--student-t", "4"]);
-    assert!(e.contains("--student-t"), "{e}");
+    // The noise options go with pgas (below), not with a linear-only sampler.
+    let e = input_error(&dir, "sample", &["--learn-noise", "--sampler", "ffbs"]);
+    assert!(e.contains("--sampler") && e.contains("pgas"), "{e}");
+    let e = input_error(&dir, "sample", &["--student-t", "4", "--sampler", "ffbs"]);
+    assert!(e.contains("--sampler") && e.contains("pgas"), "{e}");
     // Negative control: pgas on the same files succeeds (above), and the linear samplers
     // are not refused on a Cartesian radar.
     let lin = temp_dir("rb-ffbs-linear");
