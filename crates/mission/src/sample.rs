@@ -8,8 +8,8 @@ use std::time::Instant;
 use nalgebra::SVector;
 use rayon::prelude::*;
 use track_mcmc::{
-    Diagnostics, MeasurementNoise, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs, ParticleSettings,
-    Posterior, RunSettings, StateSpace, Store,
+    Diagnostics, MeasurementNoise, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs,
+    ParticleSettings, Posterior, RunSettings, StateSpace, Store,
 };
 
 use crate::drone_fixes::DroneFixes;
@@ -840,18 +840,16 @@ fn check_sampler(spec: &TargetSpec, meas: &Measurements, settings: &SampleSettin
                 .into(),
         });
     }
-    if spec.radar.is_some() {
-        if settings.sampler.is_linear_only() {
-            return Err(Error::InvalidOption {
-                option: "--sampler",
-                message: format!(
-                    "{} draws the path under the linear (Cartesian) radar only; the model has \
-                     a range-bearing [target.radar]: use --sampler pgas (its default), the \
-                     exact particle Gibbs sampler",
-                    settings.sampler.name()
-                ),
-            });
-        }
+    if spec.radar.is_some() && settings.sampler.is_linear_only() {
+        return Err(Error::InvalidOption {
+            option: "--sampler",
+            message: format!(
+                "{} draws the path under the linear (Cartesian) radar only; the model has a \
+                 range-bearing [target.radar]: use --sampler pgas (its default), the exact \
+                 particle Gibbs sampler",
+                settings.sampler.name()
+            ),
+        });
     }
     if settings.sampler == SamplerKind::ParticleGibbs && matches!(meas.axis, TimeAxis::Times(_)) {
         return Err(Error::input(

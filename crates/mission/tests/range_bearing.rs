@@ -353,7 +353,10 @@ fn sample_pgas_learns_the_noise_levels_and_takes_student_t_fixes_as_the_library(
         .unwrap();
     let (stdout, stderr) = texts(&out);
     assert!(out.status.success(), "{stdout}{stderr}");
-    assert!(stdout.contains("range_var") && stdout.contains("bearing_var"), "{stdout}");
+    assert!(
+        stdout.contains("range_var") && stdout.contains("bearing_var"),
+        "{stdout}"
+    );
     let summary = read_json(&dir.join("res/summary.json"));
     assert_eq!(summary["sampler"], "pgas");
     assert_eq!(summary["learn_noise"], true);
@@ -392,8 +395,14 @@ fn sample_pgas_learns_the_noise_levels_and_takes_student_t_fixes_as_the_library(
     };
     let levels = [
         ("q", track_mcmc::Parameter::ProcessIntensity),
-        ("range_var", track_mcmc::Parameter::ObsCov { row: 0, col: 0 }),
-        ("bearing_var", track_mcmc::Parameter::ObsCov { row: 1, col: 1 }),
+        (
+            "range_var",
+            track_mcmc::Parameter::ObsCov { row: 0, col: 0 },
+        ),
+        (
+            "bearing_var",
+            track_mcmc::Parameter::ObsCov { row: 1, col: 1 },
+        ),
     ];
     let worst = |p: &track_mcmc::Posterior<4>| {
         let mut w = 0.0f64;
@@ -424,7 +433,10 @@ fn sample_pgas_learns_the_noise_levels_and_takes_student_t_fixes_as_the_library(
             noise[name]["mean"].as_f64().unwrap(),
             noise[name]["q975"].as_f64().unwrap(),
         );
-        assert!(0.0 < lo && lo < mean && mean < hi, "{name}: {lo} {mean} {hi}");
+        assert!(
+            0.0 < lo && lo < mean && mean < hi,
+            "{name}: {lo} {mean} {hi}"
+        );
         assert!(noise[name]["ess"].as_f64().unwrap() > 0.0);
     }
 }
@@ -440,7 +452,11 @@ fn pgas_noise_options_out_of_their_domain_are_exit_2() {
         let e = input_error(&dir, "sample", &["--student-t", nu]);
         assert!(e.contains("--student-t"), "{e}");
     }
-    let e = input_error(&dir, "sample", &["--learn-noise", "--sampler", "single-site"]);
+    let e = input_error(
+        &dir,
+        "sample",
+        &["--learn-noise", "--sampler", "single-site"],
+    );
     assert!(e.contains("--sampler"), "{e}");
     let lin = temp_dir("rb-noise-linear");
     common::write_inputs(&lin);
@@ -448,7 +464,10 @@ fn pgas_noise_options_out_of_their_domain_are_exit_2() {
         let mut extra = vec!["--sampler", "pgas", "--warmup", "200"];
         extra.extend_from_slice(flags);
         let e = input_error(&lin, "sample", &extra);
-        assert!(e.contains("--sampler") && e.contains("ffbs"), "{flags:?}: {e}");
+        assert!(
+            e.contains("--sampler") && e.contains("ffbs"),
+            "{flags:?}: {e}"
+        );
     }
 }
 

@@ -30,9 +30,8 @@ use track_core::{
     simulate_observed, wrap_angle,
 };
 use track_mcmc::{
-    DegreesOfFreedom, Error, FixNoise, InverseGamma, MarginalMove, MeasurementNoise,
-    NoiseSettings, Parameter, ParticleGibbs, ParticleSettings, RunSettings, Sampler, Store,
-    run_particle_gibbs,
+    DegreesOfFreedom, Error, FixNoise, InverseGamma, MarginalMove, MeasurementNoise, NoiseSettings,
+    Parameter, ParticleGibbs, ParticleSettings, RunSettings, Sampler, Store, run_particle_gibbs,
 };
 
 type Pg = ParticleGibbs<RangeBearing<f64>, 4, 2, 2>;
@@ -181,7 +180,10 @@ fn the_range_and_bearing_variances_conditionals_are_the_closed_form_on_a_grid() 
     let path = pg.path().to_vec();
     let weights = pg.fix_weights().to_vec();
     assert_eq!(weights.len(), fixes.len());
-    assert!(weights.iter().any(|&w| (w - 1.0).abs() > 1e-3), "weights moved");
+    assert!(
+        weights.iter().any(|&w| (w - 1.0).abs() > 1e-3),
+        "weights moved"
+    );
     let conds = pg.measurement_conditionals(&path).unwrap().unwrap();
     let priors = [
         InverseGamma::new(4.0, 75.0).unwrap(),
@@ -367,7 +369,11 @@ fn student_t_fixes_resist_an_outlier_that_pulls_the_gaussian_posterior() {
     assert_eq!(w.len(), n);
     let mut others: Vec<f64> = w[..n - 1].to_vec();
     others.sort_by(f64::total_cmp);
-    println!("outlier weight {:.3}, median of the others {:.3}", w[n - 1], others[n / 2]);
+    println!(
+        "outlier weight {:.3}, median of the others {:.3}",
+        w[n - 1],
+        others[n / 2]
+    );
     assert!(w[n - 1] < 0.2, "outlier weight {}", w[n - 1]);
     assert!(others[n / 2] > 0.7);
     assert!(gauss.fix_weights().is_empty());

@@ -327,8 +327,14 @@ fn the_learned_levels_are_calibrated_thoroughly() {
         assert!(power(0.8, plan.reps, plan.draws, plan.bins, alpha) > 0.95);
         let v = verdicts(&plan, seed);
         assert_calibrated(&v);
-        assert!(v.iter().any(|(_, ok)| !ok[1]), "the 1.2x wide control passed");
-        assert!(v.iter().any(|(_, ok)| !ok[2]), "the 0.8x narrow control passed");
+        assert!(
+            v.iter().any(|(_, ok)| !ok[1]),
+            "the 1.2x wide control passed"
+        );
+        assert!(
+            v.iter().any(|(_, ok)| !ok[2]),
+            "the 0.8x narrow control passed"
+        );
     }
     let v = verdicts(
         &Plan {

@@ -496,11 +496,12 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
         };
         if let Some(p) = &nz.process {
             self.dynamics = p.nominal.with_noise_scales(nz.q / p.reference, 1.0)?;
-            self.q_chol =
-                SmallCholesky::new(self.dynamics.process_cov()).ok_or(Error::NotPositiveDefinite {
+            self.q_chol = SmallCholesky::new(self.dynamics.process_cov()).ok_or(
+                Error::NotPositiveDefinite {
                     matrix: "process covariance q Q1",
                     step: None,
-                })?;
+                },
+            )?;
             self.q_ln_det = self.q_chol.ln_determinant();
             self.propagator = Propagator::new(&self.dynamics);
         }
@@ -563,8 +564,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                     inner: &self.observation,
                     cov: nz.step_cov[k - 1],
                 };
-                let f =
-                    NonlinearFilter::new(&self.dynamics, &obs, Linearisation::Extended).ok()?;
+                let f = NonlinearFilter::new(&self.dynamics, &obs, Linearisation::Extended).ok()?;
                 f.update(predicted, fix).ok().map(|u| u.posterior)
             }
         }
