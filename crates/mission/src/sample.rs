@@ -88,10 +88,12 @@ pub struct SampleSettings {
     /// Learn the process-noise intensity `q` and the radar variance `s²` of `R = s² I`
     /// (track-mcmc's [`track_mcmc::run_noise`]); the model's values are the starting
     /// point and the centre of the priors. Needs the FFBS sampler and a warm-up of at
-    /// least [`SampleSettings::NOISE_WARMUP`] sweeps.
+    /// least [`SampleSettings::NOISE_WARMUP`] sweeps with the Cartesian radar; with a
+    /// range-bearing one, particle Gibbs learns `q` and the range and bearing variances.
     pub learn_noise: bool,
     /// Student-t radar noise with `ν` known degrees of freedom (a Gaussian scale mixture
-    /// with one latent weight per fix); `None` for Gaussian fixes. Needs the FFBS sampler.
+    /// with one latent weight per fix); `None` for Gaussian fixes. Needs the FFBS sampler
+    /// (Cartesian radar) or particle Gibbs (range-bearing radar).
     pub student_t: Option<f64>,
     /// The most draw values (`f64`) kept for the diagnostics of the states `x_0 .. x_n`
     /// (see [`diagnosed_states`]); the means and sds of every state are streamed and
@@ -820,8 +822,9 @@ fn unreachable_particle() -> Result<Posterior<4>> {
 }
 
 /// Refuses a sampler that cannot draw from this model's posterior: a linear-only sampler
-/// (FFBS, single-site, the noise sampler) for a range-bearing radar, and particle Gibbs
-/// on a timestamped log (it takes one interval).
+/// (FFBS, single-site, the noise sampler) for a range-bearing radar, particle Gibbs with
+/// `--learn-noise` or `--student-t` on a Cartesian radar (the noise sampler is exact
+/// there), and particle Gibbs on a timestamped log (it takes one interval).
 ///
 /// # Errors
 ///

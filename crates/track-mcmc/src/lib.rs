@@ -28,7 +28,8 @@
 //! - [`ParticleGibbs`] / [`run_particle_gibbs`]: the exact path posterior under a
 //!   nonlinear radar (`track_core::Observation`, a range-bearing radar), by particle
 //!   Gibbs with ancestor sampling (Lindsten, Jordan and Schön 2014), with no
-//!   linearisation in the target;
+//!   linearisation in the target; it learns `q` and the variances of a diagonal `R` (the
+//!   range and bearing variances) and takes Student-t fixes ([`ParticleGibbs::with_noise`]);
 //! - [`ExtendedGibbs`] / [`GibbsBlock`]: a Gibbs block of the user's own (a parameter of
 //!   their model, drawn given the path) added to the blocked sweep, rewriting the step
 //!   models in place: see the [`extend`] module for the contract and a worked example.

@@ -748,7 +748,8 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
 }
 
 /// Runs [`ParticleGibbs`] chains from `proto` with `settings` (each chain a clone of
-/// `proto`, with its own ChaCha stream). The first sweep of a chain without a reference
+/// `proto`, with its own ChaCha stream; learned noise levels start dispersed by
+/// [`ParticleGibbs::disperse_start`] with spread 0.5, drawn from that stream). The first sweep of a chain without a reference
 /// is a plain particle filter's draw, not yet exact: give the chains a warm-up (a few
 /// tens of sweeps suffice on the tested cases, `tests/particle_mixing.rs`).
 ///
