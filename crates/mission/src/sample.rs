@@ -294,7 +294,12 @@ impl SampleSettings {
                 .0
                 .len(),
         );
-        let parameters = if self.learn_noise { 2.0 } else { 0.0 };
+        // q and s² (FFBS), or q and the range and bearing variances (pgas).
+        let parameters = match (self.learn_noise, self.sampler) {
+            (false, _) => 0.0,
+            (true, SamplerKind::ParticleGibbs) => 3.0,
+            (true, _) => 2.0,
+        };
         let draw_bytes = 8.0 * chains * kept * (4.0 * diagnosed + parameters)
             + 32.0 * chains * kept * f(self.forecast)
             + 96.0 * chains * kept * threads;
