@@ -8,8 +8,8 @@ use std::time::Instant;
 use nalgebra::SVector;
 use rayon::prelude::*;
 use track_mcmc::{
-    Diagnostics, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs, ParticleSettings,
-    Posterior, RunSettings, StateSpace, Store,
+    Diagnostics, MeasurementNoise, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs,
+    ParticleSettings, Posterior, RunSettings, StateSpace, Store,
 };
 
 use crate::drone_fixes::DroneFixes;
@@ -88,10 +88,12 @@ pub struct SampleSettings {
     /// Learn the process-noise intensity `q` and the radar variance `s²` of `R = s² I`
     /// (track-mcmc's [`track_mcmc::run_noise`]); the model's values are the starting
     /// point and the centre of the priors. Needs the FFBS sampler and a warm-up of at
-    /// least [`SampleSettings::NOISE_WARMUP`] sweeps.
+    /// least [`SampleSettings::NOISE_WARMUP`] sweeps with the Cartesian radar; with a
+    /// range-bearing one, particle Gibbs learns `q` and the range and bearing variances.
     pub learn_noise: bool,
     /// Student-t radar noise with `ν` known degrees of freedom (a Gaussian scale mixture
-    /// with one latent weight per fix); `None` for Gaussian fixes. Needs the FFBS sampler.
+    /// with one latent weight per fix); `None` for Gaussian fixes. Needs the FFBS sampler
+    /// (Cartesian radar) or particle Gibbs (range-bearing radar).
     pub student_t: Option<f64>,
     /// The most draw values (`f64`) kept for the diagnostics of the states `x_0 .. x_n`
     /// (see [`diagnosed_states`]); the means and sds of every state are streamed and
@@ -183,13 +185,13 @@ impl SampleSettings {
                 message: format!("{nu} degrees of freedom: NU must be finite and > 0"),
             });
         }
-        if self.uses_noise_sampler() && self.sampler != SamplerKind::Ffbs {
+        if self.uses_noise_sampler() && self.sampler == SamplerKind::SingleSite {
             return Err(Error::InvalidOption {
                 option: "--sampler",
                 message: format!(
                     "{} cannot be combined with --learn-noise or --student-t: the noise \
-                     sampler draws the path by FFBS (under the linear radar); use --sampler \
-                     ffbs",
+                     sampler draws the path by FFBS (under the linear radar) or by particle \
+                     Gibbs (a range-bearing radar); use --sampler ffbs or pgas",
                     self.sampler.name()
                 ),
             });
@@ -203,7 +205,8 @@ impl SampleSettings {
                 ),
             });
         }
-        if self.learn_noise && self.warmup < Self::NOISE_WARMUP {
+        if self.learn_noise && self.sampler == SamplerKind::Ffbs && self.warmup < Self::NOISE_WARMUP
+        {
             return Err(noise_warmup_error(self.warmup));
         }
         if self.chains == 0 {
@@ -291,7 +294,12 @@ impl SampleSettings {
                 .0
                 .len(),
         );
-        let parameters = if self.learn_noise { 2.0 } else { 0.0 };
+        // q and s² (FFBS), or q and the range and bearing variances (pgas).
+        let parameters = match (self.learn_noise, self.sampler) {
+            (false, _) => 0.0,
+            (true, SamplerKind::ParticleGibbs) => 3.0,
+            (true, _) => 2.0,
+        };
         let draw_bytes = 8.0 * chains * kept * (4.0 * diagnosed + parameters)
             + 32.0 * chains * kept * f(self.forecast)
             + 96.0 * chains * kept * threads;
@@ -527,7 +535,8 @@ pub struct Warning {
     /// The state `k` and component (1-based, as the columns of `posterior.csv`), or
     /// `None` for a learned noise level.
     pub at: Option<(usize, usize)>,
-    /// The learned noise level (`"q"`, `"meas_var"`), when it is the worst.
+    /// The learned noise level (`"q"`, `"meas_var"`, `"range_var"`, `"bearing_var"`), when
+    /// it is the worst.
     pub parameter: Option<&'static str>,
 }
 
@@ -697,7 +706,9 @@ fn sample_with(
                     spec.prior,
                     meas.fixes.clone(),
                     particle,
-                )?;
+                )?
+                .with_noise(&particle_noise_settings(spec, settings))
+                .map_err(noise_error)?;
                 track_mcmc::run_particle_gibbs(&proto, &run)?
             }
             None => {
@@ -715,6 +726,22 @@ fn sample_with(
         let clock = Instant::now();
         let rows = posterior_rows(&posterior)?;
         let diagnostics_seconds = clock.elapsed().as_secs_f64();
+        let noise = if settings.learn_noise {
+            Some(NoiseSummary {
+                q: parameter_summary(&posterior, Parameter::ProcessIntensity)?,
+                meas_var: None,
+                range_var: Some(parameter_summary(
+                    &posterior,
+                    Parameter::ObsCov { row: 0, col: 0 },
+                )?),
+                bearing_var: Some(parameter_summary(
+                    &posterior,
+                    Parameter::ObsCov { row: 1, col: 1 },
+                )?),
+            })
+        } else {
+            None
+        };
         return Ok(SampleResult {
             posterior,
             rows,
@@ -725,7 +752,7 @@ fn sample_with(
             estimate,
             settings: settings.clone(),
             kalman,
-            noise: None,
+            noise,
         });
     }
     let (models, _) = step_models(spec, meas)?;
@@ -755,18 +782,14 @@ fn sample_with(
     let rows = posterior_rows(&posterior)?;
     let diagnostics_seconds = clock.elapsed().as_secs_f64();
     let noise = if settings.learn_noise {
-        let summary = |p: Parameter| -> Result<ParameterSummary> {
-            let trace =
-                posterior
-                    .parameter(p)
-                    .ok_or(Error::Mcmc(track_mcmc::Error::BadChains {
-                        what: "a trace of every learned noise level",
-                    }))?;
-            ParameterSummary::of(trace)
-        };
         Some(NoiseSummary {
-            q: summary(Parameter::ProcessIntensity)?,
-            meas_var: summary(Parameter::MeasurementVariance)?,
+            q: parameter_summary(&posterior, Parameter::ProcessIntensity)?,
+            meas_var: Some(parameter_summary(
+                &posterior,
+                Parameter::MeasurementVariance,
+            )?),
+            range_var: None,
+            bearing_var: None,
         })
     } else {
         None
@@ -785,6 +808,16 @@ fn sample_with(
     })
 }
 
+/// The posterior summary of the learned level `p`.
+fn parameter_summary(posterior: &Posterior<4>, p: Parameter) -> Result<ParameterSummary> {
+    let trace = posterior
+        .parameter(p)
+        .ok_or(Error::Mcmc(track_mcmc::Error::BadChains {
+            what: "a trace of every learned noise level",
+        }))?;
+    ParameterSummary::of(trace)
+}
+
 /// The particle Gibbs branch returns before the linear samplers' match: an internal
 /// error rather than a panic should that ever change.
 fn unreachable_particle() -> Result<Posterior<4>> {
@@ -794,38 +827,37 @@ fn unreachable_particle() -> Result<Posterior<4>> {
 }
 
 /// Refuses a sampler that cannot draw from this model's posterior: a linear-only sampler
-/// (FFBS, single-site, the noise sampler) for a range-bearing radar, and particle Gibbs
-/// on a timestamped log (it takes one interval).
+/// (FFBS, single-site, the noise sampler) for a range-bearing radar, particle Gibbs with
+/// `--learn-noise` or `--student-t` on a Cartesian radar (the noise sampler is exact
+/// there), and particle Gibbs on a timestamped log (it takes one interval).
 ///
 /// # Errors
 ///
 /// [`Error::InvalidOption`] naming `--sampler`, `--learn-noise` or `--student-t`;
 /// [`Error::Input`] naming the log's field `t`.
 fn check_sampler(spec: &TargetSpec, meas: &Measurements, settings: &SampleSettings) -> Result<()> {
-    if spec.radar.is_some() {
-        if settings.learn_noise || settings.student_t.is_some() {
-            return Err(Error::InvalidOption {
-                option: if settings.learn_noise {
-                    "--learn-noise"
-                } else {
-                    "--student-t"
-                },
-                message: "the noise sampler assumes the linear (Cartesian) radar; the model \
-                          has a range-bearing [target.radar]"
-                    .into(),
-            });
-        }
-        if settings.sampler.is_linear_only() {
-            return Err(Error::InvalidOption {
-                option: "--sampler",
-                message: format!(
-                    "{} draws the path under the linear (Cartesian) radar only; the model has \
-                     a range-bearing [target.radar]: use --sampler pgas (its default), the \
-                     exact particle Gibbs sampler",
-                    settings.sampler.name()
-                ),
-            });
-        }
+    if spec.radar.is_none()
+        && settings.sampler == SamplerKind::ParticleGibbs
+        && settings.uses_noise_sampler()
+    {
+        return Err(Error::InvalidOption {
+            option: "--sampler",
+            message: "pgas learns the noise levels and takes Student-t fixes for a \
+                      range-bearing [target.radar] only; with the Cartesian radar use \
+                      --sampler ffbs (exact there)"
+                .into(),
+        });
+    }
+    if spec.radar.is_some() && settings.sampler.is_linear_only() {
+        return Err(Error::InvalidOption {
+            option: "--sampler",
+            message: format!(
+                "{} draws the path under the linear (Cartesian) radar only; the model has a \
+                 range-bearing [target.radar]: use --sampler pgas (its default), the exact \
+                 particle Gibbs sampler",
+                settings.sampler.name()
+            ),
+        });
     }
     if settings.sampler == SamplerKind::ParticleGibbs && matches!(meas.axis, TimeAxis::Times(_)) {
         return Err(Error::input(
@@ -849,6 +881,27 @@ fn noise_settings(spec: &TargetSpec, settings: &SampleSettings) -> NoiseSettings
     } else {
         NoiseSettings::<2>::known()
     };
+    if let Some(nu) = settings.student_t {
+        noise = noise.with_student_t(nu);
+    }
+    noise
+}
+
+/// Particle Gibbs's noise settings for a range-bearing radar: `q` as for the noise
+/// sampler ([`noise_settings`], prior `IG(2, accel_psd)`), the range and bearing
+/// variances of `R = diag(range_std², bearing_std²)` each with the prior
+/// `IG(2, std²)` centred on the model's, Student-t fixes of `ν` degrees of freedom; the
+/// levels are drawn given the path (no collapsed move).
+fn particle_noise_settings(spec: &TargetSpec, settings: &SampleSettings) -> NoiseSettings<2> {
+    let mut noise = NoiseSettings::<2>::known();
+    if settings.learn_noise {
+        let reference = spec.continuous.as_ref().map_or(1.0, |c| c.accel_psd);
+        noise = noise
+            .with_learned_process(reference, None)
+            .with_measurement(MeasurementNoise::PerComponent {
+                priors: [None, None],
+            });
+    }
     if let Some(nu) = settings.student_t {
         noise = noise.with_student_t(nu);
     }
@@ -956,8 +1009,29 @@ pub struct NoiseSummary {
     /// The process-noise intensity `q` (m²/s³ for a continuous model; a multiplier of
     /// the discrete `Q` otherwise).
     pub q: ParameterSummary,
-    /// The radar variance `s²` of `R = s² I`, m².
-    pub meas_var: ParameterSummary,
+    /// The radar variance `s²` of `R = s² I`, m² (the Cartesian radar).
+    pub meas_var: Option<ParameterSummary>,
+    /// The range variance `range_std²`, m² (a range-bearing radar).
+    pub range_var: Option<ParameterSummary>,
+    /// The bearing variance `bearing_std²`, rad² (a range-bearing radar).
+    pub bearing_var: Option<ParameterSummary>,
+}
+
+impl NoiseSummary {
+    /// The learned levels by their `summary.json` names, `q` first.
+    pub fn levels(&self) -> Vec<(&'static str, &ParameterSummary)> {
+        let mut out = vec![("q", &self.q)];
+        for (name, p) in [
+            ("meas_var", &self.meas_var),
+            ("range_var", &self.range_var),
+            ("bearing_var", &self.bearing_var),
+        ] {
+            if let Some(p) = p {
+                out.push((name, p));
+            }
+        }
+        out
+    }
 }
 
 /// The rows of `posterior.csv`: the streamed mean and sd of every state, the
@@ -1073,7 +1147,7 @@ impl SampleResult {
                 }
             }
             if let Some(n) = &self.noise {
-                for (name, p) in [("q", &n.q), ("meas_var", &n.meas_var)] {
+                for (name, p) in n.levels() {
                     let v = match kind {
                         WarningKind::Rhat => p.rhat,
                         WarningKind::EssBulk => p.ess,
@@ -1197,10 +1271,12 @@ impl SampleResult {
             }
         }
         if let (Some(n), Some(obj)) = (&self.noise, summary.as_object_mut()) {
-            obj.insert(
-                "noise".into(),
-                serde_json::json!({ "q": n.q.json(), "meas_var": n.meas_var.json() }),
-            );
+            let levels: serde_json::Map<String, serde_json::Value> = n
+                .levels()
+                .into_iter()
+                .map(|(name, p)| (name.to_owned(), p.json()))
+                .collect();
+            obj.insert("noise".into(), levels.into());
         }
         summary
     }
