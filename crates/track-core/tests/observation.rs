@@ -108,8 +108,31 @@ proptest! {
         let o = radar();
         let r = Observation::<f64, 4, 2>::residual(&o, &Vector2::new(1.0, a), &Vector2::new(1.0, b));
         prop_assert!(r[1] > -PI && r[1] <= PI);
-        prop_assert!(((r[1] - (a - b)) / (2.0 * PI)).round() * 2.0 * PI - (r[1] - (a - b)) < 1e-12);
+        prop_assert!(congruent_mod_two_pi(r[1], a - b), "{a} - {b} -> {}", r[1]);
+        // Control: a residual off by 0.5 rad either way (within (-π, π] or not) is not
+        // congruent; the former one-sided check passed the `+ 0.5` one.
+        prop_assert!(!congruent_mod_two_pi(r[1] + 0.5, a - b));
+        prop_assert!(!congruent_mod_two_pi(r[1] - 0.5, a - b));
         prop_assert_eq!(r[0], 0.0);
+    }
+}
+
+/// `x ≡ y (mod 2π)` to 1e-12 (absolute: `|x - y| < 4π` here), two-sided: the distance of
+/// `x - y` to the nearest multiple of 2π.
+fn congruent_mod_two_pi(x: f64, y: f64) -> bool {
+    let d = x - y;
+    ((d / (2.0 * PI)).round() * 2.0 * PI - d).abs() < 1e-12
+}
+
+/// The check is two-sided: an error of either sign is caught (the one-sided form,
+/// `k 2π - d < 1e-12`, let every positive error through).
+#[test]
+fn congruence_check_catches_errors_of_either_sign() {
+    assert!(congruent_mod_two_pi(0.3 + 2.0 * PI, 0.3));
+    assert!(congruent_mod_two_pi(-3.0, 3.0 - 6.0));
+    for e in [1e-9, 0.5, -1e-9, -0.5] {
+        assert!(!congruent_mod_two_pi(0.3 + e, 0.3), "{e}");
+        assert!(!congruent_mod_two_pi(0.3 + 2.0 * PI + e, 0.3), "{e}");
     }
 }
 
