@@ -7,10 +7,18 @@
 //! Gaussian forecast or the exact posterior predictive: draws of the present state from
 //! the exact sampler (particle Gibbs with ancestor sampling and the joint path move)
 //! carried forward by the linear dynamics ([`exact_predictive`]). Both plans (the
-//! default planner, the same budget, the same planner stream) are then valued on the same
-//! fresh scenarios from an independent exact predictive (another chain, other propagation
-//! noise): common random numbers, so the paired difference of their fresh expected
-//! utilities has a small standard error ([`compare_pass`], [`run_study`]).
+//! default planner, the same budget, the same planner stream) are then valued by two
+//! judges, each on common scenarios for both plans (common random numbers, so the paired
+//! difference has a small standard error; [`compare_pass`], [`run_study`]):
+//!
+//! - the *fresh* judge: scenarios from an independent exact predictive (another chain,
+//!   other propagation noise). It is the exact contestant's own model, so it favours it
+//!   by construction when the sampler is right and hides it when the sampler is wrong;
+//! - the *truth* judge: continuations of the simulated pass's true state `x_n` by the
+//!   model's dynamics on an independent stream. Each scenario's value is a realised
+//!   utility under the true process, so the mean over passes of the paired difference is
+//!   an unbiased estimate of the difference of the plans' expected utilities under the
+//!   true process, whatever either forecast assumed.
 
 use nalgebra::{SVector, Vector4};
 use planner::{EvaluationSettings, Planner, PlanningScenarios, Problem, SeedAndClimb};
@@ -18,8 +26,8 @@ use rand::Rng;
 use rayon::prelude::*;
 use swarm_dyn::{DroneParams, PlanarDrone};
 use track_core::{
-    ContinuousModel, Fix, Forecast, Gaussian, LinearGaussian, Linearisation, NonlinearFilter,
-    RangeBearing, psd_sqrt, simulate_observed, standard_normal,
+    ContinuousModel, Fix, Forecast, Gaussian, KalmanFilter, LinearGaussian, Linearisation,
+    NonlinearFilter, RangeBearing, psd_sqrt, simulate_observed, standard_normal,
 };
 use track_mcmc::{ParticleGibbs, ParticleSettings, Sampler};
 use utility::{ClosestDrone, Kernel};
@@ -99,8 +107,13 @@ pub struct ClosePassStudy {
     pub length_scale: f64,
     /// The planner's scenarios (both plans, the default planner otherwise).
     pub planning_scenarios: usize,
-    /// The fresh scenarios both plans are valued on.
+    /// The fresh scenarios both plans are valued on (0: no fresh judge, no second chain).
     pub fresh_scenarios: usize,
+    /// The truth judge's scenarios: each a fresh continuation of the true `x_n` by the
+    /// model's dynamics with independent drone noise.
+    pub truth_continuations: usize,
+    /// The forecast the exact-predictive plan is compared with.
+    pub rival: Rival,
     /// The sampler's warm-up sweeps per chain.
     pub warmup: usize,
     /// The sampler's kept sweeps per chain (draws of `x_n`).
@@ -112,8 +125,9 @@ impl Default for ClosePassStudy {
     /// sd 0.3 rad, from `(-100, 60)` m at 10 m/s eastwards, prior sds 20 m and 2 m/s),
     /// the present at `n = 10` (the closest approach, the target about 60 m north of the
     /// radar), three drones 110-180 m away, a 6-step plan with the closest-drone utility
-    /// of length 15 m, the planner's default 1000 scenarios, 2000 fresh ones, one chain of
-    /// 100 + 1000 sweeps for each predictive.
+    /// of length 15 m, the planner's default 1000 scenarios, 2000 fresh ones, 2000 true
+    /// continuations, one chain of 100 + 1000 sweeps for each predictive, the UKF as the
+    /// rival.
     fn default() -> Self {
         Self {
             range_std: 2.0,
@@ -134,33 +148,105 @@ impl Default for ClosePassStudy {
             length_scale: 15.0,
             planning_scenarios: EvaluationSettings::default().scenarios,
             fresh_scenarios: 2000,
+            truth_continuations: 2000,
+            rival: Rival::Ukf,
             warmup: 100,
             kept: 1000,
         }
     }
 }
 
-/// The fresh expected utilities of the two plans of one pass, on common fresh scenarios.
+/// The forecast the exact-predictive plan is compared with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rival {
+    /// The UKF's Gaussian forecast (the study).
+    Ukf,
+    /// A deliberately poor forecast (a control): the UKF's, from its present belief
+    /// with the east position's mean moved by `sds` of its standard deviation, then
+    /// carried forward by the linear dynamics ([`KalmanFilter::forecast`]).
+    UkfShifted {
+        /// The shift, in sds of the UKF's east position (`x_n`'s first component);
+        /// negative is westwards, behind the pass's eastward target.
+        sds: f64,
+    },
+}
+
+/// One judge's expected utilities of the two plans of one pass, on common scenarios.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Judged {
+    /// The plan made on the exact posterior predictive: its mean utility.
+    pub exact: f64,
+    /// The plan made on the rival's forecast (the UKF's): its mean utility.
+    pub rival: f64,
+    /// The standard error of `exact - rival` over the judge's scenarios (paired).
+    pub paired_std_error: f64,
+}
+
+impl Judged {
+    /// `exact - rival`.
+    pub fn difference(&self) -> f64 {
+        self.exact - self.rival
+    }
+
+    fn of(a: &[f64], b: &[f64]) -> Self {
+        let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        Self {
+            exact: crate::Spread::of(a).mean,
+            rival: crate::Spread::of(b).mean,
+            paired_std_error: crate::Spread::of(&d).std_error(),
+        }
+    }
+}
+
+/// The two plans of one pass, as the fresh and the truth judges value them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PassComparison {
     /// The pass's seed.
     pub seed: u64,
-    /// The plan made on the exact posterior predictive: its fresh expected utility.
-    pub exact: f64,
-    /// The plan made on the UKF forecast: its fresh expected utility.
-    pub ukf: f64,
-    /// The standard error of `exact - ukf` over the fresh scenarios (paired).
-    pub paired_std_error: f64,
+    /// The fresh judge (an independent exact predictive); `None` when
+    /// [`ClosePassStudy::fresh_scenarios`] is 0.
+    pub fresh: Option<Judged>,
+    /// The truth judge (continuations of the true `x_n`).
+    pub truth: Judged,
 }
 
-impl PassComparison {
-    /// `exact - ukf`.
-    pub fn difference(&self) -> f64 {
-        self.exact - self.ukf
+/// A judge's paired summary over the passes of a study.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    /// The passes judged.
+    pub passes: usize,
+    /// The mean over passes of each plan's utility, exact-predictive plan.
+    pub exact: f64,
+    /// The same, the rival's plan.
+    pub rival: f64,
+    /// The mean over passes of `exact - rival`.
+    pub mean_difference: f64,
+    /// The paired standard error of `mean_difference`: the sd of the per-pass differences
+    /// over `sqrt(passes)` (it contains the judge's and the samplers' Monte Carlo error
+    /// as well as the passes' spread).
+    pub std_error: f64,
+    /// The passes with `exact > rival`.
+    pub positive: usize,
+}
+
+impl Verdict {
+    fn of(judged: &[Judged]) -> Self {
+        let d: Vec<f64> = judged.iter().map(Judged::difference).collect();
+        let spread = crate::Spread::of(&d);
+        let a: Vec<f64> = judged.iter().map(|j| j.exact).collect();
+        let b: Vec<f64> = judged.iter().map(|j| j.rival).collect();
+        Self {
+            passes: judged.len(),
+            exact: crate::Spread::of(&a).mean,
+            rival: crate::Spread::of(&b).mean,
+            mean_difference: spread.mean,
+            std_error: spread.std_error(),
+            positive: d.iter().filter(|x| **x > 0.0).count(),
+        }
     }
 }
 
-/// The passes of a study and their paired summary.
+/// The passes of a study and their paired summaries.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StudyResult {
     /// One comparison per pass, in seed order.
@@ -168,29 +254,16 @@ pub struct StudyResult {
 }
 
 impl StudyResult {
-    /// The mean over passes of `exact - ukf`.
-    pub fn mean_difference(&self) -> f64 {
-        crate::Spread::of(&self.differences()).mean
+    /// The fresh judge's verdict (`None` without a fresh judge).
+    pub fn fresh(&self) -> Option<Verdict> {
+        let judged: Option<Vec<Judged>> = self.passes.iter().map(|p| p.fresh).collect();
+        judged.map(|j| Verdict::of(&j))
     }
 
-    /// The paired standard error of [`StudyResult::mean_difference`]: the sd of the
-    /// per-pass differences over `sqrt(passes)` (it contains the fresh scenarios' and
-    /// the samplers' Monte Carlo error as well as the passes' spread).
-    pub fn std_error(&self) -> f64 {
-        crate::Spread::of(&self.differences()).std_error()
-    }
-
-    /// The mean fresh expected utility of each plan, `(exact, ukf)`.
-    pub fn means(&self) -> (f64, f64) {
-        let n = self.passes.len().max(1) as f64;
-        (
-            self.passes.iter().map(|p| p.exact).sum::<f64>() / n,
-            self.passes.iter().map(|p| p.ukf).sum::<f64>() / n,
-        )
-    }
-
-    fn differences(&self) -> Vec<f64> {
-        self.passes.iter().map(PassComparison::difference).collect()
+    /// The truth judge's verdict.
+    pub fn truth(&self) -> Verdict {
+        let judged: Vec<Judged> = self.passes.iter().map(|p| p.truth).collect();
+        Verdict::of(&judged)
     }
 }
 
@@ -204,6 +277,7 @@ enum PassStream {
     FreshPropagation = 4,
     Planner = 5,
     FreshScenarios = 6,
+    TruthScenarios = 7,
 }
 
 fn rng(seed: u64, s: PassStream) -> rand_chacha::ChaCha8Rng {
@@ -274,9 +348,26 @@ impl ClosePassStudy {
 }
 
 /// One pass of `study` with `seed`: simulate the truth and the fixes `y_1..y_n`; plan
-/// with the UKF's forecast and with the exact posterior predictive (the default planner,
-/// the same planner stream); value both plans on the same fresh scenarios from an
-/// independent exact predictive.
+/// with the rival's forecast (the UKF's) and with the exact posterior predictive (the
+/// default planner, the same planner stream); value both plans on the same fresh
+/// scenarios from an independent exact predictive (the fresh judge), and on the same
+/// continuations of the true `x_n` (the truth judge).
+///
+/// # Math
+///
+/// The truth judge's scenario `s` is a path `x^{(s)}_{n+1..n+H}` from
+/// `x_{n+h} = T x_{n+h-1} + sqrt(Q) z` started at the simulated true `x_n` (the model's
+/// dynamics, paper eq. 3, are the simulation's, so these are draws of the true
+/// process's future given its present) with independent drone noise; its utility for a
+/// plan `u` is a realised utility `J_s(u)`, and `E[J_s(u) | x_n] = E[J(u) | x_n]`, the
+/// plan's expected utility under the truth. Both plans are fixed given the fixes, which
+/// the continuation's stream does not see, so each pass's mean paired difference is
+/// unbiased for the pass's difference of true expected utilities, and its mean over
+/// passes for the study's.
+///
+/// Streams: the existing streams are those of the study before the truth judge (the
+/// fresh judge's figures are unchanged); the continuations and the drone noise of the
+/// truth's scenarios draw from one more.
 ///
 /// # Errors
 ///
@@ -293,7 +384,18 @@ pub fn compare_pass(study: &ClosePassStudy, seed: u64) -> Result<PassComparison>
     )?;
     let ukf = NonlinearFilter::new(&dynamics, &radar, Linearisation::default())?;
     let out = ukf.filter(&prior, &sim.fixes)?;
-    let gaussian = ukf.forecast_after(&out, h)?;
+    let gaussian = match study.rival {
+        Rival::Ukf => ukf.forecast_after(&out, h)?,
+        Rival::UkfShifted { sds } => {
+            let mut present = *out.last().ok_or(track_core::Error::EmptySequence {
+                what: "filter output",
+            })?;
+            present.mean[0] += sds * present.cov[(0, 0)].sqrt();
+            KalmanFilter::new(&dynamics)
+                .forecast(&present, h)?
+                .at_step(out.len())
+        }
+    };
     let planning = exact_predictive(
         &dynamics,
         &study.present_draws(&sim.fixes, &mut rng(seed, PassStream::PlanningChain))?,
@@ -301,13 +403,29 @@ pub fn compare_pass(study: &ClosePassStudy, seed: u64) -> Result<PassComparison>
         h,
         &mut rng(seed, PassStream::PlanningPropagation),
     )?;
-    let fresh = exact_predictive(
-        &dynamics,
-        &study.present_draws(&sim.fixes, &mut rng(seed, PassStream::FreshChain))?,
-        n,
-        h,
-        &mut rng(seed, PassStream::FreshPropagation),
-    )?;
+    let fresh = if study.fresh_scenarios > 0 {
+        Some(exact_predictive(
+            &dynamics,
+            &study.present_draws(&sim.fixes, &mut rng(seed, PassStream::FreshChain))?,
+            n,
+            h,
+            &mut rng(seed, PassStream::FreshPropagation),
+        )?)
+    } else {
+        None
+    };
+    let true_present = sim.states.last().copied().unwrap_or(sim.initial);
+    // The truth's future given its present: the model's chain from the point mass at the
+    // true `x_n`, one fresh continuation per scenario.
+    let truth = KalmanFilter::new(&dynamics)
+        .forecast(
+            &Gaussian {
+                mean: true_present,
+                cov: nalgebra::Matrix4::zeros(),
+            },
+            h,
+        )?
+        .at_step(n);
 
     let model = PlanarDrone::new(study.drone)?;
     let models = vec![model];
@@ -335,23 +453,28 @@ pub fn compare_pass(study: &ClosePassStudy, seed: u64) -> Result<PassComparison>
     let exact_plan = plan_with(&planning)?;
     let ukf_plan = plan_with(&gaussian)?;
 
-    let valuation = Problem::new(&models, &starts, &fresh, h, &utility)?.with_evaluation(
-        EvaluationSettings {
-            scenarios: study.fresh_scenarios,
-            ..evaluation
-        },
+    // Both plans on common scenarios of `judge`'s forecast.
+    let judge = |forecast: &Forecast<f64, 4>, scenarios: usize, stream| -> Result<Judged> {
+        let valuation = Problem::new(&models, &starts, forecast, h, &utility)?.with_evaluation(
+            EvaluationSettings {
+                scenarios,
+                ..evaluation
+            },
+        )?;
+        let drawn = PlanningScenarios::draw(&valuation, &mut rng(seed, stream))?;
+        let a = planner::scenario_values(&valuation, &drawn, exact_plan.all_commands())?;
+        let b = planner::scenario_values(&valuation, &drawn, ukf_plan.all_commands())?;
+        Ok(Judged::of(&a, &b))
+    };
+    let fresh = fresh
+        .map(|f| judge(&f, study.fresh_scenarios, PassStream::FreshScenarios))
+        .transpose()?;
+    let truth = judge(
+        &truth,
+        study.truth_continuations,
+        PassStream::TruthScenarios,
     )?;
-    let scenarios =
-        PlanningScenarios::draw(&valuation, &mut rng(seed, PassStream::FreshScenarios))?;
-    let a = planner::scenario_values(&valuation, &scenarios, exact_plan.all_commands())?;
-    let b = planner::scenario_values(&valuation, &scenarios, ukf_plan.all_commands())?;
-    let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
-    Ok(PassComparison {
-        seed,
-        exact: crate::Spread::of(&a).mean,
-        ukf: crate::Spread::of(&b).mean,
-        paired_std_error: crate::Spread::of(&d).std_error(),
-    })
+    Ok(PassComparison { seed, fresh, truth })
 }
 
 /// [`compare_pass`] for the seeds `seed .. seed + passes`, in parallel on the ambient rayon

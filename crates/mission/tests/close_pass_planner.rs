@@ -10,7 +10,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
-use mission::close_pass::{ClosePassStudy, exact_predictive, run_study};
+use mission::close_pass::{ClosePassStudy, Rival, exact_predictive, run_study};
 use nalgebra::{Matrix4, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -139,40 +139,101 @@ fn exact_predictive_moments_match_the_draws_propagated_in_closed_form() {
     );
 }
 
-/// The documented figure (`docs/model/track-mcmc.md`, "The planner on a close pass"):
-/// over `PASSES` passes with seeds `SEED..`, the mean of `exact - ukf` of the fresh
-/// expected utility and its paired standard error.
-const PASSES: usize = 100;
-const SEED: u64 = 17_000;
-const DOC_MEAN_DIFFERENCE: f64 = 0.0066;
-const DOC_STD_ERROR: f64 = 0.0019;
+/// The truth judge can fail: a deliberately poor rival, the UKF's forecast with its
+/// present east position moved back by 3 sds (the plan aims some 30 m behind the target,
+/// against a closest-drone kernel of 15 m), loses to the exact-predictive plan under the
+/// truth judge by more than 2 paired SEs over 48 passes (the SE from the passes' spread,
+/// so it holds for the process, not only for these passes). The fresh judge is off (no
+/// second chain) and the chains are short (50 + 300 sweeps) to keep this fast (about 5 s
+/// in the test profile). Power, as measured: difference 0.088 ± 0.029 (3.1 SE; 37 of 48
+/// passes positive). Not every poor forecast loses here: the same shift *forwards*
+/// (leading the target, which the drones reach only late in the 6-step plan) gave
+/// +0.007 ± 0.015 and a 3-sd shift north +0.013 ± 0.017, not caught; the per-pass
+/// differences are heavy-tailed (many passes near 0, where no drone comes close).
+const PASSES_CONTROL: usize = 48;
 
-/// Re-runs the documented study and finds its figure within one standard error (it is
-/// deterministic given the seeds, so in practice equal to the printed digits).
-/// `cargo test -p mission --test close_pass_planner -- --ignored --nocapture`.
 #[test]
-#[ignore = "the whole study: minutes"]
-fn the_documented_planner_difference_is_reproduced_within_its_standard_error() {
-    let r = run_study(&ClosePassStudy::default(), PASSES, SEED).unwrap();
-    let (exact, ukf) = r.means();
-    let (d, se) = (r.mean_difference(), r.std_error());
+fn the_truth_judge_catches_a_forecast_shifted_by_three_sds() {
+    let study = ClosePassStudy {
+        warmup: 50,
+        kept: 300,
+        fresh_scenarios: 0,
+        truth_continuations: 1000,
+        rival: Rival::UkfShifted { sds: -3.0 },
+        ..ClosePassStudy::default()
+    };
+    let r = run_study(&study, PASSES_CONTROL, 1_700).unwrap();
+    assert!(r.fresh().is_none());
+    let v = r.truth();
     eprintln!(
-        "passes {PASSES}: fresh E[U] exact-predictive plan {exact:.4}, UKF plan {ukf:.4}, \
-         difference {d:.4} ± {se:.4} (paired SE); positive passes {} of {PASSES}",
-        r.passes.iter().filter(|p| p.difference() > 0.0).count()
+        "truth judge, UKF shifted back by 3 sds: exact {:.4}, rival {:.4}, difference {:.4} ± {:.4}, \
+         positive {} of {}",
+        v.exact, v.rival, v.mean_difference, v.std_error, v.positive, v.passes
     );
     for p in &r.passes {
         eprintln!(
-            "  seed {} exact {:.4} ukf {:.4} diff {:.4} ± {:.4}",
+            "  seed {} diff {:.4} ± {:.4}",
             p.seed,
-            p.exact,
-            p.ukf,
-            p.difference(),
-            p.paired_std_error
+            p.truth.difference(),
+            p.truth.paired_std_error
         );
     }
     assert!(
-        (d - DOC_MEAN_DIFFERENCE).abs() <= DOC_STD_ERROR,
-        "{d} ± {se}"
+        v.mean_difference > 2.0 * v.std_error && v.mean_difference > 0.0,
+        "the shifted forecast was not caught: {} ± {}",
+        v.mean_difference,
+        v.std_error
+    );
+}
+
+/// The documented figures (`docs/model/track-mcmc.md`, "The planner on a close pass"):
+/// over `PASSES` passes with seeds `SEED..`, the mean of `exact - ukf` of the expected
+/// utility and its paired standard error, by the fresh judge (an independent exact
+/// predictive) and by the truth judge (continuations of the true `x_n`).
+const PASSES: usize = 100;
+const SEED: u64 = 17_000;
+const DOC_FRESH_DIFFERENCE: f64 = 0.0066;
+const DOC_FRESH_STD_ERROR: f64 = 0.0019;
+const DOC_TRUTH_DIFFERENCE: f64 = 0.0097;
+const DOC_TRUTH_STD_ERROR: f64 = 0.0065;
+
+/// Re-runs the documented study and finds both judges' figures within one standard error
+/// (it is deterministic given the seeds, so in practice equal to the printed digits).
+/// `cargo test -p mission --test close_pass_planner -- --ignored --nocapture`.
+#[test]
+#[ignore = "the whole study: about 40 s in the test profile on 2 cores"]
+fn the_documented_planner_difference_is_reproduced_within_its_standard_error() {
+    let r = run_study(&ClosePassStudy::default(), PASSES, SEED).unwrap();
+    let fresh = r.fresh().unwrap();
+    let truth = r.truth();
+    for (name, v) in [("fresh", fresh), ("truth", truth)] {
+        eprintln!(
+            "passes {}: {name} judge: E[U] exact-predictive plan {:.4}, UKF plan {:.4}, \
+             difference {:.4} ± {:.4} (paired SE); positive passes {} of {}",
+            v.passes, v.exact, v.rival, v.mean_difference, v.std_error, v.positive, v.passes
+        );
+    }
+    for p in &r.passes {
+        let f = p.fresh.unwrap();
+        eprintln!(
+            "  seed {} fresh {:.4} ± {:.4}, truth {:.4} ± {:.4}",
+            p.seed,
+            f.difference(),
+            f.paired_std_error,
+            p.truth.difference(),
+            p.truth.paired_std_error
+        );
+    }
+    assert!(
+        (fresh.mean_difference - DOC_FRESH_DIFFERENCE).abs() <= DOC_FRESH_STD_ERROR,
+        "fresh {} ± {}",
+        fresh.mean_difference,
+        fresh.std_error
+    );
+    assert!(
+        (truth.mean_difference - DOC_TRUTH_DIFFERENCE).abs() <= DOC_TRUTH_STD_ERROR,
+        "truth {} ± {}",
+        truth.mean_difference,
+        truth.std_error
     );
 }
