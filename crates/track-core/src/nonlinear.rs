@@ -289,6 +289,33 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
         update(self.observation, &self.method, prior, fix, None)
     }
 
+    /// The number of Gauss-Newton steps the IEKF's update of `prior` with `fix` takes:
+    /// `Some(i)` with `1 <= i <= max_iterations` (the step whose move was within the
+    /// tolerance, or the last allowed), `Some(0)` for a wholly lost fix (no update),
+    /// `None` for the EKF and UKF (not iterated). The update itself is
+    /// [`NonlinearFilter::update`]'s: with the batch filter's predicted beliefs
+    /// (`FilterOutput::predicted`) this gives the count of each step of a run.
+    ///
+    /// # Errors
+    ///
+    /// As [`NonlinearFilter::update`].
+    pub fn iterations(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Option<usize>> {
+        let Method::Iterated(it) = &self.method else {
+            return Ok(None);
+        };
+        if let Some(i) = fix.first_non_finite() {
+            return Err(Error::NonFinite {
+                what: "fix",
+                index: i,
+            });
+        }
+        let observed = fix.observed_count();
+        if observed == 0 {
+            return Ok(Some(0));
+        }
+        iterated_update(self.observation, it, prior, fix, observed, None).map(|(_, n)| Some(n))
+    }
+
     /// Predict then update.
     ///
     /// # Errors
@@ -697,31 +724,46 @@ fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>>(
             linearised_update(prior, &h, r, innovation, fix, observed, step)
         }
         Method::Iterated(it) => {
-            let mut x = prior.mean;
-            let mut last = None;
-            for _ in 0..it.max_iterations {
-                let h = observation.jacobian(&x).map_err(|e| at_step(step, e))?;
-                let y_hat = observation.measure(&x).map_err(|e| at_step(step, e))?;
-                let innovation = observation.residual(fix.value(), &y_hat) - h * (prior.mean - x);
-                let u = linearised_update(prior, &h, r, innovation, fix, observed, step)?;
-                let next = u.posterior.mean;
-                let moved = (next - x).amax();
-                let converged = moved <= it.tolerance * T::one().max(x.amax());
-                x = next;
-                last = Some(u);
-                if converged {
-                    break;
-                }
-            }
-            // max_iterations >= 1 was checked when the method was resolved.
-            last.ok_or(Error::InvalidParameter {
-                name: "iekf max_iterations",
-                value: 0.0,
-                reason: "must be >= 1",
-            })
+            iterated_update(observation, it, prior, fix, observed, step).map(|(u, _)| u)
         }
         Method::Unscented(w) => unscented_update(observation, w, prior, fix, observed, step),
     }
+}
+
+/// The IEKF update (Bell and Cathey 1993) and the number of Gauss-Newton steps it took
+/// (the last one the converged or the `max_iterations`-th), for an observed fix.
+#[inline]
+fn iterated_update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>>(
+    observation: &O,
+    it: &Iterations<T>,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+) -> Result<(Update<T, S, M>, usize)> {
+    let r = observation.noise_cov();
+    let mut x = prior.mean;
+    let mut last = None;
+    for i in 0..it.max_iterations {
+        let h = observation.jacobian(&x).map_err(|e| at_step(step, e))?;
+        let y_hat = observation.measure(&x).map_err(|e| at_step(step, e))?;
+        let innovation = observation.residual(fix.value(), &y_hat) - h * (prior.mean - x);
+        let u = linearised_update(prior, &h, r, innovation, fix, observed, step)?;
+        let next = u.posterior.mean;
+        let moved = (next - x).amax();
+        let converged = moved <= it.tolerance * T::one().max(x.amax());
+        x = next;
+        last = Some((u, i + 1));
+        if converged {
+            break;
+        }
+    }
+    // max_iterations >= 1 was checked when the method was resolved.
+    last.ok_or(Error::InvalidParameter {
+        name: "iekf max_iterations",
+        value: 0.0,
+        reason: "must be >= 1",
+    })
 }
 
 /// The EKF update with Jacobian `h` (at the linearisation point), for the already formed

@@ -242,20 +242,84 @@ fn filters_and_smoothers_match_filterpy_close_to_the_radar() {
     assert_all_match("radar_close.json");
 }
 
-/// The cut case has its bearing cross ±π at k = 18 and loses components at k = 19 and 21:
-/// the IEKF needs up to 6 iterations there, the EKF and IEKF are compared on all steps.
-#[test]
-fn iekf_iteration_counts_are_those_of_the_reference() {
-    let c = case("radar_cut.json");
-    let iters: Vec<u64> = c.data["iekf"]["iterations"]
+fn reference_iterations(c: &Case) -> Vec<usize> {
+    c.data["iekf"]["iterations"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
-    assert!(
-        iters.iter().any(|&i| i > 2),
-        "the case makes the IEKF iterate"
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect()
+}
+
+/// Our IEKF's Gauss-Newton steps at each step of a run on the case with `iterations`
+/// (`NonlinearFilter::iterations` at the batch filter's predicted beliefs).
+fn our_iterations(c: &Case, iterations: Iterations<f64>) -> Vec<usize> {
+    let filter =
+        NonlinearFilter::new(&c.dynamics, &c.radar, Linearisation::Iterated(iterations)).unwrap();
+    let out = filter.filter(&c.prior, &c.fixes).unwrap();
+    out.predicted
+        .iter()
+        .zip(&c.fixes)
+        .map(|(p, y)| filter.iterations(p, y).unwrap().unwrap())
+        .collect()
+}
+
+fn reference_stopping_rule(c: &Case) -> Iterations<f64> {
+    match iekf_params(&c.data["iekf"]) {
+        Linearisation::Iterated(it) => it,
+        _ => unreachable!(),
+    }
+}
+
+/// Our IEKF takes, step by step, as many Gauss-Newton steps as the numpy reference (the
+/// same stopping rule: relative move `<= tol max(1, |x|_inf)`, `tol = 1e-10`, at most
+/// 20), 0 at a wholly lost fix; the cut case needs up to 6 (it crosses ±π at k = 18 and
+/// loses components at k = 19 and 21), the close pass as many. Control: the same filter
+/// with the stopping tolerance 1e-5 stops earlier at some step, and its counts differ
+/// (the comparison sees the stopping rule, not only the converged means, which agree
+/// to 1e-10 either way).
+#[test]
+fn iekf_iteration_counts_are_those_of_the_reference() {
+    for name in ["radar_cut.json", "radar_close.json"] {
+        let c = case(name);
+        let reference = reference_iterations(&c);
+        assert!(
+            reference.iter().any(|&i| i > 2),
+            "{name}: the case makes the IEKF iterate"
+        );
+        let ours = our_iterations(&c, reference_stopping_rule(&c));
+        eprintln!("{name}: reference {reference:?}\n{name}: ours      {ours:?}");
+        assert_eq!(ours, reference, "{name}: iteration counts per step");
+        let loose = our_iterations(
+            &c,
+            Iterations {
+                tolerance: 1e-5,
+                ..reference_stopping_rule(&c)
+            },
+        );
+        assert_ne!(
+            loose, reference,
+            "{name}: the control (tolerance 1e-5) was not caught"
+        );
+    }
+}
+
+/// `iterations` is `None` for filters that do not iterate, and 0 for a wholly lost fix.
+#[test]
+fn iteration_count_is_none_for_the_ekf_and_zero_at_a_lost_fix() {
+    let c = case("radar_cut.json");
+    let ekf = NonlinearFilter::new(&c.dynamics, &c.radar, Linearisation::Extended).unwrap();
+    assert_eq!(ekf.iterations(&c.prior, &c.fixes[0]).unwrap(), None);
+    let iekf = NonlinearFilter::new(
+        &c.dynamics,
+        &c.radar,
+        Linearisation::Iterated(reference_stopping_rule(&c)),
+    )
+    .unwrap();
+    assert_eq!(
+        iekf.iterations(&c.prior, &Fix::partial([None, None]))
+            .unwrap(),
+        Some(0)
     );
 }
 
