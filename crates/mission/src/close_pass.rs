@@ -12,8 +12,8 @@
 //! difference has a small standard error; [`compare_pass`], [`run_study`]):
 //!
 //! - the *fresh* judge: scenarios from an independent exact predictive (another chain,
-//!   other propagation noise). It is the exact contestant's own model, so it favours it
-//!   by construction when the sampler is right and hides it when the sampler is wrong;
+//!   other propagation noise). It is the exact contestant's own model: it would rank
+//!   the exact plan first even if the sampler were wrong, so it cannot settle the claim;
 //! - the *truth* judge: continuations of the simulated pass's true state `x_n` by the
 //!   model's dynamics on an independent stream. Each scenario's value is a realised
 //!   utility under the true process, so the mean over passes of the paired difference is

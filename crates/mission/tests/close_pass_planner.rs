@@ -237,3 +237,52 @@ fn the_documented_planner_difference_is_reproduced_within_its_standard_error() {
         truth.std_error
     );
 }
+
+/// The truth judge alone over more passes (`TRUTH_PASSES`, seeds `SEED..`; no fresh
+/// judge, so no second chain): its first `PASSES` passes are those of the documented
+/// study (the fresh judge's streams are separate), checked exactly, and the mean paired
+/// difference is the documented `DOC_TRUTH_LONG_*` within one SE.
+/// `cargo test -p mission --test close_pass_planner -- --ignored --nocapture truth_judge_over`.
+const TRUTH_PASSES: usize = 500;
+const DOC_TRUTH_LONG_DIFFERENCE: f64 = 0.0115;
+const DOC_TRUTH_LONG_STD_ERROR: f64 = 0.0057;
+
+#[test]
+#[ignore = "the truth judge over 500 passes: about 2 minutes in the test profile on 2 cores"]
+fn truth_judge_over_more_passes() {
+    let study = ClosePassStudy {
+        fresh_scenarios: 0,
+        ..ClosePassStudy::default()
+    };
+    let r = run_study(&study, TRUTH_PASSES, SEED).unwrap();
+    let first = mission::close_pass::StudyResult {
+        passes: r.passes[..PASSES].to_vec(),
+    }
+    .truth();
+    let v = r.truth();
+    eprintln!(
+        "passes {}: truth judge: E[U] exact-predictive plan {:.4}, UKF plan {:.4}, \
+         difference {:.4} ± {:.4} (paired SE); positive passes {} of {}; first {PASSES}: \
+         {:.4} ± {:.4}",
+        v.passes,
+        v.exact,
+        v.rival,
+        v.mean_difference,
+        v.std_error,
+        v.positive,
+        v.passes,
+        first.mean_difference,
+        first.std_error
+    );
+    assert!(
+        (first.mean_difference - DOC_TRUTH_DIFFERENCE).abs() < 5e-5,
+        "the first {PASSES} passes differ from the documented study: {}",
+        first.mean_difference
+    );
+    assert!(
+        (v.mean_difference - DOC_TRUTH_LONG_DIFFERENCE).abs() <= DOC_TRUTH_LONG_STD_ERROR,
+        "{} ± {}",
+        v.mean_difference,
+        v.std_error
+    );
+}
