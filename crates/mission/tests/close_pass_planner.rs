@@ -243,12 +243,12 @@ fn the_documented_planner_difference_is_reproduced_within_its_standard_error() {
 /// study (the fresh judge's streams are separate), checked exactly, and the mean paired
 /// difference is the documented `DOC_TRUTH_LONG_*` within one SE.
 /// `cargo test -p mission --test close_pass_planner -- --ignored --nocapture truth_judge_over`.
-const TRUTH_PASSES: usize = 500;
-const DOC_TRUTH_LONG_DIFFERENCE: f64 = 0.0115;
-const DOC_TRUTH_LONG_STD_ERROR: f64 = 0.0057;
+const TRUTH_PASSES: usize = 2000;
+const DOC_TRUTH_LONG_DIFFERENCE: f64 = 0.0096;
+const DOC_TRUTH_LONG_STD_ERROR: f64 = 0.0022;
 
 #[test]
-#[ignore = "the truth judge over 500 passes: about 2 minutes in the test profile on 2 cores"]
+#[ignore = "the truth judge over 2000 passes: about 11 minutes in the test profile on the shared 2 cores"]
 fn truth_judge_over_more_passes() {
     let study = ClosePassStudy {
         fresh_scenarios: 0,
