@@ -209,7 +209,8 @@ pub(crate) fn rendezvous_status_name(s: &planner::RendezvousStatus) -> &'static 
     match s {
         planner::RendezvousStatus::Direct => "direct",
         planner::RendezvousStatus::Repaired { .. } => "go-around",
-        planner::RendezvousStatus::Unreachable => "unreachable",
+        planner::RendezvousStatus::Unreachable
+        | planner::RendezvousStatus::NearestApproach { .. } => "unreachable",
         _ => "unknown",
     }
 }
@@ -229,10 +230,13 @@ pub(crate) fn no_fly_lines(scn: &Scenario, plan: &Plan<2>, indent: &str) -> Stri
                     "{indent}{}: seed rendezvous {} ({})",
                     scn.drones[i].name,
                     rendezvous_status_name(st),
-                    if st.is_reachable() {
-                        "around a no-fly zone"
-                    } else {
-                        "no admissible path reaches it"
+                    match st {
+                        planner::RendezvousStatus::NearestApproach { miss, .. } => format!(
+                            "no admissible path reaches it; flies a go-around \
+                             that stops {miss:.1} m short"
+                        ),
+                        _ if st.is_reachable() => "around a no-fly zone".to_owned(),
+                        _ => "no admissible path reaches it".to_owned(),
                     }
                 );
             }

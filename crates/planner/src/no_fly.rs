@@ -834,7 +834,7 @@ impl NoFlyZones {
 }
 
 /// How the seed's rendezvous command set `S_ij` of a drone keeps out of the no-fly zones.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[non_exhaustive]
 pub enum RendezvousStatus {
     /// The direct command set (rendezvous, then follow) keeps out of every zone (always
@@ -856,11 +856,30 @@ pub enum RendezvousStatus {
     /// when that keeps out), or, when it has none, the direct set, which the plan then
     /// reports in [`crate::Plan::zone_violations`].
     Unreachable,
+    /// The rendezvous is unreachable by the go-arounds searched, but a one-corner
+    /// go-around keeps out of every zone and comes nearest: the drone flies it, though it
+    /// misses `P_j` by more than the direct set does (the seed's tolerance for "meets":
+    /// the direct set's miss plus 1 mm). Seen with the maze search off or failing.
+    NearestApproach {
+        /// The number of way points of the set flown (1).
+        waypoints: usize,
+        /// Its miss `|p_j(u) - P_j|` at the rendezvous step, metres (its nearest approach
+        /// to `P_j` at step `j`).
+        miss: f64,
+    },
 }
 
 impl RendezvousStatus {
-    /// Whether the rendezvous is met by an admissible path (direct or repaired).
+    /// Whether the rendezvous is met by an admissible path (direct or repaired):
+    /// `false` for [`Self::Unreachable`] and [`Self::NearestApproach`].
     pub fn is_reachable(&self) -> bool {
+        matches!(self, Self::Direct | Self::Repaired { .. })
+    }
+
+    /// Whether the drone flies this rendezvous's own admissible command set (reachable,
+    /// or its nearest approach): the seed's rule for which sets stand and which fly the
+    /// nearest other one, unchanged from before [`Self::NearestApproach`] was told apart.
+    pub(crate) fn flies_own_set(&self) -> bool {
         !matches!(self, Self::Unreachable)
     }
 }
@@ -1231,6 +1250,13 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
                 }
             }
             match best {
+                // Only the one-corner candidates are kept whatever their miss: a set that
+                // misses `P_j` by more than the tolerance is flown but labelled as not
+                // meeting it.
+                Some(((miss, _), waypoints)) if miss > tolerance => {
+                    commands[base..base + t].copy_from_slice(&found);
+                    status[i * t + (j - 1)] = RendezvousStatus::NearestApproach { waypoints, miss };
+                }
                 Some((_, waypoints)) => {
                     commands[base..base + t].copy_from_slice(&found);
                     status[i * t + (j - 1)] = RendezvousStatus::Repaired { waypoints };
@@ -1243,11 +1269,11 @@ pub(crate) fn seed_options<U: utility::Utility<D> + ?Sized, const S: usize, cons
         let coast = vec![Command::<D>::zero(); t];
         let coast_ok = problem.zone_violation(i, &start, &coast)?.is_none();
         for j in 0..t {
-            if status[i * t + j].is_reachable() {
+            if status[i * t + j].flies_own_set() {
                 continue;
             }
             let nearest = (0..t)
-                .filter(|&k| status[i * t + k].is_reachable())
+                .filter(|&k| status[i * t + k].flies_own_set())
                 .min_by_key(|&k| (k.abs_diff(j), k));
             let base = (i * t + j) * t;
             match nearest {

@@ -150,8 +150,9 @@ impl<const D: usize> Plan<D> {
     }
 
     /// How each drone's seed rendezvous keeps out of the no-fly zones (`None` when the
-    /// plan did not start from the seed): [`crate::RendezvousStatus::Unreachable`] marks a
-    /// rendezvous no admissible path reaches.
+    /// plan did not start from the seed): [`crate::RendezvousStatus::Unreachable`] and
+    /// [`crate::RendezvousStatus::NearestApproach`] mark a rendezvous no admissible path
+    /// found reaches ([`crate::RendezvousStatus::is_reachable`] is `false`).
     pub fn rendezvous_status(&self) -> Option<&[crate::no_fly::RendezvousStatus]> {
         self.rendezvous_status.as_deref()
     }

@@ -37,7 +37,9 @@ pub struct SeedSettings {
     /// Whether a rendezvous that the one- and two-corner go-arounds cannot repair is
     /// searched through the visibility graph of the zones' offset corners (a maze;
     /// default `true`). `false` keeps only the corner go-arounds, the repair before the
-    /// maze search (a rendezvous behind several zones is then reported unreachable).
+    /// maze search (a rendezvous behind several zones is then reported unreachable:
+    /// [`crate::RendezvousStatus::NearestApproach`] when a one-corner go-around that
+    /// misses it is flown, else [`crate::RendezvousStatus::Unreachable`]).
     pub maze_repair: bool,
 }
 
@@ -782,7 +784,7 @@ where
             (1..=t)
                 .find(|&j| {
                     table.report(i, j).is_some_and(|r| r.reached)
-                        && status[i * t + j - 1].is_reachable()
+                        && status[i * t + j - 1].flies_own_set()
                 })
                 .unwrap_or(t)
                 - 1

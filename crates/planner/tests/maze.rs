@@ -64,7 +64,8 @@ fn maze() -> Vec<Rect> {
     vec![[-380.0, 20.0, -130.0, -120.0], [-20.0, 380.0, -70.0, -60.0]]
 }
 
-/// Wall A and B plus a closed box around the target's whole forecast path.
+/// A closed box of four walls around the target's whole forecast path (the box only: the
+/// maze's walls A and B are not in it).
 fn enclosed() -> Vec<Rect> {
     vec![
         [-40.0, 140.0, -50.0, -40.0],
@@ -216,8 +217,8 @@ fn a_maze_rendezvous_is_found_where_the_corner_repair_says_unreachable() {
     assert!(len < 30.0 * T as f64, "{len}");
     // The negative control: the corner-only repair finds no path that meets the target:
     // its plan never comes within 50 m of it. (Its one-corner candidates are kept
-    // whatever their miss, so its status reads `Repaired { waypoints: 1 }` for a set
-    // that stops 76 m short: the miss, not the label, is the verdict.)
+    // whatever their miss; one that stops short is labelled `NearestApproach`, checked
+    // against a dense rollout in the label test below.)
     let old = plan_with(&c, &z, &seed(false));
     let old_status = old.rendezvous_status().unwrap();
     eprintln!(
@@ -264,19 +265,18 @@ fn a_truly_enclosed_target_is_still_unreachable() {
             "{p:?}"
         );
     }
-    // The maze search claims no path (no go-around through two or more corners), the
-    // plan keeps out of the walls and never reaches the target (the box keeps every
-    // admissible path at least 40 m from the target's forecast path).
+    // The maze search claims no path and the label says so, the plan keeps out of the
+    // walls and never reaches the target (the box keeps every admissible path at least
+    // 40 m from the target's forecast path).
     for plan in [
         plan_with(&c, &z, &seed(true)),
         plan_with(&c, &z, &SeedAndClimb::default()),
     ] {
         let status = plan.rendezvous_status().unwrap();
         eprintln!("enclosed: {status:?}, closest {:.1} m", closest(&plan));
-        assert!(
-            !matches!(status[0], RendezvousStatus::Repaired { waypoints } if waypoints >= 2),
-            "{status:?}"
-        );
+        // The label: not reachable (a one-corner set that stops short reads
+        // `NearestApproach`; before, it read `Repaired { waypoints: 1 }`).
+        assert!(!status[0].is_reachable(), "{status:?}");
         assert!(plan.zone_violations().is_empty());
         assert!(closest(&plan) > 35.0, "{}", closest(&plan));
     }
@@ -284,4 +284,56 @@ fn a_truly_enclosed_target_is_still_unreachable() {
     let open: Vec<Rect> = rects.iter().copied().filter(|r| r[2] != 40.0).collect();
     let p = c.forecast.means().nth(T - 1).unwrap();
     assert!(grid_path_length(&open, start, Vector2::new(p[0], p[1])).is_some());
+}
+
+/// The independent verdict on drone `i`'s seed set: whether its dense path (1/200 of the
+/// interval, not the planner's closed-form rollout) at its assigned rendezvous step `j`
+/// lies within the seed's tolerance for "meets" `P_j` (the direct rendezvous set's miss,
+/// from swarm-dyn's rendezvous, plus 1 mm), with that distance.
+fn meets_assigned(c: &Case, plan: &Plan<2>, i: usize) -> (bool, f64) {
+    let j = plan.rendezvous_step(i).unwrap();
+    let p = c.forecast.means().nth(j - 1).unwrap();
+    let point = Vector2::new(p[0], p[1]);
+    let (_, direct) = c.models[0]
+        .rendezvous(&c.starts[i].mean, &point, j)
+        .unwrap();
+    let path = dense_path(*c.models[0].params(), &c.starts[i].mean, plan.commands(i));
+    let d = (path[200 * j] - point).norm();
+    (d <= direct.miss + 1e-3, d)
+}
+
+/// The labelling before `NearestApproach` was told apart: a one-corner go-around kept
+/// whatever its miss read `Repaired`, i.e. reachable.
+fn old_reachable(s: &RendezvousStatus) -> bool {
+    matches!(s, RendezvousStatus::NearestApproach { .. }) || s.is_reachable()
+}
+
+#[test]
+fn a_rendezvous_label_says_reachable_exactly_when_the_set_meets_it() {
+    // The label against the dense check, on the maze (corner repair only: the set flown
+    // stops short; with the maze search: met) and the enclosed box (never met). The old
+    // labelling (a short one-corner set reads `Repaired`) is the negative control: it
+    // disagrees with the dense check on at least one of these.
+    let c = case();
+    let mut old_wrong = 0;
+    for (name, rects, maze_repair, expect) in [
+        ("maze, corners only", maze(), false, false),
+        ("maze", maze(), true, true),
+        ("enclosed", enclosed(), true, false),
+        ("enclosed, corners only", enclosed(), false, false),
+    ] {
+        let plan = plan_with(&c, &zones(&rects), &seed(maze_repair));
+        let st = plan.rendezvous_status().unwrap()[0];
+        let (meets, d) = meets_assigned(&c, &plan, 0);
+        eprintln!("{name}: {st:?}, at the rendezvous {d:.3} m from P_j");
+        assert_eq!(meets, expect, "{name}: {d} m");
+        assert_eq!(st.is_reachable(), meets, "{name}: {st:?}, {d} m");
+        if let RendezvousStatus::NearestApproach { miss, .. } = st {
+            assert!((miss - d).abs() < 1e-3, "{name}: miss {miss} vs dense {d}");
+        }
+        if old_reachable(&st) != meets {
+            old_wrong += 1;
+        }
+    }
+    assert!(old_wrong >= 1, "the old labelling must be caught");
 }

@@ -768,3 +768,34 @@ fn the_receding_horizon_keeps_every_flown_interval_out_of_the_zone() {
         .unwrap();
     }
 }
+
+#[test]
+fn each_barrier_rendezvous_label_matches_a_dense_check_of_its_meeting() {
+    // For the seed's plan (its commands are the seed's sets) on the wall, the L and the U:
+    // each drone's label says reachable exactly when its dense path (200 points per
+    // interval, not the planner's rollout) is at its assigned `P_j` at step `j` within
+    // the seed's tolerance (the direct set's miss, from swarm-dyn, plus 1 mm). A label
+    // that ignored the miss (the old one-corner `Repaired` whatever its miss) fails this
+    // wherever a one-corner set stops short; the maze tests hold that control.
+    for (name, verts, _) in barriers() {
+        let zones = NoFlyZones::from_zones(vec![NoFlyZone::new(name, &verts).unwrap()]).unwrap();
+        for seed in [1, 2] {
+            let s = setup(&[(0.0, -55.0), (10.0, -90.0), (-10.0, -130.0)], 6);
+            let p = plan(&s, Some(&zones), &HeuristicSeed::default(), seed);
+            let status = p.rendezvous_status().unwrap();
+            for (i, st) in status.iter().enumerate() {
+                let j = p.rendezvous_step(i).unwrap();
+                let target = s.forecast.means().nth(j - 1).unwrap();
+                let point = Vector2::new(target[0], target[1]);
+                let (_, direct) = s.models[0]
+                    .rendezvous(&s.starts[i].mean, &point, j)
+                    .unwrap();
+                let path = dense_path(*s.models[0].params(), &s.starts[i].mean, p.commands(i), 200);
+                let d = (path[200 * j] - point).norm();
+                let meets = d <= direct.miss + 1e-3;
+                eprintln!("{name} {seed} drone {i}: {st:?}, step {j}, {d:.4} m (direct {:.4})", direct.miss);
+                assert_eq!(st.is_reachable(), meets, "{name} {seed} drone {i}: {st:?}, {d} m");
+            }
+        }
+    }
+}

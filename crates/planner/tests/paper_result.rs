@@ -280,8 +280,8 @@ fn tiers_cap_two_counterexample_is_a_property_of_the_utility() {
 /// The long search (the best of a cold cross-entropy run and one warm-started at the
 /// default plan, 30 000 evaluations each, population 100, on the planning scenarios):
 /// under eq. 11 cap 2 its plan never has three drones together, and at β = 0°, seed 1
-/// no more than its plan under eq. 10 (the claim fails for the optimum, not only for the
-/// default planner; measured: on five of the six cases, 2 against 2), while its plan
+/// no more than its plan under eq. 10 (the claim fails for the long search's best plan,
+/// in-sample, not only for the default planner; not a certified optimum; measured: on five of the six cases, 2 against 2), while its plan
 /// under cap 3 has more than under eq. 10 on every case (the claim holds). Heavy (about 2 min
 /// in release): `cargo test -p planner --release --test paper_result -- --ignored`.
 #[test]
@@ -341,7 +341,7 @@ fn cap_two_optimum_is_no_more_eager_than_eq_10() {
             eprintln!(
                 "β = {beta}°, seed {seed}: (together, long J, default J) eq. 10, cap 2, cap 3: {t:?}"
             );
-            // Cap 2 never brings a third drone in; at β = 0°, seed 1 its optimum is no
+            // Cap 2 never brings a third drone in; at β = 0°, seed 1 its best plan is no
             // more eager than eq. 10's (measured: the same on four more cases, and at
             // β = 80°, seed 2 it is, 2 against 1).
             assert!(t[1].0 <= 2, "β = {beta}°, seed {seed}: {t:?}");
