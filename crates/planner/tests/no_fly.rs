@@ -774,9 +774,10 @@ fn each_barrier_rendezvous_label_matches_a_dense_check_of_its_meeting() {
     // For the seed's plan (its commands are the seed's sets) on the wall, the L and the U:
     // each drone's label says reachable exactly when its dense path (200 points per
     // interval, not the planner's rollout) is at its assigned `P_j` at step `j` within
-    // the seed's tolerance (the direct set's miss, from swarm-dyn, plus 1 mm). A label
-    // that ignored the miss (the old one-corner `Repaired` whatever its miss) fails this
-    // wherever a one-corner set stops short; the maze tests hold that control.
+    // the seed's tolerance (the direct set's miss, from swarm-dyn, plus 1 mm). The
+    // negative control: the old labelling (a one-corner go-around `Repaired` whatever its
+    // miss) disagrees with the dense check on some drone here.
+    let mut old_wrong = 0;
     for (name, verts, _) in barriers() {
         let zones = NoFlyZones::from_zones(vec![NoFlyZone::new(name, &verts).unwrap()]).unwrap();
         for seed in [1, 2] {
@@ -793,9 +794,22 @@ fn each_barrier_rendezvous_label_matches_a_dense_check_of_its_meeting() {
                 let path = dense_path(*s.models[0].params(), &s.starts[i].mean, p.commands(i), 200);
                 let d = (path[200 * j] - point).norm();
                 let meets = d <= direct.miss + 1e-3;
-                eprintln!("{name} {seed} drone {i}: {st:?}, step {j}, {d:.4} m (direct {:.4})", direct.miss);
-                assert_eq!(st.is_reachable(), meets, "{name} {seed} drone {i}: {st:?}, {d} m");
+                eprintln!(
+                    "{name} {seed} drone {i}: {st:?}, step {j}, {d:.4} m (direct {:.4})",
+                    direct.miss
+                );
+                assert_eq!(
+                    st.is_reachable(),
+                    meets,
+                    "{name} {seed} drone {i}: {st:?}, {d} m"
+                );
+                let old =
+                    matches!(st, RendezvousStatus::NearestApproach { .. }) || st.is_reachable();
+                if old != meets {
+                    old_wrong += 1;
+                }
             }
         }
     }
+    assert!(old_wrong >= 1, "the old labelling must be caught");
 }

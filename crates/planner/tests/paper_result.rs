@@ -352,3 +352,45 @@ fn cap_two_optimum_is_no_more_eager_than_eq_10() {
         }
     }
 }
+
+/// The inner radius `r1` of eq. 11 (default tiers), metres.
+const R1: f64 = 25.0;
+/// The early window of `tests/paper.rs`: steps `1..=H_EARLY`.
+const H_EARLY: usize = 3;
+
+/// "Meet early", measured (docs/model/planner.md): on the default planner's plans (chosen
+/// on the 500 planning scenarios; counted on their noise-free mean paths), the drones
+/// within `r1` of `P_h` at some step `h <= 3` and the mean first step within `r1` (`T + 1`
+/// for a drone never within), then the same within [`MEET`], for eq. 10, eq. 11 cap 2
+/// and cap 3. Prints the table; the
+/// only assertion is the precondition `plan_and_gain` checks. Run:
+/// `cargo test -p planner --test paper_result -- --ignored early_meeting --nocapture`.
+#[test]
+#[ignore]
+fn early_meeting_table() {
+    let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let (cap2, cap3) = (tiers(2), tiers(3));
+    let us: [(&str, &(dyn Utility<2> + Sync)); 3] =
+        [("eq. 10", &closest), ("cap 2", &cap2), ("cap 3", &cap3)];
+    for beta in BETAS {
+        for seed in SEEDS {
+            let mut row = format!("| {beta}°, {seed} |");
+            for (_, u) in us {
+                let (p, _, _) = plan_and_gain(&SeedAndClimb::default(), u, beta, seed);
+                for radius in [R1, MEET] {
+                    let first: Vec<usize> = (0..3)
+                        .map(|i| {
+                            (0..T)
+                                .find(|&h| dist(&p, i, h) <= radius)
+                                .map_or(T + 1, |h| h + 1)
+                        })
+                        .collect();
+                    let early = first.iter().filter(|&&s| s <= H_EARLY).count();
+                    let mean = first.iter().sum::<usize>() as f64 / 3.0;
+                    row.push_str(&format!(" {early} / {mean:.2} {first:?} |"));
+                }
+            }
+            eprintln!("{row}");
+        }
+    }
+}
