@@ -430,7 +430,7 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
     /// [`Problem::with_separation`] for a problem of the receding horizon: a pair of
     /// drones whose estimates execution noise has brought closer than `metres` is held
     /// to half its present distance instead (so that a plan exists), every other pair
-    /// to `metres`.
+    /// (at least `metres` apart) to `metres`.
     ///
     /// # Errors
     ///

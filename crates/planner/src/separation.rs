@@ -302,11 +302,13 @@ pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
     }
     // The receding horizon: execution noise may have brought a pair closer than the
     // separation; it is then held to half its present distance, so that a plan exists.
+    // Every other pair is held to the separation (not `min(s, 0.5 d0)`, which also
+    // halved the bound of pairs between `s` and `2 s` apart).
     let starts = problem.starts();
     let d0 = (DroneModel::<S, D>::position(&starts[i].mean)
         - DroneModel::<S, D>::position(&starts[j].mean))
     .norm();
-    sep.min(0.5 * d0)
+    if d0 < sep { 0.5 * d0 } else { sep }
 }
 
 /// Whether drone `a` on `(states_a, commands_a)` and drone `b` on theirs clear each

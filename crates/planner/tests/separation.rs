@@ -471,7 +471,7 @@ fn receding_horizon_plans_keep_the_separation() {
         let means: Vec<_> = control.beliefs().drones.iter().map(|b| b.mean).collect();
         for ((i, j), dense) in dense_pair_distances(&model, &means, plan.all_commands(), 5, 100) {
             let d0 = (PlanarDrone::position(&means[i]) - PlanarDrone::position(&means[j])).norm();
-            let required = 12.0_f64.min(0.5 * d0);
+            let required = if d0 < 12.0 { 0.5 * d0 } else { 12.0 };
             assert!(
                 dense >= required - 1e-9,
                 "pair {i} {j}: {dense} < {required}"
@@ -543,4 +543,79 @@ fn drones_starting_closer_than_the_separation_are_named() {
     }
     // At 8 m exactly they are far enough.
     assert!(problem.with_separation(8.0).is_ok());
+}
+
+/// The closed loop from two drones 14 m apart (separation 12 m; a start closer is bad
+/// input), the execution noise pushing them together (drone 0 by +0.6 m east per step,
+/// drone 1 by -0.6 m: different offsets, so their distance changes between re-plans and
+/// drops below the separation, where the relaxed bound applies): each
+/// executed plan keeps, at every instant by the dense oracle (100 sub-steps per
+/// interval), the bound it was planned with, `min(s, 0.5 d0)` with `d0` the pair's
+/// distance at that re-plan. The pair's distance at each re-plan is printed (the
+/// question whether it shrinks re-plan after re-plan; docs/model/planner.md).
+#[test]
+fn a_too_close_pair_keeps_its_relaxed_bound_in_the_closed_loop() {
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let starts = vec![
+        Gaussian::new(Vector4::new(0.0, -60.0, 0.0, 0.0), Matrix4::identity()).unwrap(),
+        Gaussian::new(Vector4::new(14.0, -60.0, 0.0, 0.0), Matrix4::identity()).unwrap(),
+    ];
+    let sep = 12.0;
+    let settings = RecedingSettings {
+        horizon: 5,
+        evaluation: evaluation(100),
+        separation: Some(sep),
+        ..RecedingSettings::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut truth: Vec<Vector4<f64>> = starts.iter().map(|s| s.mean).collect();
+    let mut target = common::target_now().mean;
+    let mut control = RecedingHorizon::start(
+        SeedAndClimb::default(),
+        utility,
+        Models {
+            target: common::target_model(),
+            drones: vec![model.clone()],
+        },
+        Beliefs {
+            target: common::target_now(),
+            drones: starts.clone(),
+        },
+        settings,
+        &mut rng,
+    )
+    .unwrap();
+    let offsets = [
+        Vector4::new(0.6, 0.0, 0.0, 0.0),
+        Vector4::new(-0.6, 0.0, 0.0, 0.0),
+    ];
+    let mut d0s = Vec::new();
+    let mut planned = Vec::new();
+    for _ in 0..10 {
+        let plan = control.plan().unwrap();
+        let means: Vec<_> = control.beliefs().drones.iter().map(|b| b.mean).collect();
+        let d0 = (PlanarDrone::position(&means[0]) - PlanarDrone::position(&means[1])).norm();
+        // The documented rule: a pair closer than `s` is held to half its distance,
+        // every other pair to `s` (the old code's `min(s, 0.5 d0)` also halved pairs
+        // between `s` and `2 s`: at d0 = 13.4 m it planned them 9.9 m apart).
+        let required = if d0 < sep { 0.5 * d0 } else { sep };
+        let dense = dense_pair_distances(&model, &means, plan.all_commands(), 5, 100)[0].1;
+        assert!(dense >= required - 1e-9, "d0 {d0}: {dense} < {required}");
+        d0s.push(d0);
+        planned.push(dense);
+        let commands = control.decision().commands.clone();
+        for ((x, u), o) in truth.iter_mut().zip(&commands).zip(&offsets) {
+            *x = model.step_mean(x, u).unwrap() + o;
+        }
+        target = common::target_model().transition() * target;
+        let fixes: Vec<Fix<f64, 2>> = truth
+            .iter()
+            .map(|x| Fix::full(PlanarDrone::position(x)))
+            .collect();
+        let tfix = Fix::full(Vector2::new(target[0], target[1]));
+        control.step(&tfix, &fixes, &mut rng).unwrap();
+    }
+    eprintln!("pair distance at each re-plan: {d0s:.2?}");
+    eprintln!("planned least distance:        {planned:.2?}");
 }
