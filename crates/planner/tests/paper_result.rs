@@ -280,8 +280,8 @@ fn tiers_cap_two_counterexample_is_a_property_of_the_utility() {
 /// The long search (the best of a cold cross-entropy run and one warm-started at the
 /// default plan, 30 000 evaluations each, population 100, on the planning scenarios):
 /// under eq. 11 cap 2 its plan never has three drones together, and at β = 0°, seed 1
-/// no more than its plan under eq. 10 (the claim fails for the optimum, not only for the
-/// default planner; measured: on five of the six cases, 2 against 2), while its plan
+/// no more than its plan under eq. 10 (the claim fails for the long search's best plan,
+/// in-sample, not only for the default planner; not a certified optimum; measured: on five of the six cases, 2 against 2), while its plan
 /// under cap 3 has more than under eq. 10 on every case (the claim holds). Heavy (about 2 min
 /// in release): `cargo test -p planner --release --test paper_result -- --ignored`.
 #[test]
@@ -341,7 +341,7 @@ fn cap_two_optimum_is_no_more_eager_than_eq_10() {
             eprintln!(
                 "β = {beta}°, seed {seed}: (together, long J, default J) eq. 10, cap 2, cap 3: {t:?}"
             );
-            // Cap 2 never brings a third drone in; at β = 0°, seed 1 its optimum is no
+            // Cap 2 never brings a third drone in; at β = 0°, seed 1 its best plan is no
             // more eager than eq. 10's (measured: the same on four more cases, and at
             // β = 80°, seed 2 it is, 2 against 1).
             assert!(t[1].0 <= 2, "β = {beta}°, seed {seed}: {t:?}");
@@ -349,6 +349,48 @@ fn cap_two_optimum_is_no_more_eager_than_eq_10() {
                 assert!(t[1].0 <= t[0].0, "β = {beta}°, seed {seed}: {t:?}");
             }
             assert!(t[2].0 > t[0].0, "β = {beta}°, seed {seed}: {t:?}");
+        }
+    }
+}
+
+/// The inner radius `r1` of eq. 11 (default tiers), metres.
+const R1: f64 = 25.0;
+/// The early window of `tests/paper.rs`: steps `1..=H_EARLY`.
+const H_EARLY: usize = 3;
+
+/// "Meet early", measured (docs/model/planner.md): on the default planner's plans (chosen
+/// on the 500 planning scenarios; counted on their noise-free mean paths), the drones
+/// within `r1` of `P_h` at some step `h <= 3` and the mean first step within `r1` (`T + 1`
+/// for a drone never within), then the same within [`MEET`], for eq. 10, eq. 11 cap 2
+/// and cap 3. Prints the table; the
+/// only assertion is the precondition `plan_and_gain` checks. Run:
+/// `cargo test -p planner --test paper_result -- --ignored early_meeting --nocapture`.
+#[test]
+#[ignore]
+fn early_meeting_table() {
+    let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let (cap2, cap3) = (tiers(2), tiers(3));
+    let us: [(&str, &(dyn Utility<2> + Sync)); 3] =
+        [("eq. 10", &closest), ("cap 2", &cap2), ("cap 3", &cap3)];
+    for beta in BETAS {
+        for seed in SEEDS {
+            let mut row = format!("| {beta}°, {seed} |");
+            for (_, u) in us {
+                let (p, _, _) = plan_and_gain(&SeedAndClimb::default(), u, beta, seed);
+                for radius in [R1, MEET] {
+                    let first: Vec<usize> = (0..3)
+                        .map(|i| {
+                            (0..T)
+                                .find(|&h| dist(&p, i, h) <= radius)
+                                .map_or(T + 1, |h| h + 1)
+                        })
+                        .collect();
+                    let early = first.iter().filter(|&&s| s <= H_EARLY).count();
+                    let mean = first.iter().sum::<usize>() as f64 / 3.0;
+                    row.push_str(&format!(" {early} / {mean:.2} {first:?} |"));
+                }
+            }
+            eprintln!("{row}");
         }
     }
 }
