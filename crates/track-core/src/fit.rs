@@ -975,6 +975,25 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
         }))
     }
 
+    /// The failed interior fit's last state `[g, q, σ]` and its `ln L`, where the failure
+    /// carries one (not converged, or an observed information that is not positive
+    /// definite); `None` for any other failure. Both boundary fits start from it.
+    fn failed_state(&self, failure: &Error) -> Option<([f64; 3], f64)> {
+        match failure {
+            Error::NotConverged {
+                last,
+                log_likelihood,
+                ..
+            } => Some((*last, *log_likelihood)),
+            Error::InformationNotPositiveDefinite { estimate, .. } => Some((
+                *estimate,
+                self.evaluate(&ViscousParameters::from_array(*estimate))
+                    .unwrap_or(f64::NAN),
+            )),
+            _ => None,
+        }
+    }
+
     /// The fit at the boundary `g = 0` after the interior fit failed (`failure`): the
     /// maximum over `(q, σ)` of uniform motion, reported when it is the maximum over
     /// `g >= 0` as well (the one-sided score `∂(ln L / m)/∂g` at `g = 0` is at most
@@ -986,19 +1005,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
         failure: &Error,
         settings: &FitSettings,
     ) -> Option<Result<FitReport>> {
-        let (last, last_ll) = match failure {
-            Error::NotConverged {
-                last,
-                log_likelihood,
-                ..
-            } => (*last, *log_likelihood),
-            Error::InformationNotPositiveDefinite { estimate, .. } => (
-                *estimate,
-                self.evaluate(&ViscousParameters::from_array(*estimate))
-                    .unwrap_or(f64::NAN),
-            ),
-            _ => return None,
-        };
+        let (last, last_ll) = self.failed_state(failure)?;
         // Start from the failed fit's q and σ when they are usable, else from `start`.
         let v0 = if last[1..].iter().all(|x| x.is_finite() && *x > 0.0) {
             vec![last[1].ln(), last[2].ln()]
@@ -1242,19 +1249,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
         failure: &Error,
         settings: &FitSettings,
     ) -> Option<FitReport> {
-        let (last, last_ll) = match failure {
-            Error::NotConverged {
-                last,
-                log_likelihood,
-                ..
-            } => (*last, *log_likelihood),
-            Error::InformationNotPositiveDefinite { estimate, .. } => (
-                *estimate,
-                self.evaluate(&ViscousParameters::from_array(*estimate))
-                    .unwrap_or(f64::NAN),
-            ),
-            _ => return None,
-        };
+        let (last, last_ll) = self.failed_state(failure)?;
         let usable = |x: f64| x.is_finite() && x > 0.0;
         let ln_g0 = if usable(last[0]) {
             last[0].ln().max(-MAX_LOG_PARAMETER / 2.0)
