@@ -403,11 +403,11 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
 /// `(-π, π]`), for `k = 1..n`.
 ///
 /// Reproducible: the draws are, in order, `x_0`, then for each step the process noise
-/// and the measurement noise (as [`crate::simulate`]).
+/// and the measurement noise (as [`crate::simulate()`]).
 ///
 /// # Errors
 ///
-/// As [`crate::simulate`]; the observation's errors (inside [`Error::AtStep`]) when a
+/// As [`crate::simulate()`]; the observation's errors (inside [`Error::AtStep`]) when a
 /// simulated state is where `h` is undefined.
 pub fn simulate_observed<T, const S: usize, const MD: usize, const M: usize, Ms, O, R>(
     models: &Ms,
