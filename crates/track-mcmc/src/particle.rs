@@ -5,8 +5,8 @@
 use nalgebra::{SMatrix, SVector};
 use rand::{Rng, RngExt};
 use track_core::{
-    Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter, Observation, SmallCholesky,
-    standard_normal,
+    FilterOutput, Fix, Gaussian, LinearGaussian, Linearisation, Observation, SmallCholesky,
+    Smoothed, StepModels, filter_nonlinear_steps, smooth_nonlinear_steps, standard_normal,
 };
 
 use crate::sampler::{Parameter, Propagator, Sampler};
@@ -133,7 +133,14 @@ impl Default for ParticleSettings {
 /// Carlo methods", JRSS B 72(3), 2010.
 #[derive(Debug, Clone)]
 pub struct ParticleGibbs<O, const S: usize, const MD: usize, const M: usize> {
+    /// The dynamics of every step (one interval), or with per-step models
+    /// ([`ParticleGibbs::with_step_models`]) those of the forecast.
     dynamics: LinearGaussian<f64, S, MD>,
+    /// Per-step dynamics (irregular intervals): `steps[k-1]` carries `x_{k-1}` to `x_k`;
+    /// `None` when every step is `dynamics`.
+    steps: Option<Vec<LinearGaussian<f64, S, MD>>>,
+    /// Per step with `steps`: the factor of `Q_k` and `ln det Q_k` (empty otherwise).
+    step_q: Vec<(SmallCholesky<f64, S>, f64)>,
     observation: O,
     prior: Gaussian<f64, S>,
     fixes: Vec<Fix<f64, M>>,
@@ -191,6 +198,67 @@ fn masked_chol<const M: usize>(
     Ok((ch, ld))
 }
 
+/// The dynamics of each step of a path: `steps[k-1]` when given, else `forecast` for
+/// every step (as [`StepModels`] for `&LinearGaussian`, so the regular case runs the
+/// same arithmetic).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PathModels<'a, const S: usize, const MD: usize> {
+    forecast: &'a LinearGaussian<f64, S, MD>,
+    steps: Option<&'a [LinearGaussian<f64, S, MD>]>,
+}
+
+impl<const S: usize, const MD: usize> StepModels<f64, S, MD> for PathModels<'_, S, MD> {
+    #[inline]
+    fn at(&self, k: usize) -> &LinearGaussian<f64, S, MD> {
+        match self.steps {
+            None => self.forecast,
+            Some(v) => &v[k - 1],
+        }
+    }
+
+    fn steps(&self) -> Option<usize> {
+        self.steps.map(<[_]>::len)
+    }
+}
+
+/// The factors of every step's `Q_k` and their `ln det`.
+fn step_factors<const S: usize, const MD: usize>(
+    steps: &[LinearGaussian<f64, S, MD>],
+) -> Result<Vec<(SmallCholesky<f64, S>, f64)>> {
+    steps
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let ch = SmallCholesky::new(m.process_cov()).ok_or(Error::NotPositiveDefinite {
+                matrix: "process covariance Q_k (particle Gibbs weighs by its density)",
+                step: Some(i + 1),
+            })?;
+            let ld = ch.ln_determinant();
+            Ok((ch, ld))
+        })
+        .collect()
+}
+
+/// The UKF's batch run over the step models (`None` where it fails, e.g. at range zero).
+fn ukf_filter<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>(
+    models: &PathModels<'_, S, MD>,
+    observation: &O,
+    prior: &Gaussian<f64, S>,
+    fixes: &[Fix<f64, M>],
+) -> Option<FilterOutput<f64, S>> {
+    let mut out = FilterOutput::with_capacity(fixes.len());
+    filter_nonlinear_steps(
+        models,
+        observation,
+        Linearisation::default(),
+        prior,
+        fixes,
+        &mut out,
+    )
+    .ok()?;
+    Some(out)
+}
+
 impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     ParticleGibbs<O, S, MD, M>
 {
@@ -206,6 +274,52 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     /// fixes.
     pub fn new(
         dynamics: LinearGaussian<f64, S, MD>,
+        observation: O,
+        prior: Gaussian<f64, S>,
+        fixes: Vec<Fix<f64, M>>,
+        settings: ParticleSettings,
+    ) -> Result<Self> {
+        Self::build(dynamics, None, observation, prior, fixes, settings)
+    }
+
+    /// A sampler with one dynamics model per step (irregular intervals, a timestamped
+    /// log): `steps[k-1]` carries `x_{k-1}` to `x_k` (its `T_k` and `Q_k`, e.g. the exact
+    /// discretisation over the interval `t_k - t_{k-1}` by
+    /// [`track_core::IrregularModel::models_for_times`]); `forecast` is the model of the
+    /// forecast steps after `x_n`. Everything [`ParticleGibbs::new`] does holds with `T`
+    /// and `Q` read per step: the particles' transitions, the ancestor-sampling weights
+    /// `w_{k-1}^j N(x'_k; T_k x_{k-1}^j, Q_k)`, the UKF behind the proposals of `x_0`
+    /// and of the joint path move (run over the same per-step models), and with
+    /// [`ParticleGibbs::with_noise`] the learned `q` of `Q_k = q Q1_k` (the white-noise
+    /// `Q_k` of every interval is linear in the intensity, so one `q` scales them all).
+    ///
+    /// # Errors
+    ///
+    /// As [`ParticleGibbs::new`] ([`Error::NotPositiveDefinite`] with the step for a
+    /// singular `Q_k`), and [`Error::Core`] with [`track_core::Error::DimensionMismatch`]
+    /// when the number of step models is not the number of fixes.
+    pub fn with_step_models(
+        steps: Vec<LinearGaussian<f64, S, MD>>,
+        forecast: LinearGaussian<f64, S, MD>,
+        observation: O,
+        prior: Gaussian<f64, S>,
+        fixes: Vec<Fix<f64, M>>,
+        settings: ParticleSettings,
+    ) -> Result<Self> {
+        if steps.len() != fixes.len() {
+            return Err(track_core::Error::DimensionMismatch {
+                what: "per-step models (one per fix)",
+                expected: fixes.len(),
+                found: steps.len(),
+            }
+            .into());
+        }
+        Self::build(forecast, Some(steps), observation, prior, fixes, settings)
+    }
+
+    fn build(
+        dynamics: LinearGaussian<f64, S, MD>,
+        steps: Option<Vec<LinearGaussian<f64, S, MD>>>,
         observation: O,
         prior: Gaussian<f64, S>,
         fixes: Vec<Fix<f64, M>>,
@@ -238,6 +352,10 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                 step: None,
             })?;
         let q_ln_det = q_chol.ln_determinant();
+        let step_q = match &steps {
+            None => Vec::new(),
+            Some(v) => step_factors(v)?,
+        };
         let r = *observation.noise_cov();
         let mut r_chol = Vec::with_capacity(fixes.len());
         for (i, fix) in fixes.iter().enumerate() {
@@ -249,6 +367,10 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             matrix: "prior covariance P0 (particle Gibbs weighs by its density)",
             step: None,
         })?;
+        let models = PathModels {
+            forecast: &dynamics,
+            steps: steps.as_deref(),
+        };
         let initial = match settings.initial_inflation {
             None => None,
             Some(c) => {
@@ -261,9 +383,13 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                     .into());
                 }
                 // Where the UKF cannot run (range zero on the way), the prior is used.
-                NonlinearFilter::new(&dynamics, &observation, Linearisation::default())
-                    .and_then(|f| f.smooth(&f.filter(&prior, &fixes)?))
-                    .ok()
+                ukf_filter(&models, &observation, &prior, &fixes)
+                    .and_then(|out| {
+                        let mut s = Smoothed::with_capacity(n);
+                        smooth_nonlinear_steps(&models, Linearisation::default(), &out, &mut s)
+                            .ok()?;
+                        Some(s)
+                    })
                     .and_then(|s| {
                         let g = s.states[0];
                         SmallCholesky::new(&(g.cov * c)).map(|ch| {
@@ -285,10 +411,8 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                     .into());
                 }
                 // Where the UKF cannot run (range zero on the way), PGAS runs alone.
-                NonlinearFilter::new(&dynamics, &observation, Linearisation::default())
-                    .and_then(|f| f.filter(&prior, &fixes))
-                    .ok()
-                    .and_then(|out| BackwardKernels::new(&dynamics, &prior, &out.filtered, c))
+                ukf_filter(&models, &observation, &prior, &fixes)
+                    .and_then(|out| BackwardKernels::new(&models, &prior, &out.filtered, c))
             }
         };
         Ok(Self {
@@ -299,6 +423,8 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             p0_chol,
             initial,
             dynamics,
+            steps,
+            step_q,
             observation,
             prior,
             fixes,
@@ -315,6 +441,38 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             scratch: vec![0.0; np],
             noise: None,
         })
+    }
+
+    /// The step models of the path: the per-step ones, or `dynamics` for every step.
+    fn models(&self) -> PathModels<'_, S, MD> {
+        PathModels {
+            forecast: &self.dynamics,
+            steps: self.steps.as_deref(),
+        }
+    }
+
+    /// `T_k`, the transition into step `k` (1-based).
+    #[inline]
+    fn transition_at(&self, k: usize) -> &SMatrix<f64, S, S> {
+        match &self.steps {
+            None => self.dynamics.transition(),
+            Some(v) => v[k - 1].transition(),
+        }
+    }
+
+    /// The factor of `Q_k` and `ln det Q_k` of the transition into step `k` (1-based).
+    #[inline]
+    fn q_at(&self, k: usize) -> (&SmallCholesky<f64, S>, f64) {
+        // `step_q` is empty without per-step models.
+        match self.step_q.get(k.wrapping_sub(1)) {
+            Some((ch, ld)) => (ch, *ld),
+            None => (&self.q_chol, self.q_ln_det),
+        }
+    }
+
+    /// Whether the sampler runs over per-step models ([`Self::with_step_models`]).
+    pub fn has_step_models(&self) -> bool {
+        self.steps.is_some()
     }
 
     /// The settings.
@@ -339,7 +497,8 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     fn log_target(&self, path: &[SVector<f64, S>]) -> f64 {
         let mut l = -0.5 * self.p0_chol.mahalanobis(&(path[0] - self.prior.mean));
         for k in 1..path.len() {
-            l += self.log_transition(&path[k], &path[k - 1]) + self.fix_log_likelihood(k, &path[k]);
+            l += self.log_transition(k, &path[k], &path[k - 1])
+                + self.fix_log_likelihood(k, &path[k]);
         }
         l
     }
@@ -428,11 +587,12 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
         }
     }
 
-    /// `ln N(x; T prev, Q)`.
+    /// `ln N(x; T_k prev, Q_k)` of the transition into step `k`.
     #[inline]
-    fn log_transition(&self, x: &SVector<f64, S>, prev: &SVector<f64, S>) -> f64 {
-        let d = x - self.dynamics.transition() * prev;
-        -0.5 * (S as f64 * LN_2PI + self.q_ln_det + self.q_chol.mahalanobis(&d))
+    fn log_transition(&self, k: usize, x: &SVector<f64, S>, prev: &SVector<f64, S>) -> f64 {
+        let d = x - self.transition_at(k) * prev;
+        let (ch, ld) = self.q_at(k);
+        -0.5 * (S as f64 * LN_2PI + ld + ch.mahalanobis(&d))
     }
 
     /// Draws `x_k` from the proposal given the ancestor, with `ln q(x_k)` (or `None` for
@@ -444,11 +604,11 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
         rng: &mut R,
     ) -> (SVector<f64, S>, Option<f64>) {
         let z = standard_normal::<f64, S, R>(rng);
-        let mean = self.dynamics.transition() * prev;
+        let mean = self.transition_at(k) * prev;
         if self.settings.proposal == Proposal::Linearised {
             let predicted = Gaussian {
                 mean,
-                cov: *self.dynamics.process_cov(),
+                cov: *self.models().at(k).process_cov(),
             };
             // The EKF posterior of this one step; where it cannot be formed (range zero at
             // the predicted mean, a singular result) the bootstrap proposal is used for
@@ -461,7 +621,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                 return (x, Some(log_q));
             }
         }
-        (mean + self.q_chol.l() * z, None)
+        (mean + self.q_at(k).0.l() * z, None)
     }
 
     /// One conditional SMC sweep (an unconditional one when there is no reference yet)
@@ -500,9 +660,10 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                 let a = if self.settings.ancestor_sampling {
                     // w_{k-1}^j N(x'_k; T x_{k-1}^j, Q): the log weights plus the
                     // transition's quadratic part (its constant cancels).
+                    let (t, q_chol) = (*self.transition_at(k), *self.q_at(k).0);
                     for j in 0..np {
-                        let d = x_ref - self.dynamics.transition() * self.particles[p0 + j];
-                        self.scratch[j] = self.log_w[j] - 0.5 * self.q_chol.mahalanobis(&d);
+                        let d = x_ref - t * self.particles[p0 + j];
+                        self.scratch[j] = self.log_w[j] - 0.5 * q_chol.mahalanobis(&d);
                     }
                     // w_{k-1} has served the free particles' ancestors: its buffer
                     // takes the ancestor-sampling probabilities.
@@ -532,12 +693,13 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                 self.log_w[i] = match (self.settings.proposal, log_q, i < free) {
                     // Proposed from the dynamics: the ratio is 1.
                     (_, None, true) => ll,
-                    (_, Some(lq), _) => ll + self.log_transition(&x, &anc) - lq,
+                    (_, Some(lq), _) => ll + self.log_transition(k, &x, &anc) - lq,
                     // The reference particle: its weight under the proposal it would have
                     // had from its ancestor.
                     (Proposal::Bootstrap, None, false) => ll,
                     (_, None, false) => {
-                        ll + self.log_transition(&x, &anc) - self.log_proposal_density(k, &anc, &x)
+                        ll + self.log_transition(k, &x, &anc)
+                            - self.log_proposal_density(k, &anc, &x)
                     }
                 };
             }
@@ -561,10 +723,10 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     /// `ln q(x | prev, y_k)` of the linearised proposal (the reference particle's), or the
     /// transition's when the proposal falls back to the bootstrap at `prev`.
     fn log_proposal_density(&self, k: usize, prev: &SVector<f64, S>, x: &SVector<f64, S>) -> f64 {
-        let mean = self.dynamics.transition() * prev;
+        let mean = self.transition_at(k) * prev;
         let predicted = Gaussian {
             mean,
-            cov: *self.dynamics.process_cov(),
+            cov: *self.models().at(k).process_cov(),
         };
         if let Some(u) = self.step_update(k, &predicted)
             && let Some(ch) = SmallCholesky::new(&u.cov)
@@ -572,7 +734,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             let d = x - u.mean;
             return -0.5 * (S as f64 * LN_2PI + ch.ln_determinant() + ch.mahalanobis(&d));
         }
-        self.log_transition(x, prev)
+        self.log_transition(k, x, prev)
     }
 }
 
@@ -583,6 +745,9 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
 /// q(x_{0:n}) = N(x_n; m_n, c P_n) · Π_{k<n} N(x_k; m_k + G_k (x_{k+1} - T m_k), c B_k)
 /// G_k = P_k Tᵀ (T P_k Tᵀ + Q)⁻¹,   B_k = P_k - G_k (T P_k Tᵀ + Q) G_kᵀ
 /// ```
+///
+/// (`T` and `Q` those of the transition out of `x_k`, `T_{k+1}` and `Q_{k+1}` with
+/// per-step models)
 ///
 /// with `(m_k, P_k)` the UKF's filtered beliefs (`k = 0`: the prior) and `c` the
 /// inflation: for `c = 1` the joint Gaussian whose marginals are the unscented RTS
@@ -611,18 +776,21 @@ struct Kernel<const S: usize> {
 
 impl<const S: usize> BackwardKernels<S> {
     /// `None` where a covariance is not positive definite.
-    fn new<const MD: usize>(
-        dynamics: &LinearGaussian<f64, S, MD>,
+    fn new<const MD: usize, Ms: StepModels<f64, S, MD>>(
+        models: &Ms,
         prior: &Gaussian<f64, S>,
         filtered: &[Gaussian<f64, S>],
         c: f64,
     ) -> Option<Self> {
-        let t = dynamics.transition();
-        let q = dynamics.process_cov();
         let belief = |k: usize| if k == 0 { prior } else { &filtered[k - 1] };
         let n = filtered.len();
         let mut kernels = Vec::with_capacity(n);
         for k in 0..n {
+            // The transition out of x_k, into step k + 1.
+            let (t, q) = (
+                models.at(k + 1).transition(),
+                models.at(k + 1).process_cov(),
+            );
             let f = belief(k);
             let pred = t * f.cov * t.transpose() + q;
             let pred_chol = SmallCholesky::new(&pred)?;
@@ -780,7 +948,7 @@ mod tests {
     use nalgebra::{Matrix4, Vector4};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
-    use track_core::{ContinuousModel, RangeBearing, simulate_observed};
+    use track_core::{ContinuousModel, NonlinearFilter, RangeBearing, simulate_observed};
 
     fn case() -> (
         LinearGaussian<f64, 4, 2>,
@@ -813,7 +981,7 @@ mod tests {
         let out = f.filter(&prior, &fixes).unwrap();
         let smoothed = f.smooth(&out).unwrap();
         for c in [1.0, 1.7] {
-            let bk = BackwardKernels::new(&dynamics, &prior, &out.filtered, c).unwrap();
+            let bk = BackwardKernels::new(&&dynamics, &prior, &out.filtered, c).unwrap();
             let n = fixes.len();
             let mut mean = bk.last.0;
             let l = bk.last.1.l();
@@ -848,7 +1016,7 @@ mod tests {
         let (dynamics, radar, prior, fixes) = case();
         let f = NonlinearFilter::new(&dynamics, &radar, Linearisation::default()).unwrap();
         let out = f.filter(&prior, &fixes).unwrap();
-        let bk = BackwardKernels::new(&dynamics, &prior, &out.filtered, 1.3).unwrap();
+        let bk = BackwardKernels::new(&&dynamics, &prior, &out.filtered, 1.3).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         let mut path = vec![SVector::<f64, 4>::zeros(); fixes.len() + 1];
         for _ in 0..20 {

@@ -5,9 +5,11 @@
 use nalgebra::{SMatrix, SVector};
 use rand::Rng;
 use rand_distr::{Distribution, Gamma, StandardNormal};
-use track_core::{Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter, Observation};
+use track_core::{
+    Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter, Observation, StepModels,
+};
 
-use super::{BackwardKernels, ParticleGibbs, SmallCholesky, masked_chol};
+use super::{BackwardKernels, ParticleGibbs, SmallCholesky, masked_chol, step_factors};
 use crate::noise::{
     DegreesOfFreedom, FixNoise, InverseGamma, MeasurementNoise, NoiseSettings, ProcessNoise,
     Viscosity,
@@ -23,6 +25,9 @@ pub(super) struct ProcessLevel<const S: usize, const MD: usize> {
     reference: f64,
     nominal: LinearGaussian<f64, S, MD>,
     nominal_chol: SmallCholesky<f64, S>,
+    /// With per-step models: each step's nominal model and the factor of its `Q_k`
+    /// (empty otherwise).
+    nominal_steps: Vec<(LinearGaussian<f64, S, MD>, SmallCholesky<f64, S>)>,
 }
 
 /// The noise state of a [`ParticleGibbs`] that learns noise levels or weighs its fixes.
@@ -191,6 +196,14 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
                 reference,
                 nominal: self.dynamics.clone(),
                 nominal_chol: self.q_chol,
+                nominal_steps: match &self.steps {
+                    None => Vec::new(),
+                    Some(v) => v
+                        .iter()
+                        .cloned()
+                        .zip(self.step_q.iter().map(|(ch, _)| *ch))
+                        .collect(),
+                },
             }),
         };
         let r = *self.observation.noise_cov();
@@ -359,12 +372,16 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
     /// The conditional `q | x` of the path `path` (`None` when `q` is not learned).
     pub fn process_conditional(&self, path: &[SVector<f64, S>]) -> Option<InverseGamma> {
         let p = self.noise.as_ref()?.process.as_ref()?;
-        let t = self.dynamics.transition();
         let mut sum = 0.0;
         for k in 1..path.len() {
-            let d = path[k] - t * path[k - 1];
-            // Q1⁻¹ = reference Q⁻¹ for the problem's Q = reference Q1.
-            sum += p.reference * p.nominal_chol.mahalanobis(&d);
+            let d = path[k] - self.transition_at(k) * path[k - 1];
+            // Q1⁻¹ = reference Q⁻¹ for the problem's Q = reference Q1 (per step:
+            // Q1_k = Q_k / reference).
+            let chol = p
+                .nominal_steps
+                .get(k - 1)
+                .map_or(&p.nominal_chol, |(_, ch)| ch);
+            sum += p.reference * chol.mahalanobis(&d);
         }
         Some(
             p.prior
@@ -504,6 +521,12 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
             )?;
             self.q_ln_det = self.q_chol.ln_determinant();
             self.propagator = Propagator::new(&self.dynamics);
+            if let Some(steps) = self.steps.as_mut() {
+                for (slot, (nominal, _)) in steps.iter_mut().zip(&p.nominal_steps) {
+                    *slot = nominal.with_noise_scales(nz.q / p.reference, 1.0)?;
+                }
+                self.step_q = step_factors(steps)?;
+            }
         }
         for (k, fix) in self.fixes.iter().enumerate() {
             let w = nz.weights.get(k).copied().unwrap_or(1.0);
@@ -518,7 +541,7 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
         if let Some(c) = self.settings.path_move_inflation {
             self.backward = self
                 .filtered_under_noise()
-                .and_then(|f| BackwardKernels::new(&self.dynamics, &self.prior, &f, c));
+                .and_then(|f| BackwardKernels::new(&self.models(), &self.prior, &f, c));
         }
         Ok(())
     }
@@ -529,12 +552,13 @@ impl<O: Observation<f64, S, M>, const S: usize, const MD: usize, const M: usize>
         let nz = self.noise.as_ref()?;
         let mut state = self.prior;
         let mut out = Vec::with_capacity(self.fixes.len());
-        for (fix, cov) in self.fixes.iter().zip(&nz.step_cov) {
+        let models = self.models();
+        for (i, (fix, cov)) in self.fixes.iter().zip(&nz.step_cov).enumerate() {
             let obs = StepNoise {
                 inner: &self.observation,
                 cov: *cov,
             };
-            let f = NonlinearFilter::new(&self.dynamics, &obs, Linearisation::default()).ok()?;
+            let f = NonlinearFilter::new(models.at(i + 1), &obs, Linearisation::default()).ok()?;
             state = f.step(&state, fix).ok()?.posterior;
             out.push(state);
         }
