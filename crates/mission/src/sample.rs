@@ -665,7 +665,7 @@ fn sample_with(
     settings: &SampleSettings,
 ) -> Result<SampleResult> {
     let started = Instant::now();
-    check_sampler(spec, meas, settings)?;
+    check_sampler(spec, settings)?;
     settings.validate()?;
     let n = meas.fixes.len();
     settings.check_limits(n, Some(&meas.source))?;
@@ -697,28 +697,54 @@ fn sample_with(
             particles: settings.particles,
             ..ParticleSettings::default()
         };
+        // A timestamped log: one exact discretisation per interval, the model's own
+        // (nominal) interval for the forecast.
+        let (models, _) = step_models(spec, meas)?;
+        let per_step = matches!(meas.axis, TimeAxis::Times(_));
         let start = Instant::now();
         let posterior = match &spec.radar {
             Some(radar) => {
-                let proto = ParticleGibbs::new(
-                    spec.model.clone(),
-                    *radar,
-                    spec.prior,
-                    meas.fixes.clone(),
-                    particle,
-                )?
+                let proto = if per_step {
+                    ParticleGibbs::with_step_models(
+                        models,
+                        spec.model.clone(),
+                        *radar,
+                        spec.prior,
+                        meas.fixes.clone(),
+                        particle,
+                    )?
+                } else {
+                    ParticleGibbs::new(
+                        spec.model.clone(),
+                        *radar,
+                        spec.prior,
+                        meas.fixes.clone(),
+                        particle,
+                    )?
+                }
                 .with_noise(&particle_noise_settings(spec, settings))
                 .map_err(noise_error)?;
                 track_mcmc::run_particle_gibbs(&proto, &run)?
             }
             None => {
-                let proto = ParticleGibbs::new(
-                    spec.model.clone(),
-                    spec.model.clone(),
-                    spec.prior,
-                    meas.fixes.clone(),
-                    particle,
-                )?;
+                let proto = if per_step {
+                    ParticleGibbs::with_step_models(
+                        models,
+                        spec.model.clone(),
+                        spec.model.clone(),
+                        spec.prior,
+                        meas.fixes.clone(),
+                        particle,
+                    )?
+                } else {
+                    ParticleGibbs::new(
+                        spec.model.clone(),
+                        spec.model.clone(),
+                        spec.prior,
+                        meas.fixes.clone(),
+                        particle,
+                    )?
+                };
                 track_mcmc::run_particle_gibbs(&proto, &run)?
             }
         };
@@ -827,15 +853,15 @@ fn unreachable_particle() -> Result<Posterior<4>> {
 }
 
 /// Refuses a sampler that cannot draw from this model's posterior: a linear-only sampler
-/// (FFBS, single-site, the noise sampler) for a range-bearing radar, particle Gibbs with
-/// `--learn-noise` or `--student-t` on a Cartesian radar (the noise sampler is exact
-/// there), and particle Gibbs on a timestamped log (it takes one interval).
+/// (FFBS, single-site, the noise sampler) for a range-bearing radar, and particle Gibbs
+/// with `--learn-noise` or `--student-t` on a Cartesian radar (the noise sampler is exact
+/// there). A timestamped log is taken by every sampler (one model per interval; a model
+/// not in continuous form is refused by [`step_models`]).
 ///
 /// # Errors
 ///
-/// [`Error::InvalidOption`] naming `--sampler`, `--learn-noise` or `--student-t`;
-/// [`Error::Input`] naming the log's field `t`.
-fn check_sampler(spec: &TargetSpec, meas: &Measurements, settings: &SampleSettings) -> Result<()> {
+/// [`Error::InvalidOption`] naming `--sampler`, `--learn-noise` or `--student-t`.
+fn check_sampler(spec: &TargetSpec, settings: &SampleSettings) -> Result<()> {
     if spec.radar.is_none()
         && settings.sampler == SamplerKind::ParticleGibbs
         && settings.uses_noise_sampler()
@@ -858,15 +884,6 @@ fn check_sampler(spec: &TargetSpec, meas: &Measurements, settings: &SampleSettin
                 settings.sampler.name()
             ),
         });
-    }
-    if settings.sampler == SamplerKind::ParticleGibbs && matches!(meas.axis, TimeAxis::Times(_)) {
-        return Err(Error::input(
-            Location::file(&meas.source)
-                .at_line(meas.header_line)
-                .with_field("t"),
-            "particle Gibbs takes a step-indexed log (k, one interval dt), not a timestamped one \
-             (t) yet",
-        ));
     }
     Ok(())
 }

@@ -335,6 +335,105 @@ fn sample_on_a_range_bearing_radar_is_the_libraries_particle_gibbs_exactly() {
     assert!(worst(&library(6)) > DISCRIMINATES);
 }
 
+/// `sample` on a timestamped `t,range,bearing` log (irregular intervals, pgas by
+/// default, with `--learn-noise --student-t 4`) is the library's particle Gibbs over one
+/// exact discretisation per interval (`ParticleGibbs::with_step_models` with
+/// `IrregularModel::models_for_times`, the prior one nominal interval before the first
+/// fix) exactly: every state's mean and sd and the learned levels. Negative control: the
+/// library's sampler reading the same fixes as regular 1 s steps (same seed) differs.
+#[test]
+fn sample_on_a_timestamped_range_bearing_log_is_the_libraries_per_step_particle_gibbs() {
+    let (fx, _) = fixes(20);
+    // Intervals 0.4 .. 1.9 s, irregular.
+    let times: Vec<f64> = (0..20)
+        .scan(0.0, |t, i| {
+            *t += [0.4, 1.9, 0.7, 1.3][i % 4];
+            Some(*t)
+        })
+        .collect();
+    let mut csv = String::from("t,range,bearing\n");
+    for (t, f) in times.iter().zip(&fx) {
+        let c = |j: usize| f.get(j).map(|v| v.to_string()).unwrap_or_default();
+        csv.push_str(&format!("{t},{},{}\n", c(0), c(1)));
+    }
+    let dir = inputs("rb-sample-times", RADAR_TOML, &csv);
+    let mut args = SAMPLE_ARGS.to_vec();
+    args.extend(["--learn-noise", "--student-t", "4"]);
+    let out = bin(&dir)
+        .args(log_args("sample", "m.toml", "y.csv", &args))
+        .output()
+        .unwrap();
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stdout}{stderr}");
+    let summary = read_json(&dir.join("res/summary.json"));
+    assert_eq!(summary["sampler"], "pgas");
+    let noise = &summary["noise"];
+    let (m, radar, prior) = model();
+    let irregular = track_core::IrregularModel::new(
+        ContinuousModel::viscous(0.05, 0.5).unwrap(),
+        1.0,
+        position_observation::<f64, 4, 2>().unwrap(),
+        Matrix2::identity() * 100.0,
+    )
+    .unwrap();
+    let steps = irregular.models_for_times(times[0] - 1.0, &times).unwrap();
+    let library = |per_step: bool| {
+        let settings = track_mcmc::NoiseSettings::<2>::known()
+            .with_learned_process(0.5, None)
+            .with_measurement(track_mcmc::MeasurementNoise::PerComponent {
+                priors: [None, None],
+            })
+            .with_student_t(4.0);
+        let particle = track_mcmc::ParticleSettings {
+            particles: 32,
+            ..Default::default()
+        };
+        let proto = if per_step {
+            track_mcmc::ParticleGibbs::with_step_models(
+                steps.clone(),
+                m.clone(),
+                radar,
+                prior,
+                fx.clone(),
+                particle,
+            )
+        } else {
+            track_mcmc::ParticleGibbs::new(m.clone(), radar, prior, fx.clone(), particle)
+        }
+        .unwrap()
+        .with_noise(&settings)
+        .unwrap();
+        let run = track_mcmc::RunSettings::default()
+            .with_chains(2)
+            .with_iterations(30, 100)
+            .with_thin(1)
+            .with_seed(5)
+            .with_store(track_mcmc::Store::All)
+            .with_forecast(3);
+        track_mcmc::run_particle_gibbs(&proto, &run).unwrap()
+    };
+    let (_, rows) = read_csv(&dir.join("res/posterior.csv"));
+    assert_eq!(rows.len(), 20 + 1 + 3);
+    let worst = |p: &track_mcmc::Posterior<4>| {
+        let mut w = 0.0f64;
+        for r in rows.iter().filter(|r| r[0] <= 20.0) {
+            let k = r[0] as usize;
+            let (mean, sd) = (p.mean(k).unwrap(), p.sd(k).unwrap());
+            for i in 0..4 {
+                w = w.max((r[1 + i] - mean[i]).abs());
+                w = w.max((r[5 + i] - sd[i]).abs());
+            }
+        }
+        let q = p
+            .parameter(track_mcmc::Parameter::ProcessIntensity)
+            .unwrap()
+            .mean();
+        w.max((noise["q"]["mean"].as_f64().unwrap() - q).abs())
+    };
+    assert_eq!(worst(&library(true)), 0.0);
+    assert!(worst(&library(false)) > DISCRIMINATES, "the control");
+}
+
 /// `sample --learn-noise --student-t 4` on a range-bearing radar (pgas, its default) is
 /// the library's particle Gibbs with the same noise settings exactly: the learned `q`,
 /// range and bearing variances in `summary.json`, `posterior.csv` and `fix_weights.csv`.

@@ -248,11 +248,28 @@ fn a_radar_at_the_targets_position_is_a_typed_error_at_that_step_not_nan() {
     );
 }
 
+/// Particle Gibbs takes a timestamped log now (`range_bearing.rs`); what stays refused
+/// is a log whose first fix does not follow the prior's time: one line naming the log,
+/// the fix's line and the field `t`. Control: the same log after the prior's time runs.
 #[test]
-fn particle_gibbs_on_a_timestamped_log_is_refused_for_now() {
-    let e = cli_error("sample", RADAR, "t,range,bearing\n1,1500,2.9\n2,1480,2.9\n");
+fn particle_gibbs_on_a_timestamped_log_before_the_priors_time_is_exit_2() {
+    let late = RADAR.replace("dt = 1.0\n", "dt = 1.0\nprior_time = 5.0\n");
+    let log = "t,range,bearing\n1,1500,2.9\n2,1480,2.9\n";
+    let e = cli_error("sample", &late, log);
     assert!(
-        e.starts_with("y.csv:1:") && e.contains("timestamped"),
+        e.starts_with("y.csv:2:") && e.contains("`t`") && e.contains("prior_time"),
         "{e}"
     );
+    let dir = temp_dir("rb-times-ok");
+    std::fs::write(dir.join("m.toml"), RADAR).unwrap();
+    std::fs::write(dir.join("y.csv"), log).unwrap();
+    let args = [
+        "--chains", "1", "--warmup", "20", "--draws", "20", "--out", "res",
+    ];
+    let out = bin(&dir)
+        .args(log_args("sample", "m.toml", "y.csv", &args))
+        .output()
+        .unwrap();
+    let (stdout, stderr) = texts(&out);
+    assert!(out.status.success(), "{stdout}{stderr}");
 }
