@@ -75,9 +75,10 @@ pub struct Tracked {
     pub forecast: Forecast<f64, 4>,
 }
 
-/// The filter of a scenario with a range-bearing radar (`[target.radar]`): the UKF with
-/// the default scaled sigma points (`α = 1, β = 2, κ = 0`, DESIGN.md), over the history
-/// and in the closed loop.
+/// The default filter of a scenario with a range-bearing radar (`[target.radar]`): the
+/// UKF with the default scaled sigma points (`α = 1, β = 2, κ = 0`, DESIGN.md), over the
+/// history and in the closed loop. A scenario chooses another with the radar's `filter`,
+/// `ukf_alpha`, `ukf_beta`, `ukf_kappa` keys ([`crate::TargetSpec::radar_filter`]).
 pub const SCENARIO_LINEARISATION: Linearisation<f64> =
     Linearisation::Unscented(track_core::SigmaPoints {
         alpha: 1.0,
@@ -86,8 +87,8 @@ pub const SCENARIO_LINEARISATION: Linearisation<f64> =
     });
 
 /// Simulates the target and tracks it over the history: with the Kalman filter and the
-/// RTS smoother for the Cartesian radar, with the UKF ([`SCENARIO_LINEARISATION`]) and
-/// the unscented RTS smoother for a range-bearing radar (`[target.radar]`, whose fixes
+/// RTS smoother for the Cartesian radar, with the scenario's nonlinear filter (the UKF,
+/// [`SCENARIO_LINEARISATION`], by default) and its RTS smoother for a range-bearing radar (`[target.radar]`, whose fixes
 /// [`Tracked::fixes`] then holds as `(range, bearing)`).
 ///
 /// # Errors
@@ -134,10 +135,11 @@ pub fn track_history(scn: &Scenario) -> Result<Tracked> {
             let forecast = kf.forecast_after(&out, scn.horizon)?;
             (out, smoothed, forecast)
         }
-        // The UKF with DESIGN's default sigma points (`swarm-mission track`'s default),
-        // its unscented RTS smoother and the Kalman forecast (the dynamics are linear).
+        // The scenario's tracker (`[target.radar] filter`, by default the UKF with
+        // DESIGN's default sigma points, `swarm-mission track`'s default), its smoother
+        // (extended or unscented RTS) and the Kalman forecast (the dynamics are linear).
         Some(radar) => {
-            let f = NonlinearFilter::new(model, radar, SCENARIO_LINEARISATION)?;
+            let f = NonlinearFilter::new(model, radar, scn.target.radar_filter)?;
             let out = f.filter(&scn.target.prior, &fixes)?;
             let smoothed = f.smooth(&out)?;
             let forecast = f.forecast_after(&out, scn.horizon)?;
@@ -495,7 +497,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
     // A range-bearing radar: the command centre tracks the target with the UKF (the
     // planner gets its Kalman forecast as it gets the Kalman filter's).
     if let Some(radar) = scn.target.radar {
-        control = control.with_target_observation(radar, SCENARIO_LINEARISATION)?;
+        control = control.with_target_observation(radar, scn.target.radar_filter)?;
     }
     // The information utility's radar-only covariances follow the fused belief: each
     // re-plan measures the drones' gain from the current `x_{k|k}` (the paper's

@@ -7,7 +7,8 @@ use nalgebra::{Matrix2, Matrix2x4};
 use serde::Deserialize;
 use toml::Spanned;
 use track_core::{
-    ContinuousModel, Gaussian, IrregularModel, LinearGaussian, RangeBearing, position_observation,
+    ContinuousModel, Gaussian, IrregularModel, Iterations, LinearGaussian, Linearisation,
+    RangeBearing, SigmaPoints, position_observation,
 };
 
 use crate::error::{Error, Result};
@@ -37,6 +38,32 @@ struct RadarSection {
     position: Spanned<Vec<f64>>,
     range_std: Spanned<f64>,
     bearing_std: Spanned<f64>,
+    /// A scenario's tracker: `"ekf"`, `"iekf"` or `"ukf"` (the default).
+    #[serde(default)]
+    filter: Option<Spanned<String>>,
+    /// The UKF's sigma-point parameters (Wan and van der Merwe 2000), as `track --ukf-*`.
+    #[serde(default)]
+    ukf_alpha: Option<Spanned<f64>>,
+    #[serde(default)]
+    ukf_beta: Option<Spanned<f64>>,
+    #[serde(default)]
+    ukf_kappa: Option<Spanned<f64>>,
+}
+
+impl RadarSection {
+    /// The first tracker key given (`filter` or a `ukf_*`), with its span.
+    fn tracker_key(&self) -> Option<(&'static str, std::ops::Range<usize>)> {
+        if let Some(f) = &self.filter {
+            return Some(("filter", f.span()));
+        }
+        [
+            ("ukf_alpha", &self.ukf_alpha),
+            ("ukf_beta", &self.ukf_beta),
+            ("ukf_kappa", &self.ukf_kappa),
+        ]
+        .into_iter()
+        .find_map(|(name, v)| v.as_ref().map(|v| (name, v.span())))
+    }
 }
 
 /// `[target.discrete]`: the matrices of `x_k = T x_{k-1} + φ_k`, `y_k = C x_k + M_k`.
@@ -93,6 +120,11 @@ pub struct TargetSpec {
     /// holds the paper's `C = [I 0]` with `H = range_std² I`, a placeholder that only the
     /// dynamics are read from).
     pub radar: Option<RangeBearing<f64>>,
+    /// The tracker of a scenario's range-bearing radar (`[target.radar]` keys `filter`,
+    /// `ukf_alpha`, `ukf_beta`, `ukf_kappa`): by default the UKF with the default sigma
+    /// points, [`crate::SCENARIO_LINEARISATION`]. A model file (`M.toml`) refuses the keys
+    /// (`track` takes `--filter` and `--ukf-*`), so there it is always the default.
+    pub radar_filter: Linearisation<f64>,
 }
 
 impl TargetSpec {
@@ -120,6 +152,21 @@ impl TargetSpec {
 
     fn from_doc(doc: &Doc) -> Result<Self> {
         let file: ModelFile = doc.parse()?;
+        if let Some((key, span)) = file
+            .target
+            .radar
+            .as_ref()
+            .and_then(RadarSection::tracker_key)
+        {
+            return Err(Error::input(
+                doc.loc(span, &format!("target.radar.{key}")),
+                format!(
+                    "{key} chooses a scenario's tracker; in a model file give the filter on the \
+                     command line instead (track --filter ekf|iekf|ukf --ukf-alpha A --ukf-beta B \
+                     --ukf-kappa K)"
+                ),
+            ));
+        }
         Self::from_section(doc, &file.target, "target")
     }
 
@@ -217,6 +264,7 @@ impl TargetSpec {
                     dt,
                     prior_time,
                     radar: None,
+                    radar_filter: crate::SCENARIO_LINEARISATION,
                 })
             }
             None => {
@@ -246,6 +294,10 @@ impl TargetSpec {
                     &f("accel_psd"),
                     "m^2/s^3",
                 )?;
+                let radar_filter = match &s.radar {
+                    Some(r) => radar_filter(doc, r, &f("radar"))?,
+                    None => crate::SCENARIO_LINEARISATION,
+                };
                 let radar = match &s.radar {
                     Some(r) => {
                         if let Some(m) = &s.meas_std {
@@ -292,6 +344,7 @@ impl TargetSpec {
                     dt: Some(dt),
                     prior_time,
                     radar,
+                    radar_filter,
                 })
             }
         }
@@ -363,4 +416,71 @@ fn radar(doc: &Doc, r: &RadarSection, table: &str) -> Result<RangeBearing<f64>> 
         range_std,
         bearing_std,
     )?)
+}
+
+/// The tracker chosen in a scenario's `[target.radar]`: `filter = "ekf" | "iekf" | "ukf"`
+/// (default `"ukf"`) and, for the UKF only, `ukf_alpha`, `ukf_beta`, `ukf_kappa` with the
+/// defaults and meanings of `track --ukf-*` (`α = 1, β = 2, κ = 0`; sigma-point keys
+/// without `filter` imply the UKF, as the options imply `--filter ukf`). The IEKF takes
+/// `track --filter iekf`'s stopping rule ([`track_core::Iterations::default`]).
+fn radar_filter(doc: &Doc, r: &RadarSection, table: &str) -> Result<Linearisation<f64>> {
+    let f = |name: &str| format!("{table}.{name}");
+    let sigma = [
+        ("ukf_alpha", &r.ukf_alpha),
+        ("ukf_beta", &r.ukf_beta),
+        ("ukf_kappa", &r.ukf_kappa),
+    ];
+    let kind = match &r.filter {
+        None => "ukf",
+        Some(v) => match v.get_ref().as_str() {
+            k @ ("ekf" | "iekf" | "ukf") => k,
+            other => {
+                return Err(Error::input(
+                    doc.loc(v.span(), &f("filter")),
+                    format!("unknown filter `{other}`: expected \"ekf\", \"iekf\" or \"ukf\""),
+                ));
+            }
+        },
+    };
+    if kind != "ukf"
+        && let Some((name, Some(v))) = sigma.iter().find(|(_, v)| v.is_some())
+    {
+        return Err(Error::input(
+            doc.loc(v.span(), &f(name)),
+            format!("{name} applies to filter = \"ukf\" only, not to filter = \"{kind}\""),
+        ));
+    }
+    Ok(match kind {
+        "ekf" => Linearisation::Extended,
+        "iekf" => Linearisation::Iterated(Iterations::default()),
+        _ => {
+            let d = SigmaPoints::default();
+            let value = |v: &Option<Spanned<f64>>, default: f64| {
+                v.as_ref().map_or(default, |v| *v.get_ref())
+            };
+            let points = SigmaPoints {
+                alpha: value(&r.ukf_alpha, d.alpha),
+                beta: value(&r.ukf_beta, d.beta),
+                kappa: value(&r.ukf_kappa, d.kappa),
+            };
+            if let Err(e) = points.weights(4) {
+                let name = match &e {
+                    track_core::Error::InvalidParameter {
+                        name: "ukf alpha", ..
+                    } => "ukf_alpha",
+                    track_core::Error::InvalidParameter {
+                        name: "ukf beta", ..
+                    } => "ukf_beta",
+                    _ => "ukf_kappa",
+                };
+                let span = sigma
+                    .iter()
+                    .find(|(n, _)| *n == name)
+                    .and_then(|(_, v)| v.as_ref().map(Spanned::span))
+                    .unwrap_or_else(|| r.kind.span());
+                return Err(Error::input(doc.loc(span, &f(name)), e.to_string()));
+            }
+            Linearisation::Unscented(points)
+        }
+    })
 }

@@ -404,3 +404,186 @@ fn closed_loop_ukf_across_the_bearing_wrap_is_consistent_and_a_no_wrap_ukf_is_no
     );
     assert!(wrong > 10.0 * hi, "the no-wrap UKF was not caught: {wrong}");
 }
+
+/// [`RADAR_SCENARIO`] with `keys` added to its `[target.radar]` table.
+fn with_radar_keys(keys: &str) -> String {
+    let anchor = "bearing_std = 0.02\n";
+    assert!(RADAR_SCENARIO.contains(anchor));
+    RADAR_SCENARIO.replacen(anchor, &format!("{anchor}{keys}\n"), 1)
+}
+
+/// The worst differences of a run's beliefs (the history's `x_{k|k}` and every loop
+/// interval's) from the batch filter `lin` over the same fixes: `(means, covariances
+/// relative to their scale)`.
+fn belief_gap(scn: &Scenario, run: &MissionRun, lin: track_core::Linearisation<f64>) -> (f64, f64) {
+    let radar = scn.target.radar.unwrap();
+    let f = NonlinearFilter::new(&scn.target.model, &radar, lin).unwrap();
+    let out = f
+        .filter(&scn.target.prior, &loop_fixes(run, scn.history))
+        .unwrap();
+    let (mut dm, mut dc) = (0.0f64, 0.0f64);
+    let pairs = run.tracked.filtered.iter().zip(&out.filtered).chain(
+        run.steps
+            .iter()
+            .map(|s| (&s.estimate, &out.filtered[scn.history + s.k - 1])),
+    );
+    for (got, batch) in pairs {
+        dm = dm.max((got.mean - batch.mean).abs().max());
+        dc = dc.max((got.cov - batch.cov).abs().max() / batch.cov.abs().max());
+    }
+    (dm, dc)
+}
+
+/// A scenario's `[target.radar] filter` chooses the command centre's tracker, over the
+/// history (`plan`'s belief) and in the closed loop (`run`, `run --monte-carlo`): with
+/// `filter = "ekf"`, `"iekf"` and `"ukf"` with other sigma points (`ukf_alpha = 0.5`,
+/// `ukf_beta = 1`, `ukf_kappa = 1`) the run's beliefs equal the batch filter of that kind
+/// over the same fixes to 1e-9 (the oracle: `NonlinearFilter::filter`, a separate code
+/// path from the loop's per-interval step). Negative controls: each run's beliefs differ
+/// from the default UKF's batch by more than 1e-6 (so a loop that ignored the key is
+/// caught), and the default scenario equals `filter = "ukf"` with the default sigma
+/// points written out, bit for bit (today's behaviour unchanged).
+#[test]
+fn a_scenarios_radar_filter_key_chooses_the_loops_tracker() {
+    use track_core::{Iterations, Linearisation, SigmaPoints};
+    let seed = (1..=30)
+        .find(|&s| {
+            run_mission(&scenario(s))
+                .unwrap()
+                .steps
+                .iter()
+                .any(|st| st.fix_lost)
+        })
+        .unwrap();
+    let cases = [
+        ("filter = \"ekf\"", Linearisation::Extended),
+        (
+            "filter = \"iekf\"",
+            Linearisation::Iterated(Iterations::default()),
+        ),
+        (
+            "filter = \"ukf\"\nukf_alpha = 0.5\nukf_beta = 1.0\nukf_kappa = 1.0",
+            Linearisation::Unscented(SigmaPoints {
+                alpha: 0.5,
+                beta: 1.0,
+                kappa: 1.0,
+            }),
+        ),
+    ];
+    for (keys, lin) in cases {
+        let scn = Scenario::from_toml("s.toml", &with_radar_keys(keys))
+            .unwrap()
+            .with_seed(seed);
+        assert_eq!(scn.target.radar_filter, lin);
+        let run = run_mission(&scn).unwrap();
+        let (dm, dc) = belief_gap(&scn, &run, lin);
+        assert!(dm < 1e-9 * 2000.0 && dc < 1e-9, "{keys}: {dm} {dc}");
+        let (cm, _) = belief_gap(&scn, &run, SCENARIO_LINEARISATION);
+        assert!(cm > 1e-6, "{keys}: the default UKF's beliefs ({cm})");
+    }
+    let default = run_mission(&scenario(seed)).unwrap();
+    let explicit = Scenario::from_toml(
+        "s.toml",
+        &with_radar_keys("filter = \"ukf\"\nukf_alpha = 1.0\nukf_beta = 2.0\nukf_kappa = 0.0"),
+    )
+    .unwrap()
+    .with_seed(seed);
+    assert_eq!(scenario(seed).target.radar_filter, SCENARIO_LINEARISATION);
+    let explicit = run_mission(&explicit).unwrap();
+    assert_eq!(default.tracked.filtered, explicit.tracked.filtered);
+    for (a, b) in default.steps.iter().zip(&explicit.steps) {
+        assert_eq!(a.estimate, b.estimate);
+        assert_eq!(a.drones, b.drones);
+    }
+}
+
+/// `plan`, `run` and `run --monte-carlo` take the keys (exit 0, with an EKF tracker).
+#[test]
+fn plan_run_and_monte_carlo_take_a_radar_filter_key() {
+    let dir = temp_dir("radar-filter-cli");
+    std::fs::write(dir.join("s.toml"), with_radar_keys("filter = \"ekf\"")).unwrap();
+    for args in [
+        vec!["plan", "--scenario", "s.toml", "--out", "p"],
+        vec!["run", "--scenario", "s.toml", "--out", "r"],
+        vec![
+            "run",
+            "--scenario",
+            "s.toml",
+            "--monte-carlo",
+            "2",
+            "--out",
+            "m",
+        ],
+    ] {
+        let out = bin(&dir).args(&args).output().unwrap();
+        let (stdout, stderr) = texts(&out);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {stdout}{stderr}");
+    }
+}
+
+/// Bad tracker keys are exit 2 with one line naming the file, the key's line and the
+/// field: an unknown filter name, a sigma-point key with a non-UKF filter, sigma points
+/// the UKF refuses (`alpha <= 0`, `4 + kappa <= 0`, a non-number), and the keys in a
+/// model file (`track` takes `--filter`). Control: the same keys with good values run
+/// (above).
+#[test]
+fn bad_radar_filter_keys_are_one_line_naming_file_line_and_field() {
+    // The radar table's keys start on line 18 of the scenario: `filter` or the first
+    // added key is on line 19.
+    for (keys, field, what) in [
+        ("filter = \"kf\"", "target.radar.filter", "unknown filter"),
+        (
+            "filter = \"ekf\"\nukf_alpha = 0.5",
+            "target.radar.ukf_alpha",
+            "ukf",
+        ),
+        (
+            "filter = \"iekf\"\nukf_kappa = 1.0",
+            "target.radar.ukf_kappa",
+            "ukf",
+        ),
+        ("ukf_alpha = 0.0", "target.radar.ukf_alpha", "> 0"),
+        ("ukf_kappa = -5.0", "target.radar.ukf_kappa", "kappa"),
+        ("ukf_beta = \"two\"", "ukf_beta", ""),
+    ] {
+        let text = with_radar_keys(keys);
+        let line = text
+            .lines()
+            .position(|l| l.starts_with(field.rsplit('.').next().unwrap()))
+            .unwrap()
+            + 1;
+        let e = run_error("radar-filter-key", &text);
+        assert!(
+            e.contains(&format!("s.toml:{line}:")) && e.contains(field) && e.contains(what),
+            "{keys}: {e}"
+        );
+    }
+    // A model file refuses the keys.
+    let dir = temp_dir("radar-filter-model");
+    let model = "[target]\ndt = 1.0\naccel_psd = 0.5\n\
+        prior_mean = [1500.0, 200.0, -3.0, 2.0]\n\
+        prior_cov = [[400.0, 0.0, 0.0, 0.0], [0.0, 400.0, 0.0, 0.0], [0.0, 0.0, 4.0, 0.0], [0.0, 0.0, 0.0, 4.0]]\n\
+        [target.radar]\nkind = \"range-bearing\"\nposition = [0.0, 0.0]\nrange_std = 10.0\n\
+        bearing_std = 0.02\nfilter = \"ekf\"\n";
+    std::fs::write(dir.join("m.toml"), model).unwrap();
+    std::fs::write(dir.join("y.csv"), "k,range,bearing\n1,1500,0.13\n").unwrap();
+    let out = bin(&dir)
+        .args(common::log_args(
+            "track",
+            "m.toml",
+            "y.csv",
+            &["--out", "o"],
+        ))
+        .output()
+        .unwrap();
+    let (stdout, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "{stdout}{stderr}");
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(
+        lines[0].contains("m.toml:11:")
+            && lines[0].contains("target.radar.filter")
+            && lines[0].contains("--filter"),
+        "{stderr}"
+    );
+}
