@@ -2,6 +2,10 @@
 //! observed information) on n = 200 and 1000 regular fixes, and one exact log-likelihood
 //! evaluation (a filter pass) for scale. Target: the fit on n = 1000 under 50 ms.
 //!
+//! `fit/fit_irregular_lost/1000` and `fit/log_likelihood_irregular_lost/1000`: the same
+//! target at irregular times (intervals 0.5 to 2 s, a closed-form discretisation per
+//! interval and per evaluation), every 7th fix lost and every 5th missing its `y2`.
+//!
 //! `cargo bench -p benches --bench fit`
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -11,7 +15,42 @@ use std::hint::black_box;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{FitSettings, FixTimes, MaximumLikelihood, ViscousParameters, simulate};
+use track_core::{
+    ContinuousModel, FitSettings, Fix, FixTimes, IrregularModel, MaximumLikelihood,
+    ViscousParameters, simulate,
+};
+
+/// `n` fixes of the paper's target at irregular times (intervals 0.5 to 2 s, the prior at
+/// `t = 0`), every 7th lost and every 5th missing its `y2`.
+fn irregular_lost_log(n: usize, seed: u64) -> (Vec<f64>, Vec<Fix<f64, 2>>) {
+    let times: Vec<f64> = (1..=n)
+        .scan(0.0, |t, k| {
+            *t += 0.5 + 1.5 * ((k * 37 % 11) as f64 / 10.0);
+            Some(*t)
+        })
+        .collect();
+    let irregular = IrregularModel::new(
+        ContinuousModel::viscous(0.1, 0.5).unwrap(),
+        1.0,
+        track_core::position_observation().unwrap(),
+        nalgebra::Matrix2::identity() * 16.0,
+    )
+    .unwrap();
+    let models = irregular.models_for_times(0.0, &times).unwrap();
+    let prior = benches::paper::prior().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut fixes = simulate(&models.as_slice(), &prior, n, &mut rng)
+        .unwrap()
+        .fixes;
+    for (k, f) in fixes.iter_mut().enumerate() {
+        if k % 7 == 3 {
+            *f = Fix::missing();
+        } else if k % 5 == 1 {
+            *f = Fix::partial([f.get(0), None]);
+        }
+    }
+    (times, fixes)
+}
 
 fn fit(c: &mut Criterion) {
     // The paper's target (g = 0.1, q = 0.5, σ = 4), fitted from a start off by 2x in
@@ -43,6 +82,31 @@ fn fit(c: &mut Criterion) {
             b.iter(|| ml.log_likelihood(black_box(&start)).unwrap())
         });
     }
+    let n = 1000;
+    let (times, fixes) = irregular_lost_log(n, 14);
+    let ml = MaximumLikelihood::<4, 2>::new(
+        &fixes,
+        &prior,
+        FixTimes::Timestamped {
+            t0: 0.0,
+            times: &times,
+        },
+    )
+    .unwrap();
+    let report = ml.fit(&start, &FitSettings::default()).unwrap();
+    eprintln!(
+        "fit_irregular_lost/{n}: {} iterations, estimate {:?}",
+        report.iterations,
+        report.parameters().to_array()
+    );
+    g.bench_with_input(BenchmarkId::new("fit_irregular_lost", n), &n, |b, _| {
+        b.iter(|| ml.fit(black_box(&start), &FitSettings::default()).unwrap())
+    });
+    g.bench_with_input(
+        BenchmarkId::new("log_likelihood_irregular_lost", n),
+        &n,
+        |b, _| b.iter(|| ml.log_likelihood(black_box(&start)).unwrap()),
+    );
     g.finish();
 }
 

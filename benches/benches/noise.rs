@@ -20,7 +20,11 @@
 //!   move (the weight step alone on top of `learned_gibbs`);
 //! - `learned_g/n`: `learned` with the viscosity `g` in the collapsed move too (the
 //!   proposal's dynamics rebuilt from the closed form, the base models swapped on
-//!   acceptance).
+//!   acceptance);
+//! - `blocked_refreshed_irregular/n`, `learned_irregular/n`, `learned_g_irregular/n`: the
+//!   refreshed blocked sweep, `learned` and `learned_g` on fixes at irregular times
+//!   (intervals 0.5 to 2 s, a step model per interval): there `g` rebuilds `n` closed-form
+//!   discretisations per proposal, not one.
 
 // A bench panics on a broken set-up, which is what it should do.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -31,7 +35,7 @@ use benches::paper;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::simulate;
+use track_core::{ContinuousModel, IrregularModel, simulate};
 use track_mcmc::{BlockedGibbs, NoiseGibbs, NoiseSettings, Sampler, StateSpace};
 
 const SIZES: [usize; 3] = [50, 200, 1000];
@@ -42,15 +46,53 @@ fn setup(n: usize) -> StateSpace<4, 2> {
     StateSpace::new(model, prior, sim.fixes).unwrap()
 }
 
+/// `n` fixes of the paper's target at irregular times (intervals 0.5 to 2 s, the prior at
+/// `t = 0`), a step model per interval.
+fn setup_irregular(n: usize) -> StateSpace<4, 2> {
+    let times: Vec<f64> = (1..=n)
+        .scan(0.0, |t, k| {
+            *t += 0.5 + 1.5 * ((k * 37 % 11) as f64 / 10.0);
+            Some(*t)
+        })
+        .collect();
+    let irregular = IrregularModel::new(
+        ContinuousModel::viscous(0.1, 0.5).unwrap(),
+        1.0,
+        track_core::position_observation().unwrap(),
+        nalgebra::Matrix2::identity() * 16.0,
+    )
+    .unwrap();
+    let steps = irregular.models_for_times(0.0, &times).unwrap();
+    let prior = paper::prior().unwrap();
+    let sim = simulate(
+        &steps.as_slice(),
+        &prior,
+        n,
+        &mut ChaCha8Rng::seed_from_u64(n as u64),
+    )
+    .unwrap();
+    StateSpace::with_step_models(steps, irregular.nominal().clone(), prior, sim.fixes).unwrap()
+}
+
 fn bench_sampler<X: Sampler<4> + Refreshable>(
     c: &mut Criterion,
     group: &str,
     make: impl Fn(StateSpace<4, 2>) -> X,
     refresh: bool,
 ) {
+    bench_sampler_on(c, group, setup, make, refresh);
+}
+
+fn bench_sampler_on<X: Sampler<4> + Refreshable>(
+    c: &mut Criterion,
+    group: &str,
+    problem: fn(usize) -> StateSpace<4, 2>,
+    make: impl Fn(StateSpace<4, 2>) -> X,
+    refresh: bool,
+) {
     let mut g = c.benchmark_group(group);
     for n in SIZES {
-        let mut s = make(setup(n));
+        let mut s = make(problem(n));
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         // Past the collapsed move's adaptation, as in a run's draws.
         for _ in 0..300 {
@@ -123,6 +165,27 @@ fn noise(c: &mut Criterion) {
     bench_sampler(c, "student_t", |p| NoiseGibbs::new(p, &t).unwrap(), false);
     let g = learned.with_learned_viscosity(0.1, None);
     bench_sampler(c, "learned_g", |p| NoiseGibbs::new(p, &g).unwrap(), false);
+    bench_sampler_on(
+        c,
+        "blocked_refreshed_irregular",
+        setup_irregular,
+        |p| BlockedGibbs::new(p).unwrap(),
+        true,
+    );
+    bench_sampler_on(
+        c,
+        "learned_irregular",
+        setup_irregular,
+        |p| NoiseGibbs::new(p, &learned).unwrap(),
+        false,
+    );
+    bench_sampler_on(
+        c,
+        "learned_g_irregular",
+        setup_irregular,
+        |p| NoiseGibbs::new(p, &g).unwrap(),
+        false,
+    );
 }
 
 criterion_group!(benches, noise);

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use track_core::{FitReport, FitSettings, FixTimes, MaximumLikelihood, ViscousParameters};
 
+use crate::commands::Commands;
 use crate::error::{Error, Location, Result, num};
 use crate::measurements::{Measurements, TimeAxis};
 use crate::model_file::TargetSpec;
@@ -47,6 +48,28 @@ pub struct FitResult {
 /// converge (the message gives its last state) or a log that does not identify a
 /// parameter (a flat or indefinite observed information).
 pub fn fit(spec: &TargetSpec, meas: &Measurements, model_file: &Path) -> Result<FitResult> {
+    fit_with(spec, meas, model_file, &FitSettings::default(), None)
+}
+
+/// [`fit`] with the optimiser's settings given (`swarm-mission fit --max-iterations N`
+/// sets [`FitSettings::max_iterations`]) and the target's known commands, if any (`fit
+/// --commands U.csv`: one per fix, held over the interval into it,
+/// [`MaximumLikelihood::with_accelerations`]; their input `F` depends on `g` and is
+/// recomputed at every evaluation); [`fit`] is this with [`FitSettings::default`] and no
+/// commands.
+///
+/// # Errors
+///
+/// As [`fit`]; an optimiser stopped by `settings.max_iterations` before it converged is
+/// [`Error::Input`] naming the log, with the optimiser's last state (its parameters and
+/// log-likelihood) in the message, not a fit.
+pub fn fit_with(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    model_file: &Path,
+    settings: &FitSettings,
+    commands: Option<&Commands>,
+) -> Result<FitResult> {
     if spec.radar.is_some() {
         return Err(Error::input(
             Location::file(model_file).with_field("target.radar"),
@@ -98,17 +121,20 @@ pub fn fit(spec: &TargetSpec, meas: &Measurements, model_file: &Path) -> Result<
         ),
         other => Error::Track(other),
     };
-    let problem =
+    let mut problem =
         MaximumLikelihood::<4, 2>::new(&meas.fixes, &spec.prior, times).map_err(attribute)?;
+    if let Some(u) = commands {
+        problem = problem
+            .with_accelerations(&u.commands)
+            .map_err(Error::Track)?;
+    }
     let start = ViscousParameters {
         viscosity: c.viscosity,
         accel_psd: c.accel_psd,
         meas_std: c.meas_std,
     };
     let start_log_likelihood = problem.log_likelihood(&start).map_err(attribute)?;
-    let report = problem
-        .fit(&start, &FitSettings::default())
-        .map_err(attribute)?;
+    let report = problem.fit(&start, settings).map_err(attribute)?;
     let model_name = model_file
         .file_name()
         .map_or_else(|| "M.toml".to_owned(), |n| n.to_string_lossy().into_owned());

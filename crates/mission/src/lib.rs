@@ -67,6 +67,7 @@
 mod airspace_input;
 mod associate;
 pub mod close_pass;
+mod commands;
 mod drone_fixes;
 mod error;
 mod figures;
@@ -87,13 +88,14 @@ mod wind_input;
 
 pub use airspace_input::AirspaceSpec;
 pub use associate::{AssociateResult, AssociationMethod, DetectionLog, MultiTargetSpec, associate};
+pub use commands::{Commands, MAX_COMMAND, acceleration_input};
 pub use drone_fixes::{DroneFixes, ModelDrone};
 pub use error::{Error, Location, Result};
 pub use figures::{
     GibbsTrack, SENSORS_FIGURE, mission_figure, sensors_figure, strategies_figure, tracking_figure,
     wind_figure,
 };
-pub use fit::{FIT_FILTER_PASSES, FitResult, fit};
+pub use fit::{FIT_FILTER_PASSES, FitResult, fit, fit_with};
 pub use limits::{Culprit, Limits, Need, Resource, ScenarioCommand};
 pub use measurements::{Measurements, Quantity, TimeAxis, fixes_to_csv, quantity_to_csv};
 pub use mission::{
@@ -121,7 +123,9 @@ pub use sample::{
 pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,
 };
-pub use track::{TrackResult, check_filter, filter_name, track, track_fused, track_with};
+pub use track::{
+    TrackResult, check_filter, filter_name, track, track_commanded, track_fused, track_with,
+};
 pub use wind_input::{DEFAULT_GUST_TIME, MEAN_WIND_PRIOR_STD, WindSpec};
 
 /// The workspace README's examples, compiled and run as doctests (this crate depends on

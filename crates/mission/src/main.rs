@@ -113,6 +113,12 @@ enum Command {
         /// docs/drone-fixes.md). Cartesian radar and Kalman filter only.
         #[arg(long, value_name = "F.csv")]
         drone_fixes: Option<PathBuf>,
+        /// The target's known commands (header k,u1,u2: the acceleration on each position
+        /// axis, m/s², held from the fix before step k to fix k; rows k = 1..n, or
+        /// 1..n+H to drive the forecast too; docs/cli.md). Cartesian radar and Kalman
+        /// filter only.
+        #[arg(long, value_name = "U.csv")]
+        commands: Option<PathBuf>,
         /// The nonlinear filter (and its smoother) for a range-bearing radar [default: ukf];
         /// with the Cartesian radar the Kalman filter runs unless this is given.
         #[arg(long, value_enum)]
@@ -192,6 +198,15 @@ enum Command {
         /// The radar log (k,y1,y2 or t,y1,y2).
         #[arg(long)]
         measurements: PathBuf,
+        /// The target's known commands (header k,u1,u2, rows k = 1..n: the acceleration
+        /// on each position axis, m/s², held from the fix before step k to fix k; as
+        /// track --commands, docs/cli.md).
+        #[arg(long, value_name = "U.csv")]
+        commands: Option<PathBuf>,
+        /// The most iterations of the optimiser (BFGS, >= 1); a fit that has not
+        /// converged by then exits 2 with its last state and writes nothing.
+        #[arg(long, value_name = "N", default_value_t = track_core::FitSettings::default().max_iterations)]
+        max_iterations: u64,
         /// Output folder: fit.json and the fitted model (under the model file's name).
         #[arg(long)]
         out: PathBuf,
@@ -342,6 +357,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             measurements,
             forecast,
             drone_fixes,
+            commands,
             filter,
             ukf_alpha,
             ukf_beta,
@@ -349,6 +365,14 @@ fn execute(cli: Cli) -> Result<(), Error> {
             out,
         }) => {
             let filter = filter_choice(filter, ukf_alpha, ukf_beta, ukf_kappa)?;
+            if commands.is_some() && (filter.is_some() || drone_fixes.is_some()) {
+                return Err(Error::InvalidOption {
+                    option: "--commands",
+                    message: "commands are taken by the Kalman filter of the radar alone: \
+                              leave out --filter, --ukf-* and --drone-fixes"
+                        .into(),
+                });
+            }
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::read(&measurements, &limits)?;
@@ -358,9 +382,13 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 forecast,
                 Culprit::flag("--forecast"),
             ))?;
-            let result = match &drone_fixes {
-                None => mission::track_with(&spec, &meas, forecast, filter)?,
-                Some(path) => {
+            let result = match (&drone_fixes, &commands) {
+                (None, Some(path)) => {
+                    let commands = mission::Commands::read(path, meas.len(), forecast)?;
+                    mission::track_commanded(&spec, &meas, forecast, &commands, &model)?
+                }
+                (None, None) => mission::track_with(&spec, &meas, forecast, filter)?,
+                (Some(path), _) => {
                     if filter.is_some() {
                         return Err(Error::InvalidOption {
                             option: "--drone-fixes",
@@ -378,6 +406,9 @@ fn execute(cli: Cli) -> Result<(), Error> {
             output.add_input(&model);
             output.add_input(&measurements);
             if let Some(path) = &drone_fixes {
+                output.add_input(path);
+            }
+            if let Some(path) = &commands {
                 output.add_input(path);
             }
             output.commit(&out)?;
@@ -496,8 +527,20 @@ fn execute(cli: Cli) -> Result<(), Error> {
         Some(Command::Fit {
             model,
             measurements,
+            commands,
+            max_iterations,
             out,
         }) => {
+            if max_iterations == 0 {
+                return Err(Error::InvalidOption {
+                    option: "--max-iterations",
+                    message: "0: the optimiser needs at least 1 iteration".into(),
+                });
+            }
+            let settings = track_core::FitSettings {
+                max_iterations,
+                ..track_core::FitSettings::default()
+            };
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             let meas = Measurements::read(&measurements, &limits)?;
@@ -511,10 +554,17 @@ fn execute(cli: Cli) -> Result<(), Error> {
             .repeated(mission::FIT_FILTER_PASSES);
             need.what = format!("fitting the model to {} fixes", meas.len());
             limits.check(&need)?;
-            let result = mission::fit(&spec, &meas, &model)?;
+            let commands = match &commands {
+                Some(path) => Some(mission::Commands::read(path, meas.len(), 0)?),
+                None => None,
+            };
+            let result = mission::fit_with(&spec, &meas, &model, &settings, commands.as_ref())?;
             let mut output = result.output();
             output.add_input(&model);
             output.add_input(&measurements);
+            if let Some(c) = &commands {
+                output.add_input(&c.source);
+            }
             output.commit(&out)?;
             let r = &result.report;
             println!(

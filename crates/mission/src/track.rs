@@ -9,6 +9,9 @@ use track_core::{
 
 use track_core::{FusedStep, filter_fused_steps};
 
+use std::path::Path;
+
+use crate::commands::Commands;
 use crate::drone_fixes::DroneFixes;
 use crate::error::{Error, Location, Result};
 use crate::measurements::{Measurements, Quantity, TimeAxis};
@@ -356,6 +359,94 @@ pub fn track_with(
         dt: spec.dt,
         radar: spec.radar,
         filter,
+        drone_fixes: 0,
+    })
+}
+
+/// [`track`] with the target's known commands (`track --commands U.csv`, issue 14): the
+/// Kalman filter and the RTS smoother with the inputs `b_k = F_k u_k` of
+/// [`Commands::inputs`] (`m⁻_k = T_k m_{k-1} + b_k`), and the forecast with the
+/// forecast's commands when the file gives them (`N = n + H` rows), without any when it
+/// does not (`N = n`).
+///
+/// # Errors
+///
+/// As [`track`]; [`Error::InvalidOption`] naming `--commands` for a range-bearing radar
+/// (the nonlinear filters take no inputs from the command line yet); as
+/// [`Commands::inputs`].
+pub fn track_commanded(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    horizon: usize,
+    commands: &Commands,
+    model_file: &Path,
+) -> Result<TrackResult> {
+    check_quantity(spec, meas)?;
+    if spec.radar.is_some() {
+        return Err(Error::InvalidOption {
+            option: "--commands",
+            message: "commands are taken by the Kalman filter of the Cartesian radar only \
+                      (not a range-bearing [target.radar] yet)"
+                .into(),
+        });
+    }
+    let (models, prior_time) = step_models(spec, meas)?;
+    let inputs = commands.inputs(spec, meas, prior_time, model_file)?;
+    let n = meas.len();
+    let mut filtered = FilterOutput::with_capacity(n);
+    let mut smoothed = Smoothed::with_capacity(n);
+    let attribute = |e: track_core::Error| numerical_input_error(meas, e);
+    if models.len() == 1 {
+        let one = inputs.over(&models[0]);
+        filter_steps(
+            &one,
+            CovarianceUpdate::Joseph,
+            &spec.prior,
+            &meas.fixes,
+            &mut filtered,
+        )
+        .map_err(attribute)?;
+        smooth_steps(&one, &filtered, &mut smoothed).map_err(attribute)?;
+    } else {
+        let steps = inputs.over(models.as_slice());
+        filter_steps(
+            &steps,
+            CovarianceUpdate::Joseph,
+            &spec.prior,
+            &meas.fixes,
+            &mut filtered,
+        )
+        .map_err(attribute)?;
+        smooth_steps(&steps, &filtered, &mut smoothed).map_err(attribute)?;
+    }
+    let forecast = if horizon > 0 && commands.covers_forecast(n) {
+        let last = filtered.last().ok_or(track_core::Error::EmptySequence {
+            what: "filter output",
+        })?;
+        Some(forecast_steps(
+            &inputs.after(n, &spec.model)?,
+            n,
+            last,
+            horizon,
+        )?)
+    } else {
+        forecast_after(spec, meas, &filtered, horizon)?
+    };
+    let times = match &meas.axis {
+        TimeAxis::Times(t) => Some(t.clone()),
+        TimeAxis::Steps => None,
+    };
+    Ok(TrackResult {
+        filtered,
+        smoothed,
+        forecast,
+        times,
+        prior_time,
+        models,
+        nominal: spec.model.clone(),
+        dt: spec.dt,
+        radar: spec.radar,
+        filter: None,
         drone_fixes: 0,
     })
 }

@@ -364,3 +364,107 @@ fn fit_beyond_max_work_exits_2_naming_the_log() {
         texts(&out).1
     );
 }
+
+/// `fit` on `log(3)` with `extra` options in a fresh folder.
+fn fit_in(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let mut args = extra.to_vec();
+    args.extend_from_slice(&["--out", "res"]);
+    bin(dir)
+        .args(log_args("fit", "m.toml", "y.csv", &args))
+        .output()
+        .unwrap()
+}
+
+/// An optimiser stopped by `--max-iterations 3` before it converged (the default fit of
+/// this log takes more): exit 2, one line naming the log with the optimiser's last state,
+/// nothing written. The oracle is the library's fit of the same log with the same three
+/// iterations: the line is exactly its `NotConverged` error, so the values printed are
+/// the library's last state (not the start, not a converged estimate). The control:
+/// the same command with the default iterations converges (exit 0, `fit.json` with
+/// `converged: true`); a CLI that ignored `--max-iterations` would exit 0 in both.
+#[test]
+fn an_optimiser_stopped_short_exits_2_with_its_last_state() {
+    let dir = temp_dir("fit-stopped");
+    let fixes = log(3);
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), mission::fixes_to_csv(&fixes)).unwrap();
+
+    let out = fit_in(&dir, &["--max-iterations", "3"]);
+    let (stdout, stderr) = texts(&out);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stdout.is_empty(), "{stdout}");
+    assert!(!dir.join("res").exists(), "the output folder was created");
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "one line: {stderr}");
+
+    // The oracle: the library, same log as the CSV holds it, same settings.
+    let text = std::fs::read_to_string(dir.join("y.csv")).unwrap();
+    let meas = mission::Measurements::parse(std::path::Path::new("y.csv"), &text).unwrap();
+    let prior = prior();
+    let ml =
+        MaximumLikelihood::<4, 2>::new(&meas.fixes, &prior, FixTimes::Regular { dt: 1.0 }).unwrap();
+    let stopped = FitSettings {
+        max_iterations: 3,
+        ..FitSettings::default()
+    };
+    let e = ml.fit(&START, &stopped).unwrap_err();
+    let track_core::Error::NotConverged {
+        iterations, last, ..
+    } = &e
+    else {
+        panic!("the library fit converged or failed otherwise: {e:?}")
+    };
+    assert_eq!(*iterations, 3);
+    assert_eq!(
+        lines[0],
+        format!("error: y.csv: cannot fit the model to this log: {e}")
+    );
+    // The last state is in the line, and it is neither the start nor the estimate.
+    let fit = ml.fit(&START, &FitSettings::default()).unwrap();
+    for (i, name) in ["viscosity", "accel_psd", "meas_std"].iter().enumerate() {
+        let shown = format!("{name} {:e}", last[i]);
+        assert!(lines[0].contains(&shown), "{shown} in {}", lines[0]);
+        assert_ne!(last[i], START.to_array()[i], "{name} never moved");
+        let estimate = fit.parameters().to_array()[i];
+        assert!(
+            (last[i] - estimate).abs() > 1e-6 * estimate,
+            "{name}: the stopped fit is already at the estimate"
+        );
+    }
+    assert!(fit.iterations > 3, "{} iterations", fit.iterations);
+
+    // The control: the default iterations converge; --max-iterations at the default is
+    // the same fit.
+    let out = fit_in(&dir, &[]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    let json = read_json(&dir.join("res/fit.json"));
+    assert_eq!(json["converged"], true);
+    assert_eq!(json["iterations"].as_u64(), Some(fit.iterations));
+    let default_json = std::fs::read_to_string(dir.join("res/fit.json")).unwrap();
+    std::fs::remove_dir_all(dir.join("res")).unwrap();
+    let max = FitSettings::default().max_iterations.to_string();
+    let out = fit_in(&dir, &["--max-iterations", &max]);
+    assert!(out.status.success(), "{}", texts(&out).1);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("res/fit.json")).unwrap(),
+        default_json
+    );
+}
+
+/// `--max-iterations 0` is a bad option (exit 2, one line naming it), before any file is
+/// read.
+#[test]
+fn zero_max_iterations_exits_2_naming_the_option() {
+    let dir = temp_dir("fit-zero-iterations");
+    std::fs::write(dir.join("m.toml"), MODEL_TOML).unwrap();
+    std::fs::write(dir.join("y.csv"), FIXES_CSV).unwrap();
+    let out = fit_in(&dir, &["--max-iterations", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let (_, stderr) = texts(&out);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with("error: invalid value for --max-iterations: 0"),
+        "{stderr}"
+    );
+    assert!(!dir.join("res").exists());
+}
