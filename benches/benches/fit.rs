@@ -6,7 +6,8 @@
 //! target at irregular times (intervals 0.5 to 2 s, a closed-form discretisation per
 //! interval and per evaluation), every 7th fix lost and every 5th missing its `y2`.
 //!
-//! `cargo bench -p benches --bench fit`
+//! `cargo bench -p benches --bench fit`; the same fits by CPU time (a loaded machine
+//! stretches wall time): `cargo run --release -p benches --bin fit_cpu`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -15,42 +16,7 @@ use std::hint::black_box;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use track_core::{
-    ContinuousModel, FitSettings, Fix, FixTimes, IrregularModel, MaximumLikelihood,
-    ViscousParameters, simulate,
-};
-
-/// `n` fixes of the paper's target at irregular times (intervals 0.5 to 2 s, the prior at
-/// `t = 0`), every 7th lost and every 5th missing its `y2`.
-fn irregular_lost_log(n: usize, seed: u64) -> (Vec<f64>, Vec<Fix<f64, 2>>) {
-    let times: Vec<f64> = (1..=n)
-        .scan(0.0, |t, k| {
-            *t += 0.5 + 1.5 * ((k * 37 % 11) as f64 / 10.0);
-            Some(*t)
-        })
-        .collect();
-    let irregular = IrregularModel::new(
-        ContinuousModel::viscous(0.1, 0.5).unwrap(),
-        1.0,
-        track_core::position_observation().unwrap(),
-        nalgebra::Matrix2::identity() * 16.0,
-    )
-    .unwrap();
-    let models = irregular.models_for_times(0.0, &times).unwrap();
-    let prior = benches::paper::prior().unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut fixes = simulate(&models.as_slice(), &prior, n, &mut rng)
-        .unwrap()
-        .fixes;
-    for (k, f) in fixes.iter_mut().enumerate() {
-        if k % 7 == 3 {
-            *f = Fix::missing();
-        } else if k % 5 == 1 {
-            *f = Fix::partial([f.get(0), None]);
-        }
-    }
-    (times, fixes)
-}
+use track_core::{FitSettings, FixTimes, MaximumLikelihood, ViscousParameters, simulate};
 
 fn fit(c: &mut Criterion) {
     // The paper's target (g = 0.1, q = 0.5, σ = 4), fitted from a start off by 2x in
@@ -83,7 +49,7 @@ fn fit(c: &mut Criterion) {
         });
     }
     let n = 1000;
-    let (times, fixes) = irregular_lost_log(n, 14);
+    let (times, fixes) = benches::paper::irregular_lost_log(n, 14).unwrap();
     let ml = MaximumLikelihood::<4, 2>::new(
         &fixes,
         &prior,

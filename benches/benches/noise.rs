@@ -49,12 +49,7 @@ fn setup(n: usize) -> StateSpace<4, 2> {
 /// `n` fixes of the paper's target at irregular times (intervals 0.5 to 2 s, the prior at
 /// `t = 0`), a step model per interval.
 fn setup_irregular(n: usize) -> StateSpace<4, 2> {
-    let times: Vec<f64> = (1..=n)
-        .scan(0.0, |t, k| {
-            *t += 0.5 + 1.5 * ((k * 37 % 11) as f64 / 10.0);
-            Some(*t)
-        })
-        .collect();
+    let times = paper::irregular_times(n);
     let irregular = IrregularModel::new(
         ContinuousModel::viscous(0.1, 0.5).unwrap(),
         1.0,

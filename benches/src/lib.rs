@@ -40,6 +40,48 @@ pub mod paper {
             Matrix4::from_diagonal(&Vector4::new(25.0, 25.0, 4.0, 4.0)),
         )
     }
+
+    /// The times of `n` fixes at irregular intervals (0.5 to 2 s, a fixed pattern; the
+    /// prior at `t = 0`).
+    pub fn irregular_times(n: usize) -> Vec<f64> {
+        (1..=n)
+            .scan(0.0, |t, k| {
+                *t += 0.5 + 1.5 * ((k * 37 % 11) as f64 / 10.0);
+                Some(*t)
+            })
+            .collect()
+    }
+
+    /// `n` fixes of the paper's target at [`irregular_times`] simulated from `seed`,
+    /// every 7th lost and every 5th missing its `y2`: the times and the fixes.
+    ///
+    /// # Errors
+    ///
+    /// None for these constants; as [`track_core::simulate`].
+    pub fn irregular_lost_log(
+        n: usize,
+        seed: u64,
+    ) -> Result<(Vec<f64>, Vec<track_core::Fix<f64, 2>>)> {
+        use rand::SeedableRng;
+        let times = irregular_times(n);
+        let irregular = track_core::IrregularModel::new(
+            ContinuousModel::viscous(0.1, 0.5)?,
+            1.0,
+            track_core::position_observation()?,
+            nalgebra::Matrix2::identity() * 16.0,
+        )?;
+        let models = irregular.models_for_times(0.0, &times)?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut fixes = track_core::simulate(&models.as_slice(), &prior()?, n, &mut rng)?.fixes;
+        for (k, f) in fixes.iter_mut().enumerate() {
+            if k % 7 == 3 {
+                *f = track_core::Fix::missing();
+            } else if k % 5 == 1 {
+                *f = track_core::Fix::partial([f.get(0), None]);
+            }
+        }
+        Ok((times, fixes))
+    }
 }
 
 pub mod baseline {
