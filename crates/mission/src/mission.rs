@@ -428,6 +428,7 @@ pub fn run_mission_after(scn: &Scenario, tracked: Tracked) -> Result<MissionRun>
         discount: scn.utility.discount,
         evaluation: scn.planner.evaluation,
         separation: scn.airspace.separation,
+        ..RecedingSettings::default()
     };
     let mut lrng = stream(scn.seed, Stream::ClosedLoop);
     let loop_models = Models {

@@ -109,3 +109,4 @@ pub use receding::{
 };
 pub use scenarios::PlanningScenarios;
 pub use seed::{HeuristicSeed, SeedSettings};
+pub use separation::SeparationRecovery;

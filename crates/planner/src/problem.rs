@@ -97,7 +97,8 @@ pub struct Problem<'a, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) wind: Option<&'a WindDrift<D>>,
     pub(crate) no_fly: Option<&'a NoFlyZones>,
     pub(crate) separation: Option<f64>,
-    pub(crate) relaxed_separation: bool,
+    /// The receding horizon's rule for pairs closer than the separation, if any.
+    pub(crate) relaxed_separation: Option<crate::separation::SeparationRecovery>,
 }
 
 impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, S, D> {
@@ -177,7 +178,7 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             wind: None,
             no_fly: None,
             separation: None,
-            relaxed_separation: false,
+            relaxed_separation: None,
         })
     }
 
@@ -423,19 +424,35 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             }
         }
         self.separation = Some(metres);
-        self.relaxed_separation = false;
+        self.relaxed_separation = None;
         Ok(self)
     }
 
     /// [`Problem::with_separation`] for a problem of the receding horizon: a pair of
-    /// drones whose estimates execution noise has brought closer than `metres` is held
-    /// to half its present distance instead (so that a plan exists), every other pair
-    /// (at least `metres` apart) to `metres`.
+    /// drones whose estimates execution noise has brought closer than `metres` is driven
+    /// apart ([`crate::separation::SeparationRecovery::DriveApart`]: over the first
+    /// interval it is held to `min(s, d0 - m)`, `m` the closing its present velocities can
+    /// force, then to a bound that rises to `s` as fast as the drones can open the pair),
+    /// every other pair (at least `metres` apart) to `metres`.
     ///
     /// # Errors
     ///
     /// [`Error::InvalidSetting`] for a negative or non-finite separation.
-    pub fn with_separation_recovering(mut self, metres: f64) -> Result<Self> {
+    pub fn with_separation_recovering(self, metres: f64) -> Result<Self> {
+        self.with_separation_recovery(metres, crate::separation::SeparationRecovery::DriveApart)
+    }
+
+    /// [`Problem::with_separation_recovering`] with the rule `recovery` for the pairs
+    /// closer than `metres`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidSetting`] for a negative or non-finite separation.
+    pub fn with_separation_recovery(
+        mut self,
+        metres: f64,
+        recovery: crate::separation::SeparationRecovery,
+    ) -> Result<Self> {
         setting(
             "separation",
             metres,
@@ -443,7 +460,7 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             "must be finite and >= 0 metres",
         )?;
         self.separation = Some(metres);
-        self.relaxed_separation = true;
+        self.relaxed_separation = Some(recovery);
         Ok(self)
     }
 

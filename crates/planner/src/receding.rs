@@ -18,6 +18,7 @@ use crate::no_fly::NoFlyZones;
 use crate::plan::Plan;
 use crate::planner::Planner;
 use crate::problem::{EvaluationSettings, Problem};
+use crate::separation::SeparationRecovery;
 
 /// How the horizon evolves from one interval to the next.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -49,14 +50,17 @@ pub struct RecedingSettings {
     /// The separation between drones, metres ([`Problem::with_separation`]), if any:
     /// every plan keeps it at every instant of its mean paths. At the start two drones
     /// closer than it are an error; later, a pair that execution noise has brought
-    /// closer is held to half its present distance
-    /// ([`Problem::with_separation_recovering`]).
+    /// closer is held by `recovery` ([`Problem::with_separation_recovery`]).
     pub separation: Option<f64>,
+    /// The rule for a pair closer than the separation at a re-plan: by default it is
+    /// driven apart ([`SeparationRecovery::DriveApart`]); no effect without a
+    /// separation.
+    pub recovery: SeparationRecovery,
 }
 
 impl Default for RecedingSettings {
     /// `T = 6`, sliding, no fix lost, no discount, the default evaluation, no
-    /// separation.
+    /// separation (and pairs inside one driven apart).
     fn default() -> Self {
         Self {
             horizon: 6,
@@ -66,6 +70,7 @@ impl Default for RecedingSettings {
             discount: Discount::NONE,
             evaluation: EvaluationSettings::default(),
             separation: None,
+            recovery: SeparationRecovery::DriveApart,
         }
     }
 }
@@ -664,7 +669,7 @@ where
         .with_no_fly(&self.no_fly)?;
         problem = match (self.settings.separation, first) {
             (Some(s), true) => problem.with_separation(s)?,
-            (Some(s), false) => problem.with_separation_recovering(s)?,
+            (Some(s), false) => problem.with_separation_recovery(s, self.settings.recovery)?,
             (None, _) => problem,
         };
         if let Some(d) = drift {

@@ -309,7 +309,22 @@ where
             targets: None,
         });
     }
-    // No assignment keeps the drones apart: coast (every command zero), if that does.
+    // No assignment keeps the drones apart. A re-plan with a pair closer than the
+    // separation: the escape that drives such pairs apart, if it keeps every bound.
+    if let Some(escape) = crate::separation::escape_commands(problem)? {
+        let states = crate::separation::mean_states(problem, &escape)?;
+        let keeps_out = crate::no_fly::violations(problem, &escape)? == 0;
+        if keeps_out && crate::separation::plan_conflict(problem, &states, &escape).is_none() {
+            return Ok(SeedResult {
+                incumbent: engine.incumbent(escape)?,
+                status: vec![crate::no_fly::RendezvousStatus::Direct; nd],
+                assignment: None,
+                search,
+                targets: None,
+            });
+        }
+    }
+    // Otherwise coast (every command zero), if that keeps the drones apart.
     let coast = vec![Command::<D>::zero(); nd * t];
     let states = crate::separation::mean_states(problem, &coast)?;
     if let Some(c) = crate::separation::plan_conflict(problem, &states, &coast) {

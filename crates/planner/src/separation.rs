@@ -288,27 +288,222 @@ pub struct Conflict {
     pub step: usize,
 }
 
+/// How the receding horizon holds a pair of drones that execution noise has brought
+/// closer than the separation `s` at a re-plan ([`crate::RecedingSettings::recovery`],
+/// [`crate::Problem::with_separation_recovering`]); every other pair is held to `s`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum SeparationRecovery {
+    /// Drive the pair apart (the default): over interval `k` of the plan the pair is held
+    /// to `min(s, L_k)`, with `L_k` a lower bound, over that interval, of the distance a
+    /// reference escape keeps (each drone pushed straight away from the other at half
+    /// its command bound `g Vmax`). Over the first interval this is `min(s, d0 - m)`,
+    /// `m` the closing the drones' present velocities can force; afterwards the bound
+    /// rises as fast as the escape opens the pair, to `s` once that is reachable.
+    ///
+    /// # Math
+    ///
+    /// With `ê = (p_i - p_j) / d0`, `x_i = v_i·ê`, `x_j = v_j·ê` the drones' velocities
+    /// along it, `a = g Vmax` and `α(t) = (1 - e^{-g t}) / g`, `β(t) = (t - α(t)) / g`
+    /// (the zero-order hold of paper eq. 8; [`IntervalMotion`]), the escape
+    /// `u_i = (a_i / 2) ê`, `u_j = -(a_j / 2) ê` keeps the distance above its component
+    /// along `ê`,
+    ///
+    /// ```text
+    /// ρ(t) = d0 + α_i(t) x_i - α_j(t) x_j + (β_i(t) a_i + β_j(t) a_j) / 2  <=  |p_i(t) - p_j(t)|,
+    /// L_k  = d0 + min_{t in [kD,(k+1)D]} α_i(t) x_i - max_{t in [kD,(k+1)D]} α_j(t) x_j
+    ///           + (β_i(kD) a_i + β_j(kD) a_j) / 2   <=  min_{t in [kD,(k+1)D]} ρ(t)
+    /// ```
+    ///
+    /// (`α`, `β` increase, so each extremum is at an end of the interval). At `k = 0`,
+    /// `L_0 = d0 - m` with the margin
+    ///
+    /// ```text
+    /// m = α(D) (max(0, -x_i) + max(0, x_j))  <=  α(D) (|v_i| + |v_j|)  <=  2 Vmax α(D)  <=  2 Vmax D,
+    /// ```
+    ///
+    /// the largest closing the present velocities bring about in one interval when the
+    /// drones' commands do not push them together (`|v| <= Vmax` under the speed limit,
+    /// paper section II.B): any pair of commands whose difference has a non-negative
+    /// component along `ê` keeps `|p_i(t) - p_j(t)| >= d0 - m` over the first interval,
+    /// the escape keeps `>= L_k` over every interval, so the bound is met by a plan the
+    /// seed falls back to (the escape at the full bound) whenever its rendezvous sets do
+    /// not. For a pair not closing at the re-plan (`x_i >= x_j`) and one viscosity,
+    /// `L_k >= d0 + a β(kD)`: executed without noise, the pair is at least `s` apart
+    /// after `K` re-plans, `K` the least `k` with `d0 + a β(kD) >= s`
+    /// (`tests/separation.rs`).
+    #[default]
+    DriveApart,
+    /// The rule before 2026-12-17: the pair is held to half its present distance `d0 / 2`
+    /// over the whole plan. A plan exists, but nothing drives the pair apart: under
+    /// execution noise its distance shrank re-plan after re-plan (kept as the negative
+    /// control of the tests).
+    HalfDistance,
+}
+
+/// The slack of [`SeparationRecovery::DriveApart`]'s bound, relative to `1 + d0` metres.
+const RECOVERY_SLACK: f64 = 1e-6;
+
+/// The separation a pair of drones is held to, per interval of the plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum PairBound {
+    /// The same bound over every interval, metres.
+    Constant(f64),
+    /// [`SeparationRecovery::DriveApart`]'s bound `min(s, L_k)` over interval `k`.
+    Recovering(Escape),
+}
+
+impl PairBound {
+    /// The bound over interval `k` (0-based), metres.
+    pub(crate) fn at(&self, k: usize) -> f64 {
+        match self {
+            Self::Constant(r) => *r,
+            Self::Recovering(e) => e.bound(k),
+        }
+    }
+}
+
+/// The reference escape of [`SeparationRecovery::DriveApart`] for one pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Escape {
+    separation: f64,
+    d0: f64,
+    /// The velocities along `ê`, m/s (`x_i`, `x_j`).
+    along: [f64; 2],
+    /// The viscosities `g`, 1/s.
+    viscosity: [f64; 2],
+    /// The command bounds `g Vmax`, m/s².
+    push: [f64; 2],
+    interval: f64,
+}
+
+impl Escape {
+    /// `min(s, L_k)`, never below 0.
+    fn bound(&self, k: usize) -> f64 {
+        let (t0, t1) = (k as f64 * self.interval, (k + 1) as f64 * self.interval);
+        let mut l = self.d0;
+        for (side, sign) in [(0, 1.0), (1, -1.0)] {
+            let g = self.viscosity[side];
+            let x = sign * self.along[side];
+            let (a0, b0) = coefficients(g, t0);
+            let (a1, _) = coefficients(g, t1);
+            // `sign α(t) x_side` at its least over the interval (α increases).
+            l += (a0 * x).min(a1 * x);
+            l += 0.5 * b0 * self.push[side];
+        }
+        // Less `1e-6 (1 + d0)` m: a bound the pair attains at the re-plan itself (not
+        // closing: `L_0 = d0`) is then decidable by the certified check ([`clears`]).
+        (l.min(self.separation) - RECOVERY_SLACK * (1.0 + self.d0)).max(0.0)
+    }
+}
+
 /// The separation a pair of drones is held to.
 pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
     problem: &Problem<'_, U, S, D>,
     i: usize,
     j: usize,
-) -> f64 {
+) -> PairBound {
     let Some(sep) = problem.separation else {
-        return 0.0;
+        return PairBound::Constant(0.0);
     };
-    if !problem.relaxed_separation {
-        return sep;
-    }
+    let Some(recovery) = problem.relaxed_separation else {
+        return PairBound::Constant(sep);
+    };
     // The receding horizon: execution noise may have brought a pair closer than the
-    // separation; it is then held to half its present distance, so that a plan exists.
-    // Every other pair is held to the separation (not `min(s, 0.5 d0)`, which also
-    // halved the bound of pairs between `s` and `2 s` apart).
+    // separation. Every other pair is held to the separation (not `min(s, 0.5 d0)`,
+    // which also halved the bound of pairs between `s` and `2 s` apart).
     let starts = problem.starts();
-    let d0 = (DroneModel::<S, D>::position(&starts[i].mean)
-        - DroneModel::<S, D>::position(&starts[j].mean))
-    .norm();
-    if d0 < sep { 0.5 * d0 } else { sep }
+    let (xi, xj) = (&starts[i].mean, &starts[j].mean);
+    let rel = DroneModel::<S, D>::position(xi) - DroneModel::<S, D>::position(xj);
+    let d0 = rel.norm();
+    if d0 >= sep {
+        return PairBound::Constant(sep);
+    }
+    match recovery {
+        SeparationRecovery::HalfDistance => PairBound::Constant(0.5 * d0),
+        SeparationRecovery::DriveApart => {
+            // Coincident estimates: any direction is a direction to escape along.
+            let e = if d0 > 0.0 {
+                rel / d0
+            } else {
+                SVector::<f64, D>::from_fn(|r, _| if r == 0 { 1.0 } else { 0.0 })
+            };
+            let (mi, mj) = (problem.model(i), problem.model(j));
+            PairBound::Recovering(Escape {
+                separation: sep,
+                d0,
+                along: [
+                    DroneModel::<S, D>::velocity(xi).dot(&e),
+                    DroneModel::<S, D>::velocity(xj).dot(&e),
+                ],
+                viscosity: [mi.params().viscosity, mj.params().viscosity],
+                push: [
+                    mi.speed_limit().command_bound(),
+                    mj.speed_limit().command_bound(),
+                ],
+                interval: mi.interval(),
+            })
+        }
+    }
+}
+
+/// The seed's last resort for a receding-horizon re-plan with a pair closer than the
+/// separation ([`SeparationRecovery::DriveApart`]): every drone of such a pair pushed at
+/// its full command bound `g Vmax`, over the whole horizon, straight away from the other
+/// drones it is too close to (the sum of the unit vectors from them); every other drone
+/// coasts (command zero). `None` when no pair is too close or the rule is another.
+///
+/// For a pair too close to each other only, the difference of the two commands is
+/// `(a_i + a_j) ê`, twice the reference escape's, so the pair keeps
+/// [`SeparationRecovery::DriveApart`]'s bound at every interval.
+pub(crate) fn escape_commands<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+) -> Result<Option<Vec<Command<D>>>> {
+    let (Some(sep), Some(SeparationRecovery::DriveApart)) =
+        (problem.separation, problem.relaxed_separation)
+    else {
+        return Ok(None);
+    };
+    let (t, nd) = (problem.horizon(), problem.drones());
+    let pos: Vec<SVector<f64, D>> = problem
+        .starts()
+        .iter()
+        .map(|g| DroneModel::<S, D>::position(&g.mean))
+        .collect();
+    let mut commands = vec![Command::<D>::zero(); nd * t];
+    let mut any = false;
+    for i in 0..nd {
+        let mut away = SVector::<f64, D>::zeros();
+        for j in (0..nd).filter(|&j| j != i) {
+            let rel = pos[i] - pos[j];
+            let d = rel.norm();
+            if d < sep {
+                any = true;
+                away += if d > 0.0 {
+                    rel / d
+                } else {
+                    // Coincident: the lower index escapes along +x, the other along -x.
+                    SVector::<f64, D>::from_fn(|r, _| match (r, i < j) {
+                        (0, true) => 1.0,
+                        (0, false) => -1.0,
+                        _ => 0.0,
+                    })
+                };
+            }
+        }
+        let norm = away.norm();
+        if norm == 0.0 {
+            continue;
+        }
+        let model = problem.model(i);
+        let value = away * (model.speed_limit().command_bound() / norm);
+        let row = &mut commands[i * t..(i + 1) * t];
+        for c in row.iter_mut() {
+            *c = model.clamped_command(value)?;
+        }
+        // Under the exact limit a drone estimated above Vmax may need a smaller command.
+        model.make_admissible(&problem.starts()[i].mean, row)?;
+    }
+    Ok(any.then_some(commands))
 }
 
 /// Whether drone `a` on `(states_a, commands_a)` and drone `b` on theirs clear each
@@ -319,7 +514,7 @@ pub(crate) fn pair_clear<const S: usize, const D: usize>(
     (model_a, states_a, commands_a): (&DroneModel<S, D>, &[SVector<f64, S>], &[Command<D>]),
     (model_b, states_b, commands_b): (&DroneModel<S, D>, &[SVector<f64, S>], &[Command<D>]),
     from: usize,
-    required: f64,
+    required: PairBound,
 ) -> Option<usize> {
     let t = commands_a.len();
     let interval = model_a.interval();
@@ -331,7 +526,7 @@ pub(crate) fn pair_clear<const S: usize, const D: usize>(
         // interval before any closed form is evaluated.
         let a = IntervalMotion::new(model_a, &states_a[k], &commands_a[k]);
         let b = IntervalMotion::new(model_b, &states_b[k], &commands_b[k]);
-        if !clears(&a, &b, interval, &start, &end, required) {
+        if !clears(&a, &b, interval, &start, &end, required.at(k)) {
             return Some(k);
         }
     }

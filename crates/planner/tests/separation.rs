@@ -619,3 +619,192 @@ fn a_too_close_pair_keeps_its_relaxed_bound_in_the_closed_loop() {
     eprintln!("pair distance at each re-plan: {d0s:.2?}");
     eprintln!("planned least distance:        {planned:.2?}");
 }
+
+/// The distances of drones 0 and 1 at the `T m + 1` dense samples of a plan (the
+/// sub-interval oracle).
+fn dense_pair_track(
+    model: &PlanarDrone,
+    starts: &[Vector4<f64>],
+    commands: &[Command<2>],
+    t: usize,
+    m: usize,
+) -> Vec<f64> {
+    let a = dense_path(model, &starts[0], &commands[..t], m);
+    let b = dense_path(model, &starts[1], &commands[t..2 * t], m);
+    a.iter().zip(&b).map(|(p, q)| (p - q).norm()).collect()
+}
+
+/// What one closed loop of [`recovery_run`] showed from the first re-plan at which the
+/// pair's estimates are closer than the separation.
+#[derive(Debug)]
+struct Recovery {
+    /// The pair's estimated distance at that re-plan, metres.
+    d_in: f64,
+    /// The margin derived for it, `α(D) (max(0, -x_0) + max(0, x_1))`, metres.
+    margin: f64,
+    /// The derived number of re-plans `K` after which the pair is `s` apart.
+    bound: usize,
+    /// The least planned distance of every plan from that re-plan on (dense oracle).
+    least: Vec<f64>,
+    /// The least planned distance of that re-plan's plan from step `K` on.
+    least_after_bound: f64,
+    /// The pair's estimated distance at each re-plan from that one on.
+    d0s: Vec<f64>,
+}
+
+impl Recovery {
+    /// The claim: no planned instant below the start value less the margin, the
+    /// plan at least `s` apart from step `K` on, and the pair `s` apart at re-plan `K`.
+    fn holds(&self, sep: f64) -> bool {
+        // The rule's own slack is 1e-6 (1 + d0) m.
+        let tol = 1e-4;
+        self.least
+            .iter()
+            .all(|&d| d >= self.d_in - self.margin - tol)
+            && self.least_after_bound >= sep - tol
+            && self.d0s.get(self.bound).is_some_and(|&d| d >= sep - tol)
+    }
+}
+
+/// A closed loop of two drones 14 m apart (separation 12 m, `T = 5`) whose fixes push
+/// their estimates together (drone 0's fix `push` metres east of where the centre
+/// predicts it, drone 1's `push` west) until the estimates are closer than `s - 1.5` m;
+/// from then on every fix is exactly the predicted position, so each plan's first
+/// command is executed without noise (a Kalman update with zero innovation leaves the
+/// mean where it was predicted).
+///
+/// The derived bound (`SeparationRecovery::DriveApart`): with `x_0`, `x_1` the drones'
+/// velocities along `ê` (from drone 1 to drone 0) and `c = max(0, -x_0) + max(0, x_1)`,
+/// over interval `k` the plan keeps the pair at least
+/// `min(s, d_in - α((k+1) D) c + a β(k D))` apart (`a = g Vmax`, `α(t) = 1 - e^{-t}`,
+/// `β(t) = t - α(t)` at `g = 1`), and at least `d_in - α(D) c` over the first one; so
+/// from interval `K`, the least `k >= 1` with `d_in - α((k+1) D) c + a β(k D) >= s`, on,
+/// at least `s`, and, executed without noise, the pair is `s` apart at the `K`-th re-plan.
+fn recovery_run(
+    vmax: f64,
+    south: f64,
+    recovery: planner::SeparationRecovery,
+    push: f64,
+) -> Recovery {
+    let model = PlanarDrone::new(DroneParams {
+        vmax,
+        ..*drone().params()
+    })
+    .unwrap();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let starts = vec![
+        Gaussian::new(Vector4::new(0.0, -south, 0.0, 0.0), Matrix4::identity()).unwrap(),
+        Gaussian::new(Vector4::new(14.0, -south, 0.0, 0.0), Matrix4::identity()).unwrap(),
+    ];
+    let (sep, t) = (12.0, 5);
+    let settings = RecedingSettings {
+        horizon: t,
+        evaluation: evaluation(100),
+        separation: Some(sep),
+        recovery,
+        ..RecedingSettings::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut target = common::target_now().mean;
+    let mut control = RecedingHorizon::start(
+        SeedAndClimb::default(),
+        utility,
+        Models {
+            target: common::target_model(),
+            drones: vec![model.clone()],
+        },
+        Beliefs {
+            target: common::target_now(),
+            drones: starts,
+        },
+        settings,
+        &mut rng,
+    )
+    .unwrap();
+    let (g, d) = (model.params().viscosity, model.interval());
+    assert_eq!((g, d), (1.0, 1.0));
+    let alpha = |t: f64| 1.0 - (-t).exp();
+    let beta = |t: f64| t - alpha(t);
+    let a = g * vmax;
+    let mut out: Option<Recovery> = None;
+    let mut pushing = true;
+    for _ in 0..12 {
+        let means: Vec<Vector4<f64>> = control.beliefs().drones.iter().map(|b| b.mean).collect();
+        let rel = PlanarDrone::position(&means[0]) - PlanarDrone::position(&means[1]);
+        let d0 = rel.norm();
+        let plan = control.plan().unwrap();
+        let track = dense_pair_track(&model, &means, plan.all_commands(), t, 100);
+        let least = track.iter().copied().fold(f64::INFINITY, f64::min);
+        if out.is_none() && d0 < sep - 1.5 {
+            pushing = false;
+            let e = rel / d0;
+            let (x0, x1) = (
+                PlanarDrone::velocity(&means[0]).dot(&e),
+                PlanarDrone::velocity(&means[1]).dot(&e),
+            );
+            let c = (-x0).max(0.0) + x1.max(0.0);
+            let bound = (1..=t)
+                .find(|&k| d0 - alpha((k + 1) as f64 * d) * c + a * beta(k as f64 * d) >= sep)
+                .expect("s reachable within the horizon");
+            out = Some(Recovery {
+                d_in: d0,
+                margin: alpha(d) * c,
+                bound,
+                least: Vec::new(),
+                least_after_bound: track[bound * 100..]
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min),
+                d0s: Vec::new(),
+            });
+        }
+        if let Some(r) = out.as_mut() {
+            r.least.push(least);
+            r.d0s.push(d0);
+        }
+        let commands = control.decision().commands.clone();
+        let offsets = [Vector2::new(push, 0.0), Vector2::new(-push, 0.0)];
+        let fixes: Vec<Fix<f64, 2>> = means
+            .iter()
+            .zip(&commands)
+            .zip(&offsets)
+            .map(|((x, u), o)| {
+                let p = PlanarDrone::position(&model.step_mean(x, u).unwrap());
+                Fix::full(if pushing { p + o } else { p })
+            })
+            .collect();
+        target = common::target_model().transition() * target;
+        let tfix = Fix::full(Vector2::new(target[0], target[1]));
+        control.step(&tfix, &fixes, &mut rng).unwrap();
+    }
+    out.expect("the push brought the pair inside the separation")
+}
+
+/// Issue 15: a pair that noise brought inside the separation at a re-plan is driven
+/// apart. Dense oracle (100 sub-steps per interval, an independent discretisation):
+/// from that re-plan on no planned instant is closer than the start value less the
+/// momentum margin `α(D) c`, the first such plan is `s` apart from step `K` on, and the
+/// pair is `s` apart at the `K`-th re-plan, `K` derived in [`recovery_run`] from the
+/// closed form of the reference escape (it is 1 for the fast drone, 2-3 for the slow
+/// one). Two drones: fast (`Vmax` 30 m/s) and slow (`Vmax` 5 m/s).
+///
+/// Negative control: the old rule (half the present distance over the whole plan) on
+/// the same loops fails the claim: nothing makes the planner open the pair.
+#[test]
+fn a_pair_pushed_inside_the_separation_is_driven_apart_within_the_derived_replans() {
+    use planner::SeparationRecovery::{DriveApart, HalfDistance};
+    let sep = 12.0;
+    // (Vmax, metres south of the target, fix push in metres, whether the old rule must
+    // fail): near the target the fast pair is separated by the seed's stations within a
+    // re-plan under either rule, so only the slow pair discriminates.
+    for (vmax, south, push, control_fails) in [(30.0, 60.0, 5.0, false), (5.0, 60.0, 5.0, true)] {
+        let r = recovery_run(vmax, south, DriveApart, push);
+        eprintln!("Vmax {vmax}, drive apart: {r:.3?}");
+        assert!(r.holds(sep), "Vmax {vmax}: {r:?}");
+        let old = recovery_run(vmax, south, HalfDistance, push);
+        eprintln!("Vmax {vmax}, half distance: {old:.3?}");
+        if control_fails {
+            assert!(!old.holds(sep), "Vmax {vmax}: the old rule passed: {old:?}");
+        }
+    }
+}
