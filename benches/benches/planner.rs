@@ -15,7 +15,8 @@
 use std::hint::black_box;
 
 use benches::planner_setup::{
-    drone, forecast, large_planner, now, starts, target, tiers, two_zones, wind_drift,
+    binding_pairs, drone, forecast, large_planner, now, ring_starts, starts, target, tiers,
+    two_zones, wind_drift,
 };
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::Vector2;
@@ -300,7 +301,8 @@ fn bench_no_fly(c: &mut Criterion) {
 
 /// Issue 15: the whole plan with a separation between drones against the unconstrained
 /// plan, in the same run (target: 3 x 6 at most 1.5x, together with no-fly zones; 20 x
-/// 30 with separation under 1 s on one core).
+/// 30 with separation under 1 s on one core; 20 x 30 from the spiral `ring_starts` with
+/// a separation of 10 m, where it binds).
 fn bench_separation(c: &mut Criterion) {
     let u = tiers();
     let models = [drone()];
@@ -309,7 +311,10 @@ fn bench_separation(c: &mut Criterion) {
     group.sample_size(10);
     for &(nd, t, n) in &[(3usize, 6usize, 1000usize), (20, 30, 200)] {
         let f = forecast(t);
-        let s = starts(nd);
+        // 20 x 30: the spiral of `ring_starts`, which admits a separation that binds
+        // (the scattered starts have a pair 3.06 m apart: only 2.5 m fitted, barely
+        // binding).
+        let s = if nd == 3 { starts(nd) } else { ring_starts(nd) };
         let free = Problem::new(&models, &s, &f, t, &u)
             .and_then(|p| {
                 p.with_evaluation(EvaluationSettings {
@@ -318,8 +323,7 @@ fn bench_separation(c: &mut Criterion) {
                 })
             })
             .unwrap_or_else(|e| panic!("{e}"));
-        // 10 m for the paper's three; the 20 scattered starts have a pair 3.06 m apart.
-        let metres = if nd == 3 { 10.0 } else { 2.5 };
+        let metres = 10.0;
         let separated = free
             .with_separation(metres)
             .unwrap_or_else(|e| panic!("{e}"));
@@ -329,6 +333,15 @@ fn bench_separation(c: &mut Criterion) {
             large_planner(nd, t)
         };
         let id = format!("{nd}x{t}/N{n}");
+        // Where the separation binds in the plan timed (printed once, outside the timing).
+        let plan = one
+            .install(|| planner.plan(&separated, &mut ChaCha8Rng::seed_from_u64(1)))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let (binding, least) = binding_pairs(&separated, &plan, metres);
+        eprintln!(
+            "{id}: separation {metres} m binds for {binding} of {} pairs (closest approach {least:.3} m)",
+            nd * (nd - 1) / 2
+        );
         for (name, problem) in [("unconstrained", &free), ("separated", &separated)] {
             group.bench_function(BenchmarkId::new(name, &id), |b| {
                 b.iter(|| {

@@ -70,6 +70,60 @@ pub fn starts(nd: usize) -> Vec<Gaussian<f64, 4>> {
         .collect()
 }
 
+/// `nd` drones at rest on a spiral around the target's start, drone `i` at bearing
+/// `18° i` and `60 + 12 i` m out (neighbours at least 18 m apart): starts a binding
+/// separation of 10 m admits (the scattered [`starts`] put two of 20 drones 3.06 m apart).
+pub fn ring_starts(nd: usize) -> Vec<Gaussian<f64, 4>> {
+    (0..nd)
+        .map(|i| {
+            let (b, r) = ((18.0 * i as f64).to_radians(), 60.0 + 12.0 * i as f64);
+            Gaussian::new(
+                Vector4::new(r * b.cos(), r * b.sin(), 0.0, 0.0),
+                Matrix4::identity(),
+            )
+            .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect()
+}
+
+/// The number of pairs of drones whose closest approach over every instant of the plan's
+/// mean paths is within 1 % (or 1 cm) of `separation` (where it binds), and the smallest
+/// closest approach, metres.
+pub fn binding_pairs(
+    problem: &planner::Problem<'_, RadiusTiers, 4, 2>,
+    plan: &planner::Plan<2>,
+    separation: f64,
+) -> (usize, f64) {
+    let t = problem.horizon();
+    let states: Vec<Vec<Vector4<f64>>> = (0..problem.drones())
+        .map(|i| {
+            let start = problem.starts()[i].mean;
+            let mut row = vec![start; t + 1];
+            problem
+                .model(i)
+                .mean_path_into(&start, plan.commands(i), &mut row[1..])
+                .unwrap_or_else(|e| panic!("{e}"));
+            row
+        })
+        .collect();
+    let (mut count, mut least) = (0, f64::INFINITY);
+    for i in 0..states.len() {
+        for j in i + 1..states.len() {
+            let (r, _) = planner::separation::closest_approach(
+                (problem.model(i), &states[i], plan.commands(i)),
+                (problem.model(j), &states[j], plan.commands(j)),
+                1e-3,
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
+            least = least.min(r.upper);
+            if r.upper <= separation + (0.01 * separation).max(0.01) {
+                count += 1;
+            }
+        }
+    }
+    (count, least)
+}
+
 /// The tiers utility with a 25 m Gaussian kernel and default tiers.
 pub fn tiers() -> RadiusTiers {
     RadiusTiers::new(

@@ -394,3 +394,107 @@ fn early_meeting_table() {
         }
     }
 }
+
+/// `n` drones at rest 15 m from `P_2` at bearings `β + (360° / n) i`.
+fn ring_n(f: &Forecast<f64, 4>, beta: f64, n: usize) -> Vec<Gaussian<f64, 4>> {
+    let p = f.means().nth(1).unwrap();
+    (0..n)
+        .map(|i| {
+            let a = (beta + 360.0 / n as f64 * i as f64).to_radians();
+            Gaussian::new(
+                Vector4::new(p[0] + 15.0 * a.cos(), p[1] + 15.0 * a.sin(), 0.0, 0.0),
+                Matrix4::identity(),
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+/// The most of a plan's drones within [`MEET`] of the target at one step.
+fn together_all(plan: &Plan<2>) -> usize {
+    (0..T)
+        .map(|h| (0..plan.drones()).filter(|&i| dist(plan, i, h) <= MEET).count())
+        .max()
+        .unwrap()
+}
+
+/// The default planner's plan for `n` drones of [`ring_n`] under `u` (500 planning
+/// scenarios, `seed`), after checking the precondition that the all-rush plan puts every
+/// drone on `P_2`.
+fn plan_n(u: &(dyn Utility<2> + Sync), beta: f64, seed: u64, n: usize) -> Plan<2> {
+    let f = fast_target();
+    let models = [slow_drone()];
+    let s = ring_n(&f, beta, n);
+    let problem = Problem::new(&models, &s, &f, T, u)
+        .unwrap()
+        .with_evaluation(evaluation(500))
+        .unwrap();
+    let rush = AllRush::default()
+        .plan(&problem, &mut ChaCha8Rng::seed_from_u64(seed))
+        .unwrap();
+    assert!((0..n).all(|i| dist(&rush, i, 1) <= 1e-6), "precondition");
+    let plan = SeedAndClimb::default()
+        .plan(&problem, &mut ChaCha8Rng::seed_from_u64(seed))
+        .unwrap();
+    assert_admissible(&problem, &plan);
+    plan
+}
+
+/// [`paired_fresh`] for `n` drones of [`ring_n`].
+fn paired_fresh_n(
+    u: &(dyn Utility<2> + Sync),
+    beta: f64,
+    seed: u64,
+    n: usize,
+    a: &Plan<2>,
+    b: &Plan<2>,
+) -> (f64, f64) {
+    let f = fast_target();
+    let models = [slow_drone()];
+    let s = ring_n(&f, beta, n);
+    let problem = Problem::new(&models, &s, &f, T, u)
+        .unwrap()
+        .with_evaluation(evaluation(4000))
+        .unwrap();
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(1);
+    let fresh = PlanningScenarios::draw(&problem, &mut r).unwrap();
+    let va = scenario_values(&problem, &fresh, a.all_commands()).unwrap();
+    let vb = scenario_values(&problem, &fresh, b.all_commands()).unwrap();
+    let d: Vec<f64> = va.iter().zip(&vb).map(|(x, y)| x - y).collect();
+    let m = d.iter().sum::<f64>() / d.len() as f64;
+    let se = (d.iter().map(|x| (x - m).powi(2)).sum::<f64>()
+        / (d.len() as f64 - 1.0)
+        / d.len() as f64)
+        .sqrt();
+    (m, se)
+}
+
+/// "More eager" with 4 and 5 drones at caps 2, 3 and 4 (docs/model/planner.md): for each
+/// geometry (the ring of [`ring_n`], β ∈ {0°, 40°, 80°}, seeds 1 and 2) the most drones
+/// together under eq. 10 (`n10`) and under eq. 11 at each cap (`nc`), and, on 4000 fresh
+/// scenarios under the cap's utility, the paired value of the cap's plan over the eq. 10
+/// plan. Prints the table; no assertion beyond the precondition. Run:
+/// `cargo test -p planner --test paper_result -- --ignored eagerness_by --nocapture`.
+#[test]
+#[ignore]
+fn eagerness_by_drones_and_cap_table() {
+    let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    for n in [3, 4, 5] {
+        for beta in BETAS {
+            for seed in SEEDS {
+                let p10 = plan_n(&closest, beta, seed, n);
+                let n10 = together_all(&p10);
+                let mut row = format!("| {n} | {beta}°, {seed} | {n10} |");
+                for cap in [2, 3, 4] {
+                    let u = tiers(cap);
+                    let pc = plan_n(&u, beta, seed, n);
+                    let nc = together_all(&pc);
+                    let (m, se) = paired_fresh_n(&u, beta, seed, n, &pc, &p10);
+                    row.push_str(&format!(" {nc} ({m:+.3} ± {se:.3}) |"));
+                }
+                eprintln!("{row}");
+            }
+        }
+    }
+}
