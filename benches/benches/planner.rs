@@ -337,9 +337,10 @@ fn bench_separation(c: &mut Criterion) {
         let plan = one
             .install(|| planner.plan(&separated, &mut ChaCha8Rng::seed_from_u64(1)))
             .unwrap_or_else(|e| panic!("{e}"));
-        let (binding, least) = binding_pairs(&separated, &plan, metres);
+        let (binding, near, least) = binding_pairs(&separated, &plan, metres);
         eprintln!(
-            "{id}: separation {metres} m binds for {binding} of {} pairs (closest approach {least:.3} m)",
+            "{id}: separation {metres} m binds (within 1 %) for {binding} of {} pairs, \
+             {near} within 5 % (closest approach {least:.3} m)",
             nd * (nd - 1) / 2
         );
         for (name, problem) in [("unconstrained", &free), ("separated", &separated)] {

@@ -86,14 +86,15 @@ pub fn ring_starts(nd: usize) -> Vec<Gaussian<f64, 4>> {
         .collect()
 }
 
-/// The number of pairs of drones whose closest approach over every instant of the plan's
-/// mean paths is within 1 % (or 1 cm) of `separation` (where it binds), and the smallest
-/// closest approach, metres.
+/// The numbers of pairs of drones whose closest approach over every instant of the plan's
+/// mean paths is within 1 % (or 1 cm) of `separation` (where it binds,
+/// `ClosestApproach::binds`) and within 5 % (the seed's stations are `1.05 s` apart),
+/// and the smallest closest approach, metres.
 pub fn binding_pairs(
     problem: &planner::Problem<'_, RadiusTiers, 4, 2>,
     plan: &planner::Plan<2>,
     separation: f64,
-) -> (usize, f64) {
+) -> (usize, usize, f64) {
     let t = problem.horizon();
     let states: Vec<Vec<Vector4<f64>>> = (0..problem.drones())
         .map(|i| {
@@ -106,7 +107,7 @@ pub fn binding_pairs(
             row
         })
         .collect();
-    let (mut count, mut least) = (0, f64::INFINITY);
+    let (mut count, mut near, mut least) = (0, 0, f64::INFINITY);
     for i in 0..states.len() {
         for j in i + 1..states.len() {
             let (r, _) = planner::separation::closest_approach(
@@ -119,9 +120,12 @@ pub fn binding_pairs(
             if r.upper <= separation + (0.01 * separation).max(0.01) {
                 count += 1;
             }
+            if r.upper <= 1.05 * separation {
+                near += 1;
+            }
         }
     }
-    (count, least)
+    (count, near, least)
 }
 
 /// The tiers utility with a 25 m Gaussian kernel and default tiers.
