@@ -776,6 +776,15 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     if form == CovarianceUpdate::SquareRoot {
         return crate::square_root::update_gaussian(model, prior, fix, step);
     }
+    if form == CovarianceUpdate::Joseph
+        && model.structure.axes_split
+        && crate::hot::axes_uncoupled::<T, S, M>(&prior.cov)
+    {
+        // Issue 14: the paper's radar with a diagonal `R` on a prior without cross-axis
+        // covariance is `M` independent two-state problems, computed as such with the
+        // arithmetic of the paths below, bit for bit (`crate::hot::update_axes`).
+        return crate::hot::update_axes::<T, S, M, SCORE>(model, prior, fix, observed, step);
+    }
     if full
         && model.structure.positions
         && matches!(
@@ -903,15 +912,37 @@ pub(crate) fn score_or_overflow<T: Real, const S: usize, const M: usize, const S
     mean: &SVector<T, S>,
     step: Option<usize>,
 ) -> Result<T> {
+    score_from_parts::<T, S, SCORE>(
+        || chol.ln_determinant(),
+        || chol.diagonal_sum(),
+        nis,
+        observed,
+        mean,
+        step,
+    )
+}
+
+/// [`score_or_overflow`] from the factor's `ln det S` and `Σ L_ii` (each computed only
+/// when the variant needs it), for a path that factors `S` without a [`SmallCholesky`]
+/// (the axis-separable update, `crate::hot::update_axes`): the same arithmetic, so the
+/// same term and the same errors when the parts are the same numbers.
+#[inline(always)]
+pub(crate) fn score_from_parts<T: Real, const S: usize, const SCORE: bool>(
+    ln_determinant: impl FnOnce() -> T,
+    diagonal_sum: impl FnOnce() -> T,
+    nis: T,
+    observed: usize,
+    mean: &SVector<T, S>,
+    step: Option<usize>,
+) -> Result<T> {
     if SCORE {
-        let log_likelihood =
-            -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
+        let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + ln_determinant() + nis) * c(0.5);
         if !(log_likelihood + mean.sum()).is_finite() {
             return Err(overflow(step));
         }
         Ok(log_likelihood)
     } else {
-        if !(nis + mean.sum() + chol.diagonal_sum()).is_finite() {
+        if !(nis + mean.sum() + diagonal_sum()).is_finite() {
             return Err(overflow(step));
         }
         Ok(T::zero())

@@ -254,6 +254,181 @@ pub(crate) fn atan2_small<T: Real>(y: T, x: T) -> T {
     t * (T::one() + s * p)
 }
 
+/// Whether every cross-axis entry of `p` is exactly zero (both triangles): for `S = 2 M`
+/// with axis `x` the components `x` (position) and `M + x` (velocity), the entries
+/// `(i, j)` with `i mod M != j mod M`. The per-step test of [`update_axes`]; the
+/// non-short-circuiting `&` lets LLVM compare all entries at once.
+#[inline(always)]
+pub(crate) fn axes_uncoupled<T: Real, const S: usize, const M: usize>(
+    p: &SMatrix<T, S, S>,
+) -> bool {
+    let mut ok = S == 2 * M;
+    for j in 0..S {
+        for i in 0..S {
+            if i % M != j % M {
+                ok &= p[(i, j)] == T::zero();
+            }
+        }
+    }
+    ok
+}
+
+/// The default (`Joseph`) update for the paper's radar `C = [I 0]` with a diagonal `R`
+/// on a prior whose cross-axis entries are exactly zero ([`axes_uncoupled`]; `S = 2 M`,
+/// the fix finite with `observed > 0` components, checked by the caller): `M`
+/// independent two-state problems (position `x`, velocity `v = M + x` of one axis), each
+/// with a scalar fix, instead of the joint `S x S` update (issue 14).
+///
+/// Each axis runs the arithmetic the joint path runs on it, with the products by the
+/// known zeros (which are exact: `z - 0 y = z`, `z + 0 = z`) left out, so the result is
+/// the joint path's **bit for bit** (up to the sign of a zero): for a full fix the
+/// block Joseph form of `crate::filter`'s `update_positions` (`S_x = a + r`, the factor
+/// `l = √S_x` and `1 / l` as [`SmallCholesky`] forms them, `k_p = (a / l) / l` as its
+/// solve does),
+///
+/// ```text
+/// a = P_xx, b = P_xv, d = P_vv,   k_p = a / S_x,   k_v = b / S_x
+/// P'_xx = ((1 - k_p) a) (1 - k_p) + (k_p r) k_p
+/// P'_xv = (1 - k_p) (b - a k_v) + (k_p r) k_v
+/// P'_vv = (d - k_v b) - k_v b + (k_v S_x) k_v
+/// ```
+///
+/// (the blocks of `L P Lᵀ + K R Kᵀ`, Joseph's form: an identity in the gain, exactly
+/// symmetric); for a partial fix, the selecting path's `(L P - (L P) Cᵀ Kᵀ) + K R Kᵀ`
+/// averaged with its transpose on each observed axis, and a lost axis's prior kept (its
+/// gain is zero: the reduced measurement equation, as there). The NIS `Σ (ν_x / l_x)²`,
+/// `ln det S = 2 ln Π l_x` and the overflow checks are [`SmallCholesky`]'s and
+/// `score_or_overflow`'s on the same numbers. Oracles in `tests/hot_axes.rs`: the joint
+/// path (bit for bit) and the general dense path (to rounding).
+///
+/// Why it exists: the joint update forms `M x M` blocks whose off-diagonal entries are
+/// zeros here; per axis, a lean paper step (4x2) is
+/// `docs/benchmarks.md`'s "The axis-separable step" instructions against the joint
+/// path's.
+#[inline(always)]
+pub(crate) fn update_axes<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    model: &LinearGaussian<T, S, M>,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
+    let p = &prior.cov;
+    let r = model.obs_cov();
+    let obs = fix.observed();
+    let full = observed == M;
+    let half: T = c(0.5);
+    let mut mean = prior.mean;
+    // The cross-axis entries of the joint path's output are exact zeros too.
+    let mut cov = SMatrix::<T, S, S>::zeros();
+    let mut innovation = SVector::<T, M>::zeros();
+    let mut innovation_cov = SMatrix::<T, M, M>::zeros();
+    // L_xx of the joint factor (1 for a lost axis: its unit row) and L⁻¹ ν.
+    let mut l_diag = SVector::<T, M>::repeat(T::one());
+    let mut z = SVector::<T, M>::zeros();
+    for x in 0..M {
+        let v = M + x;
+        if !obs[x] {
+            // The prior, as the selecting path leaves it: (P + Pᵀ) / 2 on the axis.
+            cov[(x, x)] = (p[(x, x)] + p[(x, x)]) * half;
+            cov[(v, v)] = (p[(v, v)] + p[(v, v)]) * half;
+            let pxv = (p[(x, v)] + p[(v, x)]) * half;
+            cov[(x, v)] = pxv;
+            cov[(v, x)] = pxv;
+            continue;
+        }
+        let rx = r[(x, x)];
+        let s = p[(x, x)] + rx;
+        // Also rejects NaN (as `SmallCholesky::new`).
+        if s.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "innovation covariance",
+                step,
+            });
+        }
+        let l = s.sqrt();
+        let inv = T::one() / l;
+        l_diag[x] = l;
+        innovation_cov[(x, x)] = s;
+        let nu = fix.value()[x] - prior.mean[x];
+        innovation[x] = nu;
+        z[x] = nu * inv;
+        if full {
+            // `update_positions`: the block Joseph form.
+            let a = p[(x, x)];
+            let b = p[(x, v)];
+            let d = p[(v, v)];
+            let kp = a * inv * inv;
+            let kv = b * inv * inv;
+            mean[x] += kp * nu;
+            mean[v] += kv * nu;
+            let i_kp = T::one() - kp;
+            let kp_r = kp * rx;
+            let pp = i_kp * a * i_kp + kp_r * kp;
+            let pv = i_kp * (b - a * kv) + kp_r * kv;
+            let kv_b = kv * b;
+            let vv = d - kv_b - kv_b + kv * s * kv;
+            cov[(x, x)] = (pp + pp) * half;
+            cov[(v, v)] = (vv + vv) * half;
+            cov[(x, v)] = pv;
+            cov[(v, x)] = pv;
+        } else {
+            // The selecting path: gain column x = P[:, x] / S_x (rows x and v), then
+            // (L P - (L P)[:, x] gᵀ) + (g r) gᵀ, averaged with its transpose.
+            let gx = p[(x, x)] * inv * inv;
+            let gv = p[(v, x)] * inv * inv;
+            mean[x] += gx * nu;
+            mean[v] += gv * nu;
+            let lp_xx = p[(x, x)] - gx * p[(x, x)];
+            let lp_xv = p[(x, v)] - gx * p[(v, x)];
+            let lp_vx = p[(v, x)] - gv * p[(x, x)];
+            let lp_vv = p[(v, v)] - gv * p[(v, x)];
+            let gx_r = gx * rx;
+            let gv_r = gv * rx;
+            let a_xx = lp_xx - lp_xx * gx + gx_r * gx;
+            let a_xv = lp_xv - lp_xx * gv + gx_r * gv;
+            let a_vx = lp_vx - lp_vx * gx + gv_r * gx;
+            let a_vv = lp_vv - lp_vx * gv + gv_r * gv;
+            cov[(x, x)] = (a_xx + a_xx) * half;
+            cov[(v, v)] = (a_vv + a_vv) * half;
+            let xv = (a_xv + a_vx) * half;
+            cov[(x, v)] = xv;
+            cov[(v, x)] = xv;
+        }
+    }
+    let nis = z.norm_squared();
+    // `SmallCholesky::ln_determinant` and `diagonal_sum` on the joint factor's diagonal.
+    let ln_determinant = || {
+        let mut prod = T::one();
+        for i in 0..M {
+            prod *= l_diag[i];
+        }
+        let two: T = c(2.0);
+        if prod > c(1e-280) && prod < c(1e280) {
+            prod.ln() * two
+        } else {
+            (0..M).fold(T::zero(), |s, i| s + l_diag[i].ln()) * two
+        }
+    };
+    let diagonal_sum = || (0..M).fold(T::zero(), |s, i| s + l_diag[i]);
+    let log_likelihood = crate::filter::score_from_parts::<T, S, SCORE>(
+        ln_determinant,
+        diagonal_sum,
+        nis,
+        observed,
+        &mean,
+        step,
+    )?;
+    Ok(Update {
+        posterior: Gaussian { mean, cov },
+        innovation,
+        innovation_cov,
+        nis,
+        log_likelihood,
+        observed,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     //! The small-angle polynomials against libm over dense samples of their range.
@@ -319,5 +494,82 @@ mod tests {
         let short = t
             * (1.0 + s * (-1.0 / 3.0 + s * (0.2 + s * (-1.0 / 7.0 + s * (1.0 / 9.0 - s / 11.0)))));
         assert!(ulps(short, t.atan()) > 10.0 * BOUND_ULPS);
+    }
+}
+
+#[cfg(test)]
+mod axes_tests {
+    //! The per-axis update called directly: the dispatch test of [`axes_uncoupled`] on
+    //! every single cross-axis entry, and the equality the integration test's negative
+    //! control rests on (forced onto a coupled prior, the per-axis path computes what it
+    //! computes on that prior with its cross-axis terms dropped: it reads nothing else).
+
+    #![allow(clippy::unwrap_used)]
+
+    use nalgebra::{Matrix4, Vector2, Vector4};
+
+    use super::{axes_uncoupled, update_axes};
+    use crate::{ContinuousModel, Fix, Gaussian, LinearGaussian};
+
+    fn coupled_prior() -> Gaussian<f64, 4> {
+        let a = Matrix4::new(
+            30.0, 0.0, 0.0, 0.0, 4.0, 25.0, 0.0, 0.0, 3.0, 1.0, 8.0, 0.0, -2.0, 4.0, 1.0, 6.0,
+        );
+        Gaussian::new(Vector4::new(1.0, -2.0, 0.5, 0.3), a * a.transpose()).unwrap()
+    }
+
+    #[test]
+    fn every_cross_axis_entry_is_tested() {
+        let mut p = Matrix4::from_diagonal(&Vector4::new(4.0, 5.0, 6.0, 7.0));
+        p[(0, 2)] = 1.0;
+        p[(2, 0)] = 1.0;
+        p[(1, 3)] = -1.0;
+        p[(3, 1)] = -1.0;
+        assert!(axes_uncoupled::<f64, 4, 2>(&p));
+        for j in 0..4 {
+            for i in 0..4 {
+                if i % 2 != j % 2 {
+                    let mut q = p;
+                    q[(i, j)] = 1e-300;
+                    assert!(!axes_uncoupled::<f64, 4, 2>(&q), "entry ({i}, {j})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn per_axis_path_ignores_the_cross_terms() {
+        let model = LinearGaussian::<f64, 4, 2>::position_radar(
+            &ContinuousModel::uniform_motion(0.5).unwrap(),
+            1.0,
+            5.0,
+        )
+        .unwrap();
+        let prior = coupled_prior();
+        assert!(!axes_uncoupled::<f64, 4, 2>(&prior.cov));
+        let mut dropped = prior;
+        for j in 0..4 {
+            for i in 0..4 {
+                if i % 2 != j % 2 {
+                    dropped.cov[(i, j)] = 0.0;
+                }
+            }
+        }
+        for fix in [
+            Fix::full(Vector2::new(3.0, -1.0)),
+            Fix::partial([None, Some(-1.0)]),
+        ] {
+            let n = fix.observed_count();
+            let forced = update_axes::<f64, 4, 2, true>(&model, &prior, &fix, n, None).unwrap();
+            let on_dropped =
+                update_axes::<f64, 4, 2, true>(&model, &dropped, &fix, n, None).unwrap();
+            assert_eq!(forced, on_dropped);
+            // ... which is what the default filter computes on the dropped prior.
+            let default = crate::KalmanFilter::new(&model).update(&dropped, &fix).unwrap();
+            assert_eq!(forced, default);
+            // and not what it computes on the coupled prior.
+            let coupled = crate::KalmanFilter::new(&model).update(&prior, &fix).unwrap();
+            assert!((forced.posterior.cov - coupled.posterior.cov).amax() > 1.0);
+        }
     }
 }

@@ -42,18 +42,39 @@ pub(crate) struct Structure<T, const M: usize> {
     pub(crate) kinematic: Option<(T, T)>,
     /// `C = [I 0]` with `S = 2 M`: the fix measures the positions.
     pub(crate) positions: bool,
+    /// `positions`, and `R` diagonal (its off-diagonal entries exactly zero): on a prior
+    /// without cross-axis covariance the update is `M` independent two-state updates
+    /// (issue 14, `crate::hot::update_axes`). Follows every change of `R`.
+    pub(crate) axes_split: bool,
 }
 
-impl<T, const M: usize> Structure<T, M> {
-    fn new(selection: Option<[usize; M]>, kinematic: Option<(T, T)>, state_size: usize) -> Self {
+impl<T: Real, const M: usize> Structure<T, M> {
+    fn new(
+        selection: Option<[usize; M]>,
+        kinematic: Option<(T, T)>,
+        state_size: usize,
+        obs_cov: &SMatrix<T, M, M>,
+    ) -> Self {
         let positions = state_size == 2 * M
             && selection.is_some_and(|sel| sel.iter().enumerate().all(|(i, &j)| i == j));
         Self {
             selection,
             kinematic,
             positions,
+            axes_split: positions && is_diagonal(obs_cov),
         }
     }
+
+    /// The structure after `R` changed to `obs_cov`.
+    fn with_obs_cov(mut self, obs_cov: &SMatrix<T, M, M>) -> Self {
+        self.axes_split = self.positions && is_diagonal(obs_cov);
+        self
+    }
+}
+
+/// Whether every off-diagonal entry of `m` is exactly zero.
+fn is_diagonal<T: Real, const M: usize>(m: &SMatrix<T, M, M>) -> bool {
+    (0..M).all(|j| (0..M).all(|i| i == j || m[(i, j)] == T::zero()))
 }
 
 impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
@@ -75,16 +96,18 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         check_covariance(&process_cov, "process covariance Q")?;
         check_finite(&observation, "observation C")?;
         check_positive_definite(&obs_cov, "measurement covariance R")?;
+        let obs_cov = symmetrise(&obs_cov);
         let structure = Structure::new(
             detect_selection(&observation),
             detect_kinematic(&transition),
             S,
+            &obs_cov,
         );
         Ok(Self {
             transition,
             process_cov: symmetrise(&process_cov),
             observation,
-            obs_cov: symmetrise(&obs_cov),
+            obs_cov,
             structure,
         })
     }
@@ -144,7 +167,12 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
             process_cov: symmetrise(&d.process_cov),
             observation: self.observation,
             obs_cov: self.obs_cov,
-            structure: Structure::new(self.structure.selection, detect_kinematic(&d.transition), S),
+            structure: Structure::new(
+                self.structure.selection,
+                detect_kinematic(&d.transition),
+                S,
+                &self.obs_cov,
+            ),
         })
     }
 
@@ -175,6 +203,7 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         let mut out = self.clone();
         out.process_cov *= q_scale;
         out.obs_cov *= r_scale;
+        out.structure = out.structure.with_obs_cov(&out.obs_cov);
         Ok(out)
     }
 
@@ -281,6 +310,7 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         let scaled = source.obs_cov * scale;
         check_finite(&scaled, "scaled measurement covariance R")?;
         self.obs_cov = scaled;
+        self.structure = self.structure.with_obs_cov(&self.obs_cov);
         Ok(())
     }
 
@@ -294,6 +324,7 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         check_positive_definite(&obs_cov, "measurement covariance R")?;
         let mut out = self.clone();
         out.obs_cov = symmetrise(&obs_cov);
+        out.structure = out.structure.with_obs_cov(&out.obs_cov);
         Ok(out)
     }
 
@@ -338,7 +369,26 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
     /// dense path (for benchmarks and tests of the fast paths).
     #[must_use]
     pub fn without_structure(mut self) -> Self {
-        self.structure = Structure::new(None, None, S);
+        self.structure = Structure::new(None, None, S, &self.obs_cov);
+        self
+    }
+
+    /// Whether the filter's default (Joseph) update may split into `M` independent
+    /// two-state updates, one per axis: `C = [I 0]` (`S = 2 M`) and `R` diagonal (its
+    /// off-diagonal entries exactly zero). It does so at a step whose prior covariance has
+    /// no cross-axis entry (all exactly zero: the paper's model from a diagonal-block
+    /// prior keeps them so), with the same numbers bit for bit (issue 14;
+    /// `tests/hot_axes.rs`).
+    pub fn axes_separable(&self) -> bool {
+        self.structure.axes_split
+    }
+
+    /// The same model with the per-axis update switched off, so that the filter takes the
+    /// joint structured path it takes for a coupled prior (for benchmarks and tests of
+    /// the per-axis path; the results are the same bit for bit).
+    #[must_use]
+    pub fn without_axis_split(mut self) -> Self {
+        self.structure.axes_split = false;
         self
     }
 
@@ -391,6 +441,7 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
     #[inline]
     pub(crate) fn set_obs_cov_unchecked(&mut self, obs_cov: &SMatrix<T, M, M>) {
         self.obs_cov = *obs_cov;
+        self.structure = self.structure.with_obs_cov(obs_cov);
     }
 }
 
