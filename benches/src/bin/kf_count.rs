@@ -14,7 +14,10 @@
 //! `hand_struct_cv`, `{lib,sqrt}_{general,paper}_{step,lean}`, and
 //! `lib_{general,paper}_{step,lean}_upper` (`CovarianceUpdate::JosephUpper`),
 //! `lib_{general,paper}_{step,lean}_short` (`CovarianceUpdate::Standard`, the baseline's
-//! short form); `setup` only generates the fixes (which also grows with the steps,
+//! short form); `{lib,sqrt}_paper_{step,lean}_joint` (the paper's model with the
+//! axis-separable path off, `LinearGaussian::without_axis_split`: the joint structured
+//! path) and `{lib,sqrt}_paper_{step,lean}_coupled` (`R` with a correlation of 1e-3
+//! between the axes: not separable); `setup` only generates the fixes (which also grows with the steps,
 //! about 60 instructions per step: subtract it for a side's net count).
 //!
 //! Issue 17's sides repeat one step from the fixed state of `benches/benches/nonlinear.rs`
@@ -50,6 +53,15 @@ fn main() {
         LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.5).unwrap(), 1.0, 5.0)
             .unwrap();
     let general = structured.clone().without_structure();
+    // Issue 14, the axis-separable step: the joint structured path on the same model
+    // (`_joint`), and a coupled `R` (correlation 1e-3 between the axes: not separable,
+    // `_coupled`).
+    let joint = structured.clone().without_axis_split();
+    let mut r_coupled = *structured.obs_cov();
+    r_coupled[(0, 1)] = 1e-3 * r_coupled[(0, 0)];
+    r_coupled[(1, 0)] = r_coupled[(0, 1)];
+    let coupled = structured.with_obs_cov(r_coupled).unwrap();
+    assert!(structured.axes_separable() && !joint.axes_separable() && !coupled.axes_separable());
     let t = *structured.transition();
     let c = *structured.observation();
     let hand = Model {
@@ -81,6 +93,10 @@ fn main() {
     let model = |name: &str| {
         if name.contains("general") {
             &general
+        } else if name.ends_with("_joint") {
+            &joint
+        } else if name.ends_with("_coupled") {
+            &coupled
         } else {
             &structured
         }
@@ -97,7 +113,12 @@ fn main() {
         println!("{side} {steps} {out:.6e}");
         return;
     }
-    let out: f64 = match side.trim_end_matches("_upper").trim_end_matches("_short") {
+    let out: f64 = match side
+        .trim_end_matches("_upper")
+        .trim_end_matches("_short")
+        .trim_end_matches("_joint")
+        .trim_end_matches("_coupled")
+    {
         // The fixes alone (their generation grows with `steps` too): subtracted from a
         // side's count, the net instructions of its steps.
         "setup" => black_box(&zs).iter().map(|z| z.sum()).sum::<f64>() + fixes.len() as f64,

@@ -594,6 +594,18 @@ pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
     match model.structure.kinematic {
+        // Issue 14: a `Q` and a state without cross-axis covariance predict per axis, bit
+        // for bit the joint branches below (`crate::hot::predict_axes`).
+        Some((a, b))
+            if model.structure.process_split && crate::hot::axes_uncoupled(&state.cov) =>
+        {
+            let q = model.process_cov();
+            if b == T::one() {
+                crate::hot::predict_axes::<T, S, true>(q, state, a, b)
+            } else {
+                crate::hot::predict_axes::<T, S, false>(q, state, a, b)
+            }
+        }
         // `b = 1` (uniform motion, `g = 0`): the same arithmetic without the products by
         // `b`, which are exact there (`1 x = x`), so bit for bit the general branch's
         // result (issue 14: like the hand-written `predict_cv`, which assumes it).
@@ -778,7 +790,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     }
     if form == CovarianceUpdate::Joseph
         && model.structure.axes_split
-        && crate::hot::axes_uncoupled::<T, S, M>(&prior.cov)
+        && crate::hot::axes_uncoupled(&prior.cov)
     {
         // Issue 14: the paper's radar with a diagonal `R` on a prior without cross-axis
         // covariance is `M` independent two-state problems, computed as such with the

@@ -254,23 +254,67 @@ pub(crate) fn atan2_small<T: Real>(y: T, x: T) -> T {
     t * (T::one() + s * p)
 }
 
-/// Whether every cross-axis entry of `p` is exactly zero (both triangles): for `S = 2 M`
-/// with axis `x` the components `x` (position) and `M + x` (velocity), the entries
-/// `(i, j)` with `i mod M != j mod M`. The per-step test of [`update_axes`]; the
-/// non-short-circuiting `&` lets LLVM compare all entries at once.
+/// Whether every cross-axis entry of `p` is exactly zero (both triangles): for an even
+/// `S` with axis `x` the components `x` (position) and `S / 2 + x` (velocity), the
+/// entries `(i, j)` with `i mod (S / 2) != j mod (S / 2)`. The per-step test of
+/// [`update_axes`] and [`predict_axes`]; the non-short-circuiting `&` lets LLVM compare
+/// all entries at once.
 #[inline(always)]
-pub(crate) fn axes_uncoupled<T: Real, const S: usize, const M: usize>(
-    p: &SMatrix<T, S, S>,
-) -> bool {
-    let mut ok = S == 2 * M;
+pub(crate) fn axes_uncoupled<T: Real, const S: usize>(p: &SMatrix<T, S, S>) -> bool {
+    let d = S / 2;
+    let mut ok = S % 2 == 0;
     for j in 0..S {
         for i in 0..S {
-            if i % M != j % M {
+            if d > 0 && i % d != j % d {
                 ok &= p[(i, j)] == T::zero();
             }
         }
     }
     ok
+}
+
+/// The kinematic prediction (`crate::filter`'s `predict_kinematic`) of a state without
+/// cross-axis covariance under a `Q` without cross-axis entries (both tested by the
+/// caller: [`axes_uncoupled`], `Structure::process_split`): per axis `x` (position `x`,
+/// velocity `v = S / 2 + x`)
+///
+/// ```text
+/// m_x' = m_x + a m_v,   m_v' = b m_v
+/// P'_xx = P_xx + a (P_xv + P_vx + a P_vv) + Q_xx
+/// P'_xv = b (P_xv + a P_vv) + Q_xv,   P'_vv = (b b) P_vv + Q_vv
+/// ```
+///
+/// the joint prediction's arithmetic on the axis, so its result bit for bit: its
+/// cross-axis entries are `0 + a (0 + 0 + a 0) + 0 = 0` there (tested in
+/// `tests/hot_axes.rs`). `UNIT` (only for `b = 1`) skips the products by `b`, as there.
+/// Why it exists: the joint prediction forms the `S (S + 1) / 2 - S / 2 · 3` cross-axis
+/// zeros of the upper triangle too (4 of 10 for the 4x2 model); measured in
+/// `docs/benchmarks.md`, "The axis-separable step".
+#[inline(always)]
+pub(crate) fn predict_axes<T: Real, const S: usize, const UNIT: bool>(
+    q: &SMatrix<T, S, S>,
+    state: &Gaussian<T, S>,
+    a: T,
+    b: T,
+) -> Gaussian<T, S> {
+    let d = S / 2;
+    let p = &state.cov;
+    let by = |x: T| if UNIT { x } else { b * x };
+    let mut mean = state.mean;
+    let mut cov = SMatrix::<T, S, S>::zeros();
+    for x in 0..d {
+        let v = d + x;
+        mean[x] += a * state.mean[v];
+        mean[v] = by(state.mean[v]);
+        let (pv, vp, vv) = (p[(x, v)], p[(v, x)], p[(v, v)]);
+        cov[(x, x)] = p[(x, x)] + a * (pv + vp + a * vv) + q[(x, x)];
+        let bbv = if UNIT { vv } else { b * b * vv };
+        cov[(v, v)] = bbv + q[(v, v)];
+        let xv = by(pv + a * vv) + q[(x, v)];
+        cov[(x, v)] = xv;
+        cov[(v, x)] = xv;
+    }
+    Gaussian { mean, cov }
 }
 
 /// The default (`Joseph`) update for the paper's radar `C = [I 0]` with a diagonal `R`
@@ -525,13 +569,13 @@ mod axes_tests {
         p[(2, 0)] = 1.0;
         p[(1, 3)] = -1.0;
         p[(3, 1)] = -1.0;
-        assert!(axes_uncoupled::<f64, 4, 2>(&p));
+        assert!(axes_uncoupled::<f64, 4>(&p));
         for j in 0..4 {
             for i in 0..4 {
                 if i % 2 != j % 2 {
                     let mut q = p;
                     q[(i, j)] = 1e-300;
-                    assert!(!axes_uncoupled::<f64, 4, 2>(&q), "entry ({i}, {j})");
+                    assert!(!axes_uncoupled::<f64, 4>(&q), "entry ({i}, {j})");
                 }
             }
         }
@@ -546,7 +590,7 @@ mod axes_tests {
         )
         .unwrap();
         let prior = coupled_prior();
-        assert!(!axes_uncoupled::<f64, 4, 2>(&prior.cov));
+        assert!(!axes_uncoupled::<f64, 4>(&prior.cov));
         let mut dropped = prior;
         for j in 0..4 {
             for i in 0..4 {

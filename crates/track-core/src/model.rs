@@ -46,23 +46,36 @@ pub(crate) struct Structure<T, const M: usize> {
     /// without cross-axis covariance the update is `M` independent two-state updates
     /// (issue 14, `crate::hot::update_axes`). Follows every change of `R`.
     pub(crate) axes_split: bool,
+    /// `T` kinematic and `Q` without cross-axis entries (axis `x` the components `x`
+    /// and `S / 2 + x`; all others exactly zero): on a state without cross-axis
+    /// covariance the prediction is `S / 2` independent two-state predictions (issue 14,
+    /// `crate::hot::predict_axes`). Follows every change of `T` and `Q`.
+    pub(crate) process_split: bool,
 }
 
 impl<T: Real, const M: usize> Structure<T, M> {
-    fn new(
+    fn new<const S: usize>(
         selection: Option<[usize; M]>,
         kinematic: Option<(T, T)>,
-        state_size: usize,
         obs_cov: &SMatrix<T, M, M>,
+        process_cov: &SMatrix<T, S, S>,
     ) -> Self {
-        let positions = state_size == 2 * M
+        let positions = S == 2 * M
             && selection.is_some_and(|sel| sel.iter().enumerate().all(|(i, &j)| i == j));
         Self {
             selection,
             kinematic,
             positions,
             axes_split: positions && is_diagonal(obs_cov),
+            process_split: kinematic.is_some() && crate::hot::axes_uncoupled(process_cov),
         }
+    }
+
+    /// The structure after `Q` changed to `process_cov`.
+    fn with_process_cov<const S: usize>(mut self, process_cov: &SMatrix<T, S, S>) -> Self {
+        self.process_split =
+            self.kinematic.is_some() && crate::hot::axes_uncoupled(process_cov);
+        self
     }
 
     /// The structure after `R` changed to `obs_cov`.
@@ -97,15 +110,16 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         check_finite(&observation, "observation C")?;
         check_positive_definite(&obs_cov, "measurement covariance R")?;
         let obs_cov = symmetrise(&obs_cov);
+        let process_cov = symmetrise(&process_cov);
         let structure = Structure::new(
             detect_selection(&observation),
             detect_kinematic(&transition),
-            S,
             &obs_cov,
+            &process_cov,
         );
         Ok(Self {
             transition,
-            process_cov: symmetrise(&process_cov),
+            process_cov,
             observation,
             obs_cov,
             structure,
@@ -162,16 +176,17 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
     pub fn with_dynamics(&self, d: &Discretisation<T, S>) -> Result<Self> {
         check_finite(&d.transition, "transition T")?;
         check_covariance(&d.process_cov, "process covariance Q")?;
+        let process_cov = symmetrise(&d.process_cov);
         Ok(Self {
             transition: d.transition,
-            process_cov: symmetrise(&d.process_cov),
+            process_cov,
             observation: self.observation,
             obs_cov: self.obs_cov,
             structure: Structure::new(
                 self.structure.selection,
                 detect_kinematic(&d.transition),
-                S,
                 &self.obs_cov,
+                &process_cov,
             ),
         })
     }
@@ -203,7 +218,10 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         let mut out = self.clone();
         out.process_cov *= q_scale;
         out.obs_cov *= r_scale;
-        out.structure = out.structure.with_obs_cov(&out.obs_cov);
+        out.structure = out
+            .structure
+            .with_obs_cov(&out.obs_cov)
+            .with_process_cov(&out.process_cov);
         Ok(out)
     }
 
@@ -244,6 +262,7 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         let scaled = source.process_cov * scale;
         check_finite(&scaled, "scaled process covariance Q")?;
         self.process_cov = scaled;
+        self.structure = self.structure.with_process_cov(&self.process_cov);
         Ok(())
     }
 
@@ -369,7 +388,7 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
     /// dense path (for benchmarks and tests of the fast paths).
     #[must_use]
     pub fn without_structure(mut self) -> Self {
-        self.structure = Structure::new(None, None, S, &self.obs_cov);
+        self.structure = Structure::new(None, None, &self.obs_cov, &self.process_cov);
         self
     }
 
@@ -378,17 +397,28 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
     /// off-diagonal entries exactly zero). It does so at a step whose prior covariance has
     /// no cross-axis entry (all exactly zero: the paper's model from a diagonal-block
     /// prior keeps them so), with the same numbers bit for bit (issue 14;
-    /// `tests/hot_axes.rs`).
+    /// `tests/hot_axes.rs`). The prediction splits likewise (every covariance form) when
+    /// `T` is kinematic and `Q` has no cross-axis entry: [`Self::process_separable`].
     pub fn axes_separable(&self) -> bool {
         self.structure.axes_split
     }
 
-    /// The same model with the per-axis update switched off, so that the filter takes the
+    /// Whether the prediction may split into `S / 2` independent two-state predictions
+    /// (position `x` and velocity `S / 2 + x` of each axis): `T = [[I, a I], [0, b I]]`
+    /// and `Q`'s cross-axis entries exactly zero (the paper's `Q`, each block a multiple
+    /// of `I`). It does so from a state without cross-axis covariance, bit for bit the
+    /// joint kinematic prediction (issue 14; `tests/hot_axes.rs`).
+    pub fn process_separable(&self) -> bool {
+        self.structure.process_split
+    }
+
+    /// The same model with the per-axis update and prediction switched off, so that the filter takes the
     /// joint structured path it takes for a coupled prior (for benchmarks and tests of
     /// the per-axis path; the results are the same bit for bit).
     #[must_use]
     pub fn without_axis_split(mut self) -> Self {
         self.structure.axes_split = false;
+        self.structure.process_split = false;
         self
     }
 

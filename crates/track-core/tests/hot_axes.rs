@@ -1,4 +1,5 @@
-//! Issue 14: the axis-separable default update (`src/hot.rs`, `update_axes`). With the
+//! Issue 14: the axis-separable default update and prediction (`src/hot.rs`,
+//! `update_axes`, `predict_axes`). With the
 //! paper's radar `C = [I 0]`, a diagonal `R` and a prior covariance whose cross-axis
 //! entries are exactly zero, the default (`Joseph`) update runs as `M` independent
 //! two-state updates, one per axis.
@@ -16,8 +17,10 @@
 //!   (`TOL`; measured worst over 2000 seeds 1.2e-14 relative for 4x2, 6e-15 for 6x3,
 //!   2.3e-14 in the coupled cases).
 //!
-//! Coupled cases (an `R` with an off-diagonal term; a prior with one cross-axis term) are
-//! not separable, take the joint path and still match the dense oracle.
+//! The prediction splits likewise (`predict_axes`, a `Q` without cross-axis entries), bit
+//! for bit the joint kinematic prediction. Coupled cases (an `R` with an off-diagonal
+//! term; a `Q` or a prior with one cross-axis term) are not separable, take the joint
+//! path and still match the dense oracle.
 //!
 //! Negative control: the per-axis path reads only the within-axis entries, so forced
 //! onto a coupled prior it computes what it computes on that prior with its cross-axis
@@ -76,7 +79,25 @@ fn model<const S: usize, const M: usize>(
     let m = LinearGaussian::from_matrices(t, q, position_observation().unwrap(), r).unwrap();
     assert!(m.observation_is_selection() && m.transition_is_kinematic());
     assert_eq!(m.axes_separable(), r_coupling == 0.0);
+    assert!(m.process_separable());
     m
+}
+
+/// [`model`] with `Q + c u uᵀ`, `u = e_0 + e_1` (the first two positions' noise
+/// correlated, `c` a tenth of `Q_00`): the prediction is not separable.
+fn model_coupled_q<const S: usize, const M: usize>(
+    rng: &mut ChaCha8Rng,
+) -> LinearGaussian<f64, S, M> {
+    let m = model::<S, M>(rng, 0.0);
+    let mut q = *m.process_cov();
+    let c = 0.1 * q[(0, 0)];
+    for (a, b) in [(0, 0), (1, 1), (0, 1), (1, 0)] {
+        q[(a, b)] += c;
+    }
+    let out = LinearGaussian::from_matrices(*m.transition(), q, *m.observation(), *m.obs_cov())
+        .unwrap();
+    assert!(out.axes_separable() && !out.process_separable());
+    out
 }
 
 /// A random prior with a 2x2 covariance per axis; with `cross`, the entries `(i, j)` and
@@ -184,6 +205,7 @@ fn separable_track<const S: usize, const M: usize>(seed: u64) -> f64 {
     for f in &fixes {
         let predicted = fast.predict(&x);
         assert!(cross_axis_zero::<S, M>(&predicted.cov), "premise: exact zeros stay zeros");
+        assert_eq!(predicted, joint.predict(&x), "per axis against the joint prediction");
         let u = fast.step(&x, f).unwrap();
         assert_eq!(u, joint.step(&x, f).unwrap(), "per axis against the joint path");
         assert_eq!(fast.step_lean(&x, f).unwrap(), u.posterior);
@@ -196,8 +218,8 @@ fn separable_track<const S: usize, const M: usize>(seed: u64) -> f64 {
     worst
 }
 
-/// A 12-step track of a coupled case (`r_coupling` in `R`, or a prior with the cross
-/// term `cross`): the model or the prior is not separable, and the default filter matches
+/// A 12-step track of a coupled case (`r_coupling` in `R`, a `Q` with a cross-axis term
+/// for `r_coupling = NaN`, or a prior with the cross term `cross`): the model or the prior is not separable, and the default filter matches
 /// the dense path; returns the worst relative difference. With `drop_cross`, the side
 /// under test is updated from the prior with its cross-axis terms dropped (what the
 /// per-axis path forced onto the coupled prior computes): the negative control.
@@ -208,7 +230,11 @@ fn coupled_track<const S: usize, const M: usize>(
     drop_cross: bool,
 ) -> f64 {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let m = model::<S, M>(&mut rng, r_coupling);
+    let m = if r_coupling.is_nan() {
+        model_coupled_q::<S, M>(&mut rng)
+    } else {
+        model::<S, M>(&mut rng, r_coupling)
+    };
     let dense_model = m.clone().without_structure();
     let (fast, dense) = (KalmanFilter::new(&m), KalmanFilter::new(&dense_model));
     let mut x = prior::<S, M>(&mut rng, cross);
@@ -270,6 +296,14 @@ proptest! {
         prop_assert!(coupled_track::<6, 3>(seed, 1e-3, None, false) <= TOL);
     }
 
+    /// A `Q` with a cross-axis term: the joint prediction (and then the joint update), the
+    /// dense path's numbers.
+    #[test]
+    fn coupled_q_takes_the_joint_path(seed in any::<u64>()) {
+        prop_assert!(coupled_track::<4, 2>(seed, f64::NAN, None, false) <= TOL);
+        prop_assert!(coupled_track::<6, 3>(seed, f64::NAN, None, false) <= TOL);
+    }
+
     /// A prior with one cross-axis term: the joint path, the dense path's numbers.
     #[test]
     fn coupled_prior_takes_the_joint_path(seed in any::<u64>(), which in 0usize..4) {
@@ -299,7 +333,7 @@ fn per_axis_on_a_coupled_prior_is_caught() {
     assert!(least > 1e3 * TOL, "the control is weak: {least:e}");
 }
 
-/// The premise of the detection: `R` exactly diagonal; one off-diagonal entry of 1e-300
+/// The premises of the detection: `R` exactly diagonal; one off-diagonal entry of 1e-300
 /// (not a zero) switches it off, and so do the in-place setters and scalings that change
 /// `R` (the per-axis path follows every change of `R`).
 #[test]
@@ -320,4 +354,15 @@ fn separability_follows_r() {
     assert!(!again.axes_separable());
     assert!(m.with_noise_scales(3.0, 4.0).unwrap().axes_separable());
     assert!(!m.clone().without_structure().axes_separable());
+    // And the prediction's premise follows `Q`.
+    let q_coupled = model_coupled_q::<4, 2>(&mut rng);
+    let mut mq = m.clone();
+    assert!(mq.process_separable());
+    mq.set_process_cov_scaled(&q_coupled, 1.0).unwrap();
+    assert!(!mq.process_separable());
+    mq.set_process_cov_scaled(&m, 2.0).unwrap();
+    assert!(mq.process_separable());
+    assert!(m.with_noise_scales(0.0, 1.0).unwrap().process_separable());
+    let without = m.clone().without_axis_split();
+    assert!(!without.process_separable() && !without.axes_separable());
 }
