@@ -454,8 +454,15 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// As [`KalmanFilter::update`].
     #[inline]
     pub fn step(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
-        let predicted = self.predict(state);
-        self.update(&predicted, fix)
+        let (predicted, split) = predict_split(self.model, state);
+        update_scored::<T, S, M, true>(
+            self.model,
+            self.covariance_update,
+            &predicted,
+            fix,
+            None,
+            split,
+        )
     }
 
     /// [`KalmanFilter::update`] returning only the posterior: the log-likelihood term
@@ -468,7 +475,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// As [`KalmanFilter::update`].
     #[inline]
     pub fn update_lean(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
-        update_scored::<T, S, M, false>(self.model, self.covariance_update, prior, fix, None)
+        update_scored::<T, S, M, false>(self.model, self.covariance_update, prior, fix, None, false)
             .map(|u| u.posterior)
     }
 
@@ -481,8 +488,16 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// As [`KalmanFilter::update`].
     #[inline]
     pub fn step_lean(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
-        let predicted = self.predict(state);
-        self.update_lean(&predicted, fix)
+        let (predicted, split) = predict_split(self.model, state);
+        update_scored::<T, S, M, false>(
+            self.model,
+            self.covariance_update,
+            &predicted,
+            fix,
+            None,
+            split,
+        )
+        .map(|u| u.posterior)
     }
 
     /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
@@ -558,11 +573,18 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
     for (i, fix) in fixes.iter().enumerate() {
         let k = i + 1;
         let model = models.at(k);
-        let mut predicted = predict_for(model, covariance_update, &state);
+        let (mut predicted, split) = predict_split(model, &state);
         if let Some(b) = models.input(k) {
             predicted.mean += b;
         }
-        let u = update(model, covariance_update, &predicted, fix, Some(k))?;
+        let u = update_scored::<T, S, M, true>(
+            model,
+            covariance_update,
+            &predicted,
+            fix,
+            Some(k),
+            split,
+        )?;
         total += u.log_likelihood;
         out.predicted.push(predicted);
         out.filtered.push(u.posterior);
@@ -584,7 +606,31 @@ pub(crate) fn predict_for<T: Real, const S: usize, const M: usize>(
     _form: CovarianceUpdate,
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
-    predict(model, state)
+    predict_split(model, state).0
+}
+
+/// [`predict`], per axis when the model's `Q` and the state have no cross-axis
+/// covariance (`crate::hot::predict_axes`, bit for bit the joint kinematic prediction),
+/// with whether it was (then the predicted covariance has none either, and the update
+/// need not test it again).
+#[inline(always)]
+pub(crate) fn predict_split<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    state: &Gaussian<T, S>,
+) -> (Gaussian<T, S>, bool) {
+    if let Some((a, b)) = model.structure.kinematic
+        && model.structure.process_split
+        && crate::hot::axes_uncoupled(&state.cov)
+    {
+        let q = model.process_cov();
+        let predicted = if b == T::one() {
+            crate::hot::predict_axes::<T, S, true>(q, state, a, b)
+        } else {
+            crate::hot::predict_axes::<T, S, false>(q, state, a, b)
+        };
+        return (predicted, true);
+    }
+    (predict(model, state), false)
 }
 
 /// `x_{k|k-1}` from `x_{k-1|k-1}` under `model`.
@@ -594,18 +640,6 @@ pub(crate) fn predict<T: Real, const S: usize, const M: usize>(
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
     match model.structure.kinematic {
-        // Issue 14: a `Q` and a state without cross-axis covariance predict per axis, bit
-        // for bit the joint branches below (`crate::hot::predict_axes`).
-        Some((a, b))
-            if model.structure.process_split && crate::hot::axes_uncoupled(&state.cov) =>
-        {
-            let q = model.process_cov();
-            if b == T::one() {
-                crate::hot::predict_axes::<T, S, true>(q, state, a, b)
-            } else {
-                crate::hot::predict_axes::<T, S, false>(q, state, a, b)
-            }
-        }
         // `b = 1` (uniform motion, `g = 0`): the same arithmetic without the products by
         // `b`, which are exact there (`1 x = x`), so bit for bit the general branch's
         // result (issue 14: like the hand-written `predict_cv`, which assumes it).
@@ -752,11 +786,12 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    update_scored::<T, S, M, true>(model, form, prior, fix, step)
+    update_scored::<T, S, M, true>(model, form, prior, fix, step, false)
 }
 
 /// The update; with `SCORE = false` the log-likelihood term is left at zero (its
-/// logarithm skipped). The overflow check is the same either way: the term is finite
+/// logarithm skipped). `uncoupled`: the caller knows that `prior.cov` has no cross-axis
+/// entry (it came from [`predict_split`]'s per-axis prediction), so it is not tested again. The overflow check is the same either way: the term is finite
 /// exactly when the NIS and the factor's diagonal are (`ln det S` of a finite positive
 /// diagonal is finite), which [`score_or_overflow`] tests without the logarithm.
 #[inline(always)]
@@ -766,6 +801,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     prior: &Gaussian<T, S>,
     fix: &Fix<T, M>,
     step: Option<usize>,
+    uncoupled: bool,
 ) -> Result<Update<T, S, M>> {
     if let Some(i) = fix.first_non_finite() {
         return Err(Error::NonFinite {
@@ -790,7 +826,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     }
     if form == CovarianceUpdate::Joseph
         && model.structure.axes_split
-        && crate::hot::axes_uncoupled(&prior.cov)
+        && (uncoupled || crate::hot::axes_uncoupled(&prior.cov))
     {
         // Issue 14: the paper's radar with a diagonal `R` on a prior without cross-axis
         // covariance is `M` independent two-state problems, computed as such with the
