@@ -64,7 +64,7 @@ fn main() {
     assert!(structured.axes_separable() && !joint.axes_separable() && !coupled.axes_separable());
     let t = *structured.transition();
     let c = *structured.observation();
-    let hand = Model {
+    let hand_model = Model {
         T: t,
         Tt: t.transpose(),
         Q: *structured.process_cov(),
@@ -122,38 +122,9 @@ fn main() {
         // The fixes alone (their generation grows with `steps` too): subtracted from a
         // side's count, the net instructions of its steps.
         "setup" => black_box(&zs).iter().map(|z| z.sum()).sum::<f64>() + fixes.len() as f64,
-        "hand_joseph" | "hand_struct_cv" => {
-            let m = black_box(&hand);
-            let (mut x, mut p) = (prior.mean, prior.cov);
-            for z in black_box(&zs) {
-                let ok = if side == "hand_joseph" {
-                    hand_kf::step_joseph(m, &mut x, &mut p, z)
-                } else {
-                    hand_kf::step_struct_cv(m, 1.0, &mut x, &mut p, z)
-                };
-                assert!(ok);
-            }
-            x.sum() + p.sum()
-        }
-        "lib_general_step" | "lib_paper_step" => {
-            let kf = KalmanFilter::new(black_box(model(side))).with_covariance_update(form);
-            let mut state = prior;
-            let mut ll = 0.0;
-            for fix in black_box(&fixes) {
-                let u = kf.step(&state, fix).unwrap();
-                ll += u.log_likelihood;
-                state = u.posterior;
-            }
-            state.mean.sum() + state.cov.sum() + ll
-        }
-        "lib_general_lean" | "lib_paper_lean" => {
-            let kf = KalmanFilter::new(black_box(model(side))).with_covariance_update(form);
-            let mut state = prior;
-            for fix in black_box(&fixes) {
-                state = kf.step_lean(&state, fix).unwrap();
-            }
-            state.mean.sum() + state.cov.sum()
-        }
+        "hand_joseph" | "hand_struct_cv" => hand(side == "hand_joseph", &hand_model, &prior, &zs),
+        "lib_general_step" | "lib_paper_step" => lib_step(model(side), form, &prior, &fixes),
+        "lib_general_lean" | "lib_paper_lean" => lib_lean(model(side), form, &prior, &fixes),
         "sqrt_general_step" | "sqrt_paper_step" => {
             let f = SquareRootFilter::new(black_box(model(side))).unwrap();
             let mut state = SqrtGaussian::from_gaussian(&prior).unwrap();
@@ -181,6 +152,59 @@ fn main() {
         }
     };
     println!("{side} {steps} {out:.6e}");
+}
+
+// Each side's loop in a function of its own, out of line (issue 14, session of the
+// axis-separable step): inlined into `main` together, every side's code depended on what
+// the others inlined (the joint paper step counted 536 to 694 instructions in binaries
+// that differed only in other sides and paths).
+
+#[inline(never)]
+fn hand(joseph: bool, m: &Model, prior: &Gaussian<f64, 4>, zs: &[V2]) -> f64 {
+    let m = black_box(m);
+    let (mut x, mut p) = (prior.mean, prior.cov);
+    for z in black_box(zs) {
+        let ok = if joseph {
+            hand_kf::step_joseph(m, &mut x, &mut p, z)
+        } else {
+            hand_kf::step_struct_cv(m, 1.0, &mut x, &mut p, z)
+        };
+        assert!(ok);
+    }
+    x.sum() + p.sum()
+}
+
+#[inline(never)]
+fn lib_step(
+    model: &LinearGaussian<f64, 4, 2>,
+    form: CovarianceUpdate,
+    prior: &Gaussian<f64, 4>,
+    fixes: &[Fix<f64, 2>],
+) -> f64 {
+    let kf = KalmanFilter::new(black_box(model)).with_covariance_update(form);
+    let mut state = *prior;
+    let mut ll = 0.0;
+    for fix in black_box(fixes) {
+        let u = kf.step(&state, fix).unwrap();
+        ll += u.log_likelihood;
+        state = u.posterior;
+    }
+    state.mean.sum() + state.cov.sum() + ll
+}
+
+#[inline(never)]
+fn lib_lean(
+    model: &LinearGaussian<f64, 4, 2>,
+    form: CovarianceUpdate,
+    prior: &Gaussian<f64, 4>,
+    fixes: &[Fix<f64, 2>],
+) -> f64 {
+    let kf = KalmanFilter::new(black_box(model)).with_covariance_update(form);
+    let mut state = *prior;
+    for fix in black_box(fixes) {
+        state = kf.step_lean(&state, fix).unwrap();
+    }
+    state.mean.sum() + state.cov.sum()
 }
 
 /// Issue 17's sides: `steps` times one step from the same state (as the criterion bench).

@@ -22,6 +22,14 @@
 //!   baseline's own form, so the like-for-like step; with the kinematic prediction's
 //!   `b = 1` branch, 372 instructions per lean step against `step_struct_cv`'s 375 in the
 //!   same binary (`docs/benchmarks.md`, "The structured short-form step").
+//! - [`predict_axes`] and [`update_axes`] (issue 14, the axis-separable step): the
+//!   default (`Joseph`) step for `C = [I 0]`, a diagonal `R`, a kinematic `T` with a `Q`
+//!   without cross-axis entries, from a state without cross-axis covariance, as `S / 2`
+//!   two-state steps with the joint path's arithmetic on each axis (so its numbers, bit
+//!   for bit): a lean paper step of 381.5 instructions against the joint path's 666.5 in
+//!   the same binary (0.57x; 375.5 against 676.5 in another), `step_struct_cv` 329.5
+//!   there (1.16x; 1.003x against 374.5 in the other): `docs/benchmarks.md`, "The
+//!   axis-separable step".
 //! - [`sin_cos_small`] and [`atan2_small`]: the trigonometry of the UKF's sigma points on
 //!   a range-bearing radar (issue 17), where libm's calls were 60 % of the step: the UKF
 //!   step 4097 -> 2333 instructions, 2.72x the general linear step (target 3x).
@@ -287,8 +295,8 @@ pub(crate) fn axes_uncoupled<T: Real, const S: usize>(p: &SMatrix<T, S, S>) -> b
 /// the joint prediction's arithmetic on the axis, so its result bit for bit: its
 /// cross-axis entries are `0 + a (0 + 0 + a 0) + 0 = 0` there (tested in
 /// `tests/hot_axes.rs`). `UNIT` (only for `b = 1`) skips the products by `b`, as there.
-/// Why it exists: the joint prediction forms the `S (S + 1) / 2 - S / 2 · 3` cross-axis
-/// zeros of the upper triangle too (4 of 10 for the 4x2 model); measured in
+/// Why it exists: the joint prediction forms the cross-axis zeros of the upper triangle
+/// too (4 of its 10 entries for the 4x2 model); measured with [`update_axes`] in
 /// `docs/benchmarks.md`, "The axis-separable step".
 #[inline(always)]
 pub(crate) fn predict_axes<T: Real, const S: usize, const UNIT: bool>(
@@ -346,9 +354,9 @@ pub(crate) fn predict_axes<T: Real, const S: usize, const UNIT: bool>(
 /// path (bit for bit) and the general dense path (to rounding).
 ///
 /// Why it exists: the joint update forms `M x M` blocks whose off-diagonal entries are
-/// zeros here; per axis, a lean paper step (4x2) is
-/// `docs/benchmarks.md`'s "The axis-separable step" instructions against the joint
-/// path's.
+/// zeros here; per axis (with [`predict_axes`]), a lean paper step (4x2) is 381.5
+/// instructions against the joint path's 666.5 in the same binary
+/// (`docs/benchmarks.md`, "The axis-separable step").
 #[inline(always)]
 pub(crate) fn update_axes<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
