@@ -617,10 +617,14 @@ mod axes_tests {
                 update_axes::<f64, 4, 2, true>(&model, &dropped, &fix, n, None).unwrap();
             assert_eq!(forced, on_dropped);
             // ... which is what the default filter computes on the dropped prior.
-            let default = crate::KalmanFilter::new(&model).update(&dropped, &fix).unwrap();
+            let default = crate::KalmanFilter::new(&model)
+                .update(&dropped, &fix)
+                .unwrap();
             assert_eq!(forced, default);
             // and not what it computes on the coupled prior.
-            let coupled = crate::KalmanFilter::new(&model).update(&prior, &fix).unwrap();
+            let coupled = crate::KalmanFilter::new(&model)
+                .update(&prior, &fix)
+                .unwrap();
             assert!((forced.posterior.cov - coupled.posterior.cov).amax() > 1.0);
         }
     }

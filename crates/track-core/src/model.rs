@@ -60,8 +60,8 @@ impl<T: Real, const M: usize> Structure<T, M> {
         obs_cov: &SMatrix<T, M, M>,
         process_cov: &SMatrix<T, S, S>,
     ) -> Self {
-        let positions = S == 2 * M
-            && selection.is_some_and(|sel| sel.iter().enumerate().all(|(i, &j)| i == j));
+        let positions =
+            S == 2 * M && selection.is_some_and(|sel| sel.iter().enumerate().all(|(i, &j)| i == j));
         Self {
             selection,
             kinematic,
@@ -73,8 +73,7 @@ impl<T: Real, const M: usize> Structure<T, M> {
 
     /// The structure after `Q` changed to `process_cov`.
     fn with_process_cov<const S: usize>(mut self, process_cov: &SMatrix<T, S, S>) -> Self {
-        self.process_split =
-            self.kinematic.is_some() && crate::hot::axes_uncoupled(process_cov);
+        self.process_split = self.kinematic.is_some() && crate::hot::axes_uncoupled(process_cov);
         self
     }
 

@@ -94,8 +94,8 @@ fn model_coupled_q<const S: usize, const M: usize>(
     for (a, b) in [(0, 0), (1, 1), (0, 1), (1, 0)] {
         q[(a, b)] += c;
     }
-    let out = LinearGaussian::from_matrices(*m.transition(), q, *m.observation(), *m.obs_cov())
-        .unwrap();
+    let out =
+        LinearGaussian::from_matrices(*m.transition(), q, *m.observation(), *m.obs_cov()).unwrap();
     assert!(out.axes_separable() && !out.process_separable());
     out
 }
@@ -204,17 +204,31 @@ fn separable_track<const S: usize, const M: usize>(seed: u64) -> f64 {
     let mut worst = 0f64;
     for f in &fixes {
         let predicted = fast.predict(&x);
-        assert!(cross_axis_zero::<S, M>(&predicted.cov), "premise: exact zeros stay zeros");
-        assert_eq!(predicted, joint.predict(&x), "per axis against the joint prediction");
+        assert!(
+            cross_axis_zero::<S, M>(&predicted.cov),
+            "premise: exact zeros stay zeros"
+        );
+        assert_eq!(
+            predicted,
+            joint.predict(&x),
+            "per axis against the joint prediction"
+        );
         let u = fast.step(&x, f).unwrap();
-        assert_eq!(u, joint.step(&x, f).unwrap(), "per axis against the joint path");
+        assert_eq!(
+            u,
+            joint.step(&x, f).unwrap(),
+            "per axis against the joint path"
+        );
         assert_eq!(fast.step_lean(&x, f).unwrap(), u.posterior);
         assert_eq!(u.posterior.cov, u.posterior.cov.transpose());
         worst = worst.max(rel_diff(&predicted, &dense.predict(&x)));
         worst = worst.max(update_diff(&u, &dense.update(&predicted, f).unwrap()));
         x = u.posterior;
     }
-    assert_eq!(fast.filter(&x0, &fixes).unwrap(), joint.filter(&x0, &fixes).unwrap());
+    assert_eq!(
+        fast.filter(&x0, &fixes).unwrap(),
+        joint.filter(&x0, &fixes).unwrap()
+    );
     worst
 }
 
@@ -323,7 +337,10 @@ fn per_axis_on_a_coupled_prior_is_caught() {
     for seed in 0..32 {
         for cross in [(0, 1), (0, 3), (1, 2), (2, 3)] {
             let d = coupled_track::<4, 2>(seed, 0.0, Some(cross), true);
-            assert!(d > TOL, "seed {seed}, cross term {cross:?}: {d:e} not told apart");
+            assert!(
+                d > TOL,
+                "seed {seed}, cross term {cross:?}: {d:e} not told apart"
+            );
             least = least.min(d);
         }
         let d = coupled_track::<6, 3>(seed, 0.0, Some((0, 4)), true);
