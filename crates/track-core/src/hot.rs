@@ -270,7 +270,7 @@ pub(crate) fn atan2_small<T: Real>(y: T, x: T) -> T {
 #[inline(always)]
 pub(crate) fn axes_uncoupled<T: Real, const S: usize>(p: &SMatrix<T, S, S>) -> bool {
     let d = S / 2;
-    let mut ok = S % 2 == 0;
+    let mut ok = S.is_multiple_of(2);
     for j in 0..S {
         for i in 0..S {
             if d > 0 && i % d != j % d {
