@@ -454,8 +454,15 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// As [`KalmanFilter::update`].
     #[inline]
     pub fn step(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
-        let predicted = self.predict(state);
-        self.update(&predicted, fix)
+        let (predicted, split) = predict_split(self.model, state);
+        update_scored::<T, S, M, true>(
+            self.model,
+            self.covariance_update,
+            &predicted,
+            fix,
+            None,
+            split,
+        )
     }
 
     /// [`KalmanFilter::update`] returning only the posterior: the log-likelihood term
@@ -468,7 +475,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// As [`KalmanFilter::update`].
     #[inline]
     pub fn update_lean(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
-        update_scored::<T, S, M, false>(self.model, self.covariance_update, prior, fix, None)
+        update_scored::<T, S, M, false>(self.model, self.covariance_update, prior, fix, None, false)
             .map(|u| u.posterior)
     }
 
@@ -481,8 +488,16 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// As [`KalmanFilter::update`].
     #[inline]
     pub fn step_lean(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
-        let predicted = self.predict(state);
-        self.update_lean(&predicted, fix)
+        let (predicted, split) = predict_split(self.model, state);
+        update_scored::<T, S, M, false>(
+            self.model,
+            self.covariance_update,
+            &predicted,
+            fix,
+            None,
+            split,
+        )
+        .map(|u| u.posterior)
     }
 
     /// The batch filter over fixes `y_1..y_n` from the prior of `x_0`.
@@ -558,11 +573,18 @@ pub fn filter_steps<T: Real, const S: usize, const M: usize, Ms: StepModels<T, S
     for (i, fix) in fixes.iter().enumerate() {
         let k = i + 1;
         let model = models.at(k);
-        let mut predicted = predict_for(model, covariance_update, &state);
+        let (mut predicted, split) = predict_split(model, &state);
         if let Some(b) = models.input(k) {
             predicted.mean += b;
         }
-        let u = update(model, covariance_update, &predicted, fix, Some(k))?;
+        let u = update_scored::<T, S, M, true>(
+            model,
+            covariance_update,
+            &predicted,
+            fix,
+            Some(k),
+            split,
+        )?;
         total += u.log_likelihood;
         out.predicted.push(predicted);
         out.filtered.push(u.posterior);
@@ -584,7 +606,31 @@ pub(crate) fn predict_for<T: Real, const S: usize, const M: usize>(
     _form: CovarianceUpdate,
     state: &Gaussian<T, S>,
 ) -> Gaussian<T, S> {
-    predict(model, state)
+    predict_split(model, state).0
+}
+
+/// [`predict`], per axis when the model's `Q` and the state have no cross-axis
+/// covariance (`crate::hot::predict_axes`, bit for bit the joint kinematic prediction),
+/// with whether it was (then the predicted covariance has none either, and the update
+/// need not test it again).
+#[inline(always)]
+pub(crate) fn predict_split<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    state: &Gaussian<T, S>,
+) -> (Gaussian<T, S>, bool) {
+    if let Some((a, b)) = model.structure.kinematic
+        && model.structure.process_split
+        && crate::hot::axes_uncoupled(&state.cov)
+    {
+        let q = model.process_cov();
+        let predicted = if b == T::one() {
+            crate::hot::predict_axes::<T, S, true>(q, state, a, b)
+        } else {
+            crate::hot::predict_axes::<T, S, false>(q, state, a, b)
+        };
+        return (predicted, true);
+    }
+    (predict(model, state), false)
 }
 
 /// `x_{k|k-1}` from `x_{k-1|k-1}` under `model`.
@@ -740,11 +786,12 @@ pub(crate) fn update<T: Real, const S: usize, const M: usize>(
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    update_scored::<T, S, M, true>(model, form, prior, fix, step)
+    update_scored::<T, S, M, true>(model, form, prior, fix, step, false)
 }
 
 /// The update; with `SCORE = false` the log-likelihood term is left at zero (its
-/// logarithm skipped). The overflow check is the same either way: the term is finite
+/// logarithm skipped). `uncoupled`: the caller knows that `prior.cov` has no cross-axis
+/// entry (it came from [`predict_split`]'s per-axis prediction), so it is not tested again. The overflow check is the same either way: the term is finite
 /// exactly when the NIS and the factor's diagonal are (`ln det S` of a finite positive
 /// diagonal is finite), which [`score_or_overflow`] tests without the logarithm.
 #[inline(always)]
@@ -754,6 +801,7 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     prior: &Gaussian<T, S>,
     fix: &Fix<T, M>,
     step: Option<usize>,
+    uncoupled: bool,
 ) -> Result<Update<T, S, M>> {
     if let Some(i) = fix.first_non_finite() {
         return Err(Error::NonFinite {
@@ -775,6 +823,15 @@ fn update_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     }
     if form == CovarianceUpdate::SquareRoot {
         return crate::square_root::update_gaussian(model, prior, fix, step);
+    }
+    if form == CovarianceUpdate::Joseph
+        && model.structure.axes_split
+        && (uncoupled || crate::hot::axes_uncoupled(&prior.cov))
+    {
+        // Issue 14: the paper's radar with a diagonal `R` on a prior without cross-axis
+        // covariance is `M` independent two-state problems, computed as such with the
+        // arithmetic of the paths below, bit for bit (`crate::hot::update_axes`).
+        return crate::hot::update_axes::<T, S, M, SCORE>(model, prior, fix, observed, step);
     }
     if full
         && model.structure.positions
@@ -903,15 +960,37 @@ pub(crate) fn score_or_overflow<T: Real, const S: usize, const M: usize, const S
     mean: &SVector<T, S>,
     step: Option<usize>,
 ) -> Result<T> {
+    score_from_parts::<T, S, SCORE>(
+        || chol.ln_determinant(),
+        || chol.diagonal_sum(),
+        nis,
+        observed,
+        mean,
+        step,
+    )
+}
+
+/// [`score_or_overflow`] from the factor's `ln det S` and `Σ L_ii` (each computed only
+/// when the variant needs it), for a path that factors `S` without a [`SmallCholesky`]
+/// (the axis-separable update, `crate::hot::update_axes`): the same arithmetic, so the
+/// same term and the same errors when the parts are the same numbers.
+#[inline(always)]
+pub(crate) fn score_from_parts<T: Real, const S: usize, const SCORE: bool>(
+    ln_determinant: impl FnOnce() -> T,
+    diagonal_sum: impl FnOnce() -> T,
+    nis: T,
+    observed: usize,
+    mean: &SVector<T, S>,
+    step: Option<usize>,
+) -> Result<T> {
     if SCORE {
-        let log_likelihood =
-            -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
+        let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + ln_determinant() + nis) * c(0.5);
         if !(log_likelihood + mean.sum()).is_finite() {
             return Err(overflow(step));
         }
         Ok(log_likelihood)
     } else {
-        if !(nis + mean.sum() + chol.diagonal_sum()).is_finite() {
+        if !(nis + mean.sum() + diagonal_sum()).is_finite() {
             return Err(overflow(step));
         }
         Ok(T::zero())
