@@ -228,14 +228,24 @@ fn dot_from<T: Real, const S: usize, const N: usize>(
     total
 }
 
-/// `x_{k|k-1}` in factored form: `m⁻ = T m`, `L⁻ = tria([T L, Q^{1/2}])`.
+/// `x_{k|k-1}` in factored form: `m⁻ = T m`, `L⁻ = tria([T L, Q^{1/2}])`; `q_axes` the
+/// model's per-axis `Q` factor ([`process_axes_factor`]) when it has one.
 #[inline(always)]
 pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     q_sqrt: &SMatrix<T, S, S>,
     q_lower: bool,
+    q_axes: Option<&SMatrix<T, S, S>>,
     state: &SqrtGaussian<T, S>,
 ) -> SqrtGaussian<T, S> {
+    // A separable model (`q_axes`: [`process_axes_factor`]) from a factor without
+    // cross-axis entries: one 2x4 array per axis (issue 14, [`predict_axes_sqrt`]).
+    if let (Some(q_axes), Some((a, b))) = (q_axes, model.structure.kinematic)
+        && model.structure.process_split
+        && factor_axes_uncoupled(&state.sqrt_cov)
+    {
+        return predict_axes_sqrt(q_axes, state, a, b);
+    }
     let tl = model.transition_times(&state.sqrt_cov);
     // The paper's transition with triangular factors (every factor the paper-structure
     // update returns, a Cholesky `Q^{1/2}`): the reflections over the array's non-zero
@@ -418,6 +428,11 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
         });
         return Ok((*prior, u));
     }
+    // The paper's radar with a diagonal `R` on a factor without cross-axis entries:
+    // one scalar update per axis (issue 14, [`update_axes_sqrt`]).
+    if model.structure.axes_split && factor_axes_uncoupled(&prior.sqrt_cov) {
+        return update_axes_sqrt::<T, S, M, SCORE>(r_sqrt, prior, fix, observed, step);
+    }
     let (a11, cl, innovation) = pre_array_top(model, r_sqrt, prior, fix, full, step)?;
     // The paper's structure (`C = [I 0]`) with a lower-triangular prior factor (every
     // predicted one is) takes the reduced array; anything else the full one. Both give
@@ -506,6 +521,255 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
             mean,
             cov: if lower { gram_lower(&a22) } else { gram(&a22) },
         },
+        innovation,
+        innovation_cov,
+        nis,
+        log_likelihood,
+        observed,
+    };
+    Ok((posterior, Some(u)))
+}
+
+/// The per-axis lower factor of `Q` when the model's prediction splits by axis
+/// (`LinearGaussian::process_separable`: `T` kinematic, `Q` without cross-axis entries):
+/// the `S x S` matrix whose only entries are, per axis `x` (position `x`, velocity
+/// `v = S / 2 + x`), the 2x2 Cholesky factor `[[q_p, 0], [q_b, q_v]]` of
+/// `[[Q_xx, Q_xv], [Q_vx, Q_vv]]` (`q_p = √Q_xx`, `q_b = Q_xv / q_p`,
+/// `q_v = √(Q_vv - q_b²)`, a semi-definite block's factor with `q_p = 0` or `q_v = 0`).
+/// Lower triangular with a non-negative diagonal and `F Fᵀ = Q`, so it is `Q`'s
+/// Cholesky factor up to rounding; computed once per model. `None` when the model is
+/// not separable or a block is not a finite positive semi-definite 2x2 matrix.
+pub(crate) fn process_axes_factor<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+) -> Option<SMatrix<T, S, S>> {
+    if !model.structure.process_split {
+        return None;
+    }
+    axes_lower_factor(model.process_cov())
+}
+
+/// The per-axis lower factor of a covariance `q` without cross-axis entries (checked by
+/// the caller, `crate::hot::axes_uncoupled`): per axis the 2x2 Cholesky factor of its
+/// block, as [`process_axes_factor`] describes; `None` for an odd `S` or a block that is
+/// not a finite positive semi-definite 2x2 matrix.
+pub(crate) fn axes_lower_factor<T: Real, const S: usize>(
+    q: &SMatrix<T, S, S>,
+) -> Option<SMatrix<T, S, S>> {
+    if !S.is_multiple_of(2) {
+        return None;
+    }
+    let d = S / 2;
+    let mut f = SMatrix::<T, S, S>::zeros();
+    for x in 0..d {
+        let v = d + x;
+        let (pp, pv, vv) = (q[(x, x)], q[(v, x)], q[(v, v)]);
+        if !(pp.is_finite() && pv.is_finite() && vv.is_finite()) || pp < T::zero() {
+            return None;
+        }
+        let qp = pp.sqrt();
+        let qb = if qp > T::zero() {
+            pv / qp
+        } else if pv == T::zero() {
+            T::zero()
+        } else {
+            return None;
+        };
+        let rest = vv - qb * qb;
+        if rest < -(vv.abs() * c::<T>(1e-12)) {
+            // Not semi-definite beyond rounding.
+            return None;
+        }
+        // A semi-definite block leaves a rounding-sized negative remainder.
+        let qv = if rest > T::zero() { rest.sqrt() } else { T::zero() };
+        f[(x, x)] = qp;
+        f[(v, x)] = qb;
+        f[(v, v)] = qv;
+    }
+    Some(f)
+}
+
+/// Whether a factor has the per-axis pattern: for an even `S`, every entry exactly
+/// zero except, per axis `x` (velocity `v = S / 2 + x`), `(x, x)`, `(v, x)` and
+/// `(v, v)` (lower triangular, without cross-axis entries). The per-step test of
+/// [`predict_axes_sqrt`] and [`update_axes_sqrt`], the factor's counterpart of
+/// `crate::hot::axes_uncoupled` (non-short-circuiting, so LLVM compares all entries at
+/// once).
+#[inline(always)]
+pub(crate) fn factor_axes_uncoupled<T: Real, const S: usize>(l: &SMatrix<T, S, S>) -> bool {
+    let d = S / 2;
+    let mut ok = S.is_multiple_of(2);
+    for j in 0..S {
+        for i in 0..S {
+            let kept = i == j || (j < d && i == j + d);
+            if !kept {
+                ok &= l[(i, j)] == T::zero();
+            }
+        }
+    }
+    ok
+}
+
+/// The square-root prediction `L⁻ = tria([T L, Q^{1/2}])` of a factor with the per-axis
+/// pattern ([`factor_axes_uncoupled`]) under `T = [[I, a I], [0, b I]]` and the per-axis
+/// `Q^{1/2}` of [`process_axes_factor`]: per axis, with `L_x = [[l_p, 0], [l_b, l_v]]`
+/// and `Q_x^{1/2} = [[q_p, 0], [q_b, q_v]]`, the 2x4 pre-array
+///
+/// ```text
+/// [F L_x, Q_x^{1/2}] = [[l_p + a l_b, a l_v, q_p, 0], [b l_b, b l_v, q_b, q_v]]
+/// ```
+///
+/// lower-triangularised by one Householder reflection of its first row (as
+/// [`compress`]: `v = x - α e_0`, `α = -sign(x_0) ‖x‖`, the second row's dot with `x`
+/// taken before the square root) and the norm of the second row's remainder: two square
+/// roots per axis, the axes' chains independent. The diagonal comes out non-negative
+/// (the sign flip of [`compress`]), the cross-axis entries exactly zero; `L⁻ L⁻ᵀ` is the
+/// joint prediction's to rounding (`tests/square_root_axes.rs`). The mean is
+/// [`predict_sqrt`]'s kinematic mean.
+#[inline(always)]
+pub(crate) fn predict_axes_sqrt<T: Real, const S: usize>(
+    q_axes: &SMatrix<T, S, S>,
+    state: &SqrtGaussian<T, S>,
+    a: T,
+    b: T,
+) -> SqrtGaussian<T, S> {
+    let d = S / 2;
+    let l = &state.sqrt_cov;
+    let m = &state.mean;
+    let mut mean = *m;
+    let mut out = SMatrix::<T, S, S>::zeros();
+    for x in 0..d {
+        let v = d + x;
+        mean[x] = m[x] + a * m[v];
+        mean[v] = b * m[v];
+        let (lp, lb, lv) = (l[(x, x)], l[(v, x)], l[(v, v)]);
+        let (qp, qb, qv) = (q_axes[(x, x)], q_axes[(v, x)], q_axes[(v, v)]);
+        // Row 0 = (x0, x1, qp, 0), row 1 = (y0, y1, qb, qv).
+        let x0 = lp + a * lb;
+        let x1 = a * lv;
+        let y0 = b * lb;
+        let y1 = b * lv;
+        let sigma = x0 * x0 + x1 * x1 + qp * qp;
+        let dot = y0 * x0 + y1 * x1 + qb * qp;
+        let norm = sigma.sqrt();
+        let alpha = if x0 > T::zero() { -norm } else { norm };
+        let denom = sigma + x0.abs() * norm;
+        let (mut z0, mut z1, mut z2) = (y0, y1, qb);
+        if denom > T::zero() {
+            let w = (dot - alpha * y0) / denom;
+            z0 -= w * (x0 - alpha);
+            z1 -= w * x1;
+            z2 -= w * qp;
+        }
+        out[(x, x)] = norm;
+        out[(v, x)] = if alpha < T::zero() { -z0 } else { z0 };
+        out[(v, v)] = (z1 * z1 + z2 * z2 + qv * qv).sqrt();
+    }
+    SqrtGaussian {
+        mean,
+        sqrt_cov: out,
+    }
+}
+
+/// The square-root update for the paper's radar `C = [I 0]` with a diagonal `R`
+/// (`LinearGaussian::axes_separable`) of a prior factor with the per-axis pattern
+/// ([`factor_axes_uncoupled`]); the fix finite with `observed > 0` components (checked
+/// by the caller). Per observed axis `x`, with `L_x = [[a, 0], [b, c]]` and
+/// `σ = R_xx^{1/2}` (`r_sqrt`'s diagonal), the array `[[σ, a, 0], [0, a, 0], [0, b, c]]`
+/// lower-triangularised by one reflection of its first row:
+///
+/// ```text
+/// s = √(σ² + a²)                 (S_x^{1/2}: S_x = a² + R_xx)
+/// K̄ = (a², a b) / s,             w = ν_x / s,   m' = m + K̄ w
+/// L⁺_x = [[a σ / s, 0], [b σ / s, c]]
+/// ```
+///
+/// (`P⁺ = P - K̄ K̄ᵀ`: `a² σ² / s²`, `a b σ² / s²`, `c² + b² σ² / s²`); NIS `Σ w²`,
+/// `ln det S = 2 ln Π s`. A lost axis is not updated (its row `[e_x, 0]` of the joint
+/// array, which the reflections leave as it is: `s = 1`, `w = 0`). The results are the
+/// joint array's ([`update_sqrt_scored`]'s other paths) to rounding
+/// (`tests/square_root_axes.rs`); the factor stays in the per-axis pattern, with the
+/// prior's diagonal signs (non-negative after a prediction).
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn update_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    r_sqrt: &SMatrix<T, M, M>,
+    prior: &SqrtGaussian<T, S>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+) -> Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)> {
+    let obs = fix.observed();
+    let mut mean = prior.mean;
+    let mut l = prior.sqrt_cov;
+    let mut innovation = SVector::<T, M>::zeros();
+    let mut s_diag = SVector::<T, M>::repeat(T::one());
+    let mut nis = T::zero();
+    for x in 0..M {
+        if !obs[x] {
+            continue;
+        }
+        let v = M + x;
+        let (a, b) = (l[(x, x)], l[(v, x)]);
+        let sigma = r_sqrt[(x, x)];
+        let s = (sigma * sigma + a * a).sqrt();
+        // Also rejects NaN.
+        if s.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "innovation covariance",
+                step,
+            });
+        }
+        let inv = T::one() / s;
+        let nu = fix.value()[x] - prior.mean[x];
+        innovation[x] = nu;
+        let w = nu * inv;
+        nis += w * w;
+        s_diag[x] = s;
+        let aw = a * w * inv;
+        mean[x] += a * aw;
+        mean[v] += b * aw;
+        let t = sigma * inv;
+        l[(x, x)] = a * t;
+        l[(v, x)] = b * t;
+    }
+    let posterior = SqrtGaussian { mean, sqrt_cov: l };
+    if !SCORE {
+        let diag: T = (0..M).map(|i| s_diag[i]).fold(T::zero(), |a, b| a + b);
+        if !(nis + mean.sum() + diag).is_finite() || !l.iter().all(|x| x.is_finite()) {
+            return Err(overflow(step));
+        }
+        return Ok((posterior, None));
+    }
+    let mut prod = T::one();
+    for i in 0..M {
+        prod *= s_diag[i];
+    }
+    let ln_det = if prod > c(1e-280) && prod < c(1e280) {
+        prod.ln()
+    } else {
+        (0..M).fold(T::zero(), |s, i| s + s_diag[i].ln())
+    };
+    let log_likelihood =
+        -(c::<T>(observed as f64 * LN_2PI) + ln_det * c::<T>(2.0) + nis) * c::<T>(0.5);
+    if !(log_likelihood + mean.sum()).is_finite() || !l.iter().all(|x| x.is_finite()) {
+        return Err(overflow(step));
+    }
+    let mut innovation_cov = SMatrix::<T, M, M>::zeros();
+    let mut cov = SMatrix::<T, S, S>::zeros();
+    for x in 0..M {
+        let v = M + x;
+        if obs[x] {
+            innovation_cov[(x, x)] = s_diag[x] * s_diag[x];
+        }
+        let (a, b, cc) = (l[(x, x)], l[(v, x)], l[(v, v)]);
+        cov[(x, x)] = a * a;
+        let xv = b * a;
+        cov[(x, v)] = xv;
+        cov[(v, x)] = xv;
+        cov[(v, v)] = b * b + cc * cc;
+    }
+    let u = Update {
+        posterior: Gaussian { mean, cov },
         innovation,
         innovation_cov,
         nis,
@@ -984,6 +1248,8 @@ pub struct SquareRootFilter<'a, T: Real, const S: usize, const M: usize> {
     noise: NoiseFactors<T, S, M>,
     /// Whether `noise.process` is lower triangular (a Cholesky factor of `Q`).
     process_lower: bool,
+    /// The per-axis factor of `Q` of a separable model ([`process_axes_factor`]).
+    process_axes: Option<SMatrix<T, S, S>>,
 }
 
 impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> {
@@ -998,6 +1264,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
             model,
             noise,
             process_lower: is_lower_triangular(&noise.process),
+            process_axes: process_axes_factor(model),
         })
     }
 
@@ -1015,7 +1282,13 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// triangular.
     #[inline]
     pub fn predict(&self, state: &SqrtGaussian<T, S>) -> SqrtGaussian<T, S> {
-        predict_sqrt(self.model, &self.noise.process, self.process_lower, state)
+        predict_sqrt(
+            self.model,
+            &self.noise.process,
+            self.process_lower,
+            self.process_axes.as_ref(),
+            state,
+        )
     }
 
     /// One measurement update of the factored prior with `fix`: the factored posterior,
@@ -1202,14 +1475,27 @@ pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: Step
     }
     crate::inputs::check_input_steps(models, fixes.len(), "control inputs (one per fix)")?;
     models.at(1).check_prior(prior)?;
+    // A prior without cross-axis covariance under a separable model: its per-axis
+    // Cholesky factor, so that the per-axis steps (issue 14) apply from the first step
+    // (an eigen square root mixes the axes at rounding); anything else `psd_sqrt`.
+    let first = models.at(1);
+    let per_axis = (first.structure.axes_split || first.structure.process_split)
+        && crate::hot::axes_uncoupled(&prior.cov);
+    let sqrt_cov = per_axis
+        .then(|| axes_lower_factor(&prior.cov))
+        .flatten()
+        .unwrap_or_else(|| psd_sqrt(&prior.cov));
     let mut state = SqrtGaussian {
         mean: prior.mean,
-        sqrt_cov: psd_sqrt(&prior.cov),
+        sqrt_cov,
     };
     let prior_sqrt = state.sqrt_cov;
     out.prior = Some(*prior);
     let mut total = T::zero();
     let mut cached: Option<(&LinearGaussian<T, S, M>, NoiseFactors<T, S, M>)> = None;
+    // The per-axis factor of `Q` (issue 14), by model address like `cached`: with shared
+    // `noise` every step's `Q` is the same, so the first model's serves.
+    let mut axes_cached: Option<(&LinearGaussian<T, S, M>, Option<SMatrix<T, S, S>>)> = None;
     for (i, fix) in fixes.iter().enumerate() {
         let k = i + 1;
         let model = models.at(k);
@@ -1224,8 +1510,17 @@ pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: Step
                 }
             },
         };
+        let q_axes = match axes_cached {
+            Some((m, f)) if noise.is_some() || std::ptr::eq(m, model) => f,
+            _ => {
+                let f = process_axes_factor(model);
+                axes_cached = Some((model, f));
+                f
+            }
+        };
         let q_lower = is_lower_triangular(&factors.process);
-        let mut predicted = predict_sqrt(model, &factors.process, q_lower, &state);
+        let mut predicted =
+            predict_sqrt(model, &factors.process, q_lower, q_axes.as_ref(), &state);
         if let Some(b) = models.input(k) {
             predicted.mean += b;
         }
@@ -1908,7 +2203,7 @@ mod tests {
         };
         let tl = model.transition_times(&state.sqrt_cov);
         assert_eq!(
-            predict_sqrt(&model, &q_sqrt, true, &state).sqrt_cov,
+            predict_sqrt(&model, &q_sqrt, true, None, &state).sqrt_cov,
             compress_kinematic(&tl, &q_sqrt)
         );
     }
