@@ -2223,3 +2223,113 @@ mod tests {
         assert!(err > 1e3 * REL, "the dropped cross term passed: {err}");
     }
 }
+
+#[cfg(test)]
+mod axes_tests {
+    //! The per-axis square-root step called directly (issue 14): the detection on every
+    //! single entry outside the pattern, the dispatch (the public step is the per-axis
+    //! function's result bit for bit on a separable factor), and the negative control of
+    //! `tests/square_root_axes.rs`: forced onto a factor with a cross-axis entry, the
+    //! per-axis arithmetic is told apart from the joint array's by more than 1e-3
+    //! relative (the least, entry `(1, 0)`'s update, 3.6e-3), 1e10 times that file's
+    //! tolerance.
+
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use crate::{ContinuousModel, SquareRootFilter};
+    use nalgebra::{Matrix4, Vector2, Vector4};
+
+    fn model() -> LinearGaussian<f64, 4, 2> {
+        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.5).unwrap(), 1.0, 5.0)
+            .unwrap()
+    }
+
+    fn separable() -> SqrtGaussian<f64, 4> {
+        let mut l = Matrix4::zeros();
+        for (x, (a, b, c)) in [(30.0, 4.0, 8.0), (25.0, -3.0, 6.0)].into_iter().enumerate() {
+            l[(x, x)] = a;
+            l[(2 + x, x)] = b;
+            l[(2 + x, 2 + x)] = c;
+        }
+        SqrtGaussian {
+            mean: Vector4::new(1.0, -2.0, 0.5, 0.3),
+            sqrt_cov: l,
+        }
+    }
+
+    fn rel(a: &Matrix4<f64>, b: &Matrix4<f64>) -> f64 {
+        (a - b).amax() / b.amax()
+    }
+
+    #[test]
+    fn every_entry_outside_the_pattern_is_tested() {
+        let l = separable().sqrt_cov;
+        assert!(factor_axes_uncoupled(&l));
+        let mut outside = 0;
+        for j in 0..4 {
+            for i in 0..4 {
+                if l[(i, j)] == 0.0 {
+                    let mut m = l;
+                    m[(i, j)] = 1e-300;
+                    assert!(!factor_axes_uncoupled(&m), "entry ({i}, {j})");
+                    outside += 1;
+                }
+            }
+        }
+        assert_eq!(outside, 10);
+        assert!(!factor_axes_uncoupled(&SMatrix::<f64, 3, 3>::identity()));
+    }
+
+    #[test]
+    fn the_public_step_takes_the_per_axis_path() {
+        let m = model();
+        let f = SquareRootFilter::new(&m).unwrap();
+        let x = separable();
+        let q_axes = process_axes_factor(&m).unwrap();
+        let (a, b) = m.structure.kinematic.unwrap();
+        let predicted = predict_axes_sqrt(&q_axes, &x, a, b);
+        assert_eq!(f.predict(&x), predicted);
+        let n = f.noise_factors().obs;
+        for fix in [
+            Fix::full(Vector2::new(3.0, -1.0)),
+            Fix::partial([None, Some(-1.0)]),
+        ] {
+            let k = fix.observed_count();
+            let direct = update_axes_sqrt::<f64, 4, 2, true>(&n, &predicted, &fix, k, None).unwrap();
+            let (post, u) = f.step(&x, &fix).unwrap();
+            assert_eq!((post, Some(u)), direct);
+        }
+        // The per-axis Q factor is Q's factor, and Q's Cholesky factor to rounding.
+        let q = m.process_cov();
+        assert!(rel(&(q_axes * q_axes.transpose()), q) < 1e-15);
+        assert!(rel(&q_axes, &q.cholesky().unwrap().l()) < 1e-15);
+    }
+
+    #[test]
+    fn per_axis_sqrt_forced_on_a_coupled_factor_is_caught() {
+        let m = model();
+        let n = NoiseFactors::of(&m).unwrap();
+        let q_axes = process_axes_factor(&m).unwrap();
+        let (a, b) = m.structure.kinematic.unwrap();
+        let fix = Fix::full(Vector2::new(3.0, -1.0));
+        for (i, j) in [(1, 0), (3, 0), (2, 1)] {
+            let mut x = separable();
+            x.sqrt_cov[(i, j)] = 0.1 * x.sqrt_cov[(i, i)];
+            assert!(!factor_axes_uncoupled(&x.sqrt_cov));
+            // Update: forced per axis against the joint array.
+            let forced = update_axes_sqrt::<f64, 4, 2, true>(&n.obs, &x, &fix, 2, None)
+                .unwrap()
+                .1
+                .unwrap();
+            let joint = update_sqrt(&m, &n.obs, &x, true, &fix, None).unwrap().1;
+            let d = rel(&forced.posterior.cov, &joint.posterior.cov);
+            assert!(d > 1e-3, "update, entry ({i}, {j}): {d:e}");
+            // Prediction: forced per axis against the joint array.
+            let fp = predict_axes_sqrt(&q_axes, &x, a, b).to_gaussian().cov;
+            let jp = predict_sqrt(&m, &n.process, false, None, &x).to_gaussian().cov;
+            let d = rel(&fp, &jp);
+            assert!(d > 1e-3, "prediction, entry ({i}, {j}): {d:e}");
+        }
+    }
+}

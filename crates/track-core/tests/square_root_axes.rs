@@ -23,7 +23,8 @@
 //! Negative controls: a per-axis update that forgets to scale `L[v, p]` by `σ / s`
 //! (the obvious slip) fails the `TOL` check against the dense oracle on every track;
 //! the per-axis path forced onto a coupled factor (`src/square_root.rs`'s unit test
-//! `per_axis_sqrt_forced_on_a_coupled_factor_is_caught`) is told apart by 1e-2 relative.
+//! `per_axis_sqrt_forced_on_a_coupled_factor_is_caught`) is told apart by more than 1e-3 relative
+//! (1e10 times `TOL`).
 //! Power: 128 cases per property, each a 12-step track; the wrong variants miss `TOL` by
 //! ten orders of magnitude, so a single track catches them.
 
