@@ -17,7 +17,8 @@
 //! short form); `{lib,sqrt}_paper_{step,lean}_joint` (the paper's model with the
 //! axis-separable path off, `LinearGaussian::without_axis_split`: the joint structured
 //! path) and `{lib,sqrt}_paper_{step,lean}_coupled` (`R` with a correlation of 1e-3
-//! between the axes: not separable); `setup` only generates the fixes (which also grows with the steps,
+//! between the axes: not separable); the `sqrt_` sides run per axis on the paper's
+//! model since task I (`sqrt_paper_*_joint`: the joint square-root path); `setup` only generates the fixes (which also grows with the steps,
 //! about 60 instructions per step: subtract it for a side's net count).
 //!
 //! Issue 17's sides repeat one step from the fixed state of `benches/benches/nonlinear.rs`
@@ -125,27 +126,8 @@ fn main() {
         "hand_joseph" | "hand_struct_cv" => hand(side == "hand_joseph", &hand_model, &prior, &zs),
         "lib_general_step" | "lib_paper_step" => lib_step(model(side), form, &prior, &fixes),
         "lib_general_lean" | "lib_paper_lean" => lib_lean(model(side), form, &prior, &fixes),
-        "sqrt_general_step" | "sqrt_paper_step" => {
-            let f = SquareRootFilter::new(black_box(model(side))).unwrap();
-            let mut state = SqrtGaussian::from_gaussian(&prior).unwrap();
-            let mut ll = 0.0;
-            for fix in black_box(&fixes) {
-                let (st, u) = f.step(&state, fix).unwrap();
-                ll += u.log_likelihood;
-                state = st;
-            }
-            let g = state.to_gaussian();
-            g.mean.sum() + g.cov.sum() + ll
-        }
-        "sqrt_general_lean" | "sqrt_paper_lean" => {
-            let f = SquareRootFilter::new(black_box(model(side))).unwrap();
-            let mut state = SqrtGaussian::from_gaussian(&prior).unwrap();
-            for fix in black_box(&fixes) {
-                state = f.step_lean(&state, fix).unwrap();
-            }
-            let g = state.to_gaussian();
-            g.mean.sum() + g.cov.sum()
-        }
+        "sqrt_general_step" | "sqrt_paper_step" => sqrt_step(model(side), &prior, &fixes),
+        "sqrt_general_lean" | "sqrt_paper_lean" => sqrt_lean(model(side), &prior, &fixes),
         other => {
             eprintln!("kf_count: unknown side {other}");
             std::process::exit(2);
@@ -205,6 +187,42 @@ fn lib_lean(
         state = kf.step_lean(&state, fix).unwrap();
     }
     state.mean.sum() + state.cov.sum()
+}
+
+/// The square-root `step` (issue 14, task I: out of line like the others, so its count
+/// does not move with the other sides).
+#[inline(never)]
+fn sqrt_step(
+    model: &LinearGaussian<f64, 4, 2>,
+    prior: &Gaussian<f64, 4>,
+    fixes: &[Fix<f64, 2>],
+) -> f64 {
+    let f = SquareRootFilter::new(black_box(model)).unwrap();
+    let mut state = SqrtGaussian::from_gaussian(prior).unwrap();
+    let mut ll = 0.0;
+    for fix in black_box(fixes) {
+        let (st, u) = f.step(&state, fix).unwrap();
+        ll += u.log_likelihood;
+        state = st;
+    }
+    let g = state.to_gaussian();
+    g.mean.sum() + g.cov.sum() + ll
+}
+
+/// The square-root `step_lean`.
+#[inline(never)]
+fn sqrt_lean(
+    model: &LinearGaussian<f64, 4, 2>,
+    prior: &Gaussian<f64, 4>,
+    fixes: &[Fix<f64, 2>],
+) -> f64 {
+    let f = SquareRootFilter::new(black_box(model)).unwrap();
+    let mut state = SqrtGaussian::from_gaussian(prior).unwrap();
+    for fix in black_box(fixes) {
+        state = f.step_lean(&state, fix).unwrap();
+    }
+    let g = state.to_gaussian();
+    g.mean.sum() + g.cov.sum()
 }
 
 /// Issue 17's sides: `steps` times one step from the same state (as the criterion bench).

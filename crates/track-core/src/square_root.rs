@@ -228,8 +228,22 @@ fn dot_from<T: Real, const S: usize, const N: usize>(
     total
 }
 
+/// What the caller knows of a prior factor's shape (checked otherwise).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum PriorShape {
+    /// Nothing: the update tests it.
+    Unknown,
+    /// Lower triangular (a prediction's factor).
+    Lower,
+    /// The per-axis pattern of [`factor_axes_uncoupled`] (a per-axis prediction's
+    /// factor): the update need not test it again (issue 14, as the Joseph step's
+    /// `predict_split`).
+    Axes,
+}
+
 /// `x_{k|k-1}` in factored form: `m⁻ = T m`, `L⁻ = tria([T L, Q^{1/2}])`; `q_axes` the
 /// model's per-axis `Q` factor ([`process_axes_factor`]) when it has one.
+#[cfg(test)]
 #[inline(always)]
 pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
@@ -240,12 +254,36 @@ pub(crate) fn predict_sqrt<T: Real, const S: usize, const M: usize>(
 ) -> SqrtGaussian<T, S> {
     // A separable model (`q_axes`: [`process_axes_factor`]) from a factor without
     // cross-axis entries: one 2x4 array per axis (issue 14, [`predict_axes_sqrt`]).
+    predict_sqrt_split(model, q_sqrt, q_lower, q_axes, state).0
+}
+
+/// [`predict_sqrt`] with the shape of the predicted factor: [`PriorShape::Axes`] when it
+/// ran per axis, else [`PriorShape::Lower`].
+#[inline(always)]
+pub(crate) fn predict_sqrt_split<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    q_sqrt: &SMatrix<T, S, S>,
+    q_lower: bool,
+    q_axes: Option<&SMatrix<T, S, S>>,
+    state: &SqrtGaussian<T, S>,
+) -> (SqrtGaussian<T, S>, PriorShape) {
     if let (Some(q_axes), Some((a, b))) = (q_axes, model.structure.kinematic)
         && model.structure.process_split
         && factor_axes_uncoupled(&state.sqrt_cov)
     {
-        return predict_axes_sqrt(q_axes, state, a, b);
+        return (predict_axes_sqrt(q_axes, state, a, b), PriorShape::Axes);
     }
+    (predict_sqrt_joint(model, q_sqrt, q_lower, state), PriorShape::Lower)
+}
+
+/// [`predict_sqrt`] by the joint arrays.
+#[inline(always)]
+fn predict_sqrt_joint<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    q_sqrt: &SMatrix<T, S, S>,
+    q_lower: bool,
+    state: &SqrtGaussian<T, S>,
+) -> SqrtGaussian<T, S> {
     let tl = model.transition_times(&state.sqrt_cov);
     // The paper's transition with triangular factors (every factor the paper-structure
     // update returns, a Cholesky `Q^{1/2}`): the reflections over the array's non-zero
@@ -380,12 +418,12 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
-    prior_lower: bool,
+    shape: PriorShape,
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
     let (posterior, u) =
-        update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, prior_lower, fix, step)?;
+        update_sqrt_scored::<T, S, M, true>(model, r_sqrt, prior, shape, fix, step)?;
     match u {
         Some(u) => Ok((posterior, u)),
         // SCORE = true always returns the update.
@@ -398,14 +436,15 @@ pub(crate) fn update_sqrt<T: Real, const S: usize, const M: usize>(
 
 /// The array update; with `SCORE` also the [`Update`] (the posterior's `L Lᵀ`, the
 /// innovation covariance and the log-likelihood term), without it only the factored
-/// posterior (the same, bit for bit) and the same errors. `prior_lower`: the caller
-/// knows the prior factor is lower triangular (a prediction's); else it is checked.
+/// posterior (the same, bit for bit) and the same errors. `shape`: what the caller
+/// knows of the prior factor (a prediction's: lower triangular, or per axis); else it
+/// is checked.
 #[inline(always)]
 fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     model: &LinearGaussian<T, S, M>,
     r_sqrt: &SMatrix<T, M, M>,
     prior: &SqrtGaussian<T, S>,
-    prior_lower: bool,
+    shape: PriorShape,
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)> {
@@ -430,14 +469,17 @@ fn update_sqrt_scored<T: Real, const S: usize, const M: usize, const SCORE: bool
     }
     // The paper's radar with a diagonal `R` on a factor without cross-axis entries:
     // one scalar update per axis (issue 14, [`update_axes_sqrt`]).
-    if model.structure.axes_split && factor_axes_uncoupled(&prior.sqrt_cov) {
+    if model.structure.axes_split
+        && (shape == PriorShape::Axes || factor_axes_uncoupled(&prior.sqrt_cov))
+    {
         return update_axes_sqrt::<T, S, M, SCORE>(r_sqrt, prior, fix, observed, step);
     }
     let (a11, cl, innovation) = pre_array_top(model, r_sqrt, prior, fix, full, step)?;
     // The paper's structure (`C = [I 0]`) with a lower-triangular prior factor (every
     // predicted one is) takes the reduced array; anything else the full one. Both give
     // the same post-array blocks up to rounding (`tests/square_root_paper.rs`).
-    let lower = model.structure.positions && (prior_lower || is_lower_triangular(&prior.sqrt_cov));
+    let lower = model.structure.positions
+        && (shape != PriorShape::Unknown || is_lower_triangular(&prior.sqrt_cov));
     let (a11, mut a21, a22) = if lower {
         reflect_positions(a11, &cl, &prior.sqrt_cov)
     } else {
@@ -1166,7 +1208,7 @@ pub(crate) fn update_gaussian<T: Real, const S: usize, const M: usize>(
         mean: prior.mean,
         sqrt_cov: psd_sqrt(&prior.cov),
     };
-    update_sqrt(model, &r_sqrt, &factored, false, fix, step).map(|(_, u)| u)
+    update_sqrt(model, &r_sqrt, &factored, PriorShape::Unknown, fix, step).map(|(_, u)| u)
 }
 
 /// The output of the square-root batch filter: the same [`FilterOutput`] as the other
@@ -1282,7 +1324,12 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// triangular.
     #[inline]
     pub fn predict(&self, state: &SqrtGaussian<T, S>) -> SqrtGaussian<T, S> {
-        predict_sqrt(
+        self.predict_split(state).0
+    }
+
+    #[inline(always)]
+    fn predict_split(&self, state: &SqrtGaussian<T, S>) -> (SqrtGaussian<T, S>, PriorShape) {
+        predict_sqrt_split(
             self.model,
             &self.noise.process,
             self.process_lower,
@@ -1306,7 +1353,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         prior: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-        update_sqrt(self.model, &self.noise.obs, prior, false, fix, None)
+        update_sqrt(self.model, &self.noise.obs, prior, PriorShape::Unknown, fix, None)
     }
 
     /// Predict then update.
@@ -1320,15 +1367,10 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         state: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-        // A prediction's factor is lower triangular.
-        update_sqrt(
-            self.model,
-            &self.noise.obs,
-            &self.predict(state),
-            true,
-            fix,
-            None,
-        )
+        // A prediction's factor is lower triangular (in the per-axis pattern when it ran
+        // per axis).
+        let (predicted, shape) = self.predict_split(state);
+        update_sqrt(self.model, &self.noise.obs, &predicted, shape, fix, None)
     }
 
     /// [`SquareRootFilter::update`] returning only the factored posterior: neither
@@ -1346,7 +1388,14 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         prior: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<SqrtGaussian<T, S>> {
-        update_sqrt_scored::<T, S, M, false>(self.model, &self.noise.obs, prior, false, fix, None)
+        update_sqrt_scored::<T, S, M, false>(
+            self.model,
+            &self.noise.obs,
+            prior,
+            PriorShape::Unknown,
+            fix,
+            None,
+        )
             .map(|(posterior, _)| posterior)
     }
 
@@ -1363,12 +1412,14 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         state: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<SqrtGaussian<T, S>> {
-        // A prediction's factor is lower triangular.
+        // A prediction's factor is lower triangular (in the per-axis pattern when it ran
+        // per axis).
+        let (predicted, shape) = self.predict_split(state);
         update_sqrt_scored::<T, S, M, false>(
             self.model,
             &self.noise.obs,
-            &self.predict(state),
-            true,
+            &predicted,
+            shape,
             fix,
             None,
         )
@@ -1519,12 +1570,12 @@ pub(crate) fn filter_sqrt_core<T: Real, const S: usize, const M: usize, Ms: Step
             }
         };
         let q_lower = is_lower_triangular(&factors.process);
-        let mut predicted =
-            predict_sqrt(model, &factors.process, q_lower, q_axes.as_ref(), &state);
+        let (mut predicted, shape) =
+            predict_sqrt_split(model, &factors.process, q_lower, q_axes.as_ref(), &state);
         if let Some(b) = models.input(k) {
             predicted.mean += b;
         }
-        let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, true, fix, Some(k))?;
+        let (posterior, u) = update_sqrt(model, &factors.obs, &predicted, shape, fix, Some(k))?;
         total += u.log_likelihood;
         out.predicted.push(predicted.to_gaussian());
         out.filtered.push(u.posterior);
@@ -2322,7 +2373,9 @@ mod axes_tests {
                 .unwrap()
                 .1
                 .unwrap();
-            let joint = update_sqrt(&m, &n.obs, &x, true, &fix, None).unwrap().1;
+            let joint = update_sqrt(&m, &n.obs, &x, PriorShape::Lower, &fix, None)
+                .unwrap()
+                .1;
             let d = rel(&forced.posterior.cov, &joint.posterior.cov);
             assert!(d > 1e-3, "update, entry ({i}, {j}): {d:e}");
             // Prediction: forced per axis against the joint array.
