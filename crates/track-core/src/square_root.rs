@@ -273,7 +273,10 @@ pub(crate) fn predict_sqrt_split<T: Real, const S: usize, const M: usize>(
     {
         return (predict_axes_sqrt(q_axes, state, a, b), PriorShape::Axes);
     }
-    (predict_sqrt_joint(model, q_sqrt, q_lower, state), PriorShape::Lower)
+    (
+        predict_sqrt_joint(model, q_sqrt, q_lower, state),
+        PriorShape::Lower,
+    )
 }
 
 /// [`predict_sqrt`] by the joint arrays.
@@ -622,7 +625,11 @@ pub(crate) fn axes_lower_factor<T: Real, const S: usize>(
             return None;
         }
         // A semi-definite block leaves a rounding-sized negative remainder.
-        let qv = if rest > T::zero() { rest.sqrt() } else { T::zero() };
+        let qv = if rest > T::zero() {
+            rest.sqrt()
+        } else {
+            T::zero()
+        };
         f[(x, x)] = qp;
         f[(v, x)] = qb;
         f[(v, v)] = qv;
@@ -1276,7 +1283,11 @@ impl<T: Real, const S: usize> SquareRootOutput<T, S> {
 /// the posterior factor lower triangular, and the prediction reflects only the columns
 /// of `[T L, Q^{1/2}]` that a triangular `L` can fill. The results are those of the full
 /// arrays to rounding (`tests/square_root_paper.rs`); any other model, or a factor that
-/// is not triangular, takes the full arrays.
+/// is not triangular, takes the full arrays. With a diagonal `R` and a `Q` without
+/// cross-axis entries too ([`LinearGaussian::axes_separable`],
+/// [`LinearGaussian::process_separable`]), a factor without cross-axis entries is
+/// predicted and updated per axis (one 2x4 array and one scalar update per axis; issue
+/// 14, `tests/square_root_axes.rs`), to rounding the joint arrays' results.
 ///
 /// # References
 ///
@@ -1353,7 +1364,14 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         prior: &SqrtGaussian<T, S>,
         fix: &Fix<T, M>,
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
-        update_sqrt(self.model, &self.noise.obs, prior, PriorShape::Unknown, fix, None)
+        update_sqrt(
+            self.model,
+            &self.noise.obs,
+            prior,
+            PriorShape::Unknown,
+            fix,
+            None,
+        )
     }
 
     /// Predict then update.
@@ -1396,7 +1414,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
             fix,
             None,
         )
-            .map(|(posterior, _)| posterior)
+        .map(|(posterior, _)| posterior)
     }
 
     /// Predict then [`SquareRootFilter::update_lean`]: the factored `x_{k|k}` from
@@ -2298,7 +2316,10 @@ mod axes_tests {
 
     fn separable() -> SqrtGaussian<f64, 4> {
         let mut l = Matrix4::zeros();
-        for (x, (a, b, c)) in [(30.0, 4.0, 8.0), (25.0, -3.0, 6.0)].into_iter().enumerate() {
+        for (x, (a, b, c)) in [(30.0, 4.0, 8.0), (25.0, -3.0, 6.0)]
+            .into_iter()
+            .enumerate()
+        {
             l[(x, x)] = a;
             l[(2 + x, x)] = b;
             l[(2 + x, 2 + x)] = c;
@@ -2347,7 +2368,8 @@ mod axes_tests {
             Fix::partial([None, Some(-1.0)]),
         ] {
             let k = fix.observed_count();
-            let direct = update_axes_sqrt::<f64, 4, 2, true>(&n, &predicted, &fix, k, None).unwrap();
+            let direct =
+                update_axes_sqrt::<f64, 4, 2, true>(&n, &predicted, &fix, k, None).unwrap();
             let (post, u) = f.step(&x, &fix).unwrap();
             assert_eq!((post, Some(u)), direct);
         }
@@ -2380,7 +2402,9 @@ mod axes_tests {
             assert!(d > 1e-3, "update, entry ({i}, {j}): {d:e}");
             // Prediction: forced per axis against the joint array.
             let fp = predict_axes_sqrt(&q_axes, &x, a, b).to_gaussian().cov;
-            let jp = predict_sqrt(&m, &n.process, false, None, &x).to_gaussian().cov;
+            let jp = predict_sqrt(&m, &n.process, false, None, &x)
+                .to_gaussian()
+                .cov;
             let d = rel(&fp, &jp);
             assert!(d > 1e-3, "prediction, entry ({i}, {j}): {d:e}");
         }

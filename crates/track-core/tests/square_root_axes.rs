@@ -139,7 +139,10 @@ fn rel_diff<const S: usize>(a: &Gaussian<f64, S>, b: &Gaussian<f64, S>) -> f64 {
 }
 
 /// The worst relative difference of an update's outputs from the oracle's.
-fn update_diff<const S: usize, const M: usize>(u: &Update<f64, S, M>, o: &Update<f64, S, M>) -> f64 {
+fn update_diff<const S: usize, const M: usize>(
+    u: &Update<f64, S, M>,
+    o: &Update<f64, S, M>,
+) -> f64 {
     assert_eq!(u.observed, o.observed);
     let scalar = |a: f64, b: f64| (a - b).abs() / b.abs().max(1.0);
     let ds = (u.innovation_cov - o.innovation_cov).amax() / o.innovation_cov.amax().max(1.0);
@@ -197,7 +200,11 @@ fn separable_track<const S: usize, const M: usize>(seed: u64) -> (f64, f64, f64)
         vs_dense = vs_dense.max(rel_diff(&predicted.to_gaussian(), &dense_predicted));
         let (post, u) = fast.step(&x, &f).unwrap();
         assert!(per_axis_pattern::<S, M>(&post.sqrt_cov), "posterior factor");
-        assert_eq!(fast.step_lean(&x, &f).unwrap(), post, "lean step bit for bit");
+        assert_eq!(
+            fast.step_lean(&x, &f).unwrap(),
+            post,
+            "lean step bit for bit"
+        );
         assert_eq!(fast.update(&predicted, &f).unwrap(), (post, u));
         // The joint square-root step from the same factor.
         let (_, uj) = joint.step(&x, &f).unwrap();
