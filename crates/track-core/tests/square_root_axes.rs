@@ -225,7 +225,8 @@ fn separable_track<const S: usize, const M: usize>(seed: u64) -> (f64, f64, f64)
     (vs_joint, vs_dense, wrong)
 }
 
-/// The batch filter (and the smoother over it) per axis against the joint path: from a
+/// The batch filter (and the smoother over it, to `SMOOTH_TOL`) per axis against the
+/// joint path: from a
 /// diagonal-block Gaussian prior the per-axis factor is used from the first step.
 fn batch_track<const S: usize, const M: usize>(seed: u64) -> f64 {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -253,13 +254,19 @@ fn batch_track<const S: usize, const M: usize>(seed: u64) -> f64 {
             .max(rel_diff(&a.output.predicted[k], &o.predicted[k]))
             .max(scalar(a.output.nis[k], o.nis[k]));
     }
+    // The smoother over both outputs: its gains' triangular solves amplify the filters'
+    // rounding-level differences (seed 15404808628864217582: filters 1.0e-14 apart,
+    // smoothed 2.3e-13), so its own bound `SMOOTH_TOL`, scaled to the caller's `10 TOL`.
     let sa = fast.smooth(&a).unwrap();
     let sb = joint.smooth(&b).unwrap();
     for (p, q) in sa.smoothed.states.iter().zip(&sb.smoothed.states) {
-        worst = worst.max(rel_diff(p, q));
+        worst = worst.max(rel_diff(p, q) * (10.0 * TOL / SMOOTH_TOL));
     }
     worst
 }
+
+/// The smoother's agreement bound: 1e5 unit roundoffs (see [`batch_track`]).
+const SMOOTH_TOL: f64 = 1e5 * f64::EPSILON / 2.0;
 
 /// A coupled case's step: bit for bit the joint path of the model with the split off
 /// (factor with one cross-axis entry), and the dense path to rounding (returned).
@@ -319,8 +326,11 @@ proptest! {
     /// The batch filter and the smoother over it.
     #[test]
     fn per_axis_sqrt_batch_and_smoother_match(seed in any::<u64>()) {
-        prop_assert!(batch_track::<4, 2>(seed) <= TOL);
-        prop_assert!(batch_track::<6, 3>(seed) <= TOL);
+        // The two sides factor the prior differently (per axis by Cholesky, jointly by
+        // `psd_sqrt`'s eigen square root) and the differences accumulate over 12 steps
+        // (seed 6791109023499278340: 1.2e-13), hence a bound ten times `TOL`.
+        prop_assert!(batch_track::<4, 2>(seed) <= 10.0 * TOL);
+        prop_assert!(batch_track::<6, 3>(seed) <= 10.0 * TOL);
     }
 
     /// An `R` with an off-diagonal term: the joint update, the dense numbers.
