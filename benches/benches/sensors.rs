@@ -11,64 +11,36 @@
 
 use std::hint::black_box;
 
+use benches::sensors_setup::{
+    HORIZON, closest, drone, evaluation, forecast, information, now, starts, target,
+};
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
-use planner::{EvaluationSettings, Planner, Problem, SeedAndClimb};
+use nalgebra::{Matrix2, Vector2};
+use planner::{Planner, Problem, SeedAndClimb};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::ThreadPoolBuilder;
-use swarm_dyn::{DroneParams, PlanarDrone};
-use track_core::{ContinuousModel, Fix, FusedStep, Gaussian, KalmanFilter, PaperModel, SensorFix};
-use utility::{ClosestDrone, InformationUtility, Kernel, radar_only_position_covs};
-
-fn target() -> PaperModel {
-    PaperModel::position_radar(&ContinuousModel::viscous(0.05, 0.5).unwrap(), 1.0, 15.0).unwrap()
-}
-
-fn now() -> Gaussian<f64, 4> {
-    Gaussian::new(
-        Vector4::new(0.0, 0.0, 4.0, 0.0),
-        Matrix4::from_diagonal(&Vector4::new(100.0, 100.0, 4.0, 4.0)),
-    )
-    .unwrap()
-}
-
-/// The range-scaled sensor (σ0 = 1 m, scale 100 m, p = 0.9 inside 200 m) plus the
-/// drone's own 1 m² position variance.
-fn sensor(drone: &Vector2<f64>, target: &Vector2<f64>) -> (f64, Matrix2<f64>) {
-    let d = (target - drone).norm();
-    let s = 1.0 + (d / 100.0) * (d / 100.0);
-    (
-        if d <= 200.0 { 0.9 } else { 0.0 },
-        Matrix2::identity() * (s * s + 1.0),
-    )
-}
+use track_core::{Fix, FusedStep, KalmanFilter, SensorFix};
 
 fn plans(c: &mut Criterion) {
-    let model = target();
-    let kf = KalmanFilter::new(&model);
-    let forecast = kf.forecast(&now(), 6).unwrap();
-    let covs = radar_only_position_covs(&kf, &now(), 6, true).unwrap();
-    let info = InformationUtility::new(&covs, vec![sensor; 3]).unwrap();
-    let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
-    let drone = PlanarDrone::new(DroneParams {
-        viscosity: 0.5,
-        vmax: 25.0,
-        ..DroneParams::default()
-    })
-    .unwrap();
-    let starts = [(0.0, -180.0), (40.0, 230.0), (-150.0, 0.0)]
-        .map(|(x, y)| Gaussian::new(Vector4::new(x, y, 0.0, 0.0), Matrix4::identity()).unwrap());
-    let evaluation = EvaluationSettings {
-        scenarios: 200,
-        drone_noise: true,
-    };
+    let forecast = forecast();
+    let info = information();
+    let closest = closest();
+    let drone = drone();
+    let starts = starts();
+    let evaluation = evaluation();
     let pool = ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let mut group = c.benchmark_group("sensors_plan_3x6_200_one_core");
-    let p_info = Problem::new(std::slice::from_ref(&drone), &starts, &forecast, 6, &info)
-        .unwrap()
-        .with_evaluation(evaluation)
-        .unwrap();
+    let p_info = Problem::new(
+        std::slice::from_ref(&drone),
+        &starts,
+        &forecast,
+        HORIZON,
+        &info,
+    )
+    .unwrap()
+    .with_evaluation(evaluation)
+    .unwrap();
     group.bench_function("information", |b| {
         b.iter(|| {
             pool.install(|| {
@@ -81,7 +53,7 @@ fn plans(c: &mut Criterion) {
         std::slice::from_ref(&drone),
         &starts,
         &forecast,
-        6,
+        HORIZON,
         &closest,
     )
     .unwrap()

@@ -10,6 +10,7 @@
 
 pub mod hand_kf;
 pub mod planner_setup;
+pub mod sensors_setup;
 
 pub mod paper {
     //! The paper's set-up that the tracking benches share.

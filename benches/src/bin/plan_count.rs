@@ -14,7 +14,9 @@
 //! ([`benches::planner_setup`]): 3 drones x 6 steps, 1000 scenarios, one thread. Sides:
 //! `{still,wind}_{plan,seed}` (issue 18: in wind at most 1.2x still air),
 //! `{zones,separated,both}_plan` (issue 15: two zones and a 10 m separation together
-//! at most 1.5x `still_plan`).
+//! at most 1.5x `still_plan`); `info_plan` and `closest16_plan` (issue 16: the
+//! information-utility plan of `benches/sensors.rs`, [`benches::sensors_setup`], 200
+//! scenarios, against the closest-drone plan of the same problem).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -33,6 +35,10 @@ fn main() {
         .num_threads(1)
         .build()
         .expect("a one-thread pool");
+    if side == "info_plan" || side == "closest16_plan" {
+        sensors_side(side, repetitions, &pool);
+        return;
+    }
     let (u, models, t) = (tiers(), [drone()], 6);
     let (f, s) = (forecast(t), starts(3));
     let (drift, zones) = (wind_drift(), two_zones());
@@ -75,6 +81,38 @@ fn main() {
     }
     // The climb's work differs between problems (it stops on its own criteria), so the
     // evaluations per plan are printed beside the count.
+    println!(
+        "{side} x {repetitions}: mean expected utility {}, evaluations per plan {}",
+        total / repetitions as f64,
+        evaluations / repetitions
+    );
+}
+
+/// The issue-16 sides: the information plan and the closest-drone plan of one problem.
+fn sensors_side(side: &str, repetitions: usize, pool: &rayon::ThreadPool) {
+    use benches::sensors_setup as ss;
+    let (f, starts, models) = (ss::forecast(), ss::starts(), [ss::drone()]);
+    let (info, closest) = (ss::information(), ss::closest());
+    let problem_info = Problem::new(&models, &starts, &f, ss::HORIZON, &info)
+        .and_then(|p| p.with_evaluation(ss::evaluation()))
+        .expect("the information problem");
+    let problem_closest = Problem::new(&models, &starts, &f, ss::HORIZON, &closest)
+        .and_then(|p| p.with_evaluation(ss::evaluation()))
+        .expect("the closest-drone problem");
+    let (mut total, mut evaluations) = (0.0, 0);
+    for _ in 0..repetitions {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let plan = pool.install(|| {
+            if side == "info_plan" {
+                SeedAndClimb::default().plan(&problem_info, &mut rng)
+            } else {
+                SeedAndClimb::default().plan(&problem_closest, &mut rng)
+            }
+        });
+        let plan = black_box(plan.expect("a plan"));
+        total += plan.expected().mean;
+        evaluations += plan.stats().evaluations;
+    }
     println!(
         "{side} x {repetitions}: mean expected utility {}, evaluations per plan {}",
         total / repetitions as f64,

@@ -265,6 +265,43 @@ fn for_each_look<const D: usize>(
     Ok(())
 }
 
+/// The looks of drone `j` at the nominal position `p` at step `h` of every scenario
+/// into `out[s W..(s + 1) W]` (`N W` values), placed as [`for_each_look`] places them,
+/// in one call ([`DroneLooks::looks_into`]).
+#[inline(always)]
+fn looks_block<const D: usize>(
+    lk: &dyn DroneLooks<D>,
+    sc: &Scenarios<D>,
+    (h, j): (usize, usize),
+    p: &Position<D>,
+    out: &mut [f64],
+) -> Result<()> {
+    if !p.iter().all(|x| x.is_finite()) {
+        return Err(Error::NonFinite {
+            what: "drone position",
+            index: j,
+        });
+    }
+    let mut targets: [&[f64]; D] = [&[]; D];
+    let mut noise: [&[f64]; D] = [&[]; D];
+    let noisy = sc.noise_component(h, j, 0).is_some();
+    for c in 0..D {
+        targets[c] = sc
+            .target_component(h, c)
+            .ok_or(Error::Internal("a target component out of range"))?;
+        if noisy {
+            noise[c] = sc
+                .noise_component(h, j, c)
+                .ok_or(Error::Internal("a noise component out of range"))?;
+        }
+    }
+    let out = out
+        .get_mut(..sc.len() * lk.look_len())
+        .ok_or(Error::Internal("a look block too short"))?;
+    lk.looks_into(j, p, &targets, noisy.then_some(&noise), out);
+    Ok(())
+}
+
 /// The utility's looks; `looks` is `Some` only when they exist.
 #[inline]
 pub(crate) fn looks_of<U: Utility<D> + ?Sized, const D: usize>(
@@ -366,8 +403,10 @@ pub(crate) struct Worker<'s, const D: usize> {
     /// combinations (`Nd T L N`, grown on first use).
     pub(crate) row: Vec<f64>,
     pub(crate) prefix: Vec<f64>,
-    /// Looks path: one look, and one scenario's looks of every drone.
+    /// Looks path: one look, one drone's looks of every scenario (`N W`), and one
+    /// scenario's looks of every drone.
     look: Vec<f64>,
+    look_block: Vec<f64>,
     all_looks: Vec<f64>,
     /// Looks path, the seed: the rest summary (`T N R`) of the first `Nd - 1` drones on
     /// the paths `seed_rest_of` (their choices), reused while only the last drone's
@@ -398,6 +437,7 @@ impl<'s, const D: usize> Worker<'s, D> {
             row: vec![0.0; m * t],
             prefix: Vec::new(),
             look: vec![0.0; looks.map_or(0, |l| l.w)],
+            look_block: vec![0.0; looks.map_or(0, |l| l.w * n)],
             all_looks: vec![0.0; looks.map_or(0, |l| l.w * nd)],
             seed_rest: Vec::new(),
             seed_rest_of: None,
@@ -750,18 +790,13 @@ where
                             let p = w.path[h];
                             match ll.rest {
                                 Some(r) => {
+                                    // One call per step for the block of scenarios.
                                     let rest = &inc.look_rest[h * n * r..(h + 1) * n * r];
-                                    for_each_look(
-                                        lk,
-                                        scenarios,
-                                        (h, i),
-                                        &p,
-                                        &mut w.look,
-                                        |s, l| {
-                                            let v = lk.value_with(h, &rest[s * r..(s + 1) * r], l);
-                                            acc[s] += g * (v - old[s]);
-                                        },
-                                    )?;
+                                    looks_block(lk, scenarios, (h, i), &p, &mut w.look_block)?;
+                                    lk.values_with(h, rest, r, &w.look_block, &mut w.values);
+                                    for ((a, &v), &o) in acc.iter_mut().zip(&w.values).zip(old) {
+                                        *a += g * (v - o);
+                                    }
                                 }
                                 None => {
                                     let mine = &inc.looks[h * n * nd * wl..(h + 1) * n * nd * wl];
@@ -899,15 +934,12 @@ where
             .ok_or(Error::Internal("the seed's look table overflows"))?;
         let mut table = crate::error::try_vec("the seed's look table (Nd C T N W)", size)?;
         table.resize(size, 0.0);
-        let buf = &mut self.workers[0].look;
         for i in 0..nd {
             for c in 0..choices {
                 for h in 0..t {
                     let path = (i * choices + c) * t;
                     let block = &mut table[(path + h) * n * wl..(path + h + 1) * n * wl];
-                    for_each_look(lk, sc, (h, i), &paths[path + h], buf, |s, l| {
-                        block[s * wl..(s + 1) * wl].copy_from_slice(l);
-                    })?;
+                    looks_block(lk, sc, (h, i), &paths[path + h], block)?;
                 }
             }
         }
@@ -950,11 +982,11 @@ where
                     }
                     let choice = w.assignment[last];
                     for (h, &g) in weights.iter().enumerate() {
+                        // One call per step for the block of scenarios.
                         let rest = &w.seed_rest[h * n * r..(h + 1) * n * r];
-                        for (s, a) in w.acc.iter_mut().enumerate() {
-                            let at = look_at(last, choice, h, s);
-                            let v =
-                                lk.value_with(h, &rest[s * r..(s + 1) * r], &table[at..at + wl]);
+                        let at = look_at(last, choice, h, 0);
+                        lk.values_with(h, rest, r, &table[at..at + n * wl], &mut w.values);
+                        for (a, &v) in w.acc.iter_mut().zip(&w.values) {
                             *a += g * v;
                         }
                     }

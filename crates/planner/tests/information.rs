@@ -178,6 +178,84 @@ fn the_information_plan_on_the_looks_path_equals_the_full_reevaluation() {
     );
 }
 
+/// Issue 16's block kernel: the whole plan with the fast logarithm (the default) is
+/// the plan with `f64::ln` (`with_libm_ln`, the utility's numbers before the kernel), bit
+/// for bit in its commands and with the same evaluations, on four seeds of the
+/// scenarios, 200 scenarios each; and the plan of the full re-evaluation (the generic
+/// path, libm logarithm) agrees with both to rounding. No negative control here, and
+/// the test is weak: this problem's plan is the same on all four seeds and its expected
+/// utility comes out equal bit for bit with both logarithms (a one-ulp change of a
+/// logarithm is below the ulp of the sum), so only a gross error would show. The
+/// kernel's own bit-level oracle and its controls are `utility/tests/info_block.rs`.
+#[test]
+fn the_information_plan_with_the_fast_logarithm_is_the_libm_plan_on_several_seeds() {
+    let model =
+        PaperModel::position_radar(&ContinuousModel::viscous(0.05, 0.5).unwrap(), 1.0, 15.0)
+            .unwrap();
+    let now = Gaussian::new(
+        Vector4::new(0.0, 0.0, 4.0, 0.0),
+        Matrix4::from_diagonal(&Vector4::new(100.0, 100.0, 4.0, 4.0)),
+    )
+    .unwrap();
+    let forecast = KalmanFilter::new(&model).forecast(&now, 6).unwrap();
+    let fast_u = information_from(&model, &now, 6);
+    let libm_u = fast_u.clone().with_libm_ln();
+    let plain_u = Plain(libm_u.clone());
+    let drone = PlanarDrone::new(DroneParams {
+        viscosity: 0.5,
+        vmax: 25.0,
+        ..DroneParams::default()
+    })
+    .unwrap();
+    let starts = [(0.0, -180.0), (40.0, 230.0), (-150.0, 0.0)]
+        .map(|(x, y)| Gaussian::new(Vector4::new(x, y, 0.0, 0.0), Matrix4::identity()).unwrap());
+    let evaluation = EvaluationSettings {
+        scenarios: 200,
+        drone_noise: true,
+    };
+    let models = std::slice::from_ref(&drone);
+    let fast = Problem::new(models, &starts, &forecast, 6, &fast_u)
+        .unwrap()
+        .with_evaluation(evaluation)
+        .unwrap();
+    let libm = Problem::new(models, &starts, &forecast, 6, &libm_u)
+        .unwrap()
+        .with_evaluation(evaluation)
+        .unwrap();
+    let plain = Problem::new(models, &starts, &forecast, 6, &plain_u)
+        .unwrap()
+        .with_evaluation(evaluation)
+        .unwrap();
+    let bits = |p: &planner::Plan<2>| -> Vec<u64> {
+        (0..3)
+            .flat_map(|i| p.commands(i).to_vec())
+            .flat_map(|c| [c.value()[0].to_bits(), c.value()[1].to_bits()])
+            .collect()
+    };
+    for seed in [3, 5, 11, 12] {
+        let plan = |p| {
+            SeedAndClimb::default()
+                .plan(p, &mut ChaCha8Rng::seed_from_u64(seed))
+                .unwrap()
+        };
+        let (a, b) = (plan(&fast), plan(&libm));
+        assert_eq!(bits(&a), bits(&b), "seed {seed}");
+        assert_eq!(a.stats().evaluations, b.stats().evaluations, "seed {seed}");
+        let (ea, eb) = (a.expected().mean, b.expected().mean);
+        assert!(
+            (ea - eb).abs() <= 1e-13 * eb.abs(),
+            "seed {seed}: {ea} vs {eb}"
+        );
+        let c = SeedAndClimb::default()
+            .plan(&plain, &mut ChaCha8Rng::seed_from_u64(seed))
+            .unwrap();
+        for (x, y) in bits(&b).iter().zip(&bits(&c)) {
+            let (x, y) = (f64::from_bits(*x), f64::from_bits(*y));
+            assert!((x - y).abs() <= 1e-9, "seed {seed}: {x} vs {y}");
+        }
+    }
+}
+
 type Look = fn(&Vector2<f64>, &Vector2<f64>) -> (f64, Matrix2<f64>);
 
 /// The information utility from a target belief: the radar-only covariances after it.

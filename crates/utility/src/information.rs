@@ -6,6 +6,7 @@ use nalgebra::SMatrix;
 use track_core::{Fix, Gaussian, KalmanFilter, SmallCholesky};
 
 use crate::error::{Error, Result};
+use crate::info_block::{self, Group, Grouping, Log};
 use crate::looks::DroneLooks;
 use crate::traits::{Discount, Position, Scratch, StepBatch, Strategy, Utility};
 
@@ -80,6 +81,8 @@ pub struct InformationUtility<F, const D: usize> {
     sensors: Vec<F>,
     /// `P_h⁻¹` and `ln det P_h`, `h = 0..H`.
     priors: Vec<(SMatrix<f64, D, D>, f64)>,
+    /// The planar form's logarithm.
+    log: Log,
 }
 
 impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
@@ -126,7 +129,22 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
             let inv = chol.solve(&SMatrix::<f64, D, D>::identity());
             priors.push(((inv + inv.transpose()) * 0.5, chol.ln_determinant()));
         }
-        Ok(Self { sensors, priors })
+        Ok(Self {
+            sensors,
+            priors,
+            log: Log::default(),
+        })
+    }
+
+    /// The same utility with the planar form's logarithms (`D = 2`) taken by `f64::ln`
+    /// (glibc's `log` on Linux) instead of the branch-free one of the block kernel
+    /// (musl's algorithm, within one ulp of it; `utility::info_block`). The values
+    /// differ in the last bits only; this gives those the utility had before the block
+    /// kernel exactly, and is what the tests compare whole plans with.
+    #[must_use]
+    pub fn with_libm_ln(mut self) -> Self {
+        self.log = Log::Libm;
+        self
     }
 
     /// The number of steps whose covariances were given.
@@ -154,7 +172,7 @@ impl<F: FixModel<D>, const D: usize> InformationUtility<F, D> {
             probs[active] = p;
             active += 1;
         }
-        combine(prior, &probs[..active], &infos[..active])
+        combine(self.log, prior, &probs[..active], &infos[..active])
     }
 }
 
@@ -200,12 +218,13 @@ fn look_of<F: FixModel<D>, const D: usize>(
 /// `(P⁻¹, ln det P)`: the planar closed form for `D = 2`, else Cholesky.
 #[inline(always)]
 fn combine<const D: usize>(
+    log: Log,
     (lambda0, ln_det_p): &(SMatrix<f64, D, D>, f64),
     probs: &[f64],
     infos: &[SMatrix<f64, D, D>],
 ) -> f64 {
     if D == 2 {
-        return gain_planar(lambda0, *ln_det_p, probs, infos);
+        return gain_planar(log, lambda0, *ln_det_p, probs, infos);
     }
     let active = probs.len();
     let mut expected = 0.0;
@@ -249,6 +268,7 @@ fn combine<const D: usize>(
 /// (`tests/information.rs` keeps that form as the oracle). Nothing is allocated.
 #[inline(always)]
 fn gain_planar<const D: usize>(
+    log: Log,
     lambda0: &SMatrix<f64, D, D>,
     ln_det_p: f64,
     probs: &[f64],
@@ -264,7 +284,7 @@ fn gain_planar<const D: usize>(
         *o = [i[(0, 0)], i[(1, 0)], i[(1, 1)]];
     }
     let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
-    let mut groups = Groups::new(ln_det_p);
+    let mut groups = Groups::new(ln_det_p, log);
     if active <= SMALL_SET {
         // Every subset's probability and information by doubling the table once per
         // drone: the factors and terms are taken in drone order, as the general form
@@ -350,24 +370,23 @@ const BY_SIZE: [&[u8]; SMALL_SET + 1] = [
 ];
 
 /// The running sum `Σ_A p_A (ln det Λ_A + ln det P)` over subsets of equal probability
-/// sharing one logarithm (see [`InformationUtility::gain_planar`]).
+/// sharing one logarithm (see [`InformationUtility::gain_planar`]; the grouping is
+/// `info_block::Grouping`, which the block kernel shares).
 struct Groups {
     ln_det_p: f64,
     expected: f64,
-    p: f64,
-    product: f64,
-    len: f64,
+    grouping: Grouping,
+    log: Log,
 }
 
 impl Groups {
     #[inline(always)]
-    fn new(ln_det_p: f64) -> Self {
+    fn new(ln_det_p: f64, log: Log) -> Self {
         Self {
             ln_det_p,
             expected: 0.0,
-            p: 0.0,
-            product: 1.0,
-            len: 0.0,
+            grouping: Grouping::new(),
+            log,
         }
     }
 
@@ -375,35 +394,28 @@ impl Groups {
     /// the information is not positive definite.
     #[inline(always)]
     fn add(&mut self, prob: f64, l: &[f64; 3]) -> bool {
-        if prob == 0.0 {
-            return true;
+        match self.grouping.add(prob, l) {
+            Ok(closed) => {
+                if let Some(g) = closed {
+                    self.take(g);
+                }
+                true
+            }
+            Err(()) => false,
         }
-        let det = l[0] * l[2] - l[1] * l[1];
-        // Λ is P⁻¹ (positive definite) plus positive semi-definite information.
-        if !(l[0] > 0.0 && det > 0.0 && det.is_finite()) {
-            return false;
-        }
-        let product = self.product * det;
-        if self.len > 0.0 && prob == self.p && product > 1e-280 && product < 1e280 {
-            self.product = product;
-            self.len += 1.0;
-        } else {
-            self.flush();
-            (self.p, self.product, self.len) = (prob, det, 1.0);
-        }
-        true
     }
 
+    /// `expected += p (ln Π + |group| ln det P)`.
     #[inline(always)]
-    fn flush(&mut self) {
-        if self.len > 0.0 {
-            self.expected += self.p * (self.product.ln() + self.len * self.ln_det_p);
-        }
+    fn take(&mut self, (p, product, len): Group) {
+        self.expected += p * (self.log.ln(product) + len * self.ln_det_p);
     }
 
     #[inline(always)]
     fn finish(mut self) -> f64 {
-        self.flush();
+        if let Some(g) = self.grouping.finish() {
+            self.take(g);
+        }
         self.expected
     }
 }
@@ -467,7 +479,7 @@ impl<F: FixModel<D>, const D: usize> DroneLooks<D> for InformationUtility<F, D> 
             infos[active] = SMatrix::from_column_slice(&look[1..]);
             active += 1;
         }
-        combine(prior, &probs[..active], &infos[..active])
+        combine(self.log, prior, &probs[..active], &infos[..active])
     }
 
     fn rest_len(&self, others: usize) -> Option<usize> {
@@ -506,7 +518,7 @@ impl<F: FixModel<D>, const D: usize> DroneLooks<D> for InformationUtility<F, D> 
         if D == 2 {
             let l0 = [lambda0[(0, 0)], lambda0[(1, 0)], lambda0[(1, 1)]];
             let (q, lam) = subset_table(l0, &probs[..active], &infos[..active]);
-            let mut groups = Groups::new(*ln_det_p);
+            let mut groups = Groups::new(*ln_det_p, self.log);
             let mut ok = true;
             for (k, &mask) in order.enumerate() {
                 let m = usize::from(mask);
@@ -561,7 +573,7 @@ impl<F: FixModel<D>, const D: usize> DroneLooks<D> for InformationUtility<F, D> 
         let table = &rest[2..2 + subsets * w];
         if D == 2 {
             let (ia, ib, ic) = (look[1], look[2], look[4]);
-            let mut groups = Groups::new(*ln_det_p);
+            let mut groups = Groups::new(*ln_det_p, self.log);
             for b in table.chunks_exact(w) {
                 if !groups.add(b[0], &[b[1] + ia, b[2] + ib, b[4] + ic]) {
                     return f64::NAN;
@@ -582,6 +594,52 @@ impl<F: FixModel<D>, const D: usize> DroneLooks<D> for InformationUtility<F, D> 
             r1 += b[0] * (chol.ln_determinant() + ln_det_p);
         }
         (1.0 - p) * r0 + p * r1
+    }
+
+    /// The block kernel (`info_block`, planar form): bit for bit `value_with` per
+    /// scenario.
+    fn values_with(&self, step: usize, rests: &[f64], r: usize, looks: &[f64], out: &mut [f64]) {
+        let w = 1 + D * D;
+        let Some((_, ln_det_p)) = self.priors.get(step) else {
+            out.fill(f64::NAN);
+            return;
+        };
+        let done = D == 2
+            && crate::simd::vectorized(
+                #[inline(always)]
+                || info_block::values_with_planar(self.log, *ln_det_p, (rests, r), (looks, w), out),
+            );
+        if !done {
+            for (s, o) in out.iter_mut().enumerate() {
+                *o = self.value_with(step, &rests[s * r..(s + 1) * r], &looks[s * w..(s + 1) * w]);
+            }
+        }
+    }
+
+    /// `look` per scenario with the fix model inlined (no call through the trait object
+    /// per scenario).
+    fn looks_into(
+        &self,
+        drone: usize,
+        position: &Position<D>,
+        targets: &[&[f64]; D],
+        noise: Option<&[&[f64]; D]>,
+        out: &mut [f64],
+    ) {
+        let w = 1 + D * D;
+        crate::simd::vectorized(
+            #[inline(always)]
+            || {
+                for (s, o) in out.chunks_exact_mut(w).enumerate() {
+                    let target = Position::<D>::from_fn(|c, _| targets[c][s]);
+                    let at = match noise {
+                        Some(e) => Position::<D>::from_fn(|c, _| position[c] + e[c][s]),
+                        None => *position,
+                    };
+                    self.look(drone, &at, &target, o);
+                }
+            },
+        );
     }
 }
 

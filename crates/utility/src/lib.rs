@@ -83,6 +83,7 @@ mod closest;
 mod edge;
 mod error;
 mod evaluate;
+mod info_block;
 mod information;
 mod kernel;
 mod looks;

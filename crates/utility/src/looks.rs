@@ -61,4 +61,48 @@ pub trait DroneLooks<const D: usize> {
     /// The value at step `step` of the drones summarised by `rest` plus one drone whose
     /// look is `look`.
     fn value_with(&self, step: usize, rest: &[f64], look: &[f64]) -> f64;
+
+    /// [`DroneLooks::value_with`] of a block of scenarios: `out[s] = value_with(step,
+    /// &rests[s r..(s + 1) r], &looks[s W..(s + 1) W])` for every `s < out.len()`, `r`
+    /// the length of one summary (`rest_len`), bit for bit. The default calls
+    /// `value_with` once per scenario; the information utility overrides it with its
+    /// block kernel (one logarithm pass over the block, vectorised).
+    ///
+    /// # Panics
+    ///
+    /// If `rests` is shorter than `out.len() r` or `looks` than `out.len() W`.
+    fn values_with(&self, step: usize, rests: &[f64], r: usize, looks: &[f64], out: &mut [f64]) {
+        let w = self.look_len();
+        for (s, o) in out.iter_mut().enumerate() {
+            *o = self.value_with(step, &rests[s * r..(s + 1) * r], &looks[s * w..(s + 1) * w]);
+        }
+    }
+
+    /// [`DroneLooks::look`] of a block of scenarios: drone `drone` at `position +
+    /// noise[c][s]` (per component `c`; at `position` for `noise = None`) looking at the
+    /// target at `targets[c][s]`, into `out[s W..(s + 1) W]` for every `s < out.len() /
+    /// W`, bit for bit as `look` places and computes them. The default calls `look` once
+    /// per scenario; an implementation overrides it to inline its fix model.
+    ///
+    /// # Panics
+    ///
+    /// If a component of `targets` or `noise` is shorter than `out.len() / W`.
+    fn looks_into(
+        &self,
+        drone: usize,
+        position: &Position<D>,
+        targets: &[&[f64]; D],
+        noise: Option<&[&[f64]; D]>,
+        out: &mut [f64],
+    ) {
+        let w = self.look_len();
+        for (s, o) in out.chunks_exact_mut(w).enumerate() {
+            let target = Position::<D>::from_fn(|c, _| targets[c][s]);
+            let at = match noise {
+                Some(e) => Position::<D>::from_fn(|c, _| position[c] + e[c][s]),
+                None => *position,
+            };
+            self.look(drone, &at, &target, o);
+        }
+    }
 }
