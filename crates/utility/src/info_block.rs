@@ -244,7 +244,7 @@ pub(crate) fn values_with_planar(
     out: &mut [f64],
 ) -> bool {
     let n = out.len();
-    if r < 2 || w < 5 || rest.len() < n * r || looks.len() < n * w {
+    if r < 2 || w != 5 || rest.len() < n * r || looks.len() < n * w {
         return false;
     }
     let (rest, looks) = (&rest[..n * r], &looks[..n * w]);
@@ -275,27 +275,34 @@ pub(crate) fn values_with_planar(
             } else if p == 0.0 {
                 Kind::Rest
             } else {
+                // Grouping::add written out (no early exit: a scenario with a bad
+                // subset is dropped whole, so what follows it does not matter).
                 let (ia, ib, ic) = (look[1], look[2], look[4]);
-                let mut grouping = Grouping::new();
+                let (mut gq, mut product, mut len) = (0.0, 1.0, 0.0);
                 let mut ok = true;
-                let mut push = |(p, x, len): Group| {
-                    gp[total] = p;
-                    gc[total] = len * ln_det_p;
-                    gx[total] = x;
-                    total += 1;
-                };
-                for b in rs[2..2 + (rs[1] as usize) * w].chunks_exact(w) {
-                    match grouping.add(b[0], &[b[1] + ia, b[2] + ib, b[4] + ic]) {
-                        Ok(Some(g)) => push(g),
-                        Ok(None) => {}
-                        Err(()) => {
-                            ok = false;
-                            break;
+                for b in rs[2..].chunks_exact(5).take(rs[1] as usize) {
+                    let q = b[0];
+                    if q == 0.0 {
+                        continue;
+                    }
+                    let (la, lc, lb) = (b[1] + ia, b[4] + ic, b[2] + ib);
+                    let det = la * lc - lb * lb;
+                    ok &= la > 0.0 && det > 0.0 && det.is_finite();
+                    let merged = product * det;
+                    if len > 0.0 && q == gq && merged > 1e-280 && merged < 1e280 {
+                        product = merged;
+                        len += 1.0;
+                    } else {
+                        if len > 0.0 && total < CAP {
+                            (gp[total], gc[total], gx[total]) = (gq, len * ln_det_p, product);
+                            total += 1;
                         }
+                        (gq, product, len) = (q, det, 1.0);
                     }
                 }
-                if let (true, Some(g)) = (ok, grouping.finish()) {
-                    push(g);
+                if len > 0.0 && total < CAP {
+                    (gp[total], gc[total], gx[total]) = (gq, len * ln_det_p, product);
+                    total += 1;
                 }
                 if ok { Kind::Groups } else { Kind::Bad }
             };
