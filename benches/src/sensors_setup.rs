@@ -11,7 +11,7 @@ use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use planner::EvaluationSettings;
 use swarm_dyn::{DroneParams, PlanarDrone};
 use track_core::{ContinuousModel, Forecast, Gaussian, KalmanFilter, PaperModel};
-use utility::{ClosestDrone, InformationUtility, Kernel, radar_only_position_covs};
+use utility::{ClosestDrone, FixModel, InformationUtility, Kernel, radar_only_position_covs};
 
 /// The horizon of the plan.
 pub const HORIZON: usize = 6;
@@ -58,9 +58,7 @@ pub fn forecast() -> Forecast<f64, 4> {
 
 /// The information utility of three drones with [`sensor`], against the radar-only
 /// covariances (the sensor a function item, which inlines: not a function pointer).
-pub fn information()
--> InformationUtility<impl Fn(&Vector2<f64>, &Vector2<f64>) -> (f64, Matrix2<f64>) + Copy + Sync, 2>
-{
+pub fn information() -> InformationUtility<impl FixModel<2> + Copy + Sync, 2> {
     let model = target();
     let covs = radar_only_position_covs(&KalmanFilter::new(&model), &now(), HORIZON, true)
         .unwrap_or_else(|e| panic!("{e}"));
