@@ -28,6 +28,10 @@
 
 use nalgebra::{SMatrix, SVector};
 
+// Issue 17, session F: the EKF's and UKF's updates for an observation that reads only the
+// leading state components (the range-bearing radar's positions); its own module.
+pub(crate) mod nonlinear;
+
 use crate::filter::{Update, score_or_overflow};
 use crate::linalg::{Real, SmallCholesky, c};
 use crate::model::LinearGaussian;

@@ -286,7 +286,33 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
     /// ([`Error::ObservationUndefined`] at range zero).
     #[inline]
     pub fn update(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
-        update(self.observation, &self.method, prior, fix, None)
+        update::<T, S, M, O, true>(self.observation, &self.method, prior, fix, None)
+    }
+
+    /// [`NonlinearFilter::update`] returning only the posterior: the log-likelihood term
+    /// (its logarithm) is not computed, as [`crate::KalmanFilter::update_lean`]. The
+    /// posterior is the one [`NonlinearFilter::update`] returns, bit for bit, and so are
+    /// the errors (a lost fix returns `prior`).
+    ///
+    /// # Errors
+    ///
+    /// As [`NonlinearFilter::update`].
+    #[inline]
+    pub fn update_lean(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
+        update::<T, S, M, O, false>(self.observation, &self.method, prior, fix, None)
+            .map(|u| u.posterior)
+    }
+
+    /// Predict then [`NonlinearFilter::update_lean`]: the step of a tracker's hot loop,
+    /// when the log-likelihood is not wanted. Bit for bit the posterior of
+    /// [`NonlinearFilter::step`], with its errors (`tests/nonlinear_structured.rs`).
+    ///
+    /// # Errors
+    ///
+    /// As [`NonlinearFilter::update`].
+    #[inline]
+    pub fn step_lean(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
+        self.update_lean(&self.predict(state), fix)
     }
 
     /// The number of Gauss-Newton steps the IEKF's update of `prior` with `fix` takes:
@@ -313,7 +339,8 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
         if observed == 0 {
             return Ok(Some(0));
         }
-        iterated_update(self.observation, it, prior, fix, observed, None).map(|(_, n)| Some(n))
+        iterated_update::<T, S, M, O, true>(self.observation, it, prior, fix, observed, None)
+            .map(|(_, n)| Some(n))
     }
 
     /// Predict then update.
@@ -503,7 +530,7 @@ fn filter_with<
         for (i, fix) in fixes.iter().enumerate() {
             let k = i + 1;
             let predicted = predict(models.at(k), &state);
-            let u = update(observation, method, &predicted, fix, Some(k))?;
+            let u = update::<T, S, M, O, true>(observation, method, &predicted, fix, Some(k))?;
             total += u.log_likelihood;
             out.predicted.push(predicted);
             out.filtered.push(u.posterior);
@@ -676,7 +703,7 @@ pub fn sigma_points_of<T: Real, const S: usize>(
     Ok((v, w))
 }
 
-fn at_step(step: Option<usize>, e: Error) -> Error {
+pub(crate) fn at_step(step: Option<usize>, e: Error) -> Error {
     match step {
         Some(step) => Error::AtStep {
             step,
@@ -686,8 +713,12 @@ fn at_step(step: Option<usize>, e: Error) -> Error {
     }
 }
 
+/// The update; with `SCORE = false` the log-likelihood term is left at zero (its
+/// logarithm skipped), the posterior and the errors unchanged ([`finish`]). An
+/// observation reading only leading state components ([`Observation::leading_states`]
+/// `< S`) takes the structured updates of [`crate::hot::nonlinear`].
 #[inline]
-fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>>(
+fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>, const SCORE: bool>(
     observation: &O,
     method: &Method<T>,
     prior: &Gaussian<T, S>,
@@ -712,28 +743,54 @@ fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>>(
         });
     }
     let r = observation.noise_cov();
+    let leading = observation.leading_states();
     match method {
         Method::Extended => {
-            let h = observation
-                .jacobian(&prior.mean)
-                .map_err(|e| at_step(step, e))?;
-            let y_hat = observation
-                .measure(&prior.mean)
+            // One call for both (issue 17: `RangeBearing` shares the offset and range).
+            let (y_hat, h) = observation
+                .measure_with_jacobian(&prior.mean)
                 .map_err(|e| at_step(step, e))?;
             let innovation = observation.residual(fix.value(), &y_hat);
-            linearised_update(prior, &h, r, innovation, fix, observed, step)
+            if leading < S {
+                crate::hot::nonlinear::extended_leading::<T, S, M, SCORE>(
+                    prior, &h, r, innovation, fix, observed, step, leading,
+                )
+            } else {
+                linearised_update::<T, S, M, SCORE>(prior, &h, r, innovation, fix, observed, step)
+            }
         }
         Method::Iterated(it) => {
-            iterated_update(observation, it, prior, fix, observed, step).map(|(u, _)| u)
+            iterated_update::<T, S, M, O, SCORE>(observation, it, prior, fix, observed, step)
+                .map(|(u, _)| u)
         }
-        Method::Unscented(w) => unscented_update(observation, w, prior, fix, observed, step),
+        Method::Unscented(w) => {
+            if leading < S {
+                crate::hot::nonlinear::unscented_leading::<T, S, M, O, SCORE>(
+                    observation,
+                    w,
+                    prior,
+                    fix,
+                    observed,
+                    step,
+                    leading,
+                )
+            } else {
+                unscented_update::<T, S, M, O, SCORE>(observation, w, prior, fix, observed, step)
+            }
+        }
     }
 }
 
 /// The IEKF update (Bell and Cathey 1993) and the number of Gauss-Newton steps it took
 /// (the last one the converged or the `max_iterations`-th), for an observed fix.
 #[inline]
-fn iterated_update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>>(
+fn iterated_update<
+    T: Real,
+    const S: usize,
+    const M: usize,
+    O: Observation<T, S, M>,
+    const SCORE: bool,
+>(
     observation: &O,
     it: &Iterations<T>,
     prior: &Gaussian<T, S>,
@@ -742,13 +799,21 @@ fn iterated_update<T: Real, const S: usize, const M: usize, O: Observation<T, S,
     step: Option<usize>,
 ) -> Result<(Update<T, S, M>, usize)> {
     let r = observation.noise_cov();
+    let leading = observation.leading_states();
     let mut x = prior.mean;
     let mut last = None;
     for i in 0..it.max_iterations {
-        let h = observation.jacobian(&x).map_err(|e| at_step(step, e))?;
-        let y_hat = observation.measure(&x).map_err(|e| at_step(step, e))?;
+        let (y_hat, h) = observation
+            .measure_with_jacobian(&x)
+            .map_err(|e| at_step(step, e))?;
         let innovation = observation.residual(fix.value(), &y_hat) - h * (prior.mean - x);
-        let u = linearised_update(prior, &h, r, innovation, fix, observed, step)?;
+        let u = if leading < S {
+            crate::hot::nonlinear::extended_leading::<T, S, M, SCORE>(
+                prior, &h, r, innovation, fix, observed, step, leading,
+            )?
+        } else {
+            linearised_update::<T, S, M, SCORE>(prior, &h, r, innovation, fix, observed, step)?
+        };
         let next = u.posterior.mean;
         let moved = (next - x).amax();
         let converged = moved <= it.tolerance * T::one().max(x.amax());
@@ -770,7 +835,7 @@ fn iterated_update<T: Real, const S: usize, const M: usize, O: Observation<T, S,
 /// innovation; lost components masked.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn linearised_update<T: Real, const S: usize, const M: usize>(
+fn linearised_update<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     prior: &Gaussian<T, S>,
     h: &SMatrix<T, M, S>,
     r: &SMatrix<T, M, M>,
@@ -799,11 +864,17 @@ fn linearised_update<T: Real, const S: usize, const M: usize>(
     // out.
     let lp = p - gain * pht.transpose();
     let cov = crate::filter::joseph_from(&lp, &(lp * h.transpose() - gain * r), &gain);
-    finish(mean, cov, innovation, s, &chol, fix, observed, step)
+    finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
 }
 
 #[inline]
-fn unscented_update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>>(
+fn unscented_update<
+    T: Real,
+    const S: usize,
+    const M: usize,
+    O: Observation<T, S, M>,
+    const SCORE: bool,
+>(
     observation: &O,
     w: &SigmaWeights<T>,
     prior: &Gaussian<T, S>,
@@ -857,14 +928,14 @@ fn unscented_update<T: Real, const S: usize, const M: usize, O: Observation<T, S
         }
     }
     crate::filter::mirror_upper(&mut cov);
-    finish(mean, cov, innovation, s, &chol, fix, observed, step)
+    finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
 }
 
 /// Reduces to the observed rows: a lost component gets a zero innovation, a zero column
 /// in the cross-covariance and a unit, uncorrelated row in `S`, so its gain column is
 /// zero and it adds nothing to `ln det S` or `νᵀ S⁻¹ ν` (as in the linear filter).
 #[inline]
-fn mask<T: Real, const S: usize, const M: usize>(
+pub(crate) fn mask<T: Real, const S: usize, const M: usize>(
     fix: &Fix<T, M>,
     innovation: &mut SVector<T, M>,
     cross: &mut SMatrix<T, S, M>,
@@ -885,9 +956,15 @@ fn mask<T: Real, const S: usize, const M: usize>(
     }
 }
 
+/// The update's scalars and its overflow check: the NIS, the log-likelihood term (zero
+/// without `SCORE`), the error for a result that is not finite, and `S` with its lost
+/// components' unit rows returned to zeros. The two variants reject the same updates:
+/// with the factor's diagonal finite and positive, `ln det S` is finite, so the term is
+/// finite exactly when the NIS is (as [`crate::filter`]'s `score_or_overflow`; the sums
+/// of the two checks can differ only where they pass 1e307).
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn finish<T: Real, const S: usize, const M: usize>(
+pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     mean: SVector<T, S>,
     cov: SMatrix<T, S, S>,
     innovation: SVector<T, M>,
@@ -898,9 +975,17 @@ fn finish<T: Real, const S: usize, const M: usize>(
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
     let nis = chol.mahalanobis(&innovation);
-    let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
     // Both updates form `cov` exactly symmetric (upper triangle mirrored).
-    if !(log_likelihood + mean.sum() + cov.sum()).is_finite() {
+    let (log_likelihood, finite) = if SCORE {
+        let ll = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
+        (ll, (ll + mean.sum() + cov.sum()).is_finite())
+    } else {
+        (
+            T::zero(),
+            (nis + chol.diagonal_sum() + mean.sum() + cov.sum()).is_finite(),
+        )
+    };
+    if !finite {
         return Err(Error::NonFinite {
             what: "filtered state (a fix too large to condition on)",
             index: step.unwrap_or(0),

@@ -41,6 +41,40 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
     /// [`Error::ObservationUndefined`] where it is not defined.
     fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>>;
 
+    /// `h(x)` and the Jacobian `∂h/∂x` at the same `x`, as the EKF needs them: the
+    /// default is [`Observation::measure`] then [`Observation::jacobian`]; an
+    /// implementation may share their common work ([`RangeBearing`] computes the offset
+    /// and the range once), with the same values as the two calls.
+    ///
+    /// # Errors
+    ///
+    /// As [`Observation::measure`] and [`Observation::jacobian`].
+    #[inline]
+    fn measure_with_jacobian(
+        &self,
+        x: &SVector<T, S>,
+    ) -> Result<(SVector<T, M>, SMatrix<T, M, S>)> {
+        Ok((self.measure(x)?, self.jacobian(x)?))
+    }
+
+    /// The number `k` of leading state components `h` reads: `h(x)` depends on
+    /// `x[0..k]` only, so the Jacobian's columns `k..S` are zero. The default `S` claims
+    /// nothing; [`RangeBearing`] reads the two positions (`k = 2`, the state ordered
+    /// positions first).
+    ///
+    /// With `k < S` the nonlinear filters take their structured updates (issue 17):
+    /// the EKF's products touch only the first `k` columns of `P` (`H = [J 0]`), and the
+    /// UKF measures only the centre and the `2 k` sigma points along the first `k`
+    /// columns of the lower Cholesky factor, whose other columns have zero leading rows
+    /// (their points measure the centre's `h` exactly). Equal to the general updates to
+    /// rounding (`tests/nonlinear_structured.rs`). An implementation must not claim a
+    /// `k` smaller than what `h` reads: the filters would drop the terms of the
+    /// components it hides.
+    #[inline]
+    fn leading_states(&self) -> usize {
+        S
+    }
+
     /// `h(center)`, and `ys[i] = h(xs[i])` for points close to `center` (the UKF's
     /// sigma points), `ys` at least as long as `xs`. The default is
     /// [`Observation::measure`] of each; an implementation may exploit the points'
@@ -127,6 +161,15 @@ impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> 
     fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
         (**self).jacobian(x)
     }
+    fn measure_with_jacobian(
+        &self,
+        x: &SVector<T, S>,
+    ) -> Result<(SVector<T, M>, SMatrix<T, M, S>)> {
+        (**self).measure_with_jacobian(x)
+    }
+    fn leading_states(&self) -> usize {
+        (**self).leading_states()
+    }
     fn measure_around(
         &self,
         center: &SVector<T, S>,
@@ -163,6 +206,15 @@ impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> 
     }
     fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
         (**self).jacobian(x)
+    }
+    fn measure_with_jacobian(
+        &self,
+        x: &SVector<T, S>,
+    ) -> Result<(SVector<T, M>, SMatrix<T, M, S>)> {
+        (**self).measure_with_jacobian(x)
+    }
+    fn leading_states(&self) -> usize {
+        (**self).leading_states()
     }
     fn measure_around(
         &self,
@@ -346,6 +398,17 @@ impl<T: Real> RangeBearing<T> {
         }
         Ok((dx, dy, r2))
     }
+
+    /// The Jacobian `[[dx/r, dy/r, 0 ...], [-dy/r², dx/r², 0 ...]]` from the offset.
+    #[inline(always)]
+    fn jacobian_at<const S: usize>(dx: T, dy: T, r2: T, r: T) -> SMatrix<T, 2, S> {
+        let mut h = SMatrix::<T, 2, S>::zeros();
+        h[(0, 0)] = dx / r;
+        h[(0, 1)] = dy / r;
+        h[(1, 0)] = -dy / r2;
+        h[(1, 1)] = dx / r2;
+        h
+    }
 }
 
 impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
@@ -380,13 +443,29 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     #[inline]
     fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, 2, S>> {
         let (dx, dy, r2) = self.offset(x)?;
+        Ok(Self::jacobian_at(dx, dy, r2, r2.sqrt()))
+    }
+
+    /// The offset and the range computed once for both (issue 17: the EKF's step took
+    /// them twice); the values are [`Observation::measure`]'s and
+    /// [`Observation::jacobian`]'s bit for bit (the same expressions).
+    #[inline]
+    fn measure_with_jacobian(
+        &self,
+        x: &SVector<T, S>,
+    ) -> Result<(SVector<T, 2>, SMatrix<T, 2, S>)> {
+        let (dx, dy, r2) = self.offset(x)?;
         let r = r2.sqrt();
-        let mut h = SMatrix::<T, 2, S>::zeros();
-        h[(0, 0)] = dx / r;
-        h[(0, 1)] = dy / r;
-        h[(1, 0)] = -dy / r2;
-        h[(1, 1)] = dx / r2;
-        Ok(h)
+        Ok((
+            SVector::<T, 2>::new(r, wrap_angle(dy.atan2(dx))),
+            Self::jacobian_at(dx, dy, r2, r),
+        ))
+    }
+
+    /// The two positions (the first two state components).
+    #[inline]
+    fn leading_states(&self) -> usize {
+        2.min(S)
     }
 
     fn noise_cov(&self) -> &SMatrix<T, 2, 2> {

@@ -1,0 +1,222 @@
+//! The EKF's and UKF's updates for an observation `h` that reads only the leading `k`
+//! state components ([`crate::Observation::leading_states`] `< S`): the range-bearing
+//! radar, whose `h` depends on the two positions of a state ordered positions first
+//! (issue 17, session F).
+//!
+//! Each computes what the general update of [`crate::nonlinear`] computes (its oracle in
+//! `tests/nonlinear_structured.rs`: the same filter on an observation that does not
+//! declare its structure), without the work on the entries the structure makes zero:
+//!
+//! - [`extended_leading`]: with `H = [J 0]` (`J` the first `k` columns), `P Hᵀ` and
+//!   `H P Hᵀ` read only the first `k` columns of `P` (the linear `C = [I 0]` path's
+//!   blocks with a dense `J`), and Joseph's form `L P - F Kᵀ` forms `L P` only on the
+//!   entries it reads (the upper triangle and the first `k` columns, as
+//!   [`super::update_positions_upper`]); the same products in the same order as the
+//!   general update, with the zero terms left out.
+//! - [`unscented_leading`]: the lower Cholesky factor `L` of `P` has `L_ij = 0` for
+//!   `i < j`, so its columns `j >= k` have zero leading rows; the sigma points along them
+//!   share the centre's leading components, so `h` of each is `h` of the centre, exactly.
+//!   `h` is evaluated at `1 + 2k` points instead of `1 + 2S` (5 instead of 9 for the
+//!   radar), and the sums fold those points' terms in closed form (below).
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::filter::Update;
+use crate::linalg::{Real, SmallCholesky, c, symmetrise};
+use crate::nonlinear::{SigmaWeights, at_step, finish, mask};
+use crate::observation::Observation;
+use crate::{Error, Fix, Gaussian, Result};
+
+/// The EKF update (Joseph's form) for a Jacobian `h = [J 0]` whose columns `k..S` are
+/// zero, with the innovation already formed; lost components masked.
+///
+/// # Math
+///
+/// With `P₁ = P[:, ..k]` (the first `k` columns) and `J = h[:, ..k]`:
+///
+/// ```text
+/// P Hᵀ = P₁ Jᵀ                    (S x M: S k M multiplications, not S² M)
+/// S    = J (P Hᵀ)[..k, :] + R       (M x M: M k M, not M S M)
+/// K    = P Hᵀ S⁻¹,   m' = m + K ν
+/// L P  = P - K (P Hᵀ)ᵀ              on the upper triangle and the first k columns
+/// F    = (L P)[:, ..k] Jᵀ - K R
+/// P'   = L P - F Kᵀ                 on the upper triangle, mirrored (`joseph_from`)
+/// ```
+///
+/// the general update's products with their zero terms dropped, each remaining sum in
+/// the same order.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn extended_leading<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    prior: &Gaussian<T, S>,
+    h: &SMatrix<T, M, S>,
+    r: &SMatrix<T, M, M>,
+    mut innovation: SVector<T, M>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+    k: usize,
+) -> Result<Update<T, S, M>> {
+    let p = &prior.cov;
+    let mut pht: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
+        let mut d = T::zero();
+        for l in 0..k {
+            d += p[(i, l)] * h[(j, l)];
+        }
+        d
+    });
+    let mut s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| {
+        let mut d = T::zero();
+        for l in 0..k {
+            d += h[(i, l)] * pht[(l, j)];
+        }
+        d + r[(i, j)]
+    });
+    mask(fix, &mut innovation, &mut pht, &mut s);
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
+    let gain: SMatrix<T, S, M> = chol.solve(&pht.transpose()).transpose();
+    let mean = prior.mean + gain * innovation;
+    // L P = P - K (P Hᵀ)ᵀ where Joseph's form reads it: the upper triangle (the form
+    // itself) and the first k columns (for F).
+    let mut lp = *p;
+    for j in 0..S {
+        let rows = if j < k { S } else { j + 1 };
+        for i in 0..rows {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += gain[(i, l)] * pht[(j, l)];
+            }
+            lp[(i, j)] -= d;
+        }
+    }
+    // F = (L P) Hᵀ - K R = (L P)[:, ..k] Jᵀ - K R.
+    let f: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
+        let mut d = T::zero();
+        for l in 0..k {
+            d += lp[(i, l)] * h[(j, l)];
+        }
+        let mut e = T::zero();
+        for l in 0..M {
+            e += gain[(i, l)] * r[(l, j)];
+        }
+        d - e
+    });
+    let cov = crate::filter::joseph_from(&lp, &f, &gain);
+    finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
+
+/// The UKF update for an observation reading the first `k` state components, from the
+/// centre and the `2 k` sigma points along the first `k` columns of the lower Cholesky
+/// factor (the weights `w` of [`crate::SigmaPoints`] for `S` states, unchanged).
+///
+/// # Math
+///
+/// With `σ = √(n+λ)`, `L_j` the `j`-th column of the lower Cholesky factor of `P`,
+/// `X_{±j} = m ± σ L_j`, `Y_{±j} = h(X_{±j})`, `Y_0 = h(m)`, `W` the weight of every
+/// non-central point and `e = 2 (S - k) W` the weight of the points along the columns
+/// `j >= k`, which measure `Y_0` exactly (`L_ij = 0` for `i < k <= j`):
+///
+/// ```text
+/// ŷ = mean of (Y_0 with weight Wm_0 + e, Y_{±j} with W, j < k)  (circular for angles)
+/// D_0 = Y_0 ⊖ ŷ,  D_{±j} = Y_{±j} ⊖ ŷ
+/// S = (Wc_0 + e) D_0 D_0ᵀ + W Σ_{j<k} (D_{+j} D_{+j}ᵀ + D_{-j} D_{-j}ᵀ) + R
+/// C = W Σ_{j<k} σ L_j (D_{+j} - D_{-j})ᵀ
+/// ```
+///
+/// the general sums of [`crate::NonlinearFilter`]'s UKF with the `2 (S - k)` equal
+/// terms grouped: in `C` the pair `±σ L_j` (`j >= k`) carries the same `D_0` and
+/// cancels exactly, so the columns `j >= k` add nothing to the cross-covariance (their
+/// weight is in `ŷ` and `S`); the columns `j < k` reach every row of `C`, velocities
+/// included. The gain, mean and `P - (K S) Kᵀ` are the general update's.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn unscented_leading<
+    T: Real,
+    const S: usize,
+    const M: usize,
+    O: Observation<T, S, M>,
+    const SCORE: bool,
+>(
+    observation: &O,
+    w: &SigmaWeights<T>,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+    k: usize,
+) -> Result<Update<T, S, M>> {
+    // The whole factor, so that a predicted covariance that is not positive definite is
+    // the same error as in the general update; only its first k columns are used.
+    let Some(chol_p) = SmallCholesky::new(&prior.cov) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "predicted covariance",
+            step,
+        });
+    };
+    let l = chol_p.l();
+    // σ L_j for j < k, and the points [m + σ L_0 .. m + σ L_{k-1}, m - σ L_0 ..].
+    let mut cols = [SVector::<T, S>::zeros(); S];
+    let mut xs = [[SVector::<T, S>::zeros(); S]; 2];
+    {
+        let flat = xs.as_flattened_mut();
+        for j in 0..k {
+            cols[j] = l.column(j) * w.scale;
+            flat[j] = prior.mean + cols[j];
+            flat[k + j] = prior.mean - cols[j];
+        }
+    }
+    let mut ys = [[SVector::<T, M>::zeros(); S]; 2];
+    let y0 = observation
+        .measure_around(
+            &prior.mean,
+            &xs.as_flattened()[..2 * k],
+            &mut ys.as_flattened_mut()[..2 * k],
+        )
+        .map_err(|e| at_step(step, e))?;
+    let flat_y = &ys.as_flattened()[..2 * k];
+    // The 2 (S - k) points along the columns k.. measure y0: their weight joins the
+    // centre's.
+    let extra = c::<T>((2 * (S - k)) as f64) * w.other;
+    let y_hat = observation.weighted_mean(&y0, w.mean0 + extra, flat_y, w.other);
+    let d0 = observation.residual(&y0, &y_hat);
+    let mut s = d0 * d0.transpose() * (w.cov0 + extra) + observation.noise_cov();
+    let mut cross = SMatrix::<T, S, M>::zeros();
+    for j in 0..k {
+        let dp = observation.residual(&flat_y[j], &y_hat);
+        let dm = observation.residual(&flat_y[k + j], &y_hat);
+        s += (dp * dp.transpose() + dm * dm.transpose()) * w.other;
+        cross += cols[j] * ((dp - dm) * w.other).transpose();
+    }
+    // Exactly symmetric already unless `R` is not; as the general update.
+    let mut s = symmetrise(&s);
+    let mut innovation = observation.residual(fix.value(), &y_hat);
+    mask(fix, &mut innovation, &mut cross, &mut s);
+    // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
+    let Some(chol) = SmallCholesky::new(&s) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
+    let gain: SMatrix<T, S, M> = chol.solve(&cross.transpose()).transpose();
+    let mean = prior.mean + gain * innovation;
+    // P - (K S) Kᵀ on the upper triangle, mirrored (exactly symmetric).
+    let ks = gain * s;
+    let mut cov = prior.cov;
+    for j in 0..S {
+        for l in 0..M {
+            let kjl = gain[(j, l)];
+            for i in 0..=j {
+                cov[(i, j)] -= ks[(i, l)] * kjl;
+            }
+        }
+    }
+    crate::filter::mirror_upper(&mut cov);
+    finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
