@@ -22,6 +22,13 @@
 //! step, so each step costs the same): `one_{paper,general}` (`KalmanFilter::step` with
 //! the position fix), `one_{ekf,ukf}` (`NonlinearFilter::step` with the range-bearing
 //! fix).
+//!
+//! Issue 17, session F (`nonlinear_structured` below, same fixed state): `nl_{ekf,ukf}`
+//! and `nl_{ekf,ukf}_lean` (`NonlinearFilter::step` / `step_lean` on `RangeBearing`,
+//! the structured updates), `nl_{ekf,ukf}_undeclared` (the same radar behind a wrapper
+//! that does not declare `leading_states`: the general updates, today's before this
+//! session but for the shared range of `measure_with_jacobian`), `nl_{paper,general}`
+//! and `nl_{paper,general}_lean` (`KalmanFilter::step` / `step_lean`, the baselines).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -92,6 +99,11 @@ fn main() {
     } else {
         CovarianceUpdate::Joseph
     };
+    if side.starts_with("nl_") {
+        let out = nonlinear_structured::one_step(side, steps);
+        println!("{side} {steps} {out:.6e}");
+        return;
+    }
     if side.starts_with("one_") {
         let out = one_step(side, steps);
         println!("{side} {steps} {out:.6e}");
@@ -210,4 +222,109 @@ fn one_step(side: &str, steps: usize) -> f64 {
         }
     }
     out
+}
+
+/// Issue 17, session F: the structured EKF/UKF sides (kept apart from the sides above).
+mod nonlinear_structured {
+    use std::hint::black_box;
+
+    use nalgebra::{Matrix4, SMatrix, SVector, Vector2, Vector4};
+    use track_core::{
+        Fix, Gaussian, KalmanFilter, Linearisation, NonlinearFilter, Observation, RangeBearing,
+        Result, SigmaPoints,
+    };
+
+    /// The radar behind a wrapper that does not declare `leading_states` (nor
+    /// `measure_with_jacobian`): the nonlinear filters' general updates.
+    struct Undeclared(RangeBearing<f64>);
+
+    impl Observation<f64, 4, 2> for Undeclared {
+        fn measure(&self, x: &SVector<f64, 4>) -> Result<SVector<f64, 2>> {
+            self.0.measure(x)
+        }
+        fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
+            self.0.jacobian(x)
+        }
+        fn measure_around(
+            &self,
+            center: &SVector<f64, 4>,
+            xs: &[SVector<f64, 4>],
+            ys: &mut [SVector<f64, 2>],
+        ) -> Result<SVector<f64, 2>> {
+            self.0.measure_around(center, xs, ys)
+        }
+        fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
+            Observation::<f64, 4, 2>::noise_cov(&self.0)
+        }
+        fn angular(&self) -> [bool; 2] {
+            Observation::<f64, 4, 2>::angular(&self.0)
+        }
+    }
+
+    fn run<O: Observation<f64, 4, 2>>(
+        obs: &O,
+        lin: Linearisation<f64>,
+        lean: bool,
+        x: &Gaussian<f64, 4>,
+        fix: &Fix<f64, 2>,
+        steps: usize,
+    ) -> f64 {
+        let model = benches::paper::model().unwrap();
+        let f = NonlinearFilter::new(&model, obs, lin).unwrap();
+        let mut out = 0.0;
+        for _ in 0..steps {
+            out += if lean {
+                f.step_lean(black_box(x), black_box(fix)).unwrap().cov[(0, 0)]
+            } else {
+                f.step(black_box(x), black_box(fix)).unwrap().posterior.cov[(0, 0)]
+            };
+        }
+        out
+    }
+
+    pub(super) fn one_step(side: &str, steps: usize) -> f64 {
+        let model = benches::paper::model().unwrap();
+        let general = model.clone().without_structure();
+        let radar = RangeBearing::new([50.0, -20.0], 5.0, 0.02).unwrap();
+        let a = Matrix4::new(
+            3.0, 0.0, 0.0, 0.0, 0.4, 2.5, 0.0, 0.0, 0.3, 0.1, 0.8, 0.0, -0.2, 0.4, 0.1, 0.6,
+        );
+        let x = Gaussian::new(Vector4::new(-250.0, 120.0, 2.0, -8.0), a * a.transpose()).unwrap();
+        let linear_fix = Fix::full(Vector2::new(-246.0, 112.0));
+        let rb_fix = Fix::full(Vector2::new(330.0, 2.70));
+        let ukf = Linearisation::Unscented(SigmaPoints::default());
+        let ekf = Linearisation::Extended;
+        let lean = side.ends_with("_lean");
+        match side.trim_end_matches("_lean") {
+            "nl_paper" | "nl_general" => {
+                let kf = KalmanFilter::new(if side.starts_with("nl_paper") {
+                    &model
+                } else {
+                    &general
+                });
+                let mut out = 0.0;
+                for _ in 0..steps {
+                    out += if lean {
+                        kf.step_lean(black_box(&x), black_box(&linear_fix))
+                            .unwrap()
+                            .cov[(0, 0)]
+                    } else {
+                        kf.step(black_box(&x), black_box(&linear_fix))
+                            .unwrap()
+                            .posterior
+                            .cov[(0, 0)]
+                    };
+                }
+                out
+            }
+            "nl_ekf" => run(&radar, ekf, lean, &x, &rb_fix, steps),
+            "nl_ukf" => run(&radar, ukf, lean, &x, &rb_fix, steps),
+            "nl_ekf_undeclared" => run(&Undeclared(radar), ekf, lean, &x, &rb_fix, steps),
+            "nl_ukf_undeclared" => run(&Undeclared(radar), ukf, lean, &x, &rb_fix, steps),
+            other => {
+                eprintln!("kf_count: unknown side {other}");
+                std::process::exit(2);
+            }
+        }
+    }
 }

@@ -77,6 +77,14 @@ pub mod tolerance {
     pub const UPPER_VS_JOSEPH_F64: f64 = 1e4 * f64::EPSILON / 2.0;
     /// The same in f32: 1e4 `u` with `u = 6e-8`.
     pub const UPPER_VS_JOSEPH_F32: f64 = 1e4 * f32::EPSILON as f64 / 2.0;
+    /// The structured EKF/UKF updates (`src/hot/nonlinear.rs`) against the general ones
+    /// on the same radar, one step, each quantity relative to the scale of its rounding
+    /// (`tests/nonlinear_structured.rs`, `update_diff`): the same sums with the equal
+    /// terms of the velocity columns grouped, so rounding only. The EKF is bit for bit;
+    /// the UKF's measured worst over 2000 random cases is 1.4e-13 (about 1300 `u`, in the
+    /// NIS); 1e4 `u` as `UPPER_VS_JOSEPH_F64`. The negative controls (velocity columns
+    /// dropped) miss by 7e-5 or more.
+    pub const STRUCTURED_NONLINEAR_REL: f64 = 1e4 * f64::EPSILON / 2.0;
 }
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
