@@ -751,10 +751,10 @@ fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>, cons
                 .measure_with_jacobian(&prior.mean)
                 .map_err(|e| at_step(step, e))?;
             let innovation = observation.residual(fix.value(), &y_hat);
-            if leading < S {
-                crate::hot::nonlinear::extended_leading::<T, S, M, SCORE>(
-                    prior, &h, r, innovation, fix, observed, step, leading,
-                )
+            if let Some(u) = crate::hot::nonlinear::extended::<T, S, M, SCORE>(
+                prior, &h, r, innovation, fix, observed, step, leading,
+            ) {
+                u
             } else {
                 linearised_update::<T, S, M, SCORE>(prior, &h, r, innovation, fix, observed, step)
             }
@@ -764,16 +764,16 @@ fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>, cons
                 .map(|(u, _)| u)
         }
         Method::Unscented(w) => {
-            if leading < S {
-                crate::hot::nonlinear::unscented_leading::<T, S, M, O, SCORE>(
-                    observation,
-                    w,
-                    prior,
-                    fix,
-                    observed,
-                    step,
-                    leading,
-                )
+            if let Some(u) = crate::hot::nonlinear::unscented::<T, S, M, O, SCORE>(
+                observation,
+                w,
+                prior,
+                fix,
+                observed,
+                step,
+                leading,
+            ) {
+                u
             } else {
                 unscented_update::<T, S, M, O, SCORE>(observation, w, prior, fix, observed, step)
             }
@@ -807,10 +807,10 @@ fn iterated_update<
             .measure_with_jacobian(&x)
             .map_err(|e| at_step(step, e))?;
         let innovation = observation.residual(fix.value(), &y_hat) - h * (prior.mean - x);
-        let u = if leading < S {
-            crate::hot::nonlinear::extended_leading::<T, S, M, SCORE>(
-                prior, &h, r, innovation, fix, observed, step, leading,
-            )?
+        let u = if let Some(u) = crate::hot::nonlinear::extended::<T, S, M, SCORE>(
+            prior, &h, r, innovation, fix, observed, step, leading,
+        ) {
+            u?
         } else {
             linearised_update::<T, S, M, SCORE>(prior, &h, r, innovation, fix, observed, step)?
         };
@@ -963,7 +963,7 @@ pub(crate) fn mask<T: Real, const S: usize, const M: usize>(
 /// finite exactly when the NIS is (as [`crate::filter`]'s `score_or_overflow`; the sums
 /// of the two checks can differ only where they pass 1e307).
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     mean: SVector<T, S>,
     cov: SMatrix<T, S, S>,

@@ -47,7 +47,13 @@ use crate::{Error, Fix, Gaussian, Result};
 /// the same order.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn extended_leading<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+fn extended_leading<
+    T: Real,
+    const S: usize,
+    const M: usize,
+    const K: usize,
+    const SCORE: bool,
+>(
     prior: &Gaussian<T, S>,
     h: &SMatrix<T, M, S>,
     r: &SMatrix<T, M, M>,
@@ -55,19 +61,18 @@ pub(crate) fn extended_leading<T: Real, const S: usize, const M: usize, const SC
     fix: &Fix<T, M>,
     observed: usize,
     step: Option<usize>,
-    k: usize,
 ) -> Result<Update<T, S, M>> {
     let p = &prior.cov;
     let mut pht: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
         let mut d = T::zero();
-        for l in 0..k {
+        for l in 0..K {
             d += p[(i, l)] * h[(j, l)];
         }
         d
     });
     let mut s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| {
         let mut d = T::zero();
-        for l in 0..k {
+        for l in 0..K {
             d += h[(i, l)] * pht[(l, j)];
         }
         d + r[(i, j)]
@@ -86,7 +91,7 @@ pub(crate) fn extended_leading<T: Real, const S: usize, const M: usize, const SC
     // itself) and the first k columns (for F).
     let mut lp = *p;
     for j in 0..S {
-        let rows = if j < k { S } else { j + 1 };
+        let rows = if j < K { S } else { j + 1 };
         for i in 0..rows {
             let mut d = T::zero();
             for l in 0..M {
@@ -98,7 +103,7 @@ pub(crate) fn extended_leading<T: Real, const S: usize, const M: usize, const SC
     // F = (L P) Hᵀ - K R = (L P)[:, ..k] Jᵀ - K R.
     let f: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
         let mut d = T::zero();
-        for l in 0..k {
+        for l in 0..K {
             d += lp[(i, l)] * h[(j, l)];
         }
         let mut e = T::zero();
@@ -136,10 +141,11 @@ pub(crate) fn extended_leading<T: Real, const S: usize, const M: usize, const SC
 /// included. The gain, mean and `P - (K S) Kᵀ` are the general update's.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn unscented_leading<
+fn unscented_leading<
     T: Real,
     const S: usize,
     const M: usize,
+    const K: usize,
     O: Observation<T, S, M>,
     const SCORE: bool,
 >(
@@ -149,7 +155,6 @@ pub(crate) fn unscented_leading<
     fix: &Fix<T, M>,
     observed: usize,
     step: Option<usize>,
-    k: usize,
 ) -> Result<Update<T, S, M>> {
     // The whole factor, so that a predicted covariance that is not positive definite is
     // the same error as in the general update; only its first k columns are used.
@@ -161,35 +166,31 @@ pub(crate) fn unscented_leading<
     };
     let l = chol_p.l();
     // σ L_j for j < k, and the points [m + σ L_0 .. m + σ L_{k-1}, m - σ L_0 ..].
-    let mut cols = [SVector::<T, S>::zeros(); S];
-    let mut xs = [[SVector::<T, S>::zeros(); S]; 2];
+    let mut cols = [SVector::<T, S>::zeros(); K];
+    let mut xs = [[SVector::<T, S>::zeros(); K]; 2];
     {
         let flat = xs.as_flattened_mut();
-        for j in 0..k {
+        for j in 0..K {
             cols[j] = l.column(j) * w.scale;
             flat[j] = prior.mean + cols[j];
-            flat[k + j] = prior.mean - cols[j];
+            flat[K + j] = prior.mean - cols[j];
         }
     }
-    let mut ys = [[SVector::<T, M>::zeros(); S]; 2];
+    let mut ys = [[SVector::<T, M>::zeros(); K]; 2];
     let y0 = observation
-        .measure_around(
-            &prior.mean,
-            &xs.as_flattened()[..2 * k],
-            &mut ys.as_flattened_mut()[..2 * k],
-        )
+        .measure_around(&prior.mean, xs.as_flattened(), ys.as_flattened_mut())
         .map_err(|e| at_step(step, e))?;
-    let flat_y = &ys.as_flattened()[..2 * k];
+    let flat_y = ys.as_flattened();
     // The 2 (S - k) points along the columns k.. measure y0: their weight joins the
     // centre's.
-    let extra = c::<T>((2 * (S - k)) as f64) * w.other;
+    let extra = c::<T>((2 * (S - K)) as f64) * w.other;
     let y_hat = observation.weighted_mean(&y0, w.mean0 + extra, flat_y, w.other);
     let d0 = observation.residual(&y0, &y_hat);
     let mut s = d0 * d0.transpose() * (w.cov0 + extra) + observation.noise_cov();
     let mut cross = SMatrix::<T, S, M>::zeros();
-    for j in 0..k {
+    for j in 0..K {
         let dp = observation.residual(&flat_y[j], &y_hat);
-        let dm = observation.residual(&flat_y[k + j], &y_hat);
+        let dm = observation.residual(&flat_y[K + j], &y_hat);
         s += (dp * dp.transpose() + dm * dm.transpose()) * w.other;
         cross += cols[j] * ((dp - dm) * w.other).transpose();
     }
@@ -219,4 +220,65 @@ pub(crate) fn unscented_leading<
     }
     crate::filter::mirror_upper(&mut cov);
     finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
+
+/// [`extended_leading`] for an observation reading the first `k` of `S` states, `k` one
+/// to three (positions in one to three dimensions): the size a constant, so the loops
+/// unroll. `None` for any other `k` (the general update then).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn extended<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    prior: &Gaussian<T, S>,
+    h: &SMatrix<T, M, S>,
+    r: &SMatrix<T, M, M>,
+    innovation: SVector<T, M>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+    k: usize,
+) -> Option<Result<Update<T, S, M>>> {
+    Some(match k {
+        1 if S > 1 => {
+            extended_leading::<T, S, M, 1, SCORE>(prior, h, r, innovation, fix, observed, step)
+        }
+        2 if S > 2 => {
+            extended_leading::<T, S, M, 2, SCORE>(prior, h, r, innovation, fix, observed, step)
+        }
+        3 if S > 3 => {
+            extended_leading::<T, S, M, 3, SCORE>(prior, h, r, innovation, fix, observed, step)
+        }
+        _ => return None,
+    })
+}
+
+/// [`unscented_leading`] for `k` one to three, as [`extended`]; `None` otherwise.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn unscented<
+    T: Real,
+    const S: usize,
+    const M: usize,
+    O: Observation<T, S, M>,
+    const SCORE: bool,
+>(
+    observation: &O,
+    w: &SigmaWeights<T>,
+    prior: &Gaussian<T, S>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+    k: usize,
+) -> Option<Result<Update<T, S, M>>> {
+    Some(match k {
+        1 if S > 1 => {
+            unscented_leading::<T, S, M, 1, O, SCORE>(observation, w, prior, fix, observed, step)
+        }
+        2 if S > 2 => {
+            unscented_leading::<T, S, M, 2, O, SCORE>(observation, w, prior, fix, observed, step)
+        }
+        3 if S > 3 => {
+            unscented_leading::<T, S, M, 3, O, SCORE>(observation, w, prior, fix, observed, step)
+        }
+        _ => return None,
+    })
 }
