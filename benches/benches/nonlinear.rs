@@ -55,6 +55,23 @@ fn step(c: &mut Criterion) {
             b.iter(|| f.step(black_box(&x), black_box(&rb_fix)))
         });
     }
+    // Issue 17, session F: the lean steps (no log-likelihood), against the linear lean
+    // step on the paper's structure.
+    g.bench_function("kalman_paper_structure_lean", |b| {
+        b.iter(|| kf.step_lean(black_box(&x), black_box(&linear_fix)))
+    });
+    for (name, lin) in [
+        ("ekf_range_bearing_lean", Linearisation::Extended),
+        (
+            "ukf_range_bearing_lean",
+            Linearisation::Unscented(SigmaPoints::default()),
+        ),
+    ] {
+        let f = NonlinearFilter::new(&model, &radar, lin).unwrap();
+        g.bench_function(name, |b| {
+            b.iter(|| f.step_lean(black_box(&x), black_box(&rb_fix)))
+        });
+    }
     g.finish();
 }
 

@@ -84,7 +84,11 @@ impl Observation<f64, 4, 2> for Mixed {
     fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
         let j: SMatrix<f64, 2, 4> = self.radar.jacobian(&Self::shifted(x))?;
         Ok(SMatrix::<f64, 2, 4>::from_fn(|i, l| {
-            if l < 2 { j[(i, l)] } else { 0.5 * j[(i, l - 2)] }
+            if l < 2 {
+                j[(i, l)]
+            } else {
+                0.5 * j[(i, l - 2)]
+            }
         }))
     }
     fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
@@ -141,7 +145,12 @@ fn case(rng: &mut ChaCha8Rng) -> Case {
     // radar), velocities up to a few m/s, random correlations.
     let sd = range * rng.random_range(0.002..0.05);
     let a = Matrix4::from_fn(|i, _| {
-        rng.random_range(-1.0..1.0) * if i < 2 { sd } else { rng.random_range(0.1..3.0) }
+        rng.random_range(-1.0..1.0)
+            * if i < 2 {
+                sd
+            } else {
+                rng.random_range(0.1..3.0)
+            }
     });
     let cov = a * a.transpose() + Matrix4::from_diagonal(&Vector4::new(0.01, 0.01, 0.01, 0.01));
     let state = Gaussian::new(mean, (cov + cov.transpose()) * 0.5).unwrap();
@@ -242,7 +251,11 @@ fn step_diffs<A: Observation<f64, 4, 2>, B: Observation<f64, 4, 2>>(
         let pred = fb.predict(&c.state);
         let y_scale = b.measure(&pred.mean).unwrap().amax();
         // The lean step: the same posterior, bit for bit.
-        assert_eq!(fa.step_lean(&c.state, &c.fix).unwrap(), ua.posterior, "{name}");
+        assert_eq!(
+            fa.step_lean(&c.state, &c.fix).unwrap(),
+            ua.posterior,
+            "{name}"
+        );
         assert_eq!(ua.posterior.cov, ua.posterior.cov.transpose(), "{name}");
         (name, update_diff(&ua, &ub, &pred, y_scale))
     })
@@ -301,7 +314,10 @@ fn structured_nonlinear_worst_difference_is_a_few_ulps() {
         worst[2] / (f64::EPSILON / 2.0)
     );
     assert!(worst.iter().all(|&w| w <= STRUCTURED_NONLINEAR_REL));
-    assert_eq!(ekf_bitwise, n, "the structured EKF is not the general one bit for bit");
+    assert_eq!(
+        ekf_bitwise, n,
+        "the structured EKF is not the general one bit for bit"
+    );
 }
 
 /// Negative control: an observation reading the velocities that claims to read only the
@@ -395,8 +411,11 @@ fn five_point_ukf(
 }
 
 fn belief_diff(a: &Gaussian<f64, 4>, b: &Gaussian<f64, 4>) -> f64 {
-    rel((a.mean - b.mean).amax(), 0.0, b.mean.amax())
-        .max(rel((a.cov - b.cov).amax(), 0.0, b.cov.amax()))
+    rel((a.mean - b.mean).amax(), 0.0, b.mean.amax()).max(rel(
+        (a.cov - b.cov).amax(),
+        0.0,
+        b.cov.amax(),
+    ))
 }
 
 /// The library's general UKF (all nine points) against the 5-point update written

@@ -47,13 +47,7 @@ use crate::{Error, Fix, Gaussian, Result};
 /// the same order.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn extended_leading<
-    T: Real,
-    const S: usize,
-    const M: usize,
-    const K: usize,
-    const SCORE: bool,
->(
+fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, const SCORE: bool>(
     prior: &Gaussian<T, S>,
     h: &SMatrix<T, M, S>,
     r: &SMatrix<T, M, M>,
