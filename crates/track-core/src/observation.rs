@@ -97,6 +97,29 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
         Ok(y0)
     }
 
+    /// [`Observation::measure_around`] and the [`Observation::weighted_mean`] of its
+    /// results (`center`'s with weight `w0`, each point's with `wi`), as the UKF needs
+    /// them: `(h(center), mean)`. The default is those two calls; an implementation may
+    /// share their work, equal to them to rounding ([`RangeBearing`] takes the circular
+    /// mean's sines and cosines from the rotations it measured the bearings by).
+    ///
+    /// # Errors
+    ///
+    /// As [`Observation::measure_around`].
+    fn measure_and_mean_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, M>],
+        w0: T,
+        wi: T,
+    ) -> Result<(SVector<T, M>, SVector<T, M>)> {
+        let y0 = self.measure_around(center, xs, ys)?;
+        let n = xs.len().min(ys.len());
+        let mean = self.weighted_mean(&y0, w0, &ys[..n], wi);
+        Ok((y0, mean))
+    }
+
     /// The measurement noise covariance `R` (positive definite).
     fn noise_cov(&self) -> &SMatrix<T, M, M>;
 
@@ -170,6 +193,16 @@ impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> 
     fn leading_states(&self) -> usize {
         (**self).leading_states()
     }
+    fn measure_and_mean_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, M>],
+        w0: T,
+        wi: T,
+    ) -> Result<(SVector<T, M>, SVector<T, M>)> {
+        (**self).measure_and_mean_around(center, xs, ys, w0, wi)
+    }
     fn measure_around(
         &self,
         center: &SVector<T, S>,
@@ -215,6 +248,16 @@ impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> 
     }
     fn leading_states(&self) -> usize {
         (**self).leading_states()
+    }
+    fn measure_and_mean_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, M>],
+        w0: T,
+        wi: T,
+    ) -> Result<(SVector<T, M>, SVector<T, M>)> {
+        (**self).measure_and_mean_around(center, xs, ys, w0, wi)
     }
     fn measure_around(
         &self,
@@ -438,6 +481,41 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
             *y = SVector::<T, 2>::new(r2.sqrt(), wrap_angle(theta0 + phi));
         }
         Ok(SVector::<T, 2>::new(r20.sqrt(), wrap_angle(theta0)))
+    }
+
+    /// The measurements of [`Observation::measure_around`] (the same values) and their
+    /// weighted mean, whose circular mean of the bearings takes each point's `sin` and
+    /// `cos` relative to the centre's from the rotation already formed:
+    /// `sin φ = (u₀ × u) / (r₀ r)`, `cos φ = (u₀ · u) / (r₀ r)` (issue 17, session F:
+    /// no polynomial per point). The range's mean is the default's sum, bit for bit; the
+    /// bearing's equal to it to rounding (`tests/nonlinear_structured.rs`).
+    fn measure_and_mean_around(
+        &self,
+        center: &SVector<T, S>,
+        xs: &[SVector<T, S>],
+        ys: &mut [SVector<T, 2>],
+        w0: T,
+        wi: T,
+    ) -> Result<(SVector<T, 2>, SVector<T, 2>)> {
+        let (dx0, dy0, r20) = self.offset(center)?;
+        let theta0 = dy0.atan2(dx0);
+        let r0 = r20.sqrt();
+        let mut range = r0 * w0;
+        let (mut s, mut co) = (T::zero(), w0);
+        for (y, x) in ys.iter_mut().zip(xs) {
+            let (dx, dy, r2) = self.offset(x)?;
+            let cross = dx0 * dy - dy0 * dx;
+            let dot = dx0 * dx + dy0 * dy;
+            let phi = crate::hot::atan2_small(cross, dot);
+            let r = r2.sqrt();
+            *y = SVector::<T, 2>::new(r, wrap_angle(theta0 + phi));
+            range += r * wi;
+            let scale = wi / (r0 * r);
+            s += cross * scale;
+            co += dot * scale;
+        }
+        let mean = SVector::<T, 2>::new(range, wrap_angle(theta0 + crate::hot::atan2_small(s, co)));
+        Ok((SVector::<T, 2>::new(r0, wrap_angle(theta0)), mean))
     }
 
     #[inline]

@@ -171,14 +171,19 @@ fn unscented_leading<
         }
     }
     let mut ys = [[SVector::<T, M>::zeros(); K]; 2];
-    let y0 = observation
-        .measure_around(&prior.mean, xs.as_flattened(), ys.as_flattened_mut())
-        .map_err(|e| at_step(step, e))?;
-    let flat_y = ys.as_flattened();
     // The 2 (S - k) points along the columns k.. measure y0: their weight joins the
     // centre's.
     let extra = c::<T>((2 * (S - K)) as f64) * w.other;
-    let y_hat = observation.weighted_mean(&y0, w.mean0 + extra, flat_y, w.other);
+    let (y0, y_hat) = observation
+        .measure_and_mean_around(
+            &prior.mean,
+            xs.as_flattened(),
+            ys.as_flattened_mut(),
+            w.mean0 + extra,
+            w.other,
+        )
+        .map_err(|e| at_step(step, e))?;
+    let flat_y = ys.as_flattened();
     let d0 = observation.residual(&y0, &y_hat);
     let mut s = d0 * d0.transpose() * (w.cov0 + extra) + observation.noise_cov();
     let mut cross = SMatrix::<T, S, M>::zeros();
