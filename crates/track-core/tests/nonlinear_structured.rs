@@ -3,7 +3,8 @@
 //! does) against the oracle: the general updates of the same filters on the same radar
 //! behind a wrapper that declares nothing (`Plain`, which forwards `measure`, `jacobian`,
 //! `measure_around`, `noise_cov` and `angular`: the code path of every nonlinear step
-//! before this session). Random radar positions, states at 5 m to 5 km, covariances,
+//! before this session; not `measure_and_mean_around`, so the oracle's circular mean is
+//! the polynomial `weighted_mean`, the structured one `RangeBearing`'s rotations). Random radar positions, states at 5 m to 5 km, covariances,
 //! sigma-point settings (one with a negative centre weight), fixes with lost components
 //! and bearings across the ±π cut; predicted beliefs from the kinematic dynamics. The
 //! independent reference (filterpy, `tests/nonlinear_reference.rs`) runs on the

@@ -81,8 +81,8 @@ pub mod tolerance {
     /// on the same radar, one step, each quantity relative to the scale of its rounding
     /// (`tests/nonlinear_structured.rs`, `update_diff`): the same sums with the equal
     /// terms of the velocity columns grouped, so rounding only. The EKF is bit for bit;
-    /// the UKF's measured worst over 2000 random cases is 1.4e-13 (about 1300 `u`, in the
-    /// NIS); 1e4 `u` as `UPPER_VS_JOSEPH_F64`. The negative controls (velocity columns
+    /// the UKF's measured worst over 2000 random cases is 1.8e-13 (about 1640 `u`, in the
+    /// NIS; its circular mean from the rotations against the polynomial one included); 1e4 `u` as `UPPER_VS_JOSEPH_F64`. The negative controls (velocity columns
     /// dropped) miss by 7e-5 or more.
     pub const STRUCTURED_NONLINEAR_REL: f64 = 1e4 * f64::EPSILON / 2.0;
 }
