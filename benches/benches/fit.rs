@@ -2,7 +2,12 @@
 //! observed information) on n = 200 and 1000 regular fixes, and one exact log-likelihood
 //! evaluation (a filter pass) for scale. Target: the fit on n = 1000 under 50 ms.
 //!
-//! `cargo bench -p benches --bench fit`
+//! `fit/fit_irregular_lost/1000` and `fit/log_likelihood_irregular_lost/1000`: the same
+//! target at irregular times (intervals 0.5 to 2 s, a closed-form discretisation per
+//! interval and per evaluation), every 7th fix lost and every 5th missing its `y2`.
+//!
+//! `cargo bench -p benches --bench fit`; the same fits by CPU time (a loaded machine
+//! stretches wall time): `cargo run --release -p benches --bin fit_cpu`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -43,6 +48,31 @@ fn fit(c: &mut Criterion) {
             b.iter(|| ml.log_likelihood(black_box(&start)).unwrap())
         });
     }
+    let n = 1000;
+    let (times, fixes) = benches::paper::irregular_lost_log(n, 14).unwrap();
+    let ml = MaximumLikelihood::<4, 2>::new(
+        &fixes,
+        &prior,
+        FixTimes::Timestamped {
+            t0: 0.0,
+            times: &times,
+        },
+    )
+    .unwrap();
+    let report = ml.fit(&start, &FitSettings::default()).unwrap();
+    eprintln!(
+        "fit_irregular_lost/{n}: {} iterations, estimate {:?}",
+        report.iterations,
+        report.parameters().to_array()
+    );
+    g.bench_with_input(BenchmarkId::new("fit_irregular_lost", n), &n, |b, _| {
+        b.iter(|| ml.fit(black_box(&start), &FitSettings::default()).unwrap())
+    });
+    g.bench_with_input(
+        BenchmarkId::new("log_likelihood_irregular_lost", n),
+        &n,
+        |b, _| b.iter(|| ml.log_likelihood(black_box(&start)).unwrap()),
+    );
     g.finish();
 }
 
