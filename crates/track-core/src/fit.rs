@@ -9,7 +9,8 @@ use nalgebra::{Matrix3, SMatrix, SVector};
 
 use crate::filter::{CovarianceUpdate, FilterOutput, filter_steps};
 use crate::{
-    ContinuousModel, ControlInputs, Error, Fix, Gaussian, IrregularModel, LinearGaussian, Result,
+    ContinuousModel, ControlInputs, Error, Fix, Gaussian, IntervalModels, IrregularModel,
+    LinearGaussian, Result,
 };
 
 /// The three parameters of the viscous position radar model: `dx/dt = A x + B(t)` with
@@ -313,6 +314,9 @@ pub struct MaximumLikelihood<'a, const S: usize, const M: usize> {
     observed: usize,
     accelerations: Option<&'a [SVector<f64, M>]>,
     buffer: RefCell<FilterOutput<f64, S>>,
+    /// The per-interval models of a timestamped log, kept across evaluations (its index
+    /// is built at the first, its models refreshed at each).
+    steps: RefCell<Option<IntervalModels<f64, S, M>>>,
 }
 
 /// The fewest observed components per fitted parameter: with fewer the curvature of the
@@ -417,6 +421,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
             observed,
             accelerations: None,
             buffer: RefCell::new(FilterOutput::with_capacity(fixes.len())),
+            steps: RefCell::new(None),
         })
     }
 
@@ -521,10 +526,20 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
                 let c = crate::position_observation::<f64, S, M>()?;
                 let r = SMatrix::<f64, M, M>::identity() * (theta.meas_std * theta.meas_std);
                 let irregular = IrregularModel::new(continuous, first, c, r)?;
-                let models = irregular.models_for_times(t0, times)?;
+                // One discretisation per distinct interval, the same models as
+                // `models_for_times` (bit for bit: see `IntervalModels`).
+                let mut steps = self.steps.borrow_mut();
+                let models = match steps.as_mut() {
+                    Some(m) => {
+                        m.refresh(&irregular)?;
+                        m
+                    }
+                    None => steps.insert(irregular.interval_models(t0, times)?),
+                };
+                let models = &*models;
                 match self.accelerations {
                     None => filter_steps(
-                        &models.as_slice(),
+                        &models,
                         CovarianceUpdate::Joseph,
                         self.prior,
                         self.fixes,
@@ -538,7 +553,7 @@ impl<'a, const S: usize, const M: usize> MaximumLikelihood<'a, S, M> {
                             commands,
                         )?;
                         filter_steps(
-                            &inputs.over(models.as_slice()),
+                            &inputs.over(models),
                             CovarianceUpdate::Joseph,
                             self.prior,
                             self.fixes,

@@ -67,6 +67,7 @@ mod fusion;
 mod gaussian;
 mod hot;
 mod inputs;
+mod intervals;
 mod linalg;
 mod model;
 mod nonlinear;
@@ -88,6 +89,7 @@ pub use forecast::{Forecast, forecast_steps, standard_normal};
 pub use fusion::{FusedStep, FusedUpdate, SensorFix, filter_fused_steps};
 pub use gaussian::Gaussian;
 pub use inputs::{ControlInputs, WithInputs};
+pub use intervals::{IntervalIndex, IntervalModels};
 pub use linalg::{
     Real, SmallCholesky, check_covariance, matrix_from_rows, psd_sqrt, to_f64, vector_from_slice,
 };

@@ -558,6 +558,20 @@ impl<T: Real, const S: usize, const M: usize> IrregularModel<T, S, M> {
         Ok(out)
     }
 
+    /// The per-step models for fixes at `times` (the prior at `t0`) with one
+    /// discretisation per distinct interval: a [`StepModels`](crate::StepModels) source
+    /// equal step for step to [`IrregularModel::models_for_times`]'s, at `d` model
+    /// constructions for `d` distinct intervals instead of one per fix. See
+    /// [`crate::IntervalModels`] (and [`crate::IntervalModels::refresh`] to reuse it for new
+    /// parameters).
+    ///
+    /// # Errors
+    ///
+    /// As [`IrregularModel::models_for_times`].
+    pub fn interval_models(&self, t0: T, times: &[T]) -> Result<crate::IntervalModels<T, S, M>> {
+        crate::IntervalModels::new(crate::IntervalIndex::new(t0, times)?, self)
+    }
+
     /// The effects of commands held over each interval for fixes at `times` (the prior at
     /// `t0`): `commands[k-1] = u_k` is held from the fix before (or `t0`) to fix `k`, and
     /// moves the state by `b_k = Φ(D_k) B_u u_k`, `Φ(D) = ∫_0^D exp(A s) ds`
