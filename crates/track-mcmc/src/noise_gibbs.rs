@@ -254,6 +254,33 @@ struct ViscosityStep<const S: usize, const M: usize> {
     /// `(D, c)` of the forecast model.
     forecast: (f64, f64),
     proposal_base: Vec<LinearGaussian<f64, S, M>>,
+    /// For each base model, the first base model equal to it with the same `(D, c)`
+    /// (bit for bit): its proposal is a copy of that one's, so a proposal of `g`
+    /// discretises and validates each distinct model once, not once per step (a log
+    /// repeats a few intervals). Base models equal at construction stay equal: they only
+    /// change by a swap with the proposal models, filled this way.
+    first_equal: Vec<usize>,
+}
+
+/// [`ViscosityStep::first_equal`] of `base` with `intervals`.
+fn first_equal_models<const S: usize, const M: usize>(
+    base: &[LinearGaussian<f64, S, M>],
+    intervals: &[(f64, f64)],
+) -> Vec<usize> {
+    let mut seen: std::collections::HashMap<(u64, u64), Vec<usize>> =
+        std::collections::HashMap::new();
+    let mut out = Vec::with_capacity(base.len());
+    for (i, (m, &(dt, c))) in base.iter().zip(intervals).enumerate() {
+        let candidates = seen.entry((dt.to_bits(), c.to_bits())).or_default();
+        match candidates.iter().find(|&&j| base[j] == *m) {
+            Some(&j) => out.push(j),
+            None => {
+                candidates.push(i);
+                out.push(i);
+            }
+        }
+    }
+    out
 }
 
 /// `(D, c)` such that `model`'s transition and process covariance are those of the
@@ -414,6 +441,10 @@ pub struct NoiseGibbs<const S: usize, const M: usize> {
     /// Test oracle: fill the step models by the former clone-based construction.
     #[cfg(test)]
     fill_by_cloning: bool,
+    /// Test oracle: each proposal of `g` rebuilds every step's model (the code before
+    /// [`ViscosityStep::first_equal`]).
+    #[cfg(test)]
+    rebuild_every_step: bool,
 }
 
 impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
@@ -547,18 +578,22 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         let forecast_base = rebase(&forecast)?;
         let viscosity = match settings.viscosity {
             Viscosity::Known => None,
-            Viscosity::Learned { prior, reference } => Some(ViscosityStep {
-                prior: prior.unwrap_or(GammaPrior {
-                    shape: 2.0,
-                    rate: 2.0 / reference,
-                }),
-                intervals: base
+            Viscosity::Learned { prior, reference } => {
+                let intervals = base
                     .iter()
                     .map(|m| viscous_interval(m, reference))
-                    .collect::<Result<Vec<_>>>()?,
-                forecast: viscous_interval(&forecast_base, reference)?,
-                proposal_base: base.clone(),
-            }),
+                    .collect::<Result<Vec<_>>>()?;
+                Some(ViscosityStep {
+                    prior: prior.unwrap_or(GammaPrior {
+                        shape: 2.0,
+                        rate: 2.0 / reference,
+                    }),
+                    first_equal: first_equal_models(&base, &intervals),
+                    intervals,
+                    forecast: viscous_interval(&forecast_base, reference)?,
+                    proposal_base: base.clone(),
+                })
+            }
         };
         let g = match settings.viscosity {
             Viscosity::Learned { reference, .. } => reference,
@@ -675,6 +710,8 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             names,
             #[cfg(test)]
             fill_by_cloning: false,
+            #[cfg(test)]
+            rebuild_every_step: false,
         };
         s.record_values();
         Ok(s)
@@ -1121,9 +1158,25 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         if !new_g {
             return Ok(());
         }
-        for ((slot, base), &(dt, c)) in v.proposal_base.iter_mut().zip(&self.base).zip(&v.intervals)
-        {
-            *slot = base.with_dynamics(&viscous_dynamics(g, dt, c)?)?;
+        #[cfg(test)]
+        if self.rebuild_every_step {
+            for ((slot, base), &(dt, c)) in
+                v.proposal_base.iter_mut().zip(&self.base).zip(&v.intervals)
+            {
+                *slot = base.with_dynamics(&viscous_dynamics(g, dt, c)?)?;
+            }
+            return Ok(());
+        }
+        for i in 0..v.proposal_base.len() {
+            let j = v.first_equal[i];
+            if j == i {
+                let (dt, c) = v.intervals[i];
+                v.proposal_base[i] = self.base[i].with_dynamics(&viscous_dynamics(g, dt, c)?)?;
+            } else {
+                // j < i: filled above from a base model equal to this one, same (D, c).
+                let (done, rest) = v.proposal_base.split_at_mut(i);
+                rest[0].clone_from(&done[j]);
+            }
         }
         Ok(())
     }
@@ -1775,6 +1828,67 @@ mod tests {
                 .with_measurement(full)
                 .with_learned_student_t(),
         ]
+    }
+
+    /// The learned-g proposal built once per distinct step model (`first_equal`) gives
+    /// the chain that rebuilding every step's model gave (the code before), bit for bit:
+    /// every sweep's path, parameters (g among them) and step models, with Gaussian fixes
+    /// and with Student-t weights (fixed and learned ν), on the irregular problem (24 steps,
+    /// 3 nominal intervals, a few more as rounding of the accumulated times). Negative
+    /// control: the oracle with one step's interval 1 % long diverges (so the equality
+    /// can fail), and the map does share models (fewer distinct than steps).
+    #[test]
+    fn learned_viscosity_proposal_per_distinct_model_is_the_per_step_chain_bit_for_bit() {
+        let p = problems().pop().unwrap();
+        let learned = NoiseSettings::<2>::default()
+            .with_learned_process(0.5, None)
+            .with_learned_viscosity(0.1, None);
+        let all = [
+            learned,
+            learned.with_student_t(4.0),
+            learned.with_learned_student_t(),
+        ];
+        for settings in all {
+            let mut fast = NoiseGibbs::new(p.clone(), &settings).unwrap();
+            let v = fast.viscosity.as_ref().unwrap();
+            let distinct = v
+                .first_equal
+                .iter()
+                .enumerate()
+                .filter(|(i, j)| i == *j)
+                .count();
+            assert!(
+                distinct < p.len() && distinct >= 3,
+                "{distinct} distinct models"
+            );
+            let mut oracle = fast.clone();
+            oracle.rebuild_every_step = true;
+            let mut control = oracle.clone();
+            if let Some(v) = control.viscosity.as_mut() {
+                v.intervals[10].0 *= 1.01;
+            }
+            let seeds = |s: &mut NoiseGibbs<4, 2>| {
+                let mut rng = ChaCha8Rng::seed_from_u64(17);
+                s.disperse_start(0.5, &mut rng);
+                rng
+            };
+            let (mut r_fast, mut r_oracle, mut r_control) =
+                (seeds(&mut fast), seeds(&mut oracle), seeds(&mut control));
+            let mut diverged = false;
+            for sweep in 0..260 {
+                fast.step(&mut r_fast).unwrap();
+                oracle.step(&mut r_oracle).unwrap();
+                control.step(&mut r_control).unwrap();
+                let what = format!("{settings:?}, sweep {sweep}");
+                assert_eq!(fast.path(), oracle.path(), "path: {what}");
+                assert_eq!(fast.parameter_values(), oracle.parameter_values(), "{what}");
+                assert_eq!(fast.current, oracle.current, "step models: {what}");
+                diverged |= control.path() != fast.path();
+            }
+            assert!(diverged, "the 1 % control never differed: {settings:?}");
+            // g moved: the proposals of g were exercised.
+            assert_ne!(fast.g, 0.1, "{settings:?}");
+        }
     }
 
     /// The in-place refill (`set_process_cov_scaled` / `set_obs_cov_scaled` on step
