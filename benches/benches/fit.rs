@@ -4,7 +4,8 @@
 //!
 //! `fit/fit_irregular_lost/1000` and `fit/log_likelihood_irregular_lost/1000`: the same
 //! target at irregular times (intervals 0.5 to 2 s, a closed-form discretisation per
-//! interval and per evaluation), every 7th fix lost and every 5th missing its `y2`.
+//! distinct interval and per evaluation, `track_core::IntervalModels`), every 7th fix
+//! lost and every 5th missing its `y2`.
 //!
 //! `cargo bench -p benches --bench fit`; the same fits by CPU time (a loaded machine
 //! stretches wall time): `cargo run --release -p benches --bin fit_cpu`.

@@ -23,8 +23,9 @@
 //!   acceptance);
 //! - `blocked_refreshed_irregular/n`, `learned_irregular/n`, `learned_g_irregular/n`: the
 //!   refreshed blocked sweep, `learned` and `learned_g` on fixes at irregular times
-//!   (intervals 0.5 to 2 s, a step model per interval): there `g` rebuilds `n` closed-form
-//!   discretisations per proposal, not one.
+//!   (intervals 0.5 to 2 s, a step model per interval): there a proposal of `g` rebuilds
+//!   one closed-form discretisation per distinct step model (46 at n = 1000: 11 nominal
+//!   intervals, the rest rounding of the accumulated times), not one per step.
 
 // A bench panics on a broken set-up, which is what it should do.
 #![allow(clippy::unwrap_used, clippy::expect_used)]

@@ -1190,8 +1190,19 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         let (dt, c) = v.forecast;
         let forecast = viscous_dynamics::<S>(g, dt, c)?;
         if let Some(p) = self.process.as_mut() {
-            for (i, (w, m)) in p.whiteners.iter_mut().zip(&v.proposal_base).enumerate() {
-                *w = Whitener::new(m.process_cov(), i + 1)?;
+            #[cfg(test)]
+            let rebuild = self.rebuild_every_step;
+            #[cfg(not(test))]
+            let rebuild = false;
+            let n = p.whiteners.len().min(v.proposal_base.len());
+            for i in 0..n {
+                let j = v.first_equal[i];
+                // An equal model (j < i, same Q_k) has the same whitener, computed above.
+                p.whiteners[i] = if j == i || rebuild {
+                    Whitener::new(v.proposal_base[i].process_cov(), i + 1)?
+                } else {
+                    p.whiteners[j]
+                };
             }
         }
         core::mem::swap(&mut self.base, &mut v.proposal_base);
@@ -1832,7 +1843,8 @@ mod tests {
 
     /// The learned-g proposal built once per distinct step model (`first_equal`) gives
     /// the chain that rebuilding every step's model gave (the code before), bit for bit:
-    /// every sweep's path, parameters (g among them) and step models, with Gaussian fixes
+    /// every sweep's path, parameters (g among them), step models and `q`'s whiteners
+    /// (shared the same way on acceptance), with Gaussian fixes
     /// and with Student-t weights (fixed and learned ν), on the irregular problem (24 steps,
     /// 3 nominal intervals, a few more as rounding of the accumulated times). Negative
     /// control: the oracle with one step's interval 1 % long diverges (so the equality
@@ -1883,6 +1895,11 @@ mod tests {
                 assert_eq!(fast.path(), oracle.path(), "path: {what}");
                 assert_eq!(fast.parameter_values(), oracle.parameter_values(), "{what}");
                 assert_eq!(fast.current, oracle.current, "step models: {what}");
+                assert_eq!(
+                    fast.process.as_ref().map(|p| &p.whiteners),
+                    oracle.process.as_ref().map(|p| &p.whiteners),
+                    "whiteners: {what}"
+                );
                 diverged |= control.path() != fast.path();
             }
             assert!(diverged, "the 1 % control never differed: {settings:?}");
