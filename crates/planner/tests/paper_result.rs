@@ -31,9 +31,10 @@
 //! 0.417 ± 0.006 worse under cap 2 at β = 0°, seed 1);
 //! `tiers_cap_two_counterexample_is_a_property_of_the_utility` pins it. With 4 and 5
 //! drones at caps 2-4 (`eagerness_by_drones_and_cap_table`, ignored) the rule is: eq. 11
-//! is more eager exactly when its cap exceeds what the eq. 10 plan already brings
-//! together; `tiers_are_more_eager_when_the_cap_exceeds_what_eq_10_brings_together`
-//! pins it (control: the wording "a cap of at least 2" is contradicted).
+//! is more eager when its cap exceeds what the eq. 10 plan already brings together (all
+//! 35 such cells; the converse holds in 17 of 19);
+//! `tiers_are_more_eager_when_the_cap_exceeds_what_eq_10_brings_together` pins it on
+//! two cells (control: the wording "a cap of at least 2" is contradicted).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
@@ -513,12 +514,18 @@ fn eagerness_by_drones_and_cap_table() {
 /// earns `w1` only while the cap is not reached. Checks `predicted(c, n10)` against the
 /// plans on `cases` (drones, β, seed, caps); the first contradiction as an error.
 fn eagerness_rule(
-    cases: &[(usize, f64, u64, &[usize])],
+    cases: &[(usize, f64, u64, usize, &[usize])],
     predicted: impl Fn(usize, usize) -> bool,
 ) -> Result<(), String> {
     let closest = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
-    for &(n, beta, seed, caps) in cases {
+    for &(n, beta, seed, expected_n10, caps) in cases {
         let n10 = together_all(&plan_n(&closest, beta, seed, n));
+        // Pinned: were `n10` to rise to `n`, every cap would fall in the "not more eager"
+        // branch and a rule check without this line would pass on nothing.
+        assert_eq!(
+            n10, expected_n10,
+            "{n} drones, β = {beta}°, seed {seed}: eq. 10 brings {n10} together"
+        );
         for &c in caps {
             let nc = together_all(&plan_n(&tiers(c), beta, seed, n));
             let case =
@@ -545,8 +552,13 @@ fn eagerness_rule(
 /// the table.
 #[test]
 fn tiers_are_more_eager_when_the_cap_exceeds_what_eq_10_brings_together() {
-    let cases: [(usize, f64, u64, &[usize]); 2] = [(4, 40.0, 1, &[2, 3]), (5, 80.0, 1, &[3, 4])];
-    eagerness_rule(&cases, |c, n10| c > n10).unwrap();
-    let e = eagerness_rule(&cases, |c, _| c >= 2).unwrap_err();
+    let four: (usize, f64, u64, usize, &[usize]) = (4, 40.0, 1, 2, &[2, 3]);
+    let five: (usize, f64, u64, usize, &[usize]) = (5, 80.0, 1, 3, &[3, 4]);
+    eagerness_rule(&[four, five], |c, n10| c > n10).unwrap();
+    // Negative control on each case separately (the check stops at the first
+    // contradiction): the wording fails at the cap equal to `n10`.
+    let e = eagerness_rule(&[four], |c, _| c >= 2).unwrap_err();
     assert!(e.contains("cap 2: 2 vs eq. 10 2"), "{e}");
+    let e = eagerness_rule(&[five], |c, _| c >= 2).unwrap_err();
+    assert!(e.contains("cap 3: 3 vs eq. 10 3"), "{e}");
 }

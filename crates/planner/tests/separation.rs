@@ -470,8 +470,7 @@ fn receding_horizon_plans_keep_the_separation() {
         let c = plan.closest_approach().unwrap();
         let means: Vec<_> = control.beliefs().drones.iter().map(|b| b.mean).collect();
         for ((i, j), dense) in dense_pair_distances(&model, &means, plan.all_commands(), 5, 100) {
-            let d0 = (PlanarDrone::position(&means[i]) - PlanarDrone::position(&means[j])).norm();
-            let required = if d0 < 12.0 { 0.5 * d0 } else { 12.0 };
+            let required = drive_apart_bound(&means[i], &means[j], 12.0, 5);
             assert!(
                 dense >= required - 1e-9,
                 "pair {i} {j}: {dense} < {required}"
@@ -596,10 +595,11 @@ fn a_too_close_pair_keeps_its_relaxed_bound_in_the_closed_loop() {
         let plan = control.plan().unwrap();
         let means: Vec<_> = control.beliefs().drones.iter().map(|b| b.mean).collect();
         let d0 = (PlanarDrone::position(&means[0]) - PlanarDrone::position(&means[1])).norm();
-        // The documented rule: a pair closer than `s` is held to half its distance,
-        // every other pair to `s` (the old code's `min(s, 0.5 d0)` also halved pairs
-        // between `s` and `2 s`: at d0 = 13.4 m it planned them 9.9 m apart).
-        let required = if d0 < sep { 0.5 * d0 } else { sep };
+        // The documented rule (`SeparationRecovery::DriveApart`, the default): a pair
+        // closer than `s` is held to `min(s, L_k)` over interval `k`, every other pair to
+        // `s` (the old code's `min(s, 0.5 d0)` also halved pairs between `s` and `2 s`:
+        // at d0 = 13.4 m it planned them 9.9 m apart).
+        let required = drive_apart_bound(&means[0], &means[1], sep, 5);
         let dense = dense_pair_distances(&model, &means, plan.all_commands(), 5, 100)[0].1;
         assert!(dense >= required - 1e-9, "d0 {d0}: {dense} < {required}");
         d0s.push(d0);
@@ -807,4 +807,37 @@ fn a_pair_pushed_inside_the_separation_is_driven_apart_within_the_derived_replan
             assert!(!old.holds(sep), "Vmax {vmax}: the old rule passed: {old:?}");
         }
     }
+}
+
+/// The least bound `min(s, L_k)` over the `t` intervals of a plan that
+/// `SeparationRecovery::DriveApart` holds a pair of drones `d0 < s` apart to, recomputed
+/// here from its derivation (`planner::separation`'s docs: the zero-order hold of paper
+/// eq. 8 with `α(t) = (1 - e^{-g t}) / g`, `β(t) = (t - α(t)) / g`, the escape at half the
+/// command bound `a = g Vmax`) for the tests' drone (`g = 1`, `Vmax = 30`, `D = 1`), less
+/// the rule's slack `1e-6 (1 + d0)`; `s` for a pair at least `s` apart.
+fn drive_apart_bound(xi: &Vector4<f64>, xj: &Vector4<f64>, s: f64, t: usize) -> f64 {
+    let (g, a, dt) = (1.0_f64, 30.0_f64, 1.0_f64);
+    let rel = PlanarDrone::position(xi) - PlanarDrone::position(xj);
+    let d0 = rel.norm();
+    if d0 >= s {
+        return s;
+    }
+    let e = rel / d0;
+    let (ui, uj) = (
+        PlanarDrone::velocity(xi).dot(&e),
+        PlanarDrone::velocity(xj).dot(&e),
+    );
+    let alpha = |t: f64| (1.0 - (-g * t).exp()) / g;
+    let beta = |t: f64| (t - alpha(t)) / g;
+    (0..t)
+        .map(|k| {
+            let (t0, t1) = (k as f64 * dt, (k + 1) as f64 * dt);
+            let l = d0 + (alpha(t0) * ui).min(alpha(t1) * ui)
+                - (alpha(t0) * uj).max(alpha(t1) * uj)
+                + beta(t0) * a;
+            l.min(s)
+        })
+        .fold(s, f64::min)
+        .max(0.0)
+        - 1e-6 * (1.0 + d0)
 }
