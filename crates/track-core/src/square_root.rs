@@ -136,6 +136,17 @@ fn lower_cholesky<T: Real, const M: usize>(s: &SMatrix<T, M, M>) -> Option<SMatr
     }
     Some(compress([psd_sqrt(s)]))
 }
+/// The scalars of the Householder reflection that maps a row with squared norm `sigma`
+/// and leading entry `x0` onto `alpha e_1`: `(norm, alpha, denom)` with `norm = √sigma`,
+/// `alpha = -sign(x0) norm` (no cancellation in `x0 - alpha`) and `denom = vᵀv / 2 =
+/// sigma + |x0| norm` (Golub and Van Loan, *Matrix Computations*, 4th ed., §5.1.2).
+/// Shared by every triangularisation in this module.
+#[inline(always)]
+fn reflector<T: Real>(sigma: T, x0: T) -> (T, T, T) {
+    let norm = sigma.sqrt();
+    let alpha = if x0 > T::zero() { -norm } else { norm };
+    (norm, alpha, sigma + x0.abs() * norm)
+}
 
 /// Lower-triangularises the `S x (N S)` array `[A_1, ..., A_N]` by Householder
 /// reflections from the right and returns its first block, `L` with
@@ -169,9 +180,7 @@ fn compress<T: Real, const S: usize, const N: usize>(a: [SMatrix<T, S, S>; N]) -
             dots[r] = dot_from(row, x, i);
         }
         let x0 = x[0][i];
-        let norm = sigma.sqrt();
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        let denom = sigma + x0.abs() * norm;
+        let (_, alpha, denom) = reflector(sigma, x0);
         l[(i, i)] = alpha.abs();
         // Sign flip of column i (orthogonal) for a non-negative diagonal.
         let sign = if alpha < T::zero() {
@@ -387,9 +396,7 @@ fn reflect_kinematic_row<T: Real, const S: usize, const I: usize>(
         dots[r] = dot(&a[r], &b[r]);
     }
     let x0 = xa[I];
-    let norm = sigma.sqrt();
-    let alpha = if x0 > T::zero() { -norm } else { norm };
-    let denom = sigma + x0.abs() * norm;
+    let (_, alpha, denom) = reflector(sigma, x0);
     l[(I, I)] = alpha.abs();
     let sign = if alpha < T::zero() {
         -T::one()
@@ -699,9 +706,7 @@ pub(crate) fn predict_axes_sqrt<T: Real, const S: usize>(
         let y1 = b * lv;
         let sigma = x0 * x0 + x1 * x1 + qp * qp;
         let dot = y0 * x0 + y1 * x1 + qb * qp;
-        let norm = sigma.sqrt();
-        let alpha = if x0 > T::zero() { -norm } else { norm };
-        let denom = sigma + x0.abs() * norm;
+        let (norm, alpha, denom) = reflector(sigma, x0);
         let (mut z0, mut z1, mut z2) = (y0, y1, qb);
         if denom > T::zero() {
             let w = (dot - alpha * y0) / denom;
@@ -949,9 +954,7 @@ fn reflect_top_row<T: Real, const M: usize, const W: usize, const B: usize>(
     for r in 0..B {
         dots_bot[r] = bot_l[r][i] * x0 + dot_from(&[bot_r[r]], &vr, 0);
     }
-    let norm = sigma.sqrt();
-    let alpha = if x0 > T::zero() { -norm } else { norm };
-    let denom = sigma + x0.abs() * norm;
+    let (_, alpha, denom) = reflector(sigma, x0);
     top_l[i][i] = alpha;
     top_r[i] = [T::zero(); W];
     if denom == T::zero() {
@@ -1156,9 +1159,7 @@ fn tria_square_row<T: Real, const M: usize, const I: usize>(
     for r in (I + 1)..M {
         dots[r] = dot(&rows[r]);
     }
-    let norm = sigma.sqrt();
-    let alpha = if x0 > T::zero() { -norm } else { norm };
-    let denom = sigma + x0.abs() * norm;
+    let (_, alpha, denom) = reflector(sigma, x0);
     l[(I, I)] = alpha.abs();
     let sign = if alpha < T::zero() {
         -T::one()
