@@ -417,7 +417,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     }
 
     /// One prediction `x_{k|k-1}` from `x_{k-1|k-1}`.
-    #[inline]
+    #[inline(always)]
     pub fn predict(&self, state: &Gaussian<T, S>) -> Gaussian<T, S> {
         predict_for(self.model, self.covariance_update, state)
     }
@@ -442,7 +442,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// [`Error::NonFinite`] for a non-finite observed component, or one so large that
     /// the result overflows; [`Error::NotPositiveDefinite`] when the innovation covariance
     /// is numerically singular.
-    #[inline]
+    #[inline(always)]
     pub fn update(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
         update(self.model, self.covariance_update, prior, fix, None)
     }
@@ -452,7 +452,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// # Errors
     ///
     /// As [`KalmanFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn step(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
         let (predicted, split) = predict_split(self.model, state);
         update_scored::<T, S, M, true>(
@@ -473,7 +473,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// # Errors
     ///
     /// As [`KalmanFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn update_lean(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
         update_scored::<T, S, M, false>(self.model, self.covariance_update, prior, fix, None, false)
             .map(|u| u.posterior)
@@ -486,7 +486,7 @@ impl<'a, T: Real, const S: usize, const M: usize> KalmanFilter<'a, T, S, M> {
     /// # Errors
     ///
     /// As [`KalmanFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn step_lean(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
         let (predicted, split) = predict_split(self.model, state);
         update_scored::<T, S, M, false>(

@@ -271,7 +271,7 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
     }
 
     /// One prediction `x_{k|k-1}` from `x_{k-1|k-1}` (the Kalman filter's).
-    #[inline]
+    #[inline(always)]
     pub fn predict(&self, state: &Gaussian<T, S>) -> Gaussian<T, S> {
         predict(self.dynamics, state)
     }
@@ -284,7 +284,7 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
     /// result; [`Error::NotPositiveDefinite`] when the innovation covariance (or, for the
     /// UKF, the predicted covariance) cannot be factored; the observation's errors
     /// ([`Error::ObservationUndefined`] at range zero).
-    #[inline]
+    #[inline(always)]
     pub fn update(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
         update::<T, S, M, O, true>(self.observation, &self.method, prior, fix, None)
     }
@@ -297,7 +297,7 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
     /// # Errors
     ///
     /// As [`NonlinearFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn update_lean(&self, prior: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
         update::<T, S, M, O, false>(self.observation, &self.method, prior, fix, None)
             .map(|u| u.posterior)
@@ -310,7 +310,7 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
     /// # Errors
     ///
     /// As [`NonlinearFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn step_lean(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Gaussian<T, S>> {
         self.update_lean(&self.predict(state), fix)
     }
@@ -348,7 +348,7 @@ impl<'a, T: Real, const S: usize, const MD: usize, const M: usize, O: Observatio
     /// # Errors
     ///
     /// As [`NonlinearFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn step(&self, state: &Gaussian<T, S>, fix: &Fix<T, M>) -> Result<Update<T, S, M>> {
         self.update(&self.predict(state), fix)
     }

@@ -1334,7 +1334,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
 
     /// One prediction `x_{k|k-1}` from `x_{k-1|k-1}`; the factor comes out lower
     /// triangular.
-    #[inline]
+    #[inline(always)]
     pub fn predict(&self, state: &SqrtGaussian<T, S>) -> SqrtGaussian<T, S> {
         self.predict_split(state).0
     }
@@ -1359,7 +1359,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// [`Error::NonFinite`] for a non-finite observed component or an overflowing result;
     /// [`Error::NotPositiveDefinite`] when the innovation covariance is numerically
     /// singular.
-    #[inline]
+    #[inline(always)]
     pub fn update(
         &self,
         prior: &SqrtGaussian<T, S>,
@@ -1380,7 +1380,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// # Errors
     ///
     /// As [`SquareRootFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn step(
         &self,
         state: &SqrtGaussian<T, S>,
@@ -1401,7 +1401,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// # Errors
     ///
     /// As [`SquareRootFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn update_lean(
         &self,
         prior: &SqrtGaussian<T, S>,
@@ -1425,7 +1425,7 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     /// # Errors
     ///
     /// As [`SquareRootFilter::update`].
-    #[inline]
+    #[inline(always)]
     pub fn step_lean(
         &self,
         state: &SqrtGaussian<T, S>,
