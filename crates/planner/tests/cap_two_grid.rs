@@ -518,7 +518,12 @@ fn refine(
 /// * the best three-together grid plan is worse under cap 2 than the grid's best plan by
 ///   more than 2 paired SE on fresh scenarios (same grid, same coarseness);
 /// * the default planner is not beaten by the grid (fresh, 2 SE) under any of the three
-///   utilities: the grid reveals no better plan it misses.
+///   utilities: the grid reveals no better plan it misses;
+/// * beyond the grid, at β = 0°: the cross-entropy method (30 000 evaluations) under cap 2
+///   from the grid's best three-together plan stays three together and worse than the
+///   default cap-2 plan by more than 2 paired SE (measured −0.856 ± 0.007); from the
+///   default cap-3 plan (three together) it ends with two together (and better than the
+///   default plan, +0.039 ± 0.004: the planner's known value gap, not an eagerness one).
 ///
 /// Controls: under cap 3 the best three-together grid plan beats the grid's best cap-2
 /// plan by more than 2 SE (the within-grid comparison does show eagerness where the
@@ -526,6 +531,7 @@ fn refine(
 /// the all-rush planner is caught short of the grid (the next test).
 ///
 /// Power: the decisive differences are 30-160 paired SE (docs), far from the 2-SE line.
+/// About 25 s in the test profile (opt-level 2).
 #[test]
 fn cap_two_best_grid_plans_are_no_more_eager_than_eq_10() {
     let (eq10, cap2, cap3) = (closest(), tiers(2), tiers(3));
@@ -575,8 +581,29 @@ fn cap_two_best_grid_plans_are_no_more_eager_than_eq_10() {
         assert!(m3 > Z * se3, "{case}: under cap 3 {m3} ± {se3}");
         if beta == 0.0 {
             assert_eq!(f3.grid.0, 3, "{case}: {}", f3.line());
+            // Beyond the grid: the cross-entropy method under cap 2 from two
+            // three-together starts. From the grid's three-together plan it stays three
+            // together and stays worse than the default cap-2 plan; from the default
+            // cap-3 plan it improves on the default cap-2 plan (the planner's known value
+            // gap) only by letting the third drone go: not both more eager and better.
+            let r = refine(&cell, &cap2, three_cap2(&f2), 30_000, &f2.default_commands);
+            eprintln!("{case}: CEM from the grid's three-together cap-2 plan {r:?}");
+            assert!(r.0 == 3 && r.3.0 < -Z * r.3.1, "{case}: {r:?}");
+            let r = refine(
+                &cell,
+                &cap2,
+                &f3.default_commands,
+                30_000,
+                &f2.default_commands,
+            );
+            eprintln!("{case}: CEM from the default cap-3 plan {r:?}");
+            assert!(r.0 <= 2, "{case}: {r:?}");
         }
     }
+}
+
+fn three_cap2(f: &Found) -> &[Command<2>] {
+    f.three_commands.as_deref().unwrap()
 }
 
 /// The all-rush planner (every drone on `P_2` at step 2: three together, "more eager" by
