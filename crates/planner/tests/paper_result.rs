@@ -29,7 +29,9 @@
 //! already has two drones together (β = 0°, 80°), cap 2 rewards at most two within
 //! `r1`, and a long search finds no cap-2 plan with three together (the cap-3 plan is
 //! 0.417 ± 0.006 worse under cap 2 at β = 0°, seed 1);
-//! `tiers_cap_two_counterexample_is_a_property_of_the_utility` pins it. With 4 and 5
+//! `tiers_cap_two_counterexample_is_a_property_of_the_utility` pins it, and
+//! `tests/cap_two_grid.rs` settles it by an exhaustive grid search independent of the
+//! planner (no cap-2 plan both more eager and better in the failing cells). With 4 and 5
 //! drones at caps 2-4 (`eagerness_by_drones_and_cap_table`, ignored) the rule is: eq. 11
 //! is more eager when its cap exceeds what the eq. 10 plan already brings together (all
 //! 35 such cells; the converse holds in 17 of 19);
