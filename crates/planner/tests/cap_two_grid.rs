@@ -18,18 +18,20 @@
 //! here (`Σ_h U(x_{s,h}, {p_{i,h} + ε^i_{s,h}})`, the planner's objective; checked against
 //! [`scenario_values`] on the winners). For each utility the grid's best plan, and the
 //! best grid plan with all three drones together (the "more eager" plans at cap 2), are
-//! then compared with the default planner's plan on fresh scenarios (independent stream,
-//! paired).
+//! then compared with each other and with the default planner's plan on fresh scenarios
+//! (independent stream, paired); beyond the grid, the cross-entropy method under cap 2
+//! refines two three-together plans.
 //!
 //! Verdict, measured (docs/model/planner.md, "Is the cap-2 exception the utility's or the
 //! planner's?"): the utility's. On the grid the best cap-2 plan has two drones together,
 //! as the best eq. 10 plan; the best three-together grid plan is worse under cap 2 than
-//! the default planner's cap-2 plan by tens of paired SE; the default planner beats the
-//! grid's best plan under every utility. Controls that can fail: under cap 3 the same
-//! search finds the best plan *with* three together (so the grid and the count can show
-//! eagerness), and the all-rush planner ([`AllRush`], three together) is caught as worse
-//! than the grid's best under cap 2 by many SE (the comparison detects a planner short of
-//! the best plans).
+//! the grid's best by 39-106 paired SE; the default planner beats the grid's best plan
+//! under every utility; the cross-entropy method from three together either stays three
+//! together and worse, or improves only by letting the third drone go. Controls that can
+//! fail: under cap 3 the same comparison goes the other way (the three-together plan
+//! wins), and the all-rush planner ([`AllRush`], three together) is caught as worse than
+//! the grid's best under cap 2 by many SE (the comparison detects a planner short of the
+//! best plans).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers outside #[test] fns
 
