@@ -118,7 +118,7 @@ pub use report::{
 pub use sample::{
     DIAGNOSTIC_BUDGET, ESS_WARNING, NoiseSummary, ParameterSummary, PosteriorRow, RHAT_WARNING,
     SampleEstimate, SampleResult, SampleSettings, SamplerKind, Warning, WarningKind,
-    diagnosed_states, sample, sample_fused,
+    check_commands_sampler, diagnosed_states, sample, sample_commanded, sample_fused,
 };
 pub use scenario::{
     BoxedUtility, DEFAULT_SCENARIO, DroneSpec, PlannerSpec, Scenario, UtilityKind, UtilitySpec,

@@ -151,6 +151,13 @@ enum Command {
         /// track --drone-fixes; docs/drone-fixes.md). --sampler ffbs or single-site only.
         #[arg(long, value_name = "F.csv")]
         drone_fixes: Option<PathBuf>,
+        /// The target's known commands (as track --commands: header k,u1,u2, the
+        /// acceleration on each position axis, m/s², held from the fix before step k to
+        /// fix k; rows k = 1..n, or 1..n+H to drive the posterior predictive too;
+        /// docs/cli.md). --sampler ffbs or single-site with the Cartesian radar, not with
+        /// --drone-fixes.
+        #[arg(long, value_name = "U.csv")]
+        commands: Option<PathBuf>,
         /// Particles per sweep of --sampler pgas (>= 2).
         #[arg(long, default_value_t = 64)]
         particles: usize,
@@ -431,6 +438,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             measurements,
             sampler,
             drone_fixes,
+            commands,
             particles,
             chains,
             warmup,
@@ -473,16 +481,32 @@ fn execute(cli: Cli) -> Result<(), Error> {
             } else {
                 settings.validate()?;
             }
+            if commands.is_some() && drone_fixes.is_some() {
+                return Err(Error::InvalidOption {
+                    option: "--commands",
+                    message: "commands are sampled with the radar's fixes alone: leave out \
+                              --drone-fixes"
+                        .into(),
+                });
+            }
             Output::check_destination(&out)?;
             let spec = TargetSpec::from_file(&model)?;
             if sampler.is_none() {
                 // The default follows the model's radar (`sample` checks it again).
                 settings.sampler = SamplerKind::default_for(&spec);
             }
+            if commands.is_some() {
+                // Before the files are read (`sample_commanded` checks it again).
+                mission::check_commands_sampler(&spec, &settings)?;
+            }
             let meas = Measurements::read(&measurements, &limits)?;
-            let mut result = match &drone_fixes {
-                None => mission::sample(&spec, &meas, &settings)?,
-                Some(path) => {
+            let mut result = match (&drone_fixes, &commands) {
+                (None, None) => mission::sample(&spec, &meas, &settings)?,
+                (None, Some(path)) => {
+                    let commands = mission::Commands::read(path, meas.len(), forecast)?;
+                    mission::sample_commanded(&spec, &meas, &commands, &model, &settings)?
+                }
+                (Some(path), _) => {
                     let drones = mission::ModelDrone::from_model_file(&model)?;
                     let fixes = mission::DroneFixes::read(path, &drones, &meas)?;
                     mission::sample_fused(&spec, &meas, &fixes, &settings)?
@@ -492,7 +516,7 @@ fn execute(cli: Cli) -> Result<(), Error> {
             let mut output = result.output();
             output.add_input(&model);
             output.add_input(&measurements);
-            if let Some(path) = &drone_fixes {
+            for path in drone_fixes.iter().chain(&commands) {
                 output.add_input(path);
             }
             output.commit(&out)?;

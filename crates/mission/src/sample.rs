@@ -7,18 +7,20 @@ use std::time::Instant;
 
 use nalgebra::SVector;
 use rayon::prelude::*;
+use track_core::ControlInputs;
 use track_mcmc::{
     Diagnostics, MeasurementNoise, NoiseSettings, Parameter, ParameterTrace, ParticleGibbs,
     ParticleSettings, Posterior, RunSettings, StateSpace, Store,
 };
 
+use crate::commands::Commands;
 use crate::drone_fixes::DroneFixes;
 use crate::error::{Error, Location, Result};
 use crate::limits::{Culprit, Limits, Resource};
 use crate::measurements::{Measurements, TimeAxis};
 use crate::model_file::TargetSpec;
 use crate::output::{Output, json_text, matrix_json};
-use crate::track::{TrackResult, step_models, track};
+use crate::track::{TrackResult, step_models, track, track_commanded};
 
 /// Which Gibbs sampler draws the path.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -624,7 +626,7 @@ pub fn sample(
     meas: &Measurements,
     settings: &SampleSettings,
 ) -> Result<SampleResult> {
-    sample_with(spec, meas, None, settings)
+    sample_with(spec, meas, Extra::None, settings)
 }
 
 /// [`sample`] with the drones' sensor fixes (`sample --drone-fixes`) in the Bayesian
@@ -655,13 +657,113 @@ pub fn sample_fused(
                 .into(),
         });
     }
-    sample_with(spec, meas, Some(fixes), settings)
+    sample_with(spec, meas, Extra::Fixes(fixes), settings)
+}
+
+/// [`sample`] with the target's known commands (`sample --commands U.csv`, issue 14):
+/// the transition into step `k` carries the known input `b_k = F_k u_k` of
+/// [`Commands::inputs`] (the acceleration held over the interval into the step, its
+/// own interval for a timestamped log), `x_k = T_k x_{k-1} + b_k + φ_k`, in the
+/// sampler's Bayesian network (`track_mcmc::StateSpace::with_inputs`), so FFBS draws
+/// from the commanded filter's backward pass, the single-site sampler's full
+/// conditionals and the noise sampler's levels see the inputs, and the posterior
+/// predictive carries the forecast's commands (`k = n+1..n+H`) when the file has them,
+/// none otherwise (as `track --commands`). The Kalman baseline is
+/// [`crate::track_commanded`].
+///
+/// # Errors
+///
+/// As [`sample`]; [`Error::InvalidOption`] (`--commands`) as
+/// [`check_commands_sampler`]; [`Error::Input`] naming the command file's `k` for
+/// commands that cover neither the `n` fixes nor the fixes and the forecast
+/// (`n + settings.forecast`, as [`Commands::read`] checks), and naming the model file's
+/// `target.discrete` for a model without a continuous form (as [`Commands::inputs`]).
+pub fn sample_commanded(
+    spec: &TargetSpec,
+    meas: &Measurements,
+    commands: &Commands,
+    model_file: &Path,
+    settings: &SampleSettings,
+) -> Result<SampleResult> {
+    check_commands_sampler(spec, settings)?;
+    // `Commands::read(path, n, settings.forecast)` gives one of these two lengths.
+    let (n, most) = (meas.len(), meas.len() + settings.forecast);
+    let found = commands.commands.len();
+    if found != n && found != most {
+        return Err(Error::input(
+            Location::file(&commands.source).with_field("k"),
+            format!(
+                "commands for steps 1..{found}: expected one per fix (1..{n}), or for the \
+                 fixes and the forecast (1..{most})"
+            ),
+        ));
+    }
+    sample_with(spec, meas, Extra::Commands(commands, model_file), settings)
+}
+
+/// Refuses known commands for a sampler that does not take them: particle Gibbs
+/// (`--sampler pgas`; its particles carry no input yet) and so a range-bearing radar,
+/// whose only sampler it is. FFBS, the single-site sampler and the noise sampler
+/// (`--learn-noise`, `--student-t`) take them.
+///
+/// # Errors
+///
+/// [`Error::InvalidOption`] naming `--commands`.
+pub fn check_commands_sampler(spec: &TargetSpec, settings: &SampleSettings) -> Result<()> {
+    if spec.radar.is_some() {
+        return Err(Error::InvalidOption {
+            option: "--commands",
+            message: "commands are sampled with the Cartesian radar only (not a \
+                      range-bearing [target.radar] yet: its sampler, pgas, takes no inputs)"
+                .into(),
+        });
+    }
+    if settings.sampler == SamplerKind::ParticleGibbs {
+        return Err(Error::InvalidOption {
+            option: "--commands",
+            message: "commands are sampled by --sampler ffbs or single-site (pgas takes no \
+                      inputs yet)"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
+/// What the network has besides the radar's fixes.
+#[derive(Clone, Copy)]
+enum Extra<'a> {
+    None,
+    /// The drones' sensor fixes.
+    Fixes(&'a DroneFixes),
+    /// The target's known commands and the model file they are read against.
+    Commands(&'a Commands, &'a Path),
+}
+
+/// The sampler's inputs of `commands`: `b_1 .. b_n` and, for a forecast of `horizon`
+/// steps, `b_{n+1} .. b_{n+H}`: the file's when it covers them, else zero (the
+/// predictive then carries no command, as `track --commands`'s forecast).
+fn sample_inputs(
+    commands: &Commands,
+    spec: &TargetSpec,
+    meas: &Measurements,
+    prior_time: Option<f64>,
+    model_file: &Path,
+    horizon: usize,
+) -> Result<ControlInputs<f64, 4>> {
+    let inputs = commands.inputs(spec, meas, prior_time, model_file)?;
+    let want = meas.len() + horizon;
+    if inputs.len() >= want {
+        return Ok(inputs);
+    }
+    let mut effects = inputs.effects().to_vec();
+    effects.resize(want, SVector::zeros());
+    Ok(ControlInputs::from_effects(effects)?)
 }
 
 fn sample_with(
     spec: &TargetSpec,
     meas: &Measurements,
-    fixes: Option<&DroneFixes>,
+    extra: Extra<'_>,
     settings: &SampleSettings,
 ) -> Result<SampleResult> {
     let started = Instant::now();
@@ -681,9 +783,12 @@ fn sample_with(
     } else {
         Store::states::<4>(diagnosed.0.iter().copied())
     };
-    let kalman = match fixes {
-        None => track(spec, meas, settings.forecast)?,
-        Some(f) => crate::track::track_fused(spec, meas, f, settings.forecast)?,
+    let kalman = match extra {
+        Extra::None => track(spec, meas, settings.forecast)?,
+        Extra::Fixes(f) => crate::track::track_fused(spec, meas, f, settings.forecast)?,
+        Extra::Commands(c, model_file) => {
+            track_commanded(spec, meas, settings.forecast, c, model_file)?
+        }
     };
     let run = RunSettings::default()
         .with_chains(settings.chains)
@@ -781,15 +886,23 @@ fn sample_with(
             noise,
         });
     }
-    let (models, _) = step_models(spec, meas)?;
+    let (models, prior_time) = step_models(spec, meas)?;
     let problem = if models.len() == 1 {
         StateSpace::new(spec.model.clone(), spec.prior, meas.fixes.clone())?
     } else {
         StateSpace::with_step_models(models, spec.model.clone(), spec.prior, meas.fixes.clone())?
     };
-    let problem = match fixes {
-        None => problem,
-        Some(f) => problem.with_sensor_fixes(f.steps.clone())?,
+    let problem = match extra {
+        Extra::None => problem,
+        Extra::Fixes(f) => problem.with_sensor_fixes(f.steps.clone())?,
+        Extra::Commands(c, model_file) => problem.with_inputs(sample_inputs(
+            c,
+            spec,
+            meas,
+            prior_time,
+            model_file,
+            settings.forecast,
+        )?)?,
     };
     let start = Instant::now();
     let posterior = if settings.uses_noise_sampler() {

@@ -71,7 +71,7 @@ fn log() -> String {
     s
 }
 
-fn run(model: &str, log: &str, method: &str) -> (std::path::PathBuf, std::process::Output) {
+fn run(model: &str, log: &str, method: &str) -> (common::TestDir, std::process::Output) {
     let dir = temp_dir("associate");
     std::fs::write(dir.join("m.toml"), model).unwrap();
     std::fs::write(dir.join("y.csv"), log).unwrap();

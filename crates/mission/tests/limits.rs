@@ -149,7 +149,7 @@ fn a_forecast_below_the_limit_runs_and_a_lowered_limit_refuses_it() {
 }
 
 /// The small scenario with `from` replaced by `to`, written as `s.toml` in a new folder.
-fn scenario_dir(name: &str, from: &str, to: &str) -> std::path::PathBuf {
+fn scenario_dir(name: &str, from: &str, to: &str) -> common::TestDir {
     let dir = temp_dir(name);
     assert!(SMALL_SCENARIO.contains(from));
     std::fs::write(dir.join("s.toml"), SMALL_SCENARIO.replace(from, to)).unwrap();

@@ -10,7 +10,7 @@ use common::{SMALL_SCENARIO, bin, read_csv, read_json, temp_dir, texts};
 
 /// Runs `plan --all-utilities` on `scenario` (the embedded one when `None`); returns the
 /// folder, stdout and stderr.
-fn plan(scenario: Option<&str>) -> (std::path::PathBuf, String, String) {
+fn plan(scenario: Option<&str>) -> (common::TestDir, String, String) {
     let dir = temp_dir("plan-report");
     let mut args = vec!["plan", "--all-utilities", "--out", "res"];
     if let Some(text) = scenario {

@@ -84,7 +84,7 @@ fn fixes(n: usize) -> (Vec<Fix<f64, 2>>, String) {
 }
 
 /// Writes the model and log into a fresh folder.
-fn inputs(name: &str, model: &str, log: &str) -> std::path::PathBuf {
+fn inputs(name: &str, model: &str, log: &str) -> common::TestDir {
     let dir = temp_dir(name);
     std::fs::write(dir.join("m.toml"), model).unwrap();
     std::fs::write(dir.join("y.csv"), log).unwrap();

@@ -2,7 +2,7 @@
 //! an SVG well-formedness check and the tolerances.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
 /// Tolerances, each with when it applies.
@@ -31,19 +31,66 @@ pub mod tolerance {
     pub const Z_BONFERRONI: f64 = 4.5;
 }
 
-/// A fresh, empty folder under the system's temporary folder.
-pub fn temp_dir(name: &str) -> PathBuf {
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "mission-test-{}-{}-{}",
-        name,
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh, empty folder under the system's temporary folder, named
+/// `mission-test-<name>-<random>`, removed with everything in it when the value is
+/// dropped (at the end of the test, passed or failed: `tempfile::TempDir`). It derefs to
+/// its [`Path`], so `dir.join(..)` and `bin(&dir)` read as with a `PathBuf`. Set
+/// `MISSION_TEST_KEEP=1` to keep the folders for a post-mortem.
+pub fn temp_dir(name: &str) -> TestDir {
+    let mut builder = tempfile::Builder::new();
+    let prefix = format!("mission-test-{name}-");
+    builder.prefix(&prefix);
+    builder.disable_cleanup(std::env::var_os("MISSION_TEST_KEEP").is_some_and(|v| v == "1"));
+    TestDir(builder.tempdir().unwrap())
+}
+
+/// A test's temporary folder ([`temp_dir`]): removed when dropped.
+#[derive(Debug)]
+pub struct TestDir(tempfile::TempDir);
+
+impl std::ops::Deref for TestDir {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<Path> for TestDir {
+    fn as_ref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+/// The largest z-scores of `posterior.csv`'s rows (`k,mean1..4,sd1..4,rhat1..4,ess1..4`,
+/// consecutive `k` in order) against the exact posterior marginals `expected` (one per
+/// row): each mean's distance from the exact mean in Monte Carlo standard errors
+/// `sqrt(P_ii / ESS)`,
+/// each sd's relative distance from `sqrt(P_ii)` in units of its standard error
+/// `1 / sqrt(2 ESS)` (normal theory). `ess`: the effective sample size from theory
+/// (independent draws: their number), or `None` for each row's bulk ESS column (the
+/// sampler's own estimate, for an autocorrelated chain; at least 100 required).
+/// Returns (worst mean z, worst sd z).
+pub fn posterior_z_scores(
+    rows: &[Vec<f64>],
+    expected: &[track_core::Gaussian<f64, 4>],
+    ess: Option<f64>,
+) -> (f64, f64) {
+    assert_eq!(rows.len(), expected.len(), "rows");
+    let (mut zm, mut zs) = (0.0f64, 0.0f64);
+    let first = rows.first().map_or(0.0, |r| r[0]);
+    for (row, (r, g)) in rows.iter().zip(expected).enumerate() {
+        let k = first + row as f64;
+        assert_eq!(r[0], k, "row {row}");
+        for i in 0..4 {
+            let e = ess.unwrap_or(r[13 + i]);
+            assert!(e.is_finite() && e >= 100.0, "k={k} ess{}={e}", i + 1);
+            let p = g.cov[(i, i)];
+            zm = zm.max((r[1 + i] - g.mean[i]).abs() / (p / e).sqrt());
+            zs = zs.max((r[5 + i] / p.sqrt() - 1.0).abs() * (2.0 * e).sqrt());
+        }
+    }
+    (zm, zs)
 }
 
 /// The `swarm-mission` binary, run in `dir`.
