@@ -62,6 +62,12 @@ impl AsRef<Path> for TestDir {
     }
 }
 
+impl AsRef<std::ffi::OsStr> for TestDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.path().as_os_str()
+    }
+}
+
 /// The largest z-scores of `posterior.csv`'s rows (`k,mean1..4,sd1..4,rhat1..4,ess1..4`,
 /// consecutive `k` in order) against the exact posterior marginals `expected` (one per
 /// row): each mean's distance from the exact mean in Monte Carlo standard errors
