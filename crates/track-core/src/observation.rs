@@ -442,14 +442,20 @@ impl<T: Real> RangeBearing<T> {
         Ok((dx, dy, r2))
     }
 
-    /// The Jacobian `[[dx/r, dy/r, 0 ...], [-dy/r², dx/r², 0 ...]]` from the offset.
+    /// The Jacobian `[[dx/r, dy/r, 0 ...], [-dy/r², dx/r², 0 ...]]` from the offset, with
+    /// one division: `1/r² ` (which does not wait for the square root) and `1/r = r · (1/r²)`
+    /// (issue 17: four divisions, two of them after the square root, were the EKF's
+    /// longest chain before the update). Each entry within 2 ulps of the quotient
+    /// (`tests/range_bearing_fast.rs`).
     #[inline(always)]
     fn jacobian_at<const S: usize>(dx: T, dy: T, r2: T, r: T) -> SMatrix<T, 2, S> {
+        let inv_r2 = T::one() / r2;
+        let inv_r = r * inv_r2;
         let mut h = SMatrix::<T, 2, S>::zeros();
-        h[(0, 0)] = dx / r;
-        h[(0, 1)] = dy / r;
-        h[(1, 0)] = -dy / r2;
-        h[(1, 1)] = dx / r2;
+        h[(0, 0)] = dx * inv_r;
+        h[(0, 1)] = dy * inv_r;
+        h[(1, 0)] = -dy * inv_r2;
+        h[(1, 1)] = dx * inv_r2;
         h
     }
 }
@@ -483,12 +489,18 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         Ok(SVector::<T, 2>::new(r20.sqrt(), wrap_angle(theta0)))
     }
 
-    /// The measurements of [`Observation::measure_around`] (the same values) and their
-    /// weighted mean, whose circular mean of the bearings takes each point's `sin` and
-    /// `cos` relative to the centre's from the rotation already formed:
-    /// `sin φ = (u₀ × u) / (r₀ r)`, `cos φ = (u₀ · u) / (r₀ r)` (issue 17, session F:
-    /// no polynomial per point). The range's mean is the default's sum, bit for bit; the
-    /// bearing's equal to it to rounding (`tests/nonlinear_structured.rs`).
+    /// The measurements of [`Observation::measure_around`] (equal to them to rounding)
+    /// and their weighted mean, from one division per point (issue 17, task N): with
+    /// `q = 1 / (r₀ r)`, the rotation from the centre's direction to the point's has
+    /// `sin φ = (u₀ × u) q` and `cos φ = (u₀ · u) q`; the bearing is the centre's plus
+    /// `φ = asin(sin φ)` (`asin_small`, a series, where `cos φ > 0` and
+    /// `|sin φ| <= 0.1`; libm's `atan2(u₀ × u, u₀ · u)` otherwise), and the circular
+    /// mean's sums take the same `sin φ` and `cos φ`. Before, `atan2_small` divided
+    /// `u₀ × u` by `u₀ · u` and the sums divided by `r₀ r` again: two divisions per
+    /// point. The ranges are `measure`'s bit for bit, the range's mean the default's
+    /// sum; the bearings equal `measure`'s to rounding (`tests/range_bearing_fast.rs`),
+    /// the UKF the general one (`tests/nonlinear_structured.rs`).
+    #[inline]
     fn measure_and_mean_around(
         &self,
         center: &SVector<T, S>,
@@ -502,17 +514,23 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         let r0 = r20.sqrt();
         let mut range = r0 * w0;
         let (mut s, mut co) = (T::zero(), w0);
+        let small: T = c(0.1);
         for (y, x) in ys.iter_mut().zip(xs) {
             let (dx, dy, r2) = self.offset(x)?;
             let cross = dx0 * dy - dy0 * dx;
             let dot = dx0 * dx + dy0 * dy;
-            let phi = crate::hot::atan2_small(cross, dot);
             let r = r2.sqrt();
+            let q = T::one() / (r0 * r);
+            let (sin, cos) = (cross * q, dot * q);
+            let phi = if cos > T::zero() && sin.abs() <= small {
+                asin_small(sin)
+            } else {
+                cross.atan2(dot)
+            };
             *y = SVector::<T, 2>::new(r, wrap_angle(theta0 + phi));
             range += r * wi;
-            let scale = wi / (r0 * r);
-            s += cross * scale;
-            co += dot * scale;
+            s += sin * wi;
+            co += cos * wi;
         }
         let mean = SVector::<T, 2>::new(range, wrap_angle(theta0 + crate::hot::atan2_small(s, co)));
         Ok((SVector::<T, 2>::new(r0, wrap_angle(theta0)), mean))
@@ -553,6 +571,27 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     fn angular(&self) -> [bool; 2] {
         [false, true]
     }
+}
+
+/// `asin(x)` for `|x| <= 0.1` by its Maclaurin series through `x¹⁵`,
+/// `x + Σ_{k=1}^{7} c_k x^{2k+1}` with `c_k = (2k)! / (4ᵏ (k!)² (2k+1))` (Abramowitz and
+/// Stegun 4.4.40), by Horner in `x²`; libm's `asin` beyond. The first omitted term,
+/// `c₈ x¹⁷` (`c₈ = 6435/557056`), is below `1.2e-18 |x|` there, a hundredth of a unit of
+/// the last place; the sum's rounding is a few units (bounded in
+/// this module's tests against libm over the whole interval). The range-bearing
+/// radar's sigma points are rotated from the centre's direction by such small angles
+/// ([`RangeBearing`]'s `measure_and_mean_around`).
+#[inline(always)]
+pub(crate) fn asin_small<T: Real>(x: T) -> T {
+    if !(x.abs() <= c::<T>(0.1)) {
+        return x.asin();
+    }
+    let s = x * x;
+    let mut p: T = c(143.0 / 10240.0);
+    for k in [231.0 / 13312.0, 63.0 / 2816.0, 35.0 / 1152.0, 5.0 / 112.0, 3.0 / 40.0, 1.0 / 6.0] {
+        p = c::<T>(k) + s * p;
+    }
+    x + x * (s * p)
 }
 
 /// Simulates `x_0 ~ prior`, `x_k = T x_{k-1} + φ_k` under the dynamics of `models`, and
@@ -622,4 +661,57 @@ where
         states,
         fixes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::asin_small;
+
+    /// `|x - reference|` in units of `eps · |reference|`.
+    fn eps_of(x: f64, reference: f64) -> f64 {
+        (x - reference).abs() / (f64::EPSILON * reference.abs().max(f64::MIN_POSITIVE))
+    }
+
+    /// The series two terms shorter (through `x¹¹`): about `1.7e-14` relative at 0.1.
+    fn short_asin(x: f64) -> f64 {
+        let s = x * x;
+        let mut p = 63.0 / 2816.0;
+        for k in [35.0 / 1152.0, 5.0 / 112.0, 3.0 / 40.0, 1.0 / 6.0] {
+            p = k + s * p;
+        }
+        x + x * (s * p)
+    }
+
+    /// `asin_small` against libm's `asin` over its whole interval `[-0.1, 0.1]`: a
+    /// million uniform points, a million with `|x|` log-uniform from 1e-300, and the ends;
+    /// within one unit of `eps · |asin x|`. Beyond the interval it is libm's bit for bit.
+    /// Negative control: the series two terms shorter is caught (78 `eps` at 0.1).
+    #[test]
+    fn asin_small_is_libm_asin_within_an_ulp() {
+        let mut s = 0x5eed_u64;
+        let mut u = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut worst, mut control): (f64, f64) = (0.0, 0.0);
+        let mut xs: Vec<f64> = vec![0.1, -0.1, 0.1f64.next_down(), 0.0, -0.0, f64::MIN_POSITIVE];
+        for _ in 0..1_000_000 {
+            xs.push(0.2 * u() - 0.1);
+            let sign = if u() < 0.5 { -1.0 } else { 1.0 };
+            xs.push(sign * 0.1 * 10f64.powf(-299.0 * u()));
+        }
+        for &x in &xs {
+            let a = asin_small(x);
+            worst = worst.max(eps_of(a, x.asin()));
+            control = control.max(eps_of(short_asin(x), x.asin()));
+        }
+        assert!(worst <= 1.0, "worst {worst} eps");
+        assert!(control > 10.0, "negative control: {control} eps");
+        for x in [0.1f64.next_up(), -0.2, 0.5, 1.0, -1.0] {
+            assert_eq!(asin_small(x).to_bits(), x.asin().to_bits(), "{x}");
+        }
+        assert!(asin_small(f64::NAN).is_nan());
+    }
 }

@@ -57,20 +57,29 @@ fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, con
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
     let p = &prior.cov;
-    let mut pht: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
-        let mut d = T::zero();
-        for l in 0..K {
-            d += p[(i, l)] * h[(j, l)];
+    // Loops into zeroed matrices, not `SMatrix::from_fn`: its closures were left out of
+    // line (74 instructions of calls per step, issue 17, task N); the same sums in the
+    // same order.
+    let mut pht = SMatrix::<T, S, M>::zeros();
+    for j in 0..M {
+        for i in 0..S {
+            let mut d = T::zero();
+            for l in 0..K {
+                d += p[(i, l)] * h[(j, l)];
+            }
+            pht[(i, j)] = d;
         }
-        d
-    });
-    let mut s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| {
-        let mut d = T::zero();
-        for l in 0..K {
-            d += h[(i, l)] * pht[(l, j)];
+    }
+    let mut s = SMatrix::<T, M, M>::zeros();
+    for j in 0..M {
+        for i in 0..M {
+            let mut d = T::zero();
+            for l in 0..K {
+                d += h[(i, l)] * pht[(l, j)];
+            }
+            s[(i, j)] = d + r[(i, j)];
         }
-        d + r[(i, j)]
-    });
+    }
     mask(fix, &mut innovation, &mut pht, &mut s);
     // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
     let Some(chol) = SmallCholesky::new(&s) else {
@@ -95,19 +104,59 @@ fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, con
         }
     }
     // F = (L P) Hᵀ - K R = (L P)[:, ..k] Jᵀ - K R.
-    let f: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
-        let mut d = T::zero();
-        for l in 0..K {
-            d += lp[(i, l)] * h[(j, l)];
+    let mut f = SMatrix::<T, S, M>::zeros();
+    for j in 0..M {
+        for i in 0..S {
+            let mut d = T::zero();
+            for l in 0..K {
+                d += lp[(i, l)] * h[(j, l)];
+            }
+            let mut e = T::zero();
+            for l in 0..M {
+                e += gain[(i, l)] * r[(l, j)];
+            }
+            f[(i, j)] = d - e;
         }
-        let mut e = T::zero();
-        for l in 0..M {
-            e += gain[(i, l)] * r[(l, j)];
-        }
-        d - e
-    });
+    }
     let cov = crate::filter::joseph_from(&lp, &f, &gain);
     finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
+
+/// The lower Cholesky factor of `p` as [`SmallCholesky::new`] forms it, the same
+/// operations in the same order (so its entries bit for bit, and `None` exactly when it
+/// fails), without the last column's square root and reciprocal: the last pivot is only
+/// tested (its entry is left zero). The UKF's structured update reads only the first
+/// `k < S` columns (issue 17, task N: one square root and one division fewer per step;
+/// tested against `SmallCholesky` in this module).
+#[inline(always)]
+pub(crate) fn leading_factor<T: Real, const S: usize>(
+    p: &SMatrix<T, S, S>,
+) -> Option<SMatrix<T, S, S>> {
+    let mut l = SMatrix::<T, S, S>::zeros();
+    for j in 0..S {
+        let mut d = p[(j, j)];
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        // Also rejects NaN.
+        if d.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+            return None;
+        }
+        if j + 1 == S {
+            break;
+        }
+        let ljj = d.sqrt();
+        l[(j, j)] = ljj;
+        let inv = T::one() / ljj;
+        for i in (j + 1)..S {
+            let mut v = p[(i, j)];
+            for k in 0..j {
+                v -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = v * inv;
+        }
+    }
+    Some(l)
 }
 
 /// The UKF update for an observation reading the first `k` state components, from the
@@ -132,7 +181,8 @@ fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, con
 /// terms grouped: in `C` the pair `±σ L_j` (`j >= k`) carries the same `D_0` and
 /// cancels exactly, so the columns `j >= k` add nothing to the cross-covariance (their
 /// weight is in `ŷ` and `S`); the columns `j < k` reach every row of `C`, velocities
-/// included. The gain, mean and `P - (K S) Kᵀ` are the general update's.
+/// included. The gain and mean are the general update's, the covariance its
+/// `P - (K S) Kᵀ` as `P - C Kᵀ` (`K S = C`).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn unscented_leading<
@@ -150,16 +200,17 @@ fn unscented_leading<
     observed: usize,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    // The whole factor, so that a predicted covariance that is not positive definite is
-    // the same error as in the general update; only its first k columns are used.
-    let Some(chol_p) = SmallCholesky::new(&prior.cov) else {
+    // Every pivot of the factor, so that a predicted covariance that is not positive
+    // definite is the same error as in the general update; only its first k columns are
+    // used.
+    let Some(l) = leading_factor(&prior.cov) else {
         return Err(Error::NotPositiveDefinite {
             matrix: "predicted covariance",
             step,
         });
     };
-    let l = chol_p.l();
     // σ L_j for j < k, and the points [m + σ L_0 .. m + σ L_{k-1}, m - σ L_0 ..].
+    let l = &l;
     let mut cols = [SVector::<T, S>::zeros(); K];
     let mut xs = [[SVector::<T, S>::zeros(); K]; 2];
     {
@@ -206,14 +257,16 @@ fn unscented_leading<
     };
     let gain: SMatrix<T, S, M> = chol.solve(&cross.transpose()).transpose();
     let mean = prior.mean + gain * innovation;
-    // P - (K S) Kᵀ on the upper triangle, mirrored (exactly symmetric).
-    let ks = gain * s;
+    // P - C Kᵀ on the upper triangle, mirrored (exactly symmetric): `K S = C` (the gain
+    // solves `K S = C`, with the masked `C` and `S`), so this is the general update's
+    // `P - (K S) Kᵀ` without forming `K S` (issue 17, task N: 16 multiplications and a
+    // product's latency fewer; equal to rounding, `tests/nonlinear_structured.rs`).
     let mut cov = prior.cov;
     for j in 0..S {
         for l in 0..M {
             let kjl = gain[(j, l)];
             for i in 0..=j {
-                cov[(i, j)] -= ks[(i, l)] * kjl;
+                cov[(i, j)] -= cross[(i, l)] * kjl;
             }
         }
     }
@@ -280,4 +333,69 @@ pub(crate) fn unscented<
         }
         _ => return None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use nalgebra::SMatrix;
+
+    use super::leading_factor;
+    use crate::linalg::SmallCholesky;
+
+    /// A random symmetric 4x4 matrix from a xorshift stream: `A Aᵀ + shift I` with
+    /// entries of `A` in (-1, 1) (positive definite for `shift > 0`, often not for
+    /// `shift < 0`), scaled by `scale`.
+    fn matrix(s: &mut u64, shift: f64, scale: f64) -> SMatrix<f64, 4, 4> {
+        let mut u = || {
+            *s ^= *s << 13;
+            *s ^= *s >> 7;
+            *s ^= *s << 17;
+            (*s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        let a = SMatrix::<f64, 4, 4>::from_fn(|_, _| u());
+        (a * a.transpose() + SMatrix::identity() * shift) * scale
+    }
+
+    /// The factor's entries, all but the last diagonal one, are `SmallCholesky`'s bit
+    /// for bit, and it fails exactly where `SmallCholesky` does: over 20 000 matrices,
+    /// positive definite, indefinite (a negative shift) and with a NaN. Negative
+    /// control: a variant that stops testing after the columns the UKF reads (the
+    /// first two) accepts matrices that `SmallCholesky` rejects, and the same
+    /// comparison catches it.
+    #[test]
+    fn leading_factor_is_small_cholesky_bit_for_bit() {
+        let mut s = 17u64;
+        let (mut failed, mut passed, mut short_accepts) = (0, 0, 0);
+        for case in 0..20_000 {
+            let shift = [1e-3, 0.5, -0.3, -1.0][case % 4];
+            let scale = [1e-6, 1.0, 1e4, 1e9][(case / 4) % 4];
+            let mut p = matrix(&mut s, shift, scale);
+            if case % 997 == 0 {
+                p[(2, 2)] = f64::NAN;
+            }
+            let full = SmallCholesky::new(&p);
+            let lead = leading_factor(&p);
+            assert_eq!(full.is_some(), lead.is_some(), "case {case}");
+            if let (Some(f), Some(l)) = (&full, &lead) {
+                let mut expected = *f.l();
+                expected[(3, 3)] = 0.0;
+                assert_eq!(expected, *l, "case {case}");
+                passed += 1;
+            } else {
+                failed += 1;
+            }
+            // The negative control: the first two pivots only.
+            let short = p[(0, 0)] > 0.0 && {
+                let l10 = p[(1, 0)] / p[(0, 0)].sqrt();
+                p[(1, 1)] - l10 * l10 > 0.0
+            };
+            if short && full.is_none() {
+                short_accepts += 1;
+            }
+        }
+        assert!(passed > 5000 && failed > 5000, "{passed} passed, {failed} failed");
+        assert!(short_accepts > 500, "negative control: {short_accepts}");
+    }
 }
