@@ -716,8 +716,9 @@ pub(crate) fn at_step(step: Option<usize>, e: Error) -> Error {
 /// The update; with `SCORE = false` the log-likelihood term is left at zero (its
 /// logarithm skipped), the posterior and the errors unchanged ([`finish`]). An
 /// observation reading only leading state components ([`Observation::leading_states`]
-/// `< S`) takes the structured updates of [`crate::hot::nonlinear`].
-#[inline]
+/// `< S`) takes the structured updates of [`crate::hot::nonlinear`]. Inlined into
+/// each step (issue 17, task N: out of line, its `Update` went back through memory).
+#[inline(always)]
 fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>, const SCORE: bool>(
     observation: &O,
     method: &Method<T>,

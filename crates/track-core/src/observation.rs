@@ -129,6 +129,7 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
     }
 
     /// The residual `y ⊖ ŷ`: `y - ŷ`, with angle components wrapped into `(-π, π]`.
+    #[inline]
     fn residual(&self, y: &SVector<T, M>, y_hat: &SVector<T, M>) -> SVector<T, M> {
         let angular = self.angular();
         let mut r = y - y_hat;
@@ -583,12 +584,23 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
 /// ([`RangeBearing`]'s `measure_and_mean_around`).
 #[inline(always)]
 pub(crate) fn asin_small<T: Real>(x: T) -> T {
-    if !(x.abs() <= c::<T>(0.1)) {
+    // Beyond 0.1, or NaN.
+    if !matches!(
+        x.abs().partial_cmp(&c::<T>(0.1)),
+        Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+    ) {
         return x.asin();
     }
     let s = x * x;
     let mut p: T = c(143.0 / 10240.0);
-    for k in [231.0 / 13312.0, 63.0 / 2816.0, 35.0 / 1152.0, 5.0 / 112.0, 3.0 / 40.0, 1.0 / 6.0] {
+    for k in [
+        231.0 / 13312.0,
+        63.0 / 2816.0,
+        35.0 / 1152.0,
+        5.0 / 112.0,
+        3.0 / 40.0,
+        1.0 / 6.0,
+    ] {
         p = c::<T>(k) + s * p;
     }
     x + x * (s * p)

@@ -73,7 +73,10 @@ fn jacobian_from_one_division_is_the_quotients_to_rounding() {
     }
     println!("jacobian: worst {worst:.3} eps; f32-rounded {control:.3e} eps");
     assert!(worst <= JACOBIAN_EPS, "worst {worst} eps");
-    assert!(control > 100.0 * JACOBIAN_EPS, "negative control: {control} eps");
+    assert!(
+        control > 100.0 * JACOBIAN_EPS,
+        "negative control: {control} eps"
+    );
 }
 
 /// A cloud of 9 points (the first the centre) around a random centre at 5 m to 5 km
@@ -152,7 +155,7 @@ fn measure_and_mean_around_is_measure_and_the_circular_mean_to_rounding() {
             let (dx0, dy0) = (xs[0][0] - 50.0, xs[0][1] + 20.0);
             let (dx, dy) = (x[0] - 50.0, x[1] + 20.0);
             let sin = (dx0 * dy - dy0 * dx) / (m0[0] * m[0]);
-            if spread >= 1e-2 && spread < 0.1 {
+            if (1e-2..0.1).contains(&spread) {
                 control = control.max(wrap_angle(m[1] - (m0[1] + sin)).abs());
             }
         }
@@ -163,7 +166,10 @@ fn measure_and_mean_around_is_measure_and_the_circular_mean_to_rounding() {
     }
     println!("bearings: worst {worst:e}; mean {worst_mean:e}; first-order control {control:e}");
     assert!(worst <= BEARING_TOL, "worst bearing difference {worst:e}");
-    assert!(worst_mean <= BEARING_TOL, "worst mean difference {worst_mean:e}");
+    assert!(
+        worst_mean <= BEARING_TOL,
+        "worst mean difference {worst_mean:e}"
+    );
     assert!(control > 1e3 * BEARING_TOL, "negative control: {control:e}");
 }
 
@@ -178,10 +184,9 @@ fn measure_and_mean_around_reports_range_zero() {
     ];
     let expected = format!("{:?}", radar.measure(&xs[1]).unwrap_err());
     let mut ys = [SVector::<f64, 2>::zeros(); 2];
-    let e = Observation::<f64, 4, 2>::measure_and_mean_around(
-        &radar, &xs[0], &xs, &mut ys, 0.0, 0.5,
-    )
-    .unwrap_err();
+    let e =
+        Observation::<f64, 4, 2>::measure_and_mean_around(&radar, &xs[0], &xs, &mut ys, 0.0, 0.5)
+            .unwrap_err();
     assert_eq!(format!("{e:?}"), expected);
     let e = Observation::<f64, 4, 2>::measure_and_mean_around(
         &radar,

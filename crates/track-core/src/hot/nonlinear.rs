@@ -395,7 +395,10 @@ mod tests {
                 short_accepts += 1;
             }
         }
-        assert!(passed > 5000 && failed > 5000, "{passed} passed, {failed} failed");
+        assert!(
+            passed > 5000 && failed > 5000,
+            "{passed} passed, {failed} failed"
+        );
         assert!(short_accepts > 500, "negative control: {short_accepts}");
     }
 }
