@@ -220,19 +220,16 @@ pub(crate) struct LooksLayout {
     pub(crate) rest: Option<usize>,
 }
 
-/// The looks of drone `j` at the nominal position `p` at step `h`, one scenario after
-/// another: `f(s, look)`, the drone at `p + ε^j_{s,h}` (exactly as
-/// `utility::StepBatch::drone` places it) and the target at `x_{s,h}`. `buf` holds
-/// `W` values.
+/// The slices [`for_each_look`] and [`looks_block`] read for drone `j` at step `h`: the
+/// target's components over the scenarios, the drone's execution noise (empty slices
+/// without it) and whether there is noise; an error for a non-finite nominal `p`.
 #[inline(always)]
-fn for_each_look<const D: usize>(
-    lk: &dyn DroneLooks<D>,
-    sc: &Scenarios<D>,
+#[allow(clippy::type_complexity)]
+fn step_components<'a, const D: usize>(
+    sc: &'a Scenarios<D>,
     (h, j): (usize, usize),
     p: &Position<D>,
-    buf: &mut [f64],
-    mut f: impl FnMut(usize, &[f64]),
-) -> Result<()> {
+) -> Result<([&'a [f64]; D], [&'a [f64]; D], bool)> {
     if !p.iter().all(|x| x.is_finite()) {
         return Err(Error::NonFinite {
             what: "drone position",
@@ -252,6 +249,23 @@ fn for_each_look<const D: usize>(
                 .ok_or(Error::Internal("a noise component out of range"))?;
         }
     }
+    Ok((targets, noise, noisy))
+}
+
+/// The looks of drone `j` at the nominal position `p` at step `h`, one scenario after
+/// another: `f(s, look)`, the drone at `p + ε^j_{s,h}` (exactly as
+/// `utility::StepBatch::drone` places it) and the target at `x_{s,h}`. `buf` holds
+/// `W` values.
+#[inline(always)]
+fn for_each_look<const D: usize>(
+    lk: &dyn DroneLooks<D>,
+    sc: &Scenarios<D>,
+    (h, j): (usize, usize),
+    p: &Position<D>,
+    buf: &mut [f64],
+    mut f: impl FnMut(usize, &[f64]),
+) -> Result<()> {
+    let (targets, noise, noisy) = step_components(sc, (h, j), p)?;
     for s in 0..sc.len() {
         let target = Position::<D>::from_fn(|c, _| targets[c][s]);
         let drone = if noisy {
@@ -276,25 +290,7 @@ fn looks_block<const D: usize>(
     p: &Position<D>,
     out: &mut [f64],
 ) -> Result<()> {
-    if !p.iter().all(|x| x.is_finite()) {
-        return Err(Error::NonFinite {
-            what: "drone position",
-            index: j,
-        });
-    }
-    let mut targets: [&[f64]; D] = [&[]; D];
-    let mut noise: [&[f64]; D] = [&[]; D];
-    let noisy = sc.noise_component(h, j, 0).is_some();
-    for c in 0..D {
-        targets[c] = sc
-            .target_component(h, c)
-            .ok_or(Error::Internal("a target component out of range"))?;
-        if noisy {
-            noise[c] = sc
-                .noise_component(h, j, c)
-                .ok_or(Error::Internal("a noise component out of range"))?;
-        }
-    }
+    let (targets, noise, noisy) = step_components(sc, (h, j), p)?;
     let out = out
         .get_mut(..sc.len() * lk.look_len())
         .ok_or(Error::Internal("a look block too short"))?;
@@ -1366,7 +1362,12 @@ mod looks_tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        #![proptest_config(ProptestConfig {
+        cases: 24,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x409fae51),
+        ..ProptestConfig::default()
+    })]
 
         /// Three drones (the rest summary: the other two drones' four detection
         /// subsets), detection probabilities below 1 and unequal, a 150 m range.

@@ -119,7 +119,8 @@ fn exact_disc_rejects_any_command_just_outside_it() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 128, rng_seed: proptest::test_runner::RngSeed::Fixed(0x54cf759a),
+        ..ProptestConfig::default() })]
 
     /// Sufficiency: projected commands (random, many on the boundary) keep the dense-time
     /// speed within `Vmax` over whole sequences, for any `g >= 0` (drag-free included).

@@ -37,7 +37,8 @@ fn effort(u: &[V2]) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 200, rng_seed: proptest::test_runner::RngSeed::Fixed(0x4b3d2b76),
+        ..ProptestConfig::default() })]
 
     #[test]
     fn reachable_point_is_hit_within_a_micrometre(
@@ -586,7 +587,8 @@ fn rendezvous_table_refill_reuses_its_buffers_and_checks_inputs() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 96, rng_seed: proptest::test_runner::RngSeed::Fixed(0x4b3d2b76),
+        ..ProptestConfig::default() })]
 
     /// The unreachable optimum over random drones, starts and horizons, including points
     /// just outside the reachable disc (scale in (1, 1.01], where the residual is small

@@ -310,6 +310,11 @@ fn one_sigma_radius_rejects_non_finite_and_indefinite_covariances() {
 }
 
 proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config {
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x34f2fa83),
+        ..proptest::test_runner::Config::default()
+    })]
+
     /// The stack eigenvalue paths (closed form for D = 2, nalgebra's 3x3, Jacobi for
     /// D >= 4) against the dense (heap) symmetric eigen-decomposition of random
     /// covariances L Lᵀ.

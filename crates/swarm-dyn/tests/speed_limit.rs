@@ -36,7 +36,8 @@ fn fraction() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(0x92cf1bd5),
+        ..ProptestConfig::default() })]
 
     #[test]
     fn admissible_commands_never_exceed_vmax_at_any_instant(

@@ -833,6 +833,169 @@ fn update_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     Ok((posterior, Some(u)))
 }
 
+/// The per-axis predict-then-update of [`SquareRootFilter::step`] and
+/// [`SquareRootFilter::step_lean`] in one pass (issue 14): per axis, the factor of the
+/// posterior from the 2x4 prediction array's Gram entries, with two square roots and
+/// one division instead of the three square roots and two divisions of
+/// [`predict_axes_sqrt`] followed by [`update_axes_sqrt`] (on the project's AMD EPYC
+/// machine a square root or a division costs several times an addition, and they made
+/// the factored step 2x the Joseph step; measured in `docs/benchmarks.md`, "The fused
+/// per-axis square-root step").
+///
+/// With the prediction array's rows `r₀ = (x₀, x₁, q_p, 0)`, `r₁ = (y₀, y₁, q_b, q_v)`
+/// of [`predict_axes_sqrt`], `σ_p = |r₀|²`, `δ = r₀ · r₁` and the Gram determinant
+/// `Δ = |r₀|² |r₁|² - δ²` taken as the sum of the squares of the array's six 2x2 minors
+/// (Lagrange's identity: no difference of squares, so `Δ ≥ 0` exactly and without
+/// cancellation), the prediction is `P⁻ = [[σ_p, δ], [δ, |r₁|²]]` with Cholesky factor
+/// `[[√σ_p, 0], [δ / √σ_p, √(Δ / σ_p)]]`, and the scalar update by `σ = R_xx^{1/2}`
+/// (`s² = σ_p + σ²`) gives
+///
+/// ```text
+/// g = √(σ_p s²),   L⁺_xx = σ σ_p / g,   L⁺_vx = σ δ / g,   L⁺_vv = √(Δ / σ_p)
+/// m⁺ = m⁻ + (σ_p, δ) ν / s²,   NIS term ν² / s²,   ln det S term ln s²
+/// ```
+///
+/// (`P⁺ = P⁻ - K S Kᵀ`: `σ_p σ² / s²`, `δ σ² / s²`, `|r₁|² - δ² / σ_p`; `1 / s²` and
+/// `1 / σ_p` from `1 / g`). Every entry of the factor is a ratio of sums of squares and
+/// products of the array's entries, so the factor is a valid one (non-negative
+/// diagonal) by construction, as the reflections' is; the results are those of the
+/// two-function path to rounding (`tests/square_root_axes.rs`). A lost axis is only
+/// predicted. `None` (nothing computed) when the fix has a non-finite component or no
+/// observed one, or an axis has `σ_p s²` zero or beyond the floating-point range: the
+/// caller takes the two-function path, which reports or handles those.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+fn step_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    q_axes: &SMatrix<T, S, S>,
+    r_sqrt: &SMatrix<T, M, M>,
+    state: &SqrtGaussian<T, S>,
+    (a, b): (T, T),
+    fix: &Fix<T, M>,
+    step: Option<usize>,
+) -> Option<Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)>> {
+    if 2 * M != S || fix.first_non_finite().is_some() {
+        return None;
+    }
+    let observed = if fix.is_full() {
+        M
+    } else {
+        fix.observed_count()
+    };
+    if observed == 0 {
+        return None;
+    }
+    let obs = fix.observed();
+    let l0 = &state.sqrt_cov;
+    let m0 = &state.mean;
+    let mut mean = *m0;
+    let mut l = SMatrix::<T, S, S>::zeros();
+    let mut innovation = SVector::<T, M>::zeros();
+    let mut s2_diag = SVector::<T, M>::repeat(T::one());
+    let mut nis = T::zero();
+    for x in 0..M {
+        let v = M + x;
+        let pm_x = m0[x] + a * m0[v];
+        let pm_v = b * m0[v];
+        let (lp, lb, lv) = (l0[(x, x)], l0[(v, x)], l0[(v, v)]);
+        let (qp, qb, qv) = (q_axes[(x, x)], q_axes[(v, x)], q_axes[(v, v)]);
+        let x0 = lp + a * lb;
+        let x1 = a * lv;
+        let y0 = b * lb;
+        let y1 = b * lv;
+        let sigma_p = x0 * x0 + x1 * x1 + qp * qp;
+        let delta = y0 * x0 + y1 * x1 + qb * qp;
+        // Lagrange's identity over the column pairs (0,1), (0,2), (0,3), (1,2), (1,3),
+        // (2,3) of [r₀; r₁].
+        let m01 = x0 * y1 - x1 * y0;
+        let m02 = x0 * qb - qp * y0;
+        let m12 = x1 * qb - qp * y1;
+        // (Column 3 of r₀ is zero: its three minors' squares sum to σ_p q_v².)
+        let gram = m01 * m01 + m02 * m02 + m12 * m12 + sigma_p * (qv * qv);
+        // σ for an observed axis; a lost axis's factor is the prediction's, the same
+        // formulas with σ = 1 and no update of the mean (see below).
+        let sigma = if obs[x] { r_sqrt[(x, x)] } else { T::one() };
+        let s2 = sigma_p + sigma * sigma;
+        let g = (sigma_p * s2).sqrt();
+        if !(g > T::zero() && g.is_finite()) {
+            return None;
+        }
+        let ig = T::one() / g;
+        let inv_sigma_p = s2 * ig * ig;
+        let pc = (gram * inv_sigma_p).sqrt();
+        l[(v, v)] = pc;
+        if !obs[x] {
+            // The prediction's factor [[√σ_p, 0], [δ / √σ_p, pc]] (one more square root:
+            // a lost axis is rare).
+            let root = sigma_p.sqrt();
+            l[(x, x)] = root;
+            l[(v, x)] = delta / root;
+            mean[x] = pm_x;
+            mean[v] = pm_v;
+            continue;
+        }
+        let inv_s2 = sigma_p * ig * ig;
+        let nu = fix.value()[x] - pm_x;
+        innovation[x] = nu;
+        let w = nu * inv_s2;
+        nis += nu * w;
+        s2_diag[x] = s2;
+        mean[x] = pm_x + sigma_p * w;
+        mean[v] = pm_v + delta * w;
+        let t = sigma * ig;
+        l[(x, x)] = sigma_p * t;
+        l[(v, x)] = delta * t;
+    }
+    let finite_factor = (0..M).all(|x| {
+        let v = M + x;
+        l[(x, x)].is_finite() && l[(v, x)].is_finite() && l[(v, v)].is_finite()
+    });
+    let posterior = SqrtGaussian { mean, sqrt_cov: l };
+    if !SCORE {
+        if !(nis + mean.sum()).is_finite() || !finite_factor {
+            return Some(Err(overflow(step)));
+        }
+        return Some(Ok((posterior, None)));
+    }
+    // ln det S = Σ ln s² over the observed axes (1 for a lost one): one logarithm of
+    // the product unless it leaves the floating-point range.
+    let mut prod = T::one();
+    for i in 0..M {
+        prod *= s2_diag[i];
+    }
+    let ln_det = if prod > c(1e-280) && prod < c(1e280) {
+        prod.ln()
+    } else {
+        (0..M).fold(T::zero(), |s, i| s + s2_diag[i].ln())
+    };
+    let log_likelihood = -(c::<T>(observed as f64 * LN_2PI) + ln_det + nis) * c::<T>(0.5);
+    if !(log_likelihood + mean.sum()).is_finite() || !finite_factor {
+        return Some(Err(overflow(step)));
+    }
+    let mut innovation_cov = SMatrix::<T, M, M>::zeros();
+    let mut cov = SMatrix::<T, S, S>::zeros();
+    for x in 0..M {
+        let v = M + x;
+        if obs[x] {
+            innovation_cov[(x, x)] = s2_diag[x];
+        }
+        let (a, b, cc) = (l[(x, x)], l[(v, x)], l[(v, v)]);
+        cov[(x, x)] = a * a;
+        let xv = b * a;
+        cov[(x, v)] = xv;
+        cov[(v, x)] = xv;
+        cov[(v, v)] = b * b + cc * cc;
+    }
+    let u = Update {
+        posterior: Gaussian { mean, cov },
+        innovation,
+        innovation_cov,
+        nis,
+        log_likelihood,
+        observed,
+    };
+    Some(Ok((posterior, Some(u))))
+}
+
 fn overflow(step: Option<usize>) -> Error {
     Error::NonFinite {
         what: "filtered state (a fix too large to condition on)",
@@ -1339,6 +1502,29 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
         self.predict_split(state).0
     }
 
+    /// The fused per-axis step ([`step_axes_sqrt`]) when both the prediction and the
+    /// update would run per axis (the conditions of [`predict_sqrt_split`] and of
+    /// [`update_sqrt_scored`]'s per-axis branch); `None` otherwise.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn step_axes<const SCORE: bool>(
+        &self,
+        state: &SqrtGaussian<T, S>,
+        fix: &Fix<T, M>,
+    ) -> Option<Result<(SqrtGaussian<T, S>, Option<Update<T, S, M>>)>> {
+        let model = self.model;
+        match (self.process_axes.as_ref(), model.structure.kinematic) {
+            (Some(q_axes), Some(ab))
+                if model.structure.process_split
+                    && model.structure.axes_split
+                    && factor_axes_uncoupled(&state.sqrt_cov) =>
+            {
+                step_axes_sqrt::<T, S, M, SCORE>(q_axes, &self.noise.obs, state, ab, fix, None)
+            }
+            _ => None,
+        }
+    }
+
     #[inline(always)]
     fn predict_split(&self, state: &SqrtGaussian<T, S>) -> (SqrtGaussian<T, S>, PriorShape) {
         predict_sqrt_split(
@@ -1388,6 +1574,13 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     ) -> Result<(SqrtGaussian<T, S>, Update<T, S, M>)> {
         // A prediction's factor is lower triangular (in the per-axis pattern when it ran
         // per axis).
+        if let Some(done) = self.step_axes::<true>(state, fix) {
+            return done.and_then(|(posterior, u)| match u {
+                Some(u) => Ok((posterior, u)),
+                // SCORE = true always returns the update.
+                None => Err(overflow(None)),
+            });
+        }
         let (predicted, shape) = self.predict_split(state);
         update_sqrt(self.model, &self.noise.obs, &predicted, shape, fix, None)
     }
@@ -1433,6 +1626,9 @@ impl<'a, T: Real, const S: usize, const M: usize> SquareRootFilter<'a, T, S, M> 
     ) -> Result<SqrtGaussian<T, S>> {
         // A prediction's factor is lower triangular (in the per-axis pattern when it ran
         // per axis).
+        if let Some(done) = self.step_axes::<false>(state, fix) {
+            return done.map(|(posterior, _)| posterior);
+        }
         let (predicted, shape) = self.predict_split(state);
         update_sqrt_scored::<T, S, M, false>(
             self.model,

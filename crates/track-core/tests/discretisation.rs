@@ -284,6 +284,7 @@ fn bad_continuous_parameters_are_typed_errors() {
 proptest! {
     #![proptest_config(ProptestConfig {
         failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/discretisation.txt"))),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xaf0f10f1),
         ..ProptestConfig::default()
     })]
 

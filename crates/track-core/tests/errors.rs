@@ -267,6 +267,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 256,
         failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/errors.txt"))),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x4adab3a8),
         ..ProptestConfig::default()
     })]
 

@@ -285,6 +285,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 128,
         failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x81731fe6),
         ..ProptestConfig::default()
     })]
 

@@ -112,6 +112,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 256,
         failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x72b8c7af),
         ..ProptestConfig::default()
     })]
 

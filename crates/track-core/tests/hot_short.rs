@@ -115,6 +115,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 256,
         failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x4f505244),
         ..ProptestConfig::default()
     })]
 

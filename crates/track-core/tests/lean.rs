@@ -104,6 +104,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 128,
         failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xe8d50c1),
         ..ProptestConfig::default()
     })]
 

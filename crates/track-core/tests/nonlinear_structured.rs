@@ -266,6 +266,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 512,
         failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x61cfa16d),
         ..ProptestConfig::default()
     })]
 

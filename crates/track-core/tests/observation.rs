@@ -69,6 +69,11 @@ fn state() -> impl Strategy<Value = Vector4<f64>> {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig {
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x41fa0c80),
+        ..ProptestConfig::default()
+    })]
+
     #[test]
     fn jacobian_matches_finite_differences(x in state()) {
         let e = jacobian_error(&radar(), &x);

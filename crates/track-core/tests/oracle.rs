@@ -149,6 +149,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 64,
         failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/oracle.txt"))),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x54a25ebe),
         ..ProptestConfig::default()
     })]
 

@@ -28,6 +28,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 128,
         failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/rescale.txt"))),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x92caa86e),
         ..ProptestConfig::default()
     })]
 

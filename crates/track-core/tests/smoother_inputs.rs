@@ -386,6 +386,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 512,
         failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/smoother_inputs.txt"))),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xf0a9d4c8),
         ..ProptestConfig::default()
     })]
 

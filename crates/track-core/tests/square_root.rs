@@ -234,6 +234,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 64,
         failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/square_root.txt"))),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xd4b3e390),
         ..ProptestConfig::default()
     })]
 
@@ -514,6 +515,32 @@ fn square_root_long_run_with_singular_noise_stays_positive_definite() {
         .filter(&prior, &fixes)
         .unwrap();
     assert_eq!(via.log_likelihood, out.output.log_likelihood);
+}
+
+#[test]
+fn square_root_step_loop_on_the_long_run_stays_positive_definite() {
+    // The same f32 run through `SquareRootFilter::step`, which on this separable model
+    // (kinematic T, diagonal Q and R) runs the fused per-axis step (the posterior factor
+    // from the prediction array's Gram entries, not the batch filter's reflections):
+    // every posterior factor has a positive diagonal and the summed log-likelihood is
+    // within the batch filter's bound of the f64 reference. Negative control:
+    // `long_run_check_rejects_the_joseph_form` (the f32 Joseph form fails both).
+    let (fixes, model, prior, reference) = long_run();
+    assert!(model.axes_separable(), "the fused per-axis step applies");
+    let f = SquareRootFilter::new(&model).unwrap();
+    let mut state = SqrtGaussian::from_gaussian(&prior).unwrap();
+    let mut ll = 0.0f64;
+    for (k, fix) in fixes.iter().enumerate() {
+        let (next, u) = f.step(&state, fix).unwrap();
+        for i in 0..4 {
+            let d = next.sqrt_cov[(i, i)];
+            assert!(d > 0.0, "step {}: L diagonal {d}", k + 1);
+        }
+        ll += f64::from(u.log_likelihood);
+        state = next;
+    }
+    let err = (ll - reference).abs();
+    assert!(err <= LONG_RUN_F32_LOGLIK_ABS, "{err}");
 }
 
 #[test]

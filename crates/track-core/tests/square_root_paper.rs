@@ -181,6 +181,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 256,
         failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct("proptest-regressions/square_root_paper.txt"))),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x6e3be688),
         ..ProptestConfig::default()
     })]
 

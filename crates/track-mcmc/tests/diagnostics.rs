@@ -163,7 +163,12 @@ fn diagnostics_of_bad_chains_are_typed_errors() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    #![proptest_config(ProptestConfig {
+        cases: 32,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xccf0d981),
+        ..ProptestConfig::default()
+    })]
 
     /// The bulk and tail ESS depend on the draws only through their ranks: any strictly
     /// increasing transform leaves them unchanged. (R-hat is not invariant: its folded

@@ -67,7 +67,12 @@ fn prior(p: f64, v: f64) -> Gaussian<f64, 4> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x73619629),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn backward_steps_reproduce_the_rts_smoother(

@@ -106,7 +106,11 @@ fn point<const D: usize>() -> impl Strategy<Value = SVector<f64, D>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+    #![proptest_config(ProptestConfig {
+        cases: 200,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xf7bb504e),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn planar_rest_plus_one_look_equals_gain_at(

@@ -108,7 +108,11 @@ fn all_utilities(k: Kernel, t: TierSettings, a: AreaSettings) -> Vec<Box<dyn Uti
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xc91e9fd2),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn utilities_do_not_depend_on_the_order_of_the_drones(
@@ -331,7 +335,11 @@ fn engine_case(seed: u64) -> EngineCase {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(128))]
+    #![proptest_config(ProptestConfig {
+        cases: 128,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xc91e9fd3),
+        ..ProptestConfig::default()
+    })]
 
     /// The vectorised `values_into` / `accumulate` against the per-scenario `mission`
     /// loop (the trait's scalar definition), with drones exactly on r1, r2 and the band
@@ -428,7 +436,11 @@ fn lanes_match_instantaneous(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xc91e9fd4),
+        ..ProptestConfig::default()
+    })]
 
     /// The decomposition over drones (`Utility::separable`) is the utility: the oracle is
     /// `instantaneous`, which takes the minimum distance first and counts per drone.
