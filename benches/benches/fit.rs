@@ -5,7 +5,9 @@
 //! `fit/fit_irregular_lost/1000` and `fit/log_likelihood_irregular_lost/1000`: the same
 //! target at irregular times (intervals 0.5 to 2 s, a closed-form discretisation per
 //! distinct interval and per evaluation, `track_core::IntervalModels`), every 7th fix
-//! lost and every 5th missing its `y2`.
+//! lost and every 5th missing its `y2`. `fit/fit_jittered_lost/1000` and
+//! `fit/log_likelihood_jittered_lost/1000`: the same at a 1 s period with clock jitter
+//! (`benches::paper::jittered_times`: every interval distinct, one closed form per fix).
 //!
 //! `cargo bench -p benches --bench fit`; the same fits by CPU time (a loaded machine
 //! stretches wall time): `cargo run --release -p benches --bin fit_cpu`.
@@ -71,6 +73,32 @@ fn fit(c: &mut Criterion) {
     });
     g.bench_with_input(
         BenchmarkId::new("log_likelihood_irregular_lost", n),
+        &n,
+        |b, _| b.iter(|| ml.log_likelihood(black_box(&start)).unwrap()),
+    );
+    // Every interval distinct (clock jitter): one closed form per fix, its q-free terms
+    // kept for the last three viscosities (`IntervalModels`).
+    let (times, fixes) = benches::paper::jittered_lost_log(n, 14).unwrap();
+    let ml = MaximumLikelihood::<4, 2>::new(
+        &fixes,
+        &prior,
+        FixTimes::Timestamped {
+            t0: 0.0,
+            times: &times,
+        },
+    )
+    .unwrap();
+    let report = ml.fit(&start, &FitSettings::default()).unwrap();
+    eprintln!(
+        "fit_jittered_lost/{n}: {} iterations, estimate {:?}",
+        report.iterations,
+        report.parameters().to_array()
+    );
+    g.bench_with_input(BenchmarkId::new("fit_jittered_lost", n), &n, |b, _| {
+        b.iter(|| ml.fit(black_box(&start), &FitSettings::default()).unwrap())
+    });
+    g.bench_with_input(
+        BenchmarkId::new("log_likelihood_jittered_lost", n),
         &n,
         |b, _| b.iter(|| ml.log_likelihood(black_box(&start)).unwrap()),
     );

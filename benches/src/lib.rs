@@ -53,6 +53,36 @@ pub mod paper {
             .collect()
     }
 
+    /// The times of `n` fixes at a 1 s period with clock jitter (each interval
+    /// `1 + 0.1 (u - 1/2)` s, `u` uniform from a ChaCha stream of `seed`): every interval
+    /// is a floating-point value of its own, so a timestamped fit discretises each fix's
+    /// interval anew at each evaluation (the prior at `t = 0`).
+    pub fn jittered_times(n: usize, seed: u64) -> Vec<f64> {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .scan(0.0, |t, _| {
+                let u: f64 = rng.random();
+                *t += 1.0 + 0.1 * (u - 0.5);
+                Some(*t)
+            })
+            .collect()
+    }
+
+    /// `n` fixes of the paper's target at [`jittered_times`] of `seed + 1` (all intervals
+    /// distinct) simulated from `seed`, every 7th lost and every 5th missing its `y2`: the
+    /// times and the fixes.
+    ///
+    /// # Errors
+    ///
+    /// None for these constants; as [`track_core::simulate`].
+    pub fn jittered_lost_log(
+        n: usize,
+        seed: u64,
+    ) -> Result<(Vec<f64>, Vec<track_core::Fix<f64, 2>>)> {
+        lost_log(jittered_times(n, seed.wrapping_add(1)), seed)
+    }
+
     /// `n` fixes of the paper's target at [`irregular_times`] simulated from `seed`,
     /// every 7th lost and every 5th missing its `y2`: the times and the fixes.
     ///
@@ -63,8 +93,17 @@ pub mod paper {
         n: usize,
         seed: u64,
     ) -> Result<(Vec<f64>, Vec<track_core::Fix<f64, 2>>)> {
+        lost_log(irregular_times(n), seed)
+    }
+
+    /// Fixes simulated at `times` from `seed`, every 7th lost and every 5th missing its
+    /// `y2`.
+    fn lost_log(
+        times: Vec<f64>,
+        seed: u64,
+    ) -> Result<(Vec<f64>, Vec<track_core::Fix<f64, 2>>)> {
         use rand::SeedableRng;
-        let times = irregular_times(n);
+        let n = times.len();
         let irregular = track_core::IrregularModel::new(
             ContinuousModel::viscous(0.1, 0.5)?,
             1.0,

@@ -2,9 +2,13 @@
 //! as well as by wall time: on the shared machine, other processes stretch the wall time
 //! of a single-threaded fit by the load, not its CPU time. Rounds of `BATCH` fits each
 //! (the CPU clock ticks every 10 ms, so a batch spans about 100 ticks), medians over
-//! rounds. Linux only (reads `/proc/thread-self/stat`).
+//! rounds. Linux only (reads `/proc/thread-self/stat`). Three logs of 1000 fixes: regular,
+//! irregular intervals that repeat (`benches::paper::irregular_lost_log`) and clock jitter
+//! with every interval distinct (`benches::paper::jittered_lost_log`), the last two with
+//! lost and partial fixes.
 //!
-//! `cargo run --release -p benches --bin fit_cpu [ROUNDS]` (default 7).
+//! `cargo run --release -p benches --bin fit_cpu [ROUNDS [CASE]]` (default 7 rounds, every
+//! case; `CASE` keeps the cases whose name contains it, e.g. `jittered`).
 
 use std::time::Instant;
 
@@ -47,6 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let regular = simulate(&&model, &prior, 1000, &mut ChaCha8Rng::seed_from_u64(14))?.fixes;
     let (times, irregular) = benches::paper::irregular_lost_log(1000, 14)?;
+    let (jittered_times, jittered) = benches::paper::jittered_lost_log(1000, 14)?;
     let cases = [
         (
             "fit/1000 (regular)",
@@ -63,9 +68,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 },
             )?,
         ),
+        (
+            "fit_jittered_lost/1000",
+            MaximumLikelihood::<4, 2>::new(
+                &jittered,
+                &prior,
+                FixTimes::Timestamped {
+                    t0: 0.0,
+                    times: &jittered_times,
+                },
+            )?,
+        ),
     ];
     println!("median over {rounds} rounds of {BATCH} fits: per fit, CPU and wall");
-    for (name, ml) in &cases {
+    // An optional second argument keeps only the cases whose name contains it.
+    let only = std::env::args().nth(2).unwrap_or_default();
+    for (name, ml) in cases.iter().filter(|(name, _)| name.contains(only.as_str())) {
         let report = ml.fit(&start, &FitSettings::default())?;
         let (mut cpu, mut wall) = (Vec::new(), Vec::new());
         for _ in 0..rounds {

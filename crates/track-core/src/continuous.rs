@@ -89,6 +89,27 @@ impl<T: Real, const S: usize> ContinuousModel<T, S> {
     ///
     /// [`Error::InvalidParameter`] for `g < 0`, `q < 0`, a non-finite value, or an odd `S`.
     pub fn viscous(viscosity: T, accel_psd: T) -> Result<Self> {
+        Self::check_viscous(viscosity, accel_psd)?;
+        let d = S / 2;
+        let mut drift = SMatrix::zeros();
+        let mut diffusion = SMatrix::zeros();
+        for i in 0..d {
+            drift[(i, d + i)] = T::one();
+            drift[(d + i, d + i)] = -viscosity;
+            diffusion[(d + i, d + i)] = accel_psd;
+        }
+        Ok(Self {
+            drift,
+            diffusion,
+            kinematic: Some(Kinematic {
+                viscosity,
+                accel_psd,
+            }),
+        })
+    }
+
+    /// The checks of [`ContinuousModel::viscous`].
+    pub(crate) fn check_viscous(viscosity: T, accel_psd: T) -> Result<()> {
         if S == 0 || !S.is_multiple_of(2) {
             return Err(Error::InvalidParameter {
                 name: "state size",
@@ -110,22 +131,7 @@ impl<T: Real, const S: usize> ContinuousModel<T, S> {
                 reason: "must be finite and >= 0 (m^2/s^3)",
             });
         }
-        let d = S / 2;
-        let mut drift = SMatrix::zeros();
-        let mut diffusion = SMatrix::zeros();
-        for i in 0..d {
-            drift[(i, d + i)] = T::one();
-            drift[(d + i, d + i)] = -viscosity;
-            diffusion[(d + i, d + i)] = accel_psd;
-        }
-        Ok(Self {
-            drift,
-            diffusion,
-            kinematic: Some(Kinematic {
-                viscosity,
-                accel_psd,
-            }),
-        })
+        Ok(())
     }
 
     /// The drift matrix `A`.
@@ -366,28 +372,141 @@ pub fn van_loan<T: Real, const S: usize>(
 /// `Σ_{n≥2} (-1)^n (2^{n-1} - 1) x^n / n!` and `Σ_{n≥3} (-1)^{n+1} (2^{n-1} - 2) x^n / n!`
 /// are used below `x = 0.5`.
 fn kinematic_closed_form<T: Real, const S: usize>(g: T, q: T, dt: T) -> Discretisation<T, S> {
-    let x = g * dt;
-    let (a, b, qpp, qpv, qvv);
-    if x < c(0.5) {
-        // (1 - e^{-x}) / x, (1 - e^{-2x}) / (2x) and the two brackets over x² and x³.
-        let e1 = series(x, 1, sign);
-        let e2 = series(x, 1, |n| sign(n) * pow2(n - 1));
-        let bpv = series(x, 2, |n| sign(n) * (1.0 - pow2(n - 1)));
-        let bpp = series(x, 3, |n| sign(n) * (pow2(n - 1) - 2.0));
-        b = (-x).exp();
-        a = dt * e1;
-        qvv = q * dt * e2;
-        qpv = q * dt * dt * bpv;
-        qpp = q * dt * dt * dt * bpp;
-    } else {
-        let e1m = T::one() - (-x).exp();
-        let e2m = T::one() - (-x - x).exp();
-        b = (-x).exp();
-        a = e1m / g;
-        qvv = q * e2m / (g + g);
-        qpv = q / (g * g) * (e1m - e2m * c(0.5));
-        qpp = q / (g * g * g) * (x - e1m * c(2.0) + e2m * c(0.5));
+    let [a, b, qpp, qpv, qvv] = KinematicTerms::new(g, dt).assemble(q, dt);
+    kinematic_matrices(a, b, qpp, qpv, qvv)
+}
+
+/// The `q`-free part of the closed form over one interval `D` at viscosity `g`: every
+/// exponential and power series of `x = g D` (all the transcendental work of
+/// [`kinematic_closed_form`]), from which the discretisation at any intensity `q` follows
+/// in a few products ([`KinematicTerms::assemble`]), bit for bit the closed form's.
+///
+/// A maximum-likelihood fit evaluates the log-likelihood at many `(g, q, σ)` that share
+/// `g` (the central differences in `q` and `σ`, the observed information), so
+/// [`crate::IntervalModels`] keeps the terms of its intervals at the last few `g`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum KinematicTerms<T> {
+    /// `x < 0.5`: `a = D e1`, `b = e^{-x}`, and the series `e2`, `bpv`, `bpp` of
+    /// [`kinematic_closed_form`].
+    Series { a: T, b: T, e2: T, bpv: T, bpp: T },
+    /// `x >= 0.5`: `a = (1 - e^{-x}) / g`, `b = e^{-x}`, `e2m = 1 - e^{-2x}`, the two
+    /// brackets of `Q_pv` and `Q_pp`, and `2g`, `g²`, `g³`.
+    Direct {
+        a: T,
+        b: T,
+        e2m: T,
+        bpv: T,
+        bpp: T,
+        two_g: T,
+        g2: T,
+        g3: T,
+    },
+}
+
+impl<T: Real> KinematicTerms<T> {
+    /// The terms at viscosity `g >= 0` over `dt > 0` (both finite; not checked here).
+    pub(crate) fn new(g: T, dt: T) -> Self {
+        let x = g * dt;
+        if x < c(0.5) {
+            // (1 - e^{-x}) / x, (1 - e^{-2x}) / (2x) and the two brackets over x² and x³.
+            let [e1, e2, bpv, bpp] = small_x_series(x);
+            Self::Series {
+                a: dt * e1,
+                b: (-x).exp(),
+                e2,
+                bpv,
+                bpp,
+            }
+        } else {
+            let e1m = T::one() - (-x).exp();
+            let e2m = T::one() - (-x - x).exp();
+            Self::Direct {
+                a: e1m / g,
+                b: (-x).exp(),
+                e2m,
+                bpv: e1m - e2m * c(0.5),
+                bpp: x - e1m * c(2.0) + e2m * c(0.5),
+                two_g: g + g,
+                g2: g * g,
+                g3: g * g * g,
+            }
+        }
     }
+
+    /// The terms at viscosity `g` of every interval of `dts` into `out` (cleared first):
+    /// [`KinematicTerms::new`] of each, bit for bit, four intervals at a time where their
+    /// `x = g D` are all below `0.5` (their series then run side by side).
+    pub(crate) fn fill(g: T, dts: &[T], out: &mut Vec<Self>) {
+        out.clear();
+        out.reserve(dts.len());
+        let mut chunks = dts.chunks_exact(4);
+        for chunk in &mut chunks {
+            let x = [g * chunk[0], g * chunk[1], g * chunk[2], g * chunk[3]];
+            if x.iter().all(|&x| x < c(0.5)) {
+                let series = small_x_series_lanes(x);
+                for ((&dt, &x), [e1, e2, bpv, bpp]) in chunk.iter().zip(&x).zip(series) {
+                    out.push(Self::Series {
+                        a: dt * e1,
+                        b: (-x).exp(),
+                        e2,
+                        bpv,
+                        bpp,
+                    });
+                }
+            } else {
+                out.extend(chunk.iter().map(|&dt| Self::new(g, dt)));
+            }
+        }
+        out.extend(chunks.remainder().iter().map(|&dt| Self::new(g, dt)));
+    }
+
+    /// `(a, b, Q_pp, Q_pv, Q_vv)` at intensity `q` over the interval `dt` the terms were
+    /// made for: the same operations, in the same order, as [`kinematic_closed_form`].
+    #[inline]
+    pub(crate) fn assemble(&self, q: T, dt: T) -> [T; 5] {
+        match *self {
+            Self::Series { a, b, e2, bpv, bpp } => {
+                // q * dt * e2, q * dt * dt * bpv, q * dt * dt * dt * bpp (left to right).
+                let qd = q * dt;
+                let qd2 = qd * dt;
+                [a, b, qd2 * dt * bpp, qd2 * bpv, qd * e2]
+            }
+            Self::Direct {
+                a,
+                b,
+                e2m,
+                bpv,
+                bpp,
+                two_g,
+                g2,
+                g3,
+            } => [a, b, q / g3 * bpp, q / g2 * bpv, q * e2m / two_g],
+        }
+    }
+
+    /// The `S x S` discretisation at intensity `q` over `dt`, its `Q` times `scale`
+    /// entrywise (`scale = 1` leaves it exact).
+    #[inline]
+    pub(crate) fn discretisation<const S: usize>(
+        &self,
+        q: T,
+        dt: T,
+        scale: T,
+    ) -> Discretisation<T, S> {
+        let [a, b, qpp, qpv, qvv] = self.assemble(q, dt);
+        kinematic_matrices(a, b, scale * qpp, scale * qpv, scale * qvv)
+    }
+}
+
+/// The closed form's matrices, per axis `[[1, a], [0, b]]` and `[[Q_pp, Q_pv], [Q_pv, Q_vv]]`.
+#[inline]
+fn kinematic_matrices<T: Real, const S: usize>(
+    a: T,
+    b: T,
+    qpp: T,
+    qpv: T,
+    qvv: T,
+) -> Discretisation<T, S> {
     let d = S / 2;
     let mut transition = SMatrix::<T, S, S>::zeros();
     let mut process_cov = SMatrix::<T, S, S>::zeros();
@@ -404,6 +523,93 @@ fn kinematic_closed_form<T: Real, const S: usize>(g: T, q: T, dt: T) -> Discreti
         transition,
         process_cov,
     }
+}
+
+/// `[e1, e2, bpv, bpp]` of [`kinematic_closed_form`] at `0 <= x < 0.5`: the power series
+///
+/// ```text
+/// e1  = Σ_{n≥1} (-1)^{n+1} x^{n-1} / n!                    = (1 - e^{-x}) / x
+/// e2  = Σ_{n≥1} (-1)^{n+1} 2^{n-1} x^{n-1} / n!            = (1 - e^{-2x}) / (2x)
+/// bpv = Σ_{n≥2} (-1)^{n+1} (1 - 2^{n-1}) x^{n-2} / n!
+/// bpp = Σ_{n≥3} (-1)^{n+1} (2^{n-1} - 2) x^{n-3} / n!
+/// ```
+///
+/// each summed term by term from the term `x^(n - n0) / n!` (`term <- term x / (n + 1)`)
+/// until that term falls below `10^-3 ε`, at most 40 terms. The three recursions of the
+/// terms (`n0 = 1` serves `e1` and `e2`, which share their terms and their stop) are
+/// independent chains of a product and a division each: run side by side, one
+/// division's latency overlaps the others'. A division by a power of two is the product
+/// by its (exact) reciprocal: the same real number, so the same rounding. Every sum sees
+/// the same operations in the same order as a series summed alone, so the results are
+/// those of summing each series by itself, bit for bit (`tests` in this module keep that
+/// code as the oracle).
+fn small_x_series<T: Real>(x: T) -> [T; 4] {
+    let [out] = small_x_series_lanes([x]);
+    out
+}
+
+/// [`small_x_series`] of `L` values side by side (each lane's chains see exactly the
+/// operations of that value's alone, so each lane's results are its own bit for bit):
+/// `3 L` independent chains keep the divider busy where one value's three cannot.
+#[inline(always)]
+fn small_x_series_lanes<T: Real, const L: usize>(x: [T; L]) -> [[T; 4]; L] {
+    let tiny = T::default_epsilon() * c(1e-3);
+    // (term, first n) of the three chains; the factorial of the first n is 1, 2, 6.
+    let mut term: [[T; 3]; L] = [[c(1.0), c(1.0 / 2.0), c(1.0 / 6.0)]; L];
+    let mut live = [[true; 3]; L];
+    let mut out = [[T::zero(); 4]; L];
+    for k in 0..40usize {
+        let mut any = false;
+        for l in 0..L {
+            let (t, on, o) = (&mut term[l], &mut live[l], &mut out[l]);
+            // Chain j is at n = j + 1 + k.
+            if on[0] {
+                let n = 1 + k;
+                let p = pow2_exact(n - 1);
+                o[0] += t[0] * c(sign(n));
+                o[1] += t[0] * c(sign(n) * p);
+                on[0] = advance(&mut t[0], x[l], n, tiny);
+            }
+            if on[1] {
+                let n = 2 + k;
+                o[2] += t[1] * c(sign(n) * (1.0 - pow2_exact(n - 1)));
+                on[1] = advance(&mut t[1], x[l], n, tiny);
+            }
+            if on[2] {
+                let n = 3 + k;
+                o[3] += t[2] * c(sign(n) * (pow2_exact(n - 1) - 2.0));
+                on[2] = advance(&mut t[2], x[l], n, tiny);
+            }
+            any |= on[0] | on[1] | on[2];
+        }
+        if !any {
+            break;
+        }
+    }
+    out
+}
+
+/// The series' stop and step: `false` when `term` is below `tiny` (the series ends after
+/// this term), else `term <- term x / (n + 1)` and `true`.
+#[inline(always)]
+fn advance<T: Real>(term: &mut T, x: T, n: usize, tiny: T) -> bool {
+    if *term < tiny {
+        return false;
+    }
+    let next = n + 1;
+    *term = if next.is_power_of_two() {
+        // x / 2^k and x * 2^-k are the same real number: the same rounding.
+        *term * x * c::<T>(1.0 / next as f64)
+    } else {
+        *term * x / c::<T>(next as f64)
+    };
+    true
+}
+
+/// `2^k` for `k < 64`, exactly.
+#[inline(always)]
+fn pow2_exact(k: usize) -> f64 {
+    (1u64 << k) as f64
 }
 
 /// `Σ_{n ≥ n0} coef(n) x^(n - n0) / n!`, summed until the terms fall below rounding
@@ -430,6 +636,179 @@ fn sign(n: usize) -> f64 {
     if n % 2 == 1 { 1.0 } else { -1.0 }
 }
 
-fn pow2(k: usize) -> f64 {
-    (0..k).fold(1.0, |p, _| p * 2.0)
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The closed form as it was before [`KinematicTerms`] (each series summed alone by
+    /// [`series`], coefficients by a product of twos): the oracle of the bit-for-bit
+    /// tests. `reassociate` is the negative control: `Q_vv = q (D e2)` and
+    /// `Q_pv = q (D² bpv)` instead of `(q D) e2` and `(q D D) bpv`, equal in exact
+    /// arithmetic.
+    fn reference<T: Real>(g: T, q: T, dt: T, reassociate: bool) -> [T; 5] {
+        fn pow2(k: usize) -> f64 {
+            (0..k).fold(1.0, |p, _| p * 2.0)
+        }
+        let x = g * dt;
+        let (a, b, qpp, qpv, qvv);
+        if x < c(0.5) {
+            let e1 = series(x, 1, sign);
+            let e2 = series(x, 1, |n| sign(n) * pow2(n - 1));
+            let bpv = series(x, 2, |n| sign(n) * (1.0 - pow2(n - 1)));
+            let bpp = series(x, 3, |n| sign(n) * (pow2(n - 1) - 2.0));
+            b = (-x).exp();
+            a = dt * e1;
+            if reassociate {
+                qvv = q * (dt * e2);
+                qpv = q * (dt * dt * bpv);
+            } else {
+                qvv = q * dt * e2;
+                qpv = q * dt * dt * bpv;
+            }
+            qpp = q * dt * dt * dt * bpp;
+        } else {
+            let e1m = T::one() - (-x).exp();
+            let e2m = T::one() - (-x - x).exp();
+            b = (-x).exp();
+            a = e1m / g;
+            qvv = q * e2m / (g + g);
+            qpv = q / (g * g) * (e1m - e2m * c(0.5));
+            qpp = q / (g * g * g) * (x - e1m * c(2.0) + e2m * c(0.5));
+        }
+        [a, b, qpp, qpv, qvv]
+    }
+
+    /// Log-spaced values from `lo` to `hi`, `n` of them, and the values next to `x = 0.5`
+    /// for the given `dt` (the switch between the series and the exponentials).
+    fn grid() -> Vec<(f64, f64, f64)> {
+        let logspace = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| (lo.ln() + (hi.ln() - lo.ln()) * i as f64 / (n - 1) as f64).exp())
+                .collect()
+        };
+        let mut out = Vec::new();
+        let mut gs = logspace(1e-9, 50.0, 97);
+        gs.push(0.0);
+        for &g in &gs {
+            for &dt in &logspace(1e-4, 1e3, 41) {
+                for &q in &[1.0, 0.5, 3.7e-3, 1e4] {
+                    out.push((g, q, dt));
+                }
+            }
+        }
+        // Both sides of x = g D = 0.5 (a few ulps around the switch).
+        for &dt in &[0.3, 1.0, 1.7, 4.0] {
+            let mut g: f64 = 0.5 / dt;
+            for _ in 0..4 {
+                g = f64::from_bits(g.to_bits() - 1);
+            }
+            for _ in 0..8 {
+                out.push((g, 0.5, dt));
+                g = f64::from_bits(g.to_bits() + 1);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn terms_and_assembly_are_the_former_closed_form_bit_for_bit() {
+        let grid = grid();
+        assert!(grid.len() > 16_000);
+        for &(g, q, dt) in &grid {
+            let want = reference(g, q, dt, false);
+            let got = KinematicTerms::new(g, dt).assemble(q, dt);
+            for i in 0..5 {
+                assert_eq!(got[i].to_bits(), want[i].to_bits(), "g {g} q {q} dt {dt}: {i}");
+            }
+            // The matrices of the S = 4 and S = 6 layouts.
+            let [a, b, qpp, qpv, qvv] = want;
+            let d4: Discretisation<f64, 4> = kinematic_closed_form(g, q, dt);
+            let d6: Discretisation<f64, 6> = kinematic_closed_form(g, q, dt);
+            for (t, p) in [
+                (d4.transition.as_slice(), d4.process_cov.as_slice()),
+                (d6.transition.as_slice(), d6.process_cov.as_slice()),
+            ] {
+                let s = if t.len() == 16 { 4 } else { 6 };
+                let d = s / 2;
+                for j in 0..s {
+                    for i in 0..s {
+                        let (te, pe) = match (i, j) {
+                            (i, j) if i == j && i < d => (1.0, qpp),
+                            (i, j) if i < d && j == i + d => (a, qpv),
+                            (i, j) if i >= d && j == i - d => (0.0, qpv),
+                            (i, j) if i >= d && i == j => (b, qvv),
+                            _ => (0.0, 0.0),
+                        };
+                        assert_eq!(t[i + s * j].to_bits(), f64::to_bits(te), "T {i} {j}");
+                        assert_eq!(p[i + s * j].to_bits(), f64::to_bits(pe), "Q {i} {j}");
+                    }
+                }
+            }
+            // The same in single precision (the series stop at f32's epsilon).
+            let (g32, q32, dt32) = (g as f32, q as f32, dt as f32);
+            let want = reference(g32, q32, dt32, false);
+            let got = KinematicTerms::new(g32, dt32).assemble(q32, dt32);
+            for i in 0..5 {
+                assert_eq!(got[i].to_bits(), want[i].to_bits(), "f32 g {g} dt {dt}: {i}");
+            }
+        }
+    }
+
+    /// The negative controls of the test above: two rewrites equal in exact arithmetic
+    /// (the brackets' products reassociated; `b = e^{-x}` as `1 - x e1`) differ from the
+    /// oracle in the last bits on part of the same grid, so the bit-for-bit comparison
+    /// can fail. (Products with `1 / (n + 1)` in place of the series' divisions, the
+    /// obvious "faster" series, change no bit on this grid: a term's rounding sits far
+    /// below the sum's last bit. The divisions are kept all the same, since that is not
+    /// guaranteed.)
+    #[test]
+    fn control_rewrites_equal_in_exact_arithmetic_differ_in_the_bits() {
+        let grid = grid();
+        let differs = |f: &dyn Fn(f64, f64, f64) -> [f64; 5]| {
+            grid.iter()
+                .filter(|&&(g, q, dt)| {
+                    let want = reference(g, q, dt, false);
+                    let got = f(g, q, dt);
+                    (0..5).any(|i| got[i].to_bits() != want[i].to_bits())
+                })
+                .count()
+        };
+        let reassociated = differs(&|g, q, dt| reference(g, q, dt, true));
+        assert!(reassociated > grid.len() / 10, "{reassociated}");
+        // `b = e^{-x}` as `1 - x e1` (the same number in exact arithmetic).
+        let from_e1 = differs(&|g, q, dt| {
+            let mut out = reference(g, q, dt, false);
+            let x = g * dt;
+            if x < 0.5 && g > 0.0 {
+                out[1] = 1.0 - x * (out[0] / dt);
+            }
+            out
+        });
+        assert!(from_e1 > grid.len() / 100, "{from_e1}");
+    }
+
+    /// The four-lane fill is each interval's terms alone, bit for bit, whether a chunk's
+    /// `x` are all below 0.5 (lanes) or not (one by one), with a remainder.
+    #[test]
+    fn fill_is_new_of_each_interval_bit_for_bit() {
+        let dts: Vec<f64> = (0..203)
+            .map(|k| 1.0 + 0.3 * ((k as f64) * 0.7).sin() + if k % 29 == 0 { 9.0 } else { 0.0 })
+            .collect();
+        let mut out = Vec::new();
+        for g in [0.0, 1e-7, 0.02, 0.1, 0.2, 0.4, 3.0] {
+            KinematicTerms::fill(g, &dts, &mut out);
+            assert_eq!(out.len(), dts.len());
+            let mut lanes = 0;
+            for (k, (t, &dt)) in out.iter().zip(&dts).enumerate() {
+                let want = KinematicTerms::new(g, dt);
+                assert_eq!(*t, want, "g {g}, interval {k}");
+                let (a, b) = (t.assemble(0.7, dt), want.assemble(0.7, dt));
+                assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+                lanes += usize::from(matches!(t, KinematicTerms::Series { .. }));
+            }
+            if g == 0.1 {
+                assert!(lanes > 150, "{lanes}");
+            }
+        }
+    }
 }

@@ -13,6 +13,7 @@
 //! `t_k - t_{k-1}` (the same floating-point value), so every filter over this source gives
 //! bit for bit the output of the filter over `models_for_times`.
 
+use crate::continuous::KinematicTerms;
 use crate::filter::StepModels;
 use crate::linalg::{Real, to_f64};
 use crate::{Error, IrregularModel, LinearGaussian, Result};
@@ -127,10 +128,27 @@ impl<T: Real> IntervalIndex<T> {
 /// steps.refresh(&other).unwrap();
 /// assert_eq!((&steps).at(3), &other.models_for_times(0.0, &times).unwrap()[2]);
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct IntervalModels<T: Real, const S: usize, const M: usize> {
     index: IntervalIndex<T>,
     models: Vec<LinearGaussian<T, S, M>>,
+    /// For a position-velocity model, the closed form's `q`-free terms of every distinct
+    /// interval at the last [`TERMS_KEPT`] viscosities, the most recent first: a
+    /// refresh at a viscosity seen lately (a fit's central differences in `q` and `σ`, its
+    /// observed information) only multiplies them by the new intensity.
+    terms: Vec<(T, Vec<KinematicTerms<T>>)>,
+}
+
+/// The viscosities whose interval terms [`IntervalModels`] keeps: three, the `g` of a
+/// point and of its two central differences in `ln g` (a gradient's or an observed
+/// information's evaluations use no others).
+const TERMS_KEPT: usize = 3;
+
+impl<T: Real, const S: usize, const M: usize> PartialEq for IntervalModels<T, S, M> {
+    /// The index and the models (the kept terms are a cache).
+    fn eq(&self, other: &Self) -> bool {
+        self.index == other.index && self.models == other.models
+    }
 }
 
 impl<T: Real, const S: usize, const M: usize> IntervalModels<T, S, M> {
@@ -143,6 +161,7 @@ impl<T: Real, const S: usize, const M: usize> IntervalModels<T, S, M> {
         let mut out = Self {
             models: Vec::with_capacity(index.distinct.len()),
             index,
+            terms: Vec::new(),
         };
         out.refresh(model)?;
         Ok(out)
@@ -157,9 +176,42 @@ impl<T: Real, const S: usize, const M: usize> IntervalModels<T, S, M> {
     ///
     /// As [`crate::IrregularModel::model_for`].
     pub fn refresh(&mut self, model: &IrregularModel<T, S, M>) -> Result<()> {
-        self.models.clear();
-        for &dt in &self.index.distinct {
-            self.models.push(model.model_for(dt)?.into_owned());
+        let Some((g, q)) = model.continuous().kinematic_parameters() else {
+            self.models.clear();
+            for &dt in &self.index.distinct {
+                self.models.push(model.model_for(dt)?.into_owned());
+            }
+            return Ok(());
+        };
+        // The position-velocity family: `model_for`'s closed form from kept terms (the
+        // same numbers: `KinematicTerms` is the closed form's first half), the models
+        // overwritten in place.
+        let hit = self.terms.iter().position(|(kept, _)| *kept == g);
+        match hit {
+            Some(i) => self.terms[..=i].rotate_right(1),
+            None => {
+                let mut fresh = if self.terms.len() == TERMS_KEPT {
+                    self.terms.pop().map(|(_, v)| v).unwrap_or_default()
+                } else {
+                    Vec::with_capacity(self.index.distinct.len())
+                };
+                KinematicTerms::fill(g, &self.index.distinct, &mut fresh);
+                self.terms.insert(0, (g, fresh));
+            }
+        }
+        let nominal = model.nominal();
+        self.models.resize(self.index.distinct.len(), nominal.clone());
+        let terms = &self.terms[0].1;
+        for ((slot, &dt), t) in self.models.iter_mut().zip(&self.index.distinct).zip(terms) {
+            // The nominal model is a closed form itself (`IrregularModel::new`), so its
+            // copy has the closed form's pattern for `overwrite_kinematic`.
+            slot.clone_from(nominal);
+            if !slot.overwrite_kinematic(t.assemble(q, dt))
+                && let Err(e) = slot.set_kinematic_terms(t, q, dt, T::one())
+            {
+                self.models.clear();
+                return Err(e);
+            }
         }
         Ok(())
     }

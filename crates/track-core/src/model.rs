@@ -4,9 +4,9 @@ use std::borrow::Cow;
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::continuous::{ContinuousModel, Discretisation};
+use crate::continuous::{ContinuousModel, Discretisation, KinematicTerms};
 use crate::linalg::{
-    Real, check_covariance, check_finite, check_positive_definite, symmetrise, to_f64,
+    Real, c, check_covariance, check_finite, check_positive_definite, symmetrise, to_f64,
 };
 use crate::{ControlInputs, Error, Gaussian, Result};
 
@@ -188,6 +188,131 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
                 &process_cov,
             ),
         })
+    }
+
+    /// Overwrites `T` and `Q` in place with the exact discretisation over `dt` seconds of
+    /// the viscous model of viscosity `g` and intensity `q`
+    /// ([`ContinuousModel::viscous`], closed form, paper eq. 3-5), `Q` times `noise_scale`
+    /// entrywise; `C` and `R` are kept. The result equals, bit for bit,
+    /// `self.with_dynamics(&d)` with `d` the discretisation
+    /// `ContinuousModel::viscous(g, q)?.discretise(dt)?` whose `Q` entries are multiplied
+    /// by `noise_scale` (`tests/viscous_dynamics.rs`), at a fraction of its cost: for a
+    /// sampler's or an optimiser's trial viscosity, one call per interval and trial.
+    ///
+    /// Nothing is validated but the four scalars and the finiteness of `T` and `Q`,
+    /// because the closed form is a covariance by construction: per axis `Q` is
+    /// `q [[Q_pp, Q_pv], [Q_pv, Q_vv]]` with `Q_vv = (1 - e^{-2x}) / (2g)`,
+    /// `Q_pv = (1 - e^{-x})² / (2g²)` and `Q_pp = (x - 2 (1 - e^{-x}) + (1 - e^{-2x}) / 2)
+    /// / g³` (`x = g D`), the integral of `q v(s) v(s)ᵀ` with `v(s) = ((1 - e^{-gs}) / g,
+    /// e^{-gs})`, so its determinant is at least a quarter of `Q_pp Q_vv` for every
+    /// `x > 0` (the limit `1 / 4` as `x -> 0`, 1 as `x -> ∞`): rounding (relative
+    /// `1e-16`) cannot make it indefinite, and [`LinearGaussian::with_dynamics`]'s
+    /// `check_covariance` never rejects it (checked over a grid of `g`, `q`, `D` in the
+    /// test); `T = [[I, a I], [0, b I]]` and `Q`'s blocks of multiples of `I` are the
+    /// structure the filter exploits by construction, so nothing is re-detected either.
+    /// A covariance that overflows is still reported ([`Error::NonFinite`]), as by
+    /// `with_dynamics`.
+    ///
+    /// # Errors
+    ///
+    /// [`Error::InvalidParameter`] for an odd `S`, `g` or `q` not finite and `>= 0`, `dt`
+    /// not finite and `> 0`, or `noise_scale` not finite and `>= 0`; [`Error::NonFinite`]
+    /// when `T` or `Q` overflows. On error `self` is left unchanged.
+    ///
+    /// ```
+    /// use track_core::{ContinuousModel, PaperModel};
+    /// # fn main() -> Result<(), track_core::Error> {
+    /// let target = ContinuousModel::viscous(0.1, 0.5)?;
+    /// let mut model = PaperModel::position_radar(&target, 1.0, 4.0)?;
+    /// // A trial viscosity g = 0.2 over an interval of 1.3 s.
+    /// model.set_viscous_dynamics(0.2, 0.5, 1.3, 1.0)?;
+    /// let slow = ContinuousModel::viscous(0.2, 0.5)?.discretise(1.3)?;
+    /// assert_eq!(model, PaperModel::position_radar(&target, 1.0, 4.0)?.with_dynamics(&slow)?);
+    /// # Ok(())
+    /// # }
+    /// ```
+    pub fn set_viscous_dynamics(
+        &mut self,
+        viscosity: T,
+        accel_psd: T,
+        dt: T,
+        noise_scale: T,
+    ) -> Result<()> {
+        // The checks of `ContinuousModel::viscous` and of the interval.
+        ContinuousModel::<T, S>::check_viscous(viscosity, accel_psd)?;
+        if !dt.is_finite() || dt <= T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "interval dt",
+                value: to_f64(dt),
+                reason: "must be finite and > 0 seconds",
+            });
+        }
+        if !noise_scale.is_finite() || noise_scale < T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "process noise scale",
+                value: to_f64(noise_scale),
+                reason: "must be finite and >= 0",
+            });
+        }
+        let terms = KinematicTerms::new(viscosity, dt);
+        self.set_kinematic_terms(&terms, accel_psd, dt, noise_scale)
+    }
+
+    /// [`LinearGaussian::set_viscous_dynamics`] from the terms of the interval at the
+    /// viscosity (`KinematicTerms::new(g, dt)`), the scalars already checked.
+    #[inline]
+    pub(crate) fn set_kinematic_terms(
+        &mut self,
+        terms: &KinematicTerms<T>,
+        accel_psd: T,
+        dt: T,
+        noise_scale: T,
+    ) -> Result<()> {
+        let d = terms.discretisation::<S>(accel_psd, dt, noise_scale);
+        // The first checks of `with_dynamics` (`check_covariance` starts with the
+        // finiteness of Q); the rest holds by construction (see above).
+        check_finite(&d.transition, "transition T")?;
+        check_finite(&d.process_cov, "process covariance Q")?;
+        // Symmetric already; symmetrised as `with_dynamics` does, for the same bits at the
+        // edge of overflow.
+        let process_cov = symmetrise(&d.process_cov);
+        let d2 = S / 2;
+        let kinematic = Some((d.transition[(0, d2)], d.transition[(d2, d2)]));
+        self.structure = Structure::new(self.structure.selection, kinematic, &self.obs_cov, &process_cov);
+        self.transition = d.transition;
+        self.process_cov = process_cov;
+        Ok(())
+    }
+
+    /// Overwrites the entries of `T` and `Q` that the closed form sets, `(a, b, Q_pp, Q_pv,
+    /// Q_vv)` per axis, and the structure's `(a, b)`, on a model whose `T` and `Q` already
+    /// have the closed form's pattern (every other entry exactly zero, ones on `T`'s
+    /// position diagonal) and whose structure was detected on them: a model built from a
+    /// kinematic closed form (`IrregularModel`'s nominal model). The result is then
+    /// [`LinearGaussian::set_kinematic_terms`]'s, bit for bit: its checks pass and its
+    /// symmetrisation changes nothing when every value is finite and at most `MAX / 2`
+    /// (`(v + v) / 2 = v` exactly), and the structure is the one detected on the same
+    /// pattern. Returns `false` and changes nothing otherwise, for the caller to take that
+    /// path (which reports the error, if any).
+    #[inline]
+    pub(crate) fn overwrite_kinematic(&mut self, values: [T; 5]) -> bool {
+        debug_assert!(self.structure.kinematic.is_some() && self.structure.process_split);
+        let half_max = T::max_value().map_or(T::zero(), |m| m * c(0.5));
+        if !values.iter().all(|v| v.abs() <= half_max) {
+            return false;
+        }
+        let [a, b, qpp, qpv, qvv] = values;
+        let d = S / 2;
+        for i in 0..d {
+            self.transition[(i, d + i)] = a;
+            self.transition[(d + i, d + i)] = b;
+            self.process_cov[(i, i)] = qpp;
+            self.process_cov[(i, d + i)] = qpv;
+            self.process_cov[(d + i, i)] = qpv;
+            self.process_cov[(d + i, d + i)] = qvv;
+        }
+        self.structure.kinematic = Some((a, b));
+        true
     }
 
     /// The same model with its noise covariances scaled: `Q -> q_scale Q`,
@@ -598,6 +723,13 @@ impl<T: Real, const S: usize, const M: usize> IrregularModel<T, S, M> {
                 value: to_f64(dt),
                 reason: "must be finite and > 0 seconds",
             });
+        }
+        if let Some((g, q)) = self.continuous.kinematic_parameters() {
+            // The closed form, bit for bit `with_dynamics(discretise(dt))` without its
+            // re-validation (`LinearGaussian::set_viscous_dynamics`).
+            let mut m = self.nominal.clone();
+            m.set_kinematic_terms(&KinematicTerms::new(g, dt), q, dt, T::one())?;
+            return Ok(Cow::Owned(m));
         }
         let d = self.continuous.discretise(dt)?;
         Ok(Cow::Owned(self.nominal.with_dynamics(&d)?))

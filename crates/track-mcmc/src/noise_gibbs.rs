@@ -74,6 +74,11 @@ struct ProcessStep<const S: usize> {
     whiteners: Vec<Whitener<S>>,
     /// `Σ_k rank(Q1_k)`.
     dims: f64,
+    /// The whiteners are those of a viscosity before the current one: an accepted `g`
+    /// changes every `Q1_k`, and the whiteners are recomputed only when `q`'s
+    /// conditional is next needed (in carry mode the collapsed move draws `q`, and the
+    /// inverse-gamma step, the only user, runs on fallback sweeps alone).
+    stale: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -499,6 +504,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
                         prior,
                         whiteners,
                         dims,
+                        stale: false,
                     }),
                     reference,
                     unit,
@@ -859,7 +865,14 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             if let Some(b) = self.blocked.problem().input(k) {
                 d -= b;
             }
-            ss += p.whiteners[(k - 1).min(p.whiteners.len() - 1)].quad(&d);
+            let i = (k - 1).min(p.whiteners.len() - 1);
+            ss += if p.stale {
+                // Not refreshed since g changed (a `&self` caller): this step's whitener
+                // from its current base model, as `refresh_whiteners` would compute it.
+                Whitener::new(self.base[i].process_cov(), i + 1).ok()?.quad(&d)
+            } else {
+                p.whiteners[i].quad(&d)
+            };
         }
         Some(p.prior.posterior(p.dims, ss))
     }
@@ -1170,8 +1183,13 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         for i in 0..v.proposal_base.len() {
             let j = v.first_equal[i];
             if j == i {
+                // In place: a base model's C and R never change (only T and Q follow g),
+                // so the proposal model's are its base's, and the closed form written
+                // over T and Q (validated by construction: `set_viscous_dynamics`) is,
+                // bit for bit, `self.base[i].with_dynamics(&viscous_dynamics(g, dt, c)?)`
+                // (the `rebuild_every_step` oracle).
                 let (dt, c) = v.intervals[i];
-                v.proposal_base[i] = self.base[i].with_dynamics(&viscous_dynamics(g, dt, c)?)?;
+                v.proposal_base[i].set_viscous_dynamics(g, 1.0, dt, c)?;
             } else {
                 // j < i: filled above from a base model equal to this one, same (D, c).
                 let (done, rest) = v.proposal_base.split_at_mut(i);
@@ -1190,25 +1208,43 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         let (dt, c) = v.forecast;
         let forecast = viscous_dynamics::<S>(g, dt, c)?;
         if let Some(p) = self.process.as_mut() {
-            #[cfg(test)]
-            let rebuild = self.rebuild_every_step;
-            #[cfg(not(test))]
-            let rebuild = false;
-            let n = p.whiteners.len().min(v.proposal_base.len());
-            for i in 0..n {
-                let j = v.first_equal[i];
-                // An equal model (j < i, same Q_k) has the same whitener, computed above.
-                p.whiteners[i] = if j == i || rebuild {
-                    Whitener::new(v.proposal_base[i].process_cov(), i + 1)?
-                } else {
-                    p.whiteners[j]
-                };
-            }
+            // Recomputed from the new base models when next needed
+            // (`refresh_whiteners`): `Whitener::new` cannot fail on them (their `Q1_k` are
+            // finite, and nonzero as the problem's were, checked at construction), so
+            // deferring it changes no result and no error.
+            p.stale = true;
         }
         core::mem::swap(&mut self.base, &mut v.proposal_base);
         self.forecast_transition = forecast.transition;
         self.forecast_sqrt = psd_sqrt(&forecast.process_cov);
         self.g = g;
+        Ok(())
+    }
+
+    /// Recomputes the whiteners of `q`'s conditional from the current base models when an
+    /// accepted `g` left them stale; the same numbers as computing them on acceptance.
+    fn refresh_whiteners(&mut self) -> Result<()> {
+        let Some(p) = self.process.as_mut() else {
+            return Ok(());
+        };
+        if !p.stale {
+            return Ok(());
+        }
+        #[cfg(test)]
+        let rebuild = self.rebuild_every_step;
+        #[cfg(not(test))]
+        let rebuild = false;
+        let n = p.whiteners.len().min(self.base.len());
+        for i in 0..n {
+            let j = self.viscosity.as_ref().map_or(i, |v| v.first_equal[i]);
+            // An equal model (j < i, same Q_k) has the same whitener, computed above.
+            p.whiteners[i] = if j == i || rebuild {
+                Whitener::new(self.base[i].process_cov(), i + 1)?
+            } else {
+                p.whiteners[j]
+            };
+        }
+        p.stale = false;
         Ok(())
     }
 
@@ -1258,6 +1294,7 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
         if !self.gibbs_steps()[0] {
             return Ok(());
         }
+        self.refresh_whiteners()?;
         if let Some(post) = self.process_conditional(self.blocked.path()) {
             self.q = post.sample(rng)?;
         }
@@ -1895,17 +1932,58 @@ mod tests {
                 assert_eq!(fast.path(), oracle.path(), "path: {what}");
                 assert_eq!(fast.parameter_values(), oracle.parameter_values(), "{what}");
                 assert_eq!(fast.current, oracle.current, "step models: {what}");
-                assert_eq!(
-                    fast.process.as_ref().map(|p| &p.whiteners),
-                    oracle.process.as_ref().map(|p| &p.whiteners),
-                    "whiteners: {what}"
-                );
+                // The whiteners as the next step of q would use them (recomputed from
+                // the base models if an accepted g left them stale).
+                let whiteners = |s: &NoiseGibbs<4, 2>| {
+                    let mut s = s.clone();
+                    s.refresh_whiteners().unwrap();
+                    s.process.map(|p| p.whiteners)
+                };
+                assert_eq!(whiteners(&fast), whiteners(&oracle), "whiteners: {what}");
                 diverged |= control.path() != fast.path();
             }
             assert!(diverged, "the 1 % control never differed: {settings:?}");
             // g moved: the proposals of g were exercised.
             assert_ne!(fast.g, 0.1, "{settings:?}");
         }
+    }
+
+    /// The deferred whiteners (issue 14): in carry mode an accepted `g` leaves them stale
+    /// (the inverse-gamma step of `q`, their only user, does not run); `q`'s conditional
+    /// asked for then (a `&self` caller) is the one after refreshing them, and the
+    /// refreshed whiteners are those built afresh from the current base models. Negative
+    /// control: the stale whiteners used as if they were current give another
+    /// conditional, so the equality can fail.
+    #[test]
+    fn stale_whiteners_after_an_accepted_g_give_the_refreshed_conditional() {
+        let p = problems().pop().unwrap();
+        let settings = NoiseSettings::<2>::default()
+            .with_learned_process(0.5, None)
+            .with_learned_viscosity(0.1, None);
+        let mut s = NoiseGibbs::new(p, &settings).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut seen = 0;
+        for _ in 0..500 {
+            s.step(&mut rng).unwrap();
+            if !s.process.as_ref().unwrap().stale {
+                continue;
+            }
+            seen += 1;
+            let path = s.path().to_vec();
+            let lazy = s.process_conditional(&path).unwrap();
+            let mut refreshed = s.clone();
+            refreshed.refresh_whiteners().unwrap();
+            assert!(!refreshed.process.as_ref().unwrap().stale);
+            assert_eq!(refreshed.process_conditional(&path).unwrap(), lazy);
+            for (i, w) in refreshed.process.as_ref().unwrap().whiteners.iter().enumerate() {
+                let fresh = Whitener::new(refreshed.base[i].process_cov(), i + 1).unwrap();
+                assert_eq!(*w, fresh, "step {}", i + 1);
+            }
+            let mut stale_as_current = s.clone();
+            stale_as_current.process.as_mut().unwrap().stale = false;
+            assert_ne!(stale_as_current.process_conditional(&path).unwrap(), lazy);
+        }
+        assert!(seen > 20, "stale after only {seen} sweeps");
     }
 
     /// The in-place refill (`set_process_cov_scaled` / `set_obs_cov_scaled` on step
