@@ -538,8 +538,7 @@ fn kinematic_matrices<T: Real, const S: usize>(
 /// until that term falls below `10^-3 ε`, at most 40 terms. The three recursions of the
 /// terms (`n0 = 1` serves `e1` and `e2`, which share their terms and their stop) are
 /// independent chains of a product and a division each: run side by side, one
-/// division's latency overlaps the others'. A division by a power of two is the product
-/// by its (exact) reciprocal: the same real number, so the same rounding. Every sum sees
+/// division's latency overlaps the others'. Every sum sees
 /// the same operations in the same order as a series summed alone, so the results are
 /// those of summing each series by itself, bit for bit (`tests` in this module keep that
 /// code as the oracle).
@@ -551,35 +550,46 @@ fn small_x_series<T: Real>(x: T) -> [T; 4] {
 /// [`small_x_series`] of `L` values side by side (each lane's chains see exactly the
 /// operations of that value's alone, so each lane's results are its own bit for bit):
 /// `3 L` independent chains keep the divider busy where one value's three cannot.
+///
+/// Branch-free within an iteration: every chain's term is advanced each time (a finished
+/// chain's further terms are never added), and a finished series adds `+0`, which leaves
+/// its sum's bits unchanged (the sums are positive: their first terms are 1, 1, 1/2 and
+/// 1/3, and they converge to positive limits); only the loop's exit, once every chain is
+/// done, is a branch.
 #[inline(always)]
 fn small_x_series_lanes<T: Real, const L: usize>(x: [T; L]) -> [[T; 4]; L] {
     let tiny = T::default_epsilon() * c(1e-3);
-    // (term, first n) of the three chains; the factorial of the first n is 1, 2, 6.
+    // The terms x^k / (n0 + k)! of the three chains (n0 = 1, 2, 3; 1 / n0! = 1, 1/2, 1/6).
     let mut term: [[T; 3]; L] = [[c(1.0), c(1.0 / 2.0), c(1.0 / 6.0)]; L];
     let mut live = [[true; 3]; L];
     let mut out = [[T::zero(); 4]; L];
     for k in 0..40usize {
+        // Chain j is at n = j + 1 + k; its coefficients are exact in f64 (at most 2^42).
+        let (na, nb, nc) = (1 + k, 2 + k, 3 + k);
+        let ca = sign(na);
+        let ca2 = sign(na) * pow2_exact(na - 1);
+        let cb = sign(nb) * (1.0 - pow2_exact(nb - 1));
+        let cc = sign(nc) * (pow2_exact(nc - 1) - 2.0);
+        let (da, db, dc): (T, T, T) = (
+            c((na + 1) as f64),
+            c((nb + 1) as f64),
+            c((nc + 1) as f64),
+        );
         let mut any = false;
         for l in 0..L {
             let (t, on, o) = (&mut term[l], &mut live[l], &mut out[l]);
-            // Chain j is at n = j + 1 + k.
-            if on[0] {
-                let n = 1 + k;
-                let p = pow2_exact(n - 1);
-                o[0] += t[0] * c(sign(n));
-                o[1] += t[0] * c(sign(n) * p);
-                on[0] = advance(&mut t[0], x[l], n, tiny);
-            }
-            if on[1] {
-                let n = 2 + k;
-                o[2] += t[1] * c(sign(n) * (1.0 - pow2_exact(n - 1)));
-                on[1] = advance(&mut t[1], x[l], n, tiny);
-            }
-            if on[2] {
-                let n = 3 + k;
-                o[3] += t[2] * c(sign(n) * (pow2_exact(n - 1) - 2.0));
-                on[2] = advance(&mut t[2], x[l], n, tiny);
-            }
+            let pick = |on: bool, v: T| if on { v } else { T::zero() };
+            o[0] += pick(on[0], t[0] * c(ca));
+            o[1] += pick(on[0], t[0] * c(ca2));
+            o[2] += pick(on[1], t[1] * c(cb));
+            o[3] += pick(on[2], t[2] * c(cc));
+            // A series ends after its first term below `tiny`.
+            on[0] &= !(t[0] < tiny);
+            on[1] &= !(t[1] < tiny);
+            on[2] &= !(t[2] < tiny);
+            t[0] = t[0] * x[l] / da;
+            t[1] = t[1] * x[l] / db;
+            t[2] = t[2] * x[l] / dc;
             any |= on[0] | on[1] | on[2];
         }
         if !any {
@@ -587,23 +597,6 @@ fn small_x_series_lanes<T: Real, const L: usize>(x: [T; L]) -> [[T; 4]; L] {
         }
     }
     out
-}
-
-/// The series' stop and step: `false` when `term` is below `tiny` (the series ends after
-/// this term), else `term <- term x / (n + 1)` and `true`.
-#[inline(always)]
-fn advance<T: Real>(term: &mut T, x: T, n: usize, tiny: T) -> bool {
-    if *term < tiny {
-        return false;
-    }
-    let next = n + 1;
-    *term = if next.is_power_of_two() {
-        // x / 2^k and x * 2^-k are the same real number: the same rounding.
-        *term * x * c::<T>(1.0 / next as f64)
-    } else {
-        *term * x / c::<T>(next as f64)
-    };
-    true
 }
 
 /// `2^k` for `k < 64`, exactly.
