@@ -98,10 +98,7 @@ pub mod paper {
 
     /// Fixes simulated at `times` from `seed`, every 7th lost and every 5th missing its
     /// `y2`.
-    fn lost_log(
-        times: Vec<f64>,
-        seed: u64,
-    ) -> Result<(Vec<f64>, Vec<track_core::Fix<f64, 2>>)> {
+    fn lost_log(times: Vec<f64>, seed: u64) -> Result<(Vec<f64>, Vec<track_core::Fix<f64, 2>>)> {
         use rand::SeedableRng;
         let n = times.len();
         let irregular = track_core::IrregularModel::new(

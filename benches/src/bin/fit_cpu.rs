@@ -83,7 +83,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("median over {rounds} rounds of {BATCH} fits: per fit, CPU and wall");
     // An optional second argument keeps only the cases whose name contains it.
     let only = std::env::args().nth(2).unwrap_or_default();
-    for (name, ml) in cases.iter().filter(|(name, _)| name.contains(only.as_str())) {
+    for (name, ml) in cases
+        .iter()
+        .filter(|(name, _)| name.contains(only.as_str()))
+    {
         let report = ml.fit(&start, &FitSettings::default())?;
         let (mut cpu, mut wall) = (Vec::new(), Vec::new());
         for _ in 0..rounds {

@@ -570,11 +570,7 @@ fn small_x_series_lanes<T: Real, const L: usize>(x: [T; L]) -> [[T; 4]; L] {
         let ca2 = sign(na) * pow2_exact(na - 1);
         let cb = sign(nb) * (1.0 - pow2_exact(nb - 1));
         let cc = sign(nc) * (pow2_exact(nc - 1) - 2.0);
-        let (da, db, dc): (T, T, T) = (
-            c((na + 1) as f64),
-            c((nb + 1) as f64),
-            c((nc + 1) as f64),
-        );
+        let (da, db, dc): (T, T, T) = (c((na + 1) as f64), c((nb + 1) as f64), c((nc + 1) as f64));
         let mut any = false;
         for l in 0..L {
             let (t, on, o) = (&mut term[l], &mut live[l], &mut out[l]);
@@ -583,10 +579,11 @@ fn small_x_series_lanes<T: Real, const L: usize>(x: [T; L]) -> [[T; 4]; L] {
             o[1] += pick(on[0], t[0] * c(ca2));
             o[2] += pick(on[1], t[1] * c(cb));
             o[3] += pick(on[2], t[2] * c(cc));
-            // A series ends after its first term below `tiny`.
-            on[0] &= !(t[0] < tiny);
-            on[1] &= !(t[1] < tiny);
-            on[2] &= !(t[2] < tiny);
+            // A series ends after its first term below `tiny` (the terms are finite:
+            // `0 <= x < 0.5`, so `>=` is the negation of `<`).
+            on[0] &= t[0] >= tiny;
+            on[1] &= t[1] >= tiny;
+            on[2] &= t[2] >= tiny;
             t[0] = t[0] * x[l] / da;
             t[1] = t[1] * x[l] / db;
             t[2] = t[2] * x[l] / dc;
@@ -711,7 +708,11 @@ mod tests {
             let want = reference(g, q, dt, false);
             let got = KinematicTerms::new(g, dt).assemble(q, dt);
             for i in 0..5 {
-                assert_eq!(got[i].to_bits(), want[i].to_bits(), "g {g} q {q} dt {dt}: {i}");
+                assert_eq!(
+                    got[i].to_bits(),
+                    want[i].to_bits(),
+                    "g {g} q {q} dt {dt}: {i}"
+                );
             }
             // The matrices of the S = 4 and S = 6 layouts.
             let [a, b, qpp, qpv, qvv] = want;
@@ -742,7 +743,11 @@ mod tests {
             let want = reference(g32, q32, dt32, false);
             let got = KinematicTerms::new(g32, dt32).assemble(q32, dt32);
             for i in 0..5 {
-                assert_eq!(got[i].to_bits(), want[i].to_bits(), "f32 g {g} dt {dt}: {i}");
+                assert_eq!(
+                    got[i].to_bits(),
+                    want[i].to_bits(),
+                    "f32 g {g} dt {dt}: {i}"
+                );
             }
         }
     }

@@ -200,7 +200,8 @@ impl<T: Real, const S: usize, const M: usize> IntervalModels<T, S, M> {
             }
         }
         let nominal = model.nominal();
-        self.models.resize(self.index.distinct.len(), nominal.clone());
+        self.models
+            .resize(self.index.distinct.len(), nominal.clone());
         let terms = &self.terms[0].1;
         for ((slot, &dt), t) in self.models.iter_mut().zip(&self.index.distinct).zip(terms) {
             // The nominal model is a closed form itself (`IrregularModel::new`), so its

@@ -278,7 +278,12 @@ impl<T: Real, const S: usize, const M: usize> LinearGaussian<T, S, M> {
         let process_cov = symmetrise(&d.process_cov);
         let d2 = S / 2;
         let kinematic = Some((d.transition[(0, d2)], d.transition[(d2, d2)]));
-        self.structure = Structure::new(self.structure.selection, kinematic, &self.obs_cov, &process_cov);
+        self.structure = Structure::new(
+            self.structure.selection,
+            kinematic,
+            &self.obs_cov,
+            &process_cov,
+        );
         self.transition = d.transition;
         self.process_cov = process_cov;
         Ok(())

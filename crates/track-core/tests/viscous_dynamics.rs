@@ -73,7 +73,10 @@ fn set_viscous_dynamics_is_with_dynamics_of_the_closed_form_bit_for_bit() {
                                 {
                                     assert_eq!(a.to_bits(), b.to_bits());
                                 }
-                                assert_eq!(slot.transition_is_kinematic(), m.transition_is_kinematic());
+                                assert_eq!(
+                                    slot.transition_is_kinematic(),
+                                    m.transition_is_kinematic()
+                                );
                                 assert_eq!(slot.process_separable(), m.process_separable());
                                 assert_eq!(slot.axes_separable(), m.axes_separable());
                                 assert!(slot.transition_is_kinematic() && slot.process_separable());
@@ -96,8 +99,15 @@ fn overflow_and_bad_scalars_are_errors_and_leave_the_model_unchanged() {
     let base = radar(4.0);
     let mut slot = base.clone();
     let want = reference(&base, 1e-12, 1e300, 1e30, 1.0).unwrap_err();
-    assert_eq!(slot.set_viscous_dynamics(1e-12, 1e300, 1e30, 1.0).unwrap_err(), want);
-    assert!(matches!(want, track_core::Error::NonFinite { .. }), "{want:?}");
+    assert_eq!(
+        slot.set_viscous_dynamics(1e-12, 1e300, 1e30, 1.0)
+            .unwrap_err(),
+        want
+    );
+    assert!(
+        matches!(want, track_core::Error::NonFinite { .. }),
+        "{want:?}"
+    );
     assert_eq!(slot, base);
     for (g, q, dt, s) in [
         (-0.1, 0.5, 1.0, 1.0),
@@ -111,7 +121,10 @@ fn overflow_and_bad_scalars_are_errors_and_leave_the_model_unchanged() {
         (0.1, 0.5, 1.0, f64::NAN),
     ] {
         let e = slot.set_viscous_dynamics(g, q, dt, s).unwrap_err();
-        assert!(matches!(e, track_core::Error::InvalidParameter { .. }), "{e:?}");
+        assert!(
+            matches!(e, track_core::Error::InvalidParameter { .. }),
+            "{e:?}"
+        );
         assert_eq!(slot, base);
     }
 }
@@ -250,7 +263,11 @@ fn refreshed_models_and_fit_log_likelihood_are_the_former_path_bit_for_bit() {
             meas_std: s,
         };
         let ll = ml.log_likelihood(&theta).unwrap();
-        assert_eq!(ll.to_bits(), b.log_likelihood.to_bits(), "θ ({g}, {q}, {s})");
+        assert_eq!(
+            ll.to_bits(),
+            b.log_likelihood.to_bits(),
+            "θ ({g}, {q}, {s})"
+        );
         lls.push(ll);
     }
     assert!(run(&&steps, &fixes).observed.contains(&0));
@@ -284,5 +301,8 @@ fn control_stale_viscosity_or_an_interval_off_differs() {
         .interval_models(0.0, &times)
         .unwrap();
     steps.refresh(&irregular(0.13, 0.8, 3.0, times[0])).unwrap();
-    assert_eq!(run(&&steps, &fixes).log_likelihood.to_bits(), good.to_bits());
+    assert_eq!(
+        run(&&steps, &fixes).log_likelihood.to_bits(),
+        good.to_bits()
+    );
 }

@@ -869,7 +869,9 @@ impl<const S: usize, const M: usize> NoiseGibbs<S, M> {
             ss += if p.stale {
                 // Not refreshed since g changed (a `&self` caller): this step's whitener
                 // from its current base model, as `refresh_whiteners` would compute it.
-                Whitener::new(self.base[i].process_cov(), i + 1).ok()?.quad(&d)
+                Whitener::new(self.base[i].process_cov(), i + 1)
+                    .ok()?
+                    .quad(&d)
             } else {
                 p.whiteners[i].quad(&d)
             };
@@ -1975,7 +1977,14 @@ mod tests {
             refreshed.refresh_whiteners().unwrap();
             assert!(!refreshed.process.as_ref().unwrap().stale);
             assert_eq!(refreshed.process_conditional(&path).unwrap(), lazy);
-            for (i, w) in refreshed.process.as_ref().unwrap().whiteners.iter().enumerate() {
+            for (i, w) in refreshed
+                .process
+                .as_ref()
+                .unwrap()
+                .whiteners
+                .iter()
+                .enumerate()
+            {
                 let fresh = Whitener::new(refreshed.base[i].process_cov(), i + 1).unwrap();
                 assert_eq!(*w, fresh, "step {}", i + 1);
             }
