@@ -82,6 +82,12 @@ fn fusion(c: &mut Criterion) {
         })
         .collect();
     let fused = FusedStep::new(radar, sensors);
+    let raw: Vec<(Vector2<f64>, Matrix2<f64>)> = fused
+        .sensors
+        .iter()
+        .map(|s| (*s.fix().value(), *s.cov()))
+        .collect();
+    let mut rebuilt = fused.clone();
     let mut group = c.benchmark_group("sensors_filter_step");
     group.bench_function("radar_only", |b| {
         b.iter(|| black_box(kf.step(black_box(&state), black_box(&radar)).unwrap()));
@@ -90,6 +96,22 @@ fn fusion(c: &mut Criterion) {
         b.iter(|| {
             let predicted = kf.predict(black_box(&state));
             black_box(kf.update_fused(&predicted, black_box(&fused)).unwrap())
+        });
+    });
+    // The same step with the three drone fixes validated inside the loop
+    // (`SensorFix::new`: finiteness, symmetry, the Cholesky factor, `R_j⁻¹`), into a
+    // step whose vector is reused (no allocation): what a caller that receives raw
+    // fixes pays per step.
+    group.bench_function("radar_plus_3_drone_fixes_validated", |b| {
+        b.iter(|| {
+            rebuilt.sensors.clear();
+            for (v, cov) in black_box(&raw) {
+                rebuilt
+                    .sensors
+                    .push(SensorFix::new(Fix::full(*v), *cov).unwrap());
+            }
+            let predicted = kf.predict(black_box(&state));
+            black_box(kf.update_fused(&predicted, &rebuilt).unwrap())
         });
     });
     group.finish();

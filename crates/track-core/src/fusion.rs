@@ -3,8 +3,12 @@
 
 use nalgebra::SMatrix;
 
-use crate::filter::{CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, update};
-use crate::linalg::{Real, SmallCholesky, check_symmetric, symmetrise};
+use nalgebra::SVector;
+
+use crate::filter::{
+    CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, score_or_overflow, update,
+};
+use crate::linalg::{Real, SmallCholesky, c, check_symmetric, symmetrise};
 use crate::model::LinearGaussian;
 use crate::{Error, Fix, Gaussian, Result};
 
@@ -24,6 +28,11 @@ use crate::{Error, Fix, Gaussian, Result};
 pub struct SensorFix<T: Real, const M: usize> {
     fix: Fix<T, M>,
     cov: SMatrix<T, M, M>,
+    /// `R_z⁻¹`, from the factor that validated `R_z` (issue 16: the fused step merges
+    /// fixes in information form and need not factor each one again).
+    info: SMatrix<T, M, M>,
+    /// `ln det R_z`, from the same factor.
+    ln_det: T,
 }
 
 impl<T: Real, const M: usize> SensorFix<T, M> {
@@ -43,13 +52,36 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
         }
         check_symmetric(&cov, "sensor fix covariance")?;
         let cov = symmetrise(&cov);
-        if SmallCholesky::new(&cov).is_none() {
+        let Some(ch) = SmallCholesky::new(&cov) else {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "sensor fix covariance",
+                step: None,
+            });
+        };
+        let info = symmetrise(&ch.solve(&SMatrix::<T, M, M>::identity()));
+        let ln_det = ch.ln_determinant();
+        if !(info.iter().all(|x| x.is_finite()) && ln_det.is_finite()) {
             return Err(Error::NotPositiveDefinite {
                 matrix: "sensor fix covariance",
                 step: None,
             });
         }
-        Ok(Self { fix, cov })
+        Ok(Self {
+            fix,
+            cov,
+            info,
+            ln_det,
+        })
+    }
+
+    /// The information matrix `R_z⁻¹` (from the Cholesky factor of `R_z`, symmetrised).
+    pub fn information(&self) -> &SMatrix<T, M, M> {
+        &self.info
+    }
+
+    /// `ln det R_z`.
+    pub fn ln_det_cov(&self) -> T {
+        self.ln_det
     }
 
     /// The measured values (lost components marked).
@@ -147,13 +179,21 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
     /// ```
     ///
     /// is the same as updating sequentially with each (radar first, then the sensors
-    /// in order; two to eight full sensor fixes are first merged into their
-    /// information-weighted mean, one update for all, with the likelihood's
-    /// `x`-free factor added back: see `combined_update` in the source): the posterior after the last is `x_k | y, z_1..z_J`, and by the chain
+    /// in order): the posterior after the last is `x_k | y, z_1..z_J`, and by the chain
     /// rule `ln p(y, z_1..z_J) = ln p(y) + Σ_j ln p(z_j | y, z_{<j})` and the stacked
     /// NIS is the sum of the sequential ones (the sequential innovations are the stacked
     /// innovation whitened block by block). Each update is [`KalmanFilter::update`]'s
     /// (the form in [`KalmanFilter::covariance_update`], lost components removed).
+    ///
+    /// How it is computed (the same quantities, to rounding: `tests/fusion.rs` and
+    /// `tests/fusion_positions.rs` against the dense joint Gaussian). On the paper's radar
+    /// `C = [I 0]` in the Joseph forms with every sensor fix full (issue 16's fast path),
+    /// the radar fix (when full) and the sensor fixes are merged in information form,
+    /// `Λ = R⁻¹ + Σ R_j⁻¹`, `y* = Λ⁻¹ (R⁻¹ y + Σ R_j⁻¹ z_j)`, and the position block is
+    /// updated once with `(y*, Λ⁻¹)`, the likelihood's `x`-free factor added back (the
+    /// sensors' `R_j⁻¹` and `ln det R_j` come from [`SensorFix::new`]); a partially lost
+    /// radar fix is applied first. Otherwise two to eight full sensor fixes are merged
+    /// into one update after the radar's, and the rest is sequential.
     ///
     /// # Errors
     ///
@@ -286,6 +326,17 @@ fn fused_update<T: Real, const S: usize, const M: usize>(
     step: &FusedStep<T, M>,
     k: Option<usize>,
 ) -> Result<FusedUpdate<T, S>> {
+    if !step.sensors.is_empty()
+        && model.structure.positions
+        && matches!(
+            form,
+            CovarianceUpdate::Joseph | CovarianceUpdate::JosephUpper
+        )
+        && step.sensors.iter().all(|s| s.fix.is_full())
+        && let Some(u) = positions_fused(model, form, prior, step, k)?
+    {
+        return Ok(u);
+    }
     let radar = update(model, form, prior, &step.radar, k)?;
     let mut out = FusedUpdate {
         posterior: radar.posterior,
@@ -307,6 +358,205 @@ fn fused_update<T: Real, const S: usize, const M: usize>(
         out.observed += u.observed;
     }
     Ok(out)
+}
+
+/// `R⁻¹` and `ln det R` of the radar's covariance: by the diagonal when `R` is diagonal
+/// (`Structure::axes_split`, exact reciprocals), else by its Cholesky factor; `None`
+/// when it cannot be factorised numerically.
+#[inline(always)]
+fn radar_information<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+) -> Option<(SMatrix<T, M, M>, T)> {
+    let r = model.obs_cov();
+    if model.structure.axes_split {
+        let mut info = SMatrix::<T, M, M>::zeros();
+        let mut prod = T::one();
+        for i in 0..M {
+            info[(i, i)] = T::one() / r[(i, i)];
+            prod *= r[(i, i)];
+        }
+        let ln_det = if prod > c(1e-280) && prod < c(1e280) {
+            prod.ln()
+        } else {
+            (0..M).fold(T::zero(), |s, i| s + r[(i, i)].ln())
+        };
+        return Some((info, ln_det));
+    }
+    let ch = SmallCholesky::new(r)?;
+    Some((
+        symmetrise(&ch.solve(&SMatrix::<T, M, M>::identity())),
+        ch.ln_determinant(),
+    ))
+}
+
+/// The fused update for the paper's radar `C = [I 0]` (`S = 2 M`) in the Joseph forms,
+/// every sensor fix full (checked by the caller): the radar fix (when full) and every
+/// sensor fix merged in information form into one fix of the positions, then **one**
+/// update of the position block with it (issue 16: one `M x M` solve for all fixes,
+/// without a model copy or a validation per fix):
+///
+/// ```text
+/// Λ = R⁻¹ + Σ_j R_j⁻¹,   h = R⁻¹ y + Σ_j R_j⁻¹ z_j,   R* = Λ⁻¹,   y* = R* h
+/// S* = P_pp + R*,   Kᵀ = S*⁻¹ C P,   m' = m + K (y* - m_p)
+/// P' = L P - F Kᵀ,   F = (L P) Cᵀ - K R*     (Joseph's form, upper triangle, mirrored)
+/// ln p(y, z_1..z_J) = ln N(y*; m_p, S*) + ln c
+/// ln c = -½ [(n - 1) M ln 2π + ln det R + Σ_j ln det R_j + ln det Λ + w]
+/// w = (y - y*)ᵀ R⁻¹ (y - y*) + Σ_j (z_j - y*)ᵀ R_j⁻¹ (z_j - y*),   NIS = NIS* + w
+/// ```
+///
+/// (`n` the merged fixes), exact in exact arithmetic: the `n` Gaussian factors in `x`
+/// multiply to `N(y*; C x, R*) c` (see [`combined_update`]), and `P' = L P Lᵀ + K R* Kᵀ`
+/// is Joseph's form for the merged fix (the same identity as `crate::hot`'s
+/// `update_positions_upper`, with `R*` in place of `R`). A radar fix with some
+/// components lost is applied first by the plain update, then the sensors are merged;
+/// a single fix is applied with its own covariance (no inverse of an inverse). The
+/// sensors' `R_j⁻¹` and `ln det R_j` were formed by [`SensorFix::new`].
+///
+/// `Ok(None)` (the caller then runs the sequential path, which reports the errors) for
+/// a non-finite radar component or a covariance that cannot be factorised numerically.
+#[inline(always)]
+fn positions_fused<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    form: CovarianceUpdate,
+    prior: &Gaussian<T, S>,
+    step: &FusedStep<T, M>,
+    k: Option<usize>,
+) -> Result<Option<FusedUpdate<T, S>>> {
+    if step.radar.first_non_finite().is_some() {
+        return Ok(None);
+    }
+    let mut out = FusedUpdate {
+        posterior: *prior,
+        log_likelihood: T::zero(),
+        nis: T::zero(),
+        observed: 0,
+    };
+    let radar_full = step.radar.is_full();
+    let mut radar_info = None;
+    if radar_full {
+        let Some(ri) = radar_information(model) else {
+            return Ok(None);
+        };
+        radar_info = Some(ri);
+    } else if step.radar.observed_count() > 0 {
+        let u = update(model, form, prior, &step.radar, k)?;
+        out.posterior = u.posterior;
+        out.log_likelihood = u.log_likelihood;
+        out.nis = u.nis;
+        out.observed = u.observed;
+    }
+    let n = step.sensors.len() + usize::from(radar_full);
+    let (y_star, r_star, ln_c, within) = if n == 1 {
+        // One fix: its own value and covariance (here a sensor's: n = 1 with the radar
+        // full would mean no sensors, which the caller excludes).
+        let s = &step.sensors[0];
+        (*s.fix.value(), s.cov, T::zero(), T::zero())
+    } else {
+        let mut lambda = SMatrix::<T, M, M>::zeros();
+        let mut h = SVector::<T, M>::zeros();
+        let mut ln_det_sum = T::zero();
+        if let Some((info, ln_det)) = &radar_info {
+            lambda += info;
+            h += info * step.radar.value();
+            ln_det_sum += *ln_det;
+        }
+        for s in &step.sensors {
+            lambda += s.info;
+            h += s.info * s.fix.value();
+            ln_det_sum += s.ln_det;
+        }
+        // Λ is a sum of symmetric positive definite matrices; its factor's failure is
+        // numerical only.
+        let Some(chl) = SmallCholesky::new(&lambda) else {
+            return Ok(None);
+        };
+        let r_star = symmetrise(&chl.solve(&SMatrix::<T, M, M>::identity()));
+        let y_star = chl.solve(&h);
+        let mut within = T::zero();
+        if let Some((info, _)) = &radar_info {
+            let d = step.radar.value() - y_star;
+            within += d.dot(&(info * d));
+        }
+        for s in &step.sensors {
+            let d = s.fix.value() - y_star;
+            within += d.dot(&(s.info * d));
+        }
+        let fixes: T = c((n - 1) as f64 * M as f64 * LN_2PI);
+        // ln det R* = -ln det Λ.
+        let ln_c = -(fixes + ln_det_sum + chl.ln_determinant() + within) * c(0.5);
+        (y_star, r_star, ln_c, within)
+    };
+    let Some((posterior, nis, chol)) = positions_update(&out.posterior, &y_star, &r_star) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step: k,
+        });
+    };
+    let ll = score_or_overflow::<T, S, M, true>(&chol, nis, M, &posterior.mean, k)?;
+    out.posterior = posterior;
+    out.log_likelihood += ll + ln_c;
+    out.nis += nis + within;
+    out.observed += M * n;
+    Ok(Some(out))
+}
+
+/// The Joseph update of the positions (`C = [I 0]`, `S = 2 M`) with a full fix `y` of
+/// covariance `r`: `crate::hot`'s `update_positions_upper` arithmetic with `r` given
+/// instead of the model's (so no model copy): the posterior, the NIS and the factor of
+/// `S = P_pp + r`, or `None` when `S` cannot be factorised.
+#[inline(always)]
+fn positions_update<T: Real, const S: usize, const M: usize>(
+    prior: &Gaussian<T, S>,
+    y: &SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+) -> Option<(Gaussian<T, S>, T, SmallCholesky<T, M>)> {
+    let p = &prior.cov;
+    let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
+    let chol = SmallCholesky::new(&s)?;
+    // C P (M x S) and Kᵀ = S⁻¹ C P.
+    let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
+    let kt = chol.solve(&cp);
+    let innovation: SVector<T, M> = SVector::from_fn(|i, _| y[i] - prior.mean[i]);
+    let mut mean = prior.mean;
+    for i in 0..S {
+        let mut d = T::zero();
+        for l in 0..M {
+            d += kt[(l, i)] * innovation[l];
+        }
+        mean[i] += d;
+    }
+    // L P on the upper triangle and the first M columns.
+    let mut lp = *p;
+    for j in 0..S {
+        let rows = if j < M { S } else { j + 1 };
+        for i in 0..rows {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += kt[(l, i)] * cp[(l, j)];
+            }
+            lp[(i, j)] -= d;
+        }
+    }
+    // F = (L P) Cᵀ - K R.
+    let f: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
+        let mut d = T::zero();
+        for l in 0..M {
+            d += kt[(l, i)] * r[(l, j)];
+        }
+        lp[(i, j)] - d
+    });
+    let mut cov = lp;
+    for j in 0..S {
+        for l in 0..M {
+            let kjl = kt[(l, j)];
+            for i in 0..=j {
+                cov[(i, j)] -= f[(i, l)] * kjl;
+            }
+        }
+    }
+    crate::filter::mirror_upper(&mut cov);
+    let nis = chol.mahalanobis(&innovation);
+    Some((Gaussian { mean, cov }, nis, chol))
 }
 
 /// The most full sensor fixes of one step that [`combined_update`] merges.
