@@ -49,9 +49,13 @@ fn case(seed: u64, coupled: bool, n: usize) -> Case {
         Matrix2::identity() * 225.0
     };
     let target = ContinuousModel::viscous(rng.random_range(0.0..0.3), 0.5).unwrap();
-    let model =
-        LinearGaussian::from_continuous(&target, 1.0, track_core::position_observation().unwrap(), r)
-            .unwrap();
+    let model = LinearGaussian::from_continuous(
+        &target,
+        1.0,
+        track_core::position_observation().unwrap(),
+        r,
+    )
+    .unwrap();
     let mut p0 = SMatrix::<f64, 4, 4>::identity() * 20.0;
     if coupled {
         let a = SMatrix::<f64, 4, 4>::from_fn(|_, _| rng.random_range(-1.0..1.0));
