@@ -510,53 +510,9 @@ fn positions_update<T: Real, const S: usize, const M: usize>(
     y: &SVector<T, M>,
     r: &SMatrix<T, M, M>,
 ) -> Option<(Gaussian<T, S>, T, SmallCholesky<T, M>)> {
-    let p = &prior.cov;
-    let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
-    let chol = SmallCholesky::new(&s)?;
-    // C P (M x S) and Kᵀ = S⁻¹ C P.
-    let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
-    let kt = chol.solve(&cp);
-    let innovation: SVector<T, M> = SVector::from_fn(|i, _| y[i] - prior.mean[i]);
-    let mut mean = prior.mean;
-    for i in 0..S {
-        let mut d = T::zero();
-        for l in 0..M {
-            d += kt[(l, i)] * innovation[l];
-        }
-        mean[i] += d;
-    }
-    // L P on the upper triangle and the first M columns.
-    let mut lp = *p;
-    for j in 0..S {
-        let rows = if j < M { S } else { j + 1 };
-        for i in 0..rows {
-            let mut d = T::zero();
-            for l in 0..M {
-                d += kt[(l, i)] * cp[(l, j)];
-            }
-            lp[(i, j)] -= d;
-        }
-    }
-    // F = (L P) Cᵀ - K R.
-    let f: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
-        let mut d = T::zero();
-        for l in 0..M {
-            d += kt[(l, i)] * r[(l, j)];
-        }
-        lp[(i, j)] - d
-    });
-    let mut cov = lp;
-    for j in 0..S {
-        for l in 0..M {
-            let kjl = kt[(l, j)];
-            for i in 0..=j {
-                cov[(i, j)] -= f[(i, l)] * kjl;
-            }
-        }
-    }
-    crate::filter::mirror_upper(&mut cov);
+    let (posterior, innovation, _, chol) = crate::hot::positions_upper_core(prior, y, r)?;
     let nis = chol.mahalanobis(&innovation);
-    Some((Gaussian { mean, cov }, nis, chol))
+    Some((posterior, nis, chol))
 }
 
 /// The most full sensor fixes of one step that [`combined_update`] merges.

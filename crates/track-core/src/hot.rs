@@ -69,20 +69,50 @@ pub(crate) fn update_positions_upper<T: Real, const S: usize, const M: usize, co
     fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    let p = &prior.cov;
-    let r = model.obs_cov();
-    let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
     // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
-    let Some(chol) = SmallCholesky::new(&s) else {
+    let Some((posterior, innovation, s, chol)) =
+        positions_upper_core(prior, fix.value(), model.obs_cov())
+    else {
         return Err(Error::NotPositiveDefinite {
             matrix: "innovation covariance",
             step,
         });
     };
+    let nis = chol.mahalanobis(&innovation);
+    let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, M, &posterior.mean, step)?;
+    Ok(Update {
+        posterior,
+        innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed: M,
+    })
+}
+
+/// The arithmetic of [`update_positions_upper`] for a full fix `y` of covariance `r`
+/// (shared with the fused multi-sensor update, `crate::fusion`, which passes the merged
+/// fix and its covariance): the posterior, the innovation, `S = P_pp + r` and its
+/// factor, or `None` when `S` cannot be factorised.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+pub(crate) fn positions_upper_core<T: Real, const S: usize, const M: usize>(
+    prior: &Gaussian<T, S>,
+    y: &SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+) -> Option<(
+    Gaussian<T, S>,
+    SVector<T, M>,
+    SMatrix<T, M, M>,
+    SmallCholesky<T, M>,
+)> {
+    let p = &prior.cov;
+    let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
+    let chol = SmallCholesky::new(&s)?;
     // C P (M x S) and Kᵀ = S⁻¹ C P.
     let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let kt = chol.solve(&cp);
-    let innovation: SVector<T, M> = SVector::from_fn(|i, _| fix.value()[i] - prior.mean[i]);
+    let innovation: SVector<T, M> = SVector::from_fn(|i, _| y[i] - prior.mean[i]);
     let mut mean = prior.mean;
     for i in 0..S {
         let mut d = T::zero();
@@ -125,16 +155,7 @@ pub(crate) fn update_positions_upper<T: Real, const S: usize, const M: usize, co
             cov[(i, j)] = cov[(j, i)];
         }
     }
-    let nis = chol.mahalanobis(&innovation);
-    let log_likelihood = score_or_overflow::<T, S, M, SCORE>(&chol, nis, M, &mean, step)?;
-    Ok(Update {
-        posterior: Gaussian { mean, cov },
-        innovation,
-        innovation_cov: s,
-        nis,
-        log_likelihood,
-        observed: M,
-    })
+    Some((Gaussian { mean, cov }, innovation, s, chol))
 }
 
 /// The update of [`crate::CovarianceUpdate::Standard`] (the short form `P - K C P`) for

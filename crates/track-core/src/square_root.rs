@@ -809,19 +809,12 @@ fn update_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
         return Err(overflow(step));
     }
     let mut innovation_cov = SMatrix::<T, M, M>::zeros();
-    let mut cov = SMatrix::<T, S, S>::zeros();
     for x in 0..M {
-        let v = M + x;
         if obs[x] {
             innovation_cov[(x, x)] = s_diag[x] * s_diag[x];
         }
-        let (a, b, cc) = (l[(x, x)], l[(v, x)], l[(v, v)]);
-        cov[(x, x)] = a * a;
-        let xv = b * a;
-        cov[(x, v)] = xv;
-        cov[(v, x)] = xv;
-        cov[(v, v)] = b * b + cc * cc;
     }
+    let cov = axes_gram::<T, S, M>(&l);
     let u = Update {
         posterior: Gaussian { mean, cov },
         innovation,
@@ -972,19 +965,12 @@ fn step_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
         return Some(Err(overflow(step)));
     }
     let mut innovation_cov = SMatrix::<T, M, M>::zeros();
-    let mut cov = SMatrix::<T, S, S>::zeros();
     for x in 0..M {
-        let v = M + x;
         if obs[x] {
             innovation_cov[(x, x)] = s2_diag[x];
         }
-        let (a, b, cc) = (l[(x, x)], l[(v, x)], l[(v, v)]);
-        cov[(x, x)] = a * a;
-        let xv = b * a;
-        cov[(x, v)] = xv;
-        cov[(v, x)] = xv;
-        cov[(v, v)] = b * b + cc * cc;
     }
+    let cov = axes_gram::<T, S, M>(&l);
     let u = Update {
         posterior: Gaussian { mean, cov },
         innovation,
@@ -994,6 +980,24 @@ fn step_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
         observed,
     };
     Some(Ok((posterior, Some(u))))
+}
+
+/// `L Lᵀ` of a factor with the per-axis pattern ([`factor_axes_uncoupled`]): per axis
+/// `x` (velocity `v = M + x`) with `L_x = [[a, 0], [b, c]]`, the block `[[a², a b], [a b,
+/// b² + c²]]`, zeros elsewhere (the updates' posterior covariance).
+#[inline(always)]
+fn axes_gram<T: Real, const S: usize, const M: usize>(l: &SMatrix<T, S, S>) -> SMatrix<T, S, S> {
+    let mut cov = SMatrix::<T, S, S>::zeros();
+    for x in 0..M {
+        let v = M + x;
+        let (a, b, cc) = (l[(x, x)], l[(v, x)], l[(v, v)]);
+        cov[(x, x)] = a * a;
+        let xv = b * a;
+        cov[(x, v)] = xv;
+        cov[(v, x)] = xv;
+        cov[(v, v)] = b * b + cc * cc;
+    }
+    cov
 }
 
 fn overflow(step: Option<usize>) -> Error {
