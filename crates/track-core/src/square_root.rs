@@ -838,8 +838,10 @@ fn update_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
 /// With the prediction array's rows `r₀ = (x₀, x₁, q_p, 0)`, `r₁ = (y₀, y₁, q_b, q_v)`
 /// of [`predict_axes_sqrt`], `σ_p = |r₀|²`, `δ = r₀ · r₁` and the Gram determinant
 /// `Δ = |r₀|² |r₁|² - δ²` taken as the sum of the squares of the array's six 2x2 minors
-/// (Lagrange's identity: no difference of squares, so `Δ ≥ 0` exactly and without
-/// cancellation), the prediction is `P⁻ = [[σ_p, δ], [δ, |r₁|²]]` with Cholesky factor
+/// (Lagrange's identity: no difference of squares, so the determinant is non-negative
+/// exactly; each minor is a difference of products, with an error of the order of a
+/// reflection's, `ε |r₀| |r₁|`, not the `√ε` relative loss of `σ_p |r₁|² - δ²` when the
+/// rows are nearly parallel), the prediction is `P⁻ = [[σ_p, δ], [δ, |r₁|²]]` with Cholesky factor
 /// `[[√σ_p, 0], [δ / √σ_p, √(Δ / σ_p)]]`, and the scalar update by `σ = R_xx^{1/2}`
 /// (`s² = σ_p + σ²`) gives
 ///
@@ -848,14 +850,17 @@ fn update_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
 /// m⁺ = m⁻ + (σ_p, δ) ν / s²,   NIS term ν² / s²,   ln det S term ln s²
 /// ```
 ///
-/// (`P⁺ = P⁻ - K S Kᵀ`: `σ_p σ² / s²`, `δ σ² / s²`, `|r₁|² - δ² / σ_p`; `1 / s²` and
-/// `1 / σ_p` from `1 / g`). Every entry of the factor is a ratio of sums of squares and
+/// (`P⁺ = P⁻ - K S Kᵀ`: `σ_p σ² / s²`, `δ σ² / s²`, `|r₁|² - δ² / s²`, whose factor's
+/// last entry is `√(|r₁|² - δ² / σ_p)`, the root above; `1 / s²` and `1 / σ_p` from
+/// `1 / g`). Every entry of the factor is a ratio of sums of squares and
 /// products of the array's entries, so the factor is a valid one (non-negative
 /// diagonal) by construction, as the reflections' is; the results are those of the
 /// two-function path to rounding (`tests/square_root_axes.rs`). A lost axis is only
 /// predicted. `None` (nothing computed) when the fix has a non-finite component or no
-/// observed one, or an axis has `σ_p s²` zero or beyond the floating-point range: the
-/// caller takes the two-function path, which reports or handles those.
+/// observed one, or an axis has `σ_p s²` zero or beyond the floating-point range or
+/// its Gram determinant beyond it: the caller takes the two-function path, which
+/// reports or handles those. (A determinant below the range, entries of the factor
+/// under about `1e-77` in f64 or `1e-10` in f32, would round the last entry to zero.)
 #[inline(always)]
 #[allow(clippy::type_complexity)]
 fn step_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
@@ -904,6 +909,11 @@ fn step_axes_sqrt<T: Real, const S: usize, const M: usize, const SCORE: bool>(
         let m12 = x1 * qb - qp * y1;
         // (Column 3 of r₀ is zero: its three minors' squares sum to σ_p q_v².)
         let gram = m01 * m01 + m02 * m02 + m12 * m12 + sigma_p * (qv * qv);
+        // A fourth power of the factor's entries: beyond the range (where the
+        // reflections' squares are not) the two-function path takes the step.
+        if !gram.is_finite() {
+            return None;
+        }
         // σ for an observed axis; a lost axis's factor is the prediction's, the same
         // formulas with σ = 1 and no update of the mean (see below).
         let sigma = if obs[x] { r_sqrt[(x, x)] } else { T::one() };
@@ -2569,10 +2579,28 @@ mod axes_tests {
             Fix::partial([None, Some(-1.0)]),
         ] {
             let k = fix.observed_count();
-            let direct =
-                update_axes_sqrt::<f64, 4, 2, true>(&n, &predicted, &fix, k, None).unwrap();
+            // The public step is the fused per-axis step, bit for bit ...
+            let fused = step_axes_sqrt::<f64, 4, 2, true>(&q_axes, &n, &x, (a, b), &fix, None)
+                .expect("the fused step applies")
+                .unwrap();
             let (post, u) = f.step(&x, &fix).unwrap();
-            assert_eq!((post, Some(u)), direct);
+            assert_eq!((post, Some(u)), fused);
+            assert_eq!(
+                f.step_lean(&x, &fix).unwrap(),
+                post,
+                "lean step bit for bit"
+            );
+            // ... and the per-axis prediction then update to rounding (the fused step
+            // forms the posterior factor from the prediction array's Gram entries).
+            let (two, two_u) =
+                update_axes_sqrt::<f64, 4, 2, true>(&n, &predicted, &fix, k, None).unwrap();
+            let two_u = two_u.unwrap();
+            assert!(rel(&post.to_gaussian().cov, &two.to_gaussian().cov) < 1e-14);
+            assert!(rel(&u.posterior.cov, &two_u.posterior.cov) < 1e-14);
+            let dm = (post.mean - two.mean).amax() / two.mean.amax();
+            assert!(dm < 1e-14, "mean {dm}");
+            assert!((u.log_likelihood - two_u.log_likelihood).abs() < 1e-13);
+            assert!((u.nis - two_u.nis).abs() < 1e-13 * two_u.nis.max(1.0));
         }
         // The per-axis Q factor is Q's factor, and Q's Cholesky factor to rounding.
         let q = m.process_cov();
