@@ -543,6 +543,92 @@ fn square_root_step_loop_on_the_long_run_stays_positive_definite() {
     assert!(err <= LONG_RUN_F32_LOGLIK_ABS, "{err}");
 }
 
+/// The fused per-axis step's arithmetic written out in the test with the obvious shortcut
+/// for the last factor entry, `√((σ_p |r₁|² - δ²) / σ_p)` (the Gram determinant as a
+/// difference of squares instead of the library's sum of squared minors; with
+/// `lagrange` the library's form): one step of the 4x2 model from `state`, its
+/// log-likelihood term. The negative control of
+/// [`square_root_step_loop_on_the_long_run_stays_positive_definite`].
+fn naive_fused_step(
+    model: &LinearGaussian<f32, 4, 2>,
+    state: &SqrtGaussian<f32, 4>,
+    y: &Vector2<f32>,
+    lagrange: bool,
+) -> (SqrtGaussian<f32, 4>, f32) {
+    let t = model.transition();
+    let (a, b) = (t[(0, 2)], t[(2, 2)]);
+    let q = model.process_cov();
+    let r = model.obs_cov();
+    let (l0, m0) = (&state.sqrt_cov, &state.mean);
+    let mut l = Matrix4::<f32>::zeros();
+    let mut mean = *m0;
+    let mut ll = 0.0f32;
+    for x in 0..2 {
+        let v = 2 + x;
+        // Q's per-axis Cholesky factor.
+        let qp = q[(x, x)].sqrt();
+        let qb = if qp > 0.0 { q[(v, x)] / qp } else { 0.0 };
+        let qv = (q[(v, v)] - qb * qb).max(0.0).sqrt();
+        let (lp, lb, lv) = (l0[(x, x)], l0[(v, x)], l0[(v, v)]);
+        let (x0, x1, y0, y1) = (lp + a * lb, a * lv, b * lb, b * lv);
+        let sigma_p = x0 * x0 + x1 * x1 + qp * qp;
+        let delta = y0 * x0 + y1 * x1 + qb * qp;
+        let rho = y0 * y0 + y1 * y1 + qb * qb + qv * qv;
+        let gram = if lagrange {
+            // The library's form (the positive control of this function).
+            let (m01, m02, m12) = (x0 * y1 - x1 * y0, x0 * qb - qp * y0, x1 * qb - qp * y1);
+            m01 * m01 + m02 * m02 + m12 * m12 + sigma_p * qv * qv
+        } else {
+            (sigma_p * rho - delta * delta).max(0.0)
+        };
+        let sigma = r[(x, x)].sqrt();
+        let s2 = sigma_p + sigma * sigma;
+        let g = (sigma_p * s2).sqrt();
+        l[(v, v)] = (gram / sigma_p).sqrt();
+        l[(x, x)] = sigma * sigma_p / g;
+        l[(v, x)] = sigma * delta / g;
+        let (pm_x, pm_v) = (m0[x] + a * m0[v], b * m0[v]);
+        let nu = y[x] - pm_x;
+        mean[x] = pm_x + sigma_p * nu / s2;
+        mean[v] = pm_v + delta * nu / s2;
+        ll -= 0.5 * (1.837_877_f32 + s2.ln() + nu * nu / s2);
+    }
+    (SqrtGaussian { mean, sqrt_cov: l }, ll)
+}
+
+#[test]
+fn long_run_step_check_rejects_the_difference_of_squares() {
+    // Negative control of the fused step's test: the same arithmetic with the last
+    // factor entry from the difference of squares loses that entry (it rounds to zero
+    // or the log-likelihood leaves the bound) on the f32 singular-noise run.
+    // The test's own step with the library's form passes (so the shortcut alone fails).
+    let (fixes, model, prior, reference) = long_run();
+    let run = |lagrange: bool| {
+        let mut state = SqrtGaussian::from_gaussian(&prior).unwrap();
+        let (mut ll, mut zero_diagonal) = (0.0f64, false);
+        for fix in &fixes {
+            let (next, term) = naive_fused_step(&model, &state, fix.value(), lagrange);
+            zero_diagonal |= (0..4).any(|i| {
+                let d = next.sqrt_cov[(i, i)];
+                d.is_nan() || d <= 0.0
+            });
+            ll += f64::from(term);
+            state = next;
+        }
+        (zero_diagonal, (ll - reference).abs())
+    };
+    let (zero, err) = run(true);
+    assert!(
+        !zero && err <= LONG_RUN_F32_LOGLIK_ABS,
+        "the test's step with the sum of squared minors: err {err}"
+    );
+    let (zero, err) = run(false);
+    assert!(
+        zero || err.is_nan() || err > LONG_RUN_F32_LOGLIK_ABS,
+        "the difference of squares passed: err {err}"
+    );
+}
+
 #[test]
 fn long_run_check_rejects_the_joseph_form() {
     // Negative control: the f32 Joseph filter on the same run loses definiteness (a
