@@ -176,117 +176,70 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
     }
 }
 
-impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> Observation<T, S, M>
-    for &O
-{
-    fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
-        (**self).measure(x)
-    }
-    fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
-        (**self).jacobian(x)
-    }
-    fn measure_with_jacobian(
-        &self,
-        x: &SVector<T, S>,
-    ) -> Result<(SVector<T, M>, SMatrix<T, M, S>)> {
-        (**self).measure_with_jacobian(x)
-    }
-    fn leading_states(&self) -> usize {
-        (**self).leading_states()
-    }
-    fn measure_and_mean_around(
-        &self,
-        center: &SVector<T, S>,
-        xs: &[SVector<T, S>],
-        ys: &mut [SVector<T, M>],
-        w0: T,
-        wi: T,
-    ) -> Result<(SVector<T, M>, SVector<T, M>)> {
-        (**self).measure_and_mean_around(center, xs, ys, w0, wi)
-    }
-    fn measure_around(
-        &self,
-        center: &SVector<T, S>,
-        xs: &[SVector<T, S>],
-        ys: &mut [SVector<T, M>],
-    ) -> Result<SVector<T, M>> {
-        (**self).measure_around(center, xs, ys)
-    }
-    fn noise_cov(&self) -> &SMatrix<T, M, M> {
-        (**self).noise_cov()
-    }
-    fn angular(&self) -> [bool; M] {
-        (**self).angular()
-    }
-    fn residual(&self, y: &SVector<T, M>, y_hat: &SVector<T, M>) -> SVector<T, M> {
-        (**self).residual(y, y_hat)
-    }
-    fn weighted_mean(
-        &self,
-        center: &SVector<T, M>,
-        w0: T,
-        others: &[SVector<T, M>],
-        wi: T,
-    ) -> SVector<T, M> {
-        (**self).weighted_mean(center, w0, others, wi)
-    }
+/// The [`Observation`] impls of the pointer types, every method forwarded to the pointee
+/// (one list of methods, so a new trait method cannot be forwarded by one impl and left
+/// to its default by the other).
+macro_rules! forward_observation {
+    ($($ptr:ty),*) => {$(
+        impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized>
+            Observation<T, S, M> for $ptr
+        {
+        fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
+            (**self).measure(x)
+        }
+        fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
+            (**self).jacobian(x)
+        }
+        fn measure_with_jacobian(
+            &self,
+            x: &SVector<T, S>,
+        ) -> Result<(SVector<T, M>, SMatrix<T, M, S>)> {
+            (**self).measure_with_jacobian(x)
+        }
+        fn leading_states(&self) -> usize {
+            (**self).leading_states()
+        }
+        fn measure_and_mean_around(
+            &self,
+            center: &SVector<T, S>,
+            xs: &[SVector<T, S>],
+            ys: &mut [SVector<T, M>],
+            w0: T,
+            wi: T,
+        ) -> Result<(SVector<T, M>, SVector<T, M>)> {
+            (**self).measure_and_mean_around(center, xs, ys, w0, wi)
+        }
+        fn measure_around(
+            &self,
+            center: &SVector<T, S>,
+            xs: &[SVector<T, S>],
+            ys: &mut [SVector<T, M>],
+        ) -> Result<SVector<T, M>> {
+            (**self).measure_around(center, xs, ys)
+        }
+        fn noise_cov(&self) -> &SMatrix<T, M, M> {
+            (**self).noise_cov()
+        }
+        fn angular(&self) -> [bool; M] {
+            (**self).angular()
+        }
+        fn residual(&self, y: &SVector<T, M>, y_hat: &SVector<T, M>) -> SVector<T, M> {
+            (**self).residual(y, y_hat)
+        }
+        fn weighted_mean(
+            &self,
+            center: &SVector<T, M>,
+            w0: T,
+            others: &[SVector<T, M>],
+            wi: T,
+        ) -> SVector<T, M> {
+            (**self).weighted_mean(center, w0, others, wi)
+        }
+        }
+    )*};
 }
 
-impl<T: Real, const S: usize, const M: usize, O: Observation<T, S, M> + ?Sized> Observation<T, S, M>
-    for Box<O>
-{
-    fn measure(&self, x: &SVector<T, S>) -> Result<SVector<T, M>> {
-        (**self).measure(x)
-    }
-    fn jacobian(&self, x: &SVector<T, S>) -> Result<SMatrix<T, M, S>> {
-        (**self).jacobian(x)
-    }
-    fn measure_with_jacobian(
-        &self,
-        x: &SVector<T, S>,
-    ) -> Result<(SVector<T, M>, SMatrix<T, M, S>)> {
-        (**self).measure_with_jacobian(x)
-    }
-    fn leading_states(&self) -> usize {
-        (**self).leading_states()
-    }
-    fn measure_and_mean_around(
-        &self,
-        center: &SVector<T, S>,
-        xs: &[SVector<T, S>],
-        ys: &mut [SVector<T, M>],
-        w0: T,
-        wi: T,
-    ) -> Result<(SVector<T, M>, SVector<T, M>)> {
-        (**self).measure_and_mean_around(center, xs, ys, w0, wi)
-    }
-    fn measure_around(
-        &self,
-        center: &SVector<T, S>,
-        xs: &[SVector<T, S>],
-        ys: &mut [SVector<T, M>],
-    ) -> Result<SVector<T, M>> {
-        (**self).measure_around(center, xs, ys)
-    }
-    fn noise_cov(&self) -> &SMatrix<T, M, M> {
-        (**self).noise_cov()
-    }
-    fn angular(&self) -> [bool; M] {
-        (**self).angular()
-    }
-    fn residual(&self, y: &SVector<T, M>, y_hat: &SVector<T, M>) -> SVector<T, M> {
-        (**self).residual(y, y_hat)
-    }
-    fn weighted_mean(
-        &self,
-        center: &SVector<T, M>,
-        w0: T,
-        others: &[SVector<T, M>],
-        wi: T,
-    ) -> SVector<T, M> {
-        (**self).weighted_mean(center, w0, others, wi)
-    }
-}
+forward_observation!(&O, Box<O>);
 
 /// The paper's linear radar `y = C x + v`, `v ~ N(0, R)` (eq. 6): `h(x) = C x`, the
 /// Jacobian `C`, no angle components. The nonlinear filters on this observation reduce
