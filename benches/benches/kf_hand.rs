@@ -22,6 +22,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use benches::ab;
 use benches::hand_kf::{self, M4, Model, V2, V4};
 use criterion::Criterion;
 use nalgebra::{Matrix4, Vector4};
@@ -322,16 +323,6 @@ fn sides() -> Vec<Side> {
     ]
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// The same final state from every side (the passes compute the same filter).
 fn check_agreement(inp: &Inputs) {
     let (xj, pj) = hand_joseph(inp);
@@ -390,60 +381,48 @@ fn ab(inp: &Inputs) {
                 .is_none_or(|o| o.split(',').any(|n| n == s.0))
         })
         .collect();
-    let n = sides.len();
-    let mut ns = vec![Vec::with_capacity(rounds); n];
     // Warm-up.
     for (_, f) in &sides {
         f(inp);
     }
-    for r in 0..rounds {
-        for k in 0..n {
-            let i = (k + r) % n;
-            let t0 = Instant::now();
-            (sides[i].1)(inp);
-            ns[i].push(t0.elapsed().as_secs_f64() * 1e9 / STEPS as f64);
-        }
-    }
+    let ns = ab::rounds(sides.len(), rounds, |i| {
+        let t0 = Instant::now();
+        (sides[i].1)(inp);
+        t0.elapsed().as_secs_f64() * 1e9 / STEPS as f64
+    });
     println!("kf_hand A/B: {rounds} rounds of {STEPS} steps per side, ns per step");
     for (i, (name, _)) in sides.iter().enumerate() {
         let mut v = ns[i].clone();
-        let med = median(&mut v);
+        let med = ab::median(&mut v);
         println!(
             "  {name:22} median {med:7.1}  range {:7.1} - {:7.1}",
             v[0],
             v[v.len() - 1]
         );
     }
-    let idx = |name: &str| sides.iter().position(|s| s.0 == name);
-    for (a, b) in [
-        ("lib_general_step", "hand_step_joseph"),
-        ("lib_general_lean", "hand_step_joseph"),
-        ("lib_paper_step", "hand_step_joseph"),
-        ("lib_paper_step", "hand_step_struct_cv"),
-        ("lib_paper_lean", "hand_step_struct_cv"),
-        ("lib_paper_lean", "hand_step_struct"),
-        ("lib_general_upper_step", "hand_step_joseph"),
-        ("lib_general_upper_lean", "hand_step_joseph"),
-        ("lib_paper_upper_step", "hand_step_struct_cv"),
-        ("lib_paper_upper_lean", "hand_step_struct_cv"),
-        ("lib_paper_short_step", "hand_step_struct_cv"),
-        ("lib_paper_short_lean", "hand_step_struct_cv"),
-        ("sqrt_paper_step", "lib_paper_step"),
-        ("sqrt_paper_lean", "lib_paper_lean"),
-        ("sqrt_general_step", "lib_general_step"),
-        ("sqrt_general_lean", "lib_general_lean"),
-    ] {
-        let (Some(ia), Some(ib)) = (idx(a), idx(b)) else {
-            continue;
-        };
-        let mut ratios: Vec<f64> = ns[ia].iter().zip(&ns[ib]).map(|(x, y)| x / y).collect();
-        let med = median(&mut ratios);
-        println!(
-            "  {a} / {b}: median ratio {med:.3} (per-round range {:.3} - {:.3})",
-            ratios[0],
-            ratios[ratios.len() - 1]
-        );
-    }
+    let names: Vec<&str> = sides.iter().map(|s| s.0).collect();
+    ab::print_ratios(
+        &names,
+        &ns,
+        &[
+            ("lib_general_step", "hand_step_joseph"),
+            ("lib_general_lean", "hand_step_joseph"),
+            ("lib_paper_step", "hand_step_joseph"),
+            ("lib_paper_step", "hand_step_struct_cv"),
+            ("lib_paper_lean", "hand_step_struct_cv"),
+            ("lib_paper_lean", "hand_step_struct"),
+            ("lib_general_upper_step", "hand_step_joseph"),
+            ("lib_general_upper_lean", "hand_step_joseph"),
+            ("lib_paper_upper_step", "hand_step_struct_cv"),
+            ("lib_paper_upper_lean", "hand_step_struct_cv"),
+            ("lib_paper_short_step", "hand_step_struct_cv"),
+            ("lib_paper_short_lean", "hand_step_struct_cv"),
+            ("sqrt_paper_step", "lib_paper_step"),
+            ("sqrt_paper_lean", "lib_paper_lean"),
+            ("sqrt_general_step", "lib_general_step"),
+            ("sqrt_general_lean", "lib_general_lean"),
+        ],
+    );
 }
 
 fn criterion_group(c: &mut Criterion, inp: &Inputs) {

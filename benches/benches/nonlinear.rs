@@ -257,16 +257,6 @@ fn sides() -> Vec<Side> {
     ]
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn ab(inp: &Inputs) {
     let rounds: usize = std::env::var("NL_AB_ROUNDS")
         .ok()
@@ -280,59 +270,47 @@ fn ab(inp: &Inputs) {
                 .is_none_or(|o| o.split(',').any(|n| n == s.0))
         })
         .collect();
-    let n = sides.len();
-    let mut ns = vec![Vec::with_capacity(rounds); n];
     let mut sink = 0.0;
     // Warm-up.
     for (_, f, _) in &sides {
         sink += f(inp);
     }
-    for r in 0..rounds {
-        for k in 0..n {
-            let i = (k + r) % n;
-            let t0 = Instant::now();
-            sink += (sides[i].1)(inp);
-            ns[i].push(t0.elapsed().as_secs_f64() * 1e9 / sides[i].2 as f64);
-        }
-    }
+    let ns = benches::ab::rounds(sides.len(), rounds, |i| {
+        let t0 = Instant::now();
+        sink += (sides[i].1)(inp);
+        t0.elapsed().as_secs_f64() * 1e9 / sides[i].2 as f64
+    });
     println!("nonlinear A/B: {rounds} rounds, ns per step (checksum {sink:.6e})");
     for (i, (name, _, steps)) in sides.iter().enumerate() {
         let mut v = ns[i].clone();
-        let med = median(&mut v);
+        let med = benches::ab::median(&mut v);
         println!(
             "  {name:20} median {med:7.1}  range {:7.1} - {:7.1}  ({steps} steps a pass)",
             v[0],
             v[v.len() - 1]
         );
     }
-    let idx = |name: &str| sides.iter().position(|s| s.0 == name);
-    for (a, b) in [
-        ("ekf_one", "kf_one"),
-        ("ukf_one", "kf_one"),
-        ("ekf_one_lean", "kf_one_lean"),
-        ("ukf_one_lean", "kf_one_lean"),
-        ("ekf_one", "kf_general_one"),
-        ("ukf_one", "kf_general_one"),
-        ("ekf_chain", "kf_chain"),
-        ("ukf_chain", "kf_chain"),
-        ("ekf_chain_lean", "kf_chain_lean"),
-        ("ukf_chain_lean", "kf_chain_lean"),
-        ("ekf_chain", "kf_chain_joint"),
-        ("ukf_chain", "kf_chain_joint"),
-        ("ekf_chain_lean", "kf_chain_joint_lean"),
-        ("ukf_chain_lean", "kf_chain_joint_lean"),
-    ] {
-        let (Some(ia), Some(ib)) = (idx(a), idx(b)) else {
-            continue;
-        };
-        let mut ratios: Vec<f64> = ns[ia].iter().zip(&ns[ib]).map(|(x, y)| x / y).collect();
-        let med = median(&mut ratios);
-        println!(
-            "  {a} / {b}: median ratio {med:.3} (per-round range {:.3} - {:.3})",
-            ratios[0],
-            ratios[ratios.len() - 1]
-        );
-    }
+    let names: Vec<&str> = sides.iter().map(|s| s.0).collect();
+    benches::ab::print_ratios(
+        &names,
+        &ns,
+        &[
+            ("ekf_one", "kf_one"),
+            ("ukf_one", "kf_one"),
+            ("ekf_one_lean", "kf_one_lean"),
+            ("ukf_one_lean", "kf_one_lean"),
+            ("ekf_one", "kf_general_one"),
+            ("ukf_one", "kf_general_one"),
+            ("ekf_chain", "kf_chain"),
+            ("ukf_chain", "kf_chain"),
+            ("ekf_chain_lean", "kf_chain_lean"),
+            ("ukf_chain_lean", "kf_chain_lean"),
+            ("ekf_chain", "kf_chain_joint"),
+            ("ukf_chain", "kf_chain_joint"),
+            ("ekf_chain_lean", "kf_chain_joint_lean"),
+            ("ukf_chain_lean", "kf_chain_joint_lean"),
+        ],
+    );
 }
 
 fn criterion_groups(c: &mut Criterion, inp: &Inputs) {

@@ -8,6 +8,7 @@
 //! most [`hand_kf::step_joseph`], its structured step at most [`hand_kf::step_struct_cv`]
 //! (`benches/kf_hand.rs`, `docs/benchmarks/track-core.md`).
 
+pub mod ab;
 pub mod hand_kf;
 pub mod planner_setup;
 pub mod sensors_setup;
