@@ -99,6 +99,9 @@ pub struct Problem<'a, U: ?Sized, const S: usize, const D: usize> {
     pub(crate) separation: Option<f64>,
     /// The receding horizon's rule for pairs closer than the separation, if any.
     pub(crate) relaxed_separation: Option<crate::separation::SeparationRecovery>,
+    /// Whether pairs at least the separation apart that the reference escape cannot keep
+    /// that far apart are relaxed too ([`Problem::with_converging_pairs_relaxed`]).
+    pub(crate) relax_converging: bool,
 }
 
 impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, S, D> {
@@ -179,6 +182,7 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
             no_fly: None,
             separation: None,
             relaxed_separation: None,
+            relax_converging: false,
         })
     }
 
@@ -462,6 +466,25 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
         self.separation = Some(metres);
         self.relaxed_separation = Some(recovery);
         Ok(self)
+    }
+
+    /// With [`crate::separation::SeparationRecovery::DriveApart`]
+    /// ([`Problem::with_separation_recovering`]), also relaxes the pairs at least the
+    /// separation `s` apart that are closing too fast to be held to it: a pair whose
+    /// reference escape (the rule's) keeps it `s` apart over every interval of the
+    /// horizon is held to `s` as before; any other is held to the rule's bound
+    /// `min(s, L_k)` over interval `k` (over the first, `min(s, d0 - m)`, `m` the closing
+    /// its present velocities can force) and driven apart by the seed's last resort.
+    ///
+    /// The receding horizon re-plans with this only when no plan holds those pairs to
+    /// `s` (`crate::Error::NoSeparatedPlan`): execution noise can leave two drones just
+    /// outside the separation on a converging course no command can stop in time
+    /// ([`crate::Decision::converging_relaxed`]). No effect without a separation or with
+    /// another rule.
+    #[must_use]
+    pub fn with_converging_pairs_relaxed(mut self) -> Self {
+        self.relax_converging = true;
+        self
     }
 
     /// The separation between drones, metres, if any.

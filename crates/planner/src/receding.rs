@@ -182,6 +182,13 @@ pub struct Decision<const D: usize> {
     /// ([`crate::NoFlyZones::recovered_state`]) instead of aborting the mission (empty
     /// without zones, and at the start, where a drone inside a zone is an error).
     pub recovered: Vec<usize>,
+    /// Whether this re-plan relaxed pairs of drones at least the separation apart that
+    /// were closing too fast to be held to it ([`Problem::with_converging_pairs_relaxed`]):
+    /// with a separation, a re-plan that finds no plan holding every such pair to the
+    /// separation (`Error::NoSeparatedPlan`) plans again with them driven apart, and says
+    /// so here (`false` at the start, without a separation, and when the first attempt
+    /// succeeded).
+    pub converging_relaxed: bool,
 }
 
 impl<const D: usize> Decision<D> {
@@ -195,6 +202,7 @@ impl<const D: usize> Decision<D> {
             target_fix_lost: false,
             drone_fixes_lost: vec![false; drones],
             recovered: Vec::new(),
+            converging_relaxed: false,
         }
     }
 }
@@ -356,7 +364,7 @@ where
             refresh: None,
             observation: None,
         };
-        let (plan, _) = this.replan(settings.horizon, None, true, rng)?;
+        let (plan, _, _) = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
         this.decision.plan = Some(plan);
         Ok(this)
@@ -439,7 +447,7 @@ where
             refresh: None,
             observation: None,
         };
-        let (plan, _) = this.replan(settings.horizon, None, true, rng)?;
+        let (plan, _, _) = this.replan(settings.horizon, None, true, rng)?;
         this.decision.commands = plan.first_commands().collect();
         this.decision.plan = Some(plan);
         Ok(this)
@@ -590,6 +598,7 @@ where
                 target_fix_lost,
                 drone_fixes_lost,
                 recovered: Vec::new(),
+                converging_relaxed: false,
             };
             return Ok(&self.decision);
         }
@@ -601,7 +610,8 @@ where
             .plan
             .as_ref()
             .map(|p| p.shifted_commands(horizon));
-        let (plan, recovered) = self.replan(horizon, warm.as_deref(), false, rng)?;
+        let (plan, recovered, converging_relaxed) =
+            self.replan(horizon, warm.as_deref(), false, rng)?;
         self.decision = Decision {
             interval,
             horizon,
@@ -610,6 +620,7 @@ where
             target_fix_lost,
             drone_fixes_lost,
             recovered,
+            converging_relaxed,
         };
         Ok(&self.decision)
     }
@@ -698,7 +709,10 @@ where
         };
         let (horizon, first) = (self.decision.horizon, self.decision.interval == 0);
         let (forecast, starts, _, drift) = self.plan_inputs(horizon, first)?;
-        let problem = self.plan_problem(&forecast, &starts, horizon, first, drift.as_ref())?;
+        let mut problem = self.plan_problem(&forecast, &starts, horizon, first, drift.as_ref())?;
+        if self.decision.converging_relaxed {
+            problem = problem.with_converging_pairs_relaxed();
+        }
         crate::fresh_estimate(&problem, plan.all_commands(), scenarios, rng).map(Some)
     }
 
@@ -708,7 +722,7 @@ where
         warm: Option<&[Command<D>]>,
         first: bool,
         rng: &mut R,
-    ) -> Result<(Plan<D>, Vec<usize>)> {
+    ) -> Result<(Plan<D>, Vec<usize>, bool)> {
         let (forecast, starts, recovered, drift) = self.plan_inputs(horizon, first)?;
         let mut problem = self.plan_problem(&forecast, &starts, horizon, first, drift.as_ref())?;
         // Under the exact speed limit the admissible commands depend on the velocity, and
@@ -737,7 +751,18 @@ where
         if let Some(w) = warm {
             problem = problem.with_warm_start(w)?;
         }
-        Ok((self.planner.plan(&problem, rng)?, recovered))
+        match self.planner.plan(&problem, rng) {
+            // Execution noise can leave a pair just outside the separation on a course no
+            // command separates in time: plan again with such pairs driven apart (the
+            // same rule as for a pair inside it), and say so in the decision.
+            Err(Error::NoSeparatedPlan { .. })
+                if !first && self.settings.recovery == SeparationRecovery::DriveApart =>
+            {
+                let problem = problem.with_converging_pairs_relaxed();
+                Ok((self.planner.plan(&problem, rng)?, recovered, true))
+            }
+            other => Ok((other?, recovered, false)),
+        }
     }
 
     /// Rebuilds the utility from the target's current belief before every re-plan:

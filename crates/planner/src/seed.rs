@@ -328,6 +328,20 @@ where
     let coast = vec![Command::<D>::zero(); nd * t];
     let states = crate::separation::mean_states(problem, &coast)?;
     if let Some(c) = crate::separation::plan_conflict(problem, &states, &coast) {
+        // Last, the escape widened to every pair the drones' momentum brings too close.
+        if let Some(escape) = crate::separation::escape_widened(problem)? {
+            let states = crate::separation::mean_states(problem, &escape)?;
+            let keeps_out = crate::no_fly::violations(problem, &escape)? == 0;
+            if keeps_out && crate::separation::plan_conflict(problem, &states, &escape).is_none() {
+                return Ok(SeedResult {
+                    incumbent: engine.incumbent(escape)?,
+                    status: vec![crate::no_fly::RendezvousStatus::Direct; nd],
+                    assignment: None,
+                    search,
+                    targets: None,
+                });
+            }
+        }
         return Err(crate::separation::conflict_error(c));
     }
     Ok(SeedResult {

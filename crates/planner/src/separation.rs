@@ -296,9 +296,12 @@ pub enum SeparationRecovery {
     /// Drive the pair apart (the default): over interval `k` of the plan the pair is held
     /// to `min(s, L_k)`, with `L_k` a lower bound, over that interval, of the distance a
     /// reference escape keeps (each drone pushed straight away from the other at half
-    /// its command bound `g Vmax`). Over the first interval this is `min(s, d0 - m)`,
-    /// `m` the closing the drones' present velocities can force; afterwards the bound
-    /// rises as fast as the escape opens the pair, to `s` once that is reachable.
+    /// its command bound `g Vmax`). Over the first interval this is at least
+    /// `min(s, d0 - m)`, `m` the closing the drones' present velocities can force;
+    /// afterwards the bound rises as fast as the escape opens the pair, to `s` once that
+    /// is reachable. The receding horizon applies the same bound to a pair at least `s`
+    /// apart that is closing too fast to be held to `s`, when no plan holds it there
+    /// ([`crate::Problem::with_converging_pairs_relaxed`]).
     ///
     /// # Math
     ///
@@ -310,12 +313,13 @@ pub enum SeparationRecovery {
     ///
     /// ```text
     /// ρ(t) = d0 + α_i(t) x_i - α_j(t) x_j + (β_i(t) a_i + β_j(t) a_j) / 2  <=  |p_i(t) - p_j(t)|,
-    /// L_k  = d0 + min_{t in [kD,(k+1)D]} α_i(t) x_i - max_{t in [kD,(k+1)D]} α_j(t) x_j
-    ///           + (β_i(kD) a_i + β_j(kD) a_j) / 2   <=  min_{t in [kD,(k+1)D]} ρ(t)
+    /// L_k  <=  min_{t in [kD,(k+1)D]} ρ(t)
     /// ```
     ///
-    /// (`α`, `β` increase, so each extremum is at an end of the interval). At `k = 0`,
-    /// `L_0 = d0 - m` with the margin
+    /// `L_k` is that minimum exactly when both drones have one viscosity (`ρ` is then
+    /// convex while the pair closes, increasing otherwise), else a lower bound over 16
+    /// pieces of the interval (`α`, `β` increase, so on a piece each term is least at an
+    /// end). Since `β >= 0`, `L_0 >= d0 - m` with the margin
     ///
     /// ```text
     /// m = α(D) (max(0, -x_i) + max(0, x_j))  <=  α(D) (|v_i| + |v_j|)  <=  2 Vmax α(D)  <=  2 Vmax D,
@@ -323,13 +327,12 @@ pub enum SeparationRecovery {
     ///
     /// the largest closing the present velocities bring about in one interval when the
     /// drones' commands do not push them together (`|v| <= Vmax` under the speed limit,
-    /// paper section II.B): any pair of commands whose difference has a non-negative
-    /// component along `ê` keeps `|p_i(t) - p_j(t)| >= d0 - m` over the first interval,
-    /// the escape keeps `>= L_k` over every interval, so the bound is met by a plan the
-    /// seed falls back to (the escape at the full bound) whenever its rendezvous sets do
-    /// not. For a pair not closing at the re-plan (`x_i >= x_j`) and one viscosity,
-    /// `L_k >= d0 + a β(kD)`: executed without noise, the pair is at least `s` apart
-    /// after `K` re-plans, `K` the least `k` with `d0 + a β(kD) >= s`
+    /// paper section II.B). The escape keeps `>= L_k` over every interval, so the bound
+    /// is met by a plan the seed falls back to (the escape at the full bound, which keeps
+    /// the larger `ρ` with `a_i`, `a_j` in place of their halves) whenever its rendezvous
+    /// sets do not. For a pair not closing at the re-plan (`x_i >= x_j`) and one
+    /// viscosity, `L_k >= d0 + a β(kD)`: executed without noise, the pair is at least `s`
+    /// apart after `K` re-plans, `K` the least `k` with `d0 + a β(kD) >= s`
     /// (`tests/separation.rs`).
     #[default]
     DriveApart,
@@ -342,6 +345,10 @@ pub enum SeparationRecovery {
 
 /// The slack of [`SeparationRecovery::DriveApart`]'s bound, relative to `1 + d0` metres.
 const RECOVERY_SLACK: f64 = 1e-6;
+
+/// The pieces of an interval [`Escape::lower`] bounds separately for two drones of
+/// different viscosities.
+const ESCAPE_PIECES: usize = 16;
 
 /// The separation a pair of drones is held to, per interval of the plan.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -379,20 +386,70 @@ pub(crate) struct Escape {
 impl Escape {
     /// `min(s, L_k)`, never below 0.
     fn bound(&self, k: usize) -> f64 {
-        let (t0, t1) = (k as f64 * self.interval, (k + 1) as f64 * self.interval);
-        let mut l = self.d0;
-        for (side, sign) in [(0, 1.0), (1, -1.0)] {
-            let g = self.viscosity[side];
-            let x = sign * self.along[side];
-            let (a0, b0) = coefficients(g, t0);
-            let (a1, _) = coefficients(g, t1);
-            // `sign α(t) x_side` at its least over the interval (α increases).
-            l += (a0 * x).min(a1 * x);
-            l += 0.5 * b0 * self.push[side];
-        }
+        let l = self.lower(k);
         // Less `1e-6 (1 + d0)` m: a bound the pair attains at the re-plan itself (not
         // closing: `L_0 = d0`) is then decidable by the certified check ([`clears`]).
         (l.min(self.separation) - RECOVERY_SLACK * (1.0 + self.d0)).max(0.0)
+    }
+
+    /// `L_k`: the distance the reference escape keeps at least over interval `k`, a lower
+    /// bound of `min ρ(t)` over `[kD, (k+1)D]` (see [`SeparationRecovery::DriveApart`]).
+    ///
+    /// With one viscosity `g` for both drones `ρ` is convex whenever the pair closes
+    /// (`ρ'' = e^{-g t} (A - g Δ) > 0`, `Δ = x_i - x_j < 0`, `A = (a_i + a_j) / 2`) and
+    /// increasing otherwise, so the minimum is `ρ` at `t* = ln(1 - g Δ / A) / g` (where
+    /// `ρ' = 0`) clamped to the interval: exact. With two viscosities the interval is cut
+    /// into [`ESCAPE_PIECES`] pieces and each piece bounded below by the least of its
+    /// `α` terms (at an end: `α` increases) plus its `β` terms at its start (`β`
+    /// increases).
+    ///
+    /// (Before 2026-12-18 every interval was bounded as one piece, which at `k = 0`
+    /// credits the escape with no push at all: for two drones 13 m apart closing at
+    /// 16 m/s the bound of the first interval was 6.9 m where the escape keeps 9.8 m.)
+    fn lower(&self, k: usize) -> f64 {
+        let (t0, t1) = (k as f64 * self.interval, (k + 1) as f64 * self.interval);
+        let [gi, gj] = self.viscosity;
+        let [xi, xj] = self.along;
+        let rho = |t: f64| {
+            let (ai, bi) = coefficients(gi, t);
+            let (aj, bj) = coefficients(gj, t);
+            self.d0 + ai * xi - aj * xj + 0.5 * (bi * self.push[0] + bj * self.push[1])
+        };
+        if gi == gj {
+            let (g, delta, a) = (gi, xi - xj, 0.5 * (self.push[0] + self.push[1]));
+            let t_star = if delta >= 0.0 {
+                t0
+            } else if a <= 0.0 {
+                t1
+            } else if g * (-delta) / a < 1e-12 || g == 0.0 {
+                -delta / a
+            } else {
+                (-g * delta / a).ln_1p() / g
+            };
+            return rho(t_star.clamp(t0, t1));
+        }
+        let h = (t1 - t0) / ESCAPE_PIECES as f64;
+        (0..ESCAPE_PIECES)
+            .map(|n| {
+                let (s0, s1) = (t0 + n as f64 * h, t0 + (n + 1) as f64 * h);
+                let mut l = self.d0;
+                for (side, sign) in [(0, 1.0), (1, -1.0)] {
+                    let g = self.viscosity[side];
+                    let x = sign * self.along[side];
+                    let (a0, b0) = coefficients(g, s0);
+                    let (a1, _) = coefficients(g, s1);
+                    l += (a0 * x).min(a1 * x);
+                    l += 0.5 * b0 * self.push[side];
+                }
+                l
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether the reference escape keeps the pair `s` apart over every one of the
+    /// `horizon` intervals (`L_k >= s`, `k < horizon`).
+    fn keeps_separation(&self, horizon: usize) -> bool {
+        (0..horizon).all(|k| self.lower(k) >= self.separation)
     }
 }
 
@@ -415,7 +472,7 @@ pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
     let (xi, xj) = (&starts[i].mean, &starts[j].mean);
     let rel = DroneModel::<S, D>::position(xi) - DroneModel::<S, D>::position(xj);
     let d0 = rel.norm();
-    if d0 >= sep {
+    if d0 >= sep && !(problem.relax_converging && recovery == SeparationRecovery::DriveApart) {
         return PairBound::Constant(sep);
     }
     match recovery {
@@ -428,7 +485,7 @@ pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
                 SVector::<f64, D>::from_fn(|r, _| if r == 0 { 1.0 } else { 0.0 })
             };
             let (mi, mj) = (problem.model(i), problem.model(j));
-            PairBound::Recovering(Escape {
+            let escape = Escape {
                 separation: sep,
                 d0,
                 along: [
@@ -441,13 +498,21 @@ pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
                     mj.speed_limit().command_bound(),
                 ],
                 interval: mi.interval(),
-            })
+            };
+            // A pair at least `s` apart ([`Problem::with_converging_pairs_relaxed`]):
+            // held to `s` unless even the reference escape cannot keep it `s` apart.
+            if d0 >= sep && escape.keeps_separation(problem.horizon()) {
+                PairBound::Constant(sep)
+            } else {
+                PairBound::Recovering(escape)
+            }
         }
     }
 }
 
 /// The seed's last resort for a receding-horizon re-plan with a pair closer than the
-/// separation ([`SeparationRecovery::DriveApart`]): every drone of such a pair pushed at
+/// separation, or closing too fast to be held to it
+/// ([`SeparationRecovery::DriveApart`]): every drone of such a pair pushed at
 /// its full command bound `g Vmax`, over the whole horizon, straight away from the other
 /// drones it is too close to (the sum of the unit vectors from them); every other drone
 /// coasts (command zero). `None` when no pair is too close or the rule is another.
@@ -458,11 +523,98 @@ pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
 pub(crate) fn escape_commands<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
     problem: &Problem<'_, U, S, D>,
 ) -> Result<Option<Vec<Command<D>>>> {
-    let (Some(sep), Some(SeparationRecovery::DriveApart)) =
+    let (Some(_), Some(SeparationRecovery::DriveApart)) =
         (problem.separation, problem.relaxed_separation)
     else {
         return Ok(None);
     };
+    let nd = problem.drones();
+    // The pairs held to a recovering bound: closer than `s`, or (with
+    // [`Problem::with_converging_pairs_relaxed`]) closing too fast to be held to it.
+    let mut apart = vec![false; nd * nd];
+    let mut any = false;
+    for i in 0..nd {
+        for j in i + 1..nd {
+            if matches!(required(problem, i, j), PairBound::Recovering(_)) {
+                (apart[i * nd + j], apart[j * nd + i], any) = (true, true, true);
+            }
+        }
+    }
+    if !any {
+        return Ok(None);
+    }
+    pushed_apart(problem, &apart).map(Some)
+}
+
+/// The seed's very last resort, after [`escape_commands`] and coasting both failed
+/// (a pair held to `s` that the drones' present velocities bring closer over the
+/// horizon, next to the pairs [`escape_commands`] pushes apart): starting from the
+/// pairs [`escape_commands`] pushes apart (none if it has none), every pair whose
+/// bound the commands break is added to them and the commands recomputed, until they
+/// keep every bound or no pair is left to add. `None` when no pair is ever added
+/// (nothing to push: the plan's conflict is not between drones) or the rule is another.
+///
+/// A pair held to `s` whose reference escape keeps it `s` apart is kept apart by its
+/// own escape when it is the only pair of either drone, as in [`escape_commands`].
+pub(crate) fn escape_widened<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+) -> Result<Option<Vec<Command<D>>>> {
+    let (Some(_), Some(SeparationRecovery::DriveApart)) =
+        (problem.separation, problem.relaxed_separation)
+    else {
+        return Ok(None);
+    };
+    let (t, nd) = (problem.horizon(), problem.drones());
+    let mut apart = vec![false; nd * nd];
+    for i in 0..nd {
+        for j in i + 1..nd {
+            if matches!(required(problem, i, j), PairBound::Recovering(_)) {
+                (apart[i * nd + j], apart[j * nd + i]) = (true, true);
+            }
+        }
+    }
+    let mut commands = pushed_apart(problem, &apart)?;
+    let mut added_any = false;
+    // At most one pass per pair.
+    for _ in 0..nd * nd {
+        let states = mean_states(problem, &commands)?;
+        let mut added = false;
+        for i in 0..nd {
+            for j in i + 1..nd {
+                if apart[i * nd + j] {
+                    continue;
+                }
+                let a = (
+                    problem.model(i),
+                    &states[i * (t + 1)..(i + 1) * (t + 1)],
+                    &commands[i * t..(i + 1) * t],
+                );
+                let b = (
+                    problem.model(j),
+                    &states[j * (t + 1)..(j + 1) * (t + 1)],
+                    &commands[j * t..(j + 1) * t],
+                );
+                if pair_clear(a, b, 0, required(problem, i, j)).is_some() {
+                    (apart[i * nd + j], apart[j * nd + i], added) = (true, true, true);
+                }
+            }
+        }
+        if !added {
+            break;
+        }
+        added_any = true;
+        commands = pushed_apart(problem, &apart)?;
+    }
+    Ok(added_any.then_some(commands))
+}
+
+/// Every drone in a pair of `apart` (`apart[i nd + j]`, symmetric) pushed at its full
+/// command bound `g Vmax`, over the whole horizon, straight away from the drones it is
+/// paired with (the sum of the unit vectors from them); every other drone coasts.
+fn pushed_apart<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+    apart: &[bool],
+) -> Result<Vec<Command<D>>> {
     let (t, nd) = (problem.horizon(), problem.drones());
     let pos: Vec<SVector<f64, D>> = problem
         .starts()
@@ -470,25 +622,21 @@ pub(crate) fn escape_commands<U: Utility<D> + ?Sized, const S: usize, const D: u
         .map(|g| DroneModel::<S, D>::position(&g.mean))
         .collect();
     let mut commands = vec![Command::<D>::zero(); nd * t];
-    let mut any = false;
     for i in 0..nd {
         let mut away = SVector::<f64, D>::zeros();
-        for j in (0..nd).filter(|&j| j != i) {
+        for j in (0..nd).filter(|&j| j != i && apart[i * nd + j]) {
             let rel = pos[i] - pos[j];
             let d = rel.norm();
-            if d < sep {
-                any = true;
-                away += if d > 0.0 {
-                    rel / d
-                } else {
-                    // Coincident: the lower index escapes along +x, the other along -x.
-                    SVector::<f64, D>::from_fn(|r, _| match (r, i < j) {
-                        (0, true) => 1.0,
-                        (0, false) => -1.0,
-                        _ => 0.0,
-                    })
-                };
-            }
+            away += if d > 0.0 {
+                rel / d
+            } else {
+                // Coincident: the lower index escapes along +x, the other along -x.
+                SVector::<f64, D>::from_fn(|r, _| match (r, i < j) {
+                    (0, true) => 1.0,
+                    (0, false) => -1.0,
+                    _ => 0.0,
+                })
+            };
         }
         let norm = away.norm();
         if norm == 0.0 {
@@ -503,7 +651,7 @@ pub(crate) fn escape_commands<U: Utility<D> + ?Sized, const S: usize, const D: u
         // Under the exact limit a drone estimated above Vmax may need a smaller command.
         model.make_admissible(&problem.starts()[i].mean, row)?;
     }
-    Ok(any.then_some(commands))
+    Ok(commands)
 }
 
 /// Whether drone `a` on `(states_a, commands_a)` and drone `b` on theirs clear each

@@ -796,8 +796,11 @@ fn a_pair_pushed_inside_the_separation_is_driven_apart_within_the_derived_replan
     let sep = 12.0;
     // (Vmax, metres south of the target, fix push in metres, whether the old rule must
     // fail): near the target the fast pair is separated by the seed's stations within a
-    // re-plan under either rule, so only the slow pair discriminates.
-    for (vmax, south, push, control_fails) in [(30.0, 60.0, 5.0, false), (5.0, 60.0, 5.0, true)] {
+    // re-plan under either rule, so only the slow pair discriminates. The fast pair's
+    // fixes are pushed 10 m (5 m since 2026-12-18: the exact minimum of the escape's
+    // distance holds a pair inside `s` closer to where it is, and 5 m pushes no longer
+    // bring it 1.5 m inside).
+    for (vmax, south, push, control_fails) in [(30.0, 60.0, 10.0, false), (5.0, 60.0, 5.0, true)] {
         let r = recovery_run(vmax, south, DriveApart, push);
         eprintln!("Vmax {vmax}, drive apart: {r:.3?}");
         assert!(r.holds(sep), "Vmax {vmax}: {r:?}");
@@ -840,4 +843,155 @@ fn drive_apart_bound(xi: &Vector4<f64>, xj: &Vector4<f64>, s: f64, t: usize) -> 
         .fold(s, f64::min)
         .max(0.0)
         - 1e-6 * (1.0 + d0)
+}
+
+/// `min(s, min ρ)` over each of the `t` intervals, less the rule's slack: the bound
+/// `SeparationRecovery::DriveApart` holds a pair to, with `ρ(t)` its reference escape's
+/// distance along the pair's axis (`planner::separation`'s docs: both drones pushed
+/// apart at half the command bound `a = g Vmax`) sampled at 2 000 instants per interval
+/// for the tests' drone (`g = 1`, `Vmax = 30`, `D = 1`), not minimised in closed form.
+fn drive_apart_bounds(xi: &Vector4<f64>, xj: &Vector4<f64>, s: f64, t: usize) -> Vec<f64> {
+    let (g, a, dt) = (1.0_f64, 30.0_f64, 1.0_f64);
+    let rel = PlanarDrone::position(xi) - PlanarDrone::position(xj);
+    let d0 = rel.norm();
+    let e = rel / d0;
+    let (ui, uj) = (
+        PlanarDrone::velocity(xi).dot(&e),
+        PlanarDrone::velocity(xj).dot(&e),
+    );
+    let alpha = |t: f64| (1.0 - (-g * t).exp()) / g;
+    let beta = |t: f64| (t - alpha(t)) / g;
+    let rho = |t: f64| d0 + alpha(t) * (ui - uj) + beta(t) * a;
+    let n = 2000;
+    (0..t)
+        .map(|k| {
+            let least = (0..=n)
+                .map(|m| rho((k as f64 + m as f64 / n as f64) * dt))
+                .fold(f64::INFINITY, f64::min);
+            (least.min(s) - 1e-6 * (1.0 + d0)).max(0.0)
+        })
+        .collect()
+}
+
+/// The least distance of drones `i` and `j` over each interval of a plan by the dense
+/// oracle (`m` sub-steps per interval, both ends included).
+fn dense_per_interval(
+    model: &PlanarDrone,
+    starts: &[Vector4<f64>],
+    commands: &[Command<2>],
+    (i, j): (usize, usize),
+    t: usize,
+    m: usize,
+) -> Vec<f64> {
+    let a = dense_path(model, &starts[i], &commands[i * t..(i + 1) * t], m);
+    let b = dense_path(model, &starts[j], &commands[j * t..(j + 1) * t], m);
+    (0..t)
+        .map(|k| {
+            (k * m..=(k + 1) * m)
+                .map(|n| (a[n] - b[n]).norm())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect()
+}
+
+/// Issue 15, the closed loop's `NoSeparatedPlan`: execution noise can leave two drones
+/// just outside the separation on a course that no command separates in time (here
+/// 13 m apart, `s` = 12 m, closing at 16 m/s: even both pushed apart at the full command
+/// bound they pass within 11.3 m). Held to `s`, as every pair at least `s` apart was,
+/// no plan exists: the re-plan stopped the mission (the negative control below is that
+/// problem, and it still fails). With `Problem::with_converging_pairs_relaxed` (what
+/// the receding horizon re-plans with after such a failure) the pair is held to the
+/// recovering bound `min(s, L_k)` of `SeparationRecovery::DriveApart`, recomputed here
+/// from its derivation per interval, and the dense oracle (400 sub-steps per interval,
+/// an independent discretisation) shows every interval of the plan keeps it; a third
+/// drone 13 m from the first but at rest, and a pair that is not closing, stay held to
+/// `s` (relaxing every pair would pass the first check and fail this one).
+#[test]
+fn a_pair_closing_just_outside_the_separation_is_relaxed_only_as_far_as_needed() {
+    let model = drone();
+    let utility = ClosestDrone::new(Kernel::gaussian(20.0).unwrap());
+    let (s, t) = (12.0, 5);
+    let starts = vec![
+        // Drones 0 and 1 head at each other at 8 m/s each.
+        Gaussian::new(Vector4::new(0.0, -60.0, 8.0, 0.0), Matrix4::identity()).unwrap(),
+        Gaussian::new(Vector4::new(13.0, -60.0, -8.0, 0.0), Matrix4::identity()).unwrap(),
+        // Drone 2, 13 m south of drone 0, at rest.
+        Gaussian::new(Vector4::new(0.0, -73.0, 0.0, 0.0), Matrix4::identity()).unwrap(),
+    ];
+    let means: Vec<_> = starts.iter().map(|g| g.mean).collect();
+    let fc = forecast(t);
+    let problem = || {
+        Problem::new(std::slice::from_ref(&model), &starts, &fc, t, &utility)
+            .unwrap()
+            .with_evaluation(evaluation(100))
+            .unwrap()
+            .with_separation_recovering(s)
+            .unwrap()
+    };
+    // The physics: the dense least distance of the pair under the strongest escape
+    // (both pushed straight apart at g Vmax over the first interval) is under s.
+    let push = |x: f64| model.clamped_command(Vector2::new(x, 0.0)).unwrap();
+    let mut escape = vec![Command::zero(); 3 * t];
+    escape[..t].fill(push(-30.0));
+    escape[t..2 * t].fill(push(30.0));
+    let least = dense_per_interval(&model, &means, &escape, (0, 1), t, DENSE)[0];
+    assert!(least < s - 0.5, "the full escape keeps {least} m");
+
+    // Negative control: held to s, no plan (the mission stopped here).
+    match SeedAndClimb::default().plan(&problem(), &mut ChaCha8Rng::seed_from_u64(4)) {
+        Err(Error::NoSeparatedPlan { first, second, .. }) => assert_eq!((first, second), (0, 1)),
+        other => panic!("the strict problem planned: {other:?}"),
+    }
+
+    let relaxed = problem().with_converging_pairs_relaxed();
+    let plan = SeedAndClimb::default()
+        .plan(&relaxed, &mut ChaCha8Rng::seed_from_u64(4))
+        .unwrap();
+    let c = plan.all_commands();
+    let bounds = drive_apart_bounds(&means[0], &means[1], s, t);
+    let dense = dense_per_interval(&model, &means, c, (0, 1), t, DENSE);
+    eprintln!("closing pair: bound {bounds:.2?}, planned {dense:.2?}");
+    for k in 0..t {
+        // The sampled minimum is above the exact one by O(h²): 1e-3 m.
+        assert!(
+            dense[k] >= bounds[k] - 1e-3,
+            "interval {k}: {dense:?} < {bounds:?}"
+        );
+    }
+    // Relaxed over the first interval only as far as the rule's bound (9.8 m: the
+    // escape's least distance, not the 6.9 m of bounding the interval as one piece),
+    // and held to s where the escape reaches it.
+    assert!(
+        bounds[0] > 9.5 && bounds[0] < s && bounds[t - 1] > s - 1e-3,
+        "{bounds:?}"
+    );
+    // The pairs that are not closing are held to s at every instant.
+    for pair in [(0, 2), (1, 2)] {
+        let d = dense_per_interval(&model, &means, c, pair, t, DENSE);
+        let least = d.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(least >= s, "pair {pair:?}: {d:?}");
+    }
+    // The relaxation leaves a pair that is not closing at s: the same three drones with
+    // drones 0 and 1 at rest plan exactly as the strict problem.
+    let mut still = starts.clone();
+    for g in &mut still {
+        g.mean[2] = 0.0;
+        g.mean[3] = 0.0;
+    }
+    let strict = Problem::new(std::slice::from_ref(&model), &still, &fc, t, &utility)
+        .unwrap()
+        .with_evaluation(evaluation(100))
+        .unwrap()
+        .with_separation_recovering(s)
+        .unwrap();
+    let a = SeedAndClimb::default()
+        .plan(&strict, &mut ChaCha8Rng::seed_from_u64(4))
+        .unwrap();
+    let b = SeedAndClimb::default()
+        .plan(
+            &strict.with_converging_pairs_relaxed(),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        )
+        .unwrap();
+    assert_eq!(a.all_commands(), b.all_commands());
 }
