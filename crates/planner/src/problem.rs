@@ -477,10 +477,12 @@ impl<'a, U: Utility<D> + ?Sized, const S: usize, const D: usize> Problem<'a, U, 
     /// its present velocities can force) and driven apart by the seed's last resort.
     ///
     /// The receding horizon re-plans with this only when no plan holds those pairs to
-    /// `s` (`crate::Error::NoSeparatedPlan`): execution noise can leave two drones just
-    /// outside the separation on a converging course no command can stop in time
-    /// ([`crate::Decision::converging_relaxed`]). No effect without a separation or with
-    /// another rule.
+    /// `s` (`crate::Error::NoSeparatedPlan`) and this changes some pair's bound:
+    /// execution noise can leave two drones just outside the separation on a converging
+    /// course ([`crate::Decision::converging_relaxed`]). The reference escape pushes at
+    /// half the command bound, so a pair it cannot keep `s` apart may still be kept so
+    /// by stronger commands; the bound only allows less. No effect without a separation
+    /// or with another rule.
     #[must_use]
     pub fn with_converging_pairs_relaxed(mut self) -> Self {
         self.relax_converging = true;

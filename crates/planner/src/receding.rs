@@ -755,10 +755,15 @@ where
             // Execution noise can leave a pair just outside the separation on a course no
             // command separates in time: plan again with such pairs driven apart (the
             // same rule as for a pair inside it), and say so in the decision.
-            Err(Error::NoSeparatedPlan { .. })
+            Err(e @ Error::NoSeparatedPlan { .. })
                 if !first && self.settings.recovery == SeparationRecovery::DriveApart =>
             {
                 let problem = problem.with_converging_pairs_relaxed();
+                // Only when some pair's bound changes: otherwise the same problem again
+                // (on new scenarios) could hide the failure and report a relaxation.
+                if !crate::separation::relaxes_any(&problem) {
+                    return Err(e);
+                }
                 Ok((self.planner.plan(&problem, rng)?, recovered, true))
             }
             other => Ok((other?, recovered, false)),

@@ -405,7 +405,7 @@ impl Escape {
     ///
     /// (Before 2026-12-18 every interval was bounded as one piece, which at `k = 0`
     /// credits the escape with no push at all: for two drones 13 m apart closing at
-    /// 16 m/s the bound of the first interval was 6.9 m where the escape keeps 9.8 m.)
+    /// 16 m/s the bound of the first interval was 2.9 m where the escape keeps 9.8 m.)
     fn lower(&self, k: usize) -> f64 {
         let (t0, t1) = (k as f64 * self.interval, (k + 1) as f64 * self.interval);
         let [gi, gj] = self.viscosity;
@@ -508,6 +508,25 @@ pub(crate) fn required<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
             }
         }
     }
+}
+
+/// Whether [`Problem::with_converging_pairs_relaxed`] changes the bound of any pair of
+/// `relaxed` (a problem with it set): some pair at least the separation apart is held to
+/// a recovering bound. The receding horizon re-plans a failed re-plan relaxed only then.
+pub(crate) fn relaxes_any<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    relaxed: &Problem<'_, U, S, D>,
+) -> bool {
+    let Some(sep) = relaxed.separation else {
+        return false;
+    };
+    let nd = relaxed.drones();
+    let pos = |i: usize| DroneModel::<S, D>::position(&relaxed.starts()[i].mean);
+    (0..nd).any(|i| {
+        (i + 1..nd).any(|j| {
+            (pos(i) - pos(j)).norm() >= sep
+                && matches!(required(relaxed, i, j), PairBound::Recovering(_))
+        })
+    })
 }
 
 /// The seed's last resort for a receding-horizon re-plan with a pair closer than the
@@ -1172,5 +1191,213 @@ mod tests {
         assert!(!at(0.511, 0.5).binds());
         // Far apart: the label is off (the figure's control).
         assert!(!at(80.0, 20.0).binds());
+    }
+}
+
+#[cfg(test)]
+mod escape_tests {
+    //! The reference escape's bound `L_k` against a dense minimum of its distance `ρ`,
+    //! the widened escape and the relaxation test, each with a negative control.
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::{
+        Escape, PairBound, escape_commands, escape_widened, mean_states, plan_conflict,
+        relaxes_any, required,
+    };
+    use crate::Problem;
+    use nalgebra::{Matrix4, Vector4};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use swarm_dyn::{Command, DroneParams, PlanarDrone};
+    use track_core::{ContinuousModel, Gaussian, KalmanFilter, PaperModel};
+    use utility::{ClosestDrone, Kernel};
+
+    /// `(α(t), β(t))` of viscosity `g` written out independently of `coefficients`:
+    /// the closed forms, or their series below `g t = 1e-3`.
+    fn alpha_beta(g: f64, t: f64) -> (f64, f64) {
+        if g * t < 1e-3 {
+            (
+                t - g * t * t / 2.0 + g * g * t * t * t / 6.0,
+                t * t / 2.0 - g * t * t * t / 6.0 + g * g * t.powi(4) / 24.0,
+            )
+        } else {
+            let a = (1.0 - (-g * t).exp()) / g;
+            (a, (t - a) / g)
+        }
+    }
+
+    /// The least of `ρ` over interval `k`, sampled at 20 001 instants.
+    fn dense_min(e: &Escape, k: usize) -> f64 {
+        let n = 20_000;
+        (0..=n)
+            .map(|m| {
+                let t = (k as f64 + m as f64 / n as f64) * e.interval;
+                let (ai, bi) = alpha_beta(e.viscosity[0], t);
+                let (aj, bj) = alpha_beta(e.viscosity[1], t);
+                e.d0 + ai * e.along[0] - aj * e.along[1] + 0.5 * (bi * e.push[0] + bj * e.push[1])
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The bound before 2026-12-18: the interval as one piece (the negative control).
+    fn one_piece(e: &Escape, k: usize) -> f64 {
+        let (t0, t1) = (k as f64 * e.interval, (k + 1) as f64 * e.interval);
+        let mut l = e.d0;
+        for (side, sign) in [(0, 1.0), (1, -1.0)] {
+            let (a0, b0) = alpha_beta(e.viscosity[side], t0);
+            let (a1, _) = alpha_beta(e.viscosity[side], t1);
+            let x = sign * e.along[side];
+            l += (a0 * x).min(a1 * x) + 0.5 * b0 * e.push[side];
+        }
+        l
+    }
+
+    /// `L_k` is a lower bound of `min ρ` over interval `k` (never above the dense
+    /// minimum, which is itself above the exact one), and with one viscosity it is that
+    /// minimum (within 1e-6 m of the dense one: the sampling's own error is below
+    /// `max ρ'' h² / 8 < 1e-7` m); with two, within the 16 pieces' bound
+    /// `h (|x_i| + |x_j| + t_1 (a_i + a_j) / 2)`, `h` a piece. 4 000 random pairs:
+    /// viscosities 0, 1e-7, 0.05, 0.5, 1, 3 (equal and unequal), velocities along the
+    /// pair's axis in (-30, 30) m/s, command bounds (0, 60), 0.5-40 m apart, intervals 1
+    /// and 0.5 s, `k` 0-5. Negative control: the one-piece bound misses the minimum by
+    /// more than 0.5 m in over a quarter of the closing one-viscosity cases, so the
+    /// exactness check would catch it.
+    #[test]
+    fn the_escape_bound_is_the_dense_minimum_of_its_distance() {
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let gs = [0.0, 1e-7, 0.05, 0.5, 1.0, 3.0];
+        let (mut exact, mut closing, mut loose) = (0, 0, 0);
+        for case in 0..4000 {
+            let gi = gs[rng.random_range(0..gs.len())];
+            let gj = if case % 2 == 0 {
+                gi
+            } else {
+                gs[rng.random_range(0..gs.len())]
+            };
+            let e = Escape {
+                separation: f64::INFINITY,
+                d0: rng.random_range(0.5..40.0),
+                along: [rng.random_range(-30.0..30.0), rng.random_range(-30.0..30.0)],
+                viscosity: [gi, gj],
+                push: [rng.random_range(0.0..60.0), rng.random_range(0.0..60.0)],
+                interval: if case % 3 == 0 { 0.5 } else { 1.0 },
+            };
+            let k = rng.random_range(0..6);
+            let (lower, dense) = (e.lower(k), dense_min(&e, k));
+            assert!(
+                lower <= dense + 1e-9,
+                "case {case}: {lower} > {dense}, {e:?} k {k}"
+            );
+            if gi == gj {
+                exact += 1;
+                assert!(
+                    lower >= dense - 1e-6,
+                    "case {case}: {lower} < {dense}, {e:?} k {k}"
+                );
+                if e.along[0] < e.along[1] {
+                    closing += 1;
+                    if one_piece(&e, k) < dense - 0.5 {
+                        loose += 1;
+                    }
+                }
+            } else {
+                let h = e.interval / super::ESCAPE_PIECES as f64;
+                let t1 = (k + 1) as f64 * e.interval;
+                let gap =
+                    h * (e.along[0].abs() + e.along[1].abs() + t1 * 0.5 * (e.push[0] + e.push[1]));
+                assert!(
+                    lower >= dense - gap - 1e-9,
+                    "case {case}: {lower} vs {dense} gap {gap}"
+                );
+            }
+        }
+        assert!(exact > 1500 && closing > 500, "{exact} {closing}");
+        assert!(
+            4 * loose > closing,
+            "negative control: {loose} of {closing}"
+        );
+    }
+
+    /// Two drones of the paper-like fast model (`g = 1`, `Vmax = 30`, `D = 1`) at
+    /// `(x, -60)` with velocity `(v, 0)`, and a target at the origin.
+    struct Pair {
+        models: [PlanarDrone; 1],
+        starts: Vec<Gaussian<f64, 4>>,
+        forecast: track_core::Forecast<f64, 4>,
+        utility: ClosestDrone,
+    }
+
+    fn pair(drones: &[(f64, f64)]) -> Pair {
+        let model =
+            PaperModel::position_radar(&ContinuousModel::viscous(0.05, 0.5).unwrap(), 1.0, 15.0)
+                .unwrap();
+        let now =
+            Gaussian::new(Vector4::new(0.0, 0.0, 4.0, 0.0), Matrix4::identity() * 4.0).unwrap();
+        let forecast = KalmanFilter::new(&model).forecast(&now, 5).unwrap();
+        let drone = PlanarDrone::new(DroneParams {
+            interval: 1.0,
+            viscosity: 1.0,
+            vmax: 30.0,
+            accel_psd: 0.2,
+            fix_std: 2.0,
+        })
+        .unwrap();
+        let starts = drones
+            .iter()
+            .map(|&(x, v)| {
+                Gaussian::new(Vector4::new(x, -60.0, v, 0.0), Matrix4::identity()).unwrap()
+            })
+            .collect();
+        Pair {
+            models: [drone],
+            starts,
+            forecast,
+            utility: ClosestDrone::new(Kernel::gaussian(20.0).unwrap()),
+        }
+    }
+
+    fn problem(p: &Pair) -> Problem<'_, ClosestDrone, 4, 2> {
+        Problem::new(&p.models, &p.starts, &p.forecast, 5, &p.utility)
+            .unwrap()
+            .with_separation_recovering(12.0)
+            .unwrap()
+    }
+
+    /// Two drones 13 m apart closing at 8 m/s (separation 12 m): the reference escape
+    /// keeps them 12.1 m apart, so they are held to `s` and the narrow escape (pairs on
+    /// a recovering bound only) has nothing to push; coasting brings them within 6 m
+    /// (the controls: both fallbacks before the widened escape fail); the widened escape
+    /// keeps every bound by the certified whole-plan check.
+    #[test]
+    fn the_widened_escape_separates_a_pair_held_to_s_that_coasting_does_not() {
+        let p = pair(&[(0.0, 4.0), (13.0, -4.0)]);
+        let problem = problem(&p);
+        assert!(matches!(required(&problem, 0, 1), PairBound::Constant(s) if s == 12.0));
+        assert!(escape_commands(&problem).unwrap().is_none());
+        let coast = vec![Command::<2>::zero(); 10];
+        let states = mean_states(&problem, &coast).unwrap();
+        assert!(plan_conflict(&problem, &states, &coast).is_some());
+        let widened = escape_widened(&problem).unwrap().expect("a pair to push");
+        let states = mean_states(&problem, &widened).unwrap();
+        assert_eq!(plan_conflict(&problem, &states, &widened), None);
+        // Pushed apart along the pair's axis, at the full bound.
+        assert!(widened[0].value()[0] < -29.9 && widened[5].value()[0] > 29.9);
+    }
+
+    /// The relaxation changes a bound only for a pair at least `s` apart closing too
+    /// fast for the reference escape: 13 m apart closing at 16 m/s yes; at rest, or
+    /// closing at 8 m/s (the escape keeps 12.1 m), no; the strict problem never.
+    #[test]
+    fn the_relaxation_changes_a_bound_only_for_a_pair_closing_too_fast() {
+        let fast = pair(&[(0.0, 8.0), (13.0, -8.0)]);
+        assert!(relaxes_any(&problem(&fast).with_converging_pairs_relaxed()));
+        assert!(!relaxes_any(&problem(&fast)));
+        for slow in [[(0.0, 0.0), (13.0, 0.0)], [(0.0, 4.0), (13.0, -4.0)]] {
+            let p = pair(&slow);
+            assert!(
+                !relaxes_any(&problem(&p).with_converging_pairs_relaxed()),
+                "{slow:?}"
+            );
+        }
     }
 }

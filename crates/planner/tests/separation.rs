@@ -797,7 +797,7 @@ fn a_pair_pushed_inside_the_separation_is_driven_apart_within_the_derived_replan
     // (Vmax, metres south of the target, fix push in metres, whether the old rule must
     // fail): near the target the fast pair is separated by the seed's stations within a
     // re-plan under either rule, so only the slow pair discriminates. The fast pair's
-    // fixes are pushed 10 m (5 m since 2026-12-18: the exact minimum of the escape's
+    // fixes are pushed 10 m (5 m before 2026-12-18: the exact minimum of the escape's
     // distance holds a pair inside `s` closer to where it is, and 5 m pushes no longer
     // bring it 1.5 m inside).
     for (vmax, south, push, control_fails) in [(30.0, 60.0, 10.0, false), (5.0, 60.0, 5.0, true)] {
@@ -897,7 +897,7 @@ fn dense_per_interval(
 /// Issue 15, the closed loop's `NoSeparatedPlan`: execution noise can leave two drones
 /// just outside the separation on a course that no command separates in time (here
 /// 13 m apart, `s` = 12 m, closing at 16 m/s: even both pushed apart at the full command
-/// bound they pass within 11.3 m). Held to `s`, as every pair at least `s` apart was,
+/// bound they pass within 11.2 m). Held to `s`, as every pair at least `s` apart was,
 /// no plan exists: the re-plan stopped the mission (the negative control below is that
 /// problem, and it still fails). With `Problem::with_converging_pairs_relaxed` (what
 /// the receding horizon re-plans with after such a failure) the pair is held to the
@@ -959,7 +959,7 @@ fn a_pair_closing_just_outside_the_separation_is_relaxed_only_as_far_as_needed()
         );
     }
     // Relaxed over the first interval only as far as the rule's bound (9.8 m: the
-    // escape's least distance, not the 6.9 m of bounding the interval as one piece),
+    // escape's least distance, not the 2.9 m of bounding the interval as one piece),
     // and held to s where the escape reaches it.
     assert!(
         bounds[0] > 9.5 && bounds[0] < s && bounds[t - 1] > s - 1e-3,
