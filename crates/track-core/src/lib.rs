@@ -98,7 +98,9 @@ pub use nonlinear::{
     Iterations, Linearisation, NonlinearFilter, SigmaPoints, SigmaWeights, filter_nonlinear_steps,
     sigma_points_of, smooth_nonlinear_steps,
 };
-pub use observation::{Observation, RangeBearing, simulate_observed, wrap_angle};
+pub use observation::{
+    Observation, PSEUDO_FIX_CONDITION, PositionFix, RangeBearing, simulate_observed, wrap_angle,
+};
 pub use simulate::{Simulation, simulate};
 pub use smoother::{Smoothed, smooth_steps};
 pub use square_root::{

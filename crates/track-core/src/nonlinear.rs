@@ -13,7 +13,7 @@ use crate::smoother::{Smoothed, smooth_steps};
 use crate::{Error, Fix, Forecast, Gaussian, Result, Update};
 
 /// `ln(2π)`.
-const LN_2PI: f64 = 1.837_877_066_409_345_5;
+pub(crate) const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
 /// The scaled sigma points of Wan and van der Merwe (2000): `alpha` spreads them,
 /// `beta` weights the centre in the covariance (2 is optimal for a Gaussian), `kappa` is
@@ -747,6 +747,19 @@ fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>, cons
     let leading = observation.leading_states();
     match method {
         Method::Extended => {
+            // A full fix of an observation that recasts it as a fix of the positions
+            // (issue 17, task R: the linear structured update with `ν'`, `R'`).
+            if leading == M
+                && M < S
+                && fix.is_full()
+                && let Some(pf) = observation
+                    .position_fix(&prior.mean, fix.value())
+                    .map_err(|e| at_step(step, e))?
+            {
+                return crate::hot::nonlinear::extended_position_fix::<T, S, M, SCORE>(
+                    prior, &pf, r, step,
+                );
+            }
             // One call for both (issue 17: `RangeBearing` shares the offset and range).
             let (y_hat, h) = observation
                 .measure_with_jacobian(&prior.mean)
@@ -976,14 +989,14 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
     let nis = chol.mahalanobis(&innovation);
-    // Both updates form `cov` exactly symmetric (upper triangle mirrored).
+    let state = Gaussian { mean, cov };
     let (log_likelihood, finite) = if SCORE {
         let ll = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
-        (ll, (ll + mean.sum() + cov.sum()).is_finite())
+        (ll, (ll + finite_sum(&state)).is_finite())
     } else {
         (
             T::zero(),
-            (nis + chol.diagonal_sum() + mean.sum() + cov.sum()).is_finite(),
+            (nis + chol.diagonal_sum() + finite_sum(&state)).is_finite(),
         )
     };
     if !finite {
@@ -1001,11 +1014,26 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
         }
     }
     Ok(Update {
-        posterior: Gaussian { mean, cov },
+        posterior: state,
         innovation,
         innovation_cov: s,
         nis,
         log_likelihood,
         observed,
     })
+}
+
+/// The sum of the mean and the covariance's upper triangle, for [`finish`]'s overflow
+/// check: finite exactly when every entry is (unless the sum itself passes 1e307). The
+/// updates form the covariance exactly symmetric (upper triangle mirrored), so its lower
+/// triangle repeats the upper one: 10 entries of a 4x4 covariance, not 16 (issue 17).
+#[inline(always)]
+pub(crate) fn finite_sum<T: Real, const S: usize>(g: &Gaussian<T, S>) -> T {
+    let mut sum = g.mean.sum();
+    for j in 0..S {
+        for i in 0..=j {
+            sum += g.cov[(i, j)];
+        }
+    }
+    sum
 }

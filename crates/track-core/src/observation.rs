@@ -120,6 +120,36 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
         Ok((y0, mean))
     }
 
+    /// The EKF's linearisation at `x` for the fix `y` recast as a fix of the positions
+    /// (issue 17): `Some` only for an observation that measures as many components as it
+    /// reads leading states (`M = k`, [`Observation::leading_states`]) with an
+    /// invertible leading Jacobian block `J`; `None` by default (the EKF then takes its
+    /// general or structured update).
+    ///
+    /// # Math
+    ///
+    /// With `H = [J 0]` and `ν = y ⊖ h(x)`, the EKF's update with `(H, R, ν)` is exactly
+    /// the linear update with `C = [I 0]` of the pseudo-fix of the positions with
+    /// innovation `ν' = J⁻¹ ν` and noise `R' = J⁻¹ R J⁻ᵀ`: `S = J S' Jᵀ` with
+    /// `S' = P_pp + R'`, `K = K' J⁻¹`, `K H = K' [I 0]`, `K R Kᵀ = K' R' K'ᵀ`, the NIS
+    /// `νᵀ S⁻¹ ν = ν'ᵀ S'⁻¹ ν'`, and `ln det S = ln det S' + 2 ln |det J|`. An
+    /// implementation returns `ν` as [`Observation::residual`] of `y` and
+    /// [`Observation::measure`] of `x` would, `J` as [`Observation::jacobian`]'s leading
+    /// block, and `ν'`, `R'`, `|det J|` from them.
+    ///
+    /// # Errors
+    ///
+    /// As [`Observation::measure_with_jacobian`] (the same error where that fails).
+    #[inline]
+    fn position_fix(
+        &self,
+        x: &SVector<T, S>,
+        y: &SVector<T, M>,
+    ) -> Result<Option<PositionFix<T, M>>> {
+        let _ = (x, y);
+        Ok(None)
+    }
+
     /// The measurement noise covariance `R` (positive definite).
     fn noise_cov(&self) -> &SMatrix<T, M, M>;
 
@@ -199,6 +229,13 @@ macro_rules! forward_observation {
         fn leading_states(&self) -> usize {
             (**self).leading_states()
         }
+        fn position_fix(
+            &self,
+            x: &SVector<T, S>,
+            y: &SVector<T, M>,
+        ) -> Result<Option<PositionFix<T, M>>> {
+            (**self).position_fix(x, y)
+        }
         fn measure_and_mean_around(
             &self,
             center: &SVector<T, S>,
@@ -241,6 +278,22 @@ macro_rules! forward_observation {
 
 forward_observation!(&O, Box<O>);
 
+/// An EKF linearisation recast as a fix of the positions ([`Observation::position_fix`]):
+/// the update with it is the linear update with `C = [I 0]`, `ν'` and `R'`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionFix<T: Real, const M: usize> {
+    /// The innovation `ν = y ⊖ h(x)` in measurement space.
+    pub innovation: SVector<T, M>,
+    /// The leading block `J` of the Jacobian `H = [J 0]` at `x`.
+    pub jacobian: SMatrix<T, M, M>,
+    /// The innovation of the positions, `ν' = J⁻¹ ν`.
+    pub position_innovation: SVector<T, M>,
+    /// The noise covariance of the positions, `R' = J⁻¹ R J⁻ᵀ` (exactly symmetric).
+    pub position_noise_cov: SMatrix<T, M, M>,
+    /// `|det J|` (positive): `ln det S = ln det S' + 2 ln |det J|`.
+    pub abs_det_jacobian: T,
+}
+
 /// The paper's linear radar `y = C x + v`, `v ~ N(0, R)` (eq. 6): `h(x) = C x`, the
 /// Jacobian `C`, no angle components. The nonlinear filters on this observation reduce
 /// to the Kalman filter (tested in `tests/nonlinear_linear.rs`).
@@ -282,6 +335,12 @@ pub fn wrap_angle<T: Real>(x: T) -> T {
         w
     }
 }
+
+/// The largest ratio of the eigenvalues of the range-bearing radar's pseudo-fix noise
+/// `R' = J⁻¹ R J⁻ᵀ` (`σ_r²` and `r² σ_θ²`) at which [`RangeBearing`]'s
+/// [`Observation::position_fix`] recasts the EKF's update (within 1e-13 relative of the
+/// structured update, measured); beyond, it returns `None`.
+pub const PSEUDO_FIX_CONDITION: f64 = 100.0;
 
 /// A radar at a known position measuring range and bearing to the target:
 /// `h(x) = (r, θ)` with `r = √(dx² + dy²)`, `θ = atan2(dy, dx)`, `(dx, dy) = (p1 - x_r,
@@ -403,6 +462,17 @@ impl<T: Real> RangeBearing<T> {
     /// (`tests/range_bearing_fast.rs`).
     #[inline(always)]
     fn jacobian_at<const S: usize>(dx: T, dy: T, r2: T, r: T) -> SMatrix<T, 2, S> {
+        Self::jacobian_and_inverse_range(dx, dy, r2, r).0
+    }
+
+    /// [`RangeBearing::jacobian_at`] and the `1/r` it forms (`r · (1/r²)`).
+    #[inline(always)]
+    fn jacobian_and_inverse_range<const S: usize>(
+        dx: T,
+        dy: T,
+        r2: T,
+        r: T,
+    ) -> (SMatrix<T, 2, S>, T) {
         let inv_r2 = T::one() / r2;
         let inv_r = r * inv_r2;
         let mut h = SMatrix::<T, 2, S>::zeros();
@@ -410,7 +480,7 @@ impl<T: Real> RangeBearing<T> {
         h[(0, 1)] = dy * inv_r;
         h[(1, 0)] = -dy * inv_r2;
         h[(1, 1)] = dx * inv_r2;
-        h
+        (h, inv_r)
     }
 }
 
@@ -516,6 +586,65 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     #[inline]
     fn leading_states(&self) -> usize {
         2.min(S)
+    }
+
+    /// The pseudo-fix of the positions (issue 17): with `u = (dx, dy) / r`,
+    ///
+    /// ```text
+    /// J   = [[dx/r, dy/r], [-dy/r², dx/r²]],   J⁻¹ = [[dx/r, -dy], [dy/r, dx]],
+    /// ν'  = J⁻¹ ν = (u₁ ν_r - dy ν_θ,  u₂ ν_r + dx ν_θ)
+    /// R'  = σ_r² u uᵀ + σ_θ² (-dy, dx)(-dy, dx)ᵀ      (the rotation of diag(σ_r², r² σ_θ²))
+    /// |det J| = dx²/r³ + dy²/r³ = 1/r
+    /// ```
+    ///
+    /// no division beyond the Jacobian's one. `None` where `R'` is ill-conditioned: its
+    /// eigenvalues `σ_r²` and `r² σ_θ²` more than [`PSEUDO_FIX_CONDITION`] apart (the
+    /// posterior, NIS and term then lose `eps · κ`-sized digits against the structured
+    /// update: worst 2e-14, 8e-14, 1e-12, 1e-11 relative for `κ` up to 10, 10², 10³, 10⁴
+    /// over 20 000 random cases, `tests/range_bearing_pseudo.rs`). For the paper-like
+    /// radar (`σ_r = 5` m, `σ_θ = 0.02`) that is 25 m to 2.5 km. `ν` and `J` are those of
+    /// [`Observation::measure_with_jacobian`] and [`Observation::residual`] bit for bit
+    /// (the same expressions); the filters take it for a fix with both components
+    /// (`tests/range_bearing_pseudo.rs`).
+    #[inline]
+    fn position_fix(
+        &self,
+        x: &SVector<T, S>,
+        y: &SVector<T, 2>,
+    ) -> Result<Option<PositionFix<T, 2>>> {
+        let (dx, dy, r2) = self.offset(x)?;
+        let (vr, vt) = (self.noise_cov[(0, 0)], self.noise_cov[(1, 1)]);
+        // R''s eigenvalues σ_r² and r² σ_θ² more than PSEUDO_FIX_CONDITION apart: the
+        // rotation mixes them, and the pseudo-fix's S' loses digits the measurement
+        // space keeps (None: the filters take the structured update).
+        let across = vt * r2;
+        let limit: T = c(PSEUDO_FIX_CONDITION);
+        if !(vr <= limit * across && across <= limit * vr) {
+            return Ok(None);
+        }
+        let r = r2.sqrt();
+        let (h, inv_r) = Self::jacobian_and_inverse_range::<2>(dx, dy, r2, r);
+        let innovation =
+            SVector::<T, 2>::new(y[0] - r, wrap_angle(y[1] - wrap_angle(dy.atan2(dx))));
+        let (u1, u2) = (h[(0, 0)], h[(0, 1)]);
+        let position_innovation = SVector::<T, 2>::new(
+            u1 * innovation[0] - dy * innovation[1],
+            u2 * innovation[0] + dx * innovation[1],
+        );
+        let off = vr * (u1 * u2) - vt * (dx * dy);
+        let position_noise_cov = SMatrix::<T, 2, 2>::new(
+            vr * (u1 * u1) + vt * (dy * dy),
+            off,
+            off,
+            vr * (u2 * u2) + vt * (dx * dx),
+        );
+        Ok(Some(PositionFix {
+            innovation,
+            jacobian: h,
+            position_innovation,
+            position_noise_cov,
+            abs_det_jacobian: inv_r,
+        }))
     }
 
     fn noise_cov(&self) -> &SMatrix<T, 2, 2> {

@@ -283,11 +283,13 @@ proptest! {
 
 /// The measured worst difference over many fixed seeds, printed (`--nocapture`), and
 /// bounded as in the proptest; the EKF's structured products are the general ones with
-/// the zero terms left out, in the same order: bit for bit.
+/// the zero terms left out, in the same order: bit for bit (where the radar does not
+/// recast the fix as a position fix, task R).
 #[test]
 fn structured_nonlinear_worst_difference_is_a_few_ulps() {
     let mut worst = [0.0f64; 3];
     let mut ekf_bitwise = 0;
+    let mut recast = 0;
     let n = 2000;
     for seed in 0..n {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -301,7 +303,18 @@ fn structured_nonlinear_worst_difference_is_a_few_ulps() {
         let fa = NonlinearFilter::new(&c.model, &c.radar, Linearisation::Extended).unwrap();
         let plain = Plain(c.radar);
         let fb = NonlinearFilter::new(&c.model, &plain, Linearisation::Extended).unwrap();
-        if fa.step(&c.state, &c.fix).unwrap().posterior
+        // Task R: a full fix the radar recasts as a fix of the positions
+        // (`Observation::position_fix`) takes the linear update instead, equal to the
+        // general one to rounding (the proptest's bound; `tests/range_bearing_pseudo.rs`),
+        // not bit for bit: those are counted apart.
+        let pred = fb.predict(&c.state);
+        if c.fix.is_full()
+            && Observation::<f64, 4, 2>::position_fix(&c.radar, &pred.mean, c.fix.value())
+                .unwrap()
+                .is_some()
+        {
+            recast += 1;
+        } else if fa.step(&c.state, &c.fix).unwrap().posterior
             == fb.step(&c.state, &c.fix).unwrap().posterior
         {
             ekf_bitwise += 1;
@@ -309,15 +322,18 @@ fn structured_nonlinear_worst_difference_is_a_few_ulps() {
     }
     println!(
         "worst relative differences: ekf {:e}, iekf {:e}, ukf {:e} ({} units of 2^-53); \
-         ekf posteriors bit for bit in {ekf_bitwise} of {n}",
+         ekf posteriors bit for bit in {ekf_bitwise} of {} ({recast} recast as position fixes)",
         worst[0],
         worst[1],
         worst[2],
-        worst[2] / (f64::EPSILON / 2.0)
+        worst[2] / (f64::EPSILON / 2.0),
+        n - recast
     );
     assert!(worst.iter().all(|&w| w <= STRUCTURED_NONLINEAR_REL));
+    assert!(recast > 100 && n - recast > 100, "{recast} recast");
     assert_eq!(
-        ekf_bitwise, n,
+        ekf_bitwise,
+        n - recast,
         "the structured EKF is not the general one bit for bit"
     );
 }

@@ -23,8 +23,8 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::filter::Update;
 use crate::linalg::{Real, SmallCholesky, c, symmetrise};
-use crate::nonlinear::{SigmaWeights, at_step, finish, mask};
-use crate::observation::Observation;
+use crate::nonlinear::{LN_2PI, SigmaWeights, at_step, finish, finite_sum, mask};
+use crate::observation::{Observation, PositionFix};
 use crate::{Error, Fix, Gaussian, Result};
 
 /// The EKF update (Joseph's form) for a Jacobian `h = [J 0]` whose columns `k..S` are
@@ -120,6 +120,117 @@ fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, con
     }
     let cov = crate::filter::joseph_from(&lp, &f, &gain);
     finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
+
+/// The EKF update for a full fix recast as a fix of the positions
+/// ([`crate::Observation::position_fix`]): the linear filter's structured update for
+/// `C = [I 0]` (`crate::hot::positions_upper_core`, Joseph's form on the upper triangle)
+/// with the innovation `ν' = J⁻¹ ν` and the noise `R' = J⁻¹ R J⁻ᵀ`, then the scalars of
+/// the measurement space.
+///
+/// # Math
+///
+/// With `H = [J 0]`, `S = J S' Jᵀ`, `S' = P_pp + R'` and `K = K' J⁻¹` (`K'` the gain of
+/// the pseudo-fix), the EKF's posterior is the pseudo-fix's exactly:
+///
+/// ```text
+/// m + K ν = m + K' ν',   K H = K' [I 0],   K R Kᵀ = K' R' K'ᵀ
+/// νᵀ S⁻¹ ν = ν'ᵀ S'⁻¹ ν',   ln det S = ln det S' + 2 ln |det J|
+/// ln p(y) ≈ -½ (M ln 2π + ln det S' + 2 ln |det J| + ν'ᵀ S'⁻¹ ν')
+/// ```
+///
+/// so the range-bearing radar (`|det J| = 1/r`) gains `ln r` over the pseudo-fix's term.
+/// The returned `ν` and `S = J (P_pp Jᵀ) + R` are [`extended_leading`]'s bit for bit;
+/// the posterior, NIS and term equal its to rounding (`tests/range_bearing_pseudo.rs`).
+/// `ln det S` takes one logarithm, of `Π L'_ii · |det J|`, unless that product leaves
+/// the floating-point range (as `SmallCholesky::ln_determinant`).
+///
+/// Why it exists: the pseudo-fix needs none of the dense-`J` products of
+/// [`extended_leading`] (`P Hᵀ`, `J (P Hᵀ)`, `(L P) Hᵀ`); measured in
+/// `docs/benchmarks.md`, "Issue 17: the EKF as a pseudo-fix of the positions".
+#[inline(always)]
+pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    prior: &Gaussian<T, S>,
+    pf: &PositionFix<T, M>,
+    r: &SMatrix<T, M, M>,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
+    // The positions' mean zeroed, so that the core's innovation `ν' - 0` is `ν'` exactly
+    // and its mean `0 + K' ν'` is the increment; `m_p + K' ν'` is then the same single
+    // addition as the core forms.
+    let mut centred = *prior;
+    for i in 0..M {
+        centred.mean[i] = T::zero();
+    }
+    let Some((mut posterior, _, _, chol)) =
+        crate::hot::positions_upper_core(&centred, &pf.position_innovation, &pf.position_noise_cov)
+    else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
+    for i in 0..M {
+        posterior.mean[i] = prior.mean[i] + posterior.mean[i];
+    }
+    let nis = chol.mahalanobis(&pf.position_innovation);
+    let (log_likelihood, finite) = if SCORE {
+        let l = chol.l();
+        let mut prod = pf.abs_det_jacobian;
+        for i in 0..M {
+            prod *= l[(i, i)];
+        }
+        let two: T = c(2.0);
+        let ln_det = if prod > c(1e-280) && prod < c(1e280) {
+            prod.ln() * two
+        } else {
+            (0..M).fold(pf.abs_det_jacobian.ln(), |s, i| s + l[(i, i)].ln()) * two
+        };
+        let ll = -(c::<T>(M as f64 * LN_2PI) + ln_det + nis) * c(0.5);
+        (ll, (ll + finite_sum(&posterior)).is_finite())
+    } else {
+        (
+            T::zero(),
+            (nis + chol.diagonal_sum() + finite_sum(&posterior)).is_finite(),
+        )
+    };
+    if !finite {
+        return Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        });
+    }
+    // S = J (P_pp Jᵀ) + R in the measurement space, as `extended_leading` forms it.
+    let p = &prior.cov;
+    let j = &pf.jacobian;
+    let mut pht = SMatrix::<T, M, M>::zeros();
+    for b in 0..M {
+        for a in 0..M {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += p[(a, l)] * j[(b, l)];
+            }
+            pht[(a, b)] = d;
+        }
+    }
+    let mut s = SMatrix::<T, M, M>::zeros();
+    for b in 0..M {
+        for a in 0..M {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += j[(a, l)] * pht[(l, b)];
+            }
+            s[(a, b)] = d + r[(a, b)];
+        }
+    }
+    Ok(Update {
+        posterior,
+        innovation: pf.innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed: M,
+    })
 }
 
 /// The lower Cholesky factor of `p` as [`SmallCholesky::new`] forms it, the same

@@ -1,0 +1,473 @@
+//! Issue 17, task R: the EKF on a full range-bearing fix as the linear update of a
+//! pseudo-fix of the positions (`Observation::position_fix`,
+//! `hot::nonlinear::extended_position_fix`): `ν' = J⁻¹ ν`, `R' = J⁻¹ R J⁻ᵀ`, the
+//! log-likelihood term plus `ln r` (`|det J| = 1/r`).
+//!
+//! Oracles, over random radars, noise levels, states from 1 m to 5 km from the radar,
+//! covariances with spreads from a thousandth to twice the range and bearings across the
+//! ±π cut:
+//!
+//! - the structured EKF update of session F (`extended_leading`: the radar behind a
+//!   wrapper that forwards everything but `position_fix`) and the general dense one
+//!   (`linearised_update`: a wrapper declaring no structure), within [`PSEUDO_REL`] on
+//!   the mean, covariance, NIS and log-likelihood term, each relative to the scale of its
+//!   rounding (as `tests/nonlinear_structured.rs`); the innovation and `S` bit for bit;
+//! - an EKF written here from the equations with explicit inverses and the 2x2
+//!   determinant (`dense_ekf`), within `REFERENCE_REL`.
+//!
+//! Partial fixes keep the structured path bit for bit; range zero is the same typed
+//! error. Negative controls: the pseudo-fix with `R' = R` (not rotated and scaled), and
+//! with `|det J| = 1` (the log-likelihood without `ln r`), are caught by the same
+//! comparisons by orders of magnitude.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::f64::consts::PI;
+
+use common::tolerance::REFERENCE_REL;
+use nalgebra::{Matrix4, SMatrix, SVector, Vector2, Vector4};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use track_core::{
+    ContinuousModel, Error, Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter,
+    Observation, PSEUDO_FIX_CONDITION, PositionFix, RangeBearing, Result, Update, wrap_angle,
+};
+
+/// The pseudo-fix EKF against the structured and general EKF updates: the same algebra
+/// by another route (the linear `C = [I 0]` update of `ν'`, `R'`), so rounding only,
+/// amplified by the conditioning of `R'` and `S`; the measured worst over 20 000 cases is
+/// printed by `pseudo_fix_is_the_ekf_to_rounding`.
+const PSEUDO_REL: f64 = 1e-12;
+
+/// The radar with its structure (`leading_states`) but without `position_fix`: the
+/// structured EKF update of session F.
+struct Leading(RangeBearing<f64>);
+
+impl Observation<f64, 4, 2> for Leading {
+    fn measure(&self, x: &SVector<f64, 4>) -> Result<SVector<f64, 2>> {
+        self.0.measure(x)
+    }
+    fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
+        self.0.jacobian(x)
+    }
+    fn measure_with_jacobian(
+        &self,
+        x: &SVector<f64, 4>,
+    ) -> Result<(SVector<f64, 2>, SMatrix<f64, 2, 4>)> {
+        self.0.measure_with_jacobian(x)
+    }
+    fn leading_states(&self) -> usize {
+        2
+    }
+    fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
+        Observation::<f64, 4, 2>::noise_cov(&self.0)
+    }
+    fn angular(&self) -> [bool; 2] {
+        [false, true]
+    }
+}
+
+/// The radar declaring no structure: the general dense EKF update.
+struct Plain(RangeBearing<f64>);
+
+impl Observation<f64, 4, 2> for Plain {
+    fn measure(&self, x: &SVector<f64, 4>) -> Result<SVector<f64, 2>> {
+        self.0.measure(x)
+    }
+    fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
+        self.0.jacobian(x)
+    }
+    fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
+        Observation::<f64, 4, 2>::noise_cov(&self.0)
+    }
+    fn angular(&self) -> [bool; 2] {
+        [false, true]
+    }
+}
+
+/// A deliberately wrong pseudo-fix (the negative controls): the radar's, with `R' = R`
+/// (`unrotated`) or with `|det J| = 1` (no `ln r` in the term).
+struct Wrong {
+    radar: RangeBearing<f64>,
+    unrotated: bool,
+}
+
+impl Observation<f64, 4, 2> for Wrong {
+    fn measure(&self, x: &SVector<f64, 4>) -> Result<SVector<f64, 2>> {
+        self.radar.measure(x)
+    }
+    fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
+        self.radar.jacobian(x)
+    }
+    fn leading_states(&self) -> usize {
+        2
+    }
+    fn position_fix(
+        &self,
+        x: &SVector<f64, 4>,
+        y: &SVector<f64, 2>,
+    ) -> Result<Option<PositionFix<f64, 2>>> {
+        let mut pf = Observation::<f64, 4, 2>::position_fix(&self.radar, x, y)?.unwrap();
+        if self.unrotated {
+            pf.position_noise_cov = *Observation::<f64, 4, 2>::noise_cov(&self.radar);
+        } else {
+            pf.abs_det_jacobian = 1.0;
+        }
+        Ok(Some(pf))
+    }
+    fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
+        Observation::<f64, 4, 2>::noise_cov(&self.radar)
+    }
+    fn angular(&self) -> [bool; 2] {
+        [false, true]
+    }
+}
+
+struct Case {
+    model: LinearGaussian<f64, 4, 2>,
+    radar: RangeBearing<f64>,
+    /// The predicted belief the update conditions.
+    prior: Gaussian<f64, 4>,
+    y: Vector2<f64>,
+    range: f64,
+}
+
+/// One random case; `near` puts the predicted mean 1 m from the radar.
+fn case(rng: &mut ChaCha8Rng, near: bool) -> Case {
+    let model: LinearGaussian<f64, 4, 2> = LinearGaussian::position_radar(
+        &ContinuousModel::uniform_motion(rng.random_range(0.01..2.0)).unwrap(),
+        rng.random_range(0.2..2.0),
+        5.0,
+    )
+    .unwrap();
+    let radar_at = [
+        rng.random_range(-1000.0..1000.0),
+        rng.random_range(-1000.0..1000.0),
+    ];
+    let range: f64 = if near {
+        1.0
+    } else {
+        10f64.powf(rng.random_range(0.0..3.7))
+    };
+    let bearing = match rng.random_range(0..6) {
+        0 => PI - rng.random_range(0.0..0.05),
+        1 => -PI + rng.random_range(0.0..0.05),
+        _ => rng.random_range(-PI..PI),
+    };
+    let radar = RangeBearing::new(
+        radar_at,
+        10f64.powf(rng.random_range(-1.0..1.7)),
+        10f64.powf(rng.random_range(-4.0..-1.0)),
+    )
+    .unwrap();
+    let mean = Vector4::new(
+        radar_at[0] + range * bearing.cos(),
+        radar_at[1] + range * bearing.sin(),
+        rng.random_range(-20.0..20.0),
+        rng.random_range(-20.0..20.0),
+    );
+    let sd = range * 10f64.powf(rng.random_range(-3.0..0.3));
+    let a = Matrix4::from_fn(|i, _| {
+        rng.random_range(-1.0..1.0)
+            * if i < 2 {
+                sd
+            } else {
+                rng.random_range(0.1..3.0)
+            }
+    });
+    let cov = a * a.transpose() + Matrix4::from_diagonal(&Vector4::repeat(1e-4));
+    let prior = Gaussian::new(mean, (cov + cov.transpose()) * 0.5).unwrap();
+    let y = Vector2::new(
+        range * rng.random_range(0.5..1.5),
+        wrap_angle(bearing + rng.random_range(-0.3..0.3)),
+    );
+    Case {
+        model,
+        radar,
+        prior,
+        y,
+        range,
+    }
+}
+
+fn rel(a: f64, b: f64, scale: f64) -> f64 {
+    let d = (a - b).abs() / scale.max(1.0);
+    if d.is_nan() { f64::INFINITY } else { d }
+}
+
+/// The worst relative difference of the posteriors, NIS and log-likelihood terms (as
+/// `tests/nonlinear_structured.rs`: means and covariances relative to the prior's
+/// largest entries, the scalars to their own size or 1).
+fn diff(a: &Update<f64, 4, 2>, b: &Update<f64, 4, 2>, prior: &Gaussian<f64, 4>) -> f64 {
+    assert_eq!(a.observed, b.observed);
+    [
+        rel(
+            (a.posterior.mean - b.posterior.mean).amax(),
+            0.0,
+            prior.mean.amax(),
+        ),
+        rel(
+            (a.posterior.cov - b.posterior.cov).amax(),
+            0.0,
+            prior.cov.amax(),
+        ),
+        rel(a.nis, b.nis, b.nis.abs()),
+        rel(a.log_likelihood, b.log_likelihood, b.log_likelihood.abs()),
+    ]
+    .into_iter()
+    .fold(0.0, f64::max)
+}
+
+fn update<O: Observation<f64, 4, 2>>(c: &Case, obs: &O, fix: &Fix<f64, 2>) -> Update<f64, 4, 2> {
+    NonlinearFilter::new(&c.model, obs, Linearisation::Extended)
+        .unwrap()
+        .update(&c.prior, fix)
+        .unwrap()
+}
+
+/// The EKF from its equations: `S = H P Hᵀ + R`, `K = P Hᵀ S⁻¹` (explicit inverse),
+/// Joseph's form as products, `ln det S` from the 2x2 determinant.
+fn dense_ekf(c: &Case) -> (Gaussian<f64, 4>, f64, f64) {
+    let r = *Observation::<f64, 4, 2>::noise_cov(&c.radar);
+    let h: SMatrix<f64, 2, 4> = c.radar.jacobian(&c.prior.mean).unwrap();
+    let y_hat: Vector2<f64> = c.radar.measure(&c.prior.mean).unwrap();
+    let nu = Vector2::new(c.y[0] - y_hat[0], wrap_angle(c.y[1] - y_hat[1]));
+    let p = c.prior.cov;
+    let s = h * p * h.transpose() + r;
+    let s_inv = s.try_inverse().unwrap();
+    let k = p * h.transpose() * s_inv;
+    let l = Matrix4::identity() - k * h;
+    let cov = l * p * l.transpose() + k * r * k.transpose();
+    let nis = (nu.transpose() * s_inv * nu)[0];
+    let ll = -0.5 * (2.0 * (2.0 * PI).ln() + s.determinant().ln() + nis);
+    (
+        Gaussian {
+            mean: c.prior.mean + k * nu,
+            cov,
+        },
+        nis,
+        ll,
+    )
+}
+
+/// `log10` of the ratio of `R'`'s eigenvalues `σ_r²` and `r² σ_θ²` at the case's mean.
+fn log_kappa(c: &Case) -> f64 {
+    let nc = Observation::<f64, 4, 2>::noise_cov(&c.radar);
+    (nc[(0, 0)] / (nc[(1, 1)] * c.range * c.range))
+        .log10()
+        .abs()
+}
+
+/// Whether the radar recasts the case's update (`PSEUDO_FIX_CONDITION`).
+fn recast(c: &Case) -> bool {
+    Observation::<f64, 4, 2>::position_fix(&c.radar, &c.prior.mean, &c.y)
+        .unwrap()
+        .is_some()
+}
+
+/// The pseudo-fix path against the structured and general updates (to rounding, the
+/// innovation and `S` bit for bit) and the dense EKF of this file, over 20 000 cases,
+/// a quarter 1 m from the radar. Where `R'` is ill-conditioned (`κ` beyond
+/// `PSEUDO_FIX_CONDITION`) the update is the structured one bit for bit. The returned
+/// posterior is exactly symmetric and the lean update's is the full one's bit for bit.
+/// The worst difference per decade of `κ` is printed (with the threshold lifted, it grew
+/// as 1e-14, 2e-14, 8e-14, 1e-12, 1e-11 for `κ` up to 1, 10, 10², 10³, 10⁴: the reason
+/// for the threshold).
+#[test]
+fn pseudo_fix_is_the_ekf_to_rounding() {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x17_0e4f);
+    let (mut worst_leading, mut worst_plain, mut worst_dense): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    let mut worst_by = [0.0f64; 3];
+    let (mut recast_n, mut kept_n) = (0, 0);
+    for i in 0..20_000 {
+        let c = case(&mut rng, i % 4 == 0);
+        let fix = Fix::full(c.y);
+        let ours = update(&c, &c.radar, &fix);
+        let leading = update(&c, &Leading(c.radar), &fix);
+        let lk = log_kappa(&c);
+        assert_eq!(recast(&c), lk <= PSEUDO_FIX_CONDITION.log10(), "case {i}");
+        if !recast(&c) {
+            assert_eq!(ours, leading, "case {i}");
+            kept_n += 1;
+            continue;
+        }
+        recast_n += 1;
+        let plain = update(&c, &Plain(c.radar), &fix);
+        assert_eq!(ours.innovation, leading.innovation, "case {i}");
+        assert_eq!(ours.innovation_cov, leading.innovation_cov, "case {i}");
+        assert_eq!(ours.posterior.cov, ours.posterior.cov.transpose());
+        let lean = NonlinearFilter::new(&c.model, &c.radar, Linearisation::Extended)
+            .unwrap()
+            .update_lean(&c.prior, &fix)
+            .unwrap();
+        assert_eq!(lean, ours.posterior, "case {i}");
+        let dl = diff(&ours, &leading, &c.prior);
+        let bucket = (lk.floor() as usize).min(2);
+        worst_by[bucket] = worst_by[bucket].max(dl);
+        worst_leading = worst_leading.max(dl);
+        worst_plain = worst_plain.max(diff(&ours, &plain, &c.prior));
+        let (g, nis, ll) = dense_ekf(&c);
+        let d = [
+            rel(
+                (ours.posterior.mean - g.mean).amax(),
+                0.0,
+                c.prior.mean.amax(),
+            ),
+            rel((ours.posterior.cov - g.cov).amax(), 0.0, c.prior.cov.amax()),
+            rel(ours.nis, nis, nis.abs()),
+            rel(ours.log_likelihood, ll, ll.abs()),
+        ]
+        .into_iter()
+        .fold(0.0, f64::max);
+        worst_dense = worst_dense.max(d);
+    }
+    println!(
+        "pseudo-fix EKF ({recast_n} recast, {kept_n} kept): worst against the structured \
+         update {worst_leading:e} (by decade of kappa {worst_by:?}), the general \
+         {worst_plain:e}, the dense EKF {worst_dense:e}"
+    );
+    assert!(recast_n > 5000 && kept_n > 5000, "{recast_n} / {kept_n}");
+    assert!(worst_leading <= PSEUDO_REL, "{worst_leading:e}");
+    assert!(worst_plain <= PSEUDO_REL, "{worst_plain:e}");
+    assert!(worst_dense <= REFERENCE_REL, "{worst_dense:e}");
+}
+
+/// `position_fix`'s `ν` and `J` are `measure_with_jacobian`'s and `residual`'s bit for
+/// bit; `J⁻¹` (from the returned `ν'`) inverts `J`, `R'` is `J⁻¹ R J⁻ᵀ` and `|det J|`
+/// is `1 / r`, each against the dense products with nalgebra's inverse.
+#[test]
+fn position_fix_is_its_definition() {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x17_0e50);
+    for i in 0..5000 {
+        let c = case(&mut rng, i % 4 == 0);
+        let x = c.prior.mean;
+        let Some(pf) = Observation::<f64, 4, 2>::position_fix(&c.radar, &x, &c.y).unwrap() else {
+            continue;
+        };
+        let (y_hat, h) = Observation::<f64, 4, 2>::measure_with_jacobian(&c.radar, &x).unwrap();
+        let nu = Observation::<f64, 4, 2>::residual(&c.radar, &c.y, &y_hat);
+        assert_eq!(pf.innovation, nu);
+        assert_eq!(pf.jacobian, h.fixed_columns::<2>(0).into_owned());
+        let j_inv = pf.jacobian.try_inverse().unwrap();
+        let r = *Observation::<f64, 4, 2>::noise_cov(&c.radar);
+        let r_prime = j_inv * r * j_inv.transpose();
+        let scale = r_prime.amax();
+        assert!(
+            (pf.position_noise_cov - r_prime).amax() <= 1e-12 * scale,
+            "case {i}"
+        );
+        assert_eq!(pf.position_noise_cov, pf.position_noise_cov.transpose());
+        let nu_p = j_inv * nu;
+        assert!((pf.position_innovation - nu_p).amax() <= 1e-12 * nu_p.amax().max(1e-300));
+        let det = pf.jacobian.determinant().abs();
+        assert!((pf.abs_det_jacobian - det).abs() <= 1e-12 * det);
+        assert!((pf.abs_det_jacobian * c.range - 1.0).abs() <= 1e-12);
+    }
+}
+
+/// A fix with a lost component keeps the structured update bit for bit (the pseudo-fix
+/// needs both components); a wholly lost one returns the prior.
+#[test]
+fn partial_fixes_keep_the_structured_update_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x17_0e51);
+    for i in 0..2000 {
+        let c = case(&mut rng, i % 4 == 0);
+        for fix in [
+            Fix::partial([Some(c.y[0]), None]),
+            Fix::partial([None, Some(c.y[1])]),
+            Fix::missing(),
+        ] {
+            assert_eq!(
+                update(&c, &c.radar, &fix),
+                update(&c, &Leading(c.radar), &fix)
+            );
+        }
+    }
+}
+
+/// Range zero: `position_fix` is the typed error of `measure_with_jacobian`, and the
+/// EKF's step the same error at its step as the structured update's, not NaN.
+#[test]
+fn range_zero_is_the_same_typed_error() {
+    let radar = RangeBearing::new([10.0, -5.0], 5.0, 0.02).unwrap();
+    let x = Vector4::new(10.0, -5.0, 1.0, 1.0);
+    let y = Vector2::new(3.0, 0.1);
+    assert!(matches!(
+        Observation::<f64, 4, 2>::position_fix(&radar, &x, &y),
+        Err(Error::ObservationUndefined { .. })
+    ));
+    let model: LinearGaussian<f64, 4, 2> =
+        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.5).unwrap(), 1.0, 5.0)
+            .unwrap();
+    let prior = Gaussian::new(x, Matrix4::identity()).unwrap();
+    let ours = NonlinearFilter::new(&model, &radar, Linearisation::Extended)
+        .unwrap()
+        .filter(&prior, &[Fix::full(y)]);
+    // The prediction moves the mean by the velocity: start one step behind.
+    let behind = Gaussian::new(Vector4::new(9.0, -6.0, 1.0, 1.0), Matrix4::identity()).unwrap();
+    let ours_at = NonlinearFilter::new(&model, &radar, Linearisation::Extended)
+        .unwrap()
+        .filter(&behind, &[Fix::full(y)])
+        .unwrap_err();
+    let theirs_at = NonlinearFilter::new(&model, &Leading(radar), Linearisation::Extended)
+        .unwrap()
+        .filter(&behind, &[Fix::full(y)])
+        .unwrap_err();
+    assert_eq!(format!("{ours_at:?}"), format!("{theirs_at:?}"));
+    match ours_at {
+        Error::AtStep { step, source } => {
+            assert_eq!(step, 1);
+            assert!(matches!(*source, Error::ObservationUndefined { .. }));
+        }
+        e => panic!("{e:?}"),
+    }
+    // From the mean on the radar the prediction moves it off: a finite update.
+    assert!(ours.unwrap().log_likelihood.is_finite());
+}
+
+/// Negative controls: the pseudo-fix with `R' = R` is caught on every case by orders of
+/// magnitude; without `ln r` in the term, on every case whose `|ln r|` exceeds 0.1 (the
+/// near cases sit at `r = 1`, where `ln r = 0`: the term cannot tell there).
+#[test]
+fn wrong_pseudo_fixes_are_caught() {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x17_0e52);
+    let (mut least_unrotated, mut least_no_ln_r) = (f64::INFINITY, f64::INFINITY);
+    let mut checked = 0;
+    for i in 0..2000 {
+        let c = case(&mut rng, i % 4 == 0);
+        if !recast(&c) {
+            continue;
+        }
+        let fix = Fix::full(c.y);
+        let leading = update(&c, &Leading(c.radar), &fix);
+        let unrotated = update(
+            &c,
+            &Wrong {
+                radar: c.radar,
+                unrotated: true,
+            },
+            &fix,
+        );
+        least_unrotated = least_unrotated.min(diff(&unrotated, &leading, &c.prior));
+        if c.range.ln().abs() > 0.1 {
+            let no_ln_r = update(
+                &c,
+                &Wrong {
+                    radar: c.radar,
+                    unrotated: false,
+                },
+                &fix,
+            );
+            least_no_ln_r = least_no_ln_r.min(diff(&no_ln_r, &leading, &c.prior));
+            checked += 1;
+        }
+    }
+    println!(
+        "negative controls: R' = R least {least_unrotated:e}; without ln r least {least_no_ln_r:e}"
+    );
+    assert!(checked > 300, "{checked}");
+    assert!(least_unrotated > 1e3 * PSEUDO_REL, "{least_unrotated:e}");
+    assert!(least_no_ln_r > 1e3 * PSEUDO_REL, "{least_no_ln_r:e}");
+}
