@@ -521,8 +521,10 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     /// `|sin φ| <= 0.1`; libm's `atan2(u₀ × u, u₀ · u)` otherwise), and the circular
     /// mean's sums take the same `sin φ` and `cos φ`. Before, `atan2_small` divided
     /// `u₀ × u` by `u₀ · u` and the sums divided by `r₀ r` again: two divisions per
-    /// point. The ranges are `measure`'s bit for bit, the range's mean the default's
-    /// sum; the bearings equal `measure`'s to rounding (`tests/range_bearing_fast.rs`),
+    /// point. The centre's bearing is `atan2_fast`'s (fdlibm's polynomial, one division;
+    /// within an ulp of libm's, task R). The ranges are `measure`'s bit for bit, the
+    /// range's mean the default's sum; the bearings equal `measure`'s to rounding
+    /// (`tests/range_bearing_fast.rs`),
     /// the UKF the general one (`tests/nonlinear_structured.rs`).
     #[inline]
     fn measure_and_mean_around(
@@ -534,7 +536,9 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         wi: T,
     ) -> Result<(SVector<T, 2>, SVector<T, 2>)> {
         let (dx0, dy0, r20) = self.offset(center)?;
-        let theta0 = dy0.atan2(dx0);
+        // The centre's bearing from one division (task R: libm's atan2 was 141 of the
+        // UKF step's 1340 instructions); within an ulp of `measure`'s.
+        let theta0 = crate::hot::nonlinear::atan2_fast(dy0, dx0);
         let r0 = r20.sqrt();
         let mut range = r0 * w0;
         let (mut s, mut co) = (T::zero(), w0);
@@ -597,16 +601,20 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     /// |det J| = dx²/r³ + dy²/r³ = 1/r
     /// ```
     ///
-    /// no division beyond the Jacobian's one. `None` where `R'` is ill-conditioned: its
+    /// no division beyond the Jacobian's one, the bearing by `atan2_fast` (fdlibm's
+    /// polynomial, within an ulp of libm's `atan2`). `None` where `R'` is ill-conditioned: its
     /// eigenvalues `σ_r²` and `r² σ_θ²` more than [`PSEUDO_FIX_CONDITION`] apart (the
     /// posterior, NIS and term then lose `eps · κ`-sized digits against the structured
     /// update: worst 2e-14, 8e-14, 1e-12, 1e-11 relative for `κ` up to 10, 10², 10³, 10⁴
     /// over 20 000 random cases, `tests/range_bearing_pseudo.rs`). For the paper-like
-    /// radar (`σ_r = 5` m, `σ_θ = 0.02`) that is 25 m to 2.5 km. `ν` and `J` are those of
-    /// [`Observation::measure_with_jacobian`] and [`Observation::residual`] bit for bit
-    /// (the same expressions); the filters take it for a fix with both components
-    /// (`tests/range_bearing_pseudo.rs`).
-    #[inline]
+    /// radar (`σ_r = 5` m, `σ_θ = 0.02`) that is 25 m to 2.5 km. `J` and the range's `ν`
+    /// are those of [`Observation::measure_with_jacobian`] and [`Observation::residual`]
+    /// bit for bit (the same expressions), the bearing's `ν` to an ulp of the bearing
+    /// (its `atan2`); the filters take it for a fix with both components
+    /// (`tests/range_bearing_pseudo.rs`). Inlined into the EKF's step (out of line, its
+    /// result went back through memory: 124 instructions of its own per step, issue 17,
+    /// task R).
+    #[inline(always)]
     fn position_fix(
         &self,
         x: &SVector<T, S>,
@@ -624,8 +632,10 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         }
         let r = r2.sqrt();
         let (h, inv_r) = Self::jacobian_and_inverse_range::<2>(dx, dy, r2, r);
-        let innovation =
-            SVector::<T, 2>::new(y[0] - r, wrap_angle(y[1] - wrap_angle(dy.atan2(dx))));
+        let innovation = SVector::<T, 2>::new(
+            y[0] - r,
+            wrap_angle(y[1] - wrap_angle(crate::hot::nonlinear::atan2_fast(dy, dx))),
+        );
         let (u1, u2) = (h[(0, 0)], h[(0, 1)]);
         let position_innovation = SVector::<T, 2>::new(
             u1 * innovation[0] - dy * innovation[1],

@@ -140,7 +140,13 @@ fn measure_and_mean_around_is_measure_and_the_circular_mean_to_rounding() {
         )
         .unwrap();
         let m0 = radar.measure(&xs[0]).unwrap();
-        assert_eq!(y0, m0, "case {case}: the centre");
+        // The centre's range bit for bit; its bearing within BEARING_TOL since task R
+        // (from `atan2_fast`, within an ulp of libm's `atan2`, not libm's itself).
+        assert_eq!(y0[0], m0[0], "case {case}: the centre's range");
+        assert!(
+            wrap_angle(y0[1] - m0[1]).abs() <= BEARING_TOL,
+            "case {case}: the centre's bearing"
+        );
         let (mut s, mut c) = (m0[1].sin() * w0, m0[1].cos() * w0);
         let mut range = m0[0] * w0;
         for (x, y) in xs[1..].iter().zip(&ys) {

@@ -11,7 +11,8 @@
 //!   wrapper that forwards everything but `position_fix`) and the general dense one
 //!   (`linearised_update`: a wrapper declaring no structure), within [`PSEUDO_REL`] on
 //!   the mean, covariance, NIS and log-likelihood term, each relative to the scale of its
-//!   rounding (as `tests/nonlinear_structured.rs`); the innovation and `S` bit for bit;
+//!   rounding (as `tests/nonlinear_structured.rs`); `S` and the range's innovation bit
+//!   for bit, the bearing's within 2 ulps of π (its `atan2` is `atan2_fast`);
 //! - an EKF written here from the equations with explicit inverses and the 2x2
 //!   determinant (`dense_ekf`), within `REFERENCE_REL`.
 //!
@@ -192,6 +193,12 @@ fn case(rng: &mut ChaCha8Rng, near: bool) -> Case {
     }
 }
 
+/// Two bearing innovations within 2 ulps of π (the pseudo-fix's bearing is
+/// `atan2_fast`'s, within an ulp of libm's `atan2`; wrapped, so compared on the circle).
+fn bearing_close(a: f64, b: f64) -> bool {
+    wrap_angle(a - b).abs() <= 4.0 * f64::EPSILON * PI
+}
+
 fn rel(a: f64, b: f64, scale: f64) -> f64 {
     let d = (a - b).abs() / scale.max(1.0);
     if d.is_nan() { f64::INFINITY } else { d }
@@ -267,8 +274,8 @@ fn recast(c: &Case) -> bool {
         .is_some()
 }
 
-/// The pseudo-fix path against the structured and general updates (to rounding, the
-/// innovation and `S` bit for bit) and the dense EKF of this file, over 20 000 cases,
+/// The pseudo-fix path against the structured and general updates (to rounding, `S`
+/// and the range's innovation bit for bit) and the dense EKF of this file, over 20 000 cases,
 /// a quarter 1 m from the radar. Where `R'` is ill-conditioned (`κ` beyond
 /// `PSEUDO_FIX_CONDITION`) the update is the structured one bit for bit. The returned
 /// posterior is exactly symmetric and the lean update's is the full one's bit for bit.
@@ -295,7 +302,11 @@ fn pseudo_fix_is_the_ekf_to_rounding() {
         }
         recast_n += 1;
         let plain = update(&c, &Plain(c.radar), &fix);
-        assert_eq!(ours.innovation, leading.innovation, "case {i}");
+        assert_eq!(ours.innovation[0], leading.innovation[0], "case {i}");
+        assert!(
+            bearing_close(ours.innovation[1], leading.innovation[1]),
+            "case {i}"
+        );
         assert_eq!(ours.innovation_cov, leading.innovation_cov, "case {i}");
         assert_eq!(ours.posterior.cov, ours.posterior.cov.transpose());
         let lean = NonlinearFilter::new(&c.model, &c.radar, Linearisation::Extended)
@@ -334,8 +345,8 @@ fn pseudo_fix_is_the_ekf_to_rounding() {
     assert!(worst_dense <= REFERENCE_REL, "{worst_dense:e}");
 }
 
-/// `position_fix`'s `ν` and `J` are `measure_with_jacobian`'s and `residual`'s bit for
-/// bit; `J⁻¹` (from the returned `ν'`) inverts `J`, `R'` is `J⁻¹ R J⁻ᵀ` and `|det J|`
+/// `position_fix`'s `J` and range innovation are `measure_with_jacobian`'s and
+/// `residual`'s bit for bit, its bearing innovation within 2 ulps of π; `J⁻¹` (from the returned `ν'`) inverts `J`, `R'` is `J⁻¹ R J⁻ᵀ` and `|det J|`
 /// is `1 / r`, each against the dense products with nalgebra's inverse.
 #[test]
 fn position_fix_is_its_definition() {
@@ -348,7 +359,8 @@ fn position_fix_is_its_definition() {
         };
         let (y_hat, h) = Observation::<f64, 4, 2>::measure_with_jacobian(&c.radar, &x).unwrap();
         let nu = Observation::<f64, 4, 2>::residual(&c.radar, &c.y, &y_hat);
-        assert_eq!(pf.innovation, nu);
+        assert_eq!(pf.innovation[0], nu[0]);
+        assert!(bearing_close(pf.innovation[1], nu[1]), "case {i}");
         assert_eq!(pf.jacobian, h.fixed_columns::<2>(0).into_owned());
         let j_inv = pf.jacobian.try_inverse().unwrap();
         let r = *Observation::<f64, 4, 2>::noise_cov(&c.radar);
