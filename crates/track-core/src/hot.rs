@@ -106,13 +106,31 @@ pub(crate) fn positions_upper_core<T: Real, const S: usize, const M: usize>(
     SMatrix<T, M, M>,
     SmallCholesky<T, M>,
 )> {
+    let innovation: SVector<T, M> = SVector::from_fn(|i, _| y[i] - prior.mean[i]);
+    positions_upper_from_innovation(prior, innovation, r)
+}
+
+/// [`positions_upper_core`] for the innovation `ν = y - m_p` already formed (the same
+/// arithmetic after it): the EKF's pseudo-fix of the positions passes `J⁻¹ ν`
+/// (`crate::hot::nonlinear::extended_position_fix`, issue 17, task R).
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+pub(crate) fn positions_upper_from_innovation<T: Real, const S: usize, const M: usize>(
+    prior: &Gaussian<T, S>,
+    innovation: SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+) -> Option<(
+    Gaussian<T, S>,
+    SVector<T, M>,
+    SMatrix<T, M, M>,
+    SmallCholesky<T, M>,
+)> {
     let p = &prior.cov;
     let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
     let chol = SmallCholesky::new(&s)?;
     // C P (M x S) and Kᵀ = S⁻¹ C P.
     let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let kt = chol.solve(&cp);
-    let innovation: SVector<T, M> = SVector::from_fn(|i, _| y[i] - prior.mean[i]);
     let mut mean = prior.mean;
     for i in 0..S {
         let mut d = T::zero();

@@ -1027,13 +1027,22 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
 /// check: finite exactly when every entry is (unless the sum itself passes 1e307). The
 /// updates form the covariance exactly symmetric (upper triangle mirrored), so its lower
 /// triangle repeats the upper one: 10 entries of a 4x4 covariance, not 16 (issue 17).
+/// Summed into four partial sums (each entry to one of them in turn), so the check at
+/// the end of the step is a chain of 6 additions, not 14 (task R: the step's last
+/// dependency, which the next step's instructions waited behind).
 #[inline(always)]
 pub(crate) fn finite_sum<T: Real, const S: usize>(g: &Gaussian<T, S>) -> T {
-    let mut sum = g.mean.sum();
+    let mut acc = [T::zero(); 4];
+    let mut k = 0;
+    for i in 0..S {
+        acc[k % 4] += g.mean[i];
+        k += 1;
+    }
     for j in 0..S {
         for i in 0..=j {
-            sum += g.cov[(i, j)];
+            acc[k % 4] += g.cov[(i, j)];
+            k += 1;
         }
     }
-    sum
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }

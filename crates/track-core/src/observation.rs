@@ -465,14 +465,14 @@ impl<T: Real> RangeBearing<T> {
         Self::jacobian_and_inverse_range(dx, dy, r2, r).0
     }
 
-    /// [`RangeBearing::jacobian_at`] and the `1/r` it forms (`r · (1/r²)`).
+    /// [`RangeBearing::jacobian_at`] and the `1/r = r · (1/r²)` and `1/r²` it forms.
     #[inline(always)]
     fn jacobian_and_inverse_range<const S: usize>(
         dx: T,
         dy: T,
         r2: T,
         r: T,
-    ) -> (SMatrix<T, 2, S>, T) {
+    ) -> (SMatrix<T, 2, S>, T, T) {
         let inv_r2 = T::one() / r2;
         let inv_r = r * inv_r2;
         let mut h = SMatrix::<T, 2, S>::zeros();
@@ -480,7 +480,7 @@ impl<T: Real> RangeBearing<T> {
         h[(0, 1)] = dy * inv_r;
         h[(1, 0)] = -dy * inv_r2;
         h[(1, 1)] = dx * inv_r2;
-        (h, inv_r)
+        (h, inv_r, inv_r2)
     }
 }
 
@@ -526,7 +526,9 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     /// range's mean the default's sum; the bearings equal `measure`'s to rounding
     /// (`tests/range_bearing_fast.rs`),
     /// the UKF the general one (`tests/nonlinear_structured.rs`).
-    #[inline]
+    /// Inlined into the UKF's step (task R: out of line, 427 instructions of its own
+    /// per step with the points and measurements through memory).
+    #[inline(always)]
     fn measure_and_mean_around(
         &self,
         center: &SVector<T, S>,
@@ -598,6 +600,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     /// J   = [[dx/r, dy/r], [-dy/r², dx/r²]],   J⁻¹ = [[dx/r, -dy], [dy/r, dx]],
     /// ν'  = J⁻¹ ν = (u₁ ν_r - dy ν_θ,  u₂ ν_r + dx ν_θ)
     /// R'  = σ_r² u uᵀ + σ_θ² (-dy, dx)(-dy, dx)ᵀ      (the rotation of diag(σ_r², r² σ_θ²))
+    ///     = [[a dx² + σ_θ² dy², (a - σ_θ²) dx dy], [.., a dy² + σ_θ² dx²]],  a = σ_r² / r²
     /// |det J| = dx²/r³ + dy²/r³ = 1/r
     /// ```
     ///
@@ -631,7 +634,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
             return Ok(None);
         }
         let r = r2.sqrt();
-        let (h, inv_r) = Self::jacobian_and_inverse_range::<2>(dx, dy, r2, r);
+        let (h, inv_r, inv_r2) = Self::jacobian_and_inverse_range::<2>(dx, dy, r2, r);
         let innovation = SVector::<T, 2>::new(
             y[0] - r,
             wrap_angle(y[1] - wrap_angle(crate::hot::nonlinear::atan2_fast(dy, dx))),
@@ -641,13 +644,13 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
             u1 * innovation[0] - dy * innovation[1],
             u2 * innovation[0] + dx * innovation[1],
         );
-        let off = vr * (u1 * u2) - vt * (dx * dy);
-        let position_noise_cov = SMatrix::<T, 2, 2>::new(
-            vr * (u1 * u1) + vt * (dy * dy),
-            off,
-            off,
-            vr * (u2 * u2) + vt * (dx * dx),
-        );
+        // R' from 1/r² alone (σ_r² u uᵀ = (σ_r² / r²) (dx, dy)(dx, dy)ᵀ): the covariance's
+        // chain does not wait for the square root (task R).
+        let a = vr * inv_r2;
+        let (xx, yy, xy) = (dx * dx, dy * dy, dx * dy);
+        let off = (a - vt) * xy;
+        let position_noise_cov =
+            SMatrix::<T, 2, 2>::new(a * xx + vt * yy, off, off, a * yy + vt * xx);
         Ok(Some(PositionFix {
             innovation,
             jacobian: h,

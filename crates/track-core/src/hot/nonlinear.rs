@@ -128,7 +128,8 @@ fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, con
 
 /// The EKF update for a full fix recast as a fix of the positions
 /// ([`crate::Observation::position_fix`]): the linear filter's structured update for
-/// `C = [I 0]` (`crate::hot::positions_upper_core`, Joseph's form on the upper triangle)
+/// `C = [I 0]` (`crate::hot::positions_upper_from_innovation`, the arithmetic of
+/// `positions_upper_core` after the innovation, Joseph's form on the upper triangle)
 /// with the innovation `ν' = J⁻¹ ν` and the noise `R' = J⁻¹ R J⁻ᵀ`, then the scalars of
 /// the measurement space.
 ///
@@ -160,24 +161,16 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
     r: &SMatrix<T, M, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    // The positions' mean zeroed, so that the core's innovation `ν' - 0` is `ν'` exactly
-    // and its mean `0 + K' ν'` is the increment; `m_p + K' ν'` is then the same single
-    // addition as the core forms.
-    let mut centred = *prior;
-    for i in 0..M {
-        centred.mean[i] = T::zero();
-    }
-    let Some((mut posterior, _, _, chol)) =
-        crate::hot::positions_upper_core(&centred, &pf.position_innovation, &pf.position_noise_cov)
-    else {
+    let Some((posterior, _, _, chol)) = crate::hot::positions_upper_from_innovation(
+        prior,
+        pf.position_innovation,
+        &pf.position_noise_cov,
+    ) else {
         return Err(Error::NotPositiveDefinite {
             matrix: "innovation covariance",
             step,
         });
     };
-    for i in 0..M {
-        posterior.mean[i] = prior.mean[i] + posterior.mean[i];
-    }
     let nis = chol.mahalanobis(&pf.position_innovation);
     let (log_likelihood, finite) = if SCORE {
         let l = chol.l();
@@ -447,6 +440,12 @@ fn unscented_leading<
     let mut s = symmetrise(&s);
     let mut innovation = observation.residual(fix.value(), &y_hat);
     mask(fix, &mut innovation, &mut cross, &mut s);
+    if M == 2
+        && let Some(u) =
+            unscented_tail_2x2::<T, S, M, SCORE>(prior, &cross, s, innovation, fix, observed, step)
+    {
+        return u;
+    }
     // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
     let Some(chol) = SmallCholesky::new(&s) else {
         return Err(Error::NotPositiveDefinite {
@@ -471,6 +470,93 @@ fn unscented_leading<
     }
     crate::filter::mirror_upper(&mut cov);
     finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
+
+/// The end of [`unscented_leading`] for two measured components (`M = 2`), from the
+/// explicit inverse of the 2x2 innovation covariance instead of its Cholesky factor:
+///
+/// ```text
+/// δ = s₀₀ s₁₁ - s₀₁²,   S⁻¹ = [[s₁₁, -s₀₁], [-s₀₁, s₀₀]] / δ,   K = C S⁻¹
+/// νᵀ S⁻¹ ν = ν₀² / s₀₀ + (ν₁ - s₀₁ ν₀ / s₀₀)² s₀₀ / δ,   ln det S = ln δ
+/// ```
+///
+/// the same gain, NIS and term to rounding (`tests/nonlinear_structured.rs`, against the
+/// general UKF). `None` (the factor's path, with its errors) unless `s₀₀ > 0` and
+/// `1e-280 < δ < 1e280`: not positive definite, or a determinant near the ends of the
+/// floating-point range, take [`SmallCholesky`]. Why it exists: the factor's two square
+/// roots and two divisions are one chain at the end of the step, the inverse's one
+/// division (task R: measured in `docs/benchmarks.md`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn unscented_tail_2x2<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    prior: &Gaussian<T, S>,
+    cross: &SMatrix<T, S, M>,
+    mut s: SMatrix<T, M, M>,
+    innovation: SVector<T, M>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+) -> Option<Result<Update<T, S, M>>> {
+    let (a, b, d) = (s[(0, 0)], s[(0, 1)], s[(1, 1)]);
+    let det = a * d - b * b;
+    if !(a > T::zero() && det > c(1e-280) && det < c(1e280)) {
+        return None;
+    }
+    let inv = T::one() / det;
+    let (ia, ib, id) = (d * inv, -b * inv, a * inv);
+    let mut gain = SMatrix::<T, S, M>::zeros();
+    for i in 0..S {
+        let (c0, c1) = (cross[(i, 0)], cross[(i, 1)]);
+        gain[(i, 0)] = c0 * ia + c1 * ib;
+        gain[(i, 1)] = c0 * ib + c1 * id;
+    }
+    let mean = prior.mean + gain * innovation;
+    // P - C Kᵀ on the upper triangle, mirrored, as the factor's path.
+    let mut cov = prior.cov;
+    for j in 0..S {
+        for l in 0..M {
+            let kjl = gain[(j, l)];
+            for i in 0..=j {
+                cov[(i, j)] -= cross[(i, l)] * kjl;
+            }
+        }
+    }
+    crate::filter::mirror_upper(&mut cov);
+    // The NIS as a sum of squares (S = L D Lᵀ, L = [[1, 0], [s₀₁/s₀₀, 1]],
+    // D = diag(s₀₀, δ/s₀₀)): never negative; 1/s₀₀ beside 1/δ, not after it.
+    let (n0, n1) = (innovation[0], innovation[1]);
+    let inv_a = T::one() / a;
+    let w = n1 - b * inv_a * n0;
+    let nis = n0 * n0 * inv_a + w * w * (a * inv);
+    let state = Gaussian { mean, cov };
+    let (log_likelihood, finite) = if SCORE {
+        let ll = -(c::<T>(observed as f64 * LN_2PI) + det.ln() + nis) * c(0.5);
+        (ll, (ll + finite_sum(&state)).is_finite())
+    } else {
+        (T::zero(), (nis + finite_sum(&state)).is_finite())
+    };
+    if !finite {
+        return Some(Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        }));
+    }
+    if !fix.is_full() {
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                s[(j, j)] = T::zero();
+            }
+        }
+    }
+    Some(Ok(Update {
+        posterior: state,
+        innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed,
+    }))
 }
 
 /// [`extended_leading`] for an observation reading the first `k` of `S` states, `k` one
