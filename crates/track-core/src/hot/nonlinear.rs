@@ -626,8 +626,9 @@ mod tests {
 
     use nalgebra::SMatrix;
 
-    use super::{ATAN_COEFFS, atan2_fast, leading_factor};
+    use super::{ATAN_COEFFS, atan2_fast, leading_factor, unscented_tail_2x2};
     use crate::linalg::SmallCholesky;
+    use crate::{Fix, Gaussian};
 
     /// `|a - b|` in units of the last place of `|b|`.
     fn ulps(a: f64, b: f64) -> f64 {
@@ -777,5 +778,86 @@ mod tests {
             "{passed} passed, {failed} failed"
         );
         assert!(short_accepts > 500, "negative control: {short_accepts}");
+    }
+
+    /// The 2x2 tail of the UKF against the factor's arithmetic (`SmallCholesky`: the gain
+    /// `C S⁻¹` by its solve, the NIS by `mahalanobis`, `ln det S` by `ln_determinant`) on
+    /// 20 000 random positive definite `S` (condition numbers up to about 1e6) and
+    /// cross-covariances: within 1e-12 relative per quantity. `None` for `S` not positive
+    /// definite or a determinant beyond 1e280 (the factor's path then). Negative control:
+    /// the inverse with the off-diagonal sign flipped is caught.
+    #[test]
+    fn unscented_tail_2x2_is_the_factors_arithmetic() {
+        let mut s = 0x2b2_u64;
+        let mut u = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst: f64 = 0.0;
+        let mut control: f64 = f64::INFINITY;
+        for _ in 0..20_000 {
+            let (sa, sd) = (10f64.powf(6.0 * u() - 3.0), 10f64.powf(6.0 * u() - 3.0));
+            let rho = 1.8 * u() - 0.9;
+            let b = rho * (sa * sd).sqrt();
+            let sm = SMatrix::<f64, 2, 2>::new(sa, b, b, sd);
+            let cross = SMatrix::<f64, 4, 2>::from_fn(|_, _| 2.0 * u() - 1.0);
+            let nu = nalgebra::Vector2::new(2.0 * u() - 1.0, 2.0 * u() - 1.0);
+            let prior = Gaussian {
+                mean: nalgebra::Vector4::zeros(),
+                cov: SMatrix::<f64, 4, 4>::identity() * 1e3,
+            };
+            let fix = Fix::full(nu);
+            let t = unscented_tail_2x2::<f64, 4, 2, true>(&prior, &cross, sm, nu, &fix, 2, None)
+                .unwrap()
+                .unwrap();
+            let chol = SmallCholesky::new(&sm).unwrap();
+            let gain = chol.solve(&cross.transpose()).transpose();
+            let nis = chol.mahalanobis(&nu);
+            let ll = -(2.0 * (2.0 * std::f64::consts::PI).ln() + chol.ln_determinant() + nis) / 2.0;
+            let mean = prior.mean + gain * nu;
+            let r = |a: f64, b: f64| (a - b).abs() / b.abs().max(1.0);
+            worst = worst
+                .max((t.posterior.mean - mean).amax() / mean.amax().max(1.0))
+                .max(r(t.nis, nis))
+                .max(r(t.log_likelihood, ll));
+            // The control: the inverse with the off-diagonal's sign flipped.
+            let flipped = SMatrix::<f64, 2, 2>::new(sm[(1, 1)], b, b, sm[(0, 0)])
+                / (sm[(0, 0)] * sm[(1, 1)] - b * b);
+            let wrong = prior.mean + cross * flipped * nu;
+            if rho.abs() > 0.1 {
+                control = control.min((wrong - mean).amax() / mean.amax().max(1.0));
+            }
+        }
+        assert!(worst <= 1e-12, "worst {worst:e}");
+        assert!(control > 1e-6, "negative control: {control:e}");
+        let prior = Gaussian {
+            mean: nalgebra::Vector4::zeros(),
+            cov: SMatrix::<f64, 4, 4>::identity(),
+        };
+        let cross = SMatrix::<f64, 4, 2>::zeros();
+        let nu = nalgebra::Vector2::new(0.1, 0.2);
+        for sm in [
+            SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0),
+            SMatrix::<f64, 2, 2>::new(-1.0, 0.0, 0.0, -1.0),
+            SMatrix::<f64, 2, 2>::new(1e150, 0.0, 0.0, 1e150),
+            SMatrix::<f64, 2, 2>::new(1e-150, 0.0, 0.0, 1e-150),
+            SMatrix::<f64, 2, 2>::new(f64::NAN, 0.0, 0.0, 1.0),
+        ] {
+            assert!(
+                unscented_tail_2x2::<f64, 4, 2, true>(
+                    &prior,
+                    &cross,
+                    sm,
+                    nu,
+                    &Fix::full(nu),
+                    2,
+                    None
+                )
+                .is_none(),
+                "{sm:?}"
+            );
+        }
     }
 }
