@@ -975,7 +975,8 @@ pub(crate) fn mask<T: Real, const S: usize, const M: usize>(
 /// components' unit rows returned to zeros. The two variants reject the same updates:
 /// with the factor's diagonal finite and positive, `ln det S` is finite, so the term is
 /// finite exactly when the NIS is (as [`crate::filter`]'s `score_or_overflow`; the sums
-/// of the two checks can differ only where they pass 1e307).
+/// of the two checks can differ only where they pass 1e307); the posterior's entries are
+/// tested one by one ([`all_finite`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>(
@@ -992,11 +993,11 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
     let state = Gaussian { mean, cov };
     let (log_likelihood, finite) = if SCORE {
         let ll = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
-        (ll, (ll + finite_sum(&state)).is_finite())
+        (ll, ll.is_finite() & all_finite(&state))
     } else {
         (
             T::zero(),
-            (nis + chol.diagonal_sum() + finite_sum(&state)).is_finite(),
+            (nis + chol.diagonal_sum()).is_finite() & all_finite(&state),
         )
     };
     if !finite {
@@ -1023,26 +1024,22 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
     })
 }
 
-/// The sum of the mean and the covariance's upper triangle, for [`finish`]'s overflow
-/// check: finite exactly when every entry is (unless the sum itself passes 1e307). The
-/// updates form the covariance exactly symmetric (upper triangle mirrored), so its lower
-/// triangle repeats the upper one: 10 entries of a 4x4 covariance, not 16 (issue 17).
-/// Summed into four partial sums (each entry to one of them in turn), so the check at
-/// the end of the step is a chain of 6 additions, not 14 (task R: the step's last
-/// dependency, which the next step's instructions waited behind).
+/// Whether the mean and the covariance's upper triangle are finite, for [`finish`]'s
+/// overflow check. The updates form the covariance exactly symmetric (upper triangle
+/// mirrored), so its lower triangle repeats the upper one: 10 entries of a 4x4
+/// covariance, not 16 (issue 17). Each entry tested (`|x| < ∞`, no short circuit, so
+/// the compiler may compare them in parallel), not summed: no chain of additions at the
+/// end of the step (task R), and no false alarm from a sum that overflows.
 #[inline(always)]
-pub(crate) fn finite_sum<T: Real, const S: usize>(g: &Gaussian<T, S>) -> T {
-    let mut acc = [T::zero(); 4];
-    let mut k = 0;
+pub(crate) fn all_finite<T: Real, const S: usize>(g: &Gaussian<T, S>) -> bool {
+    let mut ok = true;
     for i in 0..S {
-        acc[k % 4] += g.mean[i];
-        k += 1;
+        ok &= g.mean[i].is_finite();
     }
     for j in 0..S {
         for i in 0..=j {
-            acc[k % 4] += g.cov[(i, j)];
-            k += 1;
+            ok &= g.cov[(i, j)].is_finite();
         }
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+    ok
 }

@@ -483,3 +483,38 @@ fn wrong_pseudo_fixes_are_caught() {
     assert!(least_unrotated > 1e3 * PSEUDO_REL, "{least_unrotated:e}");
     assert!(least_no_ln_r > 1e3 * PSEUDO_REL, "{least_no_ln_r:e}");
 }
+
+/// A fix too far out to condition on (range 1e300) is the structured update's
+/// `NonFinite` error on the pseudo-fix path too, lean and full alike, not an infinite
+/// posterior.
+#[test]
+fn overflow_is_the_same_typed_error() {
+    let model: LinearGaussian<f64, 4, 2> =
+        LinearGaussian::position_radar(&ContinuousModel::uniform_motion(0.5).unwrap(), 1.0, 5.0)
+            .unwrap();
+    let radar = RangeBearing::new([10.0, -5.0], 5.0, 0.02).unwrap();
+    let prior = Gaussian::new(
+        Vector4::new(300.0, 40.0, 2.0, -1.0),
+        Matrix4::from_diagonal(&Vector4::new(4.0, 4.0, 1.0, 1.0)),
+    )
+    .unwrap();
+    let huge = Fix::full(Vector2::new(1e300, 0.1));
+    assert!(
+        Observation::<f64, 4, 2>::position_fix(&radar, &prior.mean, huge.value())
+            .unwrap()
+            .is_some()
+    );
+    let ours = NonlinearFilter::new(&model, &radar, Linearisation::Extended).unwrap();
+    let leading = Leading(radar);
+    let theirs = NonlinearFilter::new(&model, &leading, Linearisation::Extended).unwrap();
+    let e = ours.update(&prior, &huge).unwrap_err();
+    assert!(matches!(e, Error::NonFinite { .. }), "{e:?}");
+    assert_eq!(
+        format!("{e:?}"),
+        format!("{:?}", theirs.update(&prior, &huge).unwrap_err())
+    );
+    assert_eq!(
+        format!("{:?}", ours.update_lean(&prior, &huge).unwrap_err()),
+        format!("{e:?}")
+    );
+}

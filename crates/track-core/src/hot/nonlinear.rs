@@ -27,7 +27,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::filter::Update;
 use crate::linalg::{Real, SmallCholesky, c, symmetrise};
-use crate::nonlinear::{LN_2PI, SigmaWeights, at_step, finish, finite_sum, mask};
+use crate::nonlinear::{LN_2PI, SigmaWeights, all_finite, at_step, finish, mask};
 use crate::observation::{Observation, PositionFix};
 use crate::{Error, Fix, Gaussian, Result};
 
@@ -185,11 +185,11 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
             (0..M).fold(pf.abs_det_jacobian.ln(), |s, i| s + l[(i, i)].ln()) * two
         };
         let ll = -(c::<T>(M as f64 * LN_2PI) + ln_det + nis) * c(0.5);
-        (ll, (ll + finite_sum(&posterior)).is_finite())
+        (ll, ll.is_finite() & all_finite(&posterior))
     } else {
         (
             T::zero(),
-            (nis + chol.diagonal_sum() + finite_sum(&posterior)).is_finite(),
+            (nis + chol.diagonal_sum()).is_finite() & all_finite(&posterior),
         )
     };
     if !finite {
@@ -531,9 +531,9 @@ fn unscented_tail_2x2<T: Real, const S: usize, const M: usize, const SCORE: bool
     let state = Gaussian { mean, cov };
     let (log_likelihood, finite) = if SCORE {
         let ll = -(c::<T>(observed as f64 * LN_2PI) + det.ln() + nis) * c(0.5);
-        (ll, (ll + finite_sum(&state)).is_finite())
+        (ll, ll.is_finite() & all_finite(&state))
     } else {
-        (T::zero(), (nis + finite_sum(&state)).is_finite())
+        (T::zero(), nis.is_finite() & all_finite(&state))
     };
     if !finite {
         return Some(Err(Error::NonFinite {
