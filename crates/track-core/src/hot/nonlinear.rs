@@ -233,10 +233,11 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
 
 /// `atan(2^-1)`, `atan(1)` as high and low parts (fdlibm's `atanhi`, `atanlo`).
 const ATAN_HALF: (f64, f64) = (4.636_476_090_008_061e-1, 2.269_877_745_296_168_7e-17);
-const ATAN_ONE: (f64, f64) = (7.853_981_633_974_483e-1, 3.061_616_997_868_383e-17);
-/// `π/2` and `π` as high and low parts (fdlibm's `pi_o_2`, `pi`, `pi_lo`).
-const HALF_PI: (f64, f64) = (1.570_796_326_794_896_6, 6.123_233_995_736_766e-17);
-const PI: (f64, f64) = (3.141_592_653_589_793, 1.224_646_799_147_353_2e-16);
+const ATAN_ONE: (f64, f64) = (std::f64::consts::FRAC_PI_4, 3.061_616_997_868_383e-17);
+/// `π/2` and `π` as high and low parts (fdlibm's `pi_o_2`, `pi`, `pi_lo`; the high
+/// parts are the `std` constants bit for bit).
+const HALF_PI: (f64, f64) = (std::f64::consts::FRAC_PI_2, 6.123_233_995_736_766e-17);
+const PI: (f64, f64) = (std::f64::consts::PI, 1.224_646_799_147_353_2e-16);
 /// fdlibm's polynomial for `atan` on `|z| <= 7/16`: `atan z = z - z (s1 + s2)` with
 /// `s1 = z² (a0 + w (a2 + ...))`, `s2 = w (a1 + w (a3 + ...))`, `w = z⁴` (`s_atan.c`).
 const ATAN_COEFFS: [f64; 11] = [
