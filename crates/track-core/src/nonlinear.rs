@@ -976,7 +976,7 @@ pub(crate) fn mask<T: Real, const S: usize, const M: usize>(
 /// with the factor's diagonal finite and positive, `ln det S` is finite, so the term is
 /// finite exactly when the NIS is (as [`crate::filter`]'s `score_or_overflow`; the sums
 /// of the two checks can differ only where they pass 1e307); the posterior's entries are
-/// tested one by one ([`all_finite`]).
+/// tested for finiteness ([`all_finite`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>(
@@ -1027,9 +1027,11 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
 /// Whether the mean and the covariance's upper triangle are finite, for [`finish`]'s
 /// overflow check. The updates form the covariance exactly symmetric (upper triangle
 /// mirrored), so its lower triangle repeats the upper one: 10 entries of a 4x4
-/// covariance, not 16 (issue 17). Each entry tested (`|x| < ∞`, no short circuit, so
-/// the compiler may compare them in parallel), not summed: no chain of additions at the
-/// end of the step (task R), and no false alarm from a sum that overflows.
+/// covariance, not 16 (issue 17). Each entry tested (`|x| < ∞`, no short circuit), not
+/// summed: no chain of additions at the end of the step (task R), and no false alarm
+/// from a sum that overflows. (Measured and not kept: `Σ x · 0` over the entries in two
+/// interleaved sums, which the compiler left as a loop: 1228 instructions per EKF step
+/// against 771.)
 #[inline(always)]
 pub(crate) fn all_finite<T: Real, const S: usize>(g: &Gaussian<T, S>) -> bool {
     let mut ok = true;
@@ -1042,4 +1044,42 @@ pub(crate) fn all_finite<T: Real, const S: usize>(g: &Gaussian<T, S>) -> bool {
         }
     }
     ok
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Matrix4, Vector4};
+
+    use super::all_finite;
+    use crate::Gaussian;
+
+    /// `all_finite` is false for an infinite or NaN value in any single entry of the mean
+    /// or the covariance's upper triangle (the lower one mirrors it), and true for finite
+    /// entries up to `f64::MAX` (where a sum of the entries, the check before, overflows:
+    /// the negative control).
+    #[test]
+    fn all_finite_tests_every_entry() {
+        let big = Gaussian {
+            mean: Vector4::repeat(f64::MAX),
+            cov: Matrix4::repeat(-f64::MAX),
+        };
+        assert!(all_finite(&big));
+        assert!(!(big.mean.sum() + big.cov.sum()).is_finite());
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            for k in 0..20 {
+                let mut g = Gaussian {
+                    mean: Vector4::new(1.0, -2.0, 3.0, 0.0),
+                    cov: Matrix4::identity(),
+                };
+                if k < 4 {
+                    g.mean[k] = bad;
+                } else {
+                    // Column-major: entry (i, j) with i <= j is read, the rest mirrored.
+                    let (i, j) = ((k - 4) % 4, (k - 4) / 4);
+                    g.cov[(i.min(j), i.max(j))] = bad;
+                }
+                assert!(!all_finite(&g), "entry {k}: {bad}");
+            }
+        }
+    }
 }
