@@ -1031,7 +1031,9 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
 /// summed: no chain of additions at the end of the step (task R), and no false alarm
 /// from a sum that overflows. (Measured and not kept: `Σ x · 0` over the entries in two
 /// interleaved sums, which the compiler left as a loop: 1228 instructions per EKF step
-/// against 771.)
+/// against 771; in four partial sums over the same entries, unrolled, 748 / 670 (lean)
+/// against 771 / 681, but no faster in wall time, the lean EKF step 1.46-1.59x against
+/// 1.40-1.43x in the same A/B rounds.)
 #[inline(always)]
 pub(crate) fn all_finite<T: Real, const S: usize>(g: &Gaussian<T, S>) -> bool {
     let mut ok = true;
