@@ -13,7 +13,7 @@ use crate::smoother::{Smoothed, smooth_steps};
 use crate::{Error, Fix, Forecast, Gaussian, Result, Update};
 
 /// `ln(2π)`.
-const LN_2PI: f64 = 1.837_877_066_409_345_5;
+pub(crate) const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
 /// The scaled sigma points of Wan and van der Merwe (2000): `alpha` spreads them,
 /// `beta` weights the centre in the covariance (2 is optimal for a Gaussian), `kappa` is
@@ -747,6 +747,19 @@ fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>, cons
     let leading = observation.leading_states();
     match method {
         Method::Extended => {
+            // A full fix of an observation that recasts it as a fix of the positions
+            // (issue 17, task R: the linear structured update with `ν'`, `R'`).
+            if leading == M
+                && M < S
+                && fix.is_full()
+                && let Some(pf) = observation
+                    .position_fix(&prior.mean, fix.value())
+                    .map_err(|e| at_step(step, e))?
+            {
+                return crate::hot::nonlinear::extended_position_fix::<T, S, M, SCORE>(
+                    prior, &pf, r, step,
+                );
+            }
             // One call for both (issue 17: `RangeBearing` shares the offset and range).
             let (y_hat, h) = observation
                 .measure_with_jacobian(&prior.mean)
@@ -962,7 +975,8 @@ pub(crate) fn mask<T: Real, const S: usize, const M: usize>(
 /// components' unit rows returned to zeros. The two variants reject the same updates:
 /// with the factor's diagonal finite and positive, `ln det S` is finite, so the term is
 /// finite exactly when the NIS is (as [`crate::filter`]'s `score_or_overflow`; the sums
-/// of the two checks can differ only where they pass 1e307).
+/// of the two checks can differ only where they pass 1e307); the posterior's entries are
+/// tested for finiteness ([`all_finite`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>(
@@ -976,14 +990,14 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
     let nis = chol.mahalanobis(&innovation);
-    // Both updates form `cov` exactly symmetric (upper triangle mirrored).
+    let state = Gaussian { mean, cov };
     let (log_likelihood, finite) = if SCORE {
         let ll = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
-        (ll, (ll + mean.sum() + cov.sum()).is_finite())
+        (ll, ll.is_finite() & all_finite(&state))
     } else {
         (
             T::zero(),
-            (nis + chol.diagonal_sum() + mean.sum() + cov.sum()).is_finite(),
+            (nis + chol.diagonal_sum()).is_finite() & all_finite(&state),
         )
     };
     if !finite {
@@ -1001,11 +1015,73 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
         }
     }
     Ok(Update {
-        posterior: Gaussian { mean, cov },
+        posterior: state,
         innovation,
         innovation_cov: s,
         nis,
         log_likelihood,
         observed,
     })
+}
+
+/// Whether the mean and the covariance's upper triangle are finite, for [`finish`]'s
+/// overflow check. The updates form the covariance exactly symmetric (upper triangle
+/// mirrored), so its lower triangle repeats the upper one: 10 entries of a 4x4
+/// covariance, not 16 (issue 17). Each entry tested (`|x| < ∞`, no short circuit), not
+/// summed: no chain of additions at the end of the step (task R), and no false alarm
+/// from a sum that overflows. (Measured and not kept: `Σ x · 0` over the entries in two
+/// interleaved sums, which the compiler left as a loop: 1228 instructions per EKF step
+/// against 771; in four partial sums over the same entries, unrolled, 748 / 670 (lean)
+/// against 771 / 681, but no faster in wall time, the lean EKF step 1.46-1.59x against
+/// 1.40-1.43x in the same A/B rounds.)
+#[inline(always)]
+pub(crate) fn all_finite<T: Real, const S: usize>(g: &Gaussian<T, S>) -> bool {
+    let mut ok = true;
+    for i in 0..S {
+        ok &= g.mean[i].is_finite();
+    }
+    for j in 0..S {
+        for i in 0..=j {
+            ok &= g.cov[(i, j)].is_finite();
+        }
+    }
+    ok
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Matrix4, Vector4};
+
+    use super::all_finite;
+    use crate::Gaussian;
+
+    /// `all_finite` is false for an infinite or NaN value in any single entry of the mean
+    /// or the covariance's upper triangle (the lower one mirrors it), and true for finite
+    /// entries up to `f64::MAX` (where a sum of the entries, the check before, overflows:
+    /// the negative control).
+    #[test]
+    fn all_finite_tests_every_entry() {
+        let big = Gaussian {
+            mean: Vector4::repeat(f64::MAX),
+            cov: Matrix4::repeat(-f64::MAX),
+        };
+        assert!(all_finite(&big));
+        assert!(!(big.mean.sum() + big.cov.sum()).is_finite());
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            for k in 0..20 {
+                let mut g = Gaussian {
+                    mean: Vector4::new(1.0, -2.0, 3.0, 0.0),
+                    cov: Matrix4::identity(),
+                };
+                if k < 4 {
+                    g.mean[k] = bad;
+                } else {
+                    // Column-major: entry (i, j) with i <= j is read, the rest mirrored.
+                    let (i, j) = ((k - 4) % 4, (k - 4) / 4);
+                    g.cov[(i.min(j), i.max(j))] = bad;
+                }
+                assert!(!all_finite(&g), "entry {k}: {bad}");
+            }
+        }
+    }
 }

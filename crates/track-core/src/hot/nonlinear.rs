@@ -18,13 +18,17 @@
 //!   share the centre's leading components, so `h` of each is `h` of the centre, exactly.
 //!   `h` is evaluated at `1 + 2k` points instead of `1 + 2S` (5 instead of 9 for the
 //!   radar), and the sums fold those points' terms in closed form (below).
+//! - [`extended_position_fix`]: the EKF on a full fix recast as a fix of the positions
+//!   ([`crate::Observation::position_fix`]), the linear structured update (task R).
+//! - [`atan2_fast`]: `atan2` from one division (fdlibm's polynomial), the bearing of
+//!   the EKF's predicted position and of the UKF's centre (task R).
 
 use nalgebra::{SMatrix, SVector};
 
 use crate::filter::Update;
 use crate::linalg::{Real, SmallCholesky, c, symmetrise};
-use crate::nonlinear::{SigmaWeights, at_step, finish, mask};
-use crate::observation::Observation;
+use crate::nonlinear::{LN_2PI, SigmaWeights, all_finite, at_step, finish, mask};
+use crate::observation::{Observation, PositionFix};
 use crate::{Error, Fix, Gaussian, Result};
 
 /// The EKF update (Joseph's form) for a Jacobian `h = [J 0]` whose columns `k..S` are
@@ -120,6 +124,195 @@ fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, con
     }
     let cov = crate::filter::joseph_from(&lp, &f, &gain);
     finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
+
+/// The EKF update for a full fix recast as a fix of the positions
+/// ([`crate::Observation::position_fix`]): the linear filter's structured update for
+/// `C = [I 0]` (`crate::hot::positions_upper_from_innovation`, the arithmetic of
+/// `positions_upper_core` after the innovation, Joseph's form on the upper triangle)
+/// with the innovation `ν' = J⁻¹ ν` and the noise `R' = J⁻¹ R J⁻ᵀ`, then the scalars of
+/// the measurement space.
+///
+/// # Math
+///
+/// With `H = [J 0]`, `S = J S' Jᵀ`, `S' = P_pp + R'` and `K = K' J⁻¹` (`K'` the gain of
+/// the pseudo-fix), the EKF's posterior is the pseudo-fix's exactly:
+///
+/// ```text
+/// m + K ν = m + K' ν',   K H = K' [I 0],   K R Kᵀ = K' R' K'ᵀ
+/// νᵀ S⁻¹ ν = ν'ᵀ S'⁻¹ ν',   ln det S = ln det S' + 2 ln |det J|
+/// ln p(y) ≈ -½ (M ln 2π + ln det S' + 2 ln |det J| + ν'ᵀ S'⁻¹ ν')
+/// ```
+///
+/// so the range-bearing radar (`|det J| = 1/r`) gains `ln r` over the pseudo-fix's term.
+/// The returned `S = J (P_pp Jᵀ) + R` is [`extended_leading`]'s bit for bit, `ν` to an
+/// ulp of the bearing (its `atan2` is [`atan2_fast`]);
+/// the posterior, NIS and term equal its to rounding (`tests/range_bearing_pseudo.rs`).
+/// `ln det S` takes one logarithm, of `Π L'_ii · |det J|`, unless that product leaves
+/// the floating-point range (as `SmallCholesky::ln_determinant`).
+///
+/// Why it exists: the pseudo-fix needs none of the dense-`J` products of
+/// [`extended_leading`] (`P Hᵀ`, `J (P Hᵀ)`, `(L P) Hᵀ`); measured in
+/// `docs/benchmarks.md`, "Issue 17: the EKF as a pseudo-fix of the positions".
+#[inline(always)]
+pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    prior: &Gaussian<T, S>,
+    pf: &PositionFix<T, M>,
+    r: &SMatrix<T, M, M>,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
+    let Some((posterior, _, _, chol)) = crate::hot::positions_upper_from_innovation(
+        prior,
+        pf.position_innovation,
+        &pf.position_noise_cov,
+    ) else {
+        return Err(Error::NotPositiveDefinite {
+            matrix: "innovation covariance",
+            step,
+        });
+    };
+    let nis = chol.mahalanobis(&pf.position_innovation);
+    let (log_likelihood, finite) = if SCORE {
+        let l = chol.l();
+        let mut prod = pf.abs_det_jacobian;
+        for i in 0..M {
+            prod *= l[(i, i)];
+        }
+        let two: T = c(2.0);
+        let ln_det = if prod > c(1e-280) && prod < c(1e280) {
+            prod.ln() * two
+        } else {
+            (0..M).fold(pf.abs_det_jacobian.ln(), |s, i| s + l[(i, i)].ln()) * two
+        };
+        let ll = -(c::<T>(M as f64 * LN_2PI) + ln_det + nis) * c(0.5);
+        (ll, ll.is_finite() & all_finite(&posterior))
+    } else {
+        (
+            T::zero(),
+            (nis + chol.diagonal_sum()).is_finite() & all_finite(&posterior),
+        )
+    };
+    if !finite {
+        return Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        });
+    }
+    // S = J (P_pp Jᵀ) + R in the measurement space, as `extended_leading` forms it.
+    let p = &prior.cov;
+    let j = &pf.jacobian;
+    let mut pht = SMatrix::<T, M, M>::zeros();
+    for b in 0..M {
+        for a in 0..M {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += p[(a, l)] * j[(b, l)];
+            }
+            pht[(a, b)] = d;
+        }
+    }
+    let mut s = SMatrix::<T, M, M>::zeros();
+    for b in 0..M {
+        for a in 0..M {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += j[(a, l)] * pht[(l, b)];
+            }
+            s[(a, b)] = d + r[(a, b)];
+        }
+    }
+    Ok(Update {
+        posterior,
+        innovation: pf.innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed: M,
+    })
+}
+
+/// `atan(2^-1)`, `atan(1)` as high and low parts (fdlibm's `atanhi`, `atanlo`).
+const ATAN_HALF: (f64, f64) = (4.636_476_090_008_061e-1, 2.269_877_745_296_168_7e-17);
+const ATAN_ONE: (f64, f64) = (std::f64::consts::FRAC_PI_4, 3.061_616_997_868_383e-17);
+/// `π/2` and `π` as high and low parts (fdlibm's `pi_o_2`, `pi`, `pi_lo`; the high
+/// parts are the `std` constants bit for bit).
+const HALF_PI: (f64, f64) = (std::f64::consts::FRAC_PI_2, 6.123_233_995_736_766e-17);
+const PI: (f64, f64) = (std::f64::consts::PI, 1.224_646_799_147_353_2e-16);
+/// fdlibm's polynomial for `atan` on `|z| <= 7/16`: `atan z = z - z (s1 + s2)` with
+/// `s1 = z² (a0 + w (a2 + ...))`, `s2 = w (a1 + w (a3 + ...))`, `w = z⁴` (`s_atan.c`).
+const ATAN_COEFFS: [f64; 11] = [
+    3.333_333_333_333_293e-1,
+    -1.999_999_999_987_648_3e-1,
+    1.428_571_427_250_346_6e-1,
+    -1.111_111_040_546_235_6e-1,
+    9.090_887_133_436_507e-2,
+    -7.691_876_205_044_83e-2,
+    6.661_073_137_387_531e-2,
+    -5.833_570_133_790_573_5e-2,
+    4.976_877_994_615_932_4e-2,
+    -3.653_157_274_421_691_6e-2,
+    1.628_582_011_536_578_2e-2,
+];
+
+/// `atan2(y, x)` from one division, with fdlibm's reduction and polynomial (Sun
+/// Microsystems 1993, `e_atan2.c` / `s_atan.c`, as musl and the `libm` crate carry them)
+/// written without its bit tests: the octant folded by `|y| <= |x|` (`α = atan(n / d)`,
+/// `n = min(|x|, |y|)`, `d = max`), then
+///
+/// ```text
+/// n < 7/16 d:    α = atan(n / d)                         (the polynomial)
+/// n < 11/16 d:   α = atan(1/2) + atan((2n - d) / (2d + n))
+/// otherwise:     α = atan(1)   + atan((n - d) / (n + d))
+/// θ = α, π/2 - α (|y| > |x|), π - θ (x < 0), -θ (y < 0)
+/// ```
+///
+/// each sub-interval's quotient formed as one division of the rotated vector (fdlibm
+/// divides `y / x` first, then again in the reduction), the constants as high and low
+/// parts. libm's `atan2` where `n` is zero or `d` is not finite or beyond a quarter of
+/// the largest number (zeros, axes, infinities, NaN). Within 2 units in the last place
+/// of libm's result (`atan2_fast_is_libm_within_two_ulps` below: millions of points in
+/// every octant, at the sub-interval boundaries, from 1e-300 to 1e300).
+///
+/// Why it exists: glibc's `atan2` was 141 of the range-bearing EKF step's 875
+/// instructions (the bearing of the predicted position) and as many of the UKF's (the
+/// centre's bearing); this one is about 50, inlined (issue 17, task R; measured in
+/// `docs/benchmarks.md`).
+#[inline(always)]
+pub(crate) fn atan2_fast<T: Real>(y: T, x: T) -> T {
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let (n, d) = if swap { (ax, ay) } else { (ay, ax) };
+    let big = T::max_value().map_or(T::zero(), |m| m * c(0.25));
+    // Also NaN.
+    if !(n > T::zero() && d < big) {
+        return y.atan2(x);
+    }
+    let (num, den, (hi, lo)) = if n < d * c(0.4375) {
+        (n, d, (0.0, 0.0))
+    } else if n < d * c(0.6875) {
+        (n + n - d, d + d + n, ATAN_HALF)
+    } else {
+        (n - d, n + d, ATAN_ONE)
+    };
+    let z = num / den;
+    let a = |i: usize| c::<T>(ATAN_COEFFS[i]);
+    let z2 = z * z;
+    let w = z2 * z2;
+    let s1 = z2 * (a(0) + w * (a(2) + w * (a(4) + w * (a(6) + w * (a(8) + w * a(10))))));
+    let s2 = w * (a(1) + w * (a(3) + w * (a(5) + w * (a(7) + w * a(9)))));
+    // fdlibm's `atanhi - ((z (s1 + s2) - atanlo) - z)`; `z - z (s1 + s2)` for `hi = 0`.
+    let alpha = c::<T>(hi) - ((z * (s1 + s2) - c(lo)) - z);
+    let theta = if swap {
+        c::<T>(HALF_PI.0) - (alpha - c(HALF_PI.1))
+    } else {
+        alpha
+    };
+    let theta = if x < T::zero() {
+        c::<T>(PI.0) - (theta - c(PI.1))
+    } else {
+        theta
+    };
+    if y < T::zero() { -theta } else { theta }
 }
 
 /// The lower Cholesky factor of `p` as [`SmallCholesky::new`] forms it, the same
@@ -248,6 +441,12 @@ fn unscented_leading<
     let mut s = symmetrise(&s);
     let mut innovation = observation.residual(fix.value(), &y_hat);
     mask(fix, &mut innovation, &mut cross, &mut s);
+    if M == 2
+        && let Some(u) =
+            unscented_tail_2x2::<T, S, M, SCORE>(prior, &cross, s, innovation, fix, observed, step)
+    {
+        return u;
+    }
     // `let`-`else`, not `ok_or`: the eager error was built and dropped every step.
     let Some(chol) = SmallCholesky::new(&s) else {
         return Err(Error::NotPositiveDefinite {
@@ -272,6 +471,93 @@ fn unscented_leading<
     }
     crate::filter::mirror_upper(&mut cov);
     finish::<T, S, M, SCORE>(mean, cov, innovation, s, &chol, fix, observed, step)
+}
+
+/// The end of [`unscented_leading`] for two measured components (`M = 2`), from the
+/// explicit inverse of the 2x2 innovation covariance instead of its Cholesky factor:
+///
+/// ```text
+/// δ = s₀₀ s₁₁ - s₀₁²,   S⁻¹ = [[s₁₁, -s₀₁], [-s₀₁, s₀₀]] / δ,   K = C S⁻¹
+/// νᵀ S⁻¹ ν = ν₀² / s₀₀ + (ν₁ - s₀₁ ν₀ / s₀₀)² s₀₀ / δ,   ln det S = ln δ
+/// ```
+///
+/// the same gain, NIS and term to rounding (`tests/nonlinear_structured.rs`, against the
+/// general UKF). `None` (the factor's path, with its errors) unless `s₀₀ > 0` and
+/// `1e-280 < δ < 1e280`: not positive definite, or a determinant near the ends of the
+/// floating-point range, take [`SmallCholesky`]. Why it exists: the factor's two square
+/// roots and two divisions are one chain at the end of the step, the inverse's one
+/// division (task R: measured in `docs/benchmarks.md`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn unscented_tail_2x2<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    prior: &Gaussian<T, S>,
+    cross: &SMatrix<T, S, M>,
+    mut s: SMatrix<T, M, M>,
+    innovation: SVector<T, M>,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+) -> Option<Result<Update<T, S, M>>> {
+    let (a, b, d) = (s[(0, 0)], s[(0, 1)], s[(1, 1)]);
+    let det = a * d - b * b;
+    if !(a > T::zero() && det > c(1e-280) && det < c(1e280)) {
+        return None;
+    }
+    let inv = T::one() / det;
+    let (ia, ib, id) = (d * inv, -b * inv, a * inv);
+    let mut gain = SMatrix::<T, S, M>::zeros();
+    for i in 0..S {
+        let (c0, c1) = (cross[(i, 0)], cross[(i, 1)]);
+        gain[(i, 0)] = c0 * ia + c1 * ib;
+        gain[(i, 1)] = c0 * ib + c1 * id;
+    }
+    let mean = prior.mean + gain * innovation;
+    // P - C Kᵀ on the upper triangle, mirrored, as the factor's path.
+    let mut cov = prior.cov;
+    for j in 0..S {
+        for l in 0..M {
+            let kjl = gain[(j, l)];
+            for i in 0..=j {
+                cov[(i, j)] -= cross[(i, l)] * kjl;
+            }
+        }
+    }
+    crate::filter::mirror_upper(&mut cov);
+    // The NIS as a sum of squares (S = L D Lᵀ, L = [[1, 0], [s₀₁/s₀₀, 1]],
+    // D = diag(s₀₀, δ/s₀₀)): never negative; 1/s₀₀ beside 1/δ, not after it.
+    let (n0, n1) = (innovation[0], innovation[1]);
+    let inv_a = T::one() / a;
+    let w = n1 - b * inv_a * n0;
+    let nis = n0 * n0 * inv_a + w * w * (a * inv);
+    let state = Gaussian { mean, cov };
+    let (log_likelihood, finite) = if SCORE {
+        let ll = -(c::<T>(observed as f64 * LN_2PI) + det.ln() + nis) * c(0.5);
+        (ll, ll.is_finite() & all_finite(&state))
+    } else {
+        (T::zero(), nis.is_finite() & all_finite(&state))
+    };
+    if !finite {
+        return Some(Err(Error::NonFinite {
+            what: "filtered state (a fix too large to condition on)",
+            index: step.unwrap_or(0),
+        }));
+    }
+    if !fix.is_full() {
+        let obs = fix.observed();
+        for j in 0..M {
+            if !obs[j] {
+                s[(j, j)] = T::zero();
+            }
+        }
+    }
+    Some(Ok(Update {
+        posterior: state,
+        innovation,
+        innovation_cov: s,
+        nis,
+        log_likelihood,
+        observed,
+    }))
 }
 
 /// [`extended_leading`] for an observation reading the first `k` of `S` states, `k` one
@@ -341,8 +627,101 @@ mod tests {
 
     use nalgebra::SMatrix;
 
-    use super::leading_factor;
+    use super::{ATAN_COEFFS, atan2_fast, leading_factor, unscented_tail_2x2};
     use crate::linalg::SmallCholesky;
+    use crate::{Fix, Gaussian};
+
+    /// `|a - b|` in units of the last place of `|b|`.
+    fn ulps(a: f64, b: f64) -> f64 {
+        let ulp = (b.abs().max(f64::MIN_POSITIVE)).next_up() - b.abs().max(f64::MIN_POSITIVE);
+        (a - b).abs() / ulp
+    }
+
+    /// `atan2_fast` with the polynomial one coefficient short (the negative control).
+    fn atan2_short(y: f64, x: f64) -> f64 {
+        let (ax, ay) = (x.abs(), y.abs());
+        let (n, d) = if ay > ax { (ax, ay) } else { (ay, ax) };
+        assert!(n < 0.4375 * d && x > 0.0 && y > 0.0 && ay <= ax);
+        let z = n / d;
+        let a = ATAN_COEFFS;
+        let z2 = z * z;
+        let w = z2 * z2;
+        let s1 = z2 * (a[0] + w * (a[2] + w * (a[4] + w * (a[6] + w * a[8]))));
+        let s2 = w * (a[1] + w * (a[3] + w * (a[5] + w * (a[7] + w * a[9]))));
+        z - z * (s1 + s2)
+    }
+
+    /// `atan2_fast` against libm's `atan2`: 2 million directions uniform on the circle at
+    /// radii from 1e-300 to 1e300, 200 000 each side of every sub-interval boundary
+    /// (`n/d` at 7/16, 11/16 and 1, the octant's edge) in every octant, and points near
+    /// the axes; within 2 units in the last place. The special inputs (zeros, signed
+    /// zeros, infinities, NaN, beyond a quarter of `f64::MAX`) are libm's bit for bit.
+    /// Negative control: the polynomial without its last coefficient misses the bound
+    /// near `n/d = 7/16` by orders of magnitude.
+    #[test]
+    fn atan2_fast_is_libm_within_two_ulps() {
+        let mut s = 0x0a7a_2f57_u64;
+        let mut u = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst: f64 = 0.0;
+        let mut check = |y: f64, x: f64| {
+            let e = ulps(atan2_fast(y, x), y.atan2(x));
+            assert!(e <= 2.0, "atan2_fast({y:e}, {x:e}): {e} ulps");
+            worst = worst.max(e);
+        };
+        for _ in 0..2_000_000 {
+            let t = (2.0 * u() - 1.0) * std::f64::consts::PI;
+            let r = 10f64.powf(600.0 * u() - 300.0);
+            check(r * t.sin(), r * t.cos());
+        }
+        for b in [0.4375, 0.6875, 1.0] {
+            for _ in 0..200_000 {
+                let t = b * (1.0 + (2.0 * u() - 1.0) * 1e-6);
+                let d = 10f64.powf(20.0 * u() - 10.0);
+                for (sy, sx) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                    check(sy * t * d, sx * d);
+                    check(sy * d, sx * t * d);
+                }
+            }
+        }
+        for _ in 0..200_000 {
+            let t = 10f64.powf(-300.0 * u());
+            check(t, 1.0);
+            check(-1.0, -t);
+        }
+        println!("atan2_fast: worst {worst} ulps");
+        for (y, x) in [
+            (0.0, 1.0),
+            (-0.0, 1.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, -0.0),
+            (0.0, 0.0),
+            (f64::INFINITY, 1.0),
+            (1.0, f64::NEG_INFINITY),
+            (f64::NAN, 1.0),
+            (1.0, f64::NAN),
+            (f64::MAX, 1.0),
+            (1.0, -f64::MAX / 3.0),
+        ] {
+            let (a, b) = (atan2_fast(y, x), y.atan2(x));
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "({y}, {x})"
+            );
+        }
+        let mut control: f64 = 0.0;
+        for i in 1..=1000 {
+            let t = 0.4375 * (1.0 - f64::from(i) * 1e-5);
+            control = control.max(ulps(atan2_short(t, 1.0), t.atan2(1.0)));
+        }
+        assert!(control > 100.0, "negative control: {control} ulps");
+    }
 
     /// A random symmetric 4x4 matrix from a xorshift stream: `A Aᵀ + shift I` with
     /// entries of `A` in (-1, 1) (positive definite for `shift > 0`, often not for
@@ -400,5 +779,86 @@ mod tests {
             "{passed} passed, {failed} failed"
         );
         assert!(short_accepts > 500, "negative control: {short_accepts}");
+    }
+
+    /// The 2x2 tail of the UKF against the factor's arithmetic (`SmallCholesky`: the gain
+    /// `C S⁻¹` by its solve, the NIS by `mahalanobis`, `ln det S` by `ln_determinant`) on
+    /// 20 000 random positive definite `S` (condition numbers up to about 1e6) and
+    /// cross-covariances: within 1e-12 relative per quantity. `None` for `S` not positive
+    /// definite or a determinant beyond 1e280 (the factor's path then). Negative control:
+    /// the inverse with the off-diagonal sign flipped is caught.
+    #[test]
+    fn unscented_tail_2x2_is_the_factors_arithmetic() {
+        let mut s = 0x2b2_u64;
+        let mut u = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst: f64 = 0.0;
+        let mut control: f64 = f64::INFINITY;
+        for _ in 0..20_000 {
+            let (sa, sd) = (10f64.powf(6.0 * u() - 3.0), 10f64.powf(6.0 * u() - 3.0));
+            let rho = 1.8 * u() - 0.9;
+            let b = rho * (sa * sd).sqrt();
+            let sm = SMatrix::<f64, 2, 2>::new(sa, b, b, sd);
+            let cross = SMatrix::<f64, 4, 2>::from_fn(|_, _| 2.0 * u() - 1.0);
+            let nu = nalgebra::Vector2::new(2.0 * u() - 1.0, 2.0 * u() - 1.0);
+            let prior = Gaussian {
+                mean: nalgebra::Vector4::zeros(),
+                cov: SMatrix::<f64, 4, 4>::identity() * 1e3,
+            };
+            let fix = Fix::full(nu);
+            let t = unscented_tail_2x2::<f64, 4, 2, true>(&prior, &cross, sm, nu, &fix, 2, None)
+                .unwrap()
+                .unwrap();
+            let chol = SmallCholesky::new(&sm).unwrap();
+            let gain = chol.solve(&cross.transpose()).transpose();
+            let nis = chol.mahalanobis(&nu);
+            let ll = -(2.0 * (2.0 * std::f64::consts::PI).ln() + chol.ln_determinant() + nis) / 2.0;
+            let mean = prior.mean + gain * nu;
+            let r = |a: f64, b: f64| (a - b).abs() / b.abs().max(1.0);
+            worst = worst
+                .max((t.posterior.mean - mean).amax() / mean.amax().max(1.0))
+                .max(r(t.nis, nis))
+                .max(r(t.log_likelihood, ll));
+            // The control: the inverse with the off-diagonal's sign flipped.
+            let flipped = SMatrix::<f64, 2, 2>::new(sm[(1, 1)], b, b, sm[(0, 0)])
+                / (sm[(0, 0)] * sm[(1, 1)] - b * b);
+            let wrong = prior.mean + cross * flipped * nu;
+            if rho.abs() > 0.1 {
+                control = control.min((wrong - mean).amax() / mean.amax().max(1.0));
+            }
+        }
+        assert!(worst <= 1e-12, "worst {worst:e}");
+        assert!(control > 1e-6, "negative control: {control:e}");
+        let prior = Gaussian {
+            mean: nalgebra::Vector4::zeros(),
+            cov: SMatrix::<f64, 4, 4>::identity(),
+        };
+        let cross = SMatrix::<f64, 4, 2>::zeros();
+        let nu = nalgebra::Vector2::new(0.1, 0.2);
+        for sm in [
+            SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0),
+            SMatrix::<f64, 2, 2>::new(-1.0, 0.0, 0.0, -1.0),
+            SMatrix::<f64, 2, 2>::new(1e150, 0.0, 0.0, 1e150),
+            SMatrix::<f64, 2, 2>::new(1e-150, 0.0, 0.0, 1e-150),
+            SMatrix::<f64, 2, 2>::new(f64::NAN, 0.0, 0.0, 1.0),
+        ] {
+            assert!(
+                unscented_tail_2x2::<f64, 4, 2, true>(
+                    &prior,
+                    &cross,
+                    sm,
+                    nu,
+                    &Fix::full(nu),
+                    2,
+                    None
+                )
+                .is_none(),
+                "{sm:?}"
+            );
+        }
     }
 }
