@@ -311,36 +311,33 @@ where
     }
     // No assignment keeps the drones apart. A re-plan with a pair closer than the
     // separation: the escape that drives such pairs apart, if it keeps every bound.
-    if let Some(escape) = crate::separation::escape_commands(problem)? {
+    let mut escaping = |escape: Option<Vec<Command<D>>>| -> Result<Option<SeedResult<S, D>>> {
+        let Some(escape) = escape else {
+            return Ok(None);
+        };
         let states = crate::separation::mean_states(problem, &escape)?;
         let keeps_out = crate::no_fly::violations(problem, &escape)? == 0;
-        if keeps_out && crate::separation::plan_conflict(problem, &states, &escape).is_none() {
-            return Ok(SeedResult {
-                incumbent: engine.incumbent(escape)?,
-                status: vec![crate::no_fly::RendezvousStatus::Direct; nd],
-                assignment: None,
-                search,
-                targets: None,
-            });
+        if !keeps_out || crate::separation::plan_conflict(problem, &states, &escape).is_some() {
+            return Ok(None);
         }
+        Ok(Some(SeedResult {
+            incumbent: engine.incumbent(escape)?,
+            status: vec![crate::no_fly::RendezvousStatus::Direct; nd],
+            assignment: None,
+            search,
+            targets: None,
+        }))
+    };
+    if let Some(r) = escaping(crate::separation::escape_commands(problem)?)? {
+        return Ok(r);
     }
     // Otherwise coast (every command zero), if that keeps the drones apart.
     let coast = vec![Command::<D>::zero(); nd * t];
     let states = crate::separation::mean_states(problem, &coast)?;
     if let Some(c) = crate::separation::plan_conflict(problem, &states, &coast) {
         // Last, the escape widened to every pair the drones' momentum brings too close.
-        if let Some(escape) = crate::separation::escape_widened(problem)? {
-            let states = crate::separation::mean_states(problem, &escape)?;
-            let keeps_out = crate::no_fly::violations(problem, &escape)? == 0;
-            if keeps_out && crate::separation::plan_conflict(problem, &states, &escape).is_none() {
-                return Ok(SeedResult {
-                    incumbent: engine.incumbent(escape)?,
-                    status: vec![crate::no_fly::RendezvousStatus::Direct; nd],
-                    assignment: None,
-                    search,
-                    targets: None,
-                });
-            }
+        if let Some(r) = escaping(crate::separation::escape_widened(problem)?)? {
+            return Ok(r);
         }
         return Err(crate::separation::conflict_error(c));
     }
