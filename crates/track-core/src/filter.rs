@@ -997,7 +997,7 @@ pub(crate) fn score_from_parts<T: Real, const S: usize, const SCORE: bool>(
     }
 }
 
-fn overflow(step: Option<usize>) -> Error {
+pub(crate) fn overflow(step: Option<usize>) -> Error {
     Error::NonFinite {
         what: "filtered state (a fix too large to condition on)",
         index: step.unwrap_or(0),

@@ -6,7 +6,7 @@ use nalgebra::SMatrix;
 use nalgebra::SVector;
 
 use crate::filter::{
-    CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, score_or_overflow, update,
+    CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, overflow, update,
 };
 use crate::linalg::{Real, SmallCholesky, c, check_symmetric, symmetrise};
 use crate::model::LinearGaussian;
@@ -28,15 +28,28 @@ use crate::{Error, Fix, Gaussian, Result};
 pub struct SensorFix<T: Real, const M: usize> {
     fix: Fix<T, M>,
     cov: SMatrix<T, M, M>,
-    /// `R_z⁻¹`, from the factor that validated `R_z` (issue 16: the fused step merges
-    /// fixes in information form and need not factor each one again).
+    /// `R_z⁻¹`, from the factorisation that validated `R_z` (issue 16: the fused step
+    /// merges fixes in information form and need not factor each one again).
     info: SMatrix<T, M, M>,
-    /// `ln det R_z`, from the same factor.
-    ln_det: T,
+    /// `det R_z`, kept as a determinant (not its logarithm) where it is in range, so
+    /// that the fused step takes one logarithm for all its fixes.
+    det: ScaledDet<T>,
 }
 
 impl<T: Real, const M: usize> SensorFix<T, M> {
     /// A sensor fix with its covariance `R_z` (metres² for a position fix).
+    ///
+    /// How `R_z` is checked: finite, then symmetric within `sqrt(eps)` of its largest
+    /// entry (as every covariance of the crate), then symmetrised and found positive
+    /// definite. For `M = 2` (every position fix) by the closed form of a 2 x 2 matrix,
+    /// `[a b; b d]` positive definite iff `a > 0`, `d > 0` and `det = a d - b² > 0`,
+    /// `R_z⁻¹ = [d -b; -b a] / det` (one division, no square root, no logarithm):
+    /// decided there when `det` is clear of its rounding (`|det| > 16 eps a d`) and the
+    /// entries are far from overflow and underflow, else (a matrix within about
+    /// `1e14` of singular, or entries beyond about `1e±140`) by the Cholesky factor as
+    /// for any other `M`, so both give the same verdicts (`src/fusion/tests.rs`). The
+    /// two differ in `R_z⁻¹` and `ln det R_z` by rounding only (relative `8 eps` times
+    /// the cancellation `(a d + b²) / det`).
     ///
     /// # Errors
     ///
@@ -52,36 +65,52 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
         }
         check_symmetric(&cov, "sensor fix covariance")?;
         let cov = symmetrise(&cov);
+        if M == 2 {
+            match spd_inverse_2x2(&cov) {
+                Closed::Inverse(info, det) => {
+                    return Ok(Self {
+                        fix,
+                        cov,
+                        info,
+                        det,
+                    });
+                }
+                Closed::NotPositiveDefinite => return Err(not_positive_definite()),
+                Closed::Undecided => {}
+            }
+        }
+        Self::by_cholesky(fix, cov)
+    }
+
+    /// The general path of [`SensorFix::new`] after its finiteness and symmetry checks
+    /// (`cov` symmetrised): `R_z⁻¹` and `ln det R_z` from the Cholesky factor.
+    fn by_cholesky(fix: Fix<T, M>, cov: SMatrix<T, M, M>) -> Result<Self> {
         let Some(ch) = SmallCholesky::new(&cov) else {
-            return Err(Error::NotPositiveDefinite {
-                matrix: "sensor fix covariance",
-                step: None,
-            });
+            return Err(not_positive_definite());
         };
         let info = symmetrise(&ch.solve(&SMatrix::<T, M, M>::identity()));
         let ln_det = ch.ln_determinant();
         if !(info.iter().all(|x| x.is_finite()) && ln_det.is_finite()) {
-            return Err(Error::NotPositiveDefinite {
-                matrix: "sensor fix covariance",
-                step: None,
-            });
+            return Err(not_positive_definite());
         }
         Ok(Self {
             fix,
             cov,
             info,
-            ln_det,
+            det: ScaledDet::from_ln(ln_det),
         })
     }
 
-    /// The information matrix `R_z⁻¹` (from the Cholesky factor of `R_z`, symmetrised).
+    /// The information matrix `R_z⁻¹` (for `M = 2` the closed form `adj R_z / det R_z`,
+    /// else from the Cholesky factor of `R_z`, symmetrised; see [`SensorFix::new`]).
     pub fn information(&self) -> &SMatrix<T, M, M> {
         &self.info
     }
 
-    /// `ln det R_z`.
+    /// `ln det R_z` (one logarithm, taken here: the fused step takes one for all its
+    /// fixes instead).
     pub fn ln_det_cov(&self) -> T {
-        self.ln_det
+        self.det.ln()
     }
 
     /// The measured values (lost components marked).
@@ -93,6 +122,226 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
     pub fn cov(&self) -> &SMatrix<T, M, M> {
         &self.cov
     }
+}
+
+/// The error of a sensor covariance that is not positive definite.
+fn not_positive_definite() -> Error {
+    Error::NotPositiveDefinite {
+        matrix: "sensor fix covariance",
+        step: None,
+    }
+}
+
+/// The range `(lo, hi)` in which [`ScaledDet`] keeps a determinant as it is: a product
+/// of two such stays a normal number (`1e±140` for `f64`, `1e±15` for `f32`).
+#[inline(always)]
+fn det_range<T: Real>() -> (T, T) {
+    if T::default_epsilon() < c(1e-10) {
+        (c(1e-140), c(1e140))
+    } else {
+        (c(1e-15), c(1e15))
+    }
+}
+
+/// `x.ln()` out of line: on the rare branches of [`ScaledDet`] and [`LnDetProduct`], so
+/// that the compiler does not speculate the logarithm into the common path (it did:
+/// `ln` is a pure intrinsic to it, and a branch-free select took it every time).
+#[cold]
+#[inline(never)]
+fn cold_ln<T: Real>(x: T) -> T {
+    x.ln()
+}
+
+/// [`SmallCholesky::ln_determinant`] out of line (as [`cold_ln`]).
+#[cold]
+#[inline(never)]
+fn cold_ln_determinant<T: Real, const M: usize>(ch: &SmallCholesky<T, M>) -> T {
+    ch.ln_determinant()
+}
+
+/// `Σ_i ln r_ii` out of line (as [`cold_ln`]).
+#[cold]
+#[inline(never)]
+fn cold_ln_diagonal<T: Real, const M: usize>(r: &SMatrix<T, M, M>) -> T {
+    (0..M).fold(T::zero(), |s, i| s + r[(i, i)].ln())
+}
+
+/// A positive determinant `det · e^ln_rest`, with `det` in [`det_range`] (and
+/// `ln_rest = 0`) or `det = 1`: a product of several is formed with one logarithm
+/// ([`LnDetProduct`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ScaledDet<T: Real> {
+    det: T,
+    ln_rest: T,
+}
+
+impl<T: Real> ScaledDet<T> {
+    /// From `ln det`.
+    #[inline(always)]
+    fn from_ln(ln_det: T) -> Self {
+        Self {
+            det: T::one(),
+            ln_rest: ln_det,
+        }
+    }
+
+    /// From a positive, finite `det`: kept as it is when in [`det_range`], else as its
+    /// logarithm.
+    #[inline(always)]
+    fn from_det(det: T) -> Self {
+        let (lo, hi) = det_range::<T>();
+        if det > lo && det < hi {
+            Self {
+                det,
+                ln_rest: T::zero(),
+            }
+        } else {
+            Self::from_ln(cold_ln(det))
+        }
+    }
+
+    /// `det S` from the Cholesky factor `S = L Lᵀ`: `(Π L_ii)²`, or
+    /// [`SmallCholesky::ln_determinant`] when that leaves [`det_range`].
+    #[inline(always)]
+    fn of_factor<const M: usize>(ch: &SmallCholesky<T, M>) -> Self {
+        let mut prod = T::one();
+        for i in 0..M {
+            prod *= ch.l()[(i, i)];
+        }
+        let det = prod * prod;
+        let (lo, hi) = det_range::<T>();
+        if det > lo && det < hi {
+            Self {
+                det,
+                ln_rest: T::zero(),
+            }
+        } else {
+            Self::from_ln(cold_ln_determinant(ch))
+        }
+    }
+
+    /// `ln det` (`ln 1 = 0` exactly: for `det = 1` this is `ln_rest` bit for bit).
+    #[inline(always)]
+    fn ln(self) -> T {
+        self.det.ln() + self.ln_rest
+    }
+}
+
+/// `ln Π_i det_i` of [`ScaledDet`]s with one logarithm while the product stays in
+/// [`det_range`] (one more each time it would leave it).
+#[derive(Debug, Clone, Copy)]
+struct LnDetProduct<T: Real> {
+    prod: T,
+    ln_rest: T,
+}
+
+impl<T: Real> LnDetProduct<T> {
+    #[inline(always)]
+    fn new() -> Self {
+        Self {
+            prod: T::one(),
+            ln_rest: T::zero(),
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, d: ScaledDet<T>) {
+        // Both factors in `det_range`: the product is a normal number.
+        self.prod *= d.det;
+        self.ln_rest += d.ln_rest;
+        let (lo, hi) = det_range::<T>();
+        if !(self.prod > lo && self.prod < hi) {
+            self.ln_rest += cold_ln(self.prod);
+            self.prod = T::one();
+        }
+    }
+
+    #[inline(always)]
+    fn ln(self) -> T {
+        self.prod.ln() + self.ln_rest
+    }
+}
+
+/// The verdict of [`spd_inverse_2x2`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Closed<T: Real, const M: usize> {
+    /// Positive definite: its inverse and determinant.
+    Inverse(SMatrix<T, M, M>, ScaledDet<T>),
+    /// Not positive definite (a Cholesky factor fails on it too).
+    NotPositiveDefinite,
+    /// Too close to singular, or entries too large or small, for the closed form to
+    /// decide: the caller factors it.
+    Undecided,
+}
+
+/// The inverse and determinant of a symmetric `2 x 2` matrix `[a b; b d]` (`M = 2`;
+/// its lower triangle is read) by the closed form:
+///
+/// ```text
+/// positive definite  <=>  a > 0,  d > 0,  det = a d - b² > 0
+/// inverse = [d -b; -b a] / det
+/// ```
+///
+/// `det` is computed with an absolute error below about `1.5 eps (a d + b²) <= 3 eps a d`,
+/// so its sign is the exact one when `|det| > 16 eps a d`, and then a Cholesky factor
+/// (second pivot `d - b² / a = det / a`, computed to a few `eps d`) decides the same;
+/// inside that band, for entries beyond `sqrt` of [`det_range`]'s ends (where `a d` or
+/// `b²` could leave the normal range), or for an inverse that overflows, the verdict
+/// is [`Closed::Undecided`]. `a <= 0` fails Cholesky's first pivot `a`, and `d <= 0`
+/// with `a > 0` its second, `d - (b / √a)² <= 0`, as here.
+#[inline(always)]
+fn spd_inverse_2x2<T: Real, const M: usize>(m: &SMatrix<T, M, M>) -> Closed<T, M> {
+    debug_assert_eq!(M, 2);
+    let (a, b, d) = (m[(0, 0)], m[(1, 0)], m[(1, 1)]);
+    if !(a > T::zero() && d > T::zero()) {
+        return Closed::NotPositiveDefinite;
+    }
+    let (lo, hi) = det_range::<T>();
+    let ad = a * d;
+    let bb = b * b;
+    if !(ad > lo * lo && ad < hi * hi && bb < hi * hi) {
+        return Closed::Undecided;
+    }
+    let det = ad - bb;
+    let guard = c::<T>(16.0) * T::default_epsilon() * ad;
+    if det < -guard {
+        return Closed::NotPositiveDefinite;
+    }
+    if det <= guard {
+        return Closed::Undecided;
+    }
+    let inv_det = T::one() / det;
+    let (i00, i11) = (d * inv_det, a * inv_det);
+    // |b| < sqrt(a d) <= max(a, d): the off-diagonal entry is finite when these are.
+    if !(i00.is_finite() && i11.is_finite()) {
+        return Closed::Undecided;
+    }
+    let i01 = -b * inv_det;
+    let mut inv = SMatrix::<T, M, M>::zeros();
+    inv[(0, 0)] = i00;
+    inv[(1, 0)] = i01;
+    inv[(0, 1)] = i01;
+    inv[(1, 1)] = i11;
+    Closed::Inverse(inv, ScaledDet::from_det(det))
+}
+
+/// The inverse and determinant of a symmetric matrix that should be positive definite
+/// (a sum of information matrices): [`spd_inverse_2x2`] for `M = 2`, else (or when it
+/// does not decide) the Cholesky factor's; `None` when that fails.
+#[inline(always)]
+fn spd_inverse<T: Real, const M: usize>(
+    m: &SMatrix<T, M, M>,
+) -> Option<(SMatrix<T, M, M>, ScaledDet<T>)> {
+    if M == 2
+        && let Closed::Inverse(inv, det) = spd_inverse_2x2(m)
+    {
+        return Some((inv, det));
+    }
+    let ch = SmallCholesky::new(m)?;
+    Some((
+        symmetrise(&ch.solve(&SMatrix::<T, M, M>::identity())),
+        ScaledDet::from_ln(ch.ln_determinant()),
+    ))
 }
 
 /// What the command centre receives in one interval: the radar fix (any component may be
@@ -191,9 +440,12 @@ impl<T: Real, const S: usize, const M: usize> KalmanFilter<'_, T, S, M> {
     /// the radar fix (when full) and the sensor fixes are merged in information form,
     /// `Λ = R⁻¹ + Σ R_j⁻¹`, `y* = Λ⁻¹ (R⁻¹ y + Σ R_j⁻¹ z_j)`, and the position block is
     /// updated once with `(y*, Λ⁻¹)`, the likelihood's `x`-free factor added back (the
-    /// sensors' `R_j⁻¹` and `ln det R_j` come from [`SensorFix::new`]); a partially lost
-    /// radar fix is applied first. Otherwise two to eight full sensor fixes are merged
-    /// into one update after the radar's, and the rest is sequential.
+    /// sensors' `R_j⁻¹` and `det R_j` come from [`SensorFix::new`], the logarithm of all
+    /// the step's determinants is taken once); a partially lost radar fix is applied
+    /// first. Otherwise two to eight full sensor fixes are merged into one update after
+    /// the radar's, and the rest is sequential. (Which of these a step takes is named by
+    /// the crate-internal `fusion::fused_path`, which the dispatch uses and the unit
+    /// tests of `src/fusion/tests.rs` check.)
     ///
     /// # Errors
     ///
@@ -316,8 +568,75 @@ pub fn filter_fused_steps<T: Real, const S: usize, const M: usize, Ms: StepModel
     Ok(())
 }
 
-/// The sequential update of [`KalmanFilter::update_fused`]; `scratch` is a copy of
-/// `model` whose `R` is overwritten by each sensor's (made on first use and kept).
+/// The way [`fused_update`] computes one step (issue 16: named so that a test can show
+/// which one a step takes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum FusedPath {
+    /// No sensor fixes: the plain update of the radar fix (bit for bit
+    /// [`KalmanFilter::update`]).
+    RadarOnly,
+    /// The fast path ([`positions_fused`]): the paper's radar `C = [I 0]` in the Joseph
+    /// forms, the radar fix full and every sensor fix full, all merged in information
+    /// form into one update of the positions.
+    InformationForm,
+    /// [`positions_fused`] with the radar fix partly or wholly lost: the radar's
+    /// observed components first (if any), then the sensor fixes merged in information
+    /// form into one update of the positions.
+    PartialRadarFirst,
+    /// The radar's update, then two to [`MAX_COMBINED`] full sensor fixes merged into
+    /// one update ([`combined_update`]).
+    Merged,
+    /// The radar's update, then one update per sensor fix.
+    Sequential,
+}
+
+/// The path [`fused_update`] takes for `step` unless a factorisation fails numerically
+/// (then the information-form paths fall back to [`FusedPath::Merged`] or
+/// [`FusedPath::Sequential`], and [`FusedPath::Merged`] to [`FusedPath::Sequential`]).
+#[inline(always)]
+pub(crate) fn fused_path<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    form: CovarianceUpdate,
+    step: &FusedStep<T, M>,
+) -> FusedPath {
+    if step.sensors.is_empty() {
+        return FusedPath::RadarOnly;
+    }
+    let all_full = step.sensors.iter().all(|s| s.fix.is_full());
+    if all_full
+        && model.structure.positions
+        && matches!(
+            form,
+            CovarianceUpdate::Joseph | CovarianceUpdate::JosephUpper
+        )
+    {
+        return if step.radar.is_full() {
+            FusedPath::InformationForm
+        } else {
+            FusedPath::PartialRadarFirst
+        };
+    }
+    generic_path(step, all_full)
+}
+
+/// The path without the information form: [`FusedPath::Merged`] for two to
+/// [`MAX_COMBINED`] full sensor fixes, else [`FusedPath::Sequential`] (or
+/// [`FusedPath::RadarOnly`]).
+#[inline(always)]
+fn generic_path<T: Real, const M: usize>(step: &FusedStep<T, M>, all_full: bool) -> FusedPath {
+    let j = step.sensors.len();
+    if j == 0 {
+        FusedPath::RadarOnly
+    } else if all_full && (2..=MAX_COMBINED).contains(&j) {
+        FusedPath::Merged
+    } else {
+        FusedPath::Sequential
+    }
+}
+
+/// The update of [`KalmanFilter::update_fused`]; `scratch` is a copy of `model` whose
+/// `R` is overwritten by each sensor's (made on first use and kept).
+#[inline(always)]
 fn fused_update<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     scratch: &mut Option<LinearGaussian<T, S, M>>,
@@ -326,16 +645,27 @@ fn fused_update<T: Real, const S: usize, const M: usize>(
     step: &FusedStep<T, M>,
     k: Option<usize>,
 ) -> Result<FusedUpdate<T, S>> {
-    if !step.sensors.is_empty()
-        && model.structure.positions
-        && matches!(
-            form,
-            CovarianceUpdate::Joseph | CovarianceUpdate::JosephUpper
-        )
-        && step.sensors.iter().all(|s| s.fix.is_full())
-        && let Some(u) = positions_fused(model, form, prior, step, k)?
+    fused_update_traced(model, scratch, form, prior, step, k).map(|(u, _)| u)
+}
+
+/// [`fused_update`] and the path it took ([`fused_path`]'s, or the numerical
+/// fallback's).
+#[inline(always)]
+pub(crate) fn fused_update_traced<T: Real, const S: usize, const M: usize>(
+    model: &LinearGaussian<T, S, M>,
+    scratch: &mut Option<LinearGaussian<T, S, M>>,
+    form: CovarianceUpdate,
+    prior: &Gaussian<T, S>,
+    step: &FusedStep<T, M>,
+    k: Option<usize>,
+) -> Result<(FusedUpdate<T, S>, FusedPath)> {
+    let path = fused_path(model, form, step);
+    if matches!(
+        path,
+        FusedPath::InformationForm | FusedPath::PartialRadarFirst
+    ) && let Some(u) = positions_fused(model, form, prior, step, k)?
     {
-        return Ok(u);
+        return Ok((u, path));
     }
     let radar = update(model, form, prior, &step.radar, k)?;
     let mut out = FusedUpdate {
@@ -344,9 +674,11 @@ fn fused_update<T: Real, const S: usize, const M: usize>(
         nis: radar.nis,
         observed: radar.observed,
     };
-    let j = step.sensors.len();
-    if (2..=MAX_COMBINED).contains(&j) && step.sensors.iter().all(|s| s.fix.is_full()) {
-        return combined_update(model, scratch, form, out, &step.sensors, k);
+    let path = generic_path(step, step.sensors.iter().all(|s| s.fix.is_full()));
+    if path == FusedPath::Merged
+        && let Some(u) = combined_update(model, scratch, form, &out, &step.sensors, k)?
+    {
+        return Ok((u, path));
     }
     for sensor in &step.sensors {
         let m = scratch.get_or_insert_with(|| model.clone());
@@ -357,16 +689,21 @@ fn fused_update<T: Real, const S: usize, const M: usize>(
         out.nis += u.nis;
         out.observed += u.observed;
     }
-    Ok(out)
+    let path = if step.sensors.is_empty() {
+        FusedPath::RadarOnly
+    } else {
+        FusedPath::Sequential
+    };
+    Ok((out, path))
 }
 
-/// `R⁻¹` and `ln det R` of the radar's covariance: by the diagonal when `R` is diagonal
-/// (`Structure::axes_split`, exact reciprocals), else by its Cholesky factor; `None`
-/// when it cannot be factorised numerically.
+/// `R⁻¹` and `det R` of the radar's covariance: by the diagonal when `R` is diagonal
+/// (`Structure::axes_split`, exact reciprocals), else by [`spd_inverse`]; `None` when
+/// it cannot be factorised numerically.
 #[inline(always)]
 fn radar_information<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
-) -> Option<(SMatrix<T, M, M>, T)> {
+) -> Option<(SMatrix<T, M, M>, ScaledDet<T>)> {
     let r = model.obs_cov();
     if model.structure.axes_split {
         let mut info = SMatrix::<T, M, M>::zeros();
@@ -375,18 +712,15 @@ fn radar_information<T: Real, const S: usize, const M: usize>(
             info[(i, i)] = T::one() / r[(i, i)];
             prod *= r[(i, i)];
         }
-        let ln_det = if prod > c(1e-280) && prod < c(1e280) {
-            prod.ln()
+        let (lo, hi) = det_range::<T>();
+        let det = if prod > lo && prod < hi {
+            ScaledDet::from_det(prod)
         } else {
-            (0..M).fold(T::zero(), |s, i| s + r[(i, i)].ln())
+            ScaledDet::from_ln(cold_ln_diagonal(r))
         };
-        return Some((info, ln_det));
+        return Some((info, det));
     }
-    let ch = SmallCholesky::new(r)?;
-    Some((
-        symmetrise(&ch.solve(&SMatrix::<T, M, M>::identity())),
-        ch.ln_determinant(),
-    ))
+    spd_inverse(r)
 }
 
 /// The fused update for the paper's radar `C = [I 0]` (`S = 2 M`) in the Joseph forms,
@@ -410,7 +744,10 @@ fn radar_information<T: Real, const S: usize, const M: usize>(
 /// `update_positions_upper`, with `R*` in place of `R`). A radar fix with some
 /// components lost is applied first by the plain update, then the sensors are merged;
 /// a single fix is applied with its own covariance (no inverse of an inverse). The
-/// sensors' `R_j⁻¹` and `ln det R_j` were formed by [`SensorFix::new`].
+/// sensors' `R_j⁻¹` and `det R_j` were formed by [`SensorFix::new`]; the determinants
+/// `det R`, `det R_j`, `det Λ` and `det S*` are multiplied and their logarithm taken
+/// once ([`LnDetProduct`]: `ln c + ln N(y*; m_p, S*)` with one logarithm instead of
+/// `n + 2`), and for `M = 2` `Λ⁻¹` is the closed form of [`spd_inverse_2x2`].
 ///
 /// `Ok(None)` (the caller then runs the sequential path, which reports the errors) for
 /// a non-finite radar component or a covariance that cannot be factorised numerically.
@@ -446,32 +783,33 @@ fn positions_fused<T: Real, const S: usize, const M: usize>(
         out.observed = u.observed;
     }
     let n = step.sensors.len() + usize::from(radar_full);
-    let (y_star, r_star, ln_c, within) = if n == 1 {
+    // ln det R + Σ_j ln det R_j + ln det Λ + ln det S*, with one logarithm.
+    let mut dets = LnDetProduct::new();
+    let (y_star, r_star, within) = if n == 1 {
         // One fix: its own value and covariance (here a sensor's: n = 1 with the radar
         // full would mean no sensors, which the caller excludes).
         let s = &step.sensors[0];
-        (*s.fix.value(), s.cov, T::zero(), T::zero())
+        (*s.fix.value(), s.cov, T::zero())
     } else {
         let mut lambda = SMatrix::<T, M, M>::zeros();
         let mut h = SVector::<T, M>::zeros();
-        let mut ln_det_sum = T::zero();
-        if let Some((info, ln_det)) = &radar_info {
+        if let Some((info, det)) = &radar_info {
             lambda += info;
             h += info * step.radar.value();
-            ln_det_sum += *ln_det;
+            dets.push(*det);
         }
         for s in &step.sensors {
             lambda += s.info;
             h += s.info * s.fix.value();
-            ln_det_sum += s.ln_det;
+            dets.push(s.det);
         }
-        // Λ is a sum of symmetric positive definite matrices; its factor's failure is
-        // numerical only.
-        let Some(chl) = SmallCholesky::new(&lambda) else {
+        // Λ is a sum of symmetric positive definite matrices; its inverse fails only
+        // numerically. ln det R* = -ln det Λ.
+        let Some((r_star, det_lambda)) = spd_inverse(&lambda) else {
             return Ok(None);
         };
-        let r_star = symmetrise(&chl.solve(&SMatrix::<T, M, M>::identity()));
-        let y_star = chl.solve(&h);
+        dets.push(det_lambda);
+        let y_star = r_star * h;
         let mut within = T::zero();
         if let Some((info, _)) = &radar_info {
             let d = step.radar.value() - y_star;
@@ -481,10 +819,7 @@ fn positions_fused<T: Real, const S: usize, const M: usize>(
             let d = s.fix.value() - y_star;
             within += d.dot(&(s.info * d));
         }
-        let fixes: T = c((n - 1) as f64 * M as f64 * LN_2PI);
-        // ln det R* = -ln det Λ.
-        let ln_c = -(fixes + ln_det_sum + chl.ln_determinant() + within) * c(0.5);
-        (y_star, r_star, ln_c, within)
+        (y_star, r_star, within)
     };
     let Some((posterior, nis, chol)) = positions_update(&out.posterior, &y_star, &r_star) else {
         return Err(Error::NotPositiveDefinite {
@@ -492,9 +827,15 @@ fn positions_fused<T: Real, const S: usize, const M: usize>(
             step: k,
         });
     };
-    let ll = score_or_overflow::<T, S, M, true>(&chol, nis, M, &posterior.mean, k)?;
+    dets.push(ScaledDet::of_factor(&chol));
+    // ln N(y*; m_p, S*) + ln c, the n M components' 2π at once.
+    let ll = -(c::<T>((n * M) as f64 * LN_2PI) + dets.ln() + within + nis) * c(0.5);
+    // As `score_or_overflow`: a fix too large to condition on.
+    if !(ll + posterior.mean.sum()).is_finite() {
+        return Err(overflow(k));
+    }
     out.posterior = posterior;
-    out.log_likelihood += ll + ln_c;
+    out.log_likelihood += ll;
     out.nis += nis + within;
     out.observed += M * n;
     Ok(Some(out))
@@ -532,16 +873,16 @@ const LN_2PI: f64 = 1.837_877_066_409_345_5;
 ///
 /// so the posterior is the update with `(y*, R*)`, the log-likelihood that update's plus
 /// `ln c`, and the stacked NIS that update's plus the within-sensor quadratic form (the
-/// stacked innovation's quadratic form splits so). Falls back to the sequential updates
-/// when a covariance cannot be factorised numerically.
+/// stacked innovation's quadratic form splits so). `Ok(None)` (the caller then runs
+/// the sequential updates) when a covariance cannot be factorised numerically.
 fn combined_update<T: Real, const S: usize, const M: usize>(
     model: &LinearGaussian<T, S, M>,
     scratch: &mut Option<LinearGaussian<T, S, M>>,
     form: CovarianceUpdate,
-    mut out: FusedUpdate<T, S>,
+    radar: &FusedUpdate<T, S>,
     sensors: &[SensorFix<T, M>],
     k: Option<usize>,
-) -> Result<FusedUpdate<T, S>> {
+) -> Result<Option<FusedUpdate<T, S>>> {
     let eye = SMatrix::<T, M, M>::identity();
     let mut infos = [SMatrix::<T, M, M>::zeros(); MAX_COMBINED];
     let mut lambda = SMatrix::<T, M, M>::zeros();
@@ -567,16 +908,7 @@ fn combined_update<T: Real, const S: usize, const M: usize>(
         None
     };
     let Some(chl) = chl else {
-        for sensor in sensors {
-            let m = scratch.get_or_insert_with(|| model.clone());
-            m.set_obs_cov_unchecked(&sensor.cov);
-            let u = update(m, form, &out.posterior, &sensor.fix, k)?;
-            out.posterior = u.posterior;
-            out.log_likelihood += u.log_likelihood;
-            out.nis += u.nis;
-            out.observed += u.observed;
-        }
-        return Ok(out);
+        return Ok(None);
     };
     let r_star = symmetrise(&chl.solve(&eye));
     let y_star = chl.solve(&h);
@@ -587,13 +919,17 @@ fn combined_update<T: Real, const S: usize, const M: usize>(
     }
     let m = scratch.get_or_insert_with(|| model.clone());
     m.set_obs_cov_unchecked(&r_star);
-    let u = update(m, form, &out.posterior, &Fix::full(y_star), k)?;
+    let u = update(m, form, &radar.posterior, &Fix::full(y_star), k)?;
     let j: T = crate::linalg::c((sensors.len() - 1) as f64 * M as f64 * LN_2PI);
     // ln det R* = -ln det Λ.
     let ln_c = -(j + ln_det_sum + chl.ln_determinant() + within) * crate::linalg::c(0.5);
-    out.posterior = u.posterior;
-    out.log_likelihood += u.log_likelihood + ln_c;
-    out.nis += u.nis + within;
-    out.observed += u.observed * sensors.len();
-    Ok(out)
+    Ok(Some(FusedUpdate {
+        posterior: u.posterior,
+        log_likelihood: radar.log_likelihood + (u.log_likelihood + ln_c),
+        nis: radar.nis + (u.nis + within),
+        observed: radar.observed + u.observed * sensors.len(),
+    }))
 }
+
+#[cfg(test)]
+mod tests;
