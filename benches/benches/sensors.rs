@@ -116,23 +116,24 @@ fn step_inputs() -> StepInputs {
     }
 }
 
-/// One radar-only step (`predict` + `update`): a posterior entry.
+/// One radar-only step (`predict` + `update`): a posterior entry. Every side passes its
+/// whole result through `black_box` (as criterion's `iter` does), so that no part of a
+/// step is dropped as unused once inlined.
 #[inline(always)]
 fn radar_only_step(kf: &KalmanFilter<'_, f64, 4, 2>, inp: &StepInputs) -> f64 {
-    kf.step(black_box(&inp.state), black_box(&inp.radar))
-        .unwrap()
-        .posterior
-        .cov[(0, 0)]
+    let u = black_box(
+        kf.step(black_box(&inp.state), black_box(&inp.radar))
+            .unwrap(),
+    );
+    u.posterior.cov[(0, 0)]
 }
 
 /// One fused step with the drone fixes built beforehand.
 #[inline(always)]
 fn fused_step(kf: &KalmanFilter<'_, f64, 4, 2>, inp: &StepInputs) -> f64 {
     let predicted = kf.predict(black_box(&inp.state));
-    kf.update_fused(&predicted, black_box(&inp.fused))
-        .unwrap()
-        .posterior
-        .cov[(0, 0)]
+    let u = black_box(kf.update_fused(&predicted, black_box(&inp.fused)).unwrap());
+    u.posterior.cov[(0, 0)]
 }
 
 /// One fused step with the three drone fixes validated inside it (`SensorFix::new`:

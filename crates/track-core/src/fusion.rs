@@ -8,7 +8,7 @@ use nalgebra::SVector;
 use crate::filter::{
     CovarianceUpdate, FilterOutput, KalmanFilter, StepModels, Update, overflow, update,
 };
-use crate::linalg::{Real, SmallCholesky, c, check_symmetric, symmetrise};
+use crate::linalg::{Real, SmallCholesky, c, check_symmetric, sqrt_eps, symmetrise};
 use crate::model::LinearGaussian;
 use crate::{Error, Fix, Gaussian, Result};
 
@@ -63,7 +63,11 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
                 index,
             });
         }
-        check_symmetric(&cov, "sensor fix covariance")?;
+        // `check_symmetric`'s acceptance test inline; the call (for its error) only when
+        // it fails.
+        if !accepts_as_symmetric(&cov) {
+            check_symmetric(&cov, "sensor fix covariance")?;
+        }
         let cov = symmetrise(&cov);
         if M == 2 {
             match spd_inverse_2x2(&cov) {
@@ -122,6 +126,21 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
     pub fn cov(&self) -> &SMatrix<T, M, M> {
         &self.cov
     }
+}
+
+/// Whether [`check_symmetric`] accepts `m` (finite, every `|m_ij - m_ji|` within
+/// `sqrt(eps) max(max |m_ij|, 1)`): the same test, without building its error.
+#[inline(always)]
+fn accepts_as_symmetric<T: Real, const M: usize>(m: &SMatrix<T, M, M>) -> bool {
+    let mut ok = m.iter().fold(true, |ok, x| ok & x.is_finite());
+    let tol = sqrt_eps::<T>() * m.amax().max(T::one());
+    for i in 0..M {
+        for j in (i + 1)..M {
+            // (`<=` is false for a NaN difference, where `ok` is already false.)
+            ok &= (m[(i, j)] - m[(j, i)]).abs() <= tol;
+        }
+    }
+    ok
 }
 
 /// The error of a sensor covariance that is not positive definite.
@@ -821,13 +840,13 @@ fn positions_fused<T: Real, const S: usize, const M: usize>(
         }
         (y_star, r_star, within)
     };
-    let Some((posterior, nis, chol)) = positions_update(&out.posterior, &y_star, &r_star) else {
+    let Some((posterior, nis, det_s)) = positions_update(&out.posterior, &y_star, &r_star) else {
         return Err(Error::NotPositiveDefinite {
             matrix: "innovation covariance",
             step: k,
         });
     };
-    dets.push(ScaledDet::of_factor(&chol));
+    dets.push(det_s);
     // ln N(y*; m_p, S*) + ln c, the n M components' 2π at once.
     let ll = -(c::<T>((n * M) as f64 * LN_2PI) + dets.ln() + within + nis) * c(0.5);
     // As `score_or_overflow`: a fix too large to condition on.
@@ -843,17 +862,33 @@ fn positions_fused<T: Real, const S: usize, const M: usize>(
 
 /// The Joseph update of the positions (`C = [I 0]`, `S = 2 M`) with a full fix `y` of
 /// covariance `r`: `crate::hot`'s `update_positions_upper` arithmetic with `r` given
-/// instead of the model's (so no model copy): the posterior, the NIS and the factor of
+/// instead of the model's (so no model copy): the posterior, the NIS and `det S` of
 /// `S = P_pp + r`, or `None` when `S` cannot be factorised.
+///
+/// For `M = 2`, `S⁻¹` is the closed form of [`spd_inverse_2x2`] (one division, where
+/// the factor takes two square roots and two divisions on the step's critical path):
+/// `Kᵀ = S⁻¹ C P`, `NIS = νᵀ S⁻¹ ν`, `det S = s00 s11 - s01²`; when the closed form
+/// does not decide, and for other `M`, the Cholesky factor's.
 #[inline(always)]
 fn positions_update<T: Real, const S: usize, const M: usize>(
     prior: &Gaussian<T, S>,
     y: &SVector<T, M>,
     r: &SMatrix<T, M, M>,
-) -> Option<(Gaussian<T, S>, T, SmallCholesky<T, M>)> {
+) -> Option<(Gaussian<T, S>, T, ScaledDet<T>)> {
+    if M == 2 {
+        let p = &prior.cov;
+        let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
+        if let Closed::Inverse(s_inv, det) = spd_inverse_2x2(&s) {
+            let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
+            let kt = s_inv * cp;
+            let (posterior, innovation) = crate::hot::positions_upper_with_gain(prior, y, r, &kt);
+            let nis = innovation.dot(&(s_inv * innovation));
+            return Some((posterior, nis, det));
+        }
+    }
     let (posterior, innovation, _, chol) = crate::hot::positions_upper_core(prior, y, r)?;
     let nis = chol.mahalanobis(&innovation);
-    Some((posterior, nis, chol))
+    Some((posterior, nis, ScaledDet::of_factor(&chol)))
 }
 
 /// The most full sensor fixes of one step that [`combined_update`] merges.

@@ -112,6 +112,22 @@ pub(crate) fn positions_upper_core<T: Real, const S: usize, const M: usize>(
     // C P (M x S) and Kᵀ = S⁻¹ C P.
     let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let kt = chol.solve(&cp);
+    let (posterior, innovation) = positions_upper_with_gain(prior, y, r, &kt);
+    Some((posterior, innovation, s, chol))
+}
+
+/// The rest of [`positions_upper_core`] given the gain `Kᵀ = S⁻¹ C P` (however `S⁻¹`
+/// was applied: the fused step's `2 x 2` closed form in `crate::fusion`): the posterior
+/// and the innovation.
+#[inline(always)]
+pub(crate) fn positions_upper_with_gain<T: Real, const S: usize, const M: usize>(
+    prior: &Gaussian<T, S>,
+    y: &SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+    kt: &SMatrix<T, M, S>,
+) -> (Gaussian<T, S>, SVector<T, M>) {
+    let p = &prior.cov;
+    let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let innovation: SVector<T, M> = SVector::from_fn(|i, _| y[i] - prior.mean[i]);
     let mut mean = prior.mean;
     for i in 0..S {
@@ -155,7 +171,7 @@ pub(crate) fn positions_upper_core<T: Real, const S: usize, const M: usize>(
             cov[(i, j)] = cov[(j, i)];
         }
     }
-    Some((Gaussian { mean, cov }, innovation, s, chol))
+    (Gaussian { mean, cov }, innovation)
 }
 
 /// The update of [`crate::CovarianceUpdate::Standard`] (the short form `P - K C P`) for

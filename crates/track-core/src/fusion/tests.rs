@@ -146,6 +146,7 @@ fn random_covs(seed: u64, n: usize) -> Vec<(f64, Matrix2<f64>)> {
 fn the_closed_form_matches_the_exact_oracle_and_the_cholesky_path() {
     let mut worst_by_decade = [0.0f64; 8];
     let mut worst_chol_by_decade = [0.0f64; 8];
+    let mut worst_closed_by_decade = [0.0f64; 8];
     for (kappa, cov) in random_covs(16, 20_000) {
         assert!(
             matches!(spd_inverse_2x2(&cov), Closed::Inverse(..)),
@@ -172,19 +173,21 @@ fn the_closed_form_matches_the_exact_oracle_and_the_cholesky_path() {
         let (oi, _) = oracle(&cov);
         worst_chol_by_decade[decade] =
             worst_chol_by_decade[decade].max(rel(chol.information(), &oi));
+        worst_closed_by_decade[decade] =
+            worst_closed_by_decade[decade].max(rel(closed.information(), &oi));
         assert_eq!(closed.cov(), chol.cov());
         assert_eq!(closed.fix(), chol.fix());
     }
     // For the record (`cargo test -- --nocapture`): the largest relative difference of
-    // the two paths' information, and the Cholesky path's own error, per decade of κ.
-    for (d, (w, wc)) in worst_by_decade
-        .iter()
-        .zip(&worst_chol_by_decade)
-        .enumerate()
-    {
+    // the two paths' information, and each one's error against the exact oracle, per
+    // decade of κ.
+    for d in 0..8 {
         println!(
-            "κ in [1e{d}, 1e{}): closed vs Cholesky {w:.2e}, Cholesky vs exact {wc:.2e}",
-            d + 1
+            "κ in [1e{d}, 1e{}): closed vs Cholesky {:.2e}, closed vs exact {:.2e}, Cholesky vs exact {:.2e}",
+            d + 1,
+            worst_by_decade[d],
+            worst_closed_by_decade[d],
+            worst_chol_by_decade[d]
         );
     }
 }
@@ -249,6 +252,11 @@ fn hard_inputs() -> Vec<Matrix2<f64>> {
         Matrix2::new(1.0, 1.0, 1.0, 1.0 - 4.0 * EPS),
         Matrix2::new(1.0, 1.0 - EPS, 1.0 - EPS, 1.0),
         Matrix2::new(3.0, 1e-9, 1e-9, 1e-18),
+        // Asymmetric by just under and just over the tolerance `sqrt(eps) max(amax, 1)`.
+        Matrix2::new(1.0, 0.5, 0.5 + 1.4e-8, 1.0),
+        Matrix2::new(1.0, 0.5, 0.5 + 1.6e-8, 1.0),
+        Matrix2::new(1e6, 0.5, 0.5 + 1.4e-2, 1e6),
+        Matrix2::new(1e6, 0.5, 0.5 + 1.6e-2, 1e6),
     ];
     // Around the undecided band: det / (a d) from -1e-12 to 1e-12, rotated.
     let mut rng = ChaCha8Rng::seed_from_u64(19);
@@ -289,7 +297,8 @@ fn verdict_mismatches(
                 let undecided = matches!(spd_inverse_2x2(&symmetrise(&cov)), Closed::Undecided);
                 if undecided && g != w {
                     out.push(format!("undecided {cov}: not the Cholesky result"));
-                } else if !undecided && within_bound(g.information(), g.ln_det_cov(), &cov).is_err()
+                } else if !undecided
+                    && within_bound(g.information(), g.ln_det_cov(), &symmetrise(&cov)).is_err()
                 {
                     out.push(format!("{cov}: accepted with wrong values"));
                 }
@@ -317,7 +326,7 @@ fn the_closed_form_gives_the_cholesky_paths_verdicts() {
     let verdicts: Vec<_> = hard_inputs()
         .iter()
         .filter(|m| m.iter().all(|x| x.is_finite()) && m[(0, 1)] == m[(1, 0)])
-        .map(|m| spd_inverse_2x2(m))
+        .map(spd_inverse_2x2)
         .collect();
     assert!(verdicts.iter().any(|v| matches!(v, Closed::Inverse(..))));
     assert!(
@@ -332,6 +341,25 @@ fn the_closed_form_gives_the_cholesky_paths_verdicts() {
             .count()
             > 100
     );
+}
+
+/// The inline symmetry test of `SensorFix::new` accepts exactly what `check_symmetric`
+/// accepts (which then builds the error), on asymmetries around the tolerance at scales
+/// 1e-6..1e6, non-finite entries included.
+#[test]
+fn the_inline_symmetry_test_is_check_symmetrics() {
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let tol = EPS.sqrt();
+    for i in 0..20_000 {
+        let scale = 10f64.powf(rng.random_range(-6.0..6.0));
+        let mut m = Matrix2::new(scale, 0.3 * scale, 0.3 * scale, 2.0 * scale);
+        m[(1, 0)] += tol * scale.max(2.0 * scale).max(1.0) * rng.random_range(0.9..1.1);
+        if i % 1000 == 0 {
+            m[(i / 1000 % 4 / 2, i / 1000 % 2)] = [f64::NAN, f64::INFINITY][i / 1000 % 2];
+        }
+        let ok = check_symmetric(&m, "m").is_ok();
+        assert_eq!(super::accepts_as_symmetric(&m), ok, "{m}");
+    }
 }
 
 /// Negative control of the verdict test: a closed form that decides positive
@@ -465,6 +493,15 @@ fn the_merged_path_differs_in_its_bits() {
     );
 }
 
+/// A step's name, model, covariance form, the step and the path it must take.
+type PathCase<'a> = (
+    &'static str,
+    &'a LinearGaussian<f64, 4, 2>,
+    CovarianceUpdate,
+    FusedStep<f64, 2>,
+    FusedPath,
+);
+
 /// Every other kind of step takes its own path, as named by `fused_path` and as taken.
 #[test]
 fn the_other_steps_take_their_paths() {
@@ -483,13 +520,7 @@ fn the_other_steps_take_their_paths() {
     one_partial[1] =
         SensorFix::new(Fix::partial([Some(2.0), None]), *one_partial[1].cov()).unwrap();
     let joseph = CovarianceUpdate::Joseph;
-    let cases: Vec<(
-        &str,
-        &LinearGaussian<f64, 4, 2>,
-        CovarianceUpdate,
-        FusedStep<f64, 2>,
-        FusedPath,
-    )> = vec![
+    let cases: Vec<PathCase<'_>> = vec![
         (
             "radar only",
             &paper,
