@@ -56,6 +56,7 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
     /// [`Error::NonFinite`] for a non-finite observed component or covariance entry;
     /// [`Error::NotSymmetric`] or [`Error::NotPositiveDefinite`] for a covariance that
     /// is not a positive definite matrix.
+    #[inline]
     pub fn new(fix: Fix<T, M>, cov: SMatrix<T, M, M>) -> Result<Self> {
         if let Some(index) = fix.first_non_finite() {
             return Err(Error::NonFinite {
