@@ -48,8 +48,9 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
     /// entries are far from overflow and underflow, else (a matrix within about
     /// `1e14` of singular, or entries beyond about `1e±140`) by the Cholesky factor as
     /// for any other `M`, so both give the same verdicts (`src/fusion/tests.rs`). The
-    /// two differ in `R_z⁻¹` and `ln det R_z` by rounding only (relative `8 eps` times
-    /// the cancellation `(a d + b²) / det`).
+    /// two differ in `R_z⁻¹` and `ln det R_z` by rounding only (tested: relative
+    /// `16 eps` times the cancellation `(a d + b²) / det`, about half the condition
+    /// number; against an exact oracle the closed form is the closer of the two).
     ///
     /// # Errors
     ///
