@@ -131,6 +131,22 @@ pub(crate) fn positions_upper_from_innovation<T: Real, const S: usize, const M: 
     // C P (M x S) and Kᵀ = S⁻¹ C P.
     let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let kt = chol.solve(&cp);
+    let posterior = positions_upper_with_gain(prior, &innovation, r, &kt);
+    Some((posterior, innovation, s, chol))
+}
+
+/// The rest of [`positions_upper_from_innovation`] given the gain `Kᵀ = S⁻¹ C P`
+/// (however `S⁻¹` was applied: the fused step's `2 x 2` closed form in `crate::fusion`):
+/// the posterior for the innovation `ν`.
+#[inline(always)]
+pub(crate) fn positions_upper_with_gain<T: Real, const S: usize, const M: usize>(
+    prior: &Gaussian<T, S>,
+    innovation: &SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+    kt: &SMatrix<T, M, S>,
+) -> Gaussian<T, S> {
+    let p = &prior.cov;
+    let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let mut mean = prior.mean;
     for i in 0..S {
         let mut d = T::zero();
@@ -173,7 +189,7 @@ pub(crate) fn positions_upper_from_innovation<T: Real, const S: usize, const M: 
             cov[(i, j)] = cov[(j, i)];
         }
     }
-    Some((Gaussian { mean, cov }, innovation, s, chol))
+    Gaussian { mean, cov }
 }
 
 /// The update of [`crate::CovarianceUpdate::Standard`] (the short form `P - K C P`) for
