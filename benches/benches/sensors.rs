@@ -152,7 +152,8 @@ fn validated_step(
             .push(SensorFix::new(Fix::full(*v), *cov).unwrap());
     }
     let predicted = kf.predict(black_box(&inp.state));
-    kf.update_fused(&predicted, rebuilt).unwrap().posterior.cov[(0, 0)]
+    let u = black_box(kf.update_fused(&predicted, rebuilt).unwrap());
+    u.posterior.cov[(0, 0)]
 }
 
 /// Steps per A/B pass.

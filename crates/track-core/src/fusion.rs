@@ -50,7 +50,8 @@ impl<T: Real, const M: usize> SensorFix<T, M> {
     /// for any other `M`, so both give the same verdicts (`src/fusion/tests.rs`). The
     /// two differ in `R_z⁻¹` and `ln det R_z` by rounding only (tested: relative
     /// `16 eps` times the cancellation `(a d + b²) / det`, about half the condition
-    /// number; against an exact oracle the closed form is the closer of the two).
+    /// number; against an exact oracle the closed form was the closer of the two in the
+    /// test's printed table, which does not assert it).
     ///
     /// # Errors
     ///

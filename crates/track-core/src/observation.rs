@@ -522,7 +522,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     /// mean's sums take the same `sin φ` and `cos φ`. Before, `atan2_small` divided
     /// `u₀ × u` by `u₀ · u` and the sums divided by `r₀ r` again: two divisions per
     /// point. The centre's bearing is `atan2_fast`'s (fdlibm's polynomial, one division;
-    /// within an ulp of libm's, task R). The ranges are `measure`'s bit for bit, the
+    /// within 2 ulps of libm's as tested, task R). The ranges are `measure`'s bit for bit, the
     /// range's mean the default's sum; the bearings equal `measure`'s to rounding
     /// (`tests/range_bearing_fast.rs`),
     /// the UKF the general one (`tests/nonlinear_structured.rs`).
@@ -539,7 +539,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     ) -> Result<(SVector<T, 2>, SVector<T, 2>)> {
         let (dx0, dy0, r20) = self.offset(center)?;
         // The centre's bearing from one division (task R: libm's atan2 was 141 of the
-        // UKF step's 1340 instructions); within an ulp of `measure`'s.
+        // UKF step's 1340 instructions); within 2 ulps of `measure`'s (tested).
         let theta0 = crate::hot::nonlinear::atan2_fast(dy0, dx0);
         let r0 = r20.sqrt();
         let mut range = r0 * w0;
@@ -605,14 +605,14 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     /// ```
     ///
     /// no division beyond the Jacobian's one, the bearing by `atan2_fast` (fdlibm's
-    /// polynomial, within an ulp of libm's `atan2`). `None` where `R'` is ill-conditioned: its
+    /// polynomial, within 2 ulps of libm's `atan2` as tested). `None` where `R'` is ill-conditioned: its
     /// eigenvalues `σ_r²` and `r² σ_θ²` more than [`PSEUDO_FIX_CONDITION`] apart (the
     /// posterior, NIS and term then lose `eps · κ`-sized digits against the structured
     /// update: worst 2e-14, 8e-14, 1e-12, 1e-11 relative for `κ` up to 10, 10², 10³, 10⁴
     /// over 20 000 random cases, `tests/range_bearing_pseudo.rs`). For the paper-like
     /// radar (`σ_r = 5` m, `σ_θ = 0.02`) that is 25 m to 2.5 km. `J` and the range's `ν`
     /// are those of [`Observation::measure_with_jacobian`] and [`Observation::residual`]
-    /// bit for bit (the same expressions), the bearing's `ν` to an ulp of the bearing
+    /// bit for bit (the same expressions), the bearing's `ν` to 2 ulps of the bearing
     /// (its `atan2`); the filters take it for a fix with both components
     /// (`tests/range_bearing_pseudo.rs`). Inlined into the EKF's step (out of line, its
     /// result went back through memory: 124 instructions of its own per step, issue 17,

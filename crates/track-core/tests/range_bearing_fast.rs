@@ -141,7 +141,7 @@ fn measure_and_mean_around_is_measure_and_the_circular_mean_to_rounding() {
         .unwrap();
         let m0 = radar.measure(&xs[0]).unwrap();
         // The centre's range bit for bit; its bearing within BEARING_TOL since task R
-        // (from `atan2_fast`, within an ulp of libm's `atan2`, not libm's itself).
+        // (from `atan2_fast`, within 2 ulps of libm's `atan2` as tested, not libm's itself).
         assert_eq!(y0[0], m0[0], "case {case}: the centre's range");
         assert!(
             wrap_angle(y0[1] - m0[1]).abs() <= BEARING_TOL,

@@ -12,7 +12,7 @@
 //!   (`linearised_update`: a wrapper declaring no structure), within [`PSEUDO_REL`] on
 //!   the mean, covariance, NIS and log-likelihood term, each relative to the scale of its
 //!   rounding (as `tests/nonlinear_structured.rs`); `S` and the range's innovation bit
-//!   for bit, the bearing's within 2 ulps of π (its `atan2` is `atan2_fast`);
+//!   for bit, the bearing's within 4 eps π (about 6 ulps) of π (its `atan2` is `atan2_fast`);
 //! - an EKF written here from the equations with explicit inverses and the 2x2
 //!   determinant (`dense_ekf`), within `REFERENCE_REL`.
 //!
@@ -193,8 +193,8 @@ fn case(rng: &mut ChaCha8Rng, near: bool) -> Case {
     }
 }
 
-/// Two bearing innovations within 2 ulps of π (the pseudo-fix's bearing is
-/// `atan2_fast`'s, within an ulp of libm's `atan2`; wrapped, so compared on the circle).
+/// Two bearing innovations within 4 eps π (about 6 ulps) of π (the pseudo-fix's bearing is
+/// `atan2_fast`'s, within 2 ulps of libm's `atan2`; wrapped, so compared on the circle).
 fn bearing_close(a: f64, b: f64) -> bool {
     wrap_angle(a - b).abs() <= 4.0 * f64::EPSILON * PI
 }
@@ -346,7 +346,7 @@ fn pseudo_fix_is_the_ekf_to_rounding() {
 }
 
 /// `position_fix`'s `J` and range innovation are `measure_with_jacobian`'s and
-/// `residual`'s bit for bit, its bearing innovation within 2 ulps of π; `J⁻¹` (from the returned `ν'`) inverts `J`, `R'` is `J⁻¹ R J⁻ᵀ` and `|det J|`
+/// `residual`'s bit for bit, its bearing innovation within 4 eps π (about 6 ulps) of π; `J⁻¹` (from the returned `ν'`) inverts `J`, `R'` is `J⁻¹ R J⁻ᵀ` and `|det J|`
 /// is `1 / r`, each against the dense products with nalgebra's inverse.
 #[test]
 fn position_fix_is_its_definition() {
