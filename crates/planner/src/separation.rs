@@ -583,7 +583,7 @@ pub(crate) fn escape_widened<U: Utility<D> + ?Sized, const S: usize, const D: us
     else {
         return Ok(None);
     };
-    let (t, nd) = (problem.horizon(), problem.drones());
+    let nd = problem.drones();
     let mut apart = vec![false; nd * nd];
     for i in 0..nd {
         for j in i + 1..nd {
@@ -603,15 +603,9 @@ pub(crate) fn escape_widened<U: Utility<D> + ?Sized, const S: usize, const D: us
                 if apart[i * nd + j] {
                     continue;
                 }
-                let a = (
-                    problem.model(i),
-                    &states[i * (t + 1)..(i + 1) * (t + 1)],
-                    &commands[i * t..(i + 1) * t],
-                );
-                let b = (
-                    problem.model(j),
-                    &states[j * (t + 1)..(j + 1) * (t + 1)],
-                    &commands[j * t..(j + 1) * t],
+                let (a, b) = (
+                    drone_path(problem, &states, &commands, i),
+                    drone_path(problem, &states, &commands, j),
                 );
                 if pair_clear(a, b, 0, required(problem, i, j)).is_some() {
                     (apart[i * nd + j], apart[j * nd + i], added) = (true, true, true);
@@ -734,6 +728,27 @@ pub(crate) fn drone_conflict<U: Utility<D> + ?Sized, const S: usize, const D: us
     None
 }
 
+/// Drone `i`'s model, mean states `0..=T` and `T` commands out of drone-major
+/// `states` (`[i (T + 1) + k]`) and `commands` (`[i T + k]`).
+#[allow(clippy::type_complexity)]
+fn drone_path<'s, U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &'s Problem<'_, U, S, D>,
+    states: &'s [SVector<f64, S>],
+    commands: &'s [Command<D>],
+    i: usize,
+) -> (
+    &'s DroneModel<S, D>,
+    &'s [SVector<f64, S>],
+    &'s [Command<D>],
+) {
+    let t = problem.horizon();
+    (
+        problem.model(i),
+        &states[i * (t + 1)..(i + 1) * (t + 1)],
+        &commands[i * t..(i + 1) * t],
+    )
+}
+
 /// The first conflict of a whole plan (`states[i (T + 1) + k]`, `commands[i T + k]`);
 /// `None` when every pair clears the separation at every instant, or without one.
 pub(crate) fn plan_conflict<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
@@ -742,18 +757,12 @@ pub(crate) fn plan_conflict<U: Utility<D> + ?Sized, const S: usize, const D: usi
     commands: &[Command<D>],
 ) -> Option<Conflict> {
     problem.separation?;
-    let (t, nd) = (problem.horizon(), problem.drones());
+    let nd = problem.drones();
     for i in 0..nd {
         for j in i + 1..nd {
-            let a = (
-                problem.model(i),
-                &states[i * (t + 1)..(i + 1) * (t + 1)],
-                &commands[i * t..(i + 1) * t],
-            );
-            let b = (
-                problem.model(j),
-                &states[j * (t + 1)..(j + 1) * (t + 1)],
-                &commands[j * t..(j + 1) * t],
+            let (a, b) = (
+                drone_path(problem, states, commands, i),
+                drone_path(problem, states, commands, j),
             );
             if let Some(step) = pair_clear(a, b, 0, required(problem, i, j)) {
                 return Some(Conflict {
@@ -998,19 +1007,13 @@ pub(crate) fn plan_closest<U: Utility<D> + ?Sized, const S: usize, const D: usiz
     let Some(separation) = problem.separation else {
         return Ok(None);
     };
-    let (t, nd) = (problem.horizon(), problem.drones());
+    let nd = problem.drones();
     let mut best: Option<ClosestApproach> = None;
     for i in 0..nd {
         for j in i + 1..nd {
-            let a = (
-                problem.model(i),
-                &states[i * (t + 1)..(i + 1) * (t + 1)],
-                &commands[i * t..(i + 1) * t],
-            );
-            let b = (
-                problem.model(j),
-                &states[j * (t + 1)..(j + 1) * (t + 1)],
-                &commands[j * t..(j + 1) * t],
+            let (a, b) = (
+                drone_path(problem, states, commands, i),
+                drone_path(problem, states, commands, j),
             );
             let (r, step) = closest_approach(a, b, ClosestApproach::TOLERANCE)?;
             let lower = best.map_or(r.lower, |c| c.lower.min(r.lower));
