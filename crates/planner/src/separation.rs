@@ -547,22 +547,28 @@ pub(crate) fn escape_commands<U: Utility<D> + ?Sized, const S: usize, const D: u
     else {
         return Ok(None);
     };
-    let nd = problem.drones();
-    // The pairs held to a recovering bound: closer than `s`, or (with
-    // [`Problem::with_converging_pairs_relaxed`]) closing too fast to be held to it.
-    let mut apart = vec![false; nd * nd];
-    let mut any = false;
-    for i in 0..nd {
-        for j in i + 1..nd {
-            if matches!(required(problem, i, j), PairBound::Recovering(_)) {
-                (apart[i * nd + j], apart[j * nd + i], any) = (true, true, true);
-            }
-        }
-    }
-    if !any {
+    let apart = recovering_pairs(problem);
+    if !apart.contains(&true) {
         return Ok(None);
     }
     pushed_apart(problem, &apart).map(Some)
+}
+
+/// The pairs held to a recovering bound, `apart[i nd + j]` (symmetric): closer than `s`,
+/// or (with [`Problem::with_converging_pairs_relaxed`]) closing too fast to be held to it.
+fn recovering_pairs<U: Utility<D> + ?Sized, const S: usize, const D: usize>(
+    problem: &Problem<'_, U, S, D>,
+) -> Vec<bool> {
+    let nd = problem.drones();
+    let mut apart = vec![false; nd * nd];
+    for i in 0..nd {
+        for j in i + 1..nd {
+            if matches!(required(problem, i, j), PairBound::Recovering(_)) {
+                (apart[i * nd + j], apart[j * nd + i]) = (true, true);
+            }
+        }
+    }
+    apart
 }
 
 /// The seed's very last resort, after [`escape_commands`] and coasting both failed
@@ -584,14 +590,7 @@ pub(crate) fn escape_widened<U: Utility<D> + ?Sized, const S: usize, const D: us
         return Ok(None);
     };
     let nd = problem.drones();
-    let mut apart = vec![false; nd * nd];
-    for i in 0..nd {
-        for j in i + 1..nd {
-            if matches!(required(problem, i, j), PairBound::Recovering(_)) {
-                (apart[i * nd + j], apart[j * nd + i]) = (true, true);
-            }
-        }
-    }
+    let mut apart = recovering_pairs(problem);
     let mut commands = pushed_apart(problem, &apart)?;
     let mut added_any = false;
     // At most one pass per pair.
