@@ -234,16 +234,7 @@ fn fusion(c: &mut Criterion, inp: &StepInputs) {
     // (`SensorFix::new`), into a step whose vector is reused (no allocation): what a
     // caller that receives raw fixes pays per step.
     group.bench_function("radar_plus_3_drone_fixes_validated", |b| {
-        b.iter(|| {
-            rebuilt.sensors.clear();
-            for (v, cov) in black_box(&inp.raw) {
-                rebuilt
-                    .sensors
-                    .push(SensorFix::new(Fix::full(*v), *cov).unwrap());
-            }
-            let predicted = kf.predict(black_box(&inp.state));
-            black_box(kf.update_fused(&predicted, &rebuilt).unwrap())
-        });
+        b.iter(|| validated_step(&kf, inp, &mut rebuilt));
     });
     group.finish();
 }
