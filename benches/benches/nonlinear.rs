@@ -130,12 +130,14 @@ fn kf_one_with(model: &PaperModel, inp: &Inputs, lean: bool) -> f64 {
     let kf = KalmanFilter::new(black_box(model));
     let mut out = 0.0;
     for _ in 0..ONE_STEPS {
+        // The whole result through `black_box`, as criterion's `iter` returns it (no
+        // field left for the compiler to drop).
         out += if lean {
-            kf.step_lean(black_box(&inp.x), black_box(&inp.linear_fix))
+            black_box(kf.step_lean(black_box(&inp.x), black_box(&inp.linear_fix)))
                 .unwrap()
                 .cov[(0, 0)]
         } else {
-            kf.step(black_box(&inp.x), black_box(&inp.linear_fix))
+            black_box(kf.step(black_box(&inp.x), black_box(&inp.linear_fix)))
                 .unwrap()
                 .posterior
                 .cov[(0, 0)]
@@ -147,15 +149,18 @@ fn kf_one_with(model: &PaperModel, inp: &Inputs, lean: bool) -> f64 {
 /// `ONE_STEPS` nonlinear steps from the fixed state.
 #[inline(always)]
 fn nl_one_with(inp: &Inputs, lin: Linearisation<f64>, lean: bool) -> f64 {
-    let f = NonlinearFilter::new(black_box(&inp.model), black_box(&inp.radar), lin).unwrap();
+    // The method through `black_box`: chosen at run time, as an embedder's filter
+    // (or the CLI's `--filter`) has it, so the step dispatches on it.
+    let f =
+        NonlinearFilter::new(black_box(&inp.model), black_box(&inp.radar), black_box(lin)).unwrap();
     let mut out = 0.0;
     for _ in 0..ONE_STEPS {
         out += if lean {
-            f.step_lean(black_box(&inp.x), black_box(&inp.rb_fix))
+            black_box(f.step_lean(black_box(&inp.x), black_box(&inp.rb_fix)))
                 .unwrap()
                 .cov[(0, 0)]
         } else {
-            f.step(black_box(&inp.x), black_box(&inp.rb_fix))
+            black_box(f.step(black_box(&inp.x), black_box(&inp.rb_fix)))
                 .unwrap()
                 .posterior
                 .cov[(0, 0)]
@@ -332,7 +337,8 @@ fn criterion_groups(c: &mut Criterion, inp: &Inputs) {
         ),
         ("ukf_range_bearing", ukf()),
     ] {
-        let f = NonlinearFilter::new(&inp.model, &inp.radar, lin).unwrap();
+        // The method chosen at run time (one closure for the three), as the A/B's.
+        let f = NonlinearFilter::new(&inp.model, &inp.radar, black_box(lin)).unwrap();
         g.bench_function(name, |b| {
             b.iter(|| f.step(black_box(&x), black_box(&inp.rb_fix)))
         });
@@ -346,7 +352,7 @@ fn criterion_groups(c: &mut Criterion, inp: &Inputs) {
         ("ekf_range_bearing_lean", ekf()),
         ("ukf_range_bearing_lean", ukf()),
     ] {
-        let f = NonlinearFilter::new(&inp.model, &inp.radar, lin).unwrap();
+        let f = NonlinearFilter::new(&inp.model, &inp.radar, black_box(lin)).unwrap();
         g.bench_function(name, |b| {
             b.iter(|| f.step_lean(black_box(&x), black_box(&inp.rb_fix)))
         });

@@ -192,7 +192,7 @@ fn cold_ln_diagonal<T: Real, const M: usize>(r: &SMatrix<T, M, M>) -> T {
 /// `ln_rest = 0`) or `det = 1`: a product of several is formed with one logarithm
 /// ([`LnDetProduct`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct ScaledDet<T: Real> {
+pub(crate) struct ScaledDet<T: Real> {
     det: T,
     ln_rest: T,
 }
@@ -244,8 +244,20 @@ impl<T: Real> ScaledDet<T> {
 
     /// `ln det` (`ln 1 = 0` exactly: for `det = 1` this is `ln_rest` bit for bit).
     #[inline(always)]
-    fn ln(self) -> T {
+    pub(crate) fn ln(self) -> T {
         self.det.ln() + self.ln_rest
+    }
+
+    /// `ln (det · f)` for a positive `f`, with one logarithm while `f` is in
+    /// [`det_range`] (the EKF's pseudo-fix: `ln det S = ln (det S' · |det J|²)`).
+    #[inline(always)]
+    pub(crate) fn ln_times(self, f: T) -> T {
+        let (lo, hi) = det_range::<T>();
+        if f > lo && f < hi {
+            (self.det * f).ln() + self.ln_rest
+        } else {
+            self.ln() + cold_ln(f)
+        }
     }
 }
 
@@ -286,7 +298,7 @@ impl<T: Real> LnDetProduct<T> {
 
 /// The verdict of [`spd_inverse_2x2`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Closed<T: Real, const M: usize> {
+pub(crate) enum Closed<T: Real, const M: usize> {
     /// Positive definite: its inverse and determinant.
     Inverse(SMatrix<T, M, M>, ScaledDet<T>),
     /// Not positive definite (a Cholesky factor fails on it too).
@@ -312,7 +324,7 @@ enum Closed<T: Real, const M: usize> {
 /// is [`Closed::Undecided`]. `a <= 0` fails Cholesky's first pivot `a`, and `d <= 0`
 /// with `a > 0` its second, `d - (b / √a)² <= 0`, as here.
 #[inline(always)]
-fn spd_inverse_2x2<T: Real, const M: usize>(m: &SMatrix<T, M, M>) -> Closed<T, M> {
+pub(crate) fn spd_inverse_2x2<T: Real, const M: usize>(m: &SMatrix<T, M, M>) -> Closed<T, M> {
     debug_assert_eq!(M, 2);
     let (a, b, d) = (m[(0, 0)], m[(1, 0)], m[(1, 1)]);
     if !(a > T::zero() && d > T::zero()) {

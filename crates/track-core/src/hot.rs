@@ -146,7 +146,6 @@ pub(crate) fn positions_upper_with_gain<T: Real, const S: usize, const M: usize>
     kt: &SMatrix<T, M, S>,
 ) -> Gaussian<T, S> {
     let p = &prior.cov;
-    let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
     let mut mean = prior.mean;
     for i in 0..S {
         let mut d = T::zero();
@@ -162,19 +161,24 @@ pub(crate) fn positions_upper_with_gain<T: Real, const S: usize, const M: usize>
         for i in 0..rows {
             let mut d = T::zero();
             for l in 0..M {
-                d += kt[(l, i)] * cp[(l, j)];
+                d += kt[(l, i)] * p[(l, j)];
             }
             lp[(i, j)] -= d;
         }
     }
-    // F = (L P) Cᵀ - K R.
-    let f: SMatrix<T, S, M> = SMatrix::from_fn(|i, j| {
-        let mut d = T::zero();
-        for l in 0..M {
-            d += kt[(l, i)] * r[(l, j)];
+    // F = (L P) Cᵀ - K R. A loop into a zeroed matrix, not `SMatrix::from_fn`: its
+    // closure was left out of line in the EKF's step (issue 17, session 12); the same
+    // sums in the same order.
+    let mut f = SMatrix::<T, S, M>::zeros();
+    for j in 0..M {
+        for i in 0..S {
+            let mut d = T::zero();
+            for l in 0..M {
+                d += kt[(l, i)] * r[(l, j)];
+            }
+            f[(i, j)] = lp[(i, j)] - d;
         }
-        lp[(i, j)] - d
-    });
+    }
     let mut cov = lp;
     for j in 0..S {
         for l in 0..M {

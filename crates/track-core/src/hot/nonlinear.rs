@@ -26,6 +26,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use crate::filter::Update;
+use crate::fusion::Closed;
 use crate::linalg::{Real, SmallCholesky, c, symmetrise};
 use crate::nonlinear::{LN_2PI, SigmaWeights, all_finite, at_step, finish, mask};
 use crate::observation::{Observation, PositionFix};
@@ -161,36 +162,20 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
     r: &SMatrix<T, M, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
-    let Some((posterior, _, _, chol)) = crate::hot::positions_upper_from_innovation(
-        prior,
-        pf.position_innovation,
-        &pf.position_noise_cov,
-    ) else {
-        return Err(Error::NotPositiveDefinite {
-            matrix: "innovation covariance",
-            step,
-        });
-    };
-    let nis = chol.mahalanobis(&pf.position_innovation);
-    let (log_likelihood, finite) = if SCORE {
-        let l = chol.l();
-        let mut prod = pf.abs_det_jacobian;
-        for i in 0..M {
-            prod *= l[(i, i)];
+    let (posterior, nis, finite, ln_det) = match pseudo_fix_update::<T, S, M, SCORE>(prior, pf) {
+        Ok(u) => u,
+        Err(()) => {
+            return Err(Error::NotPositiveDefinite {
+                matrix: "innovation covariance",
+                step,
+            });
         }
-        let two: T = c(2.0);
-        let ln_det = if prod > c(1e-280) && prod < c(1e280) {
-            prod.ln() * two
-        } else {
-            (0..M).fold(pf.abs_det_jacobian.ln(), |s, i| s + l[(i, i)].ln()) * two
-        };
+    };
+    let (log_likelihood, finite) = if SCORE {
         let ll = -(c::<T>(M as f64 * LN_2PI) + ln_det + nis) * c(0.5);
-        (ll, ll.is_finite() & all_finite(&posterior))
+        (ll, finite & ll.is_finite() & all_finite(&posterior))
     } else {
-        (
-            T::zero(),
-            (nis + chol.diagonal_sum()).is_finite() & all_finite(&posterior),
-        )
+        (T::zero(), finite & nis.is_finite() & all_finite(&posterior))
     };
     if !finite {
         return Err(Error::NonFinite {
@@ -229,6 +214,100 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
         log_likelihood,
         observed: M,
     })
+}
+
+/// The linear update of [`extended_position_fix`]'s pseudo-fix: the posterior, the NIS
+/// `ν'ᵀ S'⁻¹ ν'`, whether the factor's terms are finite (always `true` on the closed
+/// form's path) and, when `SCORE`, `ln det S = ln det S' + 2 ln |det J|`; `Err` when
+/// `S' = P_pp + R'` is not positive definite.
+///
+/// For two positions `S'⁻¹` is the closed form of `crate::fusion::spd_inverse_2x2`
+/// (one division; the same function as the fused step's): `Kᵀ = S'⁻¹ C P`, then
+/// `crate::hot::positions_upper_with_gain` (Joseph's form on the upper triangle, the
+/// structured linear update's arithmetic after its gain), `ln det S` with one
+/// logarithm of `det S' · |det J|²`. Where the closed form does not decide (a
+/// determinant within `16 eps` of cancelling, entries beyond `1e±70`), and for other
+/// `M`, the Cholesky factor's path (`positions_upper_from_innovation`, two square roots
+/// and two divisions). Why it exists: the factor's chain of square roots and divisions
+/// was the EKF step's critical path after `R'` (the pseudo-fix adds `1/r²` before it);
+/// measured in `docs/benchmarks.md`, "Issue 17, session 12".
+#[allow(clippy::type_complexity)]
+#[inline(always)]
+fn pseudo_fix_update<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    prior: &Gaussian<T, S>,
+    pf: &PositionFix<T, M>,
+) -> core::result::Result<(Gaussian<T, S>, T, bool, T), ()> {
+    let rp = &pf.position_noise_cov;
+    let nu = &pf.position_innovation;
+    if M == 2 {
+        let p = &prior.cov;
+        // Loops into zeroed matrices, not `SMatrix::from_fn` or nalgebra's products:
+        // those were left out of line in the criterion bench (session 12).
+        let mut s = SMatrix::<T, M, M>::zeros();
+        for j in 0..M {
+            for i in 0..M {
+                s[(i, j)] = p[(i, j)] + rp[(i, j)];
+            }
+        }
+        match crate::fusion::spd_inverse_2x2(&s) {
+            Closed::Inverse(s_inv, det) => {
+                let mut kt = SMatrix::<T, M, S>::zeros();
+                for j in 0..S {
+                    for i in 0..M {
+                        let mut d = T::zero();
+                        for l in 0..M {
+                            d += s_inv[(i, l)] * p[(l, j)];
+                        }
+                        kt[(i, j)] = d;
+                    }
+                }
+                let posterior = crate::hot::positions_upper_with_gain(prior, nu, rp, &kt);
+                let mut nis = T::zero();
+                for i in 0..M {
+                    let mut d = T::zero();
+                    for l in 0..M {
+                        d += s_inv[(i, l)] * nu[l];
+                    }
+                    nis += nu[i] * d;
+                }
+                let ln_det = if SCORE {
+                    let j = pf.abs_det_jacobian;
+                    det.ln_times(j * j)
+                } else {
+                    T::zero()
+                };
+                return Ok((posterior, nis, true, ln_det));
+            }
+            Closed::NotPositiveDefinite => return Err(()),
+            Closed::Undecided => {}
+        }
+    }
+    let Some((posterior, _, _, chol)) = crate::hot::positions_upper_from_innovation(prior, *nu, rp)
+    else {
+        return Err(());
+    };
+    let nis = chol.mahalanobis(nu);
+    let ln_det = if SCORE {
+        let l = chol.l();
+        let mut prod = pf.abs_det_jacobian;
+        for i in 0..M {
+            prod *= l[(i, i)];
+        }
+        let two: T = c(2.0);
+        if prod > c(1e-280) && prod < c(1e280) {
+            prod.ln() * two
+        } else {
+            (0..M).fold(pf.abs_det_jacobian.ln(), |s, i| s + l[(i, i)].ln()) * two
+        }
+    } else {
+        T::zero()
+    };
+    Ok((
+        posterior,
+        nis,
+        (nis + chol.diagonal_sum()).is_finite(),
+        ln_det,
+    ))
 }
 
 /// `atan(2^-1)`, `atan(1)` as high and low parts (fdlibm's `atanhi`, `atanlo`).
@@ -627,8 +706,9 @@ mod tests {
 
     use nalgebra::SMatrix;
 
-    use super::{ATAN_COEFFS, atan2_fast, leading_factor, unscented_tail_2x2};
+    use super::{ATAN_COEFFS, atan2_fast, leading_factor, pseudo_fix_update, unscented_tail_2x2};
     use crate::linalg::SmallCholesky;
+    use crate::observation::PositionFix;
     use crate::{Fix, Gaussian};
 
     /// `|a - b|` in units of the last place of `|b|`.
@@ -726,6 +806,14 @@ mod tests {
     /// A random symmetric 4x4 matrix from a xorshift stream: `A Aᵀ + shift I` with
     /// entries of `A` in (-1, 1) (positive definite for `shift > 0`, often not for
     /// `shift < 0`), scaled by `scale`.
+    /// A draw in `[0, 1)` (xorshift).
+    fn unit(s: &mut u64) -> f64 {
+        *s ^= *s << 13;
+        *s ^= *s >> 7;
+        *s ^= *s << 17;
+        (*s >> 11) as f64 / (1u64 << 53) as f64
+    }
+
     fn matrix(s: &mut u64, shift: f64, scale: f64) -> SMatrix<f64, 4, 4> {
         let mut u = || {
             *s ^= *s << 13;
@@ -860,5 +948,126 @@ mod tests {
                 "{sm:?}"
             );
         }
+    }
+
+    /// The pseudo-fix's update by the closed-form `S'⁻¹` against the Cholesky factor's
+    /// path (`positions_upper_from_innovation`, the arithmetic before session 12) on
+    /// 20 000 random priors and pseudo-fixes, scales 1e-3..1e3 and correlations up to
+    /// 0.999: the posterior, NIS and `ln det S` within 1e-12 relative (worst 2.4e-15);
+    /// the control (the gain from the inverse with its off-diagonal's sign flipped)
+    /// misses by at least 1e-9 (least 2e-6) where `S'` is correlated. A nearly
+    /// singular `S'` (the closed form undecided) takes the factor's path bit for bit; an
+    /// indefinite one is an error on both paths.
+    #[test]
+    fn pseudo_fix_closed_form_is_the_factors_update() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let (mut worst, mut control) = (0.0_f64, f64::INFINITY);
+        let factor_path = |prior: &Gaussian<f64, 4>, pf: &PositionFix<f64, 2>| {
+            let (post, _, _, chol) = crate::hot::positions_upper_from_innovation(
+                prior,
+                pf.position_innovation,
+                &pf.position_noise_cov,
+            )
+            .unwrap();
+            let nis = chol.mahalanobis(&pf.position_innovation);
+            let ln_det = chol.ln_determinant() + 2.0 * pf.abs_det_jacobian.ln();
+            (post, nis, ln_det)
+        };
+        for _ in 0..20_000 {
+            let scale = 10f64.powf(6.0 * unit(&mut state) - 3.0);
+            let cov = matrix(&mut state, 0.1, scale);
+            let prior = Gaussian {
+                mean: SMatrix::<f64, 4, 1>::from_fn(|_, _| 100.0 * unit(&mut state)),
+                cov,
+            };
+            let (sa, sd) = (
+                scale * (0.1 + unit(&mut state)),
+                scale * (0.1 + unit(&mut state)),
+            );
+            let rho = 0.999 * (2.0 * unit(&mut state) - 1.0);
+            let b = rho * (sa * sd).sqrt();
+            let pf = PositionFix {
+                innovation: nalgebra::Vector2::zeros(),
+                jacobian: SMatrix::<f64, 2, 2>::identity(),
+                position_innovation: nalgebra::Vector2::new(
+                    scale.sqrt() * (2.0 * unit(&mut state) - 1.0),
+                    scale.sqrt() * (2.0 * unit(&mut state) - 1.0),
+                ),
+                position_noise_cov: SMatrix::<f64, 2, 2>::new(sa, b, b, sd),
+                abs_det_jacobian: 10f64.powf(4.0 * unit(&mut state) - 2.0),
+            };
+            let (post, nis, fin, ln_det) =
+                pseudo_fix_update::<f64, 4, 2, true>(&prior, &pf).unwrap();
+            assert!(fin);
+            let (want, want_nis, want_ln_det) = factor_path(&prior, &pf);
+            let r = |a: f64, b: f64| (a - b).abs() / b.abs().max(1.0);
+            let m = (post.mean - want.mean).amax() / want.mean.amax().max(1.0);
+            let c = (post.cov - want.cov).amax() / want.cov.amax();
+            worst = worst
+                .max(m)
+                .max(c)
+                .max(r(nis, want_nis))
+                .max(r(ln_det, want_ln_det));
+            // The control: the gain with the inverse's off-diagonal sign flipped.
+            let p = &prior.cov;
+            let s = SMatrix::<f64, 2, 2>::from_fn(|i, j| p[(i, j)] + pf.position_noise_cov[(i, j)]);
+            let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
+            let flipped =
+                SMatrix::<f64, 2, 2>::new(s[(1, 1)], s[(0, 1)], s[(1, 0)], s[(0, 0)]) / det;
+            let cp = SMatrix::<f64, 2, 4>::from_fn(|i, j| p[(i, j)]);
+            let wrong = prior.mean + (flipped * cp).transpose() * pf.position_innovation;
+            if (s[(0, 1)] / (s[(0, 0)] * s[(1, 1)]).sqrt()).abs() > 0.1 {
+                control = control.min((wrong - want.mean).amax() / want.mean.amax().max(1.0));
+            }
+        }
+        assert!(worst <= 1e-12, "worst {worst:e}");
+        assert!(control > 1e-9, "negative control: {control:e}");
+        // Nearly singular S' (determinant within 16 eps of cancelling, positive): the
+        // closed form does not decide, the factor's path runs, bit for bit.
+        let b = 1.0 - 1e-15;
+        let prior = Gaussian {
+            mean: SMatrix::<f64, 4, 1>::zeros(),
+            cov: SMatrix::<f64, 4, 4>::from_fn(|i, j| match (i, j) {
+                (0, 1) | (1, 0) => b,
+                _ if i == j => 1.0,
+                _ => 0.0,
+            }),
+        };
+        let pf = PositionFix {
+            innovation: nalgebra::Vector2::zeros(),
+            jacobian: SMatrix::<f64, 2, 2>::identity(),
+            position_innovation: nalgebra::Vector2::new(1e-8, -1e-8),
+            position_noise_cov: SMatrix::<f64, 2, 2>::identity() * 1e-17,
+            abs_det_jacobian: 1.0,
+        };
+        let s =
+            SMatrix::<f64, 2, 2>::from_fn(|i, j| prior.cov[(i, j)] + pf.position_noise_cov[(i, j)]);
+        assert!(matches!(
+            crate::fusion::spd_inverse_2x2(&s),
+            crate::fusion::Closed::Undecided
+        ));
+        let (want, _, _, chol) = crate::hot::positions_upper_from_innovation(
+            &prior,
+            pf.position_innovation,
+            &pf.position_noise_cov,
+        )
+        .expect("the factor decides");
+        let (post, nis, _, _) = pseudo_fix_update::<f64, 4, 2, true>(&prior, &pf).unwrap();
+        assert_eq!(post, want);
+        assert_eq!(nis, chol.mahalanobis(&pf.position_innovation));
+        // Indefinite S': an error (the factor fails too).
+        let mut bad = prior;
+        bad.cov = SMatrix::<f64, 4, 4>::identity();
+        bad.cov[(0, 1)] = 5.0;
+        bad.cov[(1, 0)] = 5.0;
+        assert!(pseudo_fix_update::<f64, 4, 2, true>(&bad, &pf).is_err());
+        assert!(
+            crate::hot::positions_upper_from_innovation(
+                &bad,
+                pf.position_innovation,
+                &pf.position_noise_cov
+            )
+            .is_none()
+        );
     }
 }
