@@ -30,15 +30,15 @@
 //!   the same binary (0.57x; 375.5 against 676.5 in another), `step_struct_cv` 329.5
 //!   there (1.16x; 1.003x against 374.5 in the other): `docs/benchmarks.md`, "The
 //!   axis-separable step".
-//! - [`sin_cos_small`] and [`atan2_small`]: the trigonometry of the UKF's sigma points on
-//!   a range-bearing radar (issue 17), where libm's calls were 60 % of the step: the UKF
-//!   step 4097 -> 2333 instructions, 2.72x the general linear step (target 3x).
+//! - [`trig`]: the trigonometry of the range-bearing radar's EKF and UKF (issue 17).
 
 use nalgebra::{SMatrix, SVector};
 
 // Issue 17, session F: the EKF's and UKF's updates for an observation that reads only the
 // leading state components (the range-bearing radar's positions); its own module.
 pub(crate) mod nonlinear;
+// Issue 17, session 12: the radar's fast trigonometry in one module, each with its reason.
+pub(crate) mod trig;
 
 use crate::filter::{Update, score_or_overflow};
 use crate::linalg::{Real, SmallCholesky, c};
@@ -270,61 +270,6 @@ pub(crate) fn update_positions_short<T: Real, const S: usize, const M: usize, co
     })
 }
 
-/// `(sin d, cos d)` of a small angle by its Taylor polynomials, libm beyond `|d| <= 0.1`.
-///
-/// The UKF's circular mean of the bearings ([`crate::Observation::weighted_mean`]) takes
-/// the sine and cosine of each sigma point's bearing relative to the centre's, a few
-/// hundredths of a radian: libm's `sincos` was 1305 of the range-bearing UKF step's 4097
-/// instructions (callgrind, `kf_count one_ukf`). For `|d| <= 0.1` the first omitted terms
-/// (`d¹¹/11!` of the sine, `d¹²/12!` of the cosine) are below `3e-18` relative, under a
-/// fortieth of the unit roundoff; the Horner evaluation's own rounding is a few units in
-/// the last place (tested against libm over dense samples in `tests/hot_trig.rs`).
-#[inline]
-pub(crate) fn sin_cos_small<T: Real>(d: T) -> (T, T) {
-    if d.abs() > c::<T>(0.1) {
-        return (d.sin(), d.cos());
-    }
-    let one = T::one();
-    let x = d * d;
-    let sin =
-        d * (one - x / c(6.0) * (one - x / c(20.0) * (one - x / c(42.0) * (one - x / c(72.0)))));
-    let cos = one
-        - x / c(2.0)
-            * (one - x / c(12.0) * (one - x / c(30.0) * (one - x / c(56.0) * (one - x / c(90.0)))));
-    (sin, cos)
-}
-
-/// `atan2(y, x)` for a small angle (`x > 0`, `|y| <= 0.1 x`) by the Taylor polynomial of
-/// `atan(y / x)`, libm's `atan2` otherwise.
-///
-/// The range-bearing radar measures the UKF's sigma points' bearings relative to the
-/// centre's ([`crate::RangeBearing`]'s `measure_around`), and the circular mean's
-/// resultant is a small rotation of the centre's bearing: angles of a few hundredths of
-/// a radian, where libm's `atan2` was 1128 of the UKF step's 4097 instructions (ten
-/// calls; one is left). For `|t| <= 0.1` the first omitted term `t¹⁷/17` is below
-/// `6e-18` relative.
-#[inline]
-pub(crate) fn atan2_small<T: Real>(y: T, x: T) -> T {
-    if !(x > T::zero() && y.abs() <= x * c::<T>(0.1)) {
-        return y.atan2(x);
-    }
-    let t = y / x;
-    let s = t * t;
-    // t (1 - s/3 + s²/5 - s³/7 + s⁴/9 - s⁵/11 + s⁶/13 - s⁷/15), s = t², by Horner.
-    let mut p = -T::one() / c(15.0);
-    for (num, den) in [
-        (1.0, 13.0),
-        (-1.0, 11.0),
-        (1.0, 9.0),
-        (-1.0, 7.0),
-        (1.0, 5.0),
-        (-1.0, 3.0),
-    ] {
-        p = c::<T>(num) / c(den) + s * p;
-    }
-    t * (T::one() + s * p)
-}
-
 /// Whether every cross-axis entry of `p` is exactly zero (both triangles): for an even
 /// `S` with axis `x` the components `x` (position) and `S / 2 + x` (velocity), the
 /// entries `(i, j)` with `i mod (S / 2) != j mod (S / 2)`. The per-step test of
@@ -542,74 +487,6 @@ pub(crate) fn update_axes<T: Real, const S: usize, const M: usize, const SCORE: 
         log_likelihood,
         observed,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    //! The small-angle polynomials against libm over dense samples of their range.
-    //! Negative control: the same polynomials one term shorter miss the bound.
-
-    use super::{atan2_small, sin_cos_small};
-
-    /// Units in the last place of `|reference|` (at least of 1e-300).
-    fn ulps(x: f64, reference: f64) -> f64 {
-        (x - reference).abs() / (f64::EPSILON * reference.abs().max(1e-300))
-    }
-
-    /// The sine one term shorter (without `d⁹/9!`): about `2.8e-10` relative at 0.1.
-    fn short_sin(d: f64) -> f64 {
-        let x = d * d;
-        d * (1.0 - x / 6.0 * (1.0 - x / 20.0 * (1.0 - x / 42.0)))
-    }
-
-    const BOUND_ULPS: f64 = 4.0;
-
-    #[test]
-    fn small_sin_cos_are_within_four_ulps_of_libm() {
-        let mut worst: f64 = 0.0;
-        let mut short_worst: f64 = 0.0;
-        for i in -20_000..=20_000 {
-            let d = f64::from(i) * 0.1 / 20_000.0;
-            let (s, c) = sin_cos_small(d);
-            if d != 0.0 {
-                worst = worst.max(ulps(s, d.sin()));
-                short_worst = short_worst.max(ulps(short_sin(d), d.sin()));
-            }
-            worst = worst.max(ulps(c, d.cos()));
-        }
-        assert!(worst <= BOUND_ULPS, "worst {worst} ulps");
-        assert!(
-            short_worst > 10.0 * BOUND_ULPS,
-            "negative control: {short_worst}"
-        );
-        // Beyond the polynomial's range, libm itself.
-        assert_eq!(sin_cos_small(0.3), (0.3f64.sin(), 0.3f64.cos()));
-    }
-
-    #[test]
-    fn small_atan2_is_within_four_ulps_of_libm() {
-        let mut worst: f64 = 0.0;
-        for x in [1e-3, 0.7, 1.0, 330.0, 1e6] {
-            for i in -10_000..=10_000 {
-                let y = f64::from(i) * 0.1 * x / 10_000.0;
-                if y != 0.0 {
-                    worst = worst.max(ulps(atan2_small(y, x), y.atan2(x)));
-                }
-            }
-        }
-        assert!(worst <= BOUND_ULPS, "worst {worst} ulps");
-        // Outside: libm (behind the radar, wide angles, zero).
-        for (y, x) in [(0.2, 1.0), (1.0, -3.0), (-0.01, -1.0), (0.0, 0.0)] {
-            assert_eq!(atan2_small(y, x), f64::atan2(y, x));
-        }
-        // Negative control: atan two terms shorter (without t¹³/13 and t¹⁵/15) at
-        // t = 0.1: about 350 ulps.
-        let t: f64 = 0.1;
-        let s = t * t;
-        let short = t
-            * (1.0 + s * (-1.0 / 3.0 + s * (0.2 + s * (-1.0 / 7.0 + s * (1.0 / 9.0 - s / 11.0)))));
-        assert!(ulps(short, t.atan()) > 10.0 * BOUND_ULPS);
-    }
 }
 
 #[cfg(test)]

@@ -191,15 +191,15 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
             if a {
                 // atan2(Σ w sin θ, Σ w cos θ), rotated by the centre's angle θ₀ (the sums
                 // rotate with it): θ₀ + atan2(Σ w sin(θ - θ₀), Σ w cos(θ - θ₀)), the
-                // differences small angles (`hot::sin_cos_small`).
+                // differences small angles (`hot::trig::sin_cos_small`).
                 let a0 = center[i];
                 let (mut s, mut co) = (T::zero(), w0);
                 for p in others {
-                    let (sd, cd) = crate::hot::sin_cos_small(wrap_angle(p[i] - a0));
+                    let (sd, cd) = crate::hot::trig::sin_cos_small(wrap_angle(p[i] - a0));
                     s += sd * wi;
                     co += cd * wi;
                 }
-                mean[i] = wrap_angle(a0 + crate::hot::atan2_small(s, co));
+                mean[i] = wrap_angle(a0 + crate::hot::trig::atan2_small(s, co));
             }
         }
         mean
@@ -493,7 +493,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
 
     /// Each bearing as the centre's plus the rotation from the centre's direction `u₀`
     /// to the point's `u`, `atan2(u₀ × u, u₀ · u)`: a small angle for sigma points,
-    /// taken by a polynomial (`hot::atan2_small`; libm's `atan2` beyond a tenth of a
+    /// taken by a polynomial (`hot::trig::atan2_small`; libm's `atan2` beyond a tenth of a
     /// radian and behind the radar), so one `atan2` call for all points. Equal to
     /// [`Observation::measure`] to rounding (`tests/hot_trig.rs`); the centre's
     /// measurement is `measure`'s bit for bit.
@@ -507,7 +507,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         let theta0 = dy0.atan2(dx0);
         for (y, x) in ys.iter_mut().zip(xs) {
             let (dx, dy, r2) = self.offset(x)?;
-            let phi = crate::hot::atan2_small(dx0 * dy - dy0 * dx, dx0 * dx + dy0 * dy);
+            let phi = crate::hot::trig::atan2_small(dx0 * dy - dy0 * dx, dx0 * dx + dy0 * dy);
             *y = SVector::<T, 2>::new(r2.sqrt(), wrap_angle(theta0 + phi));
         }
         Ok(SVector::<T, 2>::new(r20.sqrt(), wrap_angle(theta0)))
@@ -540,7 +540,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         let (dx0, dy0, r20) = self.offset(center)?;
         // The centre's bearing from one division (task R: libm's atan2 was 141 of the
         // UKF step's 1340 instructions); within 2 ulps of `measure`'s (tested).
-        let theta0 = crate::hot::nonlinear::atan2_fast(dy0, dx0);
+        let theta0 = crate::hot::trig::atan2_fast(dy0, dx0);
         let r0 = r20.sqrt();
         let mut range = r0 * w0;
         let (mut s, mut co) = (T::zero(), w0);
@@ -553,7 +553,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
             let q = T::one() / (r0 * r);
             let (sin, cos) = (cross * q, dot * q);
             let phi = if cos > T::zero() && sin.abs() <= small {
-                asin_small(sin)
+                crate::hot::trig::asin_small(sin)
             } else {
                 cross.atan2(dot)
             };
@@ -562,7 +562,10 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
             s += sin * wi;
             co += cos * wi;
         }
-        let mean = SVector::<T, 2>::new(range, wrap_angle(theta0 + crate::hot::atan2_small(s, co)));
+        let mean = SVector::<T, 2>::new(
+            range,
+            wrap_angle(theta0 + crate::hot::trig::atan2_small(s, co)),
+        );
         Ok((SVector::<T, 2>::new(r0, wrap_angle(theta0)), mean))
     }
 
@@ -637,7 +640,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         let (h, inv_r, inv_r2) = Self::jacobian_and_inverse_range::<2>(dx, dy, r2, r);
         let innovation = SVector::<T, 2>::new(
             y[0] - r,
-            wrap_angle(y[1] - wrap_angle(crate::hot::nonlinear::atan2_fast(dy, dx))),
+            wrap_angle(y[1] - wrap_angle(crate::hot::trig::atan2_fast(dy, dx))),
         );
         let (u1, u2) = (h[(0, 0)], h[(0, 1)]);
         let position_innovation = SVector::<T, 2>::new(
@@ -667,38 +670,6 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     fn angular(&self) -> [bool; 2] {
         [false, true]
     }
-}
-
-/// `asin(x)` for `|x| <= 0.1` by its Maclaurin series through `x¹⁵`,
-/// `x + Σ_{k=1}^{7} c_k x^{2k+1}` with `c_k = (2k)! / (4ᵏ (k!)² (2k+1))` (Abramowitz and
-/// Stegun 4.4.40), by Horner in `x²`; libm's `asin` beyond. The first omitted term,
-/// `c₈ x¹⁷` (`c₈ = 6435/557056`), is below `1.2e-18 |x|` there, a hundredth of a unit of
-/// the last place; the sum's rounding is a few units (bounded in
-/// this module's tests against libm over the whole interval). The range-bearing
-/// radar's sigma points are rotated from the centre's direction by such small angles
-/// ([`RangeBearing`]'s `measure_and_mean_around`).
-#[inline(always)]
-pub(crate) fn asin_small<T: Real>(x: T) -> T {
-    // Beyond 0.1, or NaN.
-    if !matches!(
-        x.abs().partial_cmp(&c::<T>(0.1)),
-        Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
-    ) {
-        return x.asin();
-    }
-    let s = x * x;
-    let mut p: T = c(143.0 / 10240.0);
-    for k in [
-        231.0 / 13312.0,
-        63.0 / 2816.0,
-        35.0 / 1152.0,
-        5.0 / 112.0,
-        3.0 / 40.0,
-        1.0 / 6.0,
-    ] {
-        p = c::<T>(k) + s * p;
-    }
-    x + x * (s * p)
 }
 
 /// Simulates `x_0 ~ prior`, `x_k = T x_{k-1} + φ_k` under the dynamics of `models`, and
@@ -768,57 +739,4 @@ where
         states,
         fixes,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::asin_small;
-
-    /// `|x - reference|` in units of `eps · |reference|`.
-    fn eps_of(x: f64, reference: f64) -> f64 {
-        (x - reference).abs() / (f64::EPSILON * reference.abs().max(f64::MIN_POSITIVE))
-    }
-
-    /// The series two terms shorter (through `x¹¹`): about `1.7e-14` relative at 0.1.
-    fn short_asin(x: f64) -> f64 {
-        let s = x * x;
-        let mut p = 63.0 / 2816.0;
-        for k in [35.0 / 1152.0, 5.0 / 112.0, 3.0 / 40.0, 1.0 / 6.0] {
-            p = k + s * p;
-        }
-        x + x * (s * p)
-    }
-
-    /// `asin_small` against libm's `asin` over its whole interval `[-0.1, 0.1]`: a
-    /// million uniform points, a million with `|x|` log-uniform from 1e-300, and the ends;
-    /// within one unit of `eps · |asin x|`. Beyond the interval it is libm's bit for bit.
-    /// Negative control: the series two terms shorter is caught (78 `eps` at 0.1).
-    #[test]
-    fn asin_small_is_libm_asin_within_an_ulp() {
-        let mut s = 0x5eed_u64;
-        let mut u = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let (mut worst, mut control): (f64, f64) = (0.0, 0.0);
-        let mut xs: Vec<f64> = vec![0.1, -0.1, 0.1f64.next_down(), 0.0, -0.0, f64::MIN_POSITIVE];
-        for _ in 0..1_000_000 {
-            xs.push(0.2 * u() - 0.1);
-            let sign = if u() < 0.5 { -1.0 } else { 1.0 };
-            xs.push(sign * 0.1 * 10f64.powf(-299.0 * u()));
-        }
-        for &x in &xs {
-            let a = asin_small(x);
-            worst = worst.max(eps_of(a, x.asin()));
-            control = control.max(eps_of(short_asin(x), x.asin()));
-        }
-        assert!(worst <= 1.0, "worst {worst} eps");
-        assert!(control > 10.0, "negative control: {control} eps");
-        for x in [0.1f64.next_up(), -0.2, 0.5, 1.0, -1.0] {
-            assert_eq!(asin_small(x).to_bits(), x.asin().to_bits(), "{x}");
-        }
-        assert!(asin_small(f64::NAN).is_nan());
-    }
 }

@@ -1,5 +1,5 @@
 //! Issue 17, session K: the range-bearing radar's sigma-point measurements and the
-//! circular mean, rewritten around small-angle polynomials (`src/hot.rs`), against their
+//! circular mean, rewritten around small-angle polynomials (`src/hot/trig.rs`), against their
 //! definitions with libm:
 //!
 //! - `RangeBearing::measure_around` against `measure` of each point (the oracle:

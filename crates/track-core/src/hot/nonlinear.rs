@@ -20,8 +20,8 @@
 //!   radar), and the sums fold those points' terms in closed form (below).
 //! - [`extended_position_fix`]: the EKF on a full fix recast as a fix of the positions
 //!   ([`crate::Observation::position_fix`]), the linear structured update (task R).
-//! - [`atan2_fast`]: `atan2` from one division (fdlibm's polynomial), the bearing of
-//!   the EKF's predicted position and of the UKF's centre (task R).
+//! - The bearing of the EKF's predicted position and of the UKF's centre by
+//!   [`super::trig::atan2_fast`] (task R).
 
 use nalgebra::{SMatrix, SVector};
 
@@ -147,7 +147,7 @@ fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, con
 ///
 /// so the range-bearing radar (`|det J| = 1/r`) gains `ln r` over the pseudo-fix's term.
 /// The returned `S = J (P_pp Jᵀ) + R` is [`extended_leading`]'s bit for bit, `ν` to an
-/// ulp of the bearing (its `atan2` is [`atan2_fast`]);
+/// ulp of the bearing (its `atan2` is [`super::trig::atan2_fast`]);
 /// the posterior, NIS and term equal its to rounding (`tests/range_bearing_pseudo.rs`).
 /// `ln det S` takes one logarithm, of `Π L'_ii · |det J|`, unless that product leaves
 /// the floating-point range (as `SmallCholesky::ln_determinant`).
@@ -308,90 +308,6 @@ fn pseudo_fix_update<T: Real, const S: usize, const M: usize, const SCORE: bool>
         (nis + chol.diagonal_sum()).is_finite(),
         ln_det,
     ))
-}
-
-/// `atan(2^-1)`, `atan(1)` as high and low parts (fdlibm's `atanhi`, `atanlo`).
-const ATAN_HALF: (f64, f64) = (4.636_476_090_008_061e-1, 2.269_877_745_296_168_7e-17);
-const ATAN_ONE: (f64, f64) = (std::f64::consts::FRAC_PI_4, 3.061_616_997_868_383e-17);
-/// `π/2` and `π` as high and low parts (fdlibm's `pi_o_2`, `pi`, `pi_lo`; the high
-/// parts are the `std` constants bit for bit).
-const HALF_PI: (f64, f64) = (std::f64::consts::FRAC_PI_2, 6.123_233_995_736_766e-17);
-const PI: (f64, f64) = (std::f64::consts::PI, 1.224_646_799_147_353_2e-16);
-/// fdlibm's polynomial for `atan` on `|z| <= 7/16`: `atan z = z - z (s1 + s2)` with
-/// `s1 = z² (a0 + w (a2 + ...))`, `s2 = w (a1 + w (a3 + ...))`, `w = z⁴` (`s_atan.c`).
-const ATAN_COEFFS: [f64; 11] = [
-    3.333_333_333_333_293e-1,
-    -1.999_999_999_987_648_3e-1,
-    1.428_571_427_250_346_6e-1,
-    -1.111_111_040_546_235_6e-1,
-    9.090_887_133_436_507e-2,
-    -7.691_876_205_044_83e-2,
-    6.661_073_137_387_531e-2,
-    -5.833_570_133_790_573_5e-2,
-    4.976_877_994_615_932_4e-2,
-    -3.653_157_274_421_691_6e-2,
-    1.628_582_011_536_578_2e-2,
-];
-
-/// `atan2(y, x)` from one division, with fdlibm's reduction and polynomial (Sun
-/// Microsystems 1993, `e_atan2.c` / `s_atan.c`, as musl and the `libm` crate carry them)
-/// written without its bit tests: the octant folded by `|y| <= |x|` (`α = atan(n / d)`,
-/// `n = min(|x|, |y|)`, `d = max`), then
-///
-/// ```text
-/// n < 7/16 d:    α = atan(n / d)                         (the polynomial)
-/// n < 11/16 d:   α = atan(1/2) + atan((2n - d) / (2d + n))
-/// otherwise:     α = atan(1)   + atan((n - d) / (n + d))
-/// θ = α, π/2 - α (|y| > |x|), π - θ (x < 0), -θ (y < 0)
-/// ```
-///
-/// each sub-interval's quotient formed as one division of the rotated vector (fdlibm
-/// divides `y / x` first, then again in the reduction), the constants as high and low
-/// parts. libm's `atan2` where `n` is zero or `d` is not finite or beyond a quarter of
-/// the largest number (zeros, axes, infinities, NaN). Within 2 units in the last place
-/// of libm's result (`atan2_fast_is_libm_within_two_ulps` below: millions of points in
-/// every octant, at the sub-interval boundaries, from 1e-300 to 1e300).
-///
-/// Why it exists: glibc's `atan2` was 141 of the range-bearing EKF step's 875
-/// instructions (the bearing of the predicted position) and as many of the UKF's (the
-/// centre's bearing); this one is about 50, inlined (issue 17, task R; measured in
-/// `docs/benchmarks.md`).
-#[inline(always)]
-pub(crate) fn atan2_fast<T: Real>(y: T, x: T) -> T {
-    let (ax, ay) = (x.abs(), y.abs());
-    let swap = ay > ax;
-    let (n, d) = if swap { (ax, ay) } else { (ay, ax) };
-    let big = T::max_value().map_or(T::zero(), |m| m * c(0.25));
-    // Also NaN.
-    if !(n > T::zero() && d < big) {
-        return y.atan2(x);
-    }
-    let (num, den, (hi, lo)) = if n < d * c(0.4375) {
-        (n, d, (0.0, 0.0))
-    } else if n < d * c(0.6875) {
-        (n + n - d, d + d + n, ATAN_HALF)
-    } else {
-        (n - d, n + d, ATAN_ONE)
-    };
-    let z = num / den;
-    let a = |i: usize| c::<T>(ATAN_COEFFS[i]);
-    let z2 = z * z;
-    let w = z2 * z2;
-    let s1 = z2 * (a(0) + w * (a(2) + w * (a(4) + w * (a(6) + w * (a(8) + w * a(10))))));
-    let s2 = w * (a(1) + w * (a(3) + w * (a(5) + w * (a(7) + w * a(9)))));
-    // fdlibm's `atanhi - ((z (s1 + s2) - atanlo) - z)`; `z - z (s1 + s2)` for `hi = 0`.
-    let alpha = c::<T>(hi) - ((z * (s1 + s2) - c(lo)) - z);
-    let theta = if swap {
-        c::<T>(HALF_PI.0) - (alpha - c(HALF_PI.1))
-    } else {
-        alpha
-    };
-    let theta = if x < T::zero() {
-        c::<T>(PI.0) - (theta - c(PI.1))
-    } else {
-        theta
-    };
-    if y < T::zero() { -theta } else { theta }
 }
 
 /// The lower Cholesky factor of `p` as [`SmallCholesky::new`] forms it, the same
@@ -706,106 +622,11 @@ mod tests {
 
     use nalgebra::SMatrix;
 
-    use super::{ATAN_COEFFS, atan2_fast, leading_factor, pseudo_fix_update, unscented_tail_2x2};
+    use super::{leading_factor, pseudo_fix_update, unscented_tail_2x2};
     use crate::linalg::SmallCholesky;
     use crate::observation::PositionFix;
     use crate::{Fix, Gaussian};
 
-    /// `|a - b|` in units of the last place of `|b|`.
-    fn ulps(a: f64, b: f64) -> f64 {
-        let ulp = (b.abs().max(f64::MIN_POSITIVE)).next_up() - b.abs().max(f64::MIN_POSITIVE);
-        (a - b).abs() / ulp
-    }
-
-    /// `atan2_fast` with the polynomial one coefficient short (the negative control).
-    fn atan2_short(y: f64, x: f64) -> f64 {
-        let (ax, ay) = (x.abs(), y.abs());
-        let (n, d) = if ay > ax { (ax, ay) } else { (ay, ax) };
-        assert!(n < 0.4375 * d && x > 0.0 && y > 0.0 && ay <= ax);
-        let z = n / d;
-        let a = ATAN_COEFFS;
-        let z2 = z * z;
-        let w = z2 * z2;
-        let s1 = z2 * (a[0] + w * (a[2] + w * (a[4] + w * (a[6] + w * a[8]))));
-        let s2 = w * (a[1] + w * (a[3] + w * (a[5] + w * (a[7] + w * a[9]))));
-        z - z * (s1 + s2)
-    }
-
-    /// `atan2_fast` against libm's `atan2`: 2 million directions uniform on the circle at
-    /// radii from 1e-300 to 1e300, 200 000 each side of every sub-interval boundary
-    /// (`n/d` at 7/16, 11/16 and 1, the octant's edge) in every octant, and points near
-    /// the axes; within 2 units in the last place. The special inputs (zeros, signed
-    /// zeros, infinities, NaN, beyond a quarter of `f64::MAX`) are libm's bit for bit.
-    /// Negative control: the polynomial without its last coefficient misses the bound
-    /// near `n/d = 7/16` by orders of magnitude.
-    #[test]
-    fn atan2_fast_is_libm_within_two_ulps() {
-        let mut s = 0x0a7a_2f57_u64;
-        let mut u = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let mut worst: f64 = 0.0;
-        let mut check = |y: f64, x: f64| {
-            let e = ulps(atan2_fast(y, x), y.atan2(x));
-            assert!(e <= 2.0, "atan2_fast({y:e}, {x:e}): {e} ulps");
-            worst = worst.max(e);
-        };
-        for _ in 0..2_000_000 {
-            let t = (2.0 * u() - 1.0) * std::f64::consts::PI;
-            let r = 10f64.powf(600.0 * u() - 300.0);
-            check(r * t.sin(), r * t.cos());
-        }
-        for b in [0.4375, 0.6875, 1.0] {
-            for _ in 0..200_000 {
-                let t = b * (1.0 + (2.0 * u() - 1.0) * 1e-6);
-                let d = 10f64.powf(20.0 * u() - 10.0);
-                for (sy, sx) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
-                    check(sy * t * d, sx * d);
-                    check(sy * d, sx * t * d);
-                }
-            }
-        }
-        for _ in 0..200_000 {
-            let t = 10f64.powf(-300.0 * u());
-            check(t, 1.0);
-            check(-1.0, -t);
-        }
-        println!("atan2_fast: worst {worst} ulps");
-        for (y, x) in [
-            (0.0, 1.0),
-            (-0.0, 1.0),
-            (0.0, -1.0),
-            (-0.0, -1.0),
-            (1.0, 0.0),
-            (-1.0, -0.0),
-            (0.0, 0.0),
-            (f64::INFINITY, 1.0),
-            (1.0, f64::NEG_INFINITY),
-            (f64::NAN, 1.0),
-            (1.0, f64::NAN),
-            (f64::MAX, 1.0),
-            (1.0, -f64::MAX / 3.0),
-        ] {
-            let (a, b) = (atan2_fast(y, x), y.atan2(x));
-            assert!(
-                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
-                "({y}, {x})"
-            );
-        }
-        let mut control: f64 = 0.0;
-        for i in 1..=1000 {
-            let t = 0.4375 * (1.0 - f64::from(i) * 1e-5);
-            control = control.max(ulps(atan2_short(t, 1.0), t.atan2(1.0)));
-        }
-        assert!(control > 100.0, "negative control: {control} ulps");
-    }
-
-    /// A random symmetric 4x4 matrix from a xorshift stream: `A Aᵀ + shift I` with
-    /// entries of `A` in (-1, 1) (positive definite for `shift > 0`, often not for
-    /// `shift < 0`), scaled by `scale`.
     /// A draw in `[0, 1)` (xorshift).
     fn unit(s: &mut u64) -> f64 {
         *s ^= *s << 13;
@@ -814,6 +635,9 @@ mod tests {
         (*s >> 11) as f64 / (1u64 << 53) as f64
     }
 
+    /// A random symmetric 4x4 matrix from a xorshift stream: `A Aᵀ + shift I` with
+    /// entries of `A` in (-1, 1) (positive definite for `shift > 0`, often not for
+    /// `shift < 0`), scaled by `scale`.
     fn matrix(s: &mut u64, shift: f64, scale: f64) -> SMatrix<f64, 4, 4> {
         let mut u = || {
             *s ^= *s << 13;
