@@ -440,8 +440,8 @@ fn belief_gap(scn: &Scenario, run: &MissionRun, lin: track_core::Linearisation<f
 /// `ukf_beta = 1`, `ukf_kappa = 1`) the run's beliefs equal the batch filter of that kind
 /// over the same fixes to 1e-9 (the oracle: `NonlinearFilter::filter`, a separate code
 /// path from the loop's per-interval step). Negative controls: each run's beliefs differ
-/// from the default UKF's batch by more than 1e-6 (so a loop that ignored the key is
-/// caught), and the default scenario equals `filter = "ukf"` with the default sigma
+/// from the default UKF's batch by more than 1e-4 m, fifty times the pass tolerance (so a
+/// loop that ignored the key is caught), and the default scenario equals `filter = "ukf"` with the default sigma
 /// points written out, bit for bit (today's behaviour unchanged).
 #[test]
 fn a_scenarios_radar_filter_key_chooses_the_loops_tracker() {
@@ -479,7 +479,9 @@ fn a_scenarios_radar_filter_key_chooses_the_loops_tracker() {
         let (dm, dc) = belief_gap(&scn, &run, lin);
         assert!(dm < 1e-9 * 2000.0 && dc < 1e-9, "{keys}: {dm} {dc}");
         let (cm, _) = belief_gap(&scn, &run, SCENARIO_LINEARISATION);
-        assert!(cm > 1e-6, "{keys}: the default UKF's beliefs ({cm})");
+        // Well above the pass tolerance (2e-6 m): measured 0.11 m (EKF), 0.10 m (IEKF),
+        // 1.5e-3 m (the other sigma points).
+        assert!(cm > 1e-4, "{keys}: the default UKF's beliefs ({cm})");
     }
     let default = run_mission(&scenario(seed)).unwrap();
     let explicit = Scenario::from_toml(
