@@ -137,6 +137,13 @@ pub trait Observation<T: Real, const S: usize, const M: usize> {
     /// [`Observation::measure`] of `x` would, `J` as [`Observation::jacobian`]'s leading
     /// block, and `ν'`, `R'`, `|det J|` from them.
     ///
+    /// The filters trust the returned fields (they are built every step on the hot
+    /// path, not validated): `R'` exactly symmetric and positive definite, `|det J|`
+    /// positive and finite, `ν'` finite. Return `None` wherever they cannot be formed
+    /// accurately (as [`RangeBearing`] does where `R'` is ill-conditioned); a
+    /// `P_pp + R'` that is not positive definite is the EKF's
+    /// [`Error::NotPositiveDefinite`], a non-finite result its [`Error::NonFinite`].
+    ///
     /// # Errors
     ///
     /// As [`Observation::measure_with_jacobian`] (the same error where that fails).
@@ -280,6 +287,9 @@ forward_observation!(&O, Box<O>);
 
 /// An EKF linearisation recast as a fix of the positions ([`Observation::position_fix`]):
 /// the update with it is the linear update with `C = [I 0]`, `ν'` and `R'`.
+///
+/// Plain data with public fields, so that an observation of one's own can return one;
+/// the filters trust them as [`Observation::position_fix`] says (not validated).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PositionFix<T: Real, const M: usize> {
     /// The innovation `ν = y ⊖ h(x)` in measurement space.
@@ -627,6 +637,8 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
         y: &SVector<T, 2>,
     ) -> Result<Option<PositionFix<T, 2>>> {
         let (dx, dy, r2) = self.offset(x)?;
+        // `R = diag(σ_r², σ_θ²)`: diagonal by construction (`RangeBearing::new`), so
+        // its diagonal is all of it.
         let (vr, vt) = (self.noise_cov[(0, 0)], self.noise_cov[(1, 1)]);
         // R''s eigenvalues σ_r² and r² σ_θ² more than PSEUDO_FIX_CONDITION apart: the
         // rotation mixes them, and the pseudo-fix's S' loses digits the measurement
