@@ -469,17 +469,19 @@ fn unscented_leading<
 }
 
 /// The end of [`unscented_leading`] for two measured components (`M = 2`), from the
-/// explicit inverse of the 2x2 innovation covariance instead of its Cholesky factor:
+/// explicit inverse of the 2x2 innovation covariance instead of its Cholesky factor
+/// (`crate::fusion::spd_inverse_2x2`, the closed form the fused step and the EKF's
+/// pseudo-fix use):
 ///
 /// ```text
 /// δ = s₀₀ s₁₁ - s₀₁²,   S⁻¹ = [[s₁₁, -s₀₁], [-s₀₁, s₀₀]] / δ,   K = C S⁻¹
-/// νᵀ S⁻¹ ν = ν₀² / s₀₀ + (ν₁ - s₀₁ ν₀ / s₀₀)² s₀₀ / δ,   ln det S = ln δ
+/// νᵀ S⁻¹ ν,   ln det S = ln δ
 /// ```
 ///
 /// the same gain, NIS and term to rounding (`tests/nonlinear_structured.rs`, against the
-/// general UKF). `None` (the factor's path, with its errors) unless `s₀₀ > 0` and
-/// `1e-280 < δ < 1e280`: not positive definite, or a determinant near the ends of the
-/// floating-point range, take [`SmallCholesky`]. Why it exists: the factor's two square
+/// general UKF). `None` (the factor's path, with its errors) where the closed form is
+/// not positive definite or does not decide (`δ` within `16 eps` of cancelling, entries
+/// beyond `1e±70`): [`SmallCholesky`] then. Why it exists: the factor's two square
 /// roots and two divisions are one chain at the end of the step, the inverse's one
 /// division (task R: measured in `docs/benchmarks.md`).
 #[allow(clippy::too_many_arguments)]
@@ -493,13 +495,10 @@ fn unscented_tail_2x2<T: Real, const S: usize, const M: usize, const SCORE: bool
     observed: usize,
     step: Option<usize>,
 ) -> Option<Result<Update<T, S, M>>> {
-    let (a, b, d) = (s[(0, 0)], s[(0, 1)], s[(1, 1)]);
-    let det = a * d - b * b;
-    if !(a > T::zero() && det > c(1e-280) && det < c(1e280)) {
+    let Closed::Inverse(s_inv, det) = crate::fusion::spd_inverse_2x2(&s) else {
         return None;
-    }
-    let inv = T::one() / det;
-    let (ia, ib, id) = (d * inv, -b * inv, a * inv);
+    };
+    let (ia, ib, id) = (s_inv[(0, 0)], s_inv[(0, 1)], s_inv[(1, 1)]);
     let mut gain = SMatrix::<T, S, M>::zeros();
     for i in 0..S {
         let (c0, c1) = (cross[(i, 0)], cross[(i, 1)]);
@@ -518,12 +517,8 @@ fn unscented_tail_2x2<T: Real, const S: usize, const M: usize, const SCORE: bool
         }
     }
     crate::filter::mirror_upper(&mut cov);
-    // The NIS as a sum of squares (S = L D Lᵀ, L = [[1, 0], [s₀₁/s₀₀, 1]],
-    // D = diag(s₀₀, δ/s₀₀)): never negative; 1/s₀₀ beside 1/δ, not after it.
     let (n0, n1) = (innovation[0], innovation[1]);
-    let inv_a = T::one() / a;
-    let w = n1 - b * inv_a * n0;
-    let nis = n0 * n0 * inv_a + w * w * (a * inv);
+    let nis = n0 * (ia * n0 + ib * n1) + n1 * (ib * n0 + id * n1);
     let state = Gaussian { mean, cov };
     let (log_likelihood, finite) = if SCORE {
         let ll = -(c::<T>(observed as f64 * LN_2PI) + det.ln() + nis) * c(0.5);
