@@ -1,40 +1,68 @@
-//! Issue 17, task S: the EKF's two f64 paths on a full range-bearing fix, each against a
+//! Issue 17, task S: the EKF's f64 paths on a full range-bearing fix, each against a
 //! double-double (about 106-bit) oracle of the same EKF update, per decade of the
 //! conditioning `κ` of the pseudo-fix's noise `R' = J⁻¹ R J⁻ᵀ` (eigenvalues `σ_r²` and
-//! `r² σ_θ²`, `κ` their ratio, either way up). The paths, through `NonlinearFilter::update`
-//! with `Linearisation::Extended`:
+//! `r² σ_θ²`, `κ >= 1` their ratio either way up). The paths, through
+//! `NonlinearFilter::update` with `Linearisation::Extended`:
 //!
 //! - *structured*: the radar behind a wrapper without `position_fix` (session F's
-//!   `extended_leading` in measurement space);
-//! - *uncut*: a wrapper whose `position_fix` is `RangeBearing`'s formulas without the
-//!   `PSEUDO_FIX_CONDITION` limit (the bearing by libm's `atan2`, the radar's by
-//!   `atan2_fast`, within 2 ulps of it), so the pseudo-fix is measured beyond `κ = 100`;
-//! - *radar*: `RangeBearing` itself (the pseudo-fix where `κ <= 100`, else the
-//!   structured update bit for bit, `tests/range_bearing_pseudo.rs`).
+//!   `extended_leading`, in measurement space);
+//! - *uncut*: a wrapper whose `position_fix` is `RangeBearing::position_fix`'s formulas
+//!   without the `PSEUDO_FIX_CONDITION` limit (the bearing by libm's `atan2`; the radar's
+//!   `atan2_fast` is within 2 ulps of it), so the pseudo-fix is measured beyond `κ = 100`;
+//! - *radar*: `RangeBearing` itself (the pseudo-fix where `κ <= 100`, beyond it the
+//!   structured update bit for bit).
 //!
-//! Errors are relative as in `tests/range_bearing_pseudo.rs` (the posterior mean's and
-//! covariance's largest entry error over the prior's largest entry, NIS and term over
-//! their own size or 1), the worst of the four. Table (`TABLE`, printed by
-//! `each_path_against_the_double_double_oracle` with `--nocapture`; 20 000 cases, seed
-//! `0x17_5e`, worst / median per bin):
+//! Errors relative as `tests/range_bearing_pseudo.rs`'s `diff` (the posterior mean's and
+//! covariance's largest entry error over the prior's largest entry or 1, NIS and term
+//! over their own size or 1). Measured (`each_path_against_the_double_double_oracle`,
+//! `--nocapture`; 20 000 random cases, seed `0x17_5e`; "all" the worst of the four,
+//! "cov" the covariance alone; "diff" the uncut minus the structured update, the
+//! measure the doc's figures were taken with):
 //!
 //! ```text
-//! TABLE
+//! kappa     n | structured all       | uncut all            | cov worst          | diff
+//!             | worst     median     | worst     median     | struct.   uncut    | worst
+//! <=1e1  3070 | 5.4e-14   3.4e-16    | 3.5e-14   3.3e-16    | 3.1e-16   3.2e-16  | 6.7e-14
+//! <=1e2  3040 | 1.3e-13   3.6e-16    | 2.8e-14   3.8e-16    | 1.9e-15   1.2e-15  | 1.3e-13
+//! <=1e3  2861 | 3.1e-13   3.8e-16    | 1.1e-13   4.3e-16    | 6.1e-16   6.2e-15  | 2.0e-13
+//! <=1e4  2691 | 6.2e-14   4.3e-16    | 7.7e-13   6.3e-16    | 2.0e-15   7.3e-14  | 7.7e-13
+//! <=1e6  4407 | 2.1e-13   4.6e-16    | 5.1e-11   1.3e-15    | 3.7e-16   5.1e-12  | 5.1e-11
+//! >1e6   3931 | 2.3e-13   4.8e-16    | 1.4e-9    8.1e-15    | 1.2e-15   3.1e-10  | 1.4e-9
 //! ```
 //!
-//! The oracle: `h(m)`, `J`, `S = J P_pp Jᵀ + R`, `K = P Hᵀ S⁻¹`, the short-form
-//! posterior `P - K S Kᵀ` (checked against Joseph's form in double-double), the NIS and
-//! `ln N(ν; 0, S)`, all in double-double from the f64 inputs (which are exact in it):
-//! the offset by an exact two-sum, `r` by a Newton step on the square root, the bearing
-//! by libm's `atan2` corrected by one step `δ = atan(u / v) ≈ u / v` with `(u, v)` the
-//! offset rotated by the f64 angle through a double-double `sin` / `cos` (Taylor series
-//! after reduction by `π/2`), `ln` by a Newton step on libm's with a double-double `exp`.
-//! Each of those is checked against identities to about `1e-30` (`the_oracle_s_
-//! arithmetic_is_double_double`), so the oracle's error is some `1e-28` relative at most
-//! (its inputs' conditioning times `2⁻¹⁰⁶`), far below the `1e-16` and up measured.
+//! (the radar's worst errors are the uncut ones inside the cut-off, its medians 3.4e-16
+//! and 4.1e-16; beyond it its errors are the structured update's.) What it says:
 //!
-//! Negative controls: the uncut pseudo-fix with `R' = R` and with `|det J| = 1` (the term
-//! without `ln r`) miss the same oracle by orders of magnitude more than the bounds.
+//! - the structured update's error does not grow with `κ` (worst 5e-14 to 3e-13, the
+//!   covariance's at most 2e-15, medians 3e-16 to 5e-16);
+//! - inside the cut-off the pseudo-fix is as accurate as the structured update or more
+//!   (worst 3.5e-14 / 2.8e-14 against 5.4e-14 / 1.3e-13): the doc's differences there
+//!   are the structured update's rounding as much as the pseudo-fix's;
+//! - beyond it the pseudo-fix's covariance error grows about as `κ` from the first
+//!   decade on (6e-15 against 6e-16 for `κ <= 1e3`, 3e-10 beyond 1e6), its worst error
+//!   from `κ ~ 1e3` (the denser `#[ignore]` study, 200 000 cases in half decades: equal
+//!   to the structured update's worst up to `κ = 1e3`, 3.9x at `10^3.5`, 10x at `1e4`,
+//!   80x, 720x and 1.5e4x in the decades beyond; the covariance's 4x already in
+//!   `(1e2, 10^2.5]`). So the cut-off's reason holds: at `κ = 100` it is where the
+//!   covariance starts to lose digits, conservative by about a decade for the rest.
+//!
+//! The oracle: `h(m)`, `J`, `S = J P_pp Jᵀ + R`, `K = P Hᵀ S⁻¹`, the short-form
+//! posterior `P - K Gᵀ` with `G = P Hᵀ` (checked against Joseph's form in double-double:
+//! within 5e-29 of `P`), the NIS and `ln N(ν; 0, S)`, all in double-double from the f64
+//! inputs (exact in it): the offset by an exact two-sum, `r` by a Newton step on the
+//! square root, the bearing by libm's `atan2` corrected by one step `δ = u / v` (`(v,
+//! u)` the offset rotated by the f64 angle through a double-double `sin` / `cos`, Taylor
+//! series after reduction by `π/2`; `atan(u/v) - u/v` is below `1e-45`), the wrap at `±π`
+//! with a double-double `π`, `ln` by a Newton step on libm's with a double-double `exp`.
+//! Each is checked against identities to `1e-29` or better
+//! (`the_oracle_s_arithmetic_is_double_double`, with libm's f64 values as the control
+//! that misses them), so the oracle's error is the problem's conditioning times `2⁻¹⁰⁶`
+//! where the f64 paths' is the same conditioning times `2⁻⁵³`: some `10¹⁶` below theirs.
+//!
+//! Negative controls (`wrong_pseudo_fixes_miss_the_oracle`): the uncut pseudo-fix with
+//! `R' = R` and with `|det J| = 1` (the term without `ln r`) miss the same oracle by
+//! 2e-9 and 4e-5 at least, the right one by 1.4e-14 at most on the same cases; the
+//! growth test (`Study::cov_grows`) fails on the structured update's errors.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -85,12 +113,12 @@ impl Dd {
     const ONE: Dd = Dd { hi: 1.0, lo: 0.0 };
     /// π to 107 bits.
     const PI: Dd = Dd {
-        hi: 3.141592653589793,
+        hi: PI,
         lo: 1.2246467991473532e-16,
     };
     /// ln 2 to 107 bits.
     const LN_2: Dd = Dd {
-        hi: 0.6931471805599453,
+        hi: std::f64::consts::LN_2,
         lo: 2.3190468138462996e-17,
     };
 
@@ -555,118 +583,198 @@ impl Case {
     }
 }
 
-/// The errors of an f64 update against the oracle: `[mean, cov, nis, term]`, each
-/// relative as `tests/range_bearing_pseudo.rs`'s `diff` (the differences formed in
-/// double-double, so the oracle is not rounded first).
-fn errors(u: &Update<f64, 4, 2>, o: &Oracle, prior: &Gaussian<f64, 4>) -> [f64; 4] {
+/// The quantities measured per case: the four of `tests/range_bearing_pseudo.rs`'s
+/// `diff` (mean, covariance, NIS, term), their worst, and two on the posterior's own
+/// scale (the mean's error in posterior standard deviations, the covariance's relative
+/// to `√(P_ii P_jj)` of the oracle's posterior).
+const Q: usize = 7;
+const WORST: usize = 4;
+const MEAN_SD: usize = 5;
+const COV_CORR: usize = 6;
+
+/// The errors of an f64 update against the oracle (the differences formed in
+/// double-double, so the oracle is not rounded first): `[mean, cov, nis, term, worst of
+/// the four, mean in sd, cov relative]`, the first four relative as
+/// `tests/range_bearing_pseudo.rs`'s `diff` (the mean's and covariance's largest error
+/// over the prior's largest entry or 1, NIS and term over their own size or 1).
+fn errors(u: &Update<f64, 4, 2>, o: &Oracle, prior: &Gaussian<f64, 4>) -> [f64; Q] {
     let d = |a: f64, b: Dd| (Dd::from(a) - b).abs().hi;
-    let mut mean: f64 = 0.0;
-    let mut cov: f64 = 0.0;
+    let (mut mean, mut cov, mut mean_sd, mut cov_corr): (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
     for a in 0..4 {
-        mean = mean.max(d(u.posterior.mean[a], o.mean[a]));
+        let e = d(u.posterior.mean[a], o.mean[a]);
+        mean = mean.max(e);
+        mean_sd = mean_sd.max(e / o.cov[a][a].hi.sqrt());
         for b in 0..4 {
-            cov = cov.max(d(u.posterior.cov[(a, b)], o.cov[a][b]));
+            let e = d(u.posterior.cov[(a, b)], o.cov[a][b]);
+            cov = cov.max(e);
+            cov_corr = cov_corr.max(e / (o.cov[a][a].hi * o.cov[b][b].hi).sqrt());
         }
     }
     let nan_inf = |x: f64| if x.is_nan() { f64::INFINITY } else { x };
-    [
+    let four = [
         nan_inf(mean / prior.mean.amax().max(1.0)),
         nan_inf(cov / prior.cov.amax().max(1.0)),
         nan_inf(d(u.nis, o.nis) / o.nis.hi.abs().max(1.0)),
         nan_inf(d(u.log_likelihood, o.log_likelihood) / o.log_likelihood.hi.abs().max(1.0)),
+    ];
+    [
+        four[0],
+        four[1],
+        four[2],
+        four[3],
+        four.into_iter().fold(0.0, f64::max),
+        nan_inf(mean_sd),
+        nan_inf(cov_corr),
     ]
 }
 
-fn worst(e: &[f64; 4]) -> f64 {
-    e.iter().copied().fold(0.0, f64::max)
+/// `tests/range_bearing_pseudo.rs`'s `diff` between two f64 updates (the measure behind
+/// the doc's figures: the difference of two f64 paths, the error of neither).
+fn difference(a: &Update<f64, 4, 2>, b: &Update<f64, 4, 2>, prior: &Gaussian<f64, 4>) -> f64 {
+    let rel = |x: f64, y: f64, scale: f64| {
+        let d = (x - y).abs() / scale.max(1.0);
+        if d.is_nan() { f64::INFINITY } else { d }
+    };
+    [
+        rel(
+            (a.posterior.mean - b.posterior.mean).amax(),
+            0.0,
+            prior.mean.amax(),
+        ),
+        rel(
+            (a.posterior.cov - b.posterior.cov).amax(),
+            0.0,
+            prior.cov.amax(),
+        ),
+        rel(a.nis, b.nis, b.nis.abs()),
+        rel(a.log_likelihood, b.log_likelihood, b.log_likelihood.abs()),
+    ]
+    .into_iter()
+    .fold(0.0, f64::max)
 }
 
-/// The upper bounds of the bins of `log10 κ` (the last open).
+/// The upper bounds of the bins of `log10 κ` (the last open): `κ <= 10, 1e2, 1e3, 1e4,
+/// 1e6` and beyond.
 const BINS: [f64; 6] = [1.0, 2.0, 3.0, 4.0, 6.0, f64::INFINITY];
-const BIN_NAMES: [&str; 6] = ["<=1e1", "<=1e2", "<=1e3", "<=1e4", "<=1e6", ">1e6"];
+const PATHS: [&str; 3] = ["structured", "uncut", "radar"];
+const STRUCTURED: usize = 0;
+const UNCUT: usize = 1;
+const RADAR: usize = 2;
 
-fn bin(lk: f64) -> usize {
-    BINS.iter().position(|&b| lk <= b).unwrap()
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
+fn bin_name(bins: &[f64], b: usize) -> String {
+    if bins[b].is_finite() {
+        format!("<=1e{}", bins[b])
+    } else {
+        format!(">1e{}", bins[b - 1])
     }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
-/// Per bin and path (`0` structured, `1` uncut, `2` the radar) and quantity (`0..4`
-/// mean, cov, nis, term; `4` the worst of them), every case's error.
-type Table = Vec<[[Vec<f64>; 5]; 3]>;
+/// Every case's errors per bin: `errors[bin][path][quantity]`, and the uncut pseudo-fix's
+/// and the radar's `difference` from the structured update per bin.
+struct Study {
+    errors: Vec<[[Vec<f64>; Q]; 3]>,
+    differences: Vec<[Vec<f64>; 2]>,
+    /// The oracle's short against its Joseph form (worst, relative to `P`).
+    joseph_gap: f64,
+    bins: Vec<f64>,
+}
 
-fn study(n: usize, seed: u64) -> (Table, f64) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut table: Table = (0..BINS.len())
-        .map(|_| std::array::from_fn(|_| std::array::from_fn(|_| Vec::new())))
-        .collect();
-    let mut joseph_gap: f64 = 0.0;
-    for i in 0..n {
-        let c = case(&mut rng, i % 4 == 0);
-        let o = c.oracle();
-        joseph_gap = joseph_gap.max(o.joseph_gap);
-        let b = bin(c.log_kappa());
-        let paths = [
-            c.update(&Structured(c.radar)),
-            c.update(&Uncut {
-                radar: c.radar,
-                flaw: Flaw::None,
-            }),
-            c.update(&c.radar),
-        ];
-        for (p, u) in paths.iter().enumerate() {
-            let e = errors(u, &o, &c.prior);
-            for q in 0..4 {
-                table[b][p][q].push(e[q]);
+impl Study {
+    /// `n` cases from `seed`, binned by `log10 κ <= bins[b]`.
+    fn run(n: usize, seed: u64, bins: &[f64]) -> Study {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut study = Study {
+            errors: (0..bins.len())
+                .map(|_| std::array::from_fn(|_| std::array::from_fn(|_| Vec::new())))
+                .collect(),
+            differences: vec![[Vec::new(), Vec::new()]; bins.len()],
+            joseph_gap: 0.0,
+            bins: bins.to_vec(),
+        };
+        for i in 0..n {
+            let c = case(&mut rng, i % 4 == 0);
+            let o = c.oracle();
+            study.joseph_gap = study.joseph_gap.max(o.joseph_gap);
+            let lk = c.log_kappa();
+            let b = bins.iter().position(|&b| lk <= b).unwrap();
+            let paths = [
+                c.update(&Structured(c.radar)),
+                c.update(&Uncut {
+                    radar: c.radar,
+                    flaw: Flaw::None,
+                }),
+                c.update(&c.radar),
+            ];
+            for (p, u) in paths.iter().enumerate() {
+                for (q, e) in errors(u, &o, &c.prior).into_iter().enumerate() {
+                    study.errors[b][p][q].push(e);
+                }
             }
-            table[b][p][4].push(worst(&e));
+            study.differences[b][0].push(difference(&paths[UNCUT], &paths[STRUCTURED], &c.prior));
+            study.differences[b][1].push(difference(&paths[RADAR], &paths[STRUCTURED], &c.prior));
         }
+        for paths in &mut study.errors {
+            for quantities in paths.iter_mut() {
+                for v in quantities.iter_mut() {
+                    v.sort_by(f64::total_cmp);
+                }
+            }
+        }
+        for v in study.differences.iter_mut().flatten() {
+            v.sort_by(f64::total_cmp);
+        }
+        study
     }
-    (table, joseph_gap)
-}
 
-/// The worst and median of every bin, path and quantity.
-type Summary = Vec<[[(f64, f64); 5]; 3]>;
+    fn worst(&self, b: usize, p: usize, q: usize) -> f64 {
+        self.errors[b][p][q].last().copied().unwrap_or(f64::NAN)
+    }
 
-fn summarise(table: &mut Table) -> Summary {
-    table
-        .iter_mut()
-        .map(|paths| {
-            std::array::from_fn(|p| {
-                std::array::from_fn(|q| {
-                    let v = &mut paths[p][q];
-                    let w = v.iter().copied().fold(0.0, f64::max);
-                    (w, median(v))
-                })
-            })
-        })
-        .collect()
-}
+    fn median(&self, b: usize, p: usize, q: usize) -> f64 {
+        let v = &self.errors[b][p][q];
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    }
 
-fn print(summary: &Summary, table: &Table) {
-    println!("kappa    n      path        worst(all)  median(all) | worst mean / cov / nis / term");
-    for (b, paths) in summary.iter().enumerate() {
-        for (p, name) in ["structured", "uncut", "radar"].iter().enumerate() {
-            let s = &paths[p];
-            println!(
-                "{:<7} {:>6} {:<11} {:>9.1e}  {:>9.1e}   | {:.1e} / {:.1e} / {:.1e} / {:.1e}",
-                BIN_NAMES[b],
-                table[b][p][4].len(),
-                name,
-                s[4].0,
-                s[4].1,
-                s[0].0,
-                s[1].0,
-                s[2].0,
-                s[3].0
-            );
+    fn print(&self) {
+        println!(
+            "kappa      n path       | worst  median | worst mean / cov / nis / term \
+             | posterior scale: mean in sd, cov (worst / median)"
+        );
+        for b in 0..self.bins.len() {
+            for (p, name) in PATHS.iter().enumerate() {
+                println!(
+                    "{:<5} {:>6} {:<10} | {:.1e} {:.1e} | {:.1e} / {:.1e} / {:.1e} / {:.1e} \
+                     | {:.1e} / {:.1e}, {:.1e} / {:.1e}",
+                    bin_name(&self.bins, b),
+                    self.errors[b][p][WORST].len(),
+                    name,
+                    self.worst(b, p, WORST),
+                    self.median(b, p, WORST),
+                    self.worst(b, p, 0),
+                    self.worst(b, p, 1),
+                    self.worst(b, p, 2),
+                    self.worst(b, p, 3),
+                    self.worst(b, p, MEAN_SD),
+                    self.median(b, p, MEAN_SD),
+                    self.worst(b, p, COV_CORR),
+                    self.median(b, p, COV_CORR),
+                );
+            }
+            for (k, name) in ["uncut", "radar"].iter().enumerate() {
+                let d = &self.differences[b][k];
+                println!(
+                    "{:<5} {:>6} {name} - structured (the doc's measure): worst {:.1e}, median {:.1e}",
+                    bin_name(&self.bins, b),
+                    d.len(),
+                    d.last().copied().unwrap_or(f64::NAN),
+                    d.get(d.len() / 2).copied().unwrap_or(f64::NAN)
+                );
+            }
         }
+        println!(
+            "oracle: short against Joseph's form {:.1e} of P",
+            self.joseph_gap
+        );
     }
 }
 
@@ -733,20 +841,175 @@ fn the_oracle_s_arithmetic_is_double_double() {
     assert_eq!((-Dd::PI).wrap(), Dd::PI);
 }
 
+/// The structured update's worst error (the four quantities) in any bin: it does not
+/// grow with `κ` (measured 5e-14 to 3e-13 in every bin, 20 000 cases; 2.6e-13 over
+/// 200 000).
+const STRUCTURED_BOUND: f64 = 1e-12;
+/// The structured update's worst covariance error in any bin (measured at most 2.0e-15
+/// over 20 000 cases, 4.0e-15 over 200 000).
+const STRUCTURED_COV_BOUND: f64 = 1e-14;
+/// The pseudo-fix's worst error inside the cut-off relative to the structured update's
+/// worst in the same bin, for the four quantities together and the covariance alone
+/// (measured 0.65 and 0.22 together, 1.0 and 0.63 the covariance, 20 000 cases; 1.0,
+/// 0.69 and 1.06, 0.75 over 200 000): the pseudo-fix is as accurate as the structured
+/// update there.
+const INSIDE_RATIO: f64 = 2.0;
+/// The least ratio of the uncut pseudo-fix's worst covariance error to the structured
+/// update's in the bins beyond the cut-off (measured 10, 36, 1.4e4, 2.6e5 for `κ` up to
+/// 1e3, 1e4, 1e6 and beyond; 4.0 for `κ` in `(1e2, 10^2.5]` over 200 000 cases).
+const BEYOND_COV_RATIO: f64 = 3.0;
+/// The least ratio of the uncut pseudo-fix's worst error (the four together) to the
+/// structured update's beyond `κ = 1e4` (measured 243 and 6000 for `κ` up to 1e6 and
+/// beyond; 82, 720 and 1.5e4 over 200 000 in decades from 1e4).
+const BEYOND_RATIO: f64 = 10.0;
+
+impl Study {
+    /// The lower bound of bin `b`'s `log10 κ`.
+    fn lower(&self, b: usize) -> f64 {
+        if b == 0 { 0.0 } else { self.bins[b - 1] }
+    }
+
+    /// Whether `path`'s worst covariance error increases from bin to bin beyond the
+    /// cut-off (from the last bin inside it on).
+    fn cov_grows(&self, path: usize) -> bool {
+        let first = self
+            .bins
+            .iter()
+            .position(|&b| b >= PSEUDO_FIX_CONDITION.log10())
+            .unwrap();
+        (first + 1..self.bins.len()).all(|b| self.worst(b, path, 1) > self.worst(b - 1, path, 1))
+    }
+
+    /// The claims (see `each_path_against_the_double_double_oracle`).
+    fn check(&self) {
+        assert!(self.joseph_gap <= 1e-24, "{:e}", self.joseph_gap);
+        let cut = PSEUDO_FIX_CONDITION.log10();
+        for b in 0..self.bins.len() {
+            let name = bin_name(&self.bins, b);
+            assert!(self.errors[b][0][0].len() > 1000, "{name}: too few cases");
+            let (s_all, s_cov) = (
+                self.worst(b, STRUCTURED, WORST),
+                self.worst(b, STRUCTURED, 1),
+            );
+            assert!(s_all <= STRUCTURED_BOUND, "{name}: structured {s_all:e}");
+            assert!(
+                s_cov <= STRUCTURED_COV_BOUND,
+                "{name}: structured cov {s_cov:e}"
+            );
+            if self.bins[b] <= cut {
+                let (r_all, r_cov) = (self.worst(b, RADAR, WORST), self.worst(b, RADAR, 1));
+                assert!(
+                    r_all <= INSIDE_RATIO * s_all,
+                    "{name}: {r_all:e} / {s_all:e}"
+                );
+                assert!(
+                    r_cov <= INSIDE_RATIO * s_cov,
+                    "{name}: cov {r_cov:e} / {s_cov:e}"
+                );
+            } else {
+                // Beyond the cut-off the radar takes the structured update bit for bit.
+                assert_eq!(self.errors[b][RADAR], self.errors[b][STRUCTURED], "{name}");
+                let u_cov = self.worst(b, UNCUT, 1);
+                assert!(
+                    u_cov >= BEYOND_COV_RATIO * s_cov,
+                    "{name}: cov {u_cov:e} / {s_cov:e}"
+                );
+                if self.lower(b) >= 4.0 {
+                    let u_all = self.worst(b, UNCUT, WORST);
+                    assert!(
+                        u_all >= BEYOND_RATIO * s_all,
+                        "{name}: {u_all:e} / {s_all:e}"
+                    );
+                }
+            }
+        }
+        assert!(self.cov_grows(UNCUT));
+    }
+}
+
 /// The study: every path's error against the oracle per decade of `κ`, printed with
-/// `--nocapture` (the table at the top of this file). Asserted:
+/// `--nocapture` (the table at the top of this file). Asserted, on 20 000 cases:
 ///
-/// - the oracle's short and Joseph forms agree to `1e-24` of `P` (its own rounding);
-/// - the structured update's worst error stays below `STRUCTURED_BOUND` in every bin
-///   (it does not grow with `κ`);
-/// - inside the cut-off (`κ <= 100`) the radar's (pseudo-fix) error is within
-///   `INSIDE_BOUND`;
-/// - the uncut pseudo-fix's error grows with `κ`: ...
+/// - the oracle's short and Joseph forms agree to `1e-24` of `P` (its own rounding is
+///   far below every error measured);
+/// - the structured update's worst error is below [`STRUCTURED_BOUND`] and its
+///   covariance's below [`STRUCTURED_COV_BOUND`] in every bin: it does not grow with `κ`;
+/// - inside the cut-off the radar's pseudo-fix is within [`INSIDE_RATIO`] of the
+///   structured update's worst error, together and on the covariance (it is as accurate);
+/// - beyond it the uncut pseudo-fix's covariance error grows from bin to bin and exceeds
+///   the structured update's by [`BEYOND_COV_RATIO`] in every bin, its worst error by
+///   [`BEYOND_RATIO`] from `κ = 1e4` on (the reason for the cut-off). The radar's errors
+///   there are the structured update's.
+///
+/// Negative control of the growth: the same `cov_grows` test on the structured update's
+/// errors fails (they do not grow).
 #[test]
 fn each_path_against_the_double_double_oracle() {
-    let (mut table, joseph_gap) = study(20_000, 0x17_5e);
-    let summary = summarise(&mut table);
-    print(&summary, &table);
-    println!("oracle: short against Joseph's form {joseph_gap:e} of P");
-    assert!(joseph_gap <= 1e-24, "{joseph_gap:e}");
+    let study = Study::run(20_000, 0x17_5e, &BINS);
+    study.print();
+    study.check();
+    assert!(!study.cov_grows(STRUCTURED));
+}
+
+/// The same study, denser (200 000 cases, another seed) and in half decades of `κ`
+/// around the cut-off: where the uncut pseudo-fix's error crosses the structured
+/// update's.
+#[test]
+#[ignore = "dense study, a few seconds optimised"]
+fn each_path_against_the_double_double_oracle_dense() {
+    let study = Study::run(
+        200_000,
+        0x17_5f,
+        &[1.0, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0, f64::INFINITY],
+    );
+    study.print();
+    study.check();
+    assert!(!study.cov_grows(STRUCTURED));
+}
+
+/// Negative controls: the uncut pseudo-fix with `R' = R` and with `|det J| = 1` (no
+/// `ln r` in the term), on the cases inside the cut-off, miss the oracle on every case
+/// by far more than the structured update's worst error ([`STRUCTURED_BOUND`]); without
+/// `ln r` on every case whose `|ln r|` exceeds 0.1 (the near cases sit at `r = 1`, where
+/// the term cannot tell). The right pseudo-fix on the same cases stays within it.
+#[test]
+fn wrong_pseudo_fixes_miss_the_oracle() {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x17_60);
+    let (mut right, mut unrotated, mut no_ln_r): (f64, f64, f64) =
+        (0.0, f64::INFINITY, f64::INFINITY);
+    let (mut inside, mut far) = (0, 0);
+    for i in 0..4000 {
+        let c = case(&mut rng, i % 4 == 0);
+        if c.log_kappa() > PSEUDO_FIX_CONDITION.log10() {
+            continue;
+        }
+        inside += 1;
+        let o = c.oracle();
+        let err = |flaw| {
+            errors(
+                &c.update(&Uncut {
+                    radar: c.radar,
+                    flaw,
+                }),
+                &o,
+                &c.prior,
+            )[WORST]
+        };
+        right = right.max(err(Flaw::None));
+        unrotated = unrotated.min(err(Flaw::Unrotated));
+        let at = c.radar.position();
+        let r = (c.prior.mean[0] - at[0]).hypot(c.prior.mean[1] - at[1]);
+        if r.ln().abs() > 0.1 {
+            no_ln_r = no_ln_r.min(err(Flaw::NoLnR));
+            far += 1;
+        }
+    }
+    println!(
+        "against the oracle ({inside} cases inside, {far} away from r = 1): the uncut \
+         pseudo-fix worst {right:e}; R' = R least {unrotated:e}; without ln r least {no_ln_r:e}"
+    );
+    assert!(inside > 1000 && far > 500, "{inside} / {far}");
+    assert!(right <= STRUCTURED_BOUND, "{right:e}");
+    assert!(unrotated > 1e3 * STRUCTURED_BOUND, "{unrotated:e}");
+    assert!(no_ln_r > 1e3 * STRUCTURED_BOUND, "{no_ln_r:e}");
 }
