@@ -338,7 +338,7 @@ pub fn wrap_angle<T: Real>(x: T) -> T {
 
 /// The largest ratio of the eigenvalues of the range-bearing radar's pseudo-fix noise
 /// `R' = J⁻¹ R J⁻ᵀ` (`σ_r²` and `r² σ_θ²`) at which [`RangeBearing`]'s
-/// [`Observation::position_fix`] recasts the EKF's update (within 1e-13 relative of the
+/// [`Observation::position_fix`] recasts the EKF's update (within 2e-13 relative of the
 /// structured update, measured); beyond, it returns `None`.
 pub const PSEUDO_FIX_CONDITION: f64 = 100.0;
 
@@ -608,7 +608,7 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     /// polynomial, within 2 ulps of libm's `atan2` as tested). `None` where `R'` is ill-conditioned: its
     /// eigenvalues `σ_r²` and `r² σ_θ²` more than [`PSEUDO_FIX_CONDITION`] apart (the
     /// posterior, NIS and term then lose `eps · κ`-sized digits against the structured
-    /// update: worst 2e-14, 8e-14, 1e-12, 1e-11 relative for `κ` up to 10, 10², 10³, 10⁴
+    /// update: worst 1e-14, 3e-14, 9e-14, 8e-13 relative for `κ` up to 10, 10², 10³, 10⁴
     /// over 20 000 random cases, `tests/range_bearing_pseudo.rs`). For the paper-like
     /// radar (`σ_r = 5` m, `σ_θ = 0.02`) that is 25 m to 2.5 km. `J` and the range's `ν`
     /// are those of [`Observation::measure_with_jacobian`] and [`Observation::residual`]

@@ -46,6 +46,19 @@
 //!   `(1e2, 10^2.5]`). So the cut-off's reason holds: at `κ = 100` it is where the
 //!   covariance starts to lose digits, conservative by about a decade for the rest.
 //!
+//! On the posterior's own scale (printed too: the mean's error in posterior standard
+//! deviations, the covariance's relative to `√(P_ii P_jj)`) both paths reach 1e-11 to
+//! 4e-10 sd on the mean at every `κ` (the cases' innovations are up to thousands of
+//! standard deviations: the problem's conditioning, the same for both), the uncut
+//! pseudo-fix 1e-7 beyond `κ = 1e6`.
+//!
+//! The doc's figures (`RangeBearing::position_fix`, `docs/benchmarks.md`) were taken as
+//! the uncut pseudo-fix's difference from the structured update on
+//! `tests/range_bearing_pseudo.rs`'s cases, the decade `(10^k, 10^(k+1)]` labelled "up
+//! to `10^k`"; `the_doc_s_figures_on_the_cases_of_range_bearing_pseudo` reproduces them
+//! on those cases (1.1e-14, 2.8e-14, 9.2e-14, 8.3e-13 up to 10, 1e2, 1e3, 1e4; the doc's
+//! 2e-14, 8e-14, 1e-12, 1e-11 are the next decades' 2.8e-14, 9.2e-14, 8.3e-13, 7.9e-12).
+//!
 //! The oracle: `h(m)`, `J`, `S = J P_pp Jᵀ + R`, `K = P Hᵀ S⁻¹`, the short-form
 //! posterior `P - K Gᵀ` with `G = P Hᵀ` (checked against Joseph's form in double-double:
 //! within 5e-29 of `P`), the NIS and `ln N(ν; 0, S)`, all in double-double from the f64
@@ -863,6 +876,12 @@ const BEYOND_COV_RATIO: f64 = 3.0;
 /// beyond; 82, 720 and 1.5e4 over 200 000 in decades from 1e4).
 const BEYOND_RATIO: f64 = 10.0;
 
+/// `PSEUDO_FIX_CONDITION`'s doc: the radar's update within this of the structured one
+/// (relative, `tests/range_bearing_pseudo.rs`'s `diff`) where it takes the pseudo-fix
+/// (measured 1.3e-13 over this file's 20 000 cases, 1.2e-13 over 200 000, 3.2e-14 over
+/// `tests/range_bearing_pseudo.rs`'s 20 000).
+const RADAR_DIFFERENCE: f64 = 2e-13;
+
 impl Study {
     /// The lower bound of bin `b`'s `log10 κ`.
     fn lower(&self, b: usize) -> f64 {
@@ -906,6 +925,8 @@ impl Study {
                     r_cov <= INSIDE_RATIO * s_cov,
                     "{name}: cov {r_cov:e} / {s_cov:e}"
                 );
+                let d = self.differences[b][1].last().copied().unwrap_or(0.0);
+                assert!(d <= RADAR_DIFFERENCE, "{name}: radar - structured {d:e}");
             } else {
                 // Beyond the cut-off the radar takes the structured update bit for bit.
                 assert_eq!(self.errors[b][RADAR], self.errors[b][STRUCTURED], "{name}");
@@ -1012,4 +1033,35 @@ fn wrong_pseudo_fixes_miss_the_oracle() {
     assert!(right <= STRUCTURED_BOUND, "{right:e}");
     assert!(unrotated > 1e3 * STRUCTURED_BOUND, "{unrotated:e}");
     assert!(no_ln_r > 1e3 * STRUCTURED_BOUND, "{no_ln_r:e}");
+}
+
+/// The figures of `RangeBearing::position_fix`'s doc and of `docs/benchmarks.md` ("Issue
+/// 17, task R"), on `tests/range_bearing_pseudo.rs`'s 20 000 cases (its seed and
+/// generator): the worst difference of the uncut pseudo-fix from the structured update
+/// per decade of `κ` (1.1e-14, 2.8e-14, 9.2e-14, 8.3e-13 for `κ` up to 10, 1e2, 1e3,
+/// 1e4; 7.9e-12 and 5.7e-11 in the next two decades), each below twice the doc's
+/// figure, and the radar's within `RADAR_DIFFERENCE` where it takes the pseudo-fix
+/// (3.2e-14). The errors against the oracle are printed alongside.
+#[test]
+fn the_doc_s_figures_on_the_cases_of_range_bearing_pseudo() {
+    let study = Study::run(
+        20_000,
+        0x17_0e4f,
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, f64::INFINITY],
+    );
+    study.print();
+    let worst = |b: usize, k: usize| study.differences[b][k].last().copied().unwrap();
+    for (b, doc) in [1e-14, 3e-14, 9e-14, 8e-13].into_iter().enumerate() {
+        assert!(
+            worst(b, 0) <= 2.0 * doc,
+            "{}: {:e}",
+            bin_name(&study.bins, b),
+            worst(b, 0)
+        );
+    }
+    for b in 0..2 {
+        assert!(worst(b, 1) <= RADAR_DIFFERENCE, "{:e}", worst(b, 1));
+    }
+    // The difference grows decade by decade beyond the cut-off.
+    assert!((2..study.bins.len()).all(|b| worst(b, 0) > worst(b - 1, 0)));
 }
