@@ -751,13 +751,14 @@ impl Study {
     fn print(&self) {
         println!(
             "kappa      n path       | worst  median | worst mean / cov / nis / term \
-             | posterior scale: mean in sd, cov (worst / median)"
+             | median mean / cov / nis / term | posterior scale: mean in sd, cov \
+             (worst / median)"
         );
         for b in 0..self.bins.len() {
             for (p, name) in PATHS.iter().enumerate() {
                 println!(
                     "{:<5} {:>6} {:<10} | {:.1e} {:.1e} | {:.1e} / {:.1e} / {:.1e} / {:.1e} \
-                     | {:.1e} / {:.1e}, {:.1e} / {:.1e}",
+                     | {:.1e} / {:.1e} / {:.1e} / {:.1e} | {:.1e} / {:.1e}, {:.1e} / {:.1e}",
                     bin_name(&self.bins, b),
                     self.errors[b][p][WORST].len(),
                     name,
@@ -767,6 +768,10 @@ impl Study {
                     self.worst(b, p, 1),
                     self.worst(b, p, 2),
                     self.worst(b, p, 3),
+                    self.median(b, p, 0),
+                    self.median(b, p, 1),
+                    self.median(b, p, 2),
+                    self.median(b, p, 3),
                     self.worst(b, p, MEAN_SD),
                     self.median(b, p, MEAN_SD),
                     self.worst(b, p, COV_CORR),
