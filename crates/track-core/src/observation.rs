@@ -619,10 +619,14 @@ impl<T: Real, const S: usize> Observation<T, S, 2> for RangeBearing<T> {
     ///
     /// no division beyond the Jacobian's one, the bearing by `atan2_fast` (fdlibm's
     /// polynomial, within 2 ulps of libm's `atan2` as tested). `None` where `R'` is ill-conditioned: its
-    /// eigenvalues `σ_r²` and `r² σ_θ²` more than [`PSEUDO_FIX_CONDITION`] apart (the
-    /// posterior, NIS and term then lose `eps · κ`-sized digits against the structured
-    /// update: worst 1e-14, 3e-14, 9e-14, 8e-13 relative for `κ` up to 10, 10², 10³, 10⁴
-    /// over 20 000 random cases, `tests/range_bearing_pseudo.rs`). For the paper-like
+    /// eigenvalues `σ_r²` and `r² σ_θ²` more than [`PSEUDO_FIX_CONDITION`] apart: against
+    /// a double-double oracle the pseudo-fix's error grows about in proportion to `κ`,
+    /// the covariance's from `κ ≈ 10²`, the worst of posterior, NIS and term from
+    /// `κ ≈ 10³` (10x the structured update's at 10⁴, 15 000x beyond 10⁶), while within
+    /// the limit it is as accurate as the structured update or better
+    /// (`tests/range_bearing_pseudo_precision.rs`; the two paths' difference, worst 1e-14,
+    /// 3e-14, 9e-14, 8e-13 relative for `κ` up to 10, 10², 10³, 10⁴, in
+    /// `tests/range_bearing_pseudo.rs`). For the paper-like
     /// radar (`σ_r = 5` m, `σ_θ = 0.02`) that is 25 m to 2.5 km. `J` and the range's `ν`
     /// are those of [`Observation::measure_with_jacobian`] and [`Observation::residual`]
     /// bit for bit (the same expressions), the bearing's `ν` to 2 ulps of the bearing

@@ -279,9 +279,10 @@ fn recast(c: &Case) -> bool {
 /// a quarter 1 m from the radar. Where `R'` is ill-conditioned (`κ` beyond
 /// `PSEUDO_FIX_CONDITION`) the update is the structured one bit for bit. The returned
 /// posterior is exactly symmetric and the lean update's is the full one's bit for bit.
-/// The worst difference per decade of `κ` is printed (with the threshold lifted, it grew
-/// as 1e-14, 2e-14, 8e-14, 1e-12, 1e-11 for `κ` up to 1, 10, 10², 10³, 10⁴: the reason
-/// for the threshold).
+/// The worst difference per decade of `κ` is printed (with the threshold lifted, about
+/// 1e-14, 3e-14, 9e-14, 8e-13 for `κ` up to 10, 10², 10³, 10⁴; which path errs is
+/// measured against a double-double oracle in `tests/range_bearing_pseudo_precision.rs`:
+/// the pseudo-fix beyond the threshold).
 #[test]
 fn pseudo_fix_is_the_ekf_to_rounding() {
     let mut rng = ChaCha8Rng::seed_from_u64(0x17_0e4f);
