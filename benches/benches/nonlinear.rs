@@ -37,8 +37,8 @@ use nalgebra::{Matrix4, Vector2, Vector4};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use track_core::{
-    Fix, Gaussian, Iterations, KalmanFilter, Linearisation, NonlinearFilter, PaperModel,
-    RangeBearing, SigmaPoints, simulate_observed,
+    Fix, Gaussian, Iterations, KalmanFilter, Linearisation, NonlinearFilter, Observation,
+    PaperModel, RangeBearing, SigmaPoints, simulate_observed,
 };
 
 /// Steps of a `*_one` pass.
@@ -53,6 +53,11 @@ struct Inputs {
     general: PaperModel,
     joint: PaperModel,
     radar: RangeBearing<f64>,
+    /// The same radar 5 km from the fixed state: `R'`'s eigenvalues (25 m² and
+    /// (5 km · 0.02)²) 400 apart, beyond `PSEUDO_FIX_CONDITION`, so the EKF takes its
+    /// structured update in measurement space (`*_far` sides).
+    far_radar: RangeBearing<f64>,
+    far_fix: Fix<f64, 2>,
     /// The fixed state of the single steps, and its fixes.
     x: Gaussian<f64, 4>,
     linear_fix: Fix<f64, 2>,
@@ -75,6 +80,18 @@ fn inputs() -> Inputs {
     let general = model.clone().without_structure();
     let joint = model.clone().without_axis_split();
     let radar = RangeBearing::new([50.0, -20.0], 5.0, 0.02).unwrap();
+    let far_radar = RangeBearing::new([4750.0, 200.0], 5.0, 0.02).unwrap();
+    // The far fix: the far radar's measurement of the predicted mean, moved by about
+    // one standard deviation of each component.
+    let predicted = NonlinearFilter::new(&model, &far_radar, ekf())
+        .unwrap()
+        .predict(&state());
+    let far_y = far_radar.measure(&predicted.mean).unwrap();
+    assert!(
+        (4900.0..5100.0).contains(&far_y[0]),
+        "far range {}",
+        far_y[0]
+    );
     // The paper's prior moved to about 300 m from the radar.
     let p0 = benches::paper::prior().unwrap();
     let prior = Gaussian::new(p0.mean + Vector4::new(300.0, 150.0, 0.0, 0.0), p0.cov).unwrap();
@@ -106,6 +123,8 @@ fn inputs() -> Inputs {
         general,
         joint,
         radar,
+        far_radar,
+        far_fix: Fix::full(Vector2::new(far_y[0] + 4.0, far_y[1] - 0.015)),
         x: state(),
         // A fix near the predicted position (range ~ 330 m, bearing ~ 2.7 rad).
         linear_fix: Fix::full(Vector2::new(-246.0, 112.0)),
@@ -165,6 +184,25 @@ fn nl_one_with(inp: &Inputs, lin: Linearisation<f64>, lean: bool) -> f64 {
                 .posterior
                 .cov[(0, 0)]
         };
+    }
+    out
+}
+
+/// `ONE_STEPS` nonlinear steps from the fixed state with the far radar.
+#[inline(always)]
+fn nl_one_far_with(inp: &Inputs, lin: Linearisation<f64>) -> f64 {
+    let f = NonlinearFilter::new(
+        black_box(&inp.model),
+        black_box(&inp.far_radar),
+        black_box(lin),
+    )
+    .unwrap();
+    let mut out = 0.0;
+    for _ in 0..ONE_STEPS {
+        out += black_box(f.step(black_box(&inp.x), black_box(&inp.far_fix)))
+            .unwrap()
+            .posterior
+            .cov[(0, 0)];
     }
     out
 }
@@ -229,6 +267,8 @@ side!(ekf_one, |i| nl_one_with(i, ekf(), false));
 side!(ekf_one_lean, |i| nl_one_with(i, ekf(), true));
 side!(ukf_one, |i| nl_one_with(i, ukf(), false));
 side!(ukf_one_lean, |i| nl_one_with(i, ukf(), true));
+side!(ekf_one_far, |i| nl_one_far_with(i, ekf()));
+side!(ukf_one_far, |i| nl_one_far_with(i, ukf()));
 side!(kf_chain, |i| kf_chain_with(&i.model, i, false));
 side!(kf_chain_lean, |i| kf_chain_with(&i.model, i, true));
 side!(kf_chain_joint, |i| kf_chain_with(&i.joint, i, false));
@@ -251,6 +291,8 @@ fn sides() -> Vec<Side> {
         ("ekf_one_lean", ekf_one_lean, ONE_STEPS),
         ("ukf_one", ukf_one, ONE_STEPS),
         ("ukf_one_lean", ukf_one_lean, ONE_STEPS),
+        ("ekf_one_far", ekf_one_far, ONE_STEPS),
+        ("ukf_one_far", ukf_one_far, ONE_STEPS),
         ("kf_chain", kf_chain, chain),
         ("kf_chain_lean", kf_chain_lean, chain),
         ("kf_chain_joint", kf_chain_joint, chain),
@@ -304,6 +346,8 @@ fn ab(inp: &Inputs) {
             ("ukf_one", "kf_one"),
             ("ekf_one_lean", "kf_one_lean"),
             ("ukf_one_lean", "kf_one_lean"),
+            ("ekf_one_far", "kf_one"),
+            ("ukf_one_far", "kf_one"),
             ("ekf_one", "kf_general_one"),
             ("ukf_one", "kf_general_one"),
             ("ekf_chain", "kf_chain"),

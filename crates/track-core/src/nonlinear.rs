@@ -757,7 +757,7 @@ fn update<T: Real, const S: usize, const M: usize, O: Observation<T, S, M>, cons
                     .map_err(|e| at_step(step, e))?
             {
                 return crate::hot::nonlinear::extended_position_fix::<T, S, M, SCORE>(
-                    prior, &pf, r, step,
+                    prior, &pf, r, fix, step,
                 );
             }
             // One call for both (issue 17: `RangeBearing` shares the offset and range).
@@ -983,22 +983,58 @@ pub(crate) fn finish<T: Real, const S: usize, const M: usize, const SCORE: bool>
     mean: SVector<T, S>,
     cov: SMatrix<T, S, S>,
     innovation: SVector<T, M>,
-    mut s: SMatrix<T, M, M>,
+    s: SMatrix<T, M, M>,
     chol: &SmallCholesky<T, M>,
     fix: &Fix<T, M>,
     observed: usize,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
     let nis = chol.mahalanobis(&innovation);
+    let (ln_det, factor_finite) = if SCORE {
+        (chol.ln_determinant(), true)
+    } else {
+        (T::zero(), (nis + chol.diagonal_sum()).is_finite())
+    };
+    finish_with::<T, S, M, SCORE>(
+        mean,
+        cov,
+        innovation,
+        s,
+        nis,
+        ln_det,
+        factor_finite,
+        fix,
+        observed,
+        step,
+    )
+}
+
+/// [`finish`] from the NIS and `ln det S` however they were formed (the factor's, or
+/// the closed-form `2 x 2` inverse's of `crate::fusion::spd_inverse_2x2`): the term
+/// `-½ (m ln 2π + ln det S + NIS)` with `SCORE` (`ln_det` is read only then), the
+/// overflow check (also `finite`, the caller's own), `S` with its lost components' unit
+/// rows returned to zeros. One tail for every update of this module and of
+/// [`crate::hot::nonlinear`].
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn finish_with<T: Real, const S: usize, const M: usize, const SCORE: bool>(
+    mean: SVector<T, S>,
+    cov: SMatrix<T, S, S>,
+    innovation: SVector<T, M>,
+    mut s: SMatrix<T, M, M>,
+    nis: T,
+    ln_det: T,
+    finite: bool,
+    fix: &Fix<T, M>,
+    observed: usize,
+    step: Option<usize>,
+) -> Result<Update<T, S, M>> {
     let state = Gaussian { mean, cov };
     let (log_likelihood, finite) = if SCORE {
-        let ll = -(c::<T>(observed as f64 * LN_2PI) + chol.ln_determinant() + nis) * c(0.5);
-        (ll, ll.is_finite() & all_finite(&state))
+        let ll = -(c::<T>(observed as f64 * LN_2PI) + ln_det + nis) * c(0.5);
+        (ll, finite & ll.is_finite() & all_finite(&state))
     } else {
-        (
-            T::zero(),
-            (nis + chol.diagonal_sum()).is_finite() & all_finite(&state),
-        )
+        (T::zero(), finite & nis.is_finite() & all_finite(&state))
     };
     if !finite {
         return Err(Error::NonFinite {

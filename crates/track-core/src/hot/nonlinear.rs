@@ -28,7 +28,7 @@ use nalgebra::{SMatrix, SVector};
 use crate::filter::Update;
 use crate::fusion::Closed;
 use crate::linalg::{Real, SmallCholesky, c, symmetrise};
-use crate::nonlinear::{LN_2PI, SigmaWeights, all_finite, at_step, finish, mask};
+use crate::nonlinear::{SigmaWeights, at_step, finish, finish_with, mask};
 use crate::observation::{Observation, PositionFix};
 use crate::{Error, Fix, Gaussian, Result};
 
@@ -49,7 +49,9 @@ use crate::{Error, Fix, Gaussian, Result};
 /// ```
 ///
 /// the general update's products with their zero terms dropped, each remaining sum in
-/// the same order.
+/// the same order. (Measured and not kept, session 12: `S⁻¹` by the 2 x 2 closed form
+/// here, as in the pseudo-fix: the far radar's EKF step 1.458x the linear step against
+/// 1.447-1.489x with the factor, and no longer the general update bit for bit.)
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn extended_leading<T: Real, const S: usize, const M: usize, const K: usize, const SCORE: bool>(
@@ -160,6 +162,7 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
     prior: &Gaussian<T, S>,
     pf: &PositionFix<T, M>,
     r: &SMatrix<T, M, M>,
+    fix: &Fix<T, M>,
     step: Option<usize>,
 ) -> Result<Update<T, S, M>> {
     let (posterior, nis, finite, ln_det) = match pseudo_fix_update::<T, S, M, SCORE>(prior, pf) {
@@ -171,18 +174,6 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
             });
         }
     };
-    let (log_likelihood, finite) = if SCORE {
-        let ll = -(c::<T>(M as f64 * LN_2PI) + ln_det + nis) * c(0.5);
-        (ll, finite & ll.is_finite() & all_finite(&posterior))
-    } else {
-        (T::zero(), finite & nis.is_finite() & all_finite(&posterior))
-    };
-    if !finite {
-        return Err(Error::NonFinite {
-            what: "filtered state (a fix too large to condition on)",
-            index: step.unwrap_or(0),
-        });
-    }
     // S = J (P_pp Jᵀ) + R in the measurement space, as `extended_leading` forms it.
     let p = &prior.cov;
     let j = &pf.jacobian;
@@ -206,14 +197,18 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
             s[(a, b)] = d + r[(a, b)];
         }
     }
-    Ok(Update {
-        posterior,
-        innovation: pf.innovation,
-        innovation_cov: s,
+    finish_with::<T, S, M, SCORE>(
+        posterior.mean,
+        posterior.cov,
+        pf.innovation,
+        s,
         nis,
-        log_likelihood,
-        observed: M,
-    })
+        ln_det,
+        finite,
+        fix,
+        M,
+        step,
+    )
 }
 
 /// The linear update of [`extended_position_fix`]'s pseudo-fix: the posterior, the NIS
@@ -489,7 +484,7 @@ fn unscented_leading<
 fn unscented_tail_2x2<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     prior: &Gaussian<T, S>,
     cross: &SMatrix<T, S, M>,
-    mut s: SMatrix<T, M, M>,
+    s: SMatrix<T, M, M>,
     innovation: SVector<T, M>,
     fix: &Fix<T, M>,
     observed: usize,
@@ -519,35 +514,10 @@ fn unscented_tail_2x2<T: Real, const S: usize, const M: usize, const SCORE: bool
     crate::filter::mirror_upper(&mut cov);
     let (n0, n1) = (innovation[0], innovation[1]);
     let nis = n0 * (ia * n0 + ib * n1) + n1 * (ib * n0 + id * n1);
-    let state = Gaussian { mean, cov };
-    let (log_likelihood, finite) = if SCORE {
-        let ll = -(c::<T>(observed as f64 * LN_2PI) + det.ln() + nis) * c(0.5);
-        (ll, ll.is_finite() & all_finite(&state))
-    } else {
-        (T::zero(), nis.is_finite() & all_finite(&state))
-    };
-    if !finite {
-        return Some(Err(Error::NonFinite {
-            what: "filtered state (a fix too large to condition on)",
-            index: step.unwrap_or(0),
-        }));
-    }
-    if !fix.is_full() {
-        let obs = fix.observed();
-        for j in 0..M {
-            if !obs[j] {
-                s[(j, j)] = T::zero();
-            }
-        }
-    }
-    Some(Ok(Update {
-        posterior: state,
-        innovation,
-        innovation_cov: s,
-        nis,
-        log_likelihood,
-        observed,
-    }))
+    let ln_det = if SCORE { det.ln() } else { T::zero() };
+    Some(finish_with::<T, S, M, SCORE>(
+        mean, cov, innovation, s, nis, ln_det, true, fix, observed, step,
+    ))
 }
 
 /// [`extended_leading`] for an observation reading the first `k` of `S` states, `k` one
