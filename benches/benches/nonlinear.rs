@@ -9,9 +9,12 @@
 //! rounds (31 by default); it prints the median ns per step of each side and the median
 //! of the per-round ratios. Two kinds of pass:
 //!
-//! - `*_one`: one step from a fixed state, repeated (`ONE_STEPS` times): the state of
-//!   the criterion group below, a radar about 330 m away, a covariance coupled across
-//!   the axes (so the linear step takes its joint structured path);
+//! - `*_one`: one step from a fixed state, repeated (`ONE_STEPS` times), each step's
+//!   whole result through `black_box` (as criterion's `iter`) and the nonlinear method
+//!   through `black_box` (chosen at run time): the state of the criterion group below, a
+//!   radar about 330 m away, a covariance coupled across the axes (so the linear step
+//!   takes its joint structured path); `*_one_far` the same with the radar 5 km away
+//!   (beyond the EKF's pseudo-fix, `PSEUDO_FIX_CONDITION`: its structured update);
 //! - `*_chain`: the filter run over a precomputed log of `LOG_LEN` fixes (the state
 //!   from the previous step, as a tracker runs), `LOG_REPS` times: the paper's target
 //!   wandering 150-500 m from the radar, simulated once (seed 17), its positions with
