@@ -27,9 +27,10 @@ mod common;
 
 use std::f64::consts::PI;
 
+use common::range_bearing::{Case, case};
 use common::tolerance::REFERENCE_REL;
 use nalgebra::{Matrix4, SMatrix, SVector, Vector2, Vector4};
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use track_core::{
     ContinuousModel, Error, Fix, Gaussian, LinearGaussian, Linearisation, NonlinearFilter,
@@ -123,73 +124,6 @@ impl Observation<f64, 4, 2> for Wrong {
     }
     fn angular(&self) -> [bool; 2] {
         [false, true]
-    }
-}
-
-struct Case {
-    model: LinearGaussian<f64, 4, 2>,
-    radar: RangeBearing<f64>,
-    /// The predicted belief the update conditions.
-    prior: Gaussian<f64, 4>,
-    y: Vector2<f64>,
-    range: f64,
-}
-
-/// One random case; `near` puts the predicted mean 1 m from the radar.
-fn case(rng: &mut ChaCha8Rng, near: bool) -> Case {
-    let model: LinearGaussian<f64, 4, 2> = LinearGaussian::position_radar(
-        &ContinuousModel::uniform_motion(rng.random_range(0.01..2.0)).unwrap(),
-        rng.random_range(0.2..2.0),
-        5.0,
-    )
-    .unwrap();
-    let radar_at = [
-        rng.random_range(-1000.0..1000.0),
-        rng.random_range(-1000.0..1000.0),
-    ];
-    let range: f64 = if near {
-        1.0
-    } else {
-        10f64.powf(rng.random_range(0.0..3.7))
-    };
-    let bearing = match rng.random_range(0..6) {
-        0 => PI - rng.random_range(0.0..0.05),
-        1 => -PI + rng.random_range(0.0..0.05),
-        _ => rng.random_range(-PI..PI),
-    };
-    let radar = RangeBearing::new(
-        radar_at,
-        10f64.powf(rng.random_range(-1.0..1.7)),
-        10f64.powf(rng.random_range(-4.0..-1.0)),
-    )
-    .unwrap();
-    let mean = Vector4::new(
-        radar_at[0] + range * bearing.cos(),
-        radar_at[1] + range * bearing.sin(),
-        rng.random_range(-20.0..20.0),
-        rng.random_range(-20.0..20.0),
-    );
-    let sd = range * 10f64.powf(rng.random_range(-3.0..0.3));
-    let a = Matrix4::from_fn(|i, _| {
-        rng.random_range(-1.0..1.0)
-            * if i < 2 {
-                sd
-            } else {
-                rng.random_range(0.1..3.0)
-            }
-    });
-    let cov = a * a.transpose() + Matrix4::from_diagonal(&Vector4::repeat(1e-4));
-    let prior = Gaussian::new(mean, (cov + cov.transpose()) * 0.5).unwrap();
-    let y = Vector2::new(
-        range * rng.random_range(0.5..1.5),
-        wrap_angle(bearing + rng.random_range(-0.3..0.3)),
-    );
-    Case {
-        model,
-        radar,
-        prior,
-        y,
-        range,
     }
 }
 

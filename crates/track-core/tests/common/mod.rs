@@ -1,6 +1,8 @@
 //! Shared test support: tolerances and the dense joint-Gaussian oracle.
 #![allow(dead_code)]
 
+pub mod range_bearing;
+
 pub mod tolerance {
     //! Every tolerance the tests use, with when it applies.
 
