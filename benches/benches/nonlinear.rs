@@ -390,6 +390,17 @@ fn criterion_groups(c: &mut Criterion, inp: &Inputs) {
             b.iter(|| f.step(black_box(&x), black_box(&inp.rb_fix)))
         });
     }
+    // Issue 17, session 12: the radar 5 km away (beyond the EKF's pseudo-fix: its
+    // structured update in measurement space).
+    for (name, lin) in [
+        ("ekf_range_bearing_far", ekf()),
+        ("ukf_range_bearing_far", ukf()),
+    ] {
+        let f = NonlinearFilter::new(&inp.model, &inp.far_radar, black_box(lin)).unwrap();
+        g.bench_function(name, |b| {
+            b.iter(|| f.step(black_box(&x), black_box(&inp.far_fix)))
+        });
+    }
     // Issue 17, session F: the lean steps (no log-likelihood), against the linear lean
     // step on the paper's structure.
     g.bench_function("kalman_paper_structure_lean", |b| {

@@ -739,6 +739,92 @@ mod tests {
         }
     }
 
+    /// The NIS of the closed form (`ν'ᵀ S'⁻¹ ν'`, a quadratic form, not a sum of
+    /// squares) is never negative, also next to `spd_inverse_2x2`'s guard (a determinant
+    /// just above `16 eps a d`, where the rounding of the form is largest relative to it):
+    /// 200 000 random `S'` with `det / (a d)` from `16 eps` to `1e-10`, innovations along
+    /// random directions and along the large eigenvector (where the form is smallest). The bound from rounding
+    /// analysis (`|error| <= 4 eps λmax(S'⁻¹) |ν'|²` against `q >= λmin(S'⁻¹) |ν'|²`) is
+    /// touched only at `cond S' = 1 / (4 eps)`, the guard's edge; this measures it there.
+    #[test]
+    fn pseudo_fix_nis_is_never_negative_at_the_guard() {
+        let mut state = 0x51f_u64;
+        let mut least = f64::INFINITY;
+        let mut taken = 0;
+        for _ in 0..200_000 {
+            let a = 10f64.powf(6.0 * unit(&mut state) - 3.0);
+            let d = a * 10f64.powf(4.0 * unit(&mut state) - 2.0);
+            // det / (a d) = 1 - ρ² from 16 eps to 1e-10.
+            let gap = 16.0
+                * f64::EPSILON
+                * 10f64
+                    .powf(5.0 * unit(&mut state))
+                    .min(1e-10 / (16.0 * f64::EPSILON));
+            let rho = (1.0 - gap).sqrt() * if unit(&mut state) < 0.5 { -1.0 } else { 1.0 };
+            let b = rho * (a * d).sqrt();
+            let prior = Gaussian {
+                mean: SMatrix::<f64, 4, 1>::zeros(),
+                cov: SMatrix::<f64, 4, 4>::from_fn(|i, j| match (i, j) {
+                    (0, 0) => a,
+                    (1, 1) => d,
+                    (0, 1) | (1, 0) => b,
+                    _ if i == j => 1.0,
+                    _ => 0.0,
+                }),
+            };
+            // Along the large eigenvector of S' (about (sqrt a, ±sqrt d)), where the form
+            // is smallest against its rounding, or random.
+            let nu = if unit(&mut state) < 0.5 {
+                nalgebra::Vector2::new(a.sqrt(), rho.signum() * d.sqrt())
+                    * (2.0 * unit(&mut state) - 1.0)
+            } else {
+                nalgebra::Vector2::new(
+                    a.sqrt() * (2.0 * unit(&mut state) - 1.0),
+                    d.sqrt() * (2.0 * unit(&mut state) - 1.0),
+                )
+            };
+            let pf = PositionFix {
+                innovation: nalgebra::Vector2::zeros(),
+                jacobian: SMatrix::<f64, 2, 2>::identity(),
+                position_innovation: nu,
+                position_noise_cov: SMatrix::<f64, 2, 2>::zeros(),
+                abs_det_jacobian: 1.0,
+            };
+            let s = prior.cov.fixed_view::<2, 2>(0, 0).into_owned();
+            if matches!(
+                crate::fusion::spd_inverse_2x2(&s),
+                crate::fusion::Closed::Inverse(..)
+            ) {
+                taken += 1;
+                let (_, nis, _, _) = pseudo_fix_update::<f64, 4, 2, true>(&prior, &pf).unwrap();
+                least = least.min(nis);
+            }
+        }
+        assert!(taken > 100_000, "the closed form took {taken}");
+        assert!(least >= 0.0, "a negative NIS: {least:e}");
+        // Negative control: the same form without the guard, at `det / (a d)` of 1 to 4
+        // eps (the guard refuses those), goes negative: the probe finds what it looks for.
+        let mut negative = 0;
+        for _ in 0..20_000 {
+            let a = 10f64.powf(6.0 * unit(&mut state) - 3.0);
+            let d = a * 10f64.powf(4.0 * unit(&mut state) - 2.0);
+            let gap = f64::EPSILON * (1.0 + 3.0 * unit(&mut state));
+            let b = (1.0 - gap).sqrt() * (a * d).sqrt();
+            let det = a * d - b * b;
+            if det <= 0.0 {
+                continue;
+            }
+            let (ia, ib, id) = (d / det, -b / det, a / det);
+            let (n0, n1) = (a.sqrt(), d.sqrt());
+            let n = n0 * (ia * n0 + ib * n1) + n1 * (ib * n0 + id * n1);
+            negative += usize::from(n < 0.0);
+        }
+        assert!(
+            negative > 0,
+            "negative control: no negative form without the guard"
+        );
+    }
+
     /// The pseudo-fix's update by the closed-form `S'⁻¹` against the Cholesky factor's
     /// path (`positions_upper_from_innovation`, the arithmetic before session 12) on
     /// 20 000 random priors and pseudo-fixes, scales 1e-3..1e3 and correlations up to
