@@ -895,6 +895,7 @@ mod tests {
                 control = control.min((wrong - want.mean).amax() / want.mean.amax().max(1.0));
             }
         }
+        println!("closed form against the factor: worst {worst:e}, control {control:e}");
         assert!(worst <= 1e-12, "worst {worst:e}");
         assert!(control > 1e-9, "negative control: {control:e}");
         // Nearly singular S' (determinant within 16 eps of cancelling, positive): the
