@@ -27,7 +27,7 @@ mod common;
 
 use std::f64::consts::PI;
 
-use common::range_bearing::{Case, case};
+use common::range_bearing::{Case, Leading, case};
 use common::tolerance::REFERENCE_REL;
 use nalgebra::{Matrix4, SMatrix, SVector, Vector2, Vector4};
 use rand::SeedableRng;
@@ -42,34 +42,6 @@ use track_core::{
 /// amplified by the conditioning of `R'` and `S`; the measured worst over 20 000 cases is
 /// printed by `pseudo_fix_is_the_ekf_to_rounding`.
 const PSEUDO_REL: f64 = 1e-12;
-
-/// The radar with its structure (`leading_states`) but without `position_fix`: the
-/// structured EKF update of session F.
-struct Leading(RangeBearing<f64>);
-
-impl Observation<f64, 4, 2> for Leading {
-    fn measure(&self, x: &SVector<f64, 4>) -> Result<SVector<f64, 2>> {
-        self.0.measure(x)
-    }
-    fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
-        self.0.jacobian(x)
-    }
-    fn measure_with_jacobian(
-        &self,
-        x: &SVector<f64, 4>,
-    ) -> Result<(SVector<f64, 2>, SMatrix<f64, 2, 4>)> {
-        self.0.measure_with_jacobian(x)
-    }
-    fn leading_states(&self) -> usize {
-        2
-    }
-    fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
-        Observation::<f64, 4, 2>::noise_cov(&self.0)
-    }
-    fn angular(&self) -> [bool; 2] {
-        [false, true]
-    }
-}
 
 /// The radar declaring no structure: the general dense EKF update.
 struct Plain(RangeBearing<f64>);

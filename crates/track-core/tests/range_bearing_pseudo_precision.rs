@@ -386,32 +386,9 @@ fn oracle(
 // The f64 paths.
 // ---------------------------------------------------------------------------------------
 
-/// The radar with its structure but without `position_fix`: the structured EKF update.
-struct Structured(RangeBearing<f64>);
-
-impl Observation<f64, 4, 2> for Structured {
-    fn measure(&self, x: &SVector<f64, 4>) -> Result<SVector<f64, 2>> {
-        self.0.measure(x)
-    }
-    fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
-        self.0.jacobian(x)
-    }
-    fn measure_with_jacobian(
-        &self,
-        x: &SVector<f64, 4>,
-    ) -> Result<(SVector<f64, 2>, SMatrix<f64, 2, 4>)> {
-        self.0.measure_with_jacobian(x)
-    }
-    fn leading_states(&self) -> usize {
-        2
-    }
-    fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
-        Observation::<f64, 4, 2>::noise_cov(&self.0)
-    }
-    fn angular(&self) -> [bool; 2] {
-        [false, true]
-    }
-}
+// The radar with its structure but without `position_fix`: the structured EKF update
+// (`tests/common/range_bearing.rs`).
+use common::range_bearing::Leading as Structured;
 
 /// What the uncut pseudo-fix gets wrong on purpose (the negative controls).
 #[derive(Clone, Copy, PartialEq)]

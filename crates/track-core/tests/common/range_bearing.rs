@@ -2,10 +2,12 @@
 
 use std::f64::consts::PI;
 
-use nalgebra::{Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix4, SMatrix, SVector, Vector2, Vector4};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
-use track_core::{ContinuousModel, Gaussian, LinearGaussian, RangeBearing, wrap_angle};
+use track_core::{
+    ContinuousModel, Gaussian, LinearGaussian, Observation, RangeBearing, Result, wrap_angle,
+};
 
 /// A random range-bearing EKF case (`tests/range_bearing_pseudo.rs`,
 /// `tests/range_bearing_pseudo_precision.rs`).
@@ -75,5 +77,33 @@ pub fn case(rng: &mut ChaCha8Rng, near: bool) -> Case {
         prior,
         y,
         range,
+    }
+}
+
+/// The radar with its structure (`leading_states`) but without `position_fix`: the
+/// structured EKF update of session F.
+pub struct Leading(pub RangeBearing<f64>);
+
+impl Observation<f64, 4, 2> for Leading {
+    fn measure(&self, x: &SVector<f64, 4>) -> Result<SVector<f64, 2>> {
+        self.0.measure(x)
+    }
+    fn jacobian(&self, x: &SVector<f64, 4>) -> Result<SMatrix<f64, 2, 4>> {
+        self.0.jacobian(x)
+    }
+    fn measure_with_jacobian(
+        &self,
+        x: &SVector<f64, 4>,
+    ) -> Result<(SVector<f64, 2>, SMatrix<f64, 2, 4>)> {
+        self.0.measure_with_jacobian(x)
+    }
+    fn leading_states(&self) -> usize {
+        2
+    }
+    fn noise_cov(&self) -> &SMatrix<f64, 2, 2> {
+        Observation::<f64, 4, 2>::noise_cov(&self.0)
+    }
+    fn angular(&self) -> [bool; 2] {
+        [false, true]
     }
 }
