@@ -876,35 +876,77 @@ fn positions_fused<T: Real, const S: usize, const M: usize>(
 }
 
 /// The Joseph update of the positions (`C = [I 0]`, `S = 2 M`) with a full fix `y` of
-/// covariance `r`: `crate::hot`'s `update_positions_upper` arithmetic with `r` given
-/// instead of the model's (so no model copy): the posterior, the NIS and `det S` of
-/// `S = P_pp + r`, or `None` when `S` cannot be factorised.
-///
-/// For `M = 2`, `S⁻¹` is the closed form of [`spd_inverse_2x2`] (one division, where
-/// the factor takes two square roots and two divisions on the step's critical path):
-/// `Kᵀ = S⁻¹ C P`, `NIS = νᵀ S⁻¹ ν`, `det S = s00 s11 - s01²`; when the closed form
-/// does not decide, and for other `M`, the Cholesky factor's.
+/// covariance `r`: [`positions_update_innovation`] with `ν = y - m_p`, without its
+/// finiteness flag.
 #[inline(always)]
 fn positions_update<T: Real, const S: usize, const M: usize>(
     prior: &Gaussian<T, S>,
     y: &SVector<T, M>,
     r: &SMatrix<T, M, M>,
 ) -> Option<(Gaussian<T, S>, T, ScaledDet<T>)> {
+    let mut innovation = SVector::<T, M>::zeros();
+    for i in 0..M {
+        innovation[i] = y[i] - prior.mean[i];
+    }
+    positions_update_innovation(prior, &innovation, r).map(|(post, nis, det, _)| (post, nis, det))
+}
+
+/// The Joseph update of the positions (`C = [I 0]`) for the innovation `ν` of a fix of
+/// covariance `r`: `crate::hot`'s `update_positions_upper` arithmetic with `r` given
+/// instead of the model's: the posterior, the NIS, `det S` of `S = P_pp + r`, and
+/// whether the factor's terms are finite (`true` on the closed form's path), or `None`
+/// when `S` cannot be factorised. The fused step's and the EKF pseudo-fix's update
+/// (`crate::hot::nonlinear`).
+///
+/// For `M = 2`, `S⁻¹` is the closed form of [`spd_inverse_2x2`] (one division, where
+/// the factor takes two square roots and two divisions on the step's critical path):
+/// `Kᵀ = S⁻¹ C P`, `NIS = νᵀ S⁻¹ ν`, `det S = s00 s11 - s01²`; when the closed form
+/// does not decide, and for other `M`, the Cholesky factor's. Loops into zeroed
+/// matrices, not `SMatrix::from_fn` or nalgebra's products: those were left out of line
+/// in the EKF's criterion bench (issue 17, session 12).
+#[allow(clippy::type_complexity)]
+#[inline(always)]
+pub(crate) fn positions_update_innovation<T: Real, const S: usize, const M: usize>(
+    prior: &Gaussian<T, S>,
+    innovation: &SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+) -> Option<(Gaussian<T, S>, T, ScaledDet<T>, bool)> {
     if M == 2 {
         let p = &prior.cov;
-        let s: SMatrix<T, M, M> = SMatrix::from_fn(|i, j| p[(i, j)] + r[(i, j)]);
+        let mut s = SMatrix::<T, M, M>::zeros();
+        for j in 0..M {
+            for i in 0..M {
+                s[(i, j)] = p[(i, j)] + r[(i, j)];
+            }
+        }
         if let Closed::Inverse(s_inv, det) = spd_inverse_2x2(&s) {
-            let cp: SMatrix<T, M, S> = SMatrix::from_fn(|i, j| p[(i, j)]);
-            let kt = s_inv * cp;
-            let innovation: SVector<T, M> = SVector::from_fn(|i, _| y[i] - prior.mean[i]);
-            let posterior = crate::hot::positions_upper_with_gain(prior, &innovation, r, &kt);
-            let nis = innovation.dot(&(s_inv * innovation));
-            return Some((posterior, nis, det));
+            let mut kt = SMatrix::<T, M, S>::zeros();
+            for j in 0..S {
+                for i in 0..M {
+                    let mut d = T::zero();
+                    for l in 0..M {
+                        d += s_inv[(i, l)] * p[(l, j)];
+                    }
+                    kt[(i, j)] = d;
+                }
+            }
+            let posterior = crate::hot::positions_upper_with_gain(prior, innovation, r, &kt);
+            let mut nis = T::zero();
+            for i in 0..M {
+                let mut d = T::zero();
+                for l in 0..M {
+                    d += s_inv[(i, l)] * innovation[l];
+                }
+                nis += innovation[i] * d;
+            }
+            return Some((posterior, nis, det, true));
         }
     }
-    let (posterior, innovation, _, chol) = crate::hot::positions_upper_core(prior, y, r)?;
-    let nis = chol.mahalanobis(&innovation);
-    Some((posterior, nis, ScaledDet::of_factor(&chol)))
+    let (posterior, _, _, chol) =
+        crate::hot::positions_upper_from_innovation(prior, *innovation, r)?;
+    let nis = chol.mahalanobis(innovation);
+    let finite = (nis + chol.diagonal_sum()).is_finite();
+    Some((posterior, nis, ScaledDet::of_factor(&chol), finite))
 }
 
 /// The most full sensor fixes of one step that [`combined_update`] merges.

@@ -216,93 +216,36 @@ pub(crate) fn extended_position_fix<T: Real, const S: usize, const M: usize, con
 /// form's path) and, when `SCORE`, `ln det S = ln det S' + 2 ln |det J|`; `Err` when
 /// `S' = P_pp + R'` is not positive definite.
 ///
-/// For two positions `S'⁻¹` is the closed form of `crate::fusion::spd_inverse_2x2`
-/// (one division; the same function as the fused step's): `Kᵀ = S'⁻¹ C P`, then
-/// `crate::hot::positions_upper_with_gain` (Joseph's form on the upper triangle, the
-/// structured linear update's arithmetic after its gain), `ln det S` with one
-/// logarithm of `det S' · |det J|²`. Where the closed form does not decide (a
-/// determinant within `16 eps` of cancelling, entries beyond `1e±70`), and for other
-/// `M`, the Cholesky factor's path (`positions_upper_from_innovation`, two square roots
-/// and two divisions). Why it exists: the factor's chain of square roots and divisions
-/// was the EKF step's critical path after `R'` (the pseudo-fix adds `1/r²` before it);
-/// measured in `docs/benchmarks.md`, "Issue 17, session 12".
+/// The update is the fused step's (`crate::fusion::positions_update_innovation`): for
+/// two positions `S'⁻¹` by the closed form of `crate::fusion::spd_inverse_2x2` (one
+/// division), `Kᵀ = S'⁻¹ C P`, then `crate::hot::positions_upper_with_gain` (Joseph's
+/// form on the upper triangle, the structured linear update's arithmetic after its
+/// gain); where the closed form does not decide (a determinant within `16 eps` of
+/// cancelling, entries beyond `1e±70`), and for other `M`, the Cholesky factor's path
+/// (two square roots and two divisions). `ln det S` with one logarithm of
+/// `det S' · |det J|²`. Why the closed form: the factor's chain of square roots and
+/// divisions was the EKF step's critical path after `R'` (the pseudo-fix adds `1/r²`
+/// before it); measured in `docs/benchmarks.md`, "Issue 17, session 12".
 #[allow(clippy::type_complexity)]
 #[inline(always)]
 fn pseudo_fix_update<T: Real, const S: usize, const M: usize, const SCORE: bool>(
     prior: &Gaussian<T, S>,
     pf: &PositionFix<T, M>,
 ) -> core::result::Result<(Gaussian<T, S>, T, bool, T), ()> {
-    let rp = &pf.position_noise_cov;
-    let nu = &pf.position_innovation;
-    if M == 2 {
-        let p = &prior.cov;
-        // Loops into zeroed matrices, not `SMatrix::from_fn` or nalgebra's products:
-        // those were left out of line in the criterion bench (session 12).
-        let mut s = SMatrix::<T, M, M>::zeros();
-        for j in 0..M {
-            for i in 0..M {
-                s[(i, j)] = p[(i, j)] + rp[(i, j)];
-            }
-        }
-        match crate::fusion::spd_inverse_2x2(&s) {
-            Closed::Inverse(s_inv, det) => {
-                let mut kt = SMatrix::<T, M, S>::zeros();
-                for j in 0..S {
-                    for i in 0..M {
-                        let mut d = T::zero();
-                        for l in 0..M {
-                            d += s_inv[(i, l)] * p[(l, j)];
-                        }
-                        kt[(i, j)] = d;
-                    }
-                }
-                let posterior = crate::hot::positions_upper_with_gain(prior, nu, rp, &kt);
-                let mut nis = T::zero();
-                for i in 0..M {
-                    let mut d = T::zero();
-                    for l in 0..M {
-                        d += s_inv[(i, l)] * nu[l];
-                    }
-                    nis += nu[i] * d;
-                }
-                let ln_det = if SCORE {
-                    let j = pf.abs_det_jacobian;
-                    det.ln_times(j * j)
-                } else {
-                    T::zero()
-                };
-                return Ok((posterior, nis, true, ln_det));
-            }
-            Closed::NotPositiveDefinite => return Err(()),
-            Closed::Undecided => {}
-        }
-    }
-    let Some((posterior, _, _, chol)) = crate::hot::positions_upper_from_innovation(prior, *nu, rp)
-    else {
+    let Some((posterior, nis, det, finite)) = crate::fusion::positions_update_innovation(
+        prior,
+        &pf.position_innovation,
+        &pf.position_noise_cov,
+    ) else {
         return Err(());
     };
-    let nis = chol.mahalanobis(nu);
     let ln_det = if SCORE {
-        let l = chol.l();
-        let mut prod = pf.abs_det_jacobian;
-        for i in 0..M {
-            prod *= l[(i, i)];
-        }
-        let two: T = c(2.0);
-        if prod > c(1e-280) && prod < c(1e280) {
-            prod.ln() * two
-        } else {
-            (0..M).fold(pf.abs_det_jacobian.ln(), |s, i| s + l[(i, i)].ln()) * two
-        }
+        let j = pf.abs_det_jacobian;
+        det.ln_times(j * j)
     } else {
         T::zero()
     };
-    Ok((
-        posterior,
-        nis,
-        (nis + chol.diagonal_sum()).is_finite(),
-        ln_det,
-    ))
+    Ok((posterior, nis, finite, ln_det))
 }
 
 /// The lower Cholesky factor of `p` as [`SmallCholesky::new`] forms it, the same
